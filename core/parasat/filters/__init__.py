@@ -1,0 +1,187 @@
+"""The filter family behind one vectorised signature.
+
+Every method lives in its own module ``parasat.filters.<method>`` and exposes
+
+``filter_texels(texture, center, jacobian, **options) -> ndarray (N, C) float64``
+
+where ``center`` is ``(N, 2)`` in *texel units* (x = u W, y = v H) and ``jacobian``
+is ``(N, 2, 2)`` in texel units per pixel, both already validated, finite and (for
+``repeat``/``mirror``) reduced to the first period by :func:`filter_footprints`. The
+module also defines ``TABLES`` (names of the :class:`~parasat.texture.Texture` tables
+it reads) and ``table_reads(jacobian_texels, **options) -> ndarray (N,)`` (the number
+of table entries it reads per footprint, for the benchmark's gather bound).
+"""
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+
+from ..texture import Texture
+
+METHODS = ("point", "bilinear", "mipmap", "sat", "msat", "ewa", "exact")
+
+#: Largest footprint extent accepted, in UV units (texture periods) per pixel. Larger
+#: or non-finite Jacobian entries (edge-on triangles, the horizon) are clamped to this
+#: with their sign kept (NaN becomes +MAX): the limit of the average over an ever
+#: larger footprint, which is the texture mean under repeat and mirror.
+MAX_FOOTPRINT_PERIODS = 1e12
+
+#: Footprints are filtered in chunks of this many, to bound temporary memory.
+DEFAULT_CHUNK = 1 << 16
+
+
+def filter_module(method: str):
+    """Return the module implementing *method* (raises ValueError if unknown)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown filter method {method!r}; expected one of {METHODS}")
+    return importlib.import_module(f"{__name__}.{method}")
+
+
+def tables_needed(method: str) -> tuple:
+    """Names of the texture tables *method* reads (empty for point and bilinear)."""
+    return tuple(filter_module(method).TABLES)
+
+
+def _as_texture(texture) -> Texture:
+    if isinstance(texture, Texture):
+        return texture
+    return Texture(texture)
+
+
+def to_texel_units(texture: Texture, uv, jacobian):
+    """Validate footprints and convert them to texel units.
+
+    Parameters
+    ----------
+    texture : Texture
+    uv : array_like (N, 2)
+        Footprint centres in UV units (origin bottom-left, u along the width).
+    jacobian : array_like (N, 2, 2)
+        ``[[du/dx, du/dy], [dv/dx, dv/dy]]`` in UV units per pixel.
+
+    Returns
+    -------
+    center : ndarray (N, 2) float64
+        ``(u W, v H)``, reduced into [0, W) x [0, H) under ``repeat`` and into
+        [0, 2W) x [0, 2H) under ``mirror`` so large offsets lose no precision later.
+    jac : ndarray (N, 2, 2) float64
+        Jacobian in texel units per pixel, entries clamped to
+        +-MAX_FOOTPRINT_PERIODS periods (NaN -> +max).
+
+    Raises
+    ------
+    ValueError
+        On wrong shapes or non-finite centres.
+    """
+    uv = np.asarray(uv, dtype=np.float64)
+    jac = np.asarray(jacobian, dtype=np.float64)
+    if uv.ndim != 2 or uv.shape[1] != 2:
+        raise ValueError(f"uv must have shape (N, 2), got {uv.shape}")
+    if jac.shape != (uv.shape[0], 2, 2):
+        raise ValueError(f"jacobian must have shape (N, 2, 2) = ({uv.shape[0]}, 2, 2), got {jac.shape}")
+    bad = ~np.isfinite(uv)
+    if bad.any():
+        raise ValueError(f"uv has {int(bad.any(axis=1).sum())} non-finite footprint centre(s); centres must be finite")
+    jac = np.nan_to_num(jac, nan=MAX_FOOTPRINT_PERIODS, posinf=MAX_FOOTPRINT_PERIODS, neginf=-MAX_FOOTPRINT_PERIODS)
+    jac = np.clip(jac, -MAX_FOOTPRINT_PERIODS, MAX_FOOTPRINT_PERIODS)
+    if texture.wrap == "repeat":
+        uv = uv - np.floor(uv)
+    elif texture.wrap == "mirror":
+        uv = uv - 2.0 * np.floor(uv * 0.5)
+    scale = np.array([texture.width, texture.height], dtype=np.float64)
+    center = uv * scale
+    jac = jac * scale[None, :, None]
+    return center, jac
+
+
+def is_magnified(jacobian_texels) -> np.ndarray:
+    """True where a footprint is smaller than a texel.
+
+    A footprint is *magnified* when its parallelogram's bounding box is at most one
+    texel wide and one texel tall (``|J00|+|J01| <= 1`` and ``|J10|+|J11| <= 1`` in
+    texel units per pixel): the texture is then enlarged on screen.
+    """
+    j = np.abs(np.asarray(jacobian_texels, dtype=np.float64))
+    return (j[:, 0, 0] + j[:, 0, 1] <= 1.0) & (j[:, 1, 0] + j[:, 1, 1] <= 1.0)
+
+
+def filter_footprints(texture, uv, jacobian, method: str = "msat", *, magnification: str = "filter",
+                      chunk_size: int = DEFAULT_CHUNK, **options) -> np.ndarray:
+    """Average a texture over pixel footprints.
+
+    Parameters
+    ----------
+    texture : Texture or array_like
+        The texture (an array is wrapped in ``Texture(pixels, wrap="repeat")``).
+    uv : array_like (N, 2)
+        Footprint centres in UV units (u along the width, v up; origin at the
+        bottom-left corner of texel (0, 0)).
+    jacobian : array_like (N, 2, 2)
+        ``J = [[du/dx, du/dy], [dv/dx, dv/dy]]`` in UV units per pixel (pixel side 1).
+        The pixel square maps to the parallelogram ``uv + J @ [s, t]``, s, t in
+        [-1/2, 1/2]. Non-finite or huge entries are clamped (see
+        :data:`MAX_FOOTPRINT_PERIODS`).
+    method : {"point", "bilinear", "mipmap", "sat", "msat", "ewa", "exact"}
+        The filter; see each ``parasat.filters.<method>`` module.
+    magnification : {"filter", "bilinear"}
+        What magnified footprints (see :func:`is_magnified`) get. ``"filter"`` (the
+        default) keeps the chosen method, so the box methods return the exact area
+        average of the piecewise-constant texture even below a texel.
+        ``"bilinear"`` switches magnified footprints to bilinear interpolation.
+    chunk_size : int
+        Footprints processed per chunk (bounds temporary memory).
+    **options
+        Passed to the method (e.g. ``subdivisions=(I, J)`` and ``k`` for msat).
+
+    Returns
+    -------
+    ndarray (N, C) float64
+        The filtered values, in the units of the texels (integer textures are not
+        rescaled).
+    """
+    texture = _as_texture(texture)
+    module = filter_module(method)
+    if magnification not in ("filter", "bilinear"):
+        raise ValueError(f"magnification must be 'filter' or 'bilinear', got {magnification!r}")
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    center, jac = to_texel_units(texture, uv, jacobian)
+    n = center.shape[0]
+    out = np.empty((n, texture.channels), dtype=np.float64)
+    bilinear = filter_module("bilinear") if magnification == "bilinear" else None
+    for start in range(0, n, chunk_size):
+        sl = slice(start, min(n, start + chunk_size))
+        c, j = center[sl], jac[sl]
+        if bilinear is not None:
+            mag = is_magnified(j)
+            res = np.empty((c.shape[0], texture.channels))
+            if mag.any():
+                res[mag] = bilinear.filter_texels(texture, c[mag], j[mag])
+            if (~mag).any():
+                res[~mag] = module.filter_texels(texture, c[~mag], j[~mag], **options)
+            out[sl] = res
+        else:
+            out[sl] = module.filter_texels(texture, c, j, **options)
+    return out
+
+
+def filter_quads(texture, corners) -> np.ndarray:
+    """Exact average of the piecewise-constant texture over convex quadrilaterals.
+
+    Parameters
+    ----------
+    texture : Texture or array_like
+    corners : array_like (N, 4, 2)
+        Quad vertices in UV units, in order around the quad (either orientation).
+        Degenerate quads (zero area) return the average along their longest
+        diagonal / edge or the point sample, never NaN.
+
+    Returns
+    -------
+    ndarray (N, C) float64
+    """
+    texture = _as_texture(texture)
+    from . import exact
+
+    return exact.filter_quads_uv(texture, corners)

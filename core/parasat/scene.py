@@ -1,0 +1,305 @@
+"""Scene model: plain dataclasses that a Blender export and a test can both fill.
+
+Conventions
+-----------
+* World space is Blender's: right-handed, Z up, metres.
+* A camera looks down its local -Z axis with +Y up (Blender's convention);
+  ``matrix_world`` maps camera-local to world coordinates.
+* Image pixel (i, j) - column i, row j - covers [i, i+1) x [j, j+1) in pixel
+  coordinates, its centre is (i + 0.5, j + 0.5), and row 0 is the *bottom* row, as in
+  Blender's pixel buffers. Render output arrays are ``(resolution_y, resolution_x, 4)``
+  with row 0 at the bottom.
+* Per-corner UVs follow the texture convention of :mod:`parasat.texture` (origin at
+  the bottom-left of the image, u along the width).
+
+A scene saves to and loads from one ``.npz`` file: arrays plus a JSON header
+(``header`` entry) with :data:`FORMAT_VERSION`.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+
+from .texture import Texture
+
+FORMAT_VERSION = 1
+
+CAMERA_TYPES = ("PERSP", "ORTHO")
+SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
+SHADING_MODELS = ("EMISSION", "DIFFUSE")
+INTERPOLATIONS = ("Closest", "Linear")
+LIGHT_TYPES = ("SUN", "POINT", "SPOT")
+
+
+@dataclass
+class Camera:
+    """Blender's camera model.
+
+    Attributes
+    ----------
+    matrix_world : ndarray (4, 4)
+        Camera-to-world transform (camera looks down local -Z, +Y up).
+    type : {"PERSP", "ORTHO"}
+    lens : float
+        Focal length in mm (perspective).
+    sensor_width, sensor_height : float
+        Sensor size in mm.
+    sensor_fit : {"AUTO", "HORIZONTAL", "VERTICAL"}
+        As Blender: AUTO fits the sensor width to the larger image dimension.
+    shift_x, shift_y : float
+        Lens shift in units of the larger image dimension (Blender's convention).
+    ortho_scale : float
+        Width of the larger view dimension in world units (orthographic).
+    clip_start, clip_end : float
+        Near and far clip distances along the view axis, world units.
+    resolution_x, resolution_y : int
+        Image size in pixels (after Blender's resolution percentage).
+    pixel_aspect_x, pixel_aspect_y : float
+        Blender's pixel aspect ratio.
+    """
+
+    matrix_world: np.ndarray = field(default_factory=lambda: np.eye(4))
+    type: str = "PERSP"
+    lens: float = 50.0
+    sensor_width: float = 36.0
+    sensor_height: float = 24.0
+    sensor_fit: str = "AUTO"
+    shift_x: float = 0.0
+    shift_y: float = 0.0
+    ortho_scale: float = 7.314
+    clip_start: float = 0.1
+    clip_end: float = 1000.0
+    resolution_x: int = 640
+    resolution_y: int = 480
+    pixel_aspect_x: float = 1.0
+    pixel_aspect_y: float = 1.0
+
+    def __post_init__(self):
+        self.matrix_world = np.asarray(self.matrix_world, dtype=np.float64).reshape(4, 4)
+        if self.type not in CAMERA_TYPES:
+            raise ValueError(f"camera type must be one of {CAMERA_TYPES}, got {self.type!r}")
+        if self.sensor_fit not in SENSOR_FITS:
+            raise ValueError(f"camera sensor_fit must be one of {SENSOR_FITS}, got {self.sensor_fit!r}")
+
+
+@dataclass
+class ImageTexture:
+    """An image texture on a material.
+
+    Attributes
+    ----------
+    texture : Texture
+        Linear-light texels (already decoded from sRGB if the file was sRGB), with
+        the wrap mode of the Image Texture node's extension.
+    interpolation : {"Closest", "Linear"}
+        The node's interpolation; decides the magnification rule (Closest: box
+        average of the piecewise-constant texture; Linear: bilinear).
+    colorspace : str
+        What the source was ("sRGB" or "Non-Color"/"Linear"), for the record only:
+        the texels are already linear.
+    source : str
+        File path or generator name, for messages.
+    """
+
+    texture: Texture
+    interpolation: str = "Closest"
+    colorspace: str = "Non-Color"
+    source: str = ""
+
+
+@dataclass
+class Material:
+    """A surface material.
+
+    ``shading`` EMISSION (unlit: the pixel is the surface colour) or DIFFUSE
+    (Lambert from the scene's lights). The surface colour is ``image`` (RGB(A)
+    texels) if present, else ``base_color``; ``alpha`` multiplies the texel alpha.
+    ``emission_strength`` scales EMISSION output.
+    """
+
+    name: str = "material"
+    base_color: np.ndarray = field(default_factory=lambda: np.array([0.8, 0.8, 0.8, 1.0]))
+    image: Optional[ImageTexture] = None
+    shading: str = "EMISSION"
+    alpha: float = 1.0
+    emission_strength: float = 1.0
+
+    def __post_init__(self):
+        self.base_color = np.asarray(self.base_color, dtype=np.float64).reshape(-1)
+        if self.base_color.shape[0] == 3:
+            self.base_color = np.append(self.base_color, 1.0)
+        if self.shading not in SHADING_MODELS:
+            raise ValueError(f"material {self.name!r}: shading must be one of {SHADING_MODELS}, got {self.shading!r}")
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh in world space.
+
+    Attributes
+    ----------
+    positions : ndarray (V, 3) float64, world space.
+    triangles : ndarray (T, 3) int64, vertex indices, counter-clockwise seen from
+        the front.
+    uvs : ndarray (T, 3, 2) float64, per-corner UVs.
+    material_index : ndarray (T,) int64, index into ``Scene.materials``.
+    """
+
+    name: str
+    positions: np.ndarray
+    triangles: np.ndarray
+    uvs: np.ndarray
+    material_index: Optional[np.ndarray] = None
+
+    def __post_init__(self):
+        self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3)
+        self.triangles = np.asarray(self.triangles, dtype=np.int64).reshape(-1, 3)
+        self.uvs = np.asarray(self.uvs, dtype=np.float64).reshape(-1, 3, 2)
+        t = self.triangles.shape[0]
+        if self.material_index is None:
+            self.material_index = np.zeros(t, dtype=np.int64)
+        self.material_index = np.asarray(self.material_index, dtype=np.int64).reshape(-1)
+        if self.uvs.shape[0] != t or self.material_index.shape[0] != t:
+            raise ValueError(f"mesh {self.name!r}: {t} triangles but {self.uvs.shape[0]} UV triples and "
+                             f"{self.material_index.shape[0]} material indices")
+        if t and (self.triangles.min() < 0 or self.triangles.max() >= self.positions.shape[0]):
+            raise ValueError(f"mesh {self.name!r}: triangle vertex index out of range 0..{self.positions.shape[0] - 1}")
+
+
+@dataclass
+class Light:
+    """A light. Direction of SUN and SPOT is the local -Z of ``matrix_world``.
+
+    ``power`` is Blender's: watts for POINT and SPOT, irradiance strength (W/m^2)
+    for SUN. ``spot_size`` (radians, full cone angle) and ``spot_blend`` for SPOT.
+    """
+
+    type: str = "SUN"
+    color: np.ndarray = field(default_factory=lambda: np.ones(3))
+    power: float = 1.0
+    matrix_world: np.ndarray = field(default_factory=lambda: np.eye(4))
+    spot_size: float = np.pi / 4
+    spot_blend: float = 0.15
+
+    def __post_init__(self):
+        self.color = np.asarray(self.color, dtype=np.float64).reshape(3)
+        self.matrix_world = np.asarray(self.matrix_world, dtype=np.float64).reshape(4, 4)
+        if self.type not in LIGHT_TYPES:
+            raise ValueError(f"light type must be one of {LIGHT_TYPES}, got {self.type!r}")
+
+
+@dataclass
+class Scene:
+    """A camera, meshes, their materials, optional lights and a world colour."""
+
+    camera: Camera
+    meshes: List[Mesh] = field(default_factory=list)
+    materials: List[Material] = field(default_factory=list)
+    lights: List[Light] = field(default_factory=list)
+    world_color: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    name: str = "scene"
+
+    def __post_init__(self):
+        self.world_color = np.asarray(self.world_color, dtype=np.float64).reshape(3)
+
+    # ------------------------------------------------------------ persistence
+    def save(self, path) -> None:
+        """Write the scene to one ``.npz`` file, atomically (temporary file + rename)."""
+        save_scene(self, path)
+
+    @staticmethod
+    def load(path) -> "Scene":
+        """Read a scene written by :meth:`save`."""
+        return load_scene(path)
+
+
+def _camera_header(cam: Camera) -> dict:
+    d = {k: getattr(cam, k) for k in ("type", "lens", "sensor_width", "sensor_height", "sensor_fit", "shift_x",
+                                       "shift_y", "ortho_scale", "clip_start", "clip_end", "resolution_x",
+                                       "resolution_y", "pixel_aspect_x", "pixel_aspect_y")}
+    return {k: (v.item() if hasattr(v, "item") else v) for k, v in d.items()}
+
+
+def save_scene(scene: Scene, path) -> None:
+    """Write *scene* to *path* (``.npz``) atomically. See :class:`Scene`."""
+    arrays = {"camera_matrix": scene.camera.matrix_world, "world_color": scene.world_color}
+    header = {"format": "parasat-scene", "version": FORMAT_VERSION, "name": scene.name,
+              "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": []}
+    for k, mesh in enumerate(scene.meshes):
+        header["meshes"].append({"name": mesh.name})
+        arrays[f"mesh{k}_positions"] = mesh.positions
+        arrays[f"mesh{k}_triangles"] = mesh.triangles
+        arrays[f"mesh{k}_uvs"] = mesh.uvs
+        arrays[f"mesh{k}_material_index"] = mesh.material_index
+    for k, mat in enumerate(scene.materials):
+        entry = {"name": mat.name, "shading": mat.shading, "alpha": float(mat.alpha),
+                 "emission_strength": float(mat.emission_strength), "image": None}
+        arrays[f"material{k}_base_color"] = mat.base_color
+        if mat.image is not None:
+            tex = mat.image.texture
+            entry["image"] = {"wrap": tex.wrap, "name": tex.name, "interpolation": mat.image.interpolation,
+                              "colorspace": mat.image.colorspace, "source": mat.image.source}
+            arrays[f"material{k}_pixels"] = tex.integer_pixels if tex.integer_pixels is not None else tex.pixels
+        header["materials"].append(entry)
+    for k, light in enumerate(scene.lights):
+        header["lights"].append({"type": light.type, "power": float(light.power),
+                                 "spot_size": float(light.spot_size), "spot_blend": float(light.spot_blend)})
+        arrays[f"light{k}_color"] = light.color
+        arrays[f"light{k}_matrix"] = light.matrix_world
+    arrays["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".parasat-", suffix=".npz", dir=directory)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_scene(path) -> Scene:
+    """Read a ``.npz`` scene written by :func:`save_scene`.
+
+    Raises
+    ------
+    ValueError
+        If the file is not a parasat scene or its format version is newer than
+        this parasat understands.
+    """
+    with np.load(os.fspath(path), allow_pickle=False) as data:
+        if "header" not in data:
+            raise ValueError(f"{path}: not a parasat scene (no header entry)")
+        header = json.loads(bytes(data["header"]).decode("utf-8"))
+        if header.get("format") != "parasat-scene":
+            raise ValueError(f"{path}: not a parasat scene")
+        if header.get("version", 0) > FORMAT_VERSION:
+            raise ValueError(f"{path}: scene format version {header['version']} is newer than this parasat "
+                             f"supports ({FORMAT_VERSION}); upgrade parasat")
+        camera = Camera(matrix_world=data["camera_matrix"], **header["camera"])
+        meshes = [Mesh(name=m["name"], positions=data[f"mesh{k}_positions"], triangles=data[f"mesh{k}_triangles"],
+                       uvs=data[f"mesh{k}_uvs"], material_index=data[f"mesh{k}_material_index"])
+                  for k, m in enumerate(header["meshes"])]
+        materials = []
+        for k, m in enumerate(header["materials"]):
+            image = None
+            if m["image"] is not None:
+                im = m["image"]
+                tex = Texture(data[f"material{k}_pixels"], wrap=im["wrap"], name=im["name"])
+                image = ImageTexture(texture=tex, interpolation=im["interpolation"], colorspace=im["colorspace"],
+                                     source=im["source"])
+            materials.append(Material(name=m["name"], base_color=data[f"material{k}_base_color"], image=image,
+                                      shading=m["shading"], alpha=m["alpha"],
+                                      emission_strength=m["emission_strength"]))
+        lights = [Light(type=li["type"], color=data[f"light{k}_color"], power=li["power"],
+                        matrix_world=data[f"light{k}_matrix"], spot_size=li["spot_size"],
+                        spot_blend=li["spot_blend"]) for k, li in enumerate(header["lights"])]
+        return Scene(camera=camera, meshes=meshes, materials=materials, lights=lights,
+                     world_color=data["world_color"], name=header.get("name", "scene"))
