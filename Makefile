@@ -18,12 +18,23 @@ $(STAMP): core/pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest -q tests
 
+# Blender as a Python module for tests/addon (bpy 4.5 is built against numpy 1.x).
+BPY_STAMP := $(VENV)/.bpy-installed
+$(BPY_STAMP): $(STAMP)
+	$(PIP) install -q bpy==4.5.4 "numpy<2"
+	touch $(BPY_STAMP)
+test: $(BPY_STAMP)
+
 bench: $(STAMP)
 	$(PY) tests/bench/bench_filters.py
 
 demo: $(STAMP)
 	mkdir -p out
 	$(VENV)/bin/parasat render --scene checker-plane --filter msat --out out/demo.exr --png out/demo.png
+
+# Installable add-on: dist/parasat_addon-<version>.zip (core bundled as a wheel in addon/wheels/).
+addon: $(STAMP)
+	$(PY) addon/build_addon.py
 
 clean:
 	rm -rf $(VENV) out build dist

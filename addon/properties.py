@@ -1,0 +1,66 @@
+"""Render settings stored on the scene: ``scene.parasat`` (a PropertyGroup)."""
+from __future__ import annotations
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+
+#: Filter methods offered in the UI (the core's ``parasat.filters.METHODS``).
+FILTER_ITEMS = (
+    ("point", "Point", "One nearest-texel sample per pixel (aliases)"),
+    ("bilinear", "Bilinear", "Bilinear interpolation at the pixel centre (aliases)"),
+    ("mipmap", "Mip-map", "Williams trilinear mip-map (isotropic, blurs oblique views)"),
+    ("sat", "SAT", "Crow summed-area table over the footprint's bounding box"),
+    ("msat", "Modified SAT", "Summed-area table corrected by rectangle subdivision of the parallelogram"),
+    ("ewa", "EWA", "Heckbert elliptical weighted average on a mip pyramid"),
+    ("exact", "Exact", "Exact box-filtered integral over the pixel parallelogram (reference)"),
+)
+
+JACOBIAN_ITEMS = (
+    ("analytic", "Analytic", "Exact derivative of the projective screen-to-texture map"),
+    ("central", "Central differences", "The paper's central differences of the screen-to-texture map"),
+)
+
+DEFAULT_IMAGE_NAME = "parasat_render"
+
+
+class ParasatSettings(bpy.types.PropertyGroup):
+    """parasat settings of one scene (``scene.parasat``)."""
+
+    method: EnumProperty(name="Filter", items=FILTER_ITEMS, default="msat",
+                         description="Texture filter used over each pixel's footprint")
+    sub_i: IntProperty(name="Sub I", default=2, min=1, max=64,
+                       description="Subdivisions per corner triangle when S/T <= k (thin footprints)")
+    sub_j: IntProperty(name="Sub J", default=4, min=1, max=64,
+                       description="Subdivisions per corner triangle when S/T > k")
+    k: FloatProperty(name="k", default=0.5, min=0.0, max=1.0,
+                     description="Threshold on parallelogram area / bounding-box area choosing Sub I or Sub J")
+    jacobian: EnumProperty(name="Jacobian", items=JACOBIAN_ITEMS, default="analytic",
+                           description="How the screen-to-texture Jacobian is obtained")
+    use_resolution_override: BoolProperty(
+        name="Override Resolution", default=False,
+        description="Render at the size below instead of the scene's render resolution x percentage")
+    resolution_x: IntProperty(name="Width", default=640, min=1, max=65536, subtype="PIXEL")
+    resolution_y: IntProperty(name="Height", default=480, min=1, max=65536, subtype="PIXEL")
+    image_name: StringProperty(name="Image", default=DEFAULT_IMAGE_NAME,
+                               description="Name of the float image the render is written to")
+    exr_path: StringProperty(name="EXR", default="", subtype="FILE_PATH",
+                             description="Optional: also write the render to this OpenEXR file")
+    # Written by the operator after a successful render (read-only in the panel).
+    last_plan: StringProperty(name="Plan", default="", options={"SKIP_SAVE"})
+    last_time: StringProperty(name="Time", default="", options={"SKIP_SAVE"})
+    last_image: StringProperty(name="Last Image", default="", options={"SKIP_SAVE"})
+
+
+CLASSES = (ParasatSettings,)
+
+
+def register():
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.parasat = bpy.props.PointerProperty(type=ParasatSettings)
+
+
+def unregister():
+    del bpy.types.Scene.parasat
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)
