@@ -1,0 +1,392 @@
+"""Brute-force reference answers for the numerical-stability suite.
+
+Everything here is written independently of ``parasat``'s filters, straight from the
+conventions in :mod:`parasat.texture`:
+
+* texel (i, j) (row i, column j) covers x in [j, j+1), y in [i, i+1) in texel units
+  (x = u W, y = v H); the box filters integrate this piecewise-constant texture;
+* wraps: ``repeat`` (period W), ``extend`` (edge texel), ``clip`` (0 outside),
+  ``mirror`` (period 2W, reflected on odd periods);
+* a footprint with centre ``c`` and Jacobian ``J`` (texel units) is the parallelogram
+  ``c + J @ [s, t]``, s, t in [-1/2, 1/2].
+
+The oracles are deliberately slow and simple (clip every texel cell the footprint
+touches, sum exact areas); :mod:`test_stability_oracle` checks them against dense
+sampling so the suite does not rest on an unchecked reference.
+"""
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import numpy as np
+
+# --------------------------------------------------------------------------- wraps
+
+
+def wrap_index(i, n, wrap):
+    """Map integer texel indices (any range) to ``(index in [0, n), valid mask)``.
+
+    ``valid`` is False only for ``clip`` outside the texture (the value there is 0).
+    """
+    i = np.asarray(i, dtype=np.int64)
+    valid = np.ones(i.shape, dtype=bool)
+    if wrap == "repeat":
+        return np.mod(i, n), valid
+    if wrap == "extend":
+        return np.clip(i, 0, n - 1), valid
+    if wrap == "clip":
+        valid = (i >= 0) & (i < n)
+        return np.clip(i, 0, n - 1), valid
+    if wrap == "mirror":
+        m = np.mod(i, 2 * n)
+        return np.where(m < n, m, 2 * n - 1 - m), valid
+    raise ValueError(wrap)
+
+
+def texel_values(pixels, wrap, rows, cols):
+    """Values (M, C) of the wrapped piecewise-constant texture at integer cells."""
+    pixels = np.asarray(pixels, dtype=np.float64)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    h, w, _ = pixels.shape
+    r, vr = wrap_index(rows, h, wrap)
+    c, vc = wrap_index(cols, w, wrap)
+    vals = pixels[r, c]
+    return np.where((vr & vc)[..., None], vals, 0.0)
+
+
+# ------------------------------------------------------------------ point samples
+
+
+def point_sample(pixels, wrap, center):
+    """Nearest-texel (piecewise-constant) value at centres (N, 2) in texel units."""
+    center = np.asarray(center, dtype=np.float64)
+    cols = np.floor(center[:, 0]).astype(np.int64)
+    rows = np.floor(center[:, 1]).astype(np.int64)
+    return texel_values(pixels, wrap, rows, cols)
+
+
+def bilinear_sample(pixels, wrap, center):
+    """Bilinear interpolation of the texel-centre samples of the wrapped texture.
+
+    Texel (i, j) is a sample at (j + 0.5, i + 0.5); ``clip`` samples outside are 0.
+    """
+    center = np.asarray(center, dtype=np.float64)
+    x = center[:, 0] - 0.5
+    y = center[:, 1] - 0.5
+    j0 = np.floor(x).astype(np.int64)
+    i0 = np.floor(y).astype(np.int64)
+    fx = (x - j0)[:, None]
+    fy = (y - i0)[:, None]
+    t00 = texel_values(pixels, wrap, i0, j0)
+    t01 = texel_values(pixels, wrap, i0, j0 + 1)
+    t10 = texel_values(pixels, wrap, i0 + 1, j0)
+    t11 = texel_values(pixels, wrap, i0 + 1, j0 + 1)
+    return (1 - fy) * ((1 - fx) * t00 + fx * t01) + fy * ((1 - fx) * t10 + fx * t11)
+
+
+# ------------------------------------------------------------- rectangle averages
+
+
+def _axis_overlaps(a, b):
+    """Integer cells and overlap lengths of the interval [a, b] (a <= b)."""
+    i0 = math.floor(a)
+    i1 = max(i0, math.ceil(b) - 1)
+    idx = np.arange(i0, i1 + 1, dtype=np.int64)
+    w = np.minimum(idx + 1.0, b) - np.maximum(idx.astype(np.float64), a)
+    return idx, np.maximum(w, 0.0)
+
+
+def rect_average(pixels, wrap, x0, x1, y0, y1, max_cells=4_000_000):
+    """Exact average of the wrapped piecewise-constant texture over one rectangle.
+
+    Corners in texel units; ``x0 < x1`` and ``y0 < y1``. Returns (C,).
+    """
+    cols, wx = _axis_overlaps(x0, x1)
+    rows, wy = _axis_overlaps(y0, y1)
+    if cols.size * rows.size > max_cells:
+        raise ValueError("rectangle too large for the brute-force oracle")
+    pixels = np.asarray(pixels, dtype=np.float64)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    h, w, _ = pixels.shape
+    r, vr = wrap_index(rows, h, wrap)
+    c, vc = wrap_index(cols, w, wrap)
+    block = pixels[np.ix_(r, c)] * (vr[:, None] & vc[None, :])[..., None]
+    total = np.einsum("i,j,ijc->c", wy, wx, block)
+    return total / (wx.sum() * wy.sum())
+
+
+def bbox_average(pixels, wrap, center, jac):
+    """Exact averages (N, C) over the axis-aligned bounding boxes of footprints.
+
+    This is Crow's SAT answer: the box of half-extents (|J00|+|J01|)/2,
+    (|J10|+|J11|)/2 around the centre. Zero-width boxes reduce to the segment /
+    point limit along the remaining axis.
+    """
+    out = []
+    for c, j in zip(np.asarray(center, float), np.asarray(jac, float)):
+        ex = 0.5 * (abs(j[0, 0]) + abs(j[0, 1]))
+        ey = 0.5 * (abs(j[1, 0]) + abs(j[1, 1]))
+        if ex > 0 and ey > 0:
+            out.append(rect_average(pixels, wrap, c[0] - ex, c[0] + ex, c[1] - ey, c[1] + ey))
+        else:
+            jj = np.diag([2 * ex, 2 * ey])
+            out.append(footprint_average(pixels, wrap, c[None], jj[None])[0])
+    return np.array(out)
+
+
+# --------------------------------------------------------------- polygon clipping
+
+
+def _compact(points, valid):
+    """Move valid vertices to the front (keeping order), pad with the last valid one."""
+    order = np.argsort(~valid, axis=1, kind="stable")
+    points = np.take_along_axis(points, order[:, :, None], axis=1)
+    count = valid.sum(axis=1)
+    k = max(int(count.max(initial=0)), 1)
+    points = points[:, :k].copy()
+    slot = np.arange(k)[None, :]
+    last = np.take_along_axis(points, np.maximum(count - 1, 0)[:, None, None].repeat(2, axis=2), axis=1)
+    pad = slot >= count[:, None]
+    points = np.where(pad[:, :, None], last, points)
+    points[count == 0] = 0.0
+    return points
+
+
+def _clip_halfplane(points, axis, bound, keep_ge):
+    """Sutherland-Hodgman clip of convex polygons (M, K, 2) to x[axis] >= / <= bound.
+
+    ``bound`` is scalar or (M,). Repeated consecutive vertices are allowed (they add
+    no area), which keeps the arrays rectangular.
+    """
+    bound = np.broadcast_to(np.asarray(bound, dtype=np.float64), points.shape[:1])[:, None]
+    s_pt = points
+    e_pt = np.roll(points, -1, axis=1)
+    s = s_pt[..., axis] - bound
+    e = e_pt[..., axis] - bound
+    if not keep_ge:
+        s, e = -s, -e
+    s_in = s >= 0
+    e_in = e >= 0
+    cross = s_in != e_in
+    denom = np.where(cross, s - e, 1.0)
+    t = np.where(cross, s / denom, 0.0)
+    inter = s_pt + t[..., None] * (e_pt - s_pt)
+    inter[..., axis] = np.broadcast_to(bound, inter.shape[:2])
+    m, k, _ = points.shape
+    out = np.stack([inter, e_pt], axis=2).reshape(m, 2 * k, 2)
+    valid = np.stack([cross, e_in], axis=2).reshape(m, 2 * k)
+    return _compact(out, valid)
+
+
+def _shoelace(points):
+    x, y = points[..., 0], points[..., 1]
+    return 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1))
+
+
+def parallelogram(center, jac):
+    """The four vertices (4, 2) of the footprint ``c + J [s, t]``, in order."""
+    c = np.asarray(center, dtype=np.float64)
+    p = 0.5 * np.asarray(jac, dtype=np.float64)[:, 0]
+    q = 0.5 * np.asarray(jac, dtype=np.float64)[:, 1]
+    return np.array([c - p - q, c + p - q, c + p + q, c - p + q])
+
+
+def polygon_cells(poly, max_cells=3_000_000, chunk=20_000):
+    """Exact areas of a convex polygon (K, 2) inside every integer cell it touches.
+
+    Returns ``rows, cols, areas`` (1-D arrays). The polygon is first clipped to
+    each unit column, then each column piece to each unit cell, in coordinates
+    local to the cell so areas are accurate to ~1e-16 of a cell.
+    """
+    poly = np.asarray(poly, dtype=np.float64)
+    x0 = math.floor(poly[:, 0].min())
+    x1 = max(x0 + 1, math.ceil(poly[:, 0].max()))
+    cols = np.arange(x0, x1, dtype=np.int64)
+    pts = np.broadcast_to(poly, (cols.size,) + poly.shape).copy()
+    pts = _clip_halfplane(pts, 0, cols.astype(np.float64), True)
+    pts = _clip_halfplane(pts, 0, cols + 1.0, False)
+    ylo = np.floor(pts[:, :, 1].min(axis=1)).astype(np.int64)
+    yhi = np.maximum(ylo + 1, np.ceil(pts[:, :, 1].max(axis=1)).astype(np.int64))
+    counts = yhi - ylo
+    if counts.sum() > max_cells:
+        raise ValueError(f"footprint touches {counts.sum()} cells; too many for the brute-force oracle")
+    col_of = np.repeat(np.arange(cols.size), counts)
+    row = np.repeat(ylo, counts) + (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts))
+    areas = np.empty(row.size)
+    for start in range(0, row.size, chunk):
+        sl = slice(start, start + chunk)
+        ci = col_of[sl]
+        local = pts[ci] - np.stack([cols[ci], row[sl]], axis=1)[:, None, :].astype(np.float64)
+        local = _clip_halfplane(local, 1, 0.0, True)
+        local = _clip_halfplane(local, 1, 1.0, False)
+        areas[sl] = _shoelace(local)
+    return row, cols[col_of], areas
+
+
+def polygon_average(pixels, wrap, poly):
+    """Exact average (C,) of the wrapped piecewise-constant texture over a convex polygon."""
+    rows, cols, areas = polygon_cells(poly)
+    vals = texel_values(pixels, wrap, rows, cols)
+    total = areas.sum()
+    return (areas[:, None] * vals).sum(axis=0) / total
+
+
+# --------------------------------------------------------------- segment averages
+
+
+def _ramp_integral(z, a):
+    """Antiderivative of the CDF of U[-a, a] (a > 0)."""
+    return np.where(z < -a, 0.0, np.where(z > a, z, (z + a) ** 2 / (4 * a)))
+
+
+def _sum_of_uniforms_cdf(w, a, b):
+    """CDF of X + Y with X ~ U[-a, a], Y ~ U[-b, b], a >= b >= 0 (a > 0)."""
+    if b == 0.0:
+        return np.clip((w + a) / (2 * a), 0.0, 1.0)
+    return (_ramp_integral(w + b, a) - _ramp_integral(w - b, a)) / (2 * b)
+
+
+def segment_average(pixels, wrap, center, jac):
+    """The rank-one limit of a footprint: the pixel's uniform measure pushed onto a segment.
+
+    For ``J`` of rank one with columns ``J0 = alpha e`` and ``J1 = beta e`` (``e`` a unit
+    vector), the footprint is the segment ``c + w e`` with ``w = alpha s + beta t``,
+    s, t ~ U[-1/2, 1/2]: uniform along the segment when one column is zero,
+    trapezoidal otherwise. That is the limit of the area average as det J -> 0.
+    The integral is exact: the segment is cut at every texel edge it crosses.
+    Returns (C,). ``J == 0`` gives the point sample.
+    """
+    c = np.asarray(center, dtype=np.float64)
+    j = np.asarray(jac, dtype=np.float64)
+    n0, n1 = np.hypot(*j[:, 0]), np.hypot(*j[:, 1])
+    if n0 == 0 and n1 == 0:
+        return point_sample(pixels, wrap, c[None])[0]
+    e = j[:, 0] / n0 if n0 >= n1 else j[:, 1] / n1
+    a = 0.5 * abs(float(j[:, 0] @ e))
+    b = 0.5 * abs(float(j[:, 1] @ e))
+    if b > a:
+        a, b = b, a
+    half = a + b
+    ts = [-half, half]
+    for axis in (0, 1):
+        if e[axis] != 0.0:
+            lo = c[axis] - half * abs(e[axis])
+            hi = c[axis] + half * abs(e[axis])
+            lines = np.arange(math.ceil(lo), math.floor(hi) + 1, dtype=np.float64)
+            ts.extend(((lines - c[axis]) / e[axis]).tolist())
+    ts = np.unique(np.clip(np.array(ts), -half, half))
+    mids = 0.5 * (ts[:-1] + ts[1:])
+    pts = c[None, :] + mids[:, None] * e[None, :]
+    vals = point_sample(pixels, wrap, pts)
+    g = _sum_of_uniforms_cdf(ts, a, b)
+    weights = np.diff(g)
+    return (weights[:, None] * vals).sum(axis=0) / weights.sum()
+
+
+# ------------------------------------------------------------ generic footprints
+
+
+def footprint_average(pixels, wrap, center, jac):
+    """Exact box-filtered averages (N, C) over footprints (texel units).
+
+    Non-degenerate footprints: exact parallelogram integral. Rank-one or zero
+    Jacobians: :func:`segment_average` (the det -> 0 limit).
+    """
+    out = []
+    for c, j in zip(np.asarray(center, float), np.asarray(jac, float)):
+        det = j[0, 0] * j[1, 1] - j[0, 1] * j[1, 0]
+        if det == 0.0:
+            out.append(segment_average(pixels, wrap, c, j))
+        else:
+            out.append(polygon_average(pixels, wrap, parallelogram(c, j)))
+    return np.array(out)
+
+
+# -------------------------------------------------------- exact rational oracle
+
+
+def _fclip(poly, axis, bound, keep_ge):
+    out = []
+    n = len(poly)
+    for k in range(n):
+        s_pt, e_pt = poly[k], poly[(k + 1) % n]
+        s = s_pt[axis] - bound
+        e = e_pt[axis] - bound
+        if not keep_ge:
+            s, e = -s, -e
+        s_in, e_in = s >= 0, e >= 0
+        if s_in != e_in:
+            t = s / (s - e)
+            pt = [s_pt[0] + t * (e_pt[0] - s_pt[0]), s_pt[1] + t * (e_pt[1] - s_pt[1])]
+            pt[axis] = bound
+            out.append(tuple(pt))
+        if e_in:
+            out.append(e_pt)
+    return out
+
+
+def _farea(poly):
+    n = len(poly)
+    if n < 3:
+        return Fraction(0)
+    acc = Fraction(0)
+    for k in range(n):
+        x0, y0 = poly[k]
+        x1, y1 = poly[(k + 1) % n]
+        acc += x0 * y1 - x1 * y0
+    return abs(acc) / 2
+
+
+def polygon_average_fraction(pixels, wrap, poly):
+    """Exact rational average of one channel over a small convex polygon.
+
+    ``poly`` vertices are converted exactly with :class:`fractions.Fraction` (the
+    float64 values are taken as exact numbers); the answer is a Fraction, exact
+    for the piecewise-constant texture with the float64 texel values as given.
+    Pure Python: for footprints touching at most a few hundred cells.
+    """
+    pix = np.asarray(pixels, dtype=np.float64)
+    if pix.ndim == 3:
+        assert pix.shape[2] == 1
+        pix = pix[:, :, 0]
+    fpoly = [(Fraction(float(x)), Fraction(float(y))) for x, y in poly]
+    xs = [p[0] for p in fpoly]
+    ys = [p[1] for p in fpoly]
+    total = Fraction(0)
+    area = Fraction(0)
+    for col in range(math.floor(min(xs)), math.ceil(max(xs))):
+        strip = _fclip(_fclip(fpoly, 0, Fraction(col), True), 0, Fraction(col + 1), False)
+        if len(strip) < 3:
+            continue
+        for row in range(math.floor(min(p[1] for p in strip)), math.ceil(max(p[1] for p in strip))):
+            cell = _fclip(_fclip(strip, 1, Fraction(row), True), 1, Fraction(row + 1), False)
+            a = _farea(cell)
+            if a:
+                v = texel_values(pix, wrap, np.array([row]), np.array([col]))[0, 0]
+                total += a * Fraction(float(v))
+                area += a
+    return total / area
+
+
+# ------------------------------------------------------------- geometric bounds
+
+
+def periodic_mean_bound(jac_periods, spread):
+    """Bound on |average - mean| for a footprint over a periodic texture.
+
+    ``jac_periods`` (2, 2): the Jacobian in units of the period. Cells of the period
+    grid fully inside the footprint average to the mean exactly; only the cells that
+    the boundary crosses can deviate, and a polygon edge of extent (dx, dy) crosses at
+    most |dx| + |dy| + 2 cells. So
+    ``|avg - mean| <= (sum over edges (|dx| + |dy| + 2)) * spread / area`` with
+    ``spread = max |texel - mean|``.
+    """
+    j = np.asarray(jac_periods, dtype=np.float64)
+    area = abs(j[0, 0] * j[1, 1] - j[0, 1] * j[1, 0])
+    edges = 2 * (np.abs(j[:, 0]).sum() + np.abs(j[:, 1]).sum()) + 8
+    if area == 0:
+        return np.inf
+    return edges * spread / area
