@@ -203,6 +203,9 @@ class Scene:
     lights: List[Light] = field(default_factory=list)
     world_color: np.ndarray = field(default_factory=lambda: np.zeros(3))
     name: str = "scene"
+    #: Blender's Film > Transparent: uncovered pixels get alpha 0 (and RGB 0) instead
+    #: of the opaque world colour; covered pixels are premultiplied by their alpha.
+    film_transparent: bool = False
 
     def __post_init__(self):
         self.world_color = np.asarray(self.world_color, dtype=np.float64).reshape(3)
@@ -229,7 +232,8 @@ def save_scene(scene: Scene, path) -> None:
     """Write *scene* to *path* (``.npz``) atomically. See :class:`Scene`."""
     arrays = {"camera_matrix": scene.camera.matrix_world, "world_color": scene.world_color}
     header = {"format": "parasat-scene", "version": FORMAT_VERSION, "name": scene.name,
-              "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": []}
+              "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
+              "film_transparent": bool(getattr(scene, "film_transparent", False))}
     for k, mesh in enumerate(scene.meshes):
         header["meshes"].append({"name": mesh.name})
         arrays[f"mesh{k}_positions"] = mesh.positions
@@ -302,4 +306,5 @@ def load_scene(path) -> Scene:
                         matrix_world=data[f"light{k}_matrix"], spot_size=li["spot_size"],
                         spot_blend=li["spot_blend"]) for k, li in enumerate(header["lights"])]
         return Scene(camera=camera, meshes=meshes, materials=materials, lights=lights,
-                     world_color=data["world_color"], name=header.get("name", "scene"))
+                     world_color=data["world_color"], name=header.get("name", "scene"),
+                     film_transparent=bool(header.get("film_transparent", False)))

@@ -1,0 +1,318 @@
+"""The render plan: what a render will do, decided before any pixel work.
+
+:func:`make_plan` validates the scene and the options, culls and clips the geometry
+(:func:`parasat.raster.prepare_geometry`) and decides, from the visible materials,
+which stages run:
+
+* ``geometry``   world -> camera, near-plane clipping, projection, frustum culling.
+* ``rasterise``  z-buffered coverage at pixel centres, tile by tile.
+* ``linearise``  the UV Jacobian: per pixel (perspective) or once per triangle
+  (orthographic camera: the screen-to-UV map of a triangle is affine, so its
+  Jacobian is a constant and there is no per-pixel linearisation).
+* ``filter``     the texture filter over footprints, only if a textured material is
+  visible. Magnification rule per material: ``Closest`` keeps the filter (box
+  average of the piecewise-constant texture even below a texel), ``Linear`` uses
+  bilinear interpolation for magnified pixels (footprint within one texel).
+* ``constant``   untextured visible materials (their base colour).
+* ``lighting``   Lambert shading from SUN / POINT / SPOT lights, only if the scene has
+  lights *and* a visible material is DIFFUSE. EMISSION materials output their colour
+  times the emission strength.
+* ``alpha``      only if a visible material has alpha < 1 or a visible texture has an
+  alpha channel with a value below 1.
+* ``world``      the world colour where no surface covers the pixel.
+
+Tables (summed-area tables, mip pyramids ...) come from
+:func:`parasat.filters.tables_needed` and are listed only for visible textured
+materials; a table is built lazily on first use, so a ``Linear`` material whose
+pixels are all magnified builds none. What actually ran is recorded in
+``RenderResult.stats``.
+"""
+from __future__ import annotations
+
+import importlib.util
+import inspect
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from . import filters as filt
+from .errors import SceneError
+from .raster import MAX_FOOTPRINT_UV, Geometry, prepare_geometry
+from .scene import Scene
+
+JACOBIAN_MODES = ("analytic", "central", "quad")
+MAGNIFICATION_MODES = ("filter", "bilinear")
+
+#: What the renderer does not simulate (stated in every plan).
+NOT_SIMULATED = (
+    "shadows (every light reaches every surface point facing it)",
+    "reflections, refraction and specular highlights",
+    "indirect light and world (environment) lighting of surfaces",
+    "inter-object effects: transparency shows the world colour, not the objects behind",
+    "smooth-shading normals and normal maps (flat geometric normals, two-sided)",
+    "light radius / soft light, light falloff nodes, node-based materials beyond one image texture",
+    "motion blur, depth of field, anti-aliasing of geometry edges (one coverage sample per pixel)",
+)
+
+
+def integer_scale(texture) -> float:
+    """Factor that maps the texture's stored values to [0, 1] (1/255 for uint8,
+    1/65535 for uint16, 1/127 and 1/32767 for int8/int16, 1 for float data)."""
+    if texture.integer_pixels is None:
+        return 1.0
+    return 1.0 / float(np.iinfo(texture.integer_pixels.dtype).max)
+
+
+def texture_has_alpha(texture) -> bool:
+    """True if the texture carries alpha (2 or >= 4 channels) with some value below 1."""
+    c = texture.channels
+    if c not in (2,) and c < 4:
+        return False
+    a = texture.pixels[:, :, 1 if c == 2 else 3]
+    return bool(a.min() * integer_scale(texture) < 1.0)
+
+
+def method_available(method: str) -> bool:
+    """True if the module ``parasat.filters.<method>`` is installed."""
+    return method in filt.METHODS and importlib.util.find_spec(f"parasat.filters.{method}") is not None
+
+
+def method_options(method: str) -> Optional[set]:
+    """Keyword options ``filter_texels`` of *method* accepts (None = any)."""
+    fn = filt.filter_module(method).filter_texels
+    params = inspect.signature(fn).parameters
+    if any(p.kind == inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return None
+    return {name for name, p in list(params.items())[3:]}
+
+
+@dataclass
+class RenderPlan:
+    """What a render will do (see the module docstring for the stages).
+
+    Attributes
+    ----------
+    scene_name, method, jacobian : str
+    resolution : (int, int), ``(resolution_x, resolution_y)``.
+    camera_type : "PERSP" or "ORTHO".
+    per_pixel_linearisation : bool, False for orthographic cameras.
+    options : dict, filter options (``subdivisions``, ``k``), central step, tile size,
+        footprint clamp.
+    stages : list of str, the stages that will run, in order.
+    triangles : dict, triangle counts (input, clipped, dropped by reason, rasterised).
+    meshes : list of dict, per mesh: name, triangles, in_frame, clipped_near.
+    materials : list of dict, per visible material: index, name, shading, textured,
+        texture, magnification, tables.
+    tables : list of dict, per table to build: texture, table, when
+        ("always" or "if any footprint is minified").
+    lights : int, number of lights; lighting : bool.
+    alpha : bool, film_transparent : bool.
+    not_simulated : tuple of str.
+    warnings : list of str.
+    """
+
+    scene_name: str
+    method: str
+    jacobian: str
+    resolution: tuple
+    camera_type: str
+    per_pixel_linearisation: bool
+    options: Dict[str, object]
+    stages: List[str]
+    triangles: Dict[str, int]
+    meshes: List[dict]
+    materials: List[dict]
+    tables: List[dict]
+    lights: int
+    lighting: bool
+    alpha: bool
+    film_transparent: bool
+    not_simulated: tuple = NOT_SIMULATED
+    warnings: List[str] = field(default_factory=list)
+    geometry: Optional[Geometry] = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        """The plan as plain JSON-serialisable data (without the prepared geometry)."""
+        out = {}
+        for k in ("scene_name", "method", "jacobian", "camera_type", "per_pixel_linearisation", "options",
+                  "stages", "triangles", "meshes", "materials", "tables", "lights", "lighting", "alpha",
+                  "film_transparent", "warnings"):
+            out[k] = getattr(self, k)
+        out["resolution"] = list(self.resolution)
+        out["not_simulated"] = list(self.not_simulated)
+        return _plain(out)
+
+    def summary(self) -> str:
+        """A one-line summary: resolution, method, stages, triangles, tables."""
+        tabs = ",".join(sorted({t["table"] for t in self.tables})) or "none"
+        return (f"{self.resolution[0]}x{self.resolution[1]} {self.camera_type.lower()} {self.method}/"
+                f"{self.jacobian}; stages {'+'.join(self.stages)}; {self.triangles['rasterised']} of "
+                f"{self.triangles['input']} triangles; tables {tabs}")
+
+    def __str__(self) -> str:
+        t = self.triangles
+        lines = [f"Render plan for scene {self.scene_name!r}",
+                 f"  image        {self.resolution[0]} x {self.resolution[1]} px, camera {self.camera_type}, "
+                 f"{'transparent film' if self.film_transparent else 'opaque world background'}",
+                 f"  filter       {self.method} "
+                 + " ".join(f"{k}={v}" for k, v in self.options.items() if v is not None),
+                 f"  jacobian     {self.jacobian}, "
+                 + ("per pixel" if self.per_pixel_linearisation else "once per triangle (orthographic: affine map)"),
+                 f"  triangles    {t['input']} in scene, {t['rasterised']} to rasterise "
+                 f"({t['clipped_near']} clipped at the near plane, {t['dropped_behind']} behind the camera, "
+                 f"{t['dropped_far']} beyond clip_end, {t['dropped_outside']} outside the frame, "
+                 f"{t['dropped_degenerate']} degenerate, {t['dropped_subpixel']} between pixel centres)"]
+        for m in self.meshes:
+            lines.append(f"    mesh {m['mesh']!r}: {m['in_frame']} of {m['triangles']} triangles in frame")
+        if not self.materials:
+            lines.append("  materials    none visible")
+        for m in self.materials:
+            desc = f"    material {m['name']!r}: {m['shading']}, "
+            if m["textured"]:
+                desc += (f"texture {m['texture']} ({m['interpolation']}, magnified pixels: {m['magnification']}), "
+                         f"tables {', '.join(m['tables']) or 'none'}")
+            else:
+                desc += "constant base colour"
+            lines.append(desc)
+        if self.tables:
+            lines.append("  tables       " + "; ".join(f"{d['table']} of {d['texture']} ({d['when']})"
+                                                    for d in self.tables))
+        else:
+            lines.append("  tables       none")
+        lines.append(f"  lighting     {'Lambert from %d light(s)' % self.lights if self.lighting else 'off'}")
+        lines.append(f"  alpha        {'on' if self.alpha else 'off (everything opaque)'}")
+        lines.append(f"  stages       {' -> '.join(self.stages)}")
+        lines.append("  not simulated: " + "; ".join(self.not_simulated))
+        for w in self.warnings:
+            lines.append(f"  WARNING: {w}")
+        return "\n".join(lines)
+
+
+def _plain(obj):
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return obj
+
+
+def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, jacobian: str = "analytic",
+              central_step: float = 0.5, magnification: Optional[str] = None, tile_size: int = 64,
+              max_footprint: float = MAX_FOOTPRINT_UV) -> RenderPlan:
+    """Decide what rendering *scene* involves, without touching a pixel.
+
+    Parameters
+    ----------
+    scene : Scene
+    method : str, one of :data:`parasat.filters.METHODS`.
+    subdivisions : (int, int) or None, msat's (I, J) subdivision counts.
+    k : float or None, msat's area-ratio threshold.
+    jacobian : {"analytic", "central", "quad"}, see :func:`parasat.raster.surface_samples`.
+    central_step : float, central-difference step d in pixels.
+    magnification : {None, "filter", "bilinear"}
+        None: per material from its interpolation (Closest -> "filter",
+        Linear -> "bilinear"); otherwise forced for every material.
+    tile_size : int, tile side in pixels.
+    max_footprint : float, Jacobian clamp, UV units per pixel.
+
+    Returns
+    -------
+    RenderPlan
+
+    Raises
+    ------
+    SceneError
+        If the scene is invalid (see :func:`parasat.raster.validate_scene`).
+    ValueError
+        On unknown or unavailable methods and bad options.
+    """
+    if method not in filt.METHODS:
+        raise ValueError(f"unknown filter method {method!r}; expected one of {', '.join(filt.METHODS)}")
+    if jacobian not in JACOBIAN_MODES:
+        raise ValueError(f"jacobian must be one of {JACOBIAN_MODES}, got {jacobian!r}")
+    if magnification is not None and magnification not in MAGNIFICATION_MODES:
+        raise ValueError(f"magnification must be None or one of {MAGNIFICATION_MODES}, got {magnification!r}")
+    if not (np.isfinite(central_step) and central_step > 0):
+        raise ValueError(f"central_step must be a positive number of pixels, got {central_step!r}")
+    if int(tile_size) != tile_size or tile_size < 1:
+        raise ValueError(f"tile_size must be an integer >= 1, got {tile_size!r}")
+    if not (np.isfinite(max_footprint) and max_footprint > 0):
+        raise ValueError(f"max_footprint must be positive, got {max_footprint!r}")
+    if subdivisions is not None:
+        sub = tuple(subdivisions) if np.ndim(subdivisions) else (subdivisions, subdivisions)
+        if len(sub) != 2 or any(int(s) != s or s < 1 for s in sub):
+            raise ValueError(f"subdivisions must be two integers >= 1 (I, J), got {subdivisions!r}")
+        subdivisions = (int(sub[0]), int(sub[1]))
+    if k is not None and not (np.isfinite(k) and 0 <= k <= 1):
+        raise ValueError(f"k must be a number in [0, 1] (area ratio S/T), got {k!r}")
+
+    geom = prepare_geometry(scene)
+    warnings: List[str] = []
+    visible = sorted(set(np.unique(geom.material).tolist()))
+    textured = [i for i in visible if scene.materials[i].image is not None]
+    filter_method = "exact" if jacobian == "quad" else method
+    options = {"subdivisions": subdivisions, "k": k}
+    if textured:
+        for m in {method, filter_method} | ({"bilinear"} if magnification != "filter" else set()):
+            if not method_available(m):
+                raise ValueError(f"filter method {m!r} is not available: module parasat.filters.{m} is not "
+                                 f"installed (available: {', '.join(x for x in filt.METHODS if method_available(x))})")
+        accepted = method_options(method)
+        for name, val in options.items():
+            if val is not None and accepted is not None and name not in accepted:
+                raise ValueError(f"option {name}={val!r} does not apply to filter method {method!r} "
+                                 f"(it accepts: {', '.join(sorted(accepted)) or 'no options'})")
+    mats = []
+    tables = []
+    seen_tex = set()
+    for i in visible:
+        mat = scene.materials[i]
+        entry = {"index": i, "name": mat.name, "shading": mat.shading, "textured": mat.image is not None,
+                 "alpha": float(mat.alpha)}
+        if mat.image is not None:
+            tex = mat.image.texture
+            rule = magnification or ("bilinear" if mat.image.interpolation == "Linear" else "filter")
+            names = list(filt.tables_needed(filter_method))
+            entry.update({"texture": f"{tex.name} {tex.width}x{tex.height}x{tex.channels} {tex.wrap}",
+                          "interpolation": mat.image.interpolation, "magnification": rule, "tables": names})
+            if id(tex) not in seen_tex:
+                seen_tex.add(id(tex))
+                when = "if any footprint is minified" if rule == "bilinear" else "always"
+                tables.extend({"texture": tex.name, "table": n, "when": when} for n in names)
+        mats.append(entry)
+    lighting = bool(scene.lights) and any(scene.materials[i].shading == "DIFFUSE" for i in visible)
+    if not scene.lights and any(scene.materials[i].shading == "DIFFUSE" for i in visible):
+        warnings.append("DIFFUSE material(s) visible but the scene has no lights: they render black "
+                        "(world lighting is not simulated)")
+    alpha = any(scene.materials[i].alpha < 1.0 for i in visible) or any(
+        texture_has_alpha(scene.materials[i].image.texture) for i in textured)
+    stages = ["geometry"]
+    if geom.triangle_count:
+        stages += ["rasterise", "linearise"] if textured else ["rasterise"]
+        if textured:
+            stages.append("filter")
+        if len(textured) < len(visible):
+            stages.append("constant")
+        if lighting:
+            stages.append("lighting")
+        if alpha:
+            stages.append("alpha")
+    stages.append("world")
+    if geom.triangle_count == 0:
+        warnings.append("no triangle is in the frame: the image is the world colour only")
+    cam = scene.camera
+    return RenderPlan(scene_name=scene.name, method=method, jacobian=jacobian,
+                      resolution=(int(cam.resolution_x), int(cam.resolution_y)), camera_type=cam.type,
+                      per_pixel_linearisation=cam.type == "PERSP",
+                      options={"subdivisions": subdivisions, "k": k,
+                               "central_step": central_step if jacobian == "central" else None,
+                               "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
+                      stages=stages, triangles={k_: v for k_, v in geom.counts.items() if k_ != "per_mesh"},
+                      meshes=geom.counts["per_mesh"], materials=mats, tables=tables, lights=len(scene.lights),
+                      lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
+                      warnings=warnings, geometry=geom)
