@@ -1,0 +1,114 @@
+"""Shared helpers of the headless scripts (run inside Blender: ``blender -b ... -P script.py -- args``).
+
+The scripts load the add-on straight from this repository (no install): the repository
+root goes on ``sys.path`` and the add-on folder ``addon/`` is enabled as the module
+``addon``; the add-on then finds the core in ``core/``.
+"""
+from __future__ import annotations
+
+import os
+import sys
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ADDON_MODULE = "addon"
+
+
+class ScriptError(Exception):
+    """A user-facing failure: printed as ``<script>: error: <message>``, exit status 1."""
+
+
+def script_argv(argv=None):
+    """The script's own arguments: everything after the first ``--`` (empty if none)."""
+    argv = sys.argv if argv is None else argv
+    return argv[argv.index("--") + 1:] if "--" in argv else []
+
+
+def enable_addon():
+    """Register the repository's add-on in this Blender session; return its module.
+
+    Raises
+    ------
+    ScriptError
+        If the add-on (or the core it imports) fails to load.
+    """
+    import addon_utils
+
+    if REPO not in sys.path:
+        sys.path.insert(0, REPO)
+    errors = []
+    mod = addon_utils.enable(ADDON_MODULE, default_set=False, handle_error=lambda exc: errors.append(exc))
+    if mod is None or errors:
+        detail = f": {errors[0]}" if errors else ""
+        raise ScriptError(f"cannot enable the parasat add-on from {os.path.join(REPO, 'addon')}{detail}")
+    return mod
+
+
+def disable_addon():
+    """Unregister the add-on again (quietly if it is not enabled)."""
+    import addon_utils
+
+    try:
+        addon_utils.disable(ADDON_MODULE, default_set=False)
+    except Exception:  # best effort at exit
+        pass
+
+
+def select_object(context, name):
+    """Make object *name* the active object of the view layer.
+
+    Raises
+    ------
+    ScriptError
+        If no object has that name or it is not in the current view layer.
+    """
+    import bpy
+
+    obj = bpy.data.objects.get(name)
+    if obj is None:
+        names = sorted(o.name for o in bpy.data.objects)
+        raise ScriptError(f"no object called {name!r} in this file; objects: {names}")
+    if context.view_layer.objects.get(obj.name) is None:
+        raise ScriptError(f"object {name!r} is not in view layer {context.view_layer.name!r}")
+    context.view_layer.objects.active = obj
+    return obj
+
+
+def check_writable_file(path, what="output"):
+    """Absolute path of *path*, after checking its directory exists and is writable.
+
+    Raises
+    ------
+    ScriptError
+    """
+    path = os.path.abspath(path)
+    if os.path.isdir(path):
+        raise ScriptError(f"{what} path {path!r} is a directory; give a file name")
+    directory = os.path.dirname(path)
+    if not os.path.isdir(directory):
+        raise ScriptError(f"cannot write {what} {path!r}: directory {directory!r} does not exist")
+    if not os.access(directory, os.W_OK):
+        raise ScriptError(f"cannot write {what} {path!r}: directory {directory!r} is not writable")
+    return path
+
+
+def run(main, prog):
+    """Run ``main(argv)`` as a Blender script: exit 0, or print the error and exit 1.
+
+    ``SystemExit`` (argparse's ``--help`` -> 0, bad options -> 2) passes through.
+    """
+    try:
+        main(script_argv())
+    except ScriptError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        sys.stderr.flush()
+        sys.exit(1)
+    except SystemExit:
+        raise
+    except BaseException as exc:  # any unexpected failure must still fail the process
+        import traceback
+
+        traceback.print_exc()
+        print(f"{prog}: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        sys.stderr.flush()
+        sys.exit(1)
+    sys.stdout.flush()

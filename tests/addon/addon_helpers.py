@@ -1,0 +1,115 @@
+"""Scenes built in code for the add-on tests (pip bpy), and read-back helpers."""
+import math
+
+import numpy as np
+
+
+def make_image(name, pixels, float_buffer=False, colorspace=None):
+    """A generated image with *pixels* (H, W, 4) float32 (row 0 bottom)."""
+    import bpy
+
+    h, w = pixels.shape[:2]
+    img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=float_buffer)
+    if colorspace is not None:
+        img.colorspace_settings.name = colorspace
+    img.pixels.foreach_set(np.ascontiguousarray(pixels, dtype=np.float32).reshape(-1))
+    img.update()
+    return img
+
+
+def random_texture(h=16, w=16, seed=0, levels=None):
+    """RGBA float32 random texels; with *levels* quantised to k/levels (exact 8-bit values for 255)."""
+    rng = np.random.default_rng(seed)
+    px = rng.random((h, w, 4)).astype(np.float64)
+    if levels is not None:
+        px = np.round(px * levels) / levels
+    px[..., 3] = 1.0
+    return px.astype(np.float32)
+
+
+def emission_material(name, image=None, color=(1.0, 0.5, 0.25, 1.0), interpolation="Closest",
+                      extension="REPEAT", uv_map=None):
+    """Emission material whose colour is an Image Texture node (or a plain colour)."""
+    import bpy
+
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    for node in list(nodes):
+        nodes.remove(node)
+    out = nodes.new("ShaderNodeOutputMaterial")
+    em = nodes.new("ShaderNodeEmission")
+    em.inputs["Strength"].default_value = 1.0
+    links.new(em.outputs["Emission"], out.inputs["Surface"])
+    if image is not None:
+        tex = nodes.new("ShaderNodeTexImage")
+        tex.image = image
+        tex.interpolation = interpolation
+        tex.extension = extension
+        links.new(tex.outputs["Color"], em.inputs["Color"])
+        if uv_map is not None:
+            uvn = nodes.new("ShaderNodeUVMap")
+            uvn.uv_map = uv_map
+            links.new(uvn.outputs["UV"], tex.inputs["Vector"])
+    else:
+        em.inputs["Color"].default_value = color
+    return mat
+
+
+def make_plane(name="Plane", size=2.0, uv_scale=3.0, location=(0.0, 0.0, 0.0), rotation=(0.0, 0.0, 0.0),
+               uv_offset=(0.0, 0.0)):
+    """A quad mesh object in the XY plane with UVs spanning *uv_scale* periods."""
+    import bpy
+
+    h = size / 2.0
+    me = bpy.data.meshes.new(name)
+    me.from_pydata([(-h, -h, 0.0), (h, -h, 0.0), (h, h, 0.0), (-h, h, 0.0)], [], [(0, 1, 2, 3)])
+    me.update()
+    uv = me.uv_layers.new(name="UVMap")
+    corner = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float64) * uv_scale + np.asarray(uv_offset)
+    lv = np.empty(len(me.loops), dtype=np.int32)
+    me.loops.foreach_get("vertex_index", lv)
+    uv.data.foreach_set("uv", corner[lv].astype(np.float32).reshape(-1))
+    ob = bpy.data.objects.new(name, me)
+    ob.location = location
+    ob.rotation_euler = rotation
+    bpy.context.scene.collection.objects.link(ob)
+    return ob
+
+
+def make_camera(location=(0.0, -3.0, 1.6), rotation=(math.radians(62.0), 0.0, math.radians(8.0)), lens=35.0):
+    """A perspective camera set as the scene camera."""
+    import bpy
+
+    cam = bpy.data.cameras.new("Camera")
+    cam.lens = lens
+    ob = bpy.data.objects.new("Camera", cam)
+    ob.location = location
+    ob.rotation_euler = rotation
+    bpy.context.scene.collection.objects.link(ob)
+    bpy.context.scene.camera = ob
+    return ob
+
+
+def textured_scene(resolution=(48, 36), texture=None, float_buffer=False, colorspace=None, **material):
+    """Plane + camera + generated image + emission material; the plane is active. Returns the plane."""
+    import bpy
+
+    scene = bpy.context.scene
+    scene.render.resolution_x, scene.render.resolution_y = resolution
+    scene.render.resolution_percentage = 100
+    px = random_texture(levels=255) if texture is None else texture
+    img = make_image("tex", px, float_buffer=float_buffer, colorspace=colorspace)
+    plane = make_plane()
+    plane.data.materials.append(emission_material("mat", img, **material))
+    make_camera()
+    bpy.context.view_layer.objects.active = plane
+    return plane
+
+
+def image_pixels(image):
+    """Pixels of a Blender image as float32 (H, W, C), row 0 bottom."""
+    w, h = image.size
+    flat = np.empty(w * h * image.channels, dtype=np.float32)
+    image.pixels.foreach_get(flat)
+    return flat.reshape(h, w, image.channels)
