@@ -1,0 +1,367 @@
+"""Image files: EXR and PNG output, texture input, sRGB transfer functions.
+
+Orientation: every array here has row 0 at the *bottom* (Blender's pixel order);
+image files store the top row first, so rows are flipped on write and on read.
+
+Writes are atomic: the data goes to a temporary file in the destination directory
+which then replaces the destination with :func:`os.replace`. A failed write leaves
+no temporary file and does not touch an existing file; an unwritable destination
+raises :class:`~parasat.errors.OutputError` naming the path.
+
+Colour: :func:`read_image` returns linear values. ``colorspace="srgb"`` decodes the
+colour channels with the sRGB transfer function (alpha is never decoded);
+``"linear"`` leaves the data as is (normal maps, masks: Blender's Non-Color);
+``"auto"`` decodes 8- and 16-bit integer images and leaves float images (EXR, float
+TIFF) as they are.
+"""
+from __future__ import annotations
+
+import os
+import struct
+import tempfile
+import zlib
+
+import numpy as np
+
+from .errors import OutputError
+
+COLORSPACES = ("auto", "srgb", "linear")
+
+
+# ------------------------------------------------------------------ colour
+def srgb_to_linear(values):
+    """Decode sRGB-encoded values in [0, 1] to linear light (IEC 61966-2-1).
+
+    ``c / 12.92`` for ``c <= 0.04045``, else ``((c + 0.055) / 1.055) ** 2.4``.
+    Works elementwise on any array; returns float64.
+    """
+    c = np.asarray(values, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((np.maximum(c, 0.04045) + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(values):
+    """Encode linear values with the sRGB transfer function (inverse of
+    :func:`srgb_to_linear`); input is clipped to [0, 1] first. Returns float64."""
+    c = np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0)
+    return np.where(c <= 0.0031308, c * 12.92, 1.055 * np.power(np.maximum(c, 0.0031308), 1.0 / 2.4) - 0.055)
+
+
+# ------------------------------------------------------------ atomic writes
+def _atomic_write(path, write_fn, suffix):
+    """Call ``write_fn(tmp_path)`` then move the result to *path* atomically."""
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise OutputError(f"cannot write {path}: it is a directory")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".parasat-", suffix=suffix, dir=directory)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc} (is the directory there and writable?)") \
+            from exc
+    os.close(fd)
+    try:
+        write_fn(tmp)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+        raise
+
+
+def _as_rgba(rgba, what):
+    a = np.asarray(rgba)
+    if a.ndim == 2:
+        a = a[:, :, None]
+    if a.ndim != 3 or a.shape[2] not in (1, 2, 3, 4) or a.shape[0] < 1 or a.shape[1] < 1:
+        raise ValueError(f"{what}: image must have shape (H, W, C) with C in 1..4, got {a.shape}")
+    a = a.astype(np.float64)
+    h, w, c = a.shape
+    out = np.ones((h, w, 4))
+    if c in (1, 2):
+        out[:, :, :3] = a[:, :, :1]
+        if c == 2:
+            out[:, :, 3] = a[:, :, 1]
+    else:
+        out[:, :, :c] = a
+    return out
+
+
+# --------------------------------------------------------------------- EXR
+def write_exr(path, rgba, half: bool = False) -> None:
+    """Write an RGBA image as an OpenEXR file, atomically.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    rgba : array_like (H, W, C), C in 1..4, linear values, row 0 = bottom.
+        1 or 2 channels are written as grey (R = G = B) plus alpha; missing alpha is 1.
+    half : bool
+        Store 16-bit half floats instead of 32-bit floats.
+
+    Raises
+    ------
+    OutputError
+        If the file cannot be written (no partial file is left behind).
+    ImportError
+        If the ``OpenEXR`` package (3.x) is not installed.
+    """
+    try:
+        import OpenEXR
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("writing EXR needs the OpenEXR package: pip install 'parasat[exr]'") from exc
+    img = _as_rgba(rgba, "write_exr")[::-1]
+    dtype = np.float16 if half else np.float32
+    channels = {name: np.ascontiguousarray(img[:, :, i].astype(dtype)) for i, name in enumerate("RGBA")}
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+
+    def write(tmp):
+        with OpenEXR.File(header, channels) as f:
+            f.write(tmp)
+
+    _atomic_write(path, write, ".exr")
+
+
+def _read_exr(path):
+    import OpenEXR
+
+    with OpenEXR.File(os.fspath(path), separate_channels=True) as f:
+        chans = f.channels()
+        names = list(chans.keys())
+        order = [n for n in ("R", "G", "B", "A") if n in chans]
+        if not order:
+            order = sorted(names)
+        if set(order) == {"Y"} or order == ["Y"]:
+            order = ["Y"] + (["A"] if "A" in chans else [])
+        arr = np.stack([np.asarray(chans[n].pixels, dtype=np.float64) for n in order], axis=-1)
+    return arr[::-1].copy()
+
+
+# --------------------------------------------------------------------- PNG
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+
+def encode_png(rgba, srgb: bool = True, bit_depth: int = 8) -> bytes:
+    """Encode an image as PNG bytes (RGBA, no Pillow needed).
+
+    Parameters
+    ----------
+    rgba : array_like (H, W, C), values in [0, 1] (clipped), row 0 = bottom.
+    srgb : bool, apply :func:`linear_to_srgb` to the colour channels first.
+    bit_depth : 8 or 16.
+    """
+    if bit_depth not in (8, 16):
+        raise ValueError(f"bit_depth must be 8 or 16, got {bit_depth}")
+    img = _as_rgba(rgba, "encode_png")[::-1]
+    img = np.nan_to_num(img, nan=0.0, posinf=1.0, neginf=0.0)
+    if srgb:
+        img[:, :, :3] = linear_to_srgb(img[:, :, :3])
+    img = np.clip(img, 0.0, 1.0)
+    h, w, _ = img.shape
+    top = (1 << bit_depth) - 1
+    q = np.round(img * top).astype(">u2" if bit_depth == 16 else np.uint8)
+    rows = q.reshape(h, -1).view(np.uint8).reshape(h, -1)
+    raw = np.concatenate([np.zeros((h, 1), dtype=np.uint8), rows], axis=1).tobytes()
+    ihdr = struct.pack(">IIBBBBB", w, h, bit_depth, 6, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", zlib.compress(raw, 6))
+            + _png_chunk(b"IEND", b""))
+
+
+def write_png(path, rgba, bit_depth: int = 8) -> None:
+    """Write an 8-bit (or 16-bit) sRGB PNG preview of a linear RGBA image, atomically.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    rgba : array_like (H, W, C), linear values (clipped to [0, 1] after sRGB
+        encoding of the colour channels), row 0 = bottom.
+    bit_depth : 8 or 16.
+
+    Raises
+    ------
+    OutputError
+        If the file cannot be written (no partial file is left behind).
+    """
+    data = encode_png(rgba, srgb=True, bit_depth=bit_depth)
+
+    def write(tmp):
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+
+    _atomic_write(path, write, ".png")
+
+
+def _unfilter_png(raw: np.ndarray, h: int, stride: int, bpp: int) -> np.ndarray:
+    """Undo PNG row filters (all five types) for byte-aligned pixels.
+
+    The recurrence depends on the left, upper and upper-left pixels, so it is
+    solved along anti-diagonals of the pixel grid: W + H - 1 vectorised steps.
+    """
+    data = raw.reshape(h, stride + 1)
+    ftype = data[:, 0].astype(np.int64)
+    if ftype.max(initial=0) > 4:
+        raise ValueError(f"corrupt PNG: unknown row filter type {int(ftype.max())}")
+    w = stride // bpp
+    filt = data[:, 1:].reshape(h, w, bpp).astype(np.int32)
+    rec = np.zeros((h + 1, w + 1, bpp), dtype=np.int32)  # padded: row 0 and column 0 are zero
+    if np.all(ftype <= 2):  # None / Sub / Up only: fully vectorised by row
+        for r in range(h):  # rows depend on the previous row (Up)
+            if ftype[r] == 0:
+                rec[r + 1, 1:] = filt[r]
+            elif ftype[r] == 1:
+                rec[r + 1, 1:] = np.cumsum(filt[r], axis=0) & 0xFF
+            else:
+                rec[r + 1, 1:] = (filt[r] + rec[r, 1:]) & 0xFF
+        return rec[1:, 1:].astype(np.uint8)
+    for d in range(h + w - 1):
+        r = np.arange(max(0, d - w + 1), min(h - 1, d) + 1)
+        c = d - r
+        x = filt[r, c]
+        a = rec[r + 1, c]      # left
+        b = rec[r, c + 1]      # up
+        cc = rec[r, c]         # up-left
+        t = ftype[r][:, None]
+        p = a + b - cc
+        pa, pb, pc = np.abs(p - a), np.abs(p - b), np.abs(p - cc)
+        paeth = np.where((pa <= pb) & (pa <= pc), a, np.where(pb <= pc, b, cc))
+        pred = np.select([t == 0, t == 1, t == 2, t == 3], [0, a, b, (a + b) >> 1], paeth)
+        rec[r + 1, c + 1] = (x + pred) & 0xFF
+    return rec[1:, 1:].astype(np.uint8)
+
+
+def _read_png_native(path):
+    """Decode a non-interlaced 8/16-bit PNG (grey, grey+alpha, RGB, RGBA) without Pillow.
+
+    Returns (array (H, W, C) uint8/uint16 with row 0 at the top) or None if the
+    file uses a feature left to Pillow (palette, sub-byte depth, interlacing).
+    """
+    with open(path, "rb") as fh:
+        blob = fh.read()
+    if blob[:8] != b"\x89PNG\r\n\x1a\n":
+        raise ValueError(f"{path}: not a PNG file")
+    pos = 8
+    idat = []
+    ihdr = None
+    while pos + 8 <= len(blob):
+        length, kind = struct.unpack(">I4s", blob[pos:pos + 8])
+        body = blob[pos + 8:pos + 8 + length]
+        if kind == b"IHDR":
+            ihdr = struct.unpack(">IIBBBBB", body)
+        elif kind == b"IDAT":
+            idat.append(body)
+        elif kind == b"IEND":
+            break
+        pos += 12 + length
+    if ihdr is None:
+        raise ValueError(f"{path}: corrupt PNG (no IHDR chunk)")
+    w, h, depth, ctype, _comp, _filt, interlace = ihdr
+    channels = {0: 1, 2: 3, 4: 2, 6: 4}.get(ctype)
+    if channels is None or depth not in (8, 16) or interlace:
+        return None
+    bps = depth // 8
+    bpp = channels * bps
+    try:
+        raw = np.frombuffer(zlib.decompress(b"".join(idat)), dtype=np.uint8)
+    except zlib.error as exc:
+        raise ValueError(f"{path}: corrupt PNG data ({exc})") from exc
+    if raw.size < h * (w * bpp + 1):
+        raise ValueError(f"{path}: truncated PNG data")
+    rec = _unfilter_png(raw[:h * (w * bpp + 1)], h, w * bpp, bpp)
+    if depth == 16:
+        return rec.reshape(h, w * bpp).view(">u2").astype(np.uint16).reshape(h, w, channels)
+    return rec.reshape(h, w, channels)
+
+
+def _read_pillow(path):
+    try:
+        from PIL import Image
+    except ImportError as exc:
+        raise ImportError(f"reading {path} needs Pillow: pip install 'parasat[images]' (or convert it to "
+                          f"PNG or EXR)") from exc
+    with Image.open(path) as im:
+        im.load()
+        mode = im.mode
+        if mode in ("P", "PA", "1", "CMYK", "YCbCr", "LAB", "HSV"):
+            im = im.convert("RGBA" if ("A" in mode or "transparency" in im.info) else "RGB")
+            mode = im.mode
+        if mode in ("I;16", "I;16B", "I;16L"):
+            arr = np.asarray(im).astype(np.uint16)
+        elif mode == "I":
+            arr = np.asarray(im)
+            arr = arr.astype(np.uint16) if arr.min() >= 0 and arr.max() <= 65535 else arr.astype(np.float64)
+        else:
+            arr = np.asarray(im)
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    return arr
+
+
+def read_image(path, colorspace: str = "auto") -> np.ndarray:
+    """Read a texture image as linear float64, row 0 at the bottom.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        PNG (8/16-bit, decoded natively; palette and interlaced PNGs through
+        Pillow), JPEG, TIFF, BMP ... (Pillow) or OpenEXR (OpenEXR package).
+    colorspace : {"auto", "srgb", "linear"}
+        ``"srgb"`` decodes colour channels (not alpha) from sRGB, ``"linear"``
+        leaves values as they are, ``"auto"`` is sRGB for 8/16-bit integer images
+        and linear for float images.
+
+    Returns
+    -------
+    ndarray (H, W, C) float64
+        Integer images are scaled to [0, 1] (divided by 255 or 65535). C is 1 (grey),
+        2 (grey + alpha), 3 (RGB) or 4 (RGBA).
+
+    Raises
+    ------
+    FileNotFoundError
+        If *path* does not exist.
+    ValueError
+        If the file is not a readable image or *colorspace* is unknown.
+    ImportError
+        If the file type needs an optional package that is missing.
+    """
+    if colorspace not in COLORSPACES:
+        raise ValueError(f"colorspace must be one of {COLORSPACES}, got {colorspace!r}")
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"image file not found: {path}")
+    with open(path, "rb") as fh:
+        magic = fh.read(8)
+    if magic[:4] == b"\x76\x2f\x31\x01":
+        try:
+            arr = _read_exr(path)
+        except ImportError as exc:  # pragma: no cover
+            raise ImportError(f"reading {path} needs the OpenEXR package: pip install 'parasat[exr]'") from exc
+        except Exception as exc:
+            raise ValueError(f"{path}: cannot read EXR file ({exc})") from exc
+        is_int = False
+    else:
+        arr = _read_png_native(path) if magic == b"\x89PNG\r\n\x1a\n" else None
+        if arr is None:
+            try:
+                arr = _read_pillow(path)
+            except ImportError:
+                raise
+            except Exception as exc:
+                raise ValueError(f"{path}: cannot read image ({exc})") from exc
+        arr = arr[::-1]
+        is_int = np.issubdtype(arr.dtype, np.integer) or arr.dtype == bool
+    if is_int:
+        top = 1.0 if arr.dtype == bool else float(np.iinfo(arr.dtype).max)
+        out = arr.astype(np.float64) / top
+    else:
+        out = np.array(arr, dtype=np.float64)
+    decode = colorspace == "srgb" or (colorspace == "auto" and is_int)
+    if decode:
+        c = out.shape[2]
+        ncol = 1 if c <= 2 else 3
+        out[:, :, :ncol] = srgb_to_linear(out[:, :, :ncol])
+    return np.ascontiguousarray(out)
