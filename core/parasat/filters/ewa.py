@@ -1,0 +1,256 @@
+"""Heckbert's elliptical weighted average (EWA) on the mip pyramid, pbrt-v4 style.
+
+This is the anisotropic filter production renderers use (pbrt-v4 ``MIPMap::EWA``,
+OpenImageIO), restated:
+
+1. The two Jacobian columns (level-0 texels per pixel) are the ellipse's conjugate
+   half-axes ``a`` (the longer) and ``b``.
+2. Anisotropy clamp: if ``|b| * max_anisotropy < |a|``, ``b`` is lengthened to
+   ``|a| / max_anisotropy`` (default ``max_anisotropy = 8``). This bounds the number
+   of taps. A zero ``b`` with non-zero ``a`` (a singular Jacobian) is replaced by
+   the perpendicular of ``a`` of that length (pbrt returns a bilinear sample there;
+   the perpendicular keeps the filter's limit continuous). A zero Jacobian gives
+   bilinear interpolation of level 0.
+3. Level: ``lod = clamp(log2 |b|, 0, L - 1)``, chosen from the *minor* axis; the
+   result blends EWA on levels ``floor(lod)`` and ``floor(lod) + 1`` linearly.
+   On level l the ellipse is scaled by the level's size ratio, so its minor axis
+   is 1..2 texels and its major axis at most ``2 max_anisotropy`` texels. On the
+   coarsest level (footprints larger than the whole texture) the ellipse is shrunk
+   to a minor axis of 2 texels there: it then already spans the entire 1 x 1 (or
+   few-texel) level.
+4. Weights: the ellipse ``A s^2 + B s t + C t^2 < 1`` with
+   ``A = a_y^2 + b_y^2 + 1``, ``B = -2 (a_x a_y + b_x b_y)``,
+   ``C = a_x^2 + b_x^2 + 1`` normalised by ``A C - B^2 / 4`` (the ``+1`` terms
+   convolve the ellipse with a unit-texel reconstruction disc so that it always
+   covers texel centres). Every texel centre inside the ellipse's bounding box
+   with ``r^2 < 1`` gets weight ``exp(-alpha r^2) - exp(-alpha)`` (a Gaussian that
+   reaches 0 on the ellipse boundary; ``alpha = 2`` by default, option ``alpha``),
+   and the result is ``sum(w texel) / sum(w)``.
+
+Texel centres are at integer + 0.5 in texel units; fetches honour the wrap mode
+(see :mod:`parasat.filters.point`). Vectorised: footprints are sorted by their
+tap-box size and processed in chunks padded to the largest box in the chunk, with
+the chunk length chosen to bound the number of taps held in memory.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..pyramid import get_pyramid, level_scales
+from .bilinear import bilinear_sample
+from .point import fetch, floor_index
+
+TABLES = ("pyramid",)
+
+DEFAULT_MAX_ANISOTROPY = 8.0
+DEFAULT_ALPHA = 2.0
+#: Taps (footprint x box cells) held in memory per chunk.
+TAP_BUDGET = 1 << 21
+
+
+def _check_options(max_anisotropy, alpha):
+    if not (np.isfinite(max_anisotropy) and max_anisotropy >= 1.0):
+        raise ValueError(f"max_anisotropy must be a finite number >= 1, got {max_anisotropy!r}")
+    if not (np.isfinite(alpha) and alpha > 0.0):
+        raise ValueError(f"alpha must be a finite positive number, got {alpha!r}")
+
+
+def ellipse_axes(jacobian_texels, max_anisotropy: float = DEFAULT_MAX_ANISOTROPY):
+    """Major/minor conjugate half-axes after the anisotropy clamp (level-0 texels).
+
+    Returns
+    -------
+    major, minor : ndarray (N, 2)
+        ``|minor| <= |major| <= max_anisotropy |minor|``; both zero for a zero
+        Jacobian.
+    """
+    j = np.asarray(jacobian_texels, dtype=np.float64)
+    c0, c1 = j[:, :, 0], j[:, :, 1]
+    l0 = np.hypot(c0[:, 0], c0[:, 1])
+    l1 = np.hypot(c1[:, 0], c1[:, 1])
+    swap = l1 > l0
+    major = np.where(swap[:, None], c1, c0)
+    minor = np.where(swap[:, None], c0, c1)
+    longer = np.maximum(l0, l1)
+    shorter = np.minimum(l0, l1)
+    target = longer / max_anisotropy
+    zero_minor = (shorter == 0.0) & (longer > 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        perp = np.stack([-major[:, 1], major[:, 0]], axis=1) / np.where(longer > 0, longer, 1.0)[:, None]
+        minor = np.where(zero_minor[:, None], perp * target[:, None], minor)
+        shorter = np.where(zero_minor, target, shorter)
+        grow = shorter < target
+        scale = np.where(grow, target / np.where(shorter > 0, shorter, 1.0), 1.0)
+    minor = minor * scale[:, None]
+    return major, minor
+
+
+def _ellipse(a, b):
+    """Normalised ellipse coefficients and bounding half-extents (level texels)."""
+    A = a[:, 1] ** 2 + b[:, 1] ** 2 + 1.0
+    B = -2.0 * (a[:, 0] * a[:, 1] + b[:, 0] * b[:, 1])
+    C = a[:, 0] ** 2 + b[:, 0] ** 2 + 1.0
+    F = A * C - 0.25 * B * B
+    A, B, C = A / F, B / F, C / F
+    det = 4.0 * A * C - B * B
+    hx = 2.0 * np.sqrt(C / det)
+    hy = 2.0 * np.sqrt(A / det)
+    return A, B, C, hx, hy
+
+
+def ewa_taps(s, t, a, b, alpha: float = DEFAULT_ALPHA):
+    """Texel taps and normalised Gaussian weights of EWA on one level.
+
+    Parameters
+    ----------
+    s, t : ndarray (N,)
+        Footprint centres in this level's texel units (x, y; texel centres are at
+        integer + 0.5).
+    a, b : ndarray (N, 2)
+        Conjugate half-axes of the ellipse in this level's texels per pixel.
+    alpha : float
+        Gaussian fall-off.
+
+    Returns
+    -------
+    rows, cols : ndarray (N, K) int64
+        Unwrapped texel indices of the taps (padded to the largest bounding box).
+    weights : ndarray (N, K) float64
+        Non-negative weights summing to 1 per footprint (0 for padding taps).
+    """
+    A, B, C, hx, hy = _ellipse(a, b)
+    sc = s - 0.5
+    tc = t - 0.5
+    s0 = np.ceil(sc - hx).astype(np.int64)
+    s1 = np.floor(sc + hx).astype(np.int64)
+    t0 = np.ceil(tc - hy).astype(np.int64)
+    t1 = np.floor(tc + hy).astype(np.int64)
+    nx = int(max(1, (s1 - s0 + 1).max(initial=1)))
+    ny = int(max(1, (t1 - t0 + 1).max(initial=1)))
+    ox = np.arange(nx, dtype=np.int64)
+    oy = np.arange(ny, dtype=np.int64)
+    cols = s0[:, None, None] + ox[None, None, :]
+    rows = t0[:, None, None] + oy[None, :, None]
+    inbox = (cols <= s1[:, None, None]) & (rows <= t1[:, None, None])
+    ds = cols - sc[:, None, None]
+    dt = rows - tc[:, None, None]
+    r2 = A[:, None, None] * ds * ds + B[:, None, None] * ds * dt + C[:, None, None] * dt * dt
+    w = np.where(inbox & (r2 < 1.0), np.exp(-alpha * np.minimum(r2, 1.0)) - np.exp(-alpha), 0.0)
+    n = s.shape[0]
+    w = w.reshape(n, -1)
+    total = w.sum(axis=1)
+    # The +1 terms make the ellipse contain a disc of radius 1, so at least one
+    # texel centre lies at r^2 <= 1/2 and total > 0; guard anyway.
+    w = w / np.where(total > 0, total, 1.0)[:, None]
+    rows = np.broadcast_to(rows, (n, ny, nx)).reshape(n, -1)
+    cols = np.broadcast_to(cols, (n, ny, nx)).reshape(n, -1)
+    return rows, cols, w
+
+
+def _ewa_level(level, wrap, s, t, a, b, alpha):
+    """EWA on one level, chunked by tap-box size."""
+    n = s.shape[0]
+    c = level.shape[2]
+    out = np.empty((n, c), dtype=np.float64)
+    if n == 0:
+        return out
+    _, _, _, hx, hy = _ellipse(a, b)
+    box = (2.0 * hx + 2.0) * (2.0 * hy + 2.0)
+    order = np.argsort(box, kind="stable")
+    sbox = box[order]
+    start = 0
+    while start < n:
+        # Boxes are sorted, so the chunk's largest box is its last one: take the
+        # longest chunk with length * largest box within the tap budget.
+        cost = np.arange(1, n - start + 1) * sbox[start:]
+        stop = start + max(1, int(np.count_nonzero(cost <= TAP_BUDGET)))
+        sel = order[start:stop]
+        rows, cols, w = ewa_taps(s[sel], t[sel], a[sel], b[sel], alpha)
+        vals = fetch(level, wrap, rows, cols)
+        out[sel] = np.einsum("nk,nkc->nc", w, vals)
+        start = stop
+    return out
+
+
+def filter_texels(texture, center, jacobian, *, max_anisotropy: float = DEFAULT_MAX_ANISOTROPY,
+                  alpha: float = DEFAULT_ALPHA) -> np.ndarray:
+    """EWA-filter the texture over elliptical footprints.
+
+    Parameters
+    ----------
+    texture : parasat.texture.Texture
+    center : ndarray (N, 2)
+        Footprint centres in level-0 texel units.
+    jacobian : ndarray (N, 2, 2)
+        Level-0 texel units per pixel; the columns are the ellipse's conjugate
+        half-axes (see the module docstring for the pixel-size convention).
+    max_anisotropy : float, default 8
+        Largest major/minor axis ratio kept (>= 1).
+    alpha : float, default 2
+        Gaussian fall-off ``exp(-alpha r^2)`` (shifted to 0 at the boundary).
+
+    Returns
+    -------
+    ndarray (N, C) float64
+        Normalised weighted averages of texels (within their range; under
+        ``clip`` zeros outside the texture are averaged in).
+    """
+    _check_options(max_anisotropy, alpha)
+    levels = get_pyramid(texture)
+    scales = level_scales(levels)
+    nlev = len(levels)
+    center = np.asarray(center, dtype=np.float64)
+    n = center.shape[0]
+    out = np.empty((n, texture.channels), dtype=np.float64)
+    major, minor = ellipse_axes(jacobian, max_anisotropy)
+    shorter = np.hypot(minor[:, 0], minor[:, 1])
+    zero = shorter == 0.0
+    if zero.any():
+        out[zero] = bilinear_sample(levels[0], texture.wrap, center[zero, 0], center[zero, 1])
+    live = ~zero
+    if not live.any():
+        return out
+    with np.errstate(divide="ignore"):
+        lod = np.clip(np.log2(shorter[live]), 0.0, nlev - 1)
+    il = np.floor(lod).astype(np.int64)
+    frac = lod - il
+    cx, cy = center[live, 0], center[live, 1]
+    ma, mi = major[live], minor[live]
+    acc = np.zeros((cx.shape[0], texture.channels), dtype=np.float64)
+    for which, weight_fn in ((0, lambda f: 1.0 - f), (1, lambda f: f)):
+        lvl = np.minimum(il + which, nlev - 1)
+        wgt = weight_fn(frac)
+        use = wgt > 0.0
+        for lv in np.unique(lvl[use]):  # at most L level groups
+            sel = use & (lvl == lv)
+            sx, sy = scales[lv]
+            a = ma[sel] * np.array([sx, sy])
+            b = mi[sel] * np.array([sx, sy])
+            mlen = np.hypot(b[:, 0], b[:, 1])
+            shrink = np.where(mlen > 2.0, 2.0 / np.where(mlen > 0, mlen, 1.0), 1.0)[:, None]
+            vals = _ewa_level(levels[lv], texture.wrap, cx[sel] * sx, cy[sel] * sy, a * shrink, b * shrink, alpha)
+            acc[sel] += wgt[sel, None] * vals
+    out[live] = acc
+    return out
+
+
+def table_reads(jacobian_texels, *, max_anisotropy: float = DEFAULT_MAX_ANISOTROPY,
+                alpha: float = DEFAULT_ALPHA) -> np.ndarray:
+    """Texels in the bounding boxes EWA reads (both blended levels).
+
+    Estimated with level size ratios ``2^-l`` (exact for power-of-two textures
+    below the coarsest level).
+    """
+    _check_options(max_anisotropy, alpha)
+    major, minor = ellipse_axes(jacobian_texels, max_anisotropy)
+    shorter = np.hypot(minor[:, 0], minor[:, 1])
+    with np.errstate(divide="ignore"):
+        lod = np.clip(np.log2(np.where(shorter > 0, shorter, 1.0)), 0.0, None)
+    il = np.floor(lod)
+    reads = np.zeros(shorter.shape[0])
+    for which in (0, 1):
+        s = 2.0 ** -(il + which)
+        _, _, _, hx, hy = _ellipse(major * s[:, None], minor * s[:, None])
+        cnt = (np.floor(2 * hx) + 1) * (np.floor(2 * hy) + 1)
+        reads += np.where((which == 0) | (lod > il), cnt, 0.0)
+    return np.where(shorter > 0, reads, 4.0).astype(np.int64)

@@ -1,0 +1,90 @@
+"""Williams (1983) trilinear mip-mapping on the box pyramid of :mod:`parasat.pyramid`.
+
+Level of detail: ``lambda = log2(rho)`` with ``rho`` the larger of the lengths of
+the two Jacobian columns in level-0 texels per pixel (``|dX/dx|``, ``|dX/dy|``),
+clamped to ``[0, L - 1]`` (L = number of levels). The result interpolates linearly
+between bilinear samples of levels ``floor(lambda)`` and ``floor(lambda) + 1``.
+Footprints smaller than a texel (``rho <= 1``, including zero and singular
+Jacobians) get plain bilinear interpolation of level 0. Isotropic: a thin
+anisotropic footprint is blurred to its longer side.
+
+Level l of an ``n``-texel axis has ``max(1, n // 2^l)``-ish texels (exactly the
+pyramid's sizes); a point at level-0 texel coordinate ``x`` is at
+``x * W_l / W_0`` on level l, so every level spans the same UV square.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..pyramid import get_pyramid, level_scales
+from .bilinear import bilinear_sample
+
+TABLES = ("pyramid",)
+
+
+def level_of_detail(jacobian_texels) -> np.ndarray:
+    """``log2`` of the longer Jacobian column (level-0 texels per pixel), unclamped.
+
+    Zero Jacobians give ``-inf`` (pure magnification), never NaN.
+    """
+    j = np.asarray(jacobian_texels, dtype=np.float64)
+    rho = np.maximum(np.hypot(j[:, 0, 0], j[:, 1, 0]), np.hypot(j[:, 0, 1], j[:, 1, 1]))
+    with np.errstate(divide="ignore"):
+        return np.log2(rho)
+
+
+def _sample_level(levels, scales, wrap, level_index, x, y):
+    """Bilinear samples, each point on its own level (vectorised by grouping)."""
+    out = np.empty((x.shape[0], levels[0].shape[2]), dtype=np.float64)
+    for lv in np.unique(level_index):  # at most L groups (~log2 of the size)
+        sel = level_index == lv
+        sx, sy = scales[lv]
+        out[sel] = bilinear_sample(levels[lv], wrap, x[sel] * sx, y[sel] * sy)
+    return out
+
+
+def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
+    """Trilinear mip-map lookup.
+
+    Parameters
+    ----------
+    texture : parasat.texture.Texture
+    center : ndarray (N, 2)
+        Footprint centres in level-0 texel units.
+    jacobian : ndarray (N, 2, 2)
+        Level-0 texel units per pixel.
+    **options
+        None accepted.
+
+    Returns
+    -------
+    ndarray (N, C) float64
+        Convex combination of texel values (never outside their range except
+        toward 0 at the border under ``clip``).
+    """
+    if options:
+        raise TypeError(f"mipmap filter takes no options, got {sorted(options)}")
+    levels = get_pyramid(texture)
+    scales = level_scales(levels)
+    nlev = len(levels)
+    center = np.asarray(center, dtype=np.float64)
+    lam = np.clip(level_of_detail(jacobian), 0.0, nlev - 1)
+    l0 = np.floor(lam).astype(np.int64)
+    frac = (lam - l0)[:, None]
+    l1 = np.minimum(l0 + 1, nlev - 1)
+    x, y = center[:, 0], center[:, 1]
+    a = _sample_level(levels, scales, texture.wrap, l0, x, y)
+    need = frac[:, 0] > 0.0
+    res = a.copy()
+    if need.any():
+        b = _sample_level(levels, scales, texture.wrap, l1[need], x[need], y[need])
+        res[need] = a[need] + (b - a[need]) * frac[need]
+    return res
+
+
+def table_reads(jacobian_texels, **options) -> np.ndarray:
+    """4 texels on one level, 8 when two levels are blended."""
+    n = np.asarray(jacobian_texels).shape[0]
+    lam = level_of_detail(jacobian_texels)
+    frac = lam - np.floor(np.clip(lam, 0.0, None))
+    return np.where((lam > 0.0) & (frac > 0.0), 8, 4).astype(np.int64)[:n]
