@@ -510,6 +510,8 @@ def build_scene(context, settings, obj=None) -> Extraction:
     check_resolution(width, height)
 
     warnings = []
+    # Scripts may edit data without tagging it (e.g. uv_layers.remove): re-evaluate the object.
+    obj.update_tag(refresh={"OBJECT", "DATA"})
     depsgraph = context.evaluated_depsgraph_get()
     ob_eval = obj.evaluated_get(depsgraph)
     slots = [slot.material for slot in ob_eval.material_slots]
@@ -539,4 +541,6 @@ def build_scene(context, settings, obj=None) -> Extraction:
     world = world_color_of(scene, warnings)
     core_scene = Scene(camera=camera, meshes=[mesh], materials=materials, lights=lights, world_color=world,
                        name=f"{scene.name}/{obj.name}")
+    if hasattr(core_scene, "film_transparent"):
+        core_scene.film_transparent = bool(scene.render.film_transparent)
     return Extraction(scene=core_scene, resolution=(width, height), warnings=warnings, object_name=obj.name)

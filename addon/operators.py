@@ -110,6 +110,46 @@ def _error_text(exc) -> str:
     return f"parasat: render failed: {type(exc).__name__}: {exc}"
 
 
+def finish(context, job, report):
+    """Write the outputs of a finished *job* on the main thread; return the operator result.
+
+    A cancelled or failed job changes nothing (previous image, files and stored summary
+    stay as they were). *report* is ``Operator.report``.
+    """
+    if job.cancelled:
+        report({"WARNING"}, "parasat: render cancelled; the previous result is unchanged")
+        return {"CANCELLED"}
+    if job.error is not None:
+        report({"ERROR"}, _error_text(job.error))
+        return {"CANCELLED"}
+    for text in job.caught_warnings:
+        report({"WARNING"}, f"parasat: {text}")
+    result = job.result
+    if job.exr_path:
+        from parasat.imageio import write_exr
+
+        try:
+            write_exr(job.exr_path, result.image)
+        except Exception as exc:
+            report({"ERROR"}, f"parasat: cannot write EXR {job.exr_path!r}: {exc}")
+            return {"CANCELLED"}
+    try:
+        image = output.write_image(job.image_name, result.image)
+    except Exception as exc:
+        report({"ERROR"}, _error_text(exc))
+        return {"CANCELLED"}
+    settings = context.scene.parasat
+    settings.last_plan = str(result.plan)
+    settings.last_time = f"{result.seconds:.3f} s"
+    settings.last_image = image.name
+    output.show_in_image_editor(context, image)
+    w, h = job.extraction.resolution
+    where = f" and {job.exr_path!r}" if job.exr_path else ""
+    report({"INFO"}, f"parasat: rendered {job.extraction.object_name!r} at {w} x {h} with "
+                     f"{job.options['method']} in {result.seconds:.2f} s -> image {image.name!r}{where}")
+    return {"FINISHED"}
+
+
 class PARASAT_OT_render(bpy.types.Operator):
     """Render the active mesh with parasat's anti-aliased texture filtering into a float image"""
 
@@ -145,39 +185,7 @@ class PARASAT_OT_render(bpy.types.Operator):
         return RenderJob(extraction, render_options(settings), image_name, exr_path)
 
     def _finish(self, context, job):
-        """Write the outputs of a finished job on the main thread."""
-        if job.cancelled:
-            self.report({"WARNING"}, "parasat: render cancelled; the previous result is unchanged")
-            return {"CANCELLED"}
-        if job.error is not None:
-            self.report({"ERROR"}, _error_text(job.error))
-            return {"CANCELLED"}
-        for text in job.caught_warnings:
-            self.report({"WARNING"}, f"parasat: {text}")
-        result = job.result
-        if job.exr_path:
-            from parasat.imageio import write_exr
-
-            try:
-                write_exr(job.exr_path, result.image)
-            except Exception as exc:
-                self.report({"ERROR"}, f"parasat: cannot write EXR {job.exr_path!r}: {exc}")
-                return {"CANCELLED"}
-        try:
-            image = output.write_image(job.image_name, result.image)
-        except Exception as exc:
-            self.report({"ERROR"}, _error_text(exc))
-            return {"CANCELLED"}
-        settings = context.scene.parasat
-        settings.last_plan = str(result.plan)
-        settings.last_time = f"{result.seconds:.3f} s"
-        settings.last_image = image.name
-        output.show_in_image_editor(context, image)
-        w, h = job.extraction.resolution
-        where = f" and {job.exr_path!r}" if job.exr_path else ""
-        self.report({"INFO"}, f"parasat: rendered {job.extraction.object_name!r} at {w} x {h} with "
-                              f"{job.options['method']} in {result.seconds:.2f} s -> image {image.name!r}{where}")
-        return {"FINISHED"}
+        return finish(context, job, self.report)
 
     # ----------------------------------------------------------- execution
     def execute(self, context):

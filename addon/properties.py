@@ -18,6 +18,7 @@ FILTER_ITEMS = (
 JACOBIAN_ITEMS = (
     ("analytic", "Analytic", "Exact derivative of the projective screen-to-texture map"),
     ("central", "Central differences", "The paper's central differences of the screen-to-texture map"),
+    ("quad", "Exact quad", "Filter the exact projective preimage quad of each pixel (exact integral)"),
 )
 
 DEFAULT_IMAGE_NAME = "parasat_render"
@@ -46,9 +47,9 @@ class ParasatSettings(bpy.types.PropertyGroup):
     exr_path: StringProperty(name="EXR", default="", subtype="FILE_PATH",
                              description="Optional: also write the render to this OpenEXR file")
     # Written by the operator after a successful render (read-only in the panel).
-    last_plan: StringProperty(name="Plan", default="", options={"SKIP_SAVE"})
-    last_time: StringProperty(name="Time", default="", options={"SKIP_SAVE"})
-    last_image: StringProperty(name="Last Image", default="", options={"SKIP_SAVE"})
+    last_plan: StringProperty(name="Plan", default="")
+    last_time: StringProperty(name="Time", default="")
+    last_image: StringProperty(name="Last Image", default="")
 
 
 CLASSES = (ParasatSettings,)

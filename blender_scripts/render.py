@@ -40,7 +40,7 @@ def parse_args(argv):
     parser.add_argument("--res", nargs=2, type=int, metavar=("W", "H"),
                         help="render size in pixels (default: the scene's resolution x percentage)")
     parser.add_argument("--frame", type=int, help="scene frame to render (default: the current frame)")
-    parser.add_argument("--jacobian", choices=("analytic", "central"), help="screen-to-texture Jacobian")
+    parser.add_argument("--jacobian", choices=("analytic", "central", "quad"), help="screen-to-texture Jacobian")
     args = parser.parse_args(argv)
     if args.sub is not None and min(args.sub) < 1:
         parser.error(f"--sub I J must be >= 1, got {args.sub[0]} {args.sub[1]}")

@@ -1,0 +1,230 @@
+"""The parasat.render operator end to end (pip bpy): result, ownership rule, errors, cancel."""
+import numpy as np
+import pytest
+
+import bpy
+from addon_helpers import image_pixels, make_camera, make_image, make_plane, emission_material, textured_scene
+
+METHODS = ("point", "bilinear", "mipmap", "sat", "msat", "ewa", "exact")
+
+
+def core_available(method):
+    from parasat.plan import method_available
+
+    return method_available(method)
+
+
+def core_reference(context, tmp_path, method, **opts):
+    """The core's render of the scene the add-on exports (saved and reloaded as .npz)."""
+    from addon import extract
+    from parasat.render import render
+    from parasat.scene import load_scene, save_scene
+
+    ex = extract.build_scene(context, context.scene.parasat)
+    path = tmp_path / "scene.npz"
+    save_scene(ex.scene, path)
+    return render(load_scene(path), method, **opts).image
+
+
+def snapshot_images():
+    return {img.name: image_pixels(img).copy() for img in bpy.data.images}
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_operator_result_equals_core_render_of_exported_scene(clean, tmp_path, method):
+    if not core_available(method):
+        pytest.skip(f"core filter {method!r} is not in this checkout yet")
+    textured_scene(resolution=(24, 18))
+    settings = clean.scene.parasat
+    settings.method = method
+    assert bpy.ops.parasat.render() == {"FINISHED"}
+    img = bpy.data.images[settings.last_image]
+    assert img.name == "parasat_render" and img["parasat_owned"] is True and img.is_float
+    assert tuple(img.size) == (24, 18)
+    got = image_pixels(img)
+    opts = {"subdivisions": (settings.sub_i, settings.sub_j), "k": settings.k} if method == "msat" else {}
+    ref = core_reference(clean, tmp_path, method, **opts)
+    assert got.shape == ref.shape == (18, 24, 4)
+    np.testing.assert_allclose(got, ref, atol=1e-6, rtol=0)
+    covered = got[..., 3] > 0
+    assert covered.any() and np.ptp(got[..., :3]) > 0.1  # a real textured picture, not a constant
+    assert settings.last_plan and settings.last_time.endswith(" s")
+
+
+def test_rerender_reuses_own_image_and_resizes(clean):
+    textured_scene(resolution=(16, 12))
+    s = clean.scene.parasat
+    s.method = "point"
+    bpy.ops.parasat.render()
+    clean.scene.render.resolution_x = 20
+    bpy.ops.parasat.render()
+    names = [img.name for img in bpy.data.images if img.get("parasat_owned")]
+    assert names == ["parasat_render"]
+    assert tuple(bpy.data.images["parasat_render"].size) == (20, 12)
+
+
+def test_user_image_with_the_name_is_never_overwritten(clean):
+    textured_scene(resolution=(16, 12))
+    clean.scene.parasat.method = "point"
+    user = make_image("parasat_render", np.full((4, 4, 4), 0.25, dtype=np.float32), float_buffer=True)
+    before = image_pixels(user).copy()
+    bpy.ops.parasat.render()
+    assert clean.scene.parasat.last_image == "parasat_render.001"
+    assert tuple(user.size) == (4, 4) and "parasat_owned" not in user
+    np.testing.assert_array_equal(image_pixels(user), before)
+    bpy.ops.parasat.render()  # the second render reuses parasat's own .001
+    assert sorted(img.name for img in bpy.data.images if img.name.startswith("parasat_render")) == \
+        ["parasat_render", "parasat_render.001"]
+
+
+def _assert_error_and_nothing_changed(context, match):
+    images = snapshot_images()
+    settings = context.scene.parasat
+    plan_before = settings.last_plan
+    with pytest.raises(RuntimeError, match=match):
+        bpy.ops.parasat.render()
+    after = snapshot_images()
+    assert set(after) == set(images), "an image was created or removed"
+    for name, px in images.items():
+        np.testing.assert_array_equal(after[name], px)
+    assert settings.last_plan == plan_before
+
+
+def _render_once(context):
+    context.scene.parasat.method = "point"
+    assert bpy.ops.parasat.render() == {"FINISHED"}
+
+
+def test_error_no_active_object(clean):
+    textured_scene()
+    _render_once(clean)
+    clean.view_layer.objects.active = None
+    _assert_error_and_nothing_changed(clean, "no active object")
+
+
+def test_error_not_a_mesh(clean):
+    textured_scene()
+    _render_once(clean)
+    clean.view_layer.objects.active = clean.scene.camera
+    _assert_error_and_nothing_changed(clean, "'Camera' is a camera, not a mesh")
+
+
+def test_error_no_camera(clean):
+    textured_scene()
+    _render_once(clean)
+    clean.scene.camera = None
+    _assert_error_and_nothing_changed(clean, "has no camera")
+
+
+def test_error_no_uv_map(clean):
+    plane = textured_scene()
+    _render_once(clean)
+    plane.data.uv_layers.remove(plane.data.uv_layers[0])
+    _assert_error_and_nothing_changed(clean, "has no UV map")
+
+
+def test_error_missing_image_file(clean, tmp_path):
+    textured_scene()
+    _render_once(clean)
+    img = bpy.data.images["tex"]
+    img.source = "FILE"
+    img.filepath = str(tmp_path / "missing.png")
+    images = {i.name for i in bpy.data.images}
+    with pytest.raises(RuntimeError, match="missing.png' is missing"):
+        bpy.ops.parasat.render()
+    assert {i.name for i in bpy.data.images} == images
+
+
+def test_error_resolution_guard(clean):
+    textured_scene()
+    _render_once(clean)
+    s = clean.scene.parasat
+    s.use_resolution_override = True
+    s.resolution_x, s.resolution_y = 10000, 8000
+    _assert_error_and_nothing_changed(clean, r"10000 x 8000 \(80\.0 Mpx\) exceeds parasat's memory limit")
+
+
+def test_error_exr_directory_missing(clean, tmp_path):
+    textured_scene()
+    _render_once(clean)
+    clean.scene.parasat.exr_path = str(tmp_path / "nowhere" / "out.exr")
+    _assert_error_and_nothing_changed(clean, "does not exist")
+    assert not (tmp_path / "nowhere").exists()
+
+
+def test_core_scene_error_is_reported(clean):
+    textured_scene()
+    _render_once(clean)
+    clean.scene.camera.data.clip_start = 10.0
+    clean.scene.camera.data.clip_end = 1.0
+    _assert_error_and_nothing_changed(clean, "scene cannot be rendered: camera clip_end")
+
+
+def test_untextured_material_warns_and_renders_base_colour(clean, capsys):
+    plane = make_plane()
+    plane.data.materials.append(emission_material("flat", None, color=(0.2, 0.4, 0.6, 1.0)))
+    make_camera()
+    clean.scene.render.resolution_x, clean.scene.render.resolution_y = 16, 12
+    clean.view_layer.objects.active = plane
+    assert bpy.ops.parasat.render() == {"FINISHED"}
+    px = image_pixels(bpy.data.images["parasat_render"])
+    world = (px[..., :3] == 0).all(axis=2)
+    assert (~world).sum() > 30  # about a third of the 16 x 12 frame shows the plane
+    np.testing.assert_allclose(px[~world][:, :3], np.tile([0.2, 0.4, 0.6], ((~world).sum(), 1)), atol=1e-6)
+
+
+def test_exr_written_and_equal_to_image(clean, tmp_path):
+    pytest.importorskip("parasat.imageio", reason="core imageio not in this checkout yet")
+    from parasat.imageio import read_image
+
+    textured_scene(resolution=(16, 12))
+    s = clean.scene.parasat
+    s.method = "point"
+    s.exr_path = str(tmp_path / "out.exr")
+    assert bpy.ops.parasat.render() == {"FINISHED"}
+    back = read_image(str(tmp_path / "out.exr"), colorspace="linear")
+    np.testing.assert_allclose(back[..., :4], image_pixels(bpy.data.images["parasat_render"]), atol=1e-6)
+    assert [p.name for p in tmp_path.iterdir()] == ["out.exr"]  # no temporary file left
+
+
+def test_cancelled_job_changes_nothing(clean):
+    from addon import extract, operators
+
+    textured_scene(resolution=(16, 12))
+    _render_once(clean)
+    before = snapshot_images()
+    plan = clean.scene.parasat.last_plan
+    ex = extract.build_scene(clean, clean.scene.parasat)
+    job = operators.RenderJob(ex, {"method": "point", "jacobian": "analytic", "tile_size": 4}, "parasat_render", "")
+    calls = []
+    job._should_cancel = lambda: len(calls) >= 2
+    job._progress = lambda f: calls.append(f)
+    job.run()
+    assert job.done and job.cancelled and job.result is None and calls == [pytest.approx(1 / 12),
+                                                                             pytest.approx(2 / 12)]
+    reports = []
+    assert operators.finish(clean, job, lambda kind, msg: reports.append((kind, msg))) == {"CANCELLED"}
+    assert reports and "cancelled" in reports[0][1]
+    after = snapshot_images()
+    assert set(after) == set(before)
+    for name in before:
+        np.testing.assert_array_equal(after[name], before[name])
+    assert clean.scene.parasat.last_plan == plan
+
+
+def test_job_progress_reaches_one(clean):
+    from addon import extract, operators
+
+    textured_scene(resolution=(16, 12))
+    ex = extract.build_scene(clean, clean.scene.parasat)
+    job = operators.RenderJob(ex, {"method": "point", "jacobian": "analytic", "tile_size": 8}, "x", "")
+    seen = []
+    job._progress = seen.append
+    job.run()
+    assert job.error is None and seen[-1] == pytest.approx(1.0) and len(seen) == 4
+
+
+def test_registration():
+    assert bpy.types.PARASAT_PT_render.bl_context == "render"
+    assert bpy.types.PARASAT_OT_render.bl_label == "Render Active Mesh"
+    assert "parasat" in bpy.types.Scene.bl_rna.properties
