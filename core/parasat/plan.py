@@ -30,7 +30,6 @@ pixels are all magnified builds none. What actually ran is recorded in
 from __future__ import annotations
 
 import importlib.util
-import inspect
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
@@ -78,13 +77,8 @@ def method_available(method: str) -> bool:
     return method in filt.METHODS and importlib.util.find_spec(f"parasat.filters.{method}") is not None
 
 
-def method_options(method: str) -> Optional[set]:
-    """Keyword options ``filter_texels`` of *method* accepts (None = any)."""
-    fn = filt.filter_module(method).filter_texels
-    params = inspect.signature(fn).parameters
-    if any(p.kind == inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        return None
-    return {name for name, p in list(params.items())[3:]}
+#: Filter options and the methods they apply to.
+METHOD_OPTIONS = {"subdivisions": ("msat",), "k": ("msat",)}
 
 
 @dataclass
@@ -251,6 +245,11 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
     if k is not None and not (np.isfinite(k) and 0 <= k <= 1):
         raise ValueError(f"k must be a number in [0, 1] (area ratio S/T), got {k!r}")
 
+    for name, val in (("subdivisions", subdivisions), ("k", k)):
+        if val is not None and method not in METHOD_OPTIONS[name]:
+            raise ValueError(f"option {name}={val!r} applies only to filter method(s) "
+                             f"{', '.join(METHOD_OPTIONS[name])}, not {method!r}")
+
     geom = prepare_geometry(scene)
     warnings: List[str] = []
     visible = sorted(set(np.unique(geom.material).tolist()))
@@ -262,11 +261,6 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
             if not method_available(m):
                 raise ValueError(f"filter method {m!r} is not available: module parasat.filters.{m} is not "
                                  f"installed (available: {', '.join(x for x in filt.METHODS if method_available(x))})")
-        accepted = method_options(method)
-        for name, val in options.items():
-            if val is not None and accepted is not None and name not in accepted:
-                raise ValueError(f"option {name}={val!r} does not apply to filter method {method!r} "
-                                 f"(it accepts: {', '.join(sorted(accepted)) or 'no options'})")
     mats = []
     tables = []
     seen_tex = set()

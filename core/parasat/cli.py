@@ -1,0 +1,261 @@
+"""The ``parasat`` command line.
+
+``parasat render [SCENE.npz | --scene NAME] --filter METHOD --out out.exr [options]``
+renders a saved scene (:meth:`parasat.scene.Scene.save`) or a built-in one
+(:mod:`parasat.scenes`) and writes a linear EXR (and optionally an sRGB PNG preview).
+``--plan`` prints the render plan and exits without rendering.
+
+Exit codes: 0 success, 2 bad arguments, unreadable inputs or unwritable outputs (a
+message says which), 130 interrupted. A failed or interrupted render never leaves a
+partial file and never replaces an existing one.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+from . import __version__
+from .errors import OutputError, ParasatError, SceneError
+from .filters import METHODS
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+class _Usage(Exception):
+    """A user error: printed as ``parasat: error: ...``, exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``parasat`` command (sub-command ``render``)."""
+    from .scenes import NAMES
+
+    parser = argparse.ArgumentParser(prog="parasat", description="Anti-aliased texture rendering over pixel "
+                                     "footprints (summed-area tables, the modified SAT, EWA, exact).")
+    parser.add_argument("--version", action="version", version=f"parasat {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    r = sub.add_parser("render", help="render a scene to EXR/PNG",
+                       description="Render a scene file or a built-in scene with a texture filter.")
+    r.add_argument("scene_file", nargs="?", metavar="SCENE.npz", help="scene saved with parasat.scene.Scene.save")
+    r.add_argument("--scene", choices=NAMES, help="built-in scene (default checker-plane if no SCENE.npz)")
+    r.add_argument("--filter", dest="method", default="msat", choices=METHODS, help="texture filter (default msat)")
+    r.add_argument("--sub", nargs=2, type=int, metavar=("I", "J"), help="msat subdivisions I (S/T <= k) and J")
+    r.add_argument("--k", type=float, help="msat area-ratio threshold k in [0, 1]")
+    r.add_argument("--jacobian", default="analytic", choices=("analytic", "central", "quad"),
+                   help="footprint linearisation: exact derivative (default), central differences, or the exact "
+                        "preimage quad (filtered with the exact integrator)")
+    r.add_argument("--central-step", type=float, default=0.5, metavar="D",
+                   help="central-difference step in pixels (default 0.5)")
+    r.add_argument("--magnification", choices=("filter", "bilinear"),
+                   help="force the rule for magnified pixels (default: per material, Closest=filter, "
+                        "Linear=bilinear)")
+    r.add_argument("--res", nargs=2, type=int, metavar=("W", "H"), help="override the resolution")
+    r.add_argument("--texture", metavar="PATH", help="replace the texture of the first textured material")
+    r.add_argument("--colorspace", choices=("auto", "srgb", "linear"), default="auto",
+                   help="how --texture is decoded (default auto: sRGB for 8/16-bit, linear for float)")
+    r.add_argument("--out", metavar="OUT.exr", help="output image (.exr linear, or .png sRGB preview)")
+    r.add_argument("--png", metavar="OUT.png", help="also write an 8-bit sRGB PNG preview")
+    r.add_argument("--half", action="store_true", help="write half-float EXR")
+    r.add_argument("--plan", action="store_true", help="print the render plan and exit")
+    r.add_argument("--tile", type=int, default=64, metavar="N", help="tile size in pixels (default 64)")
+    r.add_argument("--quiet", "-q", action="store_true", help="no plan, no progress bar")
+    return parser
+
+
+def _check_writable(path: str, exts) -> None:
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in exts:
+        raise _Usage(f"output {path!r}: extension must be one of {', '.join(exts)}")
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise _Usage(f"cannot write {path}: directory {directory} does not exist")
+    if os.path.isdir(path):
+        raise _Usage(f"cannot write {path}: it is a directory")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise _Usage(f"cannot write {path}: directory {directory} is not writable")
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise _Usage(f"cannot write {path}: the existing file is read-only")
+
+
+def _load_scene(args):
+    from .scene import Scene
+    from .scenes import builtin
+
+    if args.scene_file and args.scene:
+        raise _Usage("give either SCENE.npz or --scene, not both")
+    if args.res is not None and (args.res[0] < 1 or args.res[1] < 1):
+        raise _Usage(f"--res must be two integers >= 1, got {args.res[0]} {args.res[1]}")
+    if args.scene_file:
+        path = args.scene_file
+        if not os.path.isfile(path):
+            raise _Usage(f"scene file not found: {path}")
+        try:
+            scene = Scene.load(path)
+        except (OSError, ValueError, KeyError) as exc:
+            raise _Usage(f"cannot read scene {path}: {exc}") from exc
+        if args.res is not None:
+            scene.camera.resolution_x, scene.camera.resolution_y = args.res
+    else:
+        scene = builtin(args.scene or "checker-plane", tuple(args.res) if args.res else None)
+    if args.texture:
+        replace_texture(scene, args.texture, args.colorspace)
+    return scene
+
+
+def replace_texture(scene, path: str, colorspace: str = "auto"):
+    """Load *path* and put it on the scene's first textured material (else the first
+    material, with Closest interpolation and repeat wrap). Returns that material.
+
+    Raises
+    ------
+    _Usage
+        If the file cannot be read or the scene has no material.
+    """
+    from .imageio import read_image
+    from .scene import ImageTexture
+    from .texture import Texture
+
+    if not scene.materials:
+        raise _Usage("--texture: the scene has no material to put the texture on")
+    try:
+        pixels = read_image(path, colorspace)
+    except (OSError, ValueError, ImportError) as exc:
+        raise _Usage(f"cannot read texture {path}: {exc}") from exc
+    target = next((m for m in scene.materials if m.image is not None), scene.materials[0])
+    old = target.image
+    tex = Texture(pixels, wrap=old.texture.wrap if old else "repeat", name=os.path.basename(path))
+    target.image = ImageTexture(tex, interpolation=old.interpolation if old else "Closest",
+                                colorspace="Non-Color" if colorspace == "linear" else "sRGB", source=path)
+    return target
+
+
+class _Progress:
+    """tqdm progress bar on stderr if tqdm is installed, else a plain text bar."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+        self.bar = None
+        self.last = -1
+        if enabled:
+            try:
+                from tqdm import tqdm
+                self.bar = tqdm(total=100, desc="render", unit="%", file=sys.stderr, leave=False,
+                                bar_format="{desc} {bar} {percentage:3.0f}% {elapsed}<{remaining}")
+            except ImportError:
+                self.bar = None
+
+    def __call__(self, fraction: float) -> None:
+        if not self.enabled:
+            return
+        pct = int(round(fraction * 100))
+        if self.bar is not None:
+            self.bar.update(pct - self.bar.n)
+        elif pct != self.last:
+            filled = pct // 5
+            sys.stderr.write(f"\rrender [{'#' * filled}{'.' * (20 - filled)}] {pct:3d}%")
+            sys.stderr.flush()
+        self.last = pct
+
+    def close(self) -> None:
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.close()
+        else:
+            sys.stderr.write("\n")
+
+
+def _render_command(args) -> int:
+    from .imageio import write_exr, write_png
+    from .plan import make_plan
+    from .render import render
+
+    if not args.plan and not args.out and not args.png:
+        raise _Usage("render needs --out OUT.exr (and/or --png OUT.png), or --plan")
+    if args.tile < 1:
+        raise _Usage(f"--tile must be >= 1, got {args.tile}")
+    if args.out:
+        _check_writable(args.out, (".exr", ".png"))
+    if args.png:
+        _check_writable(args.png, (".png",))
+    if args.half and not (args.out and args.out.lower().endswith(".exr")):
+        raise _Usage("--half applies to EXR output only")
+    if args.out and args.out.lower().endswith(".exr"):
+        try:
+            import OpenEXR  # noqa: F401
+        except ImportError:
+            raise _Usage("EXR output needs the OpenEXR package: pip install 'parasat[exr]' (or use --out x.png)")
+    scene = _load_scene(args)
+    try:
+        plan = make_plan(scene, args.method, subdivisions=tuple(args.sub) if args.sub else None, k=args.k,
+                         jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
+                         tile_size=args.tile)
+    except ValueError as exc:  # SceneError is a ValueError
+        raise _Usage(str(exc)) from exc
+    if args.plan:
+        print(plan)
+        return EXIT_OK
+    if not args.quiet:
+        print(plan)
+    bar = _Progress(not args.quiet)
+    try:
+        result = render(scene, args.method, subdivisions=plan.options["subdivisions"], k=plan.options["k"],
+                        jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
+                        tile_size=args.tile, progress=bar, plan=plan)
+    finally:
+        bar.close()
+    t0 = time.perf_counter()
+    written = []
+    try:
+        if args.out:
+            if args.out.lower().endswith(".exr"):
+                write_exr(args.out, result.image, half=args.half)
+            else:
+                write_png(args.out, result.image)
+            written.append(args.out)
+        if args.png:
+            write_png(args.png, result.image)
+            written.append(args.png)
+    except OutputError as exc:
+        raise _Usage(str(exc)) from exc
+    st = result.stats
+    w, h = plan.resolution
+    print(f"parasat: {w}x{h} = {w * h} pixels in {result.seconds:.2f} s (+{time.perf_counter() - t0:.2f} s "
+          f"writing), {args.method}/{args.jacobian}: {st['pixels_filtered']} filtered, "
+          f"{st['pixels_magnified']} magnified, {st['pixels_clamped']} clamped; tables built: "
+          f"{', '.join(st['tables_built']) or 'none'}; {plan.summary()} -> {', '.join(written)}")
+    return EXIT_OK
+
+
+def main(argv=None) -> int:
+    """Run the ``parasat`` command with *argv* (default ``sys.argv[1:]``); returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or usage error (2)
+        return int(exc.code or 0)
+    try:
+        if args.command == "render":
+            return _render_command(args)
+        parser.error(f"unknown command {args.command!r}")  # pragma: no cover
+    except _Usage as exc:
+        print(f"parasat: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except (SceneError, OutputError) as exc:
+        print(f"parasat: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("\nparasat: interrupted; nothing was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except ParasatError as exc:  # pragma: no cover - other library errors
+        print(f"parasat: error: {exc}", file=sys.stderr)
+        return 1
+    return EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
