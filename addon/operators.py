@@ -105,7 +105,7 @@ def _error_text(exc) -> str:
 
     if isinstance(exc, SceneError):
         return f"parasat: scene cannot be rendered: {exc}"
-    if isinstance(exc, (extract.ExtractionError, output.OutputError)):
+    if isinstance(exc, (extract.ExtractionError, output.OutputError, ValueError)):
         return f"parasat: {exc}"
     return f"parasat: render failed: {type(exc).__name__}: {exc}"
 
@@ -126,7 +126,7 @@ def finish(context, job, report):
         report({"WARNING"}, f"parasat: {text}")
     result = job.result
     if job.exr_path:
-        from parasat.imageio import write_exr
+        from .exr import write_exr
 
         try:
             write_exr(job.exr_path, result.image)
@@ -174,6 +174,11 @@ class PARASAT_OT_render(bpy.types.Operator):
                 extraction = extract.build_scene(context, settings)
             exr_path = exr_target(settings)
             image_name = output.target_image_name(settings.image_name)
+            options = render_options(settings)
+            from parasat.plan import make_plan
+
+            # Validates scene and options before any pixel work; the render reuses it.
+            plan = make_plan(extraction.scene, **options)
         except Exception as exc:
             self.report({"ERROR"}, _error_text(exc))
             return None
@@ -182,7 +187,10 @@ class PARASAT_OT_render(bpy.types.Operator):
         if image_name != (settings.image_name.strip() or extract_default_name()):
             self.report({"INFO"}, f"parasat: image {settings.image_name!r} is yours, so the render goes to "
                                   f"{image_name!r}")
-        return RenderJob(extraction, render_options(settings), image_name, exr_path)
+        for text in getattr(plan, "warnings", []) or []:
+            self.report({"WARNING"}, f"parasat: {text}")
+        options["plan"] = plan
+        return RenderJob(extraction, options, image_name, exr_path)
 
     def _finish(self, context, job):
         return finish(context, job, self.report)

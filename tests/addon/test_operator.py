@@ -173,9 +173,13 @@ def test_untextured_material_warns_and_renders_base_colour(clean, capsys):
     np.testing.assert_allclose(px[~world][:, :3], np.tile([0.2, 0.4, 0.6], ((~world).sum(), 1)), atol=1e-6)
 
 
-def test_exr_written_and_equal_to_image(clean, tmp_path):
-    pytest.importorskip("parasat.imageio", reason="core imageio not in this checkout yet")
+@pytest.mark.parametrize("writer", ["core", "blender"])
+def test_exr_written_and_equal_to_image(clean, tmp_path, monkeypatch, writer):
+    from addon import exr
     from parasat.imageio import read_image
+
+    if writer == "blender":  # what happens inside a real Blender, whose Python has no OpenEXR package
+        monkeypatch.setattr(exr, "openexr_available", lambda: False)
 
     textured_scene(resolution=(16, 12))
     s = clean.scene.parasat
@@ -185,6 +189,7 @@ def test_exr_written_and_equal_to_image(clean, tmp_path):
     back = read_image(str(tmp_path / "out.exr"), colorspace="linear")
     np.testing.assert_allclose(back[..., :4], image_pixels(bpy.data.images["parasat_render"]), atol=1e-6)
     assert [p.name for p in tmp_path.iterdir()] == ["out.exr"]  # no temporary file left
+    assert sorted(i.name for i in bpy.data.images) == ["parasat_render", "tex"]  # writer's image removed
 
 
 def test_cancelled_job_changes_nothing(clean):

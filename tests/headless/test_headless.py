@@ -1,0 +1,144 @@
+"""The headless scripts in the real Blender binary (blender_scripts/*.py)."""
+import os
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+
+from conftest import REPO, run_blender, script
+
+
+def read_exr(path):
+    from parasat.imageio import read_image
+
+    return read_image(str(path), colorspace="linear")
+
+
+def test_demo_scene_content(demo_blend, tmp_path):
+    probe = tmp_path / "probe.py"
+    probe.write_text(
+        "import bpy\n"
+        "s = bpy.context.scene\n"
+        "ob = bpy.context.view_layer.objects.active\n"
+        "mat = ob.material_slots[0].material\n"
+        "tex = [n for n in mat.node_tree.nodes if n.type == 'TEX_IMAGE'][0]\n"
+        "print('RESULT', ob.name, s.camera.name, s.render.resolution_x, s.render.resolution_y, tex.interpolation,"
+        " tex.extension, tex.image.packed_file is not None, tex.image.size[0],"
+        " max(l.uv[0] for l in ob.data.uv_layers.active.data))\n")
+    proc = run_blender("-P", probe, blend=demo_blend)
+    assert proc.returncode == 0, proc.stderr
+    line = [l for l in proc.stdout.splitlines() if l.startswith("RESULT")][0].split()
+    assert line[1:9] == ["CheckerPlane", "Camera", "64", "36", "Closest", "REPEAT", "True", "128"]
+    assert float(line[9]) == pytest.approx(50.0)
+
+
+def test_render_writes_exr_with_sane_values(demo_blend, tmp_path):
+    out = tmp_path / "out.exr"
+    proc = run_blender("-P", script("render.py"), "--", "--out", out, "--filter", "msat", "--sub", 2, 4, "--k", 0.5,
+                       "--res", 64, 36, "--frame", 1, "--jacobian", "analytic", blend=demo_blend)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "parasat render plan:" in proc.stdout and "parasat render time:" in proc.stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.exr"]
+    img = read_exr(out)
+    assert img.shape == (36, 64, 4) and np.all(np.isfinite(img))
+    rgb = img[..., :3]
+    assert rgb.min() >= -1e-6 and rgb.max() <= 1 + 1e-6
+    np.testing.assert_allclose(img[..., 3], 1.0)
+    # grey world: R = G = B everywhere (black/white checker, black world)
+    np.testing.assert_allclose(rgb[..., 0], rgb[..., 1], atol=1e-6)
+    # the top rows look above the horizon: black world; the bottom rows are near checker squares
+    assert rgb[-3:].max() <= 1e-6
+    bottom = rgb[:4, :, 0]
+    assert bottom.max() > 0.9 and bottom.min() < 0.1
+    # towards the horizon the checker averages out to grey (anti-aliasing), not to black/white noise
+    horizon_rows = [j for j in range(36) if rgb[j].max() > 0][-2:]
+    near_horizon = rgb[horizon_rows[0], 16:48, 0]
+    assert abs(near_horizon.mean() - 0.5) < 0.15 and near_horizon.std() < 0.2
+
+
+def test_export_scene_renders_the_same_without_blender(demo_blend, tmp_path):
+    from parasat.render import render
+    from parasat.scene import load_scene
+
+    npz = tmp_path / "scene.npz"
+    proc = run_blender("-P", script("export_scene.py"), "--", "--out", npz, "--res", 32, 18, blend=demo_blend)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    out = tmp_path / "out.exr"
+    proc = run_blender("-P", script("render.py"), "--", "--out", out, "--filter", "sat", "--res", 32, 18,
+                       blend=demo_blend)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    scene = load_scene(npz)
+    assert (scene.camera.resolution_x, scene.camera.resolution_y) == (32, 18)
+    ours = render(scene, "sat").image
+    np.testing.assert_allclose(read_exr(out), ours, atol=1e-6)
+
+
+def test_help_exits_zero(blender_version):
+    proc = run_blender("-P", script("render.py"), "--", "--help")
+    assert proc.returncode == 0, proc.stderr
+    for option in ("--out", "--object", "--filter", "--sub", "--k", "--res", "--frame", "--jacobian"):
+        assert option in proc.stdout
+
+
+@pytest.mark.parametrize("args, code, message", [
+    (["--out", "{tmp}/o.exr", "--filter", "fancy"], 2, "invalid choice: 'fancy'"),
+    (["--filter", "msat"], 2, "the following arguments are required: --out"),
+    (["--out", "{tmp}/o.exr", "--res", "0", "10"], 2, "--res W H must be >= 1"),
+    (["--out", "{tmp}/o.exr", "--object", "Nope"], 1, "no object called 'Nope'"),
+    (["--out", "{tmp}/o.exr", "--object", "Camera"], 1, "active object 'Camera' is a camera, not a mesh"),
+    (["--out", "{tmp}/missing_dir/o.exr"], 1, "does not exist"),
+    (["--out", "{tmp}"], 1, "is a directory"),
+    (["--out", "{tmp}/o.exr", "--res", "9000", "9000"], 1, "exceeds parasat's memory limit"),
+])
+def test_bad_inputs_fail_with_message_and_leave_nothing(demo_blend, tmp_path, args, code, message):
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    proc = run_blender("-P", script("render.py"), "--", *args, blend=demo_blend)
+    assert proc.returncode == code, proc.stdout + proc.stderr
+    assert message in proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_image_file_fails(tmp_path, blender_version):
+    blend = tmp_path / "broken.blend"
+    make = tmp_path / "make.py"
+    make.write_text(
+        "import sys, bpy\n"
+        f"sys.path.insert(0, {os.path.join(REPO, 'blender_scripts')!r})\n"
+        "import make_demo_scene\n"
+        "make_demo_scene.build_demo_scene((16, 9), pack=False)\n"
+        "img = bpy.data.images['checker']\n"
+        "img.source = 'FILE'\n"
+        f"img.filepath = {str(tmp_path / 'gone.png')!r}\n"
+        f"bpy.ops.wm.save_as_mainfile(filepath={str(blend)!r})\n")
+    proc = run_blender("-P", make)
+    assert proc.returncode == 0, proc.stderr
+    out = tmp_path / "o.exr"
+    proc = run_blender("-P", script("render.py"), "--", "--out", out, blend=blend)
+    assert proc.returncode == 1 and "gone.png' is missing" in proc.stderr
+    assert not out.exists()
+
+
+def test_legacy_install_of_the_built_zip(tmp_path, blender_version):
+    """`make addon`'s zip installs in Blender 3.4 as a legacy add-on; the core comes from the bundled wheel."""
+    import subprocess
+
+    dist = tmp_path / "dist"
+    proc = subprocess.run([sys.executable, os.path.join(REPO, "addon", "build_addon.py"), "--dist", str(dist)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    (archive,) = dist.iterdir()
+    probe = tmp_path / "install.py"
+    probe.write_text(
+        "import sys, bpy, addon_utils\n"
+        f"bpy.ops.preferences.addon_install(filepath={str(archive)!r})\n"
+        "mod = addon_utils.enable('parasat_addon', default_set=False)\n"
+        "import parasat\n"
+        "print('RESULT', mod is not None, hasattr(bpy.ops.parasat, 'render'), parasat.__file__)\n"
+        "addon_utils.disable('parasat_addon', default_set=False)\n")
+    env = {"BLENDER_USER_SCRIPTS": str(tmp_path / "scripts"), "BLENDER_USER_CONFIG": str(tmp_path / "config")}
+    proc = run_blender("-P", probe, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    line = [l for l in proc.stdout.splitlines() if l.startswith("RESULT")][0].split()
+    assert line[1:3] == ["True", "True"]
+    assert ".whl" in line[3] and line[3].startswith(str(tmp_path / "scripts")), line[3]
