@@ -1,0 +1,101 @@
+"""Brute-force ground truth for box filters: clip the polygon against every texel.
+
+Independent of parasat's implementation (own wrap mapping, own clipping), slow by
+design (Python loops over texels), for tests only. Any test may import it::
+
+    from oracle import polygon_average, parallelogram_average
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def texel_value(pixels: np.ndarray, wrap: str, i: int, j: int) -> np.ndarray:
+    """Value of unwrapped texel (row i, column j) under *wrap* (pixels (H, W, C))."""
+    h, w = pixels.shape[:2]
+
+    def one(k, n):
+        if wrap == "repeat":
+            return k % n
+        if wrap == "mirror":
+            r = k % (2 * n)
+            return r if r < n else 2 * n - 1 - r
+        if wrap == "extend":
+            return min(max(k, 0), n - 1)
+        if wrap == "clip":
+            return k if 0 <= k < n else None
+        raise ValueError(wrap)
+
+    ii, jj = one(i, h), one(j, w)
+    if ii is None or jj is None:
+        return np.zeros(pixels.shape[2])
+    return pixels[ii, jj].astype(np.float64)
+
+
+def _clip(poly, axis, bound, keep_greater):
+    """Sutherland-Hodgman against the half-plane coordinate[axis] >= / <= bound."""
+    out = []
+    n = len(poly)
+    for k in range(n):
+        a, b = poly[k], poly[(k + 1) % n]
+        ina = (a[axis] >= bound) if keep_greater else (a[axis] <= bound)
+        inb = (b[axis] >= bound) if keep_greater else (b[axis] <= bound)
+        if ina:
+            out.append(a)
+        if ina != inb:
+            t = (bound - a[axis]) / (b[axis] - a[axis])
+            out.append((a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])))
+    return out
+
+
+def _area(poly):
+    s = 0.0
+    for k in range(len(poly)):
+        x0, y0 = poly[k]
+        x1, y1 = poly[(k + 1) % len(poly)]
+        s += x0 * y1 - x1 * y0
+    return 0.5 * s
+
+
+def polygon_integral(pixels, wrap, poly):
+    """Integral (signed by orientation) of the piecewise-constant texture over a
+    convex polygon given as a list of (x, y) in texel units."""
+    pixels = np.asarray(pixels, dtype=np.float64)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    xs = [p[0] for p in poly]
+    ys = [p[1] for p in poly]
+    total = np.zeros(pixels.shape[2])
+    for j in range(math.floor(min(xs)), math.ceil(max(xs))):
+        strip = _clip(_clip(list(poly), 0, float(j), True), 0, float(j + 1), False)
+        if len(strip) < 3:
+            continue
+        sy = [p[1] for p in strip]
+        for i in range(math.floor(min(sy)), math.ceil(max(sy))):
+            cell = _clip(_clip(strip, 1, float(i), True), 1, float(i + 1), False)
+            if len(cell) < 3:
+                continue
+            a = _area(cell)
+            if a != 0.0:
+                total += a * texel_value(pixels, wrap, i, j)
+    return total
+
+
+def polygon_average(pixels, wrap, poly):
+    """Average over a convex polygon (texel units); requires non-zero area."""
+    a = _area(poly)
+    if a == 0.0:
+        raise ValueError("zero-area polygon")
+    return polygon_integral(pixels, wrap, poly) / a
+
+
+def parallelogram_average(pixels, wrap, center, jac):
+    """Average over the pixel parallelogram ``center + J @ [s, t]``, s, t in
+    [-1/2, 1/2] (texel units)."""
+    c = np.asarray(center, dtype=np.float64)
+    J = np.asarray(jac, dtype=np.float64)
+    p, q = J[:, 0] / 2, J[:, 1] / 2
+    poly = [tuple(c - p - q), tuple(c + p - q), tuple(c + p + q), tuple(c - p + q)]
+    return polygon_average(pixels, wrap, poly)
