@@ -173,3 +173,8 @@ def ground_plane_jacobian(delta_px, x_px, focal_px, height, period):
     uv = np.array([h * x_px / d, h * focal_px / d]) / period
     jac = np.array([[h / d, h * x_px / d ** 2], [0.0, h * focal_px / d ** 2]]) / period
     return uv, jac
+
+
+#: msat's agreement with the exact parallelogram integral on general footprints
+#: (values in [0, 1]). Provisional until msat lands; see test docstrings.
+MSAT_TOL = 1e-3

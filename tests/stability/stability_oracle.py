@@ -89,33 +89,52 @@ def bilinear_sample(pixels, wrap, center):
 # ------------------------------------------------------------- rectangle averages
 
 
-def _axis_overlaps(a, b):
-    """Integer cells and overlap lengths of the interval [a, b] (a <= b)."""
-    i0 = math.floor(a)
-    i1 = max(i0, math.ceil(b) - 1)
-    idx = np.arange(i0, i1 + 1, dtype=np.int64)
-    w = np.minimum(idx + 1.0, b) - np.maximum(idx.astype(np.float64), a)
-    return idx, np.maximum(w, 0.0)
+def _axis_weights(a, b, n, wrap):
+    """Wrapped overlap weights (n,) of the interval [a, b] (texel units) with each texel.
+
+    Exact for any interval length: whole periods are counted, only the two ends are
+    fractional, so intervals of 1e12 periods lose no precision. Under ``clip`` the
+    part outside the texture gets no texel (its value is 0); under ``extend`` it is
+    credited to the edge texels.
+    """
+    j = np.arange(n, dtype=np.float64)
+    if not b > a:
+        # zero-width interval (in float64): the point limit, the texel containing a
+        idx, valid = wrap_index(np.array([math.floor(a)]), n, wrap)
+        w = np.zeros(n)
+        w[idx[0]] = 1.0 if valid[0] else 0.0
+        return w
+    if wrap in ("repeat", "mirror"):
+        period = n if wrap == "repeat" else 2 * n
+        ka, kb = math.floor(a / period), math.floor(b / period)
+        ra, rb = a - ka * period, b - kb * period   # exact: whole periods removed
+        cells = [j] if wrap == "repeat" else [j, 2 * n - 1 - j]
+        w = np.zeros(n)
+        for lo in cells:
+            w += (kb - ka) + (np.clip(rb - lo, 0.0, 1.0) - np.clip(ra - lo, 0.0, 1.0))
+        return w
+    w = np.clip(np.minimum(j + 1, b) - np.maximum(j, a), 0.0, None)
+    if wrap == "extend":
+        w[0] += max(0.0, min(b, 0.0) - a)
+        w[-1] += max(0.0, b - max(a, float(n)))
+    return w
 
 
-def rect_average(pixels, wrap, x0, x1, y0, y1, max_cells=4_000_000):
+def rect_average(pixels, wrap, x0, x1, y0, y1):
     """Exact average of the wrapped piecewise-constant texture over one rectangle.
 
-    Corners in texel units; ``x0 < x1`` and ``y0 < y1``. Returns (C,).
+    Corners in texel units; ``x0 <= x1`` and ``y0 <= y1``; any size. A zero-width
+    axis gives the segment / point limit (the texel containing the coordinate, texel j
+    covering [j, j+1)). Returns (C,).
     """
-    cols, wx = _axis_overlaps(x0, x1)
-    rows, wy = _axis_overlaps(y0, y1)
-    if cols.size * rows.size > max_cells:
-        raise ValueError("rectangle too large for the brute-force oracle")
     pixels = np.asarray(pixels, dtype=np.float64)
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
     h, w, _ = pixels.shape
-    r, vr = wrap_index(rows, h, wrap)
-    c, vc = wrap_index(cols, w, wrap)
-    block = pixels[np.ix_(r, c)] * (vr[:, None] & vc[None, :])[..., None]
-    total = np.einsum("i,j,ijc->c", wy, wx, block)
-    return total / (wx.sum() * wy.sum())
+    wx = _axis_weights(x0, x1, w, wrap)
+    wy = _axis_weights(y0, y1, h, wrap)
+    total = np.einsum("i,j,ijc->c", wy, wx, pixels)
+    return total / ((x1 - x0 if x1 > x0 else 1.0) * (y1 - y0 if y1 > y0 else 1.0))
 
 
 def bbox_average(pixels, wrap, center, jac):
@@ -129,11 +148,7 @@ def bbox_average(pixels, wrap, center, jac):
     for c, j in zip(np.asarray(center, float), np.asarray(jac, float)):
         ex = 0.5 * (abs(j[0, 0]) + abs(j[0, 1]))
         ey = 0.5 * (abs(j[1, 0]) + abs(j[1, 1]))
-        if ex > 0 and ey > 0:
-            out.append(rect_average(pixels, wrap, c[0] - ex, c[0] + ex, c[1] - ey, c[1] + ey))
-        else:
-            jj = np.diag([2 * ex, 2 * ey])
-            out.append(footprint_average(pixels, wrap, c[None], jj[None])[0])
+        out.append(rect_average(pixels, wrap, c[0] - ex, c[0] + ex, c[1] - ey, c[1] + ey))
     return np.array(out)
 
 

@@ -44,19 +44,22 @@ def test_polygon_oracle_matches_dense_sampling(wrap):
         assert np.max(np.abs(got - ref)) < 2e-3
 
 
-def test_polygon_oracle_equals_rectangle_oracle_on_boxes():
-    """Case: axis-aligned footprints with fractional corners.
+@pytest.mark.parametrize("wrap", ["repeat", "extend", "clip", "mirror"])
+def test_polygon_oracle_equals_rectangle_oracle_on_boxes(wrap):
+    """Case: axis-aligned footprints with fractional corners, crossing the texture edges
+    and several periods.
 
-    Property: the polygon clipper and the separable overlap-length integral agree.
-    Bound: 1e-13 absolute (two float64 evaluations of the same sum of ~100 terms).
+    Property: the polygon clipper and the separable wrapped-overlap integral (the one
+    the huge-footprint cases use) agree. Bound: 1e-13 absolute (two float64
+    evaluations of the same sum of <= 1e4 terms).
     """
-    pix = _texture(16, 16, 1, seed=3)
+    pix = _texture(8, 8, 1, seed=3)
     rng = np.random.default_rng(4)
     for _ in range(10):
-        c = rng.uniform(0, 16, 2)
-        ex, ey = rng.uniform(0.01, 5, 2)
-        got = so.polygon_average(pix, "repeat", so.parallelogram(c, np.diag([2 * ex, 2 * ey])))
-        ref = so.rect_average(pix, "repeat", c[0] - ex, c[0] + ex, c[1] - ey, c[1] + ey)
+        c = rng.uniform(-10, 18, 2)
+        ex, ey = rng.uniform(0.01, 30, 2)
+        got = so.polygon_average(pix, wrap, so.parallelogram(c, np.diag([2 * ex, 2 * ey])))
+        ref = so.rect_average(pix, wrap, c[0] - ex, c[0] + ex, c[1] - ey, c[1] + ey)
         assert np.max(np.abs(got - ref)) < 1e-13
 
 
