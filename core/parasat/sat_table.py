@@ -1,0 +1,381 @@
+"""Summed-area tables with exact fractional corners under every wrap mode.
+
+Conventions
+-----------
+All coordinates here are in TEXEL units: x = u W along the width, y = v H along the
+height, origin at the bottom-left corner of texel (0, 0); texel (i, j) covers
+[j, j+1) x [i, i+1). The function integrated is the piecewise-constant
+(nearest-texel) texture extended to the whole plane by the texture's wrap mode.
+
+The table
+---------
+``table[i, j, c] = sum_{i' < i, j' < j} (pixels[i', j', c] - offset[c])`` with shape
+(H+1, W+1, C). For float textures ``offset`` is the per-channel mean (centring keeps
+the entries, and so the rounding of small queries, small); the table is accumulated in
+``np.longdouble`` (80-bit on x86) one block of rows at a time and rounded once to
+float64, so each entry is the correctly rounded centred sum (up to ~1e-18 relative
+accumulation error). When every texel value is an integer (8/16-bit textures, or float
+textures holding integers) the offset is the rounded integer mean, and the entries are
+exact integers; for ``texture.integer_pixels`` the table is stored as int64 (exact by
+construction). Both storages hold the same numbers, and every query converts entries to
+float64 before any arithmetic, so the integer and float paths give bit-identical results
+on the same values.
+
+Bilinear interpolation of the table between lattice points is the exact integral of the
+piecewise-constant texture over [0, x] x [0, y] for real x, y in [0, W] x [0, H].
+
+Wrap modes without splitting
+----------------------------
+Per axis, the cumulative integral of the wrapped texture from 0 to X is written as
+``alpha(X) G(r(X)) + kappa(X) G(W)`` with G the in-range cumulative and r in [0, W]:
+
+* repeat: X = m W + r: alpha = 1, kappa = m.
+* mirror (period 2W, odd periods reflected): X = 2W m + t; t <= W: alpha = 1, r = t,
+  kappa = 2m; t > W: alpha = -1, r = 2W - t, kappa = 2m + 2.
+* extend (edge texels continue): X < 0: alpha = X, r = 1 (G(1) is the edge column);
+  0 <= X <= W: alpha = 1, r = X; X > W: alpha = W - X, r = W - 1, kappa = 1 + X - W.
+* clip (zero outside): alpha = 1, r = clamp(X, 0, W), kappa = 0.
+
+The 2-D cumulative is the tensor product
+``C(X, Y) = ax ay S(r, s) + ax ky Row(r) + kx ay Col(s) + kx ky Tot`` with
+``Row(r) = S(r, H)``, ``Col(s) = S(W, s)``, ``Tot = S(W, H)``: one bilinear lookup in the
+2-D table (4 entries) plus two 1-D lookups per point, whatever the number of periods.
+Before evaluating, every query is *shifted* by a whole number of periods chosen from its
+own lower corner (repeat/mirror) or towards the texture (extend: a rectangle entirely
+left of 0 is moved so its right edge is at 0, which leaves its integral unchanged).
+Subtracting a constant from kappa changes C by a function of one coordinate only, which
+cancels in every rectangle, so this is exactly the grouping of the period terms by
+(m1 - m0), (n1 - n0): nothing large cancels, a rectangle 1e9 periods wide costs the
+same four point evaluations as a one-texel one.
+
+Oriented rectangles
+-------------------
+``rect_sum(x0, y0, x1, y1)`` is the ORIENTED integral
+``int_{x0}^{x1} int_{y0}^{y1} f dy dx``: swapping x0 and x1 (or y0 and y1) flips its sign.
+``rect_mean`` divides by the oriented area, so it does not depend on the order.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .texture import Texture
+
+#: Name under which the table is cached on a :class:`~parasat.texture.Texture`.
+TABLE_NAME = "sat"
+
+#: Rows are accumulated in blocks of about this many values (bounds build memory).
+_BUILD_BLOCK_VALUES = 1 << 22
+
+
+def _build_table(values: np.ndarray, offset: np.ndarray, dtype) -> np.ndarray:
+    """Centred summed-area table of ``values`` (H, W, C); see the module docstring."""
+    h, w, c = values.shape
+    table = np.zeros((h + 1, w + 1, c), dtype=dtype)
+    rows = max(1, _BUILD_BLOCK_VALUES // max(1, w * c))
+    if dtype == np.int64:
+        acc_type = np.int64
+    else:
+        acc_type = np.longdouble
+    carry = np.zeros((w, c), dtype=acc_type)
+    off = offset.astype(acc_type)
+    for start in range(0, h, rows):
+        stop = min(h, start + rows)
+        blk = values[start:stop].astype(acc_type)
+        blk -= off
+        np.cumsum(blk, axis=1, out=blk)
+        np.cumsum(blk, axis=0, out=blk)
+        blk += carry
+        carry = blk[-1].copy()
+        table[start + 1:stop + 1, 1:, :] = blk  # one rounding to float64 here
+    return table
+
+
+class SummedAreaTable:
+    """Summed-area table of a :class:`~parasat.texture.Texture`, wrap-aware.
+
+    Build it with :func:`sat_for` (cached on the texture as table ``"sat"``) or
+    :meth:`from_texture`. All coordinates are texel units (x = u W, y = v H).
+
+    Attributes
+    ----------
+    table : ndarray (H+1, W+1, C), float64 or int64
+        Centred cumulative sums (see the module docstring).
+    offset : ndarray (C,) float64
+        The per-channel value subtracted from every texel before summing (the mean,
+        or the rounded integer mean for integer-valued data).
+    exact : bool
+        True when the entries are exact (integer-valued data).
+    wrap : str
+        The texture's wrap mode.
+    """
+
+    def __init__(self, texture: Texture):
+        self.height, self.width, self.channels = texture.shape
+        self.wrap = texture.wrap
+        h, w, c = texture.shape
+        if texture.integer_pixels is not None:
+            vals = texture.integer_pixels.astype(np.int64)
+            offset = np.rint(texture.pixels.mean(axis=(0, 1))).astype(np.int64)
+            self.table = _build_table(vals, offset, np.int64)
+            self.offset = offset.astype(np.float64)
+            self.exact = True
+        else:
+            px = texture.pixels
+            integral = bool(np.all(np.abs(px) < 2.0 ** 31)) and bool(np.all(px == np.rint(px)))
+            mean = px.mean(axis=(0, 1))
+            offset = np.rint(mean) if integral else mean
+            self.table = _build_table(px, offset, np.float64)
+            self.offset = np.asarray(offset, dtype=np.float64)
+            self.exact = integral
+        self.table.setflags(write=False)
+        # Flat (lattice point, channel) view for np.take; 1-D margins (small copies).
+        self._flat = self.table.reshape(-1, c)
+        self._row = np.ascontiguousarray(self.table[h, :, :], dtype=np.float64)  # S(x, H), (W+1, C)
+        self._col = np.ascontiguousarray(self.table[:, w, :], dtype=np.float64)  # S(W, y), (H+1, C)
+        self._tot = self._row[w].copy()
+        self.value_min, self.value_max = texture.value_range
+        if self.wrap == "clip":
+            self.value_min = np.minimum(self.value_min, 0.0)
+            self.value_max = np.maximum(self.value_max, 0.0)
+
+    @classmethod
+    def from_texture(cls, texture: Texture) -> "SummedAreaTable":
+        """Build the table of *texture* (use :func:`sat_for` to get the cached one)."""
+        return cls(texture)
+
+    # ------------------------------------------------------------- per axis
+    def _axis(self, x: np.ndarray, n: int):
+        """Per-axis decomposition ``(alpha, r, kappa)`` of the cumulative at *x*.
+
+        ``int_0^x g(wrap(t)) dt = alpha G(r) + kappa G(n)`` with r in [0, n]; kappa is
+        None when it is identically zero (clip).
+        """
+        wrap = self.wrap
+        if wrap == "repeat":
+            k = np.floor(x / n)
+            r = x - k * n
+            low = r < 0
+            high = r > n
+            if low.any() or high.any():
+                k = np.where(low, k - 1, np.where(high, k + 1, k))
+                r = x - k * n
+                np.clip(r, 0.0, n, out=r)
+            return None, r, k
+        if wrap == "mirror":
+            k = np.floor(x / (2 * n))
+            t = x - k * (2 * n)
+            np.clip(t, 0.0, 2.0 * n, out=t)
+            upper = t > n
+            alpha = np.where(upper, -1.0, 1.0)
+            r = np.where(upper, 2.0 * n - t, t)
+            kappa = 2.0 * k + 2.0 * upper
+            return alpha, r, kappa
+        if wrap == "extend":
+            left = x < 0
+            right = x > n
+            alpha = np.where(left, x, np.where(right, n - x, 1.0))
+            r = np.where(left, min(1.0, n), np.where(right, n - 1.0, x))
+            kappa = np.where(right, 1.0 + x - n, 0.0)
+            return alpha, r, kappa
+        # clip
+        return None, np.clip(x, 0.0, n), None
+
+    def shift_for(self, lo: np.ndarray, hi: np.ndarray, axis: int) -> np.ndarray:
+        """Whole-period shift (texel units) for a query spanning [lo, hi] along *axis*.
+
+        Adding the returned shift to every coordinate of a query (rectangle or
+        footprint) whose extent along *axis* is [lo, hi] leaves its integral unchanged
+        and brings it near the texture: repeat/mirror move lo into the first period,
+        extend moves a query lying entirely outside onto the edge. Zero for clip.
+        """
+        n = self.width if axis == 0 else self.height
+        lo = np.asarray(lo, dtype=np.float64)
+        hi = np.asarray(hi, dtype=np.float64)
+        if self.wrap == "repeat":
+            return -n * np.floor(lo / n)
+        if self.wrap == "mirror":
+            return -2.0 * n * np.floor(lo / (2.0 * n))
+        if self.wrap == "extend":
+            return np.where(hi < 0, -hi, np.where(lo > n, n - lo, 0.0))
+        return np.zeros(np.broadcast(lo, hi).shape)
+
+    # ---------------------------------------------------------- cumulative
+    def cumulative(self, x, y) -> np.ndarray:
+        """Centred cumulative ``C(x, y)`` at points in texel units, shape ``x.shape + (C,)``.
+
+        ``C`` integrates ``pixels - offset`` (inside the texture for clip) from the
+        origin; rectangle sums are ``C(x1,y1) - C(x0,y1) - C(x1,y0) + C(x0,y0)``. Points
+        should already be shifted with :meth:`shift_for` (precision, not correctness).
+        Reads 4 entries of the 2-D table per point (plus 1-D margins).
+        """
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        shape = np.broadcast(x, y).shape
+        x = np.broadcast_to(x, shape).ravel()
+        y = np.broadcast_to(y, shape).ravel()
+        w, h, c = self.width, self.height, self.channels
+        ax, r, kx = self._axis(x, w)
+        ay, s, ky = self._axis(y, h)
+        j = np.minimum(r.astype(np.intp), w - 1)
+        i = np.minimum(s.astype(np.intp), h - 1)
+        fx = (r - j)[:, None]
+        fy = (s - i)[:, None]
+        base = i * (w + 1) + j
+        flat = self._flat
+        e00 = flat.take(base, axis=0)
+        e01 = flat.take(base + 1, axis=0)
+        e10 = flat.take(base + (w + 1), axis=0)
+        e11 = flat.take(base + (w + 2), axis=0)
+        if flat.dtype != np.float64:
+            e00, e01, e10, e11 = (e.astype(np.float64) for e in (e00, e01, e10, e11))
+        gx = 1.0 - fx
+        out = (1.0 - fy) * (gx * e00 + fx * e01) + fy * (gx * e10 + fx * e11)
+        axv = None if ax is None else ax[:, None]
+        ayv = None if ay is None else ay[:, None]
+        if axv is not None:
+            out *= axv
+        if ayv is not None:
+            out *= ayv
+        if ky is not None:
+            row = self._row
+            rowv = (1.0 - fx) * row.take(j, axis=0) + fx * row.take(j + 1, axis=0)
+            t = rowv * ky[:, None]
+            if axv is not None:
+                t *= axv
+            out += t
+        if kx is not None:
+            col = self._col
+            colv = (1.0 - fy) * col.take(i, axis=0) + fy * col.take(i + 1, axis=0)
+            t = colv * kx[:, None]
+            if ayv is not None:
+                t *= ayv
+            out += t
+            if ky is not None:
+                out += (kx * ky)[:, None] * self._tot
+        return out.reshape(shape + (c,))
+
+    # ---------------------------------------------------------- rectangles
+    def _prep(self, x0, y0, x1, y1):
+        x0, y0, x1, y1 = (np.asarray(a, dtype=np.float64) for a in (x0, y0, x1, y1))
+        shape = np.broadcast(x0, y0, x1, y1).shape
+        x0, y0, x1, y1 = (np.broadcast_to(a, shape).ravel() for a in (x0, y0, x1, y1))
+        if not (np.isfinite(x0).all() and np.isfinite(x1).all() and np.isfinite(y0).all() and np.isfinite(y1).all()):
+            raise ValueError("rectangle corners must be finite")
+        return shape, x0, y0, x1, y1
+
+    def _centred_rect(self, x0, y0, x1, y1):
+        sx = self.shift_for(np.minimum(x0, x1), np.maximum(x0, x1), 0)
+        sy = self.shift_for(np.minimum(y0, y1), np.maximum(y0, y1), 1)
+        xs = np.stack([x0 + sx, x1 + sx], axis=1)
+        ys = np.stack([y0 + sy, y1 + sy], axis=1)
+        cum = self.cumulative(xs[:, [1, 0, 1, 0]], ys[:, [1, 1, 0, 0]])  # (N, 4, C)
+        return (cum[:, 0] - cum[:, 1]) - (cum[:, 2] - cum[:, 3])
+
+    def _offset_area(self, x0, y0, x1, y1):
+        """Oriented area over which ``offset`` is added back (the clipped area for clip)."""
+        if self.wrap == "clip":
+            w, h = self.width, self.height
+            return (np.clip(x1, 0, w) - np.clip(x0, 0, w)) * (np.clip(y1, 0, h) - np.clip(y0, 0, h))
+        return (x1 - x0) * (y1 - y0)
+
+    def rect_sum(self, x0, y0, x1, y1) -> np.ndarray:
+        """Exact oriented integral of the wrapped texture over rectangles.
+
+        Parameters
+        ----------
+        x0, y0, x1, y1 : array_like, broadcastable, texel units
+            Opposite corners; any real values, any number of periods wide.
+
+        Returns
+        -------
+        ndarray, shape ``broadcast_shape + (C,)``, float64
+            ``int_{x0}^{x1} int_{y0}^{y1} f(x, y) dy dx`` (sign flips with x0 <-> x1 or
+            y0 <-> y1). O(1) per rectangle: 16 entries of the 2-D table.
+
+        Raises
+        ------
+        ValueError
+            If a corner is not finite.
+        """
+        shape, x0, y0, x1, y1 = self._prep(x0, y0, x1, y1)
+        out = self._centred_rect(x0, y0, x1, y1)
+        out += self._offset_area(x0, y0, x1, y1)[:, None] * self.offset
+        return out.reshape(shape + (self.channels,))
+
+    def rect_mean(self, x0, y0, x1, y1) -> np.ndarray:
+        """Average of the wrapped texture over rectangles (texel units).
+
+        Independent of corner order. Axes narrower than one texel are evaluated as the
+        overlap-weighted average of the (at most two) whole texel columns/rows they
+        touch, which is an identity for the piecewise-constant texture and keeps full
+        relative precision for tiny rectangles. A zero-width axis therefore gives the
+        limit: the average along the segment (one zero axis) or the point sample of
+        the texel containing the point (both), with texel j covering [j, j+1).
+
+        Returns
+        -------
+        ndarray, shape ``broadcast_shape + (C,)``, float64
+        """
+        shape, x0, y0, x1, y1 = self._prep(x0, y0, x1, y1)
+        xl, xh = np.minimum(x0, x1), np.maximum(x0, x1)
+        yl, yh = np.minimum(y0, y1), np.maximum(y0, y1)
+        out = np.empty((xl.size, self.channels))
+        thin_x = (xh - xl) < 1.0
+        thin_y = (yh - yl) < 1.0
+        thin = thin_x | thin_y
+        wide = ~thin
+        if wide.any():
+            a, b, cc, d = xl[wide], yl[wide], xh[wide], yh[wide]
+            area = (cc - a) * (d - b)
+            res = self._centred_rect(a, b, cc, d) / area[:, None]
+            res += (self._offset_area(a, b, cc, d) / area)[:, None] * self.offset
+            out[wide] = res
+        if thin.any():
+            out[thin] = self._thin_mean(xl[thin], yl[thin], xh[thin], yh[thin], thin_x[thin], thin_y[thin])
+        return out.reshape(shape + (self.channels,))
+
+    @staticmethod
+    def _pieces(lo, hi, thin):
+        """Up to two pieces per axis: (start, end, weight) arrays of shape (n, 2)."""
+        j = np.floor(lo)
+        width = hi - lo
+        safe = np.where(width > 0, width, 1.0)
+        w1 = np.where(width > 0, (np.minimum(hi, j + 1.0) - lo) / safe, 1.0)
+        w2 = np.where(width > 0, np.maximum(hi - (j + 1.0), 0.0) / safe, 0.0)
+        starts = np.stack([np.where(thin, j, lo), j + 1.0], axis=1)
+        ends = np.stack([np.where(thin, j + 1.0, hi), j + 2.0], axis=1)
+        weights = np.stack([np.where(thin, w1, 1.0), np.where(thin, w2, 0.0)], axis=1)
+        return starts, ends, weights
+
+    def _thin_mean(self, xl, yl, xh, yh, thin_x, thin_y):
+        sx, ex, wx = self._pieces(xl, xh, thin_x)
+        sy, ey, wy = self._pieces(yl, yh, thin_y)
+        a = np.repeat(sx, 2, axis=1)
+        cc = np.repeat(ex, 2, axis=1)
+        b = np.tile(sy, (1, 2))
+        d = np.tile(ey, (1, 2))
+        wgt = np.repeat(wx, 2, axis=1) * np.tile(wy, (1, 2))  # (n, 4)
+        area = (cc - a) * (d - b)
+        a, b, cc, d, area = (v.ravel() for v in (a, b, cc, d, area))
+        means = self._centred_rect(a, b, cc, d) / area[:, None]
+        means += (self._offset_area(a, b, cc, d) / area)[:, None] * self.offset
+        means = means.reshape(xl.size, 4, self.channels)
+        return np.einsum("nk,nkc->nc", wgt, means)
+
+    def clip_range(self, values: np.ndarray) -> np.ndarray:
+        """Clip averages into the texture's value range, in place, and return them.
+
+        Averages of the texture cannot leave [min, max] (with 0 included under clip);
+        this only removes rounding overshoots of order 1e-16 relative.
+        """
+        np.clip(values, self.value_min, self.value_max, out=values)
+        return values
+
+    def __repr__(self) -> str:
+        kind = "int64" if self.table.dtype == np.int64 else "float64"
+        return f"SummedAreaTable({self.width}x{self.height}x{self.channels}, {kind}, wrap={self.wrap!r})"
+
+
+def sat_for(texture: Texture) -> SummedAreaTable:
+    """The (cached) :class:`SummedAreaTable` of *texture*, built on first use as ``"sat"``."""
+    return texture.table(TABLE_NAME, SummedAreaTable.from_texture)
