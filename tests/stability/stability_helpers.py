@@ -126,7 +126,8 @@ def check_invariants(result, tex, *, rerun=None, oracle=None, atol=0.0, rtol=0.0
         limit = atol + rtol * np.abs(oracle)
         worst = int(np.argmax((err - limit).max(axis=-1)))
         assert (err <= limit).all(), (
-            f"oracle mismatch {err.max():.3g} > bound (atol={atol:g}, rtol={rtol:g}) at footprint {worst}: "
+            f"oracle mismatch {err[worst].max():.3g} > bound {np.broadcast_to(limit, err.shape)[worst].max():.3g} "
+            f"({int((err > limit).any(axis=-1).sum())} of {err.shape[0]} footprints) at footprint {worst}: "
             f"got {result[worst]}, want {oracle[worst]}{where}")
     if rerun is not None:
         again = rerun(tex)
@@ -175,6 +176,28 @@ def ground_plane_jacobian(delta_px, x_px, focal_px, height, period):
     return uv, jac
 
 
-#: msat's agreement with the exact parallelogram integral on general footprints
-#: (values in [0, 1]). Provisional until msat lands; see test docstrings.
-MSAT_TOL = 1e-3
+
+def msat_bound(jac_tx, value_spread, subdivisions=(8, 4), k=0.5):
+    """Per-footprint bound on |msat - exact parallelogram average| (msat's design error).
+
+    msat replaces each corner triangle (axis-aligned legs Lx, Ly) by ``Sub`` strips
+    whose tops cross the hypotenuse at their mid-points: in every strip the area
+    wrongly subtracted equals the area wrongly kept, two triangles of area
+    (Lx/Sub)(Ly/Sub)/8. So the integral is off by at most
+    ``(max - min) * Lx Ly / (8 Sub)`` per triangle; the four triangles' Lx Ly/2 sum to
+    at most T - S (box minus parallelogram), giving
+
+        |msat - exact| <= (max - min) (T - S) / (4 Sub S)  (+ 1e-12 rounding),
+
+    with Sub = I where S/T <= k, else J (msat's defaults (8, 4), k = 0.5). Axis-aligned
+    footprints have T = S: the bound is the rounding term alone. The degenerate
+    regime (S <= 1e-9 T) is not covered (its reference is the segment limit).
+    """
+    j = np.asarray(jac_tx, dtype=np.float64).reshape(-1, 2, 2)
+    a = np.abs(j)
+    t_area = (a[:, 0, 0] + a[:, 0, 1]) * (a[:, 1, 0] + a[:, 1, 1])
+    s_area = np.abs(j[:, 0, 0] * j[:, 1, 1] - j[:, 0, 1] * j[:, 1, 0])
+    sub = np.where(s_area <= k * t_area, subdivisions[0], subdivisions[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        b = np.where(s_area > 0, value_spread * (t_area - s_area) / (4 * sub * s_area), np.inf)
+    return b + 1e-12

@@ -16,7 +16,7 @@ import pytest
 import parasat
 import stability_oracle as so
 from stability_helpers import (BOX_METHODS, METHODS, check_invariants, grazing_jacobian, ground_plane_jacobian,
-                               random_pixels, reference, run, texture)
+                               msat_bound, random_pixels, reference, run, texture)
 
 #: Oracle-agreement bounds on general (non-degenerate) footprints, values in [0, 1].
 #: exact/sat: 1e-12, float64 rounding of O(1e5) table terms of magnitude <= W = 16,
@@ -45,11 +45,6 @@ def _grazing_reference(method):
     return reference(method, tex, c, j)
 
 
-def msat_tol():
-    from stability_helpers import MSAT_TOL
-    return MSAT_TOL
-
-
 @pytest.mark.parametrize("method", METHODS)
 def test_grazing_affine_footprints(method):
     """Case: analytic footprints of a plane at 89 .. 89.9999 degrees (anisotropy 57 ..
@@ -58,16 +53,21 @@ def test_grazing_affine_footprints(method):
     Property: finite, within [min, max], deterministic, constant reproduced to 1e-12;
     point/bilinear/sat/exact equal their brute-force definitions (exact: the clipped
     cell integral of the parallelogram, up to 1.4e6 cells; sat: its bounding box);
-    msat equals the exact integral to its stated accuracy.
+    msat equals the exact integral to within its staircase design error.
 
     Bound: exact/sat 1e-12 (float64 rounding of O(1e5) table terms <= 16, area >= 1);
-    bilinear 1e-13; point exact; msat MSAT_TOL (see stability_helpers); mipmap and ewa:
+    bilinear 1e-13; point exact; msat ``msat_bound`` = (max-min)(T-S)/(4 Sub S) + 1e-12,
+    the staircase's mis-assigned area (stability_helpers.msat_bound); mipmap and ewa:
     invariants only (no closed form; their limits are checked in the huge cases).
     """
     tex, c, j = _grazing_case()
     got = run(tex, method, c, j)
     ref = _grazing_reference(method if method != "msat" else "exact")
-    atol = msat_tol() if method == "msat" else TOL.get(method, 0.0)
+    if method == "msat":
+        lo, hi = tex.value_range
+        atol = msat_bound(j, float((hi - lo).max()))[:, None]
+    else:
+        atol = TOL.get(method, 0.0)
     check_invariants(got, tex, rerun=lambda t: run(t, method, c, j), oracle=ref, atol=atol, label=method)
 
 
@@ -124,7 +124,8 @@ def test_horizon_sequence(method):
         elif method in BOX_METHODS and small:
             ref[k] = reference("exact" if method == "msat" else method, tex, center_tx[k:k + 1],
                                jac_tx[k:k + 1])[0]
-            atol[k] = msat_tol() if method == "msat" else TOL[method]
+            atol[k] = (msat_bound(jac_tx[k], float(np.ptp(tex.pixels)))[0] if method == "msat"
+                       else TOL[method])
         elif method in BOX_METHODS:
             if method == "sat":
                 ex, ey = np.abs(jp).sum(axis=1)

@@ -20,7 +20,7 @@ import pytest
 
 import parasat
 import stability_oracle as so
-from stability_helpers import (MSAT_TOL, METHODS, check_invariants, random_pixels, reference, rotation, run,
+from stability_helpers import (METHODS, check_invariants, random_pixels, reference, rotation, run,
                                texture)
 
 WRAPS = ("repeat", "extend", "clip", "mirror")
