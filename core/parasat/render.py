@@ -55,7 +55,8 @@ class RenderResult:
     seconds : float, wall-clock time of :func:`render` including planning.
     stats : dict
         What actually ran: ``stages_run`` (list), ``tables_built`` (list of
-        ``"texture:table"``), ``pixels``, ``pixels_covered``, ``pixels_filtered``
+        ``"texture:table"``, built during this render), ``tables_existing`` (tables the
+        visible textures already had before this render; reused if the method needs them), ``pixels``, ``pixels_covered``, ``pixels_filtered``
         (footprints sent to the filter or quad integrator), ``pixels_magnified``
         (footprints within one texel), ``pixels_bilinear`` (magnified pixels given
         bilinear), ``pixels_clamped`` (Jacobian clamped), ``pixels_jacobian_fallback``,
@@ -201,6 +202,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, jac
     mat_info = {m["index"]: m for m in plan.materials}
     textures = {i: scene.materials[i].image.texture for i in mat_info if scene.materials[i].image is not None}
     built_before = {id(t): len(t.tables_built) for t in textures.values()}
+    existing = [f"{t.name}:{n}" for t in {id(t): t for t in textures.values()}.values() for n in t.tables_built]
     stats = {"pixels": width * height, "pixels_covered": 0, "pixels_filtered": 0, "pixels_magnified": 0,
              "pixels_bilinear": 0, "pixels_clamped": 0, "pixels_jacobian_fallback": 0, "pixels_lit": 0,
              "pixels_alpha": 0, "pixels_constant": 0, "jacobian_evaluations": None,
@@ -242,6 +244,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, jac
             new = tex.tables_built[built_before.pop(id(tex)):]
             tables_built.extend(f"{tex.name}:{n}" for n in new)
     stats["tables_built"] = tables_built
+    stats["tables_existing"] = existing
     stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
                                        "alpha", "world") if s in ran]
     stats["seconds_by_stage"] = {k_: round(v, 6) for k_, v in timing.items()}
