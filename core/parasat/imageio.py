@@ -43,7 +43,8 @@ def linear_to_srgb(values):
     """Encode linear values with the sRGB transfer function (inverse of
     :func:`srgb_to_linear`); input is clipped to [0, 1] first. Returns float64."""
     c = np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0)
-    return np.where(c <= 0.0031308, c * 12.92, 1.055 * np.power(np.maximum(c, 0.0031308), 1.0 / 2.4) - 0.055)
+    out = np.where(c <= 0.0031308, c * 12.92, 1.055 * np.power(np.maximum(c, 0.0031308), 1.0 / 2.4) - 0.055)
+    return np.clip(out, 0.0, 1.0)
 
 
 # ------------------------------------------------------------ atomic writes
