@@ -29,7 +29,7 @@ class ParasatSettings(bpy.types.PropertyGroup):
 
     method: EnumProperty(name="Filter", items=FILTER_ITEMS, default="msat",
                          description="Texture filter used over each pixel's footprint")
-    sub_i: IntProperty(name="Sub I", default=2, min=1, max=64,
+    sub_i: IntProperty(name="Sub I", default=8, min=1, max=64,
                        description="Subdivisions per corner triangle when S/T <= k (thin footprints)")
     sub_j: IntProperty(name="Sub J", default=4, min=1, max=64,
                        description="Subdivisions per corner triangle when S/T > k")
