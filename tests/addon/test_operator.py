@@ -233,3 +233,44 @@ def test_registration():
     assert bpy.types.PARASAT_PT_render.bl_context == "render"
     assert bpy.types.PARASAT_OT_render.bl_label == "Render Active Mesh"
     assert "parasat" in bpy.types.Scene.bl_rna.properties
+
+
+def test_setting_defaults_follow_the_core(clean):
+    from parasat.filters import msat
+
+    s = clean.scene.parasat
+    assert (s.sub_i, s.sub_j) == tuple(msat.DEFAULT_SUBDIVISIONS)
+    assert s.k == pytest.approx(msat.DEFAULT_K)
+    assert s.method == "msat" and s.jacobian == "analytic" and s.image_name == "parasat_render"
+    from parasat.filters import METHODS
+
+    assert [item.identifier for item in s.bl_rna.properties["method"].enum_items] == list(METHODS)
+
+
+def test_job_in_a_thread_cancels_between_tiles(clean):
+    """What the interactive (modal) path does: the core render in a thread, Esc sets the flag."""
+    import threading
+
+    from addon import extract, operators
+
+    textured_scene(resolution=(32, 32))
+    ex = extract.build_scene(clean, clean.scene.parasat)
+    job = operators.RenderJob(ex, {"method": "exact", "jacobian": "analytic", "tile_size": 4}, "x", "")
+    first_tile = threading.Event()
+    resume = threading.Event()
+    progress = []
+
+    def on_progress(fraction):
+        progress.append(fraction)
+        first_tile.set()
+        resume.wait(timeout=60)
+
+    job._progress = on_progress
+    thread = threading.Thread(target=job.run, kwargs={"record_warnings": False})
+    thread.start()
+    assert first_tile.wait(timeout=60)
+    job.cancel_requested = True  # Esc in the modal handler
+    resume.set()
+    thread.join(timeout=60)
+    assert not thread.is_alive() and job.done and job.cancelled and job.result is None
+    assert progress == [pytest.approx(1 / 64)]
