@@ -95,8 +95,8 @@ def _load_scene(args):
             raise _Usage(f"scene file not found: {path}")
         try:
             scene = Scene.load(path)
-        except (OSError, ValueError, KeyError) as exc:
-            raise _Usage(f"cannot read scene {path}: {exc}") from exc
+        except Exception as exc:  # corrupt zip, missing entries, bad header: all mean "unreadable"
+            raise _Usage(f"cannot read scene {path}: {type(exc).__name__}: {exc}") from exc
         if args.res is not None:
             scene.camera.resolution_x, scene.camera.resolution_y = args.res
     else:

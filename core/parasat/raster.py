@@ -29,13 +29,19 @@ decides overlaps). Triangles are two-sided (no back-face culling, as Cycles).
 Footprint clamp
 ---------------
 At silhouettes and the horizon the footprint grows without bound (``1/w -> 0``).
-Every Jacobian entry is clamped to ``+-max_footprint`` UV units per pixel (default
-:data:`MAX_FOOTPRINT_UV` = 1.0, i.e. a pixel spans at most one whole texture period
-along each texture axis per screen axis). Entries are clipped individually with
-their sign kept, so a long thin footprint keeps its small extent. For a periodic
-texture a footprint of one period already averages to (nearly) the texture mean, so
-the clamp changes little in the image while bounding the work of filters whose cost
-grows with the footprint (exact, EWA). Clamped pixels are counted.
+Each column of the Jacobian (the image of one pixel edge in UV) is scaled down,
+keeping its direction, until neither of its entries exceeds ``max_footprint`` UV
+units per pixel (default :data:`MAX_FOOTPRINT_UV` = 64 texture periods); non-finite
+entries are first replaced by ``+-max_footprint``. Scaling whole columns instead of
+clipping entries matters: clipping only the large entry of a grazing footprint
+rotates it, and the average over a few periods along the wrong direction leaves
+visible moire (checker plane at 128 x 96, msat, far field 80-110 m: standard
+deviation 0.16 with entrywise clipping at 1 UV, 0.057 with column scaling at 1 UV,
+0.004 at 64 UV, the same as unclamped). For
+a periodic texture a footprint of 64 periods averages to the texture mean within
+about 1/64, so the clamp does not change the image visibly while bounding the work
+of filters whose cost grows with the footprint (exact, EWA). Clamped pixels are
+counted in the render stats.
 """
 from __future__ import annotations
 
@@ -49,7 +55,7 @@ from .errors import SceneError
 from .scene import Scene
 
 #: Default clamp of each Jacobian entry, UV units (texture periods) per pixel.
-MAX_FOOTPRINT_UV = 1.0
+MAX_FOOTPRINT_UV = 64.0
 
 #: Barycentric tolerance for the pixel-centre inside test (closes cracks on shared edges).
 EDGE_EPS = 1e-9
@@ -475,20 +481,30 @@ class Samples:
 
 
 def clamp_jacobian(jac, max_footprint: float = MAX_FOOTPRINT_UV):
-    """Clamp Jacobian entries to ``+-max_footprint`` UV units per pixel.
+    """Limit the footprint: scale each Jacobian column so no entry exceeds
+    ``max_footprint`` UV units per pixel, keeping the column's direction.
 
-    Non-finite entries become ``+max_footprint`` (NaN) or keep their sign (Inf).
+    Non-finite entries are first replaced by ``+max_footprint`` (NaN) or
+    ``+-max_footprint`` (Inf).
+
+    Parameters
+    ----------
+    jac : array_like (n, 2, 2), ``[[du/dx, du/dy], [dv/dx, dv/dy]]``.
+    max_footprint : float > 0.
 
     Returns
     -------
     jac : ndarray (n, 2, 2), clamped copy.
-    clamped : ndarray (n,) bool, True where any entry was changed.
+    clamped : ndarray (n,) bool, True where the footprint was changed.
     """
     jac = np.asarray(jac, dtype=np.float64)
-    bad = ~np.isfinite(jac) | (np.abs(jac) > max_footprint)
+    bad = ~np.isfinite(jac)
     out = np.nan_to_num(jac, nan=max_footprint, posinf=max_footprint, neginf=-max_footprint)
-    out = np.clip(out, -max_footprint, max_footprint)
-    return out, bad.any(axis=(1, 2)) if bad.ndim == 3 else bad.reshape(bad.shape[0], -1).any(axis=1)
+    peak = np.abs(out).max(axis=1, keepdims=True)  # (n, 1, 2): largest entry of each column
+    scale = np.where(peak > max_footprint, max_footprint / np.where(peak > 0, peak, 1.0), 1.0)
+    out = out * scale
+    clamped = (scale < 1.0).reshape(out.shape[0], -1).any(axis=1) | bad.reshape(out.shape[0], -1).any(axis=1)
+    return out, clamped
 
 
 def surface_samples(geom: Geometry, tri, x, y, jacobian: str = "analytic", central_step: float = 0.5,

@@ -179,9 +179,13 @@ def test_jacobian_clamp_counts_horizon_pixels():
     _, _, _, _, smp = covered(geom, max_footprint=0.5)
     assert smp.clamped.any() and not smp.clamped.all()
     assert np.abs(smp.jacobian).max() <= 0.5
-    j, c = raster.clamp_jacobian(np.array([[[np.nan, np.inf], [-np.inf, 0.1]]]), 2.0)
-    np.testing.assert_array_equal(j, [[[2.0, 2.0], [-2.0, 0.1]]])
-    assert c.tolist() == [True]
+    j, c = raster.clamp_jacobian(np.array([[[np.nan, np.inf], [-np.inf, 0.1]],
+                                           [[0.5, 8.0], [0.25, -4.0]],
+                                           [[0.5, 1.0], [0.25, -2.0]]]), 2.0)
+    np.testing.assert_array_equal(j[0], [[2.0, 2.0], [-2.0, 0.1]])
+    np.testing.assert_array_equal(j[1], [[0.5, 2.0], [0.25, -1.0]])  # column scaled, direction kept
+    np.testing.assert_array_equal(j[2], [[0.5, 1.0], [0.25, -2.0]])
+    assert c.tolist() == [True, True, False]
 
 
 def test_tiles_cover_the_image_and_binning_is_complete():
