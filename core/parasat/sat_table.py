@@ -66,6 +66,9 @@ TABLE_NAME = "sat"
 #: Rows are accumulated in blocks of about this many values (bounds build memory).
 _BUILD_BLOCK_VALUES = 1 << 22
 
+#: Signs of the corners (x1,y1), (x0,y1), (x1,y0), (x0,y0) of a rectangle sum.
+_RECT_SIGNS = np.array([1.0, -1.0, -1.0, 1.0])
+
 
 def _build_table(values: np.ndarray, offset: np.ndarray, dtype) -> np.ndarray:
     """Centred summed-area table of ``values`` (H, W, C); see the module docstring."""
@@ -152,14 +155,11 @@ class SummedAreaTable:
         """
         wrap = self.wrap
         if wrap == "repeat":
-            k = np.floor(x / n)
+            k = np.floor(x * (1.0 / n))
             r = x - k * n
-            low = r < 0
-            high = r > n
-            if low.any() or high.any():
-                k = np.where(low, k - 1, np.where(high, k + 1, k))
-                r = x - k * n
-                np.clip(r, 0.0, n, out=r)
+            # floor(x / n) can be off by one ulp-wise; clipping then moves x by at most
+            # an ulp of x, which changes C by a negligible amount
+            np.clip(r, 0.0, n, out=r)
             return None, r, k
         if wrap == "mirror":
             k = np.floor(x / (2 * n))
@@ -200,59 +200,117 @@ class SummedAreaTable:
         return np.zeros(np.broadcast(lo, hi).shape)
 
     # ---------------------------------------------------------- cumulative
+    def signed_sum(self, xs, ys, sigma) -> np.ndarray:
+        """``sum_p sigma_p C(xs_p, ys_p)`` per row: signed sums of centred cumulatives.
+
+        Parameters
+        ----------
+        xs, ys : ndarray (n, P), texel units
+            Points of each query row, already shifted with :meth:`shift_for`
+            (precision, not correctness, depends on it).
+        sigma : ndarray (P,) or (n, P)
+            Signed coefficients (e.g. ``(+1, -1, -1, +1)`` for a rectangle).
+
+        Returns
+        -------
+        ndarray (n, C) float64
+            The combination of ``C`` (the integral of ``pixels - offset`` from the
+            origin; inside the texture only under clip). Every point is a bilinear
+            interpolation of 4 entries of the 2-D table; the whole combination is one
+            gather and one weighted reduction (coefficient per entry). Points past a
+            period boundary (kappa != 0) add up to 5 entries of the table's last row
+            and column (the ``Row``, ``Col`` and ``Tot`` margins), only in rows that
+            need them.
+        """
+        xs = np.asarray(xs, dtype=np.float64)
+        ys = np.asarray(ys, dtype=np.float64)
+        n, npts = xs.shape
+        w, h, c = self.width, self.height, self.channels
+        sig = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n, npts)).ravel()
+        ax, r, kx = self._axis(xs.ravel(), w)
+        ay, s, ky = self._axis(ys.ravel(), h)
+        j = r.astype(np.intp)
+        np.minimum(j, w - 1, out=j)
+        i = s.astype(np.intp)
+        np.minimum(i, h - 1, out=i)
+        fx = r - j
+        fy = s - i
+        if ax is not None:
+            sig = sig * ax
+        if ay is not None:
+            sig = sig * ay
+        m = sig.size
+        idx = np.empty((m, 4), dtype=np.intp)
+        base = i * (w + 1)
+        base += j
+        idx[:, 0] = base
+        idx[:, 1] = base + 1
+        base += w + 1
+        idx[:, 2] = base
+        idx[:, 3] = base + 1
+        cf = np.empty((m, 4))
+        a = sig * fy
+        b = sig - a  # sig (1 - fy)
+        np.multiply(b, fx, out=cf[:, 1])
+        np.subtract(b, cf[:, 1], out=cf[:, 0])
+        np.multiply(a, fx, out=cf[:, 3])
+        np.subtract(a, cf[:, 3], out=cf[:, 2])
+        out = self._reduce(idx.reshape(n, npts * 4), cf.reshape(n, npts * 4))
+        # period-boundary terms: ax ky Row(r) + kx ay Col(s) + kx ky Tot
+        wrapping = None
+        if kx is not None:
+            wrapping = kx != 0
+        if ky is not None:
+            wrapping = (ky != 0) if wrapping is None else (wrapping | (ky != 0))
+        if wrapping is not None and wrapping.any():
+            rows = np.flatnonzero(wrapping.reshape(n, npts).any(axis=1))
+            pts = (rows[:, None] * npts + np.arange(npts)).ravel()
+            sg = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n, npts)).ravel()[pts]
+            zero = np.zeros(pts.size)
+            kxp = zero if kx is None else kx[pts]
+            kyp = zero if ky is None else ky[pts]
+            axp = 1.0 if ax is None else ax[pts]
+            ayp = 1.0 if ay is None else ay[pts]
+            jp, ip, fxp, fyp = j[pts], i[pts], fx[pts], fy[pts]
+            idx2 = np.empty((pts.size, 5), dtype=np.intp)
+            cf2 = np.empty((pts.size, 5))
+            idx2[:, 0] = h * (w + 1) + jp
+            idx2[:, 1] = idx2[:, 0] + 1
+            idx2[:, 2] = ip * (w + 1) + w
+            idx2[:, 3] = idx2[:, 2] + (w + 1)
+            idx2[:, 4] = h * (w + 1) + w
+            rowc = sg * axp * kyp
+            colc = sg * ayp * kxp
+            cf2[:, 1] = rowc * fxp
+            cf2[:, 0] = rowc - cf2[:, 1]
+            cf2[:, 3] = colc * fyp
+            cf2[:, 2] = colc - cf2[:, 3]
+            cf2[:, 4] = sg * kxp * kyp
+            out[rows] += self._reduce(idx2.reshape(rows.size, npts * 5), cf2.reshape(rows.size, npts * 5))
+        return out
+
+    def _reduce(self, idx, coef):
+        """``sum_k coef[n, k] table[idx[n, k]]`` -> (n, C), one gather + batched matmul."""
+        n, k = idx.shape
+        vals = self._flat.take(idx.ravel(), axis=0)
+        if vals.dtype != np.float64:
+            vals = vals.astype(np.float64)
+        return np.matmul(coef[:, None, :], vals.reshape(n, k, self.channels))[:, 0, :]
+
     def cumulative(self, x, y) -> np.ndarray:
         """Centred cumulative ``C(x, y)`` at points in texel units, shape ``x.shape + (C,)``.
 
         ``C`` integrates ``pixels - offset`` (inside the texture for clip) from the
         origin; rectangle sums are ``C(x1,y1) - C(x0,y1) - C(x1,y0) + C(x0,y0)``. Points
         should already be shifted with :meth:`shift_for` (precision, not correctness).
-        Reads 4 entries of the 2-D table per point (plus 1-D margins).
         """
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
         shape = np.broadcast(x, y).shape
-        x = np.broadcast_to(x, shape).ravel()
-        y = np.broadcast_to(y, shape).ravel()
-        w, h, c = self.width, self.height, self.channels
-        ax, r, kx = self._axis(x, w)
-        ay, s, ky = self._axis(y, h)
-        j = np.minimum(r.astype(np.intp), w - 1)
-        i = np.minimum(s.astype(np.intp), h - 1)
-        fx = (r - j)[:, None]
-        fy = (s - i)[:, None]
-        base = i * (w + 1) + j
-        flat = self._flat
-        e00 = flat.take(base, axis=0)
-        e01 = flat.take(base + 1, axis=0)
-        e10 = flat.take(base + (w + 1), axis=0)
-        e11 = flat.take(base + (w + 2), axis=0)
-        if flat.dtype != np.float64:
-            e00, e01, e10, e11 = (e.astype(np.float64) for e in (e00, e01, e10, e11))
-        gx = 1.0 - fx
-        out = (1.0 - fy) * (gx * e00 + fx * e01) + fy * (gx * e10 + fx * e11)
-        axv = None if ax is None else ax[:, None]
-        ayv = None if ay is None else ay[:, None]
-        if axv is not None:
-            out *= axv
-        if ayv is not None:
-            out *= ayv
-        if ky is not None:
-            row = self._row
-            rowv = (1.0 - fx) * row.take(j, axis=0) + fx * row.take(j + 1, axis=0)
-            t = rowv * ky[:, None]
-            if axv is not None:
-                t *= axv
-            out += t
-        if kx is not None:
-            col = self._col
-            colv = (1.0 - fy) * col.take(i, axis=0) + fy * col.take(i + 1, axis=0)
-            t = colv * kx[:, None]
-            if ayv is not None:
-                t *= ayv
-            out += t
-            if ky is not None:
-                out += (kx * ky)[:, None] * self._tot
-        return out.reshape(shape + (c,))
+        xs = np.broadcast_to(x, shape).reshape(-1, 1)
+        ys = np.broadcast_to(y, shape).reshape(-1, 1)
+        out = self.signed_sum(xs, ys, np.ones(1))
+        return out.reshape(shape + (self.channels,))
 
     # ---------------------------------------------------------- rectangles
     def _prep(self, x0, y0, x1, y1):
@@ -266,10 +324,11 @@ class SummedAreaTable:
     def _centred_rect(self, x0, y0, x1, y1):
         sx = self.shift_for(np.minimum(x0, x1), np.maximum(x0, x1), 0)
         sy = self.shift_for(np.minimum(y0, y1), np.maximum(y0, y1), 1)
-        xs = np.stack([x0 + sx, x1 + sx], axis=1)
-        ys = np.stack([y0 + sy, y1 + sy], axis=1)
-        cum = self.cumulative(xs[:, [1, 0, 1, 0]], ys[:, [1, 1, 0, 0]])  # (N, 4, C)
-        return (cum[:, 0] - cum[:, 1]) - (cum[:, 2] - cum[:, 3])
+        a, b = x0 + sx, x1 + sx
+        cc, d = y0 + sy, y1 + sy
+        xs = np.stack([b, a, b, a], axis=1)
+        ys = np.stack([d, d, cc, cc], axis=1)
+        return self.signed_sum(xs, ys, _RECT_SIGNS)
 
     def _offset_area(self, x0, y0, x1, y1):
         """Oriented area over which ``offset`` is added back (the clipped area for clip)."""

@@ -22,12 +22,18 @@ where the outside part is covered by axis-aligned rectangles, each one SAT query
 * when both products are zero the parallelogram is its box: the result is computed by
   :func:`parasat.filters.sat.box_mean`, bit for bit the ``sat`` filter.
 
-Adjacent strips share SAT corners: per triangle the cumulative ``C`` is evaluated at the
-``Sub + 1`` points on the anchoring leg and ``2 Sub`` points on the staircase top
-(``3 Sub + 1``), and strip sums are differences of those. Per footprint that is
-``4 (box) + 4 (3 Sub + 1) + 8 (two rectangles)`` point evaluations of 4 SAT entries each:
-``table_reads = 48 Sub + 64``. The rectangle corners are evaluated for every footprint
-(zero rectangles when absent) to keep the arrays regular.
+Adjacent strips share SAT corners: the whole sum is one signed combination
+``sum_p sigma_p C(point_p)`` of the cumulative C (box corners +-1, rectangle corners,
+staircase corners), evaluated as one gather with a coefficient per SAT entry
+(:meth:`parasat.sat_table.SummedAreaTable.signed_sum`). Along each triangle's anchoring
+leg the strips' shared corners cancel (telescoping, coefficient 0) except the two ends,
+so a triangle needs ``2 Sub + 2`` points (fewer than the ``3 Sub + 1`` of evaluating
+every strip corner once); the two opposite triangles are the point reflections of the
+other two. Per footprint: 4 box corners + 4 (2 Sub + 2) staircase points (+ 8 corners of
+the two interior-vertex rectangles in the same-sign case), 4 SAT entries each:
+``table_reads = 32 Sub + 48`` (``+ 32`` same-sign). Footprints that cross a period
+boundary read up to 5 more entries per point from the table's last row/column (the
+period terms); ``table_reads`` sees only the Jacobian and does not count those.
 
 Adaptivity: ``Sub = I`` where ``S / T <= k`` (thin or strongly sheared footprints, where
 the box is a poor stand-in) and ``Sub = J`` otherwise; ``subdivisions=(I, J)``, ``k``.
@@ -73,10 +79,11 @@ DEGENERATE_RATIO = 1e-9
 MAX_SUBDIVISIONS = 256
 
 #: Corner points evaluated per sub-chunk (bounds temporary memory).
-_POINTS_PER_CHUNK = 1 << 18
+_POINTS_PER_CHUNK = 1 << 16
 
 _SP = np.array([-1.0, 1.0, 1.0, -1.0])
 _SQ = np.array([-1.0, -1.0, 1.0, 1.0])
+_RECT = np.array([1.0, -1.0, -1.0, 1.0])
 
 
 def _check_options(subdivisions, k):
@@ -115,110 +122,111 @@ def _classify(jac):
     return p2, q2, ex, ey, s_area, t_area, axis, degen, small, general
 
 
-def _geometry(p, q, ex, ey, sub):
-    """Corner offsets (relative to the centre) of every SAT point a footprint needs.
+def _geometry(p, q, ex, ey, sub, rects):
+    """Points (offsets from the centre) and signed coefficients of a footprint's sum.
 
-    Returns ``dx, dy`` of shape (n, M) with M = 12 sub + 16 and the signs needed by
-    :func:`_combine`: ``sign_tri`` (n, 4), ``sign_rect`` (n, 2).
+    ``sum_p sigma_p C(c + (dx_p, dy_p))`` is box sum - rectangles - staircases, for
+    cumulative functions C. Per footprint: 4 box corners; per triangle the two ends of
+    the anchoring leg (the strips' shared corners there telescope) and the 2 Sub
+    staircase top corners; with ``rects`` the 8 corners of the two interior-vertex
+    rectangles (same-sign case). Returns ``dx, dy, sigma`` of shape (n, P),
+    P = 4 + 4 (2 Sub + 2) (+ 8).
     """
     n = p.shape[0]
     px, py, qx, qy = p[:, 0], p[:, 1], q[:, 0], q[:, 1]
-    vx = _SP[None, :] * px[:, None] + _SQ[None, :] * qx[:, None]  # (n, 4)
+    vx = _SP[None, :] * px[:, None] + _SQ[None, :] * qx[:, None]  # (n, 4) vertices
     vy = _SP[None, :] * py[:, None] + _SQ[None, :] * qy[:, None]
     spq = (_SP * _SQ)[None, :]
-    x_ext = spq * (px * qx)[:, None] >= 0
-    y_ext = spq * (py * qy)[:, None] >= 0
+    y_ext = spq * (py * qy)[:, None] >= 0  # vertex is extreme in y (on a box side)
     nxt = [1, 2, 3, 0]
-    ax_, ay_ = vx, vy
     bx_, by_ = vx[:, nxt], vy[:, nxt]
     prod = np.stack([px * py, qx * qy, px * py, qx * qy], axis=1)
     pos = prod > 0
-    rx = np.where(pos, bx_, ax_)
-    ry = np.where(pos, ay_, by_)
-    along_x = np.where(pos, y_ext, y_ext[:, nxt])
+    rx = np.where(pos, bx_, vx)  # right-angle corner of edge e's triangle
+    ry = np.where(pos, vy, by_)
+    along_x = np.where(pos, y_ext, y_ext[:, nxt])  # horizontal leg on a box side
     e_is_a = pos == along_x
-    exx = np.where(e_is_a, ax_, bx_)
-    exy = np.where(e_is_a, ay_, by_)
-    fxx = np.where(e_is_a, bx_, ax_)
-    fxy = np.where(e_is_a, by_, ay_)
+    exx = np.where(e_is_a, vx, bx_)
+    exy = np.where(e_is_a, vy, by_)
+    fxx = np.where(e_is_a, bx_, vx)
+    fxy = np.where(e_is_a, by_, vy)
     ra = np.where(along_x, rx, ry)
     rb = np.where(along_x, ry, rx)
     length = np.where(along_x, exx, exy) - ra
     height = np.where(along_x, fxy, fxx) - rb
+    # edges 2, 3 are the point reflections of edges 0, 1 through the centre: their
+    # staircases are the negated offsets with the same signs
+    ra, rb, length, height, along_x = ra[:, :2], rb[:, :2], length[:, :2], height[:, :2], along_x[:, :2]
     frac = np.arange(sub + 1) / sub
-    t = ra[..., None] + frac * length[..., None]  # (n, 4, sub+1)
     lam = (np.arange(sub) + 0.5) / sub
-    bk = rb[..., None] + (1.0 - lam) * height[..., None]  # (n, 4, sub)
-    rbb = np.broadcast_to(rb[..., None], t.shape)
+    ta = np.empty((n, 2, 2 * sub + 2))
+    tb = np.empty((n, 2, 2 * sub + 2))
+    ta[..., 0] = ra
+    ta[..., 1] = ra + length
+    t = ra[..., None] + frac * length[..., None]  # strip edges along the leg
+    ta[..., 2:sub + 2] = t[..., :-1]
+    ta[..., sub + 2:] = t[..., 1:]
+    tb[..., 0] = rb
+    tb[..., 1] = rb
+    bk = rb[..., None] + (1.0 - lam) * height[..., None]  # strip tops
+    tb[..., 2:sub + 2] = bk
+    tb[..., sub + 2:] = bk
+    sgn = np.sign(length) * np.sign(height)
+    tsig = np.empty((n, 2, 2 * sub + 2))
+    tsig[..., 0] = -sgn
+    tsig[..., 1] = sgn
+    tsig[..., 2:sub + 2] = sgn[..., None]
+    tsig[..., sub + 2:] = -sgn[..., None]
     ax3 = along_x[..., None]
-
-    def xy(a, b):
-        return np.where(ax3, a, b).reshape(n, -1), np.where(ax3, b, a).reshape(n, -1)
-
-    base = xy(t, rbb)
-    tl = xy(t[..., :-1], bk)
-    tr = xy(t[..., 1:], bk)
-    sign_tri = np.sign(length) * np.sign(height)
-    # interior-vertex rectangles (same-sign case), zero rectangles otherwise
-    same = (px * py) * (qx * qy) > 0
-    v0 = np.where(px * qx < 0, 0, 1)
-    vs = np.stack([v0, v0 + 2], axis=1)  # (n, 2)
-    rows = np.arange(n)[:, None]
-    vxr, vyr = vx[rows, vs], vy[rows, vs]
-    ixa, ixb = (vs + 3) % 4, (vs + 1) % 4
-    axr, ayr = vx[rows, ixa], vy[rows, ixa]
-    bxr, byr = vx[rows, ixb], vy[rows, ixb]
-    pp = (px * py > 0)[:, None]
-    kx = np.where(pp, bxr, axr)
-    ky = np.where(pp, ayr, byr)
-    kx = np.where(same[:, None], kx, vxr)
-    ky = np.where(same[:, None], ky, vyr)
-    sign_rect = np.sign(kx - vxr) * np.sign(ky - vyr)
-    rect_x = np.stack([kx, vxr, kx, vxr], axis=2).reshape(n, -1)
-    rect_y = np.stack([ky, ky, vyr, vyr], axis=2).reshape(n, -1)
-    box_x = np.stack([ex, -ex, ex, -ex], axis=1)
-    box_y = np.stack([ey, ey, -ey, -ey], axis=1)
-    dx = np.concatenate([box_x, base[0], tl[0], tr[0], rect_x], axis=1)
-    dy = np.concatenate([box_y, base[1], tl[1], tr[1], rect_y], axis=1)
-    return dx, dy, sign_tri, sign_rect
+    half_x = np.where(ax3, ta, tb).reshape(n, -1)
+    half_y = np.where(ax3, tb, ta).reshape(n, -1)
+    tri_x = np.concatenate([half_x, -half_x], axis=1)
+    tri_y = np.concatenate([half_y, -half_y], axis=1)
+    tsig = tsig.reshape(n, -1)
+    tsig = np.concatenate([tsig, tsig], axis=1)
+    parts_x = [np.stack([ex, -ex, ex, -ex], axis=1), tri_x]
+    parts_y = [np.stack([ey, ey, -ey, -ey], axis=1), tri_y]
+    parts_s = [np.broadcast_to(_RECT, (n, 4)), tsig]
+    if rects:
+        same = (px * py) * (qx * qy) > 0
+        v0 = np.where(px * qx < 0, 0, 1)
+        vs = np.stack([v0, v0 + 2], axis=1)  # the two interior vertices
+        rows = np.arange(n)[:, None]
+        vxr, vyr = vx[rows, vs], vy[rows, vs]
+        ia, ib = (vs + 3) % 4, (vs + 1) % 4
+        pp = (px * py > 0)[:, None]
+        kx = np.where(pp, vx[rows, ib], vx[rows, ia])  # box corner of the rectangle
+        ky = np.where(pp, vy[rows, ia], vy[rows, ib])
+        kx = np.where(same[:, None], kx, vxr)
+        ky = np.where(same[:, None], ky, vyr)
+        sign_rect = -(np.sign(kx - vxr) * np.sign(ky - vyr))
+        parts_x.append(np.stack([kx, vxr, kx, vxr], axis=2).reshape(n, -1))
+        parts_y.append(np.stack([ky, ky, vyr, vyr], axis=2).reshape(n, -1))
+        parts_s.append((sign_rect[:, :, None] * _RECT).reshape(n, -1))
+    return np.concatenate(parts_x, axis=1), np.concatenate(parts_y, axis=1), np.concatenate(parts_s, axis=1)
 
 
-def _combine(cv, sub, sign_tri, sign_rect):
-    """Box sum minus rectangles and staircases from cumulative values cv (n, M, K)."""
-    n, _, kch = cv.shape
-    o = 4
-    nb = 4 * (sub + 1)
-    base = cv[:, o:o + nb].reshape(n, 4, sub + 1, kch)
-    o += nb
-    tl = cv[:, o:o + 4 * sub].reshape(n, 4, sub, kch)
-    o += 4 * sub
-    tr = cv[:, o:o + 4 * sub].reshape(n, 4, sub, kch)
-    o += 4 * sub
-    rc = cv[:, o:o + 8].reshape(n, 2, 4, kch)
-    box = (cv[:, 0] - cv[:, 1]) - (cv[:, 2] - cv[:, 3])
-    strips = (tr - base[:, :, 1:]) - (tl - base[:, :, :-1])
-    tri = np.einsum("ne,nek->nk", sign_tri, strips.sum(axis=2))
-    rect = np.einsum("nr,nrk->nk", sign_rect, (rc[:, :, 0] - rc[:, :, 1]) - (rc[:, :, 2] - rc[:, :, 3]))
-    return box - rect - tri
+def _npoints(sub, rects):
+    return 4 + 4 * (2 * sub + 2) + (8 if rects else 0)
 
 
-def _general(sat, center, p, q, ex, ey, s_area, sub):
-    """msat on footprints whose box exceeds a texel (SAT cumulative at every corner)."""
-    dx, dy, sign_tri, sign_rect = _geometry(p, q, ex, ey, sub)
+def _general(sat, center, p, q, ex, ey, s_area, sub, rects):
+    """msat on footprints whose box exceeds a texel (SAT cumulative at every point)."""
+    dx, dy, sig = _geometry(p, q, ex, ey, sub, rects)
     cx = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
     cy = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
-    xs = cx[:, None] + dx
-    ys = cy[:, None] + dy
-    cv = sat.cumulative(xs, ys)
+    dx += cx[:, None]
+    dy += cy[:, None]
+    tot = sat.signed_sum(dx, dy, sig)
     if sat.wrap == "clip":
         w, h = sat.width, sat.height
-        cov = ((np.clip(xs, 0, w) - np.clip(cx, 0, w)[:, None])
-               * (np.clip(ys, 0, h) - np.clip(cy, 0, h)[:, None]))
-        cv = np.concatenate([cv, cov[..., None]], axis=2)
-        tot = _combine(cv, sub, sign_tri, sign_rect) / s_area[:, None]
-        return tot[:, :-1] + tot[:, -1:] * sat.offset
-    tot = _combine(cv, sub, sign_tri, sign_rect)
-    return tot / s_area[:, None] + sat.offset
+        cov = ((np.clip(dx, 0, w) - np.clip(cx, 0, w)[:, None])
+               * (np.clip(dy, 0, h) - np.clip(cy, 0, h)[:, None]))
+        covsum = np.einsum("np,np->n", sig, cov)
+        return (tot + covsum[:, None] * sat.offset) / s_area[:, None]
+    tot /= s_area[:, None]
+    tot += sat.offset
+    return tot
 
 
 def _small(texture, center, p, q, ex, ey, sub):
@@ -226,7 +234,7 @@ def _small(texture, center, p, q, ex, ey, sub):
 
     Returns (values (n, C), weight sums (n,)).
     """
-    dx, dy, sign_tri, sign_rect = _geometry(p, q, ex, ey, sub)
+    dx, dy, sig = _geometry(p, q, ex, ey, sub, True)
     cx, cy = center[:, 0], center[:, 1]
     jlo = np.floor(cx - ex)
     ilo = np.floor(cy - ey)
@@ -235,7 +243,7 @@ def _small(texture, center, p, q, ex, ey, sub):
     ox = [np.clip(dx, bx[c], bx[c + 1]) - np.clip(0.0, bx[c], bx[c + 1]) for c in (0, 1)]
     oy = [np.clip(dy, by[r], by[r + 1]) - np.clip(0.0, by[r], by[r + 1]) for r in (0, 1)]
     cv = np.stack([oy[0] * ox[0], oy[0] * ox[1], oy[1] * ox[0], oy[1] * ox[1]], axis=2)
-    wts = _combine(cv, sub, sign_tri, sign_rect)  # (n, 4): cells (r, c) = 00, 01, 10, 11
+    wts = np.einsum("np,npk->nk", sig, cv)  # (n, 4): cells (r, c) = 00, 01, 10, 11
     rows = floor_index(ilo)[:, None] + np.array([0, 0, 1, 1])
     cols = floor_index(jlo)[:, None] + np.array([0, 1, 0, 1])
     vals = fetch(texture.pixels, texture.wrap, rows, cols)  # (n, 4, C)
@@ -328,16 +336,19 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
     if axis.any():
         out[axis] = _sat.box_mean(sat, center[axis], ex[axis], ey[axis])
     subs = np.where(s_area <= kf * t_area, i_sub, j_sub)
+    same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
     for sub in sorted({i_sub, j_sub}):
-        for mask, kind in ((general, "general"), (small, "small")):
+        groups = (("general", general & same, True), ("general", general & ~same, False),
+                  ("small", small, True))
+        for kind, mask, rects in groups:
             sel = np.flatnonzero(mask & (subs == sub))
             if sel.size == 0:
                 continue
-            step = max(1, _POINTS_PER_CHUNK // (12 * sub + 16))
+            step = max(1, _POINTS_PER_CHUNK // _npoints(sub, rects))
             for start in range(0, sel.size, step):
                 idx = sel[start:start + step]
                 if kind == "general":
-                    out[idx] = _general(sat, center[idx], p[idx], q[idx], ex[idx], ey[idx], s_area[idx], sub)
+                    out[idx] = _general(sat, center[idx], p[idx], q[idx], ex[idx], ey[idx], s_area[idx], sub, rects)
                 else:
                     vals, wsum = _small(texture, center[idx], p[idx], q[idx], ex[idx], ey[idx], sub)
                     out[idx] = vals
@@ -355,17 +366,19 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
 
 
 def table_reads(jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K) -> np.ndarray:
-    """Texture-table entries read per footprint.
+    """Texture-table entries read per footprint (float64 array (N,)).
 
-    General footprints: ``48 Sub + 64`` SAT entries (``4 (12 Sub + 16)``); axis-aligned:
-    as :func:`parasat.filters.sat.table_reads`; small (inside 2 x 2 texels): 4 texels;
-    degenerate: 16 per segment piece (``max(16, 4 Sub)`` pieces).
+    General footprints: ``32 Sub + 48`` SAT entries, ``+ 32`` when the two interior
+    rectangles exist; axis-aligned: as :func:`parasat.filters.sat.table_reads`; small
+    (inside 2 x 2 texels): 4 texels; degenerate: as ``sat`` per segment piece
+    (``max(16, 4 Sub)`` pieces). Period-boundary margin reads are not counted.
     """
     i_sub, j_sub, kf = _check_options(subdivisions, k)
     jac = np.asarray(jacobian, dtype=np.float64)
-    _, _, ex, ey, s_area, t_area, axis, degen, small, general = _classify(jac)
+    p, q, ex, ey, s_area, t_area, axis, degen, small, general = _classify(jac)
     subs = np.where(s_area <= kf * t_area, i_sub, j_sub).astype(np.float64)
-    reads = np.where(general, 48.0 * subs + 64.0, 0.0)
+    same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
+    reads = np.where(general, 32.0 * subs + 48.0 + 32.0 * same, 0.0)
     reads = np.where(axis, _sat.table_reads(jac), reads)
     reads = np.where(small, 4.0, reads)
     reads = np.where(degen, 16.0 * np.maximum(16.0, 4.0 * subs), reads)
