@@ -48,6 +48,18 @@ def linear_to_srgb(values):
 
 
 # ------------------------------------------------------------ atomic writes
+def file_mode(path) -> int:
+    """Permission bits for a file written to *path*: those of the existing file, else
+    ``0o666`` minus the process umask (what ``open(path, "w")`` would give; the
+    temporary file of an atomic write starts as 0o600)."""
+    try:
+        return os.stat(path).st_mode & 0o7777
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
+
+
 def _atomic_write(path, write_fn, suffix):
     """Call ``write_fn(tmp_path)`` then move the result to *path* atomically."""
     path = os.fspath(path)
@@ -62,6 +74,7 @@ def _atomic_write(path, write_fn, suffix):
     os.close(fd)
     try:
         write_fn(tmp)
+        os.chmod(tmp, file_mode(path))
         os.replace(tmp, path)
     except BaseException as exc:
         try:

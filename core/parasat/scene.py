@@ -262,6 +262,9 @@ def save_scene(scene: Scene, path) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez_compressed(fh, **arrays)
+        from .imageio import file_mode  # mkstemp files are 0o600: give the usual permissions
+
+        os.chmod(tmp, file_mode(path))
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

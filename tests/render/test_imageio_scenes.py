@@ -130,6 +130,21 @@ def test_failed_write_leaves_existing_file_and_no_temp(tmp_path, monkeypatch):
     assert q.read_bytes() == before and leftovers(tmp_path) == []
 
 
+def test_written_files_get_normal_permissions(tmp_path):
+    mask = os.umask(0o022)
+    try:
+        write_png(tmp_path / "a.png", np.zeros((2, 2, 4)))
+        write_exr(tmp_path / "a.exr", np.zeros((2, 2, 4)))
+        builtin("checker-plane", (4, 3)).save(tmp_path / "s.npz")
+        for name in ("a.png", "a.exr", "s.npz"):
+            assert (tmp_path / name).stat().st_mode & 0o777 == 0o644, name
+        os.chmod(tmp_path / "a.png", 0o640)  # an existing file keeps its mode
+        write_png(tmp_path / "a.png", np.ones((2, 2, 4)))
+        assert (tmp_path / "a.png").stat().st_mode & 0o777 == 0o640
+    finally:
+        os.umask(mask)
+
+
 def test_unwritable_destination_raises_output_error(tmp_path):
     missing = tmp_path / "no" / "such" / "dir" / "x.png"
     with pytest.raises(OutputError, match="x.png"):
