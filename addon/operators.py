@@ -20,6 +20,7 @@ import bpy
 
 from . import extract, output
 from .core_import import ensure_core
+from .properties import DEFAULT_IMAGE_NAME
 
 
 def render_options(settings) -> dict:
@@ -184,7 +185,7 @@ class PARASAT_OT_render(bpy.types.Operator):
             return None
         for text in extraction.warnings + [str(w.message) for w in caught]:
             self.report({"WARNING"}, f"parasat: {text}")
-        if image_name != (settings.image_name.strip() or extract_default_name()):
+        if image_name != (settings.image_name.strip() or DEFAULT_IMAGE_NAME):
             self.report({"INFO"}, f"parasat: image {settings.image_name!r} is yours, so the render goes to "
                                   f"{image_name!r}")
         for text in getattr(plan, "warnings", []) or []:
@@ -256,7 +257,11 @@ class PARASAT_OT_render(bpy.types.Operator):
                 return {"PASS_THROUGH"}
             self._thread.join()
             self._cleanup(context)
-            return self._finish(context, job)
+            try:
+                return self._finish(context, job)
+            except Exception as exc:  # never leave the operator stuck in the running state
+                self.report({"ERROR"}, _error_text(exc))
+                return {"CANCELLED"}
         return {"PASS_THROUGH"}
 
     def cancel(self, context):
@@ -266,12 +271,6 @@ class PARASAT_OT_render(bpy.types.Operator):
             job.cancel_requested = True
             self._thread.join()
         self._cleanup(context)
-
-
-def extract_default_name():
-    from .properties import DEFAULT_IMAGE_NAME
-
-    return DEFAULT_IMAGE_NAME
 
 
 CLASSES = (PARASAT_OT_render,)

@@ -274,3 +274,70 @@ def test_job_in_a_thread_cancels_between_tiles(clean):
     thread.join(timeout=60)
     assert not thread.is_alive() and job.done and job.cancelled and job.result is None
     assert progress == [pytest.approx(1 / 64)]
+
+
+class _Event:
+    def __init__(self, type, value="NOTHING"):
+        self.type, self.value = type, value
+
+
+def _fake_modal_operator(context, job, thread):
+    """Stand-in ``self`` for PARASAT_OT_render.modal (Blender operators cannot be instantiated
+    outside an operator call, and pip bpy has no window to run a real modal loop)."""
+    import types
+
+    from addon import operators
+
+    fake = types.SimpleNamespace(_job=job, _thread=thread, _timer=None, reports=[], statuses=[])
+    fake.report = lambda kind, msg: fake.reports.append((set(kind), msg))
+    fake._status = lambda ctx, text: fake.statuses.append(text)
+    fake._cleanup = lambda ctx: fake.statuses.append("cleanup")
+    fake._finish = lambda ctx, j: operators.finish(ctx, j, fake.report)
+    return fake
+
+
+def _drive_modal(context, fake, first_events=()):
+    from addon.operators import PARASAT_OT_render
+
+    for event in first_events:
+        assert PARASAT_OT_render.modal(fake, context, event) == {"RUNNING_MODAL"}
+    for _ in range(100000):
+        result = PARASAT_OT_render.modal(fake, context, _Event("TIMER"))
+        if result != {"PASS_THROUGH"}:
+            return result
+        fake._thread.join(timeout=0.01)
+    raise AssertionError("modal loop did not finish")
+
+
+@pytest.mark.parametrize("press_esc", [False, True])
+def test_modal_loop_finishes_or_cancels(clean, press_esc):
+    import threading
+
+    from addon import extract, operators
+
+    textured_scene(resolution=(32, 32))
+    _render_once(clean)
+    before = snapshot_images()
+    ex = extract.build_scene(clean, clean.scene.parasat)
+    gate = threading.Event()
+    job = operators.RenderJob(ex, {"method": "exact", "jacobian": "analytic", "tile_size": 8}, "parasat_render", "")
+    job._progress = lambda f: (setattr(job, "progress", f), gate.wait(timeout=60))
+    thread = threading.Thread(target=job.run, kwargs={"record_warnings": False})
+    thread.start()
+    fake = _fake_modal_operator(clean, job, thread)
+    if press_esc:  # while the first tile is held back
+        assert operators.PARASAT_OT_render.modal(fake, clean, _Event("ESC", "PRESS")) == {"RUNNING_MODAL"}
+        assert job.cancel_requested
+    gate.set()
+    result = _drive_modal(clean, fake)
+    assert "cleanup" in fake.statuses
+    if press_esc:
+        assert result == {"CANCELLED"} and job.cancelled
+        assert any("cancelled" in msg for _, msg in fake.reports)
+        after = snapshot_images()
+        for name in before:
+            np.testing.assert_array_equal(after[name], before[name])
+    else:
+        assert result == {"FINISHED"} and not job.cancelled
+        assert tuple(bpy.data.images["parasat_render"].size) == (32, 32)
+        np.testing.assert_array_equal(image_pixels(bpy.data.images["parasat_render"]), job.result.image)
