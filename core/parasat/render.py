@@ -16,6 +16,10 @@ Shading
   W/m^2 (E = power cos(theta)); POINT and SPOT ``power`` is watts, radiant intensity
   power / (4 pi) W/sr (E = power cos(theta) / (4 pi r^2)); SPOT multiplies by
   Blender's cone falloff ``smoothstep((cos a - cos(size/2)) / ((1 - cos(size/2)) blend))``.
+  Sun and point conventions were checked against Cycles (bpy 4.5, no bounces):
+  a 3 W/m^2 sun over white gives 0.9549 (3/pi), a 100 W point light 2 m above gives
+  the 1/(4 pi^2 r^2) falloff averaged over the view; the spot blend curve is not
+  verified.
 * Colour: texture channels 1 -> grey, 2 -> grey + alpha, 3 -> RGB, 4+ -> RGBA;
   8/16-bit textures are divided by their integer maximum; untextured materials use
   ``base_color``. Surface alpha = texture alpha x material alpha.
@@ -189,8 +193,17 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, jac
         plan = make_plan(scene, method, subdivisions=subdivisions, k=k, jacobian=jacobian,
                          central_step=central_step, magnification=magnification, tile_size=tile_size,
                          max_footprint=max_footprint)
+    else:
+        mismatch = [name for name, a, b in (("method", method, plan.method), ("jacobian", jacobian, plan.jacobian),
+                                            ("tile_size", tile_size, plan.options["tile_size"]))
+                    if a != b]
+        if mismatch or plan.geometry is None:
+            raise ValueError(f"the plan passed to render() was made with different settings "
+                             f"({', '.join(mismatch) or 'no geometry'}); make it with the same arguments")
     geom = plan.geometry
     cam = scene.camera
+    if plan.options.get("central_step") is not None:
+        central_step = plan.options["central_step"]
     width, height = geom.width, geom.height
     transparent = plan.film_transparent
     world = np.append(scene.world_color, 1.0)

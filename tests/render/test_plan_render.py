@@ -234,3 +234,13 @@ def test_jacobian_modes_agree_where_linearisation_is_good():
     d_quad = np.abs(par - quad)[cov].max()
     assert 0 < d_quad < 0.05
     assert np.abs(par - cen)[cov].max() < 0.05
+
+
+def test_render_refuses_a_plan_made_with_other_settings():
+    need("point", "bilinear")
+    scene, _ = slanted_plane_scene()
+    plan = make_plan(scene, "point")
+    with pytest.raises(ValueError, match="method"):
+        render(scene, "bilinear", plan=plan)
+    with pytest.raises(ValueError, match="jacobian"):
+        render(scene, "point", jacobian="quad", plan=plan)
