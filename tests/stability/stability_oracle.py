@@ -197,34 +197,44 @@ def _clip_halfplane(points, axis, bound, keep_ge):
 
 
 def _shoelace(points):
-    x, y = points[..., 0], points[..., 1]
+    """Areas of polygons (M, K, 2), taken relative to each polygon's first vertex so that
+    a tiny polygon far from the origin keeps full relative precision."""
+    rel = points - points[:, :1, :]
+    x, y = rel[..., 0], rel[..., 1]
     return 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1))
 
 
 def parallelogram(center, jac):
     """The four vertices (4, 2) of the footprint ``c + J [s, t]``, in order."""
-    c = np.asarray(center, dtype=np.float64)
+    return np.asarray(center, dtype=np.float64)[None, :] + parallelogram_offsets(jac)
+
+
+def parallelogram_offsets(jac):
+    """Vertices (4, 2) of ``J [s, t]`` relative to the footprint centre."""
     p = 0.5 * np.asarray(jac, dtype=np.float64)[:, 0]
     q = 0.5 * np.asarray(jac, dtype=np.float64)[:, 1]
-    return np.array([c - p - q, c + p - q, c + p + q, c - p + q])
+    return np.array([-p - q, p - q, p + q, -p + q])
 
 
-def polygon_cells(poly, max_cells=3_000_000, chunk=20_000):
-    """Exact areas of a convex polygon (K, 2) inside every integer cell it touches.
+def polygon_cells(poly, origin=(0.0, 0.0), max_cells=3_000_000, chunk=20_000):
+    """Exact areas of a convex polygon inside every integer cell it touches.
 
-    Returns ``rows, cols, areas`` (1-D arrays). The polygon is first clipped to
-    each unit column, then each column piece to each unit cell, in coordinates
-    local to the cell so areas are accurate to ~1e-16 of a cell.
+    ``poly`` (K, 2) holds the vertices relative to ``origin`` (so that a tiny footprint
+    keeps its shape exactly: no ``c + p`` rounding). Returns ``rows, cols, areas``.
+    The polygon is clipped to each unit column, then each column piece to each unit
+    cell, all in origin-relative coordinates (cell bounds ``col - origin`` are exact
+    near the footprint), and areas are taken relative to a vertex.
     """
     poly = np.asarray(poly, dtype=np.float64)
-    x0 = math.floor(poly[:, 0].min())
-    x1 = max(x0 + 1, math.ceil(poly[:, 0].max()))
+    ox, oy = float(origin[0]), float(origin[1])
+    x0 = math.floor(ox + poly[:, 0].min()) - 1
+    x1 = math.ceil(ox + poly[:, 0].max()) + 1
     cols = np.arange(x0, x1, dtype=np.int64)
     pts = np.broadcast_to(poly, (cols.size,) + poly.shape).copy()
-    pts = _clip_halfplane(pts, 0, cols.astype(np.float64), True)
-    pts = _clip_halfplane(pts, 0, cols + 1.0, False)
-    ylo = np.floor(pts[:, :, 1].min(axis=1)).astype(np.int64)
-    yhi = np.maximum(ylo + 1, np.ceil(pts[:, :, 1].max(axis=1)).astype(np.int64))
+    pts = _clip_halfplane(pts, 0, cols - ox, True)
+    pts = _clip_halfplane(pts, 0, (cols + 1) - ox, False)
+    ylo = np.floor(oy + pts[:, :, 1].min(axis=1)).astype(np.int64) - 1
+    yhi = np.ceil(oy + pts[:, :, 1].max(axis=1)).astype(np.int64) + 1
     counts = yhi - ylo
     if counts.sum() > max_cells:
         raise ValueError(f"footprint touches {counts.sum()} cells; too many for the brute-force oracle")
@@ -233,17 +243,18 @@ def polygon_cells(poly, max_cells=3_000_000, chunk=20_000):
     areas = np.empty(row.size)
     for start in range(0, row.size, chunk):
         sl = slice(start, start + chunk)
-        ci = col_of[sl]
-        local = pts[ci] - np.stack([cols[ci], row[sl]], axis=1)[:, None, :].astype(np.float64)
-        local = _clip_halfplane(local, 1, 0.0, True)
-        local = _clip_halfplane(local, 1, 1.0, False)
-        areas[sl] = _shoelace(local)
-    return row, cols[col_of], areas
+        piece = pts[col_of[sl]]
+        piece = _clip_halfplane(piece, 1, row[sl] - oy, True)
+        piece = _clip_halfplane(piece, 1, (row[sl] + 1) - oy, False)
+        areas[sl] = _shoelace(piece)
+    keep = areas > 0
+    return row[keep], cols[col_of[keep]], areas[keep]
 
 
-def polygon_average(pixels, wrap, poly):
-    """Exact average (C,) of the wrapped piecewise-constant texture over a convex polygon."""
-    rows, cols, areas = polygon_cells(poly)
+def polygon_average(pixels, wrap, poly, origin=(0.0, 0.0)):
+    """Exact average (C,) of the wrapped piecewise-constant texture over a convex polygon
+    (vertices relative to ``origin``)."""
+    rows, cols, areas = polygon_cells(poly, origin)
     vals = texel_values(pixels, wrap, rows, cols)
     total = areas.sum()
     return (areas[:, None] * vals).sum(axis=0) / total
@@ -316,7 +327,7 @@ def footprint_average(pixels, wrap, center, jac):
         if det == 0.0:
             out.append(segment_average(pixels, wrap, c, j))
         else:
-            out.append(polygon_average(pixels, wrap, parallelogram(c, j)))
+            out.append(polygon_average(pixels, wrap, parallelogram_offsets(j), origin=c))
     return np.array(out)
 
 
@@ -355,19 +366,27 @@ def _farea(poly):
     return abs(acc) / 2
 
 
-def polygon_average_fraction(pixels, wrap, poly):
+def polygon_average_fraction(pixels, wrap, poly=None, *, center=None, jac=None):
     """Exact rational average of one channel over a small convex polygon.
 
-    ``poly`` vertices are converted exactly with :class:`fractions.Fraction` (the
-    float64 values are taken as exact numbers); the answer is a Fraction, exact
-    for the piecewise-constant texture with the float64 texel values as given.
-    Pure Python: for footprints touching at most a few hundred cells.
+    Give either ``poly`` (vertices, float64 taken as exact numbers) or the footprint
+    ``center`` and ``jac`` (texel units): the vertices ``c + J [+-1/2, +-1/2]`` are then
+    formed exactly in rational arithmetic from the float64 inputs. The answer is a
+    Fraction, exact for the piecewise-constant texture with the float64 texel values
+    as given. Pure Python: for footprints touching at most a few hundred cells.
     """
     pix = np.asarray(pixels, dtype=np.float64)
     if pix.ndim == 3:
         assert pix.shape[2] == 1
         pix = pix[:, :, 0]
-    fpoly = [(Fraction(float(x)), Fraction(float(y))) for x, y in poly]
+    if poly is not None:
+        fpoly = [(Fraction(float(x)), Fraction(float(y))) for x, y in poly]
+    else:
+        cx, cy = (Fraction(float(v)) for v in center)
+        jf = [[Fraction(float(v)) for v in row] for row in np.asarray(jac)]
+        half = Fraction(1, 2)
+        fpoly = [(cx + s * half * jf[0][0] + t * half * jf[0][1], cy + s * half * jf[1][0] + t * half * jf[1][1])
+                 for s, t in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
     xs = [p[0] for p in fpoly]
     ys = [p[1] for p in fpoly]
     total = Fraction(0)

@@ -42,8 +42,10 @@ def test_zero_jacobian_is_point_limit(method, wrap):
     """Case: J = 0 at 40 random centres (inside, across the edges, several periods out).
 
     Property: box methods (sat, msat, exact) and point return the point sample of the
-    piecewise-constant texture; bilinear, mipmap and ewa their documented point limit,
-    bilinear interpolation of level 0. Finite, in range, deterministic.
+    piecewise-constant texture; bilinear and mipmap their documented point limit,
+    bilinear interpolation of level 0; ewa must equal its own limit as J -> 0 (the
+    value at J = 1e-12 texel): no jump at the degenerate footprint. Finite, in range,
+    deterministic.
 
     Bound: 1e-13 absolute (at most a difference of 4 centred table entries of
     magnitude <= 16 texels, ~16 ulp); point: exact.
@@ -54,6 +56,9 @@ def test_zero_jacobian_is_point_limit(method, wrap):
     j = np.zeros((40, 2, 2))
     got = run(tex, method, c, j)
     want = _point_limit(method, tex, c)
+    if method == "ewa":
+        # ewa's J = 0 value must be the limit of its J -> 0 values (continuity)
+        want = run(tex, method, c, np.tile(np.diag([1e-12, 1e-12]), (40, 1, 1)))
     check_invariants(got, tex, rerun=lambda t: run(t, method, c, j), oracle=want,
                      atol=0.0 if method == "point" else 1e-13, label=f"{method}/{wrap}")
 
