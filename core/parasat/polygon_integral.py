@@ -71,13 +71,16 @@ chosen axis).
 
 Degenerate footprints
 ---------------------
-A footprint whose area is below :data:`DEGENERATE_RATIO` times its bounding box
-(zero included) has no meaningful area to divide by: it returns the uniform
-average along its longest extent (a segment, same machinery with the mean of
-``g_i`` instead of ``F_i``), or the texel containing the centre when that extent is
-zero. (For a parallelogram with two non-zero parallel sides the exact limit of the
-area average would weight the segment with a trapezoid; the uniform average is
-used instead.)
+Parallelograms thinner than :data:`THICKEN_RATIO` (area / bounding box, 1e-6) are
+first thickened to that ratio perpendicular to their longer side
+(:func:`thicken_parallelograms`): the result is continuous as the Jacobian
+becomes singular and tends to the exact limit of the area average (for two
+non-zero parallel sides, a trapezoid-weighted average along the segment), at a
+relative precision of about 1e-10. A zero Jacobian returns the texel containing
+the centre. General polygons (quads) with an area below :data:`DEGENERATE_RATIO`
+times their bounding box (zero included) return the uniform average along their
+longest extent (the farthest pair of vertices; same machinery with the mean of
+``g_i`` instead of ``F_i``), or the point sample when that extent is zero.
 """
 from __future__ import annotations
 
@@ -92,6 +95,8 @@ PAIR_BUDGET = 1 << 17
 DEFAULT_MAX_ROWS = 4096
 #: Area / bounding-box-area below which a footprint is treated as a segment.
 DEGENERATE_RATIO = 1e-10
+#: Parallelograms thinner than this (area / bounding box) are thickened to it.
+THICKEN_RATIO = 1e-6
 
 
 class RowIntegrals:
@@ -593,6 +598,60 @@ def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS,
     return np.clip(out, lo, hi)
 
 
+def thicken_parallelograms(p, q, ratio: float = THICKEN_RATIO):
+    """Give near-singular parallelograms a minimum thickness.
+
+    A parallelogram ``s p + t q`` whose area is below *ratio* times its bounding
+    box (``|p x q| < ratio (|px| + |qx|)(|py| + |qy|)``), or which is an
+    axis-parallel segment, gets the shorter half-vector moved perpendicular to
+    the longer one until the area is ``ratio`` times the bounding box (at least
+    ``1e-9 |a|^2`` for axis-parallel segments). The change in the footprint is a
+    strip of relative width ``ratio / 2`` along it, so the result stays continuous
+    as the Jacobian becomes singular and tends to the exact limit of the area
+    average (a trapezoid-weighted segment average), while Green's sum keeps a
+    relative precision of about ``1e-16 / ratio`` (bounding box / area). Points
+    (p = q = 0) are left alone (they become point samples).
+
+    Parameters
+    ----------
+    p, q : array_like (N, 2)
+        Half-edge vectors in texel units.
+    ratio : float
+
+    Returns
+    -------
+    p, q : ndarray (N, 2) float64
+        Copies, with the shorter vector of the thin ones adjusted.
+    """
+    p = np.array(p, dtype=np.float64)
+    q = np.array(q, dtype=np.float64)
+    cross = p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
+    bbox = (np.abs(p[:, 0]) + np.abs(q[:, 0])) * (np.abs(p[:, 1]) + np.abs(q[:, 1]))
+    lp = np.hypot(p[:, 0], p[:, 1])
+    lq = np.hypot(q[:, 0], q[:, 1])
+    la = np.maximum(lp, lq)
+    target = np.maximum(ratio * bbox, 1e-9 * la * la)
+    thin = (np.abs(cross) < target) & (la > 0)
+    if not thin.any():
+        return p, q
+    swap = lq > lp
+    a = np.where(swap[:, None], q, p)[thin]
+    b = np.where(swap[:, None], p, q)[thin]
+    lat = la[thin]
+    n = np.stack([-a[:, 1], a[:, 0]], axis=1) / lat[:, None]
+    along = (b * a).sum(axis=1) / (lat * lat)
+    sign = np.where(cross[thin] < 0, -1.0, 1.0)
+    if swap[thin].any():  # a x b has the opposite sign of p x q when swapped
+        sign = np.where(swap[thin], -sign, sign)
+    width = target[thin] / lat
+    b_new = a * along[:, None] + n * (sign * width)[:, None]
+    sw = swap[thin]
+    idx = np.nonzero(thin)[0]
+    p[idx[~sw]], q[idx[~sw]] = a[~sw], b_new[~sw]
+    p[idx[sw]], q[idx[sw]] = b_new[sw], a[sw]
+    return p, q
+
+
 def average_parallelograms(texture, center, p, q, max_rows: int = DEFAULT_MAX_ROWS) -> np.ndarray:
     """Exact average over parallelograms ``center + s p + t q``, s, t in [-1, 1].
 
@@ -613,8 +672,7 @@ def average_parallelograms(texture, center, p, q, max_rows: int = DEFAULT_MAX_RO
     ndarray (N, C) float64
     """
     center = np.asarray(center, dtype=np.float64)
-    p = np.asarray(p, dtype=np.float64)
-    q = np.asarray(q, dtype=np.float64)
+    p, q = thicken_parallelograms(p, q)
     cx, cy = center[:, 0], center[:, 1]
     sx = np.array([-1.0, 1.0, 1.0, -1.0])
     sy = np.array([-1.0, -1.0, 1.0, 1.0])

@@ -51,11 +51,13 @@ def _clip(poly, axis, bound, keep_greater):
 
 
 def _area(poly):
+    """Shoelace area about the first vertex (less cancellation)."""
+    x0, y0 = poly[0]
     s = 0.0
-    for k in range(len(poly)):
-        x0, y0 = poly[k]
-        x1, y1 = poly[(k + 1) % len(poly)]
-        s += x0 * y1 - x1 * y0
+    for k in range(1, len(poly) - 1):
+        ax, ay = poly[k][0] - x0, poly[k][1] - y0
+        bx, by = poly[k + 1][0] - x0, poly[k + 1][1] - y0
+        s += ax * by - bx * ay
     return 0.5 * s
 
 
@@ -65,6 +67,11 @@ def polygon_integral(pixels, wrap, poly):
     pixels = np.asarray(pixels, dtype=np.float64)
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
+    # Work relative to an integer point near the polygon: texel boundaries stay
+    # exact integers and coordinates stay small.
+    ox = math.floor(sum(p[0] for p in poly) / len(poly))
+    oy = math.floor(sum(p[1] for p in poly) / len(poly))
+    poly = [(p[0] - ox, p[1] - oy) for p in poly]
     xs = [p[0] for p in poly]
     ys = [p[1] for p in poly]
     total = np.zeros(pixels.shape[2])
@@ -79,7 +86,7 @@ def polygon_integral(pixels, wrap, poly):
                 continue
             a = _area(cell)
             if a != 0.0:
-                total += a * texel_value(pixels, wrap, i, j)
+                total += a * texel_value(pixels, wrap, i + oy, j + ox)
     return total
 
 
