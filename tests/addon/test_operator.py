@@ -341,3 +341,39 @@ def test_modal_loop_finishes_or_cancels(clean, press_esc):
         assert result == {"FINISHED"} and not job.cancelled
         assert tuple(bpy.data.images["parasat_render"].size) == (32, 32)
         np.testing.assert_array_equal(image_pixels(bpy.data.images["parasat_render"]), job.result.image)
+
+
+@pytest.mark.parametrize("jacobian", ["central", "quad"])
+def test_jacobian_modes_reach_the_core(clean, tmp_path, jacobian):
+    textured_scene(resolution=(24, 18))
+    s = clean.scene.parasat
+    s.method, s.jacobian = "msat", jacobian
+    assert bpy.ops.parasat.render() == {"FINISHED"}
+    ref = core_reference(clean, tmp_path, "msat", jacobian=jacobian, subdivisions=(s.sub_i, s.sub_j), k=s.k)
+    np.testing.assert_allclose(image_pixels(bpy.data.images["parasat_render"]), ref, atol=1e-6, rtol=0)
+    assert jacobian in s.last_plan or jacobian in s.last_plan.lower()
+
+
+def test_demo_scene_script_builds_in_blender_4_and_renders(clean, tmp_path):
+    import importlib.util
+    import os
+
+    from conftest import REPO
+
+    spec = importlib.util.spec_from_file_location(
+        "make_demo_scene", os.path.join(REPO, "blender_scripts", "make_demo_scene.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path / "demo.blend"
+    module.main([str(out), "--res", "32", "18"])  # resets to factory settings: re-enable below
+    assert out.is_file()
+    import addon_utils
+
+    addon_utils.enable("addon", default_set=False)
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    scene = bpy.context.scene
+    assert bpy.context.view_layer.objects.active.name == "CheckerPlane"
+    assert (scene.render.resolution_x, scene.render.resolution_y) == (32, 18)
+    assert bpy.ops.parasat.render() == {"FINISHED"}
+    px = image_pixels(bpy.data.images["parasat_render"])
+    assert px[:3, :, 0].max() > 0.9 and px[:3, :, 0].min() < 0.1 and px[-3:, :, :3].max() == 0.0

@@ -6,7 +6,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from conftest import REPO, run_blender, script
+from headless_helpers import REPO, run_blender, script
 
 
 def read_exr(path):

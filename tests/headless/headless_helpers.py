@@ -1,0 +1,30 @@
+"""Helpers of the headless tests: run the real ``blender`` binary (3.4 on CI) as a subprocess."""
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SCRIPTS = os.path.join(REPO, "blender_scripts")
+BLENDER = shutil.which("blender")
+
+#: Generous per-call limit; a headless call takes about a second on the 2-core CI machine.
+TIMEOUT = 300
+
+
+def run_blender(*args, blend=None, env=None, timeout=TIMEOUT):
+    """Run ``blender -b [blend] --python-exit-code 1 <args>`` and return the CompletedProcess."""
+    if BLENDER is None:
+        pytest.skip("the `blender` binary is not on PATH (CI installs Debian's blender 3.4: .ci/run)")
+    cmd = [BLENDER, "-b"] + ([str(blend)] if blend else []) + ["--factory-startup", "--python-exit-code", "1"]
+    cmd += [str(a) for a in args]
+    full_env = dict(os.environ)
+    full_env.pop("PYTHONPATH", None)
+    full_env.update(env or {})
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=full_env, cwd=REPO)
+
+
+def script(name):
+    return os.path.join(SCRIPTS, name)
