@@ -113,40 +113,65 @@ class RowIntegrals:
 
     Attributes
     ----------
-    v : ndarray (H', W, C)
-        Centred texels ``f - mean`` (H' = H + 1 under clip: the extra row is the
-        constant ``-mean`` that stands for everything outside).
-    F, G : ndarray (H', W + 1, C)
-        ``F[i, j] = sum_{t<j} v[i, t]`` and ``G[i, j] = int_0^j F_i``.
+    F, G : ndarray (H', W + 1, C) float64
+        ``F[i, j] = sum_{t<j} (f[i, t] - mean)`` and ``G[i, j] = int_0^j F_i``
+        (H' = H + 1 under clip: the extra row is the constant ``-mean`` that stands
+        for everything outside the texture). Texel values are read from *pixels*
+        (not copied), so the tables take 2 (H+1) (W+1) C float64 values.
     """
 
+    #: Rows processed at a time while building (bounds temporaries).
+    BUILD_ROWS = 256
+
     def __init__(self, pixels: np.ndarray, wrap: str, mean: np.ndarray):
-        g = np.asarray(pixels, dtype=np.float64) - mean
-        h, w, c = g.shape
-        if wrap == "clip":
-            g = np.concatenate([g, np.broadcast_to(-mean, (1, w, c))], axis=0)
+        pixels = np.asarray(pixels)
+        mean = np.asarray(mean, dtype=np.float64)
+        h, w, c = pixels.shape
+        rows = h + 1 if wrap == "clip" else h
         self.wrap = wrap
         self.height = h
         self.width = w
-        self.v = np.ascontiguousarray(g)
-        F = np.zeros((g.shape[0], w + 1, c))
-        np.cumsum(g, axis=1, out=F[:, 1:])
-        G = np.zeros_like(F)
-        np.cumsum(F[:, :-1] + 0.5 * g, axis=1, out=G[:, 1:])
+        self.pix = pixels
+        self.mean = mean
+        F = np.zeros((rows, w + 1, c))
+        G = np.zeros((rows, w + 1, c))
+        for a in range(0, h, self.BUILD_ROWS):
+            b = min(h, a + self.BUILD_ROWS)
+            g = pixels[a:b].astype(np.float64) - mean
+            np.cumsum(g, axis=1, out=F[a:b, 1:])
+            np.cumsum(F[a:b, :-1] + 0.5 * g, axis=1, out=G[a:b, 1:])
+        if wrap == "clip":
+            j = np.arange(w + 1, dtype=np.float64)[:, None]
+            F[h] = -mean * j
+            G[h] = -0.5 * mean * j * j
         self.F, self.G = F, G
         self.T = F[:, w]
         self.GW = G[:, w]
         if wrap == "extend":
-            self.eL, self.eR = g[:, 0], g[:, w - 1]
+            self.eL = pixels[:, 0].astype(np.float64) - mean
+            self.eR = pixels[:, w - 1].astype(np.float64) - mean
         elif wrap == "clip":
-            self.eL = self.eR = np.broadcast_to(-mean, (g.shape[0], c))
+            self.eL = self.eR = np.broadcast_to(-mean, (rows, c))
         self.periodic = wrap in ("repeat", "mirror")
         self.period = 2 * w if wrap == "mirror" else w
 
     @property
+    def channels(self) -> int:
+        """Number of channels C."""
+        return self.F.shape[2]
+
+    @property
     def nbytes(self) -> int:
-        """Memory held by the tables in bytes."""
-        return self.v.nbytes + self.F.nbytes + self.G.nbytes
+        """Memory held by the tables in bytes (F and G)."""
+        return self.F.nbytes + self.G.nbytes
+
+    def _texel(self, row, col):
+        """Centred texel at table row *row* (clip's extra row is -mean), column in range."""
+        if self.wrap == "clip":
+            inside = row < self.height
+            vals = self.pix[np.minimum(row, self.height - 1), col] - self.mean
+            return np.where(inside[:, None], vals, -self.mean)
+        return self.pix[row, col] - self.mean
 
     # -------------------------------------------------------------- rows
     def map_rows(self, k):
@@ -201,8 +226,8 @@ class RowIntegrals:
             r = np.mod(j, self.period)
             if self.wrap == "mirror":
                 r = np.where(r < w, r, 2 * w - 1 - r)
-            return self.v[row, r]
-        inner = self.v[row, np.clip(j, 0, w - 1)]
+            return self._texel(row, r)
+        inner = self._texel(row, np.clip(j, 0, w - 1))
         return np.where((j < 0)[:, None], self.eL[row], np.where((j >= w)[:, None], self.eR[row], inner))
 
     def knot_F(self, row, j):
@@ -389,7 +414,7 @@ def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv) -> np.ndarray:
         ``int_P (f - mean) dA`` (signed).
     """
     n = cx.shape[0]
-    c = tab.v.shape[2]
+    c = tab.channels
     out = np.zeros((n, c))
     xs, ys = xv, yv
     xe, ye = np.roll(xv, -1, axis=1), np.roll(yv, -1, axis=1)
@@ -427,7 +452,7 @@ def average_segments(tab: RowIntegrals, cx, cy, hx, hy) -> np.ndarray:
         Mean of ``f - mean`` along each segment.
     """
     n = cx.shape[0]
-    c = tab.v.shape[2]
+    c = tab.channels
     num = np.zeros((n, c))
     den = np.zeros(n)
     xs, ys = -hx[:, None], -hy[:, None]
@@ -525,8 +550,10 @@ def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS,
         Signed area of each polygon if known more precisely than the shoelace
         formula gives (parallelograms pass ``4 p x q``).
     shrink : callable, optional
-        ``shrink(xv, yv, limit_axis, limit) -> (xv, yv, area)`` replacing the
-        default uniform shrink about the centre for the repeat/mirror fallback.
+        ``shrink(xv, yv, max_rows) -> (xv, yv, area)`` replacing the default
+        uniform shrink about the centre for the repeat/mirror fallback; called in
+        the integration orientation (y is the iterated axis) and must return
+        polygons spanning at most ``max_rows`` texels in y.
 
     Returns
     -------

@@ -45,7 +45,7 @@ TABLES = ("pyramid",)
 DEFAULT_MAX_ANISOTROPY = 8.0
 DEFAULT_ALPHA = 2.0
 #: Taps (footprint x box cells) held in memory per chunk.
-TAP_BUDGET = 1 << 21
+TAP_BUDGET = 1 << 20
 
 
 def _check_options(max_anisotropy, alpha):
@@ -155,14 +155,17 @@ def _ewa_level(level, wrap, s, t, a, b, alpha):
     if n == 0:
         return out
     _, _, _, hx, hy = _ellipse(a, b)
-    box = (2.0 * hx + 2.0) * (2.0 * hy + 2.0)
-    order = np.argsort(box, kind="stable")
-    sbox = box[order]
+    nx = np.floor(2.0 * hx) + 2.0
+    ny = np.floor(2.0 * hy) + 2.0
+    # Sort by box shape so a chunk pads to boxes of similar width and height.
+    order = np.lexsort((ny, nx))
+    snx, sny = nx[order], ny[order]
     start = 0
     while start < n:
-        # Boxes are sorted, so the chunk's largest box is its last one: take the
-        # longest chunk with length * largest box within the tap budget.
-        cost = np.arange(1, n - start + 1) * sbox[start:]
+        # Longest chunk whose padded box (largest width x largest height in the
+        # chunk) times its length stays within the tap budget.
+        cost = (np.arange(1, n - start + 1) * np.maximum.accumulate(snx[start:])
+                * np.maximum.accumulate(sny[start:]))
         stop = start + max(1, int(np.count_nonzero(cost <= TAP_BUDGET)))
         sel = order[start:stop]
         rows, cols, w = ewa_taps(s[sel], t[sel], a[sel], b[sel], alpha)
