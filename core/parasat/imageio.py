@@ -127,9 +127,14 @@ def write_exr(path, rgba, half: bool = False) -> None:
         import OpenEXR
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise ImportError("writing EXR needs the OpenEXR package: pip install 'parasat[exr]'") from exc
-    img = _as_rgba(rgba, "write_exr")[::-1]
+    arr = np.asarray(rgba)
+    if not (arr.ndim == 3 and arr.shape[2] == 4):
+        arr = _as_rgba(arr, "write_exr")
+    elif arr.shape[0] < 1 or arr.shape[1] < 1:
+        raise ValueError(f"write_exr: image must be non-empty, got {arr.shape}")
     dtype = np.float16 if half else np.float32
-    channels = {name: np.ascontiguousarray(img[:, :, i].astype(dtype)) for i, name in enumerate("RGBA")}
+    # one channel at a time (bounded memory at 4096 x 4096), top row first
+    channels = {name: np.ascontiguousarray(arr[::-1, :, i], dtype=dtype) for i, name in enumerate("RGBA")}
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
 
     def write(tmp):
@@ -170,18 +175,28 @@ def encode_png(rgba, srgb: bool = True, bit_depth: int = 8) -> bytes:
     """
     if bit_depth not in (8, 16):
         raise ValueError(f"bit_depth must be 8 or 16, got {bit_depth}")
-    img = _as_rgba(rgba, "encode_png")[::-1]
-    img = np.nan_to_num(img, nan=0.0, posinf=1.0, neginf=0.0)
-    if srgb:
-        img[:, :, :3] = linear_to_srgb(img[:, :, :3])
-    img = np.clip(img, 0.0, 1.0)
-    h, w, _ = img.shape
+    arr = np.asarray(rgba)
+    if not (arr.ndim == 3 and arr.shape[2] == 4):
+        arr = _as_rgba(arr, "encode_png")
+    h, w, _ = arr.shape
+    if h < 1 or w < 1:
+        raise ValueError(f"encode_png: image must be non-empty, got {arr.shape}")
     top = (1 << bit_depth) - 1
-    q = np.round(img * top).astype(">u2" if bit_depth == 16 else np.uint8)
-    rows = q.reshape(h, -1).view(np.uint8).reshape(h, -1)
-    raw = np.concatenate([np.zeros((h, 1), dtype=np.uint8), rows], axis=1).tobytes()
+    comp = zlib.compressobj(6)
+    parts = []
+    rows_per_block = max(1, (1 << 20) // max(w, 1))
+    for start in range(0, h, rows_per_block):  # blocks of rows bound the float64 temporaries
+        block = np.array(arr[::-1][start:start + rows_per_block], dtype=np.float64)
+        block = np.nan_to_num(block, nan=0.0, posinf=1.0, neginf=0.0)
+        if srgb:
+            block[:, :, :3] = linear_to_srgb(block[:, :, :3])
+        q = np.round(np.clip(block, 0.0, 1.0) * top).astype(">u2" if bit_depth == 16 else np.uint8)
+        rows = q.reshape(q.shape[0], -1).view(np.uint8).reshape(q.shape[0], -1)
+        raw = np.concatenate([np.zeros((rows.shape[0], 1), dtype=np.uint8), rows], axis=1).tobytes()
+        parts.append(comp.compress(raw))
+    parts.append(comp.flush())
     ihdr = struct.pack(">IIBBBBB", w, h, bit_depth, 6, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", zlib.compress(raw, 6))
+    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", b"".join(parts))
             + _png_chunk(b"IEND", b""))
 
 
