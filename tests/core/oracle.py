@@ -106,3 +106,32 @@ def parallelogram_average(pixels, wrap, center, jac):
     p, q = J[:, 0] / 2, J[:, 1] / 2
     poly = [tuple(c - p - q), tuple(c + p - q), tuple(c + p + q), tuple(c - p + q)]
     return polygon_average(pixels, wrap, poly)
+
+
+def polygon_average_rational(pixels, wrap, poly):
+    """Like :func:`polygon_average` but in exact rational arithmetic
+    (``fractions.Fraction``) from the float inputs: the true answer for those
+    inputs, rounded once at the end. Very slow; for a handful of small polygons."""
+    from fractions import Fraction
+
+    pixels = np.asarray(pixels, dtype=np.float64)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    poly = [(Fraction(float(p[0])), Fraction(float(p[1]))) for p in poly]
+    xs = [p[0] for p in poly]
+    ys = [p[1] for p in poly]
+    total = [Fraction(0)] * pixels.shape[2]
+    for j in range(math.floor(min(xs)), math.ceil(max(xs))):
+        strip = _clip(_clip(list(poly), 0, Fraction(j), True), 0, Fraction(j + 1), False)
+        if len(strip) < 3:
+            continue
+        sy = [p[1] for p in strip]
+        for i in range(math.floor(min(sy)), math.ceil(max(sy))):
+            cell = _clip(_clip(strip, 1, Fraction(i), True), 1, Fraction(i + 1), False)
+            if len(cell) < 3:
+                continue
+            a = _area(cell)
+            v = texel_value(pixels, wrap, i, j)
+            total = [t + a * Fraction(float(x)) for t, x in zip(total, v)]
+    area = _area(poly)
+    return np.array([float(t / area) for t in total])

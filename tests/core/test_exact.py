@@ -274,3 +274,80 @@ def test_singular_jacobian_limit_is_trapezoid_weighted_and_continuous():
     vals = [exact.filter_texels(tex, np.array([[3.3, 1.1]]), np.stack([a, 0.7 * a + e * n], 1)[None])[0, 0]
             for e in (1e-4, 1e-6, 1e-8, 0.0)]
     assert abs(vals[0] - vals[3]) < 1e-3 and abs(vals[1] - vals[3]) < 1e-5 and abs(vals[2] - vals[3]) < 1e-6
+
+
+@pytest.mark.parametrize("wrap", WRAPS)
+def test_precision_against_rational_arithmetic(wrap):
+    # The float64 result is within a few 1e-16 of the exact rational answer for
+    # footprints crossing texture edges and periods.
+    from oracle import polygon_average_rational
+
+    rng = np.random.default_rng(21)
+    pix = rng.random((3, 4, 1))
+    tex = Texture(pix, wrap)
+    worst = 0.0
+    for _ in range(3):
+        c = rng.uniform(-5, 9, 2)
+        jac = rng.normal(size=(2, 2)) * 3
+        p, q = jac[:, 0] / 2, jac[:, 1] / 2
+        uv = (c / [4, 3])[None]
+        got = filter_footprints(tex, uv, (jac / np.array([4, 3])[:, None])[None], "exact")[0, 0]
+        # The rational oracle sees the centre the filter sees (after period reduction).
+        cr = np.asarray(uv[0] * [4, 3])
+        if wrap == "repeat":
+            cr = (uv[0] - np.floor(uv[0])) * [4, 3]
+        elif wrap == "mirror":
+            cr = (uv[0] - 2 * np.floor(uv[0] / 2)) * [4, 3]
+        poly = [tuple(cr - p - q), tuple(cr + p - q), tuple(cr + p + q), tuple(cr - p + q)]
+        worst = max(worst, abs(got - polygon_average_rational(pix, wrap, poly)[0]))
+    assert worst < 1e-14
+
+
+@pytest.mark.parametrize("wrap", WRAPS)
+def test_row_function_closed_forms(wrap):
+    # F and G differences at integer knots, over +-4 periods, against an explicitly
+    # unwrapped row.
+    from parasat.polygon_integral import RowIntegrals
+
+    rng = np.random.default_rng(22)
+    h, w = 3, 5
+    pix = rng.random((h, w, 2))
+    mean = pix.mean(axis=(0, 1))
+    tab = RowIntegrals(pix, wrap, mean)
+    lo, hi = -4 * w, 5 * w
+    cols = np.arange(lo, hi)
+    for row in range(h):
+        vals = np.array([_unwrapped(pix, wrap, row, j) for j in cols]) - mean  # (n, 2)
+        F = np.concatenate([[np.zeros(2)], np.cumsum(vals, axis=0)])  # F at knots lo..hi
+        Fm = F - F[cols.tolist().index(0)]  # F(0) = 0
+        G = np.concatenate([[np.zeros(2)], np.cumsum(Fm[:-1] + 0.5 * vals, axis=0)])
+        a = rng.integers(lo, hi, 40)
+        b = rng.integers(lo, hi, 40)
+        a, b = np.minimum(a, b), np.maximum(a, b)
+        r = np.full(40, row)
+        ia, ib = a - lo, b - lo
+        np.testing.assert_allclose(tab.fdiff(r, b, a), Fm[ib] - Fm[ia], atol=1e-12)
+        np.testing.assert_allclose(tab.gdiff_rel(r, a, b), G[ib] - G[ia] - (b - a)[:, None] * Fm[ia], atol=1e-11)
+        np.testing.assert_allclose(tab.value(r, a), vals[ia], atol=0)
+
+
+def _unwrapped(pix, wrap, i, j):
+    from oracle import texel_value
+
+    return texel_value(pix, wrap, i, j)
+
+
+@pytest.mark.parametrize("wrap", ("extend", "clip"))
+def test_far_outside_bounded_modes(wrap):
+    # Under extend a footprint far to the right sees only the last column
+    # (continued); under clip it sees zeros. Precision does not degrade with u.
+    pix = _pixels(23, 4, 4, 1)
+    tex = Texture(pix, wrap)
+    jac = np.array([[[0.3, 0.1], [0.05, 0.2]]])
+    for u in (2.0, 1e3, 1e6, 1e9):
+        got = filter_footprints(tex, np.array([[u, 0.4]]), jac, "exact")[0, 0]
+        if wrap == "clip":
+            assert got == 0.0
+        else:
+            ref = parallelogram_average(pix, wrap, np.array([4.5, 1.6]), jac[0] * 4)[0]
+            assert abs(got - ref) < 1e-12, u
