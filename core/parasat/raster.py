@@ -415,6 +415,13 @@ def rasterize_tile(geom: Geometry, tile: Tile, triangles, chunk_elements: int = 
     best_tri = np.full(npx, -1, dtype=np.int64)
     best_depth = np.full(npx, np.inf)
     triangles = np.asarray(triangles, dtype=np.int64)
+    if triangles.size:
+        # reject triangles with the whole tile (its pixel-centre rectangle) outside one edge
+        cx = np.array([xs[0], xs[-1], xs[0], xs[-1]])
+        cy = np.array([ys[0], ys[0], ys[-1], ys[-1]])
+        bc = geom.bary[triangles]
+        corner_b = bc[:, :, 0, None] * cx + bc[:, :, 1, None] * cy + bc[:, :, 2, None]  # (t, 3, 4)
+        triangles = triangles[~(corner_b < -EDGE_EPS).all(axis=2).any(axis=1)]
     step = max(1, int(chunk_elements) // max(npx, 1))
     near_tol = geom.clip_start * (1 - 1e-9)
     far_tol = geom.clip_end

@@ -322,6 +322,7 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
         stats["pixels_constant"] += int(const.sum())
         base = np.array([scene.materials[m].base_color for m in range(len(scene.materials))])
         rgba[const] = base[mats[const]]
+        rgba[const, 3] = 1.0  # as in Blender, the base colour's alpha is not transparency
     # shading
     strength = np.array([scene.materials[m].emission_strength if scene.materials[m].shading == "EMISSION"
                          else 1.0 for m in range(len(scene.materials))])
