@@ -67,12 +67,12 @@ def build(view):
     bpy.context.view_layer.objects.active = plane
 
 
-def render_cycles(path):
+def render_cycles(path, samples=SAMPLES):
     scene = bpy.context.scene
     scene.render.engine = "CYCLES"
     c = scene.cycles
     c.device = "CPU"
-    c.samples = SAMPLES
+    c.samples = samples
     c.use_adaptive_sampling = False
     c.use_denoising = False
     c.pixel_filter_type = "BOX"
@@ -137,3 +137,72 @@ def test_aliasing_filters_are_measurably_worse(renders):
         err = np.abs(ours[method][..., :3] - cycles[..., :3])[full].mean()
         print(f"\n{view} {method}: mean |error| {err:.2e}")
         assert err > floor
+
+
+#: Lit (DIFFUSE) view: Diffuse BSDF (roughness 0) under a sun and a point light, 4096 samples,
+#: max_bounces 0 (direct light only; the plane cannot light itself). Measured: ``exact`` mean
+#: |error| 6.0e-4, max 7.7e-3 (0.2 % of the mean pixel value 0.37); the sum over the covered
+#: pixels agrees to 0.04 %. (Shading is evaluated at the pixel centre: a spot light's sharp
+#: cone edge would differ at the edge pixels; supersampled, a spot's blend region agreed to 1e-4.)
+DIFFUSE_SAMPLES = 4096
+DIFFUSE_TOLERANCE = (1.5e-3, 1.5e-2)
+
+
+@pytest.fixture(scope="module")
+def diffuse_renders(addon_module, tmp_path_factory):
+    from addon import extract
+    from parasat.render import render
+
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    scene = bpy.context.scene
+    scene.render.resolution_x, scene.render.resolution_y = RESOLUTION
+    img = make_image("tex", random_texture(8, 8, seed=5, levels=255))
+    plane = make_plane(uv_scale=0.7)
+    mat = bpy.data.materials.new("diffuse")
+    mat.use_nodes = True
+    nt = mat.node_tree
+    for node in list(nt.nodes):
+        nt.nodes.remove(node)
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    bsdf = nt.nodes.new("ShaderNodeBsdfDiffuse")
+    bsdf.inputs["Roughness"].default_value = 0.0
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = img
+    tex.interpolation = "Closest"
+    nt.links.new(tex.outputs["Color"], bsdf.inputs["Color"])
+    nt.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
+    plane.data.materials.append(mat)
+    make_camera()
+    for kind, energy, location, color in (("SUN", 2.0, (0.0, 0.0, 5.0), (1.0, 0.9, 0.8)),
+                                          ("POINT", 150.0, (0.3, -0.5, 2.0), (0.6, 0.8, 1.0))):
+        data = bpy.data.lights.new(kind, kind)
+        data.energy = energy
+        data.color = color
+        if kind == "SUN":
+            data.angle = 0.0
+        else:
+            data.shadow_soft_size = 0.0
+        ob = bpy.data.objects.new(kind, data)
+        ob.location = location
+        ob.rotation_euler = (0.4, 0.2, 0.0)
+        scene.collection.objects.link(ob)
+    bpy.context.view_layer.objects.active = plane
+    scene.cycles.samples = DIFFUSE_SAMPLES
+    core_scene = extract.build_scene(bpy.context, scene.parasat).scene
+    assert [m.shading for m in core_scene.materials] == ["DIFFUSE"] and len(core_scene.lights) == 2
+    cycles = render_cycles(tmp_path_factory.mktemp("cycles") / "diffuse.exr", samples=DIFFUSE_SAMPLES)
+    ours = render(core_scene, "exact").image.astype(np.float64)
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    return cycles, ours
+
+
+def test_diffuse_lighting_agrees_with_cycles(diffuse_renders):
+    cycles, ours = diffuse_renders
+    full = cycles[..., 3] >= 1.0 - 1e-7
+    assert full.sum() > 300
+    err = np.abs(ours[..., :3] - cycles[..., :3])[full]
+    total = ours[..., :3][full].sum() / cycles[..., :3][full].sum()
+    print(f"\ndiffuse exact: mean |error| {err.mean():.2e}, max {err.max():.2e}, "
+          f"mean pixel {cycles[..., :3][full].mean():.3f}, total ratio {total:.5f}")
+    assert err.mean() < DIFFUSE_TOLERANCE[0] and err.max() < DIFFUSE_TOLERANCE[1]
+    assert abs(total - 1.0) < 5e-3
