@@ -284,3 +284,64 @@ def test_resolution_guard(clean):
     s.resolution_x, s.resolution_y = 9000, 9000
     with pytest.raises(extract.ExtractionError, match=r"exceeds parasat's memory limit of 67\.1 Mpx"):
         build(clean)
+
+
+def test_two_material_slots_with_their_own_images_and_uv_maps(clean):
+    # two quads side by side; the second quad's material reads UV map "Second" via a UV Map node
+    me = bpy.data.meshes.new("two")
+    me.from_pydata([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (2, 0, 0), (2, 1, 0)], [],
+                   [(0, 1, 2, 3), (1, 4, 5, 2)])
+    me.update()
+    first = me.uv_layers.new(name="UVMap")
+    second = me.uv_layers.new(name="Second")
+    n = len(me.loops)
+    first.data.foreach_set("uv", np.full(n * 2, 0.125, dtype=np.float32))
+    second.data.foreach_set("uv", np.full(n * 2, 0.75, dtype=np.float32))
+    img_a = make_image("a", random_texture(4, 4, seed=1))
+    img_b = make_image("b", random_texture(8, 2, seed=2))
+    me.materials.append(emission_material("A", img_a))
+    me.materials.append(emission_material("B", img_b, uv_map="Second", extension="CLIP"))
+    me.polygons[1].material_index = 1
+    ob = bpy.data.objects.new("two", me)
+    clean.scene.collection.objects.link(ob)
+    make_camera()
+    clean.view_layer.objects.active = ob
+    ex = build(clean)
+    mesh = ex.scene.meshes[0]
+    assert [m.name for m in ex.scene.materials] == ["A", "B"]
+    assert ex.scene.materials[1].image.texture.shape == (8, 2, 3)
+    assert ex.scene.materials[1].image.texture.wrap == "clip"
+    np.testing.assert_array_equal(np.sort(mesh.material_index), [0, 0, 1, 1])
+    np.testing.assert_allclose(mesh.uvs[mesh.material_index == 0], 0.125)
+    np.testing.assert_allclose(mesh.uvs[mesh.material_index == 1], 0.75)
+    assert not ex.warnings
+
+
+def test_panel_draws(clean):
+    """Draw the panel into a recording layout (there is no window in pip bpy)."""
+    from addon.panel import PARASAT_PT_render
+
+    class Recorder:
+        def __init__(self, log):
+            self.log = log
+            self.use_property_split = self.use_property_decorate = self.active = None
+
+        def __getattr__(self, name):
+            def call(*args, **kwargs):
+                self.log.append((name, args, kwargs))
+                return Recorder(self.log)
+            return call
+
+    textured_scene()
+    for with_plan in (False, True):
+        if with_plan:
+            assert bpy.ops.parasat.render() == {"FINISHED"}
+        log = []
+        fake = type("P", (), {"layout": Recorder(log)})()
+        PARASAT_PT_render.draw(fake, clean)
+        props = [a[1][1] for a in log if a[0] == "prop"]
+        assert "method" in props and "exr_path" in props and "image_name" in props
+        assert ("operator", ("parasat.render",), {"icon": "RENDER_STILL"}) in log
+        labels = [a[2].get("text", "") for a in log if a[0] == "label"]
+        assert any("Resolution: 48 x 36" in t for t in labels)
+        assert any(t.startswith("Last render: parasat_render") for t in labels) == with_plan
