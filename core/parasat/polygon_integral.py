@@ -34,8 +34,14 @@ Precision measures
   last bit, and the error does not grow with the distance from the origin.
 * Observed accuracy: relative to ``max|f - mu|``, the error is a few units of
   ``1e-16 * (bounding-box area / area)`` (the conditioning of the problem: moving
-  a vertex by one ulp changes the area by that much). Results are finally
-  clamped into the texel range (clamping only reduces the error).
+  a vertex by one ulp changes the area by that much). Measured: within 1e-14 of
+  exact rational arithmetic for footprints tens of texels across that cross
+  texture edges and several periods (``test_precision_against_rational_arithmetic``),
+  within ~3e-14 of a float64 clipping oracle over thousands of random
+  parallelograms; constant textures and footprints inside one texel (down to
+  1e-12 texels) are reproduced exactly; results do not degrade with the distance
+  from the texture (extend at u = 1e9). Results are finally clamped into the
+  texel range (clamping only reduces the error).
 
 Wrap modes
 ----------
@@ -89,7 +95,7 @@ import numpy as np
 from .filters.point import floor_index, sample_nearest
 
 #: (edge, row) pieces processed per chunk (bounds temporary memory).
-PAIR_BUDGET = 1 << 17
+PAIR_BUDGET = 1 << 16
 #: Under repeat/mirror, footprints crossing more texels than this along their
 #: cheaper axis are shrunk to this size (see the module docstring).
 DEFAULT_MAX_ROWS = 4096
@@ -154,6 +160,11 @@ class RowIntegrals:
             self.eL = self.eR = np.broadcast_to(-mean, (rows, c))
         self.periodic = wrap in ("repeat", "mirror")
         self.period = 2 * w if wrap == "mirror" else w
+        # Range of values the texture takes anywhere (0 outside under clip).
+        self.lo = pixels.min(axis=(0, 1)).astype(np.float64)
+        self.hi = pixels.max(axis=(0, 1)).astype(np.float64)
+        if wrap == "clip":
+            self.lo, self.hi = np.minimum(self.lo, 0.0), np.maximum(self.hi, 0.0)
 
     @property
     def channels(self) -> int:
@@ -489,11 +500,9 @@ def _axis_cost(lo, hi, n, periodic):
     return np.ceil(hi) - np.floor(lo)
 
 
-def _value_bounds(texture):
-    lo, hi = texture.value_range
-    if texture.wrap == "clip":
-        lo, hi = np.minimum(lo, 0.0), np.maximum(hi, 0.0)
-    return lo, hi
+def _clamp(tab: RowIntegrals, values):
+    """Clamp averages into the range of values the texture can take."""
+    return np.clip(values, tab.lo, tab.hi)
 
 
 def _check_max_rows(max_rows):
@@ -526,7 +535,7 @@ def _segments(texture, cx, cy, hx, hy, max_rows):
                 lim = 0.5 * max_rows
                 f = np.minimum(1.0, lim / np.abs(bh))
                 ah, bh = ah * f, bh * f
-            res[sel] = average_segments(tab, a_c[sel], b_c[sel], ah, bh) + texture.mean
+            res[sel] = _clamp(tab, average_segments(tab, a_c[sel], b_c[sel], ah, bh) + tab.mean)
         out[seg] = res
     return out
 
@@ -619,10 +628,9 @@ def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS,
                     a_v, b_v, s_a = a_v.copy(), b_v.copy(), s_a.copy()
                     a_v[big], b_v[big], s_a[big] = nav, nbv, nsa
             integral = integrate_polygons(tab, a_c, b_c, a_v, b_v)
-            res[sel] = texture.mean + integral / s_a[:, None]
+            res[sel] = _clamp(tab, tab.mean + integral / s_a[:, None])
         out[good] = res
-    lo, hi = _value_bounds(texture)
-    return np.clip(out, lo, hi)
+    return out
 
 
 def thicken_parallelograms(p, q, ratio: float = THICKEN_RATIO):
