@@ -150,3 +150,18 @@ def test_console_script_help_and_exit_codes(tmp_path):
     assert res.returncode == 2 and "does not exist" in res.stderr
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert res.returncode == 2
+
+
+def test_plain_progress_bar_without_tqdm(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "tqdm", None)  # import tqdm -> ImportError
+    bar = cli._Progress(True)
+    assert bar.bar is None
+    for f in (0.25, 0.5, 1.0):
+        bar(f)
+    bar.close()
+    err = capsys.readouterr().err
+    assert "render [#####" in err and "100%" in err
+    quiet = cli._Progress(False)
+    quiet(0.5)
+    quiet.close()
+    assert capsys.readouterr().err == ""

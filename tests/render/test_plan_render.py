@@ -244,3 +244,14 @@ def test_render_refuses_a_plan_made_with_other_settings():
         render(scene, "bilinear", plan=plan)
     with pytest.raises(ValueError, match="jacobian"):
         render(scene, "point", jacobian="quad", plan=plan)
+
+
+def test_integer_textures_are_normalised():
+    method = first_available("msat", "sat", "point")
+    rng = np.random.default_rng(5)
+    tex16 = (rng.random((16, 16, 3)) * 65535).astype(np.uint16)
+    a, _ = slanted_plane_scene(tex=tex16)
+    b, _ = slanted_plane_scene(tex=tex16 / 65535.0)
+    ia, ib = render(a, method).image, render(b, method).image
+    np.testing.assert_allclose(ia, ib, atol=1e-6)
+    assert ia.max() <= 1.0
