@@ -142,3 +142,85 @@ def test_horizon_sequence(method):
     assert (err <= atol[known]).all(), f"{method}: errors {err} exceed bounds {atol[known]}"
     check_invariants(got, tex, rerun=lambda t: parasat.filter_footprints(t, uv, jac_uv, method=method),
                      label=method)
+
+
+RENDER_THETAS = (89.0, 89.9, 89.99)
+
+
+@pytest.mark.parametrize("theta", RENDER_THETAS)
+@pytest.mark.parametrize("method", METHODS)
+def test_render_grazing_plane(method, theta):
+    """Case: full render (parasat.render.render, 32 x 24, orthographic) of a textured
+    plane at 89, 89.9 and 89.99 degrees between the view axis and its normal, texture
+    rotated 0.3 rad in the plane, 32 x 32 x 3 repeat texture, one texel per pixel
+    across, 57 / 573 / 5730 texels along.
+
+    Property: under an orthographic camera every pixel's footprint is the same
+    analytic parallelogram J = R(0.3) diag(1, 1/cos theta) / 32 UV (clamped as the
+    renderer documents: columns scaled to <= 64 UV per pixel), so the image must equal
+    parasat.filter_footprints on (analytic uv, J) pixel by pixel; finite, every pixel
+    covered, within the texture's range, deterministic.
+
+    Bound: 2e-6 absolute (float32 output: 6e-8 relative, plus the renderer's
+    plane-coefficient rounding of uv, ~1e-11 texel).
+    """
+    import stability_scenes as ss
+
+    tex = texture(random_pixels(32, 32, 3, seed=14))
+    scene, uv, jac = ss.tilted_plane_scene(theta, 0.3, tex)
+    res = ss.render(scene, method)
+    img = res.image
+    assert img.shape == (24, 32, 4) and img.dtype == np.float32
+    assert np.isfinite(img).all()
+    assert res.stats["pixels_covered"] == 32 * 24
+    lo, hi = tex.value_range
+    assert (img[..., :3] >= lo - 1e-6).all() and (img[..., :3] <= hi + 1e-6).all()
+    want = ss.expected_image(tex, uv, jac, method)
+    err = np.abs(img[..., :3] - want)
+    assert err.max() <= 2e-6, f"{method} at {theta} deg: render differs from the analytic footprint by {err.max():.3g}"
+    again = ss.render(scene, method).image
+    assert np.array_equal(again, img)
+
+
+@pytest.mark.parametrize("method", ("msat", "sat", "exact", "ewa", "mipmap"))
+def test_render_ground_to_the_horizon(method):
+    """Case: full render (64 x 48, perspective, lens 35 mm, camera 1.6 m above a ground
+    plane 2e6 m deep, looking level): rows run up to the horizon, where footprints
+    grow without bound and are clamped by the renderer (64 UV per pixel); texture
+    8 x 8 random, repeat, 1 period per 2 m.
+
+    Property: finite everywhere; ground pixels within [min, max]; sky pixels the world
+    colour exactly; the row just below the horizon, whose footprints cover >= 64
+    periods after the clamp, is within the mean bound of the texture mean.
+
+    Bound: 0.05 absolute on the mean of the row just below the horizon: after the
+    clamp its footprints span 64 periods along the view and >= 1 across, which
+    averages an 8 x 8 random texture to within ~spread/8 per pixel, and the 64
+    pixels of the row (different offsets) to within ~spread/64 ~ 0.015; 0.05 leaves
+    3x head-room. Ground pixels: the range invariant (1e-6, float32). Sky: exact.
+    """
+    import stability_scenes as ss
+    from parasat.scene import Scene
+
+    tex = texture(random_pixels(8, 8, 3, seed=15))
+    m = np.eye(4)
+    m[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    m[:3, 3] = [0.0, 0.0, 1.6]
+    cam = ss.persp_camera(64, 48, m, clip_start=0.1, clip_end=1e7)
+    size = 2e6
+    corners = [[-size, 0.5, 0.0], [size, 0.5, 0.0], [size, size, 0.0], [-size, size, 0.0]]
+    uvs = np.array(corners)[:, :2] / 2.0
+    world = np.array([0.25, 0.5, 0.75])
+    scene = Scene(camera=cam, meshes=[ss.quad("ground", corners, uvs)], materials=[ss.textured(tex)],
+                  world_color=world)
+    res = ss.render(scene, method)
+    img = res.image
+    assert np.isfinite(img).all()
+    sky = img[24:, :, :3]
+    assert np.array_equal(sky, np.broadcast_to(world.astype(np.float32), sky.shape))
+    ground = img[:24, :, :3]
+    lo, hi = tex.value_range
+    assert (ground >= lo - 1e-6).all() and (ground <= hi + 1e-6).all()
+    top_row = ground[23].mean(axis=0)
+    assert np.abs(top_row - tex.mean).max() <= 0.05, f"{method}: horizon row mean {top_row} vs {tex.mean}"
+    assert res.stats["pixels_clamped"] > 0
