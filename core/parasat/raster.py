@@ -409,9 +409,7 @@ def rasterize_tile(geom: Geometry, tile: Tile, triangles, chunk_elements: int = 
     nx, ny = tile.x1 - tile.x0, tile.y1 - tile.y0
     xs = np.arange(tile.x0, tile.x1) + 0.5
     ys = np.arange(tile.y0, tile.y1) + 0.5
-    px = np.tile(xs, ny)
-    py = np.repeat(ys, nx)
-    npx = px.size
+    npx = nx * ny
     best_tri = np.full(npx, -1, dtype=np.int64)
     best_depth = np.full(npx, np.inf)
     triangles = np.asarray(triangles, dtype=np.int64)
@@ -422,30 +420,72 @@ def rasterize_tile(geom: Geometry, tile: Tile, triangles, chunk_elements: int = 
         bc = geom.bary[triangles]
         corner_b = bc[:, :, 0, None] * cx + bc[:, :, 1, None] * cy + bc[:, :, 2, None]  # (t, 3, 4)
         triangles = triangles[~(corner_b < -EDGE_EPS).all(axis=2).any(axis=1)]
-    step = max(1, int(chunk_elements) // max(npx, 1))
     near_tol = geom.clip_start * (1 - 1e-9)
     far_tol = geom.clip_end
-    for s in range(0, triangles.size, step):
-        ids = triangles[s:s + step]
-        bc = geom.bary[ids]  # (c, 3, 3)
-        b = bc[:, :, 0, None] * px + bc[:, :, 1, None] * py + bc[:, :, 2, None]  # (c, 3, P)
-        inside = (b >= -EDGE_EPS).all(axis=1)
-        cf = geom.coef[ids]
-        if geom.ortho:
-            depth = -(cf[:, Q_Z, 0, None] * px + cf[:, Q_Z, 1, None] * py + cf[:, Q_Z, 2, None])
-        else:
-            den = cf[:, Q_W, 0, None] * px + cf[:, Q_W, 1, None] * py + cf[:, Q_W, 2, None]
-            num = cf[:, Q_Z, 0, None] * px + cf[:, Q_Z, 1, None] * py + cf[:, Q_Z, 2, None]
-            inside &= den > 0
-            with np.errstate(divide="ignore", invalid="ignore"):
-                depth = -num / np.where(inside, den, 1.0)
-        inside &= (depth >= near_tol) & (depth <= far_tol)
-        depth = np.where(inside, depth, np.inf)
-        k = np.argmin(depth, axis=0)
-        dmin = depth[k, np.arange(npx)]
-        better = dmin < best_depth
-        best_depth[better] = dmin[better]
-        best_tri[better] = ids[k[better]]
+    if triangles.size == 0:
+        return best_tri.reshape(ny, nx), best_depth.reshape(ny, nx)
+    # scanline spans: per (triangle, row) the x-range the three edge functions allow
+    bb = geom.pixel_bbox[triangles]
+    j0, j1 = np.maximum(bb[:, 2], tile.y0), np.minimum(bb[:, 3], tile.y1 - 1)
+    i_lo, i_hi = np.maximum(bb[:, 0], tile.x0), np.minimum(bb[:, 1], tile.x1 - 1)
+    nrows = np.maximum(j1 - j0 + 1, 0)
+    rt = np.repeat(np.arange(triangles.size), nrows)  # row pairs -> position in `triangles`
+    row = np.repeat(j0, nrows) + (np.arange(rt.size) - np.repeat(np.cumsum(nrows) - nrows, nrows))
+    y_row = row + 0.5
+    bc = geom.bary[triangles][rt]  # (rows, 3 edges, 3)
+    a, c = bc[:, :, 0], bc[:, :, 1] * y_row[:, None] + bc[:, :, 2] + EDGE_EPS  # edge k: a x + c >= 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = -c / np.where(a != 0, a, 1.0)
+    lo = np.where(a > 0, bound, -np.inf).max(axis=1)
+    hi = np.where(a < 0, bound, np.inf).min(axis=1)
+    empty = ((a == 0) & (c < 0)).any(axis=1)
+    # pixel i (centre i + 0.5) in [lo, hi]; widened by one pixel, the exact test decides
+    start = np.maximum(np.ceil(np.clip(lo, -1e15, 1e15) - 0.5) - 1, i_lo[rt]).astype(np.int64)
+    stop = np.minimum(np.floor(np.clip(hi, -1e15, 1e15) - 0.5) + 1, i_hi[rt]).astype(np.int64)
+    span = np.where(empty, 0, np.maximum(stop - start + 1, 0))
+    ends = np.cumsum(span)
+    chunk = max(1, int(chunk_elements))
+    s = 0
+    while s < rt.size:
+        # as many row spans as fit in one chunk of pixel pairs (at least one)
+        e = max(s + 1, int(np.searchsorted(ends, (ends[s - 1] if s else 0) + chunk, side="right")))
+        n = span[s:e]
+        total = int(n.sum())
+        if total:
+            rep = np.repeat(np.arange(s, e), n)
+            pi = start[rep] + (np.arange(total) - np.repeat(np.cumsum(n) - n, n))
+            pj = row[rep]
+            t = triangles[rt[rep]]
+            x = pi + 0.5
+            y = pj + 0.5
+            bt = geom.bary[t]
+            inside = np.ones(total, dtype=bool)
+            for k in range(3):
+                inside &= bt[:, k, 0] * x + bt[:, k, 1] * y + bt[:, k, 2] >= -EDGE_EPS
+            cw = geom.coef[t, Q_W]
+            cz = geom.coef[t, Q_Z]
+            if geom.ortho:
+                depth = -(cz[:, 0] * x + cz[:, 1] * y + cz[:, 2])
+            else:
+                den = cw[:, 0] * x + cw[:, 1] * y + cw[:, 2]
+                num = cz[:, 0] * x + cz[:, 1] * y + cz[:, 2]
+                inside &= den > 0
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    depth = -num / np.where(inside, den, 1.0)
+            inside &= (depth >= near_tol) & (depth <= far_tol)
+            if inside.any():
+                pix = ((pj - tile.y0) * nx + (pi - tile.x0))[inside]
+                d = depth[inside]
+                t = t[inside]
+                order = np.lexsort((t, d, pix))  # by pixel, then depth, then triangle index
+                pix, d, t = pix[order], d[order], t[order]
+                first = np.ones(pix.size, dtype=bool)
+                first[1:] = pix[1:] != pix[:-1]
+                pix, d, t = pix[first], d[first], t[first]
+                better = d < best_depth[pix]
+                best_depth[pix[better]] = d[better]
+                best_tri[pix[better]] = t[better]
+        s = e
     return best_tri.reshape(ny, nx), best_depth.reshape(ny, nx)
 
 

@@ -201,3 +201,41 @@ def test_tiles_cover_the_image_and_binning_is_complete():
         np.testing.assert_array_equal(part, whole[t.y0:t.y1, t.x0:t.x1])
     with pytest.raises(ValueError):
         make_tiles(10, 10, 0)
+
+
+def dense_reference(geom):
+    """Brute force: every triangle against every pixel centre, nearest wins (lowest index on ties)."""
+    ys, xs = np.mgrid[0:geom.height, 0:geom.width] + 0.5
+    x, y = xs.ravel(), ys.ravel()
+    b = geom.bary[:, :, 0, None] * x + geom.bary[:, :, 1, None] * y + geom.bary[:, :, 2, None]
+    inside = (b >= -raster.EDGE_EPS).all(axis=1)
+    den = geom.coef[:, 0, 0, None] * x + geom.coef[:, 0, 1, None] * y + geom.coef[:, 0, 2, None]
+    num = geom.coef[:, 5, 0, None] * x + geom.coef[:, 5, 1, None] * y + geom.coef[:, 5, 2, None]
+    inside &= den > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = np.where(inside, -num / np.where(inside, den, 1.0), np.inf)
+    inside &= (depth >= geom.clip_start * (1 - 1e-9)) & (depth <= geom.clip_end)
+    depth = np.where(inside, depth, np.inf)
+    k = np.argmin(depth, axis=0)
+    best = np.where(np.isfinite(depth.min(axis=0)), k, -1)
+    return best.reshape(geom.height, geom.width)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_scanline_rasteriser_equals_brute_force_on_triangle_soup(seed):
+    rng = np.random.default_rng(seed)
+    n = 60
+    centre = rng.uniform([-3, -3, -12], [3, 3, -2], size=(n, 1, 3))
+    pos = (centre + rng.normal(size=(n, 3, 3)) * rng.uniform(0.05, 2.0, size=(n, 1, 1))).reshape(-1, 3)
+    pos[:9] = pos[:9] * [1, 1, 0] + [0, 0, -5]  # some exactly coplanar triangles: equal depths, ties
+    mesh = Mesh("soup", pos, np.arange(3 * n).reshape(n, 3), rng.random((n, 3, 2)))
+    cam = Camera(matrix_world=np.eye(4), lens=20.0, resolution_x=53, resolution_y=37, clip_start=0.5,
+                 clip_end=11.0)
+    geom = prepare_geometry(Scene(camera=cam, meshes=[mesh], materials=[Material()]))
+    ref = dense_reference(geom)
+    assert (ref >= 0).sum() > 300
+    for ts, chunk in ((64, raster.DEFAULT_CHUNK_ELEMENTS), (9, 13)):
+        got = np.full_like(ref, -1)
+        for t, ids in zip(make_tiles(53, 37, ts), raster.bin_triangles(geom, ts)):
+            got[t.y0:t.y1, t.x0:t.x1] = rasterize_tile(geom, t, ids, chunk_elements=chunk)[0]
+        np.testing.assert_array_equal(got, ref)
