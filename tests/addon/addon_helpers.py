@@ -1,7 +1,11 @@
 """Scenes built in code for the add-on tests (pip bpy), and read-back helpers."""
 import math
+import os
 
 import numpy as np
+
+#: The repository root.
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def make_image(name, pixels, float_buffer=False, colorspace=None):

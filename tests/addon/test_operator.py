@@ -358,7 +358,7 @@ def test_demo_scene_script_builds_in_blender_4_and_renders(clean, tmp_path):
     import importlib.util
     import os
 
-    from conftest import REPO
+    from addon_helpers import REPO
 
     spec = importlib.util.spec_from_file_location(
         "make_demo_scene", os.path.join(REPO, "blender_scripts", "make_demo_scene.py"))
