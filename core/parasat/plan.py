@@ -158,7 +158,10 @@ class RenderPlan:
                  f"{t['dropped_far']} beyond clip_end, {t['dropped_outside']} outside the frame, "
                  f"{t['dropped_degenerate']} degenerate, {t['dropped_subpixel']} between pixel centres)"]
         for m in self.meshes:
-            lines.append(f"    mesh {m['mesh']!r}: {m['in_frame']} of {m['triangles']} triangles in frame")
+            if m.get("culled"):
+                lines.append(f"    mesh {m['mesh']!r}: {m['triangles']} triangles, skipped whole ({m['culled']})")
+            else:
+                lines.append(f"    mesh {m['mesh']!r}: {m['in_frame']} of {m['triangles']} triangles in frame")
         if not self.materials:
             lines.append("  materials    none visible")
         for m in self.materials:

@@ -215,6 +215,32 @@ def validate_scene(scene: Scene) -> None:
             raise SceneError(f"material {mat.name!r}: base_color and alpha must be finite")
 
 
+def _cull_mesh_bbox(mesh, w2c, near, far, ortho, affine, width, height):
+    """Whole-mesh frustum test on the 8 corners of the mesh's bounding box.
+
+    Returns ``"behind the camera"``, ``"beyond clip_end"``, ``"outside the frame"`` or
+    ``""`` (may be visible). Conservative: a mesh is only culled when all corners are
+    on the outer side of one plane.
+    """
+    used = mesh.positions[np.unique(mesh.triangles)]
+    lo, hi = used.min(axis=0), used.max(axis=0)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    pc = corners @ w2c[:3, :3].T + w2c[:3, 3]
+    depth = -pc[:, 2]
+    if np.all(depth < near):
+        return "behind the camera"
+    if np.all(depth > far):
+        return "beyond clip_end"
+    if ortho or np.all(depth > 0):
+        sx, ox, sy, oy = affine
+        d = np.ones_like(depth) if ortho else depth
+        xp = sx * pc[:, 0] / d + ox
+        yp = sy * pc[:, 1] / d + oy
+        if np.all(xp < 0) or np.all(xp > width) or np.all(yp < 0) or np.all(yp > height):
+            return "outside the frame"
+    return ""
+
+
 def prepare_geometry(scene: Scene) -> Geometry:
     """Cull, clip and project every triangle of *scene* (no pixel work).
 
@@ -240,12 +266,20 @@ def prepare_geometry(scene: Scene) -> Geometry:
     sx, ox, sy, oy = camlib.camera_to_pixel_affine(cam)
     parts = {k: [] for k in ("screen", "pc", "uv", "mat", "mesh", "src", "normal")}
     counts = {"input": 0, "dropped_far": 0, "dropped_behind": 0, "clipped_near": 0, "dropped_degenerate": 0,
-              "dropped_outside": 0, "dropped_subpixel": 0, "rasterised": 0, "per_mesh": []}
+              "dropped_outside": 0, "dropped_subpixel": 0, "rasterised": 0, "meshes_culled": 0, "per_mesh": []}
     for mi, mesh in enumerate(scene.meshes):
         t = mesh.triangles.shape[0]
         counts["input"] += t
         entry = {"mesh": mesh.name, "triangles": t, "in_frame": 0, "clipped_near": 0}
         if t == 0:
+            counts["per_mesh"].append(entry)
+            continue
+        culled = _cull_mesh_bbox(mesh, w2c, near, far, ortho, (sx, ox, sy, oy), w, h)
+        if culled:
+            entry["culled"] = culled
+            counts["meshes_culled"] += 1
+            counts[{"behind the camera": "dropped_behind", "beyond clip_end": "dropped_far",
+                    "outside the frame": "dropped_outside"}[culled]] += t
             counts["per_mesh"].append(entry)
             continue
         pw = mesh.positions[mesh.triangles]  # (T, 3, 3) world

@@ -255,3 +255,20 @@ def test_integer_textures_are_normalised():
     ia, ib = render(a, method).image, render(b, method).image
     np.testing.assert_allclose(ia, ib, atol=1e-6)
     assert ia.max() <= 1.0
+
+
+@pytest.mark.parametrize("method", ["point", "sat", "msat", "exact", "bilinear"])
+def test_ortho_head_on_render_reproduces_the_texture(method):
+    """One texel per pixel, footprint = texel: every box filter returns the texel, row 0 at the bottom."""
+    need(method)
+    rng = np.random.default_rng(4)
+    tex = rng.random((12, 20, 3))
+    # square image of the 20 x 12 plane: ortho_scale = 20 world units across 20 pixels
+    cam = Camera(type="ORTHO", ortho_scale=20.0, resolution_x=20, resolution_y=12, clip_start=0.1, clip_end=100,
+                 matrix_world=np.array([[1, 0, 0, 10], [0, 1, 0, 6], [0, 0, 1, 5], [0, 0, 0, 1.]]))
+    corners = np.array([[0, 0, 0], [20, 0, 0], [20, 12, 0], [0, 12, 0]], dtype=float)
+    uv = corners[:, :2] / np.array([20.0, 12.0])
+    scene = Scene(camera=cam, meshes=[quad_mesh(corners, uv)], materials=[textured(tex, wrap="extend")])
+    img = render(scene, method).image
+    np.testing.assert_allclose(img[:, :, :3], tex, atol=1e-6)
+    assert np.all(img[:, :, 3] == 1)

@@ -239,3 +239,20 @@ def test_scanline_rasteriser_equals_brute_force_on_triangle_soup(seed):
         for t, ids in zip(make_tiles(53, 37, ts), raster.bin_triangles(geom, ts)):
             got[t.y0:t.y1, t.x0:t.x1] = rasterize_tile(geom, t, ids, chunk_elements=chunk)[0]
         np.testing.assert_array_equal(got, ref)
+
+
+def test_whole_meshes_outside_the_frustum_are_skipped():
+    cam = Camera(matrix_world=np.eye(4), resolution_x=20, resolution_y=20, clip_start=0.1, clip_end=50.0)
+    def square(z, dx=0.0, name="m"):
+        return quad_mesh([[dx - 1, -1, z], [dx + 1, -1, z], [dx + 1, 1, z], [dx - 1, 1, z]], np.zeros((4, 2)), name)
+    meshes = [square(3.0, name="behind"), square(-80.0, name="far"), square(-5.0, dx=40.0, name="right"),
+              square(-5.0, name="visible")]
+    geom = prepare_geometry(Scene(camera=cam, meshes=meshes, materials=[Material()]))
+    per = {m["mesh"]: m for m in geom.counts["per_mesh"]}
+    assert per["behind"]["culled"] == "behind the camera"
+    assert per["far"]["culled"] == "beyond clip_end"
+    assert per["right"]["culled"] == "outside the frame"
+    assert "culled" not in per["visible"] and per["visible"]["in_frame"] == 2
+    assert geom.counts["meshes_culled"] == 3
+    assert (geom.counts["dropped_behind"], geom.counts["dropped_far"], geom.counts["dropped_outside"]) == (2, 2, 2)
+    assert set(geom.mesh.tolist()) == {3}
