@@ -152,10 +152,10 @@ def _input(node, *names):
 
 def _color_source(socket, material_name, warnings, what):
     """Image Texture node feeding a colour socket, or None (then the socket's own colour)."""
-    node, _out = _upstream(socket)
+    node, out = _upstream(socket)
     if node is None:
         return None
-    if node.type == "TEX_IMAGE":
+    if node.type == "TEX_IMAGE" and out.name == "Color":
         return node
     warnings.append(f"material {material_name!r}: {what} comes from a {node.bl_label!r} node, which parasat "
                     f"does not evaluate; using the socket's colour instead")
@@ -228,8 +228,13 @@ def surface_of(material, warnings) -> SurfaceInfo:
         strength_sock = _input(shader, "Emission Strength")
         strength = float(strength_sock.default_value) if strength_sock is not None else 1.0
         base_black = not base.is_linked and max(tuple(base.default_value)[:3]) <= 0.0
-        if emission is not None and base_black and strength > 0.0:
+        emits = (emission is not None and strength > 0.0
+                 and (emission.is_linked or max(tuple(emission.default_value)[:3]) > 0.0))
+        if emits and base_black:
             return from_socket(emission, "EMISSION", strength_of(strength_sock), "the Emission Color")
+        if emits:
+            warnings.append(f"material {name!r}: the Principled BSDF both reflects and emits; parasat renders "
+                            f"its diffuse part only (make the Base Color black for an emission-only surface)")
         return from_socket(base, "DIFFUSE", 1.0, "the Base Color")
     if shader.type == "BSDF_DIFFUSE":
         return from_socket(shader.inputs["Color"], "DIFFUSE", 1.0, "the Diffuse colour")

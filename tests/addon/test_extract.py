@@ -345,3 +345,25 @@ def test_panel_draws(clean):
         labels = [a[2].get("text", "") for a in log if a[0] == "label"]
         assert any("Resolution: 48 x 36" in t for t in labels)
         assert any(t.startswith("Last render: parasat_render") for t in labels) == with_plan
+
+
+def test_alpha_output_and_mixed_emission_are_reported(clean):
+    plane = textured_scene()
+    mat = plane.data.materials[0]
+    nt = mat.node_tree
+    tex = next(n for n in nt.nodes if n.type == "TEX_IMAGE")
+    em = next(n for n in nt.nodes if n.type == "EMISSION")
+    nt.links.new(tex.outputs["Alpha"], em.inputs["Color"])
+    ex = build(clean)
+    assert ex.scene.materials[0].image is None
+    assert any("comes from a 'Image Texture' node" in w for w in ex.warnings)
+    # Principled that reflects (grey base) and emits: diffuse only, with a warning
+    p = bpy.data.materials.new("p")
+    p.use_nodes = True
+    bsdf = p.node_tree.nodes["Principled BSDF"]
+    bsdf.inputs["Emission Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+    bsdf.inputs["Emission Strength"].default_value = 1.0
+    plane.data.materials[0] = p
+    ex = build(clean)
+    assert ex.scene.materials[0].shading == "DIFFUSE"
+    assert any("both reflects and emits" in w for w in ex.warnings)
