@@ -142,3 +142,53 @@ def test_legacy_install_of_the_built_zip(tmp_path, blender_version):
     line = [l for l in proc.stdout.splitlines() if l.startswith("RESULT")][0].split()
     assert line[1:3] == ["True", "True"]
     assert ".whl" in line[3] and line[3].startswith(str(tmp_path / "scripts")), line[3]
+
+
+def test_blender_34_principled_materials_and_lights_export(tmp_path, blender_version):
+    """3.x socket names (Principled 'Emission'), a sun light and a world colour, read by the real binary."""
+    from parasat.scene import load_scene
+
+    blend = tmp_path / "principled.blend"
+    make = tmp_path / "make.py"
+    make.write_text(
+        "import sys, bpy\n"
+        f"sys.path.insert(0, {os.path.join(REPO, 'blender_scripts')!r})\n"
+        "import make_demo_scene\n"
+        "scene, plane, camera = make_demo_scene.build_demo_scene((16, 9))\n"
+        "img = bpy.data.images['checker']\n"
+        "def principled(name, emit):\n"
+        "    mat = bpy.data.materials.new(name)\n"
+        "    mat.use_nodes = True\n"
+        "    nt = mat.node_tree\n"
+        "    bsdf = [n for n in nt.nodes if n.type == 'BSDF_PRINCIPLED'][0]\n"
+        "    tex = nt.nodes.new('ShaderNodeTexImage')\n"
+        "    tex.image = img\n"
+        "    if emit:\n"
+        "        bsdf.inputs['Base Color'].default_value = (0, 0, 0, 1)\n"
+        "        sock = bsdf.inputs.get('Emission Color') or bsdf.inputs['Emission']\n"
+        "        bsdf.inputs['Emission Strength'].default_value = 2.5\n"
+        "        nt.links.new(tex.outputs['Color'], sock)\n"
+        "    else:\n"
+        "        nt.links.new(tex.outputs['Color'], bsdf.inputs['Base Color'])\n"
+        "    return mat\n"
+        "plane.data.materials[0] = principled('emit', True)\n"
+        "other = plane.copy(); other.data = plane.data.copy(); other.name = 'Lit'\n"
+        "scene.collection.objects.link(other)\n"
+        "other.data.materials[0] = principled('lit', False)\n"
+        "sun = bpy.data.objects.new('Sun', bpy.data.lights.new('Sun', 'SUN'))\n"
+        "sun.data.energy = 4.0\n"
+        "scene.collection.objects.link(sun)\n"
+        "scene.world.node_tree.nodes['Background'].inputs['Color'].default_value = (0.1, 0.2, 0.3, 1)\n"
+        f"bpy.ops.wm.save_as_mainfile(filepath={str(blend)!r})\n")
+    proc = run_blender("-P", make)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    for obj, shading, strength in (("CheckerPlane", "EMISSION", 2.5), ("Lit", "DIFFUSE", 1.0)):
+        npz = tmp_path / f"{obj}.npz"
+        proc = run_blender("-P", script("export_scene.py"), "--", "--out", npz, "--object", obj, blend=blend)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        scene = load_scene(npz)
+        (mat,) = scene.materials
+        assert mat.shading == shading and mat.emission_strength == pytest.approx(strength)
+        assert mat.image is not None and mat.image.texture.shape == (128, 128, 3)
+        assert [(l.type, l.power) for l in scene.lights] == [("SUN", pytest.approx(4.0))]
+        np.testing.assert_allclose(scene.world_color, [0.1, 0.2, 0.3], atol=1e-6)
