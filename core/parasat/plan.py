@@ -36,7 +36,6 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from . import filters as filt
-from .errors import SceneError
 from .raster import MAX_FOOTPRINT_UV, Geometry, prepare_geometry
 from .scene import Scene
 
