@@ -33,8 +33,15 @@ def enable_addon():
     """
     import addon_utils
 
+    import bpy
+
     if REPO not in sys.path:
         sys.path.insert(0, REPO)
+    # An installed copy (legacy "parasat_addon" or extension "bl_ext.<repo>.parasat_addon") registers the
+    # same operator and settings: switch it off for this session (preferences are not saved).
+    for entry in list(bpy.context.preferences.addons):
+        if entry.module.split(".")[-1] == "parasat_addon":
+            addon_utils.disable(entry.module, default_set=False)
     errors = []
     mod = addon_utils.enable(ADDON_MODULE, default_set=False, handle_error=lambda exc: errors.append(exc))
     if mod is None or errors:

@@ -135,13 +135,21 @@ def test_legacy_install_of_the_built_zip(tmp_path, blender_version):
         "mod = addon_utils.enable('parasat_addon', default_set=False)\n"
         "import parasat\n"
         "print('RESULT', mod is not None, hasattr(bpy.ops.parasat, 'render'), parasat.__file__)\n"
-        "addon_utils.disable('parasat_addon', default_set=False)\n")
+        "addon_utils.enable('parasat_addon', default_set=True)\n"
+        "# the headless scripts switch an installed copy off before loading the checkout's add-on\n"
+        f"sys.path.insert(0, {os.path.join(REPO, 'blender_scripts')!r})\n"
+        "import _common\n"
+        "_common.enable_addon()\n"
+        "print('SWITCHED', addon_utils.check('parasat_addon')[1], bpy.types.PARASAT_OT_render.__module__)\n"
+        "_common.disable_addon()\n")
     env = {"BLENDER_USER_SCRIPTS": str(tmp_path / "scripts"), "BLENDER_USER_CONFIG": str(tmp_path / "config")}
     proc = run_blender("-P", probe, env=env)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     line = [l for l in proc.stdout.splitlines() if l.startswith("RESULT")][0].split()
     assert line[1:3] == ["True", "True"]
     assert ".whl" in line[3] and line[3].startswith(str(tmp_path / "scripts")), line[3]
+    switched = [l for l in proc.stdout.splitlines() if l.startswith("SWITCHED")][0]
+    assert switched == "SWITCHED False addon.operators", switched
 
 
 def test_blender_34_principled_materials_and_lights_export(tmp_path, blender_version):
