@@ -48,7 +48,7 @@ NOT_SIMULATED = (
     "reflections, refraction and specular highlights",
     "indirect light and world (environment) lighting of surfaces",
     "inter-object effects: transparency shows the world colour, not the objects behind",
-    "smooth-shading normals and normal maps (flat geometric normals, two-sided)",
+    "normal and bump maps (per-corner mesh normals are interpolated when given, else flat normals)",
     "light radius / soft light, light falloff nodes, node-based materials beyond one image texture",
     "motion blur, depth of field, anti-aliasing of geometry edges (one coverage sample per pixel)",
 )

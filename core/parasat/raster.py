@@ -63,8 +63,9 @@ EDGE_EPS = 1e-9
 #: Default number of (triangle, pixel) pairs evaluated at once in a tile.
 DEFAULT_CHUNK_ELEMENTS = 1 << 18
 
-#: Index of each per-triangle affine quantity in :attr:`Geometry.coef`.
-Q_W, Q_U, Q_V, Q_X, Q_Y, Q_Z = range(6)
+#: Index of each per-triangle affine quantity in :attr:`Geometry.coef`: 1/w, u/w, v/w,
+#: camera-space X/w, Y/w, Z/w and the world-space shading normal over w.
+Q_W, Q_U, Q_V, Q_X, Q_Y, Q_Z, Q_NX, Q_NY, Q_NZ = range(9)
 
 
 @dataclass
@@ -77,10 +78,12 @@ class Geometry:
         Vertex positions in pixel coordinates.
     bary : ndarray (T, 3, 3)
         Barycentric coordinate ``b_i(x, y) = bary[t, i] @ (x, y, 1)``.
-    coef : ndarray (T, 6, 3)
-        Affine coefficients in (x, y, 1) of ``1/w, u/w, v/w, X/w, Y/w, Z/w`` (X, Y, Z
-        camera space, w = depth for perspective, w = 1 for orthographic). Any
-        attribute at a pixel is ``(coef[t, k] @ p) / (coef[t, 0] @ p)``.
+    coef : ndarray (T, 9, 3)
+        Affine coefficients in (x, y, 1) of ``1/w, u/w, v/w, X/w, Y/w, Z/w, N/w`` (X, Y,
+        Z camera space, N the world-space shading normal: the mesh's per-corner
+        normals, or the flat normal; w = depth for perspective, w = 1 for
+        orthographic). Any attribute at a pixel is
+        ``(coef[t, k] @ p) / (coef[t, 0] @ p)``.
     jac_const : ndarray (T, 2, 2) or None
         Orthographic cameras only: the constant UV Jacobian of each triangle
         (UV units per pixel), computed once per triangle.
@@ -125,7 +128,8 @@ def _clip_near(pc, uv, tri_ids, near):
 
     Parameters
     ----------
-    pc : (T, 3, 3) camera-space vertices; uv : (T, 3, 2); tri_ids : (T,) source ids.
+    pc : (T, 3, 3) camera-space vertices; uv : (T, 3, K) per-corner attributes
+    (UVs, normals), interpolated linearly along the clipped edges; tri_ids : (T,) source ids.
     near : float, depth of the near plane (depth = -z).
 
     Returns
@@ -264,7 +268,7 @@ def prepare_geometry(scene: Scene) -> Geometry:
     near, far = float(cam.clip_start), float(cam.clip_end)
     w2c = camlib.world_to_camera(cam)
     sx, ox, sy, oy = camlib.camera_to_pixel_affine(cam)
-    parts = {k: [] for k in ("screen", "pc", "uv", "mat", "mesh", "src", "normal")}
+    parts = {k: [] for k in ("screen", "pc", "uv", "cn", "mat", "mesh", "src", "normal")}
     counts = {"input": 0, "dropped_far": 0, "dropped_behind": 0, "clipped_near": 0, "dropped_degenerate": 0,
               "dropped_outside": 0, "dropped_subpixel": 0, "rasterised": 0, "meshes_culled": 0, "per_mesh": []}
     for mi, mesh in enumerate(scene.meshes):
@@ -293,7 +297,11 @@ def prepare_geometry(scene: Scene) -> Geometry:
         zero3d = nlen <= 1e-300
         counts["dropped_degenerate"] += int((zero3d & ~beyond).sum())
         sel = ~beyond & ~zero3d
-        pc_k, uv_k, id_k, n_clip, n_behind = _clip_near(pc[sel], mesh.uvs[sel], ids[sel], near)
+        flat = nrm / np.where(nlen > 0, nlen, 1.0)[:, None]
+        corner_n = mesh.normals if getattr(mesh, "normals", None) is not None else np.repeat(flat[:, None], 3, 1)
+        attrs = np.concatenate([mesh.uvs, corner_n], axis=2)
+        pc_k, attr_k, id_k, n_clip, n_behind = _clip_near(pc[sel], attrs[sel], ids[sel], near)
+        uv_k, n_k = attr_k[:, :, :2], attr_k[:, :, 2:]
         counts["clipped_near"] += n_clip
         counts["dropped_behind"] += n_behind
         entry["clipped_near"] = n_clip
@@ -305,6 +313,7 @@ def prepare_geometry(scene: Scene) -> Geometry:
         parts["screen"].append(scr)
         parts["pc"].append(pc_k)
         parts["uv"].append(uv_k)
+        parts["cn"].append(n_k)
         parts["mat"].append(mesh.material_index[id_k])
         parts["mesh"].append(np.full(id_k.shape[0], mi, dtype=np.int64))
         parts["src"].append(id_k)
@@ -314,6 +323,7 @@ def prepare_geometry(scene: Scene) -> Geometry:
         scr = np.concatenate(parts["screen"])
         pc = np.concatenate(parts["pc"])
         uv = np.concatenate(parts["uv"])
+        cn = np.concatenate(parts["cn"])
         mat = np.concatenate(parts["mat"])
         mesh_id = np.concatenate(parts["mesh"])
         src = np.concatenate(parts["src"])
@@ -322,6 +332,7 @@ def prepare_geometry(scene: Scene) -> Geometry:
         scr = np.zeros((0, 3, 2))
         pc = np.zeros((0, 3, 3))
         uv = np.zeros((0, 3, 2))
+        cn = np.zeros((0, 3, 3))
         mat = mesh_id = src = np.zeros(0, dtype=np.int64)
         normal = np.zeros((0, 3))
 
@@ -350,11 +361,11 @@ def prepare_geometry(scene: Scene) -> Geometry:
     keep = ~degenerate & ~outside & ~subpixel
     for entry_idx, entry in enumerate(counts["per_mesh"]):
         entry["in_frame"] = int(np.unique(src[keep & (mesh_id == entry_idx)]).size)
-    scr, pc, uv, area2 = scr[keep], pc[keep], uv[keep], area2[keep]
+    scr, pc, uv, cn, area2 = scr[keep], pc[keep], uv[keep], cn[keep], area2[keep]
     ea, eb, ec = ea[keep], eb[keep], ec[keep]
     bary = np.stack([ea, eb, ec], axis=-1) / area2[:, None, None]  # (T, 3, 3)
     wv = np.ones(pc.shape[:2]) if ortho else -pc[:, :, 2]
-    q = np.concatenate([np.ones(pc.shape[:2])[:, :, None], uv, pc], axis=2) / wv[:, :, None]  # (T, 3, 6)
+    q = np.concatenate([np.ones(pc.shape[:2])[:, :, None], uv, pc, cn], axis=2) / wv[:, :, None]  # (T, 3, 9)
     coef = np.einsum("tik,tij->tkj", q, bary)
     jac_const = coef[:, Q_U:Q_V + 1, :2].copy() if ortho else None
     counts["rasterised"] = int(keep.sum())
@@ -559,6 +570,36 @@ class Samples:
     position_camera: np.ndarray
     clamped: np.ndarray
     fallback: np.ndarray
+
+
+def shading_points(geom: Geometry, tri, x, y):
+    """Camera-space surface points and unit world-space shading normals at pixel centres.
+
+    The normal is the perspective-correct interpolation of the mesh's per-corner
+    normals (flat normal when the mesh has none), normalised, and flipped to the side
+    facing the camera when the triangle's geometric normal faces away (two-sided
+    shading as in Cycles).
+
+    Parameters
+    ----------
+    geom : Geometry
+    tri : (n,) int; x, y : (n,) pixel-centre coordinates.
+
+    Returns
+    -------
+    position_camera : (n, 3); normal_world : (n, 3)
+    """
+    tri = np.asarray(tri, dtype=np.int64)
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    vals = _eval(geom.coef[tri], x, y)
+    den = np.where(vals[:, Q_W] > 0, vals[:, Q_W], 1.0)[:, None]
+    pos = vals[:, Q_X:Q_Z + 1] / den
+    nrm = vals[:, Q_NX:Q_NZ + 1] / den
+    length = np.linalg.norm(nrm, axis=1, keepdims=True)
+    geo = geom.normal_world[tri]
+    nrm = np.where(length > 1e-12, nrm / np.where(length > 1e-12, length, 1.0), geo)
+    return pos, nrm
 
 
 def clamp_jacobian(jac, max_footprint: float = MAX_FOOTPRINT_UV):

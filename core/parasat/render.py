@@ -11,9 +11,10 @@ Shading
 -------
 * EMISSION: pixel = surface colour x ``emission_strength`` (the texture value is the
   pixel value).
-* DIFFUSE: pixel = albedo / pi x sum of irradiances (Lambert, two-sided flat
-  normals, no shadows), in Blender's power units: SUN ``power`` is irradiance in
-  W/m^2 (E = power cos(theta)); POINT and SPOT ``power`` is watts, radiant intensity
+* DIFFUSE: pixel = albedo / pi x sum of irradiances (Lambert, two-sided, no
+  shadows), in Blender's power units: SUN ``power`` is irradiance in
+  W/m^2 (E = power cos(theta)); normals are the mesh's per-corner normals
+  interpolated (smooth shading) or the flat triangle normal; POINT and SPOT ``power`` is watts, radiant intensity
   power / (4 pi) W/sr (E = power cos(theta) / (4 pi r^2)); SPOT multiplies by
   Blender's cone falloff ``smoothstep((cos a - cos(size/2)) / ((1 - cos(size/2)) blend))``.
   Sun and point conventions were checked against Cycles (bpy 4.5, no bounces):
@@ -40,7 +41,7 @@ from . import filters as filt
 from .errors import ParasatError
 from .plan import RenderPlan, integer_scale, make_plan
 from .raster import (DEFAULT_CHUNK_ELEMENTS, MAX_FOOTPRINT_UV, bin_triangles, make_tiles, rasterize_tile,
-                     surface_samples)
+                     shading_points, surface_samples)
 from .scene import Scene
 
 
@@ -276,7 +277,6 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
     mats = geom.material[tri]
     rgba = np.zeros((n, 4))
     textured_px = np.isin(mats, list(textures.keys()))
-    pos_cam = None
     if textured_px.any():
         t0 = time.perf_counter()
         sel = np.nonzero(textured_px)[0]
@@ -313,8 +313,6 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
                 stats["pixels_filtered"] += int(rest.size)
             ran.add("filter")
             rgba[sel[loc]] = _texel_colour(vals, tex)
-        pos_cam = np.zeros((n, 3))
-        pos_cam[sel] = smp.position_camera
         timing["filter"] += time.perf_counter() - t1
     t2 = time.perf_counter()
     const = ~textured_px
@@ -335,16 +333,11 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
         if plan.lighting:
             ran.add("lighting")
             stats["pixels_lit"] += int(d.size)
-            if pos_cam is None or const[d].any():
-                vals = np.einsum("nkj,nj->nk", geom.coef[tri[d]],
-                                 np.stack([x[d], y[d], np.ones(d.size)], axis=1))
-                pc = vals[:, 3:6] / vals[:, :1]
-            else:
-                pc = pos_cam[d]
+            pc, nrm = shading_points(geom, tri[d], x[d], y[d])
             pw = pc @ c2w[:3, :3].T + c2w[:3, 3]
-            nrm = geom.normal_world[tri[d]]
+            geo = geom.normal_world[tri[d]]
             view = (pw - cam_pos) if not geom.ortho else np.broadcast_to(view_axis, pw.shape)
-            flip = (nrm * view).sum(axis=1) > 0
+            flip = (geo * view).sum(axis=1) > 0  # back side seen: shade the side facing the camera
             nrm = np.where(flip[:, None], -nrm, nrm)
             rgb[d] = rgb[d] / np.pi * irradiance(scene, pw, nrm)
         else:

@@ -148,6 +148,11 @@ class Mesh:
         the front.
     uvs : ndarray (T, 3, 2) float64, per-corner UVs.
     material_index : ndarray (T,) int64, index into ``Scene.materials``.
+    normals : ndarray (T, 3, 3) float64 or None
+        Optional per-corner shading normals in world space (Blender's split
+        normals; need not be unit length). When given, DIFFUSE shading interpolates
+        them perspective-correctly (smooth shading); when None, the flat geometric
+        normal of each triangle is used.
     """
 
     name: str
@@ -155,6 +160,7 @@ class Mesh:
     triangles: np.ndarray
     uvs: np.ndarray
     material_index: Optional[np.ndarray] = None
+    normals: Optional[np.ndarray] = None
 
     def __post_init__(self):
         self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3)
@@ -167,6 +173,10 @@ class Mesh:
         if self.uvs.shape[0] != t or self.material_index.shape[0] != t:
             raise ValueError(f"mesh {self.name!r}: {t} triangles but {self.uvs.shape[0]} UV triples and "
                              f"{self.material_index.shape[0]} material indices")
+        if self.normals is not None:
+            self.normals = np.asarray(self.normals, dtype=np.float64).reshape(-1, 3, 3)
+            if self.normals.shape[0] != t:
+                raise ValueError(f"mesh {self.name!r}: {t} triangles but {self.normals.shape[0]} normal triples")
         if t and (self.triangles.min() < 0 or self.triangles.max() >= self.positions.shape[0]):
             raise ValueError(f"mesh {self.name!r}: triangle vertex index out of range 0..{self.positions.shape[0] - 1}")
 
@@ -240,6 +250,8 @@ def save_scene(scene: Scene, path) -> None:
         arrays[f"mesh{k}_triangles"] = mesh.triangles
         arrays[f"mesh{k}_uvs"] = mesh.uvs
         arrays[f"mesh{k}_material_index"] = mesh.material_index
+        if getattr(mesh, "normals", None) is not None:
+            arrays[f"mesh{k}_normals"] = mesh.normals
     for k, mat in enumerate(scene.materials):
         entry = {"name": mat.name, "shading": mat.shading, "alpha": float(mat.alpha),
                  "emission_strength": float(mat.emission_strength), "image": None}
@@ -292,7 +304,8 @@ def load_scene(path) -> Scene:
                              f"supports ({FORMAT_VERSION}); upgrade parasat")
         camera = Camera(matrix_world=data["camera_matrix"], **header["camera"])
         meshes = [Mesh(name=m["name"], positions=data[f"mesh{k}_positions"], triangles=data[f"mesh{k}_triangles"],
-                       uvs=data[f"mesh{k}_uvs"], material_index=data[f"mesh{k}_material_index"])
+                       uvs=data[f"mesh{k}_uvs"], material_index=data[f"mesh{k}_material_index"],
+                       normals=data[f"mesh{k}_normals"] if f"mesh{k}_normals" in data else None)
                   for k, m in enumerate(header["meshes"])]
         materials = []
         for k, m in enumerate(header["materials"]):

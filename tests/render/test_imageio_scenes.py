@@ -188,6 +188,10 @@ def test_scene_file_round_trip_renders_identically(tmp_path):
         scene.save(p)
         loaded = Scene.load(p)
         assert loaded.film_transparent is False
+        for m0, m1 in zip(scene.meshes, loaded.meshes):
+            assert (m0.normals is None) == (m1.normals is None)
+            if m0.normals is not None:
+                np.testing.assert_array_equal(m0.normals, m1.normals)
         a = render(scene, method).image
         b = render(loaded, method).image
         np.testing.assert_array_equal(a, b)

@@ -272,3 +272,34 @@ def test_ortho_head_on_render_reproduces_the_texture(method):
     img = render(scene, method).image
     np.testing.assert_allclose(img[:, :, :3], tex, atol=1e-6)
     assert np.all(img[:, :, 3] == 1)
+
+
+def test_smooth_normals_are_interpolated_for_lighting():
+    need("point")
+    sun = Light(type="SUN", power=np.pi, matrix_world=np.eye(4))  # straight down, E = pi cos
+    flat = head_on(res=(32, 32), size=1.0, material=Material(base_color=[1, 1, 1, 1], shading="DIFFUSE"),
+                   lights=[sun])
+    res = render(flat, "point")
+    covered = res.image[:, :, 3] > 0
+    np.testing.assert_allclose(res.image[16, 16, 0], 1.0, rtol=1e-6)
+    # per-corner normals tilted +-x: the normal along x goes from (-s, 0, c) to (s, 0, c)
+    a = np.radians(40)
+    corner_n = np.array([[-np.sin(a), 0, np.cos(a)], [np.sin(a), 0, np.cos(a)], [np.sin(a), 0, np.cos(a)],
+                         [-np.sin(a), 0, np.cos(a)]])
+    mesh = flat.meshes[0]
+    smooth = head_on(res=(32, 32), size=1.0, material=Material(base_color=[1, 1, 1, 1], shading="DIFFUSE"),
+                     lights=[sun])
+    smooth.meshes[0] = Mesh("s", mesh.positions, mesh.triangles, mesh.uvs, normals=corner_n[mesh.triangles])
+    img = render(smooth, "point").image[:, :, 0]
+    row = img[16]
+    # brightest in the middle (normal straight up), darker towards both sides, symmetric
+    assert row[15] > row[3] and row[16] > row[28]
+    from parasat import raster
+    geom = raster.prepare_geometry(smooth)
+    x = np.array([8.5, 16.5, 24.5])
+    tri_map, _ = raster.rasterize_tile(geom, raster.Tile(0, 0, 32, 0, 32), np.arange(geom.triangle_count))
+    _, nrm = raster.shading_points(geom, tri_map[16, x.astype(int)], x, np.full(3, 16.5))
+    np.testing.assert_allclose(np.linalg.norm(nrm, axis=1), 1.0)
+    np.testing.assert_allclose(img[16, x.astype(int)], nrm[:, 2], rtol=1e-5)  # E/pi = cos = n_z
+    assert nrm[0, 0] < 0 < nrm[2, 0]
+    assert covered.sum() > 0

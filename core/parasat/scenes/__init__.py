@@ -137,7 +137,8 @@ def wood_cylinder(resolution: Optional[Tuple[int, int]] = None) -> Scene:
     # outward-facing: the grid is CCW in (angle, y); flip for an outward normal
     tris = tris[:, [0, 2, 1]]
     uv = np.stack([ga.ravel() / np.pi * 2.0, gy.ravel() / length * 10.0], axis=1)
-    mesh = Mesh("wood_cylinder", pos, tris, uv[tris])
+    radial = pos * np.array([1.0, 0.0, 1.0]) / radius  # smooth shading: the cylinder's own normals
+    mesh = Mesh("wood_cylinder", pos, tris, uv[tris], normals=radial[tris])
     tex = Texture(wood_texture(512), wrap="repeat", name="wood")
     mat = Material(name="wood", image=ImageTexture(tex, interpolation="Linear", colorspace="sRGB",
                                                    source="builtin:wood"), shading="DIFFUSE")
