@@ -157,3 +157,44 @@ def test_fraction_average_is_exact_on_constant():
     pix = np.full((4, 4), 0.1)
     assert so.polygon_average_fraction(pix, "repeat", so.parallelogram(np.array([1.3, 2.2]),
                                        np.array([[1.5, 0.2], [-0.3, 0.9]]))) == Fraction(0.1)
+
+
+def test_agrees_with_the_core_test_oracle():
+    """Case: 12 random parallelograms (0.5 .. 9 texels), all wraps, against the separately
+    written brute-force oracle of tests/core/oracle.py (Python loops over texels).
+
+    Property: two independent implementations of the same exact integral agree.
+    Bound: 1e-13 absolute (both are exact up to float64 rounding of ~100 cell areas).
+    """
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "core" / "oracle.py"
+    spec = importlib.util.spec_from_file_location("core_test_oracle", path)
+    core_oracle = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(core_oracle)
+    pix = _texture(8, 8, 2, seed=11)
+    rng = np.random.default_rng(12)
+    for wrap in ("repeat", "extend", "clip", "mirror"):
+        for _ in range(3):
+            c = rng.uniform(-4, 12, 2)
+            j = rng.uniform(-6, 6, (2, 2)) + np.diag([3.0, 3.0])
+            mine = so.footprint_average(pix, wrap, c[None], j[None])[0]
+            theirs = core_oracle.parallelogram_average(pix, wrap, c, j)
+            assert np.max(np.abs(mine - theirs)) < 1e-13
+
+
+def test_float_oracle_is_exact_on_tiny_footprints():
+    """Case: 1e-6 texel footprints on texel edges and corners at coordinates up to 64.
+
+    Property: the float64 oracle (centre-relative clipping, vertex-relative areas)
+    matches the exact rational integral of the same float inputs. Bound: 1e-12
+    absolute, far below the 1e-9 the tiny-footprint case asserts on the filters.
+    """
+    pix = _texture(64, 64, 1, seed=13)
+    for c in ([32.0, 3.7428], [10.0, 57.0], [63.9999995, 63.9999995], [0.0, 0.0]):
+        for phi in (0.2, 1.0):
+            j = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]]) @ np.diag([1e-6, 4e-7])
+            exact = so.polygon_average_fraction(pix, "repeat", center=np.array(c), jac=j)
+            approx = so.footprint_average(pix, "repeat", np.array([c]), j[None])[0, 0]
+            assert abs(float(exact) - approx) < 1e-12
