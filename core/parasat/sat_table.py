@@ -133,6 +133,7 @@ class SummedAreaTable:
         self.table.setflags(write=False)
         # Flat (lattice point, channel) view for np.take; 1-D margins (small copies).
         self._flat = self.table.reshape(-1, c)
+        self._corner_offsets = np.array([0, 1, w + 1, w + 2], dtype=np.intp)
         self._row = np.ascontiguousarray(self.table[h, :, :], dtype=np.float64)  # S(x, H), (W+1, C)
         self._col = np.ascontiguousarray(self.table[:, w, :], dtype=np.float64)  # S(W, y), (H+1, C)
         self._tot = self._row[w].copy()
@@ -225,8 +226,48 @@ class SummedAreaTable:
         xs = np.asarray(xs, dtype=np.float64)
         ys = np.asarray(ys, dtype=np.float64)
         n, npts = xs.shape
-        w, h, c = self.width, self.height, self.channels
-        sig = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n, npts)).ravel()
+        w, h = self.width, self.height
+        sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n, npts))
+        inside = (xs.min(axis=1) >= 0) & (xs.max(axis=1) <= w) & (ys.min(axis=1) >= 0) & (ys.max(axis=1) <= h)
+        if inside.all():
+            return self._signed_sum_inside(xs, ys, sigma)
+        if not inside.any():
+            return self._signed_sum_wrapped(xs, ys, sigma)
+        out = np.empty((n, self.channels))
+        out[inside] = self._signed_sum_inside(xs[inside], ys[inside], sigma[inside])
+        out[~inside] = self._signed_sum_wrapped(xs[~inside], ys[~inside], sigma[~inside])
+        return out
+
+    def _signed_sum_inside(self, xs, ys, sigma):
+        """:meth:`signed_sum` for rows whose points all lie in [0, W] x [0, H]."""
+        n, npts = xs.shape
+        w, h = self.width, self.height
+        xr = xs.ravel()
+        yr = ys.ravel()
+        j = xr.astype(np.intp)
+        np.minimum(j, w - 1, out=j)
+        i = yr.astype(np.intp)
+        np.minimum(i, h - 1, out=i)
+        fx = xr - j
+        fy = yr - i
+        i *= w + 1
+        i += j
+        idx = i[:, None] + self._corner_offsets
+        sig = sigma.ravel()
+        a = sig * fy
+        b = sig - a
+        cf = np.empty((sig.size, 4))
+        np.multiply(b, fx, out=cf[:, 1])
+        np.subtract(b, cf[:, 1], out=cf[:, 0])
+        np.multiply(a, fx, out=cf[:, 3])
+        np.subtract(a, cf[:, 3], out=cf[:, 2])
+        return self._reduce(idx.reshape(n, npts * 4), cf.reshape(n, npts * 4))
+
+    def _signed_sum_wrapped(self, xs, ys, sigma):
+        """:meth:`signed_sum` for rows with points outside the texture rectangle."""
+        n, npts = xs.shape
+        w, h = self.width, self.height
+        sig = sigma.ravel()
         ax, r, kx = self._axis(xs.ravel(), w)
         ay, s, ky = self._axis(ys.ravel(), h)
         j = r.astype(np.intp)
@@ -265,7 +306,7 @@ class SummedAreaTable:
         if wrapping is not None and wrapping.any():
             rows = np.flatnonzero(wrapping.reshape(n, npts).any(axis=1))
             pts = (rows[:, None] * npts + np.arange(npts)).ravel()
-            sg = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n, npts)).ravel()[pts]
+            sg = sigma.ravel()[pts]
             zero = np.zeros(pts.size)
             kxp = zero if kx is None else kx[pts]
             kyp = zero if ky is None else ky[pts]

@@ -18,11 +18,12 @@ For each method/setting the table lists: seconds (filtering only; tables are bui
 before timing and their build time is printed separately), table entries read per
 pixel (mean of the method's ``table_reads``), RMSE against ``exact`` (over all channels,
 texture values in [0, 1]), the *gather bound* and time / gather bound. The gather bound
-is the time of a bare ``np.take(flat_table, idx, axis=0)`` on a float64 table shaped
-like the SAT ((H+1)(W+1), C) reading the same total number of entries, in the same
-chunks of footprints, with each footprint's indices drawn uniformly inside its own
-bounding box (the same access-pattern size as the methods' reads), measured in the same
-run. A method whose module is missing is skipped with a note.
+is the time of bare ``np.take(flat_table, idx, axis=0)`` calls on a float64 table shaped
+like the SAT ((H+1)(W+1), C) reading the same total number of entries (each entry is a
+lattice point with its C channels), in groups of about 2^18 entries (the working set the
+SAT filters use), with each footprint's indices drawn uniformly inside its own bounding
+box (the same access-pattern size as the methods' reads), measured in the same run.
+Seconds are the best of ``--repeats`` runs (one run for exact and ewa). A method whose module is missing is skipped with a note.
 """
 from __future__ import annotations
 
@@ -80,33 +81,41 @@ def make_footprints(n: int, size: int, seed: int = 0):
     return uv, jac_uv, jt
 
 
-def gather_bound(reads, jt, center, shape, chunk, rng):
-    """Seconds for a bare np.take of the same entries per footprint (see module doc)."""
+def gather_bound(reads, jt, center, shape, rng, entries_per_take=1 << 18, repeats=2):
+    """Seconds for a bare np.take of the same entries per footprint (see module doc).
+
+    Footprints are taken in consecutive groups of about ``entries_per_take`` entries
+    (the working-set size the SAT filters use); each group's indices are drawn
+    uniformly inside each footprint's own bounding box, and only the ``np.take`` calls
+    are timed (best of ``repeats``).
+    """
     h, w, c = shape
-    table = np.zeros(((h + 1) * (w + 1), c))
-    table += rng.random((table.shape[0], 1))  # touch the memory
+    table = np.empty(((h + 1) * (w + 1), c))
+    table[:] = rng.random((table.shape[0], 1))  # touch the memory
     counts = np.maximum(np.rint(reads).astype(np.int64), 0)
     ex = 0.5 * (np.abs(jt[:, 0, 0]) + np.abs(jt[:, 0, 1]))
     ey = 0.5 * (np.abs(jt[:, 1, 0]) + np.abs(jt[:, 1, 1]))
-    chunks = []
-    n = counts.size
-    for start in range(0, n, chunk):
-        sl = slice(start, min(n, start + chunk))
+    ends = np.searchsorted(np.cumsum(counts), np.arange(entries_per_take, counts.sum() + entries_per_take,
+                                                        entries_per_take), side="right")
+    total = 0.0
+    start = 0
+    for end in np.unique(np.append(ends, counts.size)):
+        if end <= start:
+            continue
+        sl = slice(start, end)
+        start = end
         k = counts[sl]
         owner = np.repeat(np.arange(k.size), k)
-        u = rng.random(owner.size)
-        v = rng.random(owner.size)
-        xs = (center[sl, 0][owner] + (2 * u - 1) * ex[sl][owner]) % w
-        ys = (center[sl, 1][owner] + (2 * v - 1) * ey[sl][owner]) % h
-        chunks.append(ys.astype(np.int64) * (w + 1) + xs.astype(np.int64))
-    best = np.inf
-    for _ in range(2):
-        t0 = time.perf_counter()
-        sink = 0.0
-        for idx in chunks:
-            sink += table.take(idx, axis=0)[0, 0] if idx.size else 0.0
-        best = min(best, time.perf_counter() - t0)
-    return best
+        xs = (center[sl, 0][owner] + (2 * rng.random(owner.size) - 1) * ex[sl][owner]) % w
+        ys = (center[sl, 1][owner] + (2 * rng.random(owner.size) - 1) * ey[sl][owner]) % h
+        idx = ys.astype(np.intp) * (w + 1) + xs.astype(np.intp)
+        best = np.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            table.take(idx, axis=0)
+            best = min(best, time.perf_counter() - t0)
+        total += best
+    return total
 
 
 def settings(sweep: bool):
@@ -114,8 +123,8 @@ def settings(sweep: bool):
     msat = [(1, 1, 0.5), (2, 2, 0.5), (4, 4, 0.5), (8, 8, 0.5), (16, 16, 0.5),
             (8, 4, 0.5), (16, 8, 0.5)]
     if sweep:
-        msat += [(32, 32, 0.5), (8, 2, 0.5), (8, 4, 0.25), (16, 4, 0.25), (16, 4, 0.5), (16, 8, 0.25),
-                 (12, 6, 0.5), (16, 8, 0.75)]
+        msat += [(32, 32, 0.5), (8, 2, 0.5), (8, 4, 0.25), (16, 4, 0.5), (16, 8, 0.25), (16, 8, 0.75),
+                 (32, 8, 0.5), (32, 16, 0.5), (24, 12, 0.5)]
     from parasat.filters import msat as msat_mod
     default = (*msat_mod.DEFAULT_SUBDIVISIONS, msat_mod.DEFAULT_K)
     if default not in msat:
@@ -131,6 +140,7 @@ def main(argv=None):
     ap.add_argument("--sweep", action="store_true", help="more msat (I, J, k) settings")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--texture-size", type=int, default=1024)
+    ap.add_argument("--repeats", type=int, default=2, help="timing runs per method (best is kept)")
     args = ap.parse_args(argv)
     n = 1 << 16 if args.quick else args.pixels
     size = args.texture_size
@@ -150,20 +160,20 @@ def main(argv=None):
             print(f"# skipped {method}: module not available ({exc})")
             continue
         t0 = time.perf_counter()
-        for name in mod.TABLES:
-            pass
         # build tables once, outside the timing
         filter_footprints(tex, uv[:8], jac_uv[:8], method, **opts)
         build = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        res = filter_footprints(tex, uv, jac_uv, method, **opts)
-        secs = time.perf_counter() - t0
+        secs = np.inf
+        for _ in range(1 if method in ("exact", "ewa") else args.repeats):
+            t0 = time.perf_counter()
+            res = filter_footprints(tex, uv, jac_uv, method, **opts)
+            secs = min(secs, time.perf_counter() - t0)
         reads = np.asarray(mod.table_reads(jtex, **opts), dtype=np.float64)
         if method == "exact":
             results["exact"] = res
         ref = results.get("exact")
         rmse = float(np.sqrt(np.mean((res - ref) ** 2))) if ref is not None else float("nan")
-        gb = gather_bound(reads, jtex, center, tex.shape, DEFAULT_CHUNK, rng)
+        gb = gather_bound(reads, jtex, center, tex.shape, rng)
         rows.append((label, secs, reads.mean(), rmse, gb, secs / gb if gb > 0 else float("nan"), build))
         print(f"# {label}: {secs:.2f} s (first call incl. table build {build:.2f} s)", flush=True)
     print()

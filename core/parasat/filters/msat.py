@@ -69,7 +69,7 @@ from .point import fetch, floor_index
 
 TABLES = ("sat",)
 
-DEFAULT_SUBDIVISIONS = (8, 4)
+DEFAULT_SUBDIVISIONS = (16, 8)
 DEFAULT_K = 0.5
 
 #: Below this S/T the footprint is treated as its segment (rank-one) limit.
@@ -84,6 +84,8 @@ _POINTS_PER_CHUNK = 1 << 16
 _SP = np.array([-1.0, 1.0, 1.0, -1.0])
 _SQ = np.array([-1.0, -1.0, 1.0, 1.0])
 _RECT = np.array([1.0, -1.0, -1.0, 1.0])
+_BOX_X = np.array([1.0, -1.0, 1.0, -1.0])
+_BOX_Y = np.array([1.0, 1.0, -1.0, -1.0])
 
 
 def _check_options(subdivisions, k):
@@ -159,7 +161,7 @@ def _geometry(p, q, ex, ey, sub, rects):
     ra, rb, length, height, along_x = ra[:, :2], rb[:, :2], length[:, :2], height[:, :2], along_x[:, :2]
     frac = np.arange(sub + 1) / sub
     lam = (np.arange(sub) + 0.5) / sub
-    ta = np.empty((n, 2, 2 * sub + 2))
+    ta = np.empty((n, 2, 2 * sub + 2))  # (along the leg, across) coordinates
     tb = np.empty((n, 2, 2 * sub + 2))
     ta[..., 0] = ra
     ta[..., 1] = ra + length
@@ -172,21 +174,26 @@ def _geometry(p, q, ex, ey, sub, rects):
     tb[..., 2:sub + 2] = bk
     tb[..., sub + 2:] = bk
     sgn = np.sign(length) * np.sign(height)
-    tsig = np.empty((n, 2, 2 * sub + 2))
-    tsig[..., 0] = -sgn
-    tsig[..., 1] = sgn
-    tsig[..., 2:sub + 2] = sgn[..., None]
-    tsig[..., sub + 2:] = -sgn[..., None]
+    m = 2 * sub + 2
+    npts = _npoints(sub, rects)
+    dx = np.empty((n, npts))
+    dy = np.empty((n, npts))
+    sg = np.empty((n, npts))
+    np.multiply(ex[:, None], _BOX_X, out=dx[:, :4])
+    np.multiply(ey[:, None], _BOX_Y, out=dy[:, :4])
+    sg[:, :4] = _RECT
     ax3 = along_x[..., None]
-    half_x = np.where(ax3, ta, tb).reshape(n, -1)
-    half_y = np.where(ax3, tb, ta).reshape(n, -1)
-    tri_x = np.concatenate([half_x, -half_x], axis=1)
-    tri_y = np.concatenate([half_y, -half_y], axis=1)
-    tsig = tsig.reshape(n, -1)
-    tsig = np.concatenate([tsig, tsig], axis=1)
-    parts_x = [np.stack([ex, -ex, ex, -ex], axis=1), tri_x]
-    parts_y = [np.stack([ey, ey, -ey, -ey], axis=1), tri_y]
-    parts_s = [np.broadcast_to(_RECT, (n, 4)), tsig]
+    hx = dx[:, 4:4 + 2 * m].reshape(n, 2, m)
+    hy = dy[:, 4:4 + 2 * m].reshape(n, 2, m)
+    np.copyto(hx, tb)
+    np.copyto(hx, ta, where=ax3)
+    np.copyto(hy, ta)
+    np.copyto(hy, tb, where=ax3)
+    np.negative(dx[:, 4:4 + 2 * m], out=dx[:, 4 + 2 * m:4 + 4 * m])
+    np.negative(dy[:, 4:4 + 2 * m], out=dy[:, 4 + 2 * m:4 + 4 * m])
+    pattern = np.concatenate([[-1.0, 1.0], np.ones(sub), -np.ones(sub)])
+    np.multiply(sgn[..., None], pattern, out=sg[:, 4:4 + 2 * m].reshape(n, 2, m))
+    sg[:, 4 + 2 * m:4 + 4 * m] = sg[:, 4:4 + 2 * m]
     if rects:
         same = (px * py) * (qx * qy) > 0
         v0 = np.where(px * qx < 0, 0, 1)
@@ -200,10 +207,11 @@ def _geometry(p, q, ex, ey, sub, rects):
         kx = np.where(same[:, None], kx, vxr)
         ky = np.where(same[:, None], ky, vyr)
         sign_rect = -(np.sign(kx - vxr) * np.sign(ky - vyr))
-        parts_x.append(np.stack([kx, vxr, kx, vxr], axis=2).reshape(n, -1))
-        parts_y.append(np.stack([ky, ky, vyr, vyr], axis=2).reshape(n, -1))
-        parts_s.append((sign_rect[:, :, None] * _RECT).reshape(n, -1))
-    return np.concatenate(parts_x, axis=1), np.concatenate(parts_y, axis=1), np.concatenate(parts_s, axis=1)
+        o = 4 + 4 * m
+        dx[:, o:].reshape(n, 2, 4)[:] = np.stack([kx, vxr, kx, vxr], axis=2)
+        dy[:, o:].reshape(n, 2, 4)[:] = np.stack([ky, ky, vyr, vyr], axis=2)
+        sg[:, o:].reshape(n, 2, 4)[:] = sign_rect[:, :, None] * _RECT
+    return dx, dy, sg
 
 
 def _npoints(sub, rects):
