@@ -177,7 +177,7 @@ def ground_plane_jacobian(delta_px, x_px, focal_px, height, period):
 
 
 
-def msat_bound(jac_tx, value_spread, subdivisions=(8, 4), k=0.5):
+def msat_bound(jac_tx, value_spread, subdivisions=None, k=None):
     """Per-footprint bound on |msat - exact parallelogram average| (msat's design error).
 
     msat replaces each corner triangle (axis-aligned legs Lx, Ly) by ``Sub`` strips
@@ -189,10 +189,15 @@ def msat_bound(jac_tx, value_spread, subdivisions=(8, 4), k=0.5):
 
         |msat - exact| <= (max - min) (T - S) / (4 Sub S)  (+ 1e-12 rounding),
 
-    with Sub = I where S/T <= k, else J (msat's defaults (8, 4), k = 0.5). Axis-aligned
-    footprints have T = S: the bound is the rounding term alone. The degenerate
-    regime (S <= 1e-9 T) is not covered (its reference is the segment limit).
+    with Sub = I where S/T <= k, else J (msat's DEFAULT_SUBDIVISIONS and DEFAULT_K
+    unless given). Axis-aligned footprints have T = S: the bound is the rounding term
+    alone. The degenerate regime (S <= 1e-9 T) is not covered (its reference is the
+    segment limit).
     """
+    from parasat.filters import msat as _msat
+
+    subdivisions = _msat.DEFAULT_SUBDIVISIONS if subdivisions is None else subdivisions
+    k = _msat.DEFAULT_K if k is None else k
     j = np.asarray(jac_tx, dtype=np.float64).reshape(-1, 2, 2)
     a = np.abs(j)
     t_area = (a[:, 0, 0] + a[:, 0, 1]) * (a[:, 1, 0] + a[:, 1, 1])

@@ -57,7 +57,7 @@ def test_near_plane_and_behind_camera(method):
     Bound: 1e-6 absolute per pixel (float32 output, 6e-8 relative; the two
     triangulations of the same planes give the same projective UV maps up to 1e-12).
     Methods continuous in (uv, J) only: msat runs with subdivisions (8, 8) because its
-    default adaptive (I, J) = (8, 4) switch at S/T = k = 0.5 is a jump (measured 0.01
+    default adaptive (I, J) switch at S/T = k = 0.5 is a jump (measured 0.01 with (8, 4)
     on this scene, at pixels where S/T = 0.5 exactly and rounding picks the side), and
     point sampling jumps at texel edges (0.94 at 3 pixels whose uv differ by an ulp).
     """
