@@ -38,8 +38,19 @@ Per axis, the cumulative integral of the wrapped texture from 0 to X is written 
 
 The 2-D cumulative is the tensor product
 ``C(X, Y) = ax ay S(r, s) + ax ky Row(r) + kx ay Col(s) + kx ky Tot`` with
-``Row(r) = S(r, H)``, ``Col(s) = S(W, s)``, ``Tot = S(W, H)``: one bilinear lookup in the
-2-D table (4 entries) plus two 1-D lookups per point, whatever the number of periods.
+``Row(r) = S(r, H)``, ``Col(s) = S(W, s)``, ``Tot = S(W, H)`` (the table's last row,
+last column and corner): one bilinear lookup (4 entries) per point, plus 5 margin
+entries for points beyond a period boundary, whatever the number of periods.
+
+Evaluation
+----------
+Every query is a signed combination of cumulative values, ``sum_p sigma_p C(x_p, y_p)``
+(:meth:`SummedAreaTable.signed_sum`): a rectangle is 4 points with signs (+, -, -, +),
+the msat filter's box minus staircases is ~8 Sub + 20 points. Since C is linear in the
+table entries, the combination is computed as ONE gather of all entries involved and
+one weighted reduction with a coefficient per entry (a batched matrix-vector product),
+with no per-point interpolation pass over the channels. Rows whose points all lie in
+[0, W] x [0, H] (most, after the shift below) skip the wrap decomposition entirely.
 Before evaluating, every query is *shifted* by a whole number of periods chosen from its
 own lower corner (repeat/mirror) or towards the texture (extend: a rectangle entirely
 left of 0 is moved so its right edge is at 0, which leaves its integral unchanged).
@@ -93,6 +104,16 @@ def _build_table(values: np.ndarray, offset: np.ndarray, dtype) -> np.ndarray:
     return table
 
 
+def _all_small_integers(px: np.ndarray) -> bool:
+    """True if every value is an integer of magnitude < 2^31 (checked by row blocks)."""
+    rows = max(1, _BUILD_BLOCK_VALUES // max(1, px.shape[1] * px.shape[2]))
+    for start in range(0, px.shape[0], rows):
+        blk = px[start:start + rows]
+        if not (np.all(np.abs(blk) < 2.0 ** 31) and np.all(blk == np.rint(blk))):
+            return False
+    return True
+
+
 class SummedAreaTable:
     """Summed-area table of a :class:`~parasat.texture.Texture`, wrap-aware.
 
@@ -117,14 +138,13 @@ class SummedAreaTable:
         self.wrap = texture.wrap
         h, w, c = texture.shape
         if texture.integer_pixels is not None:
-            vals = texture.integer_pixels.astype(np.int64)
             offset = np.rint(texture.pixels.mean(axis=(0, 1))).astype(np.int64)
-            self.table = _build_table(vals, offset, np.int64)
+            self.table = _build_table(texture.integer_pixels, offset, np.int64)
             self.offset = offset.astype(np.float64)
             self.exact = True
         else:
             px = texture.pixels
-            integral = bool(np.all(np.abs(px) < 2.0 ** 31)) and bool(np.all(px == np.rint(px)))
+            integral = _all_small_integers(px)
             mean = px.mean(axis=(0, 1))
             offset = np.rint(mean) if integral else mean
             self.table = _build_table(px, offset, np.float64)
@@ -134,9 +154,6 @@ class SummedAreaTable:
         # Flat (lattice point, channel) view for np.take; 1-D margins (small copies).
         self._flat = self.table.reshape(-1, c)
         self._corner_offsets = np.array([0, 1, w + 1, w + 2], dtype=np.intp)
-        self._row = np.ascontiguousarray(self.table[h, :, :], dtype=np.float64)  # S(x, H), (W+1, C)
-        self._col = np.ascontiguousarray(self.table[:, w, :], dtype=np.float64)  # S(W, y), (H+1, C)
-        self._tot = self._row[w].copy()
         self.value_min, self.value_max = texture.value_range
         if self.wrap == "clip":
             self.value_min = np.minimum(self.value_min, 0.0)
