@@ -96,13 +96,11 @@ from .filters.point import floor_index, sample_nearest
 
 #: (edge, row) pieces processed per chunk (bounds temporary memory).
 PAIR_BUDGET = 1 << 16
-#: Under repeat/mirror, footprints crossing more texels than this along their
-#: cheaper axis are shrunk to this size (see the module docstring).
-DEFAULT_MAX_ROWS = 4096
+#: Under repeat/mirror, footprints crossing more texels than this along both
+#: axes return the texture mean (see the module docstring).
+DEFAULT_MAX_ROWS = 1 << 18
 #: Area / bounding-box-area below which a footprint is treated as a segment.
-DEGENERATE_RATIO = 1e-10
-#: Parallelograms thinner than this (area / bounding box) are thickened to it.
-THICKEN_RATIO = 1e-6
+DEGENERATE_RATIO = 1e-9
 
 
 class RowIntegrals:
@@ -295,6 +293,72 @@ class RowIntegrals:
         return np.where(both_left, 0.5 * self.eL[row] * L * L,
                         np.where(both_right, 0.5 * self.eR[row] * L * L, general))
 
+    # ------------------------------------- pieces relative to a local value v0
+    #: Spans of at most this many texels are summed from the texels themselves
+    #: instead of differencing table entries (whose size reflects everything to
+    #: the left in the row: a bright sun would otherwise leak rounding into a dark
+    #: neighbourhood).
+    SHORT_SPAN = 8
+
+    def true_value(self, row, j):
+        """Texel value (not centred) of unwrapped texel *j* in table row *row*, (n, C)."""
+        w = self.width
+        if self.periodic:
+            r = np.mod(j, self.period)
+            if self.wrap == "mirror":
+                r = np.where(r < w, r, 2 * w - 1 - r)
+            return self.pix[row, r].astype(np.float64)
+        if self.wrap == "extend":
+            return self.pix[row, np.clip(j, 0, w - 1)].astype(np.float64)
+        inside = (row < self.height) & (j >= 0) & (j < w)
+        vals = self.pix[np.minimum(row, self.height - 1), np.clip(j, 0, w - 1)].astype(np.float64)
+        return np.where(inside[:, None], vals, 0.0)
+
+    def value_g(self, row, j, v0):
+        """``f - v0`` at unwrapped texel *j* (exactly 0 where the texel equals v0)."""
+        return self.true_value(row, j) - v0
+
+    def fdiff_g(self, row, a, b, v0):
+        """``sum_{b <= t < a} (f_t - v0)`` for integer knots a >= b, (n, C)."""
+        span = a - b
+        out = np.zeros(v0.shape)
+        short = np.nonzero((span > 0) & (span <= self.SHORT_SPAN))[0]
+        if short.size:
+            r, bs, sp, v = row[short], b[short], span[short], v0[short]
+            acc = np.zeros(v.shape)
+            for i in range(int(sp.max())):  # at most SHORT_SPAN texels
+                m = (i < sp)[:, None]
+                acc += np.where(m, self.value_g(r, bs + i, v), 0.0)
+            out[short] = acc
+        long_ = np.nonzero(span > self.SHORT_SPAN)[0]
+        if long_.size:
+            r, a_, b_ = row[long_], a[long_], b[long_]
+            out[long_] = (self.fdiff(r, a_, b_)
+                          + (self.mean - v0[long_]) * span[long_].astype(np.float64)[:, None])
+        return out
+
+    def gdiff_rel_g(self, row, a, b, v0):
+        """``int_a^b (F_g(t) - F_g(a)) dt`` with ``g = f - v0``, knots a <= b, (n, C)."""
+        span = b - a
+        out = np.zeros(v0.shape)
+        short = np.nonzero((span > 0) & (span <= self.SHORT_SPAN))[0]
+        if short.size:
+            r, as_, sp, v = row[short], a[short], span[short], v0[short]
+            acc = np.zeros(v.shape)
+            run = np.zeros(v.shape)
+            for i in range(int(sp.max())):  # at most SHORT_SPAN texels
+                m = (i < sp)[:, None]
+                g = np.where(m, self.value_g(r, as_ + i, v), 0.0)
+                acc += np.where(m, run + 0.5 * g, 0.0)
+                run += g
+            out[short] = acc
+        long_ = np.nonzero(span > self.SHORT_SPAN)[0]
+        if long_.size:
+            r, a_, b_ = row[long_], a[long_], b[long_]
+            L = span[long_].astype(np.float64)[:, None]
+            out[long_] = self.gdiff_rel(r, a_, b_) + 0.5 * (self.mean - v0[long_]) * L * L
+        return out
+
 
 def row_integrals(texture) -> RowIntegrals:
     """The texture's row tables (cached as ``texture.table("row_integrals")``)."""
@@ -313,80 +377,96 @@ def column_integrals(texture) -> RowIntegrals:
 # (edge, row) pieces
 # ---------------------------------------------------------------------------
 
-def _edge_rows(tab: RowIntegrals, cy, ylo_r, yhi_r):
-    """First/last row band touched by each edge, and the count (0 if horizontal)."""
+def _edge_rows(tab: RowIntegrals, cy, ylo_r, yhi_r, segment: bool):
+    """First row band touched by each edge and the number of bands.
+
+    Polygon edges that are horizontal touch no band (they add nothing to
+    ``int F dy``); in *segment* mode a horizontal edge lies in one band.
+    """
     k0 = floor_index(cy + ylo_r)
     k1 = -floor_index(-(cy + yhi_r)) - 1
+    if segment:
+        k1 = np.maximum(k1, k0)
     if not tab.periodic:
         k0 = np.clip(k0, -1, tab.height)
         k1 = np.clip(k1, -1, tab.height)
-    count = np.where(yhi_r > ylo_r, np.maximum(k1 - k0 + 1, 0), 0)
+    count = np.maximum(k1 - k0 + 1, 0)
+    if not segment:
+        count = np.where(yhi_r > ylo_r, count, 0)
     return k0, count
 
 
-def _chunks(counts_per_fp):
-    """Split footprints into contiguous chunks of at most PAIR_BUDGET pieces."""
-    n = counts_per_fp.shape[0]
-    start = 0
-    csum = np.cumsum(counts_per_fp)
-    while start < n:
-        base = csum[start - 1] if start else 0
-        stop = int(np.searchsorted(csum, base + PAIR_BUDGET, side="right"))
-        stop = max(stop, start + 1)
-        yield start, min(stop, n)
-        start = stop
+def _pieces(tab, cx, cy, fp_e, x0, y0, x1, y1, segment=False):
+    """Cut edges into their row-band pieces, in chunks of <= PAIR_BUDGET pieces.
 
+    Parameters
+    ----------
+    cx, cy : (N,) reference points of the footprints (texel units).
+    fp_e : (E,) footprint index of each edge.
+    x0, y0, x1, y1 : (E,) edge endpoints relative to the reference point.
 
-def _pieces(tab, cx, cy, xs, ys, xe, ye):
-    """Flatten edges (one footprint per row of the (n, V) arrays) into row pieces.
-
-    Yields per chunk: footprint index of each piece (relative to the whole
-    call), signed dy, x_min, x_max (local), table row, centre x.
+    Yields
+    ------
+    (e, k, lo, hi, xa, xb, row) per chunk: edge index, band, the piece's local y
+    range, the x values interpolated at lo and hi (for a horizontal segment: its
+    two ends; callers may pass any quantity linear along the edge as "x"), and
+    the table row. An edge crossing more bands than the budget is split over
+    several chunks, so memory stays bounded for any footprint.
     """
-    n, nv = xs.shape
-    ylo = np.minimum(ys, ye)
-    yhi = np.maximum(ys, ye)
-    up = ye > ys
-    xlo = np.where(up, xs, xe)
-    xhi = np.where(up, xe, xs)
-    k0, count = _edge_rows(tab, cy[:, None], ylo, yhi)
-    per_fp = count.sum(axis=1)
-    for a, b in _chunks(per_fp):
-        cnt = count[a:b].ravel()
+    ylo = np.minimum(y0, y1)
+    yhi = np.maximum(y0, y1)
+    up = y1 >= y0
+    xlo = np.where(up, x0, x1)
+    xhi = np.where(up, x1, x0)
+    k0, count = _edge_rows(tab, cy[fp_e], ylo, yhi, segment)
+    # Split long edges into runs of at most PAIR_BUDGET bands.
+    nsub = -(-count // PAIR_BUDGET)
+    sub_e = np.repeat(np.arange(count.shape[0]), nsub)
+    sub_i = np.arange(sub_e.shape[0]) - np.repeat(np.cumsum(nsub) - nsub, nsub)
+    sub_k0 = k0[sub_e] + sub_i * PAIR_BUDGET
+    sub_n = np.minimum(count[sub_e] - sub_i * PAIR_BUDGET, PAIR_BUDGET)
+    csum = np.cumsum(sub_n)
+    start = 0
+    nsubs = sub_e.shape[0]
+    while start < nsubs:
+        base = csum[start - 1] if start else 0
+        stop = max(int(np.searchsorted(csum, base + PAIR_BUDGET, side="right")), start + 1)
+        cnt = sub_n[start:stop]
         total = int(cnt.sum())
+        sl_e = sub_e[start:stop]
+        sl_k0 = sub_k0[start:stop]
+        start = stop
         if total == 0:
             continue
-        e = np.repeat(np.arange(cnt.shape[0]), cnt)
+        which = np.repeat(np.arange(cnt.shape[0]), cnt)
         offs = np.cumsum(cnt) - cnt
-        k = k0[a:b].ravel()[e] + (np.arange(total) - offs[e])
-        fp = a + e // nv
-        cyp = cy[fp]
-        yl = ylo[a:b].ravel()[e]
-        yh = yhi[a:b].ravel()[e]
+        e = sl_e[which]
+        k = sl_k0[which] + (np.arange(total) - offs[which])
+        cyp = cy[fp_e[e]]
+        yl, yh = ylo[e], yhi[e]
         lo = np.maximum(yl, k - cyp)
         hi = np.minimum(yh, (k + 1) - cyp)
         if not tab.periodic:
             lo = np.where(k == -1, yl, lo)
             hi = np.where(k == tab.height, yh, hi)
-        dy = np.maximum(hi - lo, 0.0)
-        x_l = xlo[a:b].ravel()[e]
-        x_h = xhi[a:b].ravel()[e]
+        hi = np.maximum(hi, lo)
+        x_l, x_h = xlo[e], xhi[e]
         slope = (x_h - x_l) / np.where(yh > yl, yh - yl, 1.0)
         xa = np.where(lo <= yl, x_l, x_l + (lo - yl) * slope)
         xb = np.where(hi >= yh, x_h, x_l + (hi - yl) * slope)
-        sign = np.where(up[a:b].ravel()[e], 1.0, -1.0)
-        yield fp, sign * dy, np.minimum(xa, xb), np.maximum(xa, xb), tab.map_rows(k), cx[fp]
+        yield e, k, lo, hi, xa, xb, tab.map_rows(k)
 
 
-def _single_texel_mean(tab, row, j, xm, cxp, jc):
-    """Mean of ``F - F(cx)`` over a piece inside texel *j* with local midpoint xm."""
+def _single_texel_mean(tab, row, j, xm, cxp, jc, v0):
+    """``F_g(x) - F_g(cx)`` (g = f - v0) at local x = *xm* inside texel *j*; also the
+    mean of that over any piece of texel j with midpoint xm (F is linear there)."""
     gt = j > jc
     lt = j < jc
     A = np.where(gt, j, jc)
     B = np.where(gt, jc + 1, np.where(lt, j + 1, jc))
-    fd = tab.fdiff(row, A, B)
-    vj = tab.value(row, j)
-    vc = tab.value(row, jc)
+    fd = tab.fdiff_g(row, A, B, v0)
+    vj = tab.value_g(row, j, v0)
+    vc = tab.value_g(row, jc, v0)
     up = ((jc + 1) - cxp)[:, None]
     dn = (cxp - jc)[:, None]
     xm = xm[:, None]
@@ -395,18 +475,62 @@ def _single_texel_mean(tab, row, j, xm, cxp, jc):
     return np.where(gt[:, None], r_gt, np.where(lt[:, None], r_lt, vj * xm))
 
 
-def _knot_rel(tab, row, a, cxp, jc):
-    """``F(a) - F(cx)`` at integer knot *a*."""
+def _knot_rel(tab, row, a, cxp, jc, v0):
+    """``F_g(a) - F_g(cx)`` at integer knot *a*."""
     gt = a > jc
-    vc = tab.value(row, jc)
+    vc = tab.value_g(row, jc, v0)
     up = ((jc + 1) - cxp)[:, None]
     dn = (cxp - jc)[:, None]
-    fa = tab.fdiff(row, np.where(gt, a, jc), np.where(gt, jc + 1, a))
+    fa = tab.fdiff_g(row, np.where(gt, a, jc), np.where(gt, jc + 1, a), v0)
     return np.where(gt[:, None], vc * up + fa, -(vc * dn + fa))
 
 
-def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv) -> np.ndarray:
-    """Integral of the centred texture over polygons (signed by orientation).
+def _mean_F(tab, row, xa, xb, cxp, v0):
+    """Mean of ``F_g - F_g(cx)`` over [xa, xb] (local, xa <= xb), g = f - v0, (n, C).
+
+    Pieces inside one texel use the midpoint (exact); longer ones are split into
+    two partial texels and a run of whole texels, so no short piece divides a
+    large difference by a small width.
+    """
+    jc = floor_index(cxp)
+    ja = floor_index(cxp + xa)
+    jb = floor_index(cxp + xb)
+    mean = _single_texel_mean(tab, row, ja, 0.5 * (xa + xb), cxp, jc, v0)
+    multi = np.nonzero(ja != jb)[0]
+    if multi.size:
+        r, a_, b_, c_, xa_, xb_ = row[multi], ja[multi], jb[multi], cxp[multi], xa[multi], xb[multi]
+        jcm, vm = jc[multi], v0[multi]
+        w1 = ((a_ + 1) - c_) - xa_
+        w2 = (c_ - b_) + xb_
+        L = (b_ - a_ - 1).astype(np.float64)
+        p1 = w1[:, None] * _single_texel_mean(tab, r, a_, 0.5 * (xa_ + ((a_ + 1) - c_)), c_, jcm, vm)
+        p3 = w2[:, None] * _single_texel_mean(tab, r, b_, 0.5 * ((b_ - c_) + xb_), c_, jcm, vm)
+        mid = tab.gdiff_rel_g(r, a_ + 1, b_, vm) + L[:, None] * _knot_rel(tab, r, a_ + 1, c_, jcm, vm)
+        mean[multi] = (p1 + mid + p3) / (w1 + L + w2)[:, None]
+    return mean, ja, jb, jc
+
+
+def _two_sum(a, b):
+    """``a + b = s + err`` exactly (Knuth's TwoSum)."""
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+def _two_prod(a, b):
+    """``a * b = p + err`` exactly (Dekker's product with Veltkamp splitting)."""
+    p = a * b
+    c = 134217729.0 * a
+    ah = c - (c - a)
+    al = a - ah
+    c = 134217729.0 * b
+    bh = c - (c - b)
+    bl = b - bh
+    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
+
+
+def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv, v0, frame=None) -> np.ndarray:
+    """Integral of ``f - v0`` over polygons (signed by orientation).
 
     Parameters
     ----------
@@ -418,79 +542,108 @@ def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv) -> np.ndarray:
         Polygon vertices relative to (cx, cy), in order (any orientation; the
         result is positive for counter-clockwise, y up). Repeated vertices are
         allowed.
+    v0 : ndarray (N, C)
+        Local reference value of each footprint (the texel at its centre).
+    frame : (sigma (N,), d (N, V)), optional
+        A reference line ``x = sigma y`` through the centre and each vertex's
+        offset ``d = x - sigma y`` from it, if known more precisely than
+        ``xv - sigma yv`` (parallelograms: ``d`` follows from p x q without
+        cancellation). By default sigma is the slope of the edge spanning most
+        bands.
 
     Returns
     -------
     ndarray (N, C)
-        ``int_P (f - mean) dA`` (signed).
+        ``int_P (f - v0) dA`` (signed).
+
+    Notes
+    -----
+    ``F`` is taken relative to ``F`` at a per-band reference point on the line
+    ``x = sigma y`` (any function of y alone integrates to 0 round the polygon),
+    and edge positions are interpolated as offsets from that line: for long thin
+    footprints both the values and the positions stay of the size of the
+    footprint's width, not its length.
     """
-    n = cx.shape[0]
-    c = tab.channels
-    out = np.zeros((n, c))
-    xs, ys = xv, yv
-    xe, ye = np.roll(xv, -1, axis=1), np.roll(yv, -1, axis=1)
-    for fp, sdy, xa, xb, row, cxp in _pieces(tab, cx, cy, xs, ys, xe, ye):
-        jc = floor_index(cxp)
-        ja = floor_index(cxp + xa)
-        jb = floor_index(cxp + xb)
-        mean = _single_texel_mean(tab, row, ja, 0.5 * (xa + xb), cxp, jc)
-        multi = np.nonzero(ja != jb)[0]
-        if multi.size:
-            r, a_, b_, c_, xa_, xb_ = row[multi], ja[multi], jb[multi], cxp[multi], xa[multi], xb[multi]
-            jcm = jc[multi]
-            w1 = ((a_ + 1) - c_) - xa_
-            w2 = (c_ - b_) + xb_
-            L = (b_ - a_ - 1).astype(np.float64)
-            p1 = w1[:, None] * _single_texel_mean(tab, r, a_, 0.5 * (xa_ + ((a_ + 1) - c_)), c_, jcm)
-            p3 = w2[:, None] * _single_texel_mean(tab, r, b_, 0.5 * ((b_ - c_) + xb_), c_, jcm)
-            mid = tab.gdiff_rel(r, a_ + 1, b_) + L[:, None] * _knot_rel(tab, r, a_ + 1, c_, jcm)
-            mean[multi] = (p1 + mid + p3) / (w1 + L + w2)[:, None]
-        contrib = sdy[:, None] * mean
-        for ch in range(c):  # channels, not footprints
+    n, nv = xv.shape
+    out = np.zeros((n, tab.channels))
+    if frame is None:
+        ddx = np.roll(xv, -1, axis=1) - xv
+        ddy = np.roll(yv, -1, axis=1) - yv
+        longest = np.argmax(np.abs(ddy), axis=1)
+        ly = ddy[np.arange(n), longest]
+        sigma = np.where(ly != 0, ddx[np.arange(n), longest] / np.where(ly != 0, ly, 1.0), 0.0)
+        dv = xv - sigma[:, None] * yv
+    else:
+        sigma, dv = frame
+    fp_e = np.repeat(np.arange(n), nv)
+    d0, y0 = dv.ravel(), yv.ravel()
+    d1, y1 = np.roll(dv, -1, axis=1).ravel(), np.roll(yv, -1, axis=1).ravel()
+    sign_e = np.where(y1 >= y0, 1.0, -1.0)
+    ymin, ymax = yv.min(axis=1), yv.max(axis=1)
+    for e, k, lo, hi, da, db, row in _pieces(tab, cx, cy, fp_e, d0, y0, d1, y1):
+        fp = fp_e[e]
+        sg = sigma[fp]
+        # Reference at the band's centre height (kept within the polygon, so tiny
+        # footprints keep their own scale), on the line x = sigma y.
+        yc = np.clip((k + 0.5) - cy[fp], ymin[fp], ymax[fp])
+        # cx + sg yc = cxp + err exactly (error-free transformations), so the
+        # positions relative to the rounded reference cxp lose nothing.
+        t, e1 = _two_prod(sg, yc)
+        cxp, e2 = _two_sum(cx[fp], t)
+        err = e1 + e2
+        xa = (sg * (lo - yc) + da) + err
+        xb = (sg * (hi - yc) + db) + err
+        mean, _, _, _ = _mean_F(tab, row, np.minimum(xa, xb), np.maximum(xa, xb), cxp, v0[fp])
+        contrib = (sign_e[e] * (hi - lo))[:, None] * mean
+        for ch in range(tab.channels):  # channels, not footprints
             out[:, ch] += np.bincount(fp, weights=contrib[:, ch], minlength=n)
     return out
 
 
-def average_segments(tab: RowIntegrals, cx, cy, hx, hy) -> np.ndarray:
-    """Uniform average of the centred texture along segments ``c - h .. c + h``.
+def integrate_segments(tab: RowIntegrals, cx, cy, fp_e, x0, y0, x1, y1, w0, w1, n, v0) -> np.ndarray:
+    """Weighted line integrals of the centred texture along segments.
 
-    The weight of each row piece is its length in y, so the caller must orient the
-    problem with ``|hy| >= |hx|`` and ``hy != 0``.
+    Each sub-segment e runs from (x0, y0) to (x1, y1) (local, texel units, with
+    ``|x1 - x0| >= |y1 - y0|`` and ``x1 != x0``) with a weight varying linearly
+    in x from w0 to w1. Returns, per footprint, ``sum_e int g(x, y(x)) w(x) dx``
+    with ``g = f - v0`` (v0 (n, C) per footprint; dx counted positive). Exact: on each row piece the texture is a row
+    function of x, integrated with F (zeroth moment) and G (first moment).
 
     Returns
     -------
-    ndarray (N, C)
-        Mean of ``f - mean`` along each segment.
+    ndarray (n, C)
     """
-    n = cx.shape[0]
-    c = tab.channels
-    num = np.zeros((n, c))
-    den = np.zeros(n)
-    xs, ys = -hx[:, None], -hy[:, None]
-    xe, ye = hx[:, None], hy[:, None]
-    for fp, sdy, xa, xb, row, cxp in _pieces(tab, cx, cy, xs, ys, xe, ye):
-        dy = np.abs(sdy)
-        ja = floor_index(cxp + xa)
-        jb = floor_index(cxp + xb)
-        mean = tab.value(row, ja)
+    out = np.zeros((n, tab.channels))
+    ws_e = (w1 - w0) / (x1 - x0)
+    for e, k, _, _, xa_, xb_, row in _pieces(tab, cx, cy, fp_e, x0, y0, x1, y1, segment=True):
+        fp = fp_e[e]
+        # Only differences of F enter here, so each piece may use its own
+        # reference point: its midpoint (values stay of the piece's size).
+        cxp = cx[fp] + 0.5 * (xa_ + xb_)
+        xr = cxp - cx[fp]  # exact: the shift actually applied
+        vp = v0[fp]
+        xa, xb = np.minimum(xa_, xb_) - xr, np.maximum(xa_, xb_) - xr
+        mean, ja, jb, jc = _mean_F(tab, row, xa, xb, cxp, vp)
+        width = (xb - xa)[:, None]
+        m0 = tab.value_g(row, ja, vp) * width  # one texel: g constant
+        m1c = np.zeros_like(m0)  # int g (x - xm) dx: 0 inside one texel
         multi = np.nonzero(ja != jb)[0]
         if multi.size:
-            r, a_, b_, c_ = row[multi], ja[multi], jb[multi], cxp[multi]
-            w1 = ((a_ + 1) - c_) - xa[multi]
-            w2 = (c_ - b_) + xb[multi]
-            L = (b_ - a_ - 1).astype(np.float64)
-            s = (tab.value(r, a_) * w1[:, None] + tab.fdiff(r, b_, a_ + 1)
-                 + tab.value(r, b_) * w2[:, None])
-            mean[multi] = s / (w1 + L + w2)[:, None]
-        contrib = dy[:, None] * mean
-        for ch in range(c):
-            num[:, ch] += np.bincount(fp, weights=contrib[:, ch], minlength=n)
-        den += np.bincount(fp, weights=dy, minlength=n)
-    return num / np.where(den > 0, den, 1.0)[:, None]
+            r, c_, jcm, vm = row[multi], cxp[multi], jc[multi], vp[multi]
+            fa = _single_texel_mean(tab, r, ja[multi], xa[multi], c_, jcm, vm)
+            fb = _single_texel_mean(tab, r, jb[multi], xb[multi], c_, jcm, vm)
+            m0[multi] = fb - fa
+            m1c[multi] = width[multi] * (0.5 * (fa + fb) - mean[multi])
+        xm = 0.5 * (xa + xb) + xr
+        wmid = w0[e] + ws_e[e] * (xm - x0[e])
+        contrib = wmid[:, None] * m0 + ws_e[e][:, None] * m1c
+        for ch in range(tab.channels):
+            out[:, ch] += np.bincount(fp, weights=contrib[:, ch], minlength=n)
+    return out
 
 
 # ---------------------------------------------------------------------------
-# Footprint-level drivers (orientation, fallback, degenerate cases)
+# Footprint-level drivers (orientation, huge footprints, degenerate cases)
 # ---------------------------------------------------------------------------
 
 def _axis_cost(lo, hi, n, periodic):
@@ -510,38 +663,207 @@ def _check_max_rows(max_rows):
         raise ValueError(f"max_rows must be an integer >= 4, got {max_rows!r}")
 
 
-def _segments(texture, cx, cy, hx, hy, max_rows):
-    """Average (true values) along segments; points where h = 0."""
+def _shoelace(xv, yv):
+    """Signed area of polygons (N, V) (vertices in order, duplicates allowed)."""
+    return 0.5 * np.sum(xv * np.roll(yv, -1, axis=1) - np.roll(xv, -1, axis=1) * yv, axis=1)
+
+
+def clip_polygons(xv, yv, xlo, xhi, ylo, yhi):
+    """Clip polygons to axis-aligned boxes (Sutherland-Hodgman, vectorised).
+
+    Parameters
+    ----------
+    xv, yv : ndarray (N, V)
+        Vertices in order; polygons with fewer vertices repeat their last one.
+    xlo, xhi, ylo, yhi : ndarray (N,)
+        The box of each polygon (same coordinates).
+
+    Returns
+    -------
+    xv, yv : ndarray (N, V')
+        The clipped polygons, padded by repeating the last vertex (zero-length
+        edges add nothing to an area or a Green's-theorem integral); all zeros for
+        polygons entirely outside. Convex input stays convex; a simple non-convex
+        polygon may gain zero-area spikes along the box, which integrate to 0.
+    """
+    for axis, bound, keep_ge in ((0, xlo, True), (0, xhi, False), (1, ylo, True), (1, yhi, False)):
+        a = (xv, yv)[axis]
+        other = (yv, xv)[axis]
+        b = bound[:, None]
+        inside = a >= b if keep_ge else a <= b
+        a1, o1 = np.roll(a, -1, axis=1), np.roll(other, -1, axis=1)
+        ins1 = np.roll(inside, -1, axis=1)
+        cross = inside != ins1
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(cross, (b - a) / np.where(cross, a1 - a, 1.0), 0.0)
+        oi = other + t * (o1 - other)
+        ai = np.broadcast_to(b, a.shape)
+        n, v = a.shape
+        cand_a = np.stack([a, ai], axis=2).reshape(n, 2 * v)
+        cand_o = np.stack([other, oi], axis=2).reshape(n, 2 * v)
+        valid = np.stack([inside, cross], axis=2).reshape(n, 2 * v)
+        order = np.argsort(~valid, axis=1, kind="stable")
+        cnt = valid.sum(axis=1)
+        m = max(1, int(cnt.max(initial=1)))
+        order = order[:, :m]
+        na = np.take_along_axis(cand_a, order, axis=1)
+        no = np.take_along_axis(cand_o, order, axis=1)
+        last = np.maximum(cnt - 1, 0)[:, None]
+        pad = np.arange(m)[None, :] >= cnt[:, None]
+        na = np.where(pad, np.take_along_axis(na, last, axis=1), na)
+        no = np.where(pad, np.take_along_axis(no, last, axis=1), no)
+        empty = (cnt == 0)[:, None]
+        na = np.where(empty, 0.0, na)
+        no = np.where(empty, 0.0, no)
+        xv, yv = (na, no) if axis == 0 else (no, na)
+    return xv, yv
+
+
+def _clip_segments(x0, y0, x1, y1, w0, w1, xlo, xhi, ylo, yhi):
+    """Liang-Barsky clip of weighted sub-segments to boxes; weights follow linearly.
+
+    Returns the clipped endpoints and weights and a mask of non-empty pieces.
+    """
+    t0 = np.zeros_like(x0)
+    t1 = np.ones_like(x0)
+    for p0, d, lo, hi in ((x0, x1 - x0, xlo, xhi), (y0, y1 - y0, ylo, yhi)):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta = (lo - p0) / d
+            tb = (hi - p0) / d
+        par = d == 0
+        inside = (p0 >= lo) & (p0 <= hi)
+        t_enter = np.where(par, np.where(inside, 0.0, np.inf), np.minimum(ta, tb))
+        t_exit = np.where(par, np.where(inside, 1.0, -np.inf), np.maximum(ta, tb))
+        t0 = np.maximum(t0, t_enter)
+        t1 = np.minimum(t1, t_exit)
+    keep = t1 > t0
+    t0 = np.where(keep, t0, 0.0)
+    t1 = np.where(keep, t1, 0.0)
+    dx, dy, dw = x1 - x0, y1 - y0, w1 - w0
+    return (x0 + t0 * dx, y0 + t0 * dy, x0 + t1 * dx, y0 + t1 * dy,
+            w0 + t0 * dw, w0 + t1 * dw, keep)
+
+
+def average_segments(texture, cx, cy, ex, ey, a, b, max_rows: int = DEFAULT_MAX_ROWS) -> np.ndarray:
+    """Exact averages along segments with a uniform or trapezoidal weight.
+
+    The segment is ``c + tau e``, ``|tau| <= a + b``, weighted by the density of
+    ``tau = alpha s + beta t`` with s, t uniform on [-1, 1] and ``a = |alpha| >=
+    b = |beta|``: a trapezoid (flat on ``|tau| <= a - b``, linear to 0 at
+    ``a + b``), or uniform when b = 0. That is the limit of the area average over
+    the parallelogram ``c + s alpha e + t beta e'`` as ``e' -> e`` (a rank-one
+    Jacobian). a = b = 0 gives the texel containing c.
+
+    Parameters
+    ----------
+    texture : parasat.texture.Texture
+    cx, cy : ndarray (N,)
+        Segment centres, texel units.
+    ex, ey : ndarray (N,)
+        Unit direction.
+    a, b : ndarray (N,)
+        Half-lengths (texels) of the two uniform components, any order.
+    max_rows : int
+        Under repeat/mirror, segments crossing more than this many texels along
+        both axes return the texture mean (see the module docstring).
+
+    Returns
+    -------
+    ndarray (N, C) float64
+    """
     n = cx.shape[0]
     out = np.empty((n, texture.channels))
-    point = (hx == 0.0) & (hy == 0.0)
+    a, b = np.maximum(a, b), np.minimum(a, b)
+    point = a == 0.0
     if point.any():
         out[point] = sample_nearest(texture.pixels, texture.wrap, cx[point], cy[point])
-    seg = ~point
-    if seg.any():
-        cxs, cys, hxs, hys = cx[seg], cy[seg], hx[seg], hy[seg]
-        transpose = np.abs(hx[seg]) > np.abs(hy[seg])
-        res = np.empty((cxs.shape[0], texture.channels))
-        periodic = texture.wrap in ("repeat", "mirror")
-        for tr in (False, True):
-            sel = transpose == tr
-            if not sel.any():
-                continue
-            tab = column_integrals(texture) if tr else row_integrals(texture)
-            a_c, b_c = (cys, cxs) if tr else (cxs, cys)
-            a_h, b_h = (hys, hxs) if tr else (hxs, hys)
-            ah, bh = a_h[sel], b_h[sel]
-            if periodic:
-                lim = 0.5 * max_rows
-                f = np.minimum(1.0, lim / np.abs(bh))
-                ah, bh = ah * f, bh * f
-            res[sel] = _clamp(tab, average_segments(tab, a_c[sel], b_c[sel], ah, bh) + tab.mean)
-        out[seg] = res
+    periodic = texture.wrap in ("repeat", "mirror")
+    rest = np.nonzero(~point)[0]
+    if rest.size == 0:
+        return out
+    L = a[rest] + b[rest]
+    transpose = np.abs(ey[rest]) > np.abs(ex[rest])
+    for tr in (False, True):
+        sel = rest[transpose == tr]
+        if sel.size == 0:
+            continue
+        tab = column_integrals(texture) if tr else row_integrals(texture)
+        c_a, c_b = (cy[sel], cx[sel]) if tr else (cx[sel], cy[sel])
+        d_a, d_b = (ey[sel], ex[sel]) if tr else (ex[sel], ey[sel])
+        aa, bb = a[sel], b[sel]
+        ll = aa + bb
+        res = np.empty((sel.size, texture.channels))
+        huge = np.zeros(sel.size, dtype=bool)
+        if periodic:
+            huge = 2.0 * ll * np.abs(d_b) > max_rows
+            res[huge] = tab.mean
+        ok = np.nonzero(~huge)[0]
+        if ok.size:
+            # Up to three sub-segments in tau: ramp up, flat, ramp down (weights in
+            # units where the flat part has height 2b; uniform: one part, weight 1).
+            llo, dd, bo, ao = ll[ok], (aa - bb)[ok], bb[ok], aa[ok]
+            uni = bo == 0.0
+            t0 = np.stack([-llo, -dd, dd], axis=1)
+            t1 = np.stack([-dd, dd, llo], axis=1)
+            w0 = np.stack([np.zeros_like(bo), 2 * bo, 2 * bo], axis=1)
+            w1 = np.stack([2 * bo, 2 * bo, np.zeros_like(bo)], axis=1)
+            t0[uni] = [[0.0, 0.0, 0.0]]
+            t1[uni] = [[0.0, 0.0, 0.0]]
+            t0[uni, 1], t1[uni, 1] = -ao[uni], ao[uni]
+            w0[uni, 1] = w1[uni, 1] = 1.0
+            keep = t1 > t0
+            fp_e = np.repeat(np.arange(ok.size), 3).reshape(-1, 3)[keep]
+            ua, ub = d_a[ok][:, None], d_b[ok][:, None]
+            x0 = (t0 * ua)[keep]
+            y0 = (t0 * ub)[keep]
+            x1 = (t1 * ua)[keep]
+            y1 = (t1 * ub)[keep]
+            sw0, sw1 = w0[keep], w1[keep]
+            total = np.where(uni, 2.0 * ao, 4.0 * ao * bo) * np.abs(d_a[ok])
+            if texture.wrap == "clip":
+                # Only the part inside the texture contributes (0 outside): clip,
+                # so tiny results keep their relative precision.
+                ca, cb = c_a[ok][fp_e], c_b[ok][fp_e]
+                x0, y0, x1, y1, sw0, sw1, live = _clip_segments(
+                    x0, y0, x1, y1, sw0, sw1, -ca, tab.width - ca, -cb, tab.height - cb)
+                fp_e, x0, y0, x1, y1, sw0, sw1 = (v[live] for v in (fp_e, x0, y0, x1, y1, sw0, sw1))
+                inner = np.bincount(fp_e, weights=0.5 * (sw0 + sw1) * np.abs(x1 - x0), minlength=ok.size)
+            else:
+                inner = total
+            v0 = sample_nearest(texture.pixels, texture.wrap, cx[sel][ok], cy[sel][ok])
+            num = integrate_segments(tab, c_a[ok], c_b[ok], fp_e, x0, y0, x1, y1, sw0, sw1, ok.size, v0)
+            res[ok] = _clamp(tab, (v0 * inner[:, None] + num) / total[:, None])
+        out[sel] = res
     return out
 
 
-def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS,
-                     area=None, shrink=None) -> np.ndarray:
+def _parallelogram_frame(p, q):
+    """Reference line along the half-vector spanning more bands, and exact offsets.
+
+    For vertices ``s_p p + s_q q`` (order of :func:`average_parallelograms`) and
+    the line ``x = sigma y`` along p (``sigma = p_x / p_y``), the offsets are
+    ``d = s_q (q_x p_y - q_y p_x) / p_y`` (the p terms cancel analytically), so
+    no precision is lost for footprints far longer than wide.
+    """
+    sp = np.array([-1.0, 1.0, 1.0, -1.0])
+    sq = np.array([-1.0, -1.0, 1.0, 1.0])
+    use_q = np.abs(q[:, 1]) > np.abs(p[:, 1])
+    a = np.where(use_q[:, None], q, p)  # the line's direction
+    b = np.where(use_q[:, None], p, q)
+    sb = np.where(use_q[:, None], sp[None, :], sq[None, :])
+    ay = np.where(a[:, 1] != 0, a[:, 1], 1.0)
+    sigma = np.where(a[:, 1] != 0, a[:, 0] / ay, 0.0)
+    off = np.where(a[:, 1] != 0, (b[:, 0] * a[:, 1] - b[:, 1] * a[:, 0]) / ay, b[:, 0])
+    d = sb * off[:, None]
+    # a[:, 1] == 0 and b[:, 1] == 0 cannot reach here (zero area); if only a_y = 0
+    # then |b_y| = 0 too by the choice above, so sigma = 0, d = x is exact.
+    d = np.where((a[:, 1] != 0)[:, None], d,
+                 sp[None, :] * p[:, 0:1] + sq[None, :] * q[:, 0:1])
+    return sigma, d
+
+
+def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS, area=None,
+                     pq=None) -> np.ndarray:
     """Exact average of the texture over polygons around reference points.
 
     Parameters
@@ -554,21 +876,22 @@ def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS,
         Vertices relative to (cx, cy), texel units, in order around the polygon
         (either orientation).
     max_rows : int
-        Fallback threshold under repeat/mirror (see the module docstring).
+        Under repeat/mirror, polygons crossing more texels than this along both
+        axes return the texture mean (module docstring).
     area : ndarray (N,), optional
         Signed area of each polygon if known more precisely than the shoelace
         formula gives (parallelograms pass ``4 p x q``).
-    shrink : callable, optional
-        ``shrink(xv, yv, max_rows) -> (xv, yv, area)`` replacing the default
-        uniform shrink about the centre for the repeat/mirror fallback; called in
-        the integration orientation (y is the iterated axis) and must return
-        polygons spanning at most ``max_rows`` texels in y.
+    pq : (p, q), optional
+        For parallelograms ``s p + t q`` (vertices in the order of
+        :func:`average_parallelograms`): the half-vectors, used to place the
+        edges relative to the reference line without cancellation.
 
     Returns
     -------
     ndarray (N, C) float64
         Averages in texel units of value, clamped into the texel range.
-        Degenerate polygons give the segment/point limit (module docstring).
+        Polygons with an area below DEGENERATE_RATIO of their bounding box give
+        the uniform average along their longest extent (or the point sample).
     """
     _check_max_rows(max_rows)
     n = cx.shape[0]
@@ -576,13 +899,13 @@ def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS,
     if n == 0:
         return out
     if area is None:
-        area = 0.5 * np.sum(xv * np.roll(yv, -1, axis=1) - np.roll(xv, -1, axis=1) * yv, axis=1)
+        area = _shoelace(xv, yv)
     xmin, xmax = xv.min(axis=1), xv.max(axis=1)
     ymin, ymax = yv.min(axis=1), yv.max(axis=1)
     bbox = (xmax - xmin) * (ymax - ymin)
     degenerate = np.abs(area) <= DEGENERATE_RATIO * bbox
     if degenerate.any():
-        # Longest extent: the farthest pair of vertices.
+        # Longest extent: the farthest pair of vertices, uniform weight.
         xd, yd = xv[degenerate], yv[degenerate]
         dx = xd[:, :, None] - xd[:, None, :]
         dy = yd[:, :, None] - yd[:, None, :]
@@ -591,100 +914,72 @@ def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS,
         nv = xd.shape[1]
         i, j = best // nv, best % nv
         r = np.arange(xd.shape[0])
-        mx = 0.5 * (xd[r, i] + xd[r, j])
-        my = 0.5 * (yd[r, i] + yd[r, j])
         hx = 0.5 * (xd[r, j] - xd[r, i])
         hy = 0.5 * (yd[r, j] - yd[r, i])
-        out[degenerate] = _segments(texture, cx[degenerate] + mx, cy[degenerate] + my, hx, hy, max_rows)
-    good = ~degenerate
-    if good.any():
+        half = np.hypot(hx, hy)
+        safe = np.where(half > 0, half, 1.0)
+        out[degenerate] = average_segments(
+            texture, cx[degenerate] + 0.5 * (xd[r, i] + xd[r, j]), cy[degenerate] + 0.5 * (yd[r, i] + yd[r, j]),
+            np.where(half > 0, hx / safe, 1.0), hy / safe, half, np.zeros_like(half), max_rows)
+    good = np.nonzero(~degenerate)[0]
+    if good.size:
         h, w = texture.height, texture.width
         periodic = texture.wrap in ("repeat", "mirror")
-        gx, gy, gxv, gyv, ga = cx[good], cy[good], xv[good], yv[good], area[good]
-        row_cost = _axis_cost(gy + ymin[good], gy + ymax[good], h, periodic)
-        col_cost = _axis_cost(gx + xmin[good], gx + xmax[good], w, periodic)
+        row_cost = _axis_cost(cy[good] + ymin[good], cy[good] + ymax[good], h, periodic)
+        col_cost = _axis_cost(cx[good] + xmin[good], cx[good] + xmax[good], w, periodic)
         transpose = col_cost < row_cost
-        res = np.empty((gx.shape[0], texture.channels))
+        cost = np.minimum(row_cost, col_cost)
         for tr in (False, True):
-            sel = transpose == tr
-            if not sel.any():
+            sel = good[transpose == tr]
+            if sel.size == 0:
                 continue
             tab = column_integrals(texture) if tr else row_integrals(texture)
-            if tr:  # swap axes: x' = y, y' = x (orientation and area flip together)
-                a_c, b_c, a_v, b_v, s_a = gy[sel], gx[sel], gyv[sel], gxv[sel], -ga[sel]
-                cost = col_cost[sel]
-            else:
-                a_c, b_c, a_v, b_v, s_a = gx[sel], gy[sel], gxv[sel], gyv[sel], ga[sel]
-                cost = row_cost[sel]
-            if periodic:
-                big = cost > max_rows
-                if big.any():
-                    if shrink is not None:
-                        nav, nbv, nsa = shrink(a_v[big], b_v[big], max_rows)
-                    else:
-                        ext = b_v[big].max(axis=1) - b_v[big].min(axis=1)
-                        f = (max_rows - 2.0) / ext
-                        nav, nbv, nsa = a_v[big] * f[:, None], b_v[big] * f[:, None], s_a[big] * f * f
-                    a_v, b_v, s_a = a_v.copy(), b_v.copy(), s_a.copy()
-                    a_v[big], b_v[big], s_a[big] = nav, nbv, nsa
-            integral = integrate_polygons(tab, a_c, b_c, a_v, b_v)
-            res[sel] = _clamp(tab, tab.mean + integral / s_a[:, None])
-        out[good] = res
+            res = np.empty((sel.size, texture.channels))
+            huge = (cost[transpose == tr] > max_rows) if periodic else np.zeros(sel.size, dtype=bool)
+            res[huge] = tab.mean
+            ok = sel[~huge]
+            if ok.size:
+                pxv, pyv = xv[ok], yv[ok]
+                inner = area[ok]
+                frame = None
+                if pq is not None:
+                    pp, qq = pq[0][ok], pq[1][ok]
+                    if tr:
+                        pp, qq = pp[:, ::-1], qq[:, ::-1]
+                    frame = _parallelogram_frame(pp, qq)
+                if texture.wrap == "clip":
+                    # 0 outside: integrate only the part inside the texture, so
+                    # tiny results (huge footprints) keep their relative precision.
+                    inside = ((cx[ok] + xmin[ok] >= 0) & (cx[ok] + xmax[ok] <= w)
+                              & (cy[ok] + ymin[ok] >= 0) & (cy[ok] + ymax[ok] <= h))
+                    cut = np.nonzero(~inside)[0]
+                    if cut.size:
+                        oc = ok[cut]
+                        cxv, cyv = clip_polygons(pxv[cut], pyv[cut], -cx[oc], w - cx[oc], -cy[oc], h - cy[oc])
+                        pxv = np.concatenate([pxv, np.repeat(pxv[:, -1:], cxv.shape[1] - pxv.shape[1], axis=1)],
+                                             axis=1) if cxv.shape[1] > pxv.shape[1] else pxv.copy()
+                        pyv = np.concatenate([pyv, np.repeat(pyv[:, -1:], cyv.shape[1] - pyv.shape[1], axis=1)],
+                                             axis=1) if cyv.shape[1] > pyv.shape[1] else pyv.copy()
+                        m = cxv.shape[1]
+                        pxv[cut, :m], pyv[cut, :m] = cxv, cyv
+                        pxv[cut, m:] = cxv[:, -1:]
+                        pyv[cut, m:] = cyv[:, -1:]
+                        inner = inner.copy()
+                        inner[cut] = _shoelace(cxv, cyv)
+                        frame = None  # clipped polygons are no longer parallelograms
+                # Local reference value: the texel at the centre. The integral is
+                # of f - v0, so locally constant texture contributes exact zeros and
+                # a dark region next to a bright one keeps its relative precision.
+                v0 = sample_nearest(texture.pixels, texture.wrap, cx[ok], cy[ok])
+                if tr:  # swap axes: x' = y, y' = x (orientation and area flip together)
+                    integral = integrate_polygons(tab, cy[ok], cx[ok], pyv, pxv, v0, frame)
+                    s_a, inner = -area[ok], -inner
+                else:
+                    integral = integrate_polygons(tab, cx[ok], cy[ok], pxv, pyv, v0, frame)
+                    s_a = area[ok]
+                res[~huge] = _clamp(tab, (v0 * inner[:, None] + integral) / s_a[:, None])
+            out[sel] = res
     return out
-
-
-def thicken_parallelograms(p, q, ratio: float = THICKEN_RATIO):
-    """Give near-singular parallelograms a minimum thickness.
-
-    A parallelogram ``s p + t q`` whose area is below *ratio* times its bounding
-    box (``|p x q| < ratio (|px| + |qx|)(|py| + |qy|)``), or which is an
-    axis-parallel segment, gets the shorter half-vector moved perpendicular to
-    the longer one until the area is ``ratio`` times the bounding box (at least
-    ``1e-9 |a|^2`` for axis-parallel segments). The change in the footprint is a
-    strip of relative width ``ratio / 2`` along it, so the result stays continuous
-    as the Jacobian becomes singular and tends to the exact limit of the area
-    average (a trapezoid-weighted segment average), while Green's sum keeps a
-    relative precision of about ``1e-16 / ratio`` (bounding box / area). Points
-    (p = q = 0) are left alone (they become point samples).
-
-    Parameters
-    ----------
-    p, q : array_like (N, 2)
-        Half-edge vectors in texel units.
-    ratio : float
-
-    Returns
-    -------
-    p, q : ndarray (N, 2) float64
-        Copies, with the shorter vector of the thin ones adjusted.
-    """
-    p = np.array(p, dtype=np.float64)
-    q = np.array(q, dtype=np.float64)
-    cross = p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
-    bbox = (np.abs(p[:, 0]) + np.abs(q[:, 0])) * (np.abs(p[:, 1]) + np.abs(q[:, 1]))
-    lp = np.hypot(p[:, 0], p[:, 1])
-    lq = np.hypot(q[:, 0], q[:, 1])
-    la = np.maximum(lp, lq)
-    target = np.maximum(ratio * bbox, 1e-9 * la * la)
-    thin = (np.abs(cross) < target) & (la > 0)
-    if not thin.any():
-        return p, q
-    swap = lq > lp
-    a = np.where(swap[:, None], q, p)[thin]
-    b = np.where(swap[:, None], p, q)[thin]
-    lat = la[thin]
-    n = np.stack([-a[:, 1], a[:, 0]], axis=1) / lat[:, None]
-    along = (b * a).sum(axis=1) / (lat * lat)
-    sign = np.where(cross[thin] < 0, -1.0, 1.0)
-    if swap[thin].any():  # a x b has the opposite sign of p x q when swapped
-        sign = np.where(swap[thin], -sign, sign)
-    width = target[thin] / lat
-    b_new = a * along[:, None] + n * (sign * width)[:, None]
-    sw = swap[thin]
-    idx = np.nonzero(thin)[0]
-    p[idx[~sw]], q[idx[~sw]] = a[~sw], b_new[~sw]
-    p[idx[sw]], q[idx[sw]] = b_new[sw], a[sw]
-    return p, q
 
 
 def average_parallelograms(texture, center, p, q, max_rows: int = DEFAULT_MAX_ROWS) -> np.ndarray:
@@ -699,34 +994,46 @@ def average_parallelograms(texture, center, p, q, max_rows: int = DEFAULT_MAX_RO
         Half-edge vectors in texel units (for a pixel footprint with Jacobian J in
         texels per pixel: ``p = J[:, :, 0] / 2``, ``q = J[:, :, 1] / 2``).
     max_rows : int
-        Repeat/mirror fallback threshold; only the half-vectors whose extent along
-        the integration axis is too large are shortened.
+        Under repeat/mirror, footprints crossing more texels than this along both
+        axes return the texture mean.
 
     Returns
     -------
     ndarray (N, C) float64
+        Averages clamped into the texel range. Parallelograms with
+        ``|p x q| <= DEGENERATE_RATIO (|px| + |qx|)(|py| + |qy|)`` give their
+        rank-one limit: the trapezoid-weighted (uniform if p or q is 0) average
+        along the segment (:func:`average_segments`); p = q = 0 the point sample.
     """
+    _check_max_rows(max_rows)
     center = np.asarray(center, dtype=np.float64)
-    p, q = thicken_parallelograms(p, q)
+    p = np.asarray(p, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    n = center.shape[0]
+    out = np.empty((n, texture.channels))
+    if n == 0:
+        return out
     cx, cy = center[:, 0], center[:, 1]
-    sx = np.array([-1.0, 1.0, 1.0, -1.0])
-    sy = np.array([-1.0, -1.0, 1.0, 1.0])
-    xv = sx[None, :] * p[:, 0:1] + sy[None, :] * q[:, 0:1]
-    yv = sx[None, :] * p[:, 1:2] + sy[None, :] * q[:, 1:2]
-    area = 4.0 * (p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0])
-
-    def shrink(a_v, b_v, limit):
-        # Recover p, q (in the current orientation) from the vertices and shorten
-        # each one whose extent along the integration axis exceeds limit / 4.
-        pa = 0.5 * (a_v[:, 1] - a_v[:, 0]), 0.5 * (b_v[:, 1] - b_v[:, 0])
-        qa = 0.5 * (a_v[:, 3] - a_v[:, 0]), 0.5 * (b_v[:, 3] - b_v[:, 0])
-        lim = 0.25 * (limit - 2.0)
-        fp_ = np.minimum(1.0, lim / np.maximum(np.abs(pa[1]), 1e-300))
-        fq_ = np.minimum(1.0, lim / np.maximum(np.abs(qa[1]), 1e-300))
-        px, py = pa[0] * fp_, pa[1] * fp_
-        qx, qy = qa[0] * fq_, qa[1] * fq_
-        nav = sx[None, :] * px[:, None] + sy[None, :] * qx[:, None]
-        nbv = sx[None, :] * py[:, None] + sy[None, :] * qy[:, None]
-        return nav, nbv, 4.0 * (px * qy - py * qx)
-
-    return average_polygons(texture, cx, cy, xv, yv, max_rows=max_rows, area=area, shrink=shrink)
+    cross = p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
+    bbox = (np.abs(p[:, 0]) + np.abs(q[:, 0])) * (np.abs(p[:, 1]) + np.abs(q[:, 1]))
+    deg = np.abs(cross) <= DEGENERATE_RATIO * bbox
+    if deg.any():
+        pd, qd = p[deg], q[deg]
+        lp, lq = np.hypot(pd[:, 0], pd[:, 1]), np.hypot(qd[:, 0], qd[:, 1])
+        longer = np.where((lq > lp)[:, None], qd, pd)
+        ll = np.maximum(lp, lq)
+        safe = np.where(ll > 0, ll, 1.0)
+        ex, ey = np.where(ll > 0, longer[:, 0] / safe, 1.0), longer[:, 1] / safe
+        a = np.abs(pd[:, 0] * ex + pd[:, 1] * ey)
+        b = np.abs(qd[:, 0] * ex + qd[:, 1] * ey)
+        out[deg] = average_segments(texture, cx[deg], cy[deg], ex, ey, a, b, max_rows)
+    good = ~deg
+    if good.any():
+        pg, qg = p[good], q[good]
+        sx = np.array([-1.0, 1.0, 1.0, -1.0])
+        sy = np.array([-1.0, -1.0, 1.0, 1.0])
+        xv = sx[None, :] * pg[:, 0:1] + sy[None, :] * qg[:, 0:1]
+        yv = sx[None, :] * pg[:, 1:2] + sy[None, :] * qg[:, 1:2]
+        out[good] = average_polygons(texture, cx[good], cy[good], xv, yv, max_rows=max_rows,
+                                     area=4.0 * cross[good], pq=(pg, qg))
+    return out

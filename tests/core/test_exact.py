@@ -351,3 +351,29 @@ def test_far_outside_bounded_modes(wrap):
         else:
             ref = parallelogram_average(pix, wrap, np.array([4.5, 1.6]), jac[0] * 4)[0]
             assert abs(got - ref) < 1e-12, u
+
+
+@pytest.mark.parametrize("wrap", WRAPS)
+def test_locally_referenced_pieces(wrap):
+    # F and G differences relative to a local value v0, short (summed texel by
+    # texel) and long (tables), against the explicitly unwrapped row.
+    from parasat.polygon_integral import RowIntegrals
+
+    rng = np.random.default_rng(24)
+    h, w = 3, 5
+    pix = rng.random((h, w, 1))
+    tab = RowIntegrals(pix, wrap, pix.mean(axis=(0, 1)))
+    lo, hi = -4 * w, 5 * w
+    cols = np.arange(lo, hi)
+    for row in range(h):
+        v0 = np.full((60, 1), rng.random())
+        vals = np.array([_unwrapped(pix, wrap, row, j) for j in cols]) - v0[0]
+        F = np.concatenate([[np.zeros(1)], np.cumsum(vals, axis=0)])
+        G = np.concatenate([[np.zeros(1)], np.cumsum(F[:-1] + 0.5 * vals, axis=0)])
+        a = rng.integers(lo, hi, 60)
+        b = np.minimum(a + rng.integers(0, 20, 60), hi - 1)
+        r = np.full(60, row)
+        ia, ib = a - lo, b - lo
+        np.testing.assert_allclose(tab.fdiff_g(r, b, a, v0), F[ib] - F[ia], atol=1e-12)
+        np.testing.assert_allclose(tab.gdiff_rel_g(r, a, b, v0), G[ib] - G[ia] - (b - a)[:, None] * F[ia],
+                                   atol=1e-11)

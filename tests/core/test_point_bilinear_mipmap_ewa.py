@@ -172,11 +172,19 @@ def test_ewa_anisotropy_clamp_and_degenerate_axes():
         ewa.filter_texels(_tex("repeat"), np.zeros((1, 2)), jac[:1], alpha=-1.0)
 
 
-def test_ewa_zero_jacobian_is_bilinear_and_anisotropic_blur_follows_axis():
+def test_ewa_continuous_at_zero_jacobian_and_anisotropic_blur_follows_axis():
     tex = _tex("repeat", h=8, w=8, c=1, seed=7)
-    c = np.array([[3.3, 4.6]])
-    np.testing.assert_allclose(ewa.filter_texels(tex, c, np.zeros((1, 2, 2))),
-                               bilinear.filter_texels(tex, c, np.zeros((1, 2, 2))))
+    c = np.array([[3.3, 4.6], [0.01, 7.99]])
+    zero = ewa.filter_texels(tex, c, np.zeros((2, 2, 2)))
+    tiny = ewa.filter_texels(tex, c, np.tile(np.diag([1e-12, 1e-12]), (2, 1, 1)))
+    np.testing.assert_allclose(zero, tiny, atol=1e-13)
+    # ... and equals the unit-disc Gaussian on level 0 computed by hand.
+    s, t = c[0]
+    ii, jj = np.meshgrid(np.arange(-2, 10), np.arange(-2, 10), indexing="ij")
+    r2 = (jj + 0.5 - s) ** 2 + (ii + 0.5 - t) ** 2
+    w = np.where(r2 < 1, np.exp(-2 * r2) - np.exp(-2), 0.0)
+    ref = (w * tex.pixels[ii % 8, jj % 8, 0]).sum() / w.sum()
+    np.testing.assert_allclose(zero[0, 0], ref, atol=1e-14)
     # Vertical stripes: a footprint long along the stripes keeps contrast, one
     # across them averages it away.
     stripes = Texture(np.tile(np.array([0.0, 1.0] * 8), (16, 1)), "repeat")
@@ -249,6 +257,6 @@ def test_table_reads_shapes():
     np.testing.assert_array_equal(bilinear.table_reads(jac), [4, 4, 4])
     assert mipmap.table_reads(jac).shape == (3,)
     r = ewa.table_reads(jac)
-    assert r.shape == (3,) and r[0] == 4 and (r[1:] > 4).all()
+    assert r.shape == (3,) and r[0] == 9 and r[2] > r[1] >= 9
     assert point.TABLES == () and bilinear.TABLES == ()
     assert mipmap.TABLES == ("pyramid",) and ewa.TABLES == ("pyramid",)

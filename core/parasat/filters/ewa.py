@@ -9,8 +9,10 @@ OpenImageIO), restated:
    ``|a| / max_anisotropy`` (default ``max_anisotropy = 8``). This bounds the number
    of taps. A zero ``b`` with non-zero ``a`` (a singular Jacobian) is replaced by
    the perpendicular of ``a`` of that length (pbrt returns a bilinear sample there;
-   the perpendicular keeps the filter's limit continuous). A zero Jacobian gives
-   bilinear interpolation of level 0.
+   the perpendicular keeps the filter's limit continuous). A zero Jacobian is
+   not special-cased either (pbrt returns a bilinear sample): its ellipse is the
+   unit reconstruction disc below, the limit of ever smaller footprints, so the
+   filter is continuous at J = 0.
 3. Level: ``lod = clamp(log2 |b|, 0, L - 1)``, chosen from the *minor* axis; the
    result blends EWA on levels ``floor(lod)`` and ``floor(lod) + 1`` linearly.
    On level l the ellipse is scaled by the level's size ratio, so its minor axis
@@ -37,7 +39,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..pyramid import get_pyramid, level_scales
-from .bilinear import bilinear_sample
 from .point import fetch, floor_index
 
 TABLES = ("pyramid",)
@@ -204,36 +205,29 @@ def filter_texels(texture, center, jacobian, *, max_anisotropy: float = DEFAULT_
     nlev = len(levels)
     center = np.asarray(center, dtype=np.float64)
     n = center.shape[0]
-    out = np.empty((n, texture.channels), dtype=np.float64)
+    out = np.zeros((n, texture.channels), dtype=np.float64)
     major, minor = ellipse_axes(jacobian, max_anisotropy)
     shorter = np.hypot(minor[:, 0], minor[:, 1])
-    zero = shorter == 0.0
-    if zero.any():
-        out[zero] = bilinear_sample(levels[0], texture.wrap, center[zero, 0], center[zero, 1])
-    live = ~zero
-    if not live.any():
-        return out
+    # A zero Jacobian needs no special case: the ellipse degenerates to the unit
+    # reconstruction disc on level 0, the limit of ever smaller footprints.
     with np.errstate(divide="ignore"):
-        lod = np.clip(np.log2(shorter[live]), 0.0, nlev - 1)
+        lod = np.clip(np.log2(shorter), 0.0, nlev - 1)
     il = np.floor(lod).astype(np.int64)
     frac = lod - il
-    cx, cy = center[live, 0], center[live, 1]
-    ma, mi = major[live], minor[live]
-    acc = np.zeros((cx.shape[0], texture.channels), dtype=np.float64)
-    for which, weight_fn in ((0, lambda f: 1.0 - f), (1, lambda f: f)):
+    cx, cy = center[:, 0], center[:, 1]
+    for which in (0, 1):
         lvl = np.minimum(il + which, nlev - 1)
-        wgt = weight_fn(frac)
+        wgt = 1.0 - frac if which == 0 else frac
         use = wgt > 0.0
         for lv in np.unique(lvl[use]):  # at most L level groups
             sel = use & (lvl == lv)
             sx, sy = scales[lv]
-            a = ma[sel] * np.array([sx, sy])
-            b = mi[sel] * np.array([sx, sy])
+            a = major[sel] * np.array([sx, sy])
+            b = minor[sel] * np.array([sx, sy])
             mlen = np.hypot(b[:, 0], b[:, 1])
             shrink = np.where(mlen > 2.0, 2.0 / np.where(mlen > 0, mlen, 1.0), 1.0)[:, None]
             vals = _ewa_level(levels[lv], texture.wrap, cx[sel] * sx, cy[sel] * sy, a * shrink, b * shrink, alpha)
-            acc[sel] += wgt[sel, None] * vals
-    out[live] = acc
+            out[sel] += wgt[sel, None] * vals
     return out
 
 
@@ -256,4 +250,4 @@ def table_reads(jacobian_texels, *, max_anisotropy: float = DEFAULT_MAX_ANISOTRO
         _, _, _, hx, hy = _ellipse(major * s[:, None], minor * s[:, None])
         cnt = (np.floor(2 * hx) + 1) * (np.floor(2 * hy) + 1)
         reads += np.where((which == 0) | (lod > il), cnt, 0.0)
-    return np.where(shorter > 0, reads, 4.0).astype(np.int64)
+    return reads.astype(np.int64)
