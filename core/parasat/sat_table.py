@@ -321,8 +321,7 @@ class SummedAreaTable:
         if ky is not None:
             wrapping = (ky != 0) if wrapping is None else (wrapping | (ky != 0))
         if wrapping is not None and wrapping.any():
-            rows = np.flatnonzero(wrapping.reshape(n, npts).any(axis=1))
-            pts = (rows[:, None] * npts + np.arange(npts)).ravel()
+            pts = np.flatnonzero(wrapping)  # only the points past a period boundary
             sg = sigma.ravel()[pts]
             zero = np.zeros(pts.size)
             kxp = zero if kx is None else kx[pts]
@@ -344,7 +343,10 @@ class SummedAreaTable:
             cf2[:, 3] = colc * fyp
             cf2[:, 2] = colc - cf2[:, 3]
             cf2[:, 4] = sg * kxp * kyp
-            out[rows] += self._reduce(idx2.reshape(rows.size, npts * 5), cf2.reshape(rows.size, npts * 5))
+            per_point = self._reduce(idx2, cf2)  # (points, C)
+            owner = pts // npts
+            for ch in range(self.channels):
+                out[:, ch] += np.bincount(owner, weights=per_point[:, ch], minlength=n)
         return out
 
     def _reduce(self, idx, coef):
