@@ -25,23 +25,33 @@ flattened with ``np.repeat`` and cumulative counts and summed with
 
 Precision measures
 ------------------
-* The texture is centred on its mean ``mu`` first (``g = f - mu``; Hensley et al.
-  2005): a constant texture is reproduced exactly for any footprint, and the
-  rounding error scales with ``max |f - mu|``, not ``max |f|``.
-* Every ``F`` is taken relative to ``F`` at the footprint centre (any function of
-  y alone integrates to zero round a closed curve), with vertex coordinates
-  relative to the centre: a footprint inside one texel returns that texel to the
-  last bit, and the error does not grow with the distance from the origin.
-* Observed accuracy: relative to ``max|f - mu|``, the error is a few units of
-  ``1e-16 * (bounding-box area / area)`` (the conditioning of the problem: moving
-  a vertex by one ulp changes the area by that much). Measured: within 1e-14 of
-  exact rational arithmetic for footprints tens of texels across that cross
-  texture edges and several periods (``test_precision_against_rational_arithmetic``),
-  within ~3e-14 of a float64 clipping oracle over thousands of random
-  parallelograms; constant textures and footprints inside one texel (down to
-  1e-12 texels) are reproduced exactly; results do not degrade with the distance
-  from the texture (extend at u = 1e9). Results are finally clamped into the
-  texel range (clamping only reduces the error).
+* Tables hold the texture centred on its mean ``mu`` (Hensley et al. 2005), but
+  each footprint integrates ``g = f - v0`` with ``v0`` the texel at its centre:
+  locally constant texture contributes exact zeros (a constant texture is
+  reproduced exactly for any footprint), and a dark region next to a bright one
+  is not the small difference of large numbers. Spans of up to
+  ``RowIntegrals.SHORT_SPAN`` texels are summed from the texels themselves rather
+  than differenced from prefix-table entries (which carry everything to their
+  left in the row).
+* ``F`` is taken relative to ``F`` at a per-band reference point (any function of
+  y alone integrates to zero round a closed curve) on a line through the centre
+  along the footprint's long side, and edges are placed as offsets from that line
+  (for parallelograms computed from ``p x q`` without cancellation; the rounding
+  of the reference point is carried exactly with TwoSum/TwoProduct). Values and
+  positions therefore stay of the size of the footprint's *width*, however long
+  or far from the origin it is; a footprint inside one texel returns that texel.
+* Under ``clip`` the polygon is first clipped to the texture rectangle, so the
+  average of a huge footprint (which tends to 0) keeps its relative precision.
+* Measured (tests/core/test_exact.py and the maintainers' tests/stability suite):
+  within 1e-14 of exact rational arithmetic for footprints tens of texels across
+  crossing texture edges and several periods; <= 1e-12 against brute-force cell
+  clipping for grazing footprints up to 5.7e5 x 1 texels; 1e-15 for 1e-6-texel
+  footprints on texel edges and corners; relative 1e-9 for sub-3-texel dark
+  regions beside a 1e6 sun in a 1e-6 sky; relative 1e-12 for huge clip
+  footprints (averages ~1e-19); constant textures exact. In general the error is
+  a few ulps times ``bounding box / area`` (the conditioning of the problem).
+  Results are finally clamped into the texel range (clamping only reduces the
+  error).
 
 Wrap modes
 ----------
@@ -55,38 +65,36 @@ any number of texels wide at O(1) cost per (edge, row) piece:
   (``F(x) = 2T - F(2W - x)``, ``G(x) = 2T (x - W) + G(2W - x)`` on [W, 2W]).
 * ``extend``: beyond the edges F grows linearly with the edge texel, G
   quadratically.
-* ``clip``: texels outside are 0 (``-mu`` after centring, handled like extend with
-  that constant).
+* ``clip``: texels outside are 0 (and only the part inside is integrated).
 
-Along y, row ``k`` maps to ``k mod H`` (repeat), the reflected row (mirror), the
-edge row (extend) or the zero row (clip). Under extend and clip everything below
-row 0 (above row H - 1) is *one* band with a single row function, so the work per
-edge is at most H + 2 pieces for any footprint size: exact for every size.
+Along y, row ``k`` maps to ``k mod H`` (repeat), the reflected row (mirror) or the
+edge row (extend). Under extend everything below row 0 (above row H - 1) is *one*
+band with a single row function, and under clip the polygon is clipped to the
+texture, so the work per edge is at most H + 2 pieces for any footprint size:
+exact at every size.
 
-Under repeat and mirror the rows cannot be merged; the footprint is instead
-integrated along whichever axis (rows, or columns using the transposed tables)
-crosses fewer texels, and if even that exceeds ``max_rows``
-(:data:`DEFAULT_MAX_ROWS`) texels the footprint is shrunk about its centre until it
-spans ``max_rows`` (for parallelograms only the half-vectors that are too long
-are shortened). That is the documented exact-in-the-limit fallback: the shrunk
-footprint still covers ``max_rows / H`` periods, so its average differs from the
-true one by the O(period / size) fluctuation of averages over huge footprints, and
-both converge to the same limit (the texture mean, or the row/column mean for
-axis-parallel strips, which are never shrunk since they cross few texels along the
-chosen axis).
+Under repeat and mirror the rows cannot be merged; the footprint is integrated
+along whichever axis (rows, or columns with the transposed tables) crosses fewer
+texels, exactly, in bounded-memory chunks, up to ``max_rows``
+(:data:`DEFAULT_MAX_ROWS` = 2^18) texels along that axis (about 2 s for the
+largest). Beyond that (the footprint crosses more than 2^18 texels along *both*
+axes: thousands of periods) it returns the texture mean. That is the documented
+limit: period cells entirely inside the footprint average to the mean exactly,
+so ``|exact - mean| <= (sum of edge extents in periods + 8) max|f - mean| / area
+in periods`` (about 4/N of ``max|f - mean|`` for a square footprint N periods
+across: 1e-3 at the threshold for a 64-texel period, 6e-5 for a 4-texel one). Thin strips along a texture axis cross few
+texels along the other axis and are always integrated exactly.
 
 Degenerate footprints
 ---------------------
-Parallelograms thinner than :data:`THICKEN_RATIO` (area / bounding box, 1e-6) are
-first thickened to that ratio perpendicular to their longer side
-(:func:`thicken_parallelograms`): the result is continuous as the Jacobian
-becomes singular and tends to the exact limit of the area average (for two
-non-zero parallel sides, a trapezoid-weighted average along the segment), at a
-relative precision of about 1e-10. A zero Jacobian returns the texel containing
-the centre. General polygons (quads) with an area below :data:`DEGENERATE_RATIO`
-times their bounding box (zero included) return the uniform average along their
-longest extent (the farthest pair of vertices; same machinery with the mean of
-``g_i`` instead of ``F_i``), or the point sample when that extent is zero.
+Parallelograms with ``|p x q| <= DEGENERATE_RATIO (|px|+|qx|)(|py|+|qy|)`` (a
+rank-one Jacobian or within rounding of one) return their exact rank-one limit:
+the average along the segment weighted by the density of ``s p + t q`` projected
+on it, a trapezoid (uniform when p or q is 0), integrated exactly with the F and
+G tables (zeroth and first moments per row piece, :func:`average_segments`). A
+zero Jacobian returns the texel containing the centre. General polygons (quads)
+below the ratio return the uniform average along their longest extent (the
+farthest pair of vertices), or the point sample when that extent is zero.
 """
 from __future__ import annotations
 

@@ -183,19 +183,81 @@ def test_periodic_shift_invariance(wrap):
     np.testing.assert_allclose(a, b, atol=1e-12)
 
 
-def test_repeat_fallback_is_bounded_and_exact_below_the_cap():
+def test_repeat_beyond_max_rows_is_the_mean_within_the_periodic_bound():
     rng = np.random.default_rng(10)
     pix = rng.random((4, 4, 1))
     tex = Texture(pix, "repeat")
     c = np.array([[1.3, 2.1]])
     jac = np.array([[[37.0, 11.0], [-13.0, 41.0]]])
     ref = parallelogram_average(pix, "repeat", c[0], jac[0])
-    exact_full = exact.filter_texels(tex, c, jac, max_rows=4096)
-    np.testing.assert_allclose(exact_full[0], ref, atol=1e-10)
-    capped = exact.filter_texels(tex, c, jac, max_rows=16)  # shrunk to ~16 texels
-    assert abs(capped[0, 0] - ref[0]) < 0.1 * np.ptp(pix)
+    np.testing.assert_allclose(exact.filter_texels(tex, c, jac)[0], ref, atol=1e-10)
+    capped = exact.filter_texels(tex, c, jac, max_rows=16)  # > 16 texels both ways
+    np.testing.assert_allclose(capped[0], pix.mean(axis=(0, 1)), atol=1e-15)
+    # The documented bound: only period cells crossed by the boundary deviate.
+    jp = jac[0] / 4.0
+    bound = (2 * np.abs(jp).sum() + 8) * np.abs(pix - pix.mean()).max() / abs(np.linalg.det(jp))
+    assert abs(capped[0, 0] - ref[0]) <= bound
     with pytest.raises(ValueError, match="max_rows"):
         exact.filter_texels(tex, c, jac, max_rows=0)
+
+
+def test_long_thin_grazing_footprint_matches_oracle():
+    # 1 x 3000 texels at 0.3 rad on a 16 x 16 repeat texture: ~900 columns,
+    # ~2900 rows; integrated along columns with the reference-line offsets.
+    rng = np.random.default_rng(30)
+    pix = rng.random((16, 16, 1))
+    tex = Texture(pix, "repeat")
+    ca, sa = np.cos(0.3), np.sin(0.3)
+    jac = np.array([[ca, -sa], [sa, ca]]) @ np.diag([1.0, 3000.0])
+    c = np.array([7.3, 5.9])
+    got = exact.filter_texels(tex, c[None], jac[None])[0, 0]
+    ref = parallelogram_average(pix, "repeat", c, jac)[0]
+    assert abs(got - ref) < 1e-12
+    assert tex.tables_built == ["column_integrals"]
+
+
+def test_dark_region_next_to_a_bright_one_keeps_relative_precision():
+    # HDR: a 1e6 texel beside 1e-6 .. 1e-3 texels; a small footprint in the dark
+    # part whose rows run through the bright texel to its left.
+    rng = np.random.default_rng(31)
+    pix = 1e-6 * 10.0 ** rng.uniform(0, 3, (8, 32, 1))
+    pix[:, 10] = 1e6
+    tex = Texture(pix, "repeat")
+    for k in range(5):
+        c = np.array([14.2 + 0.37 * k, 3.1 + 0.5 * k])
+        jac = np.array([[1.3, 0.4], [-0.5, 1.1]])
+        from oracle import polygon_average_rational
+
+        p, q = jac[:, 0] / 2, jac[:, 1] / 2
+        poly = [tuple(c - p - q), tuple(c + p - q), tuple(c + p + q), tuple(c - p + q)]
+        ref = polygon_average_rational(pix, "repeat", poly)[0]
+        got = exact.filter_texels(tex, c[None], jac[None])[0, 0]
+        assert abs(got - ref) <= 1e-9 * ref
+
+
+def test_clip_huge_footprint_keeps_relative_precision():
+    rng = np.random.default_rng(32)
+    pix = rng.random((8, 8, 1))
+    tex = Texture(pix, "clip")
+    for s in (1e3, 1e6, 1e9):
+        jac = np.array([[[s, 0.0], [0.0, s]], [[s * np.cos(0.3), -s * np.sin(0.3)], [s * np.sin(0.3), s * np.cos(0.3)]]])
+        got = filter_footprints(tex, np.array([[0.4, 0.6], [0.4, 0.6]]), jac, "exact")[:, 0]
+        want = pix.mean() / (s * s)  # texture area 1 in UV, footprint area s^2
+        np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+def test_tiny_footprints_on_texel_corners_split_in_quarters():
+    pix = np.zeros((16, 16))
+    pix[8, 4], pix[8, 5], pix[9, 4], pix[9, 5] = 0.0, 1.0, 10.0, 100.0
+    tex = Texture(pix, "repeat")
+    for phi in (0.0, 0.2, np.pi / 4):
+        r = np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
+        for size in (1e-3, 1e-6, 1e-9):
+            jac = (r * size)[None]
+            got = exact.filter_texels(tex, np.array([[5.0, 9.0]]), jac)[0, 0]
+            assert abs(got - 111.0 / 4) < 1e-9 * 111.0, (phi, size, got)
+            got = exact.filter_texels(tex, np.array([[5.0, 9.5]]), jac)[0, 0]
+            assert abs(got - 55.0) < 1e-9 * 100.0
 
 
 def test_orientation_tables_built_lazily():
@@ -256,24 +318,55 @@ def test_parallelogram_driver_accepts_half_vectors():
     np.testing.assert_allclose(got[0], ref, atol=1e-12)
 
 
-def test_singular_jacobian_limit_is_trapezoid_weighted_and_continuous():
-    # p = q = (1.5, 0): the pixel collapses onto a horizontal segment of half-length
-    # 3 with a triangular density (the limit of the area average).
-    pix = _pixels(14, 3, 8, 1)
-    tex = Texture(pix, "repeat")
-    c = np.array([[4.2, 1.5]])
-    jac = np.array([[[3.0, 3.0], [0.0, 0.0]]])
-    got = exact.filter_texels(tex, c, jac)[0, 0]
-    x = np.linspace(4.2 - 3, 4.2 + 3, 2_000_001)
-    wts = 3.0 - np.abs(x - 4.2)
-    ref = np.sum(pix[1, np.floor(x).astype(int) % 8, 0] * wts) / wts.sum()
-    assert abs(got - ref) < 1e-5
-    # Approaching the singular Jacobian the result converges to the same value.
+def _trapezoid_reference(pix, wrap, c, jac):
+    """Rank-one limit computed independently: cut the segment at every texel edge
+    and weight each cut by the exact trapezoid CDF of s alpha + t beta."""
+    from oracle import texel_value
+
+    n0, n1 = np.hypot(*jac[:, 0]), np.hypot(*jac[:, 1])
+    e = jac[:, 0] / n0 if n0 >= n1 else jac[:, 1] / n1
+    a, b = sorted([0.5 * abs(jac[:, 0] @ e), 0.5 * abs(jac[:, 1] @ e)], reverse=True)
+    L = a + b
+
+    def cdf(w):  # of X + Y, X ~ U[-a, a], Y ~ U[-b, b]
+        if b == 0:
+            return np.clip((w + a) / (2 * a), 0, 1)
+
+        def ramp(z):
+            return np.where(z < -a, 0.0, np.where(z > a, z, (z + a) ** 2 / (4 * a)))
+        return (ramp(w + b) - ramp(w - b)) / (2 * b)
+
+    ts = [-L, L]
+    for ax in (0, 1):
+        if e[ax] != 0:
+            lo, hi = sorted([c[ax] - L * e[ax], c[ax] + L * e[ax]])
+            ts += [(k - c[ax]) / e[ax] for k in range(int(np.ceil(lo)), int(np.floor(hi)) + 1)]
+    ts = np.unique(np.clip(ts, -L, L))
+    mids = 0.5 * (ts[:-1] + ts[1:])
+    wts = np.diff(cdf(ts))
+    vals = [texel_value(pix, wrap, int(np.floor(c[1] + m * e[1])), int(np.floor(c[0] + m * e[0])))[0] for m in mids]
+    return float(np.dot(wts, vals) / wts.sum())
+
+
+@pytest.mark.parametrize("wrap", WRAPS)
+def test_singular_jacobian_limit_is_trapezoid_weighted_and_continuous(wrap):
+    pix = _pixels(14, 5, 8, 1)
+    tex = Texture(pix, wrap)
+    rng = np.random.default_rng(33)
+    for ang in (0.0, 0.3, np.pi / 4, 1.2, np.pi / 2, 2.5):
+        e = np.array([np.cos(ang), np.sin(ang)])
+        for length in (0.4, 3.0, 11.0):
+            for beta in (0.0, -0.37, 1.0):
+                jac = np.stack([length * e, beta * length * e], axis=1)
+                c = rng.uniform(-3, 11, 2) + 0.013
+                got = exact.filter_texels(tex, c[None], jac[None])[0, 0]
+                assert abs(got - _trapezoid_reference(pix, wrap, c, jac)) < 1e-12, (ang, length, beta)
+    # Approaching the singular Jacobian the area average converges to the limit.
     a = np.array([3.0, 2.2])
     n = np.array([-2.2, 3.0]) / np.hypot(3.0, 2.2)
     vals = [exact.filter_texels(tex, np.array([[3.3, 1.1]]), np.stack([a, 0.7 * a + e * n], 1)[None])[0, 0]
             for e in (1e-4, 1e-6, 1e-8, 0.0)]
-    assert abs(vals[0] - vals[3]) < 1e-3 and abs(vals[1] - vals[3]) < 1e-5 and abs(vals[2] - vals[3]) < 1e-6
+    assert abs(vals[0] - vals[3]) < 1e-3 and abs(vals[1] - vals[3]) < 1e-5 and abs(vals[2] - vals[3]) < 1e-7
 
 
 @pytest.mark.parametrize("wrap", WRAPS)

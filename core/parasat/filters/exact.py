@@ -30,16 +30,17 @@ def filter_texels(texture, center, jacobian, *, max_rows: int = DEFAULT_MAX_ROWS
     jacobian : ndarray (N, 2, 2)
         Texel units per pixel; the pixel square maps to
         ``center + J @ [s, t]``, s, t in [-1/2, 1/2].
-    max_rows : int, default 4096
-        Under repeat/mirror, footprints crossing more texels than this along their
-        cheaper axis are shrunk to it (exact in the limit; see
+    max_rows : int, default 2**18
+        Under repeat/mirror, footprints crossing more texels than this along both
+        axes return the texture mean (the limit; bound in
         :mod:`parasat.polygon_integral`). Extend and clip are exact at any size.
 
     Returns
     -------
     ndarray (N, C) float64
-        Averages within the texel range. Zero-area footprints return the average
-        along their segment, or the texel containing the centre.
+        Averages within the texel range. Rank-one Jacobians return the exact
+        limit (trapezoid-weighted average along the segment), a zero Jacobian the
+        texel containing the centre.
     """
     center = np.asarray(center, dtype=np.float64)
     jac = np.asarray(jacobian, dtype=np.float64)
@@ -57,9 +58,8 @@ def filter_quads_uv(texture, corners_uv, *, max_rows: int = DEFAULT_MAX_ROWS) ->
         Convex quads are the intended input (projected pixel squares); simple
         non-convex quads are also integrated exactly. Triangles (a repeated
         corner) are fine.
-    max_rows : int, default 4096
-        Repeat/mirror fallback threshold (quads are shrunk uniformly about their
-        centroid).
+    max_rows : int, default 2**18
+        Repeat/mirror threshold beyond which the texture mean is returned.
 
     Returns
     -------
@@ -99,7 +99,7 @@ def filter_quads_uv(texture, corners_uv, *, max_rows: int = DEFAULT_MAX_ROWS) ->
     tol = 1e-9 * scale[:, None]
     pos = (turn > tol).sum(axis=1)
     neg = (turn < -tol).sum(axis=1)
-    # Diagonal test: in a simple quad at least one diagonal separates the other two corners.
+    # Area from the diagonals (no cancellation against the corners' offsets).
     area = 0.5 * ((xv[:, 2] - xv[:, 0]) * (yv[:, 3] - yv[:, 1]) - (yv[:, 2] - yv[:, 0]) * (xv[:, 3] - xv[:, 1]))
     bowtie = (pos == 2) & (neg == 2)
     if bowtie.any():
