@@ -315,16 +315,25 @@ class RowIntegrals:
             r = np.mod(j, self.period)
             if self.wrap == "mirror":
                 r = np.where(r < w, r, 2 * w - 1 - r)
-            return self.pix[row, r].astype(np.float64)
+            return self.pix[row, r]
         if self.wrap == "extend":
-            return self.pix[row, np.clip(j, 0, w - 1)].astype(np.float64)
+            return self.pix[row, np.clip(j, 0, w - 1)]
         inside = (row < self.height) & (j >= 0) & (j < w)
-        vals = self.pix[np.minimum(row, self.height - 1), np.clip(j, 0, w - 1)].astype(np.float64)
+        vals = self.pix[np.minimum(row, self.height - 1), np.clip(j, 0, w - 1)]
         return np.where(inside[:, None], vals, 0.0)
 
     def value_g(self, row, j, v0):
         """``f - v0`` at unwrapped texel *j* (exactly 0 where the texel equals v0)."""
         return self.true_value(row, j) - v0
+
+    def _run(self, row, start, span, v0):
+        """``f - v0`` at texels start .. start + span - 1 (0 beyond), (n, K, C)."""
+        k = int(span.max())
+        offs = np.arange(k)
+        n = start.shape[0]
+        vals = self.true_value(np.repeat(row, k), (start[:, None] + offs[None, :]).ravel())
+        vals = vals.reshape(n, k, -1) - v0[:, None, :]
+        return np.where((offs[None, :] < span[:, None])[:, :, None], vals, 0.0)
 
     def fdiff_g(self, row, a, b, v0):
         """``sum_{b <= t < a} (f_t - v0)`` for integer knots a >= b, (n, C)."""
@@ -332,12 +341,7 @@ class RowIntegrals:
         out = np.zeros(v0.shape)
         short = np.nonzero((span > 0) & (span <= self.SHORT_SPAN))[0]
         if short.size:
-            r, bs, sp, v = row[short], b[short], span[short], v0[short]
-            acc = np.zeros(v.shape)
-            for i in range(int(sp.max())):  # at most SHORT_SPAN texels
-                m = (i < sp)[:, None]
-                acc += np.where(m, self.value_g(r, bs + i, v), 0.0)
-            out[short] = acc
+            out[short] = self._run(row[short], b[short], span[short], v0[short]).sum(axis=1)
         long_ = np.nonzero(span > self.SHORT_SPAN)[0]
         if long_.size:
             r, a_, b_ = row[long_], a[long_], b[long_]
@@ -351,15 +355,11 @@ class RowIntegrals:
         out = np.zeros(v0.shape)
         short = np.nonzero((span > 0) & (span <= self.SHORT_SPAN))[0]
         if short.size:
-            r, as_, sp, v = row[short], a[short], span[short], v0[short]
-            acc = np.zeros(v.shape)
-            run = np.zeros(v.shape)
-            for i in range(int(sp.max())):  # at most SHORT_SPAN texels
-                m = (i < sp)[:, None]
-                g = np.where(m, self.value_g(r, as_ + i, v), 0.0)
-                acc += np.where(m, run + 0.5 * g, 0.0)
-                run += g
-            out[short] = acc
+            sp = span[short]
+            g = self._run(row[short], a[short], sp, v0[short])
+            before = np.cumsum(g, axis=1) - g  # sum of the texels before each one
+            live = (np.arange(g.shape[1])[None, :] < sp[:, None])[:, :, None]
+            out[short] = np.where(live, before + 0.5 * g, 0.0).sum(axis=1)
         long_ = np.nonzero(span > self.SHORT_SPAN)[0]
         if long_.size:
             r, a_, b_ = row[long_], a[long_], b[long_]
