@@ -145,6 +145,13 @@ class RowIntegrals:
         self.width = w
         self.pix = pixels
         self.mean = mean
+        # Flat view for fast gathers: texel (i, j) is flat[i * sr + j * sc].
+        if pixels.flags.c_contiguous:
+            self._flat, self._sr, self._sc = pixels.reshape(h * w, c), w, 1
+        elif pixels.transpose(1, 0, 2).flags.c_contiguous:  # the column orientation
+            self._flat, self._sr, self._sc = pixels.transpose(1, 0, 2).reshape(h * w, c), 1, h
+        else:
+            self._flat, self._sr, self._sc = np.ascontiguousarray(pixels).reshape(h * w, c), w, 1
         F = np.zeros((rows, w + 1, c))
         G = np.zeros((rows, w + 1, c))
         for a in range(0, h, self.BUILD_ROWS):
@@ -171,6 +178,10 @@ class RowIntegrals:
         self.hi = pixels.max(axis=(0, 1)).astype(np.float64)
         if wrap == "clip":
             self.lo, self.hi = np.minimum(self.lo, 0.0), np.maximum(self.hi, 0.0)
+
+    def _at(self, table, row, col):
+        """``table[row, col]`` for the (rows, W + 1, C) tables, via one flat take."""
+        return table.reshape(-1, table.shape[2]).take(row * table.shape[1] + col, axis=0)
 
     @property
     def channels(self) -> int:
@@ -212,19 +223,19 @@ class RowIntegrals:
     def _Fp(self, row, r):
         w = self.width
         if self.wrap == "repeat":
-            return self.F[row, r]
+            return self._at(self.F, row, r)
         lo = r <= w
-        a = self.F[row, np.minimum(r, w)]
-        b = 2.0 * self.T[row] - self.F[row, np.clip(2 * w - r, 0, w)]
+        a = self._at(self.F, row, np.minimum(r, w))
+        b = 2.0 * self.T[row] - self._at(self.F, row, np.clip(2 * w - r, 0, w))
         return np.where(lo[:, None], a, b)
 
     def _Gp(self, row, r):
         w = self.width
         if self.wrap == "repeat":
-            return self.G[row, r]
+            return self._at(self.G, row, r)
         lo = r <= w
-        a = self.G[row, np.minimum(r, w)]
-        b = 2.0 * self.T[row] * (r - w)[:, None] + self.G[row, np.clip(2 * w - r, 0, w)]
+        a = self._at(self.G, row, np.minimum(r, w))
+        b = 2.0 * self.T[row] * (r - w)[:, None] + self._at(self.G, row, np.clip(2 * w - r, 0, w))
         return np.where(lo[:, None], a, b)
 
     def _Tp(self, row):
@@ -254,7 +265,7 @@ class RowIntegrals:
             return self._Tp(row) * m[:, None] + self._Fp(row, r)
         w = self.width
         jf = j.astype(np.float64)[:, None]
-        inner = self.F[row, np.clip(j, 0, w)]
+        inner = self._at(self.F, row, np.clip(j, 0, w))
         left = self.eL[row] * jf
         right = self.T[row] + self.eR[row] * (jf - w)
         return np.where((j <= 0)[:, None], left, np.where((j >= w)[:, None], right, inner))
@@ -262,7 +273,7 @@ class RowIntegrals:
     def _knot_G(self, row, j):
         w = self.width
         jf = j.astype(np.float64)[:, None]
-        inner = self.G[row, np.clip(j, 0, w)]
+        inner = self._at(self.G, row, np.clip(j, 0, w))
         left = 0.5 * self.eL[row] * jf * jf
         d = jf - w
         right = self.GW[row] + self.T[row] * d + 0.5 * self.eR[row] * d * d
@@ -315,11 +326,11 @@ class RowIntegrals:
             r = np.mod(j, self.period)
             if self.wrap == "mirror":
                 r = np.where(r < w, r, 2 * w - 1 - r)
-            return self.pix[row, r]
+            return self._flat.take(row * self._sr + r * self._sc, axis=0)
         if self.wrap == "extend":
-            return self.pix[row, np.clip(j, 0, w - 1)]
+            return self._flat.take(row * self._sr + np.clip(j, 0, w - 1) * self._sc, axis=0)
         inside = (row < self.height) & (j >= 0) & (j < w)
-        vals = self.pix[np.minimum(row, self.height - 1), np.clip(j, 0, w - 1)]
+        vals = self._flat.take(np.minimum(row, self.height - 1) * self._sr + np.clip(j, 0, w - 1) * self._sc, axis=0)
         return np.where(inside[:, None], vals, 0.0)
 
     def value_g(self, row, j, v0):
