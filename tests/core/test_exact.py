@@ -32,7 +32,7 @@ def footprint(draw):
     seed = draw(st.integers(0, 2**31))
     cx = draw(st.floats(-2.5 * w, 3.5 * w))
     cy = draw(st.floats(-2.5 * h, 3.5 * h))
-    size = draw(st.sampled_from([0.05, 0.6, 2.0, 7.0]))
+    size = draw(st.sampled_from([0.05, 0.6, 2.0, 7.0, 20.0]))
     # Entries 0 or at least 0.05 in size: the float64 clipping oracle itself loses
     # digits on slivers a few ulps thick.
     entry = st.one_of(st.just(0.0), st.floats(0.05, 1.0), st.floats(-1.0, -0.05))
