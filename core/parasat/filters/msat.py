@@ -40,18 +40,21 @@ the box is a poor stand-in) and ``Sub = J`` otherwise; ``subdivisions=(I, J)``, 
 
 Special regimes
 ---------------
-* **Degenerate** (``S <= 1e-9 T``, including S = 0 and point footprints): box minus
-  pieces would cancel catastrophically, so the footprint is treated as its rank-one
-  limit, the pixel's uniform measure pushed onto the segment ``c + z d`` (``d`` the
-  longer Jacobian column, ``z = s + beta t``: trapezoidal density, uniform when one
-  column is zero). The segment is cut into ``max(16, 4 Sub)`` equal pieces; each piece
-  gets its exact probability weight and the mean over its bounding box (a thin box:
-  exact along axis-aligned segments, within one piece's box extent otherwise). A zero
-  Jacobian gives the point sample of the texel containing c.
+* **Degenerate** (``S <= 1e-9 T``, including S = 0 and point footprints, and slivers
+  larger than 2 x 2 texels with ``S <= 1e-7 L^2``, L the longer Jacobian column): box
+  minus pieces would cancel catastrophically, so the footprint is treated as its
+  rank-one limit, the pixel's uniform measure pushed onto the segment ``c + z d`` (``d``
+  the longer Jacobian column, ``z = s + beta t``: trapezoidal density, uniform when one
+  column is zero). A segment crossing at most ``MAX_SEGMENT_CUTS`` texel edges is cut
+  at every edge and each piece gets its exact probability weight and its texel (the
+  exact limit); a longer one is cut into ``max(16, 4 Sub)`` equal pieces, each with
+  its exact weight and the mean over its bounding box. A zero Jacobian gives the point
+  sample of the texel containing c.
 * **Small footprints** (box at most one texel in both axes, not degenerate): the box
-  touches at most 2 x 2 texels; the same staircase is evaluated on the four texel
-  indicators in coordinates relative to c (no large SAT entries cancel), giving four
-  weights; the result is sum(w t) / sum(w). Precise for footprints down to 1e-300.
+  touches at most 2 x 2 texels; the parallelogram is clipped exactly by the texel
+  edges inside its box, in coordinates relative to c (no large SAT entries cancel),
+  giving the four exact area weights; the result is sum(w t) / sum(w): the exact
+  average, also on texel edges and corners, for footprints down to 1e-300.
 * Results are clipped into the texture's value range ([min, max], with 0 under clip);
   the clip only removes rounding overshoots.
 
@@ -111,6 +114,15 @@ DEFAULT_K = 0.5
 #: Below this S/T the footprint is treated as its segment (rank-one) limit.
 DEGENERATE_RATIO = 1e-9
 
+#: Footprints larger than 2 x 2 texels whose width/length ratio S / L^2 (L the longer
+#: Jacobian column) is below this are also treated as their segment limit: the
+#: segment is then within ~2e-7 of the footprint average, while box minus pieces would
+#: divide the table's absolute rounding by S.
+THIN_RATIO = 1e-7
+
+#: Segments crossing at most this many texel edges are cut exactly at every edge.
+MAX_SEGMENT_CUTS = 4096
+
 #: Largest accepted subdivision count.
 MAX_SUBDIVISIONS = 256
 
@@ -154,8 +166,14 @@ def _classify(jac):
     s_area = 4.0 * np.abs(det)
     t_area = 4.0 * ex * ey
     axis = (p[:, 0] * p[:, 1] == 0) & (q[:, 0] * q[:, 1] == 0) & (s_area > 0)
-    degen = ~axis & ~(s_area > DEGENERATE_RATIO * t_area)
-    small = ~axis & ~degen & (2 * ex <= 1.0) & (2 * ey <= 1.0)
+    box_small = (2 * ex <= 1.0) & (2 * ey <= 1.0)
+    # Outside 2 x 2 texels the box-minus-pieces sum has an absolute rounding error of
+    # ~eps * |table entries|, whatever T is: a long sliver (thin box, tiny S) must go to
+    # the segment limit even when S/T is not small (S/L^2 is its width/length ratio).
+    long2 = 4.0 * np.maximum((p * p).sum(axis=1), (q * q).sum(axis=1))
+    sliver = ~box_small & ~(s_area > THIN_RATIO * long2)
+    degen = ~axis & (~(s_area > DEGENERATE_RATIO * t_area) | sliver)
+    small = ~axis & ~degen & box_small
     general = ~axis & ~degen & ~small
     return p2, q2, ex, ey, s_area, t_area, axis, degen, small, general
 
@@ -273,21 +291,57 @@ def _general(sat, center, p, q, ex, ey, s_area, sub, rects):
     return tot
 
 
-def _small(texture, center, p, q, ex, ey, sub):
-    """msat on footprints inside 2 x 2 texels, in centre-relative coordinates.
+def _clip_le(poly, axis, bound):
+    """Clip convex polygons (n, K, 2) to ``coordinate[axis] <= bound`` (n,).
 
-    Returns (values (n, C), weight sums (n,)).
+    Returns (n, 2K, 2); dropped slots repeat the previous kept vertex (zero area).
     """
-    dx, dy, sig = _geometry(p, q, ex, ey, sub, True)
+    n, k, _ = poly.shape
+    e = np.roll(poly, -1, axis=1)
+    b = bound[:, None]
+    ds = b - poly[..., axis]
+    de = b - e[..., axis]
+    s_in = ds >= 0
+    e_in = de >= 0
+    cross = s_in != e_in
+    t = np.where(cross, ds / np.where(cross, ds - de, 1.0), 0.0)
+    inter = poly + t[..., None] * (e - poly)
+    inter[..., axis] = np.broadcast_to(b, inter.shape[:2])
+    out = np.stack([inter, e], axis=2).reshape(n, 2 * k, 2)
+    keep = np.stack([cross, e_in], axis=2).reshape(n, 2 * k)
+    idx = np.maximum.accumulate(np.where(keep, np.arange(2 * k)[None, :], -1), axis=1)
+    idx = np.where(idx < 0, idx[:, -1:], idx)
+    out = np.take_along_axis(out, np.maximum(idx, 0)[..., None].repeat(2, axis=2), axis=1)
+    out[idx[:, -1] < 0] = 0.0
+    return out
+
+
+def _poly_area(poly):
+    """Areas of polygons (n, K, 2), taken relative to their first vertex."""
+    rel = poly - poly[:, :1, :]
+    x, y = rel[..., 0], rel[..., 1]
+    return 0.5 * np.abs((x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y).sum(axis=1))
+
+
+def _small(texture, center, p, q, ex, ey, sub):
+    """Exact average over footprints inside 2 x 2 texels, in centre-relative coordinates.
+
+    The parallelogram is clipped by the (at most one) vertical and one horizontal
+    texel edge inside its box, so the four texels get their exact area shares (no
+    staircase: ``sub`` is unused). Returns (values (n, C), weight sums (n,)).
+    """
     cx, cy = center[:, 0], center[:, 1]
     jlo = np.floor(cx - ex)
     ilo = np.floor(cy - ey)
-    bx = [(jlo + d - cx)[:, None] for d in (0.0, 1.0, 2.0)]
-    by = [(ilo + d - cy)[:, None] for d in (0.0, 1.0, 2.0)]
-    ox = [np.clip(dx, bx[c], bx[c + 1]) - np.clip(0.0, bx[c], bx[c + 1]) for c in (0, 1)]
-    oy = [np.clip(dy, by[r], by[r + 1]) - np.clip(0.0, by[r], by[r + 1]) for r in (0, 1)]
-    cv = np.stack([oy[0] * ox[0], oy[0] * ox[1], oy[1] * ox[0], oy[1] * ox[1]], axis=2)
-    wts = np.einsum("np,npk->nk", sig, cv)  # (n, 4): cells (r, c) = 00, 01, 10, 11
+    xb = (jlo + 1.0) - cx  # texel edges relative to the centre (exact near it)
+    yb = (ilo + 1.0) - cy
+    poly = np.stack([-p - q, p - q, p + q, -p + q], axis=1)
+    a_all = _poly_area(poly)
+    left = _clip_le(poly, 0, xb)
+    a_x = _poly_area(left)
+    a_y = _poly_area(_clip_le(poly, 1, yb))
+    a_xy = _poly_area(_clip_le(left, 1, yb))
+    wts = np.maximum(np.stack([a_xy, a_y - a_xy, a_x - a_xy, a_all - a_x - a_y + a_xy], axis=1), 0.0)
     rows = floor_index(ilo)[:, None] + np.array([0, 0, 1, 1])
     cols = floor_index(jlo)[:, None] + np.array([0, 1, 0, 1])
     vals = fetch(texture.pixels, texture.wrap, rows, cols)  # (n, 4, C)
@@ -306,7 +360,7 @@ def _trapezoid_cdf(z, b):
     return np.where(tiny, np.clip(z + 0.5, 0.0, 1.0), np.clip(smooth, 0.0, 1.0))
 
 
-def segment_mean(sat, center, jac, pieces):
+def segment_mean(sat, center, jac, pieces, texture=None, max_cuts=MAX_SEGMENT_CUTS):
     """Rank-one limit of the footprint average (texel units), see the module docstring.
 
     Parameters
@@ -316,12 +370,22 @@ def segment_mean(sat, center, jac, pieces):
     jac : ndarray (n, 2, 2)
         Texel units per pixel; its columns are (nearly) parallel.
     pieces : int
-        Equal pieces the segment is cut into.
+        Equal pieces the segment is cut into when it is not cut exactly.
+    texture : Texture, optional
+        When given, segments crossing at most ``max_cuts`` texel edges are cut at every
+        edge and each piece gets its exact trapezoid weight and its texel: the exact
+        limit. Longer segments use the ``pieces`` equal pieces.
 
     Returns
     -------
     ndarray (n, C)
     """
+    if texture is not None:
+        vals, ok = _segment_exact(texture, center, jac, max_cuts)
+        if not ok.all():
+            rest = ~ok
+            vals[rest] = segment_mean(sat, center[rest], jac[rest], pieces)
+        return vals
     j0, j1 = jac[:, :, 0], jac[:, :, 1]
     n0 = np.einsum("ni,ni->n", j0, j0)
     n1 = np.einsum("ni,ni->n", j1, j1)
@@ -340,6 +404,56 @@ def segment_mean(sat, center, jac, pieces):
     means = sat.rect_mean(x[:, :-1], y[:, :-1], x[:, 1:], y[:, 1:])  # (n, pieces, C)
     tot = wts.sum(axis=1)
     return np.einsum("nk,nkc->nc", wts, means) / np.where(tot > 0, tot, 1.0)[:, None]
+
+
+def _segment_exact(texture, center, jac, max_cuts):
+    """Segment limit cut at every texel edge; returns (values, ok) with ok False where
+    the segment crosses more than ``max_cuts`` edges (those values are unset)."""
+    j0, j1 = jac[:, :, 0], jac[:, :, 1]
+    n0 = np.einsum("ni,ni->n", j0, j0)
+    n1 = np.einsum("ni,ni->n", j1, j1)
+    first = n0 >= n1
+    d = np.where(first[:, None], j0, j1)
+    e = np.where(first[:, None], j1, j0)
+    dd = np.maximum(n0, n1)
+    beta = np.where(dd > 0, np.einsum("ni,ni->n", e, d) / np.where(dd > 0, dd, 1.0), 0.0)
+    b = np.minimum(0.5 * np.abs(beta), 0.5)
+    half = 0.5 + b
+    out = np.empty((center.shape[0], texture.channels))
+    first_line, count = [], []
+    for ax in (0, 1):
+        ext = half * np.abs(d[:, ax])
+        lo = np.ceil(center[:, ax] - ext)
+        cnt = np.where(d[:, ax] != 0, np.maximum(np.floor(center[:, ax] + ext) - lo + 1, 0), 0)
+        first_line.append(lo)
+        count.append(cnt)
+    ok = count[0] + count[1] <= max_cuts
+    sel = np.flatnonzero(ok)
+    if sel.size == 0:
+        return out, ok
+    k = int((count[0] + count[1])[sel].max())
+    hs = half[sel, None]
+    zs = np.empty((sel.size, k + 2))
+    zs[:, 0] = -half[sel]
+    zs[:, 1:] = hs
+    col = np.arange(k)[None, :]
+    start = np.zeros((sel.size, 1))
+    for ax in (0, 1):
+        cnt = count[ax][sel][:, None]
+        m = (col >= start) & (col < start + cnt)
+        dax = d[sel, ax][:, None]
+        z = (first_line[ax][sel][:, None] + (col - start) - center[sel, ax][:, None]) / np.where(dax != 0, dax, 1.0)
+        zs[:, 1:-1] = np.where(m, np.clip(z, -hs, hs), zs[:, 1:-1])
+        start = start + cnt
+    zs.sort(axis=1)
+    mid = 0.5 * (zs[:, :-1] + zs[:, 1:])
+    x = center[sel, 0:1] + mid * d[sel, 0:1]
+    y = center[sel, 1:2] + mid * d[sel, 1:2]
+    vals = fetch(texture.pixels, texture.wrap, floor_index(y), floor_index(x))
+    wts = np.diff(_trapezoid_cdf(zs, b[sel, None]), axis=1)
+    tot = wts.sum(axis=1)
+    out[sel] = np.einsum("nk,nkc->nc", wts, vals) / np.where(tot > 0, tot, 1.0)[:, None]
+    return out, ok
 
 
 def _segment_pieces(sub):
@@ -405,7 +519,7 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
             step = max(1, _POINTS_PER_CHUNK // (4 * pieces))
             for start in range(0, dsel.size, step):
                 idx = dsel[start:start + step]
-                out[idx] = segment_mean(sat, center[idx], jac[idx], pieces)
+                out[idx] = segment_mean(sat, center[idx], jac[idx], pieces, texture=texture)
     return sat.clip_range(out)
 
 
@@ -414,7 +528,8 @@ def table_reads(jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K) -> 
 
     General footprints: ``32 Sub + 48`` SAT entries, ``+ 32`` when the two interior
     rectangles exist; axis-aligned: as :func:`parasat.filters.sat.table_reads`; small
-    (inside 2 x 2 texels): 4 texels; degenerate: as ``sat`` per segment piece
+    (inside 2 x 2 texels): 4 texels; degenerate: one texel per piece of a segment cut
+    at its texel edges (at most ``MAX_SEGMENT_CUTS``), else as ``sat`` per equal piece
     (``max(16, 4 Sub)`` pieces). Period-boundary margin reads are not counted.
     """
     i_sub, j_sub, kf = _check_options(subdivisions, k)
@@ -425,5 +540,8 @@ def table_reads(jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K) -> 
     reads = np.where(general, 32.0 * subs + 48.0 + 32.0 * same, 0.0)
     reads = np.where(axis, _sat.table_reads(jac), reads)
     reads = np.where(small, 4.0, reads)
-    reads = np.where(degen, 16.0 * np.maximum(16.0, 4.0 * subs), reads)
+    a = np.abs(jac)
+    cuts = np.floor(a[:, 0, 0] + a[:, 0, 1]) + np.floor(a[:, 1, 0] + a[:, 1, 1]) + 2.0  # edges crossed, at most
+    seg = np.where(cuts <= MAX_SEGMENT_CUTS, cuts + 1.0, 16.0 * np.maximum(16.0, 4.0 * subs))
+    reads = np.where(degen, seg, reads)
     return reads
