@@ -83,6 +83,10 @@ from .texture import Texture
 #: Name under which the table is cached on a :class:`~parasat.texture.Texture`.
 TABLE_NAME = "sat"
 
+#: Thin box axes narrower than this times their coordinate get centre-relative overlap
+#: weights in :meth:`SummedAreaTable.rect_mean` (when the centre is given).
+_REL_WEIGHTS = 2.0 ** -9
+
 #: Rows are accumulated in blocks of about this many values (bounds build memory).
 _BUILD_BLOCK_VALUES = 1 << 22
 
@@ -430,7 +434,7 @@ class SummedAreaTable:
         out += self._offset_area(x0, y0, x1, y1)[:, None] * self.offset
         return out.reshape(shape + (self.channels,))
 
-    def rect_mean(self, x0, y0, x1, y1) -> np.ndarray:
+    def rect_mean(self, x0, y0, x1, y1, center=None, half=None) -> np.ndarray:
         """Average of the wrapped texture over rectangles (texel units).
 
         Independent of corner order. Axes narrower than one texel are evaluated as the
@@ -439,6 +443,13 @@ class SummedAreaTable:
         relative precision for tiny rectangles. A zero-width axis therefore gives the
         limit: the average along the segment (one zero axis) or the point sample of
         the texel containing the point (both), with texel j covering [j, j+1).
+
+        ``center`` (N, 2) and ``half`` (ex, ey) optionally give the same rectangles as
+        centre and half-extents (one rectangle per flattened corner entry); the
+        overlap weights of thin axes narrower than ``2^-9 |x|`` are then taken
+        relative to the centre, so they do not inherit the rounding of ``cx -+ ex`` (a
+        1e-6-texel box at x = 64 would otherwise carry a 1.4e-8 relative weight
+        error); wider axes keep the corner formula (bit-identical results).
 
         Returns
         -------
@@ -459,25 +470,41 @@ class SummedAreaTable:
             res += (self._offset_area(a, b, cc, d) / area)[:, None] * self.offset
             out[wide] = res
         if thin.any():
-            out[thin] = self._thin_mean(xl[thin], yl[thin], xh[thin], yh[thin], thin_x[thin], thin_y[thin])
+            rel = None
+            if center is not None:
+                c = np.asarray(center, dtype=np.float64).reshape(-1, 2)[thin]
+                rel = (c[:, 0], np.asarray(half[0], dtype=np.float64).ravel()[thin],
+                       c[:, 1], np.asarray(half[1], dtype=np.float64).ravel()[thin])
+            out[thin] = self._thin_mean(xl[thin], yl[thin], xh[thin], yh[thin], thin_x[thin], thin_y[thin], rel)
         return out.reshape(shape + (self.channels,))
 
     @staticmethod
-    def _pieces(lo, hi, thin):
+    def _pieces(lo, hi, thin, mid=None, half=None):
         """Up to two pieces per axis: (start, end, weight) arrays of shape (n, 2)."""
         j = np.floor(lo)
         width = hi - lo
         safe = np.where(width > 0, width, 1.0)
         w1 = np.where(width > 0, (np.minimum(hi, j + 1.0) - lo) / safe, 1.0)
         w2 = np.where(width > 0, np.maximum(hi - (j + 1.0), 0.0) / safe, 0.0)
+        if mid is not None:
+            # Where the box is tiny against its coordinates, the corners' own rounding
+            # (ulp(x) / width > ~1e-13 relative) would dominate: take the weights
+            # relative to the centre instead, where (j + 1) - mid is exact.
+            h2 = 2.0 * np.abs(half)
+            rel = thin & (width > 0) & (h2 > 0) & (width < _REL_WEIGHTS * np.maximum(np.abs(lo), np.abs(hi)))
+            if rel.any():
+                r1 = np.clip((((j + 1.0) - mid) + np.abs(half)) / np.where(rel, h2, 1.0), 0.0, 1.0)
+                w1 = np.where(rel, r1, w1)
+                w2 = np.where(rel, 1.0 - r1, w2)
         starts = np.stack([np.where(thin, j, lo), j + 1.0], axis=1)
         ends = np.stack([np.where(thin, j + 1.0, hi), j + 2.0], axis=1)
         weights = np.stack([np.where(thin, w1, 1.0), np.where(thin, w2, 0.0)], axis=1)
         return starts, ends, weights
 
-    def _thin_mean(self, xl, yl, xh, yh, thin_x, thin_y):
-        sx, ex, wx = self._pieces(xl, xh, thin_x)
-        sy, ey, wy = self._pieces(yl, yh, thin_y)
+    def _thin_mean(self, xl, yl, xh, yh, thin_x, thin_y, rel=None):
+        cx, hx, cy, hy = rel if rel is not None else (None, None, None, None)
+        sx, ex, wx = self._pieces(xl, xh, thin_x, cx, hx)
+        sy, ey, wy = self._pieces(yl, yh, thin_y, cy, hy)
         a = np.repeat(sx, 2, axis=1)
         cc = np.repeat(ex, 2, axis=1)
         b = np.tile(sy, (1, 2))

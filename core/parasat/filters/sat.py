@@ -46,7 +46,7 @@ def box_half_extents(jac):
 def box_mean(sat, center, ex, ey):
     """Mean over boxes ``[cx-ex, cx+ex] x [cy-ey, cy+ey]`` (texel units), clipped to range."""
     cx, cy = center[:, 0], center[:, 1]
-    out = sat.rect_mean(cx - ex, cy - ey, cx + ex, cy + ey)
+    out = sat.rect_mean(cx - ex, cy - ey, cx + ex, cy + ey, center=center, half=(ex, ey))
     return sat.clip_range(out)
 
 
