@@ -137,6 +137,36 @@ def rect_average(pixels, wrap, x0, x1, y0, y1):
     return total / ((x1 - x0 if x1 > x0 else 1.0) * (y1 - y0 if y1 > y0 else 1.0))
 
 
+def _axis_weights_centred(c, e, n, wrap):
+    """Like _axis_weights for [c - e, c + e], with overlaps taken relative to c (exact
+    near the box) when the interval is narrower than a texel."""
+    if not e < 0.5:
+        return _axis_weights(c - e, c + e, n, wrap), 2 * e
+    if e == 0:
+        return _axis_weights(c, c, n, wrap), 1.0
+    j0 = math.floor(c - e)
+    w = np.zeros(n)
+    for j in (j0 - 1, j0, j0 + 1, j0 + 2):
+        ov = min((j + 1) - c, e) - max(j - c, -e)
+        if ov > 0:
+            idx, valid = wrap_index(np.array([j]), n, wrap)
+            if valid[0]:
+                w[idx[0]] += ov
+    return w, 2 * e
+
+
+def rect_average_centred(pixels, wrap, cx, cy, ex, ey):
+    """rect_average of [cx - ex, cx + ex] x [cy - ey, cy + ey], with sub-texel axes
+    integrated relative to the centre (no rounding of cx -+ ex). Returns (C,)."""
+    pixels = np.asarray(pixels, dtype=np.float64)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    h, w, _ = pixels.shape
+    wx, lx = _axis_weights_centred(cx, ex, w, wrap)
+    wy, ly = _axis_weights_centred(cy, ey, h, wrap)
+    return np.einsum("i,j,ijc->c", wy, wx, pixels) / (lx * ly)
+
+
 def bbox_average(pixels, wrap, center, jac):
     """Exact averages (N, C) over the axis-aligned bounding boxes of footprints.
 
@@ -148,7 +178,7 @@ def bbox_average(pixels, wrap, center, jac):
     for c, j in zip(np.asarray(center, float), np.asarray(jac, float)):
         ex = 0.5 * (abs(j[0, 0]) + abs(j[0, 1]))
         ey = 0.5 * (abs(j[1, 0]) + abs(j[1, 1]))
-        out.append(rect_average(pixels, wrap, c[0] - ex, c[0] + ex, c[1] - ey, c[1] + ey))
+        out.append(rect_average_centred(pixels, wrap, c[0], c[1], ex, ey))
     return np.array(out)
 
 
