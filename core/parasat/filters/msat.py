@@ -492,7 +492,7 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
     out = np.empty((n, texture.channels))
     p, q, ex, ey, s_area, t_area, axis, degen, small, general = _classify(jac)
     if axis.any():
-        out[axis] = _sat.box_mean(sat, center[axis], ex[axis], ey[axis])
+        out[axis] = _sat.box_mean(sat, center[axis], ex[axis], ey[axis], texture)
     subs = np.where(s_area <= kf * t_area, i_sub, j_sub)
     same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
     for sub in sorted({i_sub, j_sub}):

@@ -7,6 +7,10 @@ texture over that box (fractional corners by bilinear interpolation of the SAT, 
 wrap mode, any size; see :mod:`parasat.sat_table`). It over-blurs thin diagonal
 footprints; :mod:`parasat.filters.msat` corrects that.
 
+Small boxes (at most ``DIRECT_SPAN`` = 8 texels wide and tall) whose table answer may
+be off by more than 1e-10 relative (high dynamic range: see :func:`box_mean`) are summed
+again directly from their texels with exact overlap weights.
+
 Degenerate boxes: a box narrower than one texel along an axis is evaluated as the
 overlap-weighted average of the whole texel columns/rows it touches (exact, and precise
 for tiny boxes), so a zero-width box gives the average along the segment and a point
@@ -43,11 +47,74 @@ def box_half_extents(jac):
     return 0.5 * (a[:, 0, 0] + a[:, 0, 1]), 0.5 * (a[:, 1, 0] + a[:, 1, 1])
 
 
-def box_mean(sat, center, ex, ey):
-    """Mean over boxes ``[cx-ex, cx+ex] x [cy-ey, cy+ey]`` (texel units), clipped to range."""
+def box_mean(sat, center, ex, ey, texture=None):
+    """Mean over boxes ``[cx-ex, cx+ex] x [cy-ey, cy+ey]`` (texel units), clipped to range.
+
+    With ``texture``, a box at most :data:`DIRECT_SPAN` texels wide and tall whose table
+    answer may be off by more than :data:`DIRECT_RTOL` (1e-10) relative (a-posteriori estimate
+    ``16 eps max|table| / area``: the table's absolute rounding over the query's
+    divisor) is summed again directly from its texels with overlap weights taken
+    relative to the centre: the same exact average with the relative precision of the
+    texels themselves. That matters for high dynamic range: next to a 1e6 sun in a
+    1e-6 sky the centred entries reach 2e7 and a dark region's table answer is off by
+    ~1e-6 relative. Elsewhere the table answer is kept (bit for bit).
+    """
     cx, cy = center[:, 0], center[:, 1]
     out = sat.rect_mean(cx - ex, cy - ey, cx + ex, cy + ey, center=center, half=(ex, ey))
+    if texture is not None and out.size:
+        big = getattr(sat, "_abs_max", None)
+        if big is None:
+            big = float(np.abs(sat.table).max(initial=0))
+            sat._abs_max = big
+        divisor = np.maximum(2.0 * ex, 1.0) * np.maximum(2.0 * ey, 1.0)
+        est = 16.0 * np.finfo(np.float64).eps * big / divisor
+        redo = (2.0 * ex <= DIRECT_SPAN) & (2.0 * ey <= DIRECT_SPAN) & \
+            (est[:, None] > DIRECT_RTOL * np.abs(out)).any(axis=1)
+        if redo.any():
+            out[redo] = _direct_mean(texture, center[redo], ex[redo], ey[redo])
     return sat.clip_range(out)
+
+
+#: Relative error above which :func:`box_mean` re-sums a small box from its texels.
+DIRECT_RTOL = 1e-10
+
+#: Boxes at most this many texels wide and tall are summed directly from the texels
+#: by :func:`box_mean` (when given the texture).
+DIRECT_SPAN = 8.0
+
+
+def _axis_overlaps(c, e):
+    """First cell and overlap weights (n, K) of [c - e, c + e] with cells j0 .. j0+K-1,
+    relative to c; a zero-width interval puts weight 1 on the cell containing c."""
+    j0 = np.floor(c - e)
+    k = int(np.max(np.floor(c + e) - j0, initial=0)) + 1
+    j = j0[:, None] + np.arange(k)[None, :]
+    lo = np.maximum(j - c[:, None], -e[:, None])
+    hi = np.minimum((j + 1.0) - c[:, None], e[:, None])
+    w = np.clip(hi - lo, 0.0, None)
+    zero = e == 0
+    if zero.any():
+        w[zero] = 0.0
+        w[zero, 0] = 1.0
+        j0 = np.where(zero, np.floor(c), j0)
+    return j0, w
+
+
+def _direct_mean(texture, center, ex, ey):
+    """Overlap-weighted texel average over small boxes (see :func:`box_mean`)."""
+    from .point import fetch, floor_index
+
+    j0, wx = _axis_overlaps(center[:, 0], ex)
+    i0, wy = _axis_overlaps(center[:, 1], ey)
+    kx, ky = wx.shape[1], wy.shape[1]
+    rows = floor_index(i0)[:, None, None] + np.arange(ky)[None, :, None]
+    cols = floor_index(j0)[:, None, None] + np.arange(kx)[None, None, :]
+    vals = fetch(texture.pixels, texture.wrap, np.broadcast_to(rows, (rows.shape[0], ky, kx)),
+                 np.broadcast_to(cols, (cols.shape[0], ky, kx)))
+    # normalise each axis first: the product of two tiny widths may underflow
+    wx = wx / np.where(wx.sum(axis=1) > 0, wx.sum(axis=1), 1.0)[:, None]
+    wy = wy / np.where(wy.sum(axis=1) > 0, wy.sum(axis=1), 1.0)[:, None]
+    return np.einsum("ni,nj,nijc->nc", wy, wx, vals)
 
 
 def filter_texels(texture, center, jacobian, **options):
@@ -75,11 +142,11 @@ def filter_texels(texture, center, jacobian, **options):
     ex, ey = box_half_extents(jac)
     n = center.shape[0]
     if n <= _CHUNK:
-        return box_mean(sat, center, ex, ey)
+        return box_mean(sat, center, ex, ey, texture)
     out = np.empty((n, texture.channels))
     for start in range(0, n, _CHUNK):  # small chunks keep temporaries in cache
         sl = slice(start, start + _CHUNK)
-        out[sl] = box_mean(sat, center[sl], ex[sl], ey[sl])
+        out[sl] = box_mean(sat, center[sl], ex[sl], ey[sl], texture)
     return out
 
 
