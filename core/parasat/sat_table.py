@@ -362,12 +362,21 @@ class SummedAreaTable:
                 out[:, ch] += np.bincount(owner, weights=per_point[:, ch], minlength=n)
         return out
 
+    def _gather(self, idx):
+        """Table entries ``(idx.size, C)`` float64 at flat lattice indices ``idx`` (1-D intp).
+
+        Every read of the 2-D table goes through here (the benchmark wraps it to time a
+        bare gather of exactly the same entries).
+        """
+        vals = self._flat.take(idx, axis=0)
+        if vals.dtype != np.float64:
+            vals = vals.astype(np.float64)
+        return vals
+
     def _reduce(self, idx, coef):
         """``sum_k coef[n, k] table[idx[n, k]]`` -> (n, C), one gather + batched matmul."""
         n, k = idx.shape
-        vals = self._flat.take(idx.ravel(), axis=0)
-        if vals.dtype != np.float64:
-            vals = vals.astype(np.float64)
+        vals = self._gather(idx.ravel())
         return np.matmul(coef[:, None, :], vals.reshape(n, k, self.channels))[:, 0, :]
 
     def cumulative(self, x, y) -> np.ndarray:

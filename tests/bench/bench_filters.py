@@ -3,7 +3,7 @@
 Run::
 
     .venv/bin/python tests/bench/bench_filters.py [--pixels N] [--quick] [--seed S]
-        [--sweep] [--texture-size N]
+        [--sweep] [--texture-size N] [--methods sat,msat] [--repeats R] [--ref-cache F]
 
 Setup: a deterministic 1024 x 1024 RGBA test texture (8-texel checker, a fine diagonal
 sine grating near the texel frequency, and uniform noise: lots of energy at high
@@ -17,18 +17,33 @@ give) before filtering.
 For each method/setting the table lists: seconds (filtering only; tables are built
 before timing and their build time is printed separately), table entries read per
 pixel (mean of the method's ``table_reads``), RMSE against ``exact`` (over all channels,
-texture values in [0, 1]), the *gather bound* and time / gather bound. The gather bound
-is the time of bare ``np.take(flat_table, idx, axis=0)`` calls on a float64 table shaped
-like the SAT ((H+1)(W+1), C) reading the same total number of entries (each entry is a
-lattice point with its C channels), in groups of about 2^18 entries (the working set the
-SAT filters use), with each footprint's indices drawn uniformly inside its own bounding
-box (the same access-pattern size as the methods' reads), measured in the same run.
-Seconds are the best of ``--repeats`` runs (one run for exact and ewa). A method whose module is missing is skipped with a note.
+texture values in [0, 1]), the *gather bound* and time / gather bound.
+
+The gather bound is the time a bare ``np.take(table, idx, axis=0)`` of the same table
+entries takes, measured in the same run:
+
+* ``same reads`` (sat, msat): every gather of the summed-area table goes through
+  ``SummedAreaTable._gather(idx)``; the bench wraps it on the cached table and, before
+  each of the method's own gathers, times a bare ``np.take`` of exactly those indices on
+  the same table (same dtype, same order, same chunking, same locality: the entries near
+  each footprint that the real queries read). The ``seen / reads`` column is the number
+  of entries gathered divided by the sum of ``table_reads`` (1.00 = the count is exact).
+  The bound is the best over ``--repeats`` instrumented runs.
+* ``synthetic`` (the other methods, and printed for sat/msat as a cross-check): a
+  float64 table shaped like the SAT ((H+1)(W+1), C) read in groups of about 2^18
+  entries; per footprint, ``reads / 4`` points drawn uniformly in its bounding box,
+  each read as the 2 x 2 block of lattice entries a bilinear lookup touches.
+
+The footprint ORDER measured is the 32 x 32-texel tile order of the centres (what a
+renderer's screen tiles give), not the random order they are drawn in.
+Seconds are the best of ``--repeats`` runs (one run for exact and ewa). A method whose
+module is missing is skipped with a note.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import time
 
@@ -82,12 +97,12 @@ def make_footprints(n: int, size: int, seed: int = 0):
 
 
 def gather_bound(reads, jt, center, shape, rng, entries_per_take=1 << 18, repeats=2):
-    """Seconds for a bare np.take of the same entries per footprint (see module doc).
+    """Seconds for a bare np.take of as many entries per footprint (synthetic, see module doc).
 
-    Footprints are taken in consecutive groups of about ``entries_per_take`` entries
-    (the working-set size the SAT filters use); each group's indices are drawn
-    uniformly inside each footprint's own bounding box, and only the ``np.take`` calls
-    are timed (best of ``repeats``).
+    Footprints are taken in consecutive groups of about ``entries_per_take`` entries;
+    per footprint ``reads // 4`` points are drawn uniformly inside its bounding box and
+    read as 2 x 2 lattice blocks (plus ``reads % 4`` single entries); only the
+    ``np.take`` calls are timed (best of ``repeats``).
     """
     h, w, c = shape
     table = np.empty(((h + 1) * (w + 1), c))
@@ -97,6 +112,7 @@ def gather_bound(reads, jt, center, shape, rng, entries_per_take=1 << 18, repeat
     ey = 0.5 * (np.abs(jt[:, 1, 0]) + np.abs(jt[:, 1, 1]))
     ends = np.searchsorted(np.cumsum(counts), np.arange(entries_per_take, counts.sum() + entries_per_take,
                                                         entries_per_take), side="right")
+    block = np.array([0, 1, w + 1, w + 2], dtype=np.intp)
     total = 0.0
     start = 0
     for end in np.unique(np.append(ends, counts.size)):
@@ -105,10 +121,16 @@ def gather_bound(reads, jt, center, shape, rng, entries_per_take=1 << 18, repeat
         sl = slice(start, end)
         start = end
         k = counts[sl]
-        owner = np.repeat(np.arange(k.size), k)
+        pts = k // 4
+        owner = np.repeat(np.arange(k.size), pts)
+        single = np.repeat(np.arange(k.size), k - 4 * pts)
         xs = (center[sl, 0][owner] + (2 * rng.random(owner.size) - 1) * ex[sl][owner]) % w
         ys = (center[sl, 1][owner] + (2 * rng.random(owner.size) - 1) * ey[sl][owner]) % h
-        idx = ys.astype(np.intp) * (w + 1) + xs.astype(np.intp)
+        base = ys.astype(np.intp) * (w + 1) + xs.astype(np.intp)
+        xs1 = (center[sl, 0][single] + (2 * rng.random(single.size) - 1) * ex[sl][single]) % w
+        ys1 = (center[sl, 1][single] + (2 * rng.random(single.size) - 1) * ey[sl][single]) % h
+        idx = np.concatenate([(base[:, None] + block).ravel(),
+                              ys1.astype(np.intp) * (w + 1) + xs1.astype(np.intp)])
         best = np.inf
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -116,6 +138,38 @@ def gather_bound(reads, jt, center, shape, rng, entries_per_take=1 << 18, repeat
             best = min(best, time.perf_counter() - t0)
         total += best
     return total
+
+
+def same_reads_bound(tex, run, repeats=2):
+    """Bare-gather time of exactly the SAT entries ``run()`` gathers (see module doc).
+
+    Returns ``(seconds, entries)``, or ``(0.0, 0)`` when the texture has no SAT or
+    ``run`` gathers nothing from it.
+    """
+    if "sat" not in tex.tables_built:
+        return 0.0, 0
+    from parasat.sat_table import sat_for
+
+    sat = sat_for(tex)
+    inner = sat._gather
+    best, entries = np.inf, 0
+    for _ in range(repeats):
+        state = [0.0, 0]
+
+        def hooked(idx, _state=state):
+            t0 = time.perf_counter()
+            sat._flat.take(idx, axis=0)
+            _state[0] += time.perf_counter() - t0
+            _state[1] += idx.size
+            return inner(idx)
+
+        sat._gather = hooked
+        try:
+            run()
+        finally:
+            del sat._gather
+        best, entries = min(best, state[0]), state[1]
+    return best, entries
 
 
 def settings(sweep: bool):
@@ -133,6 +187,22 @@ def settings(sweep: bool):
     return out
 
 
+def select(all_settings, picked):
+    """Filter ``[(method, opts)]`` by ``--methods`` tokens (None keeps all): a method
+    name keeps all its settings, ``msat=I:J:k`` one msat setting."""
+    if picked is None:
+        return all_settings
+    out = []
+    for tok in picked:
+        if "=" in tok:
+            name, vals = tok.split("=", 1)
+            i, j, k = vals.split(":")
+            out.append((name, {"subdivisions": (int(i), int(j)), "k": float(k)}))
+        else:
+            out.extend(item for item in all_settings if item[0] == tok)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--pixels", type=int, default=1 << 20, help="footprints (default 1048576)")
@@ -141,6 +211,11 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--texture-size", type=int, default=1024)
     ap.add_argument("--repeats", type=int, default=2, help="timing runs per method (best is kept)")
+    ap.add_argument("--methods", default=None,
+                    help="run only these, comma separated: names (sat,msat,...) or msat=I:J:k, "
+                         "e.g. 'sat,msat=16:8:0.5'; RMSE needs exact (listed, or --ref-cache)")
+    ap.add_argument("--ref-cache", default=None,
+                    help="npz file caching the exact results for these footprints (written if missing)")
     args = ap.parse_args(argv)
     n = 1 << 16 if args.quick else args.pixels
     size = args.texture_size
@@ -148,11 +223,20 @@ def main(argv=None):
     uv, jac_uv, jt = make_footprints(n, size, args.seed)
     center, jtex = to_texel_units(tex, uv, jac_uv)
     print(f"# bench_filters: {n} footprints, {size}x{size} RGBA repeat, seed {args.seed}, "
-          f"chunk {DEFAULT_CHUNK}")
+          f"chunk {DEFAULT_CHUNK}, footprints in 32x32-texel tile order")
+    picked = [t.strip() for t in args.methods.split(",") if t.strip()] if args.methods else None
+    todo = select([("exact", {})] + settings(args.sweep and not args.quick), picked)
     results = {}
+    if args.ref_cache and os.path.exists(args.ref_cache):
+        cached = np.load(args.ref_cache)
+        if tuple(cached["key"]) == (n, size, args.seed):
+            results["exact"] = cached["exact"]
+            print(f"# exact results from {args.ref_cache}")
+    if "exact" not in results and args.ref_cache and not any(m == "exact" for m, _ in todo):
+        todo = [("exact", {})] + todo
     rows = []
     rng = np.random.default_rng(12345)
-    for method, opts in [("exact", {})] + settings(args.sweep and not args.quick):
+    for method, opts in todo:
         label = method + ("" if not opts else " I,J=%d,%d k=%g" % (*opts["subdivisions"], opts["k"]))
         try:
             mod = importlib.import_module(f"parasat.filters.{method}")
@@ -171,16 +255,27 @@ def main(argv=None):
         reads = np.asarray(mod.table_reads(jtex, **opts), dtype=np.float64)
         if method == "exact":
             results["exact"] = res
+            if args.ref_cache:
+                np.savez(args.ref_cache, key=np.array([n, size, args.seed]), exact=res)
         ref = results.get("exact")
         rmse = float(np.sqrt(np.mean((res - ref) ** 2))) if ref is not None else float("nan")
-        gb = gather_bound(reads, jtex, center, tex.shape, rng)
-        rows.append((label, secs, reads.mean(), rmse, gb, secs / gb if gb > 0 else float("nan"), build))
+        synth = gather_bound(reads, jtex, center, tex.shape, rng)
+        kind, gb, seen = "synthetic", synth, float("nan")
+        if "sat" in getattr(mod, "TABLES", ()):
+            same, entries = same_reads_bound(tex, lambda: filter_footprints(tex, uv, jac_uv, method, **opts),
+                                             repeats=args.repeats)
+            if entries:
+                kind, gb, seen = "same reads", same, entries / reads.sum()
+        rows.append((label, secs, reads.mean(), rmse, gb, secs / gb if gb > 0 else float("nan"), kind, seen,
+                     synth, build))
         print(f"# {label}: {secs:.2f} s (first call incl. table build {build:.2f} s)", flush=True)
     print()
-    print("| method | seconds | table reads / px | RMSE vs exact | gather bound (s) | time / gather bound |")
-    print("|---|---:|---:|---:|---:|---:|")
-    for label, secs, rd, rmse, gb, ratio, _ in rows:
-        print(f"| {label} | {secs:.2f} | {rd:.1f} | {rmse:.5f} | {gb:.3f} | {ratio:.2f} |")
+    print("| method | seconds | table reads / px | RMSE vs exact | gather bound (s) | time / gather bound "
+          "| bound | seen / reads | synthetic bound (s) |")
+    print("|---|---:|---:|---:|---:|---:|---|---:|---:|")
+    for label, secs, rd, rmse, gb, ratio, kind, seen, synth, _ in rows:
+        print(f"| {label} | {secs:.2f} | {rd:.1f} | {rmse:.5f} | {gb:.3f} | {ratio:.2f} | {kind} "
+              f"| {seen:.2f} | {synth:.3f} |")
     return rows
 
 
