@@ -25,8 +25,12 @@ $(BPY_STAMP): $(STAMP)
 	touch $(BPY_STAMP)
 test: $(BPY_STAMP)
 
-bench: $(STAMP)
+# Benchmarks (not part of `make test`): filters on random footprints, then parasat against Cycles
+# side by side (pip bpy, in-process; several minutes). BENCH_CYCLES_ARGS=--quick for a smoke run.
+BENCH_CYCLES_ARGS ?=
+bench: $(STAMP) $(BPY_STAMP)
 	$(PY) tests/bench/bench_filters.py
+	$(PY) tests/bench/bench_vs_cycles.py $(BENCH_CYCLES_ARGS)
 
 demo: $(STAMP)
 	mkdir -p out
