@@ -3,61 +3,71 @@
 Run::
 
     .venv/bin/python tests/bench/bench_vs_cycles.py [--scene checker|wood] [--res W H]
-        [--samples 1 4 16 64 256 1024] [--ref-samples 16384] [--super S] [--shifts K]
-        [--far-texels T] [--quick] [--json PATH]
+        [--samples 1 4 16 64 256 1024] [--ref-samples 16384] [--point-super S] [--shifts K]
+        [--quad-super Q] [--far-texels T] [--repeats R] [--quick] [--json PATH]
 
 The claim under test: *a user whose alternative is Cycles with more samples gets the same
 error from parasat several times faster.* Everything is measured in this one process, on
 this machine, at the same resolution, on the same texture:
 
-* **Scene.** ``checker``: the demo scene of ``blender_scripts/make_demo_scene.py`` (the
-  paper's figure 4: a black/white checkerboard plane receding to the horizon; 128-texel
-  image with 16 texels per square, repeat), built in ``bpy`` with that script's builder.
-  ``wood``: the core's ``wood-cylinder`` geometry and procedural wood texture (a curved
-  surface, float texture) copied into ``bpy``. Both use an Emission shader fed by an Image
-  Texture node with *Closest* interpolation on a black world, film transparent (alpha =
-  coverage).
+* **Scene.** ``checker`` (default): the demo scene of ``blender_scripts/make_demo_scene.py``
+  (the paper's figure 4: a black/white checkerboard plane receding to the horizon; a
+  128-texel image with 16 texels per square, repeat), built in ``bpy`` with that script's
+  builder. ``wood``: the core's ``wood-cylinder`` geometry, camera and procedural wood
+  texture (a curved surface, float texture) copied into ``bpy``. Both use an Emission
+  shader fed by an Image Texture node with *Closest* interpolation, a black world and film
+  transparent (alpha = coverage). Default 160 x 120 pixels.
 * **Estimand.** With a box pixel filter of width 1, a pixel converges to the average over
   the pixel square of the (piecewise-constant) texture seen through the camera.
-* **Cycles** (CPU, all cores: threads AUTO): box filter width 1, no denoising, no adaptive
+* **Cycles** (CPU, threads AUTO = all cores): box filter width 1, no denoising, no adaptive
   sampling, no bounces, Standard view transform, seed 0, default sampling pattern; each
-  render is timed around ``bpy.ops.render.render()`` (scene sync + render, as a user
-  sees it; the float EXR readback is not timed). One untimed 1-sample warm-up render first.
-* **Reference.** Cycles at ``--ref-samples`` in two independent halves (seeds 1 and 2);
-  reference = their mean. Its own noise variance is measured from the halves,
-  ``var_ref = mean((A - B)^2) / 4``, and subtracted from every squared RMSE below ("RMSE"
-  columns are errors against the converged image; the raw figures are printed too).
-  The halves also give one more Cycles point free of reference noise:
-  ``RMSE(ref/2 samples) = sqrt(mean((A - B)^2) / 2)``, used to extend the Cycles curve.
-* **Independent cross-check** (parasat side, no Cycles code): the exported core scene
-  rendered with ``point`` sampling at ``--super`` x the resolution (an S x S stratified
-  grid of sub-pixel samples per pixel), box-downsampled, repeated for ``--shifts`` random
-  global sub-pixel offsets (lens shift; a randomly shifted lattice, so the estimate is
-  unbiased and its standard error comes from the spread of the shifts). Its RMSE against
-  the Cycles reference is printed next to the two references' own noise.
-* **parasat** (single process, numpy): the scene exported by the add-on
-  (``addon.extract.build_scene``), rendered with ``parasat.render.render`` for point,
-  bilinear, mipmap, ewa, sat, msat at several (I, J) (k = 0.5) including the default,
-  exact, and exact with ``jacobian="quad"``. Each is timed from the extraction (so every
-  run builds its own tables) to the finished image.
-* **Metrics** over pixels fully covered in Cycles, the cross-check and parasat (parasat
-  does not anti-alias silhouettes): RMSE over the RGB values, max abs error; the *far*
-  region is the pixels whose footprint's longer side spans at least ``--far-texels``
-  texels (one checker square by default), where point sampling aliases.
-* **Equal error.** For each parasat row, the Cycles error-vs-samples and error-vs-seconds
-  curves are interpolated on log-log axes at parasat's RMSE (extrapolated from the last
-  segment, and marked ``~``, beyond the measured range); speed-up = Cycles seconds at
-  equal RMSE / parasat seconds. Rows with an error above Cycles at 1 sample show ``<1``.
+  render is timed around ``bpy.ops.render.render()`` (scene sync + render, as a user sees
+  it; the float EXR readback is not timed), after one untimed 1-sample warm-up render.
+* **Reference.** Cycles at ``--ref-samples`` in two independent halves A, B (seeds 1 and 2);
+  reference = their mean. Its own noise variance, ``mean((A - B)^2) / 4``, is subtracted
+  from every squared RMSE (the RMSE columns are errors against the converged image; raw
+  figures are in ``--json``). The halves also give Cycles at half the reference samples
+  free of reference noise, ``RMSE = sqrt(mean((A - B)^2) / 2)``: the last point of the
+  Cycles curve.
+* **Cross-checks** of the reference, parasat side (no Cycles code), on the exported scene:
+  (1) ``point`` sampling at ``--point-super`` x the resolution (an S x S lattice of
+  sub-pixel samples per pixel), box-downsampled, for ``--shifts`` random lattice offsets
+  (lens shift): unbiased for the estimand, its standard error from the spread of the
+  shifts, so its distance to the Cycles reference should match the two noises; (2) ``exact``
+  with ``jacobian="quad"`` at ``--quad-super`` x the resolution, box-downsampled:
+  deterministic, with the texture-space weighting confined to sub-pixels, so its distance
+  to the Cycles reference shrinks as the sub-pixels do (measured 160 x 120 checker, 8192
+  reference samples: 8.2e-3, 3.1e-3, 1.1e-3, 4.2e-4 for 1, 2, 4, 8 sub-pixels per side).
+* **parasat** (one process, numpy single-threaded: the BLAS/OpenMP thread variables are set
+  to 1 unless already set): the scene exported by the add-on (``addon.extract.build_scene``),
+  rendered with ``parasat.render.render`` for point, bilinear, mipmap, ewa, sat, msat at
+  several (I, J) (k = 0.5) including the default, exact, and exact with ``jacobian="quad"``;
+  plus msat rendered at 2x / 4x the resolution and box-downsampled ("supersampled": what a
+  user gets by raising the resolution; not an add-on option). Each is timed from the
+  extraction (so every run builds its own tables) to the finished image.
+* **Timing.** Renders under 2 s are timed ``--repeats`` times (default 3) and the fastest
+  kept, for both renderers; longer ones once. CPU seconds (process time, all threads) are
+  listed next to wall seconds.
+* **Metrics** over the pixels fully covered in Cycles, both cross-checks and every parasat
+  render (parasat does not anti-alias silhouettes): RMSE over the RGB values and max abs
+  error; the *far* region is the pixels whose footprint's longer side spans at least
+  ``--far-texels`` texels (default 16: one checker square), where point sampling aliases.
+* **Equal error.** For each parasat row the Cycles error-vs-samples and error-vs-seconds
+  curves are interpolated on log-log axes at parasat's RMSE (``~``: extrapolated beyond
+  the last point; ``<1``: parasat's error is above Cycles at 1 sample); speed-up = Cycles
+  seconds at equal RMSE / parasat seconds.
 
 What each side computes: Cycles estimates the screen-space box average (uniform over the
 pixel square) by Monte Carlo, so its error is noise that falls with samples. parasat
 averages the texture uniformly over the *linearised* footprint (the parallelogram of the
-Jacobian at the pixel centre; ``quad``: over the exact preimage quad, still uniform in
-texture space), so under perspective it carries a bias floor that no setting removes;
-msat/sat/mipmap/ewa add their own approximation error on top.
+Jacobian at the pixel centre; ``quad``: the exact preimage quad, still uniform in texture
+space rather than screen space), so under perspective it carries a bias floor that more
+subdivisions do not remove (``exact`` shows it); sat/msat/mipmap/ewa add their own
+approximation error on top.
 
-The bench is not part of ``make test`` (``make bench`` runs it). ``--quick`` is a smoke run
-(tiny image, few sample counts), not a measurement.
+The bench is not part of ``make test``; ``make bench`` runs it (``BENCH_CYCLES_ARGS`` passes
+options). ``--quick`` is a smoke run (48 x 36, few sample counts and rows), not a
+measurement. The table is printed to stdout (markdown), progress to stderr.
 """
 from __future__ import annotations
 
