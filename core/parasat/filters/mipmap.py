@@ -8,6 +8,12 @@ Footprints smaller than a texel (``rho <= 1``, including zero and singular
 Jacobians) get plain bilinear interpolation of level 0. Isotropic: a thin
 anisotropic footprint is blurred to its longer side.
 
+Under ``clip``, footprints whose filter square (side ``rho``) contains the whole texture
+get the exact box average of that square in closed form, ``mean W H / rho^2`` (the 1 x 1
+top level cannot represent the zeros outside; see :func:`_beyond_texture`). Under
+``extend`` such footprints get the top level, the plain mean (the box limit would be
+dominated by the corner texels).
+
 Level l of an ``n``-texel axis has ``max(1, n // 2^l)``-ish texels (exactly the
 pyramid's sizes); a point at level-0 texel coordinate ``x`` is at
 ``x * W_l / W_0`` on level l, so every level spans the same UV square.
@@ -79,7 +85,33 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
     if need.any():
         b = _sample_level(levels, scales, texture.wrap, l1[need], x[need], y[need])
         res[need] = a[need] + (b - a[need]) * frac[need]
+    if texture.wrap == "clip":
+        _beyond_texture(texture, levels[-1], center, jacobian, res)
     return res
+
+
+def _beyond_texture(texture, top, center, jacobian, res):
+    """Exact box average under ``clip`` where the filter square contains the whole texture.
+
+    Mip-mapping stands for a box filter of side ``rho`` (the LOD's footprint) around the
+    centre. Once that square contains the whole texture, the pyramid's 1 x 1 top level
+    can no longer represent the zeros outside (its bilinear lookup fades to 0 only
+    within half a top-level texel of the border), so the box average is evaluated in
+    closed form: ``mean W H / rho^2``, which tends to 0 like 1 / area. Updates ``res``
+    in place.
+    """
+    j = np.asarray(jacobian, dtype=np.float64)
+    rho = np.maximum(np.hypot(j[:, 0, 0], j[:, 1, 0]), np.hypot(j[:, 0, 1], j[:, 1, 1]))
+    h, w = texture.height, texture.width
+    half = 0.5 * rho
+    cx, cy = center[:, 0], center[:, 1]
+    left, right = half - cx, cx + half - w
+    below, above = half - cy, cy + half - h
+    cover = (left >= 0) & (right >= 0) & (below >= 0) & (above >= 0) & np.isfinite(rho)
+    if cover.any():
+        tot = top[0, 0] * (w * h)  # the top level is the exact mean
+        area = (w + left[cover] + right[cover]) * (h + below[cover] + above[cover])
+        res[cover] = tot / area[:, None]
 
 
 def table_reads(jacobian_texels, **options) -> np.ndarray:
