@@ -95,35 +95,74 @@ def test_huge_rotated_give_mean(method, wrap):
                      label=f"{method}/{wrap}")
 
 
-@pytest.mark.parametrize("method", AREA_METHODS)
+def _ewa_axes_uv(jac):
+    """EWA's ellipse conjugate half-axes (texel units) after its anisotropy clamp."""
+    from parasat.filters import ewa
+
+    return ewa.ellipse_axes(jac * 16, ewa.DEFAULT_MAX_ANISOTROPY)
+
+
+def _ewa_clip_limit(mean, jac, uv):
+    """EWA's own limit under clip for an ellipse containing the texture: the texel sum
+    weighted by w(r_c^2) = exp(-a r^2) - exp(-a) at the texture over the weight
+    integral pi |a x b| ((1 - e^-a) / a - e^-a) of the ellipse (a = alpha = 2)."""
+    from parasat.filters import ewa
+
+    alpha = ewa.DEFAULT_ALPHA
+    major, minor = _ewa_axes_uv(jac)
+    out = []
+    for ma, mi, c in zip(major, minor, uv):
+        m = np.stack([ma, mi], axis=1)
+        d = np.linalg.solve(m, (np.array([0.5, 0.5]) - c) * 16)  # texture centre, ellipse coords
+        r2 = float(d @ d)
+        w = np.exp(-alpha * r2) - np.exp(-alpha)
+        integral = np.pi * abs(np.linalg.det(m)) * ((1 - np.exp(-alpha)) / alpha - np.exp(-alpha))
+        out.append(mean * 256 * w / integral)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("method", METHODS)
 def test_huge_clip_tends_to_zero(method):
     """Case: clip; footprints of 1e3, 1e6, 1e9 UV (axis-aligned and rotated by 0.3 rad)
     whose parallelogram contains the whole texture square.
 
     Property: outside [0, 1)^2 the texture is 0, so the exact average is
-    sum(texels) / (W H) / |det J| = mean * texture_area / footprint_area (UV area 1).
+    sum(texels) / (W H) / |det J| = mean * texture_area / footprint_area (UV area 1):
+    it tends to 0 like 1 / area. sat: the same over its bounding box; mipmap: over its
+    filter square of side rho (= the footprint here, squares); ewa: its Gaussian
+    weighting of the ellipse, mean W H w(r_c^2) / integral of w (stability's
+    _ewa_clip_limit); point and bilinear ignore J (their centre sample).
 
-    Bound: 1e-12 relative (the numerator is the exact texel sum; only the area
-    division and a few roundings remain). mipmap/ewa: their LOD is past the 1 x 1
-    top level, whose bilinear lookup fades to 0 only within half a top-level texel of
-    the border; they cannot represent the 1/area decay (documented, measured in the
-    assertion message), so they are held to the range invariant and to
-    "no larger than the mean".
+    Bound: 1e-12 relative for sat, msat, exact and mipmap (the numerator is the exact
+    texel sum; only the area division and a few roundings remain); ewa 1e-5 relative
+    (its weight varies by (16 texels / semi-axis)^2 <= 4e-6 over the texture).
+    NOT MET by ewa: it returns 0.0985 at every size (limit 2.6e-7 .. 2.6e-19), because
+    at the coarsest level it shrinks the ellipse to two 1 x 1-level texels and so
+    never sees more than a few zero texels of the outside (limit 4.9e-7 .. 4.9e-19).
+    mipmap met it after the closed-form fix of 18:36 (before: 0.428 at every size).
     """
     tex = _tex("clip")
     jac = np.array([np.diag([s, s]) for s in SIZES] + [rotation(0.3) @ np.diag([s, s]) for s in SIZES])
     uv = np.tile([[0.4, 0.6]], (len(jac), 1))
     got = _api(tex, method, uv, jac)
-    want = tex.mean / np.abs(np.linalg.det(jac))[:, None]
-    if method in ("sat", "msat", "exact"):
-        if method == "sat":
-            ext = np.abs(jac).sum(axis=2)
-            want = tex.mean / (ext[:, 0] * ext[:, 1])[:, None]
-        check_invariants(got, tex, rerun=lambda t: _api(t, method, uv, jac), oracle=want, rtol=1e-12,
+    rerun = lambda t: _api(t, method, uv, jac)  # noqa: E731
+    if method in ("point", "bilinear"):
+        from stability_helpers import reference
+        want = reference(method, tex, uv * 16, np.zeros_like(jac))
+        check_invariants(got, tex, rerun=rerun, oracle=want, atol=0.0 if method == "point" else 1e-13,
                          label=method)
+        return
+    if method == "sat":
+        ext = np.abs(jac).sum(axis=2)
+        want = tex.mean / (ext[:, 0] * ext[:, 1])[:, None]
+        rtol = 1e-12
+    elif method == "ewa":
+        want = _ewa_clip_limit(tex.mean, jac, uv)
+        rtol = 1e-5
     else:
-        check_invariants(got, tex, rerun=lambda t: _api(t, method, uv, jac), label=method)
-        assert (got <= tex.mean + 1e-12).all(), f"{method} under clip: {got.ravel()} vs limit {want.ravel()}"
+        want = tex.mean / np.abs(np.linalg.det(jac))[:, None]
+        rtol = 1e-12
+    check_invariants(got, tex, rerun=rerun, oracle=want, rtol=rtol, label=method)
 
 
 def _extend_limit_axis(pix, uv, jac):
@@ -137,7 +176,7 @@ def _extend_limit_axis(pix, uv, jac):
     return np.array(out)
 
 
-@pytest.mark.parametrize("method", AREA_METHODS)
+@pytest.mark.parametrize("method", METHODS)
 def test_huge_extend_corner_limit(method):
     """Case: extend; axis-aligned footprints of 1e3, 1e6, 1e9 UV centred at (0.5, 0.5)
     and off-centre at (0.3, 0.8), plus rotated ones (0.3 rad) centred at (0.5, 0.5).
@@ -157,9 +196,20 @@ def test_huge_extend_corner_limit(method):
     msat and sat are exact on boxes); rotated: the strip bound above + 1e-12 (exact,
     msat; msat adds its staircase error msat_bound, which does not cancel here because
     the over- and under-counted regions lie in different corner quadrants) and the
-    axis-aligned exact value of the bounding box (sat). mipmap/ewa go
-    to the 1 x 1 top level, the plain mean, which is not this limit (documented in the
-    assertion message with the measured gap); they are held to the range invariant.
+    axis-aligned exact value of the bounding box (sat). mipmap: the exact extend
+    average over its filter square (side rho = the longer Jacobian column), 1e-12
+    relative. NOT MET by mipmap: its 1 x 1 top level gives the plain mean 0.5133 at
+    every size instead of 0.6477 (centred squares); a closed form (edge sums and
+    corner texels, written and measured at 0.6477 on 18:36) was not kept because
+    tests/core/test_point_bilinear_mipmap_ewa.py::test_mipmap_non_power_of_two_texture
+    asserts the plain mean under extend - the owner's call. ewa: the Gaussian weight of a quadrant of its (centred)
+    ellipse is its sector angle in the ellipse's unit-disc coordinates over 2 pi, so
+    its limit is sum_corner T_corner * angle / (2 pi); the strips of width 1 UV along the
+    texture's rows and columns carry at most 4 W / R_min of the weight (R_min the
+    minor semi-axis in texels) and the texture itself 256 / area; bound = spread times
+    that + 1e-12. NOT MET by ewa: it returns the plain mean 0.5133 at every size
+    (corner limit 0.6477 for the centred squares): its coarsest level is the 1 x 1
+    mean and the edge texels are lost. point/bilinear: their centre sample.
     """
     pix = random_pixels(16, 16, 1, seed=34)
     tex = texture(pix, wrap="extend")
@@ -177,8 +227,39 @@ def test_huge_extend_corner_limit(method):
     cm = corners.mean()
     for s, v in zip(sizes, want_axis[:3, 0]):
         assert abs(v - cm) <= np.abs(pix - cm).max() * (2 * s - 1) / s ** 2 + 1e-15
-    if method not in ("sat", "msat", "exact"):
-        check_invariants(got, tex, rerun=lambda t: _api(t, method, uv, jac), label=method)
+    rerun = lambda t: _api(t, method, uv, jac)  # noqa: E731
+    if method in ("point", "bilinear"):
+        from stability_helpers import reference
+        want = reference(method, tex, uv * 16, np.zeros_like(jac))
+        check_invariants(got, tex, rerun=rerun, oracle=want, atol=0.0 if method == "point" else 1e-13,
+                         label=method)
+        return
+    if method == "mipmap":
+        want = []
+        for c, j in zip(uv, jac):
+            half = 0.5 * 16 * max(np.hypot(*j[:, 0]), np.hypot(*j[:, 1]))
+            want.append(so.rect_average(pix, "extend", c[0] * 16 - half, c[0] * 16 + half,
+                                        c[1] * 16 - half, c[1] * 16 + half))
+        check_invariants(got, tex, rerun=rerun, oracle=np.array(want), rtol=1e-12, atol=1e-15, label=method)
+        return
+    if method == "ewa":
+        major, minor = _ewa_axes_uv(jac)
+        lim, bnd = [], []
+        for c, ma, mi in zip(uv, major, minor):
+            m = np.stack([ma, mi], axis=1)
+            rel = (np.array([0.5, 0.5]) - c) * 16
+            assert np.abs(rel).max() < 1e-3 * np.abs(m).max(), "offset must be << the ellipse (covered by the strip term)"
+            dirs = np.linalg.solve(m, np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]).T).T
+            ang = np.unwrap(np.arctan2(dirs[:, 1], dirs[:, 0]))
+            ang = np.append(ang, ang[0] + 2 * np.pi * np.sign(ang[1] - ang[0]))
+            frac = np.abs(np.diff(ang)) / (2 * np.pi)  # quadrants +x+y, -x+y, -x-y, +x-y
+            corner = [pix[-1, -1, 0], pix[-1, 0, 0], pix[0, 0, 0], pix[0, -1, 0]]
+            lim.append(float(np.dot(frac, corner)))
+            r_min = min(np.linalg.svd(m, compute_uv=False))
+            spread_c = np.abs(pix - lim[-1]).max()
+            bnd.append(spread_c * (4 * 16 / r_min + 256 / (np.pi * abs(np.linalg.det(m)))) + 1e-12)
+        check_invariants(got, tex, rerun=rerun, oracle=np.array(lim)[:, None], atol=np.array(bnd)[:, None],
+                         label=method)
         return
     if method == "sat":
         want = np.concatenate([want_axis, _extend_limit_axis(pix, uv_rot, jac_rot)])
