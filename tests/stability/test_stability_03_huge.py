@@ -56,7 +56,7 @@ def test_huge_axis_aligned_whole_periods_give_mean(method, wrap):
 
 
 @pytest.mark.parametrize("wrap", ["repeat", "mirror"])
-@pytest.mark.parametrize("method", AREA_METHODS)
+@pytest.mark.parametrize("method", METHODS)
 def test_huge_rotated_give_mean(method, wrap):
     """Case: footprints L x L and L x L/7 (L = 1e3, 1e6, 1e9 UV) rotated by 0.3 and
     1.1 rad, random centres.
@@ -68,7 +68,8 @@ def test_huge_rotated_give_mean(method, wrap):
     Bound: periodic_mean_bound + 1e-12 (4e-3 at 1e3 periods down to 4e-9 at 1e9 for the
     square; the L/7 footprints are 4x looser). sat is held to the bound of its
     bounding box; mipmap/ewa to 1e-12 (the footprint's LOD is past the 1 x 1 top level,
-    which is the exact mean).
+    which is the exact mean). point and bilinear ignore J: their centre sample (exact,
+    1e-13).
     """
     tex = _tex(wrap)
     period = 1.0 if wrap == "repeat" else 2.0
@@ -81,6 +82,13 @@ def test_huge_rotated_give_mean(method, wrap):
     jac = np.array(jacs)
     uv = rng.uniform(-2.0, 2.0, (len(jac), 2))
     got = _api(tex, method, uv, jac)
+    if method in ("point", "bilinear"):
+        from stability_helpers import reference
+        red = (uv - np.floor(uv)) * 16 if wrap == "repeat" else (uv - 2 * np.floor(uv / 2)) * 16
+        want = reference(method, tex, red, np.zeros_like(jac))
+        check_invariants(got, tex, rerun=lambda t: _api(t, method, uv, jac), oracle=want,
+                         atol=0.0 if method == "point" else 1e-13, label=f"{method}/{wrap}")
+        return
     mean = tex.mean
     spread = float(np.abs(tex.pixels - mean).max())
     bounds = []

@@ -10,21 +10,24 @@ import pytest
 
 import parasat
 import stability_oracle as so
-from stability_helpers import METHODS, check_invariants, random_pixels, run, texture
+from stability_helpers import METHODS, check_invariants, random_pixels, reference, run, texture
 
 WRAPS = ("repeat", "extend", "clip", "mirror")
 
 
 @pytest.mark.parametrize("wrap", WRAPS)
-@pytest.mark.parametrize("method", ("sat", "msat", "exact"))
+@pytest.mark.parametrize("method", METHODS)
 def test_integer_corners_give_block_means(method, wrap):
     """Case: axis-aligned boxes with integer texel corners (1x1, 3x4, 16x16, 5x40
     crossing the texture edge, 2x1 at the origin), 16 x 16 texture.
 
-    Property: the average is the plain mean of the covered (wrapped) texels.
+    Property: the box methods' average is the plain mean of the covered (wrapped)
+    texels; point and bilinear give their centre sample (the centres fall on texel
+    edges and corners here: the half-open convention and the bilinear midpoint);
+    mipmap and ewa the invariants.
 
     Bound: 1e-13 absolute (four exact-lattice table entries of magnitude <= 16^2 / 4
-    after centring; no interpolation weights other than 0 and 1).
+    after centring; no interpolation weights other than 0 and 1); point exact.
     """
     pix = random_pixels(16, 16, 1, seed=61)
     tex = texture(pix, wrap=wrap)
@@ -38,7 +41,12 @@ def test_integer_corners_give_block_means(method, wrap):
         rr, cc = np.meshgrid(rows, cols, indexing="ij")
         want.append(so.texel_values(pix, wrap, rr.ravel(), cc.ravel()).mean(axis=0))
     got = run(tex, method, c, j)
-    check_invariants(got, tex, rerun=lambda t: run(t, method, c, j), oracle=np.array(want), atol=1e-13,
+    if method in ("point", "bilinear"):
+        want = reference(method, tex, c, j)
+    elif method not in ("sat", "msat", "exact"):
+        want = None
+    check_invariants(got, tex, rerun=lambda t: run(t, method, c, j),
+                     oracle=None if want is None else np.array(want), atol=0.0 if method == "point" else 1e-13,
                      label=f"{method}/{wrap}")
 
 
