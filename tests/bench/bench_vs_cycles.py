@@ -558,8 +558,8 @@ def run(args, log):
         render_cycles(scene, 1, 0, tmp)  # warm-up (kernel and scene initialisation), not timed
         log(f"reference: Cycles {args.ref_samples} samples as two halves ...")
         half = args.ref_samples // 2
-        ref_a, t_a, _ = render_cycles(scene, half, 1, tmp)
-        ref_b, t_b, _ = render_cycles(scene, args.ref_samples - half, 2, tmp)
+        ref_a, t_a, c_a = render_cycles(scene, half, 1, tmp)
+        ref_b, t_b, c_b = render_cycles(scene, args.ref_samples - half, 2, tmp)
         ref = 0.5 * (ref_a + ref_b)
         log(f"  {t_a + t_b:.1f} s")
         cycles = []
@@ -613,15 +613,19 @@ def run(args, log):
     res["cross_check"] = cc
 
     curves = {k: [] for k in regions}
+    curves_cpu = {k: [] for k in regions}
     for n, t, cpu, img in cycles:
         r = {"renderer": "Cycles", "setting": f"{n} samples", "samples": n, "seconds": t, "cpu_seconds": cpu,
              **_region_errors(img, ref, regions, noise)}
         res["cycles"].append(r)
         for k in regions:
             curves[k].append((n, t, r[f"rmse_{k}"]))
+            curves_cpu[k].append((n, cpu, r[f"rmse_{k}"]))
     for k in regions:  # one more point, free of reference noise: Cycles at ref/2 samples from the halves
         curves[k].append((half, 0.5 * (t_a + t_b), half_rmse[k]))
+        curves_cpu[k].append((half, 0.5 * (c_a + c_b), half_rmse[k]))
     res["cycles_curve"] = curves
+    res["cycles_curve_cpu"] = curves_cpu
     for label, t, cpu, img in ours:
         r = {"renderer": "parasat", "setting": label, "seconds": t, "cpu_seconds": cpu,
              **_region_errors(img, ref, regions, noise)}
@@ -629,6 +633,9 @@ def run(args, log):
             n_eq, t_eq, flag = equal_error(curves[k], r[f"rmse_{k}"])
             r[f"cycles_samples_{k}"], r[f"cycles_seconds_{k}"], r[f"flag_{k}"] = n_eq, t_eq, flag
             r[f"speedup_{k}"] = t_eq / t if math.isfinite(t_eq) else float("nan")
+            _, c_eq, _ = equal_error(curves_cpu[k], r[f"rmse_{k}"])
+            r[f"cycles_cpu_seconds_{k}"] = c_eq
+            r[f"speedup_cpu_{k}"] = c_eq / cpu if math.isfinite(c_eq) and cpu > 0 else float("nan")
         res["parasat"].append(r)
     res["machine"]["loadavg_end"] = os.getloadavg()
     return res
@@ -653,12 +660,12 @@ def report(res, argv):
              f"{ref['pixels']['far']} of them far (footprint >= {a['far_texels']:g} texels).",
              "",
              "| renderer | setting | seconds | CPU s | RMSE | RMSE far | max abs | max abs far | "
-             "Cycles samples at equal RMSE | Cycles s at equal RMSE | speed-up | speed-up far |",
-             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "Cycles samples at equal RMSE | Cycles s at equal RMSE | speed-up | speed-up far | speed-up CPU |",
+             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in res["cycles"]:
         lines.append(f"| Cycles | {r['setting']} | {_fmt_t(r['seconds'])} | {_fmt_t(r['cpu_seconds'])} | "
                      f"{_fmt_e(r['rmse_all'])} | {_fmt_e(r['rmse_far'])} | {_fmt_e(r['max_all'])} | "
-                     f"{_fmt_e(r['max_far'])} | | | | |")
+                     f"{_fmt_e(r['max_far'])} | | | | | |")
     for r in res["parasat"]:
         f = r["flag_all"]
         t_eq = r["cycles_seconds_all"]
@@ -668,7 +675,8 @@ def report(res, argv):
             f"{_fmt_e(r['rmse_all'])} | {_fmt_e(r['rmse_far'])} | {_fmt_e(r['max_all'])} | {_fmt_e(r['max_far'])} | "
             f"{_fmt_n(r['cycles_samples_all'], f)} | {t_eq_s} | "
             f"{_fmt_speed(r['cycles_seconds_all'], f, r['seconds'])} | "
-            f"{_fmt_speed(r['cycles_seconds_far'], r['flag_far'], r['seconds'])} |")
+            f"{_fmt_speed(r['cycles_seconds_far'], r['flag_far'], r['seconds'])} | "
+            f"{_fmt_speed(r['cycles_cpu_seconds_all'], f, r['cpu_seconds'])} |")
     pc, qc = cc["point"], cc["quad"]
     lines += [
         "",
@@ -696,7 +704,9 @@ def report(res, argv):
         "subdivisions do not remove. 'NxN supersampled' rows render at N x the resolution and box-downsample "
         "(a user can do this by raising the resolution; it is not an add-on option).",
         f"- Timings: best of {a['repeats']} runs for renders under 2 s, single runs above; both renderers in this "
-        f"one process, same resolution and texture. CPU s = process CPU time (Cycles uses all threads).",
+        f"one process, same resolution and texture. CPU s = process CPU time (Cycles uses all threads); "
+        f"speed-up CPU = Cycles CPU seconds at equal RMSE / parasat CPU seconds (total compute, less sensitive to "
+        f"other load on the machine than wall time).",
     ]
     return "\n".join(lines)
 
