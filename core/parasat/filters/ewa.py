@@ -19,7 +19,10 @@ OpenImageIO), restated:
    is 1..2 texels and its major axis at most ``2 max_anisotropy`` texels. On the
    coarsest level (footprints larger than the whole texture) the ellipse is shrunk
    to a minor axis of 2 texels there: it then already spans the entire 1 x 1 (or
-   few-texel) level.
+   few-texel) level. Under ``clip`` an ellipse that contains the whole texture gets
+   EWA's closed-form limit instead (the mean's weight over the ellipse's weight
+   integral, tending to 0 like 1 / area), since the shrunk ellipse would see only a
+   few of the zero texels outside.
 4. Weights: the ellipse ``A s^2 + B s t + C t^2 < 1`` with
    ``A = a_y^2 + b_y^2 + 1``, ``B = -2 (a_x a_y + b_x b_y)``,
    ``C = a_x^2 + b_x^2 + 1`` normalised by ``A C - B^2 / 4`` (the ``+1`` terms
@@ -228,7 +231,48 @@ def filter_texels(texture, center, jacobian, *, max_anisotropy: float = DEFAULT_
             shrink = np.where(mlen > 2.0, 2.0 / np.where(mlen > 0, mlen, 1.0), 1.0)[:, None]
             vals = _ewa_level(levels[lv], texture.wrap, cx[sel] * sx, cy[sel] * sy, a * shrink, b * shrink, alpha)
             out[sel] += wgt[sel, None] * vals
+    if texture.wrap == "clip":
+        _clip_beyond_texture(texture, levels[-1], center, major, minor, alpha, out)
     return out
+
+
+def _clip_beyond_texture(texture, top, center, major, minor, alpha, out):
+    """Under clip, the EWA limit for ellipses that contain the whole texture.
+
+    The coarsest level's lookup shrinks the ellipse to two texels of the 1 x 1 level,
+    so it never sees more than a few of the zero texels outside: it returned ~0.1 for
+    footprints of any size. For an ellipse (conjugate half-axes ``major``, ``minor``,
+    level-0 texels) that contains the four texture corners, EWA's sum over the 1 x 1
+    level is the one texel (the mean, at the texture centre, r_c^2 from the ellipse)
+    over the weight of every lattice point of the ellipse, whose limit is the weight
+    integral ``pi |major x minor| ((1 - e^-a) / a - e^-a)`` per level-0 texel area:
+    ``w(r_c^2) mean W H / integral``, which tends to 0 like 1 / area. Updates ``out``.
+    """
+    h, w = texture.height, texture.width
+    m = np.stack([major, minor], axis=2)  # (n, 2, 2): columns are the half-axes
+    det = m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]
+    ok = np.abs(det) > 0
+    if not ok.any():
+        return
+    inv = np.zeros_like(m)
+    d = np.where(ok, det, 1.0)
+    inv[:, 0, 0], inv[:, 1, 1] = m[:, 1, 1] / d, m[:, 0, 0] / d
+    inv[:, 0, 1], inv[:, 1, 0] = -m[:, 0, 1] / d, -m[:, 1, 0] / d
+
+    def r2(px, py):
+        rel = np.stack([px - center[:, 0], py - center[:, 1]], axis=1)
+        q = np.einsum("nij,nj->ni", inv, rel)
+        return (q * q).sum(axis=1)
+
+    inside = ok.copy()
+    for px, py in ((0.0, 0.0), (w, 0.0), (0.0, h), (w, h)):
+        inside &= r2(px, py) < 1.0
+    if not inside.any():
+        return
+    rc2 = r2(0.5 * w, 0.5 * h)[inside]
+    weight = np.exp(-alpha * rc2) - np.exp(-alpha)
+    integral = np.pi * np.abs(det[inside]) * ((1.0 - np.exp(-alpha)) / alpha - np.exp(-alpha))
+    out[inside] = (weight / integral)[:, None] * (top[0, 0] * (w * h))
 
 
 def table_reads(jacobian_texels, *, max_anisotropy: float = DEFAULT_MAX_ANISOTROPY,
