@@ -144,10 +144,9 @@ def test_huge_clip_tends_to_zero(method):
     Bound: 1e-12 relative for sat, msat, exact and mipmap (the numerator is the exact
     texel sum; only the area division and a few roundings remain); ewa 1e-5 relative
     (its weight varies by (16 texels / semi-axis)^2 <= 4e-6 over the texture).
-    NOT MET by ewa: it returns 0.0985 at every size (limit 2.6e-7 .. 2.6e-19), because
-    at the coarsest level it shrinks the ellipse to two 1 x 1-level texels and so
-    never sees more than a few zero texels of the outside (limit 4.9e-7 .. 4.9e-19).
-    mipmap met it after the closed-form fix of 18:36 (before: 0.428 at every size).
+    Met by all since the closed-form fixes of mipmap and ewa (18:36 and 18:40); before,
+    mipmap returned 0.428 and ewa 0.0985 at every size (limits 5.3e-7 .. 5.3e-19 and
+    4.9e-7 .. 4.9e-19): their coarsest level could not see the zeros outside.
     """
     tex = _tex("clip")
     jac = np.array([np.diag([s, s]) for s in SIZES] + [rotation(0.3) @ np.diag([s, s]) for s in SIZES])
