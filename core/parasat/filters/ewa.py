@@ -19,10 +19,11 @@ OpenImageIO), restated:
    is 1..2 texels and its major axis at most ``2 max_anisotropy`` texels. On the
    coarsest level (footprints larger than the whole texture) the ellipse is shrunk
    to a minor axis of 2 texels there: it then already spans the entire 1 x 1 (or
-   few-texel) level. Under ``clip`` an ellipse that contains the whole texture gets
-   EWA's closed-form limit instead (the mean's weight over the ellipse's weight
-   integral, tending to 0 like 1 / area), since the shrunk ellipse would see only a
-   few of the zero texels outside.
+   few-texel) level. Under ``clip`` and ``extend`` an ellipse that contains the whole
+   texture gets EWA's closed-form limit instead (clip: the mean's weight over the
+   ellipse's weight integral, tending to 0 like 1 / area; extend: the corner texels
+   weighted by their sectors, plus the edge strips, to first order in texture /
+   ellipse size), since the shrunk ellipse on the 1 x 1 level cannot see outside.
 4. Weights: the ellipse ``A s^2 + B s t + C t^2 < 1`` with
    ``A = a_y^2 + b_y^2 + 1``, ``B = -2 (a_x a_y + b_x b_y)``,
    ``C = a_x^2 + b_x^2 + 1`` normalised by ``A C - B^2 / 4`` (the ``+1`` terms
@@ -231,7 +232,7 @@ def filter_texels(texture, center, jacobian, *, max_anisotropy: float = DEFAULT_
             shrink = np.where(mlen > 2.0, 2.0 / np.where(mlen > 0, mlen, 1.0), 1.0)[:, None]
             vals = _ewa_level(levels[lv], texture.wrap, cx[sel] * sx, cy[sel] * sy, a * shrink, b * shrink, alpha)
             out[sel] += wgt[sel, None] * vals
-    if texture.wrap == "clip":
+    if texture.wrap in ("clip", "extend"):
         _clip_beyond_texture(texture, levels[-1], center, major, minor, alpha, out)
     return out
 
@@ -269,10 +270,50 @@ def _clip_beyond_texture(texture, top, center, major, minor, alpha, out):
         inside &= r2(px, py) < 1.0
     if not inside.any():
         return
-    rc2 = r2(0.5 * w, 0.5 * h)[inside]
-    weight = np.exp(-alpha * rc2) - np.exp(-alpha)
     integral = np.pi * np.abs(det[inside]) * ((1.0 - np.exp(-alpha)) / alpha - np.exp(-alpha))
-    out[inside] = (weight / integral)[:, None] * (top[0, 0] * (w * h))
+    if texture.wrap == "clip":
+        rc2 = r2(0.5 * w, 0.5 * h)[inside]
+        weight = np.exp(-alpha * rc2) - np.exp(-alpha)
+        out[inside] = (weight / integral)[:, None] * (top[0, 0] * (w * h))
+        return
+    out[inside] = _extend_limit(texture, top, inv[inside], integral, alpha)
+
+
+def _extend_limit(texture, top, inv, integral, alpha):
+    """Under extend, EWA's limit for ellipses containing the texture (to first order in
+    texture size / ellipse size; exact for a constant texture).
+
+    In the ellipse's unit-disc coordinates z = M^-1 (x - c) the weight is radial, so the
+    quadrant beyond each texture corner gets its sector angle theta / (2 pi) of the
+    weight integral I, less half of the two strips beside it and a quarter of the
+    texture; a strip of width W beyond an edge (normal e) carries W L / |M^-1 e| with
+    L = int_0^1 (exp(-a r^2) - exp(-a)) dr and the edge row/column's mean value; the
+    texture itself W H (1 - e^-a) and its mean. Corner quadrants hold the corner texels.
+    The error is O(W / R) for a texture off the ellipse centre, O((W / R)^2) centred.
+    """
+    from math import erf, sqrt, pi
+
+    h, w = texture.height, texture.width
+    px = texture.pixels
+    lint = sqrt(pi) / (2.0 * sqrt(alpha)) * erf(sqrt(alpha)) - np.exp(-alpha)
+    w0 = 1.0 - np.exp(-alpha)
+    eu = inv[:, :, 0]  # M^-1 e_u
+    ev = inv[:, :, 1]
+    s_h = w * lint / np.hypot(ev[:, 0], ev[:, 1])  # bottom / top strip weight
+    s_v = h * lint / np.hypot(eu[:, 0], eu[:, 1])  # left / right strip weight
+
+    def angle(a, b):
+        return np.abs(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], (a * b).sum(axis=1)))
+
+    corners = ((-eu, -ev, px[0, 0]), (eu, -ev, px[0, w - 1]), (-eu, ev, px[h - 1, 0]), (eu, ev, px[h - 1, w - 1]))
+    num = np.zeros((inv.shape[0], texture.channels))
+    for a, b, t in corners:
+        wedge = integral * angle(a, b) / (2.0 * np.pi) - 0.5 * s_h - 0.5 * s_v - 0.25 * w * h * w0
+        num += wedge[:, None] * t
+    num += s_h[:, None] * (px[0].mean(axis=0) + px[h - 1].mean(axis=0))
+    num += s_v[:, None] * (px[:, 0].mean(axis=0) + px[:, w - 1].mean(axis=0))
+    num += (w * h * w0) * top[0, 0]
+    return num / integral[:, None]
 
 
 def table_reads(jacobian_texels, *, max_anisotropy: float = DEFAULT_MAX_ANISOTROPY,
