@@ -214,9 +214,8 @@ def test_huge_extend_corner_limit(method):
     its limit is sum_corner T_corner * angle / (2 pi); the strips of width 1 UV along the
     texture's rows and columns carry at most 4 W / R_min of the weight (R_min the
     minor semi-axis in texels) and the texture itself 256 / area; bound = spread times
-    that + 1e-12. NOT MET by ewa: it returns the plain mean 0.5133 at every size
-    (corner limit 0.6477 for the centred squares): its coarsest level is the 1 x 1
-    mean and the edge texels are lost. point/bilinear: their centre sample.
+    that + 1e-12. Met by ewa since its closed-form extend limit (18:45; before, the plain
+    mean 0.5133 at every size against 0.6477). point/bilinear: their centre sample.
     """
     pix = random_pixels(16, 16, 1, seed=34)
     tex = texture(pix, wrap="extend")
