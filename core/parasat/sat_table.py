@@ -39,8 +39,9 @@ Per axis, the cumulative integral of the wrapped texture from 0 to X is written 
 The 2-D cumulative is the tensor product
 ``C(X, Y) = ax ay S(r, s) + ax ky Row(r) + kx ay Col(s) + kx ky Tot`` with
 ``Row(r) = S(r, H)``, ``Col(s) = S(W, s)``, ``Tot = S(W, H)`` (the table's last row,
-last column and corner): one bilinear lookup (4 entries) per point, plus 5 margin
-entries for points beyond a period boundary, whatever the number of periods.
+last column and corner): one bilinear lookup (4 entries of the 2-D table) per point,
+plus 5 entries of a small 1-D copy of those margins (W + H + 3 entries) for the points
+of queries that leave the texture rectangle, whatever the number of periods.
 
 Evaluation
 ----------
@@ -50,7 +51,11 @@ the msat filter's box minus staircases is ~8 Sub + 20 points. Since C is linear 
 table entries, the combination is computed as ONE gather of all entries involved and
 one weighted reduction with a coefficient per entry (a batched matrix-vector product),
 with no per-point interpolation pass over the channels. Rows whose points all lie in
-[0, W] x [0, H] (most, after the shift below) skip the wrap decomposition entirely.
+[0, W] x [0, H] (most, after the shift below) skip the wrap decomposition entirely, and
+a rectangle at least one texel wide and tall inside it takes a dedicated path
+(separable weights ``wy[r] wx[c] / area`` on its 4 x 4 entries, built on (4, n) rows).
+All 2-D reads go through ``SummedAreaTable._gather`` (one ``np.take`` of a flat
+(entries, C) view per chunk of queries, entries of a query contiguous).
 Before evaluating, every query is *shifted* by a whole number of periods chosen from its
 own lower corner (repeat/mirror) or towards the texture (extend: a rectangle entirely
 left of 0 is moved so its right edge is at 0, which leaves its integral unchanged).
@@ -231,7 +236,7 @@ class SummedAreaTable:
         return np.zeros(np.broadcast(lo, hi).shape)
 
     # ---------------------------------------------------------- cumulative
-    def signed_sum(self, xs, ys, sigma) -> np.ndarray:
+    def signed_sum(self, xs, ys, sigma, inside=None) -> np.ndarray:
         """``sum_p sigma_p C(xs_p, ys_p)`` per row: signed sums of centred cumulatives.
 
         Parameters
@@ -241,6 +246,9 @@ class SummedAreaTable:
             (precision, not correctness, depends on it).
         sigma : ndarray (P,) or (n, P)
             Signed coefficients (e.g. ``(+1, -1, -1, +1)`` for a rectangle).
+        inside : ndarray (n,) bool, optional
+            Rows known to have every point in [0, W] x [0, H] up to rounding (e.g. from
+            the query's bounding box); computed from the points when omitted.
 
         Returns
         -------
@@ -248,17 +256,18 @@ class SummedAreaTable:
             The combination of ``C`` (the integral of ``pixels - offset`` from the
             origin; inside the texture only under clip). Every point is a bilinear
             interpolation of 4 entries of the 2-D table; the whole combination is one
-            gather and one weighted reduction (coefficient per entry). Points past a
-            period boundary (kappa != 0) add up to 5 entries of the table's last row
-            and column (the ``Row``, ``Col`` and ``Tot`` margins); other points read
-            only their 4 entries.
+            gather and one weighted reduction (coefficient per entry). Points of rows
+            that leave the texture rectangle also read 5 entries of the 1-D margin
+            table (the 2-D table's last row, last column and corner: ``Row``, ``Col``
+            and ``Tot``), with coefficient 0 where they are not past a period boundary.
         """
         xs = np.asarray(xs, dtype=np.float64)
         ys = np.asarray(ys, dtype=np.float64)
         n, npts = xs.shape
         w, h = self.width, self.height
         sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n, npts))
-        inside = (xs.min(axis=1) >= 0) & (xs.max(axis=1) <= w) & (ys.min(axis=1) >= 0) & (ys.max(axis=1) <= h)
+        if inside is None:
+            inside = (xs.min(axis=1) >= 0) & (xs.max(axis=1) <= w) & (ys.min(axis=1) >= 0) & (ys.max(axis=1) <= h)
         if inside.all():
             return self._signed_sum_inside(xs, ys, sigma)
         if not inside.any():
@@ -268,98 +277,107 @@ class SummedAreaTable:
         out[~inside] = self._signed_sum_wrapped(xs[~inside], ys[~inside], sigma[~inside])
         return out
 
-    def _signed_sum_inside(self, xs, ys, sigma):
-        """:meth:`signed_sum` for rows whose points all lie in [0, W] x [0, H]."""
-        n, npts = xs.shape
+    def _bilinear_terms(self, x, y, sig):
+        """Entries and coefficients of ``sum_p sig_p S(x_p, y_p)``, points in [0, W] x [0, H].
+
+        ``x, y, sig`` are (n, P); returns ``idx`` (n, 4, P) intp (flat lattice indices of
+        each point's 2 x 2 block) and ``cf`` (n, 4, P) float64: per row, the 4 P entries
+        and coefficients are contiguous, ready for :meth:`_combine`. Points up to an
+        ulp outside the rectangle extrapolate linearly (no index leaves the table).
+        """
         w, h = self.width, self.height
-        xr = xs.ravel()
-        yr = ys.ravel()
-        j = xr.astype(np.intp)
+        w1 = w + 1
+        n, npts = x.shape
+        j = x.astype(np.intp)
         np.minimum(j, w - 1, out=j)
-        i = yr.astype(np.intp)
+        np.maximum(j, 0, out=j)
+        i = y.astype(np.intp)
         np.minimum(i, h - 1, out=i)
-        fx = xr - j
-        fy = yr - i
-        i *= w + 1
+        np.maximum(i, 0, out=i)
+        fx = x - j
+        fy = y - i
+        i *= w1
         i += j
-        idx = i[:, None] + self._corner_offsets
-        sig = sigma.ravel()
-        a = sig * fy
-        b = sig - a
-        cf = np.empty((sig.size, 4))
+        idx = np.empty((n, 4, npts), dtype=np.intp)
+        idx[:, 0] = i
+        np.add(i, 1, out=idx[:, 1])
+        np.add(i, w1, out=idx[:, 2])
+        np.add(i, w1 + 1, out=idx[:, 3])
+        a = np.multiply(sig, fy, out=fy)  # sig fy
+        b = sig - a  # sig (1 - fy)
+        cf = np.empty((n, 4, npts))
         np.multiply(b, fx, out=cf[:, 1])
         np.subtract(b, cf[:, 1], out=cf[:, 0])
         np.multiply(a, fx, out=cf[:, 3])
         np.subtract(a, cf[:, 3], out=cf[:, 2])
-        return self._reduce(idx.reshape(n, npts * 4), cf.reshape(n, npts * 4))
+        return idx, cf
+
+    def _signed_sum_inside(self, xs, ys, sigma):
+        """:meth:`signed_sum` for rows whose points all lie in [0, W] x [0, H]."""
+        idx, cf = self._bilinear_terms(xs, ys, sigma)
+        return self._combine(idx, cf)
+
+    def _margin_table(self):
+        """1-D margin table (W+H+3, C) float64: the 2-D table's last row ``Row(j)``
+        (W+1 entries), last column ``Col(i)`` (H+1) and corner ``Tot`` (built once)."""
+        mt = getattr(self, "_margins", None)
+        if mt is None:
+            h, w = self.height, self.width
+            mt = np.concatenate([self.table[h, :, :], self.table[:, w, :], self.table[h, w][None, :]])
+            mt = mt.astype(np.float64)
+            mt.setflags(write=False)
+            self._margins = mt
+        return mt
 
     def _signed_sum_wrapped(self, xs, ys, sigma):
-        """:meth:`signed_sum` for rows with points outside the texture rectangle."""
+        """:meth:`signed_sum` for rows with points outside the texture rectangle.
+
+        ``C(X, Y) = ax ay S(r, s) + ax ky Row(r) + kx ay Col(s) + kx ky Tot`` per point
+        (see the module docstring): the S terms are 4 entries of the 2-D table, the
+        others 5 entries of the 1-D margin table.
+        """
         n, npts = xs.shape
         w, h = self.width, self.height
-        sig = sigma.ravel()
-        ax, r, kx = self._axis(xs.ravel(), w)
-        ay, s, ky = self._axis(ys.ravel(), h)
-        j = r.astype(np.intp)
-        np.minimum(j, w - 1, out=j)
-        i = s.astype(np.intp)
-        np.minimum(i, h - 1, out=i)
-        fx = r - j
-        fy = s - i
+        ax, r, kx = self._axis(xs.reshape(-1), w)
+        ay, s, ky = self._axis(ys.reshape(-1), h)
+        sg = np.ascontiguousarray(sigma).reshape(-1)
+        sig = sg
         if ax is not None:
             sig = sig * ax
         if ay is not None:
             sig = sig * ay
-        m = sig.size
-        idx = np.empty((m, 4), dtype=np.intp)
-        base = i * (w + 1)
-        base += j
-        idx[:, 0] = base
-        idx[:, 1] = base + 1
-        base += w + 1
-        idx[:, 2] = base
-        idx[:, 3] = base + 1
-        cf = np.empty((m, 4))
-        a = sig * fy
-        b = sig - a  # sig (1 - fy)
-        np.multiply(b, fx, out=cf[:, 1])
-        np.subtract(b, cf[:, 1], out=cf[:, 0])
-        np.multiply(a, fx, out=cf[:, 3])
-        np.subtract(a, cf[:, 3], out=cf[:, 2])
-        out = self._reduce(idx.reshape(n, npts * 4), cf.reshape(n, npts * 4))
-        # period-boundary terms: ax ky Row(r) + kx ay Col(s) + kx ky Tot
-        wrapping = None
-        if kx is not None:
-            wrapping = kx != 0
-        if ky is not None:
-            wrapping = (ky != 0) if wrapping is None else (wrapping | (ky != 0))
-        if wrapping is not None and wrapping.any():
-            pts = np.flatnonzero(wrapping)  # only the points past a period boundary
-            sg = sigma.ravel()[pts]
-            zero = np.zeros(pts.size)
-            kxp = zero if kx is None else kx[pts]
-            kyp = zero if ky is None else ky[pts]
-            axp = 1.0 if ax is None else ax[pts]
-            ayp = 1.0 if ay is None else ay[pts]
-            jp, ip, fxp, fyp = j[pts], i[pts], fx[pts], fy[pts]
-            idx2 = np.empty((pts.size, 5), dtype=np.intp)
-            cf2 = np.empty((pts.size, 5))
-            idx2[:, 0] = h * (w + 1) + jp
-            idx2[:, 1] = idx2[:, 0] + 1
-            idx2[:, 2] = ip * (w + 1) + w
-            idx2[:, 3] = idx2[:, 2] + (w + 1)
-            idx2[:, 4] = h * (w + 1) + w
-            rowc = sg * axp * kyp
-            colc = sg * ayp * kxp
-            cf2[:, 1] = rowc * fxp
-            cf2[:, 0] = rowc - cf2[:, 1]
-            cf2[:, 3] = colc * fyp
-            cf2[:, 2] = colc - cf2[:, 3]
-            cf2[:, 4] = sg * kxp * kyp
-            per_point = self._reduce(idx2, cf2)  # (points, C)
-            owner = pts // npts
-            for ch in range(self.channels):
-                out[:, ch] += np.bincount(owner, weights=per_point[:, ch], minlength=n)
+        idx, cf = self._bilinear_terms(r.reshape(n, npts), s.reshape(n, npts), sig.reshape(n, npts))
+        out = self._combine(idx, cf)
+        if kx is None and ky is None:  # clip: no period terms
+            return out
+        zero = np.zeros(sg.size)
+        kxp = zero if kx is None else kx
+        kyp = zero if ky is None else ky
+        if not (kxp.any() or kyp.any()):
+            return out
+        axp = 1.0 if ax is None else ax
+        ayp = 1.0 if ay is None else ay
+        j = np.minimum(r.astype(np.intp), w - 1)
+        i = np.minimum(s.astype(np.intp), h - 1)
+        fx = r - j
+        fy = s - i
+        midx = np.empty((n, 5, npts), dtype=np.intp)
+        mcf = np.empty((n, 5, npts))
+        midx[:, 0] = j.reshape(n, npts)
+        midx[:, 1] = midx[:, 0] + 1
+        midx[:, 2] = (i + (w + 1)).reshape(n, npts)
+        midx[:, 3] = midx[:, 2] + 1
+        midx[:, 4] = w + h + 2
+        rowc = (sg * axp * kyp).reshape(n, npts)
+        colc = (sg * ayp * kxp).reshape(n, npts)
+        np.multiply(rowc, fx.reshape(n, npts), out=mcf[:, 1])
+        np.subtract(rowc, mcf[:, 1], out=mcf[:, 0])
+        np.multiply(colc, fy.reshape(n, npts), out=mcf[:, 3])
+        np.subtract(colc, mcf[:, 3], out=mcf[:, 2])
+        mcf[:, 4] = (sg * kxp * kyp).reshape(n, npts)
+        mt = self._margin_table()
+        vals = mt.take(midx.reshape(-1), axis=0)
+        out += np.matmul(mcf.reshape(n, 1, 5 * npts), vals.reshape(n, 5 * npts, self.channels))[:, 0, :]
         return out
 
     def _gather(self, idx):
@@ -373,11 +391,65 @@ class SummedAreaTable:
             vals = vals.astype(np.float64)
         return vals
 
-    def _reduce(self, idx, coef):
-        """``sum_k coef[n, k] table[idx[n, k]]`` -> (n, C), one gather + batched matmul."""
-        n, k = idx.shape
-        vals = self._gather(idx.ravel())
-        return np.matmul(coef[:, None, :], vals.reshape(n, k, self.channels))[:, 0, :]
+    def _combine(self, idx, coef):
+        """``sum_k coef[n, k] table[idx[n, k]]`` -> (n, C): one gather, one batched matmul.
+
+        ``idx`` and ``coef`` have the same shape (n, ...) and are C-contiguous.
+        """
+        n = idx.shape[0]
+        k = idx.size // max(n, 1)
+        vals = self._gather(idx.reshape(-1))
+        return np.matmul(coef.reshape(n, 1, k), vals.reshape(n, k, self.channels))[:, 0, :]
+
+    _reduce = _combine
+
+    def _wide_inside_mean(self, x0, y0, x1, y1):
+        """Means over rectangles ``x0 + 1 <= x1 <= W``, ``y0 + 1 <= y1 <= H``, x0, y0 >= 0.
+
+        The 16 entries (rows i0, i0+1, i1, i1+1 by columns j0, j0+1, j1, j1+1) get the
+        separable coefficients ``wy[r] wx[c] / area``; weights and indices are built
+        one (4, n) row at a time, the gather and the reduction per rectangle.
+        """
+        n = x0.size
+        w, h = self.width, self.height
+        w1 = w + 1
+        j0 = x0.astype(np.intp)
+        j1 = x1.astype(np.intp)
+        np.minimum(j1, w - 1, out=j1)
+        i0 = y0.astype(np.intp)
+        i1 = y1.astype(np.intp)
+        np.minimum(i1, h - 1, out=i1)
+        wx = np.empty((4, n))
+        wy = np.empty((4, n))
+        np.subtract(x0, j0, out=wx[1])
+        np.subtract(wx[1], 1.0, out=wx[0])  # -(1 - fx0)
+        np.negative(wx[1], out=wx[1])  # -fx0
+        np.subtract(x1, j1, out=wx[3])  # fx1
+        np.subtract(1.0, wx[3], out=wx[2])  # 1 - fx1
+        np.subtract(y0, i0, out=wy[1])
+        np.subtract(wy[1], 1.0, out=wy[0])
+        np.negative(wy[1], out=wy[1])
+        np.subtract(y1, i1, out=wy[3])
+        np.subtract(1.0, wy[3], out=wy[2])
+        inv = (x1 - x0) * (y1 - y0)
+        np.divide(1.0, inv, out=inv)
+        wy *= inv
+        coef = np.multiply(wy[:, None, :], wx[None, :, :])  # (4 rows, 4 cols, n)
+        cols = np.empty((4, n), dtype=np.intp)
+        cols[0] = j0
+        np.add(j0, 1, out=cols[1])
+        cols[2] = j1
+        np.add(j1, 1, out=cols[3])
+        rows = np.empty((4, n), dtype=np.intp)
+        np.multiply(i0, w1, out=rows[0])
+        np.add(rows[0], w1, out=rows[1])
+        np.multiply(i1, w1, out=rows[2])
+        np.add(rows[2], w1, out=rows[3])
+        idx = np.add(rows.T[:, :, None], cols.T[:, None, :])  # (n, 4, 4): rectangle by rectangle
+        vals = self._gather(idx.reshape(-1)).reshape(n, 16, self.channels)
+        out = np.matmul(coef.reshape(16, n).T[:, None, :], vals)[:, 0, :]
+        out += self.offset
+        return out
 
     def cumulative(self, x, y) -> np.ndarray:
         """Centred cumulative ``C(x, y)`` at points in texel units, shape ``x.shape + (C,)``.
@@ -410,7 +482,14 @@ class SummedAreaTable:
         cc, d = y0 + sy, y1 + sy
         xs = np.stack([b, a, b, a], axis=1)
         ys = np.stack([d, d, cc, cc], axis=1)
-        return self.signed_sum(xs, ys, _RECT_SIGNS)
+        out = self.signed_sum(xs, ys, _RECT_SIGNS)
+        if self.wrap == "clip":
+            # outside the texture the clipped corners coincide and their terms cancel
+            # only up to the reduction's rounding: make that exactly 0
+            w, h = self.width, self.height
+            empty = (np.clip(a, 0, w) == np.clip(b, 0, w)) | (np.clip(cc, 0, h) == np.clip(d, 0, h))
+            out[empty] = 0.0
+        return out
 
     def _offset_area(self, x0, y0, x1, y1):
         """Oriented area over which ``offset`` is added back (the clipped area for clip)."""
@@ -472,12 +551,10 @@ class SummedAreaTable:
         thin_y = (yh - yl) < 1.0
         thin = thin_x | thin_y
         wide = ~thin
-        if wide.any():
-            a, b, cc, d = xl[wide], yl[wide], xh[wide], yh[wide]
-            area = (cc - a) * (d - b)
-            res = self._centred_rect(a, b, cc, d) / area[:, None]
-            res += (self._offset_area(a, b, cc, d) / area)[:, None] * self.offset
-            out[wide] = res
+        if wide.all():
+            out = self._wide_mean(xl, yl, xh, yh)
+        elif wide.any():
+            out[wide] = self._wide_mean(xl[wide], yl[wide], xh[wide], yh[wide])
         if thin.any():
             rel = None
             if center is not None:
@@ -486,6 +563,23 @@ class SummedAreaTable:
                        c[:, 1], np.asarray(half[1], dtype=np.float64).ravel()[thin])
             out[thin] = self._thin_mean(xl[thin], yl[thin], xh[thin], yh[thin], thin_x[thin], thin_y[thin], rel)
         return out.reshape(shape + (self.channels,))
+
+    def _wide_mean(self, xl, yl, xh, yh):
+        """Means over rectangles at least one texel wide and tall (xl < xh, yl < yh)."""
+        w, h = self.width, self.height
+        fast = (xl >= 0) & (xh <= w) & (yl >= 0) & (yh <= h)
+        if fast.all():
+            return self._wide_inside_mean(xl, yl, xh, yh)
+        out = np.empty((xl.size, self.channels))
+        if fast.any():
+            out[fast] = self._wide_inside_mean(xl[fast], yl[fast], xh[fast], yh[fast])
+        rest = ~fast
+        a, b, cc, d = xl[rest], yl[rest], xh[rest], yh[rest]
+        area = (cc - a) * (d - b)
+        res = self._centred_rect(a, b, cc, d) / area[:, None]
+        res += (self._offset_area(a, b, cc, d) / area)[:, None] * self.offset
+        out[rest] = res
+        return out
 
     @staticmethod
     def _pieces(lo, hi, thin, mid=None, half=None):
