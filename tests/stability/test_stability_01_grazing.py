@@ -59,7 +59,7 @@ def test_grazing_affine_footprints(method):
     bilinear 1e-13; point exact; msat ``msat_bound`` = (max-min)(T-S)/(4 Sub S) + 1e-12,
     the staircase's mis-assigned area (stability_helpers.msat_bound); mipmap and ewa:
     invariants only (no closed form; their limits are checked in the huge cases).
-    Measured (18:30): exact 8.9e-14, sat 3.3e-16, msat 0.047 (9% of its bound).
+    Measured: exact 8.9e-14, sat 3.3e-16, msat 0.047 (9% of its bound).
     """
     tex, c, j = _grazing_case()
     got = run(tex, method, c, j)

@@ -101,7 +101,7 @@ def test_rank_one_is_segment_average(method, wrap):
 
     Bound: exact and msat 1e-12 (no area term exists; a stable implementation sums
     O(40) exact 1-D pieces), sat 1e-12, bilinear 1e-13, point exact.
-    Measured (18:30): exact 9e-16, msat 1.7e-15 (msat was 0.011 with equal pieces and
+    Measured: exact 9e-16, msat 1.7e-15 (msat was 0.011 with equal pieces and
     bounding-box means, exact 0.106 with a uniform instead of trapezoidal weight).
     """
     tex = _tex(wrap)
@@ -161,7 +161,7 @@ def test_near_singular_is_close_to_segment(method):
     (the strip is <= 2.5e-18 texel wide and only cells where it crosses a texel edge
     differ), so 1e-9 only allows a degenerate-footprint switch threshold. sat: 1e-12
     against its own bounding box; point/bilinear as for rank one.
-    Measured (18:30): exact 3.5e-13, msat 1.1e-15 (msat was 0.84: a 40-texel sliver with
+    Measured: exact 3.5e-13, msat 1.1e-15 (msat was 0.84: a 40-texel sliver with
     a thin box has S/T = 1e-5 and went through box minus pieces).
     """
     from fractions import Fraction

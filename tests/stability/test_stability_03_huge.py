@@ -144,7 +144,7 @@ def test_huge_clip_tends_to_zero(method):
     Bound: 1e-12 relative for sat, msat, exact and mipmap (the numerator is the exact
     texel sum; only the area division and a few roundings remain); ewa 1e-5 relative
     (its weight varies by (16 texels / semi-axis)^2 <= 4e-6 over the texture).
-    Met by all since the closed-form fixes of mipmap and ewa (18:36 and 18:40); before,
+    Met by all since the closed-form fixes of mipmap and ewa (commits dc820eb, 4f7a4a4); before,
     mipmap returned 0.428 and ewa 0.0985 at every size (limits 5.3e-7 .. 5.3e-19 and
     4.9e-7 .. 4.9e-19): their coarsest level could not see the zeros outside.
     """
@@ -207,14 +207,14 @@ def test_huge_extend_corner_limit(method):
     average over its filter square (side rho = the longer Jacobian column), 1e-12
     relative. NOT MET by mipmap: its 1 x 1 top level gives the plain mean 0.5133 at
     every size instead of 0.6477 (centred squares); a closed form (edge sums and
-    corner texels, written and measured at 0.6477 on 18:36) was not kept because
+    corner texels, written and measured at 0.6477) was not kept because
     tests/core/test_point_bilinear_mipmap_ewa.py::test_mipmap_non_power_of_two_texture
     asserts the plain mean under extend - the owner's call. ewa: the Gaussian weight of a quadrant of its (centred)
     ellipse is its sector angle in the ellipse's unit-disc coordinates over 2 pi, so
     its limit is sum_corner T_corner * angle / (2 pi); the strips of width 1 UV along the
     texture's rows and columns carry at most 4 W / R_min of the weight (R_min the
     minor semi-axis in texels) and the texture itself 256 / area; bound = spread times
-    that + 1e-12. Met by ewa since its closed-form extend limit (18:45; before, the plain
+    that + 1e-12. Met by ewa since its closed-form extend limit (commit bf596b9; before, the plain
     mean 0.5133 at every size against 0.6477). point/bilinear: their centre sample.
     """
     pix = random_pixels(16, 16, 1, seed=34)

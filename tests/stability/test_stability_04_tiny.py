@@ -57,7 +57,7 @@ def test_tiny_footprints(method, wrap):
 
     Bound: 1e-9 absolute (the brief's figure): a clean implementation is at the 1e-15
     level, a naive SAT quotient at O(1e-16 * 64^2 / 1e-12) ~ 0.4.
-    Measured (18:30): sat and msat 9e-16, exact 5.6e-10. Before the fixes of 18:22-18:25
+    Measured: sat and msat 9e-16, exact 5.6e-10. Before commits 14d9e1b and ea9df11
     msat was off by 4.2e-4 on texel edges (staircase in its small regime) and sat by
     3.6e-9 at x = 64 (box corners rounded before the overlap weights).
     """

@@ -77,7 +77,7 @@ def test_hdr_small_regions_near_the_sun(method):
     Bound: relative 1e-9 (float64 carries 16 digits; 1e-9 allows a table whose
     absolute rounding is ~1e7 ulps of the region's own magnitude, but not one that
     lets the sun's 1e6 leak into a 1e-3 dark average through centred entries of ~2e7).
-    Measured (18:30): exact 1.4e-12, sat 3.7e-14 (sat was 4.4e-7 before small boxes
+    Measured: exact 1.4e-12, sat 3.7e-14 (sat was 4.4e-7 before small boxes
     with an ill-conditioned table answer were re-summed from their texels).
     """
     pix = sky_pixels()
