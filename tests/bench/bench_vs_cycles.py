@@ -45,7 +45,7 @@ this machine, at the same resolution, on the same texture:
   plus msat rendered at 2x / 4x the resolution and box-downsampled ("supersampled": what a
   user gets by raising the resolution; not an add-on option). Each is timed from the
   extraction (so every run builds its own tables) to the finished image.
-* **Timing.** Renders under 2 s are timed ``--repeats`` times (default 3) and the fastest
+* **Timing.** Renders under 10 s are timed ``--repeats`` times (default 3) and the fastest
   kept, for both renderers; longer ones once. CPU seconds (process time, all threads) are
   listed next to wall seconds.
 * **Metrics** over the pixels fully covered in Cycles, both cross-checks and every parasat
@@ -290,7 +290,7 @@ def render_cycles(scene, samples, seed, tmpdir):
     return px.reshape(h, w, 4).astype(np.float64), seconds, cpu
 
 
-def best_of(fn, repeats, long_run=2.0):
+def best_of(fn, repeats, long_run=10.0):
     """Call ``fn() -> (image, wall, cpu, ...)`` up to *repeats* times; keep the fastest wall time.
 
     Runs longer than *long_run* seconds are not repeated (their timing noise is small).
@@ -499,7 +499,7 @@ def parse_args(argv):
     p.add_argument("--quad-super", type=int, default=None,
                    help="sub-pixel grid of cross-check 2, exact quad (default 8; 2 quick)")
     p.add_argument("--repeats", type=int, default=3,
-                   help="timed runs of each render under 2 s, fastest kept (default 3)")
+                   help="timed runs of each render under 10 s, fastest kept (default 3)")
     p.add_argument("--far-texels", type=float, default=16.0,
                    help="far region: footprint longer side >= this many texels (default 16 = one checker square)")
     p.add_argument("--seed", type=int, default=0, help="seed of the cross-check's lattice shifts")
@@ -703,7 +703,7 @@ def report(res, argv):
         "uniform in texture space, not in screen space): under perspective that is a bias floor which more "
         "subdivisions do not remove. 'NxN supersampled' rows render at N x the resolution and box-downsample "
         "(a user can do this by raising the resolution; it is not an add-on option).",
-        f"- Timings: best of {a['repeats']} runs for renders under 2 s, single runs above; both renderers in this "
+        f"- Timings: best of {a['repeats']} runs for renders under 10 s, single runs above; both renderers in this "
         f"one process, same resolution and texture. CPU s = process CPU time (Cycles uses all threads); "
         f"speed-up CPU = Cycles CPU seconds at equal RMSE / parasat CPU seconds (total compute, less sensitive to "
         f"other load on the machine than wall time).",
