@@ -265,7 +265,9 @@ class SummedAreaTable:
         ys = np.asarray(ys, dtype=np.float64)
         n, npts = xs.shape
         w, h = self.width, self.height
-        sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n, npts))
+        sigma = np.asarray(sigma, dtype=np.float64)
+        if sigma.shape != (n, npts):
+            sigma = np.broadcast_to(sigma, (n, npts))
         if inside is None:
             inside = (xs.min(axis=1) >= 0) & (xs.max(axis=1) <= w) & (ys.min(axis=1) >= 0) & (ys.max(axis=1) <= h)
         if inside.all():
@@ -283,17 +285,16 @@ class SummedAreaTable:
         ``x, y, sig`` are (n, P); returns ``idx`` (n, 4, P) intp (flat lattice indices of
         each point's 2 x 2 block) and ``cf`` (n, 4, P) float64: per row, the 4 P entries
         and coefficients are contiguous, ready for :meth:`_combine`. Points up to an
-        ulp outside the rectangle extrapolate linearly (no index leaves the table).
+        ulp outside the rectangle extrapolate linearly (no index leaves the table;
+        callers guarantee x, y > -1).
         """
         w, h = self.width, self.height
         w1 = w + 1
         n, npts = x.shape
-        j = x.astype(np.intp)
+        j = x.astype(np.intp)  # truncation: points within an ulp below 0 give 0
         np.minimum(j, w - 1, out=j)
-        np.maximum(j, 0, out=j)
         i = y.astype(np.intp)
         np.minimum(i, h - 1, out=i)
-        np.maximum(i, 0, out=i)
         fx = x - j
         fy = y - i
         i *= w1

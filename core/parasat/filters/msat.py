@@ -127,7 +127,7 @@ MAX_SEGMENT_CUTS = 4096
 MAX_SUBDIVISIONS = 256
 
 #: Corner points evaluated per sub-chunk (bounds temporary memory).
-_POINTS_PER_CHUNK = 1 << 16
+_POINTS_PER_CHUNK = 1 << 15
 
 _SP = np.array([-1.0, 1.0, 1.0, -1.0])
 _SQ = np.array([-1.0, -1.0, 1.0, 1.0])
@@ -279,7 +279,11 @@ def _general(sat, center, p, q, ex, ey, s_area, sub, rects):
     cy = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
     dx += cx[:, None]
     dy += cy[:, None]
-    tot = sat.signed_sum(dx, dy, sig)
+    # every point lies in the footprint's box (up to rounding, which the table's
+    # bilinear lookup tolerates): the box decides whether the wrap decomposition is needed
+    w, h = sat.width, sat.height
+    inside = (cx - ex >= 0) & (cx + ex <= w) & (cy - ey >= 0) & (cy + ey <= h)
+    tot = sat.signed_sum(dx, dy, sig, inside=inside)
     if sat.wrap == "clip":
         w, h = sat.width, sat.height
         cov = ((np.clip(dx, 0, w) - np.clip(cx, 0, w)[:, None])
