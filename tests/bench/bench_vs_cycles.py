@@ -678,6 +678,11 @@ def report(res, argv):
             f"{_fmt_speed(r['cycles_seconds_far'], r['flag_far'], r['seconds'])} | "
             f"{_fmt_speed(r['cycles_cpu_seconds_all'], f, r['cpu_seconds'])} |")
     pc, qc = cc["point"], cc["quad"]
+    longest = max(res["cycles"], key=lambda r: r["seconds"])
+    par = longest["cpu_seconds"] / longest["seconds"] if longest["seconds"] > 0 else float("nan")
+    warn = "." if par >= 0.85 * m["cycles_threads"] else (
+        ": the machine was busy, so Cycles' wall times (and the wall speed-ups) are inflated; the CPU speed-up "
+        "is the fairer figure here.")
     lines += [
         "",
         f"- Reference: Cycles {ref['samples']} samples ({ref['seconds']:.1f} s) as two halves (seeds 1 and 2). "
@@ -689,7 +694,8 @@ def report(res, argv):
         f"- Cross-check 1 (no Cycles code): parasat point at {pc['factor']}x{pc['factor']} stratified sub-pixels x "
         f"{pc['shifts']} random lattice shifts ({pc['seconds']:.1f} s) differs from the Cycles reference by RMSE "
         f"{pc['all']['rmse_vs_ref']:.2e} ({pc['far']['rmse_vs_ref']:.2e} far); the two references' own noise "
-        f"predicts {pc['all']['expected_if_same_estimand']:.2e} ({pc['far']['expected_if_same_estimand']:.2e} far).",
+        f"predict about {pc['all']['expected_if_same_estimand']:.2e} ({pc['far']['expected_if_same_estimand']:.2e} far; "
+        f"the lattice offsets are shared by all pixels, so the realised difference scatters below or above this).",
         f"- Cross-check 2: parasat exact quad at {qc['factor']}x{qc['factor']} sub-pixels, box-downsampled "
         f"({qc['seconds']:.1f} s): RMSE vs the Cycles reference {qc['all']['rmse_vs_ref']:.2e} "
         f"({qc['far']['rmse_vs_ref']:.2e} far), {qc['all']['rmse_minus_ref_noise']:.2e} after removing the "
@@ -706,7 +712,8 @@ def report(res, argv):
         f"- Timings: best of {a['repeats']} runs for renders under 10 s, single runs above; both renderers in this "
         f"one process, same resolution and texture. CPU s = process CPU time (Cycles uses all threads); "
         f"speed-up CPU = Cycles CPU seconds at equal RMSE / parasat CPU seconds (total compute, less sensitive to "
-        f"other load on the machine than wall time).",
+        f"other load on the machine than wall time). Cycles used {par:.2f} of {m['cycles_threads']} threads' worth "
+        f"of CPU on its longest measured render (CPU s / wall s){warn}",
     ]
     return "\n".join(lines)
 
