@@ -178,15 +178,15 @@ def _classify(jac):
     return p2, q2, ex, ey, s_area, t_area, axis, degen, small, general
 
 
-def _geometry(p, q, ex, ey, sub, rects):
-    """Points (offsets from the centre) and signed coefficients of a footprint's sum.
+def _edge_params(p, q, rects):
+    """Per-footprint staircase and rectangle parameters (computed once per group).
 
-    ``sum_p sigma_p C(c + (dx_p, dy_p))`` is box sum - rectangles - staircases, for
-    cumulative functions C. Per footprint: 4 box corners; per triangle the two ends of
-    the anchoring leg (the strips' shared corners there telescope) and the 2 Sub
-    staircase top corners; with ``rects`` the 8 corners of the two interior-vertex
-    rectangles (same-sign case). Returns ``dx, dy, sigma`` of shape (n, P),
-    P = 4 + 4 (2 Sub + 2) (+ 8).
+    Returns ``(ra, rb, length, height, along_x, sgn, rect)``: for triangles 0 and 1
+    (triangles 2 and 3 are their point reflections through the centre) the right-angle
+    corner in (along the anchoring leg, across) coordinates, the leg length, the
+    height, whether the anchoring leg is horizontal and the staircase sign, all (n, 2);
+    ``rect`` is None or ``(kx, ky, vx, vy, sign)`` (n, 2) for the two interior-vertex
+    rectangles (box corner k, interior vertex v; zero width outside the same-sign case).
     """
     n = p.shape[0]
     px, py, qx, qy = p[:, 0], p[:, 1], q[:, 0], q[:, 1]
@@ -210,44 +210,9 @@ def _geometry(p, q, ex, ey, sub, rects):
     rb = np.where(along_x, ry, rx)
     length = np.where(along_x, exx, exy) - ra
     height = np.where(along_x, fxy, fxx) - rb
-    # edges 2, 3 are the point reflections of edges 0, 1 through the centre: their
-    # staircases are the negated offsets with the same signs
     ra, rb, length, height, along_x = ra[:, :2], rb[:, :2], length[:, :2], height[:, :2], along_x[:, :2]
-    frac = np.arange(sub + 1) / sub
-    lam = (np.arange(sub) + 0.5) / sub
-    ta = np.empty((n, 2, 2 * sub + 2))  # (along the leg, across) coordinates
-    tb = np.empty((n, 2, 2 * sub + 2))
-    ta[..., 0] = ra
-    ta[..., 1] = ra + length
-    t = ra[..., None] + frac * length[..., None]  # strip edges along the leg
-    ta[..., 2:sub + 2] = t[..., :-1]
-    ta[..., sub + 2:] = t[..., 1:]
-    tb[..., 0] = rb
-    tb[..., 1] = rb
-    bk = rb[..., None] + (1.0 - lam) * height[..., None]  # strip tops
-    tb[..., 2:sub + 2] = bk
-    tb[..., sub + 2:] = bk
     sgn = np.sign(length) * np.sign(height)
-    m = 2 * sub + 2
-    npts = _npoints(sub, rects)
-    dx = np.empty((n, npts))
-    dy = np.empty((n, npts))
-    sg = np.empty((n, npts))
-    np.multiply(ex[:, None], _BOX_X, out=dx[:, :4])
-    np.multiply(ey[:, None], _BOX_Y, out=dy[:, :4])
-    sg[:, :4] = _RECT
-    ax3 = along_x[..., None]
-    hx = dx[:, 4:4 + 2 * m].reshape(n, 2, m)
-    hy = dy[:, 4:4 + 2 * m].reshape(n, 2, m)
-    np.copyto(hx, tb)
-    np.copyto(hx, ta, where=ax3)
-    np.copyto(hy, ta)
-    np.copyto(hy, tb, where=ax3)
-    np.negative(dx[:, 4:4 + 2 * m], out=dx[:, 4 + 2 * m:4 + 4 * m])
-    np.negative(dy[:, 4:4 + 2 * m], out=dy[:, 4 + 2 * m:4 + 4 * m])
-    pattern = np.concatenate([[-1.0, 1.0], np.ones(sub), -np.ones(sub)])
-    np.multiply(sgn[..., None], pattern, out=sg[:, 4:4 + 2 * m].reshape(n, 2, m))
-    sg[:, 4 + 2 * m:4 + 4 * m] = sg[:, 4:4 + 2 * m]
+    rect = None
     if rects:
         same = (px * py) * (qx * qy) > 0
         v0 = np.where(px * qx < 0, 0, 1)
@@ -260,25 +225,101 @@ def _geometry(p, q, ex, ey, sub, rects):
         ky = np.where(pp, vy[rows, ia], vy[rows, ib])
         kx = np.where(same[:, None], kx, vxr)
         ky = np.where(same[:, None], ky, vyr)
-        sign_rect = -(np.sign(kx - vxr) * np.sign(ky - vyr))
+        rect = (kx, ky, vxr, vyr, -(np.sign(kx - vxr) * np.sign(ky - vyr)))
+    return ra, rb, length, height, along_x, sgn, rect
+
+
+def _patterns(sub):
+    """Along-leg and across fractions of a staircase's 2 Sub + 2 points, and their signs.
+
+    Points: the leg's two ends, then the strips' top corners at the strip starts and at
+    the strip ends (shared corners on the leg telescope away).
+    """
+    frac = np.arange(sub + 1) / sub
+    lam = (np.arange(sub) + 0.5) / sub
+    ua = np.concatenate([[0.0, 1.0], frac[:-1], frac[1:]])
+    ub = np.concatenate([[0.0, 0.0], 1.0 - lam, 1.0 - lam])
+    pattern = np.concatenate([[-1.0, 1.0], np.ones(sub), -np.ones(sub)])
+    return ua, ub, pattern
+
+
+def _points(params, ex, ey, cx, cy, sub, rects):
+    """Absolute points and signed coefficients of ``box - rectangles - staircases``.
+
+    ``sum_p sigma_p C(X_p, Y_p)`` with C a cumulative function. Per footprint: 4 box
+    corners; per triangle the two ends of the anchoring leg and the 2 Sub staircase
+    top corners (triangles 2, 3 are the reflections ``c - d`` of triangles 0, 1, with
+    the same signs); with ``rects`` the 8 corners of the two interior-vertex
+    rectangles. Returns ``X, Y, sigma`` of shape (n, P), P = 4 + 4 (2 Sub + 2) (+ 8);
+    every point is ``c + d`` with ``d`` the offset from the centre, added once.
+    """
+    ra, rb, length, height, along_x, sgn, rect = params
+    n = ex.shape[0]
+    m = 2 * sub + 2
+    npts = _npoints(sub, rects)
+    ua, ub, pattern = _patterns(sub)
+    X = np.empty((n, npts))
+    Y = np.empty((n, npts))
+    sg = np.empty((n, npts))
+    cx2, cy2 = cx[:, None], cy[:, None]
+    np.multiply(ex[:, None], _BOX_X, out=X[:, :4])
+    X[:, :4] += cx2
+    np.multiply(ey[:, None], _BOX_Y, out=Y[:, :4])
+    Y[:, :4] += cy2
+    sg[:, :4] = _RECT
+    # offsets along x and y: base + ua * (leg length) + ub * (height), with the unused
+    # term multiplied by exactly 0 (so the values equal the plain two-term sums)
+    zero = np.zeros_like(length)
+    bx = np.where(along_x, ra, rb)[..., None]
+    by = np.where(along_x, rb, ra)[..., None]
+    lx = np.where(along_x, length, zero)[..., None]
+    hx = np.where(along_x, zero, height)[..., None]
+    ly = np.where(along_x, zero, length)[..., None]
+    hy = np.where(along_x, height, zero)[..., None]
+    d = np.empty((n, 2, m))
+    tmp = np.empty((n, 2, m))
+    for dst, c2, base, lv, hv in ((X, cx2, bx, lx, hx), (Y, cy2, by, ly, hy)):
+        np.multiply(ua, lv, out=d)
+        d += base
+        np.multiply(ub, hv, out=tmp)
+        d += tmp
+        dflat = d.reshape(n, 2 * m)
+        np.add(c2, dflat, out=dst[:, 4:4 + 2 * m])
+        np.subtract(c2, dflat, out=dst[:, 4 + 2 * m:4 + 4 * m])
+    np.multiply(sgn[..., None], pattern, out=sg[:, 4:4 + 2 * m].reshape(n, 2, m))
+    sg[:, 4 + 2 * m:4 + 4 * m] = sg[:, 4:4 + 2 * m]
+    if rects:
+        kx, ky, vxr, vyr, sign_rect = rect
         o = 4 + 4 * m
-        dx[:, o:].reshape(n, 2, 4)[:] = np.stack([kx, vxr, kx, vxr], axis=2)
-        dy[:, o:].reshape(n, 2, 4)[:] = np.stack([ky, ky, vyr, vyr], axis=2)
+        X[:, o:].reshape(n, 2, 4)[:] = np.stack([kx, vxr, kx, vxr], axis=2)
+        X[:, o:] += cx2
+        Y[:, o:].reshape(n, 2, 4)[:] = np.stack([ky, ky, vyr, vyr], axis=2)
+        Y[:, o:] += cy2
         sg[:, o:].reshape(n, 2, 4)[:] = sign_rect[:, :, None] * _RECT
-    return dx, dy, sg
+    return X, Y, sg
+
+
+def _geometry(p, q, ex, ey, sub, rects):
+    """Offsets from the centre ``dx, dy`` (n, P) and signs of a footprint's sum (see
+    :func:`_points`, of which this is the centre-relative form)."""
+    zero = np.zeros(p.shape[0])
+    return _points(_edge_params(p, q, rects), ex, ey, zero, zero, sub, rects)
 
 
 def _npoints(sub, rects):
     return 4 + 4 * (2 * sub + 2) + (8 if rects else 0)
 
 
-def _general(sat, center, p, q, ex, ey, s_area, sub, rects):
-    """msat on footprints whose box exceeds a texel (SAT cumulative at every point)."""
-    dx, dy, sig = _geometry(p, q, ex, ey, sub, rects)
+def _general(sat, center, p, q, ex, ey, s_area, sub, rects, params=None):
+    """msat on footprints whose box exceeds a texel (SAT cumulative at every point).
+
+    ``params`` are these footprints' :func:`_edge_params` when already computed.
+    """
+    if params is None:
+        params = _edge_params(p, q, rects)
     cx = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
     cy = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
-    dx += cx[:, None]
-    dy += cy[:, None]
+    dx, dy, sig = _points(params, ex, ey, cx, cy, sub, rects)
     # every point lies in the footprint's box (up to rounding, which the table's
     # bilinear lookup tolerates): the box decides whether the wrap decomposition is needed
     w, h = sat.width, sat.height
@@ -507,10 +548,15 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
             if sel.size == 0:
                 continue
             step = max(1, _POINTS_PER_CHUNK // _npoints(sub, rects))
+            params = _edge_params(p[sel], q[sel], rects) if kind == "general" else None
             for start in range(0, sel.size, step):
                 idx = sel[start:start + step]
                 if kind == "general":
-                    out[idx] = _general(sat, center[idx], p[idx], q[idx], ex[idx], ey[idx], s_area[idx], sub, rects)
+                    part = tuple(None if a is None else (tuple(b[start:start + step] for b in a)
+                                                         if isinstance(a, tuple) else a[start:start + step])
+                                 for a in params)
+                    out[idx] = _general(sat, center[idx], p[idx], q[idx], ex[idx], ey[idx], s_area[idx], sub, rects,
+                                        part)
                 else:
                     vals, wsum = _small(texture, center[idx], p[idx], q[idx], ex[idx], ey[idx], sub)
                     out[idx] = vals
