@@ -279,14 +279,19 @@ class SummedAreaTable:
         out[~inside] = self._signed_sum_wrapped(xs[~inside], ys[~inside], sigma[~inside])
         return out
 
-    def _bilinear_terms(self, x, y, sig):
-        """Entries and coefficients of ``sum_p sig_p S(x_p, y_p)``, points in [0, W] x [0, H].
+    def _block_offsets(self):
+        """Flat offsets of a lattice point's 2 x 2 block: (i, j), (i, j+1), (i+1, j), (i+1, j+1)."""
+        w1 = self.width + 1
+        return (0, 1, w1, w1 + 1)
 
-        ``x, y, sig`` are (n, P); returns ``idx`` (n, 4, P) intp (flat lattice indices of
-        each point's 2 x 2 block) and ``cf`` (n, 4, P) float64: per row, the 4 P entries
-        and coefficients are contiguous, ready for :meth:`_combine`. Points up to an
-        ulp outside the rectangle extrapolate linearly (no index leaves the table;
-        callers guarantee x, y > -1).
+    def _bilinear_terms(self, x, y, sig):
+        """Block bases and coefficients of ``sum_p sig_p S(x_p, y_p)``, points in [0, W] x [0, H].
+
+        ``x, y, sig`` are (n, P); returns ``base`` (n, P) intp (flat lattice index of
+        each point's block corner (i, j)) and ``cf`` (n, P, 4) float64, the
+        coefficients of the block's entries in :meth:`_block_offsets` order, for
+        :meth:`_combine_blocks`. Points up to an ulp outside the rectangle extrapolate
+        linearly (no index leaves the table; callers guarantee x, y > -1).
         """
         w, h = self.width, self.height
         w1 = w + 1
@@ -299,24 +304,33 @@ class SummedAreaTable:
         fy = y - i
         i *= w1
         i += j
-        idx = np.empty((n, 4, npts), dtype=np.intp)
-        idx[:, 0] = i
-        np.add(i, 1, out=idx[:, 1])
-        np.add(i, w1, out=idx[:, 2])
-        np.add(i, w1 + 1, out=idx[:, 3])
         a = np.multiply(sig, fy, out=fy)  # sig fy
         b = sig - a  # sig (1 - fy)
-        cf = np.empty((n, 4, npts))
-        np.multiply(b, fx, out=cf[:, 1])
-        np.subtract(b, cf[:, 1], out=cf[:, 0])
-        np.multiply(a, fx, out=cf[:, 3])
-        np.subtract(a, cf[:, 3], out=cf[:, 2])
-        return idx, cf
+        cf = np.empty((n, npts, 4))
+        np.multiply(b, fx, out=cf[..., 1])
+        np.subtract(b, cf[..., 1], out=cf[..., 0])
+        np.multiply(a, fx, out=cf[..., 3])
+        np.subtract(a, cf[..., 3], out=cf[..., 2])
+        return i, cf
+
+    def _combine_blocks(self, base, cf):
+        """``sum_{p, e} cf[n, p, e] table[base[n, p] + offset_e]`` -> (n, C).
+
+        The entries are gathered point by point (each point's 2 x 2 block together,
+        rows one after the other: the fastest order measured for the gather, against
+        one gather per block entry) and reduced with one batched matmul.
+        """
+        n, npts = base.shape
+        idx = np.empty((n, npts, 4), dtype=np.intp)
+        for e, off in enumerate(self._block_offsets()):
+            np.add(base, off, out=idx[..., e])
+        vals = self._gather(idx.reshape(-1)).reshape(n, 4 * npts, self.channels)
+        return np.matmul(cf.reshape(n, 1, 4 * npts), vals)[:, 0, :]
 
     def _signed_sum_inside(self, xs, ys, sigma):
         """:meth:`signed_sum` for rows whose points all lie in [0, W] x [0, H]."""
-        idx, cf = self._bilinear_terms(xs, ys, sigma)
-        return self._combine(idx, cf)
+        base, cf = self._bilinear_terms(xs, ys, sigma)
+        return self._combine_blocks(base, cf)
 
     def _margin_table(self):
         """1-D margin table (W+H+3, C) float64: the 2-D table's last row ``Row(j)``
@@ -347,8 +361,8 @@ class SummedAreaTable:
             sig = sig * ax
         if ay is not None:
             sig = sig * ay
-        idx, cf = self._bilinear_terms(r.reshape(n, npts), s.reshape(n, npts), sig.reshape(n, npts))
-        out = self._combine(idx, cf)
+        base, cf = self._bilinear_terms(r.reshape(n, npts), s.reshape(n, npts), sig.reshape(n, npts))
+        out = self._combine_blocks(base, cf)
         if kx is None and ky is None:  # clip: no period terms
             return out
         zero = np.zeros(sg.size)
@@ -381,13 +395,15 @@ class SummedAreaTable:
         out += np.matmul(mcf.reshape(n, 1, 5 * npts), vals.reshape(n, 5 * npts, self.channels))[:, 0, :]
         return out
 
-    def _gather(self, idx):
-        """Table entries ``(idx.size, C)`` float64 at flat lattice indices ``idx`` (1-D intp).
+    def _gather(self, idx, shift=0):
+        """Table entries ``(idx.size, C)`` float64 at flat lattice indices ``idx + shift``.
 
-        Every read of the 2-D table goes through here (the benchmark wraps it to time a
-        bare gather of exactly the same entries).
+        ``idx`` is 1-D intp; ``shift`` is applied by taking from the flat view
+        ``_flat[shift:]`` (no index array is added to). Every read of the 2-D table goes
+        through here (the benchmark wraps it to time a bare gather of exactly the same
+        entries).
         """
-        vals = self._flat.take(idx, axis=0)
+        vals = (self._flat[shift:] if shift else self._flat).take(idx, axis=0)
         if vals.dtype != np.float64:
             vals = vals.astype(np.float64)
         return vals
