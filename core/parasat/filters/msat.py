@@ -540,8 +540,14 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
         out[axis] = _sat.box_mean(sat, center[axis], ex[axis], ey[axis], texture)
     subs = np.where(s_area <= kf * t_area, i_sub, j_sub)
     same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
+    # footprints whose (shifted) box lies in the texture rectangle skip the wrap
+    # decomposition: grouping them apart keeps every chunk on one path (no splitting)
+    cxs = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
+    cys = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
+    inside = (cxs - ex >= 0) & (cxs + ex <= sat.width) & (cys - ey >= 0) & (cys + ey <= sat.height)
     for sub in sorted({i_sub, j_sub}):
-        groups = (("general", general & same, True), ("general", general & ~same, False),
+        groups = (("general", general & same & inside, True), ("general", general & same & ~inside, True),
+                  ("general", general & ~same & inside, False), ("general", general & ~same & ~inside, False),
                   ("small", small, True))
         for kind, mask, rects in groups:
             sel = np.flatnonzero(mask & (subs == sub))
