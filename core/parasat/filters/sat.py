@@ -19,9 +19,10 @@ Results are clipped into the texture's [min, max] (with 0 under clip); that clip
 removes rounding overshoots.
 
 Table reads (``table_reads``): entries of the 2-D SAT read, 16 per box (4 corners, each
-a bilinear interpolation of 4 entries), 32 when the box is thinner than a texel along one
-axis and 64 along both (2 or 4 texel-aligned boxes). The 1-D margin tables (W+1 and H+1
-entries, cache resident) are not counted.
+a bilinear interpolation of 4 entries), 64 when the box is thinner than a texel along
+either axis (4 texel-aligned boxes, two of weight 0 when only one axis is thin). Not
+counted: the 1-D margin table (W+H+3 entries, cache resident) read for boxes that leave
+the texture rectangle, and the texels of the rare small boxes re-summed directly.
 """
 from __future__ import annotations
 
@@ -151,6 +152,7 @@ def filter_texels(texture, center, jacobian, **options):
 
 
 def table_reads(jacobian, **options) -> np.ndarray:
-    """SAT entries read per footprint: 16, or 32 / 64 for boxes thinner than a texel."""
+    """SAT entries read per footprint: 16, or 64 for boxes thinner than a texel along
+    either axis (4 texel-aligned boxes; measured with the benchmark's same-reads hook)."""
     ex, ey = box_half_extents(np.asarray(jacobian, dtype=np.float64))
-    return 16.0 * np.where(2 * ex < 1.0, 2.0, 1.0) * np.where(2 * ey < 1.0, 2.0, 1.0)
+    return np.where((2 * ex < 1.0) | (2 * ey < 1.0), 64.0, 16.0)
