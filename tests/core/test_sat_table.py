@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from parasat.sat_table import SummedAreaTable, sat_for
 from parasat.texture import Texture
@@ -43,6 +43,21 @@ def brute_rect(px, wrap, x0, y0, x1, y1):
     return sign * np.einsum("i,j,ijc->c", oy, ox, vals)
 
 
+def brute_rect_mean(px, wrap, x0, y0, x1, y1):
+    """Average over the rectangle, normalising each axis's overlaps separately so a
+    rectangle whose area underflows (1e-160 x 1e-160) still has an accurate reference."""
+    a, b = min(x0, x1), max(x0, x1)
+    c, d = min(y0, y1), max(y0, y1)
+    js = np.arange(np.floor(a), np.ceil(b) + 1).astype(np.int64)
+    is_ = np.arange(np.floor(c), np.ceil(d) + 1).astype(np.int64)
+    ox = np.clip(np.minimum(js + 1, b) - np.maximum(js, a), 0, None)
+    oy = np.clip(np.minimum(is_ + 1, d) - np.maximum(is_, c), 0, None)
+    jj, vj = wrap_cells(js, px.shape[1], wrap)
+    ii, vi = wrap_cells(is_, px.shape[0], wrap)
+    vals = px[ii][:, jj] * (vi[:, None] & vj[None, :])[..., None]
+    return np.einsum("i,j,ijc->c", oy / oy.sum(), ox / ox.sum(), vals)
+
+
 def _tex(h, w, c, seed, wrap):
     px = np.random.default_rng(seed).random((h, w, c))
     return px, Texture(px, wrap)
@@ -54,6 +69,7 @@ coord = st.floats(-40.0, 40.0, allow_nan=False)
 @settings(max_examples=120, deadline=None)
 @given(wrap=st.sampled_from(WRAPS), x0=coord, y0=coord, x1=coord, y1=coord,
        snap=st.sampled_from([None, "x0", "all"]), seed=st.integers(0, 3))
+@example(wrap="repeat", x0=0.0, y0=0.0, x1=9.140014288100841e-160, y1=9.140014288100841e-160, snap=None, seed=0)
 def test_rect_sum_matches_brute_force(wrap, x0, y0, x1, y1, snap, seed):
     """Random real rectangles (negative, many periods wide, integer-aligned corners)."""
     if snap == "x0":
@@ -68,7 +84,8 @@ def test_rect_sum_matches_brute_force(wrap, x0, y0, x1, y1, snap, seed):
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-11)
     area = (x1 - x0) * (y1 - y0)
     if area != 0:
-        np.testing.assert_allclose(sat.rect_mean(x0, y0, x1, y1), ref / area, rtol=1e-11, atol=1e-11)
+        np.testing.assert_allclose(sat.rect_mean(x0, y0, x1, y1), brute_rect_mean(px, wrap, x0, y0, x1, y1),
+                                   rtol=1e-11, atol=1e-11)
 
 
 @pytest.mark.parametrize("wrap", WRAPS)
