@@ -129,9 +129,12 @@ def test_mipmap_non_power_of_two_texture():
     assert np.isfinite(out).all()
     assert (out >= tex.pixels.min(axis=(0, 1)) - 1e-12).all()
     assert (out <= tex.pixels.max(axis=(0, 1)) + 1e-12).all()
-    # Huge footprints reach the 1 x 1 level: the texture mean.
-    big = mipmap.filter_texels(tex, c[:3], np.tile(np.eye(2) * 1e6, (3, 1, 1)))
-    np.testing.assert_allclose(big, np.tile(tex.mean, (3, 1)), atol=1e-12)
+    # Huge footprints under extend: the box average of the extended texture over the
+    # filter square, which tends to the mean of the four corner texels.
+    big = mipmap.filter_texels(tex, c[:3], np.tile(np.eye(2) * 1e9, (3, 1, 1)))
+    corners = tex.pixels[[0, 0, -1, -1], [0, -1, 0, -1]].mean(axis=0)
+    np.testing.assert_allclose(big, np.tile(corners, (3, 1)), atol=1e-6)
+    assert np.abs(big - tex.mean).max() > 1e-3  # not the plain mean the top level holds
     # Magnified footprints: bilinear on level 0.
     small = mipmap.filter_texels(tex, c[:5], np.tile(np.eye(2) * 0.3, (5, 1, 1)))
     np.testing.assert_allclose(small, bilinear.filter_texels(tex, c[:5], jac[:5]), atol=1e-15)

@@ -205,11 +205,9 @@ def test_huge_extend_corner_limit(method):
     the over- and under-counted regions lie in different corner quadrants) and the
     axis-aligned exact value of the bounding box (sat). mipmap: the exact extend
     average over its filter square (side rho = the longer Jacobian column), 1e-12
-    relative. NOT MET by mipmap: its 1 x 1 top level gives the plain mean 0.5133 at
-    every size instead of 0.6477 (centred squares); a closed form (edge sums and
-    corner texels, written and measured at 0.6477) was not kept because
-    tests/core/test_point_bilinear_mipmap_ewa.py::test_mipmap_non_power_of_two_texture
-    asserts the plain mean under extend - the owner's call. ewa: the Gaussian weight of a quadrant of its (centred)
+    relative. Met by mipmap since its closed-form extend limit (edge sums and corner
+    texels; before, its 1 x 1 top level gave the plain mean 0.5133 at every size instead
+    of 0.6477 for the centred squares). ewa: the Gaussian weight of a quadrant of its (centred)
     ellipse is its sector angle in the ellipse's unit-disc coordinates over 2 pi, so
     its limit is sum_corner T_corner * angle / (2 pi); the strips of width 1 UV along the
     texture's rows and columns carry at most 4 W / R_min of the weight (R_min the

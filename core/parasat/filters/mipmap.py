@@ -11,8 +11,11 @@ anisotropic footprint is blurred to its longer side.
 Under ``clip``, footprints whose filter square (side ``rho``) contains the whole texture
 get the exact box average of that square in closed form, ``mean W H / rho^2`` (the 1 x 1
 top level cannot represent the zeros outside; see :func:`_beyond_texture`). Under
-``extend`` such footprints get the top level, the plain mean (the box limit would be
-dominated by the corner texels).
+``extend`` such footprints likewise get the exact box average of the extended texture
+over the square: the texture's total, plus the edge rows and columns times how far the
+square reaches past each edge, plus the corner texels times the corner areas (as the
+square grows this tends to the mean of the four corner texels, not to the plain mean
+the top level holds).
 
 Level l of an ``n``-texel axis has ``max(1, n // 2^l)``-ish texels (exactly the
 pyramid's sizes); a point at level-0 texel coordinate ``x`` is at
@@ -85,19 +88,24 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
     if need.any():
         b = _sample_level(levels, scales, texture.wrap, l1[need], x[need], y[need])
         res[need] = a[need] + (b - a[need]) * frac[need]
-    if texture.wrap == "clip":
+    if texture.wrap in ("clip", "extend"):
         _beyond_texture(texture, levels[-1], center, jacobian, res)
     return res
 
 
 def _beyond_texture(texture, top, center, jacobian, res):
-    """Exact box average under ``clip`` where the filter square contains the whole texture.
+    """Exact box average under ``clip`` or ``extend`` where the filter square contains the whole texture.
 
     Mip-mapping stands for a box filter of side ``rho`` (the LOD's footprint) around the
     centre. Once that square contains the whole texture, the pyramid's 1 x 1 top level
     can no longer represent the zeros outside (its bilinear lookup fades to 0 only
     within half a top-level texel of the border), so the box average is evaluated in
-    closed form: ``mean W H / rho^2``, which tends to 0 like 1 / area. Updates ``res``
+    closed form: ``mean W H / rho^2``, which tends to 0 like 1 / area. Under ``extend``
+    the square reaches ``left``, ``right``, ``below``, ``above`` texels past the edges;
+    the extended texture there is the edge column/row (strips) and the corner texel
+    (corner rectangles), so the integral is ``W H mean + left * sum(column 0) + right *
+    sum(column W-1) + below * sum(row 0) + above * sum(row H-1) + the four corner
+    texels times their corner areas``, divided by the square's area. Updates ``res``
     in place.
     """
     j = np.asarray(jacobian, dtype=np.float64)
@@ -110,8 +118,16 @@ def _beyond_texture(texture, top, center, jacobian, res):
     cover = (left >= 0) & (right >= 0) & (below >= 0) & (above >= 0) & np.isfinite(rho)
     if cover.any():
         tot = top[0, 0] * (w * h)  # the top level is the exact mean
-        area = (w + left[cover] + right[cover]) * (h + below[cover] + above[cover])
-        res[cover] = tot / area[:, None]
+        lf, rt, bl, ab = (a[cover][:, None] for a in (left, right, below, above))
+        area = (w + lf + rt) * (h + bl + ab)
+        if texture.wrap == "clip":
+            res[cover] = tot / area
+        else:
+            px = texture.pixels
+            integral = (tot + lf * px[:, 0].sum(axis=0) + rt * px[:, -1].sum(axis=0)
+                        + bl * px[0].sum(axis=0) + ab * px[-1].sum(axis=0)
+                        + lf * bl * px[0, 0] + rt * bl * px[0, -1] + lf * ab * px[-1, 0] + rt * ab * px[-1, -1])
+            res[cover] = integral / area
 
 
 def table_reads(jacobian_texels, **options) -> np.ndarray:
