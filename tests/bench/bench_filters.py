@@ -302,7 +302,7 @@ def main(argv=None):
           "| bound | seen / reads | synthetic bound (s) |")
     print("|---|---:|---:|---:|---:|---:|---|---:|---:|")
     for label, secs, rd, rmse, gb, ratio, kind, seen, synth, _ in rows:
-        print(f"| {label} | {secs:.2f} | {rd:.1f} | {rmse:.5f} | {gb:.3f} | {ratio:.2f} | {kind} "
+        print(f"| {label} | {secs:.3f} | {rd:.1f} | {rmse:.5f} | {gb:.3f} | {ratio:.2f} | {kind} "
               f"| {seen:.2f} | {synth:.3f} |")
     return rows
 
