@@ -41,29 +41,3 @@ def clean(addon_module):
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     yield bpy.context
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
-
-
-# ----------------------------------------------------------------------------- exit
-# pip bpy can deadlock in its C++ static destructors at interpreter exit (observed in
-# full-suite runs with failing tests: the main thread waits in ~GlobalState for bpy's
-# `delayed_close` thread, forever; "Not freed memory blocks" is printed first). When
-# bpy was imported into this pytest process, finish the process ourselves once pytest
-# is completely done: run the Python atexit handlers, flush, and `os._exit` with
-# pytest's exit status. Set PARASAT_PYTEST_NORMAL_EXIT=1 to disable this.
-_SESSION = {}
-
-
-def pytest_sessionfinish(session, exitstatus):
-    _SESSION["exitstatus"] = int(exitstatus)
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config):
-    if "bpy" not in sys.modules or "exitstatus" not in _SESSION or os.environ.get("PARASAT_PYTEST_NORMAL_EXIT"):
-        return
-    import atexit
-
-    atexit._run_exitfuncs()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(_SESSION["exitstatus"])
