@@ -34,6 +34,22 @@ def texel_value(pixels: np.ndarray, wrap: str, i: int, j: int) -> np.ndarray:
     return pixels[ii, jj].astype(np.float64)
 
 
+def wrap_cells(k, n, wrap):
+    """Vectorised texel lookup along one axis: unwrapped indices *k* of an axis of *n*
+    texels -> (stored index, inside) arrays; ``inside`` is False only under clip."""
+    k = np.asarray(k, dtype=np.int64)
+    if wrap == "repeat":
+        return np.mod(k, n), np.ones(k.shape, bool)
+    if wrap == "mirror":
+        m = np.mod(k, 2 * n)
+        return np.where(m < n, m, 2 * n - 1 - m), np.ones(k.shape, bool)
+    if wrap == "extend":
+        return np.clip(k, 0, n - 1), np.ones(k.shape, bool)
+    if wrap == "clip":
+        return np.clip(k, 0, n - 1), (k >= 0) & (k < n)
+    raise ValueError(wrap)
+
+
 def _clip(poly, axis, bound, keep_greater):
     """Sutherland-Hodgman against the half-plane coordinate[axis] >= / <= bound."""
     out = []

@@ -14,24 +14,14 @@ from hypothesis import given, settings, strategies as st
 from parasat.filters import filter_footprints, msat, sat
 from parasat.texture import Texture
 
+from oracle import wrap_cells  # noqa: E402  (tests/core/oracle.py)
+
 WRAPS = ("repeat", "mirror", "extend", "clip")
 
 try:
     exact = importlib.import_module("parasat.filters.exact")
 except ImportError:  # pragma: no cover - other engineer's module not there yet
     exact = None
-
-
-def wrap_cells(k, n, wrap):
-    k = np.asarray(k, dtype=np.int64)
-    if wrap == "repeat":
-        return np.mod(k, n), np.ones(k.shape, bool)
-    if wrap == "mirror":
-        m = np.mod(k, 2 * n)
-        return np.where(m < n, m, 2 * n - 1 - m), np.ones(k.shape, bool)
-    if wrap == "extend":
-        return np.clip(k, 0, n - 1), np.ones(k.shape, bool)
-    return np.clip(k, 0, n - 1), (k >= 0) & (k < n)
 
 
 def supersampled(px, wrap, center, jac, n=256):

@@ -13,24 +13,14 @@ from hypothesis import example, given, settings, strategies as st
 from parasat.sat_table import SummedAreaTable, sat_for
 from parasat.texture import Texture
 
+from oracle import wrap_cells  # noqa: E402  (tests/core/oracle.py)
+
 WRAPS = ("repeat", "mirror", "extend", "clip")
 
 
-def wrap_cells(k, n, wrap):
-    k = np.asarray(k, dtype=np.int64)
-    if wrap == "repeat":
-        return np.mod(k, n), np.ones(k.shape, bool)
-    if wrap == "mirror":
-        m = np.mod(k, 2 * n)
-        return np.where(m < n, m, 2 * n - 1 - m), np.ones(k.shape, bool)
-    if wrap == "extend":
-        return np.clip(k, 0, n - 1), np.ones(k.shape, bool)
-    return np.clip(k, 0, n - 1), (k >= 0) & (k < n)
-
-
-def brute_rect(px, wrap, x0, y0, x1, y1):
-    """Oriented integral over the rectangle, by clipping every cell (float64)."""
-    sign = np.sign(x1 - x0) * np.sign(y1 - y0)
+def _rect_cells(px, wrap, x0, y0, x1, y1):
+    """Overlap lengths (rows, columns) of the rectangle with every cell it touches, and
+    the cells' values (rows, columns, C)."""
     a, b = min(x0, x1), max(x0, x1)
     c, d = min(y0, y1), max(y0, y1)
     js = np.arange(np.floor(a), np.ceil(b) + 1).astype(np.int64)
@@ -39,22 +29,20 @@ def brute_rect(px, wrap, x0, y0, x1, y1):
     oy = np.clip(np.minimum(is_ + 1, d) - np.maximum(is_, c), 0, None)
     jj, vj = wrap_cells(js, px.shape[1], wrap)
     ii, vi = wrap_cells(is_, px.shape[0], wrap)
-    vals = px[ii][:, jj] * (vi[:, None] & vj[None, :])[..., None]
+    return oy, ox, px[ii][:, jj] * (vi[:, None] & vj[None, :])[..., None]
+
+
+def brute_rect(px, wrap, x0, y0, x1, y1):
+    """Oriented integral over the rectangle, by clipping every cell (float64)."""
+    sign = np.sign(x1 - x0) * np.sign(y1 - y0)
+    oy, ox, vals = _rect_cells(px, wrap, x0, y0, x1, y1)
     return sign * np.einsum("i,j,ijc->c", oy, ox, vals)
 
 
 def brute_rect_mean(px, wrap, x0, y0, x1, y1):
     """Average over the rectangle, normalising each axis's overlaps separately so a
     rectangle whose area underflows (1e-160 x 1e-160) still has an accurate reference."""
-    a, b = min(x0, x1), max(x0, x1)
-    c, d = min(y0, y1), max(y0, y1)
-    js = np.arange(np.floor(a), np.ceil(b) + 1).astype(np.int64)
-    is_ = np.arange(np.floor(c), np.ceil(d) + 1).astype(np.int64)
-    ox = np.clip(np.minimum(js + 1, b) - np.maximum(js, a), 0, None)
-    oy = np.clip(np.minimum(is_ + 1, d) - np.maximum(is_, c), 0, None)
-    jj, vj = wrap_cells(js, px.shape[1], wrap)
-    ii, vi = wrap_cells(is_, px.shape[0], wrap)
-    vals = px[ii][:, jj] * (vi[:, None] & vj[None, :])[..., None]
+    oy, ox, vals = _rect_cells(px, wrap, x0, y0, x1, y1)
     return np.einsum("i,j,ijc->c", oy / oy.sum(), ox / ox.sum(), vals)
 
 
