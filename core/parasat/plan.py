@@ -257,7 +257,6 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
     visible = sorted(set(np.unique(geom.material).tolist()))
     textured = [i for i in visible if scene.materials[i].image is not None]
     filter_method = "exact" if jacobian == "quad" else method
-    options = {"subdivisions": subdivisions, "k": k}
     if textured:
         for m in {method, filter_method} | ({"bilinear"} if magnification != "filter" else set()):
             if not method_available(m):

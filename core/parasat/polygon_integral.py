@@ -800,7 +800,6 @@ def average_segments(texture, cx, cy, ex, ey, a, b, max_rows: int = DEFAULT_MAX_
     rest = np.nonzero(~point)[0]
     if rest.size == 0:
         return out
-    L = a[rest] + b[rest]
     transpose = np.abs(ey[rest]) > np.abs(ex[rest])
     for tr in (False, True):
         sel = rest[transpose == tr]

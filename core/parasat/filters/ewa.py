@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..pyramid import get_pyramid, level_scales
-from .point import fetch, floor_index
+from .point import fetch
 
 TABLES = ("pyramid",)
 

@@ -431,16 +431,7 @@ def segment_mean(sat, center, jac, pieces, texture=None, max_cuts=MAX_SEGMENT_CU
             rest = ~ok
             vals[rest] = segment_mean(sat, center[rest], jac[rest], pieces)
         return vals
-    j0, j1 = jac[:, :, 0], jac[:, :, 1]
-    n0 = np.einsum("ni,ni->n", j0, j0)
-    n1 = np.einsum("ni,ni->n", j1, j1)
-    first = n0 >= n1
-    d = np.where(first[:, None], j0, j1)
-    e = np.where(first[:, None], j1, j0)
-    dd = np.maximum(n0, n1)
-    beta = np.where(dd > 0, np.einsum("ni,ni->n", e, d) / np.where(dd > 0, dd, 1.0), 0.0)
-    b = np.minimum(0.5 * np.abs(beta), 0.5)
-    half = 0.5 + b
+    d, b, half = _segment_axis(jac)
     zs = half[:, None] * np.linspace(-1.0, 1.0, pieces + 1)[None, :]  # (n, pieces+1)
     cdf = _trapezoid_cdf(zs, b[:, None])
     wts = np.diff(cdf, axis=1)
@@ -451,9 +442,14 @@ def segment_mean(sat, center, jac, pieces, texture=None, max_cuts=MAX_SEGMENT_CU
     return np.einsum("nk,nkc->nc", wts, means) / np.where(tot > 0, tot, 1.0)[:, None]
 
 
-def _segment_exact(texture, center, jac, max_cuts):
-    """Segment limit cut at every texel edge; returns (values, ok) with ok False where
-    the segment crosses more than ``max_cuts`` edges (those values are unset)."""
+def _segment_axis(jac):
+    """The segment a (near) rank-one footprint collapses to.
+
+    Returns ``d`` (n, 2), the longer Jacobian column (the segment runs from
+    ``c - half d`` to ``c + half d``), ``b`` (n,), half the other column's projection on
+    ``d`` in units of ``|d|`` (capped at 1/2), which turns the uniform weight along the
+    segment into a trapezoid, and ``half = 1/2 + b``.
+    """
     j0, j1 = jac[:, :, 0], jac[:, :, 1]
     n0 = np.einsum("ni,ni->n", j0, j0)
     n1 = np.einsum("ni,ni->n", j1, j1)
@@ -463,7 +459,13 @@ def _segment_exact(texture, center, jac, max_cuts):
     dd = np.maximum(n0, n1)
     beta = np.where(dd > 0, np.einsum("ni,ni->n", e, d) / np.where(dd > 0, dd, 1.0), 0.0)
     b = np.minimum(0.5 * np.abs(beta), 0.5)
-    half = 0.5 + b
+    return d, b, 0.5 + b
+
+
+def _segment_exact(texture, center, jac, max_cuts):
+    """Segment limit cut at every texel edge; returns (values, ok) with ok False where
+    the segment crosses more than ``max_cuts`` edges (those values are unset)."""
+    d, b, half = _segment_axis(jac)
     out = np.empty((center.shape[0], texture.channels))
     first_line, count = [], []
     for ax in (0, 1):
