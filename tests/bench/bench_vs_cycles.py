@@ -45,8 +45,9 @@ this machine, at the same resolution, on the same texture:
   plus msat rendered at 2x / 4x the resolution and box-downsampled ("supersampled": what a
   user gets by raising the resolution; not an add-on option). Each is timed from the
   extraction (so every run builds its own tables) to the finished image.
-* **Timing.** Renders under 10 s are timed ``--repeats`` times (default 3) and the fastest
-  kept, for both renderers; longer ones once. CPU seconds (process time, all threads) are
+* **Timing.** All timed renders run in ``--repeats`` rounds (default 3; each round every
+  Cycles sample count, then every parasat setting) and the fastest round is kept per
+  setting, for both renderers alike; renders of 10 s or more are timed once. CPU seconds (process time, all threads) are
   listed next to wall seconds.
 * **Metrics** over the pixels fully covered in Cycles, both cross-checks and every parasat
   render (parasat does not anti-alias silhouettes): RMSE over the RGB values and max abs
@@ -290,22 +291,6 @@ def render_cycles(scene, samples, seed, tmpdir):
     return px.reshape(h, w, 4).astype(np.float64), seconds, cpu
 
 
-def best_of(fn, repeats, long_run=10.0):
-    """Call ``fn() -> (image, wall, cpu, ...)`` up to *repeats* times; keep the fastest wall time.
-
-    Runs longer than *long_run* seconds are not repeated (their timing noise is small).
-    Returns the tuple of the fastest run.
-    """
-    best = fn()
-    for _ in range(max(repeats, 1) - 1):
-        if best[1] >= long_run:
-            break
-        again = fn()
-        if again[1] < best[1]:
-            best = again
-    return best
-
-
 # ------------------------------------------------------------------ parasat
 def extract_scene(obj):
     """The core scene the add-on exports for *obj* (its extraction code, unchanged)."""
@@ -499,7 +484,7 @@ def parse_args(argv):
     p.add_argument("--quad-super", type=int, default=None,
                    help="sub-pixel grid of cross-check 2, exact quad (default 8; 2 quick)")
     p.add_argument("--repeats", type=int, default=3,
-                   help="timed runs of each render under 10 s, fastest kept (default 3)")
+                   help="timing rounds, fastest kept per setting (default 3)")
     p.add_argument("--far-texels", type=float, default=16.0,
                    help="far region: footprint longer side >= this many texels (default 16 = one checker square)")
     p.add_argument("--seed", type=int, default=0, help="seed of the cross-check's lattice shifts")
@@ -562,18 +547,24 @@ def run(args, log):
         ref_b, t_b, c_b = render_cycles(scene, args.ref_samples - half, 2, tmp)
         ref = 0.5 * (ref_a + ref_b)
         log(f"  {t_a + t_b:.1f} s")
-        cycles = []
-        for n in args.samples:
-            img, t, cpu = best_of(lambda: render_cycles(scene, n, 0, tmp), args.repeats)
-            cycles.append((n, t, cpu, img))
-            log(f"Cycles {n:5d} samples: {t:.3f} s")
-
-    runs = [r for r in PARASAT_RUNS if not args.quick or r[0] in QUICK_RUNS]
-    ours = []
-    for label, method, options, factor in runs:
-        img, t, cpu, _ = best_of(lambda: timed_parasat(obj, method, options, factor), args.repeats)
-        ours.append((label, t, cpu, img))
-        log(f"parasat {label:30s}: {t:.3f} s")
+        # Timed renders in rounds (every Cycles sample count, then every parasat setting, per round), the
+        # fastest round kept per setting: a burst of other load on the machine hits both renderers alike.
+        runs = [r for r in PARASAT_RUNS if not args.quick or r[0] in QUICK_RUNS]
+        jobs = [("Cycles", f"{n:5d} samples", (lambda n=n: render_cycles(scene, n, 0, tmp))) for n in args.samples]
+        jobs += [("parasat", label, (lambda m=method, o=options, f=factor: timed_parasat(obj, m, o, f)[:3]))
+                 for label, method, options, factor in runs]
+        best = [None] * len(jobs)
+        for round_ in range(max(args.repeats, 1)):
+            for i, (who, label, fn) in enumerate(jobs):
+                if best[i] is not None and best[i][1] >= 10.0:
+                    continue  # long renders are timed once
+                got = fn()
+                if best[i] is None or got[1] < best[i][1]:
+                    best[i] = got
+            log(f"round {round_ + 1}: " + ", ".join(f"{who} {label.strip()} {b[1]:.3f} s"
+                                                   for (who, label, _), b in zip(jobs, best)))
+        cycles = [(n, t, cpu, img) for n, (img, t, cpu) in zip(args.samples, best[:len(args.samples)])]
+        ours = [(label, t, cpu, img) for (label, _, _, _), (img, t, cpu) in zip(runs, best[len(args.samples):])]
 
     core = extract_scene(obj)
     fp = footprint_texels(core)
@@ -709,7 +700,7 @@ def report(res, argv):
         "uniform in texture space, not in screen space): under perspective that is a bias floor which more "
         "subdivisions do not remove. 'NxN supersampled' rows render at N x the resolution and box-downsample "
         "(a user can do this by raising the resolution; it is not an add-on option).",
-        f"- Timings: best of {a['repeats']} runs for renders under 10 s, single runs above; both renderers in this "
+        f"- Timings: fastest of {a['repeats']} interleaved rounds (renders of 10 s or more once); both renderers in this "
         f"one process, same resolution and texture. CPU s = process CPU time (Cycles uses all threads); "
         f"speed-up CPU = Cycles CPU seconds at equal RMSE / parasat CPU seconds (total compute, less sensitive to "
         f"other load on the machine than wall time). Cycles used {par:.2f} of {m['cycles_threads']} threads' worth "
