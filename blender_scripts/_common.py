@@ -80,6 +80,14 @@ def select_object(context, name):
     return obj
 
 
+def select_frame_and_object(context, frame=None, name=None):
+    """Go to *frame* (if given) and make the object called *name* active (if given)."""
+    if frame is not None:
+        context.scene.frame_set(frame)
+    if name is not None:
+        select_object(context, name)
+
+
 def check_writable_file(path, what="output"):
     """Absolute path of *path*, after checking its directory exists and is writable.
 

@@ -48,10 +48,7 @@ def main(argv):
     try:
         context = bpy.context
         scene = context.scene
-        if args.frame is not None:
-            scene.frame_set(args.frame)
-        if args.object is not None:
-            _common.select_object(context, args.object)
+        _common.select_frame_and_object(context, args.frame, args.object)
         settings = scene.parasat
         if args.res is not None:
             settings.use_resolution_override = True

@@ -78,10 +78,7 @@ def main(argv):
     try:
         context = bpy.context
         scene = context.scene
-        if args.frame is not None:
-            scene.frame_set(args.frame)
-        if args.object is not None:
-            _common.select_object(context, args.object)
+        _common.select_frame_and_object(context, args.frame, args.object)
         apply_settings(scene.parasat, args, out_path)
         started = time.perf_counter()
         try:
