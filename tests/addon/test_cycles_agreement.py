@@ -26,13 +26,13 @@ Measured (48 x 36 pixels, 8192 samples, 2-core CPU, about 4 s for the file;
 
 Tolerances below are the measured values with margin for Monte Carlo noise.
 """
-import math
 
 import numpy as np
 import pytest
 
 import bpy
-from addon_helpers import emission_material, image_pixels, make_camera, make_image, make_plane, random_texture
+from addon_helpers import (emission_material, image_pixels, make_camera, make_image, make_plane, random_texture,
+                           setup_cycles_box_filter)
 
 SAMPLES = 8192
 RESOLUTION = (48, 36)
@@ -69,25 +69,7 @@ def build(view):
 
 def render_cycles(path, samples=SAMPLES):
     scene = bpy.context.scene
-    scene.render.engine = "CYCLES"
-    c = scene.cycles
-    c.device = "CPU"
-    c.samples = samples
-    c.use_adaptive_sampling = False
-    c.use_denoising = False
-    c.pixel_filter_type = "BOX"
-    c.filter_width = 1.0
-    c.max_bounces = 0
-    c.seed = 0
-    scene.render.film_transparent = True
-    vs = scene.view_settings
-    vs.view_transform = "Standard"
-    vs.look = "None"
-    vs.exposure = 0.0
-    vs.gamma = 1.0
-    settings = scene.render.image_settings
-    settings.file_format = "OPEN_EXR"
-    settings.color_depth = "32"
+    setup_cycles_box_filter(scene, samples)
     scene.render.filepath = str(path)
     bpy.ops.render.render(write_still=True)
     img = bpy.data.images.load(str(path))

@@ -91,7 +91,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-for _p in (REPO, os.path.join(REPO, "blender_scripts")):
+for _p in (REPO, os.path.join(REPO, "blender_scripts"), os.path.join(REPO, "tests", "addon")):
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
@@ -100,6 +100,8 @@ try:
 except ImportError as exc:  # pragma: no cover
     sys.exit(f"bench_vs_cycles: cannot import bpy ({exc}); run `make bench` (it installs pip bpy 4.5) "
              f"or use the project's .venv/bin/python")
+
+from addon_helpers import emission_material, setup_cycles_box_filter  # noqa: E402  (tests/addon)
 
 ADDON_MODULE = "addon"
 DEFAULT_SAMPLES = (1, 4, 16, 64, 256, 1024)
@@ -126,24 +128,6 @@ QUICK_RUNS = ("point", "sat", "msat (4,2)", "msat (16,8) default", "exact", "exa
 
 
 # ------------------------------------------------------------------ scenes in bpy
-def _emission_closest(name, image):
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    nodes, links = mat.node_tree.nodes, mat.node_tree.links
-    for node in list(nodes):
-        nodes.remove(node)
-    out = nodes.new("ShaderNodeOutputMaterial")
-    em = nodes.new("ShaderNodeEmission")
-    em.inputs["Strength"].default_value = 1.0
-    tex = nodes.new("ShaderNodeTexImage")
-    tex.image = image
-    tex.interpolation = "Closest"
-    tex.extension = "REPEAT"
-    links.new(tex.outputs["Color"], em.inputs["Color"])
-    links.new(em.outputs["Emission"], out.inputs["Surface"])
-    return mat
-
-
 def build_checker(resolution):
     """The demo scene of ``make_demo_scene.py`` (Emission, Closest checker); returns the plane object."""
     from make_demo_scene import build_demo_scene
@@ -188,7 +172,7 @@ def build_from_core(core_scene, resolution):
     uv = mesh.uv_layers.new(name="UVMap")
     # from_pydata keeps the polygon order and each polygon's corner order: loop 3 t + c is corner c of triangle t.
     uv.data.foreach_set("uv", np.asarray(src.uvs, dtype=np.float32).reshape(-1))
-    mesh.materials.append(_emission_closest("bench_emission", image))
+    mesh.materials.append(emission_material("bench_emission", image, interpolation="Closest", extension="REPEAT"))
     obj = bpy.data.objects.new(src.name, mesh)
     scene.collection.objects.link(obj)
 
@@ -227,26 +211,11 @@ def build_scene(name, resolution):
 
 # ------------------------------------------------------------------ Cycles
 def setup_cycles(scene):
-    """Cycles settings that compute the box-filtered pixel average (see the module docstring)."""
-    scene.render.engine = "CYCLES"
-    c = scene.cycles
-    c.device = "CPU"
-    c.use_adaptive_sampling = False
-    c.use_denoising = False
-    c.pixel_filter_type = "BOX"
-    c.filter_width = 1.0
-    c.max_bounces = 0
-    c.use_animated_seed = False
+    """Cycles settings that compute the box-filtered pixel average (see the module docstring):
+    the Cycles agreement test's settings, plus a fixed seed pattern and all threads."""
+    setup_cycles_box_filter(scene)
+    scene.cycles.use_animated_seed = False
     scene.render.threads_mode = "AUTO"
-    scene.render.film_transparent = True
-    vs = scene.view_settings
-    vs.view_transform = "Standard"
-    vs.look = "None"
-    vs.exposure = 0.0
-    vs.gamma = 1.0
-    settings = scene.render.image_settings
-    settings.file_format = "OPEN_EXR"
-    settings.color_depth = "32"
 
 
 @contextlib.contextmanager
