@@ -12,7 +12,7 @@ import pytest
 
 import parasat
 import stability_oracle as so
-from stability_helpers import METHODS, check_invariants, msat_bound, random_pixels, rotation, texture
+from stability_helpers import METHODS, check_invariants, msat_bound, random_pixels, reference, rotation, texture
 
 SIZES = (1e3, 1e6, 1e9)
 AREA_METHODS = ("sat", "msat", "exact", "mipmap", "ewa")
@@ -24,6 +24,13 @@ def _tex(wrap):
 
 def _api(tex, method, uv, jac):
     return parasat.filter_footprints(tex, uv, jac, method=method)
+
+
+def _check_centre_sample(method, tex, center_tx, got, rerun, label):
+    """point/bilinear sample at the centre whatever the footprint size: exact for
+    point, 1e-13 for bilinear (interpolation rounding)."""
+    want = reference(method, tex, center_tx, np.zeros((center_tx.shape[0], 2, 2)))
+    check_invariants(got, tex, rerun=rerun, oracle=want, atol=0.0 if method == "point" else 1e-13, label=label)
 
 
 @pytest.mark.parametrize("wrap", ["repeat", "mirror"])
@@ -48,7 +55,6 @@ def test_huge_axis_aligned_whole_periods_give_mean(method, wrap):
     if method in AREA_METHODS:
         want = np.broadcast_to(tex.mean, got.shape)
     else:
-        from stability_helpers import reference
         want = reference(method, tex, (uv - np.floor(uv)) * 16 if wrap == "repeat" else
                          (uv - 2 * np.floor(uv / 2)) * 16, np.zeros_like(jac))
     check_invariants(got, tex, rerun=lambda t: _api(t, method, uv, jac), oracle=want,
@@ -83,11 +89,8 @@ def test_huge_rotated_give_mean(method, wrap):
     uv = rng.uniform(-2.0, 2.0, (len(jac), 2))
     got = _api(tex, method, uv, jac)
     if method in ("point", "bilinear"):
-        from stability_helpers import reference
         red = (uv - np.floor(uv)) * 16 if wrap == "repeat" else (uv - 2 * np.floor(uv / 2)) * 16
-        want = reference(method, tex, red, np.zeros_like(jac))
-        check_invariants(got, tex, rerun=lambda t: _api(t, method, uv, jac), oracle=want,
-                         atol=0.0 if method == "point" else 1e-13, label=f"{method}/{wrap}")
+        _check_centre_sample(method, tex, red, got, lambda t: _api(t, method, uv, jac), f"{method}/{wrap}")
         return
     mean = tex.mean
     spread = float(np.abs(tex.pixels - mean).max())
@@ -154,10 +157,7 @@ def test_huge_clip_tends_to_zero(method):
     got = _api(tex, method, uv, jac)
     rerun = lambda t: _api(t, method, uv, jac)  # noqa: E731
     if method in ("point", "bilinear"):
-        from stability_helpers import reference
-        want = reference(method, tex, uv * 16, np.zeros_like(jac))
-        check_invariants(got, tex, rerun=rerun, oracle=want, atol=0.0 if method == "point" else 1e-13,
-                         label=method)
+        _check_centre_sample(method, tex, uv * 16, got, rerun, method)
         return
     if method == "sat":
         ext = np.abs(jac).sum(axis=2)
@@ -233,10 +233,7 @@ def test_huge_extend_corner_limit(method):
         assert abs(v - cm) <= np.abs(pix - cm).max() * (2 * s - 1) / s ** 2 + 1e-15
     rerun = lambda t: _api(t, method, uv, jac)  # noqa: E731
     if method in ("point", "bilinear"):
-        from stability_helpers import reference
-        want = reference(method, tex, uv * 16, np.zeros_like(jac))
-        check_invariants(got, tex, rerun=rerun, oracle=want, atol=0.0 if method == "point" else 1e-13,
-                         label=method)
+        _check_centre_sample(method, tex, uv * 16, got, rerun, method)
         return
     if method == "mipmap":
         want = []
