@@ -489,7 +489,10 @@ def _segment_exact(texture, center, jac, max_cuts):
         cnt = count[ax][sel][:, None]
         m = (col >= start) & (col < start + cnt)
         dax = d[sel, ax][:, None]
-        z = (first_line[ax][sel][:, None] + (col - start) - center[sel, ax][:, None]) / np.where(dax != 0, dax, 1.0)
+        # A (sub)normal-tiny dax overflows z to +-inf, which the clip below maps to the
+        # segment's end: the intended limit, so the overflow is not worth a warning.
+        with np.errstate(over="ignore"):
+            z = (first_line[ax][sel][:, None] + (col - start) - center[sel, ax][:, None]) / np.where(dax != 0, dax, 1.0)
         zs[:, 1:-1] = np.where(m, np.clip(z, -hs, hs), zs[:, 1:-1])
         start = start + cnt
     zs.sort(axis=1)
