@@ -5,6 +5,9 @@ renders a saved scene (:meth:`parasat.scene.Scene.save`) or a built-in one
 (:mod:`parasat.scenes`) and writes a linear EXR (and optionally an sRGB PNG preview).
 ``--plan`` prints the render plan and exits without rendering.
 
+``parasat bench [--quick] [--out DIR] [options]`` runs the benchmark
+(:mod:`parasat.bench`) and writes ``DIR/results.json``, ``DIR/REPORT.md`` and PNG plots.
+
 Exit codes: 0 success, 2 bad arguments, unreadable inputs or unwritable outputs (a
 message says which), 130 interrupted. A failed or interrupted render never leaves a
 partial file and never replaces an existing one.
@@ -63,6 +66,26 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plan", action="store_true", help="print the render plan and exit")
     r.add_argument("--tile", type=int, default=64, metavar="N", help="tile size in pixels (default 64)")
     r.add_argument("--quiet", "-q", action="store_true", help="no plan, no progress bar")
+
+    b = sub.add_parser("bench", help="measure accuracy against time and write a report",
+                       description="Render the bench scenes with every method and setting, compare with exact "
+                                   "ground truths, OpenImageIO and Cycles, sweep how cost grows, and write "
+                                   "results.json, REPORT.md and PNG plots.")
+    b.add_argument("--quick", action="store_true", help="small smoke subset (under 2 minutes), not a measurement")
+    b.add_argument("--out", default="bench", metavar="DIR", help="output directory (default ./bench)")
+    b.add_argument("--res", nargs=2, type=int, metavar=("W", "H"),
+                   help="resolution of the scene renders (default 512 512, --quick 128 128)")
+    b.add_argument("--scenes", nargs="+", metavar="NAME", help="subset of the bench scenes")
+    b.add_argument("--repeats", type=int, metavar="N", help="timed runs per setting (default 5, --quick 3)")
+    b.add_argument("--cycles-script", metavar="PATH",
+                   help="blender_scripts/bench_cycles.py (default: found next to the source checkout)")
+    b.add_argument("--cycles-python", metavar="PYTHON",
+                   help="Python with pip bpy, or a blender binary, for the Cycles series (default: this Python)")
+    b.add_argument("--cycles-samples", nargs="+", type=int, metavar="N", help="Cycles sample counts")
+    b.add_argument("--no-cycles", action="store_true", help="skip the Cycles comparison")
+    b.add_argument("--no-oiio", action="store_true", help="skip the OpenImageIO comparison")
+    b.add_argument("--no-scaling", action="store_true", help="skip the scaling sweeps")
+    b.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     return parser
 
 
@@ -231,6 +254,66 @@ def _render_command(args) -> int:
     return EXIT_OK
 
 
+def default_cycles_script():
+    """``blender_scripts/bench_cycles.py`` of the source checkout this package runs from
+    (an editable install), else of the current directory; None if neither exists."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    for base in (os.path.join(here, os.pardir, os.pardir), os.getcwd()):
+        path = os.path.normpath(os.path.join(base, "blender_scripts", "bench_cycles.py"))
+        if os.path.isfile(path):
+            return path
+    return None
+
+
+def _bench_command(args, argv) -> int:
+    import dataclasses
+
+    from .bench import full_config, quick_config, run_bench
+    from .bench.report import write_report
+    from .scenes import NAMES
+
+    if args.res is not None and (args.res[0] < 8 or args.res[1] < 8 or args.res[0] * args.res[1] > 16_000_000):
+        raise _Usage(f"--res must be two integers >= 8 with at most 16 Mpx, got {args.res[0]} {args.res[1]}")
+    config = quick_config(tuple(args.res) if args.res else (128, 128)) if args.quick else \
+        full_config(tuple(args.res) if args.res else (512, 512))
+    if args.scenes:
+        unknown = [n for n in args.scenes if n not in {s.name for s in config.scenes}]
+        if unknown:
+            raise _Usage(f"--scenes: unknown bench scene(s) {', '.join(unknown)}; expected some of "
+                         f"{', '.join(s.name for s in config.scenes)} (built-in scenes: {', '.join(NAMES)})")
+        config.scenes = [s for s in config.scenes if s.name in args.scenes]
+        if config.cycles_scene not in args.scenes:
+            config.cycles_scene = None
+    if args.repeats is not None:
+        if not 1 <= args.repeats <= 1000:
+            raise _Usage(f"--repeats must be between 1 and 1000, got {args.repeats}")
+        config.repeats = args.repeats
+    if args.cycles_samples:
+        if any(n < 1 or n > 1 << 20 for n in args.cycles_samples):
+            raise _Usage(f"--cycles-samples must be between 1 and {1 << 20}, got {args.cycles_samples}")
+        config.cycles_samples = tuple(sorted(set(args.cycles_samples)))
+    out = args.out
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise _Usage(f"--out {out}: exists and is not a directory")
+    parent = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(parent):
+        raise _Usage(f"--out {out}: parent directory {parent} does not exist")
+    os.makedirs(out, exist_ok=True)
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise _Usage(f"--out {out}: directory is not writable")
+    script = args.cycles_script or default_cycles_script()
+    if args.cycles_script and not os.path.isfile(args.cycles_script):
+        raise _Usage(f"--cycles-script {args.cycles_script}: file not found")
+    results, images = run_bench(config, cycles_script=script, cycles_python=args.cycles_python,
+                                use_cycles=not args.no_cycles, use_oiio=not args.no_oiio,
+                                use_scaling=not args.no_scaling, progress=not args.quiet,
+                                argv=["parasat"] + list(argv))
+    plots = write_report(results, images, out)
+    written = ["results.json", "REPORT.md"] + sorted(v for k, v in plots.items() if not k.startswith("_"))
+    print(f"parasat bench: {results['seconds'] / 60:.1f} min; wrote {', '.join(os.path.join(out, w) for w in written)}")
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     """Run the ``parasat`` command with *argv* (default ``sys.argv[1:]``); returns the exit code."""
     parser = build_parser()
@@ -241,6 +324,8 @@ def main(argv=None) -> int:
     try:
         if args.command == "render":
             return _render_command(args)
+        if args.command == "bench":
+            return _bench_command(args, sys.argv[1:] if argv is None else argv)
         parser.error(f"unknown command {args.command!r}")  # pragma: no cover
     except _Usage as exc:
         print(f"parasat: error: {exc}", file=sys.stderr)

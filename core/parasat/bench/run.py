@@ -1,0 +1,419 @@
+"""The benchmark driver: run a :class:`~parasat.bench.suite.BenchConfig`, collect every
+measurement into one JSON-ready dict, then hand it to :mod:`parasat.bench.report`.
+
+Sections of the results (``results.json``, schema :data:`SCHEMA`):
+
+* ``scenes``: per scene, the two ground truths (the exact average over each pixel's true
+  projective preimage quad, ``filter_quads``; and over the linearised parallelogram,
+  ``exact``), their difference (the linearisation's error), and one row per method and
+  setting: the timed runs (seconds), median, ms per megapixel (covered pixels),
+  peak memory, and error figures against both truths (:func:`parasat.bench.metrics.image_errors`).
+  OpenImageIO rows filter the same footprints with OIIO's TextureSystem.
+* ``cycles``: the Cycles series (samples, timed runs, errors) against the screen-space
+  truth (the exact quad average at S x S sub-pixels, box-downsampled: what a box pixel
+  filter converges to) and the equal-error comparison with every parasat row.
+* ``scaling``: the four sweeps of :mod:`parasat.bench.scaling` with fitted exponents.
+* ``machine``, ``config``, ``command``, ``started``/``finished`` (UTC), ``seconds``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import tempfile
+import time
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+
+from ..render import render
+from ..scene import ImageTexture, Scene
+from ..scenes import builtin
+from ..texture import Texture
+from .footprints import footprint_extent_texels, pixel_footprints
+from .metrics import equal_error, image_errors, pareto_front
+from .suite import BenchConfig, Setting
+from .timing import machine_info, peak_memory, time_runs
+
+SCHEMA = "parasat-bench/1"
+
+#: The exact filter, always the last parasat row.
+EXACT = Setting("exact", "exact")
+
+
+class Progress:
+    """Progress over a known number of steps: a tqdm bar on stderr when tqdm is
+    installed, else one line per step; silent when disabled."""
+
+    def __init__(self, total: int, enabled: bool = True):
+        self.total, self.done, self.enabled, self.bar = int(total), 0, enabled, None
+        if enabled:
+            try:
+                from tqdm import tqdm
+                self.bar = tqdm(total=self.total, desc="bench", file=sys.stderr, leave=True,
+                                bar_format="{desc}: {bar} {n_fmt}/{total_fmt} [{elapsed}<{remaining}] {postfix}")
+            except ImportError:
+                self.bar = None
+
+    def step(self, what: str = "", n: int = 1) -> None:
+        """Count *n* finished steps; *what* names the step just finished."""
+        self.done += n
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.set_postfix_str(what[:48], refresh=False)
+            self.bar.update(n)
+        else:
+            sys.stderr.write(f"bench [{self.done}/{self.total}] {what}\n")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def fresh_scene(scene: Scene) -> Scene:
+    """A copy of *scene* whose textures are new :class:`Texture` objects (no cached tables),
+    so a timed render builds every table it needs, as a user's first render does."""
+    materials = []
+    for mat in scene.materials:
+        if mat.image is not None:
+            tex = mat.image.texture
+            src = tex.integer_pixels if tex.integer_pixels is not None else tex.pixels
+            new_tex = Texture(src, wrap=tex.wrap, name=tex.name)
+            mat = dataclasses.replace(mat, image=dataclasses.replace(mat.image, texture=new_tex))
+        materials.append(mat)
+    return dataclasses.replace(scene, materials=materials)
+
+
+def white_scene(scene: Scene) -> Scene:
+    """*scene* with every texture replaced by constant 1.0 (same size, channels and wrap):
+    its render is the per-pixel shading factor (emission strength, or irradiance / pi)."""
+    materials = []
+    for mat in scene.materials:
+        if mat.image is not None:
+            tex = mat.image.texture
+            white = Texture(np.ones(tex.pixels.shape), wrap=tex.wrap, name=tex.name + "-white")
+            mat = dataclasses.replace(mat, image=dataclasses.replace(mat.image, texture=white))
+        materials.append(mat)
+    return dataclasses.replace(scene, materials=materials)
+
+
+def bench_scene(name: str, resolution) -> Scene:
+    """Built-in scene *name* at *resolution* with a transparent film (alpha = coverage)."""
+    scene = builtin(name, tuple(resolution))
+    scene.film_transparent = True
+    return scene
+
+
+def render_image(scene: Scene, setting: Setting, **extra) -> np.ndarray:
+    """``render(scene, setting.method, magnification="filter", **setting.options)`` as float64 RGBA."""
+    res = render(scene, setting.method, magnification="filter", **dict(setting.options, **extra))
+    return res.image.astype(np.float64)
+
+
+def supersampled(scene: Scene, factor: int, setting: Setting, **extra) -> np.ndarray:
+    """Render at ``factor`` x the resolution and box-downsample to the scene's resolution."""
+    cam = scene.camera
+    w, h = cam.resolution_x, cam.resolution_y
+    big = dataclasses.replace(scene, camera=dataclasses.replace(cam, resolution_x=w * factor,
+                                                                resolution_y=h * factor))
+    img = render_image(big, setting, **extra)
+    return img.reshape(h, factor, w, factor, 4).mean(axis=(1, 3))
+
+
+def _crop(img: np.ndarray, crop) -> np.ndarray:
+    h, w = img.shape[:2]
+    x0, y0, x1, y1 = crop
+    return img[int(y0 * h):int(y1 * h), int(x0 * w):int(x1 * w)].copy()
+
+
+def _rgb(img):
+    return img[..., :3]
+
+
+def _finite(d: dict) -> dict:
+    """JSON-safe copy: NaN and inf become None."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, float) and not np.isfinite(v):
+            out[k] = None
+        else:
+            out[k] = v
+    return out
+
+
+def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_modes=()) -> tuple:
+    """Measure every setting on one scene; returns ``(scene_results, images)`` where
+    *images* maps labels to crops (for the plots) and keeps the full images needed by the
+    Cycles section under ``"_full"``."""
+    scene = bench_scene(bs.name, config.resolution)
+    fp = pixel_footprints(scene)
+    mask = fp.mask()
+    if not mask.any():
+        raise RuntimeError(f"bench scene {bs.name!r} covers no pixel at {config.resolution}")
+    extent = footprint_extent_texels(fp, scene)
+    far = fp.scatter(extent >= bs.far_texels, False).astype(bool)
+    covered = int(mask.sum())
+    t0 = time.perf_counter()
+    truth_quad = render_image(fresh_scene(scene), EXACT, jacobian="quad")
+    quad_seconds = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    truth_par = render_image(fresh_scene(scene), EXACT)
+    par_seconds = time.perf_counter() - t0
+    progress.step(f"{bs.name}: ground truths")
+    mask = mask & (truth_quad[..., 3] > 0)
+    tex = next(m.image.texture for m in scene.materials if m.image is not None)
+    result = {
+        "name": bs.name, "resolution": list(config.resolution), "pixels": int(config.resolution[0] * config.resolution[1]),
+        "pixels_covered": covered, "far_texels": bs.far_texels, "far_pixels": int((mask & far).sum()),
+        "texture": {"name": tex.name, "shape": list(tex.shape), "wrap": tex.wrap},
+        "footprint_texels": {q: float(np.percentile(extent, p)) for q, p in
+                             (("p10", 10), ("median", 50), ("p90", 90), ("p99", 99), ("max", 100))},
+        "truth": {"quad_seconds": quad_seconds, "parallelogram_seconds": par_seconds,
+                  "linearisation": _finite(image_errors(_rgb(truth_par), _rgb(truth_quad), mask, far))},
+        "runs": [],
+    }
+    images = {"truth (quad)": _crop(truth_quad, bs.crop), "_full": {}}
+    megapixels = covered / 1e6
+    for setting in list(config.settings) + [EXACT]:
+        timing = time_runs(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene),
+                           repeats=config.repeats)
+        img = timing["result"]
+        peak = peak_memory(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene))
+        row = dict(setting.to_dict(), kind="parasat", times=timing["times"], seconds=timing["median"],
+                   ms_per_mpx=timing["median"] * 1e3 / megapixels, peak_mib=peak,
+                   vs_quad=_finite(image_errors(_rgb(img), _rgb(truth_quad), mask, far)),
+                   vs_parallelogram=_finite(image_errors(_rgb(img), _rgb(truth_par), mask, far)))
+        result["runs"].append(row)
+        images[setting.label] = _crop(img, bs.crop)
+        images["_full"][setting.label] = img
+        progress.step(f"{bs.name}: {setting.label}")
+    if oiio_modes:
+        result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truth_quad, truth_par, mask, far, megapixels,
+                                         bs, images, workdir, progress))
+    parasat_rows = [r for r in result["runs"] if r["kind"] == "parasat"]
+    front = pareto_front([r["ms_per_mpx"] for r in parasat_rows], [r["vs_quad"]["rmse"] for r in parasat_rows])
+    result["pareto"] = [parasat_rows[i]["label"] for i in front]
+    images["_truth_quad"] = truth_quad
+    images["_mask"] = mask
+    images["_far"] = far
+    return result, images
+
+
+def _oiio_rows(scene, fp, modes, truth_quad, truth_par, mask, far, megapixels, bs, images, workdir, progress):
+    """OpenImageIO TextureSystem on the renderer's own footprints, shaded like the render."""
+    from .oiio import oiio_filter_footprints
+
+    shade = render_image(white_scene(scene), Setting("point", "point"))[..., :3]
+    rows = []
+    for mode in modes:
+        img = np.zeros(truth_quad.shape)
+        info_all = []
+        t_total = 0.0
+        for m, mat in enumerate(scene.materials):
+            sel = fp.material == m
+            if mat.image is None or not sel.any():
+                continue
+            sub = fp.select(sel)
+            values, info = oiio_filter_footprints(mat.image.texture, sub.uv, sub.jacobian, workdir=workdir, mode=mode)
+            values = np.asarray(values, dtype=np.float64)
+            rgb = np.repeat(values[:, :1], 3, axis=1) if values.shape[1] < 3 else values[:, :3]
+            img[sub.rows, sub.cols, :3] = rgb * shade[sub.rows, sub.cols]
+            img[sub.rows, sub.cols, 3] = 1.0
+            t_total += float(info["seconds"])
+            info_all.append(info)
+        label = f"oiio ({mode})"
+        rows.append({"label": label, "method": "oiio", "options": {"mode": mode}, "kind": "oiio",
+                     "times": [t_total], "seconds": t_total, "ms_per_mpx": t_total * 1e3 / megapixels,
+                     "peak_mib": None, "info": info_all,
+                     "vs_quad": _finite(image_errors(_rgb(img), _rgb(truth_quad), mask, far)),
+                     "vs_parallelogram": _finite(image_errors(_rgb(img), _rgb(truth_par), mask, far))})
+        images[label] = _crop(img, bs.crop)
+        progress.step(f"{bs.name}: {label}")
+    return rows
+
+
+# ---------------------------------------------------------------------------- Cycles
+def run_cycles(config: BenchConfig, scene_result: dict, scene_images: dict, progress: Progress, *,
+               script: str, python: str, workdir: str) -> dict:
+    """The Cycles series on ``config.cycles_scene`` and the equal-error comparison."""
+    from .cycles import render_cycles_series
+
+    bs = next(s for s in config.scenes if s.name == config.cycles_scene)
+    scene = bench_scene(bs.name, config.resolution)
+    n_renders = len(config.cycles_samples) * config.cycles_repeats + 1
+
+    def cb(done, total):
+        progress.step(f"cycles {done}/{total}", n=0)
+
+    series = render_cycles_series(scene, list(config.cycles_samples), script=script, python=python,
+                                  repeats=config.cycles_repeats, workdir=workdir, progress=cb)
+    progress.step("cycles series", n=n_renders)
+    s = config.screen_truth_factor
+    t0 = time.perf_counter()
+    screen = supersampled(fresh_scene(scene), s, EXACT, jacobian="quad")
+    screen_seconds = time.perf_counter() - t0
+    half = supersampled(fresh_scene(scene), max(1, s // 2), EXACT, jacobian="quad")
+    progress.step("screen-space truth")
+    top = series["images"][max(series["images"])]
+    mask = (screen[..., 3] > 1 - 1e-9) & (top[..., 3] > 1 - 1e-3) & scene_images["_mask"]
+    far_region = scene_images.get("_far")
+    # O(1/S^2) convergence of the sub-pixel quads: the residual of T_S is about |T_S - T_S/2| / 3
+    residual = image_errors(_rgb(screen), _rgb(half), mask)["rmse"] / 3.0 if s > 1 else float("nan")
+    rows = []
+    for i, n in enumerate(series["samples"]):
+        times = [float(t) for t in series["times"][i]]
+        img = series["images"][n]
+        rows.append({"samples": int(n), "times": times, "seconds": float(np.median(times)),
+                     "vs_screen": _finite(image_errors(_rgb(img), _rgb(screen), mask, far_region)),
+                     "vs_quad": _finite(image_errors(_rgb(img), _rgb(scene_images["_truth_quad"]), mask, far_region))})
+    cyc_err = [r["vs_screen"]["rmse"] for r in rows]
+    cyc_samples = [r["samples"] for r in rows]
+    cyc_seconds = [r["seconds"] for r in rows]
+    parasat = []
+    for run in scene_result["runs"]:
+        if run["kind"] != "parasat":
+            continue
+        img = scene_images["_full"][run["label"]]
+        parasat.append(_equal_error_row(run["label"], run["seconds"], run["times"], img, screen, mask,
+                                        cyc_err, cyc_samples, cyc_seconds, far_region))
+    # supersampled msat: what a user gets by raising the resolution
+    for factor in (2,):
+        setting = next((st for st in config.settings if st.label.endswith("default")), None)
+        if setting is None:
+            continue
+        t = time_runs(lambda sc: supersampled(sc, factor, setting), setup=lambda: fresh_scene(scene),
+                      repeats=config.repeats)
+        parasat.append(_equal_error_row(f"{setting.label}, {factor}x{factor} supersampled", t["median"], t["times"],
+                                        t["result"], screen, mask, cyc_err, cyc_samples, cyc_seconds, far_region))
+        progress.step(f"supersampled {factor}x{factor}")
+    return {"available": True, "scene": bs.name, "resolution": list(config.resolution),
+            "blender_version": series.get("blender_version"), "threads": series.get("threads"),
+            "device": series.get("device"), "command": series.get("command"),
+            "screen_truth": {"factor": s, "seconds": screen_seconds, "residual_rmse_estimate": residual},
+            "pixels_compared": int(mask.sum()), "series": rows, "parasat": parasat}
+
+
+def _equal_error_row(label, seconds, times, img, screen, mask, cyc_err, cyc_samples, cyc_seconds, far):
+    err = image_errors(_rgb(img), _rgb(screen), mask, far)
+    by_samples = equal_error(cyc_err, cyc_samples, err["rmse"])
+    by_seconds = equal_error(cyc_err, cyc_seconds, err["rmse"])
+    speedup = by_seconds["cost"] / seconds if by_seconds["cost"] is not None else None
+    return {"label": label, "seconds": seconds, "times": [float(t) for t in times], "vs_screen": _finite(err),
+            "cycles_samples_equal_error": by_samples["cost"], "cycles_seconds_equal_error": by_seconds["cost"],
+            "equal_error_status": by_seconds["status"], "speedup": speedup}
+
+
+# ---------------------------------------------------------------------------- all
+def count_steps(config: BenchConfig, oiio_modes, cycles: bool, scaling: bool) -> int:
+    """Progress steps of a run (for the bar's total)."""
+    from .scaling import FOOTPRINT_SWEEP_METHODS
+
+    n = len(config.scenes) * (1 + len(config.settings) + 1 + len(oiio_modes))
+    if cycles:
+        n += len(config.cycles_samples) * config.cycles_repeats + 1 + 1 + 1
+    if scaling:
+        n += 2 * len(config.pixel_sizes) + len(config.texture_sizes) + len(config.sub_values)
+        n += len(FOOTPRINT_SWEEP_METHODS) * len(config.footprint_sizes)
+    return n
+
+
+def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycles_python: Optional[str] = None,
+              use_cycles: bool = True, use_oiio: bool = True, use_scaling: bool = True, progress: bool = True,
+              log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr), argv=None) -> tuple:
+    """Run the whole benchmark; returns ``(results, images)``.
+
+    Parameters
+    ----------
+    config : BenchConfig
+    cycles_script : path of ``blender_scripts/bench_cycles.py`` (Cycles is skipped, with
+        the reason recorded, when None, missing, or its Python has no ``bpy``).
+    cycles_python : the Python with ``bpy`` (or a ``blender`` binary); default this interpreter.
+    use_cycles, use_oiio, use_scaling : switch sections off.
+    progress : show a progress bar on stderr.
+    log : where one-line notes (skipped sections) go.
+
+    Returns
+    -------
+    results : dict, JSON-ready (see the module docstring).
+    images : dict, per scene label -> crop arrays (for the plots).
+    """
+    from . import oiio as oiio_mod
+    from .cycles import cycles_python_available
+
+    started = time.time()
+    python = cycles_python or sys.executable
+    cycles_reason = None
+    if not use_cycles or config.cycles_scene is None:
+        cycles_reason = "switched off (--no-cycles)"
+    elif not cycles_script or not os.path.isfile(cycles_script):
+        cycles_reason = f"Cycles runner script not found ({cycles_script!r}); pass --cycles-script"
+    else:
+        ok, info = cycles_python_available(python)
+        if not ok:
+            cycles_reason = f"no bpy in {python}: {info}"
+    oiio_version = oiio_mod.oiio_version() if use_oiio else None
+    oiio_modes = tuple(config.oiio_modes) if oiio_version else ()
+    oiio_reason = None if oiio_version else ("switched off (--no-oiio)" if not use_oiio else
+                                             "OpenImageIO not importable (pip install openimageio)")
+    for reason, what in ((cycles_reason, "Cycles"), (oiio_reason, "OpenImageIO")):
+        if reason:
+            log(f"parasat bench: {what} skipped: {reason}")
+    bar = Progress(count_steps(config, oiio_modes, cycles_reason is None, use_scaling), enabled=progress)
+    results = {"schema": SCHEMA, "command": list(argv) if argv is not None else None,
+               "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
+               "machine": machine_info(), "config": config.to_dict(), "scenes": []}
+    images: Dict[str, dict] = {}
+    try:
+        with tempfile.TemporaryDirectory(prefix="parasat-bench-") as workdir:
+            for bs in config.scenes:
+                res, imgs = run_scene(bs, config, bar, workdir, oiio_modes)
+                results["scenes"].append(res)
+                images[bs.name] = imgs
+            results["oiio"] = {"available": bool(oiio_version), "version": oiio_version, "reason": oiio_reason,
+                               "modes": list(oiio_modes)}
+            if cycles_reason is None:
+                sr = next(r for r in results["scenes"] if r["name"] == config.cycles_scene)
+                results["cycles"] = run_cycles(config, sr, images[config.cycles_scene], bar, script=cycles_script,
+                                               python=python, workdir=workdir)
+            else:
+                results["cycles"] = {"available": False, "reason": cycles_reason}
+            if use_scaling:
+                results["scaling"] = run_scaling(config, bar)
+            else:
+                results["scaling"] = None
+    finally:
+        bar.close()
+    for imgs in images.values():  # full images were only needed for the Cycles section
+        imgs.pop("_full", None)
+        imgs.pop("_truth_quad", None)
+        imgs.pop("_mask", None)
+        imgs.pop("_far", None)
+    results["finished"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    results["seconds"] = time.time() - started
+    return results, images
+
+
+def run_scaling(config: BenchConfig, bar: Progress) -> dict:
+    """The four sweeps of :mod:`parasat.bench.scaling`."""
+    from . import scaling
+
+    default = next((s for s in config.settings if s.label.endswith("default")), Setting("msat", "msat"))
+
+    def render_at(size, method, options):
+        return render_image(fresh_scene(bench_scene("checker-plane", (size, size))), Setting(method, method, options))
+
+    def tick(what):
+        return lambda: bar.step(what)
+
+    out = {"pixels": scaling.sweep_pixels(config.pixel_sizes, render_at,
+                                          [("sat", "sat", {}), (default.label, "msat", dict(default.options))],
+                                          config.sweep_repeats, tick("scaling: pixels"))}
+    out["texture_size"] = scaling.sweep_texture_size(config.texture_sizes, config.sweep_footprints,
+                                                     config.sweep_repeats, tick("scaling: texture size"))
+    out["sub"] = scaling.sweep_sub(config.sub_values, config.sweep_footprints, config.sweep_repeats,
+                                   tick=tick("scaling: Sub"))
+    out["footprint_size"] = scaling.sweep_footprint_size(config.footprint_sizes, config.sweep_footprints,
+                                                         config.sweep_repeats, tick=tick("scaling: footprint"))
+    return out

@@ -1,0 +1,191 @@
+"""parasat bench: the metrics on known inputs, and a --quick smoke run end to end.
+
+The smoke run goes through the user's entry point (``parasat bench``, in-process via
+``parasat.cli.main``) on tiny scenes and checks the JSON schema, that every method
+produced finite figures, and that the report and plots were written. No timing
+assertions: times are only checked to be finite and positive.
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from parasat.bench import metrics
+from parasat.bench.footprints import footprint_extent_texels, pixel_footprints
+from parasat.bench.run import fresh_scene, white_scene
+from parasat.cli import main
+from parasat.render import render
+from parasat.scenes import builtin
+
+HAVE_BPY = importlib.util.find_spec("bpy") is not None
+HAVE_OIIO = importlib.util.find_spec("OpenImageIO") is not None
+HAVE_MPL = importlib.util.find_spec("matplotlib") is not None
+
+
+# ----------------------------------------------------------------------------- metrics
+def test_image_errors_known_values():
+    truth = np.zeros((2, 2, 3))
+    img = truth.copy()
+    img[0, 0] = 0.1  # one pixel off by 0.1 in all three channels
+    mask = np.ones((2, 2), bool)
+    far = np.zeros((2, 2), bool)
+    far[0, 0] = True
+    e = metrics.image_errors(img, truth, mask, far)
+    assert e["rmse"] == pytest.approx(math.sqrt(0.01 * 3 / 12))
+    assert e["max_error"] == pytest.approx(0.1)
+    assert e["psnr_db"] == pytest.approx(-10 * math.log10(0.01 * 3 / 12))
+    assert e["far_rmse"] == pytest.approx(0.1) and e["far_pixels"] == 1
+    assert metrics.image_errors(truth, truth, mask)["psnr_db"] == math.inf
+    mask[:] = False
+    with pytest.raises(ValueError, match="no pixel"):
+        metrics.image_errors(img, truth, mask)
+    with pytest.raises(ValueError, match="agree"):
+        metrics.image_errors(img[:1], truth, np.ones((2, 2), bool))
+
+
+def test_pareto_front_drops_dominated_points():
+    cost = [1.0, 2.0, 3.0, 2.5, 10.0]
+    err = [0.5, 0.2, 0.1, 0.3, 0.1]
+    assert metrics.pareto_front(cost, err).tolist() == [0, 1, 2]
+    assert metrics.pareto_front([1.0, 1.0], [0.2, 0.1]).tolist() == [1]
+
+
+def test_fit_power_law_recovers_exponent():
+    x = np.array([1.0, 2.0, 4.0, 8.0])
+    fit = metrics.fit_power_law(x, 3.0 * x ** 1.5)
+    assert fit["exponent"] == pytest.approx(1.5) and fit["coefficient"] == pytest.approx(3.0)
+    assert fit["r2"] == pytest.approx(1.0)
+    assert math.isnan(metrics.fit_power_law([1.0], [2.0])["exponent"])
+
+
+def test_equal_error_interpolates_on_log_axes():
+    # error halves per 4x samples: reaching 0.25 from (1, 1.0), (16, 0.25) exactly at 16
+    r = metrics.equal_error([1.0, 0.5, 0.25], [1, 4, 16], 0.25)
+    assert r["status"] == "interpolated" and r["cost"] == pytest.approx(16.0)
+    r = metrics.equal_error([1.0, 0.5, 0.25], [1, 4, 16], math.sqrt(0.5))  # halfway in log error
+    assert r["cost"] == pytest.approx(2.0)
+    assert metrics.equal_error([1.0, 0.5], [1, 4], 0.1) == {"cost": None, "status": "not-reached"}
+    assert metrics.equal_error([1.0, 0.5], [1, 4], 2.0)["status"] == "below-first"
+
+
+# ----------------------------------------------------------------------------- footprints
+def test_pixel_footprints_match_render_coverage():
+    scene = builtin("checker-plane", (40, 30))
+    scene.film_transparent = True
+    fp = pixel_footprints(scene)
+    img = render(scene, "point").image
+    assert np.array_equal(fp.mask(), img[..., 3] > 0)
+    ext = footprint_extent_texels(fp, scene)
+    assert ext.shape == fp.rows.shape and np.all(ext > 0)
+    # far rows (near the horizon, higher y) have larger footprints than the bottom row
+    assert ext[fp.rows == fp.rows.max()].mean() > 10 * ext[fp.rows == 0].mean()
+
+
+def test_fresh_and_white_scenes():
+    scene = builtin("wood-cylinder", (24, 18))
+    render(scene, "sat")
+    tex = scene.materials[0].image.texture
+    assert "sat" in tex.tables_built
+    fresh = fresh_scene(scene).materials[0].image.texture
+    assert fresh.tables_built == [] and np.array_equal(fresh.pixels, tex.pixels)
+    white = white_scene(scene).materials[0].image.texture
+    assert np.all(white.pixels == 1.0) and white.shape == tex.shape
+
+
+# ----------------------------------------------------------------------------- CLI errors
+def test_bench_bad_arguments(tmp_path, capsys):
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    assert main(["bench", "--quick", "--out", str(a_file)]) == 2
+    assert "not a directory" in capsys.readouterr().err
+    assert main(["bench", "--quick", "--res", "2", "2", "--out", str(tmp_path / "o")]) == 2
+    assert "--res" in capsys.readouterr().err
+    assert main(["bench", "--quick", "--scenes", "nope", "--out", str(tmp_path / "o")]) == 2
+    assert "unknown bench scene" in capsys.readouterr().err
+    assert main(["bench", "--quick", "--repeats", "0", "--out", str(tmp_path / "o")]) == 2
+    assert main(["bench", "--quick", "--cycles-script", str(tmp_path / "missing.py"),
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "file not found" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "results.json").exists()
+
+
+# ----------------------------------------------------------------------------- smoke run
+def _finite_number(x):
+    return isinstance(x, (int, float)) and math.isfinite(x)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    argv = ["bench", "--quick", "--res", "32", "32", "--out", str(out), "--quiet", "--cycles-samples", "1", "16"]
+    assert main(argv) == 0
+    with open(out / "results.json", encoding="utf-8") as fh:
+        return out, json.load(fh)
+
+
+def test_quick_run_schema_and_finite_figures(quick_run):
+    out, res = quick_run
+    assert res["schema"] == "parasat-bench/1"
+    for key in ("machine", "config", "scenes", "cycles", "oiio", "scaling", "started", "finished", "seconds"):
+        assert key in res
+    assert res["config"]["quick"] is True
+    assert {s["name"] for s in res["scenes"]} == {"checker-plane", "wood-cylinder", "rock-terrain"}
+    for sc in res["scenes"]:
+        methods = {r["method"] for r in sc["runs"]}
+        assert {"point", "bilinear", "mipmap", "ewa", "sat", "msat", "exact"} <= methods
+        if HAVE_OIIO:
+            assert "oiio" in methods
+        assert sc["pixels_covered"] > 0 and _finite_number(sc["truth"]["linearisation"]["rmse"])
+        for r in sc["runs"]:
+            assert len(r["times"]) >= 1 and all(_finite_number(t) and t > 0 for t in r["times"])
+            assert _finite_number(r["seconds"]) and _finite_number(r["ms_per_mpx"])
+            for truth in ("vs_quad", "vs_parallelogram"):
+                for k in ("rmse", "max_error", "mean_error"):
+                    assert _finite_number(r[truth][k]), (sc["name"], r["label"], truth, k)
+            if r["kind"] == "parasat":
+                assert len(r["times"]) == res["config"]["repeats"] and r["peak_mib"] > 0
+        exact = next(r for r in sc["runs"] if r["label"] == "exact")
+        assert exact["vs_parallelogram"]["rmse"] < 1e-6  # exact *is* the parallelogram truth
+        point = next(r for r in sc["runs"] if r["label"] == "point")
+        assert point["vs_quad"]["rmse"] > exact["vs_quad"]["rmse"]
+        assert sc["pareto"] and "exact" in {r["label"] for r in sc["runs"]}
+
+
+def test_quick_run_cycles_and_scaling_sections(quick_run):
+    _, res = quick_run
+    cy = res["cycles"]
+    if HAVE_BPY:
+        assert cy["available"], cy.get("reason")
+        assert [r["samples"] for r in cy["series"]] == [1, 16]
+        for r in cy["series"]:
+            assert all(_finite_number(t) and t > 0 for t in r["times"])
+            assert _finite_number(r["vs_screen"]["rmse"])
+        assert cy["series"][1]["vs_screen"]["rmse"] < cy["series"][0]["vs_screen"]["rmse"]
+        assert cy["parasat"] and all(_finite_number(r["vs_screen"]["rmse"]) for r in cy["parasat"])
+    else:
+        assert cy["available"] is False and cy["reason"]
+    sc = res["scaling"]
+    for sweep in (sc["pixels"]["sat"], sc["texture_size"]["build"], sc["texture_size"]["query_msat"], sc["sub"]):
+        assert all(_finite_number(p["seconds"]) and p["seconds"] > 0 for p in sweep["points"])
+        assert _finite_number(sweep["fit"]["exponent"])
+    assert set(sc["footprint_size"]) >= {"sat", "msat", "exact"}
+
+
+def test_quick_run_report_and_plots(quick_run):
+    out, res = quick_run
+    report = (out / "REPORT.md").read_text(encoding="utf-8")
+    assert "Quick run" in report and "Recommended msat settings" in report
+    for sc in res["scenes"]:
+        assert f"Scene `{sc['name']}`" in report
+        for r in sc["runs"]:
+            assert f"| {r['label']} |" in report
+    if HAVE_MPL:
+        for name in ("error_vs_time.png", "scaling.png", "crops_checker-plane.png"):
+            data = (out / name).read_bytes()
+            assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000
+    assert not [f for f in os.listdir(out) if f.startswith(".tmp-")]
