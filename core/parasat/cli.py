@@ -266,8 +266,6 @@ def default_cycles_script():
 
 
 def _bench_command(args, argv) -> int:
-    import dataclasses
-
     from .bench import full_config, quick_config, run_bench
     from .bench.report import write_report
     from .scenes import NAMES

@@ -249,7 +249,7 @@ def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
         crop = plots.get(f"crops:{sc['name']}")
         if crop:
             lines += [f"![{sc['name']} crops]({crop})", "",
-                      f"Crops of the far region (sRGB), each method beside the quad truth.", ""]
+                      "Crops of the far region (sRGB), each method beside the quad truth.", ""]
     lines += _cycles_section(results.get("cycles"))
     if plots.get("cycles"):
         lines += [f"![Cycles against parasat]({plots['cycles']})", ""]

@@ -22,12 +22,12 @@ import os
 import sys
 import tempfile
 import time
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, Optional
 
 import numpy as np
 
 from ..render import render
-from ..scene import ImageTexture, Scene
+from ..scene import Scene
 from ..scenes import builtin
 from ..texture import Texture
 from .footprints import footprint_extent_texels, pixel_footprints

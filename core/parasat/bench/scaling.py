@@ -105,7 +105,6 @@ def sweep_texture_size(sizes: Sequence[int], n_footprints: int, repeats: int,
         for method, store in (("sat", q_sat), ("msat", q_msat)):
             t = time_runs(lambda _a: filter_footprints(tex, uv, jac, method), repeats=repeats)
             store.append(_point(size, t, footprints=n_footprints, us_per_footprint=t["median"] / n_footprints * 1e6))
-        del tex, table, tb, px
         if tick:
             tick()
     return {"build": {"points": build, "fit": _fit(build)},
