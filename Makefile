@@ -5,14 +5,14 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.parasat-installed
 
-.PHONY: test demo bench addon clean venv
+.PHONY: test demo bench bench-filters addon clean venv
 
 venv: $(STAMP)
 
 $(STAMP): core/pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q "numpy<2" -e "core[test,exr,progress,images]"
+	$(PIP) install -q "numpy<2" -e "core[test,exr,progress,images,plot,bench]"
 	touch $(STAMP)
 
 test: $(STAMP)
@@ -25,12 +25,17 @@ $(BPY_STAMP): $(STAMP)
 	touch $(BPY_STAMP)
 test: $(BPY_STAMP)
 
-# Benchmarks (not part of `make test`): filters on random footprints, then parasat against Cycles
-# side by side (pip bpy, in-process; several minutes). BENCH_CYCLES_ARGS=--quick for a smoke run.
-BENCH_CYCLES_ARGS ?=
+# Benchmark (not part of `make test`): `parasat bench` renders the bench scenes with every method
+# and setting, against exact ground truths, OpenImageIO and Cycles (pip bpy, in a subprocess), sweeps
+# how cost grows, and writes bench/results.json, bench/REPORT.md and bench/*.png (about 25 minutes on
+# 2 cores). BENCH_ARGS=--quick for the 2-minute smoke subset. `make bench-filters` is the filter-level
+# micro-benchmark against the bare-gather bound (random footprints, 1 Mpx).
+BENCH_ARGS ?=
 bench: $(STAMP) $(BPY_STAMP)
+	$(VENV)/bin/parasat bench --out bench $(BENCH_ARGS)
+
+bench-filters: $(STAMP)
 	$(PY) tests/bench/bench_filters.py
-	$(PY) tests/bench/bench_vs_cycles.py $(BENCH_CYCLES_ARGS)
 
 demo: $(STAMP)
 	mkdir -p out
