@@ -79,7 +79,7 @@ def test_integer_textures_are_stored_unscaled(tmp_path, dtype, top):
     px = np.random.default_rng(1).integers(0, top, (6, 9, 3)).astype(dtype)
     tex = Texture(px, "repeat")
     uv, i, j = texel_centres(6, 9)
-    vals, _ = bo.oiio_filter_footprints(tex, uv, tiny_jacobians(len(i)), mode="closest-aniso64", workdir=tmp_path)
+    vals, _ = bo.oiio_filter_footprints(tex, uv, tiny_jacobians(len(i)), mode="closest", workdir=tmp_path)
     np.testing.assert_array_equal(vals, px[i, j].astype(np.float64))
 
 
@@ -89,7 +89,7 @@ def test_closest_lookups_at_texel_centres_return_the_texel(channels):
     px = rng.random((13, 21, channels))
     tex = Texture(px, "repeat")
     uv, i, j = texel_centres(13, 21)
-    vals, info = bo.oiio_filter_footprints(tex, uv, tiny_jacobians(len(i)), mode="closest-aniso64")
+    vals, info = bo.oiio_filter_footprints(tex, uv, tiny_jacobians(len(i)), mode="closest")
     assert vals.shape == (13 * 21, channels) and vals.dtype == np.float64
     np.testing.assert_array_equal(vals, px[i, j].astype(np.float32))
     assert info["lookups"] == 13 * 21
@@ -101,7 +101,7 @@ def test_orientation_with_an_asymmetric_texture():
     px[1, 5] = 1.0
     tex = Texture(px, "clip")
     uv = np.array([[5.5 / 12, 1.5 / 8], [5.5 / 12, 6.5 / 8], [6.5 / 12, 1.5 / 8]])
-    for mode in ("closest-aniso64", "box-aniso64"):
+    for mode in ("closest", "box"):
         vals, _ = bo.oiio_filter_footprints(tex, uv, tiny_jacobians(3), mode=mode)
         np.testing.assert_allclose(vals[:, 0], [1.0, 0.0, 0.0], atol=1e-5)
 
@@ -139,7 +139,7 @@ def test_wrap_modes_outside_the_unit_square():
     }
     for wrap, exp in expected.items():
         tex = Texture(px, wrap)
-        vals, info = bo.oiio_filter_footprints(tex, uv, tiny_jacobians(4), mode="closest-aniso64")
+        vals, info = bo.oiio_filter_footprints(tex, uv, tiny_jacobians(4), mode="closest")
         np.testing.assert_array_equal(vals, np.array(exp, dtype=np.float32), err_msg=wrap)
         assert info["options"]["swrap"] == info["options"]["twrap"] == bo._WRAP_MEMBER[bo.WRAP_TO_OIIO[wrap]]
         # parasat's own point filter agrees on every wrap mode
@@ -159,7 +159,7 @@ def test_periodic_and_black_differ_at_the_border():
     tex_c = Texture(np.full((32, 32), 2.0), "clip")
     uv = np.array([[0.0, 0.5], [0.0, 0.0], [0.5, 1.0]])
     J = np.tile(np.eye(2) * 8 / 32, (3, 1, 1))
-    for mode in ("default", "box-aniso64"):
+    for mode in ("default", "box"):
         vr, _ = bo.oiio_filter_footprints(tex_r, uv, J, mode=mode)
         vc, _ = bo.oiio_filter_footprints(tex_c, uv, J, mode=mode)
         np.testing.assert_allclose(vr[:, 0], 2.0, atol=1e-5)
@@ -180,8 +180,8 @@ def test_constant_texture_under_big_anisotropic_footprints(wrap):
 def test_strongly_minified_checker_averages_one_half():
     # 3-texel squares (period 6) on a 96x90 texture (non power of two: odd MIP levels
     # are resampled bilinearly by OIIO), near-isotropic footprints 30-90 texels wide,
-    # i.e. spanning 5-15 periods. Measured max |value - 0.5|: default and box-aniso64
-    # 0.012, closest-aniso64 0.017; the exact box average itself deviates by up to
+    # i.e. spanning 5-15 periods. Measured max |value - 0.5|: default and box
+    # 0.012, closest 0.017; the exact box average itself deviates by up to
     # 0.023 (partial periods). Tolerance: max 0.03, mean 0.005 (a filter that did not
     # average would be off by 0.5).
     h, w = 90, 96
@@ -204,11 +204,11 @@ def test_strongly_minified_checker_averages_one_half():
 def test_error_against_exact_on_random_footprints():
     # 64x48 uniform noise, 2000 footprints 1-16 texels, anisotropy up to 8, rotated and
     # sheared. Measured RMSE against "exact" (2 textures x 3 footprint seeds): default
-    # 0.062-0.065, box-aniso64 0.046-0.047, closest-aniso64 0.071-0.073; max error
+    # 0.062-0.065, box 0.046-0.047, closest 0.071-0.073; max error
     # 0.45 / 0.38 / 0.62. Bounds: RMSE < 0.1, max < 0.8. For scale: point sampling
     # gives RMSE 0.25 and the texture mean 0.12 on these footprints, so an unfiltered
     # lookup fails; footprints mirrored in v (dt with the wrong sign) measured
-    # 0.069-0.074 with box-aniso64, at least 1.45x the right sign (asserted: 1.2x).
+    # 0.069-0.074 with box, at least 1.45x the right sign (asserted: 1.2x).
     rng = np.random.default_rng(3)
     tex = Texture(rng.random((48, 64, 3)), "repeat")
     uv, J = random_footprints(2000, (64, 48), lo=1, hi=16, amax=8, seed=0)
@@ -222,20 +222,20 @@ def test_error_against_exact_on_random_footprints():
         assert rmse[mode] < 0.1, (mode, rmse[mode])
         assert np.abs(err).max() < 0.8, mode
     # mirroring the footprints in v (the wrong sign for dt) must do worse than the right sign
-    mirrored, _ = bo.oiio_filter_footprints(tex, uv, J * np.array([1.0, -1.0])[None, :, None], mode="box-aniso64")
-    assert np.sqrt(np.mean((mirrored - exact) ** 2)) > 1.2 * rmse["box-aniso64"]
+    mirrored, _ = bo.oiio_filter_footprints(tex, uv, J * np.array([1.0, -1.0])[None, :, None], mode="box")
+    assert np.sqrt(np.mean((mirrored - exact) ** 2)) > 1.2 * rmse["box"]
 
 
 def test_info_schema_and_progress(tmp_path):
     tex = Texture(np.random.default_rng(4).random((16, 16, 3)), "extend")
     uv, J = random_footprints(10000, (16, 16), lo=0.5, hi=8, amax=4, seed=4)
     calls = []
-    vals, info = bo.oiio_filter_footprints(tex, uv, J, workdir=tmp_path, mode="box-aniso64",
+    vals, info = bo.oiio_filter_footprints(tex, uv, J, workdir=tmp_path, mode="box",
                                            progress=lambda done, total: calls.append((done, total)))
     assert calls == [(4096, 10000), (8192, 10000), (10000, 10000)]
     assert set(info) >= {"oiio_version", "mode", "options", "lookups", "seconds", "us_per_lookup",
                          "texture_file_seconds"}
-    assert info["mode"] == "box-aniso64" and info["lookups"] == 10000
+    assert info["mode"] == "box" and info["lookups"] == 10000
     assert info["options"]["interpmode"] == "Bilinear" and info["options"]["anisotropic"] == 64
     assert info["options"]["mipmode"] == "Aniso" and info["options"]["swrap"] == "Clamp"
     assert info["seconds"] > 0 and info["texture_file_seconds"] > 0

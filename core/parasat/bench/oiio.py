@@ -52,7 +52,7 @@ Behaviour of OIIO 3.0 worth knowing when reading its errors (measured):
 * ``Closest`` rounds a probe lying exactly on a texel edge to the lower texel, so
   a footprint centred on the border of a ``black``-wrapped texture reads the
   outside (0).
-* ``"default"`` and ``"box-aniso64"`` agree to about 1e-3 once the footprint's
+* ``"default"`` and ``"box"`` agree to about 1e-3 once the footprint's
   minor axis exceeds about 3 texels and its anisotropy is at most 32
   (SmartBicubic is bilinear off the finest MIP level); they differ on magnified
   and finest-level lookups and beyond 32:1. ``conservative_filter`` only affects
@@ -93,22 +93,24 @@ _WRAP_MEMBER = {"periodic": "Periodic", "clamp": "Clamp", "black": "Black", "mir
 #:     finest level and when magnifying, bilinear otherwise), ``anisotropic = 32``
 #:     (at most 63 probes along the major axis), ``conservative_filter = True``,
 #:     ``swidth = twidth = 1``, no blur. What a renderer using OIIO gets by default.
-#: ``"box-aniso64"``
+#: ``"box"``
 #:     The best-effort box-like setting: ``mipmode = Aniso`` (explicitly),
 #:     ``interpmode = Bilinear`` (bilinear reconstruction within a level, the
 #:     closest OIIO has to the box of the piecewise-constant texture that still
 #:     filters, whereas ``Closest`` point-samples the MIP levels and aliases) and
 #:     ``anisotropic = 64`` (up to 127 probes, so footprints up to 64:1 keep their
-#:     minor axis sharp instead of being widened).
-#: ``"closest-aniso64"``
-#:     As ``"box-aniso64"`` but ``interpmode = Closest``: each probe returns the
+#:     minor axis sharp instead of being widened). The name states the intent:
+#:     OIIO still weights its probes by a Gaussian along the major axis, it has
+#:     no box filter. Measured closest to parasat's ``"exact"`` of the three.
+#: ``"closest"``
+#:     As ``"box"`` but ``interpmode = Closest``: each probe returns the
 #:     nearest texel of its MIP level (the piecewise-constant reconstruction
 #:     parasat integrates, but point-sampled). Magnified lookups at texel centres
 #:     return the texel exactly, which the tests use to check orientation.
 MODES = {
     "default": {},
-    "box-aniso64": {"mipmode": "Aniso", "interpmode": "Bilinear", "anisotropic": 64},
-    "closest-aniso64": {"mipmode": "Aniso", "interpmode": "Closest", "anisotropic": 64},
+    "box": {"mipmode": "Aniso", "interpmode": "Bilinear", "anisotropic": 64},
+    "closest": {"mipmode": "Aniso", "interpmode": "Closest", "anisotropic": 64},
 }
 
 #: How often ``progress(done, total)`` is called, in lookups.
@@ -309,7 +311,7 @@ def oiio_filter_footprints(texture, uv, jacobian, *, workdir=None, mode: str = "
     workdir : str or os.PathLike, optional
         Directory for the texture file (kept there). Default: a temporary
         directory removed afterwards.
-    mode : {"default", "box-aniso64", "closest-aniso64"}
+    mode : {"default", "box", "closest"}
         The ``TextureOpt`` settings; see :data:`MODES` for exactly what each sets.
     progress : callable, optional
         ``progress(done, total)`` every 4096 lookups and once at the end.
