@@ -9,6 +9,14 @@
   noise, fine grain streaks, colour variation; periodic, so it repeats seamlessly)
   on a half cylinder 40 m long receding from the camera; DIFFUSE material lit by a
   sun, Linear interpolation (bilinear when magnified).
+* ``"rock-terrain"``: rolling hills receding to the horizon, a smooth heightfield
+  (96 x 96 quads, 420 m deep, rising to about 65 m at the far edge, smooth per-corner
+  normals) under a 1024 x 1024 procedural ground texture (:func:`ground_texture`:
+  soil with pebbles, cracked stratified rock, grass, per-texel grain) repeated 52.5
+  times along the depth, so the foreground is about one texel per pixel and the far
+  hills are minified by thousands of texels per pixel; camera 2.4 m above the ground
+  with a band of sky; DIFFUSE lit by a sun, Closest interpolation. Point sampling
+  turns the distance into noise.
 """
 from __future__ import annotations
 
@@ -20,7 +28,7 @@ from ..imageio import srgb_to_linear
 from ..scene import Camera, ImageTexture, Light, Material, Mesh, Scene
 from ..texture import Texture
 
-NAMES = ("checker-plane", "wood-cylinder")
+NAMES = ("checker-plane", "wood-cylinder", "rock-terrain")
 
 
 def _rot_x(deg: float) -> np.ndarray:
@@ -150,6 +158,240 @@ def wood_cylinder(resolution: Optional[Tuple[int, int]] = None) -> Scene:
                  world_color=np.array([0.05, 0.05, 0.06]), name="wood-cylinder")
 
 
+def _smoothstep(edge0: float, edge1: float, x) -> np.ndarray:
+    """Hermite step: 0 below *edge0*, 1 above *edge1* (either order), smooth between."""
+    t = np.clip((np.asarray(x, dtype=np.float64) - edge0) / (edge1 - edge0), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _noise_weights(size: int, cells: int) -> np.ndarray:
+    """(size, cells) interpolation matrix of :func:`_periodic_noise` along one axis:
+    row i holds the smoothstep weights of texel i on its two (wrapped) lattice points."""
+    t = np.arange(size) / size * cells
+    i = np.floor(t).astype(np.int64)
+    s = t - i
+    s = s * s * (3.0 - 2.0 * s)
+    w = np.zeros((size, cells))
+    rows = np.arange(size)
+    np.add.at(w, (rows, i % cells), 1.0 - s)
+    np.add.at(w, (rows, (i + 1) % cells), s)
+    return w
+
+
+def _fbm(rng, size: int, base: int, octaves: int, gain: float = 0.5) -> np.ndarray:
+    """Fractal sum of :func:`_periodic_noise` octaves with ``base * 2**o`` square cells
+    (capped at *size*) and amplitudes ``gain**o``, normalised to [0, 1]; periodic.
+
+    Value noise is separable (``W_y @ lattice @ W_x.T``), so all octaves come from one
+    pair of matrix products over block-diagonal lattices: the same values as summing
+    ``_periodic_noise`` calls that draw their lattices in the same order, much faster.
+    """
+    cells = [min(base * 2 ** o, size) for o in range(octaves)]
+    amps = np.array([gain ** o for o in range(octaves)])
+    amps = amps / amps.sum()
+    w = np.concatenate([_noise_weights(size, c) for c in cells], axis=1)
+    block = np.zeros((w.shape[1], w.shape[1]))
+    k = 0
+    for c, a in zip(cells, amps):
+        block[k:k + c, k:k + c] = rng.random((c, c)) * a
+        k += c
+    return w @ block @ w.T
+
+
+def _standardise(x: np.ndarray) -> np.ndarray:
+    """Zero mean, unit standard deviation."""
+    return (x - x.mean()) / x.std()
+
+
+def _periodic_cells(rng, size: int, n: int, warp=None):
+    """Periodic cellular (Worley) noise on a ``size`` x ``size`` grid: one random
+    feature point in each of ``n`` x ``n`` cells, coordinates optionally displaced by
+    ``warp = (dv, du)`` (arrays in texture units, periodic themselves).
+
+    Returns ``(f1, f2, cell)``: distances to the nearest and second-nearest feature
+    point in cell units (float64) and the flat index of the nearest point's cell
+    (int). Float32 inside for speed (the result is a texture pattern, not geometry).
+    """
+    jit = rng.random((2, n * n)).astype(np.float32)
+    t = ((np.arange(size) + 0.5) / size * n).astype(np.float32)
+    y = np.broadcast_to(t[:, None], (size, size))
+    x = np.broadcast_to(t[None, :], (size, size))
+    if warp is not None:
+        y = y + (warp[0] * n).astype(np.float32)
+        x = x + (warp[1] * n).astype(np.float32)
+    cy, cx = np.floor(y), np.floor(x)
+    fy, fx = y - cy, x - cx
+    cy, cx = cy.astype(np.int64), cx.astype(np.int64)
+    f1 = np.full((size, size), np.inf, dtype=np.float32)
+    f2 = f1.copy()
+    cell = np.zeros((size, size), dtype=np.int64)
+    for dy in (-1, 0, 1):
+        row = ((cy + dy) % n) * n
+        for dx in (-1, 0, 1):
+            k = row + (cx + dx) % n
+            d = (np.float32(dy) + jit[0].take(k) - fy) ** 2 + (np.float32(dx) + jit[1].take(k) - fx) ** 2
+            cell = np.where(d < f1, k, cell)
+            f2 = np.minimum(f2, np.maximum(f1, d))
+            f1 = np.minimum(f1, d)
+    return np.sqrt(f1).astype(np.float64), np.sqrt(f2).astype(np.float64), cell
+
+
+def _periodic_disks(rng, size: int, n: int, coverage: float, shift: float = 0.0):
+    """At most one disk per cell of an ``n`` x ``n`` grid (shifted by *shift* cells),
+    random radius 0.18..0.45 cells, kept with probability *coverage*, never crossing
+    its cell. Returns ``(inside, rho, cell)``: the mask, distance to the disk centre
+    over its radius, and the flat cell index, each (size, size); periodic."""
+    r = 0.18 + 0.27 * rng.random(n * n)
+    cy = r + (1.0 - 2.0 * r) * rng.random(n * n)
+    cx = r + (1.0 - 2.0 * r) * rng.random(n * n)
+    keep = rng.random(n * n) < coverage
+    t = (np.arange(size) + 0.5) / size * n + shift
+    ti = np.floor(t).astype(np.int64)
+    k = (ti[:, None] % n) * n + (ti[None, :] % n)
+    frac = t - ti
+    rho = np.hypot(frac[:, None] - cy[k], frac[None, :] - cx[k]) / r[k]
+    return (rho < 1.0) & keep[k], rho, k
+
+
+def ground_texture(size: int = 1024, seed: int = 11) -> np.ndarray:
+    """Procedural natural ground, linear RGB float64 (size, size, 3), periodic in u and v.
+
+    Large fractal-noise patches of three materials: bare soil (two browns mottled by
+    fractal noise, strewn with pebbles: shaded disks of grey-brown stone on two
+    offset grids), cracked rock (grey, warped strata bands, dark cracks along the
+    edges of warped Voronoi cells, per-slab tone) and grass (green to dry yellow,
+    blade-scale noise of two texels). Every texel carries +-20 % white-noise grain,
+    so the texture has energy up to the Nyquist frequency (point sampling a minified
+    copy aliases strongly). Built in sRGB and decoded to linear. Deterministic for a
+    given *seed*; *size* should be a multiple of 8 (texel scales: pebbles about
+    ``size / 50``, rock slabs ``size / 10``, patches ``size / 3``).
+    """
+    if int(size) != size or size < 16:
+        raise ValueError(f"ground_texture size must be an integer >= 16, got {size!r}")
+    size = int(size)
+    rng = np.random.default_rng(seed)
+    u = (np.arange(size) + 0.5) / size
+    rock = _smoothstep(0.25, 0.55, _standardise(_fbm(rng, size, 3, 5)))
+    grass = _smoothstep(-0.15, 0.35, _standardise(_fbm(rng, size, 4, 5))) * (1.0 - rock)
+    soil = 1.0 - rock - grass
+    detail = _fbm(rng, size, 16, 4)
+    fine = _fbm(rng, size, 64, 3)
+    grain = 0.8 + 0.4 * rng.random((size, size))
+    # The colour is a weighted sum of basis colours (sRGB): one scalar weight field per
+    # basis colour (material share x mix fraction x brightness).
+    basis, weights = [], []
+
+    def add(colour, weight):
+        basis.append(colour)
+        weights.append(weight)
+
+    # soil: two browns; pebbles (shaded stone disks) on two offset grids cover it
+    ground = soil * grain
+    bare, stones = ground, []
+    for n, cover, shift in ((max(size // 26, 2), 0.45, 0.0), (max(size // 15, 2), 0.4, 0.37)):
+        inside, rho, k = _periodic_disks(rng, size, n, cover, shift)
+        tone, hue = rng.random(n * n), rng.random(n * n)
+        m = inside * _smoothstep(1.0, 0.8, rho)
+        shade = (0.35 + 0.45 * tone[k]) * (0.5 + 0.6 * np.sqrt(np.clip(1.0 - rho * rho, 0.0, 1.0)))
+        stones = [(w * (1.0 - m), h) for w, h in stones] + [(ground * m * shade, hue[k])]
+        bare = bare * (1.0 - m)
+    dark = _smoothstep(0.25, 0.75, detail)
+    add((0.47, 0.37, 0.27), bare * (1.0 - dark))
+    add((0.32, 0.24, 0.17), bare * dark)
+    add((0.62, 0.59, 0.54), sum(w * (1.0 - h) for w, h in stones))
+    add((0.56, 0.46, 0.37), sum(w * h for w, h in stones))
+    # rock: warped strata, slabs with their own tone, dark cracks between them, lichen
+    warp = (_fbm(rng, size, 4, 3) - 0.5) * 0.2, (_fbm(rng, size, 4, 3) - 0.5) * 0.2
+    vv, uu = u[:, None] + warp[0], u[None, :] + warp[1]
+    strata = 0.5 + 0.25 * np.sin(2 * np.pi * (2 * uu + 23 * vv)) * (0.4 + 1.2 * detail) \
+        + 0.25 * np.sin(2 * np.pi * (3 * uu + 71 * vv)) * (1.4 - 1.2 * fine)
+    f1, f2, slab = _periodic_cells(rng, size, 10, warp=warp)
+    crack = 1.0 - _smoothstep(0.0, 0.05, f2 - f1)
+    slab_tone = 0.8 + 0.35 * rng.random(100)
+    stone = rock * grain * (0.6 + 0.3 * strata + 0.3 * fine) * slab_tone[slab] * (1.0 - 0.8 * crack)
+    lichen = _smoothstep(0.62, 0.7, fine) * 0.6
+    add((0.55, 0.53, 0.49), stone * (1.0 - lichen))
+    add((0.60, 0.58, 0.32), stone * lichen)
+    # grass: green to dry, blade-scale noise (two texels)
+    blades = _periodic_noise(rng, size, (size // 2, size // 2))
+    dry = _smoothstep(0.2, 0.8, detail)
+    turf = grass * grain * (0.45 + 0.9 * blades * (0.7 + 0.6 * fine))
+    add((0.25, 0.35, 0.11), turf * (1.0 - dry))
+    add((0.48, 0.45, 0.24), turf * dry)
+    col = np.empty((size, size, 3))
+    for c in range(3):
+        col[..., c] = sum(w * b[c] for w, b in zip(weights, basis))
+    return srgb_to_linear(np.clip(col, 0.0, 1.0))
+
+def _terrain_height(x, y, depth: float, seed: int = 5):
+    """Height (m) of the rock-terrain heightfield at world (x, y) and its gradient.
+
+    A seeded sum of five plane waves (wavelengths 46..210 m, amplitude 7 % of the
+    wavelength, random directions and phases) under an envelope that grows from 0.06
+    at y = 0 to 1 at y = *depth* (gentle ground in front of the camera, hills behind),
+    plus a rise of 0.07 m per metre toward the horizon. *x*, *y* are arrays in metres;
+    returns ``(h, dh/dx, dh/dy)`` (metres, dimensionless slopes) shaped like *x*.
+    """
+    rng = np.random.default_rng(seed)
+    lam = np.array([210.0, 140.0, 95.0, 65.0, 46.0])
+    amp = 0.07 * lam
+    theta = rng.uniform(0.0, np.pi, lam.size)
+    phase = rng.uniform(0.0, 2 * np.pi, lam.size)
+    kx, ky = 2 * np.pi * np.cos(theta) / lam, 2 * np.pi * np.sin(theta) / lam
+    arg = x[..., None] * kx + y[..., None] * ky + phase
+    s, c = (amp * np.sin(arg)).sum(-1), amp * np.cos(arg)
+    sx, sy = (c * kx).sum(-1), (c * ky).sum(-1)
+    p = 1.3
+    t = np.clip(y / depth, 0.0, 1.0)
+    env = 0.06 + 0.94 * t ** p
+    denv = 0.94 * p * t ** (p - 1) / depth
+    rise = 0.07
+    return env * s + rise * y, env * sx, denv * s + env * sy + rise
+
+
+def rock_terrain(resolution: Optional[Tuple[int, int]] = None) -> Scene:
+    """Rolling hills of procedural ground seen from 2.4 m above it, lit by a sun.
+
+    World units are metres, Z up; the ground spans y = 0..420 m in front of the camera
+    (at y = -1 m, yawed 6 degrees left, pitched 9 degrees down, 35 mm lens) on a
+    trapezoid grid that widens with y to fill the view. UVs are a planar projection
+    from above, 8 m per texture period, turned 25 degrees about Z. *resolution* is
+    ``(width, height)`` in pixels, default (512, 384); at (512, 512) sky covers the
+    top fifth of the frame.
+    """
+    w, h = resolution or (512, 384)
+    depth, period, nx, ny = 420.0, 8.0, 96, 96
+    # a trapezoid grid following the view: rows denser near the camera, each row wide
+    # enough to fill the view at its distance
+    s = np.linspace(0.0, 1.0, ny + 1) ** 1.5
+    ys = depth * s
+    a = np.linspace(-1.0, 1.0, nx + 1)
+    gy = np.repeat(ys[:, None], nx + 1, axis=1)
+    gx = a[None, :] * (12.0 + 0.8 * ys[:, None])
+    z, zx, zy = _terrain_height(gx, gy, depth)
+    pos = np.stack([gx.ravel(), gy.ravel(), z.ravel()], axis=1)
+    tris = _grid(nx, ny)
+    # planar projection from above, turned by 25 degrees so the repeats do not line up
+    # with the view
+    turn = _rot_z(25.0)[:2, :2]
+    uv = np.stack([gx.ravel(), gy.ravel()], axis=1) @ turn.T / period
+    normal = np.stack([-zx.ravel(), -zy.ravel(), np.ones(z.size)], axis=1)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    mesh = Mesh("rock_terrain", pos, tris, uv[tris], normals=normal[tris])
+    tex = Texture(ground_texture(1024), wrap="repeat", name="ground")
+    mat = Material(name="ground", image=ImageTexture(tex, interpolation="Closest", colorspace="sRGB",
+                                                     source="builtin:rock-terrain"), shading="DIFFUSE")
+    # sun 38 degrees high from the left, behind the camera
+    sun = Light(type="SUN", power=5.0, color=np.array([1.0, 0.96, 0.88]),
+                matrix_world=_matrix(_rot_z(-65.0) @ _rot_x(52.0), (0, 0, 50)))
+    eye_y = -1.0
+    eye_z = float(_terrain_height(np.array([0.0]), np.array([0.0]), depth)[0][0]) + 2.4
+    cam = Camera(matrix_world=_matrix(_rot_z(6.0) @ _rot_x(81.0), (0.0, eye_y, eye_z)), type="PERSP", lens=35.0,
+                 clip_start=0.1, clip_end=1000.0, resolution_x=int(w), resolution_y=int(h))
+    return Scene(camera=cam, meshes=[mesh], materials=[mat], lights=[sun],
+                 world_color=np.array([0.36, 0.50, 0.75]), name="rock-terrain")
+
+
 def builtin(name: str, resolution=None) -> Scene:
     """Return the built-in scene *name* (one of :data:`NAMES`).
 
@@ -172,4 +414,6 @@ def builtin(name: str, resolution=None) -> Scene:
         return checker_plane(resolution)
     if name == "wood-cylinder":
         return wood_cylinder(resolution)
+    if name == "rock-terrain":
+        return rock_terrain(resolution)
     raise ValueError(f"unknown built-in scene {name!r}; expected one of {', '.join(NAMES)}")
