@@ -48,6 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--filter", dest="method", default="msat", choices=METHODS, help="texture filter (default msat)")
     r.add_argument("--sub", nargs=2, type=int, metavar=("I", "J"), help="msat subdivisions I (S/T <= k) and J")
     r.add_argument("--k", type=float, help="msat area-ratio threshold k in [0, 1]")
+    r.add_argument("--tolerance", type=float, metavar="TAU",
+                   help="msat error-bounded rule: Sub per footprint so the staircase error is at most TAU of the "
+                        "value range (capped at I of --sub, default 16)")
     r.add_argument("--jacobian", default="analytic", choices=("analytic", "central", "quad"),
                    help="footprint linearisation: exact derivative (default), central differences, or the exact "
                         "preimage quad (filtered with the exact integrator)")
@@ -215,6 +218,7 @@ def _render_command(args) -> int:
     scene = _load_scene(args)
     try:
         plan = make_plan(scene, args.method, subdivisions=tuple(args.sub) if args.sub else None, k=args.k,
+                         tolerance=args.tolerance,
                          jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
                          tile_size=args.tile)
     except ValueError as exc:  # SceneError is a ValueError
@@ -227,6 +231,7 @@ def _render_command(args) -> int:
     bar = _Progress(not args.quiet)
     try:
         result = render(scene, args.method, subdivisions=plan.options["subdivisions"], k=plan.options["k"],
+                        tolerance=plan.options["tolerance"],
                         jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
                         tile_size=args.tile, progress=bar, plan=plan)
     finally:

@@ -77,7 +77,7 @@ def method_available(method: str) -> bool:
 
 
 #: Filter options and the methods they apply to.
-METHOD_OPTIONS = {"subdivisions": ("msat",), "k": ("msat",)}
+METHOD_OPTIONS = {"subdivisions": ("msat",), "k": ("msat",), "tolerance": ("msat",)}
 
 
 @dataclass
@@ -197,7 +197,8 @@ def _plain(obj):
     return obj
 
 
-def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, jacobian: str = "analytic",
+def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=None,
+              jacobian: str = "analytic",
               central_step: float = 0.5, magnification: Optional[str] = None, tile_size: int = 64,
               max_footprint: float = MAX_FOOTPRINT_UV) -> RenderPlan:
     """Decide what rendering *scene* involves, without touching a pixel.
@@ -208,6 +209,8 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
     method : str, one of :data:`parasat.filters.METHODS`.
     subdivisions : (int, int) or None, msat's (I, J) subdivision counts.
     k : float or None, msat's area-ratio threshold.
+    tolerance : float or None, msat's error-bounded rule (Sub per footprint, capped
+        at I; see :mod:`parasat.filters.msat`); None: the two-level rule.
     jacobian : {"analytic", "central", "quad"}, see :func:`parasat.raster.surface_samples`.
     central_step : float, central-difference step d in pixels.
     magnification : {None, "filter", "bilinear"}
@@ -246,8 +249,11 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
         subdivisions = (int(sub[0]), int(sub[1]))
     if k is not None and not (np.isfinite(k) and 0 <= k <= 1):
         raise ValueError(f"k must be a number in [0, 1] (area ratio S/T), got {k!r}")
+    if tolerance is not None and not (np.isfinite(tolerance) and 1e-6 <= tolerance <= 1):
+        raise ValueError(f"tolerance must be a number in [1e-6, 1] (msat staircase error bound as a fraction "
+                         f"of the texture's value range), got {tolerance!r}")
 
-    for name, val in (("subdivisions", subdivisions), ("k", k)):
+    for name, val in (("subdivisions", subdivisions), ("k", k), ("tolerance", tolerance)):
         if val is not None and method not in METHOD_OPTIONS[name]:
             raise ValueError(f"option {name}={val!r} applies only to filter method(s) "
                              f"{', '.join(METHOD_OPTIONS[name])}, not {method!r}")
@@ -305,6 +311,7 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
                       resolution=(int(cam.resolution_x), int(cam.resolution_y)), camera_type=cam.type,
                       per_pixel_linearisation=cam.type == "PERSP",
                       options={"subdivisions": subdivisions, "k": k,
+                               "tolerance": None if tolerance is None else float(tolerance),
                                "central_step": central_step if jacobian == "central" else None,
                                "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
                       stages=stages, triangles={k_: v for k_, v in geom.counts.items() if k_ != "per_mesh"},

@@ -139,7 +139,8 @@ def irradiance(scene: Scene, points_world, normals_world) -> np.ndarray:
     return e
 
 
-def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, jacobian: str = "analytic",
+def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=None,
+           jacobian: str = "analytic",
            central_step: float = 0.5, magnification: Optional[str] = None, tile_size: int = 64,
            progress: Optional[Callable[[float], None]] = None, should_cancel: Optional[Callable[[], bool]] = None,
            max_footprint: float = MAX_FOOTPRINT_UV, plan: Optional[RenderPlan] = None,
@@ -155,6 +156,8 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, jac
         msat's (I, J) subdivision counts (passed to the filter as ``subdivisions``).
     k : float or None
         msat's area-ratio threshold (passed as ``k``).
+    tolerance : float or None
+        msat's error-bounded rule (passed as ``tolerance``; None: the two-level rule).
     jacobian : {"analytic", "central", "quad"}
         How footprints are linearised (see :func:`parasat.raster.surface_samples`);
         ``"quad"`` filters the exact projective preimage quad of each pixel with
@@ -192,7 +195,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, jac
     """
     t_start = time.perf_counter()
     if plan is None:
-        plan = make_plan(scene, method, subdivisions=subdivisions, k=k, jacobian=jacobian,
+        plan = make_plan(scene, method, subdivisions=subdivisions, k=k, tolerance=tolerance, jacobian=jacobian,
                          central_step=central_step, magnification=magnification, tile_size=tile_size,
                          max_footprint=max_footprint)
     else:
@@ -212,8 +215,8 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, jac
     image = np.zeros((height, width, 4), dtype=np.float32)
     if not transparent:
         image[:] = world.astype(np.float32)
-    opts = {name: val for name, val in (("subdivisions", plan.options["subdivisions"]), ("k", plan.options["k"]))
-            if val is not None}
+    opts = {name: plan.options.get(name) for name in ("subdivisions", "k", "tolerance")
+            if plan.options.get(name) is not None}
     mat_info = {m["index"]: m for m in plan.materials}
     textures = {i: scene.materials[i].image.texture for i in mat_info if scene.materials[i].image is not None}
     built_before = {id(t): len(t.tables_built) for t in textures.values()}

@@ -36,7 +36,19 @@ boundary read up to 5 more entries per point from the table's last row/column (t
 period terms); ``table_reads`` sees only the Jacobian and does not count those.
 
 Adaptivity: ``Sub = I`` where ``S / T <= k`` (thin or strongly sheared footprints, where
-the box is a poor stand-in) and ``Sub = J`` otherwise; ``subdivisions=(I, J)``, ``k``.
+the box is a poor stand-in) and ``Sub = J`` otherwise; ``subdivisions=(I, J)``, ``k``
+(the paper's two-level rule).
+
+Error-bounded rule (``tolerance=tau``, beyond the paper): Sub is chosen per footprint so
+that the staircase's own error is at most ``tau`` times the texture's value range. A
+staircase of Sub mid-point strips over a corner triangle of area A mis-assigns area
+A / (2 Sub), half of it gained outside the parallelogram and half lost inside, so the
+mean moves by at most ``(sum A) / (4 Sub S)`` of the range. With ``sum A = 4 (|px py| +
+|qx qy|)`` this gives ``Sub = ceil((|px py| + |qx qy|) / (4 tau |p x q|))``, rounded up
+to one of :data:`BOUNDED_LEVELS` (so few Sub groups are processed) and capped at I
+(``subdivisions[0]``); J and k are not used. The bound is worst-case (texture contrast
+aligned with the slivers); for real textures the errors of neighbouring slivers largely
+cancel, so useful tolerances are far larger than the errors they produce.
 
 Special regimes
 ---------------
@@ -126,6 +138,9 @@ MAX_SEGMENT_CUTS = 4096
 #: Largest accepted subdivision count.
 MAX_SUBDIVISIONS = 256
 
+#: Sub values the error-bounded rule rounds up to.
+BOUNDED_LEVELS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
+
 #: Corner points evaluated per sub-chunk (bounds temporary memory).
 _POINTS_PER_CHUNK = 1 << 15
 
@@ -152,6 +167,46 @@ def _check_options(subdivisions, k):
     if not (0.0 <= kf <= 1.0):
         raise ValueError(f"msat: k must be a number in [0, 1] (threshold on S/T), got {k!r}")
     return i_sub, j_sub, kf
+
+
+def _check_tolerance(tolerance):
+    if tolerance is None:
+        return None
+    try:
+        tol = float(tolerance)
+    except (TypeError, ValueError):
+        tol = float("nan")
+    if not (1e-6 <= tol <= 1.0):
+        raise ValueError(f"msat: tolerance must be a number in [1e-6, 1] (bound on the staircase error as a "
+                         f"fraction of the texture's value range), got {tolerance!r}")
+    return tol
+
+
+def bounded_subdivisions(jacobian, tolerance: float, max_subdivisions: int) -> np.ndarray:
+    """Per-footprint Sub of the error-bounded rule (see the module docstring), int64 (N,).
+
+    Parameters
+    ----------
+    jacobian : ndarray (N, 2, 2), texel units per pixel.
+    tolerance : float, bound on the staircase error as a fraction of the value range.
+    max_subdivisions : int, the cap (I).
+
+    Returns
+    -------
+    ndarray (N,) of values from :data:`BOUNDED_LEVELS` (and the cap), in [1, max_subdivisions].
+    Degenerate footprints (|p x q| = 0) get the cap.
+    """
+    jac = np.asarray(jacobian, dtype=np.float64)
+    p = 0.5 * jac[:, :, 0]
+    q = 0.5 * jac[:, :, 1]
+    cross = np.abs(p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0])
+    tri = np.abs(p[:, 0] * p[:, 1]) + np.abs(q[:, 0] * q[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        need = np.where(cross > 0, tri / (4.0 * tolerance * np.where(cross > 0, cross, 1.0)), np.inf)
+    levels = np.array(BOUNDED_LEVELS + (np.inf,), dtype=np.float64)
+    idx = np.searchsorted(levels, np.maximum(np.ceil(np.minimum(need, 1e9)), 1.0), side="left")
+    sub = np.minimum(levels[np.minimum(idx, len(levels) - 1)], float(max_subdivisions))
+    return sub.astype(np.int64)
 
 
 def _classify(jac):
@@ -510,7 +565,7 @@ def _segment_pieces(sub):
     return max(16, 4 * sub)
 
 
-def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K):
+def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K, tolerance=None):
     """Modified-SAT average over each footprint parallelogram.
 
     Parameters
@@ -524,6 +579,9 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
         ``(I, J)``: strips per corner triangle where ``S/T <= k`` and elsewhere.
     k : float in [0, 1]
         Threshold on S/T selecting I.
+    tolerance : float in [1e-6, 1] or None
+        None: the two-level rule (I, J, k). A number: the error-bounded rule, Sub per
+        footprint from :func:`bounded_subdivisions` with cap I (J and k unused).
 
     Returns
     -------
@@ -535,6 +593,7 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
         On invalid options.
     """
     i_sub, j_sub, kf = _check_options(subdivisions, k)
+    tol = _check_tolerance(tolerance)
     center = np.asarray(center, dtype=np.float64)
     jac = np.asarray(jacobian, dtype=np.float64)
     sat = sat_for(texture)
@@ -543,14 +602,14 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
     p, q, ex, ey, s_area, t_area, axis, degen, small, general = _classify(jac)
     if axis.any():
         out[axis] = _sat.box_mean(sat, center[axis], ex[axis], ey[axis], texture)
-    subs = np.where(s_area <= kf * t_area, i_sub, j_sub)
+    subs = _subs(jac, s_area, t_area, i_sub, j_sub, kf, tol)
     same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
     # footprints whose (shifted) box lies in the texture rectangle skip the wrap
     # decomposition: grouping them apart keeps every chunk on one path (no splitting)
     cxs = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
     cys = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
     inside = (cxs - ex >= 0) & (cxs + ex <= sat.width) & (cys - ey >= 0) & (cys + ey <= sat.height)
-    for sub in sorted({i_sub, j_sub}):
+    for sub in sorted(set(np.unique(subs).tolist())):
         groups = (("general", general & same & inside, True), ("general", general & same & ~inside, True),
                   ("general", general & ~same & inside, False), ("general", general & ~same & ~inside, False),
                   ("small", small, True))
@@ -584,7 +643,13 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
     return sat.clip_range(out)
 
 
-def table_reads(jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K) -> np.ndarray:
+def _subs(jac, s_area, t_area, i_sub, j_sub, kf, tol):
+    if tol is None:
+        return np.where(s_area <= kf * t_area, i_sub, j_sub)
+    return bounded_subdivisions(jac, tol, i_sub)
+
+
+def table_reads(jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K, tolerance=None) -> np.ndarray:
     """Texture-table entries read per footprint (float64 array (N,)).
 
     General footprints: ``32 Sub + 48`` SAT entries, ``+ 32`` when the two interior
@@ -594,9 +659,10 @@ def table_reads(jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K) -> 
     (``max(16, 4 Sub)`` pieces). Period-boundary margin reads are not counted.
     """
     i_sub, j_sub, kf = _check_options(subdivisions, k)
+    tol = _check_tolerance(tolerance)
     jac = np.asarray(jacobian, dtype=np.float64)
     p, q, ex, ey, s_area, t_area, axis, degen, small, general = _classify(jac)
-    subs = np.where(s_area <= kf * t_area, i_sub, j_sub).astype(np.float64)
+    subs = _subs(jac, s_area, t_area, i_sub, j_sub, kf, tol).astype(np.float64)
     same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
     reads = np.where(general, 32.0 * subs + 48.0 + 32.0 * same, 0.0)
     reads = np.where(axis, _sat.table_reads(jac), reads)
