@@ -205,8 +205,8 @@ def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
               "truth, so the linearisation's own error (quoted per scene) is separated from the filter's.",
               "* Far RMSE: over the pixels whose footprint's longer side spans at least the scene's `far_texels` "
               "(8 texels: one checker square), where point sampling aliases.",
-              f"* Time: median of {cfg['repeats']} timed renders in one process after one warm-up, each from a "
-              "fresh texture (so it builds its own tables), wall clock, including rasterisation; ms per Mpx is "
+              f"* Time: median of {cfg['repeats']} timed renders in one process (warmed up by one untimed render "
+              "of every setting at the start and one render per scene), each from a fresh texture (so it builds its own tables), wall clock, including rasterisation; ms per Mpx is "
               "per million *covered* pixels. Peak memory: one more render under tracemalloc (numpy buffers and "
               "Python objects).",
               "* OpenImageIO rows: OIIO's TextureSystem on exactly the renderer's footprints (s = u, t = 1 - v, "
@@ -303,7 +303,7 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
                 ax.annotate(r["label"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
             elif r["method"] == "msat":
                 ax.scatter([x], [y], color="tab:red", s=18, zorder=3)
-                ax.annotate(r["label"].split()[1], (x, y), fontsize=5.5, xytext=(3, -6), textcoords="offset points")
+                ax.annotate(r["label"][5:].replace(" default", ""), (x, y), fontsize=5.5, xytext=(3, -6), textcoords="offset points")
             else:
                 ax.scatter([x], [y], color="tab:blue", s=24, zorder=3)
                 ax.annotate(r["label"], (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")

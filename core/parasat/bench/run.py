@@ -26,6 +26,7 @@ from typing import Callable, Dict, Optional
 
 import numpy as np
 
+from ..plan import integer_scale
 from ..render import render
 from ..scene import Scene
 from ..scenes import builtin
@@ -155,12 +156,15 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     extent = footprint_extent_texels(fp, scene)
     far = fp.scatter(extent >= bs.far_texels, False).astype(bool)
     covered = int(mask.sum())
+    render_image(fresh_scene(scene), Setting("point", "point"))  # warm-up of the process for this scene
     t0 = time.perf_counter()
     truth_quad = render_image(fresh_scene(scene), EXACT, jacobian="quad")
     quad_seconds = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    truth_par = render_image(fresh_scene(scene), EXACT)
-    par_seconds = time.perf_counter() - t0
+    # the parallelogram truth is exact's own output: exact is timed first and its first run is the truth
+    exact_timing = time_runs(lambda sc: render_image(sc, EXACT), setup=lambda: fresh_scene(scene),
+                             repeats=config.repeats, warmup=0)
+    truth_par = exact_timing["result"]
+    par_seconds = exact_timing["times"][0]
     progress.step(f"{bs.name}: ground truths")
     mask = mask & (truth_quad[..., 3] > 0)
     tex = next(m.image.texture for m in scene.materials if m.image is not None)
@@ -177,8 +181,11 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     images = {"truth (quad)": _crop(truth_quad, bs.crop), "_full": {}}
     megapixels = covered / 1e6
     for setting in list(config.settings) + [EXACT]:
-        timing = time_runs(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene),
-                           repeats=config.repeats)
+        if setting is EXACT:
+            timing = exact_timing
+        else:
+            timing = time_runs(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene),
+                               repeats=config.repeats, warmup=0)
         img = timing["result"]
         peak = peak_memory(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene))
         row = dict(setting.to_dict(), kind="parasat", times=timing["times"], seconds=timing["median"],
@@ -217,7 +224,7 @@ def _oiio_rows(scene, fp, modes, truth_quad, truth_par, mask, far, megapixels, b
                 continue
             sub = fp.select(sel)
             values, info = oiio_filter_footprints(mat.image.texture, sub.uv, sub.jacobian, workdir=workdir, mode=mode)
-            values = np.asarray(values, dtype=np.float64)
+            values = np.asarray(values, dtype=np.float64) * integer_scale(mat.image.texture)
             rgb = np.repeat(values[:, :1], 3, axis=1) if values.shape[1] < 3 else values[:, :3]
             img[sub.rows, sub.cols, :3] = rgb * shade[sub.rows, sub.cols]
             img[sub.rows, sub.cols, 3] = 1.0
@@ -242,14 +249,28 @@ def run_cycles(config: BenchConfig, scene_result: dict, scene_images: dict, prog
 
     bs = next(s for s in config.scenes if s.name == config.cycles_scene)
     scene = bench_scene(bs.name, config.resolution)
-    n_renders = len(config.cycles_samples) * config.cycles_repeats + 1
+
+    state = {"last": 0}
 
     def cb(done, total):
-        progress.step(f"cycles {done}/{total}", n=0)
+        progress.step(f"cycles {done}/{total}", n=max(0, done - state["last"]))
+        state["last"] = done
 
-    series = render_cycles_series(scene, list(config.cycles_samples), script=script, python=python,
-                                  repeats=config.cycles_repeats, workdir=workdir, progress=cb)
-    progress.step("cycles series", n=n_renders)
+    short = [n for n in config.cycles_samples if n < config.cycles_long_samples]
+    long_ = [n for n in config.cycles_samples if n >= config.cycles_long_samples]
+    series = None
+    for samples, repeats in ((short, config.cycles_repeats), (long_, config.cycles_long_repeats)):
+        if not samples:
+            continue
+        state["last"] = 0
+        part = render_cycles_series(scene, samples, script=script, python=python, repeats=repeats,
+                                    workdir=workdir, progress=cb)
+        if series is None:
+            series = part
+        else:
+            series["samples"] = list(series["samples"]) + list(part["samples"])
+            series["times"] = list(series["times"]) + list(part["times"])
+            series["images"].update(part["images"])
     s = config.screen_truth_factor
     t0 = time.perf_counter()
     screen = supersampled(fresh_scene(scene), s, EXACT, jacobian="quad")
@@ -306,13 +327,21 @@ def _equal_error_row(label, seconds, times, img, screen, mask, cyc_err, cyc_samp
 
 
 # ---------------------------------------------------------------------------- all
+def cycles_renders(config: BenchConfig) -> int:
+    """Cycles renders of the series (timed ones plus one warm-up per subprocess)."""
+    short = [n for n in config.cycles_samples if n < config.cycles_long_samples]
+    long_ = [n for n in config.cycles_samples if n >= config.cycles_long_samples]
+    return (len(short) * config.cycles_repeats + (1 if short else 0)
+            + len(long_) * config.cycles_long_repeats + (1 if long_ else 0))
+
+
 def count_steps(config: BenchConfig, oiio_modes, cycles: bool, scaling: bool) -> int:
     """Progress steps of a run (for the bar's total)."""
     from .scaling import FOOTPRINT_SWEEP_METHODS
 
     n = len(config.scenes) * (1 + len(config.settings) + 1 + len(oiio_modes))
     if cycles:
-        n += len(config.cycles_samples) * config.cycles_repeats + 1 + 1 + 1
+        n += cycles_renders(config) + 1 + 1
     if scaling:
         n += 2 * len(config.pixel_sizes) + len(config.texture_sizes) + len(config.sub_values)
         n += len(FOOTPRINT_SWEEP_METHODS) * len(config.footprint_sizes)
@@ -365,6 +394,7 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
                "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
                "machine": machine_info(), "config": config.to_dict(), "scenes": []}
     images: Dict[str, dict] = {}
+    warm_up(config)
     try:
         with tempfile.TemporaryDirectory(prefix="parasat-bench-") as workdir:
             for bs in config.scenes:
@@ -393,6 +423,15 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     results["finished"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     results["seconds"] = time.time() - started
     return results, images
+
+
+def warm_up(config: BenchConfig) -> None:
+    """Render a 16 x 16 checker once with every setting (untimed): imports every filter
+    module and exercises numpy's first-call paths before anything is timed."""
+    tiny = bench_scene("checker-plane", (16, 16))
+    for setting in list(config.settings) + [EXACT]:
+        render_image(fresh_scene(tiny), setting)
+    render_image(fresh_scene(tiny), EXACT, jacobian="quad")
 
 
 def run_scaling(config: BenchConfig, bar: Progress) -> dict:

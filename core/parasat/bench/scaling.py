@@ -15,7 +15,7 @@ footprint size, each with a fitted power-law exponent (``time ~ x^b``).
 
 Filter-level sweeps call :func:`parasat.filters.filter_footprints` on footprints in UV
 units; tables are built before timing (the build is measured on its own). Each point is
-the median of ``repeats`` timed calls after one warm-up.
+the median of ``repeats`` timed calls (one warm-up call before the first point of each series).
 """
 from __future__ import annotations
 
@@ -94,16 +94,18 @@ def sweep_texture_size(sizes: Sequence[int], n_footprints: int, repeats: int,
     = texels per side; build points also carry ``table_mib`` (the table's size).
     """
     build, q_sat, q_msat = [], [], []
-    for size in sizes:
+    for i, size in enumerate(sizes):
         px = random_texture(size)
-        tb = time_runs(lambda tex: sat_for(tex), setup=lambda: Texture(px, wrap="repeat"), repeats=repeats)
+        tb = time_runs(lambda tex: sat_for(tex), setup=lambda: Texture(px, wrap="repeat"), repeats=repeats,
+                       warmup=1 if i == 0 else 0)
         table = tb["result"].table
         build.append(_point(size, tb, table_mib=table.nbytes / 2 ** 20))
         tex = Texture(px, wrap="repeat")
         sat_for(tex)
         uv, jac = random_footprints(n_footprints, size, SWEEP_FOOTPRINT_TEXELS)
         for method, store in (("sat", q_sat), ("msat", q_msat)):
-            t = time_runs(lambda _a: filter_footprints(tex, uv, jac, method), repeats=repeats)
+            t = time_runs(lambda _a: filter_footprints(tex, uv, jac, method), repeats=repeats,
+                          warmup=1 if i == 0 else 0)
             store.append(_point(size, t, footprints=n_footprints, us_per_footprint=t["median"] / n_footprints * 1e6))
         if tick:
             tick()
@@ -126,9 +128,10 @@ def sweep_sub(values: Sequence[int], n_footprints: int, repeats: int, texture_si
     uv, jac = random_footprints(n_footprints, texture_size, SWEEP_FOOTPRINT_TEXELS)
     jt = jac * texture_size
     points = []
-    for sub in values:
+    for i, sub in enumerate(values):
         opts = {"subdivisions": (int(sub), int(sub)), "k": 0.5}
-        t = time_runs(lambda _a: filter_footprints(tex, uv, jac, "msat", **opts), repeats=repeats)
+        t = time_runs(lambda _a: filter_footprints(tex, uv, jac, "msat", **opts), repeats=repeats,
+                      warmup=1 if i == 0 else 0)
         points.append(_point(int(sub), t, reads_per_footprint=float(np.mean(table_reads(jt, **opts))),
                              us_per_footprint=t["median"] / n_footprints * 1e6))
         if tick:
@@ -139,7 +142,7 @@ def sweep_sub(values: Sequence[int], n_footprints: int, repeats: int, texture_si
 
 #: Methods of the footprint-size sweep and the fraction of the footprints each gets
 #: (exact's cost grows with the footprint, so it gets fewer; times are per footprint).
-FOOTPRINT_SWEEP_METHODS = (("sat", 1.0), ("msat", 1.0), ("mipmap", 1.0), ("ewa", 0.25), ("exact", 1 / 32))
+FOOTPRINT_SWEEP_METHODS = (("sat", 1.0), ("msat", 1.0), ("mipmap", 1.0), ("ewa", 0.25), ("exact", 1 / 64))
 
 
 def sweep_footprint_size(sizes: Sequence[float], n_footprints: int, repeats: int, texture_size: int = 1024,
@@ -154,9 +157,10 @@ def sweep_footprint_size(sizes: Sequence[float], n_footprints: int, repeats: int
     for method, fraction in FOOTPRINT_SWEEP_METHODS:
         n = max(64, int(n_footprints * fraction))
         points = []
-        for size in sizes:
+        for i, size in enumerate(sizes):
             uv, jac = random_footprints(n, texture_size, float(size))
-            t = time_runs(lambda _a: filter_footprints(tex, uv, jac, method), repeats=repeats)
+            t = time_runs(lambda _a: filter_footprints(tex, uv, jac, method), repeats=repeats,
+                          warmup=1 if i == 0 else 0)
             points.append(_point(float(size), t, footprints=n, us_per_footprint=t["median"] / n * 1e6))
             if tick:
                 tick()

@@ -53,6 +53,16 @@ MSAT_GRID = ((1, 1, 0.5), (2, 2, 0.5), (4, 2, 0.5), (4, 4, 0.5), (8, 4, 0.25), (
              (32, 32, 0.5))
 MSAT_GRID_QUICK = ((2, 2, 0.5), (8, 4, 0.5), (16, 8, 0.5))
 
+#: Tolerances of msat's error-bounded rule (Sub per footprint, cap 64), the rule added beyond the paper.
+BOUNDED_TOLERANCES = (0.12, 0.06, 0.03, 0.015)
+BOUNDED_TOLERANCES_QUICK = (0.06,)
+BOUNDED_CAP = 64
+
+
+def bounded_setting(tolerance: float, cap: int = BOUNDED_CAP) -> Setting:
+    """The msat row with the error-bounded rule: Sub per footprint for staircase error <= tolerance."""
+    return Setting(f"msat bounded tau={tolerance:g}", "msat", {"subdivisions": (cap, 1), "tolerance": float(tolerance)})
+
 
 @dataclass(frozen=True)
 class BenchScene:
@@ -89,7 +99,9 @@ class BenchConfig:
     repeats : timed runs per setting (median quoted), after one warm-up.
     cycles_scene : name of the scene rendered with Cycles (None: no Cycles).
     cycles_samples : sample counts of the Cycles series.
-    cycles_repeats : timed Cycles renders per sample count.
+    cycles_repeats : timed Cycles renders per sample count below ``cycles_long_samples``.
+    cycles_long_samples, cycles_long_repeats : sample counts from this one on (renders of
+        10 s and more at 512 x 512) get ``cycles_long_repeats`` timed renders.
     screen_truth_factor : S; the screen-space truth is the exact quad average at S x S
         sub-pixels per pixel, box-downsampled.
     oiio_modes : OpenImageIO TextureOpt presets (see :mod:`parasat.bench.oiio`).
@@ -108,6 +120,8 @@ class BenchConfig:
     cycles_scene: Optional[str]
     cycles_samples: Tuple[int, ...]
     cycles_repeats: int
+    cycles_long_samples: int
+    cycles_long_repeats: int
     screen_truth_factor: int
     oiio_modes: Tuple[str, ...]
     pixel_sizes: Tuple[int, ...]
@@ -128,11 +142,13 @@ class BenchConfig:
 
 def full_config(resolution: Tuple[int, int] = (512, 512)) -> BenchConfig:
     """The full run (``make bench``): 3 scenes at 512 x 512, 5 base methods, 14 msat
-    settings and exact, 5 timed runs each, Cycles at 1..1024 samples, all sweeps."""
+    two-level settings, 4 error-bounded ones and exact, 5 timed runs each; Cycles at
+    1..1024 samples (5 timed runs each, 3 from 256 samples on); all sweeps."""
     return BenchConfig(scenes=list(SCENES), resolution=tuple(resolution),
-                       settings=list(BASE_SETTINGS) + [msat_setting(*g) for g in MSAT_GRID],
+                       settings=list(BASE_SETTINGS) + [msat_setting(*g) for g in MSAT_GRID]
+                       + [bounded_setting(t) for t in BOUNDED_TOLERANCES],
                        repeats=5, cycles_scene="checker-plane", cycles_samples=(1, 4, 16, 64, 256, 1024),
-                       cycles_repeats=5, screen_truth_factor=4, oiio_modes=("default", "box"),
+                       cycles_repeats=5, cycles_long_samples=256, cycles_long_repeats=3, screen_truth_factor=4, oiio_modes=("default", "box"),
                        pixel_sizes=(512, 724, 1024, 1448, 2048), texture_sizes=(256, 512, 1024, 2048, 4096, 8192),
                        sub_values=(1, 2, 4, 8, 16, 32, 64), footprint_sizes=(1, 4, 16, 64, 256, 1024),
                        sweep_footprints=1 << 17, sweep_repeats=3)
@@ -142,8 +158,10 @@ def quick_config(resolution: Tuple[int, int] = (128, 128)) -> BenchConfig:
     """The ``--quick`` subset (under 2 minutes; a smoke run, not a measurement): the same
     scenes at 128 x 128, 3 msat settings, 3 timed runs, Cycles at 1..64 samples, small sweeps."""
     return BenchConfig(scenes=list(SCENES), resolution=tuple(resolution),
-                       settings=list(BASE_SETTINGS) + [msat_setting(*g) for g in MSAT_GRID_QUICK],
+                       settings=list(BASE_SETTINGS) + [msat_setting(*g) for g in MSAT_GRID_QUICK]
+                       + [bounded_setting(t) for t in BOUNDED_TOLERANCES_QUICK],
                        repeats=3, cycles_scene="checker-plane", cycles_samples=(1, 4, 16, 64), cycles_repeats=2,
+                       cycles_long_samples=1 << 30, cycles_long_repeats=1,
                        screen_truth_factor=2, oiio_modes=("default",),
                        pixel_sizes=(64, 128, 256), texture_sizes=(256, 512, 1024), sub_values=(1, 4, 16),
                        footprint_sizes=(1, 16, 256), sweep_footprints=1 << 12, sweep_repeats=2, quick=True)

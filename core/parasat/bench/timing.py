@@ -1,7 +1,8 @@
 """Wall-clock timing, peak memory and the machine description of a benchmark run.
 
-Timing protocol (:func:`time_runs`): one untimed warm-up call, then ``repeats`` timed
-calls in the same process (``time.perf_counter``); the figure quoted is the median.
+Timing protocol (:func:`time_runs`): optional untimed warm-up calls (the bench warms
+the process up once per scene and once per sweep series), then ``repeats`` timed calls
+in the same process (``time.perf_counter``); the figure quoted is the median.
 Every call gets fresh inputs from ``setup`` (untimed), so cached tables never leak from
 one run into the next. Peak memory (:func:`peak_memory`) is measured in a separate,
 untimed call under :mod:`tracemalloc`, which sees numpy's array buffers and Python
