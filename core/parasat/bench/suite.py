@@ -82,9 +82,9 @@ class BenchScene:
     crop: Tuple[float, float, float, float] = (0.25, 0.45, 0.75, 0.7)
 
 
-SCENES = (BenchScene("checker-plane", far_texels=8.0, crop=(0.3, 0.4, 0.7, 0.62)),
-          BenchScene("wood-cylinder", far_texels=8.0, crop=(0.35, 0.45, 0.75, 0.8)),
-          BenchScene("rock-terrain", far_texels=8.0, crop=(0.25, 0.5, 0.75, 0.75)))
+SCENES = (BenchScene("checker-plane", far_texels=8.0, crop=(0.3, 0.48, 0.7, 0.645)),
+          BenchScene("wood-cylinder", far_texels=8.0, crop=(0.25, 0.5, 0.5, 0.72)),
+          BenchScene("rock-terrain", far_texels=8.0, crop=(0.3, 0.55, 0.7, 0.78)))
 
 
 @dataclass
