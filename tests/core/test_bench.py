@@ -73,6 +73,32 @@ def test_equal_error_interpolates_on_log_axes():
     assert metrics.equal_error([1.0, 0.5], [1, 4], 2.0)["status"] == "below-first"
 
 
+def test_time_runs_and_peak_memory():
+    from parasat.bench.timing import machine_info, peak_memory, time_runs
+
+    calls = []
+    t = time_runs(lambda a: calls.append(a) or a, setup=lambda: len(calls), repeats=4, warmup=2)
+    assert calls == [0, 1, 2, 3, 4, 5] and t["result"] == 5  # fresh setup value before every call
+    assert len(t["times"]) == 4 and t["min"] <= t["median"] and all(x >= 0 for x in t["times"])
+    with pytest.raises(ValueError):
+        time_runs(lambda a: None, repeats=0)
+    mib = peak_memory(lambda a: np.ones(2 * 1024 * 1024))  # 16 MiB of float64
+    assert 15.5 < mib < 40
+    info = machine_info()
+    assert info["cores"] >= 1 and info["numpy"] == np.__version__ and info["cpu"]
+
+
+def test_scaling_footprints_have_the_requested_size():
+    from parasat.bench.scaling import random_footprints
+
+    uv, jac = random_footprints(500, 256, 32.0, anisotropy=2.0)
+    jt = jac * 256
+    major = np.hypot(jt[:, 0, 0], jt[:, 1, 0])
+    minor = np.hypot(jt[:, 0, 1], jt[:, 1, 1])
+    assert np.allclose(major, 32.0) and np.allclose(minor, 16.0)
+    assert np.all((uv >= 0) & (uv < 1))
+
+
 # ----------------------------------------------------------------------------- footprints
 def test_pixel_footprints_match_render_coverage():
     scene = builtin("checker-plane", (40, 30))
