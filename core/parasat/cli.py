@@ -88,6 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-cycles", action="store_true", help="skip the Cycles comparison")
     b.add_argument("--no-oiio", action="store_true", help="skip the OpenImageIO comparison")
     b.add_argument("--no-scaling", action="store_true", help="skip the scaling sweeps")
+    b.add_argument("--replot", action="store_true",
+                   help="only redraw REPORT.md and the plots from DIR/results.json (and DIR/crops.npz)")
     b.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     return parser
 
@@ -272,8 +274,21 @@ def default_cycles_script():
 
 def _bench_command(args, argv) -> int:
     from .bench import full_config, quick_config, run_bench
-    from .bench.report import write_report
+    from .bench.report import CROPS_FILE, load_crops, read_results, write_report
     from .scenes import NAMES
+
+    if args.replot:
+        path = os.path.join(args.out, "results.json")
+        if not os.path.isfile(path):
+            raise _Usage(f"--replot: {path} not found (run parasat bench --out {args.out} first)")
+        try:
+            results = read_results(path)
+        except (ValueError, OSError) as exc:
+            raise _Usage(f"--replot: {exc}") from exc
+        plots = write_report(results, load_crops(os.path.join(args.out, CROPS_FILE)), args.out, write_results=False)
+        print(f"parasat bench: redrew {os.path.join(args.out, 'REPORT.md')} and "
+              f"{', '.join(sorted(v for k, v in plots.items() if not k.startswith('_')))}")
+        return EXIT_OK
 
     if args.res is not None and (args.res[0] < 8 or args.res[1] < 8 or args.res[0] * args.res[1] > 16_000_000):
         raise _Usage(f"--res must be two integers >= 8 with at most 16 Mpx, got {args.res[0]} {args.res[1]}")

@@ -17,6 +17,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from ..imageio import linear_to_srgb
+from .metrics import pareto_front
 
 #: Filter RMSE thresholds of the recommendations, in linear units of a [0, 1] texture.
 RECOMMEND_THRESHOLDS = (("fast", 2.0 / 255), ("balanced", 1.0 / 255), ("quality", 0.5 / 255))
@@ -291,40 +292,60 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
         return name
 
     scenes = results["scenes"]
-    fig, axes = plt.subplots(1, len(scenes), figsize=(5.2 * len(scenes), 4.6), squeeze=False)
-    for ax, sc in zip(axes[0], scenes):
-        front = sc.get("pareto", [])
-        for r in sc["runs"]:
-            x, y = r["ms_per_mpx"], r["vs_quad"]["rmse"]
-            if y is None or y <= 0:
-                continue
-            if r["kind"] == "oiio":
-                ax.scatter([x], [y], marker="s", facecolors="none", edgecolors="tab:purple", s=40)
-                ax.annotate(r["label"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
-            elif r["method"] == "msat":
-                ax.scatter([x], [y], color="tab:red", s=18, zorder=3)
-                ax.annotate(r["label"][5:].replace(" default", ""), (x, y), fontsize=5.5, xytext=(3, -6), textcoords="offset points")
+    from matplotlib.ticker import NullFormatter
+
+    fig, axes = plt.subplots(2, len(scenes), figsize=(5.4 * len(scenes), 9.0), squeeze=False)
+    for col, sc in enumerate(scenes):
+        for row, key in enumerate(("vs_quad", "vs_parallelogram")):
+            ax = axes[row, col]
+            parasat_rows = [r for r in sc["runs"] if r["kind"] == "parasat" and (r[key]["rmse"] or 0) > 0]
+            for r in sc["runs"]:
+                x, y = r["ms_per_mpx"], r[key]["rmse"]
+                if y is None or y <= 0:
+                    continue
+                if r["kind"] == "oiio":
+                    ax.scatter([x], [y], marker="s", facecolors="none", edgecolors="tab:purple", s=40)
+                    ax.annotate(r["label"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+                elif r["method"] == "msat":
+                    bounded = "tolerance" in r["options"]
+                    ax.scatter([x], [y], color="tab:orange" if bounded else "tab:red", s=18, zorder=3,
+                               marker="D" if bounded else "o")
+                    ax.annotate(r["label"][5:].replace(" default", "*").replace("bounded tau=", "tau "), (x, y),
+                                fontsize=5.5, xytext=(3, -6), textcoords="offset points")
+                else:
+                    ax.scatter([x], [y], color="tab:blue", s=24, zorder=3)
+                    ax.annotate(r["label"], (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
+            idx = pareto_front([r["ms_per_mpx"] for r in parasat_rows], [r[key]["rmse"] for r in parasat_rows])
+            pts = [parasat_rows[i] for i in idx]
+            ax.plot([p["ms_per_mpx"] for p in pts], [p[key]["rmse"] for p in pts], "-", color="0.4", lw=1,
+                    zorder=2, label="Pareto front")
+            if key == "vs_quad":
+                lin = sc["truth"]["linearisation"]["rmse"]
+                if lin:
+                    ax.axhline(lin, color="0.6", ls=":", lw=1, label="linearisation error (exact's floor)")
+                ax.set_title(f"{sc['name']}: error seen (vs quad truth)", fontsize=9)
+                ax.set_ylabel("RMSE vs quad truth")
             else:
-                ax.scatter([x], [y], color="tab:blue", s=24, zorder=3)
-                ax.annotate(r["label"], (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
-        pts = [next(r for r in sc["runs"] if r["label"] == lab) for lab in front]
-        ax.plot([p["ms_per_mpx"] for p in pts], [p["vs_quad"]["rmse"] for p in pts], "-", color="0.4", lw=1,
-                zorder=2, label="Pareto front")
-        lin = sc["truth"]["linearisation"]["rmse"]
-        if lin:
-            ax.axhline(lin, color="0.6", ls=":", lw=1, label="linearisation error")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("ms per Mpx (median)")
-        ax.set_ylabel("RMSE vs quad truth")
-        ax.set_title(sc["name"])
-        ax.grid(True, which="both", alpha=0.25)
-        ax.legend(fontsize=7, loc="lower left")
+                ax.set_title(f"{sc['name']}: filter error (vs parallelogram truth; exact = 0)", fontsize=9)
+                ax.set_ylabel("RMSE vs parallelogram truth")
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())
+            ax.set_xlabel("ms per Mpx (median)")
+            ax.grid(True, which="both", alpha=0.25)
+            ax.scatter([], [], color="tab:red", s=18, label="msat two-level (I,J,k); * default")
+            ax.scatter([], [], color="tab:orange", marker="D", s=18, label="msat error-bounded tau")
+            ax.legend(fontsize=6.5, loc="lower left")
     fig.tight_layout()
     plots["main"] = save(fig, MAIN_PLOT)
 
     for sc in scenes:
         crops = images.get(sc["name"], {})
+        if not crops:  # --replot without saved crops: keep the crop plot already there, if any
+            name = f"crops_{sc['name']}.png"
+            if os.path.isfile(os.path.join(out_dir, name)):
+                plots[f"crops:{sc['name']}"] = name
+            continue
         labels = ["truth (quad)"] + [r["label"] for r in sc["runs"] if r["label"] in crops and
                                      (r["method"] != "msat" or r["label"].endswith("default"))]
         cols = min(5, len(labels))
@@ -401,6 +422,7 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
         for ax in axes.ravel():
             ax.set_xscale("log")
             ax.set_yscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())
             ax.grid(True, which="both", alpha=0.25)
             ax.legend(fontsize=7)
         fig.tight_layout()
@@ -408,11 +430,58 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
     return plots
 
 
-def write_report(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
-    """Write ``results.json``, the plots and ``REPORT.md`` into *out_dir* (created if
-    needed); returns the plot names written."""
+CROPS_FILE = "crops.npz"
+
+
+def save_crops(images: dict, path: str) -> None:
+    """Save the crops the plots show (float16, ``<scene>/<label>`` keys) atomically, so
+    :func:`load_crops` and ``parasat bench --replot`` can redraw without re-running."""
+    arrays = {f"{scene}/{label}": np.asarray(img, dtype=np.float16) for scene, crops in images.items()
+              for label, img in crops.items() if not label.startswith("_")}
+
+    def w(tmp):
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+    _atomic_write(path, w)
+
+
+def load_crops(path: str) -> dict:
+    """The crops saved by :func:`save_crops`, ``{scene: {label: float64 array}}`` ({} if no file)."""
+    if not os.path.isfile(path):
+        return {}
+    out: Dict[str, dict] = {}
+    with np.load(path) as data:
+        for key in data.files:
+            scene, label = key.split("/", 1)
+            out.setdefault(scene, {})[label] = data[key].astype(np.float64)
+    return out
+
+
+def read_results(path: str) -> dict:
+    """Load a ``results.json`` written by :func:`write_json`, checking its schema tag.
+
+    Raises
+    ------
+    ValueError
+        If the file is not a parasat bench results file.
+    """
+    from .run import SCHEMA
+
+    with open(path, encoding="utf-8") as fh:
+        results = json.load(fh)
+    if not isinstance(results, dict) or results.get("schema") != SCHEMA:
+        raise ValueError(f"{path}: not a parasat bench results file (schema {SCHEMA!r} expected)")
+    return results
+
+
+def write_report(results: dict, images: dict, out_dir: str, *, write_results: bool = True) -> Dict[str, str]:
+    """Write ``results.json`` (unless *write_results* is False), ``crops.npz``, the plots
+    and ``REPORT.md`` into *out_dir* (created if needed); returns the plot names written."""
     os.makedirs(out_dir, exist_ok=True)
-    write_json(results, os.path.join(out_dir, "results.json"))
+    if write_results:
+        write_json(results, os.path.join(out_dir, "results.json"))
+    if images:
+        save_crops(images, os.path.join(out_dir, CROPS_FILE))
     plots = write_plots(results, images, out_dir)
     write_markdown(results, os.path.join(out_dir, "REPORT.md"), plots)
     return plots
