@@ -215,3 +215,30 @@ def test_quick_run_report_and_plots(quick_run):
             data = (out / name).read_bytes()
             assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000
     assert not [f for f in os.listdir(out) if f.startswith(".tmp-")]
+
+
+def test_replot_redraws_from_saved_results(quick_run, tmp_path, capsys):
+    out, res = quick_run
+    assert (out / "crops.npz").exists()
+    report = out / "REPORT.md"
+    report.write_text("stale", encoding="utf-8")
+    assert main(["bench", "--replot", "--out", str(out)]) == 0
+    assert "Recommended msat settings" in report.read_text(encoding="utf-8")
+    with open(out / "results.json", encoding="utf-8") as fh:
+        assert json.load(fh) == res  # results untouched
+    assert main(["bench", "--replot", "--out", str(tmp_path)]) == 2
+    assert "not found" in capsys.readouterr().err
+    (tmp_path / "results.json").write_text('{"schema": "other"}', encoding="utf-8")
+    assert main(["bench", "--replot", "--out", str(tmp_path)]) == 2
+    assert "not a parasat bench results file" in capsys.readouterr().err
+
+
+def test_crops_round_trip(tmp_path):
+    from parasat.bench.report import load_crops, save_crops
+
+    crops = {"scene-a": {"truth (quad)": np.full((3, 4, 4), 0.5), "_full": {}}, "scene-b": {"x": np.zeros((2, 2, 4))}}
+    save_crops(crops, str(tmp_path / "c.npz"))
+    back = load_crops(str(tmp_path / "c.npz"))
+    assert set(back) == {"scene-a", "scene-b"} and set(back["scene-a"]) == {"truth (quad)"}
+    assert np.allclose(back["scene-a"]["truth (quad)"], 0.5)
+    assert load_crops(str(tmp_path / "missing.npz")) == {}
