@@ -121,26 +121,17 @@ def image_pixels(image):
 
 def setup_cycles_box_filter(scene, samples=None, seed=0):
     """Cycles settings under which a pixel is the box-filtered average of what the camera
-    sees: CPU, box pixel filter of width 1, no adaptive sampling, no denoising, no
-    bounces, Standard view transform with no look/exposure/gamma, transparent film,
-    32-bit float EXR output (read back as linear floats)."""
-    scene.render.engine = "CYCLES"
-    c = scene.cycles
-    c.device = "CPU"
+    sees (CPU, box pixel filter of width 1, no adaptive sampling, no denoising, no
+    bounces, Standard view transform, transparent film, 32-bit float EXR output): the
+    benchmark's own settings, :func:`bench_cycles.setup_cycles`, so the agreement tests
+    and ``parasat bench`` measure the same estimand."""
+    import sys
+
+    scripts = os.path.join(REPO, "blender_scripts")
+    if scripts not in sys.path:
+        sys.path.insert(0, scripts)
+    from bench_cycles import setup_cycles
+
+    setup_cycles(scene, seed, threads=0)
     if samples is not None:
-        c.samples = samples
-    c.use_adaptive_sampling = False
-    c.use_denoising = False
-    c.pixel_filter_type = "BOX"
-    c.filter_width = 1.0
-    c.max_bounces = 0
-    c.seed = seed
-    scene.render.film_transparent = True
-    vs = scene.view_settings
-    vs.view_transform = "Standard"
-    vs.look = "None"
-    vs.exposure = 0.0
-    vs.gamma = 1.0
-    settings = scene.render.image_settings
-    settings.file_format = "OPEN_EXR"
-    settings.color_depth = "32"
+        scene.cycles.samples = samples
