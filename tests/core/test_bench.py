@@ -242,3 +242,17 @@ def test_crops_round_trip(tmp_path):
     assert set(back) == {"scene-a", "scene-b"} and set(back["scene-a"]) == {"truth (quad)"}
     assert np.allclose(back["scene-a"]["truth (quad)"], 0.5)
     assert load_crops(str(tmp_path / "missing.npz")) == {}
+
+
+def test_failed_cycles_run_is_recorded_not_fatal(tmp_path, capsys):
+    if not HAVE_BPY:
+        pytest.skip("needs a Python with bpy for the availability probe")
+    bad = tmp_path / "broken_cycles.py"
+    bad.write_text("import sys\nsys.stderr.write('bench_cycles: error: broken on purpose\\n')\nsys.exit(1)\n")
+    out = tmp_path / "out"
+    assert main(["bench", "--quick", "--res", "16", "16", "--scenes", "checker-plane", "--no-oiio", "--no-scaling",
+                 "--quiet", "--cycles-script", str(bad), "--out", str(out)]) == 0
+    res = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert res["cycles"]["available"] is False and "broken on purpose" in res["cycles"]["reason"]
+    assert "Cycles failed" in capsys.readouterr().err
+    assert "the Cycles run failed" in (out / "REPORT.md").read_text(encoding="utf-8")

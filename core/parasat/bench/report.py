@@ -245,6 +245,8 @@ def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
                   f"{fpt['max']:.3g}. Quad truth {sc['truth']['quad_seconds']:.2f} s, parallelogram truth "
                   f"{sc['truth']['parallelogram_seconds']:.2f} s. Linearisation error (parallelogram against quad "
                   f"truth): RMSE {_e(lin['rmse'])}, max {_e(lin['max_error'])}, far RMSE {_e(lin['far_rmse'])}.", ""]
+        if sc.get("oiio_error"):
+            lines += [f"OpenImageIO failed on this scene (no oiio rows): {sc['oiio_error']}", ""]
         lines += _scene_table(sc)
         lines += ["", "Pareto front (time against RMSE): " + ", ".join(sc.get("pareto", [])) + ".", ""]
         crop = plots.get(f"crops:{sc['name']}")

@@ -197,8 +197,13 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
         images["_full"][setting.label] = img
         progress.step(f"{bs.name}: {setting.label}")
     if oiio_modes:
-        result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truth_quad, truth_par, mask, far, megapixels,
-                                         bs, images, workdir, progress))
+        from .oiio import OIIOError
+
+        try:
+            result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truth_quad, truth_par, mask, far, megapixels,
+                                             bs, images, workdir, progress))
+        except OIIOError as exc:  # recorded in the results and the report; the parasat rows stand
+            result["oiio_error"] = str(exc)
     parasat_rows = [r for r in result["runs"] if r["kind"] == "parasat"]
     front = pareto_front([r["ms_per_mpx"] for r in parasat_rows], [r["vs_quad"]["rmse"] for r in parasat_rows])
     result["pareto"] = [parasat_rows[i]["label"] for i in front]
@@ -369,7 +374,7 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     images : dict, per scene label -> crop arrays (for the plots).
     """
     from . import oiio as oiio_mod
-    from .cycles import cycles_python_available
+    from .cycles import CyclesError, cycles_python_available
 
     started = time.time()
     python = cycles_python or sys.executable
@@ -399,14 +404,20 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
         with tempfile.TemporaryDirectory(prefix="parasat-bench-") as workdir:
             for bs in config.scenes:
                 res, imgs = run_scene(bs, config, bar, workdir, oiio_modes)
+                if res.get("oiio_error"):
+                    log(f"parasat bench: OpenImageIO failed on {bs.name}: {res['oiio_error']}")
                 results["scenes"].append(res)
                 images[bs.name] = imgs
             results["oiio"] = {"available": bool(oiio_version), "version": oiio_version, "reason": oiio_reason,
                                "modes": list(oiio_modes)}
             if cycles_reason is None:
                 sr = next(r for r in results["scenes"] if r["name"] == config.cycles_scene)
-                results["cycles"] = run_cycles(config, sr, images[config.cycles_scene], bar, script=cycles_script,
-                                               python=python, workdir=workdir)
+                try:
+                    results["cycles"] = run_cycles(config, sr, images[config.cycles_scene], bar,
+                                                   script=cycles_script, python=python, workdir=workdir)
+                except CyclesError as exc:  # the rest of the bench stands on its own: record why, go on
+                    log(f"parasat bench: Cycles failed, section skipped: {exc}")
+                    results["cycles"] = {"available": False, "reason": f"the Cycles run failed: {exc}"}
             else:
                 results["cycles"] = {"available": False, "reason": cycles_reason}
             if use_scaling:
