@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.parasat-installed
 
-.PHONY: test demo bench bench-filters addon clean venv
+.PHONY: test demo bench bench-quick bench-filters addon clean venv
 
 venv: $(STAMP)
 
@@ -28,11 +28,16 @@ test: $(BPY_STAMP)
 # Benchmark (not part of `make test`): `parasat bench` renders the bench scenes with every method
 # and setting, against exact ground truths, OpenImageIO and Cycles (pip bpy, in a subprocess), sweeps
 # how cost grows, and writes bench/results.json, bench/REPORT.md and bench/*.png (about 25 minutes on
-# 2 cores). BENCH_ARGS=--quick for the 2-minute smoke subset. `make bench-filters` is the filter-level
-# micro-benchmark against the bare-gather bound (random footprints, 1 Mpx).
+# 2 cores). `make bench-quick`: the 2-minute smoke subset, written to out/bench-quick (the committed
+# report in bench/ stays). `make bench-filters` is the filter-level micro-benchmark against the
+# bare-gather bound (random footprints, 1 Mpx). BENCH_ARGS passes more options to parasat bench.
 BENCH_ARGS ?=
 bench: $(STAMP) $(BPY_STAMP)
 	$(VENV)/bin/parasat bench --out bench $(BENCH_ARGS)
+
+bench-quick: $(STAMP) $(BPY_STAMP)
+	mkdir -p out
+	$(VENV)/bin/parasat bench --quick --out out/bench-quick $(BENCH_ARGS)
 
 bench-filters: $(STAMP)
 	$(PY) tests/bench/bench_filters.py

@@ -96,12 +96,11 @@ def sweep_texture_size(sizes: Sequence[int], n_footprints: int, repeats: int,
     build, q_sat, q_msat = [], [], []
     for i, size in enumerate(sizes):
         px = random_texture(size)
-        tb = time_runs(lambda tex: sat_for(tex), setup=lambda: Texture(px, wrap="repeat"), repeats=repeats,
+        # each timed build gets a fresh texture; the last one (table built) serves the queries
+        tb = time_runs(lambda t: (sat_for(t), t)[1], setup=lambda: Texture(px, wrap="repeat"), repeats=repeats,
                        warmup=1 if i == 0 else 0)
-        table = tb["result"].table
-        build.append(_point(size, tb, table_mib=table.nbytes / 2 ** 20))
-        tex = Texture(px, wrap="repeat")
-        sat_for(tex)
+        tex = tb["result"]
+        build.append(_point(size, tb, table_mib=sat_for(tex).table.nbytes / 2 ** 20))
         uv, jac = random_footprints(n_footprints, size, SWEEP_FOOTPRINT_TEXELS)
         for method, store in (("sat", q_sat), ("msat", q_msat)):
             t = time_runs(lambda _a: filter_footprints(tex, uv, jac, method), repeats=repeats,

@@ -40,9 +40,10 @@ def time_runs(run: Callable[[object], object], setup: Optional[Callable[[], obje
         raise ValueError(f"repeats must be >= 1, got {repeats}")
     result = None
     for _ in range(warmup):
-        result = run(setup() if setup else None)
+        run(setup() if setup else None)
     times: List[float] = []
     for _ in range(repeats):
+        result = None  # drop the previous result before the next setup (bounds memory: one at a time)
         arg = setup() if setup else None
         t0 = time.perf_counter()
         result = run(arg)
