@@ -52,6 +52,7 @@ import numpy as np
 try:
     from parasat.texture import Texture
     from parasat.filters import filter_footprints, to_texel_units, DEFAULT_CHUNK
+    from parasat.bench.gather import same_reads_bound
 except ImportError as exc:  # pragma: no cover
     sys.exit(f"cannot import parasat ({exc}); run with the project's .venv/bin/python")
 
@@ -138,66 +139,6 @@ def gather_bound(reads, jt, center, shape, rng, entries_per_take=1 << 18, repeat
             best = min(best, time.perf_counter() - t0)
         total += best
     return total
-
-
-def same_reads_bound(tex, run, repeats=2):
-    """Bare-gather time of exactly the SAT entries ``run()`` gathers (see module doc).
-
-    Two kinds of instrumented runs, ``repeats`` of each, the fastest total kept:
-    (A) before each of the method's gathers, a bare ``np.take`` of the same indices;
-    (B) a method that reads each point's 2 x 2 block as one gather per block entry
-    (the same index array at the shifts of ``_block_offsets()``) is instead charged
-    ONE gather of the interleaved indices (point by point), timed before its first
-    gather of the group. So the bound never profits from a method's own access order,
-    and every timed take sees the cache as the method's own gather would.
-    Returns ``(seconds, entries)``, or ``(0.0, 0)`` when the texture has no SAT or
-    ``run`` gathers nothing from it.
-    """
-    if "sat" not in tex.tables_built:
-        return 0.0, 0
-    from parasat.sat_table import sat_for
-
-    sat = sat_for(tex)
-    inner = sat._gather
-    offsets = tuple(sat._block_offsets()) if hasattr(sat, "_block_offsets") else None
-    best, entries = np.inf, 0
-    for mode in ("A", "B") if offsets else ("A",):
-        for _ in range(repeats):
-            st = {"total": 0.0, "entries": 0, "idx": None, "shifts": [], "plain": 0.0, "inter": 0.0}
-
-            def flush(st=st):
-                if st["idx"] is not None:
-                    if mode == "B" and tuple(st["shifts"]) == offsets:
-                        st["total"] += st["inter"]
-                    else:
-                        st["total"] += st["plain"]
-                st["idx"], st["shifts"], st["plain"], st["inter"] = None, [], 0.0, 0.0
-
-            def hooked(idx, shift=0, st=st):
-                if idx is not st["idx"]:
-                    flush()
-                    st["idx"] = idx
-                    if mode == "B" and shift == 0:
-                        inter = (idx[:, None] + np.asarray(offsets, dtype=np.intp)).ravel()
-                        t0 = time.perf_counter()
-                        sat._flat.take(inter, axis=0, mode="clip")  # only used for block groups
-                        st["inter"] = time.perf_counter() - t0
-                src = sat._flat[shift:] if shift else sat._flat
-                t0 = time.perf_counter()
-                src.take(idx, axis=0)
-                st["plain"] += time.perf_counter() - t0
-                st["shifts"].append(shift)
-                st["entries"] += idx.size
-                return inner(idx, shift) if shift else inner(idx)
-
-            sat._gather = hooked
-            try:
-                run()
-                flush()
-            finally:
-                del sat._gather
-            best, entries = min(best, st["total"]), st["entries"]
-    return best, entries
 
 
 def settings(sweep: bool):

@@ -180,6 +180,13 @@ def test_quick_run_schema_and_finite_figures(quick_run):
         point = next(r for r in sc["runs"] if r["label"] == "point")
         assert point["vs_quad"]["rmse"] > exact["vs_quad"]["rmse"]
         assert sc["pareto"] and "exact" in {r["label"] for r in sc["runs"]}
+        gather = {g["label"]: g for g in sc["gather"]}
+        assert {"sat", "msat (16,8,0.5) default"} <= set(gather)
+        for g in gather.values():
+            assert g["bound_seconds"] > 0 and g["filter_seconds"] > 0 and g["entries"] > 0
+            # every table entry read goes through the instrumented gather: at least table_reads of them
+            # (period-boundary margin reads come on top)
+            assert g["entries"] >= 0.99 * g["reads"]
 
 
 def test_quick_run_cycles_and_scaling_sections(quick_run):

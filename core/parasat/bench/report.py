@@ -115,6 +115,22 @@ def _scene_table(sc: dict) -> List[str]:
     return lines
 
 
+def _gather_table(rows: List[dict]) -> List[str]:
+    if not rows:
+        return []
+    lines = ["Filter cost against the bare-gather bound (the filter alone on this scene's footprints, tables "
+             "built beforehand, median of the timed runs; bound: a bare `np.take` of exactly the table entries "
+             "the filter gathers, from the same table, timed in the same run):", "",
+             "| setting | filter ms | gather bound ms | filter / bound | entries gathered / table_reads |",
+             "|---|---:|---:|---:|---:|"]
+    for r in rows:
+        ratio = f"{r['ratio']:.1f}" if r.get("ratio") else "n/a"
+        seen = f"{r['entries'] / r['reads']:.2f}" if r.get("reads") else "n/a"
+        lines.append(f"| {r['label']} | {r['filter_seconds'] * 1e3:.1f} | {r['bound_seconds'] * 1e3:.2f} | {ratio} "
+                     f"| {seen} |")
+    return lines + [""]
+
+
 def _cycles_section(cy: dict) -> List[str]:
     if not cy or not cy.get("available"):
         reason = (cy or {}).get("reason", "not run")
@@ -249,6 +265,7 @@ def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
             lines += [f"OpenImageIO failed on this scene (no oiio rows): {sc['oiio_error']}", ""]
         lines += _scene_table(sc)
         lines += ["", "Pareto front (time against RMSE): " + ", ".join(sc.get("pareto", [])) + ".", ""]
+        lines += _gather_table(sc.get("gather") or [])
         crop = plots.get(f"crops:{sc['name']}")
         if crop:
             lines += [f"![{sc['name']} crops]({crop})", "",

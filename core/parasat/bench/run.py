@@ -9,6 +9,8 @@ Sections of the results (``results.json``, schema :data:`SCHEMA`):
   setting: the timed runs (seconds), median, ms per megapixel (covered pixels),
   peak memory, and error figures against both truths (:func:`parasat.bench.metrics.image_errors`).
   OpenImageIO rows filter the same footprints with OIIO's TextureSystem.
+  ``gather``: filter-only time of the SAT-family rows against the bare gather of the
+  same table entries (:func:`parasat.bench.gather.gather_rows`).
 * ``cycles``: the Cycles series (samples, timed runs, errors) against the screen-space
   truth (the exact quad average at S x S sub-pixels, box-downsampled: what a box pixel
   filter converges to) and the equal-error comparison with every parasat row.
@@ -204,6 +206,12 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
                                              bs, images, workdir, progress))
         except OIIOError as exc:  # recorded in the results and the report; the parasat rows stand
             result["oiio_error"] = str(exc)
+    from .gather import gather_rows
+
+    wanted = ("sat", "msat (8,4,0.25)", "msat (16,8,0.5) default", "msat bounded tau=0.06")
+    result["gather"] = gather_rows(fresh_scene(scene), fp, [st for st in config.settings if st.label in wanted],
+                                   repeats=config.repeats)
+    progress.step(f"{bs.name}: gather bound")
     parasat_rows = [r for r in result["runs"] if r["kind"] == "parasat"]
     front = pareto_front([r["ms_per_mpx"] for r in parasat_rows], [r["vs_quad"]["rmse"] for r in parasat_rows])
     result["pareto"] = [parasat_rows[i]["label"] for i in front]
@@ -344,7 +352,7 @@ def count_steps(config: BenchConfig, oiio_modes, cycles: bool, scaling: bool) ->
     """Progress steps of a run (for the bar's total)."""
     from .scaling import FOOTPRINT_SWEEP_METHODS
 
-    n = len(config.scenes) * (1 + len(config.settings) + 1 + len(oiio_modes))
+    n = len(config.scenes) * (1 + len(config.settings) + 1 + len(oiio_modes) + 1)
     if cycles:
         n += cycles_renders(config) + 1 + 1
     if scaling:
