@@ -192,20 +192,41 @@ def texture_rgba(texture):
     return rgba, px.shape[2] in (2, 4) and bool((px[..., -1] < 1.0).any())
 
 
-def make_material(bpy, mat, index):
-    """The Emission material of core material *mat* (Closest image texture, or its base colour)."""
-    bmat = bpy.data.materials.new(f"bench_{index}_{mat.name}")
+def emission_material(bpy, name, image=None, color=(1.0, 1.0, 1.0, 1.0), strength=1.0, interpolation="Closest",
+                      extension="REPEAT", uv_map=None):
+    """A material whose only shader is Emission (*strength*), coloured by an Image Texture
+    node on *image* (with *interpolation*, *extension* and optionally a UV Map node for
+    *uv_map*), or by the plain RGBA *color* when *image* is None."""
+    bmat = bpy.data.materials.new(name)
     bmat.use_nodes = True
     nodes, links = bmat.node_tree.nodes, bmat.node_tree.links
     for node in list(nodes):
         nodes.remove(node)
     out = nodes.new("ShaderNodeOutputMaterial")
     em = nodes.new("ShaderNodeEmission")
-    em.inputs["Strength"].default_value = float(mat.emission_strength)
+    em.inputs["Strength"].default_value = float(strength)
     links.new(em.outputs["Emission"], out.inputs["Surface"])
-    if mat.image is None:
-        em.inputs["Color"].default_value = tuple(float(c) for c in mat.base_color[:3]) + (1.0,)
+    if image is None:
+        em.inputs["Color"].default_value = tuple(color)
         return bmat
+    node = nodes.new("ShaderNodeTexImage")
+    node.image = image
+    node.interpolation = interpolation
+    node.extension = extension
+    links.new(node.outputs["Color"], em.inputs["Color"])
+    if uv_map is not None:
+        uvn = nodes.new("ShaderNodeUVMap")
+        uvn.uv_map = uv_map
+        links.new(uvn.outputs["UV"], node.inputs["Vector"])
+    return bmat
+
+
+def make_material(bpy, mat, index):
+    """The Emission material of core material *mat* (Closest image texture, or its base colour)."""
+    name = f"bench_{index}_{mat.name}"
+    if mat.image is None:
+        color = tuple(float(c) for c in mat.base_color[:3]) + (1.0,)
+        return emission_material(bpy, name, color=color, strength=mat.emission_strength)
     tex = mat.image.texture
     rgba, has_alpha = texture_rgba(tex)
     if has_alpha or float(mat.alpha) < 1.0:
@@ -215,12 +236,8 @@ def make_material(bpy, mat, index):
     image = bpy.data.images.new(f"bench_tex_{index}", w, h, alpha=True, float_buffer=True)
     image.pixels.foreach_set(rgba.reshape(-1))
     image.update()
-    node = nodes.new("ShaderNodeTexImage")
-    node.image = image
-    node.interpolation = "Closest"
-    node.extension = WRAP_EXTENSIONS[tex.wrap]
-    links.new(node.outputs["Color"], em.inputs["Color"])
-    return bmat
+    return emission_material(bpy, name, image, strength=mat.emission_strength, interpolation="Closest",
+                             extension=WRAP_EXTENSIONS[tex.wrap])
 
 
 def build_scene(bpy, core):

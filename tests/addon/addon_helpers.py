@@ -31,33 +31,26 @@ def random_texture(h=16, w=16, seed=0, levels=None):
     return px.astype(np.float32)
 
 
+def _bench_cycles():
+    """The benchmark's Cycles script as a module (its scene builders are shared with these tests)."""
+    import sys
+
+    scripts = os.path.join(REPO, "blender_scripts")
+    if scripts not in sys.path:
+        sys.path.insert(0, scripts)
+    import bench_cycles
+
+    return bench_cycles
+
+
 def emission_material(name, image=None, color=(1.0, 0.5, 0.25, 1.0), interpolation="Closest",
                       extension="REPEAT", uv_map=None):
-    """Emission material whose colour is an Image Texture node (or a plain colour)."""
+    """Emission material whose colour is an Image Texture node (or a plain colour):
+    :func:`bench_cycles.emission_material` with strength 1."""
     import bpy
 
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    nodes, links = mat.node_tree.nodes, mat.node_tree.links
-    for node in list(nodes):
-        nodes.remove(node)
-    out = nodes.new("ShaderNodeOutputMaterial")
-    em = nodes.new("ShaderNodeEmission")
-    em.inputs["Strength"].default_value = 1.0
-    links.new(em.outputs["Emission"], out.inputs["Surface"])
-    if image is not None:
-        tex = nodes.new("ShaderNodeTexImage")
-        tex.image = image
-        tex.interpolation = interpolation
-        tex.extension = extension
-        links.new(tex.outputs["Color"], em.inputs["Color"])
-        if uv_map is not None:
-            uvn = nodes.new("ShaderNodeUVMap")
-            uvn.uv_map = uv_map
-            links.new(uvn.outputs["UV"], tex.inputs["Vector"])
-    else:
-        em.inputs["Color"].default_value = color
-    return mat
+    return _bench_cycles().emission_material(bpy, name, image, color=color, strength=1.0,
+                                             interpolation=interpolation, extension=extension, uv_map=uv_map)
 
 
 def make_plane(name="Plane", size=2.0, uv_scale=3.0, location=(0.0, 0.0, 0.0), rotation=(0.0, 0.0, 0.0),
@@ -125,13 +118,6 @@ def setup_cycles_box_filter(scene, samples=None, seed=0):
     bounces, Standard view transform, transparent film, 32-bit float EXR output): the
     benchmark's own settings, :func:`bench_cycles.setup_cycles`, so the agreement tests
     and ``parasat bench`` measure the same estimand."""
-    import sys
-
-    scripts = os.path.join(REPO, "blender_scripts")
-    if scripts not in sys.path:
-        sys.path.insert(0, scripts)
-    from bench_cycles import setup_cycles
-
-    setup_cycles(scene, seed, threads=0)
+    _bench_cycles().setup_cycles(scene, seed, threads=0)
     if samples is not None:
         scene.cycles.samples = samples
