@@ -294,6 +294,11 @@ def _srgb(img):
     return np.clip(linear_to_srgb(np.clip(img[..., :3], 0, None)), 0, 1)
 
 
+def _series(ax, points, key, style, label):
+    """Plot one sweep series: x against ``point[key]``."""
+    ax.plot([p["x"] for p in points], [p[key] for p in points], style, label=label)
+
+
 def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
     """Write the PNG plots; returns ``{plot name: file name}`` (``{"_skipped": reason}``
     when matplotlib is missing)."""
@@ -409,15 +414,13 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
         fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
         ax = axes[0, 0]
         for label, data in sc["pixels"].items():
-            ax.plot([p["x"] for p in data["points"]], [p["seconds"] for p in data["points"]], "o-",
-                    label=f"{label} (b={data['fit']['exponent']:.2f})")
+            _series(ax, data["points"], "seconds", "o-", f"{label} (b={data['fit']['exponent']:.2f})")
         ax.set_xlabel("megapixels")
         ax.set_ylabel("render seconds")
         ax.set_title("time against pixel count")
         ax = axes[0, 1]
         ts = sc["texture_size"]
-        ax.plot([p["x"] for p in ts["build"]["points"]], [p["seconds"] for p in ts["build"]["points"]], "o-",
-                label=f"SAT build, s (b={ts['build']['fit']['exponent']:.2f})")
+        _series(ax, ts["build"]["points"], "seconds", "o-", f"SAT build, s (b={ts['build']['fit']['exponent']:.2f})")
         for key in ("query_sat", "query_msat"):
             ax.plot([p["x"] for p in ts[key]["points"]], [p["us_per_footprint"] * 1e-6 * p["footprints"]
                                                           for p in ts[key]["points"]], "s--",
@@ -426,15 +429,14 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
         ax.set_xlabel("texels per side")
         ax.set_title("time against texture size")
         ax = axes[1, 0]
-        ax.plot([p["x"] for p in sc["sub"]["points"]], [p["us_per_footprint"] for p in sc["sub"]["points"]], "o-",
-                label=f"msat (Sub, Sub) (b={sc['sub']['fit_large']['exponent']:.2f} for Sub >= 4)")
+        _series(ax, sc["sub"]["points"], "us_per_footprint", "o-",
+                f"msat (Sub, Sub) (b={sc['sub']['fit_large']['exponent']:.2f} for Sub >= 4)")
         ax.set_xlabel("Sub")
         ax.set_ylabel("us per footprint")
         ax.set_title("time against Sub")
         ax = axes[1, 1]
         for method, data in sc["footprint_size"].items():
-            ax.plot([p["x"] for p in data["points"]], [p["us_per_footprint"] for p in data["points"]], "o-",
-                    label=f"{method} (b={data['fit']['exponent']:.2f})")
+            _series(ax, data["points"], "us_per_footprint", "o-", f"{method} (b={data['fit']['exponent']:.2f})")
         ax.set_xlabel("footprint longer side, texels")
         ax.set_ylabel("us per footprint")
         ax.set_title("time against footprint size")
