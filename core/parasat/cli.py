@@ -81,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--scenes", nargs="+", metavar="NAME", help="subset of the bench scenes")
     b.add_argument("--repeats", type=int, metavar="N", help="timed runs per setting (default 5, --quick 3)")
     b.add_argument("--cycles-script", metavar="PATH",
-                   help="blender_scripts/bench_cycles.py (default: found next to the source checkout)")
+                   help="blender_scripts/bench_cycles.py (default: the one in the source checkout parasat runs from)")
     b.add_argument("--cycles-python", metavar="PYTHON",
                    help="Python with pip bpy, or a blender binary, for the Cycles series (default: this Python)")
     b.add_argument("--cycles-samples", nargs="+", type=int, metavar="N", help="Cycles sample counts")
@@ -261,19 +261,9 @@ def _render_command(args) -> int:
     return EXIT_OK
 
 
-def default_cycles_script():
-    """``blender_scripts/bench_cycles.py`` of the source checkout this package runs from
-    (an editable install), else of the current directory; None if neither exists."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    for base in (os.path.join(here, os.pardir, os.pardir), os.getcwd()):
-        path = os.path.normpath(os.path.join(base, "blender_scripts", "bench_cycles.py"))
-        if os.path.isfile(path):
-            return path
-    return None
-
-
 def _bench_command(args, argv) -> int:
     from .bench import full_config, quick_config, run_bench
+    from .bench.cycles import default_script
     from .bench.report import CROPS_FILE, load_crops, read_results, write_report
     from .scenes import NAMES
 
@@ -319,7 +309,7 @@ def _bench_command(args, argv) -> int:
     os.makedirs(out, exist_ok=True)
     if not os.access(out, os.W_OK | os.X_OK):
         raise _Usage(f"--out {out}: directory is not writable")
-    script = args.cycles_script or default_cycles_script()
+    script = args.cycles_script or default_script()
     if args.cycles_script and not os.path.isfile(args.cycles_script):
         raise _Usage(f"--cycles-script {args.cycles_script}: file not found")
     results, images = run_bench(config, cycles_script=script, cycles_python=args.cycles_python,
