@@ -459,13 +459,16 @@ def run_scaling(config: BenchConfig, bar: Progress) -> dict:
 
     default = next((s for s in config.settings if s.label.endswith("default")), Setting("msat", "msat"))
 
-    def render_at(size, method, options):
-        return render_image(fresh_scene(bench_scene("checker-plane", (size, size))), Setting(method, method, options))
+    def checker_at(size):
+        return bench_scene("checker-plane", (size, size))
+
+    def render_scene(scene, method, options):
+        return render_image(scene, Setting(method, method, options))
 
     def tick(what):
         return lambda: bar.step(what)
 
-    out = {"pixels": scaling.sweep_pixels(config.pixel_sizes, render_at,
+    out = {"pixels": scaling.sweep_pixels(config.pixel_sizes, checker_at, render_scene,
                                           [("sat", "sat", {}), (default.label, "msat", dict(default.options))],
                                           config.sweep_repeats, tick("scaling: pixels"))}
     out["texture_size"] = scaling.sweep_texture_size(config.texture_sizes, config.sweep_footprints,

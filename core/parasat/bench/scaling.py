@@ -67,18 +67,21 @@ def _fit(points: List[dict], key: str = "seconds") -> dict:
     return fit_power_law([p["x"] for p in points], [p[key] for p in points])
 
 
-def sweep_pixels(sizes: Sequence[int], render_fn: Callable[[int, str, dict], object], settings: Sequence[tuple],
+def sweep_pixels(sizes: Sequence[int], make_scene: Callable[[int], object],
+                 render_fn: Callable[[object, str, dict], object], settings: Sequence[tuple],
                  repeats: int, tick: Optional[Callable[[], None]] = None) -> dict:
     """Time full renders at ``size x size`` pixels for each ``(label, method, options)``.
 
-    *render_fn(size, method, options)* renders once (fresh scene and tables every call).
+    *make_scene(size)* builds a fresh scene (untimed, before every run, so every render
+    builds its own tables); *render_fn(scene, method, options)* renders it once (timed).
     Returns ``{label: {"points": [{x: megapixels, seconds, times}], "fit": {...}}}``.
     """
     out = {}
     for label, method, options in settings:
         points = []
         for i, size in enumerate(sizes):
-            t = time_runs(lambda _a: render_fn(size, method, options), repeats=repeats, warmup=1 if i == 0 else 0)
+            t = time_runs(lambda sc: render_fn(sc, method, options), setup=lambda: make_scene(size),
+                          repeats=repeats, warmup=1 if i == 0 else 0)
             points.append(_point(size * size / 1e6, t, pixels=size * size))
             if tick:
                 tick()
