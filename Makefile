@@ -12,7 +12,7 @@ venv: $(STAMP)
 $(STAMP): core/pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q "numpy<2" -e "core[test,exr,progress,images,plot,bench]"
+	$(PIP) install -q "numpy<2" -e "core[test,exr,progress,images,plot,bench,distributed]"
 	touch $(STAMP)
 
 test: $(STAMP)

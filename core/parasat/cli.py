@@ -5,10 +5,14 @@ renders a saved scene (:meth:`parasat.scene.Scene.save`) or a built-in one
 (:mod:`parasat.scenes`) and writes a linear EXR (and optionally an sRGB PNG preview).
 ``--plan`` prints the render plan and exits without rendering.
 
+``parasat render-batch SCENE.npz [...] --out-dir DIR [render options] [--workers N |
+--scheduler ADDRESS] [--gather] [--overwrite]`` renders many scene files on a Dask
+cluster (:mod:`parasat.batch`), one ``DIR/<stem>.exr`` each.
+
 ``parasat bench [--quick] [--out DIR] [options]`` runs the benchmark
 (:mod:`parasat.bench`) and writes ``DIR/results.json``, ``DIR/REPORT.md`` and PNG plots.
 
-Exit codes: 0 success, 2 bad arguments, unreadable inputs or unwritable outputs (a
+Exit codes: 0 success, 1 some frames of a batch failed (listed), 2 bad arguments, unreadable inputs or unwritable outputs (a
 message says which), 130 interrupted. A failed or interrupted render never leaves a
 partial file and never replaces an existing one.
 """
@@ -24,12 +28,39 @@ from .errors import OutputError, ParasatError, SceneError
 from .filters import METHODS
 
 EXIT_OK = 0
+EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
 
 class _Usage(Exception):
     """A user error: printed as ``parasat: error: ...``, exit code 2."""
+
+
+def _add_render_options(parser, quiet_help="no plan, no progress bar") -> None:
+    """The render options of ``parasat render``, shared with ``parasat render-batch``."""
+    parser.add_argument("--filter", dest="method", default="msat", choices=METHODS,
+                        help="texture filter (default msat)")
+    parser.add_argument("--sub", nargs=2, type=int, metavar=("I", "J"), help="msat subdivisions I (S/T <= k) and J")
+    parser.add_argument("--k", type=float, help="msat area-ratio threshold k in [0, 1]")
+    parser.add_argument("--tolerance", type=float, metavar="TAU",
+                        help="msat error-bounded rule: Sub per footprint so the staircase error is at most TAU of the "
+                             "value range (capped at I of --sub, default 16)")
+    parser.add_argument("--jacobian", default="analytic", choices=("analytic", "central", "quad"),
+                        help="footprint linearisation: exact derivative (default), central differences, or the exact "
+                             "preimage quad (filtered with the exact integrator)")
+    parser.add_argument("--central-step", type=float, default=0.5, metavar="D",
+                        help="central-difference step in pixels (default 0.5)")
+    parser.add_argument("--magnification", choices=("filter", "bilinear"),
+                        help="force the rule for magnified pixels (default: per material, Closest=filter, "
+                             "Linear=bilinear)")
+    parser.add_argument("--res", nargs=2, type=int, metavar=("W", "H"), help="override the resolution")
+    parser.add_argument("--texture", metavar="PATH", help="replace the texture of the first textured material")
+    parser.add_argument("--colorspace", choices=("auto", "srgb", "linear"), default="auto",
+                        help="how --texture is decoded (default auto: sRGB for 8/16-bit, linear for float)")
+    parser.add_argument("--half", action="store_true", help="write half-float EXR")
+    parser.add_argument("--tile", type=int, default=64, metavar="N", help="tile size in pixels (default 64)")
+    parser.add_argument("--quiet", "-q", action="store_true", help=quiet_help)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,30 +76,10 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Render a scene file or a built-in scene with a texture filter.")
     r.add_argument("scene_file", nargs="?", metavar="SCENE.npz", help="scene saved with parasat.scene.Scene.save")
     r.add_argument("--scene", choices=NAMES, help="built-in scene (default checker-plane if no SCENE.npz)")
-    r.add_argument("--filter", dest="method", default="msat", choices=METHODS, help="texture filter (default msat)")
-    r.add_argument("--sub", nargs=2, type=int, metavar=("I", "J"), help="msat subdivisions I (S/T <= k) and J")
-    r.add_argument("--k", type=float, help="msat area-ratio threshold k in [0, 1]")
-    r.add_argument("--tolerance", type=float, metavar="TAU",
-                   help="msat error-bounded rule: Sub per footprint so the staircase error is at most TAU of the "
-                        "value range (capped at I of --sub, default 16)")
-    r.add_argument("--jacobian", default="analytic", choices=("analytic", "central", "quad"),
-                   help="footprint linearisation: exact derivative (default), central differences, or the exact "
-                        "preimage quad (filtered with the exact integrator)")
-    r.add_argument("--central-step", type=float, default=0.5, metavar="D",
-                   help="central-difference step in pixels (default 0.5)")
-    r.add_argument("--magnification", choices=("filter", "bilinear"),
-                   help="force the rule for magnified pixels (default: per material, Closest=filter, "
-                        "Linear=bilinear)")
-    r.add_argument("--res", nargs=2, type=int, metavar=("W", "H"), help="override the resolution")
-    r.add_argument("--texture", metavar="PATH", help="replace the texture of the first textured material")
-    r.add_argument("--colorspace", choices=("auto", "srgb", "linear"), default="auto",
-                   help="how --texture is decoded (default auto: sRGB for 8/16-bit, linear for float)")
+    _add_render_options(r)
     r.add_argument("--out", metavar="OUT.exr", help="output image (.exr linear, or .png sRGB preview)")
     r.add_argument("--png", metavar="OUT.png", help="also write an 8-bit sRGB PNG preview")
-    r.add_argument("--half", action="store_true", help="write half-float EXR")
     r.add_argument("--plan", action="store_true", help="print the render plan and exit")
-    r.add_argument("--tile", type=int, default=64, metavar="N", help="tile size in pixels (default 64)")
-    r.add_argument("--quiet", "-q", action="store_true", help="no plan, no progress bar")
 
     b = sub.add_parser("bench", help="measure accuracy against time and write a report",
                        description="Render the bench scenes with every method and setting, compare with exact "
@@ -91,7 +102,31 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--replot", action="store_true",
                    help="only redraw REPORT.md and the plots from DIR/results.json (and DIR/crops.npz)")
     b.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    _add_batch_parser(sub)
     return parser
+
+
+def _add_batch_parser(sub) -> None:
+    """Register ``parasat render-batch`` (see :mod:`parasat.batch`)."""
+    from .batch import DEFAULT_RETRIES
+
+    rb = sub.add_parser("render-batch", help="render many scene files on a Dask cluster",
+                        description="Render each scene file to OUT_DIR/<stem>.exr as one task on a Dask cluster: a "
+                                    "local cluster of worker processes (--workers) or a running scheduler "
+                                    "(--scheduler). Frames whose output is complete are skipped unless --overwrite. "
+                                    "Exit status 1 if any frame failed (they are listed).")
+    rb.add_argument("scene_files", nargs="+", metavar="SCENE.npz", help="scene files (their names must differ)")
+    rb.add_argument("--out-dir", required=True, metavar="DIR", help="output directory (created if its parent exists)")
+    _add_render_options(rb, quiet_help="no progress bar")
+    where = rb.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="start a local cluster of N worker processes (default: the number of CPU cores)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="connect to a running Dask scheduler (tcp://host:8786)")
+    rb.add_argument("--gather", action="store_true",
+                    help="send images back and write them here (workers that do not share this file system)")
+    rb.add_argument("--overwrite", action="store_true", help="render frames whose output is already complete")
+    rb.add_argument("--retries", type=int, default=DEFAULT_RETRIES, metavar="N",
+                    help=f"worker deaths / unexpected errors allowed per frame (default {DEFAULT_RETRIES})")
 
 
 def _check_writable(path: str, exts) -> None:
@@ -197,10 +232,18 @@ class _Progress:
             sys.stderr.write("\n")
 
 
+def render_settings(args) -> dict:
+    """The render options of parsed ``parasat render`` / ``render-batch`` arguments, as
+    keyword arguments of :func:`parasat.plan.make_plan` (and :func:`parasat.batch.render_scene`)."""
+    return {"method": args.method, "subdivisions": tuple(args.sub) if args.sub else None, "k": args.k,
+            "tolerance": args.tolerance, "jacobian": args.jacobian, "central_step": args.central_step,
+            "magnification": args.magnification, "tile_size": args.tile}
+
+
 def _render_command(args) -> int:
+    from .batch import render_scene
     from .imageio import write_exr, write_png
     from .plan import make_plan
-    from .render import render
 
     if not args.plan and not args.out and not args.png:
         raise _Usage("render needs --out OUT.exr (and/or --png OUT.png), or --plan")
@@ -219,10 +262,7 @@ def _render_command(args) -> int:
             raise _Usage("EXR output needs the OpenEXR package: pip install 'parasat[exr]' (or use --out x.png)")
     scene = _load_scene(args)
     try:
-        plan = make_plan(scene, args.method, subdivisions=tuple(args.sub) if args.sub else None, k=args.k,
-                         tolerance=args.tolerance,
-                         jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
-                         tile_size=args.tile)
+        plan = make_plan(scene, **render_settings(args))
     except ValueError as exc:  # SceneError is a ValueError
         raise _Usage(str(exc)) from exc
     if args.plan:
@@ -232,10 +272,7 @@ def _render_command(args) -> int:
         print(plan)
     bar = _Progress(not args.quiet)
     try:
-        result = render(scene, args.method, subdivisions=plan.options["subdivisions"], k=plan.options["k"],
-                        tolerance=plan.options["tolerance"],
-                        jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
-                        tile_size=args.tile, progress=bar, plan=plan)
+        result = render_scene(scene, render_settings(args), progress=bar, plan=plan)
     finally:
         bar.close()
     t0 = time.perf_counter()
@@ -259,6 +296,60 @@ def _render_command(args) -> int:
           f"{st['pixels_magnified']} magnified, {st['pixels_clamped']} clamped; tables built: "
           f"{', '.join(st['tables_built']) or 'none'}; {plan.summary()} -> {', '.join(written)}")
     return EXIT_OK
+
+
+def _render_batch_command(args) -> int:
+    from .batch import import_distributed, render_batch
+
+    if args.tile < 1:
+        raise _Usage(f"--tile must be >= 1, got {args.tile}")
+    if args.res is not None and (args.res[0] < 1 or args.res[1] < 1):
+        raise _Usage(f"--res must be two integers >= 1, got {args.res[0]} {args.res[1]}")
+    if args.workers is not None and args.workers < 1:
+        raise _Usage(f"--workers must be >= 1, got {args.workers}")
+    if not 0 <= args.retries <= 100:
+        raise _Usage(f"--retries must be between 0 and 100, got {args.retries}")
+    if args.texture and not os.path.isfile(args.texture):
+        raise _Usage(f"--texture {args.texture}: file not found")
+    try:
+        import OpenEXR  # noqa: F401
+        import_distributed()
+    except ImportError as exc:
+        raise _Usage(str(exc) if "distributed" in str(exc) else
+                     "render-batch writes EXR and needs the OpenEXR package: pip install 'parasat[exr]'")
+    out = args.out_dir
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise _Usage(f"--out-dir {out}: exists and is not a directory")
+    parent = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(parent):
+        raise _Usage(f"--out-dir {out}: parent directory {parent} does not exist")
+    os.makedirs(out, exist_ok=True)
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise _Usage(f"--out-dir {out}: directory is not writable")
+    settings = render_settings(args)
+    try:  # the options are checked once, on the client, before any task starts
+        from .plan import make_plan
+        from .scenes import builtin
+
+        make_plan(builtin("checker-plane", (8, 8)), **settings)
+    except ValueError as exc:
+        raise _Usage(str(exc)) from exc
+
+    def load(path):
+        return _load_scene(argparse.Namespace(**{**vars(args), "scene_file": path, "scene": None}))
+
+    try:
+        summary = render_batch(args.scene_files, out, settings, resolution=tuple(args.res) if args.res else None,
+                               loader=load, workers=args.workers, scheduler=args.scheduler, gather=args.gather,
+                               overwrite=args.overwrite, half=args.half, retries=args.retries,
+                               progress=not args.quiet)
+    except ValueError as exc:
+        raise _Usage(str(exc)) from exc
+    except KeyboardInterrupt:
+        print("\nparasat: interrupted; finished frames are kept (rerun the same command to resume)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(summary.text())
+    return EXIT_FAILED if summary.failed else EXIT_OK
 
 
 def _bench_command(args, argv) -> int:
@@ -332,6 +423,8 @@ def main(argv=None) -> int:
     try:
         if args.command == "render":
             return _render_command(args)
+        if args.command == "render-batch":
+            return _render_batch_command(args)
         if args.command == "bench":
             return _bench_command(args, sys.argv[1:] if argv is None else argv)
         parser.error(f"unknown command {args.command!r}")  # pragma: no cover

@@ -1,0 +1,589 @@
+"""Render many scene files as one batch on a Dask cluster (``parasat render-batch``).
+
+Each scene file (:func:`parasat.scene.save_scene`) is one task. A task renders the
+scene with exactly the code path of ``parasat render`` (:func:`render_scene`) and
+writes ``OUT_DIR/<scene stem>.exr`` atomically on the worker, or returns the image to
+the client, which writes it (``gather=True``: for workers that do not share the
+client's file system). The images are bit for bit those of ``parasat render`` of the
+same file with the same options.
+
+What a farm needs
+-----------------
+* **Resumable.** A frame whose output is *complete* is skipped unless
+  ``overwrite=True``. Complete means: the file is a readable OpenEXR image with R, G,
+  B and A channels and exactly the scene's resolution (``--res`` if given). Outputs
+  are only ever written atomically (temporary file + rename), so a killed run leaves
+  either a complete file or none; the check catches files truncated or replaced by
+  something else.
+* **Worker deaths cost one task.** A worker process that dies mid-task (killed, out
+  of memory) is restarted by its nanny and the scheduler runs the task elsewhere, up
+  to ``retries`` deaths (Dask's ``distributed.scheduler.allowed-failures``, set on the
+  local cluster; an external scheduler uses its own setting). Unexpected exceptions
+  (``MemoryError``, ``OSError`` ...) are retried ``retries`` times (``submit(...,
+  retries=)``). A scene that cannot be rendered (:class:`~parasat.errors.SceneError`,
+  bad options) fails at once, alone, with its message; the others complete.
+* **Textures are sent once.** The client reads each scene file, hashes every texture's
+  texels (BLAKE2b over dtype, shape and bytes) and sends each distinct texture to the
+  cluster once, as a task of its own keyed by the hash (``parasat-texture-<hash>``;
+  a task rather than scattered data, so that it survives the death of the worker that
+  holds it: the scheduler recomputes it from its input); a task carries only its geometry, camera, lights and materials
+  plus references to the scattered textures. A worker fetches a texture the first
+  time one of its tasks needs it and keeps the :class:`~parasat.texture.Texture` it
+  builds (with its lazily built tables, e.g. the summed-area table) for the following
+  frames (:data:`TEXTURE_CACHE_SIZE` textures per worker process).
+
+Dask (``pip install 'parasat[distributed]'``) is imported only when a batch runs; the
+rest of parasat needs numpy alone.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import statistics
+import sys
+import threading
+import time
+import uuid
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Callable, Dict, List, Optional, Sequence
+
+import numpy as np
+
+from .errors import OutputError, ParasatError
+
+#: Default number of retries per frame (worker deaths and unexpected exceptions).
+DEFAULT_RETRIES = 2
+
+#: Textures (with their tables) a worker process keeps between frames.
+TEXTURE_CACHE_SIZE = 4
+
+#: The render options of ``parasat render`` a batch passes on (keyword arguments of
+#: :func:`parasat.plan.make_plan`).
+SETTING_NAMES = ("method", "subdivisions", "k", "tolerance", "jacobian", "central_step", "magnification",
+                 "tile_size")
+
+_INSTALL_HINT = "pip install 'parasat[distributed]' (Dask's distributed scheduler)"
+
+
+def import_distributed():
+    """Import and return :mod:`distributed` (Dask's distributed scheduler).
+
+    Raises
+    ------
+    ImportError
+        With the install command, if ``dask[distributed]`` is not installed.
+    """
+    try:
+        import distributed
+    except ImportError as exc:
+        raise ImportError(f"parasat render-batch needs Dask's distributed scheduler: {_INSTALL_HINT}") from exc
+    return distributed
+
+
+# ------------------------------------------------------------------ the render
+def render_scene(scene, settings: dict, *, progress=None, should_cancel=None, plan=None):
+    """Render *scene* with the options of ``parasat render``: the one code path the
+    CLI's single render and every batch task share.
+
+    Parameters
+    ----------
+    scene : parasat.scene.Scene
+    settings : dict
+        Keyword arguments of :func:`parasat.plan.make_plan` (keys among
+        :data:`SETTING_NAMES`; ``method`` is required).
+    progress, should_cancel : callable or None
+        As for :func:`parasat.render.render`.
+    plan : RenderPlan or None
+        A plan made with the same *settings* (made here when None).
+
+    Returns
+    -------
+    parasat.render.RenderResult
+        ``image`` is float32 (H, W, 4), linear RGBA, row 0 at the bottom.
+
+    Raises
+    ------
+    SceneError, ValueError
+        Invalid scene or options.
+    """
+    from .plan import make_plan
+    from .render import render
+
+    if plan is None:
+        plan = make_plan(scene, **settings)
+    opts = dict(settings)
+    opts.update(subdivisions=plan.options["subdivisions"], k=plan.options["k"], tolerance=plan.options["tolerance"])
+    method = opts.pop("method")
+    return render(scene, method, progress=progress, should_cancel=should_cancel, plan=plan, **opts)
+
+
+# ------------------------------------------------------------- outputs, resume
+def output_path(scene_file, out_dir) -> str:
+    """``out_dir/<stem of scene_file>.exr`` as an absolute path."""
+    stem = os.path.splitext(os.path.basename(os.fspath(scene_file)))[0]
+    return os.path.join(os.path.abspath(os.fspath(out_dir)), stem + ".exr")
+
+
+def scene_resolution(scene_file) -> tuple:
+    """``(width, height)`` in pixels stored in a scene file, read from its header only.
+
+    Raises
+    ------
+    ValueError
+        If the file is not a readable parasat scene.
+    """
+    try:
+        with np.load(os.fspath(scene_file), allow_pickle=False) as data:
+            header = json.loads(bytes(data["header"]).decode("utf-8"))
+        cam = header["camera"]
+        return int(cam["resolution_x"]), int(cam["resolution_y"])
+    except Exception as exc:
+        raise ValueError(f"{scene_file}: cannot read the scene header ({type(exc).__name__}: {exc})") from exc
+
+
+def output_is_complete(path, resolution) -> bool:
+    """True if *path* is a readable OpenEXR image with R, G, B, A channels and exactly
+    ``resolution = (width, height)`` pixels (all pixel data decoded, so a truncated file
+    is not complete)."""
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        return False
+    try:
+        import OpenEXR
+
+        with OpenEXR.File(path, separate_channels=True) as f:
+            chans = f.channels()
+            if not {"R", "G", "B", "A"} <= set(chans):
+                return False
+            w, h = int(resolution[0]), int(resolution[1])
+            return all(np.asarray(chans[c].pixels).shape[:2] == (h, w) for c in "RGBA")
+    except Exception:  # unreadable, truncated, not an EXR
+        return False
+
+
+# ------------------------------------------------------------------- textures
+def texture_key(pixels) -> str:
+    """Content hash of a texel array: BLAKE2b-160 over dtype, shape and bytes (hex)."""
+    arr = np.ascontiguousarray(pixels)
+    h = hashlib.blake2b(digest_size=20)
+    h.update(f"{arr.dtype.str}{arr.shape}".encode())
+    h.update(memoryview(arr).cast("B"))
+    return h.hexdigest()
+
+
+@dataclass
+class TextureRef:
+    """A material's image texture, with the texels replaced by their content hash."""
+
+    material_index: int
+    key: str
+    wrap: str
+    name: str
+    interpolation: str
+    colorspace: str
+    source: str
+
+
+def split_textures(scene):
+    """Take the texel arrays out of *scene* (in place).
+
+    Returns
+    -------
+    (list of TextureRef, dict key -> ndarray)
+        The stored texels (integer arrays as stored, float arrays as float64) by hash.
+    """
+    refs, arrays = [], {}
+    for k, mat in enumerate(scene.materials):
+        image = mat.image
+        if image is None:
+            continue
+        tex = image.texture
+        pixels = tex.integer_pixels if tex.integer_pixels is not None else tex.pixels
+        key = texture_key(pixels)
+        arrays.setdefault(key, pixels)
+        refs.append(TextureRef(k, key, tex.wrap, tex.name, image.interpolation, image.colorspace, image.source))
+        mat.image = None
+    return refs, arrays
+
+
+def _texels(pixels):
+    """The texel array itself: the task that holds a shared texture on the cluster.
+
+    A texture is submitted as a task (not scattered) so that the scheduler keeps its
+    input and recomputes it if the worker holding it dies; scattered data would be lost
+    with that worker, and with it every frame that needs the texture. Each worker
+    fetches the result once, from a peer, the first time one of its frames needs it.
+    """
+    return pixels
+
+
+_CACHE: "OrderedDict[tuple, object]" = OrderedDict()
+_CACHE_LOCK = threading.Lock()
+
+
+def _cached_texture(ref: TextureRef, pixels):
+    """The worker's :class:`Texture` for *ref* (LRU of :data:`TEXTURE_CACHE_SIZE`)."""
+    from .texture import Texture
+
+    key = (ref.key, ref.wrap, ref.name)
+    with _CACHE_LOCK:
+        tex = _CACHE.get(key)
+        if tex is not None:
+            _CACHE.move_to_end(key)
+            return tex
+    tex = Texture(pixels, wrap=ref.wrap, name=ref.name)
+    with _CACHE_LOCK:
+        _CACHE[key] = tex
+        while len(_CACHE) > TEXTURE_CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    return tex
+
+
+def attach_textures(scene, refs: Sequence[TextureRef], arrays: Dict[str, np.ndarray]):
+    """Put the textures of *refs* back on *scene*'s materials (inverse of :func:`split_textures`)."""
+    from .scene import ImageTexture
+
+    for ref in refs:
+        tex = _cached_texture(ref, arrays[ref.key])
+        scene.materials[ref.material_index].image = ImageTexture(texture=tex, interpolation=ref.interpolation,
+                                                                 colorspace=ref.colorspace, source=ref.source)
+    return scene
+
+
+# ---------------------------------------------------------------------- tasks
+@dataclass
+class FrameTask:
+    """What one batch task needs: the scene without its texels, the texture references,
+    the render settings and where to write (None: return the image)."""
+
+    name: str
+    scene: object
+    textures: List[TextureRef]
+    settings: dict
+    output: Optional[str]
+    half: bool = False
+
+
+def run_frame_task(task: FrameTask, *texture_arrays) -> dict:
+    """Render one frame on a worker (the function every batch task runs).
+
+    Parameters
+    ----------
+    task : FrameTask
+    *texture_arrays : ndarray
+        The texels of ``task.textures`` in the same order (Dask resolves the
+        scattered futures to the worker's copies).
+
+    Returns
+    -------
+    dict
+        ``status`` ("done" or "failed"), ``seconds`` (render + write on the worker),
+        ``message`` when failed, ``image`` (float32 (H, W, 4)) when ``task.output`` is
+        None, ``worker`` (host:pid).
+    """
+    from .imageio import write_exr
+
+    t0 = time.perf_counter()
+    where = f"{os.uname().nodename}:{os.getpid()}" if hasattr(os, "uname") else str(os.getpid())
+    arrays = {ref.key: arr for ref, arr in zip(task.textures, texture_arrays)}
+    try:
+        scene = attach_textures(task.scene, task.textures, arrays)
+        result = render_scene(scene, task.settings)
+    except (ParasatError, ValueError) as exc:  # the scene or options: deterministic, not retried
+        return {"status": "failed", "message": str(exc), "seconds": time.perf_counter() - t0, "worker": where}
+    out = {"status": "done", "worker": where}
+    if task.output is None:
+        out["image"] = result.image
+    else:
+        directory = os.path.dirname(task.output)
+        if not os.path.isdir(directory):
+            return {"status": "failed", "worker": where, "seconds": time.perf_counter() - t0,
+                    "message": f"output directory {directory} does not exist on worker {where} (workers that do "
+                               f"not share the client's file system need --gather)"}
+        try:
+            write_exr(task.output, result.image, half=task.half)
+        except OutputError as exc:
+            return {"status": "failed", "message": str(exc), "seconds": time.perf_counter() - t0, "worker": where}
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+# -------------------------------------------------------------------- summary
+@dataclass
+class FrameOutcome:
+    """What happened to one scene file of a batch."""
+
+    scene_file: str
+    output: str
+    status: str  # "done", "skipped" or "failed"
+    seconds: Optional[float] = None
+    message: str = ""
+    worker: str = ""
+
+
+@dataclass
+class BatchSummary:
+    """Outcomes of a batch, in the order of the scene files, and its wall time in seconds."""
+
+    outcomes: List[FrameOutcome] = field(default_factory=list)
+    seconds: float = 0.0
+    workers: int = 0
+    #: Distinct textures sent to the cluster (each once, however many frames use it).
+    textures_sent: int = 0
+
+    def _with(self, status):
+        return [o for o in self.outcomes if o.status == status]
+
+    @property
+    def done(self) -> List[FrameOutcome]:
+        return self._with("done")
+
+    @property
+    def skipped(self) -> List[FrameOutcome]:
+        return self._with("skipped")
+
+    @property
+    def failed(self) -> List[FrameOutcome]:
+        return self._with("failed")
+
+    @property
+    def median_seconds(self) -> Optional[float]:
+        """Median per-frame time on the workers (render + write) of the rendered frames."""
+        times = [o.seconds for o in self.done if o.seconds is not None]
+        return statistics.median(times) if times else None
+
+    @property
+    def frames_per_minute(self) -> Optional[float]:
+        """Rendered frames per minute of wall time (None if nothing was rendered)."""
+        return 60.0 * len(self.done) / self.seconds if self.done and self.seconds > 0 else None
+
+    def text(self) -> str:
+        """The summary printed by ``parasat render-batch``."""
+        med = self.median_seconds
+        fpm = self.frames_per_minute
+        lines = [f"parasat render-batch: {len(self.outcomes)} frames: {len(self.done)} done, {len(self.skipped)} "
+                 f"skipped, {len(self.failed)} failed in {self.seconds:.2f} s"
+                 + (f" on {self.workers} workers" if self.workers else "")
+                 + (f"; per frame median {med:.3f} s" if med is not None else "")
+                 + (f"; {fpm:.1f} frames/min" if fpm is not None else "")]
+        for o in self.failed:
+            lines.append(f"  FAILED {o.scene_file}: {o.message}")
+        return "\n".join(lines)
+
+
+class _FrameBar:
+    """Progress over frames: tqdm on stderr if installed, else one line per frame."""
+
+    def __init__(self, total, enabled):
+        self.enabled, self.total, self.count, self.bar = enabled, total, 0, None
+        if enabled and total:
+            try:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, desc="frames", unit="frame", file=sys.stderr)
+            except ImportError:
+                self.bar = None
+
+    def update(self, outcome: FrameOutcome):
+        self.count += 1
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.update(1)
+            if outcome.status == "failed":
+                self.bar.write(f"failed: {outcome.scene_file}: {outcome.message}", file=sys.stderr)
+        else:
+            took = f" in {outcome.seconds:.2f} s" if outcome.seconds is not None else ""
+            sys.stderr.write(f"frame {self.count}/{self.total} {outcome.status}: {os.path.basename(outcome.output)}"
+                             f"{took}{': ' + outcome.message if outcome.message else ''}\n")
+            sys.stderr.flush()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _default_loader(path):
+    from .scene import Scene
+
+    return Scene.load(path)
+
+
+def start_local_cluster(workers: int, retries: int = DEFAULT_RETRIES):
+    """A :class:`distributed.LocalCluster` of *workers* single-threaded worker processes
+    (dashboard on a free port) whose scheduler allows each task *retries* worker deaths; and its Client.
+    """
+    distributed = import_distributed()
+    import dask
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": int(retries)}):
+        cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                           dashboard_address=":0", silence_logs=logging.ERROR)
+    return cluster, distributed.Client(cluster)
+
+
+def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=None,
+                 loader: Optional[Callable] = None, workers: Optional[int] = None, scheduler: Optional[str] = None,
+                 client=None, gather: bool = False, overwrite: bool = False, half: bool = False,
+                 retries: int = DEFAULT_RETRIES, progress: bool = True) -> BatchSummary:
+    """Render every scene file to ``out_dir/<stem>.exr`` on a Dask cluster.
+
+    Parameters
+    ----------
+    scene_files : sequence of path
+        Scene files (:func:`parasat.scene.save_scene`); their stems must differ.
+    out_dir : path
+        Existing output directory (shared with the workers unless *gather*).
+    settings : dict
+        Render options, keyword arguments of :func:`parasat.plan.make_plan`.
+    resolution : (int, int) or None
+        The resolution *loader* imposes (``--res``), for the completeness check;
+        None: the scene file's own.
+    loader : callable(path) -> Scene, or None
+        Reads a scene file (and applies overrides); default :meth:`Scene.load`.
+        Runs on the client; an exception fails that frame alone.
+    workers : int or None
+        Start a local cluster of this many worker processes (default: the number
+        of CPU cores). Ignored when *scheduler* or *client* is given.
+    scheduler : str or None
+        Address of a running Dask scheduler (``tcp://host:8786``).
+    client : distributed.Client or None
+        Use this client (and its cluster) as it is.
+    gather : bool
+        Return images to the client, which writes them (workers without the
+        client's file system).
+    overwrite : bool
+        Render frames whose output is already complete (:func:`output_is_complete`).
+    half : bool
+        Write half-float EXR.
+    retries : int
+        Worker deaths (local cluster) and unexpected exceptions allowed per frame.
+    progress : bool
+        Progress bar over frames on stderr.
+
+    Returns
+    -------
+    BatchSummary
+        Outcomes in the order of *scene_files*.
+
+    Raises
+    ------
+    ValueError
+        Duplicate stems, no files, or *out_dir* not a directory.
+    ImportError
+        If Dask's distributed scheduler is not installed.
+    """
+    t_start = time.perf_counter()
+    files = [os.fspath(f) for f in scene_files]
+    if not files:
+        raise ValueError("no scene files given")
+    out_dir = os.path.abspath(os.fspath(out_dir))
+    if not os.path.isdir(out_dir):
+        raise ValueError(f"output directory {out_dir} does not exist")
+    outputs = [output_path(f, out_dir) for f in files]
+    seen = {}
+    for f, o in zip(files, outputs):
+        if o in seen:
+            raise ValueError(f"{seen[o]} and {f} would both write {o}; scene file names must differ")
+        seen[o] = f
+    loader = loader or _default_loader
+    distributed = import_distributed()
+
+    outcomes: List[Optional[FrameOutcome]] = [None] * len(files)
+    pending = []
+    for i, (f, o) in enumerate(zip(files, outputs)):
+        if not overwrite and os.path.exists(o):
+            try:
+                res = tuple(resolution) if resolution is not None else scene_resolution(f)
+            except ValueError:
+                res = None
+            if res is not None and output_is_complete(o, res):
+                outcomes[i] = FrameOutcome(f, o, "skipped", message="output complete")
+                continue
+        pending.append(i)
+
+    own_cluster = None
+    summary = BatchSummary()
+    bar = _FrameBar(len(pending), progress)
+    futures = {}
+    try:
+        for i in range(len(files)):
+            if outcomes[i] is not None:
+                bar.update(outcomes[i])
+        if pending:
+            scattered = {}
+            for i in pending:
+                f, o = files[i], outputs[i]
+                try:
+                    scene = loader(f)
+                    refs, arrays = split_textures(scene)
+                except Exception as exc:
+                    text = str(exc)
+                    outcomes[i] = FrameOutcome(f, o, "failed", message=text if f in text else
+                                               f"cannot read scene {f}: {type(exc).__name__}: {text}")
+                    bar.update(outcomes[i])
+                    continue
+                if client is None:  # started once the first scene has loaded
+                    if scheduler:
+                        client = distributed.Client(scheduler)
+                        own_cluster = client
+                    else:
+                        cluster, client = start_local_cluster(workers or os.cpu_count() or 1, retries)
+                        own_cluster = (client, cluster)
+                if not summary.workers:
+                    summary.workers = len(client.scheduler_info().get("workers", {}))
+                for key, arr in arrays.items():
+                    if key not in scattered:  # one task per distinct texture (see _texels)
+                        scattered[key] = client.submit(_texels, arr, key=f"parasat-texture-{key}", pure=False)
+                        summary.textures_sent += 1
+                stem = os.path.splitext(os.path.basename(o))[0]
+                task = FrameTask(name=stem, scene=scene, textures=refs, settings=dict(settings),
+                                 output=None if gather else o, half=half)
+                fut = client.submit(run_frame_task, task, *[scattered[r.key] for r in refs],
+                                    key=f"parasat-frame-{stem}-{uuid.uuid4().hex[:8]}", retries=int(retries),
+                                    pure=False)
+                futures[fut] = i
+                del scene, arrays, task
+            for fut in distributed.as_completed(list(futures)):
+                i = futures.pop(fut)
+                f, o = files[i], outputs[i]
+                if fut.status != "finished":
+                    exc = fut.exception() if fut.status == "error" else None
+                    text = f"{type(exc).__name__}: {exc}" if exc is not None else f"the task was {fut.status}"
+                    outcomes[i] = FrameOutcome(f, o, "failed", message=text)
+                else:
+                    r = fut.result()
+                    outcome = FrameOutcome(f, o, r["status"], seconds=r.get("seconds"),
+                                           message=r.get("message", ""), worker=r.get("worker", ""))
+                    if outcome.status == "done" and gather:
+                        try:
+                            write_start = time.perf_counter()
+                            from .imageio import write_exr
+
+                            write_exr(o, r["image"], half=half)
+                            outcome.seconds += time.perf_counter() - write_start
+                        except OutputError as exc:
+                            outcome.status, outcome.message = "failed", str(exc)
+                    outcomes[i] = outcome
+                fut.release()
+                bar.update(outcomes[i])
+    except BaseException:
+        if futures and client is not None:
+            try:
+                client.cancel(list(futures))
+            except Exception:
+                pass
+        raise
+    finally:
+        bar.close()
+        if isinstance(own_cluster, tuple):
+            own_cluster[0].close()
+            own_cluster[1].close()
+        elif own_cluster is not None:
+            own_cluster.close()
+    summary.outcomes = outcomes
+    summary.seconds = time.perf_counter() - t_start
+    return summary
