@@ -1,4 +1,5 @@
-"""The ``parasat.render`` operator ("Render Active Mesh").
+"""The ``parasat.render`` operator ("Render Active Mesh") and ``parasat.render_animation``
+("Render Animation": every frame of the scene's range into numbered EXR files).
 
 Flow: read the Blender scene into a core scene on the main thread (pure numpy from
 then on), run the core renderer, then write the image datablock (and the optional
@@ -165,15 +166,19 @@ class PARASAT_OT_render(bpy.types.Operator):
         return context.scene is not None and not cls._running
 
     # -------------------------------------------------------------- phases
-    def _prepare(self, context):
-        """Extract the scene and check outputs; returns a RenderJob or None (reported)."""
+    def _prepare(self, context, exr_path=None):
+        """Extract the scene and check outputs; returns a RenderJob or None (reported).
+
+        *exr_path* (absolute, checked by the caller) replaces the settings' EXR path.
+        Uses only ``self.report``, so the animation operator shares it.
+        """
         settings = context.scene.parasat
         try:
             ensure_core()
             with pywarnings.catch_warnings(record=True) as caught:
                 pywarnings.simplefilter("always")
                 extraction = extract.build_scene(context, settings)
-            exr_path = exr_target(settings)
+            exr_path = exr_target(settings) if exr_path is None else exr_path
             image_name = output.target_image_name(settings.image_name)
             options = render_options(settings)
             from parasat.plan import make_plan
@@ -273,7 +278,199 @@ class PARASAT_OT_render(bpy.types.Operator):
         self._cleanup(context)
 
 
-CLASSES = (PARASAT_OT_render,)
+# ---------------------------------------------------------------- animation
+def animation_targets(context):
+    """The frames of the scene's range and their EXR paths: ``[(frame, absolute path)]``.
+
+    Paths come from ``scene.parasat.animation_path`` with ``#`` replaced by the frame
+    number as in Blender's output path (:func:`frames.frame_path`); missing output
+    directories are created, as Blender does when it renders an animation.
+
+    Raises
+    ------
+    extract.ExtractionError
+        Empty path or frame range, not ``.exr``, a ``//`` path in an unsaved file, or a
+        directory that cannot be created or written.
+    """
+    from . import frames
+
+    scene = context.scene
+    raw = scene.parasat.animation_path.strip()
+    if not raw:
+        raise extract.ExtractionError("set the animation output path (e.g. //parasat/frame_####.exr)")
+    if raw.startswith("//") and not bpy.data.filepath:
+        raise extract.ExtractionError(f"animation path {raw!r} is relative to the .blend file, which is not saved "
+                                      f"yet: save it or give an absolute path")
+    template = os.path.abspath(bpy.path.abspath(raw))
+    if not template.lower().endswith(".exr"):
+        raise extract.ExtractionError(f"animation path {raw!r} must end in .exr (e.g. frame_####.exr)")
+    numbers = frames.frame_numbers(scene.frame_start, scene.frame_end, scene.frame_step)
+    if not numbers:
+        raise extract.ExtractionError(f"the scene's frame range {scene.frame_start}-{scene.frame_end} is empty")
+    targets = [(f, frames.frame_path(template, f)) for f in numbers]
+    for directory in sorted({os.path.dirname(p) for _, p in targets}):
+        try:
+            os.makedirs(directory, exist_ok=True)
+        except OSError as exc:
+            raise extract.ExtractionError(f"cannot create output directory {directory!r}: "
+                                          f"{exc.strerror or exc}") from None
+        if not os.access(directory, os.W_OK):
+            raise extract.ExtractionError(f"cannot write frames to {directory!r}: the directory is not writable")
+    return targets
+
+
+class PARASAT_OT_render_animation(bpy.types.Operator):
+    """Render every frame of the scene's frame range with parasat into numbered OpenEXR files"""
+
+    bl_idname = "parasat.render_animation"
+    bl_label = "Render Animation"
+    bl_options = {"REGISTER"}
+
+    _running = False
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and not cls._running and not PARASAT_OT_render._running
+
+    # one frame after the other: set the frame, extract + plan (main thread), render, write
+    def _start(self, context):
+        try:
+            ensure_core()
+            self._targets = animation_targets(context)
+        except Exception as exc:
+            self.report({"ERROR"}, _error_text(exc))
+            return False
+        self._index = 0
+        self._cancel = False
+        self._original_frame = context.scene.frame_current
+        return True
+
+    def _prepare_frame(self, context):
+        frame, path = self._targets[self._index]
+        context.scene.frame_set(frame)
+        return PARASAT_OT_render._prepare(self, context, exr_path=path)
+
+    def _finish_frame(self, context, job):
+        frame, path = self._targets[self._index]
+        if finish(context, job, self.report) != {"FINISHED"}:
+            return False
+        self._index += 1
+        self.report({"INFO"}, f"parasat: frame {frame} ({self._index}/{len(self._targets)}) written to {path!r}")
+        return True
+
+    def _end(self, context, ok, cancelled=False):
+        context.scene.frame_set(self._original_frame)
+        n, done = len(self._targets), self._index
+        if ok:
+            first, last = self._targets[0], self._targets[-1]
+            self.report({"INFO"}, f"parasat: rendered {n} frames ({first[0]}-{last[0]}) to {first[1]!r} ... "
+                                  f"{last[1]!r}")
+            return {"FINISHED"}
+        if cancelled:
+            self.report({"WARNING"}, f"parasat: animation cancelled after {done} of {n} frames (the frames "
+                                     f"written are kept)")
+        else:
+            self.report({"ERROR"}, f"parasat: animation stopped at frame {self._targets[done][0]}: {done} of {n} "
+                                   f"frames written")
+        return {"CANCELLED"}
+
+    def execute(self, context):
+        if not self._start(context):
+            return {"CANCELLED"}
+        wm = context.window_manager
+        for _ in range(len(self._targets)):
+            job = self._prepare_frame(context)
+            if job is None:
+                return self._end(context, False)
+            wm.progress_begin(0, 100)
+            try:
+                job.run()
+            finally:
+                wm.progress_end()
+            if not self._finish_frame(context, job):
+                return self._end(context, False, cancelled=job.cancelled)
+        return self._end(context, True)
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        if not self._start(context):
+            return {"CANCELLED"}
+        if not self._launch(context):
+            return self._end(context, False)
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.modal_handler_add(self)
+        type(self)._running = True
+        return {"RUNNING_MODAL"}
+
+    def _launch(self, context):
+        job = self._prepare_frame(context)
+        if job is None:
+            return False
+        self._job = job
+        self._thread = threading.Thread(target=job.run, kwargs={"record_warnings": False},
+                                        name="parasat-animation", daemon=True)
+        self._thread.start()
+        return True
+
+    def _status(self, context, text):
+        workspace = getattr(context, "workspace", None)
+        if workspace is not None:
+            workspace.status_text_set(text)
+
+    def _cleanup(self, context):
+        wm = context.window_manager
+        if getattr(self, "_timer", None) is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        self._status(context, None)
+        type(self)._running = False
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC" and event.value == "PRESS":
+            self._cancel = job.cancel_requested = True
+            self._status(context, "parasat: cancelling the animation ...")
+            return {"RUNNING_MODAL"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        n = len(self._targets)
+        if not job.done:
+            context.window_manager.progress_update(int(100 * (self._index + job.progress) / n))
+            if not self._cancel:
+                self._status(context, f"parasat: frame {self._targets[self._index][0]} ({self._index + 1}/{n}) "
+                                      f"{100 * job.progress:.0f} % (Esc to cancel)")
+            return {"PASS_THROUGH"}
+        self._thread.join()
+        try:
+            if not self._finish_frame(context, job):
+                self._cleanup(context)
+                return self._end(context, False, cancelled=job.cancelled or self._cancel)
+            if self._index >= n or self._cancel:
+                self._cleanup(context)
+                return self._end(context, self._index >= n, cancelled=self._cancel)
+            if not self._launch(context):
+                self._cleanup(context)
+                return self._end(context, False)
+        except Exception as exc:  # never leave the operator stuck in the running state
+            self._cleanup(context)
+            self.report({"ERROR"}, _error_text(exc))
+            return {"CANCELLED"}
+        return {"PASS_THROUGH"}
+
+    def cancel(self, context):
+        job = getattr(self, "_job", None)
+        if job is not None:
+            job.cancel_requested = True
+            self._thread.join()
+        self._cleanup(context)
+        context.scene.frame_set(self._original_frame)
+
+
+CLASSES = (PARASAT_OT_render, PARASAT_OT_render_animation)
 
 
 def register():
@@ -283,5 +480,6 @@ def register():
 
 def unregister():
     PARASAT_OT_render._running = False
+    PARASAT_OT_render_animation._running = False
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

@@ -41,6 +41,13 @@ class PARASAT_PT_render(bpy.types.Panel):
         col.prop(settings, "exr_path")
         layout.separator()
         layout.operator("parasat.render", icon="RENDER_STILL")
+        anim = layout.column()
+        anim.use_property_split = True
+        anim.prop(settings, "animation_path")
+        scene = context.scene
+        anim.label(text=f"Frames {scene.frame_start}-{scene.frame_end}"
+                        + (f" step {scene.frame_step}" if scene.frame_step != 1 else "") + " (scene)")
+        anim.operator("parasat.render_animation", icon="RENDER_ANIMATION")
         if settings.last_plan:
             box = layout.box()
             box.label(text=f"Last render: {settings.last_image}  ({settings.last_time})")

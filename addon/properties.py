@@ -23,6 +23,9 @@ JACOBIAN_ITEMS = (
 
 DEFAULT_IMAGE_NAME = "parasat_render"
 
+#: Path properties that accept Blender's "//" (relative to the .blend); the option exists from 4.5 on.
+_RELATIVE_PATH = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (4, 5, 0) else set()
+
 
 def _msat_defaults():
     """The core's msat defaults ((I, J), k); register() imports the core before this module."""
@@ -57,6 +60,10 @@ class ParasatSettings(bpy.types.PropertyGroup):
                                description="Name of the float image the render is written to")
     exr_path: StringProperty(name="EXR", default="", subtype="FILE_PATH",
                              description="Optional: also write the render to this OpenEXR file")
+    animation_path: StringProperty(
+        name="Animation", default="//parasat/frame_####.exr", subtype="FILE_PATH", options=_RELATIVE_PATH,
+        description="Render Animation writes one OpenEXR file per frame here; #### becomes the frame number "
+                    "(as in Blender's output path)")
     # Written by the operator after a successful render (read-only in the panel).
     last_plan: StringProperty(name="Plan", default="")
     last_time: StringProperty(name="Time", default="")

@@ -88,6 +88,30 @@ def select_frame_and_object(context, frame=None, name=None):
         select_object(context, name)
 
 
+def frames_module():
+    """The add-on's bpy-free ``frames`` module (frame ranges, ``#`` output paths), loaded
+    from ``addon/frames.py`` by path under a private name, so the add-on package itself
+    is imported only by :func:`enable_addon`."""
+    import importlib.util
+
+    name = "_parasat_addon_frames"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, os.path.join(REPO, ADDON_MODULE, "frames.py"))
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        sys.modules[name] = module
+    return sys.modules[name]
+
+
+def parse_frames_option(parser, text):
+    """Frame numbers of a ``--frames A-B[:STEP]`` option (argparse error, exit 2, if malformed)."""
+    frames = frames_module()
+    try:
+        return frames.frame_numbers(*frames.parse_frame_range(text))
+    except ValueError as exc:
+        parser.error(f"--frames: {exc}")
+
+
 def check_writable_file(path, what="output"):
     """Absolute path of *path*, after checking its directory exists and is writable.
 

@@ -4,12 +4,19 @@ Usage::
 
     blender -b scene.blend --python-exit-code 1 -P blender_scripts/export_scene.py -- \\
         --out scene.npz [--object NAME] [--res W H] [--frame N]
+    blender -b scene.blend --python-exit-code 1 -P blender_scripts/export_scene.py -- \\
+        --frames A-B[:STEP] --out DIR/frame_####.npz [--object NAME] [--res W H]
 
 The scene is extracted exactly as the ``parasat.render`` operator extracts it (active
 object or ``--object``, evaluated mesh, active-render UV map, scene camera, image
 texture, lights, world colour) and written with :func:`parasat.scene.save_scene`
-(atomically). Load it with :func:`parasat.scene.load_scene` and render it with
-:func:`parasat.render.render`. Exit status 0, 1 on errors, 2 on bad options.
+(atomically). With ``--frames`` one file per frame: the scene goes to each frame in
+turn (``scene.frame_set``: animated camera, object, lights and modifiers evaluated
+there, by the add-on's own extraction) and ``#`` in ``--out`` becomes the frame number
+as in Blender's output path (``frame_####.npz`` -> ``frame_0007.npz``; no ``#``: 4
+digits before the extension); one progress line per frame. Load a file with
+:func:`parasat.scene.load_scene` and render it with :func:`parasat.render.render`, or
+render them all with ``parasat render-batch``. Exit status 0, 1 on errors, 2 on bad options.
 """
 from __future__ import annotations
 
@@ -17,6 +24,7 @@ import argparse
 import importlib
 import os
 import sys
+import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _common  # noqa: E402
@@ -32,39 +40,66 @@ def parse_args(argv):
     parser.add_argument("--object", metavar="NAME", help="mesh object (default: the active object)")
     parser.add_argument("--res", nargs=2, type=int, metavar=("W", "H"),
                         help="render size in pixels (default: the scene's resolution x percentage)")
-    parser.add_argument("--frame", type=int, help="scene frame (default: the current frame)")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--frame", type=int, help="scene frame (default: the current frame)")
+    which.add_argument("--frames", metavar="A-B[:STEP]",
+                       help="export frames A to B (every STEP-th): one file per frame, # in --out = frame number")
     args = parser.parse_args(argv)
+    args.frame_list = None
+    if args.frames is not None:
+        args.frame_list = _common.parse_frames_option(parser, args.frames)
     if args.res is not None and min(args.res) < 1:
         parser.error(f"--res W H must be >= 1, got {args.res[0]} {args.res[1]}")
     return args
+
+
+def export_frame(extract, context, settings, obj, out_path):
+    """Extract the scene at the current frame and write it to *out_path*; returns the extraction."""
+    try:
+        extraction = extract.build_scene(context, settings, obj)
+    except extract.ExtractionError as exc:
+        raise _common.ScriptError(str(exc)) from None
+    for text in extraction.warnings:
+        print(f"{PROG}: warning: {text}", file=sys.stderr)
+    from parasat.scene import save_scene
+
+    save_scene(extraction.scene, out_path)
+    return extraction
 
 
 def main(argv):
     args = parse_args(argv)
     import bpy
 
-    out_path = _common.check_writable_file(args.out, "scene")
+    frame_path = _common.frames_module().frame_path
+
+    if args.frame_list is None:
+        targets = [(None, _common.check_writable_file(args.out, "scene"))]
+    else:
+        template = os.path.abspath(args.out)
+        targets = [(f, frame_path(template, f)) for f in args.frame_list]
+        for directory in sorted({os.path.dirname(p) for _, p in targets}):
+            _common.check_writable_file(os.path.join(directory, "x.npz"), "scene")
     mod = _common.enable_addon()
     try:
         context = bpy.context
         scene = context.scene
         _common.select_frame_and_object(context, args.frame, args.object)
+        obj = context.view_layer.objects.active
         settings = scene.parasat
         if args.res is not None:
             settings.use_resolution_override = True
             settings.resolution_x, settings.resolution_y = args.res
         extract = importlib.import_module(f"{mod.__name__}.extract")
-        try:
-            extraction = extract.build_scene(context, settings)
-        except extract.ExtractionError as exc:
-            raise _common.ScriptError(str(exc)) from None
-        for text in extraction.warnings:
-            print(f"{PROG}: warning: {text}", file=sys.stderr)
-        from parasat.scene import save_scene
-
-        save_scene(extraction.scene, out_path)
-        w, h = extraction.resolution
-        print(f"parasat scene {extraction.scene.name!r} ({w} x {h}) written to {out_path}")
+        for k, (frame, out_path) in enumerate(targets):
+            started = time.perf_counter()
+            if frame is not None:
+                scene.frame_set(frame)
+            extraction = export_frame(extract, context, settings, obj, out_path)
+            w, h = extraction.resolution
+            where = "" if frame is None else f"frame {frame} ({k + 1}/{len(targets)}): "
+            print(f"{where}parasat scene {extraction.scene.name!r} ({w} x {h}) written to {out_path}"
+                  + ("" if frame is None else f" in {time.perf_counter() - started:.2f} s"), flush=True)
     finally:
         _common.disable_addon()
 

@@ -5,11 +5,16 @@ Usage::
     blender -b scene.blend --python-exit-code 1 -P blender_scripts/render.py -- \\
         --out out.exr [--object NAME] [--filter msat] [--sub I J] [--k K] \\
         [--res W H] [--frame N] [--jacobian analytic]
+    blender -b scene.blend --python-exit-code 1 -P blender_scripts/render.py -- \\
+        --frames A-B[:STEP] --out DIR/frame_####.exr [options as above]
 
 Registers the add-on from this repository (no install), sets the scene's parasat
 settings from the options (the .blend is not saved), runs the ``parasat.render``
 operator synchronously on the active object (or ``--object``), writes the EXR and
-prints the render plan and time. Exit status: 0 on success, 1 on any error (with a
+prints the render plan and time. With ``--frames`` it runs the ``parasat.render_animation``
+operator over that range instead: one EXR per frame, ``#`` in ``--out`` replaced by the
+frame number as in Blender's output path, one progress line per frame; a failed frame
+stops the run (the frames before it are written). Exit status: 0 on success, 1 on any error (with a
 message on stderr), 2 for bad options; ``--help`` prints the options and exits 0.
 """
 from __future__ import annotations
@@ -39,7 +44,10 @@ def parse_args(argv):
     parser.add_argument("--k", type=float, help="msat threshold on parallelogram/box area ratio, in [0, 1]")
     parser.add_argument("--res", nargs=2, type=int, metavar=("W", "H"),
                         help="render size in pixels (default: the scene's resolution x percentage)")
-    parser.add_argument("--frame", type=int, help="scene frame to render (default: the current frame)")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--frame", type=int, help="scene frame to render (default: the current frame)")
+    which.add_argument("--frames", metavar="A-B[:STEP]",
+                       help="render frames A to B (every STEP-th) into one EXR each; # in --out = frame number")
     parser.add_argument("--jacobian", choices=("analytic", "central", "quad"), help="screen-to-texture Jacobian")
     args = parser.parse_args(argv)
     if args.sub is not None and min(args.sub) < 1:
@@ -50,6 +58,11 @@ def parse_args(argv):
         parser.error(f"--res W H must be >= 1, got {args.res[0]} {args.res[1]}")
     if args.sub is not None and args.filter not in (None, "msat"):
         parser.error("--sub only applies to --filter msat")
+    args.frame_list = None
+    if args.frames is not None:
+        args.frame_list = _common.parse_frames_option(parser, args.frames)
+        if not args.out.lower().endswith(".exr"):
+            parser.error(f"--frames writes OpenEXR files: --out must end in .exr, got {args.out!r}")
     return args
 
 
@@ -69,6 +82,36 @@ def apply_settings(settings, args, out_path):
     settings.exr_path = out_path
 
 
+def _operator_message(exc):
+    message = str(exc).strip()
+    if message.startswith("Error: "):
+        message = message[len("Error: "):]
+    return message.splitlines()[0] if message else "render failed"
+
+
+def render_frames(scene, args, template):
+    """Render ``args.frame_list`` with the ``parasat.render_animation`` operator (one
+    progress line per frame: the operator's reports) and check every file was written."""
+    import bpy
+
+    frames = args.frame_list
+    scene.frame_start, scene.frame_end = frames[0], frames[-1]
+    scene.frame_step = frames[1] - frames[0] if len(frames) > 1 else 1
+    scene.parasat.animation_path = template
+    scene.parasat.exr_path = ""
+    started = time.perf_counter()
+    try:
+        bpy.ops.parasat.render_animation()
+    except RuntimeError as exc:
+        raise _common.ScriptError(_operator_message(exc)) from None
+    frame_path = _common.frames_module().frame_path
+    missing = [frame_path(template, f) for f in frames if not os.path.isfile(frame_path(template, f))]
+    if missing:
+        raise _common.ScriptError(f"the animation finished but {len(missing)} frame(s) were not written: {missing}")
+    print(f"parasat rendered {len(frames)} frames in {time.perf_counter() - started:.2f} s: "
+          f"{frame_path(template, frames[0])} ... {frame_path(template, frames[-1])}")
+
+
 def main(argv):
     args = parse_args(argv)
     import bpy
@@ -80,14 +123,14 @@ def main(argv):
         scene = context.scene
         _common.select_frame_and_object(context, args.frame, args.object)
         apply_settings(scene.parasat, args, out_path)
+        if args.frame_list is not None:
+            render_frames(scene, args, out_path)
+            return
         started = time.perf_counter()
         try:
             bpy.ops.parasat.render()
         except RuntimeError as exc:
-            message = str(exc).strip()
-            if message.startswith("Error: "):
-                message = message[len("Error: "):]
-            raise _common.ScriptError(message.splitlines()[0] if message else "render failed") from None
+            raise _common.ScriptError(_operator_message(exc)) from None
         wall = time.perf_counter() - started
         settings = scene.parasat
         if not os.path.isfile(out_path):
