@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.parasat-installed
 
-.PHONY: test demo bench bench-quick bench-filters addon clean venv
+.PHONY: test demo bench bench-quick bench-filters bench-batch addon clean venv
 
 venv: $(STAMP)
 
@@ -41,6 +41,12 @@ bench-quick: $(STAMP) $(BPY_STAMP)
 
 bench-filters: $(STAMP)
 	$(PY) tests/bench/bench_filters.py
+
+# render-batch throughput (frames per minute) on local clusters of 1 and 2 worker processes
+# against a sequential loop; about 2 minutes. BATCH_ARGS passes options (--frames, --res, --workers).
+BATCH_ARGS ?=
+bench-batch: $(STAMP)
+	$(PY) tests/bench/bench_batch.py $(BATCH_ARGS)
 
 demo: $(STAMP)
 	mkdir -p out

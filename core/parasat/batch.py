@@ -46,6 +46,7 @@ import sys
 import threading
 import time
 import uuid
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence
@@ -280,13 +281,14 @@ def run_frame_task(task: FrameTask, *texture_arrays) -> dict:
     Returns
     -------
     dict
-        ``status`` ("done" or "failed"), ``seconds`` (render + write on the worker),
-        ``message`` when failed, ``image`` (float32 (H, W, 4)) when ``task.output`` is
+        ``status`` ("done" or "failed"), ``seconds`` (render + write on the worker,
+        wall), ``cpu_seconds`` (CPU time of the task's thread, when done), ``message``
+        when failed, ``image`` (float32 (H, W, 4)) when ``task.output`` is
         None, ``worker`` (host:pid).
     """
     from .imageio import write_exr
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.thread_time()
     where = f"{os.uname().nodename}:{os.getpid()}" if hasattr(os, "uname") else str(os.getpid())
     arrays = {ref.key: arr for ref, arr in zip(task.textures, texture_arrays)}
     try:
@@ -308,6 +310,7 @@ def run_frame_task(task: FrameTask, *texture_arrays) -> dict:
         except OutputError as exc:
             return {"status": "failed", "message": str(exc), "seconds": time.perf_counter() - t0, "worker": where}
     out["seconds"] = time.perf_counter() - t0
+    out["cpu_seconds"] = time.thread_time() - cpu0
     return out
 
 
@@ -322,6 +325,7 @@ class FrameOutcome:
     seconds: Optional[float] = None
     message: str = ""
     worker: str = ""
+    cpu_seconds: Optional[float] = None
 
 
 @dataclass
@@ -353,6 +357,12 @@ class BatchSummary:
     def median_seconds(self) -> Optional[float]:
         """Median per-frame time on the workers (render + write) of the rendered frames."""
         times = [o.seconds for o in self.done if o.seconds is not None]
+        return statistics.median(times) if times else None
+
+    @property
+    def median_cpu_seconds(self) -> Optional[float]:
+        """Median CPU seconds per rendered frame on the workers (render + write)."""
+        times = [o.cpu_seconds for o in self.done if o.cpu_seconds is not None]
         return statistics.median(times) if times else None
 
     @property
@@ -537,7 +547,9 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
                     summary.workers = len(client.scheduler_info().get("workers", {}))
                 for key, arr in arrays.items():
                     if key not in scattered:  # one task per distinct texture (see _texels)
-                        scattered[key] = client.submit(_texels, arr, key=f"parasat-texture-{key}", pure=False)
+                        with warnings.catch_warnings():  # "Sending large graph": yes, once per texture
+                            warnings.filterwarnings("ignore", message="Sending large graph")
+                            scattered[key] = client.submit(_texels, arr, key=f"parasat-texture-{key}", pure=False)
                         summary.textures_sent += 1
                 stem = os.path.splitext(os.path.basename(o))[0]
                 task = FrameTask(name=stem, scene=scene, textures=refs, settings=dict(settings),
@@ -557,7 +569,8 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
                 else:
                     r = fut.result()
                     outcome = FrameOutcome(f, o, r["status"], seconds=r.get("seconds"),
-                                           message=r.get("message", ""), worker=r.get("worker", ""))
+                                           message=r.get("message", ""), worker=r.get("worker", ""),
+                                           cpu_seconds=r.get("cpu_seconds"))
                     if outcome.status == "done" and gather:
                         try:
                             write_start = time.perf_counter()
