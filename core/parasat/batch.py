@@ -22,15 +22,17 @@ What a farm needs
   (``MemoryError``, ``OSError`` ...) are retried ``retries`` times (``submit(...,
   retries=)``). A scene that cannot be rendered (:class:`~parasat.errors.SceneError`,
   bad options) fails at once, alone, with its message; the others complete.
-* **Textures are sent once.** The client reads each scene file, hashes every texture's
-  texels (BLAKE2b over dtype, shape and bytes) and sends each distinct texture to the
-  cluster once, as a task of its own keyed by the hash (``parasat-texture-<hash>``;
-  a task rather than scattered data, so that it survives the death of the worker that
-  holds it: the scheduler recomputes it from its input); a task carries only its geometry, camera, lights and materials
-  plus references to the scattered textures. A worker fetches a texture the first
-  time one of its tasks needs it and keeps the :class:`~parasat.texture.Texture` it
-  builds (with its lazily built tables, e.g. the summed-area table) for the following
-  frames (:data:`TEXTURE_CACHE_SIZE` textures per worker process).
+* **Textures (and unchanged geometry) are sent once.** The client reads each scene
+  file, hashes every texture's texels and every mesh array of at least
+  :data:`SHARE_MIN_BYTES` (BLAKE2b over dtype, shape and bytes) and sends each distinct
+  array to the cluster once, as a task of its own keyed by the hash
+  (``parasat-array-<hash>``; a task rather than scattered data, so that it survives the
+  death of the worker holding it: the scheduler recomputes it from its input). A frame
+  task carries only what is left (camera, lights, materials, small meshes) plus the
+  references. A worker fetches a shared array the first time one of its frames needs
+  it, and keeps the :class:`~parasat.texture.Texture` it builds (with its lazily built
+  tables, e.g. the summed-area table) for the following frames
+  (:data:`TEXTURE_CACHE_SIZE` textures per worker process).
 
 Dask (``pip install 'parasat[distributed]'``) is imported only when a batch runs; the
 rest of parasat needs numpy alone.
@@ -58,8 +60,14 @@ from .errors import OutputError, ParasatError
 #: Default number of retries per frame (worker deaths and unexpected exceptions).
 DEFAULT_RETRIES = 2
 
-#: Textures (with their tables) a worker process keeps between frames.
+#: Textures (with their tables) a worker process keeps between frames: at most this
+#: many, and at most :data:`TEXTURE_CACHE_BYTES` of texels (tables add about as much).
 TEXTURE_CACHE_SIZE = 4
+TEXTURE_CACHE_BYTES = 1 << 30
+
+#: Mesh arrays from this size (bytes) on are sent once per batch by content hash, as
+#: textures always are; smaller ones travel inside each frame's task.
+SHARE_MIN_BYTES = 64 * 1024
 
 #: The render options of ``parasat render`` a batch passes on (keyword arguments of
 #: :func:`parasat.plan.make_plan`).
@@ -188,15 +196,34 @@ class TextureRef:
     source: str
 
 
-def split_textures(scene):
-    """Take the texel arrays out of *scene* (in place).
+@dataclass
+class MeshArrayRef:
+    """A mesh array (``positions``, ``triangles``, ``uvs``, ``material_index`` or
+    ``normals`` of ``scene.meshes[mesh_index]``) replaced by its content hash."""
+
+    mesh_index: int
+    attribute: str
+    key: str
+
+
+MESH_ARRAYS = ("positions", "triangles", "uvs", "material_index", "normals")
+
+
+def split_shared(scene, min_bytes: int = None):
+    """Take the arrays a batch shares by content out of *scene* (in place).
+
+    Every texture's texels, and every mesh array of at least *min_bytes* bytes
+    (default :data:`SHARE_MIN_BYTES`): geometry that does not change between frames (a
+    camera move, a turntable of a rigid object) is then sent once, like a texture.
 
     Returns
     -------
-    (list of TextureRef, dict key -> ndarray)
-        The stored texels (integer arrays as stored, float arrays as float64) by hash.
+    (list of TextureRef, list of MeshArrayRef, dict key -> ndarray)
+        The references and the arrays by hash (texels as stored: integer arrays as
+        they are, float arrays as float64).
     """
-    refs, arrays = [], {}
+    min_bytes = SHARE_MIN_BYTES if min_bytes is None else int(min_bytes)
+    textures, meshes, arrays = [], [], {}
     for k, mat in enumerate(scene.materials):
         image = mat.image
         if image is None:
@@ -205,20 +232,29 @@ def split_textures(scene):
         pixels = tex.integer_pixels if tex.integer_pixels is not None else tex.pixels
         key = texture_key(pixels)
         arrays.setdefault(key, pixels)
-        refs.append(TextureRef(k, key, tex.wrap, tex.name, image.interpolation, image.colorspace, image.source))
+        textures.append(TextureRef(k, key, tex.wrap, tex.name, image.interpolation, image.colorspace, image.source))
         mat.image = None
-    return refs, arrays
+    for k, mesh in enumerate(scene.meshes):
+        for attribute in MESH_ARRAYS:
+            arr = getattr(mesh, attribute, None)
+            if arr is None or arr.nbytes < min_bytes:
+                continue
+            key = texture_key(arr)
+            arrays.setdefault(key, arr)
+            meshes.append(MeshArrayRef(k, attribute, key))
+            setattr(mesh, attribute, None)
+    return textures, meshes, arrays
 
 
-def _texels(pixels):
-    """The texel array itself: the task that holds a shared texture on the cluster.
+def _shared_array(array):
+    """The array itself: the task that holds one shared array on the cluster.
 
-    A texture is submitted as a task (not scattered) so that the scheduler keeps its
-    input and recomputes it if the worker holding it dies; scattered data would be lost
-    with that worker, and with it every frame that needs the texture. Each worker
+    Shared arrays are submitted as tasks (not scattered) so that the scheduler keeps
+    their input and recomputes them if the worker holding one dies; scattered data
+    would be lost with that worker, and with it every frame that needs it. Each worker
     fetches the result once, from a peer, the first time one of its frames needs it.
     """
-    return pixels
+    return array
 
 
 _CACHE: "OrderedDict[tuple, object]" = OrderedDict()
@@ -226,7 +262,8 @@ _CACHE_LOCK = threading.Lock()
 
 
 def _cached_texture(ref: TextureRef, pixels):
-    """The worker's :class:`Texture` for *ref* (LRU of :data:`TEXTURE_CACHE_SIZE`)."""
+    """The worker's :class:`Texture` for *ref* (least recently used dropped first beyond
+    :data:`TEXTURE_CACHE_SIZE` textures or :data:`TEXTURE_CACHE_BYTES`)."""
     from .texture import Texture
 
     key = (ref.key, ref.wrap, ref.name)
@@ -238,27 +275,37 @@ def _cached_texture(ref: TextureRef, pixels):
     tex = Texture(pixels, wrap=ref.wrap, name=ref.name)
     with _CACHE_LOCK:
         _CACHE[key] = tex
-        while len(_CACHE) > TEXTURE_CACHE_SIZE:
+        while len(_CACHE) > 1 and (len(_CACHE) > TEXTURE_CACHE_SIZE or
+                                   sum(t.pixels.nbytes for t in _CACHE.values()) > TEXTURE_CACHE_BYTES):
             _CACHE.popitem(last=False)
     return tex
 
 
-def attach_textures(scene, refs: Sequence[TextureRef], arrays: Dict[str, np.ndarray]):
-    """Put the textures of *refs* back on *scene*'s materials (inverse of :func:`split_textures`)."""
+def attach_shared(scene, textures: Sequence[TextureRef], meshes: Sequence[MeshArrayRef],
+                  arrays: Dict[str, np.ndarray]):
+    """Put the shared arrays back on *scene* (the inverse of :func:`split_shared`).
+
+    Mesh arrays are made read-only: a worker hands the same array to every frame that
+    shares it, so nothing may change it in place.
+    """
     from .scene import ImageTexture
 
-    for ref in refs:
+    for ref in textures:
         tex = _cached_texture(ref, arrays[ref.key])
         scene.materials[ref.material_index].image = ImageTexture(texture=tex, interpolation=ref.interpolation,
                                                                  colorspace=ref.colorspace, source=ref.source)
+    for ref in meshes:
+        arr = arrays[ref.key]
+        arr.setflags(write=False)
+        setattr(scene.meshes[ref.mesh_index], ref.attribute, arr)
     return scene
 
 
 # ---------------------------------------------------------------------- tasks
 @dataclass
 class FrameTask:
-    """What one batch task needs: the scene without its texels, the texture references,
-    the render settings and where to write (None: return the image)."""
+    """What one batch task needs: the scene without its shared arrays, the references
+    to them, the render settings and where to write (None: return the image)."""
 
     name: str
     scene: object
@@ -266,17 +313,23 @@ class FrameTask:
     settings: dict
     output: Optional[str]
     half: bool = False
+    meshes: List[MeshArrayRef] = field(default_factory=list)
+
+    @property
+    def keys(self) -> List[str]:
+        """The hashes of the shared arrays the task needs, each once, in a fixed order."""
+        return list(dict.fromkeys([r.key for r in self.textures] + [r.key for r in self.meshes]))
 
 
-def run_frame_task(task: FrameTask, *texture_arrays) -> dict:
+def run_frame_task(task: FrameTask, *shared_arrays) -> dict:
     """Render one frame on a worker (the function every batch task runs).
 
     Parameters
     ----------
     task : FrameTask
-    *texture_arrays : ndarray
-        The texels of ``task.textures`` in the same order (Dask resolves the
-        scattered futures to the worker's copies).
+    *shared_arrays : ndarray
+        The shared arrays of ``task.keys``, in that order (Dask resolves the futures
+        to the worker's copies).
 
     Returns
     -------
@@ -290,9 +343,9 @@ def run_frame_task(task: FrameTask, *texture_arrays) -> dict:
 
     t0, cpu0 = time.perf_counter(), time.thread_time()
     where = f"{os.uname().nodename}:{os.getpid()}" if hasattr(os, "uname") else str(os.getpid())
-    arrays = {ref.key: arr for ref, arr in zip(task.textures, texture_arrays)}
+    arrays = dict(zip(task.keys, shared_arrays))
     try:
-        scene = attach_textures(task.scene, task.textures, arrays)
+        scene = attach_shared(task.scene, task.textures, task.meshes, arrays)
         result = render_scene(scene, task.settings)
     except (ParasatError, ValueError) as exc:  # the scene or options: deterministic, not retried
         return {"status": "failed", "message": str(exc), "seconds": time.perf_counter() - t0, "worker": where}
@@ -335,8 +388,10 @@ class BatchSummary:
     outcomes: List[FrameOutcome] = field(default_factory=list)
     seconds: float = 0.0
     workers: int = 0
-    #: Distinct textures sent to the cluster (each once, however many frames use it).
-    textures_sent: int = 0
+    #: Distinct shared arrays (textures, large mesh arrays) sent to the cluster, each
+    #: once however many frames use it, and their total size in bytes.
+    arrays_sent: int = 0
+    bytes_shared: int = 0
 
     def _with(self, status):
         return [o for o in self.outcomes if o.status == status]
@@ -438,7 +493,8 @@ def start_local_cluster(workers: int, retries: int = DEFAULT_RETRIES):
 def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=None,
                  loader: Optional[Callable] = None, workers: Optional[int] = None, scheduler: Optional[str] = None,
                  client=None, gather: bool = False, overwrite: bool = False, half: bool = False,
-                 retries: int = DEFAULT_RETRIES, progress: bool = True) -> BatchSummary:
+                 retries: int = DEFAULT_RETRIES, progress: bool = True,
+                 share_min_bytes: int = None) -> BatchSummary:
     """Render every scene file to ``out_dir/<stem>.exr`` on a Dask cluster.
 
     Parameters
@@ -473,6 +529,9 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
         Worker deaths (local cluster) and unexpected exceptions allowed per frame.
     progress : bool
         Progress bar over frames on stderr.
+    share_min_bytes : int or None
+        Mesh arrays of at least this many bytes are shared by content hash like
+        textures (default :data:`SHARE_MIN_BYTES`).
 
     Returns
     -------
@@ -517,19 +576,18 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
 
     own_cluster = None
     summary = BatchSummary()
-    bar = _FrameBar(len(pending), progress)
-    futures = {}
+    bar = _FrameBar(len(files), progress)
+    futures, scattered = {}, {}
     try:
         for i in range(len(files)):
             if outcomes[i] is not None:
                 bar.update(outcomes[i])
         if pending:
-            scattered = {}
             for i in pending:
                 f, o = files[i], outputs[i]
                 try:
                     scene = loader(f)
-                    refs, arrays = split_textures(scene)
+                    textures, meshes, arrays = split_shared(scene, share_min_bytes)
                 except Exception as exc:
                     text = str(exc)
                     outcomes[i] = FrameOutcome(f, o, "failed", message=text if f in text else
@@ -546,15 +604,17 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
                 if not summary.workers:
                     summary.workers = len(client.scheduler_info().get("workers", {}))
                 for key, arr in arrays.items():
-                    if key not in scattered:  # one task per distinct texture (see _texels)
-                        with warnings.catch_warnings():  # "Sending large graph": yes, once per texture
+                    if key not in scattered:  # one task per distinct array (see _shared_array)
+                        with warnings.catch_warnings():  # "Sending large graph": yes, once per array
                             warnings.filterwarnings("ignore", message="Sending large graph")
-                            scattered[key] = client.submit(_texels, arr, key=f"parasat-texture-{key}", pure=False)
-                        summary.textures_sent += 1
+                            scattered[key] = client.submit(_shared_array, arr, key=f"parasat-array-{key}",
+                                                           pure=False)
+                        summary.arrays_sent += 1
+                        summary.bytes_shared += arr.nbytes
                 stem = os.path.splitext(os.path.basename(o))[0]
-                task = FrameTask(name=stem, scene=scene, textures=refs, settings=dict(settings),
-                                 output=None if gather else o, half=half)
-                fut = client.submit(run_frame_task, task, *[scattered[r.key] for r in refs],
+                task = FrameTask(name=stem, scene=scene, textures=textures, settings=dict(settings),
+                                 output=None if gather else o, half=half, meshes=meshes)
+                fut = client.submit(run_frame_task, task, *[scattered[key] for key in task.keys],
                                     key=f"parasat-frame-{stem}-{uuid.uuid4().hex[:8]}", retries=int(retries),
                                     pure=False)
                 futures[fut] = i
@@ -592,6 +652,11 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
         raise
     finally:
         bar.close()
+        for fut in scattered.values():  # the textures leave the cluster with the batch
+            try:
+                fut.release()
+            except Exception:
+                pass
         if isinstance(own_cluster, tuple):
             own_cluster[0].close()
             own_cluster[1].close()

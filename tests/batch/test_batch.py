@@ -66,12 +66,14 @@ def test_batch_is_bit_for_bit_the_single_renders_and_sends_each_texture_once(cli
     sent = []
     real_submit = client.submit
     monkeypatch.setattr(client, "submit", lambda fn, *a, **kw: sent.append(kw.get("key")) or real_submit(fn, *a, **kw))
-    summary = batch.render_batch(paths, tmp_path, SETTINGS, client=client, progress=False)
+    # mesh arrays from 2 KiB on are shared: the checker plane's triangles (3 KiB) and uvs (6 KiB)
+    summary = batch.render_batch(paths, tmp_path, SETTINGS, client=client, progress=False, share_min_bytes=2048)
     assert [o.status for o in summary.outcomes] == ["done"] * 4, summary.text()
     assert_same_as_reference(tmp_path, ref, exr_names(paths))
-    # 4 frames, 2 distinct textures: 2 texture tasks keyed by content hash, 4 frame tasks
-    textures = [k for k in sent if k.startswith("parasat-texture-")]
-    assert len(textures) == len(set(textures)) == 2 and summary.textures_sent == 2
+    # 4 frames, 2 distinct textures + the same triangles and uvs: 4 array tasks keyed by content hash
+    shared = [k for k in sent if k.startswith("parasat-array-")]
+    assert len(shared) == len(set(shared)) == 4 and summary.arrays_sent == 4
+    assert summary.bytes_shared == 2 * 16 * 16 * 8 + 3072 + 6144  # two 16x16 float64 checkers, triangles, uvs
     assert len([k for k in sent if k.startswith("parasat-frame-")]) == 4
     # frames differ (the camera moves), so equality above is not trivial
     imgs = [read_image(tmp_path / n) for n in exr_names(paths)]
@@ -180,3 +182,15 @@ def test_core_imports_and_renders_without_dask(tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "pip install 'parasat[distributed]'" in proc.stderr
+
+
+def test_cli_on_a_running_scheduler_with_gather(client, frames, tmp_path, capsys):
+    """The cluster form: --scheduler ADDRESS of a running cluster (here the module's), images gathered."""
+    paths, ref = frames
+    address = client.scheduler.address
+    assert cli.main(["render-batch", *paths, "--out-dir", str(tmp_path), *CLI_OPTIONS, "--scheduler", address,
+                     "--gather"]) == 0
+    assert "4 done, 0 skipped, 0 failed" in capsys.readouterr().out
+    assert_same_as_reference(tmp_path, ref, exr_names(paths))
+    assert cli.main(["render-batch", paths[0], "--out-dir", str(tmp_path), "--scheduler", address,
+                     "--workers", "2"]) == 2  # one or the other

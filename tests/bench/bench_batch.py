@@ -7,7 +7,7 @@ Run (``make bench-batch``)::
 
 Setup (untimed): the built-in scene is built once and saved as ``--frames`` scene files,
 the camera dollying 2 m along x per frame, so every frame shares the scene's one
-texture (rock-terrain: 1024 x 1024 RGB float64, 24 MiB). Then, each timed on fresh
+texture (rock-terrain: 1024 x 1024 RGB float64, 24 MiB) and its geometry. Then, each timed on fresh
 output directories:
 
 * ``sequential``: one process renders the files one after the other exactly as
@@ -73,10 +73,11 @@ def main(argv=None) -> int:
     for path in files[:3]:
         t = time.perf_counter()
         scene = Scene.load(path)
-        refs, arrays = batch.split_textures(scene)
+        refs, mesh_refs, arrays = batch.split_shared(scene)
         client_times.append(time.perf_counter() - t)
         textures.update({key: arr.nbytes for key, arr in arrays.items()})
-        task = batch.FrameTask(name="f", scene=scene, textures=refs, settings=settings, output="/x.exr")
+        task = batch.FrameTask(name="f", scene=scene, textures=refs, settings=settings, output="/x.exr",
+                               meshes=mesh_refs)
         task_bytes.append(len(cloudpickle.dumps(task)))
     rows = []
 
@@ -126,9 +127,9 @@ def main(argv=None) -> int:
     for name, wall, med, cpu_s, start in rows:
         print(f"{name:<26}{wall:>9.2f}{60 * args.frames / wall:>12.1f}{med:>16.3f}{cpu_s:>13.3f}"
               f"{base_wall / wall:>10.2f}{'' if start is None else f'{start:.2f}':>17}")
-    print(f"\nsent per frame task: {statistics.median(task_bytes) / 2**10:.1f} KiB pickled (geometry, camera, lights, "
-          f"materials, texture references); sent once per batch: {len(textures)} texture(s), "
-          f"{sum(textures.values()) / 2**20:.1f} MiB")
+    print(f"\nsent per frame task: {statistics.median(task_bytes) / 2**10:.1f} KiB pickled (camera, lights, "
+          f"materials, small mesh arrays, references); sent once per batch: {len(textures)} shared array(s) "
+          f"(texture, unchanged mesh arrays), {sum(textures.values()) / 2**20:.1f} MiB")
     print(f"client per frame: read scene file + hash texels {statistics.median(client_times):.3f} s (median)")
     print("byte-identical outputs: " + ("yes" if all("DIFFERS" not in r[0] for r in rows) else "NO"))
     return 0
