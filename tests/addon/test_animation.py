@@ -148,3 +148,52 @@ def test_export_scene_frames_in_pip_bpy(clean, tmp_path):
     assert np.abs(images[0] - images[2]).max() > 0.05
     proc = run_script_in_pip_bpy(blend, EXPORT, ["--frames", "5-1", "--out", out / "x_####.npz"])
     assert proc.returncode == 2 and "--frames" in proc.stderr
+
+
+class _Event:
+    def __init__(self, type, value="NOTHING"):
+        self.type, self.value = type, value
+
+
+def _fake_animation_operator():
+    """Stand-in ``self`` for the animation operator's modal loop (operators cannot be
+    instantiated outside an operator call, and pip bpy has no window for a real one)."""
+    import types
+
+    from addon.operators import PARASAT_OT_render_animation as Op
+
+    class Fake:
+        _timer = None
+
+    fake = Fake()
+    fake.reports = []
+    fake.report = lambda kind, msg: fake.reports.append((set(kind), msg))
+    for name in ("_start", "_prepare_frame", "_finish_frame", "_end", "_launch", "_status", "_cleanup"):
+        setattr(fake, name, types.MethodType(getattr(Op, name), fake))
+    return fake, Op
+
+
+@pytest.mark.parametrize("press_esc", [False, True])
+def test_render_animation_modal_loop_runs_all_frames_or_stops_on_esc(clean, tmp_path, press_esc):
+    moving_camera_scene()
+    clean.scene.parasat.animation_path = str(tmp_path / "m_####.exr")
+    clean.scene.frame_set(3)
+    fake, Op = _fake_animation_operator()
+    assert fake._start(clean) and fake._launch(clean)
+    if press_esc:  # while frame 1 renders: it stops between tiles (or is written, if already done)
+        assert Op.modal(fake, clean, _Event("ESC", "PRESS")) == {"RUNNING_MODAL"}
+    for _ in range(100000):
+        result = Op.modal(fake, clean, _Event("TIMER"))
+        if result != {"PASS_THROUGH"}:
+            break
+        fake._thread.join(timeout=0.01)
+    written = sorted(os.listdir(tmp_path))
+    assert clean.scene.frame_current == 3
+    if press_esc:
+        assert result == {"CANCELLED"} and len(written) <= 1
+        assert any("cancelled" in msg for _, msg in fake.reports)
+    else:
+        assert result == {"FINISHED"} and written == ["m_0001.exr", "m_0002.exr", "m_0003.exr"]
+        for f in (1, 2, 3):
+            np.testing.assert_allclose(read_exr(tmp_path / f"m_{f:04d}.exr"), core_frame(clean, f)[0], atol=1e-6)
+    assert not Op._running

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import statistics
 import sys
 import tempfile
@@ -45,8 +46,20 @@ def main(argv=None) -> int:
     parser.add_argument("--res", nargs=2, type=int, default=(160, 120), metavar=("W", "H"))
     parser.add_argument("--workers", nargs="+", type=int, default=(1, 2), metavar="N")
     parser.add_argument("--filter", dest="method", default="msat")
+    parser.add_argument("--keep", action="store_true", help="keep the scene files and outputs (default: removed)")
     args = parser.parse_args(argv)
+    root = tempfile.mkdtemp(prefix="parasat-bench-batch-")
+    try:
+        return run(args, root)
+    finally:
+        if args.keep:
+            print(f"kept {root}")
+        else:
+            shutil.rmtree(root, ignore_errors=True)
 
+
+def run(args, root) -> int:
+    """Build the frames in *root*, time the modes and print the table."""
     import cloudpickle
 
     from parasat import batch
@@ -56,7 +69,6 @@ def main(argv=None) -> int:
 
     settings = {"method": args.method, "subdivisions": None, "k": None, "tolerance": None, "jacobian": "analytic",
                 "central_step": 0.5, "magnification": None, "tile_size": 64}
-    root = tempfile.mkdtemp(prefix="parasat-bench-batch-")
     t0 = time.perf_counter()
     base = builtin(args.scene, tuple(args.res))
     files = []
