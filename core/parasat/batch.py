@@ -65,6 +65,11 @@ DEFAULT_RETRIES = 2
 TEXTURE_CACHE_SIZE = 4
 TEXTURE_CACHE_BYTES = 1 << 30
 
+#: The client reads scene files (decompress, hash) in this many threads, this many
+#: files ahead of the tasks it submits.
+READ_THREADS = 2
+READ_AHEAD = 4
+
 #: Mesh arrays from this size (bytes) on are sent once per batch by content hash, as
 #: textures always are; smaller ones travel inside each frame's task.
 SHARE_MIN_BYTES = 64 * 1024
@@ -477,6 +482,43 @@ def _default_loader(path):
     return Scene.load(path)
 
 
+def _read_scene(loader, path, share_min_bytes):
+    scene = loader(path)
+    return (scene,) + split_shared(scene, share_min_bytes)
+
+
+def _read_ahead(items, read, threads=READ_THREADS, ahead=READ_AHEAD):
+    """Yield ``(item, concurrent.futures.Future of read(item))`` in order, reading up to
+    *ahead* items in *threads* threads while the caller submits the previous ones
+    (decompressing scene files and hashing their arrays release the GIL)."""
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    it = iter(items)
+    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="parasat-read") as pool:
+        window = deque((item, pool.submit(read, item)) for item in _take(it, ahead))
+        try:
+            while window:
+                item, fut = window.popleft()
+                for nxt in _take(it, 1):
+                    window.append((nxt, pool.submit(read, nxt)))
+                yield item, fut
+                del fut
+        finally:
+            for _, fut in window:
+                fut.cancel()
+
+
+def _take(it, n):
+    out = []
+    for _ in range(n):
+        try:
+            out.append(next(it))
+        except StopIteration:
+            break
+    return out
+
+
 def start_local_cluster(workers: int, retries: int = DEFAULT_RETRIES):
     """A :class:`distributed.LocalCluster` of *workers* single-threaded worker processes
     (dashboard on a free port) whose scheduler allows each task *retries* worker deaths; and its Client.
@@ -583,11 +625,10 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
             if outcomes[i] is not None:
                 bar.update(outcomes[i])
         if pending:
-            for i in pending:
+            for i, prepared in _read_ahead(pending, lambda i: _read_scene(loader, files[i], share_min_bytes)):
                 f, o = files[i], outputs[i]
                 try:
-                    scene = loader(f)
-                    textures, meshes, arrays = split_shared(scene, share_min_bytes)
+                    scene, textures, meshes, arrays = prepared.result()
                 except Exception as exc:
                     text = str(exc)
                     outcomes[i] = FrameOutcome(f, o, "failed", message=text if f in text else
