@@ -179,8 +179,8 @@ def output_is_complete(path, resolution) -> bool:
 
 
 # ------------------------------------------------------------------- textures
-def texture_key(pixels) -> str:
-    """Content hash of a texel array: BLAKE2b-160 over dtype, shape and bytes (hex)."""
+def array_key(pixels) -> str:
+    """Content hash of an array (texels, mesh data): BLAKE2b-160 over dtype, shape and bytes, as hex."""
     arr = np.ascontiguousarray(pixels)
     h = hashlib.blake2b(digest_size=20)
     h.update(f"{arr.dtype.str}{arr.shape}".encode())
@@ -235,7 +235,7 @@ def split_shared(scene, min_bytes: int = None):
             continue
         tex = image.texture
         pixels = tex.integer_pixels if tex.integer_pixels is not None else tex.pixels
-        key = texture_key(pixels)
+        key = array_key(pixels)
         arrays.setdefault(key, pixels)
         textures.append(TextureRef(k, key, tex.wrap, tex.name, image.interpolation, image.colorspace, image.source))
         mat.image = None
@@ -244,7 +244,7 @@ def split_shared(scene, min_bytes: int = None):
             arr = getattr(mesh, attribute, None)
             if arr is None or arr.nbytes < min_bytes:
                 continue
-            key = texture_key(arr)
+            key = array_key(arr)
             arrays.setdefault(key, arr)
             meshes.append(MeshArrayRef(k, attribute, key))
             setattr(mesh, attribute, None)

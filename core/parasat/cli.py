@@ -12,8 +12,8 @@ cluster (:mod:`parasat.batch`), one ``DIR/<stem>.exr`` each.
 ``parasat bench [--quick] [--out DIR] [options]`` runs the benchmark
 (:mod:`parasat.bench`) and writes ``DIR/results.json``, ``DIR/REPORT.md`` and PNG plots.
 
-Exit codes: 0 success, 1 some frames of a batch failed (listed), 2 bad arguments, unreadable inputs or unwritable outputs (a
-message says which), 130 interrupted. A failed or interrupted render never leaves a
+Exit codes: 0 success, 1 some frames of a batch failed (listed), 2 bad arguments,
+unreadable inputs or unwritable outputs (a message says which), 130 interrupted. A failed or interrupted render never leaves a
 partial file and never replaces an existing one.
 """
 from __future__ import annotations

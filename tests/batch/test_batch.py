@@ -174,7 +174,8 @@ def test_core_imports_and_renders_without_dask(tmp_path):
         "sys.modules['distributed'] = None\n"
         "sys.modules['dask'] = None\n"
         "from parasat import cli, batch\n"
-        f"assert cli.main(['render', '--scene', 'checker-plane', '--res', '8', '6', '-q', '--out', {str(tmp_path / 'a.png')!r}]) == 0\n"
+        f"png = {str(tmp_path / 'a.png')!r}\n"
+        "assert cli.main(['render', '--scene', 'checker-plane', '--res', '8', '6', '-q', '--out', png]) == 0\n"
         f"rc = cli.main(['render-batch', 'x.npz', '--out-dir', {str(tmp_path)!r}])\n"
         "assert rc == 2, rc\n"
     )
