@@ -620,6 +620,33 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
     summary = BatchSummary()
     bar = _FrameBar(len(files), progress)
     futures, scattered = {}, {}
+    completed = None  # distributed.as_completed, once there is a client
+
+    def finish(fut):
+        """Record the outcome of a finished frame future (and write it, with *gather*)."""
+        i = futures.pop(fut)
+        f, o = files[i], outputs[i]
+        if fut.status != "finished":
+            exc = fut.exception() if fut.status == "error" else None
+            text = f"{type(exc).__name__}: {exc}" if exc is not None else f"the task was {fut.status}"
+            outcomes[i] = FrameOutcome(f, o, "failed", message=text)
+        else:
+            r = fut.result()
+            outcome = FrameOutcome(f, o, r["status"], seconds=r.get("seconds"), message=r.get("message", ""),
+                                   worker=r.get("worker", ""), cpu_seconds=r.get("cpu_seconds"))
+            if outcome.status == "done" and gather:
+                from .imageio import write_exr
+
+                write_start = time.perf_counter()
+                try:
+                    write_exr(o, r["image"], half=half)
+                    outcome.seconds += time.perf_counter() - write_start
+                except OutputError as exc:
+                    outcome.status, outcome.message = "failed", str(exc)
+            outcomes[i] = outcome
+        fut.release()
+        bar.update(outcomes[i])
+
     try:
         for i in range(len(files)):
             if outcomes[i] is not None:
@@ -642,7 +669,8 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
                     else:
                         cluster, client = start_local_cluster(workers or os.cpu_count() or 1, retries)
                         own_cluster = (client, cluster)
-                if not summary.workers:
+                if completed is None:
+                    completed = distributed.as_completed([], loop=client.loop)
                     summary.workers = len(client.scheduler_info().get("workers", {}))
                 for key, arr in arrays.items():
                     if key not in scattered:  # one task per distinct array (see _shared_array)
@@ -659,31 +687,12 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
                                     key=f"parasat-frame-{stem}-{uuid.uuid4().hex[:8]}", retries=int(retries),
                                     pure=False)
                 futures[fut] = i
+                completed.add(fut)
                 del scene, arrays, task
-            for fut in distributed.as_completed(list(futures)):
-                i = futures.pop(fut)
-                f, o = files[i], outputs[i]
-                if fut.status != "finished":
-                    exc = fut.exception() if fut.status == "error" else None
-                    text = f"{type(exc).__name__}: {exc}" if exc is not None else f"the task was {fut.status}"
-                    outcomes[i] = FrameOutcome(f, o, "failed", message=text)
-                else:
-                    r = fut.result()
-                    outcome = FrameOutcome(f, o, r["status"], seconds=r.get("seconds"),
-                                           message=r.get("message", ""), worker=r.get("worker", ""),
-                                           cpu_seconds=r.get("cpu_seconds"))
-                    if outcome.status == "done" and gather:
-                        try:
-                            write_start = time.perf_counter()
-                            from .imageio import write_exr
-
-                            write_exr(o, r["image"], half=half)
-                            outcome.seconds += time.perf_counter() - write_start
-                        except OutputError as exc:
-                            outcome.status, outcome.message = "failed", str(exc)
-                    outcomes[i] = outcome
-                fut.release()
-                bar.update(outcomes[i])
+                for done in completed.next_batch(block=False):  # frames finished meanwhile
+                    finish(done)
+            for fut in completed or ():  # the rest, as they finish
+                finish(fut)
     except BaseException:
         if futures and client is not None:
             try:
