@@ -195,3 +195,30 @@ def test_cli_on_a_running_scheduler_with_gather(client, frames, tmp_path, capsys
     assert_same_as_reference(tmp_path, ref, exr_names(paths))
     assert cli.main(["render-batch", paths[0], "--out-dir", str(tmp_path), "--scheduler", address,
                      "--workers", "2"]) == 2  # one or the other
+
+
+def test_ctrl_c_stops_the_batch_keeps_finished_frames_and_a_rerun_resumes(client, frames, tmp_path, capsys,
+                                                                          monkeypatch):
+    """KeyboardInterrupt (Ctrl-C) while the third scene file is read: exit 130, tasks cancelled,
+    no temporary files; the same command again renders what is missing."""
+    paths, ref = frames
+    real_load = cli._load_scene
+
+    def load(args):
+        if args.scene_file == paths[2]:
+            raise KeyboardInterrupt
+        return real_load(args)
+
+    monkeypatch.setattr(cli, "_load_scene", load)
+    argv = ["render-batch", *paths, "--out-dir", str(tmp_path), *CLI_OPTIONS, "--scheduler", client.scheduler.address]
+    assert cli.main(argv) == 130
+    assert "interrupted; finished frames are kept" in capsys.readouterr().err
+    assert not [f for f in os.listdir(tmp_path) if f.startswith(".parasat-")]
+    written = sorted(os.listdir(tmp_path))
+    assert set(written) <= set(exr_names(paths[:2]))
+    if written:
+        assert_same_as_reference(tmp_path, ref, written)
+    monkeypatch.setattr(cli, "_load_scene", real_load)
+    assert cli.main(argv) == 0
+    assert f"{4 - len(written)} done, {len(written)} skipped, 0 failed" in capsys.readouterr().out
+    assert_same_as_reference(tmp_path, ref, exr_names(paths))
