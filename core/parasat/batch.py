@@ -519,14 +519,33 @@ def _take(it, n):
     return out
 
 
+#: The worker environment settings :func:`start_local_cluster` removes from Dask's
+#: ``distributed.nanny.pre-spawn-environ`` (see there).
+UNSET_WORKER_ENVIRON = {"MALLOC_TRIM_THRESHOLD_": "65536"}
+
+
 def start_local_cluster(workers: int, retries: int = DEFAULT_RETRIES):
     """A :class:`distributed.LocalCluster` of *workers* single-threaded worker processes
-    (dashboard on a free port) whose scheduler allows each task *retries* worker deaths; and its Client.
+    (dashboard on a free port) whose scheduler allows each task *retries* worker
+    deaths; and its Client. Returns ``(cluster, client)``.
+
+    Dask starts workers with ``MALLOC_TRIM_THRESHOLD_=65536`` by default, which makes
+    glibc hand every freed block above 64 KiB back to the system: a render, whose numpy
+    temporaries are mostly larger, then costs up to twice the CPU time (the
+    ``workers=1, Dask's worker environment`` row of ``tests/bench/bench_batch.py``
+    against the ``workers=1`` row). This cluster's workers start without it (Dask's value
+    is also removed from this process's environment, which the nanny copies to the
+    workers it starts); the other pre-spawn settings (one OpenMP/BLAS thread) stay.
     """
     distributed = import_distributed()
     import dask
 
-    with dask.config.set({"distributed.scheduler.allowed-failures": int(retries)}):
+    for name, dask_value in UNSET_WORKER_ENVIRON.items():
+        if os.environ.get(name) == dask_value:
+            del os.environ[name]
+    config = {"distributed.scheduler.allowed-failures": int(retries)}
+    config.update({f"distributed.nanny.pre-spawn-environ.{name}": None for name in UNSET_WORKER_ENVIRON})
+    with dask.config.set(config):
         cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
                                            dashboard_address=":0", silence_logs=logging.ERROR)
     return cluster, distributed.Client(cluster)

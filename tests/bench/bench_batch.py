@@ -2,8 +2,8 @@
 
 Run (``make bench-batch``)::
 
-    .venv/bin/python tests/bench/bench_batch.py [--scene rock-terrain] [--frames 12] [--res 160 120]
-        [--workers 1 2] [--filter msat]
+    .venv/bin/python tests/bench/bench_batch.py [--scene rock-terrain] [--frames 8] [--res 320 240]
+        [--workers 1 2] [--filter msat] [--no-default-env] [--keep]
 
 Setup (untimed): the built-in scene is built once and saved as ``--frames`` scene files,
 the camera dollying 2 m along x per frame, so every frame shares the scene's one
@@ -14,8 +14,12 @@ output directories:
   ``parasat render FILE --out F.exr`` does (load, render, write EXR), without
   process start-up: the baseline a shell loop over ``parasat render`` cannot beat.
 * ``workers=N``: :func:`parasat.batch.render_batch` on a ``LocalCluster`` of N
-  single-threaded worker processes, started before the clock starts (its start-up
-  time is printed apart: a farm starts its workers once).
+  single-threaded worker processes (:func:`parasat.batch.start_local_cluster`),
+  started before the clock starts (its start-up time is printed apart: a farm starts
+  its workers once).
+* ``workers=1, Dask's env``: the same on a plain ``LocalCluster`` whose workers get
+  Dask's default ``MALLOC_TRIM_THRESHOLD_=65536`` (what ``dask worker`` does unless
+  configured otherwise; ``start_local_cluster`` removes it).
 
 Printed per row: wall seconds, frames per minute, median per-frame wall and CPU
 seconds on the worker (render + write; the CPU time is what a frame costs when the
@@ -42,10 +46,12 @@ import numpy as np
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scene", default="rock-terrain", help="built-in scene (default rock-terrain)")
-    parser.add_argument("--frames", type=int, default=12, help="frames in the batch (default 12)")
-    parser.add_argument("--res", nargs=2, type=int, default=(160, 120), metavar=("W", "H"))
+    parser.add_argument("--frames", type=int, default=8, help="frames in the batch (default 8)")
+    parser.add_argument("--res", nargs=2, type=int, default=(320, 240), metavar=("W", "H"))
     parser.add_argument("--workers", nargs="+", type=int, default=(1, 2), metavar="N")
     parser.add_argument("--filter", dest="method", default="msat")
+    parser.add_argument("--no-default-env", action="store_true",
+                        help="skip the row with Dask's own worker environment (MALLOC_TRIM_THRESHOLD_=65536)")
     parser.add_argument("--keep", action="store_true", help="keep the scene files and outputs (default: removed)")
     args = parser.parse_args(argv)
     root = tempfile.mkdtemp(prefix="parasat-bench-batch-")
@@ -108,13 +114,25 @@ def run(args, root) -> int:
     rows.append(("sequential (1 process)", time.perf_counter() - t, statistics.median(per), statistics.median(cpu),
                  None))
 
-    for n in args.workers:
+    import logging
+
+    import distributed
+
+    def dask_default_cluster(n):
+        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                           dashboard_address=":0", silence_logs=logging.ERROR)
+        return cluster, distributed.Client(cluster)
+
+    modes = [(f"workers={n}", n, batch.start_local_cluster) for n in args.workers]
+    if not args.no_default_env:
+        modes.append(("workers=1, Dask's env", 1, dask_default_cluster))
+    for label, n, start_cluster in modes:
         t = time.perf_counter()
-        cluster, client = batch.start_local_cluster(n)
+        cluster, client = start_cluster(n)
         client.wait_for_workers(n)
         start = time.perf_counter() - t
         try:
-            out = os.path.join(root, f"workers{n}")
+            out = os.path.join(root, f"mode{len(rows)}")
             os.makedirs(out)
             summary = batch.render_batch(files, out, settings, client=client, progress=False)
         finally:
@@ -126,7 +144,7 @@ def run(args, root) -> int:
         same = all(np.array_equal(np.fromfile(batch.output_path(f, out), np.uint8),
                                   np.fromfile(batch.output_path(f, os.path.join(root, "sequential")), np.uint8))
                    for f in files)
-        rows.append((f"workers={n}" + ("" if same else " (OUTPUT DIFFERS)"), summary.seconds, summary.median_seconds,
+        rows.append((label + ("" if same else " (OUTPUT DIFFERS)"), summary.seconds, summary.median_seconds,
                      summary.median_cpu_seconds, start))
 
     cores = os.cpu_count()
