@@ -648,6 +648,9 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
         if fut.status != "finished":
             exc = fut.exception() if fut.status == "error" else None
             text = f"{type(exc).__name__}: {exc}" if exc is not None else f"the task was {fut.status}"
+            if "deserializ" in text:
+                text = (text.split("\n")[0] + " (the scheduler and every worker must be able to import parasat: "
+                        "install it, pip install 'parasat[distributed]', in their environments too)")
             outcomes[i] = FrameOutcome(f, o, "failed", message=text)
         else:
             r = fut.result()
@@ -690,7 +693,7 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
                         own_cluster = (client, cluster)
                 if completed is None:
                     completed = distributed.as_completed([], loop=client.loop)
-                    summary.workers = len(client.scheduler_info().get("workers", {}))
+                    summary.workers = len(client.nthreads())
                 for key, arr in arrays.items():
                     if key not in scattered:  # one task per distinct array (see _shared_array)
                         with warnings.catch_warnings():  # "Sending large graph": yes, once per array
