@@ -400,7 +400,7 @@ def test_precision_against_rational_arithmetic(wrap):
 def test_row_function_closed_forms(wrap):
     # F and G differences at integer knots, over +-4 periods, against an explicitly
     # unwrapped row.
-    from parasat.polygon_integral import RowIntegrals
+    from parasat.tables.row_integrals import RowIntegrals
 
     rng = np.random.default_rng(22)
     h, w = 3, 5
@@ -421,7 +421,7 @@ def test_row_function_closed_forms(wrap):
         ia, ib = a - lo, b - lo
         np.testing.assert_allclose(tab.fdiff(r, b, a), Fm[ib] - Fm[ia], atol=1e-12)
         np.testing.assert_allclose(tab.gdiff_rel(r, a, b), G[ib] - G[ia] - (b - a)[:, None] * Fm[ia], atol=1e-11)
-        np.testing.assert_allclose(tab.value(r, a), vals[ia], atol=0)
+        np.testing.assert_allclose(tab.value_g(r, a, mean), vals[ia], atol=0)
 
 
 def _unwrapped(pix, wrap, i, j):
@@ -450,7 +450,7 @@ def test_far_outside_bounded_modes(wrap):
 def test_locally_referenced_pieces(wrap):
     # F and G differences relative to a local value v0, short (summed texel by
     # texel) and long (tables), against the explicitly unwrapped row.
-    from parasat.polygon_integral import RowIntegrals
+    from parasat.tables.row_integrals import RowIntegrals
 
     rng = np.random.default_rng(24)
     h, w = 3, 5

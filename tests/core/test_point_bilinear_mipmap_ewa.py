@@ -7,7 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from parasat.filters import bilinear, ewa, exact, filter_footprints, mipmap, point
-from parasat.pyramid import build_pyramid, get_pyramid, level_scales
+from parasat import wrap
+from parasat.tables.pyramid import build_pyramid, level_scales, pyramid_for
 from parasat.texture import Texture
 
 WRAPS = ("repeat", "mirror", "extend", "clip")
@@ -43,13 +44,13 @@ def test_point_texel_centres_and_edges():
 
 def test_wrap_index_modes():
     idx = np.array([-6, -1, 0, 4, 5, 9, 10])
-    np.testing.assert_array_equal(point.wrap_index(idx, 5, "repeat")[0], [4, 4, 0, 4, 0, 4, 0])
-    np.testing.assert_array_equal(point.wrap_index(idx, 5, "mirror")[0], [4, 0, 0, 4, 4, 0, 0])
-    np.testing.assert_array_equal(point.wrap_index(idx, 5, "extend")[0], [0, 0, 0, 4, 4, 4, 4])
-    i, valid = point.wrap_index(idx, 5, "clip")
+    np.testing.assert_array_equal(wrap.wrap_index(idx, 5, "repeat")[0], [4, 4, 0, 4, 0, 4, 0])
+    np.testing.assert_array_equal(wrap.wrap_index(idx, 5, "mirror")[0], [4, 0, 0, 4, 4, 0, 0])
+    np.testing.assert_array_equal(wrap.wrap_index(idx, 5, "extend")[0], [0, 0, 0, 4, 4, 4, 4])
+    i, valid = wrap.wrap_index(idx, 5, "clip")
     np.testing.assert_array_equal(valid, [False, False, True, True, False, False, False])
     with pytest.raises(ValueError):
-        point.wrap_index(idx, 5, "wrap")
+        wrap.wrap_index(idx, 5, "wrap")
 
 
 # ------------------------------------------------------------- bilinear
@@ -96,13 +97,13 @@ def test_pyramid_built_once():
     mipmap.filter_texels(tex, np.full((4, 2), 2.0), jac)
     ewa.filter_texels(tex, np.full((4, 2), 2.0), jac)
     assert tex.tables_built == ["pyramid"]
-    assert get_pyramid(tex) is get_pyramid(tex)
+    assert pyramid_for(tex) is pyramid_for(tex)
 
 
 # --------------------------------------------------------------- mipmap
 def test_mipmap_level_selection_power_of_two():
     tex = _tex("repeat", h=16, w=16, c=1, seed=4)
-    levels = get_pyramid(tex)
+    levels = pyramid_for(tex)
     rng = np.random.default_rng(1)
     c = rng.uniform(0, 16, (50, 2))
     for k in range(len(levels)):

@@ -169,7 +169,7 @@ def test_sat_is_the_bounding_box_average(wrap):
     box[:, 0, 0], box[:, 1, 1] = 2 * ex, 2 * ey
     np.testing.assert_allclose(got, supersampled(px, wrap, center, box, n=300), atol=0.02)
     # exact for boxes: compare to the table's own rectangle mean
-    from parasat.sat_table import sat_for
+    from parasat.tables.sat import sat_for
     ref = sat_for(tex).rect_mean(center[:, 0] - ex, center[:, 1] - ey, center[:, 0] + ex, center[:, 1] + ey)
     np.testing.assert_array_equal(got, np.clip(ref, px.min(axis=(0, 1)) if wrap != "clip" else np.minimum(px.min(axis=(0, 1)), 0),
                                                px.max(axis=(0, 1)) if wrap != "clip" else np.maximum(px.max(axis=(0, 1)), 0)))

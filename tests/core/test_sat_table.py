@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import example, given, settings, strategies as st
 
-from parasat.sat_table import SummedAreaTable, sat_for
+from parasat.tables.sat import SummedAreaTable, sat_for
 from parasat.texture import Texture
 
 from oracle import wrap_cells  # noqa: E402  (tests/core/oracle.py)

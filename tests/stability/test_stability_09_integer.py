@@ -64,7 +64,7 @@ def test_integer_table_is_exact(dtype):
 
     Bound: exact equality.
     """
-    from parasat.sat_table import sat_for
+    from parasat.tables.sat import sat_for
 
     rng = np.random.default_rng(93)
     top = np.iinfo(dtype).max

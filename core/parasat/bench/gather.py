@@ -2,7 +2,7 @@
 
 The cost of every SAT-family query is its table reads, and a bare numpy gather of those
 entries is the floor a numpy implementation can reach. :func:`same_reads_bound` wraps
-the cached :class:`~parasat.sat_table.SummedAreaTable`'s single read path
+the cached :class:`~parasat.tables.sat.SummedAreaTable`'s single read path
 (``SummedAreaTable._gather``) while a filter runs and times, before each of the filter's
 own gathers, a bare ``np.take`` of exactly the same entries from the same table, so the
 bound sees the same indices, order, chunking and cache state. :func:`gather_rows`
@@ -16,7 +16,7 @@ from typing import List, Sequence
 import numpy as np
 
 from ..filters import filter_footprints, filter_module, to_texel_units
-from ..sat_table import sat_for
+from ..tables.sat import sat_for
 from .timing import time_runs
 
 

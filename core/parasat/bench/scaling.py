@@ -24,7 +24,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from ..filters import filter_footprints
-from ..sat_table import sat_for
+from ..tables.sat import sat_for
 from ..texture import Texture
 from .metrics import fit_power_law
 from .timing import time_runs

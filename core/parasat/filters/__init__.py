@@ -18,6 +18,7 @@ import importlib
 import numpy as np
 
 from ..texture import Texture
+from ..wrap import reduce_to_period
 
 METHODS = ("point", "bilinear", "mipmap", "sat", "msat", "ewa", "exact")
 
@@ -85,10 +86,7 @@ def to_texel_units(texture: Texture, uv, jacobian):
         raise ValueError(f"uv has {int(bad.any(axis=1).sum())} non-finite footprint centre(s); centres must be finite")
     jac = np.nan_to_num(jac, nan=MAX_FOOTPRINT_PERIODS, posinf=MAX_FOOTPRINT_PERIODS, neginf=-MAX_FOOTPRINT_PERIODS)
     jac = np.clip(jac, -MAX_FOOTPRINT_PERIODS, MAX_FOOTPRINT_PERIODS)
-    if texture.wrap == "repeat":
-        uv = uv - np.floor(uv)
-    elif texture.wrap == "mirror":
-        uv = uv - 2.0 * np.floor(uv * 0.5)
+    uv = reduce_to_period(uv, 1.0, texture.wrap)
     scale = np.array([texture.width, texture.height], dtype=np.float64)
     center = uv * scale
     jac = jac * scale[None, :, None]

@@ -2,7 +2,7 @@
 
 Texel ``(i, j)`` has its centre at ``(j + 0.5, i + 0.5)`` in texel units; a point
 is interpolated from the four surrounding centres, each fetched under the wrap
-mode (see :mod:`parasat.filters.point`): ``repeat`` and ``mirror`` interpolate
+mode (see :mod:`parasat.wrap`): ``repeat`` and ``mirror`` interpolate
 across the seam with the wrapped neighbour, ``extend`` clamps to the edge texel
 (so within half a texel of the border the value is the edge texel's),
 ``clip`` uses 0 for neighbours outside the texture (the value fades to 0 over the
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .point import fetch, floor_index
+from ..wrap import fetch, floor_index
 
 TABLES = ()
 

@@ -34,7 +34,7 @@ OpenImageIO), restated:
    and the result is ``sum(w texel) / sum(w)``.
 
 Texel centres are at integer + 0.5 in texel units; fetches honour the wrap mode
-(see :mod:`parasat.filters.point`). Vectorised: footprints are sorted by their
+(see :mod:`parasat.wrap`). Vectorised: footprints are sorted by their
 tap-box size and processed in chunks padded to the largest box in the chunk, with
 the chunk length chosen to bound the number of taps held in memory.
 """
@@ -42,8 +42,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..pyramid import get_pyramid, level_scales
-from .point import fetch
+from ..tables.pyramid import level_scales, pyramid_for
+from ..wrap import fetch
 
 TABLES = ("pyramid",)
 
@@ -204,7 +204,7 @@ def filter_texels(texture, center, jacobian, *, max_anisotropy: float = DEFAULT_
         ``clip`` zeros outside the texture are averaged in).
     """
     _check_options(max_anisotropy, alpha)
-    levels = get_pyramid(texture)
+    levels = pyramid_for(texture)
     scales = level_scales(levels)
     nlev = len(levels)
     center = np.asarray(center, dtype=np.float64)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..wrap import reduce_to_period
 from ..polygon_integral import (DEFAULT_MAX_ROWS, average_parallelograms,
                                 average_polygons)
 
@@ -86,10 +87,7 @@ def filter_quads_uv(texture, corners_uv, *, max_rows: int = DEFAULT_MAX_ROWS) ->
     centre = pts.mean(axis=1)
     rel = pts - centre[:, None, :]
     # Reduce the centre into the first period (the corners move with it).
-    if texture.wrap == "repeat":
-        centre = centre - np.floor(centre / [w, h]) * [w, h]
-    elif texture.wrap == "mirror":
-        centre = centre - np.floor(centre / [2 * w, 2 * h]) * [2 * w, 2 * h]
+    centre = reduce_to_period(centre, np.array([w, h], dtype=np.float64), texture.wrap)
     xv, yv = rel[:, :, 0], rel[:, :, 1]
     # Bow-tie check: turn directions of consecutive edges.
     ex = np.roll(xv, -1, axis=1) - xv

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..pyramid import get_pyramid, level_scales
+from ..tables.pyramid import level_scales, pyramid_for
 from .bilinear import bilinear_sample
 
 TABLES = ("pyramid",)
@@ -73,7 +73,7 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
     """
     if options:
         raise TypeError(f"mipmap filter takes no options, got {sorted(options)}")
-    levels = get_pyramid(texture)
+    levels = pyramid_for(texture)
     scales = level_scales(levels)
     nlev = len(levels)
     center = np.asarray(center, dtype=np.float64)

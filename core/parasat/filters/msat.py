@@ -25,7 +25,7 @@ where the outside part is covered by axis-aligned rectangles, each one SAT query
 Adjacent strips share SAT corners: the whole sum is one signed combination
 ``sum_p sigma_p C(point_p)`` of the cumulative C (box corners +-1, rectangle corners,
 staircase corners), evaluated as one gather with a coefficient per SAT entry
-(:meth:`parasat.sat_table.SummedAreaTable.signed_sum`). Along each triangle's anchoring
+(:meth:`parasat.tables.sat.SummedAreaTable.signed_sum`). Along each triangle's anchoring
 leg the strips' shared corners cancel (telescoping, coefficient 0) except the two ends,
 so a triangle needs ``2 Sub + 2`` points (fewer than the ``3 Sub + 1`` of evaluating
 every strip corner once); the two opposite triangles are the point reflections of the
@@ -114,9 +114,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sat_table import sat_for
+from ..tables.sat import sat_for
+from ..wrap import fetch, floor_index
 from . import sat as _sat
-from .point import fetch, floor_index
 
 TABLES = ("sat",)
 

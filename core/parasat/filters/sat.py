@@ -4,7 +4,7 @@ The pixel parallelogram ``c + J [s, t]``, s, t in [-1/2, 1/2] (texel units), is 
 by its axis-aligned bounding box with half-extents ``ex = (|J00| + |J01|) / 2`` and
 ``ey = (|J10| + |J11|) / 2``; the result is the exact average of the piecewise-constant
 texture over that box (fractional corners by bilinear interpolation of the SAT, any
-wrap mode, any size; see :mod:`parasat.sat_table`). It over-blurs thin diagonal
+wrap mode, any size; see :mod:`parasat.tables.sat`). It over-blurs thin diagonal
 footprints; :mod:`parasat.filters.msat` corrects that.
 
 Small boxes (at most ``DIRECT_SPAN`` = 8 texels wide and tall) whose table answer may
@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sat_table import sat_for
+from ..tables.sat import sat_for
+from ..wrap import fetch, floor_index
 
 TABLES = ("sat",)
 
@@ -103,8 +104,6 @@ def _axis_overlaps(c, e):
 
 def _direct_mean(texture, center, ex, ey):
     """Overlap-weighted texel average over small boxes (see :func:`box_mean`)."""
-    from .point import fetch, floor_index
-
     j0, wx = _axis_overlaps(center[:, 0], ex)
     i0, wy = _axis_overlaps(center[:, 1], ey)
     kx, ky = wx.shape[1], wy.shape[1]

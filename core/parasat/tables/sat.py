@@ -83,7 +83,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .texture import Texture
+from ..texture import Texture
+from ..wrap import period_shift
 
 #: Name under which the table is cached on a :class:`~parasat.texture.Texture`.
 TABLE_NAME = "sat"
@@ -227,13 +228,11 @@ class SummedAreaTable:
         n = self.width if axis == 0 else self.height
         lo = np.asarray(lo, dtype=np.float64)
         hi = np.asarray(hi, dtype=np.float64)
-        if self.wrap == "repeat":
-            return -n * np.floor(lo / n)
-        if self.wrap == "mirror":
-            return -2.0 * n * np.floor(lo / (2.0 * n))
         if self.wrap == "extend":
             return np.where(hi < 0, -hi, np.where(lo > n, n - lo, 0.0))
-        return np.zeros(np.broadcast(lo, hi).shape)
+        if self.wrap == "clip":
+            return np.zeros(np.broadcast(lo, hi).shape)
+        return period_shift(lo, n, self.wrap)
 
     # ---------------------------------------------------------- cumulative
     def signed_sum(self, xs, ys, sigma, inside=None) -> np.ndarray:

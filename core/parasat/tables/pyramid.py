@@ -52,7 +52,7 @@ def _downsample_axis(level: np.ndarray, axis: int) -> np.ndarray:
 
 
 def build_pyramid(texture) -> List[np.ndarray]:
-    """Build the mip pyramid of a texture (use :func:`get_pyramid` to cache it).
+    """Build the mip pyramid of a texture (use :func:`pyramid_for` to cache it).
 
     Parameters
     ----------
@@ -75,7 +75,7 @@ def build_pyramid(texture) -> List[np.ndarray]:
     return levels
 
 
-def get_pyramid(texture) -> List[np.ndarray]:
+def pyramid_for(texture) -> List[np.ndarray]:
     """The texture's pyramid, built once and cached as table ``"pyramid"``."""
     return texture.table("pyramid", build_pyramid)
 
