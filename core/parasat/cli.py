@@ -232,10 +232,7 @@ def _render_command(args) -> int:
         print(plan)
     bar = _Progress(not args.quiet)
     try:
-        result = render(scene, args.method, subdivisions=plan.options["subdivisions"], k=plan.options["k"],
-                        tolerance=plan.options["tolerance"],
-                        jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
-                        tile_size=args.tile, progress=bar, plan=plan)
+        result = render(scene, args.method, jacobian=args.jacobian, tile_size=args.tile, progress=bar, plan=plan)
     finally:
         bar.close()
     t0 = time.perf_counter()

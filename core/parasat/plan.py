@@ -1,7 +1,7 @@
 """The render plan: what a render will do, decided before any pixel work.
 
 :func:`make_plan` validates the scene and the options, culls and clips the geometry
-(:func:`parasat.raster.prepare_geometry`) and decides, from the visible materials,
+(:func:`parasat.geometry.prepare_geometry`) and decides, from the visible materials,
 which stages run:
 
 * ``geometry``   world -> camera, near-plane clipping, projection, frustum culling.
@@ -36,7 +36,8 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from . import filters as filt
-from .raster import MAX_FOOTPRINT_UV, Geometry, prepare_geometry
+from .geometry import Geometry, prepare_geometry
+from .samples import MAX_FOOTPRINT_UV
 from .scene import Scene
 
 JACOBIAN_MODES = ("analytic", "central", "quad")
@@ -76,10 +77,6 @@ def method_available(method: str) -> bool:
     return method in filt.METHODS and importlib.util.find_spec(f"parasat.filters.{method}") is not None
 
 
-#: Filter options and the methods they apply to.
-METHOD_OPTIONS = {"subdivisions": ("msat",), "k": ("msat",), "tolerance": ("msat",)}
-
-
 @dataclass
 class RenderPlan:
     """What a render will do (see the module docstring for the stages).
@@ -90,8 +87,9 @@ class RenderPlan:
     resolution : (int, int), ``(resolution_x, resolution_y)``.
     camera_type : "PERSP" or "ORTHO".
     per_pixel_linearisation : bool, False for orthographic cameras.
-    options : dict, filter options (``subdivisions``, ``k``), central step, tile size,
-        footprint clamp.
+    options : dict, the filter options (every option of the method, defaults filled
+        in), central step, tile size, footprint clamp.
+    filter_options : dict, the filter options alone (what the filter is called with).
     stages : list of str, the stages that will run, in order.
     triangles : dict, triangle counts (input, clipped, dropped by reason, rasterised).
     meshes : list of dict, per mesh: name, triangles, in_frame, clipped_near.
@@ -124,6 +122,7 @@ class RenderPlan:
     not_simulated: tuple = NOT_SIMULATED
     warnings: List[str] = field(default_factory=list)
     geometry: Optional[Geometry] = field(default=None, repr=False)
+    filter_options: Dict[str, object] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """The plan as plain JSON-serialisable data (without the prepared geometry)."""
@@ -197,41 +196,12 @@ def _plain(obj):
     return obj
 
 
-def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=None,
-              jacobian: str = "analytic",
-              central_step: float = 0.5, magnification: Optional[str] = None, tile_size: int = 64,
-              max_footprint: float = MAX_FOOTPRINT_UV) -> RenderPlan:
-    """Decide what rendering *scene* involves, without touching a pixel.
+#: The render (not filter) options of :func:`make_plan` and their defaults.
+RENDER_OPTIONS = {"jacobian": "analytic", "central_step": 0.5, "magnification": None, "tile_size": 64,
+                  "max_footprint": MAX_FOOTPRINT_UV}
 
-    Parameters
-    ----------
-    scene : Scene
-    method : str, one of :data:`parasat.filters.METHODS`.
-    subdivisions : (int, int) or None, msat's (I, J) subdivision counts.
-    k : float or None, msat's area-ratio threshold.
-    tolerance : float or None, msat's error-bounded rule (Sub per footprint, capped
-        at I; see :mod:`parasat.filters.msat`); None: the two-level rule.
-    jacobian : {"analytic", "central", "quad"}, see :func:`parasat.raster.surface_samples`.
-    central_step : float, central-difference step d in pixels.
-    magnification : {None, "filter", "bilinear"}
-        None: per material from its interpolation (Closest -> "filter",
-        Linear -> "bilinear"); otherwise forced for every material.
-    tile_size : int, tile side in pixels.
-    max_footprint : float, Jacobian clamp, UV units per pixel.
 
-    Returns
-    -------
-    RenderPlan
-
-    Raises
-    ------
-    SceneError
-        If the scene is invalid (see :func:`parasat.raster.validate_scene`).
-    ValueError
-        On unknown or unavailable methods and bad options.
-    """
-    if method not in filt.METHODS:
-        raise ValueError(f"unknown filter method {method!r}; expected one of {', '.join(filt.METHODS)}")
+def _check_render_options(jacobian, central_step, magnification, tile_size, max_footprint) -> None:
     if jacobian not in JACOBIAN_MODES:
         raise ValueError(f"jacobian must be one of {JACOBIAN_MODES}, got {jacobian!r}")
     if magnification is not None and magnification not in MAGNIFICATION_MODES:
@@ -242,21 +212,49 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
         raise ValueError(f"tile_size must be an integer >= 1, got {tile_size!r}")
     if not (np.isfinite(max_footprint) and max_footprint > 0):
         raise ValueError(f"max_footprint must be positive, got {max_footprint!r}")
-    if subdivisions is not None:
-        sub = tuple(subdivisions) if np.ndim(subdivisions) else (subdivisions, subdivisions)
-        if len(sub) != 2 or any(int(s) != s or s < 1 for s in sub):
-            raise ValueError(f"subdivisions must be two integers >= 1 (I, J), got {subdivisions!r}")
-        subdivisions = (int(sub[0]), int(sub[1]))
-    if k is not None and not (np.isfinite(k) and 0 <= k <= 1):
-        raise ValueError(f"k must be a number in [0, 1] (area ratio S/T), got {k!r}")
-    if tolerance is not None and not (np.isfinite(tolerance) and 1e-6 <= tolerance <= 1):
-        raise ValueError(f"tolerance must be a number in [1e-6, 1] (msat staircase error bound as a fraction "
-                         f"of the texture's value range), got {tolerance!r}")
 
-    for name, val in (("subdivisions", subdivisions), ("k", k), ("tolerance", tolerance)):
-        if val is not None and method not in METHOD_OPTIONS[name]:
-            raise ValueError(f"option {name}={val!r} applies only to filter method(s) "
-                             f"{', '.join(METHOD_OPTIONS[name])}, not {method!r}")
+
+def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
+    """Decide what rendering *scene* involves, without touching a pixel.
+
+    Parameters
+    ----------
+    scene : Scene
+    method : str, one of :data:`parasat.filters.METHODS`.
+    **options
+        Render options (:data:`RENDER_OPTIONS`): ``jacobian`` {"analytic",
+        "central", "quad"} (see :func:`parasat.samples.surface_samples`),
+        ``central_step`` (central-difference step d in pixels), ``magnification``
+        {None, "filter", "bilinear"} (None: per material from its interpolation,
+        Closest -> "filter", Linear -> "bilinear"; otherwise forced for every
+        material), ``tile_size`` (tile side in pixels), ``max_footprint``
+        (Jacobian clamp, UV units per pixel). Every other option is a filter
+        option of *method*, checked by :func:`parasat.filters.validate_options`
+        (e.g. msat's ``subdivisions`` (I, J), ``k``, ``tolerance``; EWA's
+        ``max_anisotropy``, ``alpha``; exact's ``max_rows``); None means the
+        default.
+
+    Returns
+    -------
+    RenderPlan
+
+    Raises
+    ------
+    SceneError
+        If the scene is invalid (see :func:`parasat.geometry.validate_scene`).
+    ValueError
+        On unknown or unavailable methods and bad options (filter options:
+        :class:`~parasat.filters.OptionValueError` for a bad value,
+        :class:`~parasat.filters.UnknownOptionError` for an option *method* does
+        not take).
+    """
+    if method not in filt.METHODS:
+        raise ValueError(f"unknown filter method {method!r}; expected one of {', '.join(filt.METHODS)}")
+    render_opts = {name: options.pop(name, default) for name, default in RENDER_OPTIONS.items()}
+    _check_render_options(**render_opts)
+    filter_options = filt.validate_options(method, options) if method_available(method) else dict(options)
+    jacobian, central_step, magnification = (render_opts[k] for k in ("jacobian", "central_step", "magnification"))
+    tile_size, max_footprint = render_opts["tile_size"], render_opts["max_footprint"]
 
     geom = prepare_geometry(scene)
     warnings: List[str] = []
@@ -310,11 +308,10 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
     return RenderPlan(scene_name=scene.name, method=method, jacobian=jacobian,
                       resolution=(int(cam.resolution_x), int(cam.resolution_y)), camera_type=cam.type,
                       per_pixel_linearisation=cam.type == "PERSP",
-                      options={"subdivisions": subdivisions, "k": k,
-                               "tolerance": None if tolerance is None else float(tolerance),
+                      options={**filter_options,
                                "central_step": central_step if jacobian == "central" else None,
                                "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
-                      stages=stages, triangles={k_: v for k_, v in geom.counts.items() if k_ != "per_mesh"},
-                      meshes=geom.counts["per_mesh"], materials=mats, tables=tables, lights=len(scene.lights),
+                      stages=stages, triangles=geom.counts.totals(),
+                      meshes=[m.as_dict() for m in geom.counts.per_mesh], materials=mats, tables=tables, lights=len(scene.lights),
                       lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
-                      warnings=warnings, geometry=geom)
+                      warnings=warnings, geometry=geom, filter_options=filter_options)

@@ -398,11 +398,6 @@ def _clamp(tab: RowIntegrals, values):
     return np.clip(values, tab.lo, tab.hi)
 
 
-def _check_max_rows(max_rows):
-    if not (isinstance(max_rows, (int, np.integer)) and max_rows >= 4):
-        raise ValueError(f"max_rows must be an integer >= 4, got {max_rows!r}")
-
-
 def _shoelace(xv, yv):
     """Signed area of polygons (N, V) (vertices in order, duplicates allowed)."""
     return 0.5 * np.sum(xv * np.roll(yv, -1, axis=1) - np.roll(xv, -1, axis=1) * yv, axis=1)
@@ -632,7 +627,6 @@ def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS, 
         Polygons with an area below DEGENERATE_RATIO of their bounding box give
         the uniform average along their longest extent (or the point sample).
     """
-    _check_max_rows(max_rows)
     n = cx.shape[0]
     out = np.empty((n, texture.channels))
     if n == 0:
@@ -744,7 +738,6 @@ def average_parallelograms(texture, center, p, q, max_rows: int = DEFAULT_MAX_RO
         rank-one limit: the trapezoid-weighted (uniform if p or q is 0) average
         along the segment (:func:`average_segments`); p = q = 0 the point sample.
     """
-    _check_max_rows(max_rows)
     center = np.asarray(center, dtype=np.float64)
     p = np.asarray(p, dtype=np.float64)
     q = np.asarray(q, dtype=np.float64)

@@ -1,6 +1,6 @@
 """The Blender-free renderer: scene -> RGBA image, following a :class:`~parasat.plan.RenderPlan`.
 
-Per tile (see :mod:`parasat.raster`): z-buffered coverage, perspective-correct UVs and
+Per tile (see :mod:`parasat.samples`): z-buffered coverage, perspective-correct UVs and
 the UV Jacobian at each covered pixel, then per visible material the texture average
 over the pixel footprint via :func:`parasat.filter_footprints` (or the exact average
 over the true preimage quad via :func:`parasat.filter_quads` with
@@ -33,16 +33,17 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Callable, Dict, Optional
 
 import numpy as np
 
 from . import filters as filt
 from .errors import ParasatError
 from .plan import RenderPlan, integer_scale, make_plan
-from .raster import (DEFAULT_CHUNK_ELEMENTS, MAX_FOOTPRINT_UV, bin_triangles, make_tiles, rasterize_tile,
-                     shading_points, surface_samples)
+from .raster import DEFAULT_CHUNK_ELEMENTS, bin_triangles, make_tiles, rasterize_tile
+from .samples import surface_samples
 from .scene import Scene
+from .shading import surface_irradiance
 
 
 class RenderCancelled(ParasatError):
@@ -94,57 +95,79 @@ def _texel_colour(values, tex):
     return out
 
 
-def _smoothstep(x):
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
+@dataclass(frozen=True)
+class MaterialTable:
+    """What the per-tile work needs of the scene's materials, built once per render.
 
-
-def irradiance(scene: Scene, points_world, normals_world) -> np.ndarray:
-    """Irradiance (W/m^2 per colour channel) from the scene's lights, no shadows.
-
-    Parameters
+    Attributes
     ----------
-    scene : Scene
-    points_world : (n, 3) surface points, world units.
-    normals_world : (n, 3) unit normals facing the viewer.
-
-    Returns
-    -------
-    ndarray (n, 3)
+    textures : dict material index -> Texture, the visible textured materials.
+    magnification : dict material index -> {"filter", "bilinear"}, their rule for
+        magnified pixels (from the plan).
+    base_color : ndarray (M, 4), every material's base colour (untextured surfaces).
+    strength : ndarray (M,), emission strength (EMISSION) or 1.
+    diffuse : ndarray (M,) bool, Lambert-shaded materials.
+    alpha : ndarray (M,), material alpha.
     """
-    e = np.zeros((points_world.shape[0], 3))
-    for light in scene.lights:
-        m = light.matrix_world
-        if light.type == "SUN":
-            to_l = m[:3, 2] / np.linalg.norm(m[:3, 2])
-            cos = np.maximum(normals_world @ to_l, 0.0)
-            e += light.power * cos[:, None] * light.color[None, :]
-            continue
-        d = m[:3, 3][None, :] - points_world
-        r2 = np.maximum((d * d).sum(axis=1), 1e-12)
-        dn = d / np.sqrt(r2)[:, None]
-        cos = np.maximum((normals_world * dn).sum(axis=1), 0.0)
-        val = light.power / (4.0 * np.pi * r2) * cos
-        if light.type == "SPOT":
-            axis = -m[:3, 2] / np.linalg.norm(m[:3, 2])
-            cos_a = -(dn @ axis)
-            cos_half = np.cos(light.spot_size / 2.0)
-            smooth = (1.0 - cos_half) * light.spot_blend
-            if smooth > 0:
-                fall = _smoothstep((cos_a - cos_half) / smooth)
-            else:
-                fall = (cos_a > cos_half).astype(np.float64)
-            val = val * np.where(cos_a > cos_half, fall, 0.0)
-        e += val[:, None] * light.color[None, :]
-    return e
+
+    textures: Dict[int, object]
+    magnification: Dict[int, str]
+    base_color: np.ndarray
+    strength: np.ndarray
+    diffuse: np.ndarray
+    alpha: np.ndarray
+
+    @classmethod
+    def build(cls, scene: Scene, plan: RenderPlan) -> "MaterialTable":
+        """The table of *scene*'s materials under *plan* (visible materials only for textures)."""
+        mats = scene.materials
+        visible = {m["index"]: m for m in plan.materials}
+        return cls(textures={i: mats[i].image.texture for i in visible if mats[i].image is not None},
+                   magnification={i: m["magnification"] for i, m in visible.items() if m["textured"]},
+                   base_color=np.array([m.base_color for m in mats]),
+                   strength=np.array([m.emission_strength if m.shading == "EMISSION" else 1.0 for m in mats]),
+                   diffuse=np.array([m.shading == "DIFFUSE" for m in mats]),
+                   alpha=np.array([m.alpha for m in mats]))
 
 
-def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=None,
-           jacobian: str = "analytic",
-           central_step: float = 0.5, magnification: Optional[str] = None, tile_size: int = 64,
+@dataclass(frozen=True)
+class _Setup:
+    """Everything constant during one render, for the per-tile work."""
+
+    scene: Scene
+    plan: RenderPlan
+    materials: MaterialTable
+    camera_to_world: np.ndarray
+    world: np.ndarray
+    central_step: float
+
+
+@dataclass
+class _Tally:
+    """What ran and how much: the render's stats, stages and stage timings."""
+
+    stats: dict
+    ran: set = field(default_factory=lambda: {"geometry"})
+    timing: dict = field(default_factory=lambda: {"rasterise": 0.0, "linearise": 0.0, "filter": 0.0, "shade": 0.0})
+
+    def count(self, key: str, n) -> None:
+        """Add *n* to the stat *key*."""
+        self.stats[key] += int(n)
+
+
+def _new_stats(pixels: int) -> dict:
+    return {"pixels": pixels, "pixels_covered": 0, "pixels_filtered": 0, "pixels_magnified": 0,
+            "pixels_bilinear": 0, "pixels_clamped": 0, "pixels_jacobian_fallback": 0, "pixels_lit": 0,
+            "pixels_alpha": 0, "pixels_constant": 0, "jacobian_evaluations": None,
+            "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0}
+
+
+_RENDER_DEFAULTS = {"jacobian": "analytic", "tile_size": 64}
+
+
+def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = None,
            progress: Optional[Callable[[float], None]] = None, should_cancel: Optional[Callable[[], bool]] = None,
-           max_footprint: float = MAX_FOOTPRINT_UV, plan: Optional[RenderPlan] = None,
-           chunk_elements: int = DEFAULT_CHUNK_ELEMENTS) -> RenderResult:
+           chunk_elements: int = DEFAULT_CHUNK_ELEMENTS, **options) -> RenderResult:
     """Render *scene* with texture filter *method*.
 
     Parameters
@@ -152,33 +175,26 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     scene : Scene
     method : str
         Filter method, one of :data:`parasat.filters.METHODS`.
-    subdivisions : (int, int) or None
-        msat's (I, J) subdivision counts (passed to the filter as ``subdivisions``).
-    k : float or None
-        msat's area-ratio threshold (passed as ``k``).
-    tolerance : float or None
-        msat's error-bounded rule (passed as ``tolerance``; None: the two-level rule).
-    jacobian : {"analytic", "central", "quad"}
-        How footprints are linearised (see :func:`parasat.raster.surface_samples`);
-        ``"quad"`` filters the exact projective preimage quad of each pixel with
-        :func:`parasat.filter_quads` instead of the parallelogram.
-    central_step : float
-        Central-difference step d in pixels (``jacobian="central"``).
-    magnification : {None, "filter", "bilinear"}
-        None: per material (Closest -> filter, Linear -> bilinear); else forced.
-    tile_size : int
-        Tile side in pixels (bounds memory).
+    plan : RenderPlan or None
+        A plan from :func:`parasat.plan.make_plan` with the same settings, to reuse
+        its prepared geometry (its filter options are used); made here when None.
     progress : callable(float) or None
         Called after each tile with the fraction done in (0, 1].
     should_cancel : callable() -> bool or None
         Checked before each tile; True raises :class:`RenderCancelled`.
-    max_footprint : float
-        Clamp of each Jacobian entry, UV units per pixel (see :mod:`parasat.raster`).
-    plan : RenderPlan or None
-        A plan from :func:`parasat.plan.make_plan` with the same settings, to reuse
-        its prepared geometry; made here when None.
     chunk_elements : int
         (triangle, pixel) pairs evaluated at once while rasterising.
+    **options
+        The options of :func:`parasat.plan.make_plan`: ``jacobian`` ("analytic",
+        "central" or "quad": how footprints are linearised, see
+        :func:`parasat.samples.surface_samples`; "quad" filters the exact projective
+        preimage quad of each pixel with :func:`parasat.filter_quads`),
+        ``central_step`` (pixels), ``magnification`` (None: per material, Closest ->
+        filter, Linear -> bilinear; else forced), ``tile_size`` (pixels, bounds
+        memory), ``max_footprint`` (Jacobian clamp, UV units per pixel), and the
+        options of the filter (:func:`parasat.filters.validate_options`, e.g.
+        msat's ``subdivisions``, ``k``, ``tolerance``, EWA's ``max_anisotropy``,
+        ``alpha``, exact's ``max_rows``).
 
     Returns
     -------
@@ -189,73 +205,45 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     SceneError
         If the scene is invalid.
     ValueError
-        On bad options.
+        On bad options (:class:`~parasat.filters.OptionError` for filter options).
     RenderCancelled
         If ``should_cancel()`` returned True.
     """
     t_start = time.perf_counter()
     if plan is None:
-        plan = make_plan(scene, method, subdivisions=subdivisions, k=k, tolerance=tolerance, jacobian=jacobian,
-                         central_step=central_step, magnification=magnification, tile_size=tile_size,
-                         max_footprint=max_footprint)
+        plan = make_plan(scene, method, **options)
     else:
-        mismatch = [name for name, a, b in (("method", method, plan.method), ("jacobian", jacobian, plan.jacobian),
-                                            ("tile_size", tile_size, plan.options["tile_size"]))
-                    if a != b]
+        wanted = {"method": method, **{k: options.get(k, v) for k, v in _RENDER_DEFAULTS.items()}}
+        found = {"method": plan.method, "jacobian": plan.jacobian, "tile_size": plan.options["tile_size"]}
+        mismatch = [name for name in wanted if wanted[name] != found[name]]
         if mismatch or plan.geometry is None:
             raise ValueError(f"the plan passed to render() was made with different settings "
                              f"({', '.join(mismatch) or 'no geometry'}); make it with the same arguments")
     geom = plan.geometry
-    cam = scene.camera
-    if plan.options.get("central_step") is not None:
-        central_step = plan.options["central_step"]
     width, height = geom.width, geom.height
-    transparent = plan.film_transparent
-    world = np.append(scene.world_color, 1.0)
+    setup = _Setup(scene=scene, plan=plan, materials=MaterialTable.build(scene, plan),
+                   camera_to_world=np.asarray(scene.camera.matrix_world, dtype=np.float64),
+                   world=np.append(scene.world_color, 1.0), central_step=plan.options.get("central_step") or 0.5)
     image = np.zeros((height, width, 4), dtype=np.float32)
-    if not transparent:
-        image[:] = world.astype(np.float32)
-    opts = {name: plan.options.get(name) for name in ("subdivisions", "k", "tolerance")
-            if plan.options.get(name) is not None}
-    mat_info = {m["index"]: m for m in plan.materials}
-    textures = {i: scene.materials[i].image.texture for i in mat_info if scene.materials[i].image is not None}
+    if not plan.film_transparent:
+        image[:] = setup.world.astype(np.float32)
+    textures = setup.materials.textures
     built_before = {id(t): len(t.tables_built) for t in textures.values()}
     existing = [f"{t.name}:{n}" for t in {id(t): t for t in textures.values()}.values() for n in t.tables_built]
-    stats = {"pixels": width * height, "pixels_covered": 0, "pixels_filtered": 0, "pixels_magnified": 0,
-             "pixels_bilinear": 0, "pixels_clamped": 0, "pixels_jacobian_fallback": 0, "pixels_lit": 0,
-             "pixels_alpha": 0, "pixels_constant": 0, "jacobian_evaluations": None,
-             "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0}
-    ran = {"geometry"}
-    timing = {"rasterise": 0.0, "linearise": 0.0, "filter": 0.0, "shade": 0.0}
+    tally = _Tally(_new_stats(width * height))
     tile_size = plan.options["tile_size"]
     tiles = make_tiles(width, height, tile_size)
     bins = bin_triangles(geom, tile_size)
-    c2w = np.asarray(cam.matrix_world, dtype=np.float64)
-    cam_pos = c2w[:3, 3]
-    view_axis = -c2w[:3, 2] / np.linalg.norm(c2w[:3, 2])
-    mf = plan.options["max_footprint"]
     for n_done, tile in enumerate(tiles):
         if should_cancel is not None and should_cancel():
             raise RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles")
-        tris = bins[tile.index]
-        stats["tiles"] += 1
-        if tris.size:
-            stats["triangle_tile_pairs"] += int(tris.size)
-            t0 = time.perf_counter()
-            tri_map, _depth = rasterize_tile(geom, tile, tris, chunk_elements)
-            ran.add("rasterise")
-            jj, ii = np.nonzero(tri_map >= 0)
-            t1 = time.perf_counter()
-            timing["rasterise"] += t1 - t0
-            if jj.size:
-                _shade_tile(scene, plan, geom, tile, tri_map[jj, ii], ii, jj, image, stats, ran, timing, textures,
-                            mat_info, opts, mf, cam_pos, view_axis, world, transparent, c2w, jacobian=plan.jacobian,
-                            central_step=central_step)
+        _render_tile(setup, tile, bins[tile.index], image, tally, chunk_elements)
         if progress is not None:
             progress((n_done + 1) / len(tiles))
+    stats = tally.stats
     stats["pixels_world"] = stats["pixels"] - stats["pixels_covered"]
     if stats["pixels_world"]:
-        ran.add("world")
+        tally.ran.add("world")
     tables_built = []
     for i, tex in textures.items():
         if id(tex) in built_before:
@@ -264,99 +252,124 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     stats["tables_built"] = tables_built
     stats["tables_existing"] = existing
     stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
-                                       "alpha", "world") if s in ran]
-    stats["seconds_by_stage"] = {k_: round(v, 6) for k_, v in timing.items()}
+                                       "alpha", "world") if s in tally.ran]
+    stats["seconds_by_stage"] = {k_: round(v, 6) for k_, v in tally.timing.items()}
     seconds = time.perf_counter() - t_start
     return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats)
 
 
-def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing, textures, mat_info, opts, mf,
-                cam_pos, view_axis, world, transparent, c2w, *, jacobian, central_step):
+def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements: int) -> None:
+    """Rasterise one tile and colour its covered pixels into *image*."""
+    tally.count("tiles", 1)
+    if not tris.size:
+        return
+    tally.count("triangle_tile_pairs", tris.size)
+    t0 = time.perf_counter()
+    tri_map, _depth = rasterize_tile(setup.plan.geometry, tile, tris, chunk_elements)
+    tally.ran.add("rasterise")
+    jj, ii = np.nonzero(tri_map >= 0)
+    tally.timing["rasterise"] += time.perf_counter() - t0
+    if jj.size:
+        _shade_tile(setup, tile, tri_map[jj, ii], ii, jj, image, tally)
+
+
+def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally) -> None:
     """Colour the covered pixels (ii, jj are tile-local column/row indices) of one tile."""
     x = tile.x0 + ii + 0.5
     y = tile.y0 + jj + 0.5
     n = tri.size
-    stats["pixels_covered"] += n
-    mats = geom.material[tri]
+    tally.count("pixels_covered", n)
+    mats = setup.plan.geometry.material[tri]
+    table = setup.materials
     rgba = np.zeros((n, 4))
-    textured_px = np.isin(mats, list(textures.keys()))
+    textured_px = np.isin(mats, list(table.textures.keys()))
     if textured_px.any():
-        t0 = time.perf_counter()
         sel = np.nonzero(textured_px)[0]
-        smp = surface_samples(geom, tri[sel], x[sel], y[sel], jacobian=jacobian, central_step=central_step,
-                              max_footprint=mf)
-        ran.add("linearise")
-        stats["jacobian_evaluations"] = "per-pixel" if not geom.ortho else "per-triangle"
-        stats["per_pixel_linearisation"] = stats["per_pixel_linearisation"] or not geom.ortho
-        stats["pixels_clamped"] += int(smp.clamped.sum())
-        stats["pixels_jacobian_fallback"] += int(smp.fallback.sum())
-        t1 = time.perf_counter()
-        timing["linearise"] += t1 - t0
-        sub_mats = mats[sel]
-        for mi in np.unique(sub_mats):
-            loc = np.nonzero(sub_mats == mi)[0]
-            tex = textures[mi]
-            rule = mat_info[mi]["magnification"]
-            jac_tex = smp.jacobian[loc] * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
-            mag = filt.is_magnified(jac_tex)
-            stats["pixels_magnified"] += int(mag.sum())
-            vals = np.empty((loc.size, tex.channels))
-            use_bilinear = mag if rule == "bilinear" else np.zeros(loc.size, dtype=bool)
-            if use_bilinear.any():
-                b = np.nonzero(use_bilinear)[0]
-                vals[b] = filt.filter_footprints(tex, smp.uv[loc[b]], smp.jacobian[loc[b]], "bilinear")
-                stats["pixels_bilinear"] += int(b.size)
-            rest = np.nonzero(~use_bilinear)[0]
-            if rest.size:
-                if jacobian == "quad":
-                    vals[rest] = filt.filter_quads(tex, smp.corners[loc[rest]])
-                else:
-                    vals[rest] = filt.filter_footprints(tex, smp.uv[loc[rest]], smp.jacobian[loc[rest]],
-                                                        plan.method, **opts)
-                stats["pixels_filtered"] += int(rest.size)
-            ran.add("filter")
-            rgba[sel[loc]] = _texel_colour(vals, tex)
-        timing["filter"] += time.perf_counter() - t1
+        rgba[sel] = _textured_colour(setup, tri[sel], x[sel], y[sel], mats[sel], tally)
     t2 = time.perf_counter()
     const = ~textured_px
     if const.any():
-        ran.add("constant")
-        stats["pixels_constant"] += int(const.sum())
-        base = np.array([scene.materials[m].base_color for m in range(len(scene.materials))])
-        rgba[const] = base[mats[const]]
+        tally.ran.add("constant")
+        tally.count("pixels_constant", const.sum())
+        rgba[const] = table.base_color[mats[const]]
         rgba[const, 3] = 1.0  # as in Blender, the base colour's alpha is not transparency
-    # shading
-    strength = np.array([scene.materials[m].emission_strength if scene.materials[m].shading == "EMISSION"
-                         else 1.0 for m in range(len(scene.materials))])
-    diffuse_mat = np.array([scene.materials[m].shading == "DIFFUSE" for m in range(len(scene.materials))])
-    diffuse = diffuse_mat[mats]
-    rgb = rgba[:, :3] * strength[mats][:, None]
+    image[tile.y0 + jj, tile.x0 + ii] = _shade(setup, tri, x, y, mats, rgba, tally).astype(np.float32)
+    tally.timing["shade"] += time.perf_counter() - t2
+
+
+def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally) -> np.ndarray:
+    """Filtered texture colour RGBA (n, 4) at pixels of textured materials."""
+    plan, geom = setup.plan, setup.plan.geometry
+    t0 = time.perf_counter()
+    smp = surface_samples(geom, tri, x, y, jacobian=plan.jacobian, central_step=setup.central_step,
+                          max_footprint=plan.options["max_footprint"])
+    tally.ran.add("linearise")
+    stats = tally.stats
+    stats["jacobian_evaluations"] = "per-pixel" if not geom.ortho else "per-triangle"
+    stats["per_pixel_linearisation"] = stats["per_pixel_linearisation"] or not geom.ortho
+    tally.count("pixels_clamped", smp.clamped.sum())
+    tally.count("pixels_jacobian_fallback", smp.fallback.sum())
+    t1 = time.perf_counter()
+    tally.timing["linearise"] += t1 - t0
+    out = np.empty((tri.size, 4))
+    for mi in np.unique(mats):
+        loc = np.nonzero(mats == mi)[0]
+        tex = setup.materials.textures[mi]
+        vals = _filter_material(setup, tex, setup.materials.magnification[mi], smp, loc, tally)
+        tally.ran.add("filter")
+        out[loc] = _texel_colour(vals, tex)
+    tally.timing["filter"] += time.perf_counter() - t1
+    return out
+
+
+def _filter_material(setup: _Setup, tex, rule: str, smp, loc, tally: _Tally) -> np.ndarray:
+    """Filtered texture values (len(loc), C) of one material's pixels *loc* of *smp*."""
+    plan = setup.plan
+    jac = smp.jacobian[loc]
+    mag = filt.is_magnified(jac * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None])
+    tally.count("pixels_magnified", mag.sum())
+    bilinear = mag if rule == "bilinear" else np.zeros(loc.size, dtype=bool)
+    tally.count("pixels_bilinear", bilinear.sum())
+    tally.count("pixels_filtered", loc.size - bilinear.sum())
+    if plan.jacobian != "quad":
+        return filt.filter_footprints(tex, smp.uv[loc], jac, plan.method, magnification=rule,
+                                      **plan.filter_options)
+    # the exact preimage quads: magnified pixels under a bilinear rule get bilinear
+    vals = np.empty((loc.size, tex.channels))
+    b = np.nonzero(bilinear)[0]
+    if b.size:
+        vals[b] = filt.filter_footprints(tex, smp.uv[loc[b]], jac[b], "bilinear")
+    rest = np.nonzero(~bilinear)[0]
+    if rest.size:
+        vals[rest] = filt.filter_quads(tex, smp.corners[loc[rest]])
+    return vals
+
+
+def _shade(setup: _Setup, tri, x, y, mats, rgba, tally: _Tally) -> np.ndarray:
+    """Shading (emission or Lambert), alpha and compositing: RGBA (n, 4) of covered pixels."""
+    plan, table = setup.plan, setup.materials
+    n = tri.size
+    rgb = rgba[:, :3] * table.strength[mats][:, None]
+    diffuse = table.diffuse[mats]
     if diffuse.any():
         d = np.nonzero(diffuse)[0]
         if plan.lighting:
-            ran.add("lighting")
-            stats["pixels_lit"] += int(d.size)
-            pc, nrm = shading_points(geom, tri[d], x[d], y[d])
-            pw = pc @ c2w[:3, :3].T + c2w[:3, 3]
-            geo = geom.normal_world[tri[d]]
-            view = (pw - cam_pos) if not geom.ortho else np.broadcast_to(view_axis, pw.shape)
-            flip = (geo * view).sum(axis=1) > 0  # back side seen: shade the side facing the camera
-            nrm = np.where(flip[:, None], -nrm, nrm)
-            rgb[d] = rgb[d] / np.pi * irradiance(scene, pw, nrm)
+            tally.ran.add("lighting")
+            tally.count("pixels_lit", d.size)
+            e = surface_irradiance(setup.scene, plan.geometry, tri[d], x[d], y[d], setup.camera_to_world)
+            rgb[d] = rgb[d] / np.pi * e
         else:
             rgb[d] = 0.0
-    alpha_mat = np.array([scene.materials[m].alpha for m in range(len(scene.materials))])
-    a = rgba[:, 3] * alpha_mat[mats] if plan.alpha else np.ones(n)
+    a = rgba[:, 3] * table.alpha[mats] if plan.alpha else np.ones(n)
     if plan.alpha:
-        ran.add("alpha")
-        stats["pixels_alpha"] += int((a < 1.0).sum())
+        tally.ran.add("alpha")
+        tally.count("pixels_alpha", (a < 1.0).sum())
     a = np.clip(a, 0.0, 1.0)
     out = np.empty((n, 4))
-    if transparent:
+    if plan.film_transparent:
         out[:, :3] = rgb * a[:, None]
         out[:, 3] = a
     else:
-        out[:, :3] = rgb * a[:, None] + world[None, :3] * (1.0 - a[:, None])
+        out[:, :3] = rgb * a[:, None] + setup.world[None, :3] * (1.0 - a[:, None])
         out[:, 3] = 1.0
-    image[tile.y0 + jj, tile.x0 + ii] = out.astype(np.float32)
-    timing["shade"] += time.perf_counter() - t2
+    return out

@@ -7,7 +7,8 @@ import pytest
 
 from parasat.errors import SceneError
 from parasat.plan import NOT_SIMULATED, make_plan
-from parasat.render import RenderCancelled, irradiance, render
+from parasat.render import RenderCancelled, render
+from parasat.shading import irradiance
 
 from render_helpers import (Camera, Light, Material, Mesh, Scene, first_available, look_at, need, quad_mesh,
                             slanted_plane_scene, textured)
@@ -294,11 +295,11 @@ def test_smooth_normals_are_interpolated_for_lighting():
     row = img[16]
     # brightest in the middle (normal straight up), darker towards both sides, symmetric
     assert row[15] > row[3] and row[16] > row[28]
-    from parasat import raster
-    geom = raster.prepare_geometry(smooth)
+    from parasat import geometry, raster, samples
+    geom = geometry.prepare_geometry(smooth)
     x = np.array([8.5, 16.5, 24.5])
     tri_map, _ = raster.rasterize_tile(geom, raster.Tile(0, 0, 32, 0, 32), np.arange(geom.triangle_count))
-    _, nrm = raster.shading_points(geom, tri_map[16, x.astype(int)], x, np.full(3, 16.5))
+    _, nrm = samples.shading_points(geom, tri_map[16, x.astype(int)], x, np.full(3, 16.5))
     np.testing.assert_allclose(np.linalg.norm(nrm, axis=1), 1.0)
     np.testing.assert_allclose(img[16, x.astype(int)], nrm[:, 2], rtol=1e-5)  # E/pi = cos = n_z
     assert nrm[0, 0] < 0 < nrm[2, 0]

@@ -2,8 +2,10 @@
 import numpy as np
 import pytest
 
-from parasat import raster
-from parasat.raster import Tile, make_tiles, prepare_geometry, rasterize_tile, surface_samples
+from parasat import raster, samples
+from parasat.geometry import prepare_geometry
+from parasat.raster import Tile, make_tiles, rasterize_tile
+from parasat.samples import surface_samples
 
 from render_helpers import (Camera, Material, Mesh, Scene, look_at, plane_uv, quad_mesh, ray_plane_uv,
                             slanted_plane_scene, textured)
@@ -99,7 +101,7 @@ def test_near_plane_clipping_matches_ray_intersection():
     scene = Scene(camera=cam, meshes=[quad_mesh(corners, plane_uv(corners, origin, eu, ev))],
                   materials=[Material()])
     geom = prepare_geometry(scene)
-    assert geom.counts["clipped_near"] >= 1
+    assert geom.counts.clipped_near >= 1
     tri, depth, ii, jj, smp = covered(geom, max_footprint=1e9)
     # reference: a pixel is covered iff its ray hits the plane at depth in [clip_start, clip_end]
     ys, xs = np.mgrid[0:30, 0:40] + 0.5
@@ -122,8 +124,8 @@ def test_behind_camera_and_beyond_clip_end_are_dropped():
     far = Mesh("far", [[-100, -100, -60], [100, -100, -60], [0, 100, -60]], [[0, 1, 2]], np.zeros((1, 3, 2)))
     scene = Scene(camera=cam, meshes=[behind, far], materials=[Material()])
     geom = prepare_geometry(scene)
-    assert geom.counts["dropped_behind"] == 1
-    assert geom.counts["dropped_far"] == 1
+    assert geom.counts.dropped_behind == 1
+    assert geom.counts.dropped_far == 1
     assert geom.triangle_count == 0
     # a triangle straddling clip_end: only the part nearer than clip_end is covered
     slab = quad_mesh([[-200, -3, -10], [200, -3, -10], [200, 30, -90], [-200, 30, -90]], np.zeros((4, 2)))
@@ -142,7 +144,7 @@ def test_degenerate_triangles_give_defined_results():
     uvs = np.array([np.full((3, 2), 0.3), np.zeros((3, 2)), np.zeros((3, 2))])  # first: UV-degenerate
     scene = Scene(camera=cam, meshes=[Mesh("d", pos, tris, uvs)], materials=[Material()])
     geom = prepare_geometry(scene)
-    assert geom.counts["dropped_degenerate"] == 2
+    assert geom.counts.dropped_degenerate == 2
     tri, depth, ii, jj, smp = covered(geom, jacobian="quad")
     assert ii.size > 50
     for arr in (smp.uv, smp.jacobian, smp.corners, smp.position_camera):
@@ -179,7 +181,7 @@ def test_jacobian_clamp_counts_horizon_pixels():
     _, _, _, _, smp = covered(geom, max_footprint=0.5)
     assert smp.clamped.any() and not smp.clamped.all()
     assert np.abs(smp.jacobian).max() <= 0.5
-    j, c = raster.clamp_jacobian(np.array([[[np.nan, np.inf], [-np.inf, 0.1]],
+    j, c = samples.clamp_jacobian(np.array([[[np.nan, np.inf], [-np.inf, 0.1]],
                                            [[0.5, 8.0], [0.25, -4.0]],
                                            [[0.5, 1.0], [0.25, -2.0]]]), 2.0)
     np.testing.assert_array_equal(j[0], [[2.0, 2.0], [-2.0, 0.1]])
@@ -248,11 +250,11 @@ def test_whole_meshes_outside_the_frustum_are_skipped():
     meshes = [square(3.0, name="behind"), square(-80.0, name="far"), square(-5.0, dx=40.0, name="right"),
               square(-5.0, name="visible")]
     geom = prepare_geometry(Scene(camera=cam, meshes=meshes, materials=[Material()]))
-    per = {m["mesh"]: m for m in geom.counts["per_mesh"]}
-    assert per["behind"]["culled"] == "behind the camera"
-    assert per["far"]["culled"] == "beyond clip_end"
-    assert per["right"]["culled"] == "outside the frame"
-    assert "culled" not in per["visible"] and per["visible"]["in_frame"] == 2
-    assert geom.counts["meshes_culled"] == 3
-    assert (geom.counts["dropped_behind"], geom.counts["dropped_far"], geom.counts["dropped_outside"]) == (2, 2, 2)
+    per = {m.mesh: m for m in geom.counts.per_mesh}
+    assert per["behind"].culled == "behind the camera"
+    assert per["far"].culled == "beyond clip_end"
+    assert per["right"].culled == "outside the frame"
+    assert not per["visible"].culled and per["visible"].in_frame == 2
+    assert geom.counts.meshes_culled == 3
+    assert (geom.counts.dropped_behind, geom.counts.dropped_far, geom.counts.dropped_outside) == (2, 2, 2)
     assert set(geom.mesh.tolist()) == {3}

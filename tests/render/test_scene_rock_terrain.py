@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from parasat import raster
+from parasat import geometry, raster, samples
 from parasat.render import render
 from parasat.scenes import NAMES, builtin, ground_texture
 from render_helpers import need
@@ -150,13 +150,13 @@ def test_footprints_near_one_texel_in_front_and_huge_far_away(scene):
     across, several hundred along); 29 % of covered pixels above 100 texels."""
     cam = dataclasses.replace(scene.camera, resolution_x=512, resolution_y=384)
     sc = dataclasses.replace(scene, camera=cam)
-    geom = raster.prepare_geometry(sc)
+    geom = geometry.prepare_geometry(sc)
     area, row, depth = [], [], []
     for tile, tris in zip(raster.make_tiles(512, 384, 64), raster.bin_triangles(geom, 64)):
         tri, dep = raster.rasterize_tile(geom, tile, tris)
         jj, ii = np.nonzero(tri >= 0)
         if jj.size:
-            s = raster.surface_samples(geom, tri[jj, ii], tile.x0 + ii + 0.5, tile.y0 + jj + 0.5)
+            s = samples.surface_samples(geom, tri[jj, ii], tile.x0 + ii + 0.5, tile.y0 + jj + 0.5)
             area.append(np.abs(np.linalg.det(s.jacobian)) * 1024.0 ** 2)
             row.append(tile.y0 + jj)
             depth.append(dep[jj, ii])

@@ -76,7 +76,7 @@ def test_near_plane_and_behind_camera(method):
     hi = np.maximum(np.maximum(tex_g.value_range[1], tex_w.value_range[1]), WORLD)
     assert (ra.image[..., :3] >= lo - 1e-6).all() and (ra.image[..., :3] <= hi + 1e-6).all()
     assert np.array_equal(ss.render(a, method, **opts).image, ra.image)
-    assert ra.plan.geometry.counts["clipped_near"] > 0 and ra.plan.geometry.counts["dropped_behind"] == 1
+    assert ra.plan.geometry.counts.clipped_near > 0 and ra.plan.geometry.counts.dropped_behind == 1
 
 
 @pytest.mark.parametrize("method", ("msat", "sat", "exact", "mipmap"))

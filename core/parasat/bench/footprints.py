@@ -3,7 +3,7 @@
 The benchmark needs the footprints themselves (not only rendered images): to feed other
 texture engines (OpenImageIO) exactly the Jacobians parasat filters, to find the
 strongly minified pixels where aliasing lives, and to size the scaling sweeps. This
-module runs the renderer's own rasteriser (:mod:`parasat.raster`: z-buffered coverage,
+module runs the renderer's own rasteriser (:mod:`parasat.raster` and :mod:`parasat.samples`: z-buffered coverage,
 perspective-correct UV, analytic Jacobian, the same clamping) and returns one row per
 covered pixel.
 """
@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..plan import make_plan
-from ..raster import bin_triangles, make_tiles, rasterize_tile, surface_samples
+from ..raster import bin_triangles, make_tiles, rasterize_tile
+from ..samples import surface_samples
 from ..scene import Scene
 
 

@@ -8,8 +8,13 @@ where ``center`` is ``(N, 2)`` in *texel units* (x = u W, y = v H) and ``jacobia
 is ``(N, 2, 2)`` in texel units per pixel, both already validated, finite and (for
 ``repeat``/``mirror``) reduced to the first period by :func:`filter_footprints`. The
 module also defines ``TABLES`` (names of the :class:`~parasat.texture.Texture` tables
-it reads) and ``table_reads(jacobian_texels, **options) -> ndarray (N,)`` (the number
-of table entries it reads per footprint, for the benchmark's gather bound).
+it reads), ``OPTIONS`` (its options, declared once as
+:class:`~parasat.filters.options.Option` s: names, defaults, ranges) and
+``table_reads(jacobian_texels, **options) -> ndarray (N,) float64`` (the number of table
+entries it reads per footprint, for the benchmark's gather bound). Every entry point
+validates options through :func:`validate_options`, so a bad value raises
+:class:`OptionValueError` and an option the filter does not take
+:class:`UnknownOptionError`, wherever it was given.
 """
 from __future__ import annotations
 
@@ -19,6 +24,7 @@ import numpy as np
 
 from ..texture import Texture
 from ..wrap import reduce_to_period
+from .options import Option, OptionError, OptionValueError, UnknownOptionError, check_options
 
 METHODS = ("point", "bilinear", "mipmap", "sat", "msat", "ewa", "exact")
 
@@ -37,6 +43,55 @@ def filter_module(method: str):
     if method not in METHODS:
         raise ValueError(f"unknown filter method {method!r}; expected one of {METHODS}")
     return importlib.import_module(f"{__name__}.{method}")
+
+
+def option_specs(method: str) -> tuple:
+    """The :class:`~parasat.filters.options.Option` s filter *method* declares (its ``OPTIONS``)."""
+    return tuple(filter_module(method).OPTIONS)
+
+
+def validate_options(method: str, options) -> dict:
+    """Check filter options for *method* and fill in the defaults.
+
+    Parameters
+    ----------
+    method : str
+        One of :data:`METHODS`.
+    options : mapping
+        Option name -> value; a value of None means "not given" (the default).
+
+    Returns
+    -------
+    dict
+        Every option *method* declares, by name: the given value normalised (e.g.
+        ``subdivisions`` as a tuple of two ints) or its default.
+
+    Raises
+    ------
+    ValueError
+        If *method* is unknown.
+    UnknownOptionError
+        If an option is not one *method* takes (the message names the filters that
+        take it); a :class:`ValueError` and a :class:`TypeError`.
+    OptionValueError
+        If a value has the wrong type or is out of the option's range.
+    """
+    declared = option_specs(method)
+    given = {name: value for name, value in dict(options or {}).items() if value is not None}
+    return check_options(method, declared, given, owners=_option_owners())
+
+
+def _option_owners() -> dict:
+    """Option name -> the filters that declare it."""
+    owners = {}
+    for m in METHODS:
+        try:
+            declared = filter_module(m).OPTIONS
+        except ImportError:  # a filter module that is not installed declares nothing
+            continue
+        for opt in declared:
+            owners.setdefault(opt.name, []).append(m)
+    return owners
 
 
 def tables_needed(method: str) -> tuple:

@@ -17,8 +17,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..wrap import fetch, floor_index
+from .options import check_options
 
 TABLES = ()
+OPTIONS = ()
 
 
 def bilinear_sample(pixels: np.ndarray, wrap: str, x, y) -> np.ndarray:
@@ -70,12 +72,12 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
     -------
     ndarray (N, C) float64
     """
-    if options:
-        raise TypeError(f"bilinear filter takes no options, got {sorted(options)}")
+    check_options("bilinear", OPTIONS, options)
     center = np.asarray(center, dtype=np.float64)
     return bilinear_sample(texture.pixels, texture.wrap, center[:, 0], center[:, 1])
 
 
 def table_reads(jacobian_texels, **options) -> np.ndarray:
-    """Four texel reads per footprint."""
-    return np.full(np.asarray(jacobian_texels).shape[0], 4, dtype=np.int64)
+    """Four texel reads per footprint (float64 (N,))."""
+    check_options("bilinear", OPTIONS, options)
+    return np.full(np.asarray(jacobian_texels).shape[0], 4.0)

@@ -44,6 +44,7 @@ import numpy as np
 
 from ..tables.pyramid import level_scales, pyramid_for
 from ..wrap import fetch
+from .options import Option, check_options
 
 TABLES = ("pyramid",)
 
@@ -53,11 +54,11 @@ DEFAULT_ALPHA = 2.0
 TAP_BUDGET = 1 << 20
 
 
-def _check_options(max_anisotropy, alpha):
-    if not (np.isfinite(max_anisotropy) and max_anisotropy >= 1.0):
-        raise ValueError(f"max_anisotropy must be a finite number >= 1, got {max_anisotropy!r}")
-    if not (np.isfinite(alpha) and alpha > 0.0):
-        raise ValueError(f"alpha must be a finite positive number, got {alpha!r}")
+OPTIONS = (
+    Option("max_anisotropy", DEFAULT_MAX_ANISOTROPY, "float", 1.0,
+           help="largest major/minor axis ratio kept; longer ellipses are widened"),
+    Option("alpha", DEFAULT_ALPHA, "float", 0.0, low_open=True, help="Gaussian fall-off exp(-alpha r^2)"),
+)
 
 
 def ellipse_axes(jacobian_texels, max_anisotropy: float = DEFAULT_MAX_ANISOTROPY):
@@ -180,8 +181,7 @@ def _ewa_level(level, wrap, s, t, a, b, alpha):
     return out
 
 
-def filter_texels(texture, center, jacobian, *, max_anisotropy: float = DEFAULT_MAX_ANISOTROPY,
-                  alpha: float = DEFAULT_ALPHA) -> np.ndarray:
+def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
     """EWA-filter the texture over elliptical footprints.
 
     Parameters
@@ -192,10 +192,10 @@ def filter_texels(texture, center, jacobian, *, max_anisotropy: float = DEFAULT_
     jacobian : ndarray (N, 2, 2)
         Level-0 texel units per pixel; the columns are the ellipse's conjugate
         half-axes (see the module docstring for the pixel-size convention).
-    max_anisotropy : float, default 8
-        Largest major/minor axis ratio kept (>= 1).
-    alpha : float, default 2
-        Gaussian fall-off ``exp(-alpha r^2)`` (shifted to 0 at the boundary).
+    **options
+        ``max_anisotropy`` (float >= 1, default 8): largest major/minor axis ratio
+        kept; ``alpha`` (float > 0, default 2): Gaussian fall-off
+        ``exp(-alpha r^2)`` (shifted to 0 at the boundary). See :data:`OPTIONS`.
 
     Returns
     -------
@@ -203,7 +203,8 @@ def filter_texels(texture, center, jacobian, *, max_anisotropy: float = DEFAULT_
         Normalised weighted averages of texels (within their range; under
         ``clip`` zeros outside the texture are averaged in).
     """
-    _check_options(max_anisotropy, alpha)
+    opts = check_options("ewa", OPTIONS, options)
+    max_anisotropy, alpha = opts["max_anisotropy"], opts["alpha"]
     levels = pyramid_for(texture)
     scales = level_scales(levels)
     nlev = len(levels)
@@ -316,15 +317,14 @@ def _extend_limit(texture, top, inv, integral, alpha):
     return num / integral[:, None]
 
 
-def table_reads(jacobian_texels, *, max_anisotropy: float = DEFAULT_MAX_ANISOTROPY,
-                alpha: float = DEFAULT_ALPHA) -> np.ndarray:
-    """Texels in the bounding boxes EWA reads (both blended levels).
+def table_reads(jacobian_texels, **options) -> np.ndarray:
+    """Texels in the bounding boxes EWA reads (both blended levels), float64 (N,).
 
     Estimated with level size ratios ``2^-l`` (exact for power-of-two textures
     below the coarsest level).
     """
-    _check_options(max_anisotropy, alpha)
-    major, minor = ellipse_axes(jacobian_texels, max_anisotropy)
+    opts = check_options("ewa", OPTIONS, options)
+    major, minor = ellipse_axes(jacobian_texels, opts["max_anisotropy"])
     shorter = np.hypot(minor[:, 0], minor[:, 1])
     with np.errstate(divide="ignore"):
         lod = np.clip(np.log2(np.where(shorter > 0, shorter, 1.0)), 0.0, None)
@@ -335,4 +335,4 @@ def table_reads(jacobian_texels, *, max_anisotropy: float = DEFAULT_MAX_ANISOTRO
         _, _, _, hx, hy = _ellipse(major * s[:, None], minor * s[:, None])
         cnt = (np.floor(2 * hx) + 1) * (np.floor(2 * hy) + 1)
         reads += np.where((which == 0) | (lod > il), cnt, 0.0)
-    return reads.astype(np.int64)
+    return reads

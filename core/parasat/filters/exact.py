@@ -11,16 +11,23 @@ from __future__ import annotations
 import numpy as np
 
 from ..wrap import reduce_to_period
+from .options import Option, check_options
 from ..polygon_integral import (DEFAULT_MAX_ROWS, average_parallelograms,
                                 average_polygons)
 
 TABLES = ("row_integrals", "column_integrals")
 
+OPTIONS = (
+    Option("max_rows", DEFAULT_MAX_ROWS, "int", 4,
+           help="under repeat/mirror, footprints crossing more texels than this along both axes "
+                "return the texture mean"),
+)
+
 #: Table entries read per (edge, row) piece (texel values, F and G knots).
 READS_PER_PIECE = 10
 
 
-def filter_texels(texture, center, jacobian, *, max_rows: int = DEFAULT_MAX_ROWS) -> np.ndarray:
+def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
     """Exact average over the pixel parallelograms.
 
     Parameters
@@ -31,10 +38,11 @@ def filter_texels(texture, center, jacobian, *, max_rows: int = DEFAULT_MAX_ROWS
     jacobian : ndarray (N, 2, 2)
         Texel units per pixel; the pixel square maps to
         ``center + J @ [s, t]``, s, t in [-1/2, 1/2].
-    max_rows : int, default 2**18
-        Under repeat/mirror, footprints crossing more texels than this along both
-        axes return the texture mean (the limit; bound in
-        :mod:`parasat.polygon_integral`). Extend and clip are exact at any size.
+    **options
+        ``max_rows`` (int >= 4, default 2**18): under repeat/mirror, footprints
+        crossing more texels than this along both axes return the texture mean
+        (the limit; bound in :mod:`parasat.polygon_integral`). Extend and clip are
+        exact at any size.
 
     Returns
     -------
@@ -43,12 +51,13 @@ def filter_texels(texture, center, jacobian, *, max_rows: int = DEFAULT_MAX_ROWS
         limit (trapezoid-weighted average along the segment), a zero Jacobian the
         texel containing the centre.
     """
+    max_rows = check_options("exact", OPTIONS, options)["max_rows"]
     center = np.asarray(center, dtype=np.float64)
     jac = np.asarray(jacobian, dtype=np.float64)
     return average_parallelograms(texture, center, 0.5 * jac[:, :, 0], 0.5 * jac[:, :, 1], max_rows=max_rows)
 
 
-def filter_quads_uv(texture, corners_uv, *, max_rows: int = DEFAULT_MAX_ROWS) -> np.ndarray:
+def filter_quads_uv(texture, corners_uv, **options) -> np.ndarray:
     """Exact average over quadrilaterals given by their corners in UV units.
 
     Parameters
@@ -59,8 +68,8 @@ def filter_quads_uv(texture, corners_uv, *, max_rows: int = DEFAULT_MAX_ROWS) ->
         Convex quads are the intended input (projected pixel squares); simple
         non-convex quads are also integrated exactly. Triangles (a repeated
         corner) are fine.
-    max_rows : int, default 2**18
-        Repeat/mirror threshold beyond which the texture mean is returned.
+    **options
+        As :func:`filter_texels` (``max_rows``).
 
     Returns
     -------
@@ -75,6 +84,7 @@ def filter_quads_uv(texture, corners_uv, *, max_rows: int = DEFAULT_MAX_ROWS) ->
         If the shape is not (N, 4, 2), a corner is not finite, or a quad crosses
         itself (bow-tie: corners not in order around the quad).
     """
+    max_rows = check_options("exact", OPTIONS, options)["max_rows"]
     corners = np.asarray(corners_uv, dtype=np.float64)
     if corners.ndim != 3 or corners.shape[1:] != (4, 2):
         raise ValueError(f"corners must have shape (N, 4, 2), got {corners.shape}")
@@ -106,15 +116,16 @@ def filter_quads_uv(texture, corners_uv, *, max_rows: int = DEFAULT_MAX_ROWS) ->
     return average_polygons(texture, centre[:, 0], centre[:, 1], xv, yv, max_rows=max_rows, area=area)
 
 
-def table_reads(jacobian_texels, *, max_rows: int = DEFAULT_MAX_ROWS) -> np.ndarray:
-    """Approximate table entries read per footprint.
+def table_reads(jacobian_texels, **options) -> np.ndarray:
+    """Approximate table entries read per footprint, float64 (N,).
 
     Each footprint is integrated along its cheaper axis: about
     ``2 (extent + 2)`` (edge, row) pieces with ``extent`` the smaller of its
     bounding-box width and height in texels (capped at ``max_rows``), each reading
     about :data:`READS_PER_PIECE` entries.
     """
+    max_rows = check_options("exact", OPTIONS, options)["max_rows"]
     j = np.abs(np.asarray(jacobian_texels, dtype=np.float64))
     ext = np.minimum(j[:, 0, 0] + j[:, 0, 1], j[:, 1, 0] + j[:, 1, 1])
     ext = np.minimum(np.ceil(ext), max_rows)
-    return (READS_PER_PIECE * 2 * (ext + 2)).astype(np.int64)
+    return READS_PER_PIECE * 2 * (ext + 2)

@@ -27,8 +27,10 @@ import numpy as np
 
 from ..tables.pyramid import level_scales, pyramid_for
 from .bilinear import bilinear_sample
+from .options import check_options
 
 TABLES = ("pyramid",)
+OPTIONS = ()
 
 
 def level_of_detail(jacobian_texels) -> np.ndarray:
@@ -71,8 +73,7 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
         Convex combination of texel values (never outside their range except
         toward 0 at the border under ``clip``).
     """
-    if options:
-        raise TypeError(f"mipmap filter takes no options, got {sorted(options)}")
+    check_options("mipmap", OPTIONS, options)
     levels = pyramid_for(texture)
     scales = level_scales(levels)
     nlev = len(levels)
@@ -131,8 +132,9 @@ def _beyond_texture(texture, top, center, jacobian, res):
 
 
 def table_reads(jacobian_texels, **options) -> np.ndarray:
-    """4 texels on one level, 8 when two levels are blended."""
+    """4 texels on one level, 8 when two levels are blended (float64 (N,))."""
+    check_options("mipmap", OPTIONS, options)
     n = np.asarray(jacobian_texels).shape[0]
     lam = level_of_detail(jacobian_texels)
     frac = lam - np.floor(np.clip(lam, 0.0, None))
-    return np.where((lam > 0.0) & (frac > 0.0), 8, 4).astype(np.int64)[:n]
+    return np.where((lam > 0.0) & (frac > 0.0), 8.0, 4.0)[:n]

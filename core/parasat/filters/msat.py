@@ -117,6 +117,7 @@ import numpy as np
 from ..tables.sat import sat_for
 from ..wrap import fetch, floor_index
 from . import sat as _sat
+from .options import Option, check_options
 
 TABLES = ("sat",)
 
@@ -144,42 +145,20 @@ BOUNDED_LEVELS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
 #: Corner points evaluated per sub-chunk (bounds temporary memory).
 _POINTS_PER_CHUNK = 1 << 15
 
+OPTIONS = (
+    Option("subdivisions", DEFAULT_SUBDIVISIONS, "int_pair", 1, MAX_SUBDIVISIONS,
+           help="(I, J): strips per corner triangle where S/T <= k and elsewhere"),
+    Option("k", DEFAULT_K, "float", 0.0, 1.0, help="threshold on S/T selecting I"),
+    Option("tolerance", None, "optional_float", 1e-6, 1.0,
+           help="bound on the staircase error as a fraction of the texture's value range; "
+                "None: the two-level rule"),
+)
+
 _SP = np.array([-1.0, 1.0, 1.0, -1.0])
 _SQ = np.array([-1.0, -1.0, 1.0, 1.0])
 _RECT = np.array([1.0, -1.0, -1.0, 1.0])
 _BOX_X = np.array([1.0, -1.0, 1.0, -1.0])
 _BOX_Y = np.array([1.0, 1.0, -1.0, -1.0])
-
-
-def _check_options(subdivisions, k):
-    try:
-        i_sub, j_sub = (int(v) for v in subdivisions)
-        ok = all(float(v) == int(v) for v in subdivisions) and len(tuple(subdivisions)) == 2
-    except (TypeError, ValueError):
-        ok = False
-    if not ok or not (1 <= i_sub <= MAX_SUBDIVISIONS and 1 <= j_sub <= MAX_SUBDIVISIONS):
-        raise ValueError(f"msat: subdivisions must be two integers (I, J) in [1, {MAX_SUBDIVISIONS}], "
-                         f"got {subdivisions!r}")
-    try:
-        kf = float(k)
-    except (TypeError, ValueError):
-        kf = float("nan")
-    if not (0.0 <= kf <= 1.0):
-        raise ValueError(f"msat: k must be a number in [0, 1] (threshold on S/T), got {k!r}")
-    return i_sub, j_sub, kf
-
-
-def _check_tolerance(tolerance):
-    if tolerance is None:
-        return None
-    try:
-        tol = float(tolerance)
-    except (TypeError, ValueError):
-        tol = float("nan")
-    if not (1e-6 <= tol <= 1.0):
-        raise ValueError(f"msat: tolerance must be a number in [1e-6, 1] (bound on the staircase error as a "
-                         f"fraction of the texture's value range), got {tolerance!r}")
-    return tol
 
 
 def bounded_subdivisions(jacobian, tolerance: float, max_subdivisions: int) -> np.ndarray:
@@ -565,7 +544,7 @@ def _segment_pieces(sub):
     return max(16, 4 * sub)
 
 
-def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K, tolerance=None):
+def filter_texels(texture, center, jacobian, **options):
     """Modified-SAT average over each footprint parallelogram.
 
     Parameters
@@ -575,13 +554,13 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
         Footprint centres, texel units.
     jacobian : ndarray (N, 2, 2)
         Texel units per pixel.
-    subdivisions : (int, int)
-        ``(I, J)``: strips per corner triangle where ``S/T <= k`` and elsewhere.
-    k : float in [0, 1]
-        Threshold on S/T selecting I.
-    tolerance : float in [1e-6, 1] or None
-        None: the two-level rule (I, J, k). A number: the error-bounded rule, Sub per
-        footprint from :func:`bounded_subdivisions` with cap I (J and k unused).
+    **options
+        See :data:`OPTIONS`. ``subdivisions`` (I, J), integers in [1, 256], default
+        (16, 8): strips per corner triangle where ``S/T <= k`` and elsewhere; ``k`` in
+        [0, 1], default 0.5: the threshold on S/T selecting I; ``tolerance`` in
+        [1e-6, 1] or None (default): None is the two-level rule (I, J, k), a number
+        the error-bounded rule, Sub per footprint from :func:`bounded_subdivisions`
+        with cap I (J and k unused).
 
     Returns
     -------
@@ -589,11 +568,10 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
 
     Raises
     ------
-    ValueError
-        On invalid options.
+    OptionValueError, UnknownOptionError
+        On invalid or unknown options (see :mod:`parasat.filters.options`).
     """
-    i_sub, j_sub, kf = _check_options(subdivisions, k)
-    tol = _check_tolerance(tolerance)
+    i_sub, j_sub, kf, tol = _rule(options)
     center = np.asarray(center, dtype=np.float64)
     jac = np.asarray(jacobian, dtype=np.float64)
     sat = sat_for(texture)
@@ -649,7 +627,14 @@ def _subs(jac, s_area, t_area, i_sub, j_sub, kf, tol):
     return bounded_subdivisions(jac, tol, i_sub)
 
 
-def table_reads(jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K, tolerance=None) -> np.ndarray:
+def _rule(options):
+    """``(I, J, k, tolerance)`` from validated options."""
+    opts = check_options("msat", OPTIONS, options)
+    (i_sub, j_sub), kf, tol = opts["subdivisions"], opts["k"], opts["tolerance"]
+    return i_sub, j_sub, kf, tol
+
+
+def table_reads(jacobian_texels, **options) -> np.ndarray:
     """Texture-table entries read per footprint (float64 array (N,)).
 
     General footprints: ``32 Sub + 48`` SAT entries, ``+ 32`` when the two interior
@@ -658,9 +643,8 @@ def table_reads(jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K, tol
     at its texel edges (at most ``MAX_SEGMENT_CUTS``), else as ``sat`` per equal piece
     (``max(16, 4 Sub)`` pieces). Period-boundary margin reads are not counted.
     """
-    i_sub, j_sub, kf = _check_options(subdivisions, k)
-    tol = _check_tolerance(tolerance)
-    jac = np.asarray(jacobian, dtype=np.float64)
+    i_sub, j_sub, kf, tol = _rule(options)
+    jac = np.asarray(jacobian_texels, dtype=np.float64)
     p, q, ex, ey, s_area, t_area, axis, degen, small, general = _classify(jac)
     subs = _subs(jac, s_area, t_area, i_sub, j_sub, kf, tol).astype(np.float64)
     same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0

@@ -8,8 +8,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..wrap import sample_nearest
+from .options import check_options
 
 TABLES = ()
+OPTIONS = ()
 
 
 def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
@@ -23,19 +25,19 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
     jacobian : ndarray (N, 2, 2)
         Texel units per pixel; unused.
     **options
-        None accepted.
+        None accepted (:class:`~parasat.filters.options.UnknownOptionError`).
 
     Returns
     -------
     ndarray (N, C) float64
         The texel containing the centre, under the texture's wrap mode.
     """
-    if options:
-        raise TypeError(f"point filter takes no options, got {sorted(options)}")
+    check_options("point", OPTIONS, options)
     center = np.asarray(center, dtype=np.float64)
     return sample_nearest(texture.pixels, texture.wrap, center[:, 0], center[:, 1])
 
 
 def table_reads(jacobian_texels, **options) -> np.ndarray:
-    """One texel read per footprint."""
-    return np.ones(np.asarray(jacobian_texels).shape[0], dtype=np.int64)
+    """One texel read per footprint (float64 (N,))."""
+    check_options("point", OPTIONS, options)
+    return np.ones(np.asarray(jacobian_texels).shape[0])

@@ -30,8 +30,10 @@ import numpy as np
 
 from ..tables.sat import sat_for
 from ..wrap import fetch, floor_index
+from .options import check_options
 
 TABLES = ("sat",)
+OPTIONS = ()
 
 #: Footprints per internal chunk (measured: 8192 is ~2x faster than 65536).
 _CHUNK = 8192
@@ -128,14 +130,13 @@ def filter_texels(texture, center, jacobian, **options):
     jacobian : ndarray (N, 2, 2)
         Texel units per pixel.
     **options
-        None are used; unknown options raise.
+        None accepted (:class:`~parasat.filters.options.UnknownOptionError`).
 
     Returns
     -------
     ndarray (N, C) float64
     """
-    if options:
-        raise ValueError(f"sat filter takes no options, got {sorted(options)}")
+    check_options("sat", OPTIONS, options)
     center = np.asarray(center, dtype=np.float64)
     jac = np.asarray(jacobian, dtype=np.float64)
     sat = sat_for(texture)
@@ -150,8 +151,10 @@ def filter_texels(texture, center, jacobian, **options):
     return out
 
 
-def table_reads(jacobian, **options) -> np.ndarray:
+def table_reads(jacobian_texels, **options) -> np.ndarray:
     """SAT entries read per footprint: 16, or 64 for boxes thinner than a texel along
-    either axis (4 texel-aligned boxes; measured with the benchmark's same-reads hook)."""
-    ex, ey = box_half_extents(np.asarray(jacobian, dtype=np.float64))
+    either axis (4 texel-aligned boxes; measured with the benchmark's same-reads hook);
+    float64 (N,)."""
+    check_options("sat", OPTIONS, options)
+    ex, ey = box_half_extents(np.asarray(jacobian_texels, dtype=np.float64))
     return np.where((2 * ex < 1.0) | (2 * ey < 1.0), 64.0, 16.0)

@@ -1,0 +1,413 @@
+"""Scene -> camera-space triangles ready for rasterisation (no pixel work).
+
+:func:`prepare_geometry` takes every mesh triangle to camera space; skips whole meshes
+whose bounding box lies behind the camera, beyond ``clip_end`` or outside the frame;
+drops triangles entirely beyond ``clip_end``; clips triangles crossing the near plane
+``depth = clip_start`` as polygons *in camera space* (one triangle becomes zero, one
+or two); projects the rest to pixels with :mod:`parasat.camera`; and drops zero-area,
+off-frame and sub-pixel triangles (covering no pixel centre). For each surviving
+triangle it stores the affine coefficients (in screen x, y) of ``1/w``, ``u/w``,
+``v/w``, the camera position and the shading normal over ``w`` (``w`` = depth for
+perspective, 1 for orthographic), so every per-pixel quantity is a ratio of two affine
+functions of (x, y): the triangle's exact projective map. What was dropped and why is
+counted in :class:`TriangleCounts`.
+
+Pixel convention: pixel (i, j) covers [i, i+1) x [j, j+1), its centre is
+(i + 0.5, j + 0.5), row 0 at the bottom. Triangles are two-sided (no back-face
+culling, as Cycles).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import List
+
+import numpy as np
+
+from . import camera as camlib
+from .errors import SceneError
+from .scene import Scene
+
+#: Index of each per-triangle affine quantity in :attr:`Geometry.coef`: 1/w, u/w, v/w,
+#: camera-space X/w, Y/w, Z/w and the world-space shading normal over w.
+Q_W, Q_U, Q_V, Q_X, Q_Y, Q_Z, Q_NX, Q_NY, Q_NZ = range(9)
+
+
+@dataclass
+class MeshCounts:
+    """Triangle bookkeeping of one mesh.
+
+    Attributes
+    ----------
+    mesh : str, the mesh's name.
+    triangles : int, its triangles.
+    in_frame : int, its source triangles left to rasterise.
+    clipped_near : int, its triangles clipped at the near plane.
+    culled : str
+        Why the whole mesh was skipped ("behind the camera", "beyond clip_end",
+        "outside the frame"), or "" when it was not.
+    """
+
+    mesh: str
+    triangles: int
+    in_frame: int = 0
+    clipped_near: int = 0
+    culled: str = ""
+
+    def as_dict(self) -> dict:
+        """Plain data (the ``culled`` key only for skipped meshes), as the plan lists it."""
+        out = {"mesh": self.mesh, "triangles": self.triangles, "in_frame": self.in_frame,
+               "clipped_near": self.clipped_near}
+        if self.culled:
+            out["culled"] = self.culled
+        return out
+
+
+@dataclass
+class TriangleCounts:
+    """Triangle bookkeeping of :func:`prepare_geometry`, for the whole scene.
+
+    Attributes
+    ----------
+    input : int, triangles in the scene.
+    dropped_far, dropped_behind, dropped_degenerate, dropped_outside, dropped_subpixel : int
+        Triangles dropped beyond ``clip_end``, behind the near plane, with zero area,
+        outside the frame, and between pixel centres (covering none).
+    clipped_near : int, triangles clipped at the near plane.
+    rasterised : int, triangles left to rasterise.
+    meshes_culled : int, meshes skipped whole by their bounding box.
+    per_mesh : list of MeshCounts, in scene order.
+    """
+
+    input: int = 0
+    dropped_far: int = 0
+    dropped_behind: int = 0
+    clipped_near: int = 0
+    dropped_degenerate: int = 0
+    dropped_outside: int = 0
+    dropped_subpixel: int = 0
+    rasterised: int = 0
+    meshes_culled: int = 0
+    per_mesh: List[MeshCounts] = field(default_factory=list)
+
+    def totals(self) -> dict:
+        """The scene-wide counts as a dict (field order, without ``per_mesh``)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "per_mesh"}
+
+
+_CULL_COUNT = {"behind the camera": "dropped_behind", "beyond clip_end": "dropped_far",
+               "outside the frame": "dropped_outside"}
+
+
+@dataclass
+class Geometry:
+    """Triangles ready for rasterisation (after culling, near clipping, projection).
+
+    Attributes
+    ----------
+    screen : ndarray (T, 3, 2)
+        Vertex positions in pixel coordinates.
+    bary : ndarray (T, 3, 3)
+        Barycentric coordinate ``b_i(x, y) = bary[t, i] @ (x, y, 1)``.
+    coef : ndarray (T, 9, 3)
+        Affine coefficients in (x, y, 1) of ``1/w, u/w, v/w, X/w, Y/w, Z/w, N/w`` (X, Y,
+        Z camera space, N the world-space shading normal: the mesh's per-corner
+        normals, or the flat normal; w = depth for perspective, w = 1 for
+        orthographic). Any attribute at a pixel is
+        ``(coef[t, k] @ p) / (coef[t, 0] @ p)``.
+    jac_const : ndarray (T, 2, 2) or None
+        Orthographic cameras only: the constant UV Jacobian of each triangle
+        (UV units per pixel), computed once per triangle.
+    material : ndarray (T,) int64, index into ``Scene.materials``.
+    mesh : ndarray (T,) int64, index into ``Scene.meshes``.
+    source : ndarray (T,) int64, triangle index in its mesh.
+    normal_world : ndarray (T, 3), unit geometric normal of the source triangle.
+    pixel_bbox : ndarray (T, 4) int64
+        ``(i0, i1, j0, j1)``: inclusive column and row range of pixel centres the
+        triangle can cover, clipped to the image.
+    ortho : bool
+    width, height : int
+    clip_start, clip_end : float
+    counts : TriangleCounts
+        Triangle bookkeeping (input, clipped, dropped by reason ...), per scene and per mesh.
+    """
+
+    screen: np.ndarray
+    bary: np.ndarray
+    coef: np.ndarray
+    jac_const: object
+    material: np.ndarray
+    mesh: np.ndarray
+    source: np.ndarray
+    normal_world: np.ndarray
+    pixel_bbox: np.ndarray
+    ortho: bool
+    width: int
+    height: int
+    clip_start: float
+    clip_end: float
+    counts: TriangleCounts = field(default_factory=lambda: TriangleCounts())
+
+    @property
+    def triangle_count(self) -> int:
+        """Number of triangles left to rasterise."""
+        return int(self.screen.shape[0])
+
+
+def _clip_near(pc, uv, tri_ids, near):
+    """Clip camera-space triangles against the plane depth = near.
+
+    Parameters
+    ----------
+    pc : (T, 3, 3) camera-space vertices; uv : (T, 3, K) per-corner attributes
+    (UVs, normals), interpolated linearly along the clipped edges; tri_ids : (T,) source ids.
+    near : float, depth of the near plane (depth = -z).
+
+    Returns
+    -------
+    pc, uv, ids : the kept and clipped triangles (orientation preserved);
+    n_clipped : triangles that crossed the plane; n_behind : triangles entirely in front of it.
+    """
+    depth = -pc[:, :, 2]
+    inside = depth >= near
+    n_in = inside.sum(axis=1)
+    keep = n_in == 3
+    out_pc = [pc[keep]]
+    out_uv = [uv[keep]]
+    out_id = [tri_ids[keep]]
+    roll = np.arange(3)[None, :]
+
+    def gather(arr, sel, first):
+        idx = (first[:, None] + roll) % 3
+        return np.take_along_axis(arr[sel], idx[:, :, None], axis=1)
+
+    def lerp(a, b, da, db):
+        t = ((da - near) / (da - db))[:, None]
+        return a + (b - a) * t
+
+    one = n_in == 1
+    if one.any():
+        first = np.argmax(inside[one], axis=1)  # the inside vertex goes first
+        p = gather(pc, one, first)
+        q = gather(uv, one, first)
+        d = -p[:, :, 2]
+        pab = lerp(p[:, 0], p[:, 1], d[:, 0], d[:, 1])
+        pac = lerp(p[:, 0], p[:, 2], d[:, 0], d[:, 2])
+        qab = lerp(q[:, 0], q[:, 1], d[:, 0], d[:, 1])
+        qac = lerp(q[:, 0], q[:, 2], d[:, 0], d[:, 2])
+        out_pc.append(np.stack([p[:, 0], pab, pac], axis=1))
+        out_uv.append(np.stack([q[:, 0], qab, qac], axis=1))
+        out_id.append(tri_ids[one])
+    two = n_in == 2
+    if two.any():
+        first = np.argmin(inside[two], axis=1)  # the outside vertex goes first
+        p = gather(pc, two, first)
+        q = gather(uv, two, first)
+        d = -p[:, :, 2]
+        p01 = lerp(p[:, 1], p[:, 0], d[:, 1], d[:, 0])
+        p20 = lerp(p[:, 2], p[:, 0], d[:, 2], d[:, 0])
+        q01 = lerp(q[:, 1], q[:, 0], d[:, 1], d[:, 0])
+        q20 = lerp(q[:, 2], q[:, 0], d[:, 2], d[:, 0])
+        # polygon P01, v1, v2, P20 -> (P01, v1, v2) and (P01, v2, P20)
+        out_pc.append(np.stack([p01, p[:, 1], p[:, 2]], axis=1))
+        out_pc.append(np.stack([p01, p[:, 2], p20], axis=1))
+        out_uv.append(np.stack([q01, q[:, 1], q[:, 2]], axis=1))
+        out_uv.append(np.stack([q01, q[:, 2], q20], axis=1))
+        out_id.append(tri_ids[two])
+        out_id.append(tri_ids[two])
+    n_clipped = int(one.sum() + two.sum())
+    n_behind = int((n_in == 0).sum())
+    return (np.concatenate(out_pc), np.concatenate(out_uv), np.concatenate(out_id), n_clipped, n_behind)
+
+
+def validate_scene(scene: Scene) -> None:
+    """Raise :class:`~parasat.errors.SceneError` if *scene* cannot be rendered.
+
+    Checks the camera (:func:`parasat.camera.validate_camera`), that every mesh has
+    finite positions and UVs and material indices in range, and that every light has
+    finite non-negative power.
+    """
+    if scene is None or not hasattr(scene, "camera"):
+        raise SceneError("render needs a parasat.scene.Scene with a camera")
+    camlib.validate_camera(scene.camera)
+    nmat = len(scene.materials)
+    for mesh in scene.meshes:
+        if not np.all(np.isfinite(mesh.positions)):
+            raise SceneError(f"mesh {mesh.name!r}: vertex positions contain NaN or Inf")
+        if not np.all(np.isfinite(mesh.uvs)):
+            raise SceneError(f"mesh {mesh.name!r}: UVs contain NaN or Inf")
+        if mesh.triangles.shape[0] and (mesh.material_index.min() < 0 or mesh.material_index.max() >= max(nmat, 1)
+                                        or nmat == 0):
+            raise SceneError(f"mesh {mesh.name!r}: material index out of range (scene has {nmat} material(s)); "
+                             f"add materials or fix material_index")
+    for k, light in enumerate(scene.lights):
+        if not np.isfinite(light.power) or light.power < 0:
+            raise SceneError(f"light {k} ({light.type}): power must be finite and >= 0, got {light.power}")
+        if not np.all(np.isfinite(light.matrix_world)) or not np.all(np.isfinite(light.color)):
+            raise SceneError(f"light {k} ({light.type}): matrix or colour has non-finite entries")
+    for mat in scene.materials:
+        if not np.all(np.isfinite(mat.base_color)) or not np.isfinite(mat.alpha):
+            raise SceneError(f"material {mat.name!r}: base_color and alpha must be finite")
+
+
+def _cull_mesh_bbox(mesh, w2c, near, far, ortho, affine, width, height):
+    """Whole-mesh frustum test on the 8 corners of the mesh's bounding box.
+
+    Returns ``"behind the camera"``, ``"beyond clip_end"``, ``"outside the frame"`` or
+    ``""`` (may be visible). Conservative: a mesh is only culled when all corners are
+    on the outer side of one plane.
+    """
+    used = mesh.positions[np.unique(mesh.triangles)]
+    lo, hi = used.min(axis=0), used.max(axis=0)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    pc = corners @ w2c[:3, :3].T + w2c[:3, 3]
+    depth = -pc[:, 2]
+    if np.all(depth < near):
+        return "behind the camera"
+    if np.all(depth > far):
+        return "beyond clip_end"
+    if ortho or np.all(depth > 0):
+        sx, ox, sy, oy = affine
+        d = np.ones_like(depth) if ortho else depth
+        xp = sx * pc[:, 0] / d + ox
+        yp = sy * pc[:, 1] / d + oy
+        if np.all(xp < 0) or np.all(xp > width) or np.all(yp < 0) or np.all(yp > height):
+            return "outside the frame"
+    return ""
+
+
+def _mesh_parts(mesh, mesh_index, frame, counts: TriangleCounts):
+    """One mesh's triangles in camera space, near-clipped and projected (or None if culled).
+
+    *frame* is ``(w2c, (sx, ox, sy, oy), near, far, ortho, width, height)``. Returns a
+    dict of per-triangle arrays: ``screen`` (T, 3, 2), ``pc`` camera-space corners,
+    ``uv``, ``cn`` corner normals, ``mat``, ``mesh``, ``src``, ``normal`` (unit
+    geometric normal); updates *counts*.
+    """
+    w2c, affine, near, far, ortho, w, h = frame
+    t = mesh.triangles.shape[0]
+    counts.input += t
+    entry = MeshCounts(mesh=mesh.name, triangles=t)
+    counts.per_mesh.append(entry)
+    if t == 0:
+        return None
+    culled = _cull_mesh_bbox(mesh, w2c, near, far, ortho, affine, w, h)
+    if culled:
+        entry.culled = culled
+        counts.meshes_culled += 1
+        setattr(counts, _CULL_COUNT[culled], getattr(counts, _CULL_COUNT[culled]) + t)
+        return None
+    pw = mesh.positions[mesh.triangles]  # (T, 3, 3) world
+    nrm = np.cross(pw[:, 1] - pw[:, 0], pw[:, 2] - pw[:, 0])
+    nlen = np.linalg.norm(nrm, axis=1)
+    pc = pw @ w2c[:3, :3].T + w2c[:3, 3]
+    ids = np.arange(t)
+    depth = -pc[:, :, 2]
+    beyond = (depth > far).all(axis=1)
+    counts.dropped_far += int(beyond.sum())
+    zero3d = nlen <= 1e-300
+    counts.dropped_degenerate += int((zero3d & ~beyond).sum())
+    sel = ~beyond & ~zero3d
+    flat = nrm / np.where(nlen > 0, nlen, 1.0)[:, None]
+    corner_n = mesh.normals if getattr(mesh, "normals", None) is not None else np.repeat(flat[:, None], 3, 1)
+    attrs = np.concatenate([mesh.uvs, corner_n], axis=2)
+    pc_k, attr_k, id_k, n_clip, n_behind = _clip_near(pc[sel], attrs[sel], ids[sel], near)
+    counts.clipped_near += n_clip
+    counts.dropped_behind += n_behind
+    entry.clipped_near = n_clip
+    sx, ox, sy, oy = affine
+    if ortho:
+        scr = np.stack([sx * pc_k[:, :, 0] + ox, sy * pc_k[:, :, 1] + oy], axis=-1)
+    else:
+        d = -pc_k[:, :, 2]
+        scr = np.stack([sx * pc_k[:, :, 0] / d + ox, sy * pc_k[:, :, 1] / d + oy], axis=-1)
+    return {"screen": scr, "pc": pc_k, "uv": attr_k[:, :, :2], "cn": attr_k[:, :, 2:],
+            "mat": mesh.material_index[id_k], "mesh": np.full(id_k.shape[0], mesh_index, dtype=np.int64),
+            "src": id_k, "normal": nrm[id_k] / nlen[id_k, None]}
+
+
+_EMPTY_PARTS = {"screen": (0, 3, 2), "pc": (0, 3, 3), "uv": (0, 3, 2), "cn": (0, 3, 3), "normal": (0, 3)}
+
+
+def _concatenate_parts(parts: list) -> dict:
+    """The meshes' per-triangle arrays joined (empty arrays of the right shapes for none)."""
+    if parts:
+        return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    out = {key: np.zeros(shape) for key, shape in _EMPTY_PARTS.items()}
+    out["mat"] = out["mesh"] = out["src"] = np.zeros(0, dtype=np.int64)
+    return out
+
+
+def _screen_tests(scr, w: int, h: int):
+    """Edge functions, doubled signed areas, drop reasons and pixel bounding boxes.
+
+    Returns ``(ea, eb, ec), area2, degenerate, outside, subpixel, bbox`` for screen
+    triangles (T, 3, 2): edge ``i`` is ``e_i(x, y) = ea_i x + eb_i y + ec_i`` with
+    (i, j, k) cyclic; ``bbox`` (T, 4) int64 is ``(i0, i1, j0, j1)``, the pixel centres
+    the triangle's bounding box can cover, clipped to the image.
+    """
+    xj, yj = scr[:, [1, 2, 0], 0], scr[:, [1, 2, 0], 1]
+    xk, yk = scr[:, [2, 0, 1], 0], scr[:, [2, 0, 1], 1]
+    ea, eb, ec = yj - yk, xk - xj, xj * yk - xk * yj
+    area2 = ((scr[:, 1, 0] - scr[:, 0, 0]) * (scr[:, 2, 1] - scr[:, 0, 1])
+             - (scr[:, 2, 0] - scr[:, 0, 0]) * (scr[:, 1, 1] - scr[:, 0, 1]))
+    ext = np.maximum(np.ptp(scr[:, :, 0], axis=1), np.ptp(scr[:, :, 1], axis=1)) if scr.shape[0] else np.zeros(0)
+    finite = np.all(np.isfinite(scr), axis=(1, 2))
+    degenerate = ~finite | (np.abs(area2) <= 1e-12 * np.maximum(1.0, ext) ** 2)
+    # pixel centres the bbox can cover: i with i + 0.5 in [xmin, xmax]
+    with np.errstate(invalid="ignore"):
+        i0 = np.ceil(np.nan_to_num(scr[:, :, 0].min(axis=1), nan=0.0) - 0.5)
+        i1 = np.floor(np.nan_to_num(scr[:, :, 0].max(axis=1), nan=-1.0) - 0.5)
+        j0 = np.ceil(np.nan_to_num(scr[:, :, 1].min(axis=1), nan=0.0) - 0.5)
+        j1 = np.floor(np.nan_to_num(scr[:, :, 1].max(axis=1), nan=-1.0) - 0.5)
+    outside = (i1 < 0) | (i0 > w - 1) | (j1 < 0) | (j0 > h - 1)
+    bbox = np.stack([np.clip(i0, 0, w - 1), np.clip(i1, 0, w - 1), np.clip(j0, 0, h - 1), np.clip(j1, 0, h - 1)],
+                    axis=1).astype(np.int64) if scr.shape[0] else np.zeros((0, 4), dtype=np.int64)
+    subpixel = ~outside & ((i0 > i1) | (j0 > j1))
+    return (ea, eb, ec), area2, degenerate, outside, subpixel, bbox
+
+
+def prepare_geometry(scene: Scene) -> Geometry:
+    """Cull, clip and project every triangle of *scene* (no pixel work).
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    Geometry
+
+    Raises
+    ------
+    SceneError
+        If the scene fails :func:`validate_scene`.
+    """
+    validate_scene(scene)
+    cam = scene.camera
+    w, h = int(cam.resolution_x), int(cam.resolution_y)
+    ortho = cam.type == "ORTHO"
+    near, far = float(cam.clip_start), float(cam.clip_end)
+    frame = (camlib.world_to_camera(cam), camlib.camera_to_pixel_affine(cam), near, far, ortho, w, h)
+    counts = TriangleCounts()
+    parts = [p for p in (_mesh_parts(mesh, mi, frame, counts) for mi, mesh in enumerate(scene.meshes))
+             if p is not None]
+    tri = _concatenate_parts(parts)
+    scr, src, mesh_id = tri["screen"], tri["src"], tri["mesh"]
+    (ea, eb, ec), area2, degenerate, outside, subpixel, bbox = _screen_tests(scr, w, h)
+    counts.dropped_degenerate += int((degenerate & ~outside).sum())
+    counts.dropped_outside += int(outside.sum())
+    counts.dropped_subpixel += int((subpixel & ~degenerate).sum())
+    keep = ~degenerate & ~outside & ~subpixel
+    for entry_idx, entry in enumerate(counts.per_mesh):
+        entry.in_frame = int(np.unique(src[keep & (mesh_id == entry_idx)]).size)
+    scr, pc, uv, cn, area2 = scr[keep], tri["pc"][keep], tri["uv"][keep], tri["cn"][keep], area2[keep]
+    ea, eb, ec = ea[keep], eb[keep], ec[keep]
+    bary = np.stack([ea, eb, ec], axis=-1) / area2[:, None, None]  # (T, 3, 3)
+    wv = np.ones(pc.shape[:2]) if ortho else -pc[:, :, 2]
+    q = np.concatenate([np.ones(pc.shape[:2])[:, :, None], uv, pc, cn], axis=2) / wv[:, :, None]  # (T, 3, 9)
+    coef = np.einsum("tik,tij->tkj", q, bary)
+    jac_const = coef[:, Q_U:Q_V + 1, :2].copy() if ortho else None
+    counts.rasterised = int(keep.sum())
+    return Geometry(screen=scr, bary=bary, coef=coef, jac_const=jac_const, material=tri["mat"][keep],
+                    mesh=mesh_id[keep], source=src[keep], normal_world=tri["normal"][keep], pixel_bbox=bbox[keep],
+                    ortho=ortho, width=w, height=h, clip_start=near, clip_end=far, counts=counts)
