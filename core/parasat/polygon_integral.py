@@ -98,6 +98,8 @@ farthest pair of vertices), or the point sample when that extent is zero.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from .tables.row_integrals import RowIntegrals, column_integrals_for, row_integrals_for
@@ -136,14 +138,34 @@ def _edge_rows(tab: RowIntegrals, cy, ylo_r, yhi_r, segment: bool):
     return k0, count
 
 
-def _pieces(tab, cx, cy, fp_e, x0, y0, x1, y1, segment=False):
+class Edges(NamedTuple):
+    """Edges (or sub-segments) of many footprints, relative to their reference points.
+
+    Attributes
+    ----------
+    footprint : ndarray (E,) int, the footprint each edge belongs to.
+    x0, y0, x1, y1 : ndarray (E,), endpoints in texel units relative to the
+        footprint's reference point.
+    """
+
+    footprint: np.ndarray
+    x0: np.ndarray
+    y0: np.ndarray
+    x1: np.ndarray
+    y1: np.ndarray
+
+    def select(self, keep) -> "Edges":
+        """The edges where *keep* (bool or index array) selects."""
+        return Edges(*(v[keep] for v in self))
+
+
+def _pieces(tab, cx, cy, edges: Edges, segment=False):
     """Cut edges into their row-band pieces, in chunks of <= PAIR_BUDGET pieces.
 
     Parameters
     ----------
     cx, cy : (N,) reference points of the footprints (texel units).
-    fp_e : (E,) footprint index of each edge.
-    x0, y0, x1, y1 : (E,) edge endpoints relative to the reference point.
+    edges : Edges, endpoints relative to the reference points.
 
     Yields
     ------
@@ -153,6 +175,7 @@ def _pieces(tab, cx, cy, fp_e, x0, y0, x1, y1, segment=False):
     the table row. An edge crossing more bands than the budget is split over
     several chunks, so memory stays bounded for any footprint.
     """
+    fp_e, x0, y0, x1, y1 = edges
     ylo = np.minimum(y0, y1)
     yhi = np.maximum(y0, y1)
     up = y1 >= y0
@@ -320,7 +343,7 @@ def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv, v0, frame=None) -> np.
     d1, y1 = np.roll(dv, -1, axis=1).ravel(), np.roll(yv, -1, axis=1).ravel()
     sign_e = np.where(y1 >= y0, 1.0, -1.0)
     ymin, ymax = yv.min(axis=1), yv.max(axis=1)
-    for e, k, lo, hi, da, db, row in _pieces(tab, cx, cy, fp_e, d0, y0, d1, y1):
+    for e, k, lo, hi, da, db, row in _pieces(tab, cx, cy, Edges(fp_e, d0, y0, d1, y1)):
         fp = fp_e[e]
         sg = sigma[fp]
         # Reference at the band's centre height (kept within the polygon, so tiny
@@ -340,13 +363,14 @@ def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv, v0, frame=None) -> np.
     return out
 
 
-def integrate_segments(tab: RowIntegrals, cx, cy, fp_e, x0, y0, x1, y1, w0, w1, n, v0) -> np.ndarray:
+def integrate_segments(tab: RowIntegrals, cx, cy, edges: Edges, weights, n, v0) -> np.ndarray:
     """Weighted line integrals of the centred texture along segments.
 
-    Each sub-segment e runs from (x0, y0) to (x1, y1) (local, texel units, with
-    ``|x1 - x0| >= |y1 - y0|`` and ``x1 != x0``) with a weight varying linearly
-    in x from w0 to w1. Returns, per footprint, ``sum_e int g(x, y(x)) w(x) dx``
-    with ``g = f - v0`` (v0 (n, C) per footprint; dx counted positive). Exact: on each row piece the texture is a row
+    Each sub-segment e of *edges* runs from (x0, y0) to (x1, y1) (local, texel units,
+    with ``|x1 - x0| >= |y1 - y0|`` and ``x1 != x0``) with a weight varying linearly
+    in x from ``weights[0][e]`` to ``weights[1][e]``. Returns, per footprint (n of
+    them), ``sum_e int g(x, y(x)) w(x) dx`` with ``g = f - v0`` (v0 (n, C) per
+    footprint; dx counted positive). Exact: on each row piece the texture is a row
     function of x, integrated with F (zeroth moment) and G (first moment).
 
     Returns
@@ -354,8 +378,10 @@ def integrate_segments(tab: RowIntegrals, cx, cy, fp_e, x0, y0, x1, y1, w0, w1, 
     ndarray (n, C)
     """
     out = np.zeros((n, tab.channels))
+    fp_e, x0, _, x1, _ = edges
+    w0, w1 = weights
     ws_e = (w1 - w0) / (x1 - x0)
-    for e, k, _, _, xa_, xb_, row in _pieces(tab, cx, cy, fp_e, x0, y0, x1, y1, segment=True):
+    for e, k, _, _, xa_, xb_, row in _pieces(tab, cx, cy, edges, segment=True):
         fp = fp_e[e]
         # Only differences of F enter here, so each piece may use its own
         # reference point: its midpoint (values stay of the piece's size).
@@ -454,11 +480,16 @@ def clip_polygons(xv, yv, xlo, xhi, ylo, yhi):
     return xv, yv
 
 
-def _clip_segments(x0, y0, x1, y1, w0, w1, xlo, xhi, ylo, yhi):
-    """Liang-Barsky clip of weighted sub-segments to boxes; weights follow linearly.
+def _clip_segments(edges: Edges, weights, box):
+    """Liang-Barsky clip of weighted sub-segments to boxes ``(xlo, xhi, ylo, yhi)``
+    (per segment); weights follow linearly.
 
-    Returns the clipped endpoints and weights and a mask of non-empty pieces.
+    Returns the clipped edges, the clipped weights and a mask of non-empty pieces
+    (empty pieces collapse to their first point with zero length).
     """
+    _, x0, y0, x1, y1 = edges
+    w0, w1 = weights
+    xlo, xhi, ylo, yhi = box
     t0 = np.zeros_like(x0)
     t1 = np.ones_like(x0)
     for p0, d, lo, hi in ((x0, x1 - x0, xlo, xhi), (y0, y1 - y0, ylo, yhi)):
@@ -475,8 +506,8 @@ def _clip_segments(x0, y0, x1, y1, w0, w1, xlo, xhi, ylo, yhi):
     t0 = np.where(keep, t0, 0.0)
     t1 = np.where(keep, t1, 0.0)
     dx, dy, dw = x1 - x0, y1 - y0, w1 - w0
-    return (x0 + t0 * dx, y0 + t0 * dy, x0 + t1 * dx, y0 + t1 * dy,
-            w0 + t0 * dw, w0 + t1 * dw, keep)
+    clipped = Edges(edges.footprint, x0 + t0 * dx, y0 + t0 * dy, x0 + t1 * dx, y0 + t1 * dy)
+    return clipped, (w0 + t0 * dw, w0 + t1 * dw), keep
 
 
 def average_segments(texture, cx, cy, ex, ey, a, b, max_rows: int = DEFAULT_MAX_ROWS) -> np.ndarray:
@@ -512,63 +543,77 @@ def average_segments(texture, cx, cy, ex, ey, a, b, max_rows: int = DEFAULT_MAX_
     point = a == 0.0
     if point.any():
         out[point] = sample_nearest(texture.pixels, texture.wrap, cx[point], cy[point])
-    periodic = texture.wrap in ("repeat", "mirror")
     rest = np.nonzero(~point)[0]
     if rest.size == 0:
         return out
     transpose = np.abs(ey[rest]) > np.abs(ex[rest])
     for tr in (False, True):
         sel = rest[transpose == tr]
-        if sel.size == 0:
-            continue
-        tab = column_integrals_for(texture) if tr else row_integrals_for(texture)
-        c_a, c_b = (cy[sel], cx[sel]) if tr else (cx[sel], cy[sel])
-        d_a, d_b = (ey[sel], ex[sel]) if tr else (ex[sel], ey[sel])
-        aa, bb = a[sel], b[sel]
-        ll = aa + bb
-        res = np.empty((sel.size, texture.channels))
-        huge = np.zeros(sel.size, dtype=bool)
-        if periodic:
-            huge = 2.0 * ll * np.abs(d_b) > max_rows
-            res[huge] = tab.mean
-        ok = np.nonzero(~huge)[0]
-        if ok.size:
-            # Up to three sub-segments in tau: ramp up, flat, ramp down (weights in
-            # units where the flat part has height 2b; uniform: one part, weight 1).
-            llo, dd, bo, ao = ll[ok], (aa - bb)[ok], bb[ok], aa[ok]
-            uni = bo == 0.0
-            t0 = np.stack([-llo, -dd, dd], axis=1)
-            t1 = np.stack([-dd, dd, llo], axis=1)
-            w0 = np.stack([np.zeros_like(bo), 2 * bo, 2 * bo], axis=1)
-            w1 = np.stack([2 * bo, 2 * bo, np.zeros_like(bo)], axis=1)
-            t0[uni] = [[0.0, 0.0, 0.0]]
-            t1[uni] = [[0.0, 0.0, 0.0]]
-            t0[uni, 1], t1[uni, 1] = -ao[uni], ao[uni]
-            w0[uni, 1] = w1[uni, 1] = 1.0
-            keep = t1 > t0
-            fp_e = np.repeat(np.arange(ok.size), 3).reshape(-1, 3)[keep]
-            ua, ub = d_a[ok][:, None], d_b[ok][:, None]
-            x0 = (t0 * ua)[keep]
-            y0 = (t0 * ub)[keep]
-            x1 = (t1 * ua)[keep]
-            y1 = (t1 * ub)[keep]
-            sw0, sw1 = w0[keep], w1[keep]
-            total = np.where(uni, 2.0 * ao, 4.0 * ao * bo) * np.abs(d_a[ok])
-            if texture.wrap == "clip":
-                # Only the part inside the texture contributes (0 outside): clip,
-                # so tiny results keep their relative precision.
-                ca, cb = c_a[ok][fp_e], c_b[ok][fp_e]
-                x0, y0, x1, y1, sw0, sw1, live = _clip_segments(
-                    x0, y0, x1, y1, sw0, sw1, -ca, tab.width - ca, -cb, tab.height - cb)
-                fp_e, x0, y0, x1, y1, sw0, sw1 = (v[live] for v in (fp_e, x0, y0, x1, y1, sw0, sw1))
-                inner = np.bincount(fp_e, weights=0.5 * (sw0 + sw1) * np.abs(x1 - x0), minlength=ok.size)
-            else:
-                inner = total
-            v0 = sample_nearest(texture.pixels, texture.wrap, cx[sel][ok], cy[sel][ok])
-            num = integrate_segments(tab, c_a[ok], c_b[ok], fp_e, x0, y0, x1, y1, sw0, sw1, ok.size, v0)
-            res[ok] = _clamp(tab, (v0 * inner[:, None] + num) / total[:, None])
-        out[sel] = res
+        if sel.size:
+            out[sel] = _average_segments_along(texture, tr, (cx[sel], cy[sel]), (ex[sel], ey[sel]),
+                                               (a[sel], b[sel]), max_rows)
     return out
+
+
+def _trapezoid_segments(d_a, d_b, aa, bb):
+    """Sub-segments of trapezoid-weighted segments along unit directions (d_a, d_b).
+
+    Up to three sub-segments in tau: ramp up, flat, ramp down (weights in units where
+    the flat part has height 2b; uniform, b = 0: one part, weight 1). Returns the
+    sub-segments as :class:`Edges` (local coordinates), their end weights and each
+    segment's total weight.
+    """
+    ll, dd = aa + bb, aa - bb
+    uni = bb == 0.0
+    t0 = np.stack([-ll, -dd, dd], axis=1)
+    t1 = np.stack([-dd, dd, ll], axis=1)
+    w0 = np.stack([np.zeros_like(bb), 2 * bb, 2 * bb], axis=1)
+    w1 = np.stack([2 * bb, 2 * bb, np.zeros_like(bb)], axis=1)
+    t0[uni] = [[0.0, 0.0, 0.0]]
+    t1[uni] = [[0.0, 0.0, 0.0]]
+    t0[uni, 1], t1[uni, 1] = -aa[uni], aa[uni]
+    w0[uni, 1] = w1[uni, 1] = 1.0
+    keep = t1 > t0
+    fp_e = np.repeat(np.arange(aa.size), 3).reshape(-1, 3)[keep]
+    ua, ub = d_a[:, None], d_b[:, None]
+    edges = Edges(fp_e, (t0 * ua)[keep], (t0 * ub)[keep], (t1 * ua)[keep], (t1 * ub)[keep])
+    total = np.where(uni, 2.0 * aa, 4.0 * aa * bb) * np.abs(d_a)
+    return edges, (w0[keep], w1[keep]), total
+
+
+def _average_segments_along(texture, transposed: bool, centre, direction, half, max_rows):
+    """:func:`average_segments` for segments integrated along rows (or columns when
+    *transposed*); ``centre``, ``direction`` and ``half`` are (x, y), (ex, ey), (a, b)
+    with a >= b > 0 or a > b = 0."""
+    cx, cy = centre
+    ex, ey = direction
+    aa, bb = half
+    tab = column_integrals_for(texture) if transposed else row_integrals_for(texture)
+    c_a, c_b = (cy, cx) if transposed else (cx, cy)
+    d_a, d_b = (ey, ex) if transposed else (ex, ey)
+    res = np.empty((cx.size, texture.channels))
+    huge = np.zeros(cx.size, dtype=bool)
+    if texture.wrap in ("repeat", "mirror"):
+        huge = 2.0 * (aa + bb) * np.abs(d_b) > max_rows
+        res[huge] = tab.mean
+    ok = np.nonzero(~huge)[0]
+    if ok.size == 0:
+        return res
+    edges, weights, total = _trapezoid_segments(d_a[ok], d_b[ok], aa[ok], bb[ok])
+    if texture.wrap == "clip":
+        # Only the part inside the texture contributes (0 outside): clip,
+        # so tiny results keep their relative precision.
+        ca, cb = c_a[ok][edges.footprint], c_b[ok][edges.footprint]
+        edges, weights, live = _clip_segments(edges, weights, (-ca, tab.width - ca, -cb, tab.height - cb))
+        edges, weights = edges.select(live), (weights[0][live], weights[1][live])
+        inner = np.bincount(edges.footprint, weights=0.5 * (weights[0] + weights[1]) * np.abs(edges.x1 - edges.x0),
+                            minlength=ok.size)
+    else:
+        inner = total
+    v0 = sample_nearest(texture.pixels, texture.wrap, cx[ok], cy[ok])
+    num = integrate_segments(tab, c_a[ok], c_b[ok], edges, weights, ok.size, v0)
+    res[ok] = _clamp(tab, (v0 * inner[:, None] + num) / total[:, None])
+    return res
 
 
 def _parallelogram_frame(p, q):
@@ -594,6 +639,26 @@ def _parallelogram_frame(p, q):
     d = np.where((a[:, 1] != 0)[:, None], d,
                  sp[None, :] * p[:, 0:1] + sq[None, :] * q[:, 0:1])
     return sigma, d
+
+
+class _Polygons(NamedTuple):
+    """Polygons around reference points (see :func:`average_polygons`); p, q are the
+    parallelogram half-vectors or None."""
+
+    cx: np.ndarray
+    cy: np.ndarray
+    xv: np.ndarray
+    yv: np.ndarray
+    area: np.ndarray
+    xmin: np.ndarray
+    xmax: np.ndarray
+    ymin: np.ndarray
+    ymax: np.ndarray
+    p: object = None
+    q: object = None
+
+    def select(self, idx) -> "_Polygons":
+        return _Polygons(*(None if v is None else v[idx] for v in self))
 
 
 def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS, area=None,
@@ -633,86 +698,108 @@ def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS, 
         return out
     if area is None:
         area = _shoelace(xv, yv)
-    xmin, xmax = xv.min(axis=1), xv.max(axis=1)
-    ymin, ymax = yv.min(axis=1), yv.max(axis=1)
-    bbox = (xmax - xmin) * (ymax - ymin)
+    polys = _Polygons(cx, cy, xv, yv, area, xv.min(axis=1), xv.max(axis=1), yv.min(axis=1), yv.max(axis=1),
+                      *(pq if pq is not None else (None, None)))
+    bbox = (polys.xmax - polys.xmin) * (polys.ymax - polys.ymin)
     degenerate = np.abs(area) <= DEGENERATE_RATIO * bbox
     if degenerate.any():
-        # Longest extent: the farthest pair of vertices, uniform weight.
-        xd, yd = xv[degenerate], yv[degenerate]
-        dx = xd[:, :, None] - xd[:, None, :]
-        dy = yd[:, :, None] - yd[:, None, :]
-        d2 = (dx * dx + dy * dy).reshape(xd.shape[0], -1)
-        best = np.argmax(d2, axis=1)
-        nv = xd.shape[1]
-        i, j = best // nv, best % nv
-        r = np.arange(xd.shape[0])
-        hx = 0.5 * (xd[r, j] - xd[r, i])
-        hy = 0.5 * (yd[r, j] - yd[r, i])
-        half = np.hypot(hx, hy)
-        safe = np.where(half > 0, half, 1.0)
-        out[degenerate] = average_segments(
-            texture, cx[degenerate] + 0.5 * (xd[r, i] + xd[r, j]), cy[degenerate] + 0.5 * (yd[r, i] + yd[r, j]),
-            np.where(half > 0, hx / safe, 1.0), hy / safe, half, np.zeros_like(half), max_rows)
+        out[degenerate] = _longest_extent_average(texture, cx[degenerate], cy[degenerate], xv[degenerate],
+                                                  yv[degenerate], max_rows)
     good = np.nonzero(~degenerate)[0]
     if good.size:
-        h, w = texture.height, texture.width
         periodic = texture.wrap in ("repeat", "mirror")
-        row_cost = _axis_cost(cy[good] + ymin[good], cy[good] + ymax[good], h, periodic)
-        col_cost = _axis_cost(cx[good] + xmin[good], cx[good] + xmax[good], w, periodic)
+        row_cost = _axis_cost(cy[good] + polys.ymin[good], cy[good] + polys.ymax[good], texture.height, periodic)
+        col_cost = _axis_cost(cx[good] + polys.xmin[good], cx[good] + polys.xmax[good], texture.width, periodic)
         transpose = col_cost < row_cost
         cost = np.minimum(row_cost, col_cost)
         for tr in (False, True):
             sel = good[transpose == tr]
-            if sel.size == 0:
-                continue
-            tab = column_integrals_for(texture) if tr else row_integrals_for(texture)
-            res = np.empty((sel.size, texture.channels))
-            huge = (cost[transpose == tr] > max_rows) if periodic else np.zeros(sel.size, dtype=bool)
-            res[huge] = tab.mean
-            ok = sel[~huge]
-            if ok.size:
-                pxv, pyv = xv[ok], yv[ok]
-                inner = area[ok]
-                frame = None
-                if pq is not None:
-                    pp, qq = pq[0][ok], pq[1][ok]
-                    if tr:
-                        pp, qq = pp[:, ::-1], qq[:, ::-1]
-                    frame = _parallelogram_frame(pp, qq)
-                if texture.wrap == "clip":
-                    # 0 outside: integrate only the part inside the texture, so
-                    # tiny results (huge footprints) keep their relative precision.
-                    inside = ((cx[ok] + xmin[ok] >= 0) & (cx[ok] + xmax[ok] <= w)
-                              & (cy[ok] + ymin[ok] >= 0) & (cy[ok] + ymax[ok] <= h))
-                    cut = np.nonzero(~inside)[0]
-                    if cut.size:
-                        oc = ok[cut]
-                        cxv, cyv = clip_polygons(pxv[cut], pyv[cut], -cx[oc], w - cx[oc], -cy[oc], h - cy[oc])
-                        pxv = np.concatenate([pxv, np.repeat(pxv[:, -1:], cxv.shape[1] - pxv.shape[1], axis=1)],
-                                             axis=1) if cxv.shape[1] > pxv.shape[1] else pxv.copy()
-                        pyv = np.concatenate([pyv, np.repeat(pyv[:, -1:], cyv.shape[1] - pyv.shape[1], axis=1)],
-                                             axis=1) if cyv.shape[1] > pyv.shape[1] else pyv.copy()
-                        m = cxv.shape[1]
-                        pxv[cut, :m], pyv[cut, :m] = cxv, cyv
-                        pxv[cut, m:] = cxv[:, -1:]
-                        pyv[cut, m:] = cyv[:, -1:]
-                        inner = inner.copy()
-                        inner[cut] = _shoelace(cxv, cyv)
-                        frame = None  # clipped polygons are no longer parallelograms
-                # Local reference value: the texel at the centre. The integral is
-                # of f - v0, so locally constant texture contributes exact zeros and
-                # a dark region next to a bright one keeps its relative precision.
-                v0 = sample_nearest(texture.pixels, texture.wrap, cx[ok], cy[ok])
-                if tr:  # swap axes: x' = y, y' = x (orientation and area flip together)
-                    integral = integrate_polygons(tab, cy[ok], cx[ok], pyv, pxv, v0, frame)
-                    s_a, inner = -area[ok], -inner
-                else:
-                    integral = integrate_polygons(tab, cx[ok], cy[ok], pxv, pyv, v0, frame)
-                    s_a = area[ok]
-                res[~huge] = _clamp(tab, (v0 * inner[:, None] + integral) / s_a[:, None])
-            out[sel] = res
+            if sel.size:
+                out[sel] = _average_polygons_along(texture, tr, polys.select(sel), cost[transpose == tr], max_rows)
     return out
+
+
+def _longest_extent_average(texture, cx, cy, xv, yv, max_rows):
+    """Uniform average along the longest extent (farthest pair of vertices) of
+    degenerate polygons, or the point sample where that extent is zero."""
+    dx = xv[:, :, None] - xv[:, None, :]
+    dy = yv[:, :, None] - yv[:, None, :]
+    d2 = (dx * dx + dy * dy).reshape(xv.shape[0], -1)
+    best = np.argmax(d2, axis=1)
+    nv = xv.shape[1]
+    i, j = best // nv, best % nv
+    r = np.arange(xv.shape[0])
+    hx = 0.5 * (xv[r, j] - xv[r, i])
+    hy = 0.5 * (yv[r, j] - yv[r, i])
+    half = np.hypot(hx, hy)
+    safe = np.where(half > 0, half, 1.0)
+    return average_segments(texture, cx + 0.5 * (xv[r, i] + xv[r, j]), cy + 0.5 * (yv[r, i] + yv[r, j]),
+                            np.where(half > 0, hx / safe, 1.0), hy / safe, half, np.zeros_like(half), max_rows)
+
+
+def _average_polygons_along(texture, transposed: bool, polys: _Polygons, cost, max_rows):
+    """Averages of non-degenerate polygons integrated along rows (columns when
+    *transposed*); *cost* is the texels crossed along that axis."""
+    tab = column_integrals_for(texture) if transposed else row_integrals_for(texture)
+    res = np.empty((polys.cx.size, texture.channels))
+    periodic = texture.wrap in ("repeat", "mirror")
+    huge = (cost > max_rows) if periodic else np.zeros(polys.cx.size, dtype=bool)
+    res[huge] = tab.mean
+    ok = np.nonzero(~huge)[0]
+    if ok.size:
+        res[ok] = _integrate_average(texture, tab, transposed, polys.select(ok))
+    return res
+
+
+def _integrate_average(texture, tab: RowIntegrals, transposed: bool, polys: _Polygons):
+    """Exact averages of polygons with the tables *tab* of their orientation."""
+    frame = None
+    if polys.p is not None:
+        pp, qq = polys.p, polys.q
+        if transposed:
+            pp, qq = pp[:, ::-1], qq[:, ::-1]
+        frame = _parallelogram_frame(pp, qq)
+    pxv, pyv, inner = polys.xv, polys.yv, polys.area
+    if texture.wrap == "clip":
+        # 0 outside: integrate only the part inside the texture, so tiny results
+        # (huge footprints) keep their relative precision.
+        pxv, pyv, inner, cut = _clip_to_texture(texture, polys)
+        if cut:
+            frame = None  # clipped polygons are no longer parallelograms
+    # Local reference value: the texel at the centre. The integral is of f - v0, so
+    # locally constant texture contributes exact zeros and a dark region next to a
+    # bright one keeps its relative precision.
+    v0 = sample_nearest(texture.pixels, texture.wrap, polys.cx, polys.cy)
+    if transposed:  # swap axes: x' = y, y' = x (orientation and area flip together)
+        integral = integrate_polygons(tab, polys.cy, polys.cx, pyv, pxv, v0, frame)
+        s_a, inner = -polys.area, -inner
+    else:
+        integral = integrate_polygons(tab, polys.cx, polys.cy, pxv, pyv, v0, frame)
+        s_a = polys.area
+    return _clamp(tab, (v0 * inner[:, None] + integral) / s_a[:, None])
+
+
+def _clip_to_texture(texture, polys: _Polygons):
+    """Polygons clipped to the texture rectangle (those that leave it), padded to a
+    common vertex count, with their clipped areas; also whether any was clipped."""
+    cx, cy, pxv, pyv, inner = polys.cx, polys.cy, polys.xv, polys.yv, polys.area
+    h, w = texture.height, texture.width
+    inside = ((cx + polys.xmin >= 0) & (cx + polys.xmax <= w) & (cy + polys.ymin >= 0) & (cy + polys.ymax <= h))
+    cut = np.nonzero(~inside)[0]
+    if cut.size == 0:
+        return pxv, pyv, inner, False
+    cxv, cyv = clip_polygons(pxv[cut], pyv[cut], -cx[cut], w - cx[cut], -cy[cut], h - cy[cut])
+    pxv = np.concatenate([pxv, np.repeat(pxv[:, -1:], cxv.shape[1] - pxv.shape[1], axis=1)],
+                         axis=1) if cxv.shape[1] > pxv.shape[1] else pxv.copy()
+    pyv = np.concatenate([pyv, np.repeat(pyv[:, -1:], cyv.shape[1] - pyv.shape[1], axis=1)],
+                         axis=1) if cyv.shape[1] > pyv.shape[1] else pyv.copy()
+    m = cxv.shape[1]
+    pxv[cut, :m], pyv[cut, :m] = cxv, cyv
+    pxv[cut, m:] = cxv[:, -1:]
+    pyv[cut, m:] = cyv[:, -1:]
+    inner = inner.copy()
+    inner[cut] = _shoelace(cxv, cyv)
+    return pxv, pyv, inner, True
 
 
 def average_parallelograms(texture, center, p, q, max_rows: int = DEFAULT_MAX_ROWS) -> np.ndarray:

@@ -15,7 +15,7 @@ from typing import List, Sequence
 
 import numpy as np
 
-from ..filters import filter_footprints, filter_module, to_texel_units
+from ..filters import filter_footprints, filter_module, to_texel_units, validate_options
 from ..tables.sat import sat_for
 from .timing import time_runs
 
@@ -102,7 +102,7 @@ def gather_rows(scene, footprints, settings: Sequence, repeats: int = 5) -> List
         mod = filter_module(setting.method)
         if "sat" not in getattr(mod, "TABLES", ()):
             continue
-        opts = {k: v for k, v in setting.options.items() if k in ("subdivisions", "k", "tolerance")}
+        opts = validate_options(setting.method, setting.options)
         jobs = []
         for m, mat in enumerate(scene.materials):
             sel = footprints.material == m
