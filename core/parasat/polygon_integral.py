@@ -42,16 +42,9 @@ Precision measures
   or far from the origin it is; a footprint inside one texel returns that texel.
 * Under ``clip`` the polygon is first clipped to the texture rectangle, so the
   average of a huge footprint (which tends to 0) keeps its relative precision.
-* Measured (tests/core/test_exact.py and the maintainers' tests/stability suite):
-  within 1e-14 of exact rational arithmetic for footprints tens of texels across
-  crossing texture edges and several periods; <= 1e-12 against brute-force cell
-  clipping for grazing footprints up to 5.7e5 x 1 texels; 1e-15 for 1e-6-texel
-  footprints on texel edges and corners; relative 1e-9 for sub-3-texel dark
-  regions beside a 1e6 sun in a 1e-6 sky; relative 1e-12 for huge clip
-  footprints (averages ~1e-19); constant textures exact. In general the error is
-  a few ulps times ``bounding box / area`` (the conditioning of the problem).
-  Results are finally clamped into the texel range (clamping only reduces the
-  error).
+* In general the error is a few ulps times ``bounding box / area`` (the conditioning
+  of the problem); results are finally clamped into the texel range. Measured
+  figures: ``docs/precision.md``.
 
 Wrap modes
 ----------

@@ -16,12 +16,8 @@ Shading
   W/m^2 (E = power cos(theta)); normals are the mesh's per-corner normals
   interpolated (smooth shading) or the flat triangle normal; POINT and SPOT ``power`` is watts, radiant intensity
   power / (4 pi) W/sr (E = power cos(theta) / (4 pi r^2)); SPOT multiplies by
-  Blender's cone falloff ``smoothstep((cos a - cos(size/2)) / ((1 - cos(size/2)) blend))``.
-  Sun and point conventions were checked against Cycles (bpy 4.5, no bounces):
-  a 3 W/m^2 sun over white gives 0.9549 (3/pi), a 100 W point light 2 m above gives
-  the 1/(4 pi^2 r^2) falloff averaged over the view; a 100 W spot (60 degrees, blend
-  0.5) matches the Cycles profile to 0.004 inside the cone and within Cycles' own
-  pixel-filter blur across the blend edge (0.449 against 0.417 at the steepest pixel).
+  Blender's cone falloff (:mod:`parasat.shading`; the checks against Cycles are in
+  ``docs/precision.md``).
 * Colour: texture channels 1 -> grey, 2 -> grey + alpha, 3 -> RGB, 4+ -> RGBA;
   8/16-bit textures are divided by their integer maximum; untextured materials use
   ``base_color``. Surface alpha = texture alpha x material alpha.

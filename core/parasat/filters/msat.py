@@ -70,45 +70,11 @@ Special regimes
 * Results are clipped into the texture's value range ([min, max], with 0 under clip);
   the clip only removes rounding overshoots.
 
-Measured defaults
------------------
-``DEFAULT_SUBDIVISIONS = (16, 8)``, ``DEFAULT_K = 0.5``, chosen on a tuning set and
-checked on a held-out one (see the report in ``tests/bench/bench_filters.py`` runs).
-Tuning set: ``.venv/bin/python tests/bench/bench_filters.py --pixels 65536 --sweep --seed 1``
-(65536 random minifying footprints, anisotropy 1..16, all rotations and shears, minor
-size 1..32 texels, 1024^2 RGBA checker + grating + noise texture, repeat; RMSE against
-``exact`` over values in [0, 1]; seconds on the shared 2-core machine, noisy to ~30 %):
-
-=============  ============  ==========  =======
-(I, J, k)      reads / px    RMSE        seconds
-=============  ============  ==========  =======
-sat            16            0.05389     0.04
-(1, 1, 0.5)    95            0.05581     0.16
-(2, 2, 0.5)    127           0.02777     0.20
-(4, 4, 0.5)    191           0.01100     0.32
-(8, 2, 0.5)    248           0.00687     0.81
-(8, 4, 0.25)   224           0.00611     0.53
-(8, 4, 0.5)    271           0.00436     0.53
-(8, 8, 0.5)    319           0.00402     0.38
-(16, 4, 0.5)   432           0.00221     0.50
-(16, 8, 0.25)  385           0.00203     0.45
-(16, 8, 0.5)   480           0.00141     0.57
-(16, 8, 0.75)  562           0.00133     0.59
-(16, 16, 0.5)  575           0.00133     0.60
-(24, 12, 0.5)  688           0.00071     0.69
-(32, 8, 0.5)   801           0.00064     0.85
-(32, 16, 0.5)  896           0.00043     0.91
-(32, 32, 0.5)  1087          0.00041     1.06
-=============  ============  ==========  =======
-
-Readings: at Sub = 1 msat is slightly worse than plain SAT, from Sub = 2 on it is
-better, and near Sub = 8 its RMSE is about a twelfth of SAT's; beyond that RMSE falls
-roughly as Sub^-1.6 while the cost grows as Sub. Adaptivity pays: ``J = I / 2`` at
-``k = 0.5`` is within 6 % of ``I = J`` at ~17 % fewer reads (the fat footprints, S/T >
-0.5, need fewer strips). (16, 8, 0.5) is the cheapest setting whose RMSE (0.0014) is
-well under one 8-bit display step (1/255 = 0.0039), at ~1.8x the reads of (8, 4, 0.5)
-(RMSE 0.0044, about one step); use ``subdivisions=(8, 4)`` for speed or ``(32, 16)``
-for quality.
+Defaults
+--------
+``DEFAULT_SUBDIVISIONS = (16, 8)``, ``DEFAULT_K = 0.5``: the cheapest setting measured
+whose RMSE against ``exact`` is well under one 8-bit display step; the tuning table,
+the command that produced it and its readings are in ``docs/msat-tuning.md``.
 """
 from __future__ import annotations
 
