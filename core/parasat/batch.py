@@ -129,9 +129,8 @@ def render_scene(scene, settings: dict, *, progress=None, should_cancel=None, pl
     if plan is None:
         plan = make_plan(scene, **settings)
     opts = dict(settings)
-    opts.update(subdivisions=plan.options["subdivisions"], k=plan.options["k"], tolerance=plan.options["tolerance"])
     method = opts.pop("method")
-    return render(scene, method, progress=progress, should_cancel=should_cancel, plan=plan, **opts)
+    return render(scene, method, plan=plan, progress=progress, should_cancel=should_cancel, **opts)
 
 
 # ------------------------------------------------------------- outputs, resume

@@ -2,7 +2,7 @@
 
 Texel ``(i, j)`` has its centre at ``(j + 0.5, i + 0.5)`` in texel units; a point
 is interpolated from the four surrounding centres, each fetched under the wrap
-mode (see :mod:`parasat.filters.point`): ``repeat`` and ``mirror`` interpolate
+mode (see :mod:`parasat.wrap`): ``repeat`` and ``mirror`` interpolate
 across the seam with the wrapped neighbour, ``extend`` clamps to the edge texel
 (so within half a texel of the border the value is the edge texel's),
 ``clip`` uses 0 for neighbours outside the texture (the value fades to 0 over the
@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .point import fetch, floor_index
+from ..wrap import fetch, floor_index
+from .options import check_options
 
 TABLES = ()
+OPTIONS = ()
 
 
 def bilinear_sample(pixels: np.ndarray, wrap: str, x, y) -> np.ndarray:
@@ -70,12 +72,12 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
     -------
     ndarray (N, C) float64
     """
-    if options:
-        raise TypeError(f"bilinear filter takes no options, got {sorted(options)}")
+    check_options("bilinear", OPTIONS, options)
     center = np.asarray(center, dtype=np.float64)
     return bilinear_sample(texture.pixels, texture.wrap, center[:, 0], center[:, 1])
 
 
 def table_reads(jacobian_texels, **options) -> np.ndarray:
-    """Four texel reads per footprint."""
-    return np.full(np.asarray(jacobian_texels).shape[0], 4, dtype=np.int64)
+    """Four texel reads per footprint (float64 (N,))."""
+    check_options("bilinear", OPTIONS, options)
+    return np.full(np.asarray(jacobian_texels).shape[0], 4.0)
