@@ -92,7 +92,15 @@ def build_wheel(out_dir: str) -> str:
             os.unlink(os.path.join(out_dir, old))
     path = os.path.join(out_dir, f"{name}-{version}-py3-none-any.whl")
     records = []
-    tmp = path + ".tmp"
+
+    def write(tmp):
+        _write_wheel(tmp, dist_info, metadata, wheel, name, entry_points, records)
+
+    _write_atomic(path, write)
+    return path
+
+
+def _write_wheel(tmp, dist_info, metadata, wheel, name, entry_points, records):
     with zipfile.ZipFile(tmp, "w") as zf:
         entries = [(arc, open(p, "rb").read()) for arc, p in core_files()]
         entries += [(f"{dist_info}/METADATA", metadata), (f"{dist_info}/WHEEL", wheel),
@@ -103,8 +111,6 @@ def build_wheel(out_dir: str) -> str:
             records.append(f"{arc},{_record_hash(data)},{len(data)}")
         records.append(f"{dist_info}/RECORD,,")
         _zip_write(zf, f"{dist_info}/RECORD", ("\n".join(records) + "\n").encode())
-    os.replace(tmp, path)
-    return path
 
 
 def addon_version() -> str:
@@ -156,17 +162,30 @@ def build_zip(dist_dir: str, version: str) -> str:
     """Write ``parasat_addon-<version>.zip`` into *dist_dir*; return its path."""
     os.makedirs(dist_dir, exist_ok=True)
     path = os.path.join(dist_dir, f"parasat_addon-{version}.zip")
-    tmp = path + ".tmp"
-    with zipfile.ZipFile(tmp, "w") as zf:
-        for arc, src in addon_files():
-            with open(src, "rb") as fh:
-                _zip_write(zf, arc, fh.read())
-        license_path = os.path.join(REPO, "LICENSE")
-        if os.path.isfile(license_path):
-            with open(license_path, "rb") as fh:
-                _zip_write(zf, f"{PACKAGE_DIR_IN_ZIP}/LICENSE", fh.read())
-    os.replace(tmp, path)
+
+    def write(tmp):
+        with zipfile.ZipFile(tmp, "w") as zf:
+            for arc, src in addon_files():
+                with open(src, "rb") as fh:
+                    _zip_write(zf, arc, fh.read())
+            license_path = os.path.join(REPO, "LICENSE")
+            if os.path.isfile(license_path):
+                with open(license_path, "rb") as fh:
+                    _zip_write(zf, f"{PACKAGE_DIR_IN_ZIP}/LICENSE", fh.read())
+
+    _write_atomic(path, write)
     return path
+
+
+def _write_atomic(path, write):
+    """Write one build product atomically with the core's :func:`parasat.commit.write_atomic`
+    (the repository's own core, put first on ``sys.path``)."""
+    core = os.path.join(REPO, "core")
+    if core not in sys.path:
+        sys.path.insert(0, core)
+    from parasat.commit import write_atomic
+
+    write_atomic(path, write)
 
 
 def main(argv=None) -> int:

@@ -11,10 +11,11 @@ Both writers store 32-bit float RGBA, bit-exact.
 from __future__ import annotations
 
 import os
-import tempfile
 
 import bpy
 import numpy as np
+
+from .core_import import ensure_core
 
 
 def openexr_available() -> bool:
@@ -26,41 +27,50 @@ def openexr_available() -> bool:
     return True
 
 
-def write_exr_blender(path: str, rgba: np.ndarray) -> None:
+def write_exr_blender(path: str, rgba: np.ndarray, outputs=None) -> None:
     """Write *rgba* (H, W, 4) linear float, row 0 bottom, to *path* with Blender's EXR writer, atomically.
+
+    *outputs*: an optional :class:`parasat.commit.OutputSet` to add the file to
+    (committed with the run's other outputs) instead of writing it on its own.
 
     Raises
     ------
     OSError
-        If the file cannot be written (the target is left as it was).
+        :class:`parasat.errors.OutputError` if the file cannot be written (the target
+        is left as it was, no temporary remains).
     """
+    ensure_core()
+    from parasat.commit import write_atomic  # the one home of atomic writes
+
     rgba = np.ascontiguousarray(rgba, dtype=np.float32)
     h, w = rgba.shape[:2]
     path = os.path.abspath(path)
-    fd, tmp = tempfile.mkstemp(prefix=".parasat-", suffix=".exr", dir=os.path.dirname(path))
-    os.close(fd)
-    image = None
-    try:
-        image = bpy.data.images.new(".parasat_exr_writer", w, h, alpha=True, float_buffer=True)
-        image.colorspace_settings.name = "Non-Color"
-        image.pixels.foreach_set(rgba.reshape(-1))
-        image.update()
-        image.filepath_raw = tmp
-        image.file_format = "OPEN_EXR"
-        image.save()
+
+    def write(tmp):
+        image = None
+        try:
+            image = bpy.data.images.new(".parasat_exr_writer", w, h, alpha=True, float_buffer=True)
+            image.colorspace_settings.name = "Non-Color"
+            image.pixels.foreach_set(rgba.reshape(-1))
+            image.update()
+            image.filepath_raw = tmp
+            image.file_format = "OPEN_EXR"
+            image.save()
+        except RuntimeError as exc:  # bpy reports write failures as RuntimeError
+            raise OSError(f"Blender's EXR writer failed: {exc}") from None
+        finally:
+            if image is not None:
+                bpy.data.images.remove(image)
         if os.path.getsize(tmp) == 0:
-            raise OSError(f"Blender wrote an empty file for {path!r}")
-        os.replace(tmp, path)
-    except RuntimeError as exc:  # bpy reports write failures as RuntimeError
-        raise OSError(f"cannot write {path!r}: {exc}") from None
-    finally:
-        if image is not None:
-            bpy.data.images.remove(image)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+            raise OSError("Blender wrote an empty file")
+
+    if outputs is not None:
+        outputs.add(path, write)
+    else:
+        write_atomic(path, write)
 
 
-def write_exr(path: str, rgba: np.ndarray, force_blender: bool = False) -> str:
+def write_exr(path: str, rgba: np.ndarray, force_blender: bool = False, outputs=None) -> str:
     """Write the render to an OpenEXR file atomically; return which writer was used.
 
     Parameters
@@ -77,7 +87,7 @@ def write_exr(path: str, rgba: np.ndarray, force_blender: bool = False) -> str:
     if not force_blender and openexr_available():
         from parasat.imageio import write_exr as core_write
 
-        core_write(path, rgba)
+        core_write(path, rgba, outputs=outputs)
         return "core"
-    write_exr_blender(path, rgba)
+    write_exr_blender(path, rgba, outputs=outputs)
     return "blender"

@@ -20,9 +20,16 @@ import numpy as np
 
 from .core_import import ensure_core
 
-#: Largest render accepted, in pixels (width x height). The core's RGBA float32 result
-#: plus the image datablock's own copy take about 32 bytes per pixel.
-MAX_RENDER_PIXELS = 8192 * 8192
+def _core_render_limit() -> int:
+    ensure_core()
+    from parasat.limits import MAX_RENDER_PIXELS as limit
+
+    return int(limit)
+
+
+#: Largest render accepted, in pixels (width x height): the core's limit
+#: (:data:`parasat.limits.MAX_RENDER_PIXELS`, 67.1 Mpx), the same for every entry point.
+MAX_RENDER_PIXELS = _core_render_limit()
 
 #: Image Texture node interpolations the core models exactly; others are approximated.
 _INTERPOLATION_MAP = {"Closest": "Closest", "Linear": "Linear", "Cubic": "Linear", "Smart": "Linear"}
@@ -104,13 +111,15 @@ def render_resolution(scene, settings) -> tuple:
 
 def check_resolution(width: int, height: int) -> None:
     """Raise :class:`ExtractionError` if ``width x height`` exceeds :data:`MAX_RENDER_PIXELS`."""
+    from parasat.limits import LimitError, check_render_size
+
     if width < 1 or height < 1:
         raise ExtractionError(f"render resolution {width} x {height} is empty")
-    if width * height > MAX_RENDER_PIXELS:
-        raise ExtractionError(
-            f"render resolution {width} x {height} ({width * height / 1e6:.1f} Mpx) exceeds parasat's memory "
-            f"limit of {MAX_RENDER_PIXELS / 1e6:.1f} Mpx ({MAX_RENDER_PIXELS} pixels); lower the resolution or "
-            f"the resolution percentage")
+    try:  # the core's check: pixel limit and memory estimate, as for the CLI and render()
+        check_render_size(width, height, MAX_RENDER_PIXELS,
+                          hint="lower the resolution or the resolution percentage")
+    except LimitError as exc:
+        raise ExtractionError(str(exc)) from None
 
 
 def _matrix_np(m) -> np.ndarray:

@@ -25,14 +25,15 @@ DEFAULT_IMAGE_NAME = "parasat_render"
 
 
 def _msat_defaults():
-    """The core's msat defaults ((I, J), k); register() imports the core before this module."""
+    """The core's msat defaults ((I, J), k) and largest subdivision count; register()
+    imports the core before this module."""
     from parasat.filters import msat
 
     (sub_i, sub_j), k = msat.DEFAULT_SUBDIVISIONS, msat.DEFAULT_K
-    return int(sub_i), int(sub_j), float(k)
+    return int(sub_i), int(sub_j), float(k), int(msat.MAX_SUBDIVISIONS)
 
 
-_SUB_I, _SUB_J, _K = _msat_defaults()
+_SUB_I, _SUB_J, _K, _SUB_MAX = _msat_defaults()
 
 
 class ParasatSettings(bpy.types.PropertyGroup):
@@ -40,9 +41,9 @@ class ParasatSettings(bpy.types.PropertyGroup):
 
     method: EnumProperty(name="Filter", items=FILTER_ITEMS, default="msat",
                          description="Texture filter used over each pixel's footprint")
-    sub_i: IntProperty(name="Sub I", default=_SUB_I, min=1, max=64,
+    sub_i: IntProperty(name="Sub I", default=_SUB_I, min=1, max=_SUB_MAX, soft_max=64,
                        description="Subdivisions per corner triangle when S/T <= k (thin footprints)")
-    sub_j: IntProperty(name="Sub J", default=_SUB_J, min=1, max=64,
+    sub_j: IntProperty(name="Sub J", default=_SUB_J, min=1, max=_SUB_MAX, soft_max=64,
                        description="Subdivisions per corner triangle when S/T > k")
     k: FloatProperty(name="k", default=_K, min=0.0, max=1.0,
                      description="Threshold on parallelogram area / bounding-box area choosing Sub I or Sub J")

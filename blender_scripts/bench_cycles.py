@@ -360,29 +360,21 @@ def read_result(bpy, scene, path):
 
 
 def write_result(path, arrays):
-    """``np.savez`` *arrays* to *path* atomically (temporary file in the same directory + rename)."""
+    """``np.savez`` *arrays* to *path* atomically (:func:`parasat.commit.write_atomic`)."""
     import numpy as np
 
-    directory = os.path.dirname(path)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".bench_cycles-", suffix=".npz", dir=directory)
-    except OSError as exc:
-        raise ScriptError(f"cannot write {path}: {exc}")
-    try:
-        with os.fdopen(fd, "wb") as fh:
+    import_parasat()
+    from parasat.commit import write_atomic
+    from parasat.errors import OutputError
+
+    def write(tmp):
+        with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except OSError as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise ScriptError(f"cannot write {path}: {exc}")
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+
+    try:
+        write_atomic(path, write)
+    except OutputError as exc:
+        raise ScriptError(str(exc))
 
 
 def run(a, progress_out):

@@ -41,10 +41,10 @@ def validate_camera(cam: Camera) -> None:
         if not np.isfinite(val) or val <= 0:
             raise SceneError(f"camera {name} must be a positive finite number, got {val!r}")
 
-    for name in ("resolution_x", "resolution_y"):
-        val = getattr(cam, name)
-        if int(val) != val or int(val) < 1:
-            raise SceneError(f"camera {name} must be an integer >= 1, got {val!r}")
+    from .limits import MAX_RENDER_DIMENSION, check_int
+
+    for name in ("resolution_x", "resolution_y"):  # range checked before any int conversion
+        check_int(f"camera {name}", getattr(cam, name), 1, MAX_RENDER_DIMENSION)
     for name in ("sensor_width", "sensor_height", "pixel_aspect_x", "pixel_aspect_y"):
         pos(name)
     if cam.type == "PERSP":

@@ -8,9 +8,13 @@ renders a saved scene (:meth:`parasat.scene.Scene.save`) or a built-in one
 ``parasat bench [--quick] [--out DIR] [options]`` runs the benchmark
 (:mod:`parasat.bench`) and writes ``DIR/results.json``, ``DIR/REPORT.md`` and PNG plots.
 
-Exit codes: 0 success, 2 bad arguments, unreadable inputs or unwritable outputs (a
-message says which), 130 interrupted. A failed or interrupted render never leaves a
-partial file and never replaces an existing one.
+Exit codes: 0 success, 2 bad arguments, unreadable inputs, inputs beyond a limit
+(:mod:`parasat.limits`) or unwritable outputs (a one-line message says which, with
+the OS error for a failed write), 130 interrupted (SIGINT), 143 terminated
+(SIGTERM). All outputs of one render are committed together (:mod:`parasat.commit`):
+a failed or interrupted render never leaves a partial or temporary file and never
+replaces an existing one. Python warnings are printed as one ``parasat: warning:``
+line each.
 """
 from __future__ import annotations
 
@@ -20,12 +24,15 @@ import sys
 import time
 
 from . import __version__
+from .commit import OutputSet, Terminated, sigterm_raises
 from .errors import OutputError, ParasatError, SceneError
 from .filters import METHODS
+from .limits import MAX_RENDER_DIMENSION, MAX_TILE_SIZE, check_int, check_render_size
 
 EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 
 class _Usage(Exception):
@@ -68,6 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--half", action="store_true", help="write half-float EXR")
     r.add_argument("--plan", action="store_true", help="print the render plan and exit")
     r.add_argument("--tile", type=int, default=64, metavar="N", help="tile size in pixels (default 64)")
+    r.add_argument("--max-pixels", type=int, metavar="N",
+                   help="raise the render size limit (default 67108864 = 8192 x 8192 pixels)")
+    r.add_argument("--max-texture-pixels", type=int, metavar="N",
+                   help="raise the --texture size limit, checked from the file header (default 67108864)")
     r.add_argument("--quiet", "-q", action="store_true", help="no plan, no progress bar")
 
     b = sub.add_parser("bench", help="measure accuracy against time and write a report",
@@ -103,6 +114,17 @@ def _check_writable(path: str, exts) -> None:
         raise _Usage(f"cannot write {path}: directory {directory} does not exist")
     if os.path.isdir(path):
         raise _Usage(f"cannot write {path}: it is a directory")
+    name = os.path.basename(os.path.abspath(path))
+    try:
+        name_max = os.pathconf(directory, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = 255
+    # the temporary next to it is ".parasat-XXXXXXXX" + the extension; the name itself must fit too
+    if len(os.fsencode(name)) > name_max:
+        raise _Usage(f"cannot write {path[:40]}...: file name is {len(os.fsencode(name))} bytes, the file "
+                     f"system's limit is {name_max}")
+    if os.path.lexists(path) and not os.path.isfile(path):
+        raise _Usage(f"cannot write {path}: it exists and is not a regular file")
     if not os.access(directory, os.W_OK | os.X_OK):
         raise _Usage(f"cannot write {path}: directory {directory} is not writable")
     if os.path.exists(path) and not os.access(path, os.W_OK):
@@ -115,12 +137,16 @@ def _load_scene(args):
 
     if args.scene_file and args.scene:
         raise _Usage("give either SCENE.npz or --scene, not both")
-    if args.res is not None and (args.res[0] < 1 or args.res[1] < 1):
-        raise _Usage(f"--res must be two integers >= 1, got {args.res[0]} {args.res[1]}")
+    if args.res is not None:  # range checked on the exact integers, before any conversion or allocation
+        args.res = [check_int("--res W", args.res[0], 1, MAX_RENDER_DIMENSION),
+                    check_int("--res H", args.res[1], 1, MAX_RENDER_DIMENSION)]
+        check_render_size(args.res[0], args.res[1], args.max_pixels, what="--res")
     if args.scene_file:
         path = args.scene_file
-        if not os.path.isfile(path):
+        if not os.path.lexists(path):
             raise _Usage(f"scene file not found: {path}")
+        if not os.path.isfile(path):
+            raise _Usage(f"scene file {path} is not a regular file (a directory, FIFO or device)")
         try:
             scene = Scene.load(path)
         except Exception as exc:  # corrupt zip, missing entries, bad header: all mean "unreadable"
@@ -130,13 +156,15 @@ def _load_scene(args):
     else:
         scene = builtin(args.scene or "checker-plane", tuple(args.res) if args.res else None)
     if args.texture:
-        replace_texture(scene, args.texture, args.colorspace)
+        replace_texture(scene, args.texture, args.colorspace, args.max_texture_pixels)
     return scene
 
 
-def replace_texture(scene, path: str, colorspace: str = "auto"):
+def replace_texture(scene, path: str, colorspace: str = "auto", max_pixels=None):
     """Load *path* and put it on the scene's first textured material (else the first
     material, with Closest interpolation and repeat wrap). Returns that material.
+
+    *max_pixels* is the declared-size limit of :func:`parasat.imageio.read_image`.
 
     Raises
     ------
@@ -150,7 +178,7 @@ def replace_texture(scene, path: str, colorspace: str = "auto"):
     if not scene.materials:
         raise _Usage("--texture: the scene has no material to put the texture on")
     try:
-        pixels = read_image(path, colorspace)
+        pixels = read_image(path, colorspace, max_pixels=max_pixels)
     except (OSError, ValueError, ImportError) as exc:
         raise _Usage(f"cannot read texture {path}: {exc}") from exc
     target = next((m for m in scene.materials if m.image is not None), scene.materials[0])
@@ -204,12 +232,17 @@ def _render_command(args) -> int:
 
     if not args.plan and not args.out and not args.png:
         raise _Usage("render needs --out OUT.exr (and/or --png OUT.png), or --plan")
-    if args.tile < 1:
-        raise _Usage(f"--tile must be >= 1, got {args.tile}")
+    args.tile = check_int("--tile", args.tile, 1, MAX_TILE_SIZE)
+    if args.max_pixels is not None:
+        args.max_pixels = check_int("--max-pixels", args.max_pixels, 1, 2 ** 62)
+    if args.max_texture_pixels is not None:
+        args.max_texture_pixels = check_int("--max-texture-pixels", args.max_texture_pixels, 1, 2 ** 62)
     if args.out:
         _check_writable(args.out, (".exr", ".png"))
     if args.png:
         _check_writable(args.png, (".png",))
+    if args.out and args.png and os.path.abspath(args.out) == os.path.abspath(args.png):
+        raise _Usage(f"--out and --png are the same file {args.png}")
     if args.half and not (args.out and args.out.lower().endswith(".exr")):
         raise _Usage("--half applies to EXR output only")
     if args.out and args.out.lower().endswith(".exr"):
@@ -222,7 +255,7 @@ def _render_command(args) -> int:
         plan = make_plan(scene, args.method, subdivisions=tuple(args.sub) if args.sub else None, k=args.k,
                          tolerance=args.tolerance,
                          jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
-                         tile_size=args.tile)
+                         tile_size=args.tile, max_pixels=args.max_pixels)
     except ValueError as exc:  # SceneError is a ValueError
         raise _Usage(str(exc)) from exc
     if args.plan:
@@ -230,26 +263,33 @@ def _render_command(args) -> int:
         return EXIT_OK
     if not args.quiet:
         print(plan)
+    else:
+        for text in plan.warnings:
+            print(f"parasat: warning: {text}", file=sys.stderr)
     bar = _Progress(not args.quiet)
     try:
         result = render(scene, args.method, subdivisions=plan.options["subdivisions"], k=plan.options["k"],
                         tolerance=plan.options["tolerance"],
                         jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
-                        tile_size=args.tile, progress=bar, plan=plan)
+                        tile_size=args.tile, progress=bar, plan=plan, max_pixels=args.max_pixels)
+    except SceneError as exc:  # e.g. a result beyond float32: refused, never written
+        raise _Usage(str(exc)) from exc
     finally:
         bar.close()
     t0 = time.perf_counter()
     written = []
     try:
-        if args.out:
-            if args.out.lower().endswith(".exr"):
-                write_exr(args.out, result.image, half=args.half)
-            else:
-                write_png(args.out, result.image)
-            written.append(args.out)
-        if args.png:
-            write_png(args.png, result.image)
-            written.append(args.png)
+        with OutputSet() as outputs:  # every output of this run, renamed together at the end
+            args.outputs = outputs
+            if args.out:
+                if args.out.lower().endswith(".exr"):
+                    write_exr(args.out, result.image, half=args.half, outputs=outputs)
+                else:
+                    write_png(args.out, result.image, outputs=outputs)
+                written.append(args.out)
+            if args.png:
+                write_png(args.png, result.image, outputs=outputs)
+                written.append(args.png)
     except OutputError as exc:
         raise _Usage(str(exc)) from exc
     st = result.stats
@@ -306,24 +346,51 @@ def _bench_command(args, argv) -> int:
     parent = os.path.dirname(os.path.abspath(out))
     if not os.path.isdir(parent):
         raise _Usage(f"--out {out}: parent directory {parent} does not exist")
-    os.makedirs(out, exist_ok=True)
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise _Usage(f"--out {out}: directory is not writable")
-    script = args.cycles_script or default_script()
     if args.cycles_script and not os.path.isfile(args.cycles_script):
         raise _Usage(f"--cycles-script {args.cycles_script}: file not found")
-    results, images = run_bench(config, cycles_script=script, cycles_python=args.cycles_python,
-                                use_cycles=not args.no_cycles, use_oiio=not args.no_oiio,
-                                use_scaling=not args.no_scaling, progress=not args.quiet,
-                                argv=["parasat"] + list(argv))
-    plots = write_report(results, images, out)
+    created = not os.path.exists(out)
+    os.makedirs(out, exist_ok=True)
+    try:  # a failed or interrupted bench does not leave behind an empty folder it created
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise _Usage(f"--out {out}: directory is not writable")
+        script = args.cycles_script or default_script()
+        results, images = run_bench(config, cycles_script=script, cycles_python=args.cycles_python,
+                                    use_cycles=not args.no_cycles, use_oiio=not args.no_oiio,
+                                    use_scaling=not args.no_scaling, progress=not args.quiet,
+                                    argv=["parasat"] + list(argv))
+        plots = write_report(results, images, out)
+    except BaseException:
+        if created:
+            try:
+                os.rmdir(out)  # only if still empty
+            except OSError:
+                pass
+        raise
     written = ["results.json", "REPORT.md"] + sorted(v for k, v in plots.items() if not k.startswith("_"))
     print(f"parasat bench: {results['seconds'] / 60:.1f} min; wrote {', '.join(os.path.join(out, w) for w in written)}")
     return EXIT_OK
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """``warnings.showwarning`` of the CLI: ``parasat: warning: <message>``, one line."""
+    text = " ".join(str(message).split())
+    print(f"parasat: warning: {text}", file=sys.stderr if file is None else file)
+
+
 def main(argv=None) -> int:
-    """Run the ``parasat`` command with *argv* (default ``sys.argv[1:]``); returns the exit code."""
+    """Run the ``parasat`` command with *argv* (default ``sys.argv[1:]``); returns the exit code.
+
+    SIGTERM is turned into a clean exit 143 (after removing any temporary output) and
+    Python warnings are printed as one line each while it runs.
+    """
+    import warnings
+
+    with warnings.catch_warnings(), sigterm_raises():
+        warnings.showwarning = _one_line_warning
+        return _main(argv)
+
+
+def _main(argv) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -341,9 +408,12 @@ def main(argv=None) -> int:
     except (SceneError, OutputError) as exc:
         print(f"parasat: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("\nparasat: interrupted; nothing was written", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except (KeyboardInterrupt, Terminated) as exc:
+        done = getattr(getattr(args, "outputs", None), "committed", None)
+        what = f"after writing {', '.join(done)}" if done else "nothing was written"
+        name = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        print(f"\nparasat: {name}; {what}", file=sys.stderr)
+        return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
     except ParasatError as exc:  # pragma: no cover - other library errors
         print(f"parasat: error: {exc}", file=sys.stderr)
         return 1

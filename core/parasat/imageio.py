@@ -3,10 +3,18 @@
 Orientation: every array here has row 0 at the *bottom* (Blender's pixel order);
 image files store the top row first, so rows are flipped on write and on read.
 
-Writes are atomic: the data goes to a temporary file in the destination directory
-which then replaces the destination with :func:`os.replace`. A failed write leaves
-no temporary file and does not touch an existing file; an unwritable destination
-raises :class:`~parasat.errors.OutputError` naming the path.
+Writes are atomic (:mod:`parasat.commit`): the data goes to a temporary file in the
+destination directory which then replaces the destination. A failed write leaves no
+temporary file and does not touch an existing file; an unwritable destination raises
+:class:`~parasat.errors.OutputError` naming the path and the OS error. Pass
+``outputs=`` (an :class:`~parasat.commit.OutputSet`) to commit several files of one
+run together.
+
+Reading is defensive: only regular files are opened (a FIFO, device or directory is
+refused before opening, so nothing blocks); the declared image size is checked
+against a pixel limit (:data:`parasat.limits.MAX_TEXTURE_PIXELS` by default,
+``max_pixels=``) before any decompression; truncated or malformed files raise
+:class:`ValueError` naming the file.
 
 Colour: :func:`read_image` returns linear values. ``colorspace="srgb"`` decodes the
 colour channels with the sRGB transfer function (alpha is never decoded);
@@ -17,13 +25,15 @@ TIFF) as they are.
 from __future__ import annotations
 
 import os
+import stat
 import struct
-import tempfile
 import zlib
 
 import numpy as np
 
-from .errors import OutputError
+from . import commit as _commit
+from . import limits as _limits
+from .errors import OutputError  # noqa: F401  (documented in the writers' Raises sections)
 
 COLORSPACES = ("auto", "srgb", "linear")
 
@@ -48,42 +58,15 @@ def linear_to_srgb(values):
 
 
 # ------------------------------------------------------------ atomic writes
-def file_mode(path) -> int:
-    """Permission bits for a file written to *path*: those of the existing file, else
-    ``0o666`` minus the process umask (what ``open(path, "w")`` would give; the
-    temporary file of an atomic write starts as 0o600)."""
-    try:
-        return os.stat(path).st_mode & 0o7777
-    except OSError:
-        mask = os.umask(0)
-        os.umask(mask)
-        return 0o666 & ~mask
+file_mode = _commit.file_mode  # kept here for callers that import it from imageio
 
 
-def _atomic_write(path, write_fn, suffix):
-    """Call ``write_fn(tmp_path)`` then move the result to *path* atomically."""
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    if os.path.isdir(path):
-        raise OutputError(f"cannot write {path}: it is a directory")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".parasat-", suffix=suffix, dir=directory)
-    except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc} (is the directory there and writable?)") \
-            from exc
-    os.close(fd)
-    try:
-        write_fn(tmp)
-        os.chmod(tmp, file_mode(path))
-        os.replace(tmp, path)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
-            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
-        raise
+def _write(path, write_fn, outputs):
+    """Write through *outputs* (an OutputSet) if given, else as one atomic file."""
+    if outputs is not None:
+        outputs.add(path, write_fn)
+    else:
+        _commit.write_atomic(path, write_fn)
 
 
 def _as_rgba(rgba, what):
@@ -105,7 +88,7 @@ def _as_rgba(rgba, what):
 
 
 # --------------------------------------------------------------------- EXR
-def write_exr(path, rgba, half: bool = False) -> None:
+def write_exr(path, rgba, half: bool = False, outputs=None) -> None:
     """Write an RGBA image as an OpenEXR file, atomically.
 
     Parameters
@@ -115,11 +98,15 @@ def write_exr(path, rgba, half: bool = False) -> None:
         1 or 2 channels are written as grey (R = G = B) plus alpha; missing alpha is 1.
     half : bool
         Store 16-bit half floats instead of 32-bit floats.
+    outputs : parasat.commit.OutputSet or None
+        Add the file to this set (committed with the run's other outputs) instead
+        of writing it on its own.
 
     Raises
     ------
     OutputError
-        If the file cannot be written (no partial file is left behind).
+        If the file cannot be written, with the OS error (e.g. "File too large",
+        "No space left on device"); no partial file is left behind.
     ImportError
         If the ``OpenEXR`` package (3.x) is not installed.
     """
@@ -138,15 +125,120 @@ def write_exr(path, rgba, half: bool = False) -> None:
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
 
     def write(tmp):
-        with OpenEXR.File(header, channels) as f:
-            f.write(tmp)
+        try:
+            with OpenEXR.File(header, channels) as f:
+                f.write(tmp)
+        except RuntimeError as exc:  # OpenEXR hides the errno: find the OS error by writing on
+            raise _probe_write_error(tmp, exc) from None
 
-    _atomic_write(path, write, ".exr")
+    _write(path, write, outputs)
 
 
-def _read_exr(path):
+def _probe_write_error(tmp, exc) -> OSError:
+    """The OSError behind a failed library write to *tmp*: try appending 1 MiB where
+    the library stopped (disk full, file size limit, quota fail the same way)."""
+    try:
+        with open(tmp, "ab") as fh:
+            fh.write(b"\0" * (1 << 20))
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as os_exc:
+        return os_exc
+    return OSError(f"the EXR library failed: {exc}")
+
+
+class _BadFile(ValueError):
+    """A malformed file detected by parasat's own header checks (message names the file)."""
+
+
+class _quiet_stderr:
+    """Send file descriptors 1 and 2 to a temporary file while a C library reads
+    (OpenEXR prints its own warnings there); ``text`` holds what it printed."""
+
+    def __enter__(self):
+        import sys
+        import tempfile
+
+        self.text = ""
+        self._saved = []
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (AttributeError, ValueError, OSError):
+                pass
+        try:
+            self._tmp = tempfile.TemporaryFile()
+            for fd in (1, 2):
+                self._saved.append((fd, os.dup(fd)))
+                os.dup2(self._tmp.fileno(), fd)
+        except OSError:  # pragma: no cover - no such descriptors
+            self._restore()
+        return self
+
+    def _restore(self):
+        for fd, saved in self._saved:
+            os.dup2(saved, fd)
+            os.close(saved)
+        self._saved = []
+
+    def __exit__(self, *exc):
+        if self._saved:
+            self._restore()
+            self._tmp.seek(0)
+            self.text = self._tmp.read().decode("utf-8", "replace").strip()
+            self._tmp.close()
+        return False
+
+
+def _exr_declared_size(head: bytes, path):
+    """``(width, height, channels)`` from an OpenEXR header (first part's dataWindow)."""
+    pos = 8
+    window = None
+    nchan = 4
+    while True:
+        end = head.find(b"\0", pos)
+        if end < 0:
+            raise _BadFile(f"{path}: truncated or invalid EXR header")
+        name = head[pos:end]
+        if not name:
+            break
+        tend = head.find(b"\0", end + 1)
+        if tend < 0 or tend + 5 > len(head):
+            raise _BadFile(f"{path}: truncated or invalid EXR header")
+        kind = head[end + 1:tend]
+        (size,) = struct.unpack("<i", head[tend + 1:tend + 5])
+        body = head[tend + 5:tend + 5 + size]
+        if size < 0 or len(body) != size:
+            raise _BadFile(f"{path}: truncated or invalid EXR header (attribute {name!r})")
+        if name == b"dataWindow" and kind == b"box2i" and size == 16:
+            window = struct.unpack("<iiii", body)
+        elif name == b"channels" and kind == b"chlist":
+            nchan = max(1, body.count(b"\0") // 2)
+        pos = tend + 5 + size
+    if window is None:
+        raise _BadFile(f"{path}: invalid EXR header (no dataWindow)")
+    xmin, ymin, xmax, ymax = window
+    return xmax - xmin + 1, ymax - ymin + 1, nchan
+
+
+def _read_exr(path, max_pixels=None):
     import OpenEXR
 
+    with _open_regular(path) as fh:
+        head = fh.read(1 << 20)
+    w, h, nchan = _exr_declared_size(head, path)
+    _limits.check_texture_size(w, h, nchan, max_pixels, source=str(path))
+    quiet = _quiet_stderr()
+    try:
+        with quiet:
+            return _decode_exr(OpenEXR, path)
+    except Exception as exc:
+        lines = [ln for ln in quiet.text.splitlines() if "EXR_ERR" in ln] or quiet.text.splitlines()
+        detail = lines[-1].strip() if lines else f"{type(exc).__name__}: {exc}"
+        raise _BadFile(f"{path}: cannot read EXR file, truncated or corrupt ({detail})") from None
+
+
+def _decode_exr(OpenEXR, path):
     with OpenEXR.File(os.fspath(path), separate_channels=True) as f:
         chans = f.channels()
         names = list(chans.keys())
@@ -200,7 +292,7 @@ def encode_png(rgba, srgb: bool = True, bit_depth: int = 8) -> bytes:
             + _png_chunk(b"IEND", b""))
 
 
-def write_png(path, rgba, bit_depth: int = 8) -> None:
+def write_png(path, rgba, bit_depth: int = 8, outputs=None) -> None:
     """Write an 8-bit (or 16-bit) sRGB PNG preview of a linear RGBA image, atomically.
 
     Parameters
@@ -209,19 +301,21 @@ def write_png(path, rgba, bit_depth: int = 8) -> None:
     rgba : array_like (H, W, C), linear values (clipped to [0, 1] after sRGB
         encoding of the colour channels), row 0 = bottom.
     bit_depth : 8 or 16.
+    outputs : parasat.commit.OutputSet or None
+        Add the file to this set instead of writing it on its own.
 
     Raises
     ------
     OutputError
-        If the file cannot be written (no partial file is left behind).
+        If the file cannot be written, with the OS error (no partial file is left
+        behind).
     """
     data = encode_png(rgba, srgb=True, bit_depth=bit_depth)
-
-    def write(tmp):
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-
-    _atomic_write(path, write, ".png")
+    if outputs is not None:
+        outputs.write_bytes(path, data)
+    else:
+        with _commit.OutputSet() as one:
+            one.write_bytes(path, data)
 
 
 def _unfilter_png(raw: np.ndarray, h: int, stride: int, bpp: int) -> np.ndarray:
@@ -262,57 +356,91 @@ def _unfilter_png(raw: np.ndarray, h: int, stride: int, bpp: int) -> np.ndarray:
     return rec[1:, 1:].astype(np.uint8)
 
 
-def _read_png_native(path):
-    """Decode a non-interlaced 8/16-bit PNG (grey, grey+alpha, RGB, RGBA) without Pillow.
+def _png_header(blob: bytes, path):
+    """Parse the PNG chunks of *blob*: returns (IHDR tuple, list of IDAT bodies).
 
-    Returns (array (H, W, C) uint8/uint16 with row 0 at the top) or None if the
-    file uses a feature left to Pillow (palette, sub-byte depth, interlacing).
-    """
-    with open(path, "rb") as fh:
-        blob = fh.read()
+    Raises ValueError on a truncated or malformed file (chunk running past the end,
+    missing or short IHDR, zero width or height)."""
     if blob[:8] != b"\x89PNG\r\n\x1a\n":
         raise ValueError(f"{path}: not a PNG file")
     pos = 8
     idat = []
     ihdr = None
+    ended = False
     while pos + 8 <= len(blob):
         length, kind = struct.unpack(">I4s", blob[pos:pos + 8])
+        if pos + 12 + length > len(blob):
+            raise ValueError(f"{path}: truncated PNG (chunk {kind!r} at byte {pos} runs past the end of the file)")
         body = blob[pos + 8:pos + 8 + length]
         if kind == b"IHDR":
+            if length != 13:
+                raise ValueError(f"{path}: corrupt PNG (IHDR chunk has {length} bytes, not 13)")
             ihdr = struct.unpack(">IIBBBBB", body)
         elif kind == b"IDAT":
             idat.append(body)
         elif kind == b"IEND":
+            ended = True
             break
         pos += 12 + length
     if ihdr is None:
-        raise ValueError(f"{path}: corrupt PNG (no IHDR chunk)")
+        raise ValueError(f"{path}: truncated or corrupt PNG (no IHDR chunk)")
+    if ihdr[0] == 0 or ihdr[1] == 0 or ihdr[0] >= 2 ** 31 or ihdr[1] >= 2 ** 31:
+        raise ValueError(f"{path}: corrupt PNG (declared size {ihdr[0]} x {ihdr[1]} pixels)")
+    if not idat:
+        raise ValueError(f"{path}: truncated PNG (no image data)" + ("" if ended else ", file ends early"))
+    return ihdr, idat
+
+
+def _read_png_native(path, max_pixels=None):
+    """Decode a non-interlaced 8/16-bit PNG (grey, grey+alpha, RGB, RGBA) without Pillow.
+
+    The declared size is checked (:func:`parasat.limits.check_texture_size`) before
+    any decompression, and decompression stops at the size the header implies.
+
+    Returns (array (H, W, C) uint8/uint16 with row 0 at the top) or None if the
+    file uses a feature left to Pillow (palette, sub-byte depth, interlacing).
+    """
+    with _open_regular(path) as fh:
+        blob = fh.read()
+    ihdr, idat = _png_header(blob, path)
     w, h, depth, ctype, _comp, _filt, interlace = ihdr
-    channels = {0: 1, 2: 3, 4: 2, 6: 4}.get(ctype)
-    if channels is None or depth not in (8, 16) or interlace:
+    channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}.get(ctype)
+    if channels is None:
+        raise ValueError(f"{path}: corrupt PNG (unknown colour type {ctype})")
+    _limits.check_texture_size(w, h, channels, max_pixels, source=str(path))
+    if ctype == 3 or depth not in (8, 16) or interlace:
         return None
     bps = depth // 8
     bpp = channels * bps
+    expected = h * (w * bpp + 1)
     try:
-        raw = np.frombuffer(zlib.decompress(b"".join(idat)), dtype=np.uint8)
+        raw = zlib.decompressobj().decompress(b"".join(idat), expected)  # bounded: no decompression bomb
     except zlib.error as exc:
         raise ValueError(f"{path}: corrupt PNG data ({exc})") from exc
-    if raw.size < h * (w * bpp + 1):
-        raise ValueError(f"{path}: truncated PNG data")
-    rec = _unfilter_png(raw[:h * (w * bpp + 1)], h, w * bpp, bpp)
+    raw = np.frombuffer(raw, dtype=np.uint8)
+    if raw.size < expected:
+        raise ValueError(f"{path}: truncated PNG data ({raw.size} of {expected} bytes)")
+    rec = _unfilter_png(raw[:expected], h, w * bpp, bpp)
     if depth == 16:
         return rec.reshape(h, w * bpp).view(">u2").astype(np.uint16).reshape(h, w, channels)
     return rec.reshape(h, w, channels)
 
 
-def _read_pillow(path):
+def _read_pillow(path, max_pixels=None):
     try:
         from PIL import Image
     except ImportError as exc:
         raise ImportError(f"reading {path} needs Pillow: pip install 'parasat[images]' (or convert it to "
                           f"PNG or EXR)") from exc
-    with Image.open(path) as im:
-        im.load()
+    limit = _limits.MAX_TEXTURE_PIXELS if max_pixels is None else int(max_pixels)
+    with _open_regular(path) as fh, Image.open(fh) as im:  # reads the header only
+        _limits.check_texture_size(im.size[0], im.size[1], len(im.getbands()), limit, source=str(path))
+        saved = Image.MAX_IMAGE_PIXELS  # our limit replaces Pillow's bomb check (which warns below 2x)
+        Image.MAX_IMAGE_PIXELS = None
+        try:
+            im.load()
+        finally:
+            Image.MAX_IMAGE_PIXELS = saved
         mode = im.mode
         if mode in ("P", "PA", "1", "CMYK", "YCbCr", "LAB", "HSV"):
             im = im.convert("RGBA" if ("A" in mode or "transparency" in im.info) else "RGB")
@@ -329,7 +457,37 @@ def _read_pillow(path):
     return arr
 
 
-def read_image(path, colorspace: str = "auto") -> np.ndarray:
+def _open_regular(path):
+    """Open *path* for reading only if it is a regular file (never blocks on a FIFO).
+
+    Raises
+    ------
+    FileNotFoundError
+        If it does not exist.
+    ValueError
+        If it is a FIFO, device, socket or directory.
+    """
+    path = os.fspath(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"image file not found: {path}") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = ("a directory" if stat.S_ISDIR(st.st_mode) else "a named pipe (FIFO)" if stat.S_ISFIFO(st.st_mode)
+                else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+                else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+        raise ValueError(f"{path}: is {kind}; parasat reads images only from regular files")
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))  # a FIFO swapped in meanwhile cannot block
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ValueError(f"{path}: is not a regular file; parasat reads images only from regular files")
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_image(path, colorspace: str = "auto", max_pixels=None) -> np.ndarray:
     """Read a texture image as linear float64, row 0 at the bottom.
 
     Parameters
@@ -341,6 +499,9 @@ def read_image(path, colorspace: str = "auto") -> np.ndarray:
         ``"srgb"`` decodes colour channels (not alpha) from sRGB, ``"linear"``
         leaves values as they are, ``"auto"`` is sRGB for 8/16-bit integer images
         and linear for float images.
+    max_pixels : int or None
+        Largest declared width x height accepted, checked from the header before
+        decompression (None: :data:`parasat.limits.MAX_TEXTURE_PIXELS`, 67.1 Mpx).
 
     Returns
     -------
@@ -353,34 +514,38 @@ def read_image(path, colorspace: str = "auto") -> np.ndarray:
     FileNotFoundError
         If *path* does not exist.
     ValueError
-        If the file is not a readable image or *colorspace* is unknown.
+        If the file is not a regular file (FIFO, device, directory), is truncated
+        or not a readable image, declares more pixels than *max_pixels*
+        (:class:`parasat.limits.LimitError`), or *colorspace* is unknown.
     ImportError
         If the file type needs an optional package that is missing.
     """
     if colorspace not in COLORSPACES:
         raise ValueError(f"colorspace must be one of {COLORSPACES}, got {colorspace!r}")
     path = os.fspath(path)
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"image file not found: {path}")
-    with open(path, "rb") as fh:
+    with _open_regular(path) as fh:
         magic = fh.read(8)
+    if len(magic) == 0:
+        raise ValueError(f"{path}: empty file, not an image")
     if magic[:4] == b"\x76\x2f\x31\x01":
         try:
-            arr = _read_exr(path)
+            arr = _read_exr(path, max_pixels)
         except ImportError as exc:  # pragma: no cover
             raise ImportError(f"reading {path} needs the OpenEXR package: pip install 'parasat[exr]'") from exc
+        except (_BadFile, _limits.LimitError, FileNotFoundError):
+            raise
         except Exception as exc:
             raise ValueError(f"{path}: cannot read EXR file ({exc})") from exc
         is_int = False
     else:
-        arr = _read_png_native(path) if magic == b"\x89PNG\r\n\x1a\n" else None
+        arr = _read_png_native(path, max_pixels) if magic == b"\x89PNG\r\n\x1a\n" else None
         if arr is None:
             try:
-                arr = _read_pillow(path)
-            except ImportError:
+                arr = _read_pillow(path, max_pixels)
+            except (ImportError, FileNotFoundError, _BadFile, _limits.LimitError):
                 raise
             except Exception as exc:
-                raise ValueError(f"{path}: cannot read image ({exc})") from exc
+                raise ValueError(f"{path}: cannot read image ({type(exc).__name__}: {exc})") from exc
         arr = arr[::-1]
         is_int = np.issubdtype(arr.dtype, np.integer) or arr.dtype == bool
     if is_int:

@@ -36,6 +36,8 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from . import filters as filt
+from .errors import SceneError
+from .limits import MAX_TILE_SIZE, check_int, check_render_size
 from .raster import MAX_FOOTPRINT_UV, Geometry, prepare_geometry
 from .scene import Scene
 
@@ -200,7 +202,7 @@ def _plain(obj):
 def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=None,
               jacobian: str = "analytic",
               central_step: float = 0.5, magnification: Optional[str] = None, tile_size: int = 64,
-              max_footprint: float = MAX_FOOTPRINT_UV) -> RenderPlan:
+              max_footprint: float = MAX_FOOTPRINT_UV, max_pixels: Optional[int] = None) -> RenderPlan:
     """Decide what rendering *scene* involves, without touching a pixel.
 
     Parameters
@@ -218,6 +220,9 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
         Linear -> "bilinear"); otherwise forced for every material.
     tile_size : int, tile side in pixels.
     max_footprint : float, Jacobian clamp, UV units per pixel.
+    max_pixels : int or None, render size limit in pixels (None:
+        :data:`parasat.limits.MAX_RENDER_PIXELS`); checked with the memory estimate
+        before anything is allocated (:func:`parasat.limits.check_render_size`).
 
     Returns
     -------
@@ -238,8 +243,10 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
         raise ValueError(f"magnification must be None or one of {MAGNIFICATION_MODES}, got {magnification!r}")
     if not (np.isfinite(central_step) and central_step > 0):
         raise ValueError(f"central_step must be a positive number of pixels, got {central_step!r}")
-    if int(tile_size) != tile_size or tile_size < 1:
-        raise ValueError(f"tile_size must be an integer >= 1, got {tile_size!r}")
+    tile_size = check_int("tile_size", tile_size, 1, MAX_TILE_SIZE)
+    if scene is None or not hasattr(scene, "camera"):
+        raise SceneError("render needs a parasat.scene.Scene with a camera")
+    check_render_size(scene.camera.resolution_x, scene.camera.resolution_y, max_pixels)
     if not (np.isfinite(max_footprint) and max_footprint > 0):
         raise ValueError(f"max_footprint must be positive, got {max_footprint!r}")
     if subdivisions is not None:

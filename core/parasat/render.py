@@ -38,7 +38,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from . import filters as filt
-from .errors import ParasatError
+from .errors import ParasatError, SceneError
 from .plan import RenderPlan, integer_scale, make_plan
 from .raster import (DEFAULT_CHUNK_ELEMENTS, MAX_FOOTPRINT_UV, bin_triangles, make_tiles, rasterize_tile,
                      shading_points, surface_samples)
@@ -144,7 +144,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
            central_step: float = 0.5, magnification: Optional[str] = None, tile_size: int = 64,
            progress: Optional[Callable[[float], None]] = None, should_cancel: Optional[Callable[[], bool]] = None,
            max_footprint: float = MAX_FOOTPRINT_UV, plan: Optional[RenderPlan] = None,
-           chunk_elements: int = DEFAULT_CHUNK_ELEMENTS) -> RenderResult:
+           chunk_elements: int = DEFAULT_CHUNK_ELEMENTS, max_pixels: Optional[int] = None) -> RenderResult:
     """Render *scene* with texture filter *method*.
 
     Parameters
@@ -179,6 +179,9 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
         its prepared geometry; made here when None.
     chunk_elements : int
         (triangle, pixel) pairs evaluated at once while rasterising.
+    max_pixels : int or None
+        Render size limit in pixels (None: :data:`parasat.limits.MAX_RENDER_PIXELS`,
+        67.1 Mpx); see :func:`parasat.limits.check_render_size`.
 
     Returns
     -------
@@ -187,7 +190,8 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     Raises
     ------
     SceneError
-        If the scene is invalid.
+        If the scene is invalid, over the size limit (:class:`parasat.limits.LimitError`),
+        or the result would hold NaN/Inf pixels (values beyond float32).
     ValueError
         On bad options.
     RenderCancelled
@@ -197,7 +201,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     if plan is None:
         plan = make_plan(scene, method, subdivisions=subdivisions, k=k, tolerance=tolerance, jacobian=jacobian,
                          central_step=central_step, magnification=magnification, tile_size=tile_size,
-                         max_footprint=max_footprint)
+                         max_footprint=max_footprint, max_pixels=max_pixels)
     else:
         mismatch = [name for name, a, b in (("method", method, plan.method), ("jacobian", jacobian, plan.jacobian),
                                             ("tile_size", tile_size, plan.options["tile_size"]))
@@ -253,6 +257,12 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
                             central_step=central_step)
         if progress is not None:
             progress((n_done + 1) / len(tiles))
+    finite = np.isfinite(image)
+    if not finite.all():  # never hand back NaN/Inf: every input is range-checked, so this is an overflow
+        jj, ii = np.nonzero(~finite.all(axis=2))
+        raise SceneError(f"the render produced {jj.size} pixel(s) with NaN/Inf values (first at pixel "
+                         f"({int(ii[0])}, {int(jj[0])})): a value beyond the float32 range (3.4e38); lower "
+                         f"texel values, emission strengths or light powers")
     stats["pixels_world"] = stats["pixels"] - stats["pixels_covered"]
     if stats["pixels_world"]:
         ran.add("world")

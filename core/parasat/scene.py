@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
+import stat
 from dataclasses import dataclass, field
 from typing import List, Optional
 
@@ -268,20 +268,13 @@ def save_scene(scene: Scene, path) -> None:
         arrays[f"light{k}_color"] = light.color
         arrays[f"light{k}_matrix"] = light.matrix_world
     arrays["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".parasat-", suffix=".npz", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        from .imageio import file_mode  # mkstemp files are 0o600: give the usual permissions
+    from .commit import write_atomic
 
-        os.chmod(tmp, file_mode(path))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    def write(tmp):
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+    write_atomic(path, write)
 
 
 def load_scene(path) -> Scene:
@@ -290,9 +283,15 @@ def load_scene(path) -> Scene:
     Raises
     ------
     ValueError
-        If the file is not a parasat scene or its format version is newer than
-        this parasat understands.
+        If the file is not a regular file or not a parasat scene, or its format
+        version is newer than this parasat understands.
     """
+    try:
+        mode = os.stat(os.fspath(path)).st_mode
+    except FileNotFoundError:
+        raise FileNotFoundError(f"scene file not found: {path}") from None
+    if not stat.S_ISREG(mode):  # np.load would block on a FIFO
+        raise ValueError(f"{path}: not a regular file (a directory, FIFO or device)")
     with np.load(os.fspath(path), allow_pickle=False) as data:
         if "header" not in data:
             raise ValueError(f"{path}: not a parasat scene (no header entry)")

@@ -67,7 +67,9 @@ class Texture:
     ------
     ValueError
         If the array is not 2-D or 3-D, is empty, has no channels, is not real
-        numeric data, or the wrap mode is unknown.
+        numeric data, or the wrap mode is unknown; a
+        :class:`parasat.limits.LimitError` if a finite texel's magnitude exceeds
+        :data:`parasat.limits.MAX_TEXEL_MAGNITUDE` (1e30).
     """
 
     def __init__(self, pixels, wrap: str = "repeat", name: str = "texture"):
@@ -104,6 +106,9 @@ class Texture:
                     BadTexelWarning,
                     stacklevel=2,
                 )
+            from .limits import check_texel_range
+
+            check_texel_range(values, name)  # |texel| <= MAX_TEXEL_MAGNITUDE, else a clear error (not Inf/NaN)
             self.pixels = values
         self.pixels.setflags(write=False)
         self.tables_built: List[str] = []

@@ -11,11 +11,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from typing import Dict, List, Optional
 
 import numpy as np
 
+from ..commit import write_atomic
 from ..imageio import linear_to_srgb
 from .metrics import pareto_front
 
@@ -26,16 +26,8 @@ MAIN_PLOT = "error_vs_time.png"
 
 
 def _atomic_write(path: str, write) -> None:
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=directory)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """One report file, atomically (:func:`parasat.commit.write_atomic`)."""
+    write_atomic(path, write)
 
 
 def write_json(results: dict, path: str) -> None:

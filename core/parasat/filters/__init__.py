@@ -17,6 +17,7 @@ import importlib
 
 import numpy as np
 
+from ..limits import check_uv_range
 from ..texture import Texture
 
 METHODS = ("point", "bilinear", "mipmap", "sat", "msat", "ewa", "exact")
@@ -72,7 +73,8 @@ def to_texel_units(texture: Texture, uv, jacobian):
     Raises
     ------
     ValueError
-        On wrong shapes or non-finite centres.
+        On wrong shapes or non-finite centres; :class:`parasat.limits.LimitError`
+        (a ValueError) on centres beyond +-:data:`parasat.limits.MAX_UV_MAGNITUDE`.
     """
     uv = np.asarray(uv, dtype=np.float64)
     jac = np.asarray(jacobian, dtype=np.float64)
@@ -83,6 +85,7 @@ def to_texel_units(texture: Texture, uv, jacobian):
     bad = ~np.isfinite(uv)
     if bad.any():
         raise ValueError(f"uv has {int(bad.any(axis=1).sum())} non-finite footprint centre(s); centres must be finite")
+    check_uv_range(uv, "footprint centres (uv)")
     jac = np.nan_to_num(jac, nan=MAX_FOOTPRINT_PERIODS, posinf=MAX_FOOTPRINT_PERIODS, neginf=-MAX_FOOTPRINT_PERIODS)
     jac = np.clip(jac, -MAX_FOOTPRINT_PERIODS, MAX_FOOTPRINT_PERIODS)
     if texture.wrap == "repeat":
@@ -184,4 +187,7 @@ def filter_quads(texture, corners) -> np.ndarray:
     texture = _as_texture(texture)
     from . import exact
 
+    corners = np.asarray(corners, dtype=np.float64)
+    if np.all(np.isfinite(corners)):  # non-finite corners get exact's own message
+        check_uv_range(corners, "quad corners")
     return exact.filter_quads_uv(texture, corners)

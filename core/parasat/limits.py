@@ -1,0 +1,317 @@
+"""Limits and input validation shared by every entry point (CLI, ``render()``, the
+Blender add-on and the headless ``blender_scripts/render.py``).
+
+One place decides what parasat accepts, so the same input is refused the same way
+everywhere, before any large allocation:
+
+* Render size: width and height integers in [1, :data:`MAX_RENDER_DIMENSION`] and
+  at most :data:`MAX_RENDER_PIXELS` pixels (8192 x 8192 = 67.1 Mpx) unless the caller
+  raises the limit (``parasat render --max-pixels N``, ``render(..., max_pixels=N)``);
+  above the limit, and whenever the estimated memory
+  (:func:`render_memory_bytes`) exceeds the memory available to the process, the
+  error states how much memory the render would need.
+* Texture files: at most :data:`MAX_TEXTURE_PIXELS` declared pixels (checked from
+  the file header, before decompression; ``--max-texture-pixels`` raises it).
+* Numeric ranges: texel magnitudes at most :data:`MAX_TEXEL_MAGNITUDE`, UV
+  coordinates (footprint centres, quad corners, mesh UVs) at most
+  :data:`MAX_UV_MAGNITUDE`, camera shift at most :data:`MAX_CAMERA_SHIFT`; camera,
+  light, material and world values finite, light directions defined. Inside these
+  ranges every filter returns finite values; outside them parasat refuses with a
+  :class:`LimitError` (a :class:`~parasat.errors.SceneError`, so also a
+  :class:`ValueError`) naming the field, instead of returning NaN or Inf.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+import os
+
+import numpy as np
+
+from .errors import SceneError
+
+#: Largest render accepted by default, in pixels: 8192 x 8192 (67.1 Mpx).
+MAX_RENDER_PIXELS = 8192 * 8192
+#: Largest render width or height (Blender's own resolution limit).
+MAX_RENDER_DIMENSION = 65536
+#: Largest tile side in pixels.
+MAX_TILE_SIZE = 65536
+#: Estimated peak memory per rendered pixel, bytes: the float32 RGBA image (16), the
+#: EXR writer's per-channel copies (16) and tile/encoder temporaries. Measured 47 B/px
+#: (peak RSS of ``parasat render --scene checker-plane --res N N --out x.exr --png
+#: x.png``, 2048^2 minus 512^2).
+RENDER_BYTES_PER_PIXEL = 48
+#: Fixed overhead of a render (interpreter, numpy, scene), bytes (measured 53 MB).
+RENDER_BASE_BYTES = 64 * 2 ** 20
+#: Largest texture file accepted by default, in declared pixels (width x height).
+MAX_TEXTURE_PIXELS = 8192 * 8192
+#: Largest texel magnitude (float textures). Table sums over the largest texture
+#: and the float32 output stay finite far inside this range.
+MAX_TEXEL_MAGNITUDE = 1e30
+#: Largest UV coordinate magnitude (footprint centres, quad corners, mesh UVs).
+#: Beyond it float64 cannot place a footprint within 1/1000 texel of an 8192-texel
+#: texture (spacing at 1e9 is 1.2e-7 UV).
+MAX_UV_MAGNITUDE = 1e9
+#: Largest camera lens shift magnitude (units of the larger image side).
+MAX_CAMERA_SHIFT = 1e6
+#: Largest magnitude of colours, light powers and emission strengths.
+MAX_VALUE_MAGNITUDE = 1e30
+
+
+class LimitError(SceneError):
+    """An input is outside what parasat accepts (the message names it and the limit)."""
+
+
+def _fmt_bytes(n: float) -> str:
+    for unit, size in (("TiB", 2 ** 40), ("GiB", 2 ** 30), ("MiB", 2 ** 20)):
+        if n >= size:
+            return f"{n / size:.1f} {unit}"
+    return f"{n / 1024:.0f} KiB"
+
+
+def check_int(name: str, value, lo: int, hi: int) -> int:
+    """*value* as an int in [lo, hi], checked before any conversion to a C integer.
+
+    Accepts Python and numpy integers, integral finite floats and decimal strings
+    (any size: the range is checked on the exact value).
+
+    Raises
+    ------
+    LimitError
+        Naming *name*, if *value* is not an integer or is out of range.
+    """
+    v = value
+    if isinstance(v, str):
+        try:
+            v = int(v.strip(), 10)
+        except ValueError:
+            raise LimitError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}") from None
+    elif isinstance(v, (bool, np.bool_)):
+        raise LimitError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+    elif isinstance(v, numbers.Integral):
+        v = int(v)
+    elif isinstance(v, numbers.Real):
+        f = float(v)
+        if not math.isfinite(f) or f != math.floor(f):
+            raise LimitError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+        v = int(f)
+    else:
+        raise LimitError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+    if not lo <= v <= hi:
+        shown = str(v) if len(str(v)) <= 24 else f"{str(v)[:12]}...({len(str(v))} digits)"
+        raise LimitError(f"{name} must be an integer in [{lo}, {hi}], got {shown}")
+    return v
+
+
+def int_arg(name: str, lo: int, hi: int):
+    """An argparse ``type=`` for integers in [lo, hi] (the message names *name*)."""
+    import argparse
+
+    def parse(text):
+        try:
+            return check_int(name, text, lo, hi)
+        except LimitError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def available_memory_bytes():
+    """Memory this process may still use, bytes: the smaller of the address-space
+    limit (``ulimit -v``) minus what is mapped now and the system's MemAvailable;
+    None if neither is known."""
+    limits = []
+    try:
+        import resource
+
+        soft, _hard = resource.getrlimit(resource.RLIMIT_AS)
+        if soft not in (resource.RLIM_INFINITY, -1):
+            used = 0
+            try:
+                with open("/proc/self/statm") as fh:
+                    used = int(fh.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+            except (OSError, ValueError):
+                pass
+            limits.append(max(0, soft - used))
+    except (ImportError, ValueError, OSError):
+        pass
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    limits.append(int(line.split()[1]) * 1024)
+                    break
+    except (OSError, ValueError):
+        pass
+    return min(limits) if limits else None
+
+
+def render_memory_bytes(width: int, height: int) -> int:
+    """Estimated peak memory of rendering and writing a ``width x height`` image, bytes."""
+    return RENDER_BASE_BYTES + RENDER_BYTES_PER_PIXEL * int(width) * int(height)
+
+
+def check_render_size(width, height, max_pixels=None, *, what="render resolution",
+                      hint="lower the resolution or raise the limit (parasat render --max-pixels N, "
+                           "render(..., max_pixels=N))") -> tuple:
+    """Check a render size before anything is allocated; return ``(width, height)`` as ints.
+
+    Parameters
+    ----------
+    width, height : int-like (see :func:`check_int`)
+    max_pixels : int or None
+        Pixel limit; None: :data:`MAX_RENDER_PIXELS`.
+    what : str, how the size is named in the message.
+    hint : str, what the user can do (ends the over-the-limit message).
+
+    Raises
+    ------
+    LimitError
+        If a side is not an integer in [1, :data:`MAX_RENDER_DIMENSION`], the pixel
+        count exceeds *max_pixels*, or the estimated memory exceeds what is
+        available; the message gives the memory the render would need.
+    """
+    limit = MAX_RENDER_PIXELS if max_pixels is None else check_int("max_pixels", max_pixels, 1, 2 ** 62)
+    w = check_int(f"{what} width", width, 1, MAX_RENDER_DIMENSION)
+    h = check_int(f"{what} height", height, 1, MAX_RENDER_DIMENSION)
+    need = render_memory_bytes(w, h)
+    if w * h > limit:
+        raise LimitError(f"{what} {w} x {h} ({w * h / 1e6:.1f} Mpx) exceeds parasat's memory limit of "
+                         f"{limit / 1e6:.1f} Mpx ({limit} pixels); it would need about {_fmt_bytes(need)} of "
+                         f"memory; {hint}")
+    avail = available_memory_bytes()
+    if avail is not None and need > avail:
+        raise LimitError(f"{what} {w} x {h} ({w * h / 1e6:.1f} Mpx) would need about {_fmt_bytes(need)} of "
+                         f"memory but only {_fmt_bytes(avail)} is available; lower the resolution")
+    return w, h
+
+
+def check_texture_size(width, height, channels, max_pixels=None, *, source="texture") -> None:
+    """Check a texture's declared size (from its file header) before decoding it.
+
+    Raises
+    ------
+    LimitError
+        If a side is < 1, or ``width x height`` exceeds *max_pixels* (None:
+        :data:`MAX_TEXTURE_PIXELS`); the message gives the memory the decoded
+        float64 texture would take.
+    """
+    limit = MAX_TEXTURE_PIXELS if max_pixels is None else int(max_pixels)
+    w, h = int(width), int(height)
+    if w < 1 or h < 1:
+        raise LimitError(f"{source}: declares an empty image ({w} x {h} pixels)")
+    if w * h > limit:
+        need = w * h * max(1, int(channels)) * 8
+        raise LimitError(f"{source}: declares {w} x {h} = {w * h / 1e6:.1f} Mpx, over the texture limit of "
+                         f"{limit / 1e6:.1f} Mpx ({limit} pixels); decoding it would need about "
+                         f"{_fmt_bytes(need)} (raise the limit with --max-texture-pixels if it is genuine)")
+
+
+def check_texel_range(values, name="texture") -> None:
+    """Raise :class:`LimitError` if a finite texel's magnitude exceeds :data:`MAX_TEXEL_MAGNITUDE`."""
+    v = np.asarray(values)
+    if v.size == 0 or not np.issubdtype(v.dtype, np.floating):
+        return
+    with np.errstate(invalid="ignore"):
+        big = np.abs(v) > MAX_TEXEL_MAGNITUDE
+        big &= np.isfinite(v)
+    if big.any():
+        worst = float(np.max(np.abs(v[big])))
+        raise LimitError(f"texture {name!r}: {int(big.sum())} texel value(s) beyond +-{MAX_TEXEL_MAGNITUDE:g} "
+                         f"(largest magnitude {worst:.3g}); parasat's filters are exact only inside that range: "
+                         f"rescale the texture")
+
+
+def check_uv_range(uv, what="uv") -> None:
+    """Raise :class:`LimitError` if a (finite) UV coordinate's magnitude exceeds :data:`MAX_UV_MAGNITUDE`."""
+    a = np.asarray(uv, dtype=np.float64)
+    if a.size == 0:
+        return
+    with np.errstate(invalid="ignore"):
+        big = np.abs(a) > MAX_UV_MAGNITUDE
+    if big.any():
+        worst = float(np.max(np.abs(a[big])))
+        raise LimitError(f"{what}: {int(big.sum())} coordinate(s) beyond +-{MAX_UV_MAGNITUDE:g} UV (largest "
+                         f"magnitude {worst:.3g}); float64 cannot place a footprint that far out: bring the UVs "
+                         f"nearer the texture (under repeat/mirror, subtract whole periods)")
+
+
+def _finite(what, value, lo=-MAX_VALUE_MAGNITUDE, hi=MAX_VALUE_MAGNITUDE):
+    a = np.asarray(value, dtype=np.float64)
+    if not np.all(np.isfinite(a)):
+        raise LimitError(f"{what} must be finite, got {np.array2string(a.reshape(-1), precision=4)}")
+    if a.size and (a.min() < lo or a.max() > hi):
+        raise LimitError(f"{what} must be within [{lo:g}, {hi:g}], got {np.array2string(a.reshape(-1), precision=4)}")
+
+
+def check_camera_values(cam) -> None:
+    """Camera values that :func:`parasat.camera.validate_camera` does not cover:
+    lens shift within +-:data:`MAX_CAMERA_SHIFT` and a view plane float64 can resolve."""
+    for name in ("shift_x", "shift_y"):
+        val = float(getattr(cam, name))
+        if not math.isfinite(val) or abs(val) > MAX_CAMERA_SHIFT:
+            raise LimitError(f"camera {name} must be a finite number within +-{MAX_CAMERA_SHIFT:g} "
+                             f"(units of the larger image side), got {val!r}")
+    from .camera import viewplane
+
+    try:
+        with np.errstate(all="ignore"):
+            vp = viewplane(cam)
+        xs, ys = vp.xmax - vp.xmin, vp.ymax - vp.ymin
+        scale = max(abs(vp.xmin), abs(vp.xmax), abs(vp.ymin), abs(vp.ymax))
+        ok = all(math.isfinite(t) for t in (vp.xmin, vp.xmax, vp.ymin, vp.ymax, xs, ys)) and xs > 1e-12 * scale \
+            and ys > 1e-12 * scale and xs > 0 and ys > 0
+    except (ZeroDivisionError, OverflowError, ValueError):
+        ok = False
+    if not ok:
+        raise LimitError(f"camera lens {cam.lens!r}, sensor {cam.sensor_width!r} x {cam.sensor_height!r}, "
+                         f"ortho_scale {cam.ortho_scale!r}, clip_start {cam.clip_start!r} and shift "
+                         f"({cam.shift_x!r}, {cam.shift_y!r}) give a view plane float64 cannot resolve")
+
+
+def check_scene_values(scene) -> None:
+    """Check every scene value that could otherwise turn into NaN or Inf pixels.
+
+    Camera shift and view plane (:func:`check_camera_values`); mesh UVs within
+    +-:data:`MAX_UV_MAGNITUDE`, mesh normals finite; each light's colour and power
+    finite (magnitudes at most :data:`MAX_VALUE_MAGNITUDE`), its matrix finite, its
+    direction defined for SUN and SPOT (the local Z axis of ``matrix_world`` must not
+    have zero length, e.g. an object scaled to 0), spot size in (0, pi] and blend in
+    [0, 1]; material base colour, alpha and emission strength finite; the world
+    colour finite.
+
+    Raises
+    ------
+    LimitError
+        Naming the object and field.
+    """
+    check_camera_values(scene.camera)
+    for mesh in scene.meshes:
+        if np.all(np.isfinite(mesh.uvs)):
+            check_uv_range(mesh.uvs, f"mesh {mesh.name!r} UVs")
+        if getattr(mesh, "normals", None) is not None and not np.all(np.isfinite(mesh.normals)):
+            raise LimitError(f"mesh {mesh.name!r}: normals contain NaN or Inf")
+    for k, light in enumerate(scene.lights):
+        label = f"light {k} ({light.type})"
+        _finite(f"{label} colour", light.color)
+        _finite(f"{label} power", light.power)
+        m = np.asarray(light.matrix_world, dtype=np.float64)
+        if not np.all(np.isfinite(m)):
+            raise LimitError(f"{label}: matrix_world has non-finite entries")
+        if light.type in ("SUN", "SPOT"):
+            with np.errstate(all="ignore"):
+                length = float(np.linalg.norm(m[:3, 2]))
+            if not (math.isfinite(length) and length > 1e-300):
+                raise LimitError(f"{label}: its direction is undefined: the Z axis of matrix_world has length "
+                                 f"{length:g} (an object scaled to 0?); give the light a non-zero scale")
+        if light.type == "SPOT":
+            if not (math.isfinite(light.spot_size) and 0 < light.spot_size <= math.pi):
+                raise LimitError(f"{label}: spot_size must be in (0, pi] radians, got {light.spot_size!r}")
+            if not (math.isfinite(light.spot_blend) and 0 <= light.spot_blend <= 1):
+                raise LimitError(f"{label}: spot_blend must be in [0, 1], got {light.spot_blend!r}")
+    for mat in scene.materials:
+        _finite(f"material {mat.name!r} base_color", mat.base_color)
+        _finite(f"material {mat.name!r} alpha", mat.alpha)
+        _finite(f"material {mat.name!r} emission_strength", mat.emission_strength)
+    _finite("world colour", scene.world_color)
