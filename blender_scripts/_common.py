@@ -17,6 +17,20 @@ class ScriptError(Exception):
     """A user-facing failure: printed as ``<script>: error: <message>``, exit status 1."""
 
 
+class OptionError(ScriptError):
+    """A bad option found after parsing (e.g. one the chosen filter does not use): exit status 2."""
+
+
+def one_line_warnings(prog):
+    """Show Python warnings as one ``<prog>: warning: <message>`` line each on stderr."""
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"{prog}: warning: {' '.join(str(message).split())}", file=sys.stderr if file is None else file)
+
+    warnings.showwarning = show
+
+
 def script_argv(argv=None):
     """The script's own arguments: everything after the first ``--`` (empty if none)."""
     argv = sys.argv if argv is None else argv
@@ -107,16 +121,18 @@ def check_writable_file(path, what="output"):
 
 
 def run(main, prog):
-    """Run ``main(argv)`` as a Blender script: exit 0, or print the error and exit 1.
+    """Run ``main(argv)`` as a Blender script: exit 0, or print the error and exit 1
+    (2 for an :class:`OptionError`). Python warnings are shown as one line each.
 
     ``SystemExit`` (argparse's ``--help`` -> 0, bad options -> 2) passes through.
     """
+    one_line_warnings(prog)
     try:
         main(script_argv())
     except ScriptError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         sys.stderr.flush()
-        sys.exit(1)
+        sys.exit(2 if isinstance(exc, OptionError) else 1)
     except SystemExit:
         raise
     except BaseException as exc:  # any unexpected failure must still fail the process

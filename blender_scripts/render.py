@@ -8,9 +8,13 @@ Usage::
 
 Registers the add-on from this repository (no install), sets the scene's parasat
 settings from the options (the .blend is not saved), runs the ``parasat.render``
-operator synchronously on the active object (or ``--object``), writes the EXR and
-prints the render plan and time. Exit status: 0 on success, 1 on any error (with a
-message on stderr), 2 for bad options; ``--help`` prints the options and exits 0.
+operator synchronously on the active object (or ``--object``), writes the output and
+prints the render plan and time. ``--out`` names the format: ``.exr`` writes linear
+OpenEXR, ``.png`` an 8-bit sRGB preview; any other extension is refused. Options are
+honoured exactly or refused: ``--sub``/``--k`` with a filter other than msat, values
+beyond the core's limits, or a value the scene settings cannot hold exit 2. Exit
+status: 0 on success, 1 on any error (with a message on stderr), 2 for bad options;
+``--help`` prints the options and exits 0. Warnings are printed as one line each.
 """
 from __future__ import annotations
 
@@ -30,8 +34,10 @@ def parse_args(argv):
     """Options after ``--`` (argparse; exits 2 on bad options, 0 on --help)."""
     parser = argparse.ArgumentParser(
         prog="blender -b FILE.blend --python-exit-code 1 -P blender_scripts/render.py --",
-        description="Render the active mesh (or --object) of a .blend with parasat and write an OpenEXR file.")
-    parser.add_argument("--out", required=True, metavar="PATH", help="output OpenEXR file (written atomically)")
+        description="Render the active mesh (or --object) of a .blend with parasat and write an OpenEXR or PNG "
+                    "file.")
+    parser.add_argument("--out", required=True, metavar="PATH",
+                        help="output file, written atomically: .exr (linear OpenEXR) or .png (8-bit sRGB preview)")
     parser.add_argument("--object", metavar="NAME", help="mesh object to render (default: the active object)")
     parser.add_argument("--filter", choices=METHODS, help="texture filter (default: the scene's parasat setting)")
     parser.add_argument("--sub", nargs=2, type=int, metavar=("I", "J"),
@@ -53,8 +59,75 @@ def parse_args(argv):
     return args
 
 
+OUT_FORMATS = {".exr": "EXR", ".png": "PNG"}
+
+
+def check_request(settings, args):
+    """Refuse options that would not be honoured exactly (exit 2), with the core's limits.
+
+    ``--sub``/``--k`` only apply to msat (the filter from ``--filter`` or the scene's
+    setting); ``--sub`` must be within the core's msat range; ``--res`` sides within the
+    core's largest dimension (the pixel-count and memory limit is the operator's, the
+    same core check as for the panel).
+    """
+    from parasat.filters import msat
+    from parasat.limits import MAX_RENDER_DIMENSION, LimitError, check_int
+
+    method = args.filter if args.filter is not None else settings.method
+    for option, given in (("--sub", args.sub), ("--k", args.k)):
+        if given is not None and method != "msat":
+            raise _common.OptionError(f"{option} applies only to --filter msat, not {method!r} (it would be "
+                                      f"ignored); drop it or choose --filter msat")
+    try:
+        if args.sub is not None:
+            for name, value in zip(("I", "J"), args.sub):
+                check_int(f"--sub {name}", value, 1, msat.MAX_SUBDIVISIONS)
+        if args.res is not None:
+            for name, value in zip(("W", "H"), args.res):
+                check_int(f"--res {name}", value, 1, MAX_RENDER_DIMENSION)
+    except LimitError as exc:
+        raise _common.OptionError(str(exc)) from None
+
+
+def check_settings_hold(settings, args):
+    """Refuse (exit 2) if a scene setting did not store exactly the value asked for
+    (Blender clamps properties to their range silently)."""
+    wanted = []
+    if args.sub is not None:
+        wanted += [("--sub I", "sub_i", args.sub[0]), ("--sub J", "sub_j", args.sub[1])]
+    if args.res is not None:
+        wanted += [("--res W", "resolution_x", args.res[0]), ("--res H", "resolution_y", args.res[1])]
+    if args.k is not None:
+        wanted.append(("--k", "k", args.k))
+    for option, prop, value in wanted:
+        stored = getattr(settings, prop)
+        same = abs(stored - value) <= 1e-6 * max(1.0, abs(value)) if isinstance(value, float) else stored == value
+        if not same:
+            raise _common.OptionError(f"{option} {value} cannot be honoured: the scene setting holds {stored}")
+
+
+def write_png_from_image(image_name, out_path):
+    """Write the rendered float image datablock *image_name* as an sRGB PNG, atomically."""
+    import bpy
+    import numpy as np
+
+    from parasat.imageio import write_png
+
+    image = bpy.data.images.get(image_name)
+    if image is None:
+        raise _common.ScriptError(f"the render finished but image {image_name!r} is missing")
+    w, h = image.size
+    px = np.empty(w * h * 4, dtype=np.float32)
+    image.pixels.foreach_get(px)
+    try:
+        write_png(out_path, px.reshape(h, w, 4))
+    except OSError as exc:
+        raise _common.ScriptError(str(exc)) from None
+
+
 def apply_settings(settings, args, out_path):
-    """Copy the command-line options onto ``scene.parasat``."""
+    """Copy the command-line options onto ``scene.parasat`` (*out_path*: the EXR path, or
+    "" when the output is a PNG written from the image afterwards)."""
     if args.filter is not None:
         settings.method = args.filter
     if args.sub is not None:
@@ -73,13 +146,19 @@ def main(argv):
     args = parse_args(argv)
     import bpy
 
-    out_path = _common.check_writable_file(args.out, "EXR")
+    out_format = OUT_FORMATS.get(os.path.splitext(args.out)[1].lower())
+    out_path = _common.check_writable_file(args.out, out_format or "output")
+    if out_format is None:
+        raise _common.OptionError(f"--out {args.out}: the extension must be .exr (OpenEXR) or .png (sRGB "
+                                  f"preview); the format is taken from it")
     _common.enable_addon()
     try:
         context = bpy.context
         scene = context.scene
         _common.select_frame_and_object(context, args.frame, args.object)
-        apply_settings(scene.parasat, args, out_path)
+        check_request(scene.parasat, args)
+        apply_settings(scene.parasat, args, out_path if out_format == "EXR" else "")
+        check_settings_hold(scene.parasat, args)
         started = time.perf_counter()
         try:
             bpy.ops.parasat.render()
@@ -90,6 +169,8 @@ def main(argv):
             raise _common.ScriptError(message.splitlines()[0] if message else "render failed") from None
         wall = time.perf_counter() - started
         settings = scene.parasat
+        if out_format == "PNG":
+            write_png_from_image(settings.last_image, out_path)
         if not os.path.isfile(out_path):
             raise _common.ScriptError(f"the render finished but {out_path!r} was not written")
         print("parasat render plan:")

@@ -116,7 +116,9 @@ def test_failed_write_leaves_existing_file_and_no_temp(tmp_path, monkeypatch):
             raise RuntimeError("disk full")
 
     monkeypatch.setattr(OpenEXR, "File", Boom)
-    with pytest.raises(RuntimeError, match="disk full"):
+    from parasat.errors import OutputError
+
+    with pytest.raises(OutputError, match="disk full"):  # the library's failure, as a clean output error
         write_exr(p, np.ones((4, 4, 4)))
     assert p.read_bytes() == before
     assert leftovers(tmp_path) == []
