@@ -4,12 +4,12 @@
 scripts) writes files. Each output is first written completely to a temporary file
 next to its destination (``.parasat-XXXXXXXX.<ext>``, same directory so the final
 rename is atomic); only when all of them are written does :meth:`OutputSet.commit`
-rename them over their destinations, with SIGINT and SIGTERM blocked, and undo the
+rename them over their destinations, with SIGINT and SIGTERM deferred, and undo the
 renames already done if a later one fails. So:
 
 * a failure or signal before the commit leaves every existing file byte-identical and
   removes every temporary;
-* the commit itself cannot be interrupted by SIGINT/SIGTERM (they are delivered right
+* the commit itself is not interrupted by SIGINT/SIGTERM (they are acted on right
   after it);
 * write errors (``ENOSPC``, ``EFBIG``, ``EACCES``, ...) raise
   :class:`~parasat.errors.OutputError` with the operating system's message.
@@ -21,7 +21,7 @@ handling, SIGTERM raises :class:`Terminated` instead, so the temporaries are rem
 Test hook: the environment variable ``PARASAT_TEST_SIGNAL_AT="SIG:STEP:N"`` (e.g.
 ``TERM:written:1``) makes the process send itself signal SIG at the N-th occurrence
 of STEP (``start``: before a temporary is created; ``written``: after a temporary is
-complete; ``commit``: before the renames; ``renamed``: after a rename, signals blocked). It exercises real signal delivery at an
+complete; ``commit``: before the renames; ``renamed``: after a rename, signals deferred). It exercises real signal delivery at an
 exact point, deterministically.
 """
 from __future__ import annotations
@@ -115,17 +115,58 @@ def _os_message(exc: BaseException) -> str:
     return str(exc) or type(exc).__name__
 
 
+class _Deferred:
+    """While active (main thread only), SIGINT and SIGTERM handled by Python are recorded
+    instead of acted on; on exit the previous handlers come back and the first recorded
+    signal is acted on then. (Blocking with ``pthread_sigmask`` is not enough: the
+    kernel hands a process-directed signal to any thread that does not block it, e.g. a
+    BLAS worker, and Python then runs the handler in the main thread at once.)"""
+
+    def __init__(self):
+        self.saved = {}
+        self.pending = []
+
+    def _record(self, signum, _frame):
+        self.pending.append(signum)
+
+    def start(self):
+        if threading.current_thread() is not threading.main_thread():
+            return self  # Python runs handlers in the main thread only: this thread is not interrupted
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                old = signal.getsignal(sig)
+                if old is None or old == signal.SIG_IGN:  # a C handler of an embedding app, or ignored
+                    continue
+                signal.signal(sig, self._record)
+                self.saved[sig] = old
+            except (ValueError, OSError):  # pragma: no cover
+                continue
+        return self
+
+    def stop(self):
+        for sig, old in self.saved.items():
+            signal.signal(sig, old)
+        saved, self.saved = self.saved, {}
+        if self.pending:
+            signum = self.pending[0]
+            self.pending = []
+            old = saved.get(signum)
+            if callable(old):
+                old(signum, None)  # e.g. raises KeyboardInterrupt or Terminated
+            elif old == signal.SIG_DFL:
+                os.kill(os.getpid(), signum)
+
+
 def _block_signals():
-    """Block SIGINT and SIGTERM for this thread; returns the previous mask (or None)."""
-    if hasattr(signal, "pthread_sigmask"):
-        return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-    return None  # pragma: no cover - Windows
+    """Defer SIGINT and SIGTERM (see :class:`_Deferred`); returns the token for
+    :func:`_restore_signals`."""
+    return _Deferred().start()
 
 
-def _restore_signals(mask) -> None:
-    """Restore the mask from :func:`_block_signals`; pending signals are delivered now."""
-    if mask is not None:
-        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+def _restore_signals(token) -> None:
+    """Undo :func:`_block_signals`; a signal that arrived meanwhile is acted on now."""
+    if token is not None:
+        token.stop()
 
 
 def _unlink_quiet(path) -> None:
@@ -261,7 +302,7 @@ class OutputSet:
     def commit(self) -> list:
         """Rename every temporary over its destination, all or none.
 
-        SIGINT and SIGTERM are blocked during the renames. If a rename fails, the
+        SIGINT and SIGTERM are deferred during the renames. If a rename fails, the
         destinations already replaced get their previous content back (from a hard
         link made before the renames; a destination that did not exist is removed)
         and :class:`OutputError` is raised.
@@ -288,7 +329,7 @@ class OutputSet:
                 for (dest, tmp), backup in zip(self.pending, backups):
                     os.replace(tmp, dest)
                     done.append((dest, backup))
-                    _test_hook("renamed")  # a signal here stays pending until every rename is done
+                    _test_hook("renamed")  # a signal here is deferred until every rename is done
             except OSError as exc:
                 failed = self.pending[len(done)][0] if len(done) < len(self.pending) else "?"
                 for dest, backup in reversed(done):

@@ -368,5 +368,6 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
     else:
         out[:, :3] = rgb * a[:, None] + world[None, :3] * (1.0 - a[:, None])
         out[:, 3] = 1.0
-    image[tile.y0 + jj, tile.x0 + ii] = out.astype(np.float32)
+    with np.errstate(over="ignore"):  # beyond float32 becomes Inf, which render() then refuses
+        image[tile.y0 + jj, tile.x0 + ii] = out.astype(np.float32)
     timing["shade"] += time.perf_counter() - t2

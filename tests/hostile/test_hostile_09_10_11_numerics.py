@@ -1,0 +1,168 @@
+"""Issue 13, causes 9, 10 and 11: values that turned into tracebacks or NaN/Inf.
+
+Cause 9: camera shift 1e300 -> ZeroDivisionError traceback.
+Cause 10: NaN pixels in a successful render (exit 0): a sun with an all-zero matrix (a
+sun object scaled to 0 in Blender), a NaN world colour.
+Cause 11: extreme finite inputs gave Inf/NaN silently: texel values of 1e306 or
++-1e308 (sat, msat, exact, bilinear), UVs >= 1e15 under extend/clip (sat NaN), >= 1e20
+under extend (EWA 0 instead of the edge texel), quad corners >= 1e154 (filter_quads NaN
+under repeat/mirror).
+Now: documented ranges (parasat.limits) enforced with a clear LimitError naming the
+field; inside them every filter is finite and the far-out extend case is exact; a
+render never returns NaN/Inf pixels.
+"""
+import numpy as np
+import pytest
+
+from parasat import METHODS, Texture, filter_footprints, filter_quads
+from parasat.limits import MAX_TEXEL_MAGNITUDE, MAX_UV_MAGNITUDE, LimitError
+from parasat.render import render
+from parasat.scene import Light
+from parasat.scenes import builtin
+
+from hostile_helpers import assert_clean_error, assert_finite_image, run_cli, save_scene
+
+
+def small_scene():
+    return builtin("checker-plane", (32, 24))
+
+
+@pytest.mark.parametrize("field", ["shift_x", "shift_y"])
+def test_cause9_camera_shift_1e300(tmp_path, capsys, field):
+    """Cause 9: shift 1e300 -> exit 2 naming the field (CLI and render())."""
+    path = save_scene(tmp_path, lambda s: setattr(s.camera, field, 1e300))
+    code, out, err = run_cli(capsys, "render", path, "-q", "--out", tmp_path / "o.exr")
+    assert_clean_error(code, err, f"camera {field}")
+    scene = small_scene()
+    setattr(scene.camera, field, 1e300)
+    with pytest.raises(LimitError, match=f"camera {field}"):
+        render(scene, "point")
+
+
+def test_cause9_view_plane_float64_cannot_resolve():
+    """A lens/sensor combination whose view plane has no width in float64 is refused too."""
+    scene = small_scene()
+    scene.camera.sensor_width = 1e-300
+    scene.camera.clip_start = 1e-300
+    with pytest.raises(LimitError, match="view plane"):
+        render(scene, "point")
+
+
+def diffuse_with_sun(matrix):
+    scene = small_scene()
+    for m in scene.materials:
+        m.shading = "DIFFUSE"
+    scene.lights = [Light(type="SUN", power=3.0, matrix_world=matrix)]
+    return scene
+
+
+def test_cause10_sun_with_all_zero_matrix(tmp_path, capsys):
+    """Cause 10: a sun whose matrix is all zero (an object scaled to 0) -> refused, not NaN."""
+    with pytest.raises(LimitError, match=r"light 0 \(SUN\): its direction is undefined"):
+        render(diffuse_with_sun(np.zeros((4, 4))), "msat")
+    scaled = np.eye(4)
+    scaled[:3, :3] = 0.0  # scale 0, translation kept
+    path = tmp_path / "s.npz"
+    diffuse_with_sun(scaled).save(path)
+    code, out, err = run_cli(capsys, "render", path, "-q", "--out", tmp_path / "o.exr")
+    assert_clean_error(code, err, "light 0 (SUN)", "scale")
+    assert not (tmp_path / "o.exr").exists()
+    ok = render(diffuse_with_sun(np.eye(4)), "msat")  # a valid sun still renders, finite
+    assert np.all(np.isfinite(ok.image)) and ok.image[..., :3].max() > 0
+
+
+@pytest.mark.parametrize("colour", [[np.nan, 0, 0], [0, np.inf, 0], [0, 0, 1e300]])
+def test_cause10_non_finite_world_colour(tmp_path, capsys, colour):
+    """Cause 10: a NaN (or Inf, or absurd) world colour -> exit 2 naming the world colour."""
+    path = save_scene(tmp_path, lambda s: setattr(s, "world_color", np.array(colour, dtype=float)))
+    code, out, err = run_cli(capsys, "render", path, "-q", "--out", tmp_path / "o.exr")
+    assert_clean_error(code, err, "world colour")
+    assert not (tmp_path / "o.exr").exists()
+
+
+def test_cause10_other_light_and_material_values():
+    scene = small_scene()
+    scene.lights = [Light(type="SPOT", power=10.0, spot_size=float("nan"))]
+    with pytest.raises(LimitError, match="spot_size"):
+        render(scene, "point")
+    scene = small_scene()
+    scene.materials[0].emission_strength = float("nan")
+    with pytest.raises(LimitError, match="emission_strength"):
+        render(scene, "point")
+
+
+def test_cause10_successful_render_output_is_finite(tmp_path, capsys):
+    """A render that succeeds writes only finite pixels; an overflow past float32 is refused."""
+    code, out, err = run_cli(capsys, "render", "--scene", "checker-plane", "--res", 32, 24, "-q",
+                             "--out", tmp_path / "o.exr")
+    assert code == 0
+    assert_finite_image(tmp_path / "o.exr")
+    scene = small_scene()
+    scene.materials[0].emission_strength = 1e29  # texel 1 x 1e29 fits float64, and float32 too
+    assert np.all(np.isfinite(render(scene, "point").image))
+    scene.materials[0].emission_strength = 1e29
+    scene.materials[0].image.texture = Texture(scene.materials[0].image.texture.pixels * 1e20, wrap="repeat")
+    with pytest.raises(ValueError, match="NaN/Inf values"):  # 1e49 is beyond float32
+        render(scene, "point")
+
+
+@pytest.mark.parametrize("value", [1e306, 1e308, -1e308, 2 * MAX_TEXEL_MAGNITUDE])
+def test_cause11_texels_beyond_the_range_are_refused(value):
+    """Cause 11: |texel| > 1e30 is refused (it made sat, msat, exact and bilinear Inf/NaN)."""
+    pix = np.ones((4, 4))
+    pix[1, 2] = value
+    with pytest.raises(LimitError, match=r"texel value\(s\) beyond \+-1e\+30"):
+        Texture(pix)
+
+
+TEX = np.array([[3.0, -7.0], [5.0, 11.0]])  # row 0 = v in [0, 0.5)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("wrap", ["repeat", "mirror", "extend", "clip"])
+def test_cause11_every_filter_is_finite_at_the_limits(method, wrap):
+    """Cause 11: texels of +-1e30 and centres out to +-1e9 UV give finite values everywhere."""
+    tex = Texture(TEX * (MAX_TEXEL_MAGNITUDE / 11.0), wrap=wrap)
+    m = MAX_UV_MAGNITUDE
+    uv = np.array([[0.3, 0.6], [m, -m], [-m, m], [m, 0.25], [0.5, 0.5]])
+    jac = np.array([[[0.7, 0.1], [0.2, 0.5]]] * 4 + [[[1e12, 0.0], [0.0, 1e12]]])
+    out = filter_footprints(tex, uv, jac, method)
+    assert np.all(np.isfinite(out)), out
+
+
+@pytest.mark.parametrize("method", ["point", "bilinear", "sat", "msat", "exact"])
+def test_cause11_far_out_under_extend_is_the_edge_texel_exactly(method):
+    """Cause 11: under extend, a small footprint 1e9 UV to the right of the texture (and
+    below it) averages only the clamped edge texel, which it returns exactly."""
+    tex = Texture(TEX, wrap="extend")
+    uv = np.array([[MAX_UV_MAGNITUDE, 0.25], [MAX_UV_MAGNITUDE, -MAX_UV_MAGNITUDE]])
+    jac = np.array([[[0.01, 0.0], [0.0, 0.01]]] * 2)
+    out = filter_footprints(tex, uv, jac, method)[:, 0]
+    np.testing.assert_allclose(out, [TEX[0, 1], TEX[0, 1]], rtol=1e-12)
+
+
+@pytest.mark.parametrize("bad", [1e15, 1e20, -1e300])
+def test_cause11_uv_beyond_the_range_is_refused(bad):
+    """Cause 11: footprint centres beyond +-1e9 UV are refused (sat NaN at 1e15, EWA 0 at 1e20)."""
+    for wrap in ("extend", "clip"):
+        tex = Texture(TEX, wrap=wrap)
+        for method in ("sat", "ewa"):
+            with pytest.raises(LimitError, match=r"footprint centres \(uv\): 1 coordinate"):
+                filter_footprints(tex, np.array([[bad, 0.5]]), np.zeros((1, 2, 2)) + 0.01, method)
+
+
+@pytest.mark.parametrize("wrap", ["repeat", "mirror", "extend", "clip"])
+def test_cause11_quad_corners(wrap):
+    """Cause 11: quad corners >= 1e154 are refused (NaN under repeat/mirror); at 1e9 finite."""
+    tex = Texture(TEX, wrap=wrap)
+    square = np.array([[[0, 0], [1, 0], [1, 1], [0, 1]]], dtype=float)
+    with pytest.raises(LimitError, match="quad corners"):
+        filter_quads(tex, square * 1e154)
+    out = filter_quads(tex, square * 0.5 + (MAX_UV_MAGNITUDE - 1.0))
+    assert np.all(np.isfinite(out))
+
+
+def test_cause11_mesh_uvs_beyond_the_range(tmp_path, capsys):
+    path = save_scene(tmp_path, lambda s: setattr(s.meshes[0], "uvs", s.meshes[0].uvs + 1e16))
+    code, out, err = run_cli(capsys, "render", path, "-q", "--out", tmp_path / "o.exr")
+    assert_clean_error(code, err, "UVs", "1e+09")
