@@ -290,7 +290,7 @@ def _render_command(args) -> int:
             if args.png:
                 write_png(args.png, result.image, outputs=outputs)
                 written.append(args.png)
-    except OutputError as exc:
+    except (OutputError, ValueError) as exc:  # ValueError: e.g. --half with values beyond half floats
         raise _Usage(str(exc)) from exc
     st = result.stats
     w, h = plan.resolution

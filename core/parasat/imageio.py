@@ -36,6 +36,8 @@ from . import limits as _limits
 from .errors import OutputError  # noqa: F401  (documented in the writers' Raises sections)
 
 COLORSPACES = ("auto", "srgb", "linear")
+#: Largest finite half float; ``write_exr(half=True)`` refuses larger values (they would be Inf).
+HALF_MAX = 65504.0
 
 
 # ------------------------------------------------------------------ colour
@@ -107,6 +109,8 @@ def write_exr(path, rgba, half: bool = False, outputs=None) -> None:
     OutputError
         If the file cannot be written, with the OS error (e.g. "File too large",
         "No space left on device"); no partial file is left behind.
+    ValueError
+        With ``half=True``, if a value is beyond +-:data:`HALF_MAX`.
     ImportError
         If the ``OpenEXR`` package (3.x) is not installed.
     """
@@ -120,6 +124,11 @@ def write_exr(path, rgba, half: bool = False, outputs=None) -> None:
     elif arr.shape[0] < 1 or arr.shape[1] < 1:
         raise ValueError(f"write_exr: image must be non-empty, got {arr.shape}")
     dtype = np.float16 if half else np.float32
+    if half:
+        over = int(np.count_nonzero(np.abs(arr) > HALF_MAX))
+        if over:  # half would store them as Inf: refuse instead of writing Inf
+            raise ValueError(f"write_exr: {over} value(s) beyond the half-float range +-{HALF_MAX:g}; write "
+                             f"32-bit floats instead (no --half)")
     # one channel at a time (bounded memory at 4096 x 4096), top row first
     channels = {name: np.ascontiguousarray(arr[::-1, :, i], dtype=dtype) for i, name in enumerate("RGBA")}
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}

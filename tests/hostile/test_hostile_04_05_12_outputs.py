@@ -184,3 +184,14 @@ def test_outputset_discards_on_any_exception(tmp_path):
         outputs.write_bytes(tmp_path / "keep.exr", b"new")
     assert snapshot(tmp_path) == {"keep.exr": b"new"}
     assert oct(os.stat(tmp_path / "keep.exr").st_mode & 0o777) != "0o600"  # not mkstemp's private mode
+
+
+def test_half_exr_refuses_values_it_would_store_as_inf(tmp_path):
+    """An EXR written with --half never holds Inf: values beyond 65504 are refused."""
+    from parasat.imageio import read_image, write_exr
+
+    with pytest.raises(ValueError, match="beyond the half-float range"):
+        write_exr(tmp_path / "h.exr", np.full((2, 2, 4), 1e5), half=True)
+    assert list(tmp_path.iterdir()) == []
+    write_exr(tmp_path / "h.exr", np.full((2, 2, 4), 6e4), half=True)
+    assert np.all(np.isfinite(read_image(tmp_path / "h.exr")))
