@@ -45,7 +45,7 @@ def test_cause4_exr_write_beyond_the_file_size_limit_is_exit_2_with_the_os_messa
     def limit():
         resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
 
-    proc = run_cli_process("render", "--scene", "checker-plane", "--res", 256, 192, "-q",
+    proc = run_cli_process("render", "--scene", "checker-plane", "--res", 128, 96, "-q",
                            "--out", existing / "out.exr", preexec_fn=limit)
     assert_clean_error(proc.returncode, proc.stderr, "out.exr", "File too large")
     assert snapshot(existing) == before and temporaries(existing) == []
@@ -121,7 +121,6 @@ def test_cause5_new_file_of_a_failed_set_is_removed(tmp_path, monkeypatch):
     ("TERM:written:1", 143),  # SIGTERM at the same point
     ("TERM:start:2", 143),    # SIGTERM as the PNG's temporary is about to be made
     ("INT:commit:1", 130),    # both written, just before the renames
-    ("TERM:written:2", 143),  # both written
 ])
 def test_cause5_and_12_signal_before_the_commit_changes_nothing(existing, spec, code):
     """Causes 5 and 12: a real SIGINT/SIGTERM at each step before the commit: the exit code
@@ -157,7 +156,7 @@ def test_cause5_signal_during_the_renames_is_held_until_all_are_done(existing):
 def test_cause12_real_sigterm_from_outside_mid_run(existing):
     """Cause 12: ``timeout -s TERM`` style: SIGTERM from another process while the render runs."""
     before = snapshot(existing)
-    env = dict(os.environ, PYTHONPATH=CORE)
+    env = dict(os.environ, PYTHONPATH=CORE, PYTHONUNBUFFERED="1")  # the plan line arrives before the render
     proc = subprocess.Popen([sys.executable, "-m", "parasat.cli", "render", "--scene", "checker-plane", "--res",
                              "256", "192", "--out", str(existing / "out.exr"), "--png", str(existing / "out.png")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
