@@ -12,9 +12,9 @@ everywhere, before any large allocation:
   error states how much memory the render would need.
 * Texture files: at most :data:`MAX_TEXTURE_PIXELS` declared pixels (checked from
   the file header, before decompression; ``--max-texture-pixels`` raises it).
-* Numeric ranges: texel magnitudes at most :data:`MAX_TEXEL_MAGNITUDE`, UV
-  coordinates (footprint centres, quad corners, mesh UVs) at most
-  :data:`MAX_UV_MAGNITUDE`, camera shift at most :data:`MAX_CAMERA_SHIFT`; camera,
+* Numeric ranges: texel magnitudes at most :data:`MAX_TEXEL_MAGNITUDE`, quad
+  corners and mesh UVs at most :data:`MAX_UV_MAGNITUDE` (footprint centres: any
+  finite value), camera shift at most :data:`MAX_CAMERA_SHIFT`; camera,
   light, material and world values finite, light directions defined. Inside these
   ranges every filter returns finite values; outside them parasat refuses with a
   :class:`LimitError` (a :class:`~parasat.errors.SceneError`, so also a
@@ -48,10 +48,12 @@ MAX_TEXTURE_PIXELS = 8192 * 8192
 #: Largest texel magnitude (float textures). Table sums over the largest texture
 #: and the float32 output stay finite far inside this range.
 MAX_TEXEL_MAGNITUDE = 1e30
-#: Largest UV coordinate magnitude (footprint centres, quad corners, mesh UVs).
-#: Beyond it float64 cannot place a footprint within 1/1000 texel of an 8192-texel
-#: texture (spacing at 1e9 is 1.2e-7 UV).
-MAX_UV_MAGNITUDE = 1e9
+#: Largest UV coordinate magnitude of quad corners and mesh UVs (the exact quad
+#: integrator squares coordinates: beyond ~1e154 they overflow). Footprint centres may
+#: be any finite value (repeat/mirror reduce them to the first period, extend/clip move
+#: far-out footprints in exactly), though beyond ~1e9 float64 no longer places a
+#: footprint within 1/1000 texel of an 8192-texel texture.
+MAX_UV_MAGNITUDE = 1e150
 #: Largest camera lens shift magnitude (units of the larger image side).
 MAX_CAMERA_SHIFT = 1e6
 #: Largest magnitude of colours, light powers and emission strengths.
@@ -233,7 +235,7 @@ def check_uv_range(uv, what="uv") -> None:
     if big.any():
         worst = float(np.max(np.abs(a[big])))
         raise LimitError(f"{what}: {int(big.sum())} coordinate(s) beyond +-{MAX_UV_MAGNITUDE:g} UV (largest "
-                         f"magnitude {worst:.3g}); float64 cannot place a footprint that far out: bring the UVs "
+                         f"magnitude {worst:.3g}); the exact integrals overflow float64 there: bring the UVs "
                          f"nearer the texture (under repeat/mirror, subtract whole periods)")
 
 

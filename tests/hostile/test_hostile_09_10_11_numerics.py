@@ -121,7 +121,7 @@ TEX = np.array([[3.0, -7.0], [5.0, 11.0]])  # row 0 = v in [0, 0.5)
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("wrap", ["repeat", "mirror", "extend", "clip"])
 def test_cause11_every_filter_is_finite_at_the_limits(method, wrap):
-    """Cause 11: texels of +-1e30 and centres out to +-1e9 UV give finite values everywhere."""
+    """Cause 11: texels of +-1e30 and centres out to +-1e150 UV give finite values everywhere."""
     tex = Texture(TEX * (MAX_TEXEL_MAGNITUDE / 11.0), wrap=wrap)
     m = MAX_UV_MAGNITUDE
     uv = np.array([[0.3, 0.6], [m, -m], [-m, m], [m, 0.25], [0.5, 0.5]])
@@ -130,39 +130,47 @@ def test_cause11_every_filter_is_finite_at_the_limits(method, wrap):
     assert np.all(np.isfinite(out)), out
 
 
-@pytest.mark.parametrize("method", ["point", "bilinear", "sat", "msat", "exact"])
-def test_cause11_far_out_under_extend_is_the_edge_texel_exactly(method):
-    """Cause 11: under extend, a small footprint 1e9 UV to the right of the texture (and
-    below it) averages only the clamped edge texel, which it returns exactly."""
+@pytest.mark.parametrize("far", [1e9, 1e15, 1e20, 1e300])
+@pytest.mark.parametrize("method", ["point", "bilinear", "mipmap", "sat", "msat", "exact"])
+def test_cause11_far_out_under_extend_and_clip_is_exact(method, far):
+    """Cause 11: under extend, a small footprint far to the right of the texture (or below
+    it) averages only the clamped edge texel, which it returns exactly (sat gave NaN from
+    1e15 UV); under clip it is exactly 0."""
+    uv = np.array([[far, 0.25], [far, -far], [-far, 0.75]])
+    jac = np.array([[[0.01, 0.003], [0.002, 0.01]]] * 3)
+    out = filter_footprints(Texture(TEX, wrap="extend"), uv, jac, method)[:, 0]
+    np.testing.assert_allclose(out, [TEX[0, 1], TEX[0, 1], TEX[1, 0]], rtol=1e-12)
+    out = filter_footprints(Texture(TEX, wrap="clip"), uv, jac, method)[:, 0]
+    np.testing.assert_allclose(out, 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("far", [1e20, 1e40, 1e300])
+def test_cause11_ewa_far_out_under_extend_is_the_edge_not_zero(far):
+    """Cause 11: EWA returned 0 instead of the edge texel from 1e20 UV under extend. Now a
+    footprint far out gives exactly what it gives just outside the texture at the same
+    texel phase (6 UV here), which is the edge texel up to EWA's Gaussian tail."""
     tex = Texture(TEX, wrap="extend")
-    uv = np.array([[MAX_UV_MAGNITUDE, 0.25], [MAX_UV_MAGNITUDE, -MAX_UV_MAGNITUDE]])
-    jac = np.array([[[0.01, 0.0], [0.0, 0.01]]] * 2)
-    out = filter_footprints(tex, uv, jac, method)[:, 0]
-    np.testing.assert_allclose(out, [TEX[0, 1], TEX[0, 1]], rtol=1e-12)
-
-
-@pytest.mark.parametrize("bad", [1e15, 1e20, -1e300])
-def test_cause11_uv_beyond_the_range_is_refused(bad):
-    """Cause 11: footprint centres beyond +-1e9 UV are refused (sat NaN at 1e15, EWA 0 at 1e20)."""
-    for wrap in ("extend", "clip"):
-        tex = Texture(TEX, wrap=wrap)
-        for method in ("sat", "ewa"):
-            with pytest.raises(LimitError, match=r"footprint centres \(uv\): 1 coordinate"):
-                filter_footprints(tex, np.array([[bad, 0.5]]), np.zeros((1, 2, 2)) + 0.01, method)
+    jac = np.array([[[0.01, 0.003], [0.002, 0.01]]] * 2)
+    out = filter_footprints(tex, np.array([[far, 0.25], [6.0, 0.25]]), jac, "ewa")[:, 0]
+    assert out[0] == out[1] and abs(out[0] - TEX[0, 1]) < 0.01, out
 
 
 @pytest.mark.parametrize("wrap", ["repeat", "mirror", "extend", "clip"])
 def test_cause11_quad_corners(wrap):
-    """Cause 11: quad corners >= 1e154 are refused (NaN under repeat/mirror); at 1e9 finite."""
+    """Cause 11: quad corners >= 1e154 gave NaN under repeat/mirror: beyond 1e150 they are
+    refused; up to it the integral is finite (and exact: a small quad there is one texel)."""
     tex = Texture(TEX, wrap=wrap)
     square = np.array([[[0, 0], [1, 0], [1, 1], [0, 1]]], dtype=float)
     with pytest.raises(LimitError, match="quad corners"):
         filter_quads(tex, square * 1e154)
-    out = filter_quads(tex, square * 0.5 + (MAX_UV_MAGNITUDE - 1.0))
+    out = filter_quads(tex, square * 0.3 + MAX_UV_MAGNITUDE / 2)
     assert np.all(np.isfinite(out))
+    small = filter_quads(tex, square * 0.3 + 1e9)  # (1e9, 1e9) + [0, 0.3]^2: texel (0, 0) or the far corner
+    assert small[0, 0] == (TEX[0, 0] if wrap in ("repeat", "mirror") else TEX[1, 1] if wrap == "extend" else 0.0)
 
 
 def test_cause11_mesh_uvs_beyond_the_range(tmp_path, capsys):
-    path = save_scene(tmp_path, lambda s: setattr(s.meshes[0], "uvs", s.meshes[0].uvs + 1e16))
+    """Mesh UVs beyond +-1e150 (where the exact quad integrals overflow) are refused by name."""
+    path = save_scene(tmp_path, lambda s: setattr(s.meshes[0], "uvs", s.meshes[0].uvs + 1e160))
     code, out, err = run_cli(capsys, "render", path, "-q", "--out", tmp_path / "o.exr")
-    assert_clean_error(code, err, "UVs", "1e+09")
+    assert_clean_error(code, err, "UVs", "1e+150")

@@ -65,7 +65,8 @@ def to_texel_units(texture: Texture, uv, jacobian):
     -------
     center : ndarray (N, 2) float64
         ``(u W, v H)``, reduced into [0, W) x [0, H) under ``repeat`` and into
-        [0, 2W) x [0, 2H) under ``mirror`` so large offsets lose no precision later.
+        [0, 2W) x [0, 2H) under ``mirror`` so large offsets lose no precision later;
+        under ``extend``/``clip`` within a few footprint sizes of the texture.
     jac : ndarray (N, 2, 2) float64
         Jacobian in texel units per pixel, entries clamped to
         +-MAX_FOOTPRINT_PERIODS periods (NaN -> +max).
@@ -73,8 +74,9 @@ def to_texel_units(texture: Texture, uv, jacobian):
     Raises
     ------
     ValueError
-        On wrong shapes or non-finite centres; :class:`parasat.limits.LimitError`
-        (a ValueError) on centres beyond +-:data:`parasat.limits.MAX_UV_MAGNITUDE`.
+        On wrong shapes or non-finite centres. Any finite centre is accepted: under
+        ``extend`` and ``clip`` a footprint wholly outside the texture is moved in
+        (:func:`pull_in_far_centres`), which changes no result.
     """
     uv = np.asarray(uv, dtype=np.float64)
     jac = np.asarray(jacobian, dtype=np.float64)
@@ -85,7 +87,6 @@ def to_texel_units(texture: Texture, uv, jacobian):
     bad = ~np.isfinite(uv)
     if bad.any():
         raise ValueError(f"uv has {int(bad.any(axis=1).sum())} non-finite footprint centre(s); centres must be finite")
-    check_uv_range(uv, "footprint centres (uv)")
     jac = np.nan_to_num(jac, nan=MAX_FOOTPRINT_PERIODS, posinf=MAX_FOOTPRINT_PERIODS, neginf=-MAX_FOOTPRINT_PERIODS)
     jac = np.clip(jac, -MAX_FOOTPRINT_PERIODS, MAX_FOOTPRINT_PERIODS)
     if texture.wrap == "repeat":
@@ -95,7 +96,49 @@ def to_texel_units(texture: Texture, uv, jacobian):
     scale = np.array([texture.width, texture.height], dtype=np.float64)
     center = uv * scale
     jac = jac * scale[None, :, None]
+    if texture.wrap in ("extend", "clip"):
+        center = pull_in_far_centres(center, jac, scale)
     return center, jac
+
+
+def pull_in_far_centres(center, jac, size):
+    """Move footprints that lie wholly outside an extend/clip texture to a nearby spot
+    where they still lie wholly outside the same side(s), exactly preserving what every
+    filter returns (the edge texels under extend, 0 under clip) while keeping the
+    footprint's own extent resolvable in float64 (a centre at 1e15 UV has a spacing of
+    0.1 UV: a small footprint there would collapse to zero size).
+
+    Parameters
+    ----------
+    center : (N, 2) texel units; jac : (N, 2, 2) texel units per pixel; size : (W, H).
+
+    Returns
+    -------
+    ndarray (N, 2)
+        Per axis, a centre beyond ``[-m, size + m]`` (``m = 8 (|J_i0| + |J_i1|) + 8``
+        texels, beyond any filter's support, EWA's included) moved towards the texture
+        by a whole multiple of ``P = 2^(ceil(log2 max(W, H)) + 1)`` texels, ending
+        within P of that band and still outside it; P is a multiple of every pyramid
+        level's texel, so even EWA's sample weights are unchanged. Other centres are
+        returned as they are.
+    """
+    margin = 8.0 * np.abs(jac).sum(axis=2) + 8.0
+    lo, hi = -margin, size[None, :] + margin
+    period = 2.0 ** (np.ceil(np.log2(max(float(size.max()), 1.0))) + 1.0)
+    out = np.array(center, dtype=np.float64, copy=True)
+    right = out > hi
+    if right.any():
+        c, h = out[right], hi[right]
+        c = c - np.floor((c - h) / period) * period  # exact (Sterbenz): both terms of one magnitude
+        c = c + np.ceil(np.maximum(h - c, 0.0) / period) * period  # rounding may land inside: step back out
+        out[right] = c
+    left = out < lo
+    if left.any():
+        c, l_ = out[left], lo[left]
+        c = c + np.floor((l_ - c) / period) * period
+        c = c - np.ceil(np.maximum(c - l_, 0.0) / period) * period
+        out[left] = c
+    return out
 
 
 def is_magnified(jacobian_texels) -> np.ndarray:
