@@ -268,10 +268,7 @@ def _render_command(args) -> int:
             print(f"parasat: warning: {text}", file=sys.stderr)
     bar = _Progress(not args.quiet)
     try:
-        result = render(scene, args.method, subdivisions=plan.options["subdivisions"], k=plan.options["k"],
-                        tolerance=plan.options["tolerance"],
-                        jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
-                        tile_size=args.tile, progress=bar, plan=plan, max_pixels=args.max_pixels)
+        result = render(scene, args.method, jacobian=args.jacobian, tile_size=args.tile, progress=bar, plan=plan)
     except SceneError as exc:  # e.g. a result beyond float32: refused, never written
         raise _Usage(str(exc)) from exc
     finally:

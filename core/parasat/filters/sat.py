@@ -4,7 +4,7 @@ The pixel parallelogram ``c + J [s, t]``, s, t in [-1/2, 1/2] (texel units), is 
 by its axis-aligned bounding box with half-extents ``ex = (|J00| + |J01|) / 2`` and
 ``ey = (|J10| + |J11|) / 2``; the result is the exact average of the piecewise-constant
 texture over that box (fractional corners by bilinear interpolation of the SAT, any
-wrap mode, any size; see :mod:`parasat.sat_table`). It over-blurs thin diagonal
+wrap mode, any size; see :mod:`parasat.tables.sat`). It over-blurs thin diagonal
 footprints; :mod:`parasat.filters.msat` corrects that.
 
 Small boxes (at most ``DIRECT_SPAN`` = 8 texels wide and tall) whose table answer may
@@ -28,9 +28,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sat_table import sat_for
+from ..tables.sat import sat_for
+from ..wrap import fetch, floor_index
+from .options import check_options
 
 TABLES = ("sat",)
+OPTIONS = ()
 
 #: Footprints per internal chunk (measured: 8192 is ~2x faster than 65536).
 _CHUNK = 8192
@@ -103,8 +106,6 @@ def _axis_overlaps(c, e):
 
 def _direct_mean(texture, center, ex, ey):
     """Overlap-weighted texel average over small boxes (see :func:`box_mean`)."""
-    from .point import fetch, floor_index
-
     j0, wx = _axis_overlaps(center[:, 0], ex)
     i0, wy = _axis_overlaps(center[:, 1], ey)
     kx, ky = wx.shape[1], wy.shape[1]
@@ -129,14 +130,13 @@ def filter_texels(texture, center, jacobian, **options):
     jacobian : ndarray (N, 2, 2)
         Texel units per pixel.
     **options
-        None are used; unknown options raise.
+        None accepted (:class:`~parasat.filters.options.UnknownOptionError`).
 
     Returns
     -------
     ndarray (N, C) float64
     """
-    if options:
-        raise ValueError(f"sat filter takes no options, got {sorted(options)}")
+    check_options("sat", OPTIONS, options)
     center = np.asarray(center, dtype=np.float64)
     jac = np.asarray(jacobian, dtype=np.float64)
     sat = sat_for(texture)
@@ -151,8 +151,10 @@ def filter_texels(texture, center, jacobian, **options):
     return out
 
 
-def table_reads(jacobian, **options) -> np.ndarray:
+def table_reads(jacobian_texels, **options) -> np.ndarray:
     """SAT entries read per footprint: 16, or 64 for boxes thinner than a texel along
-    either axis (4 texel-aligned boxes; measured with the benchmark's same-reads hook)."""
-    ex, ey = box_half_extents(np.asarray(jacobian, dtype=np.float64))
+    either axis (4 texel-aligned boxes; measured with the benchmark's same-reads hook);
+    float64 (N,)."""
+    check_options("sat", OPTIONS, options)
+    ex, ey = box_half_extents(np.asarray(jacobian_texels, dtype=np.float64))
     return np.where((2 * ex < 1.0) | (2 * ey < 1.0), 64.0, 16.0)
