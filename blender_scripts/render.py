@@ -48,40 +48,35 @@ def parse_args(argv):
     parser.add_argument("--frame", type=int, help="scene frame to render (default: the current frame)")
     parser.add_argument("--jacobian", choices=("analytic", "central", "quad"), help="screen-to-texture Jacobian")
     args = parser.parse_args(argv)
-    if args.sub is not None and min(args.sub) < 1:
-        parser.error(f"--sub I J must be >= 1, got {args.sub[0]} {args.sub[1]}")
-    if args.k is not None and not 0.0 <= args.k <= 1.0:
-        parser.error(f"--k must be in [0, 1], got {args.k}")
     if args.res is not None and min(args.res) < 1:
         parser.error(f"--res W H must be >= 1, got {args.res[0]} {args.res[1]}")
-    if args.sub is not None and args.filter not in (None, "msat"):
-        parser.error("--sub only applies to --filter msat")
-    return args
+    return args  # --sub/--k are checked by the filter's own declaration: check_request
 
 
 OUT_FORMATS = {".exr": "EXR", ".png": "PNG"}
 
 
 def check_request(settings, args):
-    """Refuse options that would not be honoured exactly (exit 2), with the core's limits.
+    """Refuse options that would not be honoured exactly (exit 2), with the core's checks.
 
-    ``--sub``/``--k`` only apply to msat (the filter from ``--filter`` or the scene's
-    setting); ``--sub`` must be within the core's msat range; ``--res`` sides within the
-    core's largest dimension (the pixel-count and memory limit is the operator's, the
-    same core check as for the panel).
+    ``--sub``/``--k`` go through the filter's own option declaration
+    (:func:`parasat.filters.validate_options`) for the filter from ``--filter`` or the
+    scene's setting: refused if that filter does not take them or a value is out of
+    its range. ``--res`` sides must be within the core's largest dimension (the
+    pixel-count and memory limit is the operator's, the same core check as for the panel).
     """
-    from parasat.filters import msat
+    from parasat.filters import OptionError, validate_options
     from parasat.limits import MAX_RENDER_DIMENSION, LimitError, check_int
 
     method = args.filter if args.filter is not None else settings.method
-    for option, given in (("--sub", args.sub), ("--k", args.k)):
-        if given is not None and method != "msat":
-            raise _common.OptionError(f"{option} applies only to --filter msat, not {method!r} (it would be "
-                                      f"ignored); drop it or choose --filter msat")
+    given = {"subdivisions": tuple(args.sub) if args.sub is not None else None, "k": args.k}
+    flags = {"subdivisions": "--sub", "k": "--k"}
     try:
-        if args.sub is not None:
-            for name, value in zip(("I", "J"), args.sub):
-                check_int(f"--sub {name}", value, 1, msat.MAX_SUBDIVISIONS)
+        validate_options(method, given)
+    except OptionError as exc:
+        named = [flag for name, flag in flags.items() if given[name] is not None and name in str(exc)]
+        raise _common.OptionError(f"{'/'.join(named) or '--sub/--k'}: {exc}") from None
+    try:
         if args.res is not None:
             for name, value in zip(("W", "H"), args.res):
                 check_int(f"--res {name}", value, 1, MAX_RENDER_DIMENSION)

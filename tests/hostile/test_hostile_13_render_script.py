@@ -26,8 +26,8 @@ def blend(tmp_path_factory):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--sub", "300", "1"], "--sub I must be an integer in [1, 256], got 300"),
-    (["--filter", "exact", "--k", "0.5"], "--k applies only to --filter msat, not 'exact'"),
+    (["--sub", "300", "1"], "--sub: msat: subdivisions must be two integers in [1, 256]"),
+    (["--filter", "exact", "--k", "0.5"], "--k: option k=0.5 applies only to filter method(s) msat, not 'exact'"),
 ])
 def test_cause13_options_not_honoured_are_refused(blend, tmp_path, args, message):
     proc = run_blender("-P", script("render.py"), "--", "--out", tmp_path / "o.exr", *args, blend=blend)
@@ -42,9 +42,11 @@ class FakeSettings:
 
 
 @pytest.mark.parametrize("argv, method, message", [
-    (["--sub", "1000000000", "1"], "msat", "--sub I must be an integer in [1, 256]"),
-    (["--sub", "4", "257"], "msat", "--sub J must be an integer in [1, 256], got 257"),
-    (["--k", "0.5"], "ewa", "--k applies only to --filter msat, not 'ewa'"),  # the scene's own filter
+    (["--sub", "1000000000", "1"], "msat", "subdivisions must be two integers in [1, 256]"),
+    (["--sub", "4", "257"], "msat", "got (4, 257)"),
+    (["--k", "1.5"], "msat", "--k: msat: k must be"),
+    (["--k", "0.5"], "ewa", "--k: option k=0.5 applies only to filter method(s) msat, not 'ewa'"),  # scene's filter
+    (["--filter", "sat", "--sub", "4", "4"], "msat", "--sub: option subdivisions=(4, 4) applies only to"),
     (["--res", "99999999999999999999", "1"], "msat", "--res W must be an integer in [1, 65536]"),
 ])
 def test_cause13_request_checks_without_blender(argv, method, message):
