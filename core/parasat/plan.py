@@ -36,7 +36,9 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from . import filters as filt
+from .errors import SceneError
 from .geometry import Geometry, prepare_geometry
+from .limits import MAX_TILE_SIZE, check_int, check_render_size
 from .samples import MAX_FOOTPRINT_UV
 from .scene import Scene
 
@@ -198,20 +200,26 @@ def _plain(obj):
 
 #: The render (not filter) options of :func:`make_plan` and their defaults.
 RENDER_OPTIONS = {"jacobian": "analytic", "central_step": 0.5, "magnification": None, "tile_size": 64,
-                  "max_footprint": MAX_FOOTPRINT_UV}
+                  "max_footprint": MAX_FOOTPRINT_UV, "max_pixels": None}
 
 
-def _check_render_options(jacobian, central_step, magnification, tile_size, max_footprint) -> None:
+def _check_render_options(scene, jacobian, central_step, magnification, tile_size, max_footprint,
+                          max_pixels) -> int:
+    """Check the render options and the render size (before anything is allocated);
+    returns the tile size as an int."""
     if jacobian not in JACOBIAN_MODES:
         raise ValueError(f"jacobian must be one of {JACOBIAN_MODES}, got {jacobian!r}")
     if magnification is not None and magnification not in MAGNIFICATION_MODES:
         raise ValueError(f"magnification must be None or one of {MAGNIFICATION_MODES}, got {magnification!r}")
     if not (np.isfinite(central_step) and central_step > 0):
         raise ValueError(f"central_step must be a positive number of pixels, got {central_step!r}")
-    if int(tile_size) != tile_size or tile_size < 1:
-        raise ValueError(f"tile_size must be an integer >= 1, got {tile_size!r}")
+    tile_size = check_int("tile_size", tile_size, 1, MAX_TILE_SIZE)
     if not (np.isfinite(max_footprint) and max_footprint > 0):
         raise ValueError(f"max_footprint must be positive, got {max_footprint!r}")
+    if scene is None or not hasattr(scene, "camera"):
+        raise SceneError("render needs a parasat.scene.Scene with a camera")
+    check_render_size(scene.camera.resolution_x, scene.camera.resolution_y, max_pixels)
+    return tile_size
 
 
 def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
@@ -228,7 +236,10 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
         {None, "filter", "bilinear"} (None: per material from its interpolation,
         Closest -> "filter", Linear -> "bilinear"; otherwise forced for every
         material), ``tile_size`` (tile side in pixels), ``max_footprint``
-        (Jacobian clamp, UV units per pixel). Every other option is a filter
+        (Jacobian clamp, UV units per pixel), ``max_pixels`` (render size limit in
+        pixels, None: :data:`parasat.limits.MAX_RENDER_PIXELS`; checked with the
+        memory estimate before anything is allocated,
+        :func:`parasat.limits.check_render_size`). Every other option is a filter
         option of *method*, checked by :func:`parasat.filters.validate_options`
         (e.g. msat's ``subdivisions`` (I, J), ``k``, ``tolerance``; EWA's
         ``max_anisotropy``, ``alpha``; exact's ``max_rows``); None means the
@@ -251,7 +262,7 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
     if method not in filt.METHODS:
         raise ValueError(f"unknown filter method {method!r}; expected one of {', '.join(filt.METHODS)}")
     render_opts = {name: options.pop(name, default) for name, default in RENDER_OPTIONS.items()}
-    _check_render_options(**render_opts)
+    render_opts["tile_size"] = _check_render_options(scene, **render_opts)
     filter_options = filt.validate_options(method, options) if method_available(method) else dict(options)
     jacobian, central_step, magnification = (render_opts[k] for k in ("jacobian", "central_step", "magnification"))
     tile_size, max_footprint = render_opts["tile_size"], render_opts["max_footprint"]
