@@ -11,6 +11,7 @@ v = 0, UVs are Blender's (origin bottom-left).
 """
 from __future__ import annotations
 
+import contextlib
 import os
 from dataclasses import dataclass, field
 from typing import List, Optional
@@ -67,6 +68,15 @@ class SurfaceInfo:
     image_node: Optional[object] = None
     emission_strength: float = 1.0
     uv_map: Optional[str] = None  # None: the mesh's active-render UV map
+    #: Opacity factor of the surface (Mix Shader with a Transparent BSDF and a constant Fac,
+    #: Principled BSDF Alpha); multiplies the texture's alpha when ``alpha_node`` is set.
+    alpha: float = 1.0
+    #: Image Texture node whose Alpha output is the surface's opacity (Mix Shader Fac or
+    #: Principled Alpha), or None.
+    alpha_node: Optional[object] = None
+    #: Input sockets whose links parasat reads (``as_pointer()`` values); any other linked
+    #: input upstream of the Material Output is reported as not evaluated.
+    read_sockets: set = field(default_factory=set)
 
 
 # ----------------------------------------------------------------- helpers
@@ -162,11 +172,13 @@ def _color_source(socket, material_name, warnings, what):
     return None
 
 
-def _uv_map_of(image_node, material_name, warnings):
+def _uv_map_of(image_node, material_name, warnings, read=None):
     """UV map name the Image Texture node reads (None: active-render map)."""
     vec = image_node.inputs.get("Vector")
     if vec is None:
         return None
+    if read is not None:
+        read.add(vec.as_pointer())
     node, out = _upstream(vec)
     if node is None:
         return None
@@ -179,13 +191,62 @@ def _uv_map_of(image_node, material_name, warnings):
     return None
 
 
+def _opacity_of(shader, name, warnings, read):
+    """Resolve a Mix Shader with a Transparent BSDF: ``(shader node, opacity)``.
+
+    *opacity* is ``("constant", value)`` or ``("alpha", image node)`` (the node's Alpha
+    output is the opacity). A Mix Shader whose Fac is the Alpha output and whose first
+    input is the Transparent BSDF (the usual cut-out) gives ``("alpha", node)``; with the
+    Transparent BSDF second the opacity would be 1 - alpha, which is reported and read as
+    opaque. Other Mix Shaders are returned unchanged (the caller reports them).
+    """
+    if shader is None or shader.type != "MIX_SHADER":
+        return shader, ("constant", 1.0)
+    fac, first, second = shader.inputs[0], shader.inputs[1], shader.inputs[2]
+    a, _ = _upstream(first)
+    b, _ = _upstream(second)
+    transparent_first = a is not None and a.type == "BSDF_TRANSPARENT"
+    transparent_second = b is not None and b.type == "BSDF_TRANSPARENT"
+    if transparent_first == transparent_second:
+        return shader, ("constant", 1.0)
+    transparent, surface = (a, b) if transparent_first else (b, a)
+    read.update({fac.as_pointer(), first.as_pointer(), second.as_pointer()})
+    tcol = transparent.inputs.get("Color")
+    if tcol is not None:
+        read.add(tcol.as_pointer())
+        if tcol.is_linked or min(tuple(tcol.default_value)[:3]) < 1.0:
+            warnings.append(f"material {name!r}: the Transparent BSDF {transparent.name!r} is tinted or "
+                            f"driven by a link; parasat renders it as clear (white) transparency")
+    if surface is None:
+        warnings.append(f"material {name!r}: Mix Shader {shader.name!r} mixes a Transparent BSDF with "
+                        f"nothing; rendering it as fully transparent")
+        return None, ("constant", 0.0)
+    src, out = _upstream(fac)
+    if src is None:
+        value = float(fac.default_value)
+        return surface, ("constant", value if transparent_first else 1.0 - value)
+    if src.type == "TEX_IMAGE" and out.name == "Alpha" and transparent_first:
+        return surface, ("alpha", src)
+    warnings.append(f"material {name!r}: the Fac of Mix Shader {shader.name!r} comes from "
+                    f"{'the Alpha of' if out.name == 'Alpha' else 'a'} {src.bl_label!r} node "
+                    f"({src.name!r}, output {out.name!r}) in a way parasat does not evaluate (it reads Fac = "
+                    f"an Image Texture's Alpha with the Transparent BSDF in the first shader input, or a "
+                    f"constant Fac); rendering the surface opaque")
+    return surface, ("constant", 1.0)
+
+
 def surface_of(material, warnings) -> SurfaceInfo:
-    """Read what the core needs from a material (shading, colour, image node, UV map).
+    """Read what the core needs from a material (shading, colour, image node, UV map, opacity).
 
     EMISSION when the surface shader is an Emission node, or a Principled BSDF whose
     base colour is black and unlinked while its emission strength is positive; DIFFUSE
     otherwise (Principled and Diffuse BSDF). The image is the Image Texture node
     feeding the shading colour (Emission Color, Base Color, Color).
+
+    Opacity as Cycles reads it (Cycles ignores the material's EEVEE blend settings): a
+    Mix Shader of a Transparent BSDF (first input) and the surface shader, with Fac a
+    constant or an Image Texture's Alpha output; the Principled BSDF's Alpha socket (a
+    constant or an Image Texture's Alpha). A Transparent BSDF alone is fully transparent.
     """
     if material is None:
         return SurfaceInfo()
@@ -197,23 +258,43 @@ def surface_of(material, warnings) -> SurfaceInfo:
     if out_node is None:
         warnings.append(f"material {name!r} has no active Material Output node; using its viewport colour")
         return fallback
+    read = {out_node.inputs["Surface"].as_pointer()}
+    fallback.read_sockets = read
     shader, _ = _upstream(out_node.inputs["Surface"])
     if shader is None:
         warnings.append(f"material {name!r}: nothing is connected to the Material Output's Surface; "
                         f"using its viewport colour")
         return fallback
+    if shader.type == "BSDF_TRANSPARENT":
+        read.update(s.as_pointer() for s in shader.inputs)
+        return SurfaceInfo(shading="EMISSION", base_color=(0.0, 0.0, 0.0, 1.0), alpha=0.0, read_sockets=read)
+    shader, opacity = _opacity_of(shader, name, warnings, read)
+    if shader is None:
+        return SurfaceInfo(shading="EMISSION", base_color=(0.0, 0.0, 0.0, 1.0), alpha=0.0, read_sockets=read)
 
     def from_socket(sock, shading, strength, what):
+        read.add(sock.as_pointer())
         node = _color_source(sock, name, warnings, what)
         color = (1.0, 1.0, 1.0, 1.0) if node is not None else tuple(sock.default_value)
-        info = SurfaceInfo(shading=shading, base_color=color, image_node=node, emission_strength=strength)
+        info = SurfaceInfo(shading=shading, base_color=color, image_node=node, emission_strength=strength,
+                           read_sockets=read)
         if node is not None:
-            info.uv_map = _uv_map_of(node, name, warnings)
+            info.uv_map = _uv_map_of(node, name, warnings, read)
+        kind, value = opacity
+        if kind == "constant":
+            info.alpha = float(value)
+        elif node is not None and value == node:
+            info.alpha_node = node
+        else:
+            warnings.append(f"material {name!r}: the opacity comes from the Alpha of Image Texture node "
+                            f"{value.name!r}, which is not the node giving the colour; parasat reads the alpha "
+                            f"of the colour's own image only, so the surface renders opaque")
         return info
 
     def strength_of(sock):
         if sock is None:
             return 1.0
+        read.add(sock.as_pointer())
         if sock.is_linked:
             warnings.append(f"material {name!r}: the emission strength is driven by a node link, which parasat "
                             f"does not evaluate; using its value {sock.default_value:g}")
@@ -230,31 +311,197 @@ def surface_of(material, warnings) -> SurfaceInfo:
         base_black = not base.is_linked and max(tuple(base.default_value)[:3]) <= 0.0
         emits = (emission is not None and strength > 0.0
                  and (emission.is_linked or max(tuple(emission.default_value)[:3]) > 0.0))
+        alpha_sock = _input(shader, "Alpha")
+        if alpha_sock is not None:
+            read.add(alpha_sock.as_pointer())
+            src, out = _upstream(alpha_sock)
+            if src is None:
+                opacity = ("constant", opacity[1] * float(alpha_sock.default_value)) if opacity[0] == "constant" \
+                    else opacity
+            elif src.type == "TEX_IMAGE" and out.name == "Alpha" and opacity == ("constant", 1.0):
+                opacity = ("alpha", src)
+            else:
+                warnings.append(f"material {name!r}: the Principled BSDF's Alpha comes from a {src.bl_label!r} "
+                                f"node ({src.name!r}, output {out.name!r}), which parasat does not evaluate; "
+                                f"rendering the surface opaque")
         if emits and base_black:
+            if emission is not None and not emission.is_linked:
+                read.add(base.as_pointer())
             return from_socket(emission, "EMISSION", strength_of(strength_sock), "the Emission Color")
         if emits:
             warnings.append(f"material {name!r}: the Principled BSDF both reflects and emits; parasat renders "
                             f"its diffuse part only (make the Base Color black for an emission-only surface)")
+        if strength_sock is not None:
+            read.add(strength_sock.as_pointer())
+        if emission is not None and not emission.is_linked:
+            read.add(emission.as_pointer())
         return from_socket(base, "DIFFUSE", 1.0, "the Base Color")
     if shader.type == "BSDF_DIFFUSE":
         return from_socket(shader.inputs["Color"], "DIFFUSE", 1.0, "the Diffuse colour")
-    warnings.append(f"material {name!r}: surface shader {shader.bl_label!r} is not supported (Emission, "
-                    f"Principled BSDF and Diffuse BSDF are); shading it diffuse with its viewport colour")
+    warnings.append(f"material {name!r}: surface shader {shader.bl_label!r} ({shader.name!r}) is not supported "
+                    f"(Emission, Principled BSDF, Diffuse BSDF, and a Mix Shader of one of them with a Transparent "
+                    f"BSDF are); shading it diffuse with its viewport colour")
+    fallback.read_sockets = read | {s.as_pointer() for s in shader.inputs}
     return fallback
 
 
-def texture_from_image_node(node, material_name):
+#: Inputs whose links never change what parasat renders (they are not sockets a shader reads).
+_IGNORED_INPUTS = {"Weight"}
+
+#: Nodes whose read inputs :func:`unread_inputs` follows further upstream (other nodes were
+#: already reported where they are used).
+_READ_NODES = {"OUTPUT_MATERIAL", "MIX_SHADER", "BSDF_TRANSPARENT", "EMISSION", "BSDF_PRINCIPLED", "BSDF_DIFFUSE",
+               "TEX_IMAGE", "UVMAP", "TEX_COORD"}
+
+
+def unread_inputs(material, read_sockets, warnings) -> None:
+    """Report every linked input upstream of the Material Output that parasat does not read.
+
+    Walks the node tree from the active Material Output (Surface, Volume, Displacement
+    and any further input) and, for each linked input socket that is not in
+    *read_sockets* (``as_pointer()`` values of the sockets :func:`surface_of` read),
+    appends a warning naming the node and input and the node feeding it (a Normal Map
+    into the Principled Normal, a Noise Texture into Roughness, a Volume shader ...).
+    """
+    if material is None or not material.use_nodes or material.node_tree is None:
+        return
+    out_node = material.node_tree.get_output_node("CYCLES")
+    if out_node is None:
+        return
+    seen, stack = set(), [out_node]
+    while stack:
+        node = stack.pop()
+        if node.as_pointer() in seen:
+            continue
+        seen.add(node.as_pointer())
+        for sock in node.inputs:
+            if not sock.is_linked or not getattr(sock, "enabled", True) or sock.name in _IGNORED_INPUTS:
+                continue
+            src, out = _upstream(sock)
+            if src is None:
+                continue
+            if sock.as_pointer() in read_sockets:
+                if src.type in _READ_NODES:
+                    stack.append(src)
+                continue
+            if node.type == "OUTPUT_MATERIAL":
+                what = f"the Material Output's {sock.name}"
+            else:
+                what = f"input {sock.name!r} of {node.bl_label!r} node {node.name!r}"
+            warnings.append(f"material {material.name!r}: {what} comes from {src.bl_label!r} node {src.name!r} "
+                            f"(output {out.name!r}), which parasat does not simulate; it is ignored")
+
+
+#: Colour spaces Cycles treats as data: no alpha association, no colour conversion.
+_DATA_SPACES = {"Non-Color", "Raw", "Generic Data"}
+
+
+def _tile_path(path, number):
+    """*path* with Blender's UDIM tokens (``<UDIM>``, ``<UVTILE>``) replaced for tile *number*."""
+    u, v = (number - 1001) % 10, (number - 1001) // 10
+    return path.replace("<UDIM>", f"{number:04d}").replace("<UVTILE>", f"u{u + 1}_v{v + 1}")
+
+
+def _read_pixels(image, label, material_name):
+    """``image.pixels`` as float32 (H, W, C), row 0 bottom. Raises ExtractionError if empty."""
+    width, height = image.size[:]  # reading the size loads the image
+    if width == 0 or height == 0 or not image.has_data:
+        return None
+    n = width * height
+    flat = np.empty(len(image.pixels), dtype=np.float32)
+    if flat.size == 0 or flat.size % n:
+        raise ExtractionError(f"{label} (material {material_name!r}) has no readable pixels")
+    image.pixels.foreach_get(flat)
+    return flat.reshape(height, width, flat.size // n)
+
+
+def _texels_as_cycles(raw, image, alpha_as_opacity, linear_interpolation, label, warnings):
+    """Texels of one image as Cycles looks them up -> (texture kwargs, texture_alpha use).
+
+    Cycles stores 8-bit images with their alpha associated, by its integer rule
+    ``c * a // 255`` on the encoded bytes, unless the colour space is data or the alpha
+    mode is Channel Packed (None drops the alpha); float images come premultiplied from
+    Blender. A lookup interpolates the stored values, divides by alpha when the node's
+    Alpha output is used, then decodes sRGB. Colour-only wiring therefore shows the
+    associated colour (``ASSOCIATED``); Alpha used as opacity gives straight colour x
+    alpha (``TRANSPARENCY``, filtered premultiplied).
+    """
+    space = image.colorspace_settings.name
+    h, w, channels = raw.shape
+    if channels == 1:
+        rgb, alpha = np.repeat(raw, 3, axis=2), None
+    elif channels == 2:
+        rgb, alpha = np.repeat(raw[:, :, :1], 3, axis=2), raw[:, :, 1:2]
+    else:
+        rgb, alpha = raw[:, :, :3], (raw[:, :, 3:4] if channels >= 4 else None)
+    if alpha is not None and (image.alpha_mode == "NONE" or float(alpha.min()) >= 1.0):
+        alpha = None  # alpha ignored, or opaque everywhere: nothing to associate
+    data = space in _DATA_SPACES
+    associate = alpha is not None and not data and image.alpha_mode != "CHANNEL_PACKED"
+    srgb = not image.is_float and not data and space not in _LINEAR_SPACES
+    if srgb and space != "sRGB":
+        warnings.append(f"{label}: colour space {space!r} is not supported for 8-bit images; decoding it as sRGB")
+    use = "TRANSPARENCY" if (alpha_as_opacity and alpha is not None) else ("ASSOCIATED" if associate
+                                                                           else "STRAIGHT")
+    out = {"alpha_mode": "STRAIGHT", "srgb_encoded": None, "srgb_encoded_alpha_mode": "STRAIGHT"}
+    if image.is_float:
+        # Blender's float buffers are associated already (Channel Packed ones are not)
+        colour = rgb.astype(np.float64)
+        if use == "TRANSPARENCY":
+            out["pixels"] = np.concatenate([colour, alpha.astype(np.float64)], axis=2)
+            out["alpha_mode"] = "PREMULTIPLIED" if associate else "STRAIGHT"
+        else:
+            out["pixels"] = colour
+        return out, use
+    # 8-bit: the bytes Cycles stores
+    e = np.rint(rgb.astype(np.float64) * 255.0).astype(np.int64)
+    if alpha is not None:
+        ea = np.rint(alpha.astype(np.float64) * 255.0).astype(np.int64)
+        if associate:
+            e = (e * ea) // 255
+    decode = srgb_to_linear if srgb else (lambda v: np.asarray(v, dtype=np.float64))
+    if use == "TRANSPARENCY":
+        a = ea / 255.0
+        v = e / 255.0
+        if associate:  # per texel: unassociate (Cycles skips alpha 0 and 1), decode, x alpha
+            partial = (a > 0.0) & (a < 1.0)
+            v = np.where(partial, v / np.where(partial, a, 1.0), v)
+        out["pixels"] = np.concatenate([decode(v) * a, a], axis=2)
+        out["alpha_mode"] = "PREMULTIPLIED"
+        stored = np.concatenate([e, ea], axis=2)
+        out["srgb_encoded_alpha_mode"] = "PREMULTIPLIED" if associate else "STRAIGHT"
+    else:
+        out["pixels"] = decode(e / 255.0)
+        stored = e
+    if srgb and linear_interpolation:
+        out["srgb_encoded"] = stored.astype(np.uint8)
+    return out, use
+
+
+def texture_from_image_node(node, material_name, alpha_as_opacity=False):
     """Core :class:`parasat.scene.ImageTexture` from a Blender Image Texture node.
 
-    Pixels are linear: 8-bit sRGB images are decoded, Non-Color/linear 8-bit data
-    are left alone, float images are already linear in Blender. RGB only (the
-    image's alpha does not reach the surface colour). The node's extension
-    (REPEAT/EXTEND/CLIP/MIRROR) becomes the wrap mode.
+    Texels are what Cycles looks up, in linear light: 8-bit sRGB images decoded,
+    Non-Color/linear data left alone, float images as Blender holds them; the alpha
+    rules of :func:`_texels_as_cycles`. For 8-bit sRGB images with Linear (or Cubic,
+    Smart) interpolation the encoded bytes go along (``srgb_encoded``) so magnified
+    pixels interpolate encoded values and decode after, as Cycles does. UDIM (tiled)
+    images give one texture per tile (``udim_tiles``), read from the tile files. The
+    node's extension (REPEAT/EXTEND/CLIP/MIRROR) becomes the wrap mode.
+
+    Parameters
+    ----------
+    node : bpy.types.ShaderNodeTexImage
+    material_name : str
+    alpha_as_opacity : bool
+        The node's Alpha output is the surface's opacity (Mix Shader Fac with a
+        Transparent BSDF, or the Principled Alpha).
 
     Returns
     -------
-    (ImageTexture or None, list of str)
-        None (and a warning) when the node has no image.
+    (ImageTexture or None, str, list of str)
+        The texture (None and a warning when the node has no image), the material's
+        ``texture_alpha`` use, the warnings.
 
     Raises
     ------
@@ -270,42 +517,11 @@ def texture_from_image_node(node, material_name):
     if image is None:
         warnings.append(f"material {material_name!r}: the Image Texture node {node.name!r} has no image; "
                         f"rendering the base colour")
-        return None, warnings
+        return None, "STRAIGHT", warnings
     label = f"image {image.name!r}"
-    if image.source in ("TILED", "MOVIE", "SEQUENCE"):
+    if image.source in ("MOVIE", "SEQUENCE"):
         raise ExtractionError(f"{label} (material {material_name!r}) is a {image.source.lower()} image; parasat "
-                              f"renders single still images only")
-    path = ""
-    if image.source == "FILE" and image.packed_file is None:
-        path = bpy.path.abspath(image.filepath, library=image.library)
-        if not os.path.isfile(path):
-            raise ExtractionError(f"{label} (material {material_name!r}): file {path!r} is missing")
-    width, height = image.size[:]  # reading the size loads the image
-    if width == 0 or height == 0 or not image.has_data:
-        raise ExtractionError(f"{label} (material {material_name!r}) could not be loaded"
-                              + (f" from {path!r} (unreadable or unsupported file)" if path else
-                                 " (it has no pixels: zero size)"))
-    n = width * height
-    flat = np.empty(len(image.pixels), dtype=np.float32)
-    if flat.size == 0 or flat.size % n:
-        raise ExtractionError(f"{label} (material {material_name!r}) has no readable pixels")
-    image.pixels.foreach_get(flat)
-    channels = flat.size // n
-    pixels = flat.reshape(height, width, channels).astype(np.float64)
-    if channels == 1:
-        pixels = np.repeat(pixels, 3, axis=2)
-    elif channels == 2:
-        pixels = np.repeat(pixels[:, :, :1], 3, axis=2)
-    else:
-        pixels = pixels[:, :, :3]
-    space = image.colorspace_settings.name
-    if not image.is_float:
-        if space == "sRGB":
-            pixels = srgb_to_linear(pixels)
-        elif space not in _LINEAR_SPACES:
-            warnings.append(f"{label}: colour space {space!r} is not supported for 8-bit images; decoding it "
-                            f"as sRGB")
-            pixels = srgb_to_linear(pixels)
+                              f"renders still and UDIM tiled images only")
     interpolation = _INTERPOLATION_MAP.get(node.interpolation, "Linear")
     if node.interpolation not in ("Closest", "Linear"):
         warnings.append(f"{label}: interpolation {node.interpolation!r} is rendered as 'Linear'")
@@ -314,9 +530,74 @@ def texture_from_image_node(node, material_name):
     wrap = node.extension.lower()
     if wrap not in core.WRAP_MODES:
         raise ExtractionError(f"{label}: extension {node.extension!r} is not supported")
-    texture = Texture(pixels, wrap=wrap, name=image.name)
+    linear = interpolation == "Linear"
+
+    def make(raw, name, source):
+        kwargs, use = _texels_as_cycles(raw, image, alpha_as_opacity, linear, label, warnings)
+        pixels = kwargs.pop("pixels")
+        enc = kwargs.pop("srgb_encoded")
+        return ImageTexture(texture=Texture(pixels, wrap=wrap, name=name), interpolation=interpolation,
+                            colorspace=image.colorspace_settings.name, source=source,
+                            srgb_encoded=None if enc is None else Texture(enc, wrap=wrap, name=name),
+                            **kwargs), use
+
+    if image.source == "TILED":
+        return _udim_texture(image, label, material_name, make) + (warnings,)
+    path = ""
+    if image.source == "FILE" and image.packed_file is None:
+        path = bpy.path.abspath(image.filepath, library=image.library)
+        if not os.path.isfile(path):
+            raise ExtractionError(f"{label} (material {material_name!r}): file {path!r} is missing")
+    raw = _read_pixels(image, label, material_name)
+    if raw is None:
+        raise ExtractionError(f"{label} (material {material_name!r}) could not be loaded"
+                              + (f" from {path!r} (unreadable or unsupported file)" if path else
+                                 " (it has no pixels: zero size)"))
     source = path or image.filepath or f"<{image.source.lower()} image {image.name}>"
-    return ImageTexture(texture=texture, interpolation=interpolation, colorspace=space, source=source), warnings
+    tex, use = make(raw, image.name, source)
+    return tex, use, warnings
+
+
+def _udim_texture(image, label, material_name, make):
+    """(ImageTexture with ``udim_tiles``, use) of a tiled image, one texture per tile file."""
+    if image.packed_file is not None or len(getattr(image, "packed_files", [])) > 0:
+        raise ExtractionError(f"{label} (material {material_name!r}) is a packed UDIM image; parasat reads UDIM "
+                              f"tiles from their files: unpack it (File > External Data > Unpack Resources)")
+    pattern = bpy.path.abspath(image.filepath, library=image.library)
+    if not pattern or ("<UDIM>" not in pattern and "<UVTILE>" not in pattern):
+        raise ExtractionError(f"{label} (material {material_name!r}) is a UDIM image without tile files "
+                              f"(file path {image.filepath!r} has no <UDIM> token); save its tiles "
+                              f"(Image > Save) first")
+    tiles, use = {}, "STRAIGHT"
+    for tile in image.tiles:
+        path = _tile_path(pattern, tile.number)
+        if not os.path.isfile(path):
+            raise ExtractionError(f"{label} (material {material_name!r}): UDIM tile {tile.number} file {path!r} "
+                                  f"is missing")
+        tmp = bpy.data.images.load(path, check_existing=False)
+        try:
+            tmp.colorspace_settings.name = image.colorspace_settings.name
+            tmp.alpha_mode = image.alpha_mode
+            raw = _read_pixels(tmp, f"{label} tile {tile.number}", material_name)
+            if raw is None:
+                raise ExtractionError(f"{label} (material {material_name!r}): UDIM tile {tile.number} could not "
+                                      f"be loaded from {path!r}")
+            if tmp.is_float != image.is_float:
+                raise ExtractionError(f"{label} (material {material_name!r}): UDIM tile {tile.number} is "
+                                      f"{'float' if tmp.is_float else '8-bit'} unlike the image; parasat needs "
+                                      f"all tiles of one kind")
+            tiles[int(tile.number)], use = make(raw, f"{image.name}.{tile.number}", path)
+        finally:
+            bpy.data.images.remove(tmp)
+    if not tiles:
+        raise ExtractionError(f"{label} (material {material_name!r}) is a UDIM image with no tiles")
+    first = tiles[min(tiles)]
+    from parasat.scene import ImageTexture
+
+    top = ImageTexture(texture=first.texture, interpolation=first.interpolation, colorspace=first.colorspace,
+                       source=pattern, alpha_mode=first.alpha_mode, srgb_encoded=first.srgb_encoded,
+                       srgb_encoded_alpha_mode=first.srgb_encoded_alpha_mode, udim_tiles=tiles)
+    return top, use
 
 
 def camera_from_object(cam_obj, width: int, height: int, scene):
@@ -359,29 +640,114 @@ def _uv_layer(mesh, name, object_name):
     return layer
 
 
-def mesh_from_object(obj, depsgraph, uv_names):
-    """Core :class:`parasat.scene.Mesh` from a mesh object, modifiers applied.
+def _render_settings(obj):
+    """(holder, attribute, render value) for every modifier setting whose render value differs."""
+    changes = []
+    for mod in obj.modifiers:
+        if mod.show_viewport != mod.show_render:
+            changes.append((mod, "show_viewport", mod.show_render))
+        if mod.type in ("SUBSURF", "MULTIRES") and mod.levels != mod.render_levels:
+            changes.append((mod, "levels", mod.render_levels))
+    return changes
+
+
+@contextlib.contextmanager
+def render_evaluated_mesh(context, obj):
+    """The mesh of *obj* as Cycles renders it: modifiers at their render settings.
+
+    Blender's Python depsgraph evaluates modifiers at their viewport settings; Cycles
+    uses the render ones. For the duration of the ``with`` block every modifier of
+    *obj* shows as it does in renders (``show_viewport`` takes ``show_render``;
+    Subdivision Surface and Multires ``levels`` take ``render_levels``), the object is
+    evaluated, and on exit the temporary mesh is freed and the user's settings are put
+    back exactly (also after an exception). Nothing is saved or left tagged.
+
+    This is the add-on's one way to get the render-evaluated mesh (the operator, the
+    headless scripts and the export use it; call it once per frame for animations).
+
+    Parameters
+    ----------
+    context : bpy.types.Context
+    obj : bpy.types.Object, a mesh object (the original, not an evaluated copy).
+
+    Yields
+    ------
+    (bpy.types.Object, bpy.types.Mesh)
+        The evaluated object (``matrix_world``, ``material_slots``) and its mesh
+        (``to_mesh()`` result, valid inside the block only).
+    """
+    changes = _render_settings(obj)
+    saved = [(holder, attr, getattr(holder, attr)) for holder, attr, _ in changes]
+    try:
+        for holder, attr, value in changes:
+            setattr(holder, attr, value)
+        # Scripts may edit data without tagging it (e.g. uv_layers.remove): re-evaluate the object.
+        obj.update_tag(refresh={"OBJECT", "DATA"})
+        depsgraph = context.evaluated_depsgraph_get()
+        ob_eval = obj.evaluated_get(depsgraph)
+        me = ob_eval.to_mesh()
+        try:
+            yield ob_eval, me
+        finally:
+            ob_eval.to_mesh_clear()
+    finally:
+        for holder, attr, value in reversed(saved):
+            if getattr(holder, attr) != value:
+                setattr(holder, attr, value)
+        if saved:
+            obj.update_tag(refresh={"OBJECT", "DATA"})
+
+
+def corner_normals(me) -> Optional[np.ndarray]:
+    """Per-loop shading normals (L, 3) float64 in object space, or None when every face is flat.
+
+    Blender 4.1+ has ``Mesh.corner_normals`` (smooth/flat faces, sharp edges, Smooth by
+    Angle, custom normals all resolved); 3.x computes split normals with
+    ``calc_normals_split()`` (honouring Shade Smooth, Auto Smooth's angle and custom
+    split normals) into ``loops[].normal``.
+    """
+    nl = len(me.loops)
+    smooth = np.zeros(len(me.polygons), dtype=bool)
+    me.polygons.foreach_get("use_smooth", smooth)
+    custom = bool(getattr(me, "has_custom_normals", False))
+    if hasattr(me, "normals_domain"):  # 4.1+
+        if me.normals_domain == "FACE":
+            return None
+    elif not smooth.any() and not custom:
+        return None
+    data = np.empty(nl * 3, dtype=np.float32)
+    if hasattr(me, "corner_normals"):
+        me.corner_normals.foreach_get("vector", data)
+    else:
+        me.calc_normals_split()
+        me.loops.foreach_get("normal", data)
+    return data.reshape(nl, 3).astype(np.float64)
+
+
+def mesh_from_object(obj, depsgraph, uv_names, context=None):
+    """Core :class:`parasat.scene.Mesh` from a mesh object, modifiers applied at render settings.
 
     Parameters
     ----------
     obj : bpy.types.Object
         The (original) mesh object.
     depsgraph : bpy.types.Depsgraph
+        Unused (kept for callers); the mesh comes from :func:`render_evaluated_mesh`.
     uv_names : list
         Per material slot, the UV map its texture reads (None: the active-render
         map; the string ``""`` marks a slot that needs no UVs). Triangles of a slot
         get that map's UVs.
+    context : bpy.types.Context, default ``bpy.context``.
 
     Returns
     -------
     (Mesh, int)
-        The mesh in world space and the number of material slots referenced.
+        The mesh in world space (with per-corner shading normals when some face is
+        smooth) and the number of material slots referenced.
     """
     from parasat.scene import Mesh
 
-    ob_eval = obj.evaluated_get(depsgraph)
-    me = ob_eval.to_mesh()
-    try:
+    with render_evaluated_mesh(context or bpy.context, obj) as (ob_eval, me):
         me.calc_loop_triangles()
         nv, nt = len(me.vertices), len(me.loop_triangles)
         if nt == 0:
@@ -419,17 +785,24 @@ def mesh_from_object(obj, depsgraph, uv_names):
             data = data.reshape(nl, 2).astype(np.float64)
             sel3 = np.repeat(sel, 3)
             uvs[sel3] = data[loops[sel3]]
+        loop_normals = corner_normals(me)
         matrix = _matrix_np(ob_eval.matrix_world)
-    finally:
-        ob_eval.to_mesh_clear()
     local = co.reshape(nv, 3).astype(np.float64)
     world = local @ matrix[:3, :3].T + matrix[:3, 3]
     tris = tris.reshape(nt, 3)
     uvs = uvs.reshape(nt, 3, 2)
+    normals = None
+    if loop_normals is not None:
+        # normals transform by the inverse transpose: n_world = n_local @ inv(M)
+        inv = np.linalg.inv(matrix[:3, :3])
+        normals = (loop_normals[loops] @ inv).reshape(nt, 3, 3)
     if np.linalg.det(matrix[:3, :3]) < 0:  # mirrored object: keep front faces counter-clockwise
         tris = tris[:, ::-1].copy()
         uvs = uvs[:, ::-1].copy()
-    return Mesh(name=obj.name, positions=world, triangles=tris, uvs=uvs, material_index=mat_idx), n_slots
+        if normals is not None:
+            normals = normals[:, ::-1].copy()
+    return Mesh(name=obj.name, positions=world, triangles=tris, uvs=uvs, material_index=mat_idx,
+                normals=normals), n_slots
 
 
 def lights_from_scene(scene, depsgraph, warnings):
@@ -473,6 +846,16 @@ def world_color_of(scene, warnings) -> np.ndarray:
             warnings.append(f"world {world.name!r}: surface node {node.bl_label!r} is not supported; using the "
                             f"world's viewport colour")
     return np.array(tuple(world.color)[:3], dtype=np.float64)
+
+
+def modifier_warnings(obj) -> List[str]:
+    """Warnings for modifier settings Cycles renders differently from what parasat evaluates."""
+    out = []
+    cycles = getattr(obj, "cycles", None)
+    if cycles is not None and getattr(cycles, "use_adaptive_subdivision", False):
+        out.append(f"object {obj.name!r}: Cycles' adaptive subdivision (experimental) is not simulated; parasat "
+                   f"uses the Subdivision modifier's render levels")
+    return out
 
 
 def build_scene(context, settings, obj=None) -> Extraction:
@@ -525,10 +908,12 @@ def build_scene(context, settings, obj=None) -> Extraction:
     materials, uv_names, textured = [], [], 0
     for k, mat in enumerate(slots):
         info = surface_of(mat, warnings)
-        image = None
+        unread_inputs(mat, info.read_sockets, warnings)
+        image, use = None, "STRAIGHT"
         mat_name = mat.name if mat is not None else f"(empty slot {k})"
         if info.image_node is not None:
-            image, image_warnings = texture_from_image_node(info.image_node, mat_name)
+            image, use, image_warnings = texture_from_image_node(info.image_node, mat_name,
+                                                                 alpha_as_opacity=info.alpha_node is not None)
             warnings.extend(image_warnings)
         if image is not None:
             textured += 1
@@ -536,16 +921,18 @@ def build_scene(context, settings, obj=None) -> Extraction:
         else:
             uv_names.append("")
         materials.append(Material(name=mat_name, base_color=np.array(info.base_color, dtype=np.float64),
-                                  image=image, shading=info.shading, emission_strength=info.emission_strength))
+                                  image=image, shading=info.shading, emission_strength=info.emission_strength,
+                                  alpha=float(np.clip(info.alpha, 0.0, 1.0)), texture_alpha=use))
     if textured == 0:
         warnings.append(f"object {obj.name!r}: no image texture feeds the surface colour of its material(s); "
                         f"rendering the base colour")
-    mesh, _ = mesh_from_object(obj, depsgraph, uv_names)
+    warnings.extend(modifier_warnings(obj))
+    mesh, _ = mesh_from_object(obj, depsgraph, uv_names, context)
     camera = camera_from_object(cam_obj.evaluated_get(depsgraph), width, height, scene)
     lights = lights_from_scene(scene, depsgraph, warnings)
     world = world_color_of(scene, warnings)
     core_scene = Scene(camera=camera, meshes=[mesh], materials=materials, lights=lights, world_color=world,
-                       name=f"{scene.name}/{obj.name}")
+                       name=f"{scene.name}/{obj.name}", warnings=list(warnings))
     if hasattr(core_scene, "film_transparent"):
         core_scene.film_transparent = bool(scene.render.film_transparent)
     return Extraction(scene=core_scene, resolution=(width, height), warnings=warnings, object_name=obj.name)

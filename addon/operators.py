@@ -183,13 +183,15 @@ class PARASAT_OT_render(bpy.types.Operator):
         except Exception as exc:
             self.report({"ERROR"}, _error_text(exc))
             return None
-        for text in extraction.warnings + [str(w.message) for w in caught]:
+        # The plan's warnings start with the scene's (what the extraction found that parasat does not
+        # simulate); extraction warnings the plan does not carry are reported too, each once.
+        plan_warnings = list(getattr(plan, "warnings", []) or [])
+        for text in plan_warnings + [w for w in extraction.warnings if w not in plan_warnings] + \
+                [str(w.message) for w in caught]:
             self.report({"WARNING"}, f"parasat: {text}")
         if image_name != (settings.image_name.strip() or DEFAULT_IMAGE_NAME):
             self.report({"INFO"}, f"parasat: image {settings.image_name!r} is yours, so the render goes to "
                                   f"{image_name!r}")
-        for text in getattr(plan, "warnings", []) or []:
-            self.report({"WARNING"}, f"parasat: {text}")
         options["plan"] = plan
         return RenderJob(extraction, options, image_name, exr_path)
 

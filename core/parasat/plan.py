@@ -71,6 +71,13 @@ def texture_has_alpha(texture) -> bool:
     return bool(a.min() * integer_scale(texture) < 1.0)
 
 
+def _image_has_alpha(image) -> bool:
+    """True if a texture of *image* (any UDIM tile) has alpha below 1, or UVs can miss its tiles."""
+    if image.udim_tiles:
+        return True  # UVs on no tile are transparent
+    return texture_has_alpha(image.texture)
+
+
 def method_available(method: str) -> bool:
     """True if the module ``parasat.filters.<method>`` is installed."""
     return method in filt.METHODS and importlib.util.find_spec(f"parasat.filters.{method}") is not None
@@ -259,7 +266,8 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
                              f"{', '.join(METHOD_OPTIONS[name])}, not {method!r}")
 
     geom = prepare_geometry(scene)
-    warnings: List[str] = []
+    # what the exporter found that is not simulated comes first
+    warnings: List[str] = [str(w) for w in getattr(scene, "warnings", [])]
     visible = sorted(set(np.unique(geom.material).tolist()))
     textured = [i for i in visible if scene.materials[i].image is not None]
     filter_method = "exact" if jacobian == "quad" else method
@@ -279,19 +287,27 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
             tex = mat.image.texture
             rule = magnification or ("bilinear" if mat.image.interpolation == "Linear" else "filter")
             names = list(filt.tables_needed(filter_method))
-            entry.update({"texture": f"{tex.name} {tex.width}x{tex.height}x{tex.channels} {tex.wrap}",
-                          "interpolation": mat.image.interpolation, "magnification": rule, "tables": names})
-            if id(tex) not in seen_tex:
-                seen_tex.add(id(tex))
-                when = "if any footprint is minified" if rule == "bilinear" else "always"
-                tables.extend({"texture": tex.name, "table": n, "when": when} for n in names)
+            desc = f"{tex.name} {tex.width}x{tex.height}x{tex.channels} {tex.wrap}"
+            tiles = [t.texture for _, t in sorted(mat.image.udim_tiles.items())] if mat.image.udim_tiles else [tex]
+            if mat.image.udim_tiles:
+                desc = f"UDIM {len(tiles)} tiles " + ", ".join(
+                    f"{n}: {t.texture.width}x{t.texture.height}" for n, t in sorted(mat.image.udim_tiles.items()))
+            entry.update({"texture": desc, "interpolation": mat.image.interpolation, "magnification": rule,
+                          "tables": names, "texture_alpha": mat.texture_alpha,
+                          "interpolates_srgb_encoded": mat.image.srgb_encoded is not None})
+            for t in tiles:
+                if id(t) not in seen_tex:
+                    seen_tex.add(id(t))
+                    when = "if any footprint is minified" if rule == "bilinear" else "always"
+                    tables.extend({"texture": t.name, "table": n, "when": when} for n in names)
         mats.append(entry)
     lighting = bool(scene.lights) and any(scene.materials[i].shading == "DIFFUSE" for i in visible)
     if not scene.lights and any(scene.materials[i].shading == "DIFFUSE" for i in visible):
         warnings.append("DIFFUSE material(s) visible but the scene has no lights: they render black "
                         "(world lighting is not simulated)")
     alpha = any(scene.materials[i].alpha < 1.0 for i in visible) or any(
-        texture_has_alpha(scene.materials[i].image.texture) for i in textured)
+        _image_has_alpha(scene.materials[i].image) for i in textured
+        if scene.materials[i].texture_alpha == "TRANSPARENCY")
     stages = ["geometry"]
     if geom.triangle_count:
         stages += ["rasterise", "linearise"] if textured else ["rasterise"]

@@ -43,6 +43,7 @@ from .plan import RenderPlan, integer_scale, make_plan
 from .raster import (DEFAULT_CHUNK_ELEMENTS, MAX_FOOTPRINT_UV, bin_triangles, make_tiles, rasterize_tile,
                      shading_points, surface_samples)
 from .scene import Scene
+from .texel import surface_rgba, textures_of
 
 
 class RenderCancelled(ParasatError):
@@ -75,23 +76,6 @@ class RenderResult:
     plan: RenderPlan
     seconds: float
     stats: dict = field(default_factory=dict)
-
-
-def _texel_colour(values, tex):
-    """Filtered texture values (n, C) -> RGBA (n, 4) in [0, 1] units."""
-    v = values * integer_scale(tex)
-    n, c = v.shape
-    out = np.ones((n, 4))
-    if c == 1:
-        out[:, :3] = v[:, :1]
-    elif c == 2:
-        out[:, :3] = v[:, :1]
-        out[:, 3] = v[:, 1]
-    else:
-        out[:, :3] = v[:, :3]
-        if c >= 4:
-            out[:, 3] = v[:, 3]
-    return out
 
 
 def _smoothstep(x):
@@ -219,8 +203,10 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
             if plan.options.get(name) is not None}
     mat_info = {m["index"]: m for m in plan.materials}
     textures = {i: scene.materials[i].image.texture for i in mat_info if scene.materials[i].image is not None}
-    built_before = {id(t): len(t.tables_built) for t in textures.values()}
-    existing = [f"{t.name}:{n}" for t in {id(t): t for t in textures.values()}.values() for n in t.tables_built]
+    # every texture the lookups may filter (UDIM tiles, premultiplied copies), for the stats
+    all_textures = {id(t): t for i in textures for t in textures_of(scene.materials[i])}
+    built_before = {key: len(t.tables_built) for key, t in all_textures.items()}
+    existing = [f"{t.name}:{n}" for t in all_textures.values() for n in t.tables_built]
     stats = {"pixels": width * height, "pixels_covered": 0, "pixels_filtered": 0, "pixels_magnified": 0,
              "pixels_bilinear": 0, "pixels_clamped": 0, "pixels_jacobian_fallback": 0, "pixels_lit": 0,
              "pixels_alpha": 0, "pixels_constant": 0, "jacobian_evaluations": None,
@@ -257,10 +243,9 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     if stats["pixels_world"]:
         ran.add("world")
     tables_built = []
-    for i, tex in textures.items():
-        if id(tex) in built_before:
-            new = tex.tables_built[built_before.pop(id(tex)):]
-            tables_built.extend(f"{tex.name}:{n}" for n in new)
+    for key, tex in all_textures.items():
+        new = tex.tables_built[built_before[key]:]
+        tables_built.extend(f"{tex.name}:{n}" for n in new)
     stats["tables_built"] = tables_built
     stats["tables_existing"] = existing
     stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
@@ -295,27 +280,12 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
         sub_mats = mats[sel]
         for mi in np.unique(sub_mats):
             loc = np.nonzero(sub_mats == mi)[0]
-            tex = textures[mi]
             rule = mat_info[mi]["magnification"]
-            jac_tex = smp.jacobian[loc] * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
-            mag = filt.is_magnified(jac_tex)
-            stats["pixels_magnified"] += int(mag.sum())
-            vals = np.empty((loc.size, tex.channels))
-            use_bilinear = mag if rule == "bilinear" else np.zeros(loc.size, dtype=bool)
-            if use_bilinear.any():
-                b = np.nonzero(use_bilinear)[0]
-                vals[b] = filt.filter_footprints(tex, smp.uv[loc[b]], smp.jacobian[loc[b]], "bilinear")
-                stats["pixels_bilinear"] += int(b.size)
-            rest = np.nonzero(~use_bilinear)[0]
-            if rest.size:
-                if jacobian == "quad":
-                    vals[rest] = filt.filter_quads(tex, smp.corners[loc[rest]])
-                else:
-                    vals[rest] = filt.filter_footprints(tex, smp.uv[loc[rest]], smp.jacobian[loc[rest]],
-                                                        plan.method, **opts)
-                stats["pixels_filtered"] += int(rest.size)
+            corners = smp.corners[loc] if jacobian == "quad" else None
+            # texel colour step (parasat.texel): premultiplied colour + texture opacity
+            rgba[sel[loc]] = surface_rgba(scene.materials[mi], smp.uv[loc], smp.jacobian[loc], corners,
+                                          method=plan.method, options=opts, magnification=rule, stats=stats)
             ran.add("filter")
-            rgba[sel[loc]] = _texel_colour(vals, tex)
         timing["filter"] += time.perf_counter() - t1
     t2 = time.perf_counter()
     const = ~textured_px
@@ -325,6 +295,7 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
         base = np.array([scene.materials[m].base_color for m in range(len(scene.materials))])
         rgba[const] = base[mats[const]]
         rgba[const, 3] = 1.0  # as in Blender, the base colour's alpha is not transparency
+    # rgba[:, :3] is premultiplied by the texture opacity rgba[:, 3] (parasat.texel)
     # shading
     strength = np.array([scene.materials[m].emission_strength if scene.materials[m].shading == "EMISSION"
                          else 1.0 for m in range(len(scene.materials))])
@@ -351,12 +322,13 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
         ran.add("alpha")
         stats["pixels_alpha"] += int((a < 1.0).sum())
     a = np.clip(a, 0.0, 1.0)
+    factor = np.clip(alpha_mat[mats], 0.0, 1.0) if plan.alpha else np.ones(n)
     out = np.empty((n, 4))
     if transparent:
-        out[:, :3] = rgb * a[:, None]
+        out[:, :3] = rgb * factor[:, None]
         out[:, 3] = a
     else:
-        out[:, :3] = rgb * a[:, None] + world[None, :3] * (1.0 - a[:, None])
+        out[:, :3] = rgb * factor[:, None] + world[None, :3] * (1.0 - a[:, None])
         out[:, 3] = 1.0
     image[tile.y0 + jj, tile.x0 + ii] = out.astype(np.float32)
     timing["shade"] += time.perf_counter() - t2

@@ -21,7 +21,7 @@ import json
 import os
 import tempfile
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -34,6 +34,10 @@ SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
 SHADING_MODELS = ("EMISSION", "DIFFUSE")
 INTERPOLATIONS = ("Closest", "Linear")
 LIGHT_TYPES = ("SUN", "POINT", "SPOT")
+#: How an image texture's colour channels relate to its alpha channel.
+ALPHA_MODES = ("STRAIGHT", "PREMULTIPLIED")
+#: How a material uses its texture's alpha (see :class:`Material`).
+TEXTURE_ALPHA_USES = ("TRANSPARENCY", "ASSOCIATED", "STRAIGHT")
 
 
 @dataclass
@@ -104,12 +108,47 @@ class ImageTexture:
         the texels are already linear.
     source : str
         File path or generator name, for messages.
+    alpha_mode : {"STRAIGHT", "PREMULTIPLIED"}
+        How ``texture``'s colour relates to its alpha channel (4 or 2 channels):
+        STRAIGHT colour is not multiplied by alpha, PREMULTIPLIED (associated) colour
+        is. Ignored for textures without an alpha channel.
+    srgb_encoded : Texture or None
+        The same texels sRGB-encoded, as an 8-bit sRGB image is stored (values in
+        [0, 1] after the integer scale, e.g. uint8 / 255), with the colour/alpha
+        relation ``srgb_encoded_alpha_mode``. When given, Linear interpolation of
+        magnified pixels interpolates these encoded values and decodes afterwards
+        (as Cycles does for 8-bit sRGB images); area filters still average the linear
+        ``texture``. None: everything interpolates ``texture`` (float and linear data).
+    srgb_encoded_alpha_mode : {"STRAIGHT", "PREMULTIPLIED"}
+    udim_tiles : dict {int: ImageTexture} or None
+        A UDIM tiled image: tile number (1001 + u_tile + 10 v_tile, u_tile in 0..9)
+        -> that tile's own texture (each with its own tables, colour space and alpha
+        mode). UV (u, v) reads tile (floor u, floor v) at (u - floor u, v - floor v);
+        UVs on no tile give transparent black. ``texture`` is then the first tile's.
     """
 
     texture: Texture
     interpolation: str = "Closest"
     colorspace: str = "Non-Color"
     source: str = ""
+    alpha_mode: str = "STRAIGHT"
+    srgb_encoded: Optional[Texture] = None
+    srgb_encoded_alpha_mode: str = "STRAIGHT"
+    udim_tiles: Optional[Dict[int, "ImageTexture"]] = None
+
+    def __post_init__(self):
+        for what, mode in (("alpha_mode", self.alpha_mode), ("srgb_encoded_alpha_mode",
+                                                             self.srgb_encoded_alpha_mode)):
+            if mode not in ALPHA_MODES:
+                raise ValueError(f"image texture {self.source!r}: {what} must be one of {ALPHA_MODES}, got {mode!r}")
+        if self.srgb_encoded is not None and self.srgb_encoded.shape != self.texture.shape:
+            raise ValueError(f"image texture {self.source!r}: srgb_encoded has shape {self.srgb_encoded.shape}, "
+                             f"the texture {self.texture.shape}")
+        if self.udim_tiles is not None:
+            bad = [n for n in self.udim_tiles if not (1001 <= int(n) <= 2000)]
+            if bad or not self.udim_tiles:
+                raise ValueError(f"image texture {self.source!r}: UDIM tile numbers must be 1001..2000, got "
+                                 f"{sorted(self.udim_tiles)}")
 
 
 @dataclass
@@ -118,8 +157,22 @@ class Material:
 
     ``shading`` EMISSION (unlit: the pixel is the surface colour) or DIFFUSE
     (Lambert from the scene's lights). The surface colour is ``image`` (RGB(A)
-    texels) if present, else ``base_color``; ``alpha`` multiplies the texel alpha.
-    ``emission_strength`` scales EMISSION output.
+    texels) if present, else ``base_color``. ``alpha`` is the surface's opacity
+    factor (Blender: a constant Mix Shader Fac with a Transparent BSDF, or the
+    Principled BSDF Alpha). ``emission_strength`` scales EMISSION output.
+
+    ``texture_alpha`` says how the image's alpha channel is used (Blender's rules;
+    the colour that is filtered is always premultiplied where alpha is involved):
+
+    * ``"TRANSPARENCY"``: the texel alpha is the surface's opacity (times ``alpha``):
+      the image's Alpha output drives a Mix Shader Fac or the Principled Alpha. The
+      pixel is the area average of colour x alpha (premultiplied), its opacity the
+      average of alpha.
+    * ``"ASSOCIATED"``: the surface is opaque (opacity ``alpha``) and its colour is
+      the texel colour x texel alpha (associated): Blender's Color output when the
+      Alpha output is unused, for images with straight or premultiplied alpha.
+    * ``"STRAIGHT"``: the texel alpha is ignored; the colour is the stored (straight)
+      colour: channel-packed images, alpha mode None, Non-Color data.
     """
 
     name: str = "material"
@@ -128,8 +181,12 @@ class Material:
     shading: str = "EMISSION"
     alpha: float = 1.0
     emission_strength: float = 1.0
+    texture_alpha: str = "TRANSPARENCY"
 
     def __post_init__(self):
+        if self.texture_alpha not in TEXTURE_ALPHA_USES:
+            raise ValueError(f"material {self.name!r}: texture_alpha must be one of {TEXTURE_ALPHA_USES}, got "
+                             f"{self.texture_alpha!r}")
         self.base_color = np.asarray(self.base_color, dtype=np.float64).reshape(-1)
         if self.base_color.shape[0] == 3:
             self.base_color = np.append(self.base_color, 1.0)
@@ -216,6 +273,9 @@ class Scene:
     #: Blender's Film > Transparent: uncovered pixels get alpha 0 (and RGB 0) instead
     #: of the opaque world colour; covered pixels are premultiplied by their alpha.
     film_transparent: bool = False
+    #: What the exporter found that parasat does not simulate (node, light, modifier ...):
+    #: carried into every render plan's warnings.
+    warnings: List[str] = field(default_factory=list)
 
     def __post_init__(self):
         self.world_color = np.asarray(self.world_color, dtype=np.float64).reshape(3)
@@ -238,12 +298,38 @@ def _camera_header(cam: Camera) -> dict:
     return {k: (v.item() if hasattr(v, "item") else v) for k, v in d.items()}
 
 
+def _stored(tex: Texture) -> np.ndarray:
+    return tex.integer_pixels if tex.integer_pixels is not None else tex.pixels
+
+
+def _image_header(image: ImageTexture, prefix: str, arrays: dict) -> dict:
+    tex = image.texture
+    arrays[f"{prefix}_pixels"] = _stored(tex)
+    entry = {"wrap": tex.wrap, "name": tex.name, "interpolation": image.interpolation,
+             "colorspace": image.colorspace, "source": image.source, "alpha_mode": image.alpha_mode}
+    if image.srgb_encoded is not None:
+        arrays[f"{prefix}_srgb_encoded"] = _stored(image.srgb_encoded)
+        entry["srgb_encoded_alpha_mode"] = image.srgb_encoded_alpha_mode
+    return entry
+
+
+def _image_from_header(im: dict, prefix: str, data) -> ImageTexture:
+    tex = Texture(data[f"{prefix}_pixels"], wrap=im["wrap"], name=im["name"])
+    encoded = None
+    if f"{prefix}_srgb_encoded" in data:
+        encoded = Texture(data[f"{prefix}_srgb_encoded"], wrap=im["wrap"], name=im["name"])
+    return ImageTexture(texture=tex, interpolation=im["interpolation"], colorspace=im["colorspace"],
+                        source=im["source"], alpha_mode=im.get("alpha_mode", "STRAIGHT"), srgb_encoded=encoded,
+                        srgb_encoded_alpha_mode=im.get("srgb_encoded_alpha_mode", "STRAIGHT"))
+
+
 def save_scene(scene: Scene, path) -> None:
     """Write *scene* to *path* (``.npz``) atomically. See :class:`Scene`."""
     arrays = {"camera_matrix": scene.camera.matrix_world, "world_color": scene.world_color}
     header = {"format": "parasat-scene", "version": FORMAT_VERSION, "name": scene.name,
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
-              "film_transparent": bool(getattr(scene, "film_transparent", False))}
+              "film_transparent": bool(getattr(scene, "film_transparent", False)),
+              "warnings": [str(w) for w in getattr(scene, "warnings", [])]}
     for k, mesh in enumerate(scene.meshes):
         header["meshes"].append({"name": mesh.name})
         arrays[f"mesh{k}_positions"] = mesh.positions
@@ -254,13 +340,14 @@ def save_scene(scene: Scene, path) -> None:
             arrays[f"mesh{k}_normals"] = mesh.normals
     for k, mat in enumerate(scene.materials):
         entry = {"name": mat.name, "shading": mat.shading, "alpha": float(mat.alpha),
-                 "emission_strength": float(mat.emission_strength), "image": None}
+                 "emission_strength": float(mat.emission_strength), "image": None,
+                 "texture_alpha": mat.texture_alpha}
         arrays[f"material{k}_base_color"] = mat.base_color
         if mat.image is not None:
-            tex = mat.image.texture
-            entry["image"] = {"wrap": tex.wrap, "name": tex.name, "interpolation": mat.image.interpolation,
-                              "colorspace": mat.image.colorspace, "source": mat.image.source}
-            arrays[f"material{k}_pixels"] = tex.integer_pixels if tex.integer_pixels is not None else tex.pixels
+            entry["image"] = _image_header(mat.image, f"material{k}", arrays)
+            if mat.image.udim_tiles is not None:
+                entry["image"]["udim_tiles"] = {str(n): _image_header(t, f"material{k}_tile{n}", arrays)
+                                                for n, t in sorted(mat.image.udim_tiles.items())}
         header["materials"].append(entry)
     for k, light in enumerate(scene.lights):
         header["lights"].append({"type": light.type, "power": float(light.power),
@@ -312,15 +399,18 @@ def load_scene(path) -> Scene:
             image = None
             if m["image"] is not None:
                 im = m["image"]
-                tex = Texture(data[f"material{k}_pixels"], wrap=im["wrap"], name=im["name"])
-                image = ImageTexture(texture=tex, interpolation=im["interpolation"], colorspace=im["colorspace"],
-                                     source=im["source"])
+                image = _image_from_header(im, f"material{k}", data)
+                if im.get("udim_tiles"):
+                    image.udim_tiles = {int(n): _image_from_header(t, f"material{k}_tile{n}", data)
+                                        for n, t in im["udim_tiles"].items()}
             materials.append(Material(name=m["name"], base_color=data[f"material{k}_base_color"], image=image,
                                       shading=m["shading"], alpha=m["alpha"],
-                                      emission_strength=m["emission_strength"]))
+                                      emission_strength=m["emission_strength"],
+                                      texture_alpha=m.get("texture_alpha", "TRANSPARENCY")))
         lights = [Light(type=li["type"], color=data[f"light{k}_color"], power=li["power"],
                         matrix_world=data[f"light{k}_matrix"], spot_size=li["spot_size"],
                         spot_blend=li["spot_blend"]) for k, li in enumerate(header["lights"])]
         return Scene(camera=camera, meshes=meshes, materials=materials, lights=lights,
                      world_color=data["world_color"], name=header.get("name", "scene"),
-                     film_transparent=bool(header.get("film_transparent", False)))
+                     film_transparent=bool(header.get("film_transparent", False)),
+                     warnings=[str(w) for w in header.get("warnings", [])])

@@ -75,12 +75,33 @@ def test_resolution_override(clean):
     assert ex.resolution == (20, 10) and ex.scene.camera.resolution_x == 20
 
 
-def test_modifiers_apply(clean):
+def test_modifiers_apply_at_render_settings_and_user_settings_are_restored(clean):
+    from addon import extract
+
     plane = textured_scene()
-    plane.modifiers.new("sub", "SUBSURF").levels = 1
-    plane.modifiers["sub"].subdivision_type = "SIMPLE"
+    sub = plane.modifiers.new("sub", "SUBSURF")
+    sub.subdivision_type = "SIMPLE"
+    sub.levels, sub.render_levels = 1, 2  # Blender's defaults: viewport 1, render 2
     ex = build(clean)
-    assert ex.scene.meshes[0].triangles.shape[0] == 8
+    assert ex.scene.meshes[0].triangles.shape[0] == 32  # render level 2: 16 quads
+    assert (sub.levels, sub.render_levels, sub.show_viewport, sub.show_render) == (1, 2, True, True)
+    dg = clean.evaluated_depsgraph_get()
+    assert len(plane.evaluated_get(dg).data.polygons) == 4  # the viewport still shows level 1
+    # enabled for render only / viewport only
+    sub.show_viewport, sub.show_render = False, True
+    assert build(clean).scene.meshes[0].triangles.shape[0] == 32
+    sub.show_viewport, sub.show_render = True, False
+    assert build(clean).scene.meshes[0].triangles.shape[0] == 2
+    assert (sub.show_viewport, sub.show_render) == (True, False)
+    # the public helper, and restoration after an exception inside the block
+    sub.show_render = True
+    with pytest.raises(RuntimeError):
+        with extract.render_evaluated_mesh(clean, plane) as (ob_eval, me):
+            assert len(me.polygons) == 16 and sub.levels == 2
+            raise RuntimeError("inside")
+    assert sub.levels == 1
+    multires = plane.modifiers.new("multi", "MULTIRES")
+    assert extract._render_settings(plane) == [(sub, "levels", 2)] or multires.levels == multires.render_levels
 
 
 def test_active_render_uv_map_and_uv_map_node(clean):
@@ -129,14 +150,15 @@ def test_srgb_byte_image_is_decoded_non_color_and_float_are_not(clean):
 
     tex = build(clean).scene.materials[0].image
     assert tex.colorspace == "sRGB" and tex.interpolation == "Closest" and tex.texture.wrap == "repeat"
-    stored = image_pixels(bpy.data.images["tex"])[..., :3].astype(np.float64)
+    stored = np.rint(image_pixels(bpy.data.images["tex"])[..., :3].astype(np.float64) * 255.0) / 255.0
     np.testing.assert_allclose(tex.texture.pixels, extract.srgb_to_linear(stored), atol=1e-12)
     # (changing a generated image's colour space regenerates it, so build a Non-Color one afresh)
     img = make_image("data", px, colorspace="Non-Color")
     next(n for n in bpy.data.materials["mat"].node_tree.nodes if n.type == "TEX_IMAGE").image = img
     tex = build(clean).scene.materials[0].image
     assert tex.colorspace == "Non-Color"
-    np.testing.assert_allclose(tex.texture.pixels, image_pixels(img)[..., :3], atol=1e-12)
+    # 8-bit texels are the exact byte values k / 255 (image.pixels holds them as float32)
+    np.testing.assert_allclose(tex.texture.pixels, np.rint(image_pixels(img)[..., :3] * 255.0) / 255.0, atol=1e-15)
     np.testing.assert_allclose(tex.texture.pixels, px[..., :3], atol=1e-6)
 
 

@@ -1,0 +1,249 @@
+"""Texel colour lookup: a material's image texture -> premultiplied surface colour and opacity.
+
+This is the renderer's "texel colour" step, after the footprints are known. It applies
+Blender's (Cycles') rules for what an Image Texture node outputs:
+
+* **Alpha** (:attr:`parasat.scene.Material.texture_alpha`). Wherever alpha is involved
+  the quantity that is filtered is *premultiplied* colour (colour x alpha), as Cycles
+  stores associated images and the film accumulates premultiplied colour: a pixel is
+  the area average of colour x alpha, and its opacity the area average of alpha, never
+  avg(colour) x avg(alpha). ``TRANSPARENCY``: the texel alpha is opacity.
+  ``ASSOCIATED``: the colour is colour x alpha, the surface is opaque. ``STRAIGHT``:
+  the stored colour, alpha ignored.
+* **Interpolation colour space.** An :class:`~parasat.scene.ImageTexture` with
+  ``srgb_encoded`` texels (8-bit sRGB images) is bilinearly interpolated in the encoded
+  values and decoded afterwards, as Cycles does ("Linear" interpolation of a magnified
+  pixel: interpolate, unassociate alpha if the Alpha output is used, decode). Area
+  filters of minified pixels average the *decoded* (linear) texels: Cycles has no area
+  filter, its pixel is the average over the pixel of decode(bilinear(encoded)); for a
+  footprint of many texels that average tends to the average of the decoded texels
+  except for the convexity gap decode(lerp) - lerp(decode) between neighbouring texels,
+  which only an encoded bilinear reconstruction would reproduce (measured in
+  tests/addon/test_fidelity_cycles.py). Closest interpolation and float images filter
+  linear values.
+* **UDIM.** With ``udim_tiles`` each footprint reads the tile under its centre
+  (1001 + floor(u) + 10 floor(v)), at the tile-local UV, with that tile's own texture,
+  tables and wrap mode (as Cycles' per-sample tile lookup does for every sample inside
+  one tile). Footprints that straddle a tile border are filtered in the centre's tile
+  only: those seam pixels can differ from Cycles, which splits the pixel's samples
+  between the tiles. UVs on no tile give transparent black.
+
+Conventions: UVs as :mod:`parasat.texture`; values are linear light in [0, 1] units
+(integer textures scaled by :func:`parasat.plan.integer_scale`).
+"""
+from __future__ import annotations
+
+from typing import Dict, List
+
+import numpy as np
+
+from . import filters as filt
+from .texture import Texture
+
+
+def srgb_decode(values) -> np.ndarray:
+    """sRGB-encoded values -> linear light (IEC 61966-2-1), float64, any shape."""
+    v = np.asarray(values, dtype=np.float64)
+    return np.where(v <= 0.04045, v / 12.92, ((np.maximum(v, 0.04045) + 0.055) / 1.055) ** 2.4)
+
+
+def srgb_encode(values) -> np.ndarray:
+    """Linear light -> sRGB-encoded values (inverse of :func:`srgb_decode`), float64."""
+    v = np.asarray(values, dtype=np.float64)
+    return np.where(v <= 0.0031308, v * 12.92, 1.055 * np.maximum(v, 0.0031308) ** (1.0 / 2.4) - 0.055)
+
+
+def _scale(texture: Texture) -> float:
+    if texture.integer_pixels is None:
+        return 1.0
+    return 1.0 / float(np.iinfo(texture.integer_pixels.dtype).max)
+
+
+def alpha_channel(texture: Texture):
+    """Index of the alpha channel (1 for 2 channels, 3 for 4 or more), or None."""
+    c = texture.channels
+    return 1 if c == 2 else (3 if c >= 4 else None)
+
+
+def filter_texture(image, use: str) -> Texture:
+    """The texture whose area average a pixel shows, for texture-alpha use *use*.
+
+    TRANSPARENCY and ASSOCIATED filter premultiplied colour (and alpha); STRAIGHT
+    filters the straight colour. When the stored ``alpha_mode`` differs, the converted
+    texture is made once and cached on the texture (``tables_built`` records
+    ``"premultiplied"`` or ``"straight"``); its own filter tables are built lazily.
+
+    Parameters
+    ----------
+    image : parasat.scene.ImageTexture
+    use : {"TRANSPARENCY", "ASSOCIATED", "STRAIGHT"}
+
+    Returns
+    -------
+    Texture
+    """
+    tex = image.texture
+    ai = alpha_channel(tex)
+    if ai is None:
+        return tex
+    want = "STRAIGHT" if use == "STRAIGHT" else "PREMULTIPLIED"
+    if image.alpha_mode == want:
+        return tex
+
+    def build(t):
+        px = t.pixels * _scale(t)
+        a = px[:, :, ai:ai + 1]
+        colour = px[:, :, :ai]
+        if want == "PREMULTIPLIED":
+            colour = colour * a
+        else:
+            colour = np.where(a > 0, colour / np.where(a > 0, a, 1.0), 0.0)
+        out = np.concatenate([colour, px[:, :, ai:]], axis=2)
+        return Texture(out, wrap=t.wrap, name=f"{t.name} ({want.lower()})")
+
+    return tex.table(want.lower(), build)
+
+
+def _rgba(values, texture: Texture) -> np.ndarray:
+    """Filtered values (n, C) of *texture* -> RGBA (n, 4) in [0, 1] units (alpha 1 if none)."""
+    v = np.asarray(values, dtype=np.float64) * _scale(texture)
+    n, c = v.shape
+    out = np.ones((n, 4))
+    if c <= 2:
+        out[:, :3] = v[:, :1]
+    else:
+        out[:, :3] = v[:, :3]
+    ai = alpha_channel(texture)
+    if ai is not None:
+        out[:, 3] = v[:, ai]
+    return out
+
+
+def _decode_encoded(values, image, use: str) -> np.ndarray:
+    """Bilinear results of ``image.srgb_encoded`` -> RGBA in the filter space of *use*."""
+    enc = image.srgb_encoded
+    rgba = _rgba(values, enc)
+    rgb, a = rgba[:, :3], rgba[:, 3]
+    has_alpha = alpha_channel(enc) is not None
+    premultiplied = has_alpha and image.srgb_encoded_alpha_mode == "PREMULTIPLIED"
+    partial = (a > 0.0) & (a < 1.0)
+    if use == "TRANSPARENCY" or use == "STRAIGHT":
+        if premultiplied:  # Cycles unassociates (divides by alpha) before decoding
+            rgb = np.where(partial[:, None], rgb / np.where(partial, a, 1.0)[:, None], rgb)
+        lin = srgb_decode(rgb)
+        if use == "TRANSPARENCY" and has_alpha:
+            lin = lin * a[:, None]
+    else:  # ASSOCIATED: the associated encoded colour, decoded (no unassociation)
+        if has_alpha and not premultiplied:
+            rgb = rgb * a[:, None]
+        lin = srgb_decode(rgb)
+    out = np.empty_like(rgba)
+    out[:, :3] = lin
+    out[:, 3] = a
+    return out
+
+
+def _lookup_one(image, use, uv, jacobian, corners, method, options, bilinear_mask, quad):
+    """RGBA (n, 4) of one (non-tiled) image in the filter space of *use*."""
+    tex = filter_texture(image, use)
+    n = uv.shape[0]
+    out = np.empty((n, 4))
+    b = np.nonzero(bilinear_mask)[0]
+    if b.size:
+        if image.srgb_encoded is not None:
+            vals = filt.filter_footprints(image.srgb_encoded, uv[b], jacobian[b], "bilinear")
+            out[b] = _decode_encoded(vals, image, use)
+        else:
+            out[b] = _rgba(filt.filter_footprints(tex, uv[b], jacobian[b], "bilinear"), tex)
+    rest = np.nonzero(~bilinear_mask)[0]
+    if rest.size:
+        if quad:
+            vals = filt.filter_quads(tex, corners[rest])
+        else:
+            vals = filt.filter_footprints(tex, uv[rest], jacobian[rest], method, **options)
+        out[rest] = _rgba(vals, tex)
+    return out
+
+
+def udim_tile_of(uv) -> np.ndarray:
+    """UDIM tile number of each UV: 1001 + floor(u) + 10 floor(v); -1 where u is not in [0, 10) or v < 0."""
+    uv = np.asarray(uv, dtype=np.float64)
+    fu, fv = np.floor(uv[:, 0]), np.floor(uv[:, 1])
+    ok = (fu >= 0) & (fu < 10) & (fv >= 0) & (fv < 99)
+    return np.where(ok, 1001 + fu + 10 * fv, -1).astype(np.int64)
+
+
+def surface_rgba(material, uv, jacobian, corners=None, *, method="msat", options=None, magnification="filter",
+                 stats=None) -> np.ndarray:
+    """Premultiplied texture colour and texture opacity of *material* at pixel footprints.
+
+    Parameters
+    ----------
+    material : parasat.scene.Material, with an image.
+    uv : (n, 2) footprint centres, UV units.
+    jacobian : (n, 2, 2) UV per pixel ``[[du/dx, du/dy], [dv/dx, dv/dy]]``.
+    corners : (n, 4, 2) or None
+        Exact preimage quads (when given, minified footprints are integrated
+        exactly with :func:`parasat.filter_quads` instead of *method*).
+    method : str, the filter for minified footprints; options : dict of its options.
+    magnification : {"filter", "bilinear"}
+        "bilinear": magnified footprints (within one texel) are bilinearly
+        interpolated (encoded values for 8-bit sRGB images, see the module notes).
+    stats : dict or None
+        Incremented: ``pixels_magnified``, ``pixels_bilinear``, ``pixels_filtered``.
+
+    Returns
+    -------
+    ndarray (n, 4)
+        Columns 0-2: the colour the surface shows, already multiplied by the texture
+        opacity (premultiplied); column 3: the texture opacity (1 unless
+        ``texture_alpha`` is TRANSPARENCY). The material's constant ``alpha``
+        multiplies both afterwards.
+    """
+    image = material.image
+    use = material.texture_alpha
+    options = options or {}
+    uv = np.asarray(uv, dtype=np.float64)
+    jacobian = np.asarray(jacobian, dtype=np.float64)
+    n = uv.shape[0]
+    out = np.zeros((n, 4))
+    if image.udim_tiles:
+        tiles = udim_tile_of(uv)
+        groups = [(image.udim_tiles[t], np.nonzero(tiles == t)[0]) for t in np.unique(tiles) if t in image.udim_tiles]
+        offsets = np.stack([(tiles - 1001) % 10, (tiles - 1001) // 10], axis=1).astype(np.float64)
+        local = uv - offsets
+        local_corners = None if corners is None else corners - offsets[:, None, :]
+    else:
+        groups = [(image, np.arange(n))]
+        local, local_corners = uv, corners
+    for tile_image, idx in groups:
+        if idx.size == 0:
+            continue
+        tex = tile_image.texture
+        jac_tex = jacobian[idx] * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
+        mag = filt.is_magnified(jac_tex)
+        bil = mag if magnification == "bilinear" else np.zeros(idx.size, dtype=bool)
+        rgba = _lookup_one(tile_image, use, local[idx], jacobian[idx],
+                           None if local_corners is None else local_corners[idx], method, options, bil,
+                           corners is not None)
+        if use != "TRANSPARENCY":
+            rgba[:, 3] = 1.0
+        out[idx] = rgba
+        if stats is not None:
+            stats["pixels_magnified"] = stats.get("pixels_magnified", 0) + int(mag.sum())
+            stats["pixels_bilinear"] = stats.get("pixels_bilinear", 0) + int(bil.sum())
+            stats["pixels_filtered"] = stats.get("pixels_filtered", 0) + int((~bil).sum())
+    return out
+
+
+def textures_of(material) -> List[Texture]:
+    """Every texture a lookup of *material* may filter (per UDIM tile, in filter space)."""
+    image = material.image
+    if image is None:
+        return []
+    images = list(image.udim_tiles.values()) if image.udim_tiles else [image]
+    seen: Dict[int, Texture] = {}
+    for im in images:
+        for t in (im.texture, filter_texture(im, material.texture_alpha)):
+            seen.setdefault(id(t), t)
+    return list(seen.values())
