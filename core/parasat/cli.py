@@ -257,7 +257,10 @@ def _render_command(args) -> int:
     print(f"parasat: {w}x{h} = {w * h} pixels in {result.seconds:.2f} s (+{time.perf_counter() - t0:.2f} s "
           f"writing), {args.method}/{args.jacobian}: {st['pixels_filtered']} filtered, "
           f"{st['pixels_magnified']} magnified, {st['pixels_clamped']} clamped; tables built: "
-          f"{', '.join(st['tables_built']) or 'none'}; {plan.summary()} -> {', '.join(written)}")
+          f"{', '.join(st['tables_built']) or 'none'}; {plan.summary()} -> {', '.join(written)}"
+          + (f"; {len(plan.warnings)} warning(s)" if plan.warnings else ""))
+    for text in plan.warnings:  # what is not simulated, named (also with --quiet)
+        print(f"parasat: warning: {text}")
     return EXIT_OK
 
 
