@@ -448,7 +448,10 @@ def _texels_as_cycles(raw, image, alpha_as_opacity, linear_interpolation, label,
         # Blender's float buffers are associated already (Channel Packed ones are not)
         colour = rgb.astype(np.float64)
         if use == "TRANSPARENCY":
-            out["pixels"] = np.concatenate([colour, alpha.astype(np.float64)], axis=2)
+            a = alpha.astype(np.float64)
+            if associate:  # Cycles: colour / alpha (not for alpha 0), x alpha by the Mix: alpha 0 shows nothing
+                colour = np.where(a > 0.0, colour, 0.0)
+            out["pixels"] = np.concatenate([colour, a], axis=2)
             out["alpha_mode"] = "PREMULTIPLIED" if associate else "STRAIGHT"
         else:
             out["pixels"] = colour

@@ -119,16 +119,16 @@ def _rgba(values, texture: Texture) -> np.ndarray:
     return out
 
 
-def _decode_encoded(values, image, use: str) -> np.ndarray:
-    """Bilinear results of ``image.srgb_encoded`` -> RGBA in the filter space of *use*."""
-    enc = image.srgb_encoded
-    rgba = _rgba(values, enc)
+def _decode_scaled(rgba, has_alpha: bool, premultiplied: bool, use: str) -> np.ndarray:
+    """Interpolated encoded RGBA (n, 4) in [0, 1] -> linear RGBA in the filter space of *use*.
+
+    Cycles' order: unassociate (divide by an alpha other than 0 and 1) when the Alpha
+    output is used, then decode sRGB; TRANSPARENCY then multiplies by alpha again.
+    """
     rgb, a = rgba[:, :3], rgba[:, 3]
-    has_alpha = alpha_channel(enc) is not None
-    premultiplied = has_alpha and image.srgb_encoded_alpha_mode == "PREMULTIPLIED"
     partial = (a > 0.0) & (a < 1.0)
     if use == "TRANSPARENCY" or use == "STRAIGHT":
-        if premultiplied:  # Cycles unassociates (divides by alpha) before decoding
+        if premultiplied:
             rgb = np.where(partial[:, None], rgb / np.where(partial, a, 1.0)[:, None], rgb)
         lin = srgb_decode(rgb)
         if use == "TRANSPARENCY" and has_alpha:
@@ -143,24 +143,112 @@ def _decode_encoded(values, image, use: str) -> np.ndarray:
     return out
 
 
+def _decode_encoded(values, image, use: str) -> np.ndarray:
+    """Bilinear results of ``image.srgb_encoded`` -> RGBA in the filter space of *use*."""
+    enc = image.srgb_encoded
+    has_alpha = alpha_channel(enc) is not None
+    return _decode_scaled(_rgba(values, enc), has_alpha,
+                          has_alpha and image.srgb_encoded_alpha_mode == "PREMULTIPLIED", use)
+
+
+#: 2-point Gauss-Legendre abscissae on the pixel [-1/2, 1/2]: the magnified encoded lookup
+#: averages decode(bilinear(encoded)) over the pixel from 2 x 2 points of its footprint.
+_GAUSS_2 = 0.5 / np.sqrt(3.0)
+
+
+def _encoded_pixel_average(image, use, uv, jacobian) -> np.ndarray:
+    """Box average over each pixel of Cycles' lookup of an 8-bit sRGB image (Linear, magnified).
+
+    decode(bilinear(encoded)) is not linear, so its average over the pixel is not its
+    value at the centre (the difference was 4e-3 for a texel over 2 x 2 pixels of a
+    random texture): it is integrated with 2 x 2 Gauss points of the footprint.
+    """
+    acc = 0.0
+    for sx in (-_GAUSS_2, _GAUSS_2):
+        for sy in (-_GAUSS_2, _GAUSS_2):
+            p = uv + jacobian[:, :, 0] * sx + jacobian[:, :, 1] * sy
+            acc = acc + _decode_encoded(filt.filter_footprints(image.srgb_encoded, p, jacobian, "bilinear"),
+                                        image, use)
+    return acc / 4.0
+
+
+def _neighbour(values, axis, wrap):
+    """values shifted so that entry i holds entry i + 1 along *axis*, by the wrap mode."""
+    if wrap == "repeat":
+        return np.roll(values, -1, axis=axis)
+    n = values.shape[axis]
+    idx = np.minimum(np.arange(n) + 1, n - 1)
+    out = np.take(values, idx, axis=axis)
+    if wrap == "clip":
+        last = [slice(None)] * values.ndim
+        last[axis] = n - 1
+        out[tuple(last)] = 0.0
+    return out
+
+
+def cell_mean_texture(image, use: str) -> Texture:
+    """Texture of the mean of Cycles' Linear lookup over each cell between texel centres.
+
+    Cell (i, j) spans texel centres (i, j) to (i + 1, j + 1), i.e. texel coordinates
+    [j + 1/2, j + 3/2) x [i + 1/2, i + 3/2); its value is the average of
+    decode(bilinear(encoded)) over the cell (4 x 4 Gauss-Legendre points), in the
+    filter space of *use*. Box-filtering this texture, shifted by half a texel, gives
+    the pixel average Cycles converges to for minified 8-bit sRGB images with Linear
+    interpolation. Exact for REPEAT; with EXTEND/CLIP/MIRROR the half-texel strip at
+    the image's lower/left border reads the first cell. Built once, cached on the
+    encoded texture (``tables_built`` records ``"cell-mean-<use>"``).
+    """
+    enc = image.srgb_encoded
+    has_alpha = alpha_channel(enc) is not None
+    premultiplied = has_alpha and image.srgb_encoded_alpha_mode == "PREMULTIPLIED"
+
+    def build(t):
+        e = t.pixels * _scale(t)
+        h, w, c = e.shape
+        rgba = np.ones((h, w, 4))
+        rgba[:, :, :3] = e[:, :, :1] if c <= 2 else e[:, :, :3]
+        if has_alpha:
+            rgba[:, :, 3] = e[:, :, alpha_channel(t)]
+        e10 = _neighbour(rgba, 1, t.wrap)
+        e01 = _neighbour(rgba, 0, t.wrap)
+        e11 = _neighbour(e10, 0, t.wrap)
+        nodes, weights = np.polynomial.legendre.leggauss(4)
+        nodes, weights = (nodes + 1.0) / 2.0, weights / 2.0
+        acc = np.zeros((h * w, 4))
+        for s, ws in zip(nodes, weights):
+            for q, wq in zip(nodes, weights):
+                v = (1 - s) * (1 - q) * rgba + s * (1 - q) * e10 + (1 - s) * q * e01 + s * q * e11
+                acc += ws * wq * _decode_scaled(v.reshape(-1, 4), has_alpha, premultiplied, use)
+        acc = acc.reshape(h, w, 4)
+        return Texture(acc if has_alpha else acc[:, :, :3], wrap=t.wrap, name=f"{t.name} (cell means)")
+
+    return enc.table(f"cell-mean-{use.lower()}", build)
+
+
 def _lookup_one(image, use, uv, jacobian, corners, method, options, bilinear_mask, quad):
     """RGBA (n, 4) of one (non-tiled) image in the filter space of *use*."""
-    tex = filter_texture(image, use)
+    encoded_linear = image.srgb_encoded is not None and image.interpolation == "Linear"
     n = uv.shape[0]
     out = np.empty((n, 4))
     b = np.nonzero(bilinear_mask)[0]
     if b.size:
-        if image.srgb_encoded is not None:
-            vals = filt.filter_footprints(image.srgb_encoded, uv[b], jacobian[b], "bilinear")
-            out[b] = _decode_encoded(vals, image, use)
+        if encoded_linear:
+            out[b] = _encoded_pixel_average(image, use, uv[b], jacobian[b])
         else:
+            tex = filter_texture(image, use)
             out[b] = _rgba(filt.filter_footprints(tex, uv[b], jacobian[b], "bilinear"), tex)
     rest = np.nonzero(~bilinear_mask)[0]
     if rest.size:
-        if quad:
-            vals = filt.filter_quads(tex, corners[rest])
+        if encoded_linear:  # area average of the cell means, half a texel off
+            tex = cell_mean_texture(image, use)
+            shift = 0.5 / np.array([tex.width, tex.height], dtype=np.float64)
         else:
-            vals = filt.filter_footprints(tex, uv[rest], jacobian[rest], method, **options)
+            tex = filter_texture(image, use)
+            shift = np.zeros(2)
+        if quad:
+            vals = filt.filter_quads(tex, corners[rest] - shift)
+        else:
+            vals = filt.filter_footprints(tex, uv[rest] - shift, jacobian[rest], method, **options)
         out[rest] = _rgba(vals, tex)
     return out
 
@@ -246,4 +334,6 @@ def textures_of(material) -> List[Texture]:
     for im in images:
         for t in (im.texture, filter_texture(im, material.texture_alpha)):
             seen.setdefault(id(t), t)
+        if im.srgb_encoded is not None and im.interpolation == "Linear":
+            seen.setdefault(id(im.srgb_encoded), im.srgb_encoded)
     return list(seen.values())

@@ -106,8 +106,12 @@ def test_colour_only_wiring_is_associated_alpha(addon_module, tmp_path, case):
     assert worst < 2e-3, (mean, worst)
     if case[0] in ("straight-srgb", "premul-srgb", "float"):
         assert stored == "ASSOCIATED"
-        # the stored RGB of the alpha-0 texels is not what Cycles shows
-        assert np.abs(ref[..., :3] - ours[..., :3]).max() < 2e-3 and ref[..., :3].min() == 0.0
+    if case[0] in ("straight-srgb", "premul-srgb"):  # alpha-0 texels black, not their stored RGB
+        clear = np.repeat(np.repeat(texels[..., 3] == 0, 4, axis=0), 4, axis=1)[1:15, 1:15]
+        assert clear.any() and np.all(ref[clear, :3] == 0.0) and np.all(ours[clear, :3] == 0.0)
+    if case[0] == "float":  # a float buffer is associated already: shown as stored
+        np.testing.assert_allclose(ours[..., :3], np.repeat(np.repeat(texels[..., :3], 4, axis=0), 4,
+                                                            axis=1)[1:15, 1:15], atol=1e-6)
 
 
 def cutout_material(image, fac=None, principled=False):
@@ -154,14 +158,21 @@ def test_cutout_with_film_transparent(addon_module, tmp_path, case):
     name, fac, principled, mode, is_float = case
     texels = rgba_bytes(2)
     edge_free_view(texels, lambda t: cutout_material(image_for((name, mode, "sRGB", is_float), t), fac, principled))
-    ref = cycles_render(tmp_path / "c.exr", 4)
+    # Cycles picks the Principled BSDF's transparency stochastically: its alpha needs samples
+    ref = cycles_render(tmp_path / "c.exr", 256 if principled else 4)
     ours, ex = parasat_render()
     assert not ex.warnings, ex.warnings
     rgb, alpha = error(ours[..., :3], ref[..., :3]), error(ours[..., 3], ref[..., 3])
     print(f"\ncut-out {name}: RGB mean |error| {rgb[0]:.2e} max {rgb[1]:.2e}; alpha mean {alpha[0]:.2e} "
           f"max {alpha[1]:.2e}; Cycles alpha range {ref[..., 3].min():.3f}..{ref[..., 3].max():.3f}")
     assert ref[..., 3].min() < 0.5  # the cut-out really is transparent somewhere
-    assert rgb[1] < 2e-3 and alpha[1] < 2e-3
+    if principled:
+        c16 = cycles_render(tmp_path / "c16.exr", 16, seed=5)
+        e16 = error(c16, ref)[0]
+        print(f"  Cycles 16 spp mean |error| {e16:.2e}")
+        assert rgb[1] < 2e-3 and alpha[0] < e16
+    else:
+        assert rgb[1] < 2e-3 and alpha[1] < 2e-3
 
 
 def test_cutout_minified_is_filtered_premultiplied(addon_module, tmp_path):
@@ -215,33 +226,47 @@ def test_srgb_linear_interpolation_minified_rule(addon_module, tmp_path):
     edge_free_view(texels, lambda t: linear_material(make_image("enc", t)), size=(4, 4))
     ref = cycles_render(tmp_path / "ref.exr", 1024)
     c16 = cycles_render(tmp_path / "c16.exr", 16, seed=3)
-    ours, _ = parasat_render("exact")
+    ours, ex = parasat_render("exact")
     e16, e = error(c16, ref)[0], error(ours, ref)
+    # the other rule: average the decoded texels (what Closest interpolation gives)
+    from parasat.render import render
+
+    ex.scene.materials[0].image.srgb_encoded = None
+    decoded = render(ex.scene, "exact").image.astype(np.float64)
     print(f"\nLinear minified sRGB (16 texels per pixel side): parasat mean |error| {e[0]:.2e} "
-          f"(max {e[1]:.2e}, mean signed {float((ours - ref)[..., :3].mean()):+.2e}), Cycles 16 spp {e16:.2e}")
-    assert e[0] < 0.03
+          f"(max {e[1]:.2e}), Cycles 16 spp {e16:.2e}; averaging the decoded texels instead "
+          f"{error(decoded, ref)[0]:.2e} (signed {float((decoded - ref)[..., :3].mean()):+.2e})")
+    assert error(decoded, ref)[0] > 2 * e[0]
+    assert e[0] < max(e16, 2e-3)
 
 
 # ------------------------------------------------------------- 3. render-level modifiers
 def test_subdivision_render_level(addon_module, tmp_path):
-    """A cube with Subdivision Surface at Blender's defaults (viewport 1, render 2): parasat renders level 2."""
+    """A bumped grid (one UV island: no texture seams inside the view) with Subdivision Surface at
+    Blender's defaults (viewport 1, render 2): parasat renders level 2, as Cycles."""
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y = 32, 32
-    bpy.ops.mesh.primitive_cube_add(size=2.0)
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=4, y_subdivisions=4, size=3.0)
     cube = bpy.context.active_object
+    co = np.empty(len(cube.data.vertices) * 3, dtype=np.float32)
+    cube.data.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    co[:, 2] = 0.8 * np.cos(co[:, 0] * 1.7) * np.cos(co[:, 1] * 1.3)
+    cube.data.vertices.foreach_set("co", co.reshape(-1))
+    cube.data.update()
     rng = np.random.default_rng(6)
     texels = np.ones((8, 8, 4), dtype=np.float32)
     texels[..., :3] = rng.integers(0, 256, size=(8, 8, 3)) / 255.0
     cube.data.materials.append(emission_material("m", make_image("t", texels), interpolation="Closest"))
     sub = cube.modifiers.new("Subdivision", "SUBSURF")
     assert (sub.levels, sub.render_levels) == (1, 2)
-    make_camera(location=(3.2, -3.0, 2.6), rotation=(math.radians(60), 0.0, math.radians(47)), lens=50.0)
+    make_camera(location=(0.0, -3.2, 3.0), rotation=(math.radians(45), 0.0, 0.0), lens=50.0)
     bpy.context.view_layer.objects.active = cube
     ref = cycles_render(tmp_path / "ref.exr", 512)
     c16 = cycles_render(tmp_path / "c16.exr", 16, seed=3)
     ours, ex = parasat_render("exact")
-    assert ex.scene.meshes[0].triangles.shape[0] == 6 * 16 * 2
+    assert ex.scene.meshes[0].triangles.shape[0] == len(cube.data.polygons) * 16 * 2
     sub.render_levels = 1  # what the viewport evaluation gave before
     viewport, _ = parasat_render("exact")
     sub.render_levels = 2
@@ -249,7 +274,7 @@ def test_subdivision_render_level(addon_module, tmp_path):
     e16, e, ev = error(c16, ref, interior)[0], error(ours, ref, interior)[0], error(viewport, ref, interior)[0]
     print(f"\nsubdivision render level 2: parasat mean |error| {e:.2e}, Cycles 16 spp {e16:.2e}, viewport "
           f"level {ev:.2e} over {interior.sum()} interior pixels")
-    assert interior.sum() > 150
+    assert interior.sum() > 80
     assert e < e16 and ev > 2 * e
 
 
