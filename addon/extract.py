@@ -77,6 +77,8 @@ class SurfaceInfo:
     #: Input sockets whose links parasat reads (``as_pointer()`` values); any other linked
     #: input upstream of the Material Output is reported as not evaluated.
     read_sockets: set = field(default_factory=set)
+    #: Nodes already reported as not supported (``as_pointer()``): not walked further.
+    reported_nodes: set = field(default_factory=set)
 
 
 # ----------------------------------------------------------------- helpers
@@ -341,7 +343,8 @@ def surface_of(material, warnings) -> SurfaceInfo:
     warnings.append(f"material {name!r}: surface shader {shader.bl_label!r} ({shader.name!r}) is not supported "
                     f"(Emission, Principled BSDF, Diffuse BSDF, and a Mix Shader of one of them with a Transparent "
                     f"BSDF are); shading it diffuse with its viewport colour")
-    fallback.read_sockets = read | {s.as_pointer() for s in shader.inputs}
+    fallback.read_sockets = read
+    fallback.reported_nodes = {shader.as_pointer()}
     return fallback
 
 
@@ -354,7 +357,7 @@ _READ_NODES = {"OUTPUT_MATERIAL", "MIX_SHADER", "BSDF_TRANSPARENT", "EMISSION", 
                "TEX_IMAGE", "UVMAP", "TEX_COORD"}
 
 
-def unread_inputs(material, read_sockets, warnings) -> None:
+def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:
     """Report every linked input upstream of the Material Output that parasat does not read.
 
     Walks the node tree from the active Material Output (Surface, Volume, Displacement
@@ -362,6 +365,7 @@ def unread_inputs(material, read_sockets, warnings) -> None:
     *read_sockets* (``as_pointer()`` values of the sockets :func:`surface_of` read),
     appends a warning naming the node and input and the node feeding it (a Normal Map
     into the Principled Normal, a Noise Texture into Roughness, a Volume shader ...).
+    Nodes in *reported_nodes* were reported already and are not walked.
     """
     if material is None or not material.use_nodes or material.node_tree is None:
         return
@@ -381,7 +385,7 @@ def unread_inputs(material, read_sockets, warnings) -> None:
             if src is None:
                 continue
             if sock.as_pointer() in read_sockets:
-                if src.type in _READ_NODES:
+                if src.type in _READ_NODES and src.as_pointer() not in reported_nodes:
                     stack.append(src)
                 continue
             if node.type == "OUTPUT_MATERIAL":
@@ -911,7 +915,7 @@ def build_scene(context, settings, obj=None) -> Extraction:
     materials, uv_names, textured = [], [], 0
     for k, mat in enumerate(slots):
         info = surface_of(mat, warnings)
-        unread_inputs(mat, info.read_sockets, warnings)
+        unread_inputs(mat, info.read_sockets, warnings, info.reported_nodes)
         image, use = None, "STRAIGHT"
         mat_name = mat.name if mat is not None else f"(empty slot {k})"
         if info.image_node is not None:
