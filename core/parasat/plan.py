@@ -17,8 +17,9 @@ which stages run:
 * ``lighting``   Lambert shading from SUN / POINT / SPOT lights, only if the scene has
   lights *and* a visible material is DIFFUSE. EMISSION materials output their colour
   times the emission strength.
-* ``alpha``      only if a visible material has alpha < 1 or a visible texture has an
-  alpha channel with a value below 1.
+* ``alpha``      only if a visible material has alpha < 1, or a visible material uses
+  its texture's alpha as opacity (``texture_alpha`` TRANSPARENCY) and that texture has
+  an alpha value below 1 (or is a UDIM image: UVs on no tile are transparent).
 * ``world``      the world colour where no surface covers the pixel.
 
 Tables (summed-area tables, mip pyramids ...) come from
@@ -49,8 +50,11 @@ NOT_SIMULATED = (
     "indirect light and world (environment) lighting of surfaces",
     "inter-object effects: transparency shows the world colour, not the objects behind",
     "normal and bump maps (per-corner mesh normals are interpolated when given, else flat normals)",
-    "light radius / soft light, light falloff nodes, node-based materials beyond one image texture",
+    "light radius / soft light, light falloff nodes, node-based materials beyond one image texture "
+    "(and its alpha as opacity)",
     "motion blur, depth of field, anti-aliasing of geometry edges (one coverage sample per pixel)",
+    "Cubic/Smart interpolation (rendered as Linear); a footprint straddling a UDIM tile border is read "
+    "in the tile under its centre",
 )
 
 
