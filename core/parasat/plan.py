@@ -53,8 +53,7 @@ NOT_SIMULATED = (
     "light radius / soft light, light falloff nodes, node-based materials beyond one image texture "
     "(and its alpha as opacity)",
     "motion blur, depth of field, anti-aliasing of geometry edges (one coverage sample per pixel)",
-    "Cubic/Smart interpolation (rendered as Linear); a footprint straddling a UDIM tile border is read "
-    "in the tile under its centre",
+    "Cubic/Smart interpolation (rendered as Linear), tinted Transparent BSDF (clear transparency only)",
 )
 
 

@@ -21,12 +21,13 @@ Blender's (Cycles') rules for what an Image Texture node outputs:
   which only an encoded bilinear reconstruction would reproduce (measured in
   tests/addon/test_fidelity_cycles.py). Closest interpolation and float images filter
   linear values.
-* **UDIM.** With ``udim_tiles`` each footprint reads the tile under its centre
-  (1001 + floor(u) + 10 floor(v)), at the tile-local UV, with that tile's own texture,
-  tables and wrap mode (as Cycles' per-sample tile lookup does for every sample inside
-  one tile). Footprints that straddle a tile border are filtered in the centre's tile
-  only: those seam pixels can differ from Cycles, which splits the pixel's samples
-  between the tiles. UVs on no tile give transparent black.
+* **UDIM.** With ``udim_tiles`` a footprint inside one tile reads that tile
+  (1001 + floor(u) + 10 floor(v)) at the tile-local UV, with the tile's own texture,
+  tables and wrap mode, as Cycles' per-sample tile lookup does. A footprint whose
+  bounding box crosses a tile border is split into :data:`UDIM_SPLIT` x
+  :data:`UDIM_SPLIT` sub-parallelograms, each read in the tile under its own centre
+  and averaged (Cycles splits the pixel's samples between the tiles the same way).
+  UVs on no tile give transparent black.
 
 Conventions: UVs as :mod:`parasat.texture`; values are linear light in [0, 1] units
 (integer textures scaled by :func:`parasat.plan.integer_scale`).
@@ -294,34 +295,78 @@ def surface_rgba(material, uv, jacobian, corners=None, *, method="msat", options
     uv = np.asarray(uv, dtype=np.float64)
     jacobian = np.asarray(jacobian, dtype=np.float64)
     n = uv.shape[0]
+    if not image.udim_tiles:
+        return _lookup_tile(image, use, uv, jacobian, corners, method, options, magnification, stats,
+                            corners is not None)
     out = np.zeros((n, 4))
-    if image.udim_tiles:
-        tiles = udim_tile_of(uv)
-        groups = [(image.udim_tiles[t], np.nonzero(tiles == t)[0]) for t in np.unique(tiles) if t in image.udim_tiles]
-        offsets = np.stack([(tiles - 1001) % 10, (tiles - 1001) // 10], axis=1).astype(np.float64)
-        local = uv - offsets
-        local_corners = None if corners is None else corners - offsets[:, None, :]
-    else:
-        groups = [(image, np.arange(n))]
-        local, local_corners = uv, corners
-    for tile_image, idx in groups:
-        if idx.size == 0:
-            continue
-        tex = tile_image.texture
-        jac_tex = jacobian[idx] * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
-        mag = filt.is_magnified(jac_tex)
-        bil = mag if magnification == "bilinear" else np.zeros(idx.size, dtype=bool)
-        rgba = _lookup_one(tile_image, use, local[idx], jacobian[idx],
-                           None if local_corners is None else local_corners[idx], method, options, bil,
-                           corners is not None)
-        if use != "TRANSPARENCY":
-            rgba[:, 3] = 1.0
-        out[idx] = rgba
+    straddle = _straddles_tile_border(uv, jacobian)
+    whole = np.nonzero(~straddle)[0]
+    if whole.size:
+        out[whole] = _lookup_udim(image, use, uv[whole], jacobian[whole],
+                                  None if corners is None else corners[whole], method, options, magnification,
+                                  stats)
+    split = np.nonzero(straddle)[0]
+    if split.size:
+        # k x k sub-footprints, each read in the tile under its own centre (exact filter in quad mode)
+        k = UDIM_SPLIT
+        offsets = (np.arange(k) + 0.5) / k - 0.5
+        ox, oy = [a.ravel() for a in np.meshgrid(offsets, offsets)]
+        jac = jacobian[split]
+        sub_uv = (uv[split][:, None, :] + jac[:, None, :, 0] * ox[None, :, None]
+                  + jac[:, None, :, 1] * oy[None, :, None]).reshape(-1, 2)
+        sub_jac = np.repeat(jac / k, k * k, axis=0)
+        sub_method = "exact" if corners is not None else method
+        sub_options = {} if corners is not None else options
+        vals = _lookup_udim(image, use, sub_uv, sub_jac, None, sub_method, sub_options, magnification, None)
+        out[split] = vals.reshape(split.size, k * k, 4).mean(axis=1)
         if stats is not None:
-            stats["pixels_magnified"] = stats.get("pixels_magnified", 0) + int(mag.sum())
-            stats["pixels_bilinear"] = stats.get("pixels_bilinear", 0) + int(bil.sum())
-            stats["pixels_filtered"] = stats.get("pixels_filtered", 0) + int((~bil).sum())
+            stats["pixels_udim_split"] = stats.get("pixels_udim_split", 0) + int(split.size)
+            stats["pixels_filtered"] = stats.get("pixels_filtered", 0) + int(split.size)
     return out
+
+
+#: Sub-footprints per side for a footprint that straddles a UDIM tile border.
+UDIM_SPLIT = 4
+
+
+def _straddles_tile_border(uv, jacobian):
+    """True where a footprint's bounding box crosses an integer u or v (a UDIM tile border)."""
+    hx = 0.5 * (np.abs(jacobian[:, 0, 0]) + np.abs(jacobian[:, 0, 1]))
+    hy = 0.5 * (np.abs(jacobian[:, 1, 0]) + np.abs(jacobian[:, 1, 1]))
+    return (np.floor(uv[:, 0] - hx) != np.floor(uv[:, 0] + hx)) | (np.floor(uv[:, 1] - hy) != np.floor(uv[:, 1] + hy))
+
+
+def _lookup_udim(image, use, uv, jacobian, corners, method, options, magnification, stats):
+    """Per-footprint tile lookup: each footprint in the tile under its centre, at the tile-local UV."""
+    n = uv.shape[0]
+    out = np.zeros((n, 4))
+    tiles = udim_tile_of(uv)
+    offsets = np.stack([(tiles - 1001) % 10, (tiles - 1001) // 10], axis=1).astype(np.float64)
+    local = uv - offsets
+    local_corners = None if corners is None else corners - offsets[:, None, :]
+    for t in np.unique(tiles):
+        if t not in image.udim_tiles:
+            continue  # no tile: transparent black
+        idx = np.nonzero(tiles == t)[0]
+        out[idx] = _lookup_tile(image.udim_tiles[t], use, local[idx], jacobian[idx],
+                                None if local_corners is None else local_corners[idx], method, options,
+                                magnification, stats, corners is not None)
+    return out
+
+
+def _lookup_tile(tile_image, use, uv, jacobian, corners, method, options, magnification, stats, quad):
+    tex = tile_image.texture
+    jac_tex = jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
+    mag = filt.is_magnified(jac_tex)
+    bil = mag if magnification == "bilinear" else np.zeros(uv.shape[0], dtype=bool)
+    rgba = _lookup_one(tile_image, use, uv, jacobian, corners, method, options, bil, quad)
+    if use != "TRANSPARENCY":
+        rgba[:, 3] = 1.0
+    if stats is not None:
+        stats["pixels_magnified"] = stats.get("pixels_magnified", 0) + int(mag.sum())
+        stats["pixels_bilinear"] = stats.get("pixels_bilinear", 0) + int(bil.sum())
+        stats["pixels_filtered"] = stats.get("pixels_filtered", 0) + int((~bil).sum())
+    return rgba
 
 
 def textures_of(material) -> List[Texture]:

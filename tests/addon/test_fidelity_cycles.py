@@ -144,6 +144,8 @@ def cutout_material(image, fac=None, principled=False):
     nt.links.new(clear.outputs[0], mix.inputs[1])
     nt.links.new(em.outputs[0], mix.inputs[2])
     nt.links.new(mix.outputs[0], out.inputs["Surface"])
+    if hasattr(mat, "blend_method"):
+        mat.blend_method = "OPAQUE"  # an EEVEE setting: Cycles (and parasat) ignore it
     return mat
 
 
@@ -377,6 +379,26 @@ def test_udim_tiles(addon_module, tmp_path):
     back = load_scene(path).materials[0].image
     assert sorted(back.udim_tiles) == [1001, 1002]
     np.testing.assert_array_equal(back.udim_tiles[1002].texture.pixels, image.udim_tiles[1002].texture.pixels)
+    # the tile border through pixel centres: seam pixels take both tiles, area-weighted
+    cam.location.x += 0.0625
+    cam.location.y += 0.0625
+    ref = cycles_render(tmp_path / "ref.exr", 256)
+    c16 = cycles_render(tmp_path / "c16.exr", 16, seed=3)
+    ours, _ = parasat_render("exact")
+    from parasat import texel
+
+    seam = np.zeros(ours.shape[:2], dtype=bool)
+    seam[:, 13] = True  # the column the border u = 1 (x = 0) crosses
+    split_rule = texel.UDIM_SPLIT
+    try:
+        texel.UDIM_SPLIT = 1  # the centre's tile only
+        centre, _ = parasat_render("exact")
+    finally:
+        texel.UDIM_SPLIT = split_rule
+    e16, e, ec = error(c16, ref)[0], error(ours, ref)[0], error(centre, ref, seam)[0]
+    print(f"UDIM border through pixel centres: mean |error| {e:.2e} (seam column {error(ours, ref, seam)[0]:.2e}), "
+          f"Cycles 16 spp {e16:.2e}; centre-tile rule on the seam column {ec:.2e}")
+    assert e < e16 and error(ours, ref, seam)[0] < ec / 3
 
 
 def test_udim_tile_files_missing_is_a_clear_error(addon_module, tmp_path):
