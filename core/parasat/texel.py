@@ -45,7 +45,10 @@ from .texture import Texture
 def srgb_decode(values) -> np.ndarray:
     """sRGB-encoded values -> linear light (IEC 61966-2-1), float64, any shape."""
     v = np.asarray(values, dtype=np.float64)
-    return np.where(v <= 0.04045, v / 12.92, ((np.maximum(v, 0.04045) + 0.055) / 1.055) ** 2.4)
+    out = np.array(v / 12.92, ndmin=1)
+    high = np.array(v > 0.04045, ndmin=1)
+    out[high] = ((np.array(v, ndmin=1)[high] + 0.055) / 1.055) ** 2.4
+    return out.reshape(v.shape)
 
 
 def srgb_encode(values) -> np.ndarray:
@@ -187,12 +190,16 @@ def _neighbour(values, axis, wrap):
     return out
 
 
+#: Gauss-Legendre points per side for the cell means (3 x 3: 1e-4 on random 8-bit texels).
+CELL_QUADRATURE = 3
+
+
 def cell_mean_texture(image, use: str) -> Texture:
     """Texture of the mean of Cycles' Linear lookup over each cell between texel centres.
 
     Cell (i, j) spans texel centres (i, j) to (i + 1, j + 1), i.e. texel coordinates
     [j + 1/2, j + 3/2) x [i + 1/2, i + 3/2); its value is the average of
-    decode(bilinear(encoded)) over the cell (4 x 4 Gauss-Legendre points), in the
+    decode(bilinear(encoded)) over the cell (:data:`CELL_QUADRATURE` squared Gauss points), in the
     filter space of *use*. Box-filtering this texture, shifted by half a texel, gives
     the pixel average Cycles converges to for minified 8-bit sRGB images with Linear
     interpolation. Exact for REPEAT; with EXTEND/CLIP/MIRROR the half-texel strip at
@@ -213,12 +220,15 @@ def cell_mean_texture(image, use: str) -> Texture:
         e10 = _neighbour(rgba, 1, t.wrap)
         e01 = _neighbour(rgba, 0, t.wrap)
         e11 = _neighbour(e10, 0, t.wrap)
-        nodes, weights = np.polynomial.legendre.leggauss(4)
+        nodes, weights = np.polynomial.legendre.leggauss(CELL_QUADRATURE)
         nodes, weights = (nodes + 1.0) / 2.0, weights / 2.0
         acc = np.zeros((h * w, 4))
         for s, ws in zip(nodes, weights):
             for q, wq in zip(nodes, weights):
-                v = (1 - s) * (1 - q) * rgba + s * (1 - q) * e10 + (1 - s) * q * e01 + s * q * e11
+                v = (1 - s) * (1 - q) * rgba
+                v += s * (1 - q) * e10
+                v += (1 - s) * q * e01
+                v += s * q * e11
                 acc += ws * wq * _decode_scaled(v.reshape(-1, 4), has_alpha, premultiplied, use)
         acc = acc.reshape(h, w, 4)
         return Texture(acc if has_alpha else acc[:, :, :3], wrap=t.wrap, name=f"{t.name} (cell means)")
