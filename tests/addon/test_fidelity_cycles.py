@@ -219,12 +219,16 @@ def test_srgb_linear_interpolation_magnified(addon_module, tmp_path, case):
         assert decoded_first > 3 * e16
 
 
-def test_srgb_linear_interpolation_minified_rule(addon_module, tmp_path):
+@pytest.mark.parametrize("texels_per_pixel", [4, 16])
+def test_srgb_linear_interpolation_minified_rule(addon_module, tmp_path, texels_per_pixel):
     """Minified 8-bit sRGB with Linear interpolation: Cycles averages decode(bilinear(encoded)) over the
-    pixel; parasat's area filter averages the decoded texels. Measured and bounded here (README)."""
+    pixel; parasat area-averages a table of that lookup's mean over each cell between texel centres
+    (piecewise constant: the cells the pixel border cuts are the residual, shrinking with the
+    footprint). Averaging the decoded texels instead is measured for comparison (README)."""
     rng = np.random.default_rng(5)
-    texels = np.ones((64, 64, 4), dtype=np.float32)
-    texels[..., :3] = rng.integers(0, 256, size=(64, 64, 3)) / 255.0
+    side = 16 * texels_per_pixel
+    texels = np.ones((side, side, 4), dtype=np.float32)
+    texels[..., :3] = rng.integers(0, 256, size=(side, side, 3)) / 255.0
     edge_free_view(texels, lambda t: linear_material(make_image("enc", t)), size=(4, 4))
     ref = cycles_render(tmp_path / "ref.exr", 1024)
     c16 = cycles_render(tmp_path / "c16.exr", 16, seed=3)
@@ -235,7 +239,7 @@ def test_srgb_linear_interpolation_minified_rule(addon_module, tmp_path):
 
     ex.scene.materials[0].image.srgb_encoded = None
     decoded = render(ex.scene, "exact").image.astype(np.float64)
-    print(f"\nLinear minified sRGB (16 texels per pixel side): parasat mean |error| {e[0]:.2e} "
+    print(f"\nLinear minified sRGB ({texels_per_pixel} texels per pixel side): parasat mean |error| {e[0]:.2e} "
           f"(max {e[1]:.2e}), Cycles 16 spp {e16:.2e}; averaging the decoded texels instead "
           f"{error(decoded, ref)[0]:.2e} (signed {float((decoded - ref)[..., :3].mean()):+.2e})")
     assert error(decoded, ref)[0] > 2 * e[0]
