@@ -64,14 +64,10 @@ cancels in every rectangle, so this is exactly the grouping of the period terms 
 (m1 - m0), (n1 - n0): nothing large cancels, a rectangle 1e9 periods wide costs the
 same four point evaluations as a one-texel one.
 
-Precision (measured)
---------------------
-A query's rounding error is about eps * |entries| (eps = 1.1e-16), the entries being the
-centred partial sums. On an 8192 x 8192 texture ``x/W + 3 [y > H/2] + 0.3 noise``: a
-one-texel query at the far corner (entries ~2e4) reproduces the texel to 5e-13 relative,
-at (123, 7777) (entries 1.5e6) to 1.3e-10, at the centre (entries 3e7) to 3e-9.
-Centring on per-row/column means as well (a separable correction through 1-D tables)
-would shrink the interior entries of such structured textures; it is not done.
+Precision
+---------
+A query's rounding error is about eps * |entries| (the centred partial sums it reads);
+measurements are in ``docs/precision.md``.
 
 Oriented rectangles
 -------------------
@@ -83,7 +79,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .texture import Texture
+from ..texture import Texture
+from ..wrap import period_shift
 
 #: Name under which the table is cached on a :class:`~parasat.texture.Texture`.
 TABLE_NAME = "sat"
@@ -227,13 +224,11 @@ class SummedAreaTable:
         n = self.width if axis == 0 else self.height
         lo = np.asarray(lo, dtype=np.float64)
         hi = np.asarray(hi, dtype=np.float64)
-        if self.wrap == "repeat":
-            return -n * np.floor(lo / n)
-        if self.wrap == "mirror":
-            return -2.0 * n * np.floor(lo / (2.0 * n))
         if self.wrap == "extend":
             return np.where(hi < 0, -hi, np.where(lo > n, n - lo, 0.0))
-        return np.zeros(np.broadcast(lo, hi).shape)
+        if self.wrap == "clip":
+            return np.zeros(np.broadcast(lo, hi).shape)
+        return period_shift(lo, n, self.wrap)
 
     # ---------------------------------------------------------- cumulative
     def signed_sum(self, xs, ys, sigma, inside=None) -> np.ndarray:
