@@ -39,22 +39,18 @@ from typing import Dict, List
 import numpy as np
 
 from . import filters as filt
+from .imageio import linear_to_srgb, srgb_to_linear
 from .texture import Texture
 
 
 def srgb_decode(values) -> np.ndarray:
-    """sRGB-encoded values -> linear light (IEC 61966-2-1), float64, any shape."""
-    v = np.asarray(values, dtype=np.float64)
-    out = np.array(v / 12.92, ndmin=1)
-    high = np.array(v > 0.04045, ndmin=1)
-    out[high] = ((np.array(v, ndmin=1)[high] + 0.055) / 1.055) ** 2.4
-    return out.reshape(v.shape)
+    """sRGB-encoded values -> linear light: :func:`parasat.imageio.srgb_to_linear`."""
+    return srgb_to_linear(values)
 
 
 def srgb_encode(values) -> np.ndarray:
-    """Linear light -> sRGB-encoded values (inverse of :func:`srgb_decode`), float64."""
-    v = np.asarray(values, dtype=np.float64)
-    return np.where(v <= 0.0031308, v * 12.92, 1.055 * np.maximum(v, 0.0031308) ** (1.0 / 2.4) - 0.055)
+    """Linear light -> sRGB-encoded values: :func:`parasat.imageio.linear_to_srgb` (clips to [0, 1])."""
+    return linear_to_srgb(values)
 
 
 def _scale(texture: Texture) -> float:
