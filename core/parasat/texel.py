@@ -285,7 +285,8 @@ def surface_rgba(material, uv, jacobian, corners=None, *, method="msat", options
         "bilinear": magnified footprints (within one texel) are bilinearly
         interpolated (encoded values for 8-bit sRGB images, see the module notes).
     stats : dict or None
-        Incremented: ``pixels_magnified``, ``pixels_bilinear``, ``pixels_filtered``.
+        Incremented: ``pixels_magnified``, ``pixels_bilinear``, ``pixels_filtered``,
+        and ``pixels_udim_split`` (footprints split at a UDIM tile border).
 
     Returns
     -------
