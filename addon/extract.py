@@ -70,25 +70,6 @@ class SurfaceInfo:
 
 
 # ----------------------------------------------------------------- helpers
-def srgb_to_linear(values: np.ndarray) -> np.ndarray:
-    """Decode sRGB-encoded values in [0, 1] to linear light (IEC 61966-2-1).
-
-    Blender's ``image.pixels`` of an 8-bit sRGB image holds the *encoded* values
-    (128/255 -> 0.502) while Cycles shades with the decoded value (0.216).
-
-    Parameters
-    ----------
-    values : ndarray, float
-        Encoded values (any shape).
-
-    Returns
-    -------
-    ndarray float64, same shape.
-    """
-    v = np.asarray(values, dtype=np.float64)
-    return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
-
-
 def render_resolution(scene, settings) -> tuple:
     """Render size ``(width, height)`` in pixels.
 
@@ -262,6 +243,7 @@ def texture_from_image_node(node, material_name):
         Unsupported image source, missing or unreadable file, empty image.
     """
     core = ensure_core()
+    from parasat.imageio import srgb_to_linear
     from parasat.scene import ImageTexture
     from parasat.texture import Texture
 

@@ -24,15 +24,16 @@ JACOBIAN_ITEMS = (
 DEFAULT_IMAGE_NAME = "parasat_render"
 
 
-def _msat_defaults():
-    """The core's msat defaults ((I, J), k); register() imports the core before this module."""
-    from parasat.filters import msat
+def _msat_options():
+    """The core's declared msat options (defaults, ranges, help) by name; register()
+    imports the core before this module."""
+    from parasat.filters import option_specs
 
-    (sub_i, sub_j), k = msat.DEFAULT_SUBDIVISIONS, msat.DEFAULT_K
-    return int(sub_i), int(sub_j), float(k)
+    return {opt.name: opt for opt in option_specs("msat")}
 
 
-_SUB_I, _SUB_J, _K = _msat_defaults()
+_MSAT = _msat_options()
+_SUB, _K = _MSAT["subdivisions"], _MSAT["k"]
 
 
 class ParasatSettings(bpy.types.PropertyGroup):
@@ -40,11 +41,11 @@ class ParasatSettings(bpy.types.PropertyGroup):
 
     method: EnumProperty(name="Filter", items=FILTER_ITEMS, default="msat",
                          description="Texture filter used over each pixel's footprint")
-    sub_i: IntProperty(name="Sub I", default=_SUB_I, min=1, max=64,
-                       description="Subdivisions per corner triangle when S/T <= k (thin footprints)")
-    sub_j: IntProperty(name="Sub J", default=_SUB_J, min=1, max=64,
-                       description="Subdivisions per corner triangle when S/T > k")
-    k: FloatProperty(name="k", default=_K, min=0.0, max=1.0,
+    sub_i: IntProperty(name="Sub I", default=int(_SUB.default[0]), min=int(_SUB.low), max=int(_SUB.high),
+                       soft_max=64, description="Subdivisions per corner triangle when S/T <= k (thin footprints)")
+    sub_j: IntProperty(name="Sub J", default=int(_SUB.default[1]), min=int(_SUB.low), max=int(_SUB.high),
+                       soft_max=64, description="Subdivisions per corner triangle when S/T > k")
+    k: FloatProperty(name="k", default=float(_K.default), min=float(_K.low), max=float(_K.high),
                      description="Threshold on parallelogram area / bounding-box area choosing Sub I or Sub J")
     jacobian: EnumProperty(name="Jacobian", items=JACOBIAN_ITEMS, default="analytic",
                            description="How the screen-to-texture Jacobian is obtained")

@@ -171,52 +171,38 @@ def _clip_near(pc, uv, tri_ids, near):
     inside = depth >= near
     n_in = inside.sum(axis=1)
     keep = n_in == 3
-    out_pc = [pc[keep]]
-    out_uv = [uv[keep]]
+    corners = np.concatenate([pc, uv], axis=2)  # position, then attributes, per corner
+    out = [corners[keep]]
     out_id = [tri_ids[keep]]
     roll = np.arange(3)[None, :]
 
-    def gather(arr, sel, first):
+    def gather(sel, first):
         idx = (first[:, None] + roll) % 3
-        return np.take_along_axis(arr[sel], idx[:, :, None], axis=1)
+        return np.take_along_axis(corners[sel], idx[:, :, None], axis=1)
 
-    def lerp(a, b, da, db):
-        t = ((da - near) / (da - db))[:, None]
-        return a + (b - a) * t
+    def lerp(v, i, j):
+        """The point of corners v[:, i] -> v[:, j] at depth = near."""
+        d = -v[:, :, 2]
+        t = ((d[:, i] - near) / (d[:, i] - d[:, j]))[:, None]
+        return v[:, i] + (v[:, j] - v[:, i]) * t
 
     one = n_in == 1
     if one.any():
-        first = np.argmax(inside[one], axis=1)  # the inside vertex goes first
-        p = gather(pc, one, first)
-        q = gather(uv, one, first)
-        d = -p[:, :, 2]
-        pab = lerp(p[:, 0], p[:, 1], d[:, 0], d[:, 1])
-        pac = lerp(p[:, 0], p[:, 2], d[:, 0], d[:, 2])
-        qab = lerp(q[:, 0], q[:, 1], d[:, 0], d[:, 1])
-        qac = lerp(q[:, 0], q[:, 2], d[:, 0], d[:, 2])
-        out_pc.append(np.stack([p[:, 0], pab, pac], axis=1))
-        out_uv.append(np.stack([q[:, 0], qab, qac], axis=1))
+        v = gather(one, np.argmax(inside[one], axis=1))  # the inside vertex goes first
+        out.append(np.stack([v[:, 0], lerp(v, 0, 1), lerp(v, 0, 2)], axis=1))
         out_id.append(tri_ids[one])
     two = n_in == 2
     if two.any():
-        first = np.argmin(inside[two], axis=1)  # the outside vertex goes first
-        p = gather(pc, two, first)
-        q = gather(uv, two, first)
-        d = -p[:, :, 2]
-        p01 = lerp(p[:, 1], p[:, 0], d[:, 1], d[:, 0])
-        p20 = lerp(p[:, 2], p[:, 0], d[:, 2], d[:, 0])
-        q01 = lerp(q[:, 1], q[:, 0], d[:, 1], d[:, 0])
-        q20 = lerp(q[:, 2], q[:, 0], d[:, 2], d[:, 0])
+        v = gather(two, np.argmin(inside[two], axis=1))  # the outside vertex goes first
+        v01, v20 = lerp(v, 1, 0), lerp(v, 2, 0)
         # polygon P01, v1, v2, P20 -> (P01, v1, v2) and (P01, v2, P20)
-        out_pc.append(np.stack([p01, p[:, 1], p[:, 2]], axis=1))
-        out_pc.append(np.stack([p01, p[:, 2], p20], axis=1))
-        out_uv.append(np.stack([q01, q[:, 1], q[:, 2]], axis=1))
-        out_uv.append(np.stack([q01, q[:, 2], q20], axis=1))
-        out_id.append(tri_ids[two])
-        out_id.append(tri_ids[two])
+        out.append(np.stack([v01, v[:, 1], v[:, 2]], axis=1))
+        out.append(np.stack([v01, v[:, 2], v20], axis=1))
+        out_id += [tri_ids[two], tri_ids[two]]
     n_clipped = int(one.sum() + two.sum())
     n_behind = int((n_in == 0).sum())
-    return (np.concatenate(out_pc), np.concatenate(out_uv), np.concatenate(out_id), n_clipped, n_behind)
+    out = np.concatenate(out)
+    return out[:, :, :3], out[:, :, 3:], np.concatenate(out_id), n_clipped, n_behind
 
 
 def validate_scene(scene: Scene) -> None:

@@ -214,6 +214,46 @@ def _check_render_options(jacobian, central_step, magnification, tile_size, max_
         raise ValueError(f"max_footprint must be positive, got {max_footprint!r}")
 
 
+def _material_entries(scene: Scene, visible, filter_method: str, magnification):
+    """The plan's per-material entries and the tables to build, for the visible materials."""
+    mats = []
+    tables = []
+    seen_tex = set()
+    for i in visible:
+        mat = scene.materials[i]
+        entry = {"index": i, "name": mat.name, "shading": mat.shading, "textured": mat.image is not None,
+                 "alpha": float(mat.alpha)}
+        if mat.image is not None:
+            tex = mat.image.texture
+            rule = magnification or ("bilinear" if mat.image.interpolation == "Linear" else "filter")
+            names = list(filt.tables_needed(filter_method))
+            entry.update({"texture": f"{tex.name} {tex.width}x{tex.height}x{tex.channels} {tex.wrap}",
+                          "interpolation": mat.image.interpolation, "magnification": rule, "tables": names})
+            if id(tex) not in seen_tex:
+                seen_tex.add(id(tex))
+                when = "if any footprint is minified" if rule == "bilinear" else "always"
+                tables.extend({"texture": tex.name, "table": n, "when": when} for n in names)
+        mats.append(entry)
+    return mats, tables
+
+
+def _stages(triangles: int, visible: int, textured: int, lighting: bool, alpha: bool) -> List[str]:
+    """The stages that will run, in order (see the module docstring)."""
+    stages = ["geometry"]
+    if triangles:
+        stages += ["rasterise", "linearise"] if textured else ["rasterise"]
+        if textured:
+            stages.append("filter")
+        if textured < visible:
+            stages.append("constant")
+        if lighting:
+            stages.append("lighting")
+        if alpha:
+            stages.append("alpha")
+    stages.append("world")
+    return stages
+
+
 def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
     """Decide what rendering *scene* involves, without touching a pixel.
 
@@ -266,42 +306,14 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
             if not method_available(m):
                 raise ValueError(f"filter method {m!r} is not available: module parasat.filters.{m} is not "
                                  f"installed (available: {', '.join(x for x in filt.METHODS if method_available(x))})")
-    mats = []
-    tables = []
-    seen_tex = set()
-    for i in visible:
-        mat = scene.materials[i]
-        entry = {"index": i, "name": mat.name, "shading": mat.shading, "textured": mat.image is not None,
-                 "alpha": float(mat.alpha)}
-        if mat.image is not None:
-            tex = mat.image.texture
-            rule = magnification or ("bilinear" if mat.image.interpolation == "Linear" else "filter")
-            names = list(filt.tables_needed(filter_method))
-            entry.update({"texture": f"{tex.name} {tex.width}x{tex.height}x{tex.channels} {tex.wrap}",
-                          "interpolation": mat.image.interpolation, "magnification": rule, "tables": names})
-            if id(tex) not in seen_tex:
-                seen_tex.add(id(tex))
-                when = "if any footprint is minified" if rule == "bilinear" else "always"
-                tables.extend({"texture": tex.name, "table": n, "when": when} for n in names)
-        mats.append(entry)
+    mats, tables = _material_entries(scene, visible, filter_method, magnification)
     lighting = bool(scene.lights) and any(scene.materials[i].shading == "DIFFUSE" for i in visible)
     if not scene.lights and any(scene.materials[i].shading == "DIFFUSE" for i in visible):
         warnings.append("DIFFUSE material(s) visible but the scene has no lights: they render black "
                         "(world lighting is not simulated)")
     alpha = any(scene.materials[i].alpha < 1.0 for i in visible) or any(
         texture_has_alpha(scene.materials[i].image.texture) for i in textured)
-    stages = ["geometry"]
-    if geom.triangle_count:
-        stages += ["rasterise", "linearise"] if textured else ["rasterise"]
-        if textured:
-            stages.append("filter")
-        if len(textured) < len(visible):
-            stages.append("constant")
-        if lighting:
-            stages.append("lighting")
-        if alpha:
-            stages.append("alpha")
-    stages.append("world")
+    stages = _stages(geom.triangle_count, len(visible), len(textured), lighting, alpha)
     if geom.triangle_count == 0:
         warnings.append("no triangle is in the frame: the image is the world colour only")
     cam = scene.camera
@@ -312,6 +324,7 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
                                "central_step": central_step if jacobian == "central" else None,
                                "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
                       stages=stages, triangles=geom.counts.totals(),
-                      meshes=[m.as_dict() for m in geom.counts.per_mesh], materials=mats, tables=tables, lights=len(scene.lights),
+                      meshes=[m.as_dict() for m in geom.counts.per_mesh], materials=mats, tables=tables,
+                      lights=len(scene.lights),
                       lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
                       warnings=warnings, geometry=geom, filter_options=filter_options)

@@ -23,60 +23,22 @@ large G difference by a small width. The (edge, row) pieces of all footprints ar
 flattened with ``np.repeat`` and cumulative counts and summed with
 ``np.bincount``, in chunks of at most :data:`PAIR_BUDGET` pieces.
 
-Precision measures
-------------------
-* Tables hold the texture centred on its mean ``mu`` (Hensley et al. 2005), but
-  each footprint integrates ``g = f - v0`` with ``v0`` the texel at its centre:
-  locally constant texture contributes exact zeros (a constant texture is
-  reproduced exactly for any footprint), and a dark region next to a bright one
-  is not the small difference of large numbers. Spans of up to
-  ``RowIntegrals.SHORT_SPAN`` texels are summed from the texels themselves rather
-  than differenced from prefix-table entries (which carry everything to their
-  left in the row).
-* ``F`` is taken relative to ``F`` at a per-band reference point (any function of
-  y alone integrates to zero round a closed curve) on a line through the centre
-  along the footprint's long side, and edges are placed as offsets from that line
-  (for parallelograms computed from ``p x q`` without cancellation; the rounding
-  of the reference point is carried exactly with TwoSum/TwoProduct). Values and
-  positions therefore stay of the size of the footprint's *width*, however long
-  or far from the origin it is; a footprint inside one texel returns that texel.
-* Under ``clip`` the polygon is first clipped to the texture rectangle, so the
-  average of a huge footprint (which tends to 0) keeps its relative precision.
-* In general the error is a few ulps times ``bounding box / area`` (the conditioning
-  of the problem); results are finally clamped into the texel range. Measured
-  figures: ``docs/precision.md``.
-
-Wrap modes
-----------
-Along x the per-row functions are continued in closed form, so a footprint may be
-any number of texels wide at O(1) cost per (edge, row) piece:
-
-* ``repeat`` (period W): ``x = m W + r``: ``F(x) = m T + F(r)``,
-  ``G(x) = T W m (m - 1) / 2 + m G(W) + m T r + G(r)`` (T = row total); G
-  differences are formed from the (m, r) parts directly so large m do not cancel.
-* ``mirror``: the same with period 2W over the reflected row
-  (``F(x) = 2T - F(2W - x)``, ``G(x) = 2T (x - W) + G(2W - x)`` on [W, 2W]).
-* ``extend``: beyond the edges F grows linearly with the edge texel, G
-  quadratically.
-* ``clip``: texels outside are 0 (and only the part inside is integrated).
-
-Along y, row ``k`` maps to ``k mod H`` (repeat), the reflected row (mirror) or the
-edge row (extend). Under extend everything below row 0 (above row H - 1) is *one*
-band with a single row function, and under clip the polygon is clipped to the
-texture, so the work per edge is at most H + 2 pieces for any footprint size:
-exact at every size.
-
-Under repeat and mirror the rows cannot be merged; the footprint is integrated
-along whichever axis (rows, or columns with the transposed tables) crosses fewer
-texels, exactly, in bounded-memory chunks, up to ``max_rows``
-(:data:`DEFAULT_MAX_ROWS` = 2^18) texels along that axis (about 2 s for the
-largest). Beyond that (the footprint crosses more than 2^18 texels along *both*
-axes: thousands of periods) it returns the texture mean. That is the documented
-limit: period cells entirely inside the footprint average to the mean exactly,
-so ``|exact - mean| <= (sum of edge extents in periods + 8) max|f - mean| / area
-in periods`` (about 4/N of ``max|f - mean|`` for a square footprint N periods
-across: 1e-3 at the threshold for a 64-texel period, 6e-5 for a 4-texel one). Thin strips along a texture axis cross few
-texels along the other axis and are always integrated exactly.
+Precision and wrap modes
+------------------------
+Each footprint integrates ``g = f - v0`` (``v0`` the texel at its centre), F is taken
+relative to a per-band reference point on a line along the footprint's long side
+(positions carried exactly with TwoSum/TwoProduct), short spans are summed from the
+texels themselves, and under ``clip`` the polygon is first clipped to the texture: the
+error is a few ulps times ``bounding box / area``, and results are clamped into the
+texel range. The row functions are continued in closed form along x under every wrap
+mode (:mod:`parasat.tables.row_integrals`), so a footprint may be any number of texels
+wide at O(1) cost per (edge, row) piece; under extend and clip the work per edge is at
+most H + 2 pieces at any size. Under repeat and mirror the footprint is integrated
+along whichever axis crosses fewer texels, up to ``max_rows`` (:data:`DEFAULT_MAX_ROWS`
+= 2^18) texels; beyond that along both axes it returns the texture mean, within
+``(sum of edge extents in periods + 8) max|f - mean| / area in periods`` of the exact
+value. The full notes and the measured figures are in ``docs/exact-integral.md`` and
+``docs/precision.md``.
 
 Degenerate footprints
 ---------------------
@@ -95,6 +57,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .polygons import CORNER_S, CORNER_T, clip_to_boxes, parallelogram_corners, signed_area
 from .tables.row_integrals import RowIntegrals, column_integrals_for, row_integrals_for
 from .wrap import floor_index, sample_nearest
 
@@ -417,62 +380,6 @@ def _clamp(tab: RowIntegrals, values):
     return np.clip(values, tab.lo, tab.hi)
 
 
-def _shoelace(xv, yv):
-    """Signed area of polygons (N, V) (vertices in order, duplicates allowed)."""
-    return 0.5 * np.sum(xv * np.roll(yv, -1, axis=1) - np.roll(xv, -1, axis=1) * yv, axis=1)
-
-
-def clip_polygons(xv, yv, xlo, xhi, ylo, yhi):
-    """Clip polygons to axis-aligned boxes (Sutherland-Hodgman, vectorised).
-
-    Parameters
-    ----------
-    xv, yv : ndarray (N, V)
-        Vertices in order; polygons with fewer vertices repeat their last one.
-    xlo, xhi, ylo, yhi : ndarray (N,)
-        The box of each polygon (same coordinates).
-
-    Returns
-    -------
-    xv, yv : ndarray (N, V')
-        The clipped polygons, padded by repeating the last vertex (zero-length
-        edges add nothing to an area or a Green's-theorem integral); all zeros for
-        polygons entirely outside. Convex input stays convex; a simple non-convex
-        polygon may gain zero-area spikes along the box, which integrate to 0.
-    """
-    for axis, bound, keep_ge in ((0, xlo, True), (0, xhi, False), (1, ylo, True), (1, yhi, False)):
-        a = (xv, yv)[axis]
-        other = (yv, xv)[axis]
-        b = bound[:, None]
-        inside = a >= b if keep_ge else a <= b
-        a1, o1 = np.roll(a, -1, axis=1), np.roll(other, -1, axis=1)
-        ins1 = np.roll(inside, -1, axis=1)
-        cross = inside != ins1
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(cross, (b - a) / np.where(cross, a1 - a, 1.0), 0.0)
-        oi = other + t * (o1 - other)
-        ai = np.broadcast_to(b, a.shape)
-        n, v = a.shape
-        cand_a = np.stack([a, ai], axis=2).reshape(n, 2 * v)
-        cand_o = np.stack([other, oi], axis=2).reshape(n, 2 * v)
-        valid = np.stack([inside, cross], axis=2).reshape(n, 2 * v)
-        order = np.argsort(~valid, axis=1, kind="stable")
-        cnt = valid.sum(axis=1)
-        m = max(1, int(cnt.max(initial=1)))
-        order = order[:, :m]
-        na = np.take_along_axis(cand_a, order, axis=1)
-        no = np.take_along_axis(cand_o, order, axis=1)
-        last = np.maximum(cnt - 1, 0)[:, None]
-        pad = np.arange(m)[None, :] >= cnt[:, None]
-        na = np.where(pad, np.take_along_axis(na, last, axis=1), na)
-        no = np.where(pad, np.take_along_axis(no, last, axis=1), no)
-        empty = (cnt == 0)[:, None]
-        na = np.where(empty, 0.0, na)
-        no = np.where(empty, 0.0, no)
-        xv, yv = (na, no) if axis == 0 else (no, na)
-    return xv, yv
-
-
 def _clip_segments(edges: Edges, weights, box):
     """Liang-Barsky clip of weighted sub-segments to boxes ``(xlo, xhi, ylo, yhi)``
     (per segment); weights follow linearly.
@@ -617,8 +524,7 @@ def _parallelogram_frame(p, q):
     ``d = s_q (q_x p_y - q_y p_x) / p_y`` (the p terms cancel analytically), so
     no precision is lost for footprints far longer than wide.
     """
-    sp = np.array([-1.0, 1.0, 1.0, -1.0])
-    sq = np.array([-1.0, -1.0, 1.0, 1.0])
+    sp, sq = CORNER_S, CORNER_T
     use_q = np.abs(q[:, 1]) > np.abs(p[:, 1])
     a = np.where(use_q[:, None], q, p)  # the line's direction
     b = np.where(use_q[:, None], p, q)
@@ -690,7 +596,7 @@ def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS, 
     if n == 0:
         return out
     if area is None:
-        area = _shoelace(xv, yv)
+        area = signed_area(xv, yv)
     polys = _Polygons(cx, cy, xv, yv, area, xv.min(axis=1), xv.max(axis=1), yv.min(axis=1), yv.max(axis=1),
                       *(pq if pq is not None else (None, None)))
     bbox = (polys.xmax - polys.xmin) * (polys.ymax - polys.ymin)
@@ -781,7 +687,7 @@ def _clip_to_texture(texture, polys: _Polygons):
     cut = np.nonzero(~inside)[0]
     if cut.size == 0:
         return pxv, pyv, inner, False
-    cxv, cyv = clip_polygons(pxv[cut], pyv[cut], -cx[cut], w - cx[cut], -cy[cut], h - cy[cut])
+    cxv, cyv = clip_to_boxes(pxv[cut], pyv[cut], (-cx[cut], w - cx[cut], -cy[cut], h - cy[cut]))
     pxv = np.concatenate([pxv, np.repeat(pxv[:, -1:], cxv.shape[1] - pxv.shape[1], axis=1)],
                          axis=1) if cxv.shape[1] > pxv.shape[1] else pxv.copy()
     pyv = np.concatenate([pyv, np.repeat(pyv[:, -1:], cyv.shape[1] - pyv.shape[1], axis=1)],
@@ -791,7 +697,7 @@ def _clip_to_texture(texture, polys: _Polygons):
     pxv[cut, m:] = cxv[:, -1:]
     pyv[cut, m:] = cyv[:, -1:]
     inner = inner.copy()
-    inner[cut] = _shoelace(cxv, cyv)
+    inner[cut] = signed_area(cxv, cyv)
     return pxv, pyv, inner, True
 
 
@@ -842,10 +748,7 @@ def average_parallelograms(texture, center, p, q, max_rows: int = DEFAULT_MAX_RO
     good = ~deg
     if good.any():
         pg, qg = p[good], q[good]
-        sx = np.array([-1.0, 1.0, 1.0, -1.0])
-        sy = np.array([-1.0, -1.0, 1.0, 1.0])
-        xv = sx[None, :] * pg[:, 0:1] + sy[None, :] * qg[:, 0:1]
-        yv = sx[None, :] * pg[:, 1:2] + sy[None, :] * qg[:, 1:2]
+        xv, yv = parallelogram_corners(pg, qg)
         out[good] = average_polygons(texture, cx[good], cy[good], xv, yv, max_rows=max_rows,
                                      area=4.0 * cross[good], pq=(pg, qg))
     return out

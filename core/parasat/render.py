@@ -236,12 +236,20 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
         _render_tile(setup, tile, bins[tile.index], image, tally, chunk_elements)
         if progress is not None:
             progress((n_done + 1) / len(tiles))
+    stats = _finish_stats(tally, textures, built_before, existing)
+    seconds = time.perf_counter() - t_start
+    return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats)
+
+
+def _finish_stats(tally: _Tally, textures: dict, built_before: dict, existing: list) -> dict:
+    """The render's stats with the world pixels, the tables built, the stages run and
+    the stage timings added."""
     stats = tally.stats
     stats["pixels_world"] = stats["pixels"] - stats["pixels_covered"]
     if stats["pixels_world"]:
         tally.ran.add("world")
     tables_built = []
-    for i, tex in textures.items():
+    for tex in textures.values():
         if id(tex) in built_before:
             new = tex.tables_built[built_before.pop(id(tex)):]
             tables_built.extend(f"{tex.name}:{n}" for n in new)
@@ -250,8 +258,7 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
                                        "alpha", "world") if s in tally.ran]
     stats["seconds_by_stage"] = {k_: round(v, 6) for k_, v in tally.timing.items()}
-    seconds = time.perf_counter() - t_start
-    return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats)
+    return stats
 
 
 def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements: int) -> None:

@@ -125,12 +125,12 @@ def test_mirrored_object_keeps_counter_clockwise_front(clean):
 def test_srgb_byte_image_is_decoded_non_color_and_float_are_not(clean):
     px = random_texture(levels=255)
     textured_scene(texture=px)
-    from addon import extract
+    from parasat.imageio import srgb_to_linear
 
     tex = build(clean).scene.materials[0].image
     assert tex.colorspace == "sRGB" and tex.interpolation == "Closest" and tex.texture.wrap == "repeat"
     stored = image_pixels(bpy.data.images["tex"])[..., :3].astype(np.float64)
-    np.testing.assert_allclose(tex.texture.pixels, extract.srgb_to_linear(stored), atol=1e-12)
+    np.testing.assert_allclose(tex.texture.pixels, srgb_to_linear(stored), atol=1e-12)
     # (changing a generated image's colour space regenerates it, so build a Non-Color one afresh)
     img = make_image("data", px, colorspace="Non-Color")
     next(n for n in bpy.data.materials["mat"].node_tree.nodes if n.type == "TEX_IMAGE").image = img
@@ -148,7 +148,7 @@ def test_float_image_passes_through(clean):
 
 
 def test_srgb_decode_formula():
-    from addon.extract import srgb_to_linear
+    from parasat.imageio import srgb_to_linear
 
     np.testing.assert_allclose(srgb_to_linear(np.array([0.0, 0.04045, 128 / 255, 1.0])),
                                [0.0, 0.04045 / 12.92, 0.2158605, 1.0], atol=1e-6)

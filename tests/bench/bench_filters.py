@@ -23,7 +23,7 @@ The gather bound is the time a bare ``np.take(table, idx, axis=0)`` of the same 
 entries takes, measured in the same run:
 
 * ``same reads`` (sat, msat): every gather of the summed-area table goes through
-  ``SummedAreaTable._gather(idx, shift)``; the bench wraps it on the cached table and,
+  ``SummedAreaTable.gather(idx)``; the bench observes it on the cached table and,
   before each of the method's own gathers, times a bare ``np.take`` of exactly those
   entries on the same table (same dtype, same order, same chunking, same locality: the entries near
   each footprint that the real queries read). The ``seen / reads`` column is the number

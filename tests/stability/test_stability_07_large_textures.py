@@ -4,7 +4,7 @@ A SAT entry grows with the texel count: the uncentred far-corner entry of an 819
 texture of values in [0, 1] is ~3.4e7, and a one-texel query is the difference of four
 such entries. float64 has ~2.2e-16 relative spacing, 7e-9 absolute at 3.4e7, which is
 already above the 1e-9 bound; parasat centres the table on the mean and accumulates
-in long double (sat_table), and the exact filter takes F relative to the footprint
+in long double (tables/sat.py), and the exact filter takes F relative to the footprint
 centre (polygon_integral).
 
 Measured counterexample (not an option in parasat): a float32 cumulative-sum table

@@ -3,8 +3,8 @@
 The cost of every SAT-family query is its table reads, and a bare numpy gather of those
 entries is the floor a numpy implementation can reach. :func:`same_reads_bound` wraps
 the cached :class:`~parasat.tables.sat.SummedAreaTable`'s single read path
-(``SummedAreaTable._gather``) while a filter runs and times, before each of the filter's
-own gathers, a bare ``np.take`` of exactly the same entries from the same table, so the
+(``SummedAreaTable.gather``, through its ``gather_observer``) while a filter runs and
+times, before each of the filter's own gathers, a bare ``np.take`` of exactly the same entries from the same table, so the
 bound sees the same indices, order, chunking and cache state. :func:`gather_rows`
 applies it to a scene's pixel footprints (the bench's "gather bound" section).
 """
@@ -23,58 +23,33 @@ from .timing import time_runs
 def same_reads_bound(tex, run, repeats=2):
     """Bare-gather time (seconds) of exactly the SAT entries ``run()`` gathers from *tex*'s table.
 
-    Two kinds of instrumented runs, ``repeats`` of each, the fastest total kept:
-    (A) before each of the method's gathers, a bare ``np.take`` of the same indices;
-    (B) a method that reads each point's 2 x 2 block as one gather per block entry
-    (the same index array at the shifts of ``_block_offsets()``) is instead charged
-    ONE gather of the interleaved indices (point by point), timed before its first
-    gather of the group. So the bound never profits from a method's own access order,
-    and every timed take sees the cache as the method's own gather would.
+    ``repeats`` instrumented runs of ``run()``, the fastest total kept: before each of
+    the method's gathers (:meth:`~parasat.tables.sat.SummedAreaTable.gather`, through
+    its ``gather_observer``), a bare ``np.take`` of the same indices from the same
+    entries is timed, so the bound sees the same indices, order, chunking and cache
+    state as the method's own gather.
     Returns ``(seconds, entries)``, or ``(0.0, 0)`` when the texture has no SAT or
     ``run`` gathers nothing from it.
     """
     if "sat" not in tex.tables_built:
         return 0.0, 0
     sat = sat_for(tex)
-    inner = sat._gather
-    offsets = tuple(sat._block_offsets()) if hasattr(sat, "_block_offsets") else None
     best, entries = np.inf, 0
-    for mode in ("A", "B") if offsets else ("A",):
-        for _ in range(repeats):
-            st = {"total": 0.0, "entries": 0, "idx": None, "shifts": [], "plain": 0.0, "inter": 0.0}
+    for _ in range(repeats):
+        st = {"total": 0.0, "entries": 0}
 
-            def flush(st=st):
-                if st["idx"] is not None:
-                    if mode == "B" and tuple(st["shifts"]) == offsets:
-                        st["total"] += st["inter"]
-                    else:
-                        st["total"] += st["plain"]
-                st["idx"], st["shifts"], st["plain"], st["inter"] = None, [], 0.0, 0.0
+        def observe(idx, st=st):
+            t0 = time.perf_counter()
+            sat.entries.take(idx, axis=0)
+            st["total"] += time.perf_counter() - t0
+            st["entries"] += idx.size
 
-            def hooked(idx, shift=0, st=st):
-                if idx is not st["idx"]:
-                    flush()
-                    st["idx"] = idx
-                    if mode == "B" and shift == 0:
-                        inter = (idx[:, None] + np.asarray(offsets, dtype=np.intp)).ravel()
-                        t0 = time.perf_counter()
-                        sat._flat.take(inter, axis=0, mode="clip")  # only used for block groups
-                        st["inter"] = time.perf_counter() - t0
-                src = sat._flat[shift:] if shift else sat._flat
-                t0 = time.perf_counter()
-                src.take(idx, axis=0)
-                st["plain"] += time.perf_counter() - t0
-                st["shifts"].append(shift)
-                st["entries"] += idx.size
-                return inner(idx, shift) if shift else inner(idx)
-
-            sat._gather = hooked
-            try:
-                run()
-                flush()
-            finally:
-                del sat._gather
-            best, entries = min(best, st["total"]), st["entries"]
+        sat.gather_observer = observe
+        try:
+            run()
+        finally:
+            sat.gather_observer = None
+        best, entries = min(best, st["total"]), st["entries"]
     return best, entries
 
 

@@ -291,6 +291,31 @@ def _run_lookups(ts, filename: str, opt, st: np.ndarray, derivs: np.ndarray, nch
     return values, seconds
 
 
+def _oiio_coordinates(texture, uv, jacobian):
+    """Footprints as OIIO's ``(s, t)`` (N, 2) and derivatives ``(dsdx, dtdx, dsdy, dtdy)``
+    (N, 4), after the same validation, clamp and period reduction as the filters."""
+    from ..filters import to_texel_units
+
+    center, jac = to_texel_units(texture, uv, jacobian)
+    scale = np.array([texture.width, texture.height], dtype=np.float64)
+    uvr = center / scale
+    jac = jac / scale[None, :, None]
+    st = np.stack([uvr[:, 0], 1.0 - uvr[:, 1]], axis=1)
+    derivs = np.stack([jac[:, 0, 0], -jac[:, 1, 0], jac[:, 0, 1], -jac[:, 1, 1]], axis=1)
+    return st, derivs
+
+
+def _mip_levels(oiio, filename) -> int:
+    """Number of MIP levels in an OIIO texture file (0 if it cannot be opened)."""
+    levels = 0
+    inp = oiio.ImageInput.open(filename)
+    if inp is not None:
+        while inp.seek_subimage(0, levels):
+            levels += 1
+        inp.close()
+    return levels
+
+
 def oiio_filter_footprints(texture, uv, jacobian, *, workdir=None, mode: str = "default",
                            progress: Optional[Callable[[int, int], None]] = None):
     """Filter parasat footprints with OpenImageIO's TextureSystem.
@@ -346,19 +371,11 @@ def oiio_filter_footprints(texture, uv, jacobian, *, workdir=None, mode: str = "
     ValueError
         On an unknown mode, wrong shapes or non-finite centres.
     """
-    from ..filters import to_texel_units
-
     oiio = _import_oiio()
     texture = _as_texture(texture)
     if mode not in MODES:
         raise ValueError(f"unknown OIIO lookup mode {mode!r}; expected one of {tuple(MODES)}")
-    center, jac = to_texel_units(texture, uv, jacobian)
-    scale = np.array([texture.width, texture.height], dtype=np.float64)
-    uvr = center / scale
-    jac = jac / scale[None, :, None]
-    st = np.stack([uvr[:, 0], 1.0 - uvr[:, 1]], axis=1)
-    derivs = np.stack([jac[:, 0, 0], -jac[:, 1, 0], jac[:, 0, 1], -jac[:, 1, 1]], axis=1)
-
+    st, derivs = _oiio_coordinates(texture, uv, jacobian)
     tmpdir = None
     if workdir is None:
         tmpdir = tempfile.mkdtemp(prefix="parasat-oiio-")
@@ -375,12 +392,7 @@ def oiio_filter_footprints(texture, uv, jacobian, *, workdir=None, mode: str = "
         texture_file_seconds = time.perf_counter() - t0
         ts = oiio.TextureSystem(False)
         opt, options = _texture_opt(oiio, mode, texture.wrap)
-        spec_levels = 0
-        inp = oiio.ImageInput.open(filename)
-        if inp is not None:
-            while inp.seek_subimage(0, spec_levels):
-                spec_levels += 1
-            inp.close()
+        spec_levels = _mip_levels(oiio, filename)
         values, seconds = _run_lookups(ts, filename, opt, st, derivs, texture.channels, progress)
     finally:
         if ts is not None:

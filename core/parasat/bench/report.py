@@ -198,6 +198,28 @@ def _scaling_section(sc: Optional[dict]) -> List[str]:
     return lines
 
 
+def _recommended_section(results: dict) -> List[str]:
+    """The report's "Recommended msat settings" table."""
+    lines = []
+    rec = recommend_msat(results)
+    lines += ["## Recommended msat settings", "",
+              "Computed from the tables below: for each threshold, the msat setting with the lowest total time over "
+              "the scenes whose filter RMSE is under the threshold on every scene.", "",
+              "| use | filter RMSE under | setting | " + " | ".join(
+                  f"{sc['name']} RMSE / ms per Mpx" for sc in results["scenes"]) + " |",
+              "|---|---:|---|" + "---:|" * len(results["scenes"])]
+    for r in rec:
+        if r["label"] is None:
+            lines.append(f"| {r['name']} | {r['threshold'] * 255:.1f}/255 | none of the measured settings | "
+                         + " | ".join("-" for _ in results["scenes"]) + " |")
+        else:
+            lines.append(f"| {r['name']} | {r['threshold'] * 255:.1f}/255 | {r['label']} | " + " | ".join(
+                f"{_e(r['rmse_by_scene'][sc['name']])} / {_f(r['ms_per_mpx_by_scene'][sc['name']], 0)}"
+                for sc in results["scenes"]) + " |")
+    lines.append("")
+    return lines
+
+
 def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
     """Write the report (markdown) to *path*; *plots* maps plot names to file names."""
     m = results["machine"]
@@ -229,22 +251,7 @@ def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
               "* OpenImageIO rows: OIIO's TextureSystem on exactly the renderer's footprints (s = u, t = 1 - v, "
               "derivatives from the Jacobian), shaded like the render. Its Python binding makes one lookup per "
               "call, so its time is measured but not ranked (not on the Pareto front).", ""]
-    rec = recommend_msat(results)
-    lines += ["## Recommended msat settings", "",
-              "Computed from the tables below: for each threshold, the msat setting with the lowest total time over "
-              "the scenes whose filter RMSE is under the threshold on every scene.", "",
-              "| use | filter RMSE under | setting | " + " | ".join(
-                  f"{sc['name']} RMSE / ms per Mpx" for sc in results["scenes"]) + " |",
-              "|---|---:|---|" + "---:|" * len(results["scenes"])]
-    for r in rec:
-        if r["label"] is None:
-            lines.append(f"| {r['name']} | {r['threshold'] * 255:.1f}/255 | none of the measured settings | "
-                         + " | ".join("-" for _ in results["scenes"]) + " |")
-        else:
-            lines.append(f"| {r['name']} | {r['threshold'] * 255:.1f}/255 | {r['label']} | " + " | ".join(
-                f"{_e(r['rmse_by_scene'][sc['name']])} / {_f(r['ms_per_mpx_by_scene'][sc['name']], 0)}"
-                for sc in results["scenes"]) + " |")
-    lines.append("")
+    lines += _recommended_section(results)
     if MAIN_PLOT in plots.values():
         lines += [f"![error against time]({MAIN_PLOT})", "",
                   "Error (RMSE against the quad truth) against time (ms per Mpx), log-log; the line joins the "
@@ -308,147 +315,167 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
         import matplotlib.pyplot as plt
     except ImportError:
         return {"_skipped": "matplotlib is not installed (pip install 'parasat[plot]')"}
-    plots = {}
 
     def save(fig, name):
         _atomic_write(os.path.join(out_dir, name), lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
         plt.close(fig)
         return name
 
-    scenes = results["scenes"]
-    from matplotlib.ticker import NullFormatter
+    plots = {"main": _plot_error_vs_time(plt, results["scenes"], save)}
+    for sc in results["scenes"]:
+        crops = images.get(sc["name"], {})
+        name = f"crops_{sc['name']}.png"
+        if crops:
+            plots[f"crops:{sc['name']}"] = _plot_crops(plt, sc, crops, save)
+        elif os.path.isfile(os.path.join(out_dir, name)):  # --replot without saved crops: keep the old plot
+            plots[f"crops:{sc['name']}"] = name
+    cy = results.get("cycles") or {}
+    if cy.get("available"):
+        plots["cycles"] = _plot_cycles(plt, cy, save)
+    if results.get("scaling"):
+        plots["scaling"] = _plot_scaling(plt, results["scaling"], save)
+    return plots
 
+
+def _plot_error_vs_time(plt, scenes, save) -> str:
+    """The main plot: per scene, RMSE against time vs the quad and the parallelogram truth."""
     fig, axes = plt.subplots(2, len(scenes), figsize=(5.4 * len(scenes), 9.0), squeeze=False)
     for col, sc in enumerate(scenes):
         for row, key in enumerate(("vs_quad", "vs_parallelogram")):
-            ax = axes[row, col]
-            parasat_rows = [r for r in sc["runs"] if r["kind"] == "parasat" and (r[key]["rmse"] or 0) > 0]
-            for r in sc["runs"]:
-                x, y = r["ms_per_mpx"], r[key]["rmse"]
-                if y is None or y <= 0:
-                    continue
-                if r["kind"] == "oiio":
-                    ax.scatter([x], [y], marker="s", facecolors="none", edgecolors="tab:purple", s=40)
-                    ax.annotate(r["label"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
-                elif r["method"] == "msat":
-                    bounded = "tolerance" in r["options"]
-                    ax.scatter([x], [y], color="tab:orange" if bounded else "tab:red", s=18, zorder=3,
-                               marker="D" if bounded else "o")
-                    ax.annotate(r["label"][5:].replace(" default", "*").replace("bounded tau=", "tau "), (x, y),
-                                fontsize=5.5, xytext=(3, -6), textcoords="offset points")
-                else:
-                    ax.scatter([x], [y], color="tab:blue", s=24, zorder=3)
-                    ax.annotate(r["label"], (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
-            idx = pareto_front([r["ms_per_mpx"] for r in parasat_rows], [r[key]["rmse"] for r in parasat_rows])
-            pts = [parasat_rows[i] for i in idx]
-            ax.plot([p["ms_per_mpx"] for p in pts], [p[key]["rmse"] for p in pts], "-", color="0.4", lw=1,
-                    zorder=2, label="Pareto front")
-            if key == "vs_quad":
-                lin = sc["truth"]["linearisation"]["rmse"]
-                if lin:
-                    ax.axhline(lin, color="0.6", ls=":", lw=1, label="linearisation error (exact's floor)")
-                ax.set_title(f"{sc['name']}: error seen (vs quad truth)", fontsize=9)
-                ax.set_ylabel("RMSE vs quad truth")
-            else:
-                ax.set_title(f"{sc['name']}: filter error (vs parallelogram truth; exact = 0)", fontsize=9)
-                ax.set_ylabel("RMSE vs parallelogram truth")
-            ax.set_xscale("log")
-            ax.set_yscale("log")
-            ax.xaxis.set_minor_formatter(NullFormatter())
-            ax.set_xlabel("ms per Mpx (median)")
-            ax.grid(True, which="both", alpha=0.25)
-            ax.scatter([], [], color="tab:red", s=18, label="msat two-level (I,J,k); * default")
-            ax.scatter([], [], color="tab:orange", marker="D", s=18, label="msat error-bounded tau")
-            ax.legend(fontsize=6.5, loc="lower left")
+            _error_axis(axes[row, col], sc, key)
     fig.tight_layout()
-    plots["main"] = save(fig, MAIN_PLOT)
+    return save(fig, MAIN_PLOT)
 
-    for sc in scenes:
-        crops = images.get(sc["name"], {})
-        if not crops:  # --replot without saved crops: keep the crop plot already there, if any
-            name = f"crops_{sc['name']}.png"
-            if os.path.isfile(os.path.join(out_dir, name)):
-                plots[f"crops:{sc['name']}"] = name
+
+def _error_axis(ax, sc, key) -> None:
+    """One panel of the main plot: every run of scene *sc*, error *key* against time."""
+    from matplotlib.ticker import NullFormatter
+
+    parasat_rows = [r for r in sc["runs"] if r["kind"] == "parasat" and (r[key]["rmse"] or 0) > 0]
+    for r in sc["runs"]:
+        x, y = r["ms_per_mpx"], r[key]["rmse"]
+        if y is None or y <= 0:
             continue
-        labels = ["truth (quad)"] + [r["label"] for r in sc["runs"] if r["label"] in crops and
-                                     (r["method"] != "msat" or r["label"].endswith("default"))]
-        cols = min(5, len(labels))
-        rows = int(math.ceil(len(labels) / cols))
-        fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.4 * rows), squeeze=False)
-        for ax in axes.ravel():
-            ax.axis("off")
-        for ax, label in zip(axes.ravel(), labels):
-            ax.imshow(_srgb(crops[label]), origin="lower", interpolation="nearest")
-            ax.set_title(label, fontsize=8)
-        fig.suptitle(f"{sc['name']}: far region", fontsize=9)
-        fig.tight_layout()
-        plots[f"crops:{sc['name']}"] = save(fig, f"crops_{sc['name']}.png")
+        if r["kind"] == "oiio":
+            ax.scatter([x], [y], marker="s", facecolors="none", edgecolors="tab:purple", s=40)
+            ax.annotate(r["label"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        elif r["method"] == "msat":
+            bounded = "tolerance" in r["options"]
+            ax.scatter([x], [y], color="tab:orange" if bounded else "tab:red", s=18, zorder=3,
+                       marker="D" if bounded else "o")
+            ax.annotate(r["label"][5:].replace(" default", "*").replace("bounded tau=", "tau "), (x, y),
+                        fontsize=5.5, xytext=(3, -6), textcoords="offset points")
+        else:
+            ax.scatter([x], [y], color="tab:blue", s=24, zorder=3)
+            ax.annotate(r["label"], (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    idx = pareto_front([r["ms_per_mpx"] for r in parasat_rows], [r[key]["rmse"] for r in parasat_rows])
+    pts = [parasat_rows[i] for i in idx]
+    ax.plot([p["ms_per_mpx"] for p in pts], [p[key]["rmse"] for p in pts], "-", color="0.4", lw=1,
+            zorder=2, label="Pareto front")
+    if key == "vs_quad":
+        lin = sc["truth"]["linearisation"]["rmse"]
+        if lin:
+            ax.axhline(lin, color="0.6", ls=":", lw=1, label="linearisation error (exact's floor)")
+        ax.set_title(f"{sc['name']}: error seen (vs quad truth)", fontsize=9)
+        ax.set_ylabel("RMSE vs quad truth")
+    else:
+        ax.set_title(f"{sc['name']}: filter error (vs parallelogram truth; exact = 0)", fontsize=9)
+        ax.set_ylabel("RMSE vs parallelogram truth")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel("ms per Mpx (median)")
+    ax.grid(True, which="both", alpha=0.25)
+    ax.scatter([], [], color="tab:red", s=18, label="msat two-level (I,J,k); * default")
+    ax.scatter([], [], color="tab:orange", marker="D", s=18, label="msat error-bounded tau")
+    ax.legend(fontsize=6.5, loc="lower left")
 
-    cy = results.get("cycles") or {}
-    if cy.get("available"):
-        fig, ax = plt.subplots(figsize=(6.4, 4.6))
-        ser = cy["series"]
-        ax.plot([r["seconds"] for r in ser], [r["vs_screen"]["rmse"] for r in ser], "o-", color="tab:green",
-                label="Cycles")
-        for r in ser:
-            ax.annotate(f"{r['samples']} spp", (r["seconds"], r["vs_screen"]["rmse"]), fontsize=7,
-                        xytext=(3, 3), textcoords="offset points")
-        for r in cy["parasat"]:
-            if r["vs_screen"]["rmse"]:
-                ax.scatter([r["seconds"]], [r["vs_screen"]["rmse"]], color="tab:red", s=16)
-                if r["label"].split()[0] in ("point", "sat", "exact", "mipmap", "ewa") or "default" in r["label"]:
-                    ax.annotate(r["label"], (r["seconds"], r["vs_screen"]["rmse"]), fontsize=6,
-                                xytext=(3, -7), textcoords="offset points")
+
+def _plot_crops(plt, sc, crops, save) -> str:
+    """Far-region crops of scene *sc*: the quad truth beside each method (msat: its default)."""
+    labels = ["truth (quad)"] + [r["label"] for r in sc["runs"] if r["label"] in crops and
+                                 (r["method"] != "msat" or r["label"].endswith("default"))]
+    cols = min(5, len(labels))
+    rows = int(math.ceil(len(labels) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.4 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, label in zip(axes.ravel(), labels):
+        ax.imshow(_srgb(crops[label]), origin="lower", interpolation="nearest")
+        ax.set_title(label, fontsize=8)
+    fig.suptitle(f"{sc['name']}: far region", fontsize=9)
+    fig.tight_layout()
+    return save(fig, f"crops_{sc['name']}.png")
+
+
+def _plot_cycles(plt, cy, save) -> str:
+    """Cycles' error against time over its sample counts, with parasat's settings."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    ser = cy["series"]
+    ax.plot([r["seconds"] for r in ser], [r["vs_screen"]["rmse"] for r in ser], "o-", color="tab:green",
+            label="Cycles")
+    for r in ser:
+        ax.annotate(f"{r['samples']} spp", (r["seconds"], r["vs_screen"]["rmse"]), fontsize=7,
+                    xytext=(3, 3), textcoords="offset points")
+    for r in cy["parasat"]:
+        if r["vs_screen"]["rmse"]:
+            ax.scatter([r["seconds"]], [r["vs_screen"]["rmse"]], color="tab:red", s=16)
+            if r["label"].split()[0] in ("point", "sat", "exact", "mipmap", "ewa") or "default" in r["label"]:
+                ax.annotate(r["label"], (r["seconds"], r["vs_screen"]["rmse"]), fontsize=6,
+                            xytext=(3, -7), textcoords="offset points")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("seconds (median)")
+    ax.set_ylabel("RMSE vs screen-space truth")
+    ax.set_title(f"{cy['scene']}: Cycles samples against parasat")
+    ax.grid(True, which="both", alpha=0.25)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return save(fig, "cycles_vs_parasat.png")
+
+
+def _label(ax, xlabel, ylabel, title) -> None:
+    """Axis labels (ylabel None: none) and title of one panel."""
+    ax.set_xlabel(xlabel)
+    if ylabel is not None:
+        ax.set_ylabel(ylabel)
+    ax.set_title(title)
+
+
+def _plot_scaling(plt, sc, save) -> str:
+    """The four scaling sweeps (pixels, texture size, Sub, footprint size), log-log."""
+    from matplotlib.ticker import NullFormatter
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
+    ax = axes[0, 0]
+    for label, data in sc["pixels"].items():
+        _series(ax, data["points"], "seconds", "o-", f"{label} (b={data['fit']['exponent']:.2f})")
+    _label(ax, "megapixels", "render seconds", "time against pixel count")
+    ax = axes[0, 1]
+    ts = sc["texture_size"]
+    _series(ax, ts["build"]["points"], "seconds", "o-", f"SAT build, s (b={ts['build']['fit']['exponent']:.2f})")
+    for key in ("query_sat", "query_msat"):
+        ax.plot([p["x"] for p in ts[key]["points"]], [p["us_per_footprint"] * 1e-6 * p["footprints"]
+                                                      for p in ts[key]["points"]], "s--",
+                label=f"{key.split('_')[1]} query of {ts[key]['points'][0]['footprints']} footprints, s "
+                      f"(b={ts[key]['fit']['exponent']:.2f})")
+    _label(ax, "texels per side", None, "time against texture size")
+    ax = axes[1, 0]
+    _series(ax, sc["sub"]["points"], "us_per_footprint", "o-",
+            f"msat (Sub, Sub) (b={sc['sub']['fit_large']['exponent']:.2f} for Sub >= 4)")
+    _label(ax, "Sub", "us per footprint", "time against Sub")
+    ax = axes[1, 1]
+    for method, data in sc["footprint_size"].items():
+        _series(ax, data["points"], "us_per_footprint", "o-", f"{method} (b={data['fit']['exponent']:.2f})")
+    _label(ax, "footprint longer side, texels", "us per footprint", "time against footprint size")
+    for ax in axes.ravel():
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel("seconds (median)")
-        ax.set_ylabel("RMSE vs screen-space truth")
-        ax.set_title(f"{cy['scene']}: Cycles samples against parasat")
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.grid(True, which="both", alpha=0.25)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        plots["cycles"] = save(fig, "cycles_vs_parasat.png")
-
-    sc = results.get("scaling")
-    if sc:
-        fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
-        ax = axes[0, 0]
-        for label, data in sc["pixels"].items():
-            _series(ax, data["points"], "seconds", "o-", f"{label} (b={data['fit']['exponent']:.2f})")
-        ax.set_xlabel("megapixels")
-        ax.set_ylabel("render seconds")
-        ax.set_title("time against pixel count")
-        ax = axes[0, 1]
-        ts = sc["texture_size"]
-        _series(ax, ts["build"]["points"], "seconds", "o-", f"SAT build, s (b={ts['build']['fit']['exponent']:.2f})")
-        for key in ("query_sat", "query_msat"):
-            ax.plot([p["x"] for p in ts[key]["points"]], [p["us_per_footprint"] * 1e-6 * p["footprints"]
-                                                          for p in ts[key]["points"]], "s--",
-                    label=f"{key.split('_')[1]} query of {ts[key]['points'][0]['footprints']} footprints, s "
-                          f"(b={ts[key]['fit']['exponent']:.2f})")
-        ax.set_xlabel("texels per side")
-        ax.set_title("time against texture size")
-        ax = axes[1, 0]
-        _series(ax, sc["sub"]["points"], "us_per_footprint", "o-",
-                f"msat (Sub, Sub) (b={sc['sub']['fit_large']['exponent']:.2f} for Sub >= 4)")
-        ax.set_xlabel("Sub")
-        ax.set_ylabel("us per footprint")
-        ax.set_title("time against Sub")
-        ax = axes[1, 1]
-        for method, data in sc["footprint_size"].items():
-            _series(ax, data["points"], "us_per_footprint", "o-", f"{method} (b={data['fit']['exponent']:.2f})")
-        ax.set_xlabel("footprint longer side, texels")
-        ax.set_ylabel("us per footprint")
-        ax.set_title("time against footprint size")
-        for ax in axes.ravel():
-            ax.set_xscale("log")
-            ax.set_yscale("log")
-            ax.xaxis.set_minor_formatter(NullFormatter())
-            ax.grid(True, which="both", alpha=0.25)
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        plots["scaling"] = save(fig, "scaling.png")
-    return plots
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return save(fig, "scaling.png")
 
 
 CROPS_FILE = "crops.npz"

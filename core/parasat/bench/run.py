@@ -202,8 +202,13 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
         from .oiio import OIIOError
 
         try:
-            result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truth_quad, truth_par, mask, far, megapixels,
-                                             bs, images, workdir, progress))
+            rows = []
+            for row, img in _oiio_rows(scene, fp, oiio_modes, (truth_quad, truth_par, mask, far), megapixels,
+                                       workdir):
+                rows.append(row)
+                images[row["label"]] = _crop(img, bs.crop)
+                progress.step(f"{bs.name}: {row['label']}")
+            result["runs"].extend(rows)
         except OIIOError as exc:  # recorded in the results and the report; the parasat rows stand
             result["oiio_error"] = str(exc)
     from .gather import gather_rows
@@ -221,12 +226,16 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     return result, images
 
 
-def _oiio_rows(scene, fp, modes, truth_quad, truth_par, mask, far, megapixels, bs, images, workdir, progress):
-    """OpenImageIO TextureSystem on the renderer's own footprints, shaded like the render."""
+def _oiio_rows(scene, fp, modes, truths, megapixels, workdir):
+    """OpenImageIO TextureSystem on the renderer's own footprints, shaded like the render.
+
+    *truths* is ``(quad truth, parallelogram truth, mask, far region)``; yields
+    ``(row, image)`` per mode.
+    """
     from .oiio import oiio_filter_footprints
 
+    truth_quad, truth_par, mask, far = truths
     shade = render_image(white_scene(scene), Setting("point", "point"))[..., :3]
-    rows = []
     for mode in modes:
         img = np.zeros(truth_quad.shape)
         info_all = []
@@ -244,14 +253,11 @@ def _oiio_rows(scene, fp, modes, truth_quad, truth_par, mask, far, megapixels, b
             t_total += float(info["seconds"])
             info_all.append(info)
         label = f"oiio ({mode})"
-        rows.append({"label": label, "method": "oiio", "options": {"mode": mode}, "kind": "oiio",
-                     "times": [t_total], "seconds": t_total, "ms_per_mpx": t_total * 1e3 / megapixels,
-                     "peak_mib": None, "info": info_all,
-                     "vs_quad": _finite(image_errors(_rgb(img), _rgb(truth_quad), mask, far)),
-                     "vs_parallelogram": _finite(image_errors(_rgb(img), _rgb(truth_par), mask, far))})
-        images[label] = _crop(img, bs.crop)
-        progress.step(f"{bs.name}: {label}")
-    return rows
+        yield ({"label": label, "method": "oiio", "options": {"mode": mode}, "kind": "oiio",
+                "times": [t_total], "seconds": t_total, "ms_per_mpx": t_total * 1e3 / megapixels,
+                "peak_mib": None, "info": info_all,
+                "vs_quad": _finite(image_errors(_rgb(img), _rgb(truth_quad), mask, far)),
+                "vs_parallelogram": _finite(image_errors(_rgb(img), _rgb(truth_par), mask, far))}, img)
 
 
 # ---------------------------------------------------------------------------- Cycles
@@ -302,16 +308,14 @@ def run_cycles(config: BenchConfig, scene_result: dict, scene_images: dict, prog
         rows.append({"samples": int(n), "times": times, "seconds": float(np.median(times)),
                      "vs_screen": _finite(image_errors(_rgb(img), _rgb(screen), mask, far_region)),
                      "vs_quad": _finite(image_errors(_rgb(img), _rgb(scene_images["_truth_quad"]), mask, far_region))})
-    cyc_err = [r["vs_screen"]["rmse"] for r in rows]
-    cyc_samples = [r["samples"] for r in rows]
-    cyc_seconds = [r["seconds"] for r in rows]
+    curve = ([r["vs_screen"]["rmse"] for r in rows], [r["samples"] for r in rows], [r["seconds"] for r in rows])
+    reference = (screen, mask, far_region)
     parasat = []
     for run in scene_result["runs"]:
         if run["kind"] != "parasat":
             continue
         img = scene_images["_full"][run["label"]]
-        parasat.append(_equal_error_row(run["label"], run["seconds"], run["times"], img, screen, mask,
-                                        cyc_err, cyc_samples, cyc_seconds, far_region))
+        parasat.append(_equal_error_row(run["label"], (run["seconds"], run["times"]), img, reference, curve))
     # supersampled msat: what a user gets by raising the resolution
     for factor in (2,):
         setting = next((st for st in config.settings if st.label.endswith("default")), None)
@@ -319,8 +323,8 @@ def run_cycles(config: BenchConfig, scene_result: dict, scene_images: dict, prog
             continue
         t = time_runs(lambda sc: supersampled(sc, factor, setting), setup=lambda: fresh_scene(scene),
                       repeats=config.repeats)
-        parasat.append(_equal_error_row(f"{setting.label}, {factor}x{factor} supersampled", t["median"], t["times"],
-                                        t["result"], screen, mask, cyc_err, cyc_samples, cyc_seconds, far_region))
+        parasat.append(_equal_error_row(f"{setting.label}, {factor}x{factor} supersampled", (t["median"], t["times"]),
+                                        t["result"], reference, curve))
         progress.step(f"supersampled {factor}x{factor}")
     return {"available": True, "scene": bs.name, "resolution": list(config.resolution),
             "blender_version": series.get("blender_version"), "threads": series.get("threads"),
@@ -329,7 +333,13 @@ def run_cycles(config: BenchConfig, scene_result: dict, scene_images: dict, prog
             "pixels_compared": int(mask.sum()), "series": rows, "parasat": parasat}
 
 
-def _equal_error_row(label, seconds, times, img, screen, mask, cyc_err, cyc_samples, cyc_seconds, far):
+def _equal_error_row(label, timing, img, reference, curve):
+    """One parasat row of the Cycles section: *timing* ``(seconds, times)``, the error
+    against *reference* ``(screen truth, mask, far region)`` and the Cycles cost at equal
+    error on *curve* ``(errors, samples, seconds)``."""
+    seconds, times = timing
+    screen, mask, far = reference
+    cyc_err, cyc_samples, cyc_seconds = curve
     err = image_errors(_rgb(img), _rgb(screen), mask, far)
     by_samples = equal_error(cyc_err, cyc_samples, err["rmse"])
     by_seconds = equal_error(cyc_err, cyc_seconds, err["rmse"])
@@ -361,6 +371,18 @@ def count_steps(config: BenchConfig, oiio_modes, cycles: bool, scaling: bool) ->
     return n
 
 
+def _cycles_skip_reason(config: BenchConfig, use_cycles: bool, cycles_script, python: str):
+    """Why the Cycles section cannot run, or None when it can."""
+    from .cycles import cycles_python_available
+
+    if not use_cycles or config.cycles_scene is None:
+        return "switched off (--no-cycles)"
+    if not cycles_script or not os.path.isfile(cycles_script):
+        return f"Cycles runner script not found ({cycles_script!r}); pass --cycles-script"
+    ok, info = cycles_python_available(python)
+    return None if ok else f"no bpy in {python}: {info}"
+
+
 def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycles_python: Optional[str] = None,
               use_cycles: bool = True, use_oiio: bool = True, use_scaling: bool = True, progress: bool = True,
               log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr), argv=None) -> tuple:
@@ -382,19 +404,11 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     images : dict, per scene label -> crop arrays (for the plots).
     """
     from . import oiio as oiio_mod
-    from .cycles import CyclesError, cycles_python_available
+    from .cycles import CyclesError
 
     started = time.time()
     python = cycles_python or sys.executable
-    cycles_reason = None
-    if not use_cycles or config.cycles_scene is None:
-        cycles_reason = "switched off (--no-cycles)"
-    elif not cycles_script or not os.path.isfile(cycles_script):
-        cycles_reason = f"Cycles runner script not found ({cycles_script!r}); pass --cycles-script"
-    else:
-        ok, info = cycles_python_available(python)
-        if not ok:
-            cycles_reason = f"no bpy in {python}: {info}"
+    cycles_reason = _cycles_skip_reason(config, use_cycles, cycles_script, python)
     oiio_version = oiio_mod.oiio_version() if use_oiio else None
     oiio_modes = tuple(config.oiio_modes) if oiio_version else ()
     oiio_reason = None if oiio_version else ("switched off (--no-oiio)" if not use_oiio else
@@ -435,10 +449,8 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     finally:
         bar.close()
     for imgs in images.values():  # full images were only needed for the Cycles section
-        imgs.pop("_full", None)
-        imgs.pop("_truth_quad", None)
-        imgs.pop("_mask", None)
-        imgs.pop("_far", None)
+        for key in ("_full", "_truth_quad", "_mask", "_far"):
+            imgs.pop(key, None)
     results["finished"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     results["seconds"] = time.time() - started
     return results, images

@@ -80,6 +80,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..polygons import CORNER_S, CORNER_T, clip_half_plane, parallelogram_corners, signed_area
 from ..tables.sat import sat_for
 from ..wrap import fetch, floor_index
 from . import sat as _sat
@@ -120,8 +121,6 @@ OPTIONS = (
                 "None: the two-level rule"),
 )
 
-_SP = np.array([-1.0, 1.0, 1.0, -1.0])
-_SQ = np.array([-1.0, -1.0, 1.0, 1.0])
 _RECT = np.array([1.0, -1.0, -1.0, 1.0])
 _BOX_X = np.array([1.0, -1.0, 1.0, -1.0])
 _BOX_Y = np.array([1.0, 1.0, -1.0, -1.0])
@@ -190,9 +189,8 @@ def _edge_params(p, q, rects):
     """
     n = p.shape[0]
     px, py, qx, qy = p[:, 0], p[:, 1], q[:, 0], q[:, 1]
-    vx = _SP[None, :] * px[:, None] + _SQ[None, :] * qx[:, None]  # (n, 4) vertices
-    vy = _SP[None, :] * py[:, None] + _SQ[None, :] * qy[:, None]
-    spq = (_SP * _SQ)[None, :]
+    vx, vy = parallelogram_corners(p, q)  # (n, 4) vertices
+    spq = (CORNER_S * CORNER_T)[None, :]
     y_ext = spq * (py * qy)[:, None] >= 0  # vertex is extreme in y (on a box side)
     nxt = [1, 2, 3, 0]
     bx_, by_ = vx[:, nxt], vy[:, nxt]
@@ -299,24 +297,15 @@ def _points(params, ex, ey, cx, cy, sub, rects):
     return X, Y, sg
 
 
-def _geometry(p, q, ex, ey, sub, rects):
-    """Offsets from the centre ``dx, dy`` (n, P) and signs of a footprint's sum (see
-    :func:`_points`, of which this is the centre-relative form)."""
-    zero = np.zeros(p.shape[0])
-    return _points(_edge_params(p, q, rects), ex, ey, zero, zero, sub, rects)
-
-
 def _npoints(sub, rects):
     return 4 + 4 * (2 * sub + 2) + (8 if rects else 0)
 
 
-def _general(sat, center, p, q, ex, ey, s_area, sub, rects, params=None):
+def _general(sat, center, ex, ey, s_area, sub, rects, params):
     """msat on footprints whose box exceeds a texel (SAT cumulative at every point).
 
-    ``params`` are these footprints' :func:`_edge_params` when already computed.
+    ``params`` are these footprints' :func:`_edge_params`.
     """
-    if params is None:
-        params = _edge_params(p, q, rects)
     cx = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
     cy = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
     dx, dy, sig = _points(params, ex, ey, cx, cy, sub, rects)
@@ -336,56 +325,29 @@ def _general(sat, center, p, q, ex, ey, s_area, sub, rects, params=None):
     return tot
 
 
-def _clip_le(poly, axis, bound):
-    """Clip convex polygons (n, K, 2) to ``coordinate[axis] <= bound`` (n,).
-
-    Returns (n, 2K, 2); dropped slots repeat the previous kept vertex (zero area).
-    """
-    n, k, _ = poly.shape
-    e = np.roll(poly, -1, axis=1)
-    b = bound[:, None]
-    ds = b - poly[..., axis]
-    de = b - e[..., axis]
-    s_in = ds >= 0
-    e_in = de >= 0
-    cross = s_in != e_in
-    t = np.where(cross, ds / np.where(cross, ds - de, 1.0), 0.0)
-    inter = poly + t[..., None] * (e - poly)
-    inter[..., axis] = np.broadcast_to(b, inter.shape[:2])
-    out = np.stack([inter, e], axis=2).reshape(n, 2 * k, 2)
-    keep = np.stack([cross, e_in], axis=2).reshape(n, 2 * k)
-    idx = np.maximum.accumulate(np.where(keep, np.arange(2 * k)[None, :], -1), axis=1)
-    idx = np.where(idx < 0, idx[:, -1:], idx)
-    out = np.take_along_axis(out, np.maximum(idx, 0)[..., None].repeat(2, axis=2), axis=1)
-    out[idx[:, -1] < 0] = 0.0
-    return out
+def _area(poly):
+    """Unsigned areas of polygons (n, K, 2)."""
+    return np.abs(signed_area(poly[..., 0], poly[..., 1]))
 
 
-def _poly_area(poly):
-    """Areas of polygons (n, K, 2), taken relative to their first vertex."""
-    rel = poly - poly[:, :1, :]
-    x, y = rel[..., 0], rel[..., 1]
-    return 0.5 * np.abs((x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y).sum(axis=1))
-
-
-def _small(texture, center, p, q, ex, ey, sub):
+def _small(texture, center, p, q, ex, ey):
     """Exact average over footprints inside 2 x 2 texels, in centre-relative coordinates.
 
     The parallelogram is clipped by the (at most one) vertical and one horizontal
     texel edge inside its box, so the four texels get their exact area shares (no
-    staircase: ``sub`` is unused). Returns (values (n, C), weight sums (n,)).
+    staircase). Returns (values (n, C), weight sums (n,)).
     """
     cx, cy = center[:, 0], center[:, 1]
     jlo = np.floor(cx - ex)
     ilo = np.floor(cy - ey)
     xb = (jlo + 1.0) - cx  # texel edges relative to the centre (exact near it)
     yb = (ilo + 1.0) - cy
-    poly = np.stack([-p - q, p - q, p + q, -p + q], axis=1)
-    a_all = _poly_area(poly)
-    left = _clip_le(poly, 0, xb)
-    a_x = _poly_area(left)
-    a_y = _poly_area(_clip_le(poly, 1, yb))
-    a_xy = _poly_area(_clip_le(left, 1, yb))
+    poly = np.stack(parallelogram_corners(p, q), axis=2)
+    a_all = _area(poly)
+    left = clip_half_plane(poly, 0, xb)
+    a_x = _area(left)
+    a_y = _area(clip_half_plane(poly, 1, yb))
+    a_xy = _area(clip_half_plane(left, 1, yb))
     wts = np.maximum(np.stack([a_xy, a_y - a_xy, a_x - a_xy, a_all - a_x - a_y + a_xy], axis=1), 0.0)
     rows = floor_index(ilo)[:, None] + np.array([0, 0, 1, 1])
     cols = floor_index(jlo)[:, None] + np.array([0, 1, 0, 1])
@@ -569,10 +531,9 @@ def filter_texels(texture, center, jacobian, **options):
                     part = tuple(None if a is None else (tuple(b[start:start + step] for b in a)
                                                          if isinstance(a, tuple) else a[start:start + step])
                                  for a in params)
-                    out[idx] = _general(sat, center[idx], p[idx], q[idx], ex[idx], ey[idx], s_area[idx], sub, rects,
-                                        part)
+                    out[idx] = _general(sat, center[idx], ex[idx], ey[idx], s_area[idx], sub, rects, part)
                 else:
-                    vals, wsum = _small(texture, center[idx], p[idx], q[idx], ex[idx], ey[idx], sub)
+                    vals, wsum = _small(texture, center[idx], p[idx], q[idx], ex[idx], ey[idx])
                     out[idx] = vals
                     bad = ~(wsum > 0)
                     if bad.any():  # cannot happen for S > 1e-9 T; be safe, never NaN

@@ -66,10 +66,7 @@ def box_mean(sat, center, ex, ey, texture=None):
     cx, cy = center[:, 0], center[:, 1]
     out = sat.rect_mean(cx - ex, cy - ey, cx + ex, cy + ey, center=center, half=(ex, ey))
     if texture is not None and out.size:
-        big = getattr(sat, "_abs_max", None)
-        if big is None:
-            big = float(np.abs(sat.table).max(initial=0))
-            sat._abs_max = big
+        big = sat.abs_max
         divisor = np.maximum(2.0 * ex, 1.0) * np.maximum(2.0 * ey, 1.0)
         est = 16.0 * np.finfo(np.float64).eps * big / divisor
         redo = (2.0 * ex <= DIRECT_SPAN) & (2.0 * ey <= DIRECT_SPAN) & \

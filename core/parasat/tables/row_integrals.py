@@ -112,23 +112,25 @@ class RowIntegrals:
         m = np.floor_divide(j, self.period)
         return m, j - m * self.period
 
-    def _Fp(self, row, r):
+    def _in_period(self, table, row, r):
+        """*table* (F or G) at knot *r* of the first period [0, period]: under mirror the
+        second half is the reflected row (``F(x) = 2T - F(2W - x)``,
+        ``G(x) = 2T (x - W) + G(2W - x)``)."""
         w = self.width
         if self.wrap == "repeat":
-            return self._at(self.F, row, r)
-        lo = r <= w
-        a = self._at(self.F, row, np.minimum(r, w))
-        b = 2.0 * self.T[row] - self._at(self.F, row, np.clip(2 * w - r, 0, w))
-        return np.where(lo[:, None], a, b)
+            return self._at(table, row, r)
+        reflected = self._at(table, row, np.clip(2 * w - r, 0, w))
+        if table is self.F:
+            beyond = 2.0 * self.T[row] - reflected
+        else:
+            beyond = 2.0 * self.T[row] * (r - w)[:, None] + reflected
+        return np.where((r <= w)[:, None], self._at(table, row, np.minimum(r, w)), beyond)
+
+    def _Fp(self, row, r):
+        return self._in_period(self.F, row, r)
 
     def _Gp(self, row, r):
-        w = self.width
-        if self.wrap == "repeat":
-            return self._at(self.G, row, r)
-        lo = r <= w
-        a = self._at(self.G, row, np.minimum(r, w))
-        b = 2.0 * self.T[row] * (r - w)[:, None] + self._at(self.G, row, np.clip(2 * w - r, 0, w))
-        return np.where(lo[:, None], a, b)
+        return self._in_period(self.G, row, r)
 
     def _Tp(self, row):
         return self.T[row] * (2.0 if self.wrap == "mirror" else 1.0)

@@ -54,7 +54,7 @@ with no per-point interpolation pass over the channels. Rows whose points all li
 [0, W] x [0, H] (most, after the shift below) skip the wrap decomposition entirely, and
 a rectangle at least one texel wide and tall inside it takes a dedicated path
 (separable weights ``wy[r] wx[c] / area`` on its 4 x 4 entries, built on (4, n) rows).
-All 2-D reads go through ``SummedAreaTable._gather`` (one ``np.take`` of a flat
+All 2-D reads go through :meth:`SummedAreaTable.gather` (one ``np.take`` of a flat
 (entries, C) view per chunk of queries, entries of a query contiguous).
 Before evaluating, every query is *shifted* by a whole number of periods chosen from its
 own lower corner (repeat/mirror) or towards the texture (extend: a rectangle entirely
@@ -167,8 +167,9 @@ class SummedAreaTable:
             self.exact = integral
         self.table.setflags(write=False)
         # Flat (lattice point, channel) view for np.take; 1-D margins (small copies).
-        self._flat = self.table.reshape(-1, c)
-        self._corner_offsets = np.array([0, 1, w + 1, w + 2], dtype=np.intp)
+        self.entries = self.table.reshape(-1, c)
+        self.gather_observer = None
+        self._abs_max = None
         self.value_min, self.value_max = texture.value_range
         if self.wrap == "clip":
             self.value_min = np.minimum(self.value_min, 0.0)
@@ -319,7 +320,7 @@ class SummedAreaTable:
         idx = np.empty((n, npts, 4), dtype=np.intp)
         for e, off in enumerate(self._block_offsets()):
             np.add(base, off, out=idx[..., e])
-        vals = self._gather(idx.reshape(-1)).reshape(n, 4 * npts, self.channels)
+        vals = self.gather(idx.reshape(-1)).reshape(n, 4 * npts, self.channels)
         return np.matmul(cf.reshape(n, 1, 4 * npts), vals)[:, 0, :]
 
     def _signed_sum_inside(self, xs, ys, sigma):
@@ -390,30 +391,28 @@ class SummedAreaTable:
         out += np.matmul(mcf.reshape(n, 1, 5 * npts), vals.reshape(n, 5 * npts, self.channels))[:, 0, :]
         return out
 
-    def _gather(self, idx, shift=0):
-        """Table entries ``(idx.size, C)`` float64 at flat lattice indices ``idx + shift``.
+    def gather(self, idx) -> np.ndarray:
+        """Table entries ``(idx.size, C)`` float64 at flat lattice indices *idx* (1-D intp)
+        of :attr:`entries` (lattice point ``(i, j)`` is ``i (W + 1) + j``).
 
-        ``idx`` is 1-D intp; ``shift`` is applied by taking from the flat view
-        ``_flat[shift:]`` (no index array is added to). Every read of the 2-D table goes
-        through here (the benchmark wraps it to time a bare gather of exactly the same
-        entries).
+        Every read of the 2-D table goes through here. When :attr:`gather_observer` is
+        set (a callable), it is called with *idx* before each read (the benchmark times
+        a bare gather of exactly the same entries that way).
         """
-        vals = (self._flat[shift:] if shift else self._flat).take(idx, axis=0)
+        if self.gather_observer is not None:
+            self.gather_observer(idx)
+        vals = self.entries.take(idx, axis=0)
         if vals.dtype != np.float64:
             vals = vals.astype(np.float64)
         return vals
 
-    def _combine(self, idx, coef):
-        """``sum_k coef[n, k] table[idx[n, k]]`` -> (n, C): one gather, one batched matmul.
-
-        ``idx`` and ``coef`` have the same shape (n, ...) and are C-contiguous.
-        """
-        n = idx.shape[0]
-        k = idx.size // max(n, 1)
-        vals = self._gather(idx.reshape(-1))
-        return np.matmul(coef.reshape(n, 1, k), vals.reshape(n, k, self.channels))[:, 0, :]
-
-    _reduce = _combine
+    @property
+    def abs_max(self) -> float:
+        """Largest magnitude of a table entry (computed once), for a-posteriori error
+        estimates (``~eps * abs_max`` is the absolute rounding of a query)."""
+        if self._abs_max is None:
+            self._abs_max = float(np.abs(self.table).max(initial=0))
+        return self._abs_max
 
     def _wide_inside_mean(self, x0, y0, x1, y1):
         """Means over rectangles ``x0 + 1 <= x1 <= W``, ``y0 + 1 <= y1 <= H``, x0, y0 >= 0.
@@ -458,7 +457,7 @@ class SummedAreaTable:
         np.multiply(i1, w1, out=rows[2])
         np.add(rows[2], w1, out=rows[3])
         idx = np.add(rows.T[:, :, None], cols.T[:, None, :])  # (n, 4, 4): rectangle by rectangle
-        vals = self._gather(idx.reshape(-1)).reshape(n, 16, self.channels)
+        vals = self.gather(idx.reshape(-1)).reshape(n, 16, self.channels)
         out = np.matmul(coef.reshape(16, n).T[:, None, :], vals)[:, 0, :]
         out += self.offset
         return out
