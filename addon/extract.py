@@ -508,6 +508,7 @@ def texture_from_image_node(node, material_name, alpha_as_opacity=False):
         Unsupported image source, missing or unreadable file, empty image.
     """
     core = ensure_core()
+    from parasat.imageio import srgb_to_linear
     from parasat.scene import ImageTexture
     from parasat.texture import Texture
 

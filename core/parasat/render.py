@@ -233,20 +233,28 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
         raise SceneError(f"the render produced {jj.size} pixel(s) with NaN/Inf values (first at pixel "
                          f"({int(ii[0])}, {int(jj[0])})): a value beyond the float32 range (3.4e38); lower "
                          f"texel values, emission strengths or light powers")
+    stats = _finish_stats(tally, all_textures, built_before, existing)
+    seconds = time.perf_counter() - t_start
+    return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats)
+
+
+def _finish_stats(tally: _Tally, textures: dict, built_before: dict, existing: list) -> dict:
+    """The render's stats with the world pixels, the tables built, the stages run and
+    the stage timings added (*textures* and *built_before* are keyed by ``id`` of each
+    visible texture, UDIM tiles included)."""
     stats = tally.stats
     stats["pixels_world"] = stats["pixels"] - stats["pixels_covered"]
     if stats["pixels_world"]:
         tally.ran.add("world")
     tables_built = []
-    for key, tex in all_textures.items():
+    for key, tex in textures.items():
         tables_built.extend(f"{tex.name}:{n}" for n in tex.tables_built[built_before[key]:])
     stats["tables_built"] = tables_built
     stats["tables_existing"] = existing
     stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
                                        "alpha", "world") if s in tally.ran]
     stats["seconds_by_stage"] = {k_: round(v, 6) for k_, v in tally.timing.items()}
-    seconds = time.perf_counter() - t_start
-    return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats)
+    return stats
 
 
 def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements: int) -> None:

@@ -32,7 +32,6 @@ FORMAT_VERSION = 1
 CAMERA_TYPES = ("PERSP", "ORTHO")
 SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
 SHADING_MODELS = ("EMISSION", "DIFFUSE")
-INTERPOLATIONS = ("Closest", "Linear")
 LIGHT_TYPES = ("SUN", "POINT", "SPOT")
 #: How an image texture's colour channels relate to its alpha channel.
 ALPHA_MODES = ("STRAIGHT", "PREMULTIPLIED")
