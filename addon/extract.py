@@ -67,6 +67,7 @@ class SurfaceInfo:
     image_node: Optional[object] = None
     emission_strength: float = 1.0
     uv_map: Optional[str] = None  # None: the mesh's active-render UV map
+    principled: Optional[dict] = None  # PRINCIPLED parameters (principled_params_of), Material keywords
 
 
 # ----------------------------------------------------------------- helpers
@@ -183,8 +184,9 @@ def surface_of(material, warnings) -> SurfaceInfo:
     """Read what the core needs from a material (shading, colour, image node, UV map).
 
     EMISSION when the surface shader is an Emission node, or a Principled BSDF whose
-    base colour is black and unlinked while its emission strength is positive; DIFFUSE
-    otherwise (Principled and Diffuse BSDF). The image is the Image Texture node
+    base colour is black and unlinked while its emission strength is positive;
+    PRINCIPLED for other Principled BSDFs (parameters from :func:`principled_params_of`);
+    DIFFUSE for a Diffuse BSDF. The image is the Image Texture node
     feeding the shading colour (Emission Color, Base Color, Color).
     """
     if material is None:
@@ -232,15 +234,94 @@ def surface_of(material, warnings) -> SurfaceInfo:
                  and (emission.is_linked or max(tuple(emission.default_value)[:3]) > 0.0))
         if emits and base_black:
             return from_socket(emission, "EMISSION", strength_of(strength_sock), "the Emission Color")
-        if emits:
-            warnings.append(f"material {name!r}: the Principled BSDF both reflects and emits; parasat renders "
-                            f"its diffuse part only (make the Base Color black for an emission-only surface)")
-        return from_socket(base, "DIFFUSE", 1.0, "the Base Color")
+        info = from_socket(base, "PRINCIPLED", 1.0, "the Base Color")
+        info.principled = principled_params_of(shader, name, warnings)
+        return info
     if shader.type == "BSDF_DIFFUSE":
         return from_socket(shader.inputs["Color"], "DIFFUSE", 1.0, "the Diffuse colour")
     warnings.append(f"material {name!r}: surface shader {shader.bl_label!r} is not supported (Emission, "
                     f"Principled BSDF and Diffuse BSDF are); shading it diffuse with its viewport colour")
     return fallback
+
+
+#: Principled BSDF inputs that change the surface when non-zero but are not simulated:
+#: (Blender 4.x name, Blender 3.x name, what).
+_PRINCIPLED_UNSIMULATED = (
+    ("Coat Weight", "Clearcoat", "coat"),
+    ("Sheen Weight", "Sheen", "sheen"),
+    ("Subsurface Weight", "Subsurface", "subsurface scattering"),
+    ("Transmission Weight", "Transmission", "transmission"),
+    ("Anisotropic", "Anisotropic", "anisotropy"),
+    ("Thin Film Thickness", None, "thin film"),
+    ("Diffuse Roughness", None, "diffuse roughness"),
+)
+
+
+def principled_params_of(shader, material_name, warnings, read=None) -> dict:
+    """The PRINCIPLED parameters of a Principled BSDF node, as :class:`parasat.scene.Material`
+    keywords (``metallic``, ``roughness``, ``ior``, ``specular_ior_level``,
+    ``specular_tint``, ``emission_color``, ``emission_strength``,
+    ``glossy_multiscatter``).
+
+    Blender 4.x names are read first, then 3.x's: 3.x "Specular" s gives normal-incidence
+    reflectance 0.08 s, which is 4.x's IOR 1.5 with Specular IOR Level s; 3.x's float
+    "Specular Tint" (towards the base colour's hue) and Disney diffuse are not
+    simulated (warned when they matter). Linked sockets use their own value with a
+    warning; non-zero coat, sheen, subsurface, transmission, anisotropy, thin film and
+    diffuse roughness are warned about (not simulated). *read*, when given, collects
+    the ``as_pointer()`` of every socket read.
+    """
+
+    def value(*names, default=0.0):
+        sock = _input(shader, *names)
+        if sock is None:
+            return default, None
+        if read is not None:
+            read.add(sock.as_pointer())
+        v = sock.default_value
+        v = tuple(v)[:3] if hasattr(v, "__len__") else float(v)
+        if sock.is_linked:
+            shown = ", ".join(f"{c:g}" for c in v) if isinstance(v, tuple) else f"{v:g}"
+            warnings.append(f"material {material_name!r}: the Principled BSDF's {sock.name} is driven by a node "
+                            f"link, which parasat does not evaluate; using its value {shown}")
+        return v, sock
+
+    params = {}
+    params["metallic"] = min(max(value("Metallic")[0], 0.0), 1.0)
+    params["roughness"] = min(max(value("Roughness", default=0.5)[0], 0.0), 1.0)
+    level, level_sock = value("Specular IOR Level", default=None)
+    if level_sock is not None:  # Blender 4.x
+        params["ior"] = max(value("IOR", default=1.5)[0], 1e-3)
+        params["specular_ior_level"] = min(max(level, 0.0), 1.0)
+        tint, _ = value("Specular Tint", default=(1.0, 1.0, 1.0))
+        params["specular_tint"] = tuple(max(c, 0.0) for c in tint)
+        color, _ = value("Emission Color", default=(0.0, 0.0, 0.0))
+    else:  # Blender 3.x: F0 = 0.08 x Specular
+        spec, _ = value("Specular", default=0.5)
+        params["ior"] = 1.5
+        params["specular_ior_level"] = min(max(spec, 0.0), 1.0)
+        tint, _ = value("Specular Tint", default=0.0)
+        if isinstance(tint, float) and tint > 0:
+            warnings.append(f"material {material_name!r}: the Principled BSDF's Specular Tint {tint:g} (Blender "
+                            f"3.x, towards the base colour's hue) is not simulated; the specular reflection is "
+                            f"untinted")
+        params["specular_tint"] = (1.0, 1.0, 1.0)
+        color, _ = value("Emission", default=(0.0, 0.0, 0.0))
+    params["emission_color"] = tuple(max(c, 0.0) for c in color)
+    params["emission_strength"] = max(value("Emission Strength", default=1.0)[0], 0.0)
+    for new, old, what in _PRINCIPLED_UNSIMULATED:
+        v, sock = value(new) if _input(shader, new) is not None else (value(old) if old else (0.0, None))
+        if sock is not None and (sock.is_linked or (not isinstance(v, tuple) and v != 0.0)):
+            warnings.append(f"material {material_name!r}: the Principled BSDF's {sock.name} "
+                            f"({v if isinstance(v, tuple) else format(v, 'g')}) is not simulated: parasat renders "
+                            f"its {what} as absent")
+    distribution = getattr(shader, "distribution", "MULTI_GGX")
+    params["glossy_multiscatter"] = distribution == "MULTI_GGX"
+    if distribution not in ("GGX", "MULTI_GGX"):
+        warnings.append(f"material {material_name!r}: the Principled BSDF's {distribution} distribution is not "
+                        f"simulated; using multiscatter GGX")
+        params["glossy_multiscatter"] = True
+    return params
 
 
 def texture_from_image_node(node, material_name):
@@ -536,7 +617,8 @@ def build_scene(context, settings, obj=None) -> Extraction:
         else:
             uv_names.append("")
         materials.append(Material(name=mat_name, base_color=np.array(info.base_color, dtype=np.float64),
-                                  image=image, shading=info.shading, emission_strength=info.emission_strength))
+                                  image=image, shading=info.shading,
+                                  **{"emission_strength": info.emission_strength, **(info.principled or {})}))
     if textured == 0:
         warnings.append(f"object {obj.name!r}: no image texture feeds the surface colour of its material(s); "
                         f"rendering the base colour")

@@ -297,11 +297,13 @@ def principled_setup(params: PrincipledParams, base_color, mu) -> PrincipledSetu
     spec_f0 = np.clip(f0_real * tint, 0.0, 1.0)
     s_ss = float(np.clip((fresnel_average(eta) - f0_real) / (1.0 - f0_real), 0.0, 1.0)) if has_spec else 0.0
     fss = spec_f0 + (1.0 - spec_f0) * s_ss
-    spec_gain = np.broadcast_to(_energy_gain(e, tab.e_avg, fss[None, :]), (mu.size, 3)).copy()
+    ms = bool(params.multiscatter)
+    spec_gain = np.broadcast_to(_energy_gain(e, tab.e_avg, fss[None, :]) if ms else 1.0, (mu.size, 3)).copy()
     if has_spec:
         s_view = (tab.at("e_s", mu) / np.maximum(tab.at("e", mu), 1e-12))[:, None]
         refl = spec_f0[None, :] + (1.0 - spec_f0[None, :]) * s_view
-        layer_albedo = e * spec_gain * refl  # E (1 + Fms (1-E)/E) x Fresnel estimate
+        # multiscatter: E (1 + Fms (1-E)/E) x Fresnel estimate; single scattering: the estimate alone
+        layer_albedo = e * spec_gain * refl if ms else refl
         under = np.clip(1.0 - layer_albedo.max(axis=1), 0.0, 1.0)
     else:
         under = np.ones(mu.size)
@@ -310,7 +312,7 @@ def principled_setup(params: PrincipledParams, base_color, mu) -> PrincipledSetu
     # metallic lobe (F82 tint)
     f82 = np.minimum(tint, 1.0)
     metal_b = f82_tint_b(clamped, f82) if not np.all(f82 == 1.0) else np.zeros_like(clamped)
-    metal_gain = _energy_gain(e, tab.e_avg, f82_average(clamped, metal_b))
+    metal_gain = _energy_gain(e, tab.e_avg, f82_average(clamped, metal_b)) if ms else np.ones_like(clamped)
     return PrincipledSetup(diffuse=diffuse, spec_gain=spec_gain, metal_gain=metal_gain, spec_f0=spec_f0,
                            metal_f0=clamped, metal_b=metal_b, metallic=metallic, alpha=rough * rough, eta=eta,
                            f0_real=f0_real, tables=tab, mu=mu, has_specular=has_spec)

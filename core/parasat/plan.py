@@ -14,8 +14,12 @@ which stages run:
   average of the piecewise-constant texture even below a texel), ``Linear`` uses
   bilinear interpolation for magnified pixels (footprint within one texel).
 * ``constant``   untextured visible materials (their base colour).
-* ``lighting``   Lambert shading from SUN / POINT / SPOT lights, only if the scene has
-  lights *and* a visible material is DIFFUSE. EMISSION materials output their colour
+* ``lighting``   DIFFUSE (Lambert) and PRINCIPLED (:mod:`parasat.brdf`) shading from
+  SUN / POINT / SPOT lights and the uniform world colour, only if a visible material
+  is DIFFUSE or PRINCIPLED and the scene has lights or a non-black world. Shadows and
+  world occlusion (``plan.shadows``, :mod:`parasat.lighting`): none when all meshes
+  together are flat or convex (decided exactly, no ray is traced), exact shadow rays
+  and sampled world visibility otherwise. EMISSION materials output their colour
   times the emission strength.
 * ``alpha``      only if a visible material has alpha < 1 or a visible texture has an
   alpha channel with a value below 1.
@@ -42,16 +46,22 @@ from .scene import Scene
 JACOBIAN_MODES = ("analytic", "central", "quad")
 MAGNIFICATION_MODES = ("filter", "bilinear")
 
-#: What the renderer does not simulate (stated in every plan).
+#: What the renderer does not simulate (stated in every plan; a plan adds what its
+#: scene needs on top, see :func:`make_plan`).
 NOT_SIMULATED = (
-    "shadows (every light reaches every surface point facing it)",
-    "reflections, refraction and specular highlights",
-    "indirect light and world (environment) lighting of surfaces",
-    "inter-object effects: transparency shows the world colour, not the objects behind",
+    "indirect light (light bounced between surfaces), reflections of other objects, refraction",
+    "Principled BSDF coat, sheen, subsurface, transmission, anisotropy, thin film and diffuse roughness "
+    "(Blender 3.x's Principled v1 is rendered with the 4.x model)",
+    "inter-object effects: transparency shows the world colour, not the objects behind; shadows are opaque",
     "normal and bump maps (per-corner mesh normals are interpolated when given, else flat normals)",
-    "light radius / soft light, light falloff nodes, node-based materials beyond one image texture",
+    "light radius / soft light and soft shadows, light falloff nodes, world textures (the world is one uniform "
+    "colour), node-based materials beyond one image texture",
+    "Cycles' shadow-terminator geometry offset on smooth low-poly meshes (rays into a closed mesh are blocked)",
     "motion blur, depth of field, anti-aliasing of geometry edges (one coverage sample per pixel)",
 )
+
+#: Shading models lit by lights and the world.
+LIT_MODELS = ("DIFFUSE", "PRINCIPLED")
 
 
 def integer_scale(texture) -> float:
@@ -100,6 +110,9 @@ class RenderPlan:
     tables : list of dict, per table to build: texture, table, when
         ("always" or "if any footprint is minified").
     lights : int, number of lights; lighting : bool.
+    shadows : dict, ``mode`` ("off": nothing lit; "flat", "convex": no shadow can
+        fall, "traced": shadow rays), ``closed``, ``reason``, ``lights`` and ``world``
+        (how light and world visibility are computed).
     alpha : bool, film_transparent : bool.
     not_simulated : tuple of str.
     warnings : list of str.
@@ -124,13 +137,15 @@ class RenderPlan:
     not_simulated: tuple = NOT_SIMULATED
     warnings: List[str] = field(default_factory=list)
     geometry: Optional[Geometry] = field(default=None, repr=False)
+    shadows: Dict[str, object] = field(default_factory=lambda: {"mode": "off"})
+    occlusion: object = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         """The plan as plain JSON-serialisable data (without the prepared geometry)."""
         out = {}
         for k in ("scene_name", "method", "jacobian", "camera_type", "per_pixel_linearisation", "options",
                   "stages", "triangles", "meshes", "materials", "tables", "lights", "lighting", "alpha",
-                  "film_transparent", "warnings"):
+                  "film_transparent", "warnings", "shadows"):
             out[k] = getattr(self, k)
         out["resolution"] = list(self.resolution)
         out["not_simulated"] = list(self.not_simulated)
@@ -176,7 +191,14 @@ class RenderPlan:
                                                     for d in self.tables))
         else:
             lines.append("  tables       none")
-        lines.append(f"  lighting     {'Lambert from %d light(s)' % self.lights if self.lighting else 'off'}")
+        if self.lighting:
+            models = sorted({m["shading"] for m in self.materials if m["shading"] in LIT_MODELS})
+            lines.append(f"  lighting     {' and '.join(models)} from {self.lights} light(s)"
+                         f"{' and the world colour' if self.shadows.get('world') != 'off' else ''}")
+            lines.append(f"  shadows      {self.shadows['mode']}: {self.shadows['reason']}; lights: "
+                         f"{self.shadows['lights']}; world: {self.shadows['world']}")
+        else:
+            lines.append("  lighting     off")
         lines.append(f"  alpha        {'on' if self.alpha else 'off (everything opaque)'}")
         lines.append(f"  stages       {' -> '.join(self.stages)}")
         lines.append("  not simulated: " + "; ".join(self.not_simulated))
@@ -286,10 +308,42 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
                 when = "if any footprint is minified" if rule == "bilinear" else "always"
                 tables.extend({"texture": tex.name, "table": n, "when": when} for n in names)
         mats.append(entry)
-    lighting = bool(scene.lights) and any(scene.materials[i].shading == "DIFFUSE" for i in visible)
-    if not scene.lights and any(scene.materials[i].shading == "DIFFUSE" for i in visible):
-        warnings.append("DIFFUSE material(s) visible but the scene has no lights: they render black "
-                        "(world lighting is not simulated)")
+    lit_visible = any(scene.materials[i].shading in LIT_MODELS for i in visible)
+    world_lit = bool(np.any(np.asarray(scene.world_color) > 0))
+    lighting = lit_visible and (bool(scene.lights) or world_lit)
+    not_simulated = list(NOT_SIMULATED)
+    shadows = {"mode": "off", "reason": "no lit surface", "lights": "off", "world": "off", "closed": None}
+    occlusion = None
+    if lit_visible and not lighting:
+        warnings.append("DIFFUSE/PRINCIPLED material(s) visible but the scene has no lights and a black world: "
+                        "they render black")
+    if lighting:
+        from .lighting import WORLD_RAYS, make_occlusion
+
+        occlusion = make_occlusion(scene)
+        shadows = {"mode": occlusion.mode, "reason": occlusion.reason, "closed": occlusion.closed}
+        if occlusion.mode == "flat":
+            shadows["lights"] = "every light reaches every point facing it (a plane cannot shadow itself)"
+            shadows["world"] = "unoccluded (visibility 1)"
+        elif occlusion.mode == "convex":
+            shadows["lights"] = ("visible on the outward side of each triangle without a ray; " +
+                                 ("blocked on the inner side (closed mesh)" if occlusion.closed else
+                                  "exact shadow rays on the inner side (open mesh)"))
+            shadows["world"] = ("closed form (1 + n.n_out)/2 of the directions above both horizons"
+                                if occlusion.closed else f"sampled per vertex ({WORLD_RAYS} rays), interpolated")
+        else:
+            shadows["lights"] = "exact shadow rays (BVH, ray-triangle) from every lit pixel to every light"
+            shadows["world"] = f"sampled per vertex ({WORLD_RAYS} rays), interpolated"
+        if not world_lit:
+            shadows["world"] = "off"
+        elif occlusion.mode == "traced" or (occlusion.mode == "convex" and not occlusion.closed):
+            not_simulated.append(f"exact world occlusion: visibility is sampled with {WORLD_RAYS} rays per vertex "
+                                 f"and interpolated; the specular world term uses the diffuse visibility")
+        if occlusion.mode == "convex" and occlusion.closed and world_lit:
+            not_simulated.append("world light occluded below the triangle's own plane in the specular term "
+                                 "(exact for diffuse; negligible unless facets are coarse)")
+        if not scene.lights:
+            shadows["lights"] = "off (no lights)"
     alpha = any(scene.materials[i].alpha < 1.0 for i in visible) or any(
         texture_has_alpha(scene.materials[i].image.texture) for i in textured)
     stages = ["geometry"]
@@ -317,4 +371,5 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
                       stages=stages, triangles={k_: v for k_, v in geom.counts.items() if k_ != "per_mesh"},
                       meshes=geom.counts["per_mesh"], materials=mats, tables=tables, lights=len(scene.lights),
                       lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
-                      warnings=warnings, geometry=geom)
+                      not_simulated=tuple(not_simulated), warnings=warnings, geometry=geom, shadows=shadows,
+                      occlusion=occlusion)

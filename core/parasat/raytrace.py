@@ -1,7 +1,7 @@
 """Exact ray-triangle visibility for shadows and world occlusion, vectorised in numpy.
 
-* :func:`build_bvh`: a bounding-volume hierarchy over world-space triangles (median
-  split on the longest centroid axis, float64 boxes).
+* :func:`build_bvh`: a bounding-volume hierarchy over world-space triangles (linear
+  BVH over the Morton order of the triangles, float64 boxes).
 * :func:`occluded`: any-hit shadow rays, traversed breadth first for all rays at once
   (a frontier of (ray, node) pairs: slab test, then leaves expand to (ray, triangle)
   pairs tested with Moller-Trumbore in float64). A ray is occluded when a triangle
@@ -55,44 +55,61 @@ class TriangleBVH:
         return int(self.v0.shape[0])
 
 
+def _morton3(q):
+    """Interleave the bits of three 21-bit unsigned integer columns (n, 3) into one uint64."""
+    def spread(x):
+        x = x.astype(np.uint64) & np.uint64(0x1FFFFF)
+        for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
+                            (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249)):
+            x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+        return x
+    return spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)) | (spread(q[:, 2]) << np.uint64(2))
+
+
 def build_bvh(triangles, leaf_size: int = 4) -> TriangleBVH:
     """BVH of *triangles* ((T, 3, 3) float64 world positions, any winding).
 
+    A linear BVH, built without a Python loop per node: triangles are sorted along the
+    Morton curve of their box centres, cut into 2^L leaves of ``leaf_size / 2`` to
+    ``leaf_size`` consecutive triangles, and the complete binary tree over the leaves
+    (heap order: node i has children 2i + 1 and 2i + 2) gets its boxes bottom up.
     Degenerate triangles are kept (they never report a hit).
     """
     tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
     t = tri.shape[0]
     tlo, thi = tri.min(axis=1), tri.max(axis=1)
+    if t <= leaf_size:
+        lo = tlo.min(axis=0, keepdims=True) if t else np.zeros((1, 3))
+        hi = thi.max(axis=0, keepdims=True) if t else np.zeros((1, 3))
+        return TriangleBVH(v0=tri[:, 0].copy(), e1=tri[:, 1] - tri[:, 0], e2=tri[:, 2] - tri[:, 0], lo=lo, hi=hi,
+                           left=np.array([-1]), right=np.array([-1]), start=np.array([0]), count=np.array([t]),
+                           order=np.arange(t))
     cen = 0.5 * (tlo + thi)
-    order = np.arange(t)
-    lo, hi, left, right, start, count = [], [], [], [], [], []
-    stack = [(0, t, -1, 0)]  # (begin, end, parent, side)
-    while stack:
-        b, e, parent, side = stack.pop()
-        node = len(lo)
-        ids = order[b:e]
-        lo.append(tlo[ids].min(axis=0) if e > b else np.zeros(3))
-        hi.append(thi[ids].max(axis=0) if e > b else np.zeros(3))
-        left.append(-1)
-        right.append(-1)
-        start.append(b)
-        count.append(e - b)
-        if parent >= 0:
-            (left if side == 0 else right)[parent] = node
-        if e - b <= leaf_size:
-            continue
-        c = cen[ids]
-        axis = int(np.argmax(c.max(axis=0) - c.min(axis=0)))
-        mid = (e - b) // 2
-        part = np.argpartition(c[:, axis], mid)
-        order[b:e] = ids[part]
-        count[node] = 0
-        stack.append((b + mid, e, node, 1))
-        stack.append((b, b + mid, node, 0))
-    return TriangleBVH(v0=tri[:, 0].copy(), e1=tri[:, 1] - tri[:, 0], e2=tri[:, 2] - tri[:, 0],
-                       lo=np.array(lo), hi=np.array(hi), left=np.array(left, dtype=np.int64),
-                       right=np.array(right, dtype=np.int64), start=np.array(start, dtype=np.int64),
-                       count=np.array(count, dtype=np.int64), order=order)
+    c0, c1 = cen.min(axis=0), cen.max(axis=0)
+    extent = float((c1 - c0).max())  # one scale for all axes: cells stay cubes
+    q = np.floor((cen - c0) / (extent if extent > 0 else 1.0) * ((1 << 21) - 1)).astype(np.int64)
+    order = np.argsort(_morton3(q), kind="stable")
+    levels = int(np.ceil(np.log2(np.ceil(t / leaf_size))))
+    n_leaves = 1 << levels
+    first = (np.arange(n_leaves) * t) // n_leaves  # every leaf gets leaf_size/2 .. leaf_size triangles
+    count = np.diff(np.append(first, t))
+    n_nodes = 2 * n_leaves - 1
+    lo, hi = np.empty((n_nodes, 3)), np.empty((n_nodes, 3))
+    lo[n_leaves - 1:] = np.minimum.reduceat(tlo[order], first, axis=0)
+    hi[n_leaves - 1:] = np.maximum.reduceat(thi[order], first, axis=0)
+    for level in range(levels - 1, -1, -1):
+        i = np.arange((1 << level) - 1, (1 << (level + 1)) - 1)
+        lo[i] = np.minimum(lo[2 * i + 1], lo[2 * i + 2])
+        hi[i] = np.maximum(hi[2 * i + 1], hi[2 * i + 2])
+    inner = np.arange(n_nodes) < n_leaves - 1
+    left = np.where(inner, 2 * np.arange(n_nodes) + 1, -1)
+    right = np.where(inner, 2 * np.arange(n_nodes) + 2, -1)
+    start = np.zeros(n_nodes, dtype=np.int64)
+    cnt = np.zeros(n_nodes, dtype=np.int64)
+    start[n_leaves - 1:] = first
+    cnt[n_leaves - 1:] = count
+    return TriangleBVH(v0=tri[:, 0].copy(), e1=tri[:, 1] - tri[:, 0], e2=tri[:, 2] - tri[:, 0], lo=lo, hi=hi,
+                       left=left, right=right, start=start, count=cnt, order=order)
 
 
 def ray_triangle(origins, dirs, v0, e1, e2):
@@ -139,23 +156,33 @@ def occluded(bvh: TriangleBVH, origins, dirs, t_max, *, t_min=0.0, skip=None) ->
     hit = np.zeros(n, dtype=bool)
     if n == 0 or bvh.triangle_count == 0:
         return hit
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv_d = 1.0 / dirs
+    # zero direction components: that slab is "origin between the planes" (tested apart)
+    zero = np.abs(dirs) < 1e-300
+    inv_d = 1.0 / np.where(zero, 1.0, dirs)
+    any_zero = bool(zero.any())
     for c0 in range(0, n, RAY_CHUNK):
         rays = np.arange(c0, min(n, c0 + RAY_CHUNK))
         nodes = np.zeros(rays.size, dtype=np.int64)
+        new_hits = False
         while rays.size:
-            live = ~hit[rays]
-            rays, nodes = rays[live], nodes[live]
-            if not rays.size:
-                break
+            if new_hits:  # drop the pairs of rays found occluded
+                live = ~hit[rays]
+                rays, nodes = rays[live], nodes[live]
+                new_hits = False
+                if not rays.size:
+                    break
             o, idv = origins[rays], inv_d[rays]
-            with np.errstate(invalid="ignore"):
-                t1 = (bvh.lo[nodes] - o) * idv
-                t2 = (bvh.hi[nodes] - o) * idv
-            # NaN (0 * inf: ray in a slab plane) counts as inside that slab
-            tn = np.nanmax(np.where(np.isnan(t1), -np.inf, np.minimum(t1, t2)), axis=1)
-            tf = np.nanmin(np.where(np.isnan(t1), np.inf, np.maximum(t1, t2)), axis=1)
+            blo, bhi = bvh.lo[nodes], bvh.hi[nodes]
+            t1 = (blo - o) * idv
+            t2 = (bhi - o) * idv
+            near, far = np.minimum(t1, t2), np.maximum(t1, t2)
+            if any_zero:
+                z = zero[rays]
+                inside = (o >= blo) & (o <= bhi)
+                near = np.where(z, np.where(inside, -np.inf, np.inf), near)
+                far = np.where(z, np.where(inside, np.inf, -np.inf), far)
+            tn = near.max(axis=1)
+            tf = far.min(axis=1)
             keep = (tn <= tf) & (tf >= t_min[rays]) & (tn <= t_max[rays])
             rays, nodes = rays[keep], nodes[keep]
             leaf = bvh.left[nodes] < 0
@@ -167,10 +194,13 @@ def occluded(bvh: TriangleBVH, origins, dirs, t_max, *, t_min=0.0, skip=None) ->
                 tri = bvh.order[first]
                 th = ray_triangle(origins[pr], dirs[pr], bvh.v0[tri], bvh.e1[tri], bvh.e2[tri])
                 good = (th > t_min[pr]) & (th < t_max[pr]) & (tri != skip[pr])
-                hit[pr[good]] = True
+                if good.any():
+                    hit[pr[good]] = True
+                    new_hits = True
             inner = ~leaf
+            ni = nodes[inner]
             rays = np.concatenate([rays[inner], rays[inner]])
-            nodes = np.concatenate([bvh.left[nodes[inner]], bvh.right[nodes[inner]]])
+            nodes = np.concatenate([bvh.left[ni], bvh.right[ni]])
     return hit
 
 

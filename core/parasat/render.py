@@ -4,19 +4,24 @@ Per tile (see :mod:`parasat.raster`): z-buffered coverage, perspective-correct U
 the UV Jacobian at each covered pixel, then per visible material the texture average
 over the pixel footprint via :func:`parasat.filter_footprints` (or the exact average
 over the true preimage quad via :func:`parasat.filter_quads` with
-``jacobian="quad"``), shading (EMISSION or Lambert DIFFUSE) and alpha, and the world
+``jacobian="quad"``), shading (EMISSION, Lambert DIFFUSE or PRINCIPLED) and alpha, and the world
 colour where no surface covers the pixel.
 
 Shading
 -------
 * EMISSION: pixel = surface colour x ``emission_strength`` (the texture value is the
   pixel value).
-* DIFFUSE: pixel = albedo / pi x sum of irradiances (Lambert, two-sided, no
-  shadows), in Blender's power units: SUN ``power`` is irradiance in
+* DIFFUSE: pixel = albedo / pi x sum of (irradiance x light visibility) + albedo x
+  world colour x world visibility (Lambert, two-sided). PRINCIPLED: Blender 4.x
+  Principled BSDF (Lambert under a GGX specular layer, metallic lobe, emission) from
+  the lights and the world (:mod:`parasat.brdf`, :mod:`parasat.lighting`). Lights
+  are in Blender's power units: SUN ``power`` is irradiance in
   W/m^2 (E = power cos(theta)); normals are the mesh's per-corner normals
   interpolated (smooth shading) or the flat triangle normal; POINT and SPOT ``power`` is watts, radiant intensity
   power / (4 pi) W/sr (E = power cos(theta) / (4 pi r^2)); SPOT multiplies by
   Blender's cone falloff ``smoothstep((cos a - cos(size/2)) / ((1 - cos(size/2)) blend))``.
+  Shadows and world occlusion are decided by the plan (``plan.shadows``): none for
+  a flat or convex mesh (exact rules, no rays), exact shadow rays otherwise.
   Sun and point conventions were checked against Cycles (bpy 4.5, no bounces):
   a 3 W/m^2 sun over white gives 0.9549 (3/pi), a 100 W point light 2 m above gives
   the 1/(4 pi^2 r^2) falloff averaged over the view; a 100 W spot (60 degrees, blend
@@ -38,8 +43,9 @@ from typing import Callable, Optional
 import numpy as np
 
 from . import filters as filt
+from . import lighting
 from .errors import ParasatError
-from .plan import RenderPlan, integer_scale, make_plan
+from .plan import LIT_MODELS, RenderPlan, integer_scale, make_plan
 from .raster import (DEFAULT_CHUNK_ELEMENTS, MAX_FOOTPRINT_UV, bin_triangles, make_tiles, rasterize_tile,
                      shading_points, surface_samples)
 from .scene import Scene
@@ -66,7 +72,8 @@ class RenderResult:
         (footprints sent to the filter or quad integrator), ``pixels_magnified``
         (footprints within one texel), ``pixels_bilinear`` (magnified pixels given
         bilinear), ``pixels_clamped`` (Jacobian clamped), ``pixels_jacobian_fallback``,
-        ``pixels_lit``, ``pixels_alpha``, ``jacobian_evaluations`` ("per-pixel" or
+        ``pixels_lit``, ``pixels_alpha``, ``shadow_rays`` and ``world_rays`` (rays
+        traced by this render, see :mod:`parasat.lighting`), ``jacobian_evaluations`` ("per-pixel" or
         "per-triangle"), ``per_pixel_linearisation`` (bool), ``tiles``,
         ``triangle_tile_pairs``, ``seconds_by_stage``.
     """
@@ -94,13 +101,9 @@ def _texel_colour(values, tex):
     return out
 
 
-def _smoothstep(x):
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
-
-
 def irradiance(scene: Scene, points_world, normals_world) -> np.ndarray:
-    """Irradiance (W/m^2 per colour channel) from the scene's lights, no shadows.
+    """Irradiance (W/m^2 per colour channel) from the scene's lights, no shadows
+    (:func:`parasat.lighting.irradiance`).
 
     Parameters
     ----------
@@ -112,31 +115,7 @@ def irradiance(scene: Scene, points_world, normals_world) -> np.ndarray:
     -------
     ndarray (n, 3)
     """
-    e = np.zeros((points_world.shape[0], 3))
-    for light in scene.lights:
-        m = light.matrix_world
-        if light.type == "SUN":
-            to_l = m[:3, 2] / np.linalg.norm(m[:3, 2])
-            cos = np.maximum(normals_world @ to_l, 0.0)
-            e += light.power * cos[:, None] * light.color[None, :]
-            continue
-        d = m[:3, 3][None, :] - points_world
-        r2 = np.maximum((d * d).sum(axis=1), 1e-12)
-        dn = d / np.sqrt(r2)[:, None]
-        cos = np.maximum((normals_world * dn).sum(axis=1), 0.0)
-        val = light.power / (4.0 * np.pi * r2) * cos
-        if light.type == "SPOT":
-            axis = -m[:3, 2] / np.linalg.norm(m[:3, 2])
-            cos_a = -(dn @ axis)
-            cos_half = np.cos(light.spot_size / 2.0)
-            smooth = (1.0 - cos_half) * light.spot_blend
-            if smooth > 0:
-                fall = _smoothstep((cos_a - cos_half) / smooth)
-            else:
-                fall = (cos_a > cos_half).astype(np.float64)
-            val = val * np.where(cos_a > cos_half, fall, 0.0)
-        e += val[:, None] * light.color[None, :]
-    return e
+    return lighting.irradiance(scene, points_world, normals_world)
 
 
 def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=None,
@@ -226,6 +205,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
              "pixels_alpha": 0, "pixels_constant": 0, "jacobian_evaluations": None,
              "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0}
     ran = {"geometry"}
+    occ_before = dict(plan.occlusion.stats) if getattr(plan, "occlusion", None) is not None else None
     timing = {"rasterise": 0.0, "linearise": 0.0, "filter": 0.0, "shade": 0.0}
     tile_size = plan.options["tile_size"]
     tiles = make_tiles(width, height, tile_size)
@@ -266,6 +246,8 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
                                        "alpha", "world") if s in ran]
     stats["seconds_by_stage"] = {k_: round(v, 6) for k_, v in timing.items()}
+    for name in ("shadow_rays", "world_rays"):  # traced by this render (the plan's Occlusion is shared)
+        stats[name] = 0 if occ_before is None else plan.occlusion.stats[name] - occ_before[name]
     seconds = time.perf_counter() - t_start
     return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats)
 
@@ -328,11 +310,11 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
     # shading
     strength = np.array([scene.materials[m].emission_strength if scene.materials[m].shading == "EMISSION"
                          else 1.0 for m in range(len(scene.materials))])
-    diffuse_mat = np.array([scene.materials[m].shading == "DIFFUSE" for m in range(len(scene.materials))])
-    diffuse = diffuse_mat[mats]
+    lit_mat = np.array([scene.materials[m].shading in LIT_MODELS for m in range(len(scene.materials))])
+    lit = lit_mat[mats]
     rgb = rgba[:, :3] * strength[mats][:, None]
-    if diffuse.any():
-        d = np.nonzero(diffuse)[0]
+    if lit.any():
+        d = np.nonzero(lit)[0]
         if plan.lighting:
             ran.add("lighting")
             stats["pixels_lit"] += int(d.size)
@@ -342,7 +324,11 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
             view = (pw - cam_pos) if not geom.ortho else np.broadcast_to(view_axis, pw.shape)
             flip = (geo * view).sum(axis=1) > 0  # back side seen: shade the side facing the camera
             nrm = np.where(flip[:, None], -nrm, nrm)
-            rgb[d] = rgb[d] / np.pi * irradiance(scene, pw, nrm)
+            geo = np.where(flip[:, None], -geo, geo)
+            wi = -view / np.linalg.norm(view, axis=1)[:, None]
+            occ = plan.occlusion
+            gid = occ.offsets[geom.mesh[tri[d]]] + geom.source[tri[d]] if occ is not None else None
+            rgb[d] = lighting.shade(scene, occ, mats[d], rgb[d], pw, gid, nrm, geo, wi)
         else:
             rgb[d] = 0.0
     alpha_mat = np.array([scene.materials[m].alpha for m in range(len(scene.materials))])

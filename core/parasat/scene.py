@@ -31,9 +31,11 @@ FORMAT_VERSION = 1
 
 CAMERA_TYPES = ("PERSP", "ORTHO")
 SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
-SHADING_MODELS = ("EMISSION", "DIFFUSE")
+SHADING_MODELS = ("EMISSION", "DIFFUSE", "PRINCIPLED")
 INTERPOLATIONS = ("Closest", "Linear")
 LIGHT_TYPES = ("SUN", "POINT", "SPOT")
+#: Scalar PRINCIPLED parameters of :class:`Material` and their defaults (Blender 4.x).
+PRINCIPLED_DEFAULTS = {"metallic": 0.0, "roughness": 0.5, "ior": 1.5, "specular_ior_level": 0.5}
 
 
 @dataclass
@@ -116,10 +118,20 @@ class ImageTexture:
 class Material:
     """A surface material.
 
-    ``shading`` EMISSION (unlit: the pixel is the surface colour) or DIFFUSE
-    (Lambert from the scene's lights). The surface colour is ``image`` (RGB(A)
-    texels) if present, else ``base_color``; ``alpha`` multiplies the texel alpha.
-    ``emission_strength`` scales EMISSION output.
+    ``shading`` EMISSION (unlit: the pixel is the surface colour), DIFFUSE (Lambert
+    from the scene's lights and world) or PRINCIPLED (Blender 4.x Principled BSDF:
+    Lambert diffuse under a GGX specular layer, metallic GGX lobe, emission; see
+    :mod:`parasat.brdf`). The surface colour (EMISSION colour, DIFFUSE and
+    PRINCIPLED base colour) is ``image`` (RGB(A) texels) if present, else
+    ``base_color``; ``alpha`` multiplies the texel alpha. ``emission_strength``
+    scales EMISSION output; for PRINCIPLED it scales ``emission_color`` (RGB, linear),
+    added to the reflected light.
+
+    PRINCIPLED parameters (constant per material, Blender 4.x socket names and
+    defaults): ``metallic`` [0, 1], ``roughness`` [0, 1], ``ior`` (> 0),
+    ``specular_ior_level`` [0, 1] (0.5 keeps ``ior``; Blender 3.x "Specular" maps to
+    it one to one with ior 1.5), ``specular_tint`` (RGB), ``glossy_multiscatter``
+    (Blender's default "Multiscatter GGX"; False: single-scattering "GGX").
     """
 
     name: str = "material"
@@ -128,11 +140,28 @@ class Material:
     shading: str = "EMISSION"
     alpha: float = 1.0
     emission_strength: float = 1.0
+    metallic: float = 0.0
+    roughness: float = 0.5
+    ior: float = 1.5
+    specular_ior_level: float = 0.5
+    specular_tint: np.ndarray = field(default_factory=lambda: np.ones(3))
+    emission_color: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    glossy_multiscatter: bool = True
 
     def __post_init__(self):
         self.base_color = np.asarray(self.base_color, dtype=np.float64).reshape(-1)
         if self.base_color.shape[0] == 3:
             self.base_color = np.append(self.base_color, 1.0)
+        self.specular_tint = np.asarray(self.specular_tint, dtype=np.float64).reshape(3)
+        self.emission_color = np.asarray(self.emission_color, dtype=np.float64).reshape(3)
+        for name in ("metallic", "roughness", "specular_ior_level"):
+            value = float(getattr(self, name))
+            if not (np.isfinite(value) and 0.0 <= value <= 1.0):
+                raise ValueError(f"material {self.name!r}: {name} must be in [0, 1], got {value!r}")
+            setattr(self, name, value)
+        if not (np.isfinite(self.ior) and self.ior > 0):
+            raise ValueError(f"material {self.name!r}: ior must be a positive number, got {self.ior!r}")
+        self.ior = float(self.ior)
         if self.shading not in SHADING_MODELS:
             raise ValueError(f"material {self.name!r}: shading must be one of {SHADING_MODELS}, got {self.shading!r}")
 
@@ -255,7 +284,11 @@ def save_scene(scene: Scene, path) -> None:
     for k, mat in enumerate(scene.materials):
         entry = {"name": mat.name, "shading": mat.shading, "alpha": float(mat.alpha),
                  "emission_strength": float(mat.emission_strength), "image": None}
+        entry.update({name: float(getattr(mat, name, default)) for name, default in PRINCIPLED_DEFAULTS.items()})
+        entry["glossy_multiscatter"] = bool(getattr(mat, "glossy_multiscatter", True))
         arrays[f"material{k}_base_color"] = mat.base_color
+        arrays[f"material{k}_specular_tint"] = getattr(mat, "specular_tint", np.ones(3))
+        arrays[f"material{k}_emission_color"] = getattr(mat, "emission_color", np.zeros(3))
         if mat.image is not None:
             tex = mat.image.texture
             entry["image"] = {"wrap": tex.wrap, "name": tex.name, "interpolation": mat.image.interpolation,
@@ -315,9 +348,14 @@ def load_scene(path) -> Scene:
                 tex = Texture(data[f"material{k}_pixels"], wrap=im["wrap"], name=im["name"])
                 image = ImageTexture(texture=tex, interpolation=im["interpolation"], colorspace=im["colorspace"],
                                      source=im["source"])
+            # PRINCIPLED parameters: absent from files written before they existed (defaults)
+            extra = {name: m.get(name, default) for name, default in PRINCIPLED_DEFAULTS.items()}
+            extra["glossy_multiscatter"] = bool(m.get("glossy_multiscatter", True))
+            for name, default in (("specular_tint", np.ones(3)), ("emission_color", np.zeros(3))):
+                extra[name] = data[f"material{k}_{name}"] if f"material{k}_{name}" in data else default
             materials.append(Material(name=m["name"], base_color=data[f"material{k}_base_color"], image=image,
                                       shading=m["shading"], alpha=m["alpha"],
-                                      emission_strength=m["emission_strength"]))
+                                      emission_strength=m["emission_strength"], **extra))
         lights = [Light(type=li["type"], color=data[f"light{k}_color"], power=li["power"],
                         matrix_world=data[f"light{k}_matrix"], spot_size=li["spot_size"],
                         spot_blend=li["spot_blend"]) for k, li in enumerate(header["lights"])]

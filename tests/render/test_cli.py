@@ -61,7 +61,7 @@ def test_plan_prints_and_writes_nothing(tmp_path, capsys):
     assert run("render", "--scene", "wood-cylinder", "--plan", "--res", "64", "48", "--sub", "2", "4", "--k",
                "0.5", "--out", str(tmp_path / "x.exr")) == 0
     text = capsys.readouterr().out
-    assert "Render plan for scene 'wood-cylinder'" in text and "lighting     Lambert" in text
+    assert "Render plan for scene 'wood-cylinder'" in text and "lighting     DIFFUSE" in text and "shadows" in text
     assert "subdivisions=(2, 4)" in text and "k=0.5" in text
     assert os.listdir(tmp_path) == []
 

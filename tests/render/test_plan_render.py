@@ -66,13 +66,17 @@ def test_unlit_scene_runs_no_lighting_and_lit_scene_is_lambert():
     assert "filter" not in res.stats["stages_run"] and "constant" in res.stats["stages_run"]
     assert res.stats["pixels_lit"] == 0
     np.testing.assert_allclose(res.image[8, 8, :3], [0.6, 1.2, 1.8], rtol=1e-6)  # colour x strength
-    # a sun straight above a white diffuse square: pixel = power / pi
+    # a sun straight above a white diffuse square: pixel = power / pi (black world)
     sun = Light(type="SUN", power=3.0, matrix_world=np.eye(4))
-    lit = head_on(material=white, lights=[sun])
+    lit = head_on(material=white, lights=[sun], world=(0, 0, 0))
     res = render(lit, "point")
     assert "lighting" in res.plan.stages and "lighting" in res.stats["stages_run"]
     assert res.stats["pixels_lit"] == res.stats["pixels_covered"] > 0
     np.testing.assert_allclose(res.image[8, 8, :3], 3.0 / np.pi, rtol=1e-6)
+    # the world lights it too: a plane sees the whole world above it, + albedo x world
+    res = render(head_on(material=white, lights=[sun]), "point")
+    np.testing.assert_allclose(res.image[8, 8, :3], 3.0 / np.pi + np.array([0.1, 0.2, 0.3]), rtol=1e-6)
+    assert res.plan.shadows["mode"] == "flat" and res.stats["shadow_rays"] == res.stats["world_rays"] == 0
     # a point light 2 m above the centre: E = P cos / (4 pi r^2)
     m = np.eye(4)
     m[2, 3] = 2.0
@@ -82,8 +86,8 @@ def test_unlit_scene_runs_no_lighting_and_lit_scene_is_lambert():
     e = irradiance(lit, pts, np.array([[0, 0, 1.0], [0, 0, 1.0]]))
     np.testing.assert_allclose(e[0], 100.0 / (4 * np.pi * 4.0))
     np.testing.assert_allclose(e[1], 100.0 * (2 / np.sqrt(4.25)) / (4 * np.pi * 4.25))
-    # DIFFUSE without lights: black, with a plan warning and no lighting pass
-    dark = head_on(material=white)
+    # DIFFUSE without lights and a black world: black, with a plan warning and no lighting pass
+    dark = head_on(material=white, world=(0, 0, 0))
     res = render(dark, "point")
     assert "lighting" not in res.stats["stages_run"]
     assert any("no lights" in w for w in res.plan.warnings)
@@ -278,7 +282,7 @@ def test_smooth_normals_are_interpolated_for_lighting():
     need("point")
     sun = Light(type="SUN", power=np.pi, matrix_world=np.eye(4))  # straight down, E = pi cos
     flat = head_on(res=(32, 32), size=1.0, material=Material(base_color=[1, 1, 1, 1], shading="DIFFUSE"),
-                   lights=[sun])
+                   lights=[sun], world=(0, 0, 0))
     res = render(flat, "point")
     covered = res.image[:, :, 3] > 0
     np.testing.assert_allclose(res.image[16, 16, 0], 1.0, rtol=1e-6)
@@ -288,7 +292,7 @@ def test_smooth_normals_are_interpolated_for_lighting():
                          [-np.sin(a), 0, np.cos(a)]])
     mesh = flat.meshes[0]
     smooth = head_on(res=(32, 32), size=1.0, material=Material(base_color=[1, 1, 1, 1], shading="DIFFUSE"),
-                     lights=[sun])
+                     lights=[sun], world=(0, 0, 0))
     smooth.meshes[0] = Mesh("s", mesh.positions, mesh.triangles, mesh.uvs, normals=corner_n[mesh.triangles])
     img = render(smooth, "point").image[:, :, 0]
     row = img[16]

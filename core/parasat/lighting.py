@@ -1,0 +1,374 @@
+"""Direct lighting of DIFFUSE and PRINCIPLED surfaces: lights, world light, shadows.
+
+What is computed at a shaded pixel (world space, Blender's power units):
+
+* Lights (:func:`light_arrivals`): for each light the unit direction to it and the
+  irradiance ``E_perp`` on a plane perpendicular to that direction: SUN ``power``
+  (W/m^2); POINT and SPOT ``power / (4 pi r^2)`` (radiant intensity power / (4 pi)
+  W/sr), SPOT times Blender's cone falloff
+  ``smoothstep((cos a - cos(size/2)) / ((1 - cos(size/2)) blend))``. Reflected radiance
+  is ``sum_lights BSDF cos(n, l) E_perp V`` with V the light's visibility.
+* World light: a uniform world colour W (radiance) lights every surface point from
+  the directions the mesh does not block: DIFFUSE ``albedo x W x V_d``; PRINCIPLED
+  adds the specular integral of a uniform environment (closed form,
+  :func:`parasat.brdf.principled_world`).
+* Emission: PRINCIPLED adds ``emission_color x emission_strength``.
+
+Shadows and world occlusion (decided once per render by :func:`make_occlusion`,
+reported in the plan):
+
+* ``flat``: all vertices of all meshes lie in one plane: nothing can shadow anything,
+  no ray is traced, world visibility 1.
+* ``convex``: every vertex of every mesh is on the inner side of every triangle's
+  plane (:func:`parasat.raytrace.convexity`), so a ray leaving a triangle on its
+  outward side never meets the mesh: lights with ``n_out . l > 0`` are visible
+  without a ray. Rays into the inner side: blocked when the mesh is closed (they must
+  cross its boundary), traced when it is open. World visibility of a closed convex
+  mesh is exact in closed form: the directions above both the shading normal's and
+  the outward normal's horizon, ``V_d = (1 + n . n_out) / 2``; of an open one, sampled
+  as in ``traced``.
+* ``traced``: shadow rays from every lit pixel to every light (exact ray-triangle
+  tests, :mod:`parasat.raytrace`; the ray skips the triangle it starts on and ignores
+  hits closer than :data:`T_MIN_REL` x the scene size). World visibility is
+  cosine-weighted visibility sampled with :data:`WORLD_RAYS` rays per vertex and side
+  (fixed spherical-Fibonacci directions), interpolated over each triangle
+  barycentrically; the specular world term uses the same visibility (an
+  approximation the plan names).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+
+from . import brdf
+from . import raytrace as rt
+
+#: Shadow-ray self-intersection guard, relative to the scene's bounding-box diagonal.
+T_MIN_REL = 1e-7
+#: World-visibility rays per vertex and side in the traced case.
+WORLD_RAYS = 32
+
+
+def _smoothstep(x):
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+@dataclass
+class LightArrival:
+    """One light seen from n points: ``direction`` (n, 3) unit, towards the light;
+    ``distance`` (n,) (inf for a sun); ``irradiance`` (n, 3) W/m^2 perpendicular to
+    the direction (before the cosine and visibility)."""
+
+    direction: np.ndarray
+    distance: np.ndarray
+    irradiance: np.ndarray
+
+
+def light_arrivals(scene, points_world) -> List[LightArrival]:
+    """Per light of *scene*, direction, distance and perpendicular irradiance at
+    *points_world* ((n, 3), world units). See the module docstring for the units."""
+    n = points_world.shape[0]
+    out = []
+    for light in scene.lights:
+        m = light.matrix_world
+        if light.type == "SUN":
+            to_l = m[:3, 2] / np.linalg.norm(m[:3, 2])
+            out.append(LightArrival(np.broadcast_to(to_l, (n, 3)), np.full(n, np.inf),
+                                    np.broadcast_to(light.power * light.color, (n, 3))))
+            continue
+        d = m[:3, 3][None, :] - points_world
+        r2 = np.maximum((d * d).sum(axis=1), 1e-24)
+        r = np.sqrt(r2)
+        dn = d / r[:, None]
+        val = light.power / (4.0 * np.pi * r2)
+        if light.type == "SPOT":
+            axis = -m[:3, 2] / np.linalg.norm(m[:3, 2])
+            cos_a = -(dn @ axis)
+            cos_half = np.cos(light.spot_size / 2.0)
+            smooth = (1.0 - cos_half) * light.spot_blend
+            fall = _smoothstep((cos_a - cos_half) / smooth) if smooth > 0 else (cos_a > cos_half).astype(float)
+            val = val * np.where(cos_a > cos_half, fall, 0.0)
+        out.append(LightArrival(dn, r, val[:, None] * light.color[None, :]))
+    return out
+
+
+def irradiance(scene, points_world, normals_world) -> np.ndarray:
+    """Irradiance (W/m^2 per colour channel) from the scene's lights at unit normals
+    *normals_world*, without shadows ((n, 3))."""
+    e = np.zeros((points_world.shape[0], 3))
+    for arr in light_arrivals(scene, points_world):
+        cos = np.maximum((normals_world * arr.direction).sum(axis=1), 0.0)
+        e += arr.irradiance * cos[:, None]
+    return e
+
+
+def _fibonacci_cosine_directions(k: int) -> np.ndarray:
+    """k fixed directions on the +z hemisphere, distributed by cos(theta)/pi
+    (spherical Fibonacci on the unit disk, lifted)."""
+    i = np.arange(k) + 0.5
+    r = np.sqrt(i / k)
+    phi = i * np.pi * (3.0 - np.sqrt(5.0))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(1.0 - r * r, 0.0))], axis=1)
+
+
+def _frame(n):
+    """Orthonormal tangents (t, b) for unit normals n (n, 3)."""
+    a = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    t = np.cross(n, a)
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    return t, np.cross(n, t)
+
+
+@dataclass
+class Occlusion:
+    """How shadows and world occlusion are computed for a scene (see module docstring).
+
+    Attributes
+    ----------
+    mode : {"flat", "convex", "traced"}
+    closed : bool, every edge of the (joined) meshes is shared by two triangles.
+    reason : str, for the plan.
+    triangles : (T, 3, 3) world triangles of all meshes (joined, mesh order).
+    offsets : (M,) first global triangle id of each mesh.
+    outward : (T, 3) or None, outward unit normals (convex, non-flat).
+    t_min : float, ray self-intersection guard (world units).
+    """
+
+    mode: str
+    closed: bool
+    reason: str
+    triangles: np.ndarray = field(repr=False)
+    positions: np.ndarray = field(repr=False)
+    indices: np.ndarray = field(repr=False)
+    offsets: np.ndarray = field(repr=False)
+    outward: Optional[np.ndarray] = field(default=None, repr=False)
+    t_min: float = 0.0
+    _bvh: object = field(default=None, repr=False)
+    _world_vis: dict = field(default_factory=dict, repr=False)
+    stats: dict = field(default_factory=lambda: {"shadow_rays": 0, "world_rays": 0, "bvh_seconds": 0.0})
+
+    @property
+    def bvh(self):
+        """The BVH of all triangles, built on first use."""
+        if self._bvh is None:
+            import time
+
+            t0 = time.perf_counter()
+            self._bvh = rt.build_bvh(self.triangles)
+            self.stats["bvh_seconds"] += time.perf_counter() - t0
+        return self._bvh
+
+    # ------------------------------------------------------------------ lights
+    def light_visible(self, points, gid, direction, distance, ng_view, n_shading):
+        """Visibility (n,) bool of one light from surface points on global triangles *gid*."""
+        n = points.shape[0]
+        if self.mode == "flat" or n == 0:
+            return np.ones(n, dtype=bool)
+        need = (n_shading * direction).sum(axis=1) > 0  # the BSDFs are zero elsewhere
+        vis = np.zeros(n, dtype=bool)
+        if self.mode == "convex":
+            out = (self.outward[gid] * direction).sum(axis=1) > 0
+            vis[out] = True
+            rest = need & ~out
+            if self.closed or not rest.any():
+                return vis
+            need = rest
+        idx = np.nonzero(need)[0]
+        if idx.size:
+            dist = distance[idx]
+            t_max = np.where(np.isfinite(dist), dist * (1.0 - 1e-9), np.inf)
+            hit = rt.occluded(self.bvh, points[idx], direction[idx], t_max, t_min=self.t_min, skip=gid[idx])
+            self.stats["shadow_rays"] += int(idx.size)
+            vis[idx] = ~hit
+        return vis
+
+    # ------------------------------------------------------------------ world
+    def world_visibility(self, points, gid, ng_view, n_shading):
+        """Cosine-weighted visible fraction of the world (n,) at surface points."""
+        n = points.shape[0]
+        if self.mode == "flat" or n == 0:
+            return np.ones(n)
+        if self.mode == "convex" and self.closed:
+            nout = self.outward[gid]
+            inside = (nout * ng_view).sum(axis=1) < 0  # seen from inside a closed convex mesh
+            v = 0.5 * (1.0 + np.clip((n_shading * nout).sum(axis=1), -1.0, 1.0))
+            return np.where(inside, 0.0, v)
+        # sampled per vertex and side, interpolated barycentrically
+        tri = self.triangles[gid]
+        geo = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        front = (geo * ng_view).sum(axis=1) >= 0
+        bary = _barycentric(tri, points)
+        out = np.empty(n)
+        for side, sel in ((1, front), (-1, ~front)):
+            if not sel.any():
+                continue
+            corners = self.indices[gid[sel]]  # (m, 3) vertex ids
+            vis = self._vertex_world_visibility(np.unique(corners), side)
+            out[sel] = (vis(corners) * bary[sel]).sum(axis=1)
+        return out
+
+    def _vertex_world_visibility(self, verts, side):
+        """A lookup of per-vertex world visibility for *side* (+1 along the area-weighted
+        vertex normal, -1 against it), computing the vertices not yet cached."""
+        key = side
+        cache = self._world_vis.setdefault(key, {"ids": np.zeros(0, dtype=np.int64), "vis": np.zeros(0)})
+        known = np.isin(verts, cache["ids"])
+        todo = verts[~known]
+        if todo.size:
+            normals = self._vertex_normals() * side
+            dirs_local = _fibonacci_cosine_directions(WORLD_RAYS)
+            nv = normals[todo]
+            t, b = _frame(nv)
+            d = (dirs_local[None, :, 0:1] * t[:, None, :] + dirs_local[None, :, 1:2] * b[:, None, :]
+                 + dirs_local[None, :, 2:3] * nv[:, None, :]).reshape(-1, 3)
+            origin = np.repeat(self.positions[todo] + nv * (10.0 * self.t_min), WORLD_RAYS, axis=0)
+            hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min)
+            self.stats["world_rays"] += int(d.shape[0])
+            vis = 1.0 - hit.reshape(-1, WORLD_RAYS).mean(axis=1)
+            cache["ids"] = np.concatenate([cache["ids"], todo])
+            cache["vis"] = np.concatenate([cache["vis"], vis])
+        order = np.argsort(cache["ids"])
+        ids_sorted, vis_sorted = cache["ids"][order], cache["vis"][order]
+        return lambda corners: vis_sorted[np.searchsorted(ids_sorted, corners)]
+
+    def _vertex_normals(self):
+        if "normals" not in self._world_vis:
+            tri = self.triangles
+            face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # area-weighted
+            vn = np.zeros_like(self.positions)
+            for c in range(3):
+                np.add.at(vn, self.indices[:, c], face)
+            ln = np.linalg.norm(vn, axis=1)
+            self._world_vis["normals"] = vn / np.where(ln > 0, ln, 1.0)[:, None]
+        return self._world_vis["normals"]
+
+
+def _barycentric(tri, p):
+    """Barycentric coordinates (n, 3) of points p on triangles tri (n, 3, 3)."""
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    q = p - tri[:, 0]
+    d11, d12, d22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    q1, q2 = (q * e1).sum(1), (q * e2).sum(1)
+    den = d11 * d22 - d12 * d12
+    den = np.where(np.abs(den) > 1e-300, den, 1.0)
+    b1 = (d22 * q1 - d12 * q2) / den
+    b2 = (d11 * q2 - d12 * q1) / den
+    return np.clip(np.stack([1.0 - b1 - b2, b1, b2], axis=1), 0.0, 1.0)
+
+
+#: Recently made :class:`Occlusion` objects by geometry digest (their BVH and per-vertex
+#: world visibility are reused by later renders of the same geometry).
+_CACHE: "dict[str, Occlusion]" = {}
+_CACHE_SIZE = 4
+
+
+def _geometry_digest(scene) -> str:
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    for mesh in scene.meshes:
+        for arr in (mesh.positions, mesh.triangles):
+            a = np.ascontiguousarray(arr)
+            h.update(str((a.dtype.str, a.shape)).encode())
+            h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def make_occlusion(scene) -> Occlusion:
+    """Decide how *scene*'s meshes shadow themselves and each other (all meshes joined).
+
+    The result is cached by a digest of the meshes' positions and triangles, so
+    re-rendering the same geometry reuses its BVH and world visibility.
+    """
+    key = _geometry_digest(scene)
+    if key in _CACHE:
+        return _CACHE[key]
+    occ = _make_occlusion(scene)
+    if len(_CACHE) >= _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = occ
+    return occ
+
+
+def _make_occlusion(scene) -> Occlusion:
+    pos, idx, offsets, base = [], [], [], 0
+    for mesh in scene.meshes:
+        offsets.append(sum(len(i) for i in idx))
+        pos.append(mesh.positions)
+        idx.append(mesh.triangles + base)
+        base += mesh.positions.shape[0]
+    positions = np.concatenate(pos) if pos else np.zeros((0, 3))
+    indices = np.concatenate(idx) if idx else np.zeros((0, 3), dtype=np.int64)
+    triangles = positions[indices] if indices.size else np.zeros((0, 3, 3))
+    conv = rt.convexity(positions, indices)
+    diag = float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0))) if positions.size else 1.0
+    mode = "flat" if conv.flat else ("convex" if conv.convex else "traced")
+    return Occlusion(mode=mode, closed=conv.closed, reason=conv.reason, triangles=triangles, positions=positions,
+                     indices=indices, offsets=np.array(offsets, dtype=np.int64), outward=conv.outward,
+                     t_min=T_MIN_REL * max(diag, 1e-300))
+
+
+def shade(scene, occlusion: Optional[Occlusion], materials, colour, points, gid, n_shading, ng_view, wi,
+          *, world_light: bool = True) -> np.ndarray:
+    """Outgoing radiance (n, 3) of DIFFUSE and PRINCIPLED surface points.
+
+    Parameters
+    ----------
+    scene : Scene
+    occlusion : Occlusion or None (None: no shadows, world visibility 1).
+    materials : (n,) material index per point (each DIFFUSE or PRINCIPLED).
+    colour : (n, 3) surface (base) colour, linear.
+    points : (n, 3) world positions; gid : (n,) global triangle id (mesh order).
+    n_shading : (n, 3) unit shading normals facing the viewer; ng_view : (n, 3) unit
+        geometric normals facing the viewer; wi : (n, 3) unit directions to the viewer.
+    world_light : bool, light from the world colour.
+    """
+    n = points.shape[0]
+    out = np.zeros((n, 3))
+    if n == 0:
+        return out
+    arrivals = light_arrivals(scene, points)
+    vis = []
+    for arr in arrivals:
+        if occlusion is None:
+            vis.append(np.ones(n, dtype=bool))
+        else:
+            vis.append(occlusion.light_visible(points, gid, arr.direction, arr.distance, ng_view, n_shading))
+    world = np.asarray(scene.world_color, dtype=np.float64)
+    use_world = world_light and bool(np.any(world > 0))
+    wvis = None
+    if use_world:
+        wvis = np.ones(n) if occlusion is None else occlusion.world_visibility(points, gid, ng_view, n_shading)
+    for mi in np.unique(materials):
+        sel = np.nonzero(materials == mi)[0]
+        mat = scene.materials[int(mi)]
+        base = colour[sel]
+        if mat.shading == "DIFFUSE":
+            acc = np.zeros((sel.size, 3))
+            for arr, v in zip(arrivals, vis):
+                cos = np.maximum((n_shading[sel] * arr.direction[sel]).sum(axis=1), 0.0) * v[sel]
+                acc += arr.irradiance[sel] * cos[:, None]
+            res = base / np.pi * acc
+            if use_world:
+                res += base * world[None, :] * wvis[sel, None]
+            out[sel] = res
+            continue
+        params = brdf.PrincipledParams(metallic=mat.metallic, roughness=mat.roughness, ior=mat.ior,
+                                       specular_ior_level=mat.specular_ior_level,
+                                       specular_tint=tuple(np.asarray(mat.specular_tint, dtype=float)),
+                                       multiscatter=bool(getattr(mat, "glossy_multiscatter", True)))
+        mu = (n_shading[sel] * wi[sel]).sum(axis=1)
+        setup = brdf.principled_setup(params, base, mu)
+        res = np.zeros((sel.size, 3))
+        for arr, v in zip(arrivals, vis):
+            f = brdf.principled_light(setup, n_shading[sel], wi[sel], arr.direction[sel], ng=ng_view[sel])
+            res += f * arr.irradiance[sel] * v[sel, None]
+        if use_world:
+            glossy_vis = None if (occlusion is None or occlusion.mode != "traced") else wvis[sel]
+            res += brdf.principled_world(setup, wvis[sel], glossy_vis) * world[None, :]
+        res += np.asarray(mat.emission_color, dtype=float)[None, :] * float(mat.emission_strength)
+        out[sel] = res
+    return out
