@@ -623,6 +623,7 @@ def build_scene(context, settings, obj=None) -> Extraction:
         warnings.append(f"object {obj.name!r}: no image texture feeds the surface colour of its material(s); "
                         f"rendering the base colour")
     mesh, _ = mesh_from_object(obj, depsgraph, uv_names)
+    mesh.terminator_offset = float(getattr(obj, "shadow_terminator_geometry_offset", 0.1))
     camera = camera_from_object(cam_obj.evaluated_get(depsgraph), width, height, scene)
     lights = lights_from_scene(scene, depsgraph, warnings)
     world = world_color_of(scene, warnings)

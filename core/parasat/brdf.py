@@ -237,7 +237,9 @@ class PrincipledParams:
     """Constant Principled BSDF inputs of one material (the base colour is per pixel).
 
     metallic, roughness, specular_ior_level in [0, 1]; ior > 0 (Blender clamps the
-    socket to [1, 1000] for reflection); specular_tint RGB.
+    socket to [1, 1000] for reflection); specular_tint RGB; multiscatter: Cycles'
+    "Multiscatter GGX" energy compensation (False: single-scattering "GGX", whose
+    layering albedo is then the Fresnel estimate alone, as Cycles computes it).
     """
 
     metallic: float = 0.0
@@ -245,6 +247,7 @@ class PrincipledParams:
     ior: float = 1.5
     specular_ior_level: float = 0.5
     specular_tint: tuple = (1.0, 1.0, 1.0)
+    multiscatter: bool = True
 
 
 def _energy_gain(e, e_avg, fss):

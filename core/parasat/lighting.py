@@ -22,14 +22,18 @@ reported in the plan):
 * ``convex``: every vertex of every mesh is on the inner side of every triangle's
   plane (:func:`parasat.raytrace.convexity`), so a ray leaving a triangle on its
   outward side never meets the mesh: lights with ``n_out . l > 0`` are visible
-  without a ray. Rays into the inner side: blocked when the mesh is closed (they must
-  cross its boundary), traced when it is open. World visibility of a closed convex
+  without a ray. Rays into the inner side: blocked when the mesh is closed and the
+  triangle flat-shaded (they must cross its boundary); traced otherwise. World visibility of a closed convex
   mesh is exact in closed form: the directions above both the shading normal's and
   the outward normal's horizon, ``V_d = (1 + n . n_out) / 2``; of an open one, sampled
   as in ``traced``.
 * ``traced``: shadow rays from every lit pixel to every light (exact ray-triangle
   tests, :mod:`parasat.raytrace`; the ray skips the triangle it starts on and ignores
-  hits closer than :data:`T_MIN_REL` x the scene size). World visibility is
+  hits closer than :data:`T_MIN_REL` x the scene size).
+* Smooth-shaded triangles: near the shadow terminator a ray starts where Cycles starts
+  it, lifted by the "shadow terminator geometry offset" (:func:`terminator_offset`,
+  cutoff ``Mesh.terminator_offset``, Blender's default 0.1), so low-poly smooth meshes
+  get Cycles' soft terminator instead of a faceted shadow. World visibility is
   cosine-weighted visibility sampled with :data:`WORLD_RAYS` rays per vertex and side
   (fixed spherical-Fibonacci directions), interpolated over each triangle
   barycentrically; the specular world term uses the same visibility (an
@@ -47,6 +51,10 @@ from . import raytrace as rt
 
 #: Shadow-ray self-intersection guard, relative to the scene's bounding-box diagonal.
 T_MIN_REL = 1e-7
+#: Blender's default Object > Shading > Shadow Terminator > Geometry Offset.
+TERMINATOR_OFFSET = 0.1
+#: Shadow-edge pixels are re-sampled with this many rays squared (a regular grid).
+SHADOW_EDGE_SAMPLES = 4
 #: World-visibility rays per vertex and side in the traced case.
 WORLD_RAYS = 32
 
@@ -65,6 +73,7 @@ class LightArrival:
     direction: np.ndarray
     distance: np.ndarray
     irradiance: np.ndarray
+    centre_points: Optional[np.ndarray] = None
 
 
 def light_arrivals(scene, points_world) -> List[LightArrival]:
@@ -77,7 +86,7 @@ def light_arrivals(scene, points_world) -> List[LightArrival]:
         if light.type == "SUN":
             to_l = m[:3, 2] / np.linalg.norm(m[:3, 2])
             out.append(LightArrival(np.broadcast_to(to_l, (n, 3)), np.full(n, np.inf),
-                                    np.broadcast_to(light.power * light.color, (n, 3))))
+                                    np.broadcast_to(light.power * light.color, (n, 3)), points_world))
             continue
         d = m[:3, 3][None, :] - points_world
         r2 = np.maximum((d * d).sum(axis=1), 1e-24)
@@ -91,7 +100,7 @@ def light_arrivals(scene, points_world) -> List[LightArrival]:
             smooth = (1.0 - cos_half) * light.spot_blend
             fall = _smoothstep((cos_a - cos_half) / smooth) if smooth > 0 else (cos_a > cos_half).astype(float)
             val = val * np.where(cos_a > cos_half, fall, 0.0)
-        out.append(LightArrival(dn, r, val[:, None] * light.color[None, :]))
+        out.append(LightArrival(dn, r, val[:, None] * light.color[None, :], points_world))
     return out
 
 
@@ -146,6 +155,10 @@ class Occlusion:
     offsets: np.ndarray = field(repr=False)
     outward: Optional[np.ndarray] = field(default=None, repr=False)
     t_min: float = 0.0
+    #: (T, 3, 3) unit corner normals (world) and (T,) terminator offset cutoff per
+    #: triangle; cutoff 0 for flat-shaded triangles (no offset).
+    corner_normals: Optional[np.ndarray] = field(default=None, repr=False)
+    terminator_cutoff: Optional[np.ndarray] = field(default=None, repr=False)
     _bvh: object = field(default=None, repr=False)
     _world_vis: dict = field(default_factory=dict, repr=False)
     stats: dict = field(default_factory=lambda: {"shadow_rays": 0, "world_rays": 0, "bvh_seconds": 0.0})
@@ -163,24 +176,48 @@ class Occlusion:
 
     # ------------------------------------------------------------------ lights
     def light_visible(self, points, gid, direction, distance, ng_view, n_shading):
-        """Visibility (n,) bool of one light from surface points on global triangles *gid*."""
+        """Visibility (n,) bool of one light from surface points on global triangles *gid*.
+
+        Rays start at the point, or, on smooth-shaded triangles near the shadow
+        terminator, at Cycles' "shadow terminator geometry offset" point
+        (:func:`terminator_offset`); they skip the own triangle unless offset with the
+        light below the triangle's plane (then the triangle may block it, as in Cycles).
+        """
         n = points.shape[0]
         if self.mode == "flat" or n == 0:
             return np.ones(n, dtype=bool)
         need = (n_shading * direction).sum(axis=1) > 0  # the BSDFs are zero elsewhere
         vis = np.zeros(n, dtype=bool)
+        ngl = (ng_view * direction).sum(axis=1)
+        cutoff = self.terminator_cutoff[gid]
         if self.mode == "convex":
             out = (self.outward[gid] * direction).sum(axis=1) > 0
-            vis[out] = True
+            vis[out] = True  # the open outer half-space of a convex mesh's face holds no triangle
             rest = need & ~out
-            if self.closed or not rest.any():
+            if self.closed:
+                rest &= cutoff > 0  # without an offset the ray must cross the closed boundary
+            if not rest.any():
                 return vis
             need = rest
         idx = np.nonzero(need)[0]
         if idx.size:
+            o = points[idx].copy()
+            skip = gid[idx].copy()
+            nl = (n_shading[idx] * direction[idx]).sum(axis=1)
+            cut = cutoff[idx]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                amount = np.where(nl < cut, np.clip(2.0 - (ngl[idx] + nl) / cut, 0.0, 1.0),
+                                  np.clip(1.0 - ngl[idx] / cut, 0.0, 1.0))
+            amount = np.where(cut > 0, amount, 0.0)
+            moved = np.nonzero(amount > 0)[0]
+            if moved.size:
+                g = gid[idx[moved]]
+                off = terminator_offset(self.triangles[g], self.corner_normals[g], o[moved], ng_view[idx[moved]])
+                o[moved] += off * amount[moved, None]
+                skip[moved] = np.where(ngl[idx[moved]] > 0, g, -1)
             dist = distance[idx]
             t_max = np.where(np.isfinite(dist), dist * (1.0 - 1e-9), np.inf)
-            hit = rt.occluded(self.bvh, points[idx], direction[idx], t_max, t_min=self.t_min, skip=gid[idx])
+            hit = rt.occluded(self.bvh, o, direction[idx], t_max, t_min=self.t_min, skip=skip)
             self.stats["shadow_rays"] += int(idx.size)
             vis[idx] = ~hit
         return vis
@@ -246,6 +283,48 @@ class Occlusion:
         return self._world_vis["normals"]
 
 
+def terminator_offset(tri, corner_normals, points, ng):
+    """Cycles' shadow-terminator geometry offset (Hanika 2021, "Hacking the shadow
+    terminator"), re-derived: the shadow ray of a smooth-shaded triangle starts on a
+    curved surface lifted along the interpolated normal, bounded by each vertex's
+    tangent plane.
+
+    Parameters
+    ----------
+    tri : (m, 3, 3) vertices; corner_normals : (m, 3, 3) unit normals at them.
+    points : (m, 3) points on the triangles; ng : (m, 3) geometric normals facing the viewer.
+
+    Returns
+    -------
+    (m, 3) offset vectors ``n h`` (n the unnormalised interpolated normal) to add, times
+    the offset amount, to the points.
+    """
+    b = _barycentric(tri, points)
+    v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
+    n0, n1, n2 = corner_normals[:, 0], corner_normals[:, 1], corner_normals[:, 2]
+    p = (b[:, :, None] * tri).sum(axis=1)
+    n = (b[:, :, None] * corner_normals).sum(axis=1)
+
+    def dot(x, y):
+        return (x * y).sum(axis=1)
+
+    u, v = b[:, 0], b[:, 1]
+    a_ = dot(n2 - n0, v0 - v2)
+    b_ = dot(n2 - n1, v1 - v2)
+    c_ = dot(n1 - n0, v1 - v0)
+    h = a_ * u * (u - 1.0) + (a_ + b_ + c_) * u * v + b_ * v * (v - 1.0)  # parabolic surface
+    same = dot(n, ng) > 0
+    # linear envelope of the vertex tangent planes, above (normals with Ng) or below the triangle
+    s = np.where(same, 1.0, -1.0)
+    env = []
+    for vi, ni, va, vb in ((v0, n0, v1, v2), (v1, n1, v0, v2), (v2, n2, v0, v1)):
+        reach = np.maximum(np.maximum(s * dot(va - vi, ni), s * dot(vb - vi, ni)), 0.0)
+        env.append(np.maximum(s * dot(vi - p, ni) + reach, 0.0))
+    env = np.minimum(np.minimum(env[0], env[1]), env[2])
+    h = np.where(same, np.maximum(env, 0.5 * h), np.minimum(-env, 0.5 * h))
+    return n * h[:, None]
+
+
 def _barycentric(tri, p):
     """Barycentric coordinates (n, 3) of points p on triangles tri (n, 3, 3)."""
     e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
@@ -270,7 +349,11 @@ def _geometry_digest(scene) -> str:
 
     h = hashlib.blake2b(digest_size=16)
     for mesh in scene.meshes:
-        for arr in (mesh.positions, mesh.triangles):
+        h.update(repr(float(getattr(mesh, "terminator_offset", TERMINATOR_OFFSET))).encode())
+        for arr in (mesh.positions, mesh.triangles, getattr(mesh, "normals", None)):
+            if arr is None:
+                h.update(b"none")
+                continue
             a = np.ascontiguousarray(arr)
             h.update(str((a.dtype.str, a.shape)).encode())
             h.update(a.tobytes())
@@ -306,13 +389,91 @@ def _make_occlusion(scene) -> Occlusion:
     conv = rt.convexity(positions, indices)
     diag = float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0))) if positions.size else 1.0
     mode = "flat" if conv.flat else ("convex" if conv.convex else "traced")
+    # per-triangle corner normals and terminator cutoff (0 where flat-shaded)
+    corner, cutoff = [], []
+    for mesh in scene.meshes:
+        t = mesh.triangles.shape[0]
+        p = mesh.positions[mesh.triangles]
+        flat = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        flat /= np.where(np.linalg.norm(flat, axis=1) > 0, np.linalg.norm(flat, axis=1), 1.0)[:, None]
+        if getattr(mesh, "normals", None) is None:
+            corner.append(np.repeat(flat[:, None], 3, axis=1))
+            cutoff.append(np.zeros(t))
+            continue
+        cn = mesh.normals / np.maximum(np.linalg.norm(mesh.normals, axis=2, keepdims=True), 1e-300)
+        smooth = np.abs(np.abs((cn * flat[:, None]).sum(axis=2)) - 1.0).max(axis=1) > 1e-6
+        corner.append(cn)
+        cutoff.append(np.where(smooth, float(getattr(mesh, "terminator_offset", TERMINATOR_OFFSET)), 0.0))
     return Occlusion(mode=mode, closed=conv.closed, reason=conv.reason, triangles=triangles, positions=positions,
                      indices=indices, offsets=np.array(offsets, dtype=np.int64), outward=conv.outward,
-                     t_min=T_MIN_REL * max(diag, 1e-300))
+                     t_min=T_MIN_REL * max(diag, 1e-300),
+                     corner_normals=np.concatenate(corner) if corner else np.zeros((0, 3, 3)),
+                     terminator_cutoff=np.concatenate(cutoff) if cutoff else np.zeros(0))
+
+
+def _edge_pixels(pixel_ij, visible):
+    """Points whose 4-neighbour pixel (among the given points) has the other visibility."""
+    ij = np.asarray(pixel_ij, dtype=np.int64)
+    i0, j0 = ij.min(axis=0)
+    w, h = ij.max(axis=0) - ij.min(axis=0) + 3
+    grid = np.full((h, w), -1, dtype=np.int8)
+    x, y = ij[:, 0] - i0 + 1, ij[:, 1] - j0 + 1
+    grid[y, x] = visible.astype(np.int8)
+    edge = np.zeros(ij.shape[0], dtype=bool)
+    for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        nb = grid[y + dy, x + dx]
+        edge |= (nb >= 0) & (nb != grid[y, x])
+    return edge
+
+
+def light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel_ij=None, subpixel_points=None):
+    """Per light, the visible fraction (n,) of each pixel's surface.
+
+    One shadow ray per pixel centre; where *pixel_ij* ((n, 2) pixel columns and rows)
+    and *subpixel_points* (callable ``(idx, dx, dy) -> (m, 3)`` world points at pixel
+    offsets dx, dy) are given, pixels on a shadow edge (a 4-neighbour with the other
+    visibility) are re-sampled with :data:`SHADOW_EDGE_SAMPLES`^2 rays spread over the
+    pixel, as Cycles' box pixel filter averages the edge.
+    """
+    n = points.shape[0]
+    out = []
+    for arr in arrivals:
+        if occlusion is None:
+            out.append(np.ones(n))
+            continue
+        v = occlusion.light_visible(points, gid, arr.direction, arr.distance, ng_view, n_shading)
+        frac = v.astype(np.float64)
+        if pixel_ij is not None and subpixel_points is not None and occlusion.mode != "flat" and n > 1:
+            edge = np.nonzero(_edge_pixels(pixel_ij, v))[0]
+            if edge.size:
+                k = SHADOW_EDGE_SAMPLES
+                offs = (np.arange(k) + 0.5) / k - 0.5
+                acc = np.zeros(edge.size)
+                for dy in offs:
+                    for dx in offs:
+                        p = subpixel_points(edge, dx, dy)
+                        sub = arrivals_at(arr, p, edge, occlusion)
+                        acc += occlusion.light_visible(p, gid[edge], sub[0], sub[1], ng_view[edge],
+                                                       n_shading[edge])
+                frac[edge] = acc / (k * k)
+        out.append(frac)
+    return out
+
+
+def arrivals_at(arr, points, idx, occlusion):
+    """Direction and distance of the light of *arr* from *points* (rows *idx* of *arr*):
+    a sun keeps its direction; a point or spot light is re-aimed (its position is
+    recovered from the centre sample)."""
+    if not np.all(np.isfinite(arr.distance[idx])):
+        return arr.direction[idx], arr.distance[idx]
+    light_pos = arr.centre_points[idx] + arr.direction[idx] * arr.distance[idx][:, None]
+    d = light_pos - points
+    r = np.linalg.norm(d, axis=1)
+    return d / np.maximum(r, 1e-300)[:, None], r
 
 
 def shade(scene, occlusion: Optional[Occlusion], materials, colour, points, gid, n_shading, ng_view, wi,
-          *, world_light: bool = True) -> np.ndarray:
+          *, world_light: bool = True, pixel_ij=None, subpixel_points=None) -> np.ndarray:
     """Outgoing radiance (n, 3) of DIFFUSE and PRINCIPLED surface points.
 
     Parameters
@@ -325,18 +486,15 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, points, gid,
     n_shading : (n, 3) unit shading normals facing the viewer; ng_view : (n, 3) unit
         geometric normals facing the viewer; wi : (n, 3) unit directions to the viewer.
     world_light : bool, light from the world colour.
+    pixel_ij, subpixel_points : optional, anti-aliasing of shadow edges (see
+        :func:`light_visibility`).
     """
     n = points.shape[0]
     out = np.zeros((n, 3))
     if n == 0:
         return out
     arrivals = light_arrivals(scene, points)
-    vis = []
-    for arr in arrivals:
-        if occlusion is None:
-            vis.append(np.ones(n, dtype=bool))
-        else:
-            vis.append(occlusion.light_visible(points, gid, arr.direction, arr.distance, ng_view, n_shading))
+    vis = light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel_ij, subpixel_points)
     world = np.asarray(scene.world_color, dtype=np.float64)
     use_world = world_light and bool(np.any(world > 0))
     wvis = None

@@ -328,7 +328,14 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
             wi = -view / np.linalg.norm(view, axis=1)[:, None]
             occ = plan.occlusion
             gid = occ.offsets[geom.mesh[tri[d]]] + geom.source[tri[d]] if occ is not None else None
-            rgb[d] = lighting.shade(scene, occ, mats[d], rgb[d], pw, gid, nrm, geo, wi)
+            td, xd, yd = tri[d], x[d], y[d]
+
+            def subpixel_points(idx, dx, dy):  # world points at pixel offsets, on the pixel's triangle plane
+                pcs, _ = shading_points(geom, td[idx], xd[idx] + dx, yd[idx] + dy)
+                return pcs @ c2w[:3, :3].T + c2w[:3, 3]
+
+            rgb[d] = lighting.shade(scene, occ, mats[d], rgb[d], pw, gid, nrm, geo, wi,
+                                    pixel_ij=np.stack([ii[d], jj[d]], axis=1), subpixel_points=subpixel_points)
         else:
             rgb[d] = 0.0
     alpha_mat = np.array([scene.materials[m].alpha for m in range(len(scene.materials))])

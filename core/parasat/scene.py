@@ -190,6 +190,9 @@ class Mesh:
     uvs: np.ndarray
     material_index: Optional[np.ndarray] = None
     normals: Optional[np.ndarray] = None
+    #: Blender's Object > Shading > Shadow Terminator > Geometry Offset (smooth-shaded
+    #: triangles' shadow rays near the terminator, see :mod:`parasat.lighting`).
+    terminator_offset: float = 0.1
 
     def __post_init__(self):
         self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3)
@@ -274,7 +277,8 @@ def save_scene(scene: Scene, path) -> None:
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
               "film_transparent": bool(getattr(scene, "film_transparent", False))}
     for k, mesh in enumerate(scene.meshes):
-        header["meshes"].append({"name": mesh.name})
+        header["meshes"].append({"name": mesh.name,
+                                 "terminator_offset": float(getattr(mesh, "terminator_offset", 0.1))})
         arrays[f"mesh{k}_positions"] = mesh.positions
         arrays[f"mesh{k}_triangles"] = mesh.triangles
         arrays[f"mesh{k}_uvs"] = mesh.uvs
@@ -338,7 +342,8 @@ def load_scene(path) -> Scene:
         camera = Camera(matrix_world=data["camera_matrix"], **header["camera"])
         meshes = [Mesh(name=m["name"], positions=data[f"mesh{k}_positions"], triangles=data[f"mesh{k}_triangles"],
                        uvs=data[f"mesh{k}_uvs"], material_index=data[f"mesh{k}_material_index"],
-                       normals=data[f"mesh{k}_normals"] if f"mesh{k}_normals" in data else None)
+                       normals=data[f"mesh{k}_normals"] if f"mesh{k}_normals" in data else None,
+                       terminator_offset=m.get("terminator_offset", 0.1))
                   for k, m in enumerate(header["meshes"])]
         materials = []
         for k, m in enumerate(header["materials"]):
