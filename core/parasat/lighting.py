@@ -55,8 +55,12 @@ T_MIN_REL = 1e-7
 TERMINATOR_OFFSET = 0.1
 #: Shadow-edge pixels are re-sampled with this many rays squared (a regular grid).
 SHADOW_EDGE_SAMPLES = 4
-#: World-visibility rays per vertex and side in the traced case.
+#: World-visibility rays per lattice point and side in the traced case.
 WORLD_RAYS = 32
+#: World-visibility lattice spacing over each triangle, relative to the scene diagonal,
+#: and the finest subdivision of a triangle's edge.
+WORLD_SPACING = 1.0 / 48.0
+WORLD_MAX_LEVEL = 12
 
 
 def _smoothstep(x):
@@ -228,24 +232,45 @@ class Occlusion:
         n = points.shape[0]
         if self.mode == "flat" or n == 0:
             return np.ones(n)
-        if self.mode == "convex" and self.closed:
-            nout = self.outward[gid]
-            inside = (nout * ng_view).sum(axis=1) < 0  # seen from inside a closed convex mesh
-            v = 0.5 * (1.0 + np.clip((n_shading * nout).sum(axis=1), -1.0, 1.0))
-            return np.where(inside, 0.0, v)
-        # sampled per vertex and side, interpolated barycentrically
-        tri = self.triangles[gid]
-        geo = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        front = (geo * ng_view).sum(axis=1) >= 0
-        bary = _barycentric(tri, points)
+        todo = np.ones(n, dtype=bool)
         out = np.empty(n)
+        if self.mode == "convex":
+            nout = self.outward[gid]
+            inside = (nout * ng_view).sum(axis=1) < 0  # the inner side is seen
+            v = 0.5 * (1.0 + np.clip((n_shading * nout).sum(axis=1), -1.0, 1.0))
+            if self.closed:
+                return np.where(inside, 0.0, v)
+            out[~inside] = v[~inside]  # outer side of an open convex mesh: the closed form too
+            todo = inside
+            if not todo.any():
+                return out
+        # sampled at the vertices (small triangles) or on a lattice over each triangle and side
+        idx = np.nonzero(todo)[0]
+        g = gid[idx]
+        tri = self.triangles[g]
+        geo = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        front = (geo * ng_view[idx]).sum(axis=1) >= 0
+        bary = _barycentric(tri, points[idx])
+        levels = self.lattice_level(g)
         for side, sel in ((1, front), (-1, ~front)):
-            if not sel.any():
-                continue
-            corners = self.indices[gid[sel]]  # (m, 3) vertex ids
-            vis = self._vertex_world_visibility(np.unique(corners), side)
-            out[sel] = (vis(corners) * bary[sel]).sum(axis=1)
+            small = sel & (levels == 1)
+            if small.any():
+                corners = self.indices[g[small]]
+                vis = self._vertex_world_visibility(np.unique(corners), side)
+                out[idx[small]] = (vis(corners) * bary[small]).sum(axis=1)
+            big = sel & (levels > 1)
+            if big.any():
+                out[idx[big]] = self._lattice_visibility(g[big], bary[big], side)
         return out
+
+    def lattice_level(self, gid):
+        """Subdivision level L of the world-visibility lattice of triangles *gid*: the
+        longest edge over L is at most :data:`WORLD_SPACING` x the scene diagonal
+        (L <= :data:`WORLD_MAX_LEVEL`)."""
+        tri = self.triangles[gid]
+        edge = np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2), axis=1)
+        spacing = WORLD_SPACING * self.t_min / T_MIN_REL
+        return np.clip(np.ceil(edge / spacing), 1, WORLD_MAX_LEVEL).astype(np.int64)
 
     def _vertex_world_visibility(self, verts, side):
         """A lookup of per-vertex world visibility for *side* (+1 along the area-weighted
@@ -281,6 +306,64 @@ class Occlusion:
             ln = np.linalg.norm(vn, axis=1)
             self._world_vis["normals"] = vn / np.where(ln > 0, ln, 1.0)[:, None]
         return self._world_vis["normals"]
+
+    def _lattice_visibility(self, gid, bary, side):
+        """World visibility at barycentrics *bary* of triangles *gid* seen from *side*."""
+        cache = self._world_vis.setdefault(("lattice", side), {})
+        levels = self.lattice_level(gid)
+        out = np.empty(gid.size)
+        for level in np.unique(levels):
+            sel = np.nonzero(levels == level)[0]
+            g_all = gid[sel]
+            todo = np.unique(g_all[[g not in cache for g in g_all.tolist()]])
+            if todo.size:
+                self._sample_lattice(todo, int(level), side, cache)
+            grid = np.stack([cache[g] for g in g_all.tolist()])  # (m, L+1, L+1)
+            x, y = bary[sel, 1] * level, bary[sel, 2] * level
+            i = np.clip(np.floor(x).astype(np.int64), 0, level - 1)
+            j = np.clip(np.floor(y).astype(np.int64), 0, level - 1)
+            over = i + j > level - 1
+            i = np.where(over, level - 1 - j, i)
+            fx, fy = x - i, y - j
+            k = np.arange(sel.size)
+            v00, v10, v01 = grid[k, i, j], grid[k, i + 1, j], grid[k, i, j + 1]
+            v11 = grid[k, np.minimum(i + 1, level), np.minimum(j + 1, level)]
+            upper = (fx + fy > 1.0) & (i + j + 2 <= level)
+            lower_val = v00 * (1.0 - fx - fy) + v10 * fx + v01 * fy
+            upper_val = v11 * (fx + fy - 1.0) + v10 * (1.0 - fy) + v01 * (1.0 - fx)
+            out[sel] = np.clip(np.where(upper, upper_val, lower_val), 0.0, 1.0)
+        return out
+
+    def _sample_lattice(self, gids, level, side, cache):
+        """Sample the cosine-weighted world visibility at the lattice points (a, b),
+        a + b <= level, of each triangle in *gids* (normals: interpolated corner normals)."""
+        a, b = np.meshgrid(np.arange(level + 1), np.arange(level + 1), indexing="ij")
+        valid = (a + b) <= level
+        a, b = a[valid], b[valid]
+        w = np.stack([1.0 - (a + b) / level, a / level, b / level], axis=1)  # (P, 3)
+        tri = self.triangles[gids]  # (m, 3, 3)
+        pts = np.einsum("pk,mkc->mpc", w, tri).reshape(-1, 3)
+        nrm = np.einsum("pk,mkc->mpc", w, self.corner_normals[gids]).reshape(-1, 3)
+        geo = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        geo = np.repeat(geo, w.shape[0], axis=0)
+        # the side's normal: the interpolated normal turned to the side's geometric normal
+        nrm = nrm * np.where((nrm * geo).sum(axis=1) * side >= 0, 1.0, -1.0)[:, None]
+        ln = np.linalg.norm(nrm, axis=1)
+        nrm = np.where(ln[:, None] > 1e-12, nrm / np.where(ln > 1e-12, ln, 1.0)[:, None],
+                       side * geo / np.linalg.norm(geo, axis=1)[:, None])
+        dirs_local = _fibonacci_cosine_directions(WORLD_RAYS)
+        t, bt = _frame(nrm)
+        d = (dirs_local[None, :, 0:1] * t[:, None, :] + dirs_local[None, :, 1:2] * bt[:, None, :]
+             + dirs_local[None, :, 2:3] * nrm[:, None, :]).reshape(-1, 3)
+        origin = np.repeat(pts, WORLD_RAYS, axis=0)
+        skip = np.repeat(np.repeat(gids, w.shape[0]), WORLD_RAYS)
+        hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min, skip=skip)
+        self.stats["world_rays"] += int(d.shape[0])
+        vis = 1.0 - hit.reshape(gids.size, w.shape[0], WORLD_RAYS).mean(axis=2)
+        for k, g in enumerate(gids.tolist()):
+            grid = np.zeros((level + 1, level + 1))
+            grid[a, b] = vis[k]
+            cache[g] = grid
 
 
 def terminator_offset(tri, corner_normals, points, ng):

@@ -330,15 +330,16 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
                                  ("blocked on the inner side (closed mesh)" if occlusion.closed else
                                   "exact shadow rays on the inner side (open mesh)"))
             shadows["world"] = ("closed form (1 + n.n_out)/2 of the directions above both horizons"
-                                if occlusion.closed else f"sampled per vertex ({WORLD_RAYS} rays), interpolated")
+                                if occlusion.closed else f"sampled on a lattice per triangle ({WORLD_RAYS} rays a point), interpolated")
         else:
             shadows["lights"] = "exact shadow rays (BVH, ray-triangle) from every lit pixel to every light"
-            shadows["world"] = f"sampled per vertex ({WORLD_RAYS} rays), interpolated"
+            shadows["world"] = f"sampled on a lattice per triangle ({WORLD_RAYS} rays a point), interpolated"
         if not world_lit:
             shadows["world"] = "off"
         elif occlusion.mode == "traced" or (occlusion.mode == "convex" and not occlusion.closed):
-            not_simulated.append(f"exact world occlusion: visibility is sampled with {WORLD_RAYS} rays per vertex "
-                                 f"and interpolated; the specular world term uses the diffuse visibility")
+            not_simulated.append(f"exact world occlusion: visibility is sampled with {WORLD_RAYS} rays at lattice "
+                                 f"points of each triangle and interpolated; the specular world term uses the "
+                                 f"diffuse visibility")
         if occlusion.mode == "convex" and occlusion.closed and world_lit:
             not_simulated.append("world light occluded below the triangle's own plane in the specular term "
                                  "(exact for diffuse; negligible unless facets are coarse)")
