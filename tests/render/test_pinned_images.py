@@ -6,6 +6,9 @@ setting through :func:`parasat.render.render` and compares the SHA-256 of the fl
 bytes (row 0 = bottom, C order) with the stored digest. The digests were recorded on commit
 00546f3 (main before the layout change), on this machine's numpy; a deliberate change of a
 filter's or the renderer's output must re-record them and say so in the commit.
+wood-cylinder's and rock-terrain's were re-recorded for issue 12 (branch shading): DIFFUSE
+surfaces are now lit by the world colour as in Cycles, with world occlusion, and rock-terrain
+(not convex) gets sun shadows on itself; checker-plane (EMISSION) is unchanged.
 
 rock-terrain's exact and quad-truth cases run at 16 x 12 (the exact integrator's cost grows
 with the footprint rows, which are long there); checker-plane at 192 x 144 has magnified
@@ -43,49 +46,49 @@ PINNED = {
     ('checker-plane', (96, 72), 'msat', (('jacobian', 'central'),)):
         "60b05d6eeaa4e2a54dac083046cbbe2d81118af5f3b4f30d73ccaa4d48abdd7c",
     ('wood-cylinder', (96, 72), 'msat', ()):
-        "f63e90e89d37ac3e329287f406471f2df05716c9dd753ccda7a2dfb19770061f",
+        "5c92635ee013790aa717faa254785af7947e997939a4e4f0fa9a3084f97194cc",
     ('wood-cylinder', (96, 72), 'msat', (('k', 0.7), ('subdivisions', (4, 2)))):
-        "c3f331d1771cdab1423d921e66e933c316521fa750a9b6a0391dafe77373f550",
+        "c489b5f3c20c342b9098f4fa2575ef3458ec7fee97e76408933e5f1907fffd48",
     ('wood-cylinder', (96, 72), 'msat', (('tolerance', 0.02),)):
-        "bef0a3ce0fc255870b945390260614f6b7d9d7246523e1f2fe787b3f97483579",
+        "7dc6a22c9003dfe1fff463659bc3951a6d393f1d2647fd33a14ba9baba0d51d9",
     ('wood-cylinder', (96, 72), 'sat', ()):
-        "e99cfc6fa386394c8461b5fe58ef51450956ca107116fb9b4cdd93645124680f",
+        "282c08ccb5afbd5449d787e3a41b37d5fdaa01eb6051e99b73f34376398b4d7c",
     ('wood-cylinder', (96, 72), 'exact', ()):
-        "460e6ce9e5e7cf1669b3937a3b07e645ab8d38e9afc4c99605aa3086fac70ba3",
+        "3d72acda6597eea93a0ef5d4a71e9937f6e45181ab16064bc9f87fc32d617eb4",
     ('wood-cylinder', (96, 72), 'ewa', ()):
-        "5aa7a66da91391d97edad8731012fd3a70c310ce1efa049b5bc0fa390610a048",
+        "44e31aca9428f0c60b8cc73422fa0dd355ee565069210c0ac52cc566beebdd53",
     ('wood-cylinder', (96, 72), 'mipmap', ()):
-        "6a768fd3e294c64762eb384288184ab1d2fffbd28fc97f44b002a9317671e52d",
+        "340a26d458d56a9a36474862fecd25649b0c7be1099287859f72f1727d617a77",
     ('wood-cylinder', (96, 72), 'bilinear', ()):
-        "941fc5726c675b636293fe8bca217f5a664c4a53fd1e912ff20407bb2277a0f0",
+        "8fb9ac0ec463cd86a8bf70c884c5cb2556624358a0b2aa9f17dca99eae5b4a1a",
     ('wood-cylinder', (96, 72), 'point', ()):
-        "1cfc8b01b38dd5d3183bcc97d5b6b2b76549cfdcb6fe9f1824be0793f1135d39",
+        "1883e1fbebad9e623672f01288f4234d9a2960f4a1b28858740ec32d4a940b3e",
     ('wood-cylinder', (96, 72), 'msat', (('jacobian', 'quad'),)):
-        "5cbde40ecea9f93af2eb29d82965102b0f9992d17a9af1b11436bd5696a8c85d",
+        "1d3f3b649dc7db4f9d52e544c8222d5fee3cb853650015f07a5b0a3f70411846",
     ('wood-cylinder', (96, 72), 'msat', (('jacobian', 'central'),)):
-        "ee8e495951daf3bae6677aeb00b2725097e7b268981f4f390d08f94fb0ef51f4",
+        "732c99da45c0422ab61a017fd26ac47080885c51c6f9958efa0d5665f19d652a",
     ('rock-terrain', (96, 72), 'msat', ()):
-        "7bd6efc821b00968f1af6178bbf544c2b52a94391d744df20085f12a31230467",
+        "d40e611909fb7e5ecb4c28f18c7a2c7fce25badffeba1cd556c552b139addae4",
     ('rock-terrain', (96, 72), 'msat', (('k', 0.7), ('subdivisions', (4, 2)))):
-        "848b2dddc0025cff2e4cba9cdbcab5950609c411d9c45005714ce05e38dd6889",
+        "2755f67464336965750cc55fb3f7d0ada548111a6fcdb83e680b470856ca90f4",
     ('rock-terrain', (96, 72), 'msat', (('tolerance', 0.02),)):
-        "902259570f8951e33c8172c65391269d3d560a2da12c2df1bf22b65c3d605d47",
+        "2087698561b0eb35c1585ceeed0b05a2a9e07aa60dbf8909ac2afffb13685470",
     ('rock-terrain', (96, 72), 'sat', ()):
-        "8bc5e8996f28520bb26a6707d03b1b56bdeb4543310d2b4f76c7136da6cc633b",
+        "91bcbd290a39ddc856da58a72e326bc384985da869166712e68ecbf042cc8487",
     ('rock-terrain', (96, 72), 'ewa', ()):
-        "dd24119a135e9706a8e35151aed8b25ba9fda597d48ff7d0b9d4dca83896a33a",
+        "2a0adf314043f3d5cdd0d36499f1118106169e668c64e60b9aa35f999a54f1a0",
     ('rock-terrain', (96, 72), 'mipmap', ()):
-        "cafa32b16efef203ee5b64ec44cdc4d4602dbbf2c505fd452b5f1a2672754390",
+        "b2fb6dc57563b1b2fdd7a7a608f6eb61f0e2c73ee352be2559d4d063df27dd4b",
     ('rock-terrain', (96, 72), 'bilinear', ()):
-        "19dbbb25c38b586e4bca9ecb532f87c3c66249b96e046a95af863b25d55e2530",
+        "aba211fac6364076019a67b633224e46cc5333ea382bc3e807476c3f0abf2090",
     ('rock-terrain', (96, 72), 'point', ()):
-        "f02c3760f3d52157cb2690d26a239571e2972c6bd92c6125bde299d1f358d5f8",
+        "a97e0a7380e268ca1663c0d2e1c3ce82aac5da90af39d16f5f0edfd2a6189fe0",
     ('rock-terrain', (96, 72), 'msat', (('jacobian', 'central'),)):
-        "10148f222bfa8202f0712e9cb17a24022478e584ac04d64cb0d76b7610a83509",
+        "5775c1375cc446d2c6af552019e705e79d8f39c3172ef84ffe0f4e7c8c3c2722",
     ('rock-terrain', (16, 12), 'exact', ()):
-        "9857356181b4395dd2e39ad946bb51b0305dc68ea077ef5bd6f25a0ad0fcb466",
+        "c4824432d2eaa747d6c92bdc1389809f594bde8469d55be7ead9b71296ae922c",
     ('rock-terrain', (16, 12), 'msat', (('jacobian', 'quad'),)):
-        "bbb7d67e08c99cde91036fb5aaa4cb225dec1640a604ec21d7462beef4a1e8a3",
+        "76cd10342d5ffdbe405234bca4452390263bca07cf945cf7d7cf18182ea715cb",
     ('checker-plane', (192, 144), 'msat', ()):
         "6024a1b6faf1aa9dc89f885b5bf3a06368f1e792764fb822631e0feb6173076d",
     ('checker-plane', (192, 144), 'msat', (('magnification', 'bilinear'),)):
