@@ -173,7 +173,7 @@ def test_principled_and_diffuse_and_emission_only(clean):
     link = nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
     plane.data.materials[0] = mat
     m = build(clean).scene.materials[0]
-    assert m.shading == "DIFFUSE" and m.image is not None
+    assert m.shading == "PRINCIPLED" and m.image is not None and m.roughness == pytest.approx(0.5)
     # muted link: no texture any more, base colour used, with the no-texture warning
     link.is_muted = True
     ex = build(clean)
@@ -357,13 +357,15 @@ def test_alpha_output_and_mixed_emission_are_reported(clean):
     ex = build(clean)
     assert ex.scene.materials[0].image is None
     assert any("comes from a 'Image Texture' node" in w for w in ex.warnings)
-    # Principled that reflects (grey base) and emits: diffuse only, with a warning
+    # Principled that reflects (grey base) and emits: PRINCIPLED with its emission added
     p = bpy.data.materials.new("p")
     p.use_nodes = True
     bsdf = p.node_tree.nodes["Principled BSDF"]
-    bsdf.inputs["Emission Color"].default_value = (1.0, 1.0, 1.0, 1.0)
-    bsdf.inputs["Emission Strength"].default_value = 1.0
+    bsdf.inputs["Emission Color"].default_value = (1.0, 0.5, 0.25, 1.0)
+    bsdf.inputs["Emission Strength"].default_value = 1.5
     plane.data.materials[0] = p
     ex = build(clean)
-    assert ex.scene.materials[0].shading == "DIFFUSE"
-    assert any("both reflects and emits" in w for w in ex.warnings)
+    m = ex.scene.materials[0]
+    assert m.shading == "PRINCIPLED" and m.emission_strength == pytest.approx(1.5)
+    np.testing.assert_allclose(m.emission_color, [1.0, 0.5, 0.25])
+    assert not any("both reflects and emits" in w for w in ex.warnings)
