@@ -156,7 +156,8 @@ class RenderPlan:
         tabs = ",".join(sorted({t["table"] for t in self.tables})) or "none"
         return (f"{self.resolution[0]}x{self.resolution[1]} {self.camera_type.lower()} {self.method}/"
                 f"{self.jacobian}; stages {'+'.join(self.stages)}; {self.triangles['rasterised']} of "
-                f"{self.triangles['input']} triangles; tables {tabs}")
+                f"{self.triangles['input']} triangles; tables {tabs}"
+                + (f"; shadows {self.shadows.get('mode')}" if self.lighting else ""))
 
     def __str__(self) -> str:
         t = self.triangles

@@ -216,3 +216,30 @@ def test_bad_principled_parameters_are_refused():
         Material(shading="PRINCIPLED", roughness=1.5)
     with pytest.raises(ValueError, match="ior"):
         Material(shading="PRINCIPLED", ior=0.0)
+
+
+def test_point_light_shadow_stops_at_the_light():
+    """A point light between a ground plane and a quad above it: the quad (above the light)
+    casts no shadow on the ground; a quad below the light does, and only where the ray to
+    the light crosses it."""
+    need("point")
+    gv = np.array([[-2, -2, 0], [2, -2, 0], [2, 2, 0], [-2, 2, 0]], float)
+    m = np.eye(4)
+    m[2, 3] = 1.0
+    lamp = Light(type="POINT", power=100.0, matrix_world=m)
+    cam = Camera(matrix_world=np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 6.0], [0, 0, 0, 1.]]), lens=35.0,
+                 resolution_x=32, resolution_y=32, clip_start=0.1, clip_end=100.0)
+    for z, shadowed in ((1.5, False), (0.5, True)):
+        qv = np.array([[-0.25, -0.25, z], [0.25, -0.25, z], [0.25, 0.25, z], [-0.25, 0.25, z]], float)
+        pos = np.concatenate([gv, qv])
+        tris = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+        scene = Scene(camera=cam, meshes=[_mesh(pos, tris)], materials=[Material(shading="DIFFUSE")],
+                      lights=[lamp])
+        occ = lighting.make_occlusion(scene)
+        # two parallel quads pass the convexity test (open): rays into the inner side are traced
+        assert occ.mode == "convex" and not occ.closed
+        p = np.array([[0.0, 0.0, 0.0], [1.5, 1.5, 0.0]])
+        arr = lighting.light_arrivals(scene, p)[0]
+        up = np.array([[0.0, 0.0, 1.0]] * 2)
+        vis = occ.light_visible(p, np.array([0, 0]), arr.direction, arr.distance, up, up)
+        np.testing.assert_array_equal(vis, [not shadowed, True])
