@@ -108,16 +108,6 @@ def light_arrivals(scene, points_world) -> List[LightArrival]:
     return out
 
 
-def irradiance(scene, points_world, normals_world) -> np.ndarray:
-    """Irradiance (W/m^2 per colour channel) from the scene's lights at unit normals
-    *normals_world*, without shadows ((n, 3))."""
-    e = np.zeros((points_world.shape[0], 3))
-    for arr in light_arrivals(scene, points_world):
-        cos = np.maximum((normals_world * arr.direction).sum(axis=1), 0.0)
-        e += arr.irradiance * cos[:, None]
-    return e
-
-
 def _fibonacci_cosine_directions(k: int) -> np.ndarray:
     """k fixed directions on the +z hemisphere, distributed by cos(theta)/pi
     (spherical Fibonacci on the unit disk, lifted)."""

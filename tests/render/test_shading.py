@@ -56,10 +56,10 @@ def test_principled_plane_matches_the_brdf_formula():
         res = render(scene, "point")
         assert res.plan.shadows["mode"] == "flat" and res.stats["shadow_rays"] == 0
         j, i = 5, 11
-        from parasat import raster
+        from parasat import raster, samples
         geom = res.plan.geometry
         tri_map, _ = raster.rasterize_tile(geom, raster.Tile(0, 0, 16, 0, 16), np.arange(geom.triangle_count))
-        pc, _ = raster.shading_points(geom, tri_map[j, i:i + 1], np.array([i + 0.5]), np.array([j + 0.5]))
+        pc, _ = samples.shading_points(geom, tri_map[j, i:i + 1], np.array([i + 0.5]), np.array([j + 0.5]))
         p = pc @ cam.matrix_world[:3, :3].T + cam.matrix_world[:3, 3]
         wi = (cam.matrix_world[:3, 3] - p) / np.linalg.norm(cam.matrix_world[:3, 3] - p)
         n = np.array([[0.0, 0.0, 1.0]])
@@ -106,7 +106,7 @@ def test_shadow_of_a_box_on_the_ground_matches_brute_force_rays():
     scene = Scene(camera=_camera(res=(48, 48), eye=(0.5, -5.0, 5.0)), meshes=[_mesh(both, tris)],
                   materials=[Material(base_color=[1, 1, 1, 1], shading="DIFFUSE")], lights=[sun])
     res = render(scene, "point")
-    from parasat import raster
+    from parasat import raster, samples
     geom = res.plan.geometry
     tri_map, _ = raster.rasterize_tile(geom, raster.Tile(0, 0, 48, 0, 48), np.arange(geom.triangle_count))
     jj, ii = np.nonzero(tri_map >= 0)
@@ -114,7 +114,7 @@ def test_shadow_of_a_box_on_the_ground_matches_brute_force_rays():
     grid = np.full((48, 48), -1)
     grid[jj[~ground], ii[~ground]] = 2  # box pixels: ground pixels next to them are geometry edges
     jj, ii = jj[ground], ii[ground]
-    pc, _ = raster.shading_points(geom, tri_map[jj, ii], ii + 0.5, jj + 0.5)
+    pc, _ = samples.shading_points(geom, tri_map[jj, ii], ii + 0.5, jj + 0.5)
     c2w = scene.camera.matrix_world
     p = pc @ c2w[:3, :3].T + c2w[:3, 3]
     to_sun = sun.matrix_world[:3, 2]
