@@ -190,7 +190,7 @@ def test_blender_34_principled_materials_and_lights_export(tmp_path, blender_ver
         f"bpy.ops.wm.save_as_mainfile(filepath={str(blend)!r})\n")
     proc = run_blender("-P", make)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    for obj, shading, strength in (("CheckerPlane", "EMISSION", 2.5), ("Lit", "DIFFUSE", 1.0)):
+    for obj, shading, strength in (("CheckerPlane", "EMISSION", 2.5), ("Lit", "PRINCIPLED", 1.0)):
         npz = tmp_path / f"{obj}.npz"
         proc = run_blender("-P", script("export_scene.py"), "--", "--out", npz, "--object", obj, blend=blend)
         assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -198,5 +198,8 @@ def test_blender_34_principled_materials_and_lights_export(tmp_path, blender_ver
         (mat,) = scene.materials
         assert mat.shading == shading and mat.emission_strength == pytest.approx(strength)
         assert mat.image is not None and mat.image.texture.shape == (128, 128, 3)
+        if shading == "PRINCIPLED":  # Blender 3.4's names: Specular 0.5 -> IOR level 0.5 at IOR 1.5, GGX
+            assert (mat.metallic, mat.roughness, mat.ior, mat.specular_ior_level) == pytest.approx((0, 0.5, 1.5, 0.5))
+            assert not mat.glossy_multiscatter
         assert [(l.type, l.power) for l in scene.lights] == [("SUN", pytest.approx(4.0))]
         np.testing.assert_allclose(scene.world_color, [0.1, 0.2, 0.3], atol=1e-6)
