@@ -327,7 +327,8 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
             shadows["world"] = "unoccluded (visibility 1)"
         elif occlusion.mode == "convex":
             shadows["lights"] = ("visible on the outward side of each triangle without a ray; " +
-                                 ("blocked on the inner side (closed mesh)" if occlusion.closed else
+                                 ("blocked on the inner side (closed mesh), except on smooth triangles: "
+                                  "traced from Cycles' terminator offset point" if occlusion.closed else
                                   "exact shadow rays on the inner side (open mesh)"))
             shadows["world"] = ("closed form (1 + n.n_out)/2 of the directions above both horizons"
                                 if occlusion.closed else f"sampled on a lattice per triangle ({WORLD_RAYS} rays a point), interpolated")
