@@ -28,12 +28,13 @@ def test_quiet_run_still_shows_plan_warnings(tmp_path, capsys):
     scene = builtin("checker-plane", (32, 24))
     for m in scene.materials:
         m.shading = "DIFFUSE"
+    scene.world_color = np.zeros(3)  # a non-black world would light it (issue 12)
     scene.save(tmp_path / "s.npz")
     code, out, err = run_cli(capsys, "render", tmp_path / "s.npz", "-q", "--out", tmp_path / "o.exr")
     assert code == 0
     assert [ln for ln in err.splitlines() if ln.strip()] == [
-        "parasat: warning: DIFFUSE material(s) visible but the scene has no lights: they render black "
-        "(world lighting is not simulated)"]
+        "parasat: warning: DIFFUSE/PRINCIPLED material(s) visible but the scene has no lights and a black world: "
+        "they render black"]
 
 
 def test_failed_bench_leaves_no_empty_folder(tmp_path, monkeypatch):
