@@ -21,8 +21,9 @@ which stages run:
   together are flat or convex (decided exactly, no ray is traced), exact shadow rays
   and sampled world visibility otherwise. EMISSION materials output their colour
   times the emission strength.
-* ``alpha``      only if a visible material has alpha < 1 or a visible texture has an
-  alpha channel with a value below 1.
+* ``alpha``      only if a visible material has alpha < 1, or a visible material uses
+  its texture's alpha as opacity (``texture_alpha`` TRANSPARENCY) and that texture has
+  an alpha value below 1 (or is a UDIM image: UVs on no tile are transparent).
 * ``world``      the world colour where no surface covers the pixel.
 
 Tables (summed-area tables, mip pyramids ...) come from
@@ -58,10 +59,11 @@ NOT_SIMULATED = (
     "inter-object effects: transparency shows the world colour, not the objects behind; shadows are opaque",
     "normal and bump maps (per-corner mesh normals are interpolated when given, else flat normals)",
     "light radius / soft light and soft shadows, light falloff nodes, world textures (the world is one uniform "
-    "colour), node-based materials beyond one image texture",
+    "colour), node-based materials beyond one image texture (and its alpha as opacity)",
     "Cycles' shadow-terminator geometry offset for world light on smooth low-poly meshes (it is simulated for "
     "sun, point and spot lights)",
     "motion blur, depth of field, anti-aliasing of geometry edges (one coverage sample per pixel)",
+    "Cubic/Smart interpolation (rendered as Linear), tinted Transparent BSDF (clear transparency only)",
 )
 
 #: Shading models lit by lights and the world.
@@ -83,6 +85,13 @@ def texture_has_alpha(texture) -> bool:
         return False
     a = texture.pixels[:, :, 1 if c == 2 else 3]
     return bool(a.min() * integer_scale(texture) < 1.0)
+
+
+def _image_has_alpha(image) -> bool:
+    """True if a texture of *image* (any UDIM tile) has alpha below 1, or UVs can miss its tiles."""
+    if image.udim_tiles:
+        return True  # UVs on no tile are transparent
+    return texture_has_alpha(image.texture)
 
 
 def method_available(method: str) -> bool:
@@ -292,7 +301,8 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
     tile_size, max_footprint = render_opts["tile_size"], render_opts["max_footprint"]
 
     geom = prepare_geometry(scene)
-    warnings: List[str] = []
+    # what the exporter found that is not simulated comes first
+    warnings: List[str] = [str(w) for w in getattr(scene, "warnings", [])]
     visible = sorted(set(np.unique(geom.material).tolist()))
     textured = [i for i in visible if scene.materials[i].image is not None]
     filter_method = "exact" if jacobian == "quad" else method
@@ -312,12 +322,19 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
             tex = mat.image.texture
             rule = magnification or ("bilinear" if mat.image.interpolation == "Linear" else "filter")
             names = list(filt.tables_needed(filter_method))
-            entry.update({"texture": f"{tex.name} {tex.width}x{tex.height}x{tex.channels} {tex.wrap}",
-                          "interpolation": mat.image.interpolation, "magnification": rule, "tables": names})
-            if id(tex) not in seen_tex:
-                seen_tex.add(id(tex))
-                when = "if any footprint is minified" if rule == "bilinear" else "always"
-                tables.extend({"texture": tex.name, "table": n, "when": when} for n in names)
+            desc = f"{tex.name} {tex.width}x{tex.height}x{tex.channels} {tex.wrap}"
+            tiles = [t.texture for _, t in sorted(mat.image.udim_tiles.items())] if mat.image.udim_tiles else [tex]
+            if mat.image.udim_tiles:
+                desc = f"UDIM {len(tiles)} tiles " + ", ".join(
+                    f"{n}: {t.texture.width}x{t.texture.height}" for n, t in sorted(mat.image.udim_tiles.items()))
+            entry.update({"texture": desc, "interpolation": mat.image.interpolation, "magnification": rule,
+                          "tables": names, "texture_alpha": mat.texture_alpha,
+                          "interpolates_srgb_encoded": mat.image.srgb_encoded is not None})
+            for t in tiles:
+                if id(t) not in seen_tex:
+                    seen_tex.add(id(t))
+                    when = "if any footprint is minified" if rule == "bilinear" else "always"
+                    tables.extend({"texture": t.name, "table": n, "when": when} for n in names)
         mats.append(entry)
     lit_visible = any(scene.materials[i].shading in LIT_MODELS for i in visible)
     world_lit = bool(np.any(np.asarray(scene.world_color) > 0))
@@ -358,7 +375,8 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
         if not scene.lights:
             shadows["lights"] = "off (no lights)"
     alpha = any(scene.materials[i].alpha < 1.0 for i in visible) or any(
-        texture_has_alpha(scene.materials[i].image.texture) for i in textured)
+        _image_has_alpha(scene.materials[i].image) for i in textured
+        if scene.materials[i].texture_alpha == "TRANSPARENCY")
     stages = ["geometry"]
     if geom.triangle_count:
         stages += ["rasterise", "linearise"] if textured else ["rasterise"]

@@ -23,9 +23,11 @@ Shading
   against Cycles are in ``docs/precision.md``). Shadows and world occlusion are
   decided by the plan (``plan.shadows``): none for flat or convex meshes (exact
   rules, no rays), exact shadow rays otherwise.
-* Colour: texture channels 1 -> grey, 2 -> grey + alpha, 3 -> RGB, 4+ -> RGBA;
-  8/16-bit textures are divided by their integer maximum; untextured materials use
-  ``base_color``. Surface alpha = texture alpha x material alpha.
+* Colour: the texel colour step is :mod:`parasat.texel` (texture channels 1 -> grey,
+  2 -> grey + alpha, 3 -> RGB, 4+ -> RGBA; 8/16-bit textures divided by their integer
+  maximum; the material's ``texture_alpha`` use; colour filtered premultiplied;
+  sRGB-encoded interpolation; UDIM tiles); untextured materials use ``base_color``.
+  Surface alpha = texture opacity x material alpha.
 * Opaque film: output RGB = alpha-composite of the surface over the world colour,
   A = 1. Transparent film (``scene.film_transparent``): premultiplied RGB, A = alpha,
   uncovered pixels (0, 0, 0, 0).
@@ -40,11 +42,12 @@ import numpy as np
 
 from . import filters as filt
 from .errors import ParasatError, SceneError
-from .plan import LIT_MODELS, RenderPlan, integer_scale, make_plan
+from .plan import LIT_MODELS, RenderPlan, make_plan
 from .raster import DEFAULT_CHUNK_ELEMENTS, bin_triangles, make_tiles, rasterize_tile
 from .samples import surface_samples
 from .scene import Scene
 from .shading import surface_radiance
+from .texel import surface_rgba, textures_of
 
 
 class RenderCancelled(ParasatError):
@@ -78,23 +81,6 @@ class RenderResult:
     plan: RenderPlan
     seconds: float
     stats: dict = field(default_factory=dict)
-
-
-def _texel_colour(values, tex):
-    """Filtered texture values (n, C) -> RGBA (n, 4) in [0, 1] units."""
-    v = values * integer_scale(tex)
-    n, c = v.shape
-    out = np.ones((n, 4))
-    if c == 1:
-        out[:, :3] = v[:, :1]
-    elif c == 2:
-        out[:, :3] = v[:, :1]
-        out[:, 3] = v[:, 1]
-    else:
-        out[:, :3] = v[:, :3]
-        if c >= 4:
-            out[:, 3] = v[:, 3]
-    return out
 
 
 @dataclass(frozen=True)
@@ -236,8 +222,10 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     if not plan.film_transparent:
         image[:] = setup.world.astype(np.float32)
     textures = setup.materials.textures
-    built_before = {id(t): len(t.tables_built) for t in textures.values()}
-    existing = [f"{t.name}:{n}" for t in {id(t): t for t in textures.values()}.values() for n in t.tables_built]
+    # every texture the lookups may filter (UDIM tiles, premultiplied copies), for the stats
+    all_textures = {id(t): t for i in textures for t in textures_of(scene.materials[i])}
+    built_before = {key: len(t.tables_built) for key, t in all_textures.items()}
+    existing = [f"{t.name}:{n}" for t in all_textures.values() for n in t.tables_built]
     tally = _Tally(_new_stats(width * height))
     occ_before = dict(plan.occlusion.stats) if getattr(plan, "occlusion", None) is not None else None
     tile_size = plan.options["tile_size"]
@@ -260,10 +248,8 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     if stats["pixels_world"]:
         tally.ran.add("world")
     tables_built = []
-    for i, tex in textures.items():
-        if id(tex) in built_before:
-            new = tex.tables_built[built_before.pop(id(tex)):]
-            tables_built.extend(f"{tex.name}:{n}" for n in new)
+    for key, tex in all_textures.items():
+        tables_built.extend(f"{tex.name}:{n}" for n in tex.tables_built[built_before[key]:])
     stats["tables_built"] = tables_built
     stats["tables_existing"] = existing
     stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
@@ -332,35 +318,14 @@ def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally) -> np.ndarra
     out = np.empty((tri.size, 4))
     for mi in np.unique(mats):
         loc = np.nonzero(mats == mi)[0]
-        tex = setup.materials.textures[mi]
-        vals = _filter_material(setup, tex, setup.materials.magnification[mi], smp, loc, tally)
+        corners = smp.corners[loc] if plan.jacobian == "quad" else None
+        # the texel colour step (parasat.texel): premultiplied colour + texture opacity
+        out[loc] = surface_rgba(setup.scene.materials[mi], smp.uv[loc], smp.jacobian[loc], corners,
+                                method=plan.method, options=plan.filter_options,
+                                magnification=setup.materials.magnification[mi], stats=stats)
         tally.ran.add("filter")
-        out[loc] = _texel_colour(vals, tex)
     tally.timing["filter"] += time.perf_counter() - t1
     return out
-
-
-def _filter_material(setup: _Setup, tex, rule: str, smp, loc, tally: _Tally) -> np.ndarray:
-    """Filtered texture values (len(loc), C) of one material's pixels *loc* of *smp*."""
-    plan = setup.plan
-    jac = smp.jacobian[loc]
-    mag = filt.is_magnified(jac * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None])
-    tally.count("pixels_magnified", mag.sum())
-    bilinear = mag if rule == "bilinear" else np.zeros(loc.size, dtype=bool)
-    tally.count("pixels_bilinear", bilinear.sum())
-    tally.count("pixels_filtered", loc.size - bilinear.sum())
-    if plan.jacobian != "quad":
-        return filt.filter_footprints(tex, smp.uv[loc], jac, plan.method, magnification=rule,
-                                      **plan.filter_options)
-    # the exact preimage quads: magnified pixels under a bilinear rule get bilinear
-    vals = np.empty((loc.size, tex.channels))
-    b = np.nonzero(bilinear)[0]
-    if b.size:
-        vals[b] = filt.filter_footprints(tex, smp.uv[loc[b]], jac[b], "bilinear")
-    rest = np.nonzero(~bilinear)[0]
-    if rest.size:
-        vals[rest] = filt.filter_quads(tex, smp.corners[loc[rest]])
-    return vals
 
 
 def _shade(setup: _Setup, tri, x, y, mats, rgba, tally: _Tally) -> np.ndarray:
@@ -383,11 +348,13 @@ def _shade(setup: _Setup, tri, x, y, mats, rgba, tally: _Tally) -> np.ndarray:
         tally.ran.add("alpha")
         tally.count("pixels_alpha", (a < 1.0).sum())
     a = np.clip(a, 0.0, 1.0)
+    # rgb is premultiplied by the texture opacity already (parasat.texel): the material's alpha remains
+    factor = np.clip(table.alpha[mats], 0.0, 1.0) if plan.alpha else np.ones(n)
     out = np.empty((n, 4))
     if plan.film_transparent:
-        out[:, :3] = rgb * a[:, None]
+        out[:, :3] = rgb * factor[:, None]
         out[:, 3] = a
     else:
-        out[:, :3] = rgb * a[:, None] + setup.world[None, :3] * (1.0 - a[:, None])
+        out[:, :3] = rgb * factor[:, None] + setup.world[None, :3] * (1.0 - a[:, None])
         out[:, 3] = 1.0
     return out

@@ -211,4 +211,4 @@ def test_principled_parameters_are_read_and_unsimulated_inputs_warned(clean):
     ob.active_material.node_tree.links.new(noise.outputs["Fac"], bsdf.inputs["Roughness"])
     ext = build_scene(bpy.context, bpy.context.scene.parasat, ob)
     assert not ext.scene.materials[0].glossy_multiscatter
-    assert any("Roughness is driven by a node link" in w for w in ext.warnings)
+    assert any("Roughness comes from a 'Noise Texture' node" in w for w in ext.warnings)

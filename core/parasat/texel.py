@@ -1,0 +1,391 @@
+"""Texel colour lookup: a material's image texture -> premultiplied surface colour and opacity.
+
+This is the renderer's "texel colour" step, after the footprints are known. It applies
+Blender's (Cycles') rules for what an Image Texture node outputs:
+
+* **Alpha** (:attr:`parasat.scene.Material.texture_alpha`). Wherever alpha is involved
+  the quantity that is filtered is *premultiplied* colour (colour x alpha), as Cycles
+  stores associated images and the film accumulates premultiplied colour: a pixel is
+  the area average of colour x alpha, and its opacity the area average of alpha, never
+  avg(colour) x avg(alpha). ``TRANSPARENCY``: the texel alpha is opacity.
+  ``ASSOCIATED``: the colour is colour x alpha, the surface is opaque. ``STRAIGHT``:
+  the stored colour, alpha ignored.
+* **Interpolation colour space.** An :class:`~parasat.scene.ImageTexture` with
+  ``srgb_encoded`` texels (8-bit sRGB images) is bilinearly interpolated in the encoded
+  values and decoded afterwards, as Cycles does ("Linear" interpolation of a magnified
+  pixel: interpolate, unassociate alpha if the Alpha output is used, decode). Area
+  filters of minified pixels average the *decoded* (linear) texels: Cycles has no area
+  filter, its pixel is the average over the pixel of decode(bilinear(encoded)); for a
+  footprint of many texels that average tends to the average of the decoded texels
+  except for the convexity gap decode(lerp) - lerp(decode) between neighbouring texels,
+  which only an encoded bilinear reconstruction would reproduce (measured in
+  tests/addon/test_fidelity_cycles.py). Closest interpolation and float images filter
+  linear values.
+* **UDIM.** With ``udim_tiles`` a footprint inside one tile reads that tile
+  (1001 + floor(u) + 10 floor(v)) at the tile-local UV, with the tile's own texture,
+  tables and wrap mode, as Cycles' per-sample tile lookup does. A footprint whose
+  bounding box crosses a tile border is split into :data:`UDIM_SPLIT` x
+  :data:`UDIM_SPLIT` sub-parallelograms, each read in the tile under its own centre
+  and averaged (Cycles splits the pixel's samples between the tiles the same way).
+  UVs on no tile give transparent black.
+
+Conventions: UVs as :mod:`parasat.texture`; values are linear light in [0, 1] units
+(integer textures scaled by :func:`parasat.plan.integer_scale`).
+"""
+from __future__ import annotations
+
+from typing import Dict, List
+
+import numpy as np
+
+from . import filters as filt
+from .imageio import linear_to_srgb, srgb_to_linear
+from .texture import Texture
+
+
+def srgb_decode(values) -> np.ndarray:
+    """sRGB-encoded values -> linear light: :func:`parasat.imageio.srgb_to_linear`."""
+    return srgb_to_linear(values)
+
+
+def srgb_encode(values) -> np.ndarray:
+    """Linear light -> sRGB-encoded values: :func:`parasat.imageio.linear_to_srgb` (clips to [0, 1])."""
+    return linear_to_srgb(values)
+
+
+def _scale(texture: Texture) -> float:
+    if texture.integer_pixels is None:
+        return 1.0
+    return 1.0 / float(np.iinfo(texture.integer_pixels.dtype).max)
+
+
+def alpha_channel(texture: Texture):
+    """Index of the alpha channel (1 for 2 channels, 3 for 4 or more), or None."""
+    c = texture.channels
+    return 1 if c == 2 else (3 if c >= 4 else None)
+
+
+def filter_texture(image, use: str) -> Texture:
+    """The texture whose area average a pixel shows, for texture-alpha use *use*.
+
+    TRANSPARENCY and ASSOCIATED filter premultiplied colour (and alpha); STRAIGHT
+    filters the straight colour. When the stored ``alpha_mode`` differs, the converted
+    texture is made once and cached on the texture (``tables_built`` records
+    ``"premultiplied"`` or ``"straight"``); its own filter tables are built lazily.
+
+    Parameters
+    ----------
+    image : parasat.scene.ImageTexture
+    use : {"TRANSPARENCY", "ASSOCIATED", "STRAIGHT"}
+
+    Returns
+    -------
+    Texture
+    """
+    tex = image.texture
+    ai = alpha_channel(tex)
+    if ai is None:
+        return tex
+    want = "STRAIGHT" if use == "STRAIGHT" else "PREMULTIPLIED"
+    if image.alpha_mode == want:
+        return tex
+
+    def build(t):
+        px = t.pixels * _scale(t)
+        a = px[:, :, ai:ai + 1]
+        colour = px[:, :, :ai]
+        if want == "PREMULTIPLIED":
+            colour = colour * a
+        else:
+            colour = np.where(a > 0, colour / np.where(a > 0, a, 1.0), 0.0)
+        out = np.concatenate([colour, px[:, :, ai:]], axis=2)
+        return Texture(out, wrap=t.wrap, name=f"{t.name} ({want.lower()})")
+
+    return tex.table(want.lower(), build)
+
+
+def _rgba(values, texture: Texture) -> np.ndarray:
+    """Filtered values (n, C) of *texture* -> RGBA (n, 4) in [0, 1] units (alpha 1 if none)."""
+    v = np.asarray(values, dtype=np.float64) * _scale(texture)
+    n, c = v.shape
+    out = np.ones((n, 4))
+    if c <= 2:
+        out[:, :3] = v[:, :1]
+    else:
+        out[:, :3] = v[:, :3]
+    ai = alpha_channel(texture)
+    if ai is not None:
+        out[:, 3] = v[:, ai]
+    return out
+
+
+def _decode_scaled(rgba, has_alpha: bool, premultiplied: bool, use: str) -> np.ndarray:
+    """Interpolated encoded RGBA (n, 4) in [0, 1] -> linear RGBA in the filter space of *use*.
+
+    Cycles' order: unassociate (divide by an alpha other than 0 and 1) when the Alpha
+    output is used, then decode sRGB; TRANSPARENCY then multiplies by alpha again.
+    """
+    rgb, a = rgba[:, :3], rgba[:, 3]
+    partial = (a > 0.0) & (a < 1.0)
+    if use == "TRANSPARENCY" or use == "STRAIGHT":
+        if premultiplied:
+            rgb = np.where(partial[:, None], rgb / np.where(partial, a, 1.0)[:, None], rgb)
+        lin = srgb_decode(rgb)
+        if use == "TRANSPARENCY" and has_alpha:
+            lin = lin * a[:, None]
+    else:  # ASSOCIATED: the associated encoded colour, decoded (no unassociation)
+        if has_alpha and not premultiplied:
+            rgb = rgb * a[:, None]
+        lin = srgb_decode(rgb)
+    out = np.empty_like(rgba)
+    out[:, :3] = lin
+    out[:, 3] = a
+    return out
+
+
+def _decode_encoded(values, image, use: str) -> np.ndarray:
+    """Bilinear results of ``image.srgb_encoded`` -> RGBA in the filter space of *use*."""
+    enc = image.srgb_encoded
+    has_alpha = alpha_channel(enc) is not None
+    return _decode_scaled(_rgba(values, enc), has_alpha,
+                          has_alpha and image.srgb_encoded_alpha_mode == "PREMULTIPLIED", use)
+
+
+#: 2-point Gauss-Legendre abscissae on the pixel [-1/2, 1/2]: the magnified encoded lookup
+#: averages decode(bilinear(encoded)) over the pixel from 2 x 2 points of its footprint.
+_GAUSS_2 = 0.5 / np.sqrt(3.0)
+
+
+def _encoded_pixel_average(image, use, uv, jacobian) -> np.ndarray:
+    """Box average over each pixel of Cycles' lookup of an 8-bit sRGB image (Linear, magnified).
+
+    decode(bilinear(encoded)) is not linear, so its average over the pixel is not its
+    value at the centre (the difference was 4e-3 for a texel over 2 x 2 pixels of a
+    random texture): it is integrated with 2 x 2 Gauss points of the footprint.
+    """
+    acc = 0.0
+    for sx in (-_GAUSS_2, _GAUSS_2):
+        for sy in (-_GAUSS_2, _GAUSS_2):
+            p = uv + jacobian[:, :, 0] * sx + jacobian[:, :, 1] * sy
+            acc = acc + _decode_encoded(filt.filter_footprints(image.srgb_encoded, p, jacobian, "bilinear"),
+                                        image, use)
+    return acc / 4.0
+
+
+def _neighbour(values, axis, wrap):
+    """values shifted so that entry i holds entry i + 1 along *axis*, by the wrap mode."""
+    if wrap == "repeat":
+        return np.roll(values, -1, axis=axis)
+    n = values.shape[axis]
+    idx = np.minimum(np.arange(n) + 1, n - 1)
+    out = np.take(values, idx, axis=axis)
+    if wrap == "clip":
+        last = [slice(None)] * values.ndim
+        last[axis] = n - 1
+        out[tuple(last)] = 0.0
+    return out
+
+
+#: Gauss-Legendre points per side for the cell means (3 x 3: 1e-4 on random 8-bit texels).
+CELL_QUADRATURE = 3
+
+
+def cell_mean_texture(image, use: str) -> Texture:
+    """Texture of the mean of Cycles' Linear lookup over each cell between texel centres.
+
+    Cell (i, j) spans texel centres (i, j) to (i + 1, j + 1), i.e. texel coordinates
+    [j + 1/2, j + 3/2) x [i + 1/2, i + 3/2); its value is the average of
+    decode(bilinear(encoded)) over the cell (:data:`CELL_QUADRATURE` squared Gauss points), in the
+    filter space of *use*. Box-filtering this texture, shifted by half a texel, gives
+    the pixel average Cycles converges to for minified 8-bit sRGB images with Linear
+    interpolation. Exact for REPEAT; with EXTEND/CLIP/MIRROR the half-texel strip at
+    the image's lower/left border reads the first cell. Built once, cached on the
+    encoded texture (``tables_built`` records ``"cell-mean-<use>"``).
+    """
+    enc = image.srgb_encoded
+    has_alpha = alpha_channel(enc) is not None
+    premultiplied = has_alpha and image.srgb_encoded_alpha_mode == "PREMULTIPLIED"
+
+    def build(t):
+        e = t.pixels * _scale(t)
+        h, w, c = e.shape
+        rgba = np.ones((h, w, 4))
+        rgba[:, :, :3] = e[:, :, :1] if c <= 2 else e[:, :, :3]
+        if has_alpha:
+            rgba[:, :, 3] = e[:, :, alpha_channel(t)]
+        e10 = _neighbour(rgba, 1, t.wrap)
+        e01 = _neighbour(rgba, 0, t.wrap)
+        e11 = _neighbour(e10, 0, t.wrap)
+        nodes, weights = np.polynomial.legendre.leggauss(CELL_QUADRATURE)
+        nodes, weights = (nodes + 1.0) / 2.0, weights / 2.0
+        acc = np.zeros((h * w, 4))
+        for s, ws in zip(nodes, weights):
+            for q, wq in zip(nodes, weights):
+                v = (1 - s) * (1 - q) * rgba
+                v += s * (1 - q) * e10
+                v += (1 - s) * q * e01
+                v += s * q * e11
+                acc += ws * wq * _decode_scaled(v.reshape(-1, 4), has_alpha, premultiplied, use)
+        acc = acc.reshape(h, w, 4)
+        return Texture(acc if has_alpha else acc[:, :, :3], wrap=t.wrap, name=f"{t.name} (cell means)")
+
+    return enc.table(f"cell-mean-{use.lower()}", build)
+
+
+def _lookup_one(image, use, uv, jacobian, corners, method, options, bilinear_mask, quad):
+    """RGBA (n, 4) of one (non-tiled) image in the filter space of *use*."""
+    encoded_linear = image.srgb_encoded is not None and image.interpolation == "Linear"
+    n = uv.shape[0]
+    out = np.empty((n, 4))
+    b = np.nonzero(bilinear_mask)[0]
+    if b.size:
+        if encoded_linear:
+            out[b] = _encoded_pixel_average(image, use, uv[b], jacobian[b])
+        else:
+            tex = filter_texture(image, use)
+            out[b] = _rgba(filt.filter_footprints(tex, uv[b], jacobian[b], "bilinear"), tex)
+    rest = np.nonzero(~bilinear_mask)[0]
+    if rest.size:
+        if encoded_linear:  # area average of the cell means, half a texel off
+            tex = cell_mean_texture(image, use)
+            shift = 0.5 / np.array([tex.width, tex.height], dtype=np.float64)
+        else:
+            tex = filter_texture(image, use)
+            shift = np.zeros(2)
+        if quad:
+            vals = filt.filter_quads(tex, corners[rest] - shift)
+        else:
+            vals = filt.filter_footprints(tex, uv[rest] - shift, jacobian[rest], method, **options)
+        out[rest] = _rgba(vals, tex)
+    return out
+
+
+def udim_tile_of(uv) -> np.ndarray:
+    """UDIM tile number of each UV: 1001 + floor(u) + 10 floor(v); -1 where u is not in [0, 10) or v < 0."""
+    uv = np.asarray(uv, dtype=np.float64)
+    fu, fv = np.floor(uv[:, 0]), np.floor(uv[:, 1])
+    ok = (fu >= 0) & (fu < 10) & (fv >= 0) & (fv < 99)
+    return np.where(ok, 1001 + fu + 10 * fv, -1).astype(np.int64)
+
+
+def surface_rgba(material, uv, jacobian, corners=None, *, method="msat", options=None, magnification="filter",
+                 stats=None) -> np.ndarray:
+    """Premultiplied texture colour and texture opacity of *material* at pixel footprints.
+
+    Parameters
+    ----------
+    material : parasat.scene.Material, with an image.
+    uv : (n, 2) footprint centres, UV units.
+    jacobian : (n, 2, 2) UV per pixel ``[[du/dx, du/dy], [dv/dx, dv/dy]]``.
+    corners : (n, 4, 2) or None
+        Exact preimage quads (when given, minified footprints are integrated
+        exactly with :func:`parasat.filter_quads` instead of *method*).
+    method : str, the filter for minified footprints; options : dict of its options.
+    magnification : {"filter", "bilinear"}
+        "bilinear": magnified footprints (within one texel) are bilinearly
+        interpolated (encoded values for 8-bit sRGB images, see the module notes).
+    stats : dict or None
+        Incremented: ``pixels_magnified``, ``pixels_bilinear``, ``pixels_filtered``,
+        and ``pixels_udim_split`` (footprints split at a UDIM tile border).
+
+    Returns
+    -------
+    ndarray (n, 4)
+        Columns 0-2: the colour the surface shows, already multiplied by the texture
+        opacity (premultiplied); column 3: the texture opacity (1 unless
+        ``texture_alpha`` is TRANSPARENCY). The material's constant ``alpha``
+        multiplies both afterwards.
+    """
+    image = material.image
+    use = material.texture_alpha
+    options = options or {}
+    uv = np.asarray(uv, dtype=np.float64)
+    jacobian = np.asarray(jacobian, dtype=np.float64)
+    n = uv.shape[0]
+    if not image.udim_tiles:
+        return _lookup_tile(image, use, uv, jacobian, corners, method, options, magnification, stats,
+                            corners is not None)
+    out = np.zeros((n, 4))
+    straddle = _straddles_tile_border(uv, jacobian)
+    whole = np.nonzero(~straddle)[0]
+    if whole.size:
+        out[whole] = _lookup_udim(image, use, uv[whole], jacobian[whole],
+                                  None if corners is None else corners[whole], method, options, magnification,
+                                  stats)
+    split = np.nonzero(straddle)[0]
+    if split.size:
+        # k x k sub-footprints, each read in the tile under its own centre (exact filter in quad mode)
+        k = UDIM_SPLIT
+        offsets = (np.arange(k) + 0.5) / k - 0.5
+        ox, oy = [a.ravel() for a in np.meshgrid(offsets, offsets)]
+        jac = jacobian[split]
+        sub_uv = (uv[split][:, None, :] + jac[:, None, :, 0] * ox[None, :, None]
+                  + jac[:, None, :, 1] * oy[None, :, None]).reshape(-1, 2)
+        sub_jac = np.repeat(jac / k, k * k, axis=0)
+        sub_method = "exact" if corners is not None else method
+        sub_options = {} if corners is not None else options
+        vals = _lookup_udim(image, use, sub_uv, sub_jac, None, sub_method, sub_options, magnification, None)
+        out[split] = vals.reshape(split.size, k * k, 4).mean(axis=1)
+        if stats is not None:
+            stats["pixels_udim_split"] = stats.get("pixels_udim_split", 0) + int(split.size)
+            stats["pixels_filtered"] = stats.get("pixels_filtered", 0) + int(split.size)
+    return out
+
+
+#: Sub-footprints per side for a footprint that straddles a UDIM tile border.
+UDIM_SPLIT = 4
+
+
+def _straddles_tile_border(uv, jacobian):
+    """True where a footprint's bounding box crosses an integer u or v (a UDIM tile border)."""
+    hx = 0.5 * (np.abs(jacobian[:, 0, 0]) + np.abs(jacobian[:, 0, 1]))
+    hy = 0.5 * (np.abs(jacobian[:, 1, 0]) + np.abs(jacobian[:, 1, 1]))
+    return (np.floor(uv[:, 0] - hx) != np.floor(uv[:, 0] + hx)) | (np.floor(uv[:, 1] - hy) != np.floor(uv[:, 1] + hy))
+
+
+def _lookup_udim(image, use, uv, jacobian, corners, method, options, magnification, stats):
+    """Per-footprint tile lookup: each footprint in the tile under its centre, at the tile-local UV."""
+    n = uv.shape[0]
+    out = np.zeros((n, 4))
+    tiles = udim_tile_of(uv)
+    offsets = np.stack([(tiles - 1001) % 10, (tiles - 1001) // 10], axis=1).astype(np.float64)
+    local = uv - offsets
+    local_corners = None if corners is None else corners - offsets[:, None, :]
+    for t in np.unique(tiles):
+        if t not in image.udim_tiles:
+            continue  # no tile: transparent black
+        idx = np.nonzero(tiles == t)[0]
+        out[idx] = _lookup_tile(image.udim_tiles[t], use, local[idx], jacobian[idx],
+                                None if local_corners is None else local_corners[idx], method, options,
+                                magnification, stats, corners is not None)
+    return out
+
+
+def _lookup_tile(tile_image, use, uv, jacobian, corners, method, options, magnification, stats, quad):
+    tex = tile_image.texture
+    jac_tex = jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
+    mag = filt.is_magnified(jac_tex)
+    bil = mag if magnification == "bilinear" else np.zeros(uv.shape[0], dtype=bool)
+    rgba = _lookup_one(tile_image, use, uv, jacobian, corners, method, options, bil, quad)
+    if use != "TRANSPARENCY":
+        rgba[:, 3] = 1.0
+    if stats is not None:
+        stats["pixels_magnified"] = stats.get("pixels_magnified", 0) + int(mag.sum())
+        stats["pixels_bilinear"] = stats.get("pixels_bilinear", 0) + int(bil.sum())
+        stats["pixels_filtered"] = stats.get("pixels_filtered", 0) + int((~bil).sum())
+    return rgba
+
+
+def textures_of(material) -> List[Texture]:
+    """Every texture a lookup of *material* may filter (per UDIM tile, in filter space)."""
+    image = material.image
+    if image is None:
+        return []
+    images = list(image.udim_tiles.values()) if image.udim_tiles else [image]
+    seen: Dict[int, Texture] = {}
+    for im in images:
+        for t in (im.texture, filter_texture(im, material.texture_alpha)):
+            seen.setdefault(id(t), t)
+        if im.srgb_encoded is not None and im.interpolation == "Linear":
+            seen.setdefault(id(im.srgb_encoded), im.srgb_encoded)
+    return list(seen.values())
