@@ -4,20 +4,25 @@ Per tile (see :mod:`parasat.samples`): z-buffered coverage, perspective-correct 
 the UV Jacobian at each covered pixel, then per visible material the texture average
 over the pixel footprint via :func:`parasat.filter_footprints` (or the exact average
 over the true preimage quad via :func:`parasat.filter_quads` with
-``jacobian="quad"``), shading (EMISSION or Lambert DIFFUSE) and alpha, and the world
+``jacobian="quad"``), shading (EMISSION, Lambert DIFFUSE or PRINCIPLED) and alpha, and the world
 colour where no surface covers the pixel.
 
 Shading
 -------
 * EMISSION: pixel = surface colour x ``emission_strength`` (the texture value is the
   pixel value).
-* DIFFUSE: pixel = albedo / pi x sum of irradiances (Lambert, two-sided, no
-  shadows), in Blender's power units: SUN ``power`` is irradiance in
-  W/m^2 (E = power cos(theta)); normals are the mesh's per-corner normals
-  interpolated (smooth shading) or the flat triangle normal; POINT and SPOT ``power`` is watts, radiant intensity
-  power / (4 pi) W/sr (E = power cos(theta) / (4 pi r^2)); SPOT multiplies by
-  Blender's cone falloff (:mod:`parasat.shading`; the checks against Cycles are in
-  ``docs/precision.md``).
+* DIFFUSE: pixel = albedo / pi x sum of (irradiance x light visibility) + albedo x
+  world colour x world visibility (Lambert, two-sided). PRINCIPLED: Blender 4.x's
+  Principled BSDF (Lambert under a GGX specular layer, metallic lobe, emission) from
+  the lights and the world (:mod:`parasat.brdf`, :mod:`parasat.lighting`,
+  :func:`parasat.shading.surface_radiance`). Lights are in Blender's power units:
+  SUN ``power`` is irradiance in W/m^2 (E = power cos(theta)); normals are the mesh's
+  per-corner normals interpolated (smooth shading) or the flat triangle normal; POINT
+  and SPOT ``power`` is watts, radiant intensity power / (4 pi) W/sr (E = power
+  cos(theta) / (4 pi r^2)); SPOT multiplies by Blender's cone falloff (the checks
+  against Cycles are in ``docs/precision.md``). Shadows and world occlusion are
+  decided by the plan (``plan.shadows``): none for flat or convex meshes (exact
+  rules, no rays), exact shadow rays otherwise.
 * Colour: the texel colour step is :mod:`parasat.texel` (texture channels 1 -> grey,
   2 -> grey + alpha, 3 -> RGB, 4+ -> RGBA; 8/16-bit textures divided by their integer
   maximum; the material's ``texture_alpha`` use; colour filtered premultiplied;
@@ -37,11 +42,11 @@ import numpy as np
 
 from . import filters as filt
 from .errors import ParasatError, SceneError
-from .plan import RenderPlan, make_plan
+from .plan import LIT_MODELS, RenderPlan, make_plan
 from .raster import DEFAULT_CHUNK_ELEMENTS, bin_triangles, make_tiles, rasterize_tile
 from .samples import surface_samples
 from .scene import Scene
-from .shading import surface_irradiance
+from .shading import surface_radiance
 from .texel import surface_rgba, textures_of
 
 
@@ -66,7 +71,8 @@ class RenderResult:
         (footprints sent to the filter or quad integrator), ``pixels_magnified``
         (footprints within one texel), ``pixels_bilinear`` (magnified pixels given
         bilinear), ``pixels_clamped`` (Jacobian clamped), ``pixels_jacobian_fallback``,
-        ``pixels_lit``, ``pixels_alpha``, ``jacobian_evaluations`` ("per-pixel" or
+        ``pixels_lit``, ``pixels_alpha``, ``shadow_rays`` and ``world_rays`` (rays traced
+        by this render, :mod:`parasat.lighting`), ``jacobian_evaluations`` ("per-pixel" or
         "per-triangle"), ``per_pixel_linearisation`` (bool), ``tiles``,
         ``triangle_tile_pairs``, ``seconds_by_stage``.
     """
@@ -89,6 +95,7 @@ class MaterialTable:
     base_color : ndarray (M, 4), every material's base colour (untextured surfaces).
     strength : ndarray (M,), emission strength (EMISSION) or 1.
     diffuse : ndarray (M,) bool, Lambert-shaded materials.
+    lit : ndarray (M,) bool, materials lit by lights and world (DIFFUSE, PRINCIPLED).
     alpha : ndarray (M,), material alpha.
     """
 
@@ -97,6 +104,7 @@ class MaterialTable:
     base_color: np.ndarray
     strength: np.ndarray
     diffuse: np.ndarray
+    lit: np.ndarray
     alpha: np.ndarray
 
     @classmethod
@@ -109,6 +117,7 @@ class MaterialTable:
                    base_color=np.array([m.base_color for m in mats]),
                    strength=np.array([m.emission_strength if m.shading == "EMISSION" else 1.0 for m in mats]),
                    diffuse=np.array([m.shading == "DIFFUSE" for m in mats]),
+                   lit=np.array([m.shading in LIT_MODELS for m in mats]),
                    alpha=np.array([m.alpha for m in mats]))
 
 
@@ -218,6 +227,7 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     built_before = {key: len(t.tables_built) for key, t in all_textures.items()}
     existing = [f"{t.name}:{n}" for t in all_textures.values() for n in t.tables_built]
     tally = _Tally(_new_stats(width * height))
+    occ_before = dict(plan.occlusion.stats) if getattr(plan, "occlusion", None) is not None else None
     tile_size = plan.options["tile_size"]
     tiles = make_tiles(width, height, tile_size)
     bins = bin_triangles(geom, tile_size)
@@ -234,6 +244,8 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
                          f"({int(ii[0])}, {int(jj[0])})): a value beyond the float32 range (3.4e38); lower "
                          f"texel values, emission strengths or light powers")
     stats = _finish_stats(tally, all_textures, built_before, existing)
+    for name in ("shadow_rays", "world_rays"):  # traced by this render (the plan's Occlusion is shared)
+        stats[name] = 0 if occ_before is None else plan.occlusion.stats[name] - occ_before[name]
     seconds = time.perf_counter() - t_start
     return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats)
 
@@ -325,18 +337,18 @@ def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally) -> np.ndarra
 
 
 def _shade(setup: _Setup, tri, x, y, mats, rgba, tally: _Tally) -> np.ndarray:
-    """Shading (emission or Lambert), alpha and compositing: RGBA (n, 4) of covered pixels."""
+    """Shading (emission, Lambert or Principled), alpha and compositing: RGBA (n, 4) of covered pixels."""
     plan, table = setup.plan, setup.materials
     n = tri.size
     rgb = rgba[:, :3] * table.strength[mats][:, None]
-    diffuse = table.diffuse[mats]
-    if diffuse.any():
-        d = np.nonzero(diffuse)[0]
+    lit = table.lit[mats]
+    if lit.any():
+        d = np.nonzero(lit)[0]
         if plan.lighting:
             tally.ran.add("lighting")
             tally.count("pixels_lit", d.size)
-            e = surface_irradiance(setup.scene, plan.geometry, tri[d], x[d], y[d], setup.camera_to_world)
-            rgb[d] = rgb[d] / np.pi * e
+            rgb[d] = surface_radiance(setup.scene, plan, tri[d], x[d], y[d], mats[d], rgb[d],
+                                      setup.camera_to_world)
         else:
             rgb[d] = 0.0
     a = rgba[:, 3] * table.alpha[mats] if plan.alpha else np.ones(n)

@@ -1,0 +1,605 @@
+"""Direct lighting of DIFFUSE and PRINCIPLED surfaces: lights, world light, shadows.
+
+What is computed at a shaded pixel (world space, Blender's power units):
+
+* Lights (:func:`light_arrivals`): for each light the unit direction to it and the
+  irradiance ``E_perp`` on a plane perpendicular to that direction: SUN ``power``
+  (W/m^2); POINT and SPOT ``power / (4 pi r^2)`` (radiant intensity power / (4 pi)
+  W/sr), SPOT times Blender's cone falloff
+  ``smoothstep((cos a - cos(size/2)) / ((1 - cos(size/2)) blend))``. Reflected radiance
+  is ``sum_lights BSDF cos(n, l) E_perp V`` with V the light's visibility.
+* World light: a uniform world colour W (radiance) lights every surface point from
+  the directions the mesh does not block: DIFFUSE ``albedo x W x V_d``; PRINCIPLED
+  adds the specular integral of a uniform environment (closed form,
+  :func:`parasat.brdf.principled_world`).
+* Emission: PRINCIPLED adds ``emission_color x emission_strength``.
+
+Shadows and world occlusion (decided once per render by :func:`make_occlusion`,
+reported in the plan):
+
+* ``flat``: all vertices of all meshes lie in one plane: nothing can shadow anything,
+  no ray is traced, world visibility 1.
+* ``convex``: every vertex of every mesh is on the inner side of every triangle's
+  plane (:func:`parasat.raytrace.convexity`), so a ray leaving a triangle on its
+  outward side never meets the mesh: lights with ``n_out . l > 0`` are visible
+  without a ray. Rays into the inner side: blocked when the mesh is closed and the
+  triangle flat-shaded (they must cross its boundary); traced otherwise. World visibility of a closed convex
+  mesh is exact in closed form: the directions above both the shading normal's and
+  the outward normal's horizon, ``V_d = (1 + n . n_out) / 2``; of an open one, sampled
+  as in ``traced``.
+* ``traced``: shadow rays from every lit pixel to every light (exact ray-triangle
+  tests, :mod:`parasat.raytrace`; the ray skips the triangle it starts on and ignores
+  hits closer than :data:`T_MIN_REL` x the scene size).
+* Smooth-shaded triangles: near the shadow terminator a ray starts where Cycles starts
+  it, lifted by the "shadow terminator geometry offset" (:func:`terminator_offset`,
+  cutoff ``Mesh.terminator_offset``, Blender's default 0.1), so low-poly smooth meshes
+  get Cycles' soft terminator instead of a faceted shadow. World visibility is
+  cosine-weighted visibility sampled with :data:`WORLD_RAYS` rays per vertex and side
+  (fixed spherical-Fibonacci directions), interpolated over each triangle
+  barycentrically; the specular world term uses the same visibility (an
+  approximation the plan names).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+
+from . import brdf
+from . import raytrace as rt
+
+#: Shadow-ray self-intersection guard, relative to the scene's bounding-box diagonal.
+T_MIN_REL = 1e-7
+#: Blender's default Object > Shading > Shadow Terminator > Geometry Offset.
+TERMINATOR_OFFSET = 0.1
+#: Shadow-edge pixels are re-sampled with this many rays squared (a regular grid).
+SHADOW_EDGE_SAMPLES = 4
+#: World-visibility rays per lattice point and side in the traced case.
+WORLD_RAYS = 32
+#: World-visibility lattice spacing over each triangle, relative to the scene diagonal,
+#: and the finest subdivision of a triangle's edge.
+WORLD_SPACING = 1.0 / 48.0
+WORLD_MAX_LEVEL = 12
+
+
+def _smoothstep(x):
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+@dataclass
+class LightArrival:
+    """One light seen from n points: ``direction`` (n, 3) unit, towards the light;
+    ``distance`` (n,) (inf for a sun); ``irradiance`` (n, 3) W/m^2 perpendicular to
+    the direction (before the cosine and visibility)."""
+
+    direction: np.ndarray
+    distance: np.ndarray
+    irradiance: np.ndarray
+    centre_points: Optional[np.ndarray] = None
+
+
+def light_arrivals(scene, points_world) -> List[LightArrival]:
+    """Per light of *scene*, direction, distance and perpendicular irradiance at
+    *points_world* ((n, 3), world units). See the module docstring for the units."""
+    n = points_world.shape[0]
+    out = []
+    for light in scene.lights:
+        m = light.matrix_world
+        if light.type == "SUN":
+            to_l = m[:3, 2] / np.linalg.norm(m[:3, 2])
+            out.append(LightArrival(np.broadcast_to(to_l, (n, 3)), np.full(n, np.inf),
+                                    np.broadcast_to(light.power * light.color, (n, 3)), points_world))
+            continue
+        d = m[:3, 3][None, :] - points_world
+        r2 = np.maximum((d * d).sum(axis=1), 1e-24)
+        r = np.sqrt(r2)
+        dn = d / r[:, None]
+        val = light.power / (4.0 * np.pi * r2)
+        if light.type == "SPOT":
+            axis = -m[:3, 2] / np.linalg.norm(m[:3, 2])
+            cos_a = -(dn @ axis)
+            cos_half = np.cos(light.spot_size / 2.0)
+            smooth = (1.0 - cos_half) * light.spot_blend
+            fall = _smoothstep((cos_a - cos_half) / smooth) if smooth > 0 else (cos_a > cos_half).astype(float)
+            val = val * np.where(cos_a > cos_half, fall, 0.0)
+        out.append(LightArrival(dn, r, val[:, None] * light.color[None, :], points_world))
+    return out
+
+
+def _fibonacci_cosine_directions(k: int) -> np.ndarray:
+    """k fixed directions on the +z hemisphere, distributed by cos(theta)/pi
+    (spherical Fibonacci on the unit disk, lifted)."""
+    i = np.arange(k) + 0.5
+    r = np.sqrt(i / k)
+    phi = i * np.pi * (3.0 - np.sqrt(5.0))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(1.0 - r * r, 0.0))], axis=1)
+
+
+def _frame(n):
+    """Orthonormal tangents (t, b) for unit normals n (n, 3)."""
+    a = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    t = np.cross(n, a)
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    return t, np.cross(n, t)
+
+
+@dataclass
+class Occlusion:
+    """How shadows and world occlusion are computed for a scene (see module docstring).
+
+    Attributes
+    ----------
+    mode : {"flat", "convex", "traced"}
+    closed : bool, every edge of the (joined) meshes is shared by two triangles.
+    reason : str, for the plan.
+    triangles : (T, 3, 3) world triangles of all meshes (joined, mesh order).
+    offsets : (M,) first global triangle id of each mesh.
+    outward : (T, 3) or None, outward unit normals (convex, non-flat).
+    t_min : float, ray self-intersection guard (world units).
+    """
+
+    mode: str
+    closed: bool
+    reason: str
+    triangles: np.ndarray = field(repr=False)
+    positions: np.ndarray = field(repr=False)
+    indices: np.ndarray = field(repr=False)
+    offsets: np.ndarray = field(repr=False)
+    outward: Optional[np.ndarray] = field(default=None, repr=False)
+    t_min: float = 0.0
+    #: (T, 3, 3) unit corner normals (world) and (T,) terminator offset cutoff per
+    #: triangle; cutoff 0 for flat-shaded triangles (no offset).
+    corner_normals: Optional[np.ndarray] = field(default=None, repr=False)
+    terminator_cutoff: Optional[np.ndarray] = field(default=None, repr=False)
+    _bvh: object = field(default=None, repr=False)
+    _world_vis: dict = field(default_factory=dict, repr=False)
+    stats: dict = field(default_factory=lambda: {"shadow_rays": 0, "world_rays": 0, "bvh_seconds": 0.0})
+
+    @property
+    def bvh(self):
+        """The BVH of all triangles, built on first use."""
+        if self._bvh is None:
+            import time
+
+            t0 = time.perf_counter()
+            self._bvh = rt.build_bvh(self.triangles)
+            self.stats["bvh_seconds"] += time.perf_counter() - t0
+        return self._bvh
+
+    # ------------------------------------------------------------------ lights
+    def light_visible(self, points, gid, direction, distance, ng_view, n_shading):
+        """Visibility (n,) bool of one light from surface points on global triangles *gid*.
+
+        Rays start at the point, or, on smooth-shaded triangles near the shadow
+        terminator, at Cycles' "shadow terminator geometry offset" point
+        (:func:`terminator_offset`); they skip the own triangle unless offset with the
+        light below the triangle's plane (then the triangle may block it, as in Cycles).
+        """
+        n = points.shape[0]
+        if self.mode == "flat" or n == 0:
+            return np.ones(n, dtype=bool)
+        need = (n_shading * direction).sum(axis=1) > 0  # the BSDFs are zero elsewhere
+        vis = np.zeros(n, dtype=bool)
+        ngl = (ng_view * direction).sum(axis=1)
+        cutoff = self.terminator_cutoff[gid]
+        if self.mode == "convex":
+            out = (self.outward[gid] * direction).sum(axis=1) > 0
+            vis[out] = True  # the open outer half-space of a convex mesh's face holds no triangle
+            rest = need & ~out
+            if self.closed:
+                rest &= cutoff > 0  # without an offset the ray must cross the closed boundary
+            if not rest.any():
+                return vis
+            need = rest
+        idx = np.nonzero(need)[0]
+        if idx.size:
+            o = points[idx].copy()
+            skip = gid[idx].copy()
+            nl = (n_shading[idx] * direction[idx]).sum(axis=1)
+            cut = cutoff[idx]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                amount = np.where(nl < cut, np.clip(2.0 - (ngl[idx] + nl) / cut, 0.0, 1.0),
+                                  np.clip(1.0 - ngl[idx] / cut, 0.0, 1.0))
+            amount = np.where(cut > 0, amount, 0.0)
+            moved = np.nonzero(amount > 0)[0]
+            if moved.size:
+                g = gid[idx[moved]]
+                off = terminator_offset(self.triangles[g], self.corner_normals[g], o[moved], ng_view[idx[moved]])
+                o[moved] += off * amount[moved, None]
+                skip[moved] = np.where(ngl[idx[moved]] > 0, g, -1)
+            dist = distance[idx]
+            t_max = np.where(np.isfinite(dist), dist * (1.0 - 1e-9), np.inf)
+            hit = rt.occluded(self.bvh, o, direction[idx], t_max, t_min=self.t_min, skip=skip)
+            self.stats["shadow_rays"] += int(idx.size)
+            vis[idx] = ~hit
+        return vis
+
+    # ------------------------------------------------------------------ world
+    def world_visibility(self, points, gid, ng_view, n_shading):
+        """Cosine-weighted visible fraction of the world (n,) at surface points."""
+        n = points.shape[0]
+        if self.mode == "flat" or n == 0:
+            return np.ones(n)
+        todo = np.ones(n, dtype=bool)
+        out = np.empty(n)
+        if self.mode == "convex":
+            nout = self.outward[gid]
+            inside = (nout * ng_view).sum(axis=1) < 0  # the inner side is seen
+            v = 0.5 * (1.0 + np.clip((n_shading * nout).sum(axis=1), -1.0, 1.0))
+            if self.closed:
+                return np.where(inside, 0.0, v)
+            out[~inside] = v[~inside]  # outer side of an open convex mesh: the closed form too
+            todo = inside
+            if not todo.any():
+                return out
+        # sampled at the vertices (small triangles) or on a lattice over each triangle and side
+        idx = np.nonzero(todo)[0]
+        g = gid[idx]
+        tri = self.triangles[g]
+        geo = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        front = (geo * ng_view[idx]).sum(axis=1) >= 0
+        bary = _barycentric(tri, points[idx])
+        levels = self.lattice_level(g)
+        for side, sel in ((1, front), (-1, ~front)):
+            small = sel & (levels == 1)
+            if small.any():
+                corners = self.indices[g[small]]
+                vis = self._vertex_world_visibility(np.unique(corners), side)
+                out[idx[small]] = (vis(corners) * bary[small]).sum(axis=1)
+            big = sel & (levels > 1)
+            if big.any():
+                out[idx[big]] = self._lattice_visibility(g[big], bary[big], side)
+        return out
+
+    def lattice_level(self, gid):
+        """Subdivision level L of the world-visibility lattice of triangles *gid*: the
+        longest edge over L is at most :data:`WORLD_SPACING` x the scene diagonal
+        (L <= :data:`WORLD_MAX_LEVEL`)."""
+        tri = self.triangles[gid]
+        edge = np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2), axis=1)
+        spacing = WORLD_SPACING * self.t_min / T_MIN_REL
+        return np.clip(np.ceil(edge / spacing), 1, WORLD_MAX_LEVEL).astype(np.int64)
+
+    def _vertex_world_visibility(self, verts, side):
+        """A lookup of per-vertex world visibility for *side* (+1 along the area-weighted
+        vertex normal, -1 against it), computing the vertices not yet cached."""
+        key = side
+        cache = self._world_vis.setdefault(key, {"ids": np.zeros(0, dtype=np.int64), "vis": np.zeros(0)})
+        known = np.isin(verts, cache["ids"])
+        todo = verts[~known]
+        if todo.size:
+            normals = self._vertex_normals() * side
+            dirs_local = _fibonacci_cosine_directions(WORLD_RAYS)
+            nv = normals[todo]
+            t, b = _frame(nv)
+            d = (dirs_local[None, :, 0:1] * t[:, None, :] + dirs_local[None, :, 1:2] * b[:, None, :]
+                 + dirs_local[None, :, 2:3] * nv[:, None, :]).reshape(-1, 3)
+            origin = np.repeat(self.positions[todo] + nv * (10.0 * self.t_min), WORLD_RAYS, axis=0)
+            hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min)
+            self.stats["world_rays"] += int(d.shape[0])
+            vis = 1.0 - hit.reshape(-1, WORLD_RAYS).mean(axis=1)
+            cache["ids"] = np.concatenate([cache["ids"], todo])
+            cache["vis"] = np.concatenate([cache["vis"], vis])
+        order = np.argsort(cache["ids"])
+        ids_sorted, vis_sorted = cache["ids"][order], cache["vis"][order]
+        return lambda corners: vis_sorted[np.searchsorted(ids_sorted, corners)]
+
+    def _vertex_normals(self):
+        if "normals" not in self._world_vis:
+            tri = self.triangles
+            face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # area-weighted
+            vn = np.zeros_like(self.positions)
+            for c in range(3):
+                np.add.at(vn, self.indices[:, c], face)
+            ln = np.linalg.norm(vn, axis=1)
+            self._world_vis["normals"] = vn / np.where(ln > 0, ln, 1.0)[:, None]
+        return self._world_vis["normals"]
+
+    def _lattice_visibility(self, gid, bary, side):
+        """World visibility at barycentrics *bary* of triangles *gid* seen from *side*."""
+        cache = self._world_vis.setdefault(("lattice", side), {})
+        levels = self.lattice_level(gid)
+        out = np.empty(gid.size)
+        for level in np.unique(levels):
+            sel = np.nonzero(levels == level)[0]
+            g_all = gid[sel]
+            todo = np.unique(g_all[[g not in cache for g in g_all.tolist()]])
+            if todo.size:
+                self._sample_lattice(todo, int(level), side, cache)
+            grid = np.stack([cache[g] for g in g_all.tolist()])  # (m, L+1, L+1)
+            x, y = bary[sel, 1] * level, bary[sel, 2] * level
+            i = np.clip(np.floor(x).astype(np.int64), 0, level - 1)
+            j = np.clip(np.floor(y).astype(np.int64), 0, level - 1)
+            over = i + j > level - 1
+            i = np.where(over, level - 1 - j, i)
+            fx, fy = x - i, y - j
+            k = np.arange(sel.size)
+            v00, v10, v01 = grid[k, i, j], grid[k, i + 1, j], grid[k, i, j + 1]
+            v11 = grid[k, np.minimum(i + 1, level), np.minimum(j + 1, level)]
+            upper = (fx + fy > 1.0) & (i + j + 2 <= level)
+            lower_val = v00 * (1.0 - fx - fy) + v10 * fx + v01 * fy
+            upper_val = v11 * (fx + fy - 1.0) + v10 * (1.0 - fy) + v01 * (1.0 - fx)
+            out[sel] = np.clip(np.where(upper, upper_val, lower_val), 0.0, 1.0)
+        return out
+
+    def _sample_lattice(self, gids, level, side, cache):
+        """Sample the cosine-weighted world visibility at the lattice points (a, b),
+        a + b <= level, of each triangle in *gids* (normals: interpolated corner normals)."""
+        a, b = np.meshgrid(np.arange(level + 1), np.arange(level + 1), indexing="ij")
+        valid = (a + b) <= level
+        a, b = a[valid], b[valid]
+        w = np.stack([1.0 - (a + b) / level, a / level, b / level], axis=1)  # (P, 3)
+        tri = self.triangles[gids]  # (m, 3, 3)
+        pts = np.einsum("pk,mkc->mpc", w, tri).reshape(-1, 3)
+        nrm = np.einsum("pk,mkc->mpc", w, self.corner_normals[gids]).reshape(-1, 3)
+        geo = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        geo = np.repeat(geo, w.shape[0], axis=0)
+        # the side's normal: the interpolated normal turned to the side's geometric normal
+        nrm = nrm * np.where((nrm * geo).sum(axis=1) * side >= 0, 1.0, -1.0)[:, None]
+        ln = np.linalg.norm(nrm, axis=1)
+        nrm = np.where(ln[:, None] > 1e-12, nrm / np.where(ln > 1e-12, ln, 1.0)[:, None],
+                       side * geo / np.linalg.norm(geo, axis=1)[:, None])
+        dirs_local = _fibonacci_cosine_directions(WORLD_RAYS)
+        t, bt = _frame(nrm)
+        d = (dirs_local[None, :, 0:1] * t[:, None, :] + dirs_local[None, :, 1:2] * bt[:, None, :]
+             + dirs_local[None, :, 2:3] * nrm[:, None, :]).reshape(-1, 3)
+        origin = np.repeat(pts, WORLD_RAYS, axis=0)
+        skip = np.repeat(np.repeat(gids, w.shape[0]), WORLD_RAYS)
+        hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min, skip=skip)
+        self.stats["world_rays"] += int(d.shape[0])
+        vis = 1.0 - hit.reshape(gids.size, w.shape[0], WORLD_RAYS).mean(axis=2)
+        for k, g in enumerate(gids.tolist()):
+            grid = np.zeros((level + 1, level + 1))
+            grid[a, b] = vis[k]
+            cache[g] = grid
+
+
+def terminator_offset(tri, corner_normals, points, ng):
+    """Cycles' shadow-terminator geometry offset (Hanika 2021, "Hacking the shadow
+    terminator"), re-derived: the shadow ray of a smooth-shaded triangle starts on a
+    curved surface lifted along the interpolated normal, bounded by each vertex's
+    tangent plane.
+
+    Parameters
+    ----------
+    tri : (m, 3, 3) vertices; corner_normals : (m, 3, 3) unit normals at them.
+    points : (m, 3) points on the triangles; ng : (m, 3) geometric normals facing the viewer.
+
+    Returns
+    -------
+    (m, 3) offset vectors ``n h`` (n the unnormalised interpolated normal) to add, times
+    the offset amount, to the points.
+    """
+    b = _barycentric(tri, points)
+    v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
+    n0, n1, n2 = corner_normals[:, 0], corner_normals[:, 1], corner_normals[:, 2]
+    p = (b[:, :, None] * tri).sum(axis=1)
+    n = (b[:, :, None] * corner_normals).sum(axis=1)
+
+    def dot(x, y):
+        return (x * y).sum(axis=1)
+
+    u, v = b[:, 0], b[:, 1]
+    a_ = dot(n2 - n0, v0 - v2)
+    b_ = dot(n2 - n1, v1 - v2)
+    c_ = dot(n1 - n0, v1 - v0)
+    h = a_ * u * (u - 1.0) + (a_ + b_ + c_) * u * v + b_ * v * (v - 1.0)  # parabolic surface
+    same = dot(n, ng) > 0
+    # linear envelope of the vertex tangent planes, above (normals with Ng) or below the triangle
+    s = np.where(same, 1.0, -1.0)
+    env = []
+    for vi, ni, va, vb in ((v0, n0, v1, v2), (v1, n1, v0, v2), (v2, n2, v0, v1)):
+        reach = np.maximum(np.maximum(s * dot(va - vi, ni), s * dot(vb - vi, ni)), 0.0)
+        env.append(np.maximum(s * dot(vi - p, ni) + reach, 0.0))
+    env = np.minimum(np.minimum(env[0], env[1]), env[2])
+    h = np.where(same, np.maximum(env, 0.5 * h), np.minimum(-env, 0.5 * h))
+    return n * h[:, None]
+
+
+def _barycentric(tri, p):
+    """Barycentric coordinates (n, 3) of points p on triangles tri (n, 3, 3)."""
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    q = p - tri[:, 0]
+    d11, d12, d22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    q1, q2 = (q * e1).sum(1), (q * e2).sum(1)
+    den = d11 * d22 - d12 * d12
+    den = np.where(np.abs(den) > 1e-300, den, 1.0)
+    b1 = (d22 * q1 - d12 * q2) / den
+    b2 = (d11 * q2 - d12 * q1) / den
+    return np.clip(np.stack([1.0 - b1 - b2, b1, b2], axis=1), 0.0, 1.0)
+
+
+#: Recently made :class:`Occlusion` objects by geometry digest (their BVH and per-vertex
+#: world visibility are reused by later renders of the same geometry).
+_CACHE: "dict[str, Occlusion]" = {}
+_CACHE_SIZE = 4
+
+
+def _geometry_digest(scene) -> str:
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    for mesh in scene.meshes:
+        h.update(repr(float(getattr(mesh, "terminator_offset", TERMINATOR_OFFSET))).encode())
+        for arr in (mesh.positions, mesh.triangles, getattr(mesh, "normals", None)):
+            if arr is None:
+                h.update(b"none")
+                continue
+            a = np.ascontiguousarray(arr)
+            h.update(str((a.dtype.str, a.shape)).encode())
+            h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def make_occlusion(scene) -> Occlusion:
+    """Decide how *scene*'s meshes shadow themselves and each other (all meshes joined).
+
+    The result is cached by a digest of the meshes' positions and triangles, so
+    re-rendering the same geometry reuses its BVH and world visibility.
+    """
+    key = _geometry_digest(scene)
+    if key in _CACHE:
+        return _CACHE[key]
+    occ = _make_occlusion(scene)
+    if len(_CACHE) >= _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = occ
+    return occ
+
+
+def _make_occlusion(scene) -> Occlusion:
+    pos, idx, offsets, base = [], [], [], 0
+    for mesh in scene.meshes:
+        offsets.append(sum(len(i) for i in idx))
+        pos.append(mesh.positions)
+        idx.append(mesh.triangles + base)
+        base += mesh.positions.shape[0]
+    positions = np.concatenate(pos) if pos else np.zeros((0, 3))
+    indices = np.concatenate(idx) if idx else np.zeros((0, 3), dtype=np.int64)
+    triangles = positions[indices] if indices.size else np.zeros((0, 3, 3))
+    conv = rt.convexity(positions, indices)
+    diag = float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0))) if positions.size else 1.0
+    mode = "flat" if conv.flat else ("convex" if conv.convex else "traced")
+    # per-triangle corner normals and terminator cutoff (0 where flat-shaded)
+    corner, cutoff = [], []
+    for mesh in scene.meshes:
+        t = mesh.triangles.shape[0]
+        p = mesh.positions[mesh.triangles]
+        flat = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        flat /= np.where(np.linalg.norm(flat, axis=1) > 0, np.linalg.norm(flat, axis=1), 1.0)[:, None]
+        if getattr(mesh, "normals", None) is None:
+            corner.append(np.repeat(flat[:, None], 3, axis=1))
+            cutoff.append(np.zeros(t))
+            continue
+        cn = mesh.normals / np.maximum(np.linalg.norm(mesh.normals, axis=2, keepdims=True), 1e-300)
+        smooth = np.abs(np.abs((cn * flat[:, None]).sum(axis=2)) - 1.0).max(axis=1) > 1e-6
+        corner.append(cn)
+        cutoff.append(np.where(smooth, float(getattr(mesh, "terminator_offset", TERMINATOR_OFFSET)), 0.0))
+    return Occlusion(mode=mode, closed=conv.closed, reason=conv.reason, triangles=triangles, positions=positions,
+                     indices=indices, offsets=np.array(offsets, dtype=np.int64), outward=conv.outward,
+                     t_min=T_MIN_REL * max(diag, 1e-300),
+                     corner_normals=np.concatenate(corner) if corner else np.zeros((0, 3, 3)),
+                     terminator_cutoff=np.concatenate(cutoff) if cutoff else np.zeros(0))
+
+
+def _edge_pixels(pixel_ij, visible):
+    """Points whose 4-neighbour pixel (among the given points) has the other visibility."""
+    ij = np.asarray(pixel_ij, dtype=np.int64)
+    i0, j0 = ij.min(axis=0)
+    w, h = ij.max(axis=0) - ij.min(axis=0) + 3
+    grid = np.full((h, w), -1, dtype=np.int8)
+    x, y = ij[:, 0] - i0 + 1, ij[:, 1] - j0 + 1
+    grid[y, x] = visible.astype(np.int8)
+    edge = np.zeros(ij.shape[0], dtype=bool)
+    for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        nb = grid[y + dy, x + dx]
+        edge |= (nb >= 0) & (nb != grid[y, x])
+    return edge
+
+
+def light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel_ij=None, subpixel_points=None):
+    """Per light, the visible fraction (n,) of each pixel's surface.
+
+    One shadow ray per pixel centre; where *pixel_ij* ((n, 2) pixel columns and rows)
+    and *subpixel_points* (callable ``(idx, dx, dy) -> (m, 3)`` world points at pixel
+    offsets dx, dy) are given, pixels on a shadow edge (a 4-neighbour with the other
+    visibility) are re-sampled with :data:`SHADOW_EDGE_SAMPLES`^2 rays spread over the
+    pixel, as Cycles' box pixel filter averages the edge.
+    """
+    n = points.shape[0]
+    out = []
+    for arr in arrivals:
+        if occlusion is None:
+            out.append(np.ones(n))
+            continue
+        v = occlusion.light_visible(points, gid, arr.direction, arr.distance, ng_view, n_shading)
+        frac = v.astype(np.float64)
+        if pixel_ij is not None and subpixel_points is not None and occlusion.mode != "flat" and n > 1:
+            edge = np.nonzero(_edge_pixels(pixel_ij, v))[0]
+            if edge.size:
+                k = SHADOW_EDGE_SAMPLES
+                offs = (np.arange(k) + 0.5) / k - 0.5
+                acc = np.zeros(edge.size)
+                for dy in offs:
+                    for dx in offs:
+                        p = subpixel_points(edge, dx, dy)
+                        sub = arrivals_at(arr, p, edge, occlusion)
+                        acc += occlusion.light_visible(p, gid[edge], sub[0], sub[1], ng_view[edge],
+                                                       n_shading[edge])
+                frac[edge] = acc / (k * k)
+        out.append(frac)
+    return out
+
+
+def arrivals_at(arr, points, idx, occlusion):
+    """Direction and distance of the light of *arr* from *points* (rows *idx* of *arr*):
+    a sun keeps its direction; a point or spot light is re-aimed (its position is
+    recovered from the centre sample)."""
+    if not np.all(np.isfinite(arr.distance[idx])):
+        return arr.direction[idx], arr.distance[idx]
+    light_pos = arr.centre_points[idx] + arr.direction[idx] * arr.distance[idx][:, None]
+    d = light_pos - points
+    r = np.linalg.norm(d, axis=1)
+    return d / np.maximum(r, 1e-300)[:, None], r
+
+
+def shade(scene, occlusion: Optional[Occlusion], materials, colour, points, gid, n_shading, ng_view, wi,
+          *, world_light: bool = True, pixel_ij=None, subpixel_points=None) -> np.ndarray:
+    """Outgoing radiance (n, 3) of DIFFUSE and PRINCIPLED surface points.
+
+    Parameters
+    ----------
+    scene : Scene
+    occlusion : Occlusion or None (None: no shadows, world visibility 1).
+    materials : (n,) material index per point (each DIFFUSE or PRINCIPLED).
+    colour : (n, 3) surface (base) colour, linear.
+    points : (n, 3) world positions; gid : (n,) global triangle id (mesh order).
+    n_shading : (n, 3) unit shading normals facing the viewer; ng_view : (n, 3) unit
+        geometric normals facing the viewer; wi : (n, 3) unit directions to the viewer.
+    world_light : bool, light from the world colour.
+    pixel_ij, subpixel_points : optional, anti-aliasing of shadow edges (see
+        :func:`light_visibility`).
+    """
+    n = points.shape[0]
+    out = np.zeros((n, 3))
+    if n == 0:
+        return out
+    arrivals = light_arrivals(scene, points)
+    vis = light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel_ij, subpixel_points)
+    world = np.asarray(scene.world_color, dtype=np.float64)
+    use_world = world_light and bool(np.any(world > 0))
+    wvis = None
+    if use_world:
+        wvis = np.ones(n) if occlusion is None else occlusion.world_visibility(points, gid, ng_view, n_shading)
+    for mi in np.unique(materials):
+        sel = np.nonzero(materials == mi)[0]
+        mat = scene.materials[int(mi)]
+        base = colour[sel]
+        if mat.shading == "DIFFUSE":
+            acc = np.zeros((sel.size, 3))
+            for arr, v in zip(arrivals, vis):
+                cos = np.maximum((n_shading[sel] * arr.direction[sel]).sum(axis=1), 0.0) * v[sel]
+                acc += arr.irradiance[sel] * cos[:, None]
+            res = base / np.pi * acc
+            if use_world:
+                res += base * world[None, :] * wvis[sel, None]
+            out[sel] = res
+            continue
+        params = brdf.PrincipledParams(metallic=mat.metallic, roughness=mat.roughness, ior=mat.ior,
+                                       specular_ior_level=mat.specular_ior_level,
+                                       specular_tint=tuple(np.asarray(mat.specular_tint, dtype=float)),
+                                       multiscatter=bool(getattr(mat, "glossy_multiscatter", True)))
+        mu = (n_shading[sel] * wi[sel]).sum(axis=1)
+        setup = brdf.principled_setup(params, base, mu)
+        res = np.zeros((sel.size, 3))
+        for arr, v in zip(arrivals, vis):
+            f = brdf.principled_light(setup, n_shading[sel], wi[sel], arr.direction[sel], ng=ng_view[sel])
+            res += f * arr.irradiance[sel] * v[sel, None]
+        if use_world:
+            glossy_vis = None if (occlusion is None or occlusion.mode != "traced") else wvis[sel]
+            res += brdf.principled_world(setup, wvis[sel], glossy_vis) * world[None, :]
+        res += np.asarray(mat.emission_color, dtype=float)[None, :] * float(mat.emission_strength)
+        out[sel] = res
+    return out

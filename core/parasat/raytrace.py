@@ -1,0 +1,297 @@
+"""Exact ray-triangle visibility for shadows and world occlusion, vectorised in numpy.
+
+* :func:`build_bvh`: a bounding-volume hierarchy over world-space triangles (linear
+  BVH over the Morton order of the triangles, float64 boxes).
+* :func:`occluded`: any-hit shadow rays, traversed breadth first for all rays at once
+  (a frontier of (ray, node) pairs: slab test, then leaves expand to (ray, triangle)
+  pairs tested with Moller-Trumbore in float64). A ray is occluded when a triangle
+  other than its own (``skip``) is hit at distance ``t_min < t < t_max``; triangle
+  edges are inclusive (barycentric tolerance :data:`EDGE_EPS`) so rays through
+  shared edges cannot slip between two triangles.
+* :func:`convexity`: decides whether a set of triangles can shadow itself, exactly:
+  every vertex is on the inner side of every triangle's plane within a tolerance of
+  :data:`CONVEX_RTOL` x the bounding-box diagonal.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+EDGE_EPS = 1e-9
+#: Relative tolerance (of the bounding-box diagonal) of the convexity test.
+CONVEX_RTOL = 1e-6
+#: The exact convexity test is skipped above this many (triangle, vertex) pairs
+#: (the mesh is then treated as possibly self-shadowing: correct, only slower).
+CONVEX_MAX_PAIRS = 400_000_000
+#: (ray, node) pairs processed at once in :func:`occluded`.
+RAY_CHUNK = 16384
+
+
+@dataclass
+class TriangleBVH:
+    """Bounding-volume hierarchy of world-space triangles.
+
+    Attributes
+    ----------
+    v0, e1, e2 : (T, 3) float64, first vertex and edges v1 - v0, v2 - v0.
+    lo, hi : (N, 3) float64 node boxes; left, right : (N,) children (-1 in leaves).
+    start, count : (N,) leaf ranges into ``order``; order : (T,) triangle ids.
+    """
+
+    v0: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    start: np.ndarray
+    count: np.ndarray
+    order: np.ndarray
+
+    @property
+    def triangle_count(self) -> int:
+        return int(self.v0.shape[0])
+
+
+def _morton3(q):
+    """Interleave the bits of three 21-bit unsigned integer columns (n, 3) into one uint64."""
+    def spread(x):
+        x = x.astype(np.uint64) & np.uint64(0x1FFFFF)
+        for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
+                            (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249)):
+            x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+        return x
+    return spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)) | (spread(q[:, 2]) << np.uint64(2))
+
+
+def build_bvh(triangles, leaf_size: int = 4) -> TriangleBVH:
+    """BVH of *triangles* ((T, 3, 3) float64 world positions, any winding).
+
+    A linear BVH, built without a Python loop per node: triangles are sorted along the
+    Morton curve of their box centres, cut into 2^L leaves of ``leaf_size / 2`` to
+    ``leaf_size`` consecutive triangles, and the complete binary tree over the leaves
+    (heap order: node i has children 2i + 1 and 2i + 2) gets its boxes bottom up.
+    Degenerate triangles are kept (they never report a hit).
+    """
+    tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+    t = tri.shape[0]
+    tlo, thi = tri.min(axis=1), tri.max(axis=1)
+    if t <= leaf_size:
+        lo = tlo.min(axis=0, keepdims=True) if t else np.zeros((1, 3))
+        hi = thi.max(axis=0, keepdims=True) if t else np.zeros((1, 3))
+        return TriangleBVH(v0=tri[:, 0].copy(), e1=tri[:, 1] - tri[:, 0], e2=tri[:, 2] - tri[:, 0], lo=lo, hi=hi,
+                           left=np.array([-1]), right=np.array([-1]), start=np.array([0]), count=np.array([t]),
+                           order=np.arange(t))
+    cen = 0.5 * (tlo + thi)
+    c0, c1 = cen.min(axis=0), cen.max(axis=0)
+    extent = float((c1 - c0).max())  # one scale for all axes: cells stay cubes
+    q = np.floor((cen - c0) / (extent if extent > 0 else 1.0) * ((1 << 21) - 1)).astype(np.int64)
+    order = np.argsort(_morton3(q), kind="stable")
+    levels = int(np.ceil(np.log2(np.ceil(t / leaf_size))))
+    n_leaves = 1 << levels
+    first = (np.arange(n_leaves) * t) // n_leaves  # every leaf gets leaf_size/2 .. leaf_size triangles
+    count = np.diff(np.append(first, t))
+    n_nodes = 2 * n_leaves - 1
+    lo, hi = np.empty((n_nodes, 3)), np.empty((n_nodes, 3))
+    lo[n_leaves - 1:] = np.minimum.reduceat(tlo[order], first, axis=0)
+    hi[n_leaves - 1:] = np.maximum.reduceat(thi[order], first, axis=0)
+    for level in range(levels - 1, -1, -1):
+        i = np.arange((1 << level) - 1, (1 << (level + 1)) - 1)
+        lo[i] = np.minimum(lo[2 * i + 1], lo[2 * i + 2])
+        hi[i] = np.maximum(hi[2 * i + 1], hi[2 * i + 2])
+    inner = np.arange(n_nodes) < n_leaves - 1
+    left = np.where(inner, 2 * np.arange(n_nodes) + 1, -1)
+    right = np.where(inner, 2 * np.arange(n_nodes) + 2, -1)
+    start = np.zeros(n_nodes, dtype=np.int64)
+    cnt = np.zeros(n_nodes, dtype=np.int64)
+    start[n_leaves - 1:] = first
+    cnt[n_leaves - 1:] = count
+    return TriangleBVH(v0=tri[:, 0].copy(), e1=tri[:, 1] - tri[:, 0], e2=tri[:, 2] - tri[:, 0], lo=lo, hi=hi,
+                       left=left, right=right, start=start, count=cnt, order=order)
+
+
+def ray_triangle(origins, dirs, v0, e1, e2):
+    """Moller-Trumbore distances of rays to triangles, pairwise ((m, 3) each).
+
+    Returns ``t`` (m,): the hit distance in units of ``|dir|``, ``inf`` where the ray's
+    line misses the triangle (edges inclusive within :data:`EDGE_EPS`) or is parallel.
+    """
+    p = np.cross(dirs, e2)
+    det = (e1 * p).sum(axis=1)
+    ok = np.abs(det) > 1e-300
+    inv = 1.0 / np.where(ok, det, 1.0)
+    s = origins - v0
+    u = (s * p).sum(axis=1) * inv
+    q = np.cross(s, e1)
+    v = (dirs * q).sum(axis=1) * inv
+    t = (e2 * q).sum(axis=1) * inv
+    hit = ok & (u >= -EDGE_EPS) & (v >= -EDGE_EPS) & (u + v <= 1.0 + EDGE_EPS)
+    return np.where(hit, t, np.inf)
+
+
+def occluded(bvh: TriangleBVH, origins, dirs, t_max, *, t_min=0.0, skip=None) -> np.ndarray:
+    """Any-hit test: True where a triangle lies on the ray between t_min and t_max.
+
+    Parameters
+    ----------
+    bvh : TriangleBVH
+    origins, dirs : (n, 3) float64; distances are in units of ``|dirs|``.
+    t_max : float or (n,), e.g. ``inf`` for a sun, the light distance for a point light.
+    t_min : float or (n,), hits at ``t <= t_min`` are ignored (self-intersection guard).
+    skip : (n,) int or None, a triangle id per ray that is never reported (the
+        triangle the ray starts on).
+
+    Returns
+    -------
+    ndarray (n,) bool
+    """
+    origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+    dirs = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
+    n = origins.shape[0]
+    t_max = np.broadcast_to(np.asarray(t_max, dtype=np.float64), (n,))
+    t_min = np.broadcast_to(np.asarray(t_min, dtype=np.float64), (n,))
+    skip = np.full(n, -1, dtype=np.int64) if skip is None else np.asarray(skip, dtype=np.int64).reshape(n)
+    hit = np.zeros(n, dtype=bool)
+    if n == 0 or bvh.triangle_count == 0:
+        return hit
+    # zero direction components: that slab is "origin between the planes" (tested apart)
+    zero = np.abs(dirs) < 1e-300
+    inv_d = 1.0 / np.where(zero, 1.0, dirs)
+    any_zero = bool(zero.any())
+    for c0 in range(0, n, RAY_CHUNK):
+        rays = np.arange(c0, min(n, c0 + RAY_CHUNK))
+        nodes = np.zeros(rays.size, dtype=np.int64)
+        new_hits = False
+        while rays.size:
+            if new_hits:  # drop the pairs of rays found occluded
+                live = ~hit[rays]
+                rays, nodes = rays[live], nodes[live]
+                new_hits = False
+                if not rays.size:
+                    break
+            o, idv = origins[rays], inv_d[rays]
+            blo, bhi = bvh.lo[nodes], bvh.hi[nodes]
+            t1 = (blo - o) * idv
+            t2 = (bhi - o) * idv
+            near, far = np.minimum(t1, t2), np.maximum(t1, t2)
+            if any_zero:
+                z = zero[rays]
+                inside = (o >= blo) & (o <= bhi)
+                near = np.where(z, np.where(inside, -np.inf, np.inf), near)
+                far = np.where(z, np.where(inside, np.inf, -np.inf), far)
+            tn = near.max(axis=1)
+            tf = far.min(axis=1)
+            keep = (tn <= tf) & (tf >= t_min[rays]) & (tn <= t_max[rays])
+            rays, nodes = rays[keep], nodes[keep]
+            leaf = bvh.left[nodes] < 0
+            if leaf.any():
+                lr, ln = rays[leaf], nodes[leaf]
+                cnt = bvh.count[ln]
+                pr = np.repeat(lr, cnt)
+                first = np.repeat(bvh.start[ln] - np.cumsum(cnt) + cnt, cnt) + np.arange(cnt.sum())
+                tri = bvh.order[first]
+                th = ray_triangle(origins[pr], dirs[pr], bvh.v0[tri], bvh.e1[tri], bvh.e2[tri])
+                good = (th > t_min[pr]) & (th < t_max[pr]) & (tri != skip[pr])
+                if good.any():
+                    hit[pr[good]] = True
+                    new_hits = True
+            inner = ~leaf
+            ni = nodes[inner]
+            rays = np.concatenate([rays[inner], rays[inner]])
+            nodes = np.concatenate([bvh.left[ni], bvh.right[ni]])
+    return hit
+
+
+def occluded_brute(triangles, origins, dirs, t_max, *, t_min=0.0, skip=None) -> np.ndarray:
+    """Reference for :func:`occluded`: every ray against every triangle (small inputs)."""
+    tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+    origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+    dirs = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
+    n, t = origins.shape[0], tri.shape[0]
+    t_max = np.broadcast_to(np.asarray(t_max, dtype=np.float64), (n,))
+    t_min = np.broadcast_to(np.asarray(t_min, dtype=np.float64), (n,))
+    skip = np.full(n, -1) if skip is None else np.asarray(skip)
+    ri, ti = np.repeat(np.arange(n), t), np.tile(np.arange(t), n)
+    th = ray_triangle(origins[ri], dirs[ri], tri[ti, 0], tri[ti, 1] - tri[ti, 0], tri[ti, 2] - tri[ti, 0])
+    good = (th > t_min[ri]) & (th < t_max[ri]) & (ti != skip[ri])
+    return np.bincount(ri[good], minlength=n) > 0
+
+
+@dataclass
+class Convexity:
+    """Result of :func:`convexity`.
+
+    Attributes
+    ----------
+    convex : bool, every vertex on the inner side of every triangle plane (within tol).
+    flat : bool, all vertices in one plane (then nothing can shadow anything).
+    closed : bool, every edge shared by exactly two triangles (by vertex index).
+    outward : (T, 3) or None, unit outward normals of a convex, non-flat set.
+    reason : str, a sentence for the plan.
+    """
+
+    convex: bool
+    flat: bool
+    closed: bool
+    outward: object
+    reason: str
+
+
+def _closed(triangles) -> bool:
+    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    e = np.sort(e, axis=1)
+    _, cnt = np.unique(e, axis=0, return_counts=True)
+    return bool(cnt.size) and bool(np.all(cnt == 2))
+
+
+def convexity(positions, triangles, *, rtol: float = CONVEX_RTOL, max_pairs: int = CONVEX_MAX_PAIRS) -> Convexity:
+    """Decide whether the triangles (indices into *positions*, (V, 3) float64) bound a
+    convex set, so that no triangle can shadow another.
+
+    Exact test: for every non-degenerate triangle plane, all vertices lie on one side
+    within ``rtol`` x the bounding-box diagonal. The outward normal of each triangle is
+    the side without vertices. Above ``max_pairs`` (triangles x vertices) the test is
+    not run and the mesh counts as non-convex (shadows are traced: correct, slower).
+    """
+    pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    used = np.unique(tris)
+    pts = pos[used]
+    closed = _closed(tris) if tris.size else False
+    if tris.shape[0] == 0:
+        return Convexity(True, True, False, None, "no triangles")
+    diag = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    tol = rtol * max(diag, 1e-300)
+    p = pos[tris]
+    nrm = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    ln = np.linalg.norm(nrm, axis=1)
+    good = ln > 1e-300
+    nrm = np.where(good[:, None], nrm / np.where(good, ln, 1.0)[:, None], 0.0)
+    d = (nrm * p[:, 0]).sum(axis=1)
+    if tris.shape[0] * pts.shape[0] > max_pairs:
+        return Convexity(False, False, closed, None,
+                         f"convexity not tested ({tris.shape[0]} triangles x {pts.shape[0]} vertices is above "
+                         f"{max_pairs:.0e} pairs): treated as able to shadow itself")
+    side = np.zeros(tris.shape[0])
+    flat = True
+    step = max(1, int(2_000_000 // max(pts.shape[0], 1)))
+    for a in range(0, tris.shape[0], step):
+        dist = nrm[a:a + step] @ pts.T - d[a:a + step, None]
+        hi, lo = dist.max(axis=1), dist.min(axis=1)
+        above, below = hi > tol, lo < -tol
+        bad = above & below & good[a:a + step]
+        if bad.any():
+            k = a + int(np.argmax(bad))
+            return Convexity(False, False, closed, None,
+                             f"not convex: triangle {k} has vertices {hi[k - a]:.3g} in front of and "
+                             f"{-lo[k - a]:.3g} behind its plane")
+        flat = flat and not (above | below)[good[a:a + step]].any()
+        side[a:a + step] = np.where(above, -1.0, 1.0)  # vertices in front: outward is -n
+    if flat:
+        return Convexity(True, True, closed, None, "all vertices lie in one plane: nothing can cast a shadow")
+    outward = nrm * side[:, None]
+    return Convexity(True, False, closed, outward,
+                     f"convex ({'closed' if closed else 'open'}): every vertex is on the inner side of every "
+                     f"triangle plane within {tol:.2g}")
