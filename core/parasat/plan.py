@@ -94,7 +94,8 @@ class RenderPlan:
         footprint clamp.
     stages : list of str, the stages that will run, in order.
     triangles : dict, triangle counts (input, clipped, dropped by reason, rasterised).
-    meshes : list of dict, per mesh: name, triangles, in_frame, clipped_near.
+    meshes : list of dict, per mesh: name, triangles, in_frame, clipped_near, holdout
+        (True: the mesh only hides what is behind it, see :mod:`parasat.scene`).
     materials : list of dict, per visible material: index, name, shading, textured,
         texture, magnification, tables.
     tables : list of dict, per table to build: texture, table, when
@@ -160,7 +161,8 @@ class RenderPlan:
             if m.get("culled"):
                 lines.append(f"    mesh {m['mesh']!r}: {m['triangles']} triangles, skipped whole ({m['culled']})")
             else:
-                lines.append(f"    mesh {m['mesh']!r}: {m['in_frame']} of {m['triangles']} triangles in frame")
+                role = ", holdout (hides what is behind it; RGBA 0 where nearest)" if m.get("holdout") else ""
+                lines.append(f"    mesh {m['mesh']!r}: {m['in_frame']} of {m['triangles']} triangles in frame{role}")
         if not self.materials:
             lines.append("  materials    none visible")
         for m in self.materials:
@@ -195,6 +197,17 @@ def _plain(obj):
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     return obj
+
+
+def triangle_holdout(scene: Scene, geom: Geometry) -> np.ndarray:
+    """Per prepared triangle of *geom*: True when its mesh is a holdout (``Mesh.holdout``).
+
+    Returns
+    -------
+    ndarray (T,) bool, aligned with ``geom.mesh``.
+    """
+    flags = np.array([bool(getattr(m, "holdout", False)) for m in scene.meshes] + [False], dtype=bool)
+    return flags[geom.mesh] if geom.mesh.size else np.zeros(0, dtype=bool)
 
 
 def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=None,
@@ -260,7 +273,8 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
 
     geom = prepare_geometry(scene)
     warnings: List[str] = []
-    visible = sorted(set(np.unique(geom.material).tolist()))
+    holdout = triangle_holdout(scene, geom)
+    visible = sorted(set(np.unique(geom.material[~holdout]).tolist()))
     textured = [i for i in visible if scene.materials[i].image is not None]
     filter_method = "exact" if jacobian == "quad" else method
     if textured:
@@ -303,6 +317,8 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
             stages.append("lighting")
         if alpha:
             stages.append("alpha")
+        if holdout.any():
+            stages.append("holdout")
     stages.append("world")
     if geom.triangle_count == 0:
         warnings.append("no triangle is in the frame: the image is the world colour only")
@@ -315,6 +331,7 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
                                "central_step": central_step if jacobian == "central" else None,
                                "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
                       stages=stages, triangles={k_: v for k_, v in geom.counts.items() if k_ != "per_mesh"},
-                      meshes=geom.counts["per_mesh"], materials=mats, tables=tables, lights=len(scene.lights),
+                      meshes=[dict(m, holdout=bool(getattr(scene.meshes[i], "holdout", False)))
+                              for i, m in enumerate(geom.counts["per_mesh"])], materials=mats, tables=tables, lights=len(scene.lights),
                       lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
                       warnings=warnings, geometry=geom)

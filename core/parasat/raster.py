@@ -193,7 +193,8 @@ def validate_scene(scene: Scene) -> None:
     """Raise :class:`~parasat.errors.SceneError` if *scene* cannot be rendered.
 
     Checks the camera (:func:`parasat.camera.validate_camera`), that every mesh has
-    finite positions and UVs and material indices in range, and that every light has
+    finite positions and UVs and material indices in range (holdout meshes: positions
+    and UVs only), and that every light has
     finite non-negative power.
     """
     if scene is None or not hasattr(scene, "camera"):
@@ -205,6 +206,8 @@ def validate_scene(scene: Scene) -> None:
             raise SceneError(f"mesh {mesh.name!r}: vertex positions contain NaN or Inf")
         if not np.all(np.isfinite(mesh.uvs)):
             raise SceneError(f"mesh {mesh.name!r}: UVs contain NaN or Inf")
+        if getattr(mesh, "holdout", False):
+            continue  # a holdout mesh's materials are not used (see parasat.scene)
         if mesh.triangles.shape[0] and (mesh.material_index.min() < 0 or mesh.material_index.max() >= max(nmat, 1)
                                         or nmat == 0):
             raise SceneError(f"mesh {mesh.name!r}: material index out of range (scene has {nmat} material(s)); "

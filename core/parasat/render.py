@@ -25,6 +25,8 @@ Shading
 * Colour: texture channels 1 -> grey, 2 -> grey + alpha, 3 -> RGB, 4+ -> RGBA;
   8/16-bit textures are divided by their integer maximum; untextured materials use
   ``base_color``. Surface alpha = texture alpha x material alpha.
+* Holdout meshes (``Mesh.holdout``, see :mod:`parasat.scene`): where one is the
+  nearest surface at the pixel centre the pixel is RGBA (0, 0, 0, 0), with either film.
 * Opaque film: output RGB = alpha-composite of the surface over the world colour,
   A = 1. Transparent film (``scene.film_transparent``): premultiplied RGB, A = alpha,
   uncovered pixels (0, 0, 0, 0).
@@ -39,7 +41,7 @@ import numpy as np
 
 from . import filters as filt
 from .errors import ParasatError
-from .plan import RenderPlan, integer_scale, make_plan
+from .plan import RenderPlan, integer_scale, make_plan, triangle_holdout
 from .raster import (DEFAULT_CHUNK_ELEMENTS, MAX_FOOTPRINT_UV, bin_triangles, make_tiles, rasterize_tile,
                      shading_points, surface_samples)
 from .scene import Scene
@@ -66,7 +68,8 @@ class RenderResult:
         (footprints sent to the filter or quad integrator), ``pixels_magnified``
         (footprints within one texel), ``pixels_bilinear`` (magnified pixels given
         bilinear), ``pixels_clamped`` (Jacobian clamped), ``pixels_jacobian_fallback``,
-        ``pixels_lit``, ``pixels_alpha``, ``jacobian_evaluations`` ("per-pixel" or
+        ``pixels_lit``, ``pixels_alpha``, ``pixels_holdout`` (nearest surface a holdout mesh: RGBA 0),
+        ``jacobian_evaluations`` ("per-pixel" or
         "per-triangle"), ``per_pixel_linearisation`` (bool), ``tiles``,
         ``triangle_tile_pairs``, ``seconds_by_stage``.
     """
@@ -224,7 +227,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     stats = {"pixels": width * height, "pixels_covered": 0, "pixels_filtered": 0, "pixels_magnified": 0,
              "pixels_bilinear": 0, "pixels_clamped": 0, "pixels_jacobian_fallback": 0, "pixels_lit": 0,
              "pixels_alpha": 0, "pixels_constant": 0, "jacobian_evaluations": None,
-             "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0}
+             "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0, "pixels_holdout": 0}
     ran = {"geometry"}
     timing = {"rasterise": 0.0, "linearise": 0.0, "filter": 0.0, "shade": 0.0}
     tile_size = plan.options["tile_size"]
@@ -234,6 +237,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     cam_pos = c2w[:3, 3]
     view_axis = -c2w[:3, 2] / np.linalg.norm(c2w[:3, 2])
     mf = plan.options["max_footprint"]
+    holdout = triangle_holdout(scene, geom)
     for n_done, tile in enumerate(tiles):
         if should_cancel is not None and should_cancel():
             raise RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles")
@@ -244,6 +248,15 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
             t0 = time.perf_counter()
             tri_map, _depth = rasterize_tile(geom, tile, tris, chunk_elements)
             ran.add("rasterise")
+            if holdout.any():
+                held = tri_map >= 0
+                held[held] = holdout[tri_map[held]]
+                if held.any():  # a holdout mesh is nearest: a hole, RGBA 0 (Blender's object holdout)
+                    hj, hi = np.nonzero(held)
+                    image[tile.y0 + hj, tile.x0 + hi] = 0.0
+                    stats["pixels_holdout"] += int(hj.size)
+                    ran.add("holdout")
+                    tri_map = np.where(held, -1, tri_map)
             jj, ii = np.nonzero(tri_map >= 0)
             t1 = time.perf_counter()
             timing["rasterise"] += t1 - t0
@@ -253,7 +266,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
                             central_step=central_step)
         if progress is not None:
             progress((n_done + 1) / len(tiles))
-    stats["pixels_world"] = stats["pixels"] - stats["pixels_covered"]
+    stats["pixels_world"] = stats["pixels"] - stats["pixels_covered"] - stats["pixels_holdout"]
     if stats["pixels_world"]:
         ran.add("world")
     tables_built = []
@@ -264,7 +277,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     stats["tables_built"] = tables_built
     stats["tables_existing"] = existing
     stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
-                                       "alpha", "world") if s in ran]
+                                       "alpha", "holdout", "world") if s in ran]
     stats["seconds_by_stage"] = {k_: round(v, 6) for k_, v in timing.items()}
     seconds = time.perf_counter() - t_start
     return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats)

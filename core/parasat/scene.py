@@ -14,6 +14,16 @@ Conventions
 
 A scene saves to and loads from one ``.npz`` file: arrays plus a JSON header
 (``header`` entry) with :data:`FORMAT_VERSION`.
+
+Occluders
+---------
+``Mesh.holdout`` marks a mesh that only *hides* what is behind it. Where a holdout
+mesh is the nearest surface at a pixel, the pixel is a hole: RGBA (0, 0, 0, 0), with an
+opaque film as well as a transparent one. This is Blender's object holdout
+(Object Properties > Visibility > Holdout), checked against Cycles 4.5. A holdout mesh
+needs no materials (its ``material_index`` is not used) and casts no light or shadow.
+:func:`apply_occluders` sets the flags of a scene for one of the three
+:data:`OCCLUDER_MODES`, counting ``meshes[0]`` as the main (active) mesh.
 """
 from __future__ import annotations
 
@@ -27,7 +37,14 @@ import numpy as np
 
 from .texture import Texture
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Files without holdout meshes are written as version 1 (readable by older parasat);
+#: a file with a holdout mesh is version 2, which older parasat refuses instead of
+#: rendering the occluder as a visible surface.
+_FORMAT_VERSION_PLAIN = 1
+
+#: What happens to the meshes other than the main one (see :func:`apply_occluders`).
+OCCLUDER_MODES = ("none", "holdout", "render")
 
 CAMERA_TYPES = ("PERSP", "ORTHO")
 SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
@@ -161,8 +178,10 @@ class Mesh:
     uvs: np.ndarray
     material_index: Optional[np.ndarray] = None
     normals: Optional[np.ndarray] = None
+    holdout: bool = False
 
     def __post_init__(self):
+        self.holdout = bool(self.holdout)
         self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3)
         self.triangles = np.asarray(self.triangles, dtype=np.int64).reshape(-1, 3)
         self.uvs = np.asarray(self.uvs, dtype=np.float64).reshape(-1, 3, 2)
@@ -241,11 +260,15 @@ def _camera_header(cam: Camera) -> dict:
 def save_scene(scene: Scene, path) -> None:
     """Write *scene* to *path* (``.npz``) atomically. See :class:`Scene`."""
     arrays = {"camera_matrix": scene.camera.matrix_world, "world_color": scene.world_color}
-    header = {"format": "parasat-scene", "version": FORMAT_VERSION, "name": scene.name,
+    any_holdout = any(getattr(m, "holdout", False) for m in scene.meshes)
+    header = {"format": "parasat-scene", "version": FORMAT_VERSION if any_holdout else _FORMAT_VERSION_PLAIN, "name": scene.name,
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
               "film_transparent": bool(getattr(scene, "film_transparent", False))}
     for k, mesh in enumerate(scene.meshes):
-        header["meshes"].append({"name": mesh.name})
+        entry = {"name": mesh.name}
+        if getattr(mesh, "holdout", False):
+            entry["holdout"] = True
+        header["meshes"].append(entry)
         arrays[f"mesh{k}_positions"] = mesh.positions
         arrays[f"mesh{k}_triangles"] = mesh.triangles
         arrays[f"mesh{k}_uvs"] = mesh.uvs
@@ -305,7 +328,8 @@ def load_scene(path) -> Scene:
         camera = Camera(matrix_world=data["camera_matrix"], **header["camera"])
         meshes = [Mesh(name=m["name"], positions=data[f"mesh{k}_positions"], triangles=data[f"mesh{k}_triangles"],
                        uvs=data[f"mesh{k}_uvs"], material_index=data[f"mesh{k}_material_index"],
-                       normals=data[f"mesh{k}_normals"] if f"mesh{k}_normals" in data else None)
+                       normals=data[f"mesh{k}_normals"] if f"mesh{k}_normals" in data else None,
+                       holdout=bool(m.get("holdout", False)))
                   for k, m in enumerate(header["meshes"])]
         materials = []
         for k, m in enumerate(header["materials"]):
@@ -324,3 +348,41 @@ def load_scene(path) -> Scene:
         return Scene(camera=camera, meshes=meshes, materials=materials, lights=lights,
                      world_color=data["world_color"], name=header.get("name", "scene"),
                      film_transparent=bool(header.get("film_transparent", False)))
+
+
+def apply_occluders(scene: Scene, mode: str) -> Scene:
+    """A copy of *scene* with its other meshes set up for occluder *mode*.
+
+    ``meshes[0]`` is the main mesh (the add-on puts the active object there) and is
+    always rendered. The other meshes:
+
+    * ``"none"``: dropped (the main mesh alone, as before occluders existed);
+    * ``"holdout"``: kept with ``holdout=True`` (they hide what is behind them and
+      leave a hole, RGBA 0, where they are the nearest surface);
+    * ``"render"``: kept with ``holdout=False`` (rendered with their own materials).
+
+    Parameters
+    ----------
+    scene : Scene
+    mode : {"none", "holdout", "render"}
+
+    Returns
+    -------
+    Scene
+        A shallow copy (meshes are new :class:`Mesh` objects sharing the arrays).
+
+    Raises
+    ------
+    ValueError
+        On an unknown mode, or a scene without meshes.
+    """
+    import dataclasses
+
+    if mode not in OCCLUDER_MODES:
+        raise ValueError(f"occluders must be one of {', '.join(OCCLUDER_MODES)}, got {mode!r}")
+    if not scene.meshes:
+        raise ValueError("occluders: the scene has no mesh")
+    main = dataclasses.replace(scene.meshes[0], holdout=False)
+    others = [] if mode == "none" else [dataclasses.replace(m, holdout=(mode == "holdout"))
+                                        for m in scene.meshes[1:]]
+    return dataclasses.replace(scene, meshes=[main] + others)
