@@ -221,11 +221,39 @@ def emission_material(bpy, name, image=None, color=(1.0, 1.0, 1.0, 1.0), strengt
     return bmat
 
 
+def diffuse_material(bpy, name, image=None, color=(0.8, 0.8, 0.8, 1.0), extension="REPEAT"):
+    """A material whose only shader is a Diffuse BSDF (roughness 0: Lambert), coloured by
+    a Closest Image Texture node on *image* (with *extension*), or by the plain RGBA
+    *color* when *image* is None. No specular lobe, unlike a Principled BSDF."""
+    bmat = bpy.data.materials.new(name)
+    bmat.use_nodes = True
+    nodes, links = bmat.node_tree.nodes, bmat.node_tree.links
+    for node in list(nodes):
+        nodes.remove(node)
+    out = nodes.new("ShaderNodeOutputMaterial")
+    bsdf = nodes.new("ShaderNodeBsdfDiffuse")
+    bsdf.inputs["Roughness"].default_value = 0.0
+    links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
+    if image is None:
+        bsdf.inputs["Color"].default_value = tuple(color)
+        return bmat
+    node = nodes.new("ShaderNodeTexImage")
+    node.image = image
+    node.interpolation = "Closest"
+    node.extension = extension
+    links.new(node.outputs["Color"], bsdf.inputs["Color"])
+    return bmat
+
+
 def make_material(bpy, mat, index):
-    """The Emission material of core material *mat* (Closest image texture, or its base colour)."""
+    """The Cycles material of core material *mat*: Emission (EMISSION) or Diffuse BSDF
+    (DIFFUSE), coloured by a Closest image texture or its base colour."""
     name = f"bench_{index}_{mat.name}"
+    diffuse = mat.shading == "DIFFUSE"
     if mat.image is None:
         color = tuple(float(c) for c in mat.base_color[:3]) + (1.0,)
+        if diffuse:
+            return diffuse_material(bpy, name, color=color)
         return emission_material(bpy, name, color=color, strength=mat.emission_strength)
     tex = mat.image.texture
     rgba, has_alpha = texture_rgba(tex)
@@ -236,6 +264,8 @@ def make_material(bpy, mat, index):
     image = bpy.data.images.new(f"bench_tex_{index}", w, h, alpha=True, float_buffer=True)
     image.pixels.foreach_set(rgba.reshape(-1))
     image.update()
+    if diffuse:
+        return diffuse_material(bpy, name, image, extension=WRAP_EXTENSIONS[tex.wrap])
     return emission_material(bpy, name, image, strength=mat.emission_strength, interpolation="Closest",
                              extension=WRAP_EXTENSIONS[tex.wrap])
 
@@ -252,14 +282,23 @@ def build_scene(bpy, core):
     scene.render.resolution_percentage = 100
     scene.render.pixel_aspect_x, scene.render.pixel_aspect_y = float(cc.pixel_aspect_x), float(cc.pixel_aspect_y)
 
-    world = bpy.data.worlds.new("black")
+    world = bpy.data.worlds.new("world")
     world.use_nodes = True
+    wc = tuple(float(c) for c in np.asarray(core.world_color, dtype=np.float64).reshape(3))
     bg = world.node_tree.nodes.get("Background")
     if bg is not None:
-        bg.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
-        bg.inputs["Strength"].default_value = 0.0
-    world.color = (0.0, 0.0, 0.0)
+        bg.inputs["Color"].default_value = wc + (1.0,)
+        bg.inputs["Strength"].default_value = 1.0
+    world.color = wc
+    # camera rays see the world colour; surfaces are not lit by it (parasat does not simulate world light)
+    vis = getattr(world, "cycles_visibility", None)
+    for attr in ("diffuse", "glossy", "transmission", "scatter"):
+        if vis is not None and hasattr(vis, attr):
+            setattr(vis, attr, False)
+        if hasattr(world, f"visible_{attr}"):
+            setattr(world, f"visible_{attr}", False)
     scene.world = world
+    make_lights(bpy, scene, core)
 
     materials = [make_material(bpy, mat, k) for k, mat in enumerate(core.materials)]
     for src in core.meshes:
@@ -278,6 +317,14 @@ def build_scene(bpy, core):
         for bmat in materials:
             mesh.materials.append(bmat)
         mesh.polygons.foreach_set("material_index", np.asarray(src.material_index, dtype=np.int32))
+        normals = getattr(src, "normals", None)
+        if normals is not None:  # smooth shading from the per-corner normals, as parasat interpolates them
+            mesh.polygons.foreach_set("use_smooth", np.ones(tris.shape[0], dtype=bool))
+            if hasattr(mesh, "use_auto_smooth"):  # Blender < 4.1 needs it for custom normals
+                mesh.use_auto_smooth = True
+            n = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+            n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+            mesh.normals_split_custom_set([tuple(v) for v in n])
         mesh.update()
         obj = bpy.data.objects.new(src.name, mesh)
         scene.collection.objects.link(obj)
@@ -295,6 +342,33 @@ def build_scene(bpy, core):
     cam.matrix_world = Matrix([list(r) for r in np.asarray(cc.matrix_world, dtype=np.float64)])
     scene.camera = cam
     return scene
+
+
+def make_lights(bpy, scene, core):
+    """Cycles lights for the core scene's lights: same type, power (W, or W/m^2 for a sun),
+    colour, transform and spot cone; sun angle and point/spot radius 0 (parasat's lights
+    are ideal); shadow rays disabled (parasat does not simulate shadows)."""
+    from mathutils import Matrix
+    import numpy as np
+
+    for k, src in enumerate(core.lights):
+        data = bpy.data.lights.new(f"light_{k}", type=src.type)
+        data.energy = float(src.power)
+        data.color = tuple(float(c) for c in src.color)
+        if src.type == "SUN":
+            data.angle = 0.0
+        else:
+            data.shadow_soft_size = 0.0
+        if src.type == "SPOT":
+            data.spot_size = float(src.spot_size)
+            data.spot_blend = float(src.spot_blend)
+        if hasattr(data, "use_shadow"):
+            data.use_shadow = False
+        if hasattr(data, "cycles") and hasattr(data.cycles, "cast_shadow"):
+            data.cycles.cast_shadow = False
+        obj = bpy.data.objects.new(f"light_{k}", data)
+        scene.collection.objects.link(obj)
+        obj.matrix_world = Matrix([list(r) for r in np.asarray(src.matrix_world, dtype=np.float64)])
 
 
 def setup_cycles(scene, seed, threads):

@@ -290,8 +290,7 @@ def _bench_command(args, argv) -> int:
             raise _Usage(f"--scenes: unknown bench scene(s) {', '.join(unknown)}; expected some of "
                          f"{', '.join(s.name for s in config.scenes)} (built-in scenes: {', '.join(NAMES)})")
         config.scenes = [s for s in config.scenes if s.name in args.scenes]
-        if config.cycles_scene not in args.scenes:
-            config.cycles_scene = None
+        config.cycles_scenes = tuple(n for n in config.cycles_scenes if n in args.scenes)
     if args.repeats is not None:
         if not 1 <= args.repeats <= 1000:
             raise _Usage(f"--repeats must be between 1 and 1000, got {args.repeats}")

@@ -99,6 +99,83 @@ def test_scaling_footprints_have_the_requested_size():
     assert np.all((uv >= 0) & (uv < 1))
 
 
+def test_extrapolate_cost_and_equal_error_levels():
+    from parasat.bench.run import equal_error_level
+
+    # error 1/sqrt(cost): from (1, 1.0), (4, 0.5) the curve reaches 0.25 at cost 16
+    r = metrics.extrapolate_cost([1.0, 0.5], [1.0, 4.0], 0.25)
+    assert r["status"] == "extrapolated" and r["cost"] == pytest.approx(16.0)
+    assert metrics.extrapolate_cost([1.0, 0.5], [1.0, 4.0], 0.7)["status"] == "interpolated"
+    assert metrics.extrapolate_cost([0.5, 0.5], [1.0, 4.0], 0.1) == {"cost": None, "status": "not-reached"}
+    rows = [{"label": "slow", "seconds": 2.0, "vs_screen": {"rmse": 1e-4}},
+            {"label": "fast", "seconds": 0.5, "vs_screen": {"rmse": 9e-4}},
+            {"label": "rough", "seconds": 0.1, "vs_screen": {"rmse": 5e-3}}]
+    lv = equal_error_level(1e-3, rows, [4e-3, 2e-3], [1.0, 4.0], truth_residual=1e-4)
+    assert lv["parasat_label"] == "fast" and lv["cycles_status"] == "extrapolated"
+    assert lv["cycles_seconds"] == pytest.approx(16.0) and lv["speedup"] == pytest.approx(32.0) and lv["resolved"]
+    lv = equal_error_level(5e-5, rows, [1e-2, 2e-3], [1.0, 4.0], truth_residual=1e-4)
+    assert lv["parasat_label"] is None and lv["speedup"] is None and not lv["resolved"]
+
+
+# ----------------------------------------------------------------------------- screen-space truth
+def test_window_camera_reproduces_the_pixel_grid():
+    import dataclasses
+
+    from parasat.bench.truth import window_camera
+    from parasat.camera import camera_to_pixel_affine, project_points
+
+    for cam_kw in ({}, {"sensor_fit": "VERTICAL", "shift_x": 0.1, "pixel_aspect_x": 1.5},
+                   {"type": "ORTHO", "ortho_scale": 7.0, "shift_y": -0.2}):
+        scene = builtin("wood-cylinder", (30, 40))
+        cam = dataclasses.replace(scene.camera, **cam_kw)
+        win = window_camera(cam, 5, 7, 20, 31, 4)
+        assert (win.resolution_x, win.resolution_y) == (60, 96)
+        pts = scene.meshes[0].positions[:50]
+        a, b = project_points(cam, pts), project_points(win, pts)
+        np.testing.assert_allclose(b[:, :2], 4 * (a[:, :2] - [5, 7]), atol=1e-9)
+        assert np.allclose(camera_to_pixel_affine(window_camera(cam, 0, 0, 30, 40, 1)), camera_to_pixel_affine(cam))
+    with pytest.raises(ValueError, match="not inside"):
+        window_camera(cam, 0, 0, 31, 40, 2)
+
+
+def test_screen_truth_levels_and_residual():
+    from parasat.bench.run import bench_scene
+    from parasat.bench.truth import coverage_boundary, screen_truth
+
+    scene = bench_scene("checker-plane", (24, 24))
+    one = render(scene, "exact", magnification="filter").image.astype(np.float64)
+    st = screen_truth(scene, base=2, refine=4, edge_refine=8, threshold=1e-3, block=8, edge_block=4, one_sample=one)
+    assert set(st.info["pixels_by_factor"]) <= {"2", "4", "8"} and st.info["pixels_by_factor"].get("8", 0) > 0
+    assert np.array_equal(np.unique(st.factor), sorted(int(k) for k in st.info["pixels_by_factor"]))
+    # the silhouette (sky against plane) is refined to 8 x 8; its coverage is fractional there
+    boundary = coverage_boundary(st.image[..., 3])
+    assert boundary.any() and np.all(st.factor[boundary] == 8)
+    # where refined, next_level is the level below; elsewhere the 1-sample render
+    base_only = st.factor == 2
+    np.testing.assert_array_equal(st.next_level[base_only], one[base_only])
+    # refined values are a 8 x 8 box average of exact sub-pixel renders: coverage in multiples of 1/64
+    a = st.image[st.factor == 8][:, 3]
+    np.testing.assert_allclose(a * 64, np.round(a * 64), atol=1e-9)
+    # a full-frame orthographic view of a plane is affine: every level equals the 1-sample exact render
+    from parasat.scene import Camera, ImageTexture, Material, Mesh, Scene
+    from parasat.texture import Texture
+
+    corners = np.array([[-3, -3, 0], [3, -3, 0], [3, 3, 0], [-3, 3, 0]], dtype=float)
+    tris = np.array([[0, 1, 2], [0, 2, 3]])
+    plane = Mesh("plane", corners, tris, ((corners[:, :2] + 3) / 6 * 5)[tris])
+    m = np.eye(4)
+    m[2, 3] = 5.0  # camera 5 above the plane, looking down -Z
+    cam = Camera(matrix_world=m, type="ORTHO", ortho_scale=4.0, resolution_x=16, resolution_y=16)
+    tex = Texture(np.indices((8, 8)).sum(0) % 2 * 1.0, wrap="repeat", name="checker")
+    ortho = Scene(camera=cam, meshes=[plane], materials=[Material(image=ImageTexture(tex))])
+    ortho.film_transparent = True
+    st = screen_truth(ortho, base=2, refine=4, edge_refine=4)
+    ref = render(ortho, "exact", magnification="filter").image
+    assert np.abs(st.image - ref).max() < 1e-6 and st.info["pixels_by_factor"] == {"2": 256}
+    with pytest.raises(ValueError, match="even base"):
+        screen_truth(ortho, base=3)
+
+
 # ----------------------------------------------------------------------------- footprints
 def test_pixel_footprints_match_render_coverage():
     scene = builtin("checker-plane", (40, 30))
@@ -156,7 +233,7 @@ def quick_run(tmp_path_factory):
 
 def test_quick_run_schema_and_finite_figures(quick_run):
     out, res = quick_run
-    assert res["schema"] == "parasat-bench/1"
+    assert res["schema"] == "parasat-bench/2"
     for key in ("machine", "config", "scenes", "cycles", "oiio", "scaling", "started", "finished", "seconds"):
         assert key in res
     assert res["config"]["quick"] is True
@@ -166,11 +243,14 @@ def test_quick_run_schema_and_finite_figures(quick_run):
         assert {"point", "bilinear", "mipmap", "ewa", "sat", "msat", "exact"} <= methods
         if HAVE_OIIO:
             assert "oiio" in methods
-        assert sc["pixels_covered"] > 0 and _finite_number(sc["truth"]["linearisation"]["rmse"])
+        assert sc["pixels_covered"] > 0 and sc["pixels_seen"] >= sc["pixels_covered"]
+        st = sc["truth"]["screen"]
+        assert _finite_number(st["residual"]["rmse"]) and st["seconds"] > 0
+        assert sum(st["pixels_by_factor"].values()) == sc["pixels"]
         for r in sc["runs"]:
             assert len(r["times"]) >= 1 and all(_finite_number(t) and t > 0 for t in r["times"])
             assert _finite_number(r["seconds"]) and _finite_number(r["ms_per_mpx"])
-            for truth in ("vs_quad", "vs_parallelogram"):
+            for truth in ("vs_screen", "vs_parallelogram"):
                 for k in ("rmse", "max_error", "mean_error"):
                     assert _finite_number(r[truth][k]), (sc["name"], r["label"], truth, k)
             if r["kind"] == "parasat":
@@ -178,7 +258,8 @@ def test_quick_run_schema_and_finite_figures(quick_run):
         exact = next(r for r in sc["runs"] if r["label"] == "exact")
         assert exact["vs_parallelogram"]["rmse"] < 1e-6  # exact *is* the parallelogram truth
         point = next(r for r in sc["runs"] if r["label"] == "point")
-        assert point["vs_quad"]["rmse"] > exact["vs_quad"]["rmse"]
+        assert point["vs_screen"]["rmse"] > exact["vs_screen"]["rmse"]
+        assert _finite_number(exact["vs_screen"]["interior_rmse"])
         assert sc["pareto"] and "exact" in {r["label"] for r in sc["runs"]}
         gather = {g["label"]: g for g in sc["gather"]}
         assert {"sat", "msat (16,8,0.5) default"} <= set(gather)
@@ -194,12 +275,16 @@ def test_quick_run_cycles_and_scaling_sections(quick_run):
     cy = res["cycles"]
     if HAVE_BPY:
         assert cy["available"], cy.get("reason")
-        assert [r["samples"] for r in cy["series"]] == [1, 16]
-        for r in cy["series"]:
-            assert all(_finite_number(t) and t > 0 for t in r["times"])
-            assert _finite_number(r["vs_screen"]["rmse"])
-        assert cy["series"][1]["vs_screen"]["rmse"] < cy["series"][0]["vs_screen"]["rmse"]
-        assert cy["parasat"] and all(_finite_number(r["vs_screen"]["rmse"]) for r in cy["parasat"])
+        assert [c["scene"] for c in cy["scenes"]] == ["checker-plane", "wood-cylinder", "rock-terrain"]
+        assert "shadow rays disabled" in cy["setup"]
+        for c in cy["scenes"]:
+            assert [r["samples"] for r in c["series"]] == [1, 16]
+            for r in c["series"]:
+                assert all(_finite_number(t) and t > 0 for t in r["times"])
+                assert _finite_number(r["vs_screen"]["rmse"])
+            assert c["series"][1]["vs_screen"]["rmse"] < c["series"][0]["vs_screen"]["rmse"], c["scene"]
+            assert c["parasat"] and all(_finite_number(r["vs_screen"]["rmse"]) for r in c["parasat"])
+            assert [lv["level"] for lv in c["levels"]] == [4e-3, 1e-3, 5e-4]
     else:
         assert cy["available"] is False and cy["reason"]
     sc = res["scaling"]
@@ -243,11 +328,12 @@ def test_replot_redraws_from_saved_results(quick_run, tmp_path, capsys):
 def test_crops_round_trip(tmp_path):
     from parasat.bench.report import load_crops, save_crops
 
-    crops = {"scene-a": {"truth (quad)": np.full((3, 4, 4), 0.5), "_full": {}}, "scene-b": {"x": np.zeros((2, 2, 4))}}
+    crops = {"scene-a": {"truth (screen)": np.full((3, 4, 3), 0.5), "_truth": np.zeros(3)},
+             "scene-b": {"x": np.zeros((2, 2, 3))}}
     save_crops(crops, str(tmp_path / "c.npz"))
     back = load_crops(str(tmp_path / "c.npz"))
-    assert set(back) == {"scene-a", "scene-b"} and set(back["scene-a"]) == {"truth (quad)"}
-    assert np.allclose(back["scene-a"]["truth (quad)"], 0.5)
+    assert set(back) == {"scene-a", "scene-b"} and set(back["scene-a"]) == {"truth (screen)"}
+    assert np.allclose(back["scene-a"]["truth (screen)"], 0.5)
     assert load_crops(str(tmp_path / "missing.npz")) == {}
 
 

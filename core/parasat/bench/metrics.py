@@ -144,3 +144,28 @@ def equal_error(errors: Sequence[float], costs: Sequence[float], target: float) 
             f = 0.0 if le1 == le0 else (math.log(target) - le0) / (le1 - le0)
             return {"cost": float(math.exp(lc0 + f * (lc1 - lc0))), "status": "interpolated"}
     return {"cost": None, "status": "not-reached"}
+
+
+def extrapolate_cost(errors: Sequence[float], costs: Sequence[float], target: float) -> Dict[str, Optional[float]]:
+    """Cost at which a decreasing error curve would reach *target* beyond its last point:
+    the last segment continued on log-log axes (for Monte Carlo noise the slope is about
+    -1/2 against samples or seconds).
+
+    Returns
+    -------
+    dict
+        ``cost`` and ``status``: ``"extrapolated"`` (with the cost), or ``"not-reached"``
+        (cost None) when the curve has fewer than two points or its last segment does
+        not decrease; when the curve already reaches *target* the result of
+        :func:`equal_error`.
+    """
+    reached = equal_error(errors, costs, target)
+    if reached["status"] != "not-reached":
+        return reached
+    e = np.asarray(errors, dtype=np.float64)
+    c = np.asarray(costs, dtype=np.float64)
+    if e.size < 2 or not (e[-1] < e[-2]) or e[-1] <= 0 or c[-1] <= c[-2]:
+        return {"cost": None, "status": "not-reached"}
+    slope = (math.log(e[-1]) - math.log(e[-2])) / (math.log(c[-1]) - math.log(c[-2]))
+    return {"cost": float(math.exp(math.log(c[-1]) + (math.log(target) - math.log(e[-1])) / slope)),
+            "status": "extrapolated"}

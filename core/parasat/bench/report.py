@@ -98,12 +98,12 @@ def recommend_msat(results: dict) -> List[dict]:
 
 # ---------------------------------------------------------------------------- markdown
 def _scene_table(sc: dict) -> List[str]:
-    lines = ["| method | settings | ms per Mpx | median s (runs) | peak MiB | RMSE | PSNR dB | max error | far RMSE "
-             "| filter RMSE (vs parallelogram) | Pareto |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|:---:|"]
+    lines = ["| method | settings | ms per Mpx | median s (runs) | peak MiB | RMSE seen | PSNR dB | max error "
+             "| edge RMSE | far RMSE | filter RMSE (vs parallelogram) | Pareto |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|"]
     front = set(sc.get("pareto", []))
     for r in sc["runs"]:
-        vq, vp = r["vs_quad"], r["vs_parallelogram"]
+        vq, vp = r["vs_screen"], r["vs_parallelogram"]
         opts = ", ".join(f"{k}={tuple(v) if isinstance(v, list) else v}" for k, v in r["options"].items()) or "-"
         mark = "**yes**" if r["label"] in front else ""
         if r["kind"] == "oiio":
@@ -111,7 +111,7 @@ def _scene_table(sc: dict) -> List[str]:
         peak = _f(r["peak_mib"], 1) if r.get("peak_mib") is not None else "n/a"
         lines.append(f"| {r['label']} | {opts} | {_f(r['ms_per_mpx'], 0)} | {r['seconds']:.3f} ({len(r['times'])}) "
                      f"| {peak} | {_e(vq['rmse'])} | {_psnr(vq['psnr_db'])} | {_e(vq['max_error'])} "
-                     f"| {_e(vq['far_rmse'])} | {_e(vp['rmse'])} | {mark} |")
+                     f"| {_e(vq.get('edge_rmse'))} | {_e(vq['far_rmse'])} | {_e(vp['rmse'])} | {mark} |")
     return lines
 
 
@@ -131,44 +131,74 @@ def _gather_table(rows: List[dict]) -> List[str]:
     return lines + [""]
 
 
+def _level_cells(lv: dict, cy_last_seconds: float) -> tuple:
+    """Cells (parasat, Cycles, speed-up) of one equal-error level."""
+    par = (f"{lv['parasat_label']} ({_e(lv['parasat_rmse'])}, {lv['parasat_seconds']:.3f} s)"
+           if lv["parasat_label"] else "no row reaches it")
+    status = lv["cycles_status"]
+    if status == "not-reached":
+        cyc = f"not reached (> {cy_last_seconds:.1f} s)"
+    elif status == "extrapolated":
+        cyc = f"{lv['cycles_seconds']:.1f} (extrapolated)"
+    elif status == "below-first":
+        cyc = f"{lv['cycles_seconds']:.3f} (1 sample is enough)"
+    else:
+        cyc = f"{lv['cycles_seconds']:.2f}"
+    sp = "-"
+    if lv["speedup"] is not None:
+        sp = f"**{lv['speedup']:.1f}**" if lv["speedup"] >= 1 else f"{lv['speedup']:.2f}"
+        if not lv["resolved"]:
+            sp += " (under 2x the truth's residual)"
+    return par, cyc, sp
+
+
 def _cycles_section(cy: dict) -> List[str]:
     if not cy or not cy.get("available"):
         reason = (cy or {}).get("reason", "not run")
         return ["## Against Cycles", "", f"Not measured in this run: {reason}.", ""]
-    st = cy["screen_truth"]
     lines = ["## Against Cycles", "",
-             f"Scene `{cy['scene']}` at {cy['resolution'][0]} x {cy['resolution'][1]}, Cycles {cy['blender_version']} "
-             f"(CPU, {cy['threads']} threads; box pixel filter width 1, Closest interpolation, emission, "
-             f"no denoising, no adaptive sampling). Cycles converges to the screen-space box average of each pixel, "
-             f"so both renderers are measured here against the *screen-space truth*: the exact average over the "
-             f"true preimage quad of each of {st['factor']} x {st['factor']} sub-pixels, box-downsampled "
-             f"({st['seconds']:.1f} s; its residual against the limit is estimated at "
-             f"{_e(st['residual_rmse_estimate'])} RMSE from the {st['factor'] // 2 or 1}x{st['factor'] // 2 or 1} one). "
-             f"{cy['pixels_compared']} fully covered pixels are compared. parasat runs single-threaded numpy; "
-             f"Cycles uses all {cy['threads']} threads.", "",
-             "| Cycles samples | median s (runs) | RMSE vs screen truth | far RMSE | RMSE vs quad truth |",
-             "|---:|---:|---:|---:|---:|"]
-    for r in cy["series"]:
-        lines.append(f"| {r['samples']} | {r['seconds']:.3f} ({len(r['times'])}) | {_e(r['vs_screen']['rmse'])} "
-                     f"| {_e(r['vs_screen']['far_rmse'])} | {_e(r['vs_quad']['rmse'])} |")
-    lines += ["", "Equal error: the Cycles curve (RMSE against samples and against median seconds) interpolated "
-              "on log-log axes at each parasat row's RMSE; speed-up = Cycles seconds at equal RMSE / parasat seconds "
-              "(\"not reached\": Cycles at the largest sample count is still worse; \"below 1 sample\": parasat is "
-              "worse than Cycles at 1 sample).", "",
-              "| parasat | median s | RMSE vs screen truth | Cycles samples at equal RMSE | Cycles s at equal RMSE "
-              "| speed-up |", "|---|---:|---:|---:|---:|---:|"]
-    for r in cy["parasat"]:
-        status = r["equal_error_status"]
-        if status == "not-reached":
-            n_s, t_s, sp = "not reached", "not reached", f"> {cy['series'][-1]['seconds'] / r['seconds']:.1f}"
-        elif status == "below-first":
-            n_s, t_s, sp = "below 1 sample", "-", "-"
-        else:
-            n_s = f"{r['cycles_samples_equal_error']:.0f}"
-            t_s = f"{r['cycles_seconds_equal_error']:.2f}"
-            sp = f"**{r['speedup']:.1f}**" if r["speedup"] >= 1 else f"{r['speedup']:.2f}"
-        lines.append(f"| {r['label']} | {r['seconds']:.3f} | {_e(r['vs_screen']['rmse'])} | {n_s} | {t_s} | {sp} |")
+             f"Cycles {cy['blender_version']} ({cy['device']}, {cy['threads']} threads) on "
+             f"{', '.join('`%s`' % s['scene'] for s in cy['scenes'])}: {cy.get('setup', '')}. Cycles converges to "
+             "the box-filtered image of what the camera sees, so both renderers are measured against the same "
+             "screen-space truth, on what the viewer sees (composited over the world colour) at every pixel where "
+             "a surface is seen. parasat runs single-threaded numpy; Cycles uses all its threads.", "",
+             "Equal-error speed-ups: at each RMSE level, the fastest parasat row reaching it against the Cycles "
+             "time at that RMSE (its curve of RMSE against median seconds interpolated on log-log axes; beyond "
+             "its largest sample count extrapolated along the last segment, marked). A level under twice the "
+             "truth's stated residual is marked: there the comparison measures the truth as much as the "
+             "renderers.", "",
+             "| scene | RMSE level | fastest parasat row (RMSE, s) | Cycles s at that RMSE | speed-up |",
+             "|---|---:|---|---:|---:|"]
+    for sc in cy["scenes"]:
+        last = sc["series"][-1]["seconds"]
+        for lv in sc["levels"]:
+            par, cyc, sp = _level_cells(lv, last)
+            lines.append(f"| {sc['scene']} | {lv['level']:.0e} | {par} | {cyc} | {sp} |")
     lines.append("")
+    for sc in cy["scenes"]:
+        lines += [f"### Cycles on `{sc['scene']}`", "",
+                  f"{sc['pixels_compared']} pixels compared ({sc['resolution'][0]} x {sc['resolution'][1]}).", "",
+                  "| Cycles samples | median s (runs) | ms per Mpx | RMSE seen | edge RMSE | far RMSE |",
+                  "|---:|---:|---:|---:|---:|---:|"]
+        for r in sc["series"]:
+            v = r["vs_screen"]
+            lines.append(f"| {r['samples']} | {r['seconds']:.3f} ({len(r['times'])}) | {_f(r['ms_per_mpx'], 0)} "
+                         f"| {_e(v['rmse'])} | {_e(v.get('edge_rmse'))} | {_e(v['far_rmse'])} |")
+        lines += ["", "| parasat | median s | RMSE seen | Cycles samples at equal RMSE | Cycles s at equal RMSE "
+                  "| speed-up |", "|---|---:|---:|---:|---:|---:|"]
+        for r in sc["parasat"]:
+            status = r["equal_error_status"]
+            if status == "not-reached":
+                n_s, t_s, sp = "not reached", "not reached", f"> {sc['series'][-1]['seconds'] / r['seconds']:.1f}"
+            elif status == "below-first":
+                n_s, t_s, sp = "below 1 sample", "-", "-"
+            else:
+                n_s = f"{r['cycles_samples_equal_error']:.0f}"
+                t_s = f"{r['cycles_seconds_equal_error']:.2f}"
+                sp = f"**{r['speedup']:.1f}**" if r["speedup"] >= 1 else f"{r['speedup']:.2f}"
+            lines.append(f"| {r['label']} | {r['seconds']:.3f} | {_e(r['vs_screen']['rmse'])} | {n_s} | {t_s} "
+                         f"| {sp} |")
+        lines.append("")
     return lines
 
 
@@ -214,12 +244,23 @@ def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
               "## What is measured", "",
               f"* Scenes at {cfg['resolution'][0]} x {cfg['resolution'][1]} pixels, rendered by "
               "`parasat.render.render` with `magnification=\"filter\"` (every pixel, magnified or not, gets the "
-              "method's box filter) and a transparent film; errors are over the RGB values of the covered pixels.",
-              "* Ground truth: **quad truth**, the exact average of the (piecewise-constant) texture over each "
-              "pixel's true projective preimage quad (`jacobian=\"quad\"`, `filter_quads`), and **parallelogram "
-              "truth**, the exact average over the linearised footprint (`exact`). RMSE, PSNR (peak 1.0), max error "
-              "and far RMSE are against the quad truth; the *filter RMSE* column is against the parallelogram "
-              "truth, so the linearisation's own error (quoted per scene) is separated from the filter's.",
+              "method's box filter) and a transparent film.",
+              "* **Error seen** (RMSE seen, PSNR with peak 1.0, max error, edge RMSE, far RMSE; the Pareto front "
+              "and the error-against-time plot's top row): what the viewer sees, i.e. the premultiplied render "
+              "composited over the scene's world colour, against the **screen-space truth** composited the same "
+              "way, over every pixel where a surface is seen (truth coverage > 0, grown by one pixel). The truth is "
+              "what a box pixel filter of width 1 converges to: the pixel average of what the camera sees "
+              f"(`parasat.bench.truth.screen_truth`), from {cfg.get('screen_truth_base')} x "
+              f"{cfg.get('screen_truth_base')} sub-pixels per pixel, each filtered exactly (`exact` on the "
+              f"sub-pixel's own footprint), refined to {cfg.get('screen_truth_refine')} x "
+              f"{cfg.get('screen_truth_refine')} where that level and the one below differ by more than "
+              f"{cfg.get('screen_truth_threshold'):g} and to {cfg.get('screen_truth_edge_refine')} x "
+              f"{cfg.get('screen_truth_edge_refine')} around partially covered pixels; its residual (finest "
+              "level against the level below, per scene) is stated. Edge RMSE: over the partially covered "
+              "pixels (silhouettes against the world), where one coverage sample per pixel costs most.",
+              "* **Filter RMSE** (last column, the plot's bottom row): against the **parallelogram truth**, "
+              "`exact`'s own output (the exact average over each pixel's linearised footprint), at the covered "
+              "pixel centres: the error the filter's settings control, without coverage and linearisation.",
               "* Far RMSE: over the pixels whose footprint's longer side spans at least the scene's `far_texels` "
               "(8 texels: one checker square), where point sampling aliases.",
               f"* Time: median of {cfg['repeats']} timed renders in one process (warmed up by one untimed render "
@@ -247,20 +288,32 @@ def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
     lines.append("")
     if MAIN_PLOT in plots.values():
         lines += [f"![error against time]({MAIN_PLOT})", "",
-                  "Error (RMSE against the quad truth) against time (ms per Mpx), log-log; the line joins the "
-                  "Pareto front; msat points are labelled (I,J,k).", ""]
+                  "Top row: error seen (RMSE against the screen-space truth) against time (ms per Mpx of covered "
+                  "pixels), log-log, with Cycles' curve (green, samples per pixel marked) where Cycles ran; the grey "
+                  "line joins parasat's Pareto front, the dotted line is the truth's stated residual. Bottom row: "
+                  "filter error against the parallelogram truth. msat points are labelled (I,J,k).", ""]
     elif plots.get("_skipped"):
         lines += [f"Plots skipped: {plots['_skipped']}.", ""]
     for sc in results["scenes"]:
-        lin = sc["truth"]["linearisation"]
+        st = sc["truth"]["screen"]
+        res = st["residual"]
         fpt = sc["footprint_texels"]
+        by_factor = ", ".join(f"{n} at {f} x {f}" for f, n in sorted(st["pixels_by_factor"].items(),
+                                                                     key=lambda kv: int(kv[0])))
+        exact = next((r for r in sc["runs"] if r["label"] == "exact"), None)
+        floor = (f" `exact` (one coverage sample and one footprint per pixel) is at RMSE seen "
+                 f"{_e(exact['vs_screen']['rmse'])}, edge RMSE {_e(exact['vs_screen'].get('edge_rmse'))}: the "
+                 f"floor of every one-footprint row." if exact else "")
         lines += [f"## Scene `{sc['name']}`", "",
-                  f"{sc['pixels_covered']} of {sc['pixels']} pixels covered, {sc['far_pixels']} in the far region; "
-                  f"texture {sc['texture']['name']} {sc['texture']['shape']} ({sc['texture']['wrap']}); footprint "
-                  f"longer side in texels: median {fpt['median']:.2g}, 90th percentile {fpt['p90']:.3g}, max "
-                  f"{fpt['max']:.3g}. Quad truth {sc['truth']['quad_seconds']:.2f} s, parallelogram truth "
-                  f"{sc['truth']['parallelogram_seconds']:.2f} s. Linearisation error (parallelogram against quad "
-                  f"truth): RMSE {_e(lin['rmse'])}, max {_e(lin['max_error'])}, far RMSE {_e(lin['far_rmse'])}.", ""]
+                  f"{sc['pixels_covered']} of {sc['pixels']} pixel centres covered, {sc['pixels_seen']} pixels "
+                  f"where a surface is seen ({sc['pixels_edge']} partially covered), {sc['far_pixels']} in the far "
+                  f"region; texture {sc['texture']['name']} {sc['texture']['shape']} ({sc['texture']['wrap']}); "
+                  f"footprint longer side in texels: median {fpt['median']:.2g}, 90th percentile {fpt['p90']:.3g}, "
+                  f"max {fpt['max']:.3g}. Screen-space truth {st['seconds']:.1f} s ({by_factor} sub-pixels per "
+                  f"side; {st['subpixels'] / 1e6:.1f} M exactly filtered sub-pixels); its stated residual (finest "
+                  f"level against the one below): RMSE {_e(res['rmse'])}, edge RMSE {_e(res.get('edge_rmse'))}, "
+                  f"max {_e(res['max_error'])}. Parallelogram truth {sc['truth']['parallelogram_seconds']:.2f} s."
+                  + floor, ""]
         if sc.get("oiio_error"):
             lines += [f"OpenImageIO failed on this scene (no oiio rows): {sc['oiio_error']}", ""]
         lines += _scene_table(sc)
@@ -269,7 +322,8 @@ def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
         crop = plots.get(f"crops:{sc['name']}")
         if crop:
             lines += [f"![{sc['name']} crops]({crop})", "",
-                      "Crops of the far region (sRGB), each method beside the quad truth.", ""]
+                      "Crops of the far region as the viewer sees them (over the world colour, sRGB), each method "
+                      "beside the screen-space truth (and Cycles at its largest sample count, when it ran).", ""]
     lines += _cycles_section(results.get("cycles"))
     if plots.get("cycles"):
         lines += [f"![Cycles against parasat]({plots['cycles']})", ""]
@@ -318,9 +372,11 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
     scenes = results["scenes"]
     from matplotlib.ticker import NullFormatter
 
+    cy = results.get("cycles") or {}
+    cycles_by_scene = {c["scene"]: c for c in cy.get("scenes", [])} if cy.get("available") else {}
     fig, axes = plt.subplots(2, len(scenes), figsize=(5.4 * len(scenes), 9.0), squeeze=False)
     for col, sc in enumerate(scenes):
-        for row, key in enumerate(("vs_quad", "vs_parallelogram")):
+        for row, key in enumerate(("vs_screen", "vs_parallelogram")):
             ax = axes[row, col]
             parasat_rows = [r for r in sc["runs"] if r["kind"] == "parasat" and (r[key]["rmse"] or 0) > 0]
             for r in sc["runs"]:
@@ -343,12 +399,20 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
             pts = [parasat_rows[i] for i in idx]
             ax.plot([p["ms_per_mpx"] for p in pts], [p[key]["rmse"] for p in pts], "-", color="0.4", lw=1,
                     zorder=2, label="Pareto front")
-            if key == "vs_quad":
-                lin = sc["truth"]["linearisation"]["rmse"]
-                if lin:
-                    ax.axhline(lin, color="0.6", ls=":", lw=1, label="linearisation error (exact's floor)")
-                ax.set_title(f"{sc['name']}: error seen (vs quad truth)", fontsize=9)
-                ax.set_ylabel("RMSE vs quad truth")
+            if key == "vs_screen":
+                resid = sc["truth"]["screen"]["residual"]["rmse"]
+                if resid:
+                    ax.axhline(resid, color="0.6", ls=":", lw=1, label="screen-space truth's stated residual")
+                cys = cycles_by_scene.get(sc["name"])
+                if cys:
+                    ser = [r for r in cys["series"] if r["vs_screen"]["rmse"]]
+                    ax.plot([r["ms_per_mpx"] for r in ser], [r["vs_screen"]["rmse"] for r in ser], "o-",
+                            color="tab:green", ms=4, lw=1.2, zorder=2, label="Cycles (samples per pixel)")
+                    for r in ser:
+                        ax.annotate(f"{r['samples']}", (r["ms_per_mpx"], r["vs_screen"]["rmse"]), fontsize=6,
+                                    color="tab:green", xytext=(3, 3), textcoords="offset points")
+                ax.set_title(f"{sc['name']}: error seen (vs screen-space truth)", fontsize=9)
+                ax.set_ylabel("RMSE seen (vs screen-space truth)")
             else:
                 ax.set_title(f"{sc['name']}: filter error (vs parallelogram truth; exact = 0)", fontsize=9)
                 ax.set_ylabel("RMSE vs parallelogram truth")
@@ -370,8 +434,10 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
             if os.path.isfile(os.path.join(out_dir, name)):
                 plots[f"crops:{sc['name']}"] = name
             continue
-        labels = ["truth (quad)"] + [r["label"] for r in sc["runs"] if r["label"] in crops and
-                                     (r["method"] != "msat" or r["label"].endswith("default"))]
+        labels = ["truth (screen)"] + [k for k in crops if k.startswith("cycles (")] + [
+            r["label"] for r in sc["runs"] if r["label"] in crops and
+            (r["method"] != "msat" or r["label"].endswith("default"))]
+        labels = [k for k in labels if k in crops]
         cols = min(5, len(labels))
         rows = int(math.ceil(len(labels) / cols))
         fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.4 * rows), squeeze=False)
@@ -384,28 +450,31 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
         fig.tight_layout()
         plots[f"crops:{sc['name']}"] = save(fig, f"crops_{sc['name']}.png")
 
-    cy = results.get("cycles") or {}
-    if cy.get("available"):
-        fig, ax = plt.subplots(figsize=(6.4, 4.6))
-        ser = cy["series"]
-        ax.plot([r["seconds"] for r in ser], [r["vs_screen"]["rmse"] for r in ser], "o-", color="tab:green",
-                label="Cycles")
-        for r in ser:
-            ax.annotate(f"{r['samples']} spp", (r["seconds"], r["vs_screen"]["rmse"]), fontsize=7,
-                        xytext=(3, 3), textcoords="offset points")
-        for r in cy["parasat"]:
-            if r["vs_screen"]["rmse"]:
-                ax.scatter([r["seconds"]], [r["vs_screen"]["rmse"]], color="tab:red", s=16)
-                if r["label"].split()[0] in ("point", "sat", "exact", "mipmap", "ewa") or "default" in r["label"]:
-                    ax.annotate(r["label"], (r["seconds"], r["vs_screen"]["rmse"]), fontsize=6,
-                                xytext=(3, -7), textcoords="offset points")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("seconds (median)")
-        ax.set_ylabel("RMSE vs screen-space truth")
-        ax.set_title(f"{cy['scene']}: Cycles samples against parasat")
-        ax.grid(True, which="both", alpha=0.25)
-        ax.legend(fontsize=8)
+    if cycles_by_scene:
+        panels = list(cycles_by_scene.values())
+        fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.6), squeeze=False)
+        for ax, cys in zip(axes[0], panels):
+            ser = [r for r in cys["series"] if r["vs_screen"]["rmse"]]
+            ax.plot([r["seconds"] for r in ser], [r["vs_screen"]["rmse"] for r in ser], "o-", color="tab:green",
+                    label="Cycles")
+            for r in ser:
+                ax.annotate(f"{r['samples']} spp", (r["seconds"], r["vs_screen"]["rmse"]), fontsize=7,
+                            xytext=(3, 3), textcoords="offset points")
+            for r in cys["parasat"]:
+                if r["vs_screen"]["rmse"]:
+                    ax.scatter([r["seconds"]], [r["vs_screen"]["rmse"]], color="tab:red", s=16)
+                    if r["label"].split()[0] in ("point", "sat", "exact", "mipmap", "ewa") or "default" in r["label"]:
+                        ax.annotate(r["label"], (r["seconds"], r["vs_screen"]["rmse"]), fontsize=6,
+                                    xytext=(3, -7), textcoords="offset points")
+            for lv in cys.get("levels", []):
+                ax.axhline(lv["level"], color="0.75", lw=0.8, ls="--")
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel("seconds (median)")
+            ax.set_ylabel("RMSE seen (vs screen-space truth)")
+            ax.set_title(f"{cys['scene']}: Cycles samples against parasat", fontsize=9)
+            ax.grid(True, which="both", alpha=0.25)
+            ax.legend(fontsize=8)
         fig.tight_layout()
         plots["cycles"] = save(fig, "cycles_vs_parasat.png")
 

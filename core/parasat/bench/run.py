@@ -3,17 +3,24 @@ measurement into one JSON-ready dict, then hand it to :mod:`parasat.bench.report
 
 Sections of the results (``results.json``, schema :data:`SCHEMA`):
 
-* ``scenes``: per scene, the two ground truths (the exact average over each pixel's true
-  projective preimage quad, ``filter_quads``; and over the linearised parallelogram,
-  ``exact``), their difference (the linearisation's error), and one row per method and
-  setting: the timed runs (seconds), median, ms per megapixel (covered pixels),
-  peak memory, and error figures against both truths (:func:`parasat.bench.metrics.image_errors`).
+* ``scenes``: per scene, the two ground truths and one row per method and setting.
+  The **screen-space truth** (:func:`parasat.bench.truth.screen_truth`) is what a box
+  pixel filter of width 1 converges to: the pixel average of what the camera sees,
+  converged by supersampling with exact per-sub-pixel filtering, with its residual
+  stated (``truth.screen.residual``: finest level against the level below). The
+  **parallelogram truth** is ``exact``'s own output (the exact average over each pixel's
+  linearised footprint), against which the *filter's* own error is measured. Each row:
+  the timed runs (seconds), median, ms per megapixel (covered pixels), peak memory,
+  ``vs_screen`` (what the viewer sees: the premultiplied render composited over the
+  scene's world colour, against the truth composited the same way, over the pixels
+  where a surface is seen, with ``edge_rmse`` on the partially covered pixels) and
+  ``vs_parallelogram`` (RGB at the covered pixel centres).
   OpenImageIO rows filter the same footprints with OIIO's TextureSystem.
   ``gather``: filter-only time of the SAT-family rows against the bare gather of the
   same table entries (:func:`parasat.bench.gather.gather_rows`).
-* ``cycles``: the Cycles series (samples, timed runs, errors) against the screen-space
-  truth (the exact quad average at S x S sub-pixels, box-downsampled: what a box pixel
-  filter converges to) and the equal-error comparison with every parasat row.
+* ``cycles``: per Cycles scene, the Cycles series (samples, timed runs, errors against
+  the same screen-space truth), the equal-error comparison with every parasat row and
+  the speed-ups at :data:`EQUAL_ERROR_LEVELS`; ``setup`` says how Cycles was set up.
 * ``scaling``: the four sweeps of :mod:`parasat.bench.scaling` with fitted exponents.
 * ``machine``, ``config``, ``command``, ``started``/``finished`` (UTC), ``seconds``.
 """
@@ -34,11 +41,12 @@ from ..scene import Scene
 from ..scenes import builtin
 from ..texture import Texture
 from .footprints import footprint_extent_texels, pixel_footprints
-from .metrics import equal_error, image_errors, pareto_front
+from .metrics import equal_error, extrapolate_cost, image_errors, pareto_front
 from .suite import BenchConfig, Setting
 from .timing import machine_info, peak_memory, time_runs
+from .truth import edge_mask, over_world, screen_truth, seen_mask
 
-SCHEMA = "parasat-bench/1"
+SCHEMA = "parasat-bench/2"
 
 #: The exact filter, always the last parasat row.
 EXACT = Setting("exact", "exact")
@@ -146,10 +154,22 @@ def _finite(d: dict) -> dict:
     return out
 
 
+def _seen_errors(img, truth_rgb, world, seen, far, edges) -> dict:
+    """Errors of what the viewer sees (*img* premultiplied RGBA composited over *world*)
+    against the screen-space truth *truth_rgb*, over *seen*; plus ``edge_rmse`` over the
+    partially covered pixels and ``interior_rmse`` over the rest."""
+    rgb = over_world(img, world)
+    out = image_errors(rgb, truth_rgb, seen, far)
+    for key, region in (("edge", seen & edges), ("interior", seen & ~edges)):
+        out[f"{key}_pixels"] = int(region.sum())
+        out[f"{key}_rmse"] = image_errors(rgb, truth_rgb, region)["rmse"] if region.any() else float("nan")
+    return _finite(out)
+
+
 def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_modes=()) -> tuple:
     """Measure every setting on one scene; returns ``(scene_results, images)`` where
-    *images* maps labels to crops (for the plots) and keeps the full images needed by the
-    Cycles section under ``"_full"``."""
+    *images* maps labels to crops (for the plots) and keeps what the Cycles section needs
+    (the screen-space truth and the masks) under keys starting with ``_``."""
     scene = bench_scene(bs.name, config.resolution)
     fp = pixel_footprints(scene)
     mask = fp.mask()
@@ -159,28 +179,36 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     far = fp.scatter(extent >= bs.far_texels, False).astype(bool)
     covered = int(mask.sum())
     render_image(fresh_scene(scene), Setting("point", "point"))  # warm-up of the process for this scene
-    t0 = time.perf_counter()
-    truth_quad = render_image(fresh_scene(scene), EXACT, jacobian="quad")
-    quad_seconds = time.perf_counter() - t0
     # the parallelogram truth is exact's own output: exact is timed first and its first run is the truth
     exact_timing = time_runs(lambda sc: render_image(sc, EXACT), setup=lambda: fresh_scene(scene),
                              repeats=config.repeats, warmup=0)
     truth_par = exact_timing["result"]
     par_seconds = exact_timing["times"][0]
-    progress.step(f"{bs.name}: ground truths")
-    mask = mask & (truth_quad[..., 3] > 0)
+    progress.step(f"{bs.name}: parallelogram truth")
+    truth = screen_truth(fresh_scene(scene), base=config.screen_truth_base, refine=config.screen_truth_refine,
+                         edge_refine=config.screen_truth_edge_refine, threshold=config.screen_truth_threshold,
+                         one_sample=truth_par)
+    progress.step(f"{bs.name}: screen-space truth")
+    world = scene.world_color
+    truth_rgb = over_world(truth.image, world)
+    seen = seen_mask(truth.image[..., 3])
+    edges = edge_mask(truth.image[..., 3])
+    residual = _seen_errors(truth.image, over_world(truth.next_level, world), world, seen, far, edges)
     tex = next(m.image.texture for m in scene.materials if m.image is not None)
     result = {
         "name": bs.name, "resolution": list(config.resolution), "pixels": int(config.resolution[0] * config.resolution[1]),
-        "pixels_covered": covered, "far_texels": bs.far_texels, "far_pixels": int((mask & far).sum()),
+        "pixels_covered": covered, "pixels_seen": int(seen.sum()), "pixels_edge": int((seen & edges).sum()),
+        "far_texels": bs.far_texels, "far_pixels": int((mask & far).sum()),
+        "world_color": [float(c) for c in world],
         "texture": {"name": tex.name, "shape": list(tex.shape), "wrap": tex.wrap},
         "footprint_texels": {q: float(np.percentile(extent, p)) for q, p in
                              (("p10", 10), ("median", 50), ("p90", 90), ("p99", 99), ("max", 100))},
-        "truth": {"quad_seconds": quad_seconds, "parallelogram_seconds": par_seconds,
-                  "linearisation": _finite(image_errors(_rgb(truth_par), _rgb(truth_quad), mask, far))},
+        "truth": {"parallelogram_seconds": par_seconds,
+                  "screen": dict(truth.info, seconds=truth.seconds, residual=residual)},
         "runs": [],
     }
-    images = {"truth (quad)": _crop(truth_quad, bs.crop), "_full": {}}
+    images = {"truth (screen)": _crop(truth_rgb, bs.crop), "_truth": truth_rgb, "_seen": seen, "_far": far,
+              "_edges": edges}
     megapixels = covered / 1e6
     for setting in list(config.settings) + [EXACT]:
         if setting is EXACT:
@@ -192,18 +220,17 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
         peak = peak_memory(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene))
         row = dict(setting.to_dict(), kind="parasat", times=timing["times"], seconds=timing["median"],
                    ms_per_mpx=timing["median"] * 1e3 / megapixels, peak_mib=peak,
-                   vs_quad=_finite(image_errors(_rgb(img), _rgb(truth_quad), mask, far)),
+                   vs_screen=_seen_errors(img, truth_rgb, world, seen, far, edges),
                    vs_parallelogram=_finite(image_errors(_rgb(img), _rgb(truth_par), mask, far)))
         result["runs"].append(row)
-        images[setting.label] = _crop(img, bs.crop)
-        images["_full"][setting.label] = img
+        images[setting.label] = _crop(over_world(img, world), bs.crop)
         progress.step(f"{bs.name}: {setting.label}")
     if oiio_modes:
         from .oiio import OIIOError
 
         try:
-            result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truth_quad, truth_par, mask, far, megapixels,
-                                             bs, images, workdir, progress))
+            result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truth_rgb, truth_par, mask, far, seen, edges,
+                                             megapixels, bs, images, workdir, progress))
         except OIIOError as exc:  # recorded in the results and the report; the parasat rows stand
             result["oiio_error"] = str(exc)
     from .gather import gather_rows
@@ -213,22 +240,20 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
                                    repeats=config.repeats)
     progress.step(f"{bs.name}: gather bound")
     parasat_rows = [r for r in result["runs"] if r["kind"] == "parasat"]
-    front = pareto_front([r["ms_per_mpx"] for r in parasat_rows], [r["vs_quad"]["rmse"] for r in parasat_rows])
+    front = pareto_front([r["ms_per_mpx"] for r in parasat_rows], [r["vs_screen"]["rmse"] for r in parasat_rows])
     result["pareto"] = [parasat_rows[i]["label"] for i in front]
-    images["_truth_quad"] = truth_quad
-    images["_mask"] = mask
-    images["_far"] = far
     return result, images
 
 
-def _oiio_rows(scene, fp, modes, truth_quad, truth_par, mask, far, megapixels, bs, images, workdir, progress):
+def _oiio_rows(scene, fp, modes, truth_rgb, truth_par, mask, far, seen, edges, megapixels, bs, images, workdir,
+               progress):
     """OpenImageIO TextureSystem on the renderer's own footprints, shaded like the render."""
     from .oiio import oiio_filter_footprints
 
     shade = render_image(white_scene(scene), Setting("point", "point"))[..., :3]
     rows = []
     for mode in modes:
-        img = np.zeros(truth_quad.shape)
+        img = np.zeros(truth_par.shape)
         info_all = []
         t_total = 0.0
         for m, mat in enumerate(scene.materials):
@@ -247,26 +272,39 @@ def _oiio_rows(scene, fp, modes, truth_quad, truth_par, mask, far, megapixels, b
         rows.append({"label": label, "method": "oiio", "options": {"mode": mode}, "kind": "oiio",
                      "times": [t_total], "seconds": t_total, "ms_per_mpx": t_total * 1e3 / megapixels,
                      "peak_mib": None, "info": info_all,
-                     "vs_quad": _finite(image_errors(_rgb(img), _rgb(truth_quad), mask, far)),
+                     "vs_screen": _seen_errors(img, truth_rgb, scene.world_color, seen, far, edges),
                      "vs_parallelogram": _finite(image_errors(_rgb(img), _rgb(truth_par), mask, far))})
-        images[label] = _crop(img, bs.crop)
+        images[label] = _crop(over_world(img, scene.world_color), bs.crop)
         progress.step(f"{bs.name}: {label}")
     return rows
 
 
 # ---------------------------------------------------------------------------- Cycles
-def run_cycles(config: BenchConfig, scene_result: dict, scene_images: dict, progress: Progress, *,
+#: How Cycles is set up (blender_scripts/bench_cycles.py), quoted in the report.
+CYCLES_SETUP = ("CPU, box pixel filter of width 1, no denoising, no adaptive sampling, fixed seed; image textures "
+                "with Closest interpolation (parasat renders the bench with magnification=\"filter\": the box "
+                "average of the piecewise-constant texture); EMISSION materials as an Emission shader; DIFFUSE "
+                "materials as a Diffuse BSDF (Lambert) lit by the scene's lights (sun angle 0, point and spot "
+                "radius 0, the same power, colour and spot cone) with shadow rays disabled on every light and "
+                "all bounces 0, because parasat simulates neither shadows nor indirect light; the world colour is "
+                "seen by camera rays only (its diffuse, glossy, transmission and volume ray visibility off: parasat "
+                "does not light surfaces from the world); transparent film, composited over the world colour for "
+                "the comparison, as parasat's images are")
+#: RMSE levels (against the screen-space truth) of the equal-error speed-up table.
+EQUAL_ERROR_LEVELS = (4e-3, 1e-3, 5e-4)
+
+
+def run_cycles(config: BenchConfig, bs, scene_result: dict, scene_images: dict, progress: Progress, *,
                script: str, python: str, workdir: str) -> dict:
-    """The Cycles series on ``config.cycles_scene`` and the equal-error comparison."""
+    """The Cycles series on scene *bs* against its screen-space truth, and the equal-error comparison."""
     from .cycles import render_cycles_series
 
-    bs = next(s for s in config.scenes if s.name == config.cycles_scene)
     scene = bench_scene(bs.name, config.resolution)
 
     state = {"last": 0}
 
     def cb(done, total):
-        progress.step(f"cycles {done}/{total}", n=max(0, done - state["last"]))
+        progress.step(f"cycles {bs.name} {done}/{total}", n=max(0, done - state["last"]))
         state["last"] = done
 
     short = [n for n in config.cycles_samples if n < config.cycles_long_samples]
@@ -284,59 +322,75 @@ def run_cycles(config: BenchConfig, scene_result: dict, scene_images: dict, prog
             series["samples"] = list(series["samples"]) + list(part["samples"])
             series["times"] = list(series["times"]) + list(part["times"])
             series["images"].update(part["images"])
-    s = config.screen_truth_factor
-    t0 = time.perf_counter()
-    screen = supersampled(fresh_scene(scene), s, EXACT, jacobian="quad")
-    screen_seconds = time.perf_counter() - t0
-    half = supersampled(fresh_scene(scene), max(1, s // 2), EXACT, jacobian="quad")
-    progress.step("screen-space truth")
-    top = series["images"][max(series["images"])]
-    mask = (screen[..., 3] > 1 - 1e-9) & (top[..., 3] > 1 - 1e-3) & scene_images["_mask"]
-    far_region = scene_images.get("_far")
-    # O(1/S^2) convergence of the sub-pixel quads: the residual of T_S is about |T_S - T_S/2| / 3
-    residual = image_errors(_rgb(screen), _rgb(half), mask)["rmse"] / 3.0 if s > 1 else float("nan")
+    truth_rgb, seen = scene_images["_truth"], scene_images["_seen"]
+    far, edges = scene_images["_far"], scene_images["_edges"]
+    world = scene.world_color
+    megapixels = scene_result["pixels_covered"] / 1e6
     rows = []
     for i, n in enumerate(series["samples"]):
         times = [float(t) for t in series["times"][i]]
         img = series["images"][n]
         rows.append({"samples": int(n), "times": times, "seconds": float(np.median(times)),
-                     "vs_screen": _finite(image_errors(_rgb(img), _rgb(screen), mask, far_region)),
-                     "vs_quad": _finite(image_errors(_rgb(img), _rgb(scene_images["_truth_quad"]), mask, far_region))})
+                     "ms_per_mpx": float(np.median(times)) * 1e3 / megapixels,
+                     "vs_screen": _seen_errors(img, truth_rgb, world, seen, far, edges)})
+    top = series["images"][max(series["images"])]
+    scene_images["cycles (%d spp)" % max(series["images"])] = _crop(over_world(top, world), bs.crop)
     cyc_err = [r["vs_screen"]["rmse"] for r in rows]
     cyc_samples = [r["samples"] for r in rows]
     cyc_seconds = [r["seconds"] for r in rows]
-    parasat = []
-    for run in scene_result["runs"]:
-        if run["kind"] != "parasat":
-            continue
-        img = scene_images["_full"][run["label"]]
-        parasat.append(_equal_error_row(run["label"], run["seconds"], run["times"], img, screen, mask,
-                                        cyc_err, cyc_samples, cyc_seconds, far_region))
+    parasat = [_equal_error_row(run["label"], run["seconds"], run["times"], run["vs_screen"], cyc_err, cyc_samples,
+                                cyc_seconds) for run in scene_result["runs"] if run["kind"] == "parasat"]
     # supersampled msat: what a user gets by raising the resolution
     for factor in (2,):
         setting = next((st for st in config.settings if st.label.endswith("default")), None)
         if setting is None:
             continue
         t = time_runs(lambda sc: supersampled(sc, factor, setting), setup=lambda: fresh_scene(scene),
-                      repeats=config.repeats)
+                      repeats=min(3, config.repeats))
+        err = _seen_errors(t["result"], truth_rgb, world, seen, far, edges)
         parasat.append(_equal_error_row(f"{setting.label}, {factor}x{factor} supersampled", t["median"], t["times"],
-                                        t["result"], screen, mask, cyc_err, cyc_samples, cyc_seconds, far_region))
-        progress.step(f"supersampled {factor}x{factor}")
-    return {"available": True, "scene": bs.name, "resolution": list(config.resolution),
+                                        err, cyc_err, cyc_samples, cyc_seconds))
+        progress.step(f"{bs.name}: supersampled {factor}x{factor}")
+    residual = scene_result["truth"]["screen"]["residual"]["rmse"]
+    levels = [equal_error_level(level, parasat, cyc_err, cyc_seconds, residual) for level in EQUAL_ERROR_LEVELS]
+    return {"scene": bs.name, "resolution": list(config.resolution),
             "blender_version": series.get("blender_version"), "threads": series.get("threads"),
             "device": series.get("device"), "command": series.get("command"),
-            "screen_truth": {"factor": s, "seconds": screen_seconds, "residual_rmse_estimate": residual},
-            "pixels_compared": int(mask.sum()), "series": rows, "parasat": parasat}
+            "pixels_compared": int(seen.sum()), "series": rows, "parasat": parasat, "levels": levels}
 
 
-def _equal_error_row(label, seconds, times, img, screen, mask, cyc_err, cyc_samples, cyc_seconds, far):
-    err = image_errors(_rgb(img), _rgb(screen), mask, far)
+def _equal_error_row(label, seconds, times, err, cyc_err, cyc_samples, cyc_seconds):
     by_samples = equal_error(cyc_err, cyc_samples, err["rmse"])
     by_seconds = equal_error(cyc_err, cyc_seconds, err["rmse"])
     speedup = by_seconds["cost"] / seconds if by_seconds["cost"] is not None else None
-    return {"label": label, "seconds": seconds, "times": [float(t) for t in times], "vs_screen": _finite(err),
+    return {"label": label, "seconds": seconds, "times": [float(t) for t in times], "vs_screen": err,
             "cycles_samples_equal_error": by_samples["cost"], "cycles_seconds_equal_error": by_seconds["cost"],
             "equal_error_status": by_seconds["status"], "speedup": speedup}
+
+
+def equal_error_level(level: float, parasat_rows, cyc_err, cyc_seconds, truth_residual: float) -> dict:
+    """The speed-up at one error *level*: the fastest parasat row whose RMSE against the
+    screen-space truth is at most *level*, against the Cycles time at *level*
+    (:func:`parasat.bench.metrics.equal_error`, log-log; beyond the last sample count
+    extrapolated along the last segment, :func:`parasat.bench.metrics.extrapolate_cost`).
+
+    Returns a dict: ``level``, ``parasat_label`` / ``parasat_seconds`` (None when no row
+    reaches it), ``cycles_seconds``, ``cycles_status`` ("interpolated", "below-first",
+    "extrapolated", "not-reached"), ``speedup`` (None unless both exist) and
+    ``resolved`` (False when the level is under twice the truth's residual RMSE: the
+    comparison there measures the truth, not the renderers).
+    """
+    ok = [r for r in parasat_rows if r["vs_screen"]["rmse"] is not None and r["vs_screen"]["rmse"] <= level]
+    best = min(ok, key=lambda r: r["seconds"]) if ok else None
+    cyc = equal_error(cyc_err, cyc_seconds, level)
+    if cyc["status"] == "not-reached":
+        cyc = extrapolate_cost(cyc_err, cyc_seconds, level)
+    speedup = cyc["cost"] / best["seconds"] if best is not None and cyc["cost"] is not None else None
+    return {"level": level, "parasat_label": best["label"] if best else None,
+            "parasat_seconds": best["seconds"] if best else None,
+            "parasat_rmse": best["vs_screen"]["rmse"] if best else None,
+            "cycles_seconds": cyc["cost"], "cycles_status": cyc["status"], "speedup": speedup,
+            "resolved": bool(truth_residual is not None and level >= 2.0 * truth_residual)}
 
 
 # ---------------------------------------------------------------------------- all
@@ -348,13 +402,18 @@ def cycles_renders(config: BenchConfig) -> int:
             + len(long_) * config.cycles_long_repeats + (1 if long_ else 0))
 
 
+def cycles_benched(config: BenchConfig) -> list:
+    """The bench scenes of this run that Cycles renders (``config.cycles_scenes``, in scene order)."""
+    return [bs for bs in config.scenes if bs.name in tuple(config.cycles_scenes or ())]
+
+
 def count_steps(config: BenchConfig, oiio_modes, cycles: bool, scaling: bool) -> int:
     """Progress steps of a run (for the bar's total)."""
     from .scaling import FOOTPRINT_SWEEP_METHODS
 
-    n = len(config.scenes) * (1 + len(config.settings) + 1 + len(oiio_modes) + 1)
+    n = len(config.scenes) * (2 + len(config.settings) + 1 + len(oiio_modes) + 1)
     if cycles:
-        n += cycles_renders(config) + 1 + 1
+        n += len(cycles_benched(config)) * (cycles_renders(config) + 1)
     if scaling:
         n += 2 * len(config.pixel_sizes) + len(config.texture_sizes) + len(config.sub_values)
         n += len(FOOTPRINT_SWEEP_METHODS) * len(config.footprint_sizes)
@@ -387,8 +446,10 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     started = time.time()
     python = cycles_python or sys.executable
     cycles_reason = None
-    if not use_cycles or config.cycles_scene is None:
+    if not use_cycles:
         cycles_reason = "switched off (--no-cycles)"
+    elif not cycles_benched(config):
+        cycles_reason = "no Cycles scene among the scenes of this run"
     elif not cycles_script or not os.path.isfile(cycles_script):
         cycles_reason = f"Cycles runner script not found ({cycles_script!r}); pass --cycles-script"
     else:
@@ -419,10 +480,16 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
             results["oiio"] = {"available": bool(oiio_version), "version": oiio_version, "reason": oiio_reason,
                                "modes": list(oiio_modes)}
             if cycles_reason is None:
-                sr = next(r for r in results["scenes"] if r["name"] == config.cycles_scene)
                 try:
-                    results["cycles"] = run_cycles(config, sr, images[config.cycles_scene], bar,
-                                                   script=cycles_script, python=python, workdir=workdir)
+                    per_scene = []
+                    for bs in cycles_benched(config):
+                        sr = next(r for r in results["scenes"] if r["name"] == bs.name)
+                        per_scene.append(run_cycles(config, bs, sr, images[bs.name], bar, script=cycles_script,
+                                                    python=python, workdir=workdir))
+                    first = per_scene[0]
+                    results["cycles"] = {"available": True, "blender_version": first["blender_version"],
+                                         "threads": first["threads"], "device": first["device"],
+                                         "setup": CYCLES_SETUP, "scenes": per_scene}
                 except CyclesError as exc:  # the rest of the bench stands on its own: record why, go on
                     log(f"parasat bench: Cycles failed, section skipped: {exc}")
                     results["cycles"] = {"available": False, "reason": f"the Cycles run failed: {exc}"}
@@ -435,10 +502,8 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     finally:
         bar.close()
     for imgs in images.values():  # full images were only needed for the Cycles section
-        imgs.pop("_full", None)
-        imgs.pop("_truth_quad", None)
-        imgs.pop("_mask", None)
-        imgs.pop("_far", None)
+        for key in [k for k in imgs if k.startswith("_")]:
+            imgs.pop(key)
     results["finished"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     results["seconds"] = time.time() - started
     return results, images
@@ -450,7 +515,6 @@ def warm_up(config: BenchConfig) -> None:
     tiny = bench_scene("checker-plane", (16, 16))
     for setting in list(config.settings) + [EXACT]:
         render_image(fresh_scene(tiny), setting)
-    render_image(fresh_scene(tiny), EXACT, jacobian="quad")
 
 
 def run_scaling(config: BenchConfig, bar: Progress) -> dict:

@@ -97,13 +97,16 @@ class BenchConfig:
     resolution : (width, height) in pixels of the per-scene renders.
     settings : list of Setting (``exact`` is always added last).
     repeats : timed runs per setting (median quoted), after one warm-up.
-    cycles_scene : name of the scene rendered with Cycles (None: no Cycles).
+    cycles_scenes : names of the scenes rendered with Cycles (empty: no Cycles).
     cycles_samples : sample counts of the Cycles series.
     cycles_repeats : timed Cycles renders per sample count below ``cycles_long_samples``.
     cycles_long_samples, cycles_long_repeats : sample counts from this one on (renders of
         10 s and more at 512 x 512) get ``cycles_long_repeats`` timed renders.
-    screen_truth_factor : S; the screen-space truth is the exact quad average at S x S
-        sub-pixels per pixel, box-downsampled.
+    screen_truth_base, screen_truth_refine, screen_truth_edge_refine, screen_truth_threshold :
+        the screen-space truth's levels (:func:`parasat.bench.truth.screen_truth`): the
+        whole frame at base x base exactly filtered sub-pixels, refined to refine x refine
+        where the base level and the level below differ by more than the threshold, and
+        to edge_refine x edge_refine around partially covered pixels.
     oiio_modes : OpenImageIO TextureOpt presets (see :mod:`parasat.bench.oiio`).
     pixel_sizes : square resolutions (pixels per side) of the time-against-pixels sweep.
     texture_sizes : texture sizes (texels per side) of the SAT build/query sweep.
@@ -117,12 +120,15 @@ class BenchConfig:
     resolution: Tuple[int, int]
     settings: List[Setting]
     repeats: int
-    cycles_scene: Optional[str]
+    cycles_scenes: Tuple[str, ...]
     cycles_samples: Tuple[int, ...]
     cycles_repeats: int
     cycles_long_samples: int
     cycles_long_repeats: int
-    screen_truth_factor: int
+    screen_truth_base: int
+    screen_truth_refine: int
+    screen_truth_edge_refine: int
+    screen_truth_threshold: float
     oiio_modes: Tuple[str, ...]
     pixel_sizes: Tuple[int, ...]
     texture_sizes: Tuple[int, ...]
@@ -142,13 +148,17 @@ class BenchConfig:
 
 def full_config(resolution: Tuple[int, int] = (512, 512)) -> BenchConfig:
     """The full run (``make bench``): 3 scenes at 512 x 512, 5 base methods, 14 msat
-    two-level settings, 4 error-bounded ones and exact, 5 timed runs each; Cycles at
-    1..1024 samples (5 timed runs each, 3 from 256 samples on); all sweeps."""
+    two-level settings, 4 error-bounded ones and exact, 5 timed runs each; the screen-space
+    truth at 2 x 2 sub-pixels, 4 x 4 where that is not converged to 1e-3, 16 x 16 around
+    silhouettes; Cycles on
+    every scene at 1..1024 samples (3 timed runs each, 1 from 256 samples on); all sweeps."""
     return BenchConfig(scenes=list(SCENES), resolution=tuple(resolution),
                        settings=list(BASE_SETTINGS) + [msat_setting(*g) for g in MSAT_GRID]
                        + [bounded_setting(t) for t in BOUNDED_TOLERANCES],
-                       repeats=5, cycles_scene="checker-plane", cycles_samples=(1, 4, 16, 64, 256, 1024),
-                       cycles_repeats=5, cycles_long_samples=256, cycles_long_repeats=3, screen_truth_factor=4, oiio_modes=("default", "box"),
+                       repeats=5, cycles_scenes=tuple(s.name for s in SCENES),
+                       cycles_samples=(1, 4, 16, 64, 256, 1024), cycles_repeats=3, cycles_long_samples=256,
+                       cycles_long_repeats=1, screen_truth_base=2, screen_truth_refine=4,
+                       screen_truth_edge_refine=16, screen_truth_threshold=1e-3, oiio_modes=("default", "box"),
                        pixel_sizes=(512, 724, 1024, 1448, 2048), texture_sizes=(256, 512, 1024, 2048, 4096, 8192),
                        sub_values=(1, 2, 4, 8, 16, 32, 64), footprint_sizes=(1, 4, 16, 64, 256, 1024),
                        sweep_footprints=1 << 17, sweep_repeats=3)
@@ -160,8 +170,11 @@ def quick_config(resolution: Tuple[int, int] = (128, 128)) -> BenchConfig:
     return BenchConfig(scenes=list(SCENES), resolution=tuple(resolution),
                        settings=list(BASE_SETTINGS) + [msat_setting(*g) for g in MSAT_GRID_QUICK]
                        + [bounded_setting(t) for t in BOUNDED_TOLERANCES_QUICK],
-                       repeats=3, cycles_scene="checker-plane", cycles_samples=(1, 4, 16, 64), cycles_repeats=2,
+                       repeats=3, cycles_scenes=tuple(s.name for s in SCENES), cycles_samples=(1, 4, 16, 64),
+                       cycles_repeats=2,
                        cycles_long_samples=1 << 30, cycles_long_repeats=1,
-                       screen_truth_factor=2, oiio_modes=("default",),
+                       screen_truth_base=2, screen_truth_refine=4, screen_truth_edge_refine=4,
+                       screen_truth_threshold=1e-2,
+                       oiio_modes=("default",),
                        pixel_sizes=(64, 128, 256), texture_sizes=(256, 512, 1024), sub_values=(1, 4, 16),
                        footprint_sizes=(1, 16, 256), sweep_footprints=1 << 12, sweep_repeats=2, quick=True)
