@@ -482,7 +482,9 @@ def build_scene(context, settings, obj=None) -> Extraction:
     ----------
     context : bpy.types.Context
     settings : ParasatSettings
-        ``scene.parasat`` (resolution override).
+        ``scene.parasat`` (resolution override; ``occluders``: what the other visible
+        mesh objects do, see :func:`occluder_meshes`). The active mesh is
+        ``scene.meshes[0]``, occluders follow.
     obj : bpy.types.Object, optional
         The object to render; default the active object.
 
@@ -544,8 +546,100 @@ def build_scene(context, settings, obj=None) -> Extraction:
     camera = camera_from_object(cam_obj.evaluated_get(depsgraph), width, height, scene)
     lights = lights_from_scene(scene, depsgraph, warnings)
     world = world_color_of(scene, warnings)
-    core_scene = Scene(camera=camera, meshes=[mesh], materials=materials, lights=lights, world_color=world,
+    meshes = [mesh] + occluder_meshes(context, obj, depsgraph, getattr(settings, "occluders", "none"), materials,
+                                      warnings)
+    core_scene = Scene(camera=camera, meshes=meshes, materials=materials, lights=lights, world_color=world,
                        name=f"{scene.name}/{obj.name}")
     if hasattr(core_scene, "film_transparent"):
         core_scene.film_transparent = bool(scene.render.film_transparent)
     return Extraction(scene=core_scene, resolution=(width, height), warnings=warnings, object_name=obj.name)
+
+
+# ----------------------------------------------------------------- occluders
+def occluder_objects(context, active):
+    """The mesh objects other than *active* that a render of the view layer shows:
+    in the view layer (excluded collections are not), not disabled for rendering
+    (``hide_render``, also through the collections holding them). Viewport-only hiding
+    (the eye icon) does not count, as for Cycles. In name order."""
+    out = []
+    for ob in context.view_layer.objects:
+        if ob.type != "MESH" or ob == active or ob.hide_render:
+            continue
+        if any(coll.hide_render for coll in ob.users_collection):
+            continue
+        out.append(ob)
+    return sorted(out, key=lambda o: o.name)
+
+
+def occluder_meshes(context, active, depsgraph, mode, materials, warnings):
+    """Core meshes of the other visible mesh objects for occluder *mode*.
+
+    Parameters
+    ----------
+    context : bpy.types.Context
+    active : bpy.types.Object, the rendered (active) mesh object, excluded.
+    depsgraph : bpy.types.Depsgraph
+    mode : {"none", "holdout", "render"}
+        ``none``: no occluders (empty list). ``holdout``: every other visible mesh becomes
+        a holdout mesh (``Mesh.holdout``: it hides what is behind it and leaves a hole,
+        RGBA 0, as Blender's object holdout); no UVs or materials are read. ``render``:
+        every other visible mesh is rendered with its own materials (appended to
+        *materials*; its ``material_index`` offset accordingly); objects with Blender's
+        Object > Visibility > Holdout set stay holdouts.
+    materials : list of parasat.scene.Material, extended in place (``render``).
+    warnings : list of str, extended with skipped objects.
+
+    Returns
+    -------
+    list of parasat.scene.Mesh
+
+    Raises
+    ------
+    ExtractionError
+        On an unknown mode, or (``render``) an occluder that cannot be rendered (for
+        example a textured material on an object without UV map).
+    """
+    from parasat.scene import OCCLUDER_MODES, Material
+
+    if mode not in OCCLUDER_MODES:
+        raise ExtractionError(f"occluders must be one of {', '.join(OCCLUDER_MODES)}, got {mode!r}")
+    if mode == "none":
+        return []
+    out = []
+    for ob in occluder_objects(context, active):
+        ob_eval = ob.evaluated_get(depsgraph)
+        holdout = mode == "holdout" or bool(getattr(ob, "is_holdout", False))
+        if holdout:
+            slots, uv_names = [None], [""] * max(1, len(ob_eval.material_slots))
+        else:
+            slots = [slot.material for slot in ob_eval.material_slots] or [None]
+            uv_names = []
+        first = len(materials)
+        new_materials = []
+        if not holdout:
+            for k, mat in enumerate(slots):
+                info = surface_of(mat, warnings)
+                mat_name = mat.name if mat is not None else f"{ob.name} (empty slot {k})"
+                image = None
+                if info.image_node is not None:
+                    image, image_warnings = texture_from_image_node(info.image_node, mat_name)
+                    warnings.extend(image_warnings)
+                uv_names.append(info.uv_map if image is not None else "")
+                new_materials.append(Material(name=mat_name, base_color=np.array(info.base_color, dtype=np.float64),
+                                              image=image, shading=info.shading,
+                                              emission_strength=info.emission_strength))
+        try:
+            mesh, _ = mesh_from_object(ob, depsgraph, uv_names)
+        except ExtractionError as exc:
+            if "has no faces" in str(exc):
+                warnings.append(f"occluder {ob.name!r} has no faces; skipped")
+                continue
+            raise ExtractionError(f"occluder {ob.name!r} ({mode}): {exc}") from None
+        mesh.holdout = holdout
+        if holdout:
+            mesh.material_index = np.zeros_like(mesh.material_index)
+        else:
+            mesh.material_index = mesh.material_index + first
+            materials.extend(new_materials)
+        out.append(mesh)
+    return out

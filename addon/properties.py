@@ -21,6 +21,14 @@ JACOBIAN_ITEMS = (
     ("quad", "Exact quad", "Filter the exact projective preimage quad of each pixel (exact integral)"),
 )
 
+#: What the other visible mesh objects do (the core's ``parasat.scene.OCCLUDER_MODES``).
+OCCLUDER_ITEMS = (
+    ("none", "None", "Render the active mesh alone; other objects are ignored"),
+    ("holdout", "Holdout", "Other visible meshes hide what is behind them and leave a transparent hole "
+                           "(alpha 0) where they are in front, as Blender's object holdout"),
+    ("render", "Render", "Other visible meshes are rendered too, with their own materials"),
+)
+
 DEFAULT_IMAGE_NAME = "parasat_render"
 
 
@@ -48,6 +56,9 @@ class ParasatSettings(bpy.types.PropertyGroup):
                      description="Threshold on parallelogram area / bounding-box area choosing Sub I or Sub J")
     jacobian: EnumProperty(name="Jacobian", items=JACOBIAN_ITEMS, default="analytic",
                            description="How the screen-to-texture Jacobian is obtained")
+    occluders: EnumProperty(
+        name="Occluders", items=OCCLUDER_ITEMS, default="none",
+        description="What the other visible mesh objects do (the active mesh is always rendered)")
     use_resolution_override: BoolProperty(
         name="Override Resolution", default=False,
         description="Render at the size below instead of the scene's render resolution x percentage")

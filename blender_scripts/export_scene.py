@@ -3,12 +3,13 @@
 Usage::
 
     blender -b scene.blend --python-exit-code 1 -P blender_scripts/export_scene.py -- \\
-        --out scene.npz [--object NAME] [--res W H] [--frame N]
+        --out scene.npz [--object NAME] [--res W H] [--frame N] [--occluders none|holdout|render]
 
 The scene is extracted exactly as the ``parasat.render`` operator extracts it (active
 object or ``--object``, evaluated mesh, active-render UV map, scene camera, image
-texture, lights, world colour) and written with :func:`parasat.scene.save_scene`
-(atomically). Load it with :func:`parasat.scene.load_scene` and render it with
+texture, lights, world colour; with ``--occluders holdout|render`` the other visible
+mesh objects too, after the active one, each with its ``holdout`` flag stored) and
+written with :func:`parasat.scene.save_scene` (atomically). Load it with :func:`parasat.scene.load_scene` and render it with
 :func:`parasat.render.render`. Exit status 0, 1 on errors, 2 on bad options.
 """
 from __future__ import annotations
@@ -33,6 +34,9 @@ def parse_args(argv):
     parser.add_argument("--res", nargs=2, type=int, metavar=("W", "H"),
                         help="render size in pixels (default: the scene's resolution x percentage)")
     parser.add_argument("--frame", type=int, help="scene frame (default: the current frame)")
+    parser.add_argument("--occluders", choices=("none", "holdout", "render"),
+                        help="other visible mesh objects: left out (none), stored as holdout meshes (holdout) or "
+                             "stored with their materials (render); default: the scene's parasat setting")
     args = parser.parse_args(argv)
     if args.res is not None and min(args.res) < 1:
         parser.error(f"--res W H must be >= 1, got {args.res[0]} {args.res[1]}")
@@ -50,6 +54,8 @@ def main(argv):
         scene = context.scene
         _common.select_frame_and_object(context, args.frame, args.object)
         settings = scene.parasat
+        if args.occluders is not None:
+            settings.occluders = args.occluders
         if args.res is not None:
             settings.use_resolution_override = True
             settings.resolution_x, settings.resolution_y = args.res

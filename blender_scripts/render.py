@@ -4,7 +4,7 @@ Usage::
 
     blender -b scene.blend --python-exit-code 1 -P blender_scripts/render.py -- \\
         --out out.exr [--object NAME] [--filter msat] [--sub I J] [--k K] \\
-        [--res W H] [--frame N] [--jacobian analytic]
+        [--res W H] [--frame N] [--jacobian analytic] [--occluders none|holdout|render]
 
 Registers the add-on from this repository (no install), sets the scene's parasat
 settings from the options (the .blend is not saved), runs the ``parasat.render``
@@ -41,6 +41,10 @@ def parse_args(argv):
                         help="render size in pixels (default: the scene's resolution x percentage)")
     parser.add_argument("--frame", type=int, help="scene frame to render (default: the current frame)")
     parser.add_argument("--jacobian", choices=("analytic", "central", "quad"), help="screen-to-texture Jacobian")
+    parser.add_argument("--occluders", choices=("none", "holdout", "render"),
+                        help="other visible mesh objects: ignored (none), hide what is behind them leaving a "
+                             "transparent hole (holdout), or rendered with their materials (render); default: the "
+                             "scene's parasat setting (none unless changed)")
     args = parser.parse_args(argv)
     if args.sub is not None and min(args.sub) < 1:
         parser.error(f"--sub I J must be >= 1, got {args.sub[0]} {args.sub[1]}")
@@ -63,6 +67,8 @@ def apply_settings(settings, args, out_path):
         settings.k = args.k
     if args.jacobian is not None:
         settings.jacobian = args.jacobian
+    if args.occluders is not None:
+        settings.occluders = args.occluders
     if args.res is not None:
         settings.use_resolution_override = True
         settings.resolution_x, settings.resolution_y = args.res

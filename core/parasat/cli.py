@@ -3,7 +3,9 @@
 ``parasat render [SCENE.npz | --scene NAME] --filter METHOD --out out.exr [options]``
 renders a saved scene (:meth:`parasat.scene.Scene.save`) or a built-in one
 (:mod:`parasat.scenes`) and writes a linear EXR (and optionally an sRGB PNG preview).
-``--plan`` prints the render plan and exits without rendering.
+``--plan`` prints the render plan and exits without rendering. A scene file stores each
+mesh's ``holdout`` flag (:mod:`parasat.scene`); ``--occluders none|holdout|render``
+overrides them for the meshes after the first (built-in scenes have one mesh).
 
 ``parasat bench [--quick] [--out DIR] [options]`` runs the benchmark
 (:mod:`parasat.bench`) and writes ``DIR/results.json``, ``DIR/REPORT.md`` and PNG plots.
@@ -60,6 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="force the rule for magnified pixels (default: per material, Closest=filter, "
                         "Linear=bilinear)")
     r.add_argument("--res", nargs=2, type=int, metavar=("W", "H"), help="override the resolution")
+    r.add_argument("--occluders", choices=("none", "holdout", "render"),
+                   help="meshes after the first one: dropped (none), holdouts that leave a transparent hole "
+                        "where they are in front (holdout), or rendered (render); default: as the scene file "
+                        "stores them (each mesh's holdout flag)")
     r.add_argument("--texture", metavar="PATH", help="replace the texture of the first textured material")
     r.add_argument("--colorspace", choices=("auto", "srgb", "linear"), default="auto",
                    help="how --texture is decoded (default auto: sRGB for 8/16-bit, linear for float)")
@@ -127,6 +133,12 @@ def _load_scene(args):
             raise _Usage(f"cannot read scene {path}: {type(exc).__name__}: {exc}") from exc
         if args.res is not None:
             scene.camera.resolution_x, scene.camera.resolution_y = args.res
+        if args.occluders is not None:
+            if not scene.meshes:
+                raise _Usage(f"--occluders: scene {path} has no mesh")
+            from .scene import apply_occluders
+
+            scene = apply_occluders(scene, args.occluders)
     else:
         scene = builtin(args.scene or "checker-plane", tuple(args.res) if args.res else None)
     if args.texture:

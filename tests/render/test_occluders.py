@@ -100,3 +100,27 @@ def test_holdout_flag_round_trips_and_old_files_load(tmp_path):
     assert header["version"] == 1 and all("holdout" not in m for m in header["meshes"])
     assert [m.holdout for m in load_scene(plain).meshes] == [False, False]
     np.testing.assert_array_equal(render(back, "exact").image, render(scene, "exact").image)
+
+
+def test_cli_uses_the_stored_flags_and_occluders_overrides_them(tmp_path, capsys):
+    from parasat.cli import main
+    from parasat.imageio import _read_exr as read_exr
+
+    path = tmp_path / "s.npz"
+    save_scene(apply_occluders(occluded_scene(), "holdout"), path)
+    images = {}
+    for opt in (None, "none", "holdout", "render"):
+        out = tmp_path / f"{opt}.exr"
+        argv = ["render", str(path), "--filter", "exact", "--out", str(out), "--quiet"]
+        if opt:
+            argv += ["--occluders", opt]
+        assert main(argv) == 0, capsys.readouterr().err
+        images[opt] = read_exr(str(out))
+    np.testing.assert_array_equal(images[None], images["holdout"])  # the file stores the holdout flag
+    assert not np.array_equal(images["none"], images["holdout"])
+    assert not np.array_equal(images["render"], images["holdout"])
+    assert main(["render", str(path), "--plan", "--occluders", "render"]) == 0
+    assert "holdout (hides" not in capsys.readouterr().out
+    assert main(["render", str(path), "--plan"]) == 0
+    assert "holdout (hides" in capsys.readouterr().out
+    assert main(["render", str(path), "--occluders", "hide"]) == 2
