@@ -12,23 +12,28 @@ Blender's own Python). The driver in the core is :func:`parasat.bench.cycles.ren
 
 What Cycles renders (the estimand)
 ----------------------------------
-Every mesh of the scene (triangles and per-corner UVs as given) gets an **Emission**
-shader (strength = the material's ``emission_strength``) whose colour is an Image
-Texture node with **Closest** interpolation and the texture's wrap mode (repeat,
-extend, clip, mirror -> REPEAT, EXTEND, CLIP, MIRROR), reading a float (linear) image
-made of the core texture's texels, rows kept (core row 0 = v = 0 = Blender's first
-pixel row). Materials without a texture emit their ``base_color``. The world is black
-and the film transparent, so alpha = coverage and RGB is premultiplied by it. Cycles
-is set up as the box-filter agreement tests do: CPU, box pixel filter of width 1, no
-denoising, no adaptive sampling, no bounces, Standard view transform, fixed seed
-pattern (``--seed``, not animated). With these settings a pixel converges to the
-average over the pixel square of the piecewise-constant texture seen through the
-camera: the box-filtered texture, which is what parasat's filters approximate.
+Every mesh of the scene (triangles and per-corner UVs as given; per-corner normals, when
+the mesh has them, as custom split normals with smooth shading) gets its material:
+EMISSION as an **Emission** shader (strength = the material's ``emission_strength``),
+DIFFUSE as a **Diffuse BSDF** of roughness 0 (Lambert; no specular lobe, unlike the
+Principled BSDF). The colour is an Image Texture node with **Closest** interpolation and
+the texture's wrap mode (repeat, extend, clip, mirror -> REPEAT, EXTEND, CLIP, MIRROR),
+reading a float (linear) image made of the core texture's texels, rows kept (core row 0
+= v = 0 = Blender's first pixel row); materials without a texture use their
+``base_color``. The scene's lights become Cycles lights of the same type, power, colour,
+transform and spot cone, ideal (sun angle 0, point and spot radius 0) and with **shadow
+rays disabled**; all bounces are 0: parasat simulates neither shadows nor indirect
+light. The world's colour is the scene's, seen by camera rays only (its diffuse, glossy,
+transmission and volume-scatter visibility off: parasat does not light surfaces from
+the world). The film is transparent, so alpha = coverage and RGB is premultiplied by it.
+Cycles is set up as the box-filter agreement tests do: CPU, box pixel filter of width 1,
+no denoising, no adaptive sampling, Standard view transform, fixed seed pattern
+(``--seed``, not animated). With these settings a pixel converges to the average over
+the pixel square of what the camera sees with parasat's shading model: the estimand of
+the bench's screen-space truth.
 
-Not simulated: DIFFUSE shading and lights (a DIFFUSE material is rendered as its
-texture emitted, i.e. the texture itself; compare it with parasat's output only for
-EMISSION scenes, or with the texture estimand), the texture's and the material's
-alpha (the surface is opaque), the node's Linear interpolation (always Closest).
+Not simulated: the texture's and the material's alpha (the surface is opaque), the
+node's Linear interpolation (always Closest).
 
 Timing and output
 -----------------

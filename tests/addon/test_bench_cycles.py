@@ -281,3 +281,21 @@ def test_wrap_modes(tmp_path, wrap):
     image.texture = tex
     other = rmse_covered(res["images"][16], reference(scene))
     assert same < 0.15 and same < 0.5 * other
+
+
+@pytest.mark.parametrize("name", ["wood-cylinder", "rock-terrain"])
+def test_diffuse_scenes_lit_like_parasat(tmp_path, name):
+    """DIFFUSE materials under the scene's sun (smooth normals, no shadows, no bounces, no world
+    light) render as parasat shades them. Measured at 64 x 64, 256 samples against the bench's
+    screen-space truth: mean difference over fully covered pixels 1.9e-4 (wood-cylinder, mean level
+    0.19) and -2.5e-5 (rock-terrain, level 0.13); here at 64 samples against ``exact``."""
+    scene = builtin(name, (64, 64))
+    res = render_cycles_series(scene, [64], script=SCRIPT, python=sys.executable, repeats=1, workdir=str(tmp_path))
+    cyc = res["images"][64]
+    ours = render(dataclasses.replace(scene, film_transparent=True), "exact", magnification="filter").image
+    full = interior((cyc[..., 3] >= 1 - 1e-6) & (ours[..., 3] == 1.0))
+    assert full.sum() > 100
+    d = (cyc[..., :3] - ours[..., :3])[full]
+    level = ours[..., :3][full].mean()
+    print(f"\n{name}: mean difference {d.mean():.2e} (level {level:.3f}), RMSE {np.sqrt((d ** 2).mean()):.2e}")
+    assert abs(d.mean()) < 0.02 * level and np.sqrt((d ** 2).mean()) < 0.1 * level

@@ -4,13 +4,14 @@ The work is done by ``blender_scripts/bench_cycles.py`` under either a Python th
 pip ``bpy`` or the ``blender`` binary; this module writes the scene, runs that script,
 relays its progress and reads its result back.
 
-What Cycles renders: every mesh with an Emission shader fed by a *Closest* Image
-Texture of the core texture (its wrap mode kept), black world, transparent film, box
-pixel filter of width 1, no denoising, no adaptive sampling, no bounces, Standard view
-transform, CPU. A pixel therefore converges to the average over the pixel square of
-the piecewise-constant texture seen through the camera (the box-filtered texture).
-DIFFUSE shading, lights and texture/material alpha are not simulated: a DIFFUSE
-material comes out as its texture emitted. See the script's docstring for details.
+What Cycles renders: every mesh with its material as an Emission shader (EMISSION) or
+a Lambert Diffuse BSDF (DIFFUSE) fed by a *Closest* Image Texture of the core texture
+(its wrap mode kept), the scene's lights (ideal, shadow rays disabled), all bounces 0,
+the world colour seen by camera rays only, transparent film, box pixel filter of width
+1, no denoising, no adaptive sampling, Standard view transform, CPU. A pixel therefore
+converges to the average over the pixel square of what the camera sees under parasat's
+shading model (no shadows, no indirect or world light). Texture/material alpha is not
+simulated. See the script's docstring for details.
 """
 from __future__ import annotations
 
