@@ -411,6 +411,16 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
                     for r in ser:
                         ax.annotate(f"{r['samples']}", (r["ms_per_mpx"], r["vs_screen"]["rmse"]), fontsize=6,
                                     color="tab:green", xytext=(3, 3), textcoords="offset points")
+                ys = [r[key]["rmse"] for r in sc["runs"] if (r[key]["rmse"] or 0) > 0]
+                xs = [r["ms_per_mpx"] for r in sc["runs"]]
+                if cys:
+                    ys += [r["vs_screen"]["rmse"] for r in ser]
+                    xs += [r["ms_per_mpx"] for r in ser]
+                if resid:
+                    ys.append(resid)
+                if ys and xs:
+                    ax.set_ylim(min(ys) / 1.5, max(ys) * 1.5)
+                    ax.set_xlim(min(xs) / 1.5, max(xs) * 1.5)
                 ax.set_title(f"{sc['name']}: error seen (vs screen-space truth)", fontsize=9)
                 ax.set_ylabel("RMSE seen (vs screen-space truth)")
             else:
@@ -418,6 +428,9 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
                 ax.set_ylabel("RMSE vs parallelogram truth")
             ax.set_xscale("log")
             ax.set_yscale("log")
+            if key == "vs_screen" and ys and xs:
+                ax.set_ylim(min(ys) / 1.5, max(ys) * 1.5)
+                ax.set_xlim(min(xs) / 1.5, max(xs) * 1.5)
             ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xlabel("ms per Mpx (median)")
             ax.grid(True, which="both", alpha=0.25)
