@@ -200,3 +200,41 @@ def test_blender_34_principled_materials_and_lights_export(tmp_path, blender_ver
         assert mat.image is not None and mat.image.texture.shape == (128, 128, 3)
         assert [(l.type, l.power) for l in scene.lights] == [("SUN", pytest.approx(4.0))]
         np.testing.assert_allclose(scene.world_color, [0.1, 0.2, 0.3], atol=1e-6)
+
+
+def test_occluders_option_of_render_and_export(tmp_path, blender_version):
+    """--occluders in the real binary: export stores the cube as a holdout (or leaves it out), render.py agrees."""
+    from parasat.render import render
+    from parasat.scene import load_scene
+
+    blend = tmp_path / "occluded.blend"
+    make = tmp_path / "make.py"
+    make.write_text(
+        "import sys, bpy\n"
+        f"sys.path.insert(0, {os.path.join(REPO, 'blender_scripts')!r})\n"
+        "import make_demo_scene\n"
+        "scene, plane, camera = make_demo_scene.build_demo_scene((32, 18))\n"
+        "loc = camera.location\n"
+        "bpy.ops.mesh.primitive_cube_add(size=1.0, location=(loc.x, loc.y + 6.0, 0.5))\n"
+        "bpy.context.view_layer.objects.active = plane\n"
+        f"bpy.ops.wm.save_as_mainfile(filepath={str(blend)!r})\n")
+    proc = run_blender("-P", make)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    scenes = {}
+    for mode in ("none", "holdout"):
+        npz = tmp_path / f"{mode}.npz"
+        proc = run_blender("-P", script("export_scene.py"), "--", "--out", npz, "--occluders", mode, blend=blend)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        scenes[mode] = load_scene(npz)
+    assert [m.holdout for m in scenes["none"].meshes] == [False]
+    assert [(m.name, m.holdout) for m in scenes["holdout"].meshes] == [("CheckerPlane", False), ("Cube", True)]
+    out = tmp_path / "holdout.exr"
+    proc = run_blender("-P", script("render.py"), "--", "--out", out, "--filter", "sat", "--occluders", "holdout",
+                       blend=blend)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "holdout (hides what is behind it" in proc.stdout
+    ours = render(scenes["holdout"], "sat")
+    assert ours.stats["pixels_holdout"] > 0
+    np.testing.assert_allclose(read_exr(out), ours.image, atol=1e-6)
+    proc = run_blender("-P", script("render.py"), "--", "--out", out, "--occluders", "hide", blend=blend)
+    assert proc.returncode == 2
