@@ -26,9 +26,11 @@ $(BPY_STAMP): $(STAMP)
 test: $(BPY_STAMP)
 
 # Benchmark (not part of `make test`): `parasat bench` renders the bench scenes with every method
-# and setting, against exact ground truths, OpenImageIO and Cycles (pip bpy, in a subprocess), sweeps
-# how cost grows, and writes bench/results.json, bench/REPORT.md and bench/*.png (about 25 minutes on
-# 2 cores). `make bench-quick`: the 2-minute smoke subset, written to out/bench-quick (the committed
+# and setting, against the screen-space truth (supersampled, exact per sub-pixel) and the parallelogram
+# truth, OpenImageIO and Cycles on every scene (pip bpy, in a subprocess), sweeps how cost grows, and
+# writes bench/results.json, bench/REPORT.md and bench/*.png (well over the 17 minutes the version
+# without the screen-space truth took on 2 cores: not measured on a quiet machine yet). `make
+# bench-quick`: the smoke subset, written to out/bench-quick (the committed
 # report in bench/ stays). `make bench-filters` is the filter-level micro-benchmark against the
 # bare-gather bound (random footprints, 1 Mpx). BENCH_ARGS passes more options to parasat bench.
 BENCH_ARGS ?=
