@@ -36,7 +36,7 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from . import filters as filt
-from .errors import ParasatError
+from .errors import ParasatError, SceneError
 from .plan import RenderPlan, integer_scale, make_plan, triangle_holdout
 from .raster import DEFAULT_CHUNK_ELEMENTS, bin_triangles, make_tiles, rasterize_tile
 from .samples import surface_samples
@@ -195,7 +195,9 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
         memory), ``max_footprint`` (Jacobian clamp, UV units per pixel), and the
         options of the filter (:func:`parasat.filters.validate_options`, e.g.
         msat's ``subdivisions``, ``k``, ``tolerance``, EWA's ``max_anisotropy``,
-        ``alpha``, exact's ``max_rows``).
+        ``alpha``, exact's ``max_rows``), and ``max_pixels`` (render size limit in
+        pixels, None: :data:`parasat.limits.MAX_RENDER_PIXELS`, 67.1 Mpx; see
+        :func:`parasat.limits.check_render_size`).
 
     Returns
     -------
@@ -204,7 +206,8 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     Raises
     ------
     SceneError
-        If the scene is invalid.
+        If the scene is invalid, over the size limit (:class:`parasat.limits.LimitError`),
+        or the result would hold NaN/Inf pixels (values beyond float32).
     ValueError
         On bad options (:class:`~parasat.filters.OptionError` for filter options).
     RenderCancelled
@@ -242,6 +245,12 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
         _render_tile(setup, tile, bins[tile.index], image, tally, chunk_elements)
         if progress is not None:
             progress((n_done + 1) / len(tiles))
+    finite = np.isfinite(image)
+    if not finite.all():  # never hand back NaN/Inf: every input is range-checked, so this is an overflow
+        jj, ii = np.nonzero(~finite.all(axis=2))
+        raise SceneError(f"the render produced {jj.size} pixel(s) with NaN/Inf values (first at pixel "
+                         f"({int(ii[0])}, {int(jj[0])})): a value beyond the float32 range (3.4e38); lower "
+                         f"texel values, emission strengths or light powers")
     stats = tally.stats
     stats["pixels_world"] = stats["pixels"] - stats["pixels_covered"] - stats["pixels_holdout"]
     if stats["pixels_world"]:
@@ -304,7 +313,8 @@ def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally) -> None:
         tally.count("pixels_constant", const.sum())
         rgba[const] = table.base_color[mats[const]]
         rgba[const, 3] = 1.0  # as in Blender, the base colour's alpha is not transparency
-    image[tile.y0 + jj, tile.x0 + ii] = _shade(setup, tri, x, y, mats, rgba, tally).astype(np.float32)
+    with np.errstate(over="ignore"):  # beyond float32 becomes Inf, which render() then refuses
+        image[tile.y0 + jj, tile.x0 + ii] = _shade(setup, tri, x, y, mats, rgba, tally).astype(np.float32)
     tally.timing["shade"] += time.perf_counter() - t2
 
 
