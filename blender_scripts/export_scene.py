@@ -3,20 +3,22 @@
 Usage::
 
     blender -b scene.blend --python-exit-code 1 -P blender_scripts/export_scene.py -- \\
-        --out scene.npz [--object NAME] [--res W H] [--frame N]
+        --out scene.npz [--object NAME] [--res W H] [--frame N] [--occluders none|holdout|render]
     blender -b scene.blend --python-exit-code 1 -P blender_scripts/export_scene.py -- \\
-        --frames A-B[:STEP] --out DIR/frame_####.npz [--object NAME] [--res W H]
+        --frames A-B[:STEP] --out DIR/frame_####.npz [--object NAME] [--res W H] [--occluders ...]
 
 The scene is extracted exactly as the ``parasat.render`` operator extracts it (active
 object or ``--object``, evaluated mesh, active-render UV map, scene camera, image
-texture, lights, world colour) and written with :func:`parasat.scene.save_scene`
-(atomically). With ``--frames`` one file per frame: the scene goes to each frame in
-turn (``scene.frame_set``: animated camera, object, lights and modifiers evaluated
-there, by the add-on's own extraction) and ``#`` in ``--out`` becomes the frame number
-as in Blender's output path (``frame_####.npz`` -> ``frame_0007.npz``; no ``#``: 4
-digits before the extension); one progress line per frame. Load a file with
-:func:`parasat.scene.load_scene` and render it with :func:`parasat.render.render`, or
-render them all with ``parasat render-batch``. Exit status 0, 1 on errors, 2 on bad options.
+texture, lights, world colour; with ``--occluders holdout|render`` the other visible
+mesh objects too, after the active one, each with its ``holdout`` flag stored) and
+written with :func:`parasat.scene.save_scene` (atomically). With ``--frames`` one file
+per frame: the scene goes to each frame in turn (``scene.frame_set``: animated camera,
+object, lights and modifiers evaluated there, by the add-on's own extraction) and ``#``
+in ``--out`` becomes the frame number as in Blender's output path (``frame_####.npz`` ->
+``frame_0007.npz``; no ``#``: 4 digits before the extension); one progress line per
+frame. Load a file with :func:`parasat.scene.load_scene` and render it with
+:func:`parasat.render.render`, or render them all with ``parasat render-batch``. Exit
+status 0, 1 on errors, 2 on bad options.
 """
 from __future__ import annotations
 
@@ -44,6 +46,9 @@ def parse_args(argv):
     which.add_argument("--frame", type=int, help="scene frame (default: the current frame)")
     which.add_argument("--frames", metavar="A-B[:STEP]",
                        help="export frames A to B (every STEP-th): one file per frame, # in --out = frame number")
+    parser.add_argument("--occluders", choices=("none", "holdout", "render"),
+                        help="other visible mesh objects: left out (none), stored as holdout meshes (holdout) or "
+                             "stored with their materials (render); default: the scene's parasat setting")
     args = parser.parse_args(argv)
     args.frame_list = None
     if args.frames is not None:
@@ -87,6 +92,8 @@ def main(argv):
         _common.select_frame_and_object(context, args.frame, args.object)
         obj = context.view_layer.objects.active
         settings = scene.parasat
+        if args.occluders is not None:
+            settings.occluders = args.occluders
         if args.res is not None:
             settings.use_resolution_override = True
             settings.resolution_x, settings.resolution_y = args.res

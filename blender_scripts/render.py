@@ -4,7 +4,7 @@ Usage::
 
     blender -b scene.blend --python-exit-code 1 -P blender_scripts/render.py -- \\
         --out out.exr [--object NAME] [--filter msat] [--sub I J] [--k K] \\
-        [--res W H] [--frame N] [--jacobian analytic]
+        [--res W H] [--frame N] [--jacobian analytic] [--occluders none|holdout|render]
     blender -b scene.blend --python-exit-code 1 -P blender_scripts/render.py -- \\
         --frames A-B[:STEP] --out DIR/frame_####.exr [options as above]
 
@@ -55,6 +55,10 @@ def parse_args(argv):
     which.add_argument("--frames", metavar="A-B[:STEP]",
                        help="render frames A to B (every STEP-th) into one EXR each; # in --out = frame number")
     parser.add_argument("--jacobian", choices=("analytic", "central", "quad"), help="screen-to-texture Jacobian")
+    parser.add_argument("--occluders", choices=("none", "holdout", "render"),
+                        help="other visible mesh objects: ignored (none), hide what is behind them leaving a "
+                             "transparent hole (holdout), or rendered with their materials (render); default: the "
+                             "scene's parasat setting (none unless changed)")
     args = parser.parse_args(argv)
     if args.res is not None and min(args.res) < 1:
         parser.error(f"--res W H must be >= 1, got {args.res[0]} {args.res[1]}")
@@ -144,6 +148,8 @@ def apply_settings(settings, args, out_path):
         settings.k = args.k
     if args.jacobian is not None:
         settings.jacobian = args.jacobian
+    if args.occluders is not None:
+        settings.occluders = args.occluders
     if args.res is not None:
         settings.use_resolution_override = True
         settings.resolution_x, settings.resolution_y = args.res

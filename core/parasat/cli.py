@@ -3,7 +3,9 @@
 ``parasat render [SCENE.npz | --scene NAME] --filter METHOD --out out.exr [options]``
 renders a saved scene (:meth:`parasat.scene.Scene.save`) or a built-in one
 (:mod:`parasat.scenes`) and writes a linear EXR (and optionally an sRGB PNG preview).
-``--plan`` prints the render plan and exits without rendering.
+``--plan`` prints the render plan and exits without rendering. A scene file stores each
+mesh's ``holdout`` flag (:mod:`parasat.scene`); ``--occluders none|holdout|render``
+overrides them for the meshes after the first (built-in scenes have one mesh).
 
 ``parasat render-batch SCENE.npz [...] --out-dir DIR [render options] [--workers N |
 --scheduler ADDRESS] [--gather] [--overwrite]`` renders many scene files on a Dask
@@ -62,6 +64,10 @@ def _add_render_options(parser, quiet_help="no plan, no progress bar") -> None:
                         help="force the rule for magnified pixels (default: per material, Closest=filter, "
                              "Linear=bilinear)")
     parser.add_argument("--res", nargs=2, type=int, metavar=("W", "H"), help="override the resolution")
+    parser.add_argument("--occluders", choices=("none", "holdout", "render"),
+                        help="meshes after the first one: dropped (none), holdouts that leave a transparent hole "
+                             "where they are in front (holdout), or rendered (render); default: as the scene file "
+                             "stores them (each mesh's holdout flag)")
     parser.add_argument("--texture", metavar="PATH", help="replace the texture of the first textured material")
     parser.add_argument("--colorspace", choices=("auto", "srgb", "linear"), default="auto",
                         help="how --texture is decoded (default auto: sRGB for 8/16-bit, linear for float)")
@@ -188,6 +194,12 @@ def _load_scene(args):
             raise _Usage(f"cannot read scene {path}: {type(exc).__name__}: {exc}") from exc
         if args.res is not None:
             scene.camera.resolution_x, scene.camera.resolution_y = args.res
+        if args.occluders is not None:
+            if not scene.meshes:
+                raise _Usage(f"--occluders: scene {path} has no mesh")
+            from .scene import apply_occluders
+
+            scene = apply_occluders(scene, args.occluders)
     else:
         scene = builtin(args.scene or "checker-plane", tuple(args.res) if args.res else None)
     if args.texture:
@@ -425,8 +437,7 @@ def _bench_command(args, argv) -> int:
             raise _Usage(f"--scenes: unknown bench scene(s) {', '.join(unknown)}; expected some of "
                          f"{', '.join(s.name for s in config.scenes)} (built-in scenes: {', '.join(NAMES)})")
         config.scenes = [s for s in config.scenes if s.name in args.scenes]
-        if config.cycles_scene not in args.scenes:
-            config.cycles_scene = None
+        config.cycles_scenes = tuple(n for n in config.cycles_scenes if n in args.scenes)
     if args.repeats is not None:
         if not 1 <= args.repeats <= 1000:
             raise _Usage(f"--repeats must be between 1 and 1000, got {args.repeats}")

@@ -114,7 +114,8 @@ class RenderPlan:
     filter_options : dict, the filter options alone (what the filter is called with).
     stages : list of str, the stages that will run, in order.
     triangles : dict, triangle counts (input, clipped, dropped by reason, rasterised).
-    meshes : list of dict, per mesh: name, triangles, in_frame, clipped_near.
+    meshes : list of dict, per mesh: name, triangles, in_frame, clipped_near, holdout
+        (True: the mesh only hides what is behind it, see :mod:`parasat.scene`).
     materials : list of dict, per visible material: index, name, shading, textured,
         texture, magnification, tables.
     tables : list of dict, per table to build: texture, table, when
@@ -187,7 +188,8 @@ class RenderPlan:
             if m.get("culled"):
                 lines.append(f"    mesh {m['mesh']!r}: {m['triangles']} triangles, skipped whole ({m['culled']})")
             else:
-                lines.append(f"    mesh {m['mesh']!r}: {m['in_frame']} of {m['triangles']} triangles in frame")
+                role = ", holdout (hides what is behind it; RGBA 0 where nearest)" if m.get("holdout") else ""
+                lines.append(f"    mesh {m['mesh']!r}: {m['in_frame']} of {m['triangles']} triangles in frame{role}")
         if not self.materials:
             lines.append("  materials    none visible")
         for m in self.materials:
@@ -229,6 +231,17 @@ def _plain(obj):
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     return obj
+
+
+def triangle_holdout(scene: Scene, geom: Geometry) -> np.ndarray:
+    """Per prepared triangle of *geom*: True when its mesh is a holdout (``Mesh.holdout``).
+
+    Returns
+    -------
+    ndarray (T,) bool, aligned with ``geom.mesh``.
+    """
+    flags = np.array([bool(getattr(m, "holdout", False)) for m in scene.meshes] + [False], dtype=bool)
+    return flags[geom.mesh] if geom.mesh.size else np.zeros(0, dtype=bool)
 
 
 #: The render (not filter) options of :func:`make_plan` and their defaults.
@@ -350,7 +363,8 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
     geom = prepare_geometry(scene)
     # what the exporter found that is not simulated comes first
     warnings: List[str] = [str(w) for w in getattr(scene, "warnings", [])]
-    visible = sorted(set(np.unique(geom.material).tolist()))
+    holdout = triangle_holdout(scene, geom)
+    visible = sorted(set(np.unique(geom.material[~holdout]).tolist()))
     textured = [i for i in visible if scene.materials[i].image is not None]
     filter_method = "exact" if jacobian == "quad" else method
     if textured:
@@ -401,6 +415,8 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
         _image_has_alpha(scene.materials[i].image) for i in textured
         if scene.materials[i].texture_alpha == "TRANSPARENCY")
     stages = _stages(geom.triangle_count, len(visible), len(textured), lighting, alpha)
+    if geom.triangle_count and holdout.any():
+        stages.insert(stages.index("world"), "holdout")
     if geom.triangle_count == 0:
         warnings.append("no triangle is in the frame: the image is the world colour only")
     cam = scene.camera
@@ -411,7 +427,8 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
                                "central_step": central_step if jacobian == "central" else None,
                                "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
                       stages=stages, triangles=geom.counts.totals(),
-                      meshes=[m.as_dict() for m in geom.counts.per_mesh], materials=mats, tables=tables,
+                      meshes=[dict(m.as_dict(), holdout=bool(getattr(scene.meshes[i], "holdout", False)))
+                              for i, m in enumerate(geom.counts.per_mesh)], materials=mats, tables=tables,
                       lights=len(scene.lights),
                       lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
                       not_simulated=tuple(not_simulated), warnings=warnings, geometry=geom,

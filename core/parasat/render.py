@@ -28,6 +28,8 @@ Shading
   maximum; the material's ``texture_alpha`` use; colour filtered premultiplied;
   sRGB-encoded interpolation; UDIM tiles); untextured materials use ``base_color``.
   Surface alpha = texture opacity x material alpha.
+* Holdout meshes (``Mesh.holdout``, see :mod:`parasat.scene`): where one is the
+  nearest surface at the pixel centre the pixel is RGBA (0, 0, 0, 0), with either film.
 * Opaque film: output RGB = alpha-composite of the surface over the world colour,
   A = 1. Transparent film (``scene.film_transparent``): premultiplied RGB, A = alpha,
   uncovered pixels (0, 0, 0, 0).
@@ -42,7 +44,7 @@ import numpy as np
 
 from . import filters as filt
 from .errors import ParasatError, SceneError
-from .plan import LIT_MODELS, RenderPlan, make_plan
+from .plan import LIT_MODELS, RenderPlan, make_plan, triangle_holdout
 from .raster import DEFAULT_CHUNK_ELEMENTS, bin_triangles, make_tiles, rasterize_tile
 from .samples import surface_samples
 from .scene import Scene
@@ -71,8 +73,9 @@ class RenderResult:
         (footprints sent to the filter or quad integrator), ``pixels_magnified``
         (footprints within one texel), ``pixels_bilinear`` (magnified pixels given
         bilinear), ``pixels_clamped`` (Jacobian clamped), ``pixels_jacobian_fallback``,
-        ``pixels_lit``, ``pixels_alpha``, ``shadow_rays`` and ``world_rays`` (rays traced
-        by this render, :mod:`parasat.lighting`), ``jacobian_evaluations`` ("per-pixel" or
+        ``pixels_lit``, ``pixels_alpha``, ``pixels_holdout`` (nearest surface a holdout mesh: RGBA 0),
+        ``shadow_rays`` and ``world_rays`` (rays traced by this render, :mod:`parasat.lighting`),
+        ``jacobian_evaluations`` ("per-pixel" or
         "per-triangle"), ``per_pixel_linearisation`` (bool), ``tiles``,
         ``triangle_tile_pairs``, ``seconds_by_stage``.
     """
@@ -131,6 +134,8 @@ class _Setup:
     camera_to_world: np.ndarray
     world: np.ndarray
     central_step: float
+    #: Per prepared triangle: its mesh is a holdout (:func:`parasat.plan.triangle_holdout`).
+    holdout: np.ndarray = None
 
 
 @dataclass
@@ -150,7 +155,7 @@ def _new_stats(pixels: int) -> dict:
     return {"pixels": pixels, "pixels_covered": 0, "pixels_filtered": 0, "pixels_magnified": 0,
             "pixels_bilinear": 0, "pixels_clamped": 0, "pixels_jacobian_fallback": 0, "pixels_lit": 0,
             "pixels_alpha": 0, "pixels_constant": 0, "jacobian_evaluations": None,
-            "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0}
+            "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0, "pixels_holdout": 0}
 
 
 _RENDER_DEFAULTS = {"jacobian": "analytic", "tile_size": 64}
@@ -217,7 +222,8 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     width, height = geom.width, geom.height
     setup = _Setup(scene=scene, plan=plan, materials=MaterialTable.build(scene, plan),
                    camera_to_world=np.asarray(scene.camera.matrix_world, dtype=np.float64),
-                   world=np.append(scene.world_color, 1.0), central_step=plan.options.get("central_step") or 0.5)
+                   world=np.append(scene.world_color, 1.0), central_step=plan.options.get("central_step") or 0.5,
+                   holdout=triangle_holdout(scene, geom))
     image = np.zeros((height, width, 4), dtype=np.float32)
     if not plan.film_transparent:
         image[:] = setup.world.astype(np.float32)
@@ -255,7 +261,7 @@ def _finish_stats(tally: _Tally, textures: dict, built_before: dict, existing: l
     the stage timings added (*textures* and *built_before* are keyed by ``id`` of each
     visible texture, UDIM tiles included)."""
     stats = tally.stats
-    stats["pixels_world"] = stats["pixels"] - stats["pixels_covered"]
+    stats["pixels_world"] = stats["pixels"] - stats["pixels_covered"] - stats["pixels_holdout"]
     if stats["pixels_world"]:
         tally.ran.add("world")
     tables_built = []
@@ -264,7 +270,7 @@ def _finish_stats(tally: _Tally, textures: dict, built_before: dict, existing: l
     stats["tables_built"] = tables_built
     stats["tables_existing"] = existing
     stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
-                                       "alpha", "world") if s in tally.ran]
+                                       "alpha", "holdout", "world") if s in tally.ran]
     stats["seconds_by_stage"] = {k_: round(v, 6) for k_, v in tally.timing.items()}
     return stats
 
@@ -278,6 +284,15 @@ def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements
     t0 = time.perf_counter()
     tri_map, _depth = rasterize_tile(setup.plan.geometry, tile, tris, chunk_elements)
     tally.ran.add("rasterise")
+    if setup.holdout is not None and setup.holdout.any():
+        held = tri_map >= 0
+        held[held] = setup.holdout[tri_map[held]]
+        if held.any():  # a holdout mesh is nearest: a hole, RGBA 0 (Blender's object holdout)
+            hj, hi = np.nonzero(held)
+            image[tile.y0 + hj, tile.x0 + hi] = 0.0
+            tally.count("pixels_holdout", hj.size)
+            tally.ran.add("holdout")
+            tri_map = np.where(held, -1, tri_map)
     jj, ii = np.nonzero(tri_map >= 0)
     tally.timing["rasterise"] += time.perf_counter() - t0
     if jj.size:
