@@ -1,0 +1,455 @@
+"""Exact coverage of square cells by triangles, resolved by depth.
+
+A *cell* is an axis-aligned square in pixel coordinates (a pixel, or one sub-pixel
+of a split pixel): lower-left corner ``(x0, y0)``, side ``size``. A *fragment* is the
+part of a cell covered by one triangle: the cell square clipped by the triangle's
+three edge half-planes (Sutherland-Hodgman), a convex polygon of at most 7
+vertices. Fragments of triangles that tile a surface add up to the covered area
+exactly (no sample points, no conflation); where triangles overlap on screen the
+nearer one hides the farther one:
+
+``visible(c) = c - U_{b in front of c} (c & b)``
+
+computed by inclusion-exclusion to second order,
+``|c| - sum_b |c & b| + sum_{b1 < b2} |c & b1 & b2|``, each term a convex polygon
+with a sign (exact when at most three surfaces overlap at a point of the cell;
+deeper stacks are counted in :attr:`Resolution.deep_cells`). Which of two
+overlapping triangles is in front is decided at the centroid of their overlap from
+the triangles' depth planes (for perspective cameras ``1/depth`` is an affine
+function of screen position, so the test is exact unless the two triangles
+interpenetrate inside that overlap).
+
+Conventions: pixel coordinates with the origin at the bottom-left of the image, x
+right, y up (pixel (i, j) covers [i, i+1) x [j, j+1)); areas in square pixels;
+float64 throughout. Polygons are stored padded: ``xv, yv`` of shape (N, V) and a
+vertex count ``nv`` (N,); entries past ``nv`` repeat the last vertex, so the
+shoelace formula and edge loops over all V entries give the same result.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Largest vertex count of a square clipped by a triangle (4 + 3).
+MAX_VERTICES = 7
+
+#: Fragments and overlaps with less area than this (square pixels) are dropped:
+#: slivers from rounding where two triangles share an edge.
+AREA_EPS = 1e-13
+
+
+def polygon_area(xv, yv) -> np.ndarray:
+    """Signed area (shoelace) of padded polygons; counter-clockwise positive.
+
+    Parameters
+    ----------
+    xv, yv : ndarray (N, V), vertices in order, padded by repeating the last one.
+
+    Returns
+    -------
+    ndarray (N,) float64, square units of the input coordinates.
+    """
+    xv = np.asarray(xv, dtype=np.float64)
+    yv = np.asarray(yv, dtype=np.float64)
+    if xv.shape[1] == 0:
+        return np.zeros(xv.shape[0])
+    # relative to the first vertex: no cancellation against large coordinates
+    x = xv - xv[:, :1]
+    y = yv - yv[:, :1]
+    return 0.5 * (x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y).sum(axis=1)
+
+
+def polygon_centroid(xv, yv):
+    """Area centroid of padded polygons, with the vertex mean for zero-area ones.
+
+    Returns
+    -------
+    cx, cy : ndarray (N,); area : ndarray (N,) signed area.
+    """
+    xv = np.asarray(xv, dtype=np.float64)
+    yv = np.asarray(yv, dtype=np.float64)
+    ox, oy = xv[:, :1], yv[:, :1]
+    x, y = xv - ox, yv - oy
+    xn, yn = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
+    cross = x * yn - xn * y
+    a = 0.5 * cross.sum(axis=1)
+    safe = np.where(np.abs(a) > 0, a, 1.0)
+    cx = ((x + xn) * cross).sum(axis=1) / (6.0 * safe)
+    cy = ((y + yn) * cross).sum(axis=1) / (6.0 * safe)
+    zero = np.abs(a) <= 0
+    cx = np.where(zero, x.mean(axis=1), cx) + ox[:, 0]
+    cy = np.where(zero, y.mean(axis=1), cy) + oy[:, 0]
+    return cx, cy, a
+
+
+def clip_halfplane(xv, yv, nv, a, b, c):
+    """Clip convex polygons by the half-planes ``a x + b y + c >= 0``.
+
+    Parameters
+    ----------
+    xv, yv : ndarray (N, V), padded polygons; nv : ndarray (N,) int, vertex counts.
+    a, b, c : ndarray (N,), one half-plane per polygon.
+
+    Returns
+    -------
+    xv, yv : ndarray (N, V + 1); nv : ndarray (N,) int
+        The clipped polygons, padded (an empty result has ``nv == 0`` and all
+        vertices at the first input vertex).
+    """
+    n, v = xv.shape
+    idx = np.arange(v)
+    valid = idx[None, :] < nv[:, None]
+    nxt = np.where(idx[None, :] + 1 < nv[:, None], idx[None, :] + 1, 0)
+    x1 = np.take_along_axis(xv, nxt, axis=1)
+    y1 = np.take_along_axis(yv, nxt, axis=1)
+    f0 = a[:, None] * xv + b[:, None] * yv + c[:, None]
+    f1 = np.take_along_axis(f0, nxt, axis=1)
+    in0 = f0 >= 0
+    # strict sign change: a vertex on the line is kept once, never duplicated
+    cross = (((f0 > 0) & (f1 < 0)) | ((f0 < 0) & (f1 > 0))) & valid
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(cross, f0 / np.where(cross, f0 - f1, 1.0), 0.0)
+    ix = xv + t * (x1 - xv)
+    iy = yv + t * (y1 - yv)
+    # each input edge emits [its start vertex if inside] then [the crossing if any]
+    keep0 = in0 & valid
+    ex = np.stack([xv, ix], axis=2).reshape(n, 2 * v)
+    ey = np.stack([yv, iy], axis=2).reshape(n, 2 * v)
+    em = np.stack([keep0, cross], axis=2).reshape(n, 2 * v)
+    out_v = v + 1
+    # stable compaction: position of each emitted point in the output (a convex
+    # polygon emits at most v + 1; rounding can make a nearly flat one emit more)
+    pos = np.cumsum(em, axis=1) - 1
+    em &= pos < out_v
+    count = em.sum(axis=1)
+    ox = np.empty((n, out_v))
+    oy = np.empty((n, out_v))
+    rows, cols = np.nonzero(em)
+    p = pos[rows, cols]
+    ox[:] = xv[:, :1]
+    oy[:] = yv[:, :1]
+    ox[rows, p] = ex[rows, cols]
+    oy[rows, p] = ey[rows, cols]
+    # pad with the last vertex
+    last = np.maximum(count - 1, 0)
+    lx = ox[np.arange(n), last]
+    ly = oy[np.arange(n), last]
+    pad = np.arange(out_v)[None, :] >= count[:, None]
+    ox = np.where(pad, lx[:, None], ox)
+    oy = np.where(pad, ly[:, None], oy)
+    return ox, oy, count
+
+
+def triangle_edge_planes(screen):
+    """Inward half-planes of screen triangles.
+
+    Parameters
+    ----------
+    screen : ndarray (T, 3, 2), vertices in pixel coordinates (either orientation).
+
+    Returns
+    -------
+    ndarray (T, 3, 3): ``(a, b, c)`` per edge, ``a x + b y + c >= 0`` inside, with
+    ``(a, b)`` of unit length so ``c`` is a distance in pixels.
+    """
+    s = np.asarray(screen, dtype=np.float64)
+    p0 = s
+    p1 = np.roll(s, -1, axis=1)
+    area2 = ((s[:, 1, 0] - s[:, 0, 0]) * (s[:, 2, 1] - s[:, 0, 1])
+             - (s[:, 2, 0] - s[:, 0, 0]) * (s[:, 1, 1] - s[:, 0, 1]))
+    sgn = np.where(area2 >= 0, 1.0, -1.0)[:, None]
+    dx = p1[:, :, 0] - p0[:, :, 0]
+    dy = p1[:, :, 1] - p0[:, :, 1]
+    a = -dy * sgn
+    b = dx * sgn
+    length = np.hypot(a, b)
+    length = np.where(length > 0, length, 1.0)
+    a, b = a / length, b / length
+    c = -(a * p0[:, :, 0] + b * p0[:, :, 1])
+    return np.stack([a, b, c], axis=2)
+
+
+def clip_by_triangles(xv, yv, nv, planes):
+    """Intersect convex polygons with triangles given by :func:`triangle_edge_planes`.
+
+    The planes are unit-normal (``c`` a distance in pixels), so vertex coordinates
+    far outside the frame (near-plane-clipped triangles) keep float64 precision.
+
+    Returns
+    -------
+    xv, yv : ndarray (N, V + 3); nv : ndarray (N,)
+    """
+    for k in range(3):
+        a, b, c = planes[:, k, 0], planes[:, k, 1], planes[:, k, 2]
+        xv, yv, nv = clip_halfplane(xv, yv, nv, a, b, c)
+    return xv, yv, nv
+
+
+def square_polygons(x0, y0, size):
+    """Cells as counter-clockwise 4-vertex polygons: ``xv, yv`` (N, 4) and ``nv``."""
+    x0 = np.asarray(x0, dtype=np.float64)
+    y0 = np.asarray(y0, dtype=np.float64)
+    s = np.broadcast_to(np.asarray(size, dtype=np.float64), x0.shape)
+    xv = np.stack([x0, x0 + s, x0 + s, x0], axis=1)
+    yv = np.stack([y0, y0, y0 + s, y0 + s], axis=1)
+    return xv, yv, np.full(x0.shape, 4, dtype=np.int64)
+
+
+@dataclass
+class Fragments:
+    """The covered part of cells, one row per (cell, triangle) with positive area.
+
+    Attributes
+    ----------
+    cell : ndarray (F,) int, index of the cell.
+    triangle : ndarray (F,) int, the triangle (caller's index).
+    xv, yv : ndarray (F, MAX_VERTICES), padded convex polygon, pixel coordinates.
+    nv : ndarray (F,) int.
+    area : ndarray (F,), square pixels (positive).
+    """
+
+    cell: np.ndarray
+    triangle: np.ndarray
+    xv: np.ndarray
+    yv: np.ndarray
+    nv: np.ndarray
+    area: np.ndarray
+
+
+def cell_fragments(cell, triangle, cell_x0, cell_y0, cell_size, planes) -> Fragments:
+    """Clip each candidate (cell, triangle) pair: the cell square inside the triangle.
+
+    Parameters
+    ----------
+    cell : ndarray (P,) int, index into ``cell_x0``/``cell_y0``/``cell_size``.
+    triangle : ndarray (P,) int, index into ``planes``.
+    cell_x0, cell_y0, cell_size : ndarray (C,), lower-left corner and side, pixels.
+    planes : ndarray (T, 3, 3), from :func:`triangle_edge_planes`.
+
+    Returns
+    -------
+    Fragments
+        Pairs whose intersection has area above :data:`AREA_EPS` times the cell area.
+    """
+    cell = np.asarray(cell, dtype=np.int64)
+    triangle = np.asarray(triangle, dtype=np.int64)
+    size = np.asarray(cell_size, dtype=np.float64)[cell]
+    xv, yv, nv = square_polygons(np.asarray(cell_x0)[cell], np.asarray(cell_y0)[cell], size)
+    xv, yv, nv = clip_by_triangles(xv, yv, nv, planes[triangle])
+    area = polygon_area(xv, yv)
+    keep = (nv >= 3) & (area > AREA_EPS * size * size)
+    return Fragments(cell=cell[keep], triangle=triangle[keep], xv=xv[keep], yv=yv[keep], nv=nv[keep],
+                     area=area[keep])
+
+
+@dataclass
+class Pieces:
+    """Signed convex pieces whose sum is the visible region of each fragment.
+
+    The visible integral of any function g over fragment f's visible region is
+    ``sum(sign[k] * integral of g over polygon k for k with fragment[k] == f)``.
+
+    Attributes
+    ----------
+    fragment : ndarray (K,) int, index into the :class:`Fragments`.
+    sign : ndarray (K,) float, +1 or -1.
+    xv, yv : ndarray (K, V); nv : ndarray (K,); area : ndarray (K,) unsigned area.
+    """
+
+    fragment: np.ndarray
+    sign: np.ndarray
+    xv: np.ndarray
+    yv: np.ndarray
+    nv: np.ndarray
+    area: np.ndarray
+
+
+@dataclass
+class Resolution:
+    """Visible fragments of a set of cells.
+
+    Attributes
+    ----------
+    fragments : Fragments
+    pieces : Pieces
+    visible_area : ndarray (F,), visible area of each fragment (square pixels, >= 0).
+    occluded_pairs : int, overlapping fragment pairs resolved by depth.
+    deep_cells : int, cells where three or more fragments in front of another one
+        overlap each other (inclusion-exclusion truncated there).
+    """
+
+    fragments: Fragments
+    pieces: Pieces
+    visible_area: np.ndarray
+    occluded_pairs: int
+    deep_cells: int
+
+
+def _pairs_within_groups(group):
+    """All index pairs (i, j), i < j, of rows sharing a value of *group* (sorted)."""
+    n = group.size
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    end = np.searchsorted(group, group, side="right")
+    i_idx = np.arange(n)
+    cnt = end - i_idx - 1
+    i = np.repeat(i_idx, cnt)
+    offs = np.arange(i.size) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    j = i + 1 + offs
+    return i, j
+
+
+def _pad_to(xv, yv, width):
+    if xv.shape[1] >= width:
+        return xv, yv
+    extra = width - xv.shape[1]
+    return (np.concatenate([xv, np.repeat(xv[:, -1:], extra, axis=1)], axis=1),
+            np.concatenate([yv, np.repeat(yv[:, -1:], extra, axis=1)], axis=1))
+
+
+def resolve_depth(frags: Fragments, planes, inverse_depth) -> Resolution:
+    """Hide the parts of fragments that lie behind other fragments of the same cell.
+
+    Parameters
+    ----------
+    frags : Fragments
+    planes : ndarray (T, 3, 3), the triangles' inward edge planes.
+    inverse_depth : ndarray (T, 3)
+        Per triangle, affine coefficients ``(a, b, c)`` of a quantity that grows
+        towards the camera at screen point (x, y): ``a x + b y + c`` (``1/depth`` for
+        perspective cameras, ``-depth`` for orthographic ones).
+
+    Returns
+    -------
+    Resolution
+    """
+    order = np.lexsort((frags.triangle, frags.cell))
+    f_cell = frags.cell[order]
+    i, j = _pairs_within_groups(f_cell)
+    i, j = order[i], order[j]
+    vmax = MAX_VERTICES + 3
+    pos_x, pos_y = _pad_to(frags.xv, frags.yv, vmax)
+    piece_frag = [np.arange(frags.cell.size)]
+    piece_sign = [np.ones(frags.cell.size)]
+    piece_x, piece_y = [pos_x], [pos_y]
+    piece_nv = [frags.nv]
+    piece_area = [frags.area]
+    occluded = 0
+    deep = 0
+    if i.size:
+        # overlap of fragment i with triangle j (= fragment j, both are inside the cell)
+        ox, oy, onv = clip_by_triangles(frags.xv[i], frags.yv[i], frags.nv[i], planes[frags.triangle[j]])
+        oa = polygon_area(ox, oy)
+        hit = (onv >= 3) & (oa > AREA_EPS)
+        i, j, ox, oy, onv, oa = i[hit], j[hit], ox[hit], oy[hit], onv[hit], oa[hit]
+        occluded = int(i.size)
+        if i.size:
+            cx, cy, _ = polygon_centroid(ox, oy)
+            di = inverse_depth[frags.triangle[i]]
+            dj = inverse_depth[frags.triangle[j]]
+            zi = di[:, 0] * cx + di[:, 1] * cy + di[:, 2]
+            zj = dj[:, 0] * cx + dj[:, 1] * cy + dj[:, 2]
+            # the farther fragment loses the overlap; ties go to the lower triangle index
+            i_front = (zi > zj) | ((zi == zj) & (frags.triangle[i] < frags.triangle[j]))
+            back = np.where(i_front, j, i)
+            front = np.where(i_front, i, j)
+            ox, oy = _pad_to(ox, oy, vmax)
+            piece_frag.append(back)
+            piece_sign.append(-np.ones(back.size))
+            piece_x.append(ox[:, :vmax])
+            piece_y.append(oy[:, :vmax])
+            piece_nv.append(onv)
+            piece_area.append(oa)
+            # second order: two front fragments of the same back fragment that overlap
+            o2 = np.lexsort((front, back))
+            b_sorted = back[o2]
+            p, q = _pairs_within_groups(b_sorted)
+            if p.size:
+                p, q = o2[p], o2[q]
+                tx, ty, tnv = clip_by_triangles(ox[p], oy[p], onv[p], planes[frags.triangle[front[q]]])
+                ta = polygon_area(tx, ty)
+                hit2 = (tnv >= 3) & (ta > AREA_EPS)
+                if hit2.any():
+                    p = p[hit2]
+                    tx, ty = _pad_to(tx[hit2], ty[hit2], vmax)
+                    piece_frag.append(back[p])
+                    piece_sign.append(np.ones(p.size))
+                    piece_x.append(tx[:, :vmax])
+                    piece_y.append(ty[:, :vmax])
+                    piece_nv.append(tnv[hit2])
+                    piece_area.append(ta[hit2])
+                    # a third overlapping front fragment would need the next term
+                    counts = np.bincount(back[p], minlength=frags.cell.size)
+                    deep = int(np.unique(frags.cell[np.nonzero(counts >= 3)[0]]).size)
+    fragment = np.concatenate(piece_frag)
+    sign = np.concatenate(piece_sign)
+    pieces = Pieces(fragment=fragment, sign=sign, xv=np.concatenate(piece_x), yv=np.concatenate(piece_y),
+                    nv=np.concatenate(piece_nv), area=np.concatenate(piece_area))
+    visible = np.bincount(fragment, weights=sign * pieces.area, minlength=frags.cell.size)
+    visible = np.clip(visible, 0.0, frags.area)
+    return Resolution(fragments=frags, pieces=pieces, visible_area=visible, occluded_pairs=occluded,
+                      deep_cells=deep)
+
+
+def candidate_pairs(cell_x0, cell_y0, cell_size, tri_lo, tri_hi, triangles):
+    """(cell, triangle) pairs whose bounding boxes overlap.
+
+    Parameters
+    ----------
+    cell_x0, cell_y0, cell_size : ndarray (C,), cells.
+    tri_lo, tri_hi : ndarray (T, 2), screen bounding boxes of all triangles.
+    triangles : ndarray (M,) int, the triangles to test (indices into tri_lo).
+
+    Returns
+    -------
+    cell, triangle : ndarray (P,) int
+    """
+    triangles = np.asarray(triangles, dtype=np.int64)
+    ncell = np.asarray(cell_x0).size
+    if ncell == 0 or triangles.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    lo, hi = tri_lo[triangles], tri_hi[triangles]
+    # sort triangles by x-min; for each cell the triangles with lo_x <= cell x1
+    cx0 = np.asarray(cell_x0, dtype=np.float64)
+    cy0 = np.asarray(cell_y0, dtype=np.float64)
+    cs = np.asarray(cell_size, dtype=np.float64)
+    out_c, out_t = [], []
+    chunk = max(1, (1 << 21) // max(1, triangles.size))
+    for s in range(0, ncell, chunk):
+        sl = slice(s, min(ncell, s + chunk))
+        x0, y0, sz = cx0[sl, None], cy0[sl, None], cs[sl, None]
+        ov = ((lo[None, :, 0] < x0 + sz) & (hi[None, :, 0] > x0) & (lo[None, :, 1] < y0 + sz)
+              & (hi[None, :, 1] > y0))
+        c, t = np.nonzero(ov)
+        out_c.append(c + s)
+        out_t.append(triangles[t])
+    return np.concatenate(out_c), np.concatenate(out_t)
+
+
+def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=None, planes=None) -> Resolution:
+    """Exact visible coverage of cells by triangles: candidates, clipping, depth.
+
+    Parameters
+    ----------
+    cell_x0, cell_y0, cell_size : array_like (C,), cells in pixel coordinates.
+    screen : ndarray (T, 3, 2), triangle vertices in pixel coordinates.
+    inverse_depth : ndarray (T, 3), see :func:`resolve_depth`.
+    triangles : ndarray (M,) int or None, the candidate triangles (default all).
+    planes : ndarray (T, 3, 3) or None, precomputed :func:`triangle_edge_planes`.
+
+    Returns
+    -------
+    Resolution
+    """
+    screen = np.asarray(screen, dtype=np.float64)
+    if planes is None:
+        planes = triangle_edge_planes(screen)
+    if triangles is None:
+        triangles = np.arange(screen.shape[0])
+    lo = screen.min(axis=1)
+    hi = screen.max(axis=1)
+    cell, tri = candidate_pairs(cell_x0, cell_y0, cell_size, lo, hi, triangles)
+    frags = cell_fragments(cell, tri, np.asarray(cell_x0, dtype=np.float64), np.asarray(cell_y0, dtype=np.float64),
+                           np.asarray(cell_size, dtype=np.float64), planes)
+    return resolve_depth(frags, planes, np.asarray(inverse_depth, dtype=np.float64))

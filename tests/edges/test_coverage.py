@@ -1,0 +1,120 @@
+"""Unit tests of parasat.coverage: clipping, area sums, depth order."""
+import numpy as np
+import pytest
+
+from parasat import coverage as cov
+
+
+def _square_minus(tri):
+    return cov.triangle_edge_planes(np.asarray(tri, dtype=np.float64)[None])
+
+
+def test_polygon_area_and_centroid_of_square():
+    xv, yv, nv = cov.square_polygons([2.0], [3.0], 0.5)
+    assert cov.polygon_area(xv, yv)[0] == pytest.approx(0.25)
+    cx, cy, a = cov.polygon_centroid(xv, yv)
+    assert (cx[0], cy[0], a[0]) == pytest.approx((2.25, 3.25, 0.25))
+
+
+def test_clip_halfplane_cuts_square_in_half_and_keeps_padding():
+    xv, yv, nv = cov.square_polygons([0.0], [0.0], 1.0)
+    # x + y - 1 >= 0: the upper-right triangle of the unit square
+    ox, oy, onv = cov.clip_halfplane(xv, yv, nv, np.array([1.0]), np.array([1.0]), np.array([-1.0]))
+    assert onv[0] == 3
+    assert cov.polygon_area(ox, oy)[0] == pytest.approx(0.5, abs=1e-15)
+    # nothing inside
+    ox, oy, onv = cov.clip_halfplane(xv, yv, nv, np.array([1.0]), np.array([0.0]), np.array([-5.0]))
+    assert onv[0] == 0 and cov.polygon_area(ox, oy)[0] == 0.0
+
+
+def test_square_clipped_by_triangle_matches_monte_carlo():
+    rng = np.random.default_rng(1)
+    tri = rng.uniform(-0.5, 1.5, (200, 3, 2))
+    planes = cov.triangle_edge_planes(tri)
+    fr = cov.cell_fragments(np.zeros(200, int), np.arange(200), np.array([0.0]), np.array([0.0]), np.array([1.0]),
+                            planes)
+    area = np.zeros(200)
+    area[fr.triangle] = fr.area
+    # reference: exact area by a fine grid of points (error ~ perimeter / n)
+    n = 300
+    g = (np.arange(n) + 0.5) / n
+    px, py = np.meshgrid(g, g)
+    inside = np.ones((200, n * n), bool)
+    for k in range(3):
+        a, b, c = planes[:, k, 0, None], planes[:, k, 1, None], planes[:, k, 2, None]
+        inside &= a * px.ravel() + b * py.ravel() + c >= 0
+    ref = inside.mean(axis=1)
+    assert np.abs(area - ref).max() < 1.2e-2
+
+
+def test_shuffled_triangulation_covers_every_cell_exactly_once():
+    # a jittered grid over [0, 8]^2, triangles shuffled and their corners rotated
+    rng = np.random.default_rng(7)
+    m = 12
+    g = np.linspace(0, 8, m + 1)
+    vx, vy = np.meshgrid(g, g)
+    inner = (vx > 0) & (vx < 8) & (vy > 0) & (vy < 8)
+    vx = vx + inner * rng.uniform(-0.1, 0.1, vx.shape)
+    vy = vy + inner * rng.uniform(-0.1, 0.1, vy.shape)
+    pts = np.stack([vx.ravel(), vy.ravel()], 1)
+    tris = []
+    for j in range(m):
+        for i in range(m):
+            a, b, c, d = j * (m + 1) + i, j * (m + 1) + i + 1, (j + 1) * (m + 1) + i + 1, (j + 1) * (m + 1) + i
+            tris += [[a, b, c], [a, c, d]]
+    tris = np.array(tris)[rng.permutation(2 * m * m)]
+    tris = np.array([np.roll(t, rng.integers(3)) for t in tris])
+    screen = pts[tris]
+    # cells: the 64 pixels and a few odd sub-cells
+    cx, cy = np.meshgrid(np.arange(8.0), np.arange(8.0))
+    cx = np.concatenate([cx.ravel(), [0.3, 5.125]])
+    cy = np.concatenate([cy.ravel(), [6.6, 1.0]])
+    size = np.concatenate([np.ones(64), [0.25, 0.125]])
+    inv_depth = np.tile([0.0, 0.0, 1.0], (screen.shape[0], 1))
+    res = cov.resolve_cells(cx, cy, size, screen, inv_depth)
+    total = np.bincount(res.fragments.cell, weights=res.visible_area, minlength=cx.size)
+    assert np.abs(total - size ** 2).max() < 1e-12
+    assert res.occluded_pairs == 0
+
+
+def test_depth_order_nearer_triangle_hides_the_farther_one():
+    # two big triangles covering the unit cell, one behind the other; a small front one
+    screen = np.array([[[-5, -5], [5, -5], [0, 5]],       # far (inverse depth 1)
+                       [[-4, -4], [6, -4], [1, 6]],       # near (inverse depth 2)
+                       [[0.5, 0.0], [1.0, 0.0], [1.0, 1.0]]], dtype=float)  # nearest, area 0.25 in cell
+    inv_depth = np.array([[0, 0, 1.0], [0, 0, 2.0], [0, 0, 3.0]])
+    res = cov.resolve_cells([0.0], [0.0], [1.0], screen, inv_depth)
+    vis = dict(zip(res.fragments.triangle.tolist(), res.visible_area.tolist()))
+    assert vis[0] == pytest.approx(0.0, abs=1e-12)
+    assert vis[1] == pytest.approx(0.75, abs=1e-12)
+    assert vis[2] == pytest.approx(0.25, abs=1e-12)
+    assert sum(vis.values()) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_depth_order_is_decided_per_overlap_for_a_fold():
+    # a mesh folding back under itself at x = 0.5: the back-facing part (tri 1) lies
+    # behind the front part (tri 0) where they overlap; depth planes cross at x = 0.5,
+    # so the order must be read at the overlap, not at the cell centre
+    screen = np.array([[[0.5, -3], [0.5, 4], [-3, 0.5]],     # front, left of x=0.5
+                       [[0.5, -3], [0.5, 4], [0.2, 0.5]]],   # folded back, also left of x=0.5
+                      dtype=float)
+    # inverse depth: front surface nearer for x < 0.5 (larger), planes meet at x = 0.5
+    inv_depth = np.array([[-1.0, 0, 1.5], [1.0, 0, 0.5]])
+    res = cov.resolve_cells([0.0], [0.0], [1.0], screen, inv_depth)
+    vis = dict(zip(res.fragments.triangle.tolist(), res.visible_area.tolist()))
+    assert vis[1] == pytest.approx(0.0, abs=1e-12)
+    assert vis[0] == pytest.approx(0.5, abs=1e-12)
+
+
+def test_three_layers_inclusion_exclusion():
+    # cell covered by a far layer; two overlapping nearer triangles
+    screen = np.array([[[-5, -5], [5, -5], [0, 5]],
+                       [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
+                       [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]], dtype=float)
+    inv_depth = np.array([[0, 0, 1.0], [0, 0, 2.0], [0, 0, 3.0]])
+    res = cov.resolve_cells([0.0], [0.0], [1.0], screen, inv_depth)
+    vis = dict(zip(res.fragments.triangle.tolist(), res.visible_area.tolist()))
+    # tri 2 (nearest) 0.5; tri 1 visible: its half minus the overlap with tri 2 (0.25) = 0.25
+    assert vis[2] == pytest.approx(0.5, abs=1e-12)
+    assert vis[1] == pytest.approx(0.25, abs=1e-12)
+    assert vis[0] == pytest.approx(0.25, abs=1e-12)
