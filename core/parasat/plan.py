@@ -50,8 +50,13 @@ NOT_SIMULATED = (
     "inter-object effects: transparency shows the world colour, not the objects behind",
     "normal and bump maps (per-corner mesh normals are interpolated when given, else flat normals)",
     "light radius / soft light, light falloff nodes, node-based materials beyond one image texture",
-    "motion blur, depth of field, anti-aliasing of geometry edges (one coverage sample per pixel)",
+    "motion blur, depth of field; surfaces interpenetrating inside a pixel away from feature edges "
+    "(edge pixels are found from mesh feature edges, not from triangle-triangle intersections)",
 )
+
+#: Default accuracy knob: one tolerance (fraction of the texture's value range) for
+#: msat's staircase, the perspective subdivision and the edge fragments.
+DEFAULT_TOLERANCE = 2e-3
 
 
 def integer_scale(texture) -> float:
@@ -124,13 +129,15 @@ class RenderPlan:
     not_simulated: tuple = NOT_SIMULATED
     warnings: List[str] = field(default_factory=list)
     geometry: Optional[Geometry] = field(default=None, repr=False)
+    coverage: Dict[str, object] = field(default_factory=dict)
+    edge_setup: Optional[object] = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         """The plan as plain JSON-serialisable data (without the prepared geometry)."""
         out = {}
         for k in ("scene_name", "method", "jacobian", "camera_type", "per_pixel_linearisation", "options",
                   "stages", "triangles", "meshes", "materials", "tables", "lights", "lighting", "alpha",
-                  "film_transparent", "warnings"):
+                  "film_transparent", "warnings", "coverage"):
             out[k] = getattr(self, k)
         out["resolution"] = list(self.resolution)
         out["not_simulated"] = list(self.not_simulated)
@@ -178,6 +185,17 @@ class RenderPlan:
             lines.append("  tables       none")
         lines.append(f"  lighting     {'Lambert from %d light(s)' % self.lights if self.lighting else 'off'}")
         lines.append(f"  alpha        {'on' if self.alpha else 'off (everything opaque)'}")
+        cv = self.coverage or {}
+        if not cv.get("edges"):
+            lines.append("  edges        off (one coverage sample per pixel)")
+        elif not cv.get("edge_pixels"):
+            lines.append("  edges        no feature edge crosses the frame: no edge list")
+        else:
+            ep = cv["edge_pixels"]
+            why = ", ".join(f"{k} {v}" for k, v in ep.items() if k != "total" and v)
+            lines.append(f"  edges        {ep['total']} pixels crossed by feature edges ({why}) get exact coverage "
+                         f"(fewer if hidden behind a surface)")
+        lines.append(f"  split        {cv.get('split', 'off')}")
         lines.append(f"  stages       {' -> '.join(self.stages)}")
         lines.append("  not simulated: " + "; ".join(self.not_simulated))
         for w in self.warnings:
@@ -197,10 +215,10 @@ def _plain(obj):
     return obj
 
 
-def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=None,
+def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=DEFAULT_TOLERANCE,
               jacobian: str = "analytic",
               central_step: float = 0.5, magnification: Optional[str] = None, tile_size: int = 64,
-              max_footprint: float = MAX_FOOTPRINT_UV) -> RenderPlan:
+              max_footprint: float = MAX_FOOTPRINT_UV, edges: bool = True, split: bool = True) -> RenderPlan:
     """Decide what rendering *scene* involves, without touching a pixel.
 
     Parameters
@@ -209,8 +227,13 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
     method : str, one of :data:`parasat.filters.METHODS`.
     subdivisions : (int, int) or None, msat's (I, J) subdivision counts.
     k : float or None, msat's area-ratio threshold.
-    tolerance : float or None, msat's error-bounded rule (Sub per footprint, capped
-        at I; see :mod:`parasat.filters.msat`); None: the two-level rule.
+    tolerance : float or None
+        The accuracy knob, a fraction of the texture's value range: msat's
+        error-bounded staircase (Sub per footprint, capped at I; see
+        :mod:`parasat.filters.msat`), the perspective subdivision
+        (:mod:`parasat.subpixel`) and the share of an edge cell that small fragments
+        may take cheaply (:mod:`parasat.fragments`). None: msat's two-level rule, no
+        subdivision, every edge fragment integrated exactly.
     jacobian : {"analytic", "central", "quad"}, see :func:`parasat.raster.surface_samples`.
     central_step : float, central-difference step d in pixels.
     magnification : {None, "filter", "bilinear"}
@@ -218,6 +241,10 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
         Linear -> "bilinear"); otherwise forced for every material.
     tile_size : int, tile side in pixels.
     max_footprint : float, Jacobian clamp, UV units per pixel.
+    edges : bool, resolve pixels crossed by feature edges exactly (silhouettes,
+        occlusion, material borders, UV seams, creases; :mod:`parasat.fragments`).
+    split : bool, split pixels where perspective makes the map too non-linear
+        for one footprint (perspective cameras, needs a tolerance).
 
     Returns
     -------
@@ -250,10 +277,10 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
     if k is not None and not (np.isfinite(k) and 0 <= k <= 1):
         raise ValueError(f"k must be a number in [0, 1] (area ratio S/T), got {k!r}")
     if tolerance is not None and not (np.isfinite(tolerance) and 1e-6 <= tolerance <= 1):
-        raise ValueError(f"tolerance must be a number in [1e-6, 1] (msat staircase error bound as a fraction "
+        raise ValueError(f"tolerance must be a number in [1e-6, 1] (accepted error as a fraction "
                          f"of the texture's value range), got {tolerance!r}")
 
-    for name, val in (("subdivisions", subdivisions), ("k", k), ("tolerance", tolerance)):
+    for name, val in (("subdivisions", subdivisions), ("k", k)):
         if val is not None and method not in METHOD_OPTIONS[name]:
             raise ValueError(f"option {name}={val!r} applies only to filter method(s) "
                              f"{', '.join(METHOD_OPTIONS[name])}, not {method!r}")
@@ -307,14 +334,40 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
     if geom.triangle_count == 0:
         warnings.append("no triangle is in the frame: the image is the world colour only")
     cam = scene.camera
+    lit = [i for i in visible if scene.materials[i].shading == "DIFFUSE"] if lighting else []
+    edge_setup = None
+    coverage = {"edges": bool(edges), "edge_pixels": {}, "split": "off"}
+    if edges and geom.triangle_count:
+        from .fragments import prepare_edges
+
+        edge_setup = prepare_edges(scene, geom, int(tile_size), lit)
+        if edge_setup is not None:
+            coverage["edge_pixels"] = edge_setup.candidates
+    split = bool(split) and tolerance is not None and bool(textured)
+    if split:
+        from .subpixel import MAX_SPLIT, nonlinearity, split_counts
+
+        if cam.type == "ORTHO":
+            coverage["split"] = "never (orthographic: the map is affine)"
+        else:
+            # the bound is largest at a triangle's farthest vertex (D = 1/depth smallest)
+            sv = geom.screen.reshape(-1, 2)
+            nl = nonlinearity(np.repeat(geom.coef[:, 0], 3, axis=0), sv[:, 0], sv[:, 1]).reshape(-1, 3).max(axis=1)
+            need = split_counts(nl, tolerance)
+            coverage["split"] = (f"pixels where the bound exceeds the tolerance: {int((need > 1).sum())} of "
+                                 f"{geom.triangle_count} triangles may split, up to {int(need.max(initial=1))}x"
+                                 f"{int(need.max(initial=1))} (cap {MAX_SPLIT}x{MAX_SPLIT})")
+    if edge_setup is not None and "edges" not in stages:
+        stages.insert(stages.index("world"), "edges")
     return RenderPlan(scene_name=scene.name, method=method, jacobian=jacobian,
                       resolution=(int(cam.resolution_x), int(cam.resolution_y)), camera_type=cam.type,
                       per_pixel_linearisation=cam.type == "PERSP",
                       options={"subdivisions": subdivisions, "k": k,
                                "tolerance": None if tolerance is None else float(tolerance),
                                "central_step": central_step if jacobian == "central" else None,
-                               "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
+                               "tile_size": int(tile_size), "max_footprint": float(max_footprint),
+                               "edges": bool(edges), "split": split},
                       stages=stages, triangles={k_: v for k_, v in geom.counts.items() if k_ != "per_mesh"},
                       meshes=geom.counts["per_mesh"], materials=mats, tables=tables, lights=len(scene.lights),
                       lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
-                      warnings=warnings, geometry=geom)
+                      warnings=warnings, geometry=geom, coverage=coverage, edge_setup=edge_setup)

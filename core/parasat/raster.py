@@ -245,12 +245,18 @@ def _cull_mesh_bbox(mesh, w2c, near, far, ortho, affine, width, height):
     return ""
 
 
-def prepare_geometry(scene: Scene) -> Geometry:
+def prepare_geometry(scene: Scene, fringe: bool = False) -> Geometry:
     """Cull, clip and project every triangle of *scene* (no pixel work).
 
     Parameters
     ----------
     scene : Scene
+    fringe : bool
+        False: the triangles to rasterise (they cover at least one pixel centre).
+        True: only the others that still overlap a pixel square (sub-pixel
+        triangles and slivers between pixel centres, at the frame border or
+        anywhere), for exact edge coverage (:mod:`parasat.coverage`); their
+        ``pixel_bbox`` is the range of pixel squares their bounding box overlaps.
 
     Returns
     -------
@@ -359,6 +365,15 @@ def prepare_geometry(scene: Scene) -> Geometry:
     counts["dropped_outside"] += int(outside.sum())
     counts["dropped_subpixel"] += int((subpixel & ~degenerate).sum())
     keep = ~degenerate & ~outside & ~subpixel
+    if fringe and scr.shape[0]:
+        with np.errstate(invalid="ignore"):
+            lo = np.nan_to_num(scr.min(axis=1), nan=np.inf)
+            hi = np.nan_to_num(scr.max(axis=1), nan=-np.inf)
+        off = (hi[:, 0] <= 0) | (lo[:, 0] >= w) | (hi[:, 1] <= 0) | (lo[:, 1] >= h)
+        keep = ~degenerate & ~off & ~keep
+        bbox = np.stack([np.clip(np.floor(lo[:, 0]), 0, w - 1), np.clip(np.ceil(hi[:, 0]) - 1, 0, w - 1),
+                         np.clip(np.floor(lo[:, 1]), 0, h - 1), np.clip(np.ceil(hi[:, 1]) - 1, 0, h - 1)],
+                        axis=1).astype(np.int64)
     for entry_idx, entry in enumerate(counts["per_mesh"]):
         entry["in_frame"] = int(np.unique(src[keep & (mesh_id == entry_idx)]).size)
     scr, pc, uv, cn, area2 = scr[keep], pc[keep], uv[keep], cn[keep], area2[keep]

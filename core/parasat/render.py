@@ -38,8 +38,9 @@ from typing import Callable, Optional
 import numpy as np
 
 from . import filters as filt
+from . import fragments, subpixel
 from .errors import ParasatError
-from .plan import RenderPlan, integer_scale, make_plan
+from .plan import DEFAULT_TOLERANCE, METHOD_OPTIONS, RenderPlan, integer_scale, make_plan
 from .raster import (DEFAULT_CHUNK_ELEMENTS, MAX_FOOTPRINT_UV, bin_triangles, make_tiles, rasterize_tile,
                      shading_points, surface_samples)
 from .scene import Scene
@@ -139,8 +140,8 @@ def irradiance(scene: Scene, points_world, normals_world) -> np.ndarray:
     return e
 
 
-def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=None,
-           jacobian: str = "analytic",
+def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=DEFAULT_TOLERANCE,
+           edges: bool = True, split: bool = True, jacobian: str = "analytic",
            central_step: float = 0.5, magnification: Optional[str] = None, tile_size: int = 64,
            progress: Optional[Callable[[float], None]] = None, should_cancel: Optional[Callable[[], bool]] = None,
            max_footprint: float = MAX_FOOTPRINT_UV, plan: Optional[RenderPlan] = None,
@@ -157,7 +158,15 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     k : float or None
         msat's area-ratio threshold (passed as ``k``).
     tolerance : float or None
-        msat's error-bounded rule (passed as ``tolerance``; None: the two-level rule).
+        The accuracy knob (fraction of the texture's value range, default
+        :data:`parasat.plan.DEFAULT_TOLERANCE`): msat's error-bounded staircase, the
+        perspective subdivision and the cheap share of edge cells (see
+        :func:`parasat.plan.make_plan`). None: msat's two-level rule, no subdivision.
+    edges : bool
+        Resolve pixels crossed by feature edges exactly (:mod:`parasat.fragments`).
+    split : bool
+        Split pixels where perspective makes one footprint inaccurate
+        (:mod:`parasat.subpixel`).
     jacobian : {"analytic", "central", "quad"}
         How footprints are linearised (see :func:`parasat.raster.surface_samples`);
         ``"quad"`` filters the exact projective preimage quad of each pixel with
@@ -197,7 +206,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     if plan is None:
         plan = make_plan(scene, method, subdivisions=subdivisions, k=k, tolerance=tolerance, jacobian=jacobian,
                          central_step=central_step, magnification=magnification, tile_size=tile_size,
-                         max_footprint=max_footprint)
+                         max_footprint=max_footprint, edges=edges, split=split)
     else:
         mismatch = [name for name, a, b in (("method", method, plan.method), ("jacobian", jacobian, plan.jacobian),
                                             ("tile_size", tile_size, plan.options["tile_size"]))
@@ -215,8 +224,11 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     image = np.zeros((height, width, 4), dtype=np.float32)
     if not transparent:
         image[:] = world.astype(np.float32)
-    opts = {name: plan.options.get(name) for name in ("subdivisions", "k", "tolerance")
-            if plan.options.get(name) is not None}
+    opts = {name: plan.options.get(name) for name in ("subdivisions", "k") if plan.options.get(name) is not None}
+    tol = plan.options.get("tolerance")
+    if tol is not None and plan.method in METHOD_OPTIONS["tolerance"]:
+        opts["tolerance"] = tol
+    split_tolerance = tol if plan.options.get("split") else None
     mat_info = {m["index"]: m for m in plan.materials}
     textures = {i: scene.materials[i].image.texture for i in mat_info if scene.materials[i].image is not None}
     built_before = {id(t): len(t.tables_built) for t in textures.values()}
@@ -224,9 +236,26 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     stats = {"pixels": width * height, "pixels_covered": 0, "pixels_filtered": 0, "pixels_magnified": 0,
              "pixels_bilinear": 0, "pixels_clamped": 0, "pixels_jacobian_fallback": 0, "pixels_lit": 0,
              "pixels_alpha": 0, "pixels_constant": 0, "jacobian_evaluations": None,
-             "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0}
+             "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0, "pixels_split": 0,
+             "subpixels": 0}
+    edge_setup = plan.edge_setup if plan.options.get("edges") else None
+    edge_ctx = None
+    if edge_setup is not None:
+        stats.update({"edge_pixels": 0, "edge_pixels_by_reason": {k_: 0 for k_ in EDGE_REASONS}, "edge_cells": 0,
+                      "edge_fragments": 0, "edge_pieces": 0, "edge_fragments_cheap": 0, "edge_fragments_boxed": 0,
+                      "edge_occluded_pairs": 0,
+                      "edge_deep_cells": 0, "pixels_split_edge": 0, "subpixels_edge": 0})
+        edge_ctx = fragments.EdgeContext(
+            scene=scene, textures=textures, rules={i: m.get("magnification", "filter") for i, m in mat_info.items()},
+            method=plan.method, filter_options=opts, tolerance=tol, max_footprint=plan.options["max_footprint"],
+            world=world, transparent=transparent, texel_colour=_texel_colour,
+            surface_colour=lambda t_, x_, y_, c_: _surface_colour(scene, plan, edge_setup.geometry, t_, x_, y_, c_,
+                                                                  None, None, c2w, cam_pos, view_axis),
+            holdout=np.array([bool(getattr(m_, "holdout", False)) for m_ in scene.meshes] + [False]))
     ran = {"geometry"}
     timing = {"rasterise": 0.0, "linearise": 0.0, "filter": 0.0, "shade": 0.0}
+    if edge_setup is not None:
+        timing["edges"] = 0.0
     tile_size = plan.options["tile_size"]
     tiles = make_tiles(width, height, tile_size)
     bins = bin_triangles(geom, tile_size)
@@ -239,6 +268,8 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
             raise RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles")
         tris = bins[tile.index]
         stats["tiles"] += 1
+        tri_map = None
+        crossings = None
         if tris.size:
             stats["triangle_tile_pairs"] += int(tris.size)
             t0 = time.perf_counter()
@@ -248,9 +279,26 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
             t1 = time.perf_counter()
             timing["rasterise"] += t1 - t0
             if jj.size:
+                skip = None
+                if edge_setup is not None:
+                    crossings = fragments.visible_crossings(edge_setup, tile, tri_map)
+                    skip = np.zeros(tri_map.shape, dtype=bool)
+                    skip[crossings.j - tile.y0, crossings.i - tile.x0] = True
+                    skip = skip[jj, ii]
                 _shade_tile(scene, plan, geom, tile, tri_map[jj, ii], ii, jj, image, stats, ran, timing, textures,
                             mat_info, opts, mf, cam_pos, view_axis, world, transparent, c2w, jacobian=plan.jacobian,
-                            central_step=central_step)
+                            central_step=central_step, split_tolerance=split_tolerance, skip_split=skip)
+        if edge_setup is not None and edge_setup.tile_start[tile.index + 1] > edge_setup.tile_start[tile.index]:
+            t0 = time.perf_counter()
+            if tri_map is None:
+                tri_map = np.full((tile.y1 - tile.y0, tile.x1 - tile.x0), -1, dtype=np.int64)
+            ei, ej, ergba, reasons = fragments.shade_edge_pixels(edge_setup, edge_ctx, tile, tri_map, tris, stats,
+                                                                 crossings=crossings)
+            if ei.size:
+                ran.add("edges")
+                image[ej, ei] = ergba.astype(np.float32)
+                _count_edge_reasons(stats, reasons)
+            timing["edges"] += time.perf_counter() - t0
         if progress is not None:
             progress((n_done + 1) / len(tiles))
     stats["pixels_world"] = stats["pixels"] - stats["pixels_covered"]
@@ -264,14 +312,32 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     stats["tables_built"] = tables_built
     stats["tables_existing"] = existing
     stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
-                                       "alpha", "world") if s in ran]
+                                       "alpha", "edges", "world") if s in ran]
     stats["seconds_by_stage"] = {k_: round(v, 6) for k_, v in timing.items()}
     seconds = time.perf_counter() - t_start
     return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats)
 
 
+#: Reasons an edge pixel is resolved exactly, as counted in ``RenderResult.stats``.
+EDGE_REASONS = ("silhouette", "occlusion", "near-clip", "material", "seam", "crease")
+
+
+def _count_edge_reasons(stats, reasons):
+    """Add the tile's edge pixels to the stats: outline pixels where the world shows
+    count as silhouette, the others as occlusion (a surface in front of another)."""
+    stats["edge_pixels"] += int(reasons.size)
+    by = stats["edge_pixels_by_reason"]
+    outline = (reasons & 1) > 0
+    world_seen = (reasons & 128) > 0
+    by["silhouette"] += int((outline & world_seen).sum())
+    by["occlusion"] += int((outline & ~world_seen).sum())
+    for bit, name in ((1, "near-clip"), (2, "material"), (3, "seam"), (4, "crease")):
+        by[name] += int(((reasons >> bit) & 1).sum())
+
+
 def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing, textures, mat_info, opts, mf,
-                cam_pos, view_axis, world, transparent, c2w, *, jacobian, central_step):
+                cam_pos, view_axis, world, transparent, c2w, *, jacobian, central_step, split_tolerance=None,
+                skip_split=None):
     """Colour the covered pixels (ii, jj are tile-local column/row indices) of one tile."""
     x = tile.x0 + ii + 0.5
     y = tile.y0 + jj + 0.5
@@ -313,6 +379,13 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
                 else:
                     vals[rest] = filt.filter_footprints(tex, smp.uv[loc[rest]], smp.jacobian[loc[rest]],
                                                         plan.method, **opts)
+                    if split_tolerance is not None and not geom.ortho:
+                        r = rest if skip_split is None else rest[~skip_split[sel[loc[rest]]]]
+                        k_, v_, n_ = subpixel.split_values(geom, tex, tri[sel[loc[r]]], x[sel[loc[r]]],
+                                                           y[sel[loc[r]]], split_tolerance, plan.method, opts, mf)
+                        vals[r[k_]] = v_
+                        stats["pixels_split"] += int(k_.size)
+                        stats["subpixels"] += int((n_ ** 2).sum())
                 stats["pixels_filtered"] += int(rest.size)
             ran.add("filter")
             rgba[sel[loc]] = _texel_colour(vals, tex)
@@ -325,7 +398,24 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
         base = np.array([scene.materials[m].base_color for m in range(len(scene.materials))])
         rgba[const] = base[mats[const]]
         rgba[const, 3] = 1.0  # as in Blender, the base colour's alpha is not transparency
-    # shading
+    rgb, a = _surface_colour(scene, plan, geom, tri, x, y, rgba, stats, ran, c2w, cam_pos, view_axis)
+    out = np.empty((n, 4))
+    if transparent:
+        out[:, :3] = rgb * a[:, None]
+        out[:, 3] = a
+    else:
+        out[:, :3] = rgb * a[:, None] + world[None, :3] * (1.0 - a[:, None])
+        out[:, 3] = 1.0
+    image[tile.y0 + jj, tile.x0 + ii] = out.astype(np.float32)
+    timing["shade"] += time.perf_counter() - t2
+
+
+def _surface_colour(scene, plan, geom, tri, x, y, rgba, stats, ran, c2w, cam_pos, view_axis):
+    """Shaded surface colour (n, 3) and clipped alpha (n,) of surface points on
+    triangles *tri* at screen points (x, y) with texture/base colour *rgba*;
+    ``stats``/``ran`` are updated unless None."""
+    n = tri.size
+    mats = geom.material[tri]
     strength = np.array([scene.materials[m].emission_strength if scene.materials[m].shading == "EMISSION"
                          else 1.0 for m in range(len(scene.materials))])
     diffuse_mat = np.array([scene.materials[m].shading == "DIFFUSE" for m in range(len(scene.materials))])
@@ -334,8 +424,9 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
     if diffuse.any():
         d = np.nonzero(diffuse)[0]
         if plan.lighting:
-            ran.add("lighting")
-            stats["pixels_lit"] += int(d.size)
+            if stats is not None:
+                ran.add("lighting")
+                stats["pixels_lit"] += int(d.size)
             pc, nrm = shading_points(geom, tri[d], x[d], y[d])
             pw = pc @ c2w[:3, :3].T + c2w[:3, 3]
             geo = geom.normal_world[tri[d]]
@@ -347,16 +438,7 @@ def _shade_tile(scene, plan, geom, tile, tri, ii, jj, image, stats, ran, timing,
             rgb[d] = 0.0
     alpha_mat = np.array([scene.materials[m].alpha for m in range(len(scene.materials))])
     a = rgba[:, 3] * alpha_mat[mats] if plan.alpha else np.ones(n)
-    if plan.alpha:
+    if plan.alpha and stats is not None:
         ran.add("alpha")
         stats["pixels_alpha"] += int((a < 1.0).sum())
-    a = np.clip(a, 0.0, 1.0)
-    out = np.empty((n, 4))
-    if transparent:
-        out[:, :3] = rgb * a[:, None]
-        out[:, 3] = a
-    else:
-        out[:, :3] = rgb * a[:, None] + world[None, :3] * (1.0 - a[:, None])
-        out[:, 3] = 1.0
-    image[tile.y0 + jj, tile.x0 + ii] = out.astype(np.float32)
-    timing["shade"] += time.perf_counter() - t2
+    return rgb, np.clip(a, 0.0, 1.0)

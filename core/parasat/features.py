@@ -1,0 +1,340 @@
+"""Feature edges: where the visible surface can change inside a pixel.
+
+A mesh edge is a *feature* when the image can be discontinuous across it:
+
+``silhouette``
+    a boundary edge (one triangle), a non-manifold edge (three or more), or a
+    contour edge (its two triangles face opposite ways as seen from the camera: a
+    mesh folding away, in front of itself or of the world);
+``near-clip``
+    where a triangle crosses the camera's near plane (the cut is an outline);
+``material``
+    its two triangles have different materials;
+``seam``
+    its two triangles give its end vertices different UVs (a UV seam);
+``crease``
+    lit (DIFFUSE) meshes only: the shading normals at its end vertices differ
+    between its two triangles (flat shading or split normals), so lighting jumps.
+
+Interior edges of one smooth, continuously mapped surface are not features: the
+pixels they cross keep one footprint. Vertices are welded by exact position before
+the edges are matched, so an unwelded export (one vertex per corner) gives the same
+features as a welded mesh.
+
+:func:`feature_segments` returns the projected feature edges (pixel coordinates,
+clipped to the near plane); :func:`mark_pixels` lists every pixel whose square a
+segment passes through, with the piece of the segment inside it (for the
+renderer's visibility test). Pixel convention of :mod:`parasat.raster`: pixel
+(i, j) covers [i, i+1) x [j, j+1), row 0 at the bottom.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import camera as camlib
+
+#: Reason codes, in reporting order (index = code).
+KINDS = ("silhouette", "near-clip", "material", "seam", "crease")
+SILHOUETTE, NEAR_CLIP, MATERIAL, SEAM, CREASE = range(5)
+
+#: Two UVs (or unit normals) closer than this count as equal.
+MATCH_EPS = 1e-9
+
+
+@dataclass
+class Segments:
+    """Projected feature edges.
+
+    Attributes
+    ----------
+    p0, p1 : ndarray (S, 2), end points in pixel coordinates.
+    inv0, inv1 : ndarray (S,), the end points' nearness ``1/depth`` (perspective) or
+        ``-depth`` (orthographic): larger is nearer; linear along the projected
+        segment.
+    kind : ndarray (S,) int, code into :data:`KINDS`.
+    mesh : ndarray (S,) int, mesh index.
+    """
+
+    p0: np.ndarray
+    p1: np.ndarray
+    inv0: np.ndarray
+    inv1: np.ndarray
+    kind: np.ndarray
+    mesh: np.ndarray
+
+
+def mesh_feature_edges(mesh, camera, lit: bool):
+    """Feature edges of one mesh (world space) with their kinds.
+
+    Parameters
+    ----------
+    mesh : parasat.scene.Mesh
+    camera : parasat.scene.Camera, decides which triangles face the camera.
+    lit : bool, report creases (the mesh's material is lit).
+
+    Returns
+    -------
+    a, b : ndarray (E, 3), end points in world space; kind : ndarray (E,) int.
+    """
+    tri = mesh.triangles
+    t = tri.shape[0]
+    if t == 0:
+        z = np.zeros((0, 3))
+        return z, z, np.zeros(0, dtype=np.int64)
+    pos = mesh.positions
+    _, weld = np.unique(pos, axis=0, return_inverse=True)
+    weld = np.asarray(weld).reshape(-1)
+    tv = weld[tri]  # (T, 3) welded vertex ids
+    pw = pos[tri]
+    nrm = np.cross(pw[:, 1] - pw[:, 0], pw[:, 2] - pw[:, 0])
+    m = np.asarray(camera.matrix_world, dtype=np.float64)
+    if camera.type == "ORTHO":
+        facing = nrm @ m[:3, 2]
+    else:
+        facing = ((m[:3, 3][None, :] - pw[:, 0]) * nrm).sum(axis=1)
+    front = facing > 0
+    if mesh.normals is not None:
+        cn = mesh.normals / np.maximum(np.linalg.norm(mesh.normals, axis=2, keepdims=True), 1e-300)
+    else:
+        ln = np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+        cn = np.repeat((nrm / ln)[:, None, :], 3, axis=1)
+    # half-edges: corner k -> corner k+1
+    ka = np.tile(np.arange(3), t)
+    kb = (ka + 1) % 3
+    ti = np.repeat(np.arange(t), 3)
+    va, vb = tv[ti, ka], tv[ti, kb]
+    lo, hi = np.minimum(va, vb), np.maximum(va, vb)
+    swap = va > vb  # corner of the low / high vertex
+    c_lo = np.where(swap, kb, ka)
+    c_hi = np.where(swap, ka, kb)
+    keep = lo != hi
+    ti, lo, hi, c_lo, c_hi = ti[keep], lo[keep], hi[keep], c_lo[keep], c_hi[keep]
+    order = np.lexsort((ti, hi, lo))
+    ti, lo, hi, c_lo, c_hi = ti[order], lo[order], hi[order], c_lo[order], c_hi[order]
+    new = np.ones(lo.size, dtype=bool)
+    new[1:] = (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])
+    gid = np.cumsum(new) - 1
+    gsize = np.bincount(gid)
+    first = np.nonzero(new)[0]
+    kinds = []
+    ends = []
+    # boundary and non-manifold edges
+    odd = np.nonzero(gsize != 2)[0]
+    sel = first[odd]
+    ends.append((ti[sel], c_lo[sel], c_hi[sel]))
+    kinds.append(np.full(sel.size, SILHOUETTE))
+    pair = np.nonzero(gsize == 2)[0]
+    s1 = first[pair]
+    s2 = s1 + 1
+    t1, t2 = ti[s1], ti[s2]
+    uv = mesh.uvs
+    seam = ((np.abs(uv[t1, c_lo[s1]] - uv[t2, c_lo[s2]]).max(axis=1) > MATCH_EPS)
+            | (np.abs(uv[t1, c_hi[s1]] - uv[t2, c_hi[s2]]).max(axis=1) > MATCH_EPS))
+    material = mesh.material_index[t1] != mesh.material_index[t2]
+    contour = front[t1] != front[t2]
+    crease = np.zeros(t1.size, dtype=bool)
+    if lit:
+        crease = ((np.abs(cn[t1, c_lo[s1]] - cn[t2, c_lo[s2]]).max(axis=1) > 1e-6)
+                  | (np.abs(cn[t1, c_hi[s1]] - cn[t2, c_hi[s2]]).max(axis=1) > 1e-6))
+    for code, flag in ((SILHOUETTE, contour), (MATERIAL, material & ~contour),
+                       (SEAM, seam & ~material & ~contour), (CREASE, crease & ~seam & ~material & ~contour)):
+        idx = np.nonzero(flag)[0]
+        ends.append((t1[idx], c_lo[s1[idx]], c_hi[s1[idx]]))
+        kinds.append(np.full(idx.size, code))
+    tt = np.concatenate([e[0] for e in ends])
+    ca = np.concatenate([e[1] for e in ends])
+    cb = np.concatenate([e[2] for e in ends])
+    return pw[tt, ca], pw[tt, cb], np.concatenate(kinds).astype(np.int64)
+
+
+def _project(cam, pc):
+    sx, ox, sy, oy = camlib.camera_to_pixel_affine(cam)
+    if cam.type == "ORTHO":
+        return np.stack([sx * pc[:, 0] + ox, sy * pc[:, 1] + oy], axis=1), pc[:, 2]
+    d = -pc[:, 2]
+    return np.stack([sx * pc[:, 0] / d + ox, sy * pc[:, 1] / d + oy], axis=1), 1.0 / d
+
+
+def feature_segments(scene, lit_materials=()) -> Segments:
+    """Every mesh's feature edges, clipped to the near plane and projected.
+
+    Parameters
+    ----------
+    scene : parasat.scene.Scene
+    lit_materials : collection of int, material indices shaded by lights (their
+        meshes report creases).
+
+    Returns
+    -------
+    Segments
+    """
+    cam = scene.camera
+    w2c = camlib.world_to_camera(cam)
+    near = float(cam.clip_start)
+    ortho = cam.type == "ORTHO"
+    lit_materials = set(int(i) for i in lit_materials)
+    parts = []
+    for mi, mesh in enumerate(scene.meshes):
+        if mesh.triangles.shape[0] == 0:
+            continue
+        lit = bool(lit_materials & set(np.unique(mesh.material_index).tolist()))
+        a, b, kind = mesh_feature_edges(mesh, cam, lit)
+        pa = a @ w2c[:3, :3].T + w2c[:3, 3]
+        pb = b @ w2c[:3, :3].T + w2c[:3, 3]
+        # near-plane cuts of the mesh's triangles
+        pc = mesh.positions[mesh.triangles] @ w2c[:3, :3].T + w2c[:3, 3]
+        dep = -pc[:, :, 2]
+        inside = dep >= near
+        mixed = inside.any(axis=1) & ~inside.all(axis=1)
+        if mixed.any():
+            q = pc[mixed]
+            dq = dep[mixed]
+            pts = []
+            for k in range(3):
+                i0, i1 = k, (k + 1) % 3
+                d0, d1 = dq[:, i0], dq[:, i1]
+                crosses = (d0 >= near) != (d1 >= near)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    tpar = np.where(crosses, (near - d0) / np.where(crosses, d1 - d0, 1.0), np.nan)
+                pts.append((q[:, i0] + tpar[:, None] * (q[:, i1] - q[:, i0]), crosses))
+            # exactly two edges cross the plane
+            cut = np.zeros((q.shape[0], 2, 3))
+            filled = np.zeros(q.shape[0], dtype=np.int64)
+            for p, crosses in pts:
+                for slot in (0, 1):
+                    put = crosses & (filled == slot)
+                    cut[put, slot] = p[put]
+                    filled = filled + put
+                    crosses = crosses & ~put
+            ok = filled == 2
+            pa = np.concatenate([pa, cut[ok, 0]])
+            pb = np.concatenate([pb, cut[ok, 1]])
+            kind = np.concatenate([kind, np.full(int(ok.sum()), NEAR_CLIP)])
+        # clip each segment to depth >= near
+        da, db = -pa[:, 2], -pb[:, 2]
+        keep = (da >= near * (1 - 1e-12)) | (db >= near * (1 - 1e-12))
+        pa, pb, da, db, kind = pa[keep], pb[keep], da[keep], db[keep], kind[keep]
+        if not ortho:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ta = np.where(da < near, (near - da) / (db - da), 0.0)
+                tb = np.where(db < near, (near - db) / (da - db), 0.0)
+            pa2 = pa + ta[:, None] * (pb - pa)
+            pb2 = pb + tb[:, None] * (pa - pb)
+            pa, pb = pa2, pb2
+        sa, ia = _project(cam, pa)
+        sb, ib = _project(cam, pb)
+        parts.append((sa, sb, ia, ib, kind, np.full(kind.size, mi)))
+    if not parts:
+        z2, z1 = np.zeros((0, 2)), np.zeros(0)
+        return Segments(z2, z2, z1, z1, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    return Segments(*(np.concatenate([p[k] for p in parts]) for k in range(6)))
+
+
+@dataclass
+class PixelCrossings:
+    """Pieces of feature segments inside pixels (one row per segment-pixel pair).
+
+    Attributes
+    ----------
+    i, j : ndarray (K,) int, pixel column and row.
+    p0, p1 : ndarray (K, 2), the piece's end points (pixel coordinates).
+    inv0, inv1 : ndarray (K,), nearness at the end points (see :class:`Segments`).
+    kind : ndarray (K,) int; mesh : ndarray (K,) int.
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    p0: np.ndarray
+    p1: np.ndarray
+    inv0: np.ndarray
+    inv1: np.ndarray
+    kind: np.ndarray
+    mesh: np.ndarray
+
+
+def mark_pixels(seg: Segments, width: int, height: int) -> PixelCrossings:
+    """The pixels each segment passes through (exact, no sampling).
+
+    Each segment is clipped to the frame [0, W] x [0, H], cut at every integer x and
+    y it crosses, and every piece is assigned the pixel containing its mid-point.
+    A segment lying exactly on a pixel boundary marks the pixels on one side only
+    (the other side is covered uniformly).
+    """
+    p0, p1 = seg.p0, seg.p1
+    d = p1 - p0
+    # Liang-Barsky clip to the frame
+    t0 = np.zeros(p0.shape[0])
+    t1 = np.ones(p0.shape[0])
+    ok = np.all(np.isfinite(p0), axis=1) & np.all(np.isfinite(p1), axis=1)
+    for axis, size in ((0, width), (1, height)):
+        for sign, bound in ((-1.0, 0.0), (1.0, float(size))):
+            pk = sign * d[:, axis]
+            qk = sign * (bound - p0[:, axis]) * 1.0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = qk / pk
+            par = pk == 0
+            ok &= ~(par & (qk < 0))
+            t0 = np.where(~par & (pk < 0), np.maximum(t0, r), t0)
+            t1 = np.where(~par & (pk > 0), np.minimum(t1, r), t1)
+    ok &= t1 > t0
+    idx = np.nonzero(ok)[0]
+    p0, d, t0, t1 = p0[idx], d[idx], t0[idx], t1[idx]
+    inv0, dinv = seg.inv0[idx], seg.inv1[idx] - seg.inv0[idx]
+    a = p0 + t0[:, None] * d
+    b = p0 + t1[:, None] * d
+    # integer crossings along x and y
+    lo = np.floor(np.minimum(a, b))
+    hi = np.ceil(np.maximum(a, b))
+    nx = np.maximum(hi[:, 0] - lo[:, 0] - 1, 0).astype(np.int64)
+    ny = np.maximum(hi[:, 1] - lo[:, 1] - 1, 0).astype(np.int64)
+    n = nx + ny
+    sid = np.repeat(np.arange(idx.size), n)
+    local = np.arange(sid.size) - np.repeat(np.cumsum(n) - n, n)
+    is_x = local < np.repeat(nx, n)
+    k = np.where(is_x, local, local - np.repeat(nx, n)) + 1
+    axis = np.where(is_x, 0, 1)
+    line = lo[sid, axis] + k
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tc = (line - p0[sid, axis]) / d[sid, axis]
+    tc = np.clip(tc, t0[sid], t1[sid])
+    # all cut parameters per segment: t0, crossings, t1, sorted
+    allsid = np.concatenate([np.arange(idx.size), sid, np.arange(idx.size)])
+    allt = np.concatenate([t0, tc, t1])
+    order = np.lexsort((allt, allsid))
+    allsid, allt = allsid[order], allt[order]
+    same = allsid[1:] == allsid[:-1]
+    ps, ta, tb = allsid[:-1][same], allt[:-1][same], allt[1:][same]
+    nonzero = tb > ta
+    ps, ta, tb = ps[nonzero], ta[nonzero], tb[nonzero]
+    tm = 0.5 * (ta + tb)
+    mid = p0[ps] + tm[:, None] * d[ps]
+    i = np.clip(np.floor(mid[:, 0]), 0, width - 1).astype(np.int64)
+    j = np.clip(np.floor(mid[:, 1]), 0, height - 1).astype(np.int64)
+    return PixelCrossings(i=i, j=j, p0=p0[ps] + ta[:, None] * d[ps], p1=p0[ps] + tb[:, None] * d[ps],
+                          inv0=inv0[ps] + ta * dinv[ps], inv1=inv0[ps] + tb * dinv[ps], kind=seg.kind[idx][ps],
+                          mesh=seg.mesh[idx][ps])
+
+
+def pixel_reasons(cross: PixelCrossings, width: int, height: int, keep=None) -> np.ndarray:
+    """Per pixel, a bit mask of the feature kinds crossing it (bit k = ``KINDS[k]``).
+
+    Returns
+    -------
+    ndarray (height, width) uint8, row 0 at the bottom.
+    """
+    mask = np.zeros(width * height, dtype=np.uint8)
+    sel = slice(None) if keep is None else keep
+    flat = cross.j[sel] * width + cross.i[sel]
+    bits = (1 << cross.kind[sel]).astype(np.uint8)
+    np.bitwise_or.at(mask, flat, bits)
+    return mask.reshape(height, width)
+
+
+def count_reasons(mask) -> dict:
+    """Pixels per reason (a pixel can count under several) and in total."""
+    mask = np.asarray(mask)
+    out = {name: int(((mask >> k) & 1).sum()) for k, name in enumerate(KINDS)}
+    out["total"] = int((mask > 0).sum())
+    return out

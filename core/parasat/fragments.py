@@ -1,0 +1,363 @@
+"""Edge pixels: exact visible fragments, each filtered over its own region.
+
+The plan (:func:`prepare_edges`) projects the scene's feature edges
+(:mod:`parasat.features`) and lists the pixels they cross. Per tile, the renderer
+(:func:`shade_edge_pixels`)
+
+1. drops crossings hidden behind a triangle that covers the whole pixel and lies in
+   front of the edge at both ends of its piece in the pixel (exact: such a pixel
+   shows one planar surface);
+2. resolves every remaining edge pixel exactly (:mod:`parasat.coverage`): the pixel
+   square clipped by every triangle that overlaps it (including sub-pixel triangles
+   the centre-sampled rasteriser never sees), hidden parts removed by depth;
+3. splits an edge pixel into n x n cells where a fragment's projective map is too
+   non-linear for one linearisation (:mod:`parasat.subpixel`, same tolerance as the
+   interior pixels, the non-linearity weighted by the fragment's visible share of
+   the pixel, which bounds its share of the error) and resolves each cell;
+4. gives each fragment the texture average over its own visible region: the
+   triangle's map linearised at the fragment's centroid (the affine map the
+   interior pixels use, so the screen-space weighting is exact to second order),
+   each signed convex piece of the visible region mapped to texture space and
+   integrated exactly (:func:`parasat.polygon_integral.average_polygons`).
+   Cheaper where a bound allows (both bounds are ``tolerance`` of the cell's area
+   times the value range): fragments that fill their screen bounding box up to
+   that area take the texture filter over the box's footprint; fragments so small
+   that, smallest first, their areas add up to at most that take the filter's value
+   at their centroid footprint scaled to their area;
+5. shades each fragment at its centroid and composites: the pixel is the
+   area-weighted sum of its fragments over the world colour (opaque film) or
+   transparency (transparent film). Holdout meshes (``Mesh.holdout``) contribute
+   fragments with zero surface: world or transparency.
+
+Adjacent triangles of one surface add up to the covered area exactly, so internal
+mesh edges never show, and interior edges are not features: the pixels they cross
+keep one footprint.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import List, Optional
+
+import numpy as np
+
+from . import coverage as cov
+from . import features as feat
+from . import filters as filt
+from . import subpixel as sub
+from .polygon_integral import average_polygons
+from .raster import Q_W, Q_Z, Geometry, bin_triangles, prepare_geometry, surface_samples
+
+
+@dataclass
+class EdgeSetup:
+    """Everything the renderer needs for edge pixels, made once per plan.
+
+    Attributes
+    ----------
+    crossings : parasat.features.PixelCrossings, sorted by tile.
+    tile_start : ndarray (n_tiles + 1,), crossings of tile k are
+        ``tile_start[k]:tile_start[k + 1]``.
+    geometry : Geometry, the rasterised triangles followed by the fringe ones.
+    n_main : int, number of rasterised triangles (fringe indices start here).
+    fringe_bins : list of ndarray, fringe triangles per tile (combined indices).
+    planes : ndarray (T, 3, 3), inward edge planes of all triangles.
+    nearness : ndarray (T, 3), affine nearness (1/depth or -depth) per triangle.
+    candidates : dict, candidate edge pixels per reason before the occlusion test.
+    """
+
+    crossings: feat.PixelCrossings
+    tile_start: np.ndarray
+    geometry: Geometry
+    n_main: int
+    fringe_bins: List[np.ndarray]
+    planes: np.ndarray
+    nearness: np.ndarray
+    candidates: dict
+
+
+def concat_geometry(a: Geometry, b: Geometry) -> Geometry:
+    """Triangles of *a* followed by those of *b* (same camera and image)."""
+    jc = None
+    if a.jac_const is not None:
+        jc = np.concatenate([a.jac_const, b.jac_const])
+    cat = {k: np.concatenate([getattr(a, k), getattr(b, k)])
+           for k in ("screen", "bary", "coef", "material", "mesh", "source", "normal_world", "pixel_bbox")}
+    return replace(a, jac_const=jc, counts=dict(a.counts), **cat)
+
+
+def _take(cross: feat.PixelCrossings, sel) -> feat.PixelCrossings:
+    return feat.PixelCrossings(**{k: getattr(cross, k)[sel] for k in cross.__dataclass_fields__})
+
+
+def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=()) -> Optional[EdgeSetup]:
+    """Feature edges, the pixels they cross and the fringe triangles (no pixel work
+    beyond marking the crossed pixels). Returns None when no feature edge crosses
+    the frame (no edge list is built).
+    """
+    w, h = geom.width, geom.height
+    seg = feat.feature_segments(scene, lit_materials)
+    cross = feat.mark_pixels(seg, w, h)
+    if cross.i.size == 0:
+        return None
+    ntx = -(-w // tile_size)
+    tile = (cross.j // tile_size) * ntx + cross.i // tile_size
+    order = np.argsort(tile, kind="stable")
+    cross = _take(cross, order)
+    n_tiles = ntx * -(-h // tile_size)
+    tile_start = np.searchsorted(tile[order], np.arange(n_tiles + 1))
+    fringe = prepare_geometry(scene, fringe=True)
+    n_main = geom.triangle_count
+    allg = concat_geometry(geom, fringe)
+    fb = bin_triangles(fringe, tile_size) if fringe.triangle_count else [np.zeros(0, dtype=np.int64)] * n_tiles
+    fb = [b + n_main for b in fb]
+    planes = cov.triangle_edge_planes(allg.screen)
+    nearness = allg.coef[:, Q_Z].copy() if allg.ortho else allg.coef[:, Q_W].copy()
+    cand = feat.count_reasons(feat.pixel_reasons(cross, w, h))
+    return EdgeSetup(crossings=cross, tile_start=tile_start, geometry=allg, n_main=n_main, fringe_bins=fb,
+                     planes=planes, nearness=nearness, candidates=cand)
+
+
+def visible_crossings(setup: EdgeSetup, tile, tri_map) -> feat.PixelCrossings:
+    """The tile's crossings not hidden by a triangle covering their whole pixel."""
+    s0, s1 = setup.tile_start[tile.index], setup.tile_start[tile.index + 1]
+    cr = _take(setup.crossings, slice(s0, s1))
+    if cr.i.size == 0:
+        return cr
+    s = tri_map[cr.j - tile.y0, cr.i - tile.x0]
+    hit = np.nonzero(s >= 0)[0]
+    hidden = np.zeros(cr.i.size, dtype=bool)
+    if hit.size:
+        t = s[hit]
+        pl = setup.planes[t]  # (n, 3, 3)
+        full = np.ones(hit.size, dtype=bool)
+        for dx in (0.0, 1.0):
+            for dy in (0.0, 1.0):
+                px = cr.i[hit] + dx
+                py = cr.j[hit] + dy
+                full &= (pl[:, :, 0] * px[:, None] + pl[:, :, 1] * py[:, None] + pl[:, :, 2] >= 0).all(axis=1)
+        nc = setup.nearness[t]
+        z0 = nc[:, 0] * cr.p0[hit, 0] + nc[:, 1] * cr.p0[hit, 1] + nc[:, 2]
+        z1 = nc[:, 0] * cr.p1[hit, 0] + nc[:, 1] * cr.p1[hit, 1] + nc[:, 2]
+        e0, e1 = cr.inv0[hit], cr.inv1[hit]
+        margin = 1e-9
+        front = (z0 > e0 + margin * np.abs(e0)) & (z1 > e1 + margin * np.abs(e1))
+        hidden[hit] = full & front
+    return _take(cr, ~hidden)
+
+
+@dataclass
+class EdgeContext:
+    """Per-render settings the edge pass needs (see :func:`shade_edge_pixels`)."""
+
+    scene: object
+    textures: dict
+    rules: dict
+    method: str
+    filter_options: dict
+    tolerance: Optional[float]
+    max_footprint: float
+    world: np.ndarray
+    transparent: bool
+    surface_colour: object  # callable(tri, x, y, rgba) -> (rgb (n, 3), alpha (n,))
+    texel_colour: object  # callable(values, texture) -> rgba (n, 4)
+    holdout: np.ndarray  # (n_meshes,) bool
+
+
+def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex, mi, fsel, cx, cy, stats):
+    """Texture average over the visible region of fragments ``fsel`` (material mi)."""
+    fr = res.fragments
+    t = fr.triangle[fsel]
+    smp = surface_samples(geom, t, cx[fsel], cy[fsel], jacobian="analytic", max_footprint=ctx.max_footprint)
+    n = fsel.size
+    out = np.empty((n, tex.channels))
+    rule = ctx.rules.get(mi, "filter")
+    jac_tex = smp.jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
+    mag = filt.is_magnified(jac_tex) if rule == "bilinear" else np.zeros(n, dtype=bool)
+    # cheap fragments: smallest first, their areas add up to at most tolerance of the cell
+    cheap = np.zeros(n, dtype=bool)
+    if ctx.tolerance is not None and n:
+        cell = fr.cell[fsel]
+        area = res.visible_area[fsel]
+        o = np.lexsort((area, cell))
+        cs = np.cumsum(area[o])
+        first = np.ones(o.size, dtype=bool)
+        first[1:] = cell[o][1:] != cell[o][:-1]
+        base = np.maximum.accumulate(np.where(first, np.arange(o.size), 0))
+        before = cs - area[o] - (cs[base] - area[o][base])
+        cum = before + area[o]
+        cheap[o] = cum <= ctx.tolerance * cell_size[cell[o]] ** 2
+    cheap &= ~mag
+    # fragments that nearly fill their screen bounding box: the filter over the box's
+    # footprint, wrong on at most (box - visible) area
+    bx0, bx1 = fr.xv[fsel].min(axis=1), fr.xv[fsel].max(axis=1)
+    by0, by1 = fr.yv[fsel].min(axis=1), fr.yv[fsel].max(axis=1)
+    box_area = (bx1 - bx0) * (by1 - by0)
+    vis = res.visible_area[fsel]
+    boxed = np.zeros(n, dtype=bool)
+    if ctx.tolerance is not None:
+        boxed = ~mag & ~cheap & (box_area - vis <= ctx.tolerance * cell_size[fr.cell[fsel]] ** 2)
+    if boxed.any():
+        b = np.nonzero(boxed)[0]
+        off = np.stack([0.5 * (bx0[b] + bx1[b]) - cx[fsel[b]], 0.5 * (by0[b] + by1[b]) - cy[fsel[b]]], axis=1)
+        jb = smp.jacobian[b]
+        uvb = smp.uv[b] + np.einsum("nij,nj->ni", jb, off)
+        jbox = jb * np.stack([bx1[b] - bx0[b], by1[b] - by0[b]], axis=1)[:, None, :]
+        out[b] = filt.filter_footprints(tex, uvb, jbox, ctx.method, **ctx.filter_options)
+        stats["edge_fragments_boxed"] += int(b.size)
+    cheap |= boxed
+    if mag.any():
+        m = np.nonzero(mag)[0]
+        out[m] = filt.filter_footprints(tex, smp.uv[m], smp.jacobian[m], "bilinear")
+    if (cheap & ~boxed).any():
+        c = np.nonzero(cheap & ~boxed)[0]
+        scale = np.sqrt(np.maximum(res.visible_area[fsel[c]], 0.0))[:, None, None]
+        out[c] = filt.filter_footprints(tex, smp.uv[c], smp.jacobian[c] * scale, ctx.method, **ctx.filter_options)
+        stats["edge_fragments_cheap"] += int(c.size)
+    hidden = vis <= cov.AREA_EPS * cell_size[fr.cell[fsel]] ** 2  # no weight in the pixel
+    out[hidden] = 0.0
+    exact = np.nonzero(~mag & ~cheap & ~hidden)[0]
+    if exact.size:
+        # pieces of these fragments
+        local = np.full(fr.cell.size, -1, dtype=np.int64)
+        local[fsel[exact]] = np.arange(exact.size)
+        pk = np.nonzero(local[res.pieces.fragment] >= 0)[0]
+        owner = local[res.pieces.fragment[pk]]
+        f_loc = exact[owner]
+        rx = res.pieces.xv[pk] - cx[fsel][f_loc][:, None]
+        ry = res.pieces.yv[pk] - cy[fsel][f_loc][:, None]
+        jac = jac_tex[f_loc]
+        ux = jac[:, 0, 0, None] * rx + jac[:, 0, 1, None] * ry
+        uy = jac[:, 1, 0, None] * rx + jac[:, 1, 1, None] * ry
+        centre = smp.uv[f_loc] * np.array([tex.width, tex.height], dtype=np.float64)
+        if tex.wrap == "repeat":
+            centre = centre - np.floor(centre / [tex.width, tex.height]) * [tex.width, tex.height]
+        elif tex.wrap == "mirror":
+            centre = centre - np.floor(centre / [2 * tex.width, 2 * tex.height]) * [2 * tex.width, 2 * tex.height]
+        avg = average_polygons(tex, centre[:, 0], centre[:, 1], ux, uy)
+        w = (res.pieces.sign[pk] * res.pieces.area[pk])[:, None]
+        acc = np.zeros((exact.size, tex.channels))
+        np.add.at(acc, owner, w * avg)
+        vis = res.visible_area[fsel[exact]]
+        good = vis > 0
+        out[exact[good]] = acc[good] / vis[good, None]
+        if (~good).any():
+            out[exact[~good]] = filt.filter_footprints(tex, smp.uv[exact[~good]], smp.jacobian[exact[~good]],
+                                                       ctx.method, **ctx.filter_options)
+        stats["edge_pieces"] += int(pk.size)
+    return out
+
+
+def _resolve(setup: EdgeSetup, cells_x0, cells_y0, size, candidates):
+    return cov.resolve_cells(cells_x0, cells_y0, size, setup.geometry.screen, setup.nearness,
+                             triangles=candidates, planes=setup.planes)
+
+
+def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_triangles, stats, crossings=None):
+    """Exact colours of the tile's edge pixels.
+
+    Parameters
+    ----------
+    setup : EdgeSetup; ctx : EdgeContext; tile : parasat.raster.Tile
+    tri_map : ndarray (ny, nx), centre triangle per pixel of the tile (-1: none).
+    tile_triangles : ndarray, rasterised triangles binned to the tile.
+    stats : dict, updated in place (``edge_*`` keys, ``pixels_split_edge``).
+    crossings : PixelCrossings or None, :func:`visible_crossings` if already known.
+
+    Returns
+    -------
+    i, j : ndarray (n,) int, image column and row of each edge pixel;
+    rgba : ndarray (n, 4), their colours; reasons : ndarray (n,) uint8 bit masks
+    (:data:`parasat.features.KINDS`, plus bit 7 for "world visible").
+    """
+    cr = visible_crossings(setup, tile, tri_map) if crossings is None else crossings
+    empty = (np.zeros(0, dtype=np.int64),) * 2 + (np.zeros((0, 4)), np.zeros(0, dtype=np.uint8))
+    if cr.i.size == 0:
+        return empty
+    w = setup.geometry.width
+    flat = cr.j * w + cr.i
+    pix, inv = np.unique(flat, return_inverse=True)
+    reasons = np.zeros(pix.size, dtype=np.uint8)
+    np.bitwise_or.at(reasons, inv.reshape(-1), (1 << cr.kind).astype(np.uint8))
+    pi, pj = pix % w, pix // w
+    cand = np.concatenate([np.asarray(tile_triangles, dtype=np.int64), setup.fringe_bins[tile.index]])
+    geom = setup.geometry
+    # pass 1: whole pixels; the split count from each fragment's non-linearity
+    res = _resolve(setup, pi.astype(np.float64), pj.astype(np.float64), np.ones(pix.size), cand)
+    nsplit = np.ones(pix.size, dtype=np.int64)
+    if not geom.ortho and ctx.tolerance is not None and res.fragments.cell.size:
+        textured = np.isin(geom.material[res.fragments.triangle], list(ctx.textures.keys()))
+        if textured.any():
+            cx, cy, _ = cov.polygon_centroid(res.fragments.xv, res.fragments.yv)
+            # a fragment's share of the pixel's error is its area times its non-linearity
+            nl = sub.nonlinearity(geom.coef[res.fragments.triangle, Q_W], cx, cy) * res.visible_area
+            ns = np.where(textured, sub.split_counts(nl, ctx.tolerance), 1)
+            np.maximum.at(nsplit, res.fragments.cell, ns)
+    cell_pixel = np.arange(pix.size)
+    cell_size = np.ones(pix.size)
+    if (nsplit > 1).any():
+        keep = nsplit == 1
+        x0s, y0s, sizes, owners = [pi[keep].astype(np.float64)], [pj[keep].astype(np.float64)], [cell_size[keep]], \
+            [np.nonzero(keep)[0]]
+        for n in np.unique(nsplit[nsplit > 1]):
+            p = np.nonzero(nsplit == n)[0]
+            g = np.arange(n) / n
+            ox, oy = np.meshgrid(g, g, indexing="xy")
+            x0s.append((pi[p, None] + ox.ravel()[None, :]).ravel())
+            y0s.append((pj[p, None] + oy.ravel()[None, :]).ravel())
+            sizes.append(np.full(p.size * n * n, 1.0 / n))
+            owners.append(np.repeat(p, n * n))
+        stats["pixels_split_edge"] += int((nsplit > 1).sum())
+        stats["subpixels_edge"] += int((nsplit[nsplit > 1] ** 2).sum())
+        cx0, cy0 = np.concatenate(x0s), np.concatenate(y0s)
+        cell_size = np.concatenate(sizes)
+        cell_pixel = np.concatenate(owners)
+        # candidates of a sub-cell: the triangles with a fragment in its pixel
+        first_cell = np.zeros(pix.size + 1, dtype=np.int64)
+        order = np.argsort(cell_pixel, kind="stable")
+        counts = np.bincount(cell_pixel, minlength=pix.size)
+        first_cell[1:] = np.cumsum(counts)
+        fp = res.fragments.cell  # pixel index of each pass-1 fragment
+        nper = counts[fp]
+        pair_cell = order[np.repeat(first_cell[fp], nper) + (np.arange(int(nper.sum())) - np.repeat(
+            np.cumsum(nper) - nper, nper))]
+        pair_tri = np.repeat(res.fragments.triangle, nper)
+        frags = cov.cell_fragments(pair_cell, pair_tri, cx0, cy0, cell_size, setup.planes)
+        res = cov.resolve_depth(frags, setup.planes, setup.nearness)
+    fr = res.fragments
+    nf = fr.cell.size
+    stats["edge_cells"] += int(cell_size.size)
+    stats["edge_fragments"] += int(nf)
+    stats["edge_occluded_pairs"] += int(res.occluded_pairs)
+    stats["edge_deep_cells"] += int(res.deep_cells)
+    world_rgba = np.zeros(4) if ctx.transparent else np.append(ctx.world[:3], 1.0)
+    out = np.zeros((pix.size, 4))
+    covered = np.zeros(pix.size)
+    if nf:
+        cx, cy, _ = cov.polygon_centroid(fr.xv, fr.yv)
+        mats = geom.material[fr.triangle]
+        rgba = np.zeros((nf, 4))
+        for mi in np.unique(mats):
+            fsel = np.nonzero(mats == mi)[0]
+            if mi in ctx.textures:
+                tex = ctx.textures[mi]
+                vals = _texture_values(ctx, geom, res, cell_size, tex, mi, fsel, cx, cy, stats)
+                rgba[fsel] = ctx.texel_colour(vals, tex)
+            else:
+                base = np.asarray(ctx.scene.materials[mi].base_color, dtype=np.float64)
+                rgba[fsel] = base[None, :4]
+                rgba[fsel, 3] = 1.0
+        rgb, a = ctx.surface_colour(fr.triangle, cx, cy, rgba)
+        a = np.where(ctx.holdout[geom.mesh[fr.triangle]], 0.0, a)
+        vis = res.visible_area
+        if ctx.transparent:
+            col = np.concatenate([rgb * a[:, None], a[:, None]], axis=1)
+        else:
+            col = np.concatenate([rgb * a[:, None] + ctx.world[None, :3] * (1.0 - a[:, None]), np.ones((nf, 1))],
+                                 axis=1)
+        owner = cell_pixel[fr.cell]
+        np.add.at(out, owner, vis[:, None] * col)
+        np.add.at(covered, owner, vis)
+    covered = np.minimum(covered, 1.0)
+    out += (1.0 - covered)[:, None] * world_rgba[None, :]
+    reasons = reasons | np.where(covered < 1.0 - 1e-9, np.uint8(128), np.uint8(0))
+    return pi, pj, out, reasons
