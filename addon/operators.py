@@ -25,7 +25,8 @@ from .properties import DEFAULT_IMAGE_NAME
 
 def render_options(settings) -> dict:
     """Keyword arguments for ``parasat.render.render`` from the scene settings."""
-    opts = {"method": settings.method, "jacobian": settings.jacobian}
+    opts = {"method": settings.method, "jacobian": settings.jacobian, "tolerance": float(settings.tolerance),
+            "edges": bool(settings.exact_edges)}
     if settings.method == "msat":
         opts["subdivisions"] = (int(settings.sub_i), int(settings.sub_j))
         opts["k"] = float(settings.k)

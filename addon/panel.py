@@ -28,6 +28,8 @@ class PARASAT_PT_render(bpy.types.Panel):
         sub.prop(settings, "sub_j")
         sub.prop(settings, "k")
         col.prop(settings, "jacobian")
+        col.prop(settings, "tolerance")
+        col.prop(settings, "exact_edges")
         col.separator()
         col.prop(settings, "use_resolution_override")
         if settings.use_resolution_override:

@@ -35,6 +35,13 @@ def _msat_defaults():
 _SUB_I, _SUB_J, _K = _msat_defaults()
 
 
+def _default_tolerance():
+    """The core's default accuracy knob (:data:`parasat.plan.DEFAULT_TOLERANCE`)."""
+    from parasat.plan import DEFAULT_TOLERANCE
+
+    return float(DEFAULT_TOLERANCE)
+
+
 class ParasatSettings(bpy.types.PropertyGroup):
     """parasat settings of one scene (``scene.parasat``)."""
 
@@ -46,6 +53,14 @@ class ParasatSettings(bpy.types.PropertyGroup):
                        description="Subdivisions per corner triangle when S/T > k")
     k: FloatProperty(name="k", default=_K, min=0.0, max=1.0,
                      description="Threshold on parallelogram area / bounding-box area choosing Sub I or Sub J")
+    tolerance: FloatProperty(name="Tolerance", default=_default_tolerance(), min=1e-6, max=1.0, precision=4,
+                             step=0.01,
+                             description="Accuracy against time, as a fraction of the texture's value range: msat's "
+                                         "staircase, the split of perspective pixels and the cheap part of edge "
+                                         "pixels (smaller is more accurate and slower)")
+    exact_edges: BoolProperty(name="Exact Edges", default=True,
+                              description="Resolve pixels at silhouettes, occlusions, material borders and UV seams "
+                                          "exactly (off: one coverage sample per pixel)")
     jacobian: EnumProperty(name="Jacobian", items=JACOBIAN_ITEMS, default="analytic",
                            description="How the screen-to-texture Jacobian is obtained")
     use_resolution_override: BoolProperty(

@@ -22,6 +22,7 @@ import time
 from . import __version__
 from .errors import OutputError, ParasatError, SceneError
 from .filters import METHODS
+from .plan import DEFAULT_TOLERANCE
 
 EXIT_OK = 0
 EXIT_USAGE = 2
@@ -48,9 +49,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--filter", dest="method", default="msat", choices=METHODS, help="texture filter (default msat)")
     r.add_argument("--sub", nargs=2, type=int, metavar=("I", "J"), help="msat subdivisions I (S/T <= k) and J")
     r.add_argument("--k", type=float, help="msat area-ratio threshold k in [0, 1]")
-    r.add_argument("--tolerance", type=float, metavar="TAU",
-                   help="msat error-bounded rule: Sub per footprint so the staircase error is at most TAU of the "
-                        "value range (capped at I of --sub, default 16)")
+    r.add_argument("--tolerance", type=float, metavar="TAU", default=DEFAULT_TOLERANCE,
+                   help="the accuracy knob, a fraction of the value range (default %(default)g): msat's "
+                        "error-bounded staircase (Sub capped at I of --sub, default 16), the perspective pixel "
+                        "split and the cheap share of edge pixels")
+    r.add_argument("--no-edges", dest="edges", action="store_false",
+                   help="one coverage sample per pixel (no exact coverage at silhouettes and borders)")
+    r.add_argument("--no-split", dest="split", action="store_false",
+                   help="one footprint per pixel under perspective (no error-bounded subdivision)")
     r.add_argument("--jacobian", default="analytic", choices=("analytic", "central", "quad"),
                    help="footprint linearisation: exact derivative (default), central differences, or the exact "
                         "preimage quad (filtered with the exact integrator)")
@@ -220,7 +226,7 @@ def _render_command(args) -> int:
     scene = _load_scene(args)
     try:
         plan = make_plan(scene, args.method, subdivisions=tuple(args.sub) if args.sub else None, k=args.k,
-                         tolerance=args.tolerance,
+                         tolerance=args.tolerance, edges=args.edges, split=args.split,
                          jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
                          tile_size=args.tile)
     except ValueError as exc:  # SceneError is a ValueError
@@ -233,7 +239,7 @@ def _render_command(args) -> int:
     bar = _Progress(not args.quiet)
     try:
         result = render(scene, args.method, subdivisions=plan.options["subdivisions"], k=plan.options["k"],
-                        tolerance=plan.options["tolerance"],
+                        tolerance=plan.options["tolerance"], edges=args.edges, split=args.split,
                         jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
                         tile_size=args.tile, progress=bar, plan=plan)
     finally:
@@ -256,7 +262,8 @@ def _render_command(args) -> int:
     w, h = plan.resolution
     print(f"parasat: {w}x{h} = {w * h} pixels in {result.seconds:.2f} s (+{time.perf_counter() - t0:.2f} s "
           f"writing), {args.method}/{args.jacobian}: {st['pixels_filtered']} filtered, "
-          f"{st['pixels_magnified']} magnified, {st['pixels_clamped']} clamped; tables built: "
+          f"{st['pixels_magnified']} magnified, {st['pixels_clamped']} clamped, {st['pixels_split']} split into "
+          f"{st['subpixels']} sub-pixels, {st.get('edge_pixels', 0)} edge pixels resolved exactly; tables built: "
           f"{', '.join(st['tables_built']) or 'none'}; {plan.summary()} -> {', '.join(written)}")
     return EXIT_OK
 

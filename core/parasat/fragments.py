@@ -48,6 +48,10 @@ from .polygon_integral import average_polygons
 from .raster import Q_W, Q_Z, Geometry, bin_triangles, prepare_geometry, surface_samples
 
 
+#: Filters whose value is a box average (the exact polygon integral refines them).
+BOX_METHODS = ("sat", "msat", "exact")
+
+
 @dataclass
 class EdgeSetup:
     """Everything the renderer needs for edge pixels, made once per plan.
@@ -186,6 +190,8 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
         before = cs - area[o] - (cs[base] - area[o][base])
         cum = before + area[o]
         cheap[o] = cum <= ctx.tolerance * cell_size[cell[o]] ** 2
+    if ctx.method not in BOX_METHODS:
+        cheap[:] = True  # not a box filter: the method itself at each fragment's own footprint
     cheap &= ~mag
     # fragments that nearly fill their screen bounding box: the filter over the box's
     # footprint, wrong on at most (box - visible) area
@@ -284,7 +290,7 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
     # pass 1: whole pixels; the split count from each fragment's non-linearity
     res = _resolve(setup, pi.astype(np.float64), pj.astype(np.float64), np.ones(pix.size), cand)
     nsplit = np.ones(pix.size, dtype=np.int64)
-    if not geom.ortho and ctx.tolerance is not None and res.fragments.cell.size:
+    if not geom.ortho and ctx.tolerance is not None and ctx.method in BOX_METHODS and res.fragments.cell.size:
         textured = np.isin(geom.material[res.fragments.triangle], list(ctx.textures.keys()))
         if textured.any():
             cx, cy, _ = cov.polygon_centroid(res.fragments.xv, res.fragments.yv)

@@ -244,7 +244,7 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
     edges : bool, resolve pixels crossed by feature edges exactly (silhouettes,
         occlusion, material borders, UV seams, creases; :mod:`parasat.fragments`).
     split : bool, split pixels where perspective makes the map too non-linear
-        for one footprint (perspective cameras, needs a tolerance).
+        for one footprint (perspective cameras, box filters sat/msat/exact, needs a tolerance).
 
     Returns
     -------
@@ -343,7 +343,9 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
         edge_setup = prepare_edges(scene, geom, int(tile_size), lit)
         if edge_setup is not None:
             coverage["edge_pixels"] = edge_setup.candidates
-    split = bool(split) and tolerance is not None and bool(textured)
+    from .fragments import BOX_METHODS
+
+    split = bool(split) and tolerance is not None and bool(textured) and method in BOX_METHODS and jacobian != "quad"
     if split:
         from .subpixel import MAX_SPLIT, nonlinearity, split_counts
 

@@ -190,7 +190,7 @@ def test_split_and_edges_bring_the_horizon_to_the_screen_space_truth():
     from parasat.scenes import checker_plane
 
     sc = checker_plane((128, 96))
-    x0, y0, w, h = 40, 40, 24, 24  # the horizon crosses this crop
+    x0, y0, w, h = 52, 48, 24, 24  # the horizon (row 64) crosses this crop
     truth = screen_truth(sc, x0, y0, w, h, k=8)
     crop = copy.copy(sc)
     crop.camera = crop_camera(sc.camera, x0, y0, w, h, 1)

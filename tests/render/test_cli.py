@@ -25,7 +25,12 @@ def far_region_mask(w, h):
     with np.errstate(divide="ignore", invalid="ignore"):
         t = -o[..., 2] / d[..., 2]
     p = o + t[..., None] * d
-    return (t > 0) & (p[..., 1] > 30) & (p[..., 1] < 110) & (np.abs(p[..., 0]) < 40)
+    far = (t > 0) & (p[..., 1] > 30) & (p[..., 1] < 110) & (np.abs(p[..., 0]) < 40)
+    # without the pixels the plane's far edge (120 m) crosses: their coverage is exact, not 0 or 1
+    from parasat import features
+
+    cross = features.mark_pixels(features.feature_segments(scene), w, h)
+    return far & (features.pixel_reasons(cross, w, h) == 0)
 
 
 def run(*args):
