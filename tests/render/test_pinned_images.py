@@ -112,14 +112,17 @@ def image_digest(image):
 @pytest.mark.parametrize("name,resolution,method,options", sorted(PINNED, key=repr),
                          ids=lambda v: repr(v).replace(" ", ""))
 def test_builtin_scene_image_is_pinned(name, resolution, method, options):
-    result = render(_scene(name, resolution), method, **dict(options))
+    # the per-pixel path (one coverage sample, one footprint): edge coverage and the
+    # perspective split (issue 10) are off, the tolerance is msat's only when given
+    result = render(_scene(name, resolution), method, **{"tolerance": None, "edges": False, "split": False,
+                                                          **dict(options)})
     assert result.image.dtype == np.float32
     assert result.image.shape == (resolution[1], resolution[0], 4)
     assert image_digest(result.image) == PINNED[(name, resolution, method, options)]
 
 
 def test_digest_sees_a_one_ulp_change():
-    result = render(_scene("checker-plane", (96, 72)), "point")
+    result = render(_scene("checker-plane", (96, 72)), "point", tolerance=None, edges=False, split=False)
     image = result.image.copy()
     assert image_digest(image) == PINNED[("checker-plane", (96, 72), "point", ())]
     image[36, 48, 0] = np.nextafter(image[36, 48, 0], np.float32(2.0))
