@@ -83,6 +83,36 @@ def polygon_centroid(xv, yv):
     return cx, cy, a
 
 
+def polygon_moments(xv, yv):
+    """Area and first and second moments of padded polygons.
+
+    Returns
+    -------
+    area : ndarray (N,), signed (counter-clockwise positive).
+    mean : ndarray (N, 2), the centroid.
+    second : ndarray (N, 2, 2), ``E[(p - mean)(p - mean)^T]`` over the polygon
+        (uniform density), zero for zero-area polygons.
+    """
+    xv = np.asarray(xv, dtype=np.float64)
+    yv = np.asarray(yv, dtype=np.float64)
+    ox, oy = xv[:, :1], yv[:, :1]
+    x, y = xv - ox, yv - oy
+    xn, yn = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
+    cr = x * yn - xn * y
+    a = 0.5 * cr.sum(axis=1)
+    safe = np.where(np.abs(a) > 0, a, 1.0)
+    mx = ((x + xn) * cr).sum(axis=1) / (6.0 * safe)
+    my = ((y + yn) * cr).sum(axis=1) / (6.0 * safe)
+    sxx = ((x * x + x * xn + xn * xn) * cr).sum(axis=1) / (12.0 * safe)
+    syy = ((y * y + y * yn + yn * yn) * cr).sum(axis=1) / (12.0 * safe)
+    sxy = ((x * yn + 2 * x * y + 2 * xn * yn + xn * y) * cr).sum(axis=1) / (24.0 * safe)
+    zero = np.abs(a) <= 0
+    second = np.stack([np.stack([sxx - mx * mx, sxy - mx * my], 1), np.stack([sxy - mx * my, syy - my * my], 1)], 1)
+    second[zero] = 0.0
+    mean = np.stack([np.where(zero, x.mean(axis=1), mx) + ox[:, 0], np.where(zero, y.mean(axis=1), my) + oy[:, 0]], 1)
+    return a, mean, second
+
+
 def clip_halfplane(xv, yv, nv, a, b, c):
     """Clip convex polygons by the half-planes ``a x + b y + c >= 0``.
 
@@ -235,6 +265,13 @@ def cell_fragments(cell, triangle, cell_x0, cell_y0, cell_size, planes) -> Fragm
     cell = np.asarray(cell, dtype=np.int64)
     triangle = np.asarray(triangle, dtype=np.int64)
     size = np.asarray(cell_size, dtype=np.float64)[cell]
+    # separating axis: the square lies outside one of the triangle's edges (cheap, exact reject)
+    pl = planes[triangle]
+    x0, y0 = np.asarray(cell_x0, dtype=np.float64)[cell], np.asarray(cell_y0, dtype=np.float64)[cell]
+    best = (pl[:, :, 0] * x0[:, None] + pl[:, :, 1] * y0[:, None] + pl[:, :, 2]
+            + np.maximum(pl[:, :, 0], 0.0) * size[:, None] + np.maximum(pl[:, :, 1], 0.0) * size[:, None])
+    near = (best > 0).all(axis=1)
+    cell, triangle, size = cell[near], triangle[near], size[near]
     xv, yv, nv = square_polygons(np.asarray(cell_x0)[cell], np.asarray(cell_y0)[cell], size)
     xv, yv, nv = clip_by_triangles(xv, yv, nv, planes[triangle])
     area = polygon_area(xv, yv)
@@ -308,8 +345,71 @@ def _pad_to(xv, yv, width):
             np.concatenate([yv, np.repeat(yv[:, -1:], extra, axis=1)], axis=1))
 
 
-def resolve_depth(frags: Fragments, planes, inverse_depth) -> Resolution:
+#: Cells with more fragments than this are resolved by point sampling (see
+#: :func:`resolve_depth`): the exact pairwise method costs the square of the count.
+MAX_EXACT_FRAGMENTS = 10
+
+#: Samples per side of a cell resolved by point sampling.
+DEEP_SAMPLES = 16
+
+
+def _sample_cells(frags: Fragments, sel, planes, inverse_depth, cell_x0, cell_y0, cell_size,
+                  n: int = None) -> np.ndarray:
+    """Visible area of fragments ``sel`` (all fragments of their cells) from n x n
+    stratified points per cell, each point given to the nearest triangle containing it."""
+    n = DEEP_SAMPLES if n is None else int(n)
+    g = (np.arange(n) + 0.5) / n
+    gx, gy = (a.ravel() for a in np.meshgrid(g, g, indexing="xy"))
+    vis = np.zeros(sel.size)
+    o = np.argsort(frags.cell[sel], kind="stable")
+    sel_sorted = sel[o]
+    c = frags.cell[sel_sorted]
+    bounds = np.flatnonzero(np.r_[True, c[1:] != c[:-1], True])
+    # process cells in chunks of about 2**20 (fragment, point) pairs
+    budget = max(1, (1 << 20) // (n * n))
+    start = 0
+    while start < bounds.size - 1:
+        stop = start + 1
+        while stop < bounds.size - 1 and bounds[stop + 1] - bounds[start] <= budget:
+            stop += 1
+        fs = sel_sorted[bounds[start]:bounds[stop]]
+        cell = frags.cell[fs]
+        size = cell_size[cell]
+        px = cell_x0[cell][:, None] + gx[None, :] * size[:, None]  # (f, n*n)
+        py = cell_y0[cell][:, None] + gy[None, :] * size[:, None]
+        pl = planes[frags.triangle[fs]]
+        inside = np.ones(px.shape, dtype=bool)
+        for k in range(3):
+            inside &= pl[:, k, 0, None] * px + pl[:, k, 1, None] * py + pl[:, k, 2, None] >= 0
+        dz = inverse_depth[frags.triangle[fs]]
+        near = np.where(inside, dz[:, 0, None] * px + dz[:, 1, None] * py + dz[:, 2, None], -np.inf)
+        # per cell and point: the nearest fragment
+        first = np.r_[0, np.flatnonzero(cell[1:] != cell[:-1]) + 1]
+        best = np.maximum.reduceat(near, first, axis=0)
+        rep = np.repeat(np.arange(first.size), np.diff(np.r_[first, cell.size]))
+        win = inside & (near == best[rep]) & np.isfinite(near)
+        # ties (shared edges): the first fragment in order takes the point
+        taken = np.cumsum(win, axis=0)
+        base = np.maximum.accumulate(np.where(np.r_[True, cell[1:] != cell[:-1]][:, None], taken - win, 0), axis=0)
+        win &= (taken - base) == 1
+        vis[bounds[start]:bounds[stop]] = win.sum(axis=1) * (size * size) / (n * n)
+        start = stop
+    out = np.empty(sel.size)
+    out[o] = vis
+    return out
+
+
+def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0=None, cell_size=None) -> Resolution:
     """Hide the parts of fragments that lie behind other fragments of the same cell.
+
+    Cells with at most :data:`MAX_EXACT_FRAGMENTS` fragments are resolved exactly
+    (signed pieces, module docstring). Deeper cells (e.g. the horizon of a terrain,
+    where dozens of far triangles stack in one pixel) are resolved by
+    :data:`DEEP_SAMPLES` x :data:`DEEP_SAMPLES` stratified points, each given to the
+    nearest triangle that contains it (exact depth per point): the visible area is
+    then exact to about one point's area along each visible boundary, and each such
+    fragment has one piece, its whole polygon, weighted by its visible area. Needs
+    the cells (``cell_x0``, ``cell_y0``, ``cell_size``) for that.
 
     Parameters
     ----------
@@ -326,6 +426,14 @@ def resolve_depth(frags: Fragments, planes, inverse_depth) -> Resolution:
     """
     order = np.lexsort((frags.triangle, frags.cell))
     f_cell = frags.cell[order]
+    deep_sel = np.zeros(0, dtype=np.int64)
+    if cell_x0 is not None and f_cell.size:
+        count = np.bincount(frags.cell, minlength=int(frags.cell.max()) + 1)
+        is_deep = count[f_cell] > MAX_EXACT_FRAGMENTS
+        if is_deep.any():
+            deep_sel = order[is_deep]
+            order = order[~is_deep]
+            f_cell = f_cell[~is_deep]
     i, j = _pairs_within_groups(f_cell)
     i, j = order[i], order[j]
     vmax = MAX_VERTICES + 3
@@ -382,12 +490,34 @@ def resolve_depth(frags: Fragments, planes, inverse_depth) -> Resolution:
                     # a third overlapping front fragment would need the next term
                     counts = np.bincount(back[p], minlength=frags.cell.size)
                     deep = int(np.unique(frags.cell[np.nonzero(counts >= 3)[0]]).size)
+    deep_vis = None
+    if deep_sel.size:
+        deep_vis = _sample_cells(frags, deep_sel, planes, inverse_depth, np.asarray(cell_x0, dtype=np.float64),
+                                 np.asarray(cell_y0, dtype=np.float64), np.asarray(cell_size, dtype=np.float64))
+        deep = int(np.unique(frags.cell[deep_sel]).size)
+        # one piece per deep fragment, weighted by its sampled visible area; the
+        # positive pieces above already include these fragments' own polygons
+        keep = np.ones(piece_frag[0].size, dtype=bool)
+        keep[deep_sel] = False
+        piece_area[0] = np.where(keep, frags.area, 0.0)
+        piece_area.append(deep_vis)
+        piece_frag.append(deep_sel)
+        piece_sign.append(np.ones(deep_sel.size))
+        piece_x.append(pos_x[deep_sel])
+        piece_y.append(pos_y[deep_sel])
+        piece_nv.append(frags.nv[deep_sel])
     fragment = np.concatenate(piece_frag)
     sign = np.concatenate(piece_sign)
     pieces = Pieces(fragment=fragment, sign=sign, xv=np.concatenate(piece_x), yv=np.concatenate(piece_y),
                     nv=np.concatenate(piece_nv), area=np.concatenate(piece_area))
-    visible = np.bincount(fragment, weights=sign * pieces.area, minlength=frags.cell.size)
+    live = pieces.area > 0
+    if not live.all():
+        pieces = Pieces(fragment=pieces.fragment[live], sign=pieces.sign[live], xv=pieces.xv[live],
+                        yv=pieces.yv[live], nv=pieces.nv[live], area=pieces.area[live])
+    visible = np.bincount(pieces.fragment, weights=pieces.sign * pieces.area, minlength=frags.cell.size)
     visible = np.clip(visible, 0.0, frags.area)
+    if deep_vis is not None:
+        visible[deep_sel] = deep_vis  # sampled: not bounded by the polygon's own area
     return Resolution(fragments=frags, pieces=pieces, visible_area=visible, occluded_pairs=occluded,
                       deep_cells=deep)
 
@@ -452,4 +582,4 @@ def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=
     cell, tri = candidate_pairs(cell_x0, cell_y0, cell_size, lo, hi, triangles)
     frags = cell_fragments(cell, tri, np.asarray(cell_x0, dtype=np.float64), np.asarray(cell_y0, dtype=np.float64),
                            np.asarray(cell_size, dtype=np.float64), planes)
-    return resolve_depth(frags, planes, np.asarray(inverse_depth, dtype=np.float64))
+    return resolve_depth(frags, planes, np.asarray(inverse_depth, dtype=np.float64), cell_x0, cell_y0, cell_size)

@@ -18,7 +18,10 @@ The plan (:func:`prepare_edges`) projects the scene's feature edges
    triangle's map linearised at the fragment's centroid (the affine map the
    interior pixels use, so the screen-space weighting is exact to second order),
    each signed convex piece of the visible region mapped to texture space and
-   integrated exactly (:func:`parasat.polygon_integral.average_polygons`).
+   integrated exactly (:func:`parasat.polygon_integral.average_polygons`) when it
+   spans at most :data:`EXACT_SPAN_TEXELS` texels across; a larger one (minified:
+   the texture is smooth at its scale) takes the filter over the rectangle with the
+   visible region's centroid and second moments.
    Cheaper where a bound allows (both bounds are ``tolerance`` of the cell's area
    times the value range): fragments that fill their screen bounding box up to
    that area take the texture filter over the box's footprint; fragments so small
@@ -47,6 +50,11 @@ from . import subpixel as sub
 from .polygon_integral import average_polygons
 from .raster import Q_W, Q_Z, Geometry, bin_triangles, prepare_geometry, surface_samples
 
+
+#: Fragments whose texture-space region is wider than this many texels (in its
+#: narrower direction) take the filter over their moment-matched footprint; smaller
+#: ones the exact polygon integral (whose cost grows with the rows it crosses).
+EXACT_SPAN_TEXELS = 8.0
 
 #: Filters whose value is a box average (the exact polygon integral refines them).
 BOX_METHODS = ("sat", "msat", "exact")
@@ -222,6 +230,21 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
     hidden = vis <= cov.AREA_EPS * cell_size[fr.cell[fsel]] ** 2  # no weight in the pixel
     out[hidden] = 0.0
     exact = np.nonzero(~mag & ~cheap & ~hidden)[0]
+    # large footprints: the exact integral costs rows; the filter over the
+    # moment-matched footprint of the visible region instead
+    if exact.size:
+        rx = fr.xv[fsel[exact]] - cx[fsel[exact]][:, None]
+        ry = fr.yv[fsel[exact]] - cy[fsel[exact]][:, None]
+        jx = jac_tex[exact]
+        ux = jx[:, 0, 0, None] * rx + jx[:, 0, 1, None] * ry
+        uy = jx[:, 1, 0, None] * rx + jx[:, 1, 1, None] * ry
+        span = np.minimum(np.ptp(ux, axis=1), np.ptp(uy, axis=1))
+        big = span > EXACT_SPAN_TEXELS
+        if big.any():
+            m = exact[big]
+            out[m] = _moment_footprint_values(ctx, res, tex, fsel[m], cx, cy, smp, m)
+            stats["edge_fragments_moment"] += int(m.size)
+            exact = exact[~big]
     if exact.size:
         # pieces of these fragments
         local = np.full(fr.cell.size, -1, dtype=np.int64)
@@ -251,6 +274,34 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
                                                        ctx.method, **ctx.filter_options)
         stats["edge_pieces"] += int(pk.size)
     return out
+
+
+def _moment_footprint_values(ctx, res, tex, frag, cx, cy, smp, loc):
+    """The filter over the parallelogram with the visible region's centroid and second
+    moments (a rectangle along the principal axes, half-axes sqrt(3 lambda)), for
+    fragments *frag* (their samples are ``smp`` rows *loc*)."""
+    pieces = res.pieces
+    local = np.full(res.fragments.cell.size, -1, dtype=np.int64)
+    local[frag] = np.arange(frag.size)
+    pk = np.nonzero(local[pieces.fragment] >= 0)[0]
+    owner = local[pieces.fragment[pk]]
+    ox = cx[frag][owner][:, None]
+    oy = cy[frag][owner][:, None]
+    _, mean, second = cov.polygon_moments(pieces.xv[pk] - ox, pieces.yv[pk] - oy)
+    w = pieces.sign[pk] * pieces.area[pk]
+    tot = np.bincount(owner, weights=w, minlength=frag.size)
+    safe = np.where(tot > 0, tot, 1.0)
+    m1 = np.stack([np.bincount(owner, weights=w * mean[:, k], minlength=frag.size) for k in range(2)], 1) / safe[:, None]
+    raw = second + mean[:, :, None] * mean[:, None, :]
+    m2 = np.stack([np.stack([np.bincount(owner, weights=w * raw[:, a, b], minlength=frag.size) for b in range(2)], 1)
+                   for a in range(2)], 1) / safe[:, None, None]
+    cv = m2 - m1[:, :, None] * m1[:, None, :]
+    lam, vec = np.linalg.eigh(cv)
+    half = np.sqrt(3.0 * np.maximum(lam, 0.0))  # (n, 2)
+    axes = vec * (2.0 * half)[:, None, :]  # columns: full edge vectors of the rectangle, pixels
+    jac = smp.jacobian[loc]
+    uv = smp.uv[loc] + np.einsum("nij,nj->ni", jac, m1)
+    return filt.filter_footprints(tex, uv, jac @ axes, ctx.method, **ctx.filter_options)
 
 
 def _resolve(setup: EdgeSetup, cells_x0, cells_y0, size, candidates):
@@ -328,7 +379,7 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
             np.cumsum(nper) - nper, nper))]
         pair_tri = np.repeat(res.fragments.triangle, nper)
         frags = cov.cell_fragments(pair_cell, pair_tri, cx0, cy0, cell_size, setup.planes)
-        res = cov.resolve_depth(frags, setup.planes, setup.nearness)
+        res = cov.resolve_depth(frags, setup.planes, setup.nearness, cx0, cy0, cell_size)
     fr = res.fragments
     nf = fr.cell.size
     stats["edge_cells"] += int(cell_size.size)

@@ -243,6 +243,7 @@ def render(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tol
     if edge_setup is not None:
         stats.update({"edge_pixels": 0, "edge_pixels_by_reason": {k_: 0 for k_ in EDGE_REASONS}, "edge_cells": 0,
                       "edge_fragments": 0, "edge_pieces": 0, "edge_fragments_cheap": 0, "edge_fragments_boxed": 0,
+                      "edge_fragments_moment": 0,
                       "edge_occluded_pairs": 0,
                       "edge_deep_cells": 0, "pixels_split_edge": 0, "subpixels_edge": 0})
         edge_ctx = fragments.EdgeContext(

@@ -118,3 +118,37 @@ def test_three_layers_inclusion_exclusion():
     assert vis[2] == pytest.approx(0.5, abs=1e-12)
     assert vis[1] == pytest.approx(0.25, abs=1e-12)
     assert vis[0] == pytest.approx(0.25, abs=1e-12)
+
+
+def test_deep_cells_are_resolved_by_sampling_close_to_the_exact_answer(monkeypatch):
+    # twelve stacked layers, each a triangle covering part of the cell, tilted depth planes
+    rng = np.random.default_rng(4)
+    tris = rng.uniform(-0.6, 1.6, (12, 3, 2))
+    inv_depth = np.stack([rng.uniform(-0.2, 0.2, 12), rng.uniform(-0.2, 0.2, 12), 1.0 + np.arange(12.0)], axis=1)
+    monkeypatch.setattr(cov, "MAX_EXACT_FRAGMENTS", 4)
+    res = cov.resolve_cells([0.0], [0.0], [1.0], tris, inv_depth)
+    got = dict(zip(res.fragments.triangle.tolist(), res.visible_area.tolist()))
+    # reference: a 500 x 500 grid, nearest containing triangle per point
+    g = (np.arange(500) + 0.5) / 500
+    px, py = (a.ravel() for a in np.meshgrid(g, g))
+    planes = cov.triangle_edge_planes(tris)
+    inside = np.ones((12, px.size), bool)
+    for k in range(3):
+        inside &= planes[:, k, 0, None] * px + planes[:, k, 1, None] * py + planes[:, k, 2, None] >= 0
+    near = np.where(inside, inv_depth[:, 0, None] * px + inv_depth[:, 1, None] * py + inv_depth[:, 2, None], -np.inf)
+    win = np.argmax(near, axis=0)
+    hit = np.isfinite(near.max(axis=0))
+    ref = np.bincount(win[hit], minlength=12) / px.size
+    assert sum(got.values()) == pytest.approx(ref.sum(), abs=0.01)
+    assert max(abs(got.get(t, 0.0) - ref[t]) for t in range(12)) < 0.02
+
+
+def test_polygon_moments_of_a_rectangle_and_a_triangle():
+    xv, yv, _ = cov.square_polygons([1.0], [2.0], 2.0)
+    a, m, s2 = cov.polygon_moments(xv, yv)
+    assert a[0] == pytest.approx(4.0) and m[0] == pytest.approx([2.0, 3.0])
+    assert s2[0] == pytest.approx(np.diag([4.0 / 12, 4.0 / 12]), abs=1e-14)
+    # right triangle (0,0), (1,0), (0,1): Var x = 1/18, Cov = -1/36
+    a, m, s2 = cov.polygon_moments(np.array([[0.0, 1.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 1.0, 1.0]]))
+    assert a[0] == pytest.approx(0.5) and m[0] == pytest.approx([1 / 3, 1 / 3])
+    assert s2[0] == pytest.approx(np.array([[1 / 18, -1 / 36], [-1 / 36, 1 / 18]]), abs=1e-14)

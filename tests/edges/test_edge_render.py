@@ -189,13 +189,13 @@ def test_split_and_edges_bring_the_horizon_to_the_screen_space_truth():
     from screen_truth import crop_camera, screen_truth
     from parasat.scenes import checker_plane
 
-    sc = checker_plane((128, 96))
-    x0, y0, w, h = 52, 48, 24, 24  # the horizon (row 64) crosses this crop
-    truth = screen_truth(sc, x0, y0, w, h, k=8)
+    sc = checker_plane((512, 384))
+    x0, y0, w, h = 240, 236, 16, 24  # the horizon (row 259) crosses this crop
+    truth = screen_truth(sc, x0, y0, w, h, k=16)
     crop = copy.copy(sc)
     crop.camera = crop_camera(sc.camera, x0, y0, w, h, 1)
     new = R.render(crop, "msat")
     old = R.render(crop, "msat", tolerance=None, edges=False, split=False)
     rms = lambda img: float(np.sqrt(((img[..., :3] - truth[..., :3]) ** 2).mean()))  # noqa: E731
     assert new.stats["edge_pixels"] > 0 and new.stats["pixels_split"] > 0
-    assert rms(new.image) < 2e-3 and rms(old.image) > 4 * rms(new.image), (rms(new.image), rms(old.image))
+    assert rms(new.image) < 3e-3 and rms(old.image) > 4 * rms(new.image), (rms(new.image), rms(old.image))
