@@ -48,7 +48,9 @@ from . import features as feat
 from . import filters as filt
 from . import subpixel as sub
 from .polygon_integral import average_polygons
-from .raster import Q_W, Q_Z, Geometry, bin_triangles, prepare_geometry, surface_samples
+from .geometry import Q_W, Q_Z, Geometry, prepare_geometry
+from .raster import bin_triangles
+from .samples import surface_samples
 
 
 #: Fragments whose texture-space region is wider than this many texels (in its
@@ -94,7 +96,7 @@ def concat_geometry(a: Geometry, b: Geometry) -> Geometry:
         jc = np.concatenate([a.jac_const, b.jac_const])
     cat = {k: np.concatenate([getattr(a, k), getattr(b, k)])
            for k in ("screen", "bary", "coef", "material", "mesh", "source", "normal_world", "pixel_bbox")}
-    return replace(a, jac_const=jc, counts=dict(a.counts), **cat)
+    return replace(a, jac_const=jc, **cat)
 
 
 def _take(cross: feat.PixelCrossings, sel) -> feat.PixelCrossings:

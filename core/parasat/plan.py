@@ -1,7 +1,7 @@
 """The render plan: what a render will do, decided before any pixel work.
 
 :func:`make_plan` validates the scene and the options, culls and clips the geometry
-(:func:`parasat.raster.prepare_geometry`) and decides, from the visible materials,
+(:func:`parasat.geometry.prepare_geometry`) and decides, from the visible materials,
 which stages run:
 
 * ``geometry``   world -> camera, near-plane clipping, projection, frustum culling.
@@ -36,7 +36,8 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from . import filters as filt
-from .raster import MAX_FOOTPRINT_UV, Geometry, prepare_geometry
+from .geometry import Geometry, prepare_geometry
+from .samples import MAX_FOOTPRINT_UV
 from .scene import Scene
 
 JACOBIAN_MODES = ("analytic", "central", "quad")
@@ -81,10 +82,6 @@ def method_available(method: str) -> bool:
     return method in filt.METHODS and importlib.util.find_spec(f"parasat.filters.{method}") is not None
 
 
-#: Filter options and the methods they apply to.
-METHOD_OPTIONS = {"subdivisions": ("msat",), "k": ("msat",), "tolerance": ("msat",)}
-
-
 @dataclass
 class RenderPlan:
     """What a render will do (see the module docstring for the stages).
@@ -95,8 +92,9 @@ class RenderPlan:
     resolution : (int, int), ``(resolution_x, resolution_y)``.
     camera_type : "PERSP" or "ORTHO".
     per_pixel_linearisation : bool, False for orthographic cameras.
-    options : dict, filter options (``subdivisions``, ``k``), central step, tile size,
-        footprint clamp.
+    options : dict, the filter options (every option of the method, defaults filled
+        in), central step, tile size, footprint clamp.
+    filter_options : dict, the filter options alone (what the filter is called with).
     stages : list of str, the stages that will run, in order.
     triangles : dict, triangle counts (input, clipped, dropped by reason, rasterised).
     meshes : list of dict, per mesh: name, triangles, in_frame, clipped_near.
@@ -129,6 +127,7 @@ class RenderPlan:
     not_simulated: tuple = NOT_SIMULATED
     warnings: List[str] = field(default_factory=list)
     geometry: Optional[Geometry] = field(default=None, repr=False)
+    filter_options: Dict[str, object] = field(default_factory=dict)
     coverage: Dict[str, object] = field(default_factory=dict)
     edge_setup: Optional[object] = field(default=None, repr=False)
 
@@ -215,50 +214,15 @@ def _plain(obj):
     return obj
 
 
-def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, tolerance=DEFAULT_TOLERANCE,
-              jacobian: str = "analytic",
-              central_step: float = 0.5, magnification: Optional[str] = None, tile_size: int = 64,
-              max_footprint: float = MAX_FOOTPRINT_UV, edges: bool = True, split: bool = True) -> RenderPlan:
-    """Decide what rendering *scene* involves, without touching a pixel.
+#: The render (not filter) options of :func:`make_plan` and their defaults.
+RENDER_OPTIONS = {"jacobian": "analytic", "central_step": 0.5, "magnification": None, "tile_size": 64,
+                  "max_footprint": MAX_FOOTPRINT_UV}
 
-    Parameters
-    ----------
-    scene : Scene
-    method : str, one of :data:`parasat.filters.METHODS`.
-    subdivisions : (int, int) or None, msat's (I, J) subdivision counts.
-    k : float or None, msat's area-ratio threshold.
-    tolerance : float or None
-        The accuracy knob, a fraction of the texture's value range: msat's
-        error-bounded staircase (Sub per footprint, capped at I; see
-        :mod:`parasat.filters.msat`), the perspective subdivision
-        (:mod:`parasat.subpixel`) and the share of an edge cell that small fragments
-        may take cheaply (:mod:`parasat.fragments`). None: msat's two-level rule, no
-        subdivision, every edge fragment integrated exactly.
-    jacobian : {"analytic", "central", "quad"}, see :func:`parasat.raster.surface_samples`.
-    central_step : float, central-difference step d in pixels.
-    magnification : {None, "filter", "bilinear"}
-        None: per material from its interpolation (Closest -> "filter",
-        Linear -> "bilinear"); otherwise forced for every material.
-    tile_size : int, tile side in pixels.
-    max_footprint : float, Jacobian clamp, UV units per pixel.
-    edges : bool, resolve pixels crossed by feature edges exactly (silhouettes,
-        occlusion, material borders, UV seams, creases; :mod:`parasat.fragments`).
-    split : bool, split pixels where perspective makes the map too non-linear
-        for one footprint (perspective cameras, box filters sat/msat/exact, needs a tolerance).
+#: Options of the renderer's accuracy knob and edge/split switches (see :func:`make_plan`).
+ACCURACY_OPTIONS = {"tolerance": DEFAULT_TOLERANCE, "edges": True, "split": True}
 
-    Returns
-    -------
-    RenderPlan
 
-    Raises
-    ------
-    SceneError
-        If the scene is invalid (see :func:`parasat.raster.validate_scene`).
-    ValueError
-        On unknown or unavailable methods and bad options.
-    """
-    if method not in filt.METHODS:
-        raise ValueError(f"unknown filter method {method!r}; expected one of {', '.join(filt.METHODS)}")
+def _check_render_options(jacobian, central_step, magnification, tile_size, max_footprint) -> None:
     if jacobian not in JACOBIAN_MODES:
         raise ValueError(f"jacobian must be one of {JACOBIAN_MODES}, got {jacobian!r}")
     if magnification is not None and magnification not in MAGNIFICATION_MODES:
@@ -269,21 +233,65 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
         raise ValueError(f"tile_size must be an integer >= 1, got {tile_size!r}")
     if not (np.isfinite(max_footprint) and max_footprint > 0):
         raise ValueError(f"max_footprint must be positive, got {max_footprint!r}")
-    if subdivisions is not None:
-        sub = tuple(subdivisions) if np.ndim(subdivisions) else (subdivisions, subdivisions)
-        if len(sub) != 2 or any(int(s) != s or s < 1 for s in sub):
-            raise ValueError(f"subdivisions must be two integers >= 1 (I, J), got {subdivisions!r}")
-        subdivisions = (int(sub[0]), int(sub[1]))
-    if k is not None and not (np.isfinite(k) and 0 <= k <= 1):
-        raise ValueError(f"k must be a number in [0, 1] (area ratio S/T), got {k!r}")
-    if tolerance is not None and not (np.isfinite(tolerance) and 1e-6 <= tolerance <= 1):
-        raise ValueError(f"tolerance must be a number in [1e-6, 1] (accepted error as a fraction "
-                         f"of the texture's value range), got {tolerance!r}")
 
-    for name, val in (("subdivisions", subdivisions), ("k", k)):
-        if val is not None and method not in METHOD_OPTIONS[name]:
-            raise ValueError(f"option {name}={val!r} applies only to filter method(s) "
-                             f"{', '.join(METHOD_OPTIONS[name])}, not {method!r}")
+
+def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
+    """Decide what rendering *scene* involves, without touching a pixel.
+
+    Parameters
+    ----------
+    scene : Scene
+    method : str, one of :data:`parasat.filters.METHODS`.
+    **options
+        Render options (:data:`RENDER_OPTIONS`): ``jacobian`` {"analytic",
+        "central", "quad"} (see :func:`parasat.samples.surface_samples`),
+        ``central_step`` (central-difference step d in pixels), ``magnification``
+        {None, "filter", "bilinear"} (None: per material from its interpolation,
+        Closest -> "filter", Linear -> "bilinear"; otherwise forced for every
+        material), ``tile_size`` (tile side in pixels), ``max_footprint``
+        (Jacobian clamp, UV units per pixel). The accuracy knob
+        (:data:`ACCURACY_OPTIONS`): ``tolerance`` (default
+        :data:`DEFAULT_TOLERANCE`, a fraction of the texture's value range, in
+        [1e-6, 1], or None) sets msat's error-bounded staircase (when the method
+        takes a ``tolerance``), the perspective subdivision
+        (:mod:`parasat.subpixel`) and the share of an edge cell that fragments may
+        take cheaply (:mod:`parasat.fragments`); None: msat's two-level rule, no
+        subdivision, every edge fragment exact. ``edges`` (bool): resolve pixels
+        crossed by feature edges exactly (silhouettes, occlusion, material borders,
+        UV seams, creases); ``split`` (bool): split pixels where perspective makes
+        one footprint inaccurate (box filters sat/msat/exact). Every other option is a filter
+        option of *method*, checked by :func:`parasat.filters.validate_options`
+        (e.g. msat's ``subdivisions`` (I, J), ``k``, ``tolerance``; EWA's
+        ``max_anisotropy``, ``alpha``; exact's ``max_rows``); None means the
+        default.
+
+    Returns
+    -------
+    RenderPlan
+
+    Raises
+    ------
+    SceneError
+        If the scene is invalid (see :func:`parasat.geometry.validate_scene`).
+    ValueError
+        On unknown or unavailable methods and bad options (filter options:
+        :class:`~parasat.filters.OptionValueError` for a bad value,
+        :class:`~parasat.filters.UnknownOptionError` for an option *method* does
+        not take).
+    """
+    if method not in filt.METHODS:
+        raise ValueError(f"unknown filter method {method!r}; expected one of {', '.join(filt.METHODS)}")
+    render_opts = {name: options.pop(name, default) for name, default in RENDER_OPTIONS.items()}
+    _check_render_options(**render_opts)
+    tolerance, edges, split = (options.pop(name, default) for name, default in ACCURACY_OPTIONS.items())
+    if tolerance is not None and not (np.isfinite(tolerance) and 1e-6 <= tolerance <= 1):
+        raise ValueError(f"tolerance must be a number in [1e-6, 1] (accepted error as a fraction of the "
+                         f"texture's value range) or None, got {tolerance!r}")
+    if method_available(method) and any(o.name == "tolerance" for o in filt.option_specs(method)):
+        options["tolerance"] = tolerance
+    filter_options = filt.validate_options(method, options) if method_available(method) else dict(options)
+    jacobian, central_step, magnification = (render_opts[k] for k in ("jacobian", "central_step", "magnification"))
+    tile_size, max_footprint = render_opts["tile_size"], render_opts["max_footprint"]
 
     geom = prepare_geometry(scene)
     warnings: List[str] = []
@@ -334,42 +342,47 @@ def make_plan(scene: Scene, method: str = "msat", *, subdivisions=None, k=None, 
     if geom.triangle_count == 0:
         warnings.append("no triangle is in the frame: the image is the world colour only")
     cam = scene.camera
+    coverage, edge_setup = _coverage_plan(scene, geom, method, jacobian, tolerance, bool(edges), bool(split),
+                                          visible, textured, lighting, int(tile_size))
+    if edge_setup is not None:
+        stages.insert(stages.index("world"), "edges")
+    return RenderPlan(scene_name=scene.name, method=method, jacobian=jacobian,
+                      resolution=(int(cam.resolution_x), int(cam.resolution_y)), camera_type=cam.type,
+                      per_pixel_linearisation=cam.type == "PERSP",
+                      options={**filter_options,
+                               "central_step": central_step if jacobian == "central" else None,
+                               "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
+                      stages=stages, triangles=geom.counts.totals(),
+                      meshes=[m.as_dict() for m in geom.counts.per_mesh], materials=mats, tables=tables, lights=len(scene.lights),
+                      lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
+                      warnings=warnings, geometry=geom, filter_options=filter_options, coverage=coverage,
+                      edge_setup=edge_setup)
+
+
+def _coverage_plan(scene, geom, method, jacobian, tolerance, edges, split, visible, textured, lighting, tile_size):
+    """The edge list and the split decision: (summary dict, EdgeSetup or None)."""
+    from .fragments import BOX_METHODS, prepare_edges
+    from .subpixel import MAX_SPLIT, nonlinearity, split_counts
+
     lit = [i for i in visible if scene.materials[i].shading == "DIFFUSE"] if lighting else []
     edge_setup = None
-    coverage = {"edges": bool(edges), "edge_pixels": {}, "split": "off"}
+    coverage = {"edges": edges, "edge_pixels": {}, "split": "off", "tolerance": tolerance}
     if edges and geom.triangle_count:
-        from .fragments import prepare_edges
-
-        edge_setup = prepare_edges(scene, geom, int(tile_size), lit)
+        edge_setup = prepare_edges(scene, geom, tile_size, lit)
         if edge_setup is not None:
             coverage["edge_pixels"] = edge_setup.candidates
-    from .fragments import BOX_METHODS
-
-    split = bool(split) and tolerance is not None and bool(textured) and method in BOX_METHODS and jacobian != "quad"
+    split = split and tolerance is not None and bool(textured) and method in BOX_METHODS and jacobian != "quad"
+    coverage["split_enabled"] = split
     if split:
-        from .subpixel import MAX_SPLIT, nonlinearity, split_counts
-
-        if cam.type == "ORTHO":
+        if scene.camera.type == "ORTHO":
             coverage["split"] = "never (orthographic: the map is affine)"
         else:
             # the bound is largest at a triangle's farthest vertex (D = 1/depth smallest)
             sv = geom.screen.reshape(-1, 2)
             nl = nonlinearity(np.repeat(geom.coef[:, 0], 3, axis=0), sv[:, 0], sv[:, 1]).reshape(-1, 3).max(axis=1)
             need = split_counts(nl, tolerance)
+            top = int(need.max(initial=1))
             coverage["split"] = (f"pixels where the bound exceeds the tolerance: {int((need > 1).sum())} of "
-                                 f"{geom.triangle_count} triangles may split, up to {int(need.max(initial=1))}x"
-                                 f"{int(need.max(initial=1))} (cap {MAX_SPLIT}x{MAX_SPLIT})")
-    if edge_setup is not None and "edges" not in stages:
-        stages.insert(stages.index("world"), "edges")
-    return RenderPlan(scene_name=scene.name, method=method, jacobian=jacobian,
-                      resolution=(int(cam.resolution_x), int(cam.resolution_y)), camera_type=cam.type,
-                      per_pixel_linearisation=cam.type == "PERSP",
-                      options={"subdivisions": subdivisions, "k": k,
-                               "tolerance": None if tolerance is None else float(tolerance),
-                               "central_step": central_step if jacobian == "central" else None,
-                               "tile_size": int(tile_size), "max_footprint": float(max_footprint),
-                               "edges": bool(edges), "split": split},
-                      stages=stages, triangles={k_: v for k_, v in geom.counts.items() if k_ != "per_mesh"},
-                      meshes=geom.counts["per_mesh"], materials=mats, tables=tables, lights=len(scene.lights),
-                      lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
-                      warnings=warnings, geometry=geom, coverage=coverage, edge_setup=edge_setup)
+                                 f"{geom.triangle_count} triangles may split, up to {top}x{top} "
+                                 f"(cap {MAX_SPLIT}x{MAX_SPLIT})")
+    return coverage, edge_setup

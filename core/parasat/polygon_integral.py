@@ -42,16 +42,9 @@ Precision measures
   or far from the origin it is; a footprint inside one texel returns that texel.
 * Under ``clip`` the polygon is first clipped to the texture rectangle, so the
   average of a huge footprint (which tends to 0) keeps its relative precision.
-* Measured (tests/core/test_exact.py and the maintainers' tests/stability suite):
-  within 1e-14 of exact rational arithmetic for footprints tens of texels across
-  crossing texture edges and several periods; <= 1e-12 against brute-force cell
-  clipping for grazing footprints up to 5.7e5 x 1 texels; 1e-15 for 1e-6-texel
-  footprints on texel edges and corners; relative 1e-9 for sub-3-texel dark
-  regions beside a 1e6 sun in a 1e-6 sky; relative 1e-12 for huge clip
-  footprints (averages ~1e-19); constant textures exact. In general the error is
-  a few ulps times ``bounding box / area`` (the conditioning of the problem).
-  Results are finally clamped into the texel range (clamping only reduces the
-  error).
+* In general the error is a few ulps times ``bounding box / area`` (the conditioning
+  of the problem); results are finally clamped into the texel range. Measured
+  figures: ``docs/precision.md``.
 
 Wrap modes
 ----------
@@ -98,9 +91,12 @@ farthest pair of vertices), or the point sample when that extent is zero.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
-from .filters.point import floor_index, sample_nearest
+from .tables.row_integrals import RowIntegrals, column_integrals_for, row_integrals_for
+from .wrap import floor_index, sample_nearest
 
 #: (edge, row) pieces processed per chunk (bounds temporary memory).
 PAIR_BUDGET = 1 << 16
@@ -110,286 +106,6 @@ DEFAULT_MAX_ROWS = 1 << 18
 #: Area / bounding-box-area below which a footprint is treated as a segment.
 DEGENERATE_RATIO = 1e-9
 
-
-class RowIntegrals:
-    """Per-row prefix tables of the mean-centred texture for one orientation.
-
-    Parameters
-    ----------
-    pixels : ndarray (H, W, C) float64
-        Texels, rows along y. For the column orientation pass the transposed
-        texture ``pixels.transpose(1, 0, 2)``.
-    wrap : {"repeat", "mirror", "extend", "clip"}
-    mean : ndarray (C,)
-        The value subtracted from every texel (the texture mean).
-
-    Attributes
-    ----------
-    F, G : ndarray (H', W + 1, C) float64
-        ``F[i, j] = sum_{t<j} (f[i, t] - mean)`` and ``G[i, j] = int_0^j F_i``
-        (H' = H + 1 under clip: the extra row is the constant ``-mean`` that stands
-        for everything outside the texture). Texel values are read from *pixels*
-        (not copied), so the tables take 2 (H+1) (W+1) C float64 values.
-    """
-
-    #: Rows processed at a time while building (bounds temporaries).
-    BUILD_ROWS = 256
-
-    def __init__(self, pixels: np.ndarray, wrap: str, mean: np.ndarray):
-        pixels = np.asarray(pixels)
-        mean = np.asarray(mean, dtype=np.float64)
-        h, w, c = pixels.shape
-        rows = h + 1 if wrap == "clip" else h
-        self.wrap = wrap
-        self.height = h
-        self.width = w
-        self.pix = pixels
-        self.mean = mean
-        # Flat view for fast gathers: texel (i, j) is flat[i * sr + j * sc].
-        if pixels.flags.c_contiguous:
-            self._flat, self._sr, self._sc = pixels.reshape(h * w, c), w, 1
-        elif pixels.transpose(1, 0, 2).flags.c_contiguous:  # the column orientation
-            self._flat, self._sr, self._sc = pixels.transpose(1, 0, 2).reshape(h * w, c), 1, h
-        else:
-            self._flat, self._sr, self._sc = np.ascontiguousarray(pixels).reshape(h * w, c), w, 1
-        F = np.zeros((rows, w + 1, c))
-        G = np.zeros((rows, w + 1, c))
-        for a in range(0, h, self.BUILD_ROWS):
-            b = min(h, a + self.BUILD_ROWS)
-            g = pixels[a:b].astype(np.float64) - mean
-            np.cumsum(g, axis=1, out=F[a:b, 1:])
-            np.cumsum(F[a:b, :-1] + 0.5 * g, axis=1, out=G[a:b, 1:])
-        if wrap == "clip":
-            j = np.arange(w + 1, dtype=np.float64)[:, None]
-            F[h] = -mean * j
-            G[h] = -0.5 * mean * j * j
-        self.F, self.G = F, G
-        self.T = F[:, w]
-        self.GW = G[:, w]
-        if wrap == "extend":
-            self.eL = pixels[:, 0].astype(np.float64) - mean
-            self.eR = pixels[:, w - 1].astype(np.float64) - mean
-        elif wrap == "clip":
-            self.eL = self.eR = np.broadcast_to(-mean, (rows, c))
-        self.periodic = wrap in ("repeat", "mirror")
-        self.period = 2 * w if wrap == "mirror" else w
-        # Range of values the texture takes anywhere (0 outside under clip).
-        self.lo = pixels.min(axis=(0, 1)).astype(np.float64)
-        self.hi = pixels.max(axis=(0, 1)).astype(np.float64)
-        if wrap == "clip":
-            self.lo, self.hi = np.minimum(self.lo, 0.0), np.maximum(self.hi, 0.0)
-
-    def _at(self, table, row, col):
-        """``table[row, col]`` for the (rows, W + 1, C) tables, via one flat take."""
-        return table.reshape(-1, table.shape[2]).take(row * table.shape[1] + col, axis=0)
-
-    @property
-    def channels(self) -> int:
-        """Number of channels C."""
-        return self.F.shape[2]
-
-    @property
-    def nbytes(self) -> int:
-        """Memory held by the tables in bytes (F and G)."""
-        return self.F.nbytes + self.G.nbytes
-
-    def _texel(self, row, col):
-        """Centred texel at table row *row* (clip's extra row is -mean), column in range."""
-        if self.wrap == "clip":
-            inside = row < self.height
-            vals = self.pix[np.minimum(row, self.height - 1), col] - self.mean
-            return np.where(inside[:, None], vals, -self.mean)
-        return self.pix[row, col] - self.mean
-
-    # -------------------------------------------------------------- rows
-    def map_rows(self, k):
-        """Table row of unwrapped row band *k* (bands -1 / H are the merged outside
-        bands under extend and clip)."""
-        h = self.height
-        if self.wrap == "repeat":
-            return np.mod(k, h)
-        if self.wrap == "mirror":
-            r = np.mod(k, 2 * h)
-            return np.where(r < h, r, 2 * h - 1 - r)
-        if self.wrap == "extend":
-            return np.clip(k, 0, h - 1)
-        return np.where((k >= 0) & (k < h), k, h)  # clip: the constant row
-
-    # ------------------------------------------------- periodic helpers
-    def _split(self, j):
-        m = np.floor_divide(j, self.period)
-        return m, j - m * self.period
-
-    def _Fp(self, row, r):
-        w = self.width
-        if self.wrap == "repeat":
-            return self._at(self.F, row, r)
-        lo = r <= w
-        a = self._at(self.F, row, np.minimum(r, w))
-        b = 2.0 * self.T[row] - self._at(self.F, row, np.clip(2 * w - r, 0, w))
-        return np.where(lo[:, None], a, b)
-
-    def _Gp(self, row, r):
-        w = self.width
-        if self.wrap == "repeat":
-            return self._at(self.G, row, r)
-        lo = r <= w
-        a = self._at(self.G, row, np.minimum(r, w))
-        b = 2.0 * self.T[row] * (r - w)[:, None] + self._at(self.G, row, np.clip(2 * w - r, 0, w))
-        return np.where(lo[:, None], a, b)
-
-    def _Tp(self, row):
-        return self.T[row] * (2.0 if self.wrap == "mirror" else 1.0)
-
-    def _GWp(self, row):
-        if self.wrap == "mirror":
-            return 2.0 * self.width * self.T[row]
-        return self.GW[row]
-
-    # ---------------------------------------------------- public pieces
-    def value(self, row, j):
-        """Centred texel value of unwrapped texel *j* in table row *row*, (n, C)."""
-        w = self.width
-        if self.periodic:
-            r = np.mod(j, self.period)
-            if self.wrap == "mirror":
-                r = np.where(r < w, r, 2 * w - 1 - r)
-            return self._texel(row, r)
-        inner = self._texel(row, np.clip(j, 0, w - 1))
-        return np.where((j < 0)[:, None], self.eL[row], np.where((j >= w)[:, None], self.eR[row], inner))
-
-    def knot_F(self, row, j):
-        """``F`` at integer knot *j* (unwrapped), (n, C)."""
-        if self.periodic:
-            m, r = self._split(j)
-            return self._Tp(row) * m[:, None] + self._Fp(row, r)
-        w = self.width
-        jf = j.astype(np.float64)[:, None]
-        inner = self._at(self.F, row, np.clip(j, 0, w))
-        left = self.eL[row] * jf
-        right = self.T[row] + self.eR[row] * (jf - w)
-        return np.where((j <= 0)[:, None], left, np.where((j >= w)[:, None], right, inner))
-
-    def _knot_G(self, row, j):
-        w = self.width
-        jf = j.astype(np.float64)[:, None]
-        inner = self._at(self.G, row, np.clip(j, 0, w))
-        left = 0.5 * self.eL[row] * jf * jf
-        d = jf - w
-        right = self.GW[row] + self.T[row] * d + 0.5 * self.eR[row] * d * d
-        return np.where((j <= 0)[:, None], left, np.where((j >= w)[:, None], right, inner))
-
-    def fdiff(self, row, a, b):
-        """``F(a) - F(b)`` at integer knots (exactly 0 where a == b), (n, C)."""
-        if self.periodic:
-            ma, ra = self._split(a)
-            mb, rb = self._split(b)
-            return self._Tp(row) * (ma - mb)[:, None] + (self._Fp(row, ra) - self._Fp(row, rb))
-        w = self.width
-        d = (a - b).astype(np.float64)[:, None]
-        both_left = ((a <= 0) & (b <= 0))[:, None]
-        both_right = ((a >= w) & (b >= w))[:, None]
-        general = self.knot_F(row, a) - self.knot_F(row, b)
-        return np.where(both_left, self.eL[row] * d, np.where(both_right, self.eR[row] * d, general))
-
-    def gdiff_rel(self, row, a, b):
-        """``int_a^b (F(t) - F(a)) dt`` for integer knots a <= b, (n, C)."""
-        L = (b - a).astype(np.float64)[:, None]
-        if self.periodic:
-            ma, ra = self._split(a)
-            mb, rb = self._split(b)
-            dm = (mb - ma).astype(np.float64)[:, None]
-            tp = self._Tp(row)
-            gd = (0.5 * tp * self.period * dm * (ma + mb - 1).astype(np.float64)[:, None]
-                  + dm * self._GWp(row)
-                  + tp * (dm * rb[:, None] + ma[:, None].astype(np.float64) * (rb - ra)[:, None])
-                  + (self._Gp(row, rb) - self._Gp(row, ra)))
-            return gd - L * (tp * ma[:, None] + self._Fp(row, ra))
-        w = self.width
-        both_left = ((a <= 0) & (b <= 0))[:, None]
-        both_right = ((a >= w) & (b >= w))[:, None]
-        general = self._knot_G(row, b) - self._knot_G(row, a) - L * self.knot_F(row, a)
-        return np.where(both_left, 0.5 * self.eL[row] * L * L,
-                        np.where(both_right, 0.5 * self.eR[row] * L * L, general))
-
-    # ------------------------------------- pieces relative to a local value v0
-    #: Spans of at most this many texels are summed from the texels themselves
-    #: instead of differencing table entries (whose size reflects everything to
-    #: the left in the row: a bright sun would otherwise leak rounding into a dark
-    #: neighbourhood).
-    SHORT_SPAN = 8
-
-    def true_value(self, row, j):
-        """Texel value (not centred) of unwrapped texel *j* in table row *row*, (n, C)."""
-        w = self.width
-        if self.periodic:
-            r = np.mod(j, self.period)
-            if self.wrap == "mirror":
-                r = np.where(r < w, r, 2 * w - 1 - r)
-            return self._flat.take(row * self._sr + r * self._sc, axis=0)
-        if self.wrap == "extend":
-            return self._flat.take(row * self._sr + np.clip(j, 0, w - 1) * self._sc, axis=0)
-        inside = (row < self.height) & (j >= 0) & (j < w)
-        vals = self._flat.take(np.minimum(row, self.height - 1) * self._sr + np.clip(j, 0, w - 1) * self._sc, axis=0)
-        return np.where(inside[:, None], vals, 0.0)
-
-    def value_g(self, row, j, v0):
-        """``f - v0`` at unwrapped texel *j* (exactly 0 where the texel equals v0)."""
-        return self.true_value(row, j) - v0
-
-    def _run(self, row, start, span, v0):
-        """``f - v0`` at texels start .. start + span - 1 (0 beyond), (n, K, C)."""
-        k = int(span.max())
-        offs = np.arange(k)
-        n = start.shape[0]
-        vals = self.true_value(np.repeat(row, k), (start[:, None] + offs[None, :]).ravel())
-        vals = vals.reshape(n, k, -1) - v0[:, None, :]
-        return np.where((offs[None, :] < span[:, None])[:, :, None], vals, 0.0)
-
-    def fdiff_g(self, row, a, b, v0):
-        """``sum_{b <= t < a} (f_t - v0)`` for integer knots a >= b, (n, C)."""
-        span = a - b
-        out = np.zeros(v0.shape)
-        short = np.nonzero((span > 0) & (span <= self.SHORT_SPAN))[0]
-        if short.size:
-            out[short] = self._run(row[short], b[short], span[short], v0[short]).sum(axis=1)
-        long_ = np.nonzero(span > self.SHORT_SPAN)[0]
-        if long_.size:
-            r, a_, b_ = row[long_], a[long_], b[long_]
-            out[long_] = (self.fdiff(r, a_, b_)
-                          + (self.mean - v0[long_]) * span[long_].astype(np.float64)[:, None])
-        return out
-
-    def gdiff_rel_g(self, row, a, b, v0):
-        """``int_a^b (F_g(t) - F_g(a)) dt`` with ``g = f - v0``, knots a <= b, (n, C)."""
-        span = b - a
-        out = np.zeros(v0.shape)
-        short = np.nonzero((span > 0) & (span <= self.SHORT_SPAN))[0]
-        if short.size:
-            sp = span[short]
-            g = self._run(row[short], a[short], sp, v0[short])
-            before = np.cumsum(g, axis=1) - g  # sum of the texels before each one
-            live = (np.arange(g.shape[1])[None, :] < sp[:, None])[:, :, None]
-            out[short] = np.where(live, before + 0.5 * g, 0.0).sum(axis=1)
-        long_ = np.nonzero(span > self.SHORT_SPAN)[0]
-        if long_.size:
-            r, a_, b_ = row[long_], a[long_], b[long_]
-            L = span[long_].astype(np.float64)[:, None]
-            out[long_] = self.gdiff_rel(r, a_, b_) + 0.5 * (self.mean - v0[long_]) * L * L
-        return out
-
-
-def row_integrals(texture) -> RowIntegrals:
-    """The texture's row tables (cached as ``texture.table("row_integrals")``)."""
-    return texture.table("row_integrals",
-                         lambda t: RowIntegrals(t.pixels, t.wrap, t.mean))
-
-
-def column_integrals(texture) -> RowIntegrals:
-    """Tables of the transposed texture (cached as ``"column_integrals"``), used for
-    footprints that cross fewer columns than rows."""
-    return texture.table("column_integrals",
-                         lambda t: RowIntegrals(t.pixels.transpose(1, 0, 2), t.wrap, t.mean))
 
 
 # ---------------------------------------------------------------------------
@@ -415,14 +131,34 @@ def _edge_rows(tab: RowIntegrals, cy, ylo_r, yhi_r, segment: bool):
     return k0, count
 
 
-def _pieces(tab, cx, cy, fp_e, x0, y0, x1, y1, segment=False):
+class Edges(NamedTuple):
+    """Edges (or sub-segments) of many footprints, relative to their reference points.
+
+    Attributes
+    ----------
+    footprint : ndarray (E,) int, the footprint each edge belongs to.
+    x0, y0, x1, y1 : ndarray (E,), endpoints in texel units relative to the
+        footprint's reference point.
+    """
+
+    footprint: np.ndarray
+    x0: np.ndarray
+    y0: np.ndarray
+    x1: np.ndarray
+    y1: np.ndarray
+
+    def select(self, keep) -> "Edges":
+        """The edges where *keep* (bool or index array) selects."""
+        return Edges(*(v[keep] for v in self))
+
+
+def _pieces(tab, cx, cy, edges: Edges, segment=False):
     """Cut edges into their row-band pieces, in chunks of <= PAIR_BUDGET pieces.
 
     Parameters
     ----------
     cx, cy : (N,) reference points of the footprints (texel units).
-    fp_e : (E,) footprint index of each edge.
-    x0, y0, x1, y1 : (E,) edge endpoints relative to the reference point.
+    edges : Edges, endpoints relative to the reference points.
 
     Yields
     ------
@@ -432,6 +168,7 @@ def _pieces(tab, cx, cy, fp_e, x0, y0, x1, y1, segment=False):
     the table row. An edge crossing more bands than the budget is split over
     several chunks, so memory stays bounded for any footprint.
     """
+    fp_e, x0, y0, x1, y1 = edges
     ylo = np.minimum(y0, y1)
     yhi = np.maximum(y0, y1)
     up = y1 >= y0
@@ -599,7 +336,7 @@ def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv, v0, frame=None) -> np.
     d1, y1 = np.roll(dv, -1, axis=1).ravel(), np.roll(yv, -1, axis=1).ravel()
     sign_e = np.where(y1 >= y0, 1.0, -1.0)
     ymin, ymax = yv.min(axis=1), yv.max(axis=1)
-    for e, k, lo, hi, da, db, row in _pieces(tab, cx, cy, fp_e, d0, y0, d1, y1):
+    for e, k, lo, hi, da, db, row in _pieces(tab, cx, cy, Edges(fp_e, d0, y0, d1, y1)):
         fp = fp_e[e]
         sg = sigma[fp]
         # Reference at the band's centre height (kept within the polygon, so tiny
@@ -619,13 +356,14 @@ def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv, v0, frame=None) -> np.
     return out
 
 
-def integrate_segments(tab: RowIntegrals, cx, cy, fp_e, x0, y0, x1, y1, w0, w1, n, v0) -> np.ndarray:
+def integrate_segments(tab: RowIntegrals, cx, cy, edges: Edges, weights, n, v0) -> np.ndarray:
     """Weighted line integrals of the centred texture along segments.
 
-    Each sub-segment e runs from (x0, y0) to (x1, y1) (local, texel units, with
-    ``|x1 - x0| >= |y1 - y0|`` and ``x1 != x0``) with a weight varying linearly
-    in x from w0 to w1. Returns, per footprint, ``sum_e int g(x, y(x)) w(x) dx``
-    with ``g = f - v0`` (v0 (n, C) per footprint; dx counted positive). Exact: on each row piece the texture is a row
+    Each sub-segment e of *edges* runs from (x0, y0) to (x1, y1) (local, texel units,
+    with ``|x1 - x0| >= |y1 - y0|`` and ``x1 != x0``) with a weight varying linearly
+    in x from ``weights[0][e]`` to ``weights[1][e]``. Returns, per footprint (n of
+    them), ``sum_e int g(x, y(x)) w(x) dx`` with ``g = f - v0`` (v0 (n, C) per
+    footprint; dx counted positive). Exact: on each row piece the texture is a row
     function of x, integrated with F (zeroth moment) and G (first moment).
 
     Returns
@@ -633,8 +371,10 @@ def integrate_segments(tab: RowIntegrals, cx, cy, fp_e, x0, y0, x1, y1, w0, w1, 
     ndarray (n, C)
     """
     out = np.zeros((n, tab.channels))
+    fp_e, x0, _, x1, _ = edges
+    w0, w1 = weights
     ws_e = (w1 - w0) / (x1 - x0)
-    for e, k, _, _, xa_, xb_, row in _pieces(tab, cx, cy, fp_e, x0, y0, x1, y1, segment=True):
+    for e, k, _, _, xa_, xb_, row in _pieces(tab, cx, cy, edges, segment=True):
         fp = fp_e[e]
         # Only differences of F enter here, so each piece may use its own
         # reference point: its midpoint (values stay of the piece's size).
@@ -675,11 +415,6 @@ def _axis_cost(lo, hi, n, periodic):
 def _clamp(tab: RowIntegrals, values):
     """Clamp averages into the range of values the texture can take."""
     return np.clip(values, tab.lo, tab.hi)
-
-
-def _check_max_rows(max_rows):
-    if not (isinstance(max_rows, (int, np.integer)) and max_rows >= 4):
-        raise ValueError(f"max_rows must be an integer >= 4, got {max_rows!r}")
 
 
 def _shoelace(xv, yv):
@@ -738,11 +473,16 @@ def clip_polygons(xv, yv, xlo, xhi, ylo, yhi):
     return xv, yv
 
 
-def _clip_segments(x0, y0, x1, y1, w0, w1, xlo, xhi, ylo, yhi):
-    """Liang-Barsky clip of weighted sub-segments to boxes; weights follow linearly.
+def _clip_segments(edges: Edges, weights, box):
+    """Liang-Barsky clip of weighted sub-segments to boxes ``(xlo, xhi, ylo, yhi)``
+    (per segment); weights follow linearly.
 
-    Returns the clipped endpoints and weights and a mask of non-empty pieces.
+    Returns the clipped edges, the clipped weights and a mask of non-empty pieces
+    (empty pieces collapse to their first point with zero length).
     """
+    _, x0, y0, x1, y1 = edges
+    w0, w1 = weights
+    xlo, xhi, ylo, yhi = box
     t0 = np.zeros_like(x0)
     t1 = np.ones_like(x0)
     for p0, d, lo, hi in ((x0, x1 - x0, xlo, xhi), (y0, y1 - y0, ylo, yhi)):
@@ -759,8 +499,8 @@ def _clip_segments(x0, y0, x1, y1, w0, w1, xlo, xhi, ylo, yhi):
     t0 = np.where(keep, t0, 0.0)
     t1 = np.where(keep, t1, 0.0)
     dx, dy, dw = x1 - x0, y1 - y0, w1 - w0
-    return (x0 + t0 * dx, y0 + t0 * dy, x0 + t1 * dx, y0 + t1 * dy,
-            w0 + t0 * dw, w0 + t1 * dw, keep)
+    clipped = Edges(edges.footprint, x0 + t0 * dx, y0 + t0 * dy, x0 + t1 * dx, y0 + t1 * dy)
+    return clipped, (w0 + t0 * dw, w0 + t1 * dw), keep
 
 
 def average_segments(texture, cx, cy, ex, ey, a, b, max_rows: int = DEFAULT_MAX_ROWS) -> np.ndarray:
@@ -796,63 +536,77 @@ def average_segments(texture, cx, cy, ex, ey, a, b, max_rows: int = DEFAULT_MAX_
     point = a == 0.0
     if point.any():
         out[point] = sample_nearest(texture.pixels, texture.wrap, cx[point], cy[point])
-    periodic = texture.wrap in ("repeat", "mirror")
     rest = np.nonzero(~point)[0]
     if rest.size == 0:
         return out
     transpose = np.abs(ey[rest]) > np.abs(ex[rest])
     for tr in (False, True):
         sel = rest[transpose == tr]
-        if sel.size == 0:
-            continue
-        tab = column_integrals(texture) if tr else row_integrals(texture)
-        c_a, c_b = (cy[sel], cx[sel]) if tr else (cx[sel], cy[sel])
-        d_a, d_b = (ey[sel], ex[sel]) if tr else (ex[sel], ey[sel])
-        aa, bb = a[sel], b[sel]
-        ll = aa + bb
-        res = np.empty((sel.size, texture.channels))
-        huge = np.zeros(sel.size, dtype=bool)
-        if periodic:
-            huge = 2.0 * ll * np.abs(d_b) > max_rows
-            res[huge] = tab.mean
-        ok = np.nonzero(~huge)[0]
-        if ok.size:
-            # Up to three sub-segments in tau: ramp up, flat, ramp down (weights in
-            # units where the flat part has height 2b; uniform: one part, weight 1).
-            llo, dd, bo, ao = ll[ok], (aa - bb)[ok], bb[ok], aa[ok]
-            uni = bo == 0.0
-            t0 = np.stack([-llo, -dd, dd], axis=1)
-            t1 = np.stack([-dd, dd, llo], axis=1)
-            w0 = np.stack([np.zeros_like(bo), 2 * bo, 2 * bo], axis=1)
-            w1 = np.stack([2 * bo, 2 * bo, np.zeros_like(bo)], axis=1)
-            t0[uni] = [[0.0, 0.0, 0.0]]
-            t1[uni] = [[0.0, 0.0, 0.0]]
-            t0[uni, 1], t1[uni, 1] = -ao[uni], ao[uni]
-            w0[uni, 1] = w1[uni, 1] = 1.0
-            keep = t1 > t0
-            fp_e = np.repeat(np.arange(ok.size), 3).reshape(-1, 3)[keep]
-            ua, ub = d_a[ok][:, None], d_b[ok][:, None]
-            x0 = (t0 * ua)[keep]
-            y0 = (t0 * ub)[keep]
-            x1 = (t1 * ua)[keep]
-            y1 = (t1 * ub)[keep]
-            sw0, sw1 = w0[keep], w1[keep]
-            total = np.where(uni, 2.0 * ao, 4.0 * ao * bo) * np.abs(d_a[ok])
-            if texture.wrap == "clip":
-                # Only the part inside the texture contributes (0 outside): clip,
-                # so tiny results keep their relative precision.
-                ca, cb = c_a[ok][fp_e], c_b[ok][fp_e]
-                x0, y0, x1, y1, sw0, sw1, live = _clip_segments(
-                    x0, y0, x1, y1, sw0, sw1, -ca, tab.width - ca, -cb, tab.height - cb)
-                fp_e, x0, y0, x1, y1, sw0, sw1 = (v[live] for v in (fp_e, x0, y0, x1, y1, sw0, sw1))
-                inner = np.bincount(fp_e, weights=0.5 * (sw0 + sw1) * np.abs(x1 - x0), minlength=ok.size)
-            else:
-                inner = total
-            v0 = sample_nearest(texture.pixels, texture.wrap, cx[sel][ok], cy[sel][ok])
-            num = integrate_segments(tab, c_a[ok], c_b[ok], fp_e, x0, y0, x1, y1, sw0, sw1, ok.size, v0)
-            res[ok] = _clamp(tab, (v0 * inner[:, None] + num) / total[:, None])
-        out[sel] = res
+        if sel.size:
+            out[sel] = _average_segments_along(texture, tr, (cx[sel], cy[sel]), (ex[sel], ey[sel]),
+                                               (a[sel], b[sel]), max_rows)
     return out
+
+
+def _trapezoid_segments(d_a, d_b, aa, bb):
+    """Sub-segments of trapezoid-weighted segments along unit directions (d_a, d_b).
+
+    Up to three sub-segments in tau: ramp up, flat, ramp down (weights in units where
+    the flat part has height 2b; uniform, b = 0: one part, weight 1). Returns the
+    sub-segments as :class:`Edges` (local coordinates), their end weights and each
+    segment's total weight.
+    """
+    ll, dd = aa + bb, aa - bb
+    uni = bb == 0.0
+    t0 = np.stack([-ll, -dd, dd], axis=1)
+    t1 = np.stack([-dd, dd, ll], axis=1)
+    w0 = np.stack([np.zeros_like(bb), 2 * bb, 2 * bb], axis=1)
+    w1 = np.stack([2 * bb, 2 * bb, np.zeros_like(bb)], axis=1)
+    t0[uni] = [[0.0, 0.0, 0.0]]
+    t1[uni] = [[0.0, 0.0, 0.0]]
+    t0[uni, 1], t1[uni, 1] = -aa[uni], aa[uni]
+    w0[uni, 1] = w1[uni, 1] = 1.0
+    keep = t1 > t0
+    fp_e = np.repeat(np.arange(aa.size), 3).reshape(-1, 3)[keep]
+    ua, ub = d_a[:, None], d_b[:, None]
+    edges = Edges(fp_e, (t0 * ua)[keep], (t0 * ub)[keep], (t1 * ua)[keep], (t1 * ub)[keep])
+    total = np.where(uni, 2.0 * aa, 4.0 * aa * bb) * np.abs(d_a)
+    return edges, (w0[keep], w1[keep]), total
+
+
+def _average_segments_along(texture, transposed: bool, centre, direction, half, max_rows):
+    """:func:`average_segments` for segments integrated along rows (or columns when
+    *transposed*); ``centre``, ``direction`` and ``half`` are (x, y), (ex, ey), (a, b)
+    with a >= b > 0 or a > b = 0."""
+    cx, cy = centre
+    ex, ey = direction
+    aa, bb = half
+    tab = column_integrals_for(texture) if transposed else row_integrals_for(texture)
+    c_a, c_b = (cy, cx) if transposed else (cx, cy)
+    d_a, d_b = (ey, ex) if transposed else (ex, ey)
+    res = np.empty((cx.size, texture.channels))
+    huge = np.zeros(cx.size, dtype=bool)
+    if texture.wrap in ("repeat", "mirror"):
+        huge = 2.0 * (aa + bb) * np.abs(d_b) > max_rows
+        res[huge] = tab.mean
+    ok = np.nonzero(~huge)[0]
+    if ok.size == 0:
+        return res
+    edges, weights, total = _trapezoid_segments(d_a[ok], d_b[ok], aa[ok], bb[ok])
+    if texture.wrap == "clip":
+        # Only the part inside the texture contributes (0 outside): clip,
+        # so tiny results keep their relative precision.
+        ca, cb = c_a[ok][edges.footprint], c_b[ok][edges.footprint]
+        edges, weights, live = _clip_segments(edges, weights, (-ca, tab.width - ca, -cb, tab.height - cb))
+        edges, weights = edges.select(live), (weights[0][live], weights[1][live])
+        inner = np.bincount(edges.footprint, weights=0.5 * (weights[0] + weights[1]) * np.abs(edges.x1 - edges.x0),
+                            minlength=ok.size)
+    else:
+        inner = total
+    v0 = sample_nearest(texture.pixels, texture.wrap, cx[ok], cy[ok])
+    num = integrate_segments(tab, c_a[ok], c_b[ok], edges, weights, ok.size, v0)
+    res[ok] = _clamp(tab, (v0 * inner[:, None] + num) / total[:, None])
+    return res
 
 
 def _parallelogram_frame(p, q):
@@ -878,6 +632,26 @@ def _parallelogram_frame(p, q):
     d = np.where((a[:, 1] != 0)[:, None], d,
                  sp[None, :] * p[:, 0:1] + sq[None, :] * q[:, 0:1])
     return sigma, d
+
+
+class _Polygons(NamedTuple):
+    """Polygons around reference points (see :func:`average_polygons`); p, q are the
+    parallelogram half-vectors or None."""
+
+    cx: np.ndarray
+    cy: np.ndarray
+    xv: np.ndarray
+    yv: np.ndarray
+    area: np.ndarray
+    xmin: np.ndarray
+    xmax: np.ndarray
+    ymin: np.ndarray
+    ymax: np.ndarray
+    p: object = None
+    q: object = None
+
+    def select(self, idx) -> "_Polygons":
+        return _Polygons(*(None if v is None else v[idx] for v in self))
 
 
 def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS, area=None,
@@ -911,93 +685,114 @@ def average_polygons(texture, cx, cy, xv, yv, max_rows: int = DEFAULT_MAX_ROWS, 
         Polygons with an area below DEGENERATE_RATIO of their bounding box give
         the uniform average along their longest extent (or the point sample).
     """
-    _check_max_rows(max_rows)
     n = cx.shape[0]
     out = np.empty((n, texture.channels))
     if n == 0:
         return out
     if area is None:
         area = _shoelace(xv, yv)
-    xmin, xmax = xv.min(axis=1), xv.max(axis=1)
-    ymin, ymax = yv.min(axis=1), yv.max(axis=1)
-    bbox = (xmax - xmin) * (ymax - ymin)
+    polys = _Polygons(cx, cy, xv, yv, area, xv.min(axis=1), xv.max(axis=1), yv.min(axis=1), yv.max(axis=1),
+                      *(pq if pq is not None else (None, None)))
+    bbox = (polys.xmax - polys.xmin) * (polys.ymax - polys.ymin)
     degenerate = np.abs(area) <= DEGENERATE_RATIO * bbox
     if degenerate.any():
-        # Longest extent: the farthest pair of vertices, uniform weight.
-        xd, yd = xv[degenerate], yv[degenerate]
-        dx = xd[:, :, None] - xd[:, None, :]
-        dy = yd[:, :, None] - yd[:, None, :]
-        d2 = (dx * dx + dy * dy).reshape(xd.shape[0], -1)
-        best = np.argmax(d2, axis=1)
-        nv = xd.shape[1]
-        i, j = best // nv, best % nv
-        r = np.arange(xd.shape[0])
-        hx = 0.5 * (xd[r, j] - xd[r, i])
-        hy = 0.5 * (yd[r, j] - yd[r, i])
-        half = np.hypot(hx, hy)
-        safe = np.where(half > 0, half, 1.0)
-        out[degenerate] = average_segments(
-            texture, cx[degenerate] + 0.5 * (xd[r, i] + xd[r, j]), cy[degenerate] + 0.5 * (yd[r, i] + yd[r, j]),
-            np.where(half > 0, hx / safe, 1.0), hy / safe, half, np.zeros_like(half), max_rows)
+        out[degenerate] = _longest_extent_average(texture, cx[degenerate], cy[degenerate], xv[degenerate],
+                                                  yv[degenerate], max_rows)
     good = np.nonzero(~degenerate)[0]
     if good.size:
-        h, w = texture.height, texture.width
         periodic = texture.wrap in ("repeat", "mirror")
-        row_cost = _axis_cost(cy[good] + ymin[good], cy[good] + ymax[good], h, periodic)
-        col_cost = _axis_cost(cx[good] + xmin[good], cx[good] + xmax[good], w, periodic)
+        row_cost = _axis_cost(cy[good] + polys.ymin[good], cy[good] + polys.ymax[good], texture.height, periodic)
+        col_cost = _axis_cost(cx[good] + polys.xmin[good], cx[good] + polys.xmax[good], texture.width, periodic)
         transpose = col_cost < row_cost
         cost = np.minimum(row_cost, col_cost)
         for tr in (False, True):
             sel = good[transpose == tr]
-            if sel.size == 0:
-                continue
-            tab = column_integrals(texture) if tr else row_integrals(texture)
-            res = np.empty((sel.size, texture.channels))
-            huge = (cost[transpose == tr] > max_rows) if periodic else np.zeros(sel.size, dtype=bool)
-            res[huge] = tab.mean
-            ok = sel[~huge]
-            if ok.size:
-                pxv, pyv = xv[ok], yv[ok]
-                inner = area[ok]
-                frame = None
-                if pq is not None:
-                    pp, qq = pq[0][ok], pq[1][ok]
-                    if tr:
-                        pp, qq = pp[:, ::-1], qq[:, ::-1]
-                    frame = _parallelogram_frame(pp, qq)
-                if texture.wrap == "clip":
-                    # 0 outside: integrate only the part inside the texture, so
-                    # tiny results (huge footprints) keep their relative precision.
-                    inside = ((cx[ok] + xmin[ok] >= 0) & (cx[ok] + xmax[ok] <= w)
-                              & (cy[ok] + ymin[ok] >= 0) & (cy[ok] + ymax[ok] <= h))
-                    cut = np.nonzero(~inside)[0]
-                    if cut.size:
-                        oc = ok[cut]
-                        cxv, cyv = clip_polygons(pxv[cut], pyv[cut], -cx[oc], w - cx[oc], -cy[oc], h - cy[oc])
-                        pxv = np.concatenate([pxv, np.repeat(pxv[:, -1:], cxv.shape[1] - pxv.shape[1], axis=1)],
-                                             axis=1) if cxv.shape[1] > pxv.shape[1] else pxv.copy()
-                        pyv = np.concatenate([pyv, np.repeat(pyv[:, -1:], cyv.shape[1] - pyv.shape[1], axis=1)],
-                                             axis=1) if cyv.shape[1] > pyv.shape[1] else pyv.copy()
-                        m = cxv.shape[1]
-                        pxv[cut, :m], pyv[cut, :m] = cxv, cyv
-                        pxv[cut, m:] = cxv[:, -1:]
-                        pyv[cut, m:] = cyv[:, -1:]
-                        inner = inner.copy()
-                        inner[cut] = _shoelace(cxv, cyv)
-                        frame = None  # clipped polygons are no longer parallelograms
-                # Local reference value: the texel at the centre. The integral is
-                # of f - v0, so locally constant texture contributes exact zeros and
-                # a dark region next to a bright one keeps its relative precision.
-                v0 = sample_nearest(texture.pixels, texture.wrap, cx[ok], cy[ok])
-                if tr:  # swap axes: x' = y, y' = x (orientation and area flip together)
-                    integral = integrate_polygons(tab, cy[ok], cx[ok], pyv, pxv, v0, frame)
-                    s_a, inner = -area[ok], -inner
-                else:
-                    integral = integrate_polygons(tab, cx[ok], cy[ok], pxv, pyv, v0, frame)
-                    s_a = area[ok]
-                res[~huge] = _clamp(tab, (v0 * inner[:, None] + integral) / s_a[:, None])
-            out[sel] = res
+            if sel.size:
+                out[sel] = _average_polygons_along(texture, tr, polys.select(sel), cost[transpose == tr], max_rows)
     return out
+
+
+def _longest_extent_average(texture, cx, cy, xv, yv, max_rows):
+    """Uniform average along the longest extent (farthest pair of vertices) of
+    degenerate polygons, or the point sample where that extent is zero."""
+    dx = xv[:, :, None] - xv[:, None, :]
+    dy = yv[:, :, None] - yv[:, None, :]
+    d2 = (dx * dx + dy * dy).reshape(xv.shape[0], -1)
+    best = np.argmax(d2, axis=1)
+    nv = xv.shape[1]
+    i, j = best // nv, best % nv
+    r = np.arange(xv.shape[0])
+    hx = 0.5 * (xv[r, j] - xv[r, i])
+    hy = 0.5 * (yv[r, j] - yv[r, i])
+    half = np.hypot(hx, hy)
+    safe = np.where(half > 0, half, 1.0)
+    return average_segments(texture, cx + 0.5 * (xv[r, i] + xv[r, j]), cy + 0.5 * (yv[r, i] + yv[r, j]),
+                            np.where(half > 0, hx / safe, 1.0), hy / safe, half, np.zeros_like(half), max_rows)
+
+
+def _average_polygons_along(texture, transposed: bool, polys: _Polygons, cost, max_rows):
+    """Averages of non-degenerate polygons integrated along rows (columns when
+    *transposed*); *cost* is the texels crossed along that axis."""
+    tab = column_integrals_for(texture) if transposed else row_integrals_for(texture)
+    res = np.empty((polys.cx.size, texture.channels))
+    periodic = texture.wrap in ("repeat", "mirror")
+    huge = (cost > max_rows) if periodic else np.zeros(polys.cx.size, dtype=bool)
+    res[huge] = tab.mean
+    ok = np.nonzero(~huge)[0]
+    if ok.size:
+        res[ok] = _integrate_average(texture, tab, transposed, polys.select(ok))
+    return res
+
+
+def _integrate_average(texture, tab: RowIntegrals, transposed: bool, polys: _Polygons):
+    """Exact averages of polygons with the tables *tab* of their orientation."""
+    frame = None
+    if polys.p is not None:
+        pp, qq = polys.p, polys.q
+        if transposed:
+            pp, qq = pp[:, ::-1], qq[:, ::-1]
+        frame = _parallelogram_frame(pp, qq)
+    pxv, pyv, inner = polys.xv, polys.yv, polys.area
+    if texture.wrap == "clip":
+        # 0 outside: integrate only the part inside the texture, so tiny results
+        # (huge footprints) keep their relative precision.
+        pxv, pyv, inner, cut = _clip_to_texture(texture, polys)
+        if cut:
+            frame = None  # clipped polygons are no longer parallelograms
+    # Local reference value: the texel at the centre. The integral is of f - v0, so
+    # locally constant texture contributes exact zeros and a dark region next to a
+    # bright one keeps its relative precision.
+    v0 = sample_nearest(texture.pixels, texture.wrap, polys.cx, polys.cy)
+    if transposed:  # swap axes: x' = y, y' = x (orientation and area flip together)
+        integral = integrate_polygons(tab, polys.cy, polys.cx, pyv, pxv, v0, frame)
+        s_a, inner = -polys.area, -inner
+    else:
+        integral = integrate_polygons(tab, polys.cx, polys.cy, pxv, pyv, v0, frame)
+        s_a = polys.area
+    return _clamp(tab, (v0 * inner[:, None] + integral) / s_a[:, None])
+
+
+def _clip_to_texture(texture, polys: _Polygons):
+    """Polygons clipped to the texture rectangle (those that leave it), padded to a
+    common vertex count, with their clipped areas; also whether any was clipped."""
+    cx, cy, pxv, pyv, inner = polys.cx, polys.cy, polys.xv, polys.yv, polys.area
+    h, w = texture.height, texture.width
+    inside = ((cx + polys.xmin >= 0) & (cx + polys.xmax <= w) & (cy + polys.ymin >= 0) & (cy + polys.ymax <= h))
+    cut = np.nonzero(~inside)[0]
+    if cut.size == 0:
+        return pxv, pyv, inner, False
+    cxv, cyv = clip_polygons(pxv[cut], pyv[cut], -cx[cut], w - cx[cut], -cy[cut], h - cy[cut])
+    pxv = np.concatenate([pxv, np.repeat(pxv[:, -1:], cxv.shape[1] - pxv.shape[1], axis=1)],
+                         axis=1) if cxv.shape[1] > pxv.shape[1] else pxv.copy()
+    pyv = np.concatenate([pyv, np.repeat(pyv[:, -1:], cyv.shape[1] - pyv.shape[1], axis=1)],
+                         axis=1) if cyv.shape[1] > pyv.shape[1] else pyv.copy()
+    m = cxv.shape[1]
+    pxv[cut, :m], pyv[cut, :m] = cxv, cyv
+    pxv[cut, m:] = cxv[:, -1:]
+    pyv[cut, m:] = cyv[:, -1:]
+    inner = inner.copy()
+    inner[cut] = _shoelace(cxv, cyv)
+    return pxv, pyv, inner, True
 
 
 def average_parallelograms(texture, center, p, q, max_rows: int = DEFAULT_MAX_ROWS) -> np.ndarray:
@@ -1023,7 +818,6 @@ def average_parallelograms(texture, center, p, q, max_rows: int = DEFAULT_MAX_RO
         rank-one limit: the trapezoid-weighted (uniform if p or q is 0) average
         along the segment (:func:`average_segments`); p = q = 0 the point sample.
     """
-    _check_max_rows(max_rows)
     center = np.asarray(center, dtype=np.float64)
     p = np.asarray(p, dtype=np.float64)
     q = np.asarray(q, dtype=np.float64)

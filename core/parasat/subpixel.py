@@ -106,7 +106,8 @@ def split_values(geom, texture, tri, x, y, tolerance, method, options, max_footp
     counts : ndarray (k,) int, sub-pixels per side.
     """
     from . import filters as filt
-    from .raster import Q_W, surface_samples
+    from .geometry import Q_W
+    from .samples import surface_samples
 
     n = split_counts(nonlinearity(geom.coef[tri, Q_W], x, y), tolerance, max_split)
     index = np.nonzero(n > 1)[0]

@@ -25,7 +25,7 @@ where the outside part is covered by axis-aligned rectangles, each one SAT query
 Adjacent strips share SAT corners: the whole sum is one signed combination
 ``sum_p sigma_p C(point_p)`` of the cumulative C (box corners +-1, rectangle corners,
 staircase corners), evaluated as one gather with a coefficient per SAT entry
-(:meth:`parasat.sat_table.SummedAreaTable.signed_sum`). Along each triangle's anchoring
+(:meth:`parasat.tables.sat.SummedAreaTable.signed_sum`). Along each triangle's anchoring
 leg the strips' shared corners cancel (telescoping, coefficient 0) except the two ends,
 so a triangle needs ``2 Sub + 2`` points (fewer than the ``3 Sub + 1`` of evaluating
 every strip corner once); the two opposite triangles are the point reflections of the
@@ -70,53 +70,20 @@ Special regimes
 * Results are clipped into the texture's value range ([min, max], with 0 under clip);
   the clip only removes rounding overshoots.
 
-Measured defaults
------------------
-``DEFAULT_SUBDIVISIONS = (16, 8)``, ``DEFAULT_K = 0.5``, chosen on a tuning set and
-checked on a held-out one (see the report in ``tests/bench/bench_filters.py`` runs).
-Tuning set: ``.venv/bin/python tests/bench/bench_filters.py --pixels 65536 --sweep --seed 1``
-(65536 random minifying footprints, anisotropy 1..16, all rotations and shears, minor
-size 1..32 texels, 1024^2 RGBA checker + grating + noise texture, repeat; RMSE against
-``exact`` over values in [0, 1]; seconds on the shared 2-core machine, noisy to ~30 %):
-
-=============  ============  ==========  =======
-(I, J, k)      reads / px    RMSE        seconds
-=============  ============  ==========  =======
-sat            16            0.05389     0.04
-(1, 1, 0.5)    95            0.05581     0.16
-(2, 2, 0.5)    127           0.02777     0.20
-(4, 4, 0.5)    191           0.01100     0.32
-(8, 2, 0.5)    248           0.00687     0.81
-(8, 4, 0.25)   224           0.00611     0.53
-(8, 4, 0.5)    271           0.00436     0.53
-(8, 8, 0.5)    319           0.00402     0.38
-(16, 4, 0.5)   432           0.00221     0.50
-(16, 8, 0.25)  385           0.00203     0.45
-(16, 8, 0.5)   480           0.00141     0.57
-(16, 8, 0.75)  562           0.00133     0.59
-(16, 16, 0.5)  575           0.00133     0.60
-(24, 12, 0.5)  688           0.00071     0.69
-(32, 8, 0.5)   801           0.00064     0.85
-(32, 16, 0.5)  896           0.00043     0.91
-(32, 32, 0.5)  1087          0.00041     1.06
-=============  ============  ==========  =======
-
-Readings: at Sub = 1 msat is slightly worse than plain SAT, from Sub = 2 on it is
-better, and near Sub = 8 its RMSE is about a twelfth of SAT's; beyond that RMSE falls
-roughly as Sub^-1.6 while the cost grows as Sub. Adaptivity pays: ``J = I / 2`` at
-``k = 0.5`` is within 6 % of ``I = J`` at ~17 % fewer reads (the fat footprints, S/T >
-0.5, need fewer strips). (16, 8, 0.5) is the cheapest setting whose RMSE (0.0014) is
-well under one 8-bit display step (1/255 = 0.0039), at ~1.8x the reads of (8, 4, 0.5)
-(RMSE 0.0044, about one step); use ``subdivisions=(8, 4)`` for speed or ``(32, 16)``
-for quality.
+Defaults
+--------
+``DEFAULT_SUBDIVISIONS = (16, 8)``, ``DEFAULT_K = 0.5``: the cheapest setting measured
+whose RMSE against ``exact`` is well under one 8-bit display step; the tuning table,
+the command that produced it and its readings are in ``docs/msat-tuning.md``.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..sat_table import sat_for
+from ..tables.sat import sat_for
+from ..wrap import fetch, floor_index
 from . import sat as _sat
-from .point import fetch, floor_index
+from .options import Option, check_options
 
 TABLES = ("sat",)
 
@@ -144,42 +111,20 @@ BOUNDED_LEVELS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
 #: Corner points evaluated per sub-chunk (bounds temporary memory).
 _POINTS_PER_CHUNK = 1 << 15
 
+OPTIONS = (
+    Option("subdivisions", DEFAULT_SUBDIVISIONS, "int_pair", 1, MAX_SUBDIVISIONS,
+           help="(I, J): strips per corner triangle where S/T <= k and elsewhere"),
+    Option("k", DEFAULT_K, "float", 0.0, 1.0, help="threshold on S/T selecting I"),
+    Option("tolerance", None, "optional_float", 1e-6, 1.0,
+           help="bound on the staircase error as a fraction of the texture's value range; "
+                "None: the two-level rule"),
+)
+
 _SP = np.array([-1.0, 1.0, 1.0, -1.0])
 _SQ = np.array([-1.0, -1.0, 1.0, 1.0])
 _RECT = np.array([1.0, -1.0, -1.0, 1.0])
 _BOX_X = np.array([1.0, -1.0, 1.0, -1.0])
 _BOX_Y = np.array([1.0, 1.0, -1.0, -1.0])
-
-
-def _check_options(subdivisions, k):
-    try:
-        i_sub, j_sub = (int(v) for v in subdivisions)
-        ok = all(float(v) == int(v) for v in subdivisions) and len(tuple(subdivisions)) == 2
-    except (TypeError, ValueError):
-        ok = False
-    if not ok or not (1 <= i_sub <= MAX_SUBDIVISIONS and 1 <= j_sub <= MAX_SUBDIVISIONS):
-        raise ValueError(f"msat: subdivisions must be two integers (I, J) in [1, {MAX_SUBDIVISIONS}], "
-                         f"got {subdivisions!r}")
-    try:
-        kf = float(k)
-    except (TypeError, ValueError):
-        kf = float("nan")
-    if not (0.0 <= kf <= 1.0):
-        raise ValueError(f"msat: k must be a number in [0, 1] (threshold on S/T), got {k!r}")
-    return i_sub, j_sub, kf
-
-
-def _check_tolerance(tolerance):
-    if tolerance is None:
-        return None
-    try:
-        tol = float(tolerance)
-    except (TypeError, ValueError):
-        tol = float("nan")
-    if not (1e-6 <= tol <= 1.0):
-        raise ValueError(f"msat: tolerance must be a number in [1e-6, 1] (bound on the staircase error as a "
-                         f"fraction of the texture's value range), got {tolerance!r}")
-    return tol
 
 
 def bounded_subdivisions(jacobian, tolerance: float, max_subdivisions: int) -> np.ndarray:
@@ -565,7 +510,7 @@ def _segment_pieces(sub):
     return max(16, 4 * sub)
 
 
-def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K, tolerance=None):
+def filter_texels(texture, center, jacobian, **options):
     """Modified-SAT average over each footprint parallelogram.
 
     Parameters
@@ -575,13 +520,13 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
         Footprint centres, texel units.
     jacobian : ndarray (N, 2, 2)
         Texel units per pixel.
-    subdivisions : (int, int)
-        ``(I, J)``: strips per corner triangle where ``S/T <= k`` and elsewhere.
-    k : float in [0, 1]
-        Threshold on S/T selecting I.
-    tolerance : float in [1e-6, 1] or None
-        None: the two-level rule (I, J, k). A number: the error-bounded rule, Sub per
-        footprint from :func:`bounded_subdivisions` with cap I (J and k unused).
+    **options
+        See :data:`OPTIONS`. ``subdivisions`` (I, J), integers in [1, 256], default
+        (16, 8): strips per corner triangle where ``S/T <= k`` and elsewhere; ``k`` in
+        [0, 1], default 0.5: the threshold on S/T selecting I; ``tolerance`` in
+        [1e-6, 1] or None (default): None is the two-level rule (I, J, k), a number
+        the error-bounded rule, Sub per footprint from :func:`bounded_subdivisions`
+        with cap I (J and k unused).
 
     Returns
     -------
@@ -589,11 +534,10 @@ def filter_texels(texture, center, jacobian, *, subdivisions=DEFAULT_SUBDIVISION
 
     Raises
     ------
-    ValueError
-        On invalid options.
+    OptionValueError, UnknownOptionError
+        On invalid or unknown options (see :mod:`parasat.filters.options`).
     """
-    i_sub, j_sub, kf = _check_options(subdivisions, k)
-    tol = _check_tolerance(tolerance)
+    i_sub, j_sub, kf, tol = _rule(options)
     center = np.asarray(center, dtype=np.float64)
     jac = np.asarray(jacobian, dtype=np.float64)
     sat = sat_for(texture)
@@ -649,7 +593,14 @@ def _subs(jac, s_area, t_area, i_sub, j_sub, kf, tol):
     return bounded_subdivisions(jac, tol, i_sub)
 
 
-def table_reads(jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K, tolerance=None) -> np.ndarray:
+def _rule(options):
+    """``(I, J, k, tolerance)`` from validated options."""
+    opts = check_options("msat", OPTIONS, options)
+    (i_sub, j_sub), kf, tol = opts["subdivisions"], opts["k"], opts["tolerance"]
+    return i_sub, j_sub, kf, tol
+
+
+def table_reads(jacobian_texels, **options) -> np.ndarray:
     """Texture-table entries read per footprint (float64 array (N,)).
 
     General footprints: ``32 Sub + 48`` SAT entries, ``+ 32`` when the two interior
@@ -658,9 +609,8 @@ def table_reads(jacobian, *, subdivisions=DEFAULT_SUBDIVISIONS, k=DEFAULT_K, tol
     at its texel edges (at most ``MAX_SEGMENT_CUTS``), else as ``sat`` per equal piece
     (``max(16, 4 Sub)`` pieces). Period-boundary margin reads are not counted.
     """
-    i_sub, j_sub, kf = _check_options(subdivisions, k)
-    tol = _check_tolerance(tolerance)
-    jac = np.asarray(jacobian, dtype=np.float64)
+    i_sub, j_sub, kf, tol = _rule(options)
+    jac = np.asarray(jacobian_texels, dtype=np.float64)
     p, q, ex, ey, s_area, t_area, axis, degen, small, general = _classify(jac)
     subs = _subs(jac, s_area, t_area, i_sub, j_sub, kf, tol).astype(np.float64)
     same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
