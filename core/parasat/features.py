@@ -260,7 +260,7 @@ def mark_pixels(seg: Segments, width: int, height: int) -> PixelCrossings:
     Each segment is clipped to the frame [0, W] x [0, H], cut at every integer x and
     y it crosses, and every piece is assigned the pixel containing its mid-point.
     A segment lying exactly on a pixel boundary marks the pixels on one side only
-    (the other side is covered uniformly).
+    (the other side is covered uniformly); one lying on the frame's border marks none.
     """
     p0, p1 = seg.p0, seg.p1
     d = p1 - p0
@@ -310,6 +310,13 @@ def mark_pixels(seg: Segments, width: int, height: int) -> PixelCrossings:
     ps, ta, tb = ps[nonzero], ta[nonzero], tb[nonzero]
     tm = 0.5 * (ta + tb)
     mid = p0[ps] + tm[:, None] * d[ps]
+    # a piece lying on the frame's border separates the image from what is outside it:
+    # no pixel changes surface there
+    pa, pb = p0[ps] + ta[:, None] * d[ps], p0[ps] + tb[:, None] * d[ps]
+    on_border = (((pa[:, 0] == pb[:, 0]) & ((pa[:, 0] == 0) | (pa[:, 0] == width)))
+                 | ((pa[:, 1] == pb[:, 1]) & ((pa[:, 1] == 0) | (pa[:, 1] == height))))
+    keep = ~on_border
+    ps, ta, tb, mid = ps[keep], ta[keep], tb[keep], mid[keep]
     i = np.clip(np.floor(mid[:, 0]), 0, width - 1).astype(np.int64)
     j = np.clip(np.floor(mid[:, 1]), 0, height - 1).astype(np.int64)
     return PixelCrossings(i=i, j=j, p0=p0[ps] + ta[:, None] * d[ps], p1=p0[ps] + tb[:, None] * d[ps],

@@ -73,7 +73,8 @@ class EdgeSetup:
         ``tile_start[k]:tile_start[k + 1]``.
     geometry : Geometry, the rasterised triangles followed by the fringe ones.
     n_main : int, number of rasterised triangles (fringe indices start here).
-    fringe_bins : list of ndarray, fringe triangles per tile (combined indices).
+    candidate_bins : list of ndarray, per tile the triangles (combined indices) whose
+        bounding box overlaps one of its pixel squares.
     planes : ndarray (T, 3, 3), inward edge planes of all triangles.
     nearness : ndarray (T, 3), affine nearness (1/depth or -depth) per triangle.
     candidates : dict, candidate edge pixels per reason before the occlusion test.
@@ -83,7 +84,7 @@ class EdgeSetup:
     tile_start: np.ndarray
     geometry: Geometry
     n_main: int
-    fringe_bins: List[np.ndarray]
+    candidate_bins: List[np.ndarray]
     planes: np.ndarray
     nearness: np.ndarray
     candidates: dict
@@ -122,12 +123,16 @@ def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=()) -> Op
     fringe = prepare_geometry(scene, fringe=True)
     n_main = geom.triangle_count
     allg = concat_geometry(geom, fringe)
-    fb = bin_triangles(fringe, tile_size) if fringe.triangle_count else [np.zeros(0, dtype=np.int64)] * n_tiles
-    fb = [b + n_main for b in fb]
+    # candidates per tile: every triangle whose bounding box overlaps a pixel square of it
+    lo, hi = allg.screen.min(axis=1), allg.screen.max(axis=1)
+    squares = np.stack([np.clip(np.floor(lo[:, 0]), 0, w - 1), np.clip(np.ceil(hi[:, 0]) - 1, 0, w - 1),
+                        np.clip(np.floor(lo[:, 1]), 0, h - 1), np.clip(np.ceil(hi[:, 1]) - 1, 0, h - 1)],
+                       axis=1).astype(np.int64)
+    fb = bin_triangles(replace(allg, pixel_bbox=squares), tile_size)
     planes = cov.triangle_edge_planes(allg.screen)
     nearness = allg.coef[:, Q_Z].copy() if allg.ortho else allg.coef[:, Q_W].copy()
     cand = feat.count_reasons(feat.pixel_reasons(cross, w, h))
-    return EdgeSetup(crossings=cross, tile_start=tile_start, geometry=allg, n_main=n_main, fringe_bins=fb,
+    return EdgeSetup(crossings=cross, tile_start=tile_start, geometry=allg, n_main=n_main, candidate_bins=fb,
                      planes=planes, nearness=nearness, candidates=cand)
 
 
@@ -318,7 +323,9 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
     ----------
     setup : EdgeSetup; ctx : EdgeContext; tile : parasat.raster.Tile
     tri_map : ndarray (ny, nx), centre triangle per pixel of the tile (-1: none).
-    tile_triangles : ndarray, rasterised triangles binned to the tile.
+    tile_triangles : ndarray, rasterised triangles binned to the tile (unused: the
+        candidates come from ``setup.candidate_bins``, which also hold the triangles
+        overlapping the tile's pixel squares without covering a pixel centre).
     stats : dict, updated in place (``edge_*`` keys, ``pixels_split_edge``).
     crossings : PixelCrossings or None, :func:`visible_crossings` if already known.
 
@@ -338,7 +345,7 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
     reasons = np.zeros(pix.size, dtype=np.uint8)
     np.bitwise_or.at(reasons, inv.reshape(-1), (1 << cr.kind).astype(np.uint8))
     pi, pj = pix % w, pix // w
-    cand = np.concatenate([np.asarray(tile_triangles, dtype=np.int64), setup.fringe_bins[tile.index]])
+    cand = setup.candidate_bins[tile.index]
     geom = setup.geometry
     # pass 1: whole pixels; the split count from each fragment's non-linearity
     res = _resolve(setup, pi.astype(np.float64), pj.astype(np.float64), np.ones(pix.size), cand)

@@ -57,7 +57,7 @@ NOT_SIMULATED = (
 
 #: Default accuracy knob: one tolerance (fraction of the texture's value range) for
 #: msat's staircase, the perspective subdivision and the edge fragments.
-DEFAULT_TOLERANCE = 2e-3
+DEFAULT_TOLERANCE = 1e-3
 
 
 def integer_scale(texture) -> float:
