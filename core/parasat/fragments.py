@@ -22,8 +22,8 @@ The plan (:func:`prepare_edges`) projects the scene's feature edges
    spans at most :data:`EXACT_SPAN_TEXELS` texels across; a larger one (minified:
    the texture is smooth at its scale) takes the filter over the rectangle with the
    visible region's centroid and second moments.
-   Cheaper where a bound allows (both bounds are ``tolerance`` of the cell's area
-   times the value range): fragments that fill their screen bounding box up to
+   Cheaper where a bound allows (both bounds are ``EDGE_SHARE * tolerance`` of the
+   cell's area times the value range): fragments that fill their screen bounding box up to
    that area take the texture filter over the box's footprint; fragments so small
    that, smallest first, their areas add up to at most that take the filter's value
    at their centroid footprint scaled to their area;
@@ -57,6 +57,10 @@ from .samples import surface_samples
 #: narrower direction) take the filter over their moment-matched footprint; smaller
 #: ones the exact polygon integral (whose cost grows with the rows it crosses).
 EXACT_SPAN_TEXELS = 8.0
+
+#: Share of the renderer's tolerance (msat's units) that bounds the error the cheap
+#: fragment rules may add to a cell, as a fraction of its area times the value range.
+EDGE_SHARE = 0.02
 
 #: Filters whose value is a box average (the exact polygon integral refines them).
 BOX_METHODS = ("sat", "msat", "exact")
@@ -204,7 +208,7 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
         base = np.maximum.accumulate(np.where(first, np.arange(o.size), 0))
         before = cs - area[o] - (cs[base] - area[o][base])
         cum = before + area[o]
-        cheap[o] = cum <= ctx.tolerance * cell_size[cell[o]] ** 2
+        cheap[o] = cum <= EDGE_SHARE * ctx.tolerance * cell_size[cell[o]] ** 2
     if ctx.method not in BOX_METHODS:
         cheap[:] = True  # not a box filter: the method itself at each fragment's own footprint
     cheap &= ~mag
@@ -216,7 +220,7 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
     vis = res.visible_area[fsel]
     boxed = np.zeros(n, dtype=bool)
     if ctx.tolerance is not None:
-        boxed = ~mag & ~cheap & (box_area - vis <= ctx.tolerance * cell_size[fr.cell[fsel]] ** 2)
+        boxed = ~mag & ~cheap & (box_area - vis <= EDGE_SHARE * ctx.tolerance * cell_size[fr.cell[fsel]] ** 2)
     if boxed.any():
         b = np.nonzero(boxed)[0]
         off = np.stack([0.5 * (bx0[b] + bx1[b]) - cx[fsel[b]], 0.5 * (by0[b] + by1[b]) - cy[fsel[b]]], axis=1)

@@ -55,9 +55,13 @@ NOT_SIMULATED = (
     "(edge pixels are found from mesh feature edges, not from triangle-triangle intersections)",
 )
 
-#: Default accuracy knob: one tolerance (fraction of the texture's value range) for
-#: msat's staircase, the perspective subdivision and the edge fragments.
-DEFAULT_TOLERANCE = 1e-3
+#: Default accuracy knob, in the units of msat's error-bounded staircase (its
+#: worst-case error as a fraction of the texture's value range): msat gets it as is,
+#: the perspective subdivision and the edge fragments a calibrated share of it
+#: (:data:`parasat.subpixel.SPLIT_SCALE`, :data:`parasat.fragments.EDGE_SHARE`).
+#: 0.1 measured: checker-plane 512 x 384 within RMSE 1.2e-3 of the screen-space truth at about
+#: 1.5 times the previous default's time (README, "What the viewer sees").
+DEFAULT_TOLERANCE = 0.1
 
 
 def integer_scale(texture) -> float:

@@ -18,7 +18,7 @@ the texture's value range (measured on the checker plane at 512 x 384 against a
 sub-pixels, each filtered at its own footprint, divides the error by about n^2
 (measured ratios 0.33 at n = 2, 0.11 at n = 4). So the renderer splits a pixel into
 
-``n = ceil(sqrt(nonlinearity / tolerance))`` (capped at :data:`MAX_SPLIT`)
+``n = ceil(sqrt(SPLIT_SCALE * nonlinearity / tolerance))`` (capped at :data:`MAX_SPLIT`)
 
 sub-pixels per side; pixels within the bound (n = 1) and orthographic views never
 split. Sub-pixel (a, b) of pixel (i, j) is the square of side 1/n with centre
@@ -32,9 +32,11 @@ import numpy as np
 #: Largest number of sub-pixels per side.
 MAX_SPLIT = 8
 
-#: Expected error of one footprint per unit of non-linearity (fraction of the value
-#: range): the split rule is ``n = ceil(sqrt(SPLIT_SCALE * nonlinearity / tolerance))``.
-SPLIT_SCALE = 0.15
+#: The split rule is ``n = ceil(sqrt(SPLIT_SCALE * nonlinearity / tolerance))`` with
+#: the renderer's tolerance in msat's units (a worst-case staircase bound, about 50
+#: times the typical error it gives): chosen by measurement on the checker plane
+#: (tests/bench/bench_edges.py), 7.5 = 0.15 x 50.
+SPLIT_SCALE = 7.5
 
 
 def nonlinearity(coef_w, x, y, size=1.0) -> np.ndarray:

@@ -32,7 +32,7 @@ from parasat.scenes import builtin  # noqa: E402
 OLD = dict(tolerance=None, edges=False, split=False)
 
 
-def accuracy(stripes: int, k: int, tolerances):
+def accuracy(stripes: int, k: int, tolerances, cache_dir=None):
     sc = builtin("checker-plane")
     w, h = sc.camera.resolution_x, sc.camera.resolution_y
     rows = 272  # the horizon is at row 259; above it both are the world colour exactly
@@ -43,7 +43,13 @@ def accuracy(stripes: int, k: int, tolerances):
     n = 0
     for x0 in xs:
         t0 = time.perf_counter()
-        truth = screen_truth(sc, int(x0), 0, 32, rows, k=k)[..., :3]
+        cache = os.path.join(cache_dir, f"truth-checker-{x0}-{rows}-k{k}.npy") if cache_dir else None
+        if cache and os.path.exists(cache):
+            truth = np.load(cache)
+        else:
+            truth = screen_truth(sc, int(x0), 0, 32, rows, k=k)[..., :3]
+            if cache:
+                np.save(cache, truth)
         crop = copy.copy(sc)
         crop.camera = crop_camera(sc.camera, int(x0), 0, 32, rows, 1)
         for name, kw in settings:
@@ -81,14 +87,16 @@ def main(argv=None):
     ap.add_argument("--stripes", type=int, default=4)
     ap.add_argument("--k", type=int, default=16)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--tolerances", type=float, nargs="*", default=[1e-3, 2e-3, 4e-3])
+    ap.add_argument("--tolerances", type=float, nargs="*", default=[0.025, 0.05, 0.1])
     ap.add_argument("--skip-accuracy", action="store_true")
     ap.add_argument("--skip-cost", action="store_true")
+    ap.add_argument("--cache", metavar="DIR", help="keep the screen-space truths here and reuse them")
+    ap.add_argument("--cost-tolerance", type=float, default=None, help="tolerance of the new setting timed")
     a = ap.parse_args(argv)
     if not a.skip_accuracy:
-        accuracy(a.stripes, a.k, a.tolerances)
+        accuracy(a.stripes, a.k, a.tolerances, a.cache)
     if not a.skip_cost:
-        cost(a.repeats)
+        cost(a.repeats, a.cost_tolerance)
 
 
 if __name__ == "__main__":

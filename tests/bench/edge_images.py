@@ -13,7 +13,7 @@ from parasat.render import render
 from parasat.scenes import builtin
 
 
-def crop_pair(name="wood-cylinder", window=(300, 236, 64, 40), scale=8):
+def crop_pair(name="wood-cylinder", window=(192, 240, 64, 40), scale=6):
     sc = builtin(name)
     before = render(sc, "msat", tolerance=None, edges=False, split=False).image
     after = render(sc, "msat").image
