@@ -66,7 +66,16 @@ class RenderResult:
         bilinear), ``pixels_clamped`` (Jacobian clamped), ``pixels_jacobian_fallback``,
         ``pixels_lit``, ``pixels_alpha``, ``jacobian_evaluations`` ("per-pixel" or
         "per-triangle"), ``per_pixel_linearisation`` (bool), ``tiles``,
-        ``triangle_tile_pairs``, ``seconds_by_stage``.
+        ``triangle_tile_pairs``, ``seconds_by_stage``; ``pixels_split`` and
+        ``subpixels`` (interior pixels split under perspective, sub-pixels filtered,
+        :mod:`parasat.subpixel`); with an edge list (:mod:`parasat.fragments`):
+        ``edge_pixels``, ``edge_pixels_by_reason`` (silhouette: world visible in the
+        pixel; occlusion: an outline in front of another surface; near-clip,
+        material, seam, crease), ``edge_cells``, ``edge_fragments``, ``edge_pieces``
+        (polygons integrated exactly), ``edge_fragments_cheap`` / ``_boxed`` /
+        ``_moment`` (fragments given a filter value under a bound), ``edge_occluded_pairs``,
+        ``edge_deep_cells`` (cells resolved by point sampling), ``pixels_split_edge``,
+        ``subpixels_edge``.
     """
 
     image: np.ndarray
@@ -215,10 +224,15 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
         preimage quad of each pixel with :func:`parasat.filter_quads`),
         ``central_step`` (pixels), ``magnification`` (None: per material, Closest ->
         filter, Linear -> bilinear; else forced), ``tile_size`` (pixels, bounds
-        memory), ``max_footprint`` (Jacobian clamp, UV units per pixel), and the
+        memory), ``max_footprint`` (Jacobian clamp, UV units per pixel), the
+        accuracy knob ``tolerance`` (default :data:`parasat.plan.DEFAULT_TOLERANCE`;
+        msat's staircase bound, the perspective split and the edge fragments' cheap
+        share; None: the two-level msat rule, no split) and the switches ``edges``
+        (exact coverage of pixels crossed by feature edges, default True) and
+        ``split`` (default True), see :func:`parasat.plan.make_plan`; and the
         options of the filter (:func:`parasat.filters.validate_options`, e.g.
-        msat's ``subdivisions``, ``k``, ``tolerance``, EWA's ``max_anisotropy``,
-        ``alpha``, exact's ``max_rows``).
+        msat's ``subdivisions``, ``k``, EWA's ``max_anisotropy``, ``alpha``,
+        exact's ``max_rows``).
 
     Returns
     -------
