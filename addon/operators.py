@@ -25,8 +25,13 @@ from .properties import DEFAULT_IMAGE_NAME
 
 def render_options(settings) -> dict:
     """Keyword arguments for ``parasat.render.render`` from the scene settings."""
-    opts = {"method": settings.method, "jacobian": settings.jacobian, "tolerance": float(settings.tolerance),
-            "edges": bool(settings.exact_edges)}
+    from parasat.plan import DEFAULT_TOLERANCE
+
+    opts = {"method": settings.method, "jacobian": settings.jacobian, "edges": bool(settings.exact_edges)}
+    # the property is float32: its default stands for the core's default (msat keeps its
+    # two-level rule); any other value is the knob, msat's staircase bound included
+    if abs(float(settings.tolerance) - DEFAULT_TOLERANCE) > 1e-6 * DEFAULT_TOLERANCE:
+        opts["tolerance"] = float(settings.tolerance)
     if settings.method == "msat":
         opts["subdivisions"] = (int(settings.sub_i), int(settings.sub_j))
         opts["k"] = float(settings.k)

@@ -49,10 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--filter", dest="method", default="msat", choices=METHODS, help="texture filter (default msat)")
     r.add_argument("--sub", nargs=2, type=int, metavar=("I", "J"), help="msat subdivisions I (S/T <= k) and J")
     r.add_argument("--k", type=float, help="msat area-ratio threshold k in [0, 1]")
-    r.add_argument("--tolerance", type=float, metavar="TAU", default=DEFAULT_TOLERANCE,
-                   help="the accuracy knob, a fraction of the value range (default %(default)g): msat's "
-                        "error-bounded staircase (Sub capped at I of --sub, default 16), the perspective pixel "
-                        "split and the cheap share of edge pixels")
+    r.add_argument("--tolerance", type=float, metavar="TAU",
+                   help=f"the accuracy knob, a fraction of the value range (default {DEFAULT_TOLERANCE:g}): the "
+                        "perspective pixel split, the cheap share of edge pixels and, when given, msat's "
+                        "error-bounded staircase (Sub capped at I of --sub, default 16)")
     r.add_argument("--no-edges", dest="edges", action="store_false",
                    help="one coverage sample per pixel (no exact coverage at silhouettes and borders)")
     r.add_argument("--no-split", dest="split", action="store_false",
@@ -226,7 +226,8 @@ def _render_command(args) -> int:
     scene = _load_scene(args)
     try:
         plan = make_plan(scene, args.method, subdivisions=tuple(args.sub) if args.sub else None, k=args.k,
-                         tolerance=args.tolerance, edges=args.edges, split=args.split,
+                         **({} if args.tolerance is None else {"tolerance": args.tolerance}),
+                         edges=args.edges, split=args.split,
                          jacobian=args.jacobian, central_step=args.central_step, magnification=args.magnification,
                          tile_size=args.tile)
     except ValueError as exc:  # SceneError is a ValueError

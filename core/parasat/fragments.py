@@ -56,7 +56,7 @@ from .samples import surface_samples
 #: Fragments whose texture-space region is wider than this many texels (in its
 #: narrower direction) take the filter over their moment-matched footprint; smaller
 #: ones the exact polygon integral (whose cost grows with the rows it crosses).
-EXACT_SPAN_TEXELS = 8.0
+EXACT_SPAN_TEXELS = 4.0
 
 #: Share of the renderer's tolerance (msat's units) that bounds the error the cheap
 #: fragment rules may add to a cell, as a fraction of its area times the value range.

@@ -56,12 +56,14 @@ NOT_SIMULATED = (
 )
 
 #: Default accuracy knob, in the units of msat's error-bounded staircase (its
-#: worst-case error as a fraction of the texture's value range): msat gets it as is,
-#: the perspective subdivision and the edge fragments a calibrated share of it
+#: worst-case error as a fraction of the texture's value range): msat gets it as is
+#: when a tolerance is given explicitly (by default msat keeps its two-level rule,
+#: more accurate at the same cost at this setting), the perspective subdivision and
+#: the edge fragments a calibrated share of it
 #: (:data:`parasat.subpixel.SPLIT_SCALE`, :data:`parasat.fragments.EDGE_SHARE`).
-#: 0.1 measured: checker-plane 512 x 384 within RMSE 1.2e-3 of the screen-space truth at about
-#: 1.5 times the previous default's time (README, "What the viewer sees").
-DEFAULT_TOLERANCE = 0.1
+#: 0.06 measured: checker-plane 512 x 384 within RMSE 1e-3 of the screen-space truth (README,
+#: "What the viewer sees").
+DEFAULT_TOLERANCE = 0.06
 
 
 def integer_scale(texture) -> float:
@@ -256,11 +258,12 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
         (Jacobian clamp, UV units per pixel). The accuracy knob
         (:data:`ACCURACY_OPTIONS`): ``tolerance`` (default
         :data:`DEFAULT_TOLERANCE`, a fraction of the texture's value range, in
-        [1e-6, 1], or None) sets msat's error-bounded staircase (when the method
-        takes a ``tolerance``), the perspective subdivision
+        [1e-6, 1], or None) sets the perspective subdivision
         (:mod:`parasat.subpixel`) and the share of an edge cell that fragments may
-        take cheaply (:mod:`parasat.fragments`); None: msat's two-level rule, no
-        subdivision, every edge fragment exact. ``edges`` (bool): resolve pixels
+        take cheaply (:mod:`parasat.fragments`), and, when given explicitly, the
+        filter's own bound (msat's error-bounded staircase; by default msat keeps
+        its measured two-level rule); None: msat's two-level rule, no subdivision,
+        every edge fragment exact. ``edges`` (bool): resolve pixels
         crossed by feature edges exactly (silhouettes, occlusion, material borders,
         UV seams, creases); ``split`` (bool): split pixels where perspective makes
         one footprint inaccurate (box filters sat/msat/exact). Every other option is a filter
@@ -287,11 +290,14 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
         raise ValueError(f"unknown filter method {method!r}; expected one of {', '.join(filt.METHODS)}")
     render_opts = {name: options.pop(name, default) for name, default in RENDER_OPTIONS.items()}
     _check_render_options(**render_opts)
+    given = "tolerance" in options
     tolerance, edges, split = (options.pop(name, default) for name, default in ACCURACY_OPTIONS.items())
     if tolerance is not None and not (np.isfinite(tolerance) and 1e-6 <= tolerance <= 1):
         raise ValueError(f"tolerance must be a number in [1e-6, 1] (accepted error as a fraction of the "
                          f"texture's value range) or None, got {tolerance!r}")
-    if method_available(method) and any(o.name == "tolerance" for o in filt.option_specs(method)):
+    # a tolerance given by the caller also drives the filter's own bound (msat's
+    # staircase); the default leaves the filter at its measured default rule
+    if given and method_available(method) and any(o.name == "tolerance" for o in filt.option_specs(method)):
         options["tolerance"] = tolerance
     filter_options = filt.validate_options(method, options) if method_available(method) else dict(options)
     jacobian, central_step, magnification = (render_opts[k] for k in ("jacobian", "central_step", "magnification"))

@@ -87,7 +87,9 @@ def renders(request, addon_module, tmp_path_factory):
     build(request.param)
     cycles = render_cycles(tmp_path_factory.mktemp("cycles") / "cycles.exr")
     scene = extract.build_scene(bpy.context, bpy.context.scene.parasat).scene
-    ours = {m: render(scene, m).image.astype(np.float64) for m in ("exact", "msat", "sat", "point")}
+    ours = {m: render(scene, m).image.astype(np.float64) for m in ("exact", "msat")}
+    # the filters alone (one footprint per pixel): the comparison of aliasing filters
+    ours.update({m: render(scene, m, split=False, edges=False).image.astype(np.float64) for m in ("sat", "point")})
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     return request.param, cycles, ours
 
@@ -99,7 +101,9 @@ def test_same_coverage(renders):
     empty = cycles[..., 3] <= 1e-7
     assert full.sum() > 300 and empty.sum() > 100
     ours_alpha = ours["exact"][..., 3]
-    assert np.all(ours_alpha[full] == 1.0) and np.all(ours_alpha[empty] == 0.0)
+    # exact coverage: fragments add up to the pixel to float32 rounding
+    # (Cycles misses slivers below about 1/8192 of a pixel: its "empty" may hold a few 1e-4)
+    assert np.all(np.abs(ours_alpha[full] - 1.0) < 1e-6) and np.all(ours_alpha[empty] < 2e-3)
 
 
 @pytest.mark.parametrize("method", ["exact", "msat"])

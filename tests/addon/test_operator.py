@@ -43,6 +43,10 @@ def test_operator_result_equals_core_render_of_exported_scene(clean, tmp_path, m
     assert tuple(img.size) == (24, 18)
     got = image_pixels(img)
     opts = {"subdivisions": (settings.sub_i, settings.sub_j), "k": settings.k} if method == "msat" else {}
+    # the panel's accuracy knob and edge switch, as the operator passes them
+    from addon.operators import render_options
+
+    opts.update({k: v for k, v in render_options(settings).items() if k in ("tolerance", "edges")})
     ref = core_reference(clean, tmp_path, method, **opts)
     assert got.shape == ref.shape == (18, 24, 4)
     np.testing.assert_allclose(got, ref, atol=1e-6, rtol=0)
@@ -170,7 +174,10 @@ def test_untextured_material_warns_and_renders_base_colour(clean, capsys):
     px = image_pixels(bpy.data.images["parasat_render"])
     world = (px[..., :3] == 0).all(axis=2)
     assert (~world).sum() > 30  # about a third of the 16 x 12 frame shows the plane
-    np.testing.assert_allclose(px[~world][:, :3], np.tile([0.2, 0.4, 0.6], ((~world).sum(), 1)), atol=1e-6)
+    # every pixel is the base colour times its exact coverage over the black world
+    cover = px[..., 0] / 0.2
+    np.testing.assert_allclose(px[..., :3], cover[..., None] * np.array([0.2, 0.4, 0.6]), atol=1e-6)
+    assert cover.max() <= 1 + 1e-6 and (np.abs(cover - 1) < 1e-6).sum() > 30
 
 
 @pytest.mark.parametrize("writer", ["core", "blender"])
