@@ -34,16 +34,29 @@ SAMPLES = 1024
 RES = (32, 24)
 
 
-@pytest.mark.parametrize("builder", ["silhouette_scene", "self_occlusion_scene", "material_border_scene"])
-def test_edge_pixels_match_cycles(builder, tmp_path):
+def _cycles_render(core, path):
+    """Cycles' image of *core* through the benchmark's builder. The builder reads the
+    factory settings, which unregisters add-ons: the session's add-on is enabled again."""
+    import addon_utils
+
     bc = _bench_cycles()
+    try:
+        scene = bc.build_scene(bpy, core)
+        bc.setup_cycles(scene, 0, 0)
+        bc.render_once(bpy, SAMPLES)
+        return bc.read_result(bpy, scene, str(path))
+    finally:
+        if not hasattr(bpy.types, "PARASAT_OT_render"):
+            addon_utils.enable("addon", default_set=False)
+        bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+
+
+@pytest.mark.parametrize("builder", ["silhouette_scene", "self_occlusion_scene", "material_border_scene"])
+def test_edge_pixels_match_cycles(builder, tmp_path, addon_module):
     core = getattr(E, builder)(RES)
     mask = E.edge_mask(core)
     assert mask.sum() >= 20
-    scene = bc.build_scene(bpy, core)
-    bc.setup_cycles(scene, 0, 0)
-    bc.render_once(bpy, SAMPLES)
-    ref = bc.read_result(bpy, scene, str(tmp_path / "cycles.exr"))
+    ref = _cycles_render(core, tmp_path / "cycles.exr")
     new = render(core, "msat")
     old = render(core, "msat", edges=False)
     rmse = lambda img: float(np.sqrt(((img.astype(np.float64) - ref)[mask] ** 2).mean()))  # noqa: E731
