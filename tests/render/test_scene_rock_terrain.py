@@ -116,7 +116,9 @@ def test_renders_cover_most_of_the_frame_with_sky(renders):
     for method, img in renders.items():
         assert np.isfinite(img).all() and img.min() >= 0.0, method
         alpha = img[..., 3]
-        assert np.isin(alpha, (0.0, 1.0)).all(), method  # opaque ground, empty sky
+        # opaque ground, empty sky; the horizon's edge pixels carry their exact coverage
+        assert ((alpha >= -1e-6) & (alpha <= 1.0 + 1e-6)).all(), method
+        assert (~np.isin(alpha, (0.0, 1.0))).mean() < 0.25, method
         cov = alpha == 1.0
         # measured 0.84 at 64 x 48
         assert 0.65 < cov.mean() < 0.95, method
