@@ -427,6 +427,10 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
         owner = cell_pixel[fr.cell]
         np.add.at(out, owner, vis[:, None] * col)
         np.add.at(covered, owner, vis)
+    # stacks deeper than the inclusion-exclusion order (or sampling noise) can add up to
+    # more than the pixel: normalise those to full coverage
+    over = covered > 1.0
+    out[over] /= covered[over, None]
     covered = np.minimum(covered, 1.0)
     out += (1.0 - covered)[:, None] * world_rgba[None, :]
     reasons = reasons | np.where(covered < 1.0 - 1e-9, np.uint8(128), np.uint8(0))
