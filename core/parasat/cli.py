@@ -34,6 +34,7 @@ from .commit import OutputSet, Terminated, sigterm_raises
 from .errors import OutputError, ParasatError, SceneError
 from .filters import METHODS
 from .limits import MAX_RENDER_DIMENSION, MAX_TILE_SIZE, check_int, check_render_size
+from .plan import DEFAULT_TOLERANCE
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -53,8 +54,13 @@ def _add_render_options(parser, quiet_help="no plan, no progress bar") -> None:
     parser.add_argument("--sub", nargs=2, type=int, metavar=("I", "J"), help="msat subdivisions I (S/T <= k) and J")
     parser.add_argument("--k", type=float, help="msat area-ratio threshold k in [0, 1]")
     parser.add_argument("--tolerance", type=float, metavar="TAU",
-                        help="msat error-bounded rule: Sub per footprint so the staircase error is at most TAU of the "
-                             "value range (capped at I of --sub, default 16)")
+                        help=f"the accuracy knob, a fraction of the value range (default {DEFAULT_TOLERANCE:g}): the "
+                             "perspective pixel split, the cheap share of edge pixels and, when given, msat's "
+                             "error-bounded staircase (Sub capped at I of --sub, default 16)")
+    parser.add_argument("--no-edges", dest="edges", action="store_false",
+                        help="one coverage sample per pixel (no exact coverage at silhouettes and borders)")
+    parser.add_argument("--no-split", dest="split", action="store_false",
+                        help="one footprint per pixel under perspective (no error-bounded subdivision)")
     parser.add_argument("--jacobian", default="analytic", choices=("analytic", "central", "quad"),
                         help="footprint linearisation: exact derivative (default), central differences, or the exact "
                              "preimage quad (filtered with the exact integrator)")
@@ -275,9 +281,13 @@ class _Progress:
 def render_settings(args) -> dict:
     """The render options of parsed ``parasat render`` / ``render-batch`` arguments, as
     keyword arguments of :func:`parasat.plan.make_plan` (and :func:`parasat.batch.render_scene`)."""
-    return {"method": args.method, "subdivisions": tuple(args.sub) if args.sub else None, "k": args.k,
-            "tolerance": args.tolerance, "jacobian": args.jacobian, "central_step": args.central_step,
-            "magnification": args.magnification, "tile_size": args.tile, "max_pixels": args.max_pixels}
+    settings = {"method": args.method, "subdivisions": tuple(args.sub) if args.sub else None, "k": args.k}
+    if args.tolerance is not None:  # only when set: a given tolerance also bounds msat's staircase
+        settings["tolerance"] = args.tolerance
+    settings.update({"edges": args.edges, "split": args.split, "jacobian": args.jacobian,
+                     "central_step": args.central_step, "magnification": args.magnification,
+                     "tile_size": args.tile, "max_pixels": args.max_pixels})
+    return settings
 
 
 def _render_command(args) -> int:
@@ -345,7 +355,8 @@ def _render_command(args) -> int:
     w, h = plan.resolution
     print(f"parasat: {w}x{h} = {w * h} pixels in {result.seconds:.2f} s (+{time.perf_counter() - t0:.2f} s "
           f"writing), {args.method}/{args.jacobian}: {st['pixels_filtered']} filtered, "
-          f"{st['pixels_magnified']} magnified, {st['pixels_clamped']} clamped; tables built: "
+          f"{st['pixels_magnified']} magnified, {st['pixels_clamped']} clamped, {st['pixels_split']} split into "
+          f"{st['subpixels']} sub-pixels, {st.get('edge_pixels', 0)} edge pixels resolved exactly; tables built: "
           f"{', '.join(st['tables_built']) or 'none'}; {plan.summary()} -> {', '.join(written)}"
           + (f"; {len(plan.warnings)} warning(s)" if plan.warnings else ""))
     for text in plan.warnings:  # what is not simulated, named (also with --quiet)

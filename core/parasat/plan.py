@@ -62,12 +62,23 @@ NOT_SIMULATED = (
     "colour), node-based materials beyond one image texture (and its alpha as opacity)",
     "Cycles' shadow-terminator geometry offset for world light on smooth low-poly meshes (it is simulated for "
     "sun, point and spot lights)",
-    "motion blur, depth of field, anti-aliasing of geometry edges (one coverage sample per pixel)",
+    "motion blur, depth of field; surfaces interpenetrating inside a pixel away from feature edges "
+    "(edge pixels are found from mesh feature edges, not from triangle-triangle intersections)",
     "Cubic/Smart interpolation (rendered as Linear), tinted Transparent BSDF (clear transparency only)",
 )
 
 #: Shading models lit by lights and the world.
 LIT_MODELS = ("DIFFUSE", "PRINCIPLED")
+
+#: Default accuracy knob, in the units of msat's error-bounded staircase (its
+#: worst-case error as a fraction of the texture's value range): msat gets it as is
+#: when a tolerance is given explicitly (by default msat keeps its two-level rule,
+#: more accurate at the same cost at this setting), the perspective subdivision and
+#: the edge fragments a calibrated share of it
+#: (:data:`parasat.subpixel.SPLIT_SCALE`, :data:`parasat.fragments.EDGE_SHARE`).
+#: 0.06 measured: checker-plane 512 x 384 within RMSE 1e-3 of the screen-space truth (README,
+#: "What the viewer sees").
+DEFAULT_TOLERANCE = 0.06
 
 
 def integer_scale(texture) -> float:
@@ -151,13 +162,15 @@ class RenderPlan:
     filter_options: Dict[str, object] = field(default_factory=dict)
     shadows: Dict[str, object] = field(default_factory=lambda: {"mode": "off"})
     occlusion: object = field(default=None, repr=False)
+    coverage: Dict[str, object] = field(default_factory=dict)
+    edge_setup: Optional[object] = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         """The plan as plain JSON-serialisable data (without the prepared geometry)."""
         out = {}
         for k in ("scene_name", "method", "jacobian", "camera_type", "per_pixel_linearisation", "options",
                   "stages", "triangles", "meshes", "materials", "tables", "lights", "lighting", "alpha",
-                  "film_transparent", "warnings", "shadows"):
+                  "film_transparent", "warnings", "shadows", "coverage"):
             out[k] = getattr(self, k)
         out["resolution"] = list(self.resolution)
         out["not_simulated"] = list(self.not_simulated)
@@ -214,6 +227,17 @@ class RenderPlan:
         else:
             lines.append("  lighting     off")
         lines.append(f"  alpha        {'on' if self.alpha else 'off (everything opaque)'}")
+        cv = self.coverage or {}
+        if not cv.get("edges"):
+            lines.append("  edges        off (one coverage sample per pixel)")
+        elif not cv.get("edge_pixels"):
+            lines.append("  edges        no feature edge crosses the frame: no edge list")
+        else:
+            ep = cv["edge_pixels"]
+            why = ", ".join(f"{k} {v}" for k, v in ep.items() if k != "total" and v)
+            lines.append(f"  edges        {ep['total']} pixels crossed by feature edges ({why}) get exact coverage "
+                         f"(fewer if hidden behind a surface)")
+        lines.append(f"  split        {cv.get('split', 'off')}")
         lines.append(f"  stages       {' -> '.join(self.stages)}")
         lines.append("  not simulated: " + "; ".join(self.not_simulated))
         for w in self.warnings:
@@ -247,6 +271,9 @@ def triangle_holdout(scene: Scene, geom: Geometry) -> np.ndarray:
 #: The render (not filter) options of :func:`make_plan` and their defaults.
 RENDER_OPTIONS = {"jacobian": "analytic", "central_step": 0.5, "magnification": None, "tile_size": 64,
                   "max_footprint": MAX_FOOTPRINT_UV, "max_pixels": None}
+
+#: Options of the renderer's accuracy knob and edge/split switches (see :func:`make_plan`).
+ACCURACY_OPTIONS = {"tolerance": DEFAULT_TOLERANCE, "edges": True, "split": True}
 
 
 def _check_render_options(scene, jacobian, central_step, magnification, tile_size, max_footprint,
@@ -332,7 +359,18 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
         (Jacobian clamp, UV units per pixel), ``max_pixels`` (render size limit in
         pixels, None: :data:`parasat.limits.MAX_RENDER_PIXELS`; checked with the
         memory estimate before anything is allocated,
-        :func:`parasat.limits.check_render_size`). Every other option is a filter
+        :func:`parasat.limits.check_render_size`). The accuracy knob
+        (:data:`ACCURACY_OPTIONS`): ``tolerance`` (default
+        :data:`DEFAULT_TOLERANCE`, a fraction of the texture's value range, in
+        [1e-6, 1], or None) sets the perspective subdivision
+        (:mod:`parasat.subpixel`) and the share of an edge cell that fragments may
+        take cheaply (:mod:`parasat.fragments`), and, when given explicitly, the
+        filter's own bound (msat's error-bounded staircase; by default msat keeps
+        its measured two-level rule); None: msat's two-level rule, no subdivision,
+        every edge fragment exact. ``edges`` (bool): resolve pixels
+        crossed by feature edges exactly (silhouettes, occlusion, material borders,
+        UV seams, creases); ``split`` (bool): split pixels where perspective makes
+        one footprint inaccurate (box filters sat/msat/exact). Every other option is a filter
         option of *method*, checked by :func:`parasat.filters.validate_options`
         (e.g. msat's ``subdivisions`` (I, J), ``k``, ``tolerance``; EWA's
         ``max_anisotropy``, ``alpha``; exact's ``max_rows``); None means the
@@ -356,6 +394,16 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
         raise ValueError(f"unknown filter method {method!r}; expected one of {', '.join(filt.METHODS)}")
     render_opts = {name: options.pop(name, default) for name, default in RENDER_OPTIONS.items()}
     render_opts["tile_size"] = _check_render_options(scene, **render_opts)
+    given = "tolerance" in options
+    tolerance, edges, split = (options.pop(name, default) for name, default in ACCURACY_OPTIONS.items())
+    numeric = isinstance(tolerance, (int, float, np.integer, np.floating)) and not isinstance(tolerance, bool)
+    if tolerance is not None and not (numeric and np.isfinite(tolerance) and 1e-6 <= tolerance <= 1):
+        raise ValueError(f"tolerance must be a number in [1e-6, 1] (accepted error as a fraction of the "
+                         f"texture's value range) or None, got {tolerance!r}")
+    # a tolerance given by the caller also drives the filter's own bound (msat's
+    # staircase); the default leaves the filter at its measured default rule
+    if given and method_available(method) and any(o.name == "tolerance" for o in filt.option_specs(method)):
+        options["tolerance"] = tolerance
     filter_options = filt.validate_options(method, options) if method_available(method) else dict(options)
     jacobian, central_step, magnification = (render_opts[k] for k in ("jacobian", "central_step", "magnification"))
     tile_size, max_footprint = render_opts["tile_size"], render_opts["max_footprint"]
@@ -420,6 +468,10 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
     if geom.triangle_count == 0:
         warnings.append("no triangle is in the frame: the image is the world colour only")
     cam = scene.camera
+    coverage, edge_setup = _coverage_plan(scene, geom, method, jacobian, tolerance, bool(edges), bool(split),
+                                          visible, textured, lighting, int(tile_size))
+    if edge_setup is not None:
+        stages.insert(stages.index("world"), "edges")
     return RenderPlan(scene_name=scene.name, method=method, jacobian=jacobian,
                       resolution=(int(cam.resolution_x), int(cam.resolution_y)), camera_type=cam.type,
                       per_pixel_linearisation=cam.type == "PERSP",
@@ -432,4 +484,34 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
                       lights=len(scene.lights),
                       lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
                       not_simulated=tuple(not_simulated), warnings=warnings, geometry=geom,
-                      filter_options=filter_options, shadows=shadows, occlusion=occlusion)
+                      filter_options=filter_options, shadows=shadows, occlusion=occlusion,
+                      coverage=coverage, edge_setup=edge_setup)
+
+
+def _coverage_plan(scene, geom, method, jacobian, tolerance, edges, split, visible, textured, lighting, tile_size):
+    """The edge list and the split decision: (summary dict, EdgeSetup or None)."""
+    from .fragments import BOX_METHODS, prepare_edges
+    from .subpixel import MAX_SPLIT, nonlinearity, split_counts
+
+    lit = [i for i in visible if scene.materials[i].shading in LIT_MODELS] if lighting else []
+    edge_setup = None
+    coverage = {"edges": edges, "edge_pixels": {}, "split": "off", "tolerance": tolerance}
+    if edges and geom.triangle_count:
+        edge_setup = prepare_edges(scene, geom, tile_size, lit)
+        if edge_setup is not None:
+            coverage["edge_pixels"] = edge_setup.candidates
+    split = split and tolerance is not None and bool(textured) and method in BOX_METHODS and jacobian != "quad"
+    coverage["split_enabled"] = split
+    if split:
+        if scene.camera.type == "ORTHO":
+            coverage["split"] = "never (orthographic: the map is affine)"
+        else:
+            # the bound is largest at a triangle's farthest vertex (D = 1/depth smallest)
+            sv = geom.screen.reshape(-1, 2)
+            nl = nonlinearity(np.repeat(geom.coef[:, 0], 3, axis=0), sv[:, 0], sv[:, 1]).reshape(-1, 3).max(axis=1)
+            need = split_counts(nl, tolerance)
+            top = int(need.max(initial=1))
+            coverage["split"] = (f"pixels where the bound exceeds the tolerance: {int((need > 1).sum())} of "
+                                 f"{geom.triangle_count} triangles may split, up to {top}x{top} "
+                                 f"(cap {MAX_SPLIT}x{MAX_SPLIT})")
+    return coverage, edge_setup

@@ -43,6 +43,7 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from . import filters as filt
+from . import fragments, subpixel, texel
 from .errors import ParasatError, SceneError
 from .plan import LIT_MODELS, RenderPlan, make_plan, triangle_holdout
 from .raster import DEFAULT_CHUNK_ELEMENTS, bin_triangles, make_tiles, rasterize_tile
@@ -77,7 +78,16 @@ class RenderResult:
         ``shadow_rays`` and ``world_rays`` (rays traced by this render, :mod:`parasat.lighting`),
         ``jacobian_evaluations`` ("per-pixel" or
         "per-triangle"), ``per_pixel_linearisation`` (bool), ``tiles``,
-        ``triangle_tile_pairs``, ``seconds_by_stage``.
+        ``triangle_tile_pairs``, ``seconds_by_stage``; ``pixels_split`` and
+        ``subpixels`` (interior pixels split under perspective, sub-pixels filtered,
+        :mod:`parasat.subpixel`); with an edge list (:mod:`parasat.fragments`):
+        ``edge_pixels``, ``edge_pixels_by_reason`` (silhouette: world visible in the
+        pixel; occlusion: an outline in front of another surface; near-clip,
+        material, seam, crease), ``edge_cells``, ``edge_fragments``, ``edge_pieces``
+        (polygons integrated exactly), ``edge_fragments_cheap`` / ``_boxed`` /
+        ``_moment`` (fragments given a filter value under a bound), ``edge_occluded_pairs``,
+        ``edge_deep_cells`` (cells resolved by point sampling), ``pixels_split_edge``,
+        ``subpixels_edge``.
     """
 
     image: np.ndarray
@@ -136,6 +146,9 @@ class _Setup:
     central_step: float
     #: Per prepared triangle: its mesh is a holdout (:func:`parasat.plan.triangle_holdout`).
     holdout: np.ndarray = None
+    split_tolerance: Optional[float] = None
+    edges: Optional[object] = None  # fragments.EdgeSetup
+    edge_context: Optional[object] = None  # fragments.EdgeContext
 
 
 @dataclass
@@ -155,7 +168,31 @@ def _new_stats(pixels: int) -> dict:
     return {"pixels": pixels, "pixels_covered": 0, "pixels_filtered": 0, "pixels_magnified": 0,
             "pixels_bilinear": 0, "pixels_clamped": 0, "pixels_jacobian_fallback": 0, "pixels_lit": 0,
             "pixels_alpha": 0, "pixels_constant": 0, "jacobian_evaluations": None,
-            "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0, "pixels_holdout": 0}
+            "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0, "pixels_holdout": 0,
+            "pixels_split": 0, "subpixels": 0}
+
+#: Reasons an edge pixel is resolved exactly, as counted in ``RenderResult.stats``.
+EDGE_REASONS = ("silhouette", "occlusion", "near-clip", "material", "seam", "crease")
+
+
+def _edge_stats() -> dict:
+    return {"edge_pixels": 0, "edge_pixels_by_reason": {k: 0 for k in EDGE_REASONS}, "edge_cells": 0,
+            "edge_fragments": 0, "edge_pieces": 0, "edge_fragments_cheap": 0, "edge_fragments_boxed": 0,
+            "edge_fragments_moment": 0, "edge_occluded_pairs": 0, "edge_deep_cells": 0, "pixels_split_edge": 0,
+            "subpixels_edge": 0}
+
+
+def _count_edge_reasons(stats, reasons):
+    """Add a tile's edge pixels to the stats: outline pixels where the world shows
+    count as silhouette, the others as occlusion (a surface in front of another)."""
+    stats["edge_pixels"] += int(reasons.size)
+    by = stats["edge_pixels_by_reason"]
+    outline = (reasons & 1) > 0
+    world_seen = (reasons & 128) > 0
+    by["silhouette"] += int((outline & world_seen).sum())
+    by["occlusion"] += int((outline & ~world_seen).sum())
+    for bit, name in ((1, "near-clip"), (2, "material"), (3, "seam"), (4, "crease")):
+        by[name] += int(((reasons >> bit) & 1).sum())
 
 
 _RENDER_DEFAULTS = {"jacobian": "analytic", "tile_size": 64}
@@ -187,7 +224,12 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
         preimage quad of each pixel with :func:`parasat.filter_quads`),
         ``central_step`` (pixels), ``magnification`` (None: per material, Closest ->
         filter, Linear -> bilinear; else forced), ``tile_size`` (pixels, bounds
-        memory), ``max_footprint`` (Jacobian clamp, UV units per pixel), and the
+        memory), ``max_footprint`` (Jacobian clamp, UV units per pixel), the
+        accuracy knob ``tolerance`` (default :data:`parasat.plan.DEFAULT_TOLERANCE`;
+        msat's staircase bound, the perspective split and the edge fragments' cheap
+        share; None: the two-level msat rule, no split) and the switches ``edges``
+        (exact coverage of pixels crossed by feature edges, default True) and
+        ``split`` (default True), see :func:`parasat.plan.make_plan`; and the
         options of the filter (:func:`parasat.filters.validate_options`, e.g.
         msat's ``subdivisions``, ``k``, ``tolerance``, EWA's ``max_anisotropy``,
         ``alpha``, exact's ``max_rows``), and ``max_pixels`` (render size limit in
@@ -224,6 +266,9 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
                    camera_to_world=np.asarray(scene.camera.matrix_world, dtype=np.float64),
                    world=np.append(scene.world_color, 1.0), central_step=plan.options.get("central_step") or 0.5,
                    holdout=triangle_holdout(scene, geom))
+    cov = plan.coverage or {}
+    if cov.get("split_enabled") or plan.edge_setup is not None:
+        setup = _with_accuracy(setup, cov)
     image = np.zeros((height, width, 4), dtype=np.float32)
     if not plan.film_transparent:
         image[:] = setup.world.astype(np.float32)
@@ -234,6 +279,9 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     existing = [f"{t.name}:{n}" for t in all_textures.values() for n in t.tables_built]
     tally = _Tally(_new_stats(width * height))
     occ_before = dict(plan.occlusion.stats) if getattr(plan, "occlusion", None) is not None else None
+    if setup.edges is not None:
+        tally.stats.update(_edge_stats())
+        tally.timing["edges"] = 0.0
     tile_size = plan.options["tile_size"]
     tiles = make_tiles(width, height, tile_size)
     bins = bin_triangles(geom, tile_size)
@@ -270,36 +318,97 @@ def _finish_stats(tally: _Tally, textures: dict, built_before: dict, existing: l
     stats["tables_built"] = tables_built
     stats["tables_existing"] = existing
     stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
-                                       "alpha", "holdout", "world") if s in tally.ran]
+                                       "alpha", "holdout", "edges", "world") if s in tally.ran]
     stats["seconds_by_stage"] = {k_: round(v, 6) for k_, v in tally.timing.items()}
     return stats
 
 
+def _with_accuracy(setup: _Setup, coverage: dict) -> _Setup:
+    """*setup* with the perspective split and the edge pass of the plan."""
+    from dataclasses import replace
+
+    plan, table = setup.plan, setup.materials
+    edges = plan.edge_setup
+    ctx = None
+    if edges is not None:
+        base = replace(setup, plan=replace(plan, geometry=edges.geometry))
+
+        def surface(tri, x, y, rgba):
+            return _surface(base, tri, x, y, edges.geometry.material[tri], rgba, None)
+
+        mats = setup.scene.materials
+        # the texel step (parasat.texel) per textured material: fragments filter the
+        # texture in its filter space (premultiplied where alpha is used); UDIM images
+        # have no single texture and go through surface_rgba at each fragment's footprint
+        ftex = {mi: (None if mats[mi].image.udim_tiles else texel.filter_texture(mats[mi].image,
+                                                                                 mats[mi].texture_alpha))
+                for mi in table.textures}
+
+        def texel_colour(values, tex, mi):
+            rgba = texel._rgba(values, tex)
+            if mats[mi].texture_alpha != "TRANSPARENCY":
+                rgba[:, 3] = 1.0
+            return rgba
+
+        def lookup(mi, uv, jacobian):
+            return surface_rgba(mats[mi], uv, jacobian, None, method=plan.method, options=plan.filter_options,
+                                magnification=table.magnification.get(mi, "filter"))
+
+        ctx = fragments.EdgeContext(
+            scene=setup.scene, textures=ftex, rules=dict(table.magnification), method=plan.method,
+            filter_options=dict(plan.filter_options), tolerance=coverage.get("tolerance"),
+            max_footprint=plan.options["max_footprint"], world=setup.world, transparent=plan.film_transparent,
+            surface_colour=surface, texel_colour=texel_colour, lookup=lookup,
+            holdout=np.array([bool(getattr(m, "holdout", False)) for m in setup.scene.meshes] + [False]))
+    return replace(setup, split_tolerance=coverage.get("tolerance") if coverage.get("split_enabled") else None,
+                   edges=edges, edge_context=ctx)
+
+
 def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements: int) -> None:
-    """Rasterise one tile and colour its covered pixels into *image*."""
+    """Rasterise one tile, colour its covered pixels into *image*, then its edge pixels."""
     tally.count("tiles", 1)
-    if not tris.size:
+    edges = setup.edges
+    has_edges = edges is not None and edges.tile_start[tile.index + 1] > edges.tile_start[tile.index]
+    if not tris.size and not has_edges:
         return
-    tally.count("triangle_tile_pairs", tris.size)
-    t0 = time.perf_counter()
-    tri_map, _depth = rasterize_tile(setup.plan.geometry, tile, tris, chunk_elements)
-    tally.ran.add("rasterise")
-    if setup.holdout is not None and setup.holdout.any():
-        held = tri_map >= 0
-        held[held] = setup.holdout[tri_map[held]]
-        if held.any():  # a holdout mesh is nearest: a hole, RGBA 0 (Blender's object holdout)
-            hj, hi = np.nonzero(held)
-            image[tile.y0 + hj, tile.x0 + hi] = 0.0
-            tally.count("pixels_holdout", hj.size)
-            tally.ran.add("holdout")
-            tri_map = np.where(held, -1, tri_map)
-    jj, ii = np.nonzero(tri_map >= 0)
-    tally.timing["rasterise"] += time.perf_counter() - t0
-    if jj.size:
-        _shade_tile(setup, tile, tri_map[jj, ii], ii, jj, image, tally)
+    tri_map = np.full((tile.y1 - tile.y0, tile.x1 - tile.x0), -1, dtype=np.int64)
+    crossings = None
+    if tris.size:
+        tally.count("triangle_tile_pairs", tris.size)
+        t0 = time.perf_counter()
+        tri_map, _depth = rasterize_tile(setup.plan.geometry, tile, tris, chunk_elements)
+        tally.ran.add("rasterise")
+        if setup.holdout is not None and setup.holdout.any():
+            held = tri_map >= 0
+            held[held] = setup.holdout[tri_map[held]]
+            if held.any():  # a holdout mesh is nearest: a hole, RGBA 0 (Blender's object holdout)
+                hj, hi = np.nonzero(held)
+                image[tile.y0 + hj, tile.x0 + hi] = 0.0
+                tally.count("pixels_holdout", hj.size)
+                tally.ran.add("holdout")
+                tri_map = np.where(held, -1, tri_map)
+        jj, ii = np.nonzero(tri_map >= 0)
+        tally.timing["rasterise"] += time.perf_counter() - t0
+        if jj.size:
+            skip = None
+            if has_edges:
+                crossings = fragments.visible_crossings(edges, tile, tri_map)
+                skip = np.zeros(tri_map.shape, dtype=bool)
+                skip[crossings.j - tile.y0, crossings.i - tile.x0] = True
+                skip = skip[jj, ii]
+            _shade_tile(setup, tile, tri_map[jj, ii], ii, jj, image, tally, skip_split=skip)
+    if has_edges:
+        t0 = time.perf_counter()
+        ei, ej, rgba, reasons = fragments.shade_edge_pixels(edges, setup.edge_context, tile, tri_map, tris,
+                                                            tally.stats, crossings=crossings)
+        if ei.size:
+            tally.ran.add("edges")
+            image[ej, ei] = rgba.astype(np.float32)
+            _count_edge_reasons(tally.stats, reasons)
+        tally.timing["edges"] += time.perf_counter() - t0
 
 
-def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally) -> None:
+def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally, skip_split=None) -> None:
     """Colour the covered pixels (ii, jj are tile-local column/row indices) of one tile."""
     x = tile.x0 + ii + 0.5
     y = tile.y0 + jj + 0.5
@@ -311,7 +420,8 @@ def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally) -> None:
     textured_px = np.isin(mats, list(table.textures.keys()))
     if textured_px.any():
         sel = np.nonzero(textured_px)[0]
-        rgba[sel] = _textured_colour(setup, tri[sel], x[sel], y[sel], mats[sel], tally)
+        rgba[sel] = _textured_colour(setup, tri[sel], x[sel], y[sel], mats[sel], tally,
+                                     None if skip_split is None else skip_split[sel])
     t2 = time.perf_counter()
     const = ~textured_px
     if const.any():
@@ -324,7 +434,7 @@ def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally) -> None:
     tally.timing["shade"] += time.perf_counter() - t2
 
 
-def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally) -> np.ndarray:
+def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally, skip_split=None) -> np.ndarray:
     """Filtered texture colour RGBA (n, 4) at pixels of textured materials."""
     plan, geom = setup.plan, setup.plan.geometry
     t0 = time.perf_counter()
@@ -342,17 +452,48 @@ def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally) -> np.ndarra
     for mi in np.unique(mats):
         loc = np.nonzero(mats == mi)[0]
         corners = smp.corners[loc] if plan.jacobian == "quad" else None
+        material, rule = setup.scene.materials[mi], setup.materials.magnification[mi]
         # the texel colour step (parasat.texel): premultiplied colour + texture opacity
-        out[loc] = surface_rgba(setup.scene.materials[mi], smp.uv[loc], smp.jacobian[loc], corners,
+        out[loc] = surface_rgba(material, smp.uv[loc], smp.jacobian[loc], corners,
                                 method=plan.method, options=plan.filter_options,
-                                magnification=setup.materials.magnification[mi], stats=stats)
+                                magnification=rule, stats=stats)
+        if setup.split_tolerance is not None and not geom.ortho:
+            _split_pixels(setup, mi, smp, loc, tri, x, y, out, tally, skip_split)
         tally.ran.add("filter")
     tally.timing["filter"] += time.perf_counter() - t1
     return out
 
 
-def _shade(setup: _Setup, tri, x, y, mats, rgba, tally: _Tally) -> np.ndarray:
-    """Shading (emission, Lambert or Principled), alpha and compositing: RGBA (n, 4) of covered pixels."""
+def _split_pixels(setup: _Setup, mi, smp, loc, tri, x, y, out, tally: _Tally, skip_split) -> None:
+    """Replace *out* (RGBA of pixels *loc* of material *mi*, from :func:`parasat.texel.surface_rgba`)
+    by the average over n x n sub-pixel footprints where perspective makes one footprint
+    inaccurate (:mod:`parasat.subpixel`); each sub-pixel goes through the same texel step."""
+    material, rule = setup.scene.materials[mi], setup.materials.magnification[mi]
+    tex = material.image.texture
+    jac = smp.jacobian[loc] * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
+    ok = ~filt.is_magnified(jac) if rule == "bilinear" else np.ones(loc.size, dtype=bool)
+    if skip_split is not None:
+        ok &= ~skip_split[loc]  # edge pixels are resolved (and split) by the edge pass
+    r = np.nonzero(ok)[0]
+    if not r.size:
+        return
+    plan = setup.plan
+
+    def lookup(uv, jacobian):
+        return surface_rgba(material, uv, jacobian, None, method=plan.method, options=plan.filter_options,
+                            magnification=rule)
+
+    k, v, n = subpixel.split_values(plan.geometry, lookup, tri[loc[r]], x[loc[r]], y[loc[r]],
+                                    setup.split_tolerance, plan.options["max_footprint"])
+    out[loc[r[k]]] = v
+    tally.count("pixels_split", k.size)
+    tally.count("subpixels", (n ** 2).sum())
+
+
+def _surface(setup: _Setup, tri, x, y, mats, rgba, tally: Optional[_Tally]):
+    """Shaded surface colour (n, 3), premultiplied by the texture opacity and the
+    material's alpha, and the clipped alpha (n,) (emission, Lambert or Principled);
+    *rgba* is the texel step's premultiplied colour; *tally* is updated unless None."""
     plan, table = setup.plan, setup.materials
     n = tri.size
     rgb = rgba[:, :3] * table.strength[mats][:, None]
@@ -360,24 +501,33 @@ def _shade(setup: _Setup, tri, x, y, mats, rgba, tally: _Tally) -> np.ndarray:
     if lit.any():
         d = np.nonzero(lit)[0]
         if plan.lighting:
-            tally.ran.add("lighting")
-            tally.count("pixels_lit", d.size)
+            if tally is not None:
+                tally.ran.add("lighting")
+                tally.count("pixels_lit", d.size)
             rgb[d] = surface_radiance(setup.scene, plan, tri[d], x[d], y[d], mats[d], rgb[d],
                                       setup.camera_to_world)
         else:
             rgb[d] = 0.0
     a = rgba[:, 3] * table.alpha[mats] if plan.alpha else np.ones(n)
-    if plan.alpha:
+    if plan.alpha and tally is not None:
         tally.ran.add("alpha")
         tally.count("pixels_alpha", (a < 1.0).sum())
     a = np.clip(a, 0.0, 1.0)
     # rgb is premultiplied by the texture opacity already (parasat.texel): the material's alpha remains
     factor = np.clip(table.alpha[mats], 0.0, 1.0) if plan.alpha else np.ones(n)
+    return rgb * factor[:, None], a
+
+
+def _shade(setup: _Setup, tri, x, y, mats, rgba, tally: _Tally) -> np.ndarray:
+    """Shading (emission, Lambert or Principled), alpha and compositing: RGBA (n, 4) of covered pixels."""
+    plan = setup.plan
+    n = tri.size
+    rgb, a = _surface(setup, tri, x, y, mats, rgba, tally)
     out = np.empty((n, 4))
     if plan.film_transparent:
-        out[:, :3] = rgb * factor[:, None]
+        out[:, :3] = rgb
         out[:, 3] = a
     else:
-        out[:, :3] = rgb * factor[:, None] + setup.world[None, :3] * (1.0 - a[:, None])
+        out[:, :3] = rgb + setup.world[None, :3] * (1.0 - a[:, None])
         out[:, 3] = 1.0
     return out

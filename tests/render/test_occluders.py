@@ -52,9 +52,14 @@ def test_apply_occluders_modes():
 @pytest.mark.parametrize("transparent", [False, True])
 def test_holdout_makes_a_hole_and_render_shows_the_occluder(transparent):
     scene = occluded_scene(transparent)
-    alone = render(apply_occluders(scene, "none"), "exact").image
-    held = render(apply_occluders(scene, "holdout"), "exact")
-    shown = render(apply_occluders(scene, "render"), "exact")
+    # the per-pixel holdout stage (one coverage sample per pixel): with exact edge
+    # coverage the box's outline pixels are partly hole, partly plane (checked below)
+    alone = render(apply_occluders(scene, "none"), "exact", edges=False).image
+    held = render(apply_occluders(scene, "holdout"), "exact", edges=False)
+    shown = render(apply_occluders(scene, "render"), "exact", edges=False)
+    exact = render(apply_occluders(scene, "holdout"), "exact")
+    full = np.all(exact.image == 0.0, axis=2) & ~np.all(alone == 0.0, axis=2)
+    assert full.sum() > 20 and np.all(np.all(held.image == 0.0, axis=2)[full])
     hole = np.all(held.image == 0.0, axis=2) & ~np.all(alone == 0.0, axis=2)  # not the transparent world
     grey = np.all(np.abs(shown.image[..., :3] - [0.5, 0.25, 0.125]) < 1e-6, axis=2)
     assert hole.sum() > 40 and held.stats["pixels_holdout"] == hole.sum()
