@@ -355,7 +355,8 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
     # pass 1: whole pixels; the split count from each fragment's non-linearity
     res = _resolve(setup, pi.astype(np.float64), pj.astype(np.float64), np.ones(pix.size), cand)
     nsplit = np.ones(pix.size, dtype=np.int64)
-    if not geom.ortho and ctx.tolerance is not None and ctx.method in BOX_METHODS and res.fragments.cell.size:
+    # the same cells for every method, so coverage (alpha) never depends on the filter
+    if not geom.ortho and ctx.tolerance is not None and res.fragments.cell.size:
         textured = np.isin(geom.material[res.fragments.triangle], list(ctx.textures.keys()))
         if textured.any():
             cx, cy, _ = cov.polygon_centroid(res.fragments.xv, res.fragments.yv)

@@ -127,15 +127,19 @@ def test_renders_cover_most_of_the_frame_with_sky(renders):
     assert all(same)
 
 
-def test_point_aliases_in_the_far_region_and_msat_matches_exact(renders):
-    """Far region = covered pixels in the top 35 % of the rows (measured at 64 x 48:
-    mean |point - exact| / mean(exact) = 0.44, msat 0.0021; over all covered pixels
-    msat 0.0011)."""
+def test_point_aliases_in_the_far_region_and_msat_matches_exact(scene, renders):
+    """Far region = covered pixels in the top 35 % of the rows, away from edge pixels
+    (exact edge coverage evaluates every method per visible fragment of split cells, so
+    point sampling there is no longer one sample per pixel; measured at 64 x 48 on the
+    205 non-edge far pixels: mean |point - exact| / mean(exact) = 0.42, msat 3.5e-4;
+    over all covered pixels msat 2.7e-4)."""
     ex = renders["exact"]
     cov = ex[..., 3] == 1.0
     far = cov.copy()
     far[: int(0.65 * RES[1])] = False
-    assert far.sum() > 300
+    per_pixel = render(dataclasses.replace(scene, film_transparent=True), "point", edges=False).image
+    far &= ~np.any(renders["point"] != per_pixel, axis=2)  # pixels the edge pass did not change
+    assert far.sum() > 150
 
     def rel(method, mask):
         return np.abs(renders[method][mask, :3] - ex[mask, :3]).mean() / ex[mask, :3].mean()
