@@ -62,6 +62,11 @@ EXACT_SPAN_TEXELS = 4.0
 #: fragment rules may add to a cell, as a fraction of its area times the value range.
 EDGE_SHARE = 0.02
 
+#: Visible areas below this share of their cell's area are rounding residue of the
+#: depth resolution's signed sums (hidden fragments): neither filtered nor shaded,
+#: and counted as not covering (at most 1e-10 of the cell each).
+VISIBLE_EPS = 1e-10
+
 #: Filters whose value is a box average (the exact polygon integral refines them).
 BOX_METHODS = ("sat", "msat", "exact")
 
@@ -410,9 +415,13 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
         # holdout stage); its material is not used (it may not exist)
         held = ctx.holdout[geom.mesh[fr.triangle]]
         mats = np.where(held, -1, geom.material[fr.triangle])
+        # fragments hidden by nearer ones are neither filtered nor shaded: their visible
+        # area is 0 up to the rounding of the signed inclusion-exclusion sums (below
+        # VISIBLE_EPS of the cell; such residues are often back faces behind a silhouette)
+        live = res.visible_area > VISIBLE_EPS * cell_size[fr.cell] ** 2
         rgba = np.zeros((nf, 4))
-        for mi in np.unique(mats[~held]):
-            fsel = np.nonzero(mats == mi)[0]
+        for mi in np.unique(mats[~held & live]):
+            fsel = np.nonzero((mats == mi) & live)[0]
             if mi in ctx.textures and ctx.textures[mi] is None:
                 # no single filter texture (UDIM tiles): the texel step at the fragment's
                 # own footprint (its centroid, scaled to its visible area)
@@ -432,10 +441,11 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
                 rgba[fsel, 3] = 1.0
         # rgb is premultiplied (texture opacity and material alpha, parasat.texel)
         rgb, a = np.zeros((nf, 3)), np.zeros(nf)
-        shown = np.nonzero(~held)[0]
+        shown = np.nonzero(~held & live)[0]
         if shown.size:
             rgb[shown], a[shown] = ctx.surface_colour(fr.triangle[shown], cx[shown], cy[shown], rgba[shown])
-        vis = res.visible_area
+            stats["edge_fragments_shaded"] += int(shown.size)
+        vis = np.where(live, res.visible_area, 0.0)
         if ctx.transparent:
             col = np.concatenate([rgb, a[:, None]], axis=1)
         else:

@@ -85,7 +85,8 @@ class RenderResult:
         pixel; occlusion: an outline in front of another surface; near-clip,
         material, seam, crease), ``edge_cells``, ``edge_fragments``, ``edge_pieces``
         (polygons integrated exactly), ``edge_fragments_cheap`` / ``_boxed`` /
-        ``_moment`` (fragments given a filter value under a bound), ``edge_occluded_pairs``,
+        ``_moment`` (fragments given a filter value under a bound), ``edge_fragments_shaded``
+        (visible fragments coloured, each at its centroid), ``edge_occluded_pairs``,
         ``edge_deep_cells`` (cells resolved by point sampling), ``pixels_split_edge``,
         ``subpixels_edge``.
     """
@@ -178,7 +179,7 @@ EDGE_REASONS = ("silhouette", "occlusion", "near-clip", "material", "seam", "cre
 def _edge_stats() -> dict:
     return {"edge_pixels": 0, "edge_pixels_by_reason": {k: 0 for k in EDGE_REASONS}, "edge_cells": 0,
             "edge_fragments": 0, "edge_pieces": 0, "edge_fragments_cheap": 0, "edge_fragments_boxed": 0,
-            "edge_fragments_moment": 0, "edge_occluded_pairs": 0, "edge_deep_cells": 0, "pixels_split_edge": 0,
+            "edge_fragments_moment": 0, "edge_fragments_shaded": 0, "edge_occluded_pairs": 0, "edge_deep_cells": 0, "pixels_split_edge": 0,
             "subpixels_edge": 0}
 
 
@@ -334,7 +335,9 @@ def _with_accuracy(setup: _Setup, coverage: dict) -> _Setup:
         base = replace(setup, plan=replace(plan, geometry=edges.geometry))
 
         def surface(tri, x, y, rgba):
-            return _surface(base, tri, x, y, edges.geometry.material[tri], rgba, None)
+            # a fragment is shaded at its centroid, one shadow ray per light (the pixel
+            # re-sampling of shadow edges works on whole pixels, not fragments)
+            return _surface(base, tri, x, y, edges.geometry.material[tri], rgba, None, pixel_shadow_edges=False)
 
         mats = setup.scene.materials
         # the texel step (parasat.texel) per textured material: fragments filter the
@@ -490,10 +493,11 @@ def _split_pixels(setup: _Setup, mi, smp, loc, tri, x, y, out, tally: _Tally, sk
     tally.count("subpixels", (n ** 2).sum())
 
 
-def _surface(setup: _Setup, tri, x, y, mats, rgba, tally: Optional[_Tally]):
+def _surface(setup: _Setup, tri, x, y, mats, rgba, tally: Optional[_Tally], pixel_shadow_edges: bool = True):
     """Shaded surface colour (n, 3), premultiplied by the texture opacity and the
     material's alpha, and the clipped alpha (n,) (emission, Lambert or Principled);
-    *rgba* is the texel step's premultiplied colour; *tally* is updated unless None."""
+    *rgba* is the texel step's premultiplied colour; *tally* is updated unless None;
+    *pixel_shadow_edges*: (x, y) are pixel centres, re-sample shadow edges over the pixel."""
     plan, table = setup.plan, setup.materials
     n = tri.size
     rgb = rgba[:, :3] * table.strength[mats][:, None]
@@ -505,7 +509,7 @@ def _surface(setup: _Setup, tri, x, y, mats, rgba, tally: Optional[_Tally]):
                 tally.ran.add("lighting")
                 tally.count("pixels_lit", d.size)
             rgb[d] = surface_radiance(setup.scene, plan, tri[d], x[d], y[d], mats[d], rgb[d],
-                                      setup.camera_to_world)
+                                      setup.camera_to_world, pixel_shadow_edges=pixel_shadow_edges)
         else:
             rgb[d] = 0.0
     a = rgba[:, 3] * table.alpha[mats] if plan.alpha else np.ones(n)

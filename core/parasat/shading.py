@@ -75,7 +75,8 @@ def surface_irradiance(scene: Scene, geom, tri, x, y, camera_to_world) -> np.nda
     return irradiance(scene, pw, nrm)
 
 
-def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_world) -> np.ndarray:
+def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_world, *,
+                     pixel_shadow_edges: bool = True) -> np.ndarray:
     """Outgoing radiance (n, 3) of DIFFUSE and PRINCIPLED surfaces seen at pixel centres.
 
     Parameters
@@ -88,11 +89,13 @@ def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_worl
     mats : (n,) material index per pixel (each DIFFUSE or PRINCIPLED).
     colour : (n, 3) linear surface (base) colour.
     camera_to_world : (4, 4) the camera's ``matrix_world``.
+    pixel_shadow_edges : bool, the points are whole pixels' centres: shadow-edge pixels
+        are re-sampled at sub-pixel points of the same triangle's plane (False: one
+        shadow ray per point and light, as for edge fragments).
 
     Returns
     -------
     ndarray (n, 3), :func:`parasat.lighting.shade` at the view-facing surface points.
-    Shadow-edge pixels are re-sampled at sub-pixel points of the same triangle's plane.
     """
     geom = plan.geometry
     occ = plan.occlusion
@@ -104,6 +107,8 @@ def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_worl
         pcs, _ = shading_points(geom, tri[idx], x[idx] + dx, y[idx] + dy)
         return pcs @ c2w[:3, :3].T + c2w[:3, 3]
 
+    if not pixel_shadow_edges:
+        return lighting.shade(scene, occ, mats, colour, pw, gid, nrm, geo, wi)
     pixel_ij = np.stack([np.floor(x), np.floor(y)], axis=1).astype(np.int64)
     return lighting.shade(scene, occ, mats, colour, pw, gid, nrm, geo, wi, pixel_ij=pixel_ij,
                           subpixel_points=subpixel_points)

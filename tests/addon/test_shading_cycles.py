@@ -141,8 +141,10 @@ def test_principled_sphere_smooth_sun_grey_world_matches_cycles(clean, tmp_path)
     plan = res.plan
     assert plan.shadows["mode"] == "convex" and plan.shadows["closed"]
     # a convex mesh casts no shadow: no world rays, and shadow rays only where Cycles' terminator
-    # offset lifts a ray into the light on the inner side of a smooth triangle's plane
-    assert res.stats["world_rays"] == 0 and res.stats["shadow_rays"] < 0.1 * res.stats["pixels_lit"]
+    # offset lifts a ray into the light on the inner side of a smooth triangle's plane (pixels
+    # and the silhouette's fragments, each shaded at one point)
+    shaded = res.stats["pixels_lit"] + res.stats["edge_fragments_shaded"]
+    assert res.stats["world_rays"] == 0 and res.stats["shadow_rays"] < 0.1 * shaded
     e_parasat = _err(res.image, ref, inner)
     e_cycles16 = _err(noisy, ref, inner)
     # the same scene without the specular lobe (DIFFUSE) and without world light: visibly worse

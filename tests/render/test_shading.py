@@ -125,9 +125,9 @@ def test_shadow_of_a_box_on_the_ground_matches_brute_force_rays():
     # interior of shadow and light (not on an edge): exact
     grid[jj, ii] = blocked
     edge = np.zeros(jj.size, bool)
-    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-        nb = grid[np.clip(jj + dy, 0, 47), np.clip(ii + dx, 0, 47)]
-        edge |= (nb >= 0) & (nb != grid[jj, ii])
+    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+        nb = np.pad(grid, 1, constant_values=-1)[jj + 1 + dy, ii + 1 + dx]  # beyond the frame: unknown
+        edge |= nb != grid[jj, ii]  # a shadow edge, the box, or the ground's outline (exact partial coverage)
     np.testing.assert_allclose(img[blocked & ~edge], 0.0, atol=1e-7)
     np.testing.assert_allclose(img[~blocked & ~edge], lit_value, rtol=1e-6)
     # edge pixels get a fraction (4 x 4 rays): between the two values, some strictly
