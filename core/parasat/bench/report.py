@@ -220,8 +220,8 @@ def _scaling_section(sc: Optional[dict]) -> List[str]:
     return lines
 
 
-def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
-    """Write the report (markdown) to *path*; *plots* maps plot names to file names."""
+def _intro_lines(results: dict) -> List[str]:
+    """The report's title, provenance, machine and "What is measured" section."""
     m = results["machine"]
     cfg = results["config"]
     lines = ["# parasat benchmark report", ""]
@@ -262,6 +262,12 @@ def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
               "* OpenImageIO rows: OIIO's TextureSystem on exactly the renderer's footprints (s = u, t = 1 - v, "
               "derivatives from the Jacobian), shaded like the render. Its Python binding makes one lookup per "
               "call, so its time is measured but not ranked (not on the Pareto front).", ""]
+    return lines
+
+
+def _recommend_lines(results: dict) -> List[str]:
+    """The "Recommended msat settings" section."""
+    lines = []
     rec = recommend_msat(results)
     lines += ["## Recommended msat settings", "",
               "Computed from the tables below: for each threshold, the msat setting with the lowest total time over "
@@ -278,6 +284,47 @@ def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
                 f"{_e(r['rmse_by_scene'][sc['name']])} / {_f(r['ms_per_mpx_by_scene'][sc['name']], 0)}"
                 for sc in results["scenes"]) + " |")
     lines.append("")
+    return lines
+
+
+def _scene_lines(sc: dict, plots: Dict[str, str]) -> List[str]:
+    """One scene's section: coverage, truths, its table, Pareto front, gather bound, crops."""
+    lines = []
+    st = sc["truth"]["screen"]
+    res = st["residual"]
+    fpt = sc["footprint_texels"]
+    by_factor = ", ".join(f"{n} at {f} x {f}" for f, n in sorted(st["pixels_by_factor"].items(),
+                                                                 key=lambda kv: int(kv[0])))
+    exact = next((r for r in sc["runs"] if r["label"] == "exact"), None)
+    floor = (f" `exact` (one coverage sample and one footprint per pixel) is at RMSE seen "
+             f"{_e(exact['vs_screen']['rmse'])}, edge RMSE {_e(exact['vs_screen'].get('edge_rmse'))}: the "
+             f"floor of every one-footprint row." if exact else "")
+    lines += [f"## Scene `{sc['name']}`", "",
+              f"{sc['pixels_covered']} of {sc['pixels']} pixel centres covered, {sc['pixels_seen']} pixels "
+              f"where a surface is seen ({sc['pixels_edge']} partially covered), {sc['far_pixels']} in the far "
+              f"region; texture {sc['texture']['name']} {sc['texture']['shape']} ({sc['texture']['wrap']}); "
+              f"footprint longer side in texels: median {fpt['median']:.2g}, 90th percentile {fpt['p90']:.3g}, "
+              f"max {fpt['max']:.3g}. Screen-space truth {st['seconds']:.1f} s ({by_factor} sub-pixels per "
+              f"side; {st['subpixels'] / 1e6:.1f} M exactly filtered sub-pixels); its stated residual (finest "
+              f"level against the one below): RMSE {_e(res['rmse'])}, edge RMSE {_e(res.get('edge_rmse'))}, "
+              f"max {_e(res['max_error'])}. Parallelogram truth {sc['truth']['parallelogram_seconds']:.2f} s."
+              + floor, ""]
+    if sc.get("oiio_error"):
+        lines += [f"OpenImageIO failed on this scene (no oiio rows): {sc['oiio_error']}", ""]
+    lines += _scene_table(sc)
+    lines += ["", "Pareto front (time against RMSE): " + ", ".join(sc.get("pareto", [])) + ".", ""]
+    lines += _gather_table(sc.get("gather") or [])
+    crop = plots.get(f"crops:{sc['name']}")
+    if crop:
+        lines += [f"![{sc['name']} crops]({crop})", "",
+                  "Crops of the far region as the viewer sees them (over the world colour, sRGB), each method "
+                  "beside the screen-space truth (and Cycles at its largest sample count, when it ran).", ""]
+    return lines
+
+
+def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
+    """Write the report (markdown) to *path*; *plots* maps plot names to file names."""
+    lines = _intro_lines(results) + _recommend_lines(results)
     if MAIN_PLOT in plots.values():
         lines += [f"![error against time]({MAIN_PLOT})", "",
                   "Top row: error seen (RMSE against the screen-space truth) against time (ms per Mpx of covered "
@@ -287,35 +334,7 @@ def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
     elif plots.get("_skipped"):
         lines += [f"Plots skipped: {plots['_skipped']}.", ""]
     for sc in results["scenes"]:
-        st = sc["truth"]["screen"]
-        res = st["residual"]
-        fpt = sc["footprint_texels"]
-        by_factor = ", ".join(f"{n} at {f} x {f}" for f, n in sorted(st["pixels_by_factor"].items(),
-                                                                     key=lambda kv: int(kv[0])))
-        exact = next((r for r in sc["runs"] if r["label"] == "exact"), None)
-        floor = (f" `exact` (one coverage sample and one footprint per pixel) is at RMSE seen "
-                 f"{_e(exact['vs_screen']['rmse'])}, edge RMSE {_e(exact['vs_screen'].get('edge_rmse'))}: the "
-                 f"floor of every one-footprint row." if exact else "")
-        lines += [f"## Scene `{sc['name']}`", "",
-                  f"{sc['pixels_covered']} of {sc['pixels']} pixel centres covered, {sc['pixels_seen']} pixels "
-                  f"where a surface is seen ({sc['pixels_edge']} partially covered), {sc['far_pixels']} in the far "
-                  f"region; texture {sc['texture']['name']} {sc['texture']['shape']} ({sc['texture']['wrap']}); "
-                  f"footprint longer side in texels: median {fpt['median']:.2g}, 90th percentile {fpt['p90']:.3g}, "
-                  f"max {fpt['max']:.3g}. Screen-space truth {st['seconds']:.1f} s ({by_factor} sub-pixels per "
-                  f"side; {st['subpixels'] / 1e6:.1f} M exactly filtered sub-pixels); its stated residual (finest "
-                  f"level against the one below): RMSE {_e(res['rmse'])}, edge RMSE {_e(res.get('edge_rmse'))}, "
-                  f"max {_e(res['max_error'])}. Parallelogram truth {sc['truth']['parallelogram_seconds']:.2f} s."
-                  + floor, ""]
-        if sc.get("oiio_error"):
-            lines += [f"OpenImageIO failed on this scene (no oiio rows): {sc['oiio_error']}", ""]
-        lines += _scene_table(sc)
-        lines += ["", "Pareto front (time against RMSE): " + ", ".join(sc.get("pareto", [])) + ".", ""]
-        lines += _gather_table(sc.get("gather") or [])
-        crop = plots.get(f"crops:{sc['name']}")
-        if crop:
-            lines += [f"![{sc['name']} crops]({crop})", "",
-                      "Crops of the far region as the viewer sees them (over the world colour, sRGB), each method "
-                      "beside the screen-space truth (and Cycles at its largest sample count, when it ran).", ""]
+        lines += _scene_lines(sc, plots)
     lines += _cycles_section(results.get("cycles"))
     if plots.get("cycles"):
         lines += [f"![Cycles against parasat]({plots['cycles']})", ""]
@@ -354,175 +373,207 @@ def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
         import matplotlib.pyplot as plt
     except ImportError:
         return {"_skipped": "matplotlib is not installed (pip install 'parasat[plot]')"}
-    plots = {}
 
     def save(fig, name):
         _atomic_write(os.path.join(out_dir, name), lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
         plt.close(fig)
         return name
 
-    scenes = results["scenes"]
-    from matplotlib.ticker import NullFormatter
-
     cy = results.get("cycles") or {}
     cycles_by_scene = {c["scene"]: c for c in cy.get("scenes", [])} if cy.get("available") else {}
+    plots = {"main": _plot_error_vs_time(plt, results["scenes"], cycles_by_scene, save)}
+    for sc in results["scenes"]:
+        crops = images.get(sc["name"], {})
+        name = f"crops_{sc['name']}.png"
+        if crops:
+            plots[f"crops:{sc['name']}"] = _plot_crops(plt, sc, crops, save)
+        elif os.path.isfile(os.path.join(out_dir, name)):  # --replot without saved crops: keep the plot there
+            plots[f"crops:{sc['name']}"] = name
+    if cycles_by_scene:
+        plots["cycles"] = _plot_cycles(plt, list(cycles_by_scene.values()), save)
+    if results.get("scaling"):
+        plots["scaling"] = _plot_scaling(plt, results["scaling"], save)
+    return plots
+
+
+def _plot_error_vs_time(plt, scenes, cycles_by_scene, save) -> str:
+    """The main plot: per scene, RMSE against time vs the screen-space truth (with
+    Cycles' curve) and vs the parallelogram truth."""
     fig, axes = plt.subplots(2, len(scenes), figsize=(5.4 * len(scenes), 9.0), squeeze=False)
     for col, sc in enumerate(scenes):
         for row, key in enumerate(("vs_screen", "vs_parallelogram")):
-            ax = axes[row, col]
-            parasat_rows = [r for r in sc["runs"] if r["kind"] == "parasat" and (r[key]["rmse"] or 0) > 0]
-            for r in sc["runs"]:
-                x, y = r["ms_per_mpx"], r[key]["rmse"]
-                if y is None or y <= 0:
-                    continue
-                if r["kind"] == "oiio":
-                    ax.scatter([x], [y], marker="s", facecolors="none", edgecolors="tab:purple", s=40)
-                    ax.annotate(r["label"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
-                elif r["method"] == "msat":
-                    bounded = "tolerance" in r["options"]
-                    ax.scatter([x], [y], color="tab:orange" if bounded else "tab:red", s=18, zorder=3,
-                               marker="D" if bounded else "o")
-                    ax.annotate(r["label"][5:].replace(" default", "*").replace("bounded tau=", "tau "), (x, y),
-                                fontsize=5.5, xytext=(3, -6), textcoords="offset points")
-                else:
-                    ax.scatter([x], [y], color="tab:blue", s=24, zorder=3)
-                    ax.annotate(r["label"], (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
-            idx = pareto_front([r["ms_per_mpx"] for r in parasat_rows], [r[key]["rmse"] for r in parasat_rows])
-            pts = [parasat_rows[i] for i in idx]
-            ax.plot([p["ms_per_mpx"] for p in pts], [p[key]["rmse"] for p in pts], "-", color="0.4", lw=1,
-                    zorder=2, label="Pareto front")
-            if key == "vs_screen":
-                resid = sc["truth"]["screen"]["residual"]["rmse"]
-                if resid:
-                    ax.axhline(resid, color="0.6", ls=":", lw=1, label="screen-space truth's stated residual")
-                cys = cycles_by_scene.get(sc["name"])
-                if cys:
-                    ser = [r for r in cys["series"] if r["vs_screen"]["rmse"]]
-                    ax.plot([r["ms_per_mpx"] for r in ser], [r["vs_screen"]["rmse"] for r in ser], "o-",
-                            color="tab:green", ms=4, lw=1.2, zorder=2, label="Cycles (samples per pixel)")
-                    for r in ser:
-                        ax.annotate(f"{r['samples']}", (r["ms_per_mpx"], r["vs_screen"]["rmse"]), fontsize=6,
-                                    color="tab:green", xytext=(3, 3), textcoords="offset points")
-                ys = [r[key]["rmse"] for r in sc["runs"] if (r[key]["rmse"] or 0) > 0]
-                xs = [r["ms_per_mpx"] for r in sc["runs"]]
-                if cys:
-                    ys += [r["vs_screen"]["rmse"] for r in ser]
-                    xs += [r["ms_per_mpx"] for r in ser]
-                if resid:
-                    ys.append(resid)
-                if ys and xs:
-                    ax.set_ylim(min(ys) / 1.5, max(ys) * 1.5)
-                    ax.set_xlim(min(xs) / 1.5, max(xs) * 1.5)
-                ax.set_title(f"{sc['name']}: error seen (vs screen-space truth)", fontsize=9)
-                ax.set_ylabel("RMSE seen (vs screen-space truth)")
-            else:
-                ax.set_title(f"{sc['name']}: filter error (vs parallelogram truth; exact = 0)", fontsize=9)
-                ax.set_ylabel("RMSE vs parallelogram truth")
-            ax.set_xscale("log")
-            ax.set_yscale("log")
-            if key == "vs_screen" and ys and xs:
-                ax.set_ylim(min(ys) / 1.5, max(ys) * 1.5)
-                ax.set_xlim(min(xs) / 1.5, max(xs) * 1.5)
-            ax.xaxis.set_minor_formatter(NullFormatter())
-            ax.set_xlabel("ms per Mpx (median)")
-            ax.grid(True, which="both", alpha=0.25)
-            ax.scatter([], [], color="tab:red", s=18, label="msat two-level (I,J,k); * default")
-            ax.scatter([], [], color="tab:orange", marker="D", s=18, label="msat error-bounded tau")
-            ax.legend(fontsize=6.5, loc="lower left")
+            _error_axis(axes[row, col], sc, key, cycles_by_scene.get(sc["name"]))
     fig.tight_layout()
-    plots["main"] = save(fig, MAIN_PLOT)
+    return save(fig, MAIN_PLOT)
 
-    for sc in scenes:
-        crops = images.get(sc["name"], {})
-        if not crops:  # --replot without saved crops: keep the crop plot already there, if any
-            name = f"crops_{sc['name']}.png"
-            if os.path.isfile(os.path.join(out_dir, name)):
-                plots[f"crops:{sc['name']}"] = name
+
+def _scatter_runs(ax, runs, key) -> None:
+    """One marker (and label) per run of a scene: OIIO squares, msat dots/diamonds, others."""
+    for r in runs:
+        x, y = r["ms_per_mpx"], r[key]["rmse"]
+        if y is None or y <= 0:
             continue
-        labels = ["truth (screen)"] + [k for k in crops if k.startswith("cycles (")] + [
-            r["label"] for r in sc["runs"] if r["label"] in crops and
-            (r["method"] != "msat" or r["label"].endswith("default"))]
-        labels = [k for k in labels if k in crops]
-        cols = min(5, len(labels))
-        rows = int(math.ceil(len(labels) / cols))
-        fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.4 * rows), squeeze=False)
-        for ax in axes.ravel():
-            ax.axis("off")
-        for ax, label in zip(axes.ravel(), labels):
-            ax.imshow(_srgb(crops[label]), origin="lower", interpolation="nearest")
-            ax.set_title(label, fontsize=8)
-        fig.suptitle(f"{sc['name']}: far region", fontsize=9)
-        fig.tight_layout()
-        plots[f"crops:{sc['name']}"] = save(fig, f"crops_{sc['name']}.png")
+        if r["kind"] == "oiio":
+            ax.scatter([x], [y], marker="s", facecolors="none", edgecolors="tab:purple", s=40)
+            ax.annotate(r["label"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        elif r["method"] == "msat":
+            bounded = "tolerance" in r["options"]
+            ax.scatter([x], [y], color="tab:orange" if bounded else "tab:red", s=18, zorder=3,
+                       marker="D" if bounded else "o")
+            ax.annotate(r["label"][5:].replace(" default", "*").replace("bounded tau=", "tau "), (x, y),
+                        fontsize=5.5, xytext=(3, -6), textcoords="offset points")
+        else:
+            ax.scatter([x], [y], color="tab:blue", s=24, zorder=3)
+            ax.annotate(r["label"], (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
 
-    if cycles_by_scene:
-        panels = list(cycles_by_scene.values())
-        fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.6), squeeze=False)
-        for ax, cys in zip(axes[0], panels):
-            ser = [r for r in cys["series"] if r["vs_screen"]["rmse"]]
-            ax.plot([r["seconds"] for r in ser], [r["vs_screen"]["rmse"] for r in ser], "o-", color="tab:green",
-                    label="Cycles")
-            for r in ser:
-                ax.annotate(f"{r['samples']} spp", (r["seconds"], r["vs_screen"]["rmse"]), fontsize=7,
-                            xytext=(3, 3), textcoords="offset points")
-            for r in cys["parasat"]:
-                if r["vs_screen"]["rmse"]:
-                    ax.scatter([r["seconds"]], [r["vs_screen"]["rmse"]], color="tab:red", s=16)
-                    if r["label"].split()[0] in ("point", "sat", "exact", "mipmap", "ewa") or "default" in r["label"]:
-                        ax.annotate(r["label"], (r["seconds"], r["vs_screen"]["rmse"]), fontsize=6,
-                                    xytext=(3, -7), textcoords="offset points")
-            for lv in cys.get("levels", []):
-                ax.axhline(lv["level"], color="0.75", lw=0.8, ls="--")
-            ax.set_xscale("log")
-            ax.set_yscale("log")
-            ax.set_xlabel("seconds (median)")
-            ax.set_ylabel("RMSE seen (vs screen-space truth)")
-            ax.set_title(f"{cys['scene']}: Cycles samples against parasat", fontsize=9)
-            ax.grid(True, which="both", alpha=0.25)
-            ax.legend(fontsize=8)
-        fig.tight_layout()
-        plots["cycles"] = save(fig, "cycles_vs_parasat.png")
 
-    sc = results.get("scaling")
-    if sc:
-        fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
-        ax = axes[0, 0]
-        for label, data in sc["pixels"].items():
-            _series(ax, data["points"], "seconds", "o-", f"{label} (b={data['fit']['exponent']:.2f})")
-        ax.set_xlabel("megapixels")
-        ax.set_ylabel("render seconds")
-        ax.set_title("time against pixel count")
-        ax = axes[0, 1]
-        ts = sc["texture_size"]
-        _series(ax, ts["build"]["points"], "seconds", "o-", f"SAT build, s (b={ts['build']['fit']['exponent']:.2f})")
-        for key in ("query_sat", "query_msat"):
-            ax.plot([p["x"] for p in ts[key]["points"]], [p["us_per_footprint"] * 1e-6 * p["footprints"]
-                                                          for p in ts[key]["points"]], "s--",
-                    label=f"{key.split('_')[1]} query of {ts[key]['points'][0]['footprints']} footprints, s "
-                          f"(b={ts[key]['fit']['exponent']:.2f})")
-        ax.set_xlabel("texels per side")
-        ax.set_title("time against texture size")
-        ax = axes[1, 0]
-        _series(ax, sc["sub"]["points"], "us_per_footprint", "o-",
-                f"msat (Sub, Sub) (b={sc['sub']['fit_large']['exponent']:.2f} for Sub >= 4)")
-        ax.set_xlabel("Sub")
-        ax.set_ylabel("us per footprint")
-        ax.set_title("time against Sub")
-        ax = axes[1, 1]
-        for method, data in sc["footprint_size"].items():
-            _series(ax, data["points"], "us_per_footprint", "o-", f"{method} (b={data['fit']['exponent']:.2f})")
-        ax.set_xlabel("footprint longer side, texels")
-        ax.set_ylabel("us per footprint")
-        ax.set_title("time against footprint size")
-        for ax in axes.ravel():
-            ax.set_xscale("log")
-            ax.set_yscale("log")
-            ax.xaxis.set_minor_formatter(NullFormatter())
-            ax.grid(True, which="both", alpha=0.25)
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        plots["scaling"] = save(fig, "scaling.png")
-    return plots
+def _screen_extras(ax, sc, cys):
+    """The screen-truth panel's residual line and Cycles curve; returns the (ys, xs) the
+    axis limits must include."""
+    key = "vs_screen"
+    resid = sc["truth"]["screen"]["residual"]["rmse"]
+    if resid:
+        ax.axhline(resid, color="0.6", ls=":", lw=1, label="screen-space truth's stated residual")
+    ys = [r[key]["rmse"] for r in sc["runs"] if (r[key]["rmse"] or 0) > 0]
+    xs = [r["ms_per_mpx"] for r in sc["runs"]]
+    if cys:
+        ser = [r for r in cys["series"] if r["vs_screen"]["rmse"]]
+        ax.plot([r["ms_per_mpx"] for r in ser], [r["vs_screen"]["rmse"] for r in ser], "o-",
+                color="tab:green", ms=4, lw=1.2, zorder=2, label="Cycles (samples per pixel)")
+        for r in ser:
+            ax.annotate(f"{r['samples']}", (r["ms_per_mpx"], r["vs_screen"]["rmse"]), fontsize=6,
+                        color="tab:green", xytext=(3, 3), textcoords="offset points")
+        ys += [r["vs_screen"]["rmse"] for r in ser]
+        xs += [r["ms_per_mpx"] for r in ser]
+    if resid:
+        ys.append(resid)
+    return ys, xs
+
+
+def _error_axis(ax, sc, key, cys) -> None:
+    """One panel of the main plot: scene *sc*'s runs against the truth *key*, its Pareto
+    front and (screen truth) Cycles' curve *cys*."""
+    from matplotlib.ticker import NullFormatter
+
+    parasat_rows = [r for r in sc["runs"] if r["kind"] == "parasat" and (r[key]["rmse"] or 0) > 0]
+    _scatter_runs(ax, sc["runs"], key)
+    idx = pareto_front([r["ms_per_mpx"] for r in parasat_rows], [r[key]["rmse"] for r in parasat_rows])
+    pts = [parasat_rows[i] for i in idx]
+    ax.plot([p["ms_per_mpx"] for p in pts], [p[key]["rmse"] for p in pts], "-", color="0.4", lw=1,
+            zorder=2, label="Pareto front")
+    ys = xs = None
+    if key == "vs_screen":
+        ys, xs = _screen_extras(ax, sc, cys)
+        ax.set_title(f"{sc['name']}: error seen (vs screen-space truth)", fontsize=9)
+        ax.set_ylabel("RMSE seen (vs screen-space truth)")
+    else:
+        ax.set_title(f"{sc['name']}: filter error (vs parallelogram truth; exact = 0)", fontsize=9)
+        ax.set_ylabel("RMSE vs parallelogram truth")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    if ys and xs:
+        ax.set_ylim(min(ys) / 1.5, max(ys) * 1.5)
+        ax.set_xlim(min(xs) / 1.5, max(xs) * 1.5)
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel("ms per Mpx (median)")
+    ax.grid(True, which="both", alpha=0.25)
+    ax.scatter([], [], color="tab:red", s=18, label="msat two-level (I,J,k); * default")
+    ax.scatter([], [], color="tab:orange", marker="D", s=18, label="msat error-bounded tau")
+    ax.legend(fontsize=6.5, loc="lower left")
+
+
+def _plot_crops(plt, sc, crops, save) -> str:
+    """Far-region crops of scene *sc*: the screen-space truth and Cycles beside each
+    method (msat: its default)."""
+    labels = ["truth (screen)"] + [k for k in crops if k.startswith("cycles (")] + [
+        r["label"] for r in sc["runs"] if r["label"] in crops and
+        (r["method"] != "msat" or r["label"].endswith("default"))]
+    labels = [k for k in labels if k in crops]
+    cols = min(5, len(labels))
+    rows = int(math.ceil(len(labels) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.4 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, label in zip(axes.ravel(), labels):
+        ax.imshow(_srgb(crops[label]), origin="lower", interpolation="nearest")
+        ax.set_title(label, fontsize=8)
+    fig.suptitle(f"{sc['name']}: far region", fontsize=9)
+    fig.tight_layout()
+    return save(fig, f"crops_{sc['name']}.png")
+
+
+def _plot_cycles(plt, panels, save) -> str:
+    """Per Cycles scene: Cycles' error against time over its sample counts, with
+    parasat's settings and the equal-error levels."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.6), squeeze=False)
+    for ax, cys in zip(axes[0], panels):
+        ser = [r for r in cys["series"] if r["vs_screen"]["rmse"]]
+        ax.plot([r["seconds"] for r in ser], [r["vs_screen"]["rmse"] for r in ser], "o-", color="tab:green",
+                label="Cycles")
+        for r in ser:
+            ax.annotate(f"{r['samples']} spp", (r["seconds"], r["vs_screen"]["rmse"]), fontsize=7,
+                        xytext=(3, 3), textcoords="offset points")
+        for r in cys["parasat"]:
+            if r["vs_screen"]["rmse"]:
+                ax.scatter([r["seconds"]], [r["vs_screen"]["rmse"]], color="tab:red", s=16)
+                if r["label"].split()[0] in ("point", "sat", "exact", "mipmap", "ewa") or "default" in r["label"]:
+                    ax.annotate(r["label"], (r["seconds"], r["vs_screen"]["rmse"]), fontsize=6,
+                                xytext=(3, -7), textcoords="offset points")
+        for lv in cys.get("levels", []):
+            ax.axhline(lv["level"], color="0.75", lw=0.8, ls="--")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        _label(ax, "seconds (median)", "RMSE seen (vs screen-space truth)", None)
+        ax.set_title(f"{cys['scene']}: Cycles samples against parasat", fontsize=9)
+        ax.grid(True, which="both", alpha=0.25)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return save(fig, "cycles_vs_parasat.png")
+
+
+def _label(ax, xlabel, ylabel, title) -> None:
+    """Axis labels (ylabel None: none) and title (None: none) of one panel."""
+    ax.set_xlabel(xlabel)
+    if ylabel is not None:
+        ax.set_ylabel(ylabel)
+    if title is not None:
+        ax.set_title(title)
+
+
+def _plot_scaling(plt, sc, save) -> str:
+    """The four scaling sweeps (pixels, texture size, Sub, footprint size), log-log."""
+    from matplotlib.ticker import NullFormatter
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
+    ax = axes[0, 0]
+    for label, data in sc["pixels"].items():
+        _series(ax, data["points"], "seconds", "o-", f"{label} (b={data['fit']['exponent']:.2f})")
+    _label(ax, "megapixels", "render seconds", "time against pixel count")
+    ax = axes[0, 1]
+    ts = sc["texture_size"]
+    _series(ax, ts["build"]["points"], "seconds", "o-", f"SAT build, s (b={ts['build']['fit']['exponent']:.2f})")
+    for key in ("query_sat", "query_msat"):
+        ax.plot([p["x"] for p in ts[key]["points"]], [p["us_per_footprint"] * 1e-6 * p["footprints"]
+                                                      for p in ts[key]["points"]], "s--",
+                label=f"{key.split('_')[1]} query of {ts[key]['points'][0]['footprints']} footprints, s "
+                      f"(b={ts[key]['fit']['exponent']:.2f})")
+    _label(ax, "texels per side", None, "time against texture size")
+    ax = axes[1, 0]
+    _series(ax, sc["sub"]["points"], "us_per_footprint", "o-",
+            f"msat (Sub, Sub) (b={sc['sub']['fit_large']['exponent']:.2f} for Sub >= 4)")
+    _label(ax, "Sub", "us per footprint", "time against Sub")
+    ax = axes[1, 1]
+    for method, data in sc["footprint_size"].items():
+        _series(ax, data["points"], "us_per_footprint", "o-", f"{method} (b={data['fit']['exponent']:.2f})")
+    _label(ax, "footprint longer side, texels", "us per footprint", "time against footprint size")
+    for ax in axes.ravel():
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.grid(True, which="both", alpha=0.25)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return save(fig, "scaling.png")
 
 
 CROPS_FILE = "crops.npz"
