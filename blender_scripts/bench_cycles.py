@@ -21,11 +21,11 @@ the texture's wrap mode (repeat, extend, clip, mirror -> REPEAT, EXTEND, CLIP, M
 reading a float (linear) image made of the core texture's texels, rows kept (core row 0
 = v = 0 = Blender's first pixel row); materials without a texture use their
 ``base_color``. The scene's lights become Cycles lights of the same type, power, colour,
-transform and spot cone, ideal (sun angle 0, point and spot radius 0) and with **shadow
-rays disabled**; all bounces are 0: parasat simulates neither shadows nor indirect
-light. The world's colour is the scene's, seen by camera rays only (its diffuse, glossy,
-transmission and volume-scatter visibility off: parasat does not light surfaces from
-the world). The film is transparent, so alpha = coverage and RGB is premultiplied by it.
+transform and spot cone, ideal (sun angle 0, point and spot radius 0), casting shadows
+(parasat traces shadow rays where the plan finds the mesh can shadow itself); all
+bounces are 0: parasat simulates direct light only (no indirect light). The world's
+colour is the scene's, seen by camera rays and lighting the surfaces (parasat lights
+DIFFUSE and PRINCIPLED surfaces by a uniform world, with the mesh's own occlusion). The film is transparent, so alpha = coverage and RGB is premultiplied by it.
 Cycles is set up as the box-filter agreement tests do: CPU, box pixel filter of width 1,
 no denoising, no adaptive sampling, Standard view transform, fixed seed pattern
 (``--seed``, not animated). With these settings a pixel converges to the average over
@@ -295,13 +295,7 @@ def build_scene(bpy, core):
         bg.inputs["Color"].default_value = wc + (1.0,)
         bg.inputs["Strength"].default_value = 1.0
     world.color = wc
-    # camera rays see the world colour; surfaces are not lit by it (parasat does not simulate world light)
-    vis = getattr(world, "cycles_visibility", None)
-    for attr in ("diffuse", "glossy", "transmission", "scatter"):
-        if vis is not None and hasattr(vis, attr):
-            setattr(vis, attr, False)
-        if hasattr(world, f"visible_{attr}"):
-            setattr(world, f"visible_{attr}", False)
+    # camera rays see the world colour and it lights the surfaces (direct light, as parasat's world light)
     scene.world = world
     make_lights(bpy, scene, core)
 
@@ -352,7 +346,7 @@ def build_scene(bpy, core):
 def make_lights(bpy, scene, core):
     """Cycles lights for the core scene's lights: same type, power (W, or W/m^2 for a sun),
     colour, transform and spot cone; sun angle and point/spot radius 0 (parasat's lights
-    are ideal); shadow rays disabled (parasat does not simulate shadows)."""
+    are ideal); they cast shadows, as parasat's shadow rays do."""
     from mathutils import Matrix
     import numpy as np
 
@@ -367,10 +361,6 @@ def make_lights(bpy, scene, core):
         if src.type == "SPOT":
             data.spot_size = float(src.spot_size)
             data.spot_blend = float(src.spot_blend)
-        if hasattr(data, "use_shadow"):
-            data.use_shadow = False
-        if hasattr(data, "cycles") and hasattr(data.cycles, "cast_shadow"):
-            data.cycles.cast_shadow = False
         obj = bpy.data.objects.new(f"light_{k}", data)
         scene.collection.objects.link(obj)
         obj.matrix_world = Matrix([list(r) for r in np.asarray(src.matrix_world, dtype=np.float64)])

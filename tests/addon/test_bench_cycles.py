@@ -285,8 +285,9 @@ def test_wrap_modes(tmp_path, wrap):
 
 @pytest.mark.parametrize("name", ["wood-cylinder", "rock-terrain"])
 def test_diffuse_scenes_lit_like_parasat(tmp_path, name):
-    """DIFFUSE materials under the scene's sun (smooth normals, no shadows, no bounces, no world
-    light) render as parasat shades them. Measured at 64 x 64, 256 samples against the bench's
+    """DIFFUSE materials under the scene's sun and world (smooth normals, shadows, world light,
+    no bounces) render as parasat shades them (numbers below measured before world light and
+    shadows were simulated; the bounds are unchanged). Measured at 64 x 64, 256 samples against the bench's
     screen-space truth: mean difference over fully covered pixels 1.9e-4 (wood-cylinder, mean level
     0.19) and -2.5e-5 (rock-terrain, level 0.13); here at 64 samples against ``exact``."""
     scene = builtin(name, (64, 64))

@@ -250,7 +250,6 @@ def _oiio_rows(scene, fp, modes, truth_rgb, truth_par, mask, far, seen, edges, m
     """OpenImageIO TextureSystem on the renderer's own footprints, shaded like the render."""
     from .oiio import oiio_filter_footprints
 
-    truth_quad, truth_par, mask, far = truths
     shade = render_image(white_scene(scene), Setting("point", "point"))[..., :3]
     for mode in modes:
         img = np.zeros(truth_par.shape)
