@@ -34,7 +34,8 @@ Conventions: UVs as :mod:`parasat.texture`; values are linear light in [0, 1] un
 """
 from __future__ import annotations
 
-from typing import Dict, List
+from dataclasses import dataclass, replace
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -232,8 +233,37 @@ def cell_mean_texture(image, use: str) -> Texture:
     return enc.table(f"cell-mean-{use.lower()}", build)
 
 
-def _lookup_one(image, use, uv, jacobian, corners, method, options, bilinear_mask, quad):
-    """RGBA (n, 4) of one (non-tiled) image in the filter space of *use*."""
+@dataclass(frozen=True)
+class _LookupSpec:
+    """The per-lookup constants of one :func:`surface_rgba` call.
+
+    Attributes
+    ----------
+    use : str
+        The material's ``texture_alpha`` (selects the filter space).
+    method : str
+        The filter for minified footprints.
+    options : dict
+        Options of *method*.
+    magnification : {"filter", "bilinear"}
+        How magnified footprints are read (see :func:`surface_rgba`).
+    stats : dict or None
+        Pixel counters to increment, or None.
+    """
+
+    use: str
+    method: str
+    options: dict
+    magnification: str
+    stats: Optional[dict]
+
+
+def _lookup_one(image, spec, uv, jacobian, corners, bilinear_mask):
+    """RGBA (n, 4) of one (non-tiled) image in the filter space of ``spec.use``.
+
+    Minified footprints are integrated exactly over *corners* when they are given.
+    """
+    use, method, options, quad = spec.use, spec.method, spec.options, corners is not None
     encoded_linear = image.srgb_encoded is not None and image.interpolation == "Linear"
     n = uv.shape[0]
     out = np.empty((n, 4))
@@ -302,16 +332,15 @@ def surface_rgba(material, uv, jacobian, corners=None, *, method="msat", options
     uv = np.asarray(uv, dtype=np.float64)
     jacobian = np.asarray(jacobian, dtype=np.float64)
     n = uv.shape[0]
+    spec = _LookupSpec(use, method, options, magnification, stats)
     if not image.udim_tiles:
-        return _lookup_tile(image, use, uv, jacobian, corners, method, options, magnification, stats,
-                            corners is not None)
+        return _lookup_tile(image, spec, uv, jacobian, corners)
     out = np.zeros((n, 4))
     straddle = _straddles_tile_border(uv, jacobian)
     whole = np.nonzero(~straddle)[0]
     if whole.size:
-        out[whole] = _lookup_udim(image, use, uv[whole], jacobian[whole],
-                                  None if corners is None else corners[whole], method, options, magnification,
-                                  stats)
+        out[whole] = _lookup_udim(image, spec, uv[whole], jacobian[whole],
+                                  None if corners is None else corners[whole])
     split = np.nonzero(straddle)[0]
     if split.size:
         # k x k sub-footprints, each read in the tile under its own centre (exact filter in quad mode)
@@ -324,7 +353,8 @@ def surface_rgba(material, uv, jacobian, corners=None, *, method="msat", options
         sub_jac = np.repeat(jac / k, k * k, axis=0)
         sub_method = "exact" if corners is not None else method
         sub_options = {} if corners is not None else options
-        vals = _lookup_udim(image, use, sub_uv, sub_jac, None, sub_method, sub_options, magnification, None)
+        sub_spec = replace(spec, method=sub_method, options=sub_options, stats=None)
+        vals = _lookup_udim(image, sub_spec, sub_uv, sub_jac, None)
         out[split] = vals.reshape(split.size, k * k, 4).mean(axis=1)
         if stats is not None:
             stats["pixels_udim_split"] = stats.get("pixels_udim_split", 0) + int(split.size)
@@ -343,7 +373,7 @@ def _straddles_tile_border(uv, jacobian):
     return (np.floor(uv[:, 0] - hx) != np.floor(uv[:, 0] + hx)) | (np.floor(uv[:, 1] - hy) != np.floor(uv[:, 1] + hy))
 
 
-def _lookup_udim(image, use, uv, jacobian, corners, method, options, magnification, stats):
+def _lookup_udim(image, spec, uv, jacobian, corners):
     """Per-footprint tile lookup: each footprint in the tile under its centre, at the tile-local UV."""
     n = uv.shape[0]
     out = np.zeros((n, 4))
@@ -355,18 +385,18 @@ def _lookup_udim(image, use, uv, jacobian, corners, method, options, magnificati
         if t not in image.udim_tiles:
             continue  # no tile: transparent black
         idx = np.nonzero(tiles == t)[0]
-        out[idx] = _lookup_tile(image.udim_tiles[t], use, local[idx], jacobian[idx],
-                                None if local_corners is None else local_corners[idx], method, options,
-                                magnification, stats, corners is not None)
+        out[idx] = _lookup_tile(image.udim_tiles[t], spec, local[idx], jacobian[idx],
+                                None if local_corners is None else local_corners[idx])
     return out
 
 
-def _lookup_tile(tile_image, use, uv, jacobian, corners, method, options, magnification, stats, quad):
+def _lookup_tile(tile_image, spec, uv, jacobian, corners):
+    use, stats = spec.use, spec.stats
     tex = tile_image.texture
     jac_tex = jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
     mag = filt.is_magnified(jac_tex)
-    bil = mag if magnification == "bilinear" else np.zeros(uv.shape[0], dtype=bool)
-    rgba = _lookup_one(tile_image, use, uv, jacobian, corners, method, options, bil, quad)
+    bil = mag if spec.magnification == "bilinear" else np.zeros(uv.shape[0], dtype=bool)
+    rgba = _lookup_one(tile_image, spec, uv, jacobian, corners, bil)
     if use != "TRANSPARENCY":
         rgba[:, 3] = 1.0
     if stats is not None:
