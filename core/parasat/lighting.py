@@ -545,8 +545,34 @@ def arrivals_at(arr, points, idx, occlusion):
     return d / np.maximum(r, 1e-300)[:, None], r
 
 
-def shade(scene, occlusion: Optional[Occlusion], materials, colour, points, gid, n_shading, ng_view, wi,
-          *, world_light: bool = True, pixel_ij=None, subpixel_points=None) -> np.ndarray:
+@dataclass(frozen=True)
+class SurfacePoints:
+    """The view-facing surface points that :func:`shade` lights.
+
+    Attributes
+    ----------
+    points : (n, 3) world positions.
+    gid : (n,) global triangle id (mesh order), or None without occlusion.
+    n_shading : (n, 3) unit shading normals facing the viewer.
+    ng_view : (n, 3) unit geometric normals facing the viewer.
+    wi : (n, 3) unit directions to the viewer.
+    pixel_ij : optional (n, 2) int pixel of each point, for anti-aliasing of
+        shadow edges (see :func:`light_visibility`).
+    subpixel_points : optional callable ``(idx, dx, dy) -> (m, 3)`` world points at
+        pixel offsets, for the same anti-aliasing.
+    """
+
+    points: np.ndarray
+    gid: Optional[np.ndarray]
+    n_shading: np.ndarray
+    ng_view: np.ndarray
+    wi: np.ndarray
+    pixel_ij: Optional[np.ndarray] = None
+    subpixel_points: Optional[object] = None
+
+
+def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: SurfacePoints,
+          *, world_light: bool = True) -> np.ndarray:
     """Outgoing radiance (n, 3) of DIFFUSE and PRINCIPLED surface points.
 
     Parameters
@@ -555,13 +581,13 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, points, gid,
     occlusion : Occlusion or None (None: no shadows, world visibility 1).
     materials : (n,) material index per point (each DIFFUSE or PRINCIPLED).
     colour : (n, 3) surface (base) colour, linear.
-    points : (n, 3) world positions; gid : (n,) global triangle id (mesh order).
-    n_shading : (n, 3) unit shading normals facing the viewer; ng_view : (n, 3) unit
-        geometric normals facing the viewer; wi : (n, 3) unit directions to the viewer.
+    surface : SurfacePoints, the points, their normals, view directions and the
+        optional shadow-edge anti-aliasing inputs.
     world_light : bool, light from the world colour.
-    pixel_ij, subpixel_points : optional, anti-aliasing of shadow edges (see
-        :func:`light_visibility`).
     """
+    points, gid, n_shading, ng_view, wi = (surface.points, surface.gid, surface.n_shading, surface.ng_view,
+                                           surface.wi)
+    pixel_ij, subpixel_points = surface.pixel_ij, surface.subpixel_points
     n = points.shape[0]
     out = np.zeros((n, 3))
     if n == 0:

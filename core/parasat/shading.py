@@ -105,5 +105,5 @@ def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_worl
         return pcs @ c2w[:3, :3].T + c2w[:3, 3]
 
     pixel_ij = np.stack([np.floor(x), np.floor(y)], axis=1).astype(np.int64)
-    return lighting.shade(scene, occ, mats, colour, pw, gid, nrm, geo, wi, pixel_ij=pixel_ij,
-                          subpixel_points=subpixel_points)
+    surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, pixel_ij=pixel_ij, subpixel_points=subpixel_points)
+    return lighting.shade(scene, occ, mats, colour, surface)
