@@ -550,21 +550,12 @@ def start_local_cluster(workers: int, retries: int = DEFAULT_RETRIES):
     return cluster, distributed.Client(cluster)
 
 
-def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=None,
-                 loader: Optional[Callable] = None, workers: Optional[int] = None, scheduler: Optional[str] = None,
-                 client=None, gather: bool = False, overwrite: bool = False, half: bool = False,
-                 retries: int = DEFAULT_RETRIES, progress: bool = True,
-                 share_min_bytes: int = None) -> BatchSummary:
-    """Render every scene file to ``out_dir/<stem>.exr`` on a Dask cluster.
+@dataclass(frozen=True)
+class BatchOptions:
+    """Keyword options of :func:`render_batch`.
 
-    Parameters
+    Attributes
     ----------
-    scene_files : sequence of path
-        Scene files (:func:`parasat.scene.save_scene`); their stems must differ.
-    out_dir : path
-        Existing output directory (shared with the workers unless *gather*).
-    settings : dict
-        Render options, keyword arguments of :func:`parasat.plan.make_plan`.
     resolution : (int, int) or None
         The resolution *loader* imposes (``--res``), for the completeness check;
         None: the scene file's own.
@@ -573,11 +564,9 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
         Runs on the client; an exception fails that frame alone.
     workers : int or None
         Start a local cluster of this many worker processes (default: the number
-        of CPU cores). Ignored when *scheduler* or *client* is given.
+        of CPU cores). Ignored when *scheduler* or a client is given.
     scheduler : str or None
         Address of a running Dask scheduler (``tcp://host:8786``).
-    client : distributed.Client or None
-        Use this client (and its cluster) as it is.
     gather : bool
         Return images to the client, which writes them (workers without the
         client's file system).
@@ -592,6 +581,129 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
     share_min_bytes : int or None
         Mesh arrays of at least this many bytes are shared by content hash like
         textures (default :data:`SHARE_MIN_BYTES`).
+    """
+
+    resolution: Optional[tuple] = None
+    loader: Optional[Callable] = None
+    workers: Optional[int] = None
+    scheduler: Optional[str] = None
+    gather: bool = False
+    overwrite: bool = False
+    half: bool = False
+    retries: int = DEFAULT_RETRIES
+    progress: bool = True
+    share_min_bytes: Optional[int] = None
+
+
+def _batch_outputs(scene_files, out_dir):
+    """The scene files, the absolute *out_dir* and each file's output path (checked to differ)."""
+    files = [os.fspath(f) for f in scene_files]
+    if not files:
+        raise ValueError("no scene files given")
+    out_dir = os.path.abspath(os.fspath(out_dir))
+    if not os.path.isdir(out_dir):
+        raise ValueError(f"output directory {out_dir} does not exist")
+    outputs = [output_path(f, out_dir) for f in files]
+    seen = {}
+    for f, o in zip(files, outputs):
+        if o in seen:
+            raise ValueError(f"{seen[o]} and {f} would both write {o}; scene file names must differ")
+        seen[o] = f
+    return files, out_dir, outputs
+
+
+def _skip_complete(files, outputs, options: BatchOptions):
+    """Outcomes (``"skipped"`` for complete outputs, else None) and the indices still to render."""
+    outcomes: List[Optional[FrameOutcome]] = [None] * len(files)
+    pending = []
+    for i, (f, o) in enumerate(zip(files, outputs)):
+        if not options.overwrite and os.path.exists(o):
+            try:
+                res = tuple(options.resolution) if options.resolution is not None else scene_resolution(f)
+            except ValueError:
+                res = None
+            if res is not None and output_is_complete(o, res):
+                outcomes[i] = FrameOutcome(f, o, "skipped", message="output complete")
+                continue
+        pending.append(i)
+    return outcomes, pending
+
+
+def _future_outcome(fut, f, o, options: BatchOptions) -> FrameOutcome:
+    """The outcome of the finished frame future *fut* of scene *f* (written to *o* with *gather*)."""
+    if fut.status != "finished":
+        exc = fut.exception() if fut.status == "error" else None
+        text = f"{type(exc).__name__}: {exc}" if exc is not None else f"the task was {fut.status}"
+        if "deserializ" in text:
+            text = (text.split("\n")[0] + " (the scheduler and every worker must be able to import parasat: "
+                    "install it, pip install 'parasat[distributed]', in their environments too)")
+        return FrameOutcome(f, o, "failed", message=text)
+    r = fut.result()
+    outcome = FrameOutcome(f, o, r["status"], seconds=r.get("seconds"), message=r.get("message", ""),
+                           worker=r.get("worker", ""), cpu_seconds=r.get("cpu_seconds"))
+    if outcome.status == "done" and options.gather:
+        from .imageio import write_exr
+
+        write_start = time.perf_counter()
+        try:
+            write_exr(o, r["image"], half=options.half)
+            outcome.seconds += time.perf_counter() - write_start
+        except OutputError as exc:
+            outcome.status, outcome.message = "failed", str(exc)
+    return outcome
+
+
+def _connect(distributed, options: BatchOptions):
+    """A client for the batch and what to close afterwards (the client, or client and local cluster)."""
+    if options.scheduler:
+        client = distributed.Client(options.scheduler)
+        return client, client
+    cluster, client = start_local_cluster(options.workers or os.cpu_count() or 1, options.retries)
+    return client, (client, cluster)
+
+
+def _scatter_arrays(client, arrays, scattered, summary):
+    """Submit one task per array of *arrays* not yet in *scattered* (see :func:`_shared_array`)."""
+    for key, arr in arrays.items():
+        if key not in scattered:
+            with warnings.catch_warnings():  # "Sending large graph": yes, once per array
+                warnings.filterwarnings("ignore", message="Sending large graph")
+                scattered[key] = client.submit(_shared_array, arr, key=f"parasat-array-{key}", pure=False)
+            summary.arrays_sent += 1
+            summary.bytes_shared += arr.nbytes
+
+
+def _release_batch(scattered, own_cluster):
+    """Release the shared arrays and close what the batch started (see :func:`_connect`)."""
+    for fut in scattered.values():  # the textures leave the cluster with the batch
+        try:
+            fut.release()
+        except Exception:
+            pass
+    if isinstance(own_cluster, tuple):
+        own_cluster[0].close()
+        own_cluster[1].close()
+    elif own_cluster is not None:
+        own_cluster.close()
+
+
+def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Optional[BatchOptions] = None, *,
+                 client=None) -> BatchSummary:
+    """Render every scene file to ``out_dir/<stem>.exr`` on a Dask cluster.
+
+    Parameters
+    ----------
+    scene_files : sequence of path
+        Scene files (:func:`parasat.scene.save_scene`); their stems must differ.
+    out_dir : path
+        Existing output directory (shared with the workers unless ``options.gather``).
+    settings : dict
+        Render options, keyword arguments of :func:`parasat.plan.make_plan`.
+    options : BatchOptions or None
+        Resolution, loader, cluster, output and progress options (None: the defaults).
+    client : distributed.Client or None
+        Use this client (and its cluster) as it is; ``options.workers`` and
+        ``options.scheduler`` are then ignored.
 
     Returns
     -------
@@ -605,66 +717,23 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
     ImportError
         If Dask's distributed scheduler is not installed.
     """
+    options = options or BatchOptions()
     t_start = time.perf_counter()
-    files = [os.fspath(f) for f in scene_files]
-    if not files:
-        raise ValueError("no scene files given")
-    out_dir = os.path.abspath(os.fspath(out_dir))
-    if not os.path.isdir(out_dir):
-        raise ValueError(f"output directory {out_dir} does not exist")
-    outputs = [output_path(f, out_dir) for f in files]
-    seen = {}
-    for f, o in zip(files, outputs):
-        if o in seen:
-            raise ValueError(f"{seen[o]} and {f} would both write {o}; scene file names must differ")
-        seen[o] = f
-    loader = loader or _default_loader
+    files, out_dir, outputs = _batch_outputs(scene_files, out_dir)
+    loader = options.loader or _default_loader
     distributed = import_distributed()
-
-    outcomes: List[Optional[FrameOutcome]] = [None] * len(files)
-    pending = []
-    for i, (f, o) in enumerate(zip(files, outputs)):
-        if not overwrite and os.path.exists(o):
-            try:
-                res = tuple(resolution) if resolution is not None else scene_resolution(f)
-            except ValueError:
-                res = None
-            if res is not None and output_is_complete(o, res):
-                outcomes[i] = FrameOutcome(f, o, "skipped", message="output complete")
-                continue
-        pending.append(i)
+    outcomes, pending = _skip_complete(files, outputs, options)
 
     own_cluster = None
     summary = BatchSummary()
-    bar = _FrameBar(len(files), progress)
+    bar = _FrameBar(len(files), options.progress)
     futures, scattered = {}, {}
     completed = None  # distributed.as_completed, once there is a client
 
     def finish(fut):
         """Record the outcome of a finished frame future (and write it, with *gather*)."""
         i = futures.pop(fut)
-        f, o = files[i], outputs[i]
-        if fut.status != "finished":
-            exc = fut.exception() if fut.status == "error" else None
-            text = f"{type(exc).__name__}: {exc}" if exc is not None else f"the task was {fut.status}"
-            if "deserializ" in text:
-                text = (text.split("\n")[0] + " (the scheduler and every worker must be able to import parasat: "
-                        "install it, pip install 'parasat[distributed]', in their environments too)")
-            outcomes[i] = FrameOutcome(f, o, "failed", message=text)
-        else:
-            r = fut.result()
-            outcome = FrameOutcome(f, o, r["status"], seconds=r.get("seconds"), message=r.get("message", ""),
-                                   worker=r.get("worker", ""), cpu_seconds=r.get("cpu_seconds"))
-            if outcome.status == "done" and gather:
-                from .imageio import write_exr
-
-                write_start = time.perf_counter()
-                try:
-                    write_exr(o, r["image"], half=half)
-                    outcome.seconds += time.perf_counter() - write_start
-                except OutputError as exc:
-                    outcome.status, outcome.message = "failed", str(exc)
-            outcomes[i] = outcome
+        outcomes[i] = _future_outcome(fut, files[i], outputs[i], options)
         fut.release()
         bar.update(outcomes[i])
 
@@ -673,7 +742,8 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
             if outcomes[i] is not None:
                 bar.update(outcomes[i])
         if pending:
-            for i, prepared in _read_ahead(pending, lambda i: _read_scene(loader, files[i], share_min_bytes)):
+            for i, prepared in _read_ahead(pending,
+                                           lambda i: _read_scene(loader, files[i], options.share_min_bytes)):
                 f, o = files[i], outputs[i]
                 try:
                     scene, textures, meshes, arrays = prepared.result()
@@ -684,29 +754,17 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
                     bar.update(outcomes[i])
                     continue
                 if client is None:  # started once the first scene has loaded
-                    if scheduler:
-                        client = distributed.Client(scheduler)
-                        own_cluster = client
-                    else:
-                        cluster, client = start_local_cluster(workers or os.cpu_count() or 1, retries)
-                        own_cluster = (client, cluster)
+                    client, own_cluster = _connect(distributed, options)
                 if completed is None:
                     completed = distributed.as_completed([], loop=client.loop)
                     summary.workers = len(client.nthreads())
-                for key, arr in arrays.items():
-                    if key not in scattered:  # one task per distinct array (see _shared_array)
-                        with warnings.catch_warnings():  # "Sending large graph": yes, once per array
-                            warnings.filterwarnings("ignore", message="Sending large graph")
-                            scattered[key] = client.submit(_shared_array, arr, key=f"parasat-array-{key}",
-                                                           pure=False)
-                        summary.arrays_sent += 1
-                        summary.bytes_shared += arr.nbytes
+                _scatter_arrays(client, arrays, scattered, summary)
                 stem = os.path.splitext(os.path.basename(o))[0]
                 task = FrameTask(name=stem, scene=scene, textures=textures, settings=dict(settings),
-                                 output=None if gather else o, half=half, meshes=meshes)
+                                 output=None if options.gather else o, half=options.half, meshes=meshes)
                 fut = client.submit(run_frame_task, task, *[scattered[key] for key in task.keys],
-                                    key=f"parasat-frame-{stem}-{uuid.uuid4().hex[:8]}", retries=int(retries),
-                                    pure=False)
+                                    key=f"parasat-frame-{stem}-{uuid.uuid4().hex[:8]}",
+                                    retries=int(options.retries), pure=False)
                 futures[fut] = i
                 completed.add(fut)
                 del scene, arrays, task
@@ -723,16 +781,7 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, *, resolution=N
         raise
     finally:
         bar.close()
-        for fut in scattered.values():  # the textures leave the cluster with the batch
-            try:
-                fut.release()
-            except Exception:
-                pass
-        if isinstance(own_cluster, tuple):
-            own_cluster[0].close()
-            own_cluster[1].close()
-        elif own_cluster is not None:
-            own_cluster.close()
+        _release_batch(scattered, own_cluster)
     summary.outcomes = outcomes
     summary.seconds = time.perf_counter() - t_start
     return summary

@@ -354,7 +354,7 @@ def _render_command(args) -> int:
 
 
 def _render_batch_command(args) -> int:
-    from .batch import import_distributed, render_batch
+    from .batch import BatchOptions, import_distributed, render_batch
 
     args.tile = check_int("--tile", args.tile, 1, MAX_TILE_SIZE)  # the same checks as parasat render
     if args.max_pixels is not None:
@@ -395,10 +395,10 @@ def _render_batch_command(args) -> int:
         return _load_scene(argparse.Namespace(**{**vars(args), "scene_file": path, "scene": None}))
 
     try:
-        summary = render_batch(args.scene_files, out, settings, resolution=tuple(args.res) if args.res else None,
-                               loader=load, workers=args.workers, scheduler=args.scheduler, gather=args.gather,
-                               overwrite=args.overwrite, half=args.half, retries=args.retries,
-                               progress=not args.quiet)
+        options = BatchOptions(resolution=tuple(args.res) if args.res else None, loader=load, workers=args.workers,
+                               scheduler=args.scheduler, gather=args.gather, overwrite=args.overwrite,
+                               half=args.half, retries=args.retries, progress=not args.quiet)
+        summary = render_batch(args.scene_files, out, settings, options)
     except ValueError as exc:
         raise _Usage(str(exc)) from exc
     except KeyboardInterrupt:

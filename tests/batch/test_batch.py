@@ -67,7 +67,8 @@ def test_batch_is_bit_for_bit_the_single_renders_and_sends_each_texture_once(cli
     real_submit = client.submit
     monkeypatch.setattr(client, "submit", lambda fn, *a, **kw: sent.append(kw.get("key")) or real_submit(fn, *a, **kw))
     # mesh arrays from 2 KiB on are shared: the checker plane's triangles (3 KiB) and uvs (6 KiB)
-    summary = batch.render_batch(paths, tmp_path, SETTINGS, client=client, progress=False, share_min_bytes=2048)
+    summary = batch.render_batch(paths, tmp_path, SETTINGS,
+                                 batch.BatchOptions(progress=False, share_min_bytes=2048), client=client)
     assert [o.status for o in summary.outcomes] == ["done"] * 4, summary.text()
     assert_same_as_reference(tmp_path, ref, exr_names(paths))
     # 4 frames, 2 distinct textures + the same triangles and uvs: 4 array tasks keyed by content hash
@@ -81,7 +82,8 @@ def test_batch_is_bit_for_bit_the_single_renders_and_sends_each_texture_once(cli
     # gathered: the client writes the same files
     gathered = tmp_path / "gathered"
     gathered.mkdir()
-    summary = batch.render_batch(paths, gathered, SETTINGS, client=client, gather=True, progress=False)
+    summary = batch.render_batch(paths, gathered, SETTINGS, batch.BatchOptions(gather=True, progress=False),
+                                 client=client)
     assert len(summary.done) == 4, summary.text()
     assert_same_as_reference(gathered, ref, exr_names(paths))
 
@@ -90,7 +92,7 @@ def test_a_worker_killed_mid_task_costs_only_its_task(client, frames, tmp_path):
     paths, ref = frames
     client.register_plugin(KillOnFirstRun("frame_0001", tmp_path), name="kill-frame-1")
     try:
-        summary = batch.render_batch(paths, tmp_path, SETTINGS, client=client, progress=False)
+        summary = batch.render_batch(paths, tmp_path, SETTINGS, batch.BatchOptions(progress=False), client=client)
     finally:
         client.unregister_worker_plugin("kill-frame-1")
     assert (tmp_path / "killed-frame_0001").is_file(), "the plugin did not kill a worker"
@@ -102,18 +104,20 @@ def test_a_worker_killed_mid_task_costs_only_its_task(client, frames, tmp_path):
 def test_rerun_skips_complete_frames_and_redoes_missing_or_broken_ones(client, frames, tmp_path):
     paths, ref = frames
     names = exr_names(paths)
-    assert len(batch.render_batch(paths, tmp_path, SETTINGS, client=client, progress=False).done) == 4
+    assert len(batch.render_batch(paths, tmp_path, SETTINGS, batch.BatchOptions(progress=False),
+                                  client=client).done) == 4
     (tmp_path / names[1]).unlink()
     data = (tmp_path / names[2]).read_bytes()
     (tmp_path / names[2]).write_bytes(data[: len(data) // 2])  # truncated: not complete
     stamp = {n: os.stat(tmp_path / n).st_mtime_ns for n in (names[0], names[3])}
-    summary = batch.render_batch(paths, tmp_path, SETTINGS, client=client, progress=False)
+    summary = batch.render_batch(paths, tmp_path, SETTINGS, batch.BatchOptions(progress=False), client=client)
     assert [o.status for o in summary.outcomes] == ["skipped", "done", "done", "skipped"], summary.text()
     assert stamp == {n: os.stat(tmp_path / n).st_mtime_ns for n in stamp}
     assert_same_as_reference(tmp_path, ref, names)
     # a different resolution makes the existing outputs incomplete
     assert not batch.output_is_complete(tmp_path / names[0], (16, 12))
-    summary = batch.render_batch(paths, tmp_path, SETTINGS, client=client, progress=False, overwrite=True)
+    summary = batch.render_batch(paths, tmp_path, SETTINGS, batch.BatchOptions(progress=False, overwrite=True),
+                                 client=client)
     assert len(summary.done) == 4 and "4 done, 0 skipped, 0 failed" in summary.text()
 
 
@@ -132,7 +136,7 @@ def test_bad_scene_files_fail_alone_with_their_message(client, frames, tmp_path)
     except Exception as exc:  # pragma: no cover - the scene model refuses it already
         pytest.skip(f"the scene model refuses the broken scene: {exc}")
     files = [paths[0], str(garbage), paths[1], str(broken_path), str(tmp_path / "missing.npz")]
-    summary = batch.render_batch(files, tmp_path, SETTINGS, client=client, progress=False)
+    summary = batch.render_batch(files, tmp_path, SETTINGS, batch.BatchOptions(progress=False), client=client)
     status = [o.status for o in summary.outcomes]
     assert status == ["done", "failed", "done", "failed", "failed"], summary.text()
     messages = {os.path.basename(o.scene_file): o.message for o in summary.failed}

@@ -134,7 +134,7 @@ def run(args, root) -> int:
         try:
             out = os.path.join(root, f"mode{len(rows)}")
             os.makedirs(out)
-            summary = batch.render_batch(files, out, settings, client=client, progress=False)
+            summary = batch.render_batch(files, out, settings, batch.BatchOptions(progress=False), client=client)
         finally:
             client.close()
             cluster.close()
