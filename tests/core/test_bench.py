@@ -140,11 +140,12 @@ def test_window_camera_reproduces_the_pixel_grid():
 
 def test_screen_truth_levels_and_residual():
     from parasat.bench.run import bench_scene
-    from parasat.bench.truth import coverage_boundary, screen_truth
+    from parasat.bench.truth import TruthLevels, coverage_boundary, screen_truth
 
     scene = bench_scene("checker-plane", (24, 24))
     one = render(scene, "exact", magnification="filter").image.astype(np.float64)
-    st = screen_truth(scene, base=2, refine=4, edge_refine=8, threshold=1e-3, block=8, edge_block=4, one_sample=one)
+    st = screen_truth(scene, TruthLevels(base=2, refine=4, edge_refine=8, threshold=1e-3, block=8, edge_block=4),
+                      one_sample=one)
     assert set(st.info["pixels_by_factor"]) <= {"2", "4", "8"} and st.info["pixels_by_factor"].get("8", 0) > 0
     assert np.array_equal(np.unique(st.factor), sorted(int(k) for k in st.info["pixels_by_factor"]))
     # the silhouette (sky against plane) is refined to 8 x 8; its coverage is fractional there
@@ -169,11 +170,11 @@ def test_screen_truth_levels_and_residual():
     tex = Texture(np.indices((8, 8)).sum(0) % 2 * 1.0, wrap="repeat", name="checker")
     ortho = Scene(camera=cam, meshes=[plane], materials=[Material(image=ImageTexture(tex))])
     ortho.film_transparent = True
-    st = screen_truth(ortho, base=2, refine=4, edge_refine=4)
+    st = screen_truth(ortho, TruthLevels(base=2, refine=4, edge_refine=4))
     ref = render(ortho, "exact", magnification="filter").image
     assert np.abs(st.image - ref).max() < 1e-6 and st.info["pixels_by_factor"] == {"2": 256}
     with pytest.raises(ValueError, match="even base"):
-        screen_truth(ortho, base=3)
+        screen_truth(ortho, TruthLevels(base=3))
 
 
 # ----------------------------------------------------------------------------- footprints

@@ -44,7 +44,7 @@ from .footprints import footprint_extent_texels, pixel_footprints
 from .metrics import equal_error, extrapolate_cost, image_errors, pareto_front
 from .suite import BenchConfig, Setting
 from .timing import machine_info, peak_memory, time_runs
-from .truth import edge_mask, over_world, screen_truth, seen_mask
+from .truth import TruthLevels, edge_mask, over_world, screen_truth, seen_mask
 
 SCHEMA = "parasat-bench/2"
 
@@ -185,9 +185,9 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     truth_par = exact_timing["result"]
     par_seconds = exact_timing["times"][0]
     progress.step(f"{bs.name}: parallelogram truth")
-    truth = screen_truth(fresh_scene(scene), base=config.screen_truth_base, refine=config.screen_truth_refine,
-                         edge_refine=config.screen_truth_edge_refine, threshold=config.screen_truth_threshold,
-                         one_sample=truth_par)
+    levels = TruthLevels(base=config.screen_truth_base, refine=config.screen_truth_refine,
+                         edge_refine=config.screen_truth_edge_refine, threshold=config.screen_truth_threshold)
+    truth = screen_truth(fresh_scene(scene), levels, one_sample=truth_par)
     progress.step(f"{bs.name}: screen-space truth")
     world = scene.world_color
     truth_rgb = over_world(truth.image, world)

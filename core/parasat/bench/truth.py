@@ -171,18 +171,12 @@ def _grow(mask: np.ndarray) -> np.ndarray:
     return n
 
 
-def screen_truth(scene: Scene, *, base: int = DEFAULT_BASE, refine: int = DEFAULT_REFINE,
-                 edge_refine: int = DEFAULT_EDGE_REFINE, threshold: float = DEFAULT_THRESHOLD,
-                 block: int = DEFAULT_BLOCK, edge_block: int = DEFAULT_EDGE_BLOCK,
-                 one_sample: Optional[np.ndarray] = None,
-                 progress: Optional[Callable[[str], None]] = None) -> ScreenTruth:
-    """The screen-space truth of *scene* (see the module docstring).
+@dataclass(frozen=True)
+class TruthLevels:
+    """The supersampling levels and refinement of :func:`screen_truth`.
 
-    Parameters
+    Attributes
     ----------
-    scene : Scene
-        Rendered as given (the bench passes a transparent film, so alpha = coverage).
-        Its textures' tables are built once and reused by every level.
     base : int >= 2, even; sub-pixels per side of the whole-frame level.
     refine : int >= base, even; sub-pixels per side in the refined blocks (``refine ==
         base`` switches this refinement off).
@@ -191,6 +185,27 @@ def screen_truth(scene: Scene, *, base: int = DEFAULT_BASE, refine: int = DEFAUL
         grown by one pixel), where coverage converges only as 1/F.
     threshold : float, refine where the base level and the one below differ by more.
     block, edge_block : int, side of the refined blocks in pixels.
+    """
+
+    base: int = DEFAULT_BASE
+    refine: int = DEFAULT_REFINE
+    edge_refine: int = DEFAULT_EDGE_REFINE
+    threshold: float = DEFAULT_THRESHOLD
+    block: int = DEFAULT_BLOCK
+    edge_block: int = DEFAULT_EDGE_BLOCK
+
+
+def screen_truth(scene: Scene, levels: Optional[TruthLevels] = None, *, one_sample: Optional[np.ndarray] = None,
+                 progress: Optional[Callable[[str], None]] = None) -> ScreenTruth:
+    """The screen-space truth of *scene* (see the module docstring).
+
+    Parameters
+    ----------
+    scene : Scene
+        Rendered as given (the bench passes a transparent film, so alpha = coverage).
+        Its textures' tables are built once and reused by every level.
+    levels : TruthLevels or None
+        Sub-pixel levels, refinement threshold and block sizes (None: the defaults).
     one_sample : ndarray (H, W, 4) or None
         The 1-sample ``exact`` render (``magnification="filter"``) when ``base == 2``
         and the caller has it; rendered here otherwise.
@@ -205,6 +220,9 @@ def screen_truth(scene: Scene, *, base: int = DEFAULT_BASE, refine: int = DEFAUL
     ValueError
         On bad levels.
     """
+    levels = levels or TruthLevels()
+    base, refine, edge_refine = levels.base, levels.refine, levels.edge_refine
+    threshold, block, edge_block = levels.threshold, levels.block, levels.edge_block
     if (base < 2 or base % 2 or refine < base or refine % 2 or edge_refine < base or edge_refine % 2
             or block < 1 or edge_block < 1):
         raise ValueError(f"screen_truth needs even base >= 2, even refine and edge_refine >= base and blocks >= 1 "
