@@ -17,7 +17,8 @@ import sys
 import numpy as np
 import pytest
 
-from parasat.bench.cycles import CyclesError, cycles_python_available, default_script, render_cycles_series
+from parasat.bench.cycles import (CyclesError, CyclesSettings, cycles_python_available, default_script,
+                                  render_cycles_series)
 from parasat.errors import ParasatError
 from parasat.render import render
 from parasat.scenes import builtin
@@ -42,8 +43,9 @@ def reference(scene):
 def series(tmp_path_factory):
     workdir = tmp_path_factory.mktemp("cycles")
     calls = []
-    res = render_cycles_series(small_scene(), SAMPLES, script=SCRIPT, python=sys.executable, repeats=REPEATS,
-                               seed=0, workdir=str(workdir), progress=lambda d, t: calls.append((d, t)))
+    res = render_cycles_series(small_scene(), SAMPLES, script=SCRIPT, python=sys.executable,
+                               settings=CyclesSettings(repeats=REPEATS, seed=0), workdir=str(workdir),
+                               progress=lambda d, t: calls.append((d, t)))
     return res, calls, workdir
 
 
@@ -106,7 +108,8 @@ def test_converges_to_box_filtered_texture(series):
 
 
 def test_threads_fixed(tmp_path):
-    res = render_cycles_series(small_scene((8, 6)), [1], script=SCRIPT, repeats=1, threads=1, workdir=str(tmp_path))
+    res = render_cycles_series(small_scene((8, 6)), [1], script=SCRIPT, settings=CyclesSettings(repeats=1, threads=1),
+                               workdir=str(tmp_path))
     assert res["threads"] == 1
     assert res["images"][1].shape == (6, 8, 4)
 
@@ -179,7 +182,7 @@ def test_scene_without_texture(tmp_path):
     scene = small_scene((8, 6))
     scene.materials[0].image = None
     with pytest.raises(CyclesError, match="no image texture") as info:
-        render_cycles_series(scene, [1], script=SCRIPT, repeats=1, workdir=str(tmp_path))
+        render_cycles_series(scene, [1], script=SCRIPT, settings=CyclesSettings(repeats=1), workdir=str(tmp_path))
     assert isinstance(info.value, ParasatError)
     assert os.listdir(tmp_path) == []
 
@@ -197,7 +200,8 @@ def test_bad_arguments(kwargs):
     kw = {"samples": [1], **kwargs}
     samples = kw.pop("samples")
     with pytest.raises(ValueError):
-        render_cycles_series(small_scene((8, 6)), samples, script=SCRIPT, **kw)
+        settings = CyclesSettings(**{k: kw.pop(k) for k in ("repeats", "seed", "threads") if k in kw})
+        render_cycles_series(small_scene((8, 6)), samples, script=SCRIPT, settings=settings, **kw)
 
 
 def fake_script(tmp_path, body):
@@ -257,7 +261,8 @@ def test_blender_binary(tmp_path):
     ok, version = cycles_python_available(blender)
     assert ok, version
     scene = small_scene()
-    res = render_cycles_series(scene, SAMPLES, script=SCRIPT, python=blender, repeats=1, workdir=str(tmp_path))
+    res = render_cycles_series(scene, SAMPLES, script=SCRIPT, python=blender, settings=CyclesSettings(repeats=1),
+                               workdir=str(tmp_path))
     assert res["blender_version"] == version
     assert res["command"][:2] == [blender, "-b"]
     assert len(res["times"]) == 2 and all(len(r) == 1 and r[0] > 0 for r in res["times"])
@@ -276,7 +281,7 @@ def test_wrap_modes(tmp_path, wrap):
     image = scene.materials[0].image
     tex = image.texture
     image.texture = Texture(tex.pixels, wrap=wrap, name=tex.name)
-    res = render_cycles_series(scene, [16], script=SCRIPT, repeats=1, workdir=str(tmp_path))
+    res = render_cycles_series(scene, [16], script=SCRIPT, settings=CyclesSettings(repeats=1), workdir=str(tmp_path))
     same = rmse_covered(res["images"][16], reference(scene))
     image.texture = tex
     other = rmse_covered(res["images"][16], reference(scene))
@@ -290,7 +295,8 @@ def test_diffuse_scenes_lit_like_parasat(tmp_path, name):
     screen-space truth: mean difference over fully covered pixels 1.9e-4 (wood-cylinder, mean level
     0.19) and -2.5e-5 (rock-terrain, level 0.13); here at 64 samples against ``exact``."""
     scene = builtin(name, (64, 64))
-    res = render_cycles_series(scene, [64], script=SCRIPT, python=sys.executable, repeats=1, workdir=str(tmp_path))
+    res = render_cycles_series(scene, [64], script=SCRIPT, python=sys.executable, settings=CyclesSettings(repeats=1),
+                               workdir=str(tmp_path))
     cyc = res["images"][64]
     ours = render(dataclasses.replace(scene, film_transparent=True), "exact", magnification="filter").image
     full = interior((cyc[..., 3] >= 1 - 1e-6) & (ours[..., 3] == 1.0))

@@ -16,6 +16,7 @@ simulated. See the script's docstring for details.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import os
 import queue
 import re
@@ -142,8 +143,27 @@ def _check_samples(samples) -> list:
     return values
 
 
+@dataclasses.dataclass(frozen=True)
+class CyclesSettings:
+    """How :func:`render_cycles_series` has Cycles render (checked when it is called).
+
+    Attributes
+    ----------
+    repeats : int
+        Timed renders per sample count (>= 1). Only the first one's image is returned.
+    seed : int
+        Cycles seed (0..2**31-1), the same for every render (not animated).
+    threads : int
+        Cycles CPU threads, 0 = all cores.
+    """
+
+    repeats: int = 5
+    seed: int = 0
+    threads: int = 0
+
+
 def render_cycles_series(scene, samples: Sequence[int], *, script: str, python: str = sys.executable,
-                         repeats: int = 5, seed: int = 0, threads: int = 0, workdir: Optional[str] = None,
+                         settings: Optional[CyclesSettings] = None, workdir: Optional[str] = None,
                          timeout: Optional[float] = None,
                          progress: Optional[Callable[[int, int], None]] = None) -> Dict:
     """Render *scene* with Cycles at each sample count, *repeats* timed renders each, in a subprocess.
@@ -163,12 +183,8 @@ def render_cycles_series(scene, samples: Sequence[int], *, script: str, python: 
         a Blender binary (file name starting with ``blender``; run as ``[blender, "-b",
         "--factory-startup", "--python-exit-code", "1", "-P", script, "--", args...]``).
         Default: this interpreter.
-    repeats : int
-        Timed renders per sample count (>= 1). Only the first one's image is returned.
-    seed : int
-        Cycles seed (0..2**31-1), the same for every render (not animated).
-    threads : int
-        Cycles CPU threads, 0 = all cores.
+    settings : CyclesSettings or None
+        Timed repeats per sample count, seed and threads (None: the defaults).
     workdir : str or None
         Directory for the temporary scene and result files (a private subdirectory is
         created there and removed afterwards); the system temporary directory if None.
@@ -192,7 +208,7 @@ def render_cycles_series(scene, samples: Sequence[int], *, script: str, python: 
     Raises
     ------
     ValueError
-        On bad *samples*, *repeats*, *seed*, *threads* or *timeout* values.
+        On bad *samples*, *settings* or *timeout* values.
     CyclesError
         If the script is missing, the executable cannot be started, the child fails
         (its ``bench_cycles: error: ...`` line and the last lines of its output are in
@@ -200,6 +216,8 @@ def render_cycles_series(scene, samples: Sequence[int], *, script: str, python: 
     KeyboardInterrupt
         Re-raised after killing the child.
     """
+    settings = settings or CyclesSettings()
+    repeats, seed, threads = settings.repeats, settings.seed, settings.threads
     values = _check_samples(samples)
     if int(repeats) != repeats or repeats < 1:
         raise ValueError(f"repeats must be an integer >= 1, got {repeats!r}")

@@ -297,7 +297,7 @@ EQUAL_ERROR_LEVELS = (4e-3, 1e-3, 5e-4)
 def run_cycles(config: BenchConfig, bs, scene_result: dict, scene_images: dict, progress: Progress, *,
                script: str, python: str, workdir: str) -> dict:
     """The Cycles series on scene *bs* against its screen-space truth, and the equal-error comparison."""
-    from .cycles import render_cycles_series
+    from .cycles import CyclesSettings, render_cycles_series
 
     scene = bench_scene(bs.name, config.resolution)
 
@@ -314,8 +314,8 @@ def run_cycles(config: BenchConfig, bs, scene_result: dict, scene_images: dict, 
         if not samples:
             continue
         state["last"] = 0
-        part = render_cycles_series(scene, samples, script=script, python=python, repeats=repeats,
-                                    workdir=workdir, progress=cb)
+        part = render_cycles_series(scene, samples, script=script, python=python,
+                                    settings=CyclesSettings(repeats=repeats), workdir=workdir, progress=cb)
         if series is None:
             series = part
         else:
