@@ -409,7 +409,7 @@ def _render_batch_command(args) -> int:
 
 
 def _bench_command(args, argv) -> int:
-    from .bench import full_config, quick_config, run_bench
+    from .bench import BenchSections, full_config, quick_config, run_bench
     from .bench.cycles import default_script
     from .bench.report import CROPS_FILE, load_crops, read_results, write_report
     from .scenes import NAMES
@@ -460,10 +460,9 @@ def _bench_command(args, argv) -> int:
         if not os.access(out, os.W_OK | os.X_OK):
             raise _Usage(f"--out {out}: directory is not writable")
         script = args.cycles_script or default_script()
+        sections = BenchSections(cycles=not args.no_cycles, oiio=not args.no_oiio, scaling=not args.no_scaling)
         results, images = run_bench(config, cycles_script=script, cycles_python=args.cycles_python,
-                                    use_cycles=not args.no_cycles, use_oiio=not args.no_oiio,
-                                    use_scaling=not args.no_scaling, progress=not args.quiet,
-                                    argv=["parasat"] + list(argv))
+                                    sections=sections, progress=not args.quiet, argv=["parasat"] + list(argv))
         plots = write_report(results, images, out)
     except BaseException:
         if created:

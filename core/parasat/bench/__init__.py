@@ -12,7 +12,7 @@ Modules: :mod:`~parasat.bench.suite` (what runs), :mod:`~parasat.bench.run` (the
 :mod:`~parasat.bench.scaling`, :mod:`~parasat.bench.oiio`, :mod:`~parasat.bench.cycles`,
 :mod:`~parasat.bench.report`.
 """
-from .run import SCHEMA, run_bench
+from .run import SCHEMA, BenchSections, run_bench
 from .suite import BenchConfig, full_config, quick_config
 
-__all__ = ["SCHEMA", "BenchConfig", "full_config", "quick_config", "run_bench"]
+__all__ = ["SCHEMA", "BenchConfig", "BenchSections", "full_config", "quick_config", "run_bench"]

@@ -229,8 +229,8 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
         from .oiio import OIIOError
 
         try:
-            result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truth_rgb, truth_par, mask, far, seen, edges,
-                                             megapixels, bs, images, workdir, progress))
+            truths = _Truths(rgb=truth_rgb, parallelogram=truth_par, mask=mask, far=far, seen=seen, edges=edges)
+            result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truths, bs, images, workdir, progress))
         except OIIOError as exc:  # recorded in the results and the report; the parasat rows stand
             result["oiio_error"] = str(exc)
     from .gather import gather_rows
@@ -245,12 +245,40 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     return result, images
 
 
-def _oiio_rows(scene, fp, modes, truth_rgb, truth_par, mask, far, seen, edges, megapixels, bs, images, workdir,
-               progress):
+@dataclasses.dataclass(frozen=True)
+class _Truths:
+    """One bench scene's references and pixel masks, as the extra rows compare against them.
+
+    Attributes
+    ----------
+    rgb : ndarray (H, W, 3)
+        The screen-space truth over the world colour.
+    parallelogram : ndarray (H, W, 4)
+        The parallelogram truth (``exact``'s render).
+    mask : ndarray (H, W) bool
+        Pixels the footprints cover.
+    far : ndarray (H, W) bool
+        Pixels whose footprint spans at least the scene's ``far_texels``.
+    seen, edges : ndarray (H, W) bool
+        Pixels where a surface is seen, and the silhouette pixels (:func:`_seen_errors`).
+    """
+
+    rgb: np.ndarray
+    parallelogram: np.ndarray
+    mask: np.ndarray
+    far: np.ndarray
+    seen: np.ndarray
+    edges: np.ndarray
+
+
+def _oiio_rows(scene, fp, modes, truths: _Truths, bs, images, workdir, progress):
     """OpenImageIO TextureSystem on the renderer's own footprints, shaded like the render."""
     from .oiio import oiio_filter_footprints
 
-    truth_quad, truth_par, mask, far = truths
+    truth_rgb, truth_par, mask, far = truths.rgb, truths.parallelogram, truths.mask, truths.far
+    seen, edges = truths.seen, truths.edges
+    megapixels = int(mask.sum()) / 1e6
+    rows = []
     shade = render_image(white_scene(scene), Setting("point", "point"))[..., :3]
     for mode in modes:
         img = np.zeros(truth_par.shape)
@@ -434,8 +462,24 @@ def _cycles_skip_reason(config: BenchConfig, use_cycles: bool, cycles_script, py
     return None if ok else f"no bpy in {python}: {info}"
 
 
+@dataclasses.dataclass(frozen=True)
+class BenchSections:
+    """Which optional sections :func:`run_bench` runs.
+
+    Attributes
+    ----------
+    cycles, oiio, scaling : bool
+        Run the Cycles, OpenImageIO and scaling sections (False switches one off; a
+        section that cannot run is skipped with the reason recorded either way).
+    """
+
+    cycles: bool = True
+    oiio: bool = True
+    scaling: bool = True
+
+
 def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycles_python: Optional[str] = None,
-              use_cycles: bool = True, use_oiio: bool = True, use_scaling: bool = True, progress: bool = True,
+              sections: Optional[BenchSections] = None, progress: bool = True,
               log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr), argv=None) -> tuple:
     """Run the whole benchmark; returns ``(results, images)``.
 
@@ -445,7 +489,7 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     cycles_script : path of ``blender_scripts/bench_cycles.py`` (Cycles is skipped, with
         the reason recorded, when None, missing, or its Python has no ``bpy``).
     cycles_python : the Python with ``bpy`` (or a ``blender`` binary); default this interpreter.
-    use_cycles, use_oiio, use_scaling : switch sections off.
+    sections : BenchSections or None, switch sections off (None: all on).
     progress : show a progress bar on stderr.
     log : where one-line notes (skipped sections) go.
 
@@ -457,6 +501,8 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     from . import oiio as oiio_mod
     from .cycles import CyclesError
 
+    sections = sections or BenchSections()
+    use_cycles, use_oiio, use_scaling = sections.cycles, sections.oiio, sections.scaling
     started = time.time()
     python = cycles_python or sys.executable
     cycles_reason = _cycles_skip_reason(config, use_cycles, cycles_script, python)
