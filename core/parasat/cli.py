@@ -354,7 +354,7 @@ def _render_command(args) -> int:
 
 
 def _render_batch_command(args) -> int:
-    from .batch import import_distributed, render_batch
+    from .batch import BatchOptions, import_distributed, render_batch
 
     args.tile = check_int("--tile", args.tile, 1, MAX_TILE_SIZE)  # the same checks as parasat render
     if args.max_pixels is not None:
@@ -395,10 +395,10 @@ def _render_batch_command(args) -> int:
         return _load_scene(argparse.Namespace(**{**vars(args), "scene_file": path, "scene": None}))
 
     try:
-        summary = render_batch(args.scene_files, out, settings, resolution=tuple(args.res) if args.res else None,
-                               loader=load, workers=args.workers, scheduler=args.scheduler, gather=args.gather,
-                               overwrite=args.overwrite, half=args.half, retries=args.retries,
-                               progress=not args.quiet)
+        options = BatchOptions(resolution=tuple(args.res) if args.res else None, loader=load, workers=args.workers,
+                               scheduler=args.scheduler, gather=args.gather, overwrite=args.overwrite,
+                               half=args.half, retries=args.retries, progress=not args.quiet)
+        summary = render_batch(args.scene_files, out, settings, options)
     except ValueError as exc:
         raise _Usage(str(exc)) from exc
     except KeyboardInterrupt:
@@ -409,7 +409,7 @@ def _render_batch_command(args) -> int:
 
 
 def _bench_command(args, argv) -> int:
-    from .bench import full_config, quick_config, run_bench
+    from .bench import BenchSections, full_config, quick_config, run_bench
     from .bench.cycles import default_script
     from .bench.report import CROPS_FILE, load_crops, read_results, write_report
     from .scenes import NAMES
@@ -460,10 +460,9 @@ def _bench_command(args, argv) -> int:
         if not os.access(out, os.W_OK | os.X_OK):
             raise _Usage(f"--out {out}: directory is not writable")
         script = args.cycles_script or default_script()
+        sections = BenchSections(cycles=not args.no_cycles, oiio=not args.no_oiio, scaling=not args.no_scaling)
         results, images = run_bench(config, cycles_script=script, cycles_python=args.cycles_python,
-                                    use_cycles=not args.no_cycles, use_oiio=not args.no_oiio,
-                                    use_scaling=not args.no_scaling, progress=not args.quiet,
-                                    argv=["parasat"] + list(argv))
+                                    sections=sections, progress=not args.quiet, argv=["parasat"] + list(argv))
         plots = write_report(results, images, out)
     except BaseException:
         if created:
