@@ -6,7 +6,7 @@ relays its progress and reads its result back.
 
 What Cycles renders: every mesh with its material as an Emission shader (EMISSION) or
 a Lambert Diffuse BSDF (DIFFUSE) fed by a *Closest* Image Texture of the core texture
-(its wrap mode kept), the scene's lights (ideal, shadow rays disabled), all bounces 0,
+(its wrap mode kept), the scene's lights (ideal, casting shadows), the world lighting the surfaces, all bounces 0,
 the world colour seen by camera rays only, transparent film, box pixel filter of width
 1, no denoising, no adaptive sampling, Standard view transform, CPU. A pixel therefore
 converges to the average over the pixel square of what the camera sees under parasat's

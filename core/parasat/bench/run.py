@@ -313,10 +313,9 @@ CYCLES_SETUP = ("CPU, box pixel filter of width 1, no denoising, no adaptive sam
                 "with Closest interpolation (parasat renders the bench with magnification=\"filter\": the box "
                 "average of the piecewise-constant texture); EMISSION materials as an Emission shader; DIFFUSE "
                 "materials as a Diffuse BSDF (Lambert) lit by the scene's lights (sun angle 0, point and spot "
-                "radius 0, the same power, colour and spot cone) with shadow rays disabled on every light and "
-                "all bounces 0, because parasat simulates neither shadows nor indirect light; the world colour is "
-                "seen by camera rays only (its diffuse, glossy, transmission and volume ray visibility off: parasat "
-                "does not light surfaces from the world); transparent film, composited over the world colour for "
+                "radius 0, the same power, colour and spot cone), casting shadows, and by the world colour, with "
+                "all bounces 0, because parasat simulates shadows and uniform world light but not indirect light; "
+                "transparent film, composited over the world colour for "
                 "the comparison, as parasat's images are")
 #: RMSE levels (against the screen-space truth) of the equal-error speed-up table.
 EQUAL_ERROR_LEVELS = (4e-3, 1e-3, 5e-4)
