@@ -277,7 +277,7 @@ def test_quick_run_cycles_and_scaling_sections(quick_run):
     if HAVE_BPY:
         assert cy["available"], cy.get("reason")
         assert [c["scene"] for c in cy["scenes"]] == ["checker-plane", "wood-cylinder", "rock-terrain"]
-        assert "shadow rays disabled" in cy["setup"]
+        assert "casting shadows" in cy["setup"] and "world colour" in cy["setup"]
         for c in cy["scenes"]:
             assert [r["samples"] for r in c["series"]] == [1, 16]
             for r in c["series"]:
