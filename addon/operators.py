@@ -152,7 +152,26 @@ def finish(context, job, report):
     return {"FINISHED"}
 
 
-class PARASAT_OT_render(bpy.types.Operator):
+class _ModalJob:
+    """What the two modal operators share: the status-bar text and the clean-up of the
+    timer, the progress bar and the one-at-a-time flag."""
+
+    def _status(self, context, text):
+        workspace = getattr(context, "workspace", None)
+        if workspace is not None:
+            workspace.status_text_set(text)
+
+    def _cleanup(self, context):
+        wm = context.window_manager
+        if getattr(self, "_timer", None) is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        self._status(context, None)
+        type(self)._running = False
+
+
+class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
     """Render the active mesh with parasat's anti-aliased texture filtering into a float image"""
 
     bl_idname = "parasat.render"
@@ -236,20 +255,6 @@ class PARASAT_OT_render(bpy.types.Operator):
         self._status(context, "parasat: rendering 0 % (Esc to cancel)")
         return {"RUNNING_MODAL"}
 
-    def _status(self, context, text):
-        workspace = getattr(context, "workspace", None)
-        if workspace is not None:
-            workspace.status_text_set(text)
-
-    def _cleanup(self, context):
-        wm = context.window_manager
-        if getattr(self, "_timer", None) is not None:
-            wm.event_timer_remove(self._timer)
-            self._timer = None
-        wm.progress_end()
-        self._status(context, None)
-        type(self)._running = False
-
     def modal(self, context, event):
         job = self._job
         if event.type == "ESC" and event.value == "PRESS":
@@ -321,7 +326,7 @@ def animation_targets(context):
     return targets
 
 
-class PARASAT_OT_render_animation(bpy.types.Operator):
+class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
     """Render every frame of the scene's frame range with parasat into numbered OpenEXR files"""
 
     bl_idname = "parasat.render_animation"
@@ -416,20 +421,6 @@ class PARASAT_OT_render_animation(bpy.types.Operator):
                                         name="parasat-animation", daemon=True)
         self._thread.start()
         return True
-
-    def _status(self, context, text):
-        workspace = getattr(context, "workspace", None)
-        if workspace is not None:
-            workspace.status_text_set(text)
-
-    def _cleanup(self, context):
-        wm = context.window_manager
-        if getattr(self, "_timer", None) is not None:
-            wm.event_timer_remove(self._timer)
-            self._timer = None
-        wm.progress_end()
-        self._status(context, None)
-        type(self)._running = False
 
     def modal(self, context, event):
         job = self._job

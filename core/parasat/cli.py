@@ -172,6 +172,16 @@ def _check_writable(path: str, exts) -> None:
         raise _Usage(f"cannot write {path}: the existing file is read-only")
 
 
+def _check_output_dir(out: str, flag: str) -> None:
+    """Refuse an output folder *out* (given as *flag*) that is a file or whose parent
+    folder does not exist (it is created later, by the caller)."""
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise _Usage(f"{flag} {out}: exists and is not a directory")
+    parent = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(parent):
+        raise _Usage(f"{flag} {out}: parent directory {parent} does not exist")
+
+
 def _load_scene(args):
     from .scene import Scene
     from .scenes import builtin
@@ -374,11 +384,7 @@ def _render_batch_command(args) -> int:
         raise _Usage(str(exc) if "distributed" in str(exc) else
                      "render-batch writes EXR and needs the OpenEXR package: pip install 'parasat[exr]'")
     out = args.out_dir
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise _Usage(f"--out-dir {out}: exists and is not a directory")
-    parent = os.path.dirname(os.path.abspath(out))
-    if not os.path.isdir(parent):
-        raise _Usage(f"--out-dir {out}: parent directory {parent} does not exist")
+    _check_output_dir(out, "--out-dir")
     os.makedirs(out, exist_ok=True)
     if not os.access(out, os.W_OK | os.X_OK):
         raise _Usage(f"--out-dir {out}: directory is not writable")
@@ -447,11 +453,7 @@ def _bench_command(args, argv) -> int:
             raise _Usage(f"--cycles-samples must be between 1 and {1 << 20}, got {args.cycles_samples}")
         config.cycles_samples = tuple(sorted(set(args.cycles_samples)))
     out = args.out
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise _Usage(f"--out {out}: exists and is not a directory")
-    parent = os.path.dirname(os.path.abspath(out))
-    if not os.path.isdir(parent):
-        raise _Usage(f"--out {out}: parent directory {parent} does not exist")
+    _check_output_dir(out, "--out")
     if args.cycles_script and not os.path.isfile(args.cycles_script):
         raise _Usage(f"--cycles-script {args.cycles_script}: file not found")
     created = not os.path.exists(out)
