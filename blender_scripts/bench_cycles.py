@@ -197,32 +197,43 @@ def texture_rgba(texture):
     return rgba, px.shape[2] in (2, 4) and bool((px[..., -1] < 1.0).any())
 
 
-def emission_material(bpy, name, image=None, color=(1.0, 1.0, 1.0, 1.0), strength=1.0, interpolation="Closest",
-                      extension="REPEAT", uv_map=None):
-    """A material whose only shader is Emission (*strength*), coloured by an Image Texture
-    node on *image* (with *interpolation*, *extension* and optionally a UV Map node for
-    *uv_map*), or by the plain RGBA *color* when *image* is None."""
+def _single_shader_material(bpy, name, shader_type, output, colour_input, colour, image, interpolation,
+                            extension, uv_map=None):
+    """A material whose only shader is a *shader_type* node (its *output* to the Surface),
+    its *colour_input* fed by an Image Texture node on *image* (*interpolation*,
+    *extension*, optionally a UV Map node for *uv_map*), or set to the RGBA *colour*
+    when *image* is None. Returns ``(material, shader node)``."""
     bmat = bpy.data.materials.new(name)
     bmat.use_nodes = True
     nodes, links = bmat.node_tree.nodes, bmat.node_tree.links
     for node in list(nodes):
         nodes.remove(node)
     out = nodes.new("ShaderNodeOutputMaterial")
-    em = nodes.new("ShaderNodeEmission")
-    em.inputs["Strength"].default_value = float(strength)
-    links.new(em.outputs["Emission"], out.inputs["Surface"])
+    shader = nodes.new(shader_type)
+    links.new(shader.outputs[output], out.inputs["Surface"])
     if image is None:
-        em.inputs["Color"].default_value = tuple(color)
-        return bmat
+        shader.inputs[colour_input].default_value = tuple(colour)
+        return bmat, shader
     node = nodes.new("ShaderNodeTexImage")
     node.image = image
     node.interpolation = interpolation
     node.extension = extension
-    links.new(node.outputs["Color"], em.inputs["Color"])
+    links.new(node.outputs["Color"], shader.inputs[colour_input])
     if uv_map is not None:
         uvn = nodes.new("ShaderNodeUVMap")
         uvn.uv_map = uv_map
         links.new(uvn.outputs["UV"], node.inputs["Vector"])
+    return bmat, shader
+
+
+def emission_material(bpy, name, image=None, color=(1.0, 1.0, 1.0, 1.0), strength=1.0, interpolation="Closest",
+                      extension="REPEAT", uv_map=None):
+    """A material whose only shader is Emission (*strength*), coloured by an Image Texture
+    node on *image* (with *interpolation*, *extension* and optionally a UV Map node for
+    *uv_map*), or by the plain RGBA *color* when *image* is None."""
+    bmat, em = _single_shader_material(bpy, name, "ShaderNodeEmission", "Emission", "Color", color, image,
+                                       interpolation, extension, uv_map)
+    em.inputs["Strength"].default_value = float(strength)
     return bmat
 
 
@@ -230,23 +241,9 @@ def diffuse_material(bpy, name, image=None, color=(0.8, 0.8, 0.8, 1.0), extensio
     """A material whose only shader is a Diffuse BSDF (roughness 0: Lambert), coloured by
     a Closest Image Texture node on *image* (with *extension*), or by the plain RGBA
     *color* when *image* is None. No specular lobe, unlike a Principled BSDF."""
-    bmat = bpy.data.materials.new(name)
-    bmat.use_nodes = True
-    nodes, links = bmat.node_tree.nodes, bmat.node_tree.links
-    for node in list(nodes):
-        nodes.remove(node)
-    out = nodes.new("ShaderNodeOutputMaterial")
-    bsdf = nodes.new("ShaderNodeBsdfDiffuse")
+    bmat, bsdf = _single_shader_material(bpy, name, "ShaderNodeBsdfDiffuse", "BSDF", "Color", color, image,
+                                         "Closest", extension)
     bsdf.inputs["Roughness"].default_value = 0.0
-    links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
-    if image is None:
-        bsdf.inputs["Color"].default_value = tuple(color)
-        return bmat
-    node = nodes.new("ShaderNodeTexImage")
-    node.image = image
-    node.interpolation = "Closest"
-    node.extension = extension
-    links.new(node.outputs["Color"], bsdf.inputs["Color"])
     return bmat
 
 
