@@ -170,6 +170,14 @@ class _ModalJob:
         self._status(context, None)
         type(self)._running = False
 
+    def _stop(self, context):
+        """Ask the running job (if any) to stop, wait for its thread, then clean up."""
+        job = getattr(self, "_job", None)
+        if job is not None:
+            job.cancel_requested = True
+            self._thread.join()
+        self._cleanup(context)
+
 
 class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
     """Render the active mesh with parasat's anti-aliased texture filtering into a float image"""
@@ -278,11 +286,7 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
 
     def cancel(self, context):
         # Blender calls this when the window closes while the operator is modal.
-        job = getattr(self, "_job", None)
-        if job is not None:
-            job.cancel_requested = True
-            self._thread.join()
-        self._cleanup(context)
+        self._stop(context)
 
 
 # ---------------------------------------------------------------- animation
@@ -455,11 +459,7 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
         return {"PASS_THROUGH"}
 
     def cancel(self, context):
-        job = getattr(self, "_job", None)
-        if job is not None:
-            job.cancel_requested = True
-            self._thread.join()
-        self._cleanup(context)
+        self._stop(context)
         context.scene.frame_set(self._original_frame)
 
 
