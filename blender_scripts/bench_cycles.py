@@ -21,11 +21,11 @@ the texture's wrap mode (repeat, extend, clip, mirror -> REPEAT, EXTEND, CLIP, M
 reading a float (linear) image made of the core texture's texels, rows kept (core row 0
 = v = 0 = Blender's first pixel row); materials without a texture use their
 ``base_color``. The scene's lights become Cycles lights of the same type, power, colour,
-transform and spot cone, ideal (sun angle 0, point and spot radius 0) and with **shadow
-rays disabled**; all bounces are 0: parasat simulates neither shadows nor indirect
-light. The world's colour is the scene's, seen by camera rays only (its diffuse, glossy,
-transmission and volume-scatter visibility off: parasat does not light surfaces from
-the world). The film is transparent, so alpha = coverage and RGB is premultiplied by it.
+transform and spot cone, ideal (sun angle 0, point and spot radius 0), casting shadows
+(parasat traces shadow rays where the plan finds the mesh can shadow itself); all
+bounces are 0: parasat simulates direct light only (no indirect light). The world's
+colour is the scene's, seen by camera rays and lighting the surfaces (parasat lights
+DIFFUSE and PRINCIPLED surfaces by a uniform world, with the mesh's own occlusion). The film is transparent, so alpha = coverage and RGB is premultiplied by it.
 Cycles is set up as the box-filter agreement tests do: CPU, box pixel filter of width 1,
 no denoising, no adaptive sampling, Standard view transform, fixed seed pattern
 (``--seed``, not animated). With these settings a pixel converges to the average over
@@ -197,32 +197,43 @@ def texture_rgba(texture):
     return rgba, px.shape[2] in (2, 4) and bool((px[..., -1] < 1.0).any())
 
 
-def emission_material(bpy, name, image=None, color=(1.0, 1.0, 1.0, 1.0), strength=1.0, interpolation="Closest",
-                      extension="REPEAT", uv_map=None):
-    """A material whose only shader is Emission (*strength*), coloured by an Image Texture
-    node on *image* (with *interpolation*, *extension* and optionally a UV Map node for
-    *uv_map*), or by the plain RGBA *color* when *image* is None."""
+def _single_shader_material(bpy, name, shader_type, output, colour_input, colour, image, interpolation,
+                            extension, uv_map=None):
+    """A material whose only shader is a *shader_type* node (its *output* to the Surface),
+    its *colour_input* fed by an Image Texture node on *image* (*interpolation*,
+    *extension*, optionally a UV Map node for *uv_map*), or set to the RGBA *colour*
+    when *image* is None. Returns ``(material, shader node)``."""
     bmat = bpy.data.materials.new(name)
     bmat.use_nodes = True
     nodes, links = bmat.node_tree.nodes, bmat.node_tree.links
     for node in list(nodes):
         nodes.remove(node)
     out = nodes.new("ShaderNodeOutputMaterial")
-    em = nodes.new("ShaderNodeEmission")
-    em.inputs["Strength"].default_value = float(strength)
-    links.new(em.outputs["Emission"], out.inputs["Surface"])
+    shader = nodes.new(shader_type)
+    links.new(shader.outputs[output], out.inputs["Surface"])
     if image is None:
-        em.inputs["Color"].default_value = tuple(color)
-        return bmat
+        shader.inputs[colour_input].default_value = tuple(colour)
+        return bmat, shader
     node = nodes.new("ShaderNodeTexImage")
     node.image = image
     node.interpolation = interpolation
     node.extension = extension
-    links.new(node.outputs["Color"], em.inputs["Color"])
+    links.new(node.outputs["Color"], shader.inputs[colour_input])
     if uv_map is not None:
         uvn = nodes.new("ShaderNodeUVMap")
         uvn.uv_map = uv_map
         links.new(uvn.outputs["UV"], node.inputs["Vector"])
+    return bmat, shader
+
+
+def emission_material(bpy, name, image=None, color=(1.0, 1.0, 1.0, 1.0), strength=1.0, interpolation="Closest",
+                      extension="REPEAT", uv_map=None):
+    """A material whose only shader is Emission (*strength*), coloured by an Image Texture
+    node on *image* (with *interpolation*, *extension* and optionally a UV Map node for
+    *uv_map*), or by the plain RGBA *color* when *image* is None."""
+    bmat, em = _single_shader_material(bpy, name, "ShaderNodeEmission", "Emission", "Color", color, image,
+                                       interpolation, extension, uv_map)
+    em.inputs["Strength"].default_value = float(strength)
     return bmat
 
 
@@ -230,23 +241,9 @@ def diffuse_material(bpy, name, image=None, color=(0.8, 0.8, 0.8, 1.0), extensio
     """A material whose only shader is a Diffuse BSDF (roughness 0: Lambert), coloured by
     a Closest Image Texture node on *image* (with *extension*), or by the plain RGBA
     *color* when *image* is None. No specular lobe, unlike a Principled BSDF."""
-    bmat = bpy.data.materials.new(name)
-    bmat.use_nodes = True
-    nodes, links = bmat.node_tree.nodes, bmat.node_tree.links
-    for node in list(nodes):
-        nodes.remove(node)
-    out = nodes.new("ShaderNodeOutputMaterial")
-    bsdf = nodes.new("ShaderNodeBsdfDiffuse")
+    bmat, bsdf = _single_shader_material(bpy, name, "ShaderNodeBsdfDiffuse", "BSDF", "Color", color, image,
+                                         "Closest", extension)
     bsdf.inputs["Roughness"].default_value = 0.0
-    links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
-    if image is None:
-        bsdf.inputs["Color"].default_value = tuple(color)
-        return bmat
-    node = nodes.new("ShaderNodeTexImage")
-    node.image = image
-    node.interpolation = "Closest"
-    node.extension = extension
-    links.new(node.outputs["Color"], bsdf.inputs["Color"])
     return bmat
 
 
@@ -295,13 +292,7 @@ def build_scene(bpy, core):
         bg.inputs["Color"].default_value = wc + (1.0,)
         bg.inputs["Strength"].default_value = 1.0
     world.color = wc
-    # camera rays see the world colour; surfaces are not lit by it (parasat does not simulate world light)
-    vis = getattr(world, "cycles_visibility", None)
-    for attr in ("diffuse", "glossy", "transmission", "scatter"):
-        if vis is not None and hasattr(vis, attr):
-            setattr(vis, attr, False)
-        if hasattr(world, f"visible_{attr}"):
-            setattr(world, f"visible_{attr}", False)
+    # camera rays see the world colour and it lights the surfaces (direct light, as parasat's world light)
     scene.world = world
     make_lights(bpy, scene, core)
 
@@ -352,7 +343,7 @@ def build_scene(bpy, core):
 def make_lights(bpy, scene, core):
     """Cycles lights for the core scene's lights: same type, power (W, or W/m^2 for a sun),
     colour, transform and spot cone; sun angle and point/spot radius 0 (parasat's lights
-    are ideal); shadow rays disabled (parasat does not simulate shadows)."""
+    are ideal); they cast shadows, as parasat's shadow rays do."""
     from mathutils import Matrix
     import numpy as np
 
@@ -367,10 +358,6 @@ def make_lights(bpy, scene, core):
         if src.type == "SPOT":
             data.spot_size = float(src.spot_size)
             data.spot_blend = float(src.spot_blend)
-        if hasattr(data, "use_shadow"):
-            data.use_shadow = False
-        if hasattr(data, "cycles") and hasattr(data.cycles, "cast_shadow"):
-            data.cycles.cast_shadow = False
         obj = bpy.data.objects.new(f"light_{k}", data)
         scene.collection.objects.link(obj)
         obj.matrix_world = Matrix([list(r) for r in np.asarray(src.matrix_world, dtype=np.float64)])

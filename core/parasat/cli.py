@@ -178,6 +178,16 @@ def _check_writable(path: str, exts) -> None:
         raise _Usage(f"cannot write {path}: the existing file is read-only")
 
 
+def _check_output_dir(out: str, flag: str) -> None:
+    """Refuse an output folder *out* (given as *flag*) that is a file or whose parent
+    folder does not exist (it is created later, by the caller)."""
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise _Usage(f"{flag} {out}: exists and is not a directory")
+    parent = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(parent):
+        raise _Usage(f"{flag} {out}: parent directory {parent} does not exist")
+
+
 def _load_scene(args):
     from .scene import Scene
     from .scenes import builtin
@@ -365,7 +375,7 @@ def _render_command(args) -> int:
 
 
 def _render_batch_command(args) -> int:
-    from .batch import import_distributed, render_batch
+    from .batch import BatchOptions, import_distributed, render_batch
 
     args.tile = check_int("--tile", args.tile, 1, MAX_TILE_SIZE)  # the same checks as parasat render
     if args.max_pixels is not None:
@@ -385,11 +395,7 @@ def _render_batch_command(args) -> int:
         raise _Usage(str(exc) if "distributed" in str(exc) else
                      "render-batch writes EXR and needs the OpenEXR package: pip install 'parasat[exr]'")
     out = args.out_dir
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise _Usage(f"--out-dir {out}: exists and is not a directory")
-    parent = os.path.dirname(os.path.abspath(out))
-    if not os.path.isdir(parent):
-        raise _Usage(f"--out-dir {out}: parent directory {parent} does not exist")
+    _check_output_dir(out, "--out-dir")
     os.makedirs(out, exist_ok=True)
     if not os.access(out, os.W_OK | os.X_OK):
         raise _Usage(f"--out-dir {out}: directory is not writable")
@@ -406,10 +412,10 @@ def _render_batch_command(args) -> int:
         return _load_scene(argparse.Namespace(**{**vars(args), "scene_file": path, "scene": None}))
 
     try:
-        summary = render_batch(args.scene_files, out, settings, resolution=tuple(args.res) if args.res else None,
-                               loader=load, workers=args.workers, scheduler=args.scheduler, gather=args.gather,
-                               overwrite=args.overwrite, half=args.half, retries=args.retries,
-                               progress=not args.quiet)
+        options = BatchOptions(resolution=tuple(args.res) if args.res else None, loader=load, workers=args.workers,
+                               scheduler=args.scheduler, gather=args.gather, overwrite=args.overwrite,
+                               half=args.half, retries=args.retries, progress=not args.quiet)
+        summary = render_batch(args.scene_files, out, settings, options)
     except ValueError as exc:
         raise _Usage(str(exc)) from exc
     except KeyboardInterrupt:
@@ -420,7 +426,7 @@ def _render_batch_command(args) -> int:
 
 
 def _bench_command(args, argv) -> int:
-    from .bench import full_config, quick_config, run_bench
+    from .bench import BenchSections, full_config, quick_config, run_bench
     from .bench.cycles import default_script
     from .bench.report import CROPS_FILE, load_crops, read_results, write_report
     from .scenes import NAMES
@@ -458,11 +464,7 @@ def _bench_command(args, argv) -> int:
             raise _Usage(f"--cycles-samples must be between 1 and {1 << 20}, got {args.cycles_samples}")
         config.cycles_samples = tuple(sorted(set(args.cycles_samples)))
     out = args.out
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise _Usage(f"--out {out}: exists and is not a directory")
-    parent = os.path.dirname(os.path.abspath(out))
-    if not os.path.isdir(parent):
-        raise _Usage(f"--out {out}: parent directory {parent} does not exist")
+    _check_output_dir(out, "--out")
     if args.cycles_script and not os.path.isfile(args.cycles_script):
         raise _Usage(f"--cycles-script {args.cycles_script}: file not found")
     created = not os.path.exists(out)
@@ -471,10 +473,9 @@ def _bench_command(args, argv) -> int:
         if not os.access(out, os.W_OK | os.X_OK):
             raise _Usage(f"--out {out}: directory is not writable")
         script = args.cycles_script or default_script()
+        sections = BenchSections(cycles=not args.no_cycles, oiio=not args.no_oiio, scaling=not args.no_scaling)
         results, images = run_bench(config, cycles_script=script, cycles_python=args.cycles_python,
-                                    use_cycles=not args.no_cycles, use_oiio=not args.no_oiio,
-                                    use_scaling=not args.no_scaling, progress=not args.quiet,
-                                    argv=["parasat"] + list(argv))
+                                    sections=sections, progress=not args.quiet, argv=["parasat"] + list(argv))
         plots = write_report(results, images, out)
     except BaseException:
         if created:

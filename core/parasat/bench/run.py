@@ -44,7 +44,7 @@ from .footprints import footprint_extent_texels, pixel_footprints
 from .metrics import equal_error, extrapolate_cost, image_errors, pareto_front
 from .suite import BenchConfig, Setting
 from .timing import machine_info, peak_memory, time_runs
-from .truth import edge_mask, over_world, screen_truth, seen_mask
+from .truth import TruthLevels, edge_mask, over_world, screen_truth, seen_mask
 
 SCHEMA = "parasat-bench/2"
 
@@ -185,9 +185,9 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     truth_par = exact_timing["result"]
     par_seconds = exact_timing["times"][0]
     progress.step(f"{bs.name}: parallelogram truth")
-    truth = screen_truth(fresh_scene(scene), base=config.screen_truth_base, refine=config.screen_truth_refine,
-                         edge_refine=config.screen_truth_edge_refine, threshold=config.screen_truth_threshold,
-                         one_sample=truth_par)
+    levels = TruthLevels(base=config.screen_truth_base, refine=config.screen_truth_refine,
+                         edge_refine=config.screen_truth_edge_refine, threshold=config.screen_truth_threshold)
+    truth = screen_truth(fresh_scene(scene), levels, one_sample=truth_par)
     progress.step(f"{bs.name}: screen-space truth")
     world = scene.world_color
     truth_rgb = over_world(truth.image, world)
@@ -229,8 +229,8 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
         from .oiio import OIIOError
 
         try:
-            result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truth_rgb, truth_par, mask, far, seen, edges,
-                                             megapixels, bs, images, workdir, progress))
+            truths = _Truths(rgb=truth_rgb, parallelogram=truth_par, mask=mask, far=far, seen=seen, edges=edges)
+            result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truths, bs, images, workdir, progress))
         except OIIOError as exc:  # recorded in the results and the report; the parasat rows stand
             result["oiio_error"] = str(exc)
     from .gather import gather_rows
@@ -245,12 +245,40 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     return result, images
 
 
-def _oiio_rows(scene, fp, modes, truth_rgb, truth_par, mask, far, seen, edges, megapixels, bs, images, workdir,
-               progress):
+@dataclasses.dataclass(frozen=True)
+class _Truths:
+    """One bench scene's references and pixel masks, as the extra rows compare against them.
+
+    Attributes
+    ----------
+    rgb : ndarray (H, W, 3)
+        The screen-space truth over the world colour.
+    parallelogram : ndarray (H, W, 4)
+        The parallelogram truth (``exact``'s render).
+    mask : ndarray (H, W) bool
+        Pixels the footprints cover.
+    far : ndarray (H, W) bool
+        Pixels whose footprint spans at least the scene's ``far_texels``.
+    seen, edges : ndarray (H, W) bool
+        Pixels where a surface is seen, and the silhouette pixels (:func:`_seen_errors`).
+    """
+
+    rgb: np.ndarray
+    parallelogram: np.ndarray
+    mask: np.ndarray
+    far: np.ndarray
+    seen: np.ndarray
+    edges: np.ndarray
+
+
+def _oiio_rows(scene, fp, modes, truths: _Truths, bs, images, workdir, progress):
     """OpenImageIO TextureSystem on the renderer's own footprints, shaded like the render."""
     from .oiio import oiio_filter_footprints
 
-    truth_quad, truth_par, mask, far = truths
+    truth_rgb, truth_par, mask, far = truths.rgb, truths.parallelogram, truths.mask, truths.far
+    seen, edges = truths.seen, truths.edges
+    megapixels = int(mask.sum()) / 1e6
+    rows = []
     shade = render_image(white_scene(scene), Setting("point", "point"))[..., :3]
     for mode in modes:
         img = np.zeros(truth_par.shape)
@@ -285,10 +313,9 @@ CYCLES_SETUP = ("CPU, box pixel filter of width 1, no denoising, no adaptive sam
                 "with Closest interpolation (parasat renders the bench with magnification=\"filter\": the box "
                 "average of the piecewise-constant texture); EMISSION materials as an Emission shader; DIFFUSE "
                 "materials as a Diffuse BSDF (Lambert) lit by the scene's lights (sun angle 0, point and spot "
-                "radius 0, the same power, colour and spot cone) with shadow rays disabled on every light and "
-                "all bounces 0, because parasat simulates neither shadows nor indirect light; the world colour is "
-                "seen by camera rays only (its diffuse, glossy, transmission and volume ray visibility off: parasat "
-                "does not light surfaces from the world); transparent film, composited over the world colour for "
+                "radius 0, the same power, colour and spot cone), casting shadows, and by the world colour, with "
+                "all bounces 0, because parasat simulates shadows and uniform world light but not indirect light; "
+                "transparent film, composited over the world colour for "
                 "the comparison, as parasat's images are")
 #: RMSE levels (against the screen-space truth) of the equal-error speed-up table.
 EQUAL_ERROR_LEVELS = (4e-3, 1e-3, 5e-4)
@@ -297,7 +324,7 @@ EQUAL_ERROR_LEVELS = (4e-3, 1e-3, 5e-4)
 def run_cycles(config: BenchConfig, bs, scene_result: dict, scene_images: dict, progress: Progress, *,
                script: str, python: str, workdir: str) -> dict:
     """The Cycles series on scene *bs* against its screen-space truth, and the equal-error comparison."""
-    from .cycles import render_cycles_series
+    from .cycles import CyclesSettings, render_cycles_series
 
     scene = bench_scene(bs.name, config.resolution)
 
@@ -314,8 +341,8 @@ def run_cycles(config: BenchConfig, bs, scene_result: dict, scene_images: dict, 
         if not samples:
             continue
         state["last"] = 0
-        part = render_cycles_series(scene, samples, script=script, python=python, repeats=repeats,
-                                    workdir=workdir, progress=cb)
+        part = render_cycles_series(scene, samples, script=script, python=python,
+                                    settings=CyclesSettings(repeats=repeats), workdir=workdir, progress=cb)
         if series is None:
             series = part
         else:
@@ -434,8 +461,24 @@ def _cycles_skip_reason(config: BenchConfig, use_cycles: bool, cycles_script, py
     return None if ok else f"no bpy in {python}: {info}"
 
 
+@dataclasses.dataclass(frozen=True)
+class BenchSections:
+    """Which optional sections :func:`run_bench` runs.
+
+    Attributes
+    ----------
+    cycles, oiio, scaling : bool
+        Run the Cycles, OpenImageIO and scaling sections (False switches one off; a
+        section that cannot run is skipped with the reason recorded either way).
+    """
+
+    cycles: bool = True
+    oiio: bool = True
+    scaling: bool = True
+
+
 def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycles_python: Optional[str] = None,
-              use_cycles: bool = True, use_oiio: bool = True, use_scaling: bool = True, progress: bool = True,
+              sections: Optional[BenchSections] = None, progress: bool = True,
               log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr), argv=None) -> tuple:
     """Run the whole benchmark; returns ``(results, images)``.
 
@@ -445,7 +488,7 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     cycles_script : path of ``blender_scripts/bench_cycles.py`` (Cycles is skipped, with
         the reason recorded, when None, missing, or its Python has no ``bpy``).
     cycles_python : the Python with ``bpy`` (or a ``blender`` binary); default this interpreter.
-    use_cycles, use_oiio, use_scaling : switch sections off.
+    sections : BenchSections or None, switch sections off (None: all on).
     progress : show a progress bar on stderr.
     log : where one-line notes (skipped sections) go.
 
@@ -457,6 +500,8 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     from . import oiio as oiio_mod
     from .cycles import CyclesError
 
+    sections = sections or BenchSections()
+    use_cycles, use_oiio, use_scaling = sections.cycles, sections.oiio, sections.scaling
     started = time.time()
     python = cycles_python or sys.executable
     cycles_reason = _cycles_skip_reason(config, use_cycles, cycles_script, python)
