@@ -107,8 +107,9 @@ def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_worl
         pcs, _ = shading_points(geom, tri[idx], x[idx] + dx, y[idx] + dy)
         return pcs @ c2w[:3, :3].T + c2w[:3, 3]
 
-    if not pixel_shadow_edges:
-        return lighting.shade(scene, occ, mats, colour, pw, gid, nrm, geo, wi)
-    pixel_ij = np.stack([np.floor(x), np.floor(y)], axis=1).astype(np.int64)
-    surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, pixel_ij=pixel_ij, subpixel_points=subpixel_points)
+    if pixel_shadow_edges:
+        pixel_ij = np.stack([np.floor(x), np.floor(y)], axis=1).astype(np.int64)
+        surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, pixel_ij=pixel_ij, subpixel_points=subpixel_points)
+    else:
+        surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi)
     return lighting.shade(scene, occ, mats, colour, surface)
