@@ -512,6 +512,7 @@ def _coverage_plan(scene, geom, method, jacobian, tolerance, edges, split, visib
             need = split_counts(nl, tolerance)
             top = int(need.max(initial=1))
             coverage["split"] = (f"pixels where the bound exceeds the tolerance: {int((need > 1).sum())} of "
-                                 f"{geom.triangle_count} triangles may split, up to {top}x{top} "
-                                 f"(cap {MAX_SPLIT}x{MAX_SPLIT})")
+                                 f"{geom.triangle_count} triangles may split, at most {top}x{top} "
+                                 f"(cap {MAX_SPLIT}x{MAX_SPLIT}; cut across the depth gradient: "
+                                 f"1 x n on a level ground plane)")
     return coverage, edge_setup

@@ -490,7 +490,7 @@ def _split_pixels(setup: _Setup, mi, smp, loc, tri, x, y, out, tally: _Tally, sk
                                     setup.split_tolerance, plan.options["max_footprint"])
     out[loc[r[k]]] = v
     tally.count("pixels_split", k.size)
-    tally.count("subpixels", (n ** 2).sum())
+    tally.count("subpixels", (n[:, 0] * n[:, 1]).sum())
 
 
 def _surface(setup: _Setup, tri, x, y, mats, rgba, tally: Optional[_Tally], pixel_shadow_edges: bool = True):

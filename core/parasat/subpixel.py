@@ -24,6 +24,14 @@ sub-pixels per side; pixels within the bound (n = 1) and orthographic views neve
 split. Sub-pixel (a, b) of pixel (i, j) is the square of side 1/n with centre
 ``(i + (a + 1/2)/n, j + (b + 1/2)/n)``; its footprint is the analytic Jacobian at
 that centre divided by n (UV units per pixel of the sub-pixel's own size).
+
+The deviation is along ``d``, the direction in which depth changes: a pixel need
+only be cut across it. So a pixel the bound gives n is split into nx x ny
+rectangular sub-pixels (:func:`split_shape`) whose largest stretch
+``|D_x| / (2 D nx) + |D_y| / (2 D ny)`` is at most ``nonlinearity / n`` with the
+fewest sub-pixels: on a ground plane seen by a level camera (``D_x = 0``) that is
+1 x n, measured as accurate as n x n on the checker plane (RMSE 2.66e-3 against
+2.65e-3 at n = 2, 7.7e-4 against 7.5e-4 at n = 4) at 1/n of the lookups.
 """
 from __future__ import annotations
 
@@ -37,6 +45,9 @@ MAX_SPLIT = 8
 #: times the typical error it gives): chosen by measurement on the checker plane
 #: (tests/bench/bench_edges.py), 7.5 = 0.15 x 50.
 SPLIT_SCALE = 7.5
+
+#: Relative slack of :func:`split_shape`'s stretch bound.
+SHAPE_SLACK = 0.05
 
 
 def nonlinearity(coef_w, x, y, size=1.0) -> np.ndarray:
@@ -88,8 +99,65 @@ def subpixel_offsets(n: int) -> np.ndarray:
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
+def split_shape(coef_w, x, y, n, max_split: int = MAX_SPLIT):
+    """Sub-pixels per axis (nx, ny) of the fewest rectangles whose stretch
+    ``a / nx + b / ny`` (``a = |D_x| / (2 D)``, ``b = |D_y| / (2 D)``) is at most
+    ``(1 + SHAPE_SLACK) (a + b) / n``, about the stretch of an n x n split (the slack
+    lets a nearly one-dimensional map take 1 x n).
+
+    Parameters
+    ----------
+    coef_w : ndarray (k, 3), the ``Q_W`` coefficients of ``D = 1/depth``.
+    x, y : ndarray (k,), pixel centres; n : ndarray (k,) int, from :func:`split_counts`.
+    max_split : int, cap per axis.
+
+    Returns
+    -------
+    nx, ny : ndarray (k,) int64 in [1, max_split], ``nx * ny <= n * n`` (n x n when
+    nothing smaller meets the bound within the cap).
+    """
+    coef_w = np.asarray(coef_w, dtype=np.float64)
+    n = np.asarray(n, dtype=np.int64)
+    d = coef_w[:, 0] * x + coef_w[:, 1] * y + coef_w[:, 2]
+    a, b = np.abs(coef_w[:, 0]), np.abs(coef_w[:, 1])  # the common factor 1 / (2 D) cancels
+    budget = (1.0 + SHAPE_SLACK) * (a + b) / np.maximum(n, 1)
+    best_x, best_y = n.copy(), n.copy()
+    best = n * n
+    for sx, ax, bx in ((0, a, b), (1, b, a)):  # fix the count along one axis, solve the other
+        for k in range(1, int(max_split) + 1):
+            slack = budget - ax / k
+            with np.errstate(divide="ignore", invalid="ignore"):
+                other = np.where(bx > 0, np.ceil(bx / np.where(slack > 0, slack, 1.0) - 1e-9), 1.0)
+            ok = (slack > -1e-15 * (a + b)) & (other <= max_split) & ((slack > 0) | (bx == 0))
+            other = np.maximum(other, 1.0).astype(np.int64)
+            better = ok & (k * other < best)
+            if sx == 0:
+                best_x, best_y = np.where(better, k, best_x), np.where(better, other, best_y)
+            else:
+                best_x, best_y = np.where(better, other, best_x), np.where(better, k, best_y)
+            best = np.where(better, k * other, best)
+    flat = (d <= 0) | (n <= 1)
+    return np.where(flat, n, best_x), np.where(flat, n, best_y)
+
+
+def _subpixel_average(geom, lookup, tri, x, y, nx: int, ny: int, max_footprint):
+    """Average (k, C) of the values at the nx x ny sub-pixel footprints of pixels (x, y)."""
+    from .samples import clamp_jacobian, surface_samples
+
+    gx = (np.arange(nx) + 0.5) / nx - 0.5
+    gy = (np.arange(ny) + 0.5) / ny - 0.5
+    ox, oy = (g.ravel() for g in np.meshgrid(gx, gy, indexing="xy"))
+    xs = (x[:, None] + ox[None, :]).ravel()
+    ys = (y[:, None] + oy[None, :]).ravel()
+    ts = np.repeat(tri, ox.size)
+    smp = surface_samples(geom, ts, xs, ys, jacobian="analytic", max_footprint=max_footprint * max(nx, ny))
+    jac, _ = clamp_jacobian(smp.jacobian * np.array([1.0 / nx, 1.0 / ny])[None, None, :], max_footprint)
+    v = np.asarray(lookup(smp.uv, jac), dtype=np.float64)
+    return v.reshape(x.size, ox.size, -1).mean(axis=1)
+
+
 def split_values(geom, lookup, tri, x, y, tolerance, max_footprint, max_split: int = MAX_SPLIT):
-    """Filter pixels whose projective map is too non-linear as n x n sub-pixels.
+    """Filter pixels whose projective map is too non-linear as nx x ny sub-pixels.
 
     Parameters
     ----------
@@ -100,31 +168,31 @@ def split_values(geom, lookup, tri, x, y, tolerance, max_footprint, max_split: i
     x, y : ndarray (m,), pixel centres.
     tolerance : float, see :func:`split_counts`.
     max_footprint : float, Jacobian clamp (UV units per pixel).
+    max_split : int, cap on sub-pixels per axis.
 
     Returns
     -------
     index : ndarray (k,) int, positions (into tri) of the pixels that split.
     values : ndarray (k, C), their averages over the sub-pixels' footprints.
-    counts : ndarray (k,) int, sub-pixels per side.
+    counts : ndarray (k, 2) int, sub-pixels along x and y (:func:`split_shape` of the
+        bound's n).
     """
     from .geometry import Q_W
-    from .samples import surface_samples
 
-    n = split_counts(nonlinearity(geom.coef[tri, Q_W], x, y), tolerance, max_split)
+    coef_w = geom.coef[tri, Q_W]
+    n = split_counts(nonlinearity(coef_w, x, y), tolerance, max_split)
     index = np.nonzero(n > 1)[0]
+    nx, ny = split_shape(coef_w[index], x[index], y[index], n[index], max_split)
     values = None
-    for m in np.unique(n[index]):
-        loc = np.nonzero(n[index] == m)[0]
-        p = index[loc]
-        off = subpixel_offsets(int(m))
-        xs = (x[p, None] + off[None, :, 0]).ravel()
-        ys = (y[p, None] + off[None, :, 1]).ravel()
-        ts = np.repeat(tri[p], off.shape[0])
-        smp = surface_samples(geom, ts, xs, ys, jacobian="analytic", max_footprint=max_footprint * m)
-        v = np.asarray(lookup(smp.uv, smp.jacobian / m), dtype=np.float64)
+    key = nx * (max_split + 1) + ny
+    for kk in np.unique(key):  # one batch per sub-pixel shape
+        sel = np.nonzero(key == kk)[0]
+        p = index[sel]
+        v = _subpixel_average(geom, lookup, tri[p], x[p], y[p], int(nx[sel[0]]), int(ny[sel[0]]), max_footprint)
         if values is None:
             values = np.zeros((index.size, v.shape[1]))
-        values[loc] = v.reshape(p.size, off.shape[0], -1).mean(axis=1)
+        values[sel] = v
+    counts = np.stack([nx, ny], axis=1).astype(np.int64)
     if values is None:
         values = np.zeros((0, 4))
-    return index, values, n[index]
+    return index, values, counts
