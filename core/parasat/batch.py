@@ -76,8 +76,8 @@ SHARE_MIN_BYTES = 64 * 1024
 
 #: The render options of ``parasat render`` a batch passes on (keyword arguments of
 #: :func:`parasat.plan.make_plan`).
-SETTING_NAMES = ("method", "subdivisions", "k", "tolerance", "jacobian", "central_step", "magnification",
-                 "tile_size")
+SETTING_NAMES = ("method", "subdivisions", "k", "tolerance", "edges", "split", "jacobian", "central_step",
+                 "magnification", "tile_size", "max_pixels")
 
 _INSTALL_HINT = "pip install 'parasat[distributed]' (Dask's distributed scheduler)"
 

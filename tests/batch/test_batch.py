@@ -22,9 +22,10 @@ from batch_helpers import KillOnFirstRun, write_frames  # noqa: E402
 
 cloudpickle.register_pickle_by_value(batch_helpers)
 
-SETTINGS = {"method": "msat", "subdivisions": None, "k": None, "tolerance": None, "jacobian": "analytic",
-            "central_step": 0.5, "magnification": None, "tile_size": 16}
 CLI_OPTIONS = ["--filter", "msat", "--tile", "16", "-q"]
+#: The render settings `parasat render ... CLI_OPTIONS` uses (the CLI's defaults: exact
+#: edge coverage and the perspective split at the default tolerance).
+SETTINGS = cli.render_settings(cli.build_parser().parse_args(["render", "scene.npz", *CLI_OPTIONS]))
 
 
 @pytest.fixture(scope="module")

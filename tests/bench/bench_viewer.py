@@ -1,0 +1,272 @@
+"""What the viewer sees, side by side in one run: parasat's previous default, its new
+default (exact edge coverage + perspective split) and Cycles, against the screen-space
+truth, on the three built-in scenes at their own resolution (512 x 384).
+
+    PYTHONPATH=core .venv/bin/python tests/bench/bench_viewer.py [--out bench/viewer] [--cache DIR]
+
+(``make bench-viewer``). What it measures:
+
+* **truth**: :func:`screen_truth.screen_truth`, the crop rendered k times finer with
+  the ``exact`` filter, one centre sample per fine pixel and neither edge coverage nor
+  the split (the renderer's code path before issue 10, so the truth does not share the
+  code it judges), box-averaged k x k. Its residual is about 1/k of the contrast on
+  edge pixels and 1/k^2 of the one-footprint perspective error inside; it is stated
+  as the RMSE between the k and k/2 truths.
+* **crops**: the truth is too costly for whole frames, so each scene is judged on
+  crops of its 512 x 384 frame: checker-plane on three full-height stripes of 32
+  columns (left, centre, right; the horizon, the plane and the sky), wood-cylinder and
+  rock-terrain on two 96 x 64 crops each, with silhouettes, occlusion and interior.
+  RMSE is over every pixel of the crops, of the image composited over the world colour
+  (what the viewer sees).
+* **parasat**: ``render(crop_scene, "msat", **setting)``, best of ``--repeats`` wall
+  times per crop, summed over the crops; single-threaded numpy. Settings: previous
+  default (``tolerance=None, edges=False, split=False``), new default (no options),
+  and the new renderer at tolerances 0.03 and 0.12.
+* **Cycles** 4.5 (pip bpy, both cores, :mod:`parasat.bench.cycles`: box filter of
+  width 1, Closest texture, no denoising, lights with shadows, world light, film
+  transparent) on the same crops at ``--cycles-samples``, render time summed over the
+  crops; equal-error: Cycles' time at a parasat row's RMSE, interpolated log-log
+  (extrapolated along the last segment beyond the largest sample count).
+* **cost**: whole 512 x 384 frames, previous default against new default, interleaved,
+  best of ``--repeats``: the ratio the issue's 1.5x budget is about.
+
+Writes ``OUT/viewer.json`` and ``OUT/VIEWER.md`` and prints the tables.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import datetime
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from screen_truth import crop_camera, screen_truth  # noqa: E402
+
+from parasat.bench.cycles import render_cycles_series  # noqa: E402
+from parasat.bench.metrics import equal_error, extrapolate_cost  # noqa: E402
+from parasat.bench.truth import over_world  # noqa: E402
+from parasat.render import render  # noqa: E402
+from parasat.scenes import builtin  # noqa: E402
+
+REPO = os.path.dirname(os.path.dirname(HERE))
+SCRIPT = os.path.join(REPO, "blender_scripts", "bench_cycles.py")
+
+PREVIOUS = {"tolerance": None, "edges": False, "split": False}
+SETTINGS = (("previous default", PREVIOUS), ("new default", {}), ("tolerance 0.03", {"tolerance": 0.03}),
+            ("tolerance 0.12", {"tolerance": 0.12}))
+LEVELS = (4e-3, 1e-3, 5e-4)
+
+#: Crops (x0, y0, w, h) of each 512 x 384 frame (pixel rows from the bottom) and the
+#: truth's supersampling k.
+CROPS = {"checker-plane": ([(0, 0, 32, 272), (240, 0, 32, 272), (480, 0, 32, 272)], 16),
+         "wood-cylinder": ([(256, 120, 96, 64), (150, 30, 96, 64)], 8),
+         "rock-terrain": ([(200, 270, 96, 64), (400, 250, 96, 64)], 8)}
+
+
+def crop_scene(scene, box, k=1):
+    """*scene* seen through the crop *box* (x0, y0, w, h) of its frame, k times finer."""
+    sc = copy.copy(scene)
+    sc.camera = crop_camera(scene.camera, *box, k)
+    return sc
+
+
+def truth_for(name, scene, box, k, cache):
+    """The crop's truth RGBA (h, w, 4) (cached as .npy) and the seconds it took."""
+    path = os.path.join(cache, f"truth-{name}-{'-'.join(map(str, box))}-k{k}.npy") if cache else None
+    if path and os.path.exists(path):
+        return np.load(path), 0.0
+    t0 = time.perf_counter()
+    img = screen_truth(scene, *box, k=k)
+    sec = time.perf_counter() - t0
+    if path:
+        np.save(path, img)
+    return img, sec
+
+
+def seen(img, world):
+    return over_world(img, world)
+
+
+def scene_run(name, args, log):
+    """Truth, parasat rows and Cycles series on the crops of one scene."""
+    scene = builtin(name)
+    world = np.asarray(scene.world_color, dtype=np.float64)
+    boxes, k = CROPS[name]
+    out = {"scene": name, "crops": boxes, "k": k, "truth_seconds": 0.0, "pixels": 0}
+    truths, res_sq = [], 0.0
+    for box in boxes:
+        t, sec = truth_for(name, scene, box, k, args.cache)
+        half, sec2 = truth_for(name, scene, box, k // 2, args.cache)
+        out["truth_seconds"] += sec + sec2
+        res_sq += float(((seen(t, world) - seen(half, world)) ** 2).sum())
+        truths.append(seen(t, world))
+        out["pixels"] += box[2] * box[3]
+        log(f"  {name} crop {box}: truth k={k} and k={k // 2} in {sec + sec2:.0f} s")
+    n = out["pixels"] * 3
+    out["truth_residual_rmse"] = float(np.sqrt(res_sq / n))
+    rows = []
+    for label, kw in SETTINGS:
+        sq, seconds, stats = 0.0, 0.0, {"edge_pixels": 0, "pixels_split": 0}
+        for box, truth in zip(boxes, truths):
+            sc = crop_scene(scene, box)
+            render(sc, "msat", **kw)  # warm: tables, plan caches
+            best, img = np.inf, None
+            for _ in range(args.repeats):
+                r = render(sc, "msat", **kw)
+                if r.seconds < best:
+                    best, img = r.seconds, r.image
+            seconds += best
+            for key in stats:
+                stats[key] += int(r.stats.get(key, 0))
+            sq += float(((seen(img, world) - truth) ** 2).sum())
+        rows.append({"label": label, "options": {k_: v for k_, v in kw.items()}, "seconds": seconds,
+                     "rmse": float(np.sqrt(sq / n)), **stats})
+        log(f"  {name} {label}: RMSE {rows[-1]['rmse']:.2e} in {seconds:.2f} s")
+    out["parasat"] = rows
+    # Cycles on the same crops
+    spp = list(args.cycles_samples)
+    sq = np.zeros(len(spp))
+    secs = np.zeros(len(spp))
+    version = None
+    for box, truth in zip(boxes, truths):
+        series = render_cycles_series(crop_scene(scene, box), spp, script=SCRIPT, python=args.cycles_python)
+        version = series.get("blender_version")
+        for i, s in enumerate(series["samples"]):
+            img = series["images"][s]
+            sq[i] += float(((seen(img, world) - truth) ** 2).sum())
+            secs[i] += float(np.median(series["times"][i]))
+        log(f"  {name} crop {box}: Cycles {spp} spp in {sum(float(np.median(t)) for t in series['times']):.0f} s")
+    cyc_err = np.sqrt(sq / n)
+    out["cycles"] = {"blender_version": version, "samples": spp, "seconds": secs.tolist(), "rmse": cyc_err.tolist()}
+    for row in rows:
+        row["cycles_seconds_equal_error"], row["cycles_status"] = _cycles_at(cyc_err, secs, row["rmse"])
+        row["speedup"] = (row["cycles_seconds_equal_error"] / row["seconds"]
+                          if row["cycles_seconds_equal_error"] else None)
+    out["levels"] = []
+    for level in LEVELS:
+        ok = [r for r in rows if r["rmse"] <= level]
+        best = min(ok, key=lambda r: r["seconds"]) if ok else None
+        cs, status = _cycles_at(cyc_err, secs, level)
+        out["levels"].append({"level": level, "parasat": best["label"] if best else None,
+                              "parasat_seconds": best["seconds"] if best else None, "cycles_seconds": cs,
+                              "cycles_status": status,
+                              "speedup": cs / best["seconds"] if best and cs else None,
+                              "resolved": level >= 2 * out["truth_residual_rmse"]})
+    return out
+
+
+def _cycles_at(errors, seconds, target):
+    got = equal_error(errors, seconds, target)
+    if got["status"] == "not-reached":
+        got = extrapolate_cost(errors, seconds, target)
+    return got["cost"], got["status"]
+
+
+def frame_cost(names, repeats, log):
+    """Whole-frame time of the previous and the new default, interleaved, best of *repeats*."""
+    out = []
+    for name in names:
+        sc = builtin(name)
+        render(sc, "msat", **PREVIOUS)
+        best = {"previous default": np.inf, "new default": np.inf}
+        stats = {}
+        for _ in range(repeats):
+            for label, kw in (("previous default", PREVIOUS), ("new default", {})):
+                r = render(sc, "msat", **kw)
+                best[label] = min(best[label], r.seconds)
+                if label == "new default":
+                    stats = r.stats
+        out.append({"scene": name, "previous_seconds": best["previous default"], "new_seconds": best["new default"],
+                    "ratio": best["new default"] / best["previous default"],
+                    "pixels_split": stats.get("pixels_split", 0), "subpixels": stats.get("subpixels", 0),
+                    "edge_pixels": stats.get("edge_pixels", 0),
+                    "seconds_by_stage": stats.get("seconds_by_stage", {})})
+        log(f"  {name}: previous {out[-1]['previous_seconds']:.2f} s, new {out[-1]['new_seconds']:.2f} s, "
+            f"x{out[-1]['ratio']:.2f}")
+    return out
+
+
+def _s(v, fmt="{:.2f}"):
+    return "-" if v is None else fmt.format(v)
+
+
+def markdown(result) -> str:
+    lines = ["# What the viewer sees: parasat against Cycles, side by side", "",
+             f"Generated by `{result['command']}`, {result['started']} to {result['finished']} "
+             f"({result['minutes']:.1f} min). {result['machine']}", "",
+             "Method: see the docstring of `tests/bench/bench_viewer.py`. RMSE of what the viewer sees (the "
+             "image over the world colour) against the screen-space truth on crops of each 512 x 384 frame; "
+             "times summed over the crops; parasat single-threaded numpy, Cycles on both cores.", ""]
+    for sr in result["scenes"]:
+        lines += [f"## {sr['scene']}", "",
+                  f"Crops (x0, y0, w, h): {sr['crops']}, {sr['pixels']} pixels; truth k = {sr['k']} "
+                  f"({sr['truth_seconds']:.0f} s), its residual (k against k/2) RMSE {sr['truth_residual_rmse']:.1e}.",
+                  "", "| parasat | RMSE | s | edge pixels | split pixels | Cycles s at that RMSE | speed-up |",
+                  "|---|---:|---:|---:|---:|---:|---:|"]
+        for r in sr["parasat"]:
+            lines.append(f"| {r['label']} | {r['rmse']:.2e} | {r['seconds']:.2f} | {r['edge_pixels']} | "
+                         f"{r['pixels_split']} | {_s(r['cycles_seconds_equal_error'])} ({r['cycles_status']}) | "
+                         f"{_s(r['speedup'], '{:.1f}x')} |")
+        c = sr["cycles"]
+        lines += ["", "| Cycles samples | " + " | ".join(str(s) for s in c["samples"]) + " |",
+                  "|---|" + "---:|" * len(c["samples"]),
+                  "| RMSE / s | " + " | ".join(f"{e:.2e} / {t:.1f}" for e, t in zip(c["rmse"], c["seconds"])) + " |",
+                  "", "| RMSE level | fastest parasat row | parasat s | Cycles s | speed-up |", "|---:|---|---:|---:|---:|"]
+        for lv in sr["levels"]:
+            note = "" if lv["resolved"] else " (under 2x the truth's residual)"
+            lines.append(f"| {lv['level']:g}{note} | {lv['parasat'] or 'none reaches it'} | "
+                         f"{_s(lv['parasat_seconds'])} | {_s(lv['cycles_seconds'])} ({lv['cycles_status']}) | "
+                         f"{_s(lv['speedup'], '{:.1f}x')} |")
+        lines.append("")
+    lines += ["## Cost of the new default (whole 512 x 384 frames)", "",
+              "| scene | previous default s | new default s | ratio | split pixels -> sub-pixels | edge pixels |",
+              "|---|---:|---:|---:|---:|---:|"]
+    for c in result["cost"]:
+        lines.append(f"| {c['scene']} | {c['previous_seconds']:.2f} | {c['new_seconds']:.2f} | {c['ratio']:.2f}x | "
+                     f"{c['pixels_split']} -> {c['subpixels']} | {c['edge_pixels']} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=os.path.join(REPO, "bench", "viewer"))
+    ap.add_argument("--cache", default=os.path.join(REPO, "out", "viewer-cache"),
+                    help="keep the truths here and reuse them ('' for none)")
+    ap.add_argument("--scenes", nargs="+", default=list(CROPS))
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cycles-samples", nargs="+", type=int, default=[16, 64, 256, 1024])
+    ap.add_argument("--cycles-python", default=sys.executable)
+    a = ap.parse_args(argv)
+    if a.cache:
+        os.makedirs(a.cache, exist_ok=True)
+    os.makedirs(a.out, exist_ok=True)
+
+    def log(msg):
+        print(msg, flush=True)
+
+    t0 = time.time()
+    started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    import platform
+
+    result = {"command": "python tests/bench/bench_viewer.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+              "started": started, "machine": f"{os.cpu_count()} cores, {platform.platform()}, numpy {np.__version__}.",
+              "scenes": [scene_run(name, a, log) for name in a.scenes],
+              "cost": frame_cost(a.scenes, a.repeats, log)}
+    result["finished"] = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    result["minutes"] = (time.time() - t0) / 60.0
+    with open(os.path.join(a.out, "viewer.json"), "w") as f:
+        json.dump(result, f, indent=1)
+    md = markdown(result)
+    with open(os.path.join(a.out, "VIEWER.md"), "w") as f:
+        f.write(md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
