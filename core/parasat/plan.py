@@ -400,6 +400,10 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
     if tolerance is not None and not (numeric and np.isfinite(tolerance) and 1e-6 <= tolerance <= 1):
         raise ValueError(f"tolerance must be a number in [1e-6, 1] (accepted error as a fraction of the "
                          f"texture's value range) or None, got {tolerance!r}")
+    if given and tolerance is not None and method not in _box_methods():
+        raise ValueError(f"tolerance: the {method} filter does not use it (it bounds the box-filter "
+                         f"methods' error: sat, msat and exact: the perspective split, edge fragments and "
+                         f"msat's staircase); leave it out or choose one of those methods")
     # a tolerance given by the caller also drives the filter's own bound (msat's
     # staircase); the default leaves the filter at its measured default rule
     if given and method_available(method) and any(o.name == "tolerance" for o in filt.option_specs(method)):
@@ -486,6 +490,12 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
                       not_simulated=tuple(not_simulated), warnings=warnings, geometry=geom,
                       filter_options=filter_options, shadows=shadows, occlusion=occlusion,
                       coverage=coverage, edge_setup=edge_setup)
+
+
+def _box_methods():
+    from .fragments import BOX_METHODS
+
+    return BOX_METHODS
 
 
 def _coverage_plan(scene, geom, method, jacobian, tolerance, edges, split, visible, textured, lighting, tile_size):

@@ -65,8 +65,12 @@ def test_tolerance_validation_and_plumbing(tmp_path, capsys):
         with pytest.raises(ValueError, match="tolerance"):
             filter_footprints(tex, np.array([[0.5, 0.5]]), jac, "msat", tolerance=bad)
     scene = builtin("checker-plane", (40, 30))
-    with pytest.raises(ValueError, match="tolerance"):
-        make_plan(scene, "sat", tolerance=0.1)
+    for other in ("point", "bilinear", "mipmap", "ewa"):  # filters the knob does not bound
+        with pytest.raises(ValueError, match="tolerance: the .* filter does not use it"):
+            make_plan(scene, other, tolerance=0.1)
+    # sat and exact take it (the perspective split and edge fragments), msat also for its staircase
+    assert make_plan(scene, "sat", tolerance=0.1).coverage["tolerance"] == 0.1
+    assert "tolerance" not in make_plan(scene, "sat", tolerance=0.1).filter_options
     with pytest.raises(ValueError, match="tolerance"):
         make_plan(scene, "msat", tolerance=3.0)
     a = render(scene, "msat", subdivisions=(32, 1), tolerance=0.05).image
@@ -75,5 +79,5 @@ def test_tolerance_validation_and_plumbing(tmp_path, capsys):
     assert main(["render", "--scene", "checker-plane", "--res", "32", "24", "--tolerance", "0.05", "-q",
                  "--out", str(tmp_path / "t.png")]) == 0
     assert (tmp_path / "t.png").exists()
-    assert main(["render", "--scene", "checker-plane", "--filter", "sat", "--tolerance", "0.05", "--plan"]) == 2
+    assert main(["render", "--scene", "checker-plane", "--filter", "mipmap", "--tolerance", "0.05", "--plan"]) == 2
     assert "tolerance" in capsys.readouterr().err
