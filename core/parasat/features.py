@@ -95,6 +95,10 @@ def mesh_feature_edges(mesh, camera, lit: bool):
     else:
         facing = ((m[:3, 3][None, :] - pw[:, 0]) * nrm).sum(axis=1)
     front = facing > 0
+    # zero-area triangles (collinear or repeated corners) cover nothing: their edges are
+    # not features (the rasteriser gives them no pixel either)
+    span = np.max([((pw[:, (k + 1) % 3] - pw[:, k]) ** 2).sum(axis=1) for k in range(3)], axis=0)
+    solid = (nrm ** 2).sum(axis=1) > (1e-12 * span) ** 2
     if mesh.normals is not None:
         cn = mesh.normals / np.maximum(np.linalg.norm(mesh.normals, axis=2, keepdims=True), 1e-300)
     else:
@@ -109,7 +113,7 @@ def mesh_feature_edges(mesh, camera, lit: bool):
     swap = va > vb  # corner of the low / high vertex
     c_lo = np.where(swap, kb, ka)
     c_hi = np.where(swap, ka, kb)
-    keep = lo != hi
+    keep = (lo != hi) & solid[ti]
     ti, lo, hi, c_lo, c_hi = ti[keep], lo[keep], hi[keep], c_lo[keep], c_hi[keep]
     order = np.lexsort((ti, hi, lo))
     ti, lo, hi, c_lo, c_hi = ti[order], lo[order], hi[order], c_lo[order], c_hi[order]

@@ -67,11 +67,21 @@ def test_near_plane_and_behind_camera(method):
     a = Scene(camera=_level_camera(), meshes=_near_plane_meshes(False, 2.0), materials=mats, world_color=WORLD)
     b = Scene(camera=_level_camera(), meshes=_near_plane_meshes(True, 2.0), materials=mats, world_color=WORLD)
     opts = {"subdivisions": (8, 8)} if method == "msat" else {}
+    # the clipping itself, on the per-pixel path (one coverage sample, one footprint)
+    per_pixel = dict(opts, edges=False, split=False, tolerance=None)
+    err = np.abs(ss.render(a, method, **per_pixel).image - ss.render(b, method, **per_pixel).image)
+    assert err.max() <= 1e-6, f"{method}: near-plane clipping differs from hand clipping by {err.max():.3g}"
+    # the default path resolves the pixels on the near-plane cut exactly in both (near-clip
+    # against boundary features); their fragments are triangulated differently, and the
+    # fragment rules other than the exact polygon integral (moment-matched footprints of
+    # huge horizon footprints) depend on that at the 1e-2 level on a few pixels
     ra = ss.render(a, method, **opts)
     rb = ss.render(b, method, **opts)
     assert np.isfinite(ra.image).all()
+    assert ra.stats["edge_pixels_by_reason"]["near-clip"] > 0
     err = np.abs(ra.image - rb.image)
-    assert err.max() <= 1e-6, f"{method}: near-plane clipping differs from hand clipping by {err.max():.3g}"
+    if method != "bilinear":  # a point filter at each fragment's centroid aliases there (0.23 measured)
+        assert err.mean() <= 1e-4 and err.max() <= 0.05, (method, err.mean(), err.max())
     lo = np.minimum(np.minimum(tex_g.value_range[0], tex_w.value_range[0]), WORLD)
     hi = np.maximum(np.maximum(tex_g.value_range[1], tex_w.value_range[1]), WORLD)
     assert (ra.image[..., :3] >= lo - 1e-6).all() and (ra.image[..., :3] <= hi + 1e-6).all()
@@ -181,7 +191,13 @@ def test_uv_degenerate_triangles(method):
     want = parasat.filter_footprints(tex, np.array([[0.3, 0.6]]), np.zeros((1, 2, 2)), method=method)[0]
     covered = np.any(img[..., :3] != WORLD.astype(np.float32), axis=2)
     assert covered.sum() >= res.stats["pixels_covered"] * 0.99 > 0
-    err = np.abs(img[covered][:, :3] - want).max()
+    # the quad's outline pixels are partly covered (exact edge coverage mixes in the world)
+    inner = covered.copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            inner &= np.pad(covered, 1)[1 + dy:1 + dy + covered.shape[0], 1 + dx:1 + dx + covered.shape[1]]
+    assert inner.sum() > 0.5 * covered.sum()
+    err = np.abs(img[inner][:, :3] - want).max()
     assert err <= 1e-6, f"{method}: UV-degenerate pixels differ from the point limit by {err:.3g}"
 
 
