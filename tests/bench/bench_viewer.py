@@ -14,7 +14,7 @@ truth, on the three built-in scenes at their own resolution (512 x 384).
   as the RMSE between the k and k/2 truths.
 * **crops**: the truth is too costly for whole frames, so each scene is judged on
   crops of its 512 x 384 frame: checker-plane on three full-height stripes of 32
-  columns (left, centre, right; the horizon, the plane and the sky), wood-cylinder and
+  columns (left, centre, right; the plane, the horizon and the sky), wood-cylinder and
   rock-terrain on two 96 x 64 crops each, with silhouettes, occlusion and interior.
   RMSE is over every pixel of the crops, of the image composited over the world colour
   (what the viewer sees).
@@ -64,7 +64,7 @@ LEVELS = (4e-3, 1e-3, 5e-4)
 
 #: Crops (x0, y0, w, h) of each 512 x 384 frame (pixel rows from the bottom) and the
 #: truth's supersampling k.
-CROPS = {"checker-plane": ([(0, 0, 32, 272), (240, 0, 32, 272), (480, 0, 32, 272)], 16),
+CROPS = {"checker-plane": ([(0, 0, 32, 384), (240, 0, 32, 384), (480, 0, 32, 384)], 16),
          "wood-cylinder": ([(256, 120, 96, 64), (150, 30, 96, 64)], 8),
          "rock-terrain": ([(200, 270, 96, 64), (400, 250, 96, 64)], 8)}
 
