@@ -50,6 +50,11 @@ from ..scene import Camera, Scene
 DEFAULT_BASE, DEFAULT_REFINE, DEFAULT_EDGE_REFINE = 2, 4, 16
 #: A pixel is refined when its base level and the level below differ by more than this (any channel).
 DEFAULT_THRESHOLD = 1e-3
+#: The render options of every sub-pixel render: one coverage sample and one footprint per
+#: sub-pixel (no exact edge fragments, no perspective split), so the truth is counted at
+#: sub-pixel centres as described above and stays independent of the renderer's own edge
+#: and split paths that the bench measures against it.
+SUBPIXEL_RENDER = {"edges": False, "split": False}
 #: Side of the refined blocks and of the edge blocks, in pixels.
 DEFAULT_BLOCK, DEFAULT_EDGE_BLOCK = 16, 8
 
@@ -133,14 +138,15 @@ def window_camera(cam: Camera, x0: int, y0: int, x1: int, y1: int, factor: int) 
 
 
 def _render_box(scene: Scene, factor: int, window=None) -> np.ndarray:
-    """``exact`` render at *factor* sub-pixels per side (of *window* ``(x0, y0, x1, y1)`` or
-    the whole frame), box-averaged to pixels, float64 RGBA."""
+    """``exact`` render (:data:`SUBPIXEL_RENDER`: one sample per sub-pixel) at *factor*
+    sub-pixels per side (of *window* ``(x0, y0, x1, y1)`` or the whole frame), box-averaged
+    to pixels, float64 RGBA."""
     cam = scene.camera
     if window is None:
         window = (0, 0, int(cam.resolution_x), int(cam.resolution_y))
     x0, y0, x1, y1 = window
     sub = dataclasses.replace(scene, camera=window_camera(cam, x0, y0, x1, y1, factor))
-    img = render(sub, "exact", magnification="filter").image
+    img = render(sub, "exact", magnification="filter", **SUBPIXEL_RENDER).image
     f = int(factor)
     return img.reshape(y1 - y0, f, x1 - x0, f, 4).mean(axis=(1, 3), dtype=np.float64)
 
