@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.parasat-installed
 
-.PHONY: test demo bench bench-quick bench-filters bench-batch addon clean venv
+.PHONY: test demo bench bench-quick bench-viewer bench-filters bench-batch addon clean venv
 
 venv: $(STAMP)
 
@@ -40,6 +40,13 @@ bench: $(STAMP) $(BPY_STAMP)
 bench-quick: $(STAMP) $(BPY_STAMP)
 	mkdir -p out
 	$(VENV)/bin/parasat bench --quick --out out/bench-quick $(BENCH_ARGS)
+
+# `make bench-viewer`: what the viewer sees, side by side in one run: the previous default (one
+# coverage sample and one footprint per pixel) against the new default (exact edges + perspective
+# split) at three tolerances, exact, and Cycles, on the built-in scenes at 512 x 384 (no OIIO, no
+# sweeps; see parasat.bench.suite.viewer_config), written to bench/viewer/.
+bench-viewer: $(STAMP) $(BPY_STAMP)
+	$(VENV)/bin/parasat bench --viewer --out bench/viewer $(BENCH_ARGS)
 
 bench-filters: $(STAMP)
 	$(PY) tests/bench/bench_filters.py

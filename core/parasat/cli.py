@@ -11,7 +11,7 @@ overrides them for the meshes after the first (built-in scenes have one mesh).
 --scheduler ADDRESS] [--gather] [--overwrite]`` renders many scene files on a Dask
 cluster (:mod:`parasat.batch`), one ``DIR/<stem>.exr`` each.
 
-``parasat bench [--quick] [--out DIR] [options]`` runs the benchmark
+``parasat bench [--quick | --viewer] [--out DIR] [options]`` runs the benchmark
 (:mod:`parasat.bench`) and writes ``DIR/results.json``, ``DIR/REPORT.md`` and PNG plots.
 
 Exit codes: 0 success, 1 some frames of a batch failed (listed), 2 bad arguments,
@@ -109,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "ground truths, OpenImageIO and Cycles, sweep how cost grows, and write "
                                    "results.json, REPORT.md and PNG plots.")
     b.add_argument("--quick", action="store_true", help="small smoke subset (under 2 minutes), not a measurement")
+    b.add_argument("--viewer", action="store_true",
+                   help="the viewer preset: previous default against the new default (edges + split) and Cycles, "
+                        "the built-in scenes at 512 x 384, no OpenImageIO, no scaling sweeps")
     b.add_argument("--out", default="bench", metavar="DIR", help="output directory (default ./bench)")
     b.add_argument("--res", nargs=2, type=int, metavar=("W", "H"),
                    help="resolution of the scene renders (default 512 512, --quick 128 128)")
@@ -426,7 +429,7 @@ def _render_batch_command(args) -> int:
 
 
 def _bench_command(args, argv) -> int:
-    from .bench import BenchSections, full_config, quick_config, run_bench
+    from .bench import BenchSections, full_config, quick_config, run_bench, viewer_config
     from .bench.cycles import default_script
     from .bench.report import CROPS_FILE, load_crops, read_results, write_report
     from .scenes import NAMES
@@ -446,8 +449,13 @@ def _bench_command(args, argv) -> int:
 
     if args.res is not None and (args.res[0] < 8 or args.res[1] < 8 or args.res[0] * args.res[1] > 16_000_000):
         raise _Usage(f"--res must be two integers >= 8 with at most 16 Mpx, got {args.res[0]} {args.res[1]}")
-    config = quick_config(tuple(args.res) if args.res else (128, 128)) if args.quick else \
-        full_config(tuple(args.res) if args.res else (512, 512))
+    if args.quick and args.viewer:
+        raise _Usage("--quick and --viewer are two presets: pass one")
+    if args.viewer:
+        config = viewer_config(*([tuple(args.res)] if args.res else []))
+    else:
+        config = quick_config(tuple(args.res) if args.res else (128, 128)) if args.quick else \
+            full_config(tuple(args.res) if args.res else (512, 512))
     if args.scenes:
         unknown = [n for n in args.scenes if n not in {s.name for s in config.scenes}]
         if unknown:
@@ -473,7 +481,8 @@ def _bench_command(args, argv) -> int:
         if not os.access(out, os.W_OK | os.X_OK):
             raise _Usage(f"--out {out}: directory is not writable")
         script = args.cycles_script or default_script()
-        sections = BenchSections(cycles=not args.no_cycles, oiio=not args.no_oiio, scaling=not args.no_scaling)
+        sections = BenchSections(cycles=not args.no_cycles, oiio=not (args.no_oiio or args.viewer),
+                                 scaling=not (args.no_scaling or args.viewer))
         results, images = run_bench(config, cycles_script=script, cycles_python=args.cycles_python,
                                     sections=sections, progress=not args.quiet, argv=["parasat"] + list(argv))
         plots = write_report(results, images, out)

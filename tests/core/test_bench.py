@@ -117,6 +117,171 @@ def test_extrapolate_cost_and_equal_error_levels():
     assert lv["parasat_label"] is None and lv["speedup"] is None and not lv["resolved"]
 
 
+# ----------------------------------------------------------------------------- suite rows and presets
+def test_suite_rows_have_the_intended_options():
+    from parasat.bench.run import default_setting
+    from parasat.bench.suite import (DEFAULT_LABEL, EXACT, PER_PIXEL, PREVIOUS_LABEL, VIEWER_TOLERANCES,
+                                     full_config, quick_config)
+    from parasat.filters import validate_options
+
+    for config in (full_config(), quick_config()):
+        filt = [s for s in config.settings if s.group == "filter"] + [EXACT]
+        assert {"point", "bilinear", "mipmap", "ewa", "sat", "exact"} <= {s.label for s in filt}
+        for s in filt:  # the filter-tuning rows: one coverage sample and one footprint per pixel
+            assert s.options["edges"] is False and s.options["split"] is False, s.label
+            assert ("tolerance" in s.options) == s.label.startswith("msat bounded"), s.label
+            assert not s.label.endswith("default"), s.label
+            validate_options(s.method, s.filter_options())  # what gather_rows passes to the filter
+        labels = [s.label for s in config.settings]
+        assert len(set(labels)) == len(labels)
+        default = default_setting(config)
+        assert default is not None and labels.count(DEFAULT_LABEL) == 1
+        # the new default is render() as called: no option at all, so every render() default applies
+        assert default.method == "msat" and default.options == {} and default.group == "viewer"
+        prev = next(s for s in config.settings if s.label == PREVIOUS_LABEL)
+        assert prev.method == "msat" and prev.options == {"tolerance": None, "edges": False, "split": False}
+        assert next(s for s in config.settings if s.label == "exact + edges + split").options == {}
+        assert "msat (16,8,0.5) default rule" in labels
+    tol_rows = [s for s in full_config().settings if s.label.startswith(DEFAULT_LABEL + " tolerance=")]
+    assert [s.options for s in tol_rows] == [{"tolerance": t} for t in VIEWER_TOLERANCES]
+    assert PER_PIXEL == {"edges": False, "split": False}
+    d = EXACT.to_dict()
+    assert d["group"] == "filter" and d["options"] == {"edges": False, "split": False}
+
+
+def test_default_row_renders_as_render_defaults_and_previous_row_as_before():
+    from parasat.bench.run import bench_scene, render_image
+    from parasat.bench.suite import DEFAULT_LABEL, PREVIOUS_LABEL, viewer_settings
+
+    scene = bench_scene("wood-cylinder", (24, 18))
+    rows = {s.label: s for s in viewer_settings()}
+    got = render_image(scene, rows[DEFAULT_LABEL])
+    want = render(scene, "msat", magnification="filter").image
+    np.testing.assert_array_equal(got, want)
+    prev = render(scene, "msat", magnification="filter", tolerance=None, edges=False, split=False)
+    np.testing.assert_array_equal(render_image(scene, rows[PREVIOUS_LABEL]), prev.image)
+    assert render(scene, "msat", magnification="filter").stats.get("edge_pixels", 0) > 0
+    assert not prev.stats.get("edge_pixels")
+
+
+def test_viewer_preset_config():
+    from parasat.bench import viewer_config
+    from parasat.bench.run import EXACT, cycles_renders, default_setting
+    from parasat.bench.suite import DEFAULT_LABEL, PREVIOUS_LABEL
+
+    c = viewer_config()
+    assert [s.name for s in c.scenes] == ["checker-plane", "wood-cylinder", "rock-terrain"]
+    for s in c.scenes:  # the built-in scenes' own resolution
+        cam = builtin(s.name).camera
+        assert c.resolution == (cam.resolution_x, cam.resolution_y) == (512, 384)
+    labels = [s.label for s in c.settings]
+    assert labels[0] == DEFAULT_LABEL and PREVIOUS_LABEL in labels and "exact + edges + split" in labels
+    assert {s.group for s in c.settings} == {"viewer"} and EXACT.label not in labels  # exact: added by the driver
+    assert default_setting(c).label == DEFAULT_LABEL
+    assert c.repeats == 3 and c.viewer and not c.quick and not c.peak_memory
+    assert c.cycles_scenes == tuple(s.name for s in c.scenes) and c.cycles_samples == (4, 16, 64, 256, 1024)
+    assert cycles_renders(c) == 3 * 3 + 1 + 2 * 1 + 1
+    assert c.oiio_modes == () and c.pixel_sizes == () and c.supersample_factors == ()
+    assert (c.screen_truth_base, c.screen_truth_refine, c.screen_truth_edge_refine) == (2, 4, 16)
+
+
+def test_cli_viewer_preset_runs_without_oiio_and_sweeps(tmp_path, monkeypatch):
+    import parasat.bench
+
+    seen = {}
+
+    def fake_run_bench(config, *, sections, **kw):
+        seen.update(config=config, sections=sections)
+        return _synthetic_results(), {}
+
+    monkeypatch.setattr(parasat.bench, "run_bench", fake_run_bench)
+    out = tmp_path / "viewer"
+    assert main(["bench", "--viewer", "--out", str(out), "--quiet"]) == 0
+    assert seen["config"].viewer and seen["config"].resolution == (512, 384)
+    assert seen["sections"].cycles and not seen["sections"].oiio and not seen["sections"].scaling
+    assert "## What the viewer sees" in (out / "REPORT.md").read_text(encoding="utf-8")
+    assert main(["bench", "--viewer", "--res", "64", "48", "--no-cycles", "--out", str(out), "--quiet"]) == 0
+    assert seen["config"].resolution == (64, 48) and not seen["sections"].cycles
+    assert main(["bench", "--viewer", "--quick", "--out", str(tmp_path / "o")]) == 2
+
+
+# ----------------------------------------------------------------------------- the viewer section
+def _row(label, method, options, group, seconds, rmse, edge):
+    errs = {"rmse": rmse, "psnr_db": -20 * math.log10(rmse), "max_error": 10 * rmse, "mean_error": rmse / 2,
+            "far_rmse": rmse, "far_pixels": 10, "edge_rmse": edge, "edge_pixels": 5, "interior_rmse": rmse / 2,
+            "interior_pixels": 95}
+    return {"label": label, "method": method, "group": group, "options": options, "kind": "parasat",
+            "times": [seconds] * 3, "seconds": seconds, "ms_per_mpx": seconds * 1e4, "peak_mib": None,
+            "vs_screen": errs, "vs_parallelogram": dict(errs, rmse=rmse / 10)}
+
+
+def _synthetic_results():
+    """A small results dict in the shape run_bench returns: one scene, the previous and the
+    new default, exact, and a Cycles series (errors halving per 4x samples)."""
+    from parasat.bench.run import EQUAL_ERROR_LEVELS, SCHEMA, _equal_error_row, equal_error_level
+    from parasat.bench.suite import viewer_config
+
+    runs = [_row("msat default", "msat", {}, "viewer", 2.5, 9e-4, 4e-3),
+            _row("msat previous default", "msat", {"tolerance": None, "edges": False, "split": False}, "viewer",
+                 1.0, 7e-3, 3e-2),
+            _row("exact", "exact", {"edges": False, "split": False}, "filter", 3.0, 6.9e-3, 3e-2)]
+    series = [{"samples": n, "times": [t], "seconds": t, "ms_per_mpx": t * 1e4,
+               "vs_screen": {"rmse": e, "edge_rmse": e, "far_rmse": e}}
+              for n, t, e in ((4, 1.0, 2e-2), (16, 4.0, 1e-2), (64, 16.0, 5e-3), (256, 64.0, 2.5e-3))]
+    cyc_err = [r["vs_screen"]["rmse"] for r in series]
+    cyc_n, cyc_s = [r["samples"] for r in series], [r["seconds"] for r in series]
+    parasat = [_equal_error_row(r["label"], r["seconds"], r["times"], r["vs_screen"], cyc_err, cyc_n, cyc_s)
+               for r in runs]
+    levels = [equal_error_level(lv, parasat, cyc_err, cyc_s, 2e-4) for lv in EQUAL_ERROR_LEVELS]
+    scene = {"name": "checker-plane", "resolution": [512, 384], "pixels": 196608, "pixels_covered": 100,
+             "pixels_seen": 100, "pixels_edge": 5, "far_texels": 8.0, "far_pixels": 10, "world_color": [0.05] * 3,
+             "texture": {"name": "checker", "shape": [64, 64, 3], "wrap": "repeat"},
+             "footprint_texels": {"p10": 0.5, "median": 1.0, "p90": 5.0, "p99": 20.0, "max": 50.0},
+             "truth": {"parallelogram_seconds": 3.0,
+                       "screen": {"seconds": 40.0, "pixels_by_factor": {"2": 90, "16": 10}, "subpixels": 3000,
+                                  "residual": {"rmse": 2e-4, "edge_rmse": 1e-3, "max_error": 1e-2}}},
+             "runs": runs, "pareto": ["msat previous default", "msat default"], "gather": []}
+    machine = {"cpu": "test cpu", "cores": 2, "memory_gib": 8, "platform": "linux", "python": "3", "numpy": "1",
+               "parasat": "0"}
+    return {"schema": SCHEMA, "command": ["parasat", "bench", "--viewer"], "started": "2026-01-01T00:00:00Z",
+            "finished": "2026-01-01T00:30:00Z", "seconds": 1800.0, "machine": machine,
+            "config": viewer_config().to_dict(), "scenes": [scene], "oiio": {"available": False, "reason": "off"},
+            "cycles": {"available": True, "blender_version": "4.5.4", "threads": 2, "device": "CPU", "setup": "test",
+                       "scenes": [{"scene": "checker-plane", "resolution": [512, 384], "pixels_compared": 100,
+                                   "series": series, "parasat": parasat, "levels": levels}]},
+            "scaling": None}
+
+
+def test_viewer_section_from_synthetic_results(tmp_path):
+    from parasat.bench.report import _viewer_section, write_report
+
+    res = _synthetic_results()
+    text = "\n".join(_viewer_section(res))
+    assert text.startswith("## What the viewer sees")
+    # previous default against the new default: time, RMSE seen, edge RMSE, cost ratio new / old
+    assert "| checker-plane | msat previous default | 1.00 | x1.00 | 7.00e-03 | 3.00e-02 |" in text
+    assert "| checker-plane | **msat default** | 2.50 | x2.50 | 9.00e-04 | 4.00e-03 |" in text
+    assert "exact |" not in text  # exact (a filter row) is not a viewer row
+    # Cycles: 5e-3 at 16 s, 2.5e-3 at 64 s (RMSE ~ 1 / sqrt(time)): 4e-3 at 25 s, 1e-3 at 400 s (extrapolated)
+    assert "| checker-plane | 2.50 | 9.00e-04 | 4e-03 | 25.00 | **10.0** |" in text
+    assert "| 1e-03 | 400.0 (extrapolated) | **160.0** |" in text
+    assert "| 5e-04 | - | not reached (RMSE 9.00e-04) |" in text
+    assert "beyond Cycles' largest count, > 25.6x" in text  # its own RMSE, 9e-4: beyond 256 samples (64 s)
+    report = tmp_path / "out"
+    write_report(res, {}, str(report))
+    md = (report / "REPORT.md").read_text(encoding="utf-8")
+    assert md.index("## What the viewer sees") < md.index("## What is measured") < md.index("## Scene `checker")
+    assert "one coverage sample" in md and "render() defaults: edges + split" in md
+    assert "Viewer run (`--viewer`" in md
+    # --replot of results without the viewer rows (an older run): the section says so
+    old = dict(res, cycles={"available": False, "reason": "off"})
+    old["scenes"] = [dict(res["scenes"][0], runs=[dict(r, label="msat (16,8,0.5) default") for r in
+                                                   res["scenes"][0]["runs"][:1]])]
+    assert "no `msat default` row" in "\n".join(_viewer_section(old))
+    res["scenes"][0]["runs"] = res["scenes"][0]["runs"][:2]
+    assert "not measured in this run (off)" in "\n".join(_viewer_section(dict(res, cycles=old["cycles"])))
+
+
 # ----------------------------------------------------------------------------- screen-space truth
 def test_window_camera_reproduces_the_pixel_grid():
     import dataclasses
@@ -263,7 +428,7 @@ def test_quick_run_schema_and_finite_figures(quick_run):
         assert _finite_number(exact["vs_screen"]["interior_rmse"])
         assert sc["pareto"] and "exact" in {r["label"] for r in sc["runs"]}
         gather = {g["label"]: g for g in sc["gather"]}
-        assert {"sat", "msat (16,8,0.5) default"} <= set(gather)
+        assert {"sat", "msat (16,8,0.5) default rule"} <= set(gather)
         for g in gather.values():
             assert g["bound_seconds"] > 0 and g["filter_seconds"] > 0 and g["entries"] > 0
             # every table entry read goes through the instrumented gather: at least table_reads of them

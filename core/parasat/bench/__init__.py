@@ -13,6 +13,6 @@ Modules: :mod:`~parasat.bench.suite` (what runs), :mod:`~parasat.bench.run` (the
 :mod:`~parasat.bench.report`.
 """
 from .run import SCHEMA, BenchSections, run_bench
-from .suite import BenchConfig, full_config, quick_config
+from .suite import BenchConfig, full_config, quick_config, viewer_config
 
-__all__ = ["SCHEMA", "BenchConfig", "BenchSections", "full_config", "quick_config", "run_bench"]
+__all__ = ["SCHEMA", "BenchConfig", "BenchSections", "full_config", "quick_config", "run_bench", "viewer_config"]

@@ -77,7 +77,7 @@ def gather_rows(scene, footprints, settings: Sequence, repeats: int = 5) -> List
         mod = filter_module(setting.method)
         if "sat" not in getattr(mod, "TABLES", ()):
             continue
-        opts = validate_options(setting.method, setting.options)
+        opts = validate_options(setting.method, setting.filter_options())  # edges/split are render options
         jobs = []
         for m, mat in enumerate(scene.materials):
             sel = footprints.material == m

@@ -18,6 +18,7 @@ import numpy as np
 from ..commit import write_atomic
 from ..imageio import linear_to_srgb
 from .metrics import pareto_front
+from .suite import DEFAULT_LABEL, PREVIOUS_LABEL
 
 #: Filter RMSE thresholds of the recommendations, in linear units of a [0, 1] texture.
 RECOMMEND_THRESHOLDS = (("fast", 2.0 / 255), ("balanced", 1.0 / 255), ("quality", 0.5 / 255))
@@ -59,6 +60,8 @@ def recommend_msat(results: dict) -> List[dict]:
     """For each threshold of :data:`RECOMMEND_THRESHOLDS`: the msat setting with the
     lowest total time over the scenes whose filter RMSE (against the parallelogram
     truth, i.e. the error the settings control) is under the threshold on every scene.
+    Only the filter-tuning rows (one coverage sample and one footprint per pixel, group
+    ``"filter"``) compete: the parallelogram truth is a per-pixel reference.
 
     Returns a list of ``{"name", "threshold", "label" (None if none qualifies),
     "rmse_by_scene", "ms_per_mpx_by_scene"}``.
@@ -66,7 +69,7 @@ def recommend_msat(results: dict) -> List[dict]:
     scenes = results.get("scenes", [])
     labels = None
     for sc in scenes:
-        here = {r["label"] for r in sc["runs"] if r["method"] == "msat"}
+        here = {r["label"] for r in sc["runs"] if r["method"] == "msat" and _group(r) == "filter"}
         labels = here if labels is None else labels & here
     out = []
     for name, threshold in RECOMMEND_THRESHOLDS:
@@ -88,6 +91,30 @@ def recommend_msat(results: dict) -> List[dict]:
     return out
 
 
+def _group(row: dict) -> str:
+    """A row's group, ``"filter"`` or ``"viewer"`` (:class:`parasat.bench.suite.Setting`);
+    results written before groups existed have only filter rows."""
+    return row.get("group", "filter")
+
+
+def _options_cell(row: dict) -> str:
+    """The settings cell of a parasat row: its filter options and its render path (one
+    coverage sample per pixel, or exact edges and/or the perspective split)."""
+    opts = row.get("options", {})
+    parts = [f"{k}={tuple(v) if isinstance(v, list) else v}" for k, v in opts.items() if k not in ("edges", "split")]
+    if row.get("kind", "parasat") != "parasat":
+        return ", ".join(parts) or "-"
+    if "group" not in row:  # results from before edges and split: every row was per-pixel
+        edges = split = False
+    else:
+        edges, split = bool(opts.get("edges", True)), bool(opts.get("split", True))
+    path = {(False, False): "one coverage sample", (True, True): "edges + split",
+            (True, False): "edges, no split", (False, True): "split, one coverage sample"}[(edges, split)]
+    if row.get("group") == "viewer" and not opts:
+        path = "render() defaults: edges + split"
+    return ", ".join(parts + [path])
+
+
 # ---------------------------------------------------------------------------- markdown
 def _scene_table(sc: dict) -> List[str]:
     lines = ["| method | settings | ms per Mpx | median s (runs) | peak MiB | RMSE seen | PSNR dB | max error "
@@ -96,7 +123,7 @@ def _scene_table(sc: dict) -> List[str]:
     front = set(sc.get("pareto", []))
     for r in sc["runs"]:
         vq, vp = r["vs_screen"], r["vs_parallelogram"]
-        opts = ", ".join(f"{k}={tuple(v) if isinstance(v, list) else v}" for k, v in r["options"].items()) or "-"
+        opts = _options_cell(r)
         mark = "**yes**" if r["label"] in front else ""
         if r["kind"] == "oiio":
             mark = "(not ranked)"
@@ -194,6 +221,88 @@ def _cycles_section(cy: dict) -> List[str]:
     return lines
 
 
+def _viewer_level_cells(lv: dict, row: dict, cy_last_seconds: float) -> tuple:
+    """Cells (Cycles s at the level, speed-up) of render()'s default row at one level."""
+    rmse = row["vs_screen"]["rmse"]
+    if rmse is None or rmse > lv["level"]:
+        return "-", f"not reached (RMSE {_e(rmse)})"
+    status, cyc_s = lv.get("cycles_status"), lv.get("cycles_seconds")
+    if cyc_s is None:
+        return f"not reached (> {cy_last_seconds:.1f} s)", f"> {cy_last_seconds / row['seconds']:.1f}"
+    cyc = {"extrapolated": f"{cyc_s:.1f} (extrapolated)", "below-first": f"{cyc_s:.3f} (first sample count)"}.get(
+        status, f"{cyc_s:.2f}")
+    sp = cyc_s / row["seconds"]
+    cell = f"**{sp:.1f}**" if sp >= 1 else f"{sp:.2f}"
+    if not lv.get("resolved", True):
+        cell += " (under 2x the truth's residual)"
+    return cyc, cell
+
+
+def _viewer_section(results: dict) -> List[str]:
+    """"What the viewer sees": render()'s new default against the previous default per
+    scene (and the other viewer rows), and the new default's equal-error speed-ups
+    against Cycles at each level."""
+    lines = ["## What the viewer sees", ""]
+    scenes = results.get("scenes", [])
+    have = [sc for sc in scenes if any(r["label"] == DEFAULT_LABEL for r in sc["runs"])]
+    if not have:
+        return lines + [f"Not measured in this run (no `{DEFAULT_LABEL}` row).", ""]
+    lines += [f"`{DEFAULT_LABEL}` is `render(scene, \"msat\")` as a user calls it: exact coverage of the pixels "
+              "crossed by feature edges (silhouettes, occlusion, material borders) and the perspective sub-pixel "
+              f"split at the default tolerance. `{PREVIOUS_LABEL}` is the renderer before both "
+              "(`tolerance=None, edges=False, split=False`: one coverage sample and one footprint per pixel, "
+              "msat's two-level rule). RMSE seen and edge RMSE are against the screen-space truth, as the viewer "
+              "sees it (over the world colour, every pixel where a surface is seen; edge: partially covered "
+              "pixels); times are medians of the timed renders, tables included.", "",
+              "| scene | setting | median s | cost / previous default | RMSE seen | edge RMSE | interior RMSE |",
+              "|---|---|---:|---:|---:|---:|---:|"]
+    for sc in have:
+        prev = next((r for r in sc["runs"] if r["label"] == PREVIOUS_LABEL), None)
+        rows = [r for r in sc["runs"] if _group(r) == "viewer"]
+        rows.sort(key=lambda r: (r["label"] != PREVIOUS_LABEL, r["label"] != DEFAULT_LABEL))
+        for r in rows:
+            v = r["vs_screen"]
+            ratio = f"x{r['seconds'] / prev['seconds']:.2f}" if prev and prev["seconds"] else "n/a"
+            name = f"**{r['label']}**" if r["label"] == DEFAULT_LABEL else r["label"]
+            lines.append(f"| {sc['name']} | {name} | {r['seconds']:.2f} | {ratio} | {_e(v['rmse'])} "
+                         f"| {_e(v.get('edge_rmse'))} | {_e(v.get('interior_rmse'))} |")
+    lines.append("")
+    cy = results.get("cycles") or {}
+    if not cy.get("available"):
+        return lines + [f"Against Cycles: not measured in this run ({cy.get('reason', 'not run')}).", ""]
+    lines += [f"`{DEFAULT_LABEL}` against Cycles (same screen-space truth; Cycles' time at each RMSE level "
+              "interpolated on log-log axes over its sample counts, beyond the largest extrapolated along the last "
+              "segment): the speed-up is Cycles' time to reach the level over the new default's time, where "
+              "the new default reaches it. Last column: at the new default's own RMSE.", "",
+              "| scene | new default s | its RMSE seen | RMSE level | Cycles s at that level | speed-up "
+              "| Cycles samples / s at equal RMSE, speed-up |",
+              "|---|---:|---:|---:|---:|---:|---|"]
+    for cs in cy.get("scenes", []):
+        sc = next((x for x in have if x["name"] == cs["scene"]), None)
+        row = sc and next(r for r in sc["runs"] if r["label"] == DEFAULT_LABEL)
+        eq = next((r for r in cs.get("parasat", []) if r["label"] == DEFAULT_LABEL), None)
+        if row is None:
+            continue
+        last = cs["series"][-1]["seconds"] if cs.get("series") else float("nan")
+        own = "n/a"
+        if eq is not None:
+            status = eq.get("equal_error_status")
+            if status == "not-reached":
+                own = f"beyond Cycles' largest count, > {last / eq['seconds']:.1f}x"
+            elif status == "below-first":
+                own = "below Cycles' first sample count"
+            elif eq.get("speedup") is not None:
+                own = (f"{eq['cycles_samples_equal_error']:.0f} / {eq['cycles_seconds_equal_error']:.2f} s, "
+                       f"{eq['speedup']:.1f}x")
+        for i, lv in enumerate(cs.get("levels", [])):
+            cyc, sp = _viewer_level_cells(lv, row, last)
+            lead = (f"| {cs['scene']} | {row['seconds']:.2f} | {_e(row['vs_screen']['rmse'])} " if i == 0
+                    else "| | | ")
+            lines.append(lead + f"| {lv['level']:.0e} | {cyc} | {sp} | {own if i == 0 else ''} |")
+    lines.append("")
+    return lines
+
+
 def _scaling_section(sc: Optional[dict]) -> List[str]:
     if not sc:
         return ["## How cost grows", "", "Not measured in this run (--no-scaling).", ""]
@@ -221,22 +330,42 @@ def _scaling_section(sc: Optional[dict]) -> List[str]:
 
 
 def _intro_lines(results: dict) -> List[str]:
-    """The report's title, provenance, machine and "What is measured" section."""
+    """The report's title, provenance and machine."""
     m = results["machine"]
     cfg = results["config"]
     lines = ["# parasat benchmark report", ""]
     if cfg.get("quick"):
         lines += ["**Quick run (`--quick`): a smoke test of the pipeline at small sizes and few runs, not a "
                   "measurement. Run `make bench` for the figures.**", ""]
+    if cfg.get("viewer"):
+        lines += ["**Viewer run (`--viewer`, `make bench-viewer`): render()'s previous default against its new "
+                  "default (exact edges + perspective split) at three tolerances, `exact` on both paths, and Cycles, "
+                  "on the built-in scenes at their own resolution; no OpenImageIO, no scaling sweeps, no peak "
+                  "memory.**", ""]
     cmd = " ".join(results.get("command") or ["parasat", "bench"])
     lines += [f"Generated by `{cmd}`, {results['started']} to {results['finished']} "
               f"({results['seconds'] / 60:.1f} min).", "",
               f"Machine: {m['cpu']}, {m['cores']} cores usable, {m['memory_gib']} GiB; {m['platform']}; "
-              f"Python {m['python']}, numpy {m['numpy']}, parasat {m['parasat']}.", "",
-              "## What is measured", "",
+              f"Python {m['python']}, numpy {m['numpy']}, parasat {m['parasat']}.", ""]
+    return lines
+
+
+def _measured_lines(results: dict) -> List[str]:
+    """The "What is measured" section."""
+    cfg = results["config"]
+    lines = ["## What is measured", "",
               f"* Scenes at {cfg['resolution'][0]} x {cfg['resolution'][1]} pixels, rendered by "
               "`parasat.render.render` with `magnification=\"filter\"` (every pixel, magnified or not, gets the "
               "method's box filter) and a transparent film.",
+              "* Two groups of rows. The filter-tuning rows (the base methods, msat's (I,J,k) grid and "
+              "error-bounded rows, `exact`) take **one coverage sample and one footprint per pixel** "
+              "(`edges=False, split=False`; settings column: \"one coverage sample\"): they measure the texture "
+              "filter. The viewer rows are `render()` as a user calls it: `msat default` (exact edge coverage and "
+              "the perspective split at the default tolerance), the same at other tolerances (an explicit "
+              "tolerance also bounds msat's staircase), `msat previous default` (`tolerance=None, edges=False, "
+              "split=False`) and `exact + edges + split`. The filter RMSE of a viewer row with edges or split "
+              "is not a filter error (the parallelogram truth is per pixel), and the msat recommendations use "
+              "the filter-tuning rows only.",
               "* **Error seen** (RMSE seen, PSNR with peak 1.0, max error, edge RMSE, far RMSE; the Pareto front "
               "and the error-against-time plot's top row): what the viewer sees, i.e. the premultiplied render "
               "composited over the scene's world colour, against the **screen-space truth** composited the same "
@@ -324,7 +453,7 @@ def _scene_lines(sc: dict, plots: Dict[str, str]) -> List[str]:
 
 def write_markdown(results: dict, path: str, plots: Dict[str, str]) -> None:
     """Write the report (markdown) to *path*; *plots* maps plot names to file names."""
-    lines = _intro_lines(results) + _recommend_lines(results)
+    lines = _intro_lines(results) + _viewer_section(results) + _measured_lines(results) + _recommend_lines(results)
     if MAIN_PLOT in plots.values():
         lines += [f"![error against time]({MAIN_PLOT})", "",
                   "Top row: error seen (RMSE against the screen-space truth) against time (ms per Mpx of covered "
@@ -416,11 +545,15 @@ def _scatter_runs(ax, runs, key) -> None:
         if r["kind"] == "oiio":
             ax.scatter([x], [y], marker="s", facecolors="none", edgecolors="tab:purple", s=40)
             ax.annotate(r["label"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        elif _group(r) == "viewer":
+            ax.scatter([x], [y], color="tab:brown", marker="*", s=60, zorder=4)
+            ax.annotate(r["label"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
         elif r["method"] == "msat":
             bounded = "tolerance" in r["options"]
             ax.scatter([x], [y], color="tab:orange" if bounded else "tab:red", s=18, zorder=3,
                        marker="D" if bounded else "o")
-            ax.annotate(r["label"][5:].replace(" default", "*").replace("bounded tau=", "tau "), (x, y),
+            ax.annotate(r["label"][5:].replace(" default rule", "*").replace(" default", "*")
+                        .replace("bounded tau=", "tau "), (x, y),
                         fontsize=5.5, xytext=(3, -6), textcoords="offset points")
         else:
             ax.scatter([x], [y], color="tab:blue", s=24, zorder=3)
@@ -477,17 +610,19 @@ def _error_axis(ax, sc, key, cys) -> None:
     ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("ms per Mpx (median)")
     ax.grid(True, which="both", alpha=0.25)
-    ax.scatter([], [], color="tab:red", s=18, label="msat two-level (I,J,k); * default")
+    ax.scatter([], [], color="tab:red", s=18, label="msat two-level (I,J,k); * default rule")
     ax.scatter([], [], color="tab:orange", marker="D", s=18, label="msat error-bounded tau")
+    if any(_group(r) == "viewer" for r in sc["runs"]):
+        ax.scatter([], [], color="tab:brown", marker="*", s=60, label="viewer rows (render() as called)")
     ax.legend(fontsize=6.5, loc="lower left")
 
 
 def _plot_crops(plt, sc, crops, save) -> str:
     """Far-region crops of scene *sc*: the screen-space truth and Cycles beside each
-    method (msat: its default)."""
+    method (msat: its default rule, render()'s default and the previous default)."""
     labels = ["truth (screen)"] + [k for k in crops if k.startswith("cycles (")] + [
         r["label"] for r in sc["runs"] if r["label"] in crops and
-        (r["method"] != "msat" or r["label"].endswith("default"))]
+        (r["method"] != "msat" or r["label"].endswith("default") or r["label"].endswith(" default rule"))]
     labels = [k for k in labels if k in crops]
     cols = min(5, len(labels))
     rows = int(math.ceil(len(labels) / cols))

@@ -42,14 +42,14 @@ from ..scenes import builtin
 from ..texture import Texture
 from .footprints import footprint_extent_texels, pixel_footprints
 from .metrics import equal_error, extrapolate_cost, image_errors, pareto_front
-from .suite import BenchConfig, Setting
+from .suite import DEFAULT_LABEL, DEFAULT_RULE_TAG, EXACT, PER_PIXEL, BenchConfig, Setting, per_pixel
 from .timing import machine_info, peak_memory, time_runs
 from .truth import TruthLevels, edge_mask, over_world, screen_truth, seen_mask
 
 SCHEMA = "parasat-bench/2"
 
-#: The exact filter, always the last parasat row.
-EXACT = Setting("exact", "exact")
+#: One point-sampled render per pixel (warm-ups, OIIO's shading factor): the per-pixel path.
+POINT = per_pixel("point", "point")
 
 
 class Progress:
@@ -178,7 +178,7 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     extent = footprint_extent_texels(fp, scene)
     far = fp.scatter(extent >= bs.far_texels, False).astype(bool)
     covered = int(mask.sum())
-    render_image(fresh_scene(scene), Setting("point", "point"))  # warm-up of the process for this scene
+    render_image(fresh_scene(scene), POINT)  # warm-up of the process for this scene
     # the parallelogram truth is exact's own output: exact is timed first and its first run is the truth
     exact_timing = time_runs(lambda sc: render_image(sc, EXACT), setup=lambda: fresh_scene(scene),
                              repeats=config.repeats, warmup=0)
@@ -217,7 +217,8 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
             timing = time_runs(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene),
                                repeats=config.repeats, warmup=0)
         img = timing["result"]
-        peak = peak_memory(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene))
+        peak = (peak_memory(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene))
+                if config.peak_memory else None)
         row = dict(setting.to_dict(), kind="parasat", times=timing["times"], seconds=timing["median"],
                    ms_per_mpx=timing["median"] * 1e3 / megapixels, peak_mib=peak,
                    vs_screen=_seen_errors(img, truth_rgb, world, seen, far, edges),
@@ -235,7 +236,7 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
             result["oiio_error"] = str(exc)
     from .gather import gather_rows
 
-    wanted = ("sat", "msat (8,4,0.25)", "msat (16,8,0.5) default", "msat bounded tau=0.06")
+    wanted = ("sat", "msat (8,4,0.25)", "msat (16,8,0.5)" + DEFAULT_RULE_TAG, "msat bounded tau=0.06")
     result["gather"] = gather_rows(fresh_scene(scene), fp, [st for st in config.settings if st.label in wanted],
                                    repeats=config.repeats)
     progress.step(f"{bs.name}: gather bound")
@@ -279,7 +280,7 @@ def _oiio_rows(scene, fp, modes, truths: _Truths, bs, images, workdir, progress)
     seen, edges = truths.seen, truths.edges
     megapixels = int(mask.sum()) / 1e6
     rows = []
-    shade = render_image(white_scene(scene), Setting("point", "point"))[..., :3]
+    shade = render_image(white_scene(scene), POINT)[..., :3]  # one sample per pixel, as OIIO's rows
     for mode in modes:
         img = np.zeros(truth_par.shape)
         info_all = []
@@ -367,11 +368,9 @@ def run_cycles(config: BenchConfig, bs, scene_result: dict, scene_images: dict, 
     cyc_seconds = [r["seconds"] for r in rows]
     parasat = [_equal_error_row(run["label"], run["seconds"], run["times"], run["vs_screen"], cyc_err, cyc_samples,
                                 cyc_seconds) for run in scene_result["runs"] if run["kind"] == "parasat"]
-    # supersampled msat: what a user gets by raising the resolution
-    for factor in (2,):
-        setting = next((st for st in config.settings if st.label.endswith("default")), None)
-        if setting is None:
-            continue
+    # supersampled msat: what a user gets by raising the resolution (render()'s default row)
+    setting = default_setting(config)
+    for factor in (config.supersample_factors if setting is not None else ()):
         t = time_runs(lambda sc: supersampled(sc, factor, setting), setup=lambda: fresh_scene(scene),
                       repeats=min(3, config.repeats))
         err = _seen_errors(t["result"], truth_rgb, world, seen, far, edges)
@@ -384,6 +383,12 @@ def run_cycles(config: BenchConfig, bs, scene_result: dict, scene_images: dict, 
             "blender_version": series.get("blender_version"), "threads": series.get("threads"),
             "device": series.get("device"), "command": series.get("command"),
             "pixels_compared": int(seen.sum()), "series": rows, "parasat": parasat, "levels": levels}
+
+
+def default_setting(config: BenchConfig) -> Optional[Setting]:
+    """The row of render()'s defaults (label :data:`~parasat.bench.suite.DEFAULT_LABEL`),
+    or None when the run has none."""
+    return next((st for st in config.settings if st.label == DEFAULT_LABEL), None)
 
 
 def _equal_error_row(label, seconds, times, err, cyc_err, cyc_samples, cyc_seconds):
@@ -440,7 +445,8 @@ def count_steps(config: BenchConfig, oiio_modes, cycles: bool, scaling: bool) ->
 
     n = len(config.scenes) * (2 + len(config.settings) + 1 + len(oiio_modes) + 1)
     if cycles:
-        n += len(cycles_benched(config)) * (cycles_renders(config) + 1)
+        supersampled_steps = len(config.supersample_factors) if default_setting(config) is not None else 0
+        n += len(cycles_benched(config)) * (cycles_renders(config) + supersampled_steps)
     if scaling:
         n += 2 * len(config.pixel_sizes) + len(config.texture_sizes) + len(config.sub_values)
         n += len(FOOTPRINT_SWEEP_METHODS) * len(config.footprint_sizes)
@@ -570,7 +576,8 @@ def run_scaling(config: BenchConfig, bar: Progress) -> dict:
     """The four sweeps of :mod:`parasat.bench.scaling`."""
     from . import scaling
 
-    default = next((s for s in config.settings if s.label.endswith("default")), Setting("msat", "msat"))
+    # the filter's cost against pixel count: msat's default rule on the per-pixel path, as sat
+    default = next((s for s in config.settings if s.label.endswith(DEFAULT_RULE_TAG)), per_pixel("msat", "msat"))
 
     def checker_at(size):
         return bench_scene("checker-plane", (size, size))
@@ -582,7 +589,7 @@ def run_scaling(config: BenchConfig, bar: Progress) -> dict:
         return lambda: bar.step(what)
 
     out = {"pixels": scaling.sweep_pixels(config.pixel_sizes, checker_at, render_scene,
-                                          [("sat", "sat", {}), (default.label, "msat", dict(default.options))],
+                                          [("sat", "sat", dict(PER_PIXEL)), (default.label, "msat", dict(default.options))],
                                           config.sweep_repeats, tick("scaling: pixels"))}
     out["texture_size"] = scaling.sweep_texture_size(config.texture_sizes, config.sweep_footprints,
                                                      config.sweep_repeats, tick("scaling: texture size"))

@@ -1,10 +1,25 @@
-"""What the benchmark runs: scenes, methods and settings, sweep sizes, for the full and
-the ``--quick`` runs.
+"""What the benchmark runs: scenes, methods and settings, sweep sizes, for the full, the
+``--quick`` and the ``--viewer`` runs.
 
 Every parasat render of the bench uses ``magnification="filter"`` (magnified pixels get
 the box average of the piecewise-constant texture as well, so every method is measured on
 the same estimand everywhere) and a transparent film (alpha = coverage), and compares RGB
 over the covered pixels.
+
+Two groups of rows (:attr:`Setting.group`):
+
+* ``"filter"``: the filter-tuning rows (the base methods, msat's (I, J, k) grid, its
+  error-bounded rows, ``exact``) render on the **per-pixel path**: one coverage sample
+  and one footprint per pixel (``edges=False, split=False``, :data:`PER_PIXEL`; a
+  ``tolerance`` only where the row sets it, as msat's staircase bound). They measure the
+  texture filter as the bench always did, whatever :func:`parasat.render.render`'s
+  defaults are; ``exact`` on this path is the parallelogram truth.
+* ``"viewer"``: what a user gets: ``msat default`` (render()'s own defaults: exact edge
+  coverage and the perspective split at the default tolerance), the same at other
+  tolerances (an explicit ``tolerance`` also sets msat's staircase bound, see
+  :func:`parasat.plan.make_plan`), ``msat previous default`` (the renderer before edges
+  and split: ``tolerance=None, edges=False, split=False``) and ``exact + edges + split``
+  (exact's render() defaults, the floor of the edge and split path).
 """
 from __future__ import annotations
 
@@ -13,6 +28,12 @@ from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Tuple
 
 from ..filters.msat import DEFAULT_K, DEFAULT_SUBDIVISIONS
+
+#: Render options of the per-pixel path: one coverage sample and one footprint per pixel.
+PER_PIXEL = {"edges": False, "split": False}
+#: Options of :func:`parasat.render.render` that are not filter options (dropped where the
+#: bench calls a filter directly, :func:`Setting.filter_options`).
+RENDER_ONLY_OPTIONS = ("edges", "split")
 
 
 @dataclass(frozen=True)
@@ -24,27 +45,50 @@ class Setting:
     label : str, unique, e.g. ``"msat (16,8,0.5)"``.
     method : str, a :data:`parasat.filters.METHODS` name.
     options : dict, extra keyword arguments of :func:`parasat.render.render`
-        (``subdivisions``, ``k``).
+        (``subdivisions``, ``k``, ``tolerance``, ``edges``, ``split``); an option left
+        out takes render()'s default.
+    group : ``"filter"`` (a filter-tuning row on the per-pixel path) or ``"viewer"``
+        (render() as a user calls it; see the module docstring).
     """
 
     label: str
     method: str
     options: Dict[str, object] = field(default_factory=dict)
+    group: str = "filter"
+
+    def filter_options(self) -> Dict[str, object]:
+        """The options the filter itself takes (:data:`RENDER_ONLY_OPTIONS` dropped)."""
+        return {k: v for k, v in self.options.items() if k not in RENDER_ONLY_OPTIONS}
 
     def to_dict(self) -> dict:
         """JSON-ready form (tuples become lists)."""
-        return {"label": self.label, "method": self.method,
+        return {"label": self.label, "method": self.method, "group": self.group,
                 "options": {k: list(v) if isinstance(v, tuple) else v for k, v in self.options.items()}}
 
 
+def per_pixel(label: str, method: str, **options) -> Setting:
+    """A filter-tuning row: *method* with *options* on the per-pixel path (:data:`PER_PIXEL`)."""
+    return Setting(label, method, dict(options, **PER_PIXEL))
+
+
+#: Label suffix of msat's own default two-level rule (I, J, k) in the grid (a filter row,
+#: not render()'s default: that is :data:`DEFAULT_LABEL`).
+DEFAULT_RULE_TAG = " default rule"
+
+
 def msat_setting(i: int, j: int, k: float = DEFAULT_K) -> Setting:
-    """The msat row with the paper's two-level rule: Sub = I where S/T <= k, else J."""
-    tag = " default" if (i, j) == tuple(DEFAULT_SUBDIVISIONS) and k == DEFAULT_K else ""
-    return Setting(f"msat ({i},{j},{k:g}){tag}", "msat", {"subdivisions": (i, j), "k": float(k)})
+    """The msat row with the paper's two-level rule (Sub = I where S/T <= k, else J), one
+    coverage sample and one footprint per pixel."""
+    tag = DEFAULT_RULE_TAG if (i, j) == tuple(DEFAULT_SUBDIVISIONS) and k == DEFAULT_K else ""
+    return per_pixel(f"msat ({i},{j},{k:g}){tag}", "msat", subdivisions=(i, j), k=float(k))
 
 
-BASE_SETTINGS = (Setting("point", "point"), Setting("bilinear", "bilinear"), Setting("mipmap", "mipmap"),
-                 Setting("ewa", "ewa"), Setting("sat", "sat"))
+#: The base methods, one coverage sample and one footprint per pixel.
+BASE_SETTINGS = (per_pixel("point", "point"), per_pixel("bilinear", "bilinear"), per_pixel("mipmap", "mipmap"),
+                 per_pixel("ewa", "ewa"), per_pixel("sat", "sat"))
+
+#: The exact filter on the per-pixel path: the parallelogram truth; always the last row.
+EXACT = per_pixel("exact", "exact")
 
 #: The (I, J, k) grid of the full run: Sub from 1 to 32, J = I and J = I / 2 at k = 0.5,
 #: and k = 0.25 / 0.75 around the three most used settings.
@@ -60,8 +104,34 @@ BOUNDED_CAP = 64
 
 
 def bounded_setting(tolerance: float, cap: int = BOUNDED_CAP) -> Setting:
-    """The msat row with the error-bounded rule: Sub per footprint for staircase error <= tolerance."""
-    return Setting(f"msat bounded tau={tolerance:g}", "msat", {"subdivisions": (cap, 1), "tolerance": float(tolerance)})
+    """The msat row with the error-bounded rule (Sub per footprint for staircase error <=
+    tolerance), one coverage sample and one footprint per pixel."""
+    return per_pixel(f"msat bounded tau={tolerance:g}", "msat", subdivisions=(cap, 1), tolerance=float(tolerance))
+
+
+#: Label of render()'s default row (exact edges + perspective split at the default
+#: tolerance): the row of the supersampled comparison and of "What the viewer sees".
+DEFAULT_LABEL = "msat default"
+#: Label of the renderer's previous default (one coverage sample, one footprint, msat's two-level rule).
+PREVIOUS_LABEL = "msat previous default"
+#: Tolerances of the viewer rows besides the default one (the new default's knob turned
+#: both ways; an explicit tolerance also sets msat's staircase bound).
+VIEWER_TOLERANCES = (0.03, 0.12)
+VIEWER_TOLERANCES_QUICK = ()
+
+
+def viewer_settings(tolerances=VIEWER_TOLERANCES, exact_edges: bool = True) -> List[Setting]:
+    """The viewer rows: ``msat default`` (render()'s defaults), the new default at each
+    of *tolerances* (``tolerance=``), ``msat previous default`` and, with *exact_edges*,
+    ``exact + edges + split`` (exact with render()'s defaults)."""
+    rows = [Setting(DEFAULT_LABEL, "msat", {}, group="viewer")]
+    rows += [Setting(f"{DEFAULT_LABEL} tolerance={t:g}", "msat", {"tolerance": float(t)}, group="viewer")
+             for t in tolerances]
+    rows.append(Setting(PREVIOUS_LABEL, "msat", {"tolerance": None, "edges": False, "split": False},
+                        group="viewer"))
+    if exact_edges:
+        rows.append(Setting("exact + edges + split", "exact", {}, group="viewer"))
+    return rows
 
 
 @dataclass(frozen=True)
@@ -114,6 +184,12 @@ class BenchConfig:
     footprint_sizes : footprint sizes (longer side, texels) of the time-against-footprint sweep.
     sweep_footprints : footprints per point of the texture/Sub/footprint sweeps.
     sweep_repeats : timed runs per point of the sweeps.
+    quick : the ``--quick`` smoke preset.
+    supersample_factors : factors F of the supersampled comparison in the Cycles section
+        (the :data:`DEFAULT_LABEL` row rendered at F x the resolution and box-downsampled);
+        empty: none.
+    peak_memory : measure each row's peak memory (one more render per row); False: not measured.
+    viewer : the ``--viewer`` preset (:func:`viewer_config`).
     """
 
     scenes: List[BenchScene]
@@ -137,6 +213,9 @@ class BenchConfig:
     sweep_footprints: int
     sweep_repeats: int
     quick: bool = False
+    supersample_factors: Tuple[int, ...] = (2,)
+    peak_memory: bool = True
+    viewer: bool = False
 
     def to_dict(self) -> dict:
         """JSON-ready form."""
@@ -148,13 +227,14 @@ class BenchConfig:
 
 def full_config(resolution: Tuple[int, int] = (512, 512)) -> BenchConfig:
     """The full run (``make bench``): 3 scenes at 512 x 512, 5 base methods, 14 msat
-    two-level settings, 4 error-bounded ones and exact, 5 timed runs each; the screen-space
-    truth at 2 x 2 sub-pixels, 4 x 4 where that is not converged to 1e-3, 16 x 16 around
-    silhouettes; Cycles on
-    every scene at 1..1024 samples (3 timed runs each, 1 from 256 samples on); all sweeps."""
+    two-level settings, 4 error-bounded ones and exact (all one coverage sample and one
+    footprint per pixel), the viewer rows (:func:`viewer_settings`), 5 timed runs each; the
+    screen-space truth at 2 x 2 sub-pixels, 4 x 4 where that is not converged to 1e-3,
+    16 x 16 around silhouettes; Cycles on every scene at 1..1024 samples (3 timed runs
+    each, 1 from 256 samples on); all sweeps."""
     return BenchConfig(scenes=list(SCENES), resolution=tuple(resolution),
                        settings=list(BASE_SETTINGS) + [msat_setting(*g) for g in MSAT_GRID]
-                       + [bounded_setting(t) for t in BOUNDED_TOLERANCES],
+                       + [bounded_setting(t) for t in BOUNDED_TOLERANCES] + viewer_settings(),
                        repeats=5, cycles_scenes=tuple(s.name for s in SCENES),
                        cycles_samples=(1, 4, 16, 64, 256, 1024), cycles_repeats=3, cycles_long_samples=256,
                        cycles_long_repeats=1, screen_truth_base=2, screen_truth_refine=4,
@@ -165,11 +245,13 @@ def full_config(resolution: Tuple[int, int] = (512, 512)) -> BenchConfig:
 
 
 def quick_config(resolution: Tuple[int, int] = (128, 128)) -> BenchConfig:
-    """The ``--quick`` subset (under 2 minutes; a smoke run, not a measurement): the same
-    scenes at 128 x 128, 3 msat settings, 3 timed runs, Cycles at 1..64 samples, small sweeps."""
+    """The ``--quick`` subset (a smoke run, not a measurement): the same scenes at
+    128 x 128, 3 msat settings, one error-bounded one, the viewer rows at the default
+    tolerance only, 3 timed runs, Cycles at 1..64 samples, small sweeps."""
     return BenchConfig(scenes=list(SCENES), resolution=tuple(resolution),
                        settings=list(BASE_SETTINGS) + [msat_setting(*g) for g in MSAT_GRID_QUICK]
-                       + [bounded_setting(t) for t in BOUNDED_TOLERANCES_QUICK],
+                       + [bounded_setting(t) for t in BOUNDED_TOLERANCES_QUICK]
+                       + viewer_settings(VIEWER_TOLERANCES_QUICK),
                        repeats=3, cycles_scenes=tuple(s.name for s in SCENES), cycles_samples=(1, 4, 16, 64),
                        cycles_repeats=2,
                        cycles_long_samples=1 << 30, cycles_long_repeats=1,
@@ -178,3 +260,28 @@ def quick_config(resolution: Tuple[int, int] = (128, 128)) -> BenchConfig:
                        oiio_modes=("default",),
                        pixel_sizes=(64, 128, 256), texture_sizes=(256, 512, 1024), sub_values=(1, 4, 16),
                        footprint_sizes=(1, 16, 256), sweep_footprints=1 << 12, sweep_repeats=2, quick=True)
+
+
+#: The built-in scenes' own resolution (``parasat.scenes.builtin(name).camera``), the viewer preset's.
+VIEWER_RESOLUTION = (512, 384)
+#: Cycles sample counts of the viewer preset.
+VIEWER_CYCLES_SAMPLES = (4, 16, 64, 256, 1024)
+
+
+def viewer_config(resolution: Tuple[int, int] = VIEWER_RESOLUTION) -> BenchConfig:
+    """The ``--viewer`` run (``make bench-viewer``), issue 10's "done when" measurement side
+    by side: the 3 built-in scenes at 512 x 384, only the viewer rows
+    (:func:`viewer_settings`: render()'s new default at the default tolerance and at
+    :data:`VIEWER_TOLERANCES`, the previous default, exact + edges + split) and ``exact``
+    (added by the driver), 3 timed runs each, no peak-memory render; the screen-space
+    truth at the full run's levels; Cycles on every scene at
+    :data:`VIEWER_CYCLES_SAMPLES` (3 timed runs each, 1 from 256 samples on); no
+    OpenImageIO, no scaling sweeps, no supersampled row (the CLI switches the first two
+    off)."""
+    return BenchConfig(scenes=list(SCENES), resolution=tuple(resolution), settings=viewer_settings(),
+                       repeats=3, cycles_scenes=tuple(s.name for s in SCENES), cycles_samples=VIEWER_CYCLES_SAMPLES,
+                       cycles_repeats=3, cycles_long_samples=256, cycles_long_repeats=1,
+                       screen_truth_base=2, screen_truth_refine=4, screen_truth_edge_refine=16,
+                       screen_truth_threshold=1e-3, oiio_modes=(), pixel_sizes=(), texture_sizes=(), sub_values=(),
+                       footprint_sizes=(), sweep_footprints=0, sweep_repeats=0,
+                       supersample_factors=(), peak_memory=False, viewer=True)
