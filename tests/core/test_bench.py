@@ -79,6 +79,8 @@ def test_time_runs_and_peak_memory():
     calls = []
     t = time_runs(lambda a: calls.append(a) or a, setup=lambda: len(calls), repeats=4, warmup=2)
     assert calls == [0, 1, 2, 3, 4, 5] and t["result"] == 5  # fresh setup value before every call
+    assert len(time_runs(lambda a: None, repeats=4, warmup=0, long_seconds=0.0)["times"]) == 1  # a long run: once
+    assert len(time_runs(lambda a: None, repeats=4, warmup=0, long_seconds=60.0)["times"]) == 4
     assert len(t["times"]) == 4 and t["min"] <= t["median"] and all(x >= 0 for x in t["times"])
     with pytest.raises(ValueError):
         time_runs(lambda a: None, repeats=0)
@@ -175,12 +177,16 @@ def test_viewer_preset_config():
         cam = builtin(s.name).camera
         assert c.resolution == (cam.resolution_x, cam.resolution_y) == (512, 384)
     labels = [s.label for s in c.settings]
-    assert labels[0] == DEFAULT_LABEL and PREVIOUS_LABEL in labels and "exact + edges + split" in labels
+    assert labels == [DEFAULT_LABEL, DEFAULT_LABEL + " tolerance=0.03", DEFAULT_LABEL + " tolerance=0.12",
+                      PREVIOUS_LABEL]
     assert {s.group for s in c.settings} == {"viewer"} and EXACT.label not in labels  # exact: added by the driver
     assert default_setting(c).label == DEFAULT_LABEL
-    assert c.repeats == 3 and c.viewer and not c.quick and not c.peak_memory
+    assert c.repeats == 3 and c.long_render_seconds == 30.0 and c.viewer and not c.quick and not c.peak_memory
     assert c.cycles_scenes == tuple(s.name for s in c.scenes) and c.cycles_samples == (4, 16, 64, 256, 1024)
-    assert cycles_renders(c) == 3 * 3 + 1 + 2 * 1 + 1
+    assert c.cycles_samples_for("checker-plane") == (4, 16, 64, 256, 1024)
+    assert c.cycles_samples_for("wood-cylinder") == c.cycles_samples_for("rock-terrain") == (4, 16, 64, 256)
+    assert cycles_renders(c, "checker-plane") == 3 * 2 + 1 + 2 * 1 + 1
+    assert cycles_renders(c, "rock-terrain") == 3 * 2 + 1 + 1 + 1
     assert c.oiio_modes == () and c.pixel_sizes == () and c.supersample_factors == ()
     assert (c.screen_truth_base, c.screen_truth_refine, c.screen_truth_edge_refine) == (2, 4, 16)
 

@@ -384,10 +384,13 @@ def _measured_lines(results: dict) -> List[str]:
               "pixel centres: the error the filter's settings control, without coverage and linearisation.",
               "* Far RMSE: over the pixels whose footprint's longer side spans at least the scene's `far_texels` "
               "(8 texels: one checker square), where point sampling aliases.",
-              f"* Time: median of {cfg['repeats']} timed renders in one process (warmed up by one untimed render "
+              f"* Time: median of {cfg['repeats']} timed renders"
+              + (f" (one for a row whose first render takes over {cfg['long_render_seconds']:g} s)"
+                 if cfg.get("long_render_seconds") else "")
+              + " in one process (warmed up by one untimed render "
               "of every setting at the start and one render per scene), each from a fresh texture (so it builds its own tables), wall clock, including rasterisation; ms per Mpx is "
               "per million *covered* pixels. Peak memory: one more render under tracemalloc (numpy buffers and "
-              "Python objects).",
+              "Python objects)" + ("" if cfg.get("peak_memory", True) else ", not measured in this run") + ".",
               "* OpenImageIO rows: OIIO's TextureSystem on exactly the renderer's footprints (s = u, t = 1 - v, "
               "derivatives from the Jacobian), shaded like the render. Its Python binding makes one lookup per "
               "call, so its time is measured but not ranked (not on the Pareto front).", ""]

@@ -8,8 +8,10 @@ Sections of the results (``results.json``, schema :data:`SCHEMA`):
   pixel filter of width 1 converges to: the pixel average of what the camera sees,
   converged by supersampling with exact per-sub-pixel filtering, with its residual
   stated (``truth.screen.residual``: finest level against the level below). The
-  **parallelogram truth** is ``exact``'s own output (the exact average over each pixel's
-  linearised footprint), against which the *filter's* own error is measured. Each row:
+  **parallelogram truth** is ``exact``'s own output on the per-pixel path (the exact
+  average over each pixel's linearised footprint, one coverage sample per pixel), against
+  which the *filter's* own error is measured. Each row (its ``group``, "filter" or
+  "viewer", from :class:`~parasat.bench.suite.Setting`):
   the timed runs (seconds), median, ms per megapixel (covered pixels), peak memory,
   ``vs_screen`` (what the viewer sees: the premultiplied render composited over the
   scene's world colour, against the truth composited the same way, over the pixels
@@ -181,7 +183,7 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     render_image(fresh_scene(scene), POINT)  # warm-up of the process for this scene
     # the parallelogram truth is exact's own output: exact is timed first and its first run is the truth
     exact_timing = time_runs(lambda sc: render_image(sc, EXACT), setup=lambda: fresh_scene(scene),
-                             repeats=config.repeats, warmup=0)
+                             repeats=config.repeats, warmup=0, long_seconds=config.long_render_seconds)
     truth_par = exact_timing["result"]
     par_seconds = exact_timing["times"][0]
     progress.step(f"{bs.name}: parallelogram truth")
@@ -215,7 +217,7 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
             timing = exact_timing
         else:
             timing = time_runs(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene),
-                               repeats=config.repeats, warmup=0)
+                               repeats=config.repeats, warmup=0, long_seconds=config.long_render_seconds)
         img = timing["result"]
         peak = (peak_memory(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene))
                 if config.peak_memory else None)
@@ -335,8 +337,9 @@ def run_cycles(config: BenchConfig, bs, scene_result: dict, scene_images: dict, 
         progress.step(f"cycles {bs.name} {done}/{total}", n=max(0, done - state["last"]))
         state["last"] = done
 
-    short = [n for n in config.cycles_samples if n < config.cycles_long_samples]
-    long_ = [n for n in config.cycles_samples if n >= config.cycles_long_samples]
+    samples = config.cycles_samples_for(bs.name)
+    short = [n for n in samples if n < config.cycles_long_samples]
+    long_ = [n for n in samples if n >= config.cycles_long_samples]
     series = None
     for samples, repeats in ((short, config.cycles_repeats), (long_, config.cycles_long_repeats)):
         if not samples:
@@ -426,17 +429,21 @@ def equal_error_level(level: float, parasat_rows, cyc_err, cyc_seconds, truth_re
 
 
 # ---------------------------------------------------------------------------- all
-def cycles_renders(config: BenchConfig) -> int:
-    """Cycles renders of the series (timed ones plus one warm-up per subprocess)."""
-    short = [n for n in config.cycles_samples if n < config.cycles_long_samples]
-    long_ = [n for n in config.cycles_samples if n >= config.cycles_long_samples]
+def cycles_renders(config: BenchConfig, scene: Optional[str] = None) -> int:
+    """Cycles renders of the series on *scene* (None: without a per-scene cap), timed ones
+    plus one warm-up per subprocess."""
+    samples = config.cycles_samples if scene is None else config.cycles_samples_for(scene)
+    short = [n for n in samples if n < config.cycles_long_samples]
+    long_ = [n for n in samples if n >= config.cycles_long_samples]
     return (len(short) * config.cycles_repeats + (1 if short else 0)
             + len(long_) * config.cycles_long_repeats + (1 if long_ else 0))
 
 
 def cycles_benched(config: BenchConfig) -> list:
-    """The bench scenes of this run that Cycles renders (``config.cycles_scenes``, in scene order)."""
-    return [bs for bs in config.scenes if bs.name in tuple(config.cycles_scenes or ())]
+    """The bench scenes of this run that Cycles renders (``config.cycles_scenes`` with a
+    sample count left under their cap, in scene order)."""
+    names = tuple(config.cycles_scenes or ())
+    return [bs for bs in config.scenes if bs.name in names and config.cycles_samples_for(bs.name)]
 
 
 def count_steps(config: BenchConfig, oiio_modes, cycles: bool, scaling: bool) -> int:
@@ -446,7 +453,7 @@ def count_steps(config: BenchConfig, oiio_modes, cycles: bool, scaling: bool) ->
     n = len(config.scenes) * (2 + len(config.settings) + 1 + len(oiio_modes) + 1)
     if cycles:
         supersampled_steps = len(config.supersample_factors) if default_setting(config) is not None else 0
-        n += len(cycles_benched(config)) * (cycles_renders(config) + supersampled_steps)
+        n += sum(cycles_renders(config, bs.name) + supersampled_steps for bs in cycles_benched(config))
     if scaling:
         n += 2 * len(config.pixel_sizes) + len(config.texture_sizes) + len(config.sub_values)
         n += len(FOOTPRINT_SWEEP_METHODS) * len(config.footprint_sizes)
@@ -588,8 +595,8 @@ def run_scaling(config: BenchConfig, bar: Progress) -> dict:
     def tick(what):
         return lambda: bar.step(what)
 
-    out = {"pixels": scaling.sweep_pixels(config.pixel_sizes, checker_at, render_scene,
-                                          [("sat", "sat", dict(PER_PIXEL)), (default.label, "msat", dict(default.options))],
+    series = [("sat", "sat", dict(PER_PIXEL)), (default.label, "msat", dict(default.options))]
+    out = {"pixels": scaling.sweep_pixels(config.pixel_sizes, checker_at, render_scene, series,
                                           config.sweep_repeats, tick("scaling: pixels"))}
     out["texture_size"] = scaling.sweep_texture_size(config.texture_sizes, config.sweep_footprints,
                                                      config.sweep_repeats, tick("scaling: texture size"))

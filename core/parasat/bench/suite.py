@@ -189,6 +189,11 @@ class BenchConfig:
         (the :data:`DEFAULT_LABEL` row rendered at F x the resolution and box-downsampled);
         empty: none.
     peak_memory : measure each row's peak memory (one more render per row); False: not measured.
+    long_render_seconds : a parasat row whose first timed render takes longer than this
+        many seconds is timed once (None: every row gets ``repeats`` timed renders).
+    cycles_max_samples : ``((scene name, n), ...)``: on that scene, the Cycles sample
+        counts above n are left out (their cost; the equal-error levels beyond the last
+        count are extrapolated). Applies to ``--cycles-samples`` too.
     viewer : the ``--viewer`` preset (:func:`viewer_config`).
     """
 
@@ -215,7 +220,14 @@ class BenchConfig:
     quick: bool = False
     supersample_factors: Tuple[int, ...] = (2,)
     peak_memory: bool = True
+    long_render_seconds: Optional[float] = None
+    cycles_max_samples: Tuple[Tuple[str, int], ...] = ()
     viewer: bool = False
+
+    def cycles_samples_for(self, scene: str) -> Tuple[int, ...]:
+        """The Cycles sample counts of *scene* (``cycles_samples`` under its cap, if any)."""
+        cap = dict(self.cycles_max_samples).get(scene)
+        return tuple(n for n in self.cycles_samples if cap is None or n <= cap)
 
     def to_dict(self) -> dict:
         """JSON-ready form."""
@@ -264,24 +276,31 @@ def quick_config(resolution: Tuple[int, int] = (128, 128)) -> BenchConfig:
 
 #: The built-in scenes' own resolution (``parasat.scenes.builtin(name).camera``), the viewer preset's.
 VIEWER_RESOLUTION = (512, 384)
-#: Cycles sample counts of the viewer preset.
+#: Cycles sample counts of the viewer preset: to 1024 on checker-plane (where Cycles' curve
+#: crosses 1e-3), capped at 256 on the two other scenes (:data:`VIEWER_CYCLES_MAX`).
 VIEWER_CYCLES_SAMPLES = (4, 16, 64, 256, 1024)
+VIEWER_CYCLES_MAX = (("wood-cylinder", 256), ("rock-terrain", 256))
+#: Rows of the viewer preset whose first timed render takes longer are timed once.
+VIEWER_LONG_RENDER_SECONDS = 30.0
 
 
 def viewer_config(resolution: Tuple[int, int] = VIEWER_RESOLUTION) -> BenchConfig:
     """The ``--viewer`` run (``make bench-viewer``), issue 10's "done when" measurement side
-    by side: the 3 built-in scenes at 512 x 384, only the viewer rows
-    (:func:`viewer_settings`: render()'s new default at the default tolerance and at
-    :data:`VIEWER_TOLERANCES`, the previous default, exact + edges + split) and ``exact``
-    (added by the driver), 3 timed runs each, no peak-memory render; the screen-space
-    truth at the full run's levels; Cycles on every scene at
-    :data:`VIEWER_CYCLES_SAMPLES` (3 timed runs each, 1 from 256 samples on); no
-    OpenImageIO, no scaling sweeps, no supersampled row (the CLI switches the first two
-    off)."""
-    return BenchConfig(scenes=list(SCENES), resolution=tuple(resolution), settings=viewer_settings(),
+    by side: the 3 built-in scenes at 512 x 384; only the viewer rows
+    (:func:`viewer_settings` without ``exact + edges + split``, which costs more than
+    ``exact`` on rock-terrain: render()'s new default at the default tolerance and at
+    :data:`VIEWER_TOLERANCES`, the previous default) and ``exact`` (added by the driver);
+    3 timed runs each, 1 for a row whose first run takes over 30 s; no peak-memory
+    render; the screen-space truth at the full run's levels; Cycles on every scene at
+    :data:`VIEWER_CYCLES_SAMPLES` (1024 on checker-plane only; 2 timed runs below 256
+    samples, 1 from there on); no OpenImageIO, no scaling sweeps, no supersampled row
+    (the CLI switches the first two off). Expected about 50 minutes on the 2-core
+    machine, rock-terrain's screen-space truth (17 min) and renders most of it."""
+    return BenchConfig(scenes=list(SCENES), resolution=tuple(resolution), settings=viewer_settings(exact_edges=False),
                        repeats=3, cycles_scenes=tuple(s.name for s in SCENES), cycles_samples=VIEWER_CYCLES_SAMPLES,
-                       cycles_repeats=3, cycles_long_samples=256, cycles_long_repeats=1,
+                       cycles_repeats=2, cycles_long_samples=256, cycles_long_repeats=1,
                        screen_truth_base=2, screen_truth_refine=4, screen_truth_edge_refine=16,
                        screen_truth_threshold=1e-3, oiio_modes=(), pixel_sizes=(), texture_sizes=(), sub_values=(),
                        footprint_sizes=(), sweep_footprints=0, sweep_repeats=0,
-                       supersample_factors=(), peak_memory=False, viewer=True)
+                       supersample_factors=(), peak_memory=False, long_render_seconds=VIEWER_LONG_RENDER_SECONDS,
+                       cycles_max_samples=VIEWER_CYCLES_MAX, viewer=True)

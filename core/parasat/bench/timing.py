@@ -20,7 +20,7 @@ from typing import Callable, Dict, List, Optional
 
 
 def time_runs(run: Callable[[object], object], setup: Optional[Callable[[], object]] = None, *,
-              repeats: int = 5, warmup: int = 1) -> Dict[str, object]:
+              repeats: int = 5, warmup: int = 1, long_seconds: Optional[float] = None) -> Dict[str, object]:
     """Time ``run(setup())`` *repeats* times after *warmup* untimed calls.
 
     Parameters
@@ -29,6 +29,9 @@ def time_runs(run: Callable[[object], object], setup: Optional[Callable[[], obje
     setup : callable, optional; called before every call, untimed.
     repeats : int >= 1.
     warmup : int >= 0.
+    long_seconds : float or None
+        When the first timed call takes longer than this, it is the only one (a long
+        render is timed once); None: always *repeats*.
 
     Returns
     -------
@@ -48,6 +51,8 @@ def time_runs(run: Callable[[object], object], setup: Optional[Callable[[], obje
         t0 = time.perf_counter()
         result = run(arg)
         times.append(time.perf_counter() - t0)
+        if long_seconds is not None and times[0] > long_seconds:
+            break
     return {"times": times, "median": statistics.median(times), "min": min(times), "result": result}
 
 
