@@ -353,7 +353,7 @@ def test_pixel_footprints_match_render_coverage():
     scene = builtin("checker-plane", (40, 30))
     scene.film_transparent = True
     fp = pixel_footprints(scene)
-    img = render(scene, "point").image
+    img = render(scene, "point", edges=False, split=False).image  # the per-pixel path: one coverage sample
     assert np.array_equal(fp.mask(), img[..., 3] > 0)
     ext = footprint_extent_texels(fp, scene)
     assert ext.shape == fp.rows.shape and np.all(ext > 0)

@@ -68,7 +68,9 @@ def pixel_footprints(scene: Scene, tile_size: int = 64) -> PixelFootprints:
 
     Uses :func:`parasat.plan.make_plan`'s geometry, tiles of *tile_size* pixels and the
     analytic Jacobian (``jacobian="analytic"``), so the footprints are bit for bit the
-    ones :func:`parasat.render.render` filters with its defaults.
+    ones :func:`parasat.render.render` filters on the per-pixel path (``edges=False,
+    split=False``: one footprint at each covered pixel centre; with edges and split, edge
+    and split pixels are filtered per fragment or sub-pixel instead).
     """
     cam = scene.camera
     w, h = int(cam.resolution_x), int(cam.resolution_y)
