@@ -142,8 +142,8 @@ def test_suite_rows_have_the_intended_options():
         assert default.method == "msat" and default.options == {} and default.group == "viewer"
         prev = next(s for s in config.settings if s.label == PREVIOUS_LABEL)
         assert prev.method == "msat" and prev.options == {"tolerance": None, "edges": False, "split": False}
-        assert next(s for s in config.settings if s.label == "exact + edges + split").options == {}
         assert "msat (16,8,0.5) default rule" in labels
+    assert next(s for s in full_config().settings if s.label == "exact + edges + split").options == {}
     tol_rows = [s for s in full_config().settings if s.label.startswith(DEFAULT_LABEL + " tolerance=")]
     assert [s.options for s in tol_rows] == [{"tolerance": t} for t in VIEWER_TOLERANCES]
     assert PER_PIXEL == {"edges": False, "split": False}

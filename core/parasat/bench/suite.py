@@ -259,11 +259,12 @@ def full_config(resolution: Tuple[int, int] = (512, 512)) -> BenchConfig:
 def quick_config(resolution: Tuple[int, int] = (128, 128)) -> BenchConfig:
     """The ``--quick`` subset (a smoke run, not a measurement): the same scenes at
     128 x 128, 3 msat settings, one error-bounded one, the viewer rows at the default
-    tolerance only, 3 timed runs, Cycles at 1..64 samples, small sweeps."""
+    tolerance only (no exact + edges + split), 3 timed runs, Cycles at 1..64 samples,
+    small sweeps."""
     return BenchConfig(scenes=list(SCENES), resolution=tuple(resolution),
                        settings=list(BASE_SETTINGS) + [msat_setting(*g) for g in MSAT_GRID_QUICK]
                        + [bounded_setting(t) for t in BOUNDED_TOLERANCES_QUICK]
-                       + viewer_settings(VIEWER_TOLERANCES_QUICK),
+                       + viewer_settings(VIEWER_TOLERANCES_QUICK, exact_edges=False),
                        repeats=3, cycles_scenes=tuple(s.name for s in SCENES), cycles_samples=(1, 4, 16, 64),
                        cycles_repeats=2,
                        cycles_long_samples=1 << 30, cycles_long_repeats=1,
