@@ -44,7 +44,7 @@ bench-quick: $(STAMP) $(BPY_STAMP)
 # `make bench-viewer`: what the viewer sees, side by side in one run: the previous default (one
 # coverage sample and one footprint per pixel) against the new default (exact edges + perspective
 # split) at three tolerances, exact, and Cycles, on the built-in scenes at 512 x 384 (no OIIO, no
-# sweeps; see parasat.bench.suite.viewer_config), written to bench/viewer/.
+# sweeps; see parasat.bench.suite.viewer_config), written to bench/viewer/; about 45 minutes on 2 cores.
 bench-viewer: $(STAMP) $(BPY_STAMP)
 	$(VENV)/bin/parasat bench --viewer --out bench/viewer $(BENCH_ARGS)
 

@@ -288,15 +288,18 @@ VIEWER_LONG_RENDER_SECONDS = 30.0
 def viewer_config(resolution: Tuple[int, int] = VIEWER_RESOLUTION) -> BenchConfig:
     """The ``--viewer`` run (``make bench-viewer``), issue 10's "done when" measurement side
     by side: the 3 built-in scenes at 512 x 384; only the viewer rows
-    (:func:`viewer_settings` without ``exact + edges + split``, which costs more than
-    ``exact`` on rock-terrain: render()'s new default at the default tolerance and at
+    (:func:`viewer_settings` without ``exact + edges + split``, 132 s a render on
+    rock-terrain against exact's 67 s and the new default's 28 s: render()'s new
+    default at the default tolerance and at
     :data:`VIEWER_TOLERANCES`, the previous default) and ``exact`` (added by the driver);
     3 timed runs each, 1 for a row whose first run takes over 30 s; no peak-memory
     render; the screen-space truth at the full run's levels; Cycles on every scene at
     :data:`VIEWER_CYCLES_SAMPLES` (1024 on checker-plane only; 2 timed runs below 256
     samples, 1 from there on); no OpenImageIO, no scaling sweeps, no supersampled row
-    (the CLI switches the first two off). Expected about 50 minutes on the 2-core
-    machine, rock-terrain's screen-space truth (17 min) and renders most of it."""
+    (the CLI switches the first two off). Expected about 45 minutes on the 2-core
+    machine (estimated from single renders there, shared with another job): the
+    screen-space truths 42 s, 122 s and 17 min (rock-terrain), Cycles about 6, 2.5 and
+    8 min, the parasat rows about 3, 2 and 4 min."""
     return BenchConfig(scenes=list(SCENES), resolution=tuple(resolution), settings=viewer_settings(exact_edges=False),
                        repeats=3, cycles_scenes=tuple(s.name for s in SCENES), cycles_samples=VIEWER_CYCLES_SAMPLES,
                        cycles_repeats=2, cycles_long_samples=256, cycles_long_repeats=1,
