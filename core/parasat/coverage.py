@@ -13,7 +13,9 @@ nearer one hides the farther one:
 computed by inclusion-exclusion to second order,
 ``|c| - sum_b |c & b| + sum_{b1 < b2} |c & b1 & b2|``, each term a convex polygon
 with a sign (exact when at most three surfaces overlap at a point of the cell;
-deeper stacks are counted in :attr:`Resolution.deep_cells`). Which of two
+cells with deeper stacks, and cells of more than :data:`MAX_EXACT_FRAGMENTS`
+fragments, are resolved by sampling instead and counted in
+:attr:`Resolution.deep_cells`). Which of two
 overlapping triangles is in front is decided at the centroid of their overlap from
 the triangles' depth planes (for perspective cameras ``1/depth`` is an affine
 function of screen position, so the test is exact unless the two triangles
@@ -312,8 +314,10 @@ class Resolution:
     pieces : Pieces
     visible_area : ndarray (F,), visible area of each fragment (square pixels, >= 0).
     occluded_pairs : int, overlapping fragment pairs resolved by depth.
-    deep_cells : int, cells where three or more fragments in front of another one
-        overlap each other (inclusion-exclusion truncated there).
+    deep_cells : int, cells resolved by point sampling (more than
+        :data:`MAX_EXACT_FRAGMENTS` fragments, or three or more fragments in front
+        of another one overlapping each other, where the second-order
+        inclusion-exclusion would be wrong).
     """
 
     fragments: Fragments
@@ -399,11 +403,15 @@ def _sample_cells(frags: Fragments, sel, planes, inverse_depth, cell_x0, cell_y0
     return out
 
 
-def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0=None, cell_size=None) -> Resolution:
+def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0=None, cell_size=None,
+                  sampled_cells=None) -> Resolution:
     """Hide the parts of fragments that lie behind other fragments of the same cell.
 
     Cells with at most :data:`MAX_EXACT_FRAGMENTS` fragments are resolved exactly
-    (signed pieces, module docstring). Deeper cells (e.g. the horizon of a terrain,
+    (signed pieces, module docstring) up to the second order of the
+    inclusion-exclusion; a cell where some fragment lies behind three or more
+    mutually overlapping nearer ones needs the third order, and is resolved again by
+    sampling like the deep cells. Deeper cells (e.g. the horizon of a terrain,
     where dozens of far triangles stack in one pixel) are resolved by
     :data:`DEEP_SAMPLES` x :data:`DEEP_SAMPLES` stratified points, each given to the
     nearest triangle that contains it (exact depth per point): the visible area is
@@ -420,6 +428,9 @@ def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0
         towards the camera at screen point (x, y): ``a x + b y + c`` (``1/depth`` for
         perspective cameras, ``-depth`` for orthographic ones).
 
+    sampled_cells : ndarray of int or None, cells resolved by sampling whatever their
+        depth (the second pass for cells the exact order cannot resolve).
+
     Returns
     -------
     Resolution
@@ -430,6 +441,8 @@ def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0
     if cell_x0 is not None and f_cell.size:
         count = np.bincount(frags.cell, minlength=int(frags.cell.max()) + 1)
         is_deep = count[f_cell] > MAX_EXACT_FRAGMENTS
+        if sampled_cells is not None and len(sampled_cells):
+            is_deep |= np.isin(f_cell, sampled_cells)
         if is_deep.any():
             deep_sel = order[is_deep]
             order = order[~is_deep]
@@ -487,9 +500,14 @@ def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0
                     piece_y.append(ty[:, :vmax])
                     piece_nv.append(tnv[hit2])
                     piece_area.append(ta[hit2])
-                    # a third overlapping front fragment would need the next term
+                    # a third overlapping front fragment would need the next term:
+                    # those cells are sampled instead (second pass below)
                     counts = np.bincount(back[p], minlength=frags.cell.size)
-                    deep = int(np.unique(frags.cell[np.nonzero(counts >= 3)[0]]).size)
+                    third = np.unique(frags.cell[np.nonzero(counts >= 3)[0]])
+                    if third.size and cell_x0 is not None:
+                        done = np.zeros(0, dtype=np.int64) if sampled_cells is None else np.asarray(sampled_cells)
+                        return resolve_depth(frags, planes, inverse_depth, cell_x0, cell_y0, cell_size,
+                                             sampled_cells=np.union1d(done, third))
     deep_vis = None
     if deep_sel.size:
         deep_vis = _sample_cells(frags, deep_sel, planes, inverse_depth, np.asarray(cell_x0, dtype=np.float64),

@@ -143,6 +143,32 @@ def test_deep_cells_are_resolved_by_sampling_close_to_the_exact_answer(monkeypat
     assert max(abs(got.get(t, 0.0) - ref[t]) for t in range(12)) < 0.02
 
 
+def test_a_fragment_behind_three_overlapping_ones_is_sampled_not_truncated():
+    """Four layers in one cell, each nearer one overlapping all the farther ones: the
+    second-order inclusion-exclusion over-counts the far layer's visible area (a
+    terrain's ridges stacking in one pixel); the cell must be resolved by sampling."""
+    screen = np.array([[[-5, -5], [5, -5], [0, 5]],                 # far: the whole cell
+                       [[-10, -10], [0.7, -10], [0.7, 10]],         # x <= 0.7 in the cell
+                       [[-10, 0.7], [-10, -10], [10, 0.7]],         # y <= 0.7
+                       [[0.3, 0.9], [0.3, -50], [50, 0.9]]], dtype=float)  # x >= 0.3, y <= 0.9
+    inv_depth = np.array([[0, 0, 1.0], [0, 0, 2.0], [0, 0, 3.0], [0, 0, 4.0]])
+    res = cov.resolve_cells([0.0], [0.0], [1.0], screen, inv_depth)
+    got = dict(zip(res.fragments.triangle.tolist(), res.visible_area.tolist()))
+    assert res.deep_cells == 1
+    assert sum(got.values()) == pytest.approx(1.0, abs=0.01)  # the truncated sum gave 1.28
+    assert got[0] == pytest.approx(0.03, abs=0.01)  # only x > 0.7, y > 0.9 shows the far layer
+    g = (np.arange(400) + 0.5) / 400
+    px, py = (a.ravel() for a in np.meshgrid(g, g))
+    planes = cov.triangle_edge_planes(screen)
+    inside = np.ones((4, px.size), bool)
+    for k in range(3):
+        inside &= planes[:, k, 0, None] * px + planes[:, k, 1, None] * py + planes[:, k, 2, None] >= 0
+    win = np.argmax(np.where(inside, inv_depth[:, 2, None], -np.inf), axis=0)
+    ref = np.bincount(win, minlength=4) / px.size
+    # 16 x 16 points: about 1/16 of a unit of boundary length per boundary (two here)
+    assert max(abs(got.get(t, 0.0) - ref[t]) for t in range(4)) < 2.5 / cov.DEEP_SAMPLES
+
+
 def test_polygon_moments_of_a_rectangle_and_a_triangle():
     xv, yv, _ = cov.square_polygons([1.0], [2.0], 2.0)
     a, m, s2 = cov.polygon_moments(xv, yv)
