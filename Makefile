@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.parasat-installed
 
-.PHONY: test demo bench bench-quick bench-viewer bench-filters bench-batch addon clean venv
+.PHONY: test demo bench bench-quick bench-viewer bench-crops bench-filters bench-batch addon clean venv
 
 venv: $(STAMP)
 
@@ -47,6 +47,11 @@ bench-quick: $(STAMP) $(BPY_STAMP)
 # sweeps; see parasat.bench.suite.viewer_config), written to bench/viewer/; about 45 minutes on 2 cores.
 bench-viewer: $(STAMP) $(BPY_STAMP)
 	$(VENV)/bin/parasat bench --viewer --out bench/viewer $(BENCH_ARGS)
+
+# `make bench-crops`: the same comparison on crops of the 512 x 384 frames against a k x k exact
+# supersampling (tests/bench/bench_viewer.py), written to bench/crops/; about 20 minutes on 2 cores.
+bench-crops: $(STAMP) $(BPY_STAMP)
+	$(PY) tests/bench/bench_viewer.py --out bench/crops
 
 bench-filters: $(STAMP)
 	$(PY) tests/bench/bench_filters.py

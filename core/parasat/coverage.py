@@ -62,13 +62,10 @@ def polygon_area(xv, yv) -> np.ndarray:
     return 0.5 * (x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y).sum(axis=1)
 
 
-def polygon_centroid(xv, yv):
-    """Area centroid of padded polygons, with the vertex mean for zero-area ones.
-
-    Returns
-    -------
-    cx, cy : ndarray (N,); area : ndarray (N,) signed area.
-    """
+def _shoelace(xv, yv):
+    """Padded polygons relative to their first vertex: origin (ox, oy) (N, 1), vertices
+    x, y and the next vertices xn, yn (N, V), the edge cross products, the signed area
+    (N,) and the area with zeros replaced by 1 (for division)."""
     xv = np.asarray(xv, dtype=np.float64)
     yv = np.asarray(yv, dtype=np.float64)
     ox, oy = xv[:, :1], yv[:, :1]
@@ -76,7 +73,17 @@ def polygon_centroid(xv, yv):
     xn, yn = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
     cross = x * yn - xn * y
     a = 0.5 * cross.sum(axis=1)
-    safe = np.where(np.abs(a) > 0, a, 1.0)
+    return ox, oy, x, y, xn, yn, cross, a, np.where(np.abs(a) > 0, a, 1.0)
+
+
+def polygon_centroid(xv, yv):
+    """Area centroid of padded polygons, with the vertex mean for zero-area ones.
+
+    Returns
+    -------
+    cx, cy : ndarray (N,); area : ndarray (N,) signed area.
+    """
+    ox, oy, x, y, xn, yn, cross, a, safe = _shoelace(xv, yv)
     cx = ((x + xn) * cross).sum(axis=1) / (6.0 * safe)
     cy = ((y + yn) * cross).sum(axis=1) / (6.0 * safe)
     zero = np.abs(a) <= 0
@@ -95,14 +102,7 @@ def polygon_moments(xv, yv):
     second : ndarray (N, 2, 2), ``E[(p - mean)(p - mean)^T]`` over the polygon
         (uniform density), zero for zero-area polygons.
     """
-    xv = np.asarray(xv, dtype=np.float64)
-    yv = np.asarray(yv, dtype=np.float64)
-    ox, oy = xv[:, :1], yv[:, :1]
-    x, y = xv - ox, yv - oy
-    xn, yn = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
-    cr = x * yn - xn * y
-    a = 0.5 * cr.sum(axis=1)
-    safe = np.where(np.abs(a) > 0, a, 1.0)
+    ox, oy, x, y, xn, yn, cr, a, safe = _shoelace(xv, yv)
     mx = ((x + xn) * cr).sum(axis=1) / (6.0 * safe)
     my = ((y + yn) * cr).sum(axis=1) / (6.0 * safe)
     sxx = ((x * x + x * xn + xn * xn) * cr).sum(axis=1) / (12.0 * safe)

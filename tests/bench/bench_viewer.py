@@ -2,9 +2,10 @@
 default (exact edge coverage + perspective split) and Cycles, against the screen-space
 truth, on the three built-in scenes at their own resolution (512 x 384).
 
-    PYTHONPATH=core .venv/bin/python tests/bench/bench_viewer.py [--out bench/viewer] [--cache DIR]
+    PYTHONPATH=core .venv/bin/python tests/bench/bench_viewer.py [--out bench/crops] [--cache DIR]
 
-(``make bench-viewer``). What it measures:
+(``make bench-crops``; ``make bench-viewer`` is the whole-frame variant inside ``parasat
+bench``, whose truth costs much more). What it measures:
 
 * **truth**: :func:`screen_truth.screen_truth`, the crop rendered k times finer with
   the ``exact`` filter, one centre sample per fine pixel and neither edge coverage nor
@@ -14,8 +15,9 @@ truth, on the three built-in scenes at their own resolution (512 x 384).
   as the RMSE between the k and k/2 truths.
 * **crops**: the truth is too costly for whole frames, so each scene is judged on
   crops of its 512 x 384 frame: checker-plane on three full-height stripes of 32
-  columns (left, centre, right; the plane, the horizon and the sky), wood-cylinder and
-  rock-terrain on two 96 x 64 crops each, with silhouettes, occlusion and interior.
+  columns (left, centre, right; the plane, the horizon and the sky; k = 32),
+  wood-cylinder on two 96 x 64 crops and rock-terrain on two 64 x 48 crops (k = 16),
+  with silhouettes, occlusion and interior.
   RMSE is over every pixel of the crops, of the image composited over the world colour
   (what the viewer sees).
 * **parasat**: ``render(crop_scene, "msat", **setting)``, best of ``--repeats`` wall
@@ -64,9 +66,9 @@ LEVELS = (4e-3, 1e-3, 5e-4)
 
 #: Crops (x0, y0, w, h) of each 512 x 384 frame (pixel rows from the bottom) and the
 #: truth's supersampling k.
-CROPS = {"checker-plane": ([(0, 0, 32, 384), (240, 0, 32, 384), (480, 0, 32, 384)], 16),
-         "wood-cylinder": ([(256, 120, 96, 64), (150, 30, 96, 64)], 8),
-         "rock-terrain": ([(200, 270, 96, 64), (400, 250, 96, 64)], 8)}
+CROPS = {"checker-plane": ([(0, 0, 32, 384), (240, 0, 32, 384), (480, 0, 32, 384)], 32),
+         "wood-cylinder": ([(256, 120, 96, 64), (150, 30, 96, 64)], 16),
+         "rock-terrain": ([(216, 278, 64, 48), (416, 258, 64, 48)], 16)}
 
 
 def crop_scene(scene, box, k=1):
@@ -235,12 +237,12 @@ def markdown(result) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", default=os.path.join(REPO, "bench", "viewer"))
+    ap.add_argument("--out", default=os.path.join(REPO, "bench", "crops"))
     ap.add_argument("--cache", default=os.path.join(REPO, "out", "viewer-cache"),
                     help="keep the truths here and reuse them ('' for none)")
     ap.add_argument("--scenes", nargs="+", default=list(CROPS))
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--cycles-samples", nargs="+", type=int, default=[16, 64, 256, 1024])
+    ap.add_argument("--cycles-samples", nargs="+", type=int, default=[16, 64, 256, 1024, 4096])
     ap.add_argument("--cycles-python", default=sys.executable)
     a = ap.parse_args(argv)
     if a.cache:
