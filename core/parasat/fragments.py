@@ -326,6 +326,74 @@ def _resolve(setup: EdgeSetup, cells_x0, cells_y0, size, candidates):
                              triangles=candidates, planes=setup.planes)
 
 
+def _split_counts_of_pixels(ctx: EdgeContext, geom, res):
+    """Sub-cells per side (P,) of each whole edge pixel: the largest split count of its
+    textured fragments, each weighted by its visible share (1 without a tolerance or
+    for orthographic views)."""
+    nsplit = np.ones(res.fragments.cell.max(initial=-1) + 1 if res.fragments.cell.size else 0, dtype=np.int64)
+    if not geom.ortho and ctx.tolerance is not None and res.fragments.cell.size:
+        textured = np.isin(geom.material[res.fragments.triangle], list(ctx.textures.keys()))
+        if textured.any():
+            cx, cy, _ = cov.polygon_centroid(res.fragments.xv, res.fragments.yv)
+            # a fragment's share of the pixel's error is its area times its non-linearity
+            nl = sub.nonlinearity(geom.coef[res.fragments.triangle, Q_W], cx, cy) * res.visible_area
+            ns = np.where(textured, sub.split_counts(nl, ctx.tolerance), 1)
+            np.maximum.at(nsplit, res.fragments.cell, ns)
+    return nsplit
+
+
+def _sub_cells(pi, pj, nsplit):
+    """Cells of the edge pixels (pi, pj) split n x n by *nsplit*: corner x0, y0, size
+    and owning pixel index of each cell (unsplit pixels first)."""
+    keep = nsplit == 1
+    x0s, y0s = [pi[keep].astype(np.float64)], [pj[keep].astype(np.float64)]
+    sizes, owners = [np.ones(int(keep.sum()))], [np.nonzero(keep)[0]]
+    for n in np.unique(nsplit[nsplit > 1]):
+        p = np.nonzero(nsplit == n)[0]
+        g = np.arange(n) / n
+        ox, oy = np.meshgrid(g, g, indexing="xy")
+        x0s.append((pi[p, None] + ox.ravel()[None, :]).ravel())
+        y0s.append((pj[p, None] + oy.ravel()[None, :]).ravel())
+        sizes.append(np.full(p.size * n * n, 1.0 / n))
+        owners.append(np.repeat(p, n * n))
+    return np.concatenate(x0s), np.concatenate(y0s), np.concatenate(sizes), np.concatenate(owners)
+
+
+def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, tile, pi, pj, stats):
+    """Resolve the edge pixels (pi, pj) of a tile into visible fragments: whole pixels
+    first, then, where perspective needs it, again as n x n sub-cells (the same cells
+    for every method, so coverage never depends on the filter).
+
+    Returns
+    -------
+    res : coverage.Resolution of the cells; cell_pixel : (C,) owning pixel index of
+    each cell; cell_size : (C,) cell side in pixels.
+    """
+    geom = setup.geometry
+    npix = pi.size
+    res = _resolve(setup, pi.astype(np.float64), pj.astype(np.float64), np.ones(npix), setup.candidate_bins[tile.index])
+    nsplit = np.ones(npix, dtype=np.int64)
+    counts_px = _split_counts_of_pixels(ctx, geom, res)
+    nsplit[:counts_px.size] = np.maximum(nsplit[:counts_px.size], counts_px)
+    if not (nsplit > 1).any():
+        return res, np.arange(npix), np.ones(npix)
+    cx0, cy0, cell_size, cell_pixel = _sub_cells(pi, pj, nsplit)
+    stats["pixels_split_edge"] += int((nsplit > 1).sum())
+    stats["subpixels_edge"] += int((nsplit[nsplit > 1] ** 2).sum())
+    # candidates of a sub-cell: the triangles with a fragment in its pixel
+    first_cell = np.zeros(npix + 1, dtype=np.int64)
+    order = np.argsort(cell_pixel, kind="stable")
+    counts = np.bincount(cell_pixel, minlength=npix)
+    first_cell[1:] = np.cumsum(counts)
+    fp = res.fragments.cell  # pixel index of each pass-1 fragment
+    nper = counts[fp]
+    pair_cell = order[np.repeat(first_cell[fp], nper) + (np.arange(int(nper.sum())) - np.repeat(
+        np.cumsum(nper) - nper, nper))]
+    pair_tri = np.repeat(res.fragments.triangle, nper)
+    frags = cov.cell_fragments(pair_cell, pair_tri, cx0, cy0, cell_size, setup.planes)
+    return cov.resolve_depth(frags, setup.planes, setup.nearness, cx0, cy0, cell_size), cell_pixel, cell_size
+
+
 def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_triangles, stats, crossings=None):
     """Exact colours of the tile's edge pixels.
 
@@ -355,51 +423,8 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
     reasons = np.zeros(pix.size, dtype=np.uint8)
     np.bitwise_or.at(reasons, inv.reshape(-1), (1 << cr.kind).astype(np.uint8))
     pi, pj = pix % w, pix // w
-    cand = setup.candidate_bins[tile.index]
     geom = setup.geometry
-    # pass 1: whole pixels; the split count from each fragment's non-linearity
-    res = _resolve(setup, pi.astype(np.float64), pj.astype(np.float64), np.ones(pix.size), cand)
-    nsplit = np.ones(pix.size, dtype=np.int64)
-    # the same cells for every method, so coverage (alpha) never depends on the filter
-    if not geom.ortho and ctx.tolerance is not None and res.fragments.cell.size:
-        textured = np.isin(geom.material[res.fragments.triangle], list(ctx.textures.keys()))
-        if textured.any():
-            cx, cy, _ = cov.polygon_centroid(res.fragments.xv, res.fragments.yv)
-            # a fragment's share of the pixel's error is its area times its non-linearity
-            nl = sub.nonlinearity(geom.coef[res.fragments.triangle, Q_W], cx, cy) * res.visible_area
-            ns = np.where(textured, sub.split_counts(nl, ctx.tolerance), 1)
-            np.maximum.at(nsplit, res.fragments.cell, ns)
-    cell_pixel = np.arange(pix.size)
-    cell_size = np.ones(pix.size)
-    if (nsplit > 1).any():
-        keep = nsplit == 1
-        x0s, y0s, sizes, owners = [pi[keep].astype(np.float64)], [pj[keep].astype(np.float64)], [cell_size[keep]], \
-            [np.nonzero(keep)[0]]
-        for n in np.unique(nsplit[nsplit > 1]):
-            p = np.nonzero(nsplit == n)[0]
-            g = np.arange(n) / n
-            ox, oy = np.meshgrid(g, g, indexing="xy")
-            x0s.append((pi[p, None] + ox.ravel()[None, :]).ravel())
-            y0s.append((pj[p, None] + oy.ravel()[None, :]).ravel())
-            sizes.append(np.full(p.size * n * n, 1.0 / n))
-            owners.append(np.repeat(p, n * n))
-        stats["pixels_split_edge"] += int((nsplit > 1).sum())
-        stats["subpixels_edge"] += int((nsplit[nsplit > 1] ** 2).sum())
-        cx0, cy0 = np.concatenate(x0s), np.concatenate(y0s)
-        cell_size = np.concatenate(sizes)
-        cell_pixel = np.concatenate(owners)
-        # candidates of a sub-cell: the triangles with a fragment in its pixel
-        first_cell = np.zeros(pix.size + 1, dtype=np.int64)
-        order = np.argsort(cell_pixel, kind="stable")
-        counts = np.bincount(cell_pixel, minlength=pix.size)
-        first_cell[1:] = np.cumsum(counts)
-        fp = res.fragments.cell  # pixel index of each pass-1 fragment
-        nper = counts[fp]
-        pair_cell = order[np.repeat(first_cell[fp], nper) + (np.arange(int(nper.sum())) - np.repeat(
-            np.cumsum(nper) - nper, nper))]
-        pair_tri = np.repeat(res.fragments.triangle, nper)
-        frags = cov.cell_fragments(pair_cell, pair_tri, cx0, cy0, cell_size, setup.planes)
-        res = cov.resolve_depth(frags, setup.planes, setup.nearness, cx0, cy0, cell_size)
+    res, cell_pixel, cell_size = _edge_cells(setup, ctx, tile, pi, pj, stats)
     fr = res.fragments
     nf = fr.cell.size
     stats["edge_cells"] += int(cell_size.size)
