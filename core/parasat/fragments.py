@@ -202,19 +202,7 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
     rule = ctx.rules.get(mi, "filter")
     jac_tex = smp.jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
     mag = filt.is_magnified(jac_tex) if rule == "bilinear" else np.zeros(n, dtype=bool)
-    # cheap fragments: smallest first, their areas add up to at most tolerance of the cell
-    cheap = np.zeros(n, dtype=bool)
-    if ctx.tolerance is not None and n:
-        cell = fr.cell[fsel]
-        area = res.visible_area[fsel]
-        o = np.lexsort((area, cell))
-        cs = np.cumsum(area[o])
-        first = np.ones(o.size, dtype=bool)
-        first[1:] = cell[o][1:] != cell[o][:-1]
-        base = np.maximum.accumulate(np.where(first, np.arange(o.size), 0))
-        before = cs - area[o] - (cs[base] - area[o][base])
-        cum = before + area[o]
-        cheap[o] = cum <= EDGE_SHARE * ctx.tolerance * cell_size[cell[o]] ** 2
+    cheap = _cheap_fragments(ctx, fr.cell[fsel], res.visible_area[fsel], cell_size)
     if ctx.method not in BOX_METHODS:
         cheap[:] = True  # not a box filter: the method itself at each fragment's own footprint
     cheap &= ~mag
@@ -263,33 +251,60 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
             stats["edge_fragments_moment"] += int(m.size)
             exact = exact[~big]
     if exact.size:
-        # pieces of these fragments
-        local = np.full(fr.cell.size, -1, dtype=np.int64)
-        local[fsel[exact]] = np.arange(exact.size)
-        pk = np.nonzero(local[res.pieces.fragment] >= 0)[0]
-        owner = local[res.pieces.fragment[pk]]
-        f_loc = exact[owner]
-        rx = res.pieces.xv[pk] - cx[fsel][f_loc][:, None]
-        ry = res.pieces.yv[pk] - cy[fsel][f_loc][:, None]
-        jac = jac_tex[f_loc]
-        ux = jac[:, 0, 0, None] * rx + jac[:, 0, 1, None] * ry
-        uy = jac[:, 1, 0, None] * rx + jac[:, 1, 1, None] * ry
-        centre = smp.uv[f_loc] * np.array([tex.width, tex.height], dtype=np.float64)
-        if tex.wrap == "repeat":
-            centre = centre - np.floor(centre / [tex.width, tex.height]) * [tex.width, tex.height]
-        elif tex.wrap == "mirror":
-            centre = centre - np.floor(centre / [2 * tex.width, 2 * tex.height]) * [2 * tex.width, 2 * tex.height]
-        avg = average_polygons(tex, centre[:, 0], centre[:, 1], ux, uy)
-        w = (res.pieces.sign[pk] * res.pieces.area[pk])[:, None]
-        acc = np.zeros((exact.size, tex.channels))
-        np.add.at(acc, owner, w * avg)
-        vis = res.visible_area[fsel[exact]]
-        good = vis > 0
-        out[exact[good]] = acc[good] / vis[good, None]
-        if (~good).any():
-            out[exact[~good]] = filt.filter_footprints(tex, smp.uv[exact[~good]], smp.jacobian[exact[~good]],
-                                                       ctx.method, **ctx.filter_options)
-        stats["edge_pieces"] += int(pk.size)
+        out[exact] = _piece_values(ctx, res, tex, fsel[exact], smp, exact, stats)
+    return out
+
+
+def _cheap_fragments(ctx: EdgeContext, cell, area, cell_size):
+    """Fragments (cells *cell*, visible areas *area*) given the filter at their own
+    footprint: the smallest of each cell first, while their areas add up to at most
+    ``EDGE_SHARE * tolerance`` of the cell (none without a tolerance)."""
+    cheap = np.zeros(cell.size, dtype=bool)
+    if ctx.tolerance is not None and cell.size:
+        o = np.lexsort((area, cell))
+        cs = np.cumsum(area[o])
+        first = np.ones(o.size, dtype=bool)
+        first[1:] = cell[o][1:] != cell[o][:-1]
+        base = np.maximum.accumulate(np.where(first, np.arange(o.size), 0))
+        before = cs - area[o] - (cs[base] - area[o][base])
+        cum = before + area[o]
+        cheap[o] = cum <= EDGE_SHARE * ctx.tolerance * cell_size[cell[o]] ** 2
+    return cheap
+
+
+def _piece_values(ctx: EdgeContext, res, tex, frag, smp, loc, stats):
+    """The texture average over the visible region of fragments *frag* (their samples,
+    at their polygons' centroids, are ``smp`` rows *loc*): each signed piece mapped to
+    texture space by the map linearised there and integrated exactly, area-weighted."""
+    size = np.array([tex.width, tex.height], dtype=np.float64)
+    cx, cy, _ = cov.polygon_centroid(res.fragments.xv[frag], res.fragments.yv[frag])
+    jac_tex = smp.jacobian[loc] * size[None, :, None]
+    local = np.full(res.fragments.cell.size, -1, dtype=np.int64)
+    local[frag] = np.arange(frag.size)
+    pk = np.nonzero(local[res.pieces.fragment] >= 0)[0]
+    owner = local[res.pieces.fragment[pk]]
+    rx = res.pieces.xv[pk] - cx[owner][:, None]
+    ry = res.pieces.yv[pk] - cy[owner][:, None]
+    jac = jac_tex[owner]
+    ux = jac[:, 0, 0, None] * rx + jac[:, 0, 1, None] * ry
+    uy = jac[:, 1, 0, None] * rx + jac[:, 1, 1, None] * ry
+    centre = smp.uv[loc][owner] * size
+    if tex.wrap == "repeat":
+        centre = centre - np.floor(centre / size) * size
+    elif tex.wrap == "mirror":
+        centre = centre - np.floor(centre / (2 * size)) * (2 * size)
+    avg = average_polygons(tex, centre[:, 0], centre[:, 1], ux, uy)
+    w = (res.pieces.sign[pk] * res.pieces.area[pk])[:, None]
+    acc = np.zeros((frag.size, tex.channels))
+    np.add.at(acc, owner, w * avg)
+    vis = res.visible_area[frag]
+    good = vis > 0
+    out = np.empty((frag.size, tex.channels))
+    out[good] = acc[good] / vis[good, None]
+    if (~good).any():
+        bad = loc[~good]
+        out[~good] = filt.filter_footprints(tex, smp.uv[bad], smp.jacobian[bad], ctx.method, **ctx.filter_options)
+    stats["edge_pieces"] += int(pk.size)
     return out
 
 
