@@ -403,6 +403,56 @@ def _sample_cells(frags: Fragments, sel, planes, inverse_depth, cell_x0, cell_y0
     return out
 
 
+def _overlap_pieces(frags: Fragments, planes, inverse_depth, i, j, vmax):
+    """The signed pieces of the inclusion-exclusion for fragment pairs (i, j) of the
+    same cell: minus each overlap for the farther fragment, plus each overlap of two
+    nearer fragments within it.
+
+    Returns
+    -------
+    occluded : int, overlapping pairs; pieces : list of (fragment, sign, xv, yv, nv,
+    area) arrays; third : ndarray, cells where a fragment has three or more such
+    second-order pieces (the truncated sum is not exact there).
+    """
+    none = np.zeros(0, dtype=np.int64)
+    if not i.size:
+        return 0, [], none
+    # overlap of fragment i with triangle j (= fragment j, both are inside the cell)
+    ox, oy, onv = clip_by_triangles(frags.xv[i], frags.yv[i], frags.nv[i], planes[frags.triangle[j]])
+    oa = polygon_area(ox, oy)
+    hit = (onv >= 3) & (oa > AREA_EPS)
+    i, j, ox, oy, onv, oa = i[hit], j[hit], ox[hit], oy[hit], onv[hit], oa[hit]
+    if not i.size:
+        return 0, [], none
+    cx, cy, _ = polygon_centroid(ox, oy)
+    di = inverse_depth[frags.triangle[i]]
+    dj = inverse_depth[frags.triangle[j]]
+    zi = di[:, 0] * cx + di[:, 1] * cy + di[:, 2]
+    zj = dj[:, 0] * cx + dj[:, 1] * cy + dj[:, 2]
+    # the farther fragment loses the overlap; ties go to the lower triangle index
+    i_front = (zi > zj) | ((zi == zj) & (frags.triangle[i] < frags.triangle[j]))
+    back = np.where(i_front, j, i)
+    front = np.where(i_front, i, j)
+    ox, oy = _pad_to(ox, oy, vmax)
+    pieces = [(back, -np.ones(back.size), ox[:, :vmax], oy[:, :vmax], onv, oa)]
+    # second order: two front fragments of the same back fragment that overlap
+    o2 = np.lexsort((front, back))
+    p, q = _pairs_within_groups(back[o2])
+    third = none
+    if p.size:
+        p, q = o2[p], o2[q]
+        tx, ty, tnv = clip_by_triangles(ox[p], oy[p], onv[p], planes[frags.triangle[front[q]]])
+        ta = polygon_area(tx, ty)
+        hit2 = (tnv >= 3) & (ta > AREA_EPS)
+        if hit2.any():
+            p = p[hit2]
+            tx, ty = _pad_to(tx[hit2], ty[hit2], vmax)
+            pieces.append((back[p], np.ones(p.size), tx[:, :vmax], ty[:, :vmax], tnv[hit2], ta[hit2]))
+            counts = np.bincount(back[p], minlength=frags.cell.size)
+            third = np.unique(frags.cell[np.nonzero(counts >= 3)[0]])
+    return int(i.size), pieces, third
+
+
 def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0=None, cell_size=None,
                   sampled_cells=None) -> Resolution:
     """Hide the parts of fragments that lie behind other fragments of the same cell.
@@ -456,58 +506,21 @@ def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0
     piece_x, piece_y = [pos_x], [pos_y]
     piece_nv = [frags.nv]
     piece_area = [frags.area]
-    occluded = 0
     deep = 0
-    if i.size:
-        # overlap of fragment i with triangle j (= fragment j, both are inside the cell)
-        ox, oy, onv = clip_by_triangles(frags.xv[i], frags.yv[i], frags.nv[i], planes[frags.triangle[j]])
-        oa = polygon_area(ox, oy)
-        hit = (onv >= 3) & (oa > AREA_EPS)
-        i, j, ox, oy, onv, oa = i[hit], j[hit], ox[hit], oy[hit], onv[hit], oa[hit]
-        occluded = int(i.size)
-        if i.size:
-            cx, cy, _ = polygon_centroid(ox, oy)
-            di = inverse_depth[frags.triangle[i]]
-            dj = inverse_depth[frags.triangle[j]]
-            zi = di[:, 0] * cx + di[:, 1] * cy + di[:, 2]
-            zj = dj[:, 0] * cx + dj[:, 1] * cy + dj[:, 2]
-            # the farther fragment loses the overlap; ties go to the lower triangle index
-            i_front = (zi > zj) | ((zi == zj) & (frags.triangle[i] < frags.triangle[j]))
-            back = np.where(i_front, j, i)
-            front = np.where(i_front, i, j)
-            ox, oy = _pad_to(ox, oy, vmax)
-            piece_frag.append(back)
-            piece_sign.append(-np.ones(back.size))
-            piece_x.append(ox[:, :vmax])
-            piece_y.append(oy[:, :vmax])
-            piece_nv.append(onv)
-            piece_area.append(oa)
-            # second order: two front fragments of the same back fragment that overlap
-            o2 = np.lexsort((front, back))
-            b_sorted = back[o2]
-            p, q = _pairs_within_groups(b_sorted)
-            if p.size:
-                p, q = o2[p], o2[q]
-                tx, ty, tnv = clip_by_triangles(ox[p], oy[p], onv[p], planes[frags.triangle[front[q]]])
-                ta = polygon_area(tx, ty)
-                hit2 = (tnv >= 3) & (ta > AREA_EPS)
-                if hit2.any():
-                    p = p[hit2]
-                    tx, ty = _pad_to(tx[hit2], ty[hit2], vmax)
-                    piece_frag.append(back[p])
-                    piece_sign.append(np.ones(p.size))
-                    piece_x.append(tx[:, :vmax])
-                    piece_y.append(ty[:, :vmax])
-                    piece_nv.append(tnv[hit2])
-                    piece_area.append(ta[hit2])
-                    # a third overlapping front fragment would need the next term:
-                    # those cells are sampled instead (second pass below)
-                    counts = np.bincount(back[p], minlength=frags.cell.size)
-                    third = np.unique(frags.cell[np.nonzero(counts >= 3)[0]])
-                    if third.size and cell_x0 is not None:
-                        done = np.zeros(0, dtype=np.int64) if sampled_cells is None else np.asarray(sampled_cells)
-                        return resolve_depth(frags, planes, inverse_depth, cell_x0, cell_y0, cell_size,
-                                             sampled_cells=np.union1d(done, third))
+    occluded, extra, third = _overlap_pieces(frags, planes, inverse_depth, i, j, vmax)
+    if third.size and cell_x0 is not None:
+        # a third overlapping front fragment would need the next term: those cells
+        # are sampled instead
+        done = np.zeros(0, dtype=np.int64) if sampled_cells is None else np.asarray(sampled_cells)
+        return resolve_depth(frags, planes, inverse_depth, cell_x0, cell_y0, cell_size,
+                             sampled_cells=np.union1d(done, third))
+    for fr_, sg_, x_, y_, nv_, ar_ in extra:
+        piece_frag.append(fr_)
+        piece_sign.append(sg_)
+        piece_x.append(x_)
+        piece_y.append(y_)
+        piece_nv.append(nv_)
+        piece_area.append(ar_)
     deep_vis = None
     if deep_sel.size:
         deep_vis = _sample_cells(frags, deep_sel, planes, inverse_depth, np.asarray(cell_x0, dtype=np.float64),
