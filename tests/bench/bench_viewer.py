@@ -21,7 +21,10 @@ bench``, whose truth costs much more). What it measures:
   RMSE is over every pixel of the crops, of the image composited over the world colour
   (what the viewer sees).
 * **parasat**: ``render(crop_scene, "msat", **setting)``, best of ``--repeats`` wall
-  times per crop, summed over the crops; single-threaded numpy. Settings: previous
+  times per crop, summed over the crops; single-threaded numpy. For the scenes in
+  ``--full-frame`` (default checker-plane) parasat and Cycles render the whole frame
+  instead (its time), judged on the crops' pixels: crops carry each render's fixed
+  costs once per crop, which a whole frame pays once. Settings: previous
   default (``tolerance=None, edges=False, split=False``), new default (no options),
   and the new renderer at tolerances 0.03 and 0.12.
 * **Cycles** 4.5 (pip bpy, both cores, :mod:`parasat.bench.cycles`: box filter of
@@ -112,11 +115,24 @@ def scene_run(name, args, log):
         log(f"  {name} crop {box}: truth k={k} and k={k // 2} in {sec + sec2:.0f} s")
     n = out["pixels"] * 3
     out["truth_residual_rmse"] = float(np.sqrt(res_sq / n))
+    full = name in args.full_frame
+    out["full_frame"] = full
+    # full frame: both renderers render the whole 512 x 384 frame (its time), judged on
+    # the crops' pixels; otherwise each renders the crops (times summed)
+    views = [(scene, [(box, truth, box) for box, truth in zip(boxes, truths)])] if full else \
+        [(crop_scene(scene, box), [(box, truth, None)]) for box, truth in zip(boxes, truths)]
+
+    def crop_sq(img, parts):
+        total = 0.0
+        for box, truth, cut in parts:
+            part = img if cut is None else img[cut[1]:cut[1] + cut[3], cut[0]:cut[0] + cut[2]]
+            total += float(((seen(part, world) - truth) ** 2).sum())
+        return total
+
     rows = []
     for label, kw in SETTINGS:
         sq, seconds, stats = 0.0, 0.0, {"edge_pixels": 0, "pixels_split": 0}
-        for box, truth in zip(boxes, truths):
-            sc = crop_scene(scene, box)
+        for sc, parts in views:
             render(sc, "msat", **kw)  # warm: tables, plan caches
             best, img = np.inf, None
             for _ in range(args.repeats):
@@ -126,24 +142,24 @@ def scene_run(name, args, log):
             seconds += best
             for key in stats:
                 stats[key] += int(r.stats.get(key, 0))
-            sq += float(((seen(img, world) - truth) ** 2).sum())
+            sq += crop_sq(img, parts)
         rows.append({"label": label, "options": {k_: v for k_, v in kw.items()}, "seconds": seconds,
                      "rmse": float(np.sqrt(sq / n)), **stats})
         log(f"  {name} {label}: RMSE {rows[-1]['rmse']:.2e} in {seconds:.2f} s")
     out["parasat"] = rows
-    # Cycles on the same crops
+    # Cycles on the same views
     spp = list(args.cycles_samples)
     sq = np.zeros(len(spp))
     secs = np.zeros(len(spp))
     version = None
-    for box, truth in zip(boxes, truths):
-        series = render_cycles_series(crop_scene(scene, box), spp, script=SCRIPT, python=args.cycles_python)
+    for sc, parts in views:
+        series = render_cycles_series(sc, spp, script=SCRIPT, python=args.cycles_python)
         version = series.get("blender_version")
         for i, s in enumerate(series["samples"]):
-            img = series["images"][s]
-            sq[i] += float(((seen(img, world) - truth) ** 2).sum())
+            sq[i] += crop_sq(series["images"][s], parts)
             secs[i] += float(np.median(series["times"][i]))
-        log(f"  {name} crop {box}: Cycles {spp} spp in {sum(float(np.median(t)) for t in series['times']):.0f} s")
+        log(f"  {name} {'frame' if full else 'crop'}: Cycles {spp} spp in "
+            f"{sum(float(np.median(t)) for t in series['times']):.0f} s")
     cyc_err = np.sqrt(sq / n)
     out["cycles"] = {"blender_version": version, "samples": spp, "seconds": secs.tolist(), "rmse": cyc_err.tolist()}
     for row in rows:
@@ -206,8 +222,10 @@ def markdown(result) -> str:
              "image over the world colour) against the screen-space truth on crops of each 512 x 384 frame; "
              "times summed over the crops; parasat single-threaded numpy, Cycles on both cores.", ""]
     for sr in result["scenes"]:
+        how = ("both renderers render the whole 512 x 384 frame (timed whole), judged on the crops"
+               if sr.get("full_frame") else "both renderers render the crops (times summed)")
         lines += [f"## {sr['scene']}", "",
-                  f"Crops (x0, y0, w, h): {sr['crops']}, {sr['pixels']} pixels; truth k = {sr['k']} "
+                  f"Crops (x0, y0, w, h): {sr['crops']}, {sr['pixels']} pixels; {how}; truth k = {sr['k']} "
                   f"({sr['truth_seconds']:.0f} s), its residual (k against k/2) RMSE {sr['truth_residual_rmse']:.1e}.",
                   "", "| parasat | RMSE | s | edge pixels | split pixels | Cycles s at that RMSE | speed-up |",
                   "|---|---:|---:|---:|---:|---:|---:|"]
@@ -244,6 +262,8 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cycles-samples", nargs="+", type=int, default=[16, 64, 256, 1024, 4096])
     ap.add_argument("--cycles-python", default=sys.executable)
+    ap.add_argument("--full-frame", nargs="*", default=["checker-plane"],
+                    help="scenes both renderers render whole (timed whole, judged on the crops)")
     a = ap.parse_args(argv)
     if a.cache:
         os.makedirs(a.cache, exist_ok=True)
