@@ -53,7 +53,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 from screen_truth import crop_camera, screen_truth  # noqa: E402
 
-from parasat.bench.cycles import render_cycles_series  # noqa: E402
+from parasat.bench.cycles import CyclesSettings, render_cycles_series  # noqa: E402
 from parasat.bench.metrics import equal_error, extrapolate_cost  # noqa: E402
 from parasat.bench.truth import over_world  # noqa: E402
 from parasat.render import render  # noqa: E402
@@ -153,7 +153,9 @@ def scene_run(name, args, log):
     secs = np.zeros(len(spp))
     version = None
     for sc, parts in views:
-        series = render_cycles_series(sc, spp, script=SCRIPT, python=args.cycles_python)
+        # timed once per sample count (a whole frame at 4096 samples takes minutes)
+        series = render_cycles_series(sc, spp, script=SCRIPT, python=args.cycles_python,
+                                      settings=CyclesSettings(repeats=1))
         version = series.get("blender_version")
         for i, s in enumerate(series["samples"]):
             sq[i] += crop_sq(series["images"][s], parts)
