@@ -29,8 +29,8 @@ bench``, whose truth costs much more). What it measures:
   and the new renderer at tolerances 0.03 and 0.12.
 * **Cycles** 4.5 (pip bpy, both cores, :mod:`parasat.bench.cycles`: box filter of
   width 1, Closest texture, no denoising, lights with shadows, world light, film
-  transparent) on the same crops at ``--cycles-samples``, render time summed over the
-  crops; equal-error: Cycles' time at a parasat row's RMSE, interpolated log-log
+  transparent) on the same crops at ``--cycles-samples``, render time (median of 3
+  timed renders below 1024 samples, 1 from there on) summed over the crops; equal-error: Cycles' time at a parasat row's RMSE, interpolated log-log
   (extrapolated along the last segment beyond the largest sample count).
 * **cost**: whole 512 x 384 frames, previous default against new default, interleaved,
   best of ``--repeats``: the ratio the issue's 1.5x budget is about.
@@ -153,9 +153,17 @@ def scene_run(name, args, log):
     secs = np.zeros(len(spp))
     version = None
     for sc, parts in views:
-        # timed once per sample count (a whole frame at 4096 samples takes minutes)
-        series = render_cycles_series(sc, spp, script=SCRIPT, python=args.cycles_python,
-                                      settings=CyclesSettings(repeats=1))
+        # three timed renders per sample count below 1024 samples, one from there on (a
+        # whole frame at 4096 samples takes minutes); the median is used
+        series = {"samples": [], "times": [], "images": {}}
+        for group, repeats in (([v for v in spp if v < 1024], 3), ([v for v in spp if v >= 1024], 1)):
+            if group:
+                part = render_cycles_series(sc, group, script=SCRIPT, python=args.cycles_python,
+                                            settings=CyclesSettings(repeats=repeats))
+                series["samples"] += list(part["samples"])
+                series["times"] += list(part["times"])
+                series["images"].update(part["images"])
+                series["blender_version"] = part.get("blender_version")
         version = series.get("blender_version")
         for i, s in enumerate(series["samples"]):
             sq[i] += crop_sq(series["images"][s], parts)
