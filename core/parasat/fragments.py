@@ -341,11 +341,11 @@ def _resolve(setup: EdgeSetup, cells_x0, cells_y0, size, candidates):
                              triangles=candidates, planes=setup.planes)
 
 
-def _split_counts_of_pixels(ctx: EdgeContext, geom, res):
-    """Sub-cells per side (P,) of each whole edge pixel: the largest split count of its
-    textured fragments, each weighted by its visible share (1 without a tolerance or
-    for orthographic views)."""
-    nsplit = np.ones(res.fragments.cell.max(initial=-1) + 1 if res.fragments.cell.size else 0, dtype=np.int64)
+def _split_counts_of_pixels(ctx: EdgeContext, geom, res, npix: int):
+    """Sub-cells per side (npix,) of each whole edge pixel: the largest split count of
+    its textured fragments, each weighted by its visible share (1 without a tolerance
+    or for orthographic views)."""
+    nsplit = np.ones(npix, dtype=np.int64)
     if not geom.ortho and ctx.tolerance is not None and res.fragments.cell.size:
         textured = np.isin(geom.material[res.fragments.triangle], list(ctx.textures.keys()))
         if textured.any():
@@ -387,9 +387,7 @@ def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, tile, pi, pj, stats):
     geom = setup.geometry
     npix = pi.size
     res = _resolve(setup, pi.astype(np.float64), pj.astype(np.float64), np.ones(npix), setup.candidate_bins[tile.index])
-    nsplit = np.ones(npix, dtype=np.int64)
-    counts_px = _split_counts_of_pixels(ctx, geom, res)
-    nsplit[:counts_px.size] = np.maximum(nsplit[:counts_px.size], counts_px)
+    nsplit = _split_counts_of_pixels(ctx, geom, res, npix)
     if not (nsplit > 1).any():
         return res, np.arange(npix), np.ones(npix)
     cx0, cy0, cell_size, cell_pixel = _sub_cells(pi, pj, nsplit)
