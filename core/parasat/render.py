@@ -454,23 +454,27 @@ def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally, skip_split=N
     out = np.empty((tri.size, 4))
     for mi in np.unique(mats):
         loc = np.nonzero(mats == mi)[0]
-        corners = smp.corners[loc] if plan.jacobian == "quad" else None
         material, rule = setup.scene.materials[mi], setup.materials.magnification[mi]
+        if setup.split_tolerance is not None and not geom.ortho:
+            # split pixels are filtered as sub-pixels only: their one-footprint lookup is skipped
+            split = _split_pixels(setup, mi, smp, loc, tri, x, y, out, tally, skip_split)
+            loc = np.delete(loc, split)
+        corners = smp.corners[loc] if plan.jacobian == "quad" else None
         # the texel colour step (parasat.texel): premultiplied colour + texture opacity
         out[loc] = surface_rgba(material, smp.uv[loc], smp.jacobian[loc], corners,
                                 method=plan.method, options=plan.filter_options,
                                 magnification=rule, stats=stats)
-        if setup.split_tolerance is not None and not geom.ortho:
-            _split_pixels(setup, mi, smp, loc, tri, x, y, out, tally, skip_split)
         tally.ran.add("filter")
     tally.timing["filter"] += time.perf_counter() - t1
     return out
 
 
-def _split_pixels(setup: _Setup, mi, smp, loc, tri, x, y, out, tally: _Tally, skip_split) -> None:
-    """Replace *out* (RGBA of pixels *loc* of material *mi*, from :func:`parasat.texel.surface_rgba`)
-    by the average over n x n sub-pixel footprints where perspective makes one footprint
-    inaccurate (:mod:`parasat.subpixel`); each sub-pixel goes through the same texel step."""
+def _split_pixels(setup: _Setup, mi, smp, loc, tri, x, y, out, tally: _Tally, skip_split) -> np.ndarray:
+    """Write into *out* the RGBA of those pixels *loc* (of material *mi*) where perspective
+    makes one footprint inaccurate (:mod:`parasat.subpixel`): the average over nx x ny
+    sub-pixel footprints, each through the texel step :func:`parasat.texel.surface_rgba`.
+    Returns their positions in *loc* (the caller filters the others); the render stats
+    count them as filtered (and magnified) pixels, as their one-footprint lookup would."""
     material, rule = setup.scene.materials[mi], setup.materials.magnification[mi]
     tex = material.image.texture
     jac = smp.jacobian[loc] * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
@@ -479,7 +483,7 @@ def _split_pixels(setup: _Setup, mi, smp, loc, tri, x, y, out, tally: _Tally, sk
         ok &= ~skip_split[loc]  # edge pixels are resolved (and split) by the edge pass
     r = np.nonzero(ok)[0]
     if not r.size:
-        return
+        return r
     plan = setup.plan
 
     def lookup(uv, jacobian):
@@ -491,6 +495,9 @@ def _split_pixels(setup: _Setup, mi, smp, loc, tri, x, y, out, tally: _Tally, sk
     out[loc[r[k]]] = v
     tally.count("pixels_split", k.size)
     tally.count("subpixels", (n[:, 0] * n[:, 1]).sum())
+    tally.count("pixels_filtered", k.size)
+    tally.count("pixels_magnified", filt.is_magnified(jac[r[k]]).sum())
+    return r[k]
 
 
 def _surface(setup: _Setup, tri, x, y, mats, rgba, tally: Optional[_Tally], pixel_shadow_edges: bool = True):
