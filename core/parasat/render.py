@@ -392,14 +392,16 @@ def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements
                 tri_map = np.where(held, -1, tri_map)
         jj, ii = np.nonzero(tri_map >= 0)
         tally.timing["rasterise"] += time.perf_counter() - t0
+        if jj.size and has_edges:
+            # edge pixels are coloured by the edge pass alone: not shaded here
+            crossings = fragments.visible_crossings(edges, tile, tri_map)
+            skip = np.zeros(tri_map.shape, dtype=bool)
+            skip[crossings.j - tile.y0, crossings.i - tile.x0] = True
+            skip = skip[jj, ii]
+            _count_edge_centres(setup, tri_map[jj[skip], ii[skip]], tally)
+            jj, ii = jj[~skip], ii[~skip]
         if jj.size:
-            skip = None
-            if has_edges:
-                crossings = fragments.visible_crossings(edges, tile, tri_map)
-                skip = np.zeros(tri_map.shape, dtype=bool)
-                skip[crossings.j - tile.y0, crossings.i - tile.x0] = True
-                skip = skip[jj, ii]
-            _shade_tile(setup, tile, tri_map[jj, ii], ii, jj, image, tally, skip_split=skip)
+            _shade_tile(setup, tile, tri_map[jj, ii], ii, jj, image, tally)
     if has_edges:
         t0 = time.perf_counter()
         ei, ej, rgba, reasons = fragments.shade_edge_pixels(edges, setup.edge_context, tile, tri_map, tris,
@@ -411,7 +413,19 @@ def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements
         tally.timing["edges"] += time.perf_counter() - t0
 
 
-def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally, skip_split=None) -> None:
+def _count_edge_centres(setup: _Setup, tri, tally: _Tally) -> None:
+    """Count edge pixels whose centre a triangle covers (*tri*, one per pixel) as covered,
+    filtered or constant, and lit, as :func:`_shade_tile` would: their fragments are."""
+    mats = setup.plan.geometry.material[tri]
+    tally.count("pixels_covered", tri.size)
+    textured = np.isin(mats, list(setup.materials.textures.keys()))
+    tally.count("pixels_filtered", textured.sum())
+    tally.count("pixels_constant", (~textured).sum())
+    if setup.plan.lighting:
+        tally.count("pixels_lit", setup.materials.lit[mats].sum())
+
+
+def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally) -> None:
     """Colour the covered pixels (ii, jj are tile-local column/row indices) of one tile."""
     x = tile.x0 + ii + 0.5
     y = tile.y0 + jj + 0.5
@@ -423,8 +437,7 @@ def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally, skip_spl
     textured_px = np.isin(mats, list(table.textures.keys()))
     if textured_px.any():
         sel = np.nonzero(textured_px)[0]
-        rgba[sel] = _textured_colour(setup, tri[sel], x[sel], y[sel], mats[sel], tally,
-                                     None if skip_split is None else skip_split[sel])
+        rgba[sel] = _textured_colour(setup, tri[sel], x[sel], y[sel], mats[sel], tally)
     t2 = time.perf_counter()
     const = ~textured_px
     if const.any():
@@ -437,7 +450,7 @@ def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally, skip_spl
     tally.timing["shade"] += time.perf_counter() - t2
 
 
-def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally, skip_split=None) -> np.ndarray:
+def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally) -> np.ndarray:
     """Filtered texture colour RGBA (n, 4) at pixels of textured materials."""
     plan, geom = setup.plan, setup.plan.geometry
     t0 = time.perf_counter()
@@ -457,7 +470,7 @@ def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally, skip_split=N
         material, rule = setup.scene.materials[mi], setup.materials.magnification[mi]
         if setup.split_tolerance is not None and not geom.ortho:
             # split pixels are filtered as sub-pixels only: their one-footprint lookup is skipped
-            split = _split_pixels(setup, mi, smp, loc, tri, x, y, out, tally, skip_split)
+            split = _split_pixels(setup, mi, smp, loc, tri, x, y, out, tally)
             loc = np.delete(loc, split)
         corners = smp.corners[loc] if plan.jacobian == "quad" else None
         # the texel colour step (parasat.texel): premultiplied colour + texture opacity
@@ -469,7 +482,7 @@ def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally, skip_split=N
     return out
 
 
-def _split_pixels(setup: _Setup, mi, smp, loc, tri, x, y, out, tally: _Tally, skip_split) -> np.ndarray:
+def _split_pixels(setup: _Setup, mi, smp, loc, tri, x, y, out, tally: _Tally) -> np.ndarray:
     """Write into *out* the RGBA of those pixels *loc* (of material *mi*) where perspective
     makes one footprint inaccurate (:mod:`parasat.subpixel`): the average over nx x ny
     sub-pixel footprints, each through the texel step :func:`parasat.texel.surface_rgba`.
@@ -479,8 +492,6 @@ def _split_pixels(setup: _Setup, mi, smp, loc, tri, x, y, out, tally: _Tally, sk
     tex = material.image.texture
     jac = smp.jacobian[loc] * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
     ok = ~filt.is_magnified(jac) if rule == "bilinear" else np.ones(loc.size, dtype=bool)
-    if skip_split is not None:
-        ok &= ~skip_split[loc]  # edge pixels are resolved (and split) by the edge pass
     r = np.nonzero(ok)[0]
     if not r.size:
         return r
