@@ -453,6 +453,24 @@ def _overlap_pieces(frags: Fragments, planes, inverse_depth, i, j, vmax):
     return int(i.size), pieces, third
 
 
+def _deep_split(frags: Fragments, sampling: bool, sampled_cells):
+    """Fragments ordered by (cell, triangle), split into those resolved exactly and
+    those of cells resolved by sampling (deeper than :data:`MAX_EXACT_FRAGMENTS`, or
+    in *sampled_cells*; none unless *sampling*): (exact order, sampled fragments)."""
+    order = np.lexsort((frags.triangle, frags.cell))
+    deep_sel = np.zeros(0, dtype=np.int64)
+    if sampling and order.size:
+        f_cell = frags.cell[order]
+        count = np.bincount(frags.cell, minlength=int(frags.cell.max()) + 1)
+        is_deep = count[f_cell] > MAX_EXACT_FRAGMENTS
+        if sampled_cells is not None and len(sampled_cells):
+            is_deep |= np.isin(f_cell, sampled_cells)
+        if is_deep.any():
+            deep_sel = order[is_deep]
+            order = order[~is_deep]
+    return order, deep_sel
+
+
 def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0=None, cell_size=None,
                   sampled_cells=None) -> Resolution:
     """Hide the parts of fragments that lie behind other fragments of the same cell.
@@ -485,18 +503,8 @@ def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0
     -------
     Resolution
     """
-    order = np.lexsort((frags.triangle, frags.cell))
+    order, deep_sel = _deep_split(frags, cell_x0 is not None, sampled_cells)
     f_cell = frags.cell[order]
-    deep_sel = np.zeros(0, dtype=np.int64)
-    if cell_x0 is not None and f_cell.size:
-        count = np.bincount(frags.cell, minlength=int(frags.cell.max()) + 1)
-        is_deep = count[f_cell] > MAX_EXACT_FRAGMENTS
-        if sampled_cells is not None and len(sampled_cells):
-            is_deep |= np.isin(f_cell, sampled_cells)
-        if is_deep.any():
-            deep_sel = order[is_deep]
-            order = order[~is_deep]
-            f_cell = f_cell[~is_deep]
     i, j = _pairs_within_groups(f_cell)
     i, j = order[i], order[j]
     vmax = MAX_VERTICES + 3
@@ -510,10 +518,11 @@ def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0
     occluded, extra, third = _overlap_pieces(frags, planes, inverse_depth, i, j, vmax)
     if third.size and cell_x0 is not None:
         # a third overlapping front fragment would need the next term: those cells
-        # are sampled instead
+        # are sampled instead (the other cells' pieces stand: the test is per cell)
         done = np.zeros(0, dtype=np.int64) if sampled_cells is None else np.asarray(sampled_cells)
-        return resolve_depth(frags, planes, inverse_depth, cell_x0, cell_y0, cell_size,
-                             sampled_cells=np.union1d(done, third))
+        _, deep_sel = _deep_split(frags, True, np.union1d(done, third))
+        extra = [tuple(a[~np.isin(frags.cell[piece[0]], third)] for a in piece) for piece in extra]
+        occluded = int(extra[0][0].size)
     for fr_, sg_, x_, y_, nv_, ar_ in extra:
         piece_frag.append(fr_)
         piece_sign.append(sg_)
