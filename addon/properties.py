@@ -68,8 +68,9 @@ class ParasatSettings(bpy.types.PropertyGroup):
     tolerance: FloatProperty(name="Tolerance", default=_default_tolerance(), min=1e-6, max=1.0, precision=4,
                              step=0.01,
                              description="Accuracy against time, as a fraction of the texture's value range: msat's "
-                                         "staircase, the split of perspective pixels and the cheap part of edge "
-                                         "pixels (smaller is more accurate and slower)")
+                                         "staircase, the split of perspective pixels, the cheap part of edge "
+                                         "pixels and which bends of faceted surfaces count as edges (smaller is "
+                                         "more accurate and slower)")
     exact_edges: BoolProperty(name="Exact Edges", default=True,
                               description="Resolve pixels at silhouettes, occlusions, material borders and UV seams "
                                           "exactly (off: one coverage sample per pixel)")

@@ -55,7 +55,8 @@ def _add_render_options(parser, quiet_help="no plan, no progress bar") -> None:
     parser.add_argument("--k", type=float, help="msat area-ratio threshold k in [0, 1]")
     parser.add_argument("--tolerance", type=float, metavar="TAU",
                         help=f"the accuracy knob, a fraction of the value range (default {DEFAULT_TOLERANCE:g}): the "
-                             "perspective pixel split, the cheap share of edge pixels and, when given, msat's "
+                             "perspective pixel split, the cheap share of edge pixels, the fold edges (faceted "
+                             "surfaces that bend the texture map) and, when given, msat's "
                              "error-bounded staircase (Sub capped at I of --sub, default 16)")
     parser.add_argument("--no-edges", dest="edges", action="store_false",
                         help="one coverage sample per pixel (no exact coverage at silhouettes and borders)")

@@ -14,7 +14,13 @@ A mesh edge is a *feature* when the image can be discontinuous across it:
     its two triangles give its end vertices different UVs (a UV seam);
 ``crease``
     lit (DIFFUSE) meshes only: the shading normals at its end vertices differ
-    between its two triangles (flat shading or split normals), so lighting jumps.
+    between its two triangles (flat shading or split normals), so lighting jumps;
+``fold``
+    when asked for (``fold_jump``, set by the renderer from the accuracy knob): the
+    map from pixels to UV bends across it by more than ``fold_jump``
+    (:func:`jacobian_jumps`; faceted surfaces seen at a slant, where the two
+    triangles foreshorten the texture differently), so one footprint from the
+    triangle at the pixel centre misplaces the texture on the other side.
 
 Interior edges of one smooth, continuously mapped surface are not features: the
 pixels they cross keep one footprint. Vertices are welded by exact position before
@@ -36,8 +42,17 @@ import numpy as np
 from . import camera as camlib
 
 #: Reason codes, in reporting order (index = code).
-KINDS = ("silhouette", "near-clip", "material", "seam", "crease")
-SILHOUETTE, NEAR_CLIP, MATERIAL, SEAM, CREASE = range(5)
+KINDS = ("silhouette", "near-clip", "material", "seam", "crease", "fold")
+SILHOUETTE, NEAR_CLIP, MATERIAL, SEAM, CREASE, FOLD = range(6)
+
+#: Fold threshold per unit of the accuracy knob: the renderer marks folds where the
+#: relative Jacobian jump exceeds ``FOLD_SCALE * tolerance`` (0.48 at the default 0.06,
+#: 0.24 at 0.03). Measured on rock-terrain's two bench crops against a k = 16 truth
+#: (whole shading): RMSE 2.98e-3 without folds, 2.10e-3 at 0.5, 1.79e-3 at 0.25; below
+#: 0.25 the extra fragments gain nothing (unlit texture: 1.23e-3 at 0.25, 1.26e-3 at
+#: 0.06, 1.41e-3 with every edge a fold). Whole 512 x 384 frame: 7,958 edge pixels and
+#: 26 s at 0.48, 13,928 and 39 s at 0.24, 4,767 and 18 s without folds.
+FOLD_SCALE = 8.0
 
 #: Two UVs (or unit normals) closer than this count as equal.
 MATCH_EPS = 1e-9
@@ -65,7 +80,7 @@ class Segments:
     mesh: np.ndarray
 
 
-def mesh_feature_edges(mesh, camera, lit: bool):
+def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=None):
     """Feature edges of one mesh (world space) with their kinds.
 
     Parameters
@@ -73,6 +88,11 @@ def mesh_feature_edges(mesh, camera, lit: bool):
     mesh : parasat.scene.Mesh
     camera : parasat.scene.Camera, decides which triangles face the camera.
     lit : bool, report creases (the mesh's material is lit).
+    fold_jump : float or None, report the other interior edges as folds where
+        :func:`jacobian_jumps` exceeds it (None: no folds).
+    fold_materials : collection of int or None, only edges of these materials can be
+        folds (the textured ones: an untextured surface shows no texture map to bend);
+        None: any material.
 
     Returns
     -------
@@ -142,8 +162,17 @@ def mesh_feature_edges(mesh, camera, lit: bool):
     if lit:
         crease = ((np.abs(cn[t1, c_lo[s1]] - cn[t2, c_lo[s2]]).max(axis=1) > 1e-6)
                   | (np.abs(cn[t1, c_hi[s1]] - cn[t2, c_hi[s2]]).max(axis=1) > 1e-6))
+    fold = np.zeros(t1.size, dtype=bool)
+    if fold_jump is not None:
+        plain = ~(contour | material | seam | crease)
+        if fold_materials is not None:
+            plain &= np.isin(mesh.material_index[t1], np.asarray(list(fold_materials), dtype=np.int64))
+        plain = np.nonzero(plain)[0]
+        jump = jacobian_jumps(mesh, camera, t1[plain], t2[plain], c_lo[s1[plain]], c_hi[s1[plain]])
+        fold[plain[jump > fold_jump]] = True
     for code, flag in ((SILHOUETTE, contour), (MATERIAL, material & ~contour),
-                       (SEAM, seam & ~material & ~contour), (CREASE, crease & ~seam & ~material & ~contour)):
+                       (SEAM, seam & ~material & ~contour), (CREASE, crease & ~seam & ~material & ~contour),
+                       (FOLD, fold)):
         idx = np.nonzero(flag)[0]
         ends.append((t1[idx], c_lo[s1[idx]], c_hi[s1[idx]]))
         kinds.append(np.full(idx.size, code))
@@ -151,6 +180,57 @@ def mesh_feature_edges(mesh, camera, lit: bool):
     ca = np.concatenate([e[1] for e in ends])
     cb = np.concatenate([e[2] for e in ends])
     return pw[tt, ca], pw[tt, cb], np.concatenate(kinds).astype(np.int64)
+
+
+def jacobian_jumps(mesh, camera, t1, t2, ca, cb) -> np.ndarray:
+    """Relative jump of the screen-space UV Jacobian across interior edges.
+
+    The edge from corner *ca* to corner *cb* of triangle ``t1`` is shared with triangle
+    ``t2`` (arrays of one entry per edge). At the edge's mid-point each triangle's map
+    from pixels to UV has a Jacobian ``J = G (dX/ds)``: ``G`` (2 x 3) the triangle's UV
+    gradient along its plane, ``dX/ds`` (3 x 2) how the point the pixel ray hits on that
+    plane moves per pixel (perspective: ``depth (I - r n^T / (n . r)) R``, r the ray
+    through the point with unit depth, R the pixel-to-ray derivative; orthographic:
+    ``(I - r n^T / (n . r)) R``). The map is continuous across the edge (not a seam),
+    so the jump is rank one, across the edge. Returns ``|J2 - J1|_F / max(|J1|_F,
+    |J2|_F)`` (dimensionless, 0 on a flat, continuously mapped surface; 1 or more where
+    the surface folds towards grazing), 0 where either Jacobian is not finite.
+    """
+    w2c = camlib.world_to_camera(camera)
+    sx, _ox, sy, _oy = camlib.camera_to_pixel_affine(camera)
+    pc = mesh.positions[mesh.triangles[np.concatenate([t1, t2])]] @ w2c[:3, :3].T + w2c[:3, 3]
+    uv = mesh.uvs[np.concatenate([t1, t2])]
+    n_e = t1.size
+    idx = np.arange(n_e)
+    mid = 0.5 * (pc[idx, ca] + pc[idx, cb])
+    if camera.type == "ORTHO":
+        ray, scale = np.broadcast_to(np.array([0.0, 0.0, -1.0]), mid.shape), np.ones(n_e)
+    else:
+        scale = -mid[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ray = mid / scale[:, None]
+    e1, e2 = pc[:, 1] - pc[:, 0], pc[:, 2] - pc[:, 0]
+    nrm = np.cross(e1, e2)
+    basis = np.stack([e1, e2, nrm], axis=2)  # columns: G @ basis = [duv1, duv2, 0]
+    rhs = np.stack([uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0], np.zeros((2 * n_e, 2))], axis=1)  # (m, 3, 2)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        ok = np.abs(np.linalg.det(basis)) > 0
+        grad = np.zeros((2 * n_e, 2, 3))
+        grad[ok] = np.linalg.solve(np.transpose(basis[ok], (0, 2, 1)), rhs[ok]).transpose(0, 2, 1)
+        r2 = np.concatenate([ray, ray])
+        s2 = np.concatenate([scale, scale])
+        nr = (nrm * r2).sum(axis=1)
+        proj = np.eye(3)[None] - r2[:, :, None] * nrm[:, None, :] / nr[:, None, None]
+        dxds = s2[:, None, None] * proj[:, :, :2] * np.array([1.0 / sx, 1.0 / sy])[None, None, :]
+        jac = grad @ dxds
+        j1, j2 = jac[:n_e], jac[n_e:]
+        size = np.maximum(np.linalg.norm(j1, axis=(1, 2)), np.linalg.norm(j2, axis=(1, 2)))
+        rel = np.where(size > 0, np.linalg.norm(j2 - j1, axis=(1, 2)) / np.where(size > 0, size, 1.0), 0.0)
+    valid = ok[:n_e] & ok[n_e:]
+    finite = np.isfinite(j1).all(axis=(1, 2)) & np.isfinite(j2).all(axis=(1, 2))
+    # a Jacobian that is not finite is a plane seen edge-on at the edge: as far from
+    # linear as a fold gets
+    return np.where(valid, np.where(finite, rel, np.inf), 0.0)
 
 
 def _project(cam, pc):
@@ -161,7 +241,7 @@ def _project(cam, pc):
     return np.stack([sx * pc[:, 0] / d + ox, sy * pc[:, 1] / d + oy], axis=1), 1.0 / d
 
 
-def feature_segments(scene, lit_materials=()) -> Segments:
+def feature_segments(scene, lit_materials=(), fold_jump=None, fold_materials=None) -> Segments:
     """Every mesh's feature edges, clipped to the near plane and projected.
 
     Parameters
@@ -169,6 +249,8 @@ def feature_segments(scene, lit_materials=()) -> Segments:
     scene : parasat.scene.Scene
     lit_materials : collection of int, material indices shaded by lights (their
         meshes report creases).
+    fold_jump : float or None, threshold of the fold edges, and fold_materials : the
+        materials that can have them (see :func:`mesh_feature_edges`); None: no folds.
 
     Returns
     -------
@@ -184,7 +266,7 @@ def feature_segments(scene, lit_materials=()) -> Segments:
         if mesh.triangles.shape[0] == 0:
             continue
         lit = bool(lit_materials & set(np.unique(mesh.material_index).tolist()))
-        a, b, kind = mesh_feature_edges(mesh, cam, lit)
+        a, b, kind = mesh_feature_edges(mesh, cam, lit, fold_jump, fold_materials)
         pa = a @ w2c[:3, :3].T + w2c[:3, 3]
         pb = b @ w2c[:3, :3].T + w2c[:3, 3]
         # near-plane cuts of the mesh's triangles
@@ -222,8 +304,9 @@ def feature_segments(scene, lit_materials=()) -> Segments:
         pa, pb, da, db, kind = pa[keep], pb[keep], da[keep], db[keep], kind[keep]
         if not ortho:
             with np.errstate(divide="ignore", invalid="ignore"):
-                ta = np.where(da < near, (near - da) / (db - da), 0.0)
-                tb = np.where(db < near, (near - db) / (da - db), 0.0)
+                # a segment parallel to the near plane, just inside the keep margin, is not cut
+                ta = np.where((da < near) & (db > da), (near - da) / (db - da), 0.0)
+                tb = np.where((db < near) & (da > db), (near - db) / (da - db), 0.0)
             pa2 = pa + ta[:, None] * (pb - pa)
             pb2 = pb + tb[:, None] * (pa - pb)
             pa, pb = pa2, pb2

@@ -113,13 +113,15 @@ def _take(cross: feat.PixelCrossings, sel) -> feat.PixelCrossings:
     return feat.PixelCrossings(**{k: getattr(cross, k)[sel] for k in cross.__dataclass_fields__})
 
 
-def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=()) -> Optional[EdgeSetup]:
+def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=(), fold_jump=None,
+                  fold_materials=None) -> Optional[EdgeSetup]:
     """Feature edges, the pixels they cross and the fringe triangles (no pixel work
     beyond marking the crossed pixels). Returns None when no feature edge crosses
-    the frame (no edge list is built).
+    the frame (no edge list is built). *lit_materials*, *fold_jump* and
+    *fold_materials*: see :func:`parasat.features.feature_segments`.
     """
     w, h = geom.width, geom.height
-    seg = feat.feature_segments(scene, lit_materials)
+    seg = feat.feature_segments(scene, lit_materials, fold_jump, fold_materials)
     cross = feat.mark_pixels(seg, w, h)
     if cross.i.size == 0:
         return None

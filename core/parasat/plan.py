@@ -369,7 +369,7 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
         its measured two-level rule); None: msat's two-level rule, no subdivision,
         every edge fragment exact. ``edges`` (bool): resolve pixels
         crossed by feature edges exactly (silhouettes, occlusion, material borders,
-        UV seams, creases); ``split`` (bool): split pixels where perspective makes
+        UV seams, creases and, with a tolerance, folds: :data:`parasat.features.FOLD_SCALE`); ``split`` (bool): split pixels where perspective makes
         one footprint inaccurate (box filters sat/msat/exact). Every other option is a filter
         option of *method*, checked by :func:`parasat.filters.validate_options`
         (e.g. msat's ``subdivisions`` (I, J), ``k``, ``tolerance``; EWA's
@@ -500,6 +500,7 @@ def _box_methods():
 
 def _coverage_plan(scene, geom, method, jacobian, tolerance, edges, split, visible, textured, lighting, tile_size):
     """The edge list and the split decision: (summary dict, EdgeSetup or None)."""
+    from .features import FOLD_SCALE
     from .fragments import BOX_METHODS, prepare_edges
     from .subpixel import MAX_SPLIT, nonlinearity, split_counts
 
@@ -507,7 +508,9 @@ def _coverage_plan(scene, geom, method, jacobian, tolerance, edges, split, visib
     edge_setup = None
     coverage = {"edges": edges, "edge_pixels": {}, "split": "off", "tolerance": tolerance}
     if edges and geom.triangle_count:
-        edge_setup = prepare_edges(scene, geom, tile_size, lit)
+        # folds (faceted surfaces bending the texture map) are a tolerance-driven refinement, like the split
+        fold = None if tolerance is None else FOLD_SCALE * tolerance
+        edge_setup = prepare_edges(scene, geom, tile_size, lit, fold_jump=fold, fold_materials=textured)
         if edge_setup is not None:
             coverage["edge_pixels"] = edge_setup.candidates
     split = split and tolerance is not None and bool(textured) and method in BOX_METHODS and jacobian != "quad"

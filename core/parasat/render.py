@@ -173,7 +173,7 @@ def _new_stats(pixels: int) -> dict:
             "pixels_split": 0, "subpixels": 0}
 
 #: Reasons an edge pixel is resolved exactly, as counted in ``RenderResult.stats``.
-EDGE_REASONS = ("silhouette", "occlusion", "near-clip", "material", "seam", "crease")
+EDGE_REASONS = ("silhouette", "occlusion", "near-clip", "material", "seam", "crease", "fold")
 
 
 def _edge_stats() -> dict:
@@ -192,7 +192,7 @@ def _count_edge_reasons(stats, reasons):
     world_seen = (reasons & 128) > 0
     by["silhouette"] += int((outline & world_seen).sum())
     by["occlusion"] += int((outline & ~world_seen).sum())
-    for bit, name in ((1, "near-clip"), (2, "material"), (3, "seam"), (4, "crease")):
+    for bit, name in ((1, "near-clip"), (2, "material"), (3, "seam"), (4, "crease"), (5, "fold")):
         by[name] += int(((reasons >> bit) & 1).sum())
 
 
@@ -398,7 +398,8 @@ def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements
             skip = np.zeros(tri_map.shape, dtype=bool)
             skip[crossings.j - tile.y0, crossings.i - tile.x0] = True
             skip = skip[jj, ii]
-            _count_edge_centres(setup, tri_map[jj[skip], ii[skip]], tally)
+            _count_edge_centres(setup, tri_map[jj[skip], ii[skip]],
+                                (tile.x0 + ii[skip] + 0.5, tile.y0 + jj[skip] + 0.5), tally)
             jj, ii = jj[~skip], ii[~skip]
         if jj.size:
             _shade_tile(setup, tile, tri_map[jj, ii], ii, jj, image, tally)
@@ -413,13 +414,21 @@ def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements
         tally.timing["edges"] += time.perf_counter() - t0
 
 
-def _count_edge_centres(setup: _Setup, tri, tally: _Tally) -> None:
-    """Count edge pixels whose centre a triangle covers (*tri*, one per pixel) as covered,
-    filtered or constant, and lit, as :func:`_shade_tile` would: their fragments are."""
-    mats = setup.plan.geometry.material[tri]
+def _count_edge_centres(setup: _Setup, tri, xy, tally: _Tally) -> None:
+    """Count edge pixels whose centre a triangle covers (*tri*, one per pixel, centres
+    *xy* = (x, y)) as covered, filtered or constant, lit, clamped, as :func:`_shade_tile`
+    would: their fragments are filtered and shaded by the edge pass."""
+    plan = setup.plan
+    mats = plan.geometry.material[tri]
     tally.count("pixels_covered", tri.size)
     textured = np.isin(mats, list(setup.materials.textures.keys()))
     tally.count("pixels_filtered", textured.sum())
+    if textured.any():  # the clamp and fallback counts of their centre footprints
+        t, x, y = tri[textured], xy[0][textured], xy[1][textured]
+        smp = surface_samples(plan.geometry, t, x, y, jacobian=plan.jacobian, central_step=setup.central_step,
+                              max_footprint=plan.options["max_footprint"])
+        tally.count("pixels_clamped", smp.clamped.sum())
+        tally.count("pixels_jacobian_fallback", smp.fallback.sum())
     tally.count("pixels_constant", (~textured).sum())
     if setup.plan.lighting:
         tally.count("pixels_lit", setup.materials.lit[mats].sum())

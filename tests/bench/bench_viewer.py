@@ -67,6 +67,12 @@ SETTINGS = (("previous default", PREVIOUS), ("new default", {}), ("tolerance 0.0
             ("tolerance 0.12", {"tolerance": 0.12}))
 LEVELS = (4e-3, 1e-3, 5e-4)
 
+#: Cycles sample counts per scene: whole frames of wood-cylinder and rock-terrain at 4096
+#: samples would take 10 and 25 minutes on 2 cores; 1024 samples already reach the
+#: parasat rows' errors there (wood-cylinder starts at 4 samples: 16 are below 4e-3).
+CYCLES_SAMPLES = {"checker-plane": [16, 64, 256, 1024, 4096], "wood-cylinder": [4, 16, 64, 256, 1024],
+                  "rock-terrain": [16, 64, 256, 1024]}
+
 #: Crops (x0, y0, w, h) of each 512 x 384 frame (pixel rows from the bottom) and the
 #: truth's supersampling k.
 CROPS = {"checker-plane": ([(0, 0, 32, 384), (240, 0, 32, 384), (480, 0, 32, 384)], 32),
@@ -130,12 +136,13 @@ def scene_run(name, args, log):
         return total
 
     rows = []
+    repeats = args.frame_repeats if full else args.repeats
     for label, kw in SETTINGS:
-        sq, seconds, stats = 0.0, 0.0, {"edge_pixels": 0, "pixels_split": 0}
+        sq, seconds, stats = 0.0, 0.0, {"edge_pixels": 0, "pixels_split": 0, "subpixels": 0}
         for sc, parts in views:
             render(sc, "msat", **kw)  # warm: tables, plan caches
             best, img = np.inf, None
-            for _ in range(args.repeats):
+            for _ in range(repeats):
                 r = render(sc, "msat", **kw)
                 if r.seconds < best:
                     best, img = r.seconds, r.image
@@ -148,15 +155,15 @@ def scene_run(name, args, log):
         log(f"  {name} {label}: RMSE {rows[-1]['rmse']:.2e} in {seconds:.2f} s")
     out["parasat"] = rows
     # Cycles on the same views
-    spp = list(args.cycles_samples)
+    spp = list(args.cycles_samples or CYCLES_SAMPLES[name])
     sq = np.zeros(len(spp))
     secs = np.zeros(len(spp))
     version = None
     for sc, parts in views:
-        # three timed renders per sample count below 1024 samples, one from there on (a
-        # whole frame at 4096 samples takes minutes); the median is used
+        # three timed renders per sample count below 256 samples, one from there on (a
+        # whole frame at 1024 samples takes minutes); the median is used
         series = {"samples": [], "times": [], "images": {}}
-        for group, repeats in (([v for v in spp if v < 1024], 3), ([v for v in spp if v >= 1024], 1)):
+        for group, repeats in (([v for v in spp if v < 256], 3), ([v for v in spp if v >= 256], 1)):
             if group:
                 part = render_cycles_series(sc, group, script=SCRIPT, python=args.cycles_python,
                                             settings=CyclesSettings(repeats=repeats))
@@ -220,6 +227,15 @@ def frame_cost(names, repeats, log):
     return out
 
 
+def _frame_cost_of_rows(sr):
+    """The cost entry of a scene rendered whole: its previous and new default rows."""
+    rows = {r["label"]: r for r in sr["parasat"]}
+    prev, new = rows["previous default"], rows["new default"]
+    return {"scene": sr["scene"], "previous_seconds": prev["seconds"], "new_seconds": new["seconds"],
+            "ratio": new["seconds"] / prev["seconds"], "pixels_split": new["pixels_split"],
+            "subpixels": new["subpixels"], "edge_pixels": new["edge_pixels"]}
+
+
 def _s(v, fmt="{:.2f}"):
     return "-" if v is None else fmt.format(v)
 
@@ -269,10 +285,12 @@ def main(argv=None):
     ap.add_argument("--cache", default=os.path.join(REPO, "out", "viewer-cache"),
                     help="keep the truths here and reuse them ('' for none)")
     ap.add_argument("--scenes", nargs="+", default=list(CROPS))
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--cycles-samples", nargs="+", type=int, default=[16, 64, 256, 1024, 4096])
+    ap.add_argument("--repeats", type=int, default=3, help="timed parasat renders per crop (best counts)")
+    ap.add_argument("--frame-repeats", type=int, default=2, help="timed parasat renders per whole frame")
+    ap.add_argument("--cycles-samples", nargs="+", type=int, default=None,
+                    help="Cycles samples per pixel (default: CYCLES_SAMPLES of each scene)")
     ap.add_argument("--cycles-python", default=sys.executable)
-    ap.add_argument("--full-frame", nargs="*", default=["checker-plane"],
+    ap.add_argument("--full-frame", nargs="*", default=list(CROPS),
                     help="scenes both renderers render whole (timed whole, judged on the crops)")
     a = ap.parse_args(argv)
     if a.cache:
@@ -288,8 +306,11 @@ def main(argv=None):
 
     result = {"command": "python tests/bench/bench_viewer.py " + " ".join(argv if argv is not None else sys.argv[1:]),
               "started": started, "machine": f"{os.cpu_count()} cores, {platform.platform()}, numpy {np.__version__}.",
-              "scenes": [scene_run(name, a, log) for name in a.scenes],
-              "cost": frame_cost(a.scenes, a.repeats, log)}
+              "scenes": [scene_run(name, a, log) for name in a.scenes]}
+    # the whole-frame rows of the previous and the new default are the cost comparison;
+    # scenes judged on crops are timed whole here
+    result["cost"] = [_frame_cost_of_rows(sr) for sr in result["scenes"] if sr["full_frame"]] + \
+        frame_cost([n for n in a.scenes if n not in a.full_frame], a.repeats, log)
     result["finished"] = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     result["minutes"] = (time.time() - t0) / 60.0
     with open(os.path.join(a.out, "viewer.json"), "w") as f:
