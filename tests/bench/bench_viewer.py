@@ -20,20 +20,26 @@ bench``, whose truth costs much more). What it measures:
   with silhouettes, occlusion and interior.
   RMSE is over every pixel of the crops, of the image composited over the world colour
   (what the viewer sees).
-* **parasat**: ``render(crop_scene, "msat", **setting)``, best of ``--repeats`` wall
-  times per crop, summed over the crops; single-threaded numpy. For the scenes in
-  ``--full-frame`` (default checker-plane) parasat and Cycles render the whole frame
-  instead (its time), judged on the crops' pixels: crops carry each render's fixed
-  costs once per crop, which a whole frame pays once. Settings: previous
+* **parasat**: for the scenes in ``--full-frame`` (default: all three) parasat and
+  Cycles render the whole 512 x 384 frame (its time), judged on the crops' pixels;
+  best of ``--frame-repeats`` wall times after one warm render. The others render
+  each crop (``render(crop_scene, "msat", **setting)``, best of ``--repeats``, summed
+  over the crops): crops carry each render's fixed costs (plan, feature edges) once
+  per crop, which a whole frame pays once. Single-threaded numpy. Settings: previous
   default (``tolerance=None, edges=False, split=False``), new default (no options),
   and the new renderer at tolerances 0.03 and 0.12.
+  Judging whole-frame renders on crops chosen for their edges and horizon is
+  conservative for parasat: its error concentrates there, Cycles' noise does not.
 * **Cycles** 4.5 (pip bpy, both cores, :mod:`parasat.bench.cycles`: box filter of
   width 1, Closest texture, no denoising, lights with shadows, world light, film
-  transparent) on the same crops at ``--cycles-samples``, render time (median of 3
-  timed renders below 1024 samples, 1 from there on) summed over the crops; equal-error: Cycles' time at a parasat row's RMSE, interpolated log-log
-  (extrapolated along the last segment beyond the largest sample count).
-* **cost**: whole 512 x 384 frames, previous default against new default, interleaved,
-  best of ``--repeats``: the ratio the issue's 1.5x budget is about.
+  transparent) on the same views at :data:`CYCLES_SAMPLES` (or ``--cycles-samples``),
+  render time (median of 3 timed renders below 256 samples, 1 from there on; summed
+  over the crops if cropped); equal-error: Cycles' time at a parasat row's RMSE,
+  interpolated log-log (extrapolated along the last segment beyond the largest
+  sample count; "below-first": the fewest samples already reach it, their time).
+* **cost**: previous default against new default on whole 512 x 384 frames: the rows
+  above for the scenes rendered whole, else interleaved renders, best of
+  ``--repeats``: the ratio the issue's 1.5x budget is about.
 
 Writes ``OUT/viewer.json`` and ``OUT/VIEWER.md`` and prints the tables.
 """
@@ -246,7 +252,8 @@ def markdown(result) -> str:
              f"({result['minutes']:.1f} min). {result['machine']}", "",
              "Method: see the docstring of `tests/bench/bench_viewer.py`. RMSE of what the viewer sees (the "
              "image over the world colour) against the screen-space truth on crops of each 512 x 384 frame; "
-             "times summed over the crops; parasat single-threaded numpy, Cycles on both cores.", ""]
+             "times of whole frames, or summed over the crops where a scene is rendered as crops; parasat "
+             "single-threaded numpy, Cycles on both cores.", ""]
     for sr in result["scenes"]:
         how = ("both renderers render the whole 512 x 384 frame (timed whole), judged on the crops"
                if sr.get("full_frame") else "both renderers render the crops (times summed)")
