@@ -48,8 +48,9 @@ bench-quick: $(STAMP) $(BPY_STAMP)
 bench-viewer: $(STAMP) $(BPY_STAMP)
 	$(VENV)/bin/parasat bench --viewer --out bench/viewer $(BENCH_ARGS)
 
-# `make bench-crops`: the same comparison on crops of the 512 x 384 frames against a k x k exact
-# supersampling (tests/bench/bench_viewer.py), written to bench/crops/; about 20 minutes on 2 cores.
+# `make bench-crops`: the same comparison, whole 512 x 384 frames judged on crops against a k x k exact
+# supersampling of the crops (tests/bench/bench_viewer.py), written to bench/crops/; 27 minutes on
+# 2 cores with the truths cached in out/viewer-cache (the first run computes them, not timed here).
 bench-crops: $(STAMP) $(BPY_STAMP)
 	$(PY) tests/bench/bench_viewer.py --out bench/crops
 

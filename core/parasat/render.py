@@ -409,7 +409,8 @@ def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements
                                                             tally.stats, crossings=crossings)
         if ei.size:
             tally.ran.add("edges")
-            image[ej, ei] = rgba.astype(np.float32)
+            with np.errstate(over="ignore"):  # beyond float32 becomes Inf, which render() then refuses
+                image[ej, ei] = rgba.astype(np.float32)
             _count_edge_reasons(tally.stats, reasons)
         tally.timing["edges"] += time.perf_counter() - t0
 
