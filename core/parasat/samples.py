@@ -121,7 +121,7 @@ def clamp_jacobian(jac, max_footprint: float = MAX_FOOTPRINT_UV):
     peak = np.abs(out).max(axis=1, keepdims=True)  # (n, 1, 2): largest entry of each column
     scale = np.where(peak > max_footprint, max_footprint / np.where(peak > 0, peak, 1.0), 1.0)
     out = out * scale
-    clamped = (scale < 1.0).reshape(out.shape[0], -1).any(axis=1) | bad.reshape(out.shape[0], -1).any(axis=1)
+    clamped = (scale < 1.0).any(axis=(1, 2)) | bad.any(axis=(1, 2))  # (also for n = 0)
     return out, clamped
 
 

@@ -188,6 +188,9 @@ def test_jacobian_clamp_counts_horizon_pixels():
     np.testing.assert_array_equal(j[1], [[0.5, 2.0], [0.25, -1.0]])  # column scaled, direction kept
     np.testing.assert_array_equal(j[2], [[0.5, 1.0], [0.25, -2.0]])
     assert c.tolist() == [True, True, False]
+    # no pixels: empty results, no error (the edge pass can ask for none)
+    j0, c0 = samples.clamp_jacobian(np.zeros((0, 2, 2)), 2.0)
+    assert j0.shape == (0, 2, 2) and c0.shape == (0,)
 
 
 def test_tiles_cover_the_image_and_binning_is_complete():
