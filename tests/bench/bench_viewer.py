@@ -41,7 +41,8 @@ bench``, whose truth costs much more). What it measures:
   above for the scenes rendered whole, else interleaved renders, best of
   ``--repeats``: the ratio the issue's 1.5x budget is about.
 
-Writes ``OUT/viewer.json`` and ``OUT/VIEWER.md`` and prints the tables.
+Writes ``OUT/viewer.json``, ``OUT/VIEWER.md`` and the Pareto plot ``OUT/viewer-pareto.png``
+and prints the tables; ``--replot`` rewrites the last two from ``OUT/viewer.json``.
 """
 from __future__ import annotations
 
@@ -242,6 +243,44 @@ def _frame_cost_of_rows(sr):
             "subpixels": new["subpixels"], "edge_pixels": new["edge_pixels"]}
 
 
+def plot(result, path) -> None:
+    """The Pareto plot of *result* (``viewer.json``): per scene, RMSE against seconds
+    (log-log) of Cycles' sample series (a curve, labelled by samples per pixel) and of
+    the parasat rows (points), the report's RMSE levels (dotted) and twice the truth's
+    residual (shaded: errors below it are not resolved by the truth). Written to *path*
+    (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenes = result["scenes"]
+    fig, axes = plt.subplots(1, len(scenes), figsize=(5.2 * len(scenes), 4.4), squeeze=False)
+    for ax, sr in zip(axes[0], scenes):
+        c = sr["cycles"]
+        ax.loglog(c["seconds"], c["rmse"], "o-", color="tab:gray", label="Cycles 4.5 (2 cores)")
+        for s_, t_, e_ in zip(c["samples"], c["seconds"], c["rmse"]):
+            ax.annotate(f"{s_}", (t_, e_), textcoords="offset points", xytext=(4, 4), fontsize=7, color="tab:gray")
+        marks = {"previous default": ("s", "tab:red"), "new default": ("*", "tab:blue"),
+                 "tolerance 0.03": ("^", "tab:green"), "tolerance 0.12": ("v", "tab:orange")}
+        for r in sr["parasat"]:
+            m, col = marks.get(r["label"], ("o", "k"))
+            ax.loglog([r["seconds"]], [r["rmse"]], m, color=col, markersize=11 if m == "*" else 8,
+                      label=f"parasat {r['label']}")
+        for lv in LEVELS:
+            ax.axhline(lv, color="k", linestyle=":", linewidth=0.7)
+        floor = 2 * sr["truth_residual_rmse"]
+        ax.axhspan(ax.get_ylim()[0] * 0.5, floor, color="tab:gray", alpha=0.15, linewidth=0)
+        ax.set_title(f"{sr['scene']} ({'whole frame' if sr.get('full_frame') else 'crops'})")
+        ax.set_xlabel("seconds")
+        ax.set_ylabel("RMSE against the screen-space truth")
+        ax.grid(True, which="both", alpha=0.25)
+    axes[0][0].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _s(v, fmt="{:.2f}"):
     return "-" if v is None else fmt.format(v)
 
@@ -258,7 +297,7 @@ def markdown(result) -> str:
         how = ("both renderers render the whole 512 x 384 frame (timed whole), judged on the crops"
                if sr.get("full_frame") else "both renderers render the crops (times summed)")
         lines += [f"## {sr['scene']}", "",
-                  f"Crops (x0, y0, w, h): {sr['crops']}, {sr['pixels']} pixels; {how}; truth k = {sr['k']} "
+                  f"Crops (x0, y0, w, h): {[tuple(b) for b in sr['crops']]}, {sr['pixels']} pixels; {how}; truth k = {sr['k']} "
                   f"({sr['truth_seconds']:.0f} s), its residual (k against k/2) RMSE {sr['truth_residual_rmse']:.1e}.",
                   "", "| parasat | RMSE | s | edge pixels | split pixels | Cycles s at that RMSE | speed-up |",
                   "|---|---:|---:|---:|---:|---:|---:|"]
@@ -277,6 +316,9 @@ def markdown(result) -> str:
                          f"{_s(lv['parasat_seconds'])} | {_s(lv['cycles_seconds'])} ({lv['cycles_status']}) | "
                          f"{_s(lv['speedup'], '{:.1f}x')} |")
         lines.append("")
+    lines += ["![RMSE against seconds: Cycles' curve and the parasat rows per scene](viewer-pareto.png)", "",
+              "The plot (`viewer-pareto.png`): RMSE against seconds, log-log; Cycles' series labelled by samples "
+              "per pixel; dotted lines at the RMSE levels; shaded: under twice the truth's residual.", ""]
     lines += ["## Cost of the new default (whole 512 x 384 frames)", "",
               "| scene | previous default s | new default s | ratio | split pixels -> sub-pixels | edge pixels |",
               "|---|---:|---:|---:|---:|---:|"]
@@ -299,7 +341,14 @@ def main(argv=None):
     ap.add_argument("--cycles-python", default=sys.executable)
     ap.add_argument("--full-frame", nargs="*", default=list(CROPS),
                     help="scenes both renderers render whole (timed whole, judged on the crops)")
+    ap.add_argument("--replot", action="store_true",
+                    help="only rewrite VIEWER.md and the plot from OUT/viewer.json (no rendering)")
     a = ap.parse_args(argv)
+    if a.replot:
+        with open(os.path.join(a.out, "viewer.json")) as f:
+            result = json.load(f)
+        _write_report(result, a.out)
+        return
     if a.cache:
         os.makedirs(a.cache, exist_ok=True)
     os.makedirs(a.out, exist_ok=True)
@@ -322,8 +371,14 @@ def main(argv=None):
     result["minutes"] = (time.time() - t0) / 60.0
     with open(os.path.join(a.out, "viewer.json"), "w") as f:
         json.dump(result, f, indent=1)
+    _write_report(result, a.out)
+
+
+def _write_report(result, out):
+    """Write OUT/VIEWER.md and OUT/viewer-pareto.png from *result* and print the tables."""
+    plot(result, os.path.join(out, "viewer-pareto.png"))
     md = markdown(result)
-    with open(os.path.join(a.out, "VIEWER.md"), "w") as f:
+    with open(os.path.join(out, "VIEWER.md"), "w") as f:
         f.write(md)
     print(md)
 
