@@ -162,14 +162,8 @@ def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=N
     if lit:
         crease = ((np.abs(cn[t1, c_lo[s1]] - cn[t2, c_lo[s2]]).max(axis=1) > 1e-6)
                   | (np.abs(cn[t1, c_hi[s1]] - cn[t2, c_hi[s2]]).max(axis=1) > 1e-6))
-    fold = np.zeros(t1.size, dtype=bool)
-    if fold_jump is not None:
-        plain = ~(contour | material | seam | crease)
-        if fold_materials is not None:
-            plain &= np.isin(mesh.material_index[t1], np.asarray(list(fold_materials), dtype=np.int64))
-        plain = np.nonzero(plain)[0]
-        jump = jacobian_jumps(mesh, camera, t1[plain], t2[plain], c_lo[s1[plain]], c_hi[s1[plain]])
-        fold[plain[jump > fold_jump]] = True
+    fold = _folds(mesh, camera, (t1, t2, c_lo[s1], c_hi[s1]), ~(contour | material | seam | crease), fold_jump,
+                  fold_materials)
     for code, flag in ((SILHOUETTE, contour), (MATERIAL, material & ~contour),
                        (SEAM, seam & ~material & ~contour), (CREASE, crease & ~seam & ~material & ~contour),
                        (FOLD, fold)):
@@ -180,6 +174,21 @@ def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=N
     ca = np.concatenate([e[1] for e in ends])
     cb = np.concatenate([e[2] for e in ends])
     return pw[tt, ca], pw[tt, cb], np.concatenate(kinds).astype(np.int64)
+
+
+def _folds(mesh, camera, pairs, plain, fold_jump, fold_materials) -> np.ndarray:
+    """Which interior edges *pairs* = (t1, t2, ca, cb) (see :func:`jacobian_jumps`) are
+    folds: *plain* (no other feature), of a material in *fold_materials* (None: any)
+    and bending the map by more than *fold_jump* (None: no folds). Returns (E,) bool."""
+    t1, t2, ca, cb = pairs
+    fold = np.zeros(t1.size, dtype=bool)
+    if fold_jump is None:
+        return fold
+    if fold_materials is not None:
+        plain = plain & np.isin(mesh.material_index[t1], np.asarray(list(fold_materials), dtype=np.int64))
+    sel = np.nonzero(plain)[0]
+    fold[sel[jacobian_jumps(mesh, camera, t1[sel], t2[sel], ca[sel], cb[sel]) > fold_jump]] = True
+    return fold
 
 
 def jacobian_jumps(mesh, camera, t1, t2, ca, cb) -> np.ndarray:

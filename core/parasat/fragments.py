@@ -194,8 +194,10 @@ class EdgeContext:
     lookup: object = None  # callable(material index, uv, jacobian) -> premultiplied rgba (n, 4)
 
 
-def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex, mi, fsel, cx, cy, stats):
-    """Texture average over the visible region of fragments ``fsel`` (material mi)."""
+def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex, mi, centroids, stats):
+    """Texture average over the visible region of fragments ``fsel`` (material mi);
+    *centroids* = (fsel, cx, cy), cx and cy the centroids of all the fragments."""
+    fsel, cx, cy = centroids
     fr = res.fragments
     t = fr.triangle[fsel]
     smp = surface_samples(geom, t, cx[fsel], cy[fsel], jacobian="analytic", max_footprint=ctx.max_footprint)
@@ -473,7 +475,7 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
                 stats["edge_fragments_cheap"] += int(fsel.size)
             elif mi in ctx.textures:
                 tex = ctx.textures[mi]
-                vals = _texture_values(ctx, geom, res, cell_size, tex, mi, fsel, cx, cy, stats)
+                vals = _texture_values(ctx, geom, res, cell_size, tex, mi, (fsel, cx, cy), stats)
                 rgba[fsel] = ctx.texel_colour(vals, tex, mi)
             else:
                 base = np.asarray(ctx.scene.materials[mi].base_color, dtype=np.float64)

@@ -425,10 +425,45 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
                 raise ValueError(f"filter method {m!r} is not available: module parasat.filters.{m} is not "
                                  f"installed (available: {', '.join(x for x in filt.METHODS if method_available(x))})")
     mats, tables = _material_entries(scene, visible, filter_method, magnification)
+    not_simulated = list(NOT_SIMULATED)
+    lighting, shadows, occlusion = _lighting_plan(scene, visible, warnings, not_simulated)
+    alpha = any(scene.materials[i].alpha < 1.0 for i in visible) or any(
+        _image_has_alpha(scene.materials[i].image) for i in textured
+        if scene.materials[i].texture_alpha == "TRANSPARENCY")
+    stages = _stages(geom.triangle_count, len(visible), len(textured), lighting, alpha)
+    if geom.triangle_count and holdout.any():
+        stages.insert(stages.index("world"), "holdout")
+    if geom.triangle_count == 0:
+        warnings.append("no triangle is in the frame: the image is the world colour only")
+    cam = scene.camera
+    coverage, edge_setup = _coverage_plan(scene, geom, {"method": method, "jacobian": jacobian, "tolerance": tolerance,
+                                                        "edges": bool(edges), "split": bool(split),
+                                                        "tile_size": int(tile_size)}, visible, textured, lighting)
+    if edge_setup is not None:
+        stages.insert(stages.index("world"), "edges")
+    return RenderPlan(scene_name=scene.name, method=method, jacobian=jacobian,
+                      resolution=(int(cam.resolution_x), int(cam.resolution_y)), camera_type=cam.type,
+                      per_pixel_linearisation=cam.type == "PERSP",
+                      options={**filter_options,
+                               "central_step": central_step if jacobian == "central" else None,
+                               "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
+                      stages=stages, triangles=geom.counts.totals(),
+                      meshes=[dict(m.as_dict(), holdout=bool(getattr(scene.meshes[i], "holdout", False)))
+                              for i, m in enumerate(geom.counts.per_mesh)], materials=mats, tables=tables,
+                      lights=len(scene.lights),
+                      lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
+                      not_simulated=tuple(not_simulated), warnings=warnings, geometry=geom,
+                      filter_options=filter_options, shadows=shadows, occlusion=occlusion,
+                      coverage=coverage, edge_setup=edge_setup)
+
+
+def _lighting_plan(scene, visible, warnings: List[str], not_simulated: List[str]):
+    """Whether the lighting pass runs and how shadows and world occlusion are computed:
+    ``(lighting, shadows summary dict, occlusion or None)``; appends to *warnings* and
+    *not_simulated* what the user should know."""
     lit_visible = any(scene.materials[i].shading in LIT_MODELS for i in visible)
     world_lit = bool(np.any(np.asarray(scene.world_color) > 0))
     lighting = lit_visible and (bool(scene.lights) or world_lit)
-    not_simulated = list(NOT_SIMULATED)
     shadows = {"mode": "off", "reason": "no lit surface", "lights": "off", "world": "off", "closed": None}
     occlusion = None
     if lit_visible and not lighting:
@@ -463,33 +498,7 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
                                  "(exact for diffuse; negligible unless facets are coarse)")
         if not scene.lights:
             shadows["lights"] = "off (no lights)"
-    alpha = any(scene.materials[i].alpha < 1.0 for i in visible) or any(
-        _image_has_alpha(scene.materials[i].image) for i in textured
-        if scene.materials[i].texture_alpha == "TRANSPARENCY")
-    stages = _stages(geom.triangle_count, len(visible), len(textured), lighting, alpha)
-    if geom.triangle_count and holdout.any():
-        stages.insert(stages.index("world"), "holdout")
-    if geom.triangle_count == 0:
-        warnings.append("no triangle is in the frame: the image is the world colour only")
-    cam = scene.camera
-    coverage, edge_setup = _coverage_plan(scene, geom, method, jacobian, tolerance, bool(edges), bool(split),
-                                          visible, textured, lighting, int(tile_size))
-    if edge_setup is not None:
-        stages.insert(stages.index("world"), "edges")
-    return RenderPlan(scene_name=scene.name, method=method, jacobian=jacobian,
-                      resolution=(int(cam.resolution_x), int(cam.resolution_y)), camera_type=cam.type,
-                      per_pixel_linearisation=cam.type == "PERSP",
-                      options={**filter_options,
-                               "central_step": central_step if jacobian == "central" else None,
-                               "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
-                      stages=stages, triangles=geom.counts.totals(),
-                      meshes=[dict(m.as_dict(), holdout=bool(getattr(scene.meshes[i], "holdout", False)))
-                              for i, m in enumerate(geom.counts.per_mesh)], materials=mats, tables=tables,
-                      lights=len(scene.lights),
-                      lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
-                      not_simulated=tuple(not_simulated), warnings=warnings, geometry=geom,
-                      filter_options=filter_options, shadows=shadows, occlusion=occlusion,
-                      coverage=coverage, edge_setup=edge_setup)
+    return lighting, shadows, occlusion
 
 
 def _box_methods():
@@ -498,12 +507,15 @@ def _box_methods():
     return BOX_METHODS
 
 
-def _coverage_plan(scene, geom, method, jacobian, tolerance, edges, split, visible, textured, lighting, tile_size):
-    """The edge list and the split decision: (summary dict, EdgeSetup or None)."""
+def _coverage_plan(scene, geom, settings, visible, textured, lighting):
+    """The edge list and the split decision: (summary dict, EdgeSetup or None).
+    *settings*: method, jacobian, tolerance, edges, split, tile_size (as make_plan got them)."""
     from .features import FOLD_SCALE
     from .fragments import BOX_METHODS, prepare_edges
     from .subpixel import MAX_SPLIT, nonlinearity, split_counts
 
+    method, jacobian, tolerance, edges, split, tile_size = (
+        settings[k] for k in ("method", "jacobian", "tolerance", "edges", "split", "tile_size"))
     lit = [i for i in visible if scene.materials[i].shading in LIT_MODELS] if lighting else []
     edge_setup = None
     coverage = {"edges": edges, "edge_pixels": {}, "split": "off", "tolerance": tolerance}

@@ -480,7 +480,7 @@ def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally) -> np.ndarra
         material, rule = setup.scene.materials[mi], setup.materials.magnification[mi]
         if setup.split_tolerance is not None and not geom.ortho:
             # split pixels are filtered as sub-pixels only: their one-footprint lookup is skipped
-            split = _split_pixels(setup, mi, smp, loc, tri, x, y, out, tally)
+            split = _split_pixels(setup, mi, smp, loc, (tri, x, y), out, tally)
             loc = np.delete(loc, split)
         corners = smp.corners[loc] if plan.jacobian == "quad" else None
         # the texel colour step (parasat.texel): premultiplied colour + texture opacity
@@ -492,12 +492,14 @@ def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally) -> np.ndarra
     return out
 
 
-def _split_pixels(setup: _Setup, mi, smp, loc, tri, x, y, out, tally: _Tally) -> np.ndarray:
-    """Write into *out* the RGBA of those pixels *loc* (of material *mi*) where perspective
+def _split_pixels(setup: _Setup, mi, smp, loc, pixels, out, tally: _Tally) -> np.ndarray:
+    """Write into *out* the RGBA of those pixels *loc* (of material *mi*; *pixels* = the
+    triangle and centre (tri, x, y) of every pixel *smp* covers) where perspective
     makes one footprint inaccurate (:mod:`parasat.subpixel`): the average over nx x ny
     sub-pixel footprints, each through the texel step :func:`parasat.texel.surface_rgba`.
     Returns their positions in *loc* (the caller filters the others); the render stats
     count them as filtered (and magnified) pixels, as their one-footprint lookup would."""
+    tri, x, y = pixels
     material, rule = setup.scene.materials[mi], setup.materials.magnification[mi]
     tex = material.image.texture
     jac = smp.jacobian[loc] * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
