@@ -104,6 +104,57 @@ def textured_scene(resolution=(48, 36), texture=None, float_buffer=False, colors
     return plane
 
 
+def node_material(name):
+    """A new material whose node tree holds only a Material Output node.
+
+    Parameters
+    ----------
+    name : str
+        The material's name.
+
+    Returns
+    -------
+    mat : bpy.types.Material
+        The material (``use_nodes`` on, default nodes removed).
+    nt : bpy.types.NodeTree
+        Its node tree, to add the shader nodes to.
+    out : bpy.types.ShaderNodeOutputMaterial
+        The output node; link a shader to ``out.inputs["Surface"]``.
+    """
+    import bpy
+
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nt = mat.node_tree
+    for node in list(nt.nodes):
+        nt.nodes.remove(node)
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    return mat, nt, out
+
+
+def interior(mask):
+    """Pixels whose 3 x 3 neighbourhood lies wholly in *mask*.
+
+    Parameters
+    ----------
+    mask : numpy.ndarray of bool, shape (H, W)
+        Per-pixel mask (any row order: the test is symmetric).
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (H, W)
+        True where the pixel and its 8 neighbours are all in *mask*; the one-pixel
+        border of the image is always False (no wrap-around).
+    """
+    out = np.zeros_like(mask)
+    core = np.ones_like(mask[1:-1, 1:-1])
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            core &= mask[1 + di:mask.shape[0] - 1 + di, 1 + dj:mask.shape[1] - 1 + dj]
+    out[1:-1, 1:-1] = core
+    return out
+
+
 def image_pixels(image):
     """Pixels of a Blender image as float32 (H, W, C), row 0 bottom."""
     w, h = image.size
@@ -121,3 +172,37 @@ def setup_cycles_box_filter(scene, samples=None, seed=0):
     _bench_cycles().setup_cycles(scene, seed, threads=0)
     if samples is not None:
         scene.cycles.samples = samples
+
+
+def render_cycles_exr(path, samples, seed=0):
+    """Render the current scene with Cycles under :func:`setup_cycles_box_filter` and
+    read the written EXR back.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Where the 32-bit float OpenEXR is written (``render.filepath``); the file is
+        left in place, the loaded image datablock is removed.
+    samples : int
+        Cycles samples per pixel.
+    seed : int, optional
+        Cycles' sampling seed (fixed, not animated), by default 0.
+
+    Returns
+    -------
+    numpy.ndarray of float64, shape (H, W, 4)
+        Linear RGBA as Cycles wrote it (transparent film: RGB
+        premultiplied, alpha = coverage); H, W are the render resolution after
+        ``resolution_percentage``; row 0 is the bottom row of the image (Blender's
+        pixel order, as :func:`image_pixels`).
+    """
+    import bpy
+
+    scene = bpy.context.scene
+    setup_cycles_box_filter(scene, samples, seed=seed)
+    scene.render.filepath = str(path)
+    bpy.ops.render.render(write_still=True)
+    img = bpy.data.images.load(str(path))
+    px = image_pixels(img).astype(np.float64)
+    bpy.data.images.remove(img)
+    return px

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import bpy
-from addon_helpers import emission_material, image_pixels, make_camera, make_image, make_plane, random_texture, \
-    setup_cycles_box_filter
+from addon_helpers import emission_material, image_pixels, interior, make_camera, make_image, make_plane, \
+    random_texture, render_cycles_exr
 
 SAMPLES = 256
 RESOLUTION = (48, 36)
@@ -46,25 +46,10 @@ def cycles(path, cube, mode):
     scene = bpy.context.scene
     cube.is_holdout = mode == "holdout"
     cube.hide_render = mode == "none"
-    setup_cycles_box_filter(scene, SAMPLES)
-    scene.render.filepath = str(path)
-    bpy.ops.render.render(write_still=True)
-    img = bpy.data.images.load(str(path))
-    px = image_pixels(img).astype(np.float64)
-    bpy.data.images.remove(img)
+    px = render_cycles_exr(path, SAMPLES)
     cube.is_holdout = False
     cube.hide_render = False
     return px
-
-
-def erode(mask):
-    out = np.zeros_like(mask)
-    core = np.ones_like(mask[1:-1, 1:-1])
-    for di in (-1, 0, 1):
-        for dj in (-1, 0, 1):
-            core &= mask[1 + di:mask.shape[0] - 1 + di, 1 + dj:mask.shape[1] - 1 + dj]
-    out[1:-1, 1:-1] = core
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -90,15 +75,15 @@ def test_occluders_agree_with_cycles_at_interior_pixels(renders):
     ref, ours, _ = renders
     for mode in ("none", "holdout", "render"):
         a = ref[mode][..., 3]
-        interior = erode(a >= 1.0 - 1e-7) | erode(a <= 1e-7)
-        err = np.abs(ours[mode] - ref[mode])[interior]
-        print(f"\n{mode}: mean |error| {err.mean():.2e}, max {err.max():.2e} over {interior.sum()} pixels")
-        assert interior.sum() > 400 and err.mean() < MEAN_TOLERANCE
+        inner = interior(a >= 1.0 - 1e-7) | interior(a <= 1e-7)
+        err = np.abs(ours[mode] - ref[mode])[inner]
+        print(f"\n{mode}: mean |error| {err.mean():.2e}, max {err.max():.2e} over {inner.sum()} pixels")
+        assert inner.sum() > 400 and err.mean() < MEAN_TOLERANCE
 
 
 def test_holdout_leaves_a_hole_where_the_cube_is_and_none_ignores_it(renders):
     ref, ours, plans = renders
-    hole = erode(ref["holdout"][..., 3] <= 1e-7) & erode(ref["none"][..., 3] >= 1.0 - 1e-7)
+    hole = interior(ref["holdout"][..., 3] <= 1e-7) & interior(ref["none"][..., 3] >= 1.0 - 1e-7)
     assert hole.sum() > 12
     assert np.all(ours["holdout"][hole] == 0.0)  # RGBA 0, as Cycles' holdout
     np.testing.assert_allclose(ours["render"][hole][:, :3], np.broadcast_to(CUBE_COLOR[:3], (hole.sum(), 3)),

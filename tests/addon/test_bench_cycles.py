@@ -16,6 +16,7 @@ import sys
 
 import numpy as np
 import pytest
+from addon_helpers import interior
 
 from parasat.bench.cycles import (CyclesError, CyclesSettings, cycles_python_available, default_script,
                                   render_cycles_series)
@@ -53,17 +54,6 @@ def rmse_covered(img, ref):
     m = (img[..., 3] == 1.0) & (ref[..., 3] == 1.0)
     assert m.sum() > 100
     return float(np.sqrt(np.mean((img[m, :3] - ref[m, :3]) ** 2)))
-
-
-def interior(mask):
-    """Pixels whose 3 x 3 neighbourhood is all in *mask* (borders excluded)."""
-    out = np.zeros_like(mask)
-    core = np.ones_like(mask[1:-1, 1:-1])
-    for di in (-1, 0, 1):
-        for dj in (-1, 0, 1):
-            core &= mask[1 + di:mask.shape[0] - 1 + di, 1 + dj:mask.shape[1] - 1 + dj]
-    out[1:-1, 1:-1] = core
-    return out
 
 
 def test_series_schema(series):

@@ -31,8 +31,8 @@ import numpy as np
 import pytest
 
 import bpy
-from addon_helpers import (emission_material, image_pixels, make_camera, make_image, make_plane, random_texture,
-                           setup_cycles_box_filter)
+from addon_helpers import (emission_material, make_camera, make_image, make_plane, node_material, random_texture,
+                           render_cycles_exr)
 
 SAMPLES = 8192
 RESOLUTION = (48, 36)
@@ -67,17 +67,6 @@ def build(view):
     bpy.context.view_layer.objects.active = plane
 
 
-def render_cycles(path, samples=SAMPLES):
-    scene = bpy.context.scene
-    setup_cycles_box_filter(scene, samples)
-    scene.render.filepath = str(path)
-    bpy.ops.render.render(write_still=True)
-    img = bpy.data.images.load(str(path))
-    px = image_pixels(img).astype(np.float64)
-    bpy.data.images.remove(img)
-    return px
-
-
 @pytest.fixture(scope="module", params=["ortho", "persp"])
 def renders(request, addon_module, tmp_path_factory):
     from addon import extract
@@ -85,7 +74,7 @@ def renders(request, addon_module, tmp_path_factory):
 
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     build(request.param)
-    cycles = render_cycles(tmp_path_factory.mktemp("cycles") / "cycles.exr")
+    cycles = render_cycles_exr(tmp_path_factory.mktemp("cycles") / "cycles.exr", SAMPLES)
     scene = extract.build_scene(bpy.context, bpy.context.scene.parasat).scene
     ours = {m: render(scene, m).image.astype(np.float64) for m in ("exact", "msat")}
     # the filters alone (one footprint per pixel): the comparison of aliasing filters
@@ -144,12 +133,7 @@ def diffuse_renders(addon_module, tmp_path_factory):
     scene.render.resolution_x, scene.render.resolution_y = RESOLUTION
     img = make_image("tex", random_texture(8, 8, seed=5, levels=255))
     plane = make_plane(uv_scale=0.7)
-    mat = bpy.data.materials.new("diffuse")
-    mat.use_nodes = True
-    nt = mat.node_tree
-    for node in list(nt.nodes):
-        nt.nodes.remove(node)
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    mat, nt, out = node_material("diffuse")
     bsdf = nt.nodes.new("ShaderNodeBsdfDiffuse")
     bsdf.inputs["Roughness"].default_value = 0.0
     tex = nt.nodes.new("ShaderNodeTexImage")
@@ -176,7 +160,7 @@ def diffuse_renders(addon_module, tmp_path_factory):
     scene.cycles.samples = DIFFUSE_SAMPLES
     core_scene = extract.build_scene(bpy.context, scene.parasat).scene
     assert [m.shading for m in core_scene.materials] == ["DIFFUSE"] and len(core_scene.lights) == 2
-    cycles = render_cycles(tmp_path_factory.mktemp("cycles") / "diffuse.exr", samples=DIFFUSE_SAMPLES)
+    cycles = render_cycles_exr(tmp_path_factory.mktemp("cycles") / "diffuse.exr", DIFFUSE_SAMPLES)
     ours = render(core_scene, "exact").image.astype(np.float64)
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     return cycles, ours

@@ -26,7 +26,7 @@ import bpy
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(HERE), "edges"))
 import edge_scenes as E  # noqa: E402
-from addon_helpers import _bench_cycles  # noqa: E402
+from addon_helpers import _bench_cycles, setup_cycles_box_filter  # noqa: E402
 
 from parasat.render import render  # noqa: E402
 
@@ -42,7 +42,7 @@ def _cycles_render(core, path):
     bc = _bench_cycles()
     try:
         scene = bc.build_scene(bpy, core)
-        bc.setup_cycles(scene, 0, 0)
+        setup_cycles_box_filter(scene)
         bc.render_once(bpy, SAMPLES)
         return bc.read_result(bpy, scene, str(path))
     finally:

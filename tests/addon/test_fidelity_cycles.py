@@ -17,22 +17,11 @@ import numpy as np
 import pytest
 
 import bpy
-from addon_helpers import emission_material, image_pixels, make_camera, make_image, make_plane, \
-    setup_cycles_box_filter
+from addon_helpers import emission_material, make_camera, make_image, make_plane, node_material, \
+    render_cycles_exr
 
 #: Pixels of the edge-free orthographic view: 14 x 14 over UV [1/16, 15/16].
 EDGE_FREE = 14
-
-
-def cycles_render(path, samples, seed=0):
-    scene = bpy.context.scene
-    setup_cycles_box_filter(scene, samples, seed=seed)
-    scene.render.filepath = str(path)
-    bpy.ops.render.render(write_still=True)
-    img = bpy.data.images.load(str(path))
-    px = image_pixels(img).astype(np.float64)
-    bpy.data.images.remove(img)
-    return px
 
 
 def parasat_render(method="msat"):
@@ -97,7 +86,7 @@ def test_colour_only_wiring_is_associated_alpha(addon_module, tmp_path, case):
     """Only Color wired to an Emission: alpha-0 texels black, partial alpha as Cycles associates it."""
     texels = rgba_bytes(1)
     edge_free_view(texels, lambda t: emission_material("m", image_for(case, t)))
-    ref = cycles_render(tmp_path / "c.exr", 4)
+    ref = render_cycles_exr(tmp_path / "c.exr", 4)
     ours, ex = parasat_render()
     mean, worst = error(ours, ref)
     stored = ex.scene.materials[0].texture_alpha
@@ -116,12 +105,7 @@ def test_colour_only_wiring_is_associated_alpha(addon_module, tmp_path, case):
 
 def cutout_material(image, fac=None, principled=False):
     """The usual cut-out: Mix Shader(Transparent BSDF, Emission) with Fac = image Alpha (or a constant)."""
-    mat = bpy.data.materials.new("cutout")
-    mat.use_nodes = True
-    nt = mat.node_tree
-    for node in list(nt.nodes):
-        nt.nodes.remove(node)
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    mat, nt, out = node_material("cutout")
     tex = nt.nodes.new("ShaderNodeTexImage")
     tex.image = image
     tex.interpolation = "Closest"
@@ -161,7 +145,7 @@ def test_cutout_with_film_transparent(addon_module, tmp_path, case):
     texels = rgba_bytes(2)
     edge_free_view(texels, lambda t: cutout_material(image_for((name, mode, "sRGB", is_float), t), fac, principled))
     # Cycles picks the Principled BSDF's transparency stochastically: its alpha needs samples
-    ref = cycles_render(tmp_path / "c.exr", 256 if principled else 4)
+    ref = render_cycles_exr(tmp_path / "c.exr", 256 if principled else 4)
     ours, ex = parasat_render()
     assert not ex.warnings, ex.warnings
     rgb, alpha = error(ours[..., :3], ref[..., :3]), error(ours[..., 3], ref[..., 3])
@@ -169,7 +153,7 @@ def test_cutout_with_film_transparent(addon_module, tmp_path, case):
           f"max {alpha[1]:.2e}; Cycles alpha range {ref[..., 3].min():.3f}..{ref[..., 3].max():.3f}")
     assert ref[..., 3].min() < 0.5  # the cut-out really is transparent somewhere
     if principled:
-        c16 = cycles_render(tmp_path / "c16.exr", 16, seed=5)
+        c16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=5)
         e16 = error(c16, ref)[0]
         print(f"  Cycles 16 spp mean |error| {e16:.2e}")
         assert rgb[1] < 2e-3 and alpha[0] < e16
@@ -181,8 +165,8 @@ def test_cutout_minified_is_filtered_premultiplied(addon_module, tmp_path):
     """A minified cut-out (many texels per pixel): the pixel is the area average of colour x alpha."""
     texels = rgba_bytes(3, alphas=(0, 255), shape=(64, 64))
     edge_free_view(texels, lambda t: cutout_material(image_for(("min", "STRAIGHT", "sRGB", False), t)), size=(4, 4))
-    ref = cycles_render(tmp_path / "ref.exr", 1024)
-    c16 = cycles_render(tmp_path / "c16.exr", 16, seed=7)
+    ref = render_cycles_exr(tmp_path / "ref.exr", 1024)
+    c16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=7)
     ours, _ = parasat_render("exact")
     e16, e = error(c16, ref)[0], error(ours, ref)[0]
     print(f"\nminified cut-out: parasat mean |error| {e:.2e} vs Cycles 16 spp {e16:.2e}")
@@ -202,8 +186,8 @@ def test_srgb_linear_interpolation_magnified(addon_module, tmp_path, case):
     texels = np.ones((8, 8, 4), dtype=np.float32)
     texels[..., :3] = rng.integers(0, 256, size=(8, 8, 3)) / 255.0
     edge_free_view(texels, lambda t: linear_material(make_image("enc", t, colorspace=case[1])), size=(14, 14))
-    ref = cycles_render(tmp_path / "ref.exr", 256)
-    c16 = cycles_render(tmp_path / "c16.exr", 16, seed=3)
+    ref = render_cycles_exr(tmp_path / "ref.exr", 256)
+    c16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
     ours, ex = parasat_render()
     assert (ex.scene.materials[0].image.srgb_encoded is not None) == (case[0] == "srgb")
     e16, e = error(c16, ref)[0], error(ours, ref)[0]
@@ -230,8 +214,8 @@ def test_srgb_linear_interpolation_minified_rule(addon_module, tmp_path, texels_
     texels = np.ones((side, side, 4), dtype=np.float32)
     texels[..., :3] = rng.integers(0, 256, size=(side, side, 3)) / 255.0
     edge_free_view(texels, lambda t: linear_material(make_image("enc", t)), size=(4, 4))
-    ref = cycles_render(tmp_path / "ref.exr", 1024)
-    c16 = cycles_render(tmp_path / "c16.exr", 16, seed=3)
+    ref = render_cycles_exr(tmp_path / "ref.exr", 1024)
+    c16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
     ours, ex = parasat_render("exact")
     e16, e = error(c16, ref)[0], error(ours, ref)
     # the other rule: average the decoded texels (what Closest interpolation gives)
@@ -269,8 +253,8 @@ def test_subdivision_render_level(addon_module, tmp_path):
     assert (sub.levels, sub.render_levels) == (1, 2)
     make_camera(location=(0.0, -3.2, 3.0), rotation=(math.radians(45), 0.0, 0.0), lens=50.0)
     bpy.context.view_layer.objects.active = cube
-    ref = cycles_render(tmp_path / "ref.exr", 512)
-    c16 = cycles_render(tmp_path / "c16.exr", 16, seed=3)
+    ref = render_cycles_exr(tmp_path / "ref.exr", 512)
+    c16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
     ours, ex = parasat_render("exact")
     assert ex.scene.meshes[0].triangles.shape[0] == len(cube.data.polygons) * 16 * 2
     sub.render_levels = 1  # what the viewport evaluation gave before
@@ -304,12 +288,7 @@ def test_smooth_shading_diffuse_sphere(addon_module, tmp_path):
     bpy.ops.mesh.primitive_uv_sphere_add(segments=16, ring_count=8, radius=1.0)
     sphere = bpy.context.active_object
     bpy.ops.object.shade_smooth()
-    mat = bpy.data.materials.new("d")
-    mat.use_nodes = True
-    nt = mat.node_tree
-    for node in list(nt.nodes):
-        nt.nodes.remove(node)
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    mat, nt, out = node_material("d")
     bsdf = nt.nodes.new("ShaderNodeBsdfDiffuse")
     bsdf.inputs["Roughness"].default_value = 0.0
     bsdf.inputs["Color"].default_value = (0.8, 0.6, 0.4, 1.0)
@@ -321,8 +300,8 @@ def test_smooth_shading_diffuse_sphere(addon_module, tmp_path):
     scene.collection.objects.link(sun)
     make_camera(location=(0.0, -4.0, 1.2), rotation=(math.radians(78), 0.0, 0.0), lens=50.0)
     bpy.context.view_layer.objects.active = sphere
-    ref = cycles_render(tmp_path / "ref.exr", 256)
-    c16 = cycles_render(tmp_path / "c16.exr", 16, seed=3)
+    ref = render_cycles_exr(tmp_path / "ref.exr", 256)
+    c16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
     ours, ex = parasat_render()
     assert ex.scene.meshes[0].normals is not None
     ex.scene.meshes[0].normals = None  # flat, as before
@@ -368,7 +347,7 @@ def test_udim_tiles(addon_module, tmp_path):
     cam.data.type = "ORTHO"
     cam.data.ortho_scale = 4.0 * 28 / 32
     bpy.context.view_layer.objects.active = me_plane
-    ref = cycles_render(tmp_path / "c.exr", 4)
+    ref = render_cycles_exr(tmp_path / "c.exr", 4)
     ours, ex = parasat_render()
     image = ex.scene.materials[0].image
     assert sorted(image.udim_tiles) == [1001, 1002] and not ex.warnings
@@ -386,8 +365,8 @@ def test_udim_tiles(addon_module, tmp_path):
     # the tile border through pixel centres: seam pixels take both tiles, area-weighted
     cam.location.x += 0.0625
     cam.location.y += 0.0625
-    ref = cycles_render(tmp_path / "ref.exr", 256)
-    c16 = cycles_render(tmp_path / "c16.exr", 16, seed=3)
+    ref = render_cycles_exr(tmp_path / "ref.exr", 256)
+    c16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
     ours, _ = parasat_render("exact")
     from parasat import texel
 

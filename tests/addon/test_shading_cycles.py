@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 import bpy
-from addon_helpers import image_pixels, make_camera, make_image, random_texture, setup_cycles_box_filter
+from addon_helpers import make_camera, make_image, random_texture, render_cycles_exr
 
 RESOLUTION = (48, 36)
 REFERENCE_SPP = 1024
@@ -76,15 +76,7 @@ def _scene(shape, world, sun_rotation=(50, 0, 30)):
 
 
 def _cycles(tmp_path, samples):
-    scene = bpy.context.scene
-    setup_cycles_box_filter(scene, samples)
-    path = tmp_path / f"cycles{samples}.exr"
-    scene.render.filepath = str(path)
-    bpy.ops.render.render(write_still=True)
-    img = bpy.data.images.load(str(path))
-    px = image_pixels(img).astype(np.float64)
-    bpy.data.images.remove(img)
-    return px
+    return render_cycles_exr(tmp_path / f"cycles{samples}.exr", samples)
 
 
 def _parasat_scene(ob):
