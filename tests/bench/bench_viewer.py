@@ -116,6 +116,7 @@ def scene_run(name, args, log):
     scene = builtin(name)
     world = np.asarray(scene.world_color, dtype=np.float64)
     boxes, k = CROPS[name]
+    k = args.truth_k or k
     out = {"scene": name, "crops": boxes, "k": k, "truth_seconds": 0.0, "pixels": 0}
     truths, res_sq = [], 0.0
     for box in boxes:
@@ -334,6 +335,8 @@ def main(argv=None):
     ap.add_argument("--cache", default=os.path.join(REPO, "out", "viewer-cache"),
                     help="keep the truths here and reuse them ('' for none)")
     ap.add_argument("--scenes", nargs="+", default=list(CROPS))
+    ap.add_argument("--truth-k", type=int, default=None,
+                    help="supersampling of every scene's truth (default: CROPS, 32 on checker-plane, 16 else)")
     ap.add_argument("--repeats", type=int, default=3, help="timed parasat renders per crop (best counts)")
     ap.add_argument("--frame-repeats", type=int, default=2, help="timed parasat renders per whole frame")
     ap.add_argument("--cycles-samples", nargs="+", type=int, default=None,
