@@ -453,7 +453,7 @@ def _overlap_pieces(frags: Fragments, planes, inverse_depth, i, j, vmax):
     return int(i.size), pieces, third
 
 
-def _deep_split(frags: Fragments, sampling: bool, sampled_cells):
+def _deep_split(frags: Fragments, sampling: bool, sampled_cells=None):
     """Fragments ordered by (cell, triangle), split into those resolved exactly and
     those of cells resolved by sampling (deeper than :data:`MAX_EXACT_FRAGMENTS`, or
     in *sampled_cells*; none unless *sampling*): (exact order, sampled fragments)."""
@@ -471,8 +471,7 @@ def _deep_split(frags: Fragments, sampling: bool, sampled_cells):
     return order, deep_sel
 
 
-def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0=None, cell_size=None,
-                  sampled_cells=None) -> Resolution:
+def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0=None, cell_size=None) -> Resolution:
     """Hide the parts of fragments that lie behind other fragments of the same cell.
 
     Cells with at most :data:`MAX_EXACT_FRAGMENTS` fragments are resolved exactly
@@ -496,14 +495,11 @@ def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0
         towards the camera at screen point (x, y): ``a x + b y + c`` (``1/depth`` for
         perspective cameras, ``-depth`` for orthographic ones).
 
-    sampled_cells : ndarray of int or None, cells resolved by sampling whatever their
-        depth (the second pass for cells the exact order cannot resolve).
-
     Returns
     -------
     Resolution
     """
-    order, deep_sel = _deep_split(frags, cell_x0 is not None, sampled_cells)
+    order, deep_sel = _deep_split(frags, cell_x0 is not None)
     f_cell = frags.cell[order]
     i, j = _pairs_within_groups(f_cell)
     i, j = order[i], order[j]
@@ -519,8 +515,7 @@ def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0
     if third.size and cell_x0 is not None:
         # a third overlapping front fragment would need the next term: those cells
         # are sampled instead (the other cells' pieces stand: the test is per cell)
-        done = np.zeros(0, dtype=np.int64) if sampled_cells is None else np.asarray(sampled_cells)
-        _, deep_sel = _deep_split(frags, True, np.union1d(done, third))
+        _, deep_sel = _deep_split(frags, True, third)
         extra = [tuple(a[~np.isin(frags.cell[piece[0]], third)] for a in piece) for piece in extra]
         occluded = int(extra[0][0].size)
     for fr_, sg_, x_, y_, nv_, ar_ in extra:

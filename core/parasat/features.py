@@ -203,7 +203,8 @@ def jacobian_jumps(mesh, camera, t1, t2, ca, cb) -> np.ndarray:
     ``(I - r n^T / (n . r)) R``). The map is continuous across the edge (not a seam),
     so the jump is rank one, across the edge. Returns ``|J2 - J1|_F / max(|J1|_F,
     |J2|_F)`` (dimensionless, 0 on a flat, continuously mapped surface; 1 or more where
-    the surface folds towards grazing), 0 where either Jacobian is not finite.
+    the surface folds towards grazing); 0 where either triangle is degenerate, inf
+    where either Jacobian is not finite (its plane seen edge-on at the edge).
     """
     w2c = camlib.world_to_camera(camera)
     sx, _ox, sy, _oy = camlib.camera_to_pixel_affine(camera)

@@ -431,7 +431,7 @@ def _count_edge_centres(setup: _Setup, tri, xy, tally: _Tally) -> None:
         tally.count("pixels_clamped", smp.clamped.sum())
         tally.count("pixels_jacobian_fallback", smp.fallback.sum())
     tally.count("pixels_constant", (~textured).sum())
-    if setup.plan.lighting:
+    if plan.lighting:
         tally.count("pixels_lit", setup.materials.lit[mats].sum())
 
 
