@@ -120,6 +120,22 @@ def test_three_layers_inclusion_exclusion():
     assert vis[0] == pytest.approx(0.25, abs=1e-12)
 
 
+def _grid_visible_areas(screen, inv_depth, n):
+    """Reference visible area of each triangle in the unit cell [0, 1]^2: an n x n grid
+    of point centres, each given to the nearest triangle containing it (larger
+    ``inv_depth`` plane value is nearer); points no triangle contains count for none."""
+    g = (np.arange(n) + 0.5) / n
+    px, py = (a.ravel() for a in np.meshgrid(g, g))
+    planes = cov.triangle_edge_planes(screen)
+    inside = np.ones((len(screen), px.size), bool)
+    for k in range(3):
+        inside &= planes[:, k, 0, None] * px + planes[:, k, 1, None] * py + planes[:, k, 2, None] >= 0
+    near = np.where(inside, inv_depth[:, 0, None] * px + inv_depth[:, 1, None] * py + inv_depth[:, 2, None], -np.inf)
+    win = np.argmax(near, axis=0)
+    hit = np.isfinite(near.max(axis=0))
+    return np.bincount(win[hit], minlength=len(screen)) / px.size
+
+
 def test_deep_cells_are_resolved_by_sampling_close_to_the_exact_answer(monkeypatch):
     # twelve stacked layers, each a triangle covering part of the cell, tilted depth planes
     rng = np.random.default_rng(4)
@@ -128,17 +144,7 @@ def test_deep_cells_are_resolved_by_sampling_close_to_the_exact_answer(monkeypat
     monkeypatch.setattr(cov, "MAX_EXACT_FRAGMENTS", 4)
     res = cov.resolve_cells([0.0], [0.0], [1.0], tris, inv_depth)
     got = dict(zip(res.fragments.triangle.tolist(), res.visible_area.tolist()))
-    # reference: a 500 x 500 grid, nearest containing triangle per point
-    g = (np.arange(500) + 0.5) / 500
-    px, py = (a.ravel() for a in np.meshgrid(g, g))
-    planes = cov.triangle_edge_planes(tris)
-    inside = np.ones((12, px.size), bool)
-    for k in range(3):
-        inside &= planes[:, k, 0, None] * px + planes[:, k, 1, None] * py + planes[:, k, 2, None] >= 0
-    near = np.where(inside, inv_depth[:, 0, None] * px + inv_depth[:, 1, None] * py + inv_depth[:, 2, None], -np.inf)
-    win = np.argmax(near, axis=0)
-    hit = np.isfinite(near.max(axis=0))
-    ref = np.bincount(win[hit], minlength=12) / px.size
+    ref = _grid_visible_areas(tris, inv_depth, 500)
     assert sum(got.values()) == pytest.approx(ref.sum(), abs=0.01)
     assert max(abs(got.get(t, 0.0) - ref[t]) for t in range(12)) < 0.02
 
@@ -157,14 +163,7 @@ def test_a_fragment_behind_three_overlapping_ones_is_sampled_not_truncated():
     assert res.deep_cells == 1
     assert sum(got.values()) == pytest.approx(1.0, abs=0.01)  # the truncated sum gave 1.28
     assert got[0] == pytest.approx(0.03, abs=0.01)  # only x > 0.7, y > 0.9 shows the far layer
-    g = (np.arange(400) + 0.5) / 400
-    px, py = (a.ravel() for a in np.meshgrid(g, g))
-    planes = cov.triangle_edge_planes(screen)
-    inside = np.ones((4, px.size), bool)
-    for k in range(3):
-        inside &= planes[:, k, 0, None] * px + planes[:, k, 1, None] * py + planes[:, k, 2, None] >= 0
-    win = np.argmax(np.where(inside, inv_depth[:, 2, None], -np.inf), axis=0)
-    ref = np.bincount(win, minlength=4) / px.size
+    ref = _grid_visible_areas(screen, inv_depth, 400)
     # 16 x 16 points: about 1/16 of a unit of boundary length per boundary (two here)
     assert max(abs(got.get(t, 0.0) - ref[t]) for t in range(4)) < 2.5 / cov.DEEP_SAMPLES
 
