@@ -98,7 +98,7 @@ def import_distributed():
 
 
 # ------------------------------------------------------------------ the render
-def render_scene(scene, settings: dict, *, progress=None, should_cancel=None, plan=None):
+def render_scene(scene, settings: dict, *, progress=None, should_cancel=None, plan=None, processes=1):
     """Render *scene* with the options of ``parasat render``: the one code path the
     CLI's single render and every batch task share.
 
@@ -112,6 +112,9 @@ def render_scene(scene, settings: dict, *, progress=None, should_cancel=None, pl
         As for :func:`parasat.render.render`.
     plan : RenderPlan or None
         A plan made with the same *settings* (made here when None).
+    processes : int or None
+        As for :func:`parasat.render.render`; 1 (default: batch tasks are one per
+        worker process already), None for one per CPU core.
 
     Returns
     -------
@@ -130,7 +133,8 @@ def render_scene(scene, settings: dict, *, progress=None, should_cancel=None, pl
         plan = make_plan(scene, **settings)
     opts = dict(settings)
     method = opts.pop("method")
-    return render(scene, method, plan=plan, progress=progress, should_cancel=should_cancel, **opts)
+    return render(scene, method, plan=plan, progress=progress, should_cancel=should_cancel, processes=processes,
+                  **opts)
 
 
 # ------------------------------------------------------------- outputs, resume

@@ -79,7 +79,7 @@ def _add_render_options(parser, quiet_help="no plan, no progress bar") -> None:
     parser.add_argument("--colorspace", choices=("auto", "srgb", "linear"), default="auto",
                         help="how --texture is decoded (default auto: sRGB for 8/16-bit, linear for float)")
     parser.add_argument("--half", action="store_true", help="write half-float EXR")
-    parser.add_argument("--tile", type=int, default=64, metavar="N", help="tile size in pixels (default 64)")
+    parser.add_argument("--tile", type=int, default=128, metavar="N", help="tile size in pixels (default 128)")
     parser.add_argument("--max-pixels", type=int, metavar="N",
                         help="raise the render size limit (default 67108864 = 8192 x 8192 pixels)")
     parser.add_argument("--max-texture-pixels", type=int, metavar="N",
@@ -104,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", metavar="OUT.exr", help="output image (.exr linear, or .png sRGB preview)")
     r.add_argument("--png", metavar="OUT.png", help="also write an 8-bit sRGB PNG preview")
     r.add_argument("--plan", action="store_true", help="print the render plan and exit")
+    r.add_argument("--processes", type=int, metavar="N",
+                   help="processes sharing the tiles (default: one per CPU core; 1: this process only; the image "
+                        "is the same)")
 
     b = sub.add_parser("bench", help="measure accuracy against time and write a report",
                        description="Render the bench scenes with every method and setting, compare with exact "
@@ -266,6 +269,7 @@ class _Progress:
         if enabled:
             try:
                 from tqdm import tqdm
+                tqdm.monitor_interval = 0  # no monitor thread: render() forks its workers only without threads
                 self.bar = tqdm(total=100, desc="render", unit="%", file=sys.stderr, leave=False,
                                 bar_format="{desc} {bar} {percentage:3.0f}% {elapsed}<{remaining}")
             except ImportError:
@@ -312,6 +316,8 @@ def _render_command(args) -> int:
     if not args.plan and not args.out and not args.png:
         raise _Usage("render needs --out OUT.exr (and/or --png OUT.png), or --plan")
     args.tile = check_int("--tile", args.tile, 1, MAX_TILE_SIZE)
+    if args.processes is not None:
+        args.processes = check_int("--processes", args.processes, 1, 4096)
     if args.max_pixels is not None:
         args.max_pixels = check_int("--max-pixels", args.max_pixels, 1, 2 ** 62)
     if args.max_texture_pixels is not None:
@@ -344,7 +350,7 @@ def _render_command(args) -> int:
             print(f"parasat: warning: {text}", file=sys.stderr)
     bar = _Progress(not args.quiet)
     try:
-        result = render_scene(scene, render_settings(args), progress=bar, plan=plan)
+        result = render_scene(scene, render_settings(args), progress=bar, plan=plan, processes=args.processes)
     except SceneError as exc:  # e.g. a result beyond float32: refused, never written
         raise _Usage(str(exc)) from exc
     finally:
@@ -367,7 +373,8 @@ def _render_command(args) -> int:
         raise _Usage(str(exc)) from exc
     st = result.stats
     w, h = plan.resolution
-    print(f"parasat: {w}x{h} = {w * h} pixels in {result.seconds:.2f} s (+{time.perf_counter() - t0:.2f} s "
+    on = f" on {result.processes} processes" if result.processes > 1 else ""
+    print(f"parasat: {w}x{h} = {w * h} pixels in {result.seconds:.2f} s{on} (+{time.perf_counter() - t0:.2f} s "
           f"writing), {args.method}/{args.jacobian}: {st['pixels_filtered']} filtered, "
           f"{st['pixels_magnified']} magnified, {st['pixels_clamped']} clamped, {st['pixels_split']} split into "
           f"{st['subpixels']} sub-pixels, {st.get('edge_pixels', 0)} edge pixels resolved exactly; tables built: "

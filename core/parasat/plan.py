@@ -269,7 +269,7 @@ def triangle_holdout(scene: Scene, geom: Geometry) -> np.ndarray:
 
 
 #: The render (not filter) options of :func:`make_plan` and their defaults.
-RENDER_OPTIONS = {"jacobian": "analytic", "central_step": 0.5, "magnification": None, "tile_size": 64,
+RENDER_OPTIONS = {"jacobian": "analytic", "central_step": 0.5, "magnification": None, "tile_size": 128,
                   "max_footprint": MAX_FOOTPRINT_UV, "max_pixels": None}
 
 #: Options of the renderer's accuracy knob and edge/split switches (see :func:`make_plan`).

@@ -43,7 +43,7 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from . import filters as filt
-from . import fragments, subpixel, texel
+from . import forked, fragments, subpixel, texel
 from .errors import ParasatError, SceneError
 from .plan import LIT_MODELS, RenderPlan, make_plan, triangle_holdout
 from .raster import DEFAULT_CHUNK_ELEMENTS, bin_triangles, make_tiles, rasterize_tile
@@ -67,6 +67,7 @@ class RenderResult:
         Linear RGBA, row 0 = bottom.
     plan : RenderPlan
     seconds : float, wall-clock time of :func:`render` including planning.
+    processes : int, how many processes rendered the tiles (1: this one).
     stats : dict
         What actually ran: ``stages_run`` (list), ``tables_built`` (list of
         ``"texture:table"``, built during this render), ``tables_existing`` (tables the
@@ -95,6 +96,7 @@ class RenderResult:
     plan: RenderPlan
     seconds: float
     stats: dict = field(default_factory=dict)
+    processes: int = 1
 
 
 @dataclass(frozen=True)
@@ -196,12 +198,13 @@ def _count_edge_reasons(stats, reasons):
         by[name] += int(((reasons >> bit) & 1).sum())
 
 
-_RENDER_DEFAULTS = {"jacobian": "analytic", "tile_size": 64}
+_RENDER_DEFAULTS = {"jacobian": "analytic", "tile_size": 128}
 
 
 def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = None,
            progress: Optional[Callable[[float], None]] = None, should_cancel: Optional[Callable[[], bool]] = None,
-           chunk_elements: int = DEFAULT_CHUNK_ELEMENTS, **options) -> RenderResult:
+           chunk_elements: int = DEFAULT_CHUNK_ELEMENTS, processes: Optional[int] = None,
+           **options) -> RenderResult:
     """Render *scene* with texture filter *method*.
 
     Parameters
@@ -218,6 +221,13 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
         Checked before each tile; True raises :class:`RenderCancelled`.
     chunk_elements : int
         (triangle, pixel) pairs evaluated at once while rasterising.
+    processes : int or None
+        How many processes share the tiles (:mod:`parasat.forked`): 1 renders in this
+        process; N > 1 forks up to N workers; None (default) one per CPU core when the
+        render has at least 4 tiles. Forking happens only where it is safe (not inside
+        Blender, not in a process running other threads), else one process is used.
+        The image is the same either way; ``stats["seconds_by_stage"]`` is then summed
+        over the processes.
     **options
         The options of :func:`parasat.plan.make_plan`: ``jacobian`` ("analytic",
         "central" or "quad": how footprints are linearised, see
@@ -252,6 +262,7 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
         If ``should_cancel()`` returned True.
     """
     t_start = time.perf_counter()
+    forked.processes_for(processes, 0)  # a bad value fails before any work
     if plan is None:
         plan = make_plan(scene, method, **options)
     else:
@@ -286,12 +297,20 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     tile_size = plan.options["tile_size"]
     tiles = make_tiles(width, height, tile_size)
     bins = bin_triangles(geom, tile_size)
-    for n_done, tile in enumerate(tiles):
-        if should_cancel is not None and should_cancel():
-            raise RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles")
-        _render_tile(setup, tile, bins[tile.index], image, tally, chunk_elements)
-        if progress is not None:
-            progress((n_done + 1) / len(tiles))
+    n_processes = forked.processes_for(processes, len(tiles))
+    if n_processes > 1:
+        forked.render_tiles(lambda tile, img, tal: _render_tile(setup, tile, bins[tile.index], img, tal,
+                                                                 chunk_elements),
+                            tiles, image, tally, all_textures.values(), getattr(plan, "occlusion", None),
+                            n_processes, progress, should_cancel,
+                            lambda n_done: RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles"))
+    else:
+        for n_done, tile in enumerate(tiles):
+            if should_cancel is not None and should_cancel():
+                raise RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles")
+            _render_tile(setup, tile, bins[tile.index], image, tally, chunk_elements)
+            if progress is not None:
+                progress((n_done + 1) / len(tiles))
     finite = np.isfinite(image)
     if not finite.all():  # never hand back NaN/Inf: every input is range-checked, so this is an overflow
         jj, ii = np.nonzero(~finite.all(axis=2))
@@ -302,7 +321,7 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     for name in ("shadow_rays", "world_rays"):  # traced by this render (the plan's Occlusion is shared)
         stats[name] = 0 if occ_before is None else plan.occlusion.stats[name] - occ_before[name]
     seconds = time.perf_counter() - t_start
-    return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats)
+    return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats, processes=n_processes)
 
 
 def _finish_stats(tally: _Tally, textures: dict, built_before: dict, existing: list) -> dict:

@@ -25,9 +25,10 @@ bench``, whose truth costs much more). What it measures:
   best of ``--frame-repeats`` wall times after one warm render. The others render
   each crop (``render(crop_scene, "msat", **setting)``, best of ``--repeats``, summed
   over the crops): crops carry each render's fixed costs (plan, feature edges) once
-  per crop, which a whole frame pays once. Single-threaded numpy. Settings: previous
-  default (``tolerance=None, edges=False, split=False``), new default (no options),
-  and the new renderer at tolerances 0.03 and 0.12.
+  per crop, which a whole frame pays once. Whole frames are rendered by one process
+  per core (render's default, :mod:`parasat.forked`; a crop of one tile by one).
+  Settings: previous default (``tolerance=None, edges=False, split=False``), new
+  default (no options), and the new renderer at tolerances 0.03, 0.12 and 0.25.
   Judging whole-frame renders on crops chosen for their edges and horizon is
   conservative for parasat: its error concentrates there, Cycles' noise does not.
 * **Cycles** 4.5 (pip bpy, both cores, :mod:`parasat.bench.cycles`: box filter of
@@ -71,7 +72,7 @@ SCRIPT = os.path.join(REPO, "blender_scripts", "bench_cycles.py")
 
 PREVIOUS = {"tolerance": None, "edges": False, "split": False}
 SETTINGS = (("previous default", PREVIOUS), ("new default", {}), ("tolerance 0.03", {"tolerance": 0.03}),
-            ("tolerance 0.12", {"tolerance": 0.12}))
+            ("tolerance 0.12", {"tolerance": 0.12}), ("tolerance 0.25", {"tolerance": 0.25}))
 LEVELS = (4e-3, 1e-3, 5e-4)
 
 #: Cycles sample counts per scene: whole frames of wood-cylinder and rock-terrain at 4096
@@ -159,7 +160,7 @@ def scene_run(name, args, log):
                 stats[key] += int(r.stats.get(key, 0))
             sq += crop_sq(img, parts)
         rows.append({"label": label, "options": {k_: v for k_, v in kw.items()}, "seconds": seconds,
-                     "rmse": float(np.sqrt(sq / n)), **stats})
+                     "rmse": float(np.sqrt(sq / n)), "processes": r.processes, **stats})
         log(f"  {name} {label}: RMSE {rows[-1]['rmse']:.2e} in {seconds:.2f} s")
     out["parasat"] = rows
     # Cycles on the same views
@@ -263,7 +264,8 @@ def plot(result, path) -> None:
         for s_, t_, e_ in zip(c["samples"], c["seconds"], c["rmse"]):
             ax.annotate(f"{s_}", (t_, e_), textcoords="offset points", xytext=(4, 4), fontsize=7, color="tab:gray")
         marks = {"previous default": ("s", "tab:red"), "new default": ("*", "tab:blue"),
-                 "tolerance 0.03": ("^", "tab:green"), "tolerance 0.12": ("v", "tab:orange")}
+                 "tolerance 0.03": ("^", "tab:green"), "tolerance 0.12": ("v", "tab:orange"),
+                 "tolerance 0.25": ("D", "tab:purple")}
         for r in sr["parasat"]:
             m, col = marks.get(r["label"], ("o", "k"))
             ax.loglog([r["seconds"]], [r["rmse"]], m, color=col, markersize=11 if m == "*" else 8,
@@ -293,7 +295,7 @@ def markdown(result) -> str:
              "Method: see the docstring of `tests/bench/bench_viewer.py`. RMSE of what the viewer sees (the "
              "image over the world colour) against the screen-space truth on crops of each 512 x 384 frame; "
              "times of whole frames, or summed over the crops where a scene is rendered as crops; parasat "
-             "single-threaded numpy, Cycles on both cores.", ""]
+             "on both cores (one process per core, render's default), Cycles on both cores.", ""]
     for sr in result["scenes"]:
         how = ("both renderers render the whole 512 x 384 frame (timed whole), judged on the crops"
                if sr.get("full_frame") else "both renderers render the crops (times summed)")

@@ -170,3 +170,21 @@ def test_plain_progress_bar_without_tqdm(monkeypatch, capsys):
     quiet(0.5)
     quiet.close()
     assert capsys.readouterr().err == ""
+
+
+def test_processes_option(tmp_path):
+    # a fresh process (this one may not fork): the progress bar starts no thread, so the
+    # render is shared among 2 processes and the image is that of one process
+    exe = shutil.which("parasat", path=os.path.dirname(sys.executable))
+    cmd = [exe] if exe else [sys.executable, "-m", "parasat.cli"]
+    outs = {}
+    for n in ("1", "2"):
+        outs[n] = tmp_path / f"p{n}.png"
+        res = subprocess.run(cmd + ["render", "--scene", "wood-cylinder", "--res", "96", "72", "--tile", "16",
+                                    "--processes", n, "--png", str(outs[n])], capture_output=True, text=True,
+                             timeout=300)
+        assert res.returncode == 0, res.stderr
+        assert ("on 2 processes" in res.stdout) == (n == "2")
+    np.testing.assert_array_equal(read_image(outs["1"]), read_image(outs["2"]))
+    assert run("render", "--processes", "0", "--png", str(tmp_path / "x.png")) == 2
+    assert not (tmp_path / "x.png").exists()

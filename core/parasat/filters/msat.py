@@ -112,6 +112,13 @@ BOUNDED_LEVELS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
 #: Corner points evaluated per sub-chunk (bounds temporary memory).
 _POINTS_PER_CHUNK = 1 << 15
 
+#: Below this many general footprints in one call, they are evaluated as one group: every
+#: Sub at once (staircase points padded to the largest Sub with zero coefficients), the
+#: interior-vertex rectangles everywhere (zero-width where not needed) and the wrap
+#: handled per row. Small calls (the edge pass's fragments) are dominated by the fixed
+#: cost per group; large ones by the table reads, which the groups per Sub keep minimal.
+_MERGE_GROUPS_BELOW = 1024
+
 OPTIONS = (
     Option("subdivisions", DEFAULT_SUBDIVISIONS, "int_pair", 1, MAX_SUBDIVISIONS,
            help="(I, J): strips per corner triangle where S/T <= k and elsewhere"),
@@ -241,7 +248,7 @@ def _patterns(sub):
     return ua, ub, pattern
 
 
-def _points(params, ex, ey, cx, cy, sub, rects):
+def _points(params, ex, ey, cx, cy, sub, rects, patterns=None):
     """Absolute points and signed coefficients of ``box - rectangles - staircases``.
 
     ``sum_p sigma_p C(X_p, Y_p)`` with C a cumulative function. Per footprint: 4 box
@@ -255,7 +262,7 @@ def _points(params, ex, ey, cx, cy, sub, rects):
     n = ex.shape[0]
     m = 2 * sub + 2
     npts = _npoints(sub, rects)
-    ua, ub, pattern = _patterns(sub)
+    ua, ub, pattern = _patterns(sub) if patterns is None else patterns
     X = np.empty((n, npts))
     Y = np.empty((n, npts))
     sg = np.empty((n, npts))
@@ -297,18 +304,54 @@ def _points(params, ex, ey, cx, cy, sub, rects):
     return X, Y, sg
 
 
+def _mixed_patterns(subs, top):
+    """:func:`_patterns` of each footprint's Sub (*subs*, (n,)) padded to Sub = *top*:
+    ``ua, ub, pattern`` of shape (n, 1, 2 top + 2), padding points at the leg's start
+    with coefficient 0 (the values of each footprint's own points are those of
+    :func:`_patterns`)."""
+    n = subs.size
+    k = np.arange(top)[None, :]
+    s = subs[:, None].astype(np.float64)
+    used = k < subs[:, None]
+    ua = np.zeros((n, 2 * top + 2))
+    ub = np.zeros((n, 2 * top + 2))
+    pattern = np.zeros((n, 2 * top + 2))
+    ua[:, 1] = 1.0
+    pattern[:, 0], pattern[:, 1] = -1.0, 1.0
+    ua[:, 2:2 + top] = np.where(used, k / s, 0.0)
+    ua[:, 2 + top:] = np.where(used, (k + 1) / s, 0.0)
+    lam = np.where(used, 1.0 - (k + 0.5) / s, 0.0)
+    ub[:, 2:2 + top] = lam
+    ub[:, 2 + top:] = lam
+    pattern[:, 2:2 + top] = used
+    pattern[:, 2 + top:] = -1.0 * used
+    return ua[:, None, :], ub[:, None, :], pattern[:, None, :]
+
+
+def _general_merged(sat, center, ex, ey, s_area, p, q, subs, gsel, out):
+    """msat on the general footprints *gsel* as one group (see :data:`_MERGE_GROUPS_BELOW`)."""
+    top = int(subs[gsel].max())
+    step = max(1, _POINTS_PER_CHUNK // _npoints(top, True))
+    for start in range(0, gsel.size, step):
+        idx = gsel[start:start + step]
+        params = _edge_params(p[idx], q[idx], True)
+        out[idx] = _general(sat, center[idx], ex[idx], ey[idx], s_area[idx], top, True, params,
+                            patterns=_mixed_patterns(subs[idx], top))
+
+
 def _npoints(sub, rects):
     return 4 + 4 * (2 * sub + 2) + (8 if rects else 0)
 
 
-def _general(sat, center, ex, ey, s_area, sub, rects, params):
+def _general(sat, center, ex, ey, s_area, sub, rects, params, patterns=None):
     """msat on footprints whose box exceeds a texel (SAT cumulative at every point).
 
-    ``params`` are these footprints' :func:`_edge_params`.
+    ``params`` are these footprints' :func:`_edge_params`; *patterns*: per-footprint
+    staircases (:func:`_mixed_patterns`, padded to *sub*) instead of one Sub.
     """
     cx = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
     cy = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
-    dx, dy, sig = _points(params, ex, ey, cx, cy, sub, rects)
+    dx, dy, sig = _points(params, ex, ey, cx, cy, sub, rects, patterns)
     # every point lies in the footprint's box (up to rounding, which the table's
     # bilinear lookup tolerates): the box decides whether the wrap decomposition is needed
     w, h = sat.width, sat.height
@@ -515,10 +558,17 @@ def filter_texels(texture, center, jacobian, **options):
     cxs = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
     cys = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
     inside = (cxs - ex >= 0) & (cxs + ex <= sat.width) & (cys - ey >= 0) & (cys + ey <= sat.height)
+    gsel = np.flatnonzero(general)
+    merged = 0 < gsel.size < _MERGE_GROUPS_BELOW
+    if merged:
+        _general_merged(sat, center, ex, ey, s_area, p, q, subs, gsel, out)
     for sub in sorted(set(np.unique(subs).tolist())):
-        groups = (("general", general & same & inside, True), ("general", general & same & ~inside, True),
-                  ("general", general & ~same & inside, False), ("general", general & ~same & ~inside, False),
-                  ("small", small, True))
+        if merged:
+            groups = (("small", small, True),)
+        else:
+            groups = (("general", general & same & inside, True), ("general", general & same & ~inside, True),
+                      ("general", general & ~same & inside, False), ("general", general & ~same & ~inside, False),
+                      ("small", small, True))
         for kind, mask, rects in groups:
             sel = np.flatnonzero(mask & (subs == sub))
             if sel.size == 0:

@@ -1,0 +1,282 @@
+"""One render's tiles shared among forked worker processes.
+
+:func:`parasat.render.render` colours its image tile by tile; tiles are independent
+(each writes only its own pixels), so they can be rendered by several processes at
+once. The processes are *forked* from the rendering process: they start with its
+scene, plan, prepared geometry and texture tables in memory (copy-on-write), render
+the tiles handed to them one at a time, and send back each tile's pixels and what it
+counted. The image is the same, bit for bit, as a render in one process.
+
+What comes back from a worker besides the pixels:
+
+* the stats and stage timings its tiles added (``seconds_by_stage`` is then the sum
+  over the processes, not wall-clock time);
+* the texture tables it had to build (first one wins), so that the next render in
+  this process finds them, as after a one-process render;
+* the shadow/world ray counts and the BVH of :class:`parasat.lighting.Occlusion`;
+* the warnings it raised, re-raised here.
+
+Forking is used only where it is safe (:func:`processes_for`): the ``fork`` start
+method exists (Linux, macOS), the process runs no other thread, and ``bpy`` is not
+imported (never fork Blender; this module imports :mod:`multiprocessing` only when it
+may fork).
+"""
+from __future__ import annotations
+
+import copy
+import os
+import sys
+import threading
+import warnings
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+
+#: Renders with fewer tiles than this stay in one process when ``processes`` is None
+#: (starting the workers costs about 10-30 ms).
+MIN_TILES_FOR_PROCESSES = 4
+
+#: Seconds between checks of ``should_cancel`` while waiting for a worker.
+POLL_SECONDS = 0.05
+
+_JOB = None  # set in the parent just before forking, read by the workers
+
+
+def cpu_cores() -> int:
+    """The CPU cores this process may run on (at least 1)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def fork_unsafe_reason() -> Optional[str]:
+    """Why this process must not fork render workers, or None if it may."""
+    # checked first: with multiprocessing imported, the headless render script made Blender
+    # 3.4 crash at exit (in addon_utils.disable_all)
+    if "bpy" in sys.modules:
+        return "running inside Blender (bpy is imported)"
+    if threading.active_count() > 1:
+        return f"this process runs {threading.active_count()} threads"
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return "this platform has no fork start method"
+    return None
+
+
+def processes_for(processes: Optional[int], n_tiles: int) -> int:
+    """How many processes render *n_tiles* tiles.
+
+    Parameters
+    ----------
+    processes : int or None
+        1: this process alone. N > 1: up to N forked workers (at most one per tile);
+        one process where forking is unsafe (:func:`fork_unsafe_reason`). None: one
+        worker per CPU core (:func:`cpu_cores`) when the render has at least
+        :data:`MIN_TILES_FOR_PROCESSES` tiles and forking is safe, else 1.
+    n_tiles : int
+
+    Raises
+    ------
+    ValueError
+        If *processes* is not None or an integer >= 1.
+    """
+    if processes is not None:
+        if isinstance(processes, bool) or not isinstance(processes, (int, np.integer)) or processes < 1:
+            raise ValueError(f"processes must be None (one per CPU core) or an integer >= 1, got {processes!r}")
+    if processes == 1 or n_tiles < 2:
+        return 1
+    if processes is None:
+        if n_tiles < MIN_TILES_FOR_PROCESSES:
+            return 1
+        processes = cpu_cores()
+    if fork_unsafe_reason() is not None:
+        return 1
+    return int(min(processes, n_tiles))
+
+
+def _texture_tree(textures) -> Dict[int, object]:
+    """Every texture reachable from *textures* (derived textures cached as tables
+    included), by ``id``."""
+    from .texture import Texture
+
+    seen, todo = {}, list(textures)
+    while todo:
+        t = todo.pop()
+        if id(t) in seen:
+            continue
+        seen[id(t)] = t
+        todo.extend(v for v in t._tables.values() if isinstance(v, Texture))
+    return seen
+
+
+def _delta(after, before):
+    """What a worker's tile added to a stats value: numbers subtracted, dicts per key,
+    anything else its new value (or a marker that it is unchanged)."""
+    if isinstance(after, dict):
+        return {k: _delta(v, before.get(k)) for k, v in after.items()}
+    if isinstance(after, (int, float, np.integer, np.floating)) and not isinstance(after, bool) \
+            and isinstance(before, (int, float, np.integer, np.floating)):
+        return after - before
+    return _UNCHANGED if after == before else after
+
+
+class _Unchanged:
+    def __repr__(self):
+        return "unchanged"
+
+    def __reduce__(self):
+        return (_unchanged, ())
+
+
+def _unchanged():
+    return _UNCHANGED
+
+
+_UNCHANGED = _Unchanged()
+
+
+def _add(target: dict, delta: dict) -> None:
+    for k, v in delta.items():
+        if isinstance(v, dict):
+            _add(target.setdefault(k, {}), v)
+        elif v is _UNCHANGED:
+            continue
+        elif isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) \
+                and isinstance(target.get(k), (int, float, np.integer, np.floating)) \
+                and not isinstance(target.get(k), bool):
+            target[k] = target[k] + v
+        else:
+            target[k] = v
+
+
+class _Job:
+    """What the workers inherit: the tile function, the image and the counters."""
+
+    def __init__(self, render_tile, tiles, image, tally, textures, occlusion):
+        self.render_tile = render_tile
+        self.tiles = tiles
+        self.image = image
+        self.tally = tally
+        self.tree = _texture_tree(textures)
+        self.before = {key: set(t._tables) for key, t in self.tree.items()}
+        self.occlusion = occlusion
+        self.had_bvh = occlusion is not None and occlusion._bvh is not None
+        self.shipped = set()  # in a worker: tables and BVH already sent back
+
+
+def _picklable(exc: BaseException) -> BaseException:
+    import pickle
+
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:  # an exception type that cannot cross processes: its text survives
+        return RuntimeError(f"{type(exc).__name__}: {exc}")
+
+
+def _work(index: int):
+    """In a worker: render tile *index*; return its pixels and what it added."""
+    job = _JOB
+    tile = job.tiles[index]
+    tally = job.tally
+    stats0, timing0, ran0 = copy.deepcopy(tally.stats), dict(tally.timing), set(tally.ran)
+    occ = job.occlusion
+    occ0 = dict(occ.stats) if occ is not None else None
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            job.render_tile(tile, job.image, tally)
+    except BaseException as exc:  # noqa: BLE001 - sent to the parent, which raises it
+        return {"index": index, "error": _picklable(exc)}
+    tables = []
+    for key, tex in job.tree.items():
+        for name in set(tex._tables) - job.before[key]:
+            if (key, name) not in job.shipped:
+                job.shipped.add((key, name))
+                tables.append((key, name, tex._tables[name]))
+    out = {"index": index, "pixels": job.image[tile.y0:tile.y1, tile.x0:tile.x1].copy(),
+           "stats": _delta(tally.stats, stats0), "timing": {k: v - timing0.get(k, 0.0) for k, v in tally.timing.items()},
+           "ran": set(tally.ran) - ran0, "tables": tables,
+           "warnings": [(str(w.message), w.category) for w in caught]}
+    if occ is not None:
+        out["occlusion"] = {k: v - occ0.get(k, 0) for k, v in occ.stats.items()}
+        if not job.had_bvh and occ._bvh is not None and "bvh" not in job.shipped:
+            job.shipped.add("bvh")
+            out["bvh"] = occ._bvh
+    return out
+
+
+def render_tiles(render_tile: Callable, tiles: List, image: np.ndarray, tally, textures, occlusion,
+                 processes: int, progress: Optional[Callable[[float], None]] = None,
+                 should_cancel: Optional[Callable[[], bool]] = None, cancelled: Callable = None) -> None:
+    """Render *tiles* with ``render_tile(tile, image, tally)`` in *processes* forked
+    workers, filling *image* and *tally* (``stats``, ``timing``, ``ran``) as the calls
+    in this process would.
+
+    Parameters
+    ----------
+    render_tile : callable(tile, image, tally)
+        Colours the pixels of one :class:`parasat.raster.Tile` into *image* (only
+        those of the tile) and counts into *tally*.
+    tiles : list of Tile
+    image : ndarray (H, W, 4), already holding the background.
+    tally : parasat.render._Tally
+    textures : iterable of Texture, whose tables the workers may build (sent back).
+    occlusion : parasat.lighting.Occlusion or None
+    processes : int >= 2
+    progress, should_cancel : as for :func:`parasat.render.render`, called here.
+    cancelled : callable(n_done) -> exception to raise when ``should_cancel()`` is True.
+    """
+    import multiprocessing
+
+    global _JOB
+    job = _Job(render_tile, tiles, image, tally, textures, occlusion)
+    _JOB = job
+    ctx = multiprocessing.get_context("fork")
+    try:
+        pool = ctx.Pool(processes)
+    finally:
+        _JOB = None  # the workers hold their copy; this process keeps no reference
+    done = 0
+    try:
+        results = pool.imap_unordered(_work, range(len(tiles)), chunksize=1)
+        while done < len(tiles):
+            if should_cancel is not None and should_cancel():
+                raise cancelled(done)
+            try:
+                out = results.next(timeout=POLL_SECONDS)
+            except multiprocessing.TimeoutError:
+                continue
+            if "error" in out:
+                raise out["error"]
+            _merge(job, out)
+            done += 1
+            if progress is not None:
+                progress(done / len(tiles))
+        pool.close()
+    finally:
+        pool.terminate()
+        pool.join()
+
+
+def _merge(job: _Job, out: dict) -> None:
+    tile = job.tiles[out["index"]]
+    job.image[tile.y0:tile.y1, tile.x0:tile.x1] = out["pixels"]
+    _add(job.tally.stats, out["stats"])
+    for k, v in out["timing"].items():
+        job.tally.timing[k] = job.tally.timing.get(k, 0.0) + v
+    job.tally.ran |= out["ran"]
+    for key, name, table in out["tables"]:
+        tex = job.tree[key]
+        if name not in tex._tables:
+            tex._tables[name] = table
+            tex.tables_built.append(name)
+    if job.occlusion is not None:
+        for k, v in out["occlusion"].items():
+            job.occlusion.stats[k] = job.occlusion.stats.get(k, 0) + v
+        if "bvh" in out and job.occlusion._bvh is None:
+            job.occlusion._bvh = out["bvh"]
+    for message, category in out["warnings"]:
+        warnings.warn(message, category, stacklevel=3)

@@ -1,0 +1,83 @@
+"""Run by tests/render/test_forked.py in a fresh interpreter (no bpy, no threads, so
+render() may fork): renders with processes=1 and 2 and prints what the test checks,
+as JSON on the last line of stdout."""
+import json
+import sys
+import warnings
+
+import numpy as np
+
+import parasat.render as R
+from parasat.scenes import builtin
+
+RES, TILE = (192, 144), 32  # 6 x 5 tiles
+
+
+def stats_of(result):
+    return {k: v for k, v in result.stats.items() if k not in ("seconds_by_stage", "world_rays", "tables_built",
+                                                                "tables_existing")}
+
+
+def compare(name, **kw):
+    one = R.render(builtin(name, RES), "msat", tile_size=TILE, processes=1, **kw)
+    fresh = builtin(name, RES)
+    marks = []
+    two = R.render(fresh, "msat", tile_size=TILE, processes=2, progress=marks.append, **kw)
+    again = R.render(fresh, "msat", tile_size=TILE, processes=2, **kw)
+    s1, s2 = stats_of(one), stats_of(two)
+    return {"identical": bool(np.array_equal(one.image, two.image)), "again_identical":
+            bool(np.array_equal(one.image, again.image)), "processes": [one.processes, two.processes],
+            "stats_differ": sorted(k for k in set(s1) | set(s2) if s1.get(k) != s2.get(k)),
+            "edge_pixels": int(two.stats.get("edge_pixels", 0)), "pixels_split": int(two.stats["pixels_split"]),
+            "tables": [sorted(one.stats["tables_built"]), sorted(two.stats["tables_built"]),
+                       again.stats["tables_built"], sorted(again.stats["tables_existing"])],
+            "stages": [sorted(one.stats["seconds_by_stage"]), sorted(two.stats["seconds_by_stage"])],
+            "progress": marks}
+
+
+def worker_failures():
+    scene = builtin("checker-plane", RES)
+    out = {}
+    orig = R._render_tile
+
+    def warn_on_tile_3(setup, tile, *args):
+        if tile.index == 3:
+            warnings.warn("tile 3 says hello", RuntimeWarning)
+        return orig(setup, tile, *args)
+
+    R._render_tile = warn_on_tile_3
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        R.render(scene, "msat", tile_size=TILE, processes=2)
+    out["warnings"] = [str(w.message) for w in caught if "tile 3" in str(w.message)]
+
+    def fail_on_tile_5(setup, tile, *args):
+        if tile.index == 5:
+            raise R.SceneError("tile 5 cannot be rendered")
+        return orig(setup, tile, *args)
+
+    R._render_tile = fail_on_tile_5
+    try:
+        R.render(scene, "msat", tile_size=TILE, processes=2)
+        out["error"] = None
+    except Exception as exc:  # noqa: BLE001 - reported to the test
+        out["error"] = [type(exc).__name__, str(exc)]
+    R._render_tile = orig
+    calls = []
+
+    def cancel():
+        calls.append(1)
+        return len(calls) > 3
+
+    try:
+        R.render(scene, "msat", tile_size=TILE, processes=2, should_cancel=cancel)
+        out["cancelled"] = None
+    except R.RenderCancelled as exc:
+        out["cancelled"] = str(exc)
+    return out
+
+
+if __name__ == "__main__":
+    report = {"wood": compare("wood-cylinder"), "checker": compare("checker-plane", tolerance=0.03),
+              "failures": worker_failures()}
+    sys.stdout.write(json.dumps(report) + "\n")
