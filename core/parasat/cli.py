@@ -31,7 +31,7 @@ import time
 
 from . import __version__
 from .commit import OutputSet, Terminated, sigterm_raises
-from .errors import OutputError, ParasatError, SceneError
+from .errors import OutputError, ParasatError, RenderWorkerError, SceneError
 from .filters import METHODS
 from .limits import MAX_RENDER_DIMENSION, MAX_TILE_SIZE, check_int, check_render_size
 from .plan import DEFAULT_TOLERANCE
@@ -351,7 +351,7 @@ def _render_command(args) -> int:
     bar = _Progress(not args.quiet)
     try:
         result = render_scene(scene, render_settings(args), progress=bar, plan=plan, processes=args.processes)
-    except SceneError as exc:  # e.g. a result beyond float32: refused, never written
+    except (SceneError, RenderWorkerError) as exc:  # e.g. a result beyond float32: refused, never written
         raise _Usage(str(exc)) from exc
     finally:
         bar.close()

@@ -23,3 +23,8 @@ class OutputError(ParasatError, OSError):
     An :class:`OSError` subclass. When it is raised, no partial file was left
     behind and an existing file at that path was not modified.
     """
+
+
+class RenderWorkerError(ParasatError, RuntimeError):
+    """A worker process sharing a render's tiles (:mod:`parasat.forked`) ended before
+    finishing its tile (killed, e.g. out of memory). Nothing was written."""

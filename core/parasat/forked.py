@@ -14,7 +14,9 @@ What comes back from a worker besides the pixels:
 * the texture tables it had to build (first one wins), so that the next render in
   this process finds them, as after a one-process render;
 * the shadow/world ray counts and the BVH of :class:`parasat.lighting.Occlusion`;
-* the warnings it raised, re-raised here.
+* the warnings it raised, re-raised here;
+* an exception it raised, raised here (a worker that dies mid-tile raises
+  :class:`parasat.errors.RenderWorkerError`).
 
 Forking is used only where it is safe (:func:`processes_for`): the ``fork`` start
 method exists (Linux, macOS), the process runs no other thread, and ``bpy`` is not
@@ -31,6 +33,8 @@ import warnings
 from typing import Callable, Dict, List, Optional
 
 import numpy as np
+
+from .errors import RenderWorkerError
 
 #: Renders with fewer tiles than this stay in one process when ``processes`` is None
 #: (starting the workers costs about 10-30 ms).
@@ -233,14 +237,12 @@ def render_tiles(render_tile: Callable, tiles: List, image: np.ndarray, tally, t
 
     global _JOB
     job = _Job(render_tile, tiles, image, tally, textures, occlusion)
-    _JOB = job
-    ctx = multiprocessing.get_context("fork")
-    try:
-        pool = ctx.Pool(processes)
-    finally:
-        _JOB = None  # the workers hold their copy; this process keeps no reference
+    _JOB = job  # until the pool is gone: a worker the pool restarts forks with it too
     done = 0
+    pool = None
     try:
+        pool = multiprocessing.get_context("fork").Pool(processes)
+        workers = list(getattr(pool, "_pool", ()))  # the processes forked now
         results = pool.imap_unordered(_work, range(len(tiles)), chunksize=1)
         while done < len(tiles):
             if should_cancel is not None and should_cancel():
@@ -248,6 +250,14 @@ def render_tiles(render_tile: Callable, tiles: List, image: np.ndarray, tally, t
             try:
                 out = results.next(timeout=POLL_SECONDS)
             except multiprocessing.TimeoutError:
+                # a worker killed mid-tile (out of memory, a signal) never answers for
+                # that tile: stop rather than wait for ever
+                dead = [w for w in workers if w.exitcode is not None]
+                if dead:
+                    raise RenderWorkerError(
+                        f"a render worker process (pid {dead[0].pid}) ended with exit code {dead[0].exitcode} "
+                        f"after {done} of {len(tiles)} tiles (killed, e.g. out of memory?); nothing was "
+                        f"written; render with processes=1 (CLI: --processes 1) to use one process") from None
                 continue
             if "error" in out:
                 raise out["error"]
@@ -257,8 +267,10 @@ def render_tiles(render_tile: Callable, tiles: List, image: np.ndarray, tally, t
                 progress(done / len(tiles))
         pool.close()
     finally:
-        pool.terminate()
-        pool.join()
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+        _JOB = None
 
 
 def _merge(job: _Job, out: dict) -> None:

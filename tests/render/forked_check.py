@@ -2,6 +2,7 @@
 render() may fork): renders with processes=1 and 2 and prints what the test checks,
 as JSON on the last line of stdout."""
 import json
+import os
 import sys
 import warnings
 
@@ -62,6 +63,17 @@ def worker_failures():
         out["error"] = None
     except Exception as exc:  # noqa: BLE001 - reported to the test
         out["error"] = [type(exc).__name__, str(exc)]
+    def die_on_tile_4(setup, tile, *args):
+        if tile.index == 4:
+            os._exit(3)  # as a worker killed mid-tile
+        return orig(setup, tile, *args)
+
+    R._render_tile = die_on_tile_4
+    try:
+        R.render(scene, "msat", tile_size=TILE, processes=2)
+        out["died"] = None
+    except Exception as exc:  # noqa: BLE001 - reported to the test
+        out["died"] = [type(exc).__name__, str(exc)]
     R._render_tile = orig
     calls = []
 

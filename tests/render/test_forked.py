@@ -52,6 +52,8 @@ def test_worker_warnings_errors_and_cancel_reach_the_caller(report):
     assert f["warnings"] == ["tile 3 says hello"]
     assert f["error"] == ["SceneError", "tile 5 cannot be rendered"]
     assert f["cancelled"].startswith("render cancelled after ") and f["cancelled"].endswith(" of 30 tiles")
+    kind, message = f["died"]  # a worker killed mid-tile: an error, not a render waiting for ever
+    assert kind == "RenderWorkerError" and "exit code 3" in message and "processes=1" in message
 
 
 @pytest.mark.parametrize("bad", [0, -2, 1.5, True, "2"])
