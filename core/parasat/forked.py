@@ -13,7 +13,9 @@ What comes back from a worker besides the pixels:
   over the processes, not wall-clock time);
 * the texture tables it had to build (first one wins), so that the next render in
   this process finds them, as after a one-process render;
-* the shadow/world ray counts and the BVH of :class:`parasat.lighting.Occlusion`;
+* the shadow/world ray counts, the BVH and the world-visibility cache of
+  :class:`parasat.lighting.Occlusion` (the next render finds them, as after a
+  one-process render);
 * the warnings it raised, re-raised here;
 * an exception it raised, raised here (a worker that dies mid-tile raises
   :class:`parasat.errors.RenderWorkerError`).
@@ -167,6 +169,7 @@ class _Job:
         self.before = {key: set(t._tables) for key, t in self.tree.items()}
         self.occlusion = occlusion
         self.had_bvh = occlusion is not None and occlusion._bvh is not None
+        self.world_marks = occlusion.world_cache_marks() if occlusion is not None else None
         self.shipped = set()  # in a worker: tables and BVH already sent back
 
 
@@ -206,6 +209,7 @@ def _work(index: int):
            "warnings": [(str(w.message), w.category) for w in caught]}
     if occ is not None:
         out["occlusion"] = {k: v - occ0.get(k, 0) for k, v in occ.stats.items()}
+        out["world_cache"] = occ.world_cache_since(job.world_marks)
         if not job.had_bvh and occ._bvh is not None and "bvh" not in job.shipped:
             job.shipped.add("bvh")
             out["bvh"] = occ._bvh
@@ -290,5 +294,6 @@ def _merge(job: _Job, out: dict) -> None:
             job.occlusion.stats[k] = job.occlusion.stats.get(k, 0) + v
         if "bvh" in out and job.occlusion._bvh is None:
             job.occlusion._bvh = out["bvh"]
+        job.occlusion.merge_world_cache(out["world_cache"])
     for message, category in out["warnings"]:
         warnings.warn(message, category, stacklevel=3)

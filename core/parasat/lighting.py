@@ -286,6 +286,59 @@ class Occlusion:
         ids_sorted, vis_sorted = cache["ids"][order], cache["vis"][order]
         return lambda corners: vis_sorted[np.searchsorted(ids_sorted, corners)]
 
+    def world_cache_marks(self) -> dict:
+        """Where the world-visibility cache stands now, for :meth:`world_cache_since`
+        (a worker of :mod:`parasat.forked` sends back what its tiles added)."""
+        marks = {}
+        for key, val in self._world_vis.items():
+            if isinstance(val, dict) and "ids" in val:
+                marks[key] = int(val["ids"].size)
+            elif isinstance(val, dict):
+                marks[key] = set(val)
+            else:
+                marks[key] = True
+        return marks
+
+    def world_cache_since(self, marks: dict) -> dict:
+        """The cache entries added since *marks* (:meth:`world_cache_marks`), and
+        advance *marks* past them: ``{key: (ids, vis)}`` for the per-vertex caches,
+        ``{key: {triangle: grid}}`` for the lattices, ``{key: value}`` otherwise."""
+        out = {}
+        for key, val in self._world_vis.items():
+            if isinstance(val, dict) and "ids" in val:
+                start = marks.get(key, 0)
+                if val["ids"].size > start:
+                    out[key] = (val["ids"][start:].copy(), val["vis"][start:].copy())
+                    marks[key] = int(val["ids"].size)
+            elif isinstance(val, dict):
+                seen = marks.setdefault(key, set())
+                new = {g: grid for g, grid in val.items() if g not in seen}
+                if new:
+                    out[key] = new
+                    seen.update(new)
+            elif key not in marks:
+                out[key] = val
+                marks[key] = True
+        return out
+
+    def merge_world_cache(self, entries: dict) -> None:
+        """Add *entries* (:meth:`world_cache_since` of a copy of this object) to the
+        cache, keeping what is already known (the values are deterministic per vertex
+        and lattice point, so either copy is the same)."""
+        for key, val in entries.items():
+            if isinstance(val, tuple):
+                cache = self._world_vis.setdefault(key, {"ids": np.zeros(0, dtype=np.int64), "vis": np.zeros(0)})
+                ids, vis = val
+                keep = ~np.isin(ids, cache["ids"])
+                cache["ids"] = np.concatenate([cache["ids"], ids[keep]])
+                cache["vis"] = np.concatenate([cache["vis"], vis[keep]])
+            elif isinstance(val, dict):
+                lattice = self._world_vis.setdefault(key, {})
+                for g, grid in val.items():
+                    lattice.setdefault(g, grid)
+            else:
+                self._world_vis.setdefault(key, val)
+
     def _vertex_normals(self):
         if "normals" not in self._world_vis:
             tri = self.triangles

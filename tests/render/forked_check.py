@@ -20,11 +20,13 @@ def stats_of(result):
 
 
 def compare(name, **kw):
-    one = R.render(builtin(name, RES), "msat", tile_size=TILE, processes=1, **kw)
     fresh = builtin(name, RES)
     marks = []
+    # two processes first: the world-visibility cache (shared by scenes of the same
+    # meshes) is empty, so the workers trace the world rays and send the cache back
     two = R.render(fresh, "msat", tile_size=TILE, processes=2, progress=marks.append, **kw)
     again = R.render(fresh, "msat", tile_size=TILE, processes=2, **kw)
+    one = R.render(builtin(name, RES), "msat", tile_size=TILE, processes=1, **kw)
     s1, s2 = stats_of(one), stats_of(two)
     return {"identical": bool(np.array_equal(one.image, two.image)), "again_identical":
             bool(np.array_equal(one.image, again.image)), "processes": [one.processes, two.processes],
@@ -33,7 +35,7 @@ def compare(name, **kw):
             "tables": [sorted(one.stats["tables_built"]), sorted(two.stats["tables_built"]),
                        again.stats["tables_built"], sorted(again.stats["tables_existing"])],
             "stages": [sorted(one.stats["seconds_by_stage"]), sorted(two.stats["seconds_by_stage"])],
-            "progress": marks}
+            "progress": marks, "world_rays": [two.stats["world_rays"], again.stats["world_rays"]]}
 
 
 def worker_failures():

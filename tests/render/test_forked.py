@@ -40,6 +40,11 @@ def test_two_processes_same_image_and_stats(report, name):
     assert progress == sorted(progress) and progress[-1] == 1.0 and len(progress) == 30
 
 
+def test_world_visibility_traced_in_workers_is_kept(report):
+    first, again = report["wood"]["world_rays"]  # wood-cylinder: an open mesh lit by the world
+    assert first > 0 and again == 0
+
+
 @pytest.mark.parametrize("name", ["wood", "checker"])
 def test_tables_built_in_workers_are_kept(report, name):
     one, two, again_built, again_existing = report[name]["tables"]
