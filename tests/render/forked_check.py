@@ -38,45 +38,39 @@ def compare(name, **kw):
             "progress": marks, "world_rays": [two.stats["world_rays"], again.stats["world_rays"]]}
 
 
+def _render_with(scene, index, action):
+    """Render *scene* on 2 processes with ``action()`` run in the worker that renders
+    tile *index*; return the error raised here as [type name, message], or None."""
+    orig = R._render_tile
+
+    def tile_fn(setup, tile, *args):
+        if tile.index == index:
+            action()
+        return orig(setup, tile, *args)
+
+    R._render_tile = tile_fn
+    try:
+        R.render(scene, "msat", tile_size=TILE, processes=2)
+        return None
+    except Exception as exc:  # noqa: BLE001 - reported to the test
+        return [type(exc).__name__, str(exc)]
+    finally:
+        R._render_tile = orig
+
+
+def _fail():
+    raise R.SceneError("tile 5 cannot be rendered")
+
+
 def worker_failures():
     scene = builtin("checker-plane", RES)
     out = {}
-    orig = R._render_tile
-
-    def warn_on_tile_3(setup, tile, *args):
-        if tile.index == 3:
-            warnings.warn("tile 3 says hello", RuntimeWarning)
-        return orig(setup, tile, *args)
-
-    R._render_tile = warn_on_tile_3
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        R.render(scene, "msat", tile_size=TILE, processes=2)
+        _render_with(scene, 3, lambda: warnings.warn("tile 3 says hello", RuntimeWarning))
     out["warnings"] = [str(w.message) for w in caught if "tile 3" in str(w.message)]
-
-    def fail_on_tile_5(setup, tile, *args):
-        if tile.index == 5:
-            raise R.SceneError("tile 5 cannot be rendered")
-        return orig(setup, tile, *args)
-
-    R._render_tile = fail_on_tile_5
-    try:
-        R.render(scene, "msat", tile_size=TILE, processes=2)
-        out["error"] = None
-    except Exception as exc:  # noqa: BLE001 - reported to the test
-        out["error"] = [type(exc).__name__, str(exc)]
-    def die_on_tile_4(setup, tile, *args):
-        if tile.index == 4:
-            os._exit(3)  # as a worker killed mid-tile
-        return orig(setup, tile, *args)
-
-    R._render_tile = die_on_tile_4
-    try:
-        R.render(scene, "msat", tile_size=TILE, processes=2)
-        out["died"] = None
-    except Exception as exc:  # noqa: BLE001 - reported to the test
-        out["died"] = [type(exc).__name__, str(exc)]
-    R._render_tile = orig
+    out["error"] = _render_with(scene, 5, _fail)
+    out["died"] = _render_with(scene, 4, lambda: os._exit(3))  # as a worker killed mid-tile
     calls = []
 
     def cancel():
