@@ -32,7 +32,7 @@ import os
 import sys
 import threading
 import warnings
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, Optional
 
 import numpy as np
 
@@ -157,8 +157,20 @@ def _add(target: dict, delta: dict) -> None:
             target[k] = v
 
 
-class _Job:
-    """What the workers inherit: the tile function, the image and the counters."""
+class TileJob:
+    """One render's tiles for :func:`render_tiles`: what the workers inherit.
+
+    Parameters
+    ----------
+    render_tile : callable(tile, image, tally)
+        Colours the pixels of one :class:`parasat.raster.Tile` into *image* (only
+        those of the tile) and counts into *tally*.
+    tiles : list of Tile
+    image : ndarray (H, W, 4), already holding the background.
+    tally : parasat.render._Tally (``stats``, ``timing``, ``ran``)
+    textures : iterable of Texture, whose tables the workers may build (sent back).
+    occlusion : parasat.lighting.Occlusion or None
+    """
 
     def __init__(self, render_tile, tiles, image, tally, textures, occlusion):
         self.render_tile = render_tile
@@ -216,31 +228,28 @@ def _work(index: int):
     return out
 
 
-def render_tiles(render_tile: Callable, tiles: List, image: np.ndarray, tally, textures, occlusion,
-                 processes: int, progress: Optional[Callable[[float], None]] = None,
+def render_tiles(job: TileJob, processes: int, progress: Optional[Callable[[float], None]] = None,
                  should_cancel: Optional[Callable[[], bool]] = None, cancelled: Callable = None) -> None:
-    """Render *tiles* with ``render_tile(tile, image, tally)`` in *processes* forked
-    workers, filling *image* and *tally* (``stats``, ``timing``, ``ran``) as the calls
-    in this process would.
+    """Render the tiles of *job* in *processes* forked workers, filling its image and
+    tally as ``job.render_tile`` called on every tile in this process would.
 
     Parameters
     ----------
-    render_tile : callable(tile, image, tally)
-        Colours the pixels of one :class:`parasat.raster.Tile` into *image* (only
-        those of the tile) and counts into *tally*.
-    tiles : list of Tile
-    image : ndarray (H, W, 4), already holding the background.
-    tally : parasat.render._Tally
-    textures : iterable of Texture, whose tables the workers may build (sent back).
-    occlusion : parasat.lighting.Occlusion or None
+    job : TileJob
     processes : int >= 2
     progress, should_cancel : as for :func:`parasat.render.render`, called here.
     cancelled : callable(n_done) -> exception to raise when ``should_cancel()`` is True.
+
+    Raises
+    ------
+    Exception
+        What a worker raised; :class:`parasat.errors.RenderWorkerError` if a worker
+        ended before finishing its tile.
     """
     import multiprocessing
 
     global _JOB
-    job = _Job(render_tile, tiles, image, tally, textures, occlusion)
+    tiles = job.tiles
     _JOB = job  # until the pool is gone: a worker the pool restarts forks with it too
     done = 0
     pool = None
@@ -277,7 +286,7 @@ def render_tiles(render_tile: Callable, tiles: List, image: np.ndarray, tally, t
         _JOB = None
 
 
-def _merge(job: _Job, out: dict) -> None:
+def _merge(job: TileJob, out: dict) -> None:
     tile = job.tiles[out["index"]]
     job.image[tile.y0:tile.y1, tile.x0:tile.x1] = out["pixels"]
     _add(job.tally.stats, out["stats"])

@@ -299,10 +299,10 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     bins = bin_triangles(geom, tile_size)
     n_processes = forked.processes_for(processes, len(tiles))
     if n_processes > 1:
-        forked.render_tiles(lambda tile, img, tal: _render_tile(setup, tile, bins[tile.index], img, tal,
-                                                                 chunk_elements),
-                            tiles, image, tally, all_textures.values(), getattr(plan, "occlusion", None),
-                            n_processes, progress, should_cancel,
+        job = forked.TileJob(lambda tile, img, tal: _render_tile(setup, tile, bins[tile.index], img, tal,
+                                                                  chunk_elements),
+                             tiles, image, tally, all_textures.values(), getattr(plan, "occlusion", None))
+        forked.render_tiles(job, n_processes, progress, should_cancel,
                             lambda n_done: RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles"))
     else:
         for n_done, tile in enumerate(tiles):

@@ -328,14 +328,16 @@ def _mixed_patterns(subs, top):
     return ua[:, None, :], ub[:, None, :], pattern[:, None, :]
 
 
-def _general_merged(sat, center, ex, ey, s_area, p, q, subs, gsel, out):
-    """msat on the general footprints *gsel* as one group (see :data:`_MERGE_GROUPS_BELOW`)."""
+def _general_merged(sat, center, shape, subs, gsel, out):
+    """msat on the general footprints *gsel* as one group (see :data:`_MERGE_GROUPS_BELOW`);
+    *shape* = ``(p, q, ex, ey, s_area)`` of every footprint, results into *out*."""
+    p, q, ex, ey, s_area = shape
     top = int(subs[gsel].max())
     step = max(1, _POINTS_PER_CHUNK // _npoints(top, True))
     for start in range(0, gsel.size, step):
         idx = gsel[start:start + step]
         params = _edge_params(p[idx], q[idx], True)
-        out[idx] = _general(sat, center[idx], ex[idx], ey[idx], s_area[idx], top, True, params,
+        out[idx] = _general(sat, center[idx], (ex[idx], ey[idx], s_area[idx]), top, True, params,
                             patterns=_mixed_patterns(subs[idx], top))
 
 
@@ -343,12 +345,14 @@ def _npoints(sub, rects):
     return 4 + 4 * (2 * sub + 2) + (8 if rects else 0)
 
 
-def _general(sat, center, ex, ey, s_area, sub, rects, params, patterns=None):
-    """msat on footprints whose box exceeds a texel (SAT cumulative at every point).
+def _general(sat, center, box, sub, rects, params, patterns=None):
+    """msat on footprints whose box exceeds a texel (SAT cumulative at every point);
+    *box* = ``(ex, ey, s_area)``: half-extents of their boxes and their areas.
 
     ``params`` are these footprints' :func:`_edge_params`; *patterns*: per-footprint
     staircases (:func:`_mixed_patterns`, padded to *sub*) instead of one Sub.
     """
+    ex, ey, s_area = box
     cx = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
     cy = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
     dx, dy, sig = _points(params, ex, ey, cx, cy, sub, rects, patterns)
@@ -561,7 +565,7 @@ def filter_texels(texture, center, jacobian, **options):
     gsel = np.flatnonzero(general)
     merged = 0 < gsel.size < _MERGE_GROUPS_BELOW
     if merged:
-        _general_merged(sat, center, ex, ey, s_area, p, q, subs, gsel, out)
+        _general_merged(sat, center, (p, q, ex, ey, s_area), subs, gsel, out)
     for sub in sorted(set(np.unique(subs).tolist())):
         if merged:
             groups = (("small", small, True),)
@@ -581,7 +585,7 @@ def filter_texels(texture, center, jacobian, **options):
                     part = tuple(None if a is None else (tuple(b[start:start + step] for b in a)
                                                          if isinstance(a, tuple) else a[start:start + step])
                                  for a in params)
-                    out[idx] = _general(sat, center[idx], ex[idx], ey[idx], s_area[idx], sub, rects, part)
+                    out[idx] = _general(sat, center[idx], (ex[idx], ey[idx], s_area[idx]), sub, rects, part)
                 else:
                     vals, wsum = _small(texture, center[idx], p[idx], q[idx], ex[idx], ey[idx])
                     out[idx] = vals
