@@ -243,3 +243,27 @@ def test_point_light_shadow_stops_at_the_light():
         up = np.array([[0.0, 0.0, 1.0]] * 2)
         vis = occ.light_visible(p, np.array([0, 0]), arr.direction, arr.distance, up, up)
         np.testing.assert_array_equal(vis, [not shadowed, True])
+
+
+def test_world_cache_entries_move_between_copies_of_an_occlusion():
+    # parasat.forked: a worker (a copy) sends back what it added; merging keeps one entry
+    # per vertex and the values the worker traced
+    import copy
+
+    from parasat.scenes import builtin
+
+    occ = lighting.make_occlusion(builtin("wood-cylinder", (32, 24)))
+    parent = copy.deepcopy(occ)
+    parent._world_vis = {}
+    rays = parent.stats["world_rays"]
+    worker = copy.deepcopy(parent)
+    marks = worker.world_cache_marks()
+    vis = worker._vertex_world_visibility(np.arange(6), 1)(np.arange(6))
+    new = worker.world_cache_since(marks)
+    assert set(new) == {1, "normals"} and sorted(new[1][0].tolist()) == list(range(6))
+    assert worker.world_cache_since(marks) == {}  # the marks moved past what was sent
+    parent.merge_world_cache(new)
+    parent.merge_world_cache(new)  # twice: no duplicates
+    assert parent._world_vis[1]["ids"].size == 6
+    np.testing.assert_array_equal(parent._vertex_world_visibility(np.arange(6), 1)(np.arange(6)), vis)
+    assert parent.stats["world_rays"] == rays  # nothing traced again
