@@ -185,6 +185,16 @@ class TileJob:
         self.shipped = set()  # in a worker: tables and BVH already sent back
 
 
+def _worker_init() -> None:
+    """Signals in a worker: SIGTERM (``Pool.terminate``) ends it quietly, whatever
+    handler the caller had installed (e.g. :func:`parasat.commit.sigterm_raises`);
+    Ctrl-C is left to the caller, which stops the workers."""
+    import signal
+
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _picklable(exc: BaseException) -> BaseException:
     import pickle
 
@@ -254,7 +264,7 @@ def render_tiles(job: TileJob, processes: int, progress: Optional[Callable[[floa
     done = 0
     pool = None
     try:
-        pool = multiprocessing.get_context("fork").Pool(processes)
+        pool = multiprocessing.get_context("fork").Pool(processes, initializer=_worker_init)
         workers = list(getattr(pool, "_pool", ()))  # the processes forked now
         results = pool.imap_unordered(_work, range(len(tiles)), chunksize=1)
         while done < len(tiles):

@@ -185,6 +185,7 @@ def test_processes_option(tmp_path):
                              timeout=300)
         assert res.returncode == 0, res.stderr
         assert ("on 2 processes" in res.stdout) == (n == "2")
+        assert "Traceback" not in res.stderr and "Terminated" not in res.stderr  # workers end quietly
     np.testing.assert_array_equal(read_image(outs["1"]), read_image(outs["2"]))
     assert run("render", "--processes", "0", "--png", str(tmp_path / "x.png")) == 2
     assert not (tmp_path / "x.png").exists()
