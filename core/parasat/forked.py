@@ -117,41 +117,31 @@ def _texture_tree(textures) -> Dict[int, object]:
     return seen
 
 
-def _delta(after, before):
-    """What a worker's tile added to a stats value: numbers subtracted, dicts per key,
-    anything else its new value (or a marker that it is unchanged)."""
-    if isinstance(after, dict):
-        return {k: _delta(v, before.get(k)) for k, v in after.items()}
-    if isinstance(after, (int, float, np.integer, np.floating)) and not isinstance(after, bool) \
-            and isinstance(before, (int, float, np.integer, np.floating)):
-        return after - before
-    return _UNCHANGED if after == before else after
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
 
 
-class _Unchanged:
-    def __repr__(self):
-        return "unchanged"
-
-    def __reduce__(self):
-        return (_unchanged, ())
-
-
-def _unchanged():
-    return _UNCHANGED
-
-
-_UNCHANGED = _Unchanged()
+def _delta(after: dict, before: dict) -> dict:
+    """What a worker's tile added to a stats dict: numbers subtracted, dicts per key,
+    any other value that changed as its new value (unchanged ones left out)."""
+    out = {}
+    for k, v in after.items():
+        b = before.get(k)
+        if isinstance(v, dict):
+            out[k] = _delta(v, b if isinstance(b, dict) else {})
+        elif _is_number(v) and _is_number(b):
+            out[k] = v - b
+        elif v != b:
+            out[k] = v
+    return out
 
 
 def _add(target: dict, delta: dict) -> None:
+    """Apply a :func:`_delta` to *target*."""
     for k, v in delta.items():
         if isinstance(v, dict):
             _add(target.setdefault(k, {}), v)
-        elif v is _UNCHANGED:
-            continue
-        elif isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) \
-                and isinstance(target.get(k), (int, float, np.integer, np.floating)) \
-                and not isinstance(target.get(k), bool):
+        elif _is_number(v) and _is_number(target.get(k)):
             target[k] = target[k] + v
         else:
             target[k] = v
@@ -180,9 +170,10 @@ class TileJob:
         self.tree = _texture_tree(textures)
         self.before = {key: set(t._tables) for key, t in self.tree.items()}
         self.occlusion = occlusion
+        # in a worker these advance past what was sent back, so each table, the BVH and
+        # each world-cache entry is sent once
         self.had_bvh = occlusion is not None and occlusion._bvh is not None
         self.world_marks = occlusion.world_cache_marks() if occlusion is not None else None
-        self.shipped = set()  # in a worker: tables and BVH already sent back
 
 
 def _worker_init() -> None:
@@ -221,10 +212,9 @@ def _work(index: int):
         return {"index": index, "error": _picklable(exc)}
     tables = []
     for key, tex in job.tree.items():
-        for name in set(tex._tables) - job.before[key]:
-            if (key, name) not in job.shipped:
-                job.shipped.add((key, name))
-                tables.append((key, name, tex._tables[name]))
+        new = set(tex._tables) - job.before[key]
+        job.before[key] |= new
+        tables.extend((key, name, tex._tables[name]) for name in new)
     out = {"index": index, "pixels": job.image[tile.y0:tile.y1, tile.x0:tile.x1].copy(),
            "stats": _delta(tally.stats, stats0), "timing": {k: v - timing0.get(k, 0.0) for k, v in tally.timing.items()},
            "ran": set(tally.ran) - ran0, "tables": tables,
@@ -232,8 +222,8 @@ def _work(index: int):
     if occ is not None:
         out["occlusion"] = {k: v - occ0.get(k, 0) for k, v in occ.stats.items()}
         out["world_cache"] = occ.world_cache_since(job.world_marks)
-        if not job.had_bvh and occ._bvh is not None and "bvh" not in job.shipped:
-            job.shipped.add("bvh")
+        if not job.had_bvh and occ._bvh is not None:
+            job.had_bvh = True
             out["bvh"] = occ._bvh
     return out
 
@@ -304,10 +294,7 @@ def _merge(job: TileJob, out: dict) -> None:
         job.tally.timing[k] = job.tally.timing.get(k, 0.0) + v
     job.tally.ran |= out["ran"]
     for key, name, table in out["tables"]:
-        tex = job.tree[key]
-        if name not in tex._tables:
-            tex._tables[name] = table
-            tex.tables_built.append(name)
+        job.tree[key].table(name, lambda _texture, built=table: built)  # kept unless already there
     if job.occlusion is not None:
         for k, v in out["occlusion"].items():
             job.occlusion.stats[k] = job.occlusion.stats.get(k, 0) + v

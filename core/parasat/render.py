@@ -298,16 +298,19 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     tiles = make_tiles(width, height, tile_size)
     bins = bin_triangles(geom, tile_size)
     n_processes = forked.processes_for(processes, len(tiles))
+
+    def cancelled(n_done):
+        return RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles")
+
     if n_processes > 1:
         job = forked.TileJob(lambda tile, img, tal: _render_tile(setup, tile, bins[tile.index], img, tal,
                                                                   chunk_elements),
                              tiles, image, tally, all_textures.values(), getattr(plan, "occlusion", None))
-        forked.render_tiles(job, n_processes, progress, should_cancel,
-                            lambda n_done: RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles"))
+        forked.render_tiles(job, n_processes, progress, should_cancel, cancelled)
     else:
         for n_done, tile in enumerate(tiles):
             if should_cancel is not None and should_cancel():
-                raise RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles")
+                raise cancelled(n_done)
             _render_tile(setup, tile, bins[tile.index], image, tally, chunk_elements)
             if progress is not None:
                 progress((n_done + 1) / len(tiles))

@@ -556,16 +556,17 @@ def filter_texels(texture, center, jacobian, **options):
     if axis.any():
         out[axis] = _sat.box_mean(sat, center[axis], ex[axis], ey[axis], texture)
     subs = _subs(jac, s_area, t_area, i_sub, j_sub, kf, tol)
-    same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
-    # footprints whose (shifted) box lies in the texture rectangle skip the wrap
-    # decomposition: grouping them apart keeps every chunk on one path (no splitting)
-    cxs = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
-    cys = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
-    inside = (cxs - ex >= 0) & (cxs + ex <= sat.width) & (cys - ey >= 0) & (cys + ey <= sat.height)
     gsel = np.flatnonzero(general)
     merged = 0 < gsel.size < _MERGE_GROUPS_BELOW
     if merged:
         _general_merged(sat, center, (p, q, ex, ey, s_area), subs, gsel, out)
+    else:
+        same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
+        # footprints whose (shifted) box lies in the texture rectangle skip the wrap
+        # decomposition: grouping them apart keeps every chunk on one path (no splitting)
+        cxs = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
+        cys = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
+        inside = (cxs - ex >= 0) & (cxs + ex <= sat.width) & (cys - ey >= 0) & (cys + ey <= sat.height)
     for sub in sorted(set(np.unique(subs).tolist())):
         if merged:
             groups = (("small", small, True),)
