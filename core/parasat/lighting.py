@@ -574,14 +574,14 @@ def light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel
             if edge.size:
                 k = SHADOW_EDGE_SAMPLES
                 offs = (np.arange(k) + 0.5) / k - 0.5
-                acc = np.zeros(edge.size)
-                for dy in offs:
-                    for dx in offs:
-                        p = subpixel_points(edge, dx, dy)
-                        sub = arrivals_at(arr, p, edge, occlusion)
-                        acc += occlusion.light_visible(p, gid[edge], sub[0], sub[1], ng_view[edge],
-                                                       n_shading[edge])
-                frac[edge] = acc / (k * k)
+                # all k x k sub-pixel rays of the edge pixels in one traversal (row-major
+                # sample order: sample s of edge pixel e is row s * m + e)
+                m = edge.size
+                p = np.concatenate([subpixel_points(edge, dx, dy) for dy in offs for dx in offs])
+                rows = np.tile(edge, k * k)
+                sub = arrivals_at(arr, p, rows, occlusion)
+                hits = occlusion.light_visible(p, gid[rows], sub[0], sub[1], ng_view[rows], n_shading[rows])
+                frac[edge] = hits.reshape(k * k, m).sum(axis=0) / (k * k)
         out.append(frac)
     return out
 
