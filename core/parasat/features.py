@@ -70,6 +70,9 @@ class Segments:
         segment.
     kind : ndarray (S,) int, code into :data:`KINDS`.
     mesh : ndarray (S,) int, mesh index.
+    smooth : list of (mesh index, t1, t2) or None, per mesh the triangle pairs (indices
+        in the mesh, arrays) sharing an edge that is not a feature: one smooth,
+        continuously mapped surface across it (:func:`mesh_feature_edges`).
     """
 
     p0: np.ndarray
@@ -78,9 +81,10 @@ class Segments:
     inv1: np.ndarray
     kind: np.ndarray
     mesh: np.ndarray
+    smooth: object = None
 
 
-def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=None):
+def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=None, smooth_pairs: bool = False):
     """Feature edges of one mesh (world space) with their kinds.
 
     Parameters
@@ -94,15 +98,20 @@ def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=N
         folds (the textured ones: an untextured surface shows no texture map to bend);
         None: any material.
 
+    smooth_pairs : bool, also return the triangle pairs across the other edges.
+
     Returns
     -------
-    a, b : ndarray (E, 3), end points in world space; kind : ndarray (E,) int.
+    a, b : ndarray (E, 3), end points in world space; kind : ndarray (E,) int; with
+    *smooth_pairs*, also t1, t2 : ndarray (P,) int, the two triangles of each interior
+    edge that is no feature (a smooth, continuously mapped surface across it).
     """
     tri = mesh.triangles
     t = tri.shape[0]
     if t == 0:
         z = np.zeros((0, 3))
-        return z, z, np.zeros(0, dtype=np.int64)
+        none = np.zeros(0, dtype=np.int64)
+        return (z, z, none, none, none) if smooth_pairs else (z, z, none)
     pos = mesh.positions
     _, weld = np.unique(pos, axis=0, return_inverse=True)
     weld = np.asarray(weld).reshape(-1)
@@ -162,8 +171,8 @@ def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=N
     if lit:
         crease = ((np.abs(cn[t1, c_lo[s1]] - cn[t2, c_lo[s2]]).max(axis=1) > 1e-6)
                   | (np.abs(cn[t1, c_hi[s1]] - cn[t2, c_hi[s2]]).max(axis=1) > 1e-6))
-    fold = _folds(mesh, camera, (t1, t2, c_lo[s1], c_hi[s1]), ~(contour | material | seam | crease), fold_jump,
-                  fold_materials)
+    plain = ~(contour | material | seam | crease)
+    fold = _folds(mesh, camera, (t1, t2, c_lo[s1], c_hi[s1]), plain, fold_jump, fold_materials)
     for code, flag in ((SILHOUETTE, contour), (MATERIAL, material & ~contour),
                        (SEAM, seam & ~material & ~contour), (CREASE, crease & ~seam & ~material & ~contour),
                        (FOLD, fold)):
@@ -173,7 +182,11 @@ def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=N
     tt = np.concatenate([e[0] for e in ends])
     ca = np.concatenate([e[1] for e in ends])
     cb = np.concatenate([e[2] for e in ends])
-    return pw[tt, ca], pw[tt, cb], np.concatenate(kinds).astype(np.int64)
+    out = (pw[tt, ca], pw[tt, cb], np.concatenate(kinds).astype(np.int64))
+    if smooth_pairs:
+        smooth = plain & ~fold
+        out = out + (t1[smooth], t2[smooth])
+    return out
 
 
 def _folds(mesh, camera, pairs, plain, fold_jump, fold_materials) -> np.ndarray:
@@ -272,11 +285,13 @@ def feature_segments(scene, lit_materials=(), fold_jump=None, fold_materials=Non
     ortho = cam.type == "ORTHO"
     lit_materials = set(int(i) for i in lit_materials)
     parts = []
+    smooth = []
     for mi, mesh in enumerate(scene.meshes):
         if mesh.triangles.shape[0] == 0:
             continue
         lit = bool(lit_materials & set(np.unique(mesh.material_index).tolist()))
-        a, b, kind = mesh_feature_edges(mesh, cam, lit, fold_jump, fold_materials)
+        a, b, kind, t1, t2 = mesh_feature_edges(mesh, cam, lit, fold_jump, fold_materials, smooth_pairs=True)
+        smooth.append((mi, t1, t2))
         pa = a @ w2c[:3, :3].T + w2c[:3, 3]
         pb = b @ w2c[:3, :3].T + w2c[:3, 3]
         # near-plane cuts of the mesh's triangles
@@ -325,8 +340,8 @@ def feature_segments(scene, lit_materials=(), fold_jump=None, fold_materials=Non
         parts.append((sa, sb, ia, ib, kind, np.full(kind.size, mi)))
     if not parts:
         z2, z1 = np.zeros((0, 2)), np.zeros(0)
-        return Segments(z2, z2, z1, z1, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
-    return Segments(*(np.concatenate([p[k] for p in parts]) for k in range(6)))
+        return Segments(z2, z2, z1, z1, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), smooth=smooth)
+    return Segments(*(np.concatenate([p[k] for p in parts]) for k in range(6)), smooth=smooth)
 
 
 @dataclass

@@ -62,6 +62,17 @@ EXACT_SPAN_TEXELS = 4.0
 #: fragment rules may add to a cell, as a fraction of its area times the value range.
 EDGE_SHARE = 0.02
 
+#: From this tolerance on, the visible fragments of one smooth, continuously mapped
+#: surface in a cell (triangles meeting across edges that are no feature, so their
+#: maps agree to the fold bound) are coloured as one unit: one texture value over
+#: their joint visible region at the largest one's map, linearised at the joint
+#: centroid, and one shading point. Measured on the bench crops (merged against
+#: per-fragment, same run): wood-cylinder at tolerance 0.25 RMSE 2.36e-3 -> 2.45e-3
+#: with the frame 1.22 -> 0.80 s; rock-terrain 5.64e-3 -> 6.03e-3, 9.8 -> 7.4 s; at
+#: the default 0.06 it would cost checker-plane 8.7e-4 -> 9.4e-4 (the horizon's
+#: fragments are each better served by their own moments), hence a threshold.
+MERGE_TOLERANCE = 0.2
+
 #: Visible areas below this share of their cell's area are rounding residue of the
 #: depth resolution's signed sums (hidden fragments): neither filtered nor shaded,
 #: and counted as not covering (at most 1e-10 of the cell each).
@@ -87,6 +98,12 @@ class EdgeSetup:
     planes : ndarray (T, 3, 3), inward edge planes of all triangles.
     nearness : ndarray (T, 3), affine nearness (1/depth or -depth) per triangle.
     candidates : dict, candidate edge pixels per reason before the occlusion test.
+    surface_id : ndarray (T,) int, per triangle its mesh triangle's scene-wide index
+        (mesh offset + index in the mesh; near-clip pieces share their triangle's).
+    smooth_keys : ndarray (K,) int, sorted ``a * n + b`` (a < b scene-wide triangle
+        indices, n their count) of the triangle pairs across an edge that is no
+        feature: one smooth, continuously mapped surface.
+    n_surfaces : int, n (triangles in the scene's meshes).
     """
 
     crossings: feat.PixelCrossings
@@ -97,6 +114,9 @@ class EdgeSetup:
     planes: np.ndarray
     nearness: np.ndarray
     candidates: dict
+    surface_id: Optional[np.ndarray] = None
+    smooth_keys: Optional[np.ndarray] = None
+    n_surfaces: int = 0
 
 
 def concat_geometry(a: Geometry, b: Geometry) -> Geometry:
@@ -143,8 +163,15 @@ def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=(), fold_
     planes = cov.triangle_edge_planes(allg.screen)
     nearness = allg.coef[:, Q_Z].copy() if allg.ortho else allg.coef[:, Q_W].copy()
     cand = feat.count_reasons(feat.pixel_reasons(cross, w, h))
+    offsets = np.cumsum([0] + [m.triangles.shape[0] for m in scene.meshes])
+    surface_id = offsets[allg.mesh] + allg.source
+    n_all = int(offsets[-1])
+    keys = [np.minimum(offsets[mi] + t1, offsets[mi] + t2) * n_all + np.maximum(offsets[mi] + t1, offsets[mi] + t2)
+            for mi, t1, t2 in (seg.smooth or [])]
+    smooth_keys = np.unique(np.concatenate(keys)) if keys else np.zeros(0, dtype=np.int64)
     return EdgeSetup(crossings=cross, tile_start=tile_start, geometry=allg, n_main=n_main, candidate_bins=fb,
-                     planes=planes, nearness=nearness, candidates=cand)
+                     planes=planes, nearness=nearness, candidates=cand, surface_id=surface_id,
+                     smooth_keys=smooth_keys.astype(np.int64), n_surfaces=n_all)
 
 
 def visible_crossings(setup: EdgeSetup, tile, tri_map) -> feat.PixelCrossings:
@@ -192,36 +219,154 @@ class EdgeContext:
     texel_colour: object  # callable(values, texture, material index) -> premultiplied rgba (n, 4)
     holdout: np.ndarray  # (n_meshes,) bool
     lookup: object = None  # callable(material index, uv, jacobian) -> premultiplied rgba (n, 4)
+    merge_surfaces: bool = False  # colour the fragments of one smooth surface in a cell as one (_surface_units)
 
 
-def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex, mi, centroids, stats):
-    """Texture average over the visible region of fragments ``fsel`` (material mi);
-    *centroids* = (fsel, cx, cy), cx and cy the centroids of all the fragments."""
-    fsel, cx, cy = centroids
+@dataclass
+class Units:
+    """What the edge pass colours: each visible fragment alone, or (merged) the visible
+    fragments of one smooth surface in one cell together.
+
+    Attributes
+    ----------
+    triangle : (U,) int, the unit's triangle (of a group: its largest fragment's),
+        whose map, linearised at (cx, cy), serves the whole unit.
+    cell : (U,) int; cx, cy : (U,) a fragment's polygon centroid, a group's visible
+        centroid (pixels); shade_x, shade_y : (U,) where the unit is shaded: the
+        polygon centroid of its (largest) fragment, inside its triangle.
+    area : (U,) visible area, square pixels.
+    xs, ys : (U, V) the vertices of the unit's fragment polygons (padded by repeats).
+    of_fragment : (F,) int, the unit of each fragment (-1: hidden, in none).
+    members : (U,) int, fragments in the unit.
+    """
+
+    triangle: np.ndarray
+    cell: np.ndarray
+    cx: np.ndarray
+    cy: np.ndarray
+    area: np.ndarray
+    xs: np.ndarray
+    ys: np.ndarray
+    of_fragment: np.ndarray
+    members: np.ndarray
+    shade_x: np.ndarray
+    shade_y: np.ndarray
+
+    def take(self, rows) -> "Units":
+        """The units *rows* (of_fragment renumbered, others -1)."""
+        pos = np.full(self.triangle.size + 1, -1, dtype=np.int64)
+        pos[rows] = np.arange(np.asarray(rows).size)
+        return Units(self.triangle[rows], self.cell[rows], self.cx[rows], self.cy[rows], self.area[rows],
+                     self.xs[rows], self.ys[rows], pos[self.of_fragment], self.members[rows], self.shade_x[rows],
+                     self.shade_y[rows])
+
+
+def _smooth_components(setup: EdgeSetup, res: cov.Resolution, f, joinable):
+    """Component label (f.size,) of fragments *f* (indices into res.fragments): those
+    of one cell whose triangles meet across a smooth edge (or are pieces of one
+    triangle), both *joinable*, are joined."""
     fr = res.fragments
-    t = fr.triangle[fsel]
-    smp = surface_samples(geom, t, cx[fsel], cy[fsel], jacobian="analytic", max_footprint=ctx.max_footprint)
-    n = fsel.size
+    label = np.arange(f.size)
+    o = np.argsort(fr.cell[f], kind="stable")
+    i, j = cov._pairs_within_groups(fr.cell[f][o])
+    if not i.size:
+        return label
+    i, j = o[i], o[j]
+    si, sj = setup.surface_id[fr.triangle[f[i]]], setup.surface_id[fr.triangle[f[j]]]
+    keys = setup.smooth_keys
+    lo, hi = np.minimum(si, sj), np.maximum(si, sj)
+    code = lo * setup.n_surfaces + hi
+    smooth = np.zeros(code.size, dtype=bool)
+    if keys.size:
+        smooth = keys[np.minimum(np.searchsorted(keys, code), keys.size - 1)] == code
+    join = ((si == sj) | smooth) & joinable[i] & joinable[j]
+    i, j = i[join], j[join]
+    while i.size:  # minimum-label propagation with pointer jumping
+        new = label.copy()
+        lab = np.minimum(label[i], label[j])
+        np.minimum.at(new, i, lab)
+        np.minimum.at(new, j, lab)
+        new = new[new]
+        if np.array_equal(new, label):
+            break
+        label = new
+    return label
+
+
+def surface_units(setup: EdgeSetup, res: cov.Resolution, live, joinable=None) -> Units:
+    """The units of the visible fragments ``live`` (bool (F,)): each fragment alone, or
+    where *joinable* (bool (F,), None: nowhere) the fragments of one cell connected
+    across smooth edges (:attr:`EdgeSetup.smooth_keys`) as one unit, served by its
+    largest fragment's triangle."""
+    fr = res.fragments
+    f = np.nonzero(live)[0]
+    cx, cy, _ = cov.polygon_centroid(fr.xv[f], fr.yv[f])
+    of_fragment = np.full(fr.cell.size, -1, dtype=np.int64)
+    if joinable is None or f.size < 2 or not joinable[f].any():
+        of_fragment[f] = np.arange(f.size)
+        return Units(fr.triangle[f], fr.cell[f], cx, cy, res.visible_area[f], fr.xv[f], fr.yv[f], of_fragment,
+                     np.ones(f.size, dtype=np.int64), cx, cy)
+    label = _smooth_components(setup, res, f, joinable[f])
+    _, gid = np.unique(label, return_inverse=True)  # units in order of their first fragment
+    gid = gid.reshape(-1)
+    n_units = int(gid.max()) + 1
+    area = res.visible_area[f]
+    order = np.lexsort((-area, gid))
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = gid[order][1:] != gid[order][:-1]
+    rep = order[first]  # largest fragment of each unit (positions in f)
+    members = np.bincount(gid, minlength=n_units)
+    rank = np.empty(f.size, dtype=np.int64)
+    starts = np.flatnonzero(first)
+    rank[order] = np.arange(order.size) - np.repeat(starts, np.diff(np.append(starts, order.size)))
+    m, v = int(members.max()), fr.xv.shape[1]
+    xs = np.repeat(fr.xv[f[rep]][:, None, :], m, axis=1)
+    ys = np.repeat(fr.yv[f[rep]][:, None, :], m, axis=1)
+    xs[gid, rank] = fr.xv[f]
+    ys[gid, rank] = fr.yv[f]
+    of_fragment[f] = gid
+    # a group's map is linearised at its visible centroid (from the signed pieces)
+    pc = res.pieces
+    owner = of_fragment[pc.fragment]
+    pk = np.nonzero(owner >= 0)[0]
+    px, py, _ = cov.polygon_centroid(pc.xv[pk], pc.yv[pk])
+    wgt = pc.sign[pk] * pc.area[pk]
+    tot = np.bincount(owner[pk], weights=wgt, minlength=n_units)
+    safe = np.where(tot > 0, tot, 1.0)
+    gx = np.where(tot > 0, np.bincount(owner[pk], weights=wgt * px, minlength=n_units) / safe, cx[rep])
+    gy = np.where(tot > 0, np.bincount(owner[pk], weights=wgt * py, minlength=n_units) / safe, cy[rep])
+    single = members == 1
+    gx[single], gy[single] = cx[rep][single], cy[rep][single]
+    return Units(fr.triangle[f[rep]], fr.cell[f[rep]], gx, gy,
+                 np.bincount(gid, weights=area, minlength=n_units), xs.reshape(n_units, m * v),
+                 ys.reshape(n_units, m * v), of_fragment, members, cx[rep], cy[rep])
+
+
+def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex, mi, units: Units, stats):
+    """Texture average over the visible region of each of *units* (all of material mi)."""
+    smp = surface_samples(geom, units.triangle, units.cx, units.cy, jacobian="analytic",
+                          max_footprint=ctx.max_footprint)
+    n = units.triangle.size
     out = np.empty((n, tex.channels))
     rule = ctx.rules.get(mi, "filter")
     jac_tex = smp.jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
     mag = filt.is_magnified(jac_tex) if rule == "bilinear" else np.zeros(n, dtype=bool)
-    cheap = _cheap_fragments(ctx, fr.cell[fsel], res.visible_area[fsel], cell_size)
+    cheap = _cheap_fragments(ctx, units.cell, units.area, cell_size)
     if ctx.method not in BOX_METHODS:
         cheap[:] = True  # not a box filter: the method itself at each fragment's own footprint
     cheap &= ~mag
     # fragments that nearly fill their screen bounding box: the filter over the box's
     # footprint, wrong on at most (box - visible) area
-    bx0, bx1 = fr.xv[fsel].min(axis=1), fr.xv[fsel].max(axis=1)
-    by0, by1 = fr.yv[fsel].min(axis=1), fr.yv[fsel].max(axis=1)
+    bx0, bx1 = units.xs.min(axis=1), units.xs.max(axis=1)
+    by0, by1 = units.ys.min(axis=1), units.ys.max(axis=1)
     box_area = (bx1 - bx0) * (by1 - by0)
-    vis = res.visible_area[fsel]
+    vis = units.area
     boxed = np.zeros(n, dtype=bool)
     if ctx.tolerance is not None:
-        boxed = ~mag & ~cheap & (box_area - vis <= EDGE_SHARE * ctx.tolerance * cell_size[fr.cell[fsel]] ** 2)
+        boxed = ~mag & ~cheap & (box_area - vis <= EDGE_SHARE * ctx.tolerance * cell_size[units.cell] ** 2)
     if boxed.any():
         b = np.nonzero(boxed)[0]
-        off = np.stack([0.5 * (bx0[b] + bx1[b]) - cx[fsel[b]], 0.5 * (by0[b] + by1[b]) - cy[fsel[b]]], axis=1)
+        off = np.stack([0.5 * (bx0[b] + bx1[b]) - units.cx[b], 0.5 * (by0[b] + by1[b]) - units.cy[b]], axis=1)
         jb = smp.jacobian[b]
         uvb = smp.uv[b] + np.einsum("nij,nj->ni", jb, off)
         jbox = jb * np.stack([bx1[b] - bx0[b], by1[b] - by0[b]], axis=1)[:, None, :]
@@ -233,17 +378,17 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
         out[m] = filt.filter_footprints(tex, smp.uv[m], smp.jacobian[m], "bilinear")
     if (cheap & ~boxed).any():
         c = np.nonzero(cheap & ~boxed)[0]
-        scale = np.sqrt(np.maximum(res.visible_area[fsel[c]], 0.0))[:, None, None]
+        scale = np.sqrt(np.maximum(units.area[c], 0.0))[:, None, None]
         out[c] = filt.filter_footprints(tex, smp.uv[c], smp.jacobian[c] * scale, ctx.method, **ctx.filter_options)
         stats["edge_fragments_cheap"] += int(c.size)
-    hidden = vis <= cov.AREA_EPS * cell_size[fr.cell[fsel]] ** 2  # no weight in the pixel
+    hidden = vis <= cov.AREA_EPS * cell_size[units.cell] ** 2  # no weight in the pixel
     out[hidden] = 0.0
     exact = np.nonzero(~mag & ~cheap & ~hidden)[0]
     # large footprints: the exact integral costs rows; the filter over the
     # moment-matched footprint of the visible region instead
     if exact.size:
-        rx = fr.xv[fsel[exact]] - cx[fsel[exact]][:, None]
-        ry = fr.yv[fsel[exact]] - cy[fsel[exact]][:, None]
+        rx = units.xs[exact] - units.cx[exact][:, None]
+        ry = units.ys[exact] - units.cy[exact][:, None]
         jx = jac_tex[exact]
         ux = jx[:, 0, 0, None] * rx + jx[:, 0, 1, None] * ry
         uy = jx[:, 1, 0, None] * rx + jx[:, 1, 1, None] * ry
@@ -251,11 +396,11 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
         big = span > EXACT_SPAN_TEXELS
         if big.any():
             m = exact[big]
-            out[m] = _moment_footprint_values(ctx, res, tex, fsel[m], cx, cy, smp, m)
+            out[m] = _moment_footprint_values(ctx, res, tex, units, m, smp)
             stats["edge_fragments_moment"] += int(m.size)
             exact = exact[~big]
     if exact.size:
-        out[exact] = _piece_values(ctx, res, tex, fsel[exact], smp, exact, stats)
+        out[exact] = _piece_values(ctx, res, tex, units, exact, smp, stats)
     return out
 
 
@@ -276,67 +421,70 @@ def _cheap_fragments(ctx: EdgeContext, cell, area, cell_size):
     return cheap
 
 
-def _piece_values(ctx: EdgeContext, res, tex, frag, smp, loc, stats):
-    """The texture average over the visible region of fragments *frag* (their samples,
-    at their polygons' centroids, are ``smp`` rows *loc*): each signed piece mapped to
-    texture space by the map linearised there and integrated exactly, area-weighted."""
+def _unit_pieces(res, units: Units, rows):
+    """The pieces of units *rows*: piece indices and the position in *rows* of each
+    piece's unit."""
+    pos = np.full(units.triangle.size + 1, -1, dtype=np.int64)
+    pos[rows] = np.arange(rows.size)
+    owner = pos[units.of_fragment[res.pieces.fragment]]
+    pk = np.nonzero(owner >= 0)[0]
+    return pk, owner[pk]
+
+
+def _piece_values(ctx: EdgeContext, res, tex, units: Units, rows, smp, stats):
+    """The texture average over the visible region of units *rows* (their samples,
+    at their centroids, are ``smp`` rows *rows*): each signed piece mapped to texture
+    space by the map linearised there and integrated exactly, area-weighted."""
     size = np.array([tex.width, tex.height], dtype=np.float64)
-    cx, cy, _ = cov.polygon_centroid(res.fragments.xv[frag], res.fragments.yv[frag])
-    jac_tex = smp.jacobian[loc] * size[None, :, None]
-    local = np.full(res.fragments.cell.size, -1, dtype=np.int64)
-    local[frag] = np.arange(frag.size)
-    pk = np.nonzero(local[res.pieces.fragment] >= 0)[0]
-    owner = local[res.pieces.fragment[pk]]
-    rx = res.pieces.xv[pk] - cx[owner][:, None]
-    ry = res.pieces.yv[pk] - cy[owner][:, None]
+    jac_tex = smp.jacobian[rows] * size[None, :, None]
+    pk, owner = _unit_pieces(res, units, rows)
+    rx = res.pieces.xv[pk] - units.cx[rows][owner][:, None]
+    ry = res.pieces.yv[pk] - units.cy[rows][owner][:, None]
     jac = jac_tex[owner]
     ux = jac[:, 0, 0, None] * rx + jac[:, 0, 1, None] * ry
     uy = jac[:, 1, 0, None] * rx + jac[:, 1, 1, None] * ry
-    centre = smp.uv[loc][owner] * size
+    centre = smp.uv[rows][owner] * size
     if tex.wrap == "repeat":
         centre = centre - np.floor(centre / size) * size
     elif tex.wrap == "mirror":
         centre = centre - np.floor(centre / (2 * size)) * (2 * size)
     avg = average_polygons(tex, centre[:, 0], centre[:, 1], ux, uy)
     w = (res.pieces.sign[pk] * res.pieces.area[pk])[:, None]
-    acc = np.zeros((frag.size, tex.channels))
+    acc = np.zeros((rows.size, tex.channels))
     np.add.at(acc, owner, w * avg)
-    vis = res.visible_area[frag]
+    vis = units.area[rows]
     good = vis > 0
-    out = np.empty((frag.size, tex.channels))
+    out = np.empty((rows.size, tex.channels))
     out[good] = acc[good] / vis[good, None]
     if (~good).any():
-        bad = loc[~good]
+        bad = rows[~good]
         out[~good] = filt.filter_footprints(tex, smp.uv[bad], smp.jacobian[bad], ctx.method, **ctx.filter_options)
     stats["edge_pieces"] += int(pk.size)
     return out
 
 
-def _moment_footprint_values(ctx, res, tex, frag, cx, cy, smp, loc):
+def _moment_footprint_values(ctx, res, tex, units: Units, rows, smp):
     """The filter over the parallelogram with the visible region's centroid and second
     moments (a rectangle along the principal axes, half-axes sqrt(3 lambda)), for
-    fragments *frag* (their samples are ``smp`` rows *loc*)."""
+    units *rows* (their samples are ``smp`` rows *rows*)."""
     pieces = res.pieces
-    local = np.full(res.fragments.cell.size, -1, dtype=np.int64)
-    local[frag] = np.arange(frag.size)
-    pk = np.nonzero(local[pieces.fragment] >= 0)[0]
-    owner = local[pieces.fragment[pk]]
-    ox = cx[frag][owner][:, None]
-    oy = cy[frag][owner][:, None]
+    pk, owner = _unit_pieces(res, units, rows)
+    ox = units.cx[rows][owner][:, None]
+    oy = units.cy[rows][owner][:, None]
     _, mean, second = cov.polygon_moments(pieces.xv[pk] - ox, pieces.yv[pk] - oy)
     w = pieces.sign[pk] * pieces.area[pk]
-    tot = np.bincount(owner, weights=w, minlength=frag.size)
+    tot = np.bincount(owner, weights=w, minlength=rows.size)
     safe = np.where(tot > 0, tot, 1.0)
-    m1 = np.stack([np.bincount(owner, weights=w * mean[:, k], minlength=frag.size) for k in range(2)], 1) / safe[:, None]
+    m1 = np.stack([np.bincount(owner, weights=w * mean[:, k], minlength=rows.size) for k in range(2)], 1) / safe[:, None]
     raw = second + mean[:, :, None] * mean[:, None, :]
-    m2 = np.stack([np.stack([np.bincount(owner, weights=w * raw[:, a, b], minlength=frag.size) for b in range(2)], 1)
+    m2 = np.stack([np.stack([np.bincount(owner, weights=w * raw[:, a, b], minlength=rows.size) for b in range(2)], 1)
                    for a in range(2)], 1) / safe[:, None, None]
     cv = m2 - m1[:, :, None] * m1[:, None, :]
     lam, vec = np.linalg.eigh(cv)
     half = np.sqrt(3.0 * np.maximum(lam, 0.0))  # (n, 2)
     axes = vec * (2.0 * half)[:, None, :]  # columns: full edge vectors of the rectangle, pixels
-    jac = smp.jacobian[loc]
-    uv = smp.uv[loc] + np.einsum("nij,nj->ni", jac, m1)
+    jac = smp.jacobian[rows]
+    uv = smp.uv[rows] + np.einsum("nij,nj->ni", jac, m1)
     return filt.filter_footprints(tex, uv, jac @ axes, ctx.method, **ctx.filter_options)
 
 
@@ -452,50 +600,53 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
     out = np.zeros((pix.size, 4))
     covered = np.zeros(pix.size)
     if nf:
-        cx, cy, _ = cov.polygon_centroid(fr.xv, fr.yv)
         # a holdout fragment is a hole: RGBA 0 (Blender's object holdout, as render's
         # holdout stage); its material is not used (it may not exist)
-        held = ctx.holdout[geom.mesh[fr.triangle]]
-        mats = np.where(held, -1, geom.material[fr.triangle])
+        held_f = ctx.holdout[geom.mesh[fr.triangle]]
         # fragments hidden by nearer ones are neither filtered nor shaded: their visible
         # area is 0 up to the rounding of the signed inclusion-exclusion sums (below
         # VISIBLE_EPS of the cell; such residues are often back faces behind a silhouette)
         live = res.visible_area > VISIBLE_EPS * cell_size[fr.cell] ** 2
-        rgba = np.zeros((nf, 4))
-        for mi in np.unique(mats[~held & live]):
-            fsel = np.nonzero((mats == mi) & live)[0]
+        units = surface_units(setup, res, live, ~held_f if ctx.merge_surfaces else None)
+        nu = units.triangle.size
+        stats["edge_units"] += int(nu)
+        held = ctx.holdout[geom.mesh[units.triangle]]
+        mats = np.where(held, -1, geom.material[units.triangle])
+        rgba = np.zeros((nu, 4))
+        for mi in np.unique(mats[~held]):
+            usel = np.nonzero(mats == mi)[0]
+            mine = units.take(usel)
             if mi in ctx.textures and ctx.textures[mi] is None:
-                # no single filter texture (UDIM tiles): the texel step at the fragment's
+                # no single filter texture (UDIM tiles): the texel step at the unit's
                 # own footprint (its centroid, scaled to its visible area)
-                t = fr.triangle[fsel]
-                smp = surface_samples(geom, t, cx[fsel], cy[fsel], jacobian="analytic",
+                smp = surface_samples(geom, mine.triangle, mine.cx, mine.cy, jacobian="analytic",
                                       max_footprint=ctx.max_footprint)
-                scale = np.sqrt(np.maximum(res.visible_area[fsel], 0.0))[:, None, None]
-                rgba[fsel] = ctx.lookup(mi, smp.uv, smp.jacobian * scale)
-                stats["edge_fragments_cheap"] += int(fsel.size)
+                scale = np.sqrt(np.maximum(mine.area, 0.0))[:, None, None]
+                rgba[usel] = ctx.lookup(mi, smp.uv, smp.jacobian * scale)
+                stats["edge_fragments_cheap"] += int(usel.size)
             elif mi in ctx.textures:
                 tex = ctx.textures[mi]
-                vals = _texture_values(ctx, geom, res, cell_size, tex, mi, (fsel, cx, cy), stats)
-                rgba[fsel] = ctx.texel_colour(vals, tex, mi)
+                vals = _texture_values(ctx, geom, res, cell_size, tex, mi, mine, stats)
+                rgba[usel] = ctx.texel_colour(vals, tex, mi)
             else:
                 base = np.asarray(ctx.scene.materials[mi].base_color, dtype=np.float64)
-                rgba[fsel] = base[None, :4]
-                rgba[fsel, 3] = 1.0
+                rgba[usel] = base[None, :4]
+                rgba[usel, 3] = 1.0
         # rgb is premultiplied (texture opacity and material alpha, parasat.texel)
-        rgb, a = np.zeros((nf, 3)), np.zeros(nf)
-        shown = np.nonzero(~held & live)[0]
+        rgb, a = np.zeros((nu, 3)), np.zeros(nu)
+        shown = np.nonzero(~held)[0]
         if shown.size:
-            rgb[shown], a[shown] = ctx.surface_colour(fr.triangle[shown], cx[shown], cy[shown], rgba[shown])
+            rgb[shown], a[shown] = ctx.surface_colour(units.triangle[shown], units.shade_x[shown],
+                                                      units.shade_y[shown], rgba[shown])
             stats["edge_fragments_shaded"] += int(shown.size)
-        vis = np.where(live, res.visible_area, 0.0)
         if ctx.transparent:
             col = np.concatenate([rgb, a[:, None]], axis=1)
         else:
-            col = np.concatenate([rgb + ctx.world[None, :3] * (1.0 - a[:, None]), np.ones((nf, 1))], axis=1)
+            col = np.concatenate([rgb + ctx.world[None, :3] * (1.0 - a[:, None]), np.ones((nu, 1))], axis=1)
         col[held] = 0.0
-        owner = cell_pixel[fr.cell]
-        np.add.at(out, owner, vis[:, None] * col)
-        np.add.at(covered, owner, vis)
+        owner = cell_pixel[units.cell]
+        np.add.at(out, owner, units.area[:, None] * col)
+        np.add.at(covered, owner, units.area)
     # stacks deeper than the inclusion-exclusion order (or sampling noise) can add up to
     # more than the pixel: normalise those to full coverage
     over = covered > 1.0

@@ -236,7 +236,10 @@ class RenderPlan:
             ep = cv["edge_pixels"]
             why = ", ".join(f"{k} {v}" for k, v in ep.items() if k != "total" and v)
             lines.append(f"  edges        {ep['total']} pixels crossed by feature edges ({why}) get exact coverage "
-                         f"(fewer if hidden behind a surface)")
+                         f"(fewer if hidden behind a surface); "
+                         + (f"the visible fragments of one smooth surface in a pixel are coloured as one "
+                            f"(tolerance >= {_merge_tolerance()})" if cv.get("merge_surfaces")
+                            else "each visible fragment coloured over its own region"))
         lines.append(f"  split        {cv.get('split', 'off')}")
         lines.append(f"  stages       {' -> '.join(self.stages)}")
         lines.append("  not simulated: " + "; ".join(self.not_simulated))
@@ -501,6 +504,12 @@ def _lighting_plan(scene, visible, warnings: List[str], not_simulated: List[str]
     return lighting, shadows, occlusion
 
 
+def _merge_tolerance():
+    from .fragments import MERGE_TOLERANCE
+
+    return MERGE_TOLERANCE
+
+
 def _box_methods():
     from .fragments import BOX_METHODS
 
@@ -511,7 +520,7 @@ def _coverage_plan(scene, geom, settings, visible, textured, lighting):
     """The edge list and the split decision: (summary dict, EdgeSetup or None).
     *settings*: method, jacobian, tolerance, edges, split, tile_size (as make_plan got them)."""
     from .features import FOLD_SCALE
-    from .fragments import BOX_METHODS, prepare_edges
+    from .fragments import BOX_METHODS, MERGE_TOLERANCE, prepare_edges
     from .subpixel import MAX_SPLIT, nonlinearity, split_counts
 
     method, jacobian, tolerance, edges, split, tile_size = (
@@ -525,6 +534,7 @@ def _coverage_plan(scene, geom, settings, visible, textured, lighting):
         edge_setup = prepare_edges(scene, geom, tile_size, lit, fold_jump=fold, fold_materials=textured)
         if edge_setup is not None:
             coverage["edge_pixels"] = edge_setup.candidates
+        coverage["merge_surfaces"] = tolerance is not None and tolerance >= MERGE_TOLERANCE
     split = split and tolerance is not None and bool(textured) and method in BOX_METHODS and jacobian != "quad"
     coverage["split_enabled"] = split
     if split:

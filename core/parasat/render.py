@@ -181,8 +181,8 @@ EDGE_REASONS = ("silhouette", "occlusion", "near-clip", "material", "seam", "cre
 def _edge_stats() -> dict:
     return {"edge_pixels": 0, "edge_pixels_by_reason": {k: 0 for k in EDGE_REASONS}, "edge_cells": 0,
             "edge_fragments": 0, "edge_pieces": 0, "edge_fragments_cheap": 0, "edge_fragments_boxed": 0,
-            "edge_fragments_moment": 0, "edge_fragments_shaded": 0, "edge_occluded_pairs": 0, "edge_deep_cells": 0, "pixels_split_edge": 0,
-            "subpixels_edge": 0}
+            "edge_fragments_moment": 0, "edge_fragments_shaded": 0, "edge_units": 0, "edge_occluded_pairs": 0,
+            "edge_deep_cells": 0, "pixels_split_edge": 0, "subpixels_edge": 0}
 
 
 def _count_edge_reasons(stats, reasons):
@@ -382,6 +382,7 @@ def _with_accuracy(setup: _Setup, coverage: dict) -> _Setup:
         ctx = fragments.EdgeContext(
             scene=setup.scene, textures=ftex, rules=dict(table.magnification), method=plan.method,
             filter_options=dict(plan.filter_options), tolerance=coverage.get("tolerance"),
+            merge_surfaces=bool(coverage.get("merge_surfaces")),
             max_footprint=plan.options["max_footprint"], world=setup.world, transparent=plan.film_transparent,
             surface_colour=surface, texel_colour=texel_colour, lookup=lookup,
             holdout=np.array([bool(getattr(m, "holdout", False)) for m in setup.scene.meshes] + [False]))
