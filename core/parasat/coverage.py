@@ -327,6 +327,39 @@ class Resolution:
     deep_cells: int
 
 
+def take_cells(res: Resolution, keep) -> Resolution:
+    """The part of *res* in the cells where *keep* (bool (C,)) holds, those cells
+    renumbered 0, 1, ... in order (fragment and piece order kept). The counts
+    (``occluded_pairs``, ``deep_cells``) are those of the whole *res*."""
+    keep = np.asarray(keep, dtype=bool)
+    new_cell = np.cumsum(keep) - 1
+    fr = res.fragments
+    f = np.nonzero(keep[fr.cell])[0]
+    new_f = np.full(fr.cell.size, -1, dtype=np.int64)
+    new_f[f] = np.arange(f.size)
+    k = np.nonzero(new_f[res.pieces.fragment] >= 0)[0]
+    pc = res.pieces
+    return Resolution(
+        fragments=Fragments(cell=new_cell[fr.cell[f]], triangle=fr.triangle[f], xv=fr.xv[f], yv=fr.yv[f], nv=fr.nv[f],
+                            area=fr.area[f]),
+        pieces=Pieces(fragment=new_f[pc.fragment[k]], sign=pc.sign[k], xv=pc.xv[k], yv=pc.yv[k], nv=pc.nv[k],
+                      area=pc.area[k]),
+        visible_area=res.visible_area[f], occluded_pairs=res.occluded_pairs, deep_cells=res.deep_cells)
+
+
+def concat_resolutions(a: Resolution, b: Resolution, b_cells_from: int) -> Resolution:
+    """*a* followed by *b*, whose cells are numbered from *b_cells_from* on (counts added)."""
+    fa, fb = a.fragments, b.fragments
+    frags = Fragments(cell=np.concatenate([fa.cell, fb.cell + b_cells_from]),
+                      **{k: np.concatenate([getattr(fa, k), getattr(fb, k)]) for k in ("triangle", "xv", "yv", "nv",
+                                                                                        "area")})
+    pa, pb = a.pieces, b.pieces
+    pieces = Pieces(fragment=np.concatenate([pa.fragment, pb.fragment + fa.cell.size]),
+                    **{k: np.concatenate([getattr(pa, k), getattr(pb, k)]) for k in ("sign", "xv", "yv", "nv", "area")})
+    return Resolution(fragments=frags, pieces=pieces, visible_area=np.concatenate([a.visible_area, b.visible_area]),
+                      occluded_pairs=a.occluded_pairs + b.occluded_pairs, deep_cells=a.deep_cells + b.deep_cells)
+
+
 def _pairs_within_groups(group):
     """All index pairs (i, j), i < j, of rows sharing a value of *group* (sorted)."""
     n = group.size
@@ -471,7 +504,8 @@ def _deep_split(frags: Fragments, sampling: bool, sampled_cells=None):
     return order, deep_sel
 
 
-def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0=None, cell_size=None) -> Resolution:
+def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0=None, cell_size=None,
+                  deep_samples: int = None) -> Resolution:
     """Hide the parts of fragments that lie behind other fragments of the same cell.
 
     Cells with at most :data:`MAX_EXACT_FRAGMENTS` fragments are resolved exactly
@@ -484,7 +518,8 @@ def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0
     nearest triangle that contains it (exact depth per point): the visible area is
     then exact to about one point's area along each visible boundary, and each such
     fragment has one piece, its whole polygon, weighted by its visible area. Needs
-    the cells (``cell_x0``, ``cell_y0``, ``cell_size``) for that.
+    the cells (``cell_x0``, ``cell_y0``, ``cell_size``) for that; *deep_samples*
+    (None: :data:`DEEP_SAMPLES`) points per side.
 
     Parameters
     ----------
@@ -528,7 +563,8 @@ def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0
     deep_vis = None
     if deep_sel.size:
         deep_vis = _sample_cells(frags, deep_sel, planes, inverse_depth, np.asarray(cell_x0, dtype=np.float64),
-                                 np.asarray(cell_y0, dtype=np.float64), np.asarray(cell_size, dtype=np.float64))
+                                 np.asarray(cell_y0, dtype=np.float64), np.asarray(cell_size, dtype=np.float64),
+                                 deep_samples)
         deep = int(np.unique(frags.cell[deep_sel]).size)
         # one piece per deep fragment, weighted by its sampled visible area; the
         # positive pieces above already include these fragments' own polygons
@@ -592,7 +628,8 @@ def candidate_pairs(cell_x0, cell_y0, cell_size, tri_lo, tri_hi, triangles):
     return np.concatenate(out_c), np.concatenate(out_t)
 
 
-def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=None, planes=None) -> Resolution:
+def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=None, planes=None,
+                  deep_samples: int = None) -> Resolution:
     """Exact visible coverage of cells by triangles: candidates, clipping, depth.
 
     Parameters
@@ -602,6 +639,8 @@ def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=
     inverse_depth : ndarray (T, 3), see :func:`resolve_depth`.
     triangles : ndarray (M,) int or None, the candidate triangles (default all).
     planes : ndarray (T, 3, 3) or None, precomputed :func:`triangle_edge_planes`.
+    deep_samples : int or None, points per side of the cells resolved by sampling
+        (:func:`resolve_depth`).
 
     Returns
     -------
@@ -617,4 +656,5 @@ def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=
     cell, tri = candidate_pairs(cell_x0, cell_y0, cell_size, lo, hi, triangles)
     frags = cell_fragments(cell, tri, np.asarray(cell_x0, dtype=np.float64), np.asarray(cell_y0, dtype=np.float64),
                            np.asarray(cell_size, dtype=np.float64), planes)
-    return resolve_depth(frags, planes, np.asarray(inverse_depth, dtype=np.float64), cell_x0, cell_y0, cell_size)
+    return resolve_depth(frags, planes, np.asarray(inverse_depth, dtype=np.float64), cell_x0, cell_y0, cell_size,
+                         deep_samples)

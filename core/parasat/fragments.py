@@ -73,6 +73,11 @@ EDGE_SHARE = 0.02
 #: fragments are each better served by their own moments), hence a threshold.
 MERGE_TOLERANCE = 0.2
 
+#: Points per side of the deep cells (resolved by sampling, :func:`parasat.coverage.resolve_depth`)
+#: from :data:`MERGE_TOLERANCE` on (16 below): the sampled area is then exact to about
+#: 1/8 of a pixel row along each visible boundary.
+DEEP_SAMPLES_COARSE = 8
+
 #: Visible areas below this share of their cell's area are rounding residue of the
 #: depth resolution's signed sums (hidden fragments): neither filtered nor shaded,
 #: and counted as not covering (at most 1e-10 of the cell each).
@@ -488,9 +493,15 @@ def _moment_footprint_values(ctx, res, tex, units: Units, rows, smp):
     return filt.filter_footprints(tex, uv, jac @ axes, ctx.method, **ctx.filter_options)
 
 
-def _resolve(setup: EdgeSetup, cells_x0, cells_y0, size, candidates):
+def _resolve(setup: EdgeSetup, ctx: EdgeContext, cells_x0, cells_y0, size, candidates):
     return cov.resolve_cells(cells_x0, cells_y0, size, setup.geometry.screen, setup.nearness,
-                             triangles=candidates, planes=setup.planes)
+                             triangles=candidates, planes=setup.planes, deep_samples=_deep_samples(ctx))
+
+
+def _deep_samples(ctx: EdgeContext) -> int:
+    """Points per side in the cells resolved by sampling: :data:`DEEP_SAMPLES_COARSE`
+    where the fragments are merged (loose tolerances), else the default."""
+    return DEEP_SAMPLES_COARSE if ctx.merge_surfaces else cov.DEEP_SAMPLES
 
 
 def _split_counts_of_pixels(ctx: EdgeContext, geom, res, npix: int):
@@ -538,25 +549,32 @@ def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, tile, pi, pj, stats):
     """
     geom = setup.geometry
     npix = pi.size
-    res = _resolve(setup, pi.astype(np.float64), pj.astype(np.float64), np.ones(npix), setup.candidate_bins[tile.index])
+    res = _resolve(setup, ctx, pi.astype(np.float64), pj.astype(np.float64), np.ones(npix),
+                   setup.candidate_bins[tile.index])
     nsplit = _split_counts_of_pixels(ctx, geom, res, npix)
     if not (nsplit > 1).any():
         return res, np.arange(npix), np.ones(npix)
     cx0, cy0, cell_size, cell_pixel = _sub_cells(pi, pj, nsplit)
     stats["pixels_split_edge"] += int((nsplit > 1).sum())
     stats["subpixels_edge"] += int((nsplit[nsplit > 1] ** 2).sum())
-    # candidates of a sub-cell: the triangles with a fragment in its pixel
+    # the unsplit pixels (the first cells) keep their whole-pixel resolution; only the
+    # sub-cells are resolved, their candidates the triangles with a fragment in their pixel
+    keep = nsplit == 1
+    k = int(keep.sum())
+    sub_pixel = cell_pixel[k:]
     first_cell = np.zeros(npix + 1, dtype=np.int64)
-    order = np.argsort(cell_pixel, kind="stable")
-    counts = np.bincount(cell_pixel, minlength=npix)
+    order = np.argsort(sub_pixel, kind="stable")
+    counts = np.bincount(sub_pixel, minlength=npix)
     first_cell[1:] = np.cumsum(counts)
-    fp = res.fragments.cell  # pixel index of each pass-1 fragment
+    fp = res.fragments.cell  # pixel index of each pass-1 fragment (0 sub-cells if unsplit)
     nper = counts[fp]
     pair_cell = order[np.repeat(first_cell[fp], nper) + (np.arange(int(nper.sum())) - np.repeat(
         np.cumsum(nper) - nper, nper))]
     pair_tri = np.repeat(res.fragments.triangle, nper)
-    frags = cov.cell_fragments(pair_cell, pair_tri, cx0, cy0, cell_size, setup.planes)
-    return cov.resolve_depth(frags, setup.planes, setup.nearness, cx0, cy0, cell_size), cell_pixel, cell_size
+    sx0, sy0, ssize = cx0[k:], cy0[k:], cell_size[k:]
+    frags = cov.cell_fragments(pair_cell, pair_tri, sx0, sy0, ssize, setup.planes)
+    sub_res = cov.resolve_depth(frags, setup.planes, setup.nearness, sx0, sy0, ssize, _deep_samples(ctx))
+    return cov.concat_resolutions(cov.take_cells(res, keep), sub_res, k), cell_pixel, cell_size
 
 
 def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_triangles, stats, crossings=None):

@@ -87,8 +87,11 @@ class RenderResult:
         material, seam, crease), ``edge_cells``, ``edge_fragments``, ``edge_pieces``
         (polygons integrated exactly), ``edge_fragments_cheap`` / ``_boxed`` /
         ``_moment`` (fragments given a filter value under a bound), ``edge_fragments_shaded``
-        (visible fragments coloured, each at its centroid), ``edge_occluded_pairs``,
-        ``edge_deep_cells`` (cells resolved by point sampling), ``pixels_split_edge``,
+        (visible units coloured, each at one point: a fragment, or from
+        :data:`parasat.fragments.MERGE_TOLERANCE` on the fragments of one smooth
+        surface in a cell), ``edge_units``, ``edge_occluded_pairs``,
+        ``edge_deep_cells`` (cells resolved by point sampling; these two count the
+        whole-pixel pass and, where pixels split, their sub-cells' pass), ``pixels_split_edge``,
         ``subpixels_edge``.
     """
 
@@ -305,7 +308,8 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     if n_processes > 1:
         job = forked.TileJob(lambda tile, img, tal: _render_tile(setup, tile, bins[tile.index], img, tal,
                                                                   chunk_elements),
-                             tiles, image, tally, all_textures.values(), getattr(plan, "occlusion", None))
+                             _costliest_first(tiles, bins, setup.edges), image, tally, all_textures.values(),
+                             getattr(plan, "occlusion", None))
         forked.render_tiles(job, n_processes, progress, should_cancel, cancelled)
     else:
         for n_done, tile in enumerate(tiles):
@@ -325,6 +329,15 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
         stats[name] = 0 if occ_before is None else plan.occlusion.stats[name] - occ_before[name]
     seconds = time.perf_counter() - t_start
     return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats, processes=n_processes)
+
+
+def _costliest_first(tiles, bins, edges):
+    """The tiles in order of falling estimated cost (edge crossings plus half the
+    triangles binned to the tile), so that shared among processes the last tiles
+    handed out are short ones (the image does not depend on the order)."""
+    crossings = np.zeros(len(tiles)) if edges is None else np.diff(edges.tile_start).astype(np.float64)
+    cost = [crossings[t.index] + 0.5 * bins[t.index].size for t in tiles]
+    return [tiles[k] for k in np.argsort(-np.asarray(cost), kind="stable")]
 
 
 def _finish_stats(tally: _Tally, textures: dict, built_before: dict, existing: list) -> dict:

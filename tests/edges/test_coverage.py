@@ -177,3 +177,50 @@ def test_polygon_moments_of_a_rectangle_and_a_triangle():
     a, m, s2 = cov.polygon_moments(np.array([[0.0, 1.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 1.0, 1.0]]))
     assert a[0] == pytest.approx(0.5) and m[0] == pytest.approx([1 / 3, 1 / 3])
     assert s2[0] == pytest.approx(np.array([[1 / 18, -1 / 36], [-1 / 36, 1 / 18]]), abs=1e-14)
+
+
+def test_deep_cells_take_the_given_number_of_samples(monkeypatch):
+    rng = np.random.default_rng(4)
+    tris = rng.uniform(-0.6, 1.6, (12, 3, 2))
+    inv_depth = np.stack([rng.uniform(-0.2, 0.2, 12), rng.uniform(-0.2, 0.2, 12), 1.0 + np.arange(12.0)], axis=1)
+    monkeypatch.setattr(cov, "MAX_EXACT_FRAGMENTS", 4)
+    ref = _grid_visible_areas(tris, inv_depth, 500)
+    errs = {}
+    for n in (2, 8, 32):
+        res = cov.resolve_cells([0.0], [0.0], [1.0], tris, inv_depth, deep_samples=n)
+        got = np.zeros(12)
+        got[res.fragments.triangle] = res.visible_area
+        # every sample point goes to one fragment: the areas are multiples of 1/n^2
+        assert np.allclose(got * n * n, np.round(got * n * n), atol=1e-9)
+        errs[n] = np.abs(got - ref).max()
+    assert errs[32] < errs[2] and errs[32] < 0.02
+
+
+def test_take_cells_and_concat_resolutions_rebuild_a_resolution():
+    rng = np.random.default_rng(9)
+    tris = rng.uniform(-0.5, 4.5, (30, 3, 2))
+    inv_depth = np.stack([rng.uniform(-0.1, 0.1, 30), rng.uniform(-0.1, 0.1, 30), 1.0 + rng.random(30)], axis=1)
+    x0, y0, size = np.array([0.0, 1.0, 2.0, 3.0]), np.array([1.0, 2.0, 1.0, 3.0]), np.ones(4)
+    whole = cov.resolve_cells(x0, y0, size, tris, inv_depth)
+    keep = np.array([True, False, True, True])
+    part = cov.take_cells(whole, keep)
+    assert set(part.fragments.cell.tolist()) <= {0, 1, 2}
+    other = cov.resolve_cells(x0[~keep], y0[~keep], size[~keep], tris, inv_depth)
+    both = cov.concat_resolutions(part, other, int(keep.sum()))
+    # cells renumbered: kept cells first (0, 2, 3 -> 0, 1, 2), then cell 1 -> 3
+    new_of_old = {0: 0, 2: 1, 3: 2, 1: 3}
+
+    def per_cell(res, cells):
+        area = np.bincount(res.fragments.cell, weights=res.visible_area, minlength=cells)
+        piece = np.bincount(res.fragments.cell[res.pieces.fragment], weights=res.pieces.sign * res.pieces.area,
+                            minlength=cells)
+        return area, piece
+
+    a_whole, p_whole = per_cell(whole, 4)
+    a_both, p_both = per_cell(both, 4)
+    for old, new in new_of_old.items():
+        assert a_both[new] == pytest.approx(a_whole[old], abs=1e-12)
+        assert p_both[new] == pytest.approx(p_whole[old], abs=1e-12)
+    # every piece still belongs to a fragment of its own cell and triangle
+    assert both.pieces.fragment.max() < both.fragments.cell.size
+    assert both.occluded_pairs == whole.occluded_pairs + other.occluded_pairs

@@ -137,3 +137,20 @@ def test_shuffled_triangles_render_like_the_two_triangle_plane_when_merged():
     # thousands of triangles, yet about one unit per edge cell, as for two triangles
     assert many.stats["edge_units"] <= 1.05 * two.stats["edge_units"]
     assert many.stats["edge_fragments"] > 2 * two.stats["edge_fragments"]
+
+
+def test_deep_cells_are_sampled_coarser_from_the_merge_tolerance_on(monkeypatch):
+    seen = []
+    original = cov._sample_cells
+
+    def spy(*args, **kwargs):
+        seen.append(args[-1] if len(args) > 7 else kwargs.get("n"))
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(cov, "_sample_cells", spy)
+    scene = builtin("wood-cylinder", (128, 96))
+    R.render(scene, "msat", tolerance=0.3, processes=1)
+    loose, seen[:] = list(seen), []
+    R.render(scene, "msat", processes=1)
+    assert loose and seen  # the cylinder's silhouette stacks facets: deep cells exist
+    assert set(loose) == {F.DEEP_SAMPLES_COARSE} and set(seen) <= {None, cov.DEEP_SAMPLES}
