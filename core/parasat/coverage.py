@@ -132,10 +132,37 @@ def clip_halfplane(xv, yv, nv, a, b, c):
     n, v = xv.shape
     idx = np.arange(v)
     valid = idx[None, :] < nv[:, None]
+    f_all = a[:, None] * xv + b[:, None] * yv + c[:, None]
+    # polygons with no vertex strictly outside are kept whole (the general path below
+    # would emit exactly their vertices): only the others need the clipping
+    whole = ((f_all >= 0) | ~valid).all(axis=1)
+    if whole.any():
+        ox = np.empty((n, v + 1))
+        oy = np.empty((n, v + 1))
+        count = np.where(whole, nv, 0)
+        w = np.nonzero(whole)[0]
+        last = np.maximum(nv[w] - 1, 0)
+        pad = idx[None, :] >= nv[w, None]
+        ox[w, :v] = np.where(pad, xv[w, last][:, None], xv[w])
+        oy[w, :v] = np.where(pad, yv[w, last][:, None], yv[w])
+        ox[w, v] = xv[w, last]
+        oy[w, v] = yv[w, last]
+        rest = np.nonzero(~whole)[0]
+        if rest.size:
+            rx, ry, rc = _clip_halfplane_general(xv[rest], yv[rest], nv[rest], f_all[rest])
+            ox[rest], oy[rest], count[rest] = rx, ry, rc
+        return ox, oy, count
+    return _clip_halfplane_general(xv, yv, nv, f_all)
+
+
+def _clip_halfplane_general(xv, yv, nv, f0):
+    """:func:`clip_halfplane` given the half-plane's values *f0* at the vertices."""
+    n, v = xv.shape
+    idx = np.arange(v)
+    valid = idx[None, :] < nv[:, None]
     nxt = np.where(idx[None, :] + 1 < nv[:, None], idx[None, :] + 1, 0)
     x1 = np.take_along_axis(xv, nxt, axis=1)
     y1 = np.take_along_axis(yv, nxt, axis=1)
-    f0 = a[:, None] * xv + b[:, None] * yv + c[:, None]
     f1 = np.take_along_axis(f0, nxt, axis=1)
     in0 = f0 >= 0
     # strict sign change: a vertex on the line is kept once, never duplicated

@@ -224,3 +224,23 @@ def test_take_cells_and_concat_resolutions_rebuild_a_resolution():
     # every piece still belongs to a fragment of its own cell and triangle
     assert both.pieces.fragment.max() < both.fragments.cell.size
     assert both.occluded_pairs == whole.occluded_pairs + other.occluded_pairs
+
+
+def test_clip_halfplane_keeps_polygons_inside_the_line_exactly_as_the_general_clip():
+    rng = np.random.default_rng(3)
+    xv, yv, nv = cov.square_polygons(rng.uniform(0, 5, 400), rng.uniform(0, 5, 400), rng.uniform(0.1, 2, 400))
+    ang = rng.uniform(0, 2 * np.pi, 400)
+    a, b = np.cos(ang), np.sin(ang)
+    c = -(a * rng.uniform(-3, 8, 400) + b * rng.uniform(-3, 8, 400))
+    # a first clip gives polygons of 3 to 5 vertices, padded
+    xv, yv, nv = cov.clip_halfplane(xv, yv, nv, a, b, c)
+    ang2 = rng.uniform(0, 2 * np.pi, 400)
+    a2, b2 = np.cos(ang2), np.sin(ang2)
+    c2 = -(a2 * rng.uniform(-3, 8, 400) + b2 * rng.uniform(-3, 8, 400))
+    f0 = a2[:, None] * xv + b2[:, None] * yv + c2[:, None]
+    whole = ((f0 >= 0) | (np.arange(xv.shape[1])[None, :] >= nv[:, None])).all(axis=1)
+    assert 50 < whole.sum() < 350  # both paths are exercised
+    got = cov.clip_halfplane(xv, yv, nv, a2, b2, c2)
+    ref = cov._clip_halfplane_general(xv, yv, nv, f0)
+    for g, r in zip(got, ref):
+        assert np.array_equal(g, r)
