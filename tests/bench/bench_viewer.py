@@ -22,13 +22,17 @@ bench``, whose truth costs much more). What it measures:
   (what the viewer sees).
 * **parasat**: for the scenes in ``--full-frame`` (default: all three) parasat and
   Cycles render the whole 512 x 384 frame (its time), judged on the crops' pixels;
-  best of ``--frame-repeats`` wall times after one warm render. The others render
+  best of ``--frame-repeats`` wall times after one warm render (of at least
+  :data:`SHORT_REPEATS` when the warm render took under :data:`SHORT_RENDER_SECONDS`).
+  The others render
   each crop (``render(crop_scene, "msat", **setting)``, best of ``--repeats``, summed
   over the crops): crops carry each render's fixed costs (plan, feature edges) once
   per crop, which a whole frame pays once. Whole frames are rendered by one process
   per core (render's default, :mod:`parasat.forked`; a crop of one tile by one).
   Settings: previous default (``tolerance=None, edges=False, split=False``), new
-  default (no options), and the new renderer at tolerances 0.03, 0.12 and 0.25.
+  default (no options), and the new renderer at tolerances 0.03, 0.12, 0.2 and 0.3
+  (from 0.2 on the edge pass colours the fragments of one smooth surface in a pixel as
+  one: :data:`parasat.fragments.MERGE_TOLERANCE`).
   Judging whole-frame renders on crops chosen for their edges and horizon is
   conservative for parasat: its error concentrates there, Cycles' noise does not.
 * **Cycles** 4.5 (pip bpy, both cores, :mod:`parasat.bench.cycles`: box filter of
@@ -72,7 +76,13 @@ SCRIPT = os.path.join(REPO, "blender_scripts", "bench_cycles.py")
 
 PREVIOUS = {"tolerance": None, "edges": False, "split": False}
 SETTINGS = (("previous default", PREVIOUS), ("new default", {}), ("tolerance 0.03", {"tolerance": 0.03}),
-            ("tolerance 0.12", {"tolerance": 0.12}), ("tolerance 0.25", {"tolerance": 0.25}))
+            ("tolerance 0.12", {"tolerance": 0.12}), ("tolerance 0.2", {"tolerance": 0.2}),
+            ("tolerance 0.3", {"tolerance": 0.3}))
+
+#: parasat renders shorter than this (the warm render's seconds) are timed best of
+#: SHORT_REPEATS (at least): on this 2-core VM their wall time varies by up to 1.5x.
+SHORT_RENDER_SECONDS = 3.0
+SHORT_REPEATS = 5
 LEVELS = (4e-3, 1e-3, 5e-4)
 
 #: Cycles sample counts per scene: whole frames of wood-cylinder and rock-terrain at 4096
@@ -149,9 +159,10 @@ def scene_run(name, args, log):
     for label, kw in SETTINGS:
         sq, seconds, stats = 0.0, 0.0, {"edge_pixels": 0, "pixels_split": 0, "subpixels": 0}
         for sc, parts in views:
-            render(sc, "msat", **kw)  # warm: tables, plan caches
+            warm = render(sc, "msat", **kw)  # warm: tables, plan caches
             best, img = np.inf, None
-            for _ in range(repeats):
+            # renders of a few seconds vary most with the machine's load: more of them
+            for _ in range(repeats if warm.seconds > SHORT_RENDER_SECONDS else max(repeats, SHORT_REPEATS)):
                 r = render(sc, "msat", **kw)
                 if r.seconds < best:
                     best, img = r.seconds, r.image
@@ -265,7 +276,7 @@ def plot(result, path) -> None:
             ax.annotate(f"{s_}", (t_, e_), textcoords="offset points", xytext=(4, 4), fontsize=7, color="tab:gray")
         marks = {"previous default": ("s", "tab:red"), "new default": ("*", "tab:blue"),
                  "tolerance 0.03": ("^", "tab:green"), "tolerance 0.12": ("v", "tab:orange"),
-                 "tolerance 0.25": ("D", "tab:purple")}
+                 "tolerance 0.2": ("D", "tab:purple"), "tolerance 0.3": ("P", "tab:brown")}
         for r in sr["parasat"]:
             m, col = marks.get(r["label"], ("o", "k"))
             ax.loglog([r["seconds"]], [r["rmse"]], m, color=col, markersize=11 if m == "*" else 8,
