@@ -109,8 +109,7 @@ def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=N
     tri = mesh.triangles
     t = tri.shape[0]
     if t == 0:
-        z = np.zeros((0, 3))
-        none = np.zeros(0, dtype=np.int64)
+        z, none = np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
         return (z, z, none, none, none) if smooth_pairs else (z, z, none)
     pos = mesh.positions
     _, weld = np.unique(pos, axis=0, return_inverse=True)
