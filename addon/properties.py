@@ -69,8 +69,9 @@ class ParasatSettings(bpy.types.PropertyGroup):
                              step=0.01,
                              description="Accuracy against time, as a fraction of the texture's value range: msat's "
                                          "staircase, the split of perspective pixels, the cheap part of edge "
-                                         "pixels and which bends of faceted surfaces count as edges (smaller is "
-                                         "more accurate and slower)")
+                                         "pixels, which bends of faceted surfaces count as edges and, from 0.2, "
+                                         "one colour per smooth surface in an edge pixel (smaller is more "
+                                         "accurate and slower)")
     exact_edges: BoolProperty(name="Exact Edges", default=True,
                               description="Resolve pixels at silhouettes, occlusions, material borders and UV seams "
                                           "exactly (off: one coverage sample per pixel)")

@@ -56,8 +56,9 @@ def _add_render_options(parser, quiet_help="no plan, no progress bar") -> None:
     parser.add_argument("--tolerance", type=float, metavar="TAU",
                         help=f"the accuracy knob, a fraction of the value range (default {DEFAULT_TOLERANCE:g}): the "
                              "perspective pixel split, the cheap share of edge pixels, the fold edges (faceted "
-                             "surfaces that bend the texture map) and, when given, msat's "
-                             "error-bounded staircase (Sub capped at I of --sub, default 16)")
+                             "surfaces that bend the texture map), from 0.2 one colour per smooth surface in an edge "
+                             "pixel and, when given, msat's error-bounded staircase (Sub capped at I of --sub, "
+                             "default 16)")
     parser.add_argument("--no-edges", dest="edges", action="store_false",
                         help="one coverage sample per pixel (no exact coverage at silhouettes and borders)")
     parser.add_argument("--no-split", dest="split", action="store_false",

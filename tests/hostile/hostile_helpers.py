@@ -1,6 +1,7 @@
 """Helpers of the hostile-input regression tests (issue 13): run the CLI in-process or as
 a real process, and check that a failure is one clean line and left nothing behind."""
 import os
+import signal
 import subprocess
 import sys
 
@@ -23,13 +24,23 @@ def run_cli(capsys, *args):
     return code, out.out, out.err
 
 
+def _as_from_a_shell(then=None):
+    """In the child before exec: SIGINT and SIGTERM at their defaults, as a shell starts
+    a command (an ignored signal is inherited through exec), then *then*."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if then is not None:
+        then()
+
+
 def run_cli_process(*args, env=None, preexec_fn=None, timeout=60, cwd=None):
     """``python -m parasat.cli`` as a real process (signals, rlimits, FIFOs)."""
     full_env = dict(os.environ)
     full_env["PYTHONPATH"] = CORE
     full_env.update(env or {})
     return subprocess.run([sys.executable, "-m", "parasat.cli"] + [str(a) for a in args], capture_output=True,
-                          text=True, timeout=timeout, env=full_env, preexec_fn=preexec_fn, cwd=cwd)
+                          text=True, timeout=timeout, env=full_env,
+                          preexec_fn=lambda: _as_from_a_shell(preexec_fn), cwd=cwd)
 
 
 def assert_clean_error(code, err, *needles, exit_code=2):

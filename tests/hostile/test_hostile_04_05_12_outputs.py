@@ -27,7 +27,8 @@ from parasat import commit
 from parasat.commit import OutputSet
 from parasat.errors import OutputError
 
-from hostile_helpers import CORE, SMALL, assert_clean_error, run_cli, run_cli_process, snapshot, temporaries
+from hostile_helpers import (CORE, SMALL, _as_from_a_shell, assert_clean_error, run_cli, run_cli_process, snapshot,
+                             temporaries)
 
 
 @pytest.fixture
@@ -159,7 +160,8 @@ def test_cause12_real_sigterm_from_outside_mid_run(existing):
     env = dict(os.environ, PYTHONPATH=CORE, PYTHONUNBUFFERED="1")  # the plan line arrives before the render
     proc = subprocess.Popen([sys.executable, "-m", "parasat.cli", "render", "--scene", "checker-plane", "--res",
                              "256", "192", "--out", str(existing / "out.exr"), "--png", str(existing / "out.png")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=_as_from_a_shell)
     try:
         line = proc.stdout.readline()  # the plan is printed before the render starts
         assert line.startswith("Render plan"), line
