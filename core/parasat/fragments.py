@@ -171,8 +171,10 @@ def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=(), fold_
     offsets = np.cumsum([0] + [m.triangles.shape[0] for m in scene.meshes])
     surface_id = offsets[allg.mesh] + allg.source
     n_all = int(offsets[-1])
-    keys = [np.minimum(offsets[mi] + t1, offsets[mi] + t2) * n_all + np.maximum(offsets[mi] + t1, offsets[mi] + t2)
-            for mi, t1, t2 in (seg.smooth or [])]
+    keys = []
+    for mi, t1, t2 in seg.smooth or []:
+        a, b = offsets[mi] + t1, offsets[mi] + t2
+        keys.append(np.minimum(a, b) * n_all + np.maximum(a, b))
     smooth_keys = np.unique(np.concatenate(keys)) if keys else np.zeros(0, dtype=np.int64)
     return EdgeSetup(crossings=cross, tile_start=tile_start, geometry=allg, n_main=n_main, candidate_bins=fb,
                      planes=planes, nearness=nearness, candidates=cand, surface_id=surface_id,
@@ -224,7 +226,7 @@ class EdgeContext:
     texel_colour: object  # callable(values, texture, material index) -> premultiplied rgba (n, 4)
     holdout: np.ndarray  # (n_meshes,) bool
     lookup: object = None  # callable(material index, uv, jacobian) -> premultiplied rgba (n, 4)
-    merge_surfaces: bool = False  # colour the fragments of one smooth surface in a cell as one (_surface_units)
+    merge_surfaces: bool = False  # colour the fragments of one smooth surface in a cell as one (surface_units)
 
 
 @dataclass
@@ -278,12 +280,7 @@ def _smooth_components(setup: EdgeSetup, res: cov.Resolution, f, joinable):
         return label
     i, j = o[i], o[j]
     si, sj = setup.surface_id[fr.triangle[f[i]]], setup.surface_id[fr.triangle[f[j]]]
-    keys = setup.smooth_keys
-    lo, hi = np.minimum(si, sj), np.maximum(si, sj)
-    code = lo * setup.n_surfaces + hi
-    smooth = np.zeros(code.size, dtype=bool)
-    if keys.size:
-        smooth = keys[np.minimum(np.searchsorted(keys, code), keys.size - 1)] == code
+    smooth = np.isin(np.minimum(si, sj) * setup.n_surfaces + np.maximum(si, sj), setup.smooth_keys)
     join = ((si == sj) | smooth) & joinable[i] & joinable[j]
     i, j = i[join], j[join]
     while i.size:  # minimum-label propagation with pointer jumping

@@ -103,20 +103,14 @@ def test_merging_is_decided_by_the_tolerance_and_printed_by_the_plan():
     assert tight.stats["edge_units"] == tight.stats["edge_fragments_shaded"]
 
 
-def test_merged_edge_pixels_stay_close_to_per_fragment_ones():
+def test_merged_edge_pixels_stay_close_to_per_fragment_ones(monkeypatch):
     scene = builtin("wood-cylinder", (128, 96))
     merged = R.render(scene, "msat", tolerance=0.3)
     one_process = R.render(scene, "msat", tolerance=0.3, processes=1)
     assert np.array_equal(merged.image, one_process.image)  # deterministic, any process count
     # the same render with merging switched off in the plan's decision
-    import parasat.fragments as frag
-
-    saved = frag.MERGE_TOLERANCE
-    try:
-        frag.MERGE_TOLERANCE = 10.0
-        apart = R.render(scene, "msat", tolerance=0.3)
-    finally:
-        frag.MERGE_TOLERANCE = saved
+    monkeypatch.setattr(F, "MERGE_TOLERANCE", 10.0)
+    apart = R.render(scene, "msat", tolerance=0.3)
     assert not apart.plan.coverage["merge_surfaces"]
     diff = np.abs(merged.image.astype(np.float64) - apart.image.astype(np.float64)).max(axis=2)
     edge = diff > 0
