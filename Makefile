@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.parasat-installed
 
-.PHONY: test demo bench bench-quick bench-viewer bench-crops bench-filters bench-batch addon clean venv
+.PHONY: pin test demo bench bench-quick bench-viewer bench-crops bench-filters bench-batch addon clean venv
 
 venv: $(STAMP)
 
@@ -62,6 +62,11 @@ bench-filters: $(STAMP)
 BATCH_ARGS ?=
 bench-batch: $(STAMP)
 	$(PY) tests/bench/bench_batch.py $(BATCH_ARGS)
+
+# `make pin`: re-record the pinned images' references (tests/render/pinned_images.npz) after a
+# deliberate change of a filter's or the renderer's output; the commit says why.
+pin: $(STAMP)
+	$(PY) tests/render/pinned_images.py
 
 demo: $(STAMP)
 	mkdir -p out

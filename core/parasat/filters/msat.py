@@ -100,6 +100,16 @@ DEGENERATE_RATIO = 1e-9
 #: divide the table's absolute rounding by S.
 THIN_RATIO = 1e-7
 
+#: Jacobian entries at most this fraction of their footprint's largest entry are set to 0
+#: before the regime is chosen (:func:`snap_rounding_noise`). The staircase's anchoring
+#: leg, the same-sign rectangles and the axis-aligned case are chosen by the signs of
+#: ``px py`` and ``qx qy``, so msat is discontinuous where one of them changes sign, by
+#: up to its staircase bound (0.13 of the range on the checker plane's far rows). A
+#: structurally zero entry (a ground plane seen without yaw: dv/dx = 0) computes as 0 on
+#: one CPU and as +-1e-16 of the footprint on another; below this ratio the entry is
+#: rounding noise, and treating it as 0 makes the result the same on every machine.
+ROUNDING_NOISE_RATIO = 1e-12
+
 #: Segments crossing at most this many texel edges are cut exactly at every edge.
 MAX_SEGMENT_CUTS = 4096
 
@@ -158,6 +168,28 @@ def bounded_subdivisions(jacobian, tolerance: float, max_subdivisions: int) -> n
     idx = np.searchsorted(levels, np.maximum(np.ceil(np.minimum(need, 1e9)), 1.0), side="left")
     sub = np.minimum(levels[np.minimum(idx, len(levels) - 1)], float(max_subdivisions))
     return sub.astype(np.int64)
+
+
+def snap_rounding_noise(jacobian) -> np.ndarray:
+    """Jacobians with rounding-noise entries set to exactly 0 (float64 (N, 2, 2), a copy).
+
+    Parameters
+    ----------
+    jacobian : ndarray (N, 2, 2), texel units per pixel.
+
+    Returns
+    -------
+    ndarray (N, 2, 2)
+        Each entry whose magnitude is at most :data:`ROUNDING_NOISE_RATIO` times the
+        largest magnitude in its footprint's Jacobian is replaced by 0; all others are
+        unchanged. The
+        footprint moves by at most 1e-12 of its own size, far below the staircase's
+        error, while the regime (which signs are zero) no longer depends on rounding.
+    """
+    jac = np.array(jacobian, dtype=np.float64)
+    scale = np.abs(jac).reshape(jac.shape[0], 4).max(axis=1)
+    jac[np.abs(jac) <= ROUNDING_NOISE_RATIO * scale[:, None, None]] = 0.0
+    return jac
 
 
 def _classify(jac):
@@ -548,7 +580,7 @@ def filter_texels(texture, center, jacobian, **options):
     """
     i_sub, j_sub, kf, tol = _rule(options)
     center = np.asarray(center, dtype=np.float64)
-    jac = np.asarray(jacobian, dtype=np.float64)
+    jac = snap_rounding_noise(jacobian)
     sat = sat_for(texture)
     n = center.shape[0]
     out = np.empty((n, texture.channels))
@@ -626,7 +658,7 @@ def table_reads(jacobian_texels, **options) -> np.ndarray:
     (``max(16, 4 Sub)`` pieces). Period-boundary margin reads are not counted.
     """
     i_sub, j_sub, kf, tol = _rule(options)
-    jac = np.asarray(jacobian_texels, dtype=np.float64)
+    jac = snap_rounding_noise(jacobian_texels)
     p, q, ex, ey, s_area, t_area, axis, degen, small, general = _classify(jac)
     subs = _subs(jac, s_area, t_area, i_sub, j_sub, kf, tol).astype(np.float64)
     same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
