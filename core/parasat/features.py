@@ -233,18 +233,23 @@ def jacobian_jumps(mesh, camera, t1, t2, ca, cb) -> np.ndarray:
             ray = mid / scale[:, None]
     e1, e2 = pc[:, 1] - pc[:, 0], pc[:, 2] - pc[:, 0]
     nrm = np.cross(e1, e2)
-    basis = np.stack([e1, e2, nrm], axis=2)  # columns: G @ basis = [duv1, duv2, 0]
-    rhs = np.stack([uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0], np.zeros((2 * n_e, 2))], axis=1)  # (m, 3, 2)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        ok = np.abs(np.linalg.det(basis)) > 0
-        grad = np.zeros((2 * n_e, 2, 3))
-        grad[ok] = np.linalg.solve(np.transpose(basis[ok], (0, 2, 1)), rhs[ok]).transpose(0, 2, 1)
+        # G e1 = duv1, G e2 = duv2, G n = 0 in closed form, through the dual basis of
+        # (e1, e2, n): a1 = e2 x n / |n|^2, a2 = n x e1 / |n|^2 (no LAPACK: a batched
+        # 3 x 3 solve goes through the BLAS thread pool, see parasat.threads)
+        nn = (nrm * nrm).sum(axis=1)
+        ok = nn > 0
+        inv = 1.0 / np.where(ok, nn, 1.0)
+        a1 = np.cross(e2, nrm) * inv[:, None]
+        a2 = np.cross(nrm, e1) * inv[:, None]
+        grad = (uv[:, 1] - uv[:, 0])[:, :, None] * a1[:, None, :] + (uv[:, 2] - uv[:, 0])[:, :, None] * a2[:, None, :]
+        grad[~ok] = 0.0
         r2 = np.concatenate([ray, ray])
         s2 = np.concatenate([scale, scale])
         nr = (nrm * r2).sum(axis=1)
         proj = np.eye(3)[None] - r2[:, :, None] * nrm[:, None, :] / nr[:, None, None]
         dxds = s2[:, None, None] * proj[:, :, :2] * np.array([1.0 / sx, 1.0 / sy])[None, None, :]
-        jac = grad @ dxds
+        jac = np.einsum("mij,mjk->mik", grad, dxds)
         j1, j2 = jac[:n_e], jac[n_e:]
         size = np.maximum(np.linalg.norm(j1, axis=(1, 2)), np.linalg.norm(j2, axis=(1, 2)))
         rel = np.where(size > 0, np.linalg.norm(j2 - j1, axis=(1, 2)) / np.where(size > 0, size, 1.0), 0.0)

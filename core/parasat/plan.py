@@ -46,6 +46,7 @@ from .geometry import Geometry, prepare_geometry
 from .limits import MAX_TILE_SIZE, check_int, check_render_size
 from .samples import MAX_FOOTPRINT_UV
 from .scene import Scene
+from .threads import owns_blas_threads
 
 JACOBIAN_MODES = ("analytic", "central", "quad")
 MAGNIFICATION_MODES = ("filter", "bilinear")
@@ -345,6 +346,7 @@ def _stages(triangles: int, visible: int, textured: int, lighting: bool, alpha: 
     return stages
 
 
+@owns_blas_threads
 def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
     """Decide what rendering *scene* involves, without touching a pixel.
 

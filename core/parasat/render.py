@@ -51,6 +51,7 @@ from .samples import surface_samples
 from .scene import Scene
 from .shading import surface_radiance
 from .texel import surface_rgba, textures_of
+from .threads import owns_blas_threads
 
 
 class RenderCancelled(ParasatError):
@@ -204,6 +205,7 @@ def _count_edge_reasons(stats, reasons):
 _RENDER_DEFAULTS = {"jacobian": "analytic", "tile_size": 128}
 
 
+@owns_blas_threads
 def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = None,
            progress: Optional[Callable[[float], None]] = None, should_cancel: Optional[Callable[[], bool]] = None,
            chunk_elements: int = DEFAULT_CHUNK_ELEMENTS, processes: Optional[int] = None,
@@ -230,7 +232,8 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
         render has at least 4 tiles. Forking happens only where it is safe (not inside
         Blender, not in a process running other threads), else one process is used.
         The image is the same either way; ``stats["seconds_by_stage"]`` is then summed
-        over the processes.
+        over the processes. numpy's BLAS pool is held at one thread during the render
+        (:mod:`parasat.threads`): parallelism comes from the processes.
     **options
         The options of :func:`parasat.plan.make_plan`: ``jacobian`` ("analytic",
         "central" or "quad": how footprints are linearised, see
