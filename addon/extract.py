@@ -87,6 +87,10 @@ class SurfaceInfo:
     read_sockets: set = field(default_factory=set)
     #: Nodes already reported as not supported (``as_pointer()``): not walked further.
     reported_nodes: set = field(default_factory=set)
+    #: Per-texel colour nodes between the image and the shader, image first (parasat.nodes.ColorOp).
+    color_ops: tuple = ()
+    #: Affine UV map of the Mapping nodes before the image (2 x 3), or None.
+    uv_transform: Optional[object] = None
 
 
 # ----------------------------------------------------------------- helpers
@@ -153,35 +157,159 @@ def _input(node, *names):
     return None
 
 
-def _color_source(socket, material_name, warnings, what):
-    """Image Texture node feeding a colour socket, or None (then the socket's own colour)."""
-    node, out = _upstream(socket)
-    if node is None:
-        return None
-    if node.type == "TEX_IMAGE" and out.name == "Color":
-        return node
+def _by_identifier(node, identifier):
+    """The input socket of *node* with this identifier (the Mix node's A_Color, B_Color ...), or None."""
+    for sock in node.inputs:
+        if sock.identifier == identifier:
+            return sock
+    return None
+
+
+def _color_node_inputs(node):
+    """``(colour inputs, constant inputs)`` of a per-texel colour node, or None if *node* is not one.
+
+    The colour inputs are those an image may feed (the op is then a function of that
+    image); the constant inputs must be unlinked.
+    """
+    if node.type == "MIX" and getattr(node, "data_type", "") == "RGBA":
+        return [_by_identifier(node, "A_Color"), _by_identifier(node, "B_Color")], [_by_identifier(node, "Factor_Float")]
+    if node.type == "MIX_RGB":
+        return [node.inputs["Color1"], node.inputs["Color2"]], [node.inputs["Fac"]]
+    if node.type == "INVERT":
+        return [node.inputs["Color"]], [node.inputs["Fac"]]
+    if node.type == "GAMMA":
+        return [node.inputs["Color"]], [node.inputs["Gamma"]]
+    if node.type == "BRIGHTCONTRAST":
+        return [node.inputs["Color"]], [node.inputs["Bright"], node.inputs["Contrast"]]
+    if node.type == "HUE_SAT":
+        return [node.inputs["Color"]], [node.inputs[n] for n in ("Hue", "Saturation", "Value", "Fac")]
+    return None
+
+
+def _color_op(node, image_input):
+    """The core ColorOp of a per-texel colour node whose image arrives on *image_input*."""
+    ensure_core()
+    from parasat.nodes import ColorOp
+
+    if node.type in ("MIX", "MIX_RGB"):
+        new_mix = node.type == "MIX"
+        first, second = _color_node_inputs(node)[0]
+        const = second if image_input == first else first
+        fac = float((_by_identifier(node, "Factor_Float") if new_mix else node.inputs["Fac"]).default_value)
+        if not new_mix or node.clamp_factor:
+            fac = min(max(fac, 0.0), 1.0)
+        clamp = bool(node.clamp_result if new_mix else node.use_clamp)
+        return ColorOp("MIX", factor=fac, blend=node.blend_type, color=tuple(const.default_value)[:3],
+                       image_first=image_input == first, clamp=clamp)
+    if node.type == "INVERT":
+        return ColorOp("INVERT", factor=float(node.inputs["Fac"].default_value))
+    if node.type == "GAMMA":
+        return ColorOp("GAMMA", values=(float(node.inputs["Gamma"].default_value),))
+    if node.type == "BRIGHTCONTRAST":
+        return ColorOp("BRIGHT_CONTRAST", values=(float(node.inputs["Bright"].default_value),
+                                                  float(node.inputs["Contrast"].default_value)))
+    return ColorOp("HUE_SAT", factor=float(node.inputs["Fac"].default_value),
+                   values=tuple(float(node.inputs[n].default_value) for n in ("Hue", "Saturation", "Value")))
+
+
+def _color_source(socket, material_name, warnings, what, read=None):
+    """``(Image Texture node, colour ops)`` feeding a colour socket, or ``(None, ())``.
+
+    Walks back through per-texel colour nodes (Mix/MixRGB with a constant colour and
+    factor, Invert, Gamma, Bright/Contrast, Hue/Saturation/Value; :mod:`parasat.nodes`)
+    to an Image Texture's Color; the ops come back image first. Anything else is
+    reported and the socket's own colour is used (node None).
+    """
+    read = set() if read is None else read
+    ops = []
+    for _ in range(64):
+        node, out = _upstream(socket)
+        if node is None:
+            if ops:
+                warnings.append(f"material {material_name!r}: {what} goes through colour nodes fed by no image; "
+                                f"parasat evaluates such chains on an image only; using the socket's colour")
+            return None, ()
+        if node.type == "TEX_IMAGE" and out.name == "Color":
+            return node, tuple(reversed(ops))
+        io = _color_node_inputs(node)
+        if io is None:
+            break
+        colour_inputs, constants = io
+        linked = [sock for sock in colour_inputs if sock is not None and sock.is_linked]
+        if len(linked) != 1 or any(sock is not None and sock.is_linked for sock in constants):
+            warnings.append(f"material {material_name!r}: {what} comes from {node.bl_label!r} node {node.name!r} "
+                            f"with {'several linked colours' if len(linked) > 1 else 'a linked factor or value'}; "
+                            f"parasat evaluates a colour node on one image and constants only; using the "
+                            f"socket's colour instead")
+            return None, ()
+        ops.append(_color_op(node, linked[0]))
+        read.update(sock.as_pointer() for sock in node.inputs)
+        socket = linked[0]
     warnings.append(f"material {material_name!r}: {what} comes from a {node.bl_label!r} node, which parasat "
                     f"does not evaluate; using the socket's colour instead")
-    return None
+    return None, ()
+
+
+def _mapping_transform(node):
+    """The 2 x 3 UV transform of a Mapping node with unlinked inputs, or None if it has links."""
+    ensure_core()
+    from parasat.nodes import mapping_uv_transform
+
+    values = {}
+    for name, default in (("Location", (0.0, 0.0, 0.0)), ("Rotation", (0.0, 0.0, 0.0)), ("Scale", (1.0, 1.0, 1.0))):
+        sock = node.inputs.get(name)
+        if sock is not None and sock.is_linked:
+            return None
+        values[name] = tuple(sock.default_value) if sock is not None else default
+    return mapping_uv_transform(node.vector_type, values["Location"], values["Rotation"], values["Scale"])
 
 
 def _uv_map_of(image_node, material_name, warnings, read=None):
-    """UV map name the Image Texture node reads (None: active-render map)."""
+    """``(UV map name, UV transform)`` the Image Texture node reads.
+
+    The name is None for the active-render map; the transform is the composed 2 x 3
+    affine map of the Mapping nodes between the UV and the image (None: none).
+    """
+    ensure_core()
+    from parasat.nodes import compose_uv_transforms
+
     vec = image_node.inputs.get("Vector")
-    if vec is None:
-        return None
-    if read is not None:
-        read.add(vec.as_pointer())
-    node, out = _upstream(vec)
-    if node is None:
-        return None
-    if node.type == "UVMAP":
-        return node.uv_map or None
-    if node.type == "TEX_COORD" and out.name == "UV":
-        return None
+    transform = None
+    for _ in range(64):
+        if vec is None:
+            return None, transform
+        if read is not None:
+            read.add(vec.as_pointer())
+        node, out = _upstream(vec)
+        if node is None:
+            return None, transform
+        if node.type == "UVMAP":
+            return node.uv_map or None, transform
+        if node.type == "TEX_COORD" and out.name == "UV":
+            return None, transform
+        if node.type == "MAPPING" and node.vector_type in ("POINT", "TEXTURE", "VECTOR"):
+            inner = _mapping_transform(node)
+            if inner is not None:
+                transform = compose_uv_transforms(transform, inner)
+                if read is not None:
+                    read.update(sock.as_pointer() for sock in node.inputs)
+                vec = node.inputs.get("Vector")
+                continue
+        break
     warnings.append(f"material {material_name!r}: the image's Vector input comes from a {node.bl_label!r} node "
                     f"({out.name}), which parasat does not evaluate; using the mesh's UV map unchanged")
-    return None
+    return None, None
+
+
+def image_with_nodes(image, info):
+    """*image* (a core ImageTexture, or None) with the node graph's UV transform and colour ops of *info*."""
+    if image is None:
+        return None
+    image.uv_transform = info.uv_transform
+    image.color_ops = tuple(info.color_ops)
+    for tile in (image.udim_tiles or {}).values():
+        tile.color_ops = tuple(info.color_ops)
+    return image
 
 
 def _opacity_of(shader, name, warnings, read):
@@ -268,12 +396,12 @@ def surface_of(material, warnings) -> SurfaceInfo:
 
     def from_socket(sock, shading, strength, what):
         read.add(sock.as_pointer())
-        node = _color_source(sock, name, warnings, what)
+        node, ops = _color_source(sock, name, warnings, what, read)
         color = (1.0, 1.0, 1.0, 1.0) if node is not None else tuple(sock.default_value)
         info = SurfaceInfo(shading=shading, base_color=color, image_node=node, emission_strength=strength,
-                           read_sockets=read)
+                           read_sockets=read, color_ops=ops)
         if node is not None:
-            info.uv_map = _uv_map_of(node, name, warnings, read)
+            info.uv_map, info.uv_transform = _uv_map_of(node, name, warnings, read)
         kind, value = opacity
         if kind == "constant":
             info.alpha = float(value)
@@ -427,7 +555,8 @@ _IGNORED_INPUTS = {"Weight"}
 #: Nodes whose read inputs :func:`unread_inputs` follows further upstream (other nodes were
 #: already reported where they are used).
 _READ_NODES = {"OUTPUT_MATERIAL", "MIX_SHADER", "BSDF_TRANSPARENT", "EMISSION", "BSDF_PRINCIPLED", "BSDF_DIFFUSE",
-               "TEX_IMAGE", "UVMAP", "TEX_COORD"}
+               "TEX_IMAGE", "UVMAP", "TEX_COORD", "MIX", "MIX_RGB", "INVERT", "GAMMA", "BRIGHTCONTRAST", "HUE_SAT",
+               "MAPPING"}
 
 
 def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:
@@ -999,6 +1128,7 @@ def build_scene(context, settings, obj=None) -> Extraction:
         if info.image_node is not None:
             image, use, image_warnings = texture_from_image_node(info.image_node, mat_name,
                                                                  alpha_as_opacity=info.alpha_node is not None)
+            image = image_with_nodes(image, info)
             warnings.extend(image_warnings)
         if image is not None:
             textured += 1
@@ -1097,6 +1227,7 @@ def occluder_meshes(context, active, depsgraph, mode, materials, warnings):
                 if info.image_node is not None:
                     image, use, image_warnings = texture_from_image_node(
                         info.image_node, mat_name, alpha_as_opacity=info.alpha_node is not None)
+                    image = image_with_nodes(image, info)
                     warnings.extend(image_warnings)
                 uv_names.append(info.uv_map if image is not None else "")
                 new_materials.append(Material(name=mat_name, base_color=np.array(info.base_color, dtype=np.float64),

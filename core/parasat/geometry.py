@@ -25,6 +25,8 @@ import numpy as np
 
 from . import camera as camlib
 from .errors import SceneError
+from .limits import check_uv_range
+from .nodes import transform_uvs
 from .scene import Scene
 
 #: Index of each per-triangle affine quantity in :attr:`Geometry.coef`: 1/w, u/w, v/w,
@@ -267,8 +269,34 @@ def _cull_mesh_bbox(mesh, w2c, near, far, ortho, affine, width, height):
     return ""
 
 
-def _mesh_parts(mesh, mesh_index, frame, counts: TriangleCounts):
+def texture_uvs(mesh, materials) -> np.ndarray:
+    """The mesh's corner UVs (T, 3, 2) as each triangle's material image reads them.
+
+    A material whose image has a ``uv_transform`` (a Mapping node, :mod:`parasat.nodes`)
+    gets its triangles' UVs mapped by it: an affine map of the UV is affine across the
+    triangle, so interpolating the mapped corners is exactly the mapped UV everywhere,
+    and every footprint, edge fragment and quad downstream reads the image exactly where
+    Cycles does. Other triangles keep their UVs (the array is shared when none changes).
+    """
+    uvs = mesh.uvs
+    for index, material in enumerate(materials):
+        transform = material.image.uv_transform if material.image is not None else None
+        if transform is None:
+            continue
+        tri = np.nonzero(mesh.material_index == index)[0]
+        if tri.size:
+            if uvs is mesh.uvs:
+                uvs = np.array(mesh.uvs, dtype=np.float64)
+            uvs[tri] = transform_uvs(uvs[tri], transform)
+            if np.all(np.isfinite(uvs[tri])):
+                check_uv_range(uvs[tri], f"mesh {mesh.name!r} UVs through material {material.name!r}'s Mapping")
+    return uvs
+
+
+def _mesh_parts(mesh, mesh_index, frame, counts: TriangleCounts, uvs):
     """One mesh's triangles in camera space, near-clipped and projected (or None if culled).
+
+    *uvs* are the mesh's corner UVs as its materials' images read them (:func:`texture_uvs`).
 
     *frame* is ``(w2c, (sx, ox, sy, oy), near, far, ortho, width, height)``. Returns a
     dict of per-triangle arrays: ``screen`` (T, 3, 2), ``pc`` camera-space corners,
@@ -301,7 +329,7 @@ def _mesh_parts(mesh, mesh_index, frame, counts: TriangleCounts):
     sel = ~beyond & ~zero3d
     flat = nrm / np.where(nlen > 0, nlen, 1.0)[:, None]
     corner_n = mesh.normals if getattr(mesh, "normals", None) is not None else np.repeat(flat[:, None], 3, 1)
-    attrs = np.concatenate([mesh.uvs, corner_n], axis=2)
+    attrs = np.concatenate([uvs, corner_n], axis=2)
     pc_k, attr_k, id_k, n_clip, n_behind = _clip_near(pc[sel], attrs[sel], ids[sel], near)
     counts.clipped_near += n_clip
     counts.dropped_behind += n_behind
@@ -401,7 +429,8 @@ def prepare_geometry(scene: Scene, fringe: bool = False) -> Geometry:
     near, far = float(cam.clip_start), float(cam.clip_end)
     frame = (camlib.world_to_camera(cam), camlib.camera_to_pixel_affine(cam), near, far, ortho, w, h)
     counts = TriangleCounts()
-    parts = [p for p in (_mesh_parts(mesh, mi, frame, counts) for mi, mesh in enumerate(scene.meshes))
+    parts = [p for p in (_mesh_parts(mesh, mi, frame, counts, texture_uvs(mesh, scene.materials))
+                         for mi, mesh in enumerate(scene.meshes))
              if p is not None]
     tri = _concatenate_parts(parts)
     scr, src, mesh_id = tri["screen"], tri["src"], tri["mesh"]

@@ -46,6 +46,7 @@ from .geometry import Geometry, prepare_geometry
 from .limits import MAX_TILE_SIZE, check_int, check_render_size
 from .samples import MAX_FOOTPRINT_UV
 from .scene import Scene
+from .nodes import describe_image_nodes
 from .threads import owns_blas_threads
 
 JACOBIAN_MODES = ("analytic", "central", "quad")
@@ -214,6 +215,8 @@ class RenderPlan:
             else:
                 desc += "constant base colour"
             lines.append(desc)
+            if m.get("nodes"):
+                lines.append(f"      nodes: {m['nodes']}")
         if self.tables:
             lines.append("  tables       " + "; ".join(f"{d['table']} of {d['texture']} ({d['when']})"
                                                     for d in self.tables))
@@ -319,7 +322,8 @@ def _material_entries(scene: Scene, visible, filter_method: str, magnification):
                     f"{n}: {t.texture.width}x{t.texture.height}" for n, t in sorted(mat.image.udim_tiles.items()))
             entry.update({"texture": desc, "interpolation": mat.image.interpolation, "magnification": rule,
                           "tables": names, "texture_alpha": mat.texture_alpha,
-                          "interpolates_srgb_encoded": mat.image.srgb_encoded is not None})
+                          "interpolates_srgb_encoded": mat.image.srgb_encoded is not None,
+                          "nodes": describe_image_nodes(mat.image)})
             for t in tiles:
                 if id(t) not in seen_tex:
                     seen_tex.add(id(t))

@@ -31,17 +31,21 @@ import json
 import os
 import stat
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
+from .nodes import ColorOp, check_uv_transform
 from .texture import Texture
 
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 #: Files without holdout meshes are written as version 1 (readable by older parasat);
 #: a file with a holdout mesh is version 2, which older parasat refuses instead of
-#: rendering the occluder as a visible surface.
+#: rendering the occluder as a visible surface; a file with node-graph images (a UV
+#: transform or colour ops) is version 3, which older parasat refuses instead of
+#: rendering the image without its nodes.
 _FORMAT_VERSION_PLAIN = 1
+_FORMAT_VERSION_HOLDOUT = 2
 
 #: What happens to the meshes other than the main one (see :func:`apply_occluders`).
 OCCLUDER_MODES = ("none", "holdout", "render")
@@ -143,6 +147,14 @@ class ImageTexture:
         -> that tile's own texture (each with its own tables, colour space and alpha
         mode). UV (u, v) reads tile (floor u, floor v) at (u - floor u, v - floor v);
         UVs on no tile give transparent black. ``texture`` is then the first tile's.
+    uv_transform : ndarray (2, 3) or None
+        The node graph's affine map from the mesh UV to this image's UV, ``[A | b]``
+        (a Mapping node; :func:`parasat.nodes.mapping_uv_transform`): the renderer
+        reads the image at ``A uv + b`` with the footprint's Jacobian times A, exactly.
+        None: the UV as it is.
+    color_ops : tuple of parasat.nodes.ColorOp
+        Per-texel nodes between the image's Color and the shader, image first
+        (:func:`parasat.nodes.apply_color_ops`); empty: the colour as it is.
     """
 
     texture: Texture
@@ -153,8 +165,14 @@ class ImageTexture:
     srgb_encoded: Optional[Texture] = None
     srgb_encoded_alpha_mode: str = "STRAIGHT"
     udim_tiles: Optional[Dict[int, "ImageTexture"]] = None
+    uv_transform: Optional[np.ndarray] = None
+    color_ops: Tuple[ColorOp, ...] = ()
 
     def __post_init__(self):
+        self.uv_transform = check_uv_transform(self.uv_transform, f"image texture {self.source!r}: uv_transform")
+        self.color_ops = tuple(self.color_ops)
+        if not all(isinstance(op, ColorOp) for op in self.color_ops):
+            raise ValueError(f"image texture {self.source!r}: color_ops must be parasat.nodes.ColorOp values")
         for what, mode in (("alpha_mode", self.alpha_mode), ("srgb_encoded_alpha_mode",
                                                              self.srgb_encoded_alpha_mode)):
             if mode not in ALPHA_MODES:
@@ -359,7 +377,15 @@ def _image_header(image: ImageTexture, prefix: str, arrays: dict) -> dict:
     if image.srgb_encoded is not None:
         arrays[f"{prefix}_srgb_encoded"] = _stored(image.srgb_encoded)
         entry["srgb_encoded_alpha_mode"] = image.srgb_encoded_alpha_mode
+    if image.uv_transform is not None:
+        entry["uv_transform"] = image.uv_transform.tolist()
+    if image.color_ops:
+        entry["color_ops"] = [op.to_dict() for op in image.color_ops]
     return entry
+
+
+def _uses_nodes(image: Optional[ImageTexture]) -> bool:
+    return image is not None and (image.uv_transform is not None or bool(image.color_ops))
 
 
 def _image_from_header(im: dict, prefix: str, data) -> ImageTexture:
@@ -367,16 +393,22 @@ def _image_from_header(im: dict, prefix: str, data) -> ImageTexture:
     encoded = None
     if f"{prefix}_srgb_encoded" in data:
         encoded = Texture(data[f"{prefix}_srgb_encoded"], wrap=im["wrap"], name=im["name"])
+    ops = im.get("color_ops", [])
+    if not isinstance(ops, list):
+        raise ValueError(f"image {im['name']!r}: color_ops must be a list, got {ops!r}")
     return ImageTexture(texture=tex, interpolation=im["interpolation"], colorspace=im["colorspace"],
                         source=im["source"], alpha_mode=im.get("alpha_mode", "STRAIGHT"), srgb_encoded=encoded,
-                        srgb_encoded_alpha_mode=im.get("srgb_encoded_alpha_mode", "STRAIGHT"))
+                        srgb_encoded_alpha_mode=im.get("srgb_encoded_alpha_mode", "STRAIGHT"),
+                        uv_transform=im.get("uv_transform"), color_ops=tuple(ColorOp.from_dict(d) for d in ops))
 
 
 def save_scene(scene: Scene, path) -> None:
     """Write *scene* to *path* (``.npz``) atomically. See :class:`Scene`."""
     arrays = {"camera_matrix": scene.camera.matrix_world, "world_color": scene.world_color}
     any_holdout = any(getattr(m, "holdout", False) for m in scene.meshes)
-    header = {"format": "parasat-scene", "version": FORMAT_VERSION if any_holdout else _FORMAT_VERSION_PLAIN, "name": scene.name,
+    any_nodes = any(_uses_nodes(m.image) for m in scene.materials)
+    version = FORMAT_VERSION if any_nodes else (_FORMAT_VERSION_HOLDOUT if any_holdout else _FORMAT_VERSION_PLAIN)
+    header = {"format": "parasat-scene", "version": version, "name": scene.name,
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
               "film_transparent": bool(getattr(scene, "film_transparent", False)),
               "warnings": [str(w) for w in getattr(scene, "warnings", [])]}

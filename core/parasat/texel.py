@@ -34,6 +34,8 @@ Conventions: UVs as :mod:`parasat.texture`; values are linear light in [0, 1] un
 """
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass, replace
 from typing import Dict, List, Optional
 
@@ -41,6 +43,7 @@ import numpy as np
 
 from . import filters as filt
 from .imageio import linear_to_srgb, srgb_to_linear
+from .nodes import apply_color_ops
 from .texture import Texture
 
 
@@ -66,8 +69,55 @@ def alpha_channel(texture: Texture):
     return 1 if c == 2 else (3 if c >= 4 else None)
 
 
+def with_color_ops(rgba, image, use: str) -> np.ndarray:
+    """RGBA (n, 4) in the filter space of *use* with the image's per-texel nodes applied.
+
+    The ops (:attr:`parasat.scene.ImageTexture.color_ops`, :mod:`parasat.nodes`) act on
+    the colour the image's Color output gives: the straight colour where the texel alpha
+    is the opacity (TRANSPARENCY: unpremultiplied, the ops, premultiplied again), the
+    stored or associated colour otherwise. Alpha is unchanged. No ops: *rgba* itself.
+    """
+    ops = image.color_ops
+    if not ops:
+        return rgba
+    out = np.array(rgba, dtype=np.float64)
+    if use == "TRANSPARENCY":
+        a = out[:, 3]
+        seen = a > 0.0
+        straight = np.where(seen[:, None], out[:, :3] / np.where(seen, a, 1.0)[:, None], 0.0)
+        out[:, :3] = apply_color_ops(ops, straight) * a[:, None]
+    else:
+        out[:, :3] = apply_color_ops(ops, out[:, :3])
+    return out
+
+
+def _ops_key(image) -> str:
+    """A cache-name suffix identifying the image's colour ops (textures may be shared)."""
+    text = json.dumps([op.to_dict() for op in image.color_ops], sort_keys=True)
+    return hashlib.sha1(text.encode("utf-8")).hexdigest()[:12]
+
+
 def filter_texture(image, use: str) -> Texture:
     """The texture whose area average a pixel shows, for texture-alpha use *use*.
+
+    With colour ops (:mod:`parasat.nodes`) it is the derived texture of ``f(texel)``
+    (RGB, plus alpha where the image has it; cached on the image's texture, the cache
+    name recording the ops), whose box average is exactly the pixel average of ``f``.
+    """
+    base = _filter_space_texture(image, use)
+    if not image.color_ops:
+        return base
+
+    def build(t):
+        rgba = with_color_ops(_rgba(t.pixels.reshape(-1, t.channels), t), image, use)
+        keep = 4 if alpha_channel(t) is not None else 3
+        return Texture(rgba[:, :keep].reshape(t.height, t.width, keep), wrap=t.wrap, name=f"{t.name} (nodes)")
+
+    return base.table(f"nodes-{_ops_key(image)}", build)
+
+
+def _filter_space_texture(image, use: str) -> Texture:
+    """The texture whose area average a pixel shows, before the colour ops.
 
     TRANSPARENCY and ASSOCIATED filter premultiplied colour (and alpha); STRAIGHT
     filters the straight colour. When the stored ``alpha_mode`` differs, the converted
@@ -168,8 +218,8 @@ def _encoded_pixel_average(image, use, uv, jacobian) -> np.ndarray:
     for sx in (-_GAUSS_2, _GAUSS_2):
         for sy in (-_GAUSS_2, _GAUSS_2):
             p = uv + jacobian[:, :, 0] * sx + jacobian[:, :, 1] * sy
-            acc = acc + _decode_encoded(filt.filter_footprints(image.srgb_encoded, p, jacobian, "bilinear"),
-                                        image, use)
+            acc = acc + with_color_ops(_decode_encoded(filt.filter_footprints(image.srgb_encoded, p, jacobian,
+                                                                              "bilinear"), image, use), image, use)
     return acc / 4.0
 
 
@@ -226,11 +276,13 @@ def cell_mean_texture(image, use: str) -> Texture:
                 v += s * (1 - q) * e10
                 v += (1 - s) * q * e01
                 v += s * q * e11
-                acc += ws * wq * _decode_scaled(v.reshape(-1, 4), has_alpha, premultiplied, use)
+                acc += ws * wq * with_color_ops(_decode_scaled(v.reshape(-1, 4), has_alpha, premultiplied, use),
+                                                image, use)
         acc = acc.reshape(h, w, 4)
         return Texture(acc if has_alpha else acc[:, :, :3], wrap=t.wrap, name=f"{t.name} (cell means)")
 
-    return enc.table(f"cell-mean-{use.lower()}", build)
+    suffix = f"-nodes-{_ops_key(image)}" if image.color_ops else ""
+    return enc.table(f"cell-mean-{use.lower()}{suffix}", build)
 
 
 @dataclass(frozen=True)
@@ -271,9 +323,9 @@ def _lookup_one(image, spec, uv, jacobian, corners, bilinear_mask):
     if b.size:
         if encoded_linear:
             out[b] = _encoded_pixel_average(image, use, uv[b], jacobian[b])
-        else:
-            tex = filter_texture(image, use)
-            out[b] = _rgba(filt.filter_footprints(tex, uv[b], jacobian[b], "bilinear"), tex)
+        else:  # the nodes act on the interpolated colour, as Cycles' per-sample lookup
+            tex = _filter_space_texture(image, use)
+            out[b] = with_color_ops(_rgba(filt.filter_footprints(tex, uv[b], jacobian[b], "bilinear"), tex), image, use)
     rest = np.nonzero(~bilinear_mask)[0]
     if rest.size:
         if encoded_linear:  # area average of the cell means, half a texel off

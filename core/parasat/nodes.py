@@ -1,0 +1,360 @@
+"""Texture-space node chains: what a material's nodes do to an image between its UV and the shader.
+
+Two kinds of node are simulated exactly, as the filter allows:
+
+* **Coordinates.** A Mapping node (types POINT, TEXTURE, VECTOR; location, rotation in
+  radians XYZ Euler, scale) between the UV and an Image Texture's Vector is an affine
+  map of the UV (the UV's third coordinate is 0 and the image reads x and y), stored
+  as a 2 x 3 matrix ``[A | b]``: ``image_uv = A uv + b`` (:func:`mapping_uv_transform`).
+  An affine map of the UV is affine across every triangle, so the footprint's centre
+  and Jacobian transform with it and the filtered average is exactly the same
+  integral: the renderer applies it to the material's corner UVs
+  (:func:`transform_uvs`).
+* **Per-texel colour chains.** Nodes between the Image Texture's Color and the shader
+  that depend on that image and constants only (Mix with a constant colour and factor,
+  every blend mode; Invert; Gamma; Bright/Contrast; Hue/Saturation/Value) are a
+  function ``f`` of the texel colour, described by a tuple of :class:`ColorOp` and
+  evaluated by :func:`apply_color_ops` (vectorised over (n, 3) linear RGB, Cycles'
+  formulas). The renderer filters ``f(texel)`` (a derived table), which is exactly
+  Cycles' pixel average of ``f`` for Closest interpolation; for Linear interpolation
+  of magnified pixels ``f`` is applied after the bilinear lookup, as Cycles does; for
+  minified Linear pixels the average of ``f(texel)`` stands for the average of
+  ``f(bilinear)``, which differs by the convexity of ``f`` between neighbouring texels
+  (0 for the linear ops: MIX, ADD, MULTIPLY, SUBTRACT, SCREEN, LINEAR_LIGHT, Invert,
+  Bright/Contrast without clamping at 0).
+
+Colours are linear RGB; alpha is not changed by the ops. Where the image's alpha is the
+surface's opacity the ops act on the straight colour (Cycles' Color output when the Alpha
+output is used), otherwise on the colour the Color output gives.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+
+#: Blend modes of the Mix (colour) / MixRGB node, Blender's identifiers.
+BLEND_MODES = ("MIX", "DARKEN", "MULTIPLY", "BURN", "LIGHTEN", "SCREEN", "DODGE", "ADD", "OVERLAY", "SOFT_LIGHT",
+               "LINEAR_LIGHT", "DIFFERENCE", "EXCLUSION", "SUBTRACT", "DIVIDE", "HUE", "SATURATION", "COLOR", "VALUE")
+
+#: The per-texel operations :class:`ColorOp` describes.
+OP_KINDS = ("MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT")
+
+#: Mapping node vector types that are affine in the UV.
+MAPPING_TYPES = ("POINT", "TEXTURE", "VECTOR")
+
+
+@dataclass(frozen=True)
+class ColorOp:
+    """One per-texel colour operation (a node with the image colour on one input).
+
+    Attributes
+    ----------
+    kind : {"MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT"}
+    factor : float
+        The node's Fac / Factor (MIX, INVERT, HUE_SAT). INVERT and HUE_SAT clamp it to
+        [0, 1]; MIX uses it as given (the translator clamps it where the node's
+        ``clamp_factor`` is on).
+    blend : str
+        MIX only: one of :data:`BLEND_MODES`.
+    color : tuple of 3 floats
+        MIX only: the constant colour on the input that is not the image (linear RGB).
+    image_first : bool
+        MIX only: True if the image is the first input (A / Color1), False if the second.
+    clamp : bool
+        MIX only: clamp the result to [0, 1] (``clamp_result`` / ``use_clamp``).
+    values : tuple of floats
+        GAMMA: (gamma,); BRIGHT_CONTRAST: (bright, contrast); HUE_SAT: (hue, saturation, value).
+    """
+
+    kind: str
+    factor: float = 1.0
+    blend: str = "MIX"
+    color: Tuple[float, float, float] = (0.0, 0.0, 0.0)
+    image_first: bool = True
+    clamp: bool = False
+    values: Tuple[float, ...] = field(default_factory=tuple)
+
+    def __post_init__(self):
+        if self.kind not in OP_KINDS:
+            raise ValueError(f"colour op kind must be one of {OP_KINDS}, got {self.kind!r}")
+        if self.blend not in BLEND_MODES:
+            raise ValueError(f"Mix blend mode must be one of {BLEND_MODES}, got {self.blend!r}")
+        numbers = (self.factor, *self.color, *self.values)
+        if not all(np.isfinite(float(v)) for v in numbers):
+            raise ValueError(f"colour op {self.kind}: every value must be a finite number, got {numbers}")
+        wanted = {"GAMMA": 1, "BRIGHT_CONTRAST": 2, "HUE_SAT": 3}.get(self.kind, 0)
+        if len(self.values) != wanted:
+            raise ValueError(f"colour op {self.kind} takes {wanted} value(s), got {len(self.values)}")
+        object.__setattr__(self, "color", tuple(float(c) for c in self.color))
+        object.__setattr__(self, "values", tuple(float(v) for v in self.values))
+
+    def to_dict(self) -> dict:
+        """A JSON-serialisable description (inverse of :meth:`from_dict`)."""
+        return {"kind": self.kind, "factor": float(self.factor), "blend": self.blend, "color": list(self.color),
+                "image_first": bool(self.image_first), "clamp": bool(self.clamp), "values": list(self.values)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ColorOp":
+        """The op a :meth:`to_dict` description (e.g. from a scene file) gives; ValueError if malformed."""
+        if not isinstance(d, dict) or "kind" not in d:
+            raise ValueError(f"a colour op must be an object with a 'kind', got {d!r}")
+        unknown = set(d) - {"kind", "factor", "blend", "color", "image_first", "clamp", "values"}
+        if unknown:
+            raise ValueError(f"colour op {d.get('kind')!r}: unknown field(s) {sorted(unknown)}")
+        for name in ("image_first", "clamp"):
+            if name in d and not isinstance(d[name], bool):
+                raise ValueError(f"colour op {d['kind']!r}: {name} must be true or false, got {d[name]!r}")
+        color = tuple(d.get("color", (0.0, 0.0, 0.0)))
+        if len(color) != 3:
+            raise ValueError(f"colour op {d['kind']!r}: color must have 3 components, got {color!r}")
+        return cls(kind=d["kind"], factor=float(d.get("factor", 1.0)), blend=d.get("blend", "MIX"), color=color,
+                   image_first=d.get("image_first", True), clamp=d.get("clamp", False),
+                   values=tuple(d.get("values", ())))
+
+    def describe(self) -> str:
+        """A short name for plans and messages, e.g. ``Mix MULTIPLY (0.6)``."""
+        if self.kind == "MIX":
+            return f"Mix {self.blend} ({self.factor:g})"
+        names = {"INVERT": "Invert", "GAMMA": "Gamma", "BRIGHT_CONTRAST": "Bright/Contrast", "HUE_SAT": "Hue/Sat/Value"}
+        return names[self.kind]
+
+
+# --- colour helpers (Cycles' conventions) ---------------------------------------------------
+
+def rgb_to_hsv(rgb) -> np.ndarray:
+    """Linear RGB (n, 3) -> HSV (n, 3), hue in [0, 1), as Cycles' ``rgb_to_hsv``."""
+    rgb = np.asarray(rgb, dtype=np.float64)
+    cmax, cmin = rgb.max(axis=1), rgb.min(axis=1)
+    delta = cmax - cmin
+    v = cmax
+    s = np.where(cmax != 0.0, delta / np.where(cmax != 0.0, cmax, 1.0), 0.0)
+    safe = np.where(delta != 0.0, delta, 1.0)
+    c = (cmax[:, None] - rgb) / safe[:, None]
+    r, g = rgb[:, 0], rgb[:, 1]
+    h = np.where(r == cmax, c[:, 2] - c[:, 1], np.where(g == cmax, 2.0 + c[:, 0] - c[:, 2], 4.0 + c[:, 1] - c[:, 0]))
+    h = h / 6.0
+    h = np.where(h < 0.0, h + 1.0, h)
+    h = np.where(s != 0.0, h, 0.0)
+    return np.stack([h, s, v], axis=1)
+
+
+def hsv_to_rgb(hsv) -> np.ndarray:
+    """HSV (n, 3) -> linear RGB (n, 3), as Cycles' ``hsv_to_rgb``."""
+    hsv = np.asarray(hsv, dtype=np.float64)
+    h, s, v = hsv[:, 0], hsv[:, 1], hsv[:, 2]
+    h6 = np.where(h == 1.0, 0.0, h) * 6.0
+    i = np.floor(h6)
+    f = h6 - i
+    p, q, t = v * (1.0 - s), v * (1.0 - s * f), v * (1.0 - s * (1.0 - f))
+    i = i.astype(np.int64) % 6
+    table = np.stack([np.stack([v, t, p], 1), np.stack([q, v, p], 1), np.stack([p, v, t], 1),
+                      np.stack([p, q, v], 1), np.stack([t, p, v], 1), np.stack([v, p, q], 1)], axis=0)
+    out = table[i, np.arange(h.size)]
+    return np.where((s == 0.0)[:, None], v[:, None], out)
+
+
+def _lerp(a, b, t):
+    return (1.0 - t) * a + t * b
+
+
+def _hsv_blend(c1, c2, t, mode):
+    """Cycles' HUE, SATURATION, COLOR and VALUE mixes; *t* (n, 1)."""
+    hsv1, hsv2 = rgb_to_hsv(c1), rgb_to_hsv(c2)
+    if mode == "VALUE":
+        hsv1[:, 2] = _lerp(hsv1[:, 2], hsv2[:, 2], t[:, 0])
+        return hsv_to_rgb(hsv1)
+    if mode == "SATURATION":
+        grey = hsv1[:, 1] == 0.0
+        hsv1[:, 1] = _lerp(hsv1[:, 1], hsv2[:, 1], t[:, 0])
+        return np.where(grey[:, None], c1, hsv_to_rgb(hsv1))
+    coloured = hsv2[:, 1] != 0.0  # HUE, COLOR: nothing happens where the constant is grey
+    hsv1[:, 0] = hsv2[:, 0]
+    if mode == "COLOR":
+        hsv1[:, 1] = hsv2[:, 1]
+    return np.where(coloured[:, None], _lerp(c1, hsv_to_rgb(hsv1), t), c1)
+
+
+def _dodge(c1, c2, t):
+    tmp = 1.0 - t * c2
+    quotient = c1 / np.where(tmp > 0.0, tmp, 1.0)
+    out = np.where(tmp <= 0.0, 1.0, np.minimum(quotient, 1.0))
+    return np.where(c1 != 0.0, out, c1)
+
+
+def _burn(c1, c2, t):
+    tmp = (1.0 - t) + t * c2
+    value = 1.0 - (1.0 - c1) / np.where(tmp > 0.0, tmp, 1.0)
+    return np.where(tmp <= 0.0, 0.0, np.clip(value, 0.0, 1.0))
+
+
+def _blend(mode, c1, c2, t):
+    """Cycles' ``svm_mix`` of colours c1 (A) and c2 (B), factor t (n, 1): (n, 3)."""
+    tm = 1.0 - t
+    simple = {
+        "MIX": lambda: _lerp(c1, c2, t),
+        "ADD": lambda: _lerp(c1, c1 + c2, t),
+        "MULTIPLY": lambda: _lerp(c1, c1 * c2, t),
+        "SUBTRACT": lambda: _lerp(c1, c1 - c2, t),
+        "SCREEN": lambda: 1.0 - (tm + t * (1.0 - c2)) * (1.0 - c1),
+        "DIFFERENCE": lambda: _lerp(c1, np.abs(c1 - c2), t),
+        "EXCLUSION": lambda: np.maximum(_lerp(c1, c1 + c2 - 2.0 * c1 * c2, t), 0.0),
+        "DARKEN": lambda: _lerp(c1, np.minimum(c1, c2), t),
+        "LIGHTEN": lambda: _lerp(c1, np.maximum(c1, c2), t),
+        "LINEAR_LIGHT": lambda: c1 + t * (2.0 * c2 - 1.0),
+        "DIVIDE": lambda: np.where(c2 != 0.0, tm * c1 + t * c1 / np.where(c2 != 0.0, c2, 1.0), c1),
+        "OVERLAY": lambda: np.where(c1 < 0.5, c1 * (tm + 2.0 * t * c2), 1.0 - (tm + 2.0 * t * (1.0 - c2)) * (1.0 - c1)),
+        "SOFT_LIGHT": lambda: tm * c1 + t * ((1.0 - c1) * c2 * c1 + c1 * (1.0 - (1.0 - c2) * (1.0 - c1))),
+        "DODGE": lambda: _dodge(c1, c2, t),
+        "BURN": lambda: _burn(c1, c2, t),
+    }
+    if mode in simple:
+        return simple[mode]()
+    return _hsv_blend(c1, c2, t, mode)
+
+
+def _apply_one(op: ColorOp, rgb: np.ndarray) -> np.ndarray:
+    fac = op.factor if op.kind == "MIX" else min(max(op.factor, 0.0), 1.0)  # Mix: clamped by the node's setting
+    if op.kind == "MIX":
+        const = np.broadcast_to(np.asarray(op.color, dtype=np.float64), rgb.shape)
+        c1, c2 = (rgb, const) if op.image_first else (const, rgb)
+        out = _blend(op.blend, c1, c2, np.full((rgb.shape[0], 1), fac))
+        return np.clip(out, 0.0, 1.0) if op.clamp else out
+    if op.kind == "INVERT":
+        return _lerp(rgb, 1.0 - rgb, fac)
+    if op.kind == "GAMMA":
+        gamma = op.values[0]
+        positive = rgb > 0.0
+        return np.where(positive, np.power(np.where(positive, rgb, 1.0), gamma), rgb)
+    if op.kind == "BRIGHT_CONTRAST":
+        bright, contrast = op.values
+        return np.maximum((1.0 + contrast) * rgb + (bright - 0.5 * contrast), 0.0)
+    hue, saturation, value = op.values  # HUE_SAT
+    hsv = rgb_to_hsv(rgb)
+    hsv[:, 0] = np.mod(hsv[:, 0] + hue + 0.5, 1.0)
+    hsv[:, 1] = np.clip(hsv[:, 1] * saturation, 0.0, 1.0)
+    hsv[:, 2] = hsv[:, 2] * value
+    return np.maximum(_lerp(rgb, hsv_to_rgb(hsv), fac), 0.0)
+
+
+def apply_color_ops(ops: Sequence[ColorOp], rgb) -> np.ndarray:
+    """Apply *ops* in order (image first) to linear RGB colours.
+
+    Parameters
+    ----------
+    ops : sequence of ColorOp
+    rgb : array_like (n, 3), linear RGB
+
+    Returns
+    -------
+    ndarray (n, 3) float64
+    """
+    out = np.array(rgb, dtype=np.float64).reshape(-1, 3)
+    for op in ops:
+        out = _apply_one(op, out)
+    return out
+
+
+def is_linear_chain(ops: Sequence[ColorOp]) -> bool:
+    """True if the chain is affine in the colour (its pixel average commutes with interpolation)."""
+    affine_mixes = {"MIX", "ADD", "MULTIPLY", "SUBTRACT", "SCREEN", "LINEAR_LIGHT"}
+    return all((op.kind == "MIX" and op.blend in affine_mixes and not op.clamp) or op.kind == "INVERT"
+               for op in ops)
+
+
+# --- coordinates --------------------------------------------------------------------------------
+
+def _euler_xyz(rotation) -> np.ndarray:
+    rx, ry, rz = (float(a) for a in rotation)
+    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
+    mx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    my = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    mz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return mz @ my @ mx
+
+
+def mapping_uv_transform(vector_type: str, location=(0, 0, 0), rotation=(0, 0, 0), scale=(1, 1, 1)) -> np.ndarray:
+    """The 2 x 3 affine UV map ``[A | b]`` of a Blender Mapping node fed by a UV.
+
+    Parameters
+    ----------
+    vector_type : {"POINT", "TEXTURE", "VECTOR"}
+        POINT: ``R (S v) + L``; TEXTURE: its inverse, ``S^-1 R^-1 (v - L)``; VECTOR:
+        ``R (S v)`` (no location). R is the XYZ Euler rotation (radians), S the scale.
+    location, rotation, scale : 3 floats each.
+
+    Returns
+    -------
+    ndarray (2, 3)
+        ``image_uv = A @ uv + b`` with ``A = M[:2, :2]`` and ``b = M[:2, 3]`` of the node's
+        4 x 4 affine map M (the UV's z is 0; the image reads x and y).
+
+    Raises
+    ------
+    ValueError
+        On an unknown type, non-finite values, or a TEXTURE mapping with a zero scale.
+    """
+    if vector_type not in MAPPING_TYPES:
+        raise ValueError(f"Mapping vector type must be one of {MAPPING_TYPES}, got {vector_type!r}")
+    loc, rot, scl = (np.asarray(a, dtype=np.float64).reshape(3) for a in (location, rotation, scale))
+    if not (np.isfinite(loc).all() and np.isfinite(rot).all() and np.isfinite(scl).all()):
+        raise ValueError("Mapping location, rotation and scale must be finite")
+    r = _euler_xyz(rot)
+    if vector_type == "TEXTURE":
+        if np.any(scl == 0.0):
+            raise ValueError(f"a TEXTURE Mapping with a zero scale {tuple(scl)} has no inverse")
+        m = np.diag(1.0 / scl) @ r.T
+        shift = -m @ loc
+    else:
+        m = r @ np.diag(scl)
+        shift = loc if vector_type == "POINT" else np.zeros(3)
+    return np.concatenate([m[:2, :2], shift[:2, None]], axis=1)
+
+
+def compose_uv_transforms(outer: Optional[np.ndarray], inner: Optional[np.ndarray]) -> Optional[np.ndarray]:
+    """``outer o inner`` of two 2 x 3 affine UV maps (None is the identity)."""
+    if outer is None:
+        return inner
+    if inner is None:
+        return outer
+    a = outer[:, :2] @ inner[:, :2]
+    b = outer[:, :2] @ inner[:, 2] + outer[:, 2]
+    return np.concatenate([a, b[:, None]], axis=1)
+
+
+def check_uv_transform(transform, what: str = "uv_transform") -> Optional[np.ndarray]:
+    """*transform* as a finite float64 (2, 3) array, or None; ValueError naming *what* otherwise."""
+    if transform is None:
+        return None
+    m = np.asarray(transform, dtype=np.float64)
+    if m.shape != (2, 3) or not np.isfinite(m).all():
+        raise ValueError(f"{what} must be a finite 2 x 3 affine matrix [A | b], got shape {m.shape}")
+    return m
+
+
+def transform_uvs(uvs, transform) -> np.ndarray:
+    """Apply a 2 x 3 affine map to UVs of any leading shape (..., 2); None returns them unchanged."""
+    uvs = np.asarray(uvs, dtype=np.float64)
+    if transform is None:
+        return uvs
+    return uvs @ transform[:, :2].T + transform[:, 2]
+
+
+def describe_image_nodes(image) -> str:
+    """What the node graph does between the UV and the shader for *image*, for the plan
+    ("" when nothing): the Mapping (exact) and the per-texel chain, with what is exact."""
+    parts = []
+    if image.uv_transform is not None:
+        a, b = image.uv_transform[:, :2], image.uv_transform[:, 2]
+        parts.append(f"UV mapped by A = {np.round(a, 4).tolist()}, b = {np.round(b, 4).tolist()} (exact: the "
+                     f"footprint moves with the UV)")
+    if image.color_ops:
+        chain = " -> ".join(op.describe() for op in image.color_ops)
+        if image.interpolation == "Closest" or is_linear_chain(image.color_ops):
+            exact = "exact: the filter averages f(texel)"
+        else:
+            exact = ("exact for magnified pixels (f after the bilinear lookup); minified pixels average f(texel) "
+                     "for f(bilinear): the convexity gap of f between neighbouring texels")
+        parts.append(f"per texel {chain} ({exact})")
+    return "; ".join(parts)

@@ -1,0 +1,154 @@
+"""Texture-space node chains (Mapping, per-texel colour nodes) against Cycles 4.5 (pip bpy).
+
+* Every Mix blend mode and the Invert, Gamma, Bright/Contrast and Hue/Saturation/Value
+  nodes on an image, in the edge-free orthographic view (each pixel is one Closest
+  texel, so a few Cycles samples are the converged value): parasat's per-texel chain
+  equals Cycles' to float32 rounding.
+* The issue's two setups (UV -> Mapping -> Image -> Emission; Image -> Mix Multiply by
+  a tint, factor 0.6 -> Base Color / Emission), as whole perspective frames, edges
+  included: parasat's RMSE against a 1024-sample Cycles reference is at or below a
+  16-sample Cycles render's (figures printed with ``pytest -s``).
+"""
+import math
+
+import numpy as np
+import pytest
+
+import bpy
+from addon_helpers import (make_camera, make_image, make_plane, node_material, random_texture, render_cycles_exr,
+                           setup_cycles_box_filter)
+from test_fidelity_cycles import edge_free_view, parasat_render
+
+BLENDS = ("MIX", "DARKEN", "MULTIPLY", "BURN", "LIGHTEN", "SCREEN", "DODGE", "ADD", "OVERLAY", "SOFT_LIGHT",
+          "LINEAR_LIGHT", "DIFFERENCE", "EXCLUSION", "SUBTRACT", "DIVIDE", "HUE", "SATURATION", "COLOR", "VALUE")
+
+
+def chain_material(image, build_chain, interpolation="Closest"):
+    """Image Texture -> (nodes from *build_chain*) -> Emission; ``build_chain(nt, colour_socket)``
+    returns the socket that feeds the Emission colour."""
+    mat, nt, out = node_material("chain")
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = image
+    tex.interpolation = interpolation
+    em = nt.nodes.new("ShaderNodeEmission")
+    nt.links.new(build_chain(nt, tex.outputs["Color"], tex), em.inputs["Color"])
+    nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
+    return mat
+
+
+def mix_node(nt, blend, colour, image_on_a=True, factor=0.7, clamp=False):
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    mix.blend_type = blend
+    mix.clamp_result = clamp
+    sockets = {s.identifier: s for s in mix.inputs}
+    sockets["Factor_Float"].default_value = factor
+    const = sockets["B_Color"] if image_on_a else sockets["A_Color"]
+    const.default_value = colour
+    return mix, sockets["A_Color"] if image_on_a else sockets["B_Color"], mix.outputs[2]
+
+
+def _node_chain(kind):
+    def build(nt, colour, tex):
+        if kind.startswith("mix-"):
+            _, blend, side = kind.split("-")
+            node, into, result = mix_node(nt, blend, (0.2, 0.55, 0.9, 1.0), image_on_a=side == "a")
+            nt.links.new(colour, into)
+            return result
+        node = nt.nodes.new({"invert": "ShaderNodeInvert", "gamma": "ShaderNodeGamma",
+                             "bright": "ShaderNodeBrightContrast", "hsv": "ShaderNodeHueSaturation"}[kind])
+        if kind == "invert":
+            node.inputs["Fac"].default_value = 0.8
+        elif kind == "gamma":
+            node.inputs["Gamma"].default_value = 2.2
+        elif kind == "bright":
+            node.inputs["Bright"].default_value, node.inputs["Contrast"].default_value = 0.1, 0.4
+        else:
+            for name, value in (("Hue", 0.3), ("Saturation", 1.4), ("Value", 0.8), ("Fac", 0.9)):
+                node.inputs[name].default_value = value
+        nt.links.new(colour, node.inputs["Color"])
+        return node.outputs[0]
+
+    return build
+
+
+CHAINS = [f"mix-{b}-a" for b in BLENDS] + ["mix-MULTIPLY-b", "mix-DIVIDE-b", "mix-HUE-b", "invert", "gamma",
+                                              "bright", "hsv"]
+
+
+@pytest.mark.parametrize("kind", CHAINS)
+def test_per_texel_chain_matches_cycles(addon_module, tmp_path, kind):
+    texels = random_texture(4, 4, seed=11, levels=255)
+    texels[0, 0, :3] = 0.0  # black and white texels: the blend modes' special cases
+    texels[1, 1, :3] = 1.0
+    texels[2, 2, :3] = (0.5, 0.5, 0.5)
+    edge_free_view(texels, lambda px: chain_material(make_image("t", px, colorspace="Non-Color"), _node_chain(kind)))
+    ours, ex = parasat_render()
+    assert not [w for w in ex.warnings if "does not evaluate" in w or "not simulate" in w], ex.warnings
+    cycles = render_cycles_exr(tmp_path / "c.exr", 4)
+    inner = cycles[..., 3] > 0.999
+    err = np.abs(ours[..., :3] - cycles[..., :3])[inner].max()
+    print(f"{kind}: max |parasat - Cycles| = {err:.2e}")
+    assert err < 1e-5
+
+
+def _perspective_scene(setup):
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    scene = bpy.context.scene
+    scene.render.resolution_x, scene.render.resolution_y = 64, 48
+    scene.render.resolution_percentage = 100
+    plane = make_plane(size=2.0, uv_scale=1.0)
+    img = make_image("photo", random_texture(64, 64, seed=5, levels=255))  # 8-bit sRGB
+
+    def build(nt, colour, tex):
+        if setup == "mapping":
+            uv = nt.nodes.new("ShaderNodeTexCoord")
+            mapping = nt.nodes.new("ShaderNodeMapping")
+            mapping.vector_type = "POINT"
+            mapping.inputs["Location"].default_value = (0.13, -0.21, 0.0)
+            mapping.inputs["Rotation"].default_value = (0.0, 0.0, math.radians(23.0))
+            mapping.inputs["Scale"].default_value = (2.5, 1.7, 1.0)
+            nt.links.new(uv.outputs["UV"], mapping.inputs["Vector"])
+            nt.links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+            return colour
+        _, into, result = mix_node(nt, "MULTIPLY", (1.0, 0.45, 0.2, 1.0), factor=0.6)
+        nt.links.new(colour, into)
+        return result
+
+    plane.data.materials.append(chain_material(img, build))
+    make_camera(location=(0.3, -2.6, 1.4), rotation=(math.radians(62.0), 0.0, math.radians(6.0)), lens=30.0)
+    bpy.context.view_layer.objects.active = plane
+    setup_cycles_box_filter(scene)  # transparent film, as both renders see it
+
+
+@pytest.mark.parametrize("setup", ["mapping", "tint"])
+def test_node_setup_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, setup):
+    _perspective_scene(setup)
+    ours, ex = parasat_render()
+    assert not [w for w in ex.warnings if "does not evaluate" in w], ex.warnings
+    image = ex.scene.materials[0].image
+    assert (image.uv_transform is not None) == (setup == "mapping")
+    assert bool(image.color_ops) == (setup == "tint")
+    reference = render_cycles_exr(tmp_path / "ref.exr", 1024)
+    cycles16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
+
+    def rmse(a):
+        return float(np.sqrt(np.mean((a - reference) ** 2)))
+
+    ours_err, cycles_err = rmse(ours), rmse(cycles16)
+    print(f"{setup}: whole-image RMSE against Cycles 1024 spp: parasat {ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}")
+    assert ours_err <= cycles_err
+
+
+def test_a_mix_of_two_images_is_reported_not_guessed(addon_module):
+    def build(nt, colour, tex):
+        other = nt.nodes.new("ShaderNodeTexImage")
+        other.image = tex.image
+        mix, into, result = mix_node(nt, "MULTIPLY", (1, 1, 1, 1))
+        nt.links.new(colour, into)
+        nt.links.new(other.outputs["Color"], {s.identifier: s for s in mix.inputs}["B_Color"])
+        return result
+
+    edge_free_view(random_texture(4, 4, seed=1), lambda px: chain_material(make_image("t", px), build))
+    _, ex = parasat_render()
+    assert any("several linked colours" in w for w in ex.warnings), ex.warnings

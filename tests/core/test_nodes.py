@@ -1,0 +1,135 @@
+"""Texture-space node chains in the core: Mapping as an affine UV map, per-texel colour ops."""
+import numpy as np
+import pytest
+
+from parasat.nodes import (ColorOp, apply_color_ops, compose_uv_transforms, describe_image_nodes, hsv_to_rgb,
+                           is_linear_chain, mapping_uv_transform, rgb_to_hsv, transform_uvs)
+from parasat.render import render
+from parasat.scene import load_scene, save_scene
+from parasat.scenes import builtin
+
+
+def test_point_mapping_scales_rotates_then_moves_and_texture_is_its_inverse():
+    point = mapping_uv_transform("POINT", (0.1, 0.2, 0.0), (0.0, 0.0, np.pi / 2), (2.0, 3.0, 1.0))
+    # (1, 0) -> scaled (2, 0) -> rotated 90 deg (0, 2) -> moved (0.1, 2.2)
+    assert transform_uvs(np.array([1.0, 0.0]), point) == pytest.approx([0.1, 2.2])
+    texture = mapping_uv_transform("TEXTURE", (0.1, 0.2, 0.0), (0.0, 0.0, np.pi / 2), (2.0, 3.0, 1.0))
+    both = compose_uv_transforms(texture, point)
+    assert both == pytest.approx(np.array([[1, 0, 0], [0, 1, 0]]), abs=1e-12)
+    vector = mapping_uv_transform("VECTOR", (5.0, 5.0, 0.0), (0.0, 0.0, 0.0), (2.0, 2.0, 1.0))
+    assert vector[:, 2] == pytest.approx([0.0, 0.0])  # VECTOR ignores location
+
+
+def test_mapping_rejects_what_it_cannot_map():
+    with pytest.raises(ValueError, match="vector type"):
+        mapping_uv_transform("NORMAL")
+    with pytest.raises(ValueError, match="zero scale"):
+        mapping_uv_transform("TEXTURE", scale=(0.0, 1.0, 1.0))
+    with pytest.raises(ValueError, match="finite"):
+        mapping_uv_transform("POINT", location=(np.nan, 0, 0))
+
+
+def test_blend_formulas_on_known_values():
+    c = np.array([[0.25, 0.5, 1.0]])
+    mul = ColorOp("MIX", factor=0.5, blend="MULTIPLY", color=(0.5, 0.5, 0.5))
+    assert apply_color_ops((mul,), c) == pytest.approx(np.array([[0.1875, 0.375, 0.75]]))
+    screen = ColorOp("MIX", factor=1.0, blend="SCREEN", color=(0.5, 0.5, 0.5))
+    assert apply_color_ops((screen,), c) == pytest.approx(np.array([[0.625, 0.75, 1.0]]))
+    sub = ColorOp("MIX", factor=1.0, blend="SUBTRACT", color=(0.5, 0.5, 0.5), clamp=True)
+    assert apply_color_ops((sub,), c) == pytest.approx(np.array([[0.0, 0.0, 0.5]]))
+    inverted = ColorOp("MIX", factor=1.0, blend="SUBTRACT", color=(1.0, 1.0, 1.0), image_first=False)
+    assert apply_color_ops((inverted,), c) == pytest.approx(np.array([[0.75, 0.5, 0.0]]))
+    gamma = ColorOp("GAMMA", values=(2.0,))
+    assert apply_color_ops((gamma,), np.array([[-0.5, 0.5, 2.0]])) == pytest.approx(np.array([[-0.5, 0.25, 4.0]]))
+    bc = ColorOp("BRIGHT_CONTRAST", values=(0.1, 0.5))
+    assert apply_color_ops((bc,), c) == pytest.approx(np.maximum(1.5 * c + (0.1 - 0.25), 0.0))
+    assert apply_color_ops((ColorOp("INVERT", factor=1.0),), c) == pytest.approx(1.0 - c)
+
+
+def test_hsv_round_trip_and_hue_shift():
+    rgb = np.random.default_rng(0).random((200, 3))
+    assert hsv_to_rgb(rgb_to_hsv(rgb)) == pytest.approx(rgb, abs=1e-12)
+    red = np.array([[1.0, 0.0, 0.0]])
+    # hue 0.5 is "no change" in Blender's node; +1/3 turns red to green
+    assert apply_color_ops((ColorOp("HUE_SAT", values=(0.5, 1.0, 1.0)),), red) == pytest.approx(red)
+    assert apply_color_ops((ColorOp("HUE_SAT", values=(0.5 + 1 / 3, 1.0, 1.0)),), red) == pytest.approx(np.array([[0, 1, 0]]))
+
+
+def test_color_op_validation_and_serialisation():
+    op = ColorOp("MIX", factor=0.6, blend="OVERLAY", color=(1, 0.5, 0), image_first=False, clamp=True)
+    assert ColorOp.from_dict(op.to_dict()) == op
+    with pytest.raises(ValueError, match="blend mode"):
+        ColorOp("MIX", blend="PLASMA")
+    with pytest.raises(ValueError, match="takes 1 value"):
+        ColorOp("GAMMA")
+    with pytest.raises(ValueError, match="true or false"):
+        ColorOp.from_dict({"kind": "MIX", "clamp": "no"})
+    with pytest.raises(ValueError, match="unknown field"):
+        ColorOp.from_dict({"kind": "INVERT", "strength": 2})
+    assert is_linear_chain((ColorOp("MIX", blend="MULTIPLY", color=(1, 1, 1)), ColorOp("INVERT")))
+    assert not is_linear_chain((ColorOp("GAMMA", values=(2.2,)),))
+
+
+def _wood(transform=None, ops=()):
+    scene = builtin("wood-cylinder", (48, 36))
+    scene.materials[0].image.uv_transform = transform
+    scene.materials[0].image.color_ops = tuple(ops)
+    return scene
+
+
+def test_a_mapping_renders_exactly_as_the_mapped_uvs():
+    transform = mapping_uv_transform("POINT", (0.1, 0.2, 0.0), (0.0, 0.0, 0.3), (2.0, 1.5, 1.0))
+    mapped = render(_wood(transform), "msat")
+    baked = _wood()
+    baked.meshes[0].uvs = transform_uvs(baked.meshes[0].uvs, transform)
+    assert np.abs(mapped.image - render(baked, "msat").image).max() <= 1e-6
+    assert np.abs(mapped.image - render(_wood(), "msat").image).max() > 0.05  # it does move the texture
+
+
+def test_a_per_texel_chain_on_closest_texels_is_the_chain_of_the_average():
+    # checker-plane: Closest, Non-Color, Emission, so the pixel is the texel average; an affine op
+    # commutes with the average exactly
+    op = ColorOp("MIX", factor=0.6, blend="MULTIPLY", color=(1.0, 0.3, 0.2))
+    plain = render(builtin("checker-plane", (48, 36)), "msat").image
+    scene = builtin("checker-plane", (48, 36))
+    scene.materials[0].image.color_ops = (op,)
+    tinted = render(scene, "msat").image
+    ground = slice(0, 14)  # rows below the horizon: every pixel on the plane
+    expect = apply_color_ops((op,), plain[ground, :, :3].reshape(-1, 3)).reshape(14, 48, 3)
+    assert np.abs(tinted[ground, :, :3] - expect).max() <= 1e-6
+
+
+def test_magnified_linear_pixels_apply_the_chain_after_the_bilinear_lookup():
+    from parasat import texel
+
+    scene = _wood(ops=(ColorOp("GAMMA", values=(3.0,)),))
+    material = scene.materials[0]
+    material.image.srgb_encoded = None  # plain linear interpolation
+    uv = np.array([[0.3, 0.6]])
+    jac = np.full((1, 2, 2), 1e-5)
+    got = texel.surface_rgba(material, uv, jac, magnification="bilinear")[0, :3]
+    material.image.color_ops = ()
+    lerp = texel.surface_rgba(material, uv, jac, magnification="bilinear")[0, :3]
+    assert got == pytest.approx(lerp ** 3.0, rel=1e-9)
+
+
+def test_scene_files_carry_the_nodes_and_say_so_in_their_version(tmp_path):
+    transform = mapping_uv_transform("TEXTURE", (0.5, 0.0, 0.0), (0.0, 0.0, 1.0), (3.0, 2.0, 1.0))
+    ops = (ColorOp("MIX", factor=0.6, blend="MULTIPLY", color=(1.0, 0.3, 0.2)), ColorOp("GAMMA", values=(1.2,)))
+    save_scene(_wood(transform, ops), tmp_path / "s.npz")
+    loaded = load_scene(tmp_path / "s.npz")
+    image = loaded.materials[0].image
+    assert image.uv_transform == pytest.approx(transform) and image.color_ops == ops
+    header = __import__("json").loads(bytes(np.load(tmp_path / "s.npz")["header"]).decode())
+    assert header["version"] == 3
+    save_scene(_wood(), tmp_path / "plain.npz")
+    assert __import__("json").loads(bytes(np.load(tmp_path / "plain.npz")["header"]).decode())["version"] == 1
+
+
+def test_the_plan_names_the_nodes_and_what_is_exact():
+    transform = mapping_uv_transform("POINT", scale=(2.0, 2.0, 1.0))
+    text = describe_image_nodes(_wood(transform, (ColorOp("GAMMA", values=(2.2,)),)).materials[0].image)
+    assert "UV mapped" in text and "Gamma" in text and "convexity" in text
+    from parasat.plan import make_plan
+
+    assert "nodes: UV mapped" in str(make_plan(_wood(transform), "msat"))

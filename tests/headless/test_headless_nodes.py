@@ -1,0 +1,82 @@
+"""Node chains (Mapping, Mix with a tint, Invert) read by the add-on in the real Blender binary
+(3.4 on CI: its Mix node is the new ShaderNodeMix), with no warning about the nodes, and rendered."""
+import json
+import os
+
+import numpy as np
+
+from headless_helpers import REPO, run_blender
+
+MAKE = r'''
+import json, math, sys, bpy
+import numpy as np
+sys.path.insert(0, {repo!r})
+sys.path.insert(0, {scripts!r})
+import _common
+_common.enable_addon()
+from addon import extract
+from parasat.render import render
+bpy.ops.wm.read_homefile(use_empty=True)
+scene = bpy.context.scene
+scene.render.resolution_x, scene.render.resolution_y = 24, 18
+bpy.ops.mesh.primitive_plane_add(size=2.0)
+plane = bpy.context.active_object
+cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+cam.location = (0.0, -2.5, 1.5)
+cam.rotation_euler = (math.radians(60), 0.0, 0.0)
+scene.collection.objects.link(cam)
+scene.camera = cam
+sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+scene.collection.objects.link(sun)
+img = bpy.data.images.new("tex", 8, 8, alpha=True)
+img.pixels.foreach_set(np.random.default_rng(0).random(8 * 8 * 4).astype(np.float32))
+mat = bpy.data.materials.new("m")
+mat.use_nodes = True
+nt = mat.node_tree
+bsdf = [n for n in nt.nodes if n.type == "BSDF_PRINCIPLED"][0]
+tex = nt.nodes.new("ShaderNodeTexImage")
+tex.image = img
+coord = nt.nodes.new("ShaderNodeTexCoord")
+mapping = nt.nodes.new("ShaderNodeMapping")
+mapping.inputs["Scale"].default_value = (3.0, 2.0, 1.0)
+mapping.inputs["Rotation"].default_value = (0.0, 0.0, 0.4)
+nt.links.new(coord.outputs["UV"], mapping.inputs["Vector"])
+nt.links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+mix = nt.nodes.new("ShaderNodeMix")
+mix.data_type = "RGBA"
+mix.blend_type = "MULTIPLY"
+sockets = dict((s.identifier, s) for s in mix.inputs)
+sockets["Factor_Float"].default_value = 0.6
+sockets["B_Color"].default_value = (1.0, 0.4, 0.2, 1.0)
+inv = nt.nodes.new("ShaderNodeInvert")
+inv.inputs["Fac"].default_value = 0.25
+nt.links.new(tex.outputs["Color"], sockets["A_Color"])
+nt.links.new(mix.outputs[2], inv.inputs["Color"])
+nt.links.new(inv.outputs["Color"], bsdf.inputs["Base Color"])
+plane.data.materials.append(mat)
+bpy.context.view_layer.objects.active = plane
+ex = extract.build_scene(bpy.context, scene.parasat)
+image = ex.scene.materials[0].image
+res = render(ex.scene, "msat")
+print("RESULT " + json.dumps({{"version": bpy.app.version_string, "warnings": ex.warnings,
+    "ops": [op.to_dict() for op in image.color_ops], "transform": image.uv_transform.tolist(),
+    "finite": bool(np.isfinite(res.image).all()), "mean": float(res.image[..., :3].mean())}}))
+_common.disable_addon()
+'''
+
+
+def test_mapping_and_colour_nodes_are_read_in_the_blender_binary(tmp_path, blender_version):
+    make = tmp_path / "make.py"
+    make.write_text(MAKE.format(repo=REPO, scripts=os.path.join(REPO, "blender_scripts")))
+    proc = run_blender("--factory-startup", "-P", make)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    line = [l for l in proc.stdout.splitlines() if l.startswith("RESULT ")]
+    assert line, proc.stdout[-3000:] + proc.stderr[-3000:]
+    r = json.loads(line[0][len("RESULT "):])
+    print(r["version"], r["warnings"])
+    assert not [w for w in r["warnings"] if "does not evaluate" in w or "not simulate" in w], r["warnings"]
+    assert [op["kind"] for op in r["ops"]] == ["MIX", "INVERT"]
+    assert r["ops"][0]["blend"] == "MULTIPLY" and abs(r["ops"][0]["factor"] - 0.6) < 1e-6
+    c, s = np.cos(0.4), np.sin(0.4)
+    assert np.allclose(r["transform"], [[3 * c, -2 * s, 0.0], [3 * s, 2 * c, 0.0]], atol=1e-6)
+    assert r["finite"] and r["mean"] > 0.0
