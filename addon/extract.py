@@ -91,6 +91,9 @@ class SurfaceInfo:
     color_ops: tuple = ()
     #: Affine UV map of the Mapping nodes before the image (2 x 3), or None.
     uv_transform: Optional[object] = None
+    #: The colour attribute a Color Attribute / Attribute node feeds the colour with ("": the
+    #: mesh's render colour attribute), or None when the colour does not come from one.
+    color_attribute: Optional[str] = None
 
 
 # ----------------------------------------------------------------- helpers
@@ -250,6 +253,49 @@ def _color_source(socket, material_name, warnings, what, read=None):
     return None, ()
 
 
+def _color_attribute_of(socket):
+    """The colour attribute name a Color Attribute or Attribute node feeds *socket* with
+    ("" for the Color Attribute node's default: the render colour attribute), else None."""
+    node, out = _upstream(socket)
+    if node is None:
+        return None
+    if node.type == "VERTEX_COLOR" and out.name == "Color":
+        return node.layer_name or ""
+    if node.type == "ATTRIBUTE" and out.name == "Color" and getattr(node, "attribute_type", "GEOMETRY") == "GEOMETRY":
+        return node.attribute_name
+    return None
+
+
+def corner_colors(me, name, loops, tris, object_name):
+    """Linear RGBA (3 T, 4) of colour attribute *name* ("" the render one) at the triangles' corners.
+
+    Corner-domain attributes are read per loop, point-domain ones per vertex; byte and
+    float colours both come back linear (Blender's ``color``). Raises ExtractionError
+    when the mesh has no such colour attribute.
+    """
+    attributes = getattr(me, "color_attributes", None)
+    layer = None
+    if attributes is not None and len(attributes):
+        if name:
+            layer = attributes.get(name)
+        else:
+            index = getattr(attributes, "render_color_index", 0)
+            layer = attributes[index if 0 <= index < len(attributes) else 0]
+    if layer is None:
+        raise ExtractionError(f"mesh object {object_name!r}: its material reads the colour attribute "
+                              f"{name or '(render default)'!r}, which the mesh does not have (add it under Object "
+                              f"Data > Color Attributes, or fix the node's name)")
+    values = np.empty(len(layer.data) * 4, dtype=np.float32)
+    layer.data.foreach_get("color", values)
+    values = values.reshape(-1, 4).astype(np.float64)
+    if layer.domain == "CORNER":
+        return values[loops]
+    if layer.domain == "POINT":
+        return values[tris]
+    raise ExtractionError(f"mesh object {object_name!r}: colour attribute {layer.name!r} is stored per "
+                          f"{layer.domain.lower()}; parasat reads corner and point colours")
+
+
 def _mapping_transform(node):
     """The 2 x 3 UV transform of a Mapping node with unlinked inputs, or None if it has links."""
     ensure_core()
@@ -396,6 +442,12 @@ def surface_of(material, warnings) -> SurfaceInfo:
 
     def from_socket(sock, shading, strength, what):
         read.add(sock.as_pointer())
+        attribute = _color_attribute_of(sock)
+        if attribute is not None:
+            info = SurfaceInfo(shading=shading, base_color=(1.0, 1.0, 1.0, 1.0), emission_strength=strength,
+                               read_sockets=read, color_attribute=attribute,
+                               alpha=float(opacity[1]) if opacity[0] == "constant" else 1.0)
+            return info
         node, ops = _color_source(sock, name, warnings, what, read)
         color = (1.0, 1.0, 1.0, 1.0) if node is not None else tuple(sock.default_value)
         info = SurfaceInfo(shading=shading, base_color=color, image_node=node, emission_strength=strength,
@@ -556,7 +608,7 @@ _IGNORED_INPUTS = {"Weight"}
 #: already reported where they are used).
 _READ_NODES = {"OUTPUT_MATERIAL", "MIX_SHADER", "BSDF_TRANSPARENT", "EMISSION", "BSDF_PRINCIPLED", "BSDF_DIFFUSE",
                "TEX_IMAGE", "UVMAP", "TEX_COORD", "MIX", "MIX_RGB", "INVERT", "GAMMA", "BRIGHTCONTRAST", "HUE_SAT",
-               "MAPPING"}
+               "MAPPING", "VERTEX_COLOR", "ATTRIBUTE"}
 
 
 def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:
@@ -936,7 +988,7 @@ def corner_normals(me) -> Optional[np.ndarray]:
     return data.reshape(nl, 3).astype(np.float64)
 
 
-def mesh_from_object(obj, depsgraph, uv_names, context=None):
+def mesh_from_object(obj, depsgraph, uv_names, context=None, color_name=None):
     """Core :class:`parasat.scene.Mesh` from a mesh object, modifiers applied at render settings.
 
     Parameters
@@ -950,6 +1002,9 @@ def mesh_from_object(obj, depsgraph, uv_names, context=None):
         map; the string ``""`` marks a slot that needs no UVs). Triangles of a slot
         get that map's UVs.
     context : bpy.types.Context, default ``bpy.context``.
+    color_name : str or None
+        The colour attribute a material shows (:func:`corner_colors`; "" the render
+        one), read into ``Mesh.colors``; None: none.
 
     Returns
     -------
@@ -998,6 +1053,7 @@ def mesh_from_object(obj, depsgraph, uv_names, context=None):
             sel3 = np.repeat(sel, 3)
             uvs[sel3] = data[loops[sel3]]
         loop_normals = corner_normals(me)
+        colors = None if color_name is None else corner_colors(me, color_name, loops, tris, obj.name)
         matrix = _matrix_np(ob_eval.matrix_world)
     local = co.reshape(nv, 3).astype(np.float64)
     world = local @ matrix[:3, :3].T + matrix[:3, 3]
@@ -1013,8 +1069,10 @@ def mesh_from_object(obj, depsgraph, uv_names, context=None):
         uvs = uvs[:, ::-1].copy()
         if normals is not None:
             normals = normals[:, ::-1].copy()
+        if colors is not None:
+            colors = colors.reshape(nt, 3, 4)[:, ::-1].reshape(-1, 4)
     return Mesh(name=obj.name, positions=world, triangles=tris, uvs=uvs, material_index=mat_idx,
-                normals=normals), n_slots
+                normals=normals, colors=None if colors is None else colors.reshape(nt, 3, 4)), n_slots
 
 
 def lights_from_scene(scene, depsgraph, warnings):
@@ -1119,7 +1177,7 @@ def build_scene(context, settings, obj=None) -> Extraction:
     slots = [slot.material for slot in ob_eval.material_slots]
     if not slots:
         slots = [None]
-    materials, uv_names, textured = [], [], 0
+    materials, uv_names, textured, color_names = [], [], 0, []
     for k, mat in enumerate(slots):
         info = surface_of(mat, warnings)
         unread_inputs(mat, info.read_sockets, warnings, info.reported_nodes)
@@ -1135,15 +1193,22 @@ def build_scene(context, settings, obj=None) -> Extraction:
             uv_names.append(info.uv_map)
         else:
             uv_names.append("")
+        if info.color_attribute is not None:
+            textured += 1  # coloured by the mesh's corner colours
+            color_names.append(info.color_attribute)
         materials.append(Material(name=mat_name, base_color=np.array(info.base_color, dtype=np.float64),
                                   image=image, shading=info.shading,
                                   alpha=float(np.clip(info.alpha, 0.0, 1.0)), texture_alpha=use,
+                                  color_attribute=info.color_attribute is not None,
                                   **{"emission_strength": info.emission_strength, **(info.principled or {})}))
+    if len(set(color_names)) > 1:
+        raise ExtractionError(f"object {obj.name!r}: its materials read different colour attributes "
+                              f"{sorted(set(color_names))}; parasat reads one per object")
     if textured == 0:
         warnings.append(f"object {obj.name!r}: no image texture feeds the surface colour of its material(s); "
                         f"rendering the base colour")
     warnings.extend(modifier_warnings(obj))
-    mesh, _ = mesh_from_object(obj, depsgraph, uv_names, context)
+    mesh, _ = mesh_from_object(obj, depsgraph, uv_names, context, color_names[0] if color_names else None)
     mesh.terminator_offset = float(getattr(obj, "shadow_terminator_geometry_offset", 0.1))
     camera = camera_from_object(cam_obj.evaluated_get(depsgraph), width, height, scene)
     lights = lights_from_scene(scene, depsgraph, warnings)

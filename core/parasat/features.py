@@ -11,7 +11,8 @@ A mesh edge is a *feature* when the image can be discontinuous across it:
 ``material``
     its two triangles have different materials;
 ``seam``
-    its two triangles give its end vertices different UVs (a UV seam);
+    its two triangles give its end vertices different UVs (a UV seam) or different corner
+    colours (a colour seam, `Mesh.colors`);
 ``crease``
     lit (DIFFUSE) meshes only: the shading normals at its end vertices differ
     between its two triangles (flat shading or split normals), so lighting jumps;
@@ -164,6 +165,10 @@ def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=N
     uv = mesh.uvs
     seam = ((np.abs(uv[t1, c_lo[s1]] - uv[t2, c_lo[s2]]).max(axis=1) > MATCH_EPS)
             | (np.abs(uv[t1, c_hi[s1]] - uv[t2, c_hi[s2]]).max(axis=1) > MATCH_EPS))
+    colors = getattr(mesh, "colors", None)
+    if colors is not None:  # corner colours that differ across the edge: a colour seam
+        seam |= ((np.abs(colors[t1, c_lo[s1]] - colors[t2, c_lo[s2]]).max(axis=1) > MATCH_EPS)
+                 | (np.abs(colors[t1, c_hi[s1]] - colors[t2, c_hi[s2]]).max(axis=1) > MATCH_EPS))
     material = mesh.material_index[t1] != mesh.material_index[t2]
     contour = front[t1] != front[t2]
     crease = np.zeros(t1.size, dtype=bool)

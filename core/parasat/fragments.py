@@ -48,7 +48,7 @@ from . import features as feat
 from . import filters as filt
 from . import subpixel as sub
 from .polygon_integral import average_polygons
-from .geometry import Q_W, Q_Z, Geometry, prepare_geometry
+from .geometry import Q_W, Q_Z, Geometry, corner_color_at, prepare_geometry
 from .raster import bin_triangles
 from .samples import surface_samples
 
@@ -130,7 +130,8 @@ def concat_geometry(a: Geometry, b: Geometry) -> Geometry:
     if a.jac_const is not None:
         jc = np.concatenate([a.jac_const, b.jac_const])
     cat = {k: np.concatenate([getattr(a, k), getattr(b, k)])
-           for k in ("screen", "bary", "coef", "material", "mesh", "source", "normal_world", "pixel_bbox")}
+           for k in ("screen", "bary", "coef", "material", "mesh", "source", "normal_world", "pixel_bbox",
+                     "color_coef")}
     return replace(a, jac_const=jc, **cat)
 
 
@@ -646,6 +647,8 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
             else:
                 base = np.asarray(ctx.scene.materials[mi].base_color, dtype=np.float64)
                 rgba[usel] = base[None, :4]
+                if getattr(ctx.scene.materials[mi], "color_attribute", False):  # at the unit's centroid
+                    rgba[usel] = corner_color_at(geom, mine.triangle, mine.cx, mine.cy)
                 rgba[usel, 3] = 1.0
         # rgb is premultiplied (texture opacity and material alpha, parasat.texel)
         rgb, a = np.zeros((nu, 3)), np.zeros(nu)

@@ -45,6 +45,7 @@ import numpy as np
 from . import filters as filt
 from . import forked, fragments, subpixel, texel
 from .errors import ParasatError, SceneError
+from .geometry import corner_color_at
 from .plan import LIT_MODELS, RenderPlan, make_plan, triangle_holdout
 from .raster import DEFAULT_CHUNK_ELEMENTS, bin_triangles, make_tiles, rasterize_tile
 from .samples import surface_samples
@@ -126,6 +127,7 @@ class MaterialTable:
     diffuse: np.ndarray
     lit: np.ndarray
     alpha: np.ndarray
+    color_attribute: np.ndarray = None
 
     @classmethod
     def build(cls, scene: Scene, plan: RenderPlan) -> "MaterialTable":
@@ -138,7 +140,8 @@ class MaterialTable:
                    strength=np.array([m.emission_strength if m.shading == "EMISSION" else 1.0 for m in mats]),
                    diffuse=np.array([m.shading == "DIFFUSE" for m in mats]),
                    lit=np.array([m.shading in LIT_MODELS for m in mats]),
-                   alpha=np.array([m.alpha for m in mats]))
+                   alpha=np.array([m.alpha for m in mats]),
+                   color_attribute=np.array([bool(getattr(m, "color_attribute", False)) for m in mats]))
 
 
 @dataclass(frozen=True)
@@ -493,6 +496,9 @@ def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally) -> None:
         tally.ran.add("constant")
         tally.count("pixels_constant", const.sum())
         rgba[const] = table.base_color[mats[const]]
+        attribute = const & table.color_attribute[mats]
+        if attribute.any():  # the mesh's corner colours at the pixel centre (parasat.geometry)
+            rgba[attribute] = corner_color_at(setup.plan.geometry, tri[attribute], x[attribute], y[attribute])
         rgba[const, 3] = 1.0  # as in Blender, the base colour's alpha is not transparency
     with np.errstate(over="ignore"):  # beyond float32 becomes Inf, which render() then refuses
         image[tile.y0 + jj, tile.x0 + ii] = _shade(setup, tri, x, y, mats, rgba, tally).astype(np.float32)

@@ -234,8 +234,12 @@ class Material:
     emission_color: np.ndarray = field(default_factory=lambda: np.zeros(3))
     glossy_multiscatter: bool = True
     texture_alpha: str = "TRANSPARENCY"
+    #: The surface colour is the mesh's corner colours (``Mesh.colors``: a Color Attribute
+    #: or Attribute node into the colour socket) instead of ``base_color`` (no image).
+    color_attribute: bool = False
 
     def __post_init__(self):
+        self.color_attribute = bool(self.color_attribute)
         if self.texture_alpha not in TEXTURE_ALPHA_USES:
             raise ValueError(f"material {self.name!r}: texture_alpha must be one of {TEXTURE_ALPHA_USES}, got "
                              f"{self.texture_alpha!r}")
@@ -272,6 +276,10 @@ class Mesh:
         normals; need not be unit length). When given, DIFFUSE shading interpolates
         them perspective-correctly (smooth shading); when None, the flat geometric
         normal of each triangle is used.
+    colors : ndarray (T, 3, 4) float64 or None
+        Optional per-corner colours (linear RGBA; Blender's colour attribute read by a
+        material's Color Attribute or Attribute node), shown by materials with
+        ``color_attribute`` set.
     """
 
     name: str
@@ -284,6 +292,7 @@ class Mesh:
     #: triangles' shadow rays near the terminator, see :mod:`parasat.lighting`).
     terminator_offset: float = 0.1
     holdout: bool = False
+    colors: Optional[np.ndarray] = None
 
     def __post_init__(self):
         self.holdout = bool(self.holdout)
@@ -297,6 +306,11 @@ class Mesh:
         if self.uvs.shape[0] != t or self.material_index.shape[0] != t:
             raise ValueError(f"mesh {self.name!r}: {t} triangles but {self.uvs.shape[0]} UV triples and "
                              f"{self.material_index.shape[0]} material indices")
+        if self.colors is not None:
+            self.colors = np.asarray(self.colors, dtype=np.float64)
+            if self.colors.shape != (t, 3, 4) or not np.isfinite(self.colors).all():
+                raise ValueError(f"mesh {self.name!r}: colors must be finite, shape ({t}, 3, 4) (RGBA per "
+                                 f"triangle corner), got shape {self.colors.shape}")
         if self.normals is not None:
             self.normals = np.asarray(self.normals, dtype=np.float64).reshape(-1, 3, 3)
             if self.normals.shape[0] != t:
@@ -406,7 +420,7 @@ def save_scene(scene: Scene, path) -> None:
     """Write *scene* to *path* (``.npz``) atomically. See :class:`Scene`."""
     arrays = {"camera_matrix": scene.camera.matrix_world, "world_color": scene.world_color}
     any_holdout = any(getattr(m, "holdout", False) for m in scene.meshes)
-    any_nodes = any(_uses_nodes(m.image) for m in scene.materials)
+    any_nodes = any(_uses_nodes(m.image) or getattr(m, "color_attribute", False) for m in scene.materials)
     version = FORMAT_VERSION if any_nodes else (_FORMAT_VERSION_HOLDOUT if any_holdout else _FORMAT_VERSION_PLAIN)
     header = {"format": "parasat-scene", "version": version, "name": scene.name,
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
@@ -423,12 +437,16 @@ def save_scene(scene: Scene, path) -> None:
         arrays[f"mesh{k}_material_index"] = mesh.material_index
         if getattr(mesh, "normals", None) is not None:
             arrays[f"mesh{k}_normals"] = mesh.normals
+        if getattr(mesh, "colors", None) is not None:
+            arrays[f"mesh{k}_colors"] = mesh.colors
     for k, mat in enumerate(scene.materials):
         entry = {"name": mat.name, "shading": mat.shading, "alpha": float(mat.alpha),
                  "emission_strength": float(mat.emission_strength), "image": None,
                  "texture_alpha": mat.texture_alpha}
         entry.update({name: float(getattr(mat, name, default)) for name, default in PRINCIPLED_DEFAULTS.items()})
         entry["glossy_multiscatter"] = bool(getattr(mat, "glossy_multiscatter", True))
+        if getattr(mat, "color_attribute", False):
+            entry["color_attribute"] = True
         arrays[f"material{k}_base_color"] = mat.base_color
         arrays[f"material{k}_specular_tint"] = getattr(mat, "specular_tint", np.ones(3))
         arrays[f"material{k}_emission_color"] = getattr(mat, "emission_color", np.zeros(3))
@@ -483,6 +501,10 @@ def load_scene(path) -> Scene:
                        normals=data[f"mesh{k}_normals"] if f"mesh{k}_normals" in data else None,
                        terminator_offset=m.get("terminator_offset", 0.1), holdout=bool(m.get("holdout", False)))
                   for k, m in enumerate(header["meshes"])]
+        for k, mesh in enumerate(meshes):
+            if f"mesh{k}_colors" in data:
+                mesh.colors = data[f"mesh{k}_colors"]
+                mesh.__post_init__()
         materials = []
         for k, m in enumerate(header["materials"]):
             image = None
@@ -495,6 +517,11 @@ def load_scene(path) -> Scene:
             # PRINCIPLED parameters: absent from files written before they existed (defaults)
             extra = {name: m.get(name, default) for name, default in PRINCIPLED_DEFAULTS.items()}
             extra["glossy_multiscatter"] = bool(m.get("glossy_multiscatter", True))
+            if m.get("color_attribute", False) is not False:
+                if m["color_attribute"] is not True:
+                    raise ValueError(f"{path}: material {m['name']!r}: color_attribute must be true or false, "
+                                     f"got {m['color_attribute']!r}")
+                extra["color_attribute"] = True
             for name, default in (("specular_tint", np.ones(3)), ("emission_color", np.zeros(3))):
                 extra[name] = data[f"material{k}_{name}"] if f"material{k}_{name}" in data else default
             materials.append(Material(name=m["name"], base_color=data[f"material{k}_base_color"], image=image,

@@ -152,3 +152,66 @@ def test_a_mix_of_two_images_is_reported_not_guessed(addon_module):
     edge_free_view(random_texture(4, 4, seed=1), lambda px: chain_material(make_image("t", px), build))
     _, ex = parasat_render()
     assert any("several linked colours" in w for w in ex.warnings), ex.warnings
+
+
+def _vertex_colour_scene(shader, domain):
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    scene = bpy.context.scene
+    scene.render.resolution_x, scene.render.resolution_y = 64, 48
+    scene.render.resolution_percentage = 100
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=6, y_subdivisions=5, size=2.0)
+    grid = bpy.context.active_object
+    me = grid.data
+    layer = me.color_attributes.new("paint", "FLOAT_COLOR", domain)
+    n = len(layer.data)
+    colours = np.random.default_rng(2).random((n, 4)).astype(np.float32)
+    colours[:, 3] = 1.0
+    layer.data.foreach_set("color", colours.ravel())
+    mat, nt, out = node_material("painted")
+    attr = nt.nodes.new("ShaderNodeVertexColor")
+    attr.layer_name = "paint"
+    if shader == "emission":
+        em = nt.nodes.new("ShaderNodeEmission")
+        nt.links.new(attr.outputs["Color"], em.inputs["Color"])
+        nt.links.new(em.outputs[0], out.inputs["Surface"])
+    else:
+        bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+        nt.links.new(attr.outputs["Color"], bsdf.inputs["Base Color"])
+        nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
+        sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+        sun.data.energy = 3.0
+        sun.rotation_euler = (math.radians(30.0), math.radians(20.0), 0.0)
+        scene.collection.objects.link(sun)
+    me.materials.append(mat)
+    make_camera(location=(0.3, -2.6, 1.4), rotation=(math.radians(62.0), 0.0, math.radians(6.0)), lens=30.0)
+    bpy.context.view_layer.objects.active = grid
+    setup_cycles_box_filter(scene)
+
+
+@pytest.mark.parametrize("shader,domain", [("emission", "CORNER"), ("principled", "POINT")])
+def test_colour_attribute_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, shader, domain):
+    _vertex_colour_scene(shader, domain)
+    ours, ex = parasat_render()
+    assert not [w for w in ex.warnings if "does not evaluate" in w or "not simulate" in w or "base colour" in w], \
+        ex.warnings
+    assert ex.scene.materials[0].color_attribute and ex.scene.meshes[0].colors is not None
+    reference = render_cycles_exr(tmp_path / "ref.exr", 1024)
+    cycles16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
+
+    def rmse(a):
+        return float(np.sqrt(np.mean((a - reference) ** 2)))
+
+    ours_err, cycles_err = rmse(ours), rmse(cycles16)
+    print(f"colour attribute ({shader}, {domain}): whole-image RMSE against Cycles 1024 spp: parasat "
+          f"{ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}")
+    assert ours_err <= cycles_err
+
+
+def test_a_missing_colour_attribute_is_a_clear_error(addon_module):
+    _vertex_colour_scene("emission", "CORNER")
+    me = bpy.context.view_layer.objects.active.data
+    me.color_attributes.remove(me.color_attributes["paint"])
+    from addon import extract
+
+    with pytest.raises(extract.ExtractionError, match="colour attribute 'paint'"):
+        extract.build_scene(bpy.context, bpy.context.scene.parasat)

@@ -133,3 +133,42 @@ def test_the_plan_names_the_nodes_and_what_is_exact():
     from parasat.plan import make_plan
 
     assert "nodes: UV mapped" in str(make_plan(_wood(transform), "msat"))
+
+
+def _painted_plane(ortho=True):
+    from parasat.scene import Camera, Material, Mesh, Scene
+
+    positions = np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]])
+    triangles = np.array([[0, 1, 2], [0, 2, 3]])
+    vertex_colours = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0], [1.0, 1.0, 0.0, 1.0]])
+    mesh = Mesh("painted", positions, triangles, np.zeros((2, 3, 2)), colors=vertex_colours[triangles])
+    cam = Camera(matrix_world=np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 3.0], [0, 0, 0, 1.0]]),
+                 type="ORTHO" if ortho else "PERSP", ortho_scale=1.5, resolution_x=12, resolution_y=12)
+    return Scene(camera=cam, meshes=[mesh], materials=[Material("m", shading="EMISSION", color_attribute=True)])
+
+
+def test_corner_colours_render_as_their_linear_interpolation():
+    image = render(_painted_plane(), "msat").image
+    # orthographic, a pixel inside the quad: the colour at its centre is the pixel's average
+    j, i = 6, 8  # pixel centre (8.5, 6.5) -> world x = (8.5 / 12 - 0.5) * 1.5, y = (6.5 / 12 - 0.5) * 1.5
+    x, y = (8.5 / 12 - 0.5) * 1.5, (6.5 / 12 - 0.5) * 1.5
+    s, t = (x + 1) / 2, (y + 1) / 2
+    # triangle (0, 1, 2) when s >= t: barycentrics (1 - s, s - t, t)
+    expect = (1 - s) * np.array([1, 0, 0]) + (s - t) * np.array([0, 1, 0]) + t * np.array([0, 0, 1])
+    assert image[j, i, :3] == pytest.approx(expect, abs=1e-6)
+
+
+def test_scene_files_carry_corner_colours(tmp_path):
+    scene = _painted_plane(ortho=False)
+    save_scene(scene, tmp_path / "p.npz")
+    loaded = load_scene(tmp_path / "p.npz")
+    assert loaded.materials[0].color_attribute is True
+    assert loaded.meshes[0].colors == pytest.approx(scene.meshes[0].colors)
+    assert np.array_equal(render(loaded, "msat").image, render(scene, "msat").image)
+
+
+def test_corner_colours_of_the_wrong_shape_are_refused():
+    from parasat.scene import Mesh
+
+    with pytest.raises(ValueError, match=r"colors must be finite, shape \(1, 3, 4\)"):
+        Mesh("m", np.eye(3), np.array([[0, 1, 2]]), np.zeros((1, 3, 2)), colors=np.ones((1, 3, 3)))

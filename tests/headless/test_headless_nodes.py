@@ -1,5 +1,6 @@
-"""Node chains (Mapping, Mix with a tint, Invert) read by the add-on in the real Blender binary
-(3.4 on CI: its Mix node is the new ShaderNodeMix), with no warning about the nodes, and rendered."""
+"""Node chains (Mapping, Mix with a tint, Invert) and a Color Attribute read by the add-on in the
+real Blender binary (3.4 on CI: its Mix node is the new ShaderNodeMix), with no warning about the
+nodes, and rendered."""
 import json
 import os
 
@@ -58,9 +59,20 @@ bpy.context.view_layer.objects.active = plane
 ex = extract.build_scene(bpy.context, scene.parasat)
 image = ex.scene.materials[0].image
 res = render(ex.scene, "msat")
-print("RESULT " + json.dumps({{"version": bpy.app.version_string, "warnings": ex.warnings,
+result = {{"version": bpy.app.version_string, "warnings": ex.warnings,
     "ops": [op.to_dict() for op in image.color_ops], "transform": image.uv_transform.tolist(),
-    "finite": bool(np.isfinite(res.image).all()), "mean": float(res.image[..., :3].mean())}}))
+    "finite": bool(np.isfinite(res.image).all()), "mean": float(res.image[..., :3].mean())}}
+# a Color Attribute node into the Base Color (per-corner float colours)
+layer = plane.data.color_attributes.new("paint", "FLOAT_COLOR", "CORNER")
+layer.data.foreach_set("color", np.tile([0.2, 0.5, 0.9, 1.0], len(layer.data)).astype(np.float32))
+attr = nt.nodes.new("ShaderNodeVertexColor")
+attr.layer_name = "paint"
+nt.links.new(attr.outputs["Color"], bsdf.inputs["Base Color"])
+ex = extract.build_scene(bpy.context, scene.parasat)
+result["attribute_warnings"] = ex.warnings
+result["colors"] = ex.scene.meshes[0].colors[0].tolist()
+result["color_attribute"] = ex.scene.materials[0].color_attribute
+print("RESULT " + json.dumps(result))
 _common.disable_addon()
 '''
 
@@ -80,3 +92,5 @@ def test_mapping_and_colour_nodes_are_read_in_the_blender_binary(tmp_path, blend
     c, s = np.cos(0.4), np.sin(0.4)
     assert np.allclose(r["transform"], [[3 * c, -2 * s, 0.0], [3 * s, 2 * c, 0.0]], atol=1e-6)
     assert r["finite"] and r["mean"] > 0.0
+    assert r["color_attribute"] is True and not r["attribute_warnings"], r["attribute_warnings"]
+    assert np.allclose(r["colors"], [[0.2, 0.5, 0.9, 1.0]] * 3, atol=1e-6)
