@@ -186,13 +186,17 @@ def _color_node_inputs(node):
         return [node.inputs["Color"]], [node.inputs["Bright"], node.inputs["Contrast"]]
     if node.type == "HUE_SAT":
         return [node.inputs["Color"]], [node.inputs[n] for n in ("Hue", "Saturation", "Value", "Fac")]
+    if node.type == "RGBTOBW":
+        return [node.inputs[0]], []
+    if node.type == "VALTORGB":
+        return [node.inputs["Fac"]], []
     return None
 
 
 def _color_op(node, image_input):
     """The core ColorOp of a per-texel colour node whose image arrives on *image_input*."""
     ensure_core()
-    from parasat.nodes import ColorOp
+    from parasat.nodes import RAMP_TABLE_SIZE, ColorOp
 
     if node.type in ("MIX", "MIX_RGB"):
         new_mix = node.type == "MIX"
@@ -211,6 +215,13 @@ def _color_op(node, image_input):
     if node.type == "BRIGHTCONTRAST":
         return ColorOp("BRIGHT_CONTRAST", values=(float(node.inputs["Bright"].default_value),
                                                   float(node.inputs["Contrast"].default_value)))
+    if node.type == "RGBTOBW":
+        return ColorOp("RGB_TO_BW")
+    if node.type == "VALTORGB":  # Cycles' table: the ramp at i / (RAMP_TABLE_SIZE - 1)
+        ramp = node.color_ramp
+        n = RAMP_TABLE_SIZE
+        table = [c for i in range(n) for c in tuple(ramp.evaluate(i / (n - 1)))[:3]]
+        return ColorOp("RAMP", values=(0.0 if ramp.interpolation == "CONSTANT" else 1.0, *table))
     return ColorOp("HUE_SAT", factor=float(node.inputs["Fac"].default_value),
                    values=tuple(float(node.inputs[n].default_value) for n in ("Hue", "Saturation", "Value")))
 
@@ -235,7 +246,7 @@ def _color_source(socket, material_name, warnings, what, read=None):
         if node.type == "TEX_IMAGE" and out.name == "Color":
             return node, tuple(reversed(ops))
         io = _color_node_inputs(node)
-        if io is None:
+        if io is None or (node.type == "VALTORGB" and out.name != "Color"):
             break
         colour_inputs, constants = io
         linked = [sock for sock in colour_inputs if sock is not None and sock.is_linked]
@@ -608,7 +619,7 @@ _IGNORED_INPUTS = {"Weight"}
 #: already reported where they are used).
 _READ_NODES = {"OUTPUT_MATERIAL", "MIX_SHADER", "BSDF_TRANSPARENT", "EMISSION", "BSDF_PRINCIPLED", "BSDF_DIFFUSE",
                "TEX_IMAGE", "UVMAP", "TEX_COORD", "MIX", "MIX_RGB", "INVERT", "GAMMA", "BRIGHTCONTRAST", "HUE_SAT",
-               "MAPPING", "VERTEX_COLOR", "ATTRIBUTE"}
+               "MAPPING", "VERTEX_COLOR", "ATTRIBUTE", "RGBTOBW", "VALTORGB"}
 
 
 def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:

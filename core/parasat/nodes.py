@@ -12,7 +12,8 @@ Two kinds of node are simulated exactly, as the filter allows:
   (:func:`transform_uvs`).
 * **Per-texel colour chains.** Nodes between the Image Texture's Color and the shader
   that depend on that image and constants only (Mix with a constant colour and factor,
-  every blend mode; Invert; Gamma; Bright/Contrast; Hue/Saturation/Value) are a
+  every blend mode; Invert; Gamma; Bright/Contrast; Hue/Saturation/Value; RGB to BW; Color
+  Ramp, as Cycles' 257-entry table) are a
   function ``f`` of the texel colour, described by a tuple of :class:`ColorOp` and
   evaluated by :func:`apply_color_ops` (vectorised over (n, 3) linear RGB, Cycles'
   formulas). The renderer filters ``f(texel)`` (a derived table), which is exactly
@@ -39,7 +40,15 @@ BLEND_MODES = ("MIX", "DARKEN", "MULTIPLY", "BURN", "LIGHTEN", "SCREEN", "DODGE"
                "LINEAR_LIGHT", "DIFFERENCE", "EXCLUSION", "SUBTRACT", "DIVIDE", "HUE", "SATURATION", "COLOR", "VALUE")
 
 #: The per-texel operations :class:`ColorOp` describes.
-OP_KINDS = ("MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT")
+OP_KINDS = ("MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT", "RGB_TO_BW", "RAMP")
+
+#: Scene-linear (Rec.709) luminance weights: Cycles' colour -> float conversion (a Color
+#: output into a float input, RGB to BW); measured against Cycles 4.5 to 1.4e-6.
+LUMINANCE = np.array([0.2126729, 0.7151522, 0.0721750])
+
+#: Entries of Cycles' Color Ramp table (the ramp evaluated at i / 256, i = 0 .. 256): the size
+#: that reproduces Cycles 4.5 to 3e-6 (256 entries differ by 3.5e-4, the exact ramp by 3.6e-4).
+RAMP_TABLE_SIZE = 257
 
 #: Mapping node vector types that are affine in the UV.
 MAPPING_TYPES = ("POINT", "TEXTURE", "VECTOR")
@@ -65,7 +74,11 @@ class ColorOp:
     clamp : bool
         MIX only: clamp the result to [0, 1] (``clamp_result`` / ``use_clamp``).
     values : tuple of floats
-        GAMMA: (gamma,); BRIGHT_CONTRAST: (bright, contrast); HUE_SAT: (hue, saturation, value).
+        GAMMA: (gamma,); BRIGHT_CONTRAST: (bright, contrast); HUE_SAT: (hue, saturation, value);
+        RAMP: (interpolate, then the RGB of :data:`RAMP_TABLE_SIZE` entries): the Color
+        Ramp as Cycles tabulates it (``color_ramp.evaluate(i / 256)``), read at the
+        luminance of the incoming colour, linearly between entries unless the ramp is
+        CONSTANT (interpolate 0). RGB_TO_BW: none (the luminance, :data:`LUMINANCE`).
     """
 
     kind: str
@@ -84,7 +97,7 @@ class ColorOp:
         numbers = (self.factor, *self.color, *self.values)
         if not all(np.isfinite(float(v)) for v in numbers):
             raise ValueError(f"colour op {self.kind}: every value must be a finite number, got {numbers}")
-        wanted = {"GAMMA": 1, "BRIGHT_CONTRAST": 2, "HUE_SAT": 3}.get(self.kind, 0)
+        wanted = {"GAMMA": 1, "BRIGHT_CONTRAST": 2, "HUE_SAT": 3, "RAMP": 1 + 3 * RAMP_TABLE_SIZE}.get(self.kind, 0)
         if len(self.values) != wanted:
             raise ValueError(f"colour op {self.kind} takes {wanted} value(s), got {len(self.values)}")
         object.__setattr__(self, "color", tuple(float(c) for c in self.color))
@@ -117,7 +130,8 @@ class ColorOp:
         """A short name for plans and messages, e.g. ``Mix MULTIPLY (0.6)``."""
         if self.kind == "MIX":
             return f"Mix {self.blend} ({self.factor:g})"
-        names = {"INVERT": "Invert", "GAMMA": "Gamma", "BRIGHT_CONTRAST": "Bright/Contrast", "HUE_SAT": "Hue/Sat/Value"}
+        names = {"INVERT": "Invert", "GAMMA": "Gamma", "BRIGHT_CONTRAST": "Bright/Contrast", "HUE_SAT": "Hue/Sat/Value",
+                 "RGB_TO_BW": "RGB to BW", "RAMP": "Color Ramp"}
         return names[self.kind]
 
 
@@ -230,12 +244,30 @@ def _apply_one(op: ColorOp, rgb: np.ndarray) -> np.ndarray:
     if op.kind == "BRIGHT_CONTRAST":
         bright, contrast = op.values
         return np.maximum((1.0 + contrast) * rgb + (bright - 0.5 * contrast), 0.0)
+    if op.kind == "RGB_TO_BW":
+        return np.repeat((rgb @ LUMINANCE)[:, None], 3, axis=1)
+    if op.kind == "RAMP":
+        return _ramp_lookup(op.values, rgb @ LUMINANCE)
     hue, saturation, value = op.values  # HUE_SAT
     hsv = rgb_to_hsv(rgb)
     hsv[:, 0] = np.mod(hsv[:, 0] + hue + 0.5, 1.0)
     hsv[:, 1] = np.clip(hsv[:, 1] * saturation, 0.0, 1.0)
     hsv[:, 2] = hsv[:, 2] * value
     return np.maximum(_lerp(rgb, hsv_to_rgb(hsv), fac), 0.0)
+
+
+def _ramp_lookup(values, fac) -> np.ndarray:
+    """Cycles' ``rgb_ramp_lookup``: the table at ``clamp(fac, 0, 1) * 256``, linear between entries."""
+    interpolate = values[0] != 0.0
+    table = np.asarray(values[1:], dtype=np.float64).reshape(RAMP_TABLE_SIZE, 3)
+    f = np.clip(np.nan_to_num(fac, nan=0.0), 0.0, 1.0) * (RAMP_TABLE_SIZE - 1)
+    i = np.clip(f.astype(np.int64), 0, RAMP_TABLE_SIZE - 1)
+    t = f - i
+    out = table[i]
+    if interpolate:
+        nxt = table[np.minimum(i + 1, RAMP_TABLE_SIZE - 1)]
+        out = np.where((t > 0.0)[:, None], (1.0 - t)[:, None] * out + t[:, None] * nxt, out)
+    return out
 
 
 def apply_color_ops(ops: Sequence[ColorOp], rgb) -> np.ndarray:
@@ -259,7 +291,7 @@ def apply_color_ops(ops: Sequence[ColorOp], rgb) -> np.ndarray:
 def is_linear_chain(ops: Sequence[ColorOp]) -> bool:
     """True if the chain is affine in the colour (its pixel average commutes with interpolation)."""
     affine_mixes = {"MIX", "ADD", "MULTIPLY", "SUBTRACT", "SCREEN", "LINEAR_LIGHT"}
-    return all((op.kind == "MIX" and op.blend in affine_mixes and not op.clamp) or op.kind == "INVERT"
+    return all((op.kind == "MIX" and op.blend in affine_mixes and not op.clamp) or op.kind in ("INVERT", "RGB_TO_BW")
                for op in ops)
 
 

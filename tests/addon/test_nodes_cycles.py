@@ -1,7 +1,7 @@
 """Texture-space node chains (Mapping, per-texel colour nodes) against Cycles 4.5 (pip bpy).
 
-* Every Mix blend mode and the Invert, Gamma, Bright/Contrast and Hue/Saturation/Value
-  nodes on an image, in the edge-free orthographic view (each pixel is one Closest
+* Every Mix blend mode and the Invert, Gamma, Bright/Contrast, Hue/Saturation/Value, RGB to
+  BW and Color Ramp (four interpolations) nodes on an image, in the edge-free orthographic view (each pixel is one Closest
   texel, so a few Cycles samples are the converged value): parasat's per-texel chain
   equals Cycles' to float32 rounding.
 * The issue's two setups (UV -> Mapping -> Image -> Emission; Image -> Mix Multiply by
@@ -55,6 +55,20 @@ def _node_chain(kind):
             node, into, result = mix_node(nt, blend, (0.2, 0.55, 0.9, 1.0), image_on_a=side == "a")
             nt.links.new(colour, into)
             return result
+        if kind.startswith("ramp-"):
+            ramp = nt.nodes.new("ShaderNodeValToRGB")
+            cr = ramp.color_ramp
+            cr.interpolation = kind.split("-")[1].upper()
+            cr.elements[0].position, cr.elements[0].color = 0.1, (0.9, 0.2, 0.1, 1.0)
+            cr.elements[1].position, cr.elements[1].color = 0.8, (0.1, 0.3, 1.0, 1.0)
+            mid = cr.elements.new(0.45)
+            mid.color = (0.2, 1.0, 0.3, 1.0)
+            nt.links.new(colour, ramp.inputs["Fac"])
+            return ramp.outputs["Color"]
+        if kind == "bw":
+            bw = nt.nodes.new("ShaderNodeRGBToBW")
+            nt.links.new(colour, bw.inputs[0])
+            return bw.outputs[0]
         node = nt.nodes.new({"invert": "ShaderNodeInvert", "gamma": "ShaderNodeGamma",
                              "bright": "ShaderNodeBrightContrast", "hsv": "ShaderNodeHueSaturation"}[kind])
         if kind == "invert":
@@ -73,7 +87,8 @@ def _node_chain(kind):
 
 
 CHAINS = [f"mix-{b}-a" for b in BLENDS] + ["mix-MULTIPLY-b", "mix-DIVIDE-b", "mix-HUE-b", "invert", "gamma",
-                                              "bright", "hsv"]
+                                              "bright", "hsv", "bw", "ramp-linear", "ramp-constant", "ramp-ease",
+                                              "ramp-b_spline"]
 
 
 @pytest.mark.parametrize("kind", CHAINS)

@@ -172,3 +172,23 @@ def test_corner_colours_of_the_wrong_shape_are_refused():
 
     with pytest.raises(ValueError, match=r"colors must be finite, shape \(1, 3, 4\)"):
         Mesh("m", np.eye(3), np.array([[0, 1, 2]]), np.zeros((1, 3, 2)), colors=np.ones((1, 3, 3)))
+
+
+def test_color_ramp_reads_cycles_table_at_the_luminance():
+    from parasat.nodes import LUMINANCE, RAMP_TABLE_SIZE
+
+    positions = np.arange(RAMP_TABLE_SIZE) / (RAMP_TABLE_SIZE - 1)
+    table = np.stack([positions, positions ** 2, 1.0 - positions], axis=1)  # any per-entry colours
+    linear = ColorOp("RAMP", values=(1.0, *table.ravel()))
+    constant = ColorOp("RAMP", values=(0.0, *table.ravel()))
+    grey = np.array([[0.3, 0.3, 0.3], [2.0, 2.0, 2.0], [-1.0, -1.0, -1.0]])
+    fac = np.clip(grey @ LUMINANCE, 0.0, 1.0)
+    f = fac * (RAMP_TABLE_SIZE - 1)
+    k = np.floor(f).astype(int)
+    expect = table[k] + (f - k)[:, None] * (table[np.minimum(k + 1, RAMP_TABLE_SIZE - 1)] - table[k])
+    assert apply_color_ops((linear,), grey) == pytest.approx(expect, abs=1e-12)
+    assert apply_color_ops((constant,), grey) == pytest.approx(table[k], abs=1e-12)
+    assert apply_color_ops((ColorOp("RGB_TO_BW"),), np.array([[1.0, 0.0, 0.0]])) == pytest.approx(
+        np.full((1, 3), LUMINANCE[0]))
+    with pytest.raises(ValueError, match="takes 772 value"):
+        ColorOp("RAMP", values=(1.0, 0.5))
