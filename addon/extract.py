@@ -346,6 +346,11 @@ def _uv_map_of(image_node, material_name, warnings, read=None):
             return None, transform
         if node.type == "MAPPING" and node.vector_type in ("POINT", "TEXTURE", "VECTOR"):
             inner = _mapping_transform(node)
+            if inner is not None and not node.inputs["Vector"].is_linked:
+                warnings.append(f"material {material_name!r}: Mapping node {node.name!r} has nothing on its Vector "
+                                f"input, so Cycles reads the image at one constant point; parasat does not evaluate "
+                                f"that and reads the mesh's UV map unchanged")
+                return None, None
             if inner is not None:
                 transform = compose_uv_transforms(transform, inner)
                 if read is not None:

@@ -680,8 +680,40 @@ def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=
         triangles = np.arange(screen.shape[0])
     lo = screen.min(axis=1)
     hi = screen.max(axis=1)
-    cell, tri = candidate_pairs(cell_x0, cell_y0, cell_size, lo, hi, triangles)
-    frags = cell_fragments(cell, tri, np.asarray(cell_x0, dtype=np.float64), np.asarray(cell_y0, dtype=np.float64),
-                           np.asarray(cell_size, dtype=np.float64), planes)
-    return resolve_depth(frags, planes, np.asarray(inverse_depth, dtype=np.float64), cell_x0, cell_y0, cell_size,
-                         deep_samples)
+    x0, y0 = np.asarray(cell_x0, dtype=np.float64), np.asarray(cell_y0, dtype=np.float64)
+    size, depth = np.asarray(cell_size, dtype=np.float64), np.asarray(inverse_depth, dtype=np.float64)
+    cell, tri = candidate_pairs(x0, y0, size, lo, hi, triangles)
+    # cells are resolved independently: batches of whole cells of at most PAIRS_PER_BATCH
+    # candidate pairs (one cell may exceed it alone) bound the clipping's memory
+    ends = _batch_ends(np.bincount(cell, minlength=x0.size), PAIRS_PER_BATCH)
+    out, first = None, 0
+    for last in ends:
+        sel = slice(*np.searchsorted(cell, [first, last]))
+        frags = cell_fragments(cell[sel] - first, tri[sel], x0[first:last], y0[first:last], size[first:last], planes)
+        part = resolve_depth(frags, planes, depth, x0[first:last], y0[first:last], size[first:last], deep_samples)
+        out = part if out is None else concat_resolutions(out, part, first)
+        first = last
+    if out is None:  # no cells
+        frags = cell_fragments(cell, tri, x0, y0, size, planes)
+        out = resolve_depth(frags, planes, depth, x0, y0, size, deep_samples)
+    return out
+
+
+#: Candidate (cell, triangle) pairs clipped and resolved at once by :func:`resolve_cells`:
+#: about 0.1 GB of temporary arrays (needle or coincident meshes otherwise asked for GBs).
+PAIRS_PER_BATCH = 1 << 16
+
+
+def _batch_ends(pairs_per_cell, budget: int) -> list:
+    """End cell indices of consecutive batches of whole cells, each at most *budget* pairs
+    (a cell with more is a batch of its own)."""
+    ends, total = [], 0
+    cum = np.cumsum(pairs_per_cell)
+    start = 0
+    n = pairs_per_cell.size
+    while start < n:
+        limit = (cum[start - 1] if start else 0) + budget
+        stop = max(int(np.searchsorted(cum, limit, side="right")), start + 1)
+        ends.append(min(stop, n))
+        start = ends[-1]
+    return ends

@@ -375,6 +375,10 @@ class PixelCrossings:
     mesh: np.ndarray
 
 
+#: Segments cut into pixel pieces at once by :func:`mark_pixels` (bounds its temporaries).
+SEGMENTS_PER_BATCH = 1 << 13
+
+
 def mark_pixels(seg: Segments, width: int, height: int) -> PixelCrossings:
     """The pixels each segment passes through (exact, no sampling).
 
@@ -382,7 +386,19 @@ def mark_pixels(seg: Segments, width: int, height: int) -> PixelCrossings:
     y it crosses, and every piece is assigned the pixel containing its mid-point.
     A segment lying exactly on a pixel boundary marks the pixels on one side only
     (the other side is covered uniformly); one lying on the frame's border marks none.
+    Rows come in segment order, pieces along each segment in order; the segments are
+    processed :data:`SEGMENTS_PER_BATCH` at a time (the same rows as all at once).
     """
+    n = seg.p0.shape[0]
+    if n <= SEGMENTS_PER_BATCH:
+        return _mark_pixels(seg, width, height)
+    rows = ("p0", "p1", "inv0", "inv1", "kind", "mesh")  # the per-segment fields (smooth is per mesh)
+    parts = [_mark_pixels(Segments(**{k: getattr(seg, k)[s:s + SEGMENTS_PER_BATCH] for k in rows}), width, height)
+             for s in range(0, n, SEGMENTS_PER_BATCH)]
+    return PixelCrossings(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in PixelCrossings.__dataclass_fields__})
+
+
+def _mark_pixels(seg: Segments, width: int, height: int) -> PixelCrossings:
     p0, p1 = seg.p0, seg.p1
     d = p1 - p0
     # Liang-Barsky clip to the frame
