@@ -117,13 +117,46 @@ def frames_module():
     return sys.modules[name]
 
 
-def parse_frames_option(parser, text):
-    """Frame numbers of a ``--frames A-B[:STEP]`` option (argparse error, exit 2, if malformed)."""
+#: Blender's frame limits (``MINAFRAME``, ``MAXFRAME``: ``Scene.frame_current``; ``frame_start`` and
+#: ``frame_end`` from 0), used where ``bpy`` is not importable; inside Blender its own are read.
+BLENDER_FRAME_LIMITS = {"frame_current": (-1048574, 1048574), "frame_start": (0, 1048574)}
+
+
+def blender_frame_limits(prop="frame_current"):
+    """``(lowest, highest)`` frame Blender stores in ``Scene.<prop>`` (``frame_current``:
+    what ``frame_set`` reaches; ``frame_start``: a scene frame range). Blender clamps
+    anything outside silently (checked: 3.4 and 4.5)."""
+    try:
+        import bpy
+
+        rna = bpy.types.Scene.bl_rna.properties[prop]
+        return int(rna.hard_min), int(rna.hard_max)
+    except (ImportError, AttributeError, KeyError):
+        return BLENDER_FRAME_LIMITS[prop]
+
+
+def parse_frames_option(parser, text, prop="frame_current"):
+    """The frames of a ``--frames A-B[:STEP]`` option as a ``range`` (never a list: a
+    range of 10^9 frames costs nothing until it is used); argparse error (exit 2) if
+    malformed or outside Blender's frame limits for ``Scene.<prop>``
+    (:func:`blender_frame_limits`), before anything is written."""
     frames = frames_module()
     try:
-        return frames.frame_numbers(*frames.parse_frame_range(text))
+        start, end, step = frames.parse_frame_range(text)
     except ValueError as exc:
         parser.error(f"--frames: {exc}")
+    lo, hi = blender_frame_limits(prop)
+    if start < lo or end > hi:
+        parser.error(f"--frames {text.strip()}: frames must be within {lo}..{hi} (Blender's frame limits; it "
+                     f"clamps frames outside them silently), got {start}-{end}")
+    return range(start, end + 1, step)
+
+
+def check_frame_option(parser, frame):
+    """Refuse (argparse error, exit 2) a ``--frame N`` outside Blender's frame limits."""
+    lo, hi = blender_frame_limits("frame_current")
+    if frame is not None and not lo <= frame <= hi:
+        parser.error(f"--frame {frame}: must be within {lo}..{hi} (Blender's frame limits)")
 
 
 def check_writable_file(path, what="output"):

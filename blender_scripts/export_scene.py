@@ -51,8 +51,11 @@ def parse_args(argv):
                              "stored with their materials (render); default: the scene's parasat setting")
     args = parser.parse_args(argv)
     args.frame_list = None
-    if args.frames is not None:
-        args.frame_list = _common.parse_frames_option(parser, args.frames)
+    if os.path.splitext(args.out)[1].lower() != ".npz":
+        parser.error(f"--out must end in .npz (a parasat scene archive), got {args.out!r}")
+    _common.check_frame_option(parser, args.frame)
+    if args.frames is not None:  # a range (frame_set reaches Blender's whole frame range, negative frames too)
+        args.frame_list = _common.parse_frames_option(parser, args.frames, "frame_current")
     if args.res is not None and min(args.res) < 1:
         parser.error(f"--res W H must be >= 1, got {args.res[0]} {args.res[1]}")
     return args
@@ -81,10 +84,9 @@ def main(argv):
     if args.frame_list is None:
         targets = [(None, _common.check_writable_file(args.out, "scene"))]
     else:
-        template = os.path.abspath(args.out)
-        targets = [(f, frame_path(template, f)) for f in args.frame_list]
-        for directory in sorted({os.path.dirname(p) for _, p in targets}):
-            _common.check_writable_file(os.path.join(directory, "x.npz"), "scene")
+        template = os.path.abspath(args.out)  # frame_path changes the file name only: one directory
+        _common.check_writable_file(os.path.join(os.path.dirname(template), "x.npz"), "scene")
+        targets = ((f, frame_path(template, f)) for f in args.frame_list)
     mod = _common.enable_addon()
     try:
         context = bpy.context
@@ -104,7 +106,7 @@ def main(argv):
                 scene.frame_set(frame)
             extraction = export_frame(extract, context, settings, obj, out_path)
             w, h = extraction.resolution
-            where = "" if frame is None else f"frame {frame} ({k + 1}/{len(targets)}): "
+            where = "" if frame is None else f"frame {frame} ({k + 1}/{len(args.frame_list)}): "
             print(f"{where}parasat scene {extraction.scene.name!r} ({w} x {h}) written to {out_path}"
                   + ("" if frame is None else f" in {time.perf_counter() - started:.2f} s"), flush=True)
     finally:

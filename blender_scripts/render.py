@@ -63,14 +63,29 @@ def parse_args(argv):
     if args.res is not None and min(args.res) < 1:
         parser.error(f"--res W H must be >= 1, got {args.res[0]} {args.res[1]}")
     args.frame_list = None
-    if args.frames is not None:
-        args.frame_list = _common.parse_frames_option(parser, args.frames)
+    _common.check_frame_option(parser, args.frame)
+    if args.frames is not None:  # a range; the scene's frame range holds frames from 0 only
+        args.frame_list = _common.parse_frames_option(parser, args.frames, "frame_start")
         if not args.out.lower().endswith(".exr"):
             parser.error(f"--frames writes OpenEXR files: --out must end in .exr, got {args.out!r}")
     return args  # --sub/--k are checked by the filter's own declaration: check_request
 
 
 OUT_FORMATS = {".exr": "EXR", ".png": "PNG"}
+#: Each format's name and the first bytes of its files (the written files are checked).
+FORMAT_MAGIC = {"EXR": ("an OpenEXR", b"v/1\x01"), "PNG": ("a PNG", b"\x89PNG\r\n\x1a\n")}
+
+
+def check_written(path, out_format):
+    """Raise :class:`_common.ScriptError` unless *path* exists and is an *out_format* file (by its first bytes)."""
+    name, magic = FORMAT_MAGIC[out_format]
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(len(magic))
+    except OSError:
+        raise _common.ScriptError(f"the render finished but {path!r} was not written") from None
+    if head != magic:
+        raise _common.ScriptError(f"the render finished but {path!r} is not {name} file (it starts with {head!r})")
 
 
 def check_request(settings, args):
@@ -182,6 +197,8 @@ def render_frames(scene, args, template):
     missing = [frame_path(template, f) for f in frames if not os.path.isfile(frame_path(template, f))]
     if missing:
         raise _common.ScriptError(f"the animation finished but {len(missing)} frame(s) were not written: {missing}")
+    for f in frames:  # whatever the extension's case (.EXR), each file must be OpenEXR
+        check_written(frame_path(template, f), "EXR")
     print(f"parasat rendered {len(frames)} frames in {time.perf_counter() - started:.2f} s: "
           f"{frame_path(template, frames[0])} ... {frame_path(template, frames[-1])}")
 
@@ -215,8 +232,7 @@ def main(argv):
         settings = scene.parasat
         if out_format == "PNG":
             write_png_from_image(settings.last_image, out_path)
-        if not os.path.isfile(out_path):
-            raise _common.ScriptError(f"the render finished but {out_path!r} was not written")
+        check_written(out_path, out_format)
         print("parasat render plan:")
         print(settings.last_plan)
         print(f"parasat render time: {settings.last_time} (wall {wall:.3f} s including scene extraction)")

@@ -22,6 +22,16 @@ What a farm needs
   (``MemoryError``, ``OSError`` ...) are retried ``retries`` times (``submit(...,
   retries=)``). A scene that cannot be rendered (:class:`~parasat.errors.SceneError`,
   bad options) fails at once, alone, with its message; the others complete.
+* **Options are checked before any task.** The worker count (at most what the
+  machine holds: :func:`parasat.limits.check_process_count`) and the scheduler
+  address (:func:`parasat.limits.check_scheduler_address`) are checked first; a
+  scheduler that cannot be reached within ``connect_timeout`` seconds
+  (:data:`DEFAULT_CONNECT_TIMEOUT`) raises :class:`SchedulerError` before any scene
+  file is read.
+* **Interrupts are clean.** The local cluster's workers ignore SIGINT (a terminal's
+  Ctrl-C reaches the whole process group; the client alone acts on it, cancels the
+  tasks and closes the cluster); the outcomes recorded so far stay in the
+  ``summary`` passed to :func:`render_batch`, so the caller can say what was written.
 * **Textures (and unchanged geometry) are sent once.** The client reads each scene
   file, hashes every texture's texels and every mesh array of at least
   :data:`SHARE_MIN_BYTES` (BLAKE2b over dtype, shape and bytes) and sends each distinct
@@ -59,6 +69,14 @@ from .errors import OutputError, ParasatError
 
 #: Default number of retries per frame (worker deaths and unexpected exceptions).
 DEFAULT_RETRIES = 2
+
+#: Seconds to try reaching an external scheduler (``--scheduler``) before giving up.
+DEFAULT_CONNECT_TIMEOUT = 10.0
+
+
+class SchedulerError(ParasatError, ConnectionError):
+    """The Dask scheduler given by address could not be reached (the message names it
+    and the time-out). Raised before any scene file is read or task submitted."""
 
 #: Textures (with their tables) a worker process keeps between frames: at most this
 #: many, and at most :data:`TEXTURE_CACHE_BYTES` of texels (tables add about as much).
@@ -527,6 +545,21 @@ def _take(it, n):
 UNSET_WORKER_ENVIRON = {"MALLOC_TRIM_THRESHOLD_": "65536"}
 
 
+def dask_setup(worker=None):
+    """Dask preload hook (``distributed.worker.preload: [parasat.batch]``): the worker
+    process ignores SIGINT.
+
+    A terminal's Ctrl-C goes to the whole process group, the local cluster's worker
+    processes included; their own KeyboardInterrupt would print Dask tracebacks while
+    the client, which does act on it, cancels the tasks and closes the cluster. Runs
+    on the worker's main thread, as Dask starts it.
+    """
+    import signal
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def start_local_cluster(workers: int, retries: int = DEFAULT_RETRIES):
     """A :class:`distributed.LocalCluster` of *workers* single-threaded worker processes
     (dashboard on a free port) whose scheduler allows each task *retries* worker
@@ -539,14 +572,24 @@ def start_local_cluster(workers: int, retries: int = DEFAULT_RETRIES):
     against the ``workers=1`` row). This cluster's workers start without it (Dask's value
     is also removed from this process's environment, which the nanny copies to the
     workers it starts); the other pre-spawn settings (one OpenMP/BLAS thread) stay.
+    The workers ignore SIGINT (:func:`dask_setup`, as a worker preload).
+
+    Raises
+    ------
+    parasat.limits.LimitError
+        If *workers* is more than this machine holds (:func:`parasat.limits.check_process_count`).
     """
+    from .limits import check_process_count
+
+    workers = check_process_count("workers", workers)
     distributed = import_distributed()
     import dask
 
     for name, dask_value in UNSET_WORKER_ENVIRON.items():
         if os.environ.get(name) == dask_value:
             del os.environ[name]
-    config = {"distributed.scheduler.allowed-failures": int(retries)}
+    config = {"distributed.scheduler.allowed-failures": int(retries),
+              "distributed.worker.preload": list(dask.config.get("distributed.worker.preload", [])) + [__name__]}
     config.update({f"distributed.nanny.pre-spawn-environ.{name}": None for name in UNSET_WORKER_ENVIRON})
     with dask.config.set(config):
         cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
@@ -585,6 +628,8 @@ class BatchOptions:
     share_min_bytes : int or None
         Mesh arrays of at least this many bytes are shared by content hash like
         textures (default :data:`SHARE_MIN_BYTES`).
+    connect_timeout : float
+        Seconds to try reaching *scheduler* (default :data:`DEFAULT_CONNECT_TIMEOUT`).
     """
 
     resolution: Optional[tuple] = None
@@ -597,6 +642,7 @@ class BatchOptions:
     retries: int = DEFAULT_RETRIES
     progress: bool = True
     share_min_bytes: Optional[int] = None
+    connect_timeout: float = DEFAULT_CONNECT_TIMEOUT
 
 
 def _batch_outputs(scene_files, out_dir):
@@ -658,12 +704,44 @@ def _future_outcome(fut, f, o, options: BatchOptions) -> FrameOutcome:
 
 
 def _connect(distributed, options: BatchOptions):
-    """A client for the batch and what to close afterwards (the client, or client and local cluster)."""
-    if options.scheduler:
-        client = distributed.Client(options.scheduler)
+    """A client for the batch and what to close afterwards (the client, or client and local cluster).
+
+    Raises
+    ------
+    SchedulerError
+        If ``options.scheduler`` cannot be reached within ``options.connect_timeout`` seconds.
+    """
+    if options.scheduler is not None:
+        client = connect_scheduler(distributed, options.scheduler, options.connect_timeout)
         return client, client
-    cluster, client = start_local_cluster(options.workers or os.cpu_count() or 1, options.retries)
+    from .limits import usable_cores
+
+    cluster, client = start_local_cluster(options.workers or usable_cores(), options.retries)
     return client, (client, cluster)
+
+
+def connect_scheduler(distributed, address: str, timeout: float = DEFAULT_CONNECT_TIMEOUT):
+    """A :class:`distributed.Client` of the running scheduler at *address*.
+
+    The address is parsed first (:func:`parasat.limits.check_scheduler_address`), then
+    reached within *timeout* seconds.
+
+    Raises
+    ------
+    parasat.limits.LimitError
+        If the address is malformed.
+    SchedulerError
+        If no scheduler answers there in time (one line naming it and the time-out).
+    """
+    from .limits import check_scheduler_address
+
+    address = check_scheduler_address(address)
+    try:
+        return distributed.Client(address, timeout=f"{float(timeout)}s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        detail = " ".join(str(exc).split()) or type(exc).__name__
+        raise SchedulerError(f"cannot reach the Dask scheduler at {address} within {float(timeout):g} s "
+                             f"({detail}); is it running there? (--connect-timeout sets the wait)") from None
 
 
 def _scatter_arrays(client, arrays, scattered, summary):
@@ -675,6 +753,19 @@ def _scatter_arrays(client, arrays, scattered, summary):
                 scattered[key] = client.submit(_shared_array, arr, key=f"parasat-array-{key}", pure=False)
             summary.arrays_sent += 1
             summary.bytes_shared += arr.nbytes
+
+
+def _note_written_meanwhile(outcomes, indices, files, outputs, since: float) -> None:
+    """Record as done the frames of *indices* (submitted, not yet collected) whose output
+    a worker wrote after *since* (wall clock): outputs are renamed into place whole, so
+    a file written then is complete."""
+    for i in indices:
+        try:
+            written = os.stat(outputs[i]).st_mtime >= since
+        except OSError:
+            written = False
+        if written and outcomes[i] is None:
+            outcomes[i] = FrameOutcome(files[i], outputs[i], "done", message="written as the batch stopped")
 
 
 def _release_batch(scattered, own_cluster):
@@ -692,7 +783,7 @@ def _release_batch(scattered, own_cluster):
 
 
 def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Optional[BatchOptions] = None, *,
-                 client=None) -> BatchSummary:
+                 client=None, summary: Optional[BatchSummary] = None) -> BatchSummary:
     """Render every scene file to ``out_dir/<stem>.exr`` on a Dask cluster.
 
     Parameters
@@ -708,6 +799,10 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
     client : distributed.Client or None
         Use this client (and its cluster) as it is; ``options.workers`` and
         ``options.scheduler`` are then ignored.
+    summary : BatchSummary or None
+        Filled in place as frames finish (and returned): after an interrupt
+        (KeyboardInterrupt, :class:`~parasat.commit.Terminated`) its outcomes say which
+        frames were written (frames a worker wrote while the batch stopped included).
 
     Returns
     -------
@@ -718,30 +813,38 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
     ------
     ValueError
         Duplicate stems, no files, or *out_dir* not a directory.
+    parasat.limits.LimitError
+        A malformed scheduler address, or more workers than the machine holds.
+    SchedulerError
+        If ``options.scheduler`` cannot be reached (before any scene file is read).
     ImportError
         If Dask's distributed scheduler is not installed.
     """
     options = options or BatchOptions()
-    t_start = time.perf_counter()
+    t_start, wall_start = time.perf_counter(), time.time()
     files, out_dir, outputs = _batch_outputs(scene_files, out_dir)
     loader = options.loader or _default_loader
     distributed = import_distributed()
     outcomes, pending = _skip_complete(files, outputs, options)
 
     own_cluster = None
-    summary = BatchSummary()
+    summary = BatchSummary() if summary is None else summary
+    summary.outcomes = outcomes
     bar = _FrameBar(len(files), options.progress)
     futures, scattered = {}, {}
     completed = None  # distributed.as_completed, once there is a client
 
     def finish(fut):
         """Record the outcome of a finished frame future (and write it, with *gather*)."""
-        i = futures.pop(fut)
+        i = futures[fut]
         outcomes[i] = _future_outcome(fut, files[i], outputs[i], options)
+        del futures[fut]  # only now: an interrupt while writing (gather) still finds it in futures
         fut.release()
         bar.update(outcomes[i])
 
     try:
+        if pending and client is None and options.scheduler is not None:  # reached (or refused) before any work
+            client, own_cluster = _connect(distributed, options)
         for i in range(len(files)):
             if outcomes[i] is not None:
                 bar.update(outcomes[i])
@@ -782,6 +885,7 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
                 client.cancel(list(futures))
             except Exception:
                 pass
+        _note_written_meanwhile(outcomes, futures.values(), files, outputs, wall_start)
         raise
     finally:
         bar.close()

@@ -33,7 +33,8 @@ from . import __version__
 from .commit import OutputSet, Terminated, sigterm_raises
 from .errors import OutputError, ParasatError, RenderWorkerError, SceneError
 from .filters import METHODS
-from .limits import MAX_RENDER_DIMENSION, MAX_TILE_SIZE, check_int, check_render_size
+from .limits import (MAX_RENDER_DIMENSION, MAX_TILE_SIZE, LimitError, check_int, check_process_count,
+                     check_render_size, check_scheduler_address)
 from .plan import DEFAULT_TOLERANCE
 
 EXIT_OK = 0
@@ -106,8 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--png", metavar="OUT.png", help="also write an 8-bit sRGB PNG preview")
     r.add_argument("--plan", action="store_true", help="print the render plan and exit")
     r.add_argument("--processes", type=int, metavar="N",
-                   help="processes sharing the tiles (default: one per CPU core; 1: this process only; the image "
-                        "is the same)")
+                   help="processes sharing the tiles (default: one per CPU core; 1: this process only; at most 2 "
+                        "per core and what the memory holds; the image is the same)")
 
     b = sub.add_parser("bench", help="measure accuracy against time and write a report",
                        description="Render the bench scenes with every method and setting, compare with exact "
@@ -139,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_batch_parser(sub) -> None:
     """Register ``parasat render-batch`` (see :mod:`parasat.batch`)."""
-    from .batch import DEFAULT_RETRIES
+    from .batch import DEFAULT_CONNECT_TIMEOUT, DEFAULT_RETRIES
 
     rb = sub.add_parser("render-batch", help="render many scene files on a Dask cluster",
                         description="Render each scene file to OUT_DIR/<stem>.exr as one task on a Dask cluster: a "
@@ -151,8 +152,12 @@ def _add_batch_parser(sub) -> None:
     _add_render_options(rb, quiet_help="no progress bar")
     where = rb.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, metavar="N",
-                       help="start a local cluster of N worker processes (default: the number of CPU cores)")
+                       help="start a local cluster of N worker processes (default: the number of CPU cores; at "
+                            "most 2 per core and what the memory holds)")
     where.add_argument("--scheduler", metavar="ADDRESS", help="connect to a running Dask scheduler (tcp://host:8786)")
+    rb.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT, metavar="SECONDS",
+                    help=f"how long to try reaching --scheduler before giving up with exit 2 (default "
+                         f"{DEFAULT_CONNECT_TIMEOUT:g} s)")
     rb.add_argument("--gather", action="store_true",
                     help="send images back and write them here (workers that do not share this file system)")
     rb.add_argument("--overwrite", action="store_true", help="render frames whose output is already complete")
@@ -187,13 +192,67 @@ def _check_writable(path: str, exts) -> None:
 
 
 def _check_output_dir(out: str, flag: str) -> None:
-    """Refuse an output folder *out* (given as *flag*) that is a file or whose parent
-    folder does not exist (it is created later, by the caller)."""
+    """Refuse an output folder *out* (given as *flag*) that is empty, a file or whose
+    parent folder does not exist (it is created later, by :class:`_OutputDir`)."""
+    if not out.strip():
+        raise _Usage(f"{flag}: the path is empty; give a directory (e.g. {flag} out)")
     if os.path.exists(out) and not os.path.isdir(out):
         raise _Usage(f"{flag} {out}: exists and is not a directory")
     parent = os.path.dirname(os.path.abspath(out))
     if not os.path.isdir(parent):
         raise _Usage(f"{flag} {out}: parent directory {parent} does not exist")
+
+
+class _OutputDir:
+    """Context manager: the output folder *out* of option *flag*, checked
+    (:func:`_check_output_dir`), created if missing (its parent must exist) and
+    writable; a folder it created is removed again if the command fails or is
+    interrupted before writing anything into it."""
+
+    def __init__(self, out: str, flag: str):
+        self.out, self.flag, self.created = out, flag, False
+
+    def __enter__(self):
+        _check_output_dir(self.out, self.flag)
+        self.created = not os.path.exists(self.out)
+        try:
+            os.makedirs(self.out, exist_ok=True)
+        except OSError as exc:
+            raise _Usage(f"{self.flag} {self.out}: cannot create the directory: {exc.strerror or exc}") from None
+        if not os.access(self.out, os.W_OK | os.X_OK):
+            self.__exit__(_Usage, None, None)
+            raise _Usage(f"{self.flag} {self.out}: directory is not writable")
+        return self.out
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None and self.created:
+            try:
+                os.rmdir(self.out)  # only if still empty
+            except OSError:
+                pass
+        return False
+
+
+def _check_run_options(args) -> None:
+    """The run-wide options of ``parasat render`` and ``render-batch``, checked once,
+    before any scene is read or task started (a :class:`~parasat.limits.LimitError`:
+    exit 2): ``--tile``, ``--max-pixels``, ``--max-texture-pixels``, ``--res`` (sides and
+    the pixel and memory limit), ``--processes`` / ``--workers`` (what the machine
+    holds) and ``--scheduler`` (the address's form; reaching it is the batch's)."""
+    args.tile = check_int("--tile", args.tile, 1, MAX_TILE_SIZE)
+    if args.max_pixels is not None:
+        args.max_pixels = check_int("--max-pixels", args.max_pixels, 1, 2 ** 62)
+    if args.max_texture_pixels is not None:
+        args.max_texture_pixels = check_int("--max-texture-pixels", args.max_texture_pixels, 1, 2 ** 62)
+    if args.res is not None:  # range checked on the exact integers, before any conversion or allocation
+        args.res = [check_int("--res W", args.res[0], 1, MAX_RENDER_DIMENSION),
+                    check_int("--res H", args.res[1], 1, MAX_RENDER_DIMENSION)]
+        check_render_size(args.res[0], args.res[1], args.max_pixels, what="--res")
+    for flag in ("processes", "workers"):
+        if getattr(args, flag, None) is not None:
+            setattr(args, flag, check_process_count(f"--{flag}", getattr(args, flag)))
+    if getattr(args, "scheduler", None) is not None:
+        args.scheduler = check_scheduler_address(args.scheduler)
 
 
 def _load_scene(args):
@@ -202,10 +261,6 @@ def _load_scene(args):
 
     if args.scene_file and args.scene:
         raise _Usage("give either SCENE.npz or --scene, not both")
-    if args.res is not None:  # range checked on the exact integers, before any conversion or allocation
-        args.res = [check_int("--res W", args.res[0], 1, MAX_RENDER_DIMENSION),
-                    check_int("--res H", args.res[1], 1, MAX_RENDER_DIMENSION)]
-        check_render_size(args.res[0], args.res[1], args.max_pixels, what="--res")
     if args.scene_file:
         path = args.scene_file
         if not os.path.lexists(path):
@@ -227,31 +282,46 @@ def _load_scene(args):
     else:
         scene = builtin(args.scene or "checker-plane", tuple(args.res) if args.res else None)
     if args.texture:
-        replace_texture(scene, args.texture, args.colorspace, args.max_texture_pixels)
+        replace_texture(scene, args.texture, args.colorspace, args.max_texture_pixels,
+                        pixels=getattr(args, "texture_pixels", None))
     return scene
 
 
-def replace_texture(scene, path: str, colorspace: str = "auto", max_pixels=None):
+def read_texture_file(path: str, colorspace: str = "auto", max_pixels=None):
+    """The texels of the ``--texture`` file *path* (:func:`parasat.imageio.read_image`).
+
+    Raises
+    ------
+    _Usage
+        If the file cannot be read (missing, corrupt, beyond the size or memory limit).
+    """
+    from .imageio import read_image
+
+    try:
+        return read_image(path, colorspace, max_pixels=max_pixels)
+    except (OSError, ValueError, ImportError) as exc:
+        raise _Usage(f"cannot read texture {path}: {exc}") from exc
+
+
+def replace_texture(scene, path: str, colorspace: str = "auto", max_pixels=None, pixels=None):
     """Load *path* and put it on the scene's first textured material (else the first
     material, with Closest interpolation and repeat wrap). Returns that material.
 
-    *max_pixels* is the declared-size limit of :func:`parasat.imageio.read_image`.
+    *max_pixels* is the declared-size limit of :func:`parasat.imageio.read_image`;
+    *pixels*, if given, are the file's texels already read (:func:`read_texture_file`).
 
     Raises
     ------
     _Usage
         If the file cannot be read or the scene has no material.
     """
-    from .imageio import read_image
     from .scene import ImageTexture
     from .texture import Texture
 
     if not scene.materials:
         raise _Usage("--texture: the scene has no material to put the texture on")
-    try:
-        pixels = read_image(path, colorspace, max_pixels=max_pixels)
-    except (OSError, ValueError, ImportError) as exc:
-        raise _Usage(f"cannot read texture {path}: {exc}") from exc
+    if pixels is None:
+        pixels = read_texture_file(path, colorspace, max_pixels)
     target = next((m for m in scene.materials if m.image is not None), scene.materials[0])
     old = target.image
     tex = Texture(pixels, wrap=old.texture.wrap if old else "repeat", name=os.path.basename(path))
@@ -316,13 +386,7 @@ def _render_command(args) -> int:
 
     if not args.plan and not args.out and not args.png:
         raise _Usage("render needs --out OUT.exr (and/or --png OUT.png), or --plan")
-    args.tile = check_int("--tile", args.tile, 1, MAX_TILE_SIZE)
-    if args.processes is not None:
-        args.processes = check_int("--processes", args.processes, 1, 4096)
-    if args.max_pixels is not None:
-        args.max_pixels = check_int("--max-pixels", args.max_pixels, 1, 2 ** 62)
-    if args.max_texture_pixels is not None:
-        args.max_texture_pixels = check_int("--max-texture-pixels", args.max_texture_pixels, 1, 2 ** 62)
+    _check_run_options(args)
     if args.out:
         _check_writable(args.out, (".exr", ".png"))
     if args.png:
@@ -387,17 +451,13 @@ def _render_command(args) -> int:
 
 
 def _render_batch_command(args) -> int:
-    from .batch import BatchOptions, import_distributed, render_batch
+    from .batch import BatchOptions, BatchSummary, SchedulerError, import_distributed, render_batch
 
-    args.tile = check_int("--tile", args.tile, 1, MAX_TILE_SIZE)  # the same checks as parasat render
-    if args.max_pixels is not None:
-        args.max_pixels = check_int("--max-pixels", args.max_pixels, 1, 2 ** 62)
-    if args.max_texture_pixels is not None:
-        args.max_texture_pixels = check_int("--max-texture-pixels", args.max_texture_pixels, 1, 2 ** 62)
-    if args.workers is not None and args.workers < 1:
-        raise _Usage(f"--workers must be >= 1, got {args.workers}")
+    _check_run_options(args)  # the same checks as parasat render, once, before any task
     if not 0 <= args.retries <= 100:
         raise _Usage(f"--retries must be between 0 and 100, got {args.retries}")
+    if not 0 < args.connect_timeout <= 3600:
+        raise _Usage(f"--connect-timeout must be in (0, 3600] seconds, got {args.connect_timeout:g}")
     if args.texture and not os.path.isfile(args.texture):
         raise _Usage(f"--texture {args.texture}: file not found")
     try:
@@ -406,35 +466,41 @@ def _render_batch_command(args) -> int:
     except ImportError as exc:
         raise _Usage(str(exc) if "distributed" in str(exc) else
                      "render-batch writes EXR and needs the OpenEXR package: pip install 'parasat[exr]'")
-    out = args.out_dir
-    _check_output_dir(out, "--out-dir")
-    os.makedirs(out, exist_ok=True)
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise _Usage(f"--out-dir {out}: directory is not writable")
     settings = render_settings(args)
-    try:  # the options are checked once, on the client, before any task starts
-        from .plan import make_plan
-        from .scenes import builtin
-
-        make_plan(builtin("checker-plane", (8, 8)), **settings)
-    except ValueError as exc:
-        raise _Usage(str(exc)) from exc
+    _check_batch_render(args, settings)
 
     def load(path):
         return _load_scene(argparse.Namespace(**{**vars(args), "scene_file": path, "scene": None}))
 
+    options = BatchOptions(resolution=tuple(args.res) if args.res else None, loader=load, workers=args.workers,
+                           scheduler=args.scheduler, gather=args.gather, overwrite=args.overwrite, half=args.half,
+                           retries=args.retries, progress=not args.quiet, connect_timeout=args.connect_timeout)
+    args.batch_summary = summary = BatchSummary()  # filled as frames finish: what an interrupt reports
     try:
-        options = BatchOptions(resolution=tuple(args.res) if args.res else None, loader=load, workers=args.workers,
-                               scheduler=args.scheduler, gather=args.gather, overwrite=args.overwrite,
-                               half=args.half, retries=args.retries, progress=not args.quiet)
-        summary = render_batch(args.scene_files, out, settings, options)
-    except ValueError as exc:
+        with _OutputDir(args.out_dir, "--out-dir") as out:
+            render_batch(args.scene_files, out, settings, options, summary=summary)
+    except (ValueError, SchedulerError) as exc:
         raise _Usage(str(exc)) from exc
-    except KeyboardInterrupt:
-        print("\nparasat: interrupted; finished frames are kept (rerun the same command to resume)", file=sys.stderr)
-        return EXIT_INTERRUPTED
     print(summary.text())
     return EXIT_FAILED if summary.failed else EXIT_OK
+
+
+def _check_batch_render(args, settings) -> None:
+    """Check a batch's render options and ``--texture`` once, on the client, before any
+    task: the texture is read here (once; every frame uses these texels) and the
+    options and texture go through :func:`parasat.plan.make_plan` on a small built-in
+    scene, as ``parasat render`` would check them."""
+    from .plan import make_plan
+    from .scenes import builtin
+
+    probe = builtin("checker-plane", (8, 8))
+    if args.texture:
+        args.texture_pixels = read_texture_file(args.texture, args.colorspace, args.max_texture_pixels)
+        replace_texture(probe, args.texture, args.colorspace, pixels=args.texture_pixels)
+    try:
+        make_plan(probe, **settings)
+    except ValueError as exc:
+        raise _Usage(str(exc)) from exc
 
 
 def _bench_command(args, argv) -> int:
@@ -480,28 +546,15 @@ def _bench_command(args, argv) -> int:
         if any(n < 1 or n > 1 << 20 for n in args.cycles_samples):
             raise _Usage(f"--cycles-samples must be between 1 and {1 << 20}, got {args.cycles_samples}")
         config.cycles_samples = tuple(sorted(set(args.cycles_samples)))
-    out = args.out
-    _check_output_dir(out, "--out")
     if args.cycles_script and not os.path.isfile(args.cycles_script):
         raise _Usage(f"--cycles-script {args.cycles_script}: file not found")
-    created = not os.path.exists(out)
-    os.makedirs(out, exist_ok=True)
-    try:  # a failed or interrupted bench does not leave behind an empty folder it created
-        if not os.access(out, os.W_OK | os.X_OK):
-            raise _Usage(f"--out {out}: directory is not writable")
+    with _OutputDir(args.out, "--out") as out:  # a failed or interrupted bench leaves no empty folder it created
         script = args.cycles_script or default_script()
         sections = BenchSections(cycles=not args.no_cycles, oiio=not (args.no_oiio or args.viewer),
                                  scaling=not (args.no_scaling or args.viewer))
         results, images = run_bench(config, cycles_script=script, cycles_python=args.cycles_python,
                                     sections=sections, progress=not args.quiet, argv=["parasat"] + list(argv))
         plots = write_report(results, images, out)
-    except BaseException:
-        if created:
-            try:
-                os.rmdir(out)  # only if still empty
-            except OSError:
-                pass
-        raise
     written = ["results.json", "REPORT.md"] + sorted(v for k, v in plots.items() if not k.startswith("_"))
     print(f"parasat bench: {results['seconds'] / 60:.1f} min; wrote {', '.join(os.path.join(out, w) for w in written)}")
     return EXIT_OK
@@ -517,21 +570,61 @@ def main(argv=None) -> int:
     """Run the ``parasat`` command with *argv* (default ``sys.argv[1:]``); returns the exit code.
 
     SIGTERM is turned into a clean exit 143 (after removing any temporary output) and
-    Python warnings are printed as one line each while it runs.
+    Python warnings are printed as one line each while it runs. An interrupt (SIGINT,
+    SIGTERM) gives one line saying what was written, also when it arrives as the
+    command finishes (e.g. deferred while outputs were committed), never a traceback.
     """
     import warnings
 
-    with warnings.catch_warnings(), sigterm_raises():
-        warnings.showwarning = _one_line_warning
-        return _main(argv)
+    run = argparse.Namespace(args=None)  # the parsed arguments, once there are any
+    try:
+        with warnings.catch_warnings(), sigterm_raises():
+            warnings.showwarning = _one_line_warning
+            return _main(argv, run)
+    except (KeyboardInterrupt, Terminated) as exc:  # arrived after _main's own handler
+        return _interrupted(exc, run.args)
 
 
-def _main(argv) -> int:
+def _written_so_far(args) -> list:
+    """The files this command has written so far: the committed outputs of a render,
+    the frames of a batch."""
+    committed = getattr(getattr(args, "outputs", None), "committed", None)
+    if committed:
+        return list(committed)
+    summary = getattr(args, "batch_summary", None)
+    if summary is not None:
+        return [o.output for o in summary.outcomes if o is not None and o.status == "done"]
+    return []
+
+
+def _interrupted(exc, args) -> int:
+    """Print the one line of an interrupted command and return its exit code (130 for
+    SIGINT, 143 for SIGTERM)."""
+    name = "terminated" if isinstance(exc, Terminated) else "interrupted"
+    done = _written_so_far(args)
+    summary = getattr(args, "batch_summary", None)
+    if summary is not None:
+        where = os.path.abspath(args.out_dir)
+        total = len(summary.outcomes) or len(args.scene_files)
+        skipped = sum(1 for o in summary.outcomes if o is not None and o.status == "skipped")
+        what = (f"finished frames are kept: {len(done)} of {total} frame(s) written to {where}"
+                + (f" ({skipped} already complete)" if skipped else "") + " (rerun the same command to resume)")
+    elif done:
+        what = f"after writing {', '.join(done)}"
+    else:
+        what = "nothing was written"
+    print(f"\nparasat: {name}; {what}", file=sys.stderr)
+    return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+
+
+def _main(argv, run=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or usage error (2)
         return int(exc.code or 0)
+    if run is not None:
+        run.args = args
     try:
         if args.command == "render":
             return _render_command(args)
@@ -547,11 +640,7 @@ def _main(argv) -> int:
         print(f"parasat: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except (KeyboardInterrupt, Terminated) as exc:
-        done = getattr(getattr(args, "outputs", None), "committed", None)
-        what = f"after writing {', '.join(done)}" if done else "nothing was written"
-        name = "terminated" if isinstance(exc, Terminated) else "interrupted"
-        print(f"\nparasat: {name}; {what}", file=sys.stderr)
-        return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+        return _interrupted(exc, args)
     except ParasatError as exc:  # pragma: no cover - other library errors
         print(f"parasat: error: {exc}", file=sys.stderr)
         return 1

@@ -21,8 +21,10 @@ handling, SIGTERM raises :class:`Terminated` instead, so the temporaries are rem
 Test hook: the environment variable ``PARASAT_TEST_SIGNAL_AT="SIG:STEP:N"`` (e.g.
 ``TERM:written:1``) makes the process send itself signal SIG at the N-th occurrence
 of STEP (``start``: before a temporary is created; ``written``: after a temporary is
-complete; ``commit``: before the renames; ``renamed``: after a rename, signals deferred). It exercises real signal delivery at an
-exact point, deterministically.
+complete; ``commit``: before the renames; ``renamed``: after a rename, signals deferred; ``leave``: as a
+:class:`sigterm_raises` block ends, e.g. the whole command's, after its outputs were committed). It exercises real signal delivery at an
+exact point, deterministically. ``"SIG:STEP:N:group"`` sends it to the whole process group instead, as a
+terminal's Ctrl-C does (e.g. a batch worker and the client that started it).
 """
 from __future__ import annotations
 
@@ -76,6 +78,7 @@ class sigterm_raises:
         return self
 
     def __exit__(self, *exc):
+        _test_hook("leave")
         if self._old is not None:
             signal.signal(signal.SIGTERM, self._old)
         return False
@@ -86,7 +89,7 @@ def _test_hook(step: str) -> None:
     if not spec:
         return
     try:
-        sig, at, n = spec.split(":")
+        sig, at, n, *where = spec.split(":")
         n = int(n)
     except ValueError:
         return
@@ -94,7 +97,10 @@ def _test_hook(step: str) -> None:
         return
     _HOOK_COUNTS[step] = _HOOK_COUNTS.get(step, 0) + 1
     if _HOOK_COUNTS[step] == n:
-        os.kill(os.getpid(), getattr(signal, "SIG" + sig))
+        if where == ["group"]:
+            os.killpg(os.getpgrp(), getattr(signal, "SIG" + sig))
+        else:
+            os.kill(os.getpid(), getattr(signal, "SIG" + sig))
 
 
 def file_mode(path) -> int:

@@ -11,7 +11,19 @@ everywhere, before any large allocation:
   (:func:`render_memory_bytes`) exceeds the memory available to the process, the
   error states how much memory the render would need.
 * Texture files: at most :data:`MAX_TEXTURE_PIXELS` declared pixels (checked from
-  the file header, before decompression; ``--max-texture-pixels`` raises it).
+  the file header, before decompression; ``--max-texture-pixels`` raises it), and no
+  more estimated memory (:func:`texture_memory_bytes`: the decoded texels and the
+  filter tables built from them) than the process has available, also checked from
+  the header.
+* Texel alpha: where a material uses its texture's alpha channel (``texture_alpha``
+  TRANSPARENCY or ASSOCIATED), the alpha of a float texture must be within [0, 1];
+  outside it the texture is refused (:func:`check_texture_alpha`), not clamped.
+* Process counts: ``parasat render --processes`` and ``parasat render-batch
+  --workers`` at most :data:`PROCESSES_PER_CORE` per usable CPU core and no more
+  than the available memory holds at :data:`WORKER_PROCESS_BYTES` each
+  (:func:`check_process_count`).
+* Dask scheduler addresses (``render-batch --scheduler``): parsed before any
+  connection (:func:`check_scheduler_address`).
 * Numeric ranges: texel magnitudes at most :data:`MAX_TEXEL_MAGNITUDE`, quad
   corners and mesh UVs at most :data:`MAX_UV_MAGNITUDE` (footprint centres: any
   finite value), camera shift at most :data:`MAX_CAMERA_SHIFT`; camera,
@@ -45,6 +57,22 @@ RENDER_BYTES_PER_PIXEL = 48
 RENDER_BASE_BYTES = 64 * 2 ** 20
 #: Largest texture file accepted by default, in declared pixels (width x height).
 MAX_TEXTURE_PIXELS = 8192 * 8192
+#: Estimated peak memory per texel and channel of a texture, bytes: the decoded
+#: float64 texels, the decoder's temporaries and the filter tables (SAT, pyramid, row
+#: integrals) built from them. Measured 47-48 B (peak RSS of ``parasat render --scene
+#: checker-plane --res 64 48 --texture T.png --filter F`` with an 8-bit RGBA PNG of
+#: 2048^2 minus 1024^2 texels, every filter: point, bilinear, mipmap, sat, msat, ewa,
+#: exact).
+TEXTURE_BYTES_PER_TEXEL_CHANNEL = 48
+#: Worker processes accepted per usable CPU core (more only share the same cores:
+#: 24 render processes on 2 cores were 7x slower than 2 and took 3.4 GB).
+PROCESSES_PER_CORE = 2
+#: Estimated memory of one worker process (a forked render worker or a Dask worker),
+#: bytes: a Dask worker that imported parasat holds 72 MiB (RSS, measured); forked
+#: render workers took 140 MiB each in the measurement above.
+WORKER_PROCESS_BYTES = 128 * 2 ** 20
+#: Dask scheduler address schemes accepted by ``render-batch --scheduler``.
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 #: Largest texel magnitude (float textures). Table sums over the largest texture
 #: and the float32 output stay finite far inside this range.
 MAX_TEXEL_MAGNITUDE = 1e30
@@ -189,25 +217,134 @@ def check_render_size(width, height, max_pixels=None, *, what="render resolution
     return w, h
 
 
+def texture_memory_bytes(width: int, height: int, channels: int) -> int:
+    """Estimated peak memory of decoding a ``width x height`` texture of *channels*
+    channels and building its filter tables, bytes
+    (:data:`TEXTURE_BYTES_PER_TEXEL_CHANNEL` per texel and channel)."""
+    return TEXTURE_BYTES_PER_TEXEL_CHANNEL * int(width) * int(height) * max(1, int(channels))
+
+
 def check_texture_size(width, height, channels, max_pixels=None, *, source="texture") -> None:
     """Check a texture's declared size (from its file header) before decoding it.
+
+    Parameters
+    ----------
+    width, height, channels : int
+        As the file header declares them.
+    max_pixels : int or None
+        Pixel limit; None: :data:`MAX_TEXTURE_PIXELS`.
+    source : str, the file, for messages.
 
     Raises
     ------
     LimitError
-        If a side is < 1, or ``width x height`` exceeds *max_pixels* (None:
-        :data:`MAX_TEXTURE_PIXELS`); the message gives the memory the decoded
-        float64 texture would take.
+        If a side is < 1, ``width x height`` exceeds *max_pixels*, or the estimated
+        memory (:func:`texture_memory_bytes`) exceeds what the process has available
+        (:func:`available_memory_bytes`); the message gives the memory needed.
     """
     limit = MAX_TEXTURE_PIXELS if max_pixels is None else int(max_pixels)
     w, h = int(width), int(height)
     if w < 1 or h < 1:
         raise LimitError(f"{source}: declares an empty image ({w} x {h} pixels)")
+    need = texture_memory_bytes(w, h, channels)
     if w * h > limit:
-        need = w * h * max(1, int(channels)) * 8
         raise LimitError(f"{source}: declares {w} x {h} = {w * h / 1e6:.1f} Mpx, over the texture limit of "
-                         f"{limit / 1e6:.1f} Mpx ({limit} pixels); decoding it would need about "
+                         f"{limit / 1e6:.1f} Mpx ({limit} pixels); decoding and filtering it would need about "
                          f"{_fmt_bytes(need)} (raise the limit with --max-texture-pixels if it is genuine)")
+    avail = available_memory_bytes()
+    if avail is not None and need > avail:
+        raise LimitError(f"{source}: declares {w} x {h} pixels x {max(1, int(channels))} channels; decoding it and "
+                         f"building its filter tables would need about {_fmt_bytes(need)} of memory but only "
+                         f"{_fmt_bytes(avail)} is available; use a smaller texture (or free memory)")
+
+
+def check_texture_alpha(texture, where="texture") -> None:
+    """Refuse a float texture whose alpha channel (the last of 2 or 4) leaves [0, 1].
+
+    Integer textures (8/16-bit) are always within it; NaN/Inf texels were already
+    replaced when the :class:`~parasat.texture.Texture` was made.
+
+    Raises
+    ------
+    LimitError
+        Naming *where*, the range found and what to do.
+    """
+    if texture.integer_pixels is not None or texture.channels not in (2, 4):
+        return
+    alpha = texture.pixels[:, :, -1]
+    lo, hi = float(alpha.min()), float(alpha.max())
+    if lo < 0.0 or hi > 1.0:
+        outside = int(np.count_nonzero((alpha < 0.0) | (alpha > 1.0)))
+        raise LimitError(f"{where}: {outside} texel(s) have alpha outside [0, 1] (from {lo:.4g} to {hi:.4g}); alpha "
+                         f"is an opacity: clamp the texture's alpha channel, or set the material's texture_alpha "
+                         f"to STRAIGHT if that channel is not alpha")
+
+
+def usable_cores() -> int:
+    """CPU cores this process may run on (its affinity mask; else ``os.cpu_count()``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def check_process_count(name: str, value) -> int:
+    """*value* as a number of worker processes this machine can hold; returns the int.
+
+    At most :data:`PROCESSES_PER_CORE` x :func:`usable_cores` and at most the
+    available memory (:func:`available_memory_bytes`) divided by
+    :data:`WORKER_PROCESS_BYTES`, checked before any process starts.
+
+    Raises
+    ------
+    LimitError
+        Naming *name*, the bound and why (cores or memory).
+    """
+    cores = usable_cores()
+    avail = available_memory_bytes()
+    by_cores = PROCESSES_PER_CORE * cores
+    by_memory = None if avail is None else max(1, int(avail // WORKER_PROCESS_BYTES))
+    hi = by_cores if by_memory is None else min(by_cores, by_memory)
+    n = check_int(name, value, 1, 2 ** 62)
+    if n > hi:
+        why = (f"{cores} usable CPU core(s), {PROCESSES_PER_CORE} processes per core" if hi == by_cores else
+               f"{_fmt_bytes(avail)} of memory available, about {_fmt_bytes(WORKER_PROCESS_BYTES)} per process")
+        raise LimitError(f"{name} must be an integer in [1, {hi}] on this machine ({why}), got "
+                         f"{n if len(str(n)) <= 24 else str(n)[:12] + '...'}; more processes only share the same "
+                         f"cores and memory")
+    return n
+
+
+def check_scheduler_address(address) -> str:
+    """A Dask scheduler address, parsed before any connection; returns it stripped.
+
+    Accepted: ``SCHEME://HOST:PORT`` with a scheme of :data:`SCHEDULER_SCHEMES` (or
+    ``HOST:PORT``, which Dask reads as tcp), a port in [1, 65535] and a host
+    (IPv6 in brackets).
+
+    Raises
+    ------
+    LimitError
+        If the address is empty or malformed (the message shows the expected form).
+    """
+    from urllib.parse import urlsplit
+
+    text = "" if address is None else str(address).strip()
+    form = "expected SCHEME://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+    if not text:
+        raise LimitError(f"--scheduler: the address is empty; {form}")
+    url = text if "://" in text else "tcp://" + text
+    try:
+        parts = urlsplit(url)
+        port = parts.port
+    except ValueError as exc:
+        raise LimitError(f"--scheduler {text!r}: {exc}; {form}") from None
+    if parts.scheme not in SCHEDULER_SCHEMES:
+        raise LimitError(f"--scheduler {text!r}: unknown scheme {parts.scheme!r} (one of "
+                         f"{', '.join(SCHEDULER_SCHEMES)}); {form}")
+    if not parts.hostname or port is None or port < 1 or parts.path not in ("", "/") or parts.query:
+        raise LimitError(f"--scheduler {text!r}: not a scheduler address; {form}")
+    return text
 
 
 def check_texel_range(values, name="texture") -> None:
@@ -316,4 +453,11 @@ def check_scene_values(scene) -> None:
         _finite(f"material {mat.name!r} base_color", mat.base_color)
         _finite(f"material {mat.name!r} alpha", mat.alpha)
         _finite(f"material {mat.name!r} emission_strength", mat.emission_strength)
+        image = getattr(mat, "image", None)
+        if image is not None and getattr(mat, "texture_alpha", "TRANSPARENCY") != "STRAIGHT":
+            tiles = image.udim_tiles or {None: image}
+            for number, tile in tiles.items():
+                where = "" if number is None else f" tile {number}"
+                check_texture_alpha(tile.texture, f"material {mat.name!r} texture {tile.texture.name!r}{where} "
+                                                  f"(texture_alpha {mat.texture_alpha})")
     _finite("world colour", scene.world_color)

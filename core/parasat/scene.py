@@ -56,6 +56,10 @@ PRINCIPLED_DEFAULTS = {"metallic": 0.0, "roughness": 0.5, "ior": 1.5, "specular_
 ALPHA_MODES = ("STRAIGHT", "PREMULTIPLIED")
 #: How a material uses its texture's alpha (see :class:`Material`).
 TEXTURE_ALPHA_USES = ("TRANSPARENCY", "ASSOCIATED", "STRAIGHT")
+#: Image Texture node interpolations the core models (the add-on maps the others).
+INTERPOLATIONS = ("Closest", "Linear")
+#: UDIM tile numbers: 1001 + u_tile + 10 v_tile, u_tile in 0..9 (Blender's range).
+UDIM_TILE_RANGE = (1001, 2000)
 
 
 @dataclass
@@ -159,14 +163,31 @@ class ImageTexture:
                                                              self.srgb_encoded_alpha_mode)):
             if mode not in ALPHA_MODES:
                 raise ValueError(f"image texture {self.source!r}: {what} must be one of {ALPHA_MODES}, got {mode!r}")
+        if self.interpolation not in INTERPOLATIONS:
+            raise ValueError(f"image texture {self.source!r}: interpolation must be one of {INTERPOLATIONS}, got "
+                             f"{self.interpolation!r}")
         if self.srgb_encoded is not None and self.srgb_encoded.shape != self.texture.shape:
             raise ValueError(f"image texture {self.source!r}: srgb_encoded has shape {self.srgb_encoded.shape}, "
                              f"the texture {self.texture.shape}")
-        if self.udim_tiles is not None:
-            bad = [n for n in self.udim_tiles if not (1001 <= int(n) <= 2000)]
-            if bad or not self.udim_tiles:
-                raise ValueError(f"image texture {self.source!r}: UDIM tile numbers must be 1001..2000, got "
-                                 f"{sorted(self.udim_tiles)}")
+
+    def __setattr__(self, name, value):
+        if name == "udim_tiles" and value is not None:  # checked whenever set, not only by the constructor
+            _check_udim_tiles(value, getattr(self, "source", ""))
+        object.__setattr__(self, name, value)
+
+
+def _check_udim_tiles(tiles, source) -> None:
+    """Raise ValueError unless *tiles* is a non-empty dict whose keys are integers in
+    :data:`UDIM_TILE_RANGE` (Python or numpy integers; not bools, floats or strings)."""
+    lo, hi = UDIM_TILE_RANGE
+    if not isinstance(tiles, dict) or not tiles:
+        raise ValueError(f"image texture {source!r}: udim_tiles must be a non-empty dict {{tile number: "
+                         f"ImageTexture}}, got {tiles!r:.80}")
+    bad = [n for n in tiles if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer))
+           or not lo <= int(n) <= hi]
+    if bad:
+        raise ValueError(f"image texture {source!r}: UDIM tile numbers must be integers {lo}..{hi}, got "
+                         f"{', '.join(repr(n) for n in bad[:8])}")
 
 
 @dataclass
@@ -268,6 +289,8 @@ class Mesh:
     holdout: bool = False
 
     def __post_init__(self):
+        if not isinstance(self.holdout, (bool, np.bool_)):  # "false" or 0.5 must not make a holdout
+            raise ValueError(f"mesh {self.name!r}: holdout must be True or False, got {self.holdout!r:.60}")
         self.holdout = bool(self.holdout)
         self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3)
         self.triangles = np.asarray(self.triangles, dtype=np.int64).reshape(-1, 3)
@@ -421,14 +444,67 @@ def save_scene(scene: Scene, path) -> None:
     write_atomic(path, write)
 
 
+def _header_bool(value, what, path) -> bool:
+    """A scene header flag: JSON ``true`` or ``false`` only (no strings, numbers or lists)."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{path}: {what} must be true or false, got {value!r:.60}")
+    return value
+
+
+def _header_choice(value, choices, what, path) -> str:
+    """A scene header enumeration: one of *choices*, exactly (a string)."""
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{path}: {what} must be one of {', '.join(choices)}, got {value!r:.60}")
+    return value
+
+
+def _header_udim_number(text, what, path) -> int:
+    """A UDIM tile number from a header key: a decimal integer in :data:`UDIM_TILE_RANGE`."""
+    lo, hi = UDIM_TILE_RANGE
+    if not (isinstance(text, str) and text.isdigit() and lo <= int(text) <= hi):
+        raise ValueError(f"{path}: {what}: UDIM tile numbers must be integers {lo}..{hi}, got {text!r:.60}")
+    return int(text)
+
+
+def _check_header_types(header, path) -> None:
+    """Refuse scene-header flags and enumerations of the wrong type or value (a string
+    ``"false"`` would otherwise turn a mesh into a holdout)."""
+    _header_bool(header.get("film_transparent", False), "film_transparent", path)
+    _header_choice(header["camera"].get("type", "PERSP"), CAMERA_TYPES, "camera type", path)
+    _header_choice(header["camera"].get("sensor_fit", "AUTO"), SENSOR_FITS, "camera sensor_fit", path)
+    for k, m in enumerate(header["meshes"]):
+        _header_bool(m.get("holdout", False), f"mesh {k} holdout", path)
+    for k, m in enumerate(header["materials"]):
+        _header_choice(m["shading"], SHADING_MODELS, f"material {k} shading", path)
+        _header_choice(m.get("texture_alpha", "TRANSPARENCY"), TEXTURE_ALPHA_USES, f"material {k} texture_alpha",
+                       path)
+        _header_bool(m.get("glossy_multiscatter", True), f"material {k} glossy_multiscatter", path)
+        images = [("image", m["image"])] if m["image"] is not None else []
+        if images and images[0][1].get("udim_tiles"):
+            for n, tile in images[0][1]["udim_tiles"].items():
+                _header_udim_number(n, f"material {k} image", path)
+                images.append((f"image tile {n}", tile))
+        for label, im in images:
+            _header_choice(im["interpolation"], INTERPOLATIONS, f"material {k} {label} interpolation", path)
+            _header_choice(im.get("alpha_mode", "STRAIGHT"), ALPHA_MODES, f"material {k} {label} alpha_mode", path)
+    for k, li in enumerate(header["lights"]):
+        _header_choice(li["type"], LIGHT_TYPES, f"light {k} type", path)
+
+
 def load_scene(path) -> Scene:
     """Read a ``.npz`` scene written by :func:`save_scene`.
+
+    Flags (``holdout``, ``film_transparent``, ``glossy_multiscatter``) must be JSON
+    booleans and enumerations (camera type and sensor fit, shading, texture alpha,
+    interpolation, alpha mode, light type) one of their values exactly; UDIM tile
+    numbers integers 1001..2000.
 
     Raises
     ------
     ValueError
-        If the file is not a regular file or not a parasat scene, or its format
-        version is newer than this parasat understands.
+        If the file is not a regular file or not a parasat scene, its format
+        version is newer than this parasat understands, or a header value has the
+        wrong type or is out of its range (the message names it).
     """
     try:
         mode = os.stat(os.fspath(path)).st_mode
@@ -445,6 +521,7 @@ def load_scene(path) -> Scene:
         if header.get("version", 0) > FORMAT_VERSION:
             raise ValueError(f"{path}: scene format version {header['version']} is newer than this parasat "
                              f"supports ({FORMAT_VERSION}); upgrade parasat")
+        _check_header_types(header, path)
         camera = Camera(matrix_world=data["camera_matrix"], **header["camera"])
         meshes = [Mesh(name=m["name"], positions=data[f"mesh{k}_positions"], triangles=data[f"mesh{k}_triangles"],
                        uvs=data[f"mesh{k}_uvs"], material_index=data[f"mesh{k}_material_index"],
