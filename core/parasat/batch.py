@@ -572,7 +572,11 @@ def start_local_cluster(workers: int, retries: int = DEFAULT_RETRIES):
     against the ``workers=1`` row). This cluster's workers start without it (Dask's value
     is also removed from this process's environment, which the nanny copies to the
     workers it starts); the other pre-spawn settings (one OpenMP/BLAS thread) stay.
-    The workers ignore SIGINT (:func:`dask_setup`, as a worker preload).
+    The workers ignore SIGINT (:func:`dask_setup`, as a worker preload) and log only
+    CRITICAL messages: whatever goes wrong with a frame reaches the client as that
+    frame's outcome, while a worker closed after an interrupt with a cancelled frame
+    still rendering logs Dask connection errors (heartbeats to the closing scheduler)
+    that are noise.
 
     Raises
     ------
@@ -593,7 +597,7 @@ def start_local_cluster(workers: int, retries: int = DEFAULT_RETRIES):
     config.update({f"distributed.nanny.pre-spawn-environ.{name}": None for name in UNSET_WORKER_ENVIRON})
     with dask.config.set(config):
         cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                                           dashboard_address=":0", silence_logs=logging.ERROR)
+                                           dashboard_address=":0", silence_logs=logging.CRITICAL)
     return cluster, distributed.Client(cluster)
 
 
@@ -802,7 +806,9 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
     summary : BatchSummary or None
         Filled in place as frames finish (and returned): after an interrupt
         (KeyboardInterrupt, :class:`~parasat.commit.Terminated`) its outcomes say which
-        frames were written (frames a worker wrote while the batch stopped included).
+        frames were written (frames a worker wrote while the batch stopped included; on
+        an external cluster a task already running when it was cancelled may still
+        finish and write its frame later).
 
     Returns
     -------
@@ -833,6 +839,7 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
     bar = _FrameBar(len(files), options.progress)
     futures, scattered = {}, {}
     completed = None  # distributed.as_completed, once there is a client
+    stopped = False  # by an exception or interrupt: the frames written meanwhile are noted after the close
 
     def finish(fut):
         """Record the outcome of a finished frame future (and write it, with *gather*)."""
@@ -885,11 +892,13 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
                 client.cancel(list(futures))
             except Exception:
                 pass
-        _note_written_meanwhile(outcomes, futures.values(), files, outputs, wall_start)
+        stopped = True
         raise
     finally:
         bar.close()
         _release_batch(scattered, own_cluster)
+        if stopped:  # after the close: a local cluster's workers write nothing more
+            _note_written_meanwhile(outcomes, list(futures.values()), files, outputs, wall_start)
     summary.outcomes = outcomes
     summary.seconds = time.perf_counter() - t_start
     return summary

@@ -21,10 +21,11 @@ handling, SIGTERM raises :class:`Terminated` instead, so the temporaries are rem
 Test hook: the environment variable ``PARASAT_TEST_SIGNAL_AT="SIG:STEP:N"`` (e.g.
 ``TERM:written:1``) makes the process send itself signal SIG at the N-th occurrence
 of STEP (``start``: before a temporary is created; ``written``: after a temporary is
-complete; ``commit``: before the renames; ``renamed``: after a rename, signals deferred; ``leave``: as a
-:class:`sigterm_raises` block ends, e.g. the whole command's, after its outputs were committed). It exercises real signal delivery at an
-exact point, deterministically. ``"SIG:STEP:N:group"`` sends it to the whole process group instead, as a
-terminal's Ctrl-C does (e.g. a batch worker and the client that started it).
+complete; ``commit``: before the renames; ``renamed``: after a rename, signals
+deferred; ``leave``: as a :class:`sigterm_raises` block ends, e.g. the whole command's,
+after its outputs were committed). It exercises real signal delivery at an exact
+point, deterministically. ``"SIG:STEP:N:group"`` sends it to the whole process group
+instead, as a terminal's Ctrl-C does (e.g. a batch worker and the client that started it).
 """
 from __future__ import annotations
 

@@ -305,14 +305,13 @@ def check_process_count(name: str, value) -> int:
     by_cores = PROCESSES_PER_CORE * cores
     by_memory = None if avail is None else max(1, int(avail // WORKER_PROCESS_BYTES))
     hi = by_cores if by_memory is None else min(by_cores, by_memory)
-    n = check_int(name, value, 1, 2 ** 62)
-    if n > hi:
-        why = (f"{cores} usable CPU core(s), {PROCESSES_PER_CORE} processes per core" if hi == by_cores else
-               f"{_fmt_bytes(avail)} of memory available, about {_fmt_bytes(WORKER_PROCESS_BYTES)} per process")
-        raise LimitError(f"{name} must be an integer in [1, {hi}] on this machine ({why}), got "
-                         f"{n if len(str(n)) <= 24 else str(n)[:12] + '...'}; more processes only share the same "
-                         f"cores and memory")
-    return n
+    why = (f"{cores} usable CPU core(s), {PROCESSES_PER_CORE} processes per core" if hi == by_cores else
+           f"{_fmt_bytes(avail)} of memory available, about {_fmt_bytes(WORKER_PROCESS_BYTES)} per process")
+    try:
+        return check_int(name, value, 1, hi)
+    except LimitError as exc:
+        raise LimitError(f"{exc} (the most this machine holds: {why}; more processes only share the same cores "
+                         f"and memory)") from None
 
 
 def check_scheduler_address(address) -> str:

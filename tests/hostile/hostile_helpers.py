@@ -77,3 +77,100 @@ def assert_finite_image(path):
 
     img = read_image(path)
     assert np.all(np.isfinite(img))
+
+
+# ------------------------------------------------------------- issue 27: processes
+def child_processes(pid=None):
+    """Live (not zombie) child processes of *pid* (default: this process), from /proc."""
+    pid = os.getpid() if pid is None else pid
+    kids = []
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return kids
+    for tid in tasks:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/children") as fh:
+                kids += [int(k) for k in fh.read().split()]
+        except OSError:
+            continue
+    return [k for k in kids if _state(k) not in (None, "Z")]
+
+
+def _state(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return None
+
+
+def group_members(pgid, grace=30.0):
+    """Live processes whose process group is *pgid*, from /proc, after waiting up to
+    *grace* seconds for each to exit (a process that exits on its own when its parent
+    has gone, e.g. multiprocessing's resource tracker at end of file, is not left
+    behind; the wait ends as soon as it exits: a pidfd, no polling)."""
+    import select
+
+    found = []
+    for name in os.listdir("/proc"):
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            found.append(int(name))
+    left = []
+    for pid in found:
+        try:
+            fd = os.pidfd_open(pid)
+        except OSError:  # already gone
+            continue
+        try:
+            if not select.select([fd], [], [], grace)[0]:
+                left.append(pid)
+        finally:
+            os.close(fd)
+    return left
+
+
+def run_cli_group(*args, env=None, timeout=180, cwd=None):
+    """``python -m parasat.cli`` as the leader of its own process group (as a shell runs a
+    job: a terminal's Ctrl-C reaches the whole group). Returns ``(CompletedProcess, live
+    members of the group once it exited)``; the members are killed if any are left."""
+    full_env = dict(os.environ)
+    full_env["PYTHONPATH"] = CORE
+    full_env.update(env or {})
+
+    def new_group():
+        _as_from_a_shell()
+        os.setpgid(0, 0)
+
+    proc = subprocess.Popen([sys.executable, "-m", "parasat.cli"] + [str(a) for a in args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=full_env, preexec_fn=new_group, cwd=cwd)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    finally:
+        left = group_members(proc.pid)
+        for pid in left:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err), left
+
+
+def scene_files(directory, count, res=(32, 24)):
+    """*count* small checker-plane scene files ``frame_0000.npz`` ... in *directory* (the
+    camera rises a little each frame)."""
+    paths = []
+    for k in range(count):
+        scene = builtin("checker-plane", res)
+        scene.camera.matrix_world[2, 3] += 0.25 * k
+        path = os.path.join(str(directory), f"frame_{k:04d}.npz")
+        scene.save(path)
+        paths.append(path)
+    return paths
