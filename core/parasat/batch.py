@@ -26,12 +26,14 @@ What a farm needs
   machine holds: :func:`parasat.limits.check_process_count`) and the scheduler
   address (:func:`parasat.limits.check_scheduler_address`) are checked first; a
   scheduler that cannot be reached within ``connect_timeout`` seconds
-  (:data:`DEFAULT_CONNECT_TIMEOUT`) raises :class:`SchedulerError` before any scene
-  file is read.
+  (:data:`DEFAULT_CONNECT_TIMEOUT`) raises :class:`SchedulerError` before any task is
+  submitted (the first scene files are read meanwhile).
 * **Interrupts are clean.** The local cluster's workers ignore SIGINT (a terminal's
   Ctrl-C reaches the whole process group; the client alone acts on it, cancels the
   tasks and closes the cluster); the outcomes recorded so far stay in the
   ``summary`` passed to :func:`render_batch`, so the caller can say what was written.
+  A frame whose task is cancelled while it renders (a running task cannot be
+  stopped, e.g. on an external cluster) does not write its file.
 * **Textures (and unchanged geometry) are sent once.** The client reads each scene
   file, hashes every texture's texels and every mesh array of at least
   :data:`SHARE_MIN_BYTES` (BLAKE2b over dtype, shape and bytes) and sends each distinct
@@ -76,7 +78,7 @@ DEFAULT_CONNECT_TIMEOUT = 10.0
 
 class SchedulerError(ParasatError, ConnectionError):
     """The Dask scheduler given by address could not be reached (the message names it
-    and the time-out). Raised before any scene file is read or task submitted."""
+    and the time-out). Raised before any task is submitted."""
 
 #: Textures (with their tables) a worker process keeps between frames: at most this
 #: many, and at most :data:`TEXTURE_CACHE_BYTES` of texels (tables add about as much).
@@ -378,6 +380,8 @@ def run_frame_task(task: FrameTask, *shared_arrays) -> dict:
     out = {"status": "done", "worker": where}
     if task.output is None:
         out["image"] = result.image
+    elif _task_cancelled():  # the client stopped the batch while this frame rendered: nothing more is written
+        return {"status": "failed", "message": "cancelled", "seconds": time.perf_counter() - t0, "worker": where}
     else:
         directory = os.path.dirname(task.output)
         if not os.path.isdir(directory):
@@ -391,6 +395,21 @@ def run_frame_task(task: FrameTask, *shared_arrays) -> dict:
     out["seconds"] = time.perf_counter() - t0
     out["cpu_seconds"] = time.thread_time() - cpu0
     return out
+
+
+def _task_cancelled() -> bool:
+    """True if the Dask task running this frame was cancelled while it rendered (the
+    client was interrupted and cancelled it: a running task cannot be stopped, but it
+    must not write its frame after the client said what was written). False outside a
+    Dask worker."""
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+        state = worker.state.tasks.get(worker.get_current_task())
+    except Exception:  # not in a worker, or Dask internals changed: write as usual
+        return False
+    return state is None or state.state in ("cancelled", "released", "forgotten")
 
 
 # -------------------------------------------------------------------- summary
@@ -806,9 +825,8 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
     summary : BatchSummary or None
         Filled in place as frames finish (and returned): after an interrupt
         (KeyboardInterrupt, :class:`~parasat.commit.Terminated`) its outcomes say which
-        frames were written (frames a worker wrote while the batch stopped included; on
-        an external cluster a task already running when it was cancelled may still
-        finish and write its frame later).
+        frames were written (frames a worker wrote while the batch stopped included; a
+        frame still rendering when its task was cancelled is not written).
 
     Returns
     -------
@@ -822,7 +840,7 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
     parasat.limits.LimitError
         A malformed scheduler address, or more workers than the machine holds.
     SchedulerError
-        If ``options.scheduler`` cannot be reached (before any scene file is read).
+        If ``options.scheduler`` cannot be reached (before any task is submitted).
     ImportError
         If Dask's distributed scheduler is not installed.
     """
@@ -850,8 +868,6 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
         bar.update(outcomes[i])
 
     try:
-        if pending and client is None and options.scheduler is not None:  # reached (or refused) before any work
-            client, own_cluster = _connect(distributed, options)
         for i in range(len(files)):
             if outcomes[i] is not None:
                 bar.update(outcomes[i])
@@ -859,6 +875,8 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
             for i, prepared in _read_ahead(pending,
                                            lambda i: _read_scene(loader, files[i], options.share_min_bytes)):
                 f, o = files[i], outputs[i]
+                if client is None and options.scheduler is not None:  # reached (or refused) before any task,
+                    client, own_cluster = _connect(distributed, options)  # while the first files are read
                 try:
                     scene, textures, meshes, arrays = prepared.result()
                 except Exception as exc:

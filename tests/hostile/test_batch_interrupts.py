@@ -11,11 +11,15 @@ Real signals at exact points (``PARASAT_TEST_SIGNAL_AT``, :mod:`parasat.commit`)
 batch runs as the leader of its own process group, like a shell job, and the group is
 checked for live processes once the command has exited.
 """
+import logging
 import os
+import threading
 
 import pytest
 
+from parasat import batch
 from parasat.imageio import read_image
+from parasat.scenes import builtin
 
 from hostile_helpers import SMALL, run_cli_group, run_cli_process, scene_files, temporaries
 
@@ -94,3 +98,62 @@ def test_cause_h_an_interrupt_just_after_the_commit_is_one_line_naming_both_file
     assert_one_interrupt_line(proc.stderr, f"{name}; after writing {exr}, {png}")
     assert read_image(exr).shape == (48, 64, 4) and read_image(png).shape == (48, 64, 4)
     assert temporaries(tmp_path) == []
+
+
+distributed = pytest.importorskip("distributed")
+from distributed.diagnostics.plugin import WorkerPlugin  # noqa: E402
+
+# A frame cancelled while it renders (an interrupted client on an external cluster, where a
+# running task cannot be stopped) must not write its file after the client said what was written.
+_STARTED, _LEFT, _DONE = threading.Event(), threading.Event(), threading.Event()
+_RESULT = {}
+
+
+class _LeftExecuting(WorkerPlugin):
+    """Sets _LEFT when task *key* leaves the executing state on the worker (here: cancelled)."""
+
+    def __init__(self, key):
+        self.key = key
+
+    def transition(self, key, start, finish, **kwargs):
+        if str(key) == self.key and start == "executing":
+            _LEFT.set()
+
+
+def _run_and_signal(task, *arrays):
+    _RESULT["out"] = batch.run_frame_task(task, *arrays)
+    _DONE.set()
+
+
+@pytest.mark.parametrize("cancel", [True, False])
+def test_a_frame_cancelled_while_it_renders_writes_nothing(tmp_path, monkeypatch, cancel):
+    """In-process cluster; the render waits until the task was cancelled (or, as control,
+    does not wait): cancelled -> "cancelled", no file; not cancelled -> the frame is written."""
+    for event in (_STARTED, _LEFT, _DONE):
+        event.clear()
+    real_render = batch.render_scene
+
+    def render_after_the_cancel(scene, settings, **kwargs):
+        _STARTED.set()
+        if cancel:
+            assert _LEFT.wait(60)
+        return real_render(scene, settings, **kwargs)
+
+    monkeypatch.setattr(batch, "render_scene", render_after_the_cancel)
+    scene = builtin("checker-plane", (16, 12))
+    textures, meshes, arrays = batch.split_shared(scene)
+    out = tmp_path / "f.exr"
+    task = batch.FrameTask("f", scene, textures, {"method": "msat"}, str(out), meshes=meshes)
+    with distributed.LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address=":0",
+                                  silence_logs=logging.CRITICAL) as cluster, distributed.Client(cluster) as client:
+        next(iter(cluster.workers.values())).plugins["left-executing"] = _LeftExecuting("parasat-frame-f")
+        shared = [client.scatter(arrays[key]) for key in task.keys]
+        fut = client.submit(_run_and_signal, task, *shared, key="parasat-frame-f", pure=False)
+        assert _STARTED.wait(60)
+        if cancel:
+            client.cancel(fut)
+        assert _DONE.wait(60)
+    if cancel:
+        assert _RESULT["out"]["message"] == "cancelled" and list(tmp_path.iterdir()) == []
+    else:
+        assert _RESULT["out"]["status"] == "done" and read_image(out).shape == (12, 16, 4)
