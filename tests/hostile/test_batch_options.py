@@ -154,3 +154,16 @@ def test_cause_d_a_corrupt_texture_exits_2_before_any_task(batch, tmp_path, caps
     code, _, err = run_cli(capsys, "render-batch", *paths, "--out-dir", out, "-q", "--texture", bad)
     assert_clean_error(code, err, f"cannot read texture {bad}", "truncated PNG")
     assert_no_work(out, before)
+
+
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:8786", " 127.0.0.1:8786 ", "tls://render-host:8786",
+                                     "tcp://[::1]:8786", "ws://host:80"])
+def test_well_formed_scheduler_addresses_pass_the_check(address):
+    assert limits.check_scheduler_address(address) == address.strip()
+
+
+def test_usable_cores_is_this_process_affinity():
+    cores = limits.usable_cores()
+    assert 1 <= cores <= (os.cpu_count() or 1)
+    if hasattr(os, "sched_getaffinity"):
+        assert cores == len(os.sched_getaffinity(0))

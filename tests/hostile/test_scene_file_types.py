@@ -17,7 +17,7 @@ from parasat.imageio import write_exr
 from parasat.scene import ImageTexture, Mesh, Scene
 from parasat.texture import Texture
 
-from hostile_helpers import assert_clean_error, run_cli, save_scene
+from hostile_helpers import assert_clean_error, child_processes, run_cli, save_scene
 
 
 def rewrite_header(path, edit):
@@ -32,7 +32,11 @@ def rewrite_header(path, edit):
 
 
 def render_file(capsys, path, out):
-    return run_cli(capsys, "render", path, "-q", "--out", out)
+    """``parasat render PATH -q --out OUT`` in-process; checks it left no child process."""
+    before = child_processes()
+    result = run_cli(capsys, "render", path, "-q", "--out", out)
+    assert child_processes() == before
+    return result
 
 
 def _set(*keys_and_value):
