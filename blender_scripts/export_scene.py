@@ -16,7 +16,8 @@ per frame: the scene goes to each frame in turn (``scene.frame_set``: animated c
 object, lights and modifiers evaluated there, by the add-on's own extraction) and ``#``
 in ``--out`` becomes the frame number as in Blender's output path (``frame_####.npz`` ->
 ``frame_0007.npz``; no ``#``: 4 digits before the extension); one progress line per
-frame. Load a file with :func:`parasat.scene.load_scene` and render it with
+frame; the frames must lie within Blender's frame limits (-1048574..1048574) and
+``--out`` must end in ``.npz`` (exit 2 before anything is written). Load a file with :func:`parasat.scene.load_scene` and render it with
 :func:`parasat.render.render`, or render them all with ``parasat render-batch``. Exit
 status 0, 1 on errors, 2 on bad options.
 """

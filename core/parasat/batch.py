@@ -611,8 +611,10 @@ def start_local_cluster(workers: int, retries: int = DEFAULT_RETRIES):
     for name, dask_value in UNSET_WORKER_ENVIRON.items():
         if os.environ.get(name) == dask_value:
             del os.environ[name]
+    preload = dask.config.get("distributed.worker.preload", None) or []
+    preload = [preload] if isinstance(preload, str) else list(preload)
     config = {"distributed.scheduler.allowed-failures": int(retries),
-              "distributed.worker.preload": list(dask.config.get("distributed.worker.preload", [])) + [__name__]}
+              "distributed.worker.preload": preload + [__name__]}
     config.update({f"distributed.nanny.pre-spawn-environ.{name}": None for name in UNSET_WORKER_ENVIRON})
     with dask.config.set(config):
         cluster = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,

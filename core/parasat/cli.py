@@ -8,8 +8,10 @@ mesh's ``holdout`` flag (:mod:`parasat.scene`); ``--occluders none|holdout|rende
 overrides them for the meshes after the first (built-in scenes have one mesh).
 
 ``parasat render-batch SCENE.npz [...] --out-dir DIR [render options] [--workers N |
---scheduler ADDRESS] [--gather] [--overwrite]`` renders many scene files on a Dask
-cluster (:mod:`parasat.batch`), one ``DIR/<stem>.exr`` each.
+--scheduler ADDRESS [--connect-timeout S]] [--gather] [--overwrite]`` renders many scene
+files on a Dask cluster (:mod:`parasat.batch`), one ``DIR/<stem>.exr`` each. Its run-wide
+options (worker count, scheduler address and reachability, ``--res``, ``--texture``,
+``--out-dir``) are checked once, before any task.
 
 ``parasat bench [--quick | --viewer] [--out DIR] [options]`` runs the benchmark
 (:mod:`parasat.bench`) and writes ``DIR/results.json``, ``DIR/REPORT.md`` and PNG plots.
@@ -17,7 +19,8 @@ cluster (:mod:`parasat.batch`), one ``DIR/<stem>.exr`` each.
 Exit codes: 0 success, 1 some frames of a batch failed (listed), 2 bad arguments,
 unreadable inputs, inputs beyond a limit (:mod:`parasat.limits`) or unwritable outputs
 (a one-line message says which, with the OS error for a failed write), 130 interrupted
-(SIGINT), 143 terminated (SIGTERM). All outputs of one render are committed together
+(SIGINT), 143 terminated (SIGTERM): one line saying what was written (a batch: how many
+frames), never a traceback. All outputs of one render are committed together
 (:mod:`parasat.commit`): a failed or interrupted render never leaves a partial or
 temporary file and never replaces an existing one. Python warnings are printed as one
 ``parasat: warning:`` line each.
