@@ -14,8 +14,7 @@ operator synchronously on the active object (or ``--object``), writes the output
 prints the render plan and time. With ``--frames`` it runs the ``parasat.render_animation``
 operator over that range instead: one EXR per frame, ``#`` in ``--out`` replaced by the
 frame number as in Blender's output path, one progress line per frame; a failed frame
-stops the run (the frames before it are written). The range must lie within Blender's
-scene frame range (0..1048574; checked before anything is written, exit 2). ``--out`` names the format: ``.exr`` writes linear
+stops the run (the frames before it are written). ``--out`` names the format: ``.exr`` writes linear
 OpenEXR, ``.png`` an 8-bit sRGB preview; any other extension is refused. Options are
 honoured exactly or refused: ``--sub``/``--k`` with a filter other than msat, values
 beyond the core's limits, or a value the scene settings cannot hold exit 2. Exit
