@@ -409,7 +409,7 @@ def _task_cancelled() -> bool:
         state = worker.state.tasks.get(worker.get_current_task())
     except Exception:  # not in a worker, or Dask internals changed: write as usual
         return False
-    return state is None or state.state in ("cancelled", "released", "forgotten")
+    return state is not None and state.state in ("cancelled", "released", "forgotten")
 
 
 # -------------------------------------------------------------------- summary

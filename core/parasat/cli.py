@@ -36,8 +36,8 @@ from . import __version__
 from .commit import OutputSet, Terminated, sigterm_raises
 from .errors import OutputError, ParasatError, RenderWorkerError, SceneError
 from .filters import METHODS
-from .limits import (MAX_RENDER_DIMENSION, MAX_TILE_SIZE, LimitError, check_int, check_process_count,
-                     check_render_size, check_scheduler_address)
+from .limits import (MAX_RENDER_DIMENSION, MAX_TILE_SIZE, check_int, check_process_count, check_render_size,
+                     check_scheduler_address)
 from .plan import DEFAULT_TOLERANCE
 
 EXIT_OK = 0
@@ -223,16 +223,20 @@ class _OutputDir:
         except OSError as exc:
             raise _Usage(f"{self.flag} {self.out}: cannot create the directory: {exc.strerror or exc}") from None
         if not os.access(self.out, os.W_OK | os.X_OK):
-            self.__exit__(_Usage, None, None)
+            self._remove_if_created()
             raise _Usage(f"{self.flag} {self.out}: directory is not writable")
         return self.out
 
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is not None and self.created:
+    def _remove_if_created(self):
+        if self.created:
             try:
                 os.rmdir(self.out)  # only if still empty
             except OSError:
                 pass
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            self._remove_if_created()
         return False
 
 
