@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.parasat-installed
 
-.PHONY: test demo bench bench-quick bench-viewer bench-crops bench-filters bench-batch addon clean venv
+.PHONY: test test-bpy5 demo bench bench-quick bench-viewer bench-crops bench-filters bench-batch addon clean venv
 
 venv: $(STAMP)
 
@@ -24,6 +24,24 @@ $(BPY_STAMP): $(STAMP)
 	$(PIP) install -q bpy==4.5.4 "numpy<2"
 	touch $(BPY_STAMP)
 test: $(BPY_STAMP)
+
+# The add-on tests again under Blender 5.0 (pip bpy 5.0.1, whose dependencies are bpy 4.5.4's, already
+# in the venv): bpy 5.0.1 alone goes into .venv-bpy5 and comes first on PYTHONPATH. The Cycles agreement
+# tests are left out here (they check the core against Cycles, which 4.5.4 covers); see BPY5_TESTS.
+BPY5 := .venv-bpy5
+BPY5_STAMP := $(BPY5)/.bpy-installed
+BPY5_TESTS := tests/addon \
+	--ignore tests/addon/test_cycles_agreement.py --ignore tests/addon/test_fidelity_cycles.py \
+	--ignore tests/addon/test_shading_cycles.py --ignore tests/addon/test_edges_cycles.py \
+	--ignore tests/addon/test_bench_cycles.py
+$(BPY5_STAMP): $(BPY_STAMP)
+	$(PIP) install -q --no-deps --target $(BPY5) bpy==5.0.1
+	touch $(BPY5_STAMP)
+
+test-bpy5: $(BPY5_STAMP)
+	PYTHONPATH=$(BPY5) $(PY) -c "import bpy; assert bpy.app.version[:2] == (5, 0), bpy.app.version"
+	PYTHONPATH=$(BPY5) $(PY) -m pytest -q $(BPY5_TESTS)
+test: test-bpy5
 
 # Benchmark (not part of `make test`): `parasat bench` renders the bench scenes with every method
 # and setting, against the screen-space truth (supersampled, exact per sub-pixel) and the parallelogram
@@ -72,4 +90,4 @@ addon: $(STAMP)
 	$(PY) addon/build_addon.py
 
 clean:
-	rm -rf $(VENV) out build dist
+	rm -rf $(VENV) $(BPY5) out build dist

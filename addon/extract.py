@@ -42,6 +42,30 @@ _LINEAR_SPACES = {"Linear", "Linear Rec.709", "Non-Color", "Raw", "Linear CIE-XY
 _PASS_THROUGH = {"REROUTE"}
 
 
+#: Blender 5.0 renders every material and world through its node tree: ``use_nodes`` is
+#: deprecated there (reading it warns) and ``world.use_nodes = False`` is ignored.
+NODE_TREES_ALWAYS_ON = bpy.app.version >= (5, 0, 0)
+
+
+def shader_node_tree(idblock):
+    """The node tree Cycles renders a material or world with, or None.
+
+    Parameters
+    ----------
+    idblock : bpy.types.Material or bpy.types.World
+
+    Returns
+    -------
+    bpy.types.ShaderNodeTree or None
+        ``idblock.node_tree``; None when it has none, or before Blender 5.0 when its
+        ``use_nodes`` is off (then Cycles uses the datablock's plain colour). From 5.0 on
+        ``use_nodes`` is not read (deprecated, and node trees are always on).
+    """
+    if not NODE_TREES_ALWAYS_ON and not idblock.use_nodes:
+        return None
+    return idblock.node_tree
+
+
 class ExtractionError(ValueError):
     """The Blender scene cannot be rendered; the message says what to fix."""
 
@@ -246,9 +270,10 @@ def surface_of(material, warnings) -> SurfaceInfo:
         return SurfaceInfo()
     name = material.name
     fallback = SurfaceInfo(base_color=tuple(material.diffuse_color))
-    if not material.use_nodes or material.node_tree is None:
+    tree = shader_node_tree(material)
+    if tree is None:
         return fallback
-    out_node = material.node_tree.get_output_node("CYCLES")
+    out_node = tree.get_output_node("CYCLES")
     if out_node is None:
         warnings.append(f"material {name!r} has no active Material Output node; using its viewport colour")
         return fallback
@@ -440,9 +465,10 @@ def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:
     into the Principled Normal, a Noise Texture into Roughness, a Volume shader ...).
     Nodes in *reported_nodes* were reported already and are not walked.
     """
-    if material is None or not material.use_nodes or material.node_tree is None:
+    tree = None if material is None else shader_node_tree(material)
+    if tree is None:
         return
-    out_node = material.node_tree.get_output_node("CYCLES")
+    out_node = tree.get_output_node("CYCLES")
     if out_node is None:
         return
     seen, stack = set(), [out_node]
@@ -914,8 +940,9 @@ def world_color_of(scene, warnings) -> np.ndarray:
     world = scene.world
     if world is None:
         return np.zeros(3)
-    if world.use_nodes and world.node_tree is not None:
-        out = world.node_tree.get_output_node("CYCLES")
+    tree = shader_node_tree(world)
+    if tree is not None:
+        out = tree.get_output_node("CYCLES")
         if out is not None:
             node, _ = _upstream(out.inputs["Surface"])
             if node is not None and node.type == "BACKGROUND":

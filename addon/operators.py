@@ -64,6 +64,33 @@ def exr_target(settings):
     return path
 
 
+def own_warnings(caught) -> list:
+    """The texts of parasat's own warnings among *caught*; the others go to the console.
+
+    parasat's warnings (the core's :class:`parasat.texture.BadTexelWarning` and any other
+    it raises) are :class:`UserWarning` subclasses and are reported to the user. Warnings
+    of other categories, such as Blender's own ``DeprecationWarning`` ("'Material.use_nodes'
+    is expected to be removed in Blender 6.0") or numpy's ``RuntimeWarning``, are not the
+    user's business: they are shown the way Python shows an uncaught warning (stderr).
+
+    Parameters
+    ----------
+    caught : list of warnings.WarningMessage
+        From ``warnings.catch_warnings(record=True)``.
+
+    Returns
+    -------
+    list of str
+    """
+    texts = []
+    for w in caught:
+        if issubclass(w.category, UserWarning):
+            texts.append(str(w.message))
+        else:
+            pywarnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return texts
+
+
 class RenderJob:
     """One core render, safe to run off the main thread (it holds no Blender data)."""
 
@@ -97,7 +124,7 @@ class RenderJob:
                     pywarnings.simplefilter("always")
                     self.result = render(self.extraction.scene, progress=self._progress,
                                          should_cancel=self._should_cancel, **self.options)
-                self.caught_warnings = [str(w.message) for w in caught]
+                self.caught_warnings = own_warnings(caught)
             else:
                 self.result = render(self.extraction.scene, progress=self._progress,
                                      should_cancel=self._should_cancel, **self.options)
@@ -228,7 +255,7 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
         # simulate); extraction warnings the plan does not carry are reported too, each once.
         plan_warnings = list(getattr(plan, "warnings", []) or [])
         for text in plan_warnings + [w for w in extraction.warnings if w not in plan_warnings] + \
-                [str(w.message) for w in caught]:
+                own_warnings(caught):
             self.report({"WARNING"}, f"parasat: {text}")
         if image_name != (settings.image_name.strip() or DEFAULT_IMAGE_NAME):
             self.report({"INFO"}, f"parasat: image {settings.image_name!r} is yours, so the render goes to "

@@ -256,9 +256,14 @@ def test_lights_and_world(clean):
     assert lights["SPOT"].spot_size == pytest.approx(bpy.data.lights["SPOT"].spot_size)
     assert any("area lights are not supported" in w for w in ex.warnings)
     np.testing.assert_allclose(ex.scene.world_color, [0.2, 0.4, 0.6], atol=1e-6)
-    world.use_nodes = False
     world.color = (0.05, 0.06, 0.07)
-    np.testing.assert_allclose(build(clean).scene.world_color, [0.05, 0.06, 0.07], atol=1e-6)
+    if bpy.app.version >= (5, 0, 0):
+        # 5.0 renders every world through its node tree (use_nodes is deprecated and ignored):
+        # the Background node still gives the colour, and nothing warns about use_nodes
+        np.testing.assert_allclose(build(clean).scene.world_color, [0.2, 0.4, 0.6], atol=1e-6)
+    else:
+        world.use_nodes = False
+        np.testing.assert_allclose(build(clean).scene.world_color, [0.05, 0.06, 0.07], atol=1e-6)
 
 
 def test_extraction_errors(clean, tmp_path):

@@ -399,3 +399,60 @@ def test_render_options_pass_a_changed_tolerance_to_box_filters_only(addon_modul
         assert render_options(SimpleNamespace(method=method, tolerance=0.02, **base))["tolerance"] == 0.02
     for method in ("point", "bilinear", "mipmap", "ewa"):  # the knob does not bound them: never passed
         assert "tolerance" not in render_options(SimpleNamespace(method=method, tolerance=0.02, **base))
+
+
+def test_own_warnings_keeps_parasat_warnings_and_shows_the_others(addon_module):
+    import warnings
+
+    from addon.operators import own_warnings
+    from parasat.texture import BadTexelWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        warnings.warn("'Material.use_nodes' is expected to be removed in Blender 6.0", DeprecationWarning)
+        warnings.warn("texture 't': replaced 1 NaN/Inf texel value(s) with 0.0", BadTexelWarning)
+        warnings.warn("overflow encountered in multiply", RuntimeWarning)
+        mine = list(caught)
+    with warnings.catch_warnings(record=True) as shown:
+        warnings.simplefilter("always")
+        texts = own_warnings(mine)
+    assert texts == ["texture 't': replaced 1 NaN/Inf texel value(s) with 0.0"]
+    # the others are not lost: shown as Python shows a warning (the console), not reported
+    assert [(w.category, str(w.message)) for w in shown] == [
+        (DeprecationWarning, "'Material.use_nodes' is expected to be removed in Blender 6.0"),
+        (RuntimeWarning, "overflow encountered in multiply")]
+
+
+def test_render_reads_no_deprecated_property_and_reports_no_blender_warning(clean, capfd):
+    """Blender 5.0 deprecates Material/World.use_nodes (node trees are always on): a render
+    must not read it, and a warning of Blender's (here one raised during the extraction)
+    is not reported to the user as a parasat warning."""
+    import warnings
+
+    from addon import extract
+
+    textured_scene(resolution=(16, 12))
+    world = bpy.data.worlds.new("w")
+    world.use_nodes = True  # the set-up may warn under 5.0; the render below must not
+    clean.scene.world = world
+    original = extract.world_color_of
+
+    def world_color_with_blender_warning(scene, warnings_out):
+        warnings.warn("'World.foo' is expected to be removed in Blender 6.0", DeprecationWarning)
+        return original(scene, warnings_out)
+
+    capfd.readouterr()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert bpy.ops.parasat.render() == {"FINISHED"}
+        extract.world_color_of = world_color_with_blender_warning
+        try:
+            assert bpy.ops.parasat.render() == {"FINISHED"}
+        finally:
+            extract.world_color_of = original
+    out = capfd.readouterr()
+    assert not [w for w in caught if "use_nodes" in str(w.message)], [str(w.message) for w in caught]
+    assert "World.foo" not in out.out  # not reported (reports print to stdout in background mode)
+    assert [str(w.message) for w in caught if "World.foo" in str(w.message)] == [
+        "'World.foo' is expected to be removed in Blender 6.0"]  # shown once, as Python shows warnings
+    assert "rendered 'Plane'" in out.out
