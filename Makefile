@@ -26,14 +26,11 @@ $(BPY_STAMP): $(STAMP)
 test: $(BPY_STAMP)
 
 # The add-on tests again under Blender 5.0 (pip bpy 5.0.1, whose dependencies are bpy 4.5.4's, already
-# in the venv): bpy 5.0.1 alone goes into .venv-bpy5 and comes first on PYTHONPATH. The Cycles agreement
-# tests are left out here (they check the core against Cycles, which 4.5.4 covers); see BPY5_TESTS.
+# in the venv): bpy 5.0.1 alone goes into .venv-bpy5 and comes first on PYTHONPATH. All of tests/addon
+# (about 75 s on 2 cores).
 BPY5 := .venv-bpy5
 BPY5_STAMP := $(BPY5)/.bpy-installed
-BPY5_TESTS := tests/addon \
-	--ignore tests/addon/test_cycles_agreement.py --ignore tests/addon/test_fidelity_cycles.py \
-	--ignore tests/addon/test_shading_cycles.py --ignore tests/addon/test_edges_cycles.py \
-	--ignore tests/addon/test_bench_cycles.py
+BPY5_TESTS := tests/addon
 $(BPY5_STAMP): $(BPY_STAMP)
 	$(PIP) install -q --no-deps --target $(BPY5) bpy==5.0.1
 	touch $(BPY5_STAMP)
