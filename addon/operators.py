@@ -106,6 +106,7 @@ class RenderJob:
         self.cancelled = False
         self.done = False
         self.caught_warnings = []
+        self.reported_warnings = []  # reported before the render (plan, extraction): the panel lists them too
 
     def _progress(self, fraction):
         self.progress = float(fraction)
@@ -148,11 +149,33 @@ def _error_text(exc) -> str:
     return f"parasat: render failed: {type(exc).__name__}: {exc}"
 
 
-def finish(context, job, report):
+def render_summary(result, image_name) -> str:
+    """The panel's short "Last render" lines (newline-separated), each readable at the
+    Properties editor's default width: the image and its size, the filter and time, the
+    pixels given exact edge coverage and perspective splitting.
+
+    Parameters
+    ----------
+    result : parasat.render.RenderResult
+    image_name : str
+    """
+    plan, stats = result.plan, result.stats
+    lines = [f"{image_name}: {plan.resolution[0]} x {plan.resolution[1]} px",
+             f"{plan.method} filter, {result.seconds:.2f} s"]
+    counts = [f"{stats.get('edge_pixels', 0):,} edge px" if (plan.coverage or {}).get("edges") else "edges off",
+              f"{stats.get('pixels_split', 0):,} split px"]
+    lines.append(", ".join(counts))
+    return "\n".join(lines)
+
+
+def finish(context, job, report, reveal=False):
     """Write the outputs of a finished *job* on the main thread; return the operator result.
 
     A cancelled or failed job changes nothing (previous image, files and stored summary
-    stay as they were). *report* is ``Operator.report``.
+    stay as they were). *report* is ``Operator.report``. On success the panel's "Last
+    render" summary, its warnings and the Text :data:`output.PLAN_TEXT_NAME` (the full plan)
+    are updated; with *reveal* (a render started from the UI) the image is brought into
+    view (:func:`output.show_result`), else only open Image Editors show it.
     """
     if job.cancelled:
         report({"WARNING"}, "parasat: render cancelled; the previous result is unchanged")
@@ -173,6 +196,7 @@ def finish(context, job, report):
             return {"CANCELLED"}
     try:
         image = output.write_image(job.image_name, result.image)
+        plan_text = output.write_plan_text(str(result.plan))
     except Exception as exc:
         report({"ERROR"}, _error_text(exc))
         return {"CANCELLED"}
@@ -180,7 +204,13 @@ def finish(context, job, report):
     settings.last_plan = str(result.plan)
     settings.last_time = f"{result.seconds:.3f} s"
     settings.last_image = image.name
-    output.show_in_image_editor(context, image)
+    settings.last_summary = render_summary(result, image.name)
+    settings.last_warnings = "\n".join(dict.fromkeys(job.reported_warnings + job.caught_warnings))
+    settings.last_plan_text = plan_text.name
+    if reveal:
+        output.show_result(context, image)
+    else:
+        output.show_in_image_editor(context, image)
     w, h = job.extraction.resolution
     where = f" and {job.exr_path!r}" if job.exr_path else ""
     report({"INFO"}, f"parasat: rendered {job.extraction.object_name!r} at {w} x {h} with "
@@ -205,6 +235,7 @@ class _ModalJob:
         wm.progress_end()
         self._status(context, None)
         type(self)._running = False
+        output.redraw_all(context)  # the buttons' poll runs again: they are usable at once
 
     def _stop(self, context):
         """Ask the running job (if any) to stop, wait for its thread, then clean up."""
@@ -254,17 +285,19 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
         # The plan's warnings start with the scene's (what the extraction found that parasat does not
         # simulate); extraction warnings the plan does not carry are reported too, each once.
         plan_warnings = list(getattr(plan, "warnings", []) or [])
-        for text in plan_warnings + [w for w in extraction.warnings if w not in plan_warnings] + \
-                own_warnings(caught):
+        reported = plan_warnings + [w for w in extraction.warnings if w not in plan_warnings] + own_warnings(caught)
+        for text in reported:
             self.report({"WARNING"}, f"parasat: {text}")
         if image_name != (settings.image_name.strip() or DEFAULT_IMAGE_NAME):
             self.report({"INFO"}, f"parasat: image {settings.image_name!r} is yours, so the render goes to "
                                   f"{image_name!r}")
         options["plan"] = plan
-        return RenderJob(extraction, options, image_name, exr_path)
+        job = RenderJob(extraction, options, image_name, exr_path)
+        job.reported_warnings = reported
+        return job
 
     def _finish(self, context, job):
-        return finish(context, job, self.report)
+        return finish(context, job, self.report, reveal=True)  # only the modal (UI) path calls it
 
     # ----------------------------------------------------------- execution
     def execute(self, context):
@@ -278,7 +311,7 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
             job.run()
         finally:
             wm.progress_end()
-        return self._finish(context, job)
+        return finish(context, job, self.report)
 
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
@@ -294,6 +327,7 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.modal_handler_add(self)
         type(self)._running = True
+        output.redraw_all(context)
         self._started = time.perf_counter()
         self._thread.start()
         self._status(context, "parasat: rendering 0 % (Esc to cancel)")
@@ -450,6 +484,7 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.modal_handler_add(self)
         type(self)._running = True
+        output.redraw_all(context)
         return {"RUNNING_MODAL"}
 
     def _launch(self, context):
@@ -499,7 +534,55 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
         context.scene.frame_set(self._original_frame)
 
 
-CLASSES = (PARASAT_OT_render, PARASAT_OT_render_animation)
+class PARASAT_OT_show_plan(bpy.types.Operator):
+    """Open the last render's full plan (the Text datablock "parasat plan") in a Text Editor"""
+
+    bl_idname = "parasat.show_plan"
+    bl_label = "Full Plan"
+    bl_options = {"REGISTER"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and bool(context.scene.parasat.last_plan_text)
+
+    def execute(self, context):
+        name = context.scene.parasat.last_plan_text
+        text = bpy.data.texts.get(name)
+        if text is None:
+            self.report({"ERROR"}, f"parasat: the plan text {name!r} was deleted; render again to write it")
+            return {"CANCELLED"}
+        where = show_text(context, text)
+        if where:
+            self.report({"INFO"}, f"parasat: plan {text.name!r} shown in {where}")
+        else:
+            self.report({"INFO"}, f"parasat: the full plan is the Text {text.name!r}: open it in a Text Editor")
+        return {"FINISHED"}
+
+
+def show_text(context, text) -> str:
+    """Show the Text *text* in an open Text Editor, else in a new window holding one (the
+    current area duplicated into a window, then switched to a Text Editor); return where
+    ("text editor", "new window") or "" without a window (background mode)."""
+    for window in context.window_manager.windows:
+        for area in window.screen.areas if window.screen is not None else []:
+            if area.type == "TEXT_EDITOR":
+                area.spaces.active.text = text
+                area.tag_redraw()
+                return "text editor"
+    if bpy.app.background or context.window is None or context.area is None:
+        return ""
+    before = set(w.as_pointer() for w in context.window_manager.windows)
+    bpy.ops.screen.area_dupli("INVOKE_DEFAULT")
+    new = [w for w in context.window_manager.windows if w.as_pointer() not in before]
+    if not new or not new[0].screen.areas:
+        return ""
+    area = new[0].screen.areas[0]
+    area.type = "TEXT_EDITOR"
+    area.spaces.active.text = text
+    return "new window"
+
+
+CLASSES = (PARASAT_OT_render, PARASAT_OT_render_animation, PARASAT_OT_show_plan)
 
 
 def register():

@@ -19,30 +19,64 @@ class OutputError(RuntimeError):
     """The render could not be written (no free image name)."""
 
 
-def is_owned(image) -> bool:
-    """True if *image* was created by parasat (and is local, so it may be overwritten)."""
-    return image is not None and image.library is None and bool(image.get(OWNER_KEY, False))
+def is_owned(block) -> bool:
+    """True if the datablock *block* (an image or text) was created by parasat (and is local,
+    so it may be overwritten)."""
+    return block is not None and block.library is None and bool(block.get(OWNER_KEY, False))
+
+
+def free_or_owned_name(collection, base: str, what: str = "images") -> str:
+    """The name a parasat datablock called *base* goes to in *collection* (``bpy.data.images``,
+    ``bpy.data.texts``): *base* itself if free or parasat's own, else the first of ``base.001``,
+    ``base.002``, ... that is free or parasat's own.
+
+    Raises
+    ------
+    OutputError
+        If all :data:`MAX_NAME_SUFFIX` alternatives are taken by the user's datablocks.
+    """
+    for k in range(MAX_NAME_SUFFIX + 1):
+        name = base if k == 0 else f"{base}.{k:03d}"
+        block = collection.get(name)
+        if block is None or is_owned(block):
+            return name
+    raise OutputError(f"{what} {base!r} to {base}.{MAX_NAME_SUFFIX:03d} all exist and belong to you; choose "
+                      f"another output {what[:-1]} name")
 
 
 def target_image_name(base: str) -> str:
-    """The image name a render called *base* goes to.
-
-    *base* itself if free or parasat's own, else the first of ``base.001``,
-    ``base.002``, ... that is free or parasat's own.
+    """The image name a render called *base* goes to (:func:`free_or_owned_name` in
+    ``bpy.data.images``; an empty *base* means ``parasat_render``).
 
     Raises
     ------
     OutputError
         If all :data:`MAX_NAME_SUFFIX` alternatives are taken by the user's images.
     """
-    base = base.strip() or "parasat_render"
-    for k in range(MAX_NAME_SUFFIX + 1):
-        name = base if k == 0 else f"{base}.{k:03d}"
-        image = bpy.data.images.get(name)
-        if image is None or is_owned(image):
-            return name
-    raise OutputError(f"images {base!r} to {base}.{MAX_NAME_SUFFIX:03d} all exist and belong to you; choose "
-                      f"another output image name")
+    return free_or_owned_name(bpy.data.images, base.strip() or "parasat_render")
+
+
+#: The Text datablock the full plan of the last render goes to (the panel's "Full Plan" opens it).
+PLAN_TEXT_NAME = "parasat plan"
+
+
+def write_plan_text(plan: str):
+    """Write the full render plan into parasat's Text datablock :data:`PLAN_TEXT_NAME` (or
+    ``parasat plan.001`` ... if the user has a text of that name); return the text.
+
+    Raises
+    ------
+    OutputError
+        If every candidate name belongs to the user's texts.
+    """
+    name = free_or_owned_name(bpy.data.texts, PLAN_TEXT_NAME, what="texts")
+    text = bpy.data.texts.get(name)
+    if text is None:
+        text = bpy.data.texts.new(name)
+        text[OWNER_KEY] = True
+    text.clear()
+    text.write(plan.rstrip("\n") + "\n")
+    return text
 
 
 def write_image(name: str, rgba: np.ndarray):
@@ -75,6 +109,34 @@ def write_image(name: str, rgba: np.ndarray):
     image.pixels.foreach_set(rgba.reshape(-1))
     image.update()
     return image
+
+
+def redraw_all(context) -> None:
+    """Tag every area of every window for redraw (buttons re-run their operators' poll:
+    the render buttons grey out while a render runs and come back when it ends)."""
+    for window in getattr(context.window_manager, "windows", []):
+        screen = window.screen
+        for area in (screen.areas if screen is not None else []):
+            area.tag_redraw()
+
+
+def show_result(context, image) -> str:
+    """Bring *image* into view after an interactive render; return where it is shown.
+
+    An open Image Editor shows it ("image editor"). Otherwise the result is shown as
+    Blender shows a render (Preferences > Interface > Editors > Render In: a new window, an
+    Image Editor taking over the largest area, or full screen), through ``render.view_show``,
+    and that editor is given *image* (its name, e.g. "new window"). With Render In set to
+    Keep User Interface nothing changes ("").
+    """
+    if show_in_image_editor(context, image):
+        return "image editor"
+    mode = context.preferences.view.render_display_type
+    if mode == "NONE" or context.window is None:
+        return ""
+    bpy.ops.render.view_show("INVOKE_DEFAULT")
+    return {"WINDOW": "new window", "SCREEN": "full screen", "AREA": "image editor"}.get(mode, mode.lower()) \
+        if show_in_image_editor(context, image) else ""
 
 
 def show_in_image_editor(context, image) -> bool:

@@ -97,6 +97,11 @@ class ParasatSettings(bpy.types.PropertyGroup):
     last_plan: StringProperty(name="Plan", default="")
     last_time: StringProperty(name="Time", default="")
     last_image: StringProperty(name="Last Image", default="")
+    last_summary: StringProperty(name="Summary", default="",
+                                 description="Short lines on the last render: image, size, filter, time, pixel counts")
+    last_warnings: StringProperty(name="Warnings", default="", description="The last render's warnings, one a line")
+    last_plan_text: StringProperty(name="Plan Text", default="",
+                                   description="The Text datablock holding the last render's full plan")
 
 
 CLASSES = (ParasatSettings,)

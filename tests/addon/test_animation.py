@@ -217,5 +217,6 @@ def test_panel_shows_the_animation_path_range_and_button(clean):
     log = []
     PARASAT_PT_render.draw(type("P", (), {"layout": Recorder(log)})(), clean)
     assert "animation_path" in [a[1][1] for a in log if a[0] == "prop"]
-    assert ("operator", ("parasat.render_animation",), {"icon": "RENDER_ANIMATION"}) in log
+    assert ("operator", ("parasat.render_animation",), {"icon": "RENDER_ANIMATION",
+                                                       "text": "Render Animation (3 frames)"}) in log
     assert "Frames 2-9 step 3 (scene)" in [a[2].get("text", "") for a in log if a[0] == "label"]
