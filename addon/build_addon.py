@@ -177,15 +177,31 @@ def build_zip(dist_dir: str, version: str) -> str:
     return path
 
 
-def _write_atomic(path, write):
-    """Write one build product atomically with the core's :func:`parasat.commit.write_atomic`
-    (the repository's own core, put first on ``sys.path``)."""
-    core = os.path.join(REPO, "core")
-    if core not in sys.path:
-        sys.path.insert(0, core)
-    from parasat.commit import write_atomic
+#: Private package name the core's stdlib-only modules are loaded under (see :func:`core_commit`).
+_CORE_ALIAS = "_parasat_build_core"
 
-    write_atomic(path, write)
+
+def core_commit():
+    """The core's :mod:`parasat.commit` (atomic writes), loaded with the standard library alone.
+
+    ``parasat/__init__.py`` imports numpy; ``commit`` and the ``errors`` it imports do not. They
+    are loaded from ``core/parasat/`` as submodules of a private package whose ``__init__`` is
+    not run, so the build needs no numpy and no installed core (and never picks up another
+    installed parasat).
+    """
+    import importlib
+    import types
+
+    if _CORE_ALIAS not in sys.modules:
+        package = types.ModuleType(_CORE_ALIAS)
+        package.__path__ = [os.path.join(CORE, "parasat")]
+        sys.modules[_CORE_ALIAS] = package
+    return importlib.import_module(f"{_CORE_ALIAS}.commit")
+
+
+def _write_atomic(path, write):
+    """Write one build product atomically with the core's :func:`parasat.commit.write_atomic`."""
+    core_commit().write_atomic(path, write)
 
 
 def main(argv=None) -> int:

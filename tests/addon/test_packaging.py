@@ -55,10 +55,11 @@ def test_manifest_validates_with_blenders_own_validator(archive):
     bpy = pytest.importorskip("bpy")
     cli = os.path.join(bpy.utils.system_resource("SCRIPTS"), "addons_core", "bl_pkg", "cli", "blender_ext.py")
     assert os.path.isfile(cli)
-    proc = subprocess.run([sys.executable, cli, "validate", str(archive)], capture_output=True, text=True,
-                          timeout=120)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "Success" in proc.stdout
+    for source in (str(archive), os.path.join(REPO, "addon")):  # the zip and the manifest's own folder
+        proc = subprocess.run([sys.executable, cli, "validate", source], capture_output=True, text=True,
+                              timeout=120)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        assert "Success" in proc.stdout
 
 
 def test_wheel_is_valid_and_imports_from_the_zip(archive, tmp_path):
@@ -128,3 +129,17 @@ def test_installs_and_renders_as_a_blender_4_extension(archive, tmp_path):
     line = [l for l in proc.stdout.splitlines() if l.startswith("RESULT")][0].split(maxsplit=1)[1]
     assert line.startswith(str(tmp_path / "res" / "extensions")), line  # the bundled wheel, installed by Blender
     assert line.endswith("(16, 12) True")
+
+
+def test_build_needs_only_the_standard_library(tmp_path):
+    """`python3 addon/build_addon.py` on a Python without numpy or the core installed (-S:
+    no site-packages; -I: no PYTHONPATH, no user site)."""
+    bare = [sys.executable, "-I", "-S"]
+    assert subprocess.run(bare + ["-c", "import numpy"], capture_output=True).returncode != 0
+    proc = subprocess.run(bare + [BUILD, "--dist", str(tmp_path / "dist")], capture_output=True, text=True,
+                          timeout=120, cwd=str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    (zip_path,) = (tmp_path / "dist").iterdir()
+    with zipfile.ZipFile(zip_path) as zf:
+        assert "parasat_addon/wheels/parasat-0.1.0-py3-none-any.whl" in zf.namelist()
+    assert not [p for p in os.listdir(tmp_path / "dist") if p.startswith(".parasat-")]  # no temporaries left
