@@ -235,7 +235,7 @@ class _ModalJob:
         wm.progress_end()
         self._status(context, None)
         type(self)._running = False
-        output.redraw_all(context)  # the buttons' poll runs again: they are usable at once
+        output.redraw_all(context)  # the buttons' labels say the render is over
 
     def _stop(self, context):
         """Ask the running job (if any) to stop, wait for its thread, then clean up."""
@@ -244,6 +244,18 @@ class _ModalJob:
             job.cancel_requested = True
             self._thread.join()
         self._cleanup(context)
+
+
+def render_running() -> bool:
+    """True while an interactive parasat render or animation runs (one at a time)."""
+    return PARASAT_OT_render._running or PARASAT_OT_render_animation._running
+
+
+#: What a click on a render button says while a render runs. The buttons are never greyed out
+#: (poll does not look at the running state): a button disabled under the pointer stays dead
+#: after the render until the pointer leaves it and comes back (Blender activates buttons on
+#: mouse moves only), so the click is refused here instead.
+ALREADY_RUNNING = "parasat: a render is already running; wait for it or press Esc to cancel it"
 
 
 class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
@@ -257,7 +269,7 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.scene is not None and not cls._running
+        return context.scene is not None
 
     # -------------------------------------------------------------- phases
     def _prepare(self, context, exr_path=None):
@@ -301,6 +313,9 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
 
     # ----------------------------------------------------------- execution
     def execute(self, context):
+        if render_running():
+            self.report({"WARNING"}, ALREADY_RUNNING)
+            return {"CANCELLED"}
         job = self._prepare(context)
         if job is None:
             return {"CANCELLED"}
@@ -316,6 +331,9 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
+        if render_running():
+            self.report({"WARNING"}, ALREADY_RUNNING)
+            return {"CANCELLED"}
         job = self._prepare(context)
         if job is None:
             return {"CANCELLED"}
@@ -411,7 +429,7 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.scene is not None and not cls._running and not PARASAT_OT_render._running
+        return context.scene is not None
 
     # one frame after the other: set the frame, extract + plan (main thread), render, write
     def _start(self, context):
@@ -456,6 +474,9 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
         return {"CANCELLED"}
 
     def execute(self, context):
+        if render_running():
+            self.report({"WARNING"}, ALREADY_RUNNING)
+            return {"CANCELLED"}
         if not self._start(context):
             return {"CANCELLED"}
         wm = context.window_manager
@@ -475,6 +496,9 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
+        if render_running():
+            self.report({"WARNING"}, ALREADY_RUNNING)
+            return {"CANCELLED"}
         if not self._start(context):
             return {"CANCELLED"}
         if not self._launch(context):

@@ -113,7 +113,11 @@ def draw_panel(layout, context):
     col.prop(settings, "image_name")
     col.prop(settings, "exr_path")
     layout.separator()
-    layout.operator("parasat.render", icon="RENDER_STILL")
+    from .operators import PARASAT_OT_render, PARASAT_OT_render_animation
+
+    busy = "Rendering ... (Esc cancels)"
+    layout.operator("parasat.render", icon="RENDER_STILL",
+                    text=busy if PARASAT_OT_render._running else "Render Active Mesh")
     anim = layout.column()
     anim.use_property_split = True
     anim.prop(settings, "animation_path")
@@ -122,7 +126,8 @@ def draw_panel(layout, context):
                     + (f" step {scene.frame_step}" if scene.frame_step != 1 else "") + " (scene)")
     n = frame_count(scene)
     anim.operator("parasat.render_animation", icon="RENDER_ANIMATION",
-                  text=f"Render Animation ({n} frame{'' if n == 1 else 's'})")
+                  text=busy if PARASAT_OT_render_animation._running
+                  else f"Render Animation ({n} frame{'' if n == 1 else 's'})")
     if settings.last_plan:
         draw_last_render(layout, context, settings)
 

@@ -158,8 +158,7 @@ def test_redraw_all_tags_every_area_of_every_window():
 
 def test_modal_cleanup_clears_running_and_redraws(clean, monkeypatch):
     """The modal operators' clean-up (end of a render started by a click) clears the
-    one-at-a-time flag and then redraws every area, so the buttons' poll runs again and the
-    greyed button is usable at once (the Xvfb test clicks it for real)."""
+    one-at-a-time flag and then redraws every area, so the buttons' labels say so at once."""
     from addon import operators, output
 
     class FakeModal(operators._ModalJob):
@@ -173,3 +172,25 @@ def test_modal_cleanup_clears_running_and_redraws(clean, monkeypatch):
     monkeypatch.setattr(output, "redraw_all", lambda context: calls.append(FakeModal._running))
     FakeModal()._cleanup(clean)
     assert calls == [False]
+
+
+@pytest.mark.parametrize("running", ["PARASAT_OT_render", "PARASAT_OT_render_animation"])
+def test_buttons_stay_usable_while_a_render_runs_and_refuse_a_second(clean, capfd, monkeypatch, running):
+    """Never greyed out (a button disabled under the pointer ignores clicks after the render
+    until the pointer leaves it): the label says a render runs, a click is refused with a
+    warning and changes nothing."""
+    from addon import operators
+
+    textured_scene(resolution=(16, 12))
+    monkeypatch.setattr(getattr(operators, running), "_running", True)
+    assert bpy.ops.parasat.render.poll() and bpy.ops.parasat.render_animation.poll()
+    texts = {args[0]: kw["text"] for name, args, kw in draw(clean) if name == "operator" and "text" in kw}
+    busy = "Rendering ... (Esc cancels)"
+    which = "parasat.render" if running == "PARASAT_OT_render" else "parasat.render_animation"
+    assert texts[which] == busy and list(texts.values()).count(busy) == 1
+    capfd.readouterr()
+    assert bpy.ops.parasat.render() == {"CANCELLED"}
+    assert bpy.ops.parasat.render_animation() == {"CANCELLED"}
+    out = capfd.readouterr().out
+    assert out.count("a render is already running; wait for it or press Esc to cancel it") == 2
+    assert "parasat_render" not in bpy.data.images and not clean.scene.parasat.last_plan
