@@ -6,6 +6,10 @@ name is replaced by the frame number padded with zeros to the run's length
 (``frame_####.exr`` at frame 7 -> ``frame_0007.exr``; ``-0007`` for frame -7); a
 path without ``#`` gets the frame number padded to 4 digits before its extension
 (``shot.exr`` -> ``shot0007.exr``).
+
+Output paths written as Blender writes them, ``//`` meaning the folder of the .blend file,
+are resolved by :func:`output_path`, the one place that refuses ``//`` in an unsaved file
+(the panel's EXR and animation paths and ``blender_scripts/render.py --out``).
 """
 from __future__ import annotations
 
@@ -57,3 +61,41 @@ def frame_path(template: str, frame: int) -> str:
         stem, ext = os.path.splitext(name)
         name = stem + digits(4) + ext
     return os.path.join(directory, name)
+
+
+class OutputPathError(ValueError):
+    """An output path cannot be used; the message says what to change."""
+
+
+def output_path(raw: str, blend_path: str, what: str = "output path") -> str:
+    """The absolute path an output path *raw* stands for, as Blender reads it.
+
+    Parameters
+    ----------
+    raw : str
+        The path as the user gave it; ``//`` at its start means the folder of the .blend file.
+    blend_path : str
+        ``bpy.data.filepath``: the open .blend file, "" when it is not saved.
+    what : str, optional
+        How the message names the path (``"EXR path"``, ``"--out"`` ...).
+
+    Returns
+    -------
+    str
+        The absolute, normalised path.
+
+    Raises
+    ------
+    OutputPathError
+        If *raw* is empty, or starts with ``//`` while the .blend file is not saved (Blender
+        would resolve it against its working directory, which the user did not choose).
+    """
+    raw = str(raw).strip()
+    if not raw:
+        raise OutputPathError(f"{what} is empty")
+    if raw.startswith("//"):
+        if not blend_path:
+            raise OutputPathError(f"{what} {raw!r} is relative to the .blend file (//), which is not saved yet: "
+                                  f"save the file or give an absolute path")
+        return os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(blend_path)), raw[2:]))
+    return os.path.abspath(raw)

@@ -49,11 +49,15 @@ def exr_target(settings):
     ------
     extract.ExtractionError
         If the directory does not exist or is not writable, or the path is a directory.
+    frames.OutputPathError
+        For a ``//`` path in an unsaved file (:func:`frames.output_path`).
     """
+    from .frames import output_path
+
     raw = settings.exr_path.strip()
     if not raw:
         return ""
-    path = os.path.abspath(bpy.path.abspath(raw))
+    path = output_path(raw, bpy.data.filepath, "EXR path")
     if os.path.isdir(path):
         raise extract.ExtractionError(f"EXR path {path!r} is a directory; give a file name ending in .exr")
     directory = os.path.dirname(path)
@@ -388,8 +392,10 @@ def animation_targets(context):
     Raises
     ------
     extract.ExtractionError
-        Empty path or frame range, not ``.exr``, a ``//`` path in an unsaved file, or a
-        directory that cannot be created or written.
+        Empty path or frame range, not ``.exr``, or a directory that cannot be created or
+        written.
+    frames.OutputPathError
+        A ``//`` path in an unsaved file (:func:`frames.output_path`).
     """
     from . import frames
 
@@ -397,10 +403,7 @@ def animation_targets(context):
     raw = scene.parasat.animation_path.strip()
     if not raw:
         raise extract.ExtractionError("set the animation output path (e.g. //parasat/frame_####.exr)")
-    if raw.startswith("//") and not bpy.data.filepath:
-        raise extract.ExtractionError(f"animation path {raw!r} is relative to the .blend file, which is not saved "
-                                      f"yet: save it or give an absolute path")
-    template = os.path.abspath(bpy.path.abspath(raw))
+    template = frames.output_path(raw, bpy.data.filepath, "animation path")
     if not template.lower().endswith(".exr"):
         raise extract.ExtractionError(f"animation path {raw!r} must end in .exr (e.g. frame_####.exr)")
     numbers = frames.frame_numbers(scene.frame_start, scene.frame_end, scene.frame_step)

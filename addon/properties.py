@@ -87,7 +87,7 @@ class ParasatSettings(bpy.types.PropertyGroup):
     resolution_y: IntProperty(name="Height", default=480, min=1, max=65536, subtype="PIXEL")
     image_name: StringProperty(name="Image", default=DEFAULT_IMAGE_NAME,
                                description="Name of the float image the render is written to")
-    exr_path: StringProperty(name="EXR", default="", subtype="FILE_PATH",
+    exr_path: StringProperty(name="EXR", default="", subtype="FILE_PATH", options=_RELATIVE_PATH,
                              description="Optional: also write the render to this OpenEXR file")
     animation_path: StringProperty(
         name="Animation", default="//parasat/frame_####.exr", subtype="FILE_PATH", options=_RELATIVE_PATH,

@@ -186,12 +186,36 @@ def render_frames(scene, args, template):
           f"{frame_path(template, frames[0])} ... {frame_path(template, frames[-1])}")
 
 
+def output_target(args, what):
+    """``--out`` as an absolute path, with the panel's rules.
+
+    ``//`` is the .blend file's folder, refused in an unsaved file with the panel's message
+    (the add-on's ``frames.output_path``). With ``--frames`` missing folders are created by
+    Render Animation, as from the panel; a single frame's folder must exist.
+
+    Raises
+    ------
+    _common.ScriptError
+    """
+    import bpy
+
+    try:
+        path = _common.frames_module().output_path(args.out, bpy.data.filepath, "--out")
+    except ValueError as exc:
+        raise _common.ScriptError(str(exc)) from None
+    if args.frame_list is None:
+        return _common.check_writable_file(path, what)
+    if os.path.isdir(path):
+        raise _common.ScriptError(f"--out {path!r} is a directory; give a file name such as frame_####.exr")
+    return path
+
+
 def main(argv):
     args = parse_args(argv)
     import bpy
 
     out_format = OUT_FORMATS.get(os.path.splitext(args.out)[1].lower())
-    out_path = _common.check_writable_file(args.out, out_format or "output")
+    out_path = output_target(args, out_format or "output")
     if out_format is None:
         raise _common.OptionError(f"--out {args.out}: the extension must be .exr (OpenEXR) or .png (sRGB "
                                   f"preview); the format is taken from it")
