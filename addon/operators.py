@@ -428,6 +428,10 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
     bl_label = "Render Animation"
     bl_options = {"REGISTER"}
 
+    #: Set by invoke when it asked before a long animation (:data:`CONFIRM_FRAMES`); the
+    #: confirmation then runs execute, which starts the interactive (modal) render.
+    confirmed: bpy.props.BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"})
+
     _running = False
 
     @classmethod
@@ -477,6 +481,8 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
         return {"CANCELLED"}
 
     def execute(self, context):
+        if self.confirmed and not bpy.app.background and context.window is not None:
+            return self._run_modal(context)  # the user said yes to a long animation
         if render_running():
             self.report({"WARNING"}, ALREADY_RUNNING)
             return {"CANCELLED"}
@@ -499,6 +505,15 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
+        from .panel import CONFIRM_FRAMES, frame_count
+
+        if frame_count(context.scene) > CONFIRM_FRAMES and not render_running():
+            self.confirmed = True
+            return context.window_manager.invoke_confirm(self, event)
+        return self._run_modal(context)
+
+    def _run_modal(self, context):
+        """Start the frames one after the other in a thread, polled by a modal timer."""
         if render_running():
             self.report({"WARNING"}, ALREADY_RUNNING)
             return {"CANCELLED"}

@@ -102,7 +102,7 @@ def draw_panel(layout, context):
     col.prop(settings, "tolerance")
     col.prop(settings, "exact_edges")
     col.separator()
-    col.prop(settings, "use_resolution_override")
+    col.column(heading="Resolution").prop(settings, "use_resolution_override", text="Override")
     if settings.use_resolution_override:
         res = col.column(align=True)
         res.prop(settings, "resolution_x")

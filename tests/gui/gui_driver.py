@@ -11,10 +11,13 @@ between them:
 4. click it again without moving the pointer (the button must be usable at once), on a
    large slow scene, and press Esc while it renders;
 5. click it a third time on a small scene and wait;
-6. copy the Info editor's reports and write what was seen to OUT_JSON.
+6. run the Full Plan button's operator from the Properties editor;
+7. click Render Animation on 60 frames: it asks; Return confirms, Esc stops it;
+8. copy the Info editor's reports and write what was seen to OUT_JSON.
 
 The driver asserts nothing: the pytest side checks OUT_JSON. Any exception is written
-there as ``error``; Blender quits in every case.
+there as ``error``; Blender quits in every case. With ``PARASAT_GUI_SHOT=FILE.png`` in
+the environment it also saves a screenshot of the main window at the end.
 """
 import json
 import os
@@ -58,12 +61,12 @@ def operators_module():
     return sys.modules["parasat_addon.operators"]
 
 
-def wait_until(condition, timeout, step=0.1):
-    """Generator: yield *step* until condition() (or *timeout* seconds: then raise)."""
+def wait_until(what, condition, timeout, step=0.1):
+    """Generator: yield *step* until condition() (or *timeout* seconds: then raise, naming *what*)."""
     start = time.monotonic()
     while not condition():
         if time.monotonic() - start > timeout:
-            raise TimeoutError(f"waited {timeout} s for {condition.__doc__ or condition}")
+            raise TimeoutError(f"waited {timeout} s for {what}")
         yield step
 
 
@@ -83,7 +86,10 @@ def find_button(window, region, command):
         window.event_simulate(type="C", value="PRESS", x=x, y=y, ctrl=True)
         window.event_simulate(type="C", value="RELEASE", x=x, y=y, ctrl=True)
         yield 0.15
-        if wm().clipboard.strip().startswith(command):
+        copied = wm().clipboard.strip()
+        if copied.startswith("bpy.ops."):  # the buttons passed on the way, by operator
+            RESULT.setdefault("buttons", {}).setdefault(copied.split("(")[0], [x, y])
+        if copied.startswith(command):
             RESULT["button"] = [x, y]
             return
     raise LookupError(f"no button running {command} in the Properties editor")
@@ -162,9 +168,10 @@ def steps():
     op = operators_module().PARASAT_OT_render
     # 3. first render, by a click
     click(window, x, y)
-    yield from wait_until(lambda: op._running, 20)
+    yield from wait_until("the first click to start a render", lambda: op._running, 20)
     RESULT["running_seen"] = True
-    yield from wait_until(lambda: not op._running and image_state() is not None, 120)
+    yield from wait_until("the first render to finish", lambda: not op._running and image_state() is not None,
+                          120)
     yield 0.5
     RESULT["first"] = {"image": image_state(), "shown": shown_images(), "windows": len(wm().windows),
                        "summary": bpy.context.scene.parasat.last_summary,
@@ -172,23 +179,19 @@ def steps():
     # 4. a second click at the same place, pointer not moved, on a slow scene; Esc while it renders
     window = main_window()
     scene_at((1600, 1200), "exact")
-    if os.environ.get("PARASAT_GUI_WIGGLE"):
-        window.event_simulate(type="MOUSEMOVE", value="NOTHING", x=x - 300, y=y + 300)
-        yield 0.3
-        window.event_simulate(type="MOUSEMOVE", value="NOTHING", x=x, y=y)
-        yield 0.3
     click(window, x, y)
-    yield from wait_until(lambda: op._running, 20)
+    yield from wait_until("the second click (pointer not moved) to start a render", lambda: op._running, 20)
     yield 0.2
     window.event_simulate(type="ESC", value="PRESS", x=x, y=y)
     window.event_simulate(type="ESC", value="RELEASE", x=x, y=y)
-    yield from wait_until(lambda: not op._running, 120)
+    yield from wait_until("the cancelled render to stop", lambda: not op._running, 120)
     yield 0.5
     RESULT["second"] = {"image": image_state()}
     # 5. a third click, pointer still not moved: the button is usable again after the cancel
     scene_at((40, 30), "point")
     click(window, x, y)
-    yield from wait_until(lambda: image_state() is not None and image_state()["size"] == [40, 30]
+    yield from wait_until("the third click to render at 40 x 30",
+                          lambda: image_state() is not None and image_state()["size"] == [40, 30]
                           and not op._running, 60)
     RESULT["third"] = {"image": image_state()}
     # 6. the Full Plan button's operator, invoked from the Properties editor as a click does
@@ -201,6 +204,28 @@ def steps():
     if os.environ.get("PARASAT_GUI_SHOT"):
         with override(main_window(), area_of(main_window(), "PROPERTIES")):
             bpy.ops.screen.screenshot(filepath=os.environ["PARASAT_GUI_SHOT"])
+    # 7. Render Animation of more than 50 frames asks first: nothing runs until Return confirms; then Esc
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 60
+    scene_at((320, 240), "msat")
+    scene.parasat.animation_path = os.path.join(os.path.dirname(OUT), "anim", "f_####.exr")
+    ax, ay = RESULT["buttons"]["bpy.ops.parasat.render_animation"]
+    window = main_window()
+    anim = operators_module().PARASAT_OT_render_animation
+    window.event_simulate(type="MOUSEMOVE", value="NOTHING", x=ax, y=ay)
+    yield 0.3
+    click(window, ax, ay)
+    yield 1.0
+    RESULT["animation_before_confirm"] = anim._running
+    window.event_simulate(type="RET", value="PRESS", x=ax, y=ay)
+    window.event_simulate(type="RET", value="RELEASE", x=ax, y=ay)
+    yield from wait_until("the confirmed animation to start", lambda: anim._running, 20)
+    yield 0.3
+    window.event_simulate(type="ESC", value="PRESS", x=ax, y=ay)
+    window.event_simulate(type="ESC", value="RELEASE", x=ax, y=ay)
+    yield from wait_until("the cancelled animation to stop", lambda: not anim._running, 120)
+    anim_dir = os.path.join(os.path.dirname(OUT), "anim")
+    RESULT["animation_files"] = sorted(os.listdir(anim_dir)) if os.path.isdir(anim_dir) else []
     RESULT["reports"] = reports_text()
 
 

@@ -4,7 +4,7 @@ One Blender session (tests/gui/gui_driver.py, about 50 s on 2 cores): the built 
 installed through the Preferences operators, *Render Active Mesh* is clicked in the
 Properties editor, a second click at the same place (pointer not moved) starts a slow
 render that Esc cancels, a third click renders again; the Full Plan button's operator opens
-the plan. Needs ``xvfb-run`` and ``blender`` (``.ci/run`` installs both); skipped without them.
+the plan; Render Animation of 60 frames asks first, runs once confirmed, and Esc stops it. Needs ``xvfb-run`` and ``blender`` (``.ci/run`` installs both); skipped without them.
 """
 import json
 import os
@@ -77,3 +77,10 @@ def test_button_is_usable_again_without_moving_the_pointer(session):
 
 def test_full_plan_opens_the_plan_text(session):
     assert session["texts_shown"] == ["parasat plan"]
+
+
+def test_long_animation_asks_first_then_esc_stops_it(session):
+    assert not session["animation_before_confirm"]  # the click only asked
+    files = session["animation_files"]
+    assert 1 <= len(files) < 60 and files[0] == "f_0001.exr"  # confirmed, started, stopped by Esc
+    assert f"animation cancelled after {len(files)} of 60 frames" in session["reports"]
