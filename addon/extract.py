@@ -958,6 +958,19 @@ def world_color_of(scene, warnings) -> np.ndarray:
     return np.array(tuple(world.color)[:3], dtype=np.float64)
 
 
+def camera_effect_warnings(scene) -> List[str]:
+    """Warnings for render effects the scene has switched on that parasat does not simulate:
+    motion blur (Render Properties) and the scene camera's depth of field."""
+    out = []
+    if getattr(scene.render, "use_motion_blur", False):
+        out.append("motion blur is on in the render settings: parasat renders the frame without it")
+    cam = scene.camera
+    dof = getattr(getattr(cam, "data", None), "dof", None)
+    if dof is not None and dof.use_dof:
+        out.append(f"camera {cam.name!r}: depth of field is on: parasat renders everything in focus")
+    return out
+
+
 def modifier_warnings(obj) -> List[str]:
     """Warnings for modifier settings Cycles renders differently from what parasat evaluates."""
     out = []
@@ -1040,6 +1053,7 @@ def build_scene(context, settings, obj=None) -> Extraction:
         warnings.append(f"object {obj.name!r}: no image texture feeds the surface colour of its material(s); "
                         f"rendering the base colour")
     warnings.extend(modifier_warnings(obj))
+    warnings.extend(camera_effect_warnings(scene))
     mesh, _ = mesh_from_object(obj, depsgraph, uv_names, context)
     mesh.terminator_offset = float(getattr(obj, "shadow_terminator_geometry_offset", 0.1))
     camera = camera_from_object(cam_obj.evaluated_get(depsgraph), width, height, scene)

@@ -50,22 +50,58 @@ from .scene import Scene
 JACOBIAN_MODES = ("analytic", "central", "quad")
 MAGNIFICATION_MODES = ("filter", "bilinear")
 
-#: What the renderer does not simulate (stated in every plan; a plan adds what its
-#: scene needs on top, see :func:`make_plan`).
+#: What the renderer does not simulate. ``RenderPlan.not_simulated`` holds all of it (plus what
+#: its scene needs on top, see :func:`make_plan`); the printed plan lists only the entries the
+#: scene calls for (:meth:`RenderPlan.not_simulated_here`, rules in :data:`_NOT_SIMULATED_WHEN`).
 NOT_SIMULATED = (
     "indirect light (light bounced between surfaces), reflections of other objects, refraction",
     "Principled BSDF coat, sheen, subsurface, transmission, anisotropy, thin film and diffuse roughness "
     "(Blender 3.x's Principled v1 is rendered with the 4.x model)",
-    "inter-object effects: transparency shows the world colour, not the objects behind; shadows are opaque",
+    "transparency shows the world colour, not the objects behind",
+    "shadows of transparent surfaces are opaque",
     "normal and bump maps (per-corner mesh normals are interpolated when given, else flat normals)",
-    "light radius / soft light and soft shadows, light falloff nodes, world textures (the world is one uniform "
-    "colour), node-based materials beyond one image texture (and its alpha as opacity)",
+    "light radius / soft light and soft shadows, light falloff nodes",
+    "world textures (the world is one uniform colour)",
+    "node-based materials beyond one image texture (and its alpha as opacity)",
     "Cycles' shadow-terminator geometry offset for world light on smooth low-poly meshes (it is simulated for "
     "sun, point and spot lights)",
-    "motion blur, depth of field; surfaces interpenetrating inside a pixel away from feature edges "
-    "(edge pixels are found from mesh feature edges, not from triangle-triangle intersections)",
+    "motion blur, depth of field",
+    "surfaces interpenetrating inside a pixel away from feature edges (edge pixels are found from mesh feature "
+    "edges, not from triangle-triangle intersections)",
     "Cubic/Smart interpolation (rendered as Linear), tinted Transparent BSDF (clear transparency only)",
 )
+
+
+def _shadows_can_fall(plan) -> bool:
+    return plan.lighting and plan.shadows.get("mode") in ("convex", "traced") and plan.shadows.get("lights") != \
+        "off (no lights)"
+
+
+def _may_interpenetrate(plan) -> bool:
+    """Two meshes in frame, or one of more than two triangles not known to be flat or convex."""
+    in_frame = [m for m in plan.meshes if m.get("in_frame")]
+    return len(in_frame) > 1 or (bool(in_frame) and in_frame[0]["in_frame"] > 2
+                                 and plan.shadows.get("mode") not in ("flat", "convex"))
+
+
+#: When an entry of :data:`NOT_SIMULATED` concerns a plan's scene (a predicate on the plan);
+#: entries without a rule here are always listed. Motion blur, depth of field, Cubic/Smart
+#: interpolation and tinted Transparent BSDFs are not in the core's scene: the exporter
+#: (the add-on) warns when a Blender scene uses them, so the plan does not list them.
+_NOT_SIMULATED_WHEN = {
+    NOT_SIMULATED[0]: lambda p: p.lighting,
+    NOT_SIMULATED[1]: lambda p: any(m["shading"] == "PRINCIPLED" for m in p.materials),
+    NOT_SIMULATED[2]: lambda p: p.alpha,
+    NOT_SIMULATED[3]: lambda p: p.alpha and _shadows_can_fall(p),
+    NOT_SIMULATED[4]: lambda p: p.lighting,
+    NOT_SIMULATED[5]: lambda p: p.lighting and p.lights > 0,
+    NOT_SIMULATED[6]: lambda p: not p.film_transparent or p.shadows.get("world", "off") != "off",
+    NOT_SIMULATED[7]: lambda p: bool(p.materials),
+    NOT_SIMULATED[8]: lambda p: p.lighting and p.shadows.get("world", "off") != "off",
+    NOT_SIMULATED[9]: lambda p: False,
+    NOT_SIMULATED[10]: lambda p: bool((p.coverage or {}).get("edges")) and _may_interpenetrate(p),
+    NOT_SIMULATED[11]: lambda p: False,
+}
 
 #: Shading models lit by lights and the world.
 LIT_MODELS = ("DIFFUSE", "PRINCIPLED")
@@ -176,6 +212,28 @@ class RenderPlan:
         out["not_simulated"] = list(self.not_simulated)
         return _plain(out)
 
+    def not_simulated_here(self) -> List[str]:
+        """The entries of :attr:`not_simulated` this plan's scene calls for: what it has that
+        parasat does not simulate (lit surfaces, Principled materials, transparency, lights,
+        the world ...), nothing about effects it does not have."""
+        return [t for t in self.not_simulated if _NOT_SIMULATED_WHEN.get(t, lambda p: True)(self)]
+
+    def _shadows_line(self) -> str:
+        mode, lights, world = self.shadows["mode"], self.shadows["lights"], self.shadows["world"]
+        what = {"flat": "none can fall: the lit surfaces lie in one plane",
+                "convex": "only self-shadowing of one convex shape, decided without tracing",
+                "traced": "cast: the surfaces can shadow each other, so shadow rays are traced"}.get(mode, mode)
+        return f"  shadows      {what}; lights: {lights}; world light: {world}"
+
+    def _alpha_line(self) -> str:
+        parts = ["materials with alpha below 1 are blended over the world colour" if self.alpha
+                 else "every visible material is opaque"]
+        if "holdout" in self.stages:
+            parts.append("holdout meshes leave alpha 0 where they are nearest")
+        if self.film_transparent:
+            parts.append("transparent film: alpha 0 where no surface is")
+        return "  alpha        " + "; ".join(parts)
+
     def summary(self) -> str:
         """A one-line summary: resolution, method, stages, triangles, tables."""
         tabs = ",".join(sorted({t["table"] for t in self.tables})) or "none"
@@ -222,11 +280,10 @@ class RenderPlan:
             models = sorted({m["shading"] for m in self.materials if m["shading"] in LIT_MODELS})
             lines.append(f"  lighting     {' and '.join(models)} from {self.lights} light(s)"
                          f"{' and the world colour' if self.shadows.get('world') != 'off' else ''}")
-            lines.append(f"  shadows      {self.shadows['mode']}: {self.shadows['reason']}; lights: "
-                         f"{self.shadows['lights']}; world: {self.shadows['world']}")
+            lines.append(self._shadows_line())
         else:
             lines.append("  lighting     off")
-        lines.append(f"  alpha        {'on' if self.alpha else 'off (everything opaque)'}")
+        lines.append(self._alpha_line())
         cv = self.coverage or {}
         if not cv.get("edges"):
             lines.append("  edges        off (one coverage sample per pixel)")
@@ -242,7 +299,8 @@ class RenderPlan:
                             else "each visible fragment coloured over its own region"))
         lines.append(f"  split        {cv.get('split', 'off')}")
         lines.append(f"  stages       {' -> '.join(self.stages)}")
-        lines.append("  not simulated: " + "; ".join(self.not_simulated))
+        here = self.not_simulated_here()
+        lines.append("  not simulated: " + ("; ".join(here) if here else "nothing this scene uses"))
         for w in self.warnings:
             lines.append(f"  WARNING: {w}")
         return "\n".join(lines)
