@@ -32,7 +32,7 @@ BPY5 := .venv-bpy5
 BPY5_STAMP := $(BPY5)/.bpy-installed
 BPY5_TESTS := tests/addon
 $(BPY5_STAMP): $(BPY_STAMP)
-	$(PIP) install -q --no-deps --target $(BPY5) bpy==5.0.1
+	$(PIP) install -q --no-deps --upgrade --target $(BPY5) bpy==5.0.1
 	touch $(BPY5_STAMP)
 
 test-bpy5: $(BPY5_STAMP)

@@ -4,7 +4,8 @@ A thin adapter: the Blender scene is read into the parasat core's scene model, t
 core renders it (summed-area tables, the modified SAT, EWA, exact integrals), and the
 result lands in a float image datablock. Works as a Blender 4.2+ extension
 (``blender_manifest.toml``, the core bundled as a wheel) and as a legacy add-on
-(``bl_info``, Blender 3.4+). Settings: Properties editor > Render > parasat.
+(``bl_info``, Blender 3.4+). Settings: Properties editor > Render > parasat, and the same
+panel in the 3D viewport's sidebar (N) > parasat tab.
 
 This file does not import ``bpy`` at module level, so plain Python can import the
 package's bpy-free parts (``core_import``).
@@ -15,7 +16,7 @@ bl_info = {
     "author": "parasat contributors",
     "version": (0, 1, 0),
     "blender": (3, 4, 0),
-    "location": "Properties > Render > parasat",
+    "location": "Properties > Render > parasat; 3D Viewport > Sidebar > parasat",
     "description": "Anti-aliased texture rendering of the active mesh (modified summed-area tables)",
     "category": "Render",
 }

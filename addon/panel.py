@@ -132,30 +132,31 @@ def draw_panel(layout, context):
         draw_last_render(layout, context, settings)
 
 
-class PARASAT_PT_render(bpy.types.Panel):
-    """parasat settings, the render buttons and the last render's summary (Properties > Render)."""
+class _ParasatPanel:
+    """What both parasat panels share: the label and :func:`draw_panel`."""
 
     bl_label = "parasat"
+
+    def draw(self, context):
+        draw_panel(self.layout, context)
+
+
+class PARASAT_PT_render(_ParasatPanel, bpy.types.Panel):
+    """parasat settings, the render buttons and the last render's summary (Properties > Render)."""
+
     bl_idname = "PARASAT_PT_render"
     bl_space_type = "PROPERTIES"
     bl_region_type = "WINDOW"
     bl_context = "render"
 
-    def draw(self, context):
-        draw_panel(self.layout, context)
 
-
-class PARASAT_PT_sidebar(bpy.types.Panel):
+class PARASAT_PT_sidebar(_ParasatPanel, bpy.types.Panel):
     """The same panel in the 3D viewport's sidebar (N), tab "parasat"."""
 
-    bl_label = "parasat"
     bl_idname = "PARASAT_PT_sidebar"
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
     bl_category = "parasat"
-
-    def draw(self, context):
-        draw_panel(self.layout, context)
 
 
 CLASSES = (PARASAT_PT_render, PARASAT_PT_sidebar)

@@ -206,3 +206,29 @@ def render_cycles_exr(path, samples, seed=0):
     px = image_pixels(img).astype(np.float64)
     bpy.data.images.remove(img)
     return px
+
+
+class Recorder:
+    """Stands in for ``bpy.types.UILayout`` when a panel is drawn in a test: records every
+    call as ``(name, args, kwargs)`` in a shared log and returns a recorder for sub-layouts."""
+
+    def __init__(self, log):
+        object.__setattr__(self, "log", log)
+
+    def __getattr__(self, name):
+        def call(*args, **kwargs):
+            self.log.append((name, args, kwargs))
+            return Recorder(self.log)
+        return call
+
+    def __setattr__(self, name, value):
+        pass  # layout flags (use_property_split, active ...) do not matter here
+
+
+def draw_panel_log(context, panel="PARASAT_PT_render"):
+    """The calls the add-on's panel class *panel* makes when drawn in *context*."""
+    from addon import panel as panel_module
+
+    log = []
+    getattr(panel_module, panel).draw(type("P", (), {"layout": Recorder(log)})(), context)
+    return log

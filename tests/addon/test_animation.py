@@ -200,22 +200,11 @@ def test_render_animation_modal_loop_runs_all_frames_or_stops_on_esc(clean, tmp_
 
 
 def test_panel_shows_the_animation_path_range_and_button(clean):
-    from addon.panel import PARASAT_PT_render
-
-    class Recorder:
-        def __init__(self, log):
-            self.log = log
-
-        def __getattr__(self, name):
-            def call(*args, **kwargs):
-                self.log.append((name, args, kwargs))
-                return Recorder(self.log)
-            return call
+    from addon_helpers import draw_panel_log
 
     moving_camera_scene(start=2, end=9)
     clean.scene.frame_step = 3
-    log = []
-    PARASAT_PT_render.draw(type("P", (), {"layout": Recorder(log)})(), clean)
+    log = draw_panel_log(clean)
     assert "animation_path" in [a[1][1] for a in log if a[0] == "prop"]
     assert ("operator", ("parasat.render_animation",), {"icon": "RENDER_ANIMATION",
                                                        "text": "Render Animation (3 frames)"}) in log

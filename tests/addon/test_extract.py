@@ -346,32 +346,20 @@ def test_two_material_slots_with_their_own_images_and_uv_maps(clean):
 
 def test_panel_draws(clean):
     """Draw the panel into a recording layout (there is no window in pip bpy)."""
-    from addon.panel import PARASAT_PT_render
-
-    class Recorder:
-        def __init__(self, log):
-            self.log = log
-            self.use_property_split = self.use_property_decorate = self.active = None
-
-        def __getattr__(self, name):
-            def call(*args, **kwargs):
-                self.log.append((name, args, kwargs))
-                return Recorder(self.log)
-            return call
+    from addon_helpers import draw_panel_log
 
     textured_scene()
     for with_plan in (False, True):
         if with_plan:
             assert bpy.ops.parasat.render() == {"FINISHED"}
-        log = []
-        fake = type("P", (), {"layout": Recorder(log)})()
-        PARASAT_PT_render.draw(fake, clean)
+        log = draw_panel_log(clean)
         props = [a[1][1] for a in log if a[0] == "prop"]
         assert "method" in props and "exr_path" in props and "image_name" in props
-        assert ("operator", ("parasat.render",), {"icon": "RENDER_STILL"}) in log
+        assert ("operator", ("parasat.render",), {"icon": "RENDER_STILL", "text": "Render Active Mesh"}) in log
         labels = [a[2].get("text", "") for a in log if a[0] == "label"]
         assert any("Resolution: 48 x 36" in t for t in labels)
-        assert any(t.startswith("Last render: parasat_render") for t in labels) == with_plan
+        assert ("Last render" in labels) == with_plan
+        assert ("parasat_render: 48 x 36 px" in labels) == with_plan
 
 
 def test_alpha_output_and_mixed_emission_are_reported(clean):

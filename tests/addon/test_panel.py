@@ -2,32 +2,11 @@
 import pytest
 
 import bpy
-from addon_helpers import emission_material, make_camera, make_plane, textured_scene
-
-
-class Recorder:
-    """Stands in for ``UILayout``: records every call (name, args, kwargs), returns itself."""
-
-    def __init__(self, log):
-        self.log = log
-
-    def __getattr__(self, name):
-        def call(*args, **kwargs):
-            self.log.append((name, args, kwargs))
-            return Recorder(self.log)
-        return call
-
-    def __setattr__(self, name, value):
-        if name == "log":
-            object.__setattr__(self, name, value)
+from addon_helpers import draw_panel_log, emission_material, make_camera, make_plane, textured_scene
 
 
 def draw(context, panel="PARASAT_PT_render"):
-    from addon import panel as panel_module
-
-    log = []
-    getattr(panel_module, panel).draw(type("P", (), {"layout": Recorder(log)})(), context)
-    return log
+    return draw_panel_log(context, panel)
 
 
 def labels(log):

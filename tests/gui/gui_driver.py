@@ -193,7 +193,7 @@ def steps():
     yield from wait_until("the third click to render at 40 x 30",
                           lambda: image_state() is not None and image_state()["size"] == [40, 30]
                           and not op._running, 60)
-    RESULT["third"] = {"image": image_state()}
+    RESULT["third"] = {"image": image_state(), "shown": shown_images(), "windows": len(wm().windows)}
     # 6. the Full Plan button's operator, invoked from the Properties editor as a click does
     window = main_window()
     with override(window, area_of(window, "PROPERTIES")):

@@ -70,6 +70,8 @@ def test_esc_cancels_a_second_render_and_keeps_the_image(session):
 def test_button_is_usable_again_without_moving_the_pointer(session):
     third = session["third"]["image"]
     assert third["size"] == [40, 30] and third["digest"] != session["first"]["image"]["digest"]
+    # the Image Editor the first render opened is reused: no further window
+    assert session["third"]["windows"] == 2 and [1, "parasat_render"] in session["third"]["shown"]
     assert "rendered 'Plane' at 40 x 30 with point" in session["reports"]
     assert session["reports"].count("rendered 'Plane' at 64 x 48 with msat") >= 1
     assert "already running" not in session["reports"]
