@@ -55,9 +55,11 @@ def wrap_lines(text: str, width: int) -> list:
 
 
 def frame_count(scene) -> int:
-    """Number of frames Render Animation renders: the scene's range with its step."""
-    step = max(1, int(scene.frame_step))
-    return len(range(int(scene.frame_start), int(scene.frame_end) + 1, step))
+    """Number of frames Render Animation renders: the scene's range with its step
+    (:func:`frames.frame_numbers`, as the operator counts them)."""
+    from .frames import frame_numbers
+
+    return len(frame_numbers(scene.frame_start, scene.frame_end, max(1, int(scene.frame_step))))
 
 
 def _label_width(context) -> int:
