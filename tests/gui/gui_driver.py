@@ -10,7 +10,8 @@ between them:
    an operator button's Python command), then click it and wait for the render;
 4. click it again without moving the pointer (the button must be usable at once), on a
    large slow scene, and press Esc while it renders;
-5. click it a third time on a small scene and wait;
+5. click it a third time on a small scene and wait; close the render window, set Render In to
+   Image Editor and click a fourth time;
 6. run the Full Plan button's operator from the Properties editor;
 7. click Render Animation on 60 frames: it asks; Return confirms, Esc stops it;
 8. copy the Info editor's reports and write what was seen to OUT_JSON.
@@ -194,6 +195,19 @@ def steps():
                           lambda: image_state() is not None and image_state()["size"] == [40, 30]
                           and not op._running, 60)
     RESULT["third"] = {"image": image_state(), "shown": shown_images(), "windows": len(wm().windows)}
+    # 5b. Render In = Image Editor, and no Image Editor open: the largest area shows the result
+    with bpy.context.temp_override(window=wm().windows[1]):
+        bpy.ops.wm.window_close()
+    bpy.context.preferences.view.render_display_type = "AREA"
+    yield 0.5
+    scene_at((48, 36), "point")
+    click(main_window(), x, y)
+    yield from wait_until("the fourth click to render at 48 x 36",
+                          lambda: image_state() is not None and image_state()["size"] == [48, 36]
+                          and not op._running, 60)
+    yield 0.3
+    RESULT["fourth"] = {"shown": shown_images(), "windows": len(wm().windows),
+                        "areas": sorted(a.type for a in main_window().screen.areas)}
     # 6. the Full Plan button's operator, invoked from the Properties editor as a click does
     window = main_window()
     with override(window, area_of(window, "PROPERTIES")):

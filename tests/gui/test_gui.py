@@ -86,3 +86,9 @@ def test_long_animation_asks_first_then_esc_stops_it(session):
     files = session["animation_files"]
     assert 1 <= len(files) < 60 and files[0] == "f_0001.exr"  # confirmed, started, stopped by Esc
     assert f"animation cancelled after {len(files)} of 60 frames" in session["reports"]
+
+
+def test_render_in_image_editor_takes_over_the_largest_area(session):
+    fourth = session["fourth"]
+    assert fourth["windows"] == 1 and fourth["shown"] == [[0, "parasat_render"]]
+    assert "VIEW_3D" not in fourth["areas"]  # the 3D viewport, the largest area, became the Image Editor
