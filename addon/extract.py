@@ -42,6 +42,30 @@ _LINEAR_SPACES = {"Linear", "Linear Rec.709", "Non-Color", "Raw", "Linear CIE-XY
 _PASS_THROUGH = {"REROUTE"}
 
 
+#: Blender 5.0 renders every material and world through its node tree: ``use_nodes`` is
+#: deprecated there (reading it warns) and ``world.use_nodes = False`` is ignored.
+NODE_TREES_ALWAYS_ON = bpy.app.version >= (5, 0, 0)
+
+
+def shader_node_tree(idblock):
+    """The node tree Cycles renders a material or world with, or None.
+
+    Parameters
+    ----------
+    idblock : bpy.types.Material or bpy.types.World
+
+    Returns
+    -------
+    bpy.types.ShaderNodeTree or None
+        ``idblock.node_tree``; None when it has none, or before Blender 5.0 when its
+        ``use_nodes`` is off (then Cycles uses the datablock's plain colour). From 5.0 on
+        ``use_nodes`` is not read (deprecated, and node trees are always on).
+    """
+    if not NODE_TREES_ALWAYS_ON and not idblock.use_nodes:
+        return None
+    return idblock.node_tree
+
+
 class ExtractionError(ValueError):
     """The Blender scene cannot be rendered; the message says what to fix."""
 
@@ -436,9 +460,10 @@ def surface_of(material, warnings) -> SurfaceInfo:
         return SurfaceInfo()
     name = material.name
     fallback = SurfaceInfo(base_color=tuple(material.diffuse_color))
-    if not material.use_nodes or material.node_tree is None:
+    tree = shader_node_tree(material)
+    if tree is None:
         return fallback
-    out_node = material.node_tree.get_output_node("CYCLES")
+    out_node = tree.get_output_node("CYCLES")
     if out_node is None:
         warnings.append(f"material {name!r} has no active Material Output node; using its viewport colour")
         return fallback
@@ -637,9 +662,10 @@ def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:
     into the Principled Normal, a Noise Texture into Roughness, a Volume shader ...).
     Nodes in *reported_nodes* were reported already and are not walked.
     """
-    if material is None or not material.use_nodes or material.node_tree is None:
+    tree = None if material is None else shader_node_tree(material)
+    if tree is None:
         return
-    out_node = material.node_tree.get_output_node("CYCLES")
+    out_node = tree.get_output_node("CYCLES")
     if out_node is None:
         return
     seen, stack = set(), [out_node]
@@ -1117,8 +1143,9 @@ def world_color_of(scene, warnings) -> np.ndarray:
     world = scene.world
     if world is None:
         return np.zeros(3)
-    if world.use_nodes and world.node_tree is not None:
-        out = world.node_tree.get_output_node("CYCLES")
+    tree = shader_node_tree(world)
+    if tree is not None:
+        out = tree.get_output_node("CYCLES")
         if out is not None:
             node, _ = _upstream(out.inputs["Surface"])
             if node is not None and node.type == "BACKGROUND":
@@ -1132,6 +1159,19 @@ def world_color_of(scene, warnings) -> np.ndarray:
             warnings.append(f"world {world.name!r}: surface node {node.bl_label!r} is not supported; using the "
                             f"world's viewport colour")
     return np.array(tuple(world.color)[:3], dtype=np.float64)
+
+
+def camera_effect_warnings(scene) -> List[str]:
+    """Warnings for render effects the scene has switched on that parasat does not simulate:
+    motion blur (Render Properties) and the scene camera's depth of field."""
+    out = []
+    if getattr(scene.render, "use_motion_blur", False):
+        out.append("motion blur is on in the render settings: parasat renders the frame without it")
+    cam = scene.camera
+    dof = getattr(getattr(cam, "data", None), "dof", None)
+    if dof is not None and dof.use_dof:
+        out.append(f"camera {cam.name!r}: depth of field is on: parasat renders everything in focus")
+    return out
 
 
 def modifier_warnings(obj) -> List[str]:
@@ -1224,6 +1264,7 @@ def build_scene(context, settings, obj=None) -> Extraction:
         warnings.append(f"object {obj.name!r}: no image texture feeds the surface colour of its material(s); "
                         f"rendering the base colour")
     warnings.extend(modifier_warnings(obj))
+    warnings.extend(camera_effect_warnings(scene))
     mesh, _ = mesh_from_object(obj, depsgraph, uv_names, context, color_names[0] if color_names else None)
     mesh.terminator_offset = float(getattr(obj, "shadow_terminator_geometry_offset", 0.1))
     camera = camera_from_object(cam_obj.evaluated_get(depsgraph), width, height, scene)

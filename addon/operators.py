@@ -49,11 +49,15 @@ def exr_target(settings):
     ------
     extract.ExtractionError
         If the directory does not exist or is not writable, or the path is a directory.
+    frames.OutputPathError
+        For a ``//`` path in an unsaved file (:func:`frames.output_path`).
     """
+    from .frames import output_path
+
     raw = settings.exr_path.strip()
     if not raw:
         return ""
-    path = os.path.abspath(bpy.path.abspath(raw))
+    path = output_path(raw, bpy.data.filepath, "EXR path")
     if os.path.isdir(path):
         raise extract.ExtractionError(f"EXR path {path!r} is a directory; give a file name ending in .exr")
     directory = os.path.dirname(path)
@@ -62,6 +66,33 @@ def exr_target(settings):
     if not os.access(directory, os.W_OK):
         raise extract.ExtractionError(f"cannot write EXR {path!r}: directory {directory!r} is not writable")
     return path
+
+
+def own_warnings(caught) -> list:
+    """The texts of parasat's own warnings among *caught*; the others go to the console.
+
+    parasat's warnings (the core's :class:`parasat.texture.BadTexelWarning` and any other
+    it raises) are :class:`UserWarning` subclasses and are reported to the user. Warnings
+    of other categories, such as Blender's own ``DeprecationWarning`` ("'Material.use_nodes'
+    is expected to be removed in Blender 6.0") or numpy's ``RuntimeWarning``, are not the
+    user's business: they are shown the way Python shows an uncaught warning (stderr).
+
+    Parameters
+    ----------
+    caught : list of warnings.WarningMessage
+        From ``warnings.catch_warnings(record=True)``.
+
+    Returns
+    -------
+    list of str
+    """
+    texts = []
+    for w in caught:
+        if issubclass(w.category, UserWarning):
+            texts.append(str(w.message))
+        else:
+            pywarnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return texts
 
 
 class RenderJob:
@@ -79,6 +110,7 @@ class RenderJob:
         self.cancelled = False
         self.done = False
         self.caught_warnings = []
+        self.reported_warnings = []  # reported before the render (plan, extraction): the panel lists them too
 
     def _progress(self, fraction):
         self.progress = float(fraction)
@@ -97,7 +129,7 @@ class RenderJob:
                     pywarnings.simplefilter("always")
                     self.result = render(self.extraction.scene, progress=self._progress,
                                          should_cancel=self._should_cancel, **self.options)
-                self.caught_warnings = [str(w.message) for w in caught]
+                self.caught_warnings = own_warnings(caught)
             else:
                 self.result = render(self.extraction.scene, progress=self._progress,
                                      should_cancel=self._should_cancel, **self.options)
@@ -121,11 +153,33 @@ def _error_text(exc) -> str:
     return f"parasat: render failed: {type(exc).__name__}: {exc}"
 
 
-def finish(context, job, report):
+def render_summary(result, image_name) -> str:
+    """The panel's short "Last render" lines (newline-separated), each readable at the
+    Properties editor's default width: the image and its size, the filter and time, the
+    pixels given exact edge coverage and perspective splitting.
+
+    Parameters
+    ----------
+    result : parasat.render.RenderResult
+    image_name : str
+    """
+    plan, stats = result.plan, result.stats
+    lines = [f"{image_name}: {plan.resolution[0]} x {plan.resolution[1]} px",
+             f"{plan.method} filter, {result.seconds:.2f} s"]
+    counts = [f"{stats.get('edge_pixels', 0):,} edge px" if (plan.coverage or {}).get("edges") else "edges off",
+              f"{stats.get('pixels_split', 0):,} split px"]
+    lines.append(", ".join(counts))
+    return "\n".join(lines)
+
+
+def finish(context, job, report, reveal=False):
     """Write the outputs of a finished *job* on the main thread; return the operator result.
 
     A cancelled or failed job changes nothing (previous image, files and stored summary
-    stay as they were). *report* is ``Operator.report``.
+    stay as they were). *report* is ``Operator.report``. On success the panel's "Last
+    render" summary, its warnings and the Text :data:`output.PLAN_TEXT_NAME` (the full plan)
+    are updated; with *reveal* (a render started from the UI) the image is brought into
+    view (:func:`output.show_result`), else only open Image Editors show it.
     """
     if job.cancelled:
         report({"WARNING"}, "parasat: render cancelled; the previous result is unchanged")
@@ -146,6 +200,7 @@ def finish(context, job, report):
             return {"CANCELLED"}
     try:
         image = output.write_image(job.image_name, result.image)
+        plan_text = output.write_plan_text(str(result.plan))
     except Exception as exc:
         report({"ERROR"}, _error_text(exc))
         return {"CANCELLED"}
@@ -153,7 +208,13 @@ def finish(context, job, report):
     settings.last_plan = str(result.plan)
     settings.last_time = f"{result.seconds:.3f} s"
     settings.last_image = image.name
-    output.show_in_image_editor(context, image)
+    settings.last_summary = render_summary(result, image.name)
+    settings.last_warnings = "\n".join(dict.fromkeys(job.reported_warnings + job.caught_warnings))
+    settings.last_plan_text = plan_text.name
+    if reveal:
+        output.show_result(context, image)
+    else:
+        output.show_in_image_editor(context, image)
     w, h = job.extraction.resolution
     where = f" and {job.exr_path!r}" if job.exr_path else ""
     report({"INFO"}, f"parasat: rendered {job.extraction.object_name!r} at {w} x {h} with "
@@ -178,6 +239,7 @@ class _ModalJob:
         wm.progress_end()
         self._status(context, None)
         type(self)._running = False
+        output.redraw_all(context)  # the buttons' labels say the render is over
 
     def _stop(self, context):
         """Ask the running job (if any) to stop, wait for its thread, then clean up."""
@@ -186,6 +248,18 @@ class _ModalJob:
             job.cancel_requested = True
             self._thread.join()
         self._cleanup(context)
+
+
+def render_running() -> bool:
+    """True while an interactive parasat render or animation runs (one at a time)."""
+    return PARASAT_OT_render._running or PARASAT_OT_render_animation._running
+
+
+#: What a click on a render button says while a render runs. The buttons are never greyed out
+#: (poll does not look at the running state): a button disabled under the pointer stays dead
+#: after the render until the pointer leaves it and comes back (Blender activates buttons on
+#: mouse moves only), so the click is refused here instead.
+ALREADY_RUNNING = "parasat: a render is already running; wait for it or press Esc to cancel it"
 
 
 class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
@@ -199,7 +273,7 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.scene is not None and not cls._running
+        return context.scene is not None
 
     # -------------------------------------------------------------- phases
     def _prepare(self, context, exr_path=None):
@@ -227,20 +301,25 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
         # The plan's warnings start with the scene's (what the extraction found that parasat does not
         # simulate); extraction warnings the plan does not carry are reported too, each once.
         plan_warnings = list(getattr(plan, "warnings", []) or [])
-        for text in plan_warnings + [w for w in extraction.warnings if w not in plan_warnings] + \
-                [str(w.message) for w in caught]:
+        reported = plan_warnings + [w for w in extraction.warnings if w not in plan_warnings] + own_warnings(caught)
+        for text in reported:
             self.report({"WARNING"}, f"parasat: {text}")
         if image_name != (settings.image_name.strip() or DEFAULT_IMAGE_NAME):
             self.report({"INFO"}, f"parasat: image {settings.image_name!r} is yours, so the render goes to "
                                   f"{image_name!r}")
         options["plan"] = plan
-        return RenderJob(extraction, options, image_name, exr_path)
+        job = RenderJob(extraction, options, image_name, exr_path)
+        job.reported_warnings = reported
+        return job
 
     def _finish(self, context, job):
-        return finish(context, job, self.report)
+        return finish(context, job, self.report, reveal=True)  # only the modal (UI) path calls it
 
     # ----------------------------------------------------------- execution
     def execute(self, context):
+        if render_running():
+            self.report({"WARNING"}, ALREADY_RUNNING)
+            return {"CANCELLED"}
         job = self._prepare(context)
         if job is None:
             return {"CANCELLED"}
@@ -251,11 +330,14 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
             job.run()
         finally:
             wm.progress_end()
-        return self._finish(context, job)
+        return finish(context, job, self.report)
 
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
+        if render_running():
+            self.report({"WARNING"}, ALREADY_RUNNING)
+            return {"CANCELLED"}
         job = self._prepare(context)
         if job is None:
             return {"CANCELLED"}
@@ -267,6 +349,7 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.modal_handler_add(self)
         type(self)._running = True
+        output.redraw_all(context)
         self._started = time.perf_counter()
         self._thread.start()
         self._status(context, "parasat: rendering 0 % (Esc to cancel)")
@@ -309,8 +392,10 @@ def animation_targets(context):
     Raises
     ------
     extract.ExtractionError
-        Empty path or frame range, not ``.exr``, a ``//`` path in an unsaved file, or a
-        directory that cannot be created or written.
+        Empty path or frame range, not ``.exr``, or a directory that cannot be created or
+        written.
+    frames.OutputPathError
+        A ``//`` path in an unsaved file (:func:`frames.output_path`).
     """
     from . import frames
 
@@ -318,10 +403,7 @@ def animation_targets(context):
     raw = scene.parasat.animation_path.strip()
     if not raw:
         raise extract.ExtractionError("set the animation output path (e.g. //parasat/frame_####.exr)")
-    if raw.startswith("//") and not bpy.data.filepath:
-        raise extract.ExtractionError(f"animation path {raw!r} is relative to the .blend file, which is not saved "
-                                      f"yet: save it or give an absolute path")
-    template = os.path.abspath(bpy.path.abspath(raw))
+    template = frames.output_path(raw, bpy.data.filepath, "animation path")
     if not template.lower().endswith(".exr"):
         raise extract.ExtractionError(f"animation path {raw!r} must end in .exr (e.g. frame_####.exr)")
     numbers = frames.frame_numbers(scene.frame_start, scene.frame_end, scene.frame_step)
@@ -346,11 +428,15 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
     bl_label = "Render Animation"
     bl_options = {"REGISTER"}
 
+    #: Set by invoke when it asked before a long animation (:data:`CONFIRM_FRAMES`); the
+    #: confirmation then runs execute, which starts the interactive (modal) render.
+    confirmed: bpy.props.BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"})
+
     _running = False
 
     @classmethod
     def poll(cls, context):
-        return context.scene is not None and not cls._running and not PARASAT_OT_render._running
+        return context.scene is not None
 
     # one frame after the other: set the frame, extract + plan (main thread), render, write
     def _start(self, context):
@@ -395,6 +481,11 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
         return {"CANCELLED"}
 
     def execute(self, context):
+        if self.confirmed and not bpy.app.background and context.window is not None:
+            return self._run_modal(context)  # the user said yes to a long animation
+        if render_running():
+            self.report({"WARNING"}, ALREADY_RUNNING)
+            return {"CANCELLED"}
         if not self._start(context):
             return {"CANCELLED"}
         wm = context.window_manager
@@ -414,6 +505,18 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
+        from .panel import CONFIRM_FRAMES, frame_count
+
+        if frame_count(context.scene) > CONFIRM_FRAMES and not render_running():
+            self.confirmed = True
+            return context.window_manager.invoke_confirm(self, event)
+        return self._run_modal(context)
+
+    def _run_modal(self, context):
+        """Start the frames one after the other in a thread, polled by a modal timer."""
+        if render_running():
+            self.report({"WARNING"}, ALREADY_RUNNING)
+            return {"CANCELLED"}
         if not self._start(context):
             return {"CANCELLED"}
         if not self._launch(context):
@@ -423,6 +526,7 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.modal_handler_add(self)
         type(self)._running = True
+        output.redraw_all(context)
         return {"RUNNING_MODAL"}
 
     def _launch(self, context):
@@ -472,7 +576,55 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
         context.scene.frame_set(self._original_frame)
 
 
-CLASSES = (PARASAT_OT_render, PARASAT_OT_render_animation)
+class PARASAT_OT_show_plan(bpy.types.Operator):
+    """Open the last render's full plan (the Text datablock "parasat plan") in a Text Editor"""
+
+    bl_idname = "parasat.show_plan"
+    bl_label = "Full Plan"
+    bl_options = {"REGISTER"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and bool(context.scene.parasat.last_plan_text)
+
+    def execute(self, context):
+        name = context.scene.parasat.last_plan_text
+        text = bpy.data.texts.get(name)
+        if text is None:
+            self.report({"ERROR"}, f"parasat: the plan text {name!r} was deleted; render again to write it")
+            return {"CANCELLED"}
+        where = show_text(context, text)
+        if where:
+            self.report({"INFO"}, f"parasat: plan {text.name!r} shown in {where}")
+        else:
+            self.report({"INFO"}, f"parasat: the full plan is the Text {text.name!r}: open it in a Text Editor")
+        return {"FINISHED"}
+
+
+def show_text(context, text) -> str:
+    """Show the Text *text* in an open Text Editor, else in a new window holding one (the
+    current area duplicated into a window, then switched to a Text Editor); return where
+    ("text editor", "new window") or "" without a window (background mode)."""
+    for window in context.window_manager.windows:
+        for area in window.screen.areas if window.screen is not None else []:
+            if area.type == "TEXT_EDITOR":
+                area.spaces.active.text = text
+                area.tag_redraw()
+                return "text editor"
+    if bpy.app.background or context.window is None or context.area is None:
+        return ""
+    before = set(w.as_pointer() for w in context.window_manager.windows)
+    bpy.ops.screen.area_dupli("INVOKE_DEFAULT")
+    new = [w for w in context.window_manager.windows if w.as_pointer() not in before]
+    if not new or not new[0].screen.areas:
+        return ""
+    area = new[0].screen.areas[0]
+    area.type = "TEXT_EDITOR"
+    area.spaces.active.text = text
+    return "new window"
+
+
+CLASSES = (PARASAT_OT_render, PARASAT_OT_render_animation, PARASAT_OT_show_plan)
 
 
 def register():

@@ -87,7 +87,7 @@ class ParasatSettings(bpy.types.PropertyGroup):
     resolution_y: IntProperty(name="Height", default=480, min=1, max=65536, subtype="PIXEL")
     image_name: StringProperty(name="Image", default=DEFAULT_IMAGE_NAME,
                                description="Name of the float image the render is written to")
-    exr_path: StringProperty(name="EXR", default="", subtype="FILE_PATH",
+    exr_path: StringProperty(name="EXR", default="", subtype="FILE_PATH", options=_RELATIVE_PATH,
                              description="Optional: also write the render to this OpenEXR file")
     animation_path: StringProperty(
         name="Animation", default="//parasat/frame_####.exr", subtype="FILE_PATH", options=_RELATIVE_PATH,
@@ -97,6 +97,11 @@ class ParasatSettings(bpy.types.PropertyGroup):
     last_plan: StringProperty(name="Plan", default="")
     last_time: StringProperty(name="Time", default="")
     last_image: StringProperty(name="Last Image", default="")
+    last_summary: StringProperty(name="Summary", default="",
+                                 description="Short lines on the last render: image, size, filter, time, pixel counts")
+    last_warnings: StringProperty(name="Warnings", default="", description="The last render's warnings, one a line")
+    last_plan_text: StringProperty(name="Plan Text", default="",
+                                   description="The Text datablock holding the last render's full plan")
 
 
 CLASSES = (ParasatSettings,)
