@@ -260,6 +260,9 @@ class Material:
     color_attribute: bool = False
 
     def __post_init__(self):
+        if not isinstance(self.color_attribute, (bool, np.bool_)):  # "false" must not switch it on
+            raise ValueError(f"material {self.name!r}: color_attribute must be True or False, got "
+                             f"{self.color_attribute!r:.60}")
         self.color_attribute = bool(self.color_attribute)
         if self.texture_alpha not in TEXTURE_ALPHA_USES:
             raise ValueError(f"material {self.name!r}: texture_alpha must be one of {TEXTURE_ALPHA_USES}, got "
