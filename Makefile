@@ -88,8 +88,8 @@ demo: $(STAMP)
 	$(VENV)/bin/parasat render --scene checker-plane --filter msat --out out/demo.exr --png out/demo.png
 
 # Installable add-on: dist/parasat_addon-<version>.zip (core bundled as a wheel in addon/wheels/).
-addon: $(STAMP)
-	$(PY) addon/build_addon.py
+addon:
+	$(PYTHON) addon/build_addon.py
 
 clean:
 	rm -rf $(VENV) $(BPY5) out build dist
