@@ -64,7 +64,8 @@ NOT_SIMULATED = (
     "normal and bump maps (per-corner mesh normals are interpolated when given, else flat normals)",
     "light radius / soft light and soft shadows, light falloff nodes",
     "world textures (the world is one uniform colour)",
-    "node-based materials beyond one image texture (and its alpha as opacity)",
+    "node-based materials beyond one image texture per material (its alpha as opacity, Mapping nodes, per-texel "
+    "colour nodes) or colour attributes: other nodes are named in the warnings",
     "Cycles' shadow-terminator geometry offset for world light on smooth low-poly meshes (it is simulated for "
     "sun, point and spot lights)",
     "motion blur, depth of field",
