@@ -217,6 +217,15 @@ def _color_node_inputs(node):
     return None
 
 
+def scene_luminance() -> tuple:
+    """The colour -> float weights Cycles uses in this Blender: the Y row of its colour
+    configuration's scene linear -> XYZ (D65) matrix (they differ between 4.5 and 5.0)."""
+    import mathutils
+
+    return tuple(float(mathutils.Color(c).from_scene_linear_to_xyz_d65()[1])
+                 for c in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)))
+
+
 def _color_op(node, image_input):
     """The core ColorOp of a per-texel colour node whose image arrives on *image_input*."""
     ensure_core()
@@ -240,12 +249,13 @@ def _color_op(node, image_input):
         return ColorOp("BRIGHT_CONTRAST", values=(float(node.inputs["Bright"].default_value),
                                                   float(node.inputs["Contrast"].default_value)))
     if node.type == "RGBTOBW":
-        return ColorOp("RGB_TO_BW")
+        return ColorOp("RGB_TO_BW", luminance=scene_luminance())
     if node.type == "VALTORGB":  # Cycles' table: the ramp at i / (RAMP_TABLE_SIZE - 1)
         ramp = node.color_ramp
         n = RAMP_TABLE_SIZE
         table = [c for i in range(n) for c in tuple(ramp.evaluate(i / (n - 1)))[:3]]
-        return ColorOp("RAMP", values=(0.0 if ramp.interpolation == "CONSTANT" else 1.0, *table))
+        return ColorOp("RAMP", values=(0.0 if ramp.interpolation == "CONSTANT" else 1.0, *table),
+                       luminance=scene_luminance())
     return ColorOp("HUE_SAT", factor=float(node.inputs["Fac"].default_value),
                    values=tuple(float(node.inputs[n].default_value) for n in ("Hue", "Saturation", "Value")))
 

@@ -43,8 +43,11 @@ BLEND_MODES = ("MIX", "DARKEN", "MULTIPLY", "BURN", "LIGHTEN", "SCREEN", "DODGE"
 OP_KINDS = ("MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT", "RGB_TO_BW", "RAMP")
 
 #: Scene-linear (Rec.709) luminance weights: Cycles' colour -> float conversion (a Color
-#: output into a float input, RGB to BW); measured against Cycles 4.5 to 1.4e-6.
-LUMINANCE = np.array([0.2126729, 0.7151522, 0.0721750])
+#: output into a float input, RGB to BW), the Y row of the colour configuration's scene
+#: linear -> XYZ matrix. These are Blender 3.4's and 4.5's (measured against Cycles 4.5 to
+#: 1.4e-6); Blender 5.0's configuration gives (0.2126390, 0.7151691, 0.0721927): the add-on
+#: passes the running Blender's own (:attr:`ColorOp.luminance`).
+LUMINANCE = (0.2126729, 0.7151522, 0.0721750)
 
 #: Entries of Cycles' Color Ramp table (the ramp evaluated at i / 256, i = 0 .. 256): the size
 #: that reproduces Cycles 4.5 to 3e-6 (256 entries differ by 3.5e-4, the exact ramp by 3.6e-4).
@@ -78,7 +81,9 @@ class ColorOp:
         RAMP: (interpolate, then the RGB of :data:`RAMP_TABLE_SIZE` entries): the Color
         Ramp as Cycles tabulates it (``color_ramp.evaluate(i / 256)``), read at the
         luminance of the incoming colour, linearly between entries unless the ramp is
-        CONSTANT (interpolate 0). RGB_TO_BW: none (the luminance, :data:`LUMINANCE`).
+        CONSTANT (interpolate 0). RGB_TO_BW: none.
+    luminance : tuple of 3 floats
+        RGB_TO_BW and RAMP: the colour -> float weights (default :data:`LUMINANCE`).
     """
 
     kind: str
@@ -88,13 +93,16 @@ class ColorOp:
     image_first: bool = True
     clamp: bool = False
     values: Tuple[float, ...] = field(default_factory=tuple)
+    luminance: Tuple[float, float, float] = LUMINANCE
 
     def __post_init__(self):
         if self.kind not in OP_KINDS:
             raise ValueError(f"colour op kind must be one of {OP_KINDS}, got {self.kind!r}")
         if self.blend not in BLEND_MODES:
             raise ValueError(f"Mix blend mode must be one of {BLEND_MODES}, got {self.blend!r}")
-        numbers = (self.factor, *self.color, *self.values)
+        if len(tuple(self.luminance)) != 3:
+            raise ValueError(f"colour op {self.kind}: luminance must have 3 weights, got {self.luminance!r}")
+        numbers = (self.factor, *self.color, *self.values, *self.luminance)
         if not all(np.isfinite(float(v)) for v in numbers):
             raise ValueError(f"colour op {self.kind}: every value must be a finite number, got {numbers}")
         wanted = {"GAMMA": 1, "BRIGHT_CONTRAST": 2, "HUE_SAT": 3, "RAMP": 1 + 3 * RAMP_TABLE_SIZE}.get(self.kind, 0)
@@ -102,18 +110,20 @@ class ColorOp:
             raise ValueError(f"colour op {self.kind} takes {wanted} value(s), got {len(self.values)}")
         object.__setattr__(self, "color", tuple(float(c) for c in self.color))
         object.__setattr__(self, "values", tuple(float(v) for v in self.values))
+        object.__setattr__(self, "luminance", tuple(float(v) for v in self.luminance))
 
     def to_dict(self) -> dict:
         """A JSON-serialisable description (inverse of :meth:`from_dict`)."""
         return {"kind": self.kind, "factor": float(self.factor), "blend": self.blend, "color": list(self.color),
-                "image_first": bool(self.image_first), "clamp": bool(self.clamp), "values": list(self.values)}
+                "image_first": bool(self.image_first), "clamp": bool(self.clamp), "values": list(self.values),
+                "luminance": list(self.luminance)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "ColorOp":
         """The op a :meth:`to_dict` description (e.g. from a scene file) gives; ValueError if malformed."""
         if not isinstance(d, dict) or "kind" not in d:
             raise ValueError(f"a colour op must be an object with a 'kind', got {d!r}")
-        unknown = set(d) - {"kind", "factor", "blend", "color", "image_first", "clamp", "values"}
+        unknown = set(d) - {"kind", "factor", "blend", "color", "image_first", "clamp", "values", "luminance"}
         if unknown:
             raise ValueError(f"colour op {d.get('kind')!r}: unknown field(s) {sorted(unknown)}")
         for name in ("image_first", "clamp"):
@@ -124,7 +134,7 @@ class ColorOp:
             raise ValueError(f"colour op {d['kind']!r}: color must have 3 components, got {color!r}")
         return cls(kind=d["kind"], factor=float(d.get("factor", 1.0)), blend=d.get("blend", "MIX"), color=color,
                    image_first=d.get("image_first", True), clamp=d.get("clamp", False),
-                   values=tuple(d.get("values", ())))
+                   values=tuple(d.get("values", ())), luminance=tuple(d.get("luminance", LUMINANCE)))
 
     def describe(self) -> str:
         """A short name for plans and messages, e.g. ``Mix MULTIPLY (0.6)``."""
@@ -245,9 +255,9 @@ def _apply_one(op: ColorOp, rgb: np.ndarray) -> np.ndarray:
         bright, contrast = op.values
         return np.maximum((1.0 + contrast) * rgb + (bright - 0.5 * contrast), 0.0)
     if op.kind == "RGB_TO_BW":
-        return np.repeat((rgb @ LUMINANCE)[:, None], 3, axis=1)
+        return np.repeat((rgb @ np.asarray(op.luminance))[:, None], 3, axis=1)
     if op.kind == "RAMP":
-        return _ramp_lookup(op.values, rgb @ LUMINANCE)
+        return _ramp_lookup(op.values, rgb @ np.asarray(op.luminance))
     hue, saturation, value = op.values  # HUE_SAT
     hsv = rgb_to_hsv(rgb)
     hsv[:, 0] = np.mod(hsv[:, 0] + hue + 0.5, 1.0)

@@ -182,7 +182,7 @@ def test_color_ramp_reads_cycles_table_at_the_luminance():
     linear = ColorOp("RAMP", values=(1.0, *table.ravel()))
     constant = ColorOp("RAMP", values=(0.0, *table.ravel()))
     grey = np.array([[0.3, 0.3, 0.3], [2.0, 2.0, 2.0], [-1.0, -1.0, -1.0]])
-    fac = np.clip(grey @ LUMINANCE, 0.0, 1.0)
+    fac = np.clip(grey @ np.asarray(LUMINANCE), 0.0, 1.0)
     f = fac * (RAMP_TABLE_SIZE - 1)
     k = np.floor(f).astype(int)
     expect = table[k] + (f - k)[:, None] * (table[np.minimum(k + 1, RAMP_TABLE_SIZE - 1)] - table[k])
@@ -190,5 +190,8 @@ def test_color_ramp_reads_cycles_table_at_the_luminance():
     assert apply_color_ops((constant,), grey) == pytest.approx(table[k], abs=1e-12)
     assert apply_color_ops((ColorOp("RGB_TO_BW"),), np.array([[1.0, 0.0, 0.0]])) == pytest.approx(
         np.full((1, 3), LUMINANCE[0]))
+    own = ColorOp("RGB_TO_BW", luminance=(0.3, 0.6, 0.1))
+    assert apply_color_ops((own,), np.array([[0.5, 1.0, 0.0]])) == pytest.approx(np.full((1, 3), 0.75))
+    assert ColorOp.from_dict(own.to_dict()) == own
     with pytest.raises(ValueError, match="takes 772 value"):
         ColorOp("RAMP", values=(1.0, 0.5))
