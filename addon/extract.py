@@ -118,6 +118,9 @@ class SurfaceInfo:
     #: The colour attribute a Color Attribute / Attribute node feeds the colour with ("": the
     #: mesh's render colour attribute), or None when the colour does not come from one.
     color_attribute: Optional[str] = None
+    #: PRINCIPLED parameters read from images: name -> (Image Texture node, colour ops ending in
+    #: the colour -> float step, UV map name, UV transform) (:func:`parameter_sources`).
+    parameter_sources: dict = field(default_factory=dict)
 
 
 # ----------------------------------------------------------------- helpers
@@ -341,6 +344,49 @@ def corner_colors(me, name, loops, tris, object_name):
                           f"{layer.domain.lower()}; parasat reads corner and point colours")
 
 
+#: Principled inputs that may come from an image: (socket name, core parameter name).
+_PARAMETER_SOCKETS = (("Roughness", "roughness"), ("Metallic", "metallic"))
+
+#: Separate Color (3.3+) and Separate RGB (legacy) outputs -> channel index.
+_SEPARATE_OUTPUTS = {"Red": 0, "Green": 1, "Blue": 2, "R": 0, "G": 1, "B": 2}
+
+
+def parameter_sources(shader, material_name, warnings, read) -> dict:
+    """The Principled float inputs fed by an image: name -> (node, ops, UV map, UV transform).
+
+    Accepted: an Image Texture's Color through per-texel colour nodes, then either one
+    channel of a Separate Color / Separate RGB node (RGB mode) or Cycles' implicit colour
+    -> float conversion (the luminance, :func:`scene_luminance`). Anything else keeps the
+    socket's value (principled_params_of reports it).
+    """
+    ensure_core()
+    from parasat.nodes import ColorOp
+
+    found = {}
+    for socket_name, name in _PARAMETER_SOCKETS:
+        sock = _input(shader, socket_name)
+        if sock is None or not sock.is_linked:
+            continue
+        node, out = _upstream(sock)
+        if node is None:
+            continue
+        final = ColorOp("RGB_TO_BW", luminance=scene_luminance())
+        colour_in = sock
+        if node.type in ("SEPARATE_COLOR", "SEPRGB") and out.name in _SEPARATE_OUTPUTS \
+                and getattr(node, "mode", "RGB") == "RGB":
+            final = ColorOp("CHANNEL", values=(float(_SEPARATE_OUTPUTS[out.name]),))
+            colour_in = node.inputs[0]
+            read.add(colour_in.as_pointer())
+        silent = []
+        image_node, ops = _color_source(colour_in, material_name, silent, f"the Principled {socket_name}", read)
+        if image_node is None:
+            continue  # principled_params_of names what feeds the socket
+        uv_map, transform = _uv_map_of(image_node, material_name, warnings, read)
+        read.add(sock.as_pointer())
+        found[name] = (image_node, tuple(ops) + (final,), uv_map, transform)
+    return found
+
+
 def _mapping_transform(node):
     """The 2 x 3 UV transform of a Mapping node with unlinked inputs, or None if it has links."""
     ensure_core()
@@ -395,6 +441,27 @@ def _uv_map_of(image_node, material_name, warnings, read=None):
     warnings.append(f"material {material_name!r}: the image's Vector input comes from a {node.bl_label!r} node "
                     f"({out.name}), which parasat does not evaluate; using the mesh's UV map unchanged")
     return None, None
+
+
+def parameter_images(info, mat_name, has_image, uv_names, warnings) -> dict:
+    """Core parameter images of *info*'s sources (:func:`parameter_sources`); the slot's UV map
+    (the last entry of *uv_names*) is set when the colour needs none. A map on another UV map
+    than the slot's is reported and left out (the triangles carry one UV map per slot)."""
+    maps = {}
+    for name, (node, ops, uv_map, transform) in sorted(info.parameter_sources.items()):
+        if not has_image and uv_names[-1] == "":
+            uv_names[-1] = uv_map
+        if uv_map != uv_names[-1]:
+            warnings.append(f"material {mat_name!r}: the {name} image {node.name!r} reads UV map {uv_map!r}, the "
+                            f"colour {uv_names[-1]!r}; parasat reads one UV map per material, so the {name} keeps "
+                            f"its socket value")
+            continue
+        image, _use, image_warnings = texture_from_image_node(node, mat_name)
+        warnings.extend(image_warnings)
+        image.uv_transform = transform
+        image.color_ops = ops
+        maps[name] = image
+    return maps
 
 
 def image_with_nodes(image, info):
@@ -558,7 +625,9 @@ def surface_of(material, warnings) -> SurfaceInfo:
         if emission is not None and not emission.is_linked:
             read.add(emission.as_pointer())
         info = from_socket(base, "PRINCIPLED", 1.0, "the Base Color")
-        info.principled = principled_params_of(shader, name, warnings, read)
+        info.parameter_sources = parameter_sources(shader, name, warnings, read)
+        handled = {sock for sock, key in _PARAMETER_SOCKETS if key in info.parameter_sources}
+        info.principled = principled_params_of(shader, name, warnings, read, from_images=handled)
         return info
     if shader.type == "BSDF_DIFFUSE":
         return from_socket(shader.inputs["Color"], "DIFFUSE", 1.0, "the Diffuse colour")
@@ -583,7 +652,7 @@ _PRINCIPLED_UNSIMULATED = (
 )
 
 
-def principled_params_of(shader, material_name, warnings, read=None) -> dict:
+def principled_params_of(shader, material_name, warnings, read=None, from_images=()) -> dict:
     """The PRINCIPLED parameters of a Principled BSDF node, as :class:`parasat.scene.Material`
     keywords (``metallic``, ``roughness``, ``ior``, ``specular_ior_level``,
     ``specular_tint``, ``emission_color``, ``emission_strength``,
@@ -595,7 +664,8 @@ def principled_params_of(shader, material_name, warnings, read=None) -> dict:
     simulated (warned when they matter). Linked sockets use their own value with a
     warning; non-zero coat, sheen, subsurface, transmission, anisotropy, thin film and
     diffuse roughness are warned about (not simulated). *read*, when given, collects
-    the ``as_pointer()`` of every socket read.
+    the ``as_pointer()`` of every socket read. *from_images*: socket names read from
+    images (:func:`parameter_sources`), not reported.
     """
 
     def value(*names, default=0.0):
@@ -606,7 +676,7 @@ def principled_params_of(shader, material_name, warnings, read=None) -> dict:
             read.add(sock.as_pointer())
         v = sock.default_value
         v = tuple(v)[:3] if hasattr(v, "__len__") else float(v)
-        if sock.is_linked:
+        if sock.is_linked and sock.name not in from_images:
             shown = ", ".join(f"{c:g}" for c in v) if isinstance(v, tuple) else f"{v:g}"
             src, _out = _upstream(sock)
             what = f"a {src.bl_label!r} node ({src.name!r})" if src is not None else "a node link"
@@ -659,7 +729,7 @@ _IGNORED_INPUTS = {"Weight"}
 #: already reported where they are used).
 _READ_NODES = {"OUTPUT_MATERIAL", "MIX_SHADER", "BSDF_TRANSPARENT", "EMISSION", "BSDF_PRINCIPLED", "BSDF_DIFFUSE",
                "TEX_IMAGE", "UVMAP", "TEX_COORD", "MIX", "MIX_RGB", "INVERT", "GAMMA", "BRIGHTCONTRAST", "HUE_SAT",
-               "MAPPING", "VERTEX_COLOR", "ATTRIBUTE", "RGBTOBW", "VALTORGB"}
+               "MAPPING", "VERTEX_COLOR", "ATTRIBUTE", "RGBTOBW", "VALTORGB", "SEPARATE_COLOR", "SEPRGB"}
 
 
 def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:
@@ -1262,10 +1332,11 @@ def build_scene(context, settings, obj=None) -> Extraction:
         if info.color_attribute is not None:
             textured += 1  # coloured by the mesh's corner colours
             color_names.append(info.color_attribute)
+        maps = parameter_images(info, mat_name, image is not None, uv_names, warnings)
         materials.append(Material(name=mat_name, base_color=np.array(info.base_color, dtype=np.float64),
                                   image=image, shading=info.shading,
                                   alpha=float(np.clip(info.alpha, 0.0, 1.0)), texture_alpha=use,
-                                  color_attribute=info.color_attribute is not None,
+                                  color_attribute=info.color_attribute is not None, parameter_images=maps,
                                   **{"emission_strength": info.emission_strength, **(info.principled or {})}))
     if len(set(color_names)) > 1:
         raise ExtractionError(f"object {obj.name!r}: its materials read different colour attributes "

@@ -48,6 +48,7 @@ import numpy as np
 
 from . import brdf
 from . import raytrace as rt
+from .parameters import parameter_terms
 
 #: Shadow-ray self-intersection guard, relative to the scene's bounding-box diagonal.
 T_MIN_REL = 1e-7
@@ -625,7 +626,7 @@ class SurfacePoints:
 
 
 def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: SurfacePoints,
-          *, world_light: bool = True) -> np.ndarray:
+          *, world_light: bool = True, parameters: Optional[dict] = None) -> np.ndarray:
     """Outgoing radiance (n, 3) of DIFFUSE and PRINCIPLED surface points.
 
     Parameters
@@ -637,6 +638,12 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
     surface : SurfacePoints, the points, their normals, view directions and the
         optional shadow-edge anti-aliasing inputs.
     world_light : bool, light from the world colour.
+    parameters : dict name -> (n,) or None
+        Per-point PRINCIPLED ``roughness`` / ``metallic`` from parameter images
+        (:func:`parasat.parameters.parameter_values`; NaN: the material's constant).
+        Metallic mixes the shading at 0 and 1 (exact: the BSDF is affine in it);
+        roughness mixes the two neighbouring levels of
+        :data:`parasat.parameters.ROUGHNESS_LEVELS`.
     """
     points, gid, n_shading, ng_view, wi = (surface.points, surface.gid, surface.n_shading, surface.ng_view,
                                            surface.wi)
@@ -666,19 +673,40 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
                 res += base * world[None, :] * wvis[sel, None]
             out[sel] = res
             continue
-        params = brdf.PrincipledParams(metallic=mat.metallic, roughness=mat.roughness, ior=mat.ior,
-                                       specular_ior_level=mat.specular_ior_level,
-                                       specular_tint=tuple(np.asarray(mat.specular_tint, dtype=float)),
-                                       multiscatter=bool(getattr(mat, "glossy_multiscatter", True)))
-        mu = (n_shading[sel] * wi[sel]).sum(axis=1)
-        setup = brdf.principled_setup(params, base, mu)
         res = np.zeros((sel.size, 3))
-        for arr, v in zip(arrivals, vis):
-            f = brdf.principled_light(setup, n_shading[sel], wi[sel], arr.direction[sel], ng=ng_view[sel])
-            res += f * arr.irradiance[sel] * v[sel, None]
-        if use_world:
-            glossy_vis = None if (occlusion is None or occlusion.mode != "traced") else wvis[sel]
-            res += brdf.principled_world(setup, wvis[sel], glossy_vis) * world[None, :]
+        for roughness, metallic, idx, weight in _principled_terms(mat, parameters, sel):
+            params = brdf.PrincipledParams(metallic=metallic, roughness=roughness, ior=mat.ior,
+                                           specular_ior_level=mat.specular_ior_level,
+                                           specular_tint=tuple(np.asarray(mat.specular_tint, dtype=float)),
+                                           multiscatter=bool(getattr(mat, "glossy_multiscatter", True)))
+            at = sel[idx]
+            mu = (n_shading[at] * wi[at]).sum(axis=1)
+            setup = brdf.principled_setup(params, base[idx], mu)
+            part = np.zeros((idx.size, 3))
+            for arr, v in zip(arrivals, vis):
+                f = brdf.principled_light(setup, n_shading[at], wi[at], arr.direction[at], ng=ng_view[at])
+                part += f * arr.irradiance[at] * v[at, None]
+            if use_world:
+                glossy_vis = None if (occlusion is None or occlusion.mode != "traced") else wvis[at]
+                part += brdf.principled_world(setup, wvis[at], glossy_vis) * world[None, :]
+            res[idx] += part if weight is None else weight[:, None] * part
         res += np.asarray(mat.emission_color, dtype=float)[None, :] * float(mat.emission_strength)
         out[sel] = res
     return out
+
+
+def _principled_terms(mat, parameters, sel):
+    """``[(roughness, metallic, local indices, weights or None), ...]`` whose weighted shadings
+    add up to each point's: one term with the material's constants, or the mixes of
+    :func:`parasat.parameters.parameter_terms` for points whose parameters come from images."""
+    if not parameters or not ({"roughness", "metallic"} & set(parameters)):
+        return [(mat.roughness, mat.metallic, np.arange(sel.size), None)]
+    s = next(iter(parameters.values())).shape[1]
+
+    def column(name, constant):
+        values = parameters.get(name)
+        if values is None:
+            return np.full((sel.size, s), constant)
+        return np.where(np.isnan(values[sel]), constant, values[sel])
+
+    return parameter_terms(column("roughness", mat.roughness), column("metallic", mat.metallic))

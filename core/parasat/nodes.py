@@ -40,7 +40,7 @@ BLEND_MODES = ("MIX", "DARKEN", "MULTIPLY", "BURN", "LIGHTEN", "SCREEN", "DODGE"
                "LINEAR_LIGHT", "DIFFERENCE", "EXCLUSION", "SUBTRACT", "DIVIDE", "HUE", "SATURATION", "COLOR", "VALUE")
 
 #: The per-texel operations :class:`ColorOp` describes.
-OP_KINDS = ("MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT", "RGB_TO_BW", "RAMP")
+OP_KINDS = ("MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT", "RGB_TO_BW", "RAMP", "CHANNEL")
 
 #: Scene-linear (Rec.709) luminance weights: Cycles' colour -> float conversion (a Color
 #: output into a float input, RGB to BW), the Y row of the colour configuration's scene
@@ -81,7 +81,8 @@ class ColorOp:
         RAMP: (interpolate, then the RGB of :data:`RAMP_TABLE_SIZE` entries): the Color
         Ramp as Cycles tabulates it (``color_ramp.evaluate(i / 256)``), read at the
         luminance of the incoming colour, linearly between entries unless the ramp is
-        CONSTANT (interpolate 0). RGB_TO_BW: none.
+        CONSTANT (interpolate 0). RGB_TO_BW: none. CHANNEL: (index,), one channel of
+        the colour (Separate Color's Red, Green or Blue) on all three.
     luminance : tuple of 3 floats
         RGB_TO_BW and RAMP: the colour -> float weights (default :data:`LUMINANCE`).
     """
@@ -105,12 +106,15 @@ class ColorOp:
         numbers = (self.factor, *self.color, *self.values, *self.luminance)
         if not all(np.isfinite(float(v)) for v in numbers):
             raise ValueError(f"colour op {self.kind}: every value must be a finite number, got {numbers}")
-        wanted = {"GAMMA": 1, "BRIGHT_CONTRAST": 2, "HUE_SAT": 3, "RAMP": 1 + 3 * RAMP_TABLE_SIZE}.get(self.kind, 0)
+        wanted = {"GAMMA": 1, "BRIGHT_CONTRAST": 2, "HUE_SAT": 3, "RAMP": 1 + 3 * RAMP_TABLE_SIZE,
+                  "CHANNEL": 1}.get(self.kind, 0)
         if len(self.values) != wanted:
             raise ValueError(f"colour op {self.kind} takes {wanted} value(s), got {len(self.values)}")
         object.__setattr__(self, "color", tuple(float(c) for c in self.color))
         object.__setattr__(self, "values", tuple(float(v) for v in self.values))
         object.__setattr__(self, "luminance", tuple(float(v) for v in self.luminance))
+        if self.kind == "CHANNEL" and self.values[0] not in (0.0, 1.0, 2.0):
+            raise ValueError(f"colour op CHANNEL: the channel must be 0, 1 or 2, got {self.values[0]!r}")
 
     def to_dict(self) -> dict:
         """A JSON-serialisable description (inverse of :meth:`from_dict`)."""
@@ -141,7 +145,7 @@ class ColorOp:
         if self.kind == "MIX":
             return f"Mix {self.blend} ({self.factor:g})"
         names = {"INVERT": "Invert", "GAMMA": "Gamma", "BRIGHT_CONTRAST": "Bright/Contrast", "HUE_SAT": "Hue/Sat/Value",
-                 "RGB_TO_BW": "RGB to BW", "RAMP": "Color Ramp"}
+                 "RGB_TO_BW": "RGB to BW", "RAMP": "Color Ramp", "CHANNEL": "Separate Color"}
         return names[self.kind]
 
 
@@ -258,6 +262,8 @@ def _apply_one(op: ColorOp, rgb: np.ndarray) -> np.ndarray:
         return np.repeat((rgb @ np.asarray(op.luminance))[:, None], 3, axis=1)
     if op.kind == "RAMP":
         return _ramp_lookup(op.values, rgb @ np.asarray(op.luminance))
+    if op.kind == "CHANNEL":
+        return np.repeat(rgb[:, int(op.values[0])][:, None], 3, axis=1)
     hue, saturation, value = op.values  # HUE_SAT
     hsv = rgb_to_hsv(rgb)
     hsv[:, 0] = np.mod(hsv[:, 0] + hue + 0.5, 1.0)
@@ -301,7 +307,8 @@ def apply_color_ops(ops: Sequence[ColorOp], rgb) -> np.ndarray:
 def is_linear_chain(ops: Sequence[ColorOp]) -> bool:
     """True if the chain is affine in the colour (its pixel average commutes with interpolation)."""
     affine_mixes = {"MIX", "ADD", "MULTIPLY", "SUBTRACT", "SCREEN", "LINEAR_LIGHT"}
-    return all((op.kind == "MIX" and op.blend in affine_mixes and not op.clamp) or op.kind in ("INVERT", "RGB_TO_BW")
+    return all((op.kind == "MIX" and op.blend in affine_mixes and not op.clamp)
+               or op.kind in ("INVERT", "RGB_TO_BW", "CHANNEL")
                for op in ops)
 
 

@@ -46,6 +46,7 @@ from . import filters as filt
 from . import forked, fragments, subpixel, texel
 from .errors import ParasatError, SceneError
 from .geometry import corner_color_at
+from .parameters import parameter_values
 from .plan import LIT_MODELS, RenderPlan, make_plan, triangle_holdout
 from .raster import DEFAULT_CHUNK_ELEMENTS, bin_triangles, make_tiles, rasterize_tile
 from .samples import surface_samples
@@ -583,8 +584,11 @@ def _surface(setup: _Setup, tri, x, y, mats, rgba, tally: Optional[_Tally], pixe
             if tally is not None:
                 tally.ran.add("lighting")
                 tally.count("pixels_lit", d.size)
+            maps = parameter_values(setup.scene, plan.geometry, tri[d], x[d], y[d], mats[d], method=plan.method,
+                                    options=plan.filter_options, max_footprint=plan.options["max_footprint"])
             rgb[d] = surface_radiance(setup.scene, plan, tri[d], x[d], y[d], mats[d], rgb[d],
-                                      setup.camera_to_world, pixel_shadow_edges=pixel_shadow_edges)
+                                      setup.camera_to_world, pixel_shadow_edges=pixel_shadow_edges,
+                                      parameters=maps)
         else:
             rgb[d] = 0.0
     a = rgba[:, 3] * table.alpha[mats] if plan.alpha else np.ones(n)

@@ -47,6 +47,9 @@ FORMAT_VERSION = 3
 _FORMAT_VERSION_PLAIN = 1
 _FORMAT_VERSION_HOLDOUT = 2
 
+#: Material parameters that may come from an image (``Material.parameter_images``).
+PARAMETER_MAPS = ("roughness", "metallic")
+
 #: What happens to the meshes other than the main one (see :func:`apply_occluders`).
 OCCLUDER_MODES = ("none", "holdout", "render")
 
@@ -258,12 +261,20 @@ class Material:
     #: The surface colour is the mesh's corner colours (``Mesh.colors``: a Color Attribute
     #: or Attribute node into the colour socket) instead of ``base_color`` (no image).
     color_attribute: bool = False
+    #: PRINCIPLED parameters read from images, by name (``"roughness"``, ``"metallic"``):
+    #: each image (its ``uv_transform`` from the mesh UV, its ``color_ops`` ending in the
+    #: colour -> float step, e.g. RGB to BW or one channel) is filtered over the pixel's
+    #: footprint and its first channel replaces the constant (:mod:`parasat.parameters`).
+    parameter_images: Dict[str, "ImageTexture"] = field(default_factory=dict)
 
     def __post_init__(self):
         if not isinstance(self.color_attribute, (bool, np.bool_)):  # "false" must not switch it on
             raise ValueError(f"material {self.name!r}: color_attribute must be True or False, got "
                              f"{self.color_attribute!r:.60}")
         self.color_attribute = bool(self.color_attribute)
+        unknown = sorted(set(self.parameter_images) - set(PARAMETER_MAPS))
+        if unknown:
+            raise ValueError(f"material {self.name!r}: parameter_images may hold {PARAMETER_MAPS}, got {unknown}")
         if self.texture_alpha not in TEXTURE_ALPHA_USES:
             raise ValueError(f"material {self.name!r}: texture_alpha must be one of {TEXTURE_ALPHA_USES}, got "
                              f"{self.texture_alpha!r}")
@@ -446,7 +457,8 @@ def save_scene(scene: Scene, path) -> None:
     """Write *scene* to *path* (``.npz``) atomically. See :class:`Scene`."""
     arrays = {"camera_matrix": scene.camera.matrix_world, "world_color": scene.world_color}
     any_holdout = any(getattr(m, "holdout", False) for m in scene.meshes)
-    any_nodes = any(_uses_nodes(m.image) or getattr(m, "color_attribute", False) for m in scene.materials)
+    any_nodes = any(_uses_nodes(m.image) or getattr(m, "color_attribute", False)
+                    or bool(getattr(m, "parameter_images", {})) for m in scene.materials)
     version = FORMAT_VERSION if any_nodes else (_FORMAT_VERSION_HOLDOUT if any_holdout else _FORMAT_VERSION_PLAIN)
     header = {"format": "parasat-scene", "version": version, "name": scene.name,
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
@@ -473,6 +485,10 @@ def save_scene(scene: Scene, path) -> None:
         entry["glossy_multiscatter"] = bool(getattr(mat, "glossy_multiscatter", True))
         if getattr(mat, "color_attribute", False):
             entry["color_attribute"] = True
+        maps = getattr(mat, "parameter_images", {})
+        if maps:
+            entry["parameter_images"] = {name: _image_header(im, f"material{k}_{name}", arrays)
+                                         for name, im in sorted(maps.items())}
         arrays[f"material{k}_base_color"] = mat.base_color
         arrays[f"material{k}_specular_tint"] = getattr(mat, "specular_tint", np.ones(3))
         arrays[f"material{k}_emission_color"] = getattr(mat, "emission_color", np.zeros(3))
@@ -602,6 +618,12 @@ def load_scene(path) -> Scene:
                     raise ValueError(f"{path}: material {m['name']!r}: color_attribute must be true or false, "
                                      f"got {m['color_attribute']!r}")
                 extra["color_attribute"] = True
+            maps = m.get("parameter_images", {})
+            if not isinstance(maps, dict):
+                raise ValueError(f"{path}: material {m['name']!r}: parameter_images must be an object, got {maps!r}")
+            if maps:
+                extra["parameter_images"] = {name: _image_from_header(im, f"material{k}_{name}", data)
+                                             for name, im in maps.items()}
             for name, default in (("specular_tint", np.ones(3)), ("emission_color", np.zeros(3))):
                 extra[name] = data[f"material{k}_{name}"] if f"material{k}_{name}" in data else default
             materials.append(Material(name=m["name"], base_color=data[f"material{k}_base_color"], image=image,

@@ -76,7 +76,7 @@ def surface_irradiance(scene: Scene, geom, tri, x, y, camera_to_world) -> np.nda
 
 
 def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_world, *,
-                     pixel_shadow_edges: bool = True) -> np.ndarray:
+                     pixel_shadow_edges: bool = True, parameters=None) -> np.ndarray:
     """Outgoing radiance (n, 3) of DIFFUSE and PRINCIPLED surfaces seen at pixel centres.
 
     Parameters
@@ -92,6 +92,8 @@ def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_worl
     pixel_shadow_edges : bool, the points are whole pixels' centres: shadow-edge pixels
         are re-sampled at sub-pixel points of the same triangle's plane (False: one
         shadow ray per point and light, as for edge fragments).
+    parameters : dict or None, per-point PRINCIPLED parameters from images (see
+        :func:`parasat.lighting.shade`).
 
     Returns
     -------
@@ -112,4 +114,4 @@ def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_worl
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, pixel_ij=pixel_ij, subpixel_points=subpixel_points)
     else:
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi)
-    return lighting.shade(scene, occ, mats, colour, surface)
+    return lighting.shade(scene, occ, mats, colour, surface, parameters=parameters)

@@ -1,0 +1,143 @@
+"""Principled parameters read from images (a roughness map, a metallic map) at pixel footprints.
+
+A material's ``parameter_images`` (:class:`parasat.scene.Material`) hold one image per
+parameter, each with its own Mapping (``uv_transform``, from the mesh UV) and per-texel
+chain (``color_ops``, ending in the colour -> float step Cycles applies: RGB to BW's
+luminance, or one channel of a packed map). The image is filtered over the pixel's
+footprint with the render's filter, like the base colour, and its first channel is the
+parameter's pixel mean.
+
+How the mean is used (:func:`parasat.lighting.shade`): the Principled BSDF is affine in
+metallic, so a metallic map is exact (the shading at metallic 0 and 1, mixed by the
+mean). It is not affine in roughness: the shading is interpolated between the two
+neighbouring roughness levels of :data:`ROUGHNESS_LEVELS` around the mean, which stands
+for Cycles' average of the shading over the roughness values inside the pixel (equal
+where the roughness is constant over the footprint; a minified, varying roughness map
+differs by the shading's curvature in roughness).
+
+Conventions: UVs and Jacobians as :mod:`parasat.texel` (UV units, per pixel); points are
+pixel coordinates (pixel (i, j) has centre (i + 0.5, j + 0.5)).
+"""
+from __future__ import annotations
+
+from typing import Dict
+
+import numpy as np
+
+from .samples import surface_samples
+from .scene import Material
+from .texel import surface_rgba
+
+#: Roughness levels 0, 1/64, ..., 1 between which a per-pixel roughness is interpolated.
+ROUGHNESS_LEVELS = 64
+
+#: Sub-footprints per side: each pixel's parameters are read over SUB x SUB parts of its
+#: footprint and the shading is the mean over the parts (a roughness or metallic edge
+#: inside the pixel is not one mean value: the shading is not linear in roughness).
+SUB = 4
+
+
+def relative_uv_transform(parameter_image, base_image):
+    """The map from the geometry's UV (the base image's, after its Mapping) to *parameter_image*'s
+    UV: ``T_p o T_base^-1`` as a 2 x 3 ``[A | b]`` (None: the identity)."""
+    base = None if base_image is None else base_image.uv_transform
+    own = parameter_image.uv_transform
+    if base is None:
+        return own
+    a_inv = np.linalg.inv(base[:, :2])
+    inverse = np.concatenate([a_inv, (-a_inv @ base[:, 2])[:, None]], axis=1)
+    if own is None:
+        return inverse
+    return np.concatenate([own[:, :2] @ inverse[:, :2], (own[:, :2] @ inverse[:, 2] + own[:, 2])[:, None]], axis=1)
+
+
+def parameter_values(scene, geom, tri, x, y, mats, *, method="msat", options=None, max_footprint=None) -> Dict:
+    """Per-point parameter means from the materials' parameter images.
+
+    Parameters
+    ----------
+    scene : Scene; geom : Geometry (the triangles *tri* index).
+    tri : (n,) int; x, y : (n,) pixel coordinates; mats : (n,) material index per point.
+    method, options : the render's filter and its options.
+    max_footprint : float or None, the Jacobian clamp (UV units per pixel).
+
+    Returns
+    -------
+    dict name -> ndarray (n, SUB * SUB)
+        For each parameter some material maps: its mean over each of the SUB x SUB parts
+        of the pixel's footprint where the point's material has the map, NaN elsewhere.
+        Empty when no material has maps.
+    """
+    wanted = {int(mi) for mi in np.unique(mats) if scene.materials[int(mi)].parameter_images}
+    if not wanted:
+        return {}
+    out: Dict[str, np.ndarray] = {}
+    sel = np.nonzero(np.isin(mats, list(wanted)))[0]
+    kwargs = {} if max_footprint is None else {"max_footprint": max_footprint}
+    smp = surface_samples(geom, tri[sel], x[sel], y[sel], jacobian="analytic", **kwargs)
+    for mi in wanted:
+        material = scene.materials[mi]
+        loc = np.nonzero(mats[sel] == mi)[0]
+        sub_uv, sub_jac = _sub_footprints(smp.uv[loc], smp.jacobian[loc])
+        for name, image in material.parameter_images.items():
+            values = out.setdefault(name, np.full((tri.size, SUB * SUB), np.nan))
+            transform = relative_uv_transform(image, material.image)
+            uv, jac = sub_uv, sub_jac
+            if transform is not None:
+                uv = uv @ transform[:, :2].T + transform[:, 2]
+                jac = np.einsum("ij,njk->nik", transform[:, :2], jac)
+            reader = Material(name=f"{material.name} {name}", image=image, texture_alpha="STRAIGHT")
+            rule = "bilinear" if image.interpolation == "Linear" else "filter"
+            rgba = surface_rgba(reader, uv, jac, method=method, options=options or {}, magnification=rule)
+            values[sel[loc]] = np.clip(rgba[:, 0], 0.0, 1.0).reshape(loc.size, SUB * SUB)
+    return out
+
+
+def _sub_footprints(uv, jacobian):
+    """The SUB x SUB parts of each footprint: centres (n SUB^2, 2) and Jacobians (n SUB^2, 2, 2)."""
+    offsets = (np.arange(SUB) + 0.5) / SUB - 0.5
+    ox, oy = (a.ravel() for a in np.meshgrid(offsets, offsets))
+    centres = (uv[:, None, :] + jacobian[:, None, :, 0] * ox[None, :, None]
+               + jacobian[:, None, :, 1] * oy[None, :, None]).reshape(-1, 2)
+    return centres, np.repeat(jacobian / SUB, SUB * SUB, axis=0)
+
+
+def parameter_terms(roughness, metallic, levels: int = ROUGHNESS_LEVELS):
+    """The (roughness, metallic) shadings whose weighted sum is each point's mean shading.
+
+    Parameters
+    ----------
+    roughness, metallic : ndarray (n, S)
+        Each point's values at S sub-footprints (a column of constants where the
+        parameter has no map).
+    levels : int, roughness levels k / *levels* between which a value is interpolated.
+
+    Returns
+    -------
+    list of (roughness, metallic, point indices, weights)
+        Per point the weights sum to 1: each sub-footprint weighs 1 / S, its roughness
+        splits between the two neighbouring levels and its metallic between 0 and 1
+        (the BSDF is affine in metallic; constant columns keep their own value).
+    """
+    n, s = roughness.shape
+    point = np.repeat(np.arange(n), s)
+    r_const = bool(np.all(roughness == roughness[:, :1])) and np.unique(roughness[:, 0]).size == 1
+    m_const = bool(np.all(metallic == metallic[:, :1])) and np.unique(metallic[:, 0]).size == 1
+    if r_const:
+        r_parts = [(float(roughness[0, 0]), np.ones(n * s))]
+    else:
+        q = np.clip(roughness.ravel(), 0.0, 1.0) * levels
+        lo = np.minimum(np.floor(q), levels - 1).astype(np.int64)
+        w = q - lo
+        r_parts = [(k / levels, np.where(lo == k, 1.0 - w, 0.0) + np.where(lo + 1 == k, w, 0.0))
+                   for k in np.unique(np.concatenate([lo, lo + 1]))]
+    m_flat = metallic.ravel()
+    m_parts = [(float(metallic[0, 0]), np.ones(n * s))] if m_const else [(0.0, 1.0 - m_flat), (1.0, m_flat)]
+    terms = []
+    for r, wr in r_parts:
+        for m, wm in m_parts:
+            weight = np.bincount(point, weights=wr * wm, minlength=n) / s
+            idx = np.nonzero(weight > 0.0)[0]
+            if idx.size:
+                terms.append((r, m, idx, weight[idx]))
+    return terms

@@ -1,0 +1,92 @@
+"""Principled roughness and metallic read from images (parasat.parameters)."""
+import numpy as np
+import pytest
+
+from parasat.nodes import ColorOp, mapping_uv_transform, transform_uvs
+from parasat.parameters import ROUGHNESS_LEVELS, parameter_terms, relative_uv_transform
+from parasat.render import render
+from parasat.scene import ImageTexture, load_scene, save_scene
+from parasat.scenes import builtin
+from parasat.texture import Texture
+
+
+def _principled(roughness=0.42, metallic=0.6):
+    scene = builtin("wood-cylinder", (48, 36))
+    material = scene.materials[0]
+    material.shading, material.roughness, material.metallic = "PRINCIPLED", roughness, metallic
+    return scene, material
+
+
+def _map(value, channel=None):
+    ops = () if channel is None else (ColorOp("CHANNEL", values=(float(channel),)),)
+    return ImageTexture(Texture(np.full((4, 4, 3), value)), color_ops=ops)
+
+
+def test_constant_maps_render_exactly_as_the_constants():
+    reference = render(_principled()[0], "msat").image
+    scene, material = _principled(roughness=0.9, metallic=0.0)
+    material.parameter_images = {"roughness": _map(0.42), "metallic": _map(0.6, channel=2)}
+    assert np.array_equal(render(scene, "msat").image, reference)
+
+
+def test_a_metallic_map_mixes_the_shadings_at_0_and_1():
+    scene, material = _principled(metallic=0.0)
+    at0 = render(scene, "msat").image.astype(np.float64)
+    material.metallic = 1.0
+    at1 = render(scene, "msat").image.astype(np.float64)
+    rng = np.random.default_rng(1)
+    values = rng.random((4, 4))
+    material.metallic = 0.0
+    material.parameter_images = {"metallic": ImageTexture(Texture(np.repeat(values[..., None], 3, axis=2)),
+                                                          interpolation="Closest")}
+    mixed = render(scene, "msat").image.astype(np.float64)
+    # every pixel between its two constant shadings (an affine mix with a weight in [0, 1])
+    lo, hi = np.minimum(at0, at1), np.maximum(at0, at1)
+    assert np.all(mixed[..., :3] >= lo[..., :3] - 1e-6) and np.all(mixed[..., :3] <= hi[..., :3] + 1e-6)
+    assert np.abs(mixed - at0).max() > 0.01 and np.abs(mixed - at1).max() > 0.01
+
+
+def test_parameter_terms_weights_add_up_to_one_and_reproduce_the_mean():
+    rng = np.random.default_rng(2)
+    rough, metal = rng.random((50, 16)), rng.random((50, 16))
+    terms = parameter_terms(rough, metal)
+    total = np.zeros(50)
+    mean_r, mean_m = np.zeros(50), np.zeros(50)
+    for r, m, idx, w in terms:
+        np.add.at(total, idx, w)
+        np.add.at(mean_r, idx, w * r)
+        np.add.at(mean_m, idx, w * m)
+        assert m in (0.0, 1.0) and abs(r * ROUGHNESS_LEVELS - round(r * ROUGHNESS_LEVELS)) < 1e-12
+    assert total == pytest.approx(np.ones(50))
+    assert mean_r == pytest.approx(rough.mean(axis=1)) and mean_m == pytest.approx(metal.mean(axis=1))
+    constant = parameter_terms(np.full((3, 4), 0.37), np.full((3, 4), 0.2))
+    assert len(constant) == 1 and constant[0][:2] == (0.37, 0.2)
+
+
+def test_a_map_with_its_own_mapping_reads_relative_to_the_base_images():
+    base = ImageTexture(Texture(np.zeros((2, 2, 3))), uv_transform=mapping_uv_transform("POINT", scale=(2, 3, 1)))
+    own = ImageTexture(Texture(np.zeros((2, 2, 3))), uv_transform=mapping_uv_transform("POINT", (0.5, 0, 0)))
+    rel = relative_uv_transform(own, base)
+    mesh_uv = np.array([[0.1, 0.7], [0.4, 0.2]])
+    geom_uv = transform_uvs(mesh_uv, base.uv_transform)
+    assert transform_uvs(geom_uv, rel) == pytest.approx(transform_uvs(mesh_uv, own.uv_transform))
+    assert relative_uv_transform(ImageTexture(Texture(np.zeros((2, 2)))), None) is None
+
+
+def test_scene_files_carry_parameter_images(tmp_path):
+    scene, material = _principled()
+    material.parameter_images = {"roughness": _map(0.3, channel=1)}
+    save_scene(scene, tmp_path / "s.npz")
+    loaded = load_scene(tmp_path / "s.npz")
+    image = loaded.materials[0].parameter_images["roughness"]
+    assert image.color_ops == (ColorOp("CHANNEL", values=(1.0,)),)
+    assert np.array_equal(render(loaded, "msat").image, render(scene, "msat").image)
+
+
+def test_unknown_parameter_maps_are_refused():
+    from parasat.scene import Material
+
+    with pytest.raises(ValueError, match="parameter_images may hold"):
+        Material("m", parameter_images={"ior": _map(0.5)})
+    with pytest.raises(ValueError, match="channel must be 0, 1 or 2"):
+        ColorOp("CHANNEL", values=(3.0,))
