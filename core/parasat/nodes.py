@@ -407,3 +407,15 @@ def describe_image_nodes(image) -> str:
                      "for f(bilinear): the convexity gap of f between neighbouring texels")
         parts.append(f"per texel {chain} ({exact})")
     return "; ".join(parts)
+
+
+def describe_parameter_maps(material) -> str:
+    """The material's parameters read from images, for the plan ("" when none)."""
+    parts = []
+    for name, image in sorted(getattr(material, "parameter_images", {}).items()):
+        chain = " -> ".join(op.describe() for op in image.color_ops)
+        tex = image.texture
+        parts.append(f"{name} from {tex.name} {tex.width}x{tex.height}{' via ' + chain if chain else ''}"
+                     + (" (metallic: exact mix of 0 and 1)" if name == "metallic" else
+                        " (mean over 4 x 4 parts of the footprint, between 1/64 roughness levels)"))
+    return "; ".join(parts)

@@ -46,7 +46,7 @@ from .geometry import Geometry, prepare_geometry
 from .limits import MAX_TILE_SIZE, check_int, check_render_size
 from .samples import MAX_FOOTPRINT_UV
 from .scene import Scene
-from .nodes import describe_image_nodes
+from .nodes import describe_image_nodes, describe_parameter_maps
 from .threads import owns_blas_threads
 
 JACOBIAN_MODES = ("analytic", "central", "quad")
@@ -276,6 +276,8 @@ class RenderPlan:
             lines.append(desc)
             if m.get("nodes"):
                 lines.append(f"      nodes: {m['nodes']}")
+            if m.get("maps"):
+                lines.append(f"      maps: {m['maps']}")
         if self.tables:
             lines.append("  tables       " + "; ".join(f"{d['table']} of {d['texture']} ({d['when']})"
                                                     for d in self.tables))
@@ -369,7 +371,7 @@ def _material_entries(scene: Scene, visible, filter_method: str, magnification):
     for i in visible:
         mat = scene.materials[i]
         entry = {"index": i, "name": mat.name, "shading": mat.shading, "textured": mat.image is not None,
-                 "alpha": float(mat.alpha)}
+                 "alpha": float(mat.alpha), "maps": describe_parameter_maps(mat)}
         if mat.image is not None:
             tex = mat.image.texture
             rule = magnification or ("bilinear" if mat.image.interpolation == "Linear" else "filter")

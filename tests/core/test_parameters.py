@@ -90,3 +90,11 @@ def test_unknown_parameter_maps_are_refused():
         Material("m", parameter_images={"ior": _map(0.5)})
     with pytest.raises(ValueError, match="channel must be 0, 1 or 2"):
         ColorOp("CHANNEL", values=(3.0,))
+
+
+def test_the_plan_names_the_parameter_maps():
+    from parasat.plan import make_plan
+
+    scene, material = _principled()
+    material.parameter_images = {"roughness": _map(0.3, channel=1)}
+    assert "maps: roughness from texture 4x4 via Separate Color" in str(make_plan(scene, "msat"))
