@@ -1,5 +1,5 @@
-"""Node chains (Mapping, Mix with a tint, Invert) and a Color Attribute read by the add-on in the
-real Blender binary (3.4 on CI: its Mix node is the new ShaderNodeMix), with no warning about the
+"""Node chains (Mapping, Mix with a tint, Invert), a Color Attribute and packed roughness/metallic
+maps read by the add-on in the real Blender binary (3.4 on CI: its Mix node is the new ShaderNodeMix), with no warning about the
 nodes, and rendered."""
 import json
 import os
@@ -72,6 +72,17 @@ ex = extract.build_scene(bpy.context, scene.parasat)
 result["attribute_warnings"] = ex.warnings
 result["colors"] = ex.scene.meshes[0].colors[0].tolist()
 result["color_attribute"] = ex.scene.materials[0].color_attribute
+# a packed map: Separate Color's Green into the Roughness, the image's Color into the Metallic
+sep = nt.nodes.new("ShaderNodeSeparateColor")
+nt.links.new(tex.outputs["Color"], sep.inputs[0])
+nt.links.new(sep.outputs["Green"], bsdf.inputs["Roughness"])
+nt.links.new(tex.outputs["Color"], bsdf.inputs["Metallic"])
+ex = extract.build_scene(bpy.context, scene.parasat)
+maps = ex.scene.materials[0].parameter_images
+result["maps"] = {{k: [op.kind for op in im.color_ops] for k, im in maps.items()}}
+result["map_warnings"] = ex.warnings
+res = render(ex.scene, "msat")
+result["maps_finite"] = bool(np.isfinite(res.image).all())
 print("RESULT " + json.dumps(result))
 _common.disable_addon()
 '''
@@ -94,3 +105,5 @@ def test_mapping_and_colour_nodes_are_read_in_the_blender_binary(tmp_path, blend
     assert r["finite"] and r["mean"] > 0.0
     assert r["color_attribute"] is True and not r["attribute_warnings"], r["attribute_warnings"]
     assert np.allclose(r["colors"], [[0.2, 0.5, 0.9, 1.0]] * 3, atol=1e-6)
+    assert r["maps"] == {"metallic": ["RGB_TO_BW"], "roughness": ["CHANNEL"]}, r["maps"]
+    assert not r["map_warnings"] and r["maps_finite"], r["map_warnings"]
