@@ -121,6 +121,9 @@ class SurfaceInfo:
     #: PRINCIPLED parameters read from images: name -> (Image Texture node, colour ops ending in
     #: the colour -> float step, UV map name, UV transform) (:func:`parameter_sources`).
     parameter_sources: dict = field(default_factory=dict)
+    #: A tangent-space Normal Map into the shader's Normal: (Image Texture node, colour ops, UV
+    #: map of the image, UV transform, strength, tangent UV map) (:func:`normal_map_source`), or None.
+    normal_map: Optional[tuple] = None
 
 
 # ----------------------------------------------------------------- helpers
@@ -387,6 +390,33 @@ def parameter_sources(shader, material_name, warnings, read) -> dict:
     return found
 
 
+def normal_map_source(shader, material_name, warnings, read):
+    """A tangent-space Normal Map node fed by an image into *shader*'s Normal, or None.
+
+    Returns ``(image node, colour ops, image UV map, UV transform, strength, tangent UV map)``
+    (UV map names None for the active-render map). Other Normal links are left to
+    :func:`unread_inputs`, which names them.
+    """
+    sock = _input(shader, "Normal")
+    if sock is None or not sock.is_linked:
+        return None
+    node, _out = _upstream(sock)
+    if node is None or node.type != "NORMAL_MAP" or node.space != "TANGENT":
+        return None
+    strength = node.inputs.get("Strength")
+    if strength is not None and strength.is_linked:
+        return None
+    image_node, ops = _color_source(node.inputs["Color"], material_name, [], "the Normal Map's Color", read)
+    if image_node is None:
+        return None
+    uv_map, transform = _uv_map_of(image_node, material_name, warnings, read)
+    read.update({sock.as_pointer(), node.inputs["Color"].as_pointer()})
+    if strength is not None:
+        read.add(strength.as_pointer())
+    return (image_node, tuple(ops), uv_map, transform, float(strength.default_value) if strength is not None else 1.0,
+            node.uv_map or None)
+
+
 def _mapping_transform(node):
     """The 2 x 3 UV transform of a Mapping node with unlinked inputs, or None if it has links."""
     ensure_core()
@@ -462,6 +492,27 @@ def parameter_images(info, mat_name, has_image, uv_names, warnings) -> dict:
         image.color_ops = ops
         maps[name] = image
     return maps
+
+
+def normal_map_image(info, mat_name, has_uvs, uv_names, tangent_uvs, warnings):
+    """``(core ImageTexture or None, strength)`` of *info*'s normal map; records its tangent UV map
+    in *tangent_uvs*. The image and the tangents must use the slot's UV map (reported otherwise)."""
+    if info.normal_map is None:
+        return None, 1.0
+    node, ops, uv_map, transform, strength, tangent_uv = info.normal_map
+    if not has_uvs and uv_names[-1] == "":
+        uv_names[-1] = uv_map
+    if uv_map != uv_names[-1] or (tangent_uv or None) != (uv_map or None):
+        warnings.append(f"material {mat_name!r}: the normal map {node.name!r} (UV map {uv_map!r}, tangents of "
+                        f"{tangent_uv!r}) does not use the material's UV map {uv_names[-1]!r}; parasat reads one "
+                        f"UV map per material, so the normal map is left out")
+        return None, 1.0
+    image, _use, image_warnings = texture_from_image_node(node, mat_name)
+    warnings.extend(image_warnings)
+    image.uv_transform = transform
+    image.color_ops = ops
+    tangent_uvs.append(uv_map)
+    return image, strength
 
 
 def image_with_nodes(image, info):
@@ -625,12 +676,15 @@ def surface_of(material, warnings) -> SurfaceInfo:
         if emission is not None and not emission.is_linked:
             read.add(emission.as_pointer())
         info = from_socket(base, "PRINCIPLED", 1.0, "the Base Color")
+        info.normal_map = normal_map_source(shader, name, warnings, read)
         info.parameter_sources = parameter_sources(shader, name, warnings, read)
         handled = {sock for sock, key in _PARAMETER_SOCKETS if key in info.parameter_sources}
         info.principled = principled_params_of(shader, name, warnings, read, from_images=handled)
         return info
     if shader.type == "BSDF_DIFFUSE":
-        return from_socket(shader.inputs["Color"], "DIFFUSE", 1.0, "the Diffuse colour")
+        info = from_socket(shader.inputs["Color"], "DIFFUSE", 1.0, "the Diffuse colour")
+        info.normal_map = normal_map_source(shader, name, warnings, read)
+        return info
     warnings.append(f"material {name!r}: surface shader {shader.bl_label!r} ({shader.name!r}) is not supported "
                     f"(Emission, Principled BSDF, Diffuse BSDF, and a Mix Shader of one of them with a Transparent "
                     f"BSDF are); shading it diffuse with its viewport colour")
@@ -729,7 +783,7 @@ _IGNORED_INPUTS = {"Weight"}
 #: already reported where they are used).
 _READ_NODES = {"OUTPUT_MATERIAL", "MIX_SHADER", "BSDF_TRANSPARENT", "EMISSION", "BSDF_PRINCIPLED", "BSDF_DIFFUSE",
                "TEX_IMAGE", "UVMAP", "TEX_COORD", "MIX", "MIX_RGB", "INVERT", "GAMMA", "BRIGHTCONTRAST", "HUE_SAT",
-               "MAPPING", "VERTEX_COLOR", "ATTRIBUTE", "RGBTOBW", "VALTORGB", "SEPARATE_COLOR", "SEPRGB"}
+               "MAPPING", "VERTEX_COLOR", "ATTRIBUTE", "RGBTOBW", "VALTORGB", "SEPARATE_COLOR", "SEPRGB", "NORMAL_MAP"}
 
 
 def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:
@@ -1110,7 +1164,7 @@ def corner_normals(me) -> Optional[np.ndarray]:
     return data.reshape(nl, 3).astype(np.float64)
 
 
-def mesh_from_object(obj, depsgraph, uv_names, context=None, color_name=None):
+def mesh_from_object(obj, depsgraph, uv_names, context=None, color_name=None, tangent_uv=False):
     """Core :class:`parasat.scene.Mesh` from a mesh object, modifiers applied at render settings.
 
     Parameters
@@ -1127,6 +1181,9 @@ def mesh_from_object(obj, depsgraph, uv_names, context=None, color_name=None):
     color_name : str or None
         The colour attribute a material shows (:func:`corner_colors`; "" the render
         one), read into ``Mesh.colors``; None: none.
+    tangent_uv : str, None or False
+        The UV map whose MikkTSpace tangents a normal map needs (None: the active-render
+        map), read into ``Mesh.tangents``; False: none.
 
     Returns
     -------
@@ -1137,6 +1194,7 @@ def mesh_from_object(obj, depsgraph, uv_names, context=None, color_name=None):
     from parasat.scene import Mesh
 
     with render_evaluated_mesh(context or bpy.context, obj) as (ob_eval, me):
+        loop_tangents = None if tangent_uv is False else corner_tangents(me, tangent_uv, obj.name)
         me.calc_loop_triangles()
         nv, nt = len(me.vertices), len(me.loop_triangles)
         if nt == 0:
@@ -1193,8 +1251,34 @@ def mesh_from_object(obj, depsgraph, uv_names, context=None, color_name=None):
             normals = normals[:, ::-1].copy()
         if colors is not None:
             colors = colors.reshape(nt, 3, 4)[:, ::-1].reshape(-1, 4)
+    tangents = None
+    if loop_tangents is not None:
+        t = loop_tangents[loops]
+        t[:, :3] = t[:, :3] @ matrix[:3, :3].T  # tangents are directions: the object matrix itself
+        if np.linalg.det(matrix[:3, :3]) < 0:
+            t = t.reshape(nt, 3, 4)[:, ::-1].reshape(-1, 4)
+            t[:, 3] = -t[:, 3]  # a mirrored frame flips the bitangent (Cycles' negative-scale rule)
+        tangents = t.reshape(nt, 3, 4)
     return Mesh(name=obj.name, positions=world, triangles=tris, uvs=uvs, material_index=mat_idx,
-                normals=normals, colors=None if colors is None else colors.reshape(nt, 3, 4)), n_slots
+                normals=normals, colors=None if colors is None else colors.reshape(nt, 3, 4),
+                tangents=tangents), n_slots
+
+
+def corner_tangents(me, uv_name, object_name):
+    """MikkTSpace tangents (loops, 4) of UV map *uv_name* (None: the active-render map) as Blender
+    computes them (``calc_tangents``): xyz the object-space tangent, w the bitangent sign."""
+    layer = _uv_layer(me, uv_name, object_name)
+    try:
+        me.calc_tangents(uvmap=layer.name)
+    except RuntimeError as exc:  # n-gons: Blender computes tangents of triangles and quads only
+        raise ExtractionError(f"mesh object {object_name!r}: Blender cannot compute the tangents its normal map "
+                              f"needs ({exc}); triangulate the n-gons (Triangulate modifier)") from exc
+    n = len(me.loops)
+    tangent = np.empty(n * 3, dtype=np.float32)
+    sign = np.empty(n, dtype=np.float32)
+    me.loops.foreach_get("tangent", tangent)
+    me.loops.foreach_get("bitangent_sign", sign)
+    return np.concatenate([tangent.reshape(n, 3), sign[:, None]], axis=1).astype(np.float64)
 
 
 def lights_from_scene(scene, depsgraph, warnings):
@@ -1313,7 +1397,7 @@ def build_scene(context, settings, obj=None) -> Extraction:
     slots = [slot.material for slot in ob_eval.material_slots]
     if not slots:
         slots = [None]
-    materials, uv_names, textured, color_names = [], [], 0, []
+    materials, uv_names, textured, color_names, tangent_uvs = [], [], 0, [], []
     for k, mat in enumerate(slots):
         info = surface_of(mat, warnings)
         unread_inputs(mat, info.read_sockets, warnings, info.reported_nodes)
@@ -1333,10 +1417,13 @@ def build_scene(context, settings, obj=None) -> Extraction:
             textured += 1  # coloured by the mesh's corner colours
             color_names.append(info.color_attribute)
         maps = parameter_images(info, mat_name, image is not None, uv_names, warnings)
+        normal_image, strength = normal_map_image(info, mat_name, image is not None or bool(maps), uv_names,
+                                                  tangent_uvs, warnings)
         materials.append(Material(name=mat_name, base_color=np.array(info.base_color, dtype=np.float64),
                                   image=image, shading=info.shading,
                                   alpha=float(np.clip(info.alpha, 0.0, 1.0)), texture_alpha=use,
                                   color_attribute=info.color_attribute is not None, parameter_images=maps,
+                                  normal_map=normal_image, normal_strength=strength,
                                   **{"emission_strength": info.emission_strength, **(info.principled or {})}))
     if len(set(color_names)) > 1:
         raise ExtractionError(f"object {obj.name!r}: its materials read different colour attributes "
@@ -1346,7 +1433,11 @@ def build_scene(context, settings, obj=None) -> Extraction:
                         f"rendering the base colour")
     warnings.extend(modifier_warnings(obj))
     warnings.extend(camera_effect_warnings(scene))
-    mesh, _ = mesh_from_object(obj, depsgraph, uv_names, context, color_names[0] if color_names else None)
+    if len(set(tangent_uvs)) > 1:
+        raise ExtractionError(f"object {obj.name!r}: its normal maps use different UV maps {sorted(set(tangent_uvs))}; "
+                              f"parasat reads one tangent frame per object")
+    mesh, _ = mesh_from_object(obj, depsgraph, uv_names, context, color_names[0] if color_names else None,
+                               tangent_uvs[0] if tangent_uvs else False)
     mesh.terminator_offset = float(getattr(obj, "shadow_terminator_geometry_offset", 0.1))
     camera = camera_from_object(cam_obj.evaluated_get(depsgraph), width, height, scene)
     lights = lights_from_scene(scene, depsgraph, warnings)

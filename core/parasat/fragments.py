@@ -131,7 +131,7 @@ def concat_geometry(a: Geometry, b: Geometry) -> Geometry:
         jc = np.concatenate([a.jac_const, b.jac_const])
     cat = {k: np.concatenate([getattr(a, k), getattr(b, k)])
            for k in ("screen", "bary", "coef", "material", "mesh", "source", "normal_world", "pixel_bbox",
-                     "color_coef")}
+                     "color_coef", "tangent_coef")}
     return replace(a, jac_const=jc, **cat)
 
 

@@ -151,6 +151,8 @@ class Geometry:
     #: (T, 4, 3) affine coefficients in (x, y, 1) of the corner colours' RGBA over w (ones
     #: where the mesh has none); see :func:`corner_color_at`.
     color_coef: object = None
+    #: (T, 4, 3) the same for the corner tangents (zeros where the mesh has none).
+    tangent_coef: object = None
 
     @property
     def triangle_count(self) -> int:
@@ -333,7 +335,8 @@ def _mesh_parts(mesh, mesh_index, frame, counts: TriangleCounts, uvs):
     flat = nrm / np.where(nlen > 0, nlen, 1.0)[:, None]
     corner_n = mesh.normals if getattr(mesh, "normals", None) is not None else np.repeat(flat[:, None], 3, 1)
     colors = mesh.colors if getattr(mesh, "colors", None) is not None else np.ones((t, 3, 4))
-    attrs = np.concatenate([uvs, corner_n, colors], axis=2)
+    tangents = mesh.tangents if getattr(mesh, "tangents", None) is not None else np.zeros((t, 3, 4))
+    attrs = np.concatenate([uvs, corner_n, colors, tangents], axis=2)
     pc_k, attr_k, id_k, n_clip, n_behind = _clip_near(pc[sel], attrs[sel], ids[sel], near)
     counts.clipped_near += n_clip
     counts.dropped_behind += n_behind
@@ -345,11 +348,13 @@ def _mesh_parts(mesh, mesh_index, frame, counts: TriangleCounts, uvs):
         d = -pc_k[:, :, 2]
         scr = np.stack([sx * pc_k[:, :, 0] / d + ox, sy * pc_k[:, :, 1] / d + oy], axis=-1)
     return {"screen": scr, "pc": pc_k, "uv": attr_k[:, :, :2], "cn": attr_k[:, :, 2:5], "col": attr_k[:, :, 5:9],
+            "tan": attr_k[:, :, 9:13],
             "mat": mesh.material_index[id_k], "mesh": np.full(id_k.shape[0], mesh_index, dtype=np.int64),
             "src": id_k, "normal": nrm[id_k] / nlen[id_k, None]}
 
 
 _EMPTY_PARTS = {"screen": (0, 3, 2), "pc": (0, 3, 3), "uv": (0, 3, 2), "cn": (0, 3, 3), "col": (0, 3, 4),
+                "tan": (0, 3, 4),
                 "normal": (0, 3)}
 
 
@@ -455,12 +460,13 @@ def prepare_geometry(scene: Scene, fringe: bool = False) -> Geometry:
     q = np.concatenate([np.ones(pc.shape[:2])[:, :, None], uv, pc, cn], axis=2) / wv[:, :, None]  # (T, 3, 9)
     coef = np.einsum("tik,tij->tkj", q, bary)
     color_coef = np.einsum("tik,tij->tkj", tri["col"][keep] / wv[:, :, None], bary)
+    tangent_coef = np.einsum("tik,tij->tkj", tri["tan"][keep] / wv[:, :, None], bary)
     jac_const = coef[:, Q_U:Q_V + 1, :2].copy() if ortho else None
     counts.rasterised = int(keep.sum())
     return Geometry(screen=scr, bary=bary, coef=coef, jac_const=jac_const, material=tri["mat"][keep],
                     mesh=mesh_id[keep], source=src[keep], normal_world=tri["normal"][keep], pixel_bbox=bbox[keep],
                     ortho=ortho, width=w, height=h, clip_start=near, clip_end=far, counts=counts,
-                    color_coef=color_coef)
+                    color_coef=color_coef, tangent_coef=tangent_coef)
 
 
 def corner_color_at(geom: "Geometry", tri, x, y) -> np.ndarray:
@@ -471,8 +477,18 @@ def corner_color_at(geom: "Geometry", tri, x, y) -> np.ndarray:
     the triangle in 3D, so over a pixel (or an edge fragment) its average is the value at
     the region's centroid up to the perspective division's variation across it.
     """
+    return _attribute_at(geom.color_coef, geom, tri, x, y)
+
+
+def corner_tangent_at(geom: "Geometry", tri, x, y) -> np.ndarray:
+    """The mesh's corner tangents (``Mesh.tangents``: xyz world space, w the bitangent sign)
+    interpolated perspective-correctly at screen points, (n, 4); zeros where there are none."""
+    return _attribute_at(geom.tangent_coef, geom, tri, x, y)
+
+
+def _attribute_at(attribute_coef, geom, tri, x, y) -> np.ndarray:
     tri = np.asarray(tri, dtype=np.int64)
     p = np.stack([np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64), np.ones(tri.size)], axis=1)
-    num = np.einsum("nkj,nj->nk", geom.color_coef[tri], p)
+    num = np.einsum("nkj,nj->nk", attribute_coef[tri], p)
     den = np.einsum("nj,nj->n", geom.coef[tri, Q_W], p)
     return num / den[:, None]

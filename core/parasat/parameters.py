@@ -141,3 +141,55 @@ def parameter_terms(roughness, metallic, levels: int = ROUGHNESS_LEVELS):
             if idx.size:
                 terms.append((r, m, idx, weight[idx]))
     return terms
+
+
+def normal_mapped(scene, geom, tri, x, y, mats, normals, *, method="msat", options=None, max_footprint=None):
+    """Shading normals (n, 3) with the materials' tangent-space normal maps applied, as Cycles.
+
+    The map's linear colour c is filtered over the pixel's footprint (the filter's mean,
+    like the base colour) and read as ``m = 2 c - 1`` in the frame of the interpolated
+    corner tangent T, bitangent ``B = sign N x T`` and normal N (*normals*, unit, world
+    space): ``N' = normalize(m_x T + m_y B + m_z N)``, then mixed with N by the
+    material's ``normal_strength`` (``normalize(N + s (N' - N))``). The mean of the map
+    stands for the mean of the normals it gives: exact for diffuse light while the
+    normals stay on the lit side (Lambert is linear in the normal), an approximation
+    for the specular lobe (a minified normal map does not widen the highlight).
+    Points whose material has no map, or whose mesh has no tangents, keep *normals*.
+    """
+    out = np.array(normals, dtype=np.float64)
+    wanted = [int(mi) for mi in np.unique(mats) if scene.materials[int(mi)].normal_map is not None]
+    if not wanted:
+        return out
+    from .geometry import corner_tangent_at
+
+    sel = np.nonzero(np.isin(mats, wanted))[0]
+    tangent = corner_tangent_at(geom, tri[sel], x[sel], y[sel])
+    kwargs = {} if max_footprint is None else {"max_footprint": max_footprint}
+    smp = surface_samples(geom, tri[sel], x[sel], y[sel], jacobian="analytic", **kwargs)
+    for mi in wanted:
+        material = scene.materials[mi]
+        loc = np.nonzero(mats[sel] == mi)[0]
+        has_tangent = np.linalg.norm(tangent[loc, :3], axis=1) > 0
+        loc = loc[has_tangent]
+        if loc.size == 0:
+            continue
+        image = material.normal_map
+        transform = relative_uv_transform(image, material.image)
+        uv, jac = smp.uv[loc], smp.jacobian[loc]
+        if transform is not None:
+            uv = uv @ transform[:, :2].T + transform[:, 2]
+            jac = np.einsum("ij,njk->nik", transform[:, :2], jac)
+        reader = Material(name=f"{material.name} normal map", image=image, texture_alpha="STRAIGHT")
+        rule = "bilinear" if image.interpolation == "Linear" else "filter"
+        colour = surface_rgba(reader, uv, jac, method=method, options=options or {}, magnification=rule)[:, :3]
+        m = 2.0 * colour - 1.0
+        n = out[sel[loc]]
+        t = tangent[loc, :3]
+        b = tangent[loc, 3:4] * np.cross(n, t)
+        mapped = m[:, :1] * t + m[:, 1:2] * b + m[:, 2:3] * n
+        mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
+        if material.normal_strength != 1.0:
+            mapped = n + (mapped - n) * material.normal_strength
+            mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
+        out[sel[loc]] = mapped
+    return out

@@ -266,12 +266,21 @@ class Material:
     #: colour -> float step, e.g. RGB to BW or one channel) is filtered over the pixel's
     #: footprint and its first channel replaces the constant (:mod:`parasat.parameters`).
     parameter_images: Dict[str, "ImageTexture"] = field(default_factory=dict)
+    #: A tangent-space normal map into the shader's Normal (Normal Map node): its linear
+    #: colour c gives the normal 2 c - 1 in (T, B, N) of ``Mesh.tangents``, mixed with the
+    #: mesh normal by ``normal_strength`` as Cycles does; None: no normal map.
+    normal_map: Optional["ImageTexture"] = None
+    normal_strength: float = 1.0
 
     def __post_init__(self):
         if not isinstance(self.color_attribute, (bool, np.bool_)):  # "false" must not switch it on
             raise ValueError(f"material {self.name!r}: color_attribute must be True or False, got "
                              f"{self.color_attribute!r:.60}")
         self.color_attribute = bool(self.color_attribute)
+        if not (np.isfinite(self.normal_strength) and self.normal_strength >= 0.0):
+            raise ValueError(f"material {self.name!r}: normal_strength must be a finite number >= 0, got "
+                             f"{self.normal_strength!r}")
+        self.normal_strength = float(self.normal_strength)
         unknown = sorted(set(self.parameter_images) - set(PARAMETER_MAPS))
         if unknown:
             raise ValueError(f"material {self.name!r}: parameter_images may hold {PARAMETER_MAPS}, got {unknown}")
@@ -315,6 +324,10 @@ class Mesh:
         Optional per-corner colours (linear RGBA; Blender's colour attribute read by a
         material's Color Attribute or Attribute node), shown by materials with
         ``color_attribute`` set.
+    tangents : ndarray (T, 3, 4) float64 or None
+        Optional per-corner tangents for tangent-space normal maps: xyz the world-space
+        tangent (Blender's MikkTSpace tangent of the normal map's UV map), w the
+        bitangent sign (B = w N x T).
     """
 
     name: str
@@ -328,6 +341,7 @@ class Mesh:
     terminator_offset: float = 0.1
     holdout: bool = False
     colors: Optional[np.ndarray] = None
+    tangents: Optional[np.ndarray] = None
 
     def __post_init__(self):
         if not isinstance(self.holdout, (bool, np.bool_)):  # "false" or 0.5 must not make a holdout
@@ -348,6 +362,11 @@ class Mesh:
             if self.colors.shape != (t, 3, 4) or not np.isfinite(self.colors).all():
                 raise ValueError(f"mesh {self.name!r}: colors must be finite, shape ({t}, 3, 4) (RGBA per "
                                  f"triangle corner), got shape {self.colors.shape}")
+        if self.tangents is not None:
+            self.tangents = np.asarray(self.tangents, dtype=np.float64)
+            if self.tangents.shape != (t, 3, 4) or not np.isfinite(self.tangents).all():
+                raise ValueError(f"mesh {self.name!r}: tangents must be finite, shape ({t}, 3, 4) (tangent and "
+                                 f"bitangent sign per triangle corner), got shape {self.tangents.shape}")
         if self.normals is not None:
             self.normals = np.asarray(self.normals, dtype=np.float64).reshape(-1, 3, 3)
             if self.normals.shape[0] != t:
@@ -458,7 +477,8 @@ def save_scene(scene: Scene, path) -> None:
     arrays = {"camera_matrix": scene.camera.matrix_world, "world_color": scene.world_color}
     any_holdout = any(getattr(m, "holdout", False) for m in scene.meshes)
     any_nodes = any(_uses_nodes(m.image) or getattr(m, "color_attribute", False)
-                    or bool(getattr(m, "parameter_images", {})) for m in scene.materials)
+                    or bool(getattr(m, "parameter_images", {})) or getattr(m, "normal_map", None) is not None
+                    for m in scene.materials)
     version = FORMAT_VERSION if any_nodes else (_FORMAT_VERSION_HOLDOUT if any_holdout else _FORMAT_VERSION_PLAIN)
     header = {"format": "parasat-scene", "version": version, "name": scene.name,
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
@@ -477,6 +497,8 @@ def save_scene(scene: Scene, path) -> None:
             arrays[f"mesh{k}_normals"] = mesh.normals
         if getattr(mesh, "colors", None) is not None:
             arrays[f"mesh{k}_colors"] = mesh.colors
+        if getattr(mesh, "tangents", None) is not None:
+            arrays[f"mesh{k}_tangents"] = mesh.tangents
     for k, mat in enumerate(scene.materials):
         entry = {"name": mat.name, "shading": mat.shading, "alpha": float(mat.alpha),
                  "emission_strength": float(mat.emission_strength), "image": None,
@@ -485,6 +507,9 @@ def save_scene(scene: Scene, path) -> None:
         entry["glossy_multiscatter"] = bool(getattr(mat, "glossy_multiscatter", True))
         if getattr(mat, "color_attribute", False):
             entry["color_attribute"] = True
+        if getattr(mat, "normal_map", None) is not None:
+            entry["normal_map"] = _image_header(mat.normal_map, f"material{k}_normal_map", arrays)
+            entry["normal_strength"] = float(mat.normal_strength)
         maps = getattr(mat, "parameter_images", {})
         if maps:
             entry["parameter_images"] = {name: _image_header(im, f"material{k}_{name}", arrays)
@@ -598,8 +623,9 @@ def load_scene(path) -> Scene:
                        terminator_offset=m.get("terminator_offset", 0.1), holdout=bool(m.get("holdout", False)))
                   for k, m in enumerate(header["meshes"])]
         for k, mesh in enumerate(meshes):
-            if f"mesh{k}_colors" in data:
-                mesh.colors = data[f"mesh{k}_colors"]
+            if f"mesh{k}_colors" in data or f"mesh{k}_tangents" in data:
+                mesh.colors = data[f"mesh{k}_colors"] if f"mesh{k}_colors" in data else None
+                mesh.tangents = data[f"mesh{k}_tangents"] if f"mesh{k}_tangents" in data else None
                 mesh.__post_init__()
         materials = []
         for k, m in enumerate(header["materials"]):
@@ -618,6 +644,9 @@ def load_scene(path) -> Scene:
                     raise ValueError(f"{path}: material {m['name']!r}: color_attribute must be true or false, "
                                      f"got {m['color_attribute']!r}")
                 extra["color_attribute"] = True
+            if m.get("normal_map") is not None:
+                extra["normal_map"] = _image_from_header(m["normal_map"], f"material{k}_normal_map", data)
+                extra["normal_strength"] = float(m.get("normal_strength", 1.0))
             maps = m.get("parameter_images", {})
             if not isinstance(maps, dict):
                 raise ValueError(f"{path}: material {m['name']!r}: parameter_images must be an object, got {maps!r}")

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import lighting
+from .parameters import normal_mapped
 from .samples import shading_points
 from .scene import Scene
 
@@ -102,6 +103,8 @@ def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_worl
     geom = plan.geometry
     occ = plan.occlusion
     pw, nrm, geo, wi = _view_facing(geom, tri, x, y, camera_to_world)
+    nrm = normal_mapped(scene, geom, tri, x, y, mats, nrm, method=plan.method, options=plan.filter_options,
+                        max_footprint=plan.options["max_footprint"])
     gid = occ.offsets[geom.mesh[tri]] + geom.source[tri] if occ is not None else None
     c2w = camera_to_world
 

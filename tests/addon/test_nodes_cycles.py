@@ -299,3 +299,73 @@ def test_parameter_maps_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_
 
 #: Bound on parasat's metal-lobe residual above Cycles at 16 spp in the PBR scene (measured up to 0.0018).
 METAL_RESIDUAL = 0.005
+
+
+def _normal_map_texels(size=32):
+    """A tangent-space normal map of bumps (linear colours (n + 1) / 2 of unit normals)."""
+    u, v = np.meshgrid((np.arange(size) + 0.5) / size, (np.arange(size) + 0.5) / size)
+    du = 0.6 * np.cos(2 * np.pi * 2 * u) * np.sin(2 * np.pi * v)
+    dv = 0.6 * np.sin(2 * np.pi * 2 * u) * np.cos(2 * np.pi * v)
+    n = np.stack([-du, -dv, np.ones_like(du)], axis=-1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    texels = np.ones((size, size, 4), dtype=np.float32)
+    texels[..., :3] = (n + 1.0) / 2.0
+    return texels
+
+
+def _normal_map_scene(shader, strength):
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    scene = bpy.context.scene
+    scene.render.resolution_x, scene.render.resolution_y = 64, 48
+    scene.render.resolution_percentage = 100
+    plane = make_plane(size=2.0, uv_scale=1.0)
+    mat, nt, out = node_material("bumpy")
+    colour = nt.nodes.new("ShaderNodeTexImage")
+    colour.image = make_image("photo", random_texture(8, 8, seed=5, levels=255))
+    colour.interpolation = "Closest"
+    ntex = nt.nodes.new("ShaderNodeTexImage")
+    ntex.image = make_image("normals", _normal_map_texels(), float_buffer=True, colorspace="Non-Color")
+    ntex.interpolation = "Linear"
+    nmap = nt.nodes.new("ShaderNodeNormalMap")
+    nmap.inputs["Strength"].default_value = strength
+    nt.links.new(ntex.outputs["Color"], nmap.inputs["Color"])
+    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled" if shader == "principled" else "ShaderNodeBsdfDiffuse")
+    if shader == "principled":
+        bsdf.inputs["Roughness"].default_value = 0.7
+    else:
+        bsdf.inputs["Roughness"].default_value = 0.0
+    nt.links.new(colour.outputs["Color"], bsdf.inputs[0])
+    nt.links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
+    nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
+    plane.data.materials.append(mat)
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = 3.0
+    sun.rotation_euler = (math.radians(70.0), 0.0, math.radians(30.0))  # low sun: the bumps show
+    scene.collection.objects.link(sun)
+    make_camera(location=(0.3, -2.6, 1.4), rotation=(math.radians(62.0), 0.0, math.radians(6.0)), lens=30.0)
+    bpy.context.view_layer.objects.active = plane
+    setup_cycles_box_filter(scene)
+
+
+@pytest.mark.parametrize("shader,strength", [("diffuse", 1.0), ("principled", 0.7)])
+def test_normal_map_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, shader, strength):
+    _normal_map_scene(shader, strength)
+    ours, ex = parasat_render()
+    assert not [w for w in ex.warnings if "Normal" in w or "does not evaluate" in w], ex.warnings
+    material = ex.scene.materials[0]
+    assert material.normal_map is not None and material.normal_strength == pytest.approx(strength)
+    assert ex.scene.meshes[0].tangents is not None
+    reference = render_cycles_exr(tmp_path / "ref.exr", 1024)
+    cycles16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
+
+    def rmse(a):
+        return float(np.sqrt(np.mean((a - reference) ** 2)))
+
+    ours_err, cycles_err = rmse(ours), rmse(cycles16)
+    from parasat.render import render
+
+    material.normal_map = None  # the same render without the bumps: visibly wrong
+    flat_err = rmse(render(ex.scene, "msat").image.astype(np.float64))
+    print(f"normal map ({shader}, strength {strength}): whole-image RMSE against Cycles 1024 spp: parasat "
+          f"{ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}, parasat without the map {flat_err:.4f}")
+    assert ours_err <= cycles_err < flat_err

@@ -98,3 +98,44 @@ def test_the_plan_names_the_parameter_maps():
     scene, material = _principled()
     material.parameter_images = {"roughness": _map(0.3, channel=1)}
     assert "maps: roughness from texture 4x4 via Separate Color" in str(make_plan(scene, "msat"))
+
+
+def _normal_mapped_plane(colour, strength=1.0, sign=1.0):
+    """An orthographic plane (normal +z, tangent +x) whose normal map is one colour everywhere."""
+    from parasat.scene import Camera, Material, Mesh, Scene
+
+    positions = np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]])
+    triangles = np.array([[0, 1, 2], [0, 2, 3]])
+    uvs = (positions[triangles][:, :, :2] + 1.0) / 2.0
+    tangents = np.zeros((2, 3, 4))
+    tangents[..., 0], tangents[..., 3] = 1.0, sign
+    mesh = Mesh("plane", positions, triangles, uvs, tangents=tangents)
+    cam = Camera(matrix_world=np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 3.0], [0, 0, 0, 1.0]]),
+                 type="ORTHO", ortho_scale=1.5, resolution_x=8, resolution_y=8)
+    nmap = ImageTexture(Texture(np.broadcast_to(np.asarray(colour, dtype=np.float64), (4, 4, 3)).copy()))
+    material = Material("m", shading="DIFFUSE", base_color=(1.0, 1.0, 1.0), normal_map=nmap, normal_strength=strength)
+    from parasat.scene import Light
+
+    sun = Light(type="SUN", power=np.pi, matrix_world=np.eye(4))  # light from +z: E = pi cos
+    return Scene(camera=cam, meshes=[mesh], materials=[material], lights=[sun])
+
+
+@pytest.mark.parametrize("strength,sign", [(1.0, 1.0), (0.5, 1.0), (1.0, -1.0)])
+def test_a_normal_map_tilts_the_shading_normal_in_the_tangent_frame(strength, sign):
+    m = np.array([0.6, 0.0, 0.8])  # tilted towards +T
+    image = render(_normal_mapped_plane((m + 1) / 2, strength, sign), "msat").image
+    n = np.array([0.0, 0.0, 1.0])
+    tilted = n + (m - n) * strength
+    tilted /= np.linalg.norm(tilted)
+    # Lambert from +z with E = pi: radiance = albedo E cos / pi = cos(angle to +z)
+    assert image[4, 4, 0] == pytest.approx(tilted[2], abs=1e-6)
+    flat = render(_normal_mapped_plane((0.5, 0.5, 1.0)), "msat").image
+    assert flat[4, 4, 0] == pytest.approx(1.0, abs=1e-6)  # the neutral colour keeps the normal
+
+
+def test_scene_files_carry_normal_maps_and_tangents(tmp_path):
+    scene = _normal_mapped_plane((0.8, 0.5, 0.9), strength=0.7)
+    save_scene(scene, tmp_path / "n.npz")
+    loaded = load_scene(tmp_path / "n.npz")
+    assert loaded.materials[0].normal_strength == 0.7 and loaded.meshes[0].tangents is not None
+    assert np.array_equal(render(loaded, "msat").image, render(scene, "msat").image)

@@ -1,5 +1,5 @@
-"""Node chains (Mapping, Mix with a tint, Invert), a Color Attribute and packed roughness/metallic
-maps read by the add-on in the real Blender binary (3.4 on CI: its Mix node is the new ShaderNodeMix), with no warning about the
+"""Node chains (Mapping, Mix with a tint, Invert), a Color Attribute, packed roughness/metallic
+maps and a tangent-space normal map read by the add-on in the real Blender binary (3.4 on CI: its Mix node is the new ShaderNodeMix), with no warning about the
 nodes, and rendered."""
 import json
 import os
@@ -83,6 +83,19 @@ result["maps"] = {{k: [op.kind for op in im.color_ops] for k, im in maps.items()
 result["map_warnings"] = ex.warnings
 res = render(ex.scene, "msat")
 result["maps_finite"] = bool(np.isfinite(res.image).all())
+# a tangent-space normal map into the Normal
+nimg = bpy.data.images.new("normals", 4, 4, alpha=True, float_buffer=True)
+nimg.colorspace_settings.name = "Non-Color"
+nimg.pixels.foreach_set(np.tile([0.7, 0.5, 0.9, 1.0], 16).astype(np.float32))
+ntex = nt.nodes.new("ShaderNodeTexImage")
+ntex.image = nimg
+nmap = nt.nodes.new("ShaderNodeNormalMap")
+nt.links.new(ntex.outputs["Color"], nmap.inputs["Color"])
+nt.links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
+ex = extract.build_scene(bpy.context, scene.parasat)
+result["normal_map"] = ex.scene.materials[0].normal_map is not None
+result["tangent"] = ex.scene.meshes[0].tangents[0, 0].tolist()
+result["normal_warnings"] = ex.warnings
 print("RESULT " + json.dumps(result))
 _common.disable_addon()
 '''
@@ -107,3 +120,5 @@ def test_mapping_and_colour_nodes_are_read_in_the_blender_binary(tmp_path, blend
     assert np.allclose(r["colors"], [[0.2, 0.5, 0.9, 1.0]] * 3, atol=1e-6)
     assert r["maps"] == {"metallic": ["RGB_TO_BW"], "roughness": ["CHANNEL"]}, r["maps"]
     assert not r["map_warnings"] and r["maps_finite"], r["map_warnings"]
+    assert r["normal_map"] and not r["normal_warnings"], r["normal_warnings"]
+    assert np.allclose(r["tangent"][:3], [1.0, 0.0, 0.0], atol=1e-5) and r["tangent"][3] in (1.0, -1.0)
