@@ -410,7 +410,7 @@ def describe_image_nodes(image) -> str:
 
 
 def describe_parameter_maps(material) -> str:
-    """The material's parameters read from images, for the plan ("" when none)."""
+    """The material's parameters and normal map read from images, for the plan ("" when none)."""
     parts = []
     for name, image in sorted(getattr(material, "parameter_images", {}).items()):
         chain = " -> ".join(op.describe() for op in image.color_ops)
@@ -418,4 +418,10 @@ def describe_parameter_maps(material) -> str:
         parts.append(f"{name} from {tex.name} {tex.width}x{tex.height}{' via ' + chain if chain else ''}"
                      + (" (metallic: exact mix of 0 and 1)" if name == "metallic" else
                         " (mean over 4 x 4 parts of the footprint, between 1/64 roughness levels)"))
+    normal_map = getattr(material, "normal_map", None)
+    if normal_map is not None:
+        tex = normal_map.texture
+        parts.append(f"normal map from {tex.name} {tex.width}x{tex.height}, strength {material.normal_strength:g} "
+                     f"(tangent space; the mean colour over the footprint: exact for diffuse, the specular lobe is "
+                     f"not widened by a minified map)")
     return "; ".join(parts)

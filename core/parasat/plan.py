@@ -61,7 +61,9 @@ NOT_SIMULATED = (
     "(Blender 3.x's Principled v1 is rendered with the 4.x model)",
     "transparency shows the world colour, not the objects behind",
     "shadows of transparent surfaces are opaque",
-    "normal and bump maps (per-corner mesh normals are interpolated when given, else flat normals)",
+    "bump maps, object-space normal maps, and the widening of highlights by minified normal maps (tangent-space "
+    "normal maps shade with the footprint's mean normal; per-corner mesh normals are interpolated when given, "
+    "else flat normals)",
     "light radius / soft light and soft shadows, light falloff nodes",
     "world textures (the world is one uniform colour)",
     "node-based materials beyond one image texture per material (its alpha as opacity, Mapping nodes, per-texel "

@@ -59,7 +59,7 @@ def test_lit_principled_scene_lists_lighting_caveats_and_plain_shadow_line(clean
     plan, _ = plan_of(clean)
     text = str(plan)
     line = not_simulated_line(text)
-    for present in ("indirect light", "Principled BSDF coat", "light radius", "normal and bump maps",
+    for present in ("indirect light", "Principled BSDF coat", "light radius", "bump maps",
                     "surfaces interpenetrating"):
         assert present in line, present
     assert "transparency shows" not in line and "shadows of transparent surfaces" not in line  # all opaque
