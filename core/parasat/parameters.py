@@ -81,16 +81,23 @@ def parameter_values(scene, geom, tri, x, y, mats, *, method="msat", options=Non
         sub_uv, sub_jac = _sub_footprints(smp.uv[loc], smp.jacobian[loc])
         for name, image in material.parameter_images.items():
             values = out.setdefault(name, np.full((tri.size, SUB * SUB), np.nan))
-            transform = relative_uv_transform(image, material.image)
-            uv, jac = sub_uv, sub_jac
-            if transform is not None:
-                uv = uv @ transform[:, :2].T + transform[:, 2]
-                jac = np.einsum("ij,njk->nik", transform[:, :2], jac)
-            reader = Material(name=f"{material.name} {name}", image=image, texture_alpha="STRAIGHT")
-            rule = "bilinear" if image.interpolation == "Linear" else "filter"
-            rgba = surface_rgba(reader, uv, jac, method=method, options=options or {}, magnification=rule)
+            rgba = read_image(material, image, sub_uv, sub_jac, method, options)
             values[sel[loc]] = np.clip(rgba[:, 0], 0.0, 1.0).reshape(loc.size, SUB * SUB)
     return out
+
+
+def read_image(material, image, uv, jacobian, method, options) -> np.ndarray:
+    """RGBA (n, 4) of one of *material*'s extra images (a parameter or normal map) at footprints of
+    the geometry's UV (*uv*, *jacobian*): through its Mapping relative to the base image's, with
+    the render's filter, bilinear for magnified pixels of Linear images, straight colour."""
+    transform = relative_uv_transform(image, material.image)
+    if transform is not None:
+        uv = uv @ transform[:, :2].T + transform[:, 2]
+        jacobian = np.einsum("ij,njk->nik", transform[:, :2], jacobian)
+    reader = Material(name=f"{material.name} {image.source or image.texture.name}", image=image,
+                      texture_alpha="STRAIGHT")
+    rule = "bilinear" if image.interpolation == "Linear" else "filter"
+    return surface_rgba(reader, uv, jacobian, method=method, options=options or {}, magnification=rule)
 
 
 def _sub_footprints(uv, jacobian):
@@ -173,16 +180,8 @@ def normal_mapped(scene, geom, tri, x, y, mats, normals, *, method="msat", optio
         loc = loc[has_tangent]
         if loc.size == 0:
             continue
-        image = material.normal_map
-        transform = relative_uv_transform(image, material.image)
-        uv, jac = smp.uv[loc], smp.jacobian[loc]
-        if transform is not None:
-            uv = uv @ transform[:, :2].T + transform[:, 2]
-            jac = np.einsum("ij,njk->nik", transform[:, :2], jac)
-        reader = Material(name=f"{material.name} normal map", image=image, texture_alpha="STRAIGHT")
-        rule = "bilinear" if image.interpolation == "Linear" else "filter"
-        colour = surface_rgba(reader, uv, jac, method=method, options=options or {}, magnification=rule)[:, :3]
-        m = 2.0 * colour - 1.0
+        colour = read_image(material, material.normal_map, smp.uv[loc], smp.jacobian[loc], method, options)
+        m = 2.0 * colour[:, :3] - 1.0
         n = out[sel[loc]]
         t = tangent[loc, :3]
         b = tangent[loc, 3:4] * np.cross(n, t)

@@ -107,6 +107,18 @@ def test_per_texel_chain_matches_cycles(addon_module, tmp_path, kind):
     assert err < 1e-5
 
 
+def whole_image_errors(tmp_path, ours):
+    """RMSE of *ours* and of a 16-sample Cycles render against a 1024-sample Cycles reference of
+    the current scene (whole image, edges included), and the RMSE function itself."""
+    reference = render_cycles_exr(tmp_path / "ref.exr", 1024)
+    cycles16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
+
+    def rmse(a):
+        return float(np.sqrt(np.mean((a - reference) ** 2)))
+
+    return rmse(ours), rmse(cycles16), rmse
+
+
 def _perspective_scene(setup):
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     scene = bpy.context.scene
@@ -144,13 +156,7 @@ def test_node_setup_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path
     image = ex.scene.materials[0].image
     assert (image.uv_transform is not None) == (setup == "mapping")
     assert bool(image.color_ops) == (setup == "tint")
-    reference = render_cycles_exr(tmp_path / "ref.exr", 1024)
-    cycles16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
-
-    def rmse(a):
-        return float(np.sqrt(np.mean((a - reference) ** 2)))
-
-    ours_err, cycles_err = rmse(ours), rmse(cycles16)
+    ours_err, cycles_err, _ = whole_image_errors(tmp_path, ours)
     print(f"{setup}: whole-image RMSE against Cycles 1024 spp: parasat {ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}")
     assert ours_err <= cycles_err
 
@@ -210,13 +216,7 @@ def test_colour_attribute_whole_image_at_or_below_cycles_16_spp(addon_module, tm
     assert not [w for w in ex.warnings if "does not evaluate" in w or "not simulate" in w or "base colour" in w], \
         ex.warnings
     assert ex.scene.materials[0].color_attribute and ex.scene.meshes[0].colors is not None
-    reference = render_cycles_exr(tmp_path / "ref.exr", 1024)
-    cycles16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
-
-    def rmse(a):
-        return float(np.sqrt(np.mean((a - reference) ** 2)))
-
-    ours_err, cycles_err = rmse(ours), rmse(cycles16)
+    ours_err, cycles_err, _ = whole_image_errors(tmp_path, ours)
     print(f"colour attribute ({shader}, {domain}): whole-image RMSE against Cycles 1024 spp: parasat "
           f"{ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}")
     assert ours_err <= cycles_err
@@ -282,13 +282,7 @@ def test_parameter_maps_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_
     assert not [w for w in ex.warnings if "Roughness" in w or "Metallic" in w or "does not evaluate" in w], ex.warnings
     maps = ex.scene.materials[0].parameter_images
     assert sorted(maps) == (["metallic", "roughness"] if packed else ["roughness"])
-    reference = render_cycles_exr(tmp_path / "ref.exr", 1024)
-    cycles16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
-
-    def rmse(a):
-        return float(np.sqrt(np.mean((a - reference) ** 2)))
-
-    ours_err, cycles_err = rmse(ours), rmse(cycles16)
+    ours_err, cycles_err, _ = whole_image_errors(tmp_path, ours)
     print(f"{'packed' if packed else 'roughness'} maps: whole-image RMSE against Cycles 1024 spp: parasat "
           f"{ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}")
     # metal texels: parasat's metal lobe has a residual against Cycles that constant metals show too
@@ -355,13 +349,7 @@ def test_normal_map_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path
     material = ex.scene.materials[0]
     assert material.normal_map is not None and material.normal_strength == pytest.approx(strength)
     assert ex.scene.meshes[0].tangents is not None
-    reference = render_cycles_exr(tmp_path / "ref.exr", 1024)
-    cycles16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=3)
-
-    def rmse(a):
-        return float(np.sqrt(np.mean((a - reference) ** 2)))
-
-    ours_err, cycles_err = rmse(ours), rmse(cycles16)
+    ours_err, cycles_err, rmse = whole_image_errors(tmp_path, ours)
     from parasat.render import render
 
     material.normal_map = None  # the same render without the bumps: visibly wrong
