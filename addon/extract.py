@@ -370,11 +370,12 @@ def parameter_sources(shader, material_name, warnings, read) -> dict:
         sock = _input(shader, socket_name)
         if sock is None or not sock.is_linked:
             continue
-        node, out = _upstream(sock)
+        float_ops, sock_in = _float_chain(sock, read)
+        node, out = _upstream(sock_in)
         if node is None:
             continue
         final = ColorOp("RGB_TO_BW", luminance=scene_luminance())
-        colour_in = sock
+        colour_in = sock_in
         if node.type in ("SEPARATE_COLOR", "SEPRGB") and out.name in _SEPARATE_OUTPUTS \
                 and getattr(node, "mode", "RGB") == "RGB":
             final = ColorOp("CHANNEL", values=(float(_SEPARATE_OUTPUTS[out.name]),))
@@ -386,8 +387,53 @@ def parameter_sources(shader, material_name, warnings, read) -> dict:
             continue  # principled_params_of names what feeds the socket
         uv_map, transform = _uv_map_of(image_node, material_name, warnings, read)
         read.add(sock.as_pointer())
-        found[name] = (image_node, tuple(ops) + (final,), uv_map, transform)
+        found[name] = (image_node, tuple(ops) + (final,) + float_ops, uv_map, transform)
     return found
+
+
+def _float_op_of(node):
+    """``(ColorOp, the input carrying the value)`` of a Math / Map Range / Clamp node with one
+    linked value input and constants elsewhere, or None."""
+    ensure_core()
+    from parasat.nodes import MATH_OPERATIONS, ColorOp
+
+    if node.type == "MATH" and node.operation in MATH_OPERATIONS:
+        a, b = node.inputs[0], node.inputs[1]
+        if a.is_linked == b.is_linked:
+            return None
+        value, other = (a, b) if a.is_linked else (b, a)
+        return ColorOp("MATH", values=(float(MATH_OPERATIONS.index(node.operation)), float(other.default_value),
+                                       1.0 if a.is_linked else 0.0, 1.0 if node.use_clamp else 0.0)), value
+    if node.type == "MAP_RANGE" and getattr(node, "data_type", "FLOAT") == "FLOAT" \
+            and node.interpolation_type == "LINEAR":
+        value = node.inputs["Value"]
+        ends = [node.inputs[n] for n in ("From Min", "From Max", "To Min", "To Max")]
+        if any(sock.is_linked for sock in ends):
+            return None
+        return ColorOp("MAP_RANGE", values=tuple(float(sock.default_value) for sock in ends)
+                       + (1.0 if node.clamp else 0.0,)), value
+    if node.type == "CLAMP" and node.clamp_type == "MINMAX":
+        lo, hi = node.inputs["Min"], node.inputs["Max"]
+        if lo.is_linked or hi.is_linked:
+            return None
+        return ColorOp("CLAMP", values=(float(lo.default_value), float(hi.default_value))), node.inputs["Value"]
+    return None
+
+
+def _float_chain(sock, read):
+    """The float nodes (Math, Map Range, Clamp) feeding *sock*, in evaluation order, and the socket
+    above them: ``(ops, socket)``."""
+    ops = []
+    for _ in range(64):
+        node, _out = _upstream(sock)
+        found = None if node is None else _float_op_of(node)
+        if found is None:
+            break
+        op, value_input = found
+        ops.append(op)
+        read.update(s.as_pointer() for s in node.inputs)
+        sock = value_input
+    return tuple(reversed(ops)), sock
 
 
 def normal_map_source(shader, material_name, warnings, read):
@@ -783,7 +829,7 @@ _IGNORED_INPUTS = {"Weight"}
 #: already reported where they are used).
 _READ_NODES = {"OUTPUT_MATERIAL", "MIX_SHADER", "BSDF_TRANSPARENT", "EMISSION", "BSDF_PRINCIPLED", "BSDF_DIFFUSE",
                "TEX_IMAGE", "UVMAP", "TEX_COORD", "MIX", "MIX_RGB", "INVERT", "GAMMA", "BRIGHTCONTRAST", "HUE_SAT",
-               "MAPPING", "VERTEX_COLOR", "ATTRIBUTE", "RGBTOBW", "VALTORGB", "SEPARATE_COLOR", "SEPRGB", "NORMAL_MAP"}
+               "MAPPING", "VERTEX_COLOR", "ATTRIBUTE", "RGBTOBW", "VALTORGB", "SEPARATE_COLOR", "SEPRGB", "NORMAL_MAP", "MATH", "MAP_RANGE", "CLAMP"}
 
 
 def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:

@@ -40,7 +40,11 @@ BLEND_MODES = ("MIX", "DARKEN", "MULTIPLY", "BURN", "LIGHTEN", "SCREEN", "DODGE"
                "LINEAR_LIGHT", "DIFFERENCE", "EXCLUSION", "SUBTRACT", "DIVIDE", "HUE", "SATURATION", "COLOR", "VALUE")
 
 #: The per-texel operations :class:`ColorOp` describes.
-OP_KINDS = ("MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT", "RGB_TO_BW", "RAMP", "CHANNEL")
+OP_KINDS = ("MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT", "RGB_TO_BW", "RAMP", "CHANNEL", "MATH",
+            "MAP_RANGE", "CLAMP")
+
+#: Math node operations simulated on a float (Blender's identifiers).
+MATH_OPERATIONS = ("ADD", "SUBTRACT", "MULTIPLY", "DIVIDE", "POWER", "MINIMUM", "MAXIMUM")
 
 #: Scene-linear (Rec.709) luminance weights: Cycles' colour -> float conversion (a Color
 #: output into a float input, RGB to BW), the Y row of the colour configuration's scene
@@ -82,7 +86,11 @@ class ColorOp:
         Ramp as Cycles tabulates it (``color_ramp.evaluate(i / 256)``), read at the
         luminance of the incoming colour, linearly between entries unless the ramp is
         CONSTANT (interpolate 0). RGB_TO_BW: none. CHANNEL: (index,), one channel of
-        the colour (Separate Color's Red, Green or Blue) on all three.
+        the colour (Separate Color's Red, Green or Blue) on all three. On a float (the
+        three channels equal, after RGB_TO_BW or CHANNEL): MATH (operation index in
+        :data:`MATH_OPERATIONS`, the constant operand, 1 if the float is the first
+        operand else 0, 1 to clamp to [0, 1] else 0); MAP_RANGE (from min, from max, to
+        min, to max, 1 to clamp else 0; linear); CLAMP (min, max; min-max).
     luminance : tuple of 3 floats
         RGB_TO_BW and RAMP: the colour -> float weights (default :data:`LUMINANCE`).
     """
@@ -107,7 +115,7 @@ class ColorOp:
         if not all(np.isfinite(float(v)) for v in numbers):
             raise ValueError(f"colour op {self.kind}: every value must be a finite number, got {numbers}")
         wanted = {"GAMMA": 1, "BRIGHT_CONTRAST": 2, "HUE_SAT": 3, "RAMP": 1 + 3 * RAMP_TABLE_SIZE,
-                  "CHANNEL": 1}.get(self.kind, 0)
+                  "CHANNEL": 1, "MATH": 4, "MAP_RANGE": 5, "CLAMP": 2}.get(self.kind, 0)
         if len(self.values) != wanted:
             raise ValueError(f"colour op {self.kind} takes {wanted} value(s), got {len(self.values)}")
         object.__setattr__(self, "color", tuple(float(c) for c in self.color))
@@ -115,6 +123,8 @@ class ColorOp:
         object.__setattr__(self, "luminance", tuple(float(v) for v in self.luminance))
         if self.kind == "CHANNEL" and self.values[0] not in (0.0, 1.0, 2.0):
             raise ValueError(f"colour op CHANNEL: the channel must be 0, 1 or 2, got {self.values[0]!r}")
+        if self.kind == "MATH" and self.values[0] not in range(len(MATH_OPERATIONS)):
+            raise ValueError(f"colour op MATH: the operation must index {MATH_OPERATIONS}, got {self.values[0]!r}")
 
     def to_dict(self) -> dict:
         """A JSON-serialisable description (inverse of :meth:`from_dict`)."""
@@ -145,7 +155,10 @@ class ColorOp:
         if self.kind == "MIX":
             return f"Mix {self.blend} ({self.factor:g})"
         names = {"INVERT": "Invert", "GAMMA": "Gamma", "BRIGHT_CONTRAST": "Bright/Contrast", "HUE_SAT": "Hue/Sat/Value",
-                 "RGB_TO_BW": "RGB to BW", "RAMP": "Color Ramp", "CHANNEL": "Separate Color"}
+                 "RGB_TO_BW": "RGB to BW", "RAMP": "Color Ramp", "CHANNEL": "Separate Color", "MAP_RANGE": "Map Range",
+                 "CLAMP": "Clamp"}
+        if self.kind == "MATH":
+            return f"Math {MATH_OPERATIONS[int(self.values[0])]} {self.values[1]:g}"
         return names[self.kind]
 
 
@@ -264,12 +277,40 @@ def _apply_one(op: ColorOp, rgb: np.ndarray) -> np.ndarray:
         return _ramp_lookup(op.values, rgb @ np.asarray(op.luminance))
     if op.kind == "CHANNEL":
         return np.repeat(rgb[:, int(op.values[0])][:, None], 3, axis=1)
+    if op.kind in ("MATH", "MAP_RANGE", "CLAMP"):
+        return np.repeat(_float_op(op, rgb[:, 0])[:, None], 3, axis=1)
     hue, saturation, value = op.values  # HUE_SAT
     hsv = rgb_to_hsv(rgb)
     hsv[:, 0] = np.mod(hsv[:, 0] + hue + 0.5, 1.0)
     hsv[:, 1] = np.clip(hsv[:, 1] * saturation, 0.0, 1.0)
     hsv[:, 2] = hsv[:, 2] * value
     return np.maximum(_lerp(rgb, hsv_to_rgb(hsv), fac), 0.0)
+
+
+def _safe_divide(a, b):
+    return np.where(b != 0.0, a / np.where(b != 0.0, b, 1.0), 0.0)
+
+
+def _float_op(op: ColorOp, v) -> np.ndarray:
+    """Cycles' Math (svm_math), Map Range (linear) and Clamp (min-max) on floats *v* (n,)."""
+    if op.kind == "CLAMP":
+        return np.minimum(np.maximum(v, op.values[0]), op.values[1])
+    if op.kind == "MAP_RANGE":
+        from_min, from_max, to_min, to_max, clamp = op.values
+        out = to_min + _safe_divide(v - from_min, np.full_like(v, from_max - from_min)) * (to_max - to_min)
+        return np.clip(out, min(to_min, to_max), max(to_min, to_max)) if clamp else out
+    operation, other, float_first, clamp = op.values
+    a, b = (v, np.full_like(v, other)) if float_first else (np.full_like(v, other), v)
+    name = MATH_OPERATIONS[int(operation)]
+    if name == "POWER":  # safe_powf: a negative base with a non-integer exponent gives 0
+        ok = (a >= 0.0) | (b == np.round(b))
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            out = np.where(ok, np.power(np.where(ok, a, 1.0), b), 0.0)
+    else:
+        out = {"ADD": lambda: a + b, "SUBTRACT": lambda: a - b, "MULTIPLY": lambda: a * b,
+               "DIVIDE": lambda: _safe_divide(a, b), "MINIMUM": lambda: np.minimum(a, b),
+               "MAXIMUM": lambda: np.maximum(a, b)}[name]()
+    return np.clip(out, 0.0, 1.0) if clamp else out
 
 
 def _ramp_lookup(values, fac) -> np.ndarray:

@@ -275,13 +275,39 @@ def _pbr_scene(packed):
     setup_cycles_box_filter(scene)
 
 
-@pytest.mark.parametrize("packed", [False, True], ids=["roughness-map", "packed-roughness-metallic"])
-def test_parameter_maps_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, packed):
+def _float_nodes_into_roughness():
+    """Insert Math (multiply 0.9), Map Range (0.1 .. 0.9 -> 0.35 .. 1, clamped) and Clamp between the
+    image and the Roughness of the PBR scene."""
+    nt = bpy.data.materials["pbr"].node_tree
+    bsdf = next(n for n in nt.nodes if n.type == "BSDF_PRINCIPLED")
+    source = bsdf.inputs["Roughness"].links[0].from_socket
+    math_node = nt.nodes.new("ShaderNodeMath")
+    math_node.operation = "MULTIPLY"
+    math_node.inputs[1].default_value = 0.9
+    remap = nt.nodes.new("ShaderNodeMapRange")
+    for name, value in (("From Min", 0.1), ("From Max", 0.9), ("To Min", 0.35), ("To Max", 1.0)):
+        remap.inputs[name].default_value = value
+    remap.clamp = True
+    clamp = nt.nodes.new("ShaderNodeClamp")
+    clamp.inputs["Min"].default_value, clamp.inputs["Max"].default_value = 0.4, 0.97
+    nt.links.new(source, math_node.inputs[0])
+    nt.links.new(math_node.outputs[0], remap.inputs["Value"])
+    nt.links.new(remap.outputs["Result"], clamp.inputs["Value"])
+    nt.links.new(clamp.outputs["Result"], bsdf.inputs["Roughness"])
+
+
+@pytest.mark.parametrize("packed,float_nodes", [(False, False), (True, False), (False, True)],
+                         ids=["roughness-map", "packed-roughness-metallic", "roughness-through-float-nodes"])
+def test_parameter_maps_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, packed, float_nodes):
     _pbr_scene(packed)
+    if float_nodes:
+        _float_nodes_into_roughness()
     ours, ex = parasat_render()
     assert not [w for w in ex.warnings if "Roughness" in w or "Metallic" in w or "does not evaluate" in w], ex.warnings
     maps = ex.scene.materials[0].parameter_images
     assert sorted(maps) == (["metallic", "roughness"] if packed else ["roughness"])
+    if float_nodes:
+        assert [op.kind for op in maps["roughness"].color_ops] == ["RGB_TO_BW", "MATH", "MAP_RANGE", "CLAMP"]
     ours_err, cycles_err, _ = whole_image_errors(tmp_path, ours)
     print(f"{'packed' if packed else 'roughness'} maps: whole-image RMSE against Cycles 1024 spp: parasat "
           f"{ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}")

@@ -195,3 +195,30 @@ def test_color_ramp_reads_cycles_table_at_the_luminance():
     assert ColorOp.from_dict(own.to_dict()) == own
     with pytest.raises(ValueError, match="takes 772 value"):
         ColorOp("RAMP", values=(1.0, 0.5))
+
+
+@pytest.mark.parametrize("operation,other,first,expect", [
+    ("ADD", 0.25, 1.0, [0.75, -0.25]), ("SUBTRACT", 0.25, 0.0, [-0.25, 0.75]), ("MULTIPLY", 2.0, 1.0, [1.0, -1.0]),
+    ("DIVIDE", 0.0, 1.0, [0.0, 0.0]), ("DIVIDE", 2.0, 0.0, [4.0, -4.0]), ("POWER", 0.5, 1.0, [0.5 ** 0.5, 0.0]),
+    ("POWER", 2.0, 1.0, [0.25, 0.25]), ("MINIMUM", 0.1, 1.0, [0.1, -0.5]), ("MAXIMUM", 0.1, 1.0, [0.5, 0.1])])
+def test_math_on_a_float_as_cycles(operation, other, first, expect):
+    from parasat.nodes import MATH_OPERATIONS
+
+    op = ColorOp("MATH", values=(float(MATH_OPERATIONS.index(operation)), other, first, 0.0))
+    v = np.array([[0.5, 0.5, 0.5], [-0.5, -0.5, -0.5]])
+    assert apply_color_ops((op,), v)[:, 0] == pytest.approx(np.array(expect))
+    clamped = ColorOp("MATH", values=(float(MATH_OPERATIONS.index(operation)), other, first, 1.0))
+    assert apply_color_ops((clamped,), v)[:, 0] == pytest.approx(np.clip(expect, 0.0, 1.0))
+
+
+def test_map_range_and_clamp_on_a_float():
+    v = np.repeat(np.array([[-0.5], [0.25], [2.0]]), 3, axis=1)
+    remap = ColorOp("MAP_RANGE", values=(0.0, 1.0, 1.0, 0.5, 0.0))  # reversed target range
+    assert apply_color_ops((remap,), v)[:, 0] == pytest.approx(np.array([1.25, 0.875, 0.0]))
+    clamped = ColorOp("MAP_RANGE", values=(0.0, 1.0, 1.0, 0.5, 1.0))
+    assert apply_color_ops((clamped,), v)[:, 0] == pytest.approx(np.array([1.0, 0.875, 0.5]))
+    degenerate = ColorOp("MAP_RANGE", values=(0.3, 0.3, 0.2, 0.8, 0.0))  # from min = from max: to min
+    assert apply_color_ops((degenerate,), v)[:, 0] == pytest.approx(np.full(3, 0.2))
+    assert apply_color_ops((ColorOp("CLAMP", values=(0.0, 1.0)),), v)[:, 0] == pytest.approx(np.array([0, 0.25, 1]))
+    with pytest.raises(ValueError, match="operation must index"):
+        ColorOp("MATH", values=(99.0, 0.0, 1.0, 0.0))
