@@ -1312,13 +1312,13 @@ def mesh_from_object(obj, depsgraph, uv_names, context=None, color_name=None, ta
 
 def corner_tangents(me, uv_name, object_name):
     """MikkTSpace tangents (loops, 4) of UV map *uv_name* (None: the active-render map) as Blender
-    computes them (``calc_tangents``): xyz the object-space tangent, w the bitangent sign."""
+    computes them (``calc_tangents``): xyz the object-space tangent, w the bitangent sign; None
+    when Blender cannot compute them (a face with more than four corners)."""
     layer = _uv_layer(me, uv_name, object_name)
     try:
         me.calc_tangents(uvmap=layer.name)
-    except RuntimeError as exc:  # n-gons: Blender computes tangents of triangles and quads only
-        raise ExtractionError(f"mesh object {object_name!r}: Blender cannot compute the tangents its normal map "
-                              f"needs ({exc}); triangulate the n-gons (Triangulate modifier)") from exc
+    except RuntimeError:  # n-gons: Blender computes tangents of triangles and quads only
+        return None
     n = len(me.loops)
     tangent = np.empty(n * 3, dtype=np.float32)
     sign = np.empty(n, dtype=np.float32)
@@ -1484,6 +1484,12 @@ def build_scene(context, settings, obj=None) -> Extraction:
                               f"parasat reads one tangent frame per object")
     mesh, _ = mesh_from_object(obj, depsgraph, uv_names, context, color_names[0] if color_names else None,
                                tangent_uvs[0] if tangent_uvs else False)
+    if tangent_uvs and mesh.tangents is None:
+        warnings.append(f"object {obj.name!r}: Blender cannot compute the tangents its normal map needs (a face "
+                        f"has more than four corners), so the normal map is not applied; add a Triangulate "
+                        f"modifier to render it")
+        for material in materials:
+            material.normal_map = None
     mesh.terminator_offset = float(getattr(obj, "shadow_terminator_geometry_offset", 0.1))
     camera = camera_from_object(cam_obj.evaluated_get(depsgraph), width, height, scene)
     lights = lights_from_scene(scene, depsgraph, warnings)

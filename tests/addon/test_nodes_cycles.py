@@ -383,3 +383,15 @@ def test_normal_map_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path
     print(f"normal map ({shader}, strength {strength}): whole-image RMSE against Cycles 1024 spp: parasat "
           f"{ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}, parasat without the map {flat_err:.4f}")
     assert ours_err <= cycles_err < flat_err
+
+
+def test_a_normal_map_on_n_gons_is_reported_and_the_render_goes_on(addon_module):
+    _normal_map_scene("diffuse", 1.0)
+    bpy.ops.mesh.primitive_circle_add(vertices=8, fill_type="NGON", radius=0.8)
+    circle = bpy.context.active_object
+    circle.data.uv_layers.new(name="UVMap")
+    circle.data.materials.append(bpy.data.materials["bumpy"])
+    bpy.context.view_layer.objects.active = circle
+    ours, ex = parasat_render()
+    assert any("tangents its normal map needs" in w and "Triangulate" in w for w in ex.warnings), ex.warnings
+    assert ex.scene.materials[0].normal_map is None and np.isfinite(ours).all()
