@@ -367,9 +367,23 @@ def _normal_map_scene(shader, strength):
     setup_cycles_box_filter(scene)
 
 
-@pytest.mark.parametrize("shader,strength", [("diffuse", 1.0), ("principled", 0.7)])
-def test_normal_map_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, shader, strength):
+def _tile_the_normal_map(tiles):
+    """A Mapping (scale *tiles*) before the normal map's image: minified bumps, its own UV transform."""
+    nt = bpy.data.materials["bumpy"].node_tree
+    tex = next(n for n in nt.nodes if n.type == "TEX_IMAGE" and n.image.name == "normals")
+    coord, mapping = nt.nodes.new("ShaderNodeTexCoord"), nt.nodes.new("ShaderNodeMapping")
+    mapping.inputs["Scale"].default_value = (tiles, tiles, 1.0)
+    nt.links.new(coord.outputs["UV"], mapping.inputs["Vector"])
+    nt.links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+
+
+@pytest.mark.parametrize("shader,strength,tiles", [("diffuse", 1.0, None), ("principled", 0.7, None),
+                                                   ("principled", 1.0, 12)],
+                         ids=["diffuse", "principled", "principled-minified"])
+def test_normal_map_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, shader, strength, tiles):
     _normal_map_scene(shader, strength)
+    if tiles:  # 12 x 12 periods of bumps: minified, the footprint's mean normal (no LEAN widening)
+        _tile_the_normal_map(tiles)
     ours, ex = parasat_render()
     assert not [w for w in ex.warnings if "Normal" in w or "does not evaluate" in w], ex.warnings
     material = ex.scene.materials[0]
