@@ -83,6 +83,20 @@ def polygon_centroid(xv, yv):
     -------
     cx, cy : ndarray (N,); area : ndarray (N,) signed area.
     """
+    n = np.shape(xv)[0]
+    if n > ROWS_PER_BATCH:  # row by row the same values, with bounded temporaries
+        out = [_polygon_centroid(xv[k:k + ROWS_PER_BATCH], yv[k:k + ROWS_PER_BATCH])
+               for k in range(0, n, ROWS_PER_BATCH)]
+        return tuple(np.concatenate([o[m] for o in out]) for m in range(3))
+    return _polygon_centroid(xv, yv)
+
+
+#: Polygons handled at once by :func:`polygon_centroid` (its temporaries: about 10 arrays
+#: of this many rows by the vertex count).
+ROWS_PER_BATCH = 1 << 15
+
+
+def _polygon_centroid(xv, yv):
     ox, oy, x, y, xn, yn, cross, a, safe = _shoelace(xv, yv)
     cx = ((x + xn) * cross).sum(axis=1) / (6.0 * safe)
     cy = ((y + yn) * cross).sum(axis=1) / (6.0 * safe)
@@ -376,15 +390,32 @@ def take_cells(res: Resolution, keep) -> Resolution:
 
 def concat_resolutions(a: Resolution, b: Resolution, b_cells_from: int) -> Resolution:
     """*a* followed by *b*, whose cells are numbered from *b_cells_from* on (counts added)."""
-    fa, fb = a.fragments, b.fragments
-    frags = Fragments(cell=np.concatenate([fa.cell, fb.cell + b_cells_from]),
-                      **{k: np.concatenate([getattr(fa, k), getattr(fb, k)]) for k in ("triangle", "xv", "yv", "nv",
-                                                                                        "area")})
-    pa, pb = a.pieces, b.pieces
-    pieces = Pieces(fragment=np.concatenate([pa.fragment, pb.fragment + fa.cell.size]),
-                    **{k: np.concatenate([getattr(pa, k), getattr(pb, k)]) for k in ("sign", "xv", "yv", "nv", "area")})
-    return Resolution(fragments=frags, pieces=pieces, visible_area=np.concatenate([a.visible_area, b.visible_area]),
-                      occluded_pairs=a.occluded_pairs + b.occluded_pairs, deep_cells=a.deep_cells + b.deep_cells)
+    return join_resolutions([a, b], [0, b_cells_from])
+
+
+def join_resolutions(parts, cells_from) -> Resolution:
+    """The resolutions *parts* one after the other (one copy of each array), the cells
+    of ``parts[k]`` numbered from ``cells_from[k]`` on (counts added).
+
+    Parameters
+    ----------
+    parts : sequence of Resolution (at least one).
+    cells_from : sequence of int, per part the offset added to its cell indices.
+
+    Returns
+    -------
+    Resolution
+    """
+    frs = [r.fragments for r in parts]
+    frags = Fragments(cell=np.concatenate([f.cell + off for f, off in zip(frs, cells_from)]),
+                      **{k: np.concatenate([getattr(f, k) for f in frs]) for k in ("triangle", "xv", "yv", "nv",
+                                                                                    "area")})
+    frag_from = np.cumsum([0] + [f.cell.size for f in frs])
+    pcs = [r.pieces for r in parts]
+    pieces = Pieces(fragment=np.concatenate([p.fragment + off for p, off in zip(pcs, frag_from)]),
+                    **{k: np.concatenate([getattr(p, k) for p in pcs]) for k in ("sign", "xv", "yv", "nv", "area")})
+    return Resolution(fragments=frags, pieces=pieces, visible_area=np.concatenate([r.visible_area for r in parts]),
+                      occluded_pairs=sum(r.occluded_pairs for r in parts), deep_cells=sum(r.deep_cells for r in parts))
 
 
 def _pairs_within_groups(group):
@@ -686,17 +717,18 @@ def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=
     # cells are resolved independently: batches of whole cells of at most PAIRS_PER_BATCH
     # candidate pairs (one cell may exceed it alone) bound the clipping's memory
     ends = _batch_ends(np.bincount(cell, minlength=x0.size), PAIRS_PER_BATCH)
-    out, first = None, 0
+    parts, offsets, first = [], [], 0
     for last in ends:
         sel = slice(*np.searchsorted(cell, [first, last]))
         frags = cell_fragments(cell[sel] - first, tri[sel], x0[first:last], y0[first:last], size[first:last], planes)
-        part = resolve_depth(frags, planes, depth, x0[first:last], y0[first:last], size[first:last], deep_samples)
-        out = part if out is None else concat_resolutions(out, part, first)
+        parts.append(resolve_depth(frags, planes, depth, x0[first:last], y0[first:last], size[first:last],
+                                   deep_samples))
+        offsets.append(first)
         first = last
-    if out is None:  # no cells
+    if not parts:  # no cells
         frags = cell_fragments(cell, tri, x0, y0, size, planes)
-        out = resolve_depth(frags, planes, depth, x0, y0, size, deep_samples)
-    return out
+        return resolve_depth(frags, planes, depth, x0, y0, size, deep_samples)
+    return parts[0] if len(parts) == 1 else join_resolutions(parts, offsets)
 
 
 #: Candidate (cell, triangle) pairs clipped and resolved at once by :func:`resolve_cells`:

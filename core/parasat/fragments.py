@@ -183,31 +183,52 @@ def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=(), fold_
 
 
 def visible_crossings(setup: EdgeSetup, tile, tri_map) -> feat.PixelCrossings:
-    """The tile's crossings not hidden by a triangle covering their whole pixel."""
+    """The tile's crossings not hidden by a triangle covering their whole pixel.
+
+    Tested :data:`CROSSINGS_PER_BATCH` crossings at a time (bounded temporaries); when
+    none is hidden the result is a view of ``setup.crossings`` (no copy).
+    """
     s0, s1 = setup.tile_start[tile.index], setup.tile_start[tile.index + 1]
     cr = _take(setup.crossings, slice(s0, s1))
     if cr.i.size == 0:
         return cr
+    hidden = np.zeros(cr.i.size, dtype=bool)
+    for b0 in range(0, cr.i.size, CROSSINGS_PER_BATCH):
+        b1 = min(cr.i.size, b0 + CROSSINGS_PER_BATCH)
+        hidden[b0:b1] = _hidden_crossings(setup, _take(cr, slice(b0, b1)), tile, tri_map)
+    if not hidden.any():
+        return cr
+    return _take(cr, ~hidden)
+
+
+#: Crossings tested at once by :func:`visible_crossings` (about 0.1 KB of temporaries each).
+CROSSINGS_PER_BATCH = 1 << 16
+
+
+def _hidden_crossings(setup: EdgeSetup, cr: feat.PixelCrossings, tile, tri_map) -> np.ndarray:
+    """Per crossing of *cr* (bool): hidden by its pixel's centre triangle, which covers
+    the whole pixel and lies in front of the crossing's piece at both its ends."""
+    hidden = np.zeros(cr.i.size, dtype=bool)
     s = tri_map[cr.j - tile.y0, cr.i - tile.x0]
     hit = np.nonzero(s >= 0)[0]
-    hidden = np.zeros(cr.i.size, dtype=bool)
-    if hit.size:
-        t = s[hit]
-        pl = setup.planes[t]  # (n, 3, 3)
-        full = np.ones(hit.size, dtype=bool)
-        for dx in (0.0, 1.0):
-            for dy in (0.0, 1.0):
-                px = cr.i[hit] + dx
-                py = cr.j[hit] + dy
-                full &= (pl[:, :, 0] * px[:, None] + pl[:, :, 1] * py[:, None] + pl[:, :, 2] >= 0).all(axis=1)
-        nc = setup.nearness[t]
-        z0 = nc[:, 0] * cr.p0[hit, 0] + nc[:, 1] * cr.p0[hit, 1] + nc[:, 2]
-        z1 = nc[:, 0] * cr.p1[hit, 0] + nc[:, 1] * cr.p1[hit, 1] + nc[:, 2]
-        e0, e1 = cr.inv0[hit], cr.inv1[hit]
-        margin = 1e-9
-        front = (z0 > e0 + margin * np.abs(e0)) & (z1 > e1 + margin * np.abs(e1))
-        hidden[hit] = full & front
-    return _take(cr, ~hidden)
+    if not hit.size:
+        return hidden
+    t = s[hit]
+    pl = setup.planes[t]  # (n, 3, 3)
+    full = np.ones(hit.size, dtype=bool)
+    for dx in (0.0, 1.0):
+        for dy in (0.0, 1.0):
+            px = cr.i[hit] + dx
+            py = cr.j[hit] + dy
+            full &= (pl[:, :, 0] * px[:, None] + pl[:, :, 1] * py[:, None] + pl[:, :, 2] >= 0).all(axis=1)
+    nc = setup.nearness[t]
+    z0 = nc[:, 0] * cr.p0[hit, 0] + nc[:, 1] * cr.p0[hit, 1] + nc[:, 2]
+    z1 = nc[:, 0] * cr.p1[hit, 0] + nc[:, 1] * cr.p1[hit, 1] + nc[:, 2]
+    e0, e1 = cr.inv0[hit], cr.inv1[hit]
+    margin = 1e-9
+    front = (z0 > e0 + margin * np.abs(e0)) & (z1 > e1 + margin * np.abs(e1))
+    hidden[hit] = full & front
+    return hidden
 
 
 @dataclass
@@ -564,15 +585,43 @@ def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, tile, pi, pj, stats):
     order = np.argsort(sub_pixel, kind="stable")
     counts = np.bincount(sub_pixel, minlength=npix)
     first_cell[1:] = np.cumsum(counts)
-    fp = res.fragments.cell  # pixel index of each pass-1 fragment (0 sub-cells if unsplit)
-    nper = counts[fp]
-    pair_cell = order[np.repeat(first_cell[fp], nper) + (np.arange(int(nper.sum())) - np.repeat(
-        np.cumsum(nper) - nper, nper))]
-    pair_tri = np.repeat(res.fragments.triangle, nper)
-    sx0, sy0, ssize = cx0[k:], cy0[k:], cell_size[k:]
-    frags = cov.cell_fragments(pair_cell, pair_tri, sx0, sy0, ssize, setup.planes)
-    sub_res = cov.resolve_depth(frags, setup.planes, setup.nearness, sx0, sy0, ssize, _deep_samples(ctx))
+    sub_res = _resolve_sub_cells(setup, ctx, res, counts, first_cell, order, (cx0[k:], cy0[k:], cell_size[k:]))
     return cov.concat_resolutions(cov.take_cells(res, keep), sub_res, k), cell_pixel, cell_size
+
+
+def _resolve_sub_cells(setup: EdgeSetup, ctx: EdgeContext, res, counts, first_cell, order, cells):
+    """Resolve the sub-cells *cells* (x0, y0, size, numbered as the sub-cells of
+    :func:`_edge_cells`), each against the triangles with a whole-pixel fragment (of
+    *res*) in its pixel: pixel p's sub-cells are ``order[first_cell[p]:first_cell[p + 1]]``
+    (``counts[p]`` of them). Whole pixels are taken in batches of at most
+    :data:`parasat.coverage.PAIRS_PER_BATCH` (sub-cell, triangle) pairs, so the clipping's
+    memory is bounded; the fragments keep the order of one pass over all pairs."""
+    sx0, sy0, ssize = cells
+    fp = res.fragments.cell  # pixel index of each pass-1 fragment (0 sub-cells if unsplit)
+    if fp.size > 1 and (np.diff(fp) < 0).any():  # whole-pixel fragments are in pixel order
+        raise AssertionError("edge fragments out of pixel order")
+    pairs_per_pixel = counts * np.bincount(fp, minlength=counts.size)
+    parts, first = [], 0
+    for last in cov._batch_ends(pairs_per_pixel, cov.PAIRS_PER_BATCH):
+        f0, f1 = np.searchsorted(fp, [first, last])
+        first = last
+        if f0 == f1:
+            continue
+        fb = fp[f0:f1]
+        nper = counts[fb]
+        total = int(nper.sum())
+        if total == 0:
+            continue
+        starts = np.cumsum(nper) - nper
+        pair_cell = order[np.repeat(first_cell[fb], nper) + (np.arange(total) - np.repeat(starts, nper))]
+        pair_tri = np.repeat(res.fragments.triangle[f0:f1], nper)
+        frags = cov.cell_fragments(pair_cell, pair_tri, sx0, sy0, ssize, setup.planes)
+        parts.append(cov.resolve_depth(frags, setup.planes, setup.nearness, sx0, sy0, ssize, _deep_samples(ctx)))
+    if not parts:  # no pairs: an empty resolution
+        frags = cov.cell_fragments(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), sx0, sy0, ssize,
+                                   setup.planes)
+        return cov.resolve_depth(frags, setup.planes, setup.nearness, sx0, sy0, ssize, _deep_samples(ctx))
+    return cov.join_resolutions(parts, [0] * len(parts))
 
 
 def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_triangles, stats, crossings=None):
