@@ -714,8 +714,30 @@ def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=
     x0, y0 = np.asarray(cell_x0, dtype=np.float64), np.asarray(cell_y0, dtype=np.float64)
     size, depth = np.asarray(cell_size, dtype=np.float64), np.asarray(inverse_depth, dtype=np.float64)
     cell, tri = candidate_pairs(x0, y0, size, lo, hi, triangles)
-    # cells are resolved independently: batches of whole cells of at most PAIRS_PER_BATCH
-    # candidate pairs (one cell may exceed it alone) bound the clipping's memory
+    return resolve_pairs(cell, tri, x0, y0, size, planes, depth, deep_samples)
+
+
+def resolve_pairs(cell, triangle, cell_x0, cell_y0, cell_size, planes, inverse_depth,
+                  deep_samples: int = None) -> Resolution:
+    """:func:`resolve_cells` given its candidate pairs (from :func:`candidate_pairs`).
+
+    Cells are resolved independently: batches of whole cells of at most
+    :data:`PAIRS_PER_BATCH` candidate pairs (one cell may exceed it alone) bound the
+    clipping's memory, and the result is that of one pass over all pairs.
+
+    Parameters
+    ----------
+    cell, triangle : ndarray (P,) int, the pairs, sorted by cell.
+    cell_x0, cell_y0, cell_size : ndarray (C,) float, the cells.
+    planes : ndarray (T, 3, 3), :func:`triangle_edge_planes` of all triangles.
+    inverse_depth : ndarray (T, 3), see :func:`resolve_depth`.
+    deep_samples : int or None, see :func:`resolve_depth`.
+
+    Returns
+    -------
+    Resolution
+    """
+    x0, y0, size, depth, tri = cell_x0, cell_y0, cell_size, inverse_depth, triangle
     ends = _batch_ends(np.bincount(cell, minlength=x0.size), PAIRS_PER_BATCH)
     parts, offsets, first = [], [], 0
     for last in ends:

@@ -431,17 +431,27 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
 def _cheap_fragments(ctx: EdgeContext, cell, area, cell_size):
     """Fragments (cells *cell*, visible areas *area*) given the filter at their own
     footprint: the smallest of each cell first, while their areas add up to at most
-    ``EDGE_SHARE * tolerance`` of the cell (none without a tolerance)."""
+    ``EDGE_SHARE * tolerance`` of the cell (none without a tolerance). Each cell's
+    running sum starts from zero in that cell, so the choice does not depend on the
+    other cells resolved with it (batches of pixels give the same fragments)."""
     cheap = np.zeros(cell.size, dtype=bool)
-    if ctx.tolerance is not None and cell.size:
-        o = np.lexsort((area, cell))
-        cs = np.cumsum(area[o])
-        first = np.ones(o.size, dtype=bool)
-        first[1:] = cell[o][1:] != cell[o][:-1]
-        base = np.maximum.accumulate(np.where(first, np.arange(o.size), 0))
-        before = cs - area[o] - (cs[base] - area[o][base])
-        cum = before + area[o]
-        cheap[o] = cum <= EDGE_SHARE * ctx.tolerance * cell_size[cell[o]] ** 2
+    if ctx.tolerance is None or not cell.size:
+        return cheap
+    o = np.lexsort((area, cell))
+    a, c = area[o], cell[o]
+    starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
+    count = np.diff(np.r_[starts, c.size])
+    limit = EDGE_SHARE * ctx.tolerance * cell_size[c[starts]] ** 2
+    total = np.zeros(starts.size)
+    active = np.arange(starts.size)
+    rank = 0
+    while active.size:  # rank by rank: areas ascend in a cell, so a cell stops at its first miss
+        at = starts[active] + rank
+        total[active] += a[at]
+        fits = total[active] <= limit[active]
+        cheap[o[at[fits]]] = True
+        active = active[fits & (count[active] > rank + 1)]
+        rank += 1
     return cheap
 
 
@@ -512,9 +522,6 @@ def _moment_footprint_values(ctx, res, tex, units: Units, rows, smp):
     return filt.filter_footprints(tex, uv, jac @ axes, ctx.method, **ctx.filter_options)
 
 
-def _resolve(setup: EdgeSetup, ctx: EdgeContext, cells_x0, cells_y0, size, candidates):
-    return cov.resolve_cells(cells_x0, cells_y0, size, setup.geometry.screen, setup.nearness,
-                             triangles=candidates, planes=setup.planes, deep_samples=_deep_samples(ctx))
 
 
 def _deep_samples(ctx: EdgeContext) -> int:
@@ -556,10 +563,11 @@ def _sub_cells(pi, pj, nsplit):
     return np.concatenate(x0s), np.concatenate(y0s), np.concatenate(sizes), np.concatenate(owners)
 
 
-def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, tile, pi, pj, stats):
+def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, pi, pj, pairs, stats):
     """Resolve the edge pixels (pi, pj) of a tile into visible fragments: whole pixels
     first, then, where perspective needs it, again as n x n sub-cells (the same cells
-    for every method, so coverage never depends on the filter).
+    for every method, so coverage never depends on the filter). *pairs*: the candidate
+    (pixel index, triangle) pairs of the whole pixels, sorted by pixel.
 
     Returns
     -------
@@ -568,8 +576,8 @@ def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, tile, pi, pj, stats):
     """
     geom = setup.geometry
     npix = pi.size
-    res = _resolve(setup, ctx, pi.astype(np.float64), pj.astype(np.float64), np.ones(npix),
-                   setup.candidate_bins[tile.index])
+    res = cov.resolve_pairs(pairs[0], pairs[1], pi.astype(np.float64), pj.astype(np.float64), np.ones(npix),
+                            setup.planes, setup.nearness, _deep_samples(ctx))
     nsplit = _split_counts_of_pixels(ctx, geom, res, npix)
     if not (nsplit > 1).any():
         return res, np.arange(npix), np.ones(npix)
@@ -653,17 +661,46 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
     reasons = np.zeros(pix.size, dtype=np.uint8)
     np.bitwise_or.at(reasons, inv.reshape(-1), (1 << cr.kind).astype(np.uint8))
     pi, pj = pix % w, pix // w
+    # the tile's candidate (pixel, triangle) pairs; whole pixels are resolved and
+    # coloured in batches of at most PAIRS_PER_BATCH of them (pixels are independent)
     geom = setup.geometry
-    res, cell_pixel, cell_size = _edge_cells(setup, ctx, tile, pi, pj, stats)
+    lo, hi = geom.screen.min(axis=1), geom.screen.max(axis=1)
+    cell, tri = cov.candidate_pairs(pi.astype(np.float64), pj.astype(np.float64), np.ones(pix.size), lo, hi,
+                                    setup.candidate_bins[tile.index])
+    out = np.zeros((pix.size, 4))
+    covered = np.zeros(pix.size)
+    first = 0
+    for last in cov._batch_ends(np.bincount(cell, minlength=pix.size), cov.PAIRS_PER_BATCH):
+        p0, p1 = np.searchsorted(cell, [first, last])
+        out[first:last], covered[first:last] = _pixel_colours(setup, ctx, pi[first:last], pj[first:last],
+                                                              (cell[p0:p1] - first, tri[p0:p1]), stats)
+        first = last
+    world_rgba = np.zeros(4) if ctx.transparent else np.append(ctx.world[:3], 1.0)
+    # stacks deeper than the inclusion-exclusion order (or sampling noise) can add up to
+    # more than the pixel: normalise those to full coverage
+    over = covered > 1.0
+    out[over] /= covered[over, None]
+    covered = np.minimum(covered, 1.0)
+    out += (1.0 - covered)[:, None] * world_rgba[None, :]
+    reasons = reasons | np.where(covered < 1.0 - 1e-9, np.uint8(128), np.uint8(0))
+    return pi, pj, out, reasons
+
+
+def _pixel_colours(setup: EdgeSetup, ctx: EdgeContext, pi, pj, pairs, stats):
+    """Colour of the edge pixels (pi, pj) from their fragments (see
+    :func:`shade_edge_pixels`; *pairs*: their candidate pairs, see :func:`_edge_cells`):
+    the area-weighted sum of the fragments' colours, rgba (n, 4), and the covered
+    area (n,), not yet normalised nor composited over the world."""
+    geom = setup.geometry
+    res, cell_pixel, cell_size = _edge_cells(setup, ctx, pi, pj, pairs, stats)
     fr = res.fragments
     nf = fr.cell.size
     stats["edge_cells"] += int(cell_size.size)
     stats["edge_fragments"] += int(nf)
     stats["edge_occluded_pairs"] += int(res.occluded_pairs)
     stats["edge_deep_cells"] += int(res.deep_cells)
-    world_rgba = np.zeros(4) if ctx.transparent else np.append(ctx.world[:3], 1.0)
-    out = np.zeros((pix.size, 4))
-    covered = np.zeros(pix.size)
+    out = np.zeros((pi.size, 4))
+    covered = np.zeros(pi.size)
     if nf:
         # a holdout fragment is a hole: RGBA 0 (Blender's object holdout, as render's
         # holdout stage); its material is not used (it may not exist)
@@ -714,11 +751,4 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
         owner = cell_pixel[units.cell]
         np.add.at(out, owner, units.area[:, None] * col)
         np.add.at(covered, owner, units.area)
-    # stacks deeper than the inclusion-exclusion order (or sampling noise) can add up to
-    # more than the pixel: normalise those to full coverage
-    over = covered > 1.0
-    out[over] /= covered[over, None]
-    covered = np.minimum(covered, 1.0)
-    out += (1.0 - covered)[:, None] * world_rgba[None, :]
-    reasons = reasons | np.where(covered < 1.0 - 1e-9, np.uint8(128), np.uint8(0))
-    return pi, pj, out, reasons
+    return out, covered
