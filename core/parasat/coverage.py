@@ -662,28 +662,78 @@ def candidate_pairs(cell_x0, cell_y0, cell_size, tri_lo, tri_hi, triangles):
 
     Returns
     -------
-    cell, triangle : ndarray (P,) int
+    cell, triangle : ndarray (P,) int, sorted by cell, then by position in *triangles*.
     """
     triangles = np.asarray(triangles, dtype=np.int64)
     ncell = np.asarray(cell_x0).size
     if ncell == 0 or triangles.size == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     lo, hi = tri_lo[triangles], tri_hi[triangles]
-    # sort triangles by x-min; for each cell the triangles with lo_x <= cell x1
     cx0 = np.asarray(cell_x0, dtype=np.float64)
     cy0 = np.asarray(cell_y0, dtype=np.float64)
     cs = np.asarray(cell_size, dtype=np.float64)
+    small = np.zeros(triangles.size, dtype=bool)
+    if _distinct_pixels(cx0, cy0, cs):  # small boxes list their own pixels instead
+        ext = (np.ceil(hi) - np.floor(lo)).prod(axis=1)
+        small = np.isfinite(ext) & (ext <= SMALL_BOX_PIXELS)
+    big = np.nonzero(~small)[0]
     out_c, out_t = [], []
-    chunk = max(1, (1 << 21) // max(1, triangles.size))
-    for s in range(0, ncell, chunk):
+    chunk = max(1, (1 << 21) // max(1, big.size))
+    for s in range(0, ncell if big.size else 0, chunk):
         sl = slice(s, min(ncell, s + chunk))
         x0, y0, sz = cx0[sl, None], cy0[sl, None], cs[sl, None]
-        ov = ((lo[None, :, 0] < x0 + sz) & (hi[None, :, 0] > x0) & (lo[None, :, 1] < y0 + sz)
-              & (hi[None, :, 1] > y0))
+        ov = ((lo[None, big, 0] < x0 + sz) & (hi[None, big, 0] > x0) & (lo[None, big, 1] < y0 + sz)
+              & (hi[None, big, 1] > y0))
         c, t = np.nonzero(ov)
         out_c.append(c + s)
-        out_t.append(triangles[t])
-    return np.concatenate(out_c), np.concatenate(out_t)
+        out_t.append(big[t])
+    if small.any():
+        c, t = _small_box_pairs(cx0, cy0, lo, hi, np.nonzero(small)[0])
+        out_c.append(c)
+        out_t.append(t)
+    cell, pos = np.concatenate(out_c), np.concatenate(out_t)
+    if small.any() and big.size:
+        order = np.lexsort((pos, cell))
+        cell, pos = cell[order], pos[order]
+    return cell, triangles[pos]
+
+
+#: Triangles whose bounding box spans at most this many pixels are paired with unit
+#: pixel cells by listing the pixels of their box (:func:`candidate_pairs`).
+SMALL_BOX_PIXELS = 64
+
+
+def _distinct_pixels(cx0, cy0, cs) -> bool:
+    """Whether the cells are distinct whole pixels (integer corners, side 1)."""
+    if not (cs == 1.0).all() or (np.floor(cx0) != cx0).any() or (np.floor(cy0) != cy0).any():
+        return False
+    if cx0.max() - cx0.min() > 1 << 20 or cy0.max() - cy0.min() > 1 << 20:
+        return False
+    key = (cy0 - cy0.min()) * (cx0.max() - cx0.min() + 1) + (cx0 - cx0.min())
+    return np.unique(key).size == key.size
+
+
+def _small_box_pairs(cx0, cy0, lo, hi, rows):
+    """The (cell, row) pairs of :func:`candidate_pairs` for the boxes *rows* (of lo, hi)
+    and distinct unit pixel cells, sorted by cell then row: for a pixel at integer
+    (x, y), ``lo < x + 1`` and ``hi > x`` hold exactly when ``floor(lo) <= x <= ceil(hi) - 1``."""
+    xmin, ymin = int(cx0.min()), int(cy0.min())
+    xmax, ymax = int(cx0.max()), int(cy0.max())
+    table = np.full((ymax - ymin + 1, xmax - xmin + 1), -1, dtype=np.int64)
+    table[cy0.astype(np.int64) - ymin, cx0.astype(np.int64) - xmin] = np.arange(cx0.size)
+    a = np.maximum(np.floor(lo[rows]), [xmin, ymin]).astype(np.int64)
+    b = np.minimum(np.ceil(hi[rows]) - 1, [xmax, ymax]).astype(np.int64)
+    n = np.maximum(b - a + 1, 0)
+    count = n[:, 0] * n[:, 1]
+    k = np.repeat(np.arange(rows.size), count)
+    idx = np.arange(k.size) - np.repeat(np.cumsum(count) - count, count)
+    x = a[k, 0] + idx % np.maximum(n[k, 0], 1)
+    y = a[k, 1] + idx // np.maximum(n[k, 0], 1)
+    cell = table[y - ymin, x - xmin]
+    hit = cell >= 0
+    cell, row = cell[hit], rows[k[hit]]
+    order = np.lexsort((row, cell))
+    return cell[order], row[order]
 
 
 def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=None, planes=None,

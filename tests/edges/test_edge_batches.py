@@ -100,3 +100,25 @@ def test_hidden_crossings_in_batches_match_one_pass(monkeypatch):
     assert setup.crossings.i.size > one.i.size > 0
     for field in setup.crossings.__dataclass_fields__:
         np.testing.assert_array_equal(getattr(many, field), getattr(one, field))
+
+
+def test_small_box_candidates_match_the_box_test(monkeypatch):
+    """Pixel cells paired with small triangles by listing their boxes' pixels give the
+    pairs, in the order, of the all-pairs box test (boxes on and off integer lines)."""
+    rng = np.random.default_rng(5)
+    for _ in range(60):
+        n = int(rng.integers(1, 200))
+        c = rng.choice(400, size=int(rng.integers(1, 120)), replace=False)
+        cx, cy = (c % 20).astype(float) - 2.0, (c // 20).astype(float)
+        ext = rng.exponential(2.0, (n, 2)) + rng.choice([0.0, 30.0], (n, 1), p=[0.8, 0.2])
+        lo = rng.uniform(-4, 24, (n, 2)) - ext / 2
+        hi = lo + ext
+        on_lines = rng.random(n) < 0.3
+        lo[on_lines], hi[on_lines] = np.round(lo[on_lines]), np.round(hi[on_lines])
+        tris = rng.integers(0, n, int(rng.integers(1, 2 * n)))
+        fast = cov.candidate_pairs(cx, cy, np.ones(cx.size), lo, hi, tris)
+        monkeypatch.setattr(cov, "SMALL_BOX_PIXELS", -1)  # every triangle through the box test
+        slow = cov.candidate_pairs(cx, cy, np.ones(cx.size), lo, hi, tris)
+        monkeypatch.undo()
+        np.testing.assert_array_equal(fast[0], slow[0])
+        np.testing.assert_array_equal(fast[1], slow[1])
