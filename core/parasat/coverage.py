@@ -483,10 +483,13 @@ def _sample_cells(frags: Fragments, sel, planes, inverse_depth, cell_x0, cell_y0
         best = np.maximum.reduceat(near, first, axis=0)
         rep = np.repeat(np.arange(first.size), np.diff(np.r_[first, cell.size]))
         win = inside & (near == best[rep]) & np.isfinite(near)
-        # ties (shared edges): the first fragment in order takes the point
-        taken = np.cumsum(win, axis=0)
-        base = np.maximum.accumulate(np.where(np.r_[True, cell[1:] != cell[:-1]][:, None], taken - win, 0), axis=0)
-        win &= (taken - base) == 1
+        # ties (shared edges): the first fragment in order takes the point (only
+        # needed where a cell's point has two winners, rare: checked first)
+        if (np.add.reduceat(win, first, axis=0, dtype=np.int32) > 1).any():
+            taken = np.cumsum(win, axis=0)
+            base = np.maximum.accumulate(np.where(np.r_[True, cell[1:] != cell[:-1]][:, None], taken - win, 0),
+                                         axis=0)
+            win &= (taken - base) == 1
         vis[bounds[start]:bounds[stop]] = win.sum(axis=1) * (size * size) / (n * n)
         start = stop
     out = np.empty(sel.size)

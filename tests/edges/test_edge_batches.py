@@ -122,3 +122,18 @@ def test_small_box_candidates_match_the_box_test(monkeypatch):
         monkeypatch.undo()
         np.testing.assert_array_equal(fast[0], slow[0])
         np.testing.assert_array_equal(fast[1], slow[1])
+
+
+def test_sampled_cells_give_a_tied_point_to_one_fragment():
+    """Two triangles meeting on a column of sample points at equal depth: each point
+    counts once, for the first fragment (the tie rule the sampler checks for first)."""
+    edge = 8.5 / 16  # the ninth column of 16 x 16 points
+    screen = np.array([[[edge, -10.0], [edge, 10.0], [-20.0, 0.0]], [[edge, -10.0], [21.0, 0.0], [edge, 10.0]]])
+    planes = cov.triangle_edge_planes(screen)
+    depth = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    one = np.array([0.0])
+    frags = cov.cell_fragments(np.array([0, 0]), np.array([0, 1]), one, one, one + 1.0, planes)
+    vis = cov._sample_cells(frags, np.arange(frags.cell.size), planes, depth, one, one, one + 1.0, 16)
+    left = frags.triangle == 0
+    assert vis.sum() == pytest.approx(1.0, abs=1e-12)
+    assert vis[left].sum() == pytest.approx(9 / 16, abs=1e-12)
