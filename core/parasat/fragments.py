@@ -32,6 +32,12 @@ The plan (:func:`prepare_edges`) projects the scene's feature edges
    transparency (transparent film). Holdout meshes (``Mesh.holdout``) contribute
    fragments with zero surface: world or transparency.
 
+Steps 2-5 take a tile's edge pixels in batches of whole pixels of at most
+:data:`parasat.coverage.PAIRS_PER_BATCH` candidate (pixel, triangle) pairs (the
+sub-cells and the clipping are batched the same way inside): pixels are independent,
+so the batches give the image of one pass, and memory is bounded per batch rather
+than growing with the triangles a tile's edge pixels overlap.
+
 Adjacent triangles of one surface add up to the covered area exactly, so internal
 mesh edges never show, and interior edges are not features: the pixels they cross
 keep one footprint.
@@ -607,7 +613,7 @@ def _resolve_sub_cells(setup: EdgeSetup, ctx: EdgeContext, res, counts, first_ce
     sx0, sy0, ssize = cells
     fp = res.fragments.cell  # pixel index of each pass-1 fragment (0 sub-cells if unsplit)
     if fp.size > 1 and (np.diff(fp) < 0).any():  # whole-pixel fragments are in pixel order
-        raise AssertionError("edge fragments out of pixel order")
+        raise RuntimeError("internal: whole-pixel edge fragments are not in pixel order")
     pairs_per_pixel = counts * np.bincount(fp, minlength=counts.size)
     parts, first = [], 0
     for last in cov._batch_ends(pairs_per_pixel, cov.PAIRS_PER_BATCH):
