@@ -395,7 +395,28 @@ def mark_pixels(seg: Segments, width: int, height: int) -> PixelCrossings:
     rows = ("p0", "p1", "inv0", "inv1", "kind", "mesh")  # the per-segment fields (smooth is per mesh)
     parts = [_mark_pixels(Segments(**{k: getattr(seg, k)[s:s + SEGMENTS_PER_BATCH] for k in rows}), width, height)
              for s in range(0, n, SEGMENTS_PER_BATCH)]
-    return PixelCrossings(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in PixelCrossings.__dataclass_fields__})
+    return join_crossings(parts)
+
+
+def join_crossings(parts) -> PixelCrossings:
+    """The crossings *parts* one after the other, joined field by field, each part's
+    field freed once copied (the peak is the parts plus one field, not twice the rows).
+
+    Parameters
+    ----------
+    parts : list of PixelCrossings, emptied by the call.
+
+    Returns
+    -------
+    PixelCrossings
+    """
+    fields = {}
+    for k in PixelCrossings.__dataclass_fields__:
+        fields[k] = np.concatenate([getattr(p, k) for p in parts])
+        for p in parts:
+            setattr(p, k, None)
+    parts.clear()
+    return PixelCrossings(**fields)
 
 
 def _mark_pixels(seg: Segments, width: int, height: int) -> PixelCrossings:

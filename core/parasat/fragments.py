@@ -160,7 +160,9 @@ def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=(), fold_
     ntx = -(-w // tile_size)
     tile = (cross.j // tile_size) * ntx + cross.i // tile_size
     order = np.argsort(tile, kind="stable")
-    cross = _take(cross, order)
+    if (np.diff(order) < 0).any():  # not already in tile order: reorder field by field
+        for k in cross.__dataclass_fields__:
+            setattr(cross, k, getattr(cross, k)[order])
     n_tiles = ntx * -(-h // tile_size)
     tile_start = np.searchsorted(tile[order], np.arange(n_tiles + 1))
     fringe = prepare_geometry(scene, fringe=True)

@@ -137,3 +137,19 @@ def test_sampled_cells_give_a_tied_point_to_one_fragment():
     left = frags.triangle == 0
     assert vis.sum() == pytest.approx(1.0, abs=1e-12)
     assert vis[left].sum() == pytest.approx(9 / 16, abs=1e-12)
+
+
+def test_join_crossings_is_the_concatenation_and_frees_the_parts():
+    rng = np.random.default_rng(2)
+
+    def part(n):
+        return feat.PixelCrossings(i=rng.integers(0, 9, n), j=rng.integers(0, 9, n), p0=rng.random((n, 2)),
+                                   p1=rng.random((n, 2)), inv0=rng.random(n), inv1=rng.random(n),
+                                   kind=rng.integers(0, 3, n), mesh=rng.integers(0, 2, n))
+
+    parts = [part(5), part(0), part(3)]
+    expected = {k: np.concatenate([getattr(p, k) for p in parts]) for k in feat.PixelCrossings.__dataclass_fields__}
+    joined = feat.join_crossings(parts)
+    assert parts == []
+    for k, v in expected.items():
+        np.testing.assert_array_equal(getattr(joined, k), v)
