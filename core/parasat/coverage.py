@@ -83,6 +83,20 @@ def polygon_centroid(xv, yv):
     -------
     cx, cy : ndarray (N,); area : ndarray (N,) signed area.
     """
+    n = np.shape(xv)[0]
+    if n > ROWS_PER_BATCH:  # row by row the same values, with bounded temporaries
+        out = [_polygon_centroid(xv[k:k + ROWS_PER_BATCH], yv[k:k + ROWS_PER_BATCH])
+               for k in range(0, n, ROWS_PER_BATCH)]
+        return tuple(np.concatenate([o[m] for o in out]) for m in range(3))
+    return _polygon_centroid(xv, yv)
+
+
+#: Polygons handled at once by :func:`polygon_centroid` (its temporaries: about 10 arrays
+#: of this many rows by the vertex count).
+ROWS_PER_BATCH = 1 << 15
+
+
+def _polygon_centroid(xv, yv):
     ox, oy, x, y, xn, yn, cross, a, safe = _shoelace(xv, yv)
     cx = ((x + xn) * cross).sum(axis=1) / (6.0 * safe)
     cy = ((y + yn) * cross).sum(axis=1) / (6.0 * safe)
@@ -376,15 +390,32 @@ def take_cells(res: Resolution, keep) -> Resolution:
 
 def concat_resolutions(a: Resolution, b: Resolution, b_cells_from: int) -> Resolution:
     """*a* followed by *b*, whose cells are numbered from *b_cells_from* on (counts added)."""
-    fa, fb = a.fragments, b.fragments
-    frags = Fragments(cell=np.concatenate([fa.cell, fb.cell + b_cells_from]),
-                      **{k: np.concatenate([getattr(fa, k), getattr(fb, k)]) for k in ("triangle", "xv", "yv", "nv",
-                                                                                        "area")})
-    pa, pb = a.pieces, b.pieces
-    pieces = Pieces(fragment=np.concatenate([pa.fragment, pb.fragment + fa.cell.size]),
-                    **{k: np.concatenate([getattr(pa, k), getattr(pb, k)]) for k in ("sign", "xv", "yv", "nv", "area")})
-    return Resolution(fragments=frags, pieces=pieces, visible_area=np.concatenate([a.visible_area, b.visible_area]),
-                      occluded_pairs=a.occluded_pairs + b.occluded_pairs, deep_cells=a.deep_cells + b.deep_cells)
+    return join_resolutions([a, b], [0, b_cells_from])
+
+
+def join_resolutions(parts, cells_from) -> Resolution:
+    """The resolutions *parts* one after the other (one copy of each array), the cells
+    of ``parts[k]`` numbered from ``cells_from[k]`` on (counts added).
+
+    Parameters
+    ----------
+    parts : sequence of Resolution (at least one).
+    cells_from : sequence of int, per part the offset added to its cell indices.
+
+    Returns
+    -------
+    Resolution
+    """
+    frs = [r.fragments for r in parts]
+    frags = Fragments(cell=np.concatenate([f.cell + off for f, off in zip(frs, cells_from)]),
+                      **{k: np.concatenate([getattr(f, k) for f in frs]) for k in ("triangle", "xv", "yv", "nv",
+                                                                                    "area")})
+    frag_from = np.cumsum([0] + [f.cell.size for f in frs])
+    pcs = [r.pieces for r in parts]
+    pieces = Pieces(fragment=np.concatenate([p.fragment + off for p, off in zip(pcs, frag_from)]),
+                    **{k: np.concatenate([getattr(p, k) for p in pcs]) for k in ("sign", "xv", "yv", "nv", "area")})
+    return Resolution(fragments=frags, pieces=pieces, visible_area=np.concatenate([r.visible_area for r in parts]),
+                      occluded_pairs=sum(r.occluded_pairs for r in parts), deep_cells=sum(r.deep_cells for r in parts))
 
 
 def _pairs_within_groups(group):
@@ -452,10 +483,13 @@ def _sample_cells(frags: Fragments, sel, planes, inverse_depth, cell_x0, cell_y0
         best = np.maximum.reduceat(near, first, axis=0)
         rep = np.repeat(np.arange(first.size), np.diff(np.r_[first, cell.size]))
         win = inside & (near == best[rep]) & np.isfinite(near)
-        # ties (shared edges): the first fragment in order takes the point
-        taken = np.cumsum(win, axis=0)
-        base = np.maximum.accumulate(np.where(np.r_[True, cell[1:] != cell[:-1]][:, None], taken - win, 0), axis=0)
-        win &= (taken - base) == 1
+        # ties (shared edges): the first fragment in order takes the point (only
+        # needed where a cell's point has two winners, rare: checked first)
+        if (np.add.reduceat(win, first, axis=0, dtype=np.int32) > 1).any():
+            taken = np.cumsum(win, axis=0)
+            base = np.maximum.accumulate(np.where(np.r_[True, cell[1:] != cell[:-1]][:, None], taken - win, 0),
+                                         axis=0)
+            win &= (taken - base) == 1
         vis[bounds[start]:bounds[stop]] = win.sum(axis=1) * (size * size) / (n * n)
         start = stop
     out = np.empty(sel.size)
@@ -631,28 +665,78 @@ def candidate_pairs(cell_x0, cell_y0, cell_size, tri_lo, tri_hi, triangles):
 
     Returns
     -------
-    cell, triangle : ndarray (P,) int
+    cell, triangle : ndarray (P,) int, sorted by cell, then by position in *triangles*.
     """
     triangles = np.asarray(triangles, dtype=np.int64)
     ncell = np.asarray(cell_x0).size
     if ncell == 0 or triangles.size == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     lo, hi = tri_lo[triangles], tri_hi[triangles]
-    # sort triangles by x-min; for each cell the triangles with lo_x <= cell x1
     cx0 = np.asarray(cell_x0, dtype=np.float64)
     cy0 = np.asarray(cell_y0, dtype=np.float64)
     cs = np.asarray(cell_size, dtype=np.float64)
+    small = np.zeros(triangles.size, dtype=bool)
+    if _distinct_pixels(cx0, cy0, cs):  # small boxes list their own pixels instead
+        ext = (np.ceil(hi) - np.floor(lo)).prod(axis=1)
+        small = np.isfinite(ext) & (ext <= SMALL_BOX_PIXELS)
+    big = np.nonzero(~small)[0]
     out_c, out_t = [], []
-    chunk = max(1, (1 << 21) // max(1, triangles.size))
-    for s in range(0, ncell, chunk):
+    chunk = max(1, (1 << 21) // max(1, big.size))
+    for s in range(0, ncell if big.size else 0, chunk):
         sl = slice(s, min(ncell, s + chunk))
         x0, y0, sz = cx0[sl, None], cy0[sl, None], cs[sl, None]
-        ov = ((lo[None, :, 0] < x0 + sz) & (hi[None, :, 0] > x0) & (lo[None, :, 1] < y0 + sz)
-              & (hi[None, :, 1] > y0))
+        ov = ((lo[None, big, 0] < x0 + sz) & (hi[None, big, 0] > x0) & (lo[None, big, 1] < y0 + sz)
+              & (hi[None, big, 1] > y0))
         c, t = np.nonzero(ov)
         out_c.append(c + s)
-        out_t.append(triangles[t])
-    return np.concatenate(out_c), np.concatenate(out_t)
+        out_t.append(big[t])
+    if small.any():
+        c, t = _small_box_pairs(cx0, cy0, lo, hi, np.nonzero(small)[0])
+        out_c.append(c)
+        out_t.append(t)
+    cell, pos = np.concatenate(out_c), np.concatenate(out_t)
+    if small.any() and big.size:
+        order = np.lexsort((pos, cell))
+        cell, pos = cell[order], pos[order]
+    return cell, triangles[pos]
+
+
+#: Triangles whose bounding box spans at most this many pixels are paired with unit
+#: pixel cells by listing the pixels of their box (:func:`candidate_pairs`).
+SMALL_BOX_PIXELS = 64
+
+
+def _distinct_pixels(cx0, cy0, cs) -> bool:
+    """Whether the cells are distinct whole pixels (integer corners, side 1)."""
+    if not (cs == 1.0).all() or (np.floor(cx0) != cx0).any() or (np.floor(cy0) != cy0).any():
+        return False
+    if cx0.max() - cx0.min() > 1 << 20 or cy0.max() - cy0.min() > 1 << 20:
+        return False
+    key = (cy0 - cy0.min()) * (cx0.max() - cx0.min() + 1) + (cx0 - cx0.min())
+    return np.unique(key).size == key.size
+
+
+def _small_box_pairs(cx0, cy0, lo, hi, rows):
+    """The (cell, row) pairs of :func:`candidate_pairs` for the boxes *rows* (of lo, hi)
+    and distinct unit pixel cells, sorted by cell then row: for a pixel at integer
+    (x, y), ``lo < x + 1`` and ``hi > x`` hold exactly when ``floor(lo) <= x <= ceil(hi) - 1``."""
+    xmin, ymin = int(cx0.min()), int(cy0.min())
+    xmax, ymax = int(cx0.max()), int(cy0.max())
+    table = np.full((ymax - ymin + 1, xmax - xmin + 1), -1, dtype=np.int64)
+    table[cy0.astype(np.int64) - ymin, cx0.astype(np.int64) - xmin] = np.arange(cx0.size)
+    a = np.maximum(np.floor(lo[rows]), [xmin, ymin]).astype(np.int64)
+    b = np.minimum(np.ceil(hi[rows]) - 1, [xmax, ymax]).astype(np.int64)
+    n = np.maximum(b - a + 1, 0)
+    count = n[:, 0] * n[:, 1]
+    k = np.repeat(np.arange(rows.size), count)
+    idx = np.arange(k.size) - np.repeat(np.cumsum(count) - count, count)
+    x = a[k, 0] + idx % np.maximum(n[k, 0], 1)
+    y = a[k, 1] + idx // np.maximum(n[k, 0], 1)
+    cell = table[y - ymin, x - xmin]
+    hit = cell >= 0
+    cell, row = cell[hit], rows[k[hit]]
+    order = np.lexsort((row, cell))
+    return cell[order], row[order]
 
 
 def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=None, planes=None,
@@ -683,20 +767,43 @@ def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=
     x0, y0 = np.asarray(cell_x0, dtype=np.float64), np.asarray(cell_y0, dtype=np.float64)
     size, depth = np.asarray(cell_size, dtype=np.float64), np.asarray(inverse_depth, dtype=np.float64)
     cell, tri = candidate_pairs(x0, y0, size, lo, hi, triangles)
-    # cells are resolved independently: batches of whole cells of at most PAIRS_PER_BATCH
-    # candidate pairs (one cell may exceed it alone) bound the clipping's memory
+    return resolve_pairs(cell, tri, x0, y0, size, planes, depth, deep_samples)
+
+
+def resolve_pairs(cell, triangle, cell_x0, cell_y0, cell_size, planes, inverse_depth,
+                  deep_samples: int = None) -> Resolution:
+    """:func:`resolve_cells` given its candidate pairs (from :func:`candidate_pairs`).
+
+    Cells are resolved independently: batches of whole cells of at most
+    :data:`PAIRS_PER_BATCH` candidate pairs (one cell may exceed it alone) bound the
+    clipping's memory, and the result is that of one pass over all pairs.
+
+    Parameters
+    ----------
+    cell, triangle : ndarray (P,) int, the pairs, sorted by cell.
+    cell_x0, cell_y0, cell_size : ndarray (C,) float, the cells.
+    planes : ndarray (T, 3, 3), :func:`triangle_edge_planes` of all triangles.
+    inverse_depth : ndarray (T, 3), see :func:`resolve_depth`.
+    deep_samples : int or None, see :func:`resolve_depth`.
+
+    Returns
+    -------
+    Resolution
+    """
+    x0, y0, size, depth, tri = cell_x0, cell_y0, cell_size, inverse_depth, triangle
     ends = _batch_ends(np.bincount(cell, minlength=x0.size), PAIRS_PER_BATCH)
-    out, first = None, 0
+    parts, offsets, first = [], [], 0
     for last in ends:
         sel = slice(*np.searchsorted(cell, [first, last]))
         frags = cell_fragments(cell[sel] - first, tri[sel], x0[first:last], y0[first:last], size[first:last], planes)
-        part = resolve_depth(frags, planes, depth, x0[first:last], y0[first:last], size[first:last], deep_samples)
-        out = part if out is None else concat_resolutions(out, part, first)
+        parts.append(resolve_depth(frags, planes, depth, x0[first:last], y0[first:last], size[first:last],
+                                   deep_samples))
+        offsets.append(first)
         first = last
-    if out is None:  # no cells
+    if not parts:  # no cells
         frags = cell_fragments(cell, tri, x0, y0, size, planes)
-        out = resolve_depth(frags, planes, depth, x0, y0, size, deep_samples)
-    return out
+        return resolve_depth(frags, planes, depth, x0, y0, size, deep_samples)
+    return parts[0] if len(parts) == 1 else join_resolutions(parts, offsets)
 
 
 #: Candidate (cell, triangle) pairs clipped and resolved at once by :func:`resolve_cells`:

@@ -32,6 +32,12 @@ The plan (:func:`prepare_edges`) projects the scene's feature edges
    transparency (transparent film). Holdout meshes (``Mesh.holdout``) contribute
    fragments with zero surface: world or transparency.
 
+Steps 2-5 take a tile's edge pixels in batches of whole pixels of at most
+:data:`parasat.coverage.PAIRS_PER_BATCH` candidate (pixel, triangle) pairs (the
+sub-cells and the clipping are batched the same way inside): pixels are independent,
+so the batches give the image of one pass, and memory is bounded per batch rather
+than growing with the triangles a tile's edge pixels overlap.
+
 Adjacent triangles of one surface add up to the covered area exactly, so internal
 mesh edges never show, and interior edges are not features: the pixels they cross
 keep one footprint.
@@ -154,7 +160,9 @@ def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=(), fold_
     ntx = -(-w // tile_size)
     tile = (cross.j // tile_size) * ntx + cross.i // tile_size
     order = np.argsort(tile, kind="stable")
-    cross = _take(cross, order)
+    if (np.diff(order) < 0).any():  # not already in tile order: reorder field by field
+        for k in cross.__dataclass_fields__:
+            setattr(cross, k, getattr(cross, k)[order])
     n_tiles = ntx * -(-h // tile_size)
     tile_start = np.searchsorted(tile[order], np.arange(n_tiles + 1))
     fringe = prepare_geometry(scene, fringe=True)
@@ -183,31 +191,52 @@ def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=(), fold_
 
 
 def visible_crossings(setup: EdgeSetup, tile, tri_map) -> feat.PixelCrossings:
-    """The tile's crossings not hidden by a triangle covering their whole pixel."""
+    """The tile's crossings not hidden by a triangle covering their whole pixel.
+
+    Tested :data:`CROSSINGS_PER_BATCH` crossings at a time (bounded temporaries); when
+    none is hidden the result is a view of ``setup.crossings`` (no copy).
+    """
     s0, s1 = setup.tile_start[tile.index], setup.tile_start[tile.index + 1]
     cr = _take(setup.crossings, slice(s0, s1))
     if cr.i.size == 0:
         return cr
+    hidden = np.zeros(cr.i.size, dtype=bool)
+    for b0 in range(0, cr.i.size, CROSSINGS_PER_BATCH):
+        b1 = min(cr.i.size, b0 + CROSSINGS_PER_BATCH)
+        hidden[b0:b1] = _hidden_crossings(setup, _take(cr, slice(b0, b1)), tile, tri_map)
+    if not hidden.any():
+        return cr
+    return _take(cr, ~hidden)
+
+
+#: Crossings tested at once by :func:`visible_crossings` (about 0.1 KB of temporaries each).
+CROSSINGS_PER_BATCH = 1 << 16
+
+
+def _hidden_crossings(setup: EdgeSetup, cr: feat.PixelCrossings, tile, tri_map) -> np.ndarray:
+    """Per crossing of *cr* (bool): hidden by its pixel's centre triangle, which covers
+    the whole pixel and lies in front of the crossing's piece at both its ends."""
+    hidden = np.zeros(cr.i.size, dtype=bool)
     s = tri_map[cr.j - tile.y0, cr.i - tile.x0]
     hit = np.nonzero(s >= 0)[0]
-    hidden = np.zeros(cr.i.size, dtype=bool)
-    if hit.size:
-        t = s[hit]
-        pl = setup.planes[t]  # (n, 3, 3)
-        full = np.ones(hit.size, dtype=bool)
-        for dx in (0.0, 1.0):
-            for dy in (0.0, 1.0):
-                px = cr.i[hit] + dx
-                py = cr.j[hit] + dy
-                full &= (pl[:, :, 0] * px[:, None] + pl[:, :, 1] * py[:, None] + pl[:, :, 2] >= 0).all(axis=1)
-        nc = setup.nearness[t]
-        z0 = nc[:, 0] * cr.p0[hit, 0] + nc[:, 1] * cr.p0[hit, 1] + nc[:, 2]
-        z1 = nc[:, 0] * cr.p1[hit, 0] + nc[:, 1] * cr.p1[hit, 1] + nc[:, 2]
-        e0, e1 = cr.inv0[hit], cr.inv1[hit]
-        margin = 1e-9
-        front = (z0 > e0 + margin * np.abs(e0)) & (z1 > e1 + margin * np.abs(e1))
-        hidden[hit] = full & front
-    return _take(cr, ~hidden)
+    if not hit.size:
+        return hidden
+    t = s[hit]
+    pl = setup.planes[t]  # (n, 3, 3)
+    full = np.ones(hit.size, dtype=bool)
+    for dx in (0.0, 1.0):
+        for dy in (0.0, 1.0):
+            px = cr.i[hit] + dx
+            py = cr.j[hit] + dy
+            full &= (pl[:, :, 0] * px[:, None] + pl[:, :, 1] * py[:, None] + pl[:, :, 2] >= 0).all(axis=1)
+    nc = setup.nearness[t]
+    z0 = nc[:, 0] * cr.p0[hit, 0] + nc[:, 1] * cr.p0[hit, 1] + nc[:, 2]
+    z1 = nc[:, 0] * cr.p1[hit, 0] + nc[:, 1] * cr.p1[hit, 1] + nc[:, 2]
+    e0, e1 = cr.inv0[hit], cr.inv1[hit]
+    margin = 1e-9
+    front = (z0 > e0 + margin * np.abs(e0)) & (z1 > e1 + margin * np.abs(e1))
+    hidden[hit] = full & front
+    return hidden
 
 
 @dataclass
@@ -410,17 +439,27 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
 def _cheap_fragments(ctx: EdgeContext, cell, area, cell_size):
     """Fragments (cells *cell*, visible areas *area*) given the filter at their own
     footprint: the smallest of each cell first, while their areas add up to at most
-    ``EDGE_SHARE * tolerance`` of the cell (none without a tolerance)."""
+    ``EDGE_SHARE * tolerance`` of the cell (none without a tolerance). Each cell's
+    running sum starts from zero in that cell, so the choice does not depend on the
+    other cells resolved with it (batches of pixels give the same fragments)."""
     cheap = np.zeros(cell.size, dtype=bool)
-    if ctx.tolerance is not None and cell.size:
-        o = np.lexsort((area, cell))
-        cs = np.cumsum(area[o])
-        first = np.ones(o.size, dtype=bool)
-        first[1:] = cell[o][1:] != cell[o][:-1]
-        base = np.maximum.accumulate(np.where(first, np.arange(o.size), 0))
-        before = cs - area[o] - (cs[base] - area[o][base])
-        cum = before + area[o]
-        cheap[o] = cum <= EDGE_SHARE * ctx.tolerance * cell_size[cell[o]] ** 2
+    if ctx.tolerance is None or not cell.size:
+        return cheap
+    o = np.lexsort((area, cell))
+    a, c = area[o], cell[o]
+    starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
+    count = np.diff(np.r_[starts, c.size])
+    limit = EDGE_SHARE * ctx.tolerance * cell_size[c[starts]] ** 2
+    total = np.zeros(starts.size)
+    active = np.arange(starts.size)
+    rank = 0
+    while active.size:  # rank by rank: areas ascend in a cell, so a cell stops at its first miss
+        at = starts[active] + rank
+        total[active] += a[at]
+        fits = total[active] <= limit[active]
+        cheap[o[at[fits]]] = True
+        active = active[fits & (count[active] > rank + 1)]
+        rank += 1
     return cheap
 
 
@@ -491,9 +530,6 @@ def _moment_footprint_values(ctx, res, tex, units: Units, rows, smp):
     return filt.filter_footprints(tex, uv, jac @ axes, ctx.method, **ctx.filter_options)
 
 
-def _resolve(setup: EdgeSetup, ctx: EdgeContext, cells_x0, cells_y0, size, candidates):
-    return cov.resolve_cells(cells_x0, cells_y0, size, setup.geometry.screen, setup.nearness,
-                             triangles=candidates, planes=setup.planes, deep_samples=_deep_samples(ctx))
 
 
 def _deep_samples(ctx: EdgeContext) -> int:
@@ -535,10 +571,11 @@ def _sub_cells(pi, pj, nsplit):
     return np.concatenate(x0s), np.concatenate(y0s), np.concatenate(sizes), np.concatenate(owners)
 
 
-def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, tile, pi, pj, stats):
+def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, pi, pj, pairs, stats):
     """Resolve the edge pixels (pi, pj) of a tile into visible fragments: whole pixels
     first, then, where perspective needs it, again as n x n sub-cells (the same cells
-    for every method, so coverage never depends on the filter).
+    for every method, so coverage never depends on the filter). *pairs*: the candidate
+    (pixel index, triangle) pairs of the whole pixels, sorted by pixel.
 
     Returns
     -------
@@ -547,8 +584,8 @@ def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, tile, pi, pj, stats):
     """
     geom = setup.geometry
     npix = pi.size
-    res = _resolve(setup, ctx, pi.astype(np.float64), pj.astype(np.float64), np.ones(npix),
-                   setup.candidate_bins[tile.index])
+    res = cov.resolve_pairs(pairs[0], pairs[1], pi.astype(np.float64), pj.astype(np.float64), np.ones(npix),
+                            setup.planes, setup.nearness, _deep_samples(ctx))
     nsplit = _split_counts_of_pixels(ctx, geom, res, npix)
     if not (nsplit > 1).any():
         return res, np.arange(npix), np.ones(npix)
@@ -564,15 +601,43 @@ def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, tile, pi, pj, stats):
     order = np.argsort(sub_pixel, kind="stable")
     counts = np.bincount(sub_pixel, minlength=npix)
     first_cell[1:] = np.cumsum(counts)
-    fp = res.fragments.cell  # pixel index of each pass-1 fragment (0 sub-cells if unsplit)
-    nper = counts[fp]
-    pair_cell = order[np.repeat(first_cell[fp], nper) + (np.arange(int(nper.sum())) - np.repeat(
-        np.cumsum(nper) - nper, nper))]
-    pair_tri = np.repeat(res.fragments.triangle, nper)
-    sx0, sy0, ssize = cx0[k:], cy0[k:], cell_size[k:]
-    frags = cov.cell_fragments(pair_cell, pair_tri, sx0, sy0, ssize, setup.planes)
-    sub_res = cov.resolve_depth(frags, setup.planes, setup.nearness, sx0, sy0, ssize, _deep_samples(ctx))
+    sub_res = _resolve_sub_cells(setup, ctx, res, counts, first_cell, order, (cx0[k:], cy0[k:], cell_size[k:]))
     return cov.concat_resolutions(cov.take_cells(res, keep), sub_res, k), cell_pixel, cell_size
+
+
+def _resolve_sub_cells(setup: EdgeSetup, ctx: EdgeContext, res, counts, first_cell, order, cells):
+    """Resolve the sub-cells *cells* (x0, y0, size, numbered as the sub-cells of
+    :func:`_edge_cells`), each against the triangles with a whole-pixel fragment (of
+    *res*) in its pixel: pixel p's sub-cells are ``order[first_cell[p]:first_cell[p + 1]]``
+    (``counts[p]`` of them). Whole pixels are taken in batches of at most
+    :data:`parasat.coverage.PAIRS_PER_BATCH` (sub-cell, triangle) pairs, so the clipping's
+    memory is bounded; the fragments keep the order of one pass over all pairs."""
+    sx0, sy0, ssize = cells
+    fp = res.fragments.cell  # pixel index of each pass-1 fragment (0 sub-cells if unsplit)
+    if fp.size > 1 and (np.diff(fp) < 0).any():  # whole-pixel fragments are in pixel order
+        raise RuntimeError("internal: whole-pixel edge fragments are not in pixel order")
+    pairs_per_pixel = counts * np.bincount(fp, minlength=counts.size)
+    parts, first = [], 0
+    for last in cov._batch_ends(pairs_per_pixel, cov.PAIRS_PER_BATCH):
+        f0, f1 = np.searchsorted(fp, [first, last])
+        first = last
+        if f0 == f1:
+            continue
+        fb = fp[f0:f1]
+        nper = counts[fb]
+        total = int(nper.sum())
+        if total == 0:
+            continue
+        starts = np.cumsum(nper) - nper
+        pair_cell = order[np.repeat(first_cell[fb], nper) + (np.arange(total) - np.repeat(starts, nper))]
+        pair_tri = np.repeat(res.fragments.triangle[f0:f1], nper)
+        frags = cov.cell_fragments(pair_cell, pair_tri, sx0, sy0, ssize, setup.planes)
+        parts.append(cov.resolve_depth(frags, setup.planes, setup.nearness, sx0, sy0, ssize, _deep_samples(ctx)))
+    if not parts:  # no pairs: an empty resolution
+        frags = cov.cell_fragments(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), sx0, sy0, ssize,
+                                   setup.planes)
+        return cov.resolve_depth(frags, setup.planes, setup.nearness, sx0, sy0, ssize, _deep_samples(ctx))
+    return cov.join_resolutions(parts, [0] * len(parts))
 
 
 def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_triangles, stats, crossings=None):
@@ -604,17 +669,46 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
     reasons = np.zeros(pix.size, dtype=np.uint8)
     np.bitwise_or.at(reasons, inv.reshape(-1), (1 << cr.kind).astype(np.uint8))
     pi, pj = pix % w, pix // w
+    # the tile's candidate (pixel, triangle) pairs; whole pixels are resolved and
+    # coloured in batches of at most PAIRS_PER_BATCH of them (pixels are independent)
     geom = setup.geometry
-    res, cell_pixel, cell_size = _edge_cells(setup, ctx, tile, pi, pj, stats)
+    lo, hi = geom.screen.min(axis=1), geom.screen.max(axis=1)
+    cell, tri = cov.candidate_pairs(pi.astype(np.float64), pj.astype(np.float64), np.ones(pix.size), lo, hi,
+                                    setup.candidate_bins[tile.index])
+    out = np.zeros((pix.size, 4))
+    covered = np.zeros(pix.size)
+    first = 0
+    for last in cov._batch_ends(np.bincount(cell, minlength=pix.size), cov.PAIRS_PER_BATCH):
+        p0, p1 = np.searchsorted(cell, [first, last])
+        out[first:last], covered[first:last] = _pixel_colours(setup, ctx, pi[first:last], pj[first:last],
+                                                              (cell[p0:p1] - first, tri[p0:p1]), stats)
+        first = last
+    world_rgba = np.zeros(4) if ctx.transparent else np.append(ctx.world[:3], 1.0)
+    # stacks deeper than the inclusion-exclusion order (or sampling noise) can add up to
+    # more than the pixel: normalise those to full coverage
+    over = covered > 1.0
+    out[over] /= covered[over, None]
+    covered = np.minimum(covered, 1.0)
+    out += (1.0 - covered)[:, None] * world_rgba[None, :]
+    reasons = reasons | np.where(covered < 1.0 - 1e-9, np.uint8(128), np.uint8(0))
+    return pi, pj, out, reasons
+
+
+def _pixel_colours(setup: EdgeSetup, ctx: EdgeContext, pi, pj, pairs, stats):
+    """Colour of the edge pixels (pi, pj) from their fragments (see
+    :func:`shade_edge_pixels`; *pairs*: their candidate pairs, see :func:`_edge_cells`):
+    the area-weighted sum of the fragments' colours, rgba (n, 4), and the covered
+    area (n,), not yet normalised nor composited over the world."""
+    geom = setup.geometry
+    res, cell_pixel, cell_size = _edge_cells(setup, ctx, pi, pj, pairs, stats)
     fr = res.fragments
     nf = fr.cell.size
     stats["edge_cells"] += int(cell_size.size)
     stats["edge_fragments"] += int(nf)
     stats["edge_occluded_pairs"] += int(res.occluded_pairs)
     stats["edge_deep_cells"] += int(res.deep_cells)
-    world_rgba = np.zeros(4) if ctx.transparent else np.append(ctx.world[:3], 1.0)
-    out = np.zeros((pix.size, 4))
-    covered = np.zeros(pix.size)
+    out = np.zeros((pi.size, 4))
+    covered = np.zeros(pi.size)
     if nf:
         # a holdout fragment is a hole: RGBA 0 (Blender's object holdout, as render's
         # holdout stage); its material is not used (it may not exist)
@@ -665,11 +759,4 @@ def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_tr
         owner = cell_pixel[units.cell]
         np.add.at(out, owner, units.area[:, None] * col)
         np.add.at(covered, owner, units.area)
-    # stacks deeper than the inclusion-exclusion order (or sampling noise) can add up to
-    # more than the pixel: normalise those to full coverage
-    over = covered > 1.0
-    out[over] /= covered[over, None]
-    covered = np.minimum(covered, 1.0)
-    out += (1.0 - covered)[:, None] * world_rgba[None, :]
-    reasons = reasons | np.where(covered < 1.0 - 1e-9, np.uint8(128), np.uint8(0))
-    return pi, pj, out, reasons
+    return out, covered
