@@ -1494,6 +1494,8 @@ def build_scene(context, settings, obj=None) -> Extraction:
     camera = camera_from_object(cam_obj.evaluated_get(depsgraph), width, height, scene)
     lights = lights_from_scene(scene, depsgraph, warnings)
     world = world_color_of(scene, warnings)
+    if getattr(settings, "occluders", "none") == "none":
+        warnings.extend(unrendered_objects_warning(context, obj, camera))
     meshes = [mesh] + occluder_meshes(context, obj, depsgraph, getattr(settings, "occluders", "none"), materials,
                                       warnings)
     core_scene = Scene(camera=camera, meshes=meshes, materials=materials, lights=lights, world_color=world,
@@ -1517,6 +1519,37 @@ def occluder_objects(context, active):
             continue
         out.append(ob)
     return sorted(out, key=lambda o: o.name)
+
+
+def unrendered_objects_warning(context, active, camera) -> List[str]:
+    """A warning naming the other visible mesh objects in view, which Occluders: None leaves out.
+
+    Each object's world bounding box is projected with the core *camera*; the pixels of
+    its projected box inside the frame bound how many pixels it could cover ("up to").
+    Objects wholly behind the camera or outside the frame are not named. Empty when none.
+    """
+    from parasat.camera import project_points
+
+    width, height = int(camera.resolution_x), int(camera.resolution_y)
+    shown = []
+    for ob in occluder_objects(context, active):
+        matrix = _matrix_np(ob.matrix_world)
+        corners = np.array([tuple(c) for c in ob.bound_box], dtype=np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
+        px = project_points(camera, corners)
+        if not (px[:, 2] > 0).any():
+            continue  # behind the camera
+        if np.isnan(px[:, :2]).any():  # crossing the camera plane: it may cover the whole frame
+            x0, x1, y0, y1 = 0.0, float(width), 0.0, float(height)
+        else:
+            x0, x1 = np.clip([px[:, 0].min(), px[:, 0].max()], 0, width)
+            y0, y1 = np.clip([px[:, 1].min(), px[:, 1].max()], 0, height)
+        pixels = int(np.ceil((x1 - x0) * (y1 - y0)))
+        if pixels > 0:
+            shown.append(f"{ob.name!r} (up to {pixels:,} px)")
+    if not shown:
+        return []
+    return [f"{len(shown)} other visible object(s) in view are not rendered (Occluders: None): {', '.join(shown)}; "
+            f"set the parasat panel's Occluders to Render to include them, or to Holdout to cut them out"]
 
 
 def occluder_meshes(context, active, depsgraph, mode, materials, warnings):

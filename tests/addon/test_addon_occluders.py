@@ -91,7 +91,8 @@ def test_holdout_leaves_a_hole_where_the_cube_is_and_none_ignores_it(renders):
     # `none` shows the plane behind the cube: far from Cycles' render of the cube (the test can fail)
     assert np.abs(ours["none"][hole] - ref["render"][hole]).mean() > 0.1
     assert np.all(ours["none"][hole][:, 3] == 1.0)
-    assert "'Cube'" not in plans["none"]
+    # `none` renders no mesh of the cube; its plan names it only in the warning about what is left out
+    assert "mesh 'Cube'" not in plans["none"] and "not rendered (Occluders: None): 'Cube'" in plans["none"]
     assert "holdout (hides what is behind it" in plans["holdout"] and "'Cube'" in plans["holdout"]
     assert "'Cube'" in plans["render"] and "holdout (hides" not in plans["render"]
 
@@ -104,3 +105,26 @@ def test_unknown_occluder_mode_is_an_error(addon_module):
     with pytest.raises(extract.ExtractionError, match="occluders must be one of"):
         extract.occluder_meshes(bpy.context, plane, bpy.context.evaluated_depsgraph_get(), "hide", [], [])
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+
+
+def test_occluders_none_names_the_objects_in_view_it_leaves_out(addon_module):
+    from addon import extract
+
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    plane, cube = build()
+    bpy.ops.mesh.primitive_cube_add(size=0.5, location=(0.0, -30.0, 1.0))  # behind the camera
+    bpy.context.active_object.name = "Behind"
+    bpy.context.view_layer.objects.active = plane
+    settings = bpy.context.scene.parasat
+    settings.occluders = "none"
+    ex = extract.build_scene(bpy.context, settings)
+    named = [w for w in ex.warnings if "not rendered (Occluders: None)" in w]
+    assert len(named) == 1 and "'Cube' (up to " in named[0] and "Behind" not in named[0], ex.warnings
+    assert "Occluders to Render" in named[0]
+    pixels = int(named[0].split("'Cube' (up to ")[1].split(" px")[0].replace(",", ""))
+    assert 0 < pixels < RESOLUTION[0] * RESOLUTION[1]
+    settings.occluders = "render"
+    assert not [w for w in extract.build_scene(bpy.context, settings).warnings if "Occluders: None" in w]
+    cube.hide_render = True  # disabled for rendering: not a missing object
+    settings.occluders = "none"
+    assert not [w for w in extract.build_scene(bpy.context, settings).warnings if "Occluders: None" in w]
