@@ -232,18 +232,37 @@ def test_a_missing_colour_attribute_is_a_clear_error(addon_module):
         extract.build_scene(bpy.context, bpy.context.scene.parasat)
 
 
-def _pbr_scene(packed):
-    """A sunlit Principled plane: Base Color from a photo, Roughness (and, *packed*, Metallic) from a
-    second Non-Color image (packed: an ORM-style map through Separate Color, G roughness, B metallic)."""
+def _photo_plane(material_name, photo_size):
+    """An empty 64 x 48 scene with a plane (UV 0..1) and a material whose first node is a Closest
+    Image Texture of a random 8-bit photo: ``(scene, plane, material, node tree, output, photo node)``."""
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y = 64, 48
     scene.render.resolution_percentage = 100
     plane = make_plane(size=2.0, uv_scale=1.0)
-    mat, nt, out = node_material("pbr")
+    mat, nt, out = node_material(material_name)
     colour = nt.nodes.new("ShaderNodeTexImage")
-    colour.image = make_image("photo", random_texture(16, 16, seed=5, levels=255))
+    colour.image = make_image("photo", random_texture(photo_size, photo_size, seed=5, levels=255))
     colour.interpolation = "Closest"
+    return scene, plane, mat, nt, out, colour
+
+
+def _sun_and_camera(scene, active, sun_rotation_deg):
+    """A sun (3 W/m^2, XYZ Euler *sun_rotation_deg*), the tests' perspective camera, *active* as the
+    active object and Cycles' box-filter settings (transparent film, as both renders see it)."""
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = 3.0
+    sun.rotation_euler = tuple(math.radians(a) for a in sun_rotation_deg)
+    scene.collection.objects.link(sun)
+    make_camera(location=(0.3, -2.6, 1.4), rotation=(math.radians(62.0), 0.0, math.radians(6.0)), lens=30.0)
+    bpy.context.view_layer.objects.active = active
+    setup_cycles_box_filter(scene)
+
+
+def _pbr_scene(packed):
+    """A sunlit Principled plane: Base Color from a photo, Roughness (and, *packed*, Metallic) from a
+    second Non-Color image (packed: an ORM-style map through Separate Color, G roughness, B metallic)."""
+    scene, plane, mat, nt, out, colour = _photo_plane("pbr", 16)
     maps = random_texture(8, 8, seed=9, levels=255)
     # roughness 0.4 .. 0.95 (0.65 .. 0.95 in the packed map's G, with metallic 0 .. 1 in B): highlights
     # wider than a pixel, where one shading point per pixel matches Cycles' pixel average. A sharp sun
@@ -266,13 +285,7 @@ def _pbr_scene(packed):
         nt.links.new(data.outputs["Color"], bsdf.inputs["Roughness"])
     nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
     plane.data.materials.append(mat)
-    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
-    sun.data.energy = 3.0
-    sun.rotation_euler = (math.radians(-55.0), 0.0, math.radians(10.0))  # towards the camera: highlights
-    scene.collection.objects.link(sun)
-    make_camera(location=(0.3, -2.6, 1.4), rotation=(math.radians(62.0), 0.0, math.radians(6.0)), lens=30.0)
-    bpy.context.view_layer.objects.active = plane
-    setup_cycles_box_filter(scene)
+    _sun_and_camera(scene, plane, (-55.0, 0.0, 10.0))  # towards the camera: highlights
 
 
 def _float_nodes_into_roughness():
@@ -334,15 +347,7 @@ def _normal_map_texels(size=32):
 
 
 def _normal_map_scene(shader, strength):
-    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
-    scene = bpy.context.scene
-    scene.render.resolution_x, scene.render.resolution_y = 64, 48
-    scene.render.resolution_percentage = 100
-    plane = make_plane(size=2.0, uv_scale=1.0)
-    mat, nt, out = node_material("bumpy")
-    colour = nt.nodes.new("ShaderNodeTexImage")
-    colour.image = make_image("photo", random_texture(8, 8, seed=5, levels=255))
-    colour.interpolation = "Closest"
+    scene, plane, mat, nt, out, colour = _photo_plane("bumpy", 8)
     ntex = nt.nodes.new("ShaderNodeTexImage")
     ntex.image = make_image("normals", _normal_map_texels(), float_buffer=True, colorspace="Non-Color")
     ntex.interpolation = "Linear"
@@ -358,13 +363,7 @@ def _normal_map_scene(shader, strength):
     nt.links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
     nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
     plane.data.materials.append(mat)
-    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
-    sun.data.energy = 3.0
-    sun.rotation_euler = (math.radians(70.0), 0.0, math.radians(30.0))  # low sun: the bumps show
-    scene.collection.objects.link(sun)
-    make_camera(location=(0.3, -2.6, 1.4), rotation=(math.radians(62.0), 0.0, math.radians(6.0)), lens=30.0)
-    bpy.context.view_layer.objects.active = plane
-    setup_cycles_box_filter(scene)
+    _sun_and_camera(scene, plane, (70.0, 0.0, 30.0))  # low sun: the bumps show
 
 
 def _tile_the_normal_map(tiles):
