@@ -28,3 +28,18 @@ def run_blender(*args, blend=None, env=None, timeout=TIMEOUT):
 
 def script(name):
     return os.path.join(SCRIPTS, name)
+
+
+def run_blender_result(tmp_path, template):
+    """Run *template* (a Python script for Blender with ``{repo}`` and ``{scripts}`` fields) in
+    ``blender -b --factory-startup`` and return the JSON the script printed after ``RESULT ``;
+    the test fails with Blender's output when the script fails or prints none."""
+    import json
+
+    make = tmp_path / "make.py"
+    make.write_text(template.format(repo=REPO, scripts=SCRIPTS))
+    proc = run_blender("--factory-startup", "-P", make)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    line = [l for l in proc.stdout.splitlines() if l.startswith("RESULT ")]
+    assert line, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return json.loads(line[0][len("RESULT "):])

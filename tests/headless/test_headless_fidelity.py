@@ -1,7 +1,6 @@
 """Blender fidelity (issue 12) in the real Blender binary (3.4 on CI): render-level modifiers, smooth
 normals through the 3.x API (calc_normals_split, Auto Smooth, custom split normals), texture alpha
 through 3.x socket names, and unsimulated features named in render.py's output and the CLI summary."""
-import json
 import os
 import subprocess
 import sys
@@ -9,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from headless_helpers import REPO, run_blender, script
+from headless_helpers import REPO, run_blender, run_blender_result, script
 
 MAKE = r'''
 import json, math, sys, bpy, addon_utils
@@ -97,13 +96,7 @@ _common.disable_addon()
 
 
 def test_blender_34_render_levels_smooth_normals_and_alpha(tmp_path, blender_version):
-    make = tmp_path / "make.py"
-    make.write_text(MAKE.format(repo=REPO, scripts=os.path.join(REPO, "blender_scripts")))
-    proc = run_blender("--factory-startup", "-P", make)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    line = [l for l in proc.stdout.splitlines() if l.startswith("RESULT ")]
-    assert line, proc.stdout[-3000:] + proc.stderr[-3000:]
-    r = json.loads(line[0][len("RESULT "):])
+    r = run_blender_result(tmp_path, MAKE)
     print(blender_version, r)
     assert r["subdiv"] == [6 * 16 * 2, 1, 2, 6 * 4]  # render level 2; viewport level 1 kept
     assert r["subdiv_off_for_render"] == 12

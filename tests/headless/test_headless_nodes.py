@@ -1,12 +1,9 @@
 """Node chains (Mapping, Mix with a tint, Invert), a Color Attribute, packed roughness/metallic
-maps and a tangent-space normal map read by the add-on in the real Blender binary (3.4 on CI: its Mix node is the new ShaderNodeMix), with no warning about the
-nodes, and rendered."""
-import json
-import os
-
+maps and a tangent-space normal map read by the add-on in the real Blender binary (3.4 on CI:
+its Mix node is the new ShaderNodeMix), with no warning about the nodes, and rendered."""
 import numpy as np
 
-from headless_helpers import REPO, run_blender
+from headless_helpers import run_blender_result
 
 MAKE = r'''
 import json, math, sys, bpy
@@ -102,13 +99,7 @@ _common.disable_addon()
 
 
 def test_mapping_and_colour_nodes_are_read_in_the_blender_binary(tmp_path, blender_version):
-    make = tmp_path / "make.py"
-    make.write_text(MAKE.format(repo=REPO, scripts=os.path.join(REPO, "blender_scripts")))
-    proc = run_blender("--factory-startup", "-P", make)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    line = [l for l in proc.stdout.splitlines() if l.startswith("RESULT ")]
-    assert line, proc.stdout[-3000:] + proc.stderr[-3000:]
-    r = json.loads(line[0][len("RESULT "):])
+    r = run_blender_result(tmp_path, MAKE)
     print(r["version"], r["warnings"])
     assert not [w for w in r["warnings"] if "does not evaluate" in w or "not simulate" in w], r["warnings"]
     assert [op["kind"] for op in r["ops"]] == ["MIX", "INVERT"]
