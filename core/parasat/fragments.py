@@ -136,8 +136,9 @@ def concat_geometry(a: Geometry, b: Geometry) -> Geometry:
     if a.jac_const is not None:
         jc = np.concatenate([a.jac_const, b.jac_const])
     cat = {k: np.concatenate([getattr(a, k), getattr(b, k)])
-           for k in ("screen", "bary", "coef", "material", "mesh", "source", "normal_world", "pixel_bbox",
-                     "color_coef", "tangent_coef")}
+           for k in ("screen", "bary", "coef", "material", "mesh", "source", "normal_world", "pixel_bbox")}
+    for k in ("color_coef", "tangent_coef"):  # None when no mesh of the scene has the attribute
+        cat[k] = None if getattr(a, k) is None else np.concatenate([getattr(a, k), getattr(b, k)])
     return replace(a, jac_const=jc, **cat)
 
 

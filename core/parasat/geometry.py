@@ -149,9 +149,9 @@ class Geometry:
     clip_end: float
     counts: TriangleCounts = field(default_factory=lambda: TriangleCounts())
     #: (T, 4, 3) affine coefficients in (x, y, 1) of the corner colours' RGBA over w (ones
-    #: where the mesh has none); see :func:`corner_color_at`.
+    #: where the mesh has none), or None when no mesh has colours; see :func:`corner_color_at`.
     color_coef: object = None
-    #: (T, 4, 3) the same for the corner tangents (zeros where the mesh has none).
+    #: (T, 4, 3) the same for the corner tangents (zeros where the mesh has none), or None.
     tangent_coef: object = None
 
     @property
@@ -459,8 +459,13 @@ def prepare_geometry(scene: Scene, fringe: bool = False) -> Geometry:
     wv = np.ones(pc.shape[:2]) if ortho else -pc[:, :, 2]
     q = np.concatenate([np.ones(pc.shape[:2])[:, :, None], uv, pc, cn], axis=2) / wv[:, :, None]  # (T, 3, 9)
     coef = np.einsum("tik,tij->tkj", q, bary)
-    color_coef = np.einsum("tik,tij->tkj", tri["col"][keep] / wv[:, :, None], bary)
-    tangent_coef = np.einsum("tik,tij->tkj", tri["tan"][keep] / wv[:, :, None], bary)
+    # the corner colours' and tangents' maps only where some mesh has them (a dense mesh without
+    # them would keep 2 x 96 bytes per triangle for nothing)
+    color_coef = tangent_coef = None
+    if any(getattr(m, "colors", None) is not None for m in scene.meshes):
+        color_coef = np.einsum("tik,tij->tkj", tri["col"][keep] / wv[:, :, None], bary)
+    if any(getattr(m, "tangents", None) is not None for m in scene.meshes):
+        tangent_coef = np.einsum("tik,tij->tkj", tri["tan"][keep] / wv[:, :, None], bary)
     jac_const = coef[:, Q_U:Q_V + 1, :2].copy() if ortho else None
     counts.rasterised = int(keep.sum())
     return Geometry(screen=scr, bary=bary, coef=coef, jac_const=jac_const, material=tri["mat"][keep],
@@ -477,12 +482,16 @@ def corner_color_at(geom: "Geometry", tri, x, y) -> np.ndarray:
     the triangle in 3D, so over a pixel (or an edge fragment) its average is the value at
     the region's centroid up to the perspective division's variation across it.
     """
+    if geom.color_coef is None:
+        return np.ones((np.size(tri), 4))
     return _attribute_at(geom.color_coef, geom, tri, x, y)
 
 
 def corner_tangent_at(geom: "Geometry", tri, x, y) -> np.ndarray:
     """The mesh's corner tangents (``Mesh.tangents``: xyz world space, w the bitangent sign)
     interpolated perspective-correctly at screen points, (n, 4); zeros where there are none."""
+    if geom.tangent_coef is None:
+        return np.zeros((np.size(tri), 4))
     return _attribute_at(geom.tangent_coef, geom, tri, x, y)
 
 
