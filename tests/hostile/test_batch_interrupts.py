@@ -43,7 +43,7 @@ def frames(tmp_path):
     return scene_files(tmp_path, FRAMES), tmp_path / "out"
 
 
-def test_cause_f_sigterm_after_three_frames_says_three_were_written(frames):
+def test_sigterm_after_three_frames_says_three_were_written(frames):
     """SIGTERM to the client right after it wrote its third frame (``--gather``: the client
     writes): exit 143, "3 of 6 frame(s) written", exactly those 3 complete files."""
     paths, out = frames
@@ -58,7 +58,7 @@ def test_cause_f_sigterm_after_three_frames_says_three_were_written(frames):
         assert read_image(out / name).shape == (24, 32, 4)
 
 
-def test_cause_g_ctrl_c_to_the_process_group_gives_one_line_and_no_worker_tracebacks(frames):
+def test_ctrl_c_to_the_process_group_gives_one_line_and_no_worker_tracebacks(frames):
     """SIGINT to the whole process group (a terminal's Ctrl-C) as the worker commits its
     first frame: exit 130, one line whose count matches the files on disk, no Dask
     traceback from the worker, no process left in the group."""
@@ -73,7 +73,7 @@ def test_cause_g_ctrl_c_to_the_process_group_gives_one_line_and_no_worker_traceb
     assert temporaries(out) == [] and left == []
 
 
-def test_cause_g_a_rerun_after_the_interrupt_resumes(frames):
+def test_rerun_after_the_interrupt_resumes(frames):
     """The line says "rerun the same command to resume": it does (finished frames skipped)."""
     paths, out = frames
     proc, _ = run_cli_group("render-batch", *paths, "--out-dir", out, "-q", "--workers", 1,
@@ -91,7 +91,7 @@ def test_cause_g_a_rerun_after_the_interrupt_resumes(frames):
     ("TERM:leave:2", 143, "terminated"),
     ("INT:leave:1", 130, "interrupted"),   # ... as the outputs' block ends, right after the commit
 ])
-def test_cause_h_an_interrupt_just_after_the_commit_is_one_line_naming_both_files(tmp_path, spec, code, name):
+def test_an_interrupt_just_after_the_commit_is_one_line_naming_both_files(tmp_path, spec, code, name):
     exr, png = tmp_path / "out.exr", tmp_path / "out.png"
     proc = run_cli_process(*SMALL, "--out", exr, "--png", png, env={"PARASAT_TEST_SIGNAL_AT": spec})
     assert proc.returncode == code, proc.stderr

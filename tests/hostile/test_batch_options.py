@@ -45,7 +45,7 @@ def closed_port():
         return s.getsockname()[1]
 
 
-def test_cause_a_an_unreachable_scheduler_is_one_line_within_the_stated_timeout(batch, capsys):
+def test_an_unreachable_scheduler_is_one_line_within_the_stated_timeout(batch, capsys):
     paths, out = batch
     before = child_processes()
     address = f"tcp://127.0.0.1:{closed_port()}"
@@ -64,7 +64,7 @@ def test_cause_a_an_unreachable_scheduler_is_one_line_within_the_stated_timeout(
     ("tcp://127.0.0.1:99999", "Port out of range"),
     ("tcp://127.0.0.1:8786/path", "not a scheduler address"),
 ])
-def test_cause_e_a_malformed_or_empty_scheduler_address_is_refused_before_connecting(batch, capsys, address,
+def test_malformed_or_empty_scheduler_address_is_refused_before_connecting(batch, capsys, address,
                                                                                       needle):
     paths, out = batch
     before = child_processes()
@@ -74,7 +74,7 @@ def test_cause_e_a_malformed_or_empty_scheduler_address_is_refused_before_connec
 
 
 @pytest.mark.parametrize("workers", ["1000000000", "0", "-3", str(10 ** 30)])
-def test_cause_b_worker_counts_are_bounded_by_the_machine(batch, capsys, workers):
+def test_worker_counts_are_bounded_by_the_machine(batch, capsys, workers):
     paths, out = batch
     before = child_processes()
     code, _, err = run_cli(capsys, "render-batch", *paths, "--out-dir", out, "-q", "--workers", workers)
@@ -104,7 +104,7 @@ def test_render_processes_are_bounded_by_the_machine(tmp_path, capsys, processes
     assert list(tmp_path.iterdir()) == [] and child_processes() == before
 
 
-def test_cause_c_an_empty_out_dir_is_refused(batch, capsys):
+def test_an_empty_out_dir_is_refused(batch, capsys):
     paths, _ = batch
     before = child_processes()
     code, _, err = run_cli(capsys, "render-batch", *paths, "--out-dir", "", "-q")
@@ -113,7 +113,7 @@ def test_cause_c_an_empty_out_dir_is_refused(batch, capsys):
 
 
 @pytest.mark.skipif(not os.path.isdir("/sys"), reason="needs Linux /sys (a folder nobody may create entries in)")
-def test_cause_c_an_out_dir_that_cannot_be_created_is_one_line(batch, capsys):
+def test_an_out_dir_that_cannot_be_created_is_one_line(batch, capsys):
     """A new folder inside one that refuses it (``/sys``: even root gets EPERM)."""
     paths, _ = batch
     out = "/sys/parasat-hostile-27-out"
@@ -123,7 +123,7 @@ def test_cause_c_an_out_dir_that_cannot_be_created_is_one_line(batch, capsys):
     assert_no_work(out, before)
 
 
-def test_cause_c_an_out_dir_created_for_a_failed_batch_is_removed_again(batch, capsys):
+def test_an_out_dir_created_for_a_failed_batch_is_removed_again(batch, capsys):
     """The batch fails after the folder was made (an unreachable scheduler): the empty
     folder it created does not stay behind."""
     paths, out = batch
@@ -138,7 +138,7 @@ def test_cause_c_an_out_dir_created_for_a_failed_batch_is_removed_again(batch, c
     (("64", "-1"), "--res H must be an integer in [1, 65536], got -1"),
     (("70000", "8"), "--res W must be an integer in [1, 65536], got 70000"),
 ])
-def test_cause_d_a_bad_res_exits_2_before_any_task(batch, capsys, res, needle):
+def test_bad_res_exits_2_before_any_task(batch, capsys, res, needle):
     paths, out = batch
     before = child_processes()
     code, _, err = run_cli(capsys, "render-batch", *paths, "--out-dir", out, "-q", "--res", *res)
@@ -146,7 +146,7 @@ def test_cause_d_a_bad_res_exits_2_before_any_task(batch, capsys, res, needle):
     assert_no_work(out, before)
 
 
-def test_cause_d_a_corrupt_texture_exits_2_before_any_task(batch, tmp_path, capsys):
+def test_corrupt_texture_exits_2_before_any_task(batch, tmp_path, capsys):
     paths, out = batch
     bad = tmp_path / "corrupt.png"
     bad.write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00\x00\x00\x0dIHDR" + b"\x01" * 5)  # IHDR runs past the end

@@ -50,7 +50,7 @@ def assert_refused(proc, *needles):
     (" 1048573-1048576", "--frames 1048573-1048576: frames must be within 0..1048574"),
     (" 1-1000000000", "--frames 1-1000000000: frames must be within 0..1048574"),  # cause J: a MemoryError
 ])
-def test_cause_i_j_render_frames_outside_blenders_limits_are_refused(blend, tmp_path, frames, shown):
+def test_render_frames_outside_blenders_limits_are_refused(blend, tmp_path, frames, shown):
     args = [f"--frames{frames}"] if frames.startswith("=") else ["--frames", frames.strip()]
     proc = run_blender("-P", script("render.py"), "--", *args, "--out", tmp_path / "frame_####.exr", blend=blend)
     assert_refused(proc, shown, "Blender's frame limits")
@@ -62,13 +62,13 @@ def test_cause_i_j_render_frames_outside_blenders_limits_are_refused(blend, tmp_
     (["--frames=-1048580--1048570"], "frames must be within -1048574..1048574"),
     (["--frame", "2000000"], "--frame 2000000: must be within -1048574..1048574"),
 ])
-def test_cause_i_export_frames_outside_blenders_limits_are_refused(blend, tmp_path, args, shown):
+def test_export_frames_outside_blenders_limits_are_refused(blend, tmp_path, args, shown):
     proc = run_blender("-P", script("export_scene.py"), "--", *args, "--out", tmp_path / "s_####.npz", blend=blend)
     assert_refused(proc, shown)
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cause_i_negative_frames_export_where_blender_has_them(blend, tmp_path):
+def test_negative_frames_export_where_blender_has_them(blend, tmp_path):
     """frame_set reaches negative frames: export writes them, with Blender's own -0002 names."""
     proc = run_blender("-P", script("export_scene.py"), "--", "--frames=-2-0", "--out", tmp_path / "s_####.npz",
                        blend=blend)
@@ -76,7 +76,7 @@ def test_cause_i_negative_frames_export_where_blender_has_them(blend, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s_-0001.npz", "s_-0002.npz", "s_0000.npz"]
 
 
-def test_cause_j_the_frames_are_a_range_never_a_list():
+def test_the_frames_are_a_range_never_a_list():
     """In plain Python (Blender's 3.4 limits as fallback): a range, however long."""
     parser = render_script.argparse.ArgumentParser()
     frames = _common.parse_frames_option(parser, "0-1048574:1", "frame_start")
@@ -103,7 +103,7 @@ def test_the_fallback_frame_limits_are_blenders(blend):
 
 @pytest.mark.parametrize("args", [["--frames", "1-2", "--out", "s/scene.exr"], ["--out", "scene.exr"],
                                   ["--out", "scene"]])
-def test_cause_k_export_refuses_an_extension_other_than_npz(blend, tmp_path, args):
+def test_export_refuses_an_extension_other_than_npz(blend, tmp_path, args):
     out = [str(tmp_path / a) if a.startswith(("s/", "scene")) else a for a in args]
     (tmp_path / "s").mkdir()
     proc = run_blender("-P", script("export_scene.py"), "--", *out, blend=blend)
@@ -111,7 +111,7 @@ def test_cause_k_export_refuses_an_extension_other_than_npz(blend, tmp_path, arg
     assert list((tmp_path / "s").iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["s"]
 
 
-def test_cause_k_an_upper_case_npz_is_a_scene_archive(blend, tmp_path):
+def test_an_upper_case_npz_is_a_scene_archive(blend, tmp_path):
     proc = run_blender("-P", script("export_scene.py"), "--", "--out", tmp_path / "scene.NPZ", blend=blend)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     from parasat.scene import load_scene
@@ -119,7 +119,7 @@ def test_cause_k_an_upper_case_npz_is_a_scene_archive(blend, tmp_path):
     assert load_scene(tmp_path / "scene.NPZ").camera.resolution_x == 16
 
 
-def test_cause_q_upper_case_exr_frames_are_openexr(blend, tmp_path):
+def test_upper_case_exr_frames_are_openexr(blend, tmp_path):
     out = tmp_path / "f"
     out.mkdir()
     proc = run_blender("-P", script("render.py"), "--", "--frames", "1-3", "--out", out / "frame_####.EXR",
@@ -132,14 +132,14 @@ def test_cause_q_upper_case_exr_frames_are_openexr(blend, tmp_path):
         assert read_image(out / name).shape == (9, 16, 4)
 
 
-def test_cause_q_a_single_upper_case_exr_or_png_is_that_format(blend, tmp_path):
+def test_single_upper_case_exr_or_png_is_that_format(blend, tmp_path):
     for name, magic in (("one.EXR", b"v/1\x01"), ("one.PNG", b"\x89PNG")):
         proc = run_blender("-P", script("render.py"), "--", "--out", tmp_path / name, blend=blend)
         assert proc.returncode == 0, proc.stdout + proc.stderr
         assert (tmp_path / name).read_bytes()[:len(magic)] == magic
 
 
-def test_cause_q_a_file_in_the_wrong_format_is_an_error(tmp_path):
+def test_file_in_the_wrong_format_is_an_error(tmp_path):
     """The check render.py runs on what it wrote: a PNG named .EXR is refused."""
     fake = tmp_path / "frame_0001.EXR"
     fake.write_bytes(b"\x89PNG\r\n\x1a\n" + b"\0" * 16)

@@ -64,7 +64,7 @@ def _set(*keys_and_value):
     (_set("camera", "type", ["PERSP"]), "camera type must be one of PERSP, ORTHO"),
     (_set("camera", "sensor_fit", "auto"), "camera sensor_fit must be one of AUTO, HORIZONTAL, VERTICAL"),
 ])
-def test_cause_m_scene_file_flags_and_enumerations_are_typed_strictly(tmp_path, capsys, edit, needle):
+def test_scene_file_flags_and_enumerations_are_typed_strictly(tmp_path, capsys, edit, needle):
     path = save_scene(tmp_path, lambda s: None)
     rewrite_header(path, edit)
     code, _, err = render_file(capsys, path, tmp_path / "o.exr")
@@ -72,7 +72,7 @@ def test_cause_m_scene_file_flags_and_enumerations_are_typed_strictly(tmp_path, 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.npz"]
 
 
-def test_cause_m_json_booleans_still_load(tmp_path, capsys):
+def test_json_booleans_still_load(tmp_path, capsys):
     """The strict check accepts what save_scene writes: true/false (holdout, film)."""
     path = save_scene(tmp_path, lambda s: setattr(s, "film_transparent", True))
     rewrite_header(path, _set("meshes", 0, "holdout", False))
@@ -81,7 +81,7 @@ def test_cause_m_json_booleans_still_load(tmp_path, capsys):
     assert code == 0, err
 
 
-def test_cause_m_the_mesh_api_refuses_a_string_holdout():
+def test_the_mesh_api_refuses_a_string_holdout():
     with pytest.raises(ValueError, match="holdout must be True or False, got 'false'"):
         Mesh("m", np.zeros((3, 3)), [[0, 1, 2]], np.zeros((1, 3, 2)), holdout="false")
     assert Mesh("m", np.zeros((3, 3)), [[0, 1, 2]], np.zeros((1, 3, 2)), holdout=np.bool_(True)).holdout is True
@@ -94,7 +94,7 @@ def _udim(scene):
 
 
 @pytest.mark.parametrize("number", ["999", "2001", "1001.5", "abc", "-1001"])
-def test_cause_n_udim_tile_numbers_in_a_scene_file_are_checked(tmp_path, capsys, number):
+def test_udim_tile_numbers_in_a_scene_file_are_checked(tmp_path, capsys, number):
     path = save_scene(tmp_path, _udim)
 
     def edit(header):
@@ -106,7 +106,7 @@ def test_cause_n_udim_tile_numbers_in_a_scene_file_are_checked(tmp_path, capsys,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.npz"]
 
 
-def test_cause_n_udim_tiles_are_checked_whenever_they_are_set():
+def test_udim_tiles_are_checked_whenever_they_are_set():
     tex = Texture(np.ones((2, 2, 3)))
     image = ImageTexture(tex)
     for bad in ({999: ImageTexture(tex)}, {"1001": ImageTexture(tex)}, {True: ImageTexture(tex)}, {}):
@@ -135,7 +135,7 @@ def _put_alpha_texture(low, high, use="TRANSPARENCY"):
 
 
 @pytest.mark.parametrize("use", ["TRANSPARENCY", "ASSOCIATED"])
-def test_cause_o_texel_alpha_outside_0_1_is_refused_where_it_is_used(tmp_path, capsys, use):
+def test_texel_alpha_outside_0_1_is_refused_where_it_is_used(tmp_path, capsys, use):
     path = save_scene(tmp_path, _put_alpha_texture(-1.0, 2.0, use))
     code, _, err = render_file(capsys, path, tmp_path / "o.exr")
     assert_clean_error(code, err, "texture 'alpha'", f"(texture_alpha {use})", "have alpha outside [0, 1]",
@@ -143,14 +143,14 @@ def test_cause_o_texel_alpha_outside_0_1_is_refused_where_it_is_used(tmp_path, c
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.npz"]
 
 
-def test_cause_o_alpha_is_free_where_the_material_ignores_it(tmp_path, capsys):
+def test_alpha_is_free_where_the_material_ignores_it(tmp_path, capsys):
     """texture_alpha STRAIGHT: the fourth channel is not an opacity, any value renders."""
     path = save_scene(tmp_path, _put_alpha_texture(-1.0, 2.0, "STRAIGHT"))
     code, _, err = render_file(capsys, path, tmp_path / "o.exr")
     assert code == 0, err
 
 
-def test_cause_o_a_texture_file_with_alpha_outside_0_1_is_refused(tmp_path, capsys):
+def test_texture_file_with_alpha_outside_0_1_is_refused(tmp_path, capsys):
     """The same texels as an EXR ``--texture``: refused by ``parasat render`` and by
     ``render-batch`` before any task (its --texture is checked once, on the client)."""
     tex = tmp_path / "alpha.exr"

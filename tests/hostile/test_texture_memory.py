@@ -41,7 +41,7 @@ def _capped():
     resource.setrlimit(resource.RLIMIT_AS, (CAP, CAP))
 
 
-def test_cause_l_the_bomb_is_refused_from_its_header_under_a_3_gib_cap(bomb, tmp_path):
+def test_the_bomb_is_refused_from_its_header_under_a_3_gib_cap(bomb, tmp_path):
     need = limits.texture_memory_bytes(SIDE, SIDE, 3)
     proc = run_cli_process("render", "--scene", "checker-plane", "--res", 64, 48, "-q", "--texture", bomb,
                            "--out", tmp_path / "o.exr", preexec_fn=_capped)
@@ -50,7 +50,7 @@ def test_cause_l_the_bomb_is_refused_from_its_header_under_a_3_gib_cap(bomb, tmp
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cause_l_render_batch_refuses_the_bomb_before_any_task(bomb, tmp_path):
+def test_render_batch_refuses_the_bomb_before_any_task(bomb, tmp_path):
     scene = save_scene(tmp_path, lambda s: None)
     proc = run_cli_process("render-batch", scene, "--out-dir", tmp_path / "out", "-q", "--texture", bomb,
                            preexec_fn=_capped)
@@ -58,7 +58,7 @@ def test_cause_l_render_batch_refuses_the_bomb_before_any_task(bomb, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.npz"]
 
 
-def test_cause_l_the_check_comes_before_any_decompression(bomb, monkeypatch):
+def test_the_check_comes_before_any_decompression(bomb, monkeypatch):
     """With 1 GiB available the header alone decides: zlib is never asked to inflate."""
     monkeypatch.setattr(limits, "available_memory_bytes", lambda: 2 ** 30)
 

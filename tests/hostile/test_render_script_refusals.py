@@ -29,7 +29,7 @@ def blend(tmp_path_factory):
     (["--sub", "300", "1"], "--sub: msat: subdivisions must be two integers in [1, 256]"),
     (["--filter", "exact", "--k", "0.5"], "--k: option k=0.5 applies only to filter method(s) msat, not 'exact'"),
 ])
-def test_cause13_options_not_honoured_are_refused(blend, tmp_path, args, message):
+def test_render_script_refuses_options_it_cannot_honour(blend, tmp_path, args, message):
     proc = run_blender("-P", script("render.py"), "--", "--out", tmp_path / "o.exr", *args, blend=blend)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert message in proc.stderr and "Traceback" not in proc.stderr
@@ -49,7 +49,7 @@ class FakeSettings:
     (["--filter", "sat", "--sub", "4", "4"], "msat", "--sub: option subdivisions=(4, 4) applies only to"),
     (["--res", "99999999999999999999", "1"], "msat", "--res W must be an integer in [1, 65536]"),
 ])
-def test_cause13_request_checks_without_blender(argv, method, message):
+def test_render_script_request_checks_without_blender(argv, method, message):
     """The same checks, called directly (no Blender needed): the filter may come from the scene."""
     sys.path.insert(0, SCRIPTS)
     import _common
@@ -62,13 +62,13 @@ def test_cause13_request_checks_without_blender(argv, method, message):
         render_script.check_request(settings, args)
 
 
-def test_cause13_other_extensions_are_refused(blend, tmp_path):
+def test_render_script_refuses_other_extensions(blend, tmp_path):
     proc = run_blender("-P", script("render.py"), "--", "--out", tmp_path / "o.tif", blend=blend)
     assert proc.returncode == 2 and "extension must be .exr (OpenEXR) or .png" in proc.stderr, proc.stderr
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cause13_png_out_is_a_png_and_large_sub_is_honoured(blend, tmp_path):
+def test_render_script_png_out_is_a_png_and_large_sub_is_honoured(blend, tmp_path):
     """``--out x.png`` writes a real PNG; ``--sub 200 8`` (above the old clamp of 64) is used as given."""
     out = tmp_path / "x.png"
     proc = run_blender("-P", script("render.py"), "--", "--out", out, "--filter", "msat", "--sub", 200, 8,

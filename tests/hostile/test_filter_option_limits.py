@@ -12,20 +12,20 @@ from hostile_helpers import SMALL, assert_clean_error, run_cli
 
 
 @pytest.mark.parametrize("sub", [("257", "8"), ("1000000000", "1"), ("8", "300"), ("0", "4")])
-def test_cause1_sub_beyond_msat_range_is_exit_2(tmp_path, capsys, sub):
+def test_sub_beyond_msat_range_is_exit_2(tmp_path, capsys, sub):
     code, out, err = run_cli(capsys, *SMALL, "--sub", *sub, "--out", tmp_path / "o.exr")
     assert_clean_error(code, err, "subdivisions", "256")
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cause1_option_the_filter_does_not_use_is_refused(tmp_path, capsys):
+def test_option_the_filter_does_not_use_is_refused(tmp_path, capsys):
     """The CLI counterpart of cause 13: ``--filter exact --k 0.5`` is refused, not ignored."""
     code, out, err = run_cli(capsys, *SMALL, "--filter", "exact", "--k", "0.5", "--out", tmp_path / "o.exr")
     assert_clean_error(code, err, "k")
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cause1_plan_and_render_check_the_range_first():
+def test_plan_and_render_check_the_range_first():
     scene = builtin("checker-plane", (16, 12))
     for call in (make_plan, render):
         with pytest.raises(ValueError, match="subdivisions"):

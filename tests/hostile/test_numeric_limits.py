@@ -28,7 +28,7 @@ def small_scene():
 
 
 @pytest.mark.parametrize("field", ["shift_x", "shift_y"])
-def test_cause9_camera_shift_1e300(tmp_path, capsys, field):
+def test_camera_shift_1e300_is_refused_naming_the_field(tmp_path, capsys, field):
     """Cause 9: shift 1e300 -> exit 2 naming the field (CLI and render())."""
     path = save_scene(tmp_path, lambda s: setattr(s.camera, field, 1e300))
     code, out, err = run_cli(capsys, "render", path, "-q", "--out", tmp_path / "o.exr")
@@ -39,7 +39,7 @@ def test_cause9_camera_shift_1e300(tmp_path, capsys, field):
         render(scene, "point")
 
 
-def test_cause9_view_plane_float64_cannot_resolve():
+def test_view_plane_float64_cannot_resolve_is_refused():
     """A lens/sensor combination whose view plane has no width in float64 is refused too."""
     scene = small_scene()
     scene.camera.sensor_width = 1e-300
@@ -56,7 +56,7 @@ def diffuse_with_sun(matrix):
     return scene
 
 
-def test_cause10_sun_with_all_zero_matrix(tmp_path, capsys):
+def test_sun_with_all_zero_matrix_is_refused(tmp_path, capsys):
     """Cause 10: a sun whose matrix is all zero (an object scaled to 0) -> refused, not NaN."""
     with pytest.raises(LimitError, match=r"light 0 \(SUN\): its direction is undefined"):
         render(diffuse_with_sun(np.zeros((4, 4))), "msat")
@@ -72,7 +72,7 @@ def test_cause10_sun_with_all_zero_matrix(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("colour", [[np.nan, 0, 0], [0, np.inf, 0], [0, 0, 1e300]])
-def test_cause10_non_finite_world_colour(tmp_path, capsys, colour):
+def test_non_finite_world_colour_is_refused(tmp_path, capsys, colour):
     """Cause 10: a NaN (or Inf, or absurd) world colour -> exit 2 naming the world colour."""
     path = save_scene(tmp_path, lambda s: setattr(s, "world_color", np.array(colour, dtype=float)))
     code, out, err = run_cli(capsys, "render", path, "-q", "--out", tmp_path / "o.exr")
@@ -80,7 +80,7 @@ def test_cause10_non_finite_world_colour(tmp_path, capsys, colour):
     assert not (tmp_path / "o.exr").exists()
 
 
-def test_cause10_other_light_and_material_values():
+def test_nan_spot_size_and_emission_strength_are_refused():
     scene = small_scene()
     scene.lights = [Light(type="SPOT", power=10.0, spot_size=float("nan"))]
     with pytest.raises(LimitError, match="spot_size"):
@@ -91,7 +91,7 @@ def test_cause10_other_light_and_material_values():
         render(scene, "point")
 
 
-def test_cause10_successful_render_output_is_finite(tmp_path, capsys):
+def test_successful_render_output_is_finite(tmp_path, capsys):
     """A render that succeeds writes only finite pixels; an overflow past float32 is refused."""
     code, out, err = run_cli(capsys, "render", "--scene", "checker-plane", "--res", 32, 24, "-q",
                              "--out", tmp_path / "o.exr")
@@ -107,7 +107,7 @@ def test_cause10_successful_render_output_is_finite(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("value", [1e306, 1e308, -1e308, 2 * MAX_TEXEL_MAGNITUDE])
-def test_cause11_texels_beyond_the_range_are_refused(value):
+def test_texels_beyond_the_range_are_refused(value):
     """Cause 11: |texel| > 1e30 is refused (it made sat, msat, exact and bilinear Inf/NaN)."""
     pix = np.ones((4, 4))
     pix[1, 2] = value
@@ -120,7 +120,7 @@ TEX = np.array([[3.0, -7.0], [5.0, 11.0]])  # row 0 = v in [0, 0.5)
 
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("wrap", ["repeat", "mirror", "extend", "clip"])
-def test_cause11_every_filter_is_finite_at_the_limits(method, wrap):
+def test_every_filter_is_finite_at_the_limits(method, wrap):
     """Cause 11: texels of +-1e30 and centres out to +-1e150 UV give finite values everywhere."""
     tex = Texture(TEX * (MAX_TEXEL_MAGNITUDE / 11.0), wrap=wrap)
     m = MAX_UV_MAGNITUDE
@@ -132,7 +132,7 @@ def test_cause11_every_filter_is_finite_at_the_limits(method, wrap):
 
 @pytest.mark.parametrize("far", [1e9, 1e15, 1e20, 1e300])
 @pytest.mark.parametrize("method", ["point", "bilinear", "mipmap", "sat", "msat", "exact"])
-def test_cause11_far_out_under_extend_and_clip_is_exact(method, far):
+def test_far_out_under_extend_and_clip_is_exact(method, far):
     """Cause 11: under extend, a small footprint far to the right of the texture (or below
     it) averages only the clamped edge texel, which it returns exactly (sat gave NaN from
     1e15 UV); under clip it is exactly 0."""
@@ -145,7 +145,7 @@ def test_cause11_far_out_under_extend_and_clip_is_exact(method, far):
 
 
 @pytest.mark.parametrize("far", [1e20, 1e40, 1e300])
-def test_cause11_ewa_far_out_under_extend_is_the_edge_not_zero(far):
+def test_ewa_far_out_under_extend_is_the_edge_not_zero(far):
     """Cause 11: EWA returned 0 instead of the edge texel from 1e20 UV under extend. Now a
     footprint far out gives exactly what it gives just outside the texture at the same
     texel phase (6 UV here), which is the edge texel up to EWA's Gaussian tail."""
@@ -156,7 +156,7 @@ def test_cause11_ewa_far_out_under_extend_is_the_edge_not_zero(far):
 
 
 @pytest.mark.parametrize("wrap", ["repeat", "mirror", "extend", "clip"])
-def test_cause11_quad_corners(wrap):
+def test_quad_corners_beyond_the_range_are_refused_and_finite_within(wrap):
     """Cause 11: quad corners >= 1e154 gave NaN under repeat/mirror: beyond 1e150 they are
     refused; up to it the integral is finite (and exact: a small quad there is one texel)."""
     tex = Texture(TEX, wrap=wrap)
@@ -169,7 +169,7 @@ def test_cause11_quad_corners(wrap):
     assert small[0, 0] == (TEX[0, 0] if wrap in ("repeat", "mirror") else TEX[1, 1] if wrap == "extend" else 0.0)
 
 
-def test_cause11_mesh_uvs_beyond_the_range(tmp_path, capsys):
+def test_mesh_uvs_beyond_the_range_are_refused(tmp_path, capsys):
     """Mesh UVs beyond +-1e150 (where the exact quad integrals overflow) are refused by name."""
     path = save_scene(tmp_path, lambda s: setattr(s.meshes[0], "uvs", s.meshes[0].uvs + 1e160))
     code, out, err = run_cli(capsys, "render", path, "-q", "--out", tmp_path / "o.exr")

@@ -39,7 +39,7 @@ def existing(tmp_path):
     return tmp_path
 
 
-def test_cause4_exr_write_beyond_the_file_size_limit_is_exit_2_with_the_os_message(existing):
+def test_exr_write_beyond_the_file_size_limit_is_exit_2_with_the_os_message(existing):
     """Cause 4: ``ulimit -f 4`` (4 KiB): exit 2, "File too large", out.exr untouched, no temporary."""
     before = snapshot(existing)
 
@@ -53,7 +53,7 @@ def test_cause4_exr_write_beyond_the_file_size_limit_is_exit_2_with_the_os_messa
 
 
 @pytest.mark.parametrize("err", [errno.ENOSPC, errno.EACCES, errno.EFBIG])
-def test_cause4_write_errors_are_exit_2_with_the_os_message(existing, capsys, monkeypatch, err):
+def test_write_errors_are_exit_2_with_the_os_message(existing, capsys, monkeypatch, err):
     """Cause 4: ENOSPC/EACCES/EFBIG while writing the PNG -> exit 2 with strerror; nothing changed."""
     before = snapshot(existing)
     real = OutputSet.write_bytes
@@ -70,7 +70,7 @@ def test_cause4_write_errors_are_exit_2_with_the_os_message(existing, capsys, mo
     monkeypatch.setattr(OutputSet, "write_bytes", real)
 
 
-def test_cause5_bad_png_name_does_not_replace_the_exr(existing, capsys):
+def test_bad_png_name_does_not_replace_the_exr(existing, capsys):
     """Cause 5: --out out.exr --png <300-char name>: refused up front; out.exr byte-identical."""
     before = snapshot(existing)
     code, out, err = run_cli(capsys, *SMALL, "--out", existing / "out.exr", "--png", existing / ("a" * 300 + ".png"))
@@ -78,7 +78,7 @@ def test_cause5_bad_png_name_does_not_replace_the_exr(existing, capsys):
     assert snapshot(existing) == before and temporaries(existing) == []
 
 
-def test_cause5_failed_second_rename_rolls_back_the_first(existing, monkeypatch):
+def test_failed_second_rename_rolls_back_the_first(existing, monkeypatch):
     """Cause 5: if the PNG's rename fails after the EXR's, the EXR gets its old bytes back."""
     before = snapshot(existing)
     real = os.replace
@@ -100,7 +100,7 @@ def test_cause5_failed_second_rename_rolls_back_the_first(existing, monkeypatch)
     assert snapshot(existing) == before and temporaries(existing) == []
 
 
-def test_cause5_new_file_of_a_failed_set_is_removed(tmp_path, monkeypatch):
+def test_new_file_of_a_failed_set_is_removed(tmp_path, monkeypatch):
     """Cause 5: a destination that did not exist before is removed again on rollback."""
     real = os.replace
 
@@ -123,7 +123,7 @@ def test_cause5_new_file_of_a_failed_set_is_removed(tmp_path, monkeypatch):
     ("TERM:start:2", 143),    # SIGTERM as the PNG's temporary is about to be made
     ("INT:commit:1", 130),    # both written, just before the renames
 ])
-def test_cause5_and_12_signal_before_the_commit_changes_nothing(existing, spec, code):
+def test_signal_before_the_commit_changes_nothing(existing, spec, code):
     """Causes 5 and 12: a real SIGINT/SIGTERM at each step before the commit: the exit code
     says so, "nothing was written" is true, both existing files are byte-identical, no temporary."""
     before = snapshot(existing)
@@ -134,7 +134,7 @@ def test_cause5_and_12_signal_before_the_commit_changes_nothing(existing, spec, 
     assert snapshot(existing) == before and temporaries(existing) == []
 
 
-def test_cause12_sigterm_during_the_exr_write_leaves_no_temporary(existing):
+def test_sigterm_during_the_exr_write_leaves_no_temporary(existing):
     """Cause 12: SIGTERM while the EXR temporary is being written (only --out): exit 143, no
     ``.parasat-*.exr`` left, out.exr unchanged."""
     before = snapshot(existing)
@@ -143,7 +143,7 @@ def test_cause12_sigterm_during_the_exr_write_leaves_no_temporary(existing):
     assert snapshot(existing) == before and temporaries(existing) == []
 
 
-def test_cause5_signal_during_the_renames_is_held_until_all_are_done(existing):
+def test_signal_during_the_renames_is_held_until_all_are_done(existing):
     """Cause 5: SIGINT after the first rename is held back: both files are the new, complete
     outputs (never one old and one new), and the message says what was written."""
     proc = run_cli_process(*SMALL, "--out", existing / "out.exr", "--png", existing / "out.png",
@@ -154,7 +154,7 @@ def test_cause5_signal_during_the_renames_is_held_until_all_are_done(existing):
     assert temporaries(existing) == []
 
 
-def test_cause12_real_sigterm_from_outside_mid_run(existing):
+def test_sigterm_from_outside_mid_run_changes_nothing(existing):
     """Cause 12: ``timeout -s TERM`` style: SIGTERM from another process while the render runs."""
     before = snapshot(existing)
     env = dict(os.environ, PYTHONPATH=CORE, PYTHONUNBUFFERED="1")  # the plan line arrives before the render

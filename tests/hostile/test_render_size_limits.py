@@ -21,7 +21,7 @@ from parasat.scenes import builtin
 from hostile_helpers import SMALL, assert_clean_error, run_cli, run_cli_process, save_scene
 
 
-def test_cause2_res_beyond_the_largest_side(tmp_path, capsys):
+def test_res_beyond_the_largest_side_is_refused(tmp_path, capsys):
     """Cause 2: --res 100000 100000 -> exit 2 naming --res, no plan printed, nothing written."""
     code, out, err = run_cli(capsys, "render", "--scene", "checker-plane", "--res", 100000, 100000,
                              "--out", tmp_path / "o.exr")
@@ -29,7 +29,7 @@ def test_cause2_res_beyond_the_largest_side(tmp_path, capsys):
     assert "Render plan" not in out and list(tmp_path.iterdir()) == []
 
 
-def test_cause2_res_over_the_pixel_limit_says_the_memory_it_needs(tmp_path, capsys):
+def test_res_over_the_pixel_limit_says_the_memory_it_needs(tmp_path, capsys):
     """Cause 2: 20000 x 20000 = 400 Mpx is over the 67.1 Mpx limit; the message gives the memory."""
     code, out, err = run_cli(capsys, "render", "--scene", "checker-plane", "--res", 20000, 20000,
                              "--out", tmp_path / "o.exr")
@@ -37,7 +37,7 @@ def test_cause2_res_over_the_pixel_limit_says_the_memory_it_needs(tmp_path, caps
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cause2_scene_file_with_a_huge_resolution(tmp_path, capsys):
+def test_scene_file_with_a_huge_resolution_is_refused(tmp_path, capsys):
     """Cause 2: the same limit for a scene file's own resolution (the plan is never made)."""
     def edit(scene):
         scene.camera.resolution_x = scene.camera.resolution_y = 60000
@@ -47,7 +47,7 @@ def test_cause2_scene_file_with_a_huge_resolution(tmp_path, capsys):
     assert "Render plan" not in out
 
 
-def test_cause2_raised_limit_still_checks_memory_under_a_3gib_cap(tmp_path):
+def test_raised_limit_still_checks_memory_under_a_3gib_cap(tmp_path):
     """Cause 2: with --max-pixels raised, a 3 GiB address-space cap refuses 20000 x 20000 up front."""
     cap = 3 * 2 ** 30
 
@@ -60,7 +60,7 @@ def test_cause2_raised_limit_still_checks_memory_under_a_3gib_cap(tmp_path):
     assert "MemoryError" not in proc.stderr and list(tmp_path.iterdir()) == []
 
 
-def test_cause2_render_api_refuses_before_allocating():
+def test_render_api_refuses_before_allocating():
     """Cause 2: render() applies the same limit (and max_pixels raises it)."""
     scene = builtin("checker-plane", (64, 48))
     scene.camera.resolution_x = scene.camera.resolution_y = 20000
@@ -78,7 +78,7 @@ def test_cause2_render_api_refuses_before_allocating():
     (["--tile", "99999999999999999999"], "--tile"),
     (["--tile", "0"], "--tile"),
 ])
-def test_cause3_huge_integers_are_range_checked_before_conversion(tmp_path, capsys, args, needle):
+def test_huge_integers_are_range_checked_before_conversion(tmp_path, capsys, args, needle):
     """Cause 3: 20-digit integers -> exit 2 naming the option (no OverflowError/TypeError)."""
     base = ["render", "--scene", "checker-plane", "-q", "--out", tmp_path / "o.exr"]
     if "--res" not in args:
@@ -88,7 +88,7 @@ def test_cause3_huge_integers_are_range_checked_before_conversion(tmp_path, caps
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cause3_scene_file_with_a_20_digit_or_infinite_resolution(tmp_path, capsys):
+def test_scene_file_with_a_20_digit_or_infinite_resolution_is_refused(tmp_path, capsys):
     """Cause 3: a saved scene whose resolution is 10**20 (or inf) is refused naming the field."""
     for value, name in ((10 ** 20, "big.npz"), (float("inf"), "inf.npz")):
         def edit(scene, value=value):
@@ -99,7 +99,7 @@ def test_cause3_scene_file_with_a_20_digit_or_infinite_resolution(tmp_path, caps
     assert sorted(p.name for p in tmp_path.iterdir()) == ["big.npz", "inf.npz"]
 
 
-def test_cause3_check_int_takes_exact_values():
+def test_check_int_takes_exact_values():
     assert limits.check_int("n", "12", 1, 20) == 12 and limits.check_int("n", np.int64(5), 1, 20) == 5
     assert limits.check_int("n", 7.0, 1, 20) == 7
     for bad in ("x", 7.5, float("nan"), float("inf"), True, None, 10 ** 30, "-3"):

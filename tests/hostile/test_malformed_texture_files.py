@@ -39,7 +39,7 @@ def good_png(tmp_path):
 
 
 @pytest.mark.parametrize("cut", [12, 20, 29, 33, 45])
-def test_cause6_png_cut_inside_or_after_the_header(tmp_path, good_png, cut):
+def test_png_cut_inside_or_after_the_header_is_a_clear_error(tmp_path, good_png, cut):
     """Cause 6: truncated anywhere in the header or the first chunk -> ValueError naming the file."""
     path = tmp_path / "cut.png"
     path.write_bytes(good_png[:cut])
@@ -47,7 +47,7 @@ def test_cause6_png_cut_inside_or_after_the_header(tmp_path, good_png, cut):
         read_image(path)
 
 
-def test_cause6_png_cut_inside_the_image_data(tmp_path, good_png):
+def test_png_cut_inside_the_image_data_is_a_clear_error(tmp_path, good_png):
     path = tmp_path / "cut.png"
     path.write_bytes(good_png[:len(good_png) // 2])
     with pytest.raises(ValueError, match="truncated PNG"):
@@ -55,7 +55,7 @@ def test_cause6_png_cut_inside_the_image_data(tmp_path, good_png):
 
 
 @pytest.mark.parametrize("w, h", [(0, 48), (64, 0)])
-def test_cause6_png_of_width_or_height_zero(tmp_path, capsys, w, h):
+def test_png_of_width_or_height_zero_is_exit_2(tmp_path, capsys, w, h):
     """Cause 6: width 0 (or height 0) -> exit 2 naming the file and the size, via the CLI."""
     path = tmp_path / "zero.png"
     path.write_bytes(png_declaring(w, h, zlib.compress(b"")))
@@ -64,7 +64,7 @@ def test_cause6_png_of_width_or_height_zero(tmp_path, capsys, w, h):
     assert not (tmp_path / "o.exr").exists()
 
 
-def test_cause6_truncated_exr_is_a_clear_error(tmp_path):
+def test_truncated_exr_is_a_clear_error(tmp_path):
     path = tmp_path / "t.exr"
     write_exr(path, np.random.default_rng(2).random((48, 64, 4)))
     data = path.read_bytes()
@@ -74,7 +74,7 @@ def test_cause6_truncated_exr_is_a_clear_error(tmp_path):
             read_image(path)
 
 
-def test_cause7_decompression_bomb_is_refused_from_the_header(tmp_path, capsys):
+def test_decompression_bomb_is_refused_from_the_header(tmp_path, capsys):
     """Cause 7: a small file declaring 20000 x 20000 -> refused before decompression (peak
     memory stays far below the 1.2 GB the pixels would take), exit 2 naming the limit."""
     row = b"\0" * (20000 * 3 + 1)
@@ -93,7 +93,7 @@ def test_cause7_decompression_bomb_is_refused_from_the_header(tmp_path, capsys):
     assert_clean_error(code, err, "bomb.png", "--max-texture-pixels")
 
 
-def test_cause7_limit_is_configurable_and_decompression_is_bounded(tmp_path, capsys):
+def test_texture_pixel_limit_is_configurable_and_decompression_is_bounded(tmp_path, capsys):
     """Cause 7: a 4000 x 4000 declaration is refused under a lower limit (CLI flag and API);
     a file whose data inflates far beyond its declared 8 x 8 is decoded to 8 x 8 only."""
     path = tmp_path / "big.png"
@@ -116,7 +116,7 @@ def test_cause7_limit_is_configurable_and_decompression_is_bounded(tmp_path, cap
     assert img.shape == (8, 8, 3) and peak < 10e6, peak
 
 
-def test_cause7_pillow_formats_are_checked_too(tmp_path):
+def test_pillow_formats_are_checked_for_bombs_too(tmp_path):
     from PIL import Image
 
     path = tmp_path / "t.jpg"
@@ -126,7 +126,7 @@ def test_cause7_pillow_formats_are_checked_too(tmp_path):
         read_image(path, max_pixels=1999)
 
 
-def test_cause8_fifo_as_texture_is_refused_at_once(tmp_path):
+def test_fifo_as_texture_is_refused_at_once(tmp_path):
     """Cause 8: a named pipe as --texture: exit 2 at once (a hang would hit the timeout)."""
     fifo = tmp_path / "pipe.png"
     os.mkfifo(fifo)
@@ -135,12 +135,12 @@ def test_cause8_fifo_as_texture_is_refused_at_once(tmp_path):
 
 
 @pytest.mark.parametrize("target, kind", [("/dev/zero", "a device"), (".", "a directory")])
-def test_cause8_devices_and_directories_are_refused(tmp_path, target, kind):
+def test_devices_and_directories_are_refused(tmp_path, target, kind):
     with pytest.raises(ValueError, match=f"is {kind}; parasat reads images only from regular files"):
         read_image(tmp_path if target == "." else target)
 
 
-def test_cause8_fifo_as_scene_file_is_refused(tmp_path, capsys):
+def test_fifo_as_scene_file_is_refused(tmp_path, capsys):
     from parasat.scene import load_scene
 
     fifo = tmp_path / "scene.npz"
