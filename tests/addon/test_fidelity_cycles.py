@@ -8,7 +8,7 @@ the error of a 16-sample Cycles render against the same reference. Most scenes a
 framed "edge-free": an orthographic camera inside the plane, texel borders on pixel
 borders, so a Closest lookup is constant over every pixel and a few samples are
 already the converged value; the smooth (Linear, lit, curved) cases use a reference
-of more samples. The figures are printed (``pytest -s``); the README quotes them.
+of more samples. The figures are printed (``pytest -s``); docs/materials.md quotes them.
 """
 import math
 import os
@@ -208,7 +208,7 @@ def test_srgb_linear_interpolation_minified_rule(addon_module, tmp_path, texels_
     """Minified 8-bit sRGB with Linear interpolation: Cycles averages decode(bilinear(encoded)) over the
     pixel; parasat area-averages a table of that lookup's mean over each cell between texel centres
     (piecewise constant: the cells the pixel border cuts are the residual, shrinking with the
-    footprint). Averaging the decoded texels instead is measured for comparison (README)."""
+    footprint). Averaging the decoded texels instead is measured for comparison (docs/materials.md)."""
     rng = np.random.default_rng(5)
     side = 16 * texels_per_pixel
     texels = np.ones((side, side, 4), dtype=np.float32)

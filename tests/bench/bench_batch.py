@@ -26,7 +26,7 @@ seconds on the worker (render + write; the CPU time is what a frame costs when t
 worker has a core to itself), and the speed-up over ``sequential``. Also printed: what a
 batch sends (pickled bytes of one frame task; bytes of each distinct texture, sent once
 per batch) and the client's own work per frame (read the scene file, hash its texels),
-which are the inputs of the scaling estimate in README.md.
+which are the inputs of the scaling estimate in docs/batch.md.
 
 The machine this ran on is shared: quote figures with the command and the core count.
 """

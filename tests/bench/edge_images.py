@@ -1,4 +1,4 @@
-"""Write the README's silhouette crop: wood-cylinder at 512 x 384, one coverage sample
+"""Write docs/edges.md's silhouette crop: wood-cylinder at 512 x 384, one coverage sample
 per pixel (before) against exact edge coverage (after), enlarged 8x with nearest
 neighbour, sRGB.
 
