@@ -45,6 +45,12 @@ from . import camera as camlib
 #: Reason codes, in reporting order (index = code).
 KINDS = ("silhouette", "near-clip", "material", "seam", "crease", "fold")
 SILHOUETTE, NEAR_CLIP, MATERIAL, SEAM, CREASE, FOLD = range(6)
+#: The bit of an edge pixel's reason mask (beside bit k = ``KINDS[k]``) set when the world
+#: shows through the pixel (part of it is covered by no surface).
+WORLD_SEEN_BIT = 7
+#: Why edge pixels were resolved, as the render counts them: :data:`KINDS`, the silhouette
+#: split into "silhouette" (the world shows) and "occlusion" (a surface in front of another).
+EDGE_REASONS = ("silhouette", "occlusion") + KINDS[1:]
 
 #: Fold threshold per unit of the accuracy knob: the renderer marks folds where the
 #: relative Jacobian jump exceeds ``FOLD_SCALE * tolerance`` (0.48 at the default 0.06,
@@ -495,6 +501,17 @@ def pixel_reasons(cross: PixelCrossings, width: int, height: int, keep=None) -> 
     bits = (1 << cross.kind[sel]).astype(np.uint8)
     np.bitwise_or.at(mask, flat, bits)
     return mask.reshape(height, width)
+
+
+def count_edge_reasons(reasons) -> dict:
+    """Edge pixels per :data:`EDGE_REASONS` entry from their reason masks (n,) uint8
+    (bits ``KINDS`` and :data:`WORLD_SEEN_BIT`); a pixel can count under several."""
+    reasons = np.asarray(reasons)
+    outline = ((reasons >> SILHOUETTE) & 1) > 0
+    world_seen = ((reasons >> WORLD_SEEN_BIT) & 1) > 0
+    out = {"silhouette": int((outline & world_seen).sum()), "occlusion": int((outline & ~world_seen).sum())}
+    out.update({name: int(((reasons >> k) & 1).sum()) for k, name in enumerate(KINDS) if k != SILHOUETTE})
+    return out
 
 
 def count_reasons(mask) -> dict:

@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import copy
 import os
+import pickle
+import signal
 import sys
 import threading
 import warnings
@@ -37,6 +39,7 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from .errors import RenderWorkerError
+from .texture import Texture
 
 #: Renders with fewer tiles than this stay in one process when ``processes`` is None
 #: (starting the workers costs about 10-30 ms).
@@ -64,7 +67,7 @@ def fork_unsafe_reason() -> Optional[str]:
         return "running inside Blender (bpy is imported)"
     if threading.active_count() > 1:
         return f"this process runs {threading.active_count()} threads"
-    import multiprocessing
+    import multiprocessing  # lazy: not imported where forking is unsafe (Blender), see the module docstring
 
     if "fork" not in multiprocessing.get_all_start_methods():
         return "this platform has no fork start method"
@@ -105,15 +108,13 @@ def processes_for(processes: Optional[int], n_tiles: int) -> int:
 def _texture_tree(textures) -> Dict[int, object]:
     """Every texture reachable from *textures* (derived textures cached as tables
     included), by ``id``."""
-    from .texture import Texture
-
     seen, todo = {}, list(textures)
     while todo:
         t = todo.pop()
         if id(t) in seen:
             continue
         seen[id(t)] = t
-        todo.extend(v for v in t._tables.values() if isinstance(v, Texture))
+        todo.extend(v for v in t.built_tables().values() if isinstance(v, Texture))
     return seen
 
 
@@ -157,7 +158,7 @@ class TileJob:
         those of the tile) and counts into *tally*.
     tiles : list of Tile
     image : ndarray (H, W, 4), already holding the background.
-    tally : parasat.render._Tally (``stats``, ``timing``, ``ran``)
+    tally : the render's tally (``stats``, ``timing``, ``ran``)
     textures : iterable of Texture, whose tables the workers may build (sent back).
     occlusion : parasat.lighting.Occlusion or None
     """
@@ -168,11 +169,11 @@ class TileJob:
         self.image = image
         self.tally = tally
         self.tree = _texture_tree(textures)
-        self.before = {key: set(t._tables) for key, t in self.tree.items()}
+        self.before = {key: set(t.built_tables()) for key, t in self.tree.items()}
         self.occlusion = occlusion
         # in a worker these advance past what was sent back, so each table, the BVH and
         # each world-cache entry is sent once
-        self.had_bvh = occlusion is not None and occlusion._bvh is not None
+        self.had_bvh = occlusion is not None and occlusion.built_bvh is not None
         self.world_marks = occlusion.world_cache_marks() if occlusion is not None else None
 
 
@@ -180,15 +181,11 @@ def _worker_init() -> None:
     """Signals in a worker: SIGTERM (``Pool.terminate``) ends it quietly, whatever
     handler the caller had installed (e.g. :func:`parasat.commit.sigterm_raises`);
     Ctrl-C is left to the caller, which stops the workers."""
-    import signal
-
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _picklable(exc: BaseException) -> BaseException:
-    import pickle
-
     try:
         pickle.loads(pickle.dumps(exc))
         return exc
@@ -212,9 +209,10 @@ def _work(index: int):
         return {"index": index, "error": _picklable(exc)}
     tables = []
     for key, tex in job.tree.items():
-        new = set(tex._tables) - job.before[key]
+        built = tex.built_tables()
+        new = set(built) - job.before[key]
         job.before[key] |= new
-        tables.extend((key, name, tex._tables[name]) for name in new)
+        tables.extend((key, name, built[name]) for name in new)
     out = {"index": index, "pixels": job.image[tile.y0:tile.y1, tile.x0:tile.x1].copy(),
            "stats": _delta(tally.stats, stats0), "timing": {k: v - timing0.get(k, 0.0) for k, v in tally.timing.items()},
            "ran": set(tally.ran) - ran0, "tables": tables,
@@ -222,9 +220,9 @@ def _work(index: int):
     if occ is not None:
         out["occlusion"] = {k: v - occ0.get(k, 0) for k, v in occ.stats.items()}
         out["world_cache"] = occ.world_cache_since(job.world_marks)
-        if not job.had_bvh and occ._bvh is not None:
+        if not job.had_bvh and occ.built_bvh is not None:
             job.had_bvh = True
-            out["bvh"] = occ._bvh
+            out["bvh"] = occ.built_bvh
     return out
 
 
@@ -246,7 +244,7 @@ def render_tiles(job: TileJob, processes: int, progress: Optional[Callable[[floa
         What a worker raised; :class:`parasat.errors.RenderWorkerError` if a worker
         ended before finishing its tile.
     """
-    import multiprocessing
+    import multiprocessing  # lazy: not imported where forking is unsafe (Blender), see the module docstring
 
     global _JOB
     tiles = job.tiles
@@ -298,8 +296,8 @@ def _merge(job: TileJob, out: dict) -> None:
     if job.occlusion is not None:
         for k, v in out["occlusion"].items():
             job.occlusion.stats[k] = job.occlusion.stats.get(k, 0) + v
-        if "bvh" in out and job.occlusion._bvh is None:
-            job.occlusion._bvh = out["bvh"]
+        if "bvh" in out:
+            job.occlusion.adopt_bvh(out["bvh"])
         job.occlusion.merge_world_cache(out["world_cache"])
     for message, category in out["warnings"]:
         warnings.warn(message, category, stacklevel=3)

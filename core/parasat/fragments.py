@@ -27,8 +27,11 @@ The plan (:func:`prepare_edges`) projects the scene's feature edges
    that area take the texture filter over the box's footprint; fragments so small
    that, smallest first, their areas add up to at most that take the filter's value
    at their centroid footprint scaled to their area;
-5. shades each fragment at its centroid and composites: the pixel is the
-   area-weighted sum of its fragments over the world colour (opaque film) or
+5. returns the fragments as surface samples (:class:`EdgeSamples`): triangle, shading
+   point (the fragment's polygon centroid), texture colour, visible area and pixel.
+   The renderer colours them with the interior pixels' texel -> shade -> composite
+   code (:func:`parasat.shading.colour_samples`, one shadow ray per light at the
+   shading point) and sums them by area over the world colour (opaque film) or
    transparency (transparent film). Holdout meshes (``Mesh.holdout``) contribute
    fragments with zero surface: world or transparency.
 
@@ -53,10 +56,14 @@ from . import coverage as cov
 from . import features as feat
 from . import filters as filt
 from . import subpixel as sub
+from .geometry import Q_W, Q_Z, Geometry, prepare_geometry
+from .plan import BOX_METHODS, MERGE_TOLERANCE  # noqa: F401 (MERGE_TOLERANCE re-exported)
 from .polygon_integral import average_polygons
-from .geometry import Q_W, Q_Z, Geometry, corner_color_at, prepare_geometry
 from .raster import bin_triangles
 from .samples import surface_samples
+from .shading import ShadingSamples
+from .texel import filtered_rgba, surface_rgba
+from .wrap import reduce_to_period
 
 
 #: Fragments whose texture-space region is wider than this many texels (in its
@@ -68,17 +75,6 @@ EXACT_SPAN_TEXELS = 4.0
 #: fragment rules may add to a cell, as a fraction of its area times the value range.
 EDGE_SHARE = 0.02
 
-#: From this tolerance on, the visible fragments of one smooth, continuously mapped
-#: surface in a cell (triangles meeting across edges that are no feature, so their
-#: maps agree to the fold bound) are coloured as one unit: one texture value over
-#: their joint visible region at the largest one's map, linearised at the joint
-#: centroid, and one shading point. Measured on the bench crops (merged against
-#: per-fragment, same run): wood-cylinder at tolerance 0.25 RMSE 2.36e-3 -> 2.45e-3
-#: with the frame 1.22 -> 0.80 s; rock-terrain 5.64e-3 -> 6.03e-3, 9.8 -> 7.4 s; at
-#: the default 0.06 it would cost checker-plane 8.7e-4 -> 9.4e-4 (the horizon's
-#: fragments are each better served by their own moments), hence a threshold.
-MERGE_TOLERANCE = 0.2
-
 #: Points per side of the deep cells (resolved by sampling, :func:`parasat.coverage.resolve_depth`)
 #: from :data:`MERGE_TOLERANCE` on (16 below): the sampled area is then exact to about
 #: 1/8 of a pixel row along each visible boundary.
@@ -88,9 +84,6 @@ DEEP_SAMPLES_COARSE = 8
 #: depth resolution's signed sums (hidden fragments): neither filtered nor shaded,
 #: and counted as not covering (at most 1e-10 of the cell each).
 VISIBLE_EPS = 1e-10
-
-#: Filters whose value is a box average (the exact polygon integral refines them).
-BOX_METHODS = ("sat", "msat", "exact")
 
 
 @dataclass
@@ -240,9 +233,24 @@ def _hidden_crossings(setup: EdgeSetup, cr: feat.PixelCrossings, tile, tri_map) 
     return hidden
 
 
-@dataclass
+@dataclass(frozen=True)
 class EdgeContext:
-    """Per-render settings the edge pass needs (see :func:`shade_edge_pixels`)."""
+    """Per-render settings the edge pass needs (see :func:`edge_samples`).
+
+    Attributes
+    ----------
+    scene : Scene.
+    textures : dict material index -> Texture or None, per visible textured material the
+        texture filtered in its filter space (:func:`parasat.texel.filter_texture`);
+        None for UDIM images (read through :func:`parasat.texel.surface_rgba`).
+    rules : dict material index -> {"filter", "bilinear"}, the magnification rule.
+    method : str; filter_options : dict, the render's filter and its options.
+    tolerance : float or None, the accuracy knob.
+    max_footprint : float, the Jacobian clamp (UV units per pixel).
+    holdout : ndarray (M + 1,) bool, per mesh (:func:`parasat.plan.mesh_holdout`).
+    merge_surfaces : bool, colour the fragments of one smooth surface in a cell as one
+        (:func:`surface_units`).
+    """
 
     scene: object
     textures: dict
@@ -251,13 +259,38 @@ class EdgeContext:
     filter_options: dict
     tolerance: Optional[float]
     max_footprint: float
-    world: np.ndarray
-    transparent: bool
-    surface_colour: object  # callable(tri, x, y, rgba) -> (rgb (n, 3), alpha (n,))
-    texel_colour: object  # callable(values, texture, material index) -> premultiplied rgba (n, 4)
-    holdout: np.ndarray  # (n_meshes,) bool
-    lookup: object = None  # callable(material index, uv, jacobian) -> premultiplied rgba (n, 4)
-    merge_surfaces: bool = False  # colour the fragments of one smooth surface in a cell as one (surface_units)
+    holdout: np.ndarray
+    merge_surfaces: bool = False
+
+
+@dataclass
+class EdgeSamples:
+    """A tile's edge pixels and the surface samples (units of visible fragments) that
+    colour them (see :func:`edge_samples`).
+
+    Attributes
+    ----------
+    i, j : ndarray (P,) int, image column and row of each edge pixel.
+    reasons : ndarray (P,) uint8, bit masks of the feature kinds crossing each pixel
+        (bit k = :data:`parasat.features.KINDS` [k]).
+    covered : ndarray (P,), the area of each pixel that surfaces cover (square pixels;
+        stacks deeper than the resolution's order may add up to more than 1).
+    samples : parasat.shading.ShadingSamples (U rows), the units: triangle, shading
+        point, texture point, material and texture colour (premultiplied; rows of
+        untextured materials are for the base-colour rule).
+    weight : ndarray (U,), each unit's visible area (square pixels).
+    pixel : ndarray (U,) int, the edge pixel (index into i, j) of each unit.
+    held : ndarray (U,) bool, units of holdout meshes (a hole: RGBA 0, no material).
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    reasons: np.ndarray
+    covered: np.ndarray
+    samples: ShadingSamples
+    weight: np.ndarray
+    pixel: np.ndarray
+    held: np.ndarray
 
 
 @dataclass
@@ -486,11 +519,7 @@ def _piece_values(ctx: EdgeContext, res, tex, units: Units, rows, smp, stats):
     jac = jac_tex[owner]
     ux = jac[:, 0, 0, None] * rx + jac[:, 0, 1, None] * ry
     uy = jac[:, 1, 0, None] * rx + jac[:, 1, 1, None] * ry
-    centre = smp.uv[rows][owner] * size
-    if tex.wrap == "repeat":
-        centre = centre - np.floor(centre / size) * size
-    elif tex.wrap == "mirror":
-        centre = centre - np.floor(centre / (2 * size)) * (2 * size)
+    centre = reduce_to_period(smp.uv[rows][owner] * size, size, tex.wrap)
     avg = average_polygons(tex, centre[:, 0], centre[:, 1], ux, uy)
     w = (res.pieces.sign[pk] * res.pieces.area[pk])[:, None]
     acc = np.zeros((rows.size, tex.channels))
@@ -641,65 +670,93 @@ def _resolve_sub_cells(setup: EdgeSetup, ctx: EdgeContext, res, counts, first_ce
     return cov.join_resolutions(parts, [0] * len(parts))
 
 
-def shade_edge_pixels(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, tile_triangles, stats, crossings=None):
-    """Exact colours of the tile's edge pixels.
+def edge_samples(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, stats, crossings=None) -> EdgeSamples:
+    """The visible fragments of the tile's edge pixels, as surface samples.
 
     Parameters
     ----------
     setup : EdgeSetup; ctx : EdgeContext; tile : parasat.raster.Tile
     tri_map : ndarray (ny, nx), centre triangle per pixel of the tile (-1: none).
-    tile_triangles : ndarray, rasterised triangles binned to the tile (unused: the
-        candidates come from ``setup.candidate_bins``, which also hold the triangles
-        overlapping the tile's pixel squares without covering a pixel centre).
     stats : dict, updated in place (``edge_*`` keys, ``pixels_split_edge``).
     crossings : PixelCrossings or None, :func:`visible_crossings` if already known.
 
     Returns
     -------
-    i, j : ndarray (n,) int, image column and row of each edge pixel;
-    rgba : ndarray (n, 4), their colours; reasons : ndarray (n,) uint8 bit masks
-    (:data:`parasat.features.KINDS`, plus bit 7 for "world visible").
+    EdgeSamples
+        Whole pixels are resolved in batches of at most
+        :data:`parasat.coverage.PAIRS_PER_BATCH` candidate (pixel, triangle) pairs
+        (pixels are independent); the units keep the order of one pass.
     """
     cr = visible_crossings(setup, tile, tri_map) if crossings is None else crossings
-    empty = (np.zeros(0, dtype=np.int64),) * 2 + (np.zeros((0, 4)), np.zeros(0, dtype=np.uint8))
     if cr.i.size == 0:
-        return empty
+        return _no_edge_samples()
     w = setup.geometry.width
     flat = cr.j * w + cr.i
     pix, inv = np.unique(flat, return_inverse=True)
     reasons = np.zeros(pix.size, dtype=np.uint8)
     np.bitwise_or.at(reasons, inv.reshape(-1), (1 << cr.kind).astype(np.uint8))
     pi, pj = pix % w, pix // w
-    # the tile's candidate (pixel, triangle) pairs; whole pixels are resolved and
-    # coloured in batches of at most PAIRS_PER_BATCH of them (pixels are independent)
     geom = setup.geometry
     lo, hi = geom.screen.min(axis=1), geom.screen.max(axis=1)
     cell, tri = cov.candidate_pairs(pi.astype(np.float64), pj.astype(np.float64), np.ones(pix.size), lo, hi,
                                     setup.candidate_bins[tile.index])
-    out = np.zeros((pix.size, 4))
     covered = np.zeros(pix.size)
-    first = 0
+    parts, first = [], 0
     for last in cov._batch_ends(np.bincount(cell, minlength=pix.size), cov.PAIRS_PER_BATCH):
         p0, p1 = np.searchsorted(cell, [first, last])
-        out[first:last], covered[first:last] = _pixel_colours(setup, ctx, pi[first:last], pj[first:last],
-                                                              (cell[p0:p1] - first, tri[p0:p1]), stats)
+        part, covered[first:last] = _batch_samples(setup, ctx, pi[first:last], pj[first:last],
+                                                   (cell[p0:p1] - first, tri[p0:p1]), stats)
+        part["pixel"] += first
+        parts.append(part)
         first = last
-    world_rgba = np.zeros(4) if ctx.transparent else np.append(ctx.world[:3], 1.0)
-    # stacks deeper than the inclusion-exclusion order (or sampling noise) can add up to
-    # more than the pixel: normalise those to full coverage
-    over = covered > 1.0
-    out[over] /= covered[over, None]
-    covered = np.minimum(covered, 1.0)
-    out += (1.0 - covered)[:, None] * world_rgba[None, :]
-    reasons = reasons | np.where(covered < 1.0 - 1e-9, np.uint8(128), np.uint8(0))
-    return pi, pj, out, reasons
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    samples = ShadingSamples(triangle=cat["triangle"], x=cat["x"], y=cat["y"], material=cat["material"],
+                             rgba=cat["rgba"], textured=cat["textured"], cx=cat["cx"], cy=cat["cy"])
+    return EdgeSamples(i=pi, j=pj, reasons=reasons, covered=covered, samples=samples, weight=cat["weight"],
+                       pixel=cat["pixel"], held=cat["held"])
 
 
-def _pixel_colours(setup: EdgeSetup, ctx: EdgeContext, pi, pj, pairs, stats):
-    """Colour of the edge pixels (pi, pj) from their fragments (see
-    :func:`shade_edge_pixels`; *pairs*: their candidate pairs, see :func:`_edge_cells`):
-    the area-weighted sum of the fragments' colours, rgba (n, 4), and the covered
-    area (n,), not yet normalised nor composited over the world."""
+def _no_edge_samples() -> EdgeSamples:
+    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+    samples = ShadingSamples(triangle=none_i, x=none_f, y=none_f, material=none_i, rgba=np.zeros((0, 4)),
+                             textured=np.zeros(0, dtype=bool), cx=none_f, cy=none_f)
+    return EdgeSamples(i=none_i, j=none_i, reasons=np.zeros(0, dtype=np.uint8), covered=none_f, samples=samples,
+                       weight=none_f, pixel=none_i, held=np.zeros(0, dtype=bool))
+
+
+def _unit_texture_rgba(ctx: EdgeContext, geom, res, cell_size, units: Units, mats, held, stats):
+    """Texture colour (U, 4), premultiplied, of the textured units (rows of untextured
+    materials and holdouts stay 0), and the textured mask (U,)."""
+    nu = units.triangle.size
+    rgba = np.zeros((nu, 4))
+    textured = np.zeros(nu, dtype=bool)
+    for mi in np.unique(mats[~held]):
+        if mi not in ctx.textures:
+            continue
+        usel = np.nonzero(mats == mi)[0]
+        textured[usel] = True
+        mine = units.take(usel)
+        material = ctx.scene.materials[mi]
+        if ctx.textures[mi] is None:
+            # no single filter texture (UDIM tiles): the texel step at the unit's
+            # own footprint (its centroid, scaled to its visible area)
+            smp = surface_samples(geom, mine.triangle, mine.cx, mine.cy, jacobian="analytic",
+                                  max_footprint=ctx.max_footprint)
+            scale = np.sqrt(np.maximum(mine.area, 0.0))[:, None, None]
+            rgba[usel] = surface_rgba(material, smp.uv, smp.jacobian * scale, None, method=ctx.method,
+                                      options=ctx.filter_options, magnification=ctx.rules.get(mi, "filter"))
+            stats["edge_fragments_cheap"] += int(usel.size)
+        else:
+            tex = ctx.textures[mi]
+            vals = _texture_values(ctx, geom, res, cell_size, tex, mi, mine, stats)
+            rgba[usel] = filtered_rgba(vals, tex, material.texture_alpha)
+    return rgba, textured
+
+
+def _batch_samples(setup: EdgeSetup, ctx: EdgeContext, pi, pj, pairs, stats):
+    """The units of the edge pixels (pi, pj) (see :func:`edge_samples`; *pairs*: their
+    candidate pairs, see :func:`_edge_cells`) as sample columns (dict of arrays, the
+    ``pixel`` column indexing pi), and the covered area (n,) of each pixel."""
     geom = setup.geometry
     res, cell_pixel, cell_size = _edge_cells(setup, ctx, pi, pj, pairs, stats)
     fr = res.fragments
@@ -708,56 +765,27 @@ def _pixel_colours(setup: EdgeSetup, ctx: EdgeContext, pi, pj, pairs, stats):
     stats["edge_fragments"] += int(nf)
     stats["edge_occluded_pairs"] += int(res.occluded_pairs)
     stats["edge_deep_cells"] += int(res.deep_cells)
-    out = np.zeros((pi.size, 4))
     covered = np.zeros(pi.size)
-    if nf:
-        # a holdout fragment is a hole: RGBA 0 (Blender's object holdout, as render's
-        # holdout stage); its material is not used (it may not exist)
-        held_f = ctx.holdout[geom.mesh[fr.triangle]]
-        # fragments hidden by nearer ones are neither filtered nor shaded: their visible
-        # area is 0 up to the rounding of the signed inclusion-exclusion sums (below
-        # VISIBLE_EPS of the cell; such residues are often back faces behind a silhouette)
-        live = res.visible_area > VISIBLE_EPS * cell_size[fr.cell] ** 2
-        units = surface_units(setup, res, live, ~held_f if ctx.merge_surfaces else None)
-        nu = units.triangle.size
-        stats["edge_units"] += int(nu)
-        held = ctx.holdout[geom.mesh[units.triangle]]
-        mats = np.where(held, -1, geom.material[units.triangle])
-        rgba = np.zeros((nu, 4))
-        for mi in np.unique(mats[~held]):
-            usel = np.nonzero(mats == mi)[0]
-            mine = units.take(usel)
-            if mi in ctx.textures and ctx.textures[mi] is None:
-                # no single filter texture (UDIM tiles): the texel step at the unit's
-                # own footprint (its centroid, scaled to its visible area)
-                smp = surface_samples(geom, mine.triangle, mine.cx, mine.cy, jacobian="analytic",
-                                      max_footprint=ctx.max_footprint)
-                scale = np.sqrt(np.maximum(mine.area, 0.0))[:, None, None]
-                rgba[usel] = ctx.lookup(mi, smp.uv, smp.jacobian * scale)
-                stats["edge_fragments_cheap"] += int(usel.size)
-            elif mi in ctx.textures:
-                tex = ctx.textures[mi]
-                vals = _texture_values(ctx, geom, res, cell_size, tex, mi, mine, stats)
-                rgba[usel] = ctx.texel_colour(vals, tex, mi)
-            else:
-                base = np.asarray(ctx.scene.materials[mi].base_color, dtype=np.float64)
-                rgba[usel] = base[None, :4]
-                if getattr(ctx.scene.materials[mi], "color_attribute", False):  # at the unit's centroid
-                    rgba[usel] = corner_color_at(geom, mine.triangle, mine.cx, mine.cy)
-                rgba[usel, 3] = 1.0
-        # rgb is premultiplied (texture opacity and material alpha, parasat.texel)
-        rgb, a = np.zeros((nu, 3)), np.zeros(nu)
-        shown = np.nonzero(~held)[0]
-        if shown.size:
-            rgb[shown], a[shown] = ctx.surface_colour(units.triangle[shown], units.shade_x[shown],
-                                                      units.shade_y[shown], rgba[shown])
-            stats["edge_fragments_shaded"] += int(shown.size)
-        if ctx.transparent:
-            col = np.concatenate([rgb, a[:, None]], axis=1)
-        else:
-            col = np.concatenate([rgb + ctx.world[None, :3] * (1.0 - a[:, None]), np.ones((nu, 1))], axis=1)
-        col[held] = 0.0
-        owner = cell_pixel[units.cell]
-        np.add.at(out, owner, units.area[:, None] * col)
-        np.add.at(covered, owner, units.area)
-    return out, covered
+    if not nf:
+        empty = _no_edge_samples()
+        return {"triangle": empty.samples.triangle, "x": empty.samples.x, "y": empty.samples.y,
+                "cx": empty.samples.cx, "cy": empty.samples.cy, "material": empty.samples.material,
+                "rgba": empty.samples.rgba, "textured": empty.samples.textured, "weight": empty.weight,
+                "pixel": empty.pixel, "held": empty.held}, covered
+    # a holdout fragment is a hole (its material is not used: it may not exist);
+    # fragments hidden by nearer ones are neither filtered nor shaded: their visible
+    # area is 0 up to the rounding of the signed inclusion-exclusion sums (below
+    # VISIBLE_EPS of the cell; such residues are often back faces behind a silhouette)
+    held_f = ctx.holdout[geom.mesh[fr.triangle]]
+    live = res.visible_area > VISIBLE_EPS * cell_size[fr.cell] ** 2
+    units = surface_units(setup, res, live, ~held_f if ctx.merge_surfaces else None)
+    stats["edge_units"] += int(units.triangle.size)
+    held = ctx.holdout[geom.mesh[units.triangle]]
+    mats = np.where(held, -1, geom.material[units.triangle])
+    rgba, textured = _unit_texture_rgba(ctx, geom, res, cell_size, units, mats, held, stats)
+    stats["edge_fragments_shaded"] += int((~held).sum())
+    owner = cell_pixel[units.cell]
+    np.add.at(covered, owner, units.area)
+    return {"triangle": units.triangle, "x": units.shade_x, "y": units.shade_y, "cx": units.cx, "cy": units.cy,
+            "material": mats, "rgba": rgba, "textured": textured, "weight": units.area, "pixel": owner,
+            "held": held}, covered

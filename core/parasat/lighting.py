@@ -14,13 +14,13 @@ What is computed at a shaded pixel (world space, Blender's power units):
   :func:`parasat.brdf.principled_world`).
 * Emission: PRINCIPLED adds ``emission_color x emission_strength``.
 
-Shadows and world occlusion (decided once per render by :func:`make_occlusion`,
-reported in the plan):
+Shadows and world occlusion (decided by the plan, :func:`parasat.shadows.decide_shadows`;
+the render's :func:`make_occlusion` prepares the rays):
 
 * ``flat``: all vertices of all meshes lie in one plane: nothing can shadow anything,
   no ray is traced, world visibility 1.
 * ``convex``: every vertex of every mesh is on the inner side of every triangle's
-  plane (:func:`parasat.raytrace.convexity`), so a ray leaving a triangle on its
+  plane (:func:`parasat.shadows.convexity`), so a ray leaving a triangle on its
   outward side never meets the mesh: lights with ``n_out . l > 0`` are visible
   without a ray. Rays into the inner side: blocked when the mesh is closed and the
   triangle flat-shaded (they must cross its boundary); traced otherwise. World visibility of a closed convex
@@ -41,6 +41,8 @@ reported in the plan):
 """
 from __future__ import annotations
 
+import hashlib
+import time
 from dataclasses import dataclass, field
 from typing import List, Optional
 
@@ -49,6 +51,7 @@ import numpy as np
 from . import brdf
 from . import raytrace as rt
 from .parameters import parameter_terms
+from .shadows import WORLD_RAYS, ShadowDecision, decide_shadows, joined_meshes
 
 #: Shadow-ray self-intersection guard, relative to the scene's bounding-box diagonal.
 T_MIN_REL = 1e-7
@@ -56,8 +59,6 @@ T_MIN_REL = 1e-7
 TERMINATOR_OFFSET = 0.1
 #: Shadow-edge pixels are re-sampled with this many rays squared (a regular grid).
 SHADOW_EDGE_SAMPLES = 4
-#: World-visibility rays per lattice point and side in the traced case.
-WORLD_RAYS = 32
 #: World-visibility lattice spacing over each triangle, relative to the scene diagonal,
 #: and the finest subdivision of a triangle's edge.
 WORLD_SPACING = 1.0 / 48.0
@@ -162,12 +163,21 @@ class Occlusion:
     def bvh(self):
         """The BVH of all triangles, built on first use."""
         if self._bvh is None:
-            import time
-
             t0 = time.perf_counter()
             self._bvh = rt.build_bvh(self.triangles)
             self.stats["bvh_seconds"] += time.perf_counter() - t0
         return self._bvh
+
+    @property
+    def built_bvh(self):
+        """The BVH if it has been built, else None (nothing is built)."""
+        return self._bvh
+
+    def adopt_bvh(self, bvh) -> None:
+        """Keep *bvh* (one built from these triangles, e.g. by a forked worker) unless
+        one is built already."""
+        if self._bvh is None:
+            self._bvh = bvh
 
     # ------------------------------------------------------------------ lights
     def light_visible(self, points, gid, direction, distance, ng_view, n_shading):
@@ -472,12 +482,10 @@ _CACHE_SIZE = 4
 
 
 def _geometry_digest(scene) -> str:
-    import hashlib
-
     h = hashlib.blake2b(digest_size=16)
     for mesh in scene.meshes:
-        h.update(repr(float(getattr(mesh, "terminator_offset", TERMINATOR_OFFSET))).encode())
-        for arr in (mesh.positions, mesh.triangles, getattr(mesh, "normals", None)):
+        h.update(repr(float(mesh.terminator_offset)).encode())
+        for arr in (mesh.positions, mesh.triangles, mesh.normals):
             if arr is None:
                 h.update(b"none")
                 continue
@@ -487,8 +495,10 @@ def _geometry_digest(scene) -> str:
     return h.hexdigest()
 
 
-def make_occlusion(scene) -> Occlusion:
-    """Decide how *scene*'s meshes shadow themselves and each other (all meshes joined).
+def make_occlusion(scene, decision: Optional[ShadowDecision] = None) -> Occlusion:
+    """What shadow rays and world visibility need of *scene*'s meshes (all joined), in
+    the shadow mode of *decision* (:func:`parasat.shadows.decide_shadows`; None: decided
+    here). The BVH is built on first use.
 
     The result is cached by a digest of the meshes' positions and triangles, so
     re-rendering the same geometry reuses its BVH and world visibility.
@@ -496,46 +506,40 @@ def make_occlusion(scene) -> Occlusion:
     key = _geometry_digest(scene)
     if key in _CACHE:
         return _CACHE[key]
-    occ = _make_occlusion(scene)
+    if decision is None or decision.shape is None:
+        decision = decide_shadows(scene, world_lit=True)
+    occ = _make_occlusion(scene, decision)
     if len(_CACHE) >= _CACHE_SIZE:
         _CACHE.pop(next(iter(_CACHE)))
     _CACHE[key] = occ
     return occ
 
 
-def _make_occlusion(scene) -> Occlusion:
-    pos, idx, offsets, base = [], [], [], 0
-    for mesh in scene.meshes:
-        offsets.append(sum(len(i) for i in idx))
-        pos.append(mesh.positions)
-        idx.append(mesh.triangles + base)
-        base += mesh.positions.shape[0]
-    positions = np.concatenate(pos) if pos else np.zeros((0, 3))
-    indices = np.concatenate(idx) if idx else np.zeros((0, 3), dtype=np.int64)
+def _corner_normals(mesh):
+    """Unit corner normals (T, 3, 3) of *mesh* (its flat normals where it has none) and
+    the terminator-offset cutoff (T,) (0 on flat-shaded triangles: no offset)."""
+    t = mesh.triangles.shape[0]
+    p = mesh.positions[mesh.triangles]
+    flat = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    flat /= np.where(np.linalg.norm(flat, axis=1) > 0, np.linalg.norm(flat, axis=1), 1.0)[:, None]
+    if mesh.normals is None:
+        return np.repeat(flat[:, None], 3, axis=1), np.zeros(t)
+    cn = mesh.normals / np.maximum(np.linalg.norm(mesh.normals, axis=2, keepdims=True), 1e-300)
+    smooth = np.abs(np.abs((cn * flat[:, None]).sum(axis=2)) - 1.0).max(axis=1) > 1e-6
+    return cn, np.where(smooth, float(mesh.terminator_offset), 0.0)
+
+
+def _make_occlusion(scene, decision: ShadowDecision) -> Occlusion:
+    positions, indices, offsets = joined_meshes(scene)
     triangles = positions[indices] if indices.size else np.zeros((0, 3, 3))
-    conv = rt.convexity(positions, indices)
     diag = float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0))) if positions.size else 1.0
-    mode = "flat" if conv.flat else ("convex" if conv.convex else "traced")
-    # per-triangle corner normals and terminator cutoff (0 where flat-shaded)
-    corner, cutoff = [], []
-    for mesh in scene.meshes:
-        t = mesh.triangles.shape[0]
-        p = mesh.positions[mesh.triangles]
-        flat = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-        flat /= np.where(np.linalg.norm(flat, axis=1) > 0, np.linalg.norm(flat, axis=1), 1.0)[:, None]
-        if getattr(mesh, "normals", None) is None:
-            corner.append(np.repeat(flat[:, None], 3, axis=1))
-            cutoff.append(np.zeros(t))
-            continue
-        cn = mesh.normals / np.maximum(np.linalg.norm(mesh.normals, axis=2, keepdims=True), 1e-300)
-        smooth = np.abs(np.abs((cn * flat[:, None]).sum(axis=2)) - 1.0).max(axis=1) > 1e-6
-        corner.append(cn)
-        cutoff.append(np.where(smooth, float(getattr(mesh, "terminator_offset", TERMINATOR_OFFSET)), 0.0))
-    return Occlusion(mode=mode, closed=conv.closed, reason=conv.reason, triangles=triangles, positions=positions,
-                     indices=indices, offsets=np.array(offsets, dtype=np.int64), outward=conv.outward,
+    parts = [_corner_normals(mesh) for mesh in scene.meshes]
+    shape = decision.shape
+    return Occlusion(mode=decision.mode, closed=shape.closed, reason=shape.reason, triangles=triangles,
+                     positions=positions, indices=indices, offsets=offsets, outward=shape.outward,
                      t_min=T_MIN_REL * max(diag, 1e-300),
-                     corner_normals=np.concatenate(corner) if corner else np.zeros((0, 3, 3)),
-                     terminator_cutoff=np.concatenate(cutoff) if cutoff else np.zeros(0))
+                     corner_normals=np.concatenate([c for c, _ in parts]) if parts else np.zeros((0, 3, 3)),
+                     terminator_cutoff=np.concatenate([k for _, k in parts]) if parts else np.zeros(0))
 
 
 def _edge_pixels(pixel_ij, visible):
@@ -580,14 +584,14 @@ def light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel
                 m = edge.size
                 p = np.concatenate([subpixel_points(edge, dx, dy) for dy in offs for dx in offs])
                 rows = np.tile(edge, k * k)
-                sub = arrivals_at(arr, p, rows, occlusion)
+                sub = arrivals_at(arr, p, rows)
                 hits = occlusion.light_visible(p, gid[rows], sub[0], sub[1], ng_view[rows], n_shading[rows])
                 frac[edge] = hits.reshape(k * k, m).sum(axis=0) / (k * k)
         out.append(frac)
     return out
 
 
-def arrivals_at(arr, points, idx, occlusion):
+def arrivals_at(arr, points, idx):
     """Direction and distance of the light of *arr* from *points* (rows *idx* of *arr*):
     a sun keeps its direction; a point or spot light is re-aimed (its position is
     recovered from the centre sample)."""

@@ -24,7 +24,7 @@ from typing import Dict
 
 import numpy as np
 
-from .samples import surface_samples
+from .geometry import corner_tangent_at
 from .scene import Material
 from .texel import surface_rgba
 
@@ -51,15 +51,15 @@ def relative_uv_transform(parameter_image, base_image):
     return np.concatenate([own[:, :2] @ inverse[:, :2], (own[:, :2] @ inverse[:, 2] + own[:, 2])[:, None]], axis=1)
 
 
-def parameter_values(scene, geom, tri, x, y, mats, *, method="msat", options=None, max_footprint=None) -> Dict:
+def parameter_values(setup, samples, footprints) -> Dict:
     """Per-point parameter means from the materials' parameter images.
 
     Parameters
     ----------
-    scene : Scene; geom : Geometry (the triangles *tri* index).
-    tri : (n,) int; x, y : (n,) pixel coordinates; mats : (n,) material index per point.
-    method, options : the render's filter and its options.
-    max_footprint : float or None, the Jacobian clamp (UV units per pixel).
+    setup : parasat.render_setup.RenderSetup, the scene, the render's filter and options.
+    samples : parasat.shading.ShadingSamples (n points; their ``material``).
+    footprints : parasat.samples.SurfaceSamples or None, the analytic footprints (``uv``,
+        ``jacobian``) of the n points; None when no point's material has maps.
 
     Returns
     -------
@@ -68,21 +68,20 @@ def parameter_values(scene, geom, tri, x, y, mats, *, method="msat", options=Non
         of the pixel's footprint where the point's material has the map, NaN elsewhere.
         Empty when no material has maps.
     """
-    wanted = {int(mi) for mi in np.unique(mats) if scene.materials[int(mi)].parameter_images}
+    mats = samples.material
+    materials = setup.scene.materials
+    wanted = {int(mi) for mi in np.unique(mats) if materials[int(mi)].parameter_images}
     if not wanted:
         return {}
     out: Dict[str, np.ndarray] = {}
-    sel = np.nonzero(np.isin(mats, list(wanted)))[0]
-    kwargs = {} if max_footprint is None else {"max_footprint": max_footprint}
-    smp = surface_samples(geom, tri[sel], x[sel], y[sel], jacobian="analytic", **kwargs)
     for mi in wanted:
-        material = scene.materials[mi]
-        loc = np.nonzero(mats[sel] == mi)[0]
-        sub_uv, sub_jac = _sub_footprints(smp.uv[loc], smp.jacobian[loc])
+        material = materials[mi]
+        loc = np.nonzero(mats == mi)[0]
+        sub_uv, sub_jac = _sub_footprints(footprints.uv[loc], footprints.jacobian[loc])
         for name, image in material.parameter_images.items():
-            values = out.setdefault(name, np.full((tri.size, SUB * SUB), np.nan))
-            rgba = read_image(material, image, sub_uv, sub_jac, method, options)
-            values[sel[loc]] = np.clip(rgba[:, 0], 0.0, 1.0).reshape(loc.size, SUB * SUB)
+            values = out.setdefault(name, np.full((mats.size, SUB * SUB), np.nan))
+            rgba = read_image(material, image, sub_uv, sub_jac, setup.method, setup.filter_options)
+            values[loc] = np.clip(rgba[:, 0], 0.0, 1.0).reshape(loc.size, SUB * SUB)
     return out
 
 
@@ -150,7 +149,7 @@ def parameter_terms(roughness, metallic, levels: int = ROUGHNESS_LEVELS):
     return terms
 
 
-def normal_mapped(scene, geom, tri, x, y, mats, normals, *, method="msat", options=None, max_footprint=None):
+def normal_mapped(setup, samples, normals, footprints):
     """Shading normals (n, 3) with the materials' tangent-space normal maps applied, as Cycles.
 
     The map's linear colour c is filtered over the pixel's footprint (the filter's mean,
@@ -162,25 +161,35 @@ def normal_mapped(scene, geom, tri, x, y, mats, normals, *, method="msat", optio
     normals stay on the lit side (Lambert is linear in the normal), an approximation
     for the specular lobe (a minified normal map does not widen the highlight).
     Points whose material has no map, or whose mesh has no tangents, keep *normals*.
+
+    Parameters
+    ----------
+    setup : parasat.render_setup.RenderSetup, the scene, geometry, filter and options.
+    samples : parasat.shading.ShadingSamples (n points: triangle, x, y, material).
+    normals : (n, 3) unit shading normals, world space.
+    footprints : parasat.samples.SurfaceSamples or None, the analytic footprints of the
+        n points (None when no point's material has maps).
+
+    Returns
+    -------
+    ndarray (n, 3)
     """
     out = np.array(normals, dtype=np.float64)
-    wanted = [int(mi) for mi in np.unique(mats) if scene.materials[int(mi)].normal_map is not None]
+    mats, materials = samples.material, setup.scene.materials
+    wanted = [int(mi) for mi in np.unique(mats) if materials[int(mi)].normal_map is not None]
     if not wanted:
         return out
-    from .geometry import corner_tangent_at
-
     sel = np.nonzero(np.isin(mats, wanted))[0]
-    tangent = corner_tangent_at(geom, tri[sel], x[sel], y[sel])
-    kwargs = {} if max_footprint is None else {"max_footprint": max_footprint}
-    smp = surface_samples(geom, tri[sel], x[sel], y[sel], jacobian="analytic", **kwargs)
+    tangent = corner_tangent_at(setup.geometry, samples.triangle[sel], samples.x[sel], samples.y[sel])
+    uv, jac = footprints.uv[sel], footprints.jacobian[sel]
     for mi in wanted:
-        material = scene.materials[mi]
+        material = materials[mi]
         loc = np.nonzero(mats[sel] == mi)[0]
         has_tangent = np.linalg.norm(tangent[loc, :3], axis=1) > 0
         loc = loc[has_tangent]
         if loc.size == 0:
             continue
-        colour = read_image(material, material.normal_map, smp.uv[loc], smp.jacobian[loc], method, options)
+        colour = read_image(material, material.normal_map, uv[loc], jac[loc], setup.method, setup.filter_options)
         m = 2.0 * colour[:, :3] - 1.0
         n = out[sel[loc]]
         t = tangent[loc, :3]

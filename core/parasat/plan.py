@@ -42,11 +42,14 @@ import numpy as np
 
 from . import filters as filt
 from .errors import SceneError
+from .features import FOLD_SCALE
 from .geometry import Geometry, prepare_geometry
 from .limits import MAX_TILE_SIZE, check_int, check_render_size
+from .nodes import describe_image_nodes, describe_parameter_maps
 from .samples import MAX_FOOTPRINT_UV
 from .scene import Scene
-from .nodes import describe_image_nodes, describe_parameter_maps
+from .shadows import NOT_LIT, ShadowDecision, decide_shadows
+from .subpixel import MAX_SPLIT, nonlinearity, split_counts
 from .threads import owns_blas_threads
 
 JACOBIAN_MODES = ("analytic", "central", "quad")
@@ -151,9 +154,24 @@ def method_available(method: str) -> bool:
     return method in filt.METHODS and importlib.util.find_spec(f"parasat.filters.{method}") is not None
 
 
-@dataclass
+#: Filters whose value is a box average (the perspective split, the edge fragments'
+#: exact polygon integral and the accuracy knob apply to them).
+BOX_METHODS = ("sat", "msat", "exact")
+
+#: From this tolerance on, the visible fragments of one smooth, continuously mapped
+#: surface in an edge cell are coloured as one unit (:mod:`parasat.fragments`). Measured on
+#: the bench crops (merged against per-fragment, same run): wood-cylinder at tolerance 0.25
+#: RMSE 2.36e-3 -> 2.45e-3 with the frame 1.22 -> 0.80 s; rock-terrain 5.64e-3 -> 6.03e-3,
+#: 9.8 -> 7.4 s; at the default 0.06 it would cost checker-plane 8.7e-4 -> 9.4e-4 (the
+#: horizon's fragments are each better served by their own moments), hence a threshold.
+MERGE_TOLERANCE = 0.2
+
+
+@dataclass(frozen=True)
 class RenderPlan:
-    """What a render will do (see the module docstring for the stages).
+    """What a render will do (see the module docstring for the stages): a description
+    decided without pixel work. The render's setup stage (:mod:`parasat.render_setup`)
+    prepares what it needs (occlusion, edge lists, material tables) from it.
 
     Attributes
     ----------
@@ -175,7 +193,11 @@ class RenderPlan:
     lights : int, number of lights; lighting : bool.
     shadows : dict, ``mode`` ("off": nothing lit; "flat", "convex": no shadow can
         fall, "traced": shadow rays), ``closed``, ``reason``, ``lights`` and ``world``
-        (how light and world visibility are computed).
+        (how light and world visibility are computed): :attr:`shadow_decision` summarised.
+    shadow_decision : parasat.shadows.ShadowDecision.
+    coverage : dict, ``edges`` (bool: pixels crossed by feature edges are resolved
+        exactly), ``fold_jump`` (the fold threshold, or None), ``merge_surfaces``,
+        ``split_enabled``, ``split`` (a sentence), ``tolerance``.
     alpha : bool, film_transparent : bool.
     not_simulated : tuple of str.
     warnings : list of str.
@@ -201,10 +223,9 @@ class RenderPlan:
     warnings: List[str] = field(default_factory=list)
     geometry: Optional[Geometry] = field(default=None, repr=False)
     filter_options: Dict[str, object] = field(default_factory=dict)
-    shadows: Dict[str, object] = field(default_factory=lambda: {"mode": "off"})
-    occlusion: object = field(default=None, repr=False)
+    shadows: Dict[str, object] = field(default_factory=lambda: NOT_LIT.summary())
+    shadow_decision: ShadowDecision = field(default=NOT_LIT, repr=False)
     coverage: Dict[str, object] = field(default_factory=dict)
-    edge_setup: Optional[object] = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         """The plan as plain JSON-serialisable data (without the prepared geometry)."""
@@ -238,6 +259,18 @@ class RenderPlan:
         if self.film_transparent:
             parts.append("transparent film: alpha 0 where no surface is")
         return "  alpha        " + "; ".join(parts)
+
+    def _edges_line(self) -> str:
+        cv = self.coverage or {}
+        if not cv.get("edges"):
+            return "  edges        off (one coverage sample per pixel)"
+        kinds = "silhouettes, occlusion, near-plane cuts, material borders, UV seams, creases"
+        if cv.get("fold_jump") is not None:
+            kinds += f", folds (Jacobian jumps above {cv['fold_jump']:.3g})"
+        return (f"  edges        pixels crossed by feature edges ({kinds}) get exact coverage; "
+                + (f"the visible fragments of one smooth surface in a pixel are coloured as one "
+                   f"(tolerance >= {MERGE_TOLERANCE})" if cv.get("merge_surfaces")
+                   else "each visible fragment coloured over its own region"))
 
     def summary(self) -> str:
         """A one-line summary: resolution, method, stages, triangles, tables."""
@@ -293,20 +326,8 @@ class RenderPlan:
         else:
             lines.append("  lighting     off")
         lines.append(self._alpha_line())
-        cv = self.coverage or {}
-        if not cv.get("edges"):
-            lines.append("  edges        off (one coverage sample per pixel)")
-        elif not cv.get("edge_pixels"):
-            lines.append("  edges        no feature edge crosses the frame: no edge list")
-        else:
-            ep = cv["edge_pixels"]
-            why = ", ".join(f"{k} {v}" for k, v in ep.items() if k != "total" and v)
-            lines.append(f"  edges        {ep['total']} pixels crossed by feature edges ({why}) get exact coverage "
-                         f"(fewer if hidden behind a surface); "
-                         + (f"the visible fragments of one smooth surface in a pixel are coloured as one "
-                            f"(tolerance >= {_merge_tolerance()})" if cv.get("merge_surfaces")
-                            else "each visible fragment coloured over its own region"))
-        lines.append(f"  split        {cv.get('split', 'off')}")
+        lines.append(self._edges_line())
+        lines.append(f"  split        {(self.coverage or {}).get('split', 'off')}")
         lines.append(f"  stages       {' -> '.join(self.stages)}")
         here = self.not_simulated_here()
         lines.append("  not simulated: " + ("; ".join(here) if here else "nothing this scene uses"))
@@ -327,6 +348,17 @@ def _plain(obj):
     return obj
 
 
+def mesh_holdout(scene: Scene) -> np.ndarray:
+    """Per mesh of *scene*, True when it is a holdout (``Mesh.holdout``), plus a last
+    False entry (indexed by the mesh id -1 of no mesh).
+
+    Returns
+    -------
+    ndarray (M + 1,) bool.
+    """
+    return np.array([bool(m.holdout) for m in scene.meshes] + [False], dtype=bool)
+
+
 def triangle_holdout(scene: Scene, geom: Geometry) -> np.ndarray:
     """Per prepared triangle of *geom*: True when its mesh is a holdout (``Mesh.holdout``).
 
@@ -334,8 +366,7 @@ def triangle_holdout(scene: Scene, geom: Geometry) -> np.ndarray:
     -------
     ndarray (T,) bool, aligned with ``geom.mesh``.
     """
-    flags = np.array([bool(getattr(m, "holdout", False)) for m in scene.meshes] + [False], dtype=bool)
-    return flags[geom.mesh] if geom.mesh.size else np.zeros(0, dtype=bool)
+    return mesh_holdout(scene)[geom.mesh] if geom.mesh.size else np.zeros(0, dtype=bool)
 
 
 #: The render (not filter) options of :func:`make_plan` and their defaults.
@@ -472,7 +503,7 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
     if tolerance is not None and not (numeric and np.isfinite(tolerance) and 1e-6 <= tolerance <= 1):
         raise ValueError(f"tolerance must be a number in [1e-6, 1] (accepted error as a fraction of the "
                          f"texture's value range) or None, got {tolerance!r}")
-    if given and tolerance is not None and method not in _box_methods():
+    if given and tolerance is not None and method not in BOX_METHODS:
         raise ValueError(f"tolerance: the {method} filter does not use it (it bounds the box-filter "
                          f"methods' error: sat, msat and exact: the perspective split, edge fragments and "
                          f"msat's staircase); leave it out or choose one of those methods")
@@ -485,8 +516,32 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
     tile_size, max_footprint = render_opts["tile_size"], render_opts["max_footprint"]
 
     geom = prepare_geometry(scene)
+    scene_part = _scene_decisions(scene, geom, method, jacobian, magnification)
+    coverage = _coverage_plan(scene, geom, {"method": method, "jacobian": jacobian, "tolerance": tolerance,
+                                            "edges": bool(edges), "split": bool(split)},
+                              scene_part["textured"])
+    stages = scene_part.pop("stages")
+    if coverage["edges"] and geom.triangle_count:
+        stages.insert(stages.index("world"), "edges")
+    scene_part.pop("textured")
+    cam = scene.camera
+    return RenderPlan(scene_name=scene.name, method=method, jacobian=jacobian,
+                      resolution=(int(cam.resolution_x), int(cam.resolution_y)), camera_type=cam.type,
+                      per_pixel_linearisation=cam.type == "PERSP",
+                      options={**filter_options,
+                               "central_step": central_step if jacobian == "central" else None,
+                               "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
+                      stages=stages, triangles=geom.counts.totals(), lights=len(scene.lights),
+                      film_transparent=bool(scene.film_transparent), geometry=geom,
+                      filter_options=filter_options, coverage=coverage, **scene_part)
+
+
+def _scene_decisions(scene, geom, method, jacobian, magnification) -> dict:
+    """What the visible part of *scene* calls for: the plan's materials, tables,
+    lighting, shadows, alpha, stages, meshes, warnings and not-simulated list (as
+    :class:`RenderPlan` fields), plus ``textured`` (the visible textured materials)."""
     # what the exporter found that is not simulated comes first
-    warnings: List[str] = [str(w) for w in getattr(scene, "warnings", [])]
+    warnings: List[str] = [str(w) for w in scene.warnings]
     holdout = triangle_holdout(scene, geom)
     visible = sorted(set(np.unique(geom.material[~holdout]).tolist()))
     textured = [i for i in visible if scene.materials[i].image is not None]
@@ -498,7 +553,8 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
                                  f"installed (available: {', '.join(x for x in filt.METHODS if method_available(x))})")
     mats, tables = _material_entries(scene, visible, filter_method, magnification)
     not_simulated = list(NOT_SIMULATED)
-    lighting, shadows, occlusion = _lighting_plan(scene, visible, warnings, not_simulated)
+    lighting, decision = _lighting_plan(scene, visible, warnings)
+    not_simulated.extend(decision.not_simulated)
     alpha = any(scene.materials[i].alpha < 1.0 for i in visible) or any(
         _image_has_alpha(scene.materials[i].image) for i in textured
         if scene.materials[i].texture_alpha == "TRANSPARENCY")
@@ -507,116 +563,56 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
         stages.insert(stages.index("world"), "holdout")
     if geom.triangle_count == 0:
         warnings.append("no triangle is in the frame: the image is the world colour only")
-    cam = scene.camera
-    coverage, edge_setup = _coverage_plan(scene, geom, {"method": method, "jacobian": jacobian, "tolerance": tolerance,
-                                                        "edges": bool(edges), "split": bool(split),
-                                                        "tile_size": int(tile_size)}, visible, textured, lighting)
-    if edge_setup is not None:
-        stages.insert(stages.index("world"), "edges")
-    return RenderPlan(scene_name=scene.name, method=method, jacobian=jacobian,
-                      resolution=(int(cam.resolution_x), int(cam.resolution_y)), camera_type=cam.type,
-                      per_pixel_linearisation=cam.type == "PERSP",
-                      options={**filter_options,
-                               "central_step": central_step if jacobian == "central" else None,
-                               "tile_size": int(tile_size), "max_footprint": float(max_footprint)},
-                      stages=stages, triangles=geom.counts.totals(),
-                      meshes=[dict(m.as_dict(), holdout=bool(getattr(scene.meshes[i], "holdout", False)))
-                              for i, m in enumerate(geom.counts.per_mesh)], materials=mats, tables=tables,
-                      lights=len(scene.lights),
-                      lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
-                      not_simulated=tuple(not_simulated), warnings=warnings, geometry=geom,
-                      filter_options=filter_options, shadows=shadows, occlusion=occlusion,
-                      coverage=coverage, edge_setup=edge_setup)
+    held = mesh_holdout(scene)
+    meshes = [dict(m.as_dict(), holdout=bool(held[i])) for i, m in enumerate(geom.counts.per_mesh)]
+    return {"materials": mats, "tables": tables, "lighting": lighting, "alpha": alpha, "stages": stages,
+            "meshes": meshes, "warnings": warnings, "not_simulated": tuple(not_simulated),
+            "shadows": decision.summary(), "shadow_decision": decision, "textured": textured}
 
 
-def _lighting_plan(scene, visible, warnings: List[str], not_simulated: List[str]):
+def _lighting_plan(scene, visible, warnings: List[str]):
     """Whether the lighting pass runs and how shadows and world occlusion are computed:
-    ``(lighting, shadows summary dict, occlusion or None)``; appends to *warnings* and
-    *not_simulated* what the user should know."""
+    ``(lighting, ShadowDecision)`` (no ray is traced to decide); appends to *warnings*
+    what the user should know."""
     lit_visible = any(scene.materials[i].shading in LIT_MODELS for i in visible)
     world_lit = bool(np.any(np.asarray(scene.world_color) > 0))
     lighting = lit_visible and (bool(scene.lights) or world_lit)
-    shadows = {"mode": "off", "reason": "no lit surface", "lights": "off", "world": "off", "closed": None}
-    occlusion = None
     if lit_visible and not lighting:
         warnings.append("DIFFUSE/PRINCIPLED material(s) visible but the scene has no lights and a black world: "
                         "they render black")
-    if lighting:
-        from .lighting import WORLD_RAYS, make_occlusion
-
-        occlusion = make_occlusion(scene)
-        shadows = {"mode": occlusion.mode, "reason": occlusion.reason, "closed": occlusion.closed}
-        if occlusion.mode == "flat":
-            shadows["lights"] = "every light reaches every point facing it (a plane cannot shadow itself)"
-            shadows["world"] = "unoccluded (visibility 1)"
-        elif occlusion.mode == "convex":
-            shadows["lights"] = ("visible on the outward side of each triangle without a ray; " +
-                                 ("blocked on the inner side (closed mesh), except on smooth triangles: "
-                                  "traced from Cycles' terminator offset point" if occlusion.closed else
-                                  "exact shadow rays on the inner side (open mesh)"))
-            shadows["world"] = ("closed form (1 + n.n_out)/2 of the directions above both horizons"
-                                if occlusion.closed else f"sampled on a lattice per triangle ({WORLD_RAYS} rays a point), interpolated")
-        else:
-            shadows["lights"] = "exact shadow rays (BVH, ray-triangle) from every lit pixel to every light"
-            shadows["world"] = f"sampled on a lattice per triangle ({WORLD_RAYS} rays a point), interpolated"
-        if not world_lit:
-            shadows["world"] = "off"
-        elif occlusion.mode == "traced" or (occlusion.mode == "convex" and not occlusion.closed):
-            not_simulated.append(f"exact world occlusion: visibility is sampled with {WORLD_RAYS} rays at lattice "
-                                 f"points of each triangle and interpolated; the specular world term uses the "
-                                 f"diffuse visibility")
-        if occlusion.mode == "convex" and occlusion.closed and world_lit:
-            not_simulated.append("world light occluded below the triangle's own plane in the specular term "
-                                 "(exact for diffuse; negligible unless facets are coarse)")
-        if not scene.lights:
-            shadows["lights"] = "off (no lights)"
-    return lighting, shadows, occlusion
+    if not lighting:
+        return False, NOT_LIT
+    return True, decide_shadows(scene, world_lit)
 
 
-def _merge_tolerance():
-    from .fragments import MERGE_TOLERANCE
+def _split_sentence(scene, geom, tolerance) -> str:
+    """The plan's sentence on the perspective split (enabled): where it may split."""
+    if scene.camera.type == "ORTHO":
+        return "never (orthographic: the map is affine)"
+    # the bound is largest at a triangle's farthest vertex (D = 1/depth smallest)
+    sv = geom.screen.reshape(-1, 2)
+    nl = nonlinearity(np.repeat(geom.coef[:, 0], 3, axis=0), sv[:, 0], sv[:, 1]).reshape(-1, 3).max(axis=1)
+    need = split_counts(nl, tolerance)
+    top = int(need.max(initial=1))
+    return (f"pixels where the bound exceeds the tolerance: {int((need > 1).sum())} of "
+            f"{geom.triangle_count} triangles may split, at most {top}x{top} "
+            f"(cap {MAX_SPLIT}x{MAX_SPLIT}; cut across the depth gradient: 1 x n on a level ground plane)")
 
-    return MERGE_TOLERANCE
 
-
-def _box_methods():
-    from .fragments import BOX_METHODS
-
-    return BOX_METHODS
-
-
-def _coverage_plan(scene, geom, settings, visible, textured, lighting):
-    """The edge list and the split decision: (summary dict, EdgeSetup or None).
-    *settings*: method, jacobian, tolerance, edges, split, tile_size (as make_plan got them)."""
-    from .features import FOLD_SCALE
-    from .fragments import BOX_METHODS, MERGE_TOLERANCE, prepare_edges
-    from .subpixel import MAX_SPLIT, nonlinearity, split_counts
-
-    method, jacobian, tolerance, edges, split, tile_size = (
-        settings[k] for k in ("method", "jacobian", "tolerance", "edges", "split", "tile_size"))
-    lit = [i for i in visible if scene.materials[i].shading in LIT_MODELS] if lighting else []
-    edge_setup = None
-    coverage = {"edges": edges, "edge_pixels": {}, "split": "off", "tolerance": tolerance}
-    if edges and geom.triangle_count:
+def _coverage_plan(scene, geom, settings, textured) -> dict:
+    """The edge and split decisions (the plan's ``coverage``); *settings*: method,
+    jacobian, tolerance, edges, split (as make_plan got them). The edge list itself is
+    made by the render's setup stage (:func:`parasat.render_setup.prepare_render`)."""
+    method, jacobian, tolerance, edges, split = (
+        settings[k] for k in ("method", "jacobian", "tolerance", "edges", "split"))
+    coverage = {"edges": bool(edges), "split": "off", "tolerance": tolerance, "fold_jump": None,
+                "merge_surfaces": False}
+    if edges:
         # folds (faceted surfaces bending the texture map) are a tolerance-driven refinement, like the split
-        fold = None if tolerance is None else FOLD_SCALE * tolerance
-        edge_setup = prepare_edges(scene, geom, tile_size, lit, fold_jump=fold, fold_materials=textured)
-        if edge_setup is not None:
-            coverage["edge_pixels"] = edge_setup.candidates
+        coverage["fold_jump"] = None if tolerance is None else FOLD_SCALE * tolerance
         coverage["merge_surfaces"] = tolerance is not None and tolerance >= MERGE_TOLERANCE
     split = split and tolerance is not None and bool(textured) and method in BOX_METHODS and jacobian != "quad"
     coverage["split_enabled"] = split
     if split:
-        if scene.camera.type == "ORTHO":
-            coverage["split"] = "never (orthographic: the map is affine)"
-        else:
-            # the bound is largest at a triangle's farthest vertex (D = 1/depth smallest)
-            sv = geom.screen.reshape(-1, 2)
-            nl = nonlinearity(np.repeat(geom.coef[:, 0], 3, axis=0), sv[:, 0], sv[:, 1]).reshape(-1, 3).max(axis=1)
-            need = split_counts(nl, tolerance)
-            top = int(need.max(initial=1))
-            coverage["split"] = (f"pixels where the bound exceeds the tolerance: {int((need > 1).sum())} of "
-                                 f"{geom.triangle_count} triangles may split, at most {top}x{top} "
-                                 f"(cap {MAX_SPLIT}x{MAX_SPLIT}; cut across the depth gradient: "
-                                 f"1 x n on a level ground plane)")
-    return coverage, edge_setup
+        coverage["split"] = _split_sentence(scene, geom, tolerance)
+    return coverage

@@ -8,9 +8,8 @@
   other than its own (``skip``) is hit at distance ``t_min < t < t_max``; triangle
   edges are inclusive (barycentric tolerance :data:`EDGE_EPS`) so rays through
   shared edges cannot slip between two triangles.
-* :func:`convexity`: decides whether a set of triangles can shadow itself, exactly:
-  every vertex is on the inner side of every triangle's plane within a tolerance of
-  :data:`CONVEX_RTOL` x the bounding-box diagonal.
+* whether triangles can shadow each other at all is decided without rays in
+  :mod:`parasat.shadows` (re-exported here).
 """
 from __future__ import annotations
 
@@ -18,12 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .shadows import CONVEX_MAX_PAIRS, CONVEX_RTOL, Convexity, convexity  # noqa: F401 (re-exported)
+
 EDGE_EPS = 1e-9
-#: Relative tolerance (of the bounding-box diagonal) of the convexity test.
-CONVEX_RTOL = 1e-6
-#: The exact convexity test is skipped above this many (triangle, vertex) pairs
-#: (the mesh is then treated as possibly self-shadowing: correct, only slower).
-CONVEX_MAX_PAIRS = 400_000_000
 #: (ray, node) pairs processed at once in :func:`occluded`.
 RAY_CHUNK = 16384
 
@@ -217,81 +213,3 @@ def occluded_brute(triangles, origins, dirs, t_max, *, t_min=0.0, skip=None) -> 
     th = ray_triangle(origins[ri], dirs[ri], tri[ti, 0], tri[ti, 1] - tri[ti, 0], tri[ti, 2] - tri[ti, 0])
     good = (th > t_min[ri]) & (th < t_max[ri]) & (ti != skip[ri])
     return np.bincount(ri[good], minlength=n) > 0
-
-
-@dataclass
-class Convexity:
-    """Result of :func:`convexity`.
-
-    Attributes
-    ----------
-    convex : bool, every vertex on the inner side of every triangle plane (within tol).
-    flat : bool, all vertices in one plane (then nothing can shadow anything).
-    closed : bool, every edge shared by exactly two triangles (by vertex index).
-    outward : (T, 3) or None, unit outward normals of a convex, non-flat set.
-    reason : str, a sentence for the plan.
-    """
-
-    convex: bool
-    flat: bool
-    closed: bool
-    outward: object
-    reason: str
-
-
-def _closed(triangles) -> bool:
-    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
-    e = np.sort(e, axis=1)
-    _, cnt = np.unique(e, axis=0, return_counts=True)
-    return bool(cnt.size) and bool(np.all(cnt == 2))
-
-
-def convexity(positions, triangles, *, rtol: float = CONVEX_RTOL, max_pairs: int = CONVEX_MAX_PAIRS) -> Convexity:
-    """Decide whether the triangles (indices into *positions*, (V, 3) float64) bound a
-    convex set, so that no triangle can shadow another.
-
-    Exact test: for every non-degenerate triangle plane, all vertices lie on one side
-    within ``rtol`` x the bounding-box diagonal. The outward normal of each triangle is
-    the side without vertices. Above ``max_pairs`` (triangles x vertices) the test is
-    not run and the mesh counts as non-convex (shadows are traced: correct, slower).
-    """
-    pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-    tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
-    used = np.unique(tris)
-    pts = pos[used]
-    closed = _closed(tris) if tris.size else False
-    if tris.shape[0] == 0:
-        return Convexity(True, True, False, None, "no triangles")
-    diag = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
-    tol = rtol * max(diag, 1e-300)
-    p = pos[tris]
-    nrm = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    ln = np.linalg.norm(nrm, axis=1)
-    good = ln > 1e-300
-    nrm = np.where(good[:, None], nrm / np.where(good, ln, 1.0)[:, None], 0.0)
-    d = (nrm * p[:, 0]).sum(axis=1)
-    if tris.shape[0] * pts.shape[0] > max_pairs:
-        return Convexity(False, False, closed, None,
-                         f"convexity not tested ({tris.shape[0]} triangles x {pts.shape[0]} vertices is above "
-                         f"{max_pairs:.0e} pairs): treated as able to shadow itself")
-    side = np.zeros(tris.shape[0])
-    flat = True
-    step = max(1, int(2_000_000 // max(pts.shape[0], 1)))
-    for a in range(0, tris.shape[0], step):
-        dist = nrm[a:a + step] @ pts.T - d[a:a + step, None]
-        hi, lo = dist.max(axis=1), dist.min(axis=1)
-        above, below = hi > tol, lo < -tol
-        bad = above & below & good[a:a + step]
-        if bad.any():
-            k = a + int(np.argmax(bad))
-            return Convexity(False, False, closed, None,
-                             f"not convex: triangle {k} has vertices {hi[k - a]:.3g} in front of and "
-                             f"{-lo[k - a]:.3g} behind its plane")
-        flat = flat and not (above | below)[good[a:a + step]].any()
-        side[a:a + step] = np.where(above, -1.0, 1.0)  # vertices in front: outward is -n
-    if flat:
-        return Convexity(True, True, closed, None, "all vertices lie in one plane: nothing can cast a shadow")
-    outward = nrm * side[:, None]
-    return Convexity(True, False, closed, outward,
-                     f"convex ({'closed' if closed else 'open'}): every vertex is on the inner side of every "
-                     f"triangle plane within {tol:.2g}")

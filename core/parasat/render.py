@@ -43,15 +43,16 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from . import filters as filt
-from . import forked, fragments, subpixel, texel
+from . import forked, fragments, subpixel
 from .errors import ParasatError, SceneError
-from .geometry import corner_color_at
-from .parameters import parameter_values
-from .plan import LIT_MODELS, RenderPlan, make_plan, triangle_holdout
+from .features import WORLD_SEEN_BIT
+from .plan import RenderPlan, make_plan
 from .raster import DEFAULT_CHUNK_ELEMENTS, bin_triangles, make_tiles, rasterize_tile
+from .render_setup import MaterialTable, RenderSetup, prepare_render  # noqa: F401 (MaterialTable re-exported)
+from .render_stats import RenderStats, Tally
 from .samples import surface_samples
 from .scene import Scene
-from .shading import surface_radiance
+from .shading import ShadingSamples, colour_samples
 from .texel import surface_rgba, textures_of
 from .threads import owns_blas_threads
 
@@ -71,139 +72,17 @@ class RenderResult:
     plan : RenderPlan
     seconds : float, wall-clock time of :func:`render` including planning.
     processes : int, how many processes rendered the tiles (1: this one).
-    stats : dict
-        What actually ran: ``stages_run`` (list), ``tables_built`` (list of
-        ``"texture:table"``, built during this render), ``tables_existing`` (tables the
-        visible textures already had before this render; reused if the method needs them), ``pixels``, ``pixels_covered``, ``pixels_filtered``
-        (footprints sent to the filter or quad integrator), ``pixels_magnified``
-        (footprints within one texel), ``pixels_bilinear`` (magnified pixels given
-        bilinear), ``pixels_clamped`` (Jacobian clamped), ``pixels_jacobian_fallback``,
-        ``pixels_lit``, ``pixels_alpha``, ``pixels_holdout`` (nearest surface a holdout mesh: RGBA 0),
-        ``shadow_rays`` and ``world_rays`` (rays traced by this render, :mod:`parasat.lighting`),
-        ``jacobian_evaluations`` ("per-pixel" or
-        "per-triangle"), ``per_pixel_linearisation`` (bool), ``tiles``,
-        ``triangle_tile_pairs``, ``seconds_by_stage``; ``pixels_split`` and
-        ``subpixels`` (interior pixels split under perspective, sub-pixels filtered,
-        :mod:`parasat.subpixel`); with an edge list (:mod:`parasat.fragments`):
-        ``edge_pixels``, ``edge_pixels_by_reason`` (silhouette: world visible in the
-        pixel; occlusion: an outline in front of another surface; near-clip,
-        material, seam, crease), ``edge_cells``, ``edge_fragments``, ``edge_pieces``
-        (polygons integrated exactly), ``edge_fragments_cheap`` / ``_boxed`` /
-        ``_moment`` (fragments given a filter value under a bound), ``edge_fragments_shaded``
-        (visible units coloured, each at one point: a fragment, or from
-        :data:`parasat.fragments.MERGE_TOLERANCE` on the fragments of one smooth
-        surface in a cell), ``edge_units``, ``edge_occluded_pairs``,
-        ``edge_deep_cells`` (cells resolved by point sampling; these two count the
-        whole-pixel pass and, where pixels split, their sub-cells' pass), ``pixels_split_edge``,
-        ``subpixels_edge``.
+    stats : parasat.render_stats.RenderStats
+        What actually ran and how much (a dict: stages run, tables built, pixel and
+        ray counts, seconds by stage; with an edge list also the
+        :class:`~parasat.render_stats.EdgeStats` entries).
     """
 
     image: np.ndarray
     plan: RenderPlan
     seconds: float
-    stats: dict = field(default_factory=dict)
+    stats: RenderStats = field(default_factory=dict)
     processes: int = 1
-
-
-@dataclass(frozen=True)
-class MaterialTable:
-    """What the per-tile work needs of the scene's materials, built once per render.
-
-    Attributes
-    ----------
-    textures : dict material index -> Texture, the visible textured materials.
-    magnification : dict material index -> {"filter", "bilinear"}, their rule for
-        magnified pixels (from the plan).
-    base_color : ndarray (M, 4), every material's base colour (untextured surfaces).
-    strength : ndarray (M,), emission strength (EMISSION) or 1.
-    diffuse : ndarray (M,) bool, Lambert-shaded materials.
-    lit : ndarray (M,) bool, materials lit by lights and world (DIFFUSE, PRINCIPLED).
-    alpha : ndarray (M,), material alpha.
-    """
-
-    textures: Dict[int, object]
-    magnification: Dict[int, str]
-    base_color: np.ndarray
-    strength: np.ndarray
-    diffuse: np.ndarray
-    lit: np.ndarray
-    alpha: np.ndarray
-    color_attribute: np.ndarray = None
-
-    @classmethod
-    def build(cls, scene: Scene, plan: RenderPlan) -> "MaterialTable":
-        """The table of *scene*'s materials under *plan* (visible materials only for textures)."""
-        mats = scene.materials
-        visible = {m["index"]: m for m in plan.materials}
-        return cls(textures={i: mats[i].image.texture for i in visible if mats[i].image is not None},
-                   magnification={i: m["magnification"] for i, m in visible.items() if m["textured"]},
-                   base_color=np.array([m.base_color for m in mats]),
-                   strength=np.array([m.emission_strength if m.shading == "EMISSION" else 1.0 for m in mats]),
-                   diffuse=np.array([m.shading == "DIFFUSE" for m in mats]),
-                   lit=np.array([m.shading in LIT_MODELS for m in mats]),
-                   alpha=np.array([m.alpha for m in mats]),
-                   color_attribute=np.array([bool(getattr(m, "color_attribute", False)) for m in mats]))
-
-
-@dataclass(frozen=True)
-class _Setup:
-    """Everything constant during one render, for the per-tile work."""
-
-    scene: Scene
-    plan: RenderPlan
-    materials: MaterialTable
-    camera_to_world: np.ndarray
-    world: np.ndarray
-    central_step: float
-    #: Per prepared triangle: its mesh is a holdout (:func:`parasat.plan.triangle_holdout`).
-    holdout: np.ndarray = None
-    split_tolerance: Optional[float] = None
-    edges: Optional[object] = None  # fragments.EdgeSetup
-    edge_context: Optional[object] = None  # fragments.EdgeContext
-
-
-@dataclass
-class _Tally:
-    """What ran and how much: the render's stats, stages and stage timings."""
-
-    stats: dict
-    ran: set = field(default_factory=lambda: {"geometry"})
-    timing: dict = field(default_factory=lambda: {"rasterise": 0.0, "linearise": 0.0, "filter": 0.0, "shade": 0.0})
-
-    def count(self, key: str, n) -> None:
-        """Add *n* to the stat *key*."""
-        self.stats[key] += int(n)
-
-
-def _new_stats(pixels: int) -> dict:
-    return {"pixels": pixels, "pixels_covered": 0, "pixels_filtered": 0, "pixels_magnified": 0,
-            "pixels_bilinear": 0, "pixels_clamped": 0, "pixels_jacobian_fallback": 0, "pixels_lit": 0,
-            "pixels_alpha": 0, "pixels_constant": 0, "jacobian_evaluations": None,
-            "per_pixel_linearisation": False, "tiles": 0, "triangle_tile_pairs": 0, "pixels_holdout": 0,
-            "pixels_split": 0, "subpixels": 0}
-
-#: Reasons an edge pixel is resolved exactly, as counted in ``RenderResult.stats``.
-EDGE_REASONS = ("silhouette", "occlusion", "near-clip", "material", "seam", "crease", "fold")
-
-
-def _edge_stats() -> dict:
-    return {"edge_pixels": 0, "edge_pixels_by_reason": {k: 0 for k in EDGE_REASONS}, "edge_cells": 0,
-            "edge_fragments": 0, "edge_pieces": 0, "edge_fragments_cheap": 0, "edge_fragments_boxed": 0,
-            "edge_fragments_moment": 0, "edge_fragments_shaded": 0, "edge_units": 0, "edge_occluded_pairs": 0,
-            "edge_deep_cells": 0, "pixels_split_edge": 0, "subpixels_edge": 0}
-
-
-def _count_edge_reasons(stats, reasons):
-    """Add a tile's edge pixels to the stats: outline pixels where the world shows
-    count as silhouette, the others as occlusion (a surface in front of another)."""
-    stats["edge_pixels"] += int(reasons.size)
-    by = stats["edge_pixels_by_reason"]
-    outline = (reasons & 1) > 0
-    world_seen = (reasons & 128) > 0
-    by["silhouette"] += int((outline & world_seen).sum())
-    by["occlusion"] += int((outline & ~world_seen).sum())
-    for bit, name in ((1, "near-clip"), (2, "material"), (3, "seam"), (4, "crease"), (5, "fold")):
-        by[name] += int(((reasons >> bit) & 1).sum())
 
 
 _RENDER_DEFAULTS = {"jacobian": "analytic", "tile_size": 128}
@@ -273,69 +152,72 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     """
     t_start = time.perf_counter()
     forked.processes_for(processes, 0)  # a bad value fails before any work
-    if plan is None:
-        plan = make_plan(scene, method, **options)
-    else:
-        wanted = {"method": method, **{k: options.get(k, v) for k, v in _RENDER_DEFAULTS.items()}}
-        found = {"method": plan.method, "jacobian": plan.jacobian, "tile_size": plan.options["tile_size"]}
-        mismatch = [name for name in wanted if wanted[name] != found[name]]
-        if mismatch or plan.geometry is None:
-            raise ValueError(f"the plan passed to render() was made with different settings "
-                             f"({', '.join(mismatch) or 'no geometry'}); make it with the same arguments")
+    plan = _plan_for(scene, method, plan, options)
+    setup = prepare_render(scene, plan)
     geom = plan.geometry
     width, height = geom.width, geom.height
-    setup = _Setup(scene=scene, plan=plan, materials=MaterialTable.build(scene, plan),
-                   camera_to_world=np.asarray(scene.camera.matrix_world, dtype=np.float64),
-                   world=np.append(scene.world_color, 1.0), central_step=plan.options.get("central_step") or 0.5,
-                   holdout=triangle_holdout(scene, geom))
-    cov = plan.coverage or {}
-    if cov.get("split_enabled") or plan.edge_setup is not None:
-        setup = _with_accuracy(setup, cov)
     image = np.zeros((height, width, 4), dtype=np.float32)
     if not plan.film_transparent:
         image[:] = setup.world.astype(np.float32)
-    textures = setup.materials.textures
     # every texture the lookups may filter (UDIM tiles, premultiplied copies), for the stats
-    all_textures = {id(t): t for i in textures for t in textures_of(scene.materials[i])}
+    all_textures = {id(t): t for i in setup.materials.textures for t in textures_of(scene.materials[i])}
     built_before = {key: len(t.tables_built) for key, t in all_textures.items()}
     existing = [f"{t.name}:{n}" for t in all_textures.values() for n in t.tables_built]
-    tally = _Tally(_new_stats(width * height))
-    occ_before = dict(plan.occlusion.stats) if getattr(plan, "occlusion", None) is not None else None
-    if setup.edges is not None:
-        tally.stats.update(_edge_stats())
-        tally.timing["edges"] = 0.0
-    tile_size = plan.options["tile_size"]
-    tiles = make_tiles(width, height, tile_size)
-    bins = bin_triangles(geom, tile_size)
-    n_processes = forked.processes_for(processes, len(tiles))
-
-    def cancelled(n_done):
-        return RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles")
-
-    if n_processes > 1:
-        job = forked.TileJob(lambda tile, img, tal: _render_tile(setup, tile, bins[tile.index], img, tal,
-                                                                  chunk_elements),
-                             _costliest_first(tiles, bins, setup.edges), image, tally, all_textures.values(),
-                             getattr(plan, "occlusion", None))
-        forked.render_tiles(job, n_processes, progress, should_cancel, cancelled)
-    else:
-        for n_done, tile in enumerate(tiles):
-            if should_cancel is not None and should_cancel():
-                raise cancelled(n_done)
-            _render_tile(setup, tile, bins[tile.index], image, tally, chunk_elements)
-            if progress is not None:
-                progress((n_done + 1) / len(tiles))
+    tally = Tally.for_render(width * height, setup.edges is not None)
+    occ_before = dict(setup.occlusion.stats) if setup.occlusion is not None else None
+    n_processes = _render_tiles(setup, image, tally, (progress, should_cancel), chunk_elements, processes)
     finite = np.isfinite(image)
     if not finite.all():  # never hand back NaN/Inf: every input is range-checked, so this is an overflow
         jj, ii = np.nonzero(~finite.all(axis=2))
         raise SceneError(f"the render produced {jj.size} pixel(s) with NaN/Inf values (first at pixel "
                          f"({int(ii[0])}, {int(jj[0])})): a value beyond the float32 range (3.4e38); lower "
                          f"texel values, emission strengths or light powers")
-    stats = _finish_stats(tally, all_textures, built_before, existing)
-    for name in ("shadow_rays", "world_rays"):  # traced by this render (the plan's Occlusion is shared)
-        stats[name] = 0 if occ_before is None else plan.occlusion.stats[name] - occ_before[name]
+    stats = tally.finish(all_textures, built_before, existing)
+    for name in ("shadow_rays", "world_rays"):  # traced by this render (the Occlusion is cached and shared)
+        stats[name] = 0 if occ_before is None else setup.occlusion.stats[name] - occ_before[name]
     seconds = time.perf_counter() - t_start
     return RenderResult(image=image, plan=plan, seconds=seconds, stats=stats, processes=n_processes)
+
+
+def _plan_for(scene, method, plan, options) -> RenderPlan:
+    """The plan of this render: *plan* checked against the call's settings, or made."""
+    if plan is None:
+        return make_plan(scene, method, **options)
+    wanted = {"method": method, **{k: options.get(k, v) for k, v in _RENDER_DEFAULTS.items()}}
+    found = {"method": plan.method, "jacobian": plan.jacobian, "tile_size": plan.options["tile_size"]}
+    mismatch = [name for name in wanted if wanted[name] != found[name]]
+    if mismatch or plan.geometry is None:
+        raise ValueError(f"the plan passed to render() was made with different settings "
+                         f"({', '.join(mismatch) or 'no geometry'}); make it with the same arguments")
+    return plan
+
+
+def _render_tiles(setup: RenderSetup, image, tally, callbacks, chunk_elements: int, processes) -> int:
+    """Colour every tile of the image, in this process or in forked workers; returns
+    how many processes rendered. *callbacks*: (progress, should_cancel) of :func:`render`."""
+    progress, should_cancel = callbacks
+    tile_size = setup.plan.options["tile_size"]
+    tiles = make_tiles(setup.plan.geometry.width, setup.plan.geometry.height, tile_size)
+    bins = bin_triangles(setup.plan.geometry, tile_size)
+    n_processes = forked.processes_for(processes, len(tiles))
+
+    def cancelled(n_done):
+        return RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles")
+
+    if n_processes > 1:
+        textures = [t for i in setup.materials.textures for t in textures_of(setup.scene.materials[i])]
+        job = forked.TileJob(lambda tile, img, tal: _render_tile(setup, tile, bins[tile.index], img, tal,
+                                                                  chunk_elements),
+                             _costliest_first(tiles, bins, setup.edges), image, tally, textures, setup.occlusion)
+        forked.render_tiles(job, n_processes, progress, should_cancel, cancelled)
+        return n_processes
+    for n_done, tile in enumerate(tiles):
+        if should_cancel is not None and should_cancel():
+            raise cancelled(n_done)
+        _render_tile(setup, tile, bins[tile.index], image, tally, chunk_elements)
+        if progress is not None:
+            progress((n_done + 1) / len(tiles))
+    return 1
 
 
 def _costliest_first(tiles, bins, edges):
@@ -347,70 +229,7 @@ def _costliest_first(tiles, bins, edges):
     return [tiles[k] for k in np.argsort(-np.asarray(cost), kind="stable")]
 
 
-def _finish_stats(tally: _Tally, textures: dict, built_before: dict, existing: list) -> dict:
-    """The render's stats with the world pixels, the tables built, the stages run and
-    the stage timings added (*textures* and *built_before* are keyed by ``id`` of each
-    visible texture, UDIM tiles included)."""
-    stats = tally.stats
-    stats["pixels_world"] = stats["pixels"] - stats["pixels_covered"] - stats["pixels_holdout"]
-    if stats["pixels_world"]:
-        tally.ran.add("world")
-    tables_built = []
-    for key, tex in textures.items():
-        tables_built.extend(f"{tex.name}:{n}" for n in tex.tables_built[built_before[key]:])
-    stats["tables_built"] = tables_built
-    stats["tables_existing"] = existing
-    stats["stages_run"] = [s for s in ("geometry", "rasterise", "linearise", "filter", "constant", "lighting",
-                                       "alpha", "holdout", "edges", "world") if s in tally.ran]
-    stats["seconds_by_stage"] = {k_: round(v, 6) for k_, v in tally.timing.items()}
-    return stats
-
-
-def _with_accuracy(setup: _Setup, coverage: dict) -> _Setup:
-    """*setup* with the perspective split and the edge pass of the plan."""
-    from dataclasses import replace
-
-    plan, table = setup.plan, setup.materials
-    edges = plan.edge_setup
-    ctx = None
-    if edges is not None:
-        base = replace(setup, plan=replace(plan, geometry=edges.geometry))
-
-        def surface(tri, x, y, rgba):
-            # a fragment is shaded at its centroid, one shadow ray per light (the pixel
-            # re-sampling of shadow edges works on whole pixels, not fragments)
-            return _surface(base, tri, x, y, edges.geometry.material[tri], rgba, None, pixel_shadow_edges=False)
-
-        mats = setup.scene.materials
-        # the texel step (parasat.texel) per textured material: fragments filter the
-        # texture in its filter space (premultiplied where alpha is used); UDIM images
-        # have no single texture and go through surface_rgba at each fragment's footprint
-        ftex = {mi: (None if mats[mi].image.udim_tiles else texel.filter_texture(mats[mi].image,
-                                                                                 mats[mi].texture_alpha))
-                for mi in table.textures}
-
-        def texel_colour(values, tex, mi):
-            rgba = texel._rgba(values, tex)
-            if mats[mi].texture_alpha != "TRANSPARENCY":
-                rgba[:, 3] = 1.0
-            return rgba
-
-        def lookup(mi, uv, jacobian):
-            return surface_rgba(mats[mi], uv, jacobian, None, method=plan.method, options=plan.filter_options,
-                                magnification=table.magnification.get(mi, "filter"))
-
-        ctx = fragments.EdgeContext(
-            scene=setup.scene, textures=ftex, rules=dict(table.magnification), method=plan.method,
-            filter_options=dict(plan.filter_options), tolerance=coverage.get("tolerance"),
-            merge_surfaces=bool(coverage.get("merge_surfaces")),
-            max_footprint=plan.options["max_footprint"], world=setup.world, transparent=plan.film_transparent,
-            surface_colour=surface, texel_colour=texel_colour, lookup=lookup,
-            holdout=np.array([bool(getattr(m, "holdout", False)) for m in setup.scene.meshes] + [False]))
-    return replace(setup, split_tolerance=coverage.get("tolerance") if coverage.get("split_enabled") else None,
-                   edges=edges, edge_context=ctx)
-
-
-def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements: int) -> None:
+def _render_tile(setup: RenderSetup, tile, tris, image, tally: Tally, chunk_elements: int) -> None:
     """Rasterise one tile, colour its covered pixels into *image*, then its edge pixels."""
     tally.count("tiles", 1)
     edges = setup.edges
@@ -424,15 +243,7 @@ def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements
         t0 = time.perf_counter()
         tri_map, _depth = rasterize_tile(setup.plan.geometry, tile, tris, chunk_elements)
         tally.ran.add("rasterise")
-        if setup.holdout is not None and setup.holdout.any():
-            held = tri_map >= 0
-            held[held] = setup.holdout[tri_map[held]]
-            if held.any():  # a holdout mesh is nearest: a hole, RGBA 0 (Blender's object holdout)
-                hj, hi = np.nonzero(held)
-                image[tile.y0 + hj, tile.x0 + hi] = 0.0
-                tally.count("pixels_holdout", hj.size)
-                tally.ran.add("holdout")
-                tri_map = np.where(held, -1, tri_map)
+        tri_map = _holdout_holes(setup, tile, tri_map, image, tally)
         jj, ii = np.nonzero(tri_map >= 0)
         tally.timing["rasterise"] += time.perf_counter() - t0
         if jj.size and has_edges:
@@ -448,29 +259,67 @@ def _render_tile(setup: _Setup, tile, tris, image, tally: _Tally, chunk_elements
             _shade_tile(setup, tile, tri_map[jj, ii], ii, jj, image, tally)
     if has_edges:
         t0 = time.perf_counter()
-        ei, ej, rgba, reasons = fragments.shade_edge_pixels(edges, setup.edge_context, tile, tri_map, tris,
-                                                            tally.stats, crossings=crossings)
-        if ei.size:
-            tally.ran.add("edges")
-            with np.errstate(over="ignore"):  # beyond float32 becomes Inf, which render() then refuses
-                image[ej, ei] = rgba.astype(np.float32)
-            _count_edge_reasons(tally.stats, reasons)
+        _colour_edge_pixels(setup, fragments.edge_samples(edges, setup.edge_context, tile, tri_map, tally.stats,
+                                                          crossings=crossings), image, tally)
         tally.timing["edges"] += time.perf_counter() - t0
 
 
-def _count_edge_centres(setup: _Setup, tri, xy, tally: _Tally) -> None:
+def _holdout_holes(setup: RenderSetup, tile, tri_map, image, tally: Tally):
+    """Where a holdout mesh is nearest at the pixel centre the pixel is a hole, RGBA 0
+    (Blender's object holdout); returns *tri_map* without those pixels."""
+    if not setup.holdout.any():
+        return tri_map
+    held = tri_map >= 0
+    held[held] = setup.holdout[tri_map[held]]
+    if not held.any():
+        return tri_map
+    hj, hi = np.nonzero(held)
+    image[tile.y0 + hj, tile.x0 + hi] = 0.0
+    tally.count("pixels_holdout", hj.size)
+    tally.ran.add("holdout")
+    return np.where(held, -1, tri_map)
+
+
+def _colour_edge_pixels(setup: RenderSetup, es: fragments.EdgeSamples, image, tally: Tally) -> None:
+    """Write the tile's edge pixels: each the area-weighted sum of its fragments' colours
+    (:func:`parasat.shading.colour_samples`, one shadow ray per light at each fragment's
+    point; holdout fragments are holes, RGBA 0) over the world colour or transparency."""
+    if not es.i.size:
+        return
+    col = np.zeros((es.weight.size, 4))
+    shown = np.nonzero(~es.held)[0]
+    if shown.size:
+        col[shown] = colour_samples(setup, es.samples.take(shown), None, pixel_shadow_edges=False)
+    out = np.zeros((es.i.size, 4))
+    np.add.at(out, es.pixel, es.weight[:, None] * col)
+    covered = es.covered.copy()
+    # stacks deeper than the inclusion-exclusion order (or sampling noise) can add up to
+    # more than the pixel: normalise those to full coverage
+    over = covered > 1.0
+    out[over] /= covered[over, None]
+    covered = np.minimum(covered, 1.0)
+    world_rgba = np.zeros(4) if setup.plan.film_transparent else np.append(setup.world[:3], 1.0)
+    out += (1.0 - covered)[:, None] * world_rgba[None, :]
+    reasons = es.reasons | np.where(covered < 1.0 - 1e-9, np.uint8(1 << WORLD_SEEN_BIT), np.uint8(0))
+    tally.ran.add("edges")
+    with np.errstate(over="ignore"):  # beyond float32 becomes Inf, which render() then refuses
+        image[es.j, es.i] = out.astype(np.float32)
+    tally.count_edge_pixels(reasons)
+
+
+def _count_edge_centres(setup: RenderSetup, tri, xy, tally: Tally) -> None:
     """Count edge pixels whose centre a triangle covers (*tri*, one per pixel, centres
     *xy* = (x, y)) as covered, filtered or constant, lit, clamped, as :func:`_shade_tile`
     would: their fragments are filtered and shaded by the edge pass."""
-    plan = setup.plan
-    mats = plan.geometry.material[tri]
+    plan, geom = setup.plan, setup.geometry
+    mats = geom.material[tri]
     tally.count("pixels_covered", tri.size)
     textured = np.isin(mats, list(setup.materials.textures.keys()))
     tally.count("pixels_filtered", textured.sum())
     if textured.any():  # the clamp and fallback counts of their centre footprints
         t, x, y = tri[textured], xy[0][textured], xy[1][textured]
-        smp = surface_samples(plan.geometry, t, x, y, jacobian=plan.jacobian, central_step=setup.central_step,
-                              max_footprint=plan.options["max_footprint"])
+        smp = surface_samples(geom, t, x, y, jacobian=plan.jacobian, central_step=setup.central_step,
+                              max_footprint=setup.max_footprint)
         tally.count("pixels_clamped", smp.clamped.sum())
         tally.count("pixels_jacobian_fallback", smp.fallback.sum())
     tally.count("pixels_constant", (~textured).sum())
@@ -478,40 +327,31 @@ def _count_edge_centres(setup: _Setup, tri, xy, tally: _Tally) -> None:
         tally.count("pixels_lit", setup.materials.lit[mats].sum())
 
 
-def _shade_tile(setup: _Setup, tile, tri, ii, jj, image, tally: _Tally) -> None:
+def _shade_tile(setup: RenderSetup, tile, tri, ii, jj, image, tally: Tally) -> None:
     """Colour the covered pixels (ii, jj are tile-local column/row indices) of one tile."""
     x = tile.x0 + ii + 0.5
     y = tile.y0 + jj + 0.5
     n = tri.size
     tally.count("pixels_covered", n)
-    mats = setup.plan.geometry.material[tri]
-    table = setup.materials
+    mats = setup.geometry.material[tri]
     rgba = np.zeros((n, 4))
-    textured_px = np.isin(mats, list(table.textures.keys()))
-    if textured_px.any():
-        sel = np.nonzero(textured_px)[0]
+    textured = np.isin(mats, list(setup.materials.textures.keys()))
+    if textured.any():
+        sel = np.nonzero(textured)[0]
         rgba[sel] = _textured_colour(setup, tri[sel], x[sel], y[sel], mats[sel], tally)
     t2 = time.perf_counter()
-    const = ~textured_px
-    if const.any():
-        tally.ran.add("constant")
-        tally.count("pixels_constant", const.sum())
-        rgba[const] = table.base_color[mats[const]]
-        attribute = const & table.color_attribute[mats]
-        if attribute.any():  # the mesh's corner colours at the pixel centre (parasat.geometry)
-            rgba[attribute] = corner_color_at(setup.plan.geometry, tri[attribute], x[attribute], y[attribute])
-        rgba[const, 3] = 1.0  # as in Blender, the base colour's alpha is not transparency
+    samples = ShadingSamples(triangle=tri, x=x, y=y, material=mats, rgba=rgba, textured=textured)
     with np.errstate(over="ignore"):  # beyond float32 becomes Inf, which render() then refuses
-        image[tile.y0 + jj, tile.x0 + ii] = _shade(setup, tri, x, y, mats, rgba, tally).astype(np.float32)
+        image[tile.y0 + jj, tile.x0 + ii] = colour_samples(setup, samples, tally).astype(np.float32)
     tally.timing["shade"] += time.perf_counter() - t2
 
 
-def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally) -> np.ndarray:
+def _textured_colour(setup: RenderSetup, tri, x, y, mats, tally: Tally) -> np.ndarray:
     """Filtered texture colour RGBA (n, 4) at pixels of textured materials."""
-    plan, geom = setup.plan, setup.plan.geometry
+    plan, geom = setup.plan, setup.geometry
     t0 = time.perf_counter()
     smp = surface_samples(geom, tri, x, y, jacobian=plan.jacobian, central_step=setup.central_step,
-                          max_footprint=plan.options["max_footprint"])
+                          max_footprint=setup.max_footprint)
     tally.ran.add("linearise")
     stats = tally.stats
     stats["jacobian_evaluations"] = "per-pixel" if not geom.ortho else "per-triangle"
@@ -538,7 +378,7 @@ def _textured_colour(setup: _Setup, tri, x, y, mats, tally: _Tally) -> np.ndarra
     return out
 
 
-def _split_pixels(setup: _Setup, mi, smp, loc, pixels, out, tally: _Tally) -> np.ndarray:
+def _split_pixels(setup: RenderSetup, mi, smp, loc, pixels, out, tally: Tally) -> np.ndarray:
     """Write into *out* the RGBA of those pixels *loc* (of material *mi*; *pixels* = the
     triangle and centre (tri, x, y) of every pixel *smp* covers) where perspective
     makes one footprint inaccurate (:mod:`parasat.subpixel`): the average over nx x ny
@@ -553,64 +393,16 @@ def _split_pixels(setup: _Setup, mi, smp, loc, pixels, out, tally: _Tally) -> np
     r = np.nonzero(ok)[0]
     if not r.size:
         return r
-    plan = setup.plan
 
     def lookup(uv, jacobian):
-        return surface_rgba(material, uv, jacobian, None, method=plan.method, options=plan.filter_options,
+        return surface_rgba(material, uv, jacobian, None, method=setup.method, options=setup.filter_options,
                             magnification=rule)
 
-    k, v, n = subpixel.split_values(plan.geometry, lookup, tri[loc[r]], x[loc[r]], y[loc[r]],
-                                    setup.split_tolerance, plan.options["max_footprint"])
+    k, v, n = subpixel.split_values(setup.geometry, lookup, tri[loc[r]], x[loc[r]], y[loc[r]],
+                                    setup.split_tolerance, setup.max_footprint)
     out[loc[r[k]]] = v
     tally.count("pixels_split", k.size)
     tally.count("subpixels", (n[:, 0] * n[:, 1]).sum())
     tally.count("pixels_filtered", k.size)
     tally.count("pixels_magnified", filt.is_magnified(jac[r[k]]).sum())
     return r[k]
-
-
-def _surface(setup: _Setup, tri, x, y, mats, rgba, tally: Optional[_Tally], pixel_shadow_edges: bool = True):
-    """Shaded surface colour (n, 3), premultiplied by the texture opacity and the
-    material's alpha, and the clipped alpha (n,) (emission, Lambert or Principled);
-    *rgba* is the texel step's premultiplied colour; *tally* is updated unless None;
-    *pixel_shadow_edges*: (x, y) are pixel centres, re-sample shadow edges over the pixel."""
-    plan, table = setup.plan, setup.materials
-    n = tri.size
-    rgb = rgba[:, :3] * table.strength[mats][:, None]
-    lit = table.lit[mats]
-    if lit.any():
-        d = np.nonzero(lit)[0]
-        if plan.lighting:
-            if tally is not None:
-                tally.ran.add("lighting")
-                tally.count("pixels_lit", d.size)
-            maps = parameter_values(setup.scene, plan.geometry, tri[d], x[d], y[d], mats[d], method=plan.method,
-                                    options=plan.filter_options, max_footprint=plan.options["max_footprint"])
-            rgb[d] = surface_radiance(setup.scene, plan, tri[d], x[d], y[d], mats[d], rgb[d],
-                                      setup.camera_to_world, pixel_shadow_edges=pixel_shadow_edges,
-                                      parameters=maps)
-        else:
-            rgb[d] = 0.0
-    a = rgba[:, 3] * table.alpha[mats] if plan.alpha else np.ones(n)
-    if plan.alpha and tally is not None:
-        tally.ran.add("alpha")
-        tally.count("pixels_alpha", (a < 1.0).sum())
-    a = np.clip(a, 0.0, 1.0)
-    # rgb is premultiplied by the texture opacity already (parasat.texel): the material's alpha remains
-    factor = np.clip(table.alpha[mats], 0.0, 1.0) if plan.alpha else np.ones(n)
-    return rgb * factor[:, None], a
-
-
-def _shade(setup: _Setup, tri, x, y, mats, rgba, tally: _Tally) -> np.ndarray:
-    """Shading (emission, Lambert or Principled), alpha and compositing: RGBA (n, 4) of covered pixels."""
-    plan = setup.plan
-    n = tri.size
-    rgb, a = _surface(setup, tri, x, y, mats, rgba, tally)
-    out = np.empty((n, 4))
-    if plan.film_transparent:
-        out[:, :3] = rgb
-        out[:, 3] = a
-    else:
-        out[:, :3] = rgb + setup.world[None, :3] * (1.0 - a[:, None])
-        out[:, 3] = 1.0
-    return out

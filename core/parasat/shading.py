@@ -1,5 +1,20 @@
-"""Shading of lit surfaces at pixel centres: irradiance, and the radiance of DIFFUSE and
-PRINCIPLED surfaces from lights and world with the plan's shadows.
+"""The colouring of surface samples, one path for interior pixels and edge fragments:
+texel colour -> shading -> compositing (:func:`colour_samples`).
+
+A sample (:class:`ShadingSamples`) is a point on a triangle: its shading point, the
+point its base colour is read at, its material and its texel-step colour (the filtered
+texture, premultiplied by the texture opacity, :mod:`parasat.texel`). Interior pixels
+are one sample at the pixel centre; an edge pixel's visible fragments are one sample
+each (:mod:`parasat.fragments`), summed by area by the renderer.
+
+* Base colour (untextured materials): the material's base colour, or the mesh's corner
+  colours at the sample's colour point; alpha 1 (as in Blender, the base colour's alpha
+  is not transparency).
+* Shading: EMISSION multiplies by the emission strength; DIFFUSE and PRINCIPLED
+  surfaces get the radiance from lights and world with the plan's shadows
+  (:func:`surface_radiance`); the material's alpha multiplies colour and alpha.
+* Compositing: premultiplied colour and alpha (transparent film), or over the world
+  colour with alpha 1 (opaque film).
 
 Blender's power units: SUN ``power`` is irradiance in W/m^2 (E = power cos(theta));
 POINT and SPOT ``power`` is watts, radiant intensity power / (4 pi) W/sr
@@ -12,12 +27,137 @@ against Cycles are listed in ``docs/precision.md``.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Optional
+
 import numpy as np
 
 from . import lighting
-from .parameters import normal_mapped
-from .samples import shading_points
+from .geometry import corner_color_at
+from .parameters import normal_mapped, parameter_values
+from .samples import shading_points, surface_samples
 from .scene import Scene
+
+
+@dataclass
+class ShadingSamples:
+    """Surface samples to colour (n rows).
+
+    Attributes
+    ----------
+    triangle : ndarray (n,) int, triangle of the render setup's geometry.
+    x, y : ndarray (n,), the shading point, pixel coordinates (pixel (i, j) has centre
+        (i + 0.5, j + 0.5)); a pixel centre for interior pixels, a fragment's polygon
+        centroid (inside its triangle) for edge fragments.
+    material : ndarray (n,) int, material index.
+    rgba : ndarray (n, 4), the texel step's premultiplied colour and texture opacity for
+        rows of textured materials (the other rows are filled by the base-colour rule).
+    textured : ndarray (n,) bool, rows whose *rgba* comes from a texture.
+    cx, cy : ndarray (n,) or None, where untextured materials read the mesh's corner
+        colours (a fragment's visible centroid: the colour is linear over the triangle,
+        so its average is its value there); None: (x, y).
+    """
+
+    triangle: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    material: np.ndarray
+    rgba: np.ndarray
+    textured: np.ndarray
+    cx: Optional[np.ndarray] = None
+    cy: Optional[np.ndarray] = None
+
+    def take(self, rows) -> "ShadingSamples":
+        """The samples *rows* (an index or bool array)."""
+        return ShadingSamples(self.triangle[rows], self.x[rows], self.y[rows], self.material[rows], self.rgba[rows],
+                              self.textured[rows], None if self.cx is None else self.cx[rows],
+                              None if self.cy is None else self.cy[rows])
+
+
+def base_rgba(setup, samples: ShadingSamples, tally=None) -> np.ndarray:
+    """RGBA (n, 4) of *samples*: their texel colour where textured, else the base colour
+    (the mesh's corner colours at (cx, cy) for materials with a colour attribute), alpha 1.
+
+    Parameters
+    ----------
+    setup : parasat.render_setup.RenderSetup
+    samples : ShadingSamples
+    tally : the render's tally or None; counts ``pixels_constant`` and the "constant" stage.
+    """
+    rgba = np.array(samples.rgba, dtype=np.float64)
+    const = ~samples.textured
+    if not const.any():
+        return rgba
+    table, mats = setup.materials, samples.material
+    if tally is not None:
+        tally.ran.add("constant")
+        tally.count("pixels_constant", const.sum())
+    rgba[const] = table.base_color[mats[const]]
+    attribute = const & table.color_attribute[mats]
+    if attribute.any():
+        cx = samples.x if samples.cx is None else samples.cx
+        cy = samples.y if samples.cy is None else samples.cy
+        rgba[attribute] = corner_color_at(setup.geometry, samples.triangle[attribute], cx[attribute], cy[attribute])
+    rgba[const, 3] = 1.0
+    return rgba
+
+
+def shaded_surface(setup, samples: ShadingSamples, rgba, tally=None, pixel_shadow_edges: bool = True):
+    """Shaded surface colour (n, 3), premultiplied by the texture opacity and the
+    material's alpha, and the clipped alpha (n,) (emission, Lambert or Principled).
+
+    Parameters
+    ----------
+    setup : parasat.render_setup.RenderSetup
+    samples : ShadingSamples; rgba : (n, 4) their colour from :func:`base_rgba`.
+    tally : the render's tally or None (counts lit and alpha pixels).
+    pixel_shadow_edges : bool, the shading points are whole pixels' centres: shadow-edge
+        pixels are re-sampled over the pixel (False for edge fragments: one shadow ray
+        per light at the fragment's point).
+    """
+    plan, table = setup.plan, setup.materials
+    mats = samples.material
+    n = mats.size
+    rgb = rgba[:, :3] * table.strength[mats][:, None]
+    lit = table.lit[mats]
+    if lit.any():
+        d = np.nonzero(lit)[0]
+        if plan.lighting:
+            if tally is not None:
+                tally.ran.add("lighting")
+                tally.count("pixels_lit", d.size)
+            rgb[d] = surface_radiance(setup, samples.take(d), rgb[d], pixel_shadow_edges=pixel_shadow_edges)
+        else:
+            rgb[d] = 0.0
+    a = rgba[:, 3] * table.alpha[mats] if plan.alpha else np.ones(n)
+    if plan.alpha and tally is not None:
+        tally.ran.add("alpha")
+        tally.count("pixels_alpha", (a < 1.0).sum())
+    a = np.clip(a, 0.0, 1.0)
+    # rgb is premultiplied by the texture opacity already (parasat.texel): the material's alpha remains
+    factor = np.clip(table.alpha[mats], 0.0, 1.0) if plan.alpha else np.ones(n)
+    return rgb * factor[:, None], a
+
+
+def composite(setup, rgb, alpha) -> np.ndarray:
+    """RGBA (n, 4) of premultiplied surface colour *rgb* (n, 3) with *alpha* (n,):
+    itself with the transparent film, over the world colour (alpha 1) otherwise."""
+    out = np.empty((rgb.shape[0], 4))
+    if setup.plan.film_transparent:
+        out[:, :3] = rgb
+        out[:, 3] = alpha
+    else:
+        out[:, :3] = rgb + setup.world[None, :3] * (1.0 - alpha[:, None])
+        out[:, 3] = 1.0
+    return out
+
+
+def colour_samples(setup, samples: ShadingSamples, tally=None, pixel_shadow_edges: bool = True) -> np.ndarray:
+    """The composited RGBA (n, 4) of *samples*: base colour, shading, compositing
+    (:func:`base_rgba`, :func:`shaded_surface`, :func:`composite`)."""
+    rgba = base_rgba(setup, samples, tally)
+    rgb, alpha = shaded_surface(setup, samples, rgba, tally, pixel_shadow_edges)
+    return composite(setup, rgb, alpha)
 
 
 def irradiance(scene: Scene, points_world, normals_world) -> np.ndarray:
@@ -56,57 +196,43 @@ def _view_facing(geom, tri, x, y, camera_to_world):
     return pw, nrm, geo, wi
 
 
-def surface_irradiance(scene: Scene, geom, tri, x, y, camera_to_world) -> np.ndarray:
-    """Irradiance (n, 3) at the surfaces seen at pixel centres, two-sided, no shadows.
+def _map_footprints(setup, samples: ShadingSamples):
+    """The analytic footprints of *samples* at their shading points when some material
+    among them reads parameter or normal maps (one linearisation for both), else None."""
+    mats = setup.scene.materials
+    if not any(mats[int(mi)].parameter_images or mats[int(mi)].normal_map is not None
+               for mi in np.unique(samples.material)):
+        return None
+    return surface_samples(setup.geometry, samples.triangle, samples.x, samples.y, jacobian="analytic",
+                           max_footprint=setup.max_footprint)
+
+
+def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edges: bool = True) -> np.ndarray:
+    """Outgoing radiance (n, 3) of DIFFUSE and PRINCIPLED surfaces at the shading points.
 
     Parameters
     ----------
-    scene : Scene
-    geom : parasat.geometry.Geometry
-    tri : (n,) int, triangle index per pixel; x, y : (n,) pixel-centre coordinates.
-    camera_to_world : (4, 4) the camera's ``matrix_world``.
-
-    Returns
-    -------
-    ndarray (n, 3)
-        :func:`irradiance` at the surface points with the interpolated shading
-        normal, flipped where the camera sees the triangle's back side.
-    """
-    pw, nrm, _geo, _wi = _view_facing(geom, tri, x, y, camera_to_world)
-    return irradiance(scene, pw, nrm)
-
-
-def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_world, *,
-                     pixel_shadow_edges: bool = True, parameters=None) -> np.ndarray:
-    """Outgoing radiance (n, 3) of DIFFUSE and PRINCIPLED surfaces seen at pixel centres.
-
-    Parameters
-    ----------
-    scene : Scene
-    plan : parasat.plan.RenderPlan, its geometry and occlusion (``plan.occlusion``:
-        None renders without shadows and with world visibility 1).
-    tri : (n,) int, triangle index per pixel; x, y : (n,) pixel-centre coordinates
-        (pixel (i, j) has centre (i + 0.5, j + 0.5)).
-    mats : (n,) material index per pixel (each DIFFUSE or PRINCIPLED).
+    setup : parasat.render_setup.RenderSetup, its geometry and occlusion (None: no
+        shadows, world visibility 1).
+    samples : ShadingSamples, each of a DIFFUSE or PRINCIPLED material.
     colour : (n, 3) linear surface (base) colour.
-    camera_to_world : (4, 4) the camera's ``matrix_world``.
     pixel_shadow_edges : bool, the points are whole pixels' centres: shadow-edge pixels
         are re-sampled at sub-pixel points of the same triangle's plane (False: one
         shadow ray per point and light, as for edge fragments).
-    parameters : dict or None, per-point PRINCIPLED parameters from images (see
-        :func:`parasat.lighting.shade`).
 
     Returns
     -------
-    ndarray (n, 3), :func:`parasat.lighting.shade` at the view-facing surface points.
+    ndarray (n, 3), :func:`parasat.lighting.shade` at the view-facing surface points,
+    with the materials' parameter maps (:func:`parasat.parameters.parameter_values`) and
+    normal maps (:func:`parasat.parameters.normal_mapped`) read at each point's footprint.
     """
-    geom = plan.geometry
-    occ = plan.occlusion
-    pw, nrm, geo, wi = _view_facing(geom, tri, x, y, camera_to_world)
-    nrm = normal_mapped(scene, geom, tri, x, y, mats, nrm, method=plan.method, options=plan.filter_options,
-                        max_footprint=plan.options["max_footprint"])
+    geom, occ, c2w = setup.geometry, setup.occlusion, setup.camera_to_world
+    tri, x, y, mats = samples.triangle, samples.x, samples.y, samples.material
+    footprints = _map_footprints(setup, samples)
+    pw, nrm, geo, wi = _view_facing(geom, tri, x, y, c2w)
+    nrm = normal_mapped(setup, samples, nrm, footprints)
+    maps = parameter_values(setup, samples, footprints)
     gid = occ.offsets[geom.mesh[tri]] + geom.source[tri] if occ is not None else None
-    c2w = camera_to_world
 
     def subpixel_points(idx, dx, dy):  # world points at pixel offsets, on the pixel's triangle plane
         pcs, _ = shading_points(geom, tri[idx], x[idx] + dx, y[idx] + dy)
@@ -117,4 +243,4 @@ def surface_radiance(scene: Scene, plan, tri, x, y, mats, colour, camera_to_worl
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, pixel_ij=pixel_ij, subpixel_points=subpixel_points)
     else:
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi)
-    return lighting.shade(scene, occ, mats, colour, surface, parameters=parameters)
+    return lighting.shade(setup.scene, occ, mats, colour, surface, parameters=maps)

@@ -170,6 +170,17 @@ def _rgba(values, texture: Texture) -> np.ndarray:
     return out
 
 
+def filtered_rgba(values, texture: Texture, use: str) -> np.ndarray:
+    """Filtered values (n, C) of a filter-space *texture* (:func:`filter_texture`) ->
+    premultiplied RGBA (n, 4) in [0, 1] units, alpha the texture opacity when the
+    material's ``texture_alpha`` *use* is TRANSPARENCY and 1 otherwise (as
+    :func:`surface_rgba` returns them)."""
+    rgba = _rgba(values, texture)
+    if use != "TRANSPARENCY":
+        rgba[:, 3] = 1.0
+    return rgba
+
+
 def _decode_scaled(rgba, has_alpha: bool, premultiplied: bool, use: str) -> np.ndarray:
     """Interpolated encoded RGBA (n, 4) in [0, 1] -> linear RGBA in the filter space of *use*.
 

@@ -161,6 +161,10 @@ class Texture:
         """True if the table called *name* has been built."""
         return name in self._tables
 
+    def built_tables(self) -> Dict[str, object]:
+        """The tables built so far, by name (a new dict; the tables themselves are shared)."""
+        return dict(self._tables)
+
     def __repr__(self) -> str:
         h, w, c = self.shape
         return f"Texture(name={self.name!r}, {w}x{h}x{c}, wrap={self.wrap!r})"

@@ -169,9 +169,9 @@ def test_mesh_shadowing_itself_matches_cycles(clean, tmp_path):
     assert res.stats["shadow_rays"] >= res.stats["pixels_lit"] and res.stats["world_rays"] == 0  # black world
     e_parasat = _err(res.image, ref, inner)
     e_cycles16 = _err(noisy, ref, inner)
-    plan = res.plan
-    plan.occlusion = None  # the same render without shadows
-    e_unshadowed = _err(render(core, "msat", plan=plan).image, ref, inner)
+    with pytest.MonkeyPatch.context() as mp:  # the same render without shadows (no occlusion prepared)
+        mp.setattr("parasat.render_setup.make_occlusion", lambda scene, decision: None)
+        e_unshadowed = _err(render(core, "msat").image, ref, inner)
     print(f"\nblock: parasat {e_parasat:.2e}, Cycles {NOISY_SPP} spp {e_cycles16:.2e}, without shadows "
           f"{e_unshadowed:.2e}; {res.seconds:.2f} s, {res.stats['shadow_rays']} shadow rays")
     assert e_parasat < e_cycles16

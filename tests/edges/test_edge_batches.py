@@ -11,6 +11,7 @@ from parasat import coverage as cov
 from parasat import features as feat
 from parasat import fragments as frag
 from parasat.render import render
+from parasat.render_setup import prepare_render
 from parasat.scene import Mesh, Scene
 from parasat.scenes import builtin
 
@@ -90,7 +91,7 @@ def test_hidden_crossings_in_batches_match_one_pass(monkeypatch):
     mesh = Mesh("hidden_below", np.concatenate([p0, p1]), np.concatenate([t0, t1 + 4]), np.concatenate([u0, u1]))
     scene = Scene(camera=E.camera(), meshes=[mesh], materials=[E.textured("tex", 5)], world_color=np.zeros(3))
     plan = make_plan(scene, "msat")
-    setup, geom = plan.edge_setup, plan.geometry
+    setup, geom = prepare_render(scene, plan).edges, plan.geometry
     tile = make_tiles(geom.width, geom.height, geom.width)[0]
     tri_map, _ = rasterize_tile(geom, tile, bin_triangles(geom, geom.width)[0])
     monkeypatch.setattr(frag, "CROSSINGS_PER_BATCH", 1 << 40)

@@ -8,6 +8,7 @@ import pytest
 
 from parasat import render as R
 from parasat.plan import make_plan
+from parasat.render_setup import prepare_render
 from parasat.scene import Camera, ImageTexture, Material, Mesh, Scene
 from parasat.scenes import checker_texture
 from parasat.texture import Texture
@@ -145,7 +146,7 @@ def test_material_border_inside_one_surface():
     # two quads, welded on the shared edge, same material: no feature there
     same = _ortho_scene([_mesh("m", left, _rect(0.27, 2.5, -1.6, 1.6, material=0))], sc.materials)
     plan = make_plan(same, "msat")
-    assert plan.edge_setup is None and plan.coverage["edge_pixels"] == {}
+    assert prepare_render(same, plan).edges is None
 
 
 def test_holdout_mesh_hides_what_is_behind_it_and_leaves_a_hole():
@@ -167,9 +168,8 @@ def test_holdout_mesh_hides_what_is_behind_it_and_leaves_a_hole():
 def test_full_frame_orthographic_plane_runs_neither_edges_nor_splitting():
     sc = _ortho_scene([plane_mesh(0, size=5.0)], [checker_material()])
     plan = make_plan(sc, "msat")
-    assert plan.edge_setup is None
+    assert prepare_render(sc, plan).edges is None
     assert "never" in plan.coverage["split"]
-    assert "no edge list" in str(plan) and "edges" not in plan.stages
     res = R.render(sc, "msat", plan=plan)
     assert res.stats["pixels_split"] == 0 and "edge_pixels" not in res.stats
     assert "edges" not in res.stats["stages_run"]
@@ -181,7 +181,7 @@ def test_perspective_full_frame_plane_builds_no_edge_list_but_splits_far_pixels(
                world_color=np.zeros(3))
     sc.camera.matrix_world = E.look_at((0.0, -3.0, 0.6), (0.0, 5.0, -3.0))  # no horizon in view
     plan = make_plan(sc, "msat")
-    assert plan.edge_setup is None
+    assert prepare_render(sc, plan).edges is None
     res = R.render(sc, "msat", plan=plan)
     assert res.stats["pixels_split"] > 0 and res.stats["subpixels"] > 4 * 0 + res.stats["pixels_split"]
     assert R.render(sc, "msat", tolerance=None).stats["pixels_split"] == 0
@@ -210,7 +210,7 @@ def test_cli_plan_says_which_pixels_get_edge_coverage_and_whether_pixels_split(c
 
     assert cli.main(["render", "--scene", "checker-plane", "--res", "64", "48", "--plan"]) == 0
     out = capsys.readouterr().out
-    assert "edges        64 pixels crossed by feature edges (silhouette 64)" in out
+    assert "edges        pixels crossed by feature edges (silhouettes," in out
     assert "split        pixels where the bound exceeds the tolerance" in out
     assert "msat" in out and "split        pixels where" in out
     assert cli.main(["render", "--scene", "checker-plane", "--res", "64", "48", "--plan", "--no-edges",

@@ -13,6 +13,7 @@ from edge_scenes import camera, textured
 from parasat import features as F
 from parasat.plan import make_plan
 from parasat.render import render
+from parasat.render_setup import prepare_render
 from parasat.scene import Material, Mesh, Scene
 
 
@@ -99,15 +100,20 @@ def test_a_flat_continuously_mapped_surface_has_no_fold_and_a_bent_one_does():
 def test_the_plan_marks_folds_from_the_tolerance_on_textured_surfaces_only():
     sc = _scene(_bent_strip())
     plan = make_plan(sc, "msat")
-    assert plan.coverage["edge_pixels"]["fold"] > 0
+    assert _fold_pixels(sc, plan) > 0
     assert "fold" in str(plan)
     # tolerance None: no tolerance-driven refinement (no split, no folds)
     none = make_plan(sc, "msat", tolerance=None)
-    assert none.edge_setup is None or none.coverage["edge_pixels"].get("fold", 0) == 0
+    assert _fold_pixels(sc, none) == 0 and "folds" not in str(none)
     flat = Scene(camera=sc.camera, meshes=sc.meshes, materials=[Material(name="grey", shading="EMISSION")],
                  lights=[], world_color=sc.world_color, name="flat")
-    plan_flat = make_plan(flat, "msat")
-    assert plan_flat.edge_setup is None or plan_flat.coverage["edge_pixels"].get("fold", 0) == 0
+    assert _fold_pixels(flat, make_plan(flat, "msat")) == 0
+
+
+def _fold_pixels(scene, plan) -> int:
+    """Candidate edge pixels marked as folds by the render's setup stage."""
+    edges = prepare_render(scene, plan).edges
+    return 0 if edges is None else edges.candidates.get("fold", 0)
 
 
 def _truth(scene, k):
@@ -133,7 +139,7 @@ def test_fold_pixels_render_like_the_supersampled_truth(monkeypatch):
     truth = _truth(sc, 16)
     res = render(sc, "msat")
     assert res.stats["edge_pixels_by_reason"]["fold"] > 0
-    monkeypatch.setattr(F, "FOLD_SCALE", np.inf)  # the same render without folds
+    monkeypatch.setattr("parasat.plan.FOLD_SCALE", np.inf)  # the same render without folds (the plan decides)
     plain = render(sc, "msat")
     assert plain.stats["edge_pixels_by_reason"]["fold"] == 0
     fold_px = (res.image[..., 0] != plain.image[..., 0])

@@ -109,7 +109,7 @@ def test_merged_edge_pixels_stay_close_to_per_fragment_ones(monkeypatch):
     one_process = R.render(scene, "msat", tolerance=0.3, processes=1)
     assert np.array_equal(merged.image, one_process.image)  # deterministic, any process count
     # the same render with merging switched off in the plan's decision
-    monkeypatch.setattr(F, "MERGE_TOLERANCE", 10.0)
+    monkeypatch.setattr("parasat.plan.MERGE_TOLERANCE", 10.0)
     apart = R.render(scene, "msat", tolerance=0.3)
     assert not apart.plan.coverage["merge_surfaces"]
     diff = np.abs(merged.image.astype(np.float64) - apart.image.astype(np.float64)).max(axis=2)

@@ -1,0 +1,187 @@
+"""The render's setup stage: from a decided :class:`~parasat.plan.RenderPlan` to what the
+per-tile work reads, prepared once per render.
+
+The plan only decides (which stages run, the shadow mode, whether edges and the
+perspective split are on). :func:`prepare_render` then does the preparation those
+decisions call for, in this order:
+
+* the material table (per material: texture, magnification rule, base colour,
+  emission strength, lit or not, alpha);
+* the occlusion (:func:`parasat.lighting.make_occlusion`, only when the plan lights the
+  scene: joined world triangles, corner normals, and the BVH built on first ray; cached
+  by geometry, so re-renders of the same meshes reuse it);
+* the edge pass's input (:func:`parasat.fragments.prepare_edges`, only when the plan
+  turns edges on: the feature edges, the pixels they cross per tile, the fringe
+  triangles), and the geometry every stage reads: the plan's prepared triangles, then
+  the fringe ones (same indices for the first ``plan.geometry.triangle_count``).
+
+Everything in a :class:`RenderSetup` is constant during the render (the occlusion's
+ray caches grow, and :mod:`parasat.forked` merges them back through
+:meth:`parasat.lighting.Occlusion.merge_world_cache` and
+:meth:`~parasat.lighting.Occlusion.adopt_bvh`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, Optional
+
+import numpy as np
+
+from . import texel
+from .fragments import EdgeContext, EdgeSetup, prepare_edges
+from .geometry import Geometry
+from .lighting import Occlusion, make_occlusion
+from .plan import LIT_MODELS, RenderPlan, mesh_holdout, triangle_holdout
+from .scene import Scene
+
+#: Central-difference step (pixels) when the plan has none (jacobian other than "central").
+DEFAULT_CENTRAL_STEP = 0.5
+
+
+@dataclass(frozen=True)
+class MaterialTable:
+    """What the per-tile work needs of the scene's materials, built once per render.
+
+    Attributes
+    ----------
+    textures : dict material index -> Texture, the visible textured materials.
+    magnification : dict material index -> {"filter", "bilinear"}, their rule for
+        magnified pixels (from the plan).
+    base_color : ndarray (M, 4), every material's base colour (untextured surfaces).
+    strength : ndarray (M,), emission strength (EMISSION) or 1.
+    diffuse : ndarray (M,) bool, Lambert-shaded materials.
+    lit : ndarray (M,) bool, materials lit by lights and world (DIFFUSE, PRINCIPLED).
+    alpha : ndarray (M,), material alpha.
+    color_attribute : ndarray (M,) bool, untextured materials coloured by the mesh's
+        corner colours.
+    """
+
+    textures: Dict[int, object]
+    magnification: Dict[int, str]
+    base_color: np.ndarray
+    strength: np.ndarray
+    diffuse: np.ndarray
+    lit: np.ndarray
+    alpha: np.ndarray
+    color_attribute: np.ndarray = None
+
+    @classmethod
+    def build(cls, scene: Scene, plan: RenderPlan) -> "MaterialTable":
+        """The table of *scene*'s materials under *plan* (visible materials only for textures)."""
+        mats = scene.materials
+        visible = {m["index"]: m for m in plan.materials}
+        return cls(textures={i: mats[i].image.texture for i in visible if mats[i].image is not None},
+                   magnification={i: m["magnification"] for i, m in visible.items() if m["textured"]},
+                   base_color=np.array([m.base_color for m in mats]),
+                   strength=np.array([m.emission_strength if m.shading == "EMISSION" else 1.0 for m in mats]),
+                   diffuse=np.array([m.shading == "DIFFUSE" for m in mats]),
+                   lit=np.array([m.shading in LIT_MODELS for m in mats]),
+                   alpha=np.array([m.alpha for m in mats]),
+                   color_attribute=np.array([bool(m.color_attribute) for m in mats]))
+
+
+@dataclass(frozen=True)
+class RenderSetup:
+    """Everything constant during one render, for the per-tile work.
+
+    Attributes
+    ----------
+    scene : Scene; plan : RenderPlan.
+    geometry : Geometry, the plan's prepared triangles followed by the edge pass's
+        fringe triangles (the plan's geometry itself when edges are off).
+    materials : MaterialTable.
+    camera_to_world : ndarray (4, 4), the camera's ``matrix_world``.
+    world : ndarray (4,), the world colour with alpha 1.
+    central_step : float, central-difference step in pixels.
+    holdout : ndarray (T,) bool, per triangle of :attr:`geometry`: its mesh is a holdout.
+    mesh_holdout : ndarray (M + 1,) bool, per mesh (:func:`parasat.plan.mesh_holdout`).
+    occlusion : parasat.lighting.Occlusion or None (None: nothing is lit).
+    edges : parasat.fragments.EdgeSetup or None (None: edges off, or no feature edge
+        crosses the frame).
+    edge_context : parasat.fragments.EdgeContext or None, the edge pass's settings.
+    split_tolerance : float or None, the perspective split's tolerance (None: no split).
+    """
+
+    scene: Scene
+    plan: RenderPlan
+    geometry: Geometry
+    materials: MaterialTable
+    camera_to_world: np.ndarray
+    world: np.ndarray
+    central_step: float
+    holdout: np.ndarray
+    mesh_holdout: np.ndarray
+    occlusion: Optional[Occlusion] = None
+    edges: Optional[EdgeSetup] = None
+    edge_context: Optional[EdgeContext] = None
+    split_tolerance: Optional[float] = None
+
+    @property
+    def method(self) -> str:
+        """The plan's filter method."""
+        return self.plan.method
+
+    @property
+    def filter_options(self) -> dict:
+        """The plan's filter options (what the filter is called with)."""
+        return self.plan.filter_options
+
+    @property
+    def max_footprint(self) -> float:
+        """The Jacobian clamp, UV units per pixel."""
+        return self.plan.options["max_footprint"]
+
+
+def _edge_setup(scene: Scene, plan: RenderPlan) -> Optional[EdgeSetup]:
+    """The edge pass's input when the plan turns edges on (None: off, or no feature edge
+    crosses the frame)."""
+    geom = plan.geometry
+    cov = plan.coverage or {}
+    if not cov.get("edges") or not geom.triangle_count:
+        return None
+    lit = [m["index"] for m in plan.materials if m["shading"] in LIT_MODELS] if plan.lighting else []
+    textured = [m["index"] for m in plan.materials if m["textured"]]
+    return prepare_edges(scene, geom, plan.options["tile_size"], lit, fold_jump=cov.get("fold_jump"),
+                         fold_materials=textured)
+
+
+def _edge_context(scene: Scene, plan: RenderPlan, table: MaterialTable) -> EdgeContext:
+    """The edge pass's settings: per textured material the texture it filters (in its
+    filter space; None for UDIM images, read through the texel step per fragment)."""
+    mats = scene.materials
+    textures = {mi: (None if mats[mi].image.udim_tiles else texel.filter_texture(mats[mi].image,
+                                                                                   mats[mi].texture_alpha))
+                for mi in table.textures}
+    cov = plan.coverage or {}
+    return EdgeContext(scene=scene, textures=textures, rules=dict(table.magnification), method=plan.method,
+                       filter_options=dict(plan.filter_options), tolerance=cov.get("tolerance"),
+                       max_footprint=plan.options["max_footprint"], holdout=mesh_holdout(scene),
+                       merge_surfaces=bool(cov.get("merge_surfaces")))
+
+
+def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
+    """Prepare what the per-tile work of rendering *scene* under *plan* reads.
+
+    Parameters
+    ----------
+    scene : Scene, the scene the plan was made for.
+    plan : RenderPlan, from :func:`parasat.plan.make_plan`.
+
+    Returns
+    -------
+    RenderSetup
+    """
+    table = MaterialTable.build(scene, plan)
+    occlusion = make_occlusion(scene, plan.shadow_decision) if plan.lighting else None
+    edges = _edge_setup(scene, plan)
+    geometry = edges.geometry if edges is not None else plan.geometry
+    cov = plan.coverage or {}
+    split = cov.get("tolerance") if cov.get("split_enabled") else None
+    return RenderSetup(scene=scene, plan=plan, geometry=geometry, materials=table,
+                       camera_to_world=np.asarray(scene.camera.matrix_world, dtype=np.float64),
+                       world=np.append(scene.world_color, 1.0),
+                       central_step=plan.options.get("central_step") or DEFAULT_CENTRAL_STEP,
+                       holdout=triangle_holdout(scene, geometry), mesh_holdout=mesh_holdout(scene),
+                       occlusion=occlusion, edges=edges,
+                       edge_context=_edge_context(scene, plan, table) if edges is not None else None,
+                       split_tolerance=split)
