@@ -321,16 +321,19 @@ def principled_setup(params: PrincipledParams, base_color, mu) -> PrincipledSetu
                            f0_real=f0_real, tables=tab, mu=mu, has_specular=has_spec)
 
 
-def principled_light(setup: PrincipledSetup, n, wi, wo, ng=None):
+def principled_light(setup: PrincipledSetup, n, wi, wo, ng=None, diffuse: bool = True):
     """BSDF x cos(n, wo) (sr^-1, (m, 3)) of the Principled closure for unit directions
     to the viewer *wi* and to the light *wo* at unit normals *n* (all (m, 3)).
 
-    Diffuse: ``diffuse / pi * max(n.wo, 0)``. Glossy lobes: zero unless ``n.wi > 0``,
-    ``n.wo > 0`` and (when the geometric normal *ng* is given) ``ng.wo > 0``, as Cycles'
-    microfacet evaluation requires.
+    Diffuse: ``diffuse / pi * max(n.wo, 0)`` (left out when *diffuse* is False: the
+    glossy lobes alone). Glossy lobes: zero unless ``n.wi > 0``, ``n.wo > 0`` and (when
+    the geometric normal *ng* is given) ``ng.wo > 0``, as Cycles' microfacet evaluation
+    requires.
     """
     cos_no = (n * wo).sum(axis=1)
     out = setup.diffuse / np.pi * np.maximum(cos_no, 0.0)[:, None]
+    if not diffuse:
+        out = np.zeros_like(out)
     if setup.metallic == 0.0 and not setup.has_specular:
         return out
     cos_ni = (n * wi).sum(axis=1)

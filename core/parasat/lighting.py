@@ -48,6 +48,7 @@ from typing import List, Optional
 
 import numpy as np
 
+from . import area_lights as al
 from . import brdf
 from . import raytrace as rt
 from .parameters import parameter_terms
@@ -83,12 +84,15 @@ class LightArrival:
 
 
 def light_arrivals(scene, points_world) -> List[LightArrival]:
-    """Per light of *scene*, direction, distance and perpendicular irradiance at
-    *points_world* ((n, 3), world units). See the module docstring for the units."""
+    """Per SUN, POINT and SPOT light of *scene*, direction, distance and perpendicular
+    irradiance at *points_world* ((n, 3), world units). See the module docstring for the
+    units; AREA lights: :func:`area_arrivals`."""
     n = points_world.shape[0]
     out = []
     for light in scene.lights:
         m = light.matrix_world
+        if light.type == "AREA":
+            continue  # an extended emitter: area_arrivals
         if light.type == "SUN":
             to_l = m[:3, 2] / np.linalg.norm(m[:3, 2])
             out.append(LightArrival(np.broadcast_to(to_l, (n, 3)), np.full(n, np.inf),
@@ -108,6 +112,129 @@ def light_arrivals(scene, points_world) -> List[LightArrival]:
             val = val * np.where(cos_a > cos_half, fall, 0.0)
         out.append(LightArrival(dn, r, val[:, None] * light.color[None, :], points_world))
     return out
+
+
+@dataclass
+class AreaArrival:
+    """One AREA light seen from n points (see :mod:`parasat.area_lights`).
+
+    Attributes
+    ----------
+    radiance : (3,) emitted radiance (W m^-2 sr^-1).
+    projected : (n,) the light's exact cosine-weighted solid angle at each point (sr).
+    light : the scene's Light; points : (n, 3) world points.
+    """
+
+    radiance: np.ndarray
+    projected: np.ndarray
+    light: object
+    points: np.ndarray
+
+
+@dataclass
+class AreaShadow:
+    """How much of an area light n points see.
+
+    Attributes
+    ----------
+    share : (n,) the visible share of the light's irradiance at each point.
+    penumbra : (m,) int, the points that see part of the light.
+    cells : (m, PENUMBRA_CELLS^2) the visibility of each penumbra cell from those points.
+    """
+
+    share: np.ndarray
+    penumbra: np.ndarray
+    cells: np.ndarray
+
+    def glossy_visibility(self, k: int) -> np.ndarray:
+        """The visibility (n, k^2) of the k x k glossy cells: the share (0 or 1) outside
+        the penumbra, the visibility of the penumbra cell holding each cell inside it."""
+        out = np.repeat(self.share[:, None], k * k, axis=1)
+        if self.penumbra.size:
+            out[self.penumbra] = self.cells[:, al.cell_of(k, al.PENUMBRA_CELLS)]
+        return out
+
+
+def _emitter_arrivals(light, points, centres, areas, radiance) -> List[LightArrival]:
+    """Points *centres* (areas *areas*; None: 1) of an area light as point-like arrivals."""
+    _, _, _, emission = al.light_axes(light.matrix_world, light.shape, light.size, light.size_y)
+    out = []
+    for k, c in enumerate(centres):
+        d = c[None, :] - points
+        r2 = np.maximum((d * d).sum(axis=1), 1e-24)
+        r = np.sqrt(r2)
+        dn = d / r[:, None]
+        a = 1.0 if areas is None else areas[k]
+        cos_l = np.maximum(-(dn @ emission), 0.0)
+        out.append(LightArrival(dn, r, (a * cos_l / r2)[:, None] * radiance[None, :], points))
+    return out
+
+
+def _cell_arrivals(light, points, k: int, radiance) -> List[LightArrival]:
+    """The k x k cells of an area light as point-like arrivals at *points*."""
+    centres, areas = al.emitter_cells(light.matrix_world, light.shape, light.size, light.size_y, k)
+    return _emitter_arrivals(light, points, centres, areas, radiance)
+
+
+def area_arrivals(scene, points_world, normals) -> List[AreaArrival]:
+    """Per AREA light of *scene*: its exact projected solid angle at each point of
+    *points_world* ((n, 3)) with unit *normals* ((n, 3))."""
+    out = []
+    for light in scene.lights:
+        if light.type != "AREA":
+            continue
+        outline = al.emitter_outline(light.matrix_world, light.shape, light.size, light.size_y)
+        _, _, _, emission = al.light_axes(light.matrix_world, light.shape, light.size, light.size_y)
+        out.append(AreaArrival(al.radiance(light), al.projected_solid_angle(points_world, normals, outline, emission),
+                               light, points_world))
+    return out
+
+
+def visible_share(cells: List[LightArrival], cell_visibility, normals) -> np.ndarray:
+    """The visible share (n,) of an area light from its *cells*' visibilities, each cell
+    weighted by the irradiance it gives on the *normals* (1 where no cell is above the
+    horizon)."""
+    num = np.zeros(normals.shape[0])
+    den = np.zeros(normals.shape[0])
+    for arr, v in zip(cells, cell_visibility):
+        w = arr.irradiance.sum(axis=1) * np.maximum((normals * arr.direction).sum(axis=1), 0.0)
+        num += w * v
+        den += w
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 1.0)
+
+
+def area_visibility(occlusion, area: AreaArrival, gid, ng_view, n_shading) -> AreaShadow:
+    """Shadows of an area light (see :mod:`parasat.area_lights`): the lattice rays find
+    the points in the penumbra, whose visible share comes from the penumbra cells."""
+    n = area.points.shape[0]
+    if occlusion is None or occlusion.mode == "flat" or n == 0:
+        return AreaShadow(np.ones(n), np.zeros(0, dtype=np.int64), np.zeros((0, al.PENUMBRA_CELLS ** 2)))
+    light = area.light
+    lattice = al.emitter_lattice(light.matrix_world, light.shape, light.size, light.size_y, al.SHADOW_CELLS)
+    probes = _emitter_arrivals(light, area.points, lattice, None, area.radiance)
+    seen = np.stack(light_visibility(occlusion, probes, area.points, gid, ng_view, n_shading), axis=1)
+    share = seen.mean(axis=1)
+    penumbra = np.nonzero((share > 0.0) & (share < 1.0))[0]
+    share = np.where(share > 0.0, 1.0, 0.0)
+    cells = np.zeros((penumbra.size, al.PENUMBRA_CELLS ** 2))
+    if penumbra.size:
+        pts = area.points[penumbra]
+        fine = _cell_arrivals(light, pts, al.PENUMBRA_CELLS, area.radiance)
+        vis = light_visibility(occlusion, fine, pts, gid[penumbra], ng_view[penumbra], n_shading[penumbra])
+        cells = np.stack(vis, axis=1)
+        share[penumbra] = visible_share(fine, vis, n_shading[penumbra])
+    return AreaShadow(share, penumbra, cells)
+
+
+def _glossy_cells(area: AreaArrival, rows, alpha: float):
+    """The glossy cells of *area* for points *rows* and a lobe of width *alpha*: their
+    arrivals and their number per side."""
+    light, pts = area.light, area.points[rows]
+    c, ex, ey, _ = al.light_axes(light.matrix_world, light.shape, light.size, light.size_y)
+    extent = 2.0 * max(np.linalg.norm(ex), np.linalg.norm(ey))
+    nearest = float(np.sqrt(((pts - c[None, :]) ** 2).sum(axis=1)).min(initial=np.inf))
+    k = al.glossy_cells_per_side(extent, nearest, alpha)
+    return _cell_arrivals(light, pts, k, area.radiance), k
 
 
 def _fibonacci_cosine_directions(k: int) -> np.ndarray:
@@ -658,44 +785,93 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
         return out
     arrivals = light_arrivals(scene, points)
     vis = light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel_ij, subpixel_points)
+    areas = area_arrivals(scene, points, n_shading)
+    area_shadows = [area_visibility(occlusion, a, gid, ng_view, n_shading) for a in areas]
     world = np.asarray(scene.world_color, dtype=np.float64)
     use_world = world_light and bool(np.any(world > 0))
     wvis = None
     if use_world:
         wvis = np.ones(n) if occlusion is None else occlusion.world_visibility(points, gid, ng_view, n_shading)
+    lit = _Lit(arrivals, vis, areas, area_shadows, world if use_world else None, wvis)
     for mi in np.unique(materials):
         sel = np.nonzero(materials == mi)[0]
         mat = scene.materials[int(mi)]
-        base = colour[sel]
         if mat.shading == "DIFFUSE":
-            acc = np.zeros((sel.size, 3))
-            for arr, v in zip(arrivals, vis):
-                cos = np.maximum((n_shading[sel] * arr.direction[sel]).sum(axis=1), 0.0) * v[sel]
-                acc += arr.irradiance[sel] * cos[:, None]
-            res = base / np.pi * acc
-            if use_world:
-                res += base * world[None, :] * wvis[sel, None]
-            out[sel] = res
-            continue
-        res = np.zeros((sel.size, 3))
-        for roughness, metallic, idx, weight in _principled_terms(mat, parameters, sel):
-            params = brdf.PrincipledParams(metallic=metallic, roughness=roughness, ior=mat.ior,
-                                           specular_ior_level=mat.specular_ior_level,
-                                           specular_tint=tuple(np.asarray(mat.specular_tint, dtype=float)),
-                                           multiscatter=bool(getattr(mat, "glossy_multiscatter", True)))
-            at = sel[idx]
-            mu = (n_shading[at] * wi[at]).sum(axis=1)
-            setup = brdf.principled_setup(params, base[idx], mu)
-            part = np.zeros((idx.size, 3))
-            for arr, v in zip(arrivals, vis):
-                f = brdf.principled_light(setup, n_shading[at], wi[at], arr.direction[at], ng=ng_view[at])
-                part += f * arr.irradiance[at] * v[at, None]
-            if use_world:
-                glossy_vis = None if (occlusion is None or occlusion.mode != "traced") else wvis[at]
-                part += brdf.principled_world(setup, wvis[at], glossy_vis) * world[None, :]
-            res[idx] += part if weight is None else weight[:, None] * part
-        res += np.asarray(mat.emission_color, dtype=float)[None, :] * float(mat.emission_strength)
-        out[sel] = res
+            out[sel] = _diffuse_radiance(lit, colour[sel], n_shading, sel)
+        else:
+            out[sel] = _principled_radiance(lit, mat, colour[sel], surface, sel, occlusion, parameters)
+    return out
+
+
+@dataclass(frozen=True)
+class _Lit:
+    """What lights the points in :func:`shade`: the point-like lights' arrivals and their
+    visibilities, the area lights and their shadows, the world colour (None: no world
+    light) and its visibility."""
+
+    arrivals: list
+    vis: list
+    areas: list
+    area_shadows: list
+    world: Optional[np.ndarray]
+    wvis: Optional[np.ndarray]
+
+
+def _diffuse_radiance(lit: _Lit, base, n_shading, sel) -> np.ndarray:
+    """Lambert: albedo / pi x (irradiance from the lights x visibility) + albedo x world x
+    its visibility; an area light's irradiance is exact, times its visible share."""
+    acc = np.zeros((sel.size, 3))
+    for arr, v in zip(lit.arrivals, lit.vis):
+        cos = np.maximum((n_shading[sel] * arr.direction[sel]).sum(axis=1), 0.0) * v[sel]
+        acc += arr.irradiance[sel] * cos[:, None]
+    for area, shadow in zip(lit.areas, lit.area_shadows):
+        acc += area.radiance[None, :] * (area.projected[sel] * shadow.share[sel])[:, None]
+    res = base / np.pi * acc
+    if lit.world is not None:
+        res += base * lit.world[None, :] * lit.wvis[sel, None]
+    return res
+
+
+def _principled_radiance(lit: _Lit, mat, base, surface: SurfacePoints, sel, occlusion, parameters) -> np.ndarray:
+    """The Principled BSDF from the lights (area lights: exact diffuse, glossy over their
+    cells), the world and the material's emission, at the points *sel*."""
+    n_shading, ng_view, wi = surface.n_shading, surface.ng_view, surface.wi
+    res = np.zeros((sel.size, 3))
+    for roughness, metallic, idx, weight in _principled_terms(mat, parameters, sel):
+        params = brdf.PrincipledParams(metallic=metallic, roughness=roughness, ior=mat.ior,
+                                       specular_ior_level=mat.specular_ior_level,
+                                       specular_tint=tuple(np.asarray(mat.specular_tint, dtype=float)),
+                                       multiscatter=bool(mat.glossy_multiscatter))
+        at = sel[idx]
+        mu = (n_shading[at] * wi[at]).sum(axis=1)
+        setup = brdf.principled_setup(params, base[idx], mu)
+        part = np.zeros((idx.size, 3))
+        for arr, v in zip(lit.arrivals, lit.vis):
+            f = brdf.principled_light(setup, n_shading[at], wi[at], arr.direction[at], ng=ng_view[at])
+            part += f * arr.irradiance[at] * v[at, None]
+        for area, shadow in zip(lit.areas, lit.area_shadows):
+            part += setup.diffuse / np.pi * area.radiance[None, :] * (area.projected[at] * shadow.share[at])[:, None]
+            if setup.metallic > 0.0 or setup.has_specular:
+                part += _area_glossy(setup, area, shadow, surface, at, max(roughness, 1e-3) ** 2)
+        if lit.world is not None:
+            glossy_vis = None if (occlusion is None or occlusion.mode != "traced") else lit.wvis[at]
+            part += brdf.principled_world(setup, lit.wvis[at], glossy_vis) * lit.world[None, :]
+        res[idx] += part if weight is None else weight[:, None] * part
+    res += np.asarray(mat.emission_color, dtype=float)[None, :] * float(mat.emission_strength)
+    return res
+
+
+def _area_glossy(setup, area: AreaArrival, shadow: AreaShadow, surface: SurfacePoints, at,
+                 alpha: float) -> np.ndarray:
+    """The glossy lobes integrated over an area light's cells (midpoint rule), each cell
+    with the visibility of the penumbra cell it lies in."""
+    cells, k = _glossy_cells(area, at, alpha)
+    vis = shadow.glossy_visibility(k)[at]
+    out = np.zeros((at.size, 3))
+    for c, arr in enumerate(cells):
+        f = brdf.principled_light(setup, surface.n_shading[at], surface.wi[at], arr.direction,
+                                  ng=surface.ng_view[at], diffuse=False)
+        out += f * arr.irradiance * vis[:, c:c + 1]
     return out
 
 

@@ -67,7 +67,8 @@ NOT_SIMULATED = (
     "bump maps, object-space normal maps, and the widening of highlights by minified normal maps (tangent-space "
     "normal maps shade with the footprint's mean normal; per-corner mesh normals are interpolated when given, "
     "else flat normals)",
-    "light radius / soft light and soft shadows, light falloff nodes",
+    "soft light and soft shadows of sun, point and spot lights (angle, radius), light falloff nodes (area "
+    "lights are soft: exact diffuse light, glossy light and penumbrae from cells of the light)",
     "world textures (the world is one uniform colour)",
     "node-based materials beyond one image texture per material (its alpha as opacity, Mapping nodes, per-texel "
     "colour nodes) or colour attributes: other nodes are named in the warnings",

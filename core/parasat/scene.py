@@ -56,7 +56,9 @@ OCCLUDER_MODES = ("none", "holdout", "render")
 CAMERA_TYPES = ("PERSP", "ORTHO")
 SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
 SHADING_MODELS = ("EMISSION", "DIFFUSE", "PRINCIPLED")
-LIGHT_TYPES = ("SUN", "POINT", "SPOT")
+LIGHT_TYPES = ("SUN", "POINT", "SPOT", "AREA")
+#: Shapes of AREA lights (Blender's).
+AREA_SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
 #: Scalar PRINCIPLED parameters of :class:`Material` and their defaults (Blender 4.x).
 PRINCIPLED_DEFAULTS = {"metallic": 0.0, "roughness": 0.5, "ior": 1.5, "specular_ior_level": 0.5}
 #: How an image texture's colour channels relate to its alpha channel.
@@ -377,10 +379,13 @@ class Mesh:
 
 @dataclass
 class Light:
-    """A light. Direction of SUN and SPOT is the local -Z of ``matrix_world``.
+    """A light. Direction of SUN, SPOT and AREA is the local -Z of ``matrix_world``.
 
-    ``power`` is Blender's: watts for POINT and SPOT, irradiance strength (W/m^2)
+    ``power`` is Blender's: watts for POINT, SPOT and AREA, irradiance strength (W/m^2)
     for SUN. ``spot_size`` (radians, full cone angle) and ``spot_blend`` for SPOT.
+    AREA: ``shape`` (:data:`AREA_SHAPES`), ``size`` (world units along the local X axis;
+    both ways for SQUARE and DISK) and ``size_y`` (along Y for RECTANGLE and ELLIPSE), times
+    the object's scale (:mod:`parasat.area_lights`).
     """
 
     type: str = "SUN"
@@ -389,12 +394,21 @@ class Light:
     matrix_world: np.ndarray = field(default_factory=lambda: np.eye(4))
     spot_size: float = np.pi / 4
     spot_blend: float = 0.15
+    shape: str = "SQUARE"
+    size: float = 1.0
+    size_y: float = 1.0
 
     def __post_init__(self):
         self.color = np.asarray(self.color, dtype=np.float64).reshape(3)
         self.matrix_world = np.asarray(self.matrix_world, dtype=np.float64).reshape(4, 4)
         if self.type not in LIGHT_TYPES:
             raise ValueError(f"light type must be one of {LIGHT_TYPES}, got {self.type!r}")
+        if self.shape not in AREA_SHAPES:
+            raise ValueError(f"area light shape must be one of {AREA_SHAPES}, got {self.shape!r}")
+        for name in ("size", "size_y"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float, np.integer, np.floating)) and np.isfinite(value) and value > 0):
+                raise ValueError(f"light {name} must be a positive number of world units, got {value!r}")
 
 
 @dataclass

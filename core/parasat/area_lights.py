@@ -1,0 +1,205 @@
+"""Area lights (Blender's square, rectangle, disk and ellipse), as Cycles emits them.
+
+Emission: a one-sided Lambertian emitter along the light's local -Z axis, of radiance
+``L = color x power / (pi A)`` (W m^-2 sr^-1; ``power`` in watts is the flux it emits,
+``A`` its area: ``size`` along the local X axis, ``size_y`` along Y (square and disk:
+``size`` both ways), times the object's scale). Spread 180 degrees (Blender's default;
+a narrower spread is named as not simulated by the exporter). Measured against Cycles
+(pip bpy 4.5, 512 spp, a 0.2 m square and disk 2 m above a white Diffuse plane):
+``power / (L A)`` = 3.155 and 3.152 against pi = 3.1416 (0.4 % above: the finite
+light's own cosine falloff and the sampling noise).
+
+What :mod:`parasat.lighting` computes from it, noise-free:
+
+* Diffuse: the exact irradiance ``E = L x`` :func:`projected_solid_angle`, the
+  Lambert/Arvo closed form of the light's polygon clipped to the surface's horizon.
+  Disks and ellipses are polygons of :data:`DISK_SIDES` sides of the same area (the
+  irradiance of the polygon differs from the disk's by less than 1e-4 relative).
+* Glossy (Principled): the lobe integrated over the light by a midpoint rule on
+  equal-area cells (:func:`emitter_cells`), :func:`glossy_cells_per_side` per side,
+  finer for sharper lobes and larger lights.
+* Shadows: where the plan finds the meshes can shadow themselves, rays to the
+  (:data:`SHADOW_CELLS` + 1)^2 points of a lattice over the light (its corners and edges
+  included) tell whether a point sees all of it, none of it, or part of it (the
+  penumbra). In the penumbra the visible share is resolved from rays to the centres of
+  :data:`PENUMBRA_CELLS` x :data:`PENUMBRA_CELLS` equal-area cells, each weighted by the
+  irradiance it gives (within about half a cell's weight: 1/512 of the light along a
+  straight shadow edge). An occluder that slips between the lattice's rays is missed.
+  Each glossy cell takes the visibility of the penumbra cell it lies in.
+
+Units: world units (metres), world space; ``matrix_world`` is the light object's 4 x 4
+world matrix (columns: the scaled local axes and the location).
+"""
+from __future__ import annotations
+
+from typing import Tuple
+
+import numpy as np
+
+#: Blender's area light shapes.
+SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
+#: Sides of the area-preserving polygon standing for a disk or an ellipse.
+DISK_SIDES = 64
+#: Intervals per side of the lattice of points (corners and edges of the light included)
+#: whose visibility tells whether a point is in the light, in the shadow or in between.
+SHADOW_CELLS = 4
+#: Cells per side over which the visible share of a point in the penumbra is resolved.
+PENUMBRA_CELLS = 16
+#: Largest number of glossy cells per side (a multiple of :data:`SHADOW_CELLS`).
+MAX_GLOSSY_CELLS = 32
+
+
+def light_axes(matrix_world, shape: str, size: float, size_y: float):
+    """Centre (3,), the half-extent vectors along the light's width and height (3,) each
+    (world units, scale included) and the unit emission direction (3,) (local -Z)."""
+    m = np.asarray(matrix_world, dtype=np.float64)
+    height = size if shape in ("SQUARE", "DISK") else size_y
+    ex = 0.5 * size * m[:3, 0]
+    ey = 0.5 * height * m[:3, 1]
+    z = m[:3, 2]
+    return m[:3, 3].copy(), ex, ey, -z / np.linalg.norm(z)
+
+
+def emitter_area(matrix_world, shape: str, size: float, size_y: float) -> float:
+    """The light's area (square world units), scale included."""
+    _, ex, ey, _ = light_axes(matrix_world, shape, size, size_y)
+    full = 4.0 * float(np.linalg.norm(np.cross(ex, ey)))
+    return full * np.pi / 4.0 if shape in ("DISK", "ELLIPSE") else full
+
+
+def radiance(light) -> np.ndarray:
+    """The light's emitted radiance (3,) (W m^-2 sr^-1): ``color x power / (pi A)``."""
+    area = emitter_area(light.matrix_world, light.shape, light.size, light.size_y)
+    return np.asarray(light.color, dtype=np.float64) * float(light.power) / (np.pi * max(area, 1e-300))
+
+
+def emitter_outline(matrix_world, shape: str, size: float, size_y: float) -> np.ndarray:
+    """The light's outline, (V, 3) world points: the rectangle's 4 corners, or a disk's or
+    ellipse's inscribed :data:`DISK_SIDES`-gon enlarged to the same area."""
+    c, ex, ey, _ = light_axes(matrix_world, shape, size, size_y)
+    if shape in ("SQUARE", "RECTANGLE"):
+        s = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
+    else:
+        k = DISK_SIDES
+        phi = 2.0 * np.pi * np.arange(k) / k
+        grow = np.sqrt((2.0 * np.pi / k) / np.sin(2.0 * np.pi / k))  # polygon area = disk area
+        s = grow * np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    return c[None, :] + s[:, :1] * ex[None, :] + s[:, 1:] * ey[None, :]
+
+
+def emitter_cells(matrix_world, shape: str, size: float, size_y: float, k: int) -> Tuple[np.ndarray, np.ndarray]:
+    """k x k cells of equal area covering the light: centres (k^2, 3) and areas (k^2,).
+
+    Rectangles: a regular grid, row-major from the (-x, -y) corner. Disks and ellipses:
+    the grid mapped by Shirley and Chiu's concentric map (equal areas). Cell
+    ``(r, c)`` (row r, column c) lies in shadow cell ``(r * s // k, c * s // k)`` of an
+    s x s grid when s divides k.
+    """
+    c, ex, ey, _ = light_axes(matrix_world, shape, size, size_y)
+    g = (np.arange(k) + 0.5) / k * 2.0 - 1.0
+    sx, sy = np.meshgrid(g, g, indexing="xy")
+    sx, sy = sx.ravel(), sy.ravel()
+    if shape in ("DISK", "ELLIPSE"):
+        sx, sy = _concentric(sx, sy)
+    centres = c[None, :] + sx[:, None] * ex[None, :] + sy[:, None] * ey[None, :]
+    area = emitter_area(matrix_world, shape, size, size_y)
+    return centres, np.full(k * k, area / (k * k))
+
+
+def emitter_lattice(matrix_world, shape: str, size: float, size_y: float, k: int) -> np.ndarray:
+    """(k + 1)^2 points (world) of a lattice over the light, its corners and edges
+    included (a disk's lattice by the concentric map: its rim on the circle)."""
+    c, ex, ey, _ = light_axes(matrix_world, shape, size, size_y)
+    g = np.linspace(-1.0, 1.0, k + 1)
+    sx, sy = (a.ravel() for a in np.meshgrid(g, g, indexing="xy"))
+    if shape in ("DISK", "ELLIPSE"):
+        sx, sy = _concentric(sx, sy)
+    return c[None, :] + sx[:, None] * ex[None, :] + sy[:, None] * ey[None, :]
+
+
+def cell_of(k: int, fine: int) -> np.ndarray:
+    """For the k x k cells of :func:`emitter_cells`, the index of the cell of the fine x
+    fine grid that holds each one's centre (row-major, both)."""
+    r, c = np.divmod(np.arange(k * k), k)
+    return (np.floor((r + 0.5) * fine / k).astype(np.int64) * fine
+            + np.floor((c + 0.5) * fine / k).astype(np.int64))
+
+
+def _concentric(a, b):
+    """Shirley-Chiu concentric map of the square [-1, 1]^2 onto the unit disk (area-preserving)."""
+    first = np.abs(a) > np.abs(b)
+    safe_a = np.where(a == 0, 1.0, a)
+    safe_b = np.where(b == 0, 1.0, b)
+    r = np.where(first, a, b)
+    phi = np.where(first, (np.pi / 4.0) * (b / safe_a), np.pi / 2.0 - (np.pi / 4.0) * (a / safe_b))
+    r = np.where((a == 0) & (b == 0), 0.0, r)
+    return r * np.cos(phi), r * np.sin(phi)
+
+
+def projected_solid_angle(points, normals, outline, emission) -> np.ndarray:
+    """The cosine-weighted solid angle (n,) (sr) of the light's outline seen from each point:
+    the integral of ``max(n . w, 0)`` over the directions w towards the light, exact
+    (Lambert's formula on the outline clipped to each point's horizon).
+
+    Parameters
+    ----------
+    points : (n, 3) world points; normals : (n, 3) unit normals.
+    outline : (V, 3) the light's outline (:func:`emitter_outline`), a planar convex polygon.
+    emission : (3,) unit emission direction; points behind the light see nothing.
+
+    Returns
+    -------
+    ndarray (n,), in [0, pi].
+    """
+    p = np.asarray(points, dtype=np.float64)
+    n = np.asarray(normals, dtype=np.float64)
+    rel = outline[None, :, :] - p[:, None, :]  # (n, V, 3)
+    front = (rel[:, 0, :] @ emission) < 0.0  # the point is on the emitting side: (p - v0) . e > 0
+    clipped, count = _clip_to_horizon(rel, n)
+    total = np.zeros(p.shape[0])
+    v = clipped.shape[1]
+    unit = clipped / np.maximum(np.linalg.norm(clipped, axis=2, keepdims=True), 1e-300)
+    for i in range(v):
+        a = unit[:, i, :]
+        b_idx = np.where(i + 1 < count, i + 1, 0)
+        b = np.take_along_axis(unit, b_idx[:, None, None].repeat(3, axis=2), axis=1)[:, 0, :]
+        cross = np.cross(a, b)
+        ln = np.linalg.norm(cross, axis=1)
+        theta = np.arctan2(ln, (a * b).sum(axis=1))
+        term = theta * (cross * n).sum(axis=1) / np.where(ln > 0, ln, 1.0)
+        total += np.where(i < count, term, 0.0)
+    return np.where(front & (count >= 3), 0.5 * np.abs(total), 0.0)
+
+
+def _clip_to_horizon(rel, normals):
+    """The polygons *rel* (n, V, 3) (vertices relative to each point) clipped to the half
+    space ``normal . x >= 0``: vertices (n, V + 1, 3) (padded) and their counts (n,)."""
+    n, v, _ = rel.shape
+    out = np.zeros((n, v + 1, 3))
+    count = np.zeros(n, dtype=np.int64)
+    h = (rel * normals[:, None, :]).sum(axis=2)  # (n, V) heights above the horizon
+    rows = np.arange(n)
+    for i in range(v):
+        j = (i + 1) % v
+        hi, hj = h[:, i], h[:, j]
+        keep = hi >= 0.0
+        out[rows[keep], count[keep]] = rel[keep, i]
+        count += keep
+        cross = (hi >= 0.0) != (hj >= 0.0)
+        if cross.any():
+            t = hi[cross] / (hi[cross] - hj[cross])
+            point = rel[cross, i] + t[:, None] * (rel[cross, j] - rel[cross, i])
+            out[rows[cross], count[cross]] = point
+            count += cross
+    return out, count
+
+
+def glossy_cells_per_side(light_extent: float, distance: float, alpha: float) -> int:
+    """Glossy cells per side for a light of extent *light_extent* (its larger side, world
+    units) at *distance* from the shaded points (the nearest), for a GGX lobe of width
+    *alpha* (roughness squared): each cell spans at most alpha / 2 radians, a multiple of
+    :data:`SHADOW_CELLS`, at most :data:`MAX_GLOSSY_CELLS`."""
+    span = light_extent / max(distance, 1e-12)
+    want = int(np.ceil(span / max(0.5 * alpha, 1e-6)))
+    s = SHADOW_CELLS
+    return int(min(MAX_GLOSSY_CELLS, max(s, -(-want // s) * s)))
