@@ -321,20 +321,20 @@ def principled_setup(params: PrincipledParams, base_color, mu) -> PrincipledSetu
                            f0_real=f0_real, tables=tab, mu=mu, has_specular=has_spec)
 
 
-def principled_light(setup: PrincipledSetup, n, wi, wo, ng=None, diffuse: bool = True):
+def principled_light(setup: PrincipledSetup, n, wi, wo, ng=None, diffuse: bool = True, glossy: bool = True):
     """BSDF x cos(n, wo) (sr^-1, (m, 3)) of the Principled closure for unit directions
     to the viewer *wi* and to the light *wo* at unit normals *n* (all (m, 3)).
 
     Diffuse: ``diffuse / pi * max(n.wo, 0)`` (left out when *diffuse* is False: the
-    glossy lobes alone). Glossy lobes: zero unless ``n.wi > 0``, ``n.wo > 0`` and (when
-    the geometric normal *ng* is given) ``ng.wo > 0``, as Cycles' microfacet evaluation
-    requires.
+    glossy lobes alone). Glossy lobes (left out when *glossy* is False): zero unless
+    ``n.wi > 0``, ``n.wo > 0`` and (when the geometric normal *ng* is given) ``ng.wo > 0``,
+    as Cycles' microfacet evaluation requires.
     """
     cos_no = (n * wo).sum(axis=1)
     out = setup.diffuse / np.pi * np.maximum(cos_no, 0.0)[:, None]
     if not diffuse:
         out = np.zeros_like(out)
-    if setup.metallic == 0.0 and not setup.has_specular:
+    if (setup.metallic == 0.0 and not setup.has_specular) or not glossy:
         return out
     cos_ni = (n * wi).sum(axis=1)
     h = wi + wo
@@ -357,18 +357,20 @@ def principled_light(setup: PrincipledSetup, n, wi, wo, ng=None, diffuse: bool =
     return out
 
 
-def principled_world(setup: PrincipledSetup, diffuse_visibility=None, glossy_visibility=None):
+def principled_world(setup: PrincipledSetup, diffuse_visibility=None, glossy_visibility=None, *,
+                     diffuse: bool = True, glossy: bool = True):
     """Reflected radiance per unit world radiance ((n, 3)) under a uniform environment.
 
     Diffuse: ``diffuse x visibility`` (cosine-weighted visible fraction; 1 unoccluded).
     Glossy: ``gain x int F f_ss cos dwo`` from the tables (the exact integral for an
-    unoccluded uniform environment), times *glossy_visibility* when given.
+    unoccluded uniform environment), times *glossy_visibility* when given. *diffuse*,
+    *glossy*: False leaves that part out (the world's ray visibility).
     """
     mu = setup.mu
     vd = 1.0 if diffuse_visibility is None else np.asarray(diffuse_visibility)[:, None]
-    out = setup.diffuse * vd
+    out = setup.diffuse * vd if diffuse else np.zeros((np.size(mu), 3))
     valid = (mu > 0)[:, None]
-    if setup.metallic == 0.0 and not setup.has_specular:
+    if (setup.metallic == 0.0 and not setup.has_specular) or not glossy:
         return out
     tab = setup.tables
     e = tab.at("e", mu)[:, None]

@@ -81,6 +81,10 @@ class LightArrival:
     distance: np.ndarray
     irradiance: np.ndarray
     centre_points: Optional[np.ndarray] = None
+    #: The light's Cycles ray visibility: it casts shadows, lights diffuse / glossy reflection.
+    cast_shadow: bool = True
+    diffuse: bool = True
+    glossy: bool = True
 
 
 def light_arrivals(scene, points_world) -> List[LightArrival]:
@@ -91,12 +95,13 @@ def light_arrivals(scene, points_world) -> List[LightArrival]:
     out = []
     for light in scene.lights:
         m = light.matrix_world
-        if light.type == "AREA":
-            continue  # an extended emitter: area_arrivals
+        flags = {"cast_shadow": light.cast_shadow, "diffuse": light.diffuse, "glossy": light.glossy}
+        if light.type == "AREA" or not (light.diffuse or light.glossy):
+            continue  # an extended emitter (area_arrivals), or one that lights nothing
         if light.type == "SUN":
             to_l = m[:3, 2] / np.linalg.norm(m[:3, 2])
             out.append(LightArrival(np.broadcast_to(to_l, (n, 3)), np.full(n, np.inf),
-                                    np.broadcast_to(light.power * light.color, (n, 3)), points_world))
+                                    np.broadcast_to(light.power * light.color, (n, 3)), points_world, **flags))
             continue
         d = m[:3, 3][None, :] - points_world
         r2 = np.maximum((d * d).sum(axis=1), 1e-24)
@@ -110,7 +115,7 @@ def light_arrivals(scene, points_world) -> List[LightArrival]:
             smooth = (1.0 - cos_half) * light.spot_blend
             fall = _smoothstep((cos_a - cos_half) / smooth) if smooth > 0 else (cos_a > cos_half).astype(float)
             val = val * np.where(cos_a > cos_half, fall, 0.0)
-        out.append(LightArrival(dn, r, val[:, None] * light.color[None, :], points_world))
+        out.append(LightArrival(dn, r, val[:, None] * light.color[None, :], points_world, **flags))
     return out
 
 
@@ -181,7 +186,7 @@ def area_arrivals(scene, points_world, normals) -> List[AreaArrival]:
     *points_world* ((n, 3)) with unit *normals* ((n, 3))."""
     out = []
     for light in scene.lights:
-        if light.type != "AREA":
+        if light.type != "AREA" or not (light.diffuse or light.glossy):
             continue
         outline = al.emitter_outline(light.matrix_world, light.shape, light.size, light.size_y)
         _, _, _, emission = al.light_axes(light.matrix_world, light.shape, light.size, light.size_y)
@@ -207,7 +212,7 @@ def area_visibility(occlusion, area: AreaArrival, gid, ng_view, n_shading) -> Ar
     """Shadows of an area light (see :mod:`parasat.area_lights`): the lattice rays find
     the points in the penumbra, whose visible share comes from the penumbra cells."""
     n = area.points.shape[0]
-    if occlusion is None or occlusion.mode == "flat" or n == 0:
+    if occlusion is None or occlusion.mode == "flat" or n == 0 or not area.light.cast_shadow:
         return AreaShadow(np.ones(n), np.zeros(0, dtype=np.int64), np.zeros((0, al.PENUMBRA_CELLS ** 2)))
     light = area.light
     lattice = al.emitter_lattice(light.matrix_world, light.shape, light.size, light.size_y, al.SHADOW_CELLS)
@@ -696,7 +701,7 @@ def light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel
     n = points.shape[0]
     out = []
     for arr in arrivals:
-        if occlusion is None:
+        if occlusion is None or not arr.cast_shadow:
             out.append(np.ones(n))
             continue
         v = occlusion.light_visible(points, gid, arr.direction, arr.distance, ng_view, n_shading)
@@ -788,11 +793,12 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
     areas = area_arrivals(scene, points, n_shading)
     area_shadows = [area_visibility(occlusion, a, gid, ng_view, n_shading) for a in areas]
     world = np.asarray(scene.world_color, dtype=np.float64)
-    use_world = world_light and bool(np.any(world > 0))
+    use_world = world_light and bool(np.any(world > 0)) and (scene.world_diffuse or scene.world_glossy)
     wvis = None
     if use_world:
         wvis = np.ones(n) if occlusion is None else occlusion.world_visibility(points, gid, ng_view, n_shading)
-    lit = _Lit(arrivals, vis, areas, area_shadows, world if use_world else None, wvis)
+    lit = _Lit(arrivals, vis, areas, area_shadows, world if use_world else None, wvis, scene.world_diffuse,
+               scene.world_glossy)
     for mi in np.unique(materials):
         sel = np.nonzero(materials == mi)[0]
         mat = scene.materials[int(mi)]
@@ -815,6 +821,8 @@ class _Lit:
     area_shadows: list
     world: Optional[np.ndarray]
     wvis: Optional[np.ndarray]
+    world_diffuse: bool = True
+    world_glossy: bool = True
 
 
 def _diffuse_radiance(lit: _Lit, base, n_shading, sel) -> np.ndarray:
@@ -822,12 +830,14 @@ def _diffuse_radiance(lit: _Lit, base, n_shading, sel) -> np.ndarray:
     its visibility; an area light's irradiance is exact, times its visible share."""
     acc = np.zeros((sel.size, 3))
     for arr, v in zip(lit.arrivals, lit.vis):
-        cos = np.maximum((n_shading[sel] * arr.direction[sel]).sum(axis=1), 0.0) * v[sel]
-        acc += arr.irradiance[sel] * cos[:, None]
+        if arr.diffuse:
+            cos = np.maximum((n_shading[sel] * arr.direction[sel]).sum(axis=1), 0.0) * v[sel]
+            acc += arr.irradiance[sel] * cos[:, None]
     for area, shadow in zip(lit.areas, lit.area_shadows):
-        acc += area.radiance[None, :] * (area.projected[sel] * shadow.share[sel])[:, None]
+        if area.light.diffuse:
+            acc += area.radiance[None, :] * (area.projected[sel] * shadow.share[sel])[:, None]
     res = base / np.pi * acc
-    if lit.world is not None:
+    if lit.world is not None and lit.world_diffuse:
         res += base * lit.world[None, :] * lit.wvis[sel, None]
     return res
 
@@ -847,15 +857,18 @@ def _principled_radiance(lit: _Lit, mat, base, surface: SurfacePoints, sel, occl
         setup = brdf.principled_setup(params, base[idx], mu)
         part = np.zeros((idx.size, 3))
         for arr, v in zip(lit.arrivals, lit.vis):
-            f = brdf.principled_light(setup, n_shading[at], wi[at], arr.direction[at], ng=ng_view[at])
+            f = brdf.principled_light(setup, n_shading[at], wi[at], arr.direction[at], ng=ng_view[at],
+                                      diffuse=arr.diffuse, glossy=arr.glossy)
             part += f * arr.irradiance[at] * v[at, None]
         for area, shadow in zip(lit.areas, lit.area_shadows):
-            part += setup.diffuse / np.pi * area.radiance[None, :] * (area.projected[at] * shadow.share[at])[:, None]
-            if setup.metallic > 0.0 or setup.has_specular:
+            if area.light.diffuse:
+                part += setup.diffuse / np.pi * area.radiance[None, :] * (area.projected[at] * shadow.share[at])[:, None]
+            if area.light.glossy and (setup.metallic > 0.0 or setup.has_specular):
                 part += _area_glossy(setup, area, shadow, surface, at, max(roughness, 1e-3) ** 2)
         if lit.world is not None:
             glossy_vis = None if (occlusion is None or occlusion.mode != "traced") else lit.wvis[at]
-            part += brdf.principled_world(setup, lit.wvis[at], glossy_vis) * lit.world[None, :]
+            part += brdf.principled_world(setup, lit.wvis[at], glossy_vis, diffuse=lit.world_diffuse,
+                                          glossy=lit.world_glossy) * lit.world[None, :]
         res[idx] += part if weight is None else weight[:, None] * part
     res += np.asarray(mat.emission_color, dtype=float)[None, :] * float(mat.emission_strength)
     return res

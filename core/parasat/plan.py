@@ -576,7 +576,7 @@ def _lighting_plan(scene, visible, warnings: List[str]):
     ``(lighting, ShadowDecision)`` (no ray is traced to decide); appends to *warnings*
     what the user should know."""
     lit_visible = any(scene.materials[i].shading in LIT_MODELS for i in visible)
-    world_lit = bool(np.any(np.asarray(scene.world_color) > 0))
+    world_lit = bool(np.any(np.asarray(scene.world_color) > 0)) and (scene.world_diffuse or scene.world_glossy)
     lighting = lit_visible and (bool(scene.lights) or world_lit)
     if lit_visible and not lighting:
         warnings.append("DIFFUSE/PRINCIPLED material(s) visible but the scene has no lights and a black world: "

@@ -91,7 +91,8 @@ class RenderSetup:
         fringe triangles (the plan's geometry itself when edges are off).
     materials : MaterialTable.
     camera_to_world : ndarray (4, 4), the camera's ``matrix_world``.
-    world : ndarray (4,), the world colour with alpha 1.
+    world : ndarray (4,), the world colour the camera sees (black when the world's camera
+        ray visibility is off), alpha 1.
     central_step : float, central-difference step in pixels.
     holdout : ndarray (T,) bool, per triangle of :attr:`geometry`: its mesh is a holdout.
     mesh_holdout : ndarray (M + 1,) bool, per mesh (:func:`parasat.plan.mesh_holdout`).
@@ -179,7 +180,7 @@ def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
     split = cov.get("tolerance") if cov.get("split_enabled") else None
     return RenderSetup(scene=scene, plan=plan, geometry=geometry, materials=table,
                        camera_to_world=np.asarray(scene.camera.matrix_world, dtype=np.float64),
-                       world=np.append(scene.world_color, 1.0),
+                       world=np.append(scene.world_color if scene.world_camera else np.zeros(3), 1.0),
                        central_step=plan.options.get("central_step") or DEFAULT_CENTRAL_STEP,
                        holdout=triangle_holdout(scene, geometry), mesh_holdout=mesh_holdout(scene),
                        occlusion=occlusion, edges=edges,

@@ -397,6 +397,11 @@ class Light:
     shape: str = "SQUARE"
     size: float = 1.0
     size_y: float = 1.0
+    #: Cycles' ray visibility of the light: it casts shadows, lights diffuse and glossy
+    #: reflection.
+    cast_shadow: bool = True
+    diffuse: bool = True
+    glossy: bool = True
 
     def __post_init__(self):
         self.color = np.asarray(self.color, dtype=np.float64).reshape(3)
@@ -405,6 +410,9 @@ class Light:
             raise ValueError(f"light type must be one of {LIGHT_TYPES}, got {self.type!r}")
         if self.shape not in AREA_SHAPES:
             raise ValueError(f"area light shape must be one of {AREA_SHAPES}, got {self.shape!r}")
+        for name in ("cast_shadow", "diffuse", "glossy"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"light {name} must be True or False, got {getattr(self, name)!r:.60}")
         for name in ("size", "size_y"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float, np.integer, np.floating)) and np.isfinite(value) and value > 0):
@@ -427,9 +435,17 @@ class Scene:
     #: What the exporter found that parasat does not simulate (node, light, modifier ...):
     #: carried into every render plan's warnings.
     warnings: List[str] = field(default_factory=list)
+    #: The world's Cycles ray visibility: seen by the camera (else black behind every
+    #: surface, alpha 1 with an opaque film), lighting diffuse and glossy reflection.
+    world_camera: bool = True
+    world_diffuse: bool = True
+    world_glossy: bool = True
 
     def __post_init__(self):
         self.world_color = np.asarray(self.world_color, dtype=np.float64).reshape(3)
+        for name in ("world_camera", "world_diffuse", "world_glossy"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"scene {name} must be True or False, got {getattr(self, name)!r:.60}")
 
     # ------------------------------------------------------------ persistence
     def save(self, path) -> None:
