@@ -142,8 +142,15 @@ def check_manifest_wheels(wheel_path: str) -> None:
                          f"the manifest")
 
 
+def _subpackage_files(name):
+    """``(arcname, path)`` of the ``.py`` files of the add-on's subpackage *name* (e.g. ``extract``)."""
+    folder = os.path.join(ADDON_DIR, name)
+    return [(f"{PACKAGE_DIR_IN_ZIP}/{name}/{py}", os.path.join(folder, py))
+            for py in sorted(os.listdir(folder)) if py.endswith(".py") and os.path.isfile(os.path.join(folder, py))]
+
+
 def addon_files():
-    """``(arcname, path)`` of the add-on's own files (sources, manifest, wheels)."""
+    """``(arcname, path)`` of the add-on's own files (sources and subpackages, manifest, wheels)."""
     files = []
     for name in sorted(os.listdir(ADDON_DIR)):
         path = os.path.join(ADDON_DIR, name)
@@ -151,6 +158,8 @@ def addon_files():
             continue
         if os.path.isfile(path) and (name.endswith(".py") or name in ("blender_manifest.toml", "LICENSE")):
             files.append((f"{PACKAGE_DIR_IN_ZIP}/{name}", path))
+        elif os.path.isfile(os.path.join(path, "__init__.py")):  # a subpackage (addon/extract/)
+            files.extend(_subpackage_files(name))
     wheels = os.path.join(ADDON_DIR, "wheels")
     for name in sorted(os.listdir(wheels)):
         if name.endswith(".whl"):

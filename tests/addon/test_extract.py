@@ -1,4 +1,4 @@
-"""Blender scene -> core scene extraction (addon/extract.py), checked value by value."""
+"""Blender scene -> core scene extraction (the addon/extract/ package), checked value by value."""
 import math
 
 import numpy as np
@@ -101,7 +101,7 @@ def test_modifiers_apply_at_render_settings_and_user_settings_are_restored(clean
             raise RuntimeError("inside")
     assert sub.levels == 1
     multires = plane.modifiers.new("multi", "MULTIRES")
-    assert extract._render_settings(plane) == [(sub, "levels", 2)] or multires.levels == multires.render_levels
+    assert extract.modifier_render_settings(plane) == [(sub, "levels", 2)] or multires.levels == multires.render_levels
 
 
 def test_active_render_uv_map_and_uv_map_node(clean):

@@ -39,9 +39,14 @@ def test_zip_layout(archive):
         manifest = tomllib.loads(zf.read("parasat_addon/blender_manifest.toml").decode())
         init = zf.read("parasat_addon/__init__.py").decode()
     assert all(n.startswith("parasat_addon/") for n in names)
-    for needed in ("__init__.py", "blender_manifest.toml", "operators.py", "extract.py", "panel.py",
+    for needed in ("__init__.py", "blender_manifest.toml", "operators.py", "panel.py",
                    "properties.py", "output.py", "exr.py", "core_import.py", "LICENSE"):
         assert f"parasat_addon/{needed}" in names
+    # the extract package, every module of it
+    extract_sources = sorted(n for n in os.listdir(os.path.join(REPO, "addon", "extract")) if n.endswith(".py"))
+    assert "__init__.py" in extract_sources and "materials.py" in extract_sources
+    assert sorted(n[len("parasat_addon/extract/"):] for n in names
+                  if n.startswith("parasat_addon/extract/")) == extract_sources
     assert "parasat_addon/build_addon.py" not in names and not any("__pycache__" in n for n in names)
     wheels = [n for n in names if n.endswith(".whl")]
     assert wheels == ["parasat_addon/wheels/parasat-0.1.0-py3-none-any.whl"]
