@@ -517,7 +517,7 @@ def _add_slot(k, mat, out: SlotMaterials, warnings) -> None:
     mat_name = mat.name if mat is not None else f"(empty slot {k})"
     image, use = slot_texture(info, mat_name, warnings, no_image_use="STRAIGHT")
     out.uv_names.append(info.uv_map if image is not None else "")
-    out.textured += image is not None
+    out.textured += int(image is not None)
     if info.color_attribute is not None:
         out.textured += 1  # coloured by the mesh's corner colours
         out.color_names.append(info.color_attribute)
