@@ -43,3 +43,13 @@ def world_color_of(scene, warnings) -> np.ndarray:
             warnings.append(f"world {world.name!r}: surface node {node.bl_label!r} is not supported; using the "
                             f"world's viewport colour")
     return np.array(tuple(world.color)[:3], dtype=np.float64)
+
+
+def world_visibility(scene) -> dict:
+    """The world's Cycles Ray Visibility as core scene fields: ``world_camera``,
+    ``world_diffuse``, ``world_glossy`` (all True without a world)."""
+    world = scene.world
+    vis = getattr(world, "cycles_visibility", None) if world is not None else None
+    if vis is None:
+        return {"world_camera": True, "world_diffuse": True, "world_glossy": True}
+    return {"world_camera": bool(vis.camera), "world_diffuse": bool(vis.diffuse), "world_glossy": bool(vis.glossy)}

@@ -724,6 +724,29 @@ def _no_edge_samples() -> EdgeSamples:
                        weight=none_f, pixel=none_i, held=np.zeros(0, dtype=bool))
 
 
+def shading_points(setup: EdgeSetup, res: cov.Resolution, units: Units):
+    """Where each unit is shaded (x, y) (U,), pixels: the centroid of its visible region
+    (from the signed pieces) where that lies inside the unit's triangle, else its
+    (largest) fragment's polygon centroid. A fragment partly hidden by a nearer surface
+    is lit where it is seen: shadow rays from the hidden part would start under the
+    surface that hides it (a cube standing on the ground darkened the ground in front of
+    it, measured against Cycles under an area light)."""
+    pc = res.pieces
+    owner = units.of_fragment[pc.fragment]
+    pk = np.nonzero(owner >= 0)[0]
+    n = units.triangle.size
+    px, py, _ = cov.polygon_centroid(pc.xv[pk], pc.yv[pk])
+    w = pc.sign[pk] * pc.area[pk]
+    tot = np.bincount(owner[pk], weights=w, minlength=n)
+    good = tot > VISIBLE_EPS
+    safe = np.where(good, tot, 1.0)
+    vx = np.where(good, np.bincount(owner[pk], weights=w * px, minlength=n) / safe, units.shade_x)
+    vy = np.where(good, np.bincount(owner[pk], weights=w * py, minlength=n) / safe, units.shade_y)
+    planes = setup.planes[units.triangle]  # (U, 3, 3) inward edge planes
+    inside = (planes[:, :, 0] * vx[:, None] + planes[:, :, 1] * vy[:, None] + planes[:, :, 2] >= 0).all(axis=1)
+    return np.where(inside, vx, units.shade_x), np.where(inside, vy, units.shade_y)
+
+
 def _unit_texture_rgba(ctx: EdgeContext, geom, res, cell_size, units: Units, mats, held, stats):
     """Texture colour (U, 4), premultiplied, of the textured units (rows of untextured
     materials and holdouts stay 0), and the textured mask (U,)."""
@@ -786,6 +809,7 @@ def _batch_samples(setup: EdgeSetup, ctx: EdgeContext, pi, pj, pairs, stats):
     stats["edge_fragments_shaded"] += int((~held).sum())
     owner = cell_pixel[units.cell]
     np.add.at(covered, owner, units.area)
-    return {"triangle": units.triangle, "x": units.shade_x, "y": units.shade_y, "cx": units.cx, "cy": units.cy,
+    sx, sy = shading_points(setup, res, units)
+    return {"triangle": units.triangle, "x": sx, "y": sy, "cx": units.cx, "cy": units.cy,
             "material": mats, "rgba": rgba, "textured": textured, "weight": units.area, "pixel": owner,
             "held": held}, covered

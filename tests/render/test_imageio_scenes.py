@@ -184,7 +184,9 @@ def test_builtin_scenes_are_deterministic_and_sized():
 
 def test_scene_file_round_trip_renders_identically(tmp_path):
     method = first_available("msat", "sat", "point")
-    for name in NAMES:
+    # the dense knot is the torus knot's mesh generator at 262k triangles: its round trip is
+    # the same code, and rendering it takes a minute
+    for name in [n for n in NAMES if n != "dense-knot"]:
         scene = builtin(name, resolution=(48, 36))
         p = tmp_path / f"{name}.npz"
         scene.save(p)

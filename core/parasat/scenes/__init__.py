@@ -27,8 +27,12 @@ import numpy as np
 from ..imageio import srgb_to_linear
 from ..scene import Camera, ImageTexture, Light, Material, Mesh, Scene
 from ..texture import Texture
+from .knot import knot_scene
 
-NAMES = ("checker-plane", "wood-cylinder", "rock-terrain")
+#: The knot scenes' quads along and around the tube (:mod:`parasat.scenes.knot`).
+KNOTS = {"torus-knot": (384, 24), "dense-knot": (2048, 64)}
+
+NAMES = ("checker-plane", "wood-cylinder", "rock-terrain", "torus-knot", "dense-knot")
 
 
 def _rot_x(deg: float) -> np.ndarray:
@@ -416,4 +420,6 @@ def builtin(name: str, resolution=None) -> Scene:
         return wood_cylinder(resolution)
     if name == "rock-terrain":
         return rock_terrain(resolution)
+    if name in KNOTS:
+        return knot_scene(name, *KNOTS[name], ground_texture(512), resolution)
     raise ValueError(f"unknown built-in scene {name!r}; expected one of {', '.join(NAMES)}")
