@@ -133,20 +133,6 @@ def check_int(name: str, value, lo: int, hi: int) -> int:
     return v
 
 
-def int_arg(name: str, lo: int, hi: int):
-    """An argparse ``type=`` for integers in [lo, hi] (the message names *name*)."""
-    import argparse
-
-    def parse(text):
-        try:
-            return check_int(name, text, lo, hi)
-        except LimitError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-
-    parse.__name__ = "integer"
-    return parse
-
-
 def available_memory_bytes():
     """Memory this process may still use, bytes: the smaller of the address-space
     limit (``ulimit -v``) minus what is mapped now and the system's MemAvailable;

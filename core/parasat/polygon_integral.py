@@ -115,12 +115,12 @@ class Edges(NamedTuple):
         return Edges(*(v[keep] for v in self))
 
 
-def _pieces(tab, cx, cy, edges: Edges, segment=False):
+def _pieces(tab, cy, edges: Edges, segment=False):
     """Cut edges into their row-band pieces, in chunks of <= PAIR_BUDGET pieces.
 
     Parameters
     ----------
-    cx, cy : (N,) reference points of the footprints (texel units).
+    cy : (N,) y of the footprints' reference points (texel units).
     edges : Edges, endpoints relative to the reference points.
 
     Yields
@@ -299,7 +299,7 @@ def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv, v0, frame=None) -> np.
     d1, y1 = np.roll(dv, -1, axis=1).ravel(), np.roll(yv, -1, axis=1).ravel()
     sign_e = np.where(y1 >= y0, 1.0, -1.0)
     ymin, ymax = yv.min(axis=1), yv.max(axis=1)
-    for e, k, lo, hi, da, db, row in _pieces(tab, cx, cy, Edges(fp_e, d0, y0, d1, y1)):
+    for e, k, lo, hi, da, db, row in _pieces(tab, cy, Edges(fp_e, d0, y0, d1, y1)):
         fp = fp_e[e]
         sg = sigma[fp]
         # Reference at the band's centre height (kept within the polygon, so tiny
@@ -337,7 +337,7 @@ def integrate_segments(tab: RowIntegrals, cx, cy, edges: Edges, weights, n, v0) 
     fp_e, x0, _, x1, _ = edges
     w0, w1 = weights
     ws_e = (w1 - w0) / (x1 - x0)
-    for e, k, _, _, xa_, xb_, row in _pieces(tab, cx, cy, edges, segment=True):
+    for e, k, _, _, xa_, xb_, row in _pieces(tab, cy, edges, segment=True):
         fp = fp_e[e]
         # Only differences of F enter here, so each piece may use its own
         # reference point: its midpoint (values stay of the piece's size).

@@ -37,11 +37,6 @@ class Tile:
     y0: int
     y1: int
 
-    @property
-    def pixel_count(self) -> int:
-        """Number of pixels in the tile."""
-        return (self.x1 - self.x0) * (self.y1 - self.y0)
-
 
 def make_tiles(width: int, height: int, tile_size: int) -> List[Tile]:
     """Split a ``width`` x ``height`` image into square tiles of ``tile_size`` pixels

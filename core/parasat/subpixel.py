@@ -91,14 +91,6 @@ def split_counts(nonlin, tolerance, max_split: int = MAX_SPLIT) -> np.ndarray:
     return np.clip(np.nan_to_num(n, nan=1.0), 1, max_split).astype(np.int64)
 
 
-def subpixel_offsets(n: int) -> np.ndarray:
-    """Centres of the n x n sub-pixels relative to the pixel centre: (n*n, 2), in
-    pixels, row by row from the bottom-left."""
-    g = (np.arange(n) + 0.5) / n - 0.5
-    gx, gy = np.meshgrid(g, g, indexing="xy")
-    return np.stack([gx.ravel(), gy.ravel()], axis=1)
-
-
 def split_shape(coef_w, x, y, n, max_split: int = MAX_SPLIT):
     """Sub-pixels per axis (nx, ny) of the fewest rectangles whose stretch
     ``a / nx + b / ny`` (``a = |D_x| / (2 D)``, ``b = |D_y| / (2 D)``) is at most

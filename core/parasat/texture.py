@@ -157,10 +157,6 @@ class Texture:
             self.tables_built.append(name)
         return self._tables[name]
 
-    def has_table(self, name: str) -> bool:
-        """True if the table called *name* has been built."""
-        return name in self._tables
-
     def __repr__(self) -> str:
         h, w, c = self.shape
         return f"Texture(name={self.name!r}, {w}x{h}x{c}, wrap={self.wrap!r})"

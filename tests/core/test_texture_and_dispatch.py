@@ -73,10 +73,10 @@ def test_tables_built_lazily_and_once():
         calls.append(tex)
         return {"n": len(calls)}
 
-    assert t.tables_built == [] and not t.has_table("x")
+    assert t.tables_built == []
     a = t.table("x", build)
     b = t.table("x", build)
-    assert a is b and len(calls) == 1 and t.tables_built == ["x"] and t.has_table("x")
+    assert a is b and len(calls) == 1 and t.tables_built == ["x"]
     # Filters record their own tables only when used.
     filter_footprints(t, np.zeros((1, 2)), np.zeros((1, 2, 2)), "point")
     filter_footprints(t, np.zeros((1, 2)), np.zeros((1, 2, 2)), "bilinear")

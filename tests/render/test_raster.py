@@ -195,7 +195,7 @@ def test_jacobian_clamp_counts_horizon_pixels():
 
 def test_tiles_cover_the_image_and_binning_is_complete():
     tiles = make_tiles(50, 30, 16)
-    assert sum(t.pixel_count for t in tiles) == 50 * 30
+    assert sum((t.x1 - t.x0) * (t.y1 - t.y0) for t in tiles) == 50 * 30
     assert len(tiles) == 4 * 2
     scene, _ = slanted_plane_scene(res=(50, 30))
     geom = prepare_geometry(scene)
