@@ -20,11 +20,13 @@ Conventions
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import SceneError
+from .limits import MAX_CAMERA_SHIFT, MAX_RENDER_DIMENSION, LimitError, check_int
 from .scene import Camera
 
 
@@ -40,8 +42,6 @@ def validate_camera(cam: Camera) -> None:
         val = float(getattr(cam, name))
         if not np.isfinite(val) or val <= 0:
             raise SceneError(f"camera {name} must be a positive finite number, got {val!r}")
-
-    from .limits import MAX_RENDER_DIMENSION, check_int
 
     for name in ("resolution_x", "resolution_y"):  # range checked before any int conversion
         check_int(f"camera {name}", getattr(cam, name), 1, MAX_RENDER_DIMENSION)
@@ -110,6 +110,30 @@ def viewplane(cam: Camera) -> Viewplane:
     dy = cam.shift_y * viewfac
     return Viewplane(xmin=(-0.5 * w + dx) * pixsize, xmax=(0.5 * w + dx) * pixsize,
                      ymin=(-0.5 * ycor * h + dy) * pixsize, ymax=(0.5 * ycor * h + dy) * pixsize)
+
+
+def check_camera_values(cam) -> None:
+    """Raise :class:`~parasat.limits.LimitError` for camera values that
+    :func:`validate_camera` does not cover: lens shift beyond
+    +-:data:`parasat.limits.MAX_CAMERA_SHIFT` or a view plane float64 cannot resolve."""
+    for name in ("shift_x", "shift_y"):
+        val = float(getattr(cam, name))
+        if not math.isfinite(val) or abs(val) > MAX_CAMERA_SHIFT:
+            raise LimitError(f"camera {name} must be a finite number within +-{MAX_CAMERA_SHIFT:g} "
+                             f"(units of the larger image side), got {val!r}")
+    try:
+        with np.errstate(all="ignore"):
+            vp = viewplane(cam)
+        xs, ys = vp.xmax - vp.xmin, vp.ymax - vp.ymin
+        scale = max(abs(vp.xmin), abs(vp.xmax), abs(vp.ymin), abs(vp.ymax))
+        ok = all(math.isfinite(t) for t in (vp.xmin, vp.xmax, vp.ymin, vp.ymax, xs, ys)) and xs > 1e-12 * scale \
+            and ys > 1e-12 * scale and xs > 0 and ys > 0
+    except (ZeroDivisionError, OverflowError, ValueError):
+        ok = False
+    if not ok:
+        raise LimitError(f"camera lens {cam.lens!r}, sensor {cam.sensor_width!r} x {cam.sensor_height!r}, "
+                         f"ortho_scale {cam.ortho_scale!r}, clip_start {cam.clip_start!r} and shift "
+                         f"({cam.shift_x!r}, {cam.shift_y!r}) give a view plane float64 cannot resolve")
 
 
 def projection_matrix(cam: Camera) -> np.ndarray:

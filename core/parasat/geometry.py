@@ -25,7 +25,7 @@ import numpy as np
 
 from . import camera as camlib
 from .errors import SceneError
-from .limits import check_uv_range
+from .limits import check_scene_values, check_uv_range
 from .nodes import transform_uvs
 from .scene import Scene
 
@@ -218,7 +218,8 @@ def validate_scene(scene: Scene) -> None:
     Checks the camera (:func:`parasat.camera.validate_camera`), that every mesh has
     finite positions and UVs and material indices in range (holdout meshes: positions
     and UVs only), and that every light has finite non-negative power; then the
-    numeric ranges of :func:`parasat.limits.check_scene_values`.
+    numeric ranges of :func:`parasat.camera.check_camera_values` and
+    :func:`parasat.limits.check_scene_values`.
     """
     if scene is None or not hasattr(scene, "camera"):
         raise SceneError("render needs a parasat.scene.Scene with a camera")
@@ -243,9 +244,8 @@ def validate_scene(scene: Scene) -> None:
     for mat in scene.materials:
         if not np.all(np.isfinite(mat.base_color)) or not np.isfinite(mat.alpha):
             raise SceneError(f"material {mat.name!r}: base_color and alpha must be finite")
-    from .limits import check_scene_values
-
-    check_scene_values(scene)  # numeric ranges (camera shift, light directions, world colour, UVs)
+    camlib.check_camera_values(scene.camera)  # lens shift and a resolvable view plane
+    check_scene_values(scene)  # numeric ranges (light directions, world colour, UVs)
 
 
 def _cull_mesh_bbox(mesh, w2c, near, far, ortho, affine, width, height):

@@ -27,6 +27,8 @@ from __future__ import annotations
 import os
 import stat
 import struct
+import sys
+import tempfile
 import zlib
 
 import numpy as np
@@ -115,7 +117,7 @@ def write_exr(path, rgba, half: bool = False, outputs=None) -> None:
         If the ``OpenEXR`` package (3.x) is not installed.
     """
     try:
-        import OpenEXR
+        import OpenEXR  # lazy: an optional dependency (parasat[exr])
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise ImportError("writing EXR needs the OpenEXR package: pip install 'parasat[exr]'") from exc
     arr = np.asarray(rgba)
@@ -165,9 +167,6 @@ class _quiet_stderr:
     (OpenEXR prints its own warnings there); ``text`` holds what it printed."""
 
     def __enter__(self):
-        import sys
-        import tempfile
-
         self.text = ""
         self._saved = []
         for stream in (sys.stdout, sys.stderr):
@@ -231,7 +230,7 @@ def _exr_declared_size(head: bytes, path):
 
 
 def _read_exr(path, max_pixels=None):
-    import OpenEXR
+    import OpenEXR  # lazy: an optional dependency (parasat[exr])
 
     with _open_regular(path) as fh:
         head = fh.read(1 << 20)
@@ -437,7 +436,7 @@ def _read_png_native(path, max_pixels=None):
 
 def _read_pillow(path, max_pixels=None):
     try:
-        from PIL import Image
+        from PIL import Image  # lazy: an optional dependency (parasat[images])
     except ImportError as exc:
         raise ImportError(f"reading {path} needs Pillow: pip install 'parasat[images]' (or convert it to "
                           f"PNG or EXR)") from exc

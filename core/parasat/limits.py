@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+from urllib.parse import urlsplit
 
 import numpy as np
 
@@ -139,7 +140,7 @@ def available_memory_bytes():
     None if neither is known."""
     limits = []
     try:
-        import resource
+        import resource  # lazy: a Unix-only module (ImportError elsewhere, caught below)
 
         soft, _hard = resource.getrlimit(resource.RLIMIT_AS)
         if soft not in (resource.RLIM_INFINITY, -1):
@@ -312,8 +313,6 @@ def check_scheduler_address(address) -> str:
     LimitError
         If the address is empty or malformed (the message shows the expected form).
     """
-    from urllib.parse import urlsplit
-
     text = "" if address is None else str(address).strip()
     form = "expected SCHEME://HOST:PORT, e.g. tcp://127.0.0.1:8786"
     if not text:
@@ -369,35 +368,10 @@ def _finite(what, value, lo=-MAX_VALUE_MAGNITUDE, hi=MAX_VALUE_MAGNITUDE):
         raise LimitError(f"{what} must be within [{lo:g}, {hi:g}], got {np.array2string(a.reshape(-1), precision=4)}")
 
 
-def check_camera_values(cam) -> None:
-    """Camera values that :func:`parasat.camera.validate_camera` does not cover:
-    lens shift within +-:data:`MAX_CAMERA_SHIFT` and a view plane float64 can resolve."""
-    for name in ("shift_x", "shift_y"):
-        val = float(getattr(cam, name))
-        if not math.isfinite(val) or abs(val) > MAX_CAMERA_SHIFT:
-            raise LimitError(f"camera {name} must be a finite number within +-{MAX_CAMERA_SHIFT:g} "
-                             f"(units of the larger image side), got {val!r}")
-    from .camera import viewplane
-
-    try:
-        with np.errstate(all="ignore"):
-            vp = viewplane(cam)
-        xs, ys = vp.xmax - vp.xmin, vp.ymax - vp.ymin
-        scale = max(abs(vp.xmin), abs(vp.xmax), abs(vp.ymin), abs(vp.ymax))
-        ok = all(math.isfinite(t) for t in (vp.xmin, vp.xmax, vp.ymin, vp.ymax, xs, ys)) and xs > 1e-12 * scale \
-            and ys > 1e-12 * scale and xs > 0 and ys > 0
-    except (ZeroDivisionError, OverflowError, ValueError):
-        ok = False
-    if not ok:
-        raise LimitError(f"camera lens {cam.lens!r}, sensor {cam.sensor_width!r} x {cam.sensor_height!r}, "
-                         f"ortho_scale {cam.ortho_scale!r}, clip_start {cam.clip_start!r} and shift "
-                         f"({cam.shift_x!r}, {cam.shift_y!r}) give a view plane float64 cannot resolve")
-
-
 def check_scene_values(scene) -> None:
     """Check every scene value that could otherwise turn into NaN or Inf pixels.
 
-    Camera shift and view plane (:func:`check_camera_values`); mesh UVs within
+    Mesh UVs within
     +-:data:`MAX_UV_MAGNITUDE`, mesh normals finite; each light's colour and power
     finite (magnitudes at most :data:`MAX_VALUE_MAGNITUDE`), its matrix finite, its
     direction defined for SUN and SPOT (the local Z axis of ``matrix_world`` must not
@@ -410,7 +384,6 @@ def check_scene_values(scene) -> None:
     LimitError
         Naming the object and field.
     """
-    check_camera_values(scene.camera)
     for mesh in scene.meshes:
         if np.all(np.isfinite(mesh.uvs)):
             check_uv_range(mesh.uvs, f"mesh {mesh.name!r} UVs")

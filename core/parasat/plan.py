@@ -125,9 +125,7 @@ DEFAULT_TOLERANCE = 0.06
 def integer_scale(texture) -> float:
     """Factor that maps the texture's stored values to [0, 1] (1/255 for uint8,
     1/65535 for uint16, 1/127 and 1/32767 for int8/int16, 1 for float data)."""
-    if texture.integer_pixels is None:
-        return 1.0
-    return 1.0 / float(np.iinfo(texture.integer_pixels.dtype).max)
+    return texture.integer_scale
 
 
 def texture_has_alpha(texture) -> bool:

@@ -27,6 +27,7 @@ needs no materials (its ``material_index`` is not used) and casts no light or sh
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import stat
@@ -35,6 +36,7 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
+from .commit import write_atomic
 from .nodes import ColorOp, check_uv_transform
 from .texture import Texture
 
@@ -435,17 +437,13 @@ def _camera_header(cam: Camera) -> dict:
     return {k: (v.item() if hasattr(v, "item") else v) for k, v in d.items()}
 
 
-def _stored(tex: Texture) -> np.ndarray:
-    return tex.integer_pixels if tex.integer_pixels is not None else tex.pixels
-
-
 def _image_header(image: ImageTexture, prefix: str, arrays: dict) -> dict:
     tex = image.texture
-    arrays[f"{prefix}_pixels"] = _stored(tex)
+    arrays[f"{prefix}_pixels"] = tex.stored_pixels
     entry = {"wrap": tex.wrap, "name": tex.name, "interpolation": image.interpolation,
              "colorspace": image.colorspace, "source": image.source, "alpha_mode": image.alpha_mode}
     if image.srgb_encoded is not None:
-        arrays[f"{prefix}_srgb_encoded"] = _stored(image.srgb_encoded)
+        arrays[f"{prefix}_srgb_encoded"] = image.srgb_encoded.stored_pixels
         entry["srgb_encoded_alpha_mode"] = image.srgb_encoded_alpha_mode
     if image.uv_transform is not None:
         entry["uv_transform"] = image.uv_transform.tolist()
@@ -529,8 +527,6 @@ def save_scene(scene: Scene, path) -> None:
         arrays[f"light{k}_color"] = light.color
         arrays[f"light{k}_matrix"] = light.matrix_world
     arrays["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
-    from .commit import write_atomic
-
     def write(tmp):
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
@@ -694,8 +690,6 @@ def apply_occluders(scene: Scene, mode: str) -> Scene:
     ValueError
         On an unknown mode, or a scene without meshes.
     """
-    import dataclasses
-
     if mode not in OCCLUDER_MODES:
         raise ValueError(f"occluders must be one of {', '.join(OCCLUDER_MODES)}, got {mode!r}")
     if not scene.meshes:

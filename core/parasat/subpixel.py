@@ -37,6 +37,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geometry import Q_W
+from .samples import clamp_jacobian, surface_samples
+
 #: Largest number of sub-pixels per side.
 MAX_SPLIT = 8
 
@@ -134,8 +137,6 @@ def split_shape(coef_w, x, y, n, max_split: int = MAX_SPLIT):
 
 def _subpixel_average(geom, lookup, tri, x, y, nx: int, ny: int, max_footprint):
     """Average (k, C) of the values at the nx x ny sub-pixel footprints of pixels (x, y)."""
-    from .samples import clamp_jacobian, surface_samples
-
     gx = (np.arange(nx) + 0.5) / nx - 0.5
     gy = (np.arange(ny) + 0.5) / ny - 0.5
     ox, oy = (g.ravel() for g in np.meshgrid(gx, gy, indexing="xy"))
@@ -169,8 +170,6 @@ def split_values(geom, lookup, tri, x, y, tolerance, max_footprint, max_split: i
     counts : ndarray (k, 2) int, sub-pixels along x and y (:func:`split_shape` of the
         bound's n).
     """
-    from .geometry import Q_W
-
     coef_w = geom.coef[tri, Q_W]
     n = split_counts(nonlinearity(coef_w, x, y), tolerance, max_split)
     index = np.nonzero(n > 1)[0]

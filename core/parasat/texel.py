@@ -30,7 +30,7 @@ Blender's (Cycles') rules for what an Image Texture node outputs:
   UVs on no tile give transparent black.
 
 Conventions: UVs as :mod:`parasat.texture`; values are linear light in [0, 1] units
-(integer textures scaled by :func:`parasat.plan.integer_scale`).
+(integer textures scaled by :attr:`parasat.texture.Texture.integer_scale`).
 """
 from __future__ import annotations
 
@@ -55,12 +55,6 @@ def srgb_decode(values) -> np.ndarray:
 def srgb_encode(values) -> np.ndarray:
     """Linear light -> sRGB-encoded values: :func:`parasat.imageio.linear_to_srgb` (clips to [0, 1])."""
     return linear_to_srgb(values)
-
-
-def _scale(texture: Texture) -> float:
-    if texture.integer_pixels is None:
-        return 1.0
-    return 1.0 / float(np.iinfo(texture.integer_pixels.dtype).max)
 
 
 def alpha_channel(texture: Texture):
@@ -142,7 +136,7 @@ def _filter_space_texture(image, use: str) -> Texture:
         return tex
 
     def build(t):
-        px = t.pixels * _scale(t)
+        px = t.pixels * t.integer_scale
         a = px[:, :, ai:ai + 1]
         colour = px[:, :, :ai]
         if want == "PREMULTIPLIED":
@@ -157,7 +151,7 @@ def _filter_space_texture(image, use: str) -> Texture:
 
 def _rgba(values, texture: Texture) -> np.ndarray:
     """Filtered values (n, C) of *texture* -> RGBA (n, 4) in [0, 1] units (alpha 1 if none)."""
-    v = np.asarray(values, dtype=np.float64) * _scale(texture)
+    v = np.asarray(values, dtype=np.float64) * texture.integer_scale
     n, c = v.shape
     out = np.ones((n, 4))
     if c <= 2:
@@ -258,7 +252,7 @@ def cell_mean_texture(image, use: str) -> Texture:
     premultiplied = has_alpha and image.srgb_encoded_alpha_mode == "PREMULTIPLIED"
 
     def build(t):
-        e = t.pixels * _scale(t)
+        e = t.pixels * t.integer_scale
         h, w, c = e.shape
         rgba = np.ones((h, w, 4))
         rgba[:, :, :3] = e[:, :, :1] if c <= 2 else e[:, :, :3]

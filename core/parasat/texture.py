@@ -21,7 +21,8 @@ from typing import Callable, Dict, List
 
 import numpy as np
 
-WRAP_MODES = ("repeat", "extend", "clip", "mirror")
+from .limits import check_texel_range
+from .wrap import WRAP_MODES
 
 #: Value that replaces NaN, +Inf and -Inf texels on load.
 BAD_TEXEL_REPLACEMENT = 0.0
@@ -106,8 +107,6 @@ class Texture:
                     BadTexelWarning,
                     stacklevel=2,
                 )
-            from .limits import check_texel_range
-
             check_texel_range(values, name)  # |texel| <= MAX_TEXEL_MAGNITUDE, else a clear error (not Inf/NaN)
             self.pixels = values
         self.pixels.setflags(write=False)
@@ -134,6 +133,20 @@ class Texture:
     def shape(self):
         """``(H, W, C)``."""
         return self.pixels.shape
+
+    @property
+    def integer_scale(self) -> float:
+        """Factor that maps the stored values to [0, 1]: 1/255 for uint8, 1/65535 for
+        uint16, 1/127 and 1/32767 for int8/int16, 1.0 for float data (kept as given)."""
+        if self.integer_pixels is None:
+            return 1.0
+        return 1.0 / float(np.iinfo(self.integer_pixels.dtype).max)
+
+    @property
+    def stored_pixels(self) -> np.ndarray:
+        """The texels as stored: :attr:`integer_pixels` for 8/16-bit input, else
+        :attr:`pixels` (what a scene file or a fresh copy of the texture keeps)."""
+        return self.integer_pixels if self.integer_pixels is not None else self.pixels
 
     @property
     def mean(self) -> np.ndarray:

@@ -23,6 +23,8 @@ import threading
 from contextlib import contextmanager
 from typing import List, Tuple
 
+import numpy  # noqa: F401  (loads numpy's BLAS, so that openblas_pools finds it mapped)
+
 #: (getter, setter) symbol pairs an OpenBLAS build exports (plain, 64-bit-integer ABI).
 _SYMBOLS = (("openblas_get_num_threads", "openblas_set_num_threads"),
             ("openblas_get_num_threads64_", "openblas_set_num_threads64_"),
@@ -57,8 +59,6 @@ def openblas_pools() -> List[Tuple[object, object]]:
         empty when numpy was not built against OpenBLAS or the platform has no
         ``/proc/self/maps``.
     """
-    import numpy  # noqa: F401  (loads numpy's BLAS, so that it is mapped)
-
     pools = []
     for path in _loaded_library_paths():
         try:

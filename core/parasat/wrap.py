@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-#: The wrap modes, in Blender's names.
-WRAP_MODES = ("repeat", "mirror", "extend", "clip")
+#: The wrap modes, in Blender's names and the order of its Image Texture node's
+#: Extension menu; :class:`parasat.texture.Texture` and the add-on check against this.
+WRAP_MODES = ("repeat", "extend", "clip", "mirror")
 
 #: Largest magnitude of a texel coordinate handed to the integer conversion; beyond
 #: this (only reachable under extend/clip with clamped, enormous footprints) the

@@ -101,6 +101,16 @@ def test_integer_textures_keep_their_values():
     assert filter_footprints(u16, np.zeros((1, 2)), np.zeros((1, 2, 2)), "mipmap")[0, 0] == 65535.0
 
 
+def test_integer_scale_and_stored_pixels_follow_the_dtype():
+    cases = [(np.uint8, 1 / 255), (np.uint16, 1 / 65535), (np.int8, 1 / 127), (np.int16, 1 / 32767),
+             (np.float32, 1.0), (np.float64, 1.0)]
+    for dtype, scale in cases:
+        t = Texture(np.ones((2, 3, 2), dtype=dtype))
+        assert abs(t.integer_scale - scale) <= 1e-15 * scale, dtype
+        assert t.stored_pixels.dtype == (np.dtype(dtype) if scale != 1.0 else np.float64), dtype
+        np.testing.assert_array_equal(t.stored_pixels, np.ones((2, 3, 2)))
+
+
 # ------------------------------------------------------------- dispatch
 def test_filter_footprints_validation():
     t = Texture(np.zeros((2, 2)))

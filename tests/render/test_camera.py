@@ -7,9 +7,10 @@ import textwrap
 import numpy as np
 import pytest
 
-from parasat.camera import (camera_to_pixel_affine, pixel_rays, project_points, projection_matrix,
-                            sensor_fit_resolved, validate_camera, viewplane)
+from parasat.camera import (camera_to_pixel_affine, check_camera_values, pixel_rays, project_points,
+                            projection_matrix, sensor_fit_resolved, validate_camera, viewplane)
 from parasat.errors import SceneError
+from parasat.limits import LimitError
 
 from render_helpers import Camera, look_at
 
@@ -114,3 +115,12 @@ def test_validate_camera_rejects_unusable_cameras():
         with pytest.raises(SceneError, match=msg):
             validate_camera(Camera(**bad))
     validate_camera(Camera())
+
+
+def test_check_camera_values_rejects_huge_shift_and_unresolvable_view_plane():
+    for field in ("shift_x", "shift_y"):
+        with pytest.raises(LimitError, match=f"camera {field} must be a finite number within"):
+            check_camera_values(Camera(**{field: 1e300}))
+    with pytest.raises(LimitError, match="view plane float64 cannot resolve"):
+        check_camera_values(Camera(lens=1e308, clip_start=1e-300))  # the view plane underflows to 0
+    check_camera_values(Camera(shift_x=0.25, shift_y=-0.5))

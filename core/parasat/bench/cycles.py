@@ -20,6 +20,7 @@ import dataclasses
 import os
 import queue
 import re
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -253,8 +254,6 @@ def render_cycles_series(scene, samples: Sequence[int], *, script: str, python: 
 
 
 def _quote(cmd) -> str:
-    import shlex
-
     return " ".join(shlex.quote(str(c)) for c in cmd)
 
 

@@ -28,7 +28,7 @@ Conventions
   filters average and return. Integer textures are *not* rescaled (a uint8 texel
   of 255 is stored and returned as 255.0, like
   :func:`parasat.filters.filter_footprints`; renders multiply by
-  :func:`parasat.plan.integer_scale` afterwards). 8/16-bit integers are exact in
+  :attr:`parasat.texture.Texture.integer_scale` afterwards). 8/16-bit integers are exact in
   float32; float64 textures are rounded to float32, the precision OIIO filters in.
   No colour conversion is applied.
 
@@ -75,6 +75,7 @@ from typing import Callable, Optional, Tuple
 import numpy as np
 
 from ..errors import ParasatError
+from ..filters import to_texel_units
 from ..texture import Texture
 
 #: parasat wrap mode -> OIIO wrap mode name (``OpenImageIO.Wrap`` member and the
@@ -128,7 +129,7 @@ class OIIOError(ParasatError, RuntimeError):
 def _import_oiio():
     """Import OpenImageIO or raise :class:`OIIOError` saying how to install it."""
     try:
-        import OpenImageIO as oiio  # noqa: N813 (OIIO's own spelling)
+        import OpenImageIO as oiio  # noqa: N813  (lazy: an optional dependency)
     except ImportError as exc:  # pragma: no cover - exercised through monkeypatching
         raise OIIOError(
             "the OpenImageIO comparison needs the OpenImageIO Python module, which is not "
@@ -294,8 +295,6 @@ def _run_lookups(ts, filename: str, opt, st: np.ndarray, derivs: np.ndarray, nch
 def _oiio_coordinates(texture, uv, jacobian):
     """Footprints as OIIO's ``(s, t)`` (N, 2) and derivatives ``(dsdx, dtdx, dsdy, dtdy)``
     (N, 4), after the same validation, clamp and period reduction as the filters."""
-    from ..filters import to_texel_units
-
     center, jac = to_texel_units(texture, uv, jacobian)
     scale = np.array([texture.width, texture.height], dtype=np.float64)
     uvr = center / scale

@@ -18,6 +18,7 @@ import numpy as np
 from ..commit import write_atomic
 from ..imageio import linear_to_srgb
 from .metrics import pareto_front
+from .run import SCHEMA
 from .suite import DEFAULT_LABEL, PREVIOUS_LABEL
 
 #: Filter RMSE thresholds of the recommendations, in linear units of a [0, 1] texture.
@@ -499,7 +500,7 @@ def _series(ax, points, key, style, label):
 def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
     """Write the PNG plots; returns ``{plot name: file name}`` (``{"_skipped": reason}``
     when matplotlib is missing)."""
-    try:
+    try:  # lazy: matplotlib is an optional dependency (parasat[plot])
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
@@ -589,7 +590,7 @@ def _screen_extras(ax, sc, cys):
 def _error_axis(ax, sc, key, cys) -> None:
     """One panel of the main plot: scene *sc*'s runs against the truth *key*, its Pareto
     front and (screen truth) Cycles' curve *cys*."""
-    from matplotlib.ticker import NullFormatter
+    from matplotlib.ticker import NullFormatter  # lazy: optional, present once write_plots got here
 
     parasat_rows = [r for r in sc["runs"] if r["kind"] == "parasat" and (r[key]["rmse"] or 0) > 0]
     _scatter_runs(ax, sc["runs"], key)
@@ -680,7 +681,7 @@ def _label(ax, xlabel, ylabel, title) -> None:
 
 def _plot_scaling(plt, sc, save) -> str:
     """The four scaling sweeps (pixels, texture size, Sub, footprint size), log-log."""
-    from matplotlib.ticker import NullFormatter
+    from matplotlib.ticker import NullFormatter  # lazy: optional, present once write_plots got here
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
     ax = axes[0, 0]
@@ -749,8 +750,6 @@ def read_results(path: str) -> dict:
     ValueError
         If the file is not a parasat bench results file.
     """
-    from .run import SCHEMA
-
     with open(path, encoding="utf-8") as fh:
         results = json.load(fh)
     if not isinstance(results, dict) or results.get("schema") != SCHEMA:

@@ -37,13 +37,18 @@ from typing import Callable, Dict, Optional
 
 import numpy as np
 
-from ..plan import integer_scale
 from ..render import render
 from ..scene import Scene
 from ..scenes import builtin
 from ..texture import Texture
+from . import oiio as oiio_mod
+from .cycles import CyclesError, CyclesSettings, cycles_python_available, render_cycles_series
 from .footprints import footprint_extent_texels, pixel_footprints
+from .gather import gather_rows
 from .metrics import equal_error, extrapolate_cost, image_errors, pareto_front
+from .oiio import OIIOError, oiio_filter_footprints
+from .scaling import (FOOTPRINT_SWEEP_METHODS, sweep_footprint_size, sweep_pixels, sweep_sub,
+                      sweep_texture_size)
 from .suite import DEFAULT_LABEL, DEFAULT_RULE_TAG, EXACT, PER_PIXEL, BenchConfig, Setting, per_pixel
 from .timing import machine_info, peak_memory, time_runs
 from .truth import TruthLevels, edge_mask, over_world, screen_truth, seen_mask
@@ -62,7 +67,7 @@ class Progress:
         self.total, self.done, self.enabled, self.bar = int(total), 0, enabled, None
         if enabled:
             try:
-                from tqdm import tqdm
+                from tqdm import tqdm  # lazy: an optional dependency (plain lines without it)
                 self.bar = tqdm(total=self.total, desc="bench", file=sys.stderr, leave=True,
                                 bar_format="{desc}: {bar} {n_fmt}/{total_fmt} [{elapsed}<{remaining}] {postfix}")
             except ImportError:
@@ -92,8 +97,7 @@ def fresh_scene(scene: Scene) -> Scene:
     for mat in scene.materials:
         if mat.image is not None:
             tex = mat.image.texture
-            src = tex.integer_pixels if tex.integer_pixels is not None else tex.pixels
-            new_tex = Texture(src, wrap=tex.wrap, name=tex.name)
+            new_tex = Texture(tex.stored_pixels, wrap=tex.wrap, name=tex.name)
             mat = dataclasses.replace(mat, image=dataclasses.replace(mat.image, texture=new_tex))
         materials.append(mat)
     return dataclasses.replace(scene, materials=materials)
@@ -229,15 +233,11 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
         images[setting.label] = _crop(over_world(img, world), bs.crop)
         progress.step(f"{bs.name}: {setting.label}")
     if oiio_modes:
-        from .oiio import OIIOError
-
         try:
             truths = _Truths(rgb=truth_rgb, parallelogram=truth_par, mask=mask, far=far, seen=seen, edges=edges)
             result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truths, bs, images, workdir, progress))
         except OIIOError as exc:  # recorded in the results and the report; the parasat rows stand
             result["oiio_error"] = str(exc)
-    from .gather import gather_rows
-
     wanted = ("sat", "msat (8,4,0.25)", "msat (16,8,0.5)" + DEFAULT_RULE_TAG, "msat bounded tau=0.06")
     result["gather"] = gather_rows(fresh_scene(scene), fp, [st for st in config.settings if st.label in wanted],
                                    repeats=config.repeats)
@@ -276,8 +276,6 @@ class _Truths:
 
 def _oiio_rows(scene, fp, modes, truths: _Truths, bs, images, workdir, progress):
     """OpenImageIO TextureSystem on the renderer's own footprints, shaded like the render."""
-    from .oiio import oiio_filter_footprints
-
     truth_rgb, truth_par, mask, far = truths.rgb, truths.parallelogram, truths.mask, truths.far
     seen, edges = truths.seen, truths.edges
     megapixels = int(mask.sum()) / 1e6
@@ -293,7 +291,7 @@ def _oiio_rows(scene, fp, modes, truths: _Truths, bs, images, workdir, progress)
                 continue
             sub = fp.select(sel)
             values, info = oiio_filter_footprints(mat.image.texture, sub.uv, sub.jacobian, workdir=workdir, mode=mode)
-            values = np.asarray(values, dtype=np.float64) * integer_scale(mat.image.texture)
+            values = np.asarray(values, dtype=np.float64) * mat.image.texture.integer_scale
             rgb = np.repeat(values[:, :1], 3, axis=1) if values.shape[1] < 3 else values[:, :3]
             img[sub.rows, sub.cols, :3] = rgb * shade[sub.rows, sub.cols]
             img[sub.rows, sub.cols, 3] = 1.0
@@ -327,8 +325,6 @@ EQUAL_ERROR_LEVELS = (4e-3, 1e-3, 5e-4)
 def run_cycles(config: BenchConfig, bs, scene_result: dict, scene_images: dict, progress: Progress, *,
                script: str, python: str, workdir: str) -> dict:
     """The Cycles series on scene *bs* against its screen-space truth, and the equal-error comparison."""
-    from .cycles import CyclesSettings, render_cycles_series
-
     scene = bench_scene(bs.name, config.resolution)
 
     state = {"last": 0}
@@ -448,8 +444,6 @@ def cycles_benched(config: BenchConfig) -> list:
 
 def count_steps(config: BenchConfig, oiio_modes, cycles: bool, scaling: bool) -> int:
     """Progress steps of a run (for the bar's total)."""
-    from .scaling import FOOTPRINT_SWEEP_METHODS
-
     n = len(config.scenes) * (2 + len(config.settings) + 1 + len(oiio_modes) + 1)
     if cycles:
         supersampled_steps = len(config.supersample_factors) if default_setting(config) is not None else 0
@@ -462,8 +456,6 @@ def count_steps(config: BenchConfig, oiio_modes, cycles: bool, scaling: bool) ->
 
 def _cycles_skip_reason(config: BenchConfig, use_cycles: bool, cycles_script, python: str):
     """Why the Cycles section cannot run, or None when it can."""
-    from .cycles import cycles_python_available
-
     if not use_cycles:
         return "switched off (--no-cycles)"
     if not cycles_benched(config):
@@ -510,9 +502,6 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     results : dict, JSON-ready (see the module docstring).
     images : dict, per scene label -> crop arrays (for the plots).
     """
-    from . import oiio as oiio_mod
-    from .cycles import CyclesError
-
     sections = sections or BenchSections()
     use_cycles, use_oiio, use_scaling = sections.cycles, sections.oiio, sections.scaling
     started = time.time()
@@ -581,8 +570,6 @@ def warm_up(config: BenchConfig) -> None:
 
 def run_scaling(config: BenchConfig, bar: Progress) -> dict:
     """The four sweeps of :mod:`parasat.bench.scaling`."""
-    from . import scaling
-
     # the filter's cost against pixel count: msat's default rule on the per-pixel path, as sat
     default = next((s for s in config.settings if s.label.endswith(DEFAULT_RULE_TAG)), per_pixel("msat", "msat"))
 
@@ -596,12 +583,12 @@ def run_scaling(config: BenchConfig, bar: Progress) -> dict:
         return lambda: bar.step(what)
 
     series = [("sat", "sat", dict(PER_PIXEL)), (default.label, "msat", dict(default.options))]
-    out = {"pixels": scaling.sweep_pixels(config.pixel_sizes, checker_at, render_scene, series,
+    out = {"pixels": sweep_pixels(config.pixel_sizes, checker_at, render_scene, series,
                                           config.sweep_repeats, tick("scaling: pixels"))}
-    out["texture_size"] = scaling.sweep_texture_size(config.texture_sizes, config.sweep_footprints,
+    out["texture_size"] = sweep_texture_size(config.texture_sizes, config.sweep_footprints,
                                                      config.sweep_repeats, tick("scaling: texture size"))
-    out["sub"] = scaling.sweep_sub(config.sub_values, config.sweep_footprints, config.sweep_repeats,
+    out["sub"] = sweep_sub(config.sub_values, config.sweep_footprints, config.sweep_repeats,
                                    tick=tick("scaling: Sub"))
-    out["footprint_size"] = scaling.sweep_footprint_size(config.footprint_sizes, config.sweep_footprints,
+    out["footprint_size"] = sweep_footprint_size(config.footprint_sizes, config.sweep_footprints,
                                                          config.sweep_repeats, tick=tick("scaling: footprint"))
     return out

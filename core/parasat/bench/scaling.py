@@ -24,6 +24,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from ..filters import filter_footprints
+from ..filters.msat import table_reads
 from ..tables.sat import sat_for
 from ..texture import Texture
 from .metrics import fit_power_law
@@ -123,8 +124,6 @@ def sweep_sub(values: Sequence[int], n_footprints: int, repeats: int, texture_si
     Returns ``{"points": [{x: Sub, seconds, times, reads_per_footprint}], "fit": {...}}``;
     ``fit_large`` is the fit over Sub >= 4 (where the Sub-dependent reads dominate).
     """
-    from ..filters.msat import table_reads
-
     tex = Texture(random_texture(texture_size), wrap="repeat")
     sat_for(tex)
     uv, jac = random_footprints(n_footprints, texture_size, SWEEP_FOOTPRINT_TEXELS)

@@ -18,6 +18,10 @@ import time
 import tracemalloc
 from typing import Callable, Dict, List, Optional
 
+import numpy as np
+
+from .. import __version__
+
 
 def time_runs(run: Callable[[object], object], setup: Optional[Callable[[], object]] = None, *,
               repeats: int = 5, warmup: int = 1, long_seconds: Optional[float] = None) -> Dict[str, object]:
@@ -90,10 +94,6 @@ def _cpu_model() -> str:
 def machine_info() -> Dict[str, object]:
     """What the benchmark ran on: CPU model, logical cores usable by this process, total
     memory (GiB, Linux), OS, Python, numpy and parasat versions, BLAS thread settings."""
-    import numpy as np
-
-    from .. import __version__
-
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux

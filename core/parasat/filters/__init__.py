@@ -281,9 +281,7 @@ def filter_quads(texture, corners) -> np.ndarray:
     ndarray (N, C) float64
     """
     texture = _as_texture(texture)
-    from . import exact
-
     corners = np.asarray(corners, dtype=np.float64)
     if np.all(np.isfinite(corners)):  # non-finite corners get exact's own message
         check_uv_range(corners, "quad corners")
-    return exact.filter_quads_uv(texture, corners)
+    return filter_module("exact").filter_quads_uv(texture, corners)

@@ -40,6 +40,8 @@ the chunk length chosen to bound the number of taps held in memory.
 """
 from __future__ import annotations
 
+from math import erf, pi, sqrt
+
 import numpy as np
 
 from ..tables.pyramid import level_scales, pyramid_for
@@ -292,8 +294,6 @@ def _extend_limit(texture, top, inv, integral, alpha):
     texture itself W H (1 - e^-a) and its mean. Corner quadrants hold the corner texels.
     The error is O(W / R) for a texture off the ellipse centre, O((W / R)^2) centred.
     """
-    from math import erf, sqrt, pi
-
     h, w = texture.height, texture.width
     px = texture.pixels
     lint = sqrt(pi) / (2.0 * sqrt(alpha)) * erf(sqrt(alpha)) - np.exp(-alpha)
