@@ -164,6 +164,16 @@ def available_memory_bytes():
     return min(limits) if limits else None
 
 
+def _check_pixels_and_memory(pixels: int, limit: int, need: int, over_limit: str, over_memory) -> None:
+    """Raise :class:`LimitError` with *over_limit* if *pixels* exceeds *limit*, or with
+    ``over_memory(available bytes)`` if *need* bytes exceed :func:`available_memory_bytes`."""
+    if pixels > limit:
+        raise LimitError(over_limit)
+    avail = available_memory_bytes()
+    if avail is not None and need > avail:
+        raise LimitError(over_memory(avail))
+
+
 def render_memory_bytes(width: int, height: int) -> int:
     """Estimated peak memory of rendering and writing a ``width x height`` image, bytes."""
     return RENDER_BASE_BYTES + RENDER_BYTES_PER_PIXEL * int(width) * int(height)
@@ -193,14 +203,12 @@ def check_render_size(width, height, max_pixels=None, *, what="render resolution
     w = check_int(f"{what} width", width, 1, MAX_RENDER_DIMENSION)
     h = check_int(f"{what} height", height, 1, MAX_RENDER_DIMENSION)
     need = render_memory_bytes(w, h)
-    if w * h > limit:
-        raise LimitError(f"{what} {w} x {h} ({w * h / 1e6:.1f} Mpx) exceeds parasat's memory limit of "
-                         f"{limit / 1e6:.1f} Mpx ({limit} pixels); it would need about {_fmt_bytes(need)} of "
-                         f"memory; {hint}")
-    avail = available_memory_bytes()
-    if avail is not None and need > avail:
-        raise LimitError(f"{what} {w} x {h} ({w * h / 1e6:.1f} Mpx) would need about {_fmt_bytes(need)} of "
-                         f"memory but only {_fmt_bytes(avail)} is available; lower the resolution")
+    _check_pixels_and_memory(
+        w * h, limit, need,
+        f"{what} {w} x {h} ({w * h / 1e6:.1f} Mpx) exceeds parasat's memory limit of {limit / 1e6:.1f} Mpx "
+        f"({limit} pixels); it would need about {_fmt_bytes(need)} of memory; {hint}",
+        lambda avail: f"{what} {w} x {h} ({w * h / 1e6:.1f} Mpx) would need about {_fmt_bytes(need)} of "
+                      f"memory but only {_fmt_bytes(avail)} is available; lower the resolution")
     return w, h
 
 
@@ -234,15 +242,14 @@ def check_texture_size(width, height, channels, max_pixels=None, *, source="text
     if w < 1 or h < 1:
         raise LimitError(f"{source}: declares an empty image ({w} x {h} pixels)")
     need = texture_memory_bytes(w, h, channels)
-    if w * h > limit:
-        raise LimitError(f"{source}: declares {w} x {h} = {w * h / 1e6:.1f} Mpx, over the texture limit of "
-                         f"{limit / 1e6:.1f} Mpx ({limit} pixels); decoding and filtering it would need about "
-                         f"{_fmt_bytes(need)} (raise the limit with --max-texture-pixels if it is genuine)")
-    avail = available_memory_bytes()
-    if avail is not None and need > avail:
-        raise LimitError(f"{source}: declares {w} x {h} pixels x {max(1, int(channels))} channels; decoding it and "
-                         f"building its filter tables would need about {_fmt_bytes(need)} of memory but only "
-                         f"{_fmt_bytes(avail)} is available; use a smaller texture (or free memory)")
+    _check_pixels_and_memory(
+        w * h, limit, need,
+        f"{source}: declares {w} x {h} = {w * h / 1e6:.1f} Mpx, over the texture limit of {limit / 1e6:.1f} Mpx "
+        f"({limit} pixels); decoding and filtering it would need about {_fmt_bytes(need)} (raise the limit "
+        f"with --max-texture-pixels if it is genuine)",
+        lambda avail: f"{source}: declares {w} x {h} pixels x {max(1, int(channels))} channels; decoding it and "
+                      f"building its filter tables would need about {_fmt_bytes(need)} of memory but only "
+                      f"{_fmt_bytes(avail)} is available; use a smaller texture (or free memory)")
 
 
 def check_texture_alpha(texture, where="texture") -> None:

@@ -71,6 +71,12 @@ INTERPOLATIONS = ("Closest", "Linear")
 UDIM_TILE_RANGE = (1001, 2000)
 
 
+def _check_choice(what: str, value, choices) -> None:
+    """Raise ValueError("<what> must be one of <choices>, got <value>") unless *value* is in *choices*."""
+    if value not in choices:
+        raise ValueError(f"{what} must be one of {choices}, got {value!r}")
+
+
 @dataclass
 class Camera:
     """Blender's camera model.
@@ -116,10 +122,8 @@ class Camera:
 
     def __post_init__(self):
         self.matrix_world = np.asarray(self.matrix_world, dtype=np.float64).reshape(4, 4)
-        if self.type not in CAMERA_TYPES:
-            raise ValueError(f"camera type must be one of {CAMERA_TYPES}, got {self.type!r}")
-        if self.sensor_fit not in SENSOR_FITS:
-            raise ValueError(f"camera sensor_fit must be one of {SENSOR_FITS}, got {self.sensor_fit!r}")
+        _check_choice("camera type", self.type, CAMERA_TYPES)
+        _check_choice("camera sensor_fit", self.sensor_fit, SENSOR_FITS)
 
 
 @dataclass
@@ -184,11 +188,8 @@ class ImageTexture:
             raise ValueError(f"image texture {self.source!r}: color_ops must be parasat.nodes.ColorOp values")
         for what, mode in (("alpha_mode", self.alpha_mode), ("srgb_encoded_alpha_mode",
                                                              self.srgb_encoded_alpha_mode)):
-            if mode not in ALPHA_MODES:
-                raise ValueError(f"image texture {self.source!r}: {what} must be one of {ALPHA_MODES}, got {mode!r}")
-        if self.interpolation not in INTERPOLATIONS:
-            raise ValueError(f"image texture {self.source!r}: interpolation must be one of {INTERPOLATIONS}, got "
-                             f"{self.interpolation!r}")
+            _check_choice(f"image texture {self.source!r}: {what}", mode, ALPHA_MODES)
+        _check_choice(f"image texture {self.source!r}: interpolation", self.interpolation, INTERPOLATIONS)
         if self.srgb_encoded is not None and self.srgb_encoded.shape != self.texture.shape:
             raise ValueError(f"image texture {self.source!r}: srgb_encoded has shape {self.srgb_encoded.shape}, "
                              f"the texture {self.texture.shape}")
@@ -286,9 +287,7 @@ class Material:
         unknown = sorted(set(self.parameter_images) - set(PARAMETER_MAPS))
         if unknown:
             raise ValueError(f"material {self.name!r}: parameter_images may hold {PARAMETER_MAPS}, got {unknown}")
-        if self.texture_alpha not in TEXTURE_ALPHA_USES:
-            raise ValueError(f"material {self.name!r}: texture_alpha must be one of {TEXTURE_ALPHA_USES}, got "
-                             f"{self.texture_alpha!r}")
+        _check_choice(f"material {self.name!r}: texture_alpha", self.texture_alpha, TEXTURE_ALPHA_USES)
         self.base_color = np.asarray(self.base_color, dtype=np.float64).reshape(-1)
         if self.base_color.shape[0] == 3:
             self.base_color = np.append(self.base_color, 1.0)
@@ -302,8 +301,7 @@ class Material:
         if not (np.isfinite(self.ior) and self.ior > 0):
             raise ValueError(f"material {self.name!r}: ior must be a positive number, got {self.ior!r}")
         self.ior = float(self.ior)
-        if self.shading not in SHADING_MODELS:
-            raise ValueError(f"material {self.name!r}: shading must be one of {SHADING_MODELS}, got {self.shading!r}")
+        _check_choice(f"material {self.name!r}: shading", self.shading, SHADING_MODELS)
 
 
 @dataclass
@@ -395,8 +393,7 @@ class Light:
     def __post_init__(self):
         self.color = np.asarray(self.color, dtype=np.float64).reshape(3)
         self.matrix_world = np.asarray(self.matrix_world, dtype=np.float64).reshape(4, 4)
-        if self.type not in LIGHT_TYPES:
-            raise ValueError(f"light type must be one of {LIGHT_TYPES}, got {self.type!r}")
+        _check_choice("light type", self.type, LIGHT_TYPES)
 
 
 @dataclass

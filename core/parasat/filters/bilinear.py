@@ -60,11 +60,10 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
 
     Parameters
     ----------
-    texture : parasat.texture.Texture
-    center : ndarray (N, 2)
-        Footprint centres in texel units.
-    jacobian : ndarray (N, 2, 2)
-        Texel units per pixel; unused.
+    texture, center, jacobian : Texture, ndarray (N, 2), ndarray (N, 2, 2)
+        Centres in texel units; the four texels around each are read, the Jacobian is
+        unused.
+        (The signature of every filter: see :mod:`parasat.filters`.)
     **options
         None accepted.
 

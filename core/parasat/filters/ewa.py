@@ -188,12 +188,10 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
 
     Parameters
     ----------
-    texture : parasat.texture.Texture
-    center : ndarray (N, 2)
-        Footprint centres in level-0 texel units.
-    jacobian : ndarray (N, 2, 2)
-        Level-0 texel units per pixel; the columns are the ellipse's conjugate
+    texture, center, jacobian : Texture, ndarray (N, 2), ndarray (N, 2, 2)
+        Level-0 texel units; the Jacobian's columns are the ellipse's conjugate
         half-axes (see the module docstring for the pixel-size convention).
+        (The signature of every filter: see :mod:`parasat.filters`.)
     **options
         ``max_anisotropy`` (float >= 1, default 8): largest major/minor axis ratio
         kept; ``alpha`` (float > 0, default 2): Gaussian fall-off

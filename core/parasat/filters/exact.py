@@ -32,12 +32,10 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
 
     Parameters
     ----------
-    texture : parasat.texture.Texture
-    center : ndarray (N, 2)
-        Footprint centres in texel units.
-    jacobian : ndarray (N, 2, 2)
-        Texel units per pixel; the pixel square maps to
-        ``center + J @ [s, t]``, s, t in [-1/2, 1/2].
+    texture, center, jacobian : Texture, ndarray (N, 2), ndarray (N, 2, 2)
+        Texel units; the pixel square maps to ``center + J @ [s, t]``, s, t in
+        [-1/2, 1/2].
+        (The signature of every filter: see :mod:`parasat.filters`.)
     **options
         ``max_rows`` (int >= 4, default 2**18): under repeat/mirror, footprints
         crossing more texels than this along both axes return the texture mean

@@ -59,11 +59,9 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
 
     Parameters
     ----------
-    texture : parasat.texture.Texture
-    center : ndarray (N, 2)
-        Footprint centres in level-0 texel units.
-    jacobian : ndarray (N, 2, 2)
-        Level-0 texel units per pixel.
+    texture, center, jacobian : Texture, ndarray (N, 2), ndarray (N, 2, 2)
+        Level-0 texel units; the Jacobian picks the level of detail.
+        (The signature of every filter: see :mod:`parasat.filters`.)
     **options
         None accepted.
 

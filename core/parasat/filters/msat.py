@@ -556,11 +556,9 @@ def filter_texels(texture, center, jacobian, **options):
 
     Parameters
     ----------
-    texture : Texture
-    center : ndarray (N, 2)
-        Footprint centres, texel units.
-    jacobian : ndarray (N, 2, 2)
-        Texel units per pixel.
+    texture, center, jacobian : Texture, ndarray (N, 2), ndarray (N, 2, 2)
+        In texel units; the Jacobian's columns span the parallelogram averaged.
+        (The signature of every filter: see :mod:`parasat.filters`.)
     **options
         See :data:`OPTIONS`. ``subdivisions`` (I, J), integers in [1, 256], default
         (16, 8): strips per corner triangle where ``S/T <= k`` and elsewhere; ``k`` in

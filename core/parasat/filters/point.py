@@ -19,11 +19,9 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
 
     Parameters
     ----------
-    texture : parasat.texture.Texture
-    center : ndarray (N, 2)
-        Footprint centres in texel units (x = u W, y = v H).
-    jacobian : ndarray (N, 2, 2)
-        Texel units per pixel; unused.
+    texture, center, jacobian : Texture, ndarray (N, 2), ndarray (N, 2, 2)
+        Footprints in texel units, validated and reduced; the Jacobian is unused.
+        (The signature of every filter: see :mod:`parasat.filters`.)
     **options
         None accepted (:class:`~parasat.filters.options.UnknownOptionError`).
 

@@ -121,11 +121,9 @@ def filter_texels(texture, center, jacobian, **options):
 
     Parameters
     ----------
-    texture : Texture
-    center : ndarray (N, 2)
-        Footprint centres, texel units.
-    jacobian : ndarray (N, 2, 2)
-        Texel units per pixel.
+    texture, center, jacobian : Texture, ndarray (N, 2), ndarray (N, 2, 2)
+        In texel units; the Jacobian spans the box that is averaged.
+        (The signature of every filter: see :mod:`parasat.filters`.)
     **options
         None accepted (:class:`~parasat.filters.options.UnknownOptionError`).
 

@@ -50,6 +50,21 @@ def _matrix(rotation: np.ndarray, location) -> np.ndarray:
     return m
 
 
+def _image_material(name: str, pixels, interpolation: str, colorspace: str, shading: str,
+                    source: str) -> Material:
+    """A material called *name* with a repeat-wrapped image texture of *pixels* (the
+    texture also called *name*)."""
+    tex = Texture(pixels, wrap="repeat", name=name)
+    image = ImageTexture(tex, interpolation=interpolation, colorspace=colorspace, source=source)
+    return Material(name=name, image=image, shading=shading)
+
+
+def _sun(power: float, color, turn_z: float, tilt_x: float, height: float) -> Light:
+    """A SUN light turned *turn_z* degrees about z after tilting *tilt_x* about x, at *height*."""
+    return Light(type="SUN", power=power, color=np.array(color),
+                 matrix_world=_matrix(_rot_z(turn_z) @ _rot_x(tilt_x), (0, 0, height)))
+
+
 def _grid(nx: int, ny: int):
     """Triangles of an (nx+1) x (ny+1) vertex grid, counter-clockwise seen from +z."""
     i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="xy")
@@ -80,9 +95,7 @@ def checker_plane(resolution: Optional[Tuple[int, int]] = None) -> Scene:
     periods = squares / 2
     uv_vert = np.stack([(pos[:, 0] + size / 2) / size * periods, (pos[:, 1] - y0) / size * periods], axis=1)
     mesh = Mesh("checker_plane", pos, tris, uv_vert[tris])
-    tex = Texture(checker_texture(2, 8), wrap="repeat", name="checker")
-    mat = Material(name="checker", image=ImageTexture(tex, interpolation="Closest", colorspace="Non-Color",
-                                                      source="builtin:checker"), shading="EMISSION")
+    mat = _image_material("checker", checker_texture(2, 8), "Closest", "Non-Color", "EMISSION", "builtin:checker")
     cam = Camera(matrix_world=_matrix(_rot_x(84.0), (0.0, 0.0, 1.2)), type="PERSP", lens=50.0,
                  sensor_width=36.0, sensor_height=24.0, clip_start=0.1, clip_end=1000.0,
                  resolution_x=int(w), resolution_y=int(h))
@@ -147,11 +160,8 @@ def wood_cylinder(resolution: Optional[Tuple[int, int]] = None) -> Scene:
     uv = np.stack([ga.ravel() / np.pi * 2.0, gy.ravel() / length * 10.0], axis=1)
     radial = pos * np.array([1.0, 0.0, 1.0]) / radius  # smooth shading: the cylinder's own normals
     mesh = Mesh("wood_cylinder", pos, tris, uv[tris], normals=radial[tris])
-    tex = Texture(wood_texture(512), wrap="repeat", name="wood")
-    mat = Material(name="wood", image=ImageTexture(tex, interpolation="Linear", colorspace="sRGB",
-                                                   source="builtin:wood"), shading="DIFFUSE")
-    sun = Light(type="SUN", power=4.0, color=np.array([1.0, 0.97, 0.92]),
-                matrix_world=_matrix(_rot_z(-35.0) @ _rot_x(40.0), (0, 0, 10)))
+    mat = _image_material("wood", wood_texture(512), "Linear", "sRGB", "DIFFUSE", "builtin:wood")
+    sun = _sun(4.0, [1.0, 0.97, 0.92], -35.0, 40.0, 10)
     cam = Camera(matrix_world=_matrix(_rot_z(-14.0) @ _rot_x(74.0), (-1.6, -3.5, 3.0)), type="PERSP", lens=30.0,
                  clip_start=0.1, clip_end=200.0, resolution_x=int(w), resolution_y=int(h))
     return Scene(camera=cam, meshes=[mesh], materials=[mat], lights=[sun],
@@ -378,12 +388,9 @@ def rock_terrain(resolution: Optional[Tuple[int, int]] = None) -> Scene:
     normal = np.stack([-zx.ravel(), -zy.ravel(), np.ones(z.size)], axis=1)
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     mesh = Mesh("rock_terrain", pos, tris, uv[tris], normals=normal[tris])
-    tex = Texture(ground_texture(1024), wrap="repeat", name="ground")
-    mat = Material(name="ground", image=ImageTexture(tex, interpolation="Closest", colorspace="sRGB",
-                                                     source="builtin:rock-terrain"), shading="DIFFUSE")
+    mat = _image_material("ground", ground_texture(1024), "Closest", "sRGB", "DIFFUSE", "builtin:rock-terrain")
     # sun 38 degrees high from the left, behind the camera
-    sun = Light(type="SUN", power=5.0, color=np.array([1.0, 0.96, 0.88]),
-                matrix_world=_matrix(_rot_z(-65.0) @ _rot_x(52.0), (0, 0, 50)))
+    sun = _sun(5.0, [1.0, 0.96, 0.88], -65.0, 52.0, 50)
     eye_y = -1.0
     eye_z = float(_terrain_height(np.array([0.0]), np.array([0.0]), depth)[0][0]) + 2.4
     cam = Camera(matrix_world=_matrix(_rot_z(6.0) @ _rot_x(81.0), (0.0, eye_y, eye_z)), type="PERSP", lens=35.0,
