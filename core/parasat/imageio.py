@@ -495,6 +495,33 @@ def _open_regular(path):
         raise
 
 
+def _exr_pixels(path, max_pixels):
+    """The pixels of EXR file *path* (row 0 at the bottom); decoder failures become a
+    ValueError naming the file."""
+    try:
+        return _read_exr(path, max_pixels)
+    except ImportError as exc:  # pragma: no cover
+        raise ImportError(f"reading {path} needs the OpenEXR package: pip install 'parasat[exr]'") from exc
+    except (_BadFile, _limits.LimitError, FileNotFoundError):
+        raise
+    except Exception as exc:
+        raise ValueError(f"{path}: cannot read EXR file ({exc})") from exc
+
+
+def _other_pixels(path, magic: bytes, max_pixels):
+    """The pixels of a non-EXR image *path* as stored (row 0 at the top): PNG natively
+    where it can, else Pillow; decoder failures become a ValueError naming the file."""
+    arr = _read_png_native(path, max_pixels) if magic == b"\x89PNG\r\n\x1a\n" else None
+    if arr is not None:
+        return arr
+    try:
+        return _read_pillow(path, max_pixels)
+    except (ImportError, FileNotFoundError, _BadFile, _limits.LimitError):
+        raise
+    except Exception as exc:
+        raise ValueError(f"{path}: cannot read image ({type(exc).__name__}: {exc})") from exc
+
+
 def read_image(path, colorspace: str = "auto", max_pixels=None) -> np.ndarray:
     """Read a texture image as linear float64, row 0 at the bottom.
 
@@ -536,25 +563,9 @@ def read_image(path, colorspace: str = "auto", max_pixels=None) -> np.ndarray:
     if len(magic) == 0:
         raise ValueError(f"{path}: empty file, not an image")
     if magic[:4] == b"\x76\x2f\x31\x01":
-        try:
-            arr = _read_exr(path, max_pixels)
-        except ImportError as exc:  # pragma: no cover
-            raise ImportError(f"reading {path} needs the OpenEXR package: pip install 'parasat[exr]'") from exc
-        except (_BadFile, _limits.LimitError, FileNotFoundError):
-            raise
-        except Exception as exc:
-            raise ValueError(f"{path}: cannot read EXR file ({exc})") from exc
-        is_int = False
+        arr, is_int = _exr_pixels(path, max_pixels), False
     else:
-        arr = _read_png_native(path, max_pixels) if magic == b"\x89PNG\r\n\x1a\n" else None
-        if arr is None:
-            try:
-                arr = _read_pillow(path, max_pixels)
-            except (ImportError, FileNotFoundError, _BadFile, _limits.LimitError):
-                raise
-            except Exception as exc:
-                raise ValueError(f"{path}: cannot read image ({type(exc).__name__}: {exc})") from exc
-        arr = arr[::-1]
+        arr = _other_pixels(path, magic, max_pixels)[::-1]
         is_int = np.issubdtype(arr.dtype, np.integer) or arr.dtype == bool
     if is_int:
         top = 1.0 if arr.dtype == bool else float(np.iinfo(arr.dtype).max)

@@ -248,6 +248,34 @@ def _two_prod(a, b):
     return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
 
 
+def _longest_edge_frame(xv, yv):
+    """The default reference line of :func:`integrate_polygons`: ``sigma`` (N,), the
+    slope dx/dy of the edge spanning most bands (0 for a flat polygon), and the vertex
+    offsets ``d = x - sigma y`` (N, V)."""
+    n = xv.shape[0]
+    ddx = np.roll(xv, -1, axis=1) - xv
+    ddy = np.roll(yv, -1, axis=1) - yv
+    longest = np.argmax(np.abs(ddy), axis=1)
+    ly = ddy[np.arange(n), longest]
+    sigma = np.where(ly != 0, ddx[np.arange(n), longest] / np.where(ly != 0, ly, 1.0), 0.0)
+    return sigma, xv - sigma[:, None] * yv
+
+
+def _piece_ends(cx, sigma, yc, y_range, offsets):
+    """A band piece's reference ``cxp`` and its ends' x relative to it.
+
+    ``cx + sigma yc = cxp + err`` exactly (error-free transformations), so the positions
+    relative to the rounded reference *cxp* lose nothing: the ends at heights
+    ``y_range = (lo, hi)`` with line offsets ``offsets = (da, db)`` are
+    ``sigma (y - yc) + d + err``.
+    """
+    (lo, hi), (da, db) = y_range, offsets
+    t, e1 = _two_prod(sigma, yc)
+    cxp, e2 = _two_sum(cx, t)
+    err = e1 + e2
+    return cxp, (sigma * (lo - yc) + da) + err, (sigma * (hi - yc) + db) + err
+
+
 def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv, v0, frame=None) -> np.ndarray:
     """Integral of ``f - v0`` over polygons (signed by orientation).
 
@@ -285,15 +313,7 @@ def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv, v0, frame=None) -> np.
     """
     n, nv = xv.shape
     out = np.zeros((n, tab.channels))
-    if frame is None:
-        ddx = np.roll(xv, -1, axis=1) - xv
-        ddy = np.roll(yv, -1, axis=1) - yv
-        longest = np.argmax(np.abs(ddy), axis=1)
-        ly = ddy[np.arange(n), longest]
-        sigma = np.where(ly != 0, ddx[np.arange(n), longest] / np.where(ly != 0, ly, 1.0), 0.0)
-        dv = xv - sigma[:, None] * yv
-    else:
-        sigma, dv = frame
+    sigma, dv = _longest_edge_frame(xv, yv) if frame is None else frame
     fp_e = np.repeat(np.arange(n), nv)
     d0, y0 = dv.ravel(), yv.ravel()
     d1, y1 = np.roll(dv, -1, axis=1).ravel(), np.roll(yv, -1, axis=1).ravel()
@@ -305,13 +325,7 @@ def integrate_polygons(tab: RowIntegrals, cx, cy, xv, yv, v0, frame=None) -> np.
         # Reference at the band's centre height (kept within the polygon, so tiny
         # footprints keep their own scale), on the line x = sigma y.
         yc = np.clip((k + 0.5) - cy[fp], ymin[fp], ymax[fp])
-        # cx + sg yc = cxp + err exactly (error-free transformations), so the
-        # positions relative to the rounded reference cxp lose nothing.
-        t, e1 = _two_prod(sg, yc)
-        cxp, e2 = _two_sum(cx[fp], t)
-        err = e1 + e2
-        xa = (sg * (lo - yc) + da) + err
-        xb = (sg * (hi - yc) + db) + err
+        cxp, xa, xb = _piece_ends(cx[fp], sg, yc, (lo, hi), (da, db))
         mean, _, _, _ = _mean_F(tab, row, np.minimum(xa, xb), np.maximum(xa, xb), cxp, v0[fp])
         contrib = (sign_e[e] * (hi - lo))[:, None] * mean
         for ch in range(tab.channels):  # channels, not footprints

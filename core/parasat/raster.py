@@ -99,24 +99,51 @@ def rasterize_tile(geom: Geometry, tile: Tile, triangles, chunk_elements: int = 
         surfaces with ``clip_start <= depth <= clip_end`` count.
     """
     nx, ny = tile.x1 - tile.x0, tile.y1 - tile.y0
-    xs = np.arange(tile.x0, tile.x1) + 0.5
-    ys = np.arange(tile.y0, tile.y1) + 0.5
-    npx = nx * ny
-    best_tri = np.full(npx, -1, dtype=np.int64)
-    best_depth = np.full(npx, np.inf)
-    triangles = np.asarray(triangles, dtype=np.int64)
-    if triangles.size:
-        # reject triangles with the whole tile (its pixel-centre rectangle) outside one edge
-        cx = np.array([xs[0], xs[-1], xs[0], xs[-1]])
-        cy = np.array([ys[0], ys[0], ys[-1], ys[-1]])
-        bc = geom.bary[triangles]
-        corner_b = bc[:, :, 0, None] * cx + bc[:, :, 1, None] * cy + bc[:, :, 2, None]  # (t, 3, 4)
-        triangles = triangles[~(corner_b < -EDGE_EPS).all(axis=2).any(axis=1)]
-    near_tol = geom.clip_start * (1 - 1e-9)
-    far_tol = geom.clip_end
+    best_tri = np.full(nx * ny, -1, dtype=np.int64)
+    best_depth = np.full(nx * ny, np.inf)
+    triangles = _tile_candidates(geom, tile, np.asarray(triangles, dtype=np.int64))
     if triangles.size == 0:
         return best_tri.reshape(ny, nx), best_depth.reshape(ny, nx)
-    # scanline spans: per (triangle, row) the x-range the three edge functions allow
+    spans = _row_spans(geom, tile, triangles)
+    ends = np.cumsum(spans.count)
+    chunk = max(1, int(chunk_elements))
+    s = 0
+    while s < spans.row.size:
+        # as many row spans as fit in one chunk of pixel pairs (at least one)
+        e = max(s + 1, int(np.searchsorted(ends, (ends[s - 1] if s else 0) + chunk, side="right")))
+        pi, pj, t, depth = _covered_pixels(geom, triangles, spans, slice(s, e))
+        if pi.size:
+            _keep_nearest(best_tri, best_depth, (pj - tile.y0) * nx + (pi - tile.x0), depth, t)
+        s = e
+    return best_tri.reshape(ny, nx), best_depth.reshape(ny, nx)
+
+
+def _tile_candidates(geom: Geometry, tile: Tile, triangles: np.ndarray) -> np.ndarray:
+    """*triangles* less those with the tile's whole pixel-centre rectangle outside one edge."""
+    if not triangles.size:
+        return triangles
+    x_lo, x_hi, y_lo, y_hi = tile.x0 + 0.5, tile.x1 - 0.5, tile.y0 + 0.5, tile.y1 - 0.5
+    cx = np.array([x_lo, x_hi, x_lo, x_hi])
+    cy = np.array([y_lo, y_lo, y_hi, y_hi])
+    bc = geom.bary[triangles]
+    corner_b = bc[:, :, 0, None] * cx + bc[:, :, 1, None] * cy + bc[:, :, 2, None]  # (t, 3, 4)
+    return triangles[~(corner_b < -EDGE_EPS).all(axis=2).any(axis=1)]
+
+
+@dataclass(frozen=True)
+class _RowSpans:
+    """Per (triangle, row) pair: the triangle's position in the candidate list, the pixel
+    row, and the first pixel column and number of columns its edge functions may allow."""
+
+    triangle: np.ndarray
+    row: np.ndarray
+    start: np.ndarray
+    count: np.ndarray
+
+
+def _row_spans(geom: Geometry, tile: Tile, triangles: np.ndarray) -> _RowSpans:
+    """Scanline spans: per (triangle, row) the x-range the three edge functions allow,
+    widened by one pixel (the exact test in :func:`_covered_pixels` decides)."""
     bb = geom.pixel_bbox[triangles]
     j0, j1 = np.maximum(bb[:, 2], tile.y0), np.minimum(bb[:, 3], tile.y1 - 1)
     i_lo, i_hi = np.maximum(bb[:, 0], tile.x0), np.minimum(bb[:, 1], tile.x1 - 1)
@@ -134,50 +161,51 @@ def rasterize_tile(geom: Geometry, tile: Tile, triangles, chunk_elements: int = 
     # pixel i (centre i + 0.5) in [lo, hi]; widened by one pixel, the exact test decides
     start = np.maximum(np.ceil(np.clip(lo, -1e15, 1e15) - 0.5) - 1, i_lo[rt]).astype(np.int64)
     stop = np.minimum(np.floor(np.clip(hi, -1e15, 1e15) - 0.5) + 1, i_hi[rt]).astype(np.int64)
-    span = np.where(empty, 0, np.maximum(stop - start + 1, 0))
-    ends = np.cumsum(span)
-    chunk = max(1, int(chunk_elements))
-    s = 0
-    while s < rt.size:
-        # as many row spans as fit in one chunk of pixel pairs (at least one)
-        e = max(s + 1, int(np.searchsorted(ends, (ends[s - 1] if s else 0) + chunk, side="right")))
-        n = span[s:e]
-        total = int(n.sum())
-        if total:
-            rep = np.repeat(np.arange(s, e), n)
-            pi = start[rep] + (np.arange(total) - np.repeat(np.cumsum(n) - n, n))
-            pj = row[rep]
-            t = triangles[rt[rep]]
-            x = pi + 0.5
-            y = pj + 0.5
-            bt = geom.bary[t]
-            inside = np.ones(total, dtype=bool)
-            for k in range(3):
-                inside &= bt[:, k, 0] * x + bt[:, k, 1] * y + bt[:, k, 2] >= -EDGE_EPS
-            cw = geom.coef[t, Q_W]
-            cz = geom.coef[t, Q_Z]
-            if geom.ortho:
-                depth = -(cz[:, 0] * x + cz[:, 1] * y + cz[:, 2])
-            else:
-                den = cw[:, 0] * x + cw[:, 1] * y + cw[:, 2]
-                num = cz[:, 0] * x + cz[:, 1] * y + cz[:, 2]
-                inside &= den > 0
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    depth = -num / np.where(inside, den, 1.0)
-            inside &= (depth >= near_tol) & (depth <= far_tol)
-            if inside.any():
-                pix = ((pj - tile.y0) * nx + (pi - tile.x0))[inside]
-                d = depth[inside]
-                t = t[inside]
-                order = np.lexsort((t, d, pix))  # by pixel, then depth, then triangle index
-                pix, d, t = pix[order], d[order], t[order]
-                first = np.ones(pix.size, dtype=bool)
-                first[1:] = pix[1:] != pix[:-1]
-                pix, d, t = pix[first], d[first], t[first]
-                better = d < best_depth[pix]
-                best_depth[pix[better]] = d[better]
-                best_tri[pix[better]] = t[better]
-        s = e
-    return best_tri.reshape(ny, nx), best_depth.reshape(ny, nx)
+    return _RowSpans(rt, row, start, np.where(empty, 0, np.maximum(stop - start + 1, 0)))
+
+
+def _covered_pixels(geom: Geometry, triangles: np.ndarray, spans: _RowSpans, part: slice):
+    """The (column, row, triangle, depth) pairs of the spans *part* whose pixel centre is
+    inside the triangle and between the clip distances."""
+    n = spans.count[part]
+    total = int(n.sum())
+    if not total:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty, np.zeros(0)
+    rep = np.repeat(np.arange(part.start, part.stop), n)
+    pi = spans.start[rep] + (np.arange(total) - np.repeat(np.cumsum(n) - n, n))
+    pj = spans.row[rep]
+    t = triangles[spans.triangle[rep]]
+    x = pi + 0.5
+    y = pj + 0.5
+    bt = geom.bary[t]
+    inside = np.ones(total, dtype=bool)
+    for k in range(3):
+        inside &= bt[:, k, 0] * x + bt[:, k, 1] * y + bt[:, k, 2] >= -EDGE_EPS
+    cw = geom.coef[t, Q_W]
+    cz = geom.coef[t, Q_Z]
+    if geom.ortho:
+        depth = -(cz[:, 0] * x + cz[:, 1] * y + cz[:, 2])
+    else:
+        den = cw[:, 0] * x + cw[:, 1] * y + cw[:, 2]
+        num = cz[:, 0] * x + cz[:, 1] * y + cz[:, 2]
+        inside &= den > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth = -num / np.where(inside, den, 1.0)
+    inside &= (depth >= geom.clip_start * (1 - 1e-9)) & (depth <= geom.clip_end)
+    return pi[inside], pj[inside], t[inside], depth[inside]
+
+
+def _keep_nearest(best_tri: np.ndarray, best_depth: np.ndarray, pix, depth, tri) -> None:
+    """Z-buffer update in place: per pixel the nearest of the candidates (ties: the lower
+    triangle index) replaces the current surface if it is nearer."""
+    order = np.lexsort((tri, depth, pix))  # by pixel, then depth, then triangle index
+    pix, d, t = pix[order], depth[order], tri[order]
+    first = np.ones(pix.size, dtype=bool)
+    first[1:] = pix[1:] != pix[:-1]
+    pix, d, t = pix[first], d[first], t[first]
+    better = d < best_depth[pix]
+    best_depth[pix[better]] = d[better]
+    best_tri[pix[better]] = t[better]
 
 

@@ -147,15 +147,93 @@ def occluded(bvh: TriangleBVH, origins, dirs, t_max, *, t_min=0.0, skip=None) ->
     -------
     ndarray (n,) bool
     """
-    origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
-    dirs = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
-    n = origins.shape[0]
-    t_max = np.broadcast_to(np.asarray(t_max, dtype=np.float64), (n,))
-    t_min = np.broadcast_to(np.asarray(t_min, dtype=np.float64), (n,))
-    skip = np.full(n, -1, dtype=np.int64) if skip is None else np.asarray(skip, dtype=np.int64).reshape(n)
+    rs = _Rays.of(origins, dirs, t_max, t_min, skip)
+    n = rs.origins.shape[0]
     hit = np.zeros(n, dtype=bool)
     if n == 0 or bvh.triangle_count == 0:
         return hit
+    for c0 in range(0, n, RAY_CHUNK):
+        rays = np.arange(c0, min(n, c0 + RAY_CHUNK))
+        nodes = np.zeros(rays.size, dtype=np.int64)
+        new_hits = False
+        while rays.size:
+            if new_hits:  # drop the pairs of rays found occluded
+                live = ~hit[rays]
+                rays, nodes = rays[live], nodes[live]
+                new_hits = False
+                if not rays.size:
+                    break
+            keep = _enters_box(bvh, rs, rays, nodes)
+            rays, nodes = rays[keep], nodes[keep]
+            leaf = bvh.left[nodes] < 0
+            if leaf.any():
+                blocked = _leaf_hits(bvh, rs, rays[leaf], nodes[leaf])
+                if blocked.size:
+                    hit[blocked] = True
+                    new_hits = True
+            inner = ~leaf
+            ni = nodes[inner]
+            rays = np.concatenate([rays[inner], rays[inner]])
+            nodes = np.concatenate([bvh.left[ni], bvh.right[ni]])
+    return hit
+
+
+@dataclass(frozen=True)
+class _Rays:
+    """The rays of one :func:`occluded` call, as (n,)-broadcast arrays, with the
+    reciprocal direction the slab test uses (``zero``: components below 1e-300)."""
+
+    origins: np.ndarray
+    dirs: np.ndarray
+    t_max: np.ndarray
+    t_min: np.ndarray
+    skip: np.ndarray
+    inv_d: np.ndarray
+    zero: np.ndarray
+    any_zero: bool
+
+    @classmethod
+    def of(cls, origins, dirs, t_max, t_min, skip) -> "_Rays":
+        origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+        dirs = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
+        n = origins.shape[0]
+        t_max = np.broadcast_to(np.asarray(t_max, dtype=np.float64), (n,))
+        t_min = np.broadcast_to(np.asarray(t_min, dtype=np.float64), (n,))
+        skip = np.full(n, -1, dtype=np.int64) if skip is None else np.asarray(skip, dtype=np.int64).reshape(n)
+        # zero direction components: that slab is "origin between the planes" (tested apart)
+        zero = np.abs(dirs) < 1e-300
+        inv_d = 1.0 / np.where(zero, 1.0, dirs)
+        return cls(origins, dirs, t_max, t_min, skip, inv_d, zero, bool(zero.any()))
+
+
+def _enters_box(bvh: TriangleBVH, rs: _Rays, rays, nodes) -> np.ndarray:
+    """Slab test: True where ray ``rays[i]`` meets the box of ``nodes[i]`` within its
+    ``(t_min, t_max)``."""
+    o, idv = rs.origins[rays], rs.inv_d[rays]
+    blo, bhi = bvh.lo[nodes], bvh.hi[nodes]
+    t1 = (blo - o) * idv
+    t2 = (bhi - o) * idv
+    near, far = np.minimum(t1, t2), np.maximum(t1, t2)
+    if rs.any_zero:
+        z = rs.zero[rays]
+        inside = (o >= blo) & (o <= bhi)
+        near = np.where(z, np.where(inside, -np.inf, np.inf), near)
+        far = np.where(z, np.where(inside, np.inf, -np.inf), far)
+    tn = near.max(axis=1)
+    tf = far.min(axis=1)
+    return (tn <= tf) & (tf >= rs.t_min[rays]) & (tn <= rs.t_max[rays])
+
+
+def _leaf_hits(bvh: TriangleBVH, rs: _Rays, rays, leaves) -> np.ndarray:
+    """The rays (with repeats) among *rays* that hit a triangle of their leaf node
+    within ``(t_min, t_max)``, other than their ``skip`` triangle."""
+    cnt = bvh.count[leaves]
+    pr = np.repeat(rays, cnt)
+    first = np.repeat(bvh.start[leaves] - np.cumsum(cnt) + cnt, cnt) + np.arange(cnt.sum())
+    tri = bvh.order[first]
+    th = ray_triangle(rs.origins[pr], rs.dirs[pr], bvh.v0[tri], bvh.e1[tri], bvh.e2[tri])
+    good = (th > rs.t_min[pr]) & (th < rs.t_max[pr]) & (tri != rs.skip[pr])
+    return pr[good]
     # zero direction components: that slab is "origin between the planes" (tested apart)
     zero = np.abs(dirs) < 1e-300
     inv_d = 1.0 / np.where(zero, 1.0, dirs)

@@ -467,6 +467,49 @@ def _image_from_header(im: dict, prefix: str, data) -> ImageTexture:
                         uv_transform=im.get("uv_transform"), color_ops=tuple(ColorOp.from_dict(d) for d in ops))
 
 
+def _mesh_header(k: int, mesh: Mesh, arrays: dict) -> dict:
+    """Header entry of mesh *k*; its arrays go into *arrays* as ``mesh<k>_<field>``."""
+    entry = {"name": mesh.name, "terminator_offset": float(getattr(mesh, "terminator_offset", 0.1))}
+    if getattr(mesh, "holdout", False):
+        entry["holdout"] = True
+    arrays[f"mesh{k}_positions"] = mesh.positions
+    arrays[f"mesh{k}_triangles"] = mesh.triangles
+    arrays[f"mesh{k}_uvs"] = mesh.uvs
+    arrays[f"mesh{k}_material_index"] = mesh.material_index
+    for name in ("normals", "colors", "tangents"):
+        if getattr(mesh, name, None) is not None:
+            arrays[f"mesh{k}_{name}"] = getattr(mesh, name)
+    return entry
+
+
+def _material_header(k: int, mat: Material, arrays: dict) -> dict:
+    """Header entry of material *k*; its arrays and images go into *arrays* as
+    ``material<k>_<field>``."""
+    entry = {"name": mat.name, "shading": mat.shading, "alpha": float(mat.alpha),
+             "emission_strength": float(mat.emission_strength), "image": None,
+             "texture_alpha": mat.texture_alpha}
+    entry.update({name: float(getattr(mat, name, default)) for name, default in PRINCIPLED_DEFAULTS.items()})
+    entry["glossy_multiscatter"] = bool(getattr(mat, "glossy_multiscatter", True))
+    if getattr(mat, "color_attribute", False):
+        entry["color_attribute"] = True
+    if getattr(mat, "normal_map", None) is not None:
+        entry["normal_map"] = _image_header(mat.normal_map, f"material{k}_normal_map", arrays)
+        entry["normal_strength"] = float(mat.normal_strength)
+    maps = getattr(mat, "parameter_images", {})
+    if maps:
+        entry["parameter_images"] = {name: _image_header(im, f"material{k}_{name}", arrays)
+                                     for name, im in sorted(maps.items())}
+    arrays[f"material{k}_base_color"] = mat.base_color
+    arrays[f"material{k}_specular_tint"] = getattr(mat, "specular_tint", np.ones(3))
+    arrays[f"material{k}_emission_color"] = getattr(mat, "emission_color", np.zeros(3))
+    if mat.image is not None:
+        entry["image"] = _image_header(mat.image, f"material{k}", arrays)
+        if mat.image.udim_tiles is not None:
+            entry["image"]["udim_tiles"] = {str(n): _image_header(t, f"material{k}_tile{n}", arrays)
+                                            for n, t in sorted(mat.image.udim_tiles.items())}
+    return entry
+
+
 def save_scene(scene: Scene, path) -> None:
     """Write *scene* to *path* (``.npz``) atomically. See :class:`Scene`."""
     arrays = {"camera_matrix": scene.camera.matrix_world, "world_color": scene.world_color}
@@ -479,51 +522,15 @@ def save_scene(scene: Scene, path) -> None:
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
               "film_transparent": bool(getattr(scene, "film_transparent", False)),
               "warnings": [str(w) for w in getattr(scene, "warnings", [])]}
-    for k, mesh in enumerate(scene.meshes):
-        entry = {"name": mesh.name, "terminator_offset": float(getattr(mesh, "terminator_offset", 0.1))}
-        if getattr(mesh, "holdout", False):
-            entry["holdout"] = True
-        header["meshes"].append(entry)
-        arrays[f"mesh{k}_positions"] = mesh.positions
-        arrays[f"mesh{k}_triangles"] = mesh.triangles
-        arrays[f"mesh{k}_uvs"] = mesh.uvs
-        arrays[f"mesh{k}_material_index"] = mesh.material_index
-        if getattr(mesh, "normals", None) is not None:
-            arrays[f"mesh{k}_normals"] = mesh.normals
-        if getattr(mesh, "colors", None) is not None:
-            arrays[f"mesh{k}_colors"] = mesh.colors
-        if getattr(mesh, "tangents", None) is not None:
-            arrays[f"mesh{k}_tangents"] = mesh.tangents
-    for k, mat in enumerate(scene.materials):
-        entry = {"name": mat.name, "shading": mat.shading, "alpha": float(mat.alpha),
-                 "emission_strength": float(mat.emission_strength), "image": None,
-                 "texture_alpha": mat.texture_alpha}
-        entry.update({name: float(getattr(mat, name, default)) for name, default in PRINCIPLED_DEFAULTS.items()})
-        entry["glossy_multiscatter"] = bool(getattr(mat, "glossy_multiscatter", True))
-        if getattr(mat, "color_attribute", False):
-            entry["color_attribute"] = True
-        if getattr(mat, "normal_map", None) is not None:
-            entry["normal_map"] = _image_header(mat.normal_map, f"material{k}_normal_map", arrays)
-            entry["normal_strength"] = float(mat.normal_strength)
-        maps = getattr(mat, "parameter_images", {})
-        if maps:
-            entry["parameter_images"] = {name: _image_header(im, f"material{k}_{name}", arrays)
-                                         for name, im in sorted(maps.items())}
-        arrays[f"material{k}_base_color"] = mat.base_color
-        arrays[f"material{k}_specular_tint"] = getattr(mat, "specular_tint", np.ones(3))
-        arrays[f"material{k}_emission_color"] = getattr(mat, "emission_color", np.zeros(3))
-        if mat.image is not None:
-            entry["image"] = _image_header(mat.image, f"material{k}", arrays)
-            if mat.image.udim_tiles is not None:
-                entry["image"]["udim_tiles"] = {str(n): _image_header(t, f"material{k}_tile{n}", arrays)
-                                                for n, t in sorted(mat.image.udim_tiles.items())}
-        header["materials"].append(entry)
+    header["meshes"] = [_mesh_header(k, mesh, arrays) for k, mesh in enumerate(scene.meshes)]
+    header["materials"] = [_material_header(k, mat, arrays) for k, mat in enumerate(scene.materials)]
     for k, light in enumerate(scene.lights):
         header["lights"].append({"type": light.type, "power": float(light.power),
                                  "spot_size": float(light.spot_size), "spot_blend": float(light.spot_blend)})
         arrays[f"light{k}_color"] = light.color
         arrays[f"light{k}_matrix"] = light.matrix_world
     arrays["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+
     def write(tmp):
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
@@ -578,6 +585,53 @@ def _check_header_types(header, path) -> None:
         _header_choice(li["type"], LIGHT_TYPES, f"light {k} type", path)
 
 
+def _mesh_from_header(k: int, m: dict, data) -> Mesh:
+    """Mesh *k* from its header entry *m* and the ``mesh<k>_<field>`` arrays of *data*."""
+    mesh = Mesh(name=m["name"], positions=data[f"mesh{k}_positions"], triangles=data[f"mesh{k}_triangles"],
+                uvs=data[f"mesh{k}_uvs"], material_index=data[f"mesh{k}_material_index"],
+                normals=data[f"mesh{k}_normals"] if f"mesh{k}_normals" in data else None,
+                terminator_offset=m.get("terminator_offset", 0.1), holdout=bool(m.get("holdout", False)))
+    if f"mesh{k}_colors" in data or f"mesh{k}_tangents" in data:
+        mesh.colors = data[f"mesh{k}_colors"] if f"mesh{k}_colors" in data else None
+        mesh.tangents = data[f"mesh{k}_tangents"] if f"mesh{k}_tangents" in data else None
+        mesh.__post_init__()
+    return mesh
+
+
+def _material_from_header(k: int, m: dict, data, path) -> Material:
+    """Material *k* from its header entry *m* and the ``material<k>_<field>`` arrays and
+    images of *data* (a ValueError naming *path* for a malformed entry)."""
+    image = None
+    if m["image"] is not None:
+        im = m["image"]
+        image = _image_from_header(im, f"material{k}", data)
+        if im.get("udim_tiles"):
+            image.udim_tiles = {int(n): _image_from_header(t, f"material{k}_tile{n}", data)
+                                for n, t in im["udim_tiles"].items()}
+    # PRINCIPLED parameters: absent from files written before they existed (defaults)
+    extra = {name: m.get(name, default) for name, default in PRINCIPLED_DEFAULTS.items()}
+    extra["glossy_multiscatter"] = bool(m.get("glossy_multiscatter", True))
+    if m.get("color_attribute", False) is not False:
+        if m["color_attribute"] is not True:
+            raise ValueError(f"{path}: material {m['name']!r}: color_attribute must be true or false, "
+                             f"got {m['color_attribute']!r}")
+        extra["color_attribute"] = True
+    if m.get("normal_map") is not None:
+        extra["normal_map"] = _image_from_header(m["normal_map"], f"material{k}_normal_map", data)
+        extra["normal_strength"] = float(m.get("normal_strength", 1.0))
+    maps = m.get("parameter_images", {})
+    if not isinstance(maps, dict):
+        raise ValueError(f"{path}: material {m['name']!r}: parameter_images must be an object, got {maps!r}")
+    if maps:
+        extra["parameter_images"] = {name: _image_from_header(im, f"material{k}_{name}", data)
+                                     for name, im in maps.items()}
+    for name, default in (("specular_tint", np.ones(3)), ("emission_color", np.zeros(3))):
+        extra[name] = data[f"material{k}_{name}"] if f"material{k}_{name}" in data else default
+    return Material(name=m["name"], base_color=data[f"material{k}_base_color"], image=image, shading=m["shading"],
+                    alpha=m["alpha"], emission_strength=m["emission_strength"],
+                    texture_alpha=m.get("texture_alpha", "TRANSPARENCY"), **extra)
+
+
 def load_scene(path) -> Scene:
     """Read a ``.npz`` scene written by :func:`save_scene`.
 
@@ -610,48 +664,8 @@ def load_scene(path) -> Scene:
                              f"supports ({FORMAT_VERSION}); upgrade parasat")
         _check_header_types(header, path)
         camera = Camera(matrix_world=data["camera_matrix"], **header["camera"])
-        meshes = [Mesh(name=m["name"], positions=data[f"mesh{k}_positions"], triangles=data[f"mesh{k}_triangles"],
-                       uvs=data[f"mesh{k}_uvs"], material_index=data[f"mesh{k}_material_index"],
-                       normals=data[f"mesh{k}_normals"] if f"mesh{k}_normals" in data else None,
-                       terminator_offset=m.get("terminator_offset", 0.1), holdout=bool(m.get("holdout", False)))
-                  for k, m in enumerate(header["meshes"])]
-        for k, mesh in enumerate(meshes):
-            if f"mesh{k}_colors" in data or f"mesh{k}_tangents" in data:
-                mesh.colors = data[f"mesh{k}_colors"] if f"mesh{k}_colors" in data else None
-                mesh.tangents = data[f"mesh{k}_tangents"] if f"mesh{k}_tangents" in data else None
-                mesh.__post_init__()
-        materials = []
-        for k, m in enumerate(header["materials"]):
-            image = None
-            if m["image"] is not None:
-                im = m["image"]
-                image = _image_from_header(im, f"material{k}", data)
-                if im.get("udim_tiles"):
-                    image.udim_tiles = {int(n): _image_from_header(t, f"material{k}_tile{n}", data)
-                                        for n, t in im["udim_tiles"].items()}
-            # PRINCIPLED parameters: absent from files written before they existed (defaults)
-            extra = {name: m.get(name, default) for name, default in PRINCIPLED_DEFAULTS.items()}
-            extra["glossy_multiscatter"] = bool(m.get("glossy_multiscatter", True))
-            if m.get("color_attribute", False) is not False:
-                if m["color_attribute"] is not True:
-                    raise ValueError(f"{path}: material {m['name']!r}: color_attribute must be true or false, "
-                                     f"got {m['color_attribute']!r}")
-                extra["color_attribute"] = True
-            if m.get("normal_map") is not None:
-                extra["normal_map"] = _image_from_header(m["normal_map"], f"material{k}_normal_map", data)
-                extra["normal_strength"] = float(m.get("normal_strength", 1.0))
-            maps = m.get("parameter_images", {})
-            if not isinstance(maps, dict):
-                raise ValueError(f"{path}: material {m['name']!r}: parameter_images must be an object, got {maps!r}")
-            if maps:
-                extra["parameter_images"] = {name: _image_from_header(im, f"material{k}_{name}", data)
-                                             for name, im in maps.items()}
-            for name, default in (("specular_tint", np.ones(3)), ("emission_color", np.zeros(3))):
-                extra[name] = data[f"material{k}_{name}"] if f"material{k}_{name}" in data else default
-            materials.append(Material(name=m["name"], base_color=data[f"material{k}_base_color"], image=image,
-                                      shading=m["shading"], alpha=m["alpha"],
-                                      emission_strength=m["emission_strength"],
-                                      texture_alpha=m.get("texture_alpha", "TRANSPARENCY"), **extra))
+        meshes = [_mesh_from_header(k, m, data) for k, m in enumerate(header["meshes"])]
+        materials = [_material_from_header(k, m, data, path) for k, m in enumerate(header["materials"])]
         lights = [Light(type=li["type"], color=data[f"light{k}_color"], power=li["power"],
                         matrix_world=data[f"light{k}_matrix"], spot_size=li["spot_size"],
                         spot_blend=li["spot_blend"]) for k, li in enumerate(header["lights"])]

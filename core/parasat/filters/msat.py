@@ -587,50 +587,79 @@ def filter_texels(texture, center, jacobian, **options):
         out[axis] = _sat.box_mean(sat, center[axis], ex[axis], ey[axis], texture)
     subs = _subs(jac, s_area, t_area, i_sub, j_sub, kf, tol)
     gsel = np.flatnonzero(general)
-    merged = 0 < gsel.size < _MERGE_GROUPS_BELOW
-    if merged:
+    if 0 < gsel.size < _MERGE_GROUPS_BELOW:
         _general_merged(sat, center, (p, q, ex, ey, s_area), subs, gsel, out)
+        groups = (("small", small, True),)
     else:
-        same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
-        # footprints whose (shifted) box lies in the texture rectangle skip the wrap
-        # decomposition: grouping them apart keeps every chunk on one path (no splitting)
-        cxs = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
-        cys = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
-        inside = (cxs - ex >= 0) & (cxs + ex <= sat.width) & (cys - ey >= 0) & (cys + ey <= sat.height)
+        groups = _general_groups(sat, center, p, q, ex, ey, general) + (("small", small, True),)
     for sub in sorted(set(np.unique(subs).tolist())):
-        if merged:
-            groups = (("small", small, True),)
-        else:
-            groups = (("general", general & same & inside, True), ("general", general & same & ~inside, True),
-                      ("general", general & ~same & inside, False), ("general", general & ~same & ~inside, False),
-                      ("small", small, True))
         for kind, mask, rects in groups:
             sel = np.flatnonzero(mask & (subs == sub))
             if sel.size == 0:
                 continue
-            step = max(1, _POINTS_PER_CHUNK // _npoints(sub, rects))
-            params = _edge_params(p[sel], q[sel], rects) if kind == "general" else None
-            for start in range(0, sel.size, step):
-                idx = sel[start:start + step]
-                if kind == "general":
-                    part = tuple(None if a is None else (tuple(b[start:start + step] for b in a)
-                                                         if isinstance(a, tuple) else a[start:start + step])
-                                 for a in params)
-                    out[idx] = _general(sat, center[idx], (ex[idx], ey[idx], s_area[idx]), sub, rects, part)
-                else:
-                    vals, wsum = _small(texture, center[idx], p[idx], q[idx], ex[idx], ey[idx])
-                    out[idx] = vals
-                    bad = ~(wsum > 0)
-                    if bad.any():  # cannot happen for S > 1e-9 T; be safe, never NaN
-                        degen[idx[bad]] = True
+            if kind == "general":
+                _general_chunks(sat, center, (p, q, ex, ey, s_area), (sel, sub, rects), out)
+            else:  # a zero weight sum cannot happen for S > 1e-9 T; be safe, never NaN
+                degen[_small_chunks(texture, center, (p, q, ex, ey), (sel, sub, rects), out)] = True
         dsel = np.flatnonzero(degen & (subs == sub))
         if dsel.size:
-            pieces = _segment_pieces(sub)
-            step = max(1, _POINTS_PER_CHUNK // (4 * pieces))
-            for start in range(0, dsel.size, step):
-                idx = dsel[start:start + step]
-                out[idx] = segment_mean(sat, center[idx], jac[idx], pieces, texture=texture)
+            _segment_chunks(sat, texture, center, jac, (dsel, sub), out)
     return sat.clip_range(out)
+
+
+def _general_groups(sat, center, p, q, ex, ey, general):
+    """The general footprints in four groups ``("general", mask, rects)``: whether the
+    corner triangles are rectangles (p and q in the same quadrant pair) and whether the
+    (shifted) box lies in the texture rectangle, which skips the wrap decomposition:
+    grouping them apart keeps every chunk on one path (no splitting)."""
+    same = (p[:, 0] * p[:, 1]) * (q[:, 0] * q[:, 1]) > 0
+    cxs = center[:, 0] + sat.shift_for(center[:, 0] - ex, center[:, 0] + ex, 0)
+    cys = center[:, 1] + sat.shift_for(center[:, 1] - ey, center[:, 1] + ey, 1)
+    inside = (cxs - ex >= 0) & (cxs + ex <= sat.width) & (cys - ey >= 0) & (cys + ey <= sat.height)
+    return (("general", general & same & inside, True), ("general", general & same & ~inside, True),
+            ("general", general & ~same & inside, False), ("general", general & ~same & ~inside, False))
+
+
+def _general_chunks(sat, center, shape, group, out) -> None:
+    """:func:`_general` on footprints ``group = (sel, sub, rects)`` in chunks of at most
+    :data:`_POINTS_PER_CHUNK` points, into ``out[sel]``; ``shape = (p, q, ex, ey, s_area)``."""
+    p, q, ex, ey, s_area = shape
+    sel, sub, rects = group
+    step = max(1, _POINTS_PER_CHUNK // _npoints(sub, rects))
+    params = _edge_params(p[sel], q[sel], rects)
+    for start in range(0, sel.size, step):
+        idx = sel[start:start + step]
+        part = tuple(None if a is None else (tuple(b[start:start + step] for b in a)
+                                             if isinstance(a, tuple) else a[start:start + step])
+                     for a in params)
+        out[idx] = _general(sat, center[idx], (ex[idx], ey[idx], s_area[idx]), sub, rects, part)
+
+
+def _small_chunks(texture, center, shape, group, out) -> np.ndarray:
+    """:func:`_small` on footprints ``group = (sel, sub, rects)`` in chunks, into
+    ``out[sel]``; ``shape = (p, q, ex, ey)``. Returns the footprints whose weights summed
+    to zero (to be treated as degenerate)."""
+    p, q, ex, ey = shape
+    sel, sub, rects = group
+    step = max(1, _POINTS_PER_CHUNK // _npoints(sub, rects))
+    bad_all = []
+    for start in range(0, sel.size, step):
+        idx = sel[start:start + step]
+        vals, wsum = _small(texture, center[idx], p[idx], q[idx], ex[idx], ey[idx])
+        out[idx] = vals
+        bad_all.append(idx[~(wsum > 0)])
+    return np.concatenate(bad_all)
+
+
+def _segment_chunks(sat, texture, center, jac, group, out) -> None:
+    """:func:`segment_mean` on the degenerate footprints ``group = (dsel, sub)`` in chunks,
+    into ``out[dsel]``."""
+    dsel, sub = group
+    pieces = _segment_pieces(sub)
+    step = max(1, _POINTS_PER_CHUNK // (4 * pieces))
+    for start in range(0, dsel.size, step):
+        idx = dsel[start:start + step]
+        out[idx] = segment_mean(sat, center[idx], jac[idx], pieces, texture=texture)
 
 
 def _subs(jac, s_area, t_area, i_sub, j_sub, kf, tol):
