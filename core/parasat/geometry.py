@@ -410,6 +410,30 @@ def _fringe(scr, degenerate, rasterised, w: int, h: int):
     return ~degenerate & ~off & ~rasterised, bbox
 
 
+def _select_triangles(scr, size, fringe: bool, src, mesh_id, counts: "TriangleCounts"):
+    """The screen-space triangles *scr* that :func:`prepare_geometry` keeps (see its
+    *fringe*), with the drop and in-frame tallies added to *counts*.
+
+    Returns
+    -------
+    keep : ndarray (T,) bool
+    bbox : ndarray (T, 4) int, pixel bounding boxes (all triangles).
+    bary : ndarray (K, 3, 3), barycentric edge functions of the kept triangles.
+    """
+    w, h = size
+    (ea, eb, ec), area2, degenerate, outside, subpixel, bbox = _screen_tests(scr, w, h)
+    counts.dropped_degenerate += int((degenerate & ~outside).sum())
+    counts.dropped_outside += int(outside.sum())
+    counts.dropped_subpixel += int((subpixel & ~degenerate).sum())
+    keep = ~degenerate & ~outside & ~subpixel
+    if fringe and scr.shape[0]:
+        keep, bbox = _fringe(scr, degenerate, keep, w, h)
+    for entry_idx, entry in enumerate(counts.per_mesh):
+        entry.in_frame = int(np.unique(src[keep & (mesh_id == entry_idx)]).size)
+    ea, eb, ec, area2 = ea[keep], eb[keep], ec[keep], area2[keep]
+    return keep, bbox, np.stack([ea, eb, ec], axis=-1) / area2[:, None, None]  # (K, 3, 3)
+
+
 def prepare_geometry(scene: Scene, fringe: bool = False) -> Geometry:
     """Cull, clip and project every triangle of *scene* (no pixel work).
 
@@ -443,19 +467,9 @@ def prepare_geometry(scene: Scene, fringe: bool = False) -> Geometry:
                          for mi, mesh in enumerate(scene.meshes))
              if p is not None]
     tri = _concatenate_parts(parts)
-    scr, src, mesh_id = tri["screen"], tri["src"], tri["mesh"]
-    (ea, eb, ec), area2, degenerate, outside, subpixel, bbox = _screen_tests(scr, w, h)
-    counts.dropped_degenerate += int((degenerate & ~outside).sum())
-    counts.dropped_outside += int(outside.sum())
-    counts.dropped_subpixel += int((subpixel & ~degenerate).sum())
-    keep = ~degenerate & ~outside & ~subpixel
-    if fringe and scr.shape[0]:
-        keep, bbox = _fringe(scr, degenerate, keep, w, h)
-    for entry_idx, entry in enumerate(counts.per_mesh):
-        entry.in_frame = int(np.unique(src[keep & (mesh_id == entry_idx)]).size)
-    scr, pc, uv, cn, area2 = scr[keep], tri["pc"][keep], tri["uv"][keep], tri["cn"][keep], area2[keep]
-    ea, eb, ec = ea[keep], eb[keep], ec[keep]
-    bary = np.stack([ea, eb, ec], axis=-1) / area2[:, None, None]  # (T, 3, 3)
+    src, mesh_id = tri["src"], tri["mesh"]
+    keep, bbox, bary = _select_triangles(tri["screen"], (w, h), fringe, src, mesh_id, counts)
+    scr, pc, uv, cn = tri["screen"][keep], tri["pc"][keep], tri["uv"][keep], tri["cn"][keep]
     wv = np.ones(pc.shape[:2]) if ortho else -pc[:, :, 2]
     q = np.concatenate([np.ones(pc.shape[:2])[:, :, None], uv, pc, cn], axis=2) / wv[:, :, None]  # (T, 3, 9)
     coef = np.einsum("tik,tij->tkj", q, bary)

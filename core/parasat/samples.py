@@ -125,6 +125,47 @@ def clamp_jacobian(jac, max_footprint: float = MAX_FOOTPRINT_UV):
     return out, clamped
 
 
+def _central_jacobian(cf, x, y, d: float, analytic):
+    """Central differences ``(h(x + d) - h(x - d)) / 2d`` of the projective map with
+    coefficients *cf*; where a point is behind the camera or the result is not finite,
+    the *analytic* Jacobian. Returns ``(jacobian (n, 2, 2), fallback (n,) bool)``."""
+    cols = []
+    ok = np.ones(x.shape[0], dtype=bool)
+    for dx, dy in ((d, 0.0), (0.0, d)):
+        up, dp = _uv_at(cf, x + dx, y + dy)
+        um, dm = _uv_at(cf, x - dx, y - dy)
+        ok &= (dp > 0) & (dm > 0)
+        with np.errstate(invalid="ignore"):
+            cols.append((up - um) / (2.0 * d))
+    cen = np.stack(cols, axis=2)  # (n, 2 uv, 2 xy)
+    ok &= np.isfinite(cen).all(axis=(1, 2))
+    return np.where(ok[:, None, None], cen, analytic), ~ok
+
+
+def _quad_corners(geom: Geometry, cf, at, uv, jac, clamped, max_footprint: float):
+    """The four mapped pixel corners (n, 4, 2) of the pixels centred *at* ``(x, y)``,
+    with the parallelogram ``uv + J [+-1/2, +-1/2]`` where the quad is unusable (a
+    clamped Jacobian, a corner behind the camera or not finite, or a spread beyond
+    ``2 max_footprint``). Returns ``(corners, ok)``, *ok* False where replaced."""
+    x, y = at
+    offs = ((-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5))
+    cs = []
+    ok = ~clamped
+    for ox_, oy_ in offs:
+        if geom.ortho:
+            c = uv + jac @ np.array([ox_, oy_])
+            dc = np.ones(x.shape[0])
+        else:
+            c, dc = _uv_at(cf, x + ox_, y + oy_)
+        ok &= dc > 0
+        cs.append(c)
+    corners = np.stack(cs, axis=1)
+    ok &= np.isfinite(corners).all(axis=(1, 2))
+    ok &= (np.ptp(corners, axis=1) <= 2.0 * max_footprint).all(axis=1)
+    para = uv[:, None, :] + np.einsum("nij,kj->nki", jac, np.array(offs))
+    return np.where(ok[:, None, None], corners, para), ok
+
+
 def surface_samples(geom: Geometry, tri, x, y, jacobian: str = "analytic", central_step: float = 0.5,
                     max_footprint: float = MAX_FOOTPRINT_UV) -> Samples:
     """UVs, Jacobians and positions at pixel centres.
@@ -166,38 +207,11 @@ def surface_samples(geom: Geometry, tri, x, y, jacobian: str = "analytic", centr
     else:
         jac = (cf[:, Q_U:Q_V + 1, :2] - uv[:, :, None] * cf[:, Q_W, None, :2]) / safe[:, None, None]
     if jacobian == "central" and not geom.ortho:
-        d = float(central_step)
-        cols = []
-        ok = np.ones(n, dtype=bool)
-        for dx, dy in ((d, 0.0), (0.0, d)):
-            up, dp = _uv_at(cf, x + dx, y + dy)
-            um, dm = _uv_at(cf, x - dx, y - dy)
-            ok &= (dp > 0) & (dm > 0)
-            with np.errstate(invalid="ignore"):
-                cols.append((up - um) / (2.0 * d))
-        cen = np.stack(cols, axis=2)  # (n, 2 uv, 2 xy)
-        ok &= np.isfinite(cen).all(axis=(1, 2))
-        jac = np.where(ok[:, None, None], cen, jac)
-        fallback = ~ok
+        jac, fallback = _central_jacobian(cf, x, y, float(central_step), jac)
     jac, clamped = clamp_jacobian(jac, max_footprint)
     corners = None
     if jacobian == "quad":
-        offs = ((-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5))
-        cs = []
-        ok = ~clamped
-        for ox_, oy_ in offs:
-            if geom.ortho:
-                c = uv + jac @ np.array([ox_, oy_])
-                dc = np.ones(n)
-            else:
-                c, dc = _uv_at(cf, x + ox_, y + oy_)
-            ok &= dc > 0
-            cs.append(c)
-        corners = np.stack(cs, axis=1)
-        ok &= np.isfinite(corners).all(axis=(1, 2))
-        ok &= (np.ptp(corners, axis=1) <= 2.0 * max_footprint).all(axis=1)
-        para = uv[:, None, :] + np.einsum("nij,kj->nki", jac, np.array(offs))
-        corners = np.where(ok[:, None, None], corners, para)
+        corners, ok = _quad_corners(geom, cf, (x, y), uv, jac, clamped, max_footprint)
         fallback |= ~ok & ~clamped
         clamped = clamped | ~ok
     return Samples(uv=uv, jacobian=jac, corners=corners, position_camera=pos, clamped=clamped, fallback=fallback)

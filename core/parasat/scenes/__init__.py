@@ -288,15 +288,20 @@ def ground_texture(size: int = 1024, seed: int = 11) -> np.ndarray:
     fine = _fbm(rng, size, 64, 3)
     grain = 0.8 + 0.4 * rng.random((size, size))
     # The colour is a weighted sum of basis colours (sRGB): one scalar weight field per
-    # basis colour (material share x mix fraction x brightness).
-    basis, weights = [], []
+    # basis colour (material share x mix fraction x brightness). The layers draw from
+    # *rng* in this order (soil, rock, grass), which fixes the texture for a seed.
+    layers = _soil_layers(rng, size, soil * grain, detail)
+    layers += _rock_layers(rng, size, rock * grain, (u, detail, fine))
+    layers += _grass_layers(rng, size, grass * grain, (detail, fine))
+    col = np.empty((size, size, 3))
+    for c in range(3):
+        col[..., c] = sum(w * b[c] for b, w in layers)
+    return srgb_to_linear(np.clip(col, 0.0, 1.0))
 
-    def add(colour, weight):
-        basis.append(colour)
-        weights.append(weight)
 
-    # soil: two browns; pebbles (shaded stone disks) on two offset grids cover it
-    ground = soil * grain
+def _soil_layers(rng, size: int, ground, detail):
+    """Soil of :func:`ground_texture` as (sRGB colour, weight field) pairs: two browns,
+    covered by pebbles (shaded stone disks) on two offset grids."""
     bare, stones = ground, []
     for n, cover, shift in ((max(size // 26, 2), 0.45, 0.0), (max(size // 15, 2), 0.4, 0.37)):
         inside, rho, k = _periodic_disks(rng, size, n, cover, shift)
@@ -306,11 +311,15 @@ def ground_texture(size: int = 1024, seed: int = 11) -> np.ndarray:
         stones = [(w * (1.0 - m), h) for w, h in stones] + [(ground * m * shade, hue[k])]
         bare = bare * (1.0 - m)
     dark = _smoothstep(0.25, 0.75, detail)
-    add((0.47, 0.37, 0.27), bare * (1.0 - dark))
-    add((0.32, 0.24, 0.17), bare * dark)
-    add((0.62, 0.59, 0.54), sum(w * (1.0 - h) for w, h in stones))
-    add((0.56, 0.46, 0.37), sum(w * h for w, h in stones))
-    # rock: warped strata, slabs with their own tone, dark cracks between them, lichen
+    return [((0.47, 0.37, 0.27), bare * (1.0 - dark)), ((0.32, 0.24, 0.17), bare * dark),
+            ((0.62, 0.59, 0.54), sum(w * (1.0 - h) for w, h in stones)),
+            ((0.56, 0.46, 0.37), sum(w * h for w, h in stones))]
+
+
+def _rock_layers(rng, size: int, rock, fields):
+    """Rock of :func:`ground_texture`: warped strata, slabs with their own tone, dark
+    cracks between them, lichen; *fields* = (texel centres u, detail, fine noise)."""
+    u, detail, fine = fields
     warp = (_fbm(rng, size, 4, 3) - 0.5) * 0.2, (_fbm(rng, size, 4, 3) - 0.5) * 0.2
     vv, uu = u[:, None] + warp[0], u[None, :] + warp[1]
     strata = 0.5 + 0.25 * np.sin(2 * np.pi * (2 * uu + 23 * vv)) * (0.4 + 1.2 * detail) \
@@ -318,20 +327,20 @@ def ground_texture(size: int = 1024, seed: int = 11) -> np.ndarray:
     f1, f2, slab = _periodic_cells(rng, size, 10, warp=warp)
     crack = 1.0 - _smoothstep(0.0, 0.05, f2 - f1)
     slab_tone = 0.8 + 0.35 * rng.random(100)
-    stone = rock * grain * (0.6 + 0.3 * strata + 0.3 * fine) * slab_tone[slab] * (1.0 - 0.8 * crack)
+    stone = rock * (0.6 + 0.3 * strata + 0.3 * fine) * slab_tone[slab] * (1.0 - 0.8 * crack)
     lichen = _smoothstep(0.62, 0.7, fine) * 0.6
-    add((0.55, 0.53, 0.49), stone * (1.0 - lichen))
-    add((0.60, 0.58, 0.32), stone * lichen)
-    # grass: green to dry, blade-scale noise (two texels)
+    return [((0.55, 0.53, 0.49), stone * (1.0 - lichen)), ((0.60, 0.58, 0.32), stone * lichen)]
+
+
+def _grass_layers(rng, size: int, grass, fields):
+    """Grass of :func:`ground_texture`: green to dry, blade-scale noise (two texels);
+    *fields* = (detail, fine noise)."""
+    detail, fine = fields
     blades = _periodic_noise(rng, size, (size // 2, size // 2))
     dry = _smoothstep(0.2, 0.8, detail)
-    turf = grass * grain * (0.45 + 0.9 * blades * (0.7 + 0.6 * fine))
-    add((0.25, 0.35, 0.11), turf * (1.0 - dry))
-    add((0.48, 0.45, 0.24), turf * dry)
-    col = np.empty((size, size, 3))
-    for c in range(3):
-        col[..., c] = sum(w * b[c] for w, b in zip(weights, basis))
-    return srgb_to_linear(np.clip(col, 0.0, 1.0))
+    turf = grass * (0.45 + 0.9 * blades * (0.7 + 0.6 * fine))
+    return [((0.25, 0.35, 0.11), turf * (1.0 - dry)), ((0.48, 0.45, 0.24), turf * dry)]
+
 
 def _terrain_height(x, y, depth: float, seed: int = 5):
     """Height (m) of the rock-terrain heightfield at world (x, y) and its gradient.
