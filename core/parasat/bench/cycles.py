@@ -217,9 +217,36 @@ def render_cycles_series(scene, samples: Sequence[int], *, script: str, python: 
     KeyboardInterrupt
         Re-raised after killing the child.
     """
+    # 60+ lines, 8 parameters: the docstring documents the child protocol; the call signature is kept
     settings = settings or CyclesSettings()
-    repeats, seed, threads = settings.repeats, settings.seed, settings.threads
     values = _check_samples(samples)
+    _check_settings(settings, timeout)
+    script = os.path.abspath(os.fspath(script))
+    if not os.path.isfile(script):
+        raise CyclesError(f"Cycles bench script {script} does not exist (it is blender_scripts/bench_cycles.py "
+                          f"in the parasat repository)")
+    python = os.fspath(python)
+    if workdir is not None and not os.path.isdir(workdir):
+        raise CyclesError(f"workdir {workdir} is not a directory")
+    repeats = int(settings.repeats)
+    with tempfile.TemporaryDirectory(prefix="parasat-cycles-", dir=workdir) as tmp:
+        scene_path = os.path.join(tmp, "scene.npz")
+        out_path = os.path.join(tmp, "result.npz")
+        scene.save(scene_path)
+        args = ["--scene", scene_path, "--out", out_path, "--samples", *map(str, values),
+                "--repeats", str(repeats), "--seed", str(int(settings.seed)), "--threads", str(int(settings.threads))]
+        cmd = _child_command(python, script, args)
+        _run_child(cmd, python, timeout, progress)
+        if not os.path.isfile(out_path):
+            raise CyclesError(f"{_quote(cmd)} exited 0 but wrote no result {out_path}")
+        result = _read_result(out_path, cmd, values, repeats, scene)
+    result["command"] = cmd
+    return result
+
+
+def _check_settings(settings: CyclesSettings, timeout) -> None:
+    """ValueError naming the field unless the repeats, seed, threads and *timeout* are valid."""
+    repeats, seed, threads = settings.repeats, settings.seed, settings.threads
     if int(repeats) != repeats or repeats < 1:
         raise ValueError(f"repeats must be an integer >= 1, got {repeats!r}")
     if int(seed) != seed or not 0 <= seed < 2 ** 31:
@@ -228,29 +255,14 @@ def render_cycles_series(scene, samples: Sequence[int], *, script: str, python: 
         raise ValueError(f"threads must be an integer in 0..{MAX_THREADS} (0 = all cores), got {threads!r}")
     if timeout is not None and not timeout > 0:
         raise ValueError(f"timeout must be > 0 seconds or None, got {timeout!r}")
-    script = os.path.abspath(os.fspath(script))
-    if not os.path.isfile(script):
-        raise CyclesError(f"Cycles bench script {script} does not exist (it is blender_scripts/bench_cycles.py "
-                          f"in the parasat repository)")
-    python = os.fspath(python)
-    if workdir is not None and not os.path.isdir(workdir):
-        raise CyclesError(f"workdir {workdir} is not a directory")
-    with tempfile.TemporaryDirectory(prefix="parasat-cycles-", dir=workdir) as tmp:
-        scene_path = os.path.join(tmp, "scene.npz")
-        out_path = os.path.join(tmp, "result.npz")
-        scene.save(scene_path)
-        args = ["--scene", scene_path, "--out", out_path, "--samples", *map(str, values),
-                "--repeats", str(int(repeats)), "--seed", str(int(seed)), "--threads", str(int(threads))]
-        if is_blender_binary(python):
-            cmd = [python, "-b", "--factory-startup", "--python-exit-code", "1", "-P", script, "--", *args]
-        else:
-            cmd = [python, script, *args]
-        _run_child(cmd, python, timeout, progress)
-        if not os.path.isfile(out_path):
-            raise CyclesError(f"{_quote(cmd)} exited 0 but wrote no result {out_path}")
-        result = _read_result(out_path, cmd, values, int(repeats), scene)
-    result["command"] = cmd
-    return result
+
+
+def _child_command(python: str, script: str, args) -> list:
+    """The command line running *script* with *args* under *python*: a Blender binary
+    in background mode, any other executable as a plain Python."""
+    if is_blender_binary(python):
+        return [python, "-b", "--factory-startup", "--python-exit-code", "1", "-P", script, "--", *args]
+    return [python, script, *args]
 
 
 def _quote(cmd) -> str:

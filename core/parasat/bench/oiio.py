@@ -70,6 +70,7 @@ import os
 import shutil
 import tempfile
 import time
+from contextlib import contextmanager
 from typing import Callable, Optional, Tuple
 
 import numpy as np
@@ -207,18 +208,24 @@ def make_oiio_texture(texture, path) -> str:
     config.attribute("compression", "zip")
     if not oiio.ImageBufAlgo.make_texture(oiio.MakeTxTexture, buf, path, config):
         raise OIIOError(f"OpenImageIO make_texture could not write {path!r}: {oiio.geterror()}")
-    inp = oiio.ImageInput.open(path)
-    if inp is None:
-        raise OIIOError(f"OpenImageIO cannot read back the texture file {path!r}: {oiio.geterror()}")
-    try:
-        level0 = inp.read_image(0, 0, 0, c, "float")
-    finally:
-        inp.close()
-    level0 = None if level0 is None else np.asarray(level0).reshape(h, w, c)
+    level0 = _read_level0(oiio, path, (h, w, c))
     if level0 is None or not np.array_equal(level0, pixels):
         raise OIIOError(f"texture file {path!r}: MIP level 0 read back differs from the input pixels "
                         "(OpenImageIO converted or resampled them); cannot compare")
     return path
+
+
+def _read_level0(oiio, path: str, shape):
+    """MIP level 0 of the texture file *path* as float32 *shape* ``(H, W, C)``, or None
+    if OIIO returns no pixels; an :class:`OIIOError` if the file cannot be opened."""
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise OIIOError(f"OpenImageIO cannot read back the texture file {path!r}: {oiio.geterror()}")
+    try:
+        level0 = inp.read_image(0, 0, 0, shape[2], "float")
+    finally:
+        inp.close()
+    return None if level0 is None else np.asarray(level0).reshape(shape)
 
 
 def _texture_opt(oiio, mode: str, wrap: str):
@@ -315,6 +322,32 @@ def _mip_levels(oiio, filename) -> int:
     return levels
 
 
+@contextmanager
+def _texture_directory(workdir):
+    """The directory for the texture file: *workdir* (created if needed, kept), or a
+    temporary directory removed afterwards when *workdir* is None."""
+    if workdir is not None:
+        directory = os.fspath(workdir)
+        os.makedirs(directory, exist_ok=True)
+        yield directory
+        return
+    tmpdir = tempfile.mkdtemp(prefix="parasat-oiio-")
+    try:
+        yield tmpdir
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _write_texture_file(texture: Texture, directory: str) -> Tuple[str, float]:
+    """:func:`make_oiio_texture` into a new ``.tx`` file in *directory*; returns the
+    file name and the seconds writing and checking it took."""
+    fd, filename = tempfile.mkstemp(prefix="parasat-", suffix=".tx", dir=directory)
+    os.close(fd)
+    t0 = time.perf_counter()
+    make_oiio_texture(texture, filename)
+    return filename, time.perf_counter() - t0
+
+
 def oiio_filter_footprints(texture, uv, jacobian, *, workdir=None, mode: str = "default",
                            progress: Optional[Callable[[int, int], None]] = None):
     """Filter parasat footprints with OpenImageIO's TextureSystem.
@@ -374,39 +407,19 @@ def oiio_filter_footprints(texture, uv, jacobian, *, workdir=None, mode: str = "
     texture = _as_texture(texture)
     if mode not in MODES:
         raise ValueError(f"unknown OIIO lookup mode {mode!r}; expected one of {tuple(MODES)}")
+    # 60+ lines: the docstring documents every field of the info dict; the body is short
     st, derivs = _oiio_coordinates(texture, uv, jacobian)
-    tmpdir = None
-    if workdir is None:
-        tmpdir = tempfile.mkdtemp(prefix="parasat-oiio-")
-        directory = tmpdir
-    else:
-        directory = os.fspath(workdir)
-        os.makedirs(directory, exist_ok=True)
-    ts = None
-    try:
-        fd, filename = tempfile.mkstemp(prefix="parasat-", suffix=".tx", dir=directory)
-        os.close(fd)
-        t0 = time.perf_counter()
-        make_oiio_texture(texture, filename)
-        texture_file_seconds = time.perf_counter() - t0
+    with _texture_directory(workdir) as directory:
+        filename, texture_file_seconds = _write_texture_file(texture, directory)
         ts = oiio.TextureSystem(False)
-        opt, options = _texture_opt(oiio, mode, texture.wrap)
-        spec_levels = _mip_levels(oiio, filename)
-        values, seconds = _run_lookups(ts, filename, opt, st, derivs, texture.channels, progress)
-    finally:
-        if ts is not None:
+        try:
+            opt, options = _texture_opt(oiio, mode, texture.wrap)
+            spec_levels = _mip_levels(oiio, filename)
+            values, seconds = _run_lookups(ts, filename, opt, st, derivs, texture.channels, progress)
+        finally:
             ts.close_all()
-        if tmpdir is not None:
-            shutil.rmtree(tmpdir, ignore_errors=True)
     n = st.shape[0]
-    info = {
-        "oiio_version": oiio_version(),
-        "mode": mode,
-        "options": options,
-        "lookups": int(n),
-        "seconds": float(seconds),
-        "us_per_lookup": float(seconds / n * 1e6) if n else 0.0,
-        "texture_file_seconds": float(texture_file_seconds),
-        "mip_levels": int(spec_levels),
-    }
+    info = {"oiio_version": oiio_version(), "mode": mode, "options": options, "lookups": int(n),
+            "seconds": float(seconds), "us_per_lookup": float(seconds / n * 1e6) if n else 0.0,
+            "texture_file_seconds": float(texture_file_seconds), "mip_levels": int(spec_levels)}
     return values, info

@@ -239,6 +239,23 @@ def _viewer_level_cells(lv: dict, row: dict, cy_last_seconds: float) -> tuple:
     return cyc, cell
 
 
+def _own_equal_error_cell(eq: Optional[dict], last: float) -> str:
+    """The last column of the viewer's Cycles table: Cycles' samples and seconds at the
+    new default's own RMSE and the speed-up (*eq*: its equal-error row, *last*: Cycles'
+    time at its largest sample count), or why there is none."""
+    if eq is None:
+        return "n/a"
+    status = eq.get("equal_error_status")
+    if status == "not-reached":
+        return f"beyond Cycles' largest count, > {last / eq['seconds']:.1f}x"
+    if status == "below-first":
+        return "below Cycles' first sample count"
+    if eq.get("speedup") is not None:
+        return (f"{eq['cycles_samples_equal_error']:.0f} / {eq['cycles_seconds_equal_error']:.2f} s, "
+                f"{eq['speedup']:.1f}x")
+    return "n/a"
+
+
 def _viewer_section(results: dict) -> List[str]:
     """"What the viewer sees": render()'s new default against the previous default per
     scene (and the other viewer rows), and the new default's equal-error speed-ups
@@ -285,16 +302,7 @@ def _viewer_section(results: dict) -> List[str]:
         if row is None:
             continue
         last = cs["series"][-1]["seconds"] if cs.get("series") else float("nan")
-        own = "n/a"
-        if eq is not None:
-            status = eq.get("equal_error_status")
-            if status == "not-reached":
-                own = f"beyond Cycles' largest count, > {last / eq['seconds']:.1f}x"
-            elif status == "below-first":
-                own = "below Cycles' first sample count"
-            elif eq.get("speedup") is not None:
-                own = (f"{eq['cycles_samples_equal_error']:.0f} / {eq['cycles_seconds_equal_error']:.2f} s, "
-                       f"{eq['speedup']:.1f}x")
+        own = _own_equal_error_cell(eq, last)
         for i, lv in enumerate(cs.get("levels", [])):
             cyc, sp = _viewer_level_cells(lv, row, last)
             lead = (f"| {cs['scene']} | {row['seconds']:.2f} | {_e(row['vs_screen']['rmse'])} " if i == 0

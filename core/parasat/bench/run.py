@@ -215,26 +215,10 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     }
     images = {"truth (screen)": _crop(truth_rgb, bs.crop), "_truth": truth_rgb, "_seen": seen, "_far": far,
               "_edges": edges}
-    megapixels = covered / 1e6
-    for setting in list(config.settings) + [EXACT]:
-        if setting is EXACT:
-            timing = exact_timing
-        else:
-            timing = time_runs(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene),
-                               repeats=config.repeats, warmup=0, long_seconds=config.long_render_seconds)
-        img = timing["result"]
-        peak = (peak_memory(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene))
-                if config.peak_memory else None)
-        row = dict(setting.to_dict(), kind="parasat", times=timing["times"], seconds=timing["median"],
-                   ms_per_mpx=timing["median"] * 1e3 / megapixels, peak_mib=peak,
-                   vs_screen=_seen_errors(img, truth_rgb, world, seen, far, edges),
-                   vs_parallelogram=_finite(image_errors(_rgb(img), _rgb(truth_par), mask, far)))
-        result["runs"].append(row)
-        images[setting.label] = _crop(over_world(img, world), bs.crop)
-        progress.step(f"{bs.name}: {setting.label}")
+    truths = _Truths(rgb=truth_rgb, parallelogram=truth_par, mask=mask, far=far, seen=seen, edges=edges)
+    result["runs"] = _parasat_rows(scene, config, truths, exact_timing, bs, images, progress)
     if oiio_modes:
         try:
-            truths = _Truths(rgb=truth_rgb, parallelogram=truth_par, mask=mask, far=far, seen=seen, edges=edges)
             result["runs"].extend(_oiio_rows(scene, fp, oiio_modes, truths, bs, images, workdir, progress))
         except OIIOError as exc:  # recorded in the results and the report; the parasat rows stand
             result["oiio_error"] = str(exc)
@@ -246,6 +230,32 @@ def run_scene(bs, config: BenchConfig, progress: Progress, workdir: str, oiio_mo
     front = pareto_front([r["ms_per_mpx"] for r in parasat_rows], [r["vs_screen"]["rmse"] for r in parasat_rows])
     result["pareto"] = [parasat_rows[i]["label"] for i in front]
     return result, images
+
+
+def _parasat_rows(scene, config: BenchConfig, truths: "_Truths", exact_timing: dict, bs, images: dict,
+                  progress: Progress) -> list:
+    """One timed row per setting of *config* and ``exact`` (whose timing, already run
+    for the parallelogram truth, is *exact_timing*), compared with *truths*; each
+    render's crop goes into *images* under the setting's label."""
+    world, megapixels = scene.world_color, int(truths.mask.sum()) / 1e6
+    rows = []
+    for setting in list(config.settings) + [EXACT]:
+        if setting is EXACT:
+            timing = exact_timing
+        else:
+            timing = time_runs(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene),
+                               repeats=config.repeats, warmup=0, long_seconds=config.long_render_seconds)
+        img = timing["result"]
+        peak = (peak_memory(lambda sc: render_image(sc, setting), setup=lambda: fresh_scene(scene))
+                if config.peak_memory else None)
+        rows.append(dict(setting.to_dict(), kind="parasat", times=timing["times"], seconds=timing["median"],
+                         ms_per_mpx=timing["median"] * 1e3 / megapixels, peak_mib=peak,
+                         vs_screen=_seen_errors(img, truths.rgb, world, truths.seen, truths.far, truths.edges),
+                         vs_parallelogram=_finite(image_errors(_rgb(img), _rgb(truths.parallelogram), truths.mask,
+                                                               truths.far))))
+        images[setting.label] = _crop(over_world(img, world), bs.crop)
+        progress.step(f"{bs.name}: {setting.label}")
+    return rows
 
 
 @dataclasses.dataclass(frozen=True)
@@ -325,30 +335,9 @@ EQUAL_ERROR_LEVELS = (4e-3, 1e-3, 5e-4)
 def run_cycles(config: BenchConfig, bs, scene_result: dict, scene_images: dict, progress: Progress, *,
                script: str, python: str, workdir: str) -> dict:
     """The Cycles series on scene *bs* against its screen-space truth, and the equal-error comparison."""
+    # 8 parameters: the call signature the bench's callers use, kept as it is
     scene = bench_scene(bs.name, config.resolution)
-
-    state = {"last": 0}
-
-    def cb(done, total):
-        progress.step(f"cycles {bs.name} {done}/{total}", n=max(0, done - state["last"]))
-        state["last"] = done
-
-    samples = config.cycles_samples_for(bs.name)
-    short = [n for n in samples if n < config.cycles_long_samples]
-    long_ = [n for n in samples if n >= config.cycles_long_samples]
-    series = None
-    for samples, repeats in ((short, config.cycles_repeats), (long_, config.cycles_long_repeats)):
-        if not samples:
-            continue
-        state["last"] = 0
-        part = render_cycles_series(scene, samples, script=script, python=python,
-                                    settings=CyclesSettings(repeats=repeats), workdir=workdir, progress=cb)
-        if series is None:
-            series = part
-        else:
-            series["samples"] = list(series["samples"]) + list(part["samples"])
-            series["times"] = list(series["times"]) + list(part["times"])
-            series["images"].update(part["images"])
+    series = _cycles_series(scene, bs, config, progress, dict(script=script, python=python, workdir=workdir))
     truth_rgb, seen = scene_images["_truth"], scene_images["_seen"]
     far, edges = scene_images["_far"], scene_images["_edges"]
     world = scene.world_color
@@ -382,6 +371,35 @@ def run_cycles(config: BenchConfig, bs, scene_result: dict, scene_images: dict, 
             "blender_version": series.get("blender_version"), "threads": series.get("threads"),
             "device": series.get("device"), "command": series.get("command"),
             "pixels_compared": int(seen.sum()), "series": rows, "parasat": parasat, "levels": levels}
+
+
+def _cycles_series(scene, bs, config: BenchConfig, progress: Progress, runner: dict) -> dict:
+    """:func:`~parasat.bench.cycles.render_cycles_series` of *scene* at the sample counts
+    of *bs*: the short ones with ``cycles_repeats`` timed renders, the long ones with
+    ``cycles_long_repeats``, merged into one series; *runner* holds the script, python
+    and workdir keywords."""
+    state = {"last": 0}
+
+    def cb(done, total):
+        progress.step(f"cycles {bs.name} {done}/{total}", n=max(0, done - state["last"]))
+        state["last"] = done
+
+    samples = config.cycles_samples_for(bs.name)
+    short = [n for n in samples if n < config.cycles_long_samples]
+    long_ = [n for n in samples if n >= config.cycles_long_samples]
+    series = None
+    for samples, repeats in ((short, config.cycles_repeats), (long_, config.cycles_long_repeats)):
+        if not samples:
+            continue
+        state["last"] = 0
+        part = render_cycles_series(scene, samples, settings=CyclesSettings(repeats=repeats), progress=cb, **runner)
+        if series is None:
+            series = part
+        else:
+            series["samples"] = list(series["samples"]) + list(part["samples"])
+            series["times"] = list(series["times"]) + list(part["times"])
+            series["images"].update(part["images"])
+    return series
 
 
 def default_setting(config: BenchConfig) -> Optional[Setting]:
@@ -507,10 +525,7 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
     started = time.time()
     python = cycles_python or sys.executable
     cycles_reason = _cycles_skip_reason(config, use_cycles, cycles_script, python)
-    oiio_version = oiio_mod.oiio_version() if use_oiio else None
-    oiio_modes = tuple(config.oiio_modes) if oiio_version else ()
-    oiio_reason = None if oiio_version else ("switched off (--no-oiio)" if not use_oiio else
-                                             "OpenImageIO not importable (pip install openimageio)")
+    oiio_version, oiio_modes, oiio_reason = _oiio_availability(config, use_oiio)
     for reason, what in ((cycles_reason, "Cycles"), (oiio_reason, "OpenImageIO")):
         if reason:
             log(f"parasat bench: {what} skipped: {reason}")
@@ -531,33 +546,52 @@ def run_bench(config: BenchConfig, *, cycles_script: Optional[str] = None, cycle
             results["oiio"] = {"available": bool(oiio_version), "version": oiio_version, "reason": oiio_reason,
                                "modes": list(oiio_modes)}
             if cycles_reason is None:
-                try:
-                    per_scene = []
-                    for bs in cycles_benched(config):
-                        sr = next(r for r in results["scenes"] if r["name"] == bs.name)
-                        per_scene.append(run_cycles(config, bs, sr, images[bs.name], bar, script=cycles_script,
-                                                    python=python, workdir=workdir))
-                    first = per_scene[0]
-                    results["cycles"] = {"available": True, "blender_version": first["blender_version"],
-                                         "threads": first["threads"], "device": first["device"],
-                                         "setup": CYCLES_SETUP, "scenes": per_scene}
-                except CyclesError as exc:  # the rest of the bench stands on its own: record why, go on
-                    log(f"parasat bench: Cycles failed, section skipped: {exc}")
-                    results["cycles"] = {"available": False, "reason": f"the Cycles run failed: {exc}"}
+                runner = dict(script=cycles_script, python=python, workdir=workdir)
+                results["cycles"] = _cycles_section(config, results["scenes"], images, bar, runner, log)
             else:
                 results["cycles"] = {"available": False, "reason": cycles_reason}
-            if use_scaling:
-                results["scaling"] = run_scaling(config, bar)
-            else:
-                results["scaling"] = None
+            results["scaling"] = run_scaling(config, bar) if use_scaling else None
     finally:
         bar.close()
     for imgs in images.values():  # full images were only needed for the Cycles section
-        for key in [k for k in imgs if k.startswith("_")]:
-            imgs.pop(key)
+        _drop_private(imgs)
     results["finished"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     results["seconds"] = time.time() - started
     return results, images
+
+
+def _oiio_availability(config: BenchConfig, use_oiio: bool) -> tuple:
+    """``(version, modes, reason)`` of the OpenImageIO section: the installed version
+    (None when switched off or missing), the lookup modes to run, and why it is skipped."""
+    version = oiio_mod.oiio_version() if use_oiio else None
+    modes = tuple(config.oiio_modes) if version else ()
+    reason = None if version else ("switched off (--no-oiio)" if not use_oiio else
+                                   "OpenImageIO not importable (pip install openimageio)")
+    return version, modes, reason
+
+
+def _drop_private(images: dict) -> None:
+    """Remove the entries whose key starts with ``_`` from *images*, in place."""
+    for key in [k for k in images if k.startswith("_")]:
+        images.pop(key)
+
+
+def _cycles_section(config: BenchConfig, scene_results: list, images: dict, bar: Progress, runner: dict,
+                    log: Callable[[str], None]) -> dict:
+    """The ``"cycles"`` entry of the results: :func:`run_cycles` on every Cycles scene
+    (*runner*: its script, python and workdir keywords), or, if a Cycles run fails, why
+    (logged; the rest of the bench stands on its own)."""
+    try:
+        per_scene = []
+        for bs in cycles_benched(config):
+            sr = next(r for r in scene_results if r["name"] == bs.name)
+            per_scene.append(run_cycles(config, bs, sr, images[bs.name], bar, **runner))
+        first = per_scene[0]
+        return {"available": True, "blender_version": first["blender_version"], "threads": first["threads"],
+                "device": first["device"], "setup": CYCLES_SETUP, "scenes": per_scene}
+    except CyclesError as exc:
+        log(f"parasat bench: Cycles failed, section skipped: {exc}")
+        return {"available": False, "reason": f"the Cycles run failed: {exc}"}
 
 
 def warm_up(config: BenchConfig) -> None:

@@ -227,13 +227,9 @@ def screen_truth(scene: Scene, levels: Optional[TruthLevels] = None, *, one_samp
         On bad levels.
     """
     levels = levels or TruthLevels()
+    _check_levels(levels)
     base, refine, edge_refine = levels.base, levels.refine, levels.edge_refine
     threshold, block, edge_block = levels.threshold, levels.block, levels.edge_block
-    if (base < 2 or base % 2 or refine < base or refine % 2 or edge_refine < base or edge_refine % 2
-            or block < 1 or edge_block < 1):
-        raise ValueError(f"screen_truth needs even base >= 2, even refine and edge_refine >= base and blocks >= 1 "
-                         f"(got base={base}, refine={refine}, edge_refine={edge_refine}, block={block}, "
-                         f"edge_block={edge_block})")
     t0 = time.perf_counter()
     cam = scene.camera
     w, h = int(cam.resolution_x), int(cam.resolution_y)
@@ -253,17 +249,8 @@ def screen_truth(scene: Scene, levels: Optional[TruthLevels] = None, *, one_samp
     for level, region, side in ((refine, flagged, block), (edge_refine, edges, edge_block)):
         n = 0
         if level > base:
-            for by in range(0, h, side):
-                for bx in range(0, w, side):
-                    y1, x1 = min(h, by + side), min(w, bx + side)
-                    if not region[by:y1, bx:x1].any() or (factor[by:y1, bx:x1] >= level).all():
-                        continue
-                    win = (bx, by, x1, y1)
-                    image[by:y1, bx:x1] = _render_box(scene, level, win)
-                    next_level[by:y1, bx:x1] = _render_box(scene, level // 2, win)
-                    factor[by:y1, bx:x1] = level
-                    n += 1
-                    subpixels += (y1 - by) * (x1 - bx) * (level * level + (level // 2) ** 2)
+            n, more = _refine_blocks(scene, level, region, side, (image, next_level, factor))
+            subpixels += more
             if progress is not None:
                 progress(f"truth {level}x{level} in {n} blocks")
         counts[level] = n
@@ -273,6 +260,38 @@ def screen_truth(scene: Scene, levels: Optional[TruthLevels] = None, *, one_samp
             "pixels_by_factor": {str(int(f)): int((factor == f).sum()) for f in np.unique(factor)},
             "subpixels": int(subpixels)}
     return ScreenTruth(image=image, next_level=next_level, factor=factor, seconds=time.perf_counter() - t0, info=info)
+
+
+def _check_levels(levels: TruthLevels) -> None:
+    """ValueError unless the levels are even, base >= 2, refinements >= base, blocks >= 1."""
+    base, refine, edge_refine = levels.base, levels.refine, levels.edge_refine
+    block, edge_block = levels.block, levels.edge_block
+    if (base < 2 or base % 2 or refine < base or refine % 2 or edge_refine < base or edge_refine % 2
+            or block < 1 or edge_block < 1):
+        raise ValueError(f"screen_truth needs even base >= 2, even refine and edge_refine >= base and blocks >= 1 "
+                         f"(got base={base}, refine={refine}, edge_refine={edge_refine}, block={block}, "
+                         f"edge_block={edge_block})")
+
+
+def _refine_blocks(scene: Scene, level: int, region, side: int, planes) -> tuple:
+    """Re-render at *level* x *level* (and half that) every *side*-pixel block that holds
+    a pixel of *region* and a pixel below *level*, into ``planes = (image, next_level,
+    factor)`` in place; returns ``(blocks rendered, sub-pixels rendered)``."""
+    image, next_level, factor = planes
+    h, w = factor.shape
+    n = subpixels = 0
+    for by in range(0, h, side):
+        for bx in range(0, w, side):
+            y1, x1 = min(h, by + side), min(w, bx + side)
+            if not region[by:y1, bx:x1].any() or (factor[by:y1, bx:x1] >= level).all():
+                continue
+            win = (bx, by, x1, y1)
+            image[by:y1, bx:x1] = _render_box(scene, level, win)
+            next_level[by:y1, bx:x1] = _render_box(scene, level // 2, win)
+            factor[by:y1, bx:x1] = level
+            n += 1
+            subpixels += (y1 - by) * (x1 - bx) * (level * level + (level // 2) ** 2)
+    return n, subpixels
 
 
 def over_world(image: np.ndarray, world_color) -> np.ndarray:
