@@ -234,52 +234,6 @@ def _leaf_hits(bvh: TriangleBVH, rs: _Rays, rays, leaves) -> np.ndarray:
     th = ray_triangle(rs.origins[pr], rs.dirs[pr], bvh.v0[tri], bvh.e1[tri], bvh.e2[tri])
     good = (th > rs.t_min[pr]) & (th < rs.t_max[pr]) & (tri != rs.skip[pr])
     return pr[good]
-    # zero direction components: that slab is "origin between the planes" (tested apart)
-    zero = np.abs(dirs) < 1e-300
-    inv_d = 1.0 / np.where(zero, 1.0, dirs)
-    any_zero = bool(zero.any())
-    for c0 in range(0, n, RAY_CHUNK):
-        rays = np.arange(c0, min(n, c0 + RAY_CHUNK))
-        nodes = np.zeros(rays.size, dtype=np.int64)
-        new_hits = False
-        while rays.size:
-            if new_hits:  # drop the pairs of rays found occluded
-                live = ~hit[rays]
-                rays, nodes = rays[live], nodes[live]
-                new_hits = False
-                if not rays.size:
-                    break
-            o, idv = origins[rays], inv_d[rays]
-            blo, bhi = bvh.lo[nodes], bvh.hi[nodes]
-            t1 = (blo - o) * idv
-            t2 = (bhi - o) * idv
-            near, far = np.minimum(t1, t2), np.maximum(t1, t2)
-            if any_zero:
-                z = zero[rays]
-                inside = (o >= blo) & (o <= bhi)
-                near = np.where(z, np.where(inside, -np.inf, np.inf), near)
-                far = np.where(z, np.where(inside, np.inf, -np.inf), far)
-            tn = near.max(axis=1)
-            tf = far.min(axis=1)
-            keep = (tn <= tf) & (tf >= t_min[rays]) & (tn <= t_max[rays])
-            rays, nodes = rays[keep], nodes[keep]
-            leaf = bvh.left[nodes] < 0
-            if leaf.any():
-                lr, ln = rays[leaf], nodes[leaf]
-                cnt = bvh.count[ln]
-                pr = np.repeat(lr, cnt)
-                first = np.repeat(bvh.start[ln] - np.cumsum(cnt) + cnt, cnt) + np.arange(cnt.sum())
-                tri = bvh.order[first]
-                th = ray_triangle(origins[pr], dirs[pr], bvh.v0[tri], bvh.e1[tri], bvh.e2[tri])
-                good = (th > t_min[pr]) & (th < t_max[pr]) & (tri != skip[pr])
-                if good.any():
-                    hit[pr[good]] = True
-                    new_hits = True
-            inner = ~leaf
-            ni = nodes[inner]
-            rays = np.concatenate([rays[inner], rays[inner]])
-            nodes = np.concatenate([bvh.left[ni], bvh.right[ni]])
-    return hit
 
 
 def occluded_brute(triangles, origins, dirs, t_max, *, t_min=0.0, skip=None) -> np.ndarray:
