@@ -26,7 +26,8 @@ everywhere, before any large allocation:
   connection (:func:`check_scheduler_address`).
 * Numeric ranges: texel magnitudes at most :data:`MAX_TEXEL_MAGNITUDE`, quad
   corners and mesh UVs at most :data:`MAX_UV_MAGNITUDE` (footprint centres: any
-  finite value), camera shift at most :data:`MAX_CAMERA_SHIFT`; camera,
+  finite value), camera shift at most :data:`MAX_CAMERA_SHIFT`
+  (:func:`parasat.camera.check_camera_values`); camera,
   light, material and world values finite, light directions defined. Inside these
   ranges every filter returns finite values; outside them parasat refuses with a
   :class:`LimitError` (a :class:`~parasat.errors.SceneError`, so also a
@@ -378,13 +379,13 @@ def _finite(what, value, lo=-MAX_VALUE_MAGNITUDE, hi=MAX_VALUE_MAGNITUDE):
 def check_scene_values(scene) -> None:
     """Check every scene value that could otherwise turn into NaN or Inf pixels.
 
-    Mesh UVs within
-    +-:data:`MAX_UV_MAGNITUDE`, mesh normals finite; each light's colour and power
+    Mesh UVs within +-:data:`MAX_UV_MAGNITUDE`, mesh normals finite; each light's colour and power
     finite (magnitudes at most :data:`MAX_VALUE_MAGNITUDE`), its matrix finite, its
     direction defined for SUN and SPOT (the local Z axis of ``matrix_world`` must not
     have zero length, e.g. an object scaled to 0), spot size in (0, pi] and blend in
     [0, 1]; material base colour, alpha and emission strength finite; the world
-    colour finite.
+    colour finite. The camera's shift and view plane are checked by
+    :func:`parasat.camera.check_camera_values` (with the camera code it needs).
 
     Raises
     ------
