@@ -25,7 +25,7 @@ import numpy as np
 
 from . import camera as camlib
 from .errors import SceneError
-from .limits import check_uv_range
+from .limits import check_scene_values, check_uv_range
 from .nodes import transform_uvs
 from .scene import Scene
 
@@ -218,7 +218,8 @@ def validate_scene(scene: Scene) -> None:
     Checks the camera (:func:`parasat.camera.validate_camera`), that every mesh has
     finite positions and UVs and material indices in range (holdout meshes: positions
     and UVs only), and that every light has finite non-negative power; then the
-    numeric ranges of :func:`parasat.limits.check_scene_values`.
+    numeric ranges of :func:`parasat.camera.check_camera_values` and
+    :func:`parasat.limits.check_scene_values`.
     """
     if scene is None or not hasattr(scene, "camera"):
         raise SceneError("render needs a parasat.scene.Scene with a camera")
@@ -243,9 +244,8 @@ def validate_scene(scene: Scene) -> None:
     for mat in scene.materials:
         if not np.all(np.isfinite(mat.base_color)) or not np.isfinite(mat.alpha):
             raise SceneError(f"material {mat.name!r}: base_color and alpha must be finite")
-    from .limits import check_scene_values
-
-    check_scene_values(scene)  # numeric ranges (camera shift, light directions, world colour, UVs)
+    camlib.check_camera_values(scene.camera)  # lens shift and a resolvable view plane
+    check_scene_values(scene)  # numeric ranges (light directions, world colour, UVs)
 
 
 def _cull_mesh_bbox(mesh, w2c, near, far, ortho, affine, width, height):
@@ -410,6 +410,30 @@ def _fringe(scr, degenerate, rasterised, w: int, h: int):
     return ~degenerate & ~off & ~rasterised, bbox
 
 
+def _select_triangles(scr, size, fringe: bool, src, mesh_id, counts: "TriangleCounts"):
+    """The screen-space triangles *scr* that :func:`prepare_geometry` keeps (see its
+    *fringe*), with the drop and in-frame tallies added to *counts*.
+
+    Returns
+    -------
+    keep : ndarray (T,) bool
+    bbox : ndarray (T, 4) int, pixel bounding boxes (all triangles).
+    bary : ndarray (K, 3, 3), barycentric edge functions of the kept triangles.
+    """
+    w, h = size
+    (ea, eb, ec), area2, degenerate, outside, subpixel, bbox = _screen_tests(scr, w, h)
+    counts.dropped_degenerate += int((degenerate & ~outside).sum())
+    counts.dropped_outside += int(outside.sum())
+    counts.dropped_subpixel += int((subpixel & ~degenerate).sum())
+    keep = ~degenerate & ~outside & ~subpixel
+    if fringe and scr.shape[0]:
+        keep, bbox = _fringe(scr, degenerate, keep, w, h)
+    for entry_idx, entry in enumerate(counts.per_mesh):
+        entry.in_frame = int(np.unique(src[keep & (mesh_id == entry_idx)]).size)
+    ea, eb, ec, area2 = ea[keep], eb[keep], ec[keep], area2[keep]
+    return keep, bbox, np.stack([ea, eb, ec], axis=-1) / area2[:, None, None]  # (K, 3, 3)
+
+
 def prepare_geometry(scene: Scene, fringe: bool = False) -> Geometry:
     """Cull, clip and project every triangle of *scene* (no pixel work).
 
@@ -443,19 +467,9 @@ def prepare_geometry(scene: Scene, fringe: bool = False) -> Geometry:
                          for mi, mesh in enumerate(scene.meshes))
              if p is not None]
     tri = _concatenate_parts(parts)
-    scr, src, mesh_id = tri["screen"], tri["src"], tri["mesh"]
-    (ea, eb, ec), area2, degenerate, outside, subpixel, bbox = _screen_tests(scr, w, h)
-    counts.dropped_degenerate += int((degenerate & ~outside).sum())
-    counts.dropped_outside += int(outside.sum())
-    counts.dropped_subpixel += int((subpixel & ~degenerate).sum())
-    keep = ~degenerate & ~outside & ~subpixel
-    if fringe and scr.shape[0]:
-        keep, bbox = _fringe(scr, degenerate, keep, w, h)
-    for entry_idx, entry in enumerate(counts.per_mesh):
-        entry.in_frame = int(np.unique(src[keep & (mesh_id == entry_idx)]).size)
-    scr, pc, uv, cn, area2 = scr[keep], tri["pc"][keep], tri["uv"][keep], tri["cn"][keep], area2[keep]
-    ea, eb, ec = ea[keep], eb[keep], ec[keep]
-    bary = np.stack([ea, eb, ec], axis=-1) / area2[:, None, None]  # (T, 3, 3)
+    src, mesh_id = tri["src"], tri["mesh"]
+    keep, bbox, bary = _select_triangles(tri["screen"], (w, h), fringe, src, mesh_id, counts)
+    scr, pc, uv, cn = tri["screen"][keep], tri["pc"][keep], tri["uv"][keep], tri["cn"][keep]
     wv = np.ones(pc.shape[:2]) if ortho else -pc[:, :, 2]
     q = np.concatenate([np.ones(pc.shape[:2])[:, :, None], uv, pc, cn], axis=2) / wv[:, :, None]  # (T, 3, 9)
     coef = np.einsum("tik,tij->tkj", q, bary)

@@ -26,7 +26,8 @@ everywhere, before any large allocation:
   connection (:func:`check_scheduler_address`).
 * Numeric ranges: texel magnitudes at most :data:`MAX_TEXEL_MAGNITUDE`, quad
   corners and mesh UVs at most :data:`MAX_UV_MAGNITUDE` (footprint centres: any
-  finite value), camera shift at most :data:`MAX_CAMERA_SHIFT`; camera,
+  finite value), camera shift at most :data:`MAX_CAMERA_SHIFT`
+  (:func:`parasat.camera.check_camera_values`); camera,
   light, material and world values finite, light directions defined. Inside these
   ranges every filter returns finite values; outside them parasat refuses with a
   :class:`LimitError` (a :class:`~parasat.errors.SceneError`, so also a
@@ -37,6 +38,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+from urllib.parse import urlsplit
 
 import numpy as np
 
@@ -133,27 +135,13 @@ def check_int(name: str, value, lo: int, hi: int) -> int:
     return v
 
 
-def int_arg(name: str, lo: int, hi: int):
-    """An argparse ``type=`` for integers in [lo, hi] (the message names *name*)."""
-    import argparse
-
-    def parse(text):
-        try:
-            return check_int(name, text, lo, hi)
-        except LimitError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-
-    parse.__name__ = "integer"
-    return parse
-
-
 def available_memory_bytes():
     """Memory this process may still use, bytes: the smaller of the address-space
     limit (``ulimit -v``) minus what is mapped now and the system's MemAvailable;
     None if neither is known."""
     limits = []
     try:
-        import resource
+        import resource  # lazy: a Unix-only module (ImportError elsewhere, caught below)
 
         soft, _hard = resource.getrlimit(resource.RLIMIT_AS)
         if soft not in (resource.RLIM_INFINITY, -1):
@@ -175,6 +163,16 @@ def available_memory_bytes():
     except (OSError, ValueError):
         pass
     return min(limits) if limits else None
+
+
+def _check_pixels_and_memory(pixels: int, limit: int, need: int, over_limit: str, over_memory) -> None:
+    """Raise :class:`LimitError` with *over_limit* if *pixels* exceeds *limit*, or with
+    ``over_memory(available bytes)`` if *need* bytes exceed :func:`available_memory_bytes`."""
+    if pixels > limit:
+        raise LimitError(over_limit)
+    avail = available_memory_bytes()
+    if avail is not None and need > avail:
+        raise LimitError(over_memory(avail))
 
 
 def render_memory_bytes(width: int, height: int) -> int:
@@ -206,14 +204,12 @@ def check_render_size(width, height, max_pixels=None, *, what="render resolution
     w = check_int(f"{what} width", width, 1, MAX_RENDER_DIMENSION)
     h = check_int(f"{what} height", height, 1, MAX_RENDER_DIMENSION)
     need = render_memory_bytes(w, h)
-    if w * h > limit:
-        raise LimitError(f"{what} {w} x {h} ({w * h / 1e6:.1f} Mpx) exceeds parasat's memory limit of "
-                         f"{limit / 1e6:.1f} Mpx ({limit} pixels); it would need about {_fmt_bytes(need)} of "
-                         f"memory; {hint}")
-    avail = available_memory_bytes()
-    if avail is not None and need > avail:
-        raise LimitError(f"{what} {w} x {h} ({w * h / 1e6:.1f} Mpx) would need about {_fmt_bytes(need)} of "
-                         f"memory but only {_fmt_bytes(avail)} is available; lower the resolution")
+    _check_pixels_and_memory(
+        w * h, limit, need,
+        f"{what} {w} x {h} ({w * h / 1e6:.1f} Mpx) exceeds parasat's memory limit of {limit / 1e6:.1f} Mpx "
+        f"({limit} pixels); it would need about {_fmt_bytes(need)} of memory; {hint}",
+        lambda avail: f"{what} {w} x {h} ({w * h / 1e6:.1f} Mpx) would need about {_fmt_bytes(need)} of "
+                      f"memory but only {_fmt_bytes(avail)} is available; lower the resolution")
     return w, h
 
 
@@ -247,15 +243,14 @@ def check_texture_size(width, height, channels, max_pixels=None, *, source="text
     if w < 1 or h < 1:
         raise LimitError(f"{source}: declares an empty image ({w} x {h} pixels)")
     need = texture_memory_bytes(w, h, channels)
-    if w * h > limit:
-        raise LimitError(f"{source}: declares {w} x {h} = {w * h / 1e6:.1f} Mpx, over the texture limit of "
-                         f"{limit / 1e6:.1f} Mpx ({limit} pixels); decoding and filtering it would need about "
-                         f"{_fmt_bytes(need)} (raise the limit with --max-texture-pixels if it is genuine)")
-    avail = available_memory_bytes()
-    if avail is not None and need > avail:
-        raise LimitError(f"{source}: declares {w} x {h} pixels x {max(1, int(channels))} channels; decoding it and "
-                         f"building its filter tables would need about {_fmt_bytes(need)} of memory but only "
-                         f"{_fmt_bytes(avail)} is available; use a smaller texture (or free memory)")
+    _check_pixels_and_memory(
+        w * h, limit, need,
+        f"{source}: declares {w} x {h} = {w * h / 1e6:.1f} Mpx, over the texture limit of {limit / 1e6:.1f} Mpx "
+        f"({limit} pixels); decoding and filtering it would need about {_fmt_bytes(need)} (raise the limit "
+        f"with --max-texture-pixels if it is genuine)",
+        lambda avail: f"{source}: declares {w} x {h} pixels x {max(1, int(channels))} channels; decoding it and "
+                      f"building its filter tables would need about {_fmt_bytes(need)} of memory but only "
+                      f"{_fmt_bytes(avail)} is available; use a smaller texture (or free memory)")
 
 
 def check_texture_alpha(texture, where="texture") -> None:
@@ -326,8 +321,6 @@ def check_scheduler_address(address) -> str:
     LimitError
         If the address is empty or malformed (the message shows the expected form).
     """
-    from urllib.parse import urlsplit
-
     text = "" if address is None else str(address).strip()
     form = "expected SCHEME://HOST:PORT, e.g. tcp://127.0.0.1:8786"
     if not text:
@@ -383,48 +376,22 @@ def _finite(what, value, lo=-MAX_VALUE_MAGNITUDE, hi=MAX_VALUE_MAGNITUDE):
         raise LimitError(f"{what} must be within [{lo:g}, {hi:g}], got {np.array2string(a.reshape(-1), precision=4)}")
 
 
-def check_camera_values(cam) -> None:
-    """Camera values that :func:`parasat.camera.validate_camera` does not cover:
-    lens shift within +-:data:`MAX_CAMERA_SHIFT` and a view plane float64 can resolve."""
-    for name in ("shift_x", "shift_y"):
-        val = float(getattr(cam, name))
-        if not math.isfinite(val) or abs(val) > MAX_CAMERA_SHIFT:
-            raise LimitError(f"camera {name} must be a finite number within +-{MAX_CAMERA_SHIFT:g} "
-                             f"(units of the larger image side), got {val!r}")
-    from .camera import viewplane
-
-    try:
-        with np.errstate(all="ignore"):
-            vp = viewplane(cam)
-        xs, ys = vp.xmax - vp.xmin, vp.ymax - vp.ymin
-        scale = max(abs(vp.xmin), abs(vp.xmax), abs(vp.ymin), abs(vp.ymax))
-        ok = all(math.isfinite(t) for t in (vp.xmin, vp.xmax, vp.ymin, vp.ymax, xs, ys)) and xs > 1e-12 * scale \
-            and ys > 1e-12 * scale and xs > 0 and ys > 0
-    except (ZeroDivisionError, OverflowError, ValueError):
-        ok = False
-    if not ok:
-        raise LimitError(f"camera lens {cam.lens!r}, sensor {cam.sensor_width!r} x {cam.sensor_height!r}, "
-                         f"ortho_scale {cam.ortho_scale!r}, clip_start {cam.clip_start!r} and shift "
-                         f"({cam.shift_x!r}, {cam.shift_y!r}) give a view plane float64 cannot resolve")
-
-
 def check_scene_values(scene) -> None:
     """Check every scene value that could otherwise turn into NaN or Inf pixels.
 
-    Camera shift and view plane (:func:`check_camera_values`); mesh UVs within
-    +-:data:`MAX_UV_MAGNITUDE`, mesh normals finite; each light's colour and power
+    Mesh UVs within +-:data:`MAX_UV_MAGNITUDE`, mesh normals finite; each light's colour and power
     finite (magnitudes at most :data:`MAX_VALUE_MAGNITUDE`), its matrix finite, its
     direction defined for SUN and SPOT (the local Z axis of ``matrix_world`` must not
     have zero length, e.g. an object scaled to 0), spot size in (0, pi] and blend in
     [0, 1]; material base colour, alpha and emission strength finite; the world
-    colour finite.
+    colour finite. The camera's shift and view plane are checked by
+    :func:`parasat.camera.check_camera_values` (with the camera code it needs).
 
     Raises
     ------
     LimitError
         Naming the object and field.
     """
-    check_camera_values(scene.camera)
     for mesh in scene.meshes:
         if np.all(np.isfinite(mesh.uvs)):
             check_uv_range(mesh.uvs, f"mesh {mesh.name!r} UVs")

@@ -27,6 +27,7 @@ needs no materials (its ``material_index`` is not used) and casts no light or sh
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import stat
@@ -35,6 +36,7 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
+from .commit import write_atomic
 from .nodes import ColorOp, check_uv_transform
 from .texture import Texture
 
@@ -69,6 +71,12 @@ TEXTURE_ALPHA_USES = ("TRANSPARENCY", "ASSOCIATED", "STRAIGHT")
 INTERPOLATIONS = ("Closest", "Linear")
 #: UDIM tile numbers: 1001 + u_tile + 10 v_tile, u_tile in 0..9 (Blender's range).
 UDIM_TILE_RANGE = (1001, 2000)
+
+
+def _check_choice(what: str, value, choices) -> None:
+    """Raise ValueError("<what> must be one of <choices>, got <value>") unless *value* is in *choices*."""
+    if value not in choices:
+        raise ValueError(f"{what} must be one of {choices}, got {value!r}")
 
 
 @dataclass
@@ -116,10 +124,8 @@ class Camera:
 
     def __post_init__(self):
         self.matrix_world = np.asarray(self.matrix_world, dtype=np.float64).reshape(4, 4)
-        if self.type not in CAMERA_TYPES:
-            raise ValueError(f"camera type must be one of {CAMERA_TYPES}, got {self.type!r}")
-        if self.sensor_fit not in SENSOR_FITS:
-            raise ValueError(f"camera sensor_fit must be one of {SENSOR_FITS}, got {self.sensor_fit!r}")
+        _check_choice("camera type", self.type, CAMERA_TYPES)
+        _check_choice("camera sensor_fit", self.sensor_fit, SENSOR_FITS)
 
 
 @dataclass
@@ -184,11 +190,8 @@ class ImageTexture:
             raise ValueError(f"image texture {self.source!r}: color_ops must be parasat.nodes.ColorOp values")
         for what, mode in (("alpha_mode", self.alpha_mode), ("srgb_encoded_alpha_mode",
                                                              self.srgb_encoded_alpha_mode)):
-            if mode not in ALPHA_MODES:
-                raise ValueError(f"image texture {self.source!r}: {what} must be one of {ALPHA_MODES}, got {mode!r}")
-        if self.interpolation not in INTERPOLATIONS:
-            raise ValueError(f"image texture {self.source!r}: interpolation must be one of {INTERPOLATIONS}, got "
-                             f"{self.interpolation!r}")
+            _check_choice(f"image texture {self.source!r}: {what}", mode, ALPHA_MODES)
+        _check_choice(f"image texture {self.source!r}: interpolation", self.interpolation, INTERPOLATIONS)
         if self.srgb_encoded is not None and self.srgb_encoded.shape != self.texture.shape:
             raise ValueError(f"image texture {self.source!r}: srgb_encoded has shape {self.srgb_encoded.shape}, "
                              f"the texture {self.texture.shape}")
@@ -286,9 +289,7 @@ class Material:
         unknown = sorted(set(self.parameter_images) - set(PARAMETER_MAPS))
         if unknown:
             raise ValueError(f"material {self.name!r}: parameter_images may hold {PARAMETER_MAPS}, got {unknown}")
-        if self.texture_alpha not in TEXTURE_ALPHA_USES:
-            raise ValueError(f"material {self.name!r}: texture_alpha must be one of {TEXTURE_ALPHA_USES}, got "
-                             f"{self.texture_alpha!r}")
+        _check_choice(f"material {self.name!r}: texture_alpha", self.texture_alpha, TEXTURE_ALPHA_USES)
         self.base_color = np.asarray(self.base_color, dtype=np.float64).reshape(-1)
         if self.base_color.shape[0] == 3:
             self.base_color = np.append(self.base_color, 1.0)
@@ -302,8 +303,7 @@ class Material:
         if not (np.isfinite(self.ior) and self.ior > 0):
             raise ValueError(f"material {self.name!r}: ior must be a positive number, got {self.ior!r}")
         self.ior = float(self.ior)
-        if self.shading not in SHADING_MODELS:
-            raise ValueError(f"material {self.name!r}: shading must be one of {SHADING_MODELS}, got {self.shading!r}")
+        _check_choice(f"material {self.name!r}: shading", self.shading, SHADING_MODELS)
 
 
 @dataclass
@@ -406,10 +406,8 @@ class Light:
     def __post_init__(self):
         self.color = np.asarray(self.color, dtype=np.float64).reshape(3)
         self.matrix_world = np.asarray(self.matrix_world, dtype=np.float64).reshape(4, 4)
-        if self.type not in LIGHT_TYPES:
-            raise ValueError(f"light type must be one of {LIGHT_TYPES}, got {self.type!r}")
-        if self.shape not in AREA_SHAPES:
-            raise ValueError(f"area light shape must be one of {AREA_SHAPES}, got {self.shape!r}")
+        _check_choice("light type", self.type, LIGHT_TYPES)
+        _check_choice("area light shape", self.shape, AREA_SHAPES)
         for name in ("cast_shadow", "diffuse", "glossy"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"light {name} must be True or False, got {getattr(self, name)!r:.60}")
@@ -465,17 +463,13 @@ def _camera_header(cam: Camera) -> dict:
     return {k: (v.item() if hasattr(v, "item") else v) for k, v in d.items()}
 
 
-def _stored(tex: Texture) -> np.ndarray:
-    return tex.integer_pixels if tex.integer_pixels is not None else tex.pixels
-
-
 def _image_header(image: ImageTexture, prefix: str, arrays: dict) -> dict:
     tex = image.texture
-    arrays[f"{prefix}_pixels"] = _stored(tex)
+    arrays[f"{prefix}_pixels"] = tex.stored_pixels
     entry = {"wrap": tex.wrap, "name": tex.name, "interpolation": image.interpolation,
              "colorspace": image.colorspace, "source": image.source, "alpha_mode": image.alpha_mode}
     if image.srgb_encoded is not None:
-        arrays[f"{prefix}_srgb_encoded"] = _stored(image.srgb_encoded)
+        arrays[f"{prefix}_srgb_encoded"] = image.srgb_encoded.stored_pixels
         entry["srgb_encoded_alpha_mode"] = image.srgb_encoded_alpha_mode
     if image.uv_transform is not None:
         entry["uv_transform"] = image.uv_transform.tolist()
@@ -502,6 +496,49 @@ def _image_from_header(im: dict, prefix: str, data) -> ImageTexture:
                         uv_transform=im.get("uv_transform"), color_ops=tuple(ColorOp.from_dict(d) for d in ops))
 
 
+def _mesh_header(k: int, mesh: Mesh, arrays: dict) -> dict:
+    """Header entry of mesh *k*; its arrays go into *arrays* as ``mesh<k>_<field>``."""
+    entry = {"name": mesh.name, "terminator_offset": float(getattr(mesh, "terminator_offset", 0.1))}
+    if getattr(mesh, "holdout", False):
+        entry["holdout"] = True
+    arrays[f"mesh{k}_positions"] = mesh.positions
+    arrays[f"mesh{k}_triangles"] = mesh.triangles
+    arrays[f"mesh{k}_uvs"] = mesh.uvs
+    arrays[f"mesh{k}_material_index"] = mesh.material_index
+    for name in ("normals", "colors", "tangents"):
+        if getattr(mesh, name, None) is not None:
+            arrays[f"mesh{k}_{name}"] = getattr(mesh, name)
+    return entry
+
+
+def _material_header(k: int, mat: Material, arrays: dict) -> dict:
+    """Header entry of material *k*; its arrays and images go into *arrays* as
+    ``material<k>_<field>``."""
+    entry = {"name": mat.name, "shading": mat.shading, "alpha": float(mat.alpha),
+             "emission_strength": float(mat.emission_strength), "image": None,
+             "texture_alpha": mat.texture_alpha}
+    entry.update({name: float(getattr(mat, name, default)) for name, default in PRINCIPLED_DEFAULTS.items()})
+    entry["glossy_multiscatter"] = bool(getattr(mat, "glossy_multiscatter", True))
+    if getattr(mat, "color_attribute", False):
+        entry["color_attribute"] = True
+    if getattr(mat, "normal_map", None) is not None:
+        entry["normal_map"] = _image_header(mat.normal_map, f"material{k}_normal_map", arrays)
+        entry["normal_strength"] = float(mat.normal_strength)
+    maps = getattr(mat, "parameter_images", {})
+    if maps:
+        entry["parameter_images"] = {name: _image_header(im, f"material{k}_{name}", arrays)
+                                     for name, im in sorted(maps.items())}
+    arrays[f"material{k}_base_color"] = mat.base_color
+    arrays[f"material{k}_specular_tint"] = getattr(mat, "specular_tint", np.ones(3))
+    arrays[f"material{k}_emission_color"] = getattr(mat, "emission_color", np.zeros(3))
+    if mat.image is not None:
+        entry["image"] = _image_header(mat.image, f"material{k}", arrays)
+        if mat.image.udim_tiles is not None:
+            entry["image"]["udim_tiles"] = {str(n): _image_header(t, f"material{k}_tile{n}", arrays)
+                                            for n, t in sorted(mat.image.udim_tiles.items())}
+    return entry
+
+
 def save_scene(scene: Scene, path) -> None:
     """Write *scene* to *path* (``.npz``) atomically. See :class:`Scene`."""
     arrays = {"camera_matrix": scene.camera.matrix_world, "world_color": scene.world_color}
@@ -514,52 +551,14 @@ def save_scene(scene: Scene, path) -> None:
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
               "film_transparent": bool(getattr(scene, "film_transparent", False)),
               "warnings": [str(w) for w in getattr(scene, "warnings", [])]}
-    for k, mesh in enumerate(scene.meshes):
-        entry = {"name": mesh.name, "terminator_offset": float(getattr(mesh, "terminator_offset", 0.1))}
-        if getattr(mesh, "holdout", False):
-            entry["holdout"] = True
-        header["meshes"].append(entry)
-        arrays[f"mesh{k}_positions"] = mesh.positions
-        arrays[f"mesh{k}_triangles"] = mesh.triangles
-        arrays[f"mesh{k}_uvs"] = mesh.uvs
-        arrays[f"mesh{k}_material_index"] = mesh.material_index
-        if getattr(mesh, "normals", None) is not None:
-            arrays[f"mesh{k}_normals"] = mesh.normals
-        if getattr(mesh, "colors", None) is not None:
-            arrays[f"mesh{k}_colors"] = mesh.colors
-        if getattr(mesh, "tangents", None) is not None:
-            arrays[f"mesh{k}_tangents"] = mesh.tangents
-    for k, mat in enumerate(scene.materials):
-        entry = {"name": mat.name, "shading": mat.shading, "alpha": float(mat.alpha),
-                 "emission_strength": float(mat.emission_strength), "image": None,
-                 "texture_alpha": mat.texture_alpha}
-        entry.update({name: float(getattr(mat, name, default)) for name, default in PRINCIPLED_DEFAULTS.items()})
-        entry["glossy_multiscatter"] = bool(getattr(mat, "glossy_multiscatter", True))
-        if getattr(mat, "color_attribute", False):
-            entry["color_attribute"] = True
-        if getattr(mat, "normal_map", None) is not None:
-            entry["normal_map"] = _image_header(mat.normal_map, f"material{k}_normal_map", arrays)
-            entry["normal_strength"] = float(mat.normal_strength)
-        maps = getattr(mat, "parameter_images", {})
-        if maps:
-            entry["parameter_images"] = {name: _image_header(im, f"material{k}_{name}", arrays)
-                                         for name, im in sorted(maps.items())}
-        arrays[f"material{k}_base_color"] = mat.base_color
-        arrays[f"material{k}_specular_tint"] = getattr(mat, "specular_tint", np.ones(3))
-        arrays[f"material{k}_emission_color"] = getattr(mat, "emission_color", np.zeros(3))
-        if mat.image is not None:
-            entry["image"] = _image_header(mat.image, f"material{k}", arrays)
-            if mat.image.udim_tiles is not None:
-                entry["image"]["udim_tiles"] = {str(n): _image_header(t, f"material{k}_tile{n}", arrays)
-                                                for n, t in sorted(mat.image.udim_tiles.items())}
-        header["materials"].append(entry)
+    header["meshes"] = [_mesh_header(k, mesh, arrays) for k, mesh in enumerate(scene.meshes)]
+    header["materials"] = [_material_header(k, mat, arrays) for k, mat in enumerate(scene.materials)]
     for k, light in enumerate(scene.lights):
         header["lights"].append({"type": light.type, "power": float(light.power),
                                  "spot_size": float(light.spot_size), "spot_blend": float(light.spot_blend)})
         arrays[f"light{k}_color"] = light.color
         arrays[f"light{k}_matrix"] = light.matrix_world
     arrays["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
-    from .commit import write_atomic
 
     def write(tmp):
         with open(tmp, "wb") as fh:
@@ -615,6 +614,53 @@ def _check_header_types(header, path) -> None:
         _header_choice(li["type"], LIGHT_TYPES, f"light {k} type", path)
 
 
+def _mesh_from_header(k: int, m: dict, data) -> Mesh:
+    """Mesh *k* from its header entry *m* and the ``mesh<k>_<field>`` arrays of *data*."""
+    mesh = Mesh(name=m["name"], positions=data[f"mesh{k}_positions"], triangles=data[f"mesh{k}_triangles"],
+                uvs=data[f"mesh{k}_uvs"], material_index=data[f"mesh{k}_material_index"],
+                normals=data[f"mesh{k}_normals"] if f"mesh{k}_normals" in data else None,
+                terminator_offset=m.get("terminator_offset", 0.1), holdout=bool(m.get("holdout", False)))
+    if f"mesh{k}_colors" in data or f"mesh{k}_tangents" in data:
+        mesh.colors = data[f"mesh{k}_colors"] if f"mesh{k}_colors" in data else None
+        mesh.tangents = data[f"mesh{k}_tangents"] if f"mesh{k}_tangents" in data else None
+        mesh.__post_init__()
+    return mesh
+
+
+def _material_from_header(k: int, m: dict, data, path) -> Material:
+    """Material *k* from its header entry *m* and the ``material<k>_<field>`` arrays and
+    images of *data* (a ValueError naming *path* for a malformed entry)."""
+    image = None
+    if m["image"] is not None:
+        im = m["image"]
+        image = _image_from_header(im, f"material{k}", data)
+        if im.get("udim_tiles"):
+            image.udim_tiles = {int(n): _image_from_header(t, f"material{k}_tile{n}", data)
+                                for n, t in im["udim_tiles"].items()}
+    # PRINCIPLED parameters: absent from files written before they existed (defaults)
+    extra = {name: m.get(name, default) for name, default in PRINCIPLED_DEFAULTS.items()}
+    extra["glossy_multiscatter"] = bool(m.get("glossy_multiscatter", True))
+    if m.get("color_attribute", False) is not False:
+        if m["color_attribute"] is not True:
+            raise ValueError(f"{path}: material {m['name']!r}: color_attribute must be true or false, "
+                             f"got {m['color_attribute']!r}")
+        extra["color_attribute"] = True
+    if m.get("normal_map") is not None:
+        extra["normal_map"] = _image_from_header(m["normal_map"], f"material{k}_normal_map", data)
+        extra["normal_strength"] = float(m.get("normal_strength", 1.0))
+    maps = m.get("parameter_images", {})
+    if not isinstance(maps, dict):
+        raise ValueError(f"{path}: material {m['name']!r}: parameter_images must be an object, got {maps!r}")
+    if maps:
+        extra["parameter_images"] = {name: _image_from_header(im, f"material{k}_{name}", data)
+                                     for name, im in maps.items()}
+    for name, default in (("specular_tint", np.ones(3)), ("emission_color", np.zeros(3))):
+        extra[name] = data[f"material{k}_{name}"] if f"material{k}_{name}" in data else default
+    return Material(name=m["name"], base_color=data[f"material{k}_base_color"], image=image, shading=m["shading"],
+                    alpha=m["alpha"], emission_strength=m["emission_strength"],
+                    texture_alpha=m.get("texture_alpha", "TRANSPARENCY"), **extra)
+
+
 def load_scene(path) -> Scene:
     """Read a ``.npz`` scene written by :func:`save_scene`.
 
@@ -647,48 +693,8 @@ def load_scene(path) -> Scene:
                              f"supports ({FORMAT_VERSION}); upgrade parasat")
         _check_header_types(header, path)
         camera = Camera(matrix_world=data["camera_matrix"], **header["camera"])
-        meshes = [Mesh(name=m["name"], positions=data[f"mesh{k}_positions"], triangles=data[f"mesh{k}_triangles"],
-                       uvs=data[f"mesh{k}_uvs"], material_index=data[f"mesh{k}_material_index"],
-                       normals=data[f"mesh{k}_normals"] if f"mesh{k}_normals" in data else None,
-                       terminator_offset=m.get("terminator_offset", 0.1), holdout=bool(m.get("holdout", False)))
-                  for k, m in enumerate(header["meshes"])]
-        for k, mesh in enumerate(meshes):
-            if f"mesh{k}_colors" in data or f"mesh{k}_tangents" in data:
-                mesh.colors = data[f"mesh{k}_colors"] if f"mesh{k}_colors" in data else None
-                mesh.tangents = data[f"mesh{k}_tangents"] if f"mesh{k}_tangents" in data else None
-                mesh.__post_init__()
-        materials = []
-        for k, m in enumerate(header["materials"]):
-            image = None
-            if m["image"] is not None:
-                im = m["image"]
-                image = _image_from_header(im, f"material{k}", data)
-                if im.get("udim_tiles"):
-                    image.udim_tiles = {int(n): _image_from_header(t, f"material{k}_tile{n}", data)
-                                        for n, t in im["udim_tiles"].items()}
-            # PRINCIPLED parameters: absent from files written before they existed (defaults)
-            extra = {name: m.get(name, default) for name, default in PRINCIPLED_DEFAULTS.items()}
-            extra["glossy_multiscatter"] = bool(m.get("glossy_multiscatter", True))
-            if m.get("color_attribute", False) is not False:
-                if m["color_attribute"] is not True:
-                    raise ValueError(f"{path}: material {m['name']!r}: color_attribute must be true or false, "
-                                     f"got {m['color_attribute']!r}")
-                extra["color_attribute"] = True
-            if m.get("normal_map") is not None:
-                extra["normal_map"] = _image_from_header(m["normal_map"], f"material{k}_normal_map", data)
-                extra["normal_strength"] = float(m.get("normal_strength", 1.0))
-            maps = m.get("parameter_images", {})
-            if not isinstance(maps, dict):
-                raise ValueError(f"{path}: material {m['name']!r}: parameter_images must be an object, got {maps!r}")
-            if maps:
-                extra["parameter_images"] = {name: _image_from_header(im, f"material{k}_{name}", data)
-                                             for name, im in maps.items()}
-            for name, default in (("specular_tint", np.ones(3)), ("emission_color", np.zeros(3))):
-                extra[name] = data[f"material{k}_{name}"] if f"material{k}_{name}" in data else default
-            materials.append(Material(name=m["name"], base_color=data[f"material{k}_base_color"], image=image,
-                                      shading=m["shading"], alpha=m["alpha"],
-                                      emission_strength=m["emission_strength"],
-                                      texture_alpha=m.get("texture_alpha", "TRANSPARENCY"), **extra))
+        meshes = [_mesh_from_header(k, m, data) for k, m in enumerate(header["meshes"])]
+        materials = [_material_from_header(k, m, data, path) for k, m in enumerate(header["materials"])]
         lights = [Light(type=li["type"], color=data[f"light{k}_color"], power=li["power"],
                         matrix_world=data[f"light{k}_matrix"], spot_size=li["spot_size"],
                         spot_blend=li["spot_blend"]) for k, li in enumerate(header["lights"])]
@@ -724,8 +730,6 @@ def apply_occluders(scene: Scene, mode: str) -> Scene:
     ValueError
         On an unknown mode, or a scene without meshes.
     """
-    import dataclasses
-
     if mode not in OCCLUDER_MODES:
         raise ValueError(f"occluders must be one of {', '.join(OCCLUDER_MODES)}, got {mode!r}")
     if not scene.meshes:

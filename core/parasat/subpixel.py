@@ -37,6 +37,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geometry import Q_W
+from .samples import clamp_jacobian, surface_samples
+
 #: Largest number of sub-pixels per side.
 MAX_SPLIT = 8
 
@@ -91,14 +94,6 @@ def split_counts(nonlin, tolerance, max_split: int = MAX_SPLIT) -> np.ndarray:
     return np.clip(np.nan_to_num(n, nan=1.0), 1, max_split).astype(np.int64)
 
 
-def subpixel_offsets(n: int) -> np.ndarray:
-    """Centres of the n x n sub-pixels relative to the pixel centre: (n*n, 2), in
-    pixels, row by row from the bottom-left."""
-    g = (np.arange(n) + 0.5) / n - 0.5
-    gx, gy = np.meshgrid(g, g, indexing="xy")
-    return np.stack([gx.ravel(), gy.ravel()], axis=1)
-
-
 def split_shape(coef_w, x, y, n, max_split: int = MAX_SPLIT):
     """Sub-pixels per axis (nx, ny) of the fewest rectangles whose stretch
     ``a / nx + b / ny`` (``a = |D_x| / (2 D)``, ``b = |D_y| / (2 D)``) is at most
@@ -142,8 +137,6 @@ def split_shape(coef_w, x, y, n, max_split: int = MAX_SPLIT):
 
 def _subpixel_average(geom, lookup, tri, x, y, nx: int, ny: int, max_footprint):
     """Average (k, C) of the values at the nx x ny sub-pixel footprints of pixels (x, y)."""
-    from .samples import clamp_jacobian, surface_samples
-
     gx = (np.arange(nx) + 0.5) / nx - 0.5
     gy = (np.arange(ny) + 0.5) / ny - 0.5
     ox, oy = (g.ravel() for g in np.meshgrid(gx, gy, indexing="xy"))
@@ -177,8 +170,6 @@ def split_values(geom, lookup, tri, x, y, tolerance, max_footprint, max_split: i
     counts : ndarray (k, 2) int, sub-pixels along x and y (:func:`split_shape` of the
         bound's n).
     """
-    from .geometry import Q_W
-
     coef_w = geom.coef[tri, Q_W]
     n = split_counts(nonlinearity(coef_w, x, y), tolerance, max_split)
     index = np.nonzero(n > 1)[0]

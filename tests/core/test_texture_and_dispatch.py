@@ -73,10 +73,10 @@ def test_tables_built_lazily_and_once():
         calls.append(tex)
         return {"n": len(calls)}
 
-    assert t.tables_built == [] and not t.has_table("x")
+    assert t.tables_built == []
     a = t.table("x", build)
     b = t.table("x", build)
-    assert a is b and len(calls) == 1 and t.tables_built == ["x"] and t.has_table("x")
+    assert a is b and len(calls) == 1 and t.tables_built == ["x"]
     # Filters record their own tables only when used.
     filter_footprints(t, np.zeros((1, 2)), np.zeros((1, 2, 2)), "point")
     filter_footprints(t, np.zeros((1, 2)), np.zeros((1, 2, 2)), "bilinear")
@@ -99,6 +99,16 @@ def test_integer_textures_keep_their_values():
     np.testing.assert_allclose(whole, [[(0 + 255 + 128 + 64) / 4]], atol=1e-12)
     u16 = Texture(np.array([[65535]], dtype=np.uint16))
     assert filter_footprints(u16, np.zeros((1, 2)), np.zeros((1, 2, 2)), "mipmap")[0, 0] == 65535.0
+
+
+def test_integer_scale_and_stored_pixels_follow_the_dtype():
+    cases = [(np.uint8, 1 / 255), (np.uint16, 1 / 65535), (np.int8, 1 / 127), (np.int16, 1 / 32767),
+             (np.float32, 1.0), (np.float64, 1.0)]
+    for dtype, scale in cases:
+        t = Texture(np.ones((2, 3, 2), dtype=dtype))
+        assert abs(t.integer_scale - scale) <= 1e-15 * scale, dtype
+        assert t.stored_pixels.dtype == (np.dtype(dtype) if scale != 1.0 else np.float64), dtype
+        np.testing.assert_array_equal(t.stored_pixels, np.ones((2, 3, 2)))
 
 
 # ------------------------------------------------------------- dispatch

@@ -28,7 +28,7 @@ Conventions
   filters average and return. Integer textures are *not* rescaled (a uint8 texel
   of 255 is stored and returned as 255.0, like
   :func:`parasat.filters.filter_footprints`; renders multiply by
-  :func:`parasat.plan.integer_scale` afterwards). 8/16-bit integers are exact in
+  :attr:`parasat.texture.Texture.integer_scale` afterwards). 8/16-bit integers are exact in
   float32; float64 textures are rounded to float32, the precision OIIO filters in.
   No colour conversion is applied.
 
@@ -70,11 +70,13 @@ import os
 import shutil
 import tempfile
 import time
+from contextlib import contextmanager
 from typing import Callable, Optional, Tuple
 
 import numpy as np
 
 from ..errors import ParasatError
+from ..filters import to_texel_units
 from ..texture import Texture
 
 #: parasat wrap mode -> OIIO wrap mode name (``OpenImageIO.Wrap`` member and the
@@ -128,7 +130,7 @@ class OIIOError(ParasatError, RuntimeError):
 def _import_oiio():
     """Import OpenImageIO or raise :class:`OIIOError` saying how to install it."""
     try:
-        import OpenImageIO as oiio  # noqa: N813 (OIIO's own spelling)
+        import OpenImageIO as oiio  # noqa: N813  (lazy: an optional dependency)
     except ImportError as exc:  # pragma: no cover - exercised through monkeypatching
         raise OIIOError(
             "the OpenImageIO comparison needs the OpenImageIO Python module, which is not "
@@ -206,18 +208,24 @@ def make_oiio_texture(texture, path) -> str:
     config.attribute("compression", "zip")
     if not oiio.ImageBufAlgo.make_texture(oiio.MakeTxTexture, buf, path, config):
         raise OIIOError(f"OpenImageIO make_texture could not write {path!r}: {oiio.geterror()}")
-    inp = oiio.ImageInput.open(path)
-    if inp is None:
-        raise OIIOError(f"OpenImageIO cannot read back the texture file {path!r}: {oiio.geterror()}")
-    try:
-        level0 = inp.read_image(0, 0, 0, c, "float")
-    finally:
-        inp.close()
-    level0 = None if level0 is None else np.asarray(level0).reshape(h, w, c)
+    level0 = _read_level0(oiio, path, (h, w, c))
     if level0 is None or not np.array_equal(level0, pixels):
         raise OIIOError(f"texture file {path!r}: MIP level 0 read back differs from the input pixels "
                         "(OpenImageIO converted or resampled them); cannot compare")
     return path
+
+
+def _read_level0(oiio, path: str, shape):
+    """MIP level 0 of the texture file *path* as float32 *shape* ``(H, W, C)``, or None
+    if OIIO returns no pixels; an :class:`OIIOError` if the file cannot be opened."""
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise OIIOError(f"OpenImageIO cannot read back the texture file {path!r}: {oiio.geterror()}")
+    try:
+        level0 = inp.read_image(0, 0, 0, shape[2], "float")
+    finally:
+        inp.close()
+    return None if level0 is None else np.asarray(level0).reshape(shape)
 
 
 def _texture_opt(oiio, mode: str, wrap: str):
@@ -294,8 +302,6 @@ def _run_lookups(ts, filename: str, opt, st: np.ndarray, derivs: np.ndarray, nch
 def _oiio_coordinates(texture, uv, jacobian):
     """Footprints as OIIO's ``(s, t)`` (N, 2) and derivatives ``(dsdx, dtdx, dsdy, dtdy)``
     (N, 4), after the same validation, clamp and period reduction as the filters."""
-    from ..filters import to_texel_units
-
     center, jac = to_texel_units(texture, uv, jacobian)
     scale = np.array([texture.width, texture.height], dtype=np.float64)
     uvr = center / scale
@@ -314,6 +320,32 @@ def _mip_levels(oiio, filename) -> int:
             levels += 1
         inp.close()
     return levels
+
+
+@contextmanager
+def _texture_directory(workdir):
+    """The directory for the texture file: *workdir* (created if needed, kept), or a
+    temporary directory removed afterwards when *workdir* is None."""
+    if workdir is not None:
+        directory = os.fspath(workdir)
+        os.makedirs(directory, exist_ok=True)
+        yield directory
+        return
+    tmpdir = tempfile.mkdtemp(prefix="parasat-oiio-")
+    try:
+        yield tmpdir
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _write_texture_file(texture: Texture, directory: str) -> Tuple[str, float]:
+    """:func:`make_oiio_texture` into a new ``.tx`` file in *directory*; returns the
+    file name and the seconds writing and checking it took."""
+    fd, filename = tempfile.mkstemp(prefix="parasat-", suffix=".tx", dir=directory)
+    os.close(fd)
+    t0 = time.perf_counter()
+    make_oiio_texture(texture, filename)
+    return filename, time.perf_counter() - t0
 
 
 def oiio_filter_footprints(texture, uv, jacobian, *, workdir=None, mode: str = "default",
@@ -375,39 +407,19 @@ def oiio_filter_footprints(texture, uv, jacobian, *, workdir=None, mode: str = "
     texture = _as_texture(texture)
     if mode not in MODES:
         raise ValueError(f"unknown OIIO lookup mode {mode!r}; expected one of {tuple(MODES)}")
+    # 60+ lines: the docstring documents every field of the info dict; the body is short
     st, derivs = _oiio_coordinates(texture, uv, jacobian)
-    tmpdir = None
-    if workdir is None:
-        tmpdir = tempfile.mkdtemp(prefix="parasat-oiio-")
-        directory = tmpdir
-    else:
-        directory = os.fspath(workdir)
-        os.makedirs(directory, exist_ok=True)
-    ts = None
-    try:
-        fd, filename = tempfile.mkstemp(prefix="parasat-", suffix=".tx", dir=directory)
-        os.close(fd)
-        t0 = time.perf_counter()
-        make_oiio_texture(texture, filename)
-        texture_file_seconds = time.perf_counter() - t0
+    with _texture_directory(workdir) as directory:
+        filename, texture_file_seconds = _write_texture_file(texture, directory)
         ts = oiio.TextureSystem(False)
-        opt, options = _texture_opt(oiio, mode, texture.wrap)
-        spec_levels = _mip_levels(oiio, filename)
-        values, seconds = _run_lookups(ts, filename, opt, st, derivs, texture.channels, progress)
-    finally:
-        if ts is not None:
+        try:
+            opt, options = _texture_opt(oiio, mode, texture.wrap)
+            spec_levels = _mip_levels(oiio, filename)
+            values, seconds = _run_lookups(ts, filename, opt, st, derivs, texture.channels, progress)
+        finally:
             ts.close_all()
-        if tmpdir is not None:
-            shutil.rmtree(tmpdir, ignore_errors=True)
     n = st.shape[0]
-    info = {
-        "oiio_version": oiio_version(),
-        "mode": mode,
-        "options": options,
-        "lookups": int(n),
-        "seconds": float(seconds),
-        "us_per_lookup": float(seconds / n * 1e6) if n else 0.0,
-        "texture_file_seconds": float(texture_file_seconds),
-        "mip_levels": int(spec_levels),
-    }
+    info = {"oiio_version": oiio_version(), "mode": mode, "options": options, "lookups": int(n),
+            "seconds": float(seconds), "us_per_lookup": float(seconds / n * 1e6) if n else 0.0,
+            "texture_file_seconds": float(texture_file_seconds), "mip_levels": int(spec_levels)}
     return values, info

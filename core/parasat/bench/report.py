@@ -18,6 +18,7 @@ import numpy as np
 from ..commit import write_atomic
 from ..imageio import linear_to_srgb
 from .metrics import pareto_front
+from .run import SCHEMA
 from .suite import DEFAULT_LABEL, PREVIOUS_LABEL
 
 #: Filter RMSE thresholds of the recommendations, in linear units of a [0, 1] texture.
@@ -238,6 +239,23 @@ def _viewer_level_cells(lv: dict, row: dict, cy_last_seconds: float) -> tuple:
     return cyc, cell
 
 
+def _own_equal_error_cell(eq: Optional[dict], last: float) -> str:
+    """The last column of the viewer's Cycles table: Cycles' samples and seconds at the
+    new default's own RMSE and the speed-up (*eq*: its equal-error row, *last*: Cycles'
+    time at its largest sample count), or why there is none."""
+    if eq is None:
+        return "n/a"
+    status = eq.get("equal_error_status")
+    if status == "not-reached":
+        return f"beyond Cycles' largest count, > {last / eq['seconds']:.1f}x"
+    if status == "below-first":
+        return "below Cycles' first sample count"
+    if eq.get("speedup") is not None:
+        return (f"{eq['cycles_samples_equal_error']:.0f} / {eq['cycles_seconds_equal_error']:.2f} s, "
+                f"{eq['speedup']:.1f}x")
+    return "n/a"
+
+
 def _viewer_section(results: dict) -> List[str]:
     """"What the viewer sees": render()'s new default against the previous default per
     scene (and the other viewer rows), and the new default's equal-error speed-ups
@@ -284,16 +302,7 @@ def _viewer_section(results: dict) -> List[str]:
         if row is None:
             continue
         last = cs["series"][-1]["seconds"] if cs.get("series") else float("nan")
-        own = "n/a"
-        if eq is not None:
-            status = eq.get("equal_error_status")
-            if status == "not-reached":
-                own = f"beyond Cycles' largest count, > {last / eq['seconds']:.1f}x"
-            elif status == "below-first":
-                own = "below Cycles' first sample count"
-            elif eq.get("speedup") is not None:
-                own = (f"{eq['cycles_samples_equal_error']:.0f} / {eq['cycles_seconds_equal_error']:.2f} s, "
-                       f"{eq['speedup']:.1f}x")
+        own = _own_equal_error_cell(eq, last)
         for i, lv in enumerate(cs.get("levels", [])):
             cyc, sp = _viewer_level_cells(lv, row, last)
             lead = (f"| {cs['scene']} | {row['seconds']:.2f} | {_e(row['vs_screen']['rmse'])} " if i == 0
@@ -499,7 +508,7 @@ def _series(ax, points, key, style, label):
 def write_plots(results: dict, images: dict, out_dir: str) -> Dict[str, str]:
     """Write the PNG plots; returns ``{plot name: file name}`` (``{"_skipped": reason}``
     when matplotlib is missing)."""
-    try:
+    try:  # lazy: matplotlib is an optional dependency (parasat[plot])
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
@@ -589,7 +598,7 @@ def _screen_extras(ax, sc, cys):
 def _error_axis(ax, sc, key, cys) -> None:
     """One panel of the main plot: scene *sc*'s runs against the truth *key*, its Pareto
     front and (screen truth) Cycles' curve *cys*."""
-    from matplotlib.ticker import NullFormatter
+    from matplotlib.ticker import NullFormatter  # lazy: optional, present once write_plots got here
 
     parasat_rows = [r for r in sc["runs"] if r["kind"] == "parasat" and (r[key]["rmse"] or 0) > 0]
     _scatter_runs(ax, sc["runs"], key)
@@ -680,7 +689,7 @@ def _label(ax, xlabel, ylabel, title) -> None:
 
 def _plot_scaling(plt, sc, save) -> str:
     """The four scaling sweeps (pixels, texture size, Sub, footprint size), log-log."""
-    from matplotlib.ticker import NullFormatter
+    from matplotlib.ticker import NullFormatter  # lazy: optional, present once write_plots got here
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
     ax = axes[0, 0]
@@ -749,8 +758,6 @@ def read_results(path: str) -> dict:
     ValueError
         If the file is not a parasat bench results file.
     """
-    from .run import SCHEMA
-
     with open(path, encoding="utf-8") as fh:
         results = json.load(fh)
     if not isinstance(results, dict) or results.get("schema") != SCHEMA:

@@ -40,6 +40,8 @@ the chunk length chosen to bound the number of taps held in memory.
 """
 from __future__ import annotations
 
+from math import erf, pi, sqrt
+
 import numpy as np
 
 from ..tables.pyramid import level_scales, pyramid_for
@@ -186,12 +188,10 @@ def filter_texels(texture, center, jacobian, **options) -> np.ndarray:
 
     Parameters
     ----------
-    texture : parasat.texture.Texture
-    center : ndarray (N, 2)
-        Footprint centres in level-0 texel units.
-    jacobian : ndarray (N, 2, 2)
-        Level-0 texel units per pixel; the columns are the ellipse's conjugate
+    texture, center, jacobian : Texture, ndarray (N, 2), ndarray (N, 2, 2)
+        Level-0 texel units; the Jacobian's columns are the ellipse's conjugate
         half-axes (see the module docstring for the pixel-size convention).
+        (The signature of every filter: see :mod:`parasat.filters`.)
     **options
         ``max_anisotropy`` (float >= 1, default 8): largest major/minor axis ratio
         kept; ``alpha`` (float > 0, default 2): Gaussian fall-off
@@ -292,8 +292,6 @@ def _extend_limit(texture, top, inv, integral, alpha):
     texture itself W H (1 - e^-a) and its mean. Corner quadrants hold the corner texels.
     The error is O(W / R) for a texture off the ellipse centre, O((W / R)^2) centred.
     """
-    from math import erf, sqrt, pi
-
     h, w = texture.height, texture.width
     px = texture.pixels
     lint = sqrt(pi) / (2.0 * sqrt(alpha)) * erf(sqrt(alpha)) - np.exp(-alpha)

@@ -54,6 +54,21 @@ def _matrix(rotation: np.ndarray, location) -> np.ndarray:
     return m
 
 
+def _image_material(name: str, pixels, interpolation: str, colorspace: str, shading: str,
+                    source: str) -> Material:
+    """A material called *name* with a repeat-wrapped image texture of *pixels* (the
+    texture also called *name*)."""
+    tex = Texture(pixels, wrap="repeat", name=name)
+    image = ImageTexture(tex, interpolation=interpolation, colorspace=colorspace, source=source)
+    return Material(name=name, image=image, shading=shading)
+
+
+def _sun(power: float, color, turn_z: float, tilt_x: float, height: float) -> Light:
+    """A SUN light turned *turn_z* degrees about z after tilting *tilt_x* about x, at *height*."""
+    return Light(type="SUN", power=power, color=np.array(color),
+                 matrix_world=_matrix(_rot_z(turn_z) @ _rot_x(tilt_x), (0, 0, height)))
+
+
 def _grid(nx: int, ny: int):
     """Triangles of an (nx+1) x (ny+1) vertex grid, counter-clockwise seen from +z."""
     i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="xy")
@@ -84,9 +99,7 @@ def checker_plane(resolution: Optional[Tuple[int, int]] = None) -> Scene:
     periods = squares / 2
     uv_vert = np.stack([(pos[:, 0] + size / 2) / size * periods, (pos[:, 1] - y0) / size * periods], axis=1)
     mesh = Mesh("checker_plane", pos, tris, uv_vert[tris])
-    tex = Texture(checker_texture(2, 8), wrap="repeat", name="checker")
-    mat = Material(name="checker", image=ImageTexture(tex, interpolation="Closest", colorspace="Non-Color",
-                                                      source="builtin:checker"), shading="EMISSION")
+    mat = _image_material("checker", checker_texture(2, 8), "Closest", "Non-Color", "EMISSION", "builtin:checker")
     cam = Camera(matrix_world=_matrix(_rot_x(84.0), (0.0, 0.0, 1.2)), type="PERSP", lens=50.0,
                  sensor_width=36.0, sensor_height=24.0, clip_start=0.1, clip_end=1000.0,
                  resolution_x=int(w), resolution_y=int(h))
@@ -151,11 +164,8 @@ def wood_cylinder(resolution: Optional[Tuple[int, int]] = None) -> Scene:
     uv = np.stack([ga.ravel() / np.pi * 2.0, gy.ravel() / length * 10.0], axis=1)
     radial = pos * np.array([1.0, 0.0, 1.0]) / radius  # smooth shading: the cylinder's own normals
     mesh = Mesh("wood_cylinder", pos, tris, uv[tris], normals=radial[tris])
-    tex = Texture(wood_texture(512), wrap="repeat", name="wood")
-    mat = Material(name="wood", image=ImageTexture(tex, interpolation="Linear", colorspace="sRGB",
-                                                   source="builtin:wood"), shading="DIFFUSE")
-    sun = Light(type="SUN", power=4.0, color=np.array([1.0, 0.97, 0.92]),
-                matrix_world=_matrix(_rot_z(-35.0) @ _rot_x(40.0), (0, 0, 10)))
+    mat = _image_material("wood", wood_texture(512), "Linear", "sRGB", "DIFFUSE", "builtin:wood")
+    sun = _sun(4.0, [1.0, 0.97, 0.92], -35.0, 40.0, 10)
     cam = Camera(matrix_world=_matrix(_rot_z(-14.0) @ _rot_x(74.0), (-1.6, -3.5, 3.0)), type="PERSP", lens=30.0,
                  clip_start=0.1, clip_end=200.0, resolution_x=int(w), resolution_y=int(h))
     return Scene(camera=cam, meshes=[mesh], materials=[mat], lights=[sun],
@@ -282,15 +292,20 @@ def ground_texture(size: int = 1024, seed: int = 11) -> np.ndarray:
     fine = _fbm(rng, size, 64, 3)
     grain = 0.8 + 0.4 * rng.random((size, size))
     # The colour is a weighted sum of basis colours (sRGB): one scalar weight field per
-    # basis colour (material share x mix fraction x brightness).
-    basis, weights = [], []
+    # basis colour (material share x mix fraction x brightness). The layers draw from
+    # *rng* in this order (soil, rock, grass), which fixes the texture for a seed.
+    layers = _soil_layers(rng, size, soil * grain, detail)
+    layers += _rock_layers(rng, size, rock * grain, (u, detail, fine))
+    layers += _grass_layers(rng, size, grass * grain, (detail, fine))
+    col = np.empty((size, size, 3))
+    for c in range(3):
+        col[..., c] = sum(w * b[c] for b, w in layers)
+    return srgb_to_linear(np.clip(col, 0.0, 1.0))
 
-    def add(colour, weight):
-        basis.append(colour)
-        weights.append(weight)
 
-    # soil: two browns; pebbles (shaded stone disks) on two offset grids cover it
-    ground = soil * grain
+def _soil_layers(rng, size: int, ground, detail):
+    """Soil of :func:`ground_texture` as (sRGB colour, weight field) pairs: two browns,
+    covered by pebbles (shaded stone disks) on two offset grids."""
     bare, stones = ground, []
     for n, cover, shift in ((max(size // 26, 2), 0.45, 0.0), (max(size // 15, 2), 0.4, 0.37)):
         inside, rho, k = _periodic_disks(rng, size, n, cover, shift)
@@ -300,11 +315,15 @@ def ground_texture(size: int = 1024, seed: int = 11) -> np.ndarray:
         stones = [(w * (1.0 - m), h) for w, h in stones] + [(ground * m * shade, hue[k])]
         bare = bare * (1.0 - m)
     dark = _smoothstep(0.25, 0.75, detail)
-    add((0.47, 0.37, 0.27), bare * (1.0 - dark))
-    add((0.32, 0.24, 0.17), bare * dark)
-    add((0.62, 0.59, 0.54), sum(w * (1.0 - h) for w, h in stones))
-    add((0.56, 0.46, 0.37), sum(w * h for w, h in stones))
-    # rock: warped strata, slabs with their own tone, dark cracks between them, lichen
+    return [((0.47, 0.37, 0.27), bare * (1.0 - dark)), ((0.32, 0.24, 0.17), bare * dark),
+            ((0.62, 0.59, 0.54), sum(w * (1.0 - h) for w, h in stones)),
+            ((0.56, 0.46, 0.37), sum(w * h for w, h in stones))]
+
+
+def _rock_layers(rng, size: int, rock, fields):
+    """Rock of :func:`ground_texture`: warped strata, slabs with their own tone, dark
+    cracks between them, lichen; *fields* = (texel centres u, detail, fine noise)."""
+    u, detail, fine = fields
     warp = (_fbm(rng, size, 4, 3) - 0.5) * 0.2, (_fbm(rng, size, 4, 3) - 0.5) * 0.2
     vv, uu = u[:, None] + warp[0], u[None, :] + warp[1]
     strata = 0.5 + 0.25 * np.sin(2 * np.pi * (2 * uu + 23 * vv)) * (0.4 + 1.2 * detail) \
@@ -312,20 +331,20 @@ def ground_texture(size: int = 1024, seed: int = 11) -> np.ndarray:
     f1, f2, slab = _periodic_cells(rng, size, 10, warp=warp)
     crack = 1.0 - _smoothstep(0.0, 0.05, f2 - f1)
     slab_tone = 0.8 + 0.35 * rng.random(100)
-    stone = rock * grain * (0.6 + 0.3 * strata + 0.3 * fine) * slab_tone[slab] * (1.0 - 0.8 * crack)
+    stone = rock * (0.6 + 0.3 * strata + 0.3 * fine) * slab_tone[slab] * (1.0 - 0.8 * crack)
     lichen = _smoothstep(0.62, 0.7, fine) * 0.6
-    add((0.55, 0.53, 0.49), stone * (1.0 - lichen))
-    add((0.60, 0.58, 0.32), stone * lichen)
-    # grass: green to dry, blade-scale noise (two texels)
+    return [((0.55, 0.53, 0.49), stone * (1.0 - lichen)), ((0.60, 0.58, 0.32), stone * lichen)]
+
+
+def _grass_layers(rng, size: int, grass, fields):
+    """Grass of :func:`ground_texture`: green to dry, blade-scale noise (two texels);
+    *fields* = (detail, fine noise)."""
+    detail, fine = fields
     blades = _periodic_noise(rng, size, (size // 2, size // 2))
     dry = _smoothstep(0.2, 0.8, detail)
-    turf = grass * grain * (0.45 + 0.9 * blades * (0.7 + 0.6 * fine))
-    add((0.25, 0.35, 0.11), turf * (1.0 - dry))
-    add((0.48, 0.45, 0.24), turf * dry)
-    col = np.empty((size, size, 3))
-    for c in range(3):
-        col[..., c] = sum(w * b[c] for w, b in zip(weights, basis))
-    return srgb_to_linear(np.clip(col, 0.0, 1.0))
+    turf = grass * (0.45 + 0.9 * blades * (0.7 + 0.6 * fine))
+    return [((0.25, 0.35, 0.11), turf * (1.0 - dry)), ((0.48, 0.45, 0.24), turf * dry)]
+
 
 def _terrain_height(x, y, depth: float, seed: int = 5):
     """Height (m) of the rock-terrain heightfield at world (x, y) and its gradient.
@@ -382,12 +401,9 @@ def rock_terrain(resolution: Optional[Tuple[int, int]] = None) -> Scene:
     normal = np.stack([-zx.ravel(), -zy.ravel(), np.ones(z.size)], axis=1)
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     mesh = Mesh("rock_terrain", pos, tris, uv[tris], normals=normal[tris])
-    tex = Texture(ground_texture(1024), wrap="repeat", name="ground")
-    mat = Material(name="ground", image=ImageTexture(tex, interpolation="Closest", colorspace="sRGB",
-                                                     source="builtin:rock-terrain"), shading="DIFFUSE")
+    mat = _image_material("ground", ground_texture(1024), "Closest", "sRGB", "DIFFUSE", "builtin:rock-terrain")
     # sun 38 degrees high from the left, behind the camera
-    sun = Light(type="SUN", power=5.0, color=np.array([1.0, 0.96, 0.88]),
-                matrix_world=_matrix(_rot_z(-65.0) @ _rot_x(52.0), (0, 0, 50)))
+    sun = _sun(5.0, [1.0, 0.96, 0.88], -65.0, 52.0, 50)
     eye_y = -1.0
     eye_z = float(_terrain_height(np.array([0.0]), np.array([0.0]), depth)[0][0]) + 2.4
     cam = Camera(matrix_world=_matrix(_rot_z(6.0) @ _rot_x(81.0), (0.0, eye_y, eye_z)), type="PERSP", lens=35.0,
