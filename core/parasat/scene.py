@@ -40,14 +40,21 @@ from .commit import write_atomic
 from .nodes import ColorOp, check_uv_transform
 from .texture import Texture
 
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 #: Files without holdout meshes are written as version 1 (readable by older parasat);
 #: a file with a holdout mesh is version 2, which older parasat refuses instead of
 #: rendering the occluder as a visible surface; a file with node-graph images (a UV
 #: transform or colour ops) is version 3, which older parasat refuses instead of
-#: rendering the image without its nodes.
+#: rendering the image without its nodes; a file with area lights or ray-visibility
+#: flags off (a light's cast shadow, diffuse or glossy; the world's camera, diffuse or
+#: glossy) is version 4, which older parasat refuses instead of ignoring them.
 _FORMAT_VERSION_PLAIN = 1
 _FORMAT_VERSION_HOLDOUT = 2
+_FORMAT_VERSION_NODES = 3
+#: The scene's ray-visibility flags (all True by default) and the lights' flags and
+#: area-light fields, as written in the header.
+_WORLD_FLAGS = ("world_camera", "world_diffuse", "world_glossy")
+_LIGHT_FLAGS = ("cast_shadow", "diffuse", "glossy")
 
 #: Material parameters that may come from an image (``Material.parameter_images``).
 PARAMETER_MAPS = ("roughness", "metallic")
@@ -546,16 +553,22 @@ def save_scene(scene: Scene, path) -> None:
     any_nodes = any(_uses_nodes(m.image) or getattr(m, "color_attribute", False)
                     or bool(getattr(m, "parameter_images", {})) or getattr(m, "normal_map", None) is not None
                     for m in scene.materials)
-    version = FORMAT_VERSION if any_nodes else (_FORMAT_VERSION_HOLDOUT if any_holdout else _FORMAT_VERSION_PLAIN)
+    any_lighting = any(light.type == "AREA" or not all(getattr(light, f) for f in _LIGHT_FLAGS)
+                       for light in scene.lights) or not all(getattr(scene, f) for f in _WORLD_FLAGS)
+    version = (FORMAT_VERSION if any_lighting else _FORMAT_VERSION_NODES if any_nodes
+               else _FORMAT_VERSION_HOLDOUT if any_holdout else _FORMAT_VERSION_PLAIN)
     header = {"format": "parasat-scene", "version": version, "name": scene.name,
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
               "film_transparent": bool(getattr(scene, "film_transparent", False)),
               "warnings": [str(w) for w in getattr(scene, "warnings", [])]}
+    header.update({f: bool(getattr(scene, f)) for f in _WORLD_FLAGS})
     header["meshes"] = [_mesh_header(k, mesh, arrays) for k, mesh in enumerate(scene.meshes)]
     header["materials"] = [_material_header(k, mat, arrays) for k, mat in enumerate(scene.materials)]
     for k, light in enumerate(scene.lights):
         header["lights"].append({"type": light.type, "power": float(light.power),
-                                 "spot_size": float(light.spot_size), "spot_blend": float(light.spot_blend)})
+                                 "spot_size": float(light.spot_size), "spot_blend": float(light.spot_blend),
+                                 "shape": light.shape, "size": float(light.size), "size_y": float(light.size_y),
+                                 **{f: bool(getattr(light, f)) for f in _LIGHT_FLAGS}})
         arrays[f"light{k}_color"] = light.color
         arrays[f"light{k}_matrix"] = light.matrix_world
     arrays["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
@@ -612,6 +625,11 @@ def _check_header_types(header, path) -> None:
             _header_choice(im.get("alpha_mode", "STRAIGHT"), ALPHA_MODES, f"material {k} {label} alpha_mode", path)
     for k, li in enumerate(header["lights"]):
         _header_choice(li["type"], LIGHT_TYPES, f"light {k} type", path)
+        _header_choice(li.get("shape", "SQUARE"), AREA_SHAPES, f"light {k} shape", path)
+        for flag in _LIGHT_FLAGS:
+            _header_bool(li.get(flag, True), f"light {k} {flag}", path)
+    for flag in _WORLD_FLAGS:
+        _header_bool(header.get(flag, True), flag, path)
 
 
 def _mesh_from_header(k: int, m: dict, data) -> Mesh:
@@ -697,10 +715,13 @@ def load_scene(path) -> Scene:
         materials = [_material_from_header(k, m, data, path) for k, m in enumerate(header["materials"])]
         lights = [Light(type=li["type"], color=data[f"light{k}_color"], power=li["power"],
                         matrix_world=data[f"light{k}_matrix"], spot_size=li["spot_size"],
-                        spot_blend=li["spot_blend"]) for k, li in enumerate(header["lights"])]
+                        spot_blend=li["spot_blend"], shape=li.get("shape", "SQUARE"), size=li.get("size", 1.0),
+                        size_y=li.get("size_y", 1.0), **{f: li.get(f, True) for f in _LIGHT_FLAGS})
+                  for k, li in enumerate(header["lights"])]
         return Scene(camera=camera, meshes=meshes, materials=materials, lights=lights,
                      world_color=data["world_color"], name=header.get("name", "scene"),
                      film_transparent=bool(header.get("film_transparent", False)),
+                     **{f: header.get(f, True) for f in _WORLD_FLAGS},
                      warnings=[str(w) for w in header.get("warnings", [])])
 
 

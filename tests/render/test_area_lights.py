@@ -146,3 +146,40 @@ def test_area_arrivals_list_only_area_lights():
     assert len(lighting.light_arrivals(scene, pts)) == 1
     areas = lighting.area_arrivals(scene, pts, np.array([[0.0, 0.0, 1.0]]))
     assert len(areas) == 1 and areas[0].projected.shape == (1,) and areas[0].projected[0] > 0
+
+
+def test_area_lights_and_visibility_flags_survive_the_scene_file(tmp_path):
+    import json
+
+    lm = _light_matrix(location=(0.3, 0.1, 1.5))
+    lights = [Light(type="AREA", power=80.0, matrix_world=lm, shape="ELLIPSE", size=1.2, size_y=0.4, glossy=False),
+              Light(type="SUN", cast_shadow=False)]
+    scene = _plane_scene("PRINCIPLED", lights)
+    scene.world_diffuse = False
+    path = tmp_path / "area.npz"
+    scene.save(path)
+    header = json.loads(bytes(np.load(path)["header"]).decode())
+    assert header["version"] == 4  # older parasat refuses it instead of ignoring the lights' fields
+    loaded = Scene.load(path)
+    a, s = loaded.lights
+    assert (a.type, a.shape, a.size, a.size_y, a.glossy, a.diffuse) == ("AREA", "ELLIPSE", 1.2, 0.4, False, True)
+    assert s.cast_shadow is False and loaded.world_diffuse is False and loaded.world_camera is True
+    np.testing.assert_array_equal(render(loaded, "msat", processes=1).image, render(scene, "msat", processes=1).image)
+
+
+def test_a_scene_file_with_a_bad_light_shape_or_flag_is_refused(tmp_path):
+    import json
+    import zipfile
+
+    scene = _plane_scene("DIFFUSE", [Light(type="AREA", matrix_world=_light_matrix())])
+    path = tmp_path / "a.npz"
+    scene.save(path)
+    data = dict(np.load(path))
+    header = json.loads(bytes(data["header"]).decode())
+    header["lights"][0]["shape"] = "STAR"
+    header["lights"][0]["cast_shadow"] = "false"
+    data["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    np.savez(tmp_path / "bad.npz", **data)
+    assert zipfile.is_zipfile(tmp_path / "bad.npz")
+    with pytest.raises(ValueError, match="light 0 shape|light 0 cast_shadow"):
+        Scene.load(tmp_path / "bad.npz")
