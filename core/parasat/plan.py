@@ -43,14 +43,15 @@ import numpy as np
 from . import filters as filt
 from .errors import SceneError
 from .geometry import Geometry, prepare_geometry
-from .limits import MAX_TILE_SIZE, check_int, check_render_size
+from .limits import check_render_size
 from .samples import MAX_FOOTPRINT_UV
 from .scene import Scene
 from .nodes import describe_image_nodes, describe_parameter_maps
 from .threads import owns_blas_threads
+# the settings' declaration; DEFAULT_TOLERANCE and the modes are re-exported here for the old import path
+from .settings import (DEFAULT_TOLERANCE, JACOBIAN_MODES, MAGNIFICATION_MODES, SETTINGS,  # noqa: F401
+                       RenderSettings, validate_settings)
 
-JACOBIAN_MODES = ("analytic", "central", "quad")
-MAGNIFICATION_MODES = ("filter", "bilinear")
 
 #: What the renderer does not simulate. ``RenderPlan.not_simulated`` holds all of it (plus what
 #: its scene needs on top, see :func:`make_plan`); the printed plan lists only the entries the
@@ -111,17 +112,6 @@ _NOT_SIMULATED_WHEN = {
 #: Shading models lit by lights and the world.
 LIT_MODELS = ("DIFFUSE", "PRINCIPLED")
 
-#: Default accuracy knob, in the units of msat's error-bounded staircase (its
-#: worst-case error as a fraction of the texture's value range): msat gets it as is
-#: when a tolerance is given explicitly (by default msat keeps its two-level rule,
-#: more accurate at the same cost at this setting), the perspective subdivision and
-#: the edge fragments a calibrated share of it
-#: (:data:`parasat.subpixel.SPLIT_SCALE`, :data:`parasat.fragments.EDGE_SHARE`).
-#: 0.06 measured: checker-plane 512 x 384 within RMSE 1e-3 of the screen-space truth (README,
-#: "What the viewer sees").
-DEFAULT_TOLERANCE = 0.06
-
-
 def integer_scale(texture) -> float:
     """Factor that maps the texture's stored values to [0, 1] (1/255 for uint8,
     1/65535 for uint16, 1/127 and 1/32767 for int8/int16, 1 for float data)."""
@@ -177,6 +167,7 @@ class RenderPlan:
         fall, "traced": shadow rays), ``closed``, ``reason``, ``lights`` and ``world``
         (how light and world visibility are computed).
     alpha : bool, film_transparent : bool.
+    settings : RenderSettings, every render setting as validated (:mod:`parasat.settings`).
     not_simulated : tuple of str.
     warnings : list of str.
     """
@@ -205,6 +196,7 @@ class RenderPlan:
     occlusion: object = field(default=None, repr=False)
     coverage: Dict[str, object] = field(default_factory=dict)
     edge_setup: Optional[object] = field(default=None, repr=False)
+    settings: Optional[RenderSettings] = None
 
     def to_dict(self) -> dict:
         """The plan as plain JSON-serialisable data (without the prepared geometry)."""
@@ -307,6 +299,8 @@ class RenderPlan:
                             f"(tolerance >= {_merge_tolerance()})" if cv.get("merge_surfaces")
                             else "each visible fragment coloured over its own region"))
         lines.append(f"  split        {cv.get('split', 'off')}")
+        if self.settings is not None:
+            lines.append(f"  settings     {self.settings.describe()}")
         lines.append(f"  stages       {' -> '.join(self.stages)}")
         here = self.not_simulated_here()
         lines.append("  not simulated: " + ("; ".join(here) if here else "nothing this scene uses"))
@@ -338,31 +332,18 @@ def triangle_holdout(scene: Scene, geom: Geometry) -> np.ndarray:
     return flags[geom.mesh] if geom.mesh.size else np.zeros(0, dtype=bool)
 
 
-#: The render (not filter) options of :func:`make_plan` and their defaults.
-RENDER_OPTIONS = {"jacobian": "analytic", "central_step": 0.5, "magnification": None, "tile_size": 128,
-                  "max_footprint": MAX_FOOTPRINT_UV, "max_pixels": None}
+#: The render (not filter) options of :func:`make_plan` and their defaults, and the accuracy
+#: knob and switches: derived from :data:`parasat.settings.SETTINGS` (kept for the old import path).
+RENDER_OPTIONS = {s.name: s.default for s in SETTINGS
+                  if s.name in ("jacobian", "central_step", "magnification", "tile_size", "max_footprint", "max_pixels")}
+ACCURACY_OPTIONS = {s.name: s.default for s in SETTINGS if s.name in ("tolerance", "edges", "split")}
 
-#: Options of the renderer's accuracy knob and edge/split switches (see :func:`make_plan`).
-ACCURACY_OPTIONS = {"tolerance": DEFAULT_TOLERANCE, "edges": True, "split": True}
 
-
-def _check_render_options(scene, jacobian, central_step, magnification, tile_size, max_footprint,
-                          max_pixels) -> int:
-    """Check the render options and the render size (before anything is allocated);
-    returns the tile size as an int."""
-    if jacobian not in JACOBIAN_MODES:
-        raise ValueError(f"jacobian must be one of {JACOBIAN_MODES}, got {jacobian!r}")
-    if magnification is not None and magnification not in MAGNIFICATION_MODES:
-        raise ValueError(f"magnification must be None or one of {MAGNIFICATION_MODES}, got {magnification!r}")
-    if not (np.isfinite(central_step) and central_step > 0):
-        raise ValueError(f"central_step must be a positive number of pixels, got {central_step!r}")
-    tile_size = check_int("tile_size", tile_size, 1, MAX_TILE_SIZE)
-    if not (np.isfinite(max_footprint) and max_footprint > 0):
-        raise ValueError(f"max_footprint must be positive, got {max_footprint!r}")
+def _check_render_options(scene, settings: RenderSettings) -> None:
+    """Check the scene has a camera and the render size (before anything is allocated)."""
     if scene is None or not hasattr(scene, "camera"):
         raise SceneError("render needs a parasat.scene.Scene with a camera")
-    check_render_size(scene.camera.resolution_x, scene.camera.resolution_y, max_pixels)
-    return tile_size
+    check_render_size(scene.camera.resolution_x, scene.camera.resolution_y, settings.max_pixels)
 
 
 def _material_entries(scene: Scene, visible, filter_method: str, magnification):
@@ -422,31 +403,16 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
     scene : Scene
     method : str, one of :data:`parasat.filters.METHODS`.
     **options
-        Render options (:data:`RENDER_OPTIONS`): ``jacobian`` {"analytic",
-        "central", "quad"} (see :func:`parasat.samples.surface_samples`),
-        ``central_step`` (central-difference step d in pixels), ``magnification``
-        {None, "filter", "bilinear"} (None: per material from its interpolation,
-        Closest -> "filter", Linear -> "bilinear"; otherwise forced for every
-        material), ``tile_size`` (tile side in pixels), ``max_footprint``
-        (Jacobian clamp, UV units per pixel), ``max_pixels`` (render size limit in
-        pixels, None: :data:`parasat.limits.MAX_RENDER_PIXELS`; checked with the
-        memory estimate before anything is allocated,
-        :func:`parasat.limits.check_render_size`). The accuracy knob
-        (:data:`ACCURACY_OPTIONS`): ``tolerance`` (default
-        :data:`DEFAULT_TOLERANCE`, a fraction of the texture's value range, in
-        [1e-6, 1], or None) sets the perspective subdivision
-        (:mod:`parasat.subpixel`) and the share of an edge cell that fragments may
-        take cheaply (:mod:`parasat.fragments`), and, when given explicitly, the
-        filter's own bound (msat's error-bounded staircase; by default msat keeps
-        its measured two-level rule); None: msat's two-level rule, no subdivision,
-        every edge fragment exact. ``edges`` (bool): resolve pixels
-        crossed by feature edges exactly (silhouettes, occlusion, material borders,
-        UV seams, creases and, with a tolerance, folds: :data:`parasat.features.FOLD_SCALE`); ``split`` (bool): split pixels where perspective makes
-        one footprint inaccurate (box filters sat/msat/exact). Every other option is a filter
-        option of *method*, checked by :func:`parasat.filters.validate_options`
-        (e.g. msat's ``subdivisions`` (I, J), ``k``, ``tolerance``; EWA's
-        ``max_anisotropy``, ``alpha``; exact's ``max_rows``); None means the
-        default.
+        Render settings, as :data:`parasat.settings.SETTINGS` declares them (names,
+        defaults, ranges and what each drives: ``docs/settings.md``) and
+        :func:`parasat.settings.validate_settings` checks them: ``tolerance`` (the
+        accuracy knob: perspective split, edge fragments, folds; it does not set msat's
+        staircase bound, ``staircase_tolerance`` does), ``edges``, ``split``,
+        ``jacobian``, ``central_step``, ``magnification``, ``tile_size``,
+        ``max_footprint``, ``max_pixels`` and the filter options (msat's
+        ``subdivisions``, ``k``, ``staircase_tolerance``; EWA's ``max_anisotropy``,
+        ``alpha``; exact's ``max_rows``). A default given explicitly behaves exactly as
+        leaving the setting out; None means the default for the filter options.
 
     Returns
     -------
@@ -464,25 +430,12 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
     """
     if method not in filt.METHODS:
         raise ValueError(f"unknown filter method {method!r}; expected one of {', '.join(filt.METHODS)}")
-    render_opts = {name: options.pop(name, default) for name, default in RENDER_OPTIONS.items()}
-    render_opts["tile_size"] = _check_render_options(scene, **render_opts)
-    given = "tolerance" in options
-    tolerance, edges, split = (options.pop(name, default) for name, default in ACCURACY_OPTIONS.items())
-    numeric = isinstance(tolerance, (int, float, np.integer, np.floating)) and not isinstance(tolerance, bool)
-    if tolerance is not None and not (numeric and np.isfinite(tolerance) and 1e-6 <= tolerance <= 1):
-        raise ValueError(f"tolerance must be a number in [1e-6, 1] (accepted error as a fraction of the "
-                         f"texture's value range) or None, got {tolerance!r}")
-    if given and tolerance is not None and method not in _box_methods():
-        raise ValueError(f"tolerance: the {method} filter does not use it (it bounds the box-filter "
-                         f"methods' error: sat, msat and exact: the perspective split, edge fragments and "
-                         f"msat's staircase); leave it out or choose one of those methods")
-    # a tolerance given by the caller also drives the filter's own bound (msat's
-    # staircase); the default leaves the filter at its measured default rule
-    if given and method_available(method) and any(o.name == "tolerance" for o in filt.option_specs(method)):
-        options["tolerance"] = tolerance
-    filter_options = filt.validate_options(method, options) if method_available(method) else dict(options)
-    jacobian, central_step, magnification = (render_opts[k] for k in ("jacobian", "central_step", "magnification"))
-    tile_size, max_footprint = render_opts["tile_size"], render_opts["max_footprint"]
+    settings = validate_settings(options, method=method)
+    _check_render_options(scene, settings)
+    filter_options = settings.filter_options() if method_available(method) else {}
+    jacobian, central_step, magnification = settings.jacobian, settings.central_step, settings.magnification
+    tile_size, max_footprint = settings.tile_size, settings.max_footprint
+    tolerance, edges, split = settings.tolerance, settings.edges, settings.split
 
     geom = prepare_geometry(scene)
     # what the exporter found that is not simulated comes first
@@ -526,7 +479,7 @@ def make_plan(scene: Scene, method: str = "msat", **options) -> RenderPlan:
                       lighting=lighting, alpha=alpha, film_transparent=bool(getattr(scene, "film_transparent", False)),
                       not_simulated=tuple(not_simulated), warnings=warnings, geometry=geom,
                       filter_options=filter_options, shadows=shadows, occlusion=occlusion,
-                      coverage=coverage, edge_setup=edge_setup)
+                      coverage=coverage, edge_setup=edge_setup, settings=settings)
 
 
 def _lighting_plan(scene, visible, warnings: List[str], not_simulated: List[str]):
@@ -577,12 +530,6 @@ def _merge_tolerance():
     from .fragments import MERGE_TOLERANCE
 
     return MERGE_TOLERANCE
-
-
-def _box_methods():
-    from .fragments import BOX_METHODS
-
-    return BOX_METHODS
 
 
 def _coverage_plan(scene, geom, settings, visible, textured, lighting):

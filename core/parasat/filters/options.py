@@ -18,10 +18,13 @@ import math
 from dataclasses import dataclass
 from typing import Mapping, Optional, Sequence
 
+import numpy as np
+
 from ..errors import ParasatError
 
-#: Option kinds: how a value is checked and normalised.
-KINDS = ("int_pair", "int", "float", "optional_float")
+#: Option kinds: how a value is checked and normalised (the filters declare the first four;
+#: :mod:`parasat.settings` declares the render settings with all of them).
+KINDS = ("int_pair", "int", "float", "optional_float", "optional_int", "bool", "choice")
 
 
 class OptionError(ParasatError, ValueError):
@@ -46,26 +49,34 @@ class Option:
         Keyword name.
     default : object
         Value used when the option is not given (None for ``optional_float``: off).
-    kind : {"int_pair", "int", "float", "optional_float"}
+    kind : one of :data:`KINDS`
         ``int_pair``: two integers (a pair, never a scalar); ``int``: an integer;
-        ``float``: a real number; ``optional_float``: None or a real number.
+        ``float``: a real number; ``optional_float``: None or a real number;
+        ``optional_int``: None or an integer; ``bool``: True or False; ``choice``:
+        one of :attr:`choices`.
     low, high : float
-        Inclusive range of each value (``high`` may be ``math.inf``).
+        Inclusive range of each value (``high`` may be ``math.inf``; unused by
+        ``bool`` and ``choice``).
     low_open : bool
         True when ``low`` itself is excluded.
     help : str
         What the option means (used in error messages and user interfaces).
+    choices : tuple
+        The accepted values of a ``choice`` option (None among them: "not set").
     """
 
     name: str
     default: object
     kind: str
-    low: float
+    low: float = -math.inf
     high: float = math.inf
     low_open: bool = False
     help: str = ""
+    choices: tuple = ()
 
     def _range_text(self) -> str:
+        if self.low == -math.inf and self.high == math.inf:
+            return "(any)"
         if self.high == math.inf:
             return f"> {self.low:g}" if self.low_open else f">= {self.low:g}"
         return f"in [{self.low:g}, {self.high:g}]"
@@ -74,23 +85,44 @@ class Option:
         above = x > self.low if self.low_open else x >= self.low
         return bool(above and x <= self.high and math.isfinite(x))
 
-    def check(self, method: str, value):
-        """Return *value* normalised (tuple of ints, int or float), or raise
-        :class:`OptionValueError` naming the option, its range and the value given."""
-        what = {"int_pair": f"two integers {self._range_text()}", "int": f"an integer {self._range_text()}",
+    def accepted(self) -> str:
+        """What a value must be, in words (e.g. ``an integer in [1, 65536]``)."""
+        if self.kind == "choice":
+            return "one of " + ", ".join(map(repr, self.choices))
+        return {"int_pair": f"two integers {self._range_text()}", "int": f"an integer {self._range_text()}",
                 "float": f"a finite number {self._range_text()}",
-                "optional_float": f"None or a finite number {self._range_text()}"}[self.kind]
-        if self.kind == "optional_float" and value is None:
+                "optional_float": f"None or a finite number {self._range_text()}",
+                "optional_int": f"None or an integer {self._range_text()}",
+                "bool": "True or False"}[self.kind]
+
+    def check(self, method: str, value):
+        """Return *value* normalised (tuple of ints, int, float, bool or one of the
+        choices), or raise :class:`OptionValueError` naming the option, what it
+        accepts and the value given (*method*: who asks, the message's prefix)."""
+        what = self.accepted()
+        if self.kind.startswith("optional_") and value is None:
             return None
         try:
-            out = _convert(self.kind, value)
-            ok = all(self._in_range(v) for v in (out if isinstance(out, tuple) else (out,)))
+            if self.kind in ("bool", "choice"):
+                out, ok = _convert_exact(self.kind, value, self.choices)
+            else:
+                out = _convert(self.kind.replace("optional_", ""), value)
+                ok = all(self._in_range(v) for v in (out if isinstance(out, tuple) else (out,)))
         except (TypeError, ValueError, OverflowError):
             ok = False
         if not ok:
             detail = f" ({self.help})" if self.help else ""
             raise OptionValueError(f"{method}: {self.name} must be {what}{detail}, got {value!r}")
         return out
+
+
+def _convert_exact(kind: str, value, choices):
+    """``(value, ok)`` of a ``bool`` (a Python or numpy bool only) or ``choice`` option."""
+    if kind == "bool":
+        ok = isinstance(value, (bool, np.bool_))
+        return (bool(value) if ok else value), ok
+    ok = any(value is c or (c is not None and isinstance(value, str) and value == c) for c in choices)
+    return value, ok
 
 
 def _convert(kind: str, value):
