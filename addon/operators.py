@@ -19,27 +19,16 @@ import warnings as pywarnings
 
 import bpy
 
-from . import extract, output
+from . import extract, output, settings_bridge
 from .core_import import ensure_core
 from .properties import DEFAULT_IMAGE_NAME
 
 
 def render_options(settings) -> dict:
-    """Keyword arguments for ``parasat.render.render`` from the scene settings."""
-    from parasat.fragments import BOX_METHODS
-    from parasat.plan import DEFAULT_TOLERANCE
-
-    opts = {"method": settings.method, "jacobian": settings.jacobian, "edges": bool(settings.exact_edges)}
-    # the property is float32: its default stands for the core's default (msat keeps its
-    # two-level rule); any other value is the knob, msat's staircase bound included (the
-    # knob bounds the box filters only: point, bilinear, mipmap and EWA do not take it)
-    changed = abs(float(settings.tolerance) - DEFAULT_TOLERANCE) > 1e-6 * DEFAULT_TOLERANCE
-    if changed and settings.method in BOX_METHODS:
-        opts["tolerance"] = float(settings.tolerance)
-    if settings.method == "msat":
-        opts["subdivisions"] = (int(settings.sub_i), int(settings.sub_j))
-        opts["k"] = float(settings.k)
-    return opts
+    """Keyword arguments for ``parasat.render.render`` from the scene settings: the render
+    settings of the chosen filter, read through :func:`settings_bridge.read_settings`
+    (validated by the core's declaration; ValueError for a value out of range)."""
+    return settings_bridge.read_settings(settings)
 
 
 def exr_target(settings):

@@ -87,22 +87,38 @@ def draw_last_render(layout, context, settings):
     box.operator("parasat.show_plan", icon="TEXT")
 
 
+def draw_render_settings(layout, settings):
+    """The render settings, as the core declares them (:func:`settings_bridge.addon_settings`):
+    the filter, then the chosen filter's own options, then the renderer's settings. A
+    setting that may be None is a switch and its value (greyed out when off);
+    ``central_step`` is greyed out unless the Jacobian is central differences."""
+    from .settings_bridge import addon_settings, property_names, used_by
+
+    for s in addon_settings():
+        if not used_by(s, settings.method):
+            continue  # another filter's option: shown when that filter is chosen
+        names = property_names(s.name)
+        if s.kind.startswith("optional_"):
+            row = layout.row(heading=settings.bl_rna.properties[names[1]].name)
+            row.prop(settings, names[0], text="")
+            value = row.row()
+            value.active = bool(getattr(settings, names[0]))
+            value.prop(settings, names[1], text="")
+            continue
+        group = layout.column(align=len(names) > 1)
+        group.active = s.name != "central_step" or settings.jacobian == "central"
+        for name in names:
+            group.prop(settings, name)
+
+
 def draw_panel(layout, context):
     """Everything the parasat panels show (shared by the Properties and the sidebar panel)."""
     settings = context.scene.parasat
     layout.use_property_split = True
     layout.use_property_decorate = False
     col = layout.column()
-    col.prop(settings, "method")
-    sub = col.column(align=True)
-    sub.active = settings.method == "msat"
-    sub.prop(settings, "sub_i")
-    sub.prop(settings, "sub_j")
-    sub.prop(settings, "k")
-    col.prop(settings, "jacobian")
+    draw_render_settings(col, settings)
     col.prop(settings, "occluders")
-    col.prop(settings, "tolerance")
-    col.prop(settings, "exact_edges")
     col.separator()
     col.column(heading="Resolution").prop(settings, "use_resolution_override", text="Override")
     if settings.use_resolution_override:
