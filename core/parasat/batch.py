@@ -68,6 +68,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from .errors import OutputError, ParasatError
+from .settings import settings_for, validate_settings
 
 #: Default number of retries per frame (worker deaths and unexpected exceptions).
 DEFAULT_RETRIES = 2
@@ -94,10 +95,9 @@ READ_AHEAD = 4
 #: textures always are; smaller ones travel inside each frame's task.
 SHARE_MIN_BYTES = 64 * 1024
 
-#: The render options of ``parasat render`` a batch passes on (keyword arguments of
-#: :func:`parasat.plan.make_plan`).
-SETTING_NAMES = ("method", "subdivisions", "k", "tolerance", "edges", "split", "jacobian", "central_step",
-                 "magnification", "tile_size", "max_pixels")
+#: The render settings a batch passes on (keyword arguments of :func:`parasat.plan.make_plan`):
+#: those its command line offers, from their declaration (:mod:`parasat.settings`).
+SETTING_NAMES = tuple(s.name for s in settings_for("batch"))
 
 _INSTALL_HINT = "pip install 'parasat[distributed]' (Dask's distributed scheduler)"
 
@@ -126,8 +126,8 @@ def render_scene(scene, settings: dict, *, progress=None, should_cancel=None, pl
     ----------
     scene : parasat.scene.Scene
     settings : dict
-        Keyword arguments of :func:`parasat.plan.make_plan` (keys among
-        :data:`SETTING_NAMES`; ``method`` is required).
+        Render settings, keyword arguments of :func:`parasat.plan.make_plan` (keys
+        among :data:`SETTING_NAMES`; ``method`` is required).
     progress, should_cancel : callable or None
         As for :func:`parasat.render.render`.
     plan : RenderPlan or None
@@ -838,7 +838,8 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
     Raises
     ------
     ValueError
-        Duplicate stems, no files, or *out_dir* not a directory.
+        Duplicate stems, no files, *out_dir* not a directory, or bad *settings*
+        (:func:`parasat.settings.validate_settings`: before any task).
     parasat.limits.LimitError
         A malformed scheduler address, or more workers than the machine holds.
     SchedulerError
@@ -847,6 +848,7 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
         If Dask's distributed scheduler is not installed.
     """
     options = options or BatchOptions()
+    validate_settings(settings)
     t_start, wall_start = time.perf_counter(), time.time()
     files, out_dir, outputs = _batch_outputs(scene_files, out_dir)
     loader = options.loader or _default_loader

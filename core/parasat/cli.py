@@ -36,9 +36,9 @@ from . import __version__
 from .commit import OutputSet, Terminated, sigterm_raises
 from .errors import OutputError, ParasatError, RenderWorkerError, SceneError
 from .filters import METHODS
-from .limits import (MAX_RENDER_DIMENSION, MAX_TILE_SIZE, check_int, check_process_count, check_render_size,
+from .limits import (MAX_RENDER_DIMENSION, check_int, check_process_count, check_render_size,
                      check_scheduler_address)
-from .plan import DEFAULT_TOLERANCE
+from .settings import add_arguments, flag_message, given_settings, validate_settings
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -51,30 +51,11 @@ class _Usage(Exception):
     """A user error: printed as ``parasat: error: ...``, exit code 2."""
 
 
-def _add_render_options(parser, quiet_help="no plan, no progress bar") -> None:
-    """The render options of ``parasat render``, shared with ``parasat render-batch``."""
-    parser.add_argument("--filter", dest="method", default="msat", choices=METHODS,
-                        help="texture filter (default msat)")
-    parser.add_argument("--sub", nargs=2, type=int, metavar=("I", "J"), help="msat subdivisions I (S/T <= k) and J")
-    parser.add_argument("--k", type=float, help="msat area-ratio threshold k in [0, 1]")
-    parser.add_argument("--tolerance", type=float, metavar="TAU",
-                        help=f"the accuracy knob, a fraction of the value range (default {DEFAULT_TOLERANCE:g}): the "
-                             "perspective pixel split, the cheap share of edge pixels, the fold edges (faceted "
-                             "surfaces that bend the texture map), from 0.2 one colour per smooth surface in an edge "
-                             "pixel and, when given, msat's error-bounded staircase (Sub capped at I of --sub, "
-                             "default 16)")
-    parser.add_argument("--no-edges", dest="edges", action="store_false",
-                        help="one coverage sample per pixel (no exact coverage at silhouettes and borders)")
-    parser.add_argument("--no-split", dest="split", action="store_false",
-                        help="one footprint per pixel under perspective (no error-bounded subdivision)")
-    parser.add_argument("--jacobian", default="analytic", choices=("analytic", "central", "quad"),
-                        help="footprint linearisation: exact derivative (default), central differences, or the exact "
-                             "preimage quad (filtered with the exact integrator)")
-    parser.add_argument("--central-step", type=float, default=0.5, metavar="D",
-                        help="central-difference step in pixels (default 0.5)")
-    parser.add_argument("--magnification", choices=("filter", "bilinear"),
-                        help="force the rule for magnified pixels (default: per material, Closest=filter, "
-                             "Linear=bilinear)")
+def _add_render_options(parser, quiet_help="no plan, no progress bar", entry_point="cli") -> None:
+    """The render options of ``parasat render``, shared with ``parasat render-batch``: the
+    render settings' flags from their declaration (:func:`parasat.settings.add_arguments`)
+    and the scene, texture and output options."""
+    add_arguments(parser, entry_point)
     parser.add_argument("--res", nargs=2, type=int, metavar=("W", "H"), help="override the resolution")
     parser.add_argument("--occluders", choices=("none", "holdout", "render"),
                         help="meshes after the first one: dropped (none), holdouts that leave a transparent hole "
@@ -84,9 +65,6 @@ def _add_render_options(parser, quiet_help="no plan, no progress bar") -> None:
     parser.add_argument("--colorspace", choices=("auto", "srgb", "linear"), default="auto",
                         help="how --texture is decoded (default auto: sRGB for 8/16-bit, linear for float)")
     parser.add_argument("--half", action="store_true", help="write half-float EXR")
-    parser.add_argument("--tile", type=int, default=128, metavar="N", help="tile size in pixels (default 128)")
-    parser.add_argument("--max-pixels", type=int, metavar="N",
-                        help="raise the render size limit (default 67108864 = 8192 x 8192 pixels)")
     parser.add_argument("--max-texture-pixels", type=int, metavar="N",
                         help="raise the --texture size limit, checked from the file header (default 67108864)")
     parser.add_argument("--quiet", "-q", action="store_true", help=quiet_help)
@@ -152,7 +130,7 @@ def _add_batch_parser(sub) -> None:
                                     "Exit status 1 if any frame failed (they are listed).")
     rb.add_argument("scene_files", nargs="+", metavar="SCENE.npz", help="scene files (their names must differ)")
     rb.add_argument("--out-dir", required=True, metavar="DIR", help="output directory (created if its parent exists)")
-    _add_render_options(rb, quiet_help="no progress bar")
+    _add_render_options(rb, quiet_help="no progress bar", entry_point="batch")
     where = rb.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, metavar="N",
                        help="start a local cluster of N worker processes (default: the number of CPU cores; at "
@@ -243,18 +221,18 @@ class _OutputDir:
 def _check_run_options(args) -> None:
     """The run-wide options of ``parasat render`` and ``render-batch``, checked once,
     before any scene is read or task started (a :class:`~parasat.limits.LimitError`:
-    exit 2): ``--tile``, ``--max-pixels``, ``--max-texture-pixels``, ``--res`` (sides and
-    the pixel and memory limit), ``--processes`` / ``--workers`` (what the machine
-    holds) and ``--scheduler`` (the address's form; reaching it is the batch's)."""
-    args.tile = check_int("--tile", args.tile, 1, MAX_TILE_SIZE)
-    if args.max_pixels is not None:
-        args.max_pixels = check_int("--max-pixels", args.max_pixels, 1, 2 ** 62)
+    exit 2): the render settings (their declaration, :func:`render_settings`; stored as
+    ``args.settings``), ``--max-texture-pixels``, ``--res`` (sides and the pixel and
+    memory limit), ``--processes`` / ``--workers`` (what the machine holds) and
+    ``--scheduler`` (the address's form; reaching it is the batch's)."""
+    args.settings = render_settings(args)
+    max_pixels = validate_settings(args.settings).max_pixels
     if args.max_texture_pixels is not None:
         args.max_texture_pixels = check_int("--max-texture-pixels", args.max_texture_pixels, 1, 2 ** 62)
     if args.res is not None:  # range checked on the exact integers, before any conversion or allocation
         args.res = [check_int("--res W", args.res[0], 1, MAX_RENDER_DIMENSION),
                     check_int("--res H", args.res[1], 1, MAX_RENDER_DIMENSION)]
-        check_render_size(args.res[0], args.res[1], args.max_pixels, what="--res")
+        check_render_size(args.res[0], args.res[1], max_pixels, what="--res")
     for flag in ("processes", "workers"):
         if getattr(args, flag, None) is not None:
             setattr(args, flag, check_process_count(f"--{flag}", getattr(args, flag)))
@@ -375,14 +353,24 @@ class _Progress:
 
 
 def render_settings(args) -> dict:
-    """The render options of parsed ``parasat render`` / ``render-batch`` arguments, as
-    keyword arguments of :func:`parasat.plan.make_plan` (and :func:`parasat.batch.render_scene`)."""
-    settings = {"method": args.method, "subdivisions": tuple(args.sub) if args.sub else None, "k": args.k}
-    if args.tolerance is not None:  # only when set: a given tolerance also bounds msat's staircase
-        settings["tolerance"] = args.tolerance
-    settings.update({"edges": args.edges, "split": args.split, "jacobian": args.jacobian,
-                     "central_step": args.central_step, "magnification": args.magnification,
-                     "tile_size": args.tile, "max_pixels": args.max_pixels})
+    """The render settings given on a ``parasat render`` / ``render-batch`` command line, as
+    keyword arguments of :func:`parasat.plan.make_plan` (and
+    :func:`parasat.batch.render_scene`): the flags given, by setting name, with
+    ``method`` always (a setting left out takes its declared default), checked by
+    :func:`parasat.settings.validate_settings`.
+
+    Raises
+    ------
+    _Usage
+        For a bad value or a filter option the chosen filter does not take; the
+        message starts with the flag.
+    """
+    entry = "batch" if hasattr(args, "scene_files") else "cli"
+    settings = {"method": "msat", **given_settings(args, entry)}
+    try:
+        validate_settings(settings)
+    except ValueError as exc:
+        raise _Usage(flag_message(exc)) from None
     return settings
 
 
@@ -409,7 +397,7 @@ def _render_command(args) -> int:
             raise _Usage("EXR output needs the OpenEXR package: pip install 'parasat[exr]' (or use --out x.png)")
     scene = _load_scene(args)
     try:
-        plan = make_plan(scene, **render_settings(args))
+        plan = make_plan(scene, **args.settings)
     except ValueError as exc:  # SceneError is a ValueError
         raise _Usage(str(exc)) from exc
     if args.plan:
@@ -422,7 +410,7 @@ def _render_command(args) -> int:
             print(f"parasat: warning: {text}", file=sys.stderr)
     bar = _Progress(not args.quiet)
     try:
-        result = render_scene(scene, render_settings(args), progress=bar, plan=plan, processes=args.processes)
+        result = render_scene(scene, args.settings, progress=bar, plan=plan, processes=args.processes)
     except (SceneError, RenderWorkerError) as exc:  # e.g. a result beyond float32: refused, never written
         raise _Usage(str(exc)) from exc
     finally:
@@ -447,7 +435,7 @@ def _render_command(args) -> int:
     w, h = plan.resolution
     on = f" on {result.processes} processes" if result.processes > 1 else ""
     print(f"parasat: {w}x{h} = {w * h} pixels in {result.seconds:.2f} s{on} (+{time.perf_counter() - t0:.2f} s "
-          f"writing), {args.method}/{args.jacobian}: {st['pixels_filtered']} filtered, "
+          f"writing), {plan.method}/{plan.jacobian}: {st['pixels_filtered']} filtered, "
           f"{st['pixels_magnified']} magnified, {st['pixels_clamped']} clamped, {st['pixels_split']} split into "
           f"{st['subpixels']} sub-pixels, {st.get('edge_pixels', 0)} edge pixels resolved exactly; tables built: "
           f"{', '.join(st['tables_built']) or 'none'}; {plan.summary()} -> {', '.join(written)}"
@@ -473,8 +461,8 @@ def _render_batch_command(args) -> int:
     except ImportError as exc:
         raise _Usage(str(exc) if "distributed" in str(exc) else
                      "render-batch writes EXR and needs the OpenEXR package: pip install 'parasat[exr]'")
-    settings = render_settings(args)
-    _check_batch_render(args, settings)
+    settings = args.settings
+    _check_batch_texture(args)
 
     def load(path):
         return _load_scene(argparse.Namespace(**{**vars(args), "scene_file": path, "scene": None}))
@@ -492,22 +480,12 @@ def _render_batch_command(args) -> int:
     return EXIT_FAILED if summary.failed else EXIT_OK
 
 
-def _check_batch_render(args, settings) -> None:
-    """Check a batch's render options and ``--texture`` once, on the client, before any
-    task: the texture is read here (once; every frame uses these texels) and the
-    options and texture go through :func:`parasat.plan.make_plan` on a small built-in
-    scene, as ``parasat render`` would check them."""
-    from .plan import make_plan
-    from .scenes import builtin
-
-    probe = builtin("checker-plane", (8, 8))
+def _check_batch_texture(args) -> None:
+    """Read a batch's ``--texture`` once, on the client, before any task (every frame uses
+    these texels); the render settings were checked by their declaration already
+    (:func:`_check_run_options`)."""
     if args.texture:
         args.texture_pixels = read_texture_file(args.texture, args.colorspace, args.max_texture_pixels)
-        replace_texture(probe, args.texture, args.colorspace, pixels=args.texture_pixels)
-    try:
-        make_plan(probe, **settings)
-    except ValueError as exc:
-        raise _Usage(str(exc)) from exc
 
 
 def _bench_command(args, argv) -> int:

@@ -31,7 +31,7 @@ render-batch, the add-on, ``blender_scripts/render.py``):
 """
 from __future__ import annotations
 
-import math
+import argparse
 from dataclasses import asdict, dataclass, field, make_dataclass, replace
 from typing import Mapping, Optional, Tuple
 
@@ -69,7 +69,11 @@ _MAX_PIXELS_WHY = ("the add-on checks the render size against the default limit 
 
 
 class SettingValueError(OptionValueError):
-    """A render setting has a value of the wrong type or outside its range."""
+    """A render setting has a value of the wrong type or outside its range (``setting``: its name)."""
+
+    def __init__(self, message: str, setting: str = ""):
+        super().__init__(message)
+        self.setting = setting
 
 
 class UnknownSettingError(UnknownOptionError):
@@ -123,14 +127,16 @@ class Setting:
 
     def help_text(self) -> str:
         """The short help and the details, as one text."""
-        return f"{self.option.help}. {self.details}".strip() if self.details else self.option.help
+        if not self.details:
+            return self.option.help
+        return f"{self.option.help}. {self.details[:1].upper()}{self.details[1:]}"
 
     def check(self, value):
         """*value* normalised, or :class:`SettingValueError` naming the setting, what it accepts and *value*."""
         try:
             return self.option.check("render setting", value)
         except OptionValueError as exc:
-            raise SettingValueError(str(exc)) from None
+            raise SettingValueError(str(exc), self.name) from None
 
     def offered_by(self, entry_point: str) -> bool:
         """True if *entry_point* (one of :data:`ENTRY_POINTS`) offers this setting."""
@@ -169,7 +175,7 @@ def _render_settings() -> tuple:
                         "for every material"),
         Setting(Option("tile_size", 128, "int", 1, MAX_TILE_SIZE, help="tile side in pixels"),
                 ("rasterise", "edges"), details="bounds the memory of one tile; the image does not depend on it"),
-        Setting(Option("max_pixels", None, "optional_int", 1,
+        Setting(Option("max_pixels", None, "optional_int", 1, 2 ** 62,
                        help="render size limit in pixels"), ("geometry",),
                 details="None: 67108864 (8192 x 8192), checked with the memory estimate before anything is "
                         "allocated", not_in=(("addon", _MAX_PIXELS_WHY), ("render_script", _MAX_PIXELS_WHY))),
@@ -285,8 +291,10 @@ def validate_settings(given: Optional[Mapping] = None, **kwargs) -> "RenderSetti
         value = s.check(values[s.name])
         if s.methods and method not in s.methods and value != s.default:
             takes = ", ".join(x.name for x in SETTINGS if x.filter_name and method in x.methods) or "no options"
-            raise UnknownOptionError(f"option {s.name}={values[s.name]!r} applies only to filter method(s) "
+            exc = UnknownOptionError(f"option {s.name}={values[s.name]!r} applies only to filter method(s) "
                                      f"{', '.join(s.methods)}, not {method!r} ({method} takes {takes})")
+            exc.setting = s.name
+            raise exc
         out[s.name] = value
     return RenderSettings(**out)
 
@@ -296,6 +304,54 @@ def settings_for(entry_point: str) -> tuple:
     if entry_point not in ENTRY_POINTS:
         raise ValueError(f"unknown entry point {entry_point!r}; expected one of {', '.join(ENTRY_POINTS)}")
     return tuple(s for s in SETTINGS if s.offered_by(entry_point))
+
+
+def _optional_number(cast):
+    """argparse type: a number, or ``none`` for None."""
+    def parse(text):
+        return None if text.strip().lower() == "none" else cast(text)
+    parse.__name__ = cast.__name__
+    return parse
+
+
+def _argument(s: Setting) -> dict:
+    """argparse keywords of setting *s*: no default (a flag not given sets no attribute:
+    the declared default applies)."""
+    default = "None" if s.default is None else s.default
+    kw = {"dest": s.name, "default": argparse.SUPPRESS, "help": f"{s.help_text()} (default {default})".replace("%", "%%")}
+    if s.kind == "bool":  # on by default: the flag turns it off
+        kw["help"] = f"turn {s.name} off (on by default: {s.help_text()})".replace("%", "%%")
+        return dict(kw, action="store_const", const=not s.default)
+    if s.kind == "choice":
+        return dict(kw, choices=[c for c in s.option.choices if c is not None])
+    if s.kind == "int_pair":
+        return dict(kw, nargs=2, type=int, metavar=("I", "J"))
+    cast = int if "int" in s.kind else float
+    if s.kind.startswith("optional_"):
+        kw["help"] = kw["help"][:-1] + "; 'none' gives None)"
+        return dict(kw, type=_optional_number(cast), metavar="N|none")
+    return dict(kw, type=cast, metavar="N")
+
+
+def add_arguments(parser, entry_point: str) -> None:
+    """Add the flags of the settings *entry_point* offers (:func:`settings_for`) to an
+    argparse *parser*; read them back with :func:`given_settings`."""
+    group = parser.add_argument_group("render settings (docs/settings.md)")
+    for s in settings_for(entry_point):
+        group.add_argument(s.flag, **_argument(s))
+
+
+def given_settings(args, entry_point: str) -> dict:
+    """The settings given on the command line (parsed *args* of :func:`add_arguments`), by name."""
+    given = vars(args)
+    return {s.name: tuple(given[s.name]) if s.kind == "int_pair" else given[s.name]
+            for s in settings_for(entry_point) if s.name in given}
+
+
+def flag_message(exc: Exception) -> str:
+    """The message of a settings error with the command-line flag of its setting first."""
+    name = getattr(exc, "setting", "")
+    return f"{BY_NAME[name].flag}: {exc}" if name in BY_NAME else str(exc)
 
 
 def _cell(text: str) -> str:

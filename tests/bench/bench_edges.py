@@ -38,7 +38,8 @@ def accuracy(stripes: int, k: int, tolerances, cache_dir=None):
     rows = 272  # the horizon is at row 259; above it both are the world colour exactly
     xs = np.linspace(0, w - 32, stripes).astype(int)
     settings = [("previous default", OLD), ("edges only", dict(tolerance=None, split=False))]
-    settings += [(f"tolerance {t:g}", dict(tolerance=t)) for t in tolerances]
+    # msat's staircase bound at the same value: what an explicit tolerance did when this was measured
+    settings += [(f"tolerance {t:g}", dict(tolerance=t, staircase_tolerance=t)) for t in tolerances]
     sq = {name: 0.0 for name, _ in settings}
     n = 0
     for x0 in xs:
@@ -63,7 +64,7 @@ def accuracy(stripes: int, k: int, tolerances, cache_dir=None):
 
 
 def cost(repeats: int, tolerance=None):
-    new = {} if tolerance is None else dict(tolerance=tolerance)
+    new = {} if tolerance is None else dict(tolerance=tolerance, staircase_tolerance=tolerance)
     print(f"cost at 512x384, best of {repeats} (seconds): previous default / new default {new or ''}")
     for name in ("checker-plane", "wood-cylinder", "rock-terrain"):
         sc = builtin(name)

@@ -75,9 +75,10 @@ REPO = os.path.dirname(os.path.dirname(HERE))
 SCRIPT = os.path.join(REPO, "blender_scripts", "bench_cycles.py")
 
 PREVIOUS = {"tolerance": None, "edges": False, "split": False}
-SETTINGS = (("previous default", PREVIOUS), ("new default", {}), ("tolerance 0.03", {"tolerance": 0.03}),
-            ("tolerance 0.12", {"tolerance": 0.12}), ("tolerance 0.2", {"tolerance": 0.2}),
-            ("tolerance 0.3", {"tolerance": 0.3}))
+#: The tolerance rows set msat's staircase bound to the same value: what an explicit tolerance
+#: did when these figures were measured (the two are separate settings now, parasat.settings).
+SETTINGS = (("previous default", PREVIOUS), ("new default", {}),
+            *((f"tolerance {t:g}", {"tolerance": t, "staircase_tolerance": t}) for t in (0.03, 0.12, 0.2, 0.3)))
 
 #: parasat renders shorter than this (the warm render's seconds) are timed best of
 #: SHORT_REPEATS (at least): on this 2-core VM their wall time varies by up to 1.5x.

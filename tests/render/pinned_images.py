@@ -6,8 +6,9 @@ float64 loops (transcendentals, reductions) round differently on other CPU famil
 
 Each case renders one of :data:`parasat.scenes.NAMES` at a small resolution with one filter
 setting through :func:`parasat.render.render` on the per-pixel path (one coverage sample
-and one footprint per pixel: edges and the perspective split off; msat's tolerance only
-where given). The float32 RGBA result (row 0 = bottom, C order) is compared with the stored
+and one footprint per pixel: edges and the perspective split off; msat's staircase bound
+``staircase_tolerance`` only where given: its cases were recorded as ``tolerance=0.02``,
+when an explicit tolerance also set it). The float32 RGBA result (row 0 = bottom, C order) is compared with the stored
 reference in ``pinned_images.npz`` (float32, compressed, one array per case) by
 :func:`compare`:
 
@@ -58,7 +59,7 @@ ROUNDING_TOLERANCE = 1e-5
 MAX_FLIPPED_PIXELS = 3
 
 _FILTERS = ("msat", "sat", "exact", "ewa", "mipmap", "bilinear", "point")
-_MSAT_VARIANTS = ((("k", 0.7), ("subdivisions", (4, 2))), (("tolerance", 0.02),),
+_MSAT_VARIANTS = ((("k", 0.7), ("subdivisions", (4, 2))), (("staircase_tolerance", 0.02),),
                   (("jacobian", "quad"),), (("jacobian", "central"),))
 
 

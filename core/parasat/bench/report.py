@@ -361,8 +361,8 @@ def _measured_lines(results: dict) -> List[str]:
               "error-bounded rows, `exact`) take **one coverage sample and one footprint per pixel** "
               "(`edges=False, split=False`; settings column: \"one coverage sample\"): they measure the texture "
               "filter. The viewer rows are `render()` as a user calls it: `msat default` (exact edge coverage and "
-              "the perspective split at the default tolerance), the same at other tolerances (an explicit "
-              "tolerance also bounds msat's staircase), `msat previous default` (`tolerance=None, edges=False, "
+              "the perspective split at the default tolerance), the same at other tolerances (msat's "
+              "staircase bound `staircase_tolerance` set to the same value), `msat previous default` (`tolerance=None, edges=False, "
               "split=False`) and `exact + edges + split`. The filter RMSE of a viewer row with edges or split "
               "is not a filter error (the parallelogram truth is per pixel), and the msat recommendations use "
               "the filter-tuning rows only.",
@@ -552,7 +552,8 @@ def _scatter_runs(ax, runs, key) -> None:
             ax.scatter([x], [y], color="tab:brown", marker="*", s=60, zorder=4)
             ax.annotate(r["label"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
         elif r["method"] == "msat":
-            bounded = "tolerance" in r["options"]
+            # msat's staircase bound: "staircase_tolerance", "tolerance" in results recorded before the two were split
+            bounded = bool({"staircase_tolerance", "tolerance"} & set(r["options"]))
             ax.scatter([x], [y], color="tab:orange" if bounded else "tab:red", s=18, zorder=3,
                        marker="D" if bounded else "o")
             ax.annotate(r["label"][5:].replace(" default rule", "*").replace(" default", "*")

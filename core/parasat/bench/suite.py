@@ -10,14 +10,15 @@ Two groups of rows (:attr:`Setting.group`):
 
 * ``"filter"``: the filter-tuning rows (the base methods, msat's (I, J, k) grid, its
   error-bounded rows, ``exact``) render on the **per-pixel path**: one coverage sample
-  and one footprint per pixel (``edges=False, split=False``, :data:`PER_PIXEL`; a
-  ``tolerance`` only where the row sets it, as msat's staircase bound). They measure the
+  and one footprint per pixel (``edges=False, split=False``, :data:`PER_PIXEL`;
+  msat's staircase bound ``staircase_tolerance`` only where the row sets it). They measure the
   texture filter as the bench always did, whatever :func:`parasat.render.render`'s
   defaults are; ``exact`` on this path is the parallelogram truth.
 * ``"viewer"``: what a user gets: ``msat default`` (render()'s own defaults: exact edge
   coverage and the perspective split at the default tolerance), the same at other
-  tolerances (an explicit ``tolerance`` also sets msat's staircase bound, see
-  :func:`parasat.plan.make_plan`), ``msat previous default`` (the renderer before edges
+  tolerances (``tolerance`` and msat's ``staircase_tolerance`` both set to it: the rows
+  mean what they meant when an explicit tolerance also set the staircase bound),
+  ``msat previous default`` (the renderer before edges
   and split: ``tolerance=None, edges=False, split=False``) and ``exact + edges + split``
   (exact's render() defaults, the floor of the edge and split path).
 """
@@ -28,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Tuple
 
 from ..filters.msat import DEFAULT_K, DEFAULT_SUBDIVISIONS
+from ..settings import BY_NAME
 
 #: Render options of the per-pixel path: one coverage sample and one footprint per pixel.
 PER_PIXEL = {"edges": False, "split": False}
@@ -45,7 +47,8 @@ class Setting:
     label : str, unique, e.g. ``"msat (16,8,0.5)"``.
     method : str, a :data:`parasat.filters.METHODS` name.
     options : dict, extra keyword arguments of :func:`parasat.render.render`
-        (``subdivisions``, ``k``, ``tolerance``, ``edges``, ``split``); an option left
+        (``subdivisions``, ``k``, ``staircase_tolerance``, ``tolerance``, ``edges``,
+        ``split``: :mod:`parasat.settings`); an option left
         out takes render()'s default.
     group : ``"filter"`` (a filter-tuning row on the per-pixel path) or ``"viewer"``
         (render() as a user calls it; see the module docstring).
@@ -57,8 +60,11 @@ class Setting:
     group: str = "filter"
 
     def filter_options(self) -> Dict[str, object]:
-        """The options the filter itself takes (:data:`RENDER_ONLY_OPTIONS` dropped)."""
-        return {k: v for k, v in self.options.items() if k not in RENDER_ONLY_OPTIONS}
+        """The options the filter itself takes, by the filter's own keywords (render
+        settings that are not filter options dropped; ``staircase_tolerance`` is msat's
+        ``tolerance``)."""
+        return {BY_NAME[k].filter_name: v for k, v in self.options.items()
+                if k not in RENDER_ONLY_OPTIONS and BY_NAME[k].filter_name}
 
     def to_dict(self) -> dict:
         """JSON-ready form (tuples become lists)."""
@@ -106,7 +112,8 @@ BOUNDED_CAP = 64
 def bounded_setting(tolerance: float, cap: int = BOUNDED_CAP) -> Setting:
     """The msat row with the error-bounded rule (Sub per footprint for staircase error <=
     tolerance), one coverage sample and one footprint per pixel."""
-    return per_pixel(f"msat bounded tau={tolerance:g}", "msat", subdivisions=(cap, 1), tolerance=float(tolerance))
+    return per_pixel(f"msat bounded tau={tolerance:g}", "msat", subdivisions=(cap, 1),
+                     staircase_tolerance=float(tolerance))
 
 
 #: Label of render()'s default row (exact edges + perspective split at the default
@@ -115,18 +122,19 @@ DEFAULT_LABEL = "msat default"
 #: Label of the renderer's previous default (one coverage sample, one footprint, msat's two-level rule).
 PREVIOUS_LABEL = "msat previous default"
 #: Tolerances of the viewer rows besides the default one (the new default's knob turned
-#: both ways; an explicit tolerance also sets msat's staircase bound).
+#: both ways, with msat's staircase bound set to the same value, as an explicit tolerance
+#: did before the two were separate settings).
 VIEWER_TOLERANCES = (0.03, 0.12)
 VIEWER_TOLERANCES_QUICK = ()
 
 
 def viewer_settings(tolerances=VIEWER_TOLERANCES, exact_edges: bool = True) -> List[Setting]:
     """The viewer rows: ``msat default`` (render()'s defaults), the new default at each
-    of *tolerances* (``tolerance=``), ``msat previous default`` and, with *exact_edges*,
+    of *tolerances* (``tolerance`` and ``staircase_tolerance``), ``msat previous default`` and, with *exact_edges*,
     ``exact + edges + split`` (exact with render()'s defaults)."""
     rows = [Setting(DEFAULT_LABEL, "msat", {}, group="viewer")]
-    rows += [Setting(f"{DEFAULT_LABEL} tolerance={t:g}", "msat", {"tolerance": float(t)}, group="viewer")
-             for t in tolerances]
+    rows += [Setting(f"{DEFAULT_LABEL} tolerance={t:g}", "msat",
+                     {"tolerance": float(t), "staircase_tolerance": float(t)}, group="viewer") for t in tolerances]
     rows.append(Setting(PREVIOUS_LABEL, "msat", {"tolerance": None, "edges": False, "split": False},
                         group="viewer"))
     if exact_edges:

@@ -75,11 +75,12 @@ class Option:
     choices: tuple = ()
 
     def _range_text(self) -> str:
+        low, high = _number_text(self.low), _number_text(self.high)
         if self.low == -math.inf and self.high == math.inf:
             return "(any)"
         if self.high == math.inf:
-            return f"> {self.low:g}" if self.low_open else f">= {self.low:g}"
-        return f"in [{self.low:g}, {self.high:g}]"
+            return f"> {low}" if self.low_open else f">= {low}"
+        return f"in [{low}, {high}]"
 
     def _in_range(self, x) -> bool:
         above = x > self.low if self.low_open else x >= self.low
@@ -114,6 +115,11 @@ class Option:
             detail = f" ({self.help})" if self.help else ""
             raise OptionValueError(f"{method}: {self.name} must be {what}{detail}, got {value!r}")
         return out
+
+
+def _number_text(x: float) -> str:
+    """*x* for a message: an integer as such (2**62 in full), anything else as ``%g``."""
+    return str(int(x)) if math.isfinite(x) and float(x).is_integer() and abs(x) >= 1e6 else f"{x:g}"
 
 
 def _convert_exact(kind: str, value, choices):
