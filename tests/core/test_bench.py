@@ -131,7 +131,8 @@ def test_suite_rows_have_the_intended_options():
         assert {"point", "bilinear", "mipmap", "ewa", "sat", "exact"} <= {s.label for s in filt}
         for s in filt:  # the filter-tuning rows: one coverage sample and one footprint per pixel
             assert s.options["edges"] is False and s.options["split"] is False, s.label
-            assert ("tolerance" in s.options) == s.label.startswith("msat bounded"), s.label
+            assert ("staircase_tolerance" in s.options) == s.label.startswith("msat bounded"), s.label
+            assert "tolerance" not in s.options, s.label
             assert not s.label.endswith("default"), s.label
             validate_options(s.method, s.filter_options())  # what gather_rows passes to the filter
         labels = [s.label for s in config.settings]
@@ -145,7 +146,8 @@ def test_suite_rows_have_the_intended_options():
         assert "msat (16,8,0.5) default rule" in labels
     assert next(s for s in full_config().settings if s.label == "exact + edges + split").options == {}
     tol_rows = [s for s in full_config().settings if s.label.startswith(DEFAULT_LABEL + " tolerance=")]
-    assert [s.options for s in tol_rows] == [{"tolerance": t} for t in VIEWER_TOLERANCES]
+    # the knob and msat's staircase bound at the same value: the rows' meaning from before the two were split
+    assert [s.options for s in tol_rows] == [{"tolerance": t, "staircase_tolerance": t} for t in VIEWER_TOLERANCES]
     assert PER_PIXEL == {"edges": False, "split": False}
     d = EXACT.to_dict()
     assert d["group"] == "filter" and d["options"] == {"edges": False, "split": False}

@@ -65,19 +65,28 @@ def test_tolerance_validation_and_plumbing(tmp_path, capsys):
         with pytest.raises(ValueError, match="tolerance"):
             filter_footprints(tex, np.array([[0.5, 0.5]]), jac, "msat", tolerance=bad)
     scene = builtin("checker-plane", (40, 30))
-    for other in ("point", "bilinear", "mipmap", "ewa"):  # filters the knob does not bound
-        with pytest.raises(ValueError, match="tolerance: the .* filter does not use it"):
-            make_plan(scene, other, tolerance=0.1)
-    # sat and exact take it (the perspective split and edge fragments), msat also for its staircase
-    assert make_plan(scene, "sat", tolerance=0.1).coverage["tolerance"] == 0.1
+    # the render setting is staircase_tolerance (msat's own option); the renderer's knob
+    # tolerance does not set it (it did when given explicitly, before the two were split)
+    assert make_plan(scene, "msat", tolerance=0.1).filter_options["tolerance"] is None
+    bounded = make_plan(scene, "msat", staircase_tolerance=0.1)
+    assert bounded.filter_options["tolerance"] == 0.1 and bounded.coverage["tolerance"] == 0.06
+    for other in ("point", "bilinear", "mipmap", "ewa", "sat", "exact"):
+        with pytest.raises(ValueError, match="staircase_tolerance=0.1 applies only to filter method"):
+            make_plan(scene, other, staircase_tolerance=0.1)
+        # the knob is every filter's (folds, edge fragments; the split for the box filters)
+        assert make_plan(scene, other, tolerance=0.1).coverage["tolerance"] == 0.1
     assert "tolerance" not in make_plan(scene, "sat", tolerance=0.1).filter_options
-    with pytest.raises(ValueError, match="tolerance"):
-        make_plan(scene, "msat", tolerance=3.0)
-    a = render(scene, "msat", subdivisions=(32, 1), tolerance=0.05).image
+    for name in ("tolerance", "staircase_tolerance"):
+        with pytest.raises(ValueError, match=rf"{name} must be None or a finite number in \[1e-06, 1\].*got 3.0"):
+            make_plan(scene, "msat", **{name: 3.0})
+    a = render(scene, "msat", subdivisions=(32, 1), staircase_tolerance=0.05).image
     b = render(scene, "exact").image
     assert np.sqrt(np.mean((a - b) ** 2)) < 0.02
-    assert main(["render", "--scene", "checker-plane", "--res", "32", "24", "--tolerance", "0.05", "-q",
+    assert main(["render", "--scene", "checker-plane", "--res", "32", "24", "--staircase-tolerance", "0.05", "-q",
                  "--out", str(tmp_path / "t.png")]) == 0
     assert (tmp_path / "t.png").exists()
-    assert main(["render", "--scene", "checker-plane", "--filter", "mipmap", "--tolerance", "0.05", "--plan"]) == 2
-    assert "tolerance" in capsys.readouterr().err
+    assert main(["render", "--scene", "checker-plane", "--filter", "mipmap", "--staircase-tolerance", "0.05",
+                 "--plan"]) == 2
+    assert capsys.readouterr().err.startswith("parasat: error: --staircase-tolerance: option staircase_tolerance")
+    assert main(["render", "--scene", "checker-plane", "--res", "32", "24", "--filter", "mipmap", "--tolerance",
+                 "0.05", "--plan"]) == 0
