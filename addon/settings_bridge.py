@@ -26,7 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from parasat.settings import BY_NAME, DEFAULT_TOLERANCE, settings_for, validate_settings
+# add_arguments / given_settings: the command-line side, re-exported for blender_scripts/render.py
+from parasat.settings import (BY_NAME, DEFAULT_TOLERANCE, add_arguments, given_settings,  # noqa: F401
+                              settings_for, validate_settings)
 
 #: Settings whose properties have other names than the setting (kept from before the declaration).
 RENAMED = {"edges": ("exact_edges",), "subdivisions": ("sub_i", "sub_j")}

@@ -102,19 +102,39 @@ def select_frame_and_object(context, frame=None, name=None):
         select_object(context, name)
 
 
-def frames_module():
-    """The add-on's bpy-free ``frames`` module (frame ranges, ``#`` output paths), loaded
-    from ``addon/frames.py`` by path under a private name, so the add-on package itself
-    is imported only by :func:`enable_addon`."""
+def _addon_file_module(stem):
+    """The add-on's bpy-free module ``addon/<stem>.py``, loaded by path under a private
+    name, so the add-on package itself is imported only by :func:`enable_addon`."""
     import importlib.util
 
-    name = "_parasat_addon_frames"
+    name = f"_parasat_addon_{stem}"
     if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, os.path.join(REPO, ADDON_MODULE, "frames.py"))
+        spec = importlib.util.spec_from_file_location(name, os.path.join(REPO, ADDON_MODULE, f"{stem}.py"))
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         sys.modules[name] = module
     return sys.modules[name]
+
+
+def frames_module():
+    """The add-on's bpy-free ``frames`` module (frame ranges, ``#`` output paths)."""
+    return _addon_file_module("frames")
+
+
+def settings_bridge():
+    """The add-on's ``settings_bridge`` (render settings <-> ``scene.parasat``), after
+    making the core importable the add-on's way (``core_import.ensure_core``).
+
+    Raises
+    ------
+    ScriptError
+        If the core cannot be imported.
+    """
+    try:
+        _addon_file_module("core_import").ensure_core()
+    except ImportError as exc:
+        raise ScriptError(f"cannot import the parasat core: {exc}") from None
+    return _addon_file_module("settings_bridge")
 
 
 #: Blender's frame limits (``MINAFRAME``, ``MAXFRAME``: ``Scene.frame_current``; ``frame_start`` and

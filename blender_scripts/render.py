@@ -3,8 +3,8 @@
 Usage::
 
     blender -b scene.blend --python-exit-code 1 -P blender_scripts/render.py -- \\
-        --out out.exr [--object NAME] [--filter msat] [--sub I J] [--k K] \\
-        [--res W H] [--frame N] [--jacobian analytic] [--occluders none|holdout|render]
+        --out out.exr [--object NAME] [--res W H] [--frame N] [--occluders none|holdout|render] \\
+        [render settings: --filter msat --sub I J --k K --tolerance TAU --no-edges --no-split ...]
     blender -b scene.blend --python-exit-code 1 -P blender_scripts/render.py -- \\
         --frames A-B[:STEP] --out DIR/frame_####.exr [options as above]
 
@@ -15,9 +15,12 @@ prints the render plan and time. With ``--frames`` it runs the ``parasat.render_
 operator over that range instead: one EXR per frame, ``#`` in ``--out`` replaced by the
 frame number as in Blender's output path, one progress line per frame; a failed frame
 stops the run (the frames before it are written). ``--out`` names the format: ``.exr`` writes linear
-OpenEXR, ``.png`` an 8-bit sRGB preview; any other extension is refused. Options are
-honoured exactly or refused: ``--sub``/``--k`` with a filter other than msat, values
-beyond the core's limits, or a value the scene settings cannot hold exit 2. Exit
+OpenEXR, ``.png`` an 8-bit sRGB preview; any other extension is refused. The render
+settings' flags are those of ``parasat render`` (the core's declaration,
+:mod:`parasat.settings`; docs/settings.md), a flag not given keeps the scene's parasat
+setting. Options are honoured exactly or refused: a filter option of another filter
+(``--sub``/``--k`` with a filter other than msat), values beyond the core's limits, or a
+value the scene settings cannot hold exit 2. Exit
 status: 0 on success, 1 on any error (with a message on stderr), 2 for bad options;
 ``--help`` prints the options and exits 0. Warnings are printed as one line each.
 """
@@ -32,11 +35,11 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _common  # noqa: E402
 
 PROG = "render.py"
-METHODS = ("point", "bilinear", "mipmap", "sat", "msat", "ewa", "exact")
 
 
-def parse_args(argv):
-    """Options after ``--`` (argparse; exits 2 on bad options, 0 on --help)."""
+def build_parser():
+    """The argument parser of the options after ``--`` (the render settings' flags from
+    their declaration, as ``parasat render`` has them)."""
     parser = argparse.ArgumentParser(
         prog="blender -b FILE.blend --python-exit-code 1 -P blender_scripts/render.py --",
         description="Render the active mesh (or --object) of a .blend with parasat and write an OpenEXR or PNG "
@@ -44,21 +47,24 @@ def parse_args(argv):
     parser.add_argument("--out", required=True, metavar="PATH",
                         help="output file, written atomically: .exr (linear OpenEXR) or .png (8-bit sRGB preview)")
     parser.add_argument("--object", metavar="NAME", help="mesh object to render (default: the active object)")
-    parser.add_argument("--filter", choices=METHODS, help="texture filter (default: the scene's parasat setting)")
-    parser.add_argument("--sub", nargs=2, type=int, metavar=("I", "J"),
-                        help="msat subdivisions per corner triangle for S/T <= k and S/T > k")
-    parser.add_argument("--k", type=float, help="msat threshold on parallelogram/box area ratio, in [0, 1]")
     parser.add_argument("--res", nargs=2, type=int, metavar=("W", "H"),
                         help="render size in pixels (default: the scene's resolution x percentage)")
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--frame", type=int, help="scene frame to render (default: the current frame)")
     which.add_argument("--frames", metavar="A-B[:STEP]",
                        help="render frames A to B (every STEP-th) into one EXR each; # in --out = frame number")
-    parser.add_argument("--jacobian", choices=("analytic", "central", "quad"), help="screen-to-texture Jacobian")
     parser.add_argument("--occluders", choices=("none", "holdout", "render"),
                         help="other visible mesh objects: ignored (none), hide what is behind them leaving a "
                              "transparent hole (holdout), or rendered with their materials (render); default: the "
                              "scene's parasat setting (none unless changed)")
+    # the render settings, as parasat render has them; a flag not given keeps the scene's setting
+    _common.settings_bridge().add_arguments(parser, "render_script")
+    return parser
+
+
+def parse_args(argv):
+    """Options after ``--`` (argparse; exits 2 on bad options, 0 on --help)."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.res is not None and min(args.res) < 1:
         parser.error(f"--res W H must be >= 1, got {args.res[0]} {args.res[1]}")
@@ -68,7 +74,7 @@ def parse_args(argv):
         args.frame_list = _common.parse_frames_option(parser, args.frames, "frame_start")
         if not args.out.lower().endswith(".exr"):
             parser.error(f"--frames writes OpenEXR files: --out must end in .exr, got {args.out!r}")
-    return args  # --sub/--k are checked by the filter's own declaration: check_request
+    return args  # the settings are checked by their declaration: check_request
 
 
 OUT_FORMATS = {".exr": "EXR", ".png": "PNG"}
@@ -88,26 +94,29 @@ def check_written(path, out_format):
         raise _common.ScriptError(f"the render finished but {path!r} is not {name} file (it starts with {head!r})")
 
 
+def requested_settings(args) -> dict:
+    """The render settings given on the command line, by name (:func:`parasat.settings.given_settings`)."""
+    return _common.settings_bridge().given_settings(args, "render_script")
+
+
 def check_request(settings, args):
     """Refuse options that would not be honoured exactly (exit 2), with the core's checks.
 
-    ``--sub``/``--k`` go through the filter's own option declaration
-    (:func:`parasat.filters.validate_options`) for the filter from ``--filter`` or the
-    scene's setting: refused if that filter does not take them or a value is out of
-    its range. ``--res`` sides must be within the core's largest dimension (the
+    The render settings given go through their declaration
+    (:func:`parasat.settings.validate_settings`) for the filter from ``--filter`` or the
+    scene's setting: refused if that filter does not take one (``--sub``/``--k`` with
+    another filter than msat) or a value is out of its range; the message starts with
+    the flag. ``--res`` sides must be within the core's largest dimension (the
     pixel-count and memory limit is the operator's, the same core check as for the panel).
     """
-    from parasat.filters import OptionError, validate_options
     from parasat.limits import MAX_RENDER_DIMENSION, LimitError, check_int
+    from parasat.settings import flag_message, validate_settings
 
-    method = args.filter if args.filter is not None else settings.method
-    given = {"subdivisions": tuple(args.sub) if args.sub is not None else None, "k": args.k}
-    flags = {"subdivisions": "--sub", "k": "--k"}
+    given = requested_settings(args)
     try:
-        validate_options(method, given)
-    except OptionError as exc:
-        named = [flag for name, flag in flags.items() if given[name] is not None and name in str(exc)]
-        raise _common.OptionError(f"{'/'.join(named) or '--sub/--k'}: {exc}") from None
+        validate_settings({"method": settings.method, **given})
+    except ValueError as exc:
+        raise _common.OptionError(flag_message(exc)) from None
     try:
         if args.res is not None:
             for name, value in zip(("W", "H"), args.res):
@@ -117,19 +126,14 @@ def check_request(settings, args):
 
 
 def check_settings_hold(settings, args):
-    """Refuse (exit 2) if a scene setting did not store exactly the value asked for
-    (Blender clamps properties to their range silently)."""
-    wanted = []
-    if args.sub is not None:
-        wanted += [("--sub I", "sub_i", args.sub[0]), ("--sub J", "sub_j", args.sub[1])]
-    if args.res is not None:
-        wanted += [("--res W", "resolution_x", args.res[0]), ("--res H", "resolution_y", args.res[1])]
-    if args.k is not None:
-        wanted.append(("--k", "k", args.k))
-    for option, prop, value in wanted:
+    """Refuse (exit 2) if the resolution override did not store exactly the size asked for
+    (Blender clamps properties to their range silently; the render settings are checked
+    as they are stored, :func:`apply_settings`)."""
+    if args.res is None:
+        return
+    for option, prop, value in (("--res W", "resolution_x", args.res[0]), ("--res H", "resolution_y", args.res[1])):
         stored = getattr(settings, prop)
-        same = abs(stored - value) <= 1e-6 * max(1.0, abs(value)) if isinstance(value, float) else stored == value
-        if not same:
+        if stored != value:
             raise _common.OptionError(f"{option} {value} cannot be honoured: the scene setting holds {stored}")
 
 
@@ -154,15 +158,12 @@ def write_png_from_image(image_name, out_path):
 
 def apply_settings(settings, args, out_path):
     """Copy the command-line options onto ``scene.parasat`` (*out_path*: the EXR path, or
-    "" when the output is a PNG written from the image afterwards)."""
-    if args.filter is not None:
-        settings.method = args.filter
-    if args.sub is not None:
-        settings.sub_i, settings.sub_j = args.sub
-    if args.k is not None:
-        settings.k = args.k
-    if args.jacobian is not None:
-        settings.jacobian = args.jacobian
+    "" when the output is a PNG written from the image afterwards); the render settings
+    through the add-on's bridge, which refuses (exit 2) a value the property cannot hold."""
+    try:
+        _common.settings_bridge().store_settings(settings, requested_settings(args))
+    except (ValueError, TypeError, OverflowError) as exc:
+        raise _common.OptionError(str(exc)) from None
     if args.occluders is not None:
         settings.occluders = args.occluders
     if args.res is not None:

@@ -19,9 +19,9 @@ render-batch, the add-on, ``blender_scripts/render.py``):
 * a bad value raises :class:`SettingValueError` (a :class:`ValueError`) naming the
   setting, what it accepts and the value given; an unknown name raises
   :class:`UnknownSettingError`;
-* a filter option of another method than the chosen one is refused unless it has its
-  default value (:class:`~parasat.filters.UnknownOptionError`, naming the methods that
-  take it); None stands for "not given" for the filter options (as in
+* a filter option of another method than the chosen one is refused, whatever its value
+  (:class:`~parasat.filters.UnknownOptionError`, naming the methods that take it: it
+  would do nothing); None stands for "not given" for the filter options (as in
   :func:`parasat.filters.validate_options`);
 * the renderer's accuracy knob ``tolerance`` and msat's staircase bound
   ``staircase_tolerance`` are two settings: ``tolerance`` no longer sets msat's
@@ -134,7 +134,7 @@ class Setting:
     def check(self, value):
         """*value* normalised, or :class:`SettingValueError` naming the setting, what it accepts and *value*."""
         try:
-            return self.option.check("render setting", value)
+            return self.option.check("/".join(self.methods) or "render setting", value)
         except OptionValueError as exc:
             raise SettingValueError(str(exc), self.name) from None
 
@@ -275,7 +275,7 @@ def validate_settings(given: Optional[Mapping] = None, **kwargs) -> "RenderSetti
         For a value of the wrong type or out of range (the message names the setting,
         what it accepts and the value).
     UnknownOptionError
-        For a filter option with a non-default value when the chosen method does not take it.
+        For a filter option (not None) the chosen method does not take.
     """
     values = {**dict(given or {}), **kwargs}
     unknown = sorted(set(values) - set(BY_NAME))
@@ -289,7 +289,7 @@ def validate_settings(given: Optional[Mapping] = None, **kwargs) -> "RenderSetti
             out[s.name] = s.default
             continue
         value = s.check(values[s.name])
-        if s.methods and method not in s.methods and value != s.default:
+        if s.methods and method not in s.methods:
             takes = ", ".join(x.name for x in SETTINGS if x.filter_name and method in x.methods) or "no options"
             exc = UnknownOptionError(f"option {s.name}={values[s.name]!r} applies only to filter method(s) "
                                      f"{', '.join(s.methods)}, not {method!r} ({method} takes {takes})")
@@ -366,17 +366,17 @@ def _range_cell(s: Setting) -> str:
 
 def settings_table() -> str:
     """The Markdown table of every setting (the body of docs/settings.md, generated here)."""
-    rows = ["| setting | CLI flag | default | accepts | used by | help | left out of |",
-            "| --- | --- | --- | --- | --- | --- | --- |"]
+    rows = ["| setting | CLI flag | default | accepts | filters | stages | help | left out of |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for s in SETTINGS:
-        used = (", ".join(s.methods) if s.methods else "every filter") + "; " + ", ".join(s.stages)
         reasons = {}
         for entry, why in s.not_in:
             reasons.setdefault(why, []).append(entry)
         left = "; ".join(f"{', '.join(entries)}: {why}" for why, entries in reasons.items()) or "-"
         default = "None" if s.default is None else f"`{s.default}`"
-        rows.append("| " + " | ".join(_cell(x) for x in (f"`{s.name}`", f"`{s.flag}`", default, _range_cell(s),
-                                                          used, s.help_text(), left)) + " |")
+        cells = (f"`{s.name}`", f"`{s.flag}`", default, _range_cell(s), ", ".join(s.methods) or "all",
+                 ", ".join(s.stages), s.help_text(), left)
+        rows.append("| " + " | ".join(_cell(x) for x in cells) + " |")
     return "\n".join(rows) + "\n"
 
 
@@ -396,7 +396,7 @@ Rules, whichever entry point:
 - A default is a value: giving a setting its default renders exactly as leaving it out.
 - A bad value is refused with a message naming the setting, what it accepts and the value
   (`parasat render` exits 2, the add-on reports an error, render.py exits 2).
-- A filter option of another filter than the chosen one is refused unless it has its default.
+- A filter option of another filter than the chosen one is refused (it would do nothing), whatever its value.
 - `tolerance` is the renderer's accuracy knob; msat's staircase bound is
   `staircase_tolerance`. **Change:** `--tolerance X` no longer sets msat's staircase bound
   (an explicit tolerance used to); pass `--staircase-tolerance X` as well for the old

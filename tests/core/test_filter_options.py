@@ -75,10 +75,7 @@ def test_every_filters_options_reach_the_filter_through_render():
     plan = make_plan(scene, "ewa", alpha=3.0)
     assert plan.filter_options == {"max_anisotropy": 8.0, "alpha": 3.0}
     assert "alpha=3.0" in str(plan)
-    # through the render settings (parasat.settings), another filter's option is refused unless
-    # it has its default, which behaves exactly as leaving it out
-    with pytest.raises(UnknownOptionError, match="k=0.7 applies only"):
-        make_plan(scene, "exact", k=0.7)
-    assert make_plan(scene, "exact", k=0.5).filter_options == make_plan(scene, "exact").filter_options
+    with pytest.raises(UnknownOptionError, match="k=0.5 applies only"):
+        make_plan(scene, "exact", k=0.5)
     with pytest.raises(OptionValueError, match="subdivisions"):
         render(scene, "msat", subdivisions=(1, 300))
