@@ -18,7 +18,11 @@ in ``--out`` becomes the frame number as in Blender's output path (``frame_####.
 ``frame_0007.npz``; no ``#``: 4 digits before the extension); one progress line per
 frame; the frames must lie within Blender's frame limits (-1048574..1048574) and
 ``--out`` must end in ``.npz`` (exit 2 before anything is written). Load a file with :func:`parasat.scene.load_scene` and render it with
-:func:`parasat.render.render`, or render them all with ``parasat render-batch``. Exit
+:func:`parasat.render.render`, or render them all with ``parasat render-batch``. A scene
+file holds the scene, not the render settings (filter, tolerance, edges ...): give those
+to ``parasat render`` / ``render-batch``, whose flags are the render settings'
+declaration (:mod:`parasat.settings`, docs/settings.md) as render.py's are; the scene
+options here (``--res``, ``--occluders``) are the ones render.py and the CLI share. Exit
 status 0, 1 on errors, 2 on bad options.
 """
 from __future__ import annotations

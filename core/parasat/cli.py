@@ -374,14 +374,9 @@ def render_settings(args) -> dict:
     return settings
 
 
-def _render_command(args) -> int:
-    from .batch import render_scene
-    from .imageio import write_exr, write_png
-    from .plan import make_plan
-
-    if not args.plan and not args.out and not args.png:
-        raise _Usage("render needs --out OUT.exr (and/or --png OUT.png), or --plan")
-    _check_run_options(args)
+def _check_render_outputs(args) -> None:
+    """``--out``, ``--png`` and ``--half`` of ``parasat render``: writable, distinct, and
+    the EXR writer installed when an EXR is asked for."""
     if args.out:
         _check_writable(args.out, (".exr", ".png"))
     if args.png:
@@ -395,6 +390,17 @@ def _render_command(args) -> int:
             import OpenEXR  # noqa: F401
         except ImportError:
             raise _Usage("EXR output needs the OpenEXR package: pip install 'parasat[exr]' (or use --out x.png)")
+
+
+def _render_command(args) -> int:
+    from .batch import render_scene
+    from .imageio import write_exr, write_png
+    from .plan import make_plan
+
+    if not args.plan and not args.out and not args.png:
+        raise _Usage("render needs --out OUT.exr (and/or --png OUT.png), or --plan")
+    _check_run_options(args)
+    _check_render_outputs(args)
     scene = _load_scene(args)
     try:
         plan = make_plan(scene, **args.settings)

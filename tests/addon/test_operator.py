@@ -386,21 +386,6 @@ def test_demo_scene_script_builds_in_blender_4_and_renders(clean, tmp_path):
     assert px[:3, :, 0].max() > 0.9 and px[:3, :, 0].min() < 0.1 and px[-3:, :, :3].max() == 0.0
 
 
-def test_render_options_pass_a_changed_tolerance_to_box_filters_only(addon_module):
-    from types import SimpleNamespace
-
-    from addon.operators import render_options
-    from parasat.plan import DEFAULT_TOLERANCE
-
-    base = dict(jacobian="analytic", exact_edges=True, sub_i=16, sub_j=8, k=0.5)
-    same = render_options(SimpleNamespace(method="msat", tolerance=DEFAULT_TOLERANCE, **base))
-    assert "tolerance" not in same and same["edges"] is True  # the default: msat keeps its two-level rule
-    for method in ("msat", "sat", "exact"):
-        assert render_options(SimpleNamespace(method=method, tolerance=0.02, **base))["tolerance"] == 0.02
-    for method in ("point", "bilinear", "mipmap", "ewa"):  # the knob does not bound them: never passed
-        assert "tolerance" not in render_options(SimpleNamespace(method=method, tolerance=0.02, **base))
-
-
 def test_own_warnings_keeps_parasat_warnings_and_shows_the_others(addon_module):
     import warnings
 

@@ -172,6 +172,32 @@ def test_cli_render_batch_end_to_end(frames, tmp_path, capsys):
     assert cli.main(["render-batch", paths[0], "--out-dir", str(out), "--k", "7", "--overwrite"]) == 2
 
 
+def test_render_batch_takes_the_render_settings_as_parasat_render_does(frames, tmp_path, capsys):
+    """The settings' flags (from their declaration) reach every frame as they reach a single
+    render; a bad setting exits 2 naming its flag before any task (the output folder is not made)."""
+    paths, _ = frames
+    flags = ["--tolerance", "0.03", "--staircase-tolerance", "0.03", "--no-split", "--tile", "16", "-q"]
+    single = tmp_path / "single"
+    single.mkdir()
+    for p in paths[:2]:
+        out = single / (os.path.splitext(os.path.basename(p))[0] + ".exr")
+        assert cli.main(["render", p, *flags, "--out", str(out)]) == 0
+    default = tmp_path / "default.exr"
+    assert cli.main(["render", paths[0], "--tile", "16", "-q", "--out", str(default)]) == 0
+    assert not np.array_equal(read_image(default), read_image(single / exr_names(paths)[0]))  # the flags matter
+    out = tmp_path / "out"
+    assert cli.main(["render-batch", *paths[:2], "--out-dir", str(out), *flags, "--workers", "1"]) == 0
+    assert_same_as_reference(out, single, exr_names(paths[:2]))
+    capsys.readouterr()
+    missing = tmp_path / "never"
+    for bad, needle in ((["--tolerance", "2"], "--tolerance: render setting: tolerance must be None or a finite "
+                                                 "number in [1e-06, 1]"),
+                        (["--filter", "ewa", "--sub", "4", "4"], "--sub: option subdivisions=(4, 4) applies only")):
+        assert cli.main(["render-batch", paths[0], "--out-dir", str(missing), *bad]) == 2
+        assert needle in capsys.readouterr().err
+        assert not missing.exists()
+
+
 def test_core_imports_and_renders_without_dask(tmp_path):
     """numpy alone: parasat (cli and batch included) imports and renders; render-batch says what to install."""
     code = (
