@@ -74,6 +74,31 @@ def test_export_scene_renders_the_same_without_blender(demo_blend, tmp_path):
     np.testing.assert_allclose(read_exr(out), ours, atol=1e-6)
 
 
+def test_render_py_takes_the_render_settings_as_parasat_render_does(demo_blend, tmp_path):
+    """The settings' flags of render.py are parasat render's (one declaration): the same flags
+    on the exported scene give the same image, and the plan lists them; bad ones exit 2."""
+    from parasat import cli
+
+    flags = ["--filter", "msat", "--tolerance", "0.03", "--staircase-tolerance", "0.03", "--no-split", "--tile", "16",
+             "--magnification", "bilinear", "--sub", "8", "4"]
+    npz, out, ref = tmp_path / "scene.npz", tmp_path / "out.exr", tmp_path / "ref.exr"
+    proc = run_blender("-P", script("export_scene.py"), "--", "--out", npz, "--res", 32, 18, blend=demo_blend)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    proc = run_blender("-P", script("render.py"), "--", "--out", out, "--res", 32, 18, *flags, blend=demo_blend)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    line = next(x for x in proc.stdout.splitlines() if x.startswith("  settings "))
+    for part in ("tolerance=0.03", "staircase_tolerance=0.03", "split=False", "tile_size=16",
+                 "magnification=bilinear", "subdivisions=(8, 4)"):
+        assert part in line, (part, line)
+    assert cli.main(["render", str(npz), *flags, "-q", "--out", str(ref)]) == 0
+    np.testing.assert_allclose(read_exr(out), read_exr(ref), atol=1e-6, rtol=0)
+    for bad, needle in ((["--tolerance", "2"], "--tolerance: render setting: tolerance must be None or a finite"),
+                        (["--ewa-alpha", "3"], "--ewa-alpha: option alpha=3.0 applies only to filter method(s) ewa")):
+        proc = run_blender("-P", script("render.py"), "--", "--out", tmp_path / "bad.exr", *bad, blend=demo_blend)
+        assert proc.returncode == 2 and needle in proc.stderr, proc.stderr
+        assert not (tmp_path / "bad.exr").exists()
+
+
 def test_help_exits_zero(blender_version):
     proc = run_blender("-P", script("render.py"), "--", "--help")
     assert proc.returncode == 0, proc.stderr
