@@ -488,10 +488,16 @@ def _render_batch_command(args) -> int:
 
 def _check_batch_texture(args) -> None:
     """Read a batch's ``--texture`` once, on the client, before any task (every frame uses
-    these texels); the render settings were checked by their declaration already
-    (:func:`_check_run_options`)."""
+    these texels) and check them as a frame's scene check will
+    (:func:`parasat.limits.check_texture_alpha`: alpha outside [0, 1] is refused); the
+    render settings were checked by their declaration already (:func:`_check_run_options`)."""
+    from .limits import check_texture_alpha
+    from .texture import Texture
+
     if args.texture:
         args.texture_pixels = read_texture_file(args.texture, args.colorspace, args.max_texture_pixels)
+        check_texture_alpha(Texture(args.texture_pixels, name=os.path.basename(args.texture)),
+                            f"--texture {args.texture}")
 
 
 def _bench_command(args, argv) -> int:
