@@ -88,25 +88,26 @@ def draw_last_render(layout, context, settings):
 
 
 def draw_render_settings(layout, settings):
-    """The render settings, as the core declares them (:func:`settings_bridge.addon_settings`):
-    the filter, then the chosen filter's own options, then the renderer's settings. A
-    setting that may be None is a switch and its value (greyed out when off);
-    ``central_step`` is greyed out unless the Jacobian is central differences."""
+    """The render settings, as the core declares them (:func:`settings_bridge.addon_settings`).
+    Every setting is drawn whatever the filter, so the layout (and the buttons below it)
+    never moves; another filter's options, and ``central_step`` unless the Jacobian is
+    central differences, are greyed out. A setting that may be None is a switch and its
+    value (greyed out when off)."""
     from .settings_bridge import addon_settings, property_names, used_by
 
     for s in addon_settings():
-        if not used_by(s, settings.method):
-            continue  # another filter's option: shown when that filter is chosen
         names = property_names(s.name)
+        in_use = used_by(s, settings.method) and (s.name != "central_step" or settings.jacobian == "central")
         if s.kind.startswith("optional_"):
             row = layout.row(heading=settings.bl_rna.properties[names[1]].name)
+            row.active = in_use
             row.prop(settings, names[0], text="")
             value = row.row()
-            value.active = bool(getattr(settings, names[0]))
+            value.active = in_use and bool(getattr(settings, names[0]))
             value.prop(settings, names[1], text="")
             continue
         group = layout.column(align=len(names) > 1)
-        group.active = s.name != "central_step" or settings.jacobian == "central"
+        group.active = in_use
         for name in names:
             group.prop(settings, name)
 

@@ -101,14 +101,17 @@ def test_a_setting_out_of_range_is_an_error_and_changes_nothing(clean):
     assert "parasat_render" not in bpy.data.images and props.last_plan == ""
 
 
-def test_the_panel_shows_the_chosen_filters_options_and_every_renderer_setting(clean):
-    from addon.settings_bridge import addon_settings, property_names, used_by
+def test_the_panel_draws_every_setting_whatever_the_filter(clean):
+    """Every offered setting is drawn for every filter (another filter's options greyed out),
+    so the panel's layout, and the render buttons' place, does not change with the filter."""
+    from addon.settings_bridge import addon_settings, property_names
 
     props = clean.scene.parasat
+    logs = []
     for method in ("msat", "ewa", "exact", "point"):
         props.method = method
-        drawn = {args[1] for name, args, kw in draw_panel_log(clean) if name == "prop" and len(args) > 1}
-        for s in addon_settings():
-            names = set(property_names(s.name))
-            assert (names <= drawn) == used_by(s, method), (method, s.name)
-    assert {"split", "tolerance", "use_tolerance", "exact_edges", "tile_size", "magnification"} <= drawn
+        log = draw_panel_log(clean)
+        drawn = {args[1] for name, args, kw in log if name == "prop" and len(args) > 1}
+        assert {n for s in addon_settings() for n in property_names(s.name)} <= drawn, method
+        logs.append([(name, args) for name, args, kw in log if name in ("prop", "operator")])
+    assert all(log == logs[0] for log in logs)
