@@ -201,7 +201,7 @@ def _filter_settings() -> tuple:
             out[name] = Setting(replace(opt, name=name), ("filter",), methods=(method,), filter_name=opt.name)
     staircase = out.get("staircase_tolerance")
     if staircase is not None:
-        out["staircase_tolerance"] = replace(staircase, details="msat's error-bounded rule: Sub chosen per footprint, "
+        out["staircase_tolerance"] = replace(staircase, details="the error-bounded rule: Sub chosen per footprint, "
                                           "capped at I of subdivisions. Separate from tolerance, which does not "
                                           "set it (an explicit tolerance did before the two were split)")
     return tuple(out.values())
