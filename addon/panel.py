@@ -87,22 +87,39 @@ def draw_last_render(layout, context, settings):
     box.operator("parasat.show_plan", icon="TEXT")
 
 
+def draw_render_settings(layout, settings):
+    """The render settings, as the core declares them (:func:`settings_bridge.addon_settings`).
+    Every setting is drawn whatever the filter, so the layout (and the buttons below it)
+    never moves; another filter's options, and ``central_step`` unless the Jacobian is
+    central differences, are greyed out. A setting that may be None is a switch and its
+    value (greyed out when off)."""
+    from .settings_bridge import addon_settings, property_names, used_by
+
+    for s in addon_settings():
+        names = property_names(s.name)
+        in_use = used_by(s, settings.method) and (s.name != "central_step" or settings.jacobian == "central")
+        if s.kind.startswith("optional_"):
+            row = layout.row(heading=settings.bl_rna.properties[names[1]].name)
+            row.active = in_use
+            row.prop(settings, names[0], text="")
+            value = row.row()
+            value.active = in_use and bool(getattr(settings, names[0]))
+            value.prop(settings, names[1], text="")
+            continue
+        group = layout.column(align=len(names) > 1)
+        group.active = in_use
+        for name in names:
+            group.prop(settings, name)
+
+
 def draw_panel(layout, context):
     """Everything the parasat panels show (shared by the Properties and the sidebar panel)."""
     settings = context.scene.parasat
     layout.use_property_split = True
     layout.use_property_decorate = False
     col = layout.column()
-    col.prop(settings, "method")
-    sub = col.column(align=True)
-    sub.active = settings.method == "msat"
-    sub.prop(settings, "sub_i")
-    sub.prop(settings, "sub_j")
-    sub.prop(settings, "k")
-    col.prop(settings, "jacobian")
+    draw_render_settings(col, settings)
     col.prop(settings, "occluders")
-    col.prop(settings, "tolerance")
-    col.prop(settings, "exact_edges")
     col.separator()
     col.column(heading="Resolution").prop(settings, "use_resolution_override", text="Override")
     if settings.use_resolution_override:
