@@ -52,6 +52,7 @@ from .render_setup import MaterialTable, RenderSetup, prepare_render  # noqa: F4
 from .render_stats import RenderStats, Tally
 from .samples import surface_samples
 from .scene import Scene
+from .settings import BY_NAME
 from .shading import ShadingSamples, colour_samples
 from .texel import surface_rgba, textures_of
 from .threads import owns_blas_threads
@@ -85,7 +86,9 @@ class RenderResult:
     processes: int = 1
 
 
-_RENDER_DEFAULTS = {"jacobian": "analytic", "tile_size": 128}
+#: The settings a plan passed to :func:`render` must share with the call (their defaults from
+#: :data:`parasat.settings.SETTINGS`).
+_RENDER_DEFAULTS = {name: BY_NAME[name].default for name in ("jacobian", "tile_size")}
 
 
 @owns_blas_threads
@@ -118,23 +121,16 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
         over the processes. numpy's BLAS pool is held at one thread during the render
         (:mod:`parasat.threads`): parallelism comes from the processes.
     **options
-        The options of :func:`parasat.plan.make_plan`: ``jacobian`` ("analytic",
-        "central" or "quad": how footprints are linearised, see
-        :func:`parasat.samples.surface_samples`; "quad" filters the exact projective
-        preimage quad of each pixel with :func:`parasat.filter_quads`),
-        ``central_step`` (pixels), ``magnification`` (None: per material, Closest ->
-        filter, Linear -> bilinear; else forced), ``tile_size`` (pixels, bounds
-        memory), ``max_footprint`` (Jacobian clamp, UV units per pixel), the
-        accuracy knob ``tolerance`` (default :data:`parasat.plan.DEFAULT_TOLERANCE`;
-        msat's staircase bound, the perspective split and the edge fragments' cheap
-        share; None: the two-level msat rule, no split) and the switches ``edges``
-        (exact coverage of pixels crossed by feature edges, default True) and
-        ``split`` (default True), see :func:`parasat.plan.make_plan`; and the
-        options of the filter (:func:`parasat.filters.validate_options`, e.g.
-        msat's ``subdivisions``, ``k``, ``tolerance``, EWA's ``max_anisotropy``,
-        ``alpha``, exact's ``max_rows``), and ``max_pixels`` (render size limit in
-        pixels, None: :data:`parasat.limits.MAX_RENDER_PIXELS`, 67.1 Mpx; see
-        :func:`parasat.limits.check_render_size`).
+        The render settings, as :data:`parasat.settings.SETTINGS` declares them
+        (``docs/settings.md``: names, defaults, ranges, what each drives) and
+        :func:`parasat.plan.make_plan` takes them: ``jacobian``, ``central_step``,
+        ``magnification``, ``tile_size``, ``max_footprint``, ``max_pixels``, the
+        accuracy knob ``tolerance`` (the perspective split, folds and the edge
+        fragments' cheap share; it does not set msat's staircase bound, which is
+        ``staircase_tolerance``), the switches ``edges`` and ``split``, and the options of
+        the filter (msat's ``subdivisions``, ``k``, ``staircase_tolerance``, EWA's
+        ``max_anisotropy``, ``alpha``, exact's ``max_rows``). Passing a default is the
+        same as leaving it out.
 
     Returns
     -------

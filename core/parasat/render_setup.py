@@ -33,9 +33,11 @@ from .geometry import Geometry
 from .lighting import Occlusion, make_occlusion
 from .plan import LIT_MODELS, RenderPlan, mesh_holdout, triangle_holdout
 from .scene import Scene
+from .settings import BY_NAME
 
-#: Central-difference step (pixels) when the plan has none (jacobian other than "central").
-DEFAULT_CENTRAL_STEP = 0.5
+#: Central-difference step (pixels) when the plan has none (jacobian other than "central"):
+#: the setting's default (:data:`parasat.settings.SETTINGS`).
+DEFAULT_CENTRAL_STEP = BY_NAME["central_step"].default
 
 
 @dataclass(frozen=True)
