@@ -84,6 +84,17 @@ def own_warnings(caught) -> list:
     return texts
 
 
+
+def begin_modal(operator, context) -> None:
+    """Start *operator*'s modal run: Blender's progress bar, a 0.1 s timer polling the render
+    thread, the modal handler, the class's running flag, and a redraw (buttons say so)."""
+    wm = context.window_manager
+    wm.progress_begin(0, 100)
+    operator._timer = wm.event_timer_add(0.1, window=context.window)
+    wm.modal_handler_add(operator)
+    type(operator)._running = True
+    output.redraw_all(context)
+
 class RenderJob:
     """One core render, safe to run off the main thread (it holds no Blender data)."""
 
@@ -305,11 +316,15 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
         return finish(context, job, self.report, reveal=True)  # only the modal (UI) path calls it
 
     # ----------------------------------------------------------- execution
-    def execute(self, context):
+    def _start(self, context):
+        """The prepared job, or None (reported) when a render runs already or preparing failed."""
         if render_running():
             self.report({"WARNING"}, ALREADY_RUNNING)
-            return {"CANCELLED"}
-        job = self._prepare(context)
+            return None
+        return self._prepare(context)
+
+    def execute(self, context):
+        job = self._start(context)
         if job is None:
             return {"CANCELLED"}
         wm = context.window_manager
@@ -324,21 +339,13 @@ class PARASAT_OT_render(_ModalJob, bpy.types.Operator):
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
-        if render_running():
-            self.report({"WARNING"}, ALREADY_RUNNING)
-            return {"CANCELLED"}
-        job = self._prepare(context)
+        job = self._start(context)
         if job is None:
             return {"CANCELLED"}
         self._job = job
         self._thread = threading.Thread(target=job.run, kwargs={"record_warnings": False},
                                         name="parasat-render", daemon=True)
-        wm = context.window_manager
-        wm.progress_begin(0, 100)
-        self._timer = wm.event_timer_add(0.1, window=context.window)
-        wm.modal_handler_add(self)
-        type(self)._running = True
-        output.redraw_all(context)
+        begin_modal(self, context)
         self._started = time.perf_counter()
         self._thread.start()
         self._status(context, "parasat: rendering 0 % (Esc to cancel)")
@@ -510,12 +517,7 @@ class PARASAT_OT_render_animation(_ModalJob, bpy.types.Operator):
             return {"CANCELLED"}
         if not self._launch(context):
             return self._end(context, False)
-        wm = context.window_manager
-        wm.progress_begin(0, 100)
-        self._timer = wm.event_timer_add(0.1, window=context.window)
-        wm.modal_handler_add(self)
-        type(self)._running = True
-        output.redraw_all(context)
+        begin_modal(self, context)
         return {"RUNNING_MODAL"}
 
     def _launch(self, context):

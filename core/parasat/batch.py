@@ -55,20 +55,28 @@ import hashlib
 import json
 import logging
 import os
+import signal
 import statistics
 import sys
 import threading
 import time
 import uuid
 import warnings
-from collections import OrderedDict
+from collections import OrderedDict, deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
 from .errors import OutputError, ParasatError
+from .imageio import write_exr
+from .limits import check_process_count, check_scheduler_address, usable_cores
+from .plan import make_plan
+from .render import render
+from .scene import ImageTexture, Scene
 from .settings import settings_for, validate_settings
+from .texture import Texture
 
 #: Default number of retries per frame (worker deaths and unexpected exceptions).
 DEFAULT_RETRIES = 2
@@ -111,7 +119,7 @@ def import_distributed():
         With the install command, if ``dask[distributed]`` is not installed.
     """
     try:
-        import distributed
+        import distributed  # lazy: optional dependency (parasat[distributed])
     except ImportError as exc:
         raise ImportError(f"parasat render-batch needs Dask's distributed scheduler: {_INSTALL_HINT}") from exc
     return distributed
@@ -146,9 +154,6 @@ def render_scene(scene, settings: dict, *, progress=None, should_cancel=None, pl
     SceneError, ValueError
         Invalid scene or options.
     """
-    from .plan import make_plan
-    from .render import render
-
     if plan is None:
         plan = make_plan(scene, **settings)
     opts = dict(settings)
@@ -189,7 +194,7 @@ def output_is_complete(path, resolution) -> bool:
     if not os.path.isfile(path):
         return False
     try:
-        import OpenEXR
+        import OpenEXR  # lazy: optional dependency (parasat[exr])
 
         with OpenEXR.File(path, separate_channels=True) as f:
             chans = f.channels()
@@ -292,8 +297,6 @@ _CACHE_LOCK = threading.Lock()
 def _cached_texture(ref: TextureRef, pixels):
     """The worker's :class:`Texture` for *ref* (least recently used dropped first beyond
     :data:`TEXTURE_CACHE_SIZE` textures or :data:`TEXTURE_CACHE_BYTES`)."""
-    from .texture import Texture
-
     key = (ref.key, ref.wrap, ref.name)
     with _CACHE_LOCK:
         tex = _CACHE.get(key)
@@ -316,8 +319,6 @@ def attach_shared(scene, textures: Sequence[TextureRef], meshes: Sequence[MeshAr
     Mesh arrays are made read-only: a worker hands the same array to every frame that
     shares it, so nothing may change it in place.
     """
-    from .scene import ImageTexture
-
     for ref in textures:
         tex = _cached_texture(ref, arrays[ref.key])
         scene.materials[ref.material_index].image = ImageTexture(texture=tex, interpolation=ref.interpolation,
@@ -367,8 +368,6 @@ def run_frame_task(task: FrameTask, *shared_arrays) -> dict:
         when failed, ``image`` (float32 (H, W, 4)) when ``task.output`` is
         None, ``worker`` (host:pid).
     """
-    from .imageio import write_exr
-
     t0, cpu0 = time.perf_counter(), time.thread_time()
     where = f"{os.uname().nodename}:{os.getpid()}" if hasattr(os, "uname") else str(os.getpid())
     arrays = dict(zip(task.keys, shared_arrays))
@@ -403,7 +402,7 @@ def _task_cancelled() -> bool:
     must not write its frame after the client said what was written). False outside a
     Dask worker."""
     try:
-        from distributed import get_worker
+        from distributed import get_worker  # lazy: optional dependency (parasat[distributed])
 
         worker = get_worker()
         state = worker.state.tasks.get(worker.get_current_task())
@@ -491,7 +490,7 @@ class _FrameBar:
         self.enabled, self.total, self.count, self.bar = enabled, total, 0, None
         if enabled and total:
             try:
-                from tqdm import tqdm
+                from tqdm import tqdm  # lazy: optional dependency (parasat[progress])
 
                 self.bar = tqdm(total=total, desc="frames", unit="frame", file=sys.stderr)
             except ImportError:
@@ -517,8 +516,6 @@ class _FrameBar:
 
 
 def _default_loader(path):
-    from .scene import Scene
-
     return Scene.load(path)
 
 
@@ -531,9 +528,6 @@ def _read_ahead(items, read, threads=READ_THREADS, ahead=READ_AHEAD):
     """Yield ``(item, concurrent.futures.Future of read(item))`` in order, reading up to
     *ahead* items in *threads* threads while the caller submits the previous ones
     (decompressing scene files and hashing their arrays release the GIL)."""
-    from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
-
     it = iter(items)
     with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="parasat-read") as pool:
         window = deque((item, pool.submit(read, item)) for item in _take(it, ahead))
@@ -573,8 +567,6 @@ def dask_setup(worker=None):
     the client, which does act on it, cancels the tasks and closes the cluster. Runs
     on the worker's main thread, as Dask starts it.
     """
-    import signal
-
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -602,11 +594,9 @@ def start_local_cluster(workers: int, retries: int = DEFAULT_RETRIES):
     parasat.limits.LimitError
         If *workers* is more than this machine holds (:func:`parasat.limits.check_process_count`).
     """
-    from .limits import check_process_count
-
     workers = check_process_count("workers", workers)
     distributed = import_distributed()
-    import dask
+    import dask  # lazy: optional dependency (parasat[distributed])
 
     for name, dask_value in UNSET_WORKER_ENVIRON.items():
         if os.environ.get(name) == dask_value:
@@ -717,8 +707,6 @@ def _future_outcome(fut, f, o, options: BatchOptions) -> FrameOutcome:
     outcome = FrameOutcome(f, o, r["status"], seconds=r.get("seconds"), message=r.get("message", ""),
                            worker=r.get("worker", ""), cpu_seconds=r.get("cpu_seconds"))
     if outcome.status == "done" and options.gather:
-        from .imageio import write_exr
-
         write_start = time.perf_counter()
         try:
             write_exr(o, r["image"], half=options.half)
@@ -739,8 +727,6 @@ def _connect(distributed, options: BatchOptions):
     if options.scheduler is not None:
         client = connect_scheduler(distributed, options.scheduler, options.connect_timeout)
         return client, client
-    from .limits import usable_cores
-
     cluster, client = start_local_cluster(options.workers or usable_cores(), options.retries)
     return client, (client, cluster)
 
@@ -758,8 +744,6 @@ def connect_scheduler(distributed, address: str, timeout: float = DEFAULT_CONNEC
     SchedulerError
         If no scheduler answers there in time (one line naming it and the time-out).
     """
-    from .limits import check_scheduler_address
-
     address = check_scheduler_address(address)
     try:
         return distributed.Client(address, timeout=f"{float(timeout)}s")
@@ -807,6 +791,39 @@ def _release_batch(scattered, own_cluster):
         own_cluster.close()
 
 
+def _cancel_quietly(client, futures) -> None:
+    """Cancel the batch's unfinished frame *futures* (an interrupted or failed batch); a
+    client that is already gone is no error."""
+    if futures and client is not None:
+        try:
+            client.cancel(list(futures))
+        except Exception:  # the scheduler may be gone with the interrupt
+            pass
+
+
+def _read_failure(scene_file, output, exc) -> "FrameOutcome":
+    """The outcome of a frame whose scene file could not be read (the message names the file)."""
+    text = str(exc)
+    return FrameOutcome(scene_file, output, "failed", message=text if scene_file in text else
+                        f"cannot read scene {scene_file}: {type(exc).__name__}: {text}")
+
+
+def _submit_frame(client, parts, output, run, scattered, summary):
+    """Submit one frame: scatter its large arrays (once per content), then the render task.
+
+    *parts*: (scene, textures, meshes, arrays) as read; *run*: (settings, options) of the
+    batch. Returns the task's future."""
+    settings, options = run
+    scene, textures, meshes, arrays = parts
+    _scatter_arrays(client, arrays, scattered, summary)
+    stem = os.path.splitext(os.path.basename(output))[0]
+    task = FrameTask(name=stem, scene=scene, textures=textures, settings=dict(settings),
+                     output=None if options.gather else output, half=options.half, meshes=meshes)
+    return client.submit(run_frame_task, task, *[scattered[key] for key in task.keys],
+                         key=f"parasat-frame-{stem}-{uuid.uuid4().hex[:8]}", retries=int(options.retries),
+                         pure=False)
+
+
 def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Optional[BatchOptions] = None, *,
                  client=None, summary: Optional[BatchSummary] = None) -> BatchSummary:
     """Render every scene file to ``out_dir/<stem>.exr`` on a Dask cluster.
@@ -847,6 +864,9 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
     ImportError
         If Dask's distributed scheduler is not installed.
     """
+    # Longer than 60 lines on purpose: this is the batch's event loop (read ahead, connect,
+    # scatter and submit, finish as frames complete, cancel and account on an interrupt),
+    # whose steps share the futures, outcomes and client; the steps themselves are helpers.
     options = options or BatchOptions()
     validate_settings(settings)
     t_start, wall_start = time.perf_counter(), time.time()
@@ -872,9 +892,9 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
         bar.update(outcomes[i])
 
     try:
-        for i in range(len(files)):
-            if outcomes[i] is not None:
-                bar.update(outcomes[i])
+        for done in outcomes:  # the frames already complete (resumed batches)
+            if done is not None:
+                bar.update(done)
         if pending:
             for i, prepared in _read_ahead(pending,
                                            lambda i: _read_scene(loader, files[i], options.share_min_bytes)):
@@ -882,11 +902,9 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
                 if client is None and options.scheduler is not None:  # reached (or refused) before any task,
                     client, own_cluster = _connect(distributed, options)  # while the first files are read
                 try:
-                    scene, textures, meshes, arrays = prepared.result()
+                    parts = prepared.result()
                 except Exception as exc:
-                    text = str(exc)
-                    outcomes[i] = FrameOutcome(f, o, "failed", message=text if f in text else
-                                               f"cannot read scene {f}: {type(exc).__name__}: {text}")
+                    outcomes[i] = _read_failure(f, o, exc)
                     bar.update(outcomes[i])
                     continue
                 if client is None:  # started once the first scene has loaded
@@ -894,26 +912,16 @@ def render_batch(scene_files: Sequence, out_dir, settings: dict, options: Option
                 if completed is None:
                     completed = distributed.as_completed([], loop=client.loop)
                     summary.workers = len(client.nthreads())
-                _scatter_arrays(client, arrays, scattered, summary)
-                stem = os.path.splitext(os.path.basename(o))[0]
-                task = FrameTask(name=stem, scene=scene, textures=textures, settings=dict(settings),
-                                 output=None if options.gather else o, half=options.half, meshes=meshes)
-                fut = client.submit(run_frame_task, task, *[scattered[key] for key in task.keys],
-                                    key=f"parasat-frame-{stem}-{uuid.uuid4().hex[:8]}",
-                                    retries=int(options.retries), pure=False)
+                fut = _submit_frame(client, parts, o, (settings, options), scattered, summary)
                 futures[fut] = i
                 completed.add(fut)
-                del scene, arrays, task
+                del parts
                 for done in completed.next_batch(block=False):  # frames finished meanwhile
                     finish(done)
             for fut in completed or ():  # the rest, as they finish
                 finish(fut)
     except BaseException:
-        if futures and client is not None:
-            try:
-                client.cancel(list(futures))
-            except Exception:
-                pass
+        _cancel_quietly(client, futures)
         stopped = True
         raise
     finally:

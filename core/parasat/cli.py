@@ -31,14 +31,22 @@ import argparse
 import os
 import sys
 import time
+import warnings
 
 from . import __version__
+from .batch import (DEFAULT_CONNECT_TIMEOUT, DEFAULT_RETRIES, BatchOptions, BatchSummary, SchedulerError,
+                    import_distributed, render_batch, render_scene)
 from .commit import OutputSet, Terminated, sigterm_raises
 from .errors import OutputError, ParasatError, RenderWorkerError, SceneError
 from .filters import METHODS
+from .imageio import read_image, write_exr, write_png
 from .limits import (MAX_RENDER_DIMENSION, check_int, check_process_count, check_render_size,
-                     check_scheduler_address)
+                     check_scheduler_address, check_texture_alpha)
+from .plan import make_plan
+from .scene import ImageTexture, Scene, apply_occluders
+from .scenes import NAMES, builtin
 from .settings import add_arguments, flag_message, given_settings, validate_settings
+from .texture import Texture
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -72,8 +80,6 @@ def _add_render_options(parser, quiet_help="no plan, no progress bar", entry_poi
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``parasat`` command (sub-command ``render``)."""
-    from .scenes import NAMES
-
     parser = argparse.ArgumentParser(prog="parasat", description="Anti-aliased texture rendering over pixel "
                                      "footprints (summed-area tables, the modified SAT, EWA, exact).")
     parser.add_argument("--version", action="version", version=f"parasat {__version__}")
@@ -121,8 +127,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_batch_parser(sub) -> None:
     """Register ``parasat render-batch`` (see :mod:`parasat.batch`)."""
-    from .batch import DEFAULT_CONNECT_TIMEOUT, DEFAULT_RETRIES
-
     rb = sub.add_parser("render-batch", help="render many scene files on a Dask cluster",
                         description="Render each scene file to OUT_DIR/<stem>.exr as one task on a Dask cluster: a "
                                     "local cluster of worker processes (--workers) or a running scheduler "
@@ -241,9 +245,6 @@ def _check_run_options(args) -> None:
 
 
 def _load_scene(args):
-    from .scene import Scene
-    from .scenes import builtin
-
     if args.scene_file and args.scene:
         raise _Usage("give either SCENE.npz or --scene, not both")
     if args.scene_file:
@@ -261,8 +262,6 @@ def _load_scene(args):
         if args.occluders is not None:
             if not scene.meshes:
                 raise _Usage(f"--occluders: scene {path} has no mesh")
-            from .scene import apply_occluders
-
             scene = apply_occluders(scene, args.occluders)
     else:
         scene = builtin(args.scene or "checker-plane", tuple(args.res) if args.res else None)
@@ -280,8 +279,6 @@ def read_texture_file(path: str, colorspace: str = "auto", max_pixels=None):
     _Usage
         If the file cannot be read (missing, corrupt, beyond the size or memory limit).
     """
-    from .imageio import read_image
-
     try:
         return read_image(path, colorspace, max_pixels=max_pixels)
     except (OSError, ValueError, ImportError) as exc:
@@ -300,9 +297,6 @@ def replace_texture(scene, path: str, colorspace: str = "auto", max_pixels=None,
     _Usage
         If the file cannot be read or the scene has no material.
     """
-    from .scene import ImageTexture
-    from .texture import Texture
-
     if not scene.materials:
         raise _Usage("--texture: the scene has no material to put the texture on")
     if pixels is None:
@@ -324,7 +318,7 @@ class _Progress:
         self.last = -1
         if enabled:
             try:
-                from tqdm import tqdm
+                from tqdm import tqdm  # lazy: optional dependency (parasat[progress])
                 tqdm.monitor_interval = 0  # no monitor thread: render() forks its workers only without threads
                 self.bar = tqdm(total=100, desc="render", unit="%", file=sys.stderr, leave=False,
                                 bar_format="{desc} {bar} {percentage:3.0f}% {elapsed}<{remaining}")
@@ -393,10 +387,6 @@ def _check_render_outputs(args) -> None:
 
 
 def _render_command(args) -> int:
-    from .batch import render_scene
-    from .imageio import write_exr, write_png
-    from .plan import make_plan
-
     if not args.plan and not args.out and not args.png:
         raise _Usage("render needs --out OUT.exr (and/or --png OUT.png), or --plan")
     _check_run_options(args)
@@ -452,8 +442,6 @@ def _render_command(args) -> int:
 
 
 def _render_batch_command(args) -> int:
-    from .batch import BatchOptions, BatchSummary, SchedulerError, import_distributed, render_batch
-
     _check_run_options(args)  # the same checks as parasat render, once, before any task
     if not 0 <= args.retries <= 100:
         raise _Usage(f"--retries must be between 0 and 100, got {args.retries}")
@@ -491,9 +479,6 @@ def _check_batch_texture(args) -> None:
     these texels) and check them as a frame's scene check will
     (:func:`parasat.limits.check_texture_alpha`: alpha outside [0, 1] is refused); the
     render settings were checked by their declaration already (:func:`_check_run_options`)."""
-    from .limits import check_texture_alpha
-    from .texture import Texture
-
     if args.texture:
         args.texture_pixels = read_texture_file(args.texture, args.colorspace, args.max_texture_pixels)
         check_texture_alpha(Texture(args.texture_pixels, name=os.path.basename(args.texture)),
@@ -501,10 +486,9 @@ def _check_batch_texture(args) -> None:
 
 
 def _bench_command(args, argv) -> int:
-    from .bench import BenchSections, full_config, quick_config, run_bench, viewer_config
-    from .bench.cycles import default_script
-    from .bench.report import CROPS_FILE, load_crops, read_results, write_report
-    from .scenes import NAMES
+    from .bench import BenchSections, full_config, quick_config, run_bench, viewer_config  # lazy: start-up (the bench loads only for `parasat bench`)
+    from .bench.cycles import default_script  # lazy: start-up (the bench loads only for `parasat bench`)
+    from .bench.report import CROPS_FILE, load_crops, read_results, write_report  # lazy: start-up (the bench loads only for `parasat bench`)
 
     if args.replot:
         path = os.path.join(args.out, "results.json")
@@ -571,8 +555,6 @@ def main(argv=None) -> int:
     SIGTERM) gives one line saying what was written, also when it arrives as the
     command finishes (e.g. deferred while outputs were committed), never a traceback.
     """
-    import warnings
-
     run = argparse.Namespace(args=None)  # the parsed arguments, once there are any
     try:
         with warnings.catch_warnings(), sigterm_raises():

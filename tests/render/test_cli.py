@@ -115,12 +115,10 @@ def test_failed_render_keeps_existing_output(tmp_path, capsys, monkeypatch):
     exr = tmp_path / "out.exr"
     assert run("render", "--filter", "point", "--res", "16", "12", "--out", str(exr), "-q") == 0
     before = exr.read_bytes()
-    import parasat.render as rmod
-
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(rmod, "render", interrupted)
+    monkeypatch.setattr("parasat.batch.render", interrupted)  # the CLI renders through batch.render_scene
     assert run("render", "--filter", "point", "--res", "32", "24", "--out", str(exr), "-q") == 130
     assert exr.read_bytes() == before
     assert os.listdir(tmp_path) == ["out.exr"]
