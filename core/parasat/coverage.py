@@ -259,6 +259,27 @@ def clip_by_triangles(xv, yv, nv, planes):
     return xv, yv, nv
 
 
+def outside_triangles(xv, yv, planes) -> np.ndarray:
+    """Whether each padded polygon lies outside an edge of its triangle: every vertex
+    on or outside one of the three half-planes (so the clipped polygon of
+    :func:`clip_by_triangles` has no area and need not be computed).
+
+    Parameters
+    ----------
+    xv, yv : ndarray (N, V), padded polygons; planes : ndarray (N, 3, 3), per polygon
+        a triangle's :func:`triangle_edge_planes`.
+
+    Returns
+    -------
+    ndarray (N,) bool
+    """
+    out = np.zeros(np.shape(xv)[0], dtype=bool)
+    for k in range(3):
+        a, b, c = planes[:, k, 0, None], planes[:, k, 1, None], planes[:, k, 2, None]
+        out |= ~(a * xv + b * yv + c > 0).any(axis=1)
+    return out
+
+
 def square_polygons(x0, y0, size):
     """Cells as counter-clockwise 4-vertex polygons: ``xv, yv`` (N, 4) and ``nv``."""
     x0 = np.asarray(x0, dtype=np.float64)
@@ -451,50 +472,118 @@ DEEP_SAMPLES = 16
 def _sample_cells(frags: Fragments, sel, planes, inverse_depth, cell_x0, cell_y0, cell_size,
                   n: int = None) -> np.ndarray:
     """Visible area of fragments ``sel`` (all fragments of their cells) from n x n
-    stratified points per cell, each point given to the nearest triangle containing it."""
+    stratified points per cell, each point given to the nearest triangle containing it
+    (ties: the first fragment of the cell in *sel*'s order by cell).
+
+    Each fragment is tested only on the rows of points its polygon's height spans (a
+    fragment is its cell square clipped by its triangle: no point of another row is
+    inside it), and all cells' (fragment, row) pairs are taken together, in batches of
+    at most :data:`SAMPLE_ROWS_PER_BATCH` of them (whole cells).
+    """
     n = DEEP_SAMPLES if n is None else int(n)
     g = (np.arange(n) + 0.5) / n
-    gx, gy = (a.ravel() for a in np.meshgrid(g, g, indexing="xy"))
-    vis = np.zeros(sel.size)
+    sel = np.asarray(sel, dtype=np.int64)
+    if sel.size == 0:
+        return np.zeros(0)
     o = np.argsort(frags.cell[sel], kind="stable")
-    sel_sorted = sel[o]
-    c = frags.cell[sel_sorted]
-    bounds = np.flatnonzero(np.r_[True, c[1:] != c[:-1], True])
-    # process cells in chunks of about 2**20 (fragment, point) pairs
-    budget = max(1, (1 << 20) // (n * n))
+    fs = sel[o]
+    cell = frags.cell[fs]
+    size, x0, y0 = cell_size[cell], cell_x0[cell], cell_y0[cell]
+    row_lo, row_hi = _sample_rows(frags.yv[fs], y0, size, n)
+    count = np.maximum(row_hi - row_lo + 1, 0)
+    # the (fragment, row) pairs, ordered by cell, then row, then fragment (a stable sort
+    # of the fragment-major list keeps each cell's fragment order within a row)
+    frag_of = np.repeat(np.arange(fs.size), count)
+    row = row_lo[frag_of] + (np.arange(frag_of.size) - np.repeat(np.cumsum(count) - count, count))
+    key = cell[frag_of] * n + row
+    order = np.argsort(key, kind="stable")
+    frag_of, row, key = frag_of[order], row[order], key[order]
+    wins = np.zeros(fs.size)
+    cum_pairs = np.searchsorted(cell[frag_of], np.unique(cell), side="right") if frag_of.size else []
     start = 0
-    while start < bounds.size - 1:
-        stop = start + 1
-        while stop < bounds.size - 1 and bounds[stop + 1] - bounds[start] <= budget:
-            stop += 1
-        fs = sel_sorted[bounds[start]:bounds[stop]]
-        cell = frags.cell[fs]
-        size = cell_size[cell]
-        px = cell_x0[cell][:, None] + gx[None, :] * size[:, None]  # (f, n*n)
-        py = cell_y0[cell][:, None] + gy[None, :] * size[:, None]
-        pl = planes[frags.triangle[fs]]
-        inside = np.ones(px.shape, dtype=bool)
-        for k in range(3):
-            inside &= pl[:, k, 0, None] * px + pl[:, k, 1, None] * py + pl[:, k, 2, None] >= 0
-        dz = inverse_depth[frags.triangle[fs]]
-        near = np.where(inside, dz[:, 0, None] * px + dz[:, 1, None] * py + dz[:, 2, None], -np.inf)
-        # per cell and point: the nearest fragment
-        first = np.r_[0, np.flatnonzero(cell[1:] != cell[:-1]) + 1]
-        best = np.maximum.reduceat(near, first, axis=0)
-        rep = np.repeat(np.arange(first.size), np.diff(np.r_[first, cell.size]))
-        win = inside & (near == best[rep]) & np.isfinite(near)
-        # ties (shared edges): the first fragment in order takes the point (only
-        # needed where a cell's point has two winners, rare: checked first)
-        if (np.add.reduceat(win, first, axis=0, dtype=np.int32) > 1).any():
-            taken = np.cumsum(win, axis=0)
-            base = np.maximum.accumulate(np.where(np.r_[True, cell[1:] != cell[:-1]][:, None], taken - win, 0),
-                                         axis=0)
-            win &= (taken - base) == 1
-        vis[bounds[start]:bounds[stop]] = win.sum(axis=1) * (size * size) / (n * n)
+    for stop in _budget_ends(cum_pairs, SAMPLE_ROWS_PER_BATCH):
+        part = slice(start, stop)
+        won = _row_winners(frag_of[part], row[part], key[part], g, (x0, y0, size),
+                           planes[frags.triangle[fs]], inverse_depth[frags.triangle[fs]])
+        wins += np.bincount(frag_of[part], weights=won, minlength=fs.size)
         start = stop
     out = np.empty(sel.size)
-    out[o] = vis
+    out[o] = wins * (size * size) / (n * n)
     return out
+
+
+#: (fragment, row of points) pairs tested at once by :func:`_sample_cells` (whole cells;
+#: temporaries about a dozen arrays of this many rows by the points per row).
+SAMPLE_ROWS_PER_BATCH = 1 << 16
+
+
+def _budget_ends(cum, budget: int) -> list:
+    """Ends (indices into the rows counted by the ascending cumulative counts *cum*, one
+    per group) of consecutive batches of whole groups of at most *budget* rows each (a
+    larger group is a batch of its own)."""
+    ends, start_rows = [], 0
+    cum = np.asarray(cum, dtype=np.int64)
+    k = 0
+    while k < cum.size:
+        stop = max(int(np.searchsorted(cum, start_rows + budget, side="right")), k + 1)
+        ends.append(int(cum[stop - 1]))
+        start_rows, k = ends[-1], stop
+    return ends
+
+
+def _sample_rows(yv, y0, size, n):
+    """First and last row (0..n-1) of a cell's sample points, row r at height
+    ``y0 + (r + 0.5) / n * size``, within the y-range of each polygon *yv* (padded
+    rows); the range is widened by a relative 1e-9 of the cell so that rounding never
+    drops a row a point of which is inside."""
+    margin = 1e-9 * n
+    lo = (yv.min(axis=1) - y0) / size * n - 0.5
+    hi = (yv.max(axis=1) - y0) / size * n - 0.5
+    row_lo = np.clip(np.ceil(lo - margin), 0, n).astype(np.int64)
+    row_hi = np.clip(np.floor(hi + margin), -1, n - 1).astype(np.int64)
+    return row_lo, row_hi
+
+
+def _row_winners(frag_of, row, key, g, cells, planes, nearness):
+    """Per (fragment, row) pair, how many of the row's n points the fragment takes:
+    inside its triangle and nearest there of the fragments of its cell (ties: the first
+    pair of the (cell, row) group). *cells* = (x0, y0, size) per fragment; *planes*,
+    *nearness*: per fragment its triangle's.
+
+    Along a row, the points ``x = x0 + (k + 0.5) / n * size`` inside a triangle are the
+    columns k of an interval (its three edge half-planes solved for k) and the nearness
+    is affine in k, so each pair needs two comparisons and one multiply-add per point."""
+    n = g.size
+    x0, y0, size = (a[frag_of] for a in cells)
+    y = y0 + g[row] * size
+    xc = x0 + g[0] * size  # column 0
+    step = size / n
+    pl = planes[frag_of]
+    k_lo = np.zeros(frag_of.size)
+    k_hi = np.full(frag_of.size, n - 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k in range(3):
+            a = pl[:, k, 0]
+            h = a * xc + pl[:, k, 1] * y + pl[:, k, 2]  # the half-plane at column 0
+            slope = a * step
+            bound = -h / np.where(slope != 0, slope, 1.0)
+            k_lo = np.where(slope > 0, np.maximum(k_lo, np.ceil(bound)), k_lo)
+            k_hi = np.where(slope < 0, np.minimum(k_hi, np.floor(bound)), k_hi)
+            k_hi = np.where((slope == 0) & ~(h >= 0), -1.0, k_hi)
+    cols = np.arange(n, dtype=np.float64)
+    inside = (cols[None, :] >= k_lo[:, None]) & (cols[None, :] <= k_hi[:, None])
+    dz = nearness[frag_of]
+    near0 = dz[:, 0] * xc + dz[:, 1] * y + dz[:, 2]
+    near = np.where(inside, near0[:, None] + (dz[:, 0] * step)[:, None] * cols[None, :], -np.inf)
+    new = np.r_[True, key[1:] != key[:-1]]
+    first = np.flatnonzero(new)
+    best = np.maximum.reduceat(near, first, axis=0)
+    win = inside & (near == best[np.cumsum(new) - 1])
+    if (np.add.reduceat(win, first, axis=0, dtype=np.int32) > 1).any():  # ties (shared edges): rare
+        taken = np.cumsum(win, axis=0)
+        base = np.maximum.accumulate(np.where(new[:, None], taken - win, 0), axis=0)
+        win &= (taken - base) == 1
+    return win.sum(axis=1)
 
 
 def _overlap_pieces(frags: Fragments, planes, inverse_depth, i, j, vmax):
@@ -511,7 +600,10 @@ def _overlap_pieces(frags: Fragments, planes, inverse_depth, i, j, vmax):
     none = np.zeros(0, dtype=np.int64)
     if not i.size:
         return 0, [], none
-    # overlap of fragment i with triangle j (= fragment j, both are inside the cell)
+    # overlap of fragment i with triangle j (= fragment j, both are inside the cell);
+    # pairs with i outside an edge of j's triangle have none (no clipping needed)
+    near = ~outside_triangles(frags.xv[i], frags.yv[i], planes[frags.triangle[j]])
+    i, j = i[near], j[near]
     ox, oy, onv = clip_by_triangles(frags.xv[i], frags.yv[i], frags.nv[i], planes[frags.triangle[j]])
     oa = polygon_area(ox, oy)
     hit = (onv >= 3) & (oa > AREA_EPS)
@@ -535,6 +627,8 @@ def _overlap_pieces(frags: Fragments, planes, inverse_depth, i, j, vmax):
     third = none
     if p.size:
         p, q = o2[p], o2[q]
+        near = ~outside_triangles(ox[p], oy[p], planes[frags.triangle[front[q]]])
+        p, q = p[near], q[near]
         tx, ty, tnv = clip_by_triangles(ox[p], oy[p], onv[p], planes[frags.triangle[front[q]]])
         ta = polygon_area(tx, ty)
         hit2 = (tnv >= 3) & (ta > AREA_EPS)
