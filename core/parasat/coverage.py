@@ -144,29 +144,37 @@ def clip_halfplane(xv, yv, nv, a, b, c):
         vertices at the first input vertex).
     """
     n, v = xv.shape
-    idx = np.arange(v)
-    valid = idx[None, :] < nv[:, None]
+    valid = np.arange(v)[None, :] < nv[:, None]
     f_all = a[:, None] * xv + b[:, None] * yv + c[:, None]
     # polygons with no vertex strictly outside are kept whole (the general path below
     # would emit exactly their vertices): only the others need the clipping
-    whole = ((f_all >= 0) | ~valid).all(axis=1)
-    if whole.any():
-        ox = np.empty((n, v + 1))
-        oy = np.empty((n, v + 1))
-        count = np.where(whole, nv, 0)
-        w = np.nonzero(whole)[0]
-        last = np.maximum(nv[w] - 1, 0)
-        pad = idx[None, :] >= nv[w, None]
-        ox[w, :v] = np.where(pad, xv[w, last][:, None], xv[w])
-        oy[w, :v] = np.where(pad, yv[w, last][:, None], yv[w])
-        ox[w, v] = xv[w, last]
-        oy[w, v] = yv[w, last]
-        rest = np.nonzero(~whole)[0]
-        if rest.size:
-            rx, ry, rc = _clip_halfplane_general(xv[rest], yv[rest], nv[rest], f_all[rest])
-            ox[rest], oy[rest], count[rest] = rx, ry, rc
-        return ox, oy, count
-    return _clip_halfplane_general(xv, yv, nv, f_all)
+    rest = np.nonzero((~(f_all >= 0) & valid).any(axis=1))[0]
+    if rest.size == n:
+        return _clip_halfplane_general(xv, yv, nv, f_all)
+    # whole polygons: their padded vertices and one more repeat of the last one (the
+    # input is padded, so its last column is the last vertex, or the first of an empty one)
+    last = np.maximum(nv - 1, 0)
+    padded = (nv == v) | (nv == 0)
+    if not padded.all():  # rows padded by repeats: the last column is already the last vertex
+        pad_ok = (xv[:, -1] == xv[np.arange(n), last]) & (yv[:, -1] == yv[np.arange(n), last])
+        padded |= pad_ok
+    if padded.all():
+        ox = np.concatenate([xv, xv[:, -1:]], axis=1)
+        oy = np.concatenate([yv, yv[:, -1:]], axis=1)
+        empty = nv == 0
+        if empty.any():
+            ox[empty] = xv[empty, :1]
+            oy[empty] = yv[empty, :1]
+    else:  # rows not padded as documented: pad them here
+        pad = np.arange(v + 1)[None, :] >= nv[:, None]
+        lx, ly = xv[np.arange(n), last], yv[np.arange(n), last]
+        ox = np.where(pad, lx[:, None], np.concatenate([xv, xv[:, -1:]], axis=1))
+        oy = np.where(pad, ly[:, None], np.concatenate([yv, yv[:, -1:]], axis=1))
+    count = nv.copy()
+    if rest.size:
+        rx, ry, rc = _clip_halfplane_general(xv[rest], yv[rest], nv[rest], f_all[rest])
+        ox[rest], oy[rest], count[rest] = rx, ry, rc
+    return ox, oy, count
 
 
 def _clip_halfplane_general(xv, yv, nv, f0):
