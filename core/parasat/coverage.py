@@ -267,7 +267,7 @@ def clip_by_triangles(xv, yv, nv, planes):
     return xv, yv, nv
 
 
-def outside_triangles(xv, yv, planes) -> np.ndarray:
+def outside_triangles(xv, yv, planes, margin: float = 0.0) -> np.ndarray:
     """Whether each padded polygon lies outside an edge of its triangle: every vertex
     on or outside one of the three half-planes (so the clipped polygon of
     :func:`clip_by_triangles` has no area and need not be computed).
@@ -276,6 +276,8 @@ def outside_triangles(xv, yv, planes) -> np.ndarray:
     ----------
     xv, yv : ndarray (N, V), padded polygons; planes : ndarray (N, 3, 3), per polygon
         a triangle's :func:`triangle_edge_planes`.
+    margin : float, pixels: vertices less than this far inside a half-plane count as
+        on it (polygons that only touch a triangle along an edge, up to rounding).
 
     Returns
     -------
@@ -284,7 +286,7 @@ def outside_triangles(xv, yv, planes) -> np.ndarray:
     out = np.zeros(np.shape(xv)[0], dtype=bool)
     for k in range(3):
         a, b, c = planes[:, k, 0, None], planes[:, k, 1, None], planes[:, k, 2, None]
-        out |= ~(a * xv + b * yv + c > 0).any(axis=1)
+        out |= ~(a * xv + b * yv + c > margin).any(axis=1)
     return out
 
 
@@ -594,7 +596,7 @@ def _row_winners(frag_of, row, key, g, cells, planes, nearness):
     return win.sum(axis=1)
 
 
-def _overlap_pieces(frags: Fragments, planes, inverse_depth, i, j, vmax):
+def _overlap_pieces(frags: Fragments, planes, inverse_depth, i, j, vmax, sample_third: bool = False):
     """The signed pieces of the inclusion-exclusion for fragment pairs (i, j) of the
     same cell: minus each overlap for the farther fragment, plus each overlap of two
     nearer fragments within it.
@@ -603,7 +605,10 @@ def _overlap_pieces(frags: Fragments, planes, inverse_depth, i, j, vmax):
     -------
     occluded : int, overlapping pairs; pieces : list of (fragment, sign, xv, yv, nv,
     area) arrays; third : ndarray, cells where a fragment has three or more such
-    second-order pieces (the truncated sum is not exact there).
+    second-order pieces (the truncated sum is not exact there). With *sample_third*
+    (those cells will be sampled), the second-order pieces of cells where the
+    separating-axis test already finds three are not clipped (their pieces are then
+    incomplete; the caller drops them).
     """
     none = np.zeros(0, dtype=np.int64)
     if not i.size:
@@ -637,6 +642,13 @@ def _overlap_pieces(frags: Fragments, planes, inverse_depth, i, j, vmax):
         p, q = o2[p], o2[q]
         near = ~outside_triangles(ox[p], oy[p], planes[frags.triangle[front[q]]])
         p, q = p[near], q[near]
+        if sample_third:
+            # cells to be sampled need no second-order pieces: a fragment whose nearer
+            # overlaps meet in three pairs or more (separating-axis test, no clipping)
+            third = _likely_third(frags, planes, back, front, p, q)
+            if third.size:
+                keep = ~np.isin(frags.cell[back[p]], third)
+                p, q = p[keep], q[keep]
         tx, ty, tnv = clip_by_triangles(ox[p], oy[p], onv[p], planes[frags.triangle[front[q]]])
         ta = polygon_area(tx, ty)
         hit2 = (tnv >= 3) & (ta > AREA_EPS)
@@ -645,8 +657,27 @@ def _overlap_pieces(frags: Fragments, planes, inverse_depth, i, j, vmax):
             tx, ty = _pad_to(tx[hit2], ty[hit2], vmax)
             pieces.append((back[p], np.ones(p.size), tx[:, :vmax], ty[:, :vmax], tnv[hit2], ta[hit2]))
             counts = np.bincount(back[p], minlength=frags.cell.size)
-            third = np.unique(frags.cell[np.nonzero(counts >= 3)[0]])
+            third = np.union1d(third, frags.cell[np.nonzero(counts >= 3)[0]])
     return int(i.size), pieces, third
+
+
+#: Pixels: a fragment less than this far inside an overlap piece's triangle only touches it
+#: (:func:`_likely_third`; fronts that tile a surface share edges up to rounding).
+THIRD_MARGIN = 1e-9
+
+
+def _likely_third(frags: Fragments, planes, back, front, p, q):
+    """Cells where a back fragment's overlap pieces p (with front[p]) meet the front
+    fragments front[q] in three pairs or more, by the separating-axis test of the
+    convex piece (inside the triangles of back[p] and front[p]) against fragment
+    front[q] (the pieces p already meet front[q]'s triangle): the second-order pieces
+    there would be three or more (up to slivers of no area), the cell is sampled."""
+    g = front[q]
+    gx, gy = frags.xv[g], frags.yv[g]
+    meet = ~(outside_triangles(gx, gy, planes[frags.triangle[back[p]]], THIRD_MARGIN)
+             | outside_triangles(gx, gy, planes[frags.triangle[front[p]]], THIRD_MARGIN))
+    counts = np.bincount(back[p[meet]], minlength=frags.cell.size)
+    return np.unique(frags.cell[np.nonzero(counts >= 3)[0]])
 
 
 def _deep_split(frags: Fragments, sampling: bool, sampled_cells=None):
@@ -709,7 +740,7 @@ def resolve_depth(frags: Fragments, planes, inverse_depth, cell_x0=None, cell_y0
     piece_nv = [frags.nv]
     piece_area = [frags.area]
     deep = 0
-    occluded, extra, third = _overlap_pieces(frags, planes, inverse_depth, i, j, vmax)
+    occluded, extra, third = _overlap_pieces(frags, planes, inverse_depth, i, j, vmax, cell_x0 is not None)
     if third.size and cell_x0 is not None:
         # a third overlapping front fragment would need the next term: those cells
         # are sampled instead (the other cells' pieces stand: the test is per cell)
