@@ -589,7 +589,8 @@ def _row_winners(frag_of, row, key, g, cells, planes, nearness):
     first = np.flatnonzero(new)
     best = np.maximum.reduceat(near, first, axis=0)
     win = inside & (near == best[np.cumsum(new) - 1])
-    if (np.add.reduceat(win, first, axis=0, dtype=np.int32) > 1).any():  # ties (shared edges): rare
+    # ties (shared edges, coincident triangles): more winners than points covered
+    if np.count_nonzero(win) > np.count_nonzero(best > -np.inf):
         taken = np.cumsum(win, axis=0)
         base = np.maximum.accumulate(np.where(new[:, None], taken - win, 0), axis=0)
         win &= (taken - base) == 1
