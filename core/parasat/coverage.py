@@ -151,25 +151,21 @@ def clip_halfplane(xv, yv, nv, a, b, c):
     rest = np.nonzero((~(f_all >= 0) & valid).any(axis=1))[0]
     if rest.size == n:
         return _clip_halfplane_general(xv, yv, nv, f_all)
-    # whole polygons: their padded vertices and one more repeat of the last one (the
-    # input is padded, so its last column is the last vertex, or the first of an empty one)
+    # whole polygons: their padded vertices and one more repeat of the last one
     last = np.maximum(nv - 1, 0)
-    padded = (nv == v) | (nv == 0)
-    if not padded.all():  # rows padded by repeats: the last column is already the last vertex
-        pad_ok = (xv[:, -1] == xv[np.arange(n), last]) & (yv[:, -1] == yv[np.arange(n), last])
-        padded |= pad_ok
-    if padded.all():
-        ox = np.concatenate([xv, xv[:, -1:]], axis=1)
-        oy = np.concatenate([yv, yv[:, -1:]], axis=1)
+    lx, ly = xv[np.arange(n), last], yv[np.arange(n), last]
+    padded = (valid | ((xv == lx[:, None]) & (yv == ly[:, None]))).all(axis=1) | (nv == 0)
+    if padded.all():  # as documented: one concatenation
+        ox = np.concatenate([xv, lx[:, None]], axis=1)
+        oy = np.concatenate([yv, ly[:, None]], axis=1)
         empty = nv == 0
         if empty.any():
             ox[empty] = xv[empty, :1]
             oy[empty] = yv[empty, :1]
-    else:  # rows not padded as documented: pad them here
+    else:  # some rows not padded: pad them here
         pad = np.arange(v + 1)[None, :] >= nv[:, None]
-        lx, ly = xv[np.arange(n), last], yv[np.arange(n), last]
-        ox = np.where(pad, lx[:, None], np.concatenate([xv, xv[:, -1:]], axis=1))
-        oy = np.where(pad, ly[:, None], np.concatenate([yv, yv[:, -1:]], axis=1))
+        ox = np.where(pad, lx[:, None], np.concatenate([xv, lx[:, None]], axis=1))
+        oy = np.where(pad, ly[:, None], np.concatenate([yv, ly[:, None]], axis=1))
     count = nv.copy()
     if rest.size:
         rx, ry, rc = _clip_halfplane_general(xv[rest], yv[rest], nv[rest], f_all[rest])

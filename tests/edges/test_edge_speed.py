@@ -153,3 +153,26 @@ def test_sampled_cells_skip_the_second_order_clipping(monkeypatch):
     _, _, quick = cov._overlap_pieces(frags, planes, depth, i, j, cov.MAX_VERTICES + 3, True)
     assert list(quick) == list(plain) == [0]
     assert sum(clipped) < rows_plain
+
+
+@pytest.mark.parametrize("padded", [True, False])
+def test_clip_halfplane_whole_polygons_match_the_general_clip(padded):
+    """Polygons inside the line are copied, not clipped: the same vertices and padding
+    as the general path, also for rows whose entries past nv are not repeats."""
+    rng = np.random.default_rng(11)
+    n, v = 300, 6
+    ang = np.sort(rng.uniform(0, 2 * np.pi, (n, v)), axis=1)
+    xv, yv = np.cos(ang) + rng.uniform(-3, 3, (n, 1)), np.sin(ang)
+    nv = rng.integers(0, v + 1, n)
+    last = np.maximum(nv - 1, 0)
+    tail = np.arange(v)[None, :] >= nv[:, None]
+    if padded:
+        xv = np.where(tail, xv[np.arange(n), last][:, None], xv)
+        yv = np.where(tail, yv[np.arange(n), last][:, None], yv)
+        xv[nv == 0], yv[nv == 0] = xv[nv == 0, :1], yv[nv == 0, :1]
+    a, b = rng.normal(size=n), rng.normal(size=n)
+    c = rng.normal(size=n) * 2 + np.where(rng.random(n) < 0.5, 10.0, 0.0)  # about half kept whole
+    got = cov.clip_halfplane(xv, yv, nv, a, b, c)
+    ref = cov._clip_halfplane_general(xv, yv, nv, a[:, None] * xv + b[:, None] * yv + c[:, None])
+    for g, r in zip(got, ref):
+        assert np.allclose(g, r, rtol=0, atol=1e-12)
