@@ -111,13 +111,14 @@ def _best(runs) -> dict:
     return best
 
 
-def _report(columns) -> None:
-    """Print the best figures of each (label, best) column side by side."""
+def _report(columns, processes: int = 1) -> None:
+    """Print the best figures of each (label, best) column side by side (the coverage
+    steps only with one process: forked workers' calls are not timed here)."""
     width = 24
     print(f"{'':{width}s}" + "".join(f"{label:>22s}" for label, _ in columns))
     print(f"{'':{width}s}" + "".join(f"{'wall s':>11s}{'cpu s':>11s}" for _ in columns))
     print(f"{'render':{width}s}" + "".join(f"{b['wall']:11.2f}{b['cpu']:11.2f}" for _, b in columns))
-    for name, label in TIMED:
+    for name, label in TIMED if processes == 1 else ():
         print(f"{label:{width}s}" + "".join(f"{b['coverage'][name][0]:11.2f}{b['coverage'][name][1]:11.2f}"
                                             for _, b in columns))
     stages = sorted(set().union(*(b["stages"] for _, b in columns)))
@@ -155,7 +156,7 @@ def main(argv=None) -> None:
                 runs[label].append(_run_child(core, args, os.path.join(tmp, f"{len(runs[label])}-{label[0]}.npy")))
         print(f"{args.scene} {args.res[0]} x {args.res[1]}, default settings, processes={args.processes}, "
               f"best of {args.repeats}")
-        _report([(f"{label}", _best(runs[label])) for label, _ in trees])
+        _report([(f"{label}", _best(runs[label])) for label, _ in trees], args.processes)
         if args.against:
             a, b = np.load(os.path.join(tmp, "0-a.npy")), np.load(os.path.join(tmp, "0-t.npy"))
             print(f"largest pixel difference between the two images: {float(np.abs(a - b).max()):.3g}")
