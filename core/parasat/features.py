@@ -118,45 +118,8 @@ def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=N
     if t == 0:
         z, none = np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
         return (z, z, none, none, none) if smooth_pairs else (z, z, none)
-    pos = mesh.positions
-    _, weld = np.unique(pos, axis=0, return_inverse=True)
-    weld = np.asarray(weld).reshape(-1)
-    tv = weld[tri]  # (T, 3) welded vertex ids
-    pw = pos[tri]
-    nrm = np.cross(pw[:, 1] - pw[:, 0], pw[:, 2] - pw[:, 0])
-    m = np.asarray(camera.matrix_world, dtype=np.float64)
-    if camera.type == "ORTHO":
-        facing = nrm @ m[:3, 2]
-    else:
-        facing = ((m[:3, 3][None, :] - pw[:, 0]) * nrm).sum(axis=1)
-    front = facing > 0
-    # zero-area triangles (collinear or repeated corners) cover nothing: their edges are
-    # not features (the rasteriser gives them no pixel either)
-    span = np.max([((pw[:, (k + 1) % 3] - pw[:, k]) ** 2).sum(axis=1) for k in range(3)], axis=0)
-    solid = (nrm ** 2).sum(axis=1) > (1e-12 * span) ** 2
-    if mesh.normals is not None:
-        cn = mesh.normals / np.maximum(np.linalg.norm(mesh.normals, axis=2, keepdims=True), 1e-300)
-    else:
-        ln = np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-        cn = np.repeat((nrm / ln)[:, None, :], 3, axis=1)
-    # half-edges: corner k -> corner k+1
-    ka = np.tile(np.arange(3), t)
-    kb = (ka + 1) % 3
-    ti = np.repeat(np.arange(t), 3)
-    va, vb = tv[ti, ka], tv[ti, kb]
-    lo, hi = np.minimum(va, vb), np.maximum(va, vb)
-    swap = va > vb  # corner of the low / high vertex
-    c_lo = np.where(swap, kb, ka)
-    c_hi = np.where(swap, ka, kb)
-    keep = (lo != hi) & solid[ti]
-    ti, lo, hi, c_lo, c_hi = ti[keep], lo[keep], hi[keep], c_lo[keep], c_hi[keep]
-    order = np.lexsort((ti, hi, lo))
-    ti, lo, hi, c_lo, c_hi = ti[order], lo[order], hi[order], c_lo[order], c_hi[order]
-    new = np.ones(lo.size, dtype=bool)
-    new[1:] = (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])
-    gid = np.cumsum(new) - 1
-    gsize = np.bincount(gid)
-    first = np.nonzero(new)[0]
+    tv, pw, front, solid, cn = _triangle_frame(mesh, camera)
+    ti, c_lo, c_hi, gsize, first = _edge_groups(tv, solid)
     kinds = []
     ends = []
     # boundary and non-manifold edges
@@ -197,6 +160,58 @@ def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=N
         smooth = plain & ~fold
         out = out + (t1[smooth], t2[smooth])
     return out
+
+
+def _triangle_frame(mesh, camera):
+    """Per-triangle data of *mesh* the feature test reads: welded vertex ids (T, 3), corner
+    positions (T, 3, 3), facing the camera (T,) bool, non-degenerate (T,) bool and unit
+    corner normals (T, 3, 3) (the flat normal where the mesh has none)."""
+    tri = mesh.triangles
+    pos = mesh.positions
+    _, weld = np.unique(pos, axis=0, return_inverse=True)
+    tv = np.asarray(weld).reshape(-1)[tri]  # (T, 3) welded vertex ids
+    pw = pos[tri]
+    nrm = np.cross(pw[:, 1] - pw[:, 0], pw[:, 2] - pw[:, 0])
+    m = np.asarray(camera.matrix_world, dtype=np.float64)
+    if camera.type == "ORTHO":
+        facing = nrm @ m[:3, 2]
+    else:
+        facing = ((m[:3, 3][None, :] - pw[:, 0]) * nrm).sum(axis=1)
+    # zero-area triangles (collinear or repeated corners) cover nothing: their edges are
+    # not features (the rasteriser gives them no pixel either)
+    span = np.max([((pw[:, (k + 1) % 3] - pw[:, k]) ** 2).sum(axis=1) for k in range(3)], axis=0)
+    solid = (nrm ** 2).sum(axis=1) > (1e-12 * span) ** 2
+    if mesh.normals is not None:
+        cn = mesh.normals / np.maximum(np.linalg.norm(mesh.normals, axis=2, keepdims=True), 1e-300)
+    else:
+        ln = np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+        cn = np.repeat((nrm / ln)[:, None, :], 3, axis=1)
+    return tv, pw, facing > 0, solid, cn
+
+
+def _edge_groups(tv, solid):
+    """The half-edges (corner k -> k+1) of the *solid* triangles grouped by welded edge.
+
+    Returns ti, c_lo, c_hi (H,): each half-edge's triangle and the corners of its lower
+    and higher vertex id, sorted by edge then triangle; gsize (G,): half-edges per edge;
+    first (G,): index of each edge's first half-edge."""
+    t = tv.shape[0]
+    ka = np.tile(np.arange(3), t)
+    kb = (ka + 1) % 3
+    ti = np.repeat(np.arange(t), 3)
+    va, vb = tv[ti, ka], tv[ti, kb]
+    lo, hi = np.minimum(va, vb), np.maximum(va, vb)
+    swap = va > vb  # corner of the low / high vertex
+    c_lo = np.where(swap, kb, ka)
+    c_hi = np.where(swap, ka, kb)
+    keep = (lo != hi) & solid[ti]
+    ti, lo, hi, c_lo, c_hi = ti[keep], lo[keep], hi[keep], c_lo[keep], c_hi[keep]
+    order = np.lexsort((ti, hi, lo))
+    ti, lo, hi, c_lo, c_hi = ti[order], lo[order], hi[order], c_lo[order], c_hi[order]
+    new = np.ones(lo.size, dtype=bool)
+    new[1:] = (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])
+    gsize = np.bincount(np.cumsum(new) - 1)
+    return ti, c_lo, c_hi, gsize, np.nonzero(new)[0]
 
 
 def _folds(mesh, camera, pairs, plain, fold_jump, fold_materials) -> np.ndarray:
@@ -279,6 +294,31 @@ def _project(cam, pc):
     return np.stack([sx * pc[:, 0] / d + ox, sy * pc[:, 1] / d + oy], axis=1), 1.0 / d
 
 
+def _near_plane_cuts(q, dq, near):
+    """Where triangles *q* (N, 3, 3) (camera space, depths *dq* (N, 3)) that straddle the
+    near plane cross it: the two ends (M, 3) each of the cut segments, for the M
+    triangles two of whose edges cross the plane (all but degenerate ones)."""
+    pts = []
+    for k in range(3):
+        i0, i1 = k, (k + 1) % 3
+        d0, d1 = dq[:, i0], dq[:, i1]
+        crosses = (d0 >= near) != (d1 >= near)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tpar = np.where(crosses, (near - d0) / np.where(crosses, d1 - d0, 1.0), np.nan)
+        pts.append((q[:, i0] + tpar[:, None] * (q[:, i1] - q[:, i0]), crosses))
+    # exactly two edges cross the plane
+    cut = np.zeros((q.shape[0], 2, 3))
+    filled = np.zeros(q.shape[0], dtype=np.int64)
+    for p, crosses in pts:
+        for slot in (0, 1):
+            put = crosses & (filled == slot)
+            cut[put, slot] = p[put]
+            filled = filled + put
+            crosses = crosses & ~put
+    ok = filled == 2
+    return cut[ok, 0], cut[ok, 1]
+
+
 def feature_segments(scene, lit_materials=(), fold_jump=None, fold_materials=None) -> Segments:
     """Every mesh's feature edges, clipped to the near plane and projected.
 
@@ -315,29 +355,10 @@ def feature_segments(scene, lit_materials=(), fold_jump=None, fold_materials=Non
         inside = dep >= near
         mixed = inside.any(axis=1) & ~inside.all(axis=1)
         if mixed.any():
-            q = pc[mixed]
-            dq = dep[mixed]
-            pts = []
-            for k in range(3):
-                i0, i1 = k, (k + 1) % 3
-                d0, d1 = dq[:, i0], dq[:, i1]
-                crosses = (d0 >= near) != (d1 >= near)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    tpar = np.where(crosses, (near - d0) / np.where(crosses, d1 - d0, 1.0), np.nan)
-                pts.append((q[:, i0] + tpar[:, None] * (q[:, i1] - q[:, i0]), crosses))
-            # exactly two edges cross the plane
-            cut = np.zeros((q.shape[0], 2, 3))
-            filled = np.zeros(q.shape[0], dtype=np.int64)
-            for p, crosses in pts:
-                for slot in (0, 1):
-                    put = crosses & (filled == slot)
-                    cut[put, slot] = p[put]
-                    filled = filled + put
-                    crosses = crosses & ~put
-            ok = filled == 2
-            pa = np.concatenate([pa, cut[ok, 0]])
-            pb = np.concatenate([pb, cut[ok, 1]])
-            kind = np.concatenate([kind, np.full(int(ok.sum()), NEAR_CLIP)])
+            cut0, cut1 = _near_plane_cuts(pc[mixed], dep[mixed], near)
+            pa = np.concatenate([pa, cut0])
+            pb = np.concatenate([pb, cut1])
+            kind = np.concatenate([kind, np.full(cut0.shape[0], NEAR_CLIP)])
         # clip each segment to depth >= near
         da, db = -pa[:, 2], -pb[:, 2]
         keep = (da >= near * (1 - 1e-12)) | (db >= near * (1 - 1e-12))
