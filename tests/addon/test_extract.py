@@ -249,12 +249,15 @@ def test_lights_and_world(clean):
     clean.view_layer.update()
     ex = build(clean)
     lights = {li.type: li for li in ex.scene.lights}
-    assert set(lights) == {"SUN", "POINT", "SPOT"}
+    assert set(lights) == {"SUN", "POINT", "SPOT", "AREA"}
     assert lights["POINT"].power == pytest.approx(100.0)
     np.testing.assert_allclose(lights["SUN"].color, [1.0, 0.5, 0.25])
     np.testing.assert_allclose(lights["SPOT"].matrix_world[:3, 3], [1.0, 2.0, 3.0])
     assert lights["SPOT"].spot_size == pytest.approx(bpy.data.lights["SPOT"].spot_size)
-    assert any("area lights are not supported" in w for w in ex.warnings)
+    area = bpy.data.lights["AREA"]
+    assert lights["AREA"].shape == area.shape and lights["AREA"].size == pytest.approx(area.size)
+    assert lights["AREA"].power == pytest.approx(10.0)
+    assert not any("area" in w.lower() for w in ex.warnings)  # a default area light is simulated
     np.testing.assert_allclose(ex.scene.world_color, [0.2, 0.4, 0.6], atol=1e-6)
     world.color = (0.05, 0.06, 0.07)
     if bpy.app.version >= (5, 0, 0):

@@ -82,8 +82,10 @@ def mix_two_shaders(plane):
     nt.links.new(mix.outputs[0], next(n for n in nt.nodes if n.type == "OUTPUT_MATERIAL").inputs["Surface"])
 
 
-def area_light(plane):
-    ob = bpy.data.objects.new("Area", bpy.data.lights.new("Area", "AREA"))
+def narrow_area_light(plane):
+    data = bpy.data.lights.new("Area", "AREA")
+    data.spread = 0.5  # radians: a spread below 180 degrees is not simulated
+    ob = bpy.data.objects.new("Area", data)
     bpy.context.scene.collection.objects.link(ob)
 
 
@@ -106,7 +108,7 @@ CASES = [
     (displacement, ["Displacement"]),
     (mapping, ["Mapping"]),
     (mix_two_shaders, ["Mix Shader"]),
-    (area_light, ["area"]),
+    (narrow_area_light, ["area light spread"]),
     (cubic, ["Cubic"]),
     (box_projection, ["BOX"]),
 ]

@@ -41,7 +41,7 @@ def test_emission_plane_plan_lists_nothing_it_does_not_have(clean):
     plan, _ = plan_of(clean)
     text = str(plan)
     line = not_simulated_line(text)
-    for absent in ("indirect light", "Principled", "shadows", "light radius", "motion blur", "normal and bump",
+    for absent in ("indirect light", "Principled", "shadows", "(angle, radius)", "motion blur", "normal and bump",
                    "terminator", "transparency shows", "Cubic", "interpenetrating"):
         assert absent not in line, absent
     assert "node-based materials beyond one image texture" in line  # the plane has a material
@@ -59,7 +59,7 @@ def test_lit_principled_scene_lists_lighting_caveats_and_plain_shadow_line(clean
     plan, _ = plan_of(clean)
     text = str(plan)
     line = not_simulated_line(text)
-    for present in ("indirect light", "Principled BSDF coat", "light radius", "bump maps",
+    for present in ("indirect light", "Principled BSDF coat", "spot lights (angle, radius)", "bump maps",
                     "surfaces interpenetrating"):
         assert present in line, present
     assert "transparency shows" not in line and "shadows of transparent surfaces" not in line  # all opaque
