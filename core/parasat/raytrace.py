@@ -108,6 +108,12 @@ def build_bvh(triangles, leaf_size: int = 4) -> TriangleBVH:
                        left=left, right=right, start=start, count=cnt, order=order)
 
 
+def _dot3(a, b) -> np.ndarray:
+    """Row-wise dot products of (m, 3) arrays, summed left to right as ``(a * b).sum(axis=1)``
+    sums three terms, but without numpy's slow reduction over a short axis."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+
 def ray_triangle(origins, dirs, v0, e1, e2):
     """Moller-Trumbore distances of rays to triangles, pairwise ((m, 3) each).
 
@@ -115,14 +121,14 @@ def ray_triangle(origins, dirs, v0, e1, e2):
     line misses the triangle (edges inclusive within :data:`EDGE_EPS`) or is parallel.
     """
     p = np.cross(dirs, e2)
-    det = (e1 * p).sum(axis=1)
+    det = _dot3(e1, p)
     ok = np.abs(det) > 1e-300
     inv = 1.0 / np.where(ok, det, 1.0)
     s = origins - v0
-    u = (s * p).sum(axis=1) * inv
+    u = _dot3(s, p) * inv
     q = np.cross(s, e1)
-    v = (dirs * q).sum(axis=1) * inv
-    t = (e2 * q).sum(axis=1) * inv
+    v = _dot3(dirs, q) * inv
+    t = _dot3(e2, q) * inv
     hit = ok & (u >= -EDGE_EPS) & (v >= -EDGE_EPS) & (u + v <= 1.0 + EDGE_EPS)
     return np.where(hit, t, np.inf)
 
@@ -215,8 +221,10 @@ def _enters_box(bvh: TriangleBVH, rs: _Rays, rays, nodes) -> np.ndarray:
         inside = (o >= blo) & (o <= bhi)
         near = np.where(z, np.where(inside, -np.inf, np.inf), near)
         far = np.where(z, np.where(inside, np.inf, -np.inf), far)
-    tn = near.max(axis=1)
-    tf = far.min(axis=1)
+    # three-way maximum / minimum written out: numpy's reduction over an axis of 3 is
+    # several times slower than two elementwise calls (and gives the same values)
+    tn = np.maximum(np.maximum(near[:, 0], near[:, 1]), near[:, 2])
+    tf = np.minimum(np.minimum(far[:, 0], far[:, 1]), far[:, 2])
     return (tn <= tf) & (tf >= rs.t_min[rays]) & (tn <= rs.t_max[rays])
 
 
