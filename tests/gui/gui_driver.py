@@ -62,6 +62,21 @@ def operators_module():
     return sys.modules["parasat_addon.operators"]
 
 
+def record_modal_starts() -> list:
+    """The class names of the operators that begin a modal run from now on, in order
+    (``operators.begin_modal`` wrapped: the invoke path calls it by its module name)."""
+    module = operators_module()
+    starts = []
+    original = module.begin_modal
+
+    def recording(operator, context):
+        starts.append(type(operator).__name__)
+        return original(operator, context)
+
+    module.begin_modal = recording
+    return starts
+
+
 def wait_until(what, condition, timeout, step=0.1):
     """Generator: yield *step* until condition() (or *timeout* seconds: then raise, naming *what*)."""
     start = time.monotonic()
@@ -167,9 +182,11 @@ def steps():
     yield from find_button(window, region, "bpy.ops.parasat.render(")
     x, y = RESULT["button"]
     op = operators_module().PARASAT_OT_render
-    # 3. first render, by a click
+    modal_starts = record_modal_starts()
+    # 3. first render, by a click (a 64 x 48 render can finish between two polls of
+    # op._running, so the modal start is recorded where the operator begins it)
     click(window, x, y)
-    yield from wait_until("the first click to start a render", lambda: op._running, 20)
+    yield from wait_until("the first click to start a render", lambda: "PARASAT_OT_render" in modal_starts, 20)
     RESULT["running_seen"] = True
     yield from wait_until("the first render to finish", lambda: not op._running and image_state() is not None,
                           120)

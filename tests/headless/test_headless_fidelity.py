@@ -119,7 +119,9 @@ out = [n for n in nt.nodes if n.type == "OUTPUT_MATERIAL"][0]
 nmap = nt.nodes.new("ShaderNodeNormalMap")
 disp = nt.nodes.new("ShaderNodeDisplacement")
 nt.links.new(disp.outputs[0], out.inputs["Displacement"])
-area = bpy.data.objects.new("Area", bpy.data.lights.new("Area", "AREA"))
+area_data = bpy.data.lights.new("Area", "AREA")
+area_data.spread = 0.5  # radians: a spread below 180 degrees is not simulated
+area = bpy.data.objects.new("Area", area_data)
 scene.collection.objects.link(area)
 bpy.ops.wm.save_as_mainfile(filepath={blend!r})
 '''
@@ -134,7 +136,7 @@ def test_unsimulated_features_named_by_render_py_and_the_cli(tmp_path, blender_v
     out = tmp_path / "out.exr"
     proc = run_blender("-P", script("render.py"), "--", "--out", out, blend=blend)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    for words in (["Displacement"], ["area lights"]):
+    for words in (["Displacement"], ["area light spread"]):
         assert any(all(w in l for w in words) and "WARNING" in l for l in proc.stdout.splitlines()), proc.stdout
     npz = tmp_path / "s.npz"
     proc = run_blender("-P", script("export_scene.py"), "--", "--out", npz, blend=blend)
@@ -146,4 +148,4 @@ def test_unsimulated_features_named_by_render_py_and_the_cli(tmp_path, blender_v
     lines = cli.stdout.splitlines()
     assert any("warning(s)" in l for l in lines), cli.stdout
     assert any(l.startswith("parasat: warning:") and "Displacement" in l for l in lines), cli.stdout
-    assert any(l.startswith("parasat: warning:") and "area lights" in l for l in lines), cli.stdout
+    assert any(l.startswith("parasat: warning:") and "area light spread" in l for l in lines), cli.stdout
