@@ -13,6 +13,7 @@
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +50,17 @@ class TriangleBVH:
     @property
     def triangle_count(self) -> int:
         return int(self.v0.shape[0])
+
+    @functools.cached_property
+    def box_axes(self):
+        """The node boxes one axis at a time: ``((lo_x, hi_x), (lo_y, hi_y), (lo_z, hi_z))``,
+        contiguous (N,) float64 copies (the slab test gathers one axis at a time)."""
+        return tuple((np.ascontiguousarray(self.lo[:, k]), np.ascontiguousarray(self.hi[:, k])) for k in range(3))
+
+    @functools.cached_property
+    def triangle_axes(self):
+        """``(v0, e1, e2)``, each three contiguous (T,) float64 arrays (x, y, z)."""
+        return tuple(tuple(np.ascontiguousarray(a[:, k]) for k in range(3)) for a in (self.v0, self.e1, self.e2))
 
 
 def _morton3(q):
@@ -193,6 +205,9 @@ class _Rays:
     inv_d: np.ndarray
     zero: np.ndarray
     any_zero: bool
+    origin_axes: tuple  #: the origins' x, y, z as contiguous (n,) arrays
+    inv_d_axes: tuple  #: the same of inv_d
+    dir_axes: tuple  #: the same of dirs
 
     @classmethod
     def of(cls, origins, dirs, t_max, t_min, skip) -> "_Rays":
@@ -205,26 +220,33 @@ class _Rays:
         # zero direction components: that slab is "origin between the planes" (tested apart)
         zero = np.abs(dirs) < 1e-300
         inv_d = 1.0 / np.where(zero, 1.0, dirs)
-        return cls(origins, dirs, t_max, t_min, skip, inv_d, zero, bool(zero.any()))
+        return cls(origins, dirs, t_max, t_min, skip, inv_d, zero, bool(zero.any()),
+                   tuple(np.ascontiguousarray(origins[:, k]) for k in range(3)),
+                   tuple(np.ascontiguousarray(inv_d[:, k]) for k in range(3)),
+                   tuple(np.ascontiguousarray(dirs[:, k]) for k in range(3)))
 
 
 def _enters_box(bvh: TriangleBVH, rs: _Rays, rays, nodes) -> np.ndarray:
     """Slab test: True where ray ``rays[i]`` meets the box of ``nodes[i]`` within its
-    ``(t_min, t_max)``."""
-    o, idv = rs.origins[rays], rs.inv_d[rays]
-    blo, bhi = bvh.lo[nodes], bvh.hi[nodes]
-    t1 = (blo - o) * idv
-    t2 = (bhi - o) * idv
-    near, far = np.minimum(t1, t2), np.maximum(t1, t2)
-    if rs.any_zero:
-        z = rs.zero[rays]
-        inside = (o >= blo) & (o <= bhi)
-        near = np.where(z, np.where(inside, -np.inf, np.inf), near)
-        far = np.where(z, np.where(inside, np.inf, -np.inf), far)
-    # three-way maximum / minimum written out: numpy's reduction over an axis of 3 is
-    # several times slower than two elementwise calls (and gives the same values)
-    tn = np.maximum(np.maximum(near[:, 0], near[:, 1]), near[:, 2])
-    tf = np.minimum(np.minimum(far[:, 0], far[:, 1]), far[:, 2])
+    ``(t_min, t_max)``.
+
+    One axis at a time on contiguous (n,) gathers (about twice as fast as gathering
+    (n, 3) rows); the entry distance is ``max(max(near_x, near_y), near_z)`` and the exit
+    ``min(min(far_x, far_y), far_z)``, the values the (n, 3) form gives."""
+    tn = tf = None
+    for k, (lo_k, hi_k) in enumerate(bvh.box_axes):
+        o_k, idv_k = rs.origin_axes[k][rays], rs.inv_d_axes[k][rays]
+        b_lo, b_hi = lo_k[nodes], hi_k[nodes]
+        t1 = (b_lo - o_k) * idv_k
+        t2 = (b_hi - o_k) * idv_k
+        near, far = np.minimum(t1, t2), np.maximum(t1, t2)
+        if rs.any_zero:  # a zero direction component: "origin between the planes" decides
+            z = rs.zero[rays, k]
+            inside = (o_k >= b_lo) & (o_k <= b_hi)
+            near = np.where(z, np.where(inside, -np.inf, np.inf), near)
+            far = np.where(z, np.where(inside, np.inf, -np.inf), far)
+        tn = near if tn is None else np.maximum(tn, near)
+        tf = far if tf is None else np.minimum(tf, far)
     return (tn <= tf) & (tf >= rs.t_min[rays]) & (tn <= rs.t_max[rays])
 
 
@@ -235,9 +257,38 @@ def _leaf_hits(bvh: TriangleBVH, rs: _Rays, rays, leaves) -> np.ndarray:
     pr = np.repeat(rays, cnt)
     first = np.repeat(bvh.start[leaves] - np.cumsum(cnt) + cnt, cnt) + np.arange(cnt.sum())
     tri = bvh.order[first]
-    th = ray_triangle(rs.origins[pr], rs.dirs[pr], bvh.v0[tri], bvh.e1[tri], bvh.e2[tri])
+    th = _ray_triangle_axes([axis[pr] for axis in rs.origin_axes], [axis[pr] for axis in rs.dir_axes],
+                            [[axis[tri] for axis in arrays] for arrays in bvh.triangle_axes])
     good = (th > rs.t_min[pr]) & (th < rs.t_max[pr]) & (tri != rs.skip[pr])
     return pr[good]
+
+
+def _cross_axes(a, b):
+    """Cross product of vectors given as three (m,) component arrays (the values of
+    ``np.cross`` on the (m, 3) form)."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot_axes(a, b):
+    """Dot product of vectors given as three (m,) component arrays (left to right)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _ray_triangle_axes(origins, dirs, triangle):
+    """:func:`ray_triangle` on component arrays: *origins*, *dirs* three (m,) arrays each,
+    *triangle* = (v0, e1, e2) three (m,) arrays each; the same distances."""
+    v0, e1, e2 = triangle
+    p = _cross_axes(dirs, e2)
+    det = _dot_axes(e1, p)
+    ok = np.abs(det) > 1e-300
+    inv = 1.0 / np.where(ok, det, 1.0)
+    s = (origins[0] - v0[0], origins[1] - v0[1], origins[2] - v0[2])
+    u = _dot_axes(s, p) * inv
+    q = _cross_axes(s, e1)
+    v = _dot_axes(dirs, q) * inv
+    t = _dot_axes(e2, q) * inv
+    hit = ok & (u >= -EDGE_EPS) & (v >= -EDGE_EPS) & (u + v <= 1.0 + EDGE_EPS)
+    return np.where(hit, t, np.inf)
 
 
 def occluded_brute(triangles, origins, dirs, t_max, *, t_min=0.0, skip=None) -> np.ndarray:
