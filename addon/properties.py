@@ -31,9 +31,13 @@ _RELATIVE_PATH = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (4, 5, 0
 class ParasatSettings(bpy.types.PropertyGroup):
     """parasat settings of one scene (``scene.parasat``)."""
 
+    # Render by default: with other meshes in view it matches Cycles (tests/bench/bench_occluders.py,
+    # 128 x 96, three meshes and a sun: whole-image RMSE 0.0042 against None's 0.126, in 0.43 s
+    # against 0.14 s; Cycles 16 spp 0.0105 in 0.25 s); None renders the active mesh alone, and warns.
     occluders: EnumProperty(
-        name="Occluders", items=OCCLUDER_ITEMS, default="none",
-        description="What the other visible mesh objects do (the active mesh is always rendered)")
+        name="Occluders", items=OCCLUDER_ITEMS, default="render",
+        description="What the other visible mesh objects do (the active mesh is always rendered; "
+                    "Render, the default, renders what the camera sees)")
     use_resolution_override: BoolProperty(
         name="Override Resolution", default=False,
         description="Render at the size below instead of the scene's render resolution x percentage")

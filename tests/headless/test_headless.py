@@ -217,7 +217,8 @@ def test_blender_34_principled_materials_and_lights_export(tmp_path, blender_ver
     assert proc.returncode == 0, proc.stdout + proc.stderr
     for obj, shading, strength in (("CheckerPlane", "EMISSION", 2.5), ("Lit", "PRINCIPLED", 1.0)):
         npz = tmp_path / f"{obj}.npz"
-        proc = run_blender("-P", script("export_scene.py"), "--", "--out", npz, "--object", obj, blend=blend)
+        proc = run_blender("-P", script("export_scene.py"), "--", "--out", npz, "--object", obj, "--occluders", "none",
+                           blend=blend)  # each plane alone: the other lies on top of it
         assert proc.returncode == 0, proc.stdout + proc.stderr
         scene = load_scene(npz)
         (mat,) = scene.materials
