@@ -21,7 +21,7 @@ One module per datablock; each imports only the ones listed before it (no cycles
 ``materials``             material slots -> core materials
 ``mesh``                  the render-evaluated mesh, UVs, corner normals/colours/tangents
 ``camera``                render size, the camera
-``lights``, ``world``     lights, the background colour
+``lights``, ``world``     lights, the background colour or environment map (HDRI)
 ``occluders``             the other visible mesh objects
 ========================  ==========================================================
 
@@ -52,7 +52,7 @@ from .mesh import (corner_colors, corner_normals, corner_tangents, mesh_from_obj
 from .occluders import occluder_meshes, occluder_objects, unrendered_objects_warning  # noqa: E402
 from .principled import normal_map_source, parameter_sources, principled_params_of  # noqa: E402
 from .versions import NODE_TREES_ALWAYS_ON, blender_at_least, shader_node_tree  # noqa: E402
-from .world import world_color_of, world_visibility  # noqa: E402
+from .world import environment_of, world_color_of, world_visibility  # noqa: E402
 
 __all__ = [
     "MAX_RENDER_PIXELS", "NODE_TREES_ALWAYS_ON", "Extraction", "ExtractionError", "SlotMaterials", "SurfaceInfo",
@@ -62,7 +62,7 @@ __all__ = [
     "occluder_meshes", "occluder_objects", "parameter_images", "parameter_sources", "principled_params_of",
     "render_evaluated_mesh", "render_resolution", "scene_camera", "scene_luminance", "shader_node_tree",
     "slot_materials", "surface_of", "texture_from_image_node", "unread_inputs", "unrendered_objects_warning",
-    "world_color_of", "world_visibility",
+    "world_color_of", "world_visibility", "environment_of",
 ]
 
 
@@ -169,11 +169,15 @@ def build_scene(context, settings, obj=None) -> Extraction:
     camera = camera_from_object(cam_obj.evaluated_get(depsgraph), width, height, scene)
     lights = lights_from_scene(scene, depsgraph, warnings)
     world = world_color_of(scene, warnings)  # looked up here at call time (tests replace it)
+    environment = environment_of(scene, warnings)
+    if environment is not None:  # the map replaces the Background colour; its mean is the core's world_color
+        world = environment.mean_radiance()
     if settings.occluders == "none":
         warnings.extend(unrendered_objects_warning(context, obj, camera))
     materials = slots.materials
     meshes = [mesh] + occluder_meshes(context, obj, depsgraph, settings.occluders, materials, warnings)
     core_scene = Scene(camera=camera, meshes=meshes, materials=materials, lights=lights, world_color=world,
                        name=f"{scene.name}/{obj.name}", warnings=list(warnings),
-                       film_transparent=bool(scene.render.film_transparent), **world_visibility(scene))
+                       film_transparent=bool(scene.render.film_transparent), environment=environment,
+                       **world_visibility(scene))
     return Extraction(scene=core_scene, resolution=(width, height), warnings=warnings, object_name=obj.name)

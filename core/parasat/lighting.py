@@ -11,7 +11,10 @@ What is computed at a shaded pixel (world space, Blender's power units):
 * World light: a uniform world colour W (radiance) lights every surface point from
   the directions the mesh does not block: DIFFUSE ``albedo x W x V_d``; PRINCIPLED
   adds the specular integral of a uniform environment (closed form,
-  :func:`parasat.brdf.principled_world`).
+  :func:`parasat.brdf.principled_world`). An environment map (``Scene.environment``)
+  replaces W by its irradiance / pi at the shading normal (diffuse, times the same V_d)
+  and by its GGX pre-convolution at the mirror direction (glossy), see
+  :mod:`parasat.environment`.
 * Emission: PRINCIPLED adds ``emission_color x emission_strength``.
 
 Shadows and world occlusion (decided by the plan, :func:`parasat.shadows.decide_shadows`;
@@ -792,13 +795,14 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
     vis = light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel_ij, subpixel_points)
     areas = area_arrivals(scene, points, n_shading)
     area_shadows = [area_visibility(occlusion, a, gid, ng_view, n_shading) for a in areas]
-    world = np.asarray(scene.world_color, dtype=np.float64)
+    env = getattr(scene, "environment", None)
+    world = np.asarray(scene.world_color, dtype=np.float64) if env is None else env.mean_radiance()
     use_world = world_light and bool(np.any(world > 0)) and (scene.world_diffuse or scene.world_glossy)
     wvis = None
     if use_world:
         wvis = np.ones(n) if occlusion is None else occlusion.world_visibility(points, gid, ng_view, n_shading)
     lit = _Lit(arrivals, vis, areas, area_shadows, world if use_world else None, wvis, scene.world_diffuse,
-               scene.world_glossy)
+               scene.world_glossy, env if use_world else None)
     for mi in np.unique(materials):
         sel = np.nonzero(materials == mi)[0]
         mat = scene.materials[int(mi)]
@@ -813,7 +817,8 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
 class _Lit:
     """What lights the points in :func:`shade`: the point-like lights' arrivals and their
     visibilities, the area lights and their shadows, the world colour (None: no world
-    light) and its visibility."""
+    light) and its visibility, and the environment map when the world is one (then
+    ``world`` is its mean radiance and the map gives the directional light)."""
 
     arrivals: list
     vis: list
@@ -823,6 +828,7 @@ class _Lit:
     wvis: Optional[np.ndarray]
     world_diffuse: bool = True
     world_glossy: bool = True
+    env: Optional[object] = None
 
 
 def _diffuse_radiance(lit: _Lit, base, n_shading, sel) -> np.ndarray:
@@ -838,7 +844,8 @@ def _diffuse_radiance(lit: _Lit, base, n_shading, sel) -> np.ndarray:
             acc += area.radiance[None, :] * (area.projected[sel] * shadow.share[sel])[:, None]
     res = base / np.pi * acc
     if lit.world is not None and lit.world_diffuse:
-        res += base * lit.world[None, :] * lit.wvis[sel, None]
+        world = lit.world[None, :] if lit.env is None else lit.env.diffuse(n_shading[sel])
+        res += base * world * lit.wvis[sel, None]
     return res
 
 
@@ -867,11 +874,31 @@ def _principled_radiance(lit: _Lit, mat, base, surface: SurfacePoints, sel, occl
                 part += _area_glossy(setup, area, shadow, surface, at, max(roughness, 1e-3) ** 2)
         if lit.world is not None:
             glossy_vis = None if (occlusion is None or occlusion.mode != "traced") else lit.wvis[at]
-            part += brdf.principled_world(setup, lit.wvis[at], glossy_vis, diffuse=lit.world_diffuse,
-                                          glossy=lit.world_glossy) * lit.world[None, :]
+            if lit.env is None:
+                part += brdf.principled_world(setup, lit.wvis[at], glossy_vis, diffuse=lit.world_diffuse,
+                                              glossy=lit.world_glossy) * lit.world[None, :]
+            else:
+                part += _environment_principled(lit, setup, surface, at, glossy_vis, roughness)
         res[idx] += part if weight is None else weight[:, None] * part
     res += np.asarray(mat.emission_color, dtype=float)[None, :] * float(mat.emission_strength)
     return res
+
+
+def _environment_principled(lit: _Lit, setup, surface: SurfacePoints, at, glossy_vis, roughness) -> np.ndarray:
+    """The Principled BSDF lit by the environment map at points *at*: the diffuse closure
+    x the map's irradiance / pi at the shading normal x the world visibility, plus the glossy
+    albedo x the map pre-convolved with the GGX lobe of *roughness* at the mirror direction
+    (split sum, :mod:`parasat.environment`)."""
+    n, wi = surface.n_shading[at], surface.wi[at]
+    out = np.zeros((at.size, 3))
+    if lit.world_diffuse:
+        out += brdf.principled_world(setup, lit.wvis[at], None, diffuse=True, glossy=False) * lit.env.diffuse(n)
+    if lit.world_glossy and (setup.metallic > 0.0 or setup.has_specular):
+        refl = 2.0 * (n * wi).sum(axis=1)[:, None] * n - wi
+        refl /= np.maximum(np.linalg.norm(refl, axis=1), 1e-300)[:, None]
+        albedo = brdf.principled_world(setup, None, glossy_vis, diffuse=False, glossy=True)
+        out += albedo * lit.env.glossy(refl, roughness)
+    return out
 
 
 def _area_glossy(setup, area: AreaArrival, shadow: AreaShadow, surface: SurfacePoints, at,

@@ -70,7 +70,9 @@ NOT_SIMULATED = (
     "else flat normals)",
     "soft light and soft shadows of sun, point and spot lights (angle, radius), light falloff nodes (area "
     "lights are soft: exact diffuse light, glossy light and penumbrae from cells of the light)",
-    "world textures (the world is one uniform colour)",
+    "world textures other than one equirectangular Environment Texture into the Background (an HDRI world: "
+    "its diffuse light from an irradiance table, glossy light from GGX pre-convolved maps, occlusion as the "
+    "uniform world's visible fraction)",
     "node-based materials beyond one image texture per material (its alpha as opacity, Mapping nodes, per-texel "
     "colour nodes) or colour attributes: other nodes are named in the warnings",
     "Cycles' shadow-terminator geometry offset for world light on smooth low-poly meshes (it is simulated for "
@@ -527,7 +529,9 @@ def _lighting_plan(scene, visible, warnings: List[str]):
     ``(lighting, ShadowDecision)`` (no ray is traced to decide); appends to *warnings*
     what the user should know."""
     lit_visible = any(scene.materials[i].shading in LIT_MODELS for i in visible)
-    world_lit = bool(np.any(np.asarray(scene.world_color) > 0)) and (scene.world_diffuse or scene.world_glossy)
+    env = getattr(scene, "environment", None)
+    bright = np.any(np.asarray(scene.world_color) > 0) if env is None else np.any(env.mean_radiance() > 0)
+    world_lit = bool(bright) and (scene.world_diffuse or scene.world_glossy)
     lighting = lit_visible and (bool(scene.lights) or world_lit)
     if lit_visible and not lighting:
         warnings.append("DIFFUSE/PRINCIPLED material(s) visible but the scene has no lights and a black world: "

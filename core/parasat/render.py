@@ -155,6 +155,8 @@ def render(scene: Scene, method: str = "msat", *, plan: Optional[RenderPlan] = N
     image = np.zeros((height, width, 4), dtype=np.float32)
     if not plan.film_transparent:
         image[:] = setup.world.astype(np.float32)
+        if setup.background is not None:  # an environment map: its footprint average per pixel
+            image[:, :, :3] = setup.background.astype(np.float32)
     # every texture the lookups may filter (UDIM tiles, premultiplied copies), for the stats
     all_textures = {id(t): t for i in setup.materials.textures for t in textures_of(scene.materials[i])}
     built_before = {key: len(t.tables_built) for key, t in all_textures.items()}
@@ -294,8 +296,9 @@ def _colour_edge_pixels(setup: RenderSetup, es: fragments.EdgeSamples, image, ta
     over = covered > 1.0
     out[over] /= covered[over, None]
     covered = np.minimum(covered, 1.0)
-    world_rgba = np.zeros(4) if setup.plan.film_transparent else np.append(setup.world[:3], 1.0)
-    out += (1.0 - covered)[:, None] * world_rgba[None, :]
+    if not setup.plan.film_transparent:
+        out[:, :3] += (1.0 - covered)[:, None] * setup.world_behind(es.i + 0.5, es.j + 0.5)
+        out[:, 3] += 1.0 - covered
     reasons = es.reasons | np.where(covered < 1.0 - 1e-9, np.uint8(1 << WORLD_SEEN_BIT), np.uint8(0))
     tally.ran.add("edges")
     with np.errstate(over="ignore"):  # beyond float32 becomes Inf, which render() then refuses

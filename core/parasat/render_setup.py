@@ -10,6 +10,9 @@ decisions call for, in this order:
 * the occlusion (:func:`parasat.lighting.make_occlusion`, only when the plan lights the
   scene: joined world triangles, corner normals, and the BVH built on first ray; cached
   by geometry, so re-renders of the same meshes reuse it);
+* the world behind the surfaces when it is an environment map (:mod:`parasat.environment`,
+  only when the camera sees the world and the film is opaque): one footprint-filtered
+  value per pixel (:func:`world_background`); and its lighting tables are built;
 * the edge pass's input (:func:`parasat.fragments.prepare_edges`, only when the plan
   turns edges on: the feature edges, the pixels they cross per tile, the fringe
   triangles), and the geometry every stage reads: the plan's prepared triangles, then
@@ -27,7 +30,8 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from . import texel
+from . import environment, texel
+from .camera import pixel_rays
 from .fragments import EdgeContext, EdgeSetup, prepare_edges
 from .geometry import Geometry
 from .lighting import Occlusion, make_occlusion
@@ -103,6 +107,8 @@ class RenderSetup:
         crosses the frame).
     edge_context : parasat.fragments.EdgeContext or None, the edge pass's settings.
     split_tolerance : float or None, the perspective split's tolerance (None: no split).
+    background : ndarray (H, W, 3) or None, the environment map the camera sees at each
+        pixel (row 0 at the bottom), in place of :attr:`world`; None: the uniform world.
     """
 
     scene: Scene
@@ -118,6 +124,18 @@ class RenderSetup:
     edges: Optional[EdgeSetup] = None
     edge_context: Optional[EdgeContext] = None
     split_tolerance: Optional[float] = None
+    background: Optional[np.ndarray] = None
+
+    def world_behind(self, x, y) -> np.ndarray:
+        """The world colour (n, 3) the camera sees at pixel positions (*x*, *y*) (pixel
+        units; the pixel holding each point): :attr:`background` there, else :attr:`world`."""
+        x = np.asarray(x, dtype=np.float64).reshape(-1)
+        if self.background is None:
+            return np.broadcast_to(self.world[:3], (x.size, 3))
+        h, w = self.background.shape[:2]
+        i = np.clip(np.floor(x).astype(np.int64), 0, w - 1)
+        j = np.clip(np.floor(np.asarray(y, dtype=np.float64).reshape(-1)).astype(np.int64), 0, h - 1)
+        return self.background[j, i]
 
     @property
     def method(self) -> str:
@@ -162,6 +180,25 @@ def _edge_context(scene: Scene, plan: RenderPlan, table: MaterialTable) -> EdgeC
                        merge_surfaces=bool(cov.get("merge_surfaces")))
 
 
+def world_background(scene: Scene, plan: RenderPlan) -> Optional[np.ndarray]:
+    """The environment map behind every pixel, (H, W, 3) radiance averaged over each
+    pixel's footprint by the plan's filter (:func:`parasat.environment.background`), row 0
+    at the bottom; None when the scene has no map, the camera does not see the world or
+    the film is transparent."""
+    env = scene.environment
+    if env is None or not scene.world_camera or plan.film_transparent:
+        return None
+    w, h = plan.geometry.width, plan.geometry.height
+    y, x = np.mgrid[0:h, 0:w] + 0.5
+    x, y = x.reshape(-1), y.reshape(-1)
+
+    def directions_at(dx, dy):
+        return pixel_rays(scene.camera, x + dx, y + dy)[1]
+
+    out = environment.background(env, directions_at, plan.method, plan.filter_options)
+    return out.reshape(h, w, 3)
+
+
 def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
     """Prepare what the per-tile work of rendering *scene* under *plan* reads.
 
@@ -187,4 +224,4 @@ def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
                        holdout=triangle_holdout(scene, geometry), mesh_holdout=mesh_holdout(scene),
                        occlusion=occlusion, edges=edges,
                        edge_context=_edge_context(scene, plan, table) if edges is not None else None,
-                       split_tolerance=split)
+                       split_tolerance=split, background=world_background(scene, plan))

@@ -37,20 +37,24 @@ from typing import Dict, List, Optional, Tuple
 import numpy as np
 
 from .commit import write_atomic
+from .environment import EnvironmentMap
 from .nodes import ColorOp, check_uv_transform
 from .texture import Texture
 
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 #: Files without holdout meshes are written as version 1 (readable by older parasat);
 #: a file with a holdout mesh is version 2, which older parasat refuses instead of
 #: rendering the occluder as a visible surface; a file with node-graph images (a UV
 #: transform or colour ops) is version 3, which older parasat refuses instead of
 #: rendering the image without its nodes; a file with area lights or ray-visibility
 #: flags off (a light's cast shadow, diffuse or glossy; the world's camera, diffuse or
-#: glossy) is version 4, which older parasat refuses instead of ignoring them.
+#: glossy) is version 4, which older parasat refuses instead of ignoring them; a file
+#: with an environment map (an HDRI world) is version 5, which older parasat refuses
+#: instead of rendering the uniform world colour.
 _FORMAT_VERSION_PLAIN = 1
 _FORMAT_VERSION_HOLDOUT = 2
 _FORMAT_VERSION_NODES = 3
+_FORMAT_VERSION_LIGHTING = 4
 #: The scene's ray-visibility flags (all True by default) and the lights' flags and
 #: area-light fields, as written in the header.
 _WORLD_FLAGS = ("world_camera", "world_diffuse", "world_glossy")
@@ -426,7 +430,8 @@ class Light:
 
 @dataclass
 class Scene:
-    """A camera, meshes, their materials, optional lights and a world colour."""
+    """A camera, meshes, their materials, optional lights and a world: a uniform colour
+    (``world_color``) or an HDRI (``environment``)."""
 
     camera: Camera
     meshes: List[Mesh] = field(default_factory=list)
@@ -445,9 +450,17 @@ class Scene:
     world_camera: bool = True
     world_diffuse: bool = True
     world_glossy: bool = True
+    #: An equirectangular environment map (Environment Texture into the World's
+    #: Background, :mod:`parasat.environment`): when set, the world is the map (seen by
+    #: the camera, lighting diffuse and glossy reflection, with the flags above) and
+    #: ``world_color`` is only its average radiance (what the plan and limits read).
+    environment: Optional[EnvironmentMap] = None
 
     def __post_init__(self):
         self.world_color = np.asarray(self.world_color, dtype=np.float64).reshape(3)
+        if self.environment is not None and not isinstance(self.environment, EnvironmentMap):
+            raise ValueError(f"scene environment must be a parasat.environment.EnvironmentMap or None, got "
+                             f"{type(self.environment).__name__}")
         for name in ("world_camera", "world_diffuse", "world_glossy"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"scene {name} must be True or False, got {getattr(self, name)!r:.60}")
@@ -555,8 +568,10 @@ def save_scene(scene: Scene, path) -> None:
                     for m in scene.materials)
     any_lighting = any(light.type == "AREA" or not all(getattr(light, f) for f in _LIGHT_FLAGS)
                        for light in scene.lights) or not all(getattr(scene, f) for f in _WORLD_FLAGS)
-    version = (FORMAT_VERSION if any_lighting else _FORMAT_VERSION_NODES if any_nodes
-               else _FORMAT_VERSION_HOLDOUT if any_holdout else _FORMAT_VERSION_PLAIN)
+    env = getattr(scene, "environment", None)
+    version = (FORMAT_VERSION if env is not None else _FORMAT_VERSION_LIGHTING if any_lighting
+               else _FORMAT_VERSION_NODES if any_nodes else _FORMAT_VERSION_HOLDOUT if any_holdout
+               else _FORMAT_VERSION_PLAIN)
     header = {"format": "parasat-scene", "version": version, "name": scene.name,
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
               "film_transparent": bool(getattr(scene, "film_transparent", False)),
@@ -564,6 +579,10 @@ def save_scene(scene: Scene, path) -> None:
     header.update({f: bool(getattr(scene, f)) for f in _WORLD_FLAGS})
     header["meshes"] = [_mesh_header(k, mesh, arrays) for k, mesh in enumerate(scene.meshes)]
     header["materials"] = [_material_header(k, mat, arrays) for k, mat in enumerate(scene.materials)]
+    if env is not None:
+        header["environment"] = {"strength": env.strength, "interpolation": env.interpolation, "name": env.name}
+        arrays["environment_pixels"] = env.pixels
+        arrays["environment_rotation"] = env.rotation
     for k, light in enumerate(scene.lights):
         header["lights"].append({"type": light.type, "power": float(light.power),
                                  "spot_size": float(light.spot_size), "spot_blend": float(light.spot_blend),
@@ -722,7 +741,27 @@ def load_scene(path) -> Scene:
                      world_color=data["world_color"], name=header.get("name", "scene"),
                      film_transparent=bool(header.get("film_transparent", False)),
                      **{f: header.get(f, True) for f in _WORLD_FLAGS},
-                     warnings=[str(w) for w in header.get("warnings", [])])
+                     warnings=[str(w) for w in header.get("warnings", [])],
+                     environment=_environment_from_header(header, data, path))
+
+
+def _environment_from_header(header, data, path) -> Optional[EnvironmentMap]:
+    """The scene's environment map (None when the header has none); a ValueError naming
+    *path* for a malformed entry."""
+    entry = header.get("environment")
+    if entry is None:
+        return None
+    if not isinstance(entry, dict) or "environment_pixels" not in data or "environment_rotation" not in data:
+        raise ValueError(f"{path}: the environment entry is malformed (an object with its pixels and rotation)")
+    strength = entry.get("strength", 1.0)
+    if isinstance(strength, bool) or not isinstance(strength, (int, float)):
+        raise ValueError(f"{path}: environment strength must be a number, got {strength!r:.60}")
+    try:
+        return EnvironmentMap(pixels=data["environment_pixels"], rotation=data["environment_rotation"],
+                              strength=float(strength), interpolation=entry.get("interpolation", "Linear"),
+                              name=str(entry.get("name", "environment")))
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
 
 
 def apply_occluders(scene: Scene, mode: str) -> Scene:

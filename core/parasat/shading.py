@@ -139,15 +139,18 @@ def shaded_surface(setup, samples: ShadingSamples, rgba, tally=None, pixel_shado
     return rgb * factor[:, None], a
 
 
-def composite(setup, rgb, alpha) -> np.ndarray:
+def composite(setup, rgb, alpha, behind=None) -> np.ndarray:
     """RGBA (n, 4) of premultiplied surface colour *rgb* (n, 3) with *alpha* (n,):
-    itself with the transparent film, over the world colour (alpha 1) otherwise."""
+    itself with the transparent film, over the world colour (alpha 1) otherwise: *behind*
+    (n, 3), the world the camera sees at each sample's pixel
+    (:meth:`parasat.render_setup.RenderSetup.world_behind`), or the uniform world colour."""
     out = np.empty((rgb.shape[0], 4))
     if setup.plan.film_transparent:
         out[:, :3] = rgb
         out[:, 3] = alpha
     else:
-        out[:, :3] = rgb + setup.world[None, :3] * (1.0 - alpha[:, None])
+        world = setup.world[None, :3] if behind is None else behind
+        out[:, :3] = rgb + world * (1.0 - alpha[:, None])
         out[:, 3] = 1.0
     return out
 
@@ -157,7 +160,8 @@ def colour_samples(setup, samples: ShadingSamples, tally=None, pixel_shadow_edge
     (:func:`base_rgba`, :func:`shaded_surface`, :func:`composite`)."""
     rgba = base_rgba(setup, samples, tally)
     rgb, alpha = shaded_surface(setup, samples, rgba, tally, pixel_shadow_edges)
-    return composite(setup, rgb, alpha)
+    behind = setup.world_behind(samples.x, samples.y) if getattr(setup, "background", None) is not None else None
+    return composite(setup, rgb, alpha, behind)
 
 
 def irradiance(scene: Scene, points_world, normals_world) -> np.ndarray:

@@ -1,0 +1,442 @@
+"""An HDRI world: an equirectangular (latitude-longitude) environment map and the light it gives.
+
+Blender's World > Surface: Background <- Environment Texture (equirectangular image, its
+Vector optionally through a Mapping node), Background Strength. :class:`EnvironmentMap`
+is the core's description (filled by the add-on, saved in the scene file), and this
+module computes what parasat renders from it:
+
+* **Background** (:func:`background`): a camera ray that hits nothing sees the map. A
+  pixel's value is the map averaged over the pixel's footprint on the lat-long image
+  (what Cycles' box pixel filter sees): the Jacobian of pixel -> (u, v) by central
+  differences of the ray directions (half a pixel either side), the footprint filtered
+  by the render's texture filter over a copy of the map that repeats in u and continues
+  across the poles (rows beyond a pole are the rows before it turned by half a turn).
+* **Diffuse light** (:meth:`EnvironmentMap.diffuse`): the irradiance E(n) / pi on a
+  128 x 64 lat-long table of normals, each entry a direct quadrature of the map (box-
+  resampled to 128 x 64 cells, each cell's exact solid angle) against the clamped
+  cosine; bilinear lookup at the shading normal. Error: within 0.3 % of the largest
+  irradiance against a quadrature of the full-resolution map at 1.5 x 1.5 sub-texel
+  points (``tests/render/test_environment.py``, a map with a 4 degree "sun" 500 x brighter than
+  the sky). The order-2 spherical-harmonic irradiance (Ramamoorthi and Hanrahan 2001,
+  :func:`sh9_irradiance`) is kept for comparison: on the same map it is off by up to
+  about 8 % of the largest irradiance (the clamped cosine's bands above 2 are lost),
+  which is why the table is used.
+* **Glossy light** (:meth:`EnvironmentMap.glossy`): the map pre-convolved with the GGX
+  lobe at :data:`GLOSSY_ROUGHNESS` levels (normal = view = reflection direction: each
+  direction w around the reflection direction r weighted by ``D(h) (r . w)``, h the
+  half vector of r and w; Karis 2013's split sum), looked up at the mirror direction and
+  interpolated linearly between the two neighbouring roughness levels; the directional
+  albedo of the lobe comes from :func:`parasat.brdf.principled_world`. Error: the split
+  sum ignores that the lobe stretches at grazing view angles and that its Fresnel and
+  masking vary over it; against a quadrature of the full BSDF x map integral it is
+  within a few percent at normal incidence, worse at grazing angles.
+
+Occlusion (the meshes hiding part of the map) is applied as for the uniform world: the
+cosine-weighted visible fraction V of :meth:`parasat.lighting.Occlusion.world_visibility`
+multiplies the unoccluded directional irradiance, ``E(n) V``. This is exact for a uniform
+world and for an unoccluded point; it is an approximation (the blocked directions are
+assumed to be as bright as the average) where an occluder hides a part of the map brighter
+or darker than the rest.
+
+Conventions: the map's pixels are linear RGB, row 0 at the bottom (v = 0, the nadir),
+column 0 at u = 0, as :mod:`parasat.texture`. A world direction d is looked up at the map
+direction ``m = rotation @ d`` (the Mapping node), then Cycles' equirectangular mapping
+(``kernel/camera/projection.h``, ``direction_to_equirectangular``):
+``u = 0.5 - atan2(m.y, m.x) / (2 pi)``, ``v = 0.5 + atan2(m.z, hypot(m.x, m.y)) / pi``: +X is
+the centre of the image (u = 0.5), +Y a quarter to the left (u = 0.25), the seam behind
+-X. The radiance is the texel value times ``strength``.
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from typing import Dict, Optional
+
+import numpy as np
+
+from . import filters as filt
+from .filters.bilinear import bilinear_sample
+from .texture import Texture
+
+#: Interpolations of the Environment Texture node the core models.
+ENVIRONMENT_INTERPOLATIONS = ("Closest", "Linear")
+#: Roughness levels of the glossy pre-convolution (0: the map itself, box-resampled).
+GLOSSY_ROUGHNESS = (0.0, 0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
+#: (table width, source width) of each glossy level (heights are half the widths).
+_GLOSSY_SIZES = ((256, 256), (128, 128), (64, 128), (64, 64), (32, 64), (32, 64), (32, 64))
+#: Irradiance table: normals (width) and source cells (width); heights half the widths.
+IRRADIANCE_TABLE_WIDTH = 128
+IRRADIANCE_SOURCE_WIDTH = 128
+#: Sub-pixel points per side averaging the bilinear reconstruction of magnified background pixels.
+BILINEAR_BOX_SAMPLES = 4
+#: Rows added beyond each pole of the background texture (the map continued over the pole).
+_POLE_ROWS_MIN = 4
+
+
+# ----------------------------------------------------------------- conventions
+def direction_to_equirect(directions) -> np.ndarray:
+    """Cycles' equirectangular (u, v) of map directions.
+
+    Parameters
+    ----------
+    directions : array_like (..., 3)
+        Map-space directions (any non-zero length).
+
+    Returns
+    -------
+    ndarray (..., 2) float64
+        ``u = 0.5 - atan2(y, x) / (2 pi)`` in [0, 1], ``v = 0.5 + atan2(z, hypot(x, y)) / pi``
+        in [0, 1] (0 at the nadir -Z, 1 at the zenith +Z).
+    """
+    d = np.asarray(directions, dtype=np.float64)
+    u = 0.5 - np.arctan2(d[..., 1], d[..., 0]) / (2.0 * np.pi)
+    v = 0.5 + np.arctan2(d[..., 2], np.hypot(d[..., 0], d[..., 1])) / np.pi
+    return np.stack([u, v], axis=-1)
+
+
+def equirect_to_direction(uv) -> np.ndarray:
+    """Unit map directions (..., 3) of equirectangular coordinates *uv* (..., 2): the
+    inverse of :func:`direction_to_equirect` (u any real, periodic; v in [0, 1])."""
+    uv = np.asarray(uv, dtype=np.float64)
+    phi = (0.5 - uv[..., 0]) * 2.0 * np.pi
+    lat = (uv[..., 1] - 0.5) * np.pi
+    c = np.cos(lat)
+    return np.stack([c * np.cos(phi), c * np.sin(phi), np.sin(lat)], axis=-1)
+
+
+def _cell_solid_angles(h: int, w: int) -> np.ndarray:
+    """(h,) solid angle (sr) of one cell in each row of an h x w lat-long grid (row 0 at the nadir)."""
+    lat = (np.arange(h + 1) / h - 0.5) * np.pi
+    return (2.0 * np.pi / w) * np.diff(np.sin(lat))
+
+
+def _cell_directions(h: int, w: int) -> np.ndarray:
+    """(h, w, 3) unit directions of the cell centres of an h x w lat-long grid."""
+    v = (np.arange(h) + 0.5) / h
+    u = (np.arange(w) + 0.5) / w
+    return equirect_to_direction(np.stack(np.meshgrid(u, v), axis=-1))
+
+
+def _box_matrix(n_out: int, n_in: int) -> np.ndarray:
+    """(n_out, n_in) weights averaging n_in unit cells into n_out equal ones (exact overlaps)."""
+    edges_out = np.arange(n_out + 1) * (n_in / n_out)
+    lo = np.maximum(edges_out[:-1, None], np.arange(n_in)[None, :])
+    hi = np.minimum(edges_out[1:, None], np.arange(n_in)[None, :] + 1.0)
+    return np.maximum(hi - lo, 0.0) / (n_in / n_out)
+
+
+def resample_latlong(pixels, h: int, w: int) -> np.ndarray:
+    """Box-resample a lat-long image (H, W, C) to (h, w, C).
+
+    Each output cell is the solid-angle-weighted average of the input over its area
+    (exact for the piecewise-constant image: rows weighted by their solid angle), so
+    the integral of the image over the sphere is kept. An output larger than the input
+    repeats texels (no interpolation).
+    """
+    p = np.asarray(pixels, dtype=np.float64)
+    hin, win = p.shape[:2]
+    rows = _box_matrix(h, hin) * _cell_solid_angles(hin, 1)[None, :]
+    rows /= rows.sum(axis=1, keepdims=True)
+    cols = _box_matrix(w, win)
+    return np.einsum("ai,ijc,bj->abc", rows, p, cols, optimize=True)
+
+
+def _pole_padded(pixels, pad: int) -> np.ndarray:
+    """*pixels* (H, W, C) with *pad* rows added beyond each pole: the rows before the
+    pole, in reverse order, turned by half a turn in u (W even; odd W rounds)."""
+    p = np.asarray(pixels, dtype=np.float64)
+    w = p.shape[1]
+    top = np.roll(p[::-1][:pad], w // 2, axis=1)
+    bottom = np.roll(p[:pad], w // 2, axis=1)[::-1]
+    return np.concatenate([bottom, p, top], axis=0)
+
+
+def _latlong_lookup(padded, pad: int, directions) -> np.ndarray:
+    """Bilinear lookup (n, C) of a pole-padded lat-long table at unit map *directions*."""
+    h = padded.shape[0] - 2 * pad
+    w = padded.shape[1]
+    uv = direction_to_equirect(directions)
+    x = np.mod(uv[:, 0], 1.0) * w
+    y = np.clip(uv[:, 1], 0.0, 1.0) * h + pad
+    return bilinear_sample(padded, "repeat", x, y)
+
+
+def _glossy_weights(alpha: float, cos_rw) -> np.ndarray:
+    """GGX pre-convolution weights ``D(h) (r . w)`` for cosines *cos_rw* between the
+    reflection direction r and directions w (normal = view = r, so n . h = cos(angle / 2))."""
+    c = np.clip(cos_rw, -1.0, 1.0)
+    cos_h2 = 0.5 * (1.0 + c)  # cos^2 of the half angle
+    a2 = max(alpha * alpha, 1e-12)
+    den = cos_h2 * (a2 - 1.0) + 1.0
+    return np.where(c > 0.0, c * a2 / (np.pi * den * den), 0.0)
+
+
+@dataclass
+class EnvironmentMap:
+    """An equirectangular environment map lighting the scene (Blender's Environment
+    Texture into the World's Background).
+
+    Attributes
+    ----------
+    pixels : ndarray (H, W, 3) float64
+        Linear RGB radiance of the image (before ``strength``), row 0 at the bottom
+        (v = 0, the nadir), column 0 at u = 0 (see the module docstring).
+    rotation : ndarray (3, 3) float64
+        World direction d -> map direction ``rotation @ d`` (the Mapping node's
+        rotation, or its inverse for a TEXTURE-type Mapping); the identity without one.
+    strength : float
+        The Background node's Strength (>= 0): radiance = texel x strength.
+    interpolation : {"Closest", "Linear"}
+        The node's interpolation: Linear interpolates magnified background footprints
+        bilinearly, Closest takes the box average of the piecewise-constant image.
+    name : str
+        The image's name, for messages.
+    """
+
+    pixels: np.ndarray
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    strength: float = 1.0
+    interpolation: str = "Linear"
+    name: str = "environment"
+    _cache: Dict[object, object] = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self):
+        p = np.asarray(self.pixels, dtype=np.float64)
+        if p.ndim == 2:
+            p = np.repeat(p[:, :, None], 3, axis=2)
+        if p.ndim != 3 or p.shape[2] < 3 or p.shape[0] < 2 or p.shape[1] < 2:
+            raise ValueError(f"environment {self.name!r}: pixels must have shape (H, W, 3) with H, W >= 2, got "
+                             f"{np.shape(self.pixels)}")
+        p = p[:, :, :3]
+        if not np.all(np.isfinite(p)) or p.min() < 0.0:
+            raise ValueError(f"environment {self.name!r}: pixels must be finite and >= 0 (linear radiance)")
+        self.pixels = np.ascontiguousarray(p)
+        r = np.asarray(self.rotation, dtype=np.float64).reshape(3, 3)
+        if not (np.all(np.isfinite(r)) and np.allclose(r @ r.T, np.eye(3), atol=1e-6)):
+            raise ValueError(f"environment {self.name!r}: rotation must be a 3 x 3 rotation matrix")
+        self.rotation = r
+        if not (np.isfinite(self.strength) and self.strength >= 0.0):
+            raise ValueError(f"environment {self.name!r}: strength must be a finite number >= 0, got "
+                             f"{self.strength!r}")
+        self.strength = float(self.strength)
+        if self.interpolation not in ENVIRONMENT_INTERPOLATIONS:
+            raise ValueError(f"environment {self.name!r}: interpolation must be one of "
+                             f"{ENVIRONMENT_INTERPOLATIONS}, got {self.interpolation!r}")
+
+    # ------------------------------------------------------------ basics
+    @property
+    def digest(self) -> str:
+        """A hash of the pixels, for caches keyed by content."""
+        if "digest" not in self._cache:
+            self._cache["digest"] = hashlib.blake2b(self.pixels.tobytes(), digest_size=16).hexdigest()
+        return self._cache["digest"]
+
+    def mean_radiance(self) -> np.ndarray:
+        """(3,) the radiance averaged over the sphere (solid-angle weighted), times strength."""
+        w = _cell_solid_angles(self.pixels.shape[0], 1)
+        return (self.pixels.mean(axis=1) * w[:, None]).sum(axis=0) / (4.0 * np.pi) * self.strength
+
+    def map_directions(self, world_directions) -> np.ndarray:
+        """Unit map directions (n, 3) of world directions (n, 3)."""
+        d = np.asarray(world_directions, dtype=np.float64) @ self.rotation.T
+        return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-300)
+
+    def radiance(self, world_directions) -> np.ndarray:
+        """Radiance (n, 3) seen along world directions, bilinear (or nearest for Closest)
+        in the image, times strength (one point per direction: no footprint)."""
+        uv = direction_to_equirect(self.map_directions(world_directions))
+        return filt.filter_footprints(self.background_texture(), self.texture_uv(uv),
+                                      np.zeros((uv.shape[0], 2, 2)), "point" if self.interpolation == "Closest"
+                                      else "bilinear") * self.strength
+
+    # ------------------------------------------------------------ background
+    @property
+    def pole_rows(self) -> int:
+        """Rows of the background texture beyond each pole."""
+        return max(_POLE_ROWS_MIN, self.pixels.shape[0] // 8)
+
+    def background_texture(self) -> Texture:
+        """The map with :attr:`pole_rows` rows continued over each pole, repeating (u periodic)."""
+        if "texture" not in self._cache:
+            self._cache["texture"] = Texture(_pole_padded(self.pixels, self.pole_rows), wrap="repeat",
+                                             name=f"{self.name} (environment)")
+        return self._cache["texture"]
+
+    def texture_uv(self, uv) -> np.ndarray:
+        """(n, 2) coordinates in :meth:`background_texture` of map (u, v)."""
+        h, pad = self.pixels.shape[0], self.pole_rows
+        return np.stack([uv[:, 0], (uv[:, 1] * h + pad) / (h + 2 * pad)], axis=1)
+
+    # ------------------------------------------------------------ diffuse
+    def diffuse(self, normals) -> np.ndarray:
+        """E(n) / pi (n, 3): the radiance a white Lambert surface with unit world
+        *normals* reflects, unoccluded (the irradiance table; see the module docstring)."""
+        if "irradiance" not in self._cache:
+            self._cache["irradiance"] = _pole_padded(irradiance_table(self.pixels, IRRADIANCE_TABLE_WIDTH // 2,
+                                                                      IRRADIANCE_TABLE_WIDTH), 1)
+        return _latlong_lookup(self._cache["irradiance"], 1, self.map_directions(normals)) / np.pi * self.strength
+
+    # ------------------------------------------------------------ glossy
+    def glossy(self, reflect, roughness: float) -> np.ndarray:
+        """The map pre-convolved with the GGX lobe of *roughness* (Principled roughness in
+        [0, 1], alpha = roughness^2), looked up at unit world reflection directions (n, 3),
+        times strength: (n, 3) radiance (see the module docstring)."""
+        r = float(np.clip(roughness, 0.0, 1.0))
+        k = int(np.clip(np.searchsorted(GLOSSY_ROUGHNESS, r, side="right") - 1, 0, len(GLOSSY_ROUGHNESS) - 2))
+        r0, r1 = GLOSSY_ROUGHNESS[k], GLOSSY_ROUGHNESS[k + 1]
+        t = (r - r0) / (r1 - r0)
+        m = self.map_directions(reflect)
+        out = (1.0 - t) * _latlong_lookup(self._glossy_level(k), 1, m)
+        if t > 0.0:
+            out += t * _latlong_lookup(self._glossy_level(k + 1), 1, m)
+        return out * self.strength
+
+    def _glossy_level(self, k: int) -> np.ndarray:
+        key = ("glossy", k)
+        if key not in self._cache:
+            w_out, w_in = _GLOSSY_SIZES[k]
+            if GLOSSY_ROUGHNESS[k] == 0.0:
+                table = resample_latlong(self.pixels, w_out // 2, w_out)
+            else:
+                table = glossy_table(self.pixels, GLOSSY_ROUGHNESS[k] ** 2, (w_out // 2, w_out), (w_in // 2, w_in))
+            self._cache[key] = _pole_padded(table, 1)
+        return self._cache[key]
+
+
+# ----------------------------------------------------------------- tables
+def _convolve(pixels, size_out, size_in, weight) -> np.ndarray:
+    """``out[r] = sum_w weight(r . w) L(w) dw / norm`` on lat-long grids: *pixels* box-resampled
+    to *size_in* (h, w), output cells *size_out* (h, w); ``weight(cos)`` the kernel; *norm*
+    None divides by the sum of weight x dw (a normalised average), else that number."""
+    hin, win = size_in
+    src = resample_latlong(pixels, hin, win).reshape(-1, 3)
+    dw = np.repeat(_cell_solid_angles(hin, win), win)
+    dirs_in = _cell_directions(hin, win).reshape(-1, 3)
+    dirs_out = _cell_directions(*size_out).reshape(-1, 3)
+    out = np.empty((dirs_out.shape[0], 3))
+    step = max(1, 2_000_000 // dirs_in.shape[0])
+    for s in range(0, dirs_out.shape[0], step):
+        wgt = weight(dirs_out[s:s + step] @ dirs_in.T) * dw[None, :]
+        out[s:s + step] = (wgt @ src) / wgt.sum(axis=1, keepdims=True)
+    return out.reshape(size_out[0], size_out[1], 3)
+
+
+def irradiance_table(pixels, h: int, w: int, source_width: int = IRRADIANCE_SOURCE_WIDTH) -> np.ndarray:
+    """Irradiance E(n) (h, w, 3) (W/m^2 per unit radiance of the texels) for normals at the
+    cell centres of an h x w lat-long grid, by quadrature of the map box-resampled to
+    *source_width* x *source_width* / 2 cells, each cell's exact solid angle, against max(n . w, 0)."""
+    avg = _convolve(pixels, (h, w), (source_width // 2, source_width), lambda c: np.maximum(c, 0.0))
+    return avg * np.pi  # the normalised average times int max(cos, 0) dw = pi
+
+
+def glossy_table(pixels, alpha: float, size_out, size_in) -> np.ndarray:
+    """The map (h, w, 3) pre-convolved with the GGX lobe of width *alpha* (normalised
+    weights ``D(h) (r . w)``, see :func:`_glossy_weights`), for reflection directions at the
+    cell centres of a *size_out* lat-long grid, from the map box-resampled to *size_in*."""
+    return _convolve(pixels, size_out, size_in, lambda c: _glossy_weights(alpha, c))
+
+
+def irradiance_quadrature(pixels, normals, supersample: int = 1) -> np.ndarray:
+    """Reference irradiance E(n) (n, 3) of the full-resolution map at unit map *normals*,
+    by the midpoint rule at *supersample*^2 points per texel (nearest-texel radiance)."""
+    p = np.asarray(pixels, dtype=np.float64)
+    h, w = p.shape[:2]
+    s = int(supersample)
+    src = np.repeat(np.repeat(p, s, axis=0), s, axis=1).reshape(-1, 3)
+    dirs = _cell_directions(h * s, w * s).reshape(-1, 3)
+    dw = np.repeat(_cell_solid_angles(h * s, w * s), w * s)
+    normals = np.asarray(normals, dtype=np.float64)
+    out = np.empty((normals.shape[0], 3))
+    step = max(1, 4_000_000 // dirs.shape[0])
+    for k in range(0, normals.shape[0], step):
+        out[k:k + step] = (np.maximum(normals[k:k + step] @ dirs.T, 0.0) * dw[None, :]) @ src
+    return out
+
+
+def sh9_coefficients(pixels) -> np.ndarray:
+    """The order-2 real spherical-harmonic coefficients (9, 3) of the map's radiance
+    (quadrature over its texels, each texel's exact solid angle); basis order
+    Y00, Y1-1, Y10, Y11, Y2-2, Y2-1, Y20, Y21, Y22 in map directions."""
+    p = np.asarray(pixels, dtype=np.float64)
+    h, w = p.shape[:2]
+    dirs = _cell_directions(h, w).reshape(-1, 3)
+    dw = np.repeat(_cell_solid_angles(h, w), w)
+    return (_sh9_basis(dirs) * dw[:, None]).T @ p.reshape(-1, 3)
+
+
+def _sh9_basis(d) -> np.ndarray:
+    x, y, z = d[:, 0], d[:, 1], d[:, 2]
+    return np.stack([np.full_like(x, 0.282095), 0.488603 * y, 0.488603 * z, 0.488603 * x, 1.092548 * x * y,
+                     1.092548 * y * z, 0.315392 * (3.0 * z * z - 1.0), 1.092548 * x * z,
+                     0.546274 * (x * x - y * y)], axis=1)
+
+
+def sh9_irradiance(coefficients, normals) -> np.ndarray:
+    """Irradiance E(n) (n, 3) at unit map *normals* from :func:`sh9_coefficients`
+    (Ramamoorthi and Hanrahan 2001: band l scaled by A0 = pi, A1 = 2 pi / 3, A2 = pi / 4)."""
+    bands = np.array([np.pi] + [2.0 * np.pi / 3.0] * 3 + [np.pi / 4.0] * 5)
+    return _sh9_basis(np.asarray(normals, dtype=np.float64)) @ (coefficients * bands[:, None])
+
+
+# ----------------------------------------------------------------- background
+def background(env: EnvironmentMap, directions_at, method: str = "msat", options: Optional[dict] = None,
+               step: float = 0.5) -> np.ndarray:
+    """The map seen through n pixels: (n, 3) radiance averaged over each pixel's footprint.
+
+    Parameters
+    ----------
+    env : EnvironmentMap
+    directions_at : callable ``(dx, dy) -> (n, 3)``
+        World directions of the camera rays through the pixels' centres offset by
+        (dx, dy) pixels (e.g. :func:`parasat.camera.pixel_rays` at ``x + dx, y + dy``).
+    method : str, the texture filter (:data:`parasat.filters.METHODS`); options its options.
+    step : float, the central-difference step (pixels) of the Jacobian of pixel -> (u, v).
+
+    Returns
+    -------
+    ndarray (n, 3)
+        Under the Linear interpolation, magnified footprints (smaller than a texel) are
+        the box average of the bilinear reconstruction (:func:`_bilinear_box`), as Cycles
+        interpolates the image; larger ones the filter's average of the texels.
+    """
+    def uv_at(dx, dy):
+        return direction_to_equirect(env.map_directions(directions_at(dx, dy)))
+
+    uv = uv_at(0.0, 0.0)
+    cols = []
+    for dx, dy in ((step, 0.0), (0.0, step)):
+        diff = uv_at(dx, dy) - uv_at(-dx, -dy)
+        diff[:, 0] -= np.round(diff[:, 0])  # across the seam: the short way round
+        cols.append(diff / (2.0 * step))
+    jac = np.stack(cols, axis=2)
+    h, pad = env.pixels.shape[0], env.pole_rows
+    jac[:, 1, :] *= h / (h + 2 * pad)
+    # a footprint taller than the pole continuation would wrap onto the other pole
+    limit = 0.5 * pad / (h + 2 * pad)
+    tall = np.abs(jac[:, 1, :]).sum(axis=1)
+    jac[:, 1, :] *= np.minimum(1.0, limit / np.maximum(tall, 1e-300))[:, None]
+    tex, tuv = env.background_texture(), env.texture_uv(uv)
+    out = np.empty((uv.shape[0], tex.channels))
+    mag = np.zeros(uv.shape[0], dtype=bool)
+    if env.interpolation == "Linear":
+        mag = filt.is_magnified(jac * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None])
+    if mag.any():
+        out[mag] = _bilinear_box(tex, tuv[mag], jac[mag])
+    if (~mag).any():
+        out[~mag] = filt.filter_footprints(tex, tuv[~mag], jac[~mag], method, **(options or {}))
+    return out[:, :3] * env.strength
+
+
+def _bilinear_box(tex: Texture, uv, jac, k: int = BILINEAR_BOX_SAMPLES) -> np.ndarray:
+    """The box average over footprints (uv (n, 2), jac (n, 2, 2), UV units) of the bilinear
+    reconstruction of *tex*: the mean of bilinear lookups at k x k points of the pixel
+    (midpoint rule), as Cycles' box pixel filter averages its interpolated lookups. The
+    bilinear value at the centre alone is off by up to 10 % of a step's height where the
+    footprint holds a kink of the reconstruction (a texel centre next to a step)."""
+    offs = (np.arange(k) + 0.5) / k - 0.5
+    acc = np.zeros((uv.shape[0], tex.channels))
+    for s in offs:
+        for t in offs:
+            p = uv + jac[:, :, 0] * s + jac[:, :, 1] * t
+            acc += filt.filter_footprints(tex, p, np.zeros_like(jac), "bilinear")
+    return acc / (k * k)
