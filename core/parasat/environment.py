@@ -61,12 +61,15 @@ from .texture import Texture
 #: Interpolations of the Environment Texture node the core models.
 ENVIRONMENT_INTERPOLATIONS = ("Closest", "Linear")
 #: Roughness levels of the glossy pre-convolution (0: the map itself, box-resampled).
-GLOSSY_ROUGHNESS = (0.0, 0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
-#: (table width, source width) of each glossy level (heights are half the widths).
-_GLOSSY_SIZES = ((256, 256), (128, 128), (64, 128), (64, 64), (32, 64), (32, 64), (32, 64))
-#: Irradiance table: normals (width) and source cells (width); heights half the widths.
+#: Glossy tables are made per roughness rounded to this step (one per material roughness).
+GLOSSY_ROUGHNESS_STEP = 1e-3
+#: (largest roughness, table width) of the glossy tables (at most the map's width; height
+#: half the width): about four cells across the lobe's half width.
+_GLOSSY_WIDTHS = ((0.2, 512), (0.35, 256), (0.65, 128), (1.0, 64))
+#: Glossy tables kept per map.
+_GLOSSY_CACHE = 16
+#: Irradiance table width (normals; at most the map's), its height half that.
 IRRADIANCE_TABLE_WIDTH = 128
-IRRADIANCE_SOURCE_WIDTH = 128
 #: Sub-pixel points per side averaging the bilinear reconstruction of magnified background pixels.
 BILINEAR_BOX_SAMPLES = 4
 #: Rows added beyond each pole of the background texture (the map continued over the pole).
@@ -272,68 +275,73 @@ class EnvironmentMap:
         """E(n) / pi (n, 3): the radiance a white Lambert surface with unit world
         *normals* reflects, unoccluded (the irradiance table; see the module docstring)."""
         if "irradiance" not in self._cache:
-            self._cache["irradiance"] = _pole_padded(irradiance_table(self.pixels, IRRADIANCE_TABLE_WIDTH // 2,
-                                                                      IRRADIANCE_TABLE_WIDTH), 1)
+            w = min(IRRADIANCE_TABLE_WIDTH, self.pixels.shape[1] + self.pixels.shape[1] % 2)
+            self._cache["irradiance"] = _pole_padded(irradiance_table(self.pixels, w // 2, w), 1)
         return _latlong_lookup(self._cache["irradiance"], 1, self.map_directions(normals)) / np.pi * self.strength
 
     # ------------------------------------------------------------ glossy
     def glossy(self, reflect, roughness: float) -> np.ndarray:
         """The map pre-convolved with the GGX lobe of *roughness* (Principled roughness in
         [0, 1], alpha = roughness^2), looked up at unit world reflection directions (n, 3),
-        times strength: (n, 3) radiance (see the module docstring)."""
-        r = float(np.clip(roughness, 0.0, 1.0))
-        k = int(np.clip(np.searchsorted(GLOSSY_ROUGHNESS, r, side="right") - 1, 0, len(GLOSSY_ROUGHNESS) - 2))
-        r0, r1 = GLOSSY_ROUGHNESS[k], GLOSSY_ROUGHNESS[k + 1]
-        t = (r - r0) / (r1 - r0)
-        m = self.map_directions(reflect)
-        out = (1.0 - t) * _latlong_lookup(self._glossy_level(k), 1, m)
-        if t > 0.0:
-            out += t * _latlong_lookup(self._glossy_level(k + 1), 1, m)
-        return out * self.strength
+        times strength: (n, 3) radiance (see the module docstring). The table is made for
+        the roughness rounded to :data:`GLOSSY_ROUGHNESS_STEP` and kept."""
+        r = round(float(np.clip(roughness, 0.0, 1.0)) / GLOSSY_ROUGHNESS_STEP) * GLOSSY_ROUGHNESS_STEP
+        return _latlong_lookup(self._glossy_level(r), 1, self.map_directions(reflect)) * self.strength
 
-    def _glossy_level(self, k: int) -> np.ndarray:
-        key = ("glossy", k)
+    def _glossy_level(self, roughness: float) -> np.ndarray:
+        key = ("glossy", round(roughness, 6))
         if key not in self._cache:
-            w_out, w_in = _GLOSSY_SIZES[k]
-            if GLOSSY_ROUGHNESS[k] == 0.0:
-                table = resample_latlong(self.pixels, w_out // 2, w_out)
+            width = next(wd for limit, wd in _GLOSSY_WIDTHS if roughness <= limit)
+            w = min(width, self.pixels.shape[1] + self.pixels.shape[1] % 2)
+            if roughness == 0.0:
+                table = resample_latlong(self.pixels, w // 2, w)
             else:
-                table = glossy_table(self.pixels, GLOSSY_ROUGHNESS[k] ** 2, (w_out // 2, w_out), (w_in // 2, w_in))
+                table = glossy_table(self.pixels, roughness ** 2, w // 2, w)
+            levels = [k for k in self._cache if isinstance(k, tuple) and k[0] == "glossy"]
+            if len(levels) >= _GLOSSY_CACHE:
+                self._cache.pop(levels[0])
             self._cache[key] = _pole_padded(table, 1)
         return self._cache[key]
 
 
 # ----------------------------------------------------------------- tables
-def _convolve(pixels, size_out, size_in, weight) -> np.ndarray:
-    """``out[r] = sum_w weight(r . w) L(w) dw / norm`` on lat-long grids: *pixels* box-resampled
-    to *size_in* (h, w), output cells *size_out* (h, w); ``weight(cos)`` the kernel; *norm*
-    None divides by the sum of weight x dw (a normalised average), else that number."""
-    hin, win = size_in
-    src = resample_latlong(pixels, hin, win).reshape(-1, 3)
-    dw = np.repeat(_cell_solid_angles(hin, win), win)
-    dirs_in = _cell_directions(hin, win).reshape(-1, 3)
-    dirs_out = _cell_directions(*size_out).reshape(-1, 3)
-    out = np.empty((dirs_out.shape[0], 3))
-    step = max(1, 2_000_000 // dirs_in.shape[0])
-    for s in range(0, dirs_out.shape[0], step):
-        wgt = weight(dirs_out[s:s + step] @ dirs_in.T) * dw[None, :]
-        out[s:s + step] = (wgt @ src) / wgt.sum(axis=1, keepdims=True)
-    return out.reshape(size_out[0], size_out[1], 3)
+def _convolve(pixels, size, weight) -> np.ndarray:
+    """``out[r] = sum_w weight(r . w) L(w) dw / sum_w weight(r . w) dw`` for r and w the cell
+    centres of one h x w lat-long grid (*size*), *pixels* box-resampled to it: a normalised
+    zonal (rotationally symmetric) kernel ``weight(cos)``.
+
+    Exact for the resampled map, fast: the kernel between an output row and an input row
+    depends only on the longitude difference, so each pair of rows is a circular
+    correlation along u, done by FFT (cost h^2 w log w, not (h w)^2).
+    """
+    h, w = size
+    src = resample_latlong(pixels, h, w)
+    lat = ((np.arange(h) + 0.5) / h - 0.5) * np.pi
+    cos_dlon = np.cos(2.0 * np.pi * np.arange(w) / w)
+    dw = _cell_solid_angles(h, w)
+    spectrum = np.fft.rfft(src, axis=1)  # (h, w // 2 + 1, 3)
+    out = np.empty((h, w, 3))
+    for o in range(h):
+        cos = np.sin(lat[o]) * np.sin(lat)[:, None] + np.cos(lat[o]) * np.cos(lat)[:, None] * cos_dlon[None, :]
+        k = weight(cos) * dw[:, None]  # (input rows, longitude offsets)
+        kernel = np.conj(np.fft.rfft(k, axis=1))
+        row = np.fft.irfft(np.einsum("ik,ikc->kc", kernel, spectrum), n=w, axis=0)
+        out[o] = row / max(float(k.sum()), 1e-300)
+    return out
 
 
-def irradiance_table(pixels, h: int, w: int, source_width: int = IRRADIANCE_SOURCE_WIDTH) -> np.ndarray:
+def irradiance_table(pixels, h: int, w: int) -> np.ndarray:
     """Irradiance E(n) (h, w, 3) (W/m^2 per unit radiance of the texels) for normals at the
-    cell centres of an h x w lat-long grid, by quadrature of the map box-resampled to
-    *source_width* x *source_width* / 2 cells, each cell's exact solid angle, against max(n . w, 0)."""
-    avg = _convolve(pixels, (h, w), (source_width // 2, source_width), lambda c: np.maximum(c, 0.0))
-    return avg * np.pi  # the normalised average times int max(cos, 0) dw = pi
+    cell centres of an h x w lat-long grid: the quadrature of the map box-resampled to that
+    grid (each cell's exact solid angle) against max(n . w, 0) (:func:`_convolve`)."""
+    return _convolve(pixels, (h, w), lambda c: np.maximum(c, 0.0)) * np.pi  # normalised x int max(cos, 0) dw
 
 
-def glossy_table(pixels, alpha: float, size_out, size_in) -> np.ndarray:
+def glossy_table(pixels, alpha: float, h: int, w: int) -> np.ndarray:
     """The map (h, w, 3) pre-convolved with the GGX lobe of width *alpha* (normalised
     weights ``D(h) (r . w)``, see :func:`_glossy_weights`), for reflection directions at the
-    cell centres of a *size_out* lat-long grid, from the map box-resampled to *size_in*."""
-    return _convolve(pixels, size_out, size_in, lambda c: _glossy_weights(alpha, c))
+    cell centres of an h x w lat-long grid (the map box-resampled to it)."""
+    return _convolve(pixels, (h, w), lambda c: _glossy_weights(alpha, c))
 
 
 def irradiance_quadrature(pixels, normals, supersample: int = 1) -> np.ndarray:

@@ -753,6 +753,8 @@ class SurfacePoints:
         shadow edges (see :func:`light_visibility`).
     subpixel_points : optional callable ``(idx, dx, dy) -> (m, 3)`` world points at
         pixel offsets, for the same anti-aliasing.
+    reflections : optional (n, m, 3) unit mirror directions at m points over each pixel:
+        an environment map's glossy light is averaged over them (None: the centre's).
     """
 
     points: np.ndarray
@@ -762,6 +764,7 @@ class SurfacePoints:
     wi: np.ndarray
     pixel_ij: Optional[np.ndarray] = None
     subpixel_points: Optional[object] = None
+    reflections: Optional[np.ndarray] = None
 
 
 def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: SurfacePoints,
@@ -894,10 +897,15 @@ def _environment_principled(lit: _Lit, setup, surface: SurfacePoints, at, glossy
     if lit.world_diffuse:
         out += brdf.principled_world(setup, lit.wvis[at], None, diffuse=True, glossy=False) * lit.env.diffuse(n)
     if lit.world_glossy and (setup.metallic > 0.0 or setup.has_specular):
-        refl = 2.0 * (n * wi).sum(axis=1)[:, None] * n - wi
-        refl /= np.maximum(np.linalg.norm(refl, axis=1), 1e-300)[:, None]
         albedo = brdf.principled_world(setup, None, glossy_vis, diffuse=False, glossy=True)
-        out += albedo * lit.env.glossy(refl, roughness)
+        if surface.reflections is not None:  # averaged over the pixel
+            refl = surface.reflections[at]
+            m = refl.shape[1]
+            seen = lit.env.glossy(refl.reshape(-1, 3), roughness).reshape(at.size, m, 3).mean(axis=1)
+        else:
+            refl = 2.0 * (n * wi).sum(axis=1)[:, None] * n - wi
+            seen = lit.env.glossy(refl / np.maximum(np.linalg.norm(refl, axis=1), 1e-300)[:, None], roughness)
+        out += albedo * seen
     return out
 
 

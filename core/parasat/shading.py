@@ -211,6 +211,35 @@ def _map_footprints(setup, samples: ShadingSamples):
                            max_footprint=setup.max_footprint)
 
 
+#: Sub-pixel points per side over which an environment map's glossy reflection is averaged
+#: (a highlight smaller than the pixel is spread over it, as Cycles' box pixel filter does).
+ENV_GLOSSY_SAMPLES = 4
+
+
+def _pixel_reflections(setup, samples: ShadingSamples, nrm, centre_normals):
+    """Unit mirror directions (n, k^2, 3) at k x k points spread over each sample's pixel
+    (:data:`ENV_GLOSSY_SAMPLES`), on the sample's triangle: the view-facing interpolated
+    normal there, offset by what normal mapping changed at the centre (*nrm* minus the
+    interpolated *centre_normals*); None when no environment map lights glossy reflection
+    of a Principled material among *samples*."""
+    scene = setup.scene
+    if getattr(scene, "environment", None) is None or not scene.world_glossy:
+        return None
+    if not any(scene.materials[int(mi)].shading == "PRINCIPLED" for mi in np.unique(samples.material)):
+        return None
+    k = ENV_GLOSSY_SAMPLES
+    offs = (np.arange(k) + 0.5) / k - 0.5
+    out = np.empty((samples.x.size, k * k, 3))
+    for s, (dy, dx) in enumerate((dy, dx) for dy in offs for dx in offs):
+        _, n_s, _, wi_s = _view_facing(setup.geometry, samples.triangle, samples.x + dx, samples.y + dy,
+                                       setup.camera_to_world)
+        n_s = n_s + (nrm - centre_normals)
+        n_s /= np.maximum(np.linalg.norm(n_s, axis=1), 1e-300)[:, None]
+        r = 2.0 * (n_s * wi_s).sum(axis=1)[:, None] * n_s - wi_s
+        out[:, s] = r / np.maximum(np.linalg.norm(r, axis=1), 1e-300)[:, None]
+    return out
+
+
 def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edges: bool = True) -> np.ndarray:
     """Outgoing radiance (n, 3) of DIFFUSE and PRINCIPLED surfaces at the shading points.
 
@@ -228,12 +257,15 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
     -------
     ndarray (n, 3), :func:`parasat.lighting.shade` at the view-facing surface points,
     with the materials' parameter maps (:func:`parasat.parameters.parameter_values`) and
-    normal maps (:func:`parasat.parameters.normal_mapped`) read at each point's footprint.
+    normal maps (:func:`parasat.parameters.normal_mapped`) read at each point's footprint;
+    an environment map's glossy light averaged over the pixel (:func:`_pixel_reflections`)
+    when the points are whole pixels.
     """
     geom, occ, c2w = setup.geometry, setup.occlusion, setup.camera_to_world
     tri, x, y, mats = samples.triangle, samples.x, samples.y, samples.material
     footprints = _map_footprints(setup, samples)
     pw, nrm, geo, wi = _view_facing(geom, tri, x, y, c2w)
+    centre_normals = nrm
     nrm = normal_mapped(setup, samples, nrm, footprints)
     maps = parameter_values(setup, samples, footprints)
     gid = occ.offsets[geom.mesh[tri]] + geom.source[tri] if occ is not None else None
@@ -244,7 +276,8 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
 
     if pixel_shadow_edges:
         pixel_ij = np.stack([np.floor(x), np.floor(y)], axis=1).astype(np.int64)
-        surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, pixel_ij=pixel_ij, subpixel_points=subpixel_points)
+        surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, pixel_ij=pixel_ij, subpixel_points=subpixel_points,
+                                         reflections=_pixel_reflections(setup, samples, nrm, centre_normals))
     else:
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi)
     return lighting.shade(setup.scene, occ, mats, colour, surface, parameters=maps)

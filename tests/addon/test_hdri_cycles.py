@@ -62,7 +62,7 @@ def hdri_world(strength=1.2, rotation=(0.0, 0.0, math.radians(35.0)), pixels=Non
     return w
 
 
-def _material(kind):
+def _material(kind, roughness=0.35):
     mat = bpy.data.materials.new(kind)
     mat.use_nodes = True
     nt = mat.node_tree
@@ -74,20 +74,29 @@ def _material(kind):
         nt.nodes.remove(bsdf)
     else:
         bsdf.inputs["Base Color"].default_value = (0.5, 0.3, 0.2, 1.0)
-        bsdf.inputs["Roughness"].default_value = 0.35
+        bsdf.inputs["Roughness"].default_value = roughness
     return mat
 
 
-def _scene(kind, resolution=(64, 48)):
+def _scene(kind, resolution=(64, 48), shape="sphere", roughness=0.35):
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y = resolution
     scene.render.resolution_percentage = 100
-    bpy.ops.mesh.primitive_uv_sphere_add(radius=1.0)
-    bpy.ops.object.shade_smooth()
+    if shape == "block":  # a cube on a ground plane, one mesh: it hides part of the map from the ground
+        bpy.ops.mesh.primitive_plane_add(size=3.0)
+        ground = bpy.context.active_object
+        bpy.ops.mesh.primitive_cube_add(size=0.8, location=(-0.3, 0.2, 0.4), rotation=(0, 0, math.radians(20)))
+        ground.select_set(True)
+        bpy.context.view_layer.objects.active = ground
+        bpy.ops.object.join()
+    else:
+        bpy.ops.mesh.primitive_uv_sphere_add(radius=1.0)
+        bpy.ops.object.shade_smooth()
     ob = bpy.context.active_object
-    ob.data.materials.append(_material(kind))
-    make_camera(location=(0.0, -4.6, 0.9), rotation=(math.radians(82), 0, 0), lens=32)
+    ob.data.materials.append(_material(kind, roughness))
+    make_camera(location=(0.0, -4.6, 0.9 if shape == "sphere" else 1.8),
+                rotation=(math.radians(82 if shape == "sphere" else 70), 0, 0), lens=32)
     bpy.context.view_layer.objects.active = ob
     ob.select_set(True)
     _opaque_film(scene)
@@ -127,11 +136,8 @@ def _check(tmp_path, label):
     assert ex.scene.environment is not None
     rmse, reference, c16 = _errors(tmp_path, ours)
     assert reference[..., :3].max() > 0.1 and reference[..., 3].min() == 1.0  # the map is loaded and seen
-    world = ours[..., 3] > 0  # every pixel (opaque film); split by what Cycles covers with the mesh
-    sphere = np.abs(reference[..., :3] - ours[..., :3]).sum(axis=2) >= 0  # whole image
     print(f"\n{label}: whole-image RMSE against Cycles 1024 spp: parasat {rmse(ours):.4f}, "
           f"Cycles 16 spp {rmse(c16):.4f} (mean reference {reference[..., :3].mean():.3f})")
-    assert world.all() and sphere.all()
     return rmse(ours), rmse(c16), ex
 
 
@@ -151,11 +157,14 @@ def test_the_background_alone_matches_cycles(addon_module, tmp_path):
     assert err <= err16
 
 
-@pytest.mark.parametrize("kind", ["diffuse", "glossy"])
-def test_an_hdri_lit_sphere_at_or_below_cycles_16_spp(addon_module, tmp_path, kind):
-    _scene(kind)
+@pytest.mark.parametrize("kind, shape, roughness", [("diffuse", "sphere", 0.35), ("glossy", "sphere", 0.35),
+                                                    ("glossy", "sphere", 0.15), ("diffuse", "block", 0.35),
+                                                    ("glossy", "block", 0.5)])
+def test_an_hdri_lit_scene_at_or_below_cycles_16_spp(addon_module, tmp_path, kind, shape, roughness):
+    _scene(kind, shape=shape, roughness=roughness)
     hdri_world()
-    ours, c16, _ = _check(tmp_path, f"HDRI world, {kind} sphere")
+    ours, c16, _ = _check(tmp_path, f"HDRI world, {kind} {shape}" + (f" roughness {roughness}" if kind == "glossy"
+                                                                       else ""))
     assert ours <= c16
 
 
