@@ -66,6 +66,14 @@ GLOSSY_ROUGHNESS_STEP = 1e-3
 #: (largest roughness, table width) of the glossy tables (at most the map's width; height
 #: half the width): about four cells across the lobe's half width.
 _GLOSSY_WIDTHS = ((0.2, 512), (0.35, 256), (0.65, 128), (1.0, 64))
+#: Key lights (:meth:`EnvironmentMap.key_lights`): texels brighter than this many times the
+#: map's mean luminance, if they carry at least this share of its power, become at most
+#: this many distant lights with shadow rays.
+KEY_LIGHT_CONTRAST = 8.0
+KEY_LIGHT_MIN_SHARE = 0.05
+KEY_LIGHT_MAX = 8
+#: Rec. 709 luminance weights.
+_LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 #: Glossy tables kept per map.
 _GLOSSY_CACHE = 16
 #: Irradiance table width (normals; at most the map's), its height half that.
@@ -271,12 +279,39 @@ class EnvironmentMap:
         return np.stack([uv[:, 0], (uv[:, 1] * h + pad) / (h + 2 * pad)], axis=1)
 
     # ------------------------------------------------------------ diffuse
+    def key_lights(self):
+        """The map's brightest texels (a sun) as at most :data:`KEY_LIGHT_MAX` distant lights.
+
+        Texels brighter than :data:`KEY_LIGHT_CONTRAST` x the mean luminance, when they
+        hold at least :data:`KEY_LIGHT_MIN_SHARE` of the map's power, are grouped around
+        the brightest (a few power-weighted k-means steps on their directions); each group
+        is a light from its power-weighted mean direction with its total irradiance
+        ``sum L dw`` (W/m^2 perpendicular, before strength). Their diffuse light is then
+        shadowed by rays like a sun's, and the rest of the map (:attr:`residual`) is lit
+        with the world visibility.
+
+        Returns
+        -------
+        (directions, irradiance) : ndarray (k, 3) unit world directions and (k, 3), k >= 0.
+        """
+        if "keys" not in self._cache:
+            self._cache["keys"] = _key_lights(self.pixels)
+        mdirs, power, _ = self._cache["keys"]
+        return mdirs @ self.rotation, power  # map direction m = R d, so d = R^T m
+
+    @property
+    def residual(self) -> np.ndarray:
+        """The pixels without the key lights' texels (zero there), (H, W, 3)."""
+        self.key_lights()
+        return self._cache["keys"][2]
+
     def diffuse(self, normals) -> np.ndarray:
         """E(n) / pi (n, 3): the radiance a white Lambert surface with unit world
-        *normals* reflects, unoccluded (the irradiance table; see the module docstring)."""
+        *normals* reflects, unoccluded, from the map without its key lights
+        (:meth:`key_lights`, :attr:`residual`; the irradiance table, see the module docstring)."""
         if "irradiance" not in self._cache:
             w = min(IRRADIANCE_TABLE_WIDTH, self.pixels.shape[1] + self.pixels.shape[1] % 2)
-            self._cache["irradiance"] = _pole_padded(irradiance_table(self.pixels, w // 2, w), 1)
+            self._cache["irradiance"] = _pole_padded(irradiance_table(self.residual, w // 2, w), 1)
         return _latlong_lookup(self._cache["irradiance"], 1, self.map_directions(normals)) / np.pi * self.strength
 
     # ------------------------------------------------------------ glossy
@@ -302,6 +337,43 @@ class EnvironmentMap:
                 self._cache.pop(levels[0])
             self._cache[key] = _pole_padded(table, 1)
         return self._cache[key]
+
+
+def _key_lights(pixels):
+    """(map directions (k, 3), irradiance (k, 3), residual pixels) of :meth:`EnvironmentMap.key_lights`."""
+    h, w = pixels.shape[:2]
+    lum = pixels @ _LUMINANCE
+    dw = _cell_solid_angles(h, w)[:, None] * np.ones((1, w))
+    total = float((lum * dw).sum())
+    mean = total / (4.0 * np.pi)
+    bright = lum > KEY_LIGHT_CONTRAST * max(mean, 1e-300)
+    none = (np.zeros((0, 3)), np.zeros((0, 3)), pixels)
+    if not bright.any() or (lum * dw)[bright].sum() < KEY_LIGHT_MIN_SHARE * total:
+        return none
+    dirs = _cell_directions(h, w)[bright]
+    power = pixels[bright] * dw[bright][:, None]
+    weight = power @ _LUMINANCE
+    seeds = dirs[np.argsort(-weight)[:1]]
+    for _ in range(KEY_LIGHT_MAX):  # farthest-point seeding, then a few k-means steps
+        if seeds.shape[0] >= KEY_LIGHT_MAX:
+            break
+        far = np.argmin((dirs @ seeds.T).max(axis=1))
+        if (dirs[far] @ seeds.T).max() > np.cos(np.radians(0.5)):
+            break
+        seeds = np.vstack([seeds, dirs[far]])
+    for _ in range(4):
+        label = np.argmax(dirs @ seeds.T, axis=1)
+        sums = np.zeros_like(seeds)
+        np.add.at(sums, label, dirs * weight[:, None])
+        seeds = np.where(np.linalg.norm(sums, axis=1)[:, None] > 0, sums, seeds)
+        seeds /= np.linalg.norm(seeds, axis=1)[:, None]
+    label = np.argmax(dirs @ seeds.T, axis=1)
+    irradiance = np.zeros((seeds.shape[0], 3))
+    np.add.at(irradiance, label, power)
+    keep = irradiance.sum(axis=1) > 0
+    residual = pixels.copy()
+    residual[bright] = 0.0
+    return seeds[keep], irradiance[keep], residual
 
 
 # ----------------------------------------------------------------- tables

@@ -122,6 +122,22 @@ def light_arrivals(scene, points_world) -> List[LightArrival]:
     return out
 
 
+def environment_arrivals(scene, points_world) -> List[LightArrival]:
+    """The key lights of the scene's environment map (its sun,
+    :meth:`parasat.environment.EnvironmentMap.key_lights`) as distant lights at
+    *points_world* ((n, 3)): diffuse light only, shadowed by rays (the glossy light of the
+    whole map comes from its pre-convolution); none without a map or with the world
+    invisible to diffuse rays."""
+    env = getattr(scene, "environment", None)
+    if env is None or not scene.world_diffuse:
+        return []
+    n = points_world.shape[0]
+    directions, irradiance = env.key_lights()
+    return [LightArrival(np.broadcast_to(d, (n, 3)), np.full(n, np.inf), np.broadcast_to(e * env.strength, (n, 3)),
+                         points_world, cast_shadow=True, diffuse=True, glossy=False)
+            for d, e in zip(directions, irradiance)]
+
+
 @dataclass
 class AreaArrival:
     """One AREA light seen from n points (see :mod:`parasat.area_lights`).
@@ -794,7 +810,7 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
     out = np.zeros((n, 3))
     if n == 0:
         return out
-    arrivals = light_arrivals(scene, points)
+    arrivals = light_arrivals(scene, points) + (environment_arrivals(scene, points) if world_light else [])
     vis = light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel_ij, subpixel_points)
     areas = area_arrivals(scene, points, n_shading)
     area_shadows = [area_visibility(occlusion, a, gid, ng_view, n_shading) for a in areas]

@@ -67,20 +67,28 @@ def test_bad_maps_are_refused_naming_the_field():
 
 
 # ----------------------------------------------------------------- diffuse
-def test_the_irradiance_table_is_within_0_2_percent_of_a_direct_quadrature_and_sh9_is_not():
-    """A map with a sun 200 x the sky: the 128 x 64 irradiance table against the quadrature of
-    the full 256 x 128 map at 2 x 2 points per texel; the order-2 spherical harmonics lose the
-    clamped cosine's bands above 2 (measured 0.1 % and 2.4 % of the largest irradiance)."""
+def test_the_irradiance_is_within_0_3_percent_of_a_direct_quadrature_and_sh9_is_not():
+    """A map with a sun 200 x the sky: the 128 x 64 irradiance table of the map without its
+    key lights plus the key lights' clamped cosines, against the quadrature of the full
+    256 x 128 map at 2 x 2 points per texel; the order-2 spherical harmonics of the whole map
+    lose the clamped cosine's bands above 2 (measured: table alone 0.01 %, with the key
+    lights 0.05 %, SH9 2.5 % of the largest irradiance)."""
     p = sky_with_sun(128, 256)
+    env = EnvironmentMap(p)
     n = _random_directions(300)
     ref = env_mod.irradiance_quadrature(p, n, supersample=2)
-    table = EnvironmentMap(p).diffuse(n) * np.pi
+    directions, irradiance = env.key_lights()
+    assert 1 <= directions.shape[0] <= env_mod.KEY_LIGHT_MAX and (directions @ SUN).min() > 0.998
+    table_only = np.abs(env.diffuse(n) * np.pi - env_mod.irradiance_quadrature(env.residual, n, supersample=2))
+    keys = sum(np.maximum(n @ d, 0.0)[:, None] * e[None, :] for d, e in zip(directions, irradiance))
+    ours = env.diffuse(n) * np.pi + keys
     sh = env_mod.sh9_irradiance(env_mod.sh9_coefficients(p), n)
     top = ref.max()
-    table_err, sh_err = np.abs(table - ref).max() / top, np.abs(sh - ref).max() / top
-    print(f"\nirradiance max error / max irradiance: table {table_err:.4f}, SH9 {sh_err:.4f}")
-    assert table_err < 2e-3
-    assert sh_err > 5 * table_err
+    table_err, err, sh_err = table_only.max() / top, np.abs(ours - ref).max() / top, np.abs(sh - ref).max() / top
+    print(f"\nirradiance max error / max irradiance: table {table_err:.4f}, with key lights {err:.4f}, "
+          f"SH9 {sh_err:.4f}")
+    assert table_err < 1e-3 and err < 3e-3
+    assert sh_err > 5 * err
 
 
 def test_a_uniform_map_gives_the_uniform_world():
