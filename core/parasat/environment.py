@@ -11,32 +11,37 @@ module computes what parasat renders from it:
   differences of the ray directions (half a pixel either side), the footprint filtered
   by the render's texture filter over a copy of the map that repeats in u and continues
   across the poles (rows beyond a pole are the rows before it turned by half a turn).
-* **Diffuse light** (:meth:`EnvironmentMap.diffuse`): the irradiance E(n) / pi on a
-  128 x 64 lat-long table of normals, each entry a direct quadrature of the map (box-
-  resampled to 128 x 64 cells, each cell's exact solid angle) against the clamped
-  cosine; bilinear lookup at the shading normal. Error: within 0.3 % of the largest
-  irradiance against a quadrature of the full-resolution map at 1.5 x 1.5 sub-texel
-  points (``tests/render/test_environment.py``, a map with a 4 degree "sun" 500 x brighter than
-  the sky). The order-2 spherical-harmonic irradiance (Ramamoorthi and Hanrahan 2001,
-  :func:`sh9_irradiance`) is kept for comparison: on the same map it is off by up to
-  about 8 % of the largest irradiance (the clamped cosine's bands above 2 are lost),
-  which is why the table is used.
+* **Diffuse light**: the map's brightest texels (a sun: more than
+  :data:`KEY_LIGHT_CONTRAST` x the mean luminance, holding at least
+  :data:`KEY_LIGHT_MIN_SHARE` of the power) become up to :data:`KEY_LIGHT_MAX` distant
+  *key lights* (:meth:`EnvironmentMap.key_lights`) that the renderer shadows with rays like
+  suns; the rest (:attr:`EnvironmentMap.residual`) gives E(n) / pi from a 128 x 64 lat-long
+  table of normals (:meth:`EnvironmentMap.diffuse`), each entry a quadrature of the map
+  box-resampled to that grid (each cell's exact solid angle) against the clamped cosine,
+  looked up bilinearly at the shading normal. Error, on a map with a 6 degree "sun" 200 x
+  brighter than the sky, against a quadrature of the full 256 x 128 map at 2 x 2 points per
+  texel (``tests/render/test_environment.py``): the table 0.01 %, table plus key lights
+  0.06 % of the largest irradiance. The order-2 spherical-harmonic irradiance of the whole
+  map (Ramamoorthi and Hanrahan 2001, :func:`sh9_irradiance`, kept for comparison) is off
+  by 2.5 % there (the clamped cosine's bands above 2 are lost), which is why the table is used.
 * **Glossy light** (:meth:`EnvironmentMap.glossy`): the map pre-convolved with the GGX
-  lobe at :data:`GLOSSY_ROUGHNESS` levels (normal = view = reflection direction: each
-  direction w around the reflection direction r weighted by ``D(h) (r . w)``, h the
-  half vector of r and w; Karis 2013's split sum), looked up at the mirror direction and
-  interpolated linearly between the two neighbouring roughness levels; the directional
-  albedo of the lobe comes from :func:`parasat.brdf.principled_world`. Error: the split
-  sum ignores that the lobe stretches at grazing view angles and that its Fresnel and
-  masking vary over it; against a quadrature of the full BSDF x map integral it is
-  within a few percent at normal incidence, worse at grazing angles.
+  lobe of the material's roughness (normal = view = reflection direction: each direction w
+  around the reflection direction r weighted by ``D(h) (r . w)``, h the half vector of r
+  and w; Karis 2013's split sum), one table per roughness (up to 512 x 256, made by an FFT
+  along u per pair of rows, :func:`_convolve`), looked up at the mirror direction; the
+  directional albedo of the lobe comes from :func:`parasat.brdf.principled_world`. Error:
+  the tables are within 2 % of a direct quadrature of the same lobe over every texel for
+  roughness >= 0.1 (7 % at 0.05, where the lobe is narrower than the table's cells); the
+  split sum itself ignores that the lobe stretches at grazing view angles and that its
+  Fresnel and masking vary over it (Cycles agreement: ``docs/lighting.md``).
 
 Occlusion (the meshes hiding part of the map) is applied as for the uniform world: the
 cosine-weighted visible fraction V of :meth:`parasat.lighting.Occlusion.world_visibility`
-multiplies the unoccluded directional irradiance, ``E(n) V``. This is exact for a uniform
-world and for an unoccluded point; it is an approximation (the blocked directions are
-assumed to be as bright as the average) where an occluder hides a part of the map brighter
-or darker than the rest.
+multiplies the unoccluded directional irradiance of the residual map, ``E(n) V`` (the key
+lights have their own shadow rays). This is exact for a uniform world and for an
+unoccluded point; it is an approximation (the blocked directions are assumed to be as
+bright as the average) where an occluder hides a part of the map brighter or darker than
+the rest.
 
 Conventions: the map's pixels are linear RGB, row 0 at the bottom (v = 0, the nadir),
 column 0 at u = 0, as :mod:`parasat.texture`. A world direction d is looked up at the map
@@ -71,7 +76,7 @@ _GLOSSY_WIDTHS = ((0.2, 512), (0.35, 256), (0.65, 128), (1.0, 64))
 #: this many distant lights with shadow rays.
 KEY_LIGHT_CONTRAST = 8.0
 KEY_LIGHT_MIN_SHARE = 0.05
-KEY_LIGHT_MAX = 8
+KEY_LIGHT_MAX = 4
 #: Rec. 709 luminance weights.
 _LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 #: Glossy tables kept per map.

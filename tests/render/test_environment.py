@@ -72,7 +72,7 @@ def test_the_irradiance_is_within_0_3_percent_of_a_direct_quadrature_and_sh9_is_
     key lights plus the key lights' clamped cosines, against the quadrature of the full
     256 x 128 map at 2 x 2 points per texel; the order-2 spherical harmonics of the whole map
     lose the clamped cosine's bands above 2 (measured: table alone 0.01 %, with the key
-    lights 0.05 %, SH9 2.5 % of the largest irradiance)."""
+    lights 0.06 %, SH9 2.5 % of the largest irradiance)."""
     p = sky_with_sun(128, 256)
     env = EnvironmentMap(p)
     n = _random_directions(300)
