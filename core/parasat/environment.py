@@ -328,6 +328,14 @@ class EnvironmentMap:
         r = round(float(np.clip(roughness, 0.0, 1.0)) / GLOSSY_ROUGHNESS_STEP) * GLOSSY_ROUGHNESS_STEP
         return _latlong_lookup(self._glossy_level(r), 1, self.map_directions(reflect)) * self.strength
 
+    def prepare(self, roughnesses=()) -> None:
+        """Build the key lights, the irradiance table and the glossy tables of *roughnesses*
+        now (before a render forks its workers, so that they share them)."""
+        self.key_lights()
+        self.diffuse(np.array([[0.0, 0.0, 1.0]]))
+        for r in roughnesses:
+            self.glossy(np.array([[0.0, 0.0, 1.0]]), r)
+
     def _glossy_level(self, roughness: float) -> np.ndarray:
         key = ("glossy", round(roughness, 6))
         if key not in self._cache:

@@ -12,7 +12,8 @@ decisions call for, in this order:
   by geometry, so re-renders of the same meshes reuse it);
 * the world behind the surfaces when it is an environment map (:mod:`parasat.environment`,
   only when the camera sees the world and the film is opaque): one footprint-filtered
-  value per pixel (:func:`world_background`); and its lighting tables are built;
+  value per pixel (:func:`world_background`); and, when the plan lights the scene, its
+  key lights, irradiance table and the glossy tables of the Principled materials' roughness;
 * the edge pass's input (:func:`parasat.fragments.prepare_edges`, only when the plan
   turns edges on: the feature edges, the pixels they cross per tile, the fringe
   triangles), and the geometry every stage reads: the plan's prepared triangles, then
@@ -213,6 +214,9 @@ def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
     """
     table = MaterialTable.build(scene, plan)
     occlusion = make_occlusion(scene, plan.shadow_decision) if plan.lighting else None
+    if plan.lighting and scene.environment is not None:  # its tables, shared by forked workers
+        scene.environment.prepare([scene.materials[m["index"]].roughness for m in plan.materials
+                                   if m["shading"] == "PRINCIPLED"] if scene.world_glossy else [])
     edges = _edge_setup(scene, plan)
     geometry = edges.geometry if edges is not None else plan.geometry
     cov = plan.coverage or {}
