@@ -202,3 +202,24 @@ def test_unsupported_world_setups_are_named(addon_module):
     _, ex = parasat_render()
     assert ex.scene.environment is None
     assert any("Mix" in m for m in ex.warnings), ex.warnings
+
+
+@pytest.mark.parametrize("file_format, ext, rtol", [("OPEN_EXR", "exr", 1e-6), ("HDR", "hdr", 0.01)])
+def test_an_hdri_file_is_read_linear(addon_module, tmp_path, file_format, ext, rtol):
+    """An OpenEXR or Radiance HDR file on disk (the usual HDRI) loads as a float image whose
+    pixels are linear already: the map is those values (RGBE keeps about 1 % of a pixel's
+    largest channel: its channels share one exponent)."""
+    _scene("diffuse")
+    pixels = sky_with_sun()
+    img = make_image("to_save", pixels, float_buffer=True, colorspace="Non-Color")  # written as stored
+    img.filepath_raw = str(tmp_path / f"sky.{ext}")
+    img.file_format = file_format
+    img.save()
+    w = hdri_world()
+    loaded = bpy.data.images.load(str(tmp_path / f"sky.{ext}"))
+    w.node_tree.nodes["Environment Texture"].image = loaded
+    _, ex = parasat_render()
+    env = ex.scene.environment
+    assert loaded.is_float and env.pixels.shape == (64, 128, 3)
+    scale = pixels[..., :3].max(axis=2, keepdims=True)
+    assert np.all(np.abs(env.pixels - pixels[..., :3]) <= rtol * scale)
