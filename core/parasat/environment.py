@@ -35,13 +35,15 @@ module computes what parasat renders from it:
   split sum itself ignores that the lobe stretches at grazing view angles and that its
   Fresnel and masking vary over it (Cycles agreement: ``docs/lighting.md``).
 
-Occlusion (the meshes hiding part of the map) is applied as for the uniform world: the
-cosine-weighted visible fraction V of :meth:`parasat.lighting.Occlusion.world_visibility`
+Occlusion (the meshes hiding part of the map) is applied as for the uniform world, with
+the same rays: the visible fraction V of :meth:`parasat.lighting.Occlusion.world_visibility`
 multiplies the unoccluded directional irradiance of the residual map, ``E(n) V`` (the key
-lights have their own shadow rays). This is exact for a uniform world and for an
-unoccluded point; it is an approximation (the blocked directions are assumed to be as
-bright as the average) where an occluder hides a part of the map brighter or darker than
-the rest.
+lights have their own shadow rays), but each cosine-distributed ray is weighted by the
+map's blurred luminance in its direction (:meth:`EnvironmentMap.sky_weight`): V is the
+visible share of the sky's light, not of its solid angle, so a wall hiding the dark ground
+from a point costs it little. Exact for a uniform map and for an unoccluded point; an
+approximation otherwise (the cosine weights of the visible directions are taken to be the
+irradiance's, and flat and convex meshes keep their closed forms).
 
 Conventions: the map's pixels are linear RGB, row 0 at the bottom (v = 0, the nadir),
 column 0 at u = 0, as :mod:`parasat.texture`. A world direction d is looked up at the map
@@ -77,6 +79,8 @@ _GLOSSY_WIDTHS = ((0.2, 512), (0.35, 256), (0.65, 128), (1.0, 64))
 KEY_LIGHT_CONTRAST = 8.0
 KEY_LIGHT_MIN_SHARE = 0.05
 KEY_LIGHT_MAX = 4
+#: Half-angle (degrees) of the cone the world-visibility rays' weights are blurred over.
+SKY_WEIGHT_DEGREES = 15.0
 #: Rec. 709 luminance weights.
 _LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 #: Glossy tables kept per map.
@@ -310,6 +314,18 @@ class EnvironmentMap:
         self.key_lights()
         return self._cache["keys"][2]
 
+    def sky_weight(self, world_directions) -> np.ndarray:
+        """(n,) luminance of the residual map (without the key lights) blurred over a cone of
+        :data:`SKY_WEIGHT_DEGREES` half-angle, along world directions: the weights of the
+        world-visibility rays (:meth:`parasat.lighting.Occlusion.world_visibility`), so that
+        the visible share of the sky's light replaces its visible solid angle (a ray spans
+        about that cone)."""
+        if "sky_weight" not in self._cache:
+            c0 = np.cos(np.radians(SKY_WEIGHT_DEGREES))
+            blurred = _convolve(self.residual, (32, 64), lambda c: np.maximum(c - c0, 0.0)) @ _LUMINANCE
+            self._cache["sky_weight"] = _pole_padded(blurred[:, :, None], 1)
+        return _latlong_lookup(self._cache["sky_weight"], 1, self.map_directions(world_directions))[:, 0]
+
     def diffuse(self, normals) -> np.ndarray:
         """E(n) / pi (n, 3): the radiance a white Lambert surface with unit world
         *normals* reflects, unoccluded, from the map without its key lights
@@ -333,6 +349,7 @@ class EnvironmentMap:
         now (before a render forks its workers, so that they share them)."""
         self.key_lights()
         self.diffuse(np.array([[0.0, 0.0, 1.0]]))
+        self.sky_weight(np.array([[0.0, 0.0, 1.0]]))
         for r in roughnesses:
             self.glossy(np.array([[0.0, 0.0, 1.0]]), r)
 

@@ -379,8 +379,14 @@ class Occlusion:
         return vis
 
     # ------------------------------------------------------------------ world
-    def world_visibility(self, points, gid, ng_view, n_shading):
-        """Cosine-weighted visible fraction of the world (n,) at surface points."""
+    def world_visibility(self, points, gid, ng_view, n_shading, weight=None, tag=None):
+        """Cosine-weighted visible fraction of the world (n,) at surface points.
+
+        *weight*: optional callable ``(m, 3) world directions -> (m,)`` non-negative weights
+        of the sampled rays (an environment map's blurred luminance: the visible share of
+        its light instead of its solid angle), cached under *tag* (a hashable naming the
+        weights); None: every ray counts alike. The closed forms of convex meshes ignore it.
+        """
         n = points.shape[0]
         if self.mode == "flat" or n == 0:
             return np.ones(n)
@@ -408,11 +414,11 @@ class Occlusion:
             small = sel & (levels == 1)
             if small.any():
                 corners = self.indices[g[small]]
-                vis = self._vertex_world_visibility(np.unique(corners), side)
+                vis = self._vertex_world_visibility(np.unique(corners), side, weight, tag)
                 out[idx[small]] = (vis(corners) * bary[small]).sum(axis=1)
             big = sel & (levels > 1)
             if big.any():
-                out[idx[big]] = self._lattice_visibility(g[big], bary[big], side)
+                out[idx[big]] = self._lattice_visibility(g[big], bary[big], side, weight, tag)
         return out
 
     def lattice_level(self, gid):
@@ -424,10 +430,11 @@ class Occlusion:
         spacing = WORLD_SPACING * self.t_min / T_MIN_REL
         return np.clip(np.ceil(edge / spacing), 1, WORLD_MAX_LEVEL).astype(np.int64)
 
-    def _vertex_world_visibility(self, verts, side):
+    def _vertex_world_visibility(self, verts, side, weight=None, tag=None):
         """A lookup of per-vertex world visibility for *side* (+1 along the area-weighted
-        vertex normal, -1 against it), computing the vertices not yet cached."""
-        key = side
+        vertex normal, -1 against it), computing the vertices not yet cached (rays weighted
+        by *weight*, cached under *tag*: :meth:`world_visibility`)."""
+        key = side if weight is None else (side, tag)
         cache = self._world_vis.setdefault(key, {"ids": np.zeros(0, dtype=np.int64), "vis": np.zeros(0)})
         known = np.isin(verts, cache["ids"])
         todo = verts[~known]
@@ -441,7 +448,7 @@ class Occlusion:
             origin = np.repeat(self.positions[todo] + nv * (10.0 * self.t_min), WORLD_RAYS, axis=0)
             hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min)
             self.stats["world_rays"] += int(d.shape[0])
-            vis = 1.0 - hit.reshape(-1, WORLD_RAYS).mean(axis=1)
+            vis = _visible_share(hit.reshape(-1, WORLD_RAYS), d, weight)
             cache["ids"] = np.concatenate([cache["ids"], todo])
             cache["vis"] = np.concatenate([cache["vis"], vis])
         order = np.argsort(cache["ids"])
@@ -512,9 +519,10 @@ class Occlusion:
             self._world_vis["normals"] = vn / np.where(ln > 0, ln, 1.0)[:, None]
         return self._world_vis["normals"]
 
-    def _lattice_visibility(self, gid, bary, side):
-        """World visibility at barycentrics *bary* of triangles *gid* seen from *side*."""
-        cache = self._world_vis.setdefault(("lattice", side), {})
+    def _lattice_visibility(self, gid, bary, side, weight=None, tag=None):
+        """World visibility at barycentrics *bary* of triangles *gid* seen from *side*
+        (rays weighted by *weight*, cached under *tag*: :meth:`world_visibility`)."""
+        cache = self._world_vis.setdefault(("lattice", side) if weight is None else ("lattice", side, tag), {})
         levels = self.lattice_level(gid)
         out = np.empty(gid.size)
         for level in np.unique(levels):
@@ -522,7 +530,7 @@ class Occlusion:
             g_all = gid[sel]
             todo = np.unique(g_all[[g not in cache for g in g_all.tolist()]])
             if todo.size:
-                self._sample_lattice(todo, int(level), side, cache)
+                self._sample_lattice(todo, int(level), side, cache, weight)
             grid = np.stack([cache[g] for g in g_all.tolist()])  # (m, L+1, L+1)
             x, y = bary[sel, 1] * level, bary[sel, 2] * level
             i = np.clip(np.floor(x).astype(np.int64), 0, level - 1)
@@ -539,7 +547,7 @@ class Occlusion:
             out[sel] = np.clip(np.where(upper, upper_val, lower_val), 0.0, 1.0)
         return out
 
-    def _sample_lattice(self, gids, level, side, cache):
+    def _sample_lattice(self, gids, level, side, cache, weight=None):
         """Sample the cosine-weighted world visibility at the lattice points (a, b),
         a + b <= level, of each triangle in *gids* (normals: interpolated corner normals)."""
         a, b = np.meshgrid(np.arange(level + 1), np.arange(level + 1), indexing="ij")
@@ -564,11 +572,23 @@ class Occlusion:
         skip = np.repeat(np.repeat(gids, w.shape[0]), WORLD_RAYS)
         hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min, skip=skip)
         self.stats["world_rays"] += int(d.shape[0])
-        vis = 1.0 - hit.reshape(gids.size, w.shape[0], WORLD_RAYS).mean(axis=2)
+        vis = _visible_share(hit.reshape(-1, WORLD_RAYS), d, weight).reshape(gids.size, w.shape[0])
         for k, g in enumerate(gids.tolist()):
             grid = np.zeros((level + 1, level + 1))
             grid[a, b] = vis[k]
             cache[g] = grid
+
+
+def _visible_share(hit, directions, weight) -> np.ndarray:
+    """Per row of *hit* ((m, k) bool, k rays), the share of rays that miss, each ray weighted
+    by ``weight(directions)`` (*directions* (m k, 3)); unweighted where all weights are 0
+    or *weight* is None."""
+    miss = 1.0 - hit
+    if weight is None:
+        return miss.mean(axis=1)
+    w = np.maximum(np.asarray(weight(directions), dtype=np.float64), 0.0).reshape(hit.shape)
+    total = w.sum(axis=1)
+    return np.where(total > 0, (w * miss).sum(axis=1) / np.where(total > 0, total, 1.0), miss.mean(axis=1))
 
 
 def terminator_offset(tri, corner_normals, points, ng):
@@ -819,7 +839,10 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
     use_world = world_light and bool(np.any(world > 0)) and (scene.world_diffuse or scene.world_glossy)
     wvis = None
     if use_world:
-        wvis = np.ones(n) if occlusion is None else occlusion.world_visibility(points, gid, ng_view, n_shading)
+        weight, tag = (None, None) if env is None else (env.sky_weight, ("environment", env.digest,
+                                                                          env.rotation.tobytes()))
+        wvis = np.ones(n) if occlusion is None else occlusion.world_visibility(points, gid, ng_view, n_shading,
+                                                                               weight, tag)
     lit = _Lit(arrivals, vis, areas, area_shadows, world if use_world else None, wvis, scene.world_diffuse,
                scene.world_glossy, env if use_world else None)
     for mi in np.unique(materials):
