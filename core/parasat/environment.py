@@ -83,8 +83,9 @@ KEY_LIGHT_MAX = 4
 SKY_WEIGHT_DEGREES = 15.0
 #: Rec. 709 luminance weights.
 _LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
-#: Glossy tables kept per map.
-_GLOSSY_CACHE = 16
+#: Glossy tables kept per map (enough for every level a roughness image mixes,
+#: :data:`parasat.parameters.ROUGHNESS_LEVELS`; about 60 MB at most).
+_GLOSSY_CACHE = 80
 #: Irradiance table width (normals; at most the map's), its height half that.
 IRRADIANCE_TABLE_WIDTH = 128
 #: Sub-pixel points per side averaging the bilinear reconstruction of magnified background pixels.

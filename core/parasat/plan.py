@@ -70,9 +70,9 @@ NOT_SIMULATED = (
     "else flat normals)",
     "soft light and soft shadows of sun, point and spot lights (angle, radius), light falloff nodes (area "
     "lights are soft: exact diffuse light, glossy light and penumbrae from cells of the light)",
-    "world textures other than one equirectangular Environment Texture into the Background (an HDRI world: "
-    "its diffuse light from an irradiance table, glossy light from GGX pre-convolved maps, occlusion as the "
-    "uniform world's visible fraction)",
+    "world textures other than one equirectangular Environment Texture into the Background (an HDRI world: its "
+    "sun as key lights with shadow rays, the rest of its diffuse light from an irradiance table times the sampled "
+    "world visibility, glossy light from GGX pre-convolved maps, unshadowed on flat and convex meshes)",
     "node-based materials beyond one image texture per material (its alpha as opacity, Mapping nodes, per-texel "
     "colour nodes) or colour attributes: other nodes are named in the warnings",
     "Cycles' shadow-terminator geometry offset for world light on smooth low-poly meshes (it is simulated for "
@@ -538,6 +538,13 @@ def _lighting_plan(scene, visible, warnings: List[str]):
                         "they render black")
     if not lighting:
         return False, NOT_LIT
+    if env is not None and world_lit:
+        keys = env.key_lights()[0].shape[0] if scene.world_diffuse else 0
+        warnings.append(f"the world is the environment map {env.name!r} (an HDRI): "
+                        + (f"its brightest texels (a sun) light diffuse reflection as {keys} distant key light(s) "
+                           f"with shadow rays, " if keys else "")
+                        + "the rest by an irradiance table x the world visibility (rays weighted by the map), "
+                          "glossy reflection from the map pre-convolved with each roughness' GGX lobe")
     return True, decide_shadows(scene, world_lit)
 
 

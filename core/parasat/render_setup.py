@@ -181,6 +181,13 @@ def _edge_context(scene: Scene, plan: RenderPlan, table: MaterialTable) -> EdgeC
                        merge_surfaces=bool(cov.get("merge_surfaces")))
 
 
+def _glossy_roughnesses(scene: Scene, plan: RenderPlan) -> list:
+    """The roughness constants of the visible Principled materials (the environment's glossy
+    tables they read; the levels a roughness image mixes are made when first read)."""
+    return sorted({float(scene.materials[m["index"]].roughness) for m in plan.materials
+                   if m["shading"] == "PRINCIPLED"})
+
+
 def world_background(scene: Scene, plan: RenderPlan) -> Optional[np.ndarray]:
     """The environment map behind every pixel, (H, W, 3) radiance averaged over each
     pixel's footprint by the plan's filter (:func:`parasat.environment.background`), row 0
@@ -215,8 +222,7 @@ def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
     table = MaterialTable.build(scene, plan)
     occlusion = make_occlusion(scene, plan.shadow_decision) if plan.lighting else None
     if plan.lighting and scene.environment is not None:  # its tables, shared by forked workers
-        scene.environment.prepare([scene.materials[m["index"]].roughness for m in plan.materials
-                                   if m["shading"] == "PRINCIPLED"] if scene.world_glossy else [])
+        scene.environment.prepare(_glossy_roughnesses(scene, plan) if scene.world_glossy else [])
     edges = _edge_setup(scene, plan)
     geometry = edges.geometry if edges is not None else plan.geometry
     cov = plan.coverage or {}

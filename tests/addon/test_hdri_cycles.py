@@ -181,6 +181,8 @@ def test_the_world_is_read_as_an_environment_map(addon_module):
     rx = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
     np.testing.assert_allclose(env.rotation, rz @ rx, atol=1e-6)
     np.testing.assert_allclose(ex.scene.world_color, env.mean_radiance())
+    bpy.context.scene.world.node_tree.nodes["Mapping"].vector_type = "TEXTURE"  # the inverse transform
+    np.testing.assert_allclose(parasat_render()[1].scene.environment.rotation, (rz @ rx).T, atol=1e-6)
 
 
 def test_unsupported_world_setups_are_named(addon_module):

@@ -185,6 +185,14 @@ def test_a_diffuse_plane_under_a_map_is_albedo_times_irradiance_over_pi():
     assert np.all(img[23, 16, :3] > 0.3 * sky)  # the top row shows the sky behind the plane
 
 
+def test_the_plan_names_the_hdri_and_its_key_lights():
+    from parasat.plan import make_plan
+
+    scene = _plane_scene(EnvironmentMap(sky_with_sun(64, 128), name="sky.exr"))
+    text = str(make_plan(scene, "msat"))
+    assert "environment map 'sky.exr'" in text and "key light(s) with shadow rays" in text
+
+
 def test_a_world_hidden_from_the_camera_leaves_the_map_out_of_the_background():
     env = EnvironmentMap(sky_with_sun(32, 64))
     scene = _plane_scene(env)
