@@ -540,14 +540,25 @@ def background(env: EnvironmentMap, directions_at, method: str = "msat", options
 
 def _bilinear_box(tex: Texture, uv, jac, k: int = BILINEAR_BOX_SAMPLES) -> np.ndarray:
     """The box average over footprints (uv (n, 2), jac (n, 2, 2), UV units) of the bilinear
-    reconstruction of *tex*: the mean of bilinear lookups at k x k points of the pixel
-    (midpoint rule), as Cycles' box pixel filter averages its interpolated lookups. The
-    bilinear value at the centre alone is off by up to 10 % of a step's height where the
-    footprint holds a kink of the reconstruction (a texel centre next to a step)."""
-    offs = (np.arange(k) + 0.5) / k - 0.5
-    acc = np.zeros((uv.shape[0], tex.channels))
-    for s in offs:
-        for t in offs:
-            p = uv + jac[:, :, 0] * s + jac[:, :, 1] * t
-            acc += filt.filter_footprints(tex, p, np.zeros_like(jac), "bilinear")
-    return acc / (k * k)
+    reconstruction of *tex*, as Cycles' box pixel filter averages its interpolated lookups.
+
+    Inside one cell between texel centres the reconstruction is bilinear, whose average over
+    a centred rectangle is its centre value: footprints whose bounding box crosses no line of
+    texel centres take the centre lookup; the others (where the reconstruction has a kink)
+    the mean of k x k lookups over the pixel (midpoint rule). The centre value alone is off by
+    up to an eighth of a step's height times the footprint's width in texels there.
+    """
+    size = np.array([tex.width, tex.height], dtype=np.float64)
+    centre = uv * size[None, :] - 0.5
+    half = 0.5 * np.abs(jac).sum(axis=2) * size[None, :]
+    kink = np.any(np.floor(centre - half) != np.floor(centre + half), axis=1)
+    out = filt.filter_footprints(tex, uv, np.zeros_like(jac), "bilinear")
+    if kink.any():
+        offs = (np.arange(k) + 0.5) / k - 0.5
+        u, j = uv[kink], jac[kink]
+        acc = np.zeros((u.shape[0], tex.channels))
+        for s in offs:
+            for t in offs:
+                acc += filt.filter_footprints(tex, u + j[:, :, 0] * s + j[:, :, 1] * t, np.zeros_like(j), "bilinear")
+        out[kink] = acc / (k * k)
+    return out

@@ -43,6 +43,8 @@ from .settings import BY_NAME
 #: Central-difference step (pixels) when the plan has none (jacobian other than "central"):
 #: the setting's default (:data:`parasat.settings.SETTINGS`).
 DEFAULT_CENTRAL_STEP = BY_NAME["central_step"].default
+#: Pixels whose environment background is computed at once (:func:`world_background`).
+BACKGROUND_CHUNK = 65536
 
 
 @dataclass(frozen=True)
@@ -108,8 +110,8 @@ class RenderSetup:
         crosses the frame).
     edge_context : parasat.fragments.EdgeContext or None, the edge pass's settings.
     split_tolerance : float or None, the perspective split's tolerance (None: no split).
-    background : ndarray (H, W, 3) or None, the environment map the camera sees at each
-        pixel (row 0 at the bottom), in place of :attr:`world`; None: the uniform world.
+    background : ndarray (H, W, 3) float32 or None, the environment map the camera sees at
+        each pixel (row 0 at the bottom), in place of :attr:`world`; None: the uniform world.
     """
 
     scene: Scene
@@ -197,14 +199,18 @@ def world_background(scene: Scene, plan: RenderPlan) -> Optional[np.ndarray]:
     if env is None or not scene.world_camera or plan.film_transparent:
         return None
     w, h = plan.geometry.width, plan.geometry.height
-    y, x = np.mgrid[0:h, 0:w] + 0.5
-    x, y = x.reshape(-1), y.reshape(-1)
+    out = np.empty((h, w, 3), dtype=np.float32)
+    rows = max(1, BACKGROUND_CHUNK // w)  # bounded temporaries on large images
+    for j0 in range(0, h, rows):
+        y, x = np.mgrid[j0:min(h, j0 + rows), 0:w] + 0.5
+        x, y = x.reshape(-1), y.reshape(-1)
 
-    def directions_at(dx, dy):
-        return pixel_rays(scene.camera, x + dx, y + dy)[1]
+        def directions_at(dx, dy, x=x, y=y):
+            return pixel_rays(scene.camera, x + dx, y + dy)[1]
 
-    out = environment.background(env, directions_at, plan.method, plan.filter_options)
-    return out.reshape(h, w, 3)
+        values = environment.background(env, directions_at, plan.method, plan.filter_options)
+        out[j0:j0 + rows] = values.reshape(-1, w, 3)
+    return out
 
 
 def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
