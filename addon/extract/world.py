@@ -9,7 +9,6 @@ naming the node, and the socket values are used.
 """
 from __future__ import annotations
 
-import bpy  # noqa: F401 (the add-on runs inside Blender; images.py reads bpy.path)
 import mathutils
 import numpy as np
 from parasat.environment import EnvironmentMap
