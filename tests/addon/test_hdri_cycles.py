@@ -2,7 +2,8 @@
 (pip bpy, in-process), whole frames with the background visible.
 
 The map is synthetic (:func:`sky_with_sun`: a sky gradient, a darker ground and a 6 degree
-"sun" about 200 times brighter than the sky), a generated float image set on an
+"sun" about 200 times brighter than the sky; or a 0.8 degree sun 8000 times brighter on a
+1024 x 512 map, :data:`SMALL_SUN`), a generated float image set on an
 Environment Texture whose Vector comes from Texture Coordinate > Generated through a
 Mapping node turning it about Z (and X). The scene is extracted by the add-on and rendered
 by the core with the defaults; its whole-image RMSE against a 1024-sample Cycles
@@ -25,9 +26,10 @@ SUN_DIRECTION = (-0.45, -0.55, 0.70)
 SUN_DEGREES = 6.0
 
 
-def sky_with_sun(h=64, w=128, sun_radiance=120.0):
+def sky_with_sun(h=64, w=128, sun_radiance=120.0, sun_degrees=SUN_DEGREES):
     """RGBA float32 (h, w, 4) equirectangular map, row 0 at the nadir: blue sky brightening
-    to the zenith, brown ground, a round sun of *sun_radiance* at :data:`SUN_DIRECTION`."""
+    to the zenith, brown ground, a round sun of *sun_radiance* and angular diameter
+    *sun_degrees* at :data:`SUN_DIRECTION`."""
     v = (np.arange(h) + 0.5) / h
     u = (np.arange(w) + 0.5) / w
     d = equirect_to_direction(np.stack(np.meshgrid(u, v), axis=-1))
@@ -36,7 +38,7 @@ def sky_with_sun(h=64, w=128, sun_radiance=120.0):
     sky = sky * (1.0 + 0.3 * np.cos(2.0 * np.pi * u))[None, :, None]  # brighter towards +X
     rgb = np.where(d[..., 2:3] < 0.0, np.array([0.18, 0.13, 0.09]), sky)
     s = np.asarray(SUN_DIRECTION) / np.linalg.norm(SUN_DIRECTION)
-    sun = (d @ s) > math.cos(math.radians(SUN_DEGREES / 2.0))
+    sun = (d @ s) > math.cos(math.radians(sun_degrees / 2.0))
     rgb[sun] = sun_radiance * np.array([1.0, 0.92, 0.8])
     return np.concatenate([rgb, np.ones((h, w, 1))], axis=2).astype(np.float32)
 
@@ -157,14 +159,20 @@ def test_the_background_alone_matches_cycles(addon_module, tmp_path):
     assert err <= err16
 
 
-@pytest.mark.parametrize("kind, shape, roughness", [("diffuse", "sphere", 0.35), ("glossy", "sphere", 0.35),
-                                                    ("glossy", "sphere", 0.15), ("diffuse", "block", 0.35),
-                                                    ("glossy", "block", 0.5)])
-def test_an_hdri_lit_scene_at_or_below_cycles_16_spp(addon_module, tmp_path, kind, shape, roughness):
+#: A small, very bright sun (0.8 degrees, 8000 x) on a 1024 x 512 map, as in photographed HDRIs.
+SMALL_SUN = {"h": 512, "w": 1024, "sun_radiance": 8000.0, "sun_degrees": 0.8}
+
+
+@pytest.mark.parametrize("kind, shape, roughness, sun", [
+    ("diffuse", "sphere", 0.35, None), ("glossy", "sphere", 0.35, None), ("glossy", "sphere", 0.15, None),
+    ("diffuse", "block", 0.35, None), ("glossy", "block", 0.5, None),
+    ("diffuse", "block", 0.35, SMALL_SUN), ("glossy", "sphere", 0.35, SMALL_SUN)])
+def test_an_hdri_lit_scene_at_or_below_cycles_16_spp(addon_module, tmp_path, kind, shape, roughness, sun):
     _scene(kind, shape=shape, roughness=roughness)
-    hdri_world()
-    ours, c16, _ = _check(tmp_path, f"HDRI world, {kind} {shape}" + (f" roughness {roughness}" if kind == "glossy"
-                                                                       else ""))
+    hdri_world(pixels=None if sun is None else sky_with_sun(**sun))
+    label = (f"HDRI world{', small sun' if sun else ''}, {kind} {shape}"
+             + (f" roughness {roughness}" if kind == "glossy" else ""))
+    ours, c16, _ = _check(tmp_path, label)
     assert ours <= c16
 
 
