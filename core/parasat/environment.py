@@ -219,7 +219,7 @@ class EnvironmentMap:
     strength: float = 1.0
     interpolation: str = "Linear"
     name: str = "environment"
-    _cache: Dict[object, object] = field(default_factory=dict, repr=False, compare=False)
+    _cache: Dict[object, object] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         p = np.asarray(self.pixels, dtype=np.float64)
