@@ -11,7 +11,10 @@ What is computed at a shaded pixel (world space, Blender's power units):
 * World light: a uniform world colour W (radiance) lights every surface point from
   the directions the mesh does not block: DIFFUSE ``albedo x W x V_d``; PRINCIPLED
   adds the specular integral of a uniform environment (closed form,
-  :func:`parasat.brdf.principled_world`).
+  :func:`parasat.brdf.principled_world`). An environment map (``Scene.environment``)
+  replaces W by its irradiance / pi at the shading normal (diffuse, times the same V_d)
+  and by its GGX pre-convolution at the mirror direction (glossy), see
+  :mod:`parasat.environment`.
 * Emission: PRINCIPLED adds ``emission_color x emission_strength``.
 
 Shadows and world occlusion (decided by the plan, :func:`parasat.shadows.decide_shadows`;
@@ -117,6 +120,22 @@ def light_arrivals(scene, points_world) -> List[LightArrival]:
             val = val * np.where(cos_a > cos_half, fall, 0.0)
         out.append(LightArrival(dn, r, val[:, None] * light.color[None, :], points_world, **flags))
     return out
+
+
+def environment_arrivals(scene, points_world) -> List[LightArrival]:
+    """The key lights of the scene's environment map (its sun,
+    :meth:`parasat.environment.EnvironmentMap.key_lights`) as distant lights at
+    *points_world* ((n, 3)): diffuse light only, shadowed by rays (the glossy light of the
+    whole map comes from its pre-convolution); none without a map or with the world
+    invisible to diffuse rays."""
+    env = getattr(scene, "environment", None)
+    if env is None or not scene.world_diffuse:
+        return []
+    n = points_world.shape[0]
+    directions, irradiance = env.key_lights()
+    return [LightArrival(np.broadcast_to(d, (n, 3)), np.full(n, np.inf), np.broadcast_to(e * env.strength, (n, 3)),
+                         points_world, cast_shadow=True, diffuse=True, glossy=False)
+            for d, e in zip(directions, irradiance)]
 
 
 @dataclass
@@ -360,8 +379,14 @@ class Occlusion:
         return vis
 
     # ------------------------------------------------------------------ world
-    def world_visibility(self, points, gid, ng_view, n_shading):
-        """Cosine-weighted visible fraction of the world (n,) at surface points."""
+    def world_visibility(self, points, gid, ng_view, n_shading, weight=None, tag=None):
+        """Cosine-weighted visible fraction of the world (n,) at surface points.
+
+        *weight*: optional callable ``(m, 3) world directions -> (m,)`` non-negative weights
+        of the sampled rays (an environment map's blurred luminance: the visible share of
+        its light instead of its solid angle), cached under *tag* (a hashable naming the
+        weights); None: every ray counts alike. The closed forms of convex meshes ignore it.
+        """
         n = points.shape[0]
         if self.mode == "flat" or n == 0:
             return np.ones(n)
@@ -389,11 +414,11 @@ class Occlusion:
             small = sel & (levels == 1)
             if small.any():
                 corners = self.indices[g[small]]
-                vis = self._vertex_world_visibility(np.unique(corners), side)
+                vis = self._vertex_world_visibility(np.unique(corners), side, weight, tag)
                 out[idx[small]] = (vis(corners) * bary[small]).sum(axis=1)
             big = sel & (levels > 1)
             if big.any():
-                out[idx[big]] = self._lattice_visibility(g[big], bary[big], side)
+                out[idx[big]] = self._lattice_visibility(g[big], bary[big], side, weight, tag)
         return out
 
     def lattice_level(self, gid):
@@ -405,10 +430,11 @@ class Occlusion:
         spacing = WORLD_SPACING * self.t_min / T_MIN_REL
         return np.clip(np.ceil(edge / spacing), 1, WORLD_MAX_LEVEL).astype(np.int64)
 
-    def _vertex_world_visibility(self, verts, side):
+    def _vertex_world_visibility(self, verts, side, weight=None, tag=None):
         """A lookup of per-vertex world visibility for *side* (+1 along the area-weighted
-        vertex normal, -1 against it), computing the vertices not yet cached."""
-        key = side
+        vertex normal, -1 against it), computing the vertices not yet cached (rays weighted
+        by *weight*, cached under *tag*: :meth:`world_visibility`)."""
+        key = side if weight is None else (side, tag)
         cache = self._world_vis.setdefault(key, {"ids": np.zeros(0, dtype=np.int64), "vis": np.zeros(0)})
         known = np.isin(verts, cache["ids"])
         todo = verts[~known]
@@ -422,7 +448,7 @@ class Occlusion:
             origin = np.repeat(self.positions[todo] + nv * (10.0 * self.t_min), WORLD_RAYS, axis=0)
             hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min)
             self.stats["world_rays"] += int(d.shape[0])
-            vis = 1.0 - hit.reshape(-1, WORLD_RAYS).mean(axis=1)
+            vis = _visible_share(hit.reshape(-1, WORLD_RAYS), d, weight)
             cache["ids"] = np.concatenate([cache["ids"], todo])
             cache["vis"] = np.concatenate([cache["vis"], vis])
         order = np.argsort(cache["ids"])
@@ -493,9 +519,10 @@ class Occlusion:
             self._world_vis["normals"] = vn / np.where(ln > 0, ln, 1.0)[:, None]
         return self._world_vis["normals"]
 
-    def _lattice_visibility(self, gid, bary, side):
-        """World visibility at barycentrics *bary* of triangles *gid* seen from *side*."""
-        cache = self._world_vis.setdefault(("lattice", side), {})
+    def _lattice_visibility(self, gid, bary, side, weight=None, tag=None):
+        """World visibility at barycentrics *bary* of triangles *gid* seen from *side*
+        (rays weighted by *weight*, cached under *tag*: :meth:`world_visibility`)."""
+        cache = self._world_vis.setdefault(("lattice", side) if weight is None else ("lattice", side, tag), {})
         levels = self.lattice_level(gid)
         out = np.empty(gid.size)
         for level in np.unique(levels):
@@ -503,7 +530,7 @@ class Occlusion:
             g_all = gid[sel]
             todo = np.unique(g_all[[g not in cache for g in g_all.tolist()]])
             if todo.size:
-                self._sample_lattice(todo, int(level), side, cache)
+                self._sample_lattice(todo, int(level), side, cache, weight)
             grid = np.stack([cache[g] for g in g_all.tolist()])  # (m, L+1, L+1)
             x, y = bary[sel, 1] * level, bary[sel, 2] * level
             i = np.clip(np.floor(x).astype(np.int64), 0, level - 1)
@@ -520,7 +547,7 @@ class Occlusion:
             out[sel] = np.clip(np.where(upper, upper_val, lower_val), 0.0, 1.0)
         return out
 
-    def _sample_lattice(self, gids, level, side, cache):
+    def _sample_lattice(self, gids, level, side, cache, weight=None):
         """Sample the cosine-weighted world visibility at the lattice points (a, b),
         a + b <= level, of each triangle in *gids* (normals: interpolated corner normals)."""
         a, b = np.meshgrid(np.arange(level + 1), np.arange(level + 1), indexing="ij")
@@ -545,11 +572,23 @@ class Occlusion:
         skip = np.repeat(np.repeat(gids, w.shape[0]), WORLD_RAYS)
         hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min, skip=skip)
         self.stats["world_rays"] += int(d.shape[0])
-        vis = 1.0 - hit.reshape(gids.size, w.shape[0], WORLD_RAYS).mean(axis=2)
+        vis = _visible_share(hit.reshape(-1, WORLD_RAYS), d, weight).reshape(gids.size, w.shape[0])
         for k, g in enumerate(gids.tolist()):
             grid = np.zeros((level + 1, level + 1))
             grid[a, b] = vis[k]
             cache[g] = grid
+
+
+def _visible_share(hit, directions, weight) -> np.ndarray:
+    """Per row of *hit* ((m, k) bool, k rays), the share of rays that miss, each ray weighted
+    by ``weight(directions)`` (*directions* (m k, 3)); unweighted where all weights are 0
+    or *weight* is None."""
+    miss = 1.0 - hit
+    if weight is None:
+        return miss.mean(axis=1)
+    w = np.maximum(np.asarray(weight(directions), dtype=np.float64), 0.0).reshape(hit.shape)
+    total = w.sum(axis=1)
+    return np.where(total > 0, (w * miss).sum(axis=1) / np.where(total > 0, total, 1.0), miss.mean(axis=1))
 
 
 def terminator_offset(tri, corner_normals, points, ng):
@@ -750,6 +789,8 @@ class SurfacePoints:
         shadow edges (see :func:`light_visibility`).
     subpixel_points : optional callable ``(idx, dx, dy) -> (m, 3)`` world points at
         pixel offsets, for the same anti-aliasing.
+    reflections : optional (n, m, 3) unit mirror directions at m points over each pixel:
+        an environment map's glossy light is averaged over them (None: the centre's).
     """
 
     points: np.ndarray
@@ -759,6 +800,7 @@ class SurfacePoints:
     wi: np.ndarray
     pixel_ij: Optional[np.ndarray] = None
     subpixel_points: Optional[object] = None
+    reflections: Optional[np.ndarray] = None
 
 
 def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: SurfacePoints,
@@ -788,17 +830,21 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
     out = np.zeros((n, 3))
     if n == 0:
         return out
-    arrivals = light_arrivals(scene, points)
+    arrivals = light_arrivals(scene, points) + (environment_arrivals(scene, points) if world_light else [])
     vis = light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel_ij, subpixel_points)
     areas = area_arrivals(scene, points, n_shading)
     area_shadows = [area_visibility(occlusion, a, gid, ng_view, n_shading) for a in areas]
-    world = np.asarray(scene.world_color, dtype=np.float64)
+    env = getattr(scene, "environment", None)
+    world = np.asarray(scene.world_color, dtype=np.float64) if env is None else env.mean_radiance()
     use_world = world_light and bool(np.any(world > 0)) and (scene.world_diffuse or scene.world_glossy)
     wvis = None
     if use_world:
-        wvis = np.ones(n) if occlusion is None else occlusion.world_visibility(points, gid, ng_view, n_shading)
+        weight, tag = (None, None) if env is None else (env.sky_weight, ("environment", env.digest,
+                                                                          env.rotation.tobytes()))
+        wvis = np.ones(n) if occlusion is None else occlusion.world_visibility(points, gid, ng_view, n_shading,
+                                                                               weight, tag)
     lit = _Lit(arrivals, vis, areas, area_shadows, world if use_world else None, wvis, scene.world_diffuse,
-               scene.world_glossy)
+               scene.world_glossy, env if use_world else None)
     for mi in np.unique(materials):
         sel = np.nonzero(materials == mi)[0]
         mat = scene.materials[int(mi)]
@@ -813,7 +859,8 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
 class _Lit:
     """What lights the points in :func:`shade`: the point-like lights' arrivals and their
     visibilities, the area lights and their shadows, the world colour (None: no world
-    light) and its visibility."""
+    light) and its visibility, and the environment map when the world is one (then
+    ``world`` is its mean radiance and the map gives the directional light)."""
 
     arrivals: list
     vis: list
@@ -823,6 +870,7 @@ class _Lit:
     wvis: Optional[np.ndarray]
     world_diffuse: bool = True
     world_glossy: bool = True
+    env: Optional[object] = None
 
 
 def _diffuse_radiance(lit: _Lit, base, n_shading, sel) -> np.ndarray:
@@ -838,7 +886,8 @@ def _diffuse_radiance(lit: _Lit, base, n_shading, sel) -> np.ndarray:
             acc += area.radiance[None, :] * (area.projected[sel] * shadow.share[sel])[:, None]
     res = base / np.pi * acc
     if lit.world is not None and lit.world_diffuse:
-        res += base * lit.world[None, :] * lit.wvis[sel, None]
+        world = lit.world[None, :] if lit.env is None else lit.env.diffuse(n_shading[sel])
+        res += base * world * lit.wvis[sel, None]
     return res
 
 
@@ -867,11 +916,36 @@ def _principled_radiance(lit: _Lit, mat, base, surface: SurfacePoints, sel, occl
                 part += _area_glossy(setup, area, shadow, surface, at, max(roughness, 1e-3) ** 2)
         if lit.world is not None:
             glossy_vis = None if (occlusion is None or occlusion.mode != "traced") else lit.wvis[at]
-            part += brdf.principled_world(setup, lit.wvis[at], glossy_vis, diffuse=lit.world_diffuse,
-                                          glossy=lit.world_glossy) * lit.world[None, :]
+            if lit.env is None:
+                part += brdf.principled_world(setup, lit.wvis[at], glossy_vis, diffuse=lit.world_diffuse,
+                                              glossy=lit.world_glossy) * lit.world[None, :]
+            else:
+                part += _environment_principled(lit, setup, surface, at, glossy_vis, roughness)
         res[idx] += part if weight is None else weight[:, None] * part
     res += np.asarray(mat.emission_color, dtype=float)[None, :] * float(mat.emission_strength)
     return res
+
+
+def _environment_principled(lit: _Lit, setup, surface: SurfacePoints, at, glossy_vis, roughness) -> np.ndarray:
+    """The Principled BSDF lit by the environment map at points *at*: the diffuse closure
+    x the map's irradiance / pi at the shading normal x the world visibility, plus the glossy
+    albedo x the map pre-convolved with the GGX lobe of *roughness* at the mirror direction
+    (split sum, :mod:`parasat.environment`)."""
+    n, wi = surface.n_shading[at], surface.wi[at]
+    out = np.zeros((at.size, 3))
+    if lit.world_diffuse:
+        out += brdf.principled_world(setup, lit.wvis[at], None, diffuse=True, glossy=False) * lit.env.diffuse(n)
+    if lit.world_glossy and (setup.metallic > 0.0 or setup.has_specular):
+        albedo = brdf.principled_world(setup, None, glossy_vis, diffuse=False, glossy=True)
+        if surface.reflections is not None:  # averaged over the pixel
+            refl = surface.reflections[at]
+            m = refl.shape[1]
+            seen = lit.env.glossy(refl.reshape(-1, 3), roughness).reshape(at.size, m, 3).mean(axis=1)
+        else:
+            refl = 2.0 * (n * wi).sum(axis=1)[:, None] * n - wi
+            seen = lit.env.glossy(refl / np.maximum(np.linalg.norm(refl, axis=1), 1e-300)[:, None], roughness)
+        out += albedo * seen
+    return out
 
 
 def _area_glossy(setup, area: AreaArrival, shadow: AreaShadow, surface: SurfacePoints, at,

@@ -70,7 +70,9 @@ NOT_SIMULATED = (
     "else flat normals)",
     "soft light and soft shadows of sun, point and spot lights (angle, radius), light falloff nodes (area "
     "lights are soft: exact diffuse light, glossy light and penumbrae from cells of the light)",
-    "world textures (the world is one uniform colour)",
+    "world textures other than one equirectangular Environment Texture into the Background (an HDRI world: its "
+    "sun as key lights with shadow rays, the rest of its diffuse light from an irradiance table times the sampled "
+    "world visibility, glossy light from GGX pre-convolved maps, unshadowed on flat and convex meshes)",
     "node-based materials beyond one image texture per material (its alpha as opacity, Mapping nodes, per-texel "
     "colour nodes) or colour attributes: other nodes are named in the warnings",
     "Cycles' shadow-terminator geometry offset for world light on smooth low-poly meshes (it is simulated for "
@@ -527,13 +529,22 @@ def _lighting_plan(scene, visible, warnings: List[str]):
     ``(lighting, ShadowDecision)`` (no ray is traced to decide); appends to *warnings*
     what the user should know."""
     lit_visible = any(scene.materials[i].shading in LIT_MODELS for i in visible)
-    world_lit = bool(np.any(np.asarray(scene.world_color) > 0)) and (scene.world_diffuse or scene.world_glossy)
+    env = getattr(scene, "environment", None)
+    bright = np.any(np.asarray(scene.world_color) > 0) if env is None else np.any(env.mean_radiance() > 0)
+    world_lit = bool(bright) and (scene.world_diffuse or scene.world_glossy)
     lighting = lit_visible and (bool(scene.lights) or world_lit)
     if lit_visible and not lighting:
         warnings.append("DIFFUSE/PRINCIPLED material(s) visible but the scene has no lights and a black world: "
                         "they render black")
     if not lighting:
         return False, NOT_LIT
+    if env is not None and world_lit:
+        keys = env.key_lights()[0].shape[0] if scene.world_diffuse else 0
+        warnings.append(f"the world is the environment map {env.name!r} (an HDRI): "
+                        + (f"its brightest texels (a sun) light diffuse reflection as {keys} distant key light(s) "
+                           f"with shadow rays, " if keys else "")
+                        + "the rest by an irradiance table x the world visibility (rays weighted by the map), "
+                          "glossy reflection from the map pre-convolved with each roughness' GGX lobe")
     return True, decide_shadows(scene, world_lit)
 
 

@@ -10,6 +10,10 @@ decisions call for, in this order:
 * the occlusion (:func:`parasat.lighting.make_occlusion`, only when the plan lights the
   scene: joined world triangles, corner normals, and the BVH built on first ray; cached
   by geometry, so re-renders of the same meshes reuse it);
+* the world behind the surfaces when it is an environment map (:mod:`parasat.environment`,
+  only when the camera sees the world and the film is opaque): one footprint-filtered
+  value per pixel (:func:`world_background`); and, when the plan lights the scene, its
+  key lights, irradiance table and the glossy tables of the Principled materials' roughness;
 * the edge pass's input (:func:`parasat.fragments.prepare_edges`, only when the plan
   turns edges on: the feature edges, the pixels they cross per tile, the fringe
   triangles), and the geometry every stage reads: the plan's prepared triangles, then
@@ -27,7 +31,8 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from . import texel
+from . import environment, texel
+from .camera import pixel_rays
 from .fragments import EdgeContext, EdgeSetup, prepare_edges
 from .geometry import Geometry
 from .lighting import Occlusion, make_occlusion
@@ -38,6 +43,8 @@ from .settings import BY_NAME
 #: Central-difference step (pixels) when the plan has none (jacobian other than "central"):
 #: the setting's default (:data:`parasat.settings.SETTINGS`).
 DEFAULT_CENTRAL_STEP = BY_NAME["central_step"].default
+#: Pixels whose environment background is computed at once (:func:`world_background`).
+BACKGROUND_CHUNK = 65536
 
 
 @dataclass(frozen=True)
@@ -103,6 +110,8 @@ class RenderSetup:
         crosses the frame).
     edge_context : parasat.fragments.EdgeContext or None, the edge pass's settings.
     split_tolerance : float or None, the perspective split's tolerance (None: no split).
+    background : ndarray (H, W, 3) float32 or None, the environment map the camera sees at
+        each pixel (row 0 at the bottom), in place of :attr:`world`; None: the uniform world.
     """
 
     scene: Scene
@@ -118,6 +127,18 @@ class RenderSetup:
     edges: Optional[EdgeSetup] = None
     edge_context: Optional[EdgeContext] = None
     split_tolerance: Optional[float] = None
+    background: Optional[np.ndarray] = None
+
+    def world_behind(self, x, y) -> np.ndarray:
+        """The world colour (n, 3) the camera sees at pixel positions (*x*, *y*) (pixel
+        units; the pixel holding each point): :attr:`background` there, else :attr:`world`."""
+        x = np.asarray(x, dtype=np.float64).reshape(-1)
+        if self.background is None:
+            return np.broadcast_to(self.world[:3], (x.size, 3))
+        h, w = self.background.shape[:2]
+        i = np.clip(np.floor(x).astype(np.int64), 0, w - 1)
+        j = np.clip(np.floor(np.asarray(y, dtype=np.float64).reshape(-1)).astype(np.int64), 0, h - 1)
+        return self.background[j, i]
 
     @property
     def method(self) -> str:
@@ -162,6 +183,36 @@ def _edge_context(scene: Scene, plan: RenderPlan, table: MaterialTable) -> EdgeC
                        merge_surfaces=bool(cov.get("merge_surfaces")))
 
 
+def _glossy_roughnesses(scene: Scene, plan: RenderPlan) -> list:
+    """The roughness constants of the visible Principled materials (the environment's glossy
+    tables they read; the levels a roughness image mixes are made when first read)."""
+    return sorted({float(scene.materials[m["index"]].roughness) for m in plan.materials
+                   if m["shading"] == "PRINCIPLED"})
+
+
+def world_background(scene: Scene, plan: RenderPlan) -> Optional[np.ndarray]:
+    """The environment map behind every pixel, (H, W, 3) radiance averaged over each
+    pixel's footprint by the plan's filter (:func:`parasat.environment.background`), row 0
+    at the bottom; None when the scene has no map, the camera does not see the world or
+    the film is transparent."""
+    env = scene.environment
+    if env is None or not scene.world_camera or plan.film_transparent:
+        return None
+    w, h = plan.geometry.width, plan.geometry.height
+    out = np.empty((h, w, 3), dtype=np.float32)
+    rows = max(1, BACKGROUND_CHUNK // w)  # bounded temporaries on large images
+    for j0 in range(0, h, rows):
+        y, x = np.mgrid[j0:min(h, j0 + rows), 0:w] + 0.5
+        x, y = x.reshape(-1), y.reshape(-1)
+
+        def directions_at(dx, dy, x=x, y=y):
+            return pixel_rays(scene.camera, x + dx, y + dy)[1]
+
+        values = environment.background(env, directions_at, plan.method, plan.filter_options)
+        out[j0:j0 + rows] = values.reshape(-1, w, 3)
+    return out
+
+
 def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
     """Prepare what the per-tile work of rendering *scene* under *plan* reads.
 
@@ -176,6 +227,8 @@ def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
     """
     table = MaterialTable.build(scene, plan)
     occlusion = make_occlusion(scene, plan.shadow_decision) if plan.lighting else None
+    if plan.lighting and scene.environment is not None:  # its tables, shared by forked workers
+        scene.environment.prepare(_glossy_roughnesses(scene, plan) if scene.world_glossy else [])
     edges = _edge_setup(scene, plan)
     geometry = edges.geometry if edges is not None else plan.geometry
     cov = plan.coverage or {}
@@ -187,4 +240,4 @@ def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
                        holdout=triangle_holdout(scene, geometry), mesh_holdout=mesh_holdout(scene),
                        occlusion=occlusion, edges=edges,
                        edge_context=_edge_context(scene, plan, table) if edges is not None else None,
-                       split_tolerance=split)
+                       split_tolerance=split, background=world_background(scene, plan))
