@@ -13,7 +13,7 @@ import mathutils
 import numpy as np
 from parasat.environment import EnvironmentMap
 
-from . import images
+from .images import _still_texture, texels_as_cycles  # the image decoding the materials use
 from .nodes import upstream
 from .versions import shader_node_tree
 
@@ -124,7 +124,7 @@ class _EnvironmentTexels:
         self.image, self.label, self.warnings = image, label, warnings
 
     def texture(self, raw, name, source):
-        kwargs, _ = images.texels_as_cycles(raw, self.image, False, False, self.label, self.warnings)
+        kwargs, _ = texels_as_cycles(raw, self.image, False, False, self.label, self.warnings)
         return kwargs["pixels"][:, :, :3], source
 
 
@@ -173,7 +173,7 @@ def environment_of(scene, warnings):
     interpolation = _ENV_INTERPOLATIONS.get(env_node.interpolation, "Linear")
     if env_node.interpolation not in ("Closest", "Linear"):
         warnings.append(f"{label}: interpolation {env_node.interpolation!r} is rendered as 'Linear'")
-    pixels, _ = images._still_texture(image, f"world {world.name}", _EnvironmentTexels(image, label, warnings))
+    pixels, _ = _still_texture(image, f"world {world.name}", _EnvironmentTexels(image, label, warnings))
     bad = ~np.isfinite(pixels) | (pixels < 0.0)
     if bad.any():
         warnings.append(f"{label}: {int(bad.sum())} NaN, infinite or negative texel value(s) rendered as 0")
