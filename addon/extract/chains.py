@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import bpy  # noqa: F401  (first: with pip bpy, mathutils is importable once bpy is imported)
 import mathutils
-from parasat.nodes import (MATH_OPERATIONS, RAMP_TABLE_SIZE, ColorOp, compose_uv_transforms,
-                           mapping_uv_transform)
+from parasat.nodes import (COMBINE_MODES, CURVE_TABLE_SIZE, MATH_ARITY, MATH_OPERATIONS, RAMP_TABLE_SIZE, ColorOp,
+                           compose_uv_transforms, mapping_uv_transform)
 
 from .nodes import socket_by_identifier, upstream
 
 #: How many nodes a chain may hold before the walk gives up (guards against broken trees).
 MAX_CHAIN = 64
+
+#: Separate Color (3.3+) and Separate RGB (legacy) outputs -> channel index.
+SEPARATE_OUTPUTS = {"Red": 0, "Green": 1, "Blue": 2, "R": 0, "G": 1, "B": 2}
 
 
 def color_node_inputs(node):
@@ -51,6 +54,8 @@ def color_node_inputs(node):
         return [node.inputs[0]], []
     if node.type == "VALTORGB":
         return [node.inputs["Fac"]], []
+    if node.type == "CURVE_RGB":
+        return [node.inputs["Color"]], [node.inputs["Fac"]]
     return None
 
 
@@ -108,6 +113,8 @@ def color_op_of(node, image_input):
                                                   float(node.inputs["Contrast"].default_value)))
     if node.type == "RGBTOBW":
         return ColorOp("RGB_TO_BW", luminance=scene_luminance())
+    if node.type == "CURVE_RGB":
+        return curves_op(node)
     if node.type == "VALTORGB":
         ramp = node.color_ramp
         n = RAMP_TABLE_SIZE
@@ -116,6 +123,117 @@ def color_op_of(node, image_input):
                        luminance=scene_luminance())
     return ColorOp("HUE_SAT", factor=float(node.inputs["Fac"].default_value),
                    values=tuple(float(node.inputs[n].default_value) for n in ("Hue", "Saturation", "Value")))
+
+
+def curves_op(node, size=CURVE_TABLE_SIZE):
+    """The CURVES ColorOp of an RGB Curves node, tabulated as Cycles does.
+
+    Parameters
+    ----------
+    node : bpy.types.ShaderNodeRGBCurve
+    size : int
+        Table entries (at least 2).
+
+    Returns
+    -------
+    parasat.nodes.ColorOp
+        x runs from the smallest first point to the largest last point of the four curves;
+        entry i holds ``R(C(x)), G(C(x)), B(C(x))`` at ``x = min + i / (size - 1) (max - min)``
+        (``CurveMapping.evaluate``, which applies the mapping's clipping and its extension
+        beyond a curve's ends); beyond the table the lookup extrapolates when the mapping's
+        ``extend`` is EXTRAPOLATED, as Cycles does.
+    """
+    mapping = node.mapping
+    mapping.initialize()
+    curves = list(mapping.curves)
+    firsts = [c.points[0].location[0] for c in curves if len(c.points)]
+    lasts = [c.points[len(c.points) - 1].location[0] for c in curves if len(c.points)]
+    lo, hi = (min(firsts), max(lasts)) if firsts else (0.0, 1.0)
+    table = []
+    for i in range(size):
+        x = mapping.evaluate(curves[3], lo + i / (size - 1) * (hi - lo))
+        table.extend(float(mapping.evaluate(curves[k], x)) for k in range(3))
+    return ColorOp("CURVES", factor=float(node.inputs["Fac"].default_value),
+                   values=(float(lo), float(hi), 1.0 if mapping.extend == "EXTRAPOLATED" else 0.0, *table))
+
+
+def float_source(sock, material_name, warnings, what, read):
+    """``(Image Texture node, ops)`` giving a float socket from an image, or ``(None, ())``.
+
+    The float comes through float nodes (:func:`float_chain`) from one channel of a
+    Separate Color / Separate RGB node (RGB mode) or from a colour (Cycles' implicit colour
+    -> float conversion, the luminance :func:`scene_luminance`), which comes from an image
+    through colour nodes (:func:`color_source`, which reports what it cannot read).
+
+    Parameters
+    ----------
+    sock : bpy.types.NodeSocket
+        The float input (a Principled Roughness, a Combine Color input ...).
+    material_name, warnings, what, read
+        As for :func:`color_source`.
+
+    Returns
+    -------
+    (bpy.types.ShaderNodeTexImage or None, tuple of parasat.nodes.ColorOp)
+        The ops, image first, ending in the colour -> float step and the float nodes'
+        ops (their first channel is the float).
+    """
+    float_ops, sock_in = float_chain(sock, read)
+    node, out = upstream(sock_in)
+    if node is None:
+        return None, ()
+    final = ColorOp("RGB_TO_BW", luminance=scene_luminance())
+    colour_in = sock_in
+    if node.type in ("SEPARATE_COLOR", "SEPRGB") and out.name in SEPARATE_OUTPUTS \
+            and getattr(node, "mode", "RGB") == "RGB":
+        final = ColorOp("CHANNEL", values=(float(SEPARATE_OUTPUTS[out.name]),))
+        colour_in = node.inputs[0]
+        read.add(colour_in.as_pointer())
+    image_node, ops = color_source(colour_in, material_name, warnings, what, read)
+    if image_node is None:
+        return None, ()
+    return image_node, tuple(ops) + (final,) + float_ops
+
+
+def combine_source(node, material_name, warnings, what, read):
+    """``(Image Texture node, COMBINE ColorOp)`` of a Combine Color / Combine RGB node, or ``(None, None)``.
+
+    Each input is a constant or a float from one and the same image (:func:`float_source`:
+    Separate Color channels, float nodes, ...); anything else is reported in *warnings*.
+
+    Parameters
+    ----------
+    node : bpy.types.ShaderNodeCombineColor or bpy.types.ShaderNodeCombineRGB
+    material_name, warnings, what, read
+        As for :func:`color_source`.
+
+    Returns
+    -------
+    (bpy.types.ShaderNodeTexImage, parasat.nodes.ColorOp) or (None, None)
+    """
+    mode = getattr(node, "mode", "RGB")
+    image, branches, constants = None, [], []
+    for sock in list(node.inputs)[:3]:
+        read.add(sock.as_pointer())
+        constants.append(float(sock.default_value))
+        if upstream(sock)[0] is None:
+            branches.append(())
+            continue
+        found, ops = float_source(sock, material_name, warnings, what, read)
+        if found is None or (image is not None and found.as_pointer() != image.as_pointer()):
+            if found is not None:
+                warnings.append(f"material {material_name!r}: {what} comes from {node.bl_label!r} node {node.name!r} "
+                                f"combining two images; parasat evaluates a Combine Color of one image and "
+                                f"constants only; using the socket's colour instead")
+            return None, None
+        image = found
+        branches.append(ops)
+    if image is None or mode not in COMBINE_MODES:
+        warnings.append(f"material {material_name!r}: {what} comes from {node.bl_label!r} node {node.name!r} "
+                        f"{'fed by no image' if image is None else 'in mode ' + mode}, which parasat does not "
+                        f"evaluate; using the socket's colour instead")
+        return None, None
+    return image, ColorOp("COMBINE", values=(float(COMBINE_MODES.index(mode)), *constants), branches=tuple(branches))
 
 
 def color_source(socket, material_name, warnings, what, read):
@@ -153,6 +271,13 @@ def color_source(socket, material_name, warnings, what, read):
             return None, ()
         if node.type == "TEX_IMAGE" and out.name == "Color":
             return node, tuple(reversed(ops))
+        if node.type in ("COMBINE_COLOR", "COMBRGB"):
+            image, op = combine_source(node, material_name, warnings, what, read)
+            return (image, (op,) + tuple(reversed(ops))) if image is not None else (None, ())
+        if (node.type in ("SEPARATE_COLOR", "SEPRGB") and getattr(node, "mode", "RGB") == "RGB") \
+                or float_op_of(node) is not None:  # a float into a colour: grey
+            image, float_ops = float_source(socket, material_name, warnings, what, read)
+            return (image, float_ops + tuple(reversed(ops))) if image is not None else (None, ())
         io = color_node_inputs(node)
         if io is None or (node.type == "VALTORGB" and out.name != "Color"):
             break
@@ -207,16 +332,17 @@ def float_op_of(node):
     -------
     (parasat.nodes.ColorOp, bpy.types.NodeSocket) or None
         For a Math node (an operation in :data:`parasat.nodes.MATH_OPERATIONS`) with
-        exactly one linked value input, a linear float Map Range or a Min Max Clamp with
+        exactly one linked input among those its operation uses, a linear float Map Range or a Min Max Clamp with
         constant ends; None for anything else.
     """
     if node.type == "MATH" and node.operation in MATH_OPERATIONS:
-        a, b = node.inputs[0], node.inputs[1]
-        if a.is_linked == b.is_linked:
+        used = list(node.inputs)[:MATH_ARITY.get(node.operation, 2)]
+        linked = [k for k, sock in enumerate(used) if upstream(sock)[0] is not None]
+        if len(linked) != 1:
             return None
-        value, other = (a, b) if a.is_linked else (b, a)
-        return ColorOp("MATH", values=(float(MATH_OPERATIONS.index(node.operation)), float(other.default_value),
-                                       1.0 if a.is_linked else 0.0, 1.0 if node.use_clamp else 0.0)), value
+        consts = [float(sock.default_value) for sock in node.inputs][:3] + [0.0] * (3 - len(node.inputs))
+        return ColorOp("MATH", values=(float(MATH_OPERATIONS.index(node.operation)), *consts, float(linked[0]),
+                                       1.0 if node.use_clamp else 0.0)), used[linked[0]]
     if node.type == "MAP_RANGE" and getattr(node, "data_type", "FLOAT") == "FLOAT" \
             and node.interpolation_type == "LINEAR":
         value = node.inputs["Value"]

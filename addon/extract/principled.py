@@ -6,16 +6,11 @@ a *warnings* list with what it does not simulate.
 """
 from __future__ import annotations
 
-from parasat.nodes import ColorOp
-
-from .chains import color_source, float_chain, image_uv_map, scene_luminance
+from .chains import color_source, float_source, image_uv_map
 from .nodes import socket_named, upstream
 
 #: Principled inputs that may come from an image: (socket name, core parameter name).
 PARAMETER_SOCKETS = (("Roughness", "roughness"), ("Metallic", "metallic"))
-
-#: Separate Color (3.3+) and Separate RGB (legacy) outputs -> channel index.
-_SEPARATE_OUTPUTS = {"Red": 0, "Green": 1, "Blue": 2, "R": 0, "G": 1, "B": 2}
 
 #: Principled BSDF inputs that change the surface when non-zero but are not simulated:
 #: what -> (Blender 4.x name, Blender 3.x name or None), in the order they are reported.
@@ -64,23 +59,12 @@ def parameter_sources(shader, material_name, warnings, read) -> dict:
         sock = socket_named(shader, socket_name)
         if sock is None or not sock.is_linked:
             continue
-        float_ops, sock_in = float_chain(sock, read)
-        node, out = upstream(sock_in)
-        if node is None:
-            continue
-        final = ColorOp("RGB_TO_BW", luminance=scene_luminance())
-        colour_in = sock_in
-        if node.type in ("SEPARATE_COLOR", "SEPRGB") and out.name in _SEPARATE_OUTPUTS \
-                and getattr(node, "mode", "RGB") == "RGB":
-            final = ColorOp("CHANNEL", values=(float(_SEPARATE_OUTPUTS[out.name]),))
-            colour_in = node.inputs[0]
-            read.add(colour_in.as_pointer())
-        image_node, ops = color_source(colour_in, material_name, [], f"the Principled {socket_name}", read)
+        image_node, ops = float_source(sock, material_name, [], f"the Principled {socket_name}", read)
         if image_node is None:
             continue  # principled_params_of names what feeds the socket
         uv_map, transform = image_uv_map(image_node, material_name, warnings, read)
         read.add(sock.as_pointer())
-        found[name] = (image_node, tuple(ops) + (final,) + float_ops, uv_map, transform)
+        found[name] = (image_node, ops, uv_map, transform)
     return found
 
 

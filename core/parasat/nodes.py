@@ -41,10 +41,28 @@ BLEND_MODES = ("MIX", "DARKEN", "MULTIPLY", "BURN", "LIGHTEN", "SCREEN", "DODGE"
 
 #: The per-texel operations :class:`ColorOp` describes.
 OP_KINDS = ("MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT", "RGB_TO_BW", "RAMP", "CHANNEL", "MATH",
-            "MAP_RANGE", "CLAMP")
+            "MAP_RANGE", "CLAMP", "CURVES", "COMBINE")
 
-#: Math node operations simulated on a float (Blender's identifiers).
-MATH_OPERATIONS = ("ADD", "SUBTRACT", "MULTIPLY", "DIVIDE", "POWER", "MINIMUM", "MAXIMUM")
+#: Math node operations simulated on a float (Blender's identifiers). The order is part of the
+#: scene format (:attr:`ColorOp.values` holds the index): new operations are appended.
+MATH_OPERATIONS = ("ADD", "SUBTRACT", "MULTIPLY", "DIVIDE", "POWER", "MINIMUM", "MAXIMUM",
+                   "MULTIPLY_ADD", "LOGARITHM", "SQRT", "INVERSE_SQRT", "ABSOLUTE", "EXPONENT", "RADIANS", "DEGREES",
+                   "LESS_THAN", "GREATER_THAN", "SIGN", "COMPARE", "SMOOTH_MIN", "SMOOTH_MAX",
+                   "ROUND", "FLOOR", "CEIL", "TRUNC", "FRACT", "MODULO", "FLOORED_MODULO", "WRAP", "SNAP", "PINGPONG",
+                   "SINE", "COSINE", "TANGENT", "ARCSINE", "ARCCOSINE", "ARCTANGENT", "ARCTAN2", "SINH", "COSH", "TANH")
+
+#: How many of the Math node's three inputs each operation reads (the others are unused).
+MATH_ARITY = {**{name: 1 for name in ("SQRT", "INVERSE_SQRT", "ABSOLUTE", "EXPONENT", "RADIANS", "DEGREES", "SIGN",
+                                      "ROUND", "FLOOR", "CEIL", "TRUNC", "FRACT", "SINE", "COSINE", "TANGENT",
+                                      "ARCSINE", "ARCCOSINE", "ARCTANGENT", "SINH", "COSH", "TANH")},
+              **{name: 3 for name in ("MULTIPLY_ADD", "COMPARE", "SMOOTH_MIN", "SMOOTH_MAX", "WRAP")}}
+
+#: Combine Color modes (Blender's identifiers; Combine RGB is RGB).
+COMBINE_MODES = ("RGB", "HSV", "HSL")
+
+#: Entries of the RGB Curves table the add-on samples (``i / (n - 1)`` across the curves' x
+#: range, as Cycles tabulates the node): any size of at least 2 is accepted.
+CURVE_TABLE_SIZE = 257
 
 #: Scene-linear (Rec.709) luminance weights: Cycles' colour -> float conversion (a Color
 #: output into a float input, RGB to BW), the Y row of the colour configuration's scene
@@ -89,8 +107,18 @@ class ColorOp:
         the colour (Separate Color's Red, Green or Blue) on all three. On a float (the
         three channels equal, after RGB_TO_BW or CHANNEL): MATH (operation index in
         :data:`MATH_OPERATIONS`, the constant operand, 1 if the float is the first
-        operand else 0, 1 to clamp to [0, 1] else 0); MAP_RANGE (from min, from max, to
-        min, to max, 1 to clamp else 0; linear); CLAMP (min, max; min-max).
+        operand else 0, 1 to clamp to [0, 1] else 0; or, for every operation, the index,
+        the three inputs' constants, the index 0 .. 2 of the input the float arrives on and
+        the clamp flag: 6 values, the form the op keeps); MAP_RANGE (from min, from max, to
+        min, to max, 1 to clamp else 0; linear); CLAMP (min, max; min-max). CURVES (RGB
+        Curves, ``factor`` its Fac): (min x, max x, 1 to extrapolate beyond the curves' ends
+        else 0, then the RGB of n >= 2 table entries ``R(C(x)), G(C(x)), B(C(x))`` at ``x =
+        min x + i / (n - 1) (max x - min x)``), each channel looked up in its own column as
+        Cycles does. COMBINE (Combine Color): (mode index in :data:`COMBINE_MODES`, then the
+        three inputs' constants); see ``branches``.
+    branches : tuple of 3 tuples of ColorOp
+        COMBINE only: per input (R/H, G/S, B/L), the ops that give it from the incoming
+        colour (e.g. CHANNEL then MATH; their first channel is used), or () for the constant.
     luminance : tuple of 3 floats
         RGB_TO_BW and RAMP: the colour -> float weights (default :data:`LUMINANCE`).
     """
@@ -103,6 +131,7 @@ class ColorOp:
     clamp: bool = False
     values: Tuple[float, ...] = field(default_factory=tuple)
     luminance: Tuple[float, float, float] = LUMINANCE
+    branches: Tuple[Tuple["ColorOp", ...], ...] = ()
 
     def __post_init__(self):
         if self.kind not in OP_KINDS:
@@ -114,30 +143,68 @@ class ColorOp:
         numbers = (self.factor, *self.color, *self.values, *self.luminance)
         if not all(np.isfinite(float(v)) for v in numbers):
             raise ValueError(f"colour op {self.kind}: every value must be a finite number, got {numbers}")
-        wanted = {"GAMMA": 1, "BRIGHT_CONTRAST": 2, "HUE_SAT": 3, "RAMP": 1 + 3 * RAMP_TABLE_SIZE,
-                  "CHANNEL": 1, "MATH": 4, "MAP_RANGE": 5, "CLAMP": 2}.get(self.kind, 0)
-        if len(self.values) != wanted:
-            raise ValueError(f"colour op {self.kind} takes {wanted} value(s), got {len(self.values)}")
+        self._check_counts()
         object.__setattr__(self, "color", tuple(float(c) for c in self.color))
         object.__setattr__(self, "values", tuple(float(v) for v in self.values))
         object.__setattr__(self, "luminance", tuple(float(v) for v in self.luminance))
         if self.kind == "CHANNEL" and self.values[0] not in (0.0, 1.0, 2.0):
             raise ValueError(f"colour op CHANNEL: the channel must be 0, 1 or 2, got {self.values[0]!r}")
-        if self.kind == "MATH" and self.values[0] not in range(len(MATH_OPERATIONS)):
+        if self.kind == "MATH":
+            self._check_math()
+        if self.kind == "COMBINE":
+            self._check_combine()
+        elif self.branches:
+            raise ValueError(f"colour op {self.kind}: only COMBINE has branches")
+
+    def _check_counts(self):
+        """ValueError unless ``values`` has the kind's number of entries."""
+        n = len(self.values)
+        if self.kind == "CURVES":
+            if n < 3 + 6 or (n - 3) % 3:
+                raise ValueError(f"colour op CURVES takes 3 values and an RGB table of at least 2 entries, got {n}")
+            return
+        if self.kind == "MATH" and n in (4, 6):
+            return
+        wanted = {"GAMMA": 1, "BRIGHT_CONTRAST": 2, "HUE_SAT": 3, "RAMP": 1 + 3 * RAMP_TABLE_SIZE,
+                  "CHANNEL": 1, "MATH": 6, "MAP_RANGE": 5, "CLAMP": 2, "COMBINE": 4}.get(self.kind, 0)
+        if n != wanted:
+            raise ValueError(f"colour op {self.kind} takes {wanted} value(s), got {n}")
+
+    def _check_math(self):
+        """ValueError on a bad operation or input index; the 4-value form becomes the 6-value one."""
+        if self.values[0] not in range(len(MATH_OPERATIONS)):
             raise ValueError(f"colour op MATH: the operation must index {MATH_OPERATIONS}, got {self.values[0]!r}")
+        if len(self.values) == 4:  # (operation, other, float first, clamp)
+            operation, other, first, clamp = self.values
+            object.__setattr__(self, "values", (operation, other, other, 0.0, 0.0 if first else 1.0, clamp))
+        if self.values[4] not in (0.0, 1.0, 2.0):
+            raise ValueError(f"colour op MATH: the float's input must be 0, 1 or 2, got {self.values[4]!r}")
+
+    def _check_combine(self):
+        """ValueError on a bad Combine Color mode or branches."""
+        if self.values[0] not in range(len(COMBINE_MODES)):
+            raise ValueError(f"colour op COMBINE: the mode must index {COMBINE_MODES}, got {self.values[0]!r}")
+        branches = tuple(tuple(b) for b in self.branches) if self.branches else ((), (), ())
+        if len(branches) != 3 or not all(isinstance(op, ColorOp) for b in branches for op in b):
+            raise ValueError(f"colour op COMBINE: branches must be 3 sequences of ColorOp, got {self.branches!r:.80}")
+        object.__setattr__(self, "branches", branches)
 
     def to_dict(self) -> dict:
         """A JSON-serialisable description (inverse of :meth:`from_dict`)."""
-        return {"kind": self.kind, "factor": float(self.factor), "blend": self.blend, "color": list(self.color),
-                "image_first": bool(self.image_first), "clamp": bool(self.clamp), "values": list(self.values),
-                "luminance": list(self.luminance)}
+        out = {"kind": self.kind, "factor": float(self.factor), "blend": self.blend, "color": list(self.color),
+               "image_first": bool(self.image_first), "clamp": bool(self.clamp), "values": list(self.values),
+               "luminance": list(self.luminance)}
+        if self.kind == "COMBINE":
+            out["branches"] = [[op.to_dict() for op in branch] for branch in self.branches]
+        return out
 
     @classmethod
     def from_dict(cls, d: dict) -> "ColorOp":
         """The op a :meth:`to_dict` description (e.g. from a scene file) gives; ValueError if malformed."""
         if not isinstance(d, dict) or "kind" not in d:
             raise ValueError(f"a colour op must be an object with a 'kind', got {d!r}")
-        unknown = set(d) - {"kind", "factor", "blend", "color", "image_first", "clamp", "values", "luminance"}
+        unknown = set(d) - {"kind", "factor", "blend", "color", "image_first", "clamp", "values", "luminance",
+                            "branches"}
         if unknown:
             raise ValueError(f"colour op {d.get('kind')!r}: unknown field(s) {sorted(unknown)}")
         for name in ("image_first", "clamp"):
@@ -146,9 +213,13 @@ class ColorOp:
         color = tuple(d.get("color", (0.0, 0.0, 0.0)))
         if len(color) != 3:
             raise ValueError(f"colour op {d['kind']!r}: color must have 3 components, got {color!r}")
+        branches = d.get("branches", [])
+        if not isinstance(branches, list) or not all(isinstance(b, list) for b in branches):
+            raise ValueError(f"colour op {d['kind']!r}: branches must be a list of lists, got {branches!r:.80}")
         return cls(kind=d["kind"], factor=float(d.get("factor", 1.0)), blend=d.get("blend", "MIX"), color=color,
                    image_first=d.get("image_first", True), clamp=d.get("clamp", False),
-                   values=tuple(d.get("values", ())), luminance=tuple(d.get("luminance", LUMINANCE)))
+                   values=tuple(d.get("values", ())), luminance=tuple(d.get("luminance", LUMINANCE)),
+                   branches=tuple(tuple(cls.from_dict(op) for op in b) for b in branches))
 
     def describe(self) -> str:
         """A short name for plans and messages, e.g. ``Mix MULTIPLY (0.6)``."""
@@ -156,9 +227,13 @@ class ColorOp:
             return f"Mix {self.blend} ({self.factor:g})"
         names = {"INVERT": "Invert", "GAMMA": "Gamma", "BRIGHT_CONTRAST": "Bright/Contrast", "HUE_SAT": "Hue/Sat/Value",
                  "RGB_TO_BW": "RGB to BW", "RAMP": "Color Ramp", "CHANNEL": "Separate Color", "MAP_RANGE": "Map Range",
-                 "CLAMP": "Clamp"}
+                 "CLAMP": "Clamp", "CURVES": "RGB Curves"}
         if self.kind == "MATH":
-            return f"Math {MATH_OPERATIONS[int(self.values[0])]} {self.values[1]:g}"
+            return f"Math {MATH_OPERATIONS[int(self.values[0])]}"
+        if self.kind == "COMBINE":
+            parts = [" -> ".join(op.describe() for op in b) if b else f"{self.values[1 + k]:g}"
+                     for k, b in enumerate(self.branches)]
+            return f"Combine {COMBINE_MODES[int(self.values[0])]} ({'; '.join(parts)})"
         return names[self.kind]
 
 
@@ -189,7 +264,7 @@ def hsv_to_rgb(hsv) -> np.ndarray:
     i = np.floor(h6)
     f = h6 - i
     p, q, t = v * (1.0 - s), v * (1.0 - s * f), v * (1.0 - s * (1.0 - f))
-    i = i.astype(np.int64) % 6
+    i = np.where((i >= 0.0) & (i <= 4.0), i, 5.0).astype(np.int64)  # Cycles: any other sextant is the sixth
     table = np.stack([np.stack([v, t, p], 1), np.stack([q, v, p], 1), np.stack([p, v, t], 1),
                       np.stack([p, q, v], 1), np.stack([t, p, v], 1), np.stack([v, p, q], 1)], axis=0)
     out = table[i, np.arange(h.size)]
@@ -279,6 +354,10 @@ def _apply_one(op: ColorOp, rgb: np.ndarray) -> np.ndarray:
         return np.repeat(rgb[:, int(op.values[0])][:, None], 3, axis=1)
     if op.kind in ("MATH", "MAP_RANGE", "CLAMP"):
         return np.repeat(_float_op(op, rgb[:, 0])[:, None], 3, axis=1)
+    if op.kind == "CURVES":
+        return _lerp(rgb, _curves_lookup(op.values, rgb), fac)
+    if op.kind == "COMBINE":
+        return _combine(op, rgb)
     hue, saturation, value = op.values  # HUE_SAT
     hsv = rgb_to_hsv(rgb)
     hsv[:, 0] = np.mod(hsv[:, 0] + hue + 0.5, 1.0)
@@ -299,18 +378,101 @@ def _float_op(op: ColorOp, v) -> np.ndarray:
         from_min, from_max, to_min, to_max, clamp = op.values
         out = to_min + _safe_divide(v - from_min, np.full_like(v, from_max - from_min)) * (to_max - to_min)
         return np.clip(out, min(to_min, to_max), max(to_min, to_max)) if clamp else out
-    operation, other, float_first, clamp = op.values
-    a, b = (v, np.full_like(v, other)) if float_first else (np.full_like(v, other), v)
-    name = MATH_OPERATIONS[int(operation)]
-    if name == "POWER":  # safe_powf: a negative base with a non-integer exponent gives 0
-        ok = (a >= 0.0) | (b == np.round(b))
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            out = np.where(ok, np.power(np.where(ok, a, 1.0), b), 0.0)
-    else:
-        out = {"ADD": lambda: a + b, "SUBTRACT": lambda: a - b, "MULTIPLY": lambda: a * b,
-               "DIVIDE": lambda: _safe_divide(a, b), "MINIMUM": lambda: np.minimum(a, b),
-               "MAXIMUM": lambda: np.maximum(a, b)}[name]()
+    operation, x, y, z, slot, clamp = op.values
+    inputs = [np.full_like(v, x), np.full_like(v, y), np.full_like(v, z)]
+    inputs[int(slot)] = v
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        out = _math(MATH_OPERATIONS[int(operation)], *inputs)
     return np.clip(out, 0.0, 1.0) if clamp else out
+
+
+def _safe_power(a, b):
+    """Cycles' ``safe_powf``: 0 for a negative base with a non-integer exponent, ``x^0 = 1``, ``0^y = 0``."""
+    ok = (a >= 0.0) | (b == np.trunc(b))
+    out = np.where(ok, np.power(np.where(ok, a, 1.0), b), 0.0)
+    return np.where(b == 0.0, 1.0, np.where(a == 0.0, 0.0, out))
+
+
+def _smooth_min(a, b, k):
+    h = np.maximum(k - np.abs(a - b), 0.0) / np.where(k != 0.0, k, 1.0)
+    return np.where(k != 0.0, np.minimum(a, b) - h ** 3 * k / 6.0, np.minimum(a, b))
+
+
+def _math(name, a, b, c):
+    """Cycles' ``svm_math`` of the three inputs (n,) each, Blender's operation *name*."""
+    table = {
+        "ADD": lambda: a + b, "SUBTRACT": lambda: a - b, "MULTIPLY": lambda: a * b,
+        "DIVIDE": lambda: _safe_divide(a, b), "POWER": lambda: _safe_power(a, b),
+        "MINIMUM": lambda: np.minimum(a, b), "MAXIMUM": lambda: np.maximum(a, b),
+        "MULTIPLY_ADD": lambda: a * b + c,
+        "LOGARITHM": lambda: np.where((a > 0) & (b > 0), _safe_divide(np.log(np.where(a > 0, a, 1.0)),
+                                                                       np.log(np.where(b > 0, b, 2.0))), 0.0),
+        "SQRT": lambda: np.sqrt(np.maximum(a, 0.0)), "INVERSE_SQRT": lambda: np.where(a > 0, 1.0 / np.sqrt(a), 0.0),
+        "ABSOLUTE": lambda: np.abs(a), "EXPONENT": lambda: np.exp(a),
+        "RADIANS": lambda: a * (np.pi / 180.0), "DEGREES": lambda: a * (180.0 / np.pi),
+        "LESS_THAN": lambda: (a < b).astype(np.float64), "GREATER_THAN": lambda: (a > b).astype(np.float64),
+        "SIGN": lambda: np.sign(a),
+        "COMPARE": lambda: ((a == b) | (np.abs(a - b) <= np.maximum(c, np.finfo(np.float32).eps))).astype(np.float64),
+        "SMOOTH_MIN": lambda: _smooth_min(a, b, c), "SMOOTH_MAX": lambda: -_smooth_min(-a, -b, c),
+        "ROUND": lambda: np.floor(a + 0.5), "FLOOR": lambda: np.floor(a), "CEIL": lambda: np.ceil(a),
+        "TRUNC": lambda: np.trunc(a), "FRACT": lambda: a - np.floor(a),
+        "MODULO": lambda: np.where(b != 0.0, np.fmod(a, np.where(b != 0.0, b, 1.0)), 0.0),
+        "FLOORED_MODULO": lambda: np.where(b != 0.0, a - np.floor(_safe_divide(a, b)) * b, 0.0),
+        "WRAP": lambda: np.where(b - c != 0.0, a - (b - c) * np.floor(_safe_divide(a - c, b - c)), c),
+        "SNAP": lambda: np.floor(_safe_divide(a, b)) * b,
+        "PINGPONG": lambda: np.where(b != 0.0, np.abs(_fract(_safe_divide(a - b, 2.0 * b)) * 2.0 * b - b), 0.0),
+        "SINE": lambda: np.sin(a), "COSINE": lambda: np.cos(a), "TANGENT": lambda: np.tan(a),
+        "ARCSINE": lambda: np.arcsin(np.clip(a, -1.0, 1.0)), "ARCCOSINE": lambda: np.arccos(np.clip(a, -1.0, 1.0)),
+        "ARCTANGENT": lambda: np.arctan(a), "ARCTAN2": lambda: np.where((a == 0) & (b == 0), 0.0, np.arctan2(a, b)),
+        "SINH": lambda: np.sinh(a), "COSH": lambda: np.cosh(a), "TANH": lambda: np.tanh(a),
+    }
+    return table[name]()
+
+
+def _fract(x):
+    return x - np.floor(x)
+
+
+def _curves_lookup(values, rgb) -> np.ndarray:
+    """Cycles' RGB Curves lookup: each channel at its relative position in its table column,
+    linear between entries, extrapolated from the end entries' slope when asked (else clamped)."""
+    min_x, max_x, extrapolate = values[:3]
+    table = np.asarray(values[3:], dtype=np.float64).reshape(-1, 3)
+    n = table.shape[0]
+    span = max_x - min_x
+    rel = (rgb - min_x) / (span if span != 0.0 else 1.0)
+    f = np.clip(np.nan_to_num(rel, nan=0.0), 0.0, 1.0) * (n - 1)
+    i = np.clip(f.astype(np.int64), 0, n - 2)
+    t = f - i
+    cols = np.arange(3)[None, :]
+    out = (1.0 - t) * table[i, cols] + t * table[i + 1, cols]
+    if extrapolate:
+        low, high = rel < 0.0, rel > 1.0
+        below = table[0] + (table[0] - table[1]) * (-rel) * (n - 1)
+        above = table[-1] + (table[-1] - table[-2]) * (rel - 1.0) * (n - 1)
+        out = np.where(low, below, np.where(high, above, out))
+    return out
+
+
+def hsl_to_rgb(hsl) -> np.ndarray:
+    """HSL (n, 3) -> RGB (n, 3), as Cycles' ``hsl_to_rgb`` (hue in [0, 1])."""
+    hsl = np.asarray(hsl, dtype=np.float64)
+    h, s, lum = hsl[:, 0], hsl[:, 1], hsl[:, 2]
+    nrgb = np.clip(np.stack([np.abs(h * 6.0 - 3.0) - 1.0, 2.0 - np.abs(h * 6.0 - 2.0),
+                             2.0 - np.abs(h * 6.0 - 4.0)], axis=1), 0.0, 1.0)
+    chroma = (1.0 - np.abs(2.0 * lum - 1.0)) * s
+    return (nrgb - 0.5) * chroma[:, None] + lum[:, None]
+
+
+def _combine(op: ColorOp, rgb) -> np.ndarray:
+    """Combine Color of the op's branches (each a float from *rgb*) and constants, in its mode."""
+    channels = [apply_color_ops(branch, rgb)[:, 0] if branch else np.full(rgb.shape[0], op.values[1 + k])
+                for k, branch in enumerate(op.branches)]
+    out = np.stack(channels, axis=1)
+    mode = COMBINE_MODES[int(op.values[0])]
+    if mode == "HSV":
+        return hsv_to_rgb(out)
+    return hsl_to_rgb(out) if mode == "HSL" else out
 
 
 def _ramp_lookup(values, fac) -> np.ndarray:
@@ -350,6 +512,7 @@ def is_linear_chain(ops: Sequence[ColorOp]) -> bool:
     affine_mixes = {"MIX", "ADD", "MULTIPLY", "SUBTRACT", "SCREEN", "LINEAR_LIGHT"}
     return all((op.kind == "MIX" and op.blend in affine_mixes and not op.clamp)
                or op.kind in ("INVERT", "RGB_TO_BW", "CHANNEL")
+               or (op.kind == "COMBINE" and op.values[0] == 0.0 and all(is_linear_chain(b) for b in op.branches))
                for op in ops)
 
 

@@ -222,3 +222,81 @@ def test_map_range_and_clamp_on_a_float():
     assert apply_color_ops((ColorOp("CLAMP", values=(0.0, 1.0)),), v)[:, 0] == pytest.approx(np.array([0, 0.25, 1]))
     with pytest.raises(ValueError, match="operation must index"):
         ColorOp("MATH", values=(99.0, 0.0, 1.0, 0.0))
+
+
+def _curves_op(extrapolate, fac=1.0, n=5):
+    """A CURVES op over x in [-1, 1] whose table is R = x^2, G = x, B = 1 - x at n entries."""
+    x = np.linspace(-1.0, 1.0, n)
+    table = np.stack([x ** 2, x, 1.0 - x], axis=1).ravel()
+    return ColorOp("CURVES", factor=fac, values=(-1.0, 1.0, 1.0 if extrapolate else 0.0, *table))
+
+
+def test_rgb_curves_read_each_channel_in_its_column_and_extrapolate_as_cycles():
+    rgb = np.array([[0.25, -0.5, 0.0], [2.0, -3.0, 1.0]])
+    got = apply_color_ops((_curves_op(True),), rgb)
+    # inside: linear between the entries at x = -1, -0.5, 0, 0.5, 1 (R 0.25 -> between 0 and 0.25)
+    assert got[0] == pytest.approx([0.125, -0.5, 1.0])
+    # beyond max x: the last entries' slope (R: 1 + (1 - 0.25) * (2 - 1) / 0.5 = 2.5); below min x likewise
+    assert got[1] == pytest.approx([2.5, -3.0, 0.0])
+    held = apply_color_ops((_curves_op(False),), rgb)
+    assert held[1] == pytest.approx([1.0, -1.0, 0.0])  # the ends held
+    half = apply_color_ops((_curves_op(True, fac=0.5),), rgb)
+    assert half == pytest.approx(0.5 * rgb + 0.5 * got)
+    with pytest.raises(ValueError, match="CURVES takes"):
+        ColorOp("CURVES", values=(0.0, 1.0, 0.0, 1.0, 1.0, 1.0))
+
+
+def test_combine_builds_a_colour_from_branches_and_constants_in_rgb_hsv_and_hsl():
+    from parasat.nodes import hsl_to_rgb
+
+    red = (ColorOp("CHANNEL", values=(0.0,)),)
+    doubled_blue = (ColorOp("CHANNEL", values=(2.0,)), ColorOp("MATH", values=(2.0, 0.0, 2.0, 0.0, 0.0, 0.0)))
+    rgb = np.array([[0.2, 0.5, 0.3], [0.9, 0.1, 0.4]])
+    for mode, convert in ((0.0, lambda c: c), (1.0, hsv_to_rgb), (2.0, hsl_to_rgb)):
+        op = ColorOp("COMBINE", values=(mode, 0.0, 0.35, 0.0), branches=(doubled_blue, (), red))
+        want = convert(np.stack([2.0 * rgb[:, 2], np.full(2, 0.35), rgb[:, 0]], axis=1))
+        assert apply_color_ops((op,), rgb) == pytest.approx(want)
+    assert hsl_to_rgb(np.array([[0.0, 1.0, 0.5], [0.5, 0.0, 0.3]])) == pytest.approx(np.array([[1, 0, 0], [0.3, 0.3, 0.3]]))
+    op = ColorOp("COMBINE", values=(0.0, 0.0, 0.35, 0.0), branches=(doubled_blue, (), red))
+    assert ColorOp.from_dict(op.to_dict()) == op
+    assert is_linear_chain((ColorOp("COMBINE", values=(0.0, 0, 0, 0), branches=(red, (), red)),))
+    assert not is_linear_chain((op,))  # MATH in a branch
+    with pytest.raises(ValueError, match="only COMBINE has branches"):
+        ColorOp("INVERT", branches=((), (), ()))
+    with pytest.raises(ValueError, match="mode must index"):
+        ColorOp("COMBINE", values=(7.0, 0, 0, 0))
+
+
+@pytest.mark.parametrize("operation,inputs,expect", [
+    ("MULTIPLY_ADD", (0.5, 3.0, 1.0), 2.5), ("LOGARITHM", (8.0, 2.0, 0), 3.0), ("LOGARITHM", (-1.0, 2.0, 0), 0.0),
+    ("SQRT", (-4.0, 0, 0), 0.0), ("INVERSE_SQRT", (4.0, 0, 0), 0.5), ("INVERSE_SQRT", (0.0, 0, 0), 0.0),
+    ("COMPARE", (0.5, 0.6, 0.15), 1.0), ("COMPARE", (0.5, 0.7, 0.15), 0.0), ("SMOOTH_MIN", (0.2, 0.3, 0.0), 0.2),
+    ("SMOOTH_MIN", (0.2, 0.2, 0.6), 0.1), ("SMOOTH_MAX", (0.2, 0.2, 0.6), 0.3), ("SIGN", (0.0, 0, 0), 0.0),
+    ("MODULO", (-1.25, 1.0, 0), -0.25), ("FLOORED_MODULO", (-1.25, 1.0, 0), 0.75), ("MODULO", (1.0, 0.0, 0), 0.0),
+    ("WRAP", (1.5, 1.0, 0.0), 0.5), ("WRAP", (0.3, 0.5, 0.5), 0.5), ("SNAP", (0.74, 0.25, 0), 0.5),
+    ("PINGPONG", (1.25, 1.0, 0), 0.75), ("PINGPONG", (1.25, 0.0, 0), 0.0), ("ROUND", (-0.5, 0, 0), 0.0),
+    ("TRUNC", (-1.5, 0, 0), -1.0), ("FRACT", (-1.25, 0, 0), 0.75), ("ARCSINE", (2.0, 0, 0), np.pi / 2),
+    ("ARCTAN2", (0.0, 0.0, 0), 0.0), ("POWER", (0.0, 0.0, 0), 1.0), ("POWER", (-8.0, 1 / 3, 0), 0.0),
+    ("LESS_THAN", (0.1, 0.2, 0), 1.0), ("GREATER_THAN", (0.1, 0.2, 0), 0.0)])
+def test_more_math_operations_as_cycles_defines_them(operation, inputs, expect):
+    from parasat.nodes import MATH_OPERATIONS
+
+    for slot in range(3):  # the float on any input, the others constants
+        values = (float(MATH_OPERATIONS.index(operation)), *inputs, float(slot), 0.0)
+        v = np.full((1, 3), inputs[slot])
+        assert apply_color_ops((ColorOp("MATH", values=values),), v)[0, 0] == pytest.approx(expect)
+
+
+def test_the_old_four_value_math_form_is_read_as_the_six_value_one():
+    old = ColorOp("MATH", values=(1.0, 0.25, 0.0, 1.0))  # SUBTRACT, 0.25 first, clamped
+    assert old.values == (1.0, 0.25, 0.25, 0.0, 1.0, 1.0)
+    assert apply_color_ops((old,), np.full((1, 3), 0.1))[0, 0] == pytest.approx(0.15)
+    with pytest.raises(ValueError, match="float's input"):
+        ColorOp("MATH", values=(1.0, 0.0, 0.0, 0.0, 3.0, 0.0))
+
+
+def test_scene_files_carry_curves_and_combine_ops(tmp_path):
+    red = (ColorOp("CHANNEL", values=(0.0,)),)
+    ops = (_curves_op(True, fac=0.7), ColorOp("COMBINE", values=(1.0, 0.1, 0.2, 0.3), branches=((), red, ())))
+    save_scene(_wood(None, ops), tmp_path / "s.npz")
+    assert load_scene(tmp_path / "s.npz").materials[0].image.color_ops == ops
