@@ -16,7 +16,8 @@ from parasat.scene import Material
 from .chains import color_attribute_of, color_source, image_uv_map
 from .images import texture_from_image_node
 from .nodes import socket_named, upstream
-from .principled import PARAMETER_SOCKETS, normal_map_source, parameter_sources, principled_params_of
+from .principled import (OLD_SOCKET_NAMES, PARAMETER_SOCKETS, normal_map_source, parameter_sources,
+                         principled_params_of)
 from .versions import shader_node_tree
 
 
@@ -203,7 +204,8 @@ def _principled_surface(shader, opacity, reader) -> SurfaceInfo:
     info = reader.colour(base, "PRINCIPLED", 1.0, "the Base Color", opacity)
     info.normal_map = normal_map_source(shader, reader.name, reader.warnings, reader.read)
     info.parameter_sources = parameter_sources(shader, reader.name, reader.warnings, reader.read)
-    handled = {sock for sock, key in PARAMETER_SOCKETS if key in info.parameter_sources}
+    handled = {name for sock, key in PARAMETER_SOCKETS if key in info.parameter_sources
+               for name in (sock, *OLD_SOCKET_NAMES.get(sock, ()))}
     info.principled = principled_params_of(shader, reader.name, reader.warnings, reader.read, from_images=handled)
     return info
 

@@ -9,8 +9,14 @@ from __future__ import annotations
 from .chains import color_source, float_source, image_uv_map
 from .nodes import socket_named, upstream
 
-#: Principled inputs that may come from an image: (socket name, core parameter name).
-PARAMETER_SOCKETS = (("Roughness", "roughness"), ("Metallic", "metallic"))
+#: Principled inputs that may come from an image: (Blender 4.x socket name, core parameter name).
+PARAMETER_SOCKETS = (("Roughness", "roughness"), ("Metallic", "metallic"), ("Emission Color", "emission"))
+
+#: Parameters read as a colour (the image through colour nodes), not a float.
+COLOUR_PARAMETERS = ("emission",)
+
+#: Blender 3.x names of the sockets of :data:`PARAMETER_SOCKETS` where they differ.
+OLD_SOCKET_NAMES = {"Emission Color": ("Emission",)}
 
 #: Principled BSDF inputs that change the surface when non-zero but are not simulated:
 #: what -> (Blender 4.x name, Blender 3.x name or None), in the order they are reported.
@@ -32,7 +38,8 @@ def _clamp01(value: float) -> float:
 def parameter_sources(shader, material_name, warnings, read) -> dict:
     """The Principled float inputs fed by an image.
 
-    Accepted: an Image Texture's Color through per-texel colour nodes, then either one
+    Accepted for the Emission Color: an Image Texture's Color through per-texel colour
+    nodes. For the floats: an Image Texture's Color through per-texel colour nodes, then either one
     channel of a Separate Color / Separate RGB node (RGB mode) or Cycles' implicit colour
     -> float conversion (the luminance, :func:`addon.extract.chains.scene_luminance`),
     then float nodes (Math, Map Range, Clamp). Anything else keeps the socket's value
@@ -50,18 +57,22 @@ def parameter_sources(shader, material_name, warnings, read) -> dict:
     Returns
     -------
     dict
-        Core parameter name (``roughness``, ``metallic``) -> ``(Image Texture node,
-        colour ops ending in the colour -> float step and the float ops, UV map name or
-        None, UV transform or None)``.
+        Core parameter name (``roughness``, ``metallic``, ``emission``) -> ``(Image
+        Texture node, colour ops (for the scalars ending in the colour -> float step and
+        the float ops), UV map name or None, UV transform or None)``.
     """
     found = {}
     for socket_name, name in PARAMETER_SOCKETS:
-        sock = socket_named(shader, socket_name)
+        sock = socket_named(shader, socket_name, *OLD_SOCKET_NAMES.get(socket_name, ()))
         if sock is None or not sock.is_linked:
             continue
-        image_node, ops = float_source(sock, material_name, [], f"the Principled {socket_name}", read)
+        what = f"the Principled {sock.name}"
+        if name in COLOUR_PARAMETERS:  # principled_params_of names what feeds the socket when None
+            image_node, ops = color_source(sock, material_name, [], what, read)
+        else:
+            image_node, ops = float_source(sock, material_name, [], what, read)
         if image_node is None:
-            continue  # principled_params_of names what feeds the socket
+            continue
         uv_map, transform = image_uv_map(image_node, material_name, warnings, read)
         read.add(sock.as_pointer())
         found[name] = (image_node, ops, uv_map, transform)

@@ -620,8 +620,9 @@ def describe_parameter_maps(material) -> str:
         chain = " -> ".join(op.describe() for op in image.color_ops)
         tex = image.texture
         parts.append(f"{name} from {tex.name} {tex.width}x{tex.height}{' via ' + chain if chain else ''}"
-                     + (" (metallic: exact mix of 0 and 1)" if name == "metallic" else
-                        " (mean over 4 x 4 parts of the footprint, between 1/64 roughness levels)"))
+                     + {"metallic": " (metallic: exact mix of 0 and 1)",
+                        "emission": " (emission colour: the mean over the footprint, exact: emission is linear)"}.get(
+                         name, " (mean over 4 x 4 parts of the footprint, between 1/64 roughness levels)"))
     normal_map = getattr(material, "normal_map", None)
     if normal_map is not None:
         tex = normal_map.texture

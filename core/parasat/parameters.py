@@ -1,4 +1,4 @@
-"""Principled parameters read from images (a roughness map, a metallic map) at pixel footprints.
+"""Principled parameters read from images (roughness, metallic, emission maps) at pixel footprints.
 
 A material's ``parameter_images`` (:class:`parasat.scene.Material`) hold one image per
 parameter, each with its own Mapping (``uv_transform``, from the mesh UV) and per-texel
@@ -27,6 +27,9 @@ import numpy as np
 from .geometry import corner_tangent_at
 from .scene import Material
 from .texel import surface_rgba
+
+#: The parameter maps whose first channel is a per-pixel scalar (:func:`parameter_values`).
+SCALAR_MAPS = ("roughness", "metallic")
 
 #: Roughness levels 0, 1/64, ..., 1 between which a per-pixel roughness is interpolated.
 ROUGHNESS_LEVELS = 64
@@ -70,7 +73,7 @@ def parameter_values(setup, samples, footprints) -> Dict:
     """
     mats = samples.material
     materials = setup.scene.materials
-    wanted = {int(mi) for mi in np.unique(mats) if materials[int(mi)].parameter_images}
+    wanted = {int(mi) for mi in np.unique(mats) if set(materials[int(mi)].parameter_images) & set(SCALAR_MAPS)}
     if not wanted:
         return {}
     out: Dict[str, np.ndarray] = {}
@@ -79,9 +82,44 @@ def parameter_values(setup, samples, footprints) -> Dict:
         loc = np.nonzero(mats == mi)[0]
         sub_uv, sub_jac = _sub_footprints(footprints.uv[loc], footprints.jacobian[loc])
         for name, image in material.parameter_images.items():
+            if name not in SCALAR_MAPS:
+                continue
             values = out.setdefault(name, np.full((mats.size, SUB * SUB), np.nan))
             rgba = read_image(material, image, sub_uv, sub_jac, setup.method, setup.filter_options)
             values[loc] = np.clip(rgba[:, 0], 0.0, 1.0).reshape(loc.size, SUB * SUB)
+    return out
+
+
+def emission_from_maps(setup, samples, footprints) -> np.ndarray:
+    """What the materials' emission maps add to the shading computed with ``emission_color``.
+
+    The PRINCIPLED emission is linear in its colour, so the map's RGB filtered over the
+    whole footprint (the render's filter, like the base colour) is exactly the pixel's
+    mean emission colour; it is returned as ``(mean - emission_color) x emission_strength``
+    (the shading already holds the constant's term).
+
+    Parameters
+    ----------
+    setup : parasat.render_setup.RenderSetup, the scene, the render's filter and options.
+    samples : parasat.shading.ShadingSamples (n points; their ``material``).
+    footprints : parasat.samples.SurfaceSamples or None, the analytic footprints of the n
+        points; None when no point's material has maps.
+
+    Returns
+    -------
+    ndarray (n, 3), linear RGB radiance, 0 where the point's material has no emission map.
+    """
+    out = np.zeros((samples.material.size, 3))
+    materials = setup.scene.materials
+    for mi in np.unique(samples.material):
+        material = materials[int(mi)]
+        image = material.parameter_images.get("emission")
+        if image is None or material.shading != "PRINCIPLED":
+            continue
+        loc = np.nonzero(samples.material == mi)[0]
+        rgb = read_image(material, image, footprints.uv[loc], footprints.jacobian[loc], setup.method,
+                         setup.filter_options)[:, :3]
+        out[loc] = (rgb - np.asarray(material.emission_color, dtype=np.float64)) * float(material.emission_strength)
     return out
 
 

@@ -56,8 +56,9 @@ _FORMAT_VERSION_NODES = 3
 _WORLD_FLAGS = ("world_camera", "world_diffuse", "world_glossy")
 _LIGHT_FLAGS = ("cast_shadow", "diffuse", "glossy")
 
-#: Material parameters that may come from an image (``Material.parameter_images``).
-PARAMETER_MAPS = ("roughness", "metallic")
+#: Material parameters that may come from an image (``Material.parameter_images``): the
+#: scalar ones (the image's first channel) and the PRINCIPLED emission colour (its RGB).
+PARAMETER_MAPS = ("roughness", "metallic", "emission")
 
 #: What happens to the meshes other than the main one (see :func:`apply_occluders`).
 OCCLUDER_MODES = ("none", "holdout", "render")
@@ -273,10 +274,11 @@ class Material:
     #: The surface colour is the mesh's corner colours (``Mesh.colors``: a Color Attribute
     #: or Attribute node into the colour socket) instead of ``base_color`` (no image).
     color_attribute: bool = False
-    #: PRINCIPLED parameters read from images, by name (``"roughness"``, ``"metallic"``):
-    #: each image (its ``uv_transform`` from the mesh UV, its ``color_ops`` ending in the
-    #: colour -> float step, e.g. RGB to BW or one channel) is filtered over the pixel's
-    #: footprint and its first channel replaces the constant (:mod:`parasat.parameters`).
+    #: PRINCIPLED parameters read from images, by name (``"roughness"``, ``"metallic"``,
+    #: ``"emission"``): each image (its ``uv_transform`` from the mesh UV, its ``color_ops``,
+    #: for the scalars ending in the colour -> float step, e.g. RGB to BW or one channel) is
+    #: filtered over the pixel's footprint; a scalar's first channel replaces the constant,
+    #: the emission map's RGB replaces ``emission_color`` (:mod:`parasat.parameters`).
     parameter_images: Dict[str, "ImageTexture"] = field(default_factory=dict)
     #: A tangent-space normal map into the shader's Normal (Normal Map node): its linear
     #: colour c gives the normal 2 c - 1 in (T, B, N) of ``Mesh.tangents``, mixed with the

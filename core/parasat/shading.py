@@ -34,7 +34,7 @@ import numpy as np
 
 from . import lighting
 from .geometry import corner_color_at
-from .parameters import normal_mapped, parameter_values
+from .parameters import emission_from_maps, normal_mapped, parameter_values
 from .samples import shading_points, surface_samples
 from .scene import Scene
 
@@ -223,8 +223,9 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
     Returns
     -------
     ndarray (n, 3), :func:`parasat.lighting.shade` at the view-facing surface points,
-    with the materials' parameter maps (:func:`parasat.parameters.parameter_values`) and
-    normal maps (:func:`parasat.parameters.normal_mapped`) read at each point's footprint.
+    with the materials' parameter maps (:func:`parasat.parameters.parameter_values`,
+    :func:`parasat.parameters.emission_from_maps`) and normal maps
+    (:func:`parasat.parameters.normal_mapped`) read at each point's footprint.
     """
     geom, occ, c2w = setup.geometry, setup.occlusion, setup.camera_to_world
     tri, x, y, mats = samples.triangle, samples.x, samples.y, samples.material
@@ -243,4 +244,5 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, pixel_ij=pixel_ij, subpixel_points=subpixel_points)
     else:
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi)
-    return lighting.shade(setup.scene, occ, mats, colour, surface, parameters=maps)
+    out = lighting.shade(setup.scene, occ, mats, colour, surface, parameters=maps)
+    return out if footprints is None else out + emission_from_maps(setup, samples, footprints)

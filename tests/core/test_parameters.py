@@ -139,3 +139,17 @@ def test_scene_files_carry_normal_maps_and_tangents(tmp_path):
     loaded = load_scene(tmp_path / "n.npz")
     assert loaded.materials[0].normal_strength == 0.7 and loaded.meshes[0].tangents is not None
     assert np.array_equal(render(loaded, "msat").image, render(scene, "msat").image)
+
+
+def test_an_emission_map_replaces_the_emission_colour_and_travels_in_scene_files(tmp_path):
+    scene, material = _principled()
+    material.emission_color, material.emission_strength = np.array([0.3, 0.1, 0.6]), 2.0
+    reference = render(scene, "msat").image.astype(np.float64)
+    material.emission_color = np.array([0.9, 0.9, 0.0])  # the map's colour wins
+    material.parameter_images = {"emission": ImageTexture(Texture(np.broadcast_to([0.3, 0.1, 0.6], (4, 4, 3)).copy()))}
+    got = render(scene, "msat").image.astype(np.float64)
+    assert np.abs(got - reference).max() < 1e-6
+    save_scene(scene, tmp_path / "e.npz")
+    loaded = load_scene(tmp_path / "e.npz")
+    assert sorted(loaded.materials[0].parameter_images) == ["emission"]
+    assert np.array_equal(render(loaded, "msat").image, render(scene, "msat").image)
