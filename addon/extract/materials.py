@@ -16,7 +16,7 @@ from parasat.scene import Material
 from .chains import color_attribute_of, color_source, image_uv_map
 from .images import texture_from_image_node
 from .nodes import socket_named, upstream
-from .principled import (OLD_SOCKET_NAMES, PARAMETER_SOCKETS, normal_map_source, parameter_sources,
+from .principled import (OLD_SOCKET_NAMES, PARAMETER_SOCKETS, bump_source, normal_map_source, parameter_sources,
                          principled_params_of)
 from .versions import shader_node_tree
 
@@ -55,6 +55,9 @@ class SurfaceInfo:
     #: A tangent-space Normal Map into the shader's Normal: (Image Texture node, colour ops, UV
     #: map of the image, UV transform, strength, tangent UV map) (:func:`normal_map_source`), or None.
     normal_map: Optional[tuple] = None
+    #: A Bump node's Height from an image into the shader's Normal: (Image Texture node, ops,
+    #: UV map, UV transform, strength, signed distance) (:func:`bump_source`), or None.
+    bump: Optional[tuple] = None
 
 
 #: The opacity of an opaque surface, as :func:`_opacity_of` returns it.
@@ -203,6 +206,7 @@ def _principled_surface(shader, opacity, reader) -> SurfaceInfo:
         reader.read.add(emission.as_pointer())
     info = reader.colour(base, "PRINCIPLED", 1.0, "the Base Color", opacity)
     info.normal_map = normal_map_source(shader, reader.name, reader.warnings, reader.read)
+    info.bump = bump_source(shader, reader.name, reader.warnings, reader.read)
     info.parameter_sources = parameter_sources(shader, reader.name, reader.warnings, reader.read)
     handled = {name for sock, key in PARAMETER_SOCKETS if key in info.parameter_sources
                for name in (sock, *OLD_SOCKET_NAMES.get(sock, ()))}
@@ -220,6 +224,7 @@ def _shader_surface(shader, opacity, reader, fallback) -> SurfaceInfo:
     if shader.type == "BSDF_DIFFUSE":
         info = reader.colour(shader.inputs["Color"], "DIFFUSE", 1.0, "the Diffuse colour", opacity)
         info.normal_map = normal_map_source(shader, reader.name, reader.warnings, reader.read)
+        info.bump = bump_source(shader, reader.name, reader.warnings, reader.read)
         return info
     reader.warn(f"surface shader {shader.bl_label!r} ({shader.name!r}) is not supported (Emission, Principled "
                 f"BSDF, Diffuse BSDF, and a Mix Shader of one of them with a Transparent BSDF are); shading it "
@@ -291,7 +296,7 @@ _IGNORED_INPUTS = {"Weight"}
 _READ_NODES = {"OUTPUT_MATERIAL", "MIX_SHADER", "BSDF_TRANSPARENT", "EMISSION", "BSDF_PRINCIPLED", "BSDF_DIFFUSE",
                "TEX_IMAGE", "UVMAP", "TEX_COORD", "MIX", "MIX_RGB", "INVERT", "GAMMA", "BRIGHTCONTRAST", "HUE_SAT",
                "MAPPING", "VERTEX_COLOR", "ATTRIBUTE", "RGBTOBW", "VALTORGB", "SEPARATE_COLOR", "SEPRGB", "NORMAL_MAP",
-               "MATH", "MAP_RANGE", "CLAMP", "CURVE_RGB", "COMBINE_COLOR", "COMBRGB"}
+               "MATH", "MAP_RANGE", "CLAMP", "CURVE_RGB", "COMBINE_COLOR", "COMBRGB", "BUMP"}
 
 
 def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:
@@ -446,6 +451,38 @@ def normal_map_image(info, mat_name, has_uvs, uv_names, tangent_uvs, warnings):
     return image, strength
 
 
+def bump_map_image(info, mat_name, has_uvs, uv_names, warnings):
+    """The core bump height image of *info*, its strength and signed distance.
+
+    Parameters
+    ----------
+    info : SurfaceInfo
+    mat_name : str
+    has_uvs : bool
+        The slot reads a UV map already (colour, parameter or normal-map images).
+    uv_names : list
+        As for :func:`parameter_images`; the last entry is set when the slot had none.
+    warnings : list of str
+        Extended when the image reads another UV map than the slot's (the bump is then
+        left out).
+
+    Returns
+    -------
+    (parasat.scene.ImageTexture or None, float, float)
+        The image (None without a usable Bump node), the strength and the signed distance.
+    """
+    if info.bump is None:
+        return None, 1.0, 1.0
+    node, ops, uv_map, transform, strength, distance = info.bump
+    if not has_uvs and uv_names[-1] == "":
+        uv_names[-1] = uv_map
+    if uv_map != uv_names[-1]:
+        warnings.append(f"material {mat_name!r}: the bump height image {node.name!r} reads UV map {uv_map!r}, the "
+                        f"material {uv_names[-1]!r}; parasat reads one UV map per material, so the bump is left out")
+        return None, 1.0, 1.0
+    return _image_with_ops(node, mat_name, transform, ops, warnings), strength, distance
+
+
 def slot_texture(info, mat_name, warnings, no_image_use):
     """The colour image of a material slot and the material's ``texture_alpha`` use.
 
@@ -526,8 +563,11 @@ def _add_slot(k, mat, out: SlotMaterials, warnings) -> None:
     maps = parameter_images(info, mat_name, image is not None, out.uv_names, warnings)
     normal_image, strength = normal_map_image(info, mat_name, image is not None or bool(maps), out.uv_names,
                                               out.tangent_uvs, warnings)
+    bump, bump_strength, bump_distance = bump_map_image(info, mat_name, image is not None or bool(maps)
+                                                        or normal_image is not None, out.uv_names, warnings)
     out.materials.append(core_material(info, mat_name, image, use, color_attribute=info.color_attribute is not None,
-                                       parameter_images=maps, normal_map=normal_image, normal_strength=strength))
+                                       parameter_images=maps, normal_map=normal_image, normal_strength=strength,
+                                       bump_map=bump, bump_strength=bump_strength, bump_distance=bump_distance))
 
 
 def slot_materials(materials, warnings) -> SlotMaterials:

@@ -120,6 +120,49 @@ def normal_map_source(shader, material_name, warnings, read):
             node.uv_map or None)
 
 
+def bump_source(shader, material_name, warnings, read):
+    """A Bump node whose Height comes from an image into *shader*'s Normal, or None.
+
+    Parameters
+    ----------
+    shader : bpy.types.Node
+        A Principled or Diffuse BSDF.
+    material_name : str
+    warnings : list of str
+        Extended with UV-mapping problems of the image.
+    read : set of int
+        Extended with the sockets read.
+
+    Returns
+    -------
+    tuple or None
+        ``(image node, ops ending in the colour -> float step, image UV map, UV transform,
+        strength in [0, 1], signed distance (negated by Invert))``; None when the Normal is
+        not a Bump node with constant Strength, Distance and Filter Width, nothing on its
+        own Normal and its Height from an image (:func:`addon.extract.chains.float_source`);
+        :func:`addon.extract.materials.unread_inputs` names other Normal links.
+    """
+    sock = socket_named(shader, "Normal")
+    if sock is None or not sock.is_linked:
+        return None
+    node, _out = upstream(sock)
+    if node is None or node.type != "BUMP":
+        return None
+    constants = [node.inputs.get(name) for name in ("Strength", "Distance", "Filter Width")]
+    normal_in = node.inputs.get("Normal")
+    if any(c is not None and c.is_linked for c in constants) or (normal_in is not None and normal_in.is_linked):
+        return None
+    image_node, ops = float_source(node.inputs["Height"], material_name, [], "the Bump node's Height", read)
+    if image_node is None:
+        return None
+    uv_map, transform = image_uv_map(image_node, material_name, warnings, read)
+    read.update({sock.as_pointer(), node.inputs["Height"].as_pointer()})
+    read.update(c.as_pointer() for c in constants if c is not None)
+    strength, distance = (float(c.default_value) if c is not None else 1.0 for c in constants[:2])
+    return (image_node, tuple(ops), uv_map, transform, _clamp01(strength),
+            -distance if getattr(node, "invert", False) else distance)
+
+
 class _PrincipledReader:
     """Reads a Principled BSDF's input values, marking them read and reporting linked ones."""
 

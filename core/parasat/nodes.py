@@ -629,4 +629,11 @@ def describe_parameter_maps(material) -> str:
         parts.append(f"normal map from {tex.name} {tex.width}x{tex.height}, strength {material.normal_strength:g} "
                      f"(tangent space; the mean colour over the footprint: exact for diffuse, the specular lobe is "
                      f"not widened by a minified map)")
+    bump = getattr(material, "bump_map", None)
+    if bump is not None:
+        tex = bump.texture
+        chain = " -> ".join(op.describe() for op in bump.color_ops)
+        parts.append(f"bump height from {tex.name} {tex.width}x{tex.height}{' via ' + chain if chain else ''}, "
+                     f"strength {material.bump_strength:g}, distance {material.bump_distance:g} (the mean height "
+                     f"gradient over the footprint: exact for the unnormalised normal)")
     return "; ".join(parts)

@@ -239,3 +239,87 @@ def normal_mapped(setup, samples, normals, footprints):
             mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
         out[sel[loc]] = mapped
     return out
+
+
+#: Width of the strips whose mean heights give a bump map's mean gradient, in pixels
+#: (:func:`bump_gradients`).
+BUMP_STRIP = 0.25
+
+
+def bump_gradients(material, uv, jacobian, method, options) -> np.ndarray:
+    """Mean derivatives (n, 2) of *material*'s bump height along the pixel's x and y axes.
+
+    The mean of dh/ds over the footprint (s, t in [-1/2, 1/2] along the Jacobian's columns)
+    is the mean height on its far side minus that on its near side; each side's mean is
+    read as a strip :data:`BUMP_STRIP` pixels wide centred on it, with the render's filter
+    (bilinear for magnified pixels of Linear images, the heights' own interpolation).
+
+    Parameters
+    ----------
+    material : parasat.scene.Material with a ``bump_map``.
+    uv : (n, 2) footprint centres; jacobian : (n, 2, 2) UV per pixel (columns x, y), the
+        geometry's UV as :func:`read_image` takes them.
+    method, options : the render's filter and its options.
+
+    Returns
+    -------
+    ndarray (n, 2), height units per pixel.
+    """
+    out = np.empty((uv.shape[0], 2))
+    for axis in range(2):
+        strip = jacobian.copy()
+        strip[:, :, axis] *= BUMP_STRIP
+        half = jacobian[:, :, axis] * 0.5
+        far = read_image(material, material.bump_map, uv + half, strip, method, options)[:, 0]
+        near = read_image(material, material.bump_map, uv - half, strip, method, options)[:, 0]
+        out[:, axis] = far - near
+    return out
+
+
+def bump_mapped(setup, samples, normals, footprints, points_at):
+    """Shading normals (n, 3) with the materials' Bump nodes applied, as Cycles does.
+
+    Cycles' bump: with the surface differentials dPdx, dPdy (world units per pixel step),
+    ``Rx = dPdy x N``, ``Ry = N x dPdx``, ``det = dPdx . Rx`` and the height's derivatives
+    (gx, gy) per pixel step, ``N' = normalize(|det| N - d sign(det) (gx Rx + gy Ry))`` (d the
+    signed distance), mixed with N by the strength: ``normalize(s N' + (1 - s) N)``. Here
+    (gx, gy) are the height's mean derivatives over the pixel footprint
+    (:func:`bump_gradients`) and dPdx, dPdy the differences of the triangle-plane points
+    half a pixel either side. The unnormalised N' is linear in (gx, gy), so its pixel mean
+    is exact; the pixel's shading uses the normalised mean, which is Cycles' mean of the
+    normalised normals where the slope varies little inside the pixel (diffuse light under
+    a sun is linear in the unnormalised normal only up to that normalisation, while n.l > 0).
+
+    Parameters
+    ----------
+    setup : parasat.render_setup.RenderSetup
+    samples : parasat.shading.ShadingSamples (n points).
+    normals : (n, 3) unit shading normals, world space.
+    footprints : parasat.samples.SurfaceSamples or None (None: no point's material has maps).
+    points_at : callable ``(indices, dx, dy) -> (k, 3)`` world points of the points
+        *indices* at pixel offsets (dx, dy) on their triangles' planes.
+
+    Returns
+    -------
+    ndarray (n, 3)
+    """
+    out = np.array(normals, dtype=np.float64)
+    mats, materials = samples.material, setup.scene.materials
+    for mi in np.unique(mats):
+        material = materials[int(mi)]
+        if material.bump_map is None:
+            continue
+        loc = np.nonzero(mats == mi)[0]
+        g = bump_gradients(material, footprints.uv[loc], footprints.jacobian[loc], setup.method,
+                           setup.filter_options)
+        dpdx = points_at(loc, 0.5, 0.0) - points_at(loc, -0.5, 0.0)
+        dpdy = points_at(loc, 0.0, 0.5) - points_at(loc, 0.0, -0.5)
+        n = out[loc]
+        rx, ry = np.cross(dpdy, n), np.cross(n, dpdx)
+        det = (dpdx * rx).sum(axis=1, keepdims=True)
+        bumped = np.abs(det) * n - material.bump_distance * np.sign(det) * (g[:, :1] * rx + g[:, 1:] * ry)
+        length = np.linalg.norm(bumped, axis=1, keepdims=True)
+        bumped = np.where(length > 0.0, bumped / np.maximum(length, 1e-300), n)
+        mixed = material.bump_strength * bumped + (1.0 - material.bump_strength) * n
+        out[loc] = mixed / np.maximum(np.linalg.norm(mixed, axis=1, keepdims=True), 1e-300)
+    return out

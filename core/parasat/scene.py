@@ -40,17 +40,19 @@ from .commit import write_atomic
 from .nodes import ColorOp, check_uv_transform
 from .texture import Texture
 
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 #: Files without holdout meshes are written as version 1 (readable by older parasat);
 #: a file with a holdout mesh is version 2, which older parasat refuses instead of
 #: rendering the occluder as a visible surface; a file with node-graph images (a UV
 #: transform or colour ops) is version 3, which older parasat refuses instead of
 #: rendering the image without its nodes; a file with area lights or ray-visibility
 #: flags off (a light's cast shadow, diffuse or glossy; the world's camera, diffuse or
-#: glossy) is version 4, which older parasat refuses instead of ignoring them.
+#: glossy) is version 4, which older parasat refuses instead of ignoring them; a file with
+#: a bump map is version 5, which older parasat refuses instead of rendering it flat.
 _FORMAT_VERSION_PLAIN = 1
 _FORMAT_VERSION_HOLDOUT = 2
 _FORMAT_VERSION_NODES = 3
+_FORMAT_VERSION_LIGHTING = 4
 #: The scene's ray-visibility flags (all True by default) and the lights' flags and
 #: area-light fields, as written in the header.
 _WORLD_FLAGS = ("world_camera", "world_diffuse", "world_glossy")
@@ -285,6 +287,14 @@ class Material:
     #: mesh normal by ``normal_strength`` as Cycles does; None: no normal map.
     normal_map: Optional["ImageTexture"] = None
     normal_strength: float = 1.0
+    #: A Bump node's height into the shader's Normal: the image's first channel (its
+    #: ``color_ops`` ending in the colour -> float step) is the height h; the normal is
+    #: Cycles' ``normalize(N - bump_distance grad h)`` (grad h: the surface gradient of h,
+    #: world units; ``bump_distance`` is the node's Distance, negated by Invert) mixed with
+    #: N by ``bump_strength`` ([0, 1]) (:func:`parasat.parameters.bump_mapped`); None: no bump.
+    bump_map: Optional["ImageTexture"] = None
+    bump_strength: float = 1.0
+    bump_distance: float = 1.0
 
     def __post_init__(self):
         if not isinstance(self.color_attribute, (bool, np.bool_)):  # "false" must not switch it on
@@ -295,6 +305,12 @@ class Material:
             raise ValueError(f"material {self.name!r}: normal_strength must be a finite number >= 0, got "
                              f"{self.normal_strength!r}")
         self.normal_strength = float(self.normal_strength)
+        if not (np.isfinite(self.bump_strength) and 0.0 <= self.bump_strength <= 1.0):
+            raise ValueError(f"material {self.name!r}: bump_strength must be in [0, 1], got {self.bump_strength!r}")
+        if not np.isfinite(self.bump_distance):
+            raise ValueError(f"material {self.name!r}: bump_distance must be a finite number, got "
+                             f"{self.bump_distance!r}")
+        self.bump_strength, self.bump_distance = float(self.bump_strength), float(self.bump_distance)
         unknown = sorted(set(self.parameter_images) - set(PARAMETER_MAPS))
         if unknown:
             raise ValueError(f"material {self.name!r}: parameter_images may hold {PARAMETER_MAPS}, got {unknown}")
@@ -533,6 +549,9 @@ def _material_header(k: int, mat: Material, arrays: dict) -> dict:
     if getattr(mat, "normal_map", None) is not None:
         entry["normal_map"] = _image_header(mat.normal_map, f"material{k}_normal_map", arrays)
         entry["normal_strength"] = float(mat.normal_strength)
+    if getattr(mat, "bump_map", None) is not None:
+        entry["bump_map"] = _image_header(mat.bump_map, f"material{k}_bump_map", arrays)
+        entry["bump_strength"], entry["bump_distance"] = float(mat.bump_strength), float(mat.bump_distance)
     maps = getattr(mat, "parameter_images", {})
     if maps:
         entry["parameter_images"] = {name: _image_header(im, f"material{k}_{name}", arrays)
@@ -557,8 +576,10 @@ def save_scene(scene: Scene, path) -> None:
                     for m in scene.materials)
     any_lighting = any(light.type == "AREA" or not all(getattr(light, f) for f in _LIGHT_FLAGS)
                        for light in scene.lights) or not all(getattr(scene, f) for f in _WORLD_FLAGS)
-    version = (FORMAT_VERSION if any_lighting else _FORMAT_VERSION_NODES if any_nodes
-               else _FORMAT_VERSION_HOLDOUT if any_holdout else _FORMAT_VERSION_PLAIN)
+    any_bump = any(getattr(m, "bump_map", None) is not None for m in scene.materials)
+    version = (FORMAT_VERSION if any_bump else _FORMAT_VERSION_LIGHTING if any_lighting
+               else _FORMAT_VERSION_NODES if any_nodes else _FORMAT_VERSION_HOLDOUT if any_holdout
+               else _FORMAT_VERSION_PLAIN)
     header = {"format": "parasat-scene", "version": version, "name": scene.name,
               "camera": _camera_header(scene.camera), "meshes": [], "materials": [], "lights": [],
               "film_transparent": bool(getattr(scene, "film_transparent", False)),
@@ -668,6 +689,10 @@ def _material_from_header(k: int, m: dict, data, path) -> Material:
     if m.get("normal_map") is not None:
         extra["normal_map"] = _image_from_header(m["normal_map"], f"material{k}_normal_map", data)
         extra["normal_strength"] = float(m.get("normal_strength", 1.0))
+    if m.get("bump_map") is not None:
+        extra["bump_map"] = _image_from_header(m["bump_map"], f"material{k}_bump_map", data)
+        extra["bump_strength"] = float(m.get("bump_strength", 1.0))
+        extra["bump_distance"] = float(m.get("bump_distance", 1.0))
     maps = m.get("parameter_images", {})
     if not isinstance(maps, dict):
         raise ValueError(f"{path}: material {m['name']!r}: parameter_images must be an object, got {maps!r}")

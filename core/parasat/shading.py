@@ -34,7 +34,7 @@ import numpy as np
 
 from . import lighting
 from .geometry import corner_color_at
-from .parameters import emission_from_maps, normal_mapped, parameter_values
+from .parameters import bump_mapped, emission_from_maps, normal_mapped, parameter_values
 from .samples import shading_points, surface_samples
 from .scene import Scene
 
@@ -201,7 +201,7 @@ def _map_footprints(setup, samples: ShadingSamples):
     among them reads parameter or normal maps (one linearisation for both), else None."""
     mats = setup.scene.materials
     if not any(mats[int(mi)].parameter_images or mats[int(mi)].normal_map is not None
-               for mi in np.unique(samples.material)):
+               or mats[int(mi)].bump_map is not None for mi in np.unique(samples.material)):
         return None
     return surface_samples(setup.geometry, samples.triangle, samples.x, samples.y, jacobian="analytic",
                            max_footprint=setup.max_footprint)
@@ -231,13 +231,15 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
     tri, x, y, mats = samples.triangle, samples.x, samples.y, samples.material
     footprints = _map_footprints(setup, samples)
     pw, nrm, geo, wi = _view_facing(geom, tri, x, y, c2w)
-    nrm = normal_mapped(setup, samples, nrm, footprints)
-    maps = parameter_values(setup, samples, footprints)
-    gid = occ.offsets[geom.mesh[tri]] + geom.source[tri] if occ is not None else None
 
     def subpixel_points(idx, dx, dy):  # world points at pixel offsets, on the pixel's triangle plane
         pcs, _ = shading_points(geom, tri[idx], x[idx] + dx, y[idx] + dy)
         return pcs @ c2w[:3, :3].T + c2w[:3, 3]
+
+    nrm = normal_mapped(setup, samples, nrm, footprints)
+    nrm = bump_mapped(setup, samples, nrm, footprints, subpixel_points)
+    maps = parameter_values(setup, samples, footprints)
+    gid = occ.offsets[geom.mesh[tri]] + geom.source[tri] if occ is not None else None
 
     if pixel_shadow_edges:
         pixel_ij = np.stack([np.floor(x), np.floor(y)], axis=1).astype(np.int64)

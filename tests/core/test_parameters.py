@@ -153,3 +153,42 @@ def test_an_emission_map_replaces_the_emission_colour_and_travels_in_scene_files
     loaded = load_scene(tmp_path / "e.npz")
     assert sorted(loaded.materials[0].parameter_images) == ["emission"]
     assert np.array_equal(render(loaded, "msat").image, render(scene, "msat").image)
+
+
+def _bumped_plane(slope, distance=1.0, strength=1.0):
+    """The normal-mapped test plane with a height ramp h = slope * u (UV per world unit: 1/2) instead."""
+    scene = _normal_mapped_plane((0.5, 0.5, 1.0))
+    material = scene.materials[0]
+    material.normal_map = None
+    u = (np.arange(64) + 0.5) / 64
+    ramp = np.repeat(np.broadcast_to(slope * u, (64, 64))[..., None], 3, axis=2).copy()
+    material.bump_map = ImageTexture(Texture(ramp, wrap="extend"), interpolation="Linear")
+    material.bump_distance, material.bump_strength = distance, strength
+    return scene
+
+
+@pytest.mark.parametrize("distance,strength", [(1.0, 1.0), (-0.5, 1.0), (1.0, 0.4)])
+def test_a_bump_tilts_the_normal_against_the_height_gradient(distance, strength):
+    # h = 0.8 u, u = (x + 1) / 2: grad h = (0.4, 0, 0) per world unit; N' = normalize(N - d grad h)
+    image = render(_bumped_plane(0.8, distance, strength), "msat").image
+    n = np.array([0.0, 0.0, 1.0])
+    bumped = n - distance * np.array([0.4, 0.0, 0.0])
+    bumped /= np.linalg.norm(bumped)
+    mixed = strength * bumped + (1 - strength) * n
+    mixed /= np.linalg.norm(mixed)
+    assert image[4, 4, 0] == pytest.approx(mixed[2], abs=1e-5)  # Lambert from +z, E = pi: cos
+
+
+def test_scene_files_carry_bump_maps_as_version_5(tmp_path):
+    import json
+
+    scene = _bumped_plane(0.8, distance=-0.3, strength=0.6)
+    save_scene(scene, tmp_path / "b.npz")
+    assert json.loads(bytes(np.load(tmp_path / "b.npz")["header"]).decode())["version"] == 5
+    loaded = load_scene(tmp_path / "b.npz")
+    material = loaded.materials[0]
+    assert material.bump_map is not None and (material.bump_distance, material.bump_strength) == (-0.3, 0.6)
+    assert np.array_equal(render(loaded, "msat").image, render(scene, "msat").image)
+    from parasat.plan import make_plan
+
+    assert "bump height from" in str(make_plan(scene, "msat"))
