@@ -11,9 +11,11 @@ from dataclasses import dataclass, field
 from typing import List, Optional
 
 import numpy as np
-from parasat.scene import Material
+from parasat.nodes import apply_color_ops
+from parasat.scene import ImageTexture, Material
+from parasat.texture import Texture
 
-from .chains import color_attribute_of, color_source, image_uv_map
+from .chains import color_attribute_of, color_source, float_source, image_uv_map
 from .images import texture_from_image_node
 from .nodes import socket_named, upstream
 from .principled import (OLD_SOCKET_NAMES, PARAMETER_SOCKETS, bump_source, normal_map_source, parameter_sources,
@@ -37,6 +39,9 @@ class SurfaceInfo:
     #: Image Texture node whose Alpha output is the surface's opacity (Mix Shader Fac or
     #: Principled Alpha), or None.
     alpha_node: Optional[object] = None
+    #: The opacity from another image (a float from an Image Texture's Color: luminance, a
+    #: Separate Color channel, float nodes): (Image Texture node, ops, UV map, UV transform), or None.
+    alpha_map: Optional[tuple] = None
     #: Input sockets whose links parasat reads (``as_pointer()`` values); any other linked
     #: input upstream of the Material Output is reported as not evaluated.
     read_sockets: set = field(default_factory=set)
@@ -110,6 +115,10 @@ def _opacity_of(shader, name, warnings, read):
         return surface, ("constant", value if transparent_first else 1.0 - value)
     if src.type == "TEX_IMAGE" and out.name == "Alpha" and transparent_first:
         return surface, ("alpha", src)
+    if transparent_first:
+        found = float_source(fac, name, [], f"the Fac of Mix Shader {shader.name!r}", read)
+        if found[0] is not None:
+            return surface, ("map", found)
     warnings.append(f"material {name!r}: the Fac of Mix Shader {shader.name!r} comes from "
                     f"{'the Alpha of' if out.name == 'Alpha' else 'a'} {src.bl_label!r} node "
                     f"({src.name!r}, output {out.name!r}) in a way parasat does not evaluate (it reads Fac = "
@@ -137,6 +146,11 @@ class _SurfaceReader:
         """
         self.read.add(sock.as_pointer())
         attribute = color_attribute_of(sock)
+        if attribute is not None and opacity[0] == "map":
+            self.warn(f"the opacity comes from image {opacity[1][0].name!r} while a colour attribute gives the "
+                      f"colour; parasat reads an opacity map with an image or constant colour only, so the surface "
+                      f"renders opaque")
+            opacity = OPAQUE
         if attribute is not None:
             return SurfaceInfo(shading=shading, base_color=(1.0, 1.0, 1.0, 1.0), emission_strength=strength,
                                read_sockets=self.read, color_attribute=attribute,
@@ -150,6 +164,12 @@ class _SurfaceReader:
         kind, value = opacity
         if kind == "constant":
             info.alpha = float(value)
+        elif kind == "map":
+            map_node, ops = value
+            uv_map, transform = image_uv_map(map_node, self.name, self.warnings, self.read)
+            info.alpha_map = (map_node, ops, uv_map, transform)
+            if node is None:
+                info.uv_map = uv_map
         elif node is not None and value == node:
             info.alpha_node = node
         else:
@@ -181,6 +201,10 @@ def _principled_opacity(shader, opacity, reader):
         return ("constant", opacity[1] * float(alpha_sock.default_value)) if opacity[0] == "constant" else opacity
     if src.type == "TEX_IMAGE" and out.name == "Alpha" and opacity == OPAQUE:
         return "alpha", src
+    if opacity == OPAQUE:
+        found = float_source(alpha_sock, reader.name, [], "the Principled BSDF's Alpha", reader.read)
+        if found[0] is not None:
+            return "map", found
     reader.warn(f"the Principled BSDF's Alpha comes from a {src.bl_label!r} node ({src.name!r}, output "
                 f"{out.name!r}), which parasat does not evaluate; rendering the surface opaque")
     return opacity
@@ -501,12 +525,80 @@ def slot_texture(info, mat_name, warnings, no_image_use):
         The image with its UV transform and colour ops (:func:`image_with_nodes`), None
         when no node gives one or the node has no image.
     """
+    if info.alpha_map is not None:
+        return _with_opacity_map(info, mat_name, warnings, no_image_use)
     if info.image_node is None:
         return None, no_image_use
     image, use, image_warnings = texture_from_image_node(info.image_node, mat_name,
                                                          alpha_as_opacity=info.alpha_node is not None)
     warnings.extend(image_warnings)
     return image_with_nodes(image, info), use
+
+
+def _texel_rgba(image, use):
+    """The texels (h, w, 4) of a core ImageTexture as its Color output gives them (associated
+    where *use* is ASSOCIATED), alpha its own (1 without)."""
+    t = image.texture
+    px = t.pixels.reshape(t.height, t.width, t.channels) * t.integer_scale
+    out = np.ones((t.height, t.width, 4))
+    out[..., :3] = px[..., :1] if t.channels <= 2 else px[..., :3]
+    if t.channels in (2, 4):
+        out[..., 3] = px[..., -1]
+        if use == "ASSOCIATED" and image.alpha_mode == "STRAIGHT":
+            out[..., :3] *= out[..., 3:]
+    return out
+
+
+def _opacity_map_mismatch(colour, opacity, info):
+    """Why an opacity map cannot be merged with the colour image (None: it can)."""
+    if colour.udim_tiles or opacity.udim_tiles:
+        return "one of them is a UDIM image"
+    if (colour.texture.width, colour.texture.height) != (opacity.texture.width, opacity.texture.height):
+        return "their sizes differ"
+    same_map = (info.uv_transform is None and info.alpha_map[3] is None) or (
+        info.uv_transform is not None and info.alpha_map[3] is not None
+        and np.allclose(info.uv_transform, info.alpha_map[3]))
+    if not same_map or info.uv_map != info.alpha_map[2]:
+        return "they read different UV maps or Mappings"
+    if (colour.texture.wrap, colour.interpolation) != (opacity.texture.wrap, opacity.interpolation):
+        return "their extensions or interpolations differ"
+    return None
+
+
+def _with_opacity_map(info, mat_name, warnings, no_image_use):
+    """``(ImageTexture, "TRANSPARENCY")``: the colour (image or constant) with the opacity map's
+    f(texel) as its alpha, texel by texel, so colour and opacity filter premultiplied as Cycles'
+    pixel average of colour x opacity; ``(colour image, its use)`` with a warning when the two
+    images cannot be merged (the surface then renders opaque)."""
+    map_node, ops, _uv_map, transform = info.alpha_map
+    opacity, opacity_use, image_warnings = texture_from_image_node(map_node, mat_name)
+    warnings.extend(image_warnings)
+    colour, use = None, no_image_use
+    if info.image_node is not None:
+        colour, use, image_warnings = texture_from_image_node(info.image_node, mat_name)
+        warnings.extend(image_warnings)
+        colour = image_with_nodes(colour, info)
+    if opacity is None:
+        return colour, use
+    base = colour if colour is not None else opacity
+    problem = None if colour is None else _opacity_map_mismatch(colour, opacity, info)
+    if problem is not None:
+        warnings.append(f"material {mat_name!r}: the opacity comes from image node {map_node.name!r}, which parasat "
+                        f"merges with the colour image texel by texel, but {problem}; the surface renders opaque")
+        return colour, use
+    t = opacity.texture
+    alpha = np.clip(apply_color_ops(ops, _texel_rgba(opacity, opacity_use)[..., :3].reshape(-1, 3))[:, 0], 0.0, 1.0)
+    rgb = (_texel_rgba(colour, use)[..., :3] if colour is not None
+           else np.broadcast_to(np.asarray(info.base_color[:3], dtype=np.float64), (t.height, t.width, 3)))
+    texels = np.concatenate([rgb, alpha.reshape(t.height, t.width, 1)], axis=2)
+    if base.srgb_encoded is not None:
+        warnings.append(f"material {mat_name!r}: with its opacity from image node {map_node.name!r}, the colour "
+                        f"image is interpolated in linear values, not in its sRGB bytes as Cycles does")
+    merged = ImageTexture(texture=Texture(texels, wrap=base.texture.wrap, name=base.texture.name),
+                          interpolation=base.interpolation, colorspace=base.colorspace, source=base.source,
+                          uv_transform=colour.uv_transform if colour is not None else transform,
+                          color_ops=colour.color_ops if colour is not None else ())
+    return merged, "TRANSPARENCY"
 
 
 def core_material(info, mat_name, image, use, **extra) -> Material:

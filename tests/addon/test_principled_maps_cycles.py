@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import bpy
-from addon_helpers import make_image, random_texture
+from addon_helpers import make_image, random_texture, render_cycles_exr
 from test_fidelity_cycles import parasat_render
 from test_nodes_cycles import _photo_plane, _sun_and_camera, mix_node, whole_image_errors
 
@@ -111,3 +111,67 @@ def test_bump_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, shad
           f"{f', {tiles}x{tiles} tiles' if tiles else ''}): whole-image RMSE against Cycles 1024 spp: parasat "
           f"{ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}, parasat without the bump {flat_err:.4f}")
     assert ours_err <= cycles_err < flat_err
+
+
+def _opacity_material(colour_image, opacity_image, wiring, size):
+    """Emission (Mix Shader with a Transparent BSDF, Fac from another image's channel) or Principled
+    (Alpha from another image's luminance through a Math node) cut-outs, Closest images."""
+    from addon_helpers import node_material
+
+    mat, nt, out = node_material("cutout")
+    tex, otex = nt.nodes.new("ShaderNodeTexImage"), nt.nodes.new("ShaderNodeTexImage")
+    tex.image, otex.image = colour_image, opacity_image
+    tex.interpolation = otex.interpolation = "Closest"
+    if wiring == "mix-channel":
+        em, clear, mix = (nt.nodes.new(t) for t in ("ShaderNodeEmission", "ShaderNodeBsdfTransparent",
+                                                    "ShaderNodeMixShader"))
+        sep = nt.nodes.new("ShaderNodeSeparateColor")
+        nt.links.new(otex.outputs["Color"], sep.inputs[0])
+        nt.links.new(sep.outputs["Green"], mix.inputs["Fac"])
+        nt.links.new(tex.outputs["Color"], em.inputs["Color"])
+        nt.links.new(clear.outputs[0], mix.inputs[1])
+        nt.links.new(em.outputs[0], mix.inputs[2])
+        nt.links.new(mix.outputs[0], out.inputs["Surface"])
+    else:
+        bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+        bsdf.inputs["Base Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+        bsdf.inputs["Emission Strength"].default_value = 1.0
+        nt.links.new(tex.outputs["Color"], bsdf.inputs["Emission Color"])
+        power = nt.nodes.new("ShaderNodeMath")
+        power.operation = "POWER"
+        power.inputs[1].default_value = 0.5
+        nt.links.new(otex.outputs["Color"], power.inputs[0])
+        nt.links.new(power.outputs[0], bsdf.inputs["Alpha"])
+        nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
+    return mat
+
+
+@pytest.mark.parametrize("wiring,size", [("mix-channel", 4), ("principled-luminance", 4), ("mix-channel", 64)],
+                         ids=["mix-fac-channel", "principled-alpha-luminance", "mix-fac-channel-minified"])
+def test_opacity_from_another_image_matches_cycles(addon_module, tmp_path, wiring, size):
+    from test_fidelity_cycles import edge_free_view, error
+
+    opacity_texels = random_texture(size, size, seed=8, levels=255)
+    opacity_texels[::2, ::2, :3] = 0.0  # fully clear texels too
+
+    def material(_texels):  # the images are made after edge_free_view empties the scene
+        colour = make_image("colour", random_texture(size, size, seed=3, levels=255))
+        opacity = make_image("opacity", opacity_texels, colorspace="Non-Color")
+        return _opacity_material(colour, opacity, wiring, size)
+
+    edge_free_view(None, material, size=(14, 14) if size == 4 else (4, 4))
+    principled = wiring.startswith("principled")
+    ref = render_cycles_exr(tmp_path / "ref.exr", 256 if principled or size > 4 else 4)
+    ours, ex = parasat_render()
+    assert not ex.warnings, ex.warnings
+    assert ex.scene.materials[0].texture_alpha == "TRANSPARENCY"
+    rgb, alpha = error(ours[..., :3], ref[..., :3]), error(ours[..., 3], ref[..., 3])
+    c16 = render_cycles_exr(tmp_path / "c16.exr", 16, seed=5)
+    e16 = error(c16, ref)[0]
+    print(f"opacity map ({wiring}, {size}x{size}): RGB mean |error| {rgb[0]:.2e} max {rgb[1]:.2e}; alpha mean "
+          f"{alpha[0]:.2e} max {alpha[1]:.2e}; Cycles 16 spp mean |error| {e16:.2e}")
+    assert ref[..., 3].min() < 0.5
+    if principled or size > 4:  # stochastic transparency / many texels per pixel: against 16 spp
+        assert error(ours, ref)[0] < e16
+    else:
+        assert rgb[1] < 2e-3 and alpha[1] < 2e-3
