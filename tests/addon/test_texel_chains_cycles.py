@@ -86,6 +86,10 @@ def _combine(mode, legacy=False):
 @pytest.mark.parametrize("mode,legacy", [("RGB", False), ("HSV", False), ("HSL", False), ("RGB", True)],
                          ids=["rgb", "hsv", "hsl", "legacy-combine-rgb"])
 def test_combine_of_one_images_channels_matches_cycles(addon_module, tmp_path, mode, legacy):
+    import bpy
+
+    if legacy and bpy.app.version >= (5, 0):
+        pytest.skip("Blender 5.0 has no Separate RGB / Combine RGB nodes")
     err, ex = _check_against_cycles(tmp_path, _hdr_texels(lo=0.0, hi=1.0), _combine(mode, legacy))
     (op,) = ex.scene.materials[0].image.color_ops
     assert op.kind == "COMBINE" and [len(b) for b in op.branches] == [2, 0, 1]
