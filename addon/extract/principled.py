@@ -10,13 +10,14 @@ from .chains import color_source, float_source, image_uv_map
 from .nodes import socket_named, upstream
 
 #: Principled inputs that may come from an image: (Blender 4.x socket name, core parameter name).
-PARAMETER_SOCKETS = (("Roughness", "roughness"), ("Metallic", "metallic"), ("Emission Color", "emission"))
+PARAMETER_SOCKETS = (("Roughness", "roughness"), ("Metallic", "metallic"),
+                     ("Specular IOR Level", "specular_ior_level"), ("Emission Color", "emission"))
 
 #: Parameters read as a colour (the image through colour nodes), not a float.
 COLOUR_PARAMETERS = ("emission",)
 
 #: Blender 3.x names of the sockets of :data:`PARAMETER_SOCKETS` where they differ.
-OLD_SOCKET_NAMES = {"Emission Color": ("Emission",)}
+OLD_SOCKET_NAMES = {"Emission Color": ("Emission",), "Specular IOR Level": ("Specular",)}
 
 #: Principled BSDF inputs that change the surface when non-zero but are not simulated:
 #: what -> (Blender 4.x name, Blender 3.x name or None), in the order they are reported.

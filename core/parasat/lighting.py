@@ -51,7 +51,7 @@ import numpy as np
 from . import area_lights as al
 from . import brdf
 from . import raytrace as rt
-from .parameters import parameter_terms
+from .parameters import ROUGHNESS_LEVELS, SPECULAR_LEVELS, mixed_terms
 from .shadows import WORLD_RAYS, ShadowDecision, decide_shadows, joined_meshes
 
 #: Shadow-ray self-intersection guard, relative to the scene's bounding-box diagonal.
@@ -847,9 +847,9 @@ def _principled_radiance(lit: _Lit, mat, base, surface: SurfacePoints, sel, occl
     cells), the world and the material's emission, at the points *sel*."""
     n_shading, ng_view, wi = surface.n_shading, surface.ng_view, surface.wi
     res = np.zeros((sel.size, 3))
-    for roughness, metallic, idx, weight in _principled_terms(mat, parameters, sel):
+    for roughness, metallic, level, idx, weight in _principled_terms(mat, parameters, sel):
         params = brdf.PrincipledParams(metallic=metallic, roughness=roughness, ior=mat.ior,
-                                       specular_ior_level=mat.specular_ior_level,
+                                       specular_ior_level=level,
                                        specular_tint=tuple(np.asarray(mat.specular_tint, dtype=float)),
                                        multiscatter=bool(mat.glossy_multiscatter))
         at = sel[idx]
@@ -889,11 +889,11 @@ def _area_glossy(setup, area: AreaArrival, shadow: AreaShadow, surface: SurfaceP
 
 
 def _principled_terms(mat, parameters, sel):
-    """``[(roughness, metallic, local indices, weights or None), ...]`` whose weighted shadings
-    add up to each point's: one term with the material's constants, or the mixes of
-    :func:`parasat.parameters.parameter_terms` for points whose parameters come from images."""
-    if not parameters or not ({"roughness", "metallic"} & set(parameters)):
-        return [(mat.roughness, mat.metallic, np.arange(sel.size), None)]
+    """``[(roughness, metallic, specular IOR level, local indices, weights or None), ...]`` whose
+    weighted shadings add up to each point's: one term with the material's constants, or the
+    mixes of :func:`parasat.parameters.mixed_terms` for points whose parameters come from images."""
+    if not parameters or not ({"roughness", "metallic", "specular_ior_level"} & set(parameters)):
+        return [(mat.roughness, mat.metallic, mat.specular_ior_level, np.arange(sel.size), None)]
     s = next(iter(parameters.values())).shape[1]
 
     def column(name, constant):
@@ -902,4 +902,6 @@ def _principled_terms(mat, parameters, sel):
             return np.full((sel.size, s), constant)
         return np.where(np.isnan(values[sel]), constant, values[sel])
 
-    return parameter_terms(column("roughness", mat.roughness), column("metallic", mat.metallic))
+    columns = [(column("roughness", mat.roughness), ROUGHNESS_LEVELS), (column("metallic", mat.metallic), 1),
+               (column("specular_ior_level", mat.specular_ior_level), SPECULAR_LEVELS)]
+    return [(*values, idx, w) for values, idx, w in mixed_terms(columns)]

@@ -621,7 +621,8 @@ def describe_parameter_maps(material) -> str:
         tex = image.texture
         parts.append(f"{name} from {tex.name} {tex.width}x{tex.height}{' via ' + chain if chain else ''}"
                      + {"metallic": " (metallic: exact mix of 0 and 1)",
-                        "emission": " (emission colour: the mean over the footprint, exact: emission is linear)"}.get(
+                        "emission": " (emission colour: the mean over the footprint, exact: emission is linear)",
+                        "specular_ior_level": " (mean over 4 x 4 parts of the footprint, between 1/32 levels)"}.get(
                          name, " (mean over 4 x 4 parts of the footprint, between 1/64 roughness levels)"))
     normal_map = getattr(material, "normal_map", None)
     if normal_map is not None:

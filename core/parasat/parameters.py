@@ -20,6 +20,7 @@ pixel coordinates (pixel (i, j) has centre (i + 0.5, j + 0.5)).
 """
 from __future__ import annotations
 
+import itertools
 from typing import Dict
 
 import numpy as np
@@ -29,7 +30,10 @@ from .scene import Material
 from .texel import surface_rgba
 
 #: The parameter maps whose first channel is a per-pixel scalar (:func:`parameter_values`).
-SCALAR_MAPS = ("roughness", "metallic")
+SCALAR_MAPS = ("roughness", "metallic", "specular_ior_level")
+
+#: Specular IOR Level levels 0, 1/32, ..., 1 between which a per-pixel level is interpolated.
+SPECULAR_LEVELS = 32
 
 #: Roughness levels 0, 1/64, ..., 1 between which a per-pixel roughness is interpolated.
 ROUGHNESS_LEVELS = 64
@@ -163,27 +167,63 @@ def parameter_terms(roughness, metallic, levels: int = ROUGHNESS_LEVELS):
         splits between the two neighbouring levels and its metallic between 0 and 1
         (the BSDF is affine in metallic; constant columns keep their own value).
     """
-    n, s = roughness.shape
+    return [(v[0], v[1], idx, w) for v, idx, w in mixed_terms([(roughness, levels), (metallic, 1)])]
+
+
+def _level_split(values, levels):
+    """``(level values, lower level index (m,), upper weight (m,))`` of one parameter's flattened
+    values: its own value where it is one constant (weight 0), else each value split between
+    the neighbouring levels k / *levels* (1: between 0 and 1)."""
+    flat = values.ravel()
+    if np.unique(flat).size == 1:
+        return np.array([float(flat[0])]), np.zeros(flat.size, dtype=np.int64), np.zeros(flat.size)
+    q = np.clip(flat, 0.0, 1.0) * levels
+    lo = np.minimum(np.floor(q), levels - 1).astype(np.int64)
+    return np.arange(levels + 1) / levels, lo, q - lo
+
+
+def mixed_terms(columns):
+    """The parameter combinations whose weighted shadings add up to each point's mean shading.
+
+    Parameters
+    ----------
+    columns : list of (ndarray (n, S), int)
+        Per parameter, each point's values at S sub-footprints (a column of constants where
+        it has no map) and the levels k / L between which its values are interpolated (L = 1
+        for a parameter the BSDF is affine in: metallic).
+
+    Returns
+    -------
+    list of (tuple of floats, point indices, weights)
+        One value per parameter, the points using the combination and their weights
+        (per point they sum to 1: each sub-footprint weighs 1 / S), in increasing order of
+        the first parameter's level, then the second's ...
+    """
+    n, s = columns[0][0].shape
+    splits = [_level_split(values, levels) for values, levels in columns]
     point = np.repeat(np.arange(n), s)
-    r_const = bool(np.all(roughness == roughness[:, :1])) and np.unique(roughness[:, 0]).size == 1
-    m_const = bool(np.all(metallic == metallic[:, :1])) and np.unique(metallic[:, 0]).size == 1
-    if r_const:
-        r_parts = [(float(roughness[0, 0]), np.ones(n * s))]
-    else:
-        q = np.clip(roughness.ravel(), 0.0, 1.0) * levels
-        lo = np.minimum(np.floor(q), levels - 1).astype(np.int64)
-        w = q - lo
-        r_parts = [(k / levels, np.where(lo == k, 1.0 - w, 0.0) + np.where(lo + 1 == k, w, 0.0))
-                   for k in np.unique(np.concatenate([lo, lo + 1]))]
-    m_flat = metallic.ravel()
-    m_parts = [(float(metallic[0, 0]), np.ones(n * s))] if m_const else [(0.0, 1.0 - m_flat), (1.0, m_flat)]
+    sizes = [table.size for table, _, _ in splits]
+    keys, points, weights = [], [], []
+    for corner in itertools.product((0, 1), repeat=len(splits)):
+        key, w = np.zeros(point.size, dtype=np.int64), np.full(point.size, 1.0 / s)
+        for (table, lo, up), size, b in zip(splits, sizes, corner):
+            key = key * (size + 1) + lo + b
+            w = w * (up if b else 1.0 - up)
+        keep = w > 0.0
+        keys.append(key[keep])
+        points.append(point[keep])
+        weights.append(w[keep])
+    pair, inverse = np.unique(np.concatenate(keys) * n + np.concatenate(points), return_inverse=True)
+    total = np.bincount(inverse.ravel(), weights=np.concatenate(weights))
+    key_of, point_of = pair // n, pair % n
+    bounds = np.flatnonzero(np.diff(key_of)) + 1
     terms = []
-    for r, wr in r_parts:
-        for m, wm in m_parts:
-            weight = np.bincount(point, weights=wr * wm, minlength=n) / s
-            idx = np.nonzero(weight > 0.0)[0]
-            if idx.size:
-                terms.append((r, m, idx, weight[idx]))
+    for start, stop in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [pair.size]])):
+        code, values = int(key_of[start]), []
+        for (table, _, _), size in zip(reversed(splits), reversed(sizes)):
+            code, index = divmod(code, size + 1)
+            values.append(float(table[index]))
+        terms.append((tuple(reversed(values)), point_of[start:stop], total[start:stop]))
     return terms
 
 

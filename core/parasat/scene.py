@@ -60,7 +60,7 @@ _LIGHT_FLAGS = ("cast_shadow", "diffuse", "glossy")
 
 #: Material parameters that may come from an image (``Material.parameter_images``): the
 #: scalar ones (the image's first channel) and the PRINCIPLED emission colour (its RGB).
-PARAMETER_MAPS = ("roughness", "metallic", "emission")
+PARAMETER_MAPS = ("roughness", "metallic", "specular_ior_level", "emission")
 
 #: What happens to the meshes other than the main one (see :func:`apply_occluders`).
 OCCLUDER_MODES = ("none", "holdout", "render")

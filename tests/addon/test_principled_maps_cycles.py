@@ -175,3 +175,37 @@ def test_opacity_from_another_image_matches_cycles(addon_module, tmp_path, wirin
         assert error(ours, ref)[0] < e16
     else:
         assert rgb[1] < 2e-3 and alpha[1] < 2e-3
+
+
+def _specular_scene(roughness):
+    """A sunlit Principled plane (sun towards the camera: highlights): Base Color from a photo, the
+    Specular IOR Level from the red channel of a Non-Color map (0 .. 1)."""
+    scene, plane, mat, nt, out, colour = _photo_plane("shiny", 16)
+    spec = nt.nodes.new("ShaderNodeTexImage")
+    spec.image = make_image("spec", random_texture(8, 8, seed=21, levels=255), colorspace="Non-Color")
+    spec.interpolation = "Closest"
+    sep = nt.nodes.new("ShaderNodeSeparateColor")
+    nt.links.new(spec.outputs["Color"], sep.inputs[0])
+    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    bsdf.inputs["Roughness"].default_value = roughness
+    nt.links.new(colour.outputs["Color"], bsdf.inputs["Base Color"])
+    nt.links.new(sep.outputs["Red"], bsdf.inputs["Specular IOR Level"])
+    nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
+    plane.data.materials.append(mat)
+    _sun_and_camera(scene, plane, (-55.0, 0.0, 10.0))
+
+
+def test_specular_ior_level_map_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path):
+    _specular_scene(0.5)
+    ours, ex = parasat_render()
+    assert not [w for w in ex.warnings if "Specular" in w or "does not evaluate" in w], ex.warnings
+    material = ex.scene.materials[0]
+    assert sorted(material.parameter_images) == ["specular_ior_level"]
+    ours_err, cycles_err, rmse = whole_image_errors(tmp_path, ours)
+    from parasat.render import render
+
+    material.parameter_images = {}  # the socket's constant 0.5 instead
+    without = rmse(render(ex.scene, "msat").image.astype(np.float64))
+    print(f"specular IOR level map: whole-image RMSE against Cycles 1024 spp: parasat {ours_err:.4f}, Cycles 16 "
+          f"spp {cycles_err:.4f}, parasat with the constant level {without:.4f}")
+    assert ours_err <= cycles_err < without

@@ -192,3 +192,22 @@ def test_scene_files_carry_bump_maps_as_version_5(tmp_path):
     from parasat.plan import make_plan
 
     assert "bump height from" in str(make_plan(scene, "msat"))
+
+
+def test_mixed_terms_of_three_parameters_reproduce_each_points_means():
+    from parasat.parameters import SPECULAR_LEVELS, mixed_terms
+
+    rng = np.random.default_rng(5)
+    rough, metal, spec = rng.random((40, 16)), rng.random((40, 16)), rng.random((40, 16))
+    terms = mixed_terms([(rough, ROUGHNESS_LEVELS), (metal, 1), (spec, SPECULAR_LEVELS)])
+    total, means = np.zeros(40), np.zeros((3, 40))
+    for values, idx, w in terms:
+        np.add.at(total, idx, w)
+        for k in range(3):
+            np.add.at(means[k], idx, w * values[k])
+        assert values[1] in (0.0, 1.0) and abs(values[2] * SPECULAR_LEVELS - round(values[2] * SPECULAR_LEVELS)) < 1e-9
+    assert total == pytest.approx(np.ones(40))
+    for k, column in enumerate((rough, metal, spec)):
+        assert means[k] == pytest.approx(column.mean(axis=1))
+    keys = [values for values, _, _ in terms]
+    assert keys == sorted(keys)  # roughness first, then metallic, then the level

@@ -1,6 +1,6 @@
 """The per-texel nodes and maps added for issue 23 read by the add-on in the real Blender binary
 (3.4 on CI): RGB Curves, Combine Color of Separate Color channels through a Math node, an
-Emission Color map, a Bump height and an opacity map from another image, with no warning about
+Emission Color map, a Specular (IOR Level) map, a Bump height and an opacity map from another image, with no warning about
 them, and rendered."""
 from headless_helpers import run_blender_result
 
@@ -74,6 +74,10 @@ cut.image = image("cut", 3)
 sep2 = nt.nodes.new("ShaderNodeSeparateColor" if bpy.app.version >= (3, 3) else "ShaderNodeSeparateRGB")
 nt.links.new(cut.outputs["Color"], sep2.inputs[0])
 nt.links.new(sep2.outputs[2], bsdf.inputs["Alpha"])
+shiny = nt.nodes.new("ShaderNodeTexImage")
+shiny.image = image("shiny", 4)
+nt.links.new(shiny.outputs["Color"], bsdf.inputs["Specular IOR Level" if "Specular IOR Level" in bsdf.inputs
+                                                 else "Specular"])
 plane.data.materials.append(mat)
 bpy.context.view_layer.objects.active = plane
 ex = extract.build_scene(bpy.context, scene.parasat)
@@ -100,6 +104,6 @@ def test_curves_combine_maps_bump_and_opacity_are_read_in_the_blender_binary(tmp
     assert not r["warnings"], r["warnings"]
     # each Combine input carries its own chain from the image: the curves, a channel, the Math node
     assert r["ops"] == ["COMBINE"] and r["branches"] == [["CURVES", "CHANNEL", "MATH"], [], ["CURVES", "CHANNEL"]]
-    assert r["maps"] == ["emission"] and r["bump"] and abs(r["bump_distance"] + 0.2) < 1e-6
+    assert r["maps"] == ["emission", "specular_ior_level"] and r["bump"] and abs(r["bump_distance"] + 0.2) < 1e-6
     assert r["texture_alpha"] == "TRANSPARENCY" and r["curve_error"] < 1e-3
     assert r["finite"] and r["alpha_min"] < 1.0
