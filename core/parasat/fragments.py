@@ -711,7 +711,7 @@ def edge_samples(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, stats, cross
         first = last
     cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     samples = ShadingSamples(triangle=cat["triangle"], x=cat["x"], y=cat["y"], material=cat["material"],
-                             rgba=cat["rgba"], textured=cat["textured"], cx=cat["cx"], cy=cat["cy"])
+                             rgba=cat["rgba"], textured=cat["textured"], cx=cat["cx"], cy=cat["cy"], area=cat["weight"])
     return EdgeSamples(i=pi, j=pj, reasons=reasons, covered=covered, samples=samples, weight=cat["weight"],
                        pixel=cat["pixel"], held=cat["held"])
 

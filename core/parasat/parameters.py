@@ -325,7 +325,8 @@ def bump_mapped(setup, samples, normals, footprints, points_at):
     signed distance), mixed with N by the strength: ``normalize(s N' + (1 - s) N)``. Here
     (gx, gy) are the height's mean derivatives over the pixel footprint
     (:func:`bump_gradients`) and dPdx, dPdy the differences of the triangle-plane points
-    half a pixel either side. The unnormalised N' is linear in (gx, gy), so its pixel mean
+    half a footprint either side (half a pixel; less for an edge fragment, whose footprint
+    is scaled to its visible area). The unnormalised N' is linear in (gx, gy), so its pixel mean
     is exact; the pixel's shading uses the normalised mean, which is Cycles' mean of the
     normalised normals where the slope varies little inside the pixel (diffuse light under
     a sun is linear in the unnormalised normal only up to that normalisation, while n.l > 0).
@@ -352,8 +353,10 @@ def bump_mapped(setup, samples, normals, footprints, points_at):
         loc = np.nonzero(mats == mi)[0]
         g = bump_gradients(material, footprints.uv[loc], footprints.jacobian[loc], setup.method,
                            setup.filter_options)
-        dpdx = points_at(loc, 0.5, 0.0) - points_at(loc, -0.5, 0.0)
-        dpdy = points_at(loc, 0.0, 0.5) - points_at(loc, 0.0, -0.5)
+        # the footprint's own axes: an edge fragment's is scaled to its visible area (samples.area)
+        half = 0.5 * (np.ones(loc.size) if samples.area is None else np.sqrt(np.clip(samples.area[loc], 1e-6, 1.0)))
+        dpdx = points_at(loc, half, 0.0) - points_at(loc, -half, 0.0)
+        dpdy = points_at(loc, 0.0, half) - points_at(loc, 0.0, -half)
         n = out[loc]
         rx, ry = np.cross(dpdy, n), np.cross(n, dpdx)
         det = (dpdx * rx).sum(axis=1, keepdims=True)

@@ -56,6 +56,9 @@ class ShadingSamples:
     cx, cy : ndarray (n,) or None, where untextured materials read the mesh's corner
         colours (a fragment's visible centroid: the colour is linear over the triangle,
         so its average is its value there); None: (x, y).
+    area : ndarray (n,) or None, an edge fragment's visible area (square pixels): its
+        parameter, normal and bump maps are read over a footprint of that area around
+        (x, y) instead of the whole pixel's; None: whole pixels.
     """
 
     triangle: np.ndarray
@@ -66,12 +69,14 @@ class ShadingSamples:
     textured: np.ndarray
     cx: Optional[np.ndarray] = None
     cy: Optional[np.ndarray] = None
+    area: Optional[np.ndarray] = None
 
     def take(self, rows) -> "ShadingSamples":
         """The samples *rows* (an index or bool array)."""
         return ShadingSamples(self.triangle[rows], self.x[rows], self.y[rows], self.material[rows], self.rgba[rows],
                               self.textured[rows], None if self.cx is None else self.cx[rows],
-                              None if self.cy is None else self.cy[rows])
+                              None if self.cy is None else self.cy[rows],
+                              None if self.area is None else self.area[rows])
 
 
 def base_rgba(setup, samples: ShadingSamples, tally=None) -> np.ndarray:
@@ -198,13 +203,17 @@ def _view_facing(geom, tri, x, y, camera_to_world):
 
 def _map_footprints(setup, samples: ShadingSamples):
     """The analytic footprints of *samples* at their shading points when some material
-    among them reads parameter or normal maps (one linearisation for both), else None."""
+    among them reads parameter, normal or bump maps (one linearisation for all), else None;
+    an edge fragment's footprint is scaled to its visible area (``samples.area``)."""
     mats = setup.scene.materials
     if not any(mats[int(mi)].parameter_images or mats[int(mi)].normal_map is not None
                or mats[int(mi)].bump_map is not None for mi in np.unique(samples.material)):
         return None
-    return surface_samples(setup.geometry, samples.triangle, samples.x, samples.y, jacobian="analytic",
-                           max_footprint=setup.max_footprint)
+    footprints = surface_samples(setup.geometry, samples.triangle, samples.x, samples.y, jacobian="analytic",
+                                 max_footprint=setup.max_footprint)
+    if samples.area is not None:  # an edge fragment's maps: over its visible area, not across the mesh border
+        footprints.jacobian = footprints.jacobian * np.sqrt(np.clip(samples.area, 1e-6, 1.0))[:, None, None]
+    return footprints
 
 
 def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edges: bool = True) -> np.ndarray:
