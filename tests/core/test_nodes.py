@@ -256,7 +256,8 @@ def test_combine_builds_a_colour_from_branches_and_constants_in_rgb_hsv_and_hsl(
         op = ColorOp("COMBINE", values=(mode, 0.0, 0.35, 0.0), branches=(doubled_blue, (), red))
         want = convert(np.stack([2.0 * rgb[:, 2], np.full(2, 0.35), rgb[:, 0]], axis=1))
         assert apply_color_ops((op,), rgb) == pytest.approx(want)
-    assert hsl_to_rgb(np.array([[0.0, 1.0, 0.5], [0.5, 0.0, 0.3]])) == pytest.approx(np.array([[1, 0, 0], [0.3, 0.3, 0.3]]))
+    want = np.array([[1, 0, 0], [0.3, 0.3, 0.3]])
+    assert hsl_to_rgb(np.array([[0.0, 1.0, 0.5], [0.5, 0.0, 0.3]])) == pytest.approx(want)
     op = ColorOp("COMBINE", values=(0.0, 0.0, 0.35, 0.0), branches=(doubled_blue, (), red))
     assert ColorOp.from_dict(op.to_dict()) == op
     assert is_linear_chain((ColorOp("COMBINE", values=(0.0, 0, 0, 0), branches=(red, (), red)),))

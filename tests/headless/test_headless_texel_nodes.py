@@ -1,7 +1,7 @@
 """The per-texel nodes and maps added for issue 23 read by the add-on in the real Blender binary
 (3.4 on CI): RGB Curves, Combine Color of Separate Color channels through a Math node, an
-Emission Color map, a Specular (IOR Level) map, a Bump height and an opacity map from another image, with no warning about
-them, and rendered."""
+Emission Color map, a Specular (IOR Level) map, a Bump height and an opacity map from another
+image, with no warning about them, and rendered."""
 from headless_helpers import run_blender_result
 
 MAKE = r'''
@@ -89,7 +89,8 @@ x = np.array([[0.1, 0.45, 0.8]])
 cm = curves.mapping
 want = [cm.evaluate(cm.curves[k], cm.evaluate(cm.curves[3], float(x[0, k]))) for k in range(3)]
 result = {{"version": bpy.app.version_string, "warnings": ex.warnings,
-    "ops": [o.kind for o in m.image.color_ops], "branches": [[o.kind for o in b] for b in m.image.color_ops[0].branches],
+    "ops": [o.kind for o in m.image.color_ops],
+    "branches": [[o.kind for o in b] for b in m.image.color_ops[0].branches],
     "maps": sorted(m.parameter_images), "bump": m.bump_map is not None, "bump_distance": m.bump_distance,
     "texture_alpha": m.texture_alpha, "curve_error": float(np.abs(apply_color_ops((op,), x)[0] - want).max()),
     "finite": bool(np.isfinite(res.image).all()), "alpha_min": float(res.image[..., 3].min())}}
