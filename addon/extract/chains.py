@@ -2,7 +2,7 @@
 
 An Image Texture's colour may pass through per-texel colour nodes (Mix with a constant
 colour, Invert, Gamma, Bright/Contrast, Hue/Saturation/Value, RGB to BW, Color Ramp)
-and float nodes (Math, Map Range, Clamp) before a shader reads it; its Vector input may
+and float nodes (Math, Map Range, Clamp, Float Curve) before a shader reads it; its Vector input may
 come through Mapping nodes from a UV Map or Texture Coordinate node. This module turns
 those chains into :class:`parasat.nodes.ColorOp` lists (image first) and a 2 x 3 affine
 UV transform, and marks every socket it reads in a *read* set (``as_pointer()`` values)
@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import bpy  # noqa: F401  (first: with pip bpy, mathutils is importable once bpy is imported)
 import mathutils
-from parasat.nodes import (COMBINE_MODES, CURVE_TABLE_SIZE, MATH_ARITY, MATH_OPERATIONS, RAMP_TABLE_SIZE, ColorOp,
-                           compose_uv_transforms, mapping_uv_transform)
+from parasat.nodes import (COMBINE_MODES, CURVE_TABLE_SIZE, MAP_RANGE_TYPES, MATH_ARITY, MATH_OPERATIONS,
+                           RAMP_TABLE_SIZE, ColorOp, compose_uv_transforms, mapping_uv_transform)
 
 from .nodes import socket_by_identifier, upstream
 
@@ -157,6 +157,41 @@ def curves_op(node, size=CURVE_TABLE_SIZE):
                    values=(float(lo), float(hi), 1.0 if mapping.extend == "EXTRAPOLATED" else 0.0, *table))
 
 
+def float_curve_op(node, size=CURVE_TABLE_SIZE):
+    """The FLOAT_CURVE ColorOp of a Float Curve node, tabulated as Cycles does.
+
+    Parameters
+    ----------
+    node : bpy.types.ShaderNodeFloatCurve
+    size : int
+        Table entries (at least 2).
+
+    Returns
+    -------
+    parasat.nodes.ColorOp
+        x from the curve's first to its last point; entry i the curve at ``min + i / (size -
+        1) (max - min)`` (``CurveMapping.evaluate``); extrapolated beyond when the mapping's
+        ``extend`` is EXTRAPOLATED.
+    """
+    mapping = node.mapping
+    mapping.initialize()
+    curve = mapping.curves[0]
+    n = len(curve.points)
+    lo, hi = (curve.points[0].location[0], curve.points[n - 1].location[0]) if n else (0.0, 1.0)
+    table = [float(mapping.evaluate(curve, lo + i / (size - 1) * (hi - lo))) for i in range(size)]
+    return ColorOp("FLOAT_CURVE", factor=float(node.inputs["Factor"].default_value),
+                   values=(float(lo), float(hi), 1.0 if mapping.extend == "EXTRAPOLATED" else 0.0, *table))
+
+
+def _separate_channel(node, out):
+    """The CHANNEL ColorOp of a Separate Color / Separate RGB output, or None (another mode)."""
+    mode = getattr(node, "mode", "RGB")
+    if out.name not in SEPARATE_OUTPUTS or mode not in COMBINE_MODES:
+        return None
+    index = float(SEPARATE_OUTPUTS[out.name])
+    return ColorOp("CHANNEL", values=(index,) if mode == "RGB" else (index, float(COMBINE_MODES.index(mode))))
+
+
 def float_source(sock, material_name, warnings, what, read):
     """``(Image Texture node, ops)`` giving a float socket from an image, or ``(None, ())``.
 
@@ -184,10 +219,9 @@ def float_source(sock, material_name, warnings, what, read):
         return None, ()
     final = ColorOp("RGB_TO_BW", luminance=scene_luminance())
     colour_in = sock_in
-    if node.type in ("SEPARATE_COLOR", "SEPRGB") and out.name in SEPARATE_OUTPUTS \
-            and getattr(node, "mode", "RGB") == "RGB":
-        final = ColorOp("CHANNEL", values=(float(SEPARATE_OUTPUTS[out.name]),))
-        colour_in = node.inputs[0]
+    channel = _separate_channel(node, out) if node.type in ("SEPARATE_COLOR", "SEPRGB") else None
+    if channel is not None:
+        final, colour_in = channel, node.inputs[0]
         read.add(colour_in.as_pointer())
     image_node, ops = color_source(colour_in, material_name, warnings, what, read)
     if image_node is None:
@@ -274,7 +308,7 @@ def color_source(socket, material_name, warnings, what, read):
         if node.type in ("COMBINE_COLOR", "COMBRGB"):
             image, op = combine_source(node, material_name, warnings, what, read)
             return (image, (op,) + tuple(reversed(ops))) if image is not None else (None, ())
-        if (node.type in ("SEPARATE_COLOR", "SEPRGB") and getattr(node, "mode", "RGB") == "RGB") \
+        if (node.type in ("SEPARATE_COLOR", "SEPRGB") and _separate_channel(node, out) is not None) \
                 or float_op_of(node) is not None:  # a float into a colour: grey
             image, float_ops = float_source(socket, material_name, warnings, what, read)
             return (image, float_ops + tuple(reversed(ops))) if image is not None else (None, ())
@@ -344,23 +378,28 @@ def float_op_of(node):
         return ColorOp("MATH", values=(float(MATH_OPERATIONS.index(node.operation)), *consts, float(linked[0]),
                                        1.0 if node.use_clamp else 0.0)), used[linked[0]]
     if node.type == "MAP_RANGE" and getattr(node, "data_type", "FLOAT") == "FLOAT" \
-            and node.interpolation_type == "LINEAR":
+            and node.interpolation_type in MAP_RANGE_TYPES:
         value = node.inputs["Value"]
         ends = [node.inputs[n] for n in ("From Min", "From Max", "To Min", "To Max")]
-        if any(sock.is_linked for sock in ends):
+        steps = node.inputs.get("Steps")
+        if any(sock.is_linked for sock in ends) or (steps is not None and steps.is_linked):
             return None
         return ColorOp("MAP_RANGE", values=tuple(float(sock.default_value) for sock in ends)
-                       + (1.0 if node.clamp else 0.0,)), value
-    if node.type == "CLAMP" and node.clamp_type == "MINMAX":
+                       + (1.0 if node.clamp else 0.0, float(MAP_RANGE_TYPES.index(node.interpolation_type)),
+                          float(steps.default_value) if steps is not None else 4.0)), value
+    if node.type == "CLAMP" and node.clamp_type in ("MINMAX", "RANGE"):
         lo, hi = node.inputs["Min"], node.inputs["Max"]
         if lo.is_linked or hi.is_linked:
             return None
-        return ColorOp("CLAMP", values=(float(lo.default_value), float(hi.default_value))), node.inputs["Value"]
+        return ColorOp("CLAMP", values=(float(lo.default_value), float(hi.default_value),
+                                        1.0 if node.clamp_type == "RANGE" else 0.0)), node.inputs["Value"]
+    if node.type == "CURVE_FLOAT" and not node.inputs["Factor"].is_linked:
+        return float_curve_op(node), node.inputs["Value"]
     return None
 
 
 def float_chain(sock, read):
-    """The float nodes (Math, Map Range, Clamp) feeding *sock*, and the socket above them.
+    """The float nodes (Math, Map Range, Clamp, Float Curve) feeding *sock*, and the socket above them.
 
     Parameters
     ----------

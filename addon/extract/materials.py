@@ -320,7 +320,8 @@ _IGNORED_INPUTS = {"Weight"}
 _READ_NODES = {"OUTPUT_MATERIAL", "MIX_SHADER", "BSDF_TRANSPARENT", "EMISSION", "BSDF_PRINCIPLED", "BSDF_DIFFUSE",
                "TEX_IMAGE", "UVMAP", "TEX_COORD", "MIX", "MIX_RGB", "INVERT", "GAMMA", "BRIGHTCONTRAST", "HUE_SAT",
                "MAPPING", "VERTEX_COLOR", "ATTRIBUTE", "RGBTOBW", "VALTORGB", "SEPARATE_COLOR", "SEPRGB", "NORMAL_MAP",
-               "MATH", "MAP_RANGE", "CLAMP", "CURVE_RGB", "COMBINE_COLOR", "COMBRGB", "BUMP"}
+               "MATH", "MAP_RANGE", "CLAMP", "CURVE_RGB", "COMBINE_COLOR", "COMBRGB", "BUMP",
+               "CURVE_FLOAT"}
 
 
 def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:

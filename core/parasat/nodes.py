@@ -41,7 +41,10 @@ BLEND_MODES = ("MIX", "DARKEN", "MULTIPLY", "BURN", "LIGHTEN", "SCREEN", "DODGE"
 
 #: The per-texel operations :class:`ColorOp` describes.
 OP_KINDS = ("MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT", "RGB_TO_BW", "RAMP", "CHANNEL", "MATH",
-            "MAP_RANGE", "CLAMP", "CURVES", "COMBINE")
+            "MAP_RANGE", "CLAMP", "CURVES", "COMBINE", "FLOAT_CURVE")
+
+#: Map Range interpolations on a float (Blender's identifiers).
+MAP_RANGE_TYPES = ("LINEAR", "STEPPED", "SMOOTHSTEP", "SMOOTHERSTEP")
 
 #: Math node operations simulated on a float (Blender's identifiers). The order is part of the
 #: scene format (:attr:`ColorOp.values` holds the index): new operations are appended.
@@ -110,7 +113,11 @@ class ColorOp:
         operand else 0, 1 to clamp to [0, 1] else 0; or, for every operation, the index,
         the three inputs' constants, the index 0 .. 2 of the input the float arrives on and
         the clamp flag: 6 values, the form the op keeps); MAP_RANGE (from min, from max, to
-        min, to max, 1 to clamp else 0; linear); CLAMP (min, max; min-max). CURVES (RGB
+        min, to max, 1 to clamp else 0; linear; or 7 values: then the interpolation index in
+        :data:`MAP_RANGE_TYPES` and the steps); CLAMP (min, max; min-max; or 3 values: then 1
+        for the RANGE type, which swaps min > max). FLOAT_CURVE (Float Curve, ``factor`` its
+        Fac): as CURVES with a table of floats. CHANNEL may take a second value, the
+        Separate Color mode's index in :data:`COMBINE_MODES` (HSV, HSL channels). CURVES (RGB
         Curves, ``factor`` its Fac): (min x, max x, 1 to extrapolate beyond the curves' ends
         else 0, then the RGB of n >= 2 table entries ``R(C(x)), G(C(x)), B(C(x))`` at ``x =
         min x + i / (n - 1) (max x - min x)``), each channel looked up in its own column as
@@ -149,6 +156,11 @@ class ColorOp:
         object.__setattr__(self, "luminance", tuple(float(v) for v in self.luminance))
         if self.kind == "CHANNEL" and self.values[0] not in (0.0, 1.0, 2.0):
             raise ValueError(f"colour op CHANNEL: the channel must be 0, 1 or 2, got {self.values[0]!r}")
+        if self.kind == "CHANNEL" and len(self.values) == 2 and self.values[1] not in (0.0, 1.0, 2.0):
+            raise ValueError(f"colour op CHANNEL: the mode must index {COMBINE_MODES}, got {self.values[1]!r}")
+        if self.kind == "MAP_RANGE" and len(self.values) == 7 and self.values[5] not in range(len(MAP_RANGE_TYPES)):
+            raise ValueError(f"colour op MAP_RANGE: the interpolation must index {MAP_RANGE_TYPES}, got "
+                             f"{self.values[5]!r}")
         if self.kind == "MATH":
             self._check_math()
         if self.kind == "COMBINE":
@@ -163,7 +175,11 @@ class ColorOp:
             if n < 3 + 6 or (n - 3) % 3:
                 raise ValueError(f"colour op CURVES takes 3 values and an RGB table of at least 2 entries, got {n}")
             return
-        if self.kind == "MATH" and n in (4, 6):
+        if self.kind == "FLOAT_CURVE":
+            if n < 3 + 2:
+                raise ValueError(f"colour op FLOAT_CURVE takes 3 values and a table of at least 2 entries, got {n}")
+            return
+        if (self.kind, n) in (("MATH", 4), ("MATH", 6), ("MAP_RANGE", 7), ("CLAMP", 3), ("CHANNEL", 2)):
             return
         wanted = {"GAMMA": 1, "BRIGHT_CONTRAST": 2, "HUE_SAT": 3, "RAMP": 1 + 3 * RAMP_TABLE_SIZE,
                   "CHANNEL": 1, "MATH": 6, "MAP_RANGE": 5, "CLAMP": 2, "COMBINE": 4}.get(self.kind, 0)
@@ -227,7 +243,7 @@ class ColorOp:
             return f"Mix {self.blend} ({self.factor:g})"
         names = {"INVERT": "Invert", "GAMMA": "Gamma", "BRIGHT_CONTRAST": "Bright/Contrast", "HUE_SAT": "Hue/Sat/Value",
                  "RGB_TO_BW": "RGB to BW", "RAMP": "Color Ramp", "CHANNEL": "Separate Color", "MAP_RANGE": "Map Range",
-                 "CLAMP": "Clamp", "CURVES": "RGB Curves"}
+                 "CLAMP": "Clamp", "CURVES": "RGB Curves", "FLOAT_CURVE": "Float Curve"}
         if self.kind == "MATH":
             return f"Math {MATH_OPERATIONS[int(self.values[0])]}"
         if self.kind == "COMBINE":
@@ -351,7 +367,13 @@ def _apply_one(op: ColorOp, rgb: np.ndarray) -> np.ndarray:
     if op.kind == "RAMP":
         return _ramp_lookup(op.values, rgb @ np.asarray(op.luminance))
     if op.kind == "CHANNEL":
-        return np.repeat(rgb[:, int(op.values[0])][:, None], 3, axis=1)
+        mode = COMBINE_MODES[int(op.values[1])] if len(op.values) == 2 else "RGB"
+        space = rgb_to_hsv(rgb) if mode == "HSV" else rgb_to_hsl(rgb) if mode == "HSL" else rgb
+        return np.repeat(space[:, int(op.values[0])][:, None], 3, axis=1)
+    if op.kind == "FLOAT_CURVE":
+        v = rgb[:, 0]
+        curve = _curves_lookup(op.values, np.repeat(v[:, None], 3, axis=1), columns=1)[:, 0]
+        return np.repeat(_lerp(v, curve, fac)[:, None], 3, axis=1)
     if op.kind in ("MATH", "MAP_RANGE", "CLAMP"):
         return np.repeat(_float_op(op, rgb[:, 0])[:, None], 3, axis=1)
     if op.kind == "CURVES":
@@ -373,17 +395,37 @@ def _safe_divide(a, b):
 def _float_op(op: ColorOp, v) -> np.ndarray:
     """Cycles' Math (svm_math), Map Range (linear) and Clamp (min-max) on floats *v* (n,)."""
     if op.kind == "CLAMP":
-        return np.minimum(np.maximum(v, op.values[0]), op.values[1])
+        lo, hi = op.values[:2]
+        if len(op.values) == 3 and op.values[2] and lo > hi:  # RANGE: the ends in either order
+            lo, hi = hi, lo
+        return np.minimum(np.maximum(v, lo), hi)
     if op.kind == "MAP_RANGE":
-        from_min, from_max, to_min, to_max, clamp = op.values
-        out = to_min + _safe_divide(v - from_min, np.full_like(v, from_max - from_min)) * (to_max - to_min)
-        return np.clip(out, min(to_min, to_max), max(to_min, to_max)) if clamp else out
+        return _map_range(op.values, v)
     operation, x, y, z, slot, clamp = op.values
     inputs = [np.full_like(v, x), np.full_like(v, y), np.full_like(v, z)]
     inputs[int(slot)] = v
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         out = _math(MATH_OPERATIONS[int(operation)], *inputs)
     return np.clip(out, 0.0, 1.0) if clamp else out
+
+
+def _map_range(values, v) -> np.ndarray:
+    """Cycles' Map Range on floats *v* (n,): 0 where from min = from max; the clamp to the target
+    range (either order) when asked."""
+    from_min, from_max, to_min, to_max, clamp = values[:5]
+    kind, steps = (MAP_RANGE_TYPES[int(values[5])], values[6]) if len(values) == 7 else ("LINEAR", 0.0)
+    span = from_max - from_min
+    if span == 0.0:
+        return np.zeros_like(v)
+    factor = (v - from_min) / span
+    if kind == "STEPPED":
+        factor = np.floor(factor * (steps + 1.0)) / steps if steps > 0.0 else np.zeros_like(v)
+    elif kind in ("SMOOTHSTEP", "SMOOTHERSTEP"):
+        t = np.clip((v - min(from_min, from_max)) / abs(span), 0.0, 1.0)
+        smooth = (3.0 - 2.0 * t) * t * t if kind == "SMOOTHSTEP" else t ** 3 * (t * (t * 6.0 - 15.0) + 10.0)
+        factor = 1.0 - smooth if from_min > from_max else smooth
+    out = to_min + factor * (to_max - to_min)
+    return np.clip(out, min(to_min, to_max), max(to_min, to_max)) if clamp else out
 
 
 def _safe_power(a, b):
@@ -433,11 +475,14 @@ def _fract(x):
     return x - np.floor(x)
 
 
-def _curves_lookup(values, rgb) -> np.ndarray:
+def _curves_lookup(values, rgb, columns=3) -> np.ndarray:
     """Cycles' RGB Curves lookup: each channel at its relative position in its table column,
-    linear between entries, extrapolated from the end entries' slope when asked (else clamped)."""
+    linear between entries, extrapolated from the end entries' slope when asked (else clamped);
+    *columns* 1: one table (a Float Curve) for every channel."""
     min_x, max_x, extrapolate = values[:3]
-    table = np.asarray(values[3:], dtype=np.float64).reshape(-1, 3)
+    table = np.asarray(values[3:], dtype=np.float64).reshape(-1, columns)
+    if columns == 1:
+        table = np.repeat(table, 3, axis=1)
     n = table.shape[0]
     span = max_x - min_x
     rel = (rgb - min_x) / (span if span != 0.0 else 1.0)
@@ -452,6 +497,23 @@ def _curves_lookup(values, rgb) -> np.ndarray:
         above = table[-1] + (table[-1] - table[-2]) * (rel - 1.0) * (n - 1)
         out = np.where(low, below, np.where(high, above, out))
     return out
+
+
+def rgb_to_hsl(rgb) -> np.ndarray:
+    """RGB (n, 3) -> HSL (n, 3), as Cycles' ``rgb_to_hsl`` (lightness at most 1)."""
+    rgb = np.asarray(rgb, dtype=np.float64)
+    cmax, cmin = rgb.max(axis=1), rgb.min(axis=1)
+    light = np.minimum(1.0, (cmax + cmin) / 2.0)
+    delta = cmax - cmin
+    grey = delta == 0.0
+    safe = np.where(grey, 1.0, delta)
+    denominator = np.where(light > 0.5, 2.0 - cmax - cmin, cmax + cmin)
+    s = np.where(grey, 0.0, delta / np.where(denominator != 0.0, denominator, 1.0))
+    r, g, b = rgb[:, 0], rgb[:, 1], rgb[:, 2]
+    h = np.where(cmax == r, (g - b) / safe + np.where(g < b, 6.0, 0.0),
+                 np.where(cmax == g, (b - r) / safe + 2.0, (r - g) / safe + 4.0))
+    h = np.where(grey, 0.0, h) / 6.0
+    return np.stack([h, s, light], axis=1)
 
 
 def hsl_to_rgb(hsl) -> np.ndarray:

@@ -180,3 +180,57 @@ def test_chain_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, cha
     print(f"{chain} ({interpolation}): whole-image RMSE against Cycles 1024 spp: parasat {ours_err:.4f}, "
           f"Cycles 16 spp {cycles_err:.4f}")
     assert ours_err <= cycles_err
+
+
+def _float_node(kind):
+    """Separate Color (RGB, or HSV / HSL for "separate-*") -> a float node of *kind* -> Emission (grey)."""
+    def build(nt, colour, tex):
+        sep = nt.nodes.new("ShaderNodeSeparateColor")
+        if kind.startswith("separate-"):
+            sep.mode = kind.split("-")[1].upper()
+        nt.links.new(colour, sep.inputs[0])
+        if kind.startswith("separate-"):
+            return sep.outputs[int(kind[-1])]
+        if kind.startswith("map-"):
+            node = nt.nodes.new("ShaderNodeMapRange")
+            node.interpolation_type = kind.split("-")[1].upper()
+            ends = (0.0, 0.0, 0.2, 0.8) if kind.endswith("degenerate") else (1.2, -0.3, 0.1, 0.9)
+            for name, value in zip(("From Min", "From Max", "To Min", "To Max"), ends):
+                node.inputs[name].default_value = value
+            node.clamp = kind.endswith("clamped")
+            if "Steps" in node.inputs:
+                node.inputs["Steps"].default_value = 3.0
+            value, result = node.inputs["Value"], node.outputs["Result"]
+        elif kind == "clamp-range":
+            node = nt.nodes.new("ShaderNodeClamp")
+            node.clamp_type = "RANGE"
+            node.inputs["Min"].default_value, node.inputs["Max"].default_value = 0.9, 0.2
+            value, result = node.inputs["Value"], node.outputs["Result"]
+        else:  # float curve, extrapolated beyond its ends
+            node = nt.nodes.new("ShaderNodeFloatCurve")
+            curve = node.mapping.curves[0]
+            curve.points[0].location = (0.1, 0.3)
+            curve.points.new(0.6, 0.9)
+            node.mapping.extend = "EXTRAPOLATED"
+            node.mapping.update()
+            node.inputs["Factor"].default_value = 0.85
+            value, result = node.inputs["Value"], node.outputs["Value"]
+        nt.links.new(sep.outputs[0], value)
+        return result
+
+    return build
+
+
+FLOAT_NODES = ["map-linear", "map-linear-clamped", "map-stepped", "map-smoothstep", "map-smootherstep",
+               "map-linear-degenerate", "clamp-range", "float-curve", "separate-hsv-0", "separate-hsv-1",
+               "separate-hsl-0", "separate-hsl-2"]
+
+
+@pytest.mark.parametrize("kind", FLOAT_NODES)
+def test_float_node_matches_cycles(addon_module, tmp_path, kind):
+    hdr = kind in ("float-curve", "map-linear", "map-stepped", "clamp-range")
+    texels = _hdr_texels(seed=9, lo=-0.5 if hdr else 0.0, hi=1.5 if hdr else 1.0)
+    err, ex = _check_against_cycles(tmp_path, texels, _float_node(kind))
+    kinds = [op.kind for op in ex.scene.materials[0].image.color_ops]
+    assert kinds[0] == "CHANNEL" and len(kinds) == (1 if kind.startswith("separate") else 2), kinds
+    print(f"{kind}: max |parasat - Cycles| = {err:.2e}")

@@ -217,8 +217,8 @@ def test_map_range_and_clamp_on_a_float():
     assert apply_color_ops((remap,), v)[:, 0] == pytest.approx(np.array([1.25, 0.875, 0.0]))
     clamped = ColorOp("MAP_RANGE", values=(0.0, 1.0, 1.0, 0.5, 1.0))
     assert apply_color_ops((clamped,), v)[:, 0] == pytest.approx(np.array([1.0, 0.875, 0.5]))
-    degenerate = ColorOp("MAP_RANGE", values=(0.3, 0.3, 0.2, 0.8, 0.0))  # from min = from max: to min
-    assert apply_color_ops((degenerate,), v)[:, 0] == pytest.approx(np.full(3, 0.2))
+    degenerate = ColorOp("MAP_RANGE", values=(0.3, 0.3, 0.2, 0.8, 0.0))  # from min = from max: 0, as Cycles
+    assert apply_color_ops((degenerate,), v)[:, 0] == pytest.approx(np.zeros(3))
     assert apply_color_ops((ColorOp("CLAMP", values=(0.0, 1.0)),), v)[:, 0] == pytest.approx(np.array([0, 0.25, 1]))
     with pytest.raises(ValueError, match="operation must index"):
         ColorOp("MATH", values=(99.0, 0.0, 1.0, 0.0))
@@ -301,3 +301,24 @@ def test_scene_files_carry_curves_and_combine_ops(tmp_path):
     ops = (_curves_op(True, fac=0.7), ColorOp("COMBINE", values=(1.0, 0.1, 0.2, 0.3), branches=((), red, ())))
     save_scene(_wood(None, ops), tmp_path / "s.npz")
     assert load_scene(tmp_path / "s.npz").materials[0].image.color_ops == ops
+
+
+def test_map_range_interpolations_clamp_range_float_curve_and_hsv_channels():
+    from parasat.nodes import rgb_to_hsl
+
+    v = np.repeat(np.array([[-0.5], [0.25], [0.5], [2.0]]), 3, axis=1)
+    stepped = ColorOp("MAP_RANGE", values=(0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 4.0))  # floor(f * 5) / 4
+    assert apply_color_ops((stepped,), v)[:, 0] == pytest.approx(np.array([-0.75, 0.25, 0.5, 2.5]))
+    smooth = ColorOp("MAP_RANGE", values=(1.0, 0.0, 0.0, 1.0, 0.0, 2.0, 0.0))  # reversed: 1 - smoothstep(0, 1, v)
+    assert apply_color_ops((smooth,), v)[:, 0] == pytest.approx(np.array([1.0, 1 - 0.15625, 0.5, 0.0]))
+    swapped = ColorOp("CLAMP", values=(0.9, 0.2, 1.0))  # RANGE: min > max swaps them
+    assert apply_color_ops((swapped,), v)[:, 0] == pytest.approx(np.array([0.2, 0.25, 0.5, 0.9]))
+    assert apply_color_ops((ColorOp("CLAMP", values=(0.9, 0.2, 0.0)),), v)[:, 0] == pytest.approx(np.full(4, 0.2))
+    curve = ColorOp("FLOAT_CURVE", factor=1.0, values=(0.0, 1.0, 1.0, 0.0, 0.5, 2.0))  # two segments, extrapolated
+    assert apply_color_ops((curve,), v)[:, 0] == pytest.approx(np.array([-0.5, 0.25, 0.5, 5.0]))
+    rgb = np.array([[0.8, 0.4, 0.2]])
+    hue = ColorOp("CHANNEL", values=(0.0, 1.0))
+    assert apply_color_ops((hue,), rgb)[0, 0] == pytest.approx(rgb_to_hsv(rgb)[0, 0])
+    assert rgb_to_hsl(rgb)[0] == pytest.approx([1 / 18, 0.6, 0.5])
+    with pytest.raises(ValueError, match="interpolation must index"):
+        ColorOp("MAP_RANGE", values=(0, 1, 0, 1, 0, 9.0, 0))
