@@ -1,7 +1,8 @@
 """The per-texel nodes and maps added for issue 23 read by the add-on in the real Blender binary
 (3.4 on CI): RGB Curves, Combine Color of Separate Color channels through a Math node, an
 Emission Color map, a Specular (IOR Level) map, a Bump height and an opacity map from another
-image, with no warning about them, and rendered."""
+image through Map Range (Smooth Step) and Float Curve nodes, with no warning about them, and
+rendered."""
 from headless_helpers import run_blender_result
 
 MAKE = r'''
@@ -73,7 +74,13 @@ cut = nt.nodes.new("ShaderNodeTexImage")
 cut.image = image("cut", 3)
 sep2 = nt.nodes.new("ShaderNodeSeparateColor" if bpy.app.version >= (3, 3) else "ShaderNodeSeparateRGB")
 nt.links.new(cut.outputs["Color"], sep2.inputs[0])
-nt.links.new(sep2.outputs[2], bsdf.inputs["Alpha"])
+remap = nt.nodes.new("ShaderNodeMapRange")
+remap.interpolation_type = "SMOOTHSTEP"
+fcurve = nt.nodes.new("ShaderNodeFloatCurve")
+fcurve.mapping.curves[0].points.new(0.5, 0.8)
+nt.links.new(sep2.outputs[2], remap.inputs["Value"])
+nt.links.new(remap.outputs["Result"], fcurve.inputs["Value"])
+nt.links.new(fcurve.outputs["Value"], bsdf.inputs["Alpha"])
 shiny = nt.nodes.new("ShaderNodeTexImage")
 shiny.image = image("shiny", 4)
 nt.links.new(shiny.outputs["Color"], bsdf.inputs["Specular IOR Level" if "Specular IOR Level" in bsdf.inputs
