@@ -96,6 +96,8 @@ def normal_map_source(shader, material_name, warnings, read):
     Returns
     -------
     tuple or None
+        The Normal Map may feed the shader's Normal directly or through a Bump node's Normal
+        (:func:`bump_source`).
         ``(image node, colour ops, image UV map, UV transform, strength, tangent UV map)``
         (UV map names None for the active-render map); None when the Normal input is not
         an image through a tangent-space Normal Map with a constant Strength (other
@@ -105,6 +107,9 @@ def normal_map_source(shader, material_name, warnings, read):
     if sock is None or not sock.is_linked:
         return None
     node, _out = upstream(sock)
+    if node is not None and node.type == "BUMP" and node.inputs.get("Normal") is not None:
+        sock = node.inputs["Normal"]  # a Normal Map under a Bump: the bump perturbs the mapped normal
+        node, _out = upstream(sock)
     if node is None or node.type != "NORMAL_MAP" or node.space != "TANGENT":
         return None
     strength = node.inputs.get("Strength")
@@ -139,8 +144,9 @@ def bump_source(shader, material_name, warnings, read):
     tuple or None
         ``(image node, ops ending in the colour -> float step, image UV map, UV transform,
         strength in [0, 1], signed distance (negated by Invert))``; None when the Normal is
-        not a Bump node with constant Strength, Distance and Filter Width, nothing on its
-        own Normal and its Height from an image (:func:`addon.extract.chains.float_source`);
+        not a Bump node with constant Strength, Distance and Filter Width, nothing or a
+        tangent-space Normal Map (:func:`normal_map_source`) on its own Normal and its
+        Height from an image (:func:`addon.extract.chains.float_source`);
         :func:`addon.extract.materials.unread_inputs` names other Normal links.
     """
     sock = socket_named(shader, "Normal")
@@ -151,8 +157,10 @@ def bump_source(shader, material_name, warnings, read):
         return None
     constants = [node.inputs.get(name) for name in ("Strength", "Distance", "Filter Width")]
     normal_in = node.inputs.get("Normal")
-    if any(c is not None and c.is_linked for c in constants) or (normal_in is not None and normal_in.is_linked):
+    if any(c is not None and c.is_linked for c in constants):
         return None
+    if normal_in is not None and normal_in.is_linked and normal_map_source(shader, material_name, [], set()) is None:
+        return None  # only a tangent-space Normal Map (read by normal_map_source) under the bump
     image_node, ops = float_source(node.inputs["Height"], material_name, [], "the Bump node's Height", read)
     if image_node is None:
         return None

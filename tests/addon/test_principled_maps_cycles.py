@@ -64,9 +64,10 @@ def _height_texels(size=32):
     return texels
 
 
-def _bump_scene(shader, strength, distance, invert, tiles=None):
+def _bump_scene(shader, strength, distance, invert, tiles=None, normal_map=False):
     """A plane under a low sun: Base Color from a photo, its Normal from a Bump node whose Height is
-    a Linear Non-Color height image (with a Mapping of *tiles* repeats when given)."""
+    a Linear Non-Color height image (with a Mapping of *tiles* repeats when given; with a tangent-space
+    Normal Map into the Bump's Normal when *normal_map*)."""
     scene, plane, mat, nt, out, colour = _photo_plane("bumped", 8)
     htex = nt.nodes.new("ShaderNodeTexImage")
     htex.image = make_image("height", _height_texels(), float_buffer=True, colorspace="Non-Color")
@@ -81,6 +82,15 @@ def _bump_scene(shader, strength, distance, invert, tiles=None):
     bump.inputs["Distance"].default_value = distance
     bump.invert = invert
     nt.links.new(htex.outputs["Color"], bump.inputs["Height"])
+    if normal_map:
+        from test_nodes_cycles import _normal_map_texels
+
+        ntex = nt.nodes.new("ShaderNodeTexImage")
+        ntex.image = make_image("normals", _normal_map_texels(16), float_buffer=True, colorspace="Non-Color")
+        nmap = nt.nodes.new("ShaderNodeNormalMap")
+        nmap.inputs["Strength"].default_value = 0.6
+        nt.links.new(ntex.outputs["Color"], nmap.inputs["Color"])
+        nt.links.new(nmap.outputs["Normal"], bump.inputs["Normal"])
     bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled" if shader == "principled" else "ShaderNodeBsdfDiffuse")
     bsdf.inputs["Roughness"].default_value = 0.7 if shader == "principled" else 0.0
     nt.links.new(colour.outputs["Color"], bsdf.inputs[0])
@@ -90,26 +100,28 @@ def _bump_scene(shader, strength, distance, invert, tiles=None):
     _sun_and_camera(scene, plane, (70.0, 0.0, 30.0))  # low sun: the bumps show
 
 
-@pytest.mark.parametrize("shader,strength,distance,invert,tiles",
-                         [("diffuse", 1.0, 0.1, False, None), ("principled", 0.8, 0.1, True, None),
-                          ("diffuse", 1.0, 0.02, False, 8)],
-                         ids=["diffuse", "principled-inverted", "diffuse-minified"])
+@pytest.mark.parametrize("shader,strength,distance,invert,tiles,normal_map",
+                         [("diffuse", 1.0, 0.1, False, None, False), ("principled", 0.8, 0.1, True, None, False),
+                          ("diffuse", 1.0, 0.02, False, 8, False), ("diffuse", 1.0, 0.1, False, None, True)],
+                         ids=["diffuse", "principled-inverted", "diffuse-minified", "diffuse-over-a-normal-map"])
 def test_bump_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, shader, strength, distance, invert,
-                                                    tiles):
-    _bump_scene(shader, strength, distance, invert, tiles)
+                                                    tiles, normal_map):
+    _bump_scene(shader, strength, distance, invert, tiles, normal_map)
     ours, ex = parasat_render()
     assert not [w for w in ex.warnings if "Normal" in w or "Bump" in w or "does not evaluate" in w], ex.warnings
     material = ex.scene.materials[0]
     assert material.bump_map is not None and material.bump_strength == pytest.approx(strength)
     assert material.bump_distance == pytest.approx(-distance if invert else distance)
+    assert (material.normal_map is not None) == normal_map
     ours_err, cycles_err, rmse = whole_image_errors(tmp_path, ours)
     from parasat.render import render
 
     material.bump_map = None  # the same render without the bump: visibly wrong
     flat_err = rmse(render(ex.scene, "msat").image.astype(np.float64))
     print(f"bump ({shader}, strength {strength}, distance {distance}{', inverted' if invert else ''}"
-          f"{f', {tiles}x{tiles} tiles' if tiles else ''}): whole-image RMSE against Cycles 1024 spp: parasat "
-          f"{ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}, parasat without the bump {flat_err:.4f}")
+          f"{f', {tiles}x{tiles} tiles' if tiles else ''}{', over a normal map' if normal_map else ''}): "
+          f"whole-image RMSE against Cycles 1024 spp: parasat {ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}, "
+          f"parasat without the bump {flat_err:.4f}")
     assert ours_err <= cycles_err < flat_err
 
 
@@ -209,3 +221,25 @@ def test_specular_ior_level_map_whole_image_at_or_below_cycles_16_spp(addon_modu
     print(f"specular IOR level map: whole-image RMSE against Cycles 1024 spp: parasat {ours_err:.4f}, Cycles 16 "
           f"spp {cycles_err:.4f}, parasat with the constant level {without:.4f}")
     assert ours_err <= cycles_err < without
+
+
+def test_a_bump_of_a_procedural_height_and_a_combine_of_two_images_are_named_in_warnings(addon_module):
+    _bump_scene("diffuse", 1.0, 0.1, False)
+    nt = bpy.data.materials["bumped"].node_tree
+    bump = next(n for n in nt.nodes if n.type == "BUMP")
+    noise = nt.nodes.new("ShaderNodeTexNoise")
+    nt.links.new(noise.outputs["Fac"], bump.inputs["Height"])
+    photo = next(n for n in nt.nodes if n.type == "TEX_IMAGE" and n.image.name == "photo")
+    other = next(n for n in nt.nodes if n.type == "TEX_IMAGE" and n.image.name == "height")
+    sep_a, sep_b = nt.nodes.new("ShaderNodeSeparateColor"), nt.nodes.new("ShaderNodeSeparateColor")
+    comb = nt.nodes.new("ShaderNodeCombineColor")
+    nt.links.new(photo.outputs["Color"], sep_a.inputs[0])
+    nt.links.new(other.outputs["Color"], sep_b.inputs[0])
+    nt.links.new(sep_a.outputs[0], comb.inputs[0])
+    nt.links.new(sep_b.outputs[1], comb.inputs[1])
+    bsdf = next(n for n in nt.nodes if n.type == "BSDF_DIFFUSE")
+    nt.links.new(comb.outputs[0], bsdf.inputs["Color"])
+    _, ex = parasat_render()
+    assert ex.scene.materials[0].bump_map is None and ex.scene.materials[0].image is None
+    assert any("'Normal'" in w and "Bump" in w for w in ex.warnings), ex.warnings
+    assert any("combining two images" in w and comb.name in w for w in ex.warnings), ex.warnings
