@@ -270,6 +270,55 @@ def combine_source(node, material_name, warnings, what, read):
     return image, ColorOp("COMBINE", values=(float(COMBINE_MODES.index(mode)), *constants), branches=tuple(branches))
 
 
+def _same_image(found, image, node, material_name, warnings, what):
+    """*found* (an Image Texture node or None) when it is *image* or *image* is None; else a warning
+    naming *node* and None."""
+    if found is None or image is None or found.as_pointer() == image.as_pointer():
+        return found
+    warnings.append(f"material {material_name!r}: {what} comes from {node.bl_label!r} node {node.name!r} "
+                    f"combining two images; parasat evaluates such a node on one image and constants only; "
+                    f"using the socket's colour instead")
+    return None
+
+
+def mix_of_source(node, material_name, warnings, what, read):
+    """``(Image Texture node, MIX_OF ColorOp)`` of a Mix / MixRGB node whose factor or both colours
+    come from one image, or ``(None, None)`` (reported in *warnings*).
+
+    Parameters
+    ----------
+    node : bpy.types.ShaderNodeMix (RGBA) or bpy.types.ShaderNodeMixRGB
+    material_name, warnings, what, read
+        As for :func:`color_source`.
+
+    Returns
+    -------
+    (bpy.types.ShaderNodeTexImage, parasat.nodes.ColorOp) or (None, None)
+        Each of the factor (:func:`float_source`), A and B (:func:`color_source`) is a
+        constant or comes from the same image.
+    """
+    (a, b), (fac,) = color_node_inputs(node)
+    new_mix = node.type == "MIX"
+    image, branches = None, []
+    for sock, source in ((fac, float_source), (a, color_source), (b, color_source)):
+        read.add(sock.as_pointer())
+        if upstream(sock)[0] is None:
+            branches.append(())
+            continue
+        found, ops = source(sock, material_name, warnings, what, read)
+        found = _same_image(found, image, node, material_name, warnings, what)
+        if found is None:
+            return None, None
+        image = found
+        branches.append(tuple(ops) or (ColorOp("IMAGE"),))  # () would be the constant
+    if image is None:
+        return None, None
+    clamp_factor = (not new_mix) or bool(node.clamp_factor)
+    values = (1.0 if clamp_factor else 0.0, *tuple(a.default_value)[:3], *tuple(b.default_value)[:3])
+    return image, ColorOp("MIX_OF", factor=float(fac.default_value), blend=node.blend_type, values=values,
+                          clamp=bool(node.clamp_result if new_mix else node.use_clamp), branches=tuple(branches))
+
+
 def color_source(socket, material_name, warnings, what, read):
     """``(Image Texture node, colour ops)`` feeding a colour socket, or ``(None, ())``.
 
@@ -317,6 +366,9 @@ def color_source(socket, material_name, warnings, what, read):
             break
         colour_inputs, constants = io
         linked = [sock for sock in colour_inputs if sock is not None and sock.is_linked]
+        if node.type in ("MIX", "MIX_RGB") and (len(linked) == 2 or any(c.is_linked for c in constants)):
+            image, op = mix_of_source(node, material_name, warnings, what, read)
+            return (image, (op,) + tuple(reversed(ops))) if image is not None else (None, ())
         if len(linked) != 1 or any(sock is not None and sock.is_linked for sock in constants):
             warnings.append(f"material {material_name!r}: {what} comes from {node.bl_label!r} node {node.name!r} "
                             f"with {'several linked colours' if len(linked) > 1 else 'a linked factor or value'}; "

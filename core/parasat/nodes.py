@@ -41,7 +41,10 @@ BLEND_MODES = ("MIX", "DARKEN", "MULTIPLY", "BURN", "LIGHTEN", "SCREEN", "DODGE"
 
 #: The per-texel operations :class:`ColorOp` describes.
 OP_KINDS = ("MIX", "INVERT", "GAMMA", "BRIGHT_CONTRAST", "HUE_SAT", "RGB_TO_BW", "RAMP", "CHANNEL", "MATH",
-            "MAP_RANGE", "CLAMP", "CURVES", "COMBINE", "FLOAT_CURVE")
+            "MAP_RANGE", "CLAMP", "CURVES", "COMBINE", "FLOAT_CURVE", "MIX_OF", "IMAGE")
+
+#: The op kinds with branches (:attr:`ColorOp.branches`).
+BRANCHED_KINDS = ("COMBINE", "MIX_OF")
 
 #: Map Range interpolations on a float (Blender's identifiers).
 MAP_RANGE_TYPES = ("LINEAR", "STEPPED", "SMOOTHSTEP", "SMOOTHERSTEP")
@@ -123,9 +126,14 @@ class ColorOp:
         min x + i / (n - 1) (max x - min x)``), each channel looked up in its own column as
         Cycles does. COMBINE (Combine Color): (mode index in :data:`COMBINE_MODES`, then the
         three inputs' constants); see ``branches``.
+        MIX_OF (a Mix whose factor or both colours come from the image; ``factor``, ``blend``
+        and ``clamp`` as MIX): (1 to clamp the factor to [0, 1] else 0, the constant A
+        colour's RGB, the constant B colour's RGB); see ``branches``.
     branches : tuple of 3 tuples of ColorOp
-        COMBINE only: per input (R/H, G/S, B/L), the ops that give it from the incoming
-        colour (e.g. CHANNEL then MATH; their first channel is used), or () for the constant.
+        COMBINE: per input (R/H, G/S, B/L), the ops that give it from the incoming colour
+        (e.g. CHANNEL then MATH; their first channel is used), or () for the constant.
+        MIX_OF: the ops giving the factor (first channel), A and B from the incoming
+        colour, or () for the constant; IMAGE (no values) is the incoming colour as it is.
     luminance : tuple of 3 floats
         RGB_TO_BW and RAMP: the colour -> float weights (default :data:`LUMINANCE`).
     """
@@ -163,10 +171,10 @@ class ColorOp:
                              f"{self.values[5]!r}")
         if self.kind == "MATH":
             self._check_math()
-        if self.kind == "COMBINE":
-            self._check_combine()
+        if self.kind in BRANCHED_KINDS:
+            self._check_branches()
         elif self.branches:
-            raise ValueError(f"colour op {self.kind}: only COMBINE has branches")
+            raise ValueError(f"colour op {self.kind}: only {' and '.join(BRANCHED_KINDS)} have branches")
 
     def _check_counts(self):
         """ValueError unless ``values`` has the kind's number of entries."""
@@ -182,7 +190,7 @@ class ColorOp:
         if (self.kind, n) in (("MATH", 4), ("MATH", 6), ("MAP_RANGE", 7), ("CLAMP", 3), ("CHANNEL", 2)):
             return
         wanted = {"GAMMA": 1, "BRIGHT_CONTRAST": 2, "HUE_SAT": 3, "RAMP": 1 + 3 * RAMP_TABLE_SIZE,
-                  "CHANNEL": 1, "MATH": 6, "MAP_RANGE": 5, "CLAMP": 2, "COMBINE": 4}.get(self.kind, 0)
+                  "CHANNEL": 1, "MATH": 6, "MAP_RANGE": 5, "CLAMP": 2, "COMBINE": 4, "MIX_OF": 7}.get(self.kind, 0)
         if n != wanted:
             raise ValueError(f"colour op {self.kind} takes {wanted} value(s), got {n}")
 
@@ -196,13 +204,14 @@ class ColorOp:
         if self.values[4] not in (0.0, 1.0, 2.0):
             raise ValueError(f"colour op MATH: the float's input must be 0, 1 or 2, got {self.values[4]!r}")
 
-    def _check_combine(self):
+    def _check_branches(self):
         """ValueError on a bad Combine Color mode or branches."""
-        if self.values[0] not in range(len(COMBINE_MODES)):
+        if self.kind == "COMBINE" and self.values[0] not in range(len(COMBINE_MODES)):
             raise ValueError(f"colour op COMBINE: the mode must index {COMBINE_MODES}, got {self.values[0]!r}")
         branches = tuple(tuple(b) for b in self.branches) if self.branches else ((), (), ())
         if len(branches) != 3 or not all(isinstance(op, ColorOp) for b in branches for op in b):
-            raise ValueError(f"colour op COMBINE: branches must be 3 sequences of ColorOp, got {self.branches!r:.80}")
+            raise ValueError(f"colour op {self.kind}: branches must be 3 sequences of ColorOp, got "
+                             f"{self.branches!r:.80}")
         object.__setattr__(self, "branches", branches)
 
     def to_dict(self) -> dict:
@@ -210,7 +219,7 @@ class ColorOp:
         out = {"kind": self.kind, "factor": float(self.factor), "blend": self.blend, "color": list(self.color),
                "image_first": bool(self.image_first), "clamp": bool(self.clamp), "values": list(self.values),
                "luminance": list(self.luminance)}
-        if self.kind == "COMBINE":
+        if self.kind in BRANCHED_KINDS:
             out["branches"] = [[op.to_dict() for op in branch] for branch in self.branches]
         return out
 
@@ -243,13 +252,17 @@ class ColorOp:
             return f"Mix {self.blend} ({self.factor:g})"
         names = {"INVERT": "Invert", "GAMMA": "Gamma", "BRIGHT_CONTRAST": "Bright/Contrast", "HUE_SAT": "Hue/Sat/Value",
                  "RGB_TO_BW": "RGB to BW", "RAMP": "Color Ramp", "CHANNEL": "Separate Color", "MAP_RANGE": "Map Range",
-                 "CLAMP": "Clamp", "CURVES": "RGB Curves", "FLOAT_CURVE": "Float Curve"}
+                 "CLAMP": "Clamp", "CURVES": "RGB Curves", "FLOAT_CURVE": "Float Curve", "IMAGE": "image"}
         if self.kind == "MATH":
             return f"Math {MATH_OPERATIONS[int(self.values[0])]}"
         if self.kind == "COMBINE":
             parts = [" -> ".join(op.describe() for op in b) if b else f"{self.values[1 + k]:g}"
                      for k, b in enumerate(self.branches)]
             return f"Combine {COMBINE_MODES[int(self.values[0])]} ({'; '.join(parts)})"
+        if self.kind == "MIX_OF":
+            parts = [" -> ".join(op.describe() for op in b) if b else const
+                     for b, const in zip(self.branches, (f"{self.factor:g}", "colour", "colour"))]
+            return f"Mix {self.blend} (factor {parts[0]}; A {parts[1]}; B {parts[2]})"
         return names[self.kind]
 
 
@@ -380,6 +393,10 @@ def _apply_one(op: ColorOp, rgb: np.ndarray) -> np.ndarray:
         return _lerp(rgb, _curves_lookup(op.values, rgb), fac)
     if op.kind == "COMBINE":
         return _combine(op, rgb)
+    if op.kind == "MIX_OF":
+        return _mix_of(op, rgb)
+    if op.kind == "IMAGE":
+        return rgb
     hue, saturation, value = op.values  # HUE_SAT
     hsv = rgb_to_hsv(rgb)
     hsv[:, 0] = np.mod(hsv[:, 0] + hue + 0.5, 1.0)
@@ -526,6 +543,19 @@ def hsl_to_rgb(hsl) -> np.ndarray:
     return (nrgb - 0.5) * chroma[:, None] + lum[:, None]
 
 
+def _mix_of(op: ColorOp, rgb) -> np.ndarray:
+    """A Mix of the op's branches (factor, A, B from *rgb*) and constants, Cycles' blend."""
+    fac_branch, a_branch, b_branch = op.branches
+    n = rgb.shape[0]
+    t = apply_color_ops(fac_branch, rgb)[:, 0] if fac_branch else np.full(n, op.factor)
+    if op.values[0]:
+        t = np.clip(t, 0.0, 1.0)
+    c1 = apply_color_ops(a_branch, rgb) if a_branch else np.broadcast_to(np.asarray(op.values[1:4]), (n, 3))
+    c2 = apply_color_ops(b_branch, rgb) if b_branch else np.broadcast_to(np.asarray(op.values[4:7]), (n, 3))
+    out = _blend(op.blend, c1, c2, t[:, None])
+    return np.clip(out, 0.0, 1.0) if op.clamp else out
+
+
 def _combine(op: ColorOp, rgb) -> np.ndarray:
     """Combine Color of the op's branches (each a float from *rgb*) and constants, in its mode."""
     channels = [apply_color_ops(branch, rgb)[:, 0] if branch else np.full(rgb.shape[0], op.values[1 + k])
@@ -573,8 +603,10 @@ def is_linear_chain(ops: Sequence[ColorOp]) -> bool:
     """True if the chain is affine in the colour (its pixel average commutes with interpolation)."""
     affine_mixes = {"MIX", "ADD", "MULTIPLY", "SUBTRACT", "SCREEN", "LINEAR_LIGHT"}
     return all((op.kind == "MIX" and op.blend in affine_mixes and not op.clamp)
-               or op.kind in ("INVERT", "RGB_TO_BW", "CHANNEL")
+               or op.kind in ("INVERT", "RGB_TO_BW", "CHANNEL", "IMAGE")
                or (op.kind == "COMBINE" and op.values[0] == 0.0 and all(is_linear_chain(b) for b in op.branches))
+               or (op.kind == "MIX_OF" and not op.branches[0] and op.blend in ("MIX", "ADD", "SUBTRACT")
+                   and not op.clamp and all(is_linear_chain(b) for b in op.branches))
                for op in ops)
 
 

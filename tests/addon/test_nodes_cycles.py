@@ -172,7 +172,7 @@ def test_a_mix_of_two_images_is_reported_not_guessed(addon_module):
 
     edge_free_view(random_texture(4, 4, seed=1), lambda px: chain_material(make_image("t", px), build))
     _, ex = parasat_render()
-    assert any("several linked colours" in w for w in ex.warnings), ex.warnings
+    assert any("combining two images" in w and "Mix" in w for w in ex.warnings), ex.warnings
 
 
 def _vertex_colour_scene(shader, domain):

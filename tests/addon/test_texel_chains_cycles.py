@@ -234,3 +234,50 @@ def test_float_node_matches_cycles(addon_module, tmp_path, kind):
     kinds = [op.kind for op in ex.scene.materials[0].image.color_ops]
     assert kinds[0] == "CHANNEL" and len(kinds) == (1 if kind.startswith("separate") else 2), kinds
     print(f"{kind}: max |parasat - Cycles| = {err:.2e}")
+
+
+def _mix_of(kind):
+    """Mix nodes whose factor or both colours come from the image (with constants elsewhere)."""
+    def build(nt, colour, tex):
+        from test_nodes_cycles import mix_node
+
+        blend = {"mask": "MIX", "self": "SCREEN", "factor-and-colour": "MULTIPLY", "legacy-mask": "MIX"}[kind]
+        if kind == "legacy-mask":
+            mix = nt.nodes.new("ShaderNodeMixRGB")
+            mix.blend_type = blend
+            a, b, fac, result = mix.inputs["Color1"], mix.inputs["Color2"], mix.inputs["Fac"], mix.outputs[0]
+        else:
+            mix, a, result = mix_node(nt, blend, (0.1, 0.3, 0.9, 1.0), factor=0.4)
+            sockets = {s.identifier: s for s in mix.inputs}
+            b, fac = sockets["B_Color"], sockets["Factor_Float"]
+            mix.clamp_factor = kind != "factor-and-colour"
+        a.default_value, b.default_value = (0.9, 0.2, 0.1, 1.0), (0.1, 0.3, 0.9, 1.0)
+        if kind in ("mask", "legacy-mask", "factor-and-colour"):
+            sep = nt.nodes.new("ShaderNodeSeparateColor")
+            nt.links.new(colour, sep.inputs[0])
+            remap = nt.nodes.new("ShaderNodeMath")  # a factor outside [0, 1] too
+            remap.operation = "MULTIPLY_ADD"
+            remap.inputs[1].default_value, remap.inputs[2].default_value = 1.6, -0.3
+            nt.links.new(sep.outputs[1], remap.inputs[0])
+            nt.links.new(remap.outputs[0], fac)
+        if kind in ("self", "factor-and-colour"):
+            nt.links.new(colour, a)
+        if kind == "self":
+            inv = nt.nodes.new("ShaderNodeInvert")
+            nt.links.new(colour, inv.inputs["Color"])
+            nt.links.new(inv.outputs[0], b)
+        return result
+
+    return build
+
+
+@pytest.mark.parametrize("kind", ["mask", "legacy-mask", "self", "factor-and-colour"])
+def test_mix_of_one_images_factor_or_colours_matches_cycles(addon_module, tmp_path, kind):
+    import bpy
+
+    if kind == "legacy-mask" and bpy.app.version >= (5, 0):
+        pytest.skip("Blender 5.0 has no MixRGB node")
+    err, ex = _check_against_cycles(tmp_path, _hdr_texels(seed=13, lo=0.0, hi=1.0), _mix_of(kind))
+    (op,) = ex.scene.materials[0].image.color_ops
+    assert op.kind == "MIX_OF", op
+    print(f"Mix of the image ({kind}): max |parasat - Cycles| = {err:.2e}")

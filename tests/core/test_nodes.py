@@ -262,7 +262,7 @@ def test_combine_builds_a_colour_from_branches_and_constants_in_rgb_hsv_and_hsl(
     assert ColorOp.from_dict(op.to_dict()) == op
     assert is_linear_chain((ColorOp("COMBINE", values=(0.0, 0, 0, 0), branches=(red, (), red)),))
     assert not is_linear_chain((op,))  # MATH in a branch
-    with pytest.raises(ValueError, match="only COMBINE has branches"):
+    with pytest.raises(ValueError, match="have branches"):
         ColorOp("INVERT", branches=((), (), ()))
     with pytest.raises(ValueError, match="mode must index"):
         ColorOp("COMBINE", values=(7.0, 0, 0, 0))
@@ -322,3 +322,17 @@ def test_map_range_interpolations_clamp_range_float_curve_and_hsv_channels():
     assert rgb_to_hsl(rgb)[0] == pytest.approx([1 / 18, 0.6, 0.5])
     with pytest.raises(ValueError, match="interpolation must index"):
         ColorOp("MAP_RANGE", values=(0, 1, 0, 1, 0, 9.0, 0))
+
+
+def test_mix_of_blends_branches_and_constants_and_travels_in_scene_files(tmp_path):
+    green = (ColorOp("CHANNEL", values=(1.0,)),)
+    rgb = np.array([[0.2, 0.5, 0.3], [0.9, 1.4, 0.4]])
+    mask = ColorOp("MIX_OF", factor=0.0, blend="MIX", values=(1.0, 1, 0, 0, 0, 0, 1), branches=(green, (), ()))
+    t = np.clip(rgb[:, 1:2], 0.0, 1.0)  # the factor clamped
+    assert apply_color_ops((mask,), rgb) == pytest.approx((1 - t) * np.array([1, 0, 0]) + t * np.array([0, 0, 1]))
+    both = ColorOp("MIX_OF", factor=0.25, blend="ADD", values=(0.0, 0, 0, 0, 0, 0, 0),
+                   branches=((), (ColorOp("IMAGE"),), (ColorOp("INVERT"),)))
+    assert apply_color_ops((both,), rgb) == pytest.approx(rgb + 0.25 * (1.0 - rgb))
+    assert is_linear_chain((both,)) and not is_linear_chain((mask,))
+    save_scene(_wood(None, (mask, both)), tmp_path / "m.npz")
+    assert load_scene(tmp_path / "m.npz").materials[0].image.color_ops == (mask, both)
