@@ -1,6 +1,6 @@
 """The per-texel nodes and maps added for issue 23 read by the add-on in the real Blender binary
 (3.4 on CI): RGB Curves, Combine Color of Separate Color channels through a Math node, an
-Emission Color map, a Specular (IOR Level) map, a Bump height and an opacity map from another
+Emission Color map as a Mix's factor, a Specular (IOR Level) map, a Bump height and an opacity map from another
 image through Map Range (Smooth Step) and Float Curve nodes, with no warning about them, and
 rendered."""
 from headless_helpers import run_blender_result
@@ -61,7 +61,12 @@ comb.inputs[1].default_value = 0.4
 nt.links.new(comb.outputs[0], bsdf.inputs["Base Color"])
 glow = nt.nodes.new("ShaderNodeTexImage")
 glow.image = image("glow", 1)
-nt.links.new(glow.outputs["Color"], bsdf.inputs["Emission Color" if "Emission Color" in bsdf.inputs else "Emission"])
+mask = nt.nodes.new("ShaderNodeMix")
+mask.data_type = "RGBA"
+msock = dict((s.identifier, s) for s in mask.inputs)
+msock["A_Color"].default_value, msock["B_Color"].default_value = (1.0, 0.2, 0.1, 1.0), (0.1, 0.2, 1.0, 1.0)
+nt.links.new(glow.outputs["Color"], msock["Factor_Float"])
+nt.links.new(mask.outputs[2], bsdf.inputs["Emission Color" if "Emission Color" in bsdf.inputs else "Emission"])
 bsdf.inputs["Emission Strength"].default_value = 0.5
 height = nt.nodes.new("ShaderNodeTexImage")
 height.image = image("height", 2)
@@ -98,7 +103,8 @@ want = [cm.evaluate(cm.curves[k], cm.evaluate(cm.curves[3], float(x[0, k]))) for
 result = {{"version": bpy.app.version_string, "warnings": ex.warnings,
     "ops": [o.kind for o in m.image.color_ops],
     "branches": [[o.kind for o in b] for b in m.image.color_ops[0].branches],
-    "maps": sorted(m.parameter_images), "bump": m.bump_map is not None, "bump_distance": m.bump_distance,
+    "maps": sorted(m.parameter_images), "emission_ops": [o.kind for o in m.parameter_images["emission"].color_ops],
+    "bump": m.bump_map is not None, "bump_distance": m.bump_distance,
     "texture_alpha": m.texture_alpha, "curve_error": float(np.abs(apply_color_ops((op,), x)[0] - want).max()),
     "finite": bool(np.isfinite(res.image).all()), "alpha_min": float(res.image[..., 3].min())}}
 print("RESULT " + json.dumps(result))
@@ -112,6 +118,7 @@ def test_curves_combine_maps_bump_and_opacity_are_read_in_the_blender_binary(tmp
     assert not r["warnings"], r["warnings"]
     # each Combine input carries its own chain from the image: the curves, a channel, the Math node
     assert r["ops"] == ["COMBINE"] and r["branches"] == [["CURVES", "CHANNEL", "MATH"], [], ["CURVES", "CHANNEL"]]
+    assert r["emission_ops"] == ["MIX_OF"]  # a Mix whose factor is the image: between two colours
     assert r["maps"] == ["emission", "specular_ior_level"] and r["bump"] and abs(r["bump_distance"] + 0.2) < 1e-6
     assert r["texture_alpha"] == "TRANSPARENCY" and r["curve_error"] < 1e-3
     assert r["finite"] and r["alpha_min"] < 1.0
