@@ -207,25 +207,46 @@ def _decode_encoded(values, image, use: str) -> np.ndarray:
                           has_alpha and image.srgb_encoded_alpha_mode == "PREMULTIPLIED", use)
 
 
-#: 2-point Gauss-Legendre abscissae on the pixel [-1/2, 1/2]: the magnified encoded lookup
-#: averages decode(bilinear(encoded)) over the pixel from 2 x 2 points of its footprint.
-_GAUSS_2 = 0.5 / np.sqrt(3.0)
-
-
-def _encoded_pixel_average(image, use, uv, jacobian) -> np.ndarray:
-    """Box average over each pixel of Cycles' lookup of an 8-bit sRGB image (Linear, magnified).
+def _encoded_pixel_average(image, use, uv, jacobian, points: int = 2) -> np.ndarray:
+    """Box average over each pixel of Cycles' lookup of an 8-bit sRGB image (Linear).
 
     decode(bilinear(encoded)) is not linear, so its average over the pixel is not its
     value at the centre (the difference was 4e-3 for a texel over 2 x 2 pixels of a
-    random texture): it is integrated with 2 x 2 Gauss points of the footprint.
+    random texture): it is integrated with *points* x *points* Gauss-Legendre points of
+    the footprint (2 for magnified pixels; more for footprints of a few texels).
     """
+    nodes, weights = np.polynomial.legendre.leggauss(points)
+    nodes, weights = nodes / 2.0, weights / 2.0
     acc = 0.0
-    for sx in (-_GAUSS_2, _GAUSS_2):
-        for sy in (-_GAUSS_2, _GAUSS_2):
+    for sx, wx in zip(nodes, weights):
+        for sy, wy in zip(nodes, weights):
             p = uv + jacobian[:, :, 0] * sx + jacobian[:, :, 1] * sy
-            acc = acc + with_color_ops(_decode_encoded(filt.filter_footprints(image.srgb_encoded, p, jacobian,
-                                                                              "bilinear"), image, use), image, use)
-    return acc / 4.0
+            acc = acc + wx * wy * with_color_ops(_decode_encoded(filt.filter_footprints(
+                image.srgb_encoded, p, jacobian, "bilinear"), image, use), image, use)
+    return acc
+
+
+#: Footprints of an 8-bit sRGB Linear image up to this many texels across (bounding box, per
+#: side) are integrated by Gauss points of Cycles' lookup (:func:`_few_texel_average`); larger
+#: ones box-filter the table of cell means (:func:`cell_mean_texture`), whose piecewise-constant
+#: cells misstate footprints that cover a few cells in part.
+FEW_TEXELS = 2.0
+
+
+def _texel_extent(tex, jacobian) -> np.ndarray:
+    """The larger side (n,) of each footprint's bounding box, in texels of *tex*."""
+    return np.abs(jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]).sum(axis=2).max(axis=1)
+
+
+def _few_texel_average(image, use, uv, jacobian) -> np.ndarray:
+    """:func:`_encoded_pixel_average` with 2 Gauss points per texel across the footprint (at least 3)."""
+    extent = _texel_extent(image.srgb_encoded, jacobian)
+    points = np.clip(np.ceil(2.0 * extent), 3, 2 * FEW_TEXELS).astype(np.int64)
+    out = np.empty((uv.shape[0], 4))
+    for k in np.unique(points):
+        idx = np.nonzero(points == k)[0]
+        out[idx] = _encoded_pixel_average(image, use, uv[idx], jacobian[idx], int(k))
+    return out
 
 
 def _neighbour(values, axis, wrap):
@@ -332,6 +353,10 @@ def _lookup_one(image, spec, uv, jacobian, corners, bilinear_mask):
             tex = _filter_space_texture(image, use)
             out[b] = with_color_ops(_rgba(filt.filter_footprints(tex, uv[b], jacobian[b], "bilinear"), tex), image, use)
     rest = np.nonzero(~bilinear_mask)[0]
+    if rest.size and encoded_linear and spec.magnification == "bilinear":
+        few = _texel_extent(image.srgb_encoded, jacobian[rest]) <= FEW_TEXELS
+        out[rest[few]] = _few_texel_average(image, use, uv[rest[few]], jacobian[rest[few]])
+        rest = rest[~few]
     if rest.size:
         if encoded_linear:  # area average of the cell means, half a texel off
             tex = cell_mean_texture(image, use)

@@ -164,9 +164,10 @@ def _photo_through(build, interpolation):
     setup_cycles_box_filter(scene)
 
 
-# Closest: this scene's Linear 8-bit photo is above Cycles at 16 spp with no nodes at all (0.0129 against
-# 0.0094 in the minified far field), a limit of the Linear path, not of the chains (curves 0.0132 against 0.0105)
-@pytest.mark.parametrize("chain,interpolation", [("curves", "Closest"), ("combine", "Closest"), ("math", "Closest")])
+# Linear: decode(bilinear) then the chain, integrated over footprints of up to 2 texels by Gauss points
+# (texel.FEW_TEXELS; the table of cell means alone gave 0.0132 for the curves, above Cycles' 0.0105)
+@pytest.mark.parametrize("chain,interpolation", [("curves", "Closest"), ("curves", "Linear"), ("combine", "Closest"),
+                                                 ("math", "Closest")])
 def test_chain_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, chain, interpolation):
     from test_nodes_cycles import whole_image_errors
 
