@@ -6,16 +6,18 @@ a *warnings* list with what it does not simulate.
 """
 from __future__ import annotations
 
-from parasat.nodes import ColorOp
-
-from .chains import color_source, float_chain, image_uv_map, scene_luminance
+from .chains import color_source, float_source, image_uv_map
 from .nodes import socket_named, upstream
 
-#: Principled inputs that may come from an image: (socket name, core parameter name).
-PARAMETER_SOCKETS = (("Roughness", "roughness"), ("Metallic", "metallic"))
+#: Principled inputs that may come from an image: (Blender 4.x socket name, core parameter name).
+PARAMETER_SOCKETS = (("Roughness", "roughness"), ("Metallic", "metallic"),
+                     ("Specular IOR Level", "specular_ior_level"), ("Emission Color", "emission"))
 
-#: Separate Color (3.3+) and Separate RGB (legacy) outputs -> channel index.
-_SEPARATE_OUTPUTS = {"Red": 0, "Green": 1, "Blue": 2, "R": 0, "G": 1, "B": 2}
+#: Parameters read as a colour (the image through colour nodes), not a float.
+COLOUR_PARAMETERS = ("emission",)
+
+#: Blender 3.x names of the sockets of :data:`PARAMETER_SOCKETS` where they differ.
+OLD_SOCKET_NAMES = {"Emission Color": ("Emission",), "Specular IOR Level": ("Specular",)}
 
 #: Principled BSDF inputs that change the surface when non-zero but are not simulated:
 #: what -> (Blender 4.x name, Blender 3.x name or None), in the order they are reported.
@@ -37,7 +39,8 @@ def _clamp01(value: float) -> float:
 def parameter_sources(shader, material_name, warnings, read) -> dict:
     """The Principled float inputs fed by an image.
 
-    Accepted: an Image Texture's Color through per-texel colour nodes, then either one
+    Accepted for the Emission Color: an Image Texture's Color through per-texel colour
+    nodes. For the floats: an Image Texture's Color through per-texel colour nodes, then either one
     channel of a Separate Color / Separate RGB node (RGB mode) or Cycles' implicit colour
     -> float conversion (the luminance, :func:`addon.extract.chains.scene_luminance`),
     then float nodes (Math, Map Range, Clamp). Anything else keeps the socket's value
@@ -55,32 +58,25 @@ def parameter_sources(shader, material_name, warnings, read) -> dict:
     Returns
     -------
     dict
-        Core parameter name (``roughness``, ``metallic``) -> ``(Image Texture node,
-        colour ops ending in the colour -> float step and the float ops, UV map name or
-        None, UV transform or None)``.
+        Core parameter name (``roughness``, ``metallic``, ``emission``) -> ``(Image
+        Texture node, colour ops (for the scalars ending in the colour -> float step and
+        the float ops), UV map name or None, UV transform or None)``.
     """
     found = {}
     for socket_name, name in PARAMETER_SOCKETS:
-        sock = socket_named(shader, socket_name)
+        sock = socket_named(shader, socket_name, *OLD_SOCKET_NAMES.get(socket_name, ()))
         if sock is None or not sock.is_linked:
             continue
-        float_ops, sock_in = float_chain(sock, read)
-        node, out = upstream(sock_in)
-        if node is None:
-            continue
-        final = ColorOp("RGB_TO_BW", luminance=scene_luminance())
-        colour_in = sock_in
-        if node.type in ("SEPARATE_COLOR", "SEPRGB") and out.name in _SEPARATE_OUTPUTS \
-                and getattr(node, "mode", "RGB") == "RGB":
-            final = ColorOp("CHANNEL", values=(float(_SEPARATE_OUTPUTS[out.name]),))
-            colour_in = node.inputs[0]
-            read.add(colour_in.as_pointer())
-        image_node, ops = color_source(colour_in, material_name, [], f"the Principled {socket_name}", read)
+        what = f"the Principled {sock.name}"
+        if name in COLOUR_PARAMETERS:  # principled_params_of names what feeds the socket when None
+            image_node, ops = color_source(sock, material_name, [], what, read)
+        else:
+            image_node, ops = float_source(sock, material_name, [], what, read)
         if image_node is None:
-            continue  # principled_params_of names what feeds the socket
+            continue
         uv_map, transform = image_uv_map(image_node, material_name, warnings, read)
         read.add(sock.as_pointer())
-        found[name] = (image_node, tuple(ops) + (final,) + float_ops, uv_map, transform)
+        found[name] = (image_node, ops, uv_map, transform)
     return found
 
 
@@ -100,6 +96,8 @@ def normal_map_source(shader, material_name, warnings, read):
     Returns
     -------
     tuple or None
+        The Normal Map may feed the shader's Normal directly or through a Bump node's Normal
+        (:func:`bump_source`).
         ``(image node, colour ops, image UV map, UV transform, strength, tangent UV map)``
         (UV map names None for the active-render map); None when the Normal input is not
         an image through a tangent-space Normal Map with a constant Strength (other
@@ -109,6 +107,9 @@ def normal_map_source(shader, material_name, warnings, read):
     if sock is None or not sock.is_linked:
         return None
     node, _out = upstream(sock)
+    if node is not None and node.type == "BUMP" and node.inputs.get("Normal") is not None:
+        sock = node.inputs["Normal"]  # a Normal Map under a Bump: the bump perturbs the mapped normal
+        node, _out = upstream(sock)
     if node is None or node.type != "NORMAL_MAP" or node.space != "TANGENT":
         return None
     strength = node.inputs.get("Strength")
@@ -123,6 +124,52 @@ def normal_map_source(shader, material_name, warnings, read):
         read.add(strength.as_pointer())
     return (image_node, tuple(ops), uv_map, transform, float(strength.default_value) if strength is not None else 1.0,
             node.uv_map or None)
+
+
+def bump_source(shader, material_name, warnings, read):
+    """A Bump node whose Height comes from an image into *shader*'s Normal, or None.
+
+    Parameters
+    ----------
+    shader : bpy.types.Node
+        A Principled or Diffuse BSDF.
+    material_name : str
+    warnings : list of str
+        Extended with UV-mapping problems of the image.
+    read : set of int
+        Extended with the sockets read.
+
+    Returns
+    -------
+    tuple or None
+        ``(image node, ops ending in the colour -> float step, image UV map, UV transform,
+        strength in [0, 1], signed distance (negated by Invert))``; None when the Normal is
+        not a Bump node with constant Strength, Distance and Filter Width, nothing or a
+        tangent-space Normal Map (:func:`normal_map_source`) on its own Normal and its
+        Height from an image (:func:`addon.extract.chains.float_source`);
+        :func:`addon.extract.materials.unread_inputs` names other Normal links.
+    """
+    sock = socket_named(shader, "Normal")
+    if sock is None or not sock.is_linked:
+        return None
+    node, _out = upstream(sock)
+    if node is None or node.type != "BUMP":
+        return None
+    constants = [node.inputs.get(name) for name in ("Strength", "Distance", "Filter Width")]
+    normal_in = node.inputs.get("Normal")
+    if any(c is not None and c.is_linked for c in constants):
+        return None
+    if normal_in is not None and normal_in.is_linked and normal_map_source(shader, material_name, [], set()) is None:
+        return None  # only a tangent-space Normal Map (read by normal_map_source) under the bump
+    image_node, ops = float_source(node.inputs["Height"], material_name, [], "the Bump node's Height", read)
+    if image_node is None:
+        return None
+    uv_map, transform = image_uv_map(image_node, material_name, warnings, read)
+    read.update({sock.as_pointer(), node.inputs["Height"].as_pointer()})
+    read.update(c.as_pointer() for c in constants if c is not None)
+    strength, distance = (float(c.default_value) if c is not None else 1.0 for c in constants[:2])
+    return (image_node, tuple(ops), uv_map, transform, _clamp01(strength),
+            -distance if getattr(node, "invert", False) else distance)
 
 
 class _PrincipledReader:

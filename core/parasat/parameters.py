@@ -1,4 +1,4 @@
-"""Principled parameters read from images (a roughness map, a metallic map) at pixel footprints.
+"""Principled parameters read from images (roughness, metallic, emission maps) at pixel footprints.
 
 A material's ``parameter_images`` (:class:`parasat.scene.Material`) hold one image per
 parameter, each with its own Mapping (``uv_transform``, from the mesh UV) and per-texel
@@ -20,6 +20,7 @@ pixel coordinates (pixel (i, j) has centre (i + 0.5, j + 0.5)).
 """
 from __future__ import annotations
 
+import itertools
 from typing import Dict
 
 import numpy as np
@@ -27,6 +28,12 @@ import numpy as np
 from .geometry import corner_tangent_at
 from .scene import Material
 from .texel import surface_rgba
+
+#: The parameter maps whose first channel is a per-pixel scalar (:func:`parameter_values`).
+SCALAR_MAPS = ("roughness", "metallic", "specular_ior_level")
+
+#: Specular IOR Level levels 0, 1/32, ..., 1 between which a per-pixel level is interpolated.
+SPECULAR_LEVELS = 32
 
 #: Roughness levels 0, 1/64, ..., 1 between which a per-pixel roughness is interpolated.
 ROUGHNESS_LEVELS = 64
@@ -70,7 +77,7 @@ def parameter_values(setup, samples, footprints) -> Dict:
     """
     mats = samples.material
     materials = setup.scene.materials
-    wanted = {int(mi) for mi in np.unique(mats) if materials[int(mi)].parameter_images}
+    wanted = {int(mi) for mi in np.unique(mats) if set(materials[int(mi)].parameter_images) & set(SCALAR_MAPS)}
     if not wanted:
         return {}
     out: Dict[str, np.ndarray] = {}
@@ -79,9 +86,44 @@ def parameter_values(setup, samples, footprints) -> Dict:
         loc = np.nonzero(mats == mi)[0]
         sub_uv, sub_jac = _sub_footprints(footprints.uv[loc], footprints.jacobian[loc])
         for name, image in material.parameter_images.items():
+            if name not in SCALAR_MAPS:
+                continue
             values = out.setdefault(name, np.full((mats.size, SUB * SUB), np.nan))
             rgba = read_image(material, image, sub_uv, sub_jac, setup.method, setup.filter_options)
             values[loc] = np.clip(rgba[:, 0], 0.0, 1.0).reshape(loc.size, SUB * SUB)
+    return out
+
+
+def emission_from_maps(setup, samples, footprints) -> np.ndarray:
+    """What the materials' emission maps add to the shading computed with ``emission_color``.
+
+    The PRINCIPLED emission is linear in its colour, so the map's RGB filtered over the
+    whole footprint (the render's filter, like the base colour) is exactly the pixel's
+    mean emission colour; it is returned as ``(mean - emission_color) x emission_strength``
+    (the shading already holds the constant's term).
+
+    Parameters
+    ----------
+    setup : parasat.render_setup.RenderSetup, the scene, the render's filter and options.
+    samples : parasat.shading.ShadingSamples (n points; their ``material``).
+    footprints : parasat.samples.SurfaceSamples or None, the analytic footprints of the n
+        points; None when no point's material has maps.
+
+    Returns
+    -------
+    ndarray (n, 3), linear RGB radiance, 0 where the point's material has no emission map.
+    """
+    out = np.zeros((samples.material.size, 3))
+    materials = setup.scene.materials
+    for mi in np.unique(samples.material):
+        material = materials[int(mi)]
+        image = material.parameter_images.get("emission")
+        if image is None or material.shading != "PRINCIPLED":
+            continue
+        loc = np.nonzero(samples.material == mi)[0]
+        rgb = read_image(material, image, footprints.uv[loc], footprints.jacobian[loc], setup.method,
+                         setup.filter_options)[:, :3]
+        out[loc] = (rgb - np.asarray(material.emission_color, dtype=np.float64)) * float(material.emission_strength)
     return out
 
 
@@ -125,27 +167,63 @@ def parameter_terms(roughness, metallic, levels: int = ROUGHNESS_LEVELS):
         splits between the two neighbouring levels and its metallic between 0 and 1
         (the BSDF is affine in metallic; constant columns keep their own value).
     """
-    n, s = roughness.shape
+    return [(v[0], v[1], idx, w) for v, idx, w in mixed_terms([(roughness, levels), (metallic, 1)])]
+
+
+def _level_split(values, levels):
+    """``(level values, lower level index (m,), upper weight (m,))`` of one parameter's flattened
+    values: its own value where it is one constant (weight 0), else each value split between
+    the neighbouring levels k / *levels* (1: between 0 and 1)."""
+    flat = values.ravel()
+    if np.unique(flat).size == 1:
+        return np.array([float(flat[0])]), np.zeros(flat.size, dtype=np.int64), np.zeros(flat.size)
+    q = np.clip(flat, 0.0, 1.0) * levels
+    lo = np.minimum(np.floor(q), levels - 1).astype(np.int64)
+    return np.arange(levels + 1) / levels, lo, q - lo
+
+
+def mixed_terms(columns):
+    """The parameter combinations whose weighted shadings add up to each point's mean shading.
+
+    Parameters
+    ----------
+    columns : list of (ndarray (n, S), int)
+        Per parameter, each point's values at S sub-footprints (a column of constants where
+        it has no map) and the levels k / L between which its values are interpolated (L = 1
+        for a parameter the BSDF is affine in: metallic).
+
+    Returns
+    -------
+    list of (tuple of floats, point indices, weights)
+        One value per parameter, the points using the combination and their weights
+        (per point they sum to 1: each sub-footprint weighs 1 / S), in increasing order of
+        the first parameter's level, then the second's ...
+    """
+    n, s = columns[0][0].shape
+    splits = [_level_split(values, levels) for values, levels in columns]
     point = np.repeat(np.arange(n), s)
-    r_const = bool(np.all(roughness == roughness[:, :1])) and np.unique(roughness[:, 0]).size == 1
-    m_const = bool(np.all(metallic == metallic[:, :1])) and np.unique(metallic[:, 0]).size == 1
-    if r_const:
-        r_parts = [(float(roughness[0, 0]), np.ones(n * s))]
-    else:
-        q = np.clip(roughness.ravel(), 0.0, 1.0) * levels
-        lo = np.minimum(np.floor(q), levels - 1).astype(np.int64)
-        w = q - lo
-        r_parts = [(k / levels, np.where(lo == k, 1.0 - w, 0.0) + np.where(lo + 1 == k, w, 0.0))
-                   for k in np.unique(np.concatenate([lo, lo + 1]))]
-    m_flat = metallic.ravel()
-    m_parts = [(float(metallic[0, 0]), np.ones(n * s))] if m_const else [(0.0, 1.0 - m_flat), (1.0, m_flat)]
+    sizes = [table.size for table, _, _ in splits]
+    keys, points, weights = [], [], []
+    for corner in itertools.product((0, 1), repeat=len(splits)):
+        key, w = np.zeros(point.size, dtype=np.int64), np.full(point.size, 1.0 / s)
+        for (table, lo, up), size, b in zip(splits, sizes, corner):
+            key = key * (size + 1) + lo + b
+            w = w * (up if b else 1.0 - up)
+        keep = w > 0.0
+        keys.append(key[keep])
+        points.append(point[keep])
+        weights.append(w[keep])
+    pair, inverse = np.unique(np.concatenate(keys) * n + np.concatenate(points), return_inverse=True)
+    total = np.bincount(inverse.ravel(), weights=np.concatenate(weights))
+    key_of, point_of = pair // n, pair % n
+    bounds = np.flatnonzero(np.diff(key_of)) + 1
     terms = []
-    for r, wr in r_parts:
-        for m, wm in m_parts:
-            weight = np.bincount(point, weights=wr * wm, minlength=n) / s
-            idx = np.nonzero(weight > 0.0)[0]
-            if idx.size:
-                terms.append((r, m, idx, weight[idx]))
+    for start, stop in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [pair.size]])):
+        code, values = int(key_of[start]), []
+        for (table, _, _), size in zip(reversed(splits), reversed(sizes)):
+            code, index = divmod(code, size + 1)
+            values.append(float(table[index]))
+        terms.append((tuple(reversed(values)), point_of[start:stop], total[start:stop]))
     return terms
 
 
@@ -200,4 +278,91 @@ def normal_mapped(setup, samples, normals, footprints):
             mapped = n + (mapped - n) * material.normal_strength
             mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
         out[sel[loc]] = mapped
+    return out
+
+
+#: Width of the strips whose mean heights give a bump map's mean gradient, in pixels
+#: (:func:`bump_gradients`).
+BUMP_STRIP = 0.25
+
+
+def bump_gradients(material, uv, jacobian, method, options) -> np.ndarray:
+    """Mean derivatives (n, 2) of *material*'s bump height along the pixel's x and y axes.
+
+    The mean of dh/ds over the footprint (s, t in [-1/2, 1/2] along the Jacobian's columns)
+    is the mean height on its far side minus that on its near side; each side's mean is
+    read as a strip :data:`BUMP_STRIP` pixels wide centred on it, with the render's filter
+    (bilinear for magnified pixels of Linear images, the heights' own interpolation).
+
+    Parameters
+    ----------
+    material : parasat.scene.Material with a ``bump_map``.
+    uv : (n, 2) footprint centres; jacobian : (n, 2, 2) UV per pixel (columns x, y), the
+        geometry's UV as :func:`read_image` takes them.
+    method, options : the render's filter and its options.
+
+    Returns
+    -------
+    ndarray (n, 2), height units per pixel.
+    """
+    out = np.empty((uv.shape[0], 2))
+    for axis in range(2):
+        strip = jacobian.copy()
+        strip[:, :, axis] *= BUMP_STRIP
+        half = jacobian[:, :, axis] * 0.5
+        far = read_image(material, material.bump_map, uv + half, strip, method, options)[:, 0]
+        near = read_image(material, material.bump_map, uv - half, strip, method, options)[:, 0]
+        out[:, axis] = far - near
+    return out
+
+
+def bump_mapped(setup, samples, normals, footprints, points_at):
+    """Shading normals (n, 3) with the materials' Bump nodes applied, as Cycles does.
+
+    Cycles' bump: with the surface differentials dPdx, dPdy (world units per pixel step),
+    ``Rx = dPdy x N``, ``Ry = N x dPdx``, ``det = dPdx . Rx`` and the height's derivatives
+    (gx, gy) per pixel step, ``N' = normalize(|det| N - d sign(det) (gx Rx + gy Ry))`` (d the
+    signed distance), mixed with N by the strength: ``normalize(s N' + (1 - s) N)``. Here
+    (gx, gy) are the height's mean derivatives over the pixel footprint
+    (:func:`bump_gradients`) and dPdx, dPdy the differences of the triangle-plane points
+    half a footprint either side (half a pixel; less for an edge fragment, whose footprint
+    is scaled to its visible area). The unnormalised N' is linear in (gx, gy), so its pixel mean
+    is exact; the pixel's shading uses the normalised mean, which is Cycles' mean of the
+    normalised normals where the slope varies little inside the pixel (diffuse light under
+    a sun is linear in the unnormalised normal only up to that normalisation, while n.l > 0).
+
+    Parameters
+    ----------
+    setup : parasat.render_setup.RenderSetup
+    samples : parasat.shading.ShadingSamples (n points).
+    normals : (n, 3) unit shading normals, world space.
+    footprints : parasat.samples.SurfaceSamples or None (None: no point's material has maps).
+    points_at : callable ``(indices, dx, dy) -> (k, 3)`` world points of the points
+        *indices* at pixel offsets (dx, dy) on their triangles' planes.
+
+    Returns
+    -------
+    ndarray (n, 3)
+    """
+    out = np.array(normals, dtype=np.float64)
+    mats, materials = samples.material, setup.scene.materials
+    for mi in np.unique(mats):
+        material = materials[int(mi)]
+        if material.bump_map is None:
+            continue
+        loc = np.nonzero(mats == mi)[0]
+        g = bump_gradients(material, footprints.uv[loc], footprints.jacobian[loc], setup.method,
+                           setup.filter_options)
+        # the footprint's own axes: an edge fragment's is scaled to its visible area (samples.area)
+        half = 0.5 * (np.ones(loc.size) if samples.area is None else np.sqrt(np.clip(samples.area[loc], 1e-6, 1.0)))
+        dpdx = points_at(loc, half, 0.0) - points_at(loc, -half, 0.0)
+        dpdy = points_at(loc, 0.0, half) - points_at(loc, 0.0, -half)
+        n = out[loc]
+        rx, ry = np.cross(dpdy, n), np.cross(n, dpdx)
+        det = (dpdx * rx).sum(axis=1, keepdims=True)
+        bumped = np.abs(det) * n - material.bump_distance * np.sign(det) * (g[:, :1] * rx + g[:, 1:] * ry)
+        length = np.linalg.norm(bumped, axis=1, keepdims=True)
+        bumped = np.where(length > 0.0, bumped / np.maximum(length, 1e-300), n)
+        mixed = material.bump_strength * bumped + (1.0 - material.bump_strength) * n
+        out[loc] = mixed / np.maximum(np.linalg.norm(mixed, axis=1, keepdims=True), 1e-300)
     return out

@@ -49,8 +49,8 @@ FORMAT_VERSION = 5
 #: rendering the image without its nodes; a file with area lights or ray-visibility
 #: flags off (a light's cast shadow, diffuse or glossy; the world's camera, diffuse or
 #: glossy) is version 4, which older parasat refuses instead of ignoring them; a file
-#: with an environment map (an HDRI world) is version 5, which older parasat refuses
-#: instead of rendering the uniform world colour.
+#: with an environment map (an HDRI world) or a bump map is version 5, which older
+#: parasat refuses instead of rendering the uniform world colour or the surface flat.
 _FORMAT_VERSION_PLAIN = 1
 _FORMAT_VERSION_HOLDOUT = 2
 _FORMAT_VERSION_NODES = 3
@@ -60,8 +60,9 @@ _FORMAT_VERSION_LIGHTING = 4
 _WORLD_FLAGS = ("world_camera", "world_diffuse", "world_glossy")
 _LIGHT_FLAGS = ("cast_shadow", "diffuse", "glossy")
 
-#: Material parameters that may come from an image (``Material.parameter_images``).
-PARAMETER_MAPS = ("roughness", "metallic")
+#: Material parameters that may come from an image (``Material.parameter_images``): the
+#: scalar ones (the image's first channel) and the PRINCIPLED emission colour (its RGB).
+PARAMETER_MAPS = ("roughness", "metallic", "specular_ior_level", "emission")
 
 #: What happens to the meshes other than the main one (see :func:`apply_occluders`).
 OCCLUDER_MODES = ("none", "holdout", "render")
@@ -277,16 +278,25 @@ class Material:
     #: The surface colour is the mesh's corner colours (``Mesh.colors``: a Color Attribute
     #: or Attribute node into the colour socket) instead of ``base_color`` (no image).
     color_attribute: bool = False
-    #: PRINCIPLED parameters read from images, by name (``"roughness"``, ``"metallic"``):
-    #: each image (its ``uv_transform`` from the mesh UV, its ``color_ops`` ending in the
-    #: colour -> float step, e.g. RGB to BW or one channel) is filtered over the pixel's
-    #: footprint and its first channel replaces the constant (:mod:`parasat.parameters`).
+    #: PRINCIPLED parameters read from images, by name (``"roughness"``, ``"metallic"``,
+    #: ``"emission"``): each image (its ``uv_transform`` from the mesh UV, its ``color_ops``,
+    #: for the scalars ending in the colour -> float step, e.g. RGB to BW or one channel) is
+    #: filtered over the pixel's footprint; a scalar's first channel replaces the constant,
+    #: the emission map's RGB replaces ``emission_color`` (:mod:`parasat.parameters`).
     parameter_images: Dict[str, "ImageTexture"] = field(default_factory=dict)
     #: A tangent-space normal map into the shader's Normal (Normal Map node): its linear
     #: colour c gives the normal 2 c - 1 in (T, B, N) of ``Mesh.tangents``, mixed with the
     #: mesh normal by ``normal_strength`` as Cycles does; None: no normal map.
     normal_map: Optional["ImageTexture"] = None
     normal_strength: float = 1.0
+    #: A Bump node's height into the shader's Normal: the image's first channel (its
+    #: ``color_ops`` ending in the colour -> float step) is the height h; the normal is
+    #: Cycles' ``normalize(N - bump_distance grad h)`` (grad h: the surface gradient of h,
+    #: world units; ``bump_distance`` is the node's Distance, negated by Invert) mixed with
+    #: N by ``bump_strength`` ([0, 1]) (:func:`parasat.parameters.bump_mapped`); None: no bump.
+    bump_map: Optional["ImageTexture"] = None
+    bump_strength: float = 1.0
+    bump_distance: float = 1.0
 
     def __post_init__(self):
         if not isinstance(self.color_attribute, (bool, np.bool_)):  # "false" must not switch it on
@@ -297,6 +307,12 @@ class Material:
             raise ValueError(f"material {self.name!r}: normal_strength must be a finite number >= 0, got "
                              f"{self.normal_strength!r}")
         self.normal_strength = float(self.normal_strength)
+        if not (np.isfinite(self.bump_strength) and 0.0 <= self.bump_strength <= 1.0):
+            raise ValueError(f"material {self.name!r}: bump_strength must be in [0, 1], got {self.bump_strength!r}")
+        if not np.isfinite(self.bump_distance):
+            raise ValueError(f"material {self.name!r}: bump_distance must be a finite number, got "
+                             f"{self.bump_distance!r}")
+        self.bump_strength, self.bump_distance = float(self.bump_strength), float(self.bump_distance)
         unknown = sorted(set(self.parameter_images) - set(PARAMETER_MAPS))
         if unknown:
             raise ValueError(f"material {self.name!r}: parameter_images may hold {PARAMETER_MAPS}, got {unknown}")
@@ -544,6 +560,9 @@ def _material_header(k: int, mat: Material, arrays: dict) -> dict:
     if getattr(mat, "normal_map", None) is not None:
         entry["normal_map"] = _image_header(mat.normal_map, f"material{k}_normal_map", arrays)
         entry["normal_strength"] = float(mat.normal_strength)
+    if getattr(mat, "bump_map", None) is not None:
+        entry["bump_map"] = _image_header(mat.bump_map, f"material{k}_bump_map", arrays)
+        entry["bump_strength"], entry["bump_distance"] = float(mat.bump_strength), float(mat.bump_distance)
     maps = getattr(mat, "parameter_images", {})
     if maps:
         entry["parameter_images"] = {name: _image_header(im, f"material{k}_{name}", arrays)
@@ -569,7 +588,8 @@ def save_scene(scene: Scene, path) -> None:
     any_lighting = any(light.type == "AREA" or not all(getattr(light, f) for f in _LIGHT_FLAGS)
                        for light in scene.lights) or not all(getattr(scene, f) for f in _WORLD_FLAGS)
     env = getattr(scene, "environment", None)
-    version = (FORMAT_VERSION if env is not None else _FORMAT_VERSION_LIGHTING if any_lighting
+    any_bump = any(getattr(m, "bump_map", None) is not None for m in scene.materials)
+    version = (FORMAT_VERSION if env is not None or any_bump else _FORMAT_VERSION_LIGHTING if any_lighting
                else _FORMAT_VERSION_NODES if any_nodes else _FORMAT_VERSION_HOLDOUT if any_holdout
                else _FORMAT_VERSION_PLAIN)
     header = {"format": "parasat-scene", "version": version, "name": scene.name,
@@ -685,6 +705,10 @@ def _material_from_header(k: int, m: dict, data, path) -> Material:
     if m.get("normal_map") is not None:
         extra["normal_map"] = _image_from_header(m["normal_map"], f"material{k}_normal_map", data)
         extra["normal_strength"] = float(m.get("normal_strength", 1.0))
+    if m.get("bump_map") is not None:
+        extra["bump_map"] = _image_from_header(m["bump_map"], f"material{k}_bump_map", data)
+        extra["bump_strength"] = float(m.get("bump_strength", 1.0))
+        extra["bump_distance"] = float(m.get("bump_distance", 1.0))
     maps = m.get("parameter_images", {})
     if not isinstance(maps, dict):
         raise ValueError(f"{path}: material {m['name']!r}: parameter_images must be an object, got {maps!r}")

@@ -34,7 +34,7 @@ import numpy as np
 
 from . import lighting
 from .geometry import corner_color_at
-from .parameters import normal_mapped, parameter_values
+from .parameters import bump_mapped, emission_from_maps, normal_mapped, parameter_values
 from .samples import shading_points, surface_samples
 from .scene import Scene
 
@@ -56,6 +56,9 @@ class ShadingSamples:
     cx, cy : ndarray (n,) or None, where untextured materials read the mesh's corner
         colours (a fragment's visible centroid: the colour is linear over the triangle,
         so its average is its value there); None: (x, y).
+    area : ndarray (n,) or None, an edge fragment's visible area (square pixels): its
+        parameter, normal and bump maps are read over a footprint of that area around
+        (x, y) instead of the whole pixel's; None: whole pixels.
     """
 
     triangle: np.ndarray
@@ -66,12 +69,14 @@ class ShadingSamples:
     textured: np.ndarray
     cx: Optional[np.ndarray] = None
     cy: Optional[np.ndarray] = None
+    area: Optional[np.ndarray] = None
 
     def take(self, rows) -> "ShadingSamples":
         """The samples *rows* (an index or bool array)."""
         return ShadingSamples(self.triangle[rows], self.x[rows], self.y[rows], self.material[rows], self.rgba[rows],
                               self.textured[rows], None if self.cx is None else self.cx[rows],
-                              None if self.cy is None else self.cy[rows])
+                              None if self.cy is None else self.cy[rows],
+                              None if self.area is None else self.area[rows])
 
 
 def base_rgba(setup, samples: ShadingSamples, tally=None) -> np.ndarray:
@@ -202,13 +207,17 @@ def _view_facing(geom, tri, x, y, camera_to_world):
 
 def _map_footprints(setup, samples: ShadingSamples):
     """The analytic footprints of *samples* at their shading points when some material
-    among them reads parameter or normal maps (one linearisation for both), else None."""
+    among them reads parameter, normal or bump maps (one linearisation for all), else None;
+    an edge fragment's footprint is scaled to its visible area (``samples.area``)."""
     mats = setup.scene.materials
     if not any(mats[int(mi)].parameter_images or mats[int(mi)].normal_map is not None
-               for mi in np.unique(samples.material)):
+               or mats[int(mi)].bump_map is not None for mi in np.unique(samples.material)):
         return None
-    return surface_samples(setup.geometry, samples.triangle, samples.x, samples.y, jacobian="analytic",
-                           max_footprint=setup.max_footprint)
+    footprints = surface_samples(setup.geometry, samples.triangle, samples.x, samples.y, jacobian="analytic",
+                                 max_footprint=setup.max_footprint)
+    if samples.area is not None:  # an edge fragment's maps: over its visible area, not across the mesh border
+        footprints.jacobian = footprints.jacobian * np.sqrt(np.clip(samples.area, 1e-6, 1.0))[:, None, None]
+    return footprints
 
 
 #: Sub-pixel points per side over which an environment map's glossy reflection is averaged
@@ -256,8 +265,9 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
     Returns
     -------
     ndarray (n, 3), :func:`parasat.lighting.shade` at the view-facing surface points,
-    with the materials' parameter maps (:func:`parasat.parameters.parameter_values`) and
-    normal maps (:func:`parasat.parameters.normal_mapped`) read at each point's footprint;
+    with the materials' parameter maps (:func:`parasat.parameters.parameter_values`,
+    :func:`parasat.parameters.emission_from_maps`), normal maps
+    (:func:`parasat.parameters.normal_mapped`) and bump maps read at each point's footprint;
     an environment map's glossy light averaged over the pixel (:func:`_pixel_reflections`)
     when the points are whole pixels.
     """
@@ -266,13 +276,15 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
     footprints = _map_footprints(setup, samples)
     pw, nrm, geo, wi = _view_facing(geom, tri, x, y, c2w)
     centre_normals = nrm
-    nrm = normal_mapped(setup, samples, nrm, footprints)
-    maps = parameter_values(setup, samples, footprints)
-    gid = occ.offsets[geom.mesh[tri]] + geom.source[tri] if occ is not None else None
 
     def subpixel_points(idx, dx, dy):  # world points at pixel offsets, on the pixel's triangle plane
         pcs, _ = shading_points(geom, tri[idx], x[idx] + dx, y[idx] + dy)
         return pcs @ c2w[:3, :3].T + c2w[:3, 3]
+
+    nrm = normal_mapped(setup, samples, nrm, footprints)
+    nrm = bump_mapped(setup, samples, nrm, footprints, subpixel_points)
+    maps = parameter_values(setup, samples, footprints)
+    gid = occ.offsets[geom.mesh[tri]] + geom.source[tri] if occ is not None else None
 
     if pixel_shadow_edges:
         pixel_ij = np.stack([np.floor(x), np.floor(y)], axis=1).astype(np.int64)
@@ -280,4 +292,5 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
                                          reflections=_pixel_reflections(setup, samples, nrm, centre_normals))
     else:
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi)
-    return lighting.shade(setup.scene, occ, mats, colour, surface, parameters=maps)
+    out = lighting.shade(setup.scene, occ, mats, colour, surface, parameters=maps)
+    return out if footprints is None else out + emission_from_maps(setup, samples, footprints)
