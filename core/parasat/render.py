@@ -43,7 +43,7 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from . import filters as filt
-from . import forked, fragments, subpixel
+from . import forked, fragments, subpixel, tables, texel
 from .errors import ParasatError, SceneError
 from .features import WORLD_SEEN_BIT
 from .plan import RenderPlan, make_plan
@@ -203,6 +203,7 @@ def _render_tiles(setup: RenderSetup, image, tally, callbacks, chunk_elements: i
         return RenderCancelled(f"render cancelled after {n_done} of {len(tiles)} tiles")
 
     if n_processes > 1:
+        _build_shared(setup)
         textures = [t for i in setup.materials.textures for t in textures_of(setup.scene.materials[i])]
         job = forked.TileJob(lambda tile, img, tal: _render_tile(setup, tile, bins[tile.index], img, tal,
                                                                   chunk_elements),
@@ -216,6 +217,33 @@ def _render_tiles(setup: RenderSetup, image, tally, callbacks, chunk_elements: i
         if progress is not None:
             progress((n_done + 1) / len(tiles))
     return 1
+
+
+def _build_shared(setup: RenderSetup) -> None:
+    """Before forking: build here what every worker would otherwise build for itself
+    and send back (the texture tables the filter and the edge pass read, the shadow
+    rays' BVH), so that the workers share one copy (copy-on-write) instead of each
+    building it and pickling hundreds of MB back (rock-terrain 512 x 384: 0.5 GB)."""
+    names = set(filt.tables_needed(setup.plan.method))
+    edge_tables = {"row_integrals", "column_integrals"} if setup.edges is not None else set()
+    if setup.plan.method not in fragments.BOX_METHODS:
+        edge_tables = set()
+    for mi in setup.materials.textures:
+        material = setup.scene.materials[mi]
+        image = material.image
+        if image is None or image.udim_tiles:
+            continue  # UDIM tiles: built where a tile is first read
+        if image.srgb_encoded is not None and image.interpolation == "Linear":
+            tables.build_tables(texel.cell_mean_texture(image, material.texture_alpha), names)
+        else:
+            tables.build_tables(texel.filter_texture(image, material.texture_alpha), names)
+    ctx = setup.edge_context
+    if ctx is not None and edge_tables:
+        for tex in ctx.textures.values():
+            if tex is not None:
+                tables.build_tables(tex, edge_tables)
+    if setup.occlusion is not None and setup.occlusion.mode == "traced":
+        setup.occlusion.bvh  # noqa: B018 (the property builds it)
 
 
 def _costliest_first(tiles, bins, edges):
