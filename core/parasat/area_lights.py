@@ -21,11 +21,19 @@ What :mod:`parasat.lighting` computes from it, noise-free:
 * Shadows: where the plan finds the meshes can shadow themselves, rays to the
   (:data:`SHADOW_CELLS` + 1)^2 points of a lattice over the light (its corners and edges
   included) tell whether a point sees all of it, none of it, or part of it (the
-  penumbra). In the penumbra the visible share is resolved from rays to the centres of
-  :data:`PENUMBRA_CELLS` x :data:`PENUMBRA_CELLS` equal-area cells, each weighted by the
-  irradiance it gives (within about half a cell's weight: 1/512 of the light along a
-  straight shadow edge). An occluder that slips between the lattice's rays is missed.
-  Each glossy cell takes the visibility of the penumbra cell it lies in.
+  penumbra). The lattice is traced coarse first (its 3 x 3 corners, edge midpoints and
+  centre), the rest only from points whose coarse rays disagree or whose neighbouring
+  pixel's do. In the penumbra the visible share is resolved from rays to the centres of
+  k x k equal-area cells (:func:`penumbra_cells`: 8 at the default accuracy knob, 16 or
+  32 for a finer one), each weighted by the irradiance it gives (within about half a
+  cell's weight along a straight shadow edge: 1/128 of the light at k = 8, 1/512 at 16);
+  rays go only to the cells in and next to the lattice cells whose corner rays disagree.
+  An occluder that slips between the coarse lattice's rays at a pixel and at its
+  neighbours is missed. Edge fragments of one pixel on one surface share one point's
+  visibility (:func:`parasat.shading.surface_radiance`), as a whole pixel takes its
+  centre's. Each glossy cell takes the visibility of the penumbra cell it lies in.
+  Measured (torus knot under a 1.5 m square light, 128 x 96, against every ray traced
+  at k = 32): RMSE 1.7e-4 at k = 8 and 1.2e-4 at k = 16, of a 0.87 peak.
 
 Units: world units (metres), world space; ``matrix_world`` is the light object's 4 x 4
 world matrix (columns: the scaled local axes and the location).
@@ -36,6 +44,8 @@ from typing import Tuple
 
 import numpy as np
 
+from .settings import DEFAULT_TOLERANCE
+
 #: Blender's area light shapes.
 SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
 #: Sides of the area-preserving polygon standing for a disk or an ellipse.
@@ -43,10 +53,26 @@ DISK_SIDES = 64
 #: Intervals per side of the lattice of points (corners and edges of the light included)
 #: whose visibility tells whether a point is in the light, in the shadow or in between.
 SHADOW_CELLS = 4
-#: Cells per side over which the visible share of a point in the penumbra is resolved.
-PENUMBRA_CELLS = 16
+#: Cells per side over which the visible share of a point in the penumbra is resolved at
+#: the default accuracy knob (:func:`penumbra_cells`).
+PENUMBRA_CELLS = 8
+#: The finest penumbra resolution :func:`penumbra_cells` gives.
+MAX_PENUMBRA_CELLS = 32
 #: Largest number of glossy cells per side (a multiple of :data:`SHADOW_CELLS`).
 MAX_GLOSSY_CELLS = 32
+
+
+def penumbra_cells(tolerance) -> int:
+    """Penumbra cells per side for the accuracy knob *tolerance*: :data:`PENUMBRA_CELLS`
+    at the default knob (:data:`parasat.settings.DEFAULT_TOLERANCE`) and above; the
+    penumbra error falls as 1/k^2, so each quartering of the knob doubles k, up to
+    :data:`MAX_PENUMBRA_CELLS` (also for None, the knob's "as exact as it goes")."""
+    if tolerance is None:
+        return MAX_PENUMBRA_CELLS
+    k = PENUMBRA_CELLS
+    while k < MAX_PENUMBRA_CELLS and (PENUMBRA_CELLS / k) ** 2 * DEFAULT_TOLERANCE > tolerance * (1 + 1e-9):
+        k *= 2
+    return k
 
 
 def light_axes(matrix_world, shape: str, size: float, size_y: float):

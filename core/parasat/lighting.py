@@ -45,6 +45,7 @@ the render's :func:`make_occlusion` prepares the rays):
 from __future__ import annotations
 
 import hashlib
+import math
 import time
 from dataclasses import dataclass, field
 from typing import List, Optional
@@ -163,19 +164,28 @@ class AreaShadow:
     ----------
     share : (n,) the visible share of the light's irradiance at each point.
     penumbra : (m,) int, the points that see part of the light.
-    cells : (m, PENUMBRA_CELLS^2) the visibility of each penumbra cell from those points.
+    cells : (m, k^2) the visibility of each of the k x k penumbra cells from those points.
     """
 
     share: np.ndarray
     penumbra: np.ndarray
     cells: np.ndarray
 
+    def expanded(self, inverse) -> "AreaShadow":
+        """The shadow of points that take the visibility of these ones: point i that of
+        point ``inverse[i]`` ((N,) int indices into these n points)."""
+        where = np.full(self.share.shape[0], -1, dtype=np.int64)
+        where[self.penumbra] = np.arange(self.penumbra.size)
+        row = where[inverse]
+        penumbra = np.nonzero(row >= 0)[0]
+        return AreaShadow(self.share[inverse], penumbra, self.cells[row[penumbra]])
+
     def glossy_visibility(self, k: int) -> np.ndarray:
         """The visibility (n, k^2) of the k x k glossy cells: the share (0 or 1) outside
         the penumbra, the visibility of the penumbra cell holding each cell inside it."""
         out = np.repeat(self.share[:, None], k * k, axis=1)
         if self.penumbra.size:
-            out[self.penumbra] = self.cells[:, al.cell_of(k, al.PENUMBRA_CELLS)]
+            out[self.penumbra] = self.cells[:, al.cell_of(k, math.isqrt(self.cells.shape[1]))]
         return out
 
 
@@ -227,27 +237,113 @@ def visible_share(cells: List[LightArrival], cell_visibility, normals) -> np.nda
     return np.where(den > 0, num / np.where(den > 0, den, 1.0), 1.0)
 
 
-def area_visibility(occlusion, area: AreaArrival, gid, ng_view, n_shading) -> AreaShadow:
-    """Shadows of an area light (see :mod:`parasat.area_lights`): the lattice rays find
-    the points in the penumbra, whose visible share comes from the penumbra cells."""
+def area_visibility(occlusion, area: AreaArrival, gid, ng_view, n_shading, shadow_groups=None,
+                    pixel_ij=None, penumbra_cells: int = al.PENUMBRA_CELLS) -> AreaShadow:
+    """Shadows of an area light (see :mod:`parasat.area_lights`): the lattice rays
+    (:func:`_lattice_seen`) find the points in the penumbra, whose visible share comes from
+    the penumbra cells (traced only near lattice cells whose corner rays disagree:
+    :func:`_penumbra_cells`). *shadow_groups*: None, or (n,) int labels: the points of one
+    label take the visibility of its first point (:attr:`SurfacePoints.shadow_groups`);
+    *pixel_ij*: None, or the (n, 2) pixel of each point (whole pixels), for
+    :func:`_lattice_seen`; *penumbra_cells*: k, the penumbra's k x k cells
+    (:func:`parasat.area_lights.penumbra_cells`)."""
+    if shadow_groups is not None and area.points.shape[0]:
+        _, first, inverse = np.unique(shadow_groups, return_index=True, return_inverse=True)
+        if first.size < area.points.shape[0]:
+            lead = AreaArrival(area.radiance, area.projected[first], area.light, area.points[first])
+            shadow = area_visibility(occlusion, lead, gid[first], ng_view[first], n_shading[first],
+                                     penumbra_cells=penumbra_cells)
+            return shadow.expanded(inverse.reshape(-1))
     n = area.points.shape[0]
+    k2 = penumbra_cells ** 2
     if occlusion is None or occlusion.mode == "flat" or n == 0 or not area.light.cast_shadow:
-        return AreaShadow(np.ones(n), np.zeros(0, dtype=np.int64), np.zeros((0, al.PENUMBRA_CELLS ** 2)))
+        return AreaShadow(np.ones(n), np.zeros(0, dtype=np.int64), np.zeros((0, k2)))
     light = area.light
     lattice = al.emitter_lattice(light.matrix_world, light.shape, light.size, light.size_y, al.SHADOW_CELLS)
-    probes = _emitter_arrivals(light, area.points, lattice, None, area.radiance)
-    seen = np.stack(light_visibility(occlusion, probes, area.points, gid, ng_view, n_shading), axis=1)
-    share = seen.mean(axis=1)
-    penumbra = np.nonzero((share > 0.0) & (share < 1.0))[0]
-    share = np.where(share > 0.0, 1.0, 0.0)
-    cells = np.zeros((penumbra.size, al.PENUMBRA_CELLS ** 2))
+    seen = _lattice_seen(occlusion, area, lattice, gid, ng_view, n_shading, pixel_ij)
+    part = seen.mean(axis=1)
+    penumbra = np.nonzero((part > 0.0) & (part < 1.0))[0]
+    share = np.where(part > 0.0, 1.0, 0.0)
+    cells = np.zeros((penumbra.size, k2))
     if penumbra.size:
-        pts = area.points[penumbra]
-        fine = _cell_arrivals(light, pts, al.PENUMBRA_CELLS, area.radiance)
-        vis = light_visibility(occlusion, fine, pts, gid[penumbra], ng_view[penumbra], n_shading[penumbra])
-        cells = np.stack(vis, axis=1)
-        share[penumbra] = visible_share(fine, vis, n_shading[penumbra])
+        pts, ns = area.points[penumbra], n_shading[penumbra]
+        fine = _cell_arrivals(light, pts, penumbra_cells, area.radiance)
+        above = ((lattice[None, :, :] - pts[:, None, :]) * ns[:, None, :]).sum(axis=2) > 0
+        cells = _penumbra_cells(occlusion, fine, seen[penumbra] > 0, above,
+                                (pts, gid[penumbra], ng_view[penumbra], ns))
+        share[penumbra] = visible_share(fine, list(cells.T), ns)
     return AreaShadow(share, penumbra, cells)
+
+
+def _lattice_seen(occlusion, area: AreaArrival, lattice, gid, ng_view, n_shading, pixel_ij=None) -> np.ndarray:
+    """Visibility (n, (SHADOW_CELLS + 1)^2) of the *lattice* points of *area*'s light from
+    its points, coarse first: the 3 x 3 sub-lattice (corners, edge midpoints, centre:
+    every second lattice point) is traced from every point; the other lattice rays only
+    from the points whose coarse rays disagree and, given their pixels *pixel_ij* ((n, 2)),
+    from those with a 4-neighbour pixel whose coarse rays give another verdict (all seen,
+    none seen, or some). Elsewhere every lattice ray takes the coarse rays' value (see
+    :mod:`parasat.area_lights` for what this can miss)."""
+    s = al.SHADOW_CELLS
+    r, c = np.divmod(np.arange((s + 1) ** 2), s + 1)
+    coarse = np.nonzero((r % 2 == 0) & (c % 2 == 0))[0]
+    fine = np.nonzero((r % 2 == 1) | (c % 2 == 1))[0]
+    light, points = area.light, area.points
+    probes = _emitter_arrivals(light, points, lattice[coarse], None, area.radiance)
+    first = np.stack(light_visibility(occlusion, probes, points, gid, ng_view, n_shading), axis=1)
+    part = first.mean(axis=1)
+    seen = np.empty((points.shape[0], (s + 1) ** 2))
+    seen[:, coarse] = first
+    seen[:, fine] = part[:, None]
+    verdict = np.where(part <= 0.0, 0, np.where(part >= 1.0, 1, 2))
+    open_ = verdict == 2
+    if pixel_ij is not None and points.shape[0] > 1:
+        open_ |= _edge_pixels(pixel_ij, verdict)
+    open_ = np.nonzero(open_)[0]
+    if open_.size:
+        rest = _emitter_arrivals(light, points[open_], lattice[fine], None, area.radiance)
+        vis = light_visibility(occlusion, rest, points[open_], gid[open_], ng_view[open_], n_shading[open_])
+        seen[np.ix_(open_, fine)] = np.stack(vis, axis=1)
+    return seen
+
+
+def _penumbra_cells(occlusion, fine: List[LightArrival], seen, above, surface) -> np.ndarray:
+    """The visibility (m, k^2) of the k x k penumbra cells *fine* from m points.
+
+    *seen*, *above*: (m, (SHADOW_CELLS + 1)^2) bool, whether each lattice ray is
+    unblocked and whether it is above the point's shading horizon; *surface*: the points'
+    ``(points, gid, ng_view, n_shading)``. A lattice cell (between four lattice points)
+    whose corner rays above the horizon agree passes their visibility to the penumbra
+    cells inside it; only the penumbra cells of the other lattice cells and of their
+    4-neighbours are traced (a straight shadow edge crossing a cell separates two of its
+    corners; one that pokes into a cell between two corners crosses a neighbour). Cells
+    below the horizon are 0, as their rays are never cast.
+    """
+    s, k = al.SHADOW_CELLS, math.isqrt(len(fine))
+    m = seen.shape[0]
+    corner = (np.arange(s)[:, None] * (s + 1) + np.arange(s)[None, :]).ravel()  # (s^2,) lower-left corners
+    quad = corner[:, None] + np.array([0, 1, s + 1, s + 2])[None, :]  # (s^2, 4) a lattice cell's corners
+    vis4, up4 = seen[:, quad], above[:, quad]  # (m, s^2, 4)
+    lit = (vis4 & up4).any(axis=2)
+    mixed = lit & (~vis4 & up4).any(axis=2)
+    grid = mixed.reshape(m, s, s)
+    near = grid.copy()  # and their 4-neighbours: a shadow edge that pokes into a cell between its corners
+    near[:, 1:] |= grid[:, :-1]
+    near[:, :-1] |= grid[:, 1:]
+    near[:, :, 1:] |= grid[:, :, :-1]
+    near[:, :, :-1] |= grid[:, :, 1:]
+    mixed = near.reshape(m, s * s) & (up4.any(axis=2))
+    r, c = np.divmod(np.arange(k * k), k)
+    owner = (r * s // k) * s + c * s // k  # the lattice cell holding each penumbra cell
+    points, gid, ng_view, n_shading = surface
+    up = np.stack([(n_shading * f.direction).sum(axis=1) > 0 for f in fine], axis=1)  # (m, k^2)
+    out = np.where(up & lit[:, owner], 1.0, 0.0)
+    rows, cols = np.nonzero(up & mixed[:, owner])
+    if rows.size:
+        direction = np.stack([f.direction for f in fine], axis=1)[rows, cols]
+        distance = np.stack([f.distance for f in fine], axis=1)[rows, cols]
+        out[rows, cols] = occlusion.light_visible(points[rows], gid[rows], direction, distance, ng_view[rows],
+                                                  n_shading[rows])
+    return out
 
 
 def _glossy_cells(area: AreaArrival, rows, alpha: float):
@@ -714,7 +810,8 @@ def _make_occlusion(scene, decision: ShadowDecision) -> Occlusion:
 
 
 def _edge_pixels(pixel_ij, visible):
-    """Points whose 4-neighbour pixel (among the given points) has the other visibility."""
+    """Points whose 4-neighbour pixel (among the given points) has another value of
+    *visible* ((n,) bool, or small non-negative int labels)."""
     ij = np.asarray(pixel_ij, dtype=np.int64)
     i0, j0 = ij.min(axis=0)
     w, h = ij.max(axis=0) - ij.min(axis=0) + 3
@@ -791,6 +888,11 @@ class SurfacePoints:
         pixel offsets, for the same anti-aliasing.
     reflections : optional (n, m, 3) unit mirror directions at m points over each pixel:
         an environment map's glossy light is averaged over them (None: the centre's).
+    shadow_groups : optional (n,) int labels: points of one label (pieces of one surface
+        within a pixel, e.g. edge fragments) take the area-light visibility of the first
+        of them, as a whole pixel takes its centre's (None: each point its own).
+    penumbra_cells : int, area lights' penumbra cells per side
+        (:func:`parasat.area_lights.penumbra_cells` of the accuracy knob).
     """
 
     points: np.ndarray
@@ -801,6 +903,8 @@ class SurfacePoints:
     pixel_ij: Optional[np.ndarray] = None
     subpixel_points: Optional[object] = None
     reflections: Optional[np.ndarray] = None
+    shadow_groups: Optional[np.ndarray] = None
+    penumbra_cells: int = al.PENUMBRA_CELLS
 
 
 def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: SurfacePoints,
@@ -833,7 +937,8 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
     arrivals = light_arrivals(scene, points) + (environment_arrivals(scene, points) if world_light else [])
     vis = light_visibility(occlusion, arrivals, points, gid, ng_view, n_shading, pixel_ij, subpixel_points)
     areas = area_arrivals(scene, points, n_shading)
-    area_shadows = [area_visibility(occlusion, a, gid, ng_view, n_shading) for a in areas]
+    area_shadows = [area_visibility(occlusion, a, gid, ng_view, n_shading, surface.shadow_groups, pixel_ij,
+                                    surface.penumbra_cells) for a in areas]
     env = getattr(scene, "environment", None)
     world = np.asarray(scene.world_color, dtype=np.float64) if env is None else env.mean_radiance()
     use_world = world_light and bool(np.any(world > 0)) and (scene.world_diffuse or scene.world_glossy)

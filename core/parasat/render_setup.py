@@ -32,6 +32,7 @@ from typing import Dict, Optional
 import numpy as np
 
 from . import environment, texel
+from .area_lights import PENUMBRA_CELLS, penumbra_cells
 from .camera import pixel_rays
 from .fragments import EdgeContext, EdgeSetup, prepare_edges
 from .geometry import Geometry
@@ -112,6 +113,8 @@ class RenderSetup:
     split_tolerance : float or None, the perspective split's tolerance (None: no split).
     background : ndarray (H, W, 3) float32 or None, the environment map the camera sees at
         each pixel (row 0 at the bottom), in place of :attr:`world`; None: the uniform world.
+    penumbra_cells : int, area lights' penumbra cells per side for the accuracy knob
+        (:func:`parasat.area_lights.penumbra_cells`).
     """
 
     scene: Scene
@@ -128,6 +131,7 @@ class RenderSetup:
     edge_context: Optional[EdgeContext] = None
     split_tolerance: Optional[float] = None
     background: Optional[np.ndarray] = None
+    penumbra_cells: int = PENUMBRA_CELLS
 
     def world_behind(self, x, y) -> np.ndarray:
         """The world colour (n, 3) the camera sees at pixel positions (*x*, *y*) (pixel
@@ -240,4 +244,5 @@ def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
                        holdout=triangle_holdout(scene, geometry), mesh_holdout=mesh_holdout(scene),
                        occlusion=occlusion, edges=edges,
                        edge_context=_edge_context(scene, plan, table) if edges is not None else None,
-                       split_tolerance=split, background=world_background(scene, plan))
+                       split_tolerance=split, background=world_background(scene, plan),
+                       penumbra_cells=penumbra_cells(cov.get("tolerance")))

@@ -48,7 +48,8 @@ ENTRY_POINTS = ("cli", "batch", "addon", "render_script")
 #: Default accuracy knob, a fraction of the texture's value range. It sets the perspective
 #: subdivision (:data:`parasat.subpixel.SPLIT_SCALE`), the share of an edge cell the edge
 #: fragments may take cheaply (:data:`parasat.fragments.EDGE_SHARE`) and the fold edges
-#: (:data:`parasat.features.FOLD_SCALE`). 0.06 measured: checker-plane 512 x 384 within
+#: (:data:`parasat.features.FOLD_SCALE`) and area lights' penumbra cells
+#: (:func:`parasat.area_lights.penumbra_cells`). 0.06 measured: checker-plane 512 x 384 within
 #: RMSE 1e-3 of the screen-space truth (docs/settings.md).
 DEFAULT_TOLERANCE = 0.06
 
@@ -150,11 +151,13 @@ def _render_settings() -> tuple:
                 ("filter",), details="point, bilinear, mipmap, sat, msat (modified SAT), ewa, exact"),
         Setting(Option("tolerance", DEFAULT_TOLERANCE, "optional_float", 1e-6, 1.0,
                        help="the accuracy knob, a fraction of the texture's value range"),
-                ("split", "edges", "folds"),
+                ("split", "edges", "folds", "shadows"),
                 details="Smaller is more accurate and slower. It sets the perspective pixel split (box filters "
                         "sat, msat, exact), the share of an edge pixel resolved cheaply, which bends of faceted "
-                        "surfaces count as fold edges and, from 0.2, one colour per smooth surface in an edge "
-                        "pixel. None: no split, no folds, every edge fragment exact. It does not set msat's "
+                        "surfaces count as fold edges, from 0.2 one colour per smooth surface in an edge "
+                        "pixel, and an area light's penumbra cells (8 x 8 from 0.06, 16 x 16 from 0.015, else "
+                        "32 x 32). None: no split, no folds, every edge fragment exact, 32 x 32 penumbra "
+                        "cells. It does not set msat's "
                         "staircase bound (staircase_tolerance; before, an explicit tolerance did)"),
         Setting(Option("edges", True, "bool", help="resolve pixels crossed by feature edges exactly"),
                 ("edges",), details="silhouettes, occlusion, material borders, UV seams, creases and folds; "

@@ -249,6 +249,43 @@ def _pixel_reflections(setup, samples: ShadingSamples, nrm, centre_normals):
     return out
 
 
+#: Largest distance between the points of edge fragments of one pixel that share their area-light
+#: visibility, in units of the world size of a pixel there; and the smallest cosine between their
+#: geometric normals.
+SHADOW_GROUP_GAP = 1.0
+SHADOW_GROUP_COSINE = 0.95
+
+
+def _fragment_shadow_groups(setup, samples: ShadingSamples, pw, geo, subpixel_points):
+    """Labels (n,) grouping the edge fragments of each pixel into pieces of one surface, for
+    :attr:`parasat.lighting.SurfacePoints.shadow_groups`, or None when no area light casts
+    shadows. Within a pixel, fragments sorted by distance to the camera chain into one group
+    while each is within :data:`SHADOW_GROUP_GAP` pixel widths (world size of a pixel on its
+    triangle's plane, the smaller of the two pixel axes) of the one before and their
+    geometric normals *geo* agree to :data:`SHADOW_GROUP_COSINE`: neighbouring triangles of
+    one surface, not a silhouette over what lies behind it."""
+    if setup.occlusion is None or not any(li.type == "AREA" and li.cast_shadow for li in setup.scene.lights):
+        return None
+    n = samples.x.size
+    if n < 2:
+        return None
+    idx = np.arange(n)
+    width = np.minimum(np.linalg.norm(subpixel_points(idx, 1.0, 0.0) - pw, axis=1),
+                       np.linalg.norm(subpixel_points(idx, 0.0, 1.0) - pw, axis=1))
+    columns = setup.scene.camera.resolution_x + 1
+    pixel = np.floor(samples.y).astype(np.int64) * columns + np.floor(samples.x).astype(np.int64)
+    depth = np.linalg.norm(pw - setup.camera_to_world[:3, 3][None, :], axis=1)
+    order = np.lexsort((depth, pixel))
+    p, w, g = pw[order], width[order], geo[order]
+    split = np.ones(n, dtype=bool)
+    split[1:] = ((pixel[order][1:] != pixel[order][:-1])
+                 | (np.linalg.norm(p[1:] - p[:-1], axis=1) > SHADOW_GROUP_GAP * np.maximum(w[1:], w[:-1]))
+                 | ((g[1:] * g[:-1]).sum(axis=1) < SHADOW_GROUP_COSINE))
+    labels = np.empty(n, dtype=np.int64)
+    labels[order] = np.cumsum(split) - 1
+    return labels
+
+
 def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edges: bool = True) -> np.ndarray:
     """Outgoing radiance (n, 3) of DIFFUSE and PRINCIPLED surfaces at the shading points.
 
@@ -289,8 +326,10 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
     if pixel_shadow_edges:
         pixel_ij = np.stack([np.floor(x), np.floor(y)], axis=1).astype(np.int64)
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, pixel_ij=pixel_ij, subpixel_points=subpixel_points,
-                                         reflections=_pixel_reflections(setup, samples, nrm, centre_normals))
+                                         reflections=_pixel_reflections(setup, samples, nrm, centre_normals),
+                                         penumbra_cells=setup.penumbra_cells)
     else:
-        surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi)
+        surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, penumbra_cells=setup.penumbra_cells,
+                                         shadow_groups=_fragment_shadow_groups(setup, samples, pw, geo, subpixel_points))
     out = lighting.shade(setup.scene, occ, mats, colour, surface, parameters=maps)
     return out if footprints is None else out + emission_from_maps(setup, samples, footprints)

@@ -9,8 +9,8 @@ parasat simulates), transparent film.
 * A Principled sphere (photo on Base Color, Shade Smooth) under a 1 m square and a 1 m
   disk area light, dark world: the light's exact diffuse irradiance and the glossy lobe
   integrated over it.
-* A cube standing on a ground plane (one mesh, so it shadows itself) under a square area
-  light: the soft shadow, penumbra included.
+* A cube standing on a ground plane (one mesh, so it shadows itself) under a square and a
+  disk area light: the soft shadow, penumbra included.
 * The world's Ray Visibility off for diffuse and glossy (camera only), a sun: the world
   shows behind the mesh but lights nothing; a light's Cast Shadow off.
 """
@@ -105,11 +105,12 @@ def test_area_light_on_a_principled_sphere_at_or_below_cycles_16_spp(addon_modul
     assert light.type == "AREA" and light.shape == shape
 
 
-def test_area_light_soft_shadow_at_or_below_cycles_16_spp(addon_module, tmp_path):
+@pytest.mark.parametrize("shape", ["SQUARE", "DISK"])
+def test_area_light_soft_shadow_at_or_below_cycles_16_spp(addon_module, tmp_path, shape):
     _scene("block")
-    _area_light("SQUARE", power=300.0, size=1.2, location=(1.2, -1.0, 2.6))
+    _area_light(shape, power=300.0, size=1.2, location=(1.2, -1.0, 2.6))
     _world(0.0)
-    _check(tmp_path, "area square, cube on ground (soft shadow)")
+    _check(tmp_path, f"area {shape.lower()}, cube on ground (soft shadow)")
 
 
 def test_world_visible_to_the_camera_only_lights_nothing(addon_module, tmp_path):

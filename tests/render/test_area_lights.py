@@ -183,3 +183,90 @@ def test_a_scene_file_with_a_bad_light_shape_or_flag_is_refused(tmp_path):
     assert zipfile.is_zipfile(tmp_path / "bad.npz")
     with pytest.raises(ValueError, match="light 0 shape|light 0 cast_shadow"):
         Scene.load(tmp_path / "bad.npz")
+
+
+def _trace_every_lattice_ray(occlusion, area, lattice, gid, ng_view, n_shading, pixel_ij=None):
+    probes = lighting._emitter_arrivals(area.light, area.points, lattice, None, area.radiance)
+    return np.stack(lighting.light_visibility(occlusion, probes, area.points, gid, ng_view, n_shading), axis=1)
+
+
+def _trace_every_penumbra_cell(occlusion, fine, seen, above, surface):
+    points, gid, ng_view, n_shading = surface
+    return np.stack(lighting.light_visibility(occlusion, fine, points, gid, ng_view, n_shading), axis=1)
+
+
+def _torus_knot_under_a_square_light(res):
+    from parasat.scenes import builtin
+    base = builtin("torus-knot", res)
+    sun = next(li for li in base.lights if li.type == "SUN")
+    m = np.array(sun.matrix_world, dtype=np.float64)
+    m[:3, :3] /= np.linalg.norm(m[:3, :3], axis=0)[None, :]
+    m[:3, 3] = m[:3, 2] / np.linalg.norm(m[:3, 2]) * 4.0
+    light = Light(type="AREA", power=2000.0, matrix_world=m, shape="SQUARE", size=1.5)
+    return Scene(camera=base.camera, meshes=base.meshes, materials=base.materials, lights=[light],
+                 world_color=np.zeros(3), name="knot-area")
+
+
+@pytest.mark.parametrize("which", ["blocker", "torus-knot"])
+def test_shadow_rays_traced_coarse_first_give_the_shares_of_tracing_every_ray(monkeypatch, which):
+    """The lattice traced coarse first (3 x 3, the rest only where those disagree) and the
+    penumbra cells traced only in lattice cells whose corners disagree give the image of
+    tracing every lattice ray and every penumbra cell, to within a small part of the light."""
+    if which == "blocker":
+        lm = _light_matrix(location=(0.0, 0.0, 2.0))
+        light = Light(type="AREA", power=200.0, matrix_world=lm, shape="DISK", size=0.6)
+        pos = np.array([[-0.3, -0.3, 1.0], [0.3, -0.2, 1.1], [0.1, 0.3, 0.9]], dtype=np.float64)
+        blocker = Mesh("blocker", pos, np.array([[0, 1, 2]]), np.zeros((1, 3, 2)))
+        scene = _plane_scene("DIFFUSE", [light], meshes=[blocker], res=(48, 36))
+    else:
+        scene = _torus_knot_under_a_square_light((64, 48))
+    fast = render(scene, "msat", processes=1)
+    monkeypatch.setattr(lighting, "_lattice_seen", _trace_every_lattice_ray)
+    monkeypatch.setattr(lighting, "_penumbra_cells", _trace_every_penumbra_cell)
+    full = render(scene, "msat", processes=1)
+    assert fast.stats["shadow_rays"] < full.stats["shadow_rays"]
+    top = full.image[..., :3].max()
+    diff = np.abs(fast.image[..., :3] - full.image[..., :3])
+    assert diff.max() < 5e-3 * top, diff.max() / top
+    assert np.sqrt((diff ** 2).mean()) < 2e-4 * top
+
+
+def test_edge_fragments_of_one_surface_share_their_area_light_visibility(monkeypatch):
+    """Edge fragments of one pixel on one surface take one visibility (fewer rays); the
+    image stays within a small part of shading each fragment on its own."""
+    from parasat import shading
+    scene = _torus_knot_under_a_square_light((64, 48))
+    grouped = render(scene, "msat", processes=1)
+    monkeypatch.setattr(shading, "_fragment_shadow_groups", lambda *args: None)
+    alone = render(scene, "msat", processes=1)
+    assert grouped.stats["shadow_rays"] < 0.8 * alone.stats["shadow_rays"]
+    top = alone.image[..., :3].max()
+    diff = np.abs(grouped.image[..., :3] - alone.image[..., :3])
+    assert np.sqrt((diff ** 2).mean()) < 1e-3 * top
+    assert diff.max() < 3e-2 * top
+
+
+def test_a_shadow_expanded_to_grouped_points_keeps_each_penumbra_row():
+    shadow = lighting.AreaShadow(np.array([1.0, 0.25, 0.0]), np.array([1]), np.array([[0.0, 1.0, 1.0, 0.0]]))
+    out = shadow.expanded(np.array([2, 1, 1, 0]))
+    np.testing.assert_array_equal(out.share, [0.0, 0.25, 0.25, 1.0])
+    np.testing.assert_array_equal(out.penumbra, [1, 2])
+    np.testing.assert_array_equal(out.cells, [[0.0, 1.0, 1.0, 0.0]] * 2)
+
+
+def test_the_accuracy_knob_sets_the_penumbra_cells():
+    assert [al.penumbra_cells(t) for t in (1.0, 0.06, 0.05, 0.015, 0.01, 1e-6, None)] == [8, 8, 16, 16, 32, 32, 32]
+
+
+def test_a_finer_knob_resolves_the_penumbra_closer_to_the_finest():
+    lm = _light_matrix(location=(0.0, 0.0, 2.0))
+    light = Light(type="AREA", power=200.0, matrix_world=lm, shape="SQUARE", size=0.6)
+    pos = np.array([[-0.3, -0.3, 1.0], [0.3, -0.2, 1.1], [0.1, 0.3, 0.9]], dtype=np.float64)
+    blocker = Mesh("blocker", pos, np.array([[0, 1, 2]]), np.zeros((1, 3, 2)))
+    scene = _plane_scene("DIFFUSE", [light], meshes=[blocker], res=(48, 36))
+    finest = render(scene, "msat", processes=1, tolerance=None)
+    default = render(scene, "msat", processes=1)
+    finer = render(scene, "msat", processes=1, tolerance=0.015)
+    assert default.stats["shadow_rays"] < finer.stats["shadow_rays"] < finest.stats["shadow_rays"]
+    err = [np.sqrt(((r.image[..., :3] - finest.image[..., :3]) ** 2).mean()) for r in (default, finer)]
+    assert err[1] < err[0] and err[0] < 2e-3 * finest.image[..., :3].max(), err
