@@ -704,6 +704,8 @@ def describe_image_nodes(image) -> str:
             exact = ("exact for magnified pixels (f after the bilinear lookup); minified pixels average f(texel) "
                      "for f(bilinear): the convexity gap of f between neighbouring texels")
         parts.append(f"per texel {chain} ({exact})")
+    if getattr(image, "combination", None) is not None:
+        parts.append(image.combination.describe(image))
     return "; ".join(parts)
 
 
@@ -718,6 +720,8 @@ def describe_parameter_maps(material) -> str:
                         "emission": " (emission colour: the mean over the footprint, exact: emission is linear)",
                         "specular_ior_level": " (mean over 4 x 4 parts of the footprint, between 1/32 levels)"}.get(
                          name, " (mean over 4 x 4 parts of the footprint, between 1/64 roughness levels)"))
+        if getattr(image, "combination", None) is not None:
+            parts[-1] += f": {name} {image.combination.describe(image)}"
     normal_map = getattr(material, "normal_map", None)
     if normal_map is not None:
         tex = normal_map.texture

@@ -173,8 +173,9 @@ def _edge_context(scene: Scene, plan: RenderPlan, table: MaterialTable) -> EdgeC
     """The edge pass's settings: per textured material the texture it filters (in its
     filter space; None for UDIM images, read through the texel step per fragment)."""
     mats = scene.materials
-    textures = {mi: (None if mats[mi].image.udim_tiles else texel.filter_texture(mats[mi].image,
-                                                                                   mats[mi].texture_alpha))
+    # None: no single filter texture (UDIM tiles, images combined): the texel step per fragment
+    textures = {mi: (None if mats[mi].image.udim_tiles or mats[mi].image.combination is not None
+                     else texel.filter_texture(mats[mi].image, mats[mi].texture_alpha))
                 for mi in table.textures}
     cov = plan.coverage or {}
     return EdgeContext(scene=scene, textures=textures, rules=dict(table.magnification), method=plan.method,

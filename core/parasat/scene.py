@@ -36,12 +36,13 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
+from .combine import Combination, Term
 from .commit import write_atomic
 from .environment import EnvironmentMap
 from .nodes import ColorOp, check_uv_transform
 from .texture import Texture
 
-FORMAT_VERSION = 5
+FORMAT_VERSION = 6
 #: Files without holdout meshes are written as version 1 (readable by older parasat);
 #: a file with a holdout mesh is version 2, which older parasat refuses instead of
 #: rendering the occluder as a visible surface; a file with node-graph images (a UV
@@ -50,11 +51,14 @@ FORMAT_VERSION = 5
 #: flags off (a light's cast shadow, diffuse or glossy; the world's camera, diffuse or
 #: glossy) is version 4, which older parasat refuses instead of ignoring them; a file
 #: with an environment map (an HDRI world) or a bump map is version 5, which older
-#: parasat refuses instead of rendering the uniform world colour or the surface flat.
+#: parasat refuses instead of rendering the uniform world colour or the surface flat; a
+#: file with an image combined with others (``ImageTexture.combination``) is version 6,
+#: which older parasat refuses instead of rendering the first image alone.
 _FORMAT_VERSION_PLAIN = 1
 _FORMAT_VERSION_HOLDOUT = 2
 _FORMAT_VERSION_NODES = 3
 _FORMAT_VERSION_LIGHTING = 4
+_FORMAT_VERSION_BUMP = 5
 #: The scene's ray-visibility flags (all True by default) and the lights' flags and
 #: area-light fields, as written in the header.
 _WORLD_FLAGS = ("world_camera", "world_diffuse", "world_glossy")
@@ -182,6 +186,10 @@ class ImageTexture:
     color_ops : tuple of parasat.nodes.ColorOp
         Per-texel nodes between the image's Color and the shader, image first
         (:func:`parasat.nodes.apply_color_ops`); empty: the colour as it is.
+    combination : parasat.combine.Combination or None
+        The colour is a node combining this image (layer 0, its own ``color_ops``) with
+        other images (each with its own Mapping and chain) (:mod:`parasat.combine`); None:
+        this image alone. Not with UDIM tiles.
     """
 
     texture: Texture
@@ -194,9 +202,17 @@ class ImageTexture:
     udim_tiles: Optional[Dict[int, "ImageTexture"]] = None
     uv_transform: Optional[np.ndarray] = None
     color_ops: Tuple[ColorOp, ...] = ()
+    combination: Optional[Combination] = None
 
     def __post_init__(self):
         self.uv_transform = check_uv_transform(self.uv_transform, f"image texture {self.source!r}: uv_transform")
+        if self.combination is not None and not isinstance(self.combination, Combination):
+            raise ValueError(f"image texture {self.source!r}: combination must be a parasat.combine.Combination")
+        if self.combination is not None and self.udim_tiles:
+            raise ValueError(f"image texture {self.source!r}: a UDIM image cannot be combined with other images")
+        for k, im in enumerate(self.combination.layers if self.combination is not None else (), start=1):
+            if not isinstance(im, ImageTexture):
+                raise ValueError(f"image texture {self.source!r}: combination layer {k} must be an ImageTexture")
         self.color_ops = tuple(self.color_ops)
         if not all(isinstance(op, ColorOp) for op in self.color_ops):
             raise ValueError(f"image texture {self.source!r}: color_ops must be parasat.nodes.ColorOp values")
@@ -317,6 +333,9 @@ class Material:
         if unknown:
             raise ValueError(f"material {self.name!r}: parameter_images may hold {PARAMETER_MAPS}, got {unknown}")
         _check_choice(f"material {self.name!r}: texture_alpha", self.texture_alpha, TEXTURE_ALPHA_USES)
+        if self.image is not None and self.image.combination is not None and self.texture_alpha == "TRANSPARENCY":
+            raise ValueError(f"material {self.name!r}: a combination of images gives an opaque colour; its "
+                             f"texture_alpha must be ASSOCIATED or STRAIGHT, not TRANSPARENCY")
         self.base_color = np.asarray(self.base_color, dtype=np.float64).reshape(-1)
         if self.base_color.shape[0] == 3:
             self.base_color = np.append(self.base_color, 1.0)
@@ -511,7 +530,16 @@ def _image_header(image: ImageTexture, prefix: str, arrays: dict) -> dict:
         entry["uv_transform"] = image.uv_transform.tolist()
     if image.color_ops:
         entry["color_ops"] = [op.to_dict() for op in image.color_ops]
+    if image.combination is not None:
+        comb = image.combination
+        entry["combination"] = {"tree": comb.tree.to_dict(), "uses": list(comb.uses),
+                                "layers": [_image_header(im, f"{prefix}_layer{k}", arrays)
+                                           for k, im in enumerate(comb.layers, start=1)]}
     return entry
+
+
+def _combines(image: Optional[ImageTexture]) -> bool:
+    return image is not None and image.combination is not None
 
 
 def _uses_nodes(image: Optional[ImageTexture]) -> bool:
@@ -526,10 +554,19 @@ def _image_from_header(im: dict, prefix: str, data) -> ImageTexture:
     ops = im.get("color_ops", [])
     if not isinstance(ops, list):
         raise ValueError(f"image {im['name']!r}: color_ops must be a list, got {ops!r}")
+    combination = None
+    if im.get("combination") is not None:
+        comb = im["combination"]
+        if not isinstance(comb, dict) or not isinstance(comb.get("layers"), list):
+            raise ValueError(f"image {im['name']!r}: combination must be an object with a list of layers")
+        combination = Combination(layers=tuple(_image_from_header(layer, f"{prefix}_layer{k}", data)
+                                               for k, layer in enumerate(comb["layers"], start=1)),
+                                  uses=tuple(comb.get("uses", ())), tree=Term.from_dict(comb.get("tree")))
     return ImageTexture(texture=tex, interpolation=im["interpolation"], colorspace=im["colorspace"],
                         source=im["source"], alpha_mode=im.get("alpha_mode", "STRAIGHT"), srgb_encoded=encoded,
                         srgb_encoded_alpha_mode=im.get("srgb_encoded_alpha_mode", "STRAIGHT"),
-                        uv_transform=im.get("uv_transform"), color_ops=tuple(ColorOp.from_dict(d) for d in ops))
+                        uv_transform=im.get("uv_transform"), color_ops=tuple(ColorOp.from_dict(d) for d in ops),
+                        combination=combination)
 
 
 def _mesh_header(k: int, mesh: Mesh, arrays: dict) -> dict:
@@ -589,7 +626,10 @@ def save_scene(scene: Scene, path) -> None:
                        for light in scene.lights) or not all(getattr(scene, f) for f in _WORLD_FLAGS)
     env = getattr(scene, "environment", None)
     any_bump = any(getattr(m, "bump_map", None) is not None for m in scene.materials)
-    version = (FORMAT_VERSION if env is not None or any_bump else _FORMAT_VERSION_LIGHTING if any_lighting
+    any_combination = any(_combines(m.image) or any(map(_combines, getattr(m, "parameter_images", {}).values()))
+                          for m in scene.materials)
+    version = (FORMAT_VERSION if any_combination else _FORMAT_VERSION_BUMP if env is not None or any_bump
+               else _FORMAT_VERSION_LIGHTING if any_lighting
                else _FORMAT_VERSION_NODES if any_nodes else _FORMAT_VERSION_HOLDOUT if any_holdout
                else _FORMAT_VERSION_PLAIN)
     header = {"format": "parasat-scene", "version": version, "name": scene.name,

@@ -41,6 +41,7 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
+from . import combine
 from . import filters as filt
 from .imageio import linear_to_srgb, srgb_to_linear
 from .nodes import apply_color_ops
@@ -415,6 +416,8 @@ def surface_rgba(material, uv, jacobian, corners=None, *, method="msat", options
     jacobian = np.asarray(jacobian, dtype=np.float64)
     n = uv.shape[0]
     spec = _LookupSpec(use, method, options, magnification, stats)
+    if image.combination is not None:
+        return _combined_rgba(material, spec, uv, jacobian, corners)
     if not image.udim_tiles:
         return _lookup_tile(image, spec, uv, jacobian, corners)
     out = np.zeros((n, 4))
@@ -442,6 +445,88 @@ def surface_rgba(material, uv, jacobian, corners=None, *, method="msat", options
             stats["pixels_udim_split"] = stats.get("pixels_udim_split", 0) + int(split.size)
             stats["pixels_filtered"] = stats.get("pixels_filtered", 0) + int(split.size)
     return out
+
+
+def _layer_readers(material):
+    """Per layer of the material's combined image: ``(reader material, 2 x 3 map from the host
+    image's UV to the layer's, or None)``; layer 0 is the host image without its combination."""
+    host = material.image
+    comb = host.combination
+    out = [(replace(material, image=replace(host, combination=None)), None)]
+    base = host.uv_transform
+    inverse = None
+    if base is not None:
+        a_inv = np.linalg.inv(base[:, :2])
+        inverse = np.concatenate([a_inv, (-a_inv @ base[:, 2])[:, None]], axis=1)
+    for im, use in zip(comb.layers, comb.uses):
+        own = im.uv_transform
+        if inverse is None:
+            rel = own
+        elif own is None:
+            rel = inverse
+        else:
+            rel = np.concatenate([own[:, :2] @ inverse[:, :2], (own[:, :2] @ inverse[:, 2] + own[:, 2])[:, None]],
+                                 axis=1)
+        reader = type(material)(name=f"{material.name} {im.source or im.texture.name}", image=im, texture_alpha=use)
+        out.append((reader, rel))
+    return out
+
+
+def _layer_rule(host, layer, magnification):
+    """The magnification rule of a layer: the material's where the interpolations agree, else the layer's own."""
+    if layer.interpolation == host.interpolation:
+        return magnification
+    return "bilinear" if layer.interpolation == "Linear" else "filter"
+
+
+def _combined_rgba(material, spec, uv, jacobian, corners):
+    """RGBA (n, 4), opaque, of a material whose image is combined with others (:mod:`parasat.combine`).
+
+    Each layer is read at its own footprint (the host's through the layer's Mapping relative
+    to the host's, an exact affine map of the footprint and its corners) with the render's
+    filter. An affine tree combines the footprint averages (exact); any other tree combines
+    the layers' averages over :data:`parasat.combine.SUB` x SUB parts of the footprint and
+    averages the parts."""
+    comb = material.image.combination
+    readers = _layer_readers(material)
+    n = uv.shape[0]
+    if comb.exact:
+        parts_uv, parts_jac, parts_corners, k, method, options = uv, jacobian, corners, 1, spec.method, spec.options
+    else:
+        k = combine.SUB
+        offsets = (np.arange(k) + 0.5) / k - 0.5
+        ox, oy = (a.ravel() for a in np.meshgrid(offsets, offsets))
+        parts_uv = (uv[:, None, :] + jacobian[:, None, :, 0] * ox[None, :, None]
+                    + jacobian[:, None, :, 1] * oy[None, :, None]).reshape(-1, 2)
+        parts_jac, parts_corners = np.repeat(jacobian / k, k * k, axis=0), None
+        method, options = ("exact", {}) if corners is not None else (spec.method, spec.options)
+        if spec.stats is not None:
+            spec.stats["pixels_combined_split"] = spec.stats.get("pixels_combined_split", 0) + int(n)
+    colours = []
+    for index, (reader, rel) in enumerate(readers):
+        u, j, c = parts_uv, parts_jac, parts_corners
+        if rel is not None:
+            u = u @ rel[:, :2].T + rel[:, 2]
+            j = np.einsum("ij,njk->nik", rel[:, :2], j)
+            c = None if c is None else c @ rel[:, :2].T + rel[:, 2]
+        rule = _layer_rule(material.image, reader.image, spec.magnification)
+        stats = spec.stats if index == 0 and k == 1 else None
+        colours.append(surface_rgba(reader, u, j, c, method=method, options=options, magnification=rule,
+                                    stats=stats)[:, :3])
+    if k > 1 and spec.stats is not None:  # the pixels count as the host's one-footprint lookup would
+        _lookup_counts(material.image, spec, jacobian)
+    rgb = combine.evaluate(comb.tree, colours).reshape(n, k * k, 3).mean(axis=1)
+    return np.concatenate([rgb, np.ones((n, 1))], axis=1)
+
+
+def _lookup_counts(image, spec, jacobian):
+    """Increment the magnified / bilinear / filtered pixel counters as :func:`_lookup_tile` does."""
+    tex, stats = image.texture, spec.stats
+    mag = filt.is_magnified(jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None])
+    bil = int(mag.sum()) if spec.magnification == "bilinear" else 0
+    stats["pixels_magnified"] = stats.get("pixels_magnified", 0) + int(mag.sum())
+    stats["pixels_bilinear"] = stats.get("pixels_bilinear", 0) + bil
+    stats["pixels_filtered"] = stats.get("pixels_filtered", 0) + int(mag.size - bil)
 
 
 #: Sub-footprints per side for a footprint that straddles a UDIM tile border.
@@ -494,9 +579,13 @@ def textures_of(material) -> List[Texture]:
     if image is None:
         return []
     images = list(image.udim_tiles.values()) if image.udim_tiles else [image]
+    uses = [material.texture_alpha] * len(images)
+    if image.combination is not None:
+        images += list(image.combination.layers)
+        uses += list(image.combination.uses)
     seen: Dict[int, Texture] = {}
-    for im in images:
-        for t in (im.texture, filter_texture(im, material.texture_alpha)):
+    for im, use in zip(images, uses):
+        for t in (im.texture, filter_texture(im, use)):
             seen.setdefault(id(t), t)
         if im.srgb_encoded is not None and im.interpolation == "Linear":
             seen.setdefault(id(im.srgb_encoded), im.srgb_encoded)
