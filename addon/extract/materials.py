@@ -11,11 +11,13 @@ from dataclasses import dataclass, field
 from typing import List, Optional
 
 import numpy as np
+from parasat.combine import Combination
 from parasat.nodes import apply_color_ops
 from parasat.scene import ImageTexture, Material
 from parasat.texture import Texture
 
 from .chains import color_attribute_of, color_source, float_source, image_uv_map
+from .combos import combination_source
 from .images import texture_from_image_node
 from .nodes import socket_named, upstream
 from .principled import (OLD_SOCKET_NAMES, PARAMETER_SOCKETS, bump_source, normal_map_source, parameter_sources,
@@ -63,6 +65,10 @@ class SurfaceInfo:
     #: A Bump node's Height from an image into the shader's Normal: (Image Texture node, ops,
     #: UV map, UV transform, strength, signed distance) (:func:`bump_source`), or None.
     bump: Optional[tuple] = None
+    #: The colour combines several images (:func:`addon.extract.combos.combination_source`):
+    #: (layers [(Image Texture node, ops, UV map, UV transform)], parasat.combine.Term); the
+    #: first layer is ``image_node`` with ``color_ops``; None: one image at most.
+    combination: Optional[tuple] = None
 
 
 #: The opacity of an opaque surface, as :func:`_opacity_of` returns it.
@@ -155,10 +161,14 @@ class _SurfaceReader:
             return SurfaceInfo(shading=shading, base_color=(1.0, 1.0, 1.0, 1.0), emission_strength=strength,
                                read_sockets=self.read, color_attribute=attribute,
                                alpha=float(opacity[1]) if opacity[0] == "constant" else 1.0)
-        node, ops = color_source(sock, self.name, self.warnings, what, self.read)
+        node, ops, combination = self.image_chain(sock, what)
+        if combination is not None and opacity != OPAQUE and opacity[0] != "constant":
+            self.warn(f"{what} combines several images while an image gives the opacity; parasat reads the "
+                      f"opacity of one image only, so the surface renders opaque")
+            opacity = OPAQUE
         color = (1.0, 1.0, 1.0, 1.0) if node is not None else tuple(sock.default_value)
         info = SurfaceInfo(shading=shading, base_color=color, image_node=node, emission_strength=strength,
-                           read_sockets=self.read, color_ops=ops)
+                           read_sockets=self.read, color_ops=ops, combination=combination)
         if node is not None:
             info.uv_map, info.uv_transform = image_uv_map(node, self.name, self.warnings, self.read)
         kind, value = opacity
@@ -177,6 +187,20 @@ class _SurfaceReader:
                       f"node giving the colour; parasat reads the alpha of the colour's own image only, so the "
                       f"surface renders opaque")
         return info
+
+    def image_chain(self, sock, what):
+        """``(host Image Texture node or None, its ops, combination or None)`` feeding the colour *sock*:
+        one image through per-texel nodes (:func:`color_source`), else a node combining several
+        (:func:`combination_source`), else the reasons in the warnings."""
+        scratch = []
+        node, ops = color_source(sock, self.name, scratch, what, self.read)
+        if node is None and sock.is_linked:
+            combination = combination_source(sock, self.name, self.warnings, what, self.read)
+            if combination is not None:
+                layers, tree = combination
+                return layers[0][0], layers[0][1], combination
+        self.warnings.extend(scratch)
+        return node, ops, None
 
     def strength(self, sock) -> float:
         """The emission strength of *sock* (1 without one); a linked strength is reported and its value used."""
@@ -321,7 +345,7 @@ _READ_NODES = {"OUTPUT_MATERIAL", "MIX_SHADER", "BSDF_TRANSPARENT", "EMISSION", 
                "TEX_IMAGE", "UVMAP", "TEX_COORD", "MIX", "MIX_RGB", "INVERT", "GAMMA", "BRIGHTCONTRAST", "HUE_SAT",
                "MAPPING", "VERTEX_COLOR", "ATTRIBUTE", "RGBTOBW", "VALTORGB", "SEPARATE_COLOR", "SEPRGB", "NORMAL_MAP",
                "MATH", "MAP_RANGE", "CLAMP", "CURVE_RGB", "COMBINE_COLOR", "COMBRGB", "BUMP",
-               "CURVE_FLOAT"}
+               "CURVE_FLOAT", "VECT_MATH"}
 
 
 def unread_inputs(material, read_sockets, warnings, reported_nodes=()) -> None:
@@ -393,6 +417,43 @@ def image_with_nodes(image, info):
     image.color_ops = tuple(info.color_ops)
     for tile in (image.udim_tiles or {}).values():
         tile.color_ops = tuple(info.color_ops)
+    return image
+
+
+def with_combination(image, combination, mat_name, warnings):
+    """*image* (the host, layer 0) with the other layers of *combination* attached.
+
+    Parameters
+    ----------
+    image : parasat.scene.ImageTexture or None
+        Changed in place.
+    combination : tuple or None
+        :attr:`SurfaceInfo.combination`.
+    mat_name : str
+    warnings : list of str
+        Extended with the layers' image warnings, and when a layer cannot be combined (no
+        image, UDIM tiles: the host image is then used alone).
+
+    Returns
+    -------
+    parasat.scene.ImageTexture or None
+    """
+    if image is None or combination is None:
+        return image
+    layers, tree = combination
+    images, uses = [], []
+    for node, ops, _uv_map, transform in layers[1:]:
+        layer, use, image_warnings = texture_from_image_node(node, mat_name)
+        warnings.extend(image_warnings)
+        if layer is None or layer.udim_tiles or image.udim_tiles:
+            warnings.append(f"material {mat_name!r}: the colour combines image node {node.name!r}, which "
+                            f"{'has no image' if layer is None else 'is part of a UDIM set'}; parasat combines plain "
+                            f"images only, so image node {layers[0][0].name!r} is used alone")
+            return image
+        layer.uv_transform, layer.color_ops = transform, tuple(ops)
+        images.append(layer)
+        uses.append(use if use in ("ASSOCIATED", "STRAIGHT") else "ASSOCIATED")
+    image.combination = Combination(tuple(images), tuple(uses), tree)
     return image
 
 
@@ -533,7 +594,7 @@ def slot_texture(info, mat_name, warnings, no_image_use):
     image, use, image_warnings = texture_from_image_node(info.image_node, mat_name,
                                                          alpha_as_opacity=info.alpha_node is not None)
     warnings.extend(image_warnings)
-    return image_with_nodes(image, info), use
+    return with_combination(image_with_nodes(image, info), info.combination, mat_name, warnings), use
 
 
 def _texel_rgba(image, use):
