@@ -69,6 +69,8 @@ class SurfaceInfo:
     #: (layers [(Image Texture node, ops, UV map, UV transform)], parasat.combine.Term); the
     #: first layer is ``image_node`` with ``color_ops``; None: one image at most.
     combination: Optional[tuple] = None
+    #: PRINCIPLED parameters whose image is combined with others: name -> combination (as above).
+    parameter_combinations: dict = field(default_factory=dict)
 
 
 #: The opacity of an opaque surface, as :func:`_opacity_of` returns it.
@@ -255,7 +257,8 @@ def _principled_surface(shader, opacity, reader) -> SurfaceInfo:
     info = reader.colour(base, "PRINCIPLED", 1.0, "the Base Color", opacity)
     info.normal_map = normal_map_source(shader, reader.name, reader.warnings, reader.read)
     info.bump = bump_source(shader, reader.name, reader.warnings, reader.read)
-    info.parameter_sources = parameter_sources(shader, reader.name, reader.warnings, reader.read)
+    info.parameter_sources = parameter_sources(shader, reader.name, reader.warnings, reader.read,
+                                               combinations=info.parameter_combinations)
     handled = {name for sock, key in PARAMETER_SOCKETS if key in info.parameter_sources
                for name in (sock, *OLD_SOCKET_NAMES.get(sock, ()))}
     info.principled = principled_params_of(shader, reader.name, reader.warnings, reader.read, from_images=handled)
@@ -496,7 +499,8 @@ def parameter_images(info, mat_name, has_image, uv_names, warnings) -> dict:
                             f"colour {uv_names[-1]!r}; parasat reads one UV map per material, so the {name} keeps "
                             f"its socket value")
             continue
-        maps[name] = _image_with_ops(node, mat_name, transform, ops, warnings)
+        maps[name] = with_combination(_image_with_ops(node, mat_name, transform, ops, warnings),
+                                      info.parameter_combinations.get(name), mat_name, warnings)
     return maps
 
 

@@ -7,6 +7,7 @@ a *warnings* list with what it does not simulate.
 from __future__ import annotations
 
 from .chains import color_source, float_source, image_uv_map
+from .combos import combination_source
 from .nodes import socket_named, upstream
 
 #: Principled inputs that may come from an image: (Blender 4.x socket name, core parameter name).
@@ -36,7 +37,7 @@ def _clamp01(value: float) -> float:
     return min(max(value, 0.0), 1.0)
 
 
-def parameter_sources(shader, material_name, warnings, read) -> dict:
+def parameter_sources(shader, material_name, warnings, read, combinations=None) -> dict:
     """The Principled float inputs fed by an image.
 
     Accepted for the Emission Color: an Image Texture's Color through per-texel colour
@@ -54,6 +55,9 @@ def parameter_sources(shader, material_name, warnings, read) -> dict:
         Extended with UV-mapping problems of the images found.
     read : set of int
         Extended with the sockets read.
+    combinations : dict or None
+        Filled with parameter name -> combination (:func:`addon.extract.combos.combination_source`)
+        for an Emission Color that combines several images (its first image is the one returned).
 
     Returns
     -------
@@ -70,6 +74,10 @@ def parameter_sources(shader, material_name, warnings, read) -> dict:
         what = f"the Principled {sock.name}"
         if name in COLOUR_PARAMETERS:  # principled_params_of names what feeds the socket when None
             image_node, ops = color_source(sock, material_name, [], what, read)
+            combination = None if image_node is not None else combination_source(sock, material_name, warnings,
+                                                                                  what, read)
+            if combination is not None and combinations is not None:
+                (image_node, ops, _uv, _t), combinations[name] = combination[0][0], combination
         else:
             image_node, ops = float_source(sock, material_name, [], what, read)
         if image_node is None:

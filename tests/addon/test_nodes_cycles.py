@@ -161,18 +161,25 @@ def test_node_setup_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path
     assert ours_err <= cycles_err
 
 
-def test_a_mix_of_two_images_is_reported_not_guessed(addon_module):
+def test_a_mix_of_two_images_on_different_uv_maps_is_reported_not_guessed(addon_module):
+    # a Mix of two images is read (tests/addon/test_two_images_cycles.py) when both read the
+    # material's UV map; parasat's triangles carry one UV map per material
     def build(nt, colour, tex):
         other = nt.nodes.new("ShaderNodeTexImage")
         other.image = tex.image
+        uv = nt.nodes.new("ShaderNodeUVMap")
+        uv.uv_map = "second"
+        nt.links.new(uv.outputs["UV"], other.inputs["Vector"])
         mix, into, result = mix_node(nt, "MULTIPLY", (1, 1, 1, 1))
         nt.links.new(colour, into)
         nt.links.new(other.outputs["Color"], {s.identifier: s for s in mix.inputs}["B_Color"])
         return result
 
-    edge_free_view(random_texture(4, 4, seed=1), lambda px: chain_material(make_image("t", px), build))
+    plane = edge_free_view(random_texture(4, 4, seed=1), lambda px: chain_material(make_image("t", px), build))
+    plane.data.uv_layers.new(name="second")
     _, ex = parasat_render()
-    assert any("combining two images" in w and "Mix" in w for w in ex.warnings), ex.warnings
+    assert ex.scene.materials[0].image is None
+    assert any("combines images on different UV maps" in w and "'second'" in w for w in ex.warnings), ex.warnings
 
 
 def _vertex_colour_scene(shader, domain):

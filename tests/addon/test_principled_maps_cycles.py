@@ -223,7 +223,7 @@ def test_specular_ior_level_map_whole_image_at_or_below_cycles_16_spp(addon_modu
     assert ours_err <= cycles_err < without
 
 
-def test_a_bump_of_a_procedural_height_and_a_combine_of_two_images_are_named_in_warnings(addon_module):
+def test_a_bump_of_a_procedural_height_is_named_in_a_warning_and_a_combine_of_two_images_read(addon_module):
     _bump_scene("diffuse", 1.0, 0.1, False)
     nt = bpy.data.materials["bumped"].node_tree
     bump = next(n for n in nt.nodes if n.type == "BUMP")
@@ -240,6 +240,8 @@ def test_a_bump_of_a_procedural_height_and_a_combine_of_two_images_are_named_in_
     bsdf = next(n for n in nt.nodes if n.type == "BSDF_DIFFUSE")
     nt.links.new(comb.outputs[0], bsdf.inputs["Color"])
     _, ex = parasat_render()
-    assert ex.scene.materials[0].bump_map is None and ex.scene.materials[0].image is None
+    image = ex.scene.materials[0].image
+    assert ex.scene.materials[0].bump_map is None and image.combination is not None
+    assert image.combination.exact  # a Combine Color (RGB) of two images' channels is affine in them
     assert any("'Normal'" in w and "Bump" in w for w in ex.warnings), ex.warnings
-    assert any("combining two images" in w and comb.name in w for w in ex.warnings), ex.warnings
+    assert not any("combin" in w for w in ex.warnings), ex.warnings

@@ -168,3 +168,46 @@ def test_two_photos_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path
     print(f"two photos, {kind}: whole-image RMSE against Cycles 1024 spp: parasat {ours_err:.4f}, "
           f"Cycles 16 spp {cycles_err:.4f}")
     assert ours_err <= cycles_err
+
+
+def _emission_of_two_images(tiles):
+    """A sunlit Principled plane: Base Color a photo, Emission Color the Multiply of two 8-bit
+    images (the second under a Mapping of scale *tiles*), Emission Strength 1.2."""
+    from addon_helpers import make_image, random_texture
+    from test_nodes_cycles import _photo_plane, _sun_and_camera
+
+    scene, plane, mat, nt, out, colour = _photo_plane("glow", 16)
+    glow = nt.nodes.new("ShaderNodeTexImage")
+    glow.image = make_image("glow", random_texture(8, 8, seed=12, levels=255))
+    glow.interpolation = "Closest"
+    dirt = _second_image(nt, make_image("dirt", random_texture(8, 8, seed=13, levels=255)),
+                         mapping=((0.1, 0.05, 0.0), math.radians(15.0), (tiles, tiles, 1.0)))
+    product, _ = _mix(nt, "MULTIPLY", 1.0, glow.outputs["Color"], dirt.outputs["Color"])
+    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    bsdf.inputs["Roughness"].default_value = 0.6
+    nt.links.new(colour.outputs["Color"], bsdf.inputs["Base Color"])
+    nt.links.new(product, bsdf.inputs["Emission Color"])
+    bsdf.inputs["Emission Strength"].default_value = 1.2
+    nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
+    plane.data.materials.append(mat)
+    _sun_and_camera(scene, plane, (-40.0, 0.0, 20.0))
+
+
+@pytest.mark.parametrize("tiles", [1.3, 5.0], ids=["magnified", "minified"])
+def test_emission_colour_of_two_images_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, tiles):
+    from parasat.render import render
+    from test_nodes_cycles import whole_image_errors
+
+    _emission_of_two_images(tiles)
+    ours, ex = parasat_render()
+    _no_node_warnings(ex)
+    assert not [w for w in ex.warnings if "Emission" in w], ex.warnings
+    material = ex.scene.materials[0]
+    emission = material.parameter_images["emission"]
+    assert emission.combination is not None and not emission.combination.exact
+    ours_err, cycles_err, rmse = whole_image_errors(tmp_path, ours)
+    emission.combination = None  # the first image alone: visibly wrong
+    without = rmse(render(ex.scene, "msat").image.astype(np.float64))
+    print(f"emission = Multiply of two images ({tiles} tiles): whole-image RMSE against Cycles 1024 spp: "
+          f"parasat {ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}, the first image alone {without:.4f}")
+    assert ours_err <= cycles_err < without
