@@ -726,8 +726,9 @@ def describe_parameter_maps(material) -> str:
     if normal_map is not None:
         tex = normal_map.texture
         parts.append(f"normal map from {tex.name} {tex.width}x{tex.height}, strength {material.normal_strength:g} "
-                     f"(tangent space; the mean colour over the footprint: exact for diffuse, the specular lobe is "
-                     f"not widened by a minified map)")
+                     f"(tangent space; the mean colour over the footprint: exact for diffuse"
+                     + ("; the specular lobe widened by the map's slope variance over the footprint (LEAN)"
+                        if material.shading == "PRINCIPLED" else "") + ")")
     bump = getattr(material, "bump_map", None)
     if bump is not None:
         tex = bump.texture

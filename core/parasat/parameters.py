@@ -73,11 +73,14 @@ def parameter_values(setup, samples, footprints) -> Dict:
     dict name -> ndarray (n, SUB * SUB)
         For each parameter some material maps: its mean over each of the SUB x SUB parts
         of the pixel's footprint where the point's material has the map, NaN elsewhere.
-        Empty when no material has maps.
+        A PRINCIPLED material with a normal map has a roughness column too: its roughness
+        (map or constant) widened by the map's slope variance over the whole footprint
+        (:func:`widened_roughness`, LEAN mapping). Empty when no material has maps.
     """
     mats = samples.material
     materials = setup.scene.materials
-    wanted = {int(mi) for mi in np.unique(mats) if set(materials[int(mi)].parameter_images) & set(SCALAR_MAPS)}
+    wanted = {int(mi) for mi in np.unique(mats) if set(materials[int(mi)].parameter_images) & set(SCALAR_MAPS)
+              or _widens(materials[int(mi)])}
     if not wanted:
         return {}
     out: Dict[str, np.ndarray] = {}
@@ -91,7 +94,95 @@ def parameter_values(setup, samples, footprints) -> Dict:
             values = out.setdefault(name, np.full((mats.size, SUB * SUB), np.nan))
             rgba = read_image(material, image, sub_uv, sub_jac, setup.method, setup.filter_options)
             values[loc] = np.clip(rgba[:, 0], 0.0, 1.0).reshape(loc.size, SUB * SUB)
+        if _widens(material):
+            values = out.setdefault("roughness", np.full((mats.size, SUB * SUB), np.nan))
+            base = values[loc] if "roughness" in material.parameter_images else np.full((loc.size, SUB * SUB),
+                                                                                      material.roughness)
+            variance = slope_variance(material, footprints.uv[loc], footprints.jacobian[loc], setup.method,
+                                      setup.filter_options)
+            values[loc] = widened_roughness(base, variance[:, None])
     return out
+
+
+def _widens(material) -> bool:
+    """True if *material*'s specular lobe is widened by its normal map (PRINCIPLED with a normal map)."""
+    return material.shading == "PRINCIPLED" and material.normal_map is not None and material.normal_strength > 0.0
+
+
+#: Beckmann's slope variance per axis is alpha^2 / 2: a normal map whose slopes vary with variance
+#: sigma^2 per axis inside the footprint widens the lobe to alpha'^2 = alpha^2 + LEAN_SCALE sigma^2.
+LEAN_SCALE = 2.0
+
+#: Smallest tangent-space normal z whose slopes enter the moments (steeper normals are clamped).
+MIN_NORMAL_Z = 0.1
+
+
+def slope_moments(rgb, strength) -> np.ndarray:
+    """Per texel ``(bx, by, bx^2 + by^2)`` of a tangent-space normal map's slopes.
+
+    Parameters
+    ----------
+    rgb : (n, 3) the map's linear colours c (after its per-texel nodes).
+    strength : float, the Normal Map node's strength s.
+
+    Returns
+    -------
+    ndarray (n, 3)
+        With ``m = normalize(2 c - 1)`` and ``n = normalize((0, 0, 1) + s (m - (0, 0, 1)))``
+        (Cycles' strength mix in tangent space), the slopes ``b = (n_x, n_y) / n_z`` (n_z at
+        least :data:`MIN_NORMAL_Z`) and their squared length.
+    """
+    m = 2.0 * np.asarray(rgb, dtype=np.float64).reshape(-1, 3) - 1.0
+    m /= np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-300)
+    up = np.array([0.0, 0.0, 1.0])
+    n = up + strength * (m - up)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    b = n[:, :2] / np.maximum(n[:, 2:3], MIN_NORMAL_Z)
+    return np.concatenate([b, (b * b).sum(axis=1, keepdims=True)], axis=1)
+
+
+def slope_variance(material, uv, jacobian, method, options) -> np.ndarray:
+    """Per-axis variance (n,) of *material*'s normal-map slopes over each footprint (LEAN mapping).
+
+    The first and second moments of the slopes (:func:`slope_moments`, a derived texture of the
+    map's texels cached on its texture) are filtered over the footprint with the render's filter
+    (box average of the texels, as a Closest map; a magnified Linear map's variance inside one
+    texel is overstated by the texels' steps): ``sigma^2 = (E[|b|^2] - |E[b]|^2) / 2``.
+
+    Parameters
+    ----------
+    material : parasat.scene.Material with a ``normal_map``.
+    uv : (n, 2), jacobian : (n, 2, 2), the geometry's footprints (as :func:`read_image`).
+    method, options : the render's filter and its options.
+
+    Returns
+    -------
+    ndarray (n,), >= 0, slope units squared.
+    """
+    from .texel import _ops_key, filter_texture
+    from .texture import Texture
+
+    image = material.normal_map
+    strength = float(material.normal_strength)
+
+    def build(t):
+        colours = filter_texture(image, "STRAIGHT")
+        px = colours.pixels.reshape(-1, colours.channels)[:, :3] * colours.integer_scale
+        return Texture(slope_moments(px, strength).reshape(t.height, t.width, 3), wrap=t.wrap,
+                       name=f"{t.name} (slope moments)")
+
+    moments = image.texture.table(f"lean-moments-{strength:.9g}-{_ops_key(image) if image.color_ops else ''}",
+                                  build)
+    reader = type(image)(texture=moments, interpolation="Closest", source=f"{image.source} slopes",
+                         uv_transform=image.uv_transform)
+    mean = read_image(material, reader, uv, jacobian, method, options)[:, :3]
+    return np.maximum(mean[:, 2] - (mean[:, :2] ** 2).sum(axis=1), 0.0) / 2.0
+
+
+def widened_roughness(roughness, variance) -> np.ndarray:
+    """Blender roughness r (alpha = r^2) widened by a slope variance: ``(r^4 + LEAN_SCALE sigma^2)^(1/4)``, at most 1."""
+    r = np.asarray(roughness, dtype=np.float64)
+    return np.minimum((r ** 4 + LEAN_SCALE * np.asarray(variance, dtype=np.float64)) ** 0.25, 1.0)
 
 
 def emission_from_maps(setup, samples, footprints) -> np.ndarray:
@@ -237,7 +328,8 @@ def normal_mapped(setup, samples, normals, footprints):
     material's ``normal_strength`` (``normalize(N + s (N' - N))``). The mean of the map
     stands for the mean of the normals it gives: exact for diffuse light while the
     normals stay on the lit side (Lambert is linear in the normal), an approximation
-    for the specular lobe (a minified normal map does not widen the highlight).
+    for the specular lobe (which :func:`parameter_values` widens by the map's slope
+    variance over the footprint, :func:`slope_variance`).
     Points whose material has no map, or whose mesh has no tangents, keep *normals*.
 
     Parameters
