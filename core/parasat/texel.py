@@ -484,39 +484,83 @@ def _combined_rgba(material, spec, uv, jacobian, corners):
 
     Each layer is read at its own footprint (the host's through the layer's Mapping relative
     to the host's, an exact affine map of the footprint and its corners) with the render's
-    filter. An affine tree combines the footprint averages (exact); any other tree combines
-    the layers' averages over :data:`parasat.combine.SUB` x SUB parts of the footprint and
-    averages the parts."""
+    filter. An affine tree combines the footprint averages (exact), as does any tree where
+    every layer is constant over the footprint (:func:`_constant_layers`); any other tree
+    combines the layers' averages over :data:`parasat.combine.SUB` x SUB parts of the
+    footprint and averages the parts."""
     comb = material.image.combination
     readers = _layer_readers(material)
     n = uv.shape[0]
-    if comb.exact:
-        parts_uv, parts_jac, parts_corners, k, method, options = uv, jacobian, corners, 1, spec.method, spec.options
-    else:
+    rule = [_layer_rule(material.image, reader.image, spec.magnification) for reader, _ in readers]
+    split = np.zeros(n, dtype=bool) if comb.exact else ~_constant_layers(readers, rule, uv, jacobian)
+    out = np.ones((n, 4))
+    whole = np.nonzero(~split)[0]
+    if whole.size:
+        colours = _layer_colours(readers, rule, spec, uv[whole], jacobian[whole],
+                                 None if corners is None else corners[whole], spec.stats)
+        out[whole, :3] = combine.evaluate(comb.tree, colours)
+    parts = np.nonzero(split)[0]
+    if parts.size:
         k = combine.SUB
         offsets = (np.arange(k) + 0.5) / k - 0.5
         ox, oy = (a.ravel() for a in np.meshgrid(offsets, offsets))
-        parts_uv = (uv[:, None, :] + jacobian[:, None, :, 0] * ox[None, :, None]
-                    + jacobian[:, None, :, 1] * oy[None, :, None]).reshape(-1, 2)
-        parts_jac, parts_corners = np.repeat(jacobian / k, k * k, axis=0), None
-        method, options = ("exact", {}) if corners is not None else (spec.method, spec.options)
-        if spec.stats is not None:
-            spec.stats["pixels_combined_split"] = spec.stats.get("pixels_combined_split", 0) + int(n)
+        jac = jacobian[parts]
+        parts_uv = (uv[parts][:, None, :] + jac[:, None, :, 0] * ox[None, :, None]
+                    + jac[:, None, :, 1] * oy[None, :, None]).reshape(-1, 2)
+        sub_spec = replace(spec, method="exact", options={}) if corners is not None else spec
+        colours = _layer_colours(readers, rule, sub_spec, parts_uv, np.repeat(jac / k, k * k, axis=0), None, None,
+                                 points=True)
+        out[parts, :3] = combine.evaluate(comb.tree, colours).reshape(parts.size, k * k, 3).mean(axis=1)
+        if spec.stats is not None:  # the pixels count as the host's one-footprint lookup would
+            _lookup_counts(material.image, spec, jac)
+            spec.stats["pixels_combined_split"] = spec.stats.get("pixels_combined_split", 0) + int(parts.size)
+    return out
+
+
+def _layer_colours(readers, rule, spec, uv, jacobian, corners, stats, points=False):
+    """Each layer's colour (n, 3) at the host-UV footprints (*uv*, *jacobian*, *corners*); *stats*
+    counts the host's lookups. *points*: footprints inside one texel of a layer (read as texel
+    boxes) read that texel directly (the same value, without the filter's polygon clipping)."""
     colours = []
     for index, (reader, rel) in enumerate(readers):
-        u, j, c = parts_uv, parts_jac, parts_corners
+        u, j, c = uv, jacobian, corners
         if rel is not None:
             u = u @ rel[:, :2].T + rel[:, 2]
             j = np.einsum("ij,njk->nik", rel[:, :2], j)
             c = None if c is None else c @ rel[:, :2].T + rel[:, 2]
-        rule = _layer_rule(material.image, reader.image, spec.magnification)
-        stats = spec.stats if index == 0 and k == 1 else None
-        colours.append(surface_rgba(reader, u, j, c, method=method, options=options, magnification=rule,
-                                    stats=stats)[:, :3])
-    if k > 1 and spec.stats is not None:  # the pixels count as the host's one-footprint lookup would
-        _lookup_counts(material.image, spec, jacobian)
-    rgb = combine.evaluate(comb.tree, colours).reshape(n, k * k, 3).mean(axis=1)
-    return np.concatenate([rgb, np.ones((n, 1))], axis=1)
+        inside = _inside_one_texel(reader.image, rule[index], u, j) if points else np.zeros(u.shape[0], dtype=bool)
+        out = np.empty((u.shape[0], 3))
+        for mask, method, options in ((inside, "point", {}), (~inside, spec.method, spec.options)):
+            sel = np.nonzero(mask)[0]
+            if sel.size:
+                out[sel] = surface_rgba(reader, u[sel], j[sel], None if c is None else c[sel], method=method,
+                                        options=options, magnification=rule[index],
+                                        stats=stats if index == 0 else None)[:, :3]
+        colours.append(out)
+    return colours
+
+
+def _inside_one_texel(image, how, uv, jacobian) -> np.ndarray:
+    """True (n,) where the footprint's bounding box lies inside one texel of *image* read as texel
+    boxes (Closest, or the "filter" rule): the image is constant over it. False for bilinear reads."""
+    if image.interpolation == "Linear" and how == "bilinear":
+        return np.zeros(uv.shape[0], dtype=bool)
+    size = np.array([image.texture.width, image.texture.height], dtype=np.float64)
+    centre, half = uv * size, 0.5 * (np.abs(jacobian[:, :, 0]) + np.abs(jacobian[:, :, 1])) * size
+    return (np.floor(centre - half) == np.floor(centre + half)).all(axis=1)
+
+
+def _constant_layers(readers, rule, uv, jacobian) -> np.ndarray:
+    """True (n,) where every layer is constant over the footprint (:func:`_inside_one_texel`), so
+    that any combination of the layers' averages is the average of the combination."""
+    out = np.ones(uv.shape[0], dtype=bool)
+    for (reader, rel), how in zip(readers, rule):
+        u, j = uv, jacobian
+        if rel is not None:
+            u = u @ rel[:, :2].T + rel[:, 2]
+            j = np.einsum("ij,njk->nik", rel[:, :2], j)
+        out &= _inside_one_texel(reader.image, how, u, j)
+    return out
 
 
 def _lookup_counts(image, spec, jacobian):

@@ -172,3 +172,34 @@ def test_the_plan_says_what_is_combined_and_what_is_exact():
     from parasat.plan import make_plan
 
     assert "combines 2 images" in str(make_plan(_checker_combined(_mix("MIX", layer(0), layer(1))), "msat"))
+
+
+def test_footprints_inside_one_texel_of_each_image_combine_exactly_and_split_parts_read_the_same_values():
+    material = _noise_material(5, lambda a, b: _mix("MULTIPLY", a, b, factor=1.0))
+    host, other = material.image, material.image.combination.layers[0]
+    # inside one texel of both images: the product of the two texels, whatever the tree
+    centre = np.array([[5.5 / 16, 9.5 / 16]])
+    b_uv = transform_uvs(centre, other.uv_transform)
+    b_texel = (np.floor(b_uv * 16) + 0.5) / 16
+    inverse = np.linalg.inv(other.uv_transform[:, :2])
+    uv = (b_texel - other.uv_transform[:, 2]) @ inverse.T  # the host UV landing on that texel centre
+    tiny = np.tile(np.eye(2) * 1e-4, (1, 1, 1))
+    got = texel.surface_rgba(material, uv, tiny, method="msat")[0, :3]
+    a_value = host.texture.pixels[int(uv[0, 1] * 16), int(uv[0, 0] * 16)]
+    b_value = other.texture.pixels[int(b_texel[0, 1] * 16), int(b_texel[0, 0] * 16)]
+    assert got == pytest.approx(a_value * b_value, abs=1e-12)
+    stats = {}
+    rng = np.random.default_rng(2)
+    uvs, jac = rng.random((30, 2)), np.tile(np.eye(2) * 0.09, (30, 1, 1))
+    with_points = texel.surface_rgba(material, uvs, jac, method="msat", stats=stats)
+    assert stats["pixels_combined_split"] == 30 and stats["pixels_filtered"] == 30
+    # the split parts read inside one texel by a point lookup: the filter's own value there
+    readers = texel._layer_readers(material)
+    rule = ["filter", "filter"]
+    k = SUB
+    parts = texel._layer_colours(readers, rule, texel._LookupSpec("STRAIGHT", "msat", {}, "filter", None),
+                                 uvs, jac / k, None, None, points=True)
+    filtered = texel._layer_colours(readers, rule, texel._LookupSpec("STRAIGHT", "msat", {}, "filter", None),
+                                    uvs, jac / k, None, None, points=False)
+    assert np.abs(parts[0] - filtered[0]).max() < 1e-9 and np.abs(parts[1] - filtered[1]).max() < 1e-9
+    assert np.isfinite(with_points).all()
