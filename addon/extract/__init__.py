@@ -16,6 +16,7 @@ One module per datablock; each imports only the ones listed before it (no cycles
 ``common``                :class:`ExtractionError`, matrices
 ``nodes``                 walking node links (reroutes, muted nodes)
 ``chains``                colour, float and UV-mapping node chains -> ColorOps
+``combos``                nodes combining several images -> a parasat.combine tree
 ``principled``            Principled BSDF parameters, parameter images, normal maps
 ``images``                Image Texture nodes, UDIM tiles, texels as Cycles reads them
 ``materials``             material slots -> core materials

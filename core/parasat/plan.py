@@ -74,7 +74,8 @@ NOT_SIMULATED = (
     "sun as key lights with shadow rays, the rest of its diffuse light from an irradiance table times the sampled "
     "world visibility, glossy light from GGX pre-convolved maps, unshadowed on flat and convex meshes)",
     "node-based materials beyond one image texture per material (its alpha as opacity, Mapping nodes, per-texel "
-    "colour nodes) or colour attributes: other nodes are named in the warnings",
+    "colour nodes; images combined by Mix, Math, Vector Math or Combine Color nodes, exact where affine) or colour "
+    "attributes: other nodes are named in the warnings",
     "Cycles' shadow-terminator geometry offset for world light on smooth low-poly meshes (it is simulated for "
     "sun, point and spot lights)",
     "motion blur, depth of field",

@@ -13,8 +13,8 @@ bpy = pytest.importorskip("bpy")
 PACKAGE = os.path.join(REPO, "addon", "extract")
 
 #: The order the package's docstring gives: each module imports only modules before it.
-MODULE_ORDER = ("versions", "common", "nodes", "chains", "principled", "images", "materials", "mesh", "camera",
-                "lights", "world", "occluders", "__init__")
+MODULE_ORDER = ("versions", "common", "nodes", "chains", "combos", "principled", "images", "materials", "mesh",
+                "camera", "lights", "world", "occluders", "__init__")
 
 
 def _parsed(name):
