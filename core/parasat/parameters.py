@@ -58,7 +58,7 @@ def relative_uv_transform(parameter_image, base_image):
     return np.concatenate([own[:, :2] @ inverse[:, :2], (own[:, :2] @ inverse[:, 2] + own[:, 2])[:, None]], axis=1)
 
 
-def parameter_values(setup, samples, footprints) -> Dict:
+def parameter_values(setup, samples, footprints, widen: bool = True) -> Dict:
     """Per-point parameter means from the materials' parameter images.
 
     Parameters
@@ -67,6 +67,8 @@ def parameter_values(setup, samples, footprints) -> Dict:
     samples : parasat.shading.ShadingSamples (n points; their ``material``).
     footprints : parasat.samples.SurfaceSamples or None, the analytic footprints (``uv``,
         ``jacobian``) of the n points; None when no point's material has maps.
+    widen : bool, widen the roughness of normal-mapped PRINCIPLED materials (False: their
+        roughness maps unwidened, for :func:`normal_parts`' own widening).
 
     Returns
     -------
@@ -80,7 +82,7 @@ def parameter_values(setup, samples, footprints) -> Dict:
     mats = samples.material
     materials = setup.scene.materials
     wanted = {int(mi) for mi in np.unique(mats) if set(materials[int(mi)].parameter_images) & set(SCALAR_MAPS)
-              or _widens(materials[int(mi)])}
+              or (widen and _widens(materials[int(mi)]))}
     if not wanted:
         return {}
     out: Dict[str, np.ndarray] = {}
@@ -94,7 +96,7 @@ def parameter_values(setup, samples, footprints) -> Dict:
             values = out.setdefault(name, np.full((mats.size, SUB * SUB), np.nan))
             rgba = read_image(material, image, sub_uv, sub_jac, setup.method, setup.filter_options)
             values[loc] = np.clip(rgba[:, 0], 0.0, 1.0).reshape(loc.size, SUB * SUB)
-        if _widens(material):
+        if widen and _widens(material):
             values = out.setdefault("roughness", np.full((mats.size, SUB * SUB), np.nan))
             base = values[loc] if "roughness" in material.parameter_images else np.full((loc.size, SUB * SUB),
                                                                                       material.roughness)
@@ -360,17 +362,79 @@ def normal_mapped(setup, samples, normals, footprints):
         if loc.size == 0:
             continue
         colour = read_image(material, material.normal_map, uv[loc], jac[loc], setup.method, setup.filter_options)
-        m = 2.0 * colour[:, :3] - 1.0
-        n = out[sel[loc]]
-        t = tangent[loc, :3]
-        b = tangent[loc, 3:4] * np.cross(n, t)
-        mapped = m[:, :1] * t + m[:, 1:2] * b + m[:, 2:3] * n
-        mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
-        if material.normal_strength != 1.0:
-            mapped = n + (mapped - n) * material.normal_strength
-            mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
-        out[sel[loc]] = mapped
+        out[sel[loc]] = _tangent_normals(colour[:, :3], out[sel[loc]], tangent[loc], material.normal_strength)
     return out
+
+
+def _tangent_normals(colour, n, tangent, strength) -> np.ndarray:
+    """Unit normals (k, 3) of normal-map colours (k, 3) in the frame of unit normals *n* (k, 3) and
+    tangents (k, 4: T and the bitangent sign), Cycles' strength mix."""
+    m = 2.0 * colour - 1.0
+    t = tangent[:, :3]
+    b = tangent[:, 3:4] * np.cross(n, t)
+    mapped = m[:, :1] * t + m[:, 1:2] * b + m[:, 2:3] * n
+    mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
+    if strength != 1.0:
+        mapped = n + (mapped - n) * strength
+        mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
+    return mapped
+
+
+#: Parts per side of a footprint whose own mean normals shade a normal-mapped Principled pixel.
+NORMAL_PARTS = 2
+
+
+def normal_parts(setup, samples, normals, footprints):
+    """The normals and slope variances of the NORMAL_PARTS x NORMAL_PARTS parts of each footprint
+    of a PRINCIPLED material with a normal map (and no bump), for :func:`parasat.shading` to shade
+    each part with its own mean normal and its own widened roughness.
+
+    A highlight under a minified normal map is Cycles' average of the lobes of the normals inside
+    the pixel; the parts' normals keep the coarse shape of that distribution (a ring of highlights
+    where the bumps' slopes cluster at their extremes), the variance inside each part widens its
+    lobe (:func:`widened_roughness`).
+
+    Parameters
+    ----------
+    setup : parasat.render_setup.RenderSetup
+    samples : parasat.shading.ShadingSamples (n points).
+    normals : (n, 3) unit shading normals before normal mapping (interpolated, view-facing).
+    footprints : parasat.samples.SurfaceSamples or None.
+
+    Returns
+    -------
+    (ndarray (m,) point indices, ndarray (m, P, 3) unit part normals, ndarray (m, P) part slope
+    variances) or None when no point needs it; P = NORMAL_PARTS^2.
+    """
+    mats, materials = samples.material, setup.scene.materials
+    wanted = [int(mi) for mi in np.unique(mats) if _widens(materials[int(mi)])
+              and materials[int(mi)].bump_map is None]
+    if not wanted or footprints is None:
+        return None
+    sel = np.nonzero(np.isin(mats, wanted))[0]
+    tangent = corner_tangent_at(setup.geometry, samples.triangle[sel], samples.x[sel], samples.y[sel])
+    keep = np.linalg.norm(tangent[:, :3], axis=1) > 0
+    sel, tangent = sel[keep], tangent[keep]
+    if sel.size == 0:
+        return None
+    k = NORMAL_PARTS
+    offsets = (np.arange(k) + 0.5) / k - 0.5
+    ox, oy = (a.ravel() for a in np.meshgrid(offsets, offsets))
+    parts_n, parts_var = np.empty((sel.size, k * k, 3)), np.empty((sel.size, k * k))
+    for mi in wanted:
+        material = materials[mi]
+        loc = np.nonzero(mats[sel] == mi)[0]
+        uv, jac = footprints.uv[sel[loc]], footprints.jacobian[sel[loc]]
+        sub_uv = (uv[:, None, :] + jac[:, None, :, 0] * ox[None, :, None]
+                  + jac[:, None, :, 1] * oy[None, :, None]).reshape(-1, 2)
+        sub_jac = np.repeat(jac / k, k * k, axis=0)
+        colour = read_image(material, material.normal_map, sub_uv, sub_jac, setup.method, setup.filter_options)
+        rep = np.repeat(loc, k * k)
+        parts_n[loc] = _tangent_normals(colour[:, :3], normals[sel[rep]], tangent[rep],
+                                        material.normal_strength).reshape(loc.size, k * k, 3)
+        parts_var[loc] = slope_variance(material, sub_uv, sub_jac, setup.method,
+                                        setup.filter_options).reshape(loc.size, k * k)
+    return sel, parts_n, parts_var
 
 
 #: Width of the strips whose mean heights give a bump map's mean gradient, in pixels

@@ -27,14 +27,15 @@ against Cycles are listed in ``docs/precision.md``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
 
 from . import lighting
 from .geometry import corner_color_at
-from .parameters import bump_mapped, emission_from_maps, normal_mapped, parameter_values
+from .parameters import (bump_mapped, emission_from_maps, normal_mapped, normal_parts, parameter_values,
+                         widened_roughness)
 from .samples import shading_points, surface_samples
 from .scene import Scene
 
@@ -292,5 +293,46 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
                                          reflections=_pixel_reflections(setup, samples, nrm, centre_normals))
     else:
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi)
-    out = lighting.shade(setup.scene, occ, mats, colour, surface, parameters=maps)
+    parts = normal_parts(setup, samples, centre_normals, footprints)
+    if parts is None:
+        out = lighting.shade(setup.scene, occ, mats, colour, surface, parameters=maps)
+    else:
+        out = _shade_with_parts(setup, samples, colour, surface, maps, parts, footprints)
     return out if footprints is None else out + emission_from_maps(setup, samples, footprints)
+
+
+def _surface_rows(surface, rows):
+    """The :class:`parasat.lighting.SurfacePoints` of *surface*'s points *rows* (repeats allowed)."""
+    def take(a):
+        return None if a is None else a[rows]
+
+    sub = None if surface.subpixel_points is None else (lambda idx, dx, dy: surface.subpixel_points(rows[idx], dx, dy))
+    return lighting.SurfacePoints(surface.points[rows], take(surface.gid), surface.n_shading[rows],
+                                  surface.ng_view[rows], surface.wi[rows], pixel_ij=take(surface.pixel_ij),
+                                  subpixel_points=sub, reflections=take(surface.reflections))
+
+
+def _shade_with_parts(setup, samples, colour, surface, maps, parts, footprints):
+    """:func:`parasat.lighting.shade` with the points of *parts* (:func:`parasat.parameters.normal_parts`)
+    shaded once per part of their footprint, at the part's mean normal with the roughness widened
+    by the part's slope variance, and averaged; the other points as they are."""
+    idx, part_normals, part_variance = parts
+    n, p = samples.material.size, part_normals.shape[1]
+    out = np.zeros((n, 3))
+    rest = np.setdiff1d(np.arange(n), idx)
+    if rest.size:
+        out[rest] = lighting.shade(setup.scene, setup.occlusion, samples.material[rest], colour[rest],
+                                   _surface_rows(surface, rest), parameters={k: v[rest] for k, v in maps.items()})
+    rows = np.repeat(idx, p)
+    sub = replace(_surface_rows(surface, rows), n_shading=part_normals.reshape(-1, 3))
+    base = parameter_values(setup, samples, footprints, widen=False)
+    s = next(iter(base.values())).shape[1] if base else 1
+    constant = np.array([m.roughness for m in setup.scene.materials])[samples.material[rows]]
+    rough = base["roughness"][rows] if "roughness" in base else np.full((rows.size, s), np.nan)
+    rough = np.where(np.isnan(rough), constant[:, None], rough)
+    params = {k: v[rows] for k, v in base.items() if k != "roughness"}
+    params["roughness"] = widened_roughness(rough, part_variance.reshape(-1, 1))
+    shaded = lighting.shade(setup.scene, setup.occlusion, samples.material[rows], colour[rows], sub,
+                            parameters=params)
+    out[idx] = shaded.reshape(idx.size, p, 3).mean(axis=1)
+    return out

@@ -2,10 +2,11 @@
 4.5 (pip bpy): the sunlit bumpy plane of test_nodes_cycles (a 32 x 32 tangent-space normal map of
 bumps, slopes up to 0.6) at roughness 0.35 with the sun's highlight in view, the map tiled 4 x 4
 and 12 x 12 times (minified). Cycles averages the highlight over the normals inside each pixel,
-which spreads it; parasat's one shading normal per pixel (the footprint's mean) with the constant
-roughness keeps it sharp. Widening the GGX roughness by the slope variance of the map over the
-footprint (alpha'^2 = alpha^2 + 2 sigma^2, from the filtered first and second slope moments)
-brings the whole image (edges included) near Cycles' 1024-sample reference."""
+which spreads it; one shading normal per pixel (the footprint's mean) with the constant roughness
+keeps it sharp. parasat shades each of 2 x 2 parts of the footprint at the part's mean normal with
+the GGX roughness widened by the slope variance of the map inside the part (alpha'^2 = alpha^2 +
+2 sigma^2, from the filtered first and second slope moments): the whole image (edges included)
+is at or below Cycles at 16 spp against its 1024-sample reference."""
 import math
 
 import numpy as np
@@ -29,10 +30,12 @@ def test_a_minified_normal_map_widens_the_highlight_as_cycles_does(addon_module,
     ours, ex = parasat_render()
     assert ex.scene.materials[0].normal_map is not None
     ours_err, cycles_err, rmse = whole_image_errors(tmp_path, ours)
+    monkeypatch.setattr(parameters, "NORMAL_PARTS", 1)  # one lobe widened by the whole footprint's variance
+    one_lobe = rmse(render(ex.scene, "msat").image.astype(np.float64))
     monkeypatch.setattr(parameters, "LEAN_SCALE", 0.0)  # the mean normal alone, as before
     unwidened = rmse(render(ex.scene, "msat").image.astype(np.float64))
     print(f"normal map tiled {tiles} x {tiles}, roughness 0.35, highlight in view: whole-image RMSE against "
-          f"Cycles 1024 spp: parasat {ours_err:.4f} (without the widening {unwidened:.4f}), Cycles 16 spp "
-          f"{cycles_err:.4f}")
-    assert ours_err < 0.4 * unwidened
-    assert ours_err < 1.5 * cycles_err
+          f"Cycles 1024 spp: parasat {ours_err:.4f} (one widened lobe {one_lobe:.4f}, the mean normal alone "
+          f"{unwidened:.4f}), Cycles 16 spp {cycles_err:.4f}")
+    assert ours_err <= cycles_err < unwidened
+    assert ours_err < one_lobe

@@ -83,3 +83,24 @@ def test_a_diffuse_material_is_not_widened():
     assert not _widens(material)
     material.shading = "PRINCIPLED"
     assert _widens(material)
+
+
+def test_each_part_of_the_footprint_is_shaded_at_its_own_mean_normal():
+    # stripes two texels wide: each of the 2 x 2 parts of a pixel's 4 x 4 texels lies in one stripe,
+    # so the pixel is the mean of the shadings at the two tilted normals (no variance inside a part),
+    # not one widened lobe at the mean normal
+    from parasat.parameters import NORMAL_PARTS
+
+    assert NORMAL_PARTS == 2
+    t = 0.25
+    wide = np.empty((64, 64, 3))
+    for k in range(0, 64, 4):
+        wide[:, k:k + 2] = _tilted_colour(t)
+        wide[:, k + 2:k + 4] = _tilted_colour(-t)
+    got = render(_sunlit_plane(wide, 0.3), "msat").image.astype(np.float64)
+    plus = render(_sunlit_plane(np.broadcast_to(_tilted_colour(t), (64, 64, 3)).copy(), 0.3), "msat").image
+    minus = render(_sunlit_plane(np.broadcast_to(_tilted_colour(-t), (64, 64, 3)).copy(), 0.3), "msat").image
+    expect = 0.5 * (plus.astype(np.float64) + minus)
+    assert np.abs(got - expect).max() < 2e-5
+    lobe = render(_sunlit_plane(_stripes(t), 0.3), "msat").image  # one-texel stripes: the widened lobe
+    assert np.abs(lobe - expect).max() > 0.01
