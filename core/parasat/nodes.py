@@ -727,7 +727,8 @@ def describe_parameter_maps(material) -> str:
         tex = normal_map.texture
         parts.append(f"normal map from {tex.name} {tex.width}x{tex.height}, strength {material.normal_strength:g} "
                      f"(tangent space; the mean colour over the footprint: exact for diffuse"
-                     + ("; the specular lobe widened by the map's slope variance over the footprint (LEAN)"
+                     + ("; specular: 2 x 2 parts of the footprint shaded at their mean normals, each lobe widened "
+                        "by the map's slope variance inside the part (LEAN), approximated"
                         if material.shading == "PRINCIPLED" else "") + ")")
     bump = getattr(material, "bump_map", None)
     if bump is not None:
