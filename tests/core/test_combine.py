@@ -203,3 +203,22 @@ def test_footprints_inside_one_texel_of_each_image_combine_exactly_and_split_par
                                     uvs, jac / k, None, None, points=False)
     assert np.abs(parts[0] - filtered[0]).max() < 1e-9 and np.abs(parts[1] - filtered[1]).max() < 1e-9
     assert np.isfinite(with_points).all()
+
+
+def test_an_emission_map_combining_two_images_renders_and_travels_in_scene_files(tmp_path):
+    scene = builtin("wood-cylinder", (32, 24))
+    material = scene.materials[0]
+    material.shading, material.emission_strength = "PRINCIPLED", 1.5
+    rng = np.random.default_rng(4)
+    glow = ImageTexture(Texture(rng.random((8, 8, 3)), name="glow"))
+    dirt = ImageTexture(Texture(rng.random((8, 8, 3)), name="dirt"), uv_transform=MAPPING)
+    glow.combination = Combination((dirt,), ("STRAIGHT",), _mix("MULTIPLY", layer(0), layer(1), factor=1.0))
+    material.parameter_images = {"emission": glow}
+    combined = render(scene, "msat").image
+    save_scene(scene, tmp_path / "e.npz")
+    assert json.loads(bytes(np.load(tmp_path / "e.npz")["header"]).decode())["version"] == 6
+    loaded = load_scene(tmp_path / "e.npz")
+    assert loaded.materials[0].parameter_images["emission"].combination.tree == glow.combination.tree
+    assert np.array_equal(render(loaded, "msat").image, combined)
+    glow.combination = None
+    assert np.abs(render(scene, "msat").image - combined).max() > 0.05  # the second image does count
