@@ -2,7 +2,9 @@
 binary (3.4 on CI): a legacy MixRGB Multiply of two images (the second behind a Mapping) into the
 Base Color, a Mix (colour) Add of two images into the Emission Color, and a Vector Math
 Subtract into a Diffuse colour, with no warning about them, and rendered."""
-from headless_helpers import run_blender_result
+import numpy as np
+
+from headless_helpers import run_blender, run_blender_result, script
 
 MAKE = r'''
 import json, math, sys, bpy
@@ -32,6 +34,7 @@ def image(name, seed):
     px = np.random.default_rng(seed).random((8 * 8, 4)).astype(np.float32)
     px[:, 3] = 1.0
     img.pixels.foreach_set(px.ravel())
+    img.pack()  # kept in the saved .blend (a generated image's pixels are not)
     return img
 
 def tex(nt, name, seed, scale=None):
@@ -89,16 +92,32 @@ def desc(image):
 result = {{"version": bpy.app.version_string, "warnings": ex.warnings, "base": desc(m.image),
     "emission": desc(m.parameter_images["emission"]) if "emission" in m.parameter_images else None,
     "diffuse": desc(m2.image), "finite": bool(np.isfinite(res.image).all())}}
+np.save("IMAGEPATH", res.image)
+bpy.ops.wm.save_as_mainfile(filepath="BLENDPATH")
 print("RESULT " + json.dumps(result))
 _common.disable_addon()
 '''
 
 
 def test_two_images_combined_are_read_in_the_blender_binary(tmp_path, blender_version):
-    r = run_blender_result(tmp_path, MAKE)
+    blend, image = tmp_path / "two.blend", tmp_path / "image.npy"
+    r = run_blender_result(tmp_path, MAKE.replace("BLENDPATH", str(blend)).replace("IMAGEPATH", str(image)))
     print(r["version"], r["warnings"], r["base"], r["emission"], r["diffuse"])
     assert not r["warnings"], r["warnings"]
     assert r["base"] == ["MIX", "MULTIPLY", False, True]  # not affine: 4 x 4 parts of the footprint
     assert r["emission"] == ["MIX", "ADD", True, True]  # affine: the averages added
     assert r["diffuse"] == ["VECTOR_MATH", "SUBTRACT", True, True]
     assert r["finite"]
+
+    # export_scene.py carries the combinations to the scene file, which the CLI renders alike
+    from parasat import cli
+    from parasat.render import render
+    from parasat.scene import load_scene
+
+    npz = tmp_path / "two.npz"
+    proc = run_blender("-P", script("export_scene.py"), "--", "--out", npz, blend=blend)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    scene = load_scene(npz)
+    assert scene.materials[0].image.combination is not None and scene.materials[1].image.combination is not None
+    assert np.abs(render(scene, "msat").image - np.load(image)).max() <= 1e-6
+    assert cli.main(["render", str(npz), "-q", "--out", str(tmp_path / "cli.exr")]) == 0
