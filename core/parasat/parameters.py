@@ -58,7 +58,7 @@ def relative_uv_transform(parameter_image, base_image):
     return np.concatenate([own[:, :2] @ inverse[:, :2], (own[:, :2] @ inverse[:, 2] + own[:, 2])[:, None]], axis=1)
 
 
-def parameter_values(setup, samples, footprints) -> Dict:
+def parameter_values(setup, samples, footprints, widen: bool = True) -> Dict:
     """Per-point parameter means from the materials' parameter images.
 
     Parameters
@@ -67,17 +67,22 @@ def parameter_values(setup, samples, footprints) -> Dict:
     samples : parasat.shading.ShadingSamples (n points; their ``material``).
     footprints : parasat.samples.SurfaceSamples or None, the analytic footprints (``uv``,
         ``jacobian``) of the n points; None when no point's material has maps.
+    widen : bool, widen the roughness of normal-mapped PRINCIPLED materials (False: their
+        roughness maps unwidened, for :func:`normal_parts`' own widening).
 
     Returns
     -------
     dict name -> ndarray (n, SUB * SUB)
         For each parameter some material maps: its mean over each of the SUB x SUB parts
         of the pixel's footprint where the point's material has the map, NaN elsewhere.
-        Empty when no material has maps.
+        A PRINCIPLED material with a normal map has a roughness column too: its roughness
+        (map or constant) widened by the map's slope variance over the whole footprint
+        (:func:`widened_roughness`, LEAN mapping). Empty when no material has maps.
     """
     mats = samples.material
     materials = setup.scene.materials
-    wanted = {int(mi) for mi in np.unique(mats) if set(materials[int(mi)].parameter_images) & set(SCALAR_MAPS)}
+    wanted = {int(mi) for mi in np.unique(mats) if set(materials[int(mi)].parameter_images) & set(SCALAR_MAPS)
+              or (widen and _widens(materials[int(mi)]))}
     if not wanted:
         return {}
     out: Dict[str, np.ndarray] = {}
@@ -91,7 +96,95 @@ def parameter_values(setup, samples, footprints) -> Dict:
             values = out.setdefault(name, np.full((mats.size, SUB * SUB), np.nan))
             rgba = read_image(material, image, sub_uv, sub_jac, setup.method, setup.filter_options)
             values[loc] = np.clip(rgba[:, 0], 0.0, 1.0).reshape(loc.size, SUB * SUB)
+        if widen and _widens(material):
+            values = out.setdefault("roughness", np.full((mats.size, SUB * SUB), np.nan))
+            base = values[loc] if "roughness" in material.parameter_images else np.full((loc.size, SUB * SUB),
+                                                                                      material.roughness)
+            variance = slope_variance(material, footprints.uv[loc], footprints.jacobian[loc], setup.method,
+                                      setup.filter_options)
+            values[loc] = widened_roughness(base, variance[:, None])
     return out
+
+
+def _widens(material) -> bool:
+    """True if *material*'s specular lobe is widened by its normal map (PRINCIPLED with a normal map)."""
+    return material.shading == "PRINCIPLED" and material.normal_map is not None and material.normal_strength > 0.0
+
+
+#: Beckmann's slope variance per axis is alpha^2 / 2: a normal map whose slopes vary with variance
+#: sigma^2 per axis inside the footprint widens the lobe to alpha'^2 = alpha^2 + LEAN_SCALE sigma^2.
+LEAN_SCALE = 2.0
+
+#: Smallest tangent-space normal z whose slopes enter the moments (steeper normals are clamped).
+MIN_NORMAL_Z = 0.1
+
+
+def slope_moments(rgb, strength) -> np.ndarray:
+    """Per texel ``(bx, by, bx^2 + by^2)`` of a tangent-space normal map's slopes.
+
+    Parameters
+    ----------
+    rgb : (n, 3) the map's linear colours c (after its per-texel nodes).
+    strength : float, the Normal Map node's strength s.
+
+    Returns
+    -------
+    ndarray (n, 3)
+        With ``m = normalize(2 c - 1)`` and ``n = normalize((0, 0, 1) + s (m - (0, 0, 1)))``
+        (Cycles' strength mix in tangent space), the slopes ``b = (n_x, n_y) / n_z`` (n_z at
+        least :data:`MIN_NORMAL_Z`) and their squared length.
+    """
+    m = 2.0 * np.asarray(rgb, dtype=np.float64).reshape(-1, 3) - 1.0
+    m /= np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-300)
+    up = np.array([0.0, 0.0, 1.0])
+    n = up + strength * (m - up)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    b = n[:, :2] / np.maximum(n[:, 2:3], MIN_NORMAL_Z)
+    return np.concatenate([b, (b * b).sum(axis=1, keepdims=True)], axis=1)
+
+
+def slope_variance(material, uv, jacobian, method, options) -> np.ndarray:
+    """Per-axis variance (n,) of *material*'s normal-map slopes over each footprint (LEAN mapping).
+
+    The first and second moments of the slopes (:func:`slope_moments`, a derived texture of the
+    map's texels cached on its texture) are filtered over the footprint with the render's filter
+    (box average of the texels, as a Closest map; a magnified Linear map's variance inside one
+    texel is overstated by the texels' steps): ``sigma^2 = (E[|b|^2] - |E[b]|^2) / 2``.
+
+    Parameters
+    ----------
+    material : parasat.scene.Material with a ``normal_map``.
+    uv : (n, 2), jacobian : (n, 2, 2), the geometry's footprints (as :func:`read_image`).
+    method, options : the render's filter and its options.
+
+    Returns
+    -------
+    ndarray (n,), >= 0, slope units squared.
+    """
+    from .texel import _ops_key, filter_texture
+    from .texture import Texture
+
+    image = material.normal_map
+    strength = float(material.normal_strength)
+
+    def build(t):
+        colours = filter_texture(image, "STRAIGHT")
+        px = colours.pixels.reshape(-1, colours.channels)[:, :3] * colours.integer_scale
+        return Texture(slope_moments(px, strength).reshape(t.height, t.width, 3), wrap=t.wrap,
+                       name=f"{t.name} (slope moments)")
+
+    moments = image.texture.table(f"lean-moments-{strength:.9g}-{_ops_key(image) if image.color_ops else ''}",
+                                  build)
+    reader = type(image)(texture=moments, interpolation="Closest", source=f"{image.source} slopes",
+                         uv_transform=image.uv_transform)
+    mean = read_image(material, reader, uv, jacobian, method, options)[:, :3]
+    return np.maximum(mean[:, 2] - (mean[:, :2] ** 2).sum(axis=1), 0.0) / 2.0
+
+
+def widened_roughness(roughness, variance) -> np.ndarray:
+    """Blender roughness r (alpha = r^2) widened by a slope variance: ``(r^4 + LEAN_SCALE sigma^2)^(1/4)``, at most 1."""
+    r = np.asarray(roughness, dtype=np.float64)
+    return np.minimum((r ** 4 + LEAN_SCALE * np.asarray(variance, dtype=np.float64)) ** 0.25, 1.0)
 
 
 def emission_from_maps(setup, samples, footprints) -> np.ndarray:
@@ -237,7 +330,8 @@ def normal_mapped(setup, samples, normals, footprints):
     material's ``normal_strength`` (``normalize(N + s (N' - N))``). The mean of the map
     stands for the mean of the normals it gives: exact for diffuse light while the
     normals stay on the lit side (Lambert is linear in the normal), an approximation
-    for the specular lobe (a minified normal map does not widen the highlight).
+    for the specular lobe (which :func:`parameter_values` widens by the map's slope
+    variance over the footprint, :func:`slope_variance`).
     Points whose material has no map, or whose mesh has no tangents, keep *normals*.
 
     Parameters
@@ -268,17 +362,79 @@ def normal_mapped(setup, samples, normals, footprints):
         if loc.size == 0:
             continue
         colour = read_image(material, material.normal_map, uv[loc], jac[loc], setup.method, setup.filter_options)
-        m = 2.0 * colour[:, :3] - 1.0
-        n = out[sel[loc]]
-        t = tangent[loc, :3]
-        b = tangent[loc, 3:4] * np.cross(n, t)
-        mapped = m[:, :1] * t + m[:, 1:2] * b + m[:, 2:3] * n
-        mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
-        if material.normal_strength != 1.0:
-            mapped = n + (mapped - n) * material.normal_strength
-            mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
-        out[sel[loc]] = mapped
+        out[sel[loc]] = _tangent_normals(colour[:, :3], out[sel[loc]], tangent[loc], material.normal_strength)
     return out
+
+
+def _tangent_normals(colour, n, tangent, strength) -> np.ndarray:
+    """Unit normals (k, 3) of normal-map colours (k, 3) in the frame of unit normals *n* (k, 3) and
+    tangents (k, 4: T and the bitangent sign), Cycles' strength mix."""
+    m = 2.0 * colour - 1.0
+    t = tangent[:, :3]
+    b = tangent[:, 3:4] * np.cross(n, t)
+    mapped = m[:, :1] * t + m[:, 1:2] * b + m[:, 2:3] * n
+    mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
+    if strength != 1.0:
+        mapped = n + (mapped - n) * strength
+        mapped /= np.maximum(np.linalg.norm(mapped, axis=1, keepdims=True), 1e-300)
+    return mapped
+
+
+#: Parts per side of a footprint whose own mean normals shade a normal-mapped Principled pixel.
+NORMAL_PARTS = 2
+
+
+def normal_parts(setup, samples, normals, footprints):
+    """The normals and slope variances of the NORMAL_PARTS x NORMAL_PARTS parts of each footprint
+    of a PRINCIPLED material with a normal map (and no bump), for :func:`parasat.shading` to shade
+    each part with its own mean normal and its own widened roughness.
+
+    A highlight under a minified normal map is Cycles' average of the lobes of the normals inside
+    the pixel; the parts' normals keep the coarse shape of that distribution (a ring of highlights
+    where the bumps' slopes cluster at their extremes), the variance inside each part widens its
+    lobe (:func:`widened_roughness`).
+
+    Parameters
+    ----------
+    setup : parasat.render_setup.RenderSetup
+    samples : parasat.shading.ShadingSamples (n points).
+    normals : (n, 3) unit shading normals before normal mapping (interpolated, view-facing).
+    footprints : parasat.samples.SurfaceSamples or None.
+
+    Returns
+    -------
+    (ndarray (m,) point indices, ndarray (m, P, 3) unit part normals, ndarray (m, P) part slope
+    variances) or None when no point needs it; P = NORMAL_PARTS^2.
+    """
+    mats, materials = samples.material, setup.scene.materials
+    wanted = [int(mi) for mi in np.unique(mats) if _widens(materials[int(mi)])
+              and materials[int(mi)].bump_map is None]
+    if not wanted or footprints is None:
+        return None
+    sel = np.nonzero(np.isin(mats, wanted))[0]
+    tangent = corner_tangent_at(setup.geometry, samples.triangle[sel], samples.x[sel], samples.y[sel])
+    keep = np.linalg.norm(tangent[:, :3], axis=1) > 0
+    sel, tangent = sel[keep], tangent[keep]
+    if sel.size == 0:
+        return None
+    k = NORMAL_PARTS
+    offsets = (np.arange(k) + 0.5) / k - 0.5
+    ox, oy = (a.ravel() for a in np.meshgrid(offsets, offsets))
+    parts_n, parts_var = np.empty((sel.size, k * k, 3)), np.empty((sel.size, k * k))
+    for mi in wanted:
+        material = materials[mi]
+        loc = np.nonzero(mats[sel] == mi)[0]
+        uv, jac = footprints.uv[sel[loc]], footprints.jacobian[sel[loc]]
+        sub_uv = (uv[:, None, :] + jac[:, None, :, 0] * ox[None, :, None]
+                  + jac[:, None, :, 1] * oy[None, :, None]).reshape(-1, 2)
+        sub_jac = np.repeat(jac / k, k * k, axis=0)
+        colour = read_image(material, material.normal_map, sub_uv, sub_jac, setup.method, setup.filter_options)
+        rep = np.repeat(loc, k * k)
+        parts_n[loc] = _tangent_normals(colour[:, :3], normals[sel[rep]], tangent[rep],
+                                        material.normal_strength).reshape(loc.size, k * k, 3)
+        parts_var[loc] = slope_variance(material, sub_uv, sub_jac, setup.method,
+                                        setup.filter_options).reshape(loc.size, k * k)
+    return sel, parts_n, parts_var
 
 
 #: Width of the strips whose mean heights give a bump map's mean gradient, in pixels

@@ -41,6 +41,7 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
+from . import combine
 from . import filters as filt
 from .imageio import linear_to_srgb, srgb_to_linear
 from .nodes import apply_color_ops
@@ -415,6 +416,8 @@ def surface_rgba(material, uv, jacobian, corners=None, *, method="msat", options
     jacobian = np.asarray(jacobian, dtype=np.float64)
     n = uv.shape[0]
     spec = _LookupSpec(use, method, options, magnification, stats)
+    if image.combination is not None:
+        return _combined_rgba(material, spec, uv, jacobian, corners)
     if not image.udim_tiles:
         return _lookup_tile(image, spec, uv, jacobian, corners)
     out = np.zeros((n, 4))
@@ -442,6 +445,132 @@ def surface_rgba(material, uv, jacobian, corners=None, *, method="msat", options
             stats["pixels_udim_split"] = stats.get("pixels_udim_split", 0) + int(split.size)
             stats["pixels_filtered"] = stats.get("pixels_filtered", 0) + int(split.size)
     return out
+
+
+def _layer_readers(material):
+    """Per layer of the material's combined image: ``(reader material, 2 x 3 map from the host
+    image's UV to the layer's, or None)``; layer 0 is the host image without its combination."""
+    host = material.image
+    comb = host.combination
+    out = [(replace(material, image=replace(host, combination=None)), None)]
+    base = host.uv_transform
+    inverse = None
+    if base is not None:
+        a_inv = np.linalg.inv(base[:, :2])
+        inverse = np.concatenate([a_inv, (-a_inv @ base[:, 2])[:, None]], axis=1)
+    for im, use in zip(comb.layers, comb.uses):
+        own = im.uv_transform
+        if inverse is None:
+            rel = own
+        elif own is None:
+            rel = inverse
+        else:
+            rel = np.concatenate([own[:, :2] @ inverse[:, :2], (own[:, :2] @ inverse[:, 2] + own[:, 2])[:, None]],
+                                 axis=1)
+        reader = type(material)(name=f"{material.name} {im.source or im.texture.name}", image=im, texture_alpha=use)
+        out.append((reader, rel))
+    return out
+
+
+def _layer_rule(host, layer, magnification):
+    """The magnification rule of a layer: the material's where the interpolations agree, else the layer's own."""
+    if layer.interpolation == host.interpolation:
+        return magnification
+    return "bilinear" if layer.interpolation == "Linear" else "filter"
+
+
+def _combined_rgba(material, spec, uv, jacobian, corners):
+    """RGBA (n, 4), opaque, of a material whose image is combined with others (:mod:`parasat.combine`).
+
+    Each layer is read at its own footprint (the host's through the layer's Mapping relative
+    to the host's, an exact affine map of the footprint and its corners) with the render's
+    filter. An affine tree combines the footprint averages (exact), as does any tree where
+    every layer is constant over the footprint (:func:`_constant_layers`); any other tree
+    combines the layers' averages over :data:`parasat.combine.SUB` x SUB parts of the
+    footprint and averages the parts."""
+    comb = material.image.combination
+    readers = _layer_readers(material)
+    n = uv.shape[0]
+    rule = [_layer_rule(material.image, reader.image, spec.magnification) for reader, _ in readers]
+    split = np.zeros(n, dtype=bool) if comb.exact else ~_constant_layers(readers, rule, uv, jacobian)
+    out = np.ones((n, 4))
+    whole = np.nonzero(~split)[0]
+    if whole.size:
+        colours = _layer_colours(readers, rule, spec, uv[whole], jacobian[whole],
+                                 None if corners is None else corners[whole], spec.stats)
+        out[whole, :3] = combine.evaluate(comb.tree, colours)
+    parts = np.nonzero(split)[0]
+    if parts.size:
+        k = combine.SUB
+        offsets = (np.arange(k) + 0.5) / k - 0.5
+        ox, oy = (a.ravel() for a in np.meshgrid(offsets, offsets))
+        jac = jacobian[parts]
+        parts_uv = (uv[parts][:, None, :] + jac[:, None, :, 0] * ox[None, :, None]
+                    + jac[:, None, :, 1] * oy[None, :, None]).reshape(-1, 2)
+        sub_spec = replace(spec, method="exact", options={}) if corners is not None else spec
+        colours = _layer_colours(readers, rule, sub_spec, parts_uv, np.repeat(jac / k, k * k, axis=0), None, None,
+                                 points=True)
+        out[parts, :3] = combine.evaluate(comb.tree, colours).reshape(parts.size, k * k, 3).mean(axis=1)
+        if spec.stats is not None:  # the pixels count as the host's one-footprint lookup would
+            _lookup_counts(material.image, spec, jac)
+            spec.stats["pixels_combined_split"] = spec.stats.get("pixels_combined_split", 0) + int(parts.size)
+    return out
+
+
+def _layer_colours(readers, rule, spec, uv, jacobian, corners, stats, points=False):
+    """Each layer's colour (n, 3) at the host-UV footprints (*uv*, *jacobian*, *corners*); *stats*
+    counts the host's lookups. *points*: footprints inside one texel of a layer (read as texel
+    boxes) read that texel directly (the same value, without the filter's polygon clipping)."""
+    colours = []
+    for index, (reader, rel) in enumerate(readers):
+        u, j, c = uv, jacobian, corners
+        if rel is not None:
+            u = u @ rel[:, :2].T + rel[:, 2]
+            j = np.einsum("ij,njk->nik", rel[:, :2], j)
+            c = None if c is None else c @ rel[:, :2].T + rel[:, 2]
+        inside = _inside_one_texel(reader.image, rule[index], u, j) if points else np.zeros(u.shape[0], dtype=bool)
+        out = np.empty((u.shape[0], 3))
+        for mask, method, options in ((inside, "point", {}), (~inside, spec.method, spec.options)):
+            sel = np.nonzero(mask)[0]
+            if sel.size:
+                out[sel] = surface_rgba(reader, u[sel], j[sel], None if c is None else c[sel], method=method,
+                                        options=options, magnification=rule[index],
+                                        stats=stats if index == 0 else None)[:, :3]
+        colours.append(out)
+    return colours
+
+
+def _inside_one_texel(image, how, uv, jacobian) -> np.ndarray:
+    """True (n,) where the footprint's bounding box lies inside one texel of *image* read as texel
+    boxes (Closest, or the "filter" rule): the image is constant over it. False for bilinear reads."""
+    if image.interpolation == "Linear" and how == "bilinear":
+        return np.zeros(uv.shape[0], dtype=bool)
+    size = np.array([image.texture.width, image.texture.height], dtype=np.float64)
+    centre, half = uv * size, 0.5 * (np.abs(jacobian[:, :, 0]) + np.abs(jacobian[:, :, 1])) * size
+    return (np.floor(centre - half) == np.floor(centre + half)).all(axis=1)
+
+
+def _constant_layers(readers, rule, uv, jacobian) -> np.ndarray:
+    """True (n,) where every layer is constant over the footprint (:func:`_inside_one_texel`), so
+    that any combination of the layers' averages is the average of the combination."""
+    out = np.ones(uv.shape[0], dtype=bool)
+    for (reader, rel), how in zip(readers, rule):
+        u, j = uv, jacobian
+        if rel is not None:
+            u = u @ rel[:, :2].T + rel[:, 2]
+            j = np.einsum("ij,njk->nik", rel[:, :2], j)
+        out &= _inside_one_texel(reader.image, how, u, j)
+    return out
+
+
+def _lookup_counts(image, spec, jacobian):
+    """Increment the magnified / bilinear / filtered pixel counters as :func:`_lookup_tile` does."""
+    tex, stats = image.texture, spec.stats
+    mag = filt.is_magnified(jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None])
+    bil = int(mag.sum()) if spec.magnification == "bilinear" else 0
+    stats["pixels_magnified"] = stats.get("pixels_magnified", 0) + int(mag.sum())
+    stats["pixels_bilinear"] = stats.get("pixels_bilinear", 0) + bil
+    stats["pixels_filtered"] = stats.get("pixels_filtered", 0) + int(mag.size - bil)
 
 
 #: Sub-footprints per side for a footprint that straddles a UDIM tile border.
@@ -494,9 +623,13 @@ def textures_of(material) -> List[Texture]:
     if image is None:
         return []
     images = list(image.udim_tiles.values()) if image.udim_tiles else [image]
+    uses = [material.texture_alpha] * len(images)
+    if image.combination is not None:
+        images += list(image.combination.layers)
+        uses += list(image.combination.uses)
     seen: Dict[int, Texture] = {}
-    for im in images:
-        for t in (im.texture, filter_texture(im, material.texture_alpha)):
+    for im, use in zip(images, uses):
+        for t in (im.texture, filter_texture(im, use)):
             seen.setdefault(id(t), t)
         if im.srgb_encoded is not None and im.interpolation == "Linear":
             seen.setdefault(id(im.srgb_encoded), im.srgb_encoded)
