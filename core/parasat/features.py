@@ -342,8 +342,8 @@ def feature_segments(scene, lit_materials=(), fold_jump=None, fold_materials=Non
     parts = []
     smooth = []
     for mi, mesh in enumerate(scene.meshes):
-        if mesh.triangles.shape[0] == 0:
-            continue
+        if mesh.triangles.shape[0] == 0 or not getattr(mesh, "visible_camera", True):
+            continue  # a mesh the camera does not see has no edges in the image
         lit = bool(lit_materials & set(np.unique(mesh.material_index).tolist()))
         a, b, kind, t1, t2 = mesh_feature_edges(mesh, cam, lit, fold_jump, fold_materials, smooth_pairs=True)
         smooth.append((mi, t1, t2))

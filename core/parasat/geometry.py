@@ -46,7 +46,7 @@ class MeshCounts:
     clipped_near : int, its triangles clipped at the near plane.
     culled : str
         Why the whole mesh was skipped ("behind the camera", "beyond clip_end",
-        "outside the frame"), or "" when it was not.
+        "outside the frame", :data:`HIDDEN_FROM_CAMERA`), or "" when it was not.
     """
 
     mesh: str
@@ -77,6 +77,8 @@ class TriangleCounts:
     clipped_near : int, triangles clipped at the near plane.
     rasterised : int, triangles left to rasterise.
     meshes_culled : int, meshes skipped whole by their bounding box.
+    hidden_from_camera : int, triangles of meshes the camera does not see
+        (``Mesh.visible_camera`` off: they still block light, see :mod:`parasat.lighting`).
     per_mesh : list of MeshCounts, in scene order.
     """
 
@@ -89,12 +91,16 @@ class TriangleCounts:
     dropped_subpixel: int = 0
     rasterised: int = 0
     meshes_culled: int = 0
+    hidden_from_camera: int = 0
     per_mesh: List[MeshCounts] = field(default_factory=list)
 
     def totals(self) -> dict:
         """The scene-wide counts as a dict (field order, without ``per_mesh``)."""
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "per_mesh"}
 
+
+#: Why a mesh with ``Mesh.visible_camera`` off is skipped (the plan prints it).
+HIDDEN_FROM_CAMERA = "hidden from the camera (Ray Visibility > Camera off)"
 
 _CULL_COUNT = {"behind the camera": "dropped_behind", "beyond clip_end": "dropped_far",
                "outside the frame": "dropped_outside"}
@@ -315,6 +321,10 @@ def _mesh_parts(mesh, mesh_index, frame, counts: TriangleCounts, uvs):
     counts.per_mesh.append(entry)
     if t == 0:
         return None
+    if not getattr(mesh, "visible_camera", True):  # Cycles' camera rays pass through it
+        entry.culled = HIDDEN_FROM_CAMERA
+        counts.hidden_from_camera += t
+        return None
     culled = _cull_mesh_bbox(mesh, w2c, near, far, ortho, affine, w, h)
     if culled:
         entry.culled = culled
@@ -456,7 +466,7 @@ def prepare_geometry(scene: Scene, fringe: bool = False) -> Geometry:
     SceneError
         If the scene fails :func:`validate_scene`.
     """
-    validate_scene(scene)
+    validate_scene(scene)  # meshes hidden from the camera are skipped (``Mesh.visible_camera``)
     cam = scene.camera
     w, h = int(cam.resolution_x), int(cam.resolution_y)
     ortho = cam.type == "ORTHO"

@@ -306,6 +306,10 @@ class Occlusion:
     #: triangle; cutoff 0 for flat-shaded triangles (no offset).
     corner_normals: Optional[np.ndarray] = field(default=None, repr=False)
     terminator_cutoff: Optional[np.ndarray] = field(default=None, repr=False)
+    #: (T,) bool per triangle or None (all): the triangles light shadow rays can hit
+    #: (``Mesh.visible_shadow``) and those that occlude world light (``Mesh.visible_diffuse``).
+    shadow_mask: Optional[np.ndarray] = field(default=None, repr=False)
+    world_mask: Optional[np.ndarray] = field(default=None, repr=False)
     _bvh: object = field(default=None, repr=False)
     _world_vis: dict = field(default_factory=dict, repr=False)
     stats: dict = field(default_factory=lambda: {"shadow_rays": 0, "world_rays": 0, "bvh_seconds": 0.0})
@@ -373,7 +377,8 @@ class Occlusion:
                 skip[moved] = np.where(ngl[idx[moved]] > 0, g, -1)
             dist = distance[idx]
             t_max = np.where(np.isfinite(dist), dist * (1.0 - 1e-9), np.inf)
-            hit = rt.occluded(self.bvh, o, direction[idx], t_max, t_min=self.t_min, skip=skip)
+            hit = rt.occluded(self.bvh, o, direction[idx], t_max, t_min=self.t_min, skip=skip,
+                              mask=self.shadow_mask)
             self.stats["shadow_rays"] += int(idx.size)
             vis[idx] = ~hit
         return vis
@@ -446,7 +451,7 @@ class Occlusion:
             d = (dirs_local[None, :, 0:1] * t[:, None, :] + dirs_local[None, :, 1:2] * b[:, None, :]
                  + dirs_local[None, :, 2:3] * nv[:, None, :]).reshape(-1, 3)
             origin = np.repeat(self.positions[todo] + nv * (10.0 * self.t_min), WORLD_RAYS, axis=0)
-            hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min)
+            hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min, mask=self.world_mask)
             self.stats["world_rays"] += int(d.shape[0])
             vis = _visible_share(hit.reshape(-1, WORLD_RAYS), d, weight)
             cache["ids"] = np.concatenate([cache["ids"], todo])
@@ -570,7 +575,7 @@ class Occlusion:
              + dirs_local[None, :, 2:3] * nrm[:, None, :]).reshape(-1, 3)
         origin = np.repeat(pts, WORLD_RAYS, axis=0)
         skip = np.repeat(np.repeat(gids, w.shape[0]), WORLD_RAYS)
-        hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min, skip=skip)
+        hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min, skip=skip, mask=self.world_mask)
         self.stats["world_rays"] += int(d.shape[0])
         vis = _visible_share(hit.reshape(-1, WORLD_RAYS), d, weight).reshape(gids.size, w.shape[0])
         for k, g in enumerate(gids.tolist()):
@@ -656,6 +661,7 @@ def _geometry_digest(scene) -> str:
     h = hashlib.blake2b(digest_size=16)
     for mesh in scene.meshes:
         h.update(repr(float(mesh.terminator_offset)).encode())
+        h.update(repr([getattr(mesh, flag, True) for flag in ("visible_shadow", "visible_diffuse")]).encode())
         for arr in (mesh.positions, mesh.triangles, mesh.normals):
             if arr is None:
                 h.update(b"none")
@@ -710,7 +716,18 @@ def _make_occlusion(scene, decision: ShadowDecision) -> Occlusion:
                      positions=positions, indices=indices, offsets=offsets, outward=shape.outward,
                      t_min=T_MIN_REL * max(diag, 1e-300),
                      corner_normals=np.concatenate([c for c, _ in parts]) if parts else np.zeros((0, 3, 3)),
-                     terminator_cutoff=np.concatenate([k for _, k in parts]) if parts else np.zeros(0))
+                     terminator_cutoff=np.concatenate([k for _, k in parts]) if parts else np.zeros(0),
+                     shadow_mask=_triangle_flags(scene, "visible_shadow"),
+                     world_mask=_triangle_flags(scene, "visible_diffuse"))
+
+
+def _triangle_flags(scene, flag: str) -> Optional[np.ndarray]:
+    """Per joined triangle (mesh order) the mesh's ray-visibility *flag*
+    (``Mesh.visible_shadow`` or ``visible_diffuse``); None when every mesh has it on."""
+    flags = [bool(getattr(mesh, flag, True)) for mesh in scene.meshes]
+    if all(flags):
+        return None
+    return np.repeat(flags, [mesh.triangles.shape[0] for mesh in scene.meshes]).astype(bool)
 
 
 def _edge_pixels(pixel_ij, visible):

@@ -47,7 +47,7 @@ from .geometry import Geometry, prepare_geometry
 from .limits import check_render_size
 from .nodes import describe_image_nodes, describe_parameter_maps
 from .samples import MAX_FOOTPRINT_UV
-from .scene import Scene
+from .scene import MESH_FLAGS, Scene
 from .shadows import NOT_LIT, ShadowDecision, decide_shadows
 from .subpixel import MAX_SPLIT, nonlinearity, split_counts
 from .threads import owns_blas_threads
@@ -176,7 +176,9 @@ class RenderPlan:
     stages : list of str, the stages that will run, in order.
     triangles : dict, triangle counts (input, clipped, dropped by reason, rasterised).
     meshes : list of dict, per mesh: name, triangles, in_frame, clipped_near, holdout
-        (True: the mesh only hides what is behind it, see :mod:`parasat.scene`).
+        (True: the mesh only hides what is behind it, see :mod:`parasat.scene`), and
+        ``ray_visibility_off`` (the names of its ray-visibility flags that are off,
+        "camera", "shadow", "diffuse", "glossy": :data:`RAY_VISIBILITY_RULES`) when any is.
     materials : list of dict, per visible material: index, name, shading, textured,
         texture, magnification, tables.
     tables : list of dict, per table to build: texture, table, when
@@ -285,13 +287,17 @@ class RenderPlan:
                  f"  triangles    {t['input']} in scene, {t['rasterised']} to rasterise "
                  f"({t['clipped_near']} clipped at the near plane, {t['dropped_behind']} behind the camera, "
                  f"{t['dropped_far']} beyond clip_end, {t['dropped_outside']} outside the frame, "
-                 f"{t['dropped_degenerate']} degenerate, {t['dropped_subpixel']} between pixel centres)"]
+                 f"{t['dropped_degenerate']} degenerate, {t['dropped_subpixel']} between pixel centres"
+                 + (f", {t['hidden_from_camera']} hidden from the camera" if t.get("hidden_from_camera") else "")
+                 + ")"]
         for m in self.meshes:
             if m.get("culled"):
                 lines.append(f"    mesh {m['mesh']!r}: {m['triangles']} triangles, skipped whole ({m['culled']})")
             else:
                 role = ", holdout (hides what is behind it; RGBA 0 where nearest)" if m.get("holdout") else ""
                 lines.append(f"    mesh {m['mesh']!r}: {m['in_frame']} of {m['triangles']} triangles in frame{role}")
+            for flag in m.get("ray_visibility_off", []):
+                lines.append(f"      ray visibility {flag} off: {RAY_VISIBILITY_RULES[flag]}")
         if not self.materials:
             lines.append("  materials    none visible")
         for m in self.materials:
@@ -519,9 +525,61 @@ def _scene_decisions(scene, geom, method, jacobian, magnification) -> dict:
         warnings.append("no triangle is in the frame: the image is the world colour only")
     held = mesh_holdout(scene)
     meshes = [dict(m.as_dict(), holdout=bool(held[i])) for i, m in enumerate(geom.counts.per_mesh)]
+    for entry, mesh in zip(meshes, scene.meshes):
+        off = [flag[len("visible_"):] for flag in MESH_FLAGS if not getattr(mesh, flag, True)]
+        if off:
+            entry["ray_visibility_off"] = off
+    warnings.extend(ray_visibility_warnings(scene, lighting, [scene.materials[i].shading for i in visible]))
     return {"materials": mats, "tables": tables, "lighting": lighting, "alpha": alpha, "stages": stages,
             "meshes": meshes, "warnings": warnings, "not_simulated": tuple(not_simulated),
             "shadows": decision.summary(), "shadow_decision": decision, "textured": textured}
+
+
+#: What each of a mesh's ray-visibility flags off does (``Mesh.visible_*``; the plan's mesh lines).
+RAY_VISIBILITY_RULES = {
+    "camera": "not seen by the camera (not rasterised, no coverage or edges), still blocks light as its other "
+              "flags say",
+    "shadow": "blocks no light's shadow rays (sun, point, spot, area, an HDRI's key lights)",
+    "diffuse": "does not occlude the world light of diffuse reflection",
+    "glossy": "nothing changes (parasat shows no reflections of objects)",
+}
+
+
+def ray_visibility_warnings(scene: Scene, lighting: bool, shadings) -> List[str]:
+    """Warnings about the meshes' own ray-visibility flags (``Mesh.visible_*``).
+
+    Parameters
+    ----------
+    scene : Scene, its ``meshes[0]`` the main (active) mesh.
+    lighting : bool, the plan lights the scene.
+    shadings : list of str, the shading models of the visible materials.
+
+    Returns
+    -------
+    list of str
+        The main mesh hidden from the camera (Cycles shows nothing of it); where parasat
+        departs from Cycles: a glossy flag unlike the diffuse one when the specular world
+        term is lit (it uses the diffuse visibility), and an HDRI world with a shadow flag
+        unlike the diffuse one (Cycles mixes both by multiple importance sampling).
+    """
+    out = []
+    if scene.meshes and not getattr(scene.meshes[0], "visible_camera", True):
+        out.append(f"the main mesh {scene.meshes[0].name!r} is hidden from the camera (Object > Visibility > Ray "
+                   f"Visibility > Camera off): Cycles does not show it, so neither does parasat; the image shows "
+                   f"only the world and the other objects (it still casts shadows); turn Camera on to see it")
+    if not lighting:
+        return out
+    world_glossy = scene.world_glossy and "PRINCIPLED" in shadings
+    for mesh in scene.meshes:
+        if world_glossy and mesh.visible_glossy != mesh.visible_diffuse:
+            out.append(f"mesh {mesh.name!r}: Ray Visibility Glossy {'on' if mesh.visible_glossy else 'off'} but "
+                       f"Diffuse {'on' if mesh.visible_diffuse else 'off'}: the specular world light is occluded "
+                       f"with the diffuse flag (Cycles uses the glossy one)")
+        if scene.environment is not None and scene.world_diffuse and mesh.visible_shadow != mesh.visible_diffuse:
+            out.append(f"mesh {mesh.name!r}: Ray Visibility Shadow and Diffuse differ under an HDRI world: Cycles "
+                       f"mixes the two by multiple importance sampling; parasat occludes the map's key lights with "
+                       f"the shadow flag and the rest of its light with the diffuse flag")
+    return out
 
 
 def _lighting_plan(scene, visible, warnings: List[str]):

@@ -145,7 +145,7 @@ def ray_triangle(origins, dirs, v0, e1, e2):
     return np.where(hit, t, np.inf)
 
 
-def occluded(bvh: TriangleBVH, origins, dirs, t_max, *, t_min=0.0, skip=None) -> np.ndarray:
+def occluded(bvh: TriangleBVH, origins, dirs, t_max, *, t_min=0.0, skip=None, mask=None) -> np.ndarray:
     """Any-hit test: True where a triangle lies on the ray between t_min and t_max.
 
     Parameters
@@ -156,12 +156,23 @@ def occluded(bvh: TriangleBVH, origins, dirs, t_max, *, t_min=0.0, skip=None) ->
     t_min : float or (n,), hits at ``t <= t_min`` are ignored (self-intersection guard).
     skip : (n,) int or None, a triangle id per ray that is never reported (the
         triangle the ray starts on).
+    mask : (T,) bool or None, per triangle of the BVH (its input order): only triangles
+        marked True can occlude (the others are transparent to these rays: an object's
+        ray visibility off); None: every triangle.
 
     Returns
     -------
     ndarray (n,) bool
     """
     rs = _Rays.of(origins, dirs, t_max, t_min, skip)
+    if mask is not None:
+        mask = np.asarray(mask, dtype=bool).reshape(-1)
+        if mask.size != bvh.triangle_count:
+            raise ValueError(f"occluded: mask has {mask.size} entries, the BVH {bvh.triangle_count} triangles")
+        if not mask.any():
+            return np.zeros(rs.origins.shape[0], dtype=bool)
+        if mask.all():
+            mask = None
     n = rs.origins.shape[0]
     hit = np.zeros(n, dtype=bool)
     if n == 0 or bvh.triangle_count == 0:
@@ -181,7 +192,7 @@ def occluded(bvh: TriangleBVH, origins, dirs, t_max, *, t_min=0.0, skip=None) ->
             rays, nodes = rays[keep], nodes[keep]
             leaf = bvh.left[nodes] < 0
             if leaf.any():
-                blocked = _leaf_hits(bvh, rs, rays[leaf], nodes[leaf])
+                blocked = _leaf_hits(bvh, rs, rays[leaf], nodes[leaf], mask)
                 if blocked.size:
                     hit[blocked] = True
                     new_hits = True
@@ -250,9 +261,10 @@ def _enters_box(bvh: TriangleBVH, rs: _Rays, rays, nodes) -> np.ndarray:
     return (tn <= tf) & (tf >= rs.t_min[rays]) & (tn <= rs.t_max[rays])
 
 
-def _leaf_hits(bvh: TriangleBVH, rs: _Rays, rays, leaves) -> np.ndarray:
+def _leaf_hits(bvh: TriangleBVH, rs: _Rays, rays, leaves, mask=None) -> np.ndarray:
     """The rays (with repeats) among *rays* that hit a triangle of their leaf node
-    within ``(t_min, t_max)``, other than their ``skip`` triangle."""
+    within ``(t_min, t_max)``, other than their ``skip`` triangle (and, given a *mask*,
+    only triangles it marks True)."""
     cnt = bvh.count[leaves]
     pr = np.repeat(rays, cnt)
     first = np.repeat(bvh.start[leaves] - np.cumsum(cnt) + cnt, cnt) + np.arange(cnt.sum())
@@ -260,6 +272,8 @@ def _leaf_hits(bvh: TriangleBVH, rs: _Rays, rays, leaves) -> np.ndarray:
     th = _ray_triangle_axes([axis[pr] for axis in rs.origin_axes], [axis[pr] for axis in rs.dir_axes],
                             [[axis[tri] for axis in arrays] for arrays in bvh.triangle_axes])
     good = (th > rs.t_min[pr]) & (th < rs.t_max[pr]) & (tri != rs.skip[pr])
+    if mask is not None:
+        good &= mask[tri]
     return pr[good]
 
 
@@ -291,8 +305,9 @@ def _ray_triangle_axes(origins, dirs, triangle):
     return np.where(hit, t, np.inf)
 
 
-def occluded_brute(triangles, origins, dirs, t_max, *, t_min=0.0, skip=None) -> np.ndarray:
-    """Reference for :func:`occluded`: every ray against every triangle (small inputs)."""
+def occluded_brute(triangles, origins, dirs, t_max, *, t_min=0.0, skip=None, mask=None) -> np.ndarray:
+    """Reference for :func:`occluded`: every ray against every triangle (small inputs);
+    *mask* (T,) bool or None: only the triangles it marks True occlude."""
     tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
     origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
     dirs = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
@@ -303,4 +318,6 @@ def occluded_brute(triangles, origins, dirs, t_max, *, t_min=0.0, skip=None) -> 
     ri, ti = np.repeat(np.arange(n), t), np.tile(np.arange(t), n)
     th = ray_triangle(origins[ri], dirs[ri], tri[ti, 0], tri[ti, 1] - tri[ti, 0], tri[ti, 2] - tri[ti, 0])
     good = (th > t_min[ri]) & (th < t_max[ri]) & (ti != skip[ri])
+    if mask is not None:
+        good &= np.asarray(mask, dtype=bool)[ti]
     return np.bincount(ri[good], minlength=n) > 0

@@ -41,7 +41,7 @@ from .environment import EnvironmentMap
 from .nodes import ColorOp, check_uv_transform
 from .texture import Texture
 
-FORMAT_VERSION = 5
+FORMAT_VERSION = 6
 #: Files without holdout meshes are written as version 1 (readable by older parasat);
 #: a file with a holdout mesh is version 2, which older parasat refuses instead of
 #: rendering the occluder as a visible surface; a file with node-graph images (a UV
@@ -50,15 +50,21 @@ FORMAT_VERSION = 5
 #: flags off (a light's cast shadow, diffuse or glossy; the world's camera, diffuse or
 #: glossy) is version 4, which older parasat refuses instead of ignoring them; a file
 #: with an environment map (an HDRI world) or a bump map is version 5, which older
-#: parasat refuses instead of rendering the uniform world colour or the surface flat.
+#: parasat refuses instead of rendering the uniform world colour or the surface flat; a
+#: file with a mesh's own ray-visibility flag off (camera, shadow, diffuse or glossy) is
+#: version 6, which older parasat refuses instead of rendering the mesh as fully visible.
 _FORMAT_VERSION_PLAIN = 1
 _FORMAT_VERSION_HOLDOUT = 2
 _FORMAT_VERSION_NODES = 3
 _FORMAT_VERSION_LIGHTING = 4
+_FORMAT_VERSION_ENVIRONMENT = 5
 #: The scene's ray-visibility flags (all True by default) and the lights' flags and
 #: area-light fields, as written in the header.
 _WORLD_FLAGS = ("world_camera", "world_diffuse", "world_glossy")
 _LIGHT_FLAGS = ("cast_shadow", "diffuse", "glossy")
+#: A mesh's own Cycles ray visibility (Object Properties > Visibility > Ray Visibility),
+#: all True by default; written in the header only when False.
+MESH_FLAGS = ("visible_camera", "visible_shadow", "visible_diffuse", "visible_glossy")
 
 #: Material parameters that may come from an image (``Material.parameter_images``): the
 #: scalar ones (the image's first channel) and the PRINCIPLED emission colour (its RGB).
@@ -357,6 +363,15 @@ class Mesh:
         Optional per-corner tangents for tangent-space normal maps: xyz the world-space
         tangent (Blender's MikkTSpace tangent of the normal map's UV map), w the
         bitangent sign (B = w N x T).
+    visible_camera, visible_shadow, visible_diffuse, visible_glossy : bool
+        The object's Cycles ray visibility (Object Properties > Visibility > Ray
+        Visibility; :data:`MESH_FLAGS`), all True by default. Camera off: the mesh is not
+        seen by the camera (not rasterised, no coverage or edges) but still blocks light
+        as its other flags say. Shadow off: it blocks no light's shadow ray (lights, area
+        lights, an HDRI's key lights). Diffuse off: it does not occlude the world light
+        of diffuse reflection (Cycles traces that light with diffuse rays when the world
+        is uniform). Glossy off: nothing to simulate beyond that (parasat shows no
+        reflections of objects; the specular world term uses the diffuse visibility).
     """
 
     name: str
@@ -371,11 +386,17 @@ class Mesh:
     holdout: bool = False
     colors: Optional[np.ndarray] = None
     tangents: Optional[np.ndarray] = None
+    visible_camera: bool = True
+    visible_shadow: bool = True
+    visible_diffuse: bool = True
+    visible_glossy: bool = True
 
     def __post_init__(self):
-        if not isinstance(self.holdout, (bool, np.bool_)):  # "false" or 0.5 must not make a holdout
-            raise ValueError(f"mesh {self.name!r}: holdout must be True or False, got {self.holdout!r:.60}")
-        self.holdout = bool(self.holdout)
+        for flag in ("holdout",) + MESH_FLAGS:  # "false" or 0.5 must not make a holdout or hide a mesh
+            value = getattr(self, flag)
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"mesh {self.name!r}: {flag} must be True or False, got {value!r:.60}")
+            setattr(self, flag, bool(value))
         self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3)
         self.triangles = np.asarray(self.triangles, dtype=np.int64).reshape(-1, 3)
         self.uvs = np.asarray(self.uvs, dtype=np.float64).reshape(-1, 3, 2)
@@ -537,6 +558,7 @@ def _mesh_header(k: int, mesh: Mesh, arrays: dict) -> dict:
     entry = {"name": mesh.name, "terminator_offset": float(getattr(mesh, "terminator_offset", 0.1))}
     if getattr(mesh, "holdout", False):
         entry["holdout"] = True
+    entry.update({flag: False for flag in MESH_FLAGS if not getattr(mesh, flag, True)})
     arrays[f"mesh{k}_positions"] = mesh.positions
     arrays[f"mesh{k}_triangles"] = mesh.triangles
     arrays[f"mesh{k}_uvs"] = mesh.uvs
@@ -589,7 +611,9 @@ def save_scene(scene: Scene, path) -> None:
                        for light in scene.lights) or not all(getattr(scene, f) for f in _WORLD_FLAGS)
     env = getattr(scene, "environment", None)
     any_bump = any(getattr(m, "bump_map", None) is not None for m in scene.materials)
-    version = (FORMAT_VERSION if env is not None or any_bump else _FORMAT_VERSION_LIGHTING if any_lighting
+    any_hidden = any(not getattr(m, flag, True) for m in scene.meshes for flag in MESH_FLAGS)
+    version = (FORMAT_VERSION if any_hidden else _FORMAT_VERSION_ENVIRONMENT if env is not None or any_bump
+               else _FORMAT_VERSION_LIGHTING if any_lighting
                else _FORMAT_VERSION_NODES if any_nodes else _FORMAT_VERSION_HOLDOUT if any_holdout
                else _FORMAT_VERSION_PLAIN)
     header = {"format": "parasat-scene", "version": version, "name": scene.name,
@@ -649,6 +673,8 @@ def _check_header_types(header, path) -> None:
     _header_choice(header["camera"].get("sensor_fit", "AUTO"), SENSOR_FITS, "camera sensor_fit", path)
     for k, m in enumerate(header["meshes"]):
         _header_bool(m.get("holdout", False), f"mesh {k} holdout", path)
+        for flag in MESH_FLAGS:
+            _header_bool(m.get(flag, True), f"mesh {k} {flag}", path)
     for k, m in enumerate(header["materials"]):
         _header_choice(m["shading"], SHADING_MODELS, f"material {k} shading", path)
         _header_choice(m.get("texture_alpha", "TRANSPARENCY"), TEXTURE_ALPHA_USES, f"material {k} texture_alpha",
@@ -676,7 +702,8 @@ def _mesh_from_header(k: int, m: dict, data) -> Mesh:
     mesh = Mesh(name=m["name"], positions=data[f"mesh{k}_positions"], triangles=data[f"mesh{k}_triangles"],
                 uvs=data[f"mesh{k}_uvs"], material_index=data[f"mesh{k}_material_index"],
                 normals=data[f"mesh{k}_normals"] if f"mesh{k}_normals" in data else None,
-                terminator_offset=m.get("terminator_offset", 0.1), holdout=bool(m.get("holdout", False)))
+                terminator_offset=m.get("terminator_offset", 0.1), holdout=bool(m.get("holdout", False)),
+                **{flag: m.get(flag, True) for flag in MESH_FLAGS})
     if f"mesh{k}_colors" in data or f"mesh{k}_tangents" in data:
         mesh.colors = data[f"mesh{k}_colors"] if f"mesh{k}_colors" in data else None
         mesh.tangents = data[f"mesh{k}_tangents"] if f"mesh{k}_tangents" in data else None

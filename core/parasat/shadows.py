@@ -160,6 +160,20 @@ def joined_meshes(scene):
     return positions, indices, np.array(offsets, dtype=np.int64)
 
 
+def occluding_flags_off(scene) -> list:
+    """Sentences naming the meshes of *scene* that block no light shadow ray
+    (``Mesh.visible_shadow`` off) or no world light (``Mesh.visible_diffuse`` off), e.g.
+    ``"'Cube' casts no shadow (Ray Visibility > Shadow off)"``; empty when none."""
+    out = []
+    for mesh in scene.meshes:
+        off = [what for flag, what in (("visible_shadow", "casts no shadow (Ray Visibility > Shadow off)"),
+                                       ("visible_diffuse", "does not occlude world light (Ray Visibility > "
+                                                           "Diffuse off)")) if not getattr(mesh, flag, True)]
+        if off:
+            out.append(f"{mesh.name!r} " + " and ".join(off))
+    return out
+
+
 def _visibility_lines(shape: Convexity, mode: str):
     """(lights, world) sentences for a lit scene of this shape."""
     if mode == "flat":
@@ -190,6 +204,11 @@ def decide_shadows(scene, world_lit: bool) -> ShadowDecision:
     positions, indices, _ = joined_meshes(scene)
     shape = convexity(positions, indices)
     mode = "flat" if shape.flat else ("convex" if shape.convex else "traced")
+    transparent = occluding_flags_off(scene)
+    if mode == "convex" and transparent:  # the closed forms assume every triangle blocks light
+        shape = Convexity(shape.convex, shape.flat, shape.closed, shape.outward,
+                          f"{shape.reason}; traced because {'; '.join(transparent)}")
+        mode = "traced"
     lights, world = _visibility_lines(shape, mode)
     extra = []
     if not world_lit:

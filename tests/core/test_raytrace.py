@@ -33,6 +33,24 @@ def test_bvh_matches_brute_force(seed, leaf):
     assert 0.05 < got.mean() < 0.95  # the case is not trivial
 
 
+def test_a_triangle_mask_makes_the_others_transparent():
+    """Only masked-in triangles occlude (an object's ray visibility off): the BVH agrees
+    with brute force, and with a BVH built from the masked-in triangles alone."""
+    tri = _soup(250, 7)
+    rng = np.random.default_rng(17)
+    mask = rng.random(250) < 0.4
+    o = rng.random((1500, 3)) * 4
+    d = rng.normal(size=(1500, 3))
+    got = rt.occluded(rt.build_bvh(tri), o, d, np.inf, t_min=1e-9, mask=mask)
+    np.testing.assert_array_equal(got, rt.occluded_brute(tri, o, d, np.inf, t_min=1e-9, mask=mask))
+    np.testing.assert_array_equal(got, rt.occluded(rt.build_bvh(tri[mask]), o, d, np.inf, t_min=1e-9))
+    everything = rt.occluded(rt.build_bvh(tri), o, d, np.inf, t_min=1e-9)
+    assert got.sum() < 0.8 * everything.sum() and got.any()  # the mask changed something
+    assert not rt.occluded(rt.build_bvh(tri), o, d, np.inf, mask=np.zeros(250, dtype=bool)).any()
+    with pytest.raises(ValueError, match="mask has 3 entries, the BVH 250 triangles"):
+        rt.occluded(rt.build_bvh(tri), o, d, np.inf, mask=np.ones(3, dtype=bool))
+
+
 def test_rays_through_a_shared_edge_and_vertex_are_blocked():
     # a unit square of two triangles; rays straight down through its diagonal and corner
     quad = np.array([[[0, 0, 0], [1, 0, 0], [1, 1, 0]], [[0, 0, 0], [1, 1, 0], [0, 1, 0]]], dtype=float)
