@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import List, Optional
 
 import numpy as np
-from parasat.scene import Mesh
+from parasat.scene import MESH_FLAGS, Mesh
 
 from .common import ExtractionError, matrix_to_numpy
 from .versions import MESH_CORNER_NORMALS, shadow_terminator_offset
@@ -334,6 +334,27 @@ def _world_mesh(m: _ObjectSpaceMesh, name, terminator_offset) -> Mesh:
                 tangents=_world_tangents(m, mirrored), terminator_offset=terminator_offset)
 
 
+def ray_visibility(obj) -> dict:
+    """The object's own Cycles ray visibility, as :class:`parasat.scene.Mesh` keywords.
+
+    Object Properties > Visibility > Ray Visibility: ``Object.visible_camera``,
+    ``visible_shadow``, ``visible_diffuse``, ``visible_glossy`` (Object properties since
+    Blender 3.0; the same names in 3.4, 4.x and 5.0). Transmission and volume scatter are
+    not read (parasat has neither).
+
+    Parameters
+    ----------
+    obj : bpy.types.Object
+        The original object.
+
+    Returns
+    -------
+    dict
+        ``{"visible_camera": bool, ...}`` for every name of :data:`parasat.scene.MESH_FLAGS`.
+    """
+    return {flag: bool(getattr(obj, flag, True)) for flag in MESH_FLAGS}
+
+
 def mesh_from_object(context, obj, uv_names, color_name=None, tangent_uv=False) -> Mesh:
     """Core :class:`parasat.scene.Mesh` from a mesh object, modifiers applied at render settings.
 
@@ -358,7 +379,8 @@ def mesh_from_object(context, obj, uv_names, color_name=None, tangent_uv=False) 
     -------
     parasat.scene.Mesh
         The mesh in world space (with per-corner shading normals when some face is
-        smooth), with the object's shadow terminator offset.
+        smooth), with the object's shadow terminator offset and ray visibility
+        (:func:`ray_visibility`).
 
     Raises
     ------
@@ -367,7 +389,10 @@ def mesh_from_object(context, obj, uv_names, color_name=None, tangent_uv=False) 
     """
     with render_evaluated_mesh(context, obj) as (ob_eval, me):
         object_space = _read_evaluated(ob_eval, me, uv_names, color_name, tangent_uv, obj.name)
-    return _world_mesh(object_space, obj.name, shadow_terminator_offset(obj))
+    mesh = _world_mesh(object_space, obj.name, shadow_terminator_offset(obj))
+    for flag, value in ray_visibility(obj).items():
+        setattr(mesh, flag, value)
+    return mesh
 
 
 def modifier_warnings(obj) -> List[str]:

@@ -72,20 +72,32 @@ def unrendered_objects_warning(context, active, camera) -> List[str]:
     Returns
     -------
     list of str
-        One warning, or none when no other object is in view. Each object's world
+        One warning, or none when no other object is in view; one more naming the
+        objects hidden from the camera (Ray Visibility > Camera off) that still cast
+        shadows or occlude world light, which None leaves out too. Each object's world
         bounding box is projected with *camera*; the pixels of its projected box inside
         the frame bound how many pixels it could cover ("up to"). Objects wholly behind
         the camera or outside the frame are not named.
     """
-    shown = []
+    shown, shadows = [], []
     for ob in occluder_objects(context, active):
+        if not ob.visible_camera:  # Ray Visibility > Camera off: not in view, but it may block light
+            if ob.visible_shadow or ob.visible_diffuse:
+                shadows.append(repr(ob.name))
+            continue
         pixels = _pixels_in_view(ob, camera)
         if pixels > 0:
             shown.append(f"{ob.name!r} (up to {pixels:,} px)")
-    if not shown:
-        return []
-    return [f"{len(shown)} other visible object(s) in view are not rendered (Occluders: None): {', '.join(shown)}; "
-            f"set the parasat panel's Occluders to Render to include them, or to Holdout to cut them out"]
+    out = []
+    if shown:
+        out.append(f"{len(shown)} other visible object(s) in view are not rendered (Occluders: None): "
+                   f"{', '.join(shown)}; set the parasat panel's Occluders to Render to include them, or to Holdout "
+                   f"to cut them out")
+    if shadows:
+        out.append(f"{len(shadows)} object(s) hidden from the camera but casting shadows or occluding world light "
+                   f"(Ray Visibility) are left out (Occluders: None): {', '.join(shadows)}; set the parasat panel's "
+                   f"Occluders to Render to include their shadows")
+    return out
 
 
 def _occluder_materials(ob, ob_eval, warnings):
@@ -131,7 +143,10 @@ def occluder_meshes(context, active, depsgraph, mode, materials, warnings):
         RGBA 0, as Blender's object holdout); no UVs or materials are read. ``render``:
         every other visible mesh is rendered with its own materials (appended to
         *materials*; its ``material_index`` offset accordingly); objects with Blender's
-        Object > Visibility > Holdout set stay holdouts.
+        Object > Visibility > Holdout set stay holdouts. Every occluder keeps its own
+        ray visibility (:func:`addon.extract.mesh.ray_visibility`: hidden from the
+        camera it still casts shadows, and so on; its materials are not read and its
+        ``material_index`` is 0, as the camera never shows them).
     materials : list of parasat.scene.Material, extended in place (``render``).
     warnings : list of str, extended with skipped objects.
 
@@ -153,7 +168,8 @@ def occluder_meshes(context, active, depsgraph, mode, materials, warnings):
     for ob in occluder_objects(context, active):
         ob_eval = ob.evaluated_get(depsgraph)
         holdout = mode == "holdout" or bool(ob.is_holdout)  # Object > Visibility > Holdout
-        if holdout:
+        unseen = not ob.visible_camera  # only blocks light: its materials are never shown
+        if holdout or unseen:
             new_materials, uv_names = [], [""] * max(1, len(ob_eval.material_slots))
         else:
             new_materials, uv_names = _occluder_materials(ob, ob_eval, warnings)
@@ -161,7 +177,7 @@ def occluder_meshes(context, active, depsgraph, mode, materials, warnings):
         if mesh is None:
             continue
         mesh.holdout = holdout
-        if holdout:
+        if holdout or unseen:
             mesh.material_index = np.zeros_like(mesh.material_index)
         else:
             mesh.material_index = mesh.material_index + len(materials)
