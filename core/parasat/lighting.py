@@ -41,6 +41,11 @@ the render's :func:`make_occlusion` prepares the rays):
   (fixed spherical-Fibonacci directions), interpolated over each triangle
   barycentrically; the specular world term uses the same visibility (an
   approximation the plan names).
+* A mesh's own ray visibility (:class:`parasat.scene.Mesh`): light shadow rays ignore the
+  triangles of meshes with ``visible_shadow`` off (:attr:`Occlusion.shadow_mask`), world
+  visibility rays those with ``visible_diffuse`` off (:attr:`Occlusion.world_mask`), as
+  Cycles traces a uniform world's diffuse light with diffuse rays; with any such flag off
+  the plan traces instead of using the convex closed forms.
 """
 from __future__ import annotations
 
