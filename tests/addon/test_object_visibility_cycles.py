@@ -158,3 +158,18 @@ def test_the_active_mesh_hidden_from_the_camera_is_reported(addon_module):
     assert bpy.ops.parasat.render() == {"FINISHED"}
     warnings = bpy.context.scene.parasat.last_warnings
     assert "the main mesh 'ground' is hidden from the camera" in warnings and "Cycles does not show it" in warnings
+
+
+def test_occluders_none_names_a_camera_invisible_object_that_casts_shadows(addon_module):
+    from addon import extract
+
+    _scene("sun", visible_camera=False)
+    bpy.context.scene.parasat.occluders = "none"
+    ex = extract.build_scene(bpy.context, bpy.context.scene.parasat)
+    assert len(ex.scene.meshes) == 1
+    hidden = [w for w in ex.warnings if "hidden from the camera but casting shadows" in w]
+    assert len(hidden) == 1 and "'cube'" in hidden[0] and "Occluders to Render" in hidden[0]
+    assert not [w for w in ex.warnings if "in view are not rendered" in w]  # it covers no pixel
+    bpy.data.objects["cube"].visible_shadow = bpy.data.objects["cube"].visible_diffuse = False
+    assert not [w for w in extract.build_scene(bpy.context, bpy.context.scene.parasat).warnings
+                if "cube" in w]  # it does nothing at all

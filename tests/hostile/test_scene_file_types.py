@@ -55,6 +55,8 @@ def _set(*keys_and_value):
     (_set("meshes", 0, "holdout", [True, False]), "mesh 0 holdout must be true or false, got [True, False]"),
     (_set("meshes", 0, "holdout", 0.5), "mesh 0 holdout must be true or false, got 0.5"),
     (_set("meshes", 0, "holdout", 1), "mesh 0 holdout must be true or false, got 1"),
+    (_set("meshes", 0, "visible_camera", "false"), "mesh 0 visible_camera must be true or false, got 'false'"),
+    (_set("meshes", 0, "visible_shadow", 0), "mesh 0 visible_shadow must be true or false, got 0"),
     (_set("film_transparent", "no"), "film_transparent must be true or false, got 'no'"),
     (_set("materials", 0, "glossy_multiscatter", "yes"), "material 0 glossy_multiscatter must be true or false"),
     (_set("materials", 0, "shading", "emission"), "material 0 shading must be one of EMISSION, DIFFUSE, PRINCIPLED"),
