@@ -100,7 +100,7 @@ class TriangleCounts:
 
 
 #: Why a mesh with ``Mesh.visible_camera`` off is skipped (the plan prints it).
-HIDDEN_FROM_CAMERA = "hidden from the camera (Ray Visibility > Camera off)"
+HIDDEN_FROM_CAMERA = "hidden from the camera: Ray Visibility > Camera off"
 
 _CULL_COUNT = {"behind the camera": "dropped_behind", "beyond clip_end": "dropped_far",
                "outside the frame": "dropped_outside"}

@@ -521,6 +521,7 @@ def _scene_decisions(scene, geom, method, jacobian, magnification) -> dict:
     stages = _stages(geom.triangle_count, len(visible), len(textured), lighting, alpha)
     if geom.triangle_count and holdout.any():
         stages.insert(stages.index("world"), "holdout")
+    warnings.extend(ray_visibility_warnings(scene, lighting, [scene.materials[i].shading for i in visible]))
     if geom.triangle_count == 0:
         warnings.append("no triangle is in the frame: the image is the world colour only")
     held = mesh_holdout(scene)
@@ -529,7 +530,6 @@ def _scene_decisions(scene, geom, method, jacobian, magnification) -> dict:
         off = [flag[len("visible_"):] for flag in MESH_FLAGS if not getattr(mesh, flag, True)]
         if off:
             entry["ray_visibility_off"] = off
-    warnings.extend(ray_visibility_warnings(scene, lighting, [scene.materials[i].shading for i in visible]))
     return {"materials": mats, "tables": tables, "lighting": lighting, "alpha": alpha, "stages": stages,
             "meshes": meshes, "warnings": warnings, "not_simulated": tuple(not_simulated),
             "shadows": decision.summary(), "shadow_decision": decision, "textured": textured}

@@ -148,3 +148,22 @@ def test_the_flags_survive_the_scene_file_and_need_format_6(tmp_path):
 def test_a_flag_that_is_not_a_boolean_is_refused(value):
     with pytest.raises(ValueError, match="visible_shadow must be True or False"):
         Mesh("m", np.zeros((3, 3)), np.array([[0, 1, 2]]), np.zeros((1, 3, 2)), visible_shadow=value)
+
+
+def test_the_departures_from_cycles_are_warned_about():
+    from parasat.environment import EnvironmentMap
+    from parasat.plan import ray_visibility_warnings
+
+    scene = _scene(world=WORLD, visible_glossy=False)
+    assert ray_visibility_warnings(scene, True, ["DIFFUSE"]) == []  # no specular world term: nothing differs
+    glossy = ray_visibility_warnings(scene, True, ["PRINCIPLED"])
+    assert len(glossy) == 1 and "mesh 'blocker'" in glossy[0] and "Cycles uses the glossy one" in glossy[0]
+    assert ray_visibility_warnings(scene, False, ["PRINCIPLED"]) == []  # nothing lit
+    hdri = _scene(world=WORLD, visible_shadow=False)
+    assert ray_visibility_warnings(hdri, True, ["DIFFUSE"]) == []  # a uniform world: diffuse rays alone
+    hdri.environment = EnvironmentMap(np.full((8, 16, 3), WORLD))
+    mixed = ray_visibility_warnings(hdri, True, ["DIFFUSE"])
+    assert len(mixed) == 1 and "multiple importance sampling" in mixed[0]
+    both = _scene(world=WORLD, visible_shadow=False, visible_diffuse=False, visible_glossy=False)
+    both.environment = hdri.environment
+    assert ray_visibility_warnings(both, True, ["PRINCIPLED"]) == []  # flags alike: Cycles agrees
