@@ -48,8 +48,9 @@ from .lights import lights_from_scene  # noqa: E402
 from .materials import (SlotMaterials, SurfaceInfo, image_with_nodes, normal_map_image,  # noqa: E402
                         parameter_images, slot_materials, surface_of, unread_inputs)
 from .mesh import (corner_colors, corner_normals, corner_tangents, mesh_from_object,  # noqa: E402
-                   modifier_render_settings, modifier_warnings, render_evaluated_mesh)
-from .occluders import occluder_meshes, occluder_objects, unrendered_objects_warning  # noqa: E402
+                   modifier_render_settings, modifier_warnings, ray_visibility, render_evaluated_mesh)
+from .occluders import (active_visibility_warnings, disabled_in_renders, occluder_meshes,  # noqa: E402
+                        occluder_objects, unrendered_objects_warning)
 from .principled import normal_map_source, parameter_sources, principled_params_of  # noqa: E402
 from .versions import NODE_TREES_ALWAYS_ON, blender_at_least, shader_node_tree  # noqa: E402
 from .world import environment_of, world_color_of, world_visibility  # noqa: E402
@@ -59,7 +60,8 @@ __all__ = [
     "blender_at_least", "build_scene", "camera_effect_warnings", "camera_from_object", "check_resolution",
     "corner_colors", "corner_normals", "corner_tangents", "image_with_nodes", "lights_from_scene",
     "mesh_from_object", "modifier_render_settings", "modifier_warnings", "normal_map_image", "normal_map_source",
-    "occluder_meshes", "occluder_objects", "parameter_images", "parameter_sources", "principled_params_of",
+    "occluder_meshes", "occluder_objects", "active_visibility_warnings", "disabled_in_renders",
+    "parameter_images", "parameter_sources", "principled_params_of", "ray_visibility",
     "render_evaluated_mesh", "render_resolution", "scene_camera", "scene_luminance", "shader_node_tree",
     "slot_materials", "surface_of", "texture_from_image_node", "unread_inputs", "unrendered_objects_warning",
     "world_color_of", "world_visibility", "environment_of",
@@ -164,6 +166,7 @@ def build_scene(context, settings, obj=None) -> Extraction:
                            warnings)
     _check_one_per_object(obj, slots, warnings)
     warnings.extend(modifier_warnings(obj))
+    warnings.extend(active_visibility_warnings(obj))
     warnings.extend(camera_effect_warnings(scene))
     mesh = _active_mesh(context, obj, slots, warnings)
     camera = camera_from_object(cam_obj.evaluated_get(depsgraph), width, height, scene)

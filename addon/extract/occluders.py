@@ -32,14 +32,44 @@ def occluder_objects(context, active):
         (``hide_render``, also through the collections holding them); viewport-only
         hiding (the eye icon) does not count, as for Cycles. In name order.
     """
-    out = []
-    for ob in context.view_layer.objects:
-        if ob.type != "MESH" or ob == active or ob.hide_render:
-            continue
-        if any(coll.hide_render for coll in ob.users_collection):
-            continue
-        out.append(ob)
+    out = [ob for ob in context.view_layer.objects
+           if ob.type == "MESH" and ob != active and not disabled_in_renders(ob)]
     return sorted(out, key=lambda o: o.name)
+
+
+def disabled_in_renders(ob) -> bool:
+    """True when *ob* is disabled in renders (``hide_render``, the camera icon), itself or
+    through a collection holding it: Cycles renders nothing of it, not even its shadow.
+
+    Parameters
+    ----------
+    ob : bpy.types.Object
+
+    Returns
+    -------
+    bool
+    """
+    return bool(ob.hide_render) or any(coll.hide_render for coll in ob.users_collection)
+
+
+def active_visibility_warnings(ob) -> List[str]:
+    """A warning when the rendered (active) object is disabled in renders
+    (:func:`disabled_in_renders`): parasat renders it as asked, Cycles would not.
+
+    Parameters
+    ----------
+    ob : bpy.types.Object, the rendered object.
+
+    Returns
+    -------
+    list of str
+        One warning or none. (Ray Visibility > Camera off is the plan's warning, as it is
+        the core mesh's flag.)
+    """
+    if not disabled_in_renders(ob):
+        return []
+    return [f"object {ob.name!r} is disabled in renders (Restrict Render / the camera icon, itself or through "
+            f"its collection): Cycles renders nothing of it, not even its shadow; parasat renders it as asked"]
 
 
 def _pixels_in_view(ob, camera) -> int:

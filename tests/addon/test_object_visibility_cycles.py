@@ -173,3 +173,22 @@ def test_occluders_none_names_a_camera_invisible_object_that_casts_shadows(addon
     bpy.data.objects["cube"].visible_shadow = bpy.data.objects["cube"].visible_diffuse = False
     assert not [w for w in extract.build_scene(bpy.context, bpy.context.scene.parasat).warnings
                 if "cube" in w]  # it does nothing at all
+
+
+def test_the_active_object_disabled_in_renders_is_warned_about(addon_module):
+    from addon import extract
+
+    _scene("sun")
+    assert not [w for w in extract.build_scene(bpy.context, bpy.context.scene.parasat).warnings
+                if "disabled in renders" in w]
+    bpy.data.objects["ground"].hide_render = True
+    warnings = extract.build_scene(bpy.context, bpy.context.scene.parasat).warnings
+    assert any("'ground' is disabled in renders" in w and "Cycles renders nothing of it" in w for w in warnings)
+    bpy.data.objects["ground"].hide_render = False
+    bpy.context.scene.collection.children.link(bpy.data.collections.new("hidden"))
+    bpy.data.collections["hidden"].objects.link(bpy.data.objects["ground"])
+    bpy.data.collections["hidden"].hide_render = True
+    bpy.context.scene.collection.objects.unlink(bpy.data.objects["ground"])
+    assert extract.disabled_in_renders(bpy.data.objects["ground"])
+    assert extract.ray_visibility(bpy.data.objects["cube"]) == dict.fromkeys(
+        ("visible_camera", "visible_shadow", "visible_diffuse", "visible_glossy"), True)
