@@ -15,6 +15,9 @@ fixture (figures printed with ``pytest -s``).
   it is not darkened by it (Cycles traces a uniform world's light on diffuse surfaces
   with diffuse rays, measured: the ground under a diffuse-invisible cube at 1.000 of the
   open ground, under a visible one at 0.145).
+* Glossy off, a Principled ground under a uniform world: parasat shows no reflections of
+  objects and occludes the specular world term with the diffuse flag (the plan says so);
+  the whole image stays below Cycles at 16 spp.
 """
 import math
 
@@ -45,9 +48,20 @@ def _diffuse(name, image=None, colour=(0.8, 0.8, 0.8, 1.0)):
     return mat
 
 
-def _scene(light, **cube_flags):
-    """The ground (active) and the cube with *cube_flags* (``visible_camera`` ...); a sun
-    (*light* "sun") or a uniform grey world alone (*light* "world")."""
+def _principled_ground(ground):
+    """Re-wire the ground's texture into a Principled BSDF (roughness 0.3): a specular world term."""
+    nt = ground.active_material.node_tree
+    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    bsdf.inputs["Roughness"].default_value = 0.3
+    tex = [n for n in nt.nodes if n.type == "TEX_IMAGE"][0]
+    nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+    nt.links.new(bsdf.outputs["BSDF"], nt.nodes["Material Output"].inputs["Surface"])
+
+
+def _scene(light, principled=False, **cube_flags):
+    """The ground (active; a Principled BSDF when *principled*) and the cube with
+    *cube_flags* (``visible_camera`` ...); a sun (*light* "sun") or a uniform grey world
+    alone (*light* "world")."""
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y = SIZE
@@ -62,6 +76,8 @@ def _scene(light, **cube_flags):
     cube.data.materials.append(_diffuse("cube", colour=(0.9, 0.35, 0.2, 1.0)))
     for flag, value in cube_flags.items():
         setattr(cube, flag, value)
+    if principled:
+        _principled_ground(ground)
     world = bpy.data.worlds.new("world")
     world.use_nodes = True
     grey = 0.0 if light == "sun" else 0.6
@@ -83,6 +99,7 @@ CASES = {
     "camera off, sun": ("sun", {"visible_camera": False}),
     "shadow off, sun": ("sun", {"visible_shadow": False}),
     "diffuse off, world only": ("world", {"visible_diffuse": False}),
+    "glossy off, Principled ground, world only": ("world", {"visible_glossy": False, "principled": True}),
     "all on, world only": ("world", {}),
 }
 
@@ -116,11 +133,13 @@ def test_whole_image_at_or_below_cycles_16_spp(renders, label):
 
 def test_the_flags_are_read_into_the_core_scene(renders):
     flags = {label: renders[label]["extraction"].scene.meshes[1] for label in CASES}
-    assert [m.name for m in flags.values()] == ["cube"] * 4
+    assert [m.name for m in flags.values()] == ["cube"] * len(CASES)
     assert (flags["camera off, sun"].visible_camera, flags["camera off, sun"].visible_shadow) == (False, True)
     assert (flags["shadow off, sun"].visible_camera, flags["shadow off, sun"].visible_shadow) == (True, False)
     assert (flags["diffuse off, world only"].visible_diffuse, flags["diffuse off, world only"].visible_glossy) == \
         (False, True)
+    glossy = flags["glossy off, Principled ground, world only"]
+    assert (glossy.visible_glossy, glossy.visible_diffuse) == (False, True)
     ground = renders["camera off, sun"]["extraction"].scene.meshes[0]
     assert all(getattr(ground, f) for f in ("visible_camera", "visible_shadow", "visible_diffuse", "visible_glossy"))
 
@@ -149,6 +168,9 @@ def test_the_plan_names_the_flags_off(renders):
     plan = make_plan(renders["camera off, sun"]["extraction"].scene)
     assert "ray visibility camera off: not seen by the camera" in str(plan)
     assert plan.meshes[1]["ray_visibility_off"] == ["camera"]
+    glossy = make_plan(renders["glossy off, Principled ground, world only"]["extraction"].scene)
+    assert "ray visibility glossy off: nothing changes" in str(glossy)
+    assert any("'cube': Ray Visibility Glossy off but Diffuse on" in w for w in glossy.warnings), glossy.warnings
 
 
 def test_the_active_mesh_hidden_from_the_camera_is_reported(addon_module):
