@@ -251,11 +251,13 @@ def steps():
     window.event_simulate(type="RET", value="PRESS", x=ax, y=ay)
     window.event_simulate(type="RET", value="RELEASE", x=ax, y=ay)
     yield from wait_until("the confirmed animation to start", lambda: anim._running, 20)
-    yield 0.3
+    anim_dir = os.path.join(os.path.dirname(OUT), "anim")
+    # Esc once the first frame is on disk (a fixed wait lost the race on a loaded machine)
+    first_frame = os.path.join(anim_dir, "f_0001.exr")
+    yield from wait_until("the first frame to be written", lambda: os.path.isfile(first_frame), 60)
     window.event_simulate(type="ESC", value="PRESS", x=ax, y=ay)
     window.event_simulate(type="ESC", value="RELEASE", x=ax, y=ay)
     yield from wait_until("the cancelled animation to stop", lambda: not anim._running, 120)
-    anim_dir = os.path.join(os.path.dirname(OUT), "anim")
     RESULT["animation_files"] = sorted(os.listdir(anim_dir)) if os.path.isdir(anim_dir) else []
     RESULT["reports"] = reports_text()
 
