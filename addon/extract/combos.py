@@ -87,6 +87,11 @@ def _inputs(node, socks_wants, walk, depth):
 
 def _node_term(node, out, walk, depth):
     """The term of *node*'s output *out* (a combining node or a per-value node on a combination)."""
+    if node.type == "MIX" and getattr(node, "data_type", "") == "FLOAT":  # a float lerp
+        socks = {s.identifier: s for s in node.inputs}
+        return Term("MIX", _inputs(node, ((socks.get("Factor_Float"), "float"), (socks.get("A_Float"), "float"),
+                                          (socks.get("B_Float"), "float")), walk, depth),
+                    "MIX", (1.0 if node.clamp_factor else 0.0, 0.0))
     if node.type in ("MIX", "MIX_RGB") and (node.type == "MIX_RGB" or getattr(node, "data_type", "") == "RGBA") \
             and node.blend_type in BLEND_MODES:
         (a, b), (fac,) = color_node_inputs(node)
@@ -126,7 +131,7 @@ def _node_term(node, out, walk, depth):
     raise _NotCombinable(f"{node.bl_label!r} node {node.name!r} (output {out.name!r})")
 
 
-def combination_source(sock, material_name, warnings, what, read):
+def combination_source(sock, material_name, warnings, what, read, want="color"):
     """The images and tree feeding a colour socket through a node that combines images, or None.
 
     Parameters
@@ -141,6 +146,9 @@ def combination_source(sock, material_name, warnings, what, read):
         The socket as the warnings name it.
     read : set of int
         Extended with the sockets read.
+    want : {"color", "float"}
+        What the socket reads: a float (a Principled Roughness ...) gets Cycles' colour -> float
+        conversion (the luminance) after a colour, and the tree's first channel is the value.
 
     Returns
     -------
@@ -150,7 +158,7 @@ def combination_source(sock, material_name, warnings, what, read):
     """
     walk = _Walk(material_name, read)
     try:
-        tree = _term(sock, "color", walk, 0)
+        tree = _term(sock, want, walk, 0)
     except _NotCombinable:
         return None
     if not walk.layers or tree.kind == "LAYER":

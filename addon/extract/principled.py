@@ -44,8 +44,9 @@ def parameter_sources(shader, material_name, warnings, read, combinations=None) 
     nodes. For the floats: an Image Texture's Color through per-texel colour nodes, then either one
     channel of a Separate Color / Separate RGB node (RGB mode) or Cycles' implicit colour
     -> float conversion (the luminance, :func:`addon.extract.chains.scene_luminance`),
-    then float nodes (Math, Map Range, Clamp). Anything else keeps the socket's value
-    (:func:`principled_params_of` reports it).
+    then float nodes (Math, Map Range, Clamp). Either may instead be a node combining several
+    images (:func:`addon.extract.combos.combination_source`: Mix, Math, Combine ...). Anything
+    else keeps the socket's value (:func:`principled_params_of` reports it).
 
     Parameters
     ----------
@@ -57,7 +58,8 @@ def parameter_sources(shader, material_name, warnings, read, combinations=None) 
         Extended with the sockets read.
     combinations : dict or None
         Filled with parameter name -> combination (:func:`addon.extract.combos.combination_source`)
-        for an Emission Color that combines several images (its first image is the one returned).
+        for an input that combines several images (its first image is the one returned; a float's
+        tree gives the value in its first channel).
 
     Returns
     -------
@@ -80,6 +82,10 @@ def parameter_sources(shader, material_name, warnings, read, combinations=None) 
                 (image_node, ops, _uv, _t), combinations[name] = combination[0][0], combination
         else:
             image_node, ops = float_source(sock, material_name, [], what, read)
+            combination = None if image_node is not None else combination_source(sock, material_name, warnings,
+                                                                                  what, read, want="float")
+            if combination is not None and combinations is not None:
+                (image_node, ops, _uv, _t), combinations[name] = combination[0][0], combination
         if image_node is None:
             continue
         uv_map, transform = image_uv_map(image_node, material_name, warnings, read)

@@ -211,3 +211,63 @@ def test_emission_colour_of_two_images_whole_image_at_or_below_cycles_16_spp(add
     print(f"emission = Multiply of two images ({tiles} tiles): whole-image RMSE against Cycles 1024 spp: "
           f"parasat {ours_err:.4f}, Cycles 16 spp {cycles_err:.4f}, the first image alone {without:.4f}")
     assert ours_err <= cycles_err < without
+
+
+def _roughness_of_two_images(kind):
+    """The sunlit PBR plane of test_nodes_cycles with its Roughness from two Non-Color 8 x 8 maps (the
+    second under a Mapping, 3 x 3 tiles): a Math Multiply of their R and G channels (values 0.6 .. 1
+    each: roughness 0.36 .. 1, not affine) or a float Mix (factor 0.3) of the two (affine)."""
+    from addon_helpers import make_image, random_texture
+    from test_nodes_cycles import _photo_plane, _sun_and_camera
+
+    scene, plane, mat, nt, out, colour = _photo_plane("pbr2", 16)
+    maps = []
+    for seed in (9, 10):
+        px = random_texture(8, 8, seed=seed, levels=255)
+        px[..., :3] = 0.6 + 0.4 * px[..., :3]
+        maps.append(make_image(f"rough{seed}", px, colorspace="Non-Color"))
+    first = nt.nodes.new("ShaderNodeTexImage")
+    first.image, first.interpolation = maps[0], "Closest"
+    second = _second_image(nt, maps[1], mapping=((0.05, 0.1, 0.0), math.radians(10.0), (3.0, 3.0, 1.0)))
+    sep1, sep2 = nt.nodes.new("ShaderNodeSeparateColor"), nt.nodes.new("ShaderNodeSeparateColor")
+    nt.links.new(first.outputs["Color"], sep1.inputs[0])
+    nt.links.new(second.outputs["Color"], sep2.inputs[0])
+    if kind == "multiply":
+        node = nt.nodes.new("ShaderNodeMath")
+        node.operation = "MULTIPLY"
+        nt.links.new(sep1.outputs[0], node.inputs[0])
+        nt.links.new(sep2.outputs[1], node.inputs[1])
+        result = node.outputs[0]
+    else:
+        node = nt.nodes.new("ShaderNodeMix")
+        node.data_type = "FLOAT"
+        sockets = {s.identifier: s for s in node.inputs}
+        sockets["Factor_Float"].default_value = 0.3
+        nt.links.new(sep1.outputs[0], sockets["A_Float"])
+        nt.links.new(sep2.outputs[1], sockets["B_Float"])
+        result = node.outputs[0]
+    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    nt.links.new(colour.outputs["Color"], bsdf.inputs["Base Color"])
+    nt.links.new(result, bsdf.inputs["Roughness"])
+    nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
+    plane.data.materials.append(mat)
+    _sun_and_camera(scene, plane, (-55.0, 0.0, 10.0))  # towards the camera: highlights
+
+
+@pytest.mark.parametrize("kind", ["multiply", "mix"])
+def test_roughness_of_two_images_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, kind):
+    from parasat.render import render
+    from test_nodes_cycles import whole_image_errors
+
+    _roughness_of_two_images(kind)
+    ours, ex = parasat_render()
+    _no_node_warnings(ex)
+    assert not [w for w in ex.warnings if "Roughness" in w], ex.warnings
+    roughness = ex.scene.materials[0].parameter_images["roughness"]
+    assert roughness.combination is not None and roughness.combination.exact == (kind == "mix")
+    ours_err, cycles_err, rmse = whole_image_errors(tmp_path, ours)
+    roughness.combination = None  # the first map alone
+    without = rmse(render(ex.scene, "msat").image.astype(np.float64))
+    print(f"roughness = {kind} of two images: whole-image RMSE against Cycles 1024 spp: parasat {ours_err:.4f}, "
+          f"Cycles 16 spp {cycles_err:.4f}, the first map alone {without:.4f}")
+    assert ours_err <= cycles_err < without
