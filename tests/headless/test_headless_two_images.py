@@ -1,7 +1,7 @@
 """Colours combining two Image Texture nodes (issue 23) read by the add-on in the real Blender
 binary (3.4 on CI): a legacy MixRGB Multiply of two images (the second behind a Mapping) into the
-Base Color, a Mix (colour) Add of two images into the Emission Color, and a Vector Math
-Subtract into a Diffuse colour, with no warning about them, and rendered."""
+Base Color, a Mix (colour) Add of two images into the Emission Color, a Math Multiply of two
+images' channels into the Roughness and a Vector Math Subtract into a Diffuse colour, with no warning about them, and rendered."""
 import numpy as np
 
 from headless_helpers import run_blender, run_blender_result, script
@@ -66,6 +66,15 @@ nt.links.new(tex(nt, "c", 2), sockets["A_Color"])
 nt.links.new(tex(nt, "d", 3, scale=2.0), sockets["B_Color"])
 nt.links.new(add.outputs[2], bsdf.inputs["Emission Color" if "Emission Color" in bsdf.inputs else "Emission"])
 bsdf.inputs["Emission Strength"].default_value = 0.5
+sep_sym = "ShaderNodeSeparateColor" if bpy.app.version >= (3, 3) else "ShaderNodeSeparateRGB"
+sep1, sep2 = nt.nodes.new(sep_sym), nt.nodes.new(sep_sym)
+nt.links.new(tex(nt, "g", 6), sep1.inputs[0])
+nt.links.new(tex(nt, "h", 7, scale=2.5), sep2.inputs[0])
+product = nt.nodes.new("ShaderNodeMath")
+product.operation = "MULTIPLY"
+nt.links.new(sep1.outputs[0], product.inputs[0])
+nt.links.new(sep2.outputs[1], product.inputs[1])
+nt.links.new(product.outputs[0], bsdf.inputs["Roughness"])
 plane.data.materials.append(mat)
 mat2 = bpy.data.materials.new("m2")
 mat2.use_nodes = True
@@ -91,6 +100,7 @@ def desc(image):
     return None if c is None else [c.tree.kind, c.tree.operation, c.exact, c.layers[0].uv_transform is not None]
 result = {{"version": bpy.app.version_string, "warnings": ex.warnings, "base": desc(m.image),
     "emission": desc(m.parameter_images["emission"]) if "emission" in m.parameter_images else None,
+    "roughness": desc(m.parameter_images["roughness"]) if "roughness" in m.parameter_images else None,
     "diffuse": desc(m2.image), "finite": bool(np.isfinite(res.image).all())}}
 np.save("IMAGEPATH", res.image)
 bpy.ops.wm.save_as_mainfile(filepath="BLENDPATH")
@@ -107,6 +117,7 @@ def test_two_images_combined_are_read_in_the_blender_binary(tmp_path, blender_ve
     assert r["base"] == ["MIX", "MULTIPLY", False, True]  # not affine: 4 x 4 parts of the footprint
     assert r["emission"] == ["MIX", "ADD", True, True]  # affine: the averages added
     assert r["diffuse"] == ["VECTOR_MATH", "SUBTRACT", True, True]
+    assert r["roughness"] == ["MATH", "MULTIPLY", False, True]  # the second image, mapped
     assert r["finite"]
 
     # export_scene.py carries the combinations to the scene file, which the CLI renders alike
