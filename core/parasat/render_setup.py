@@ -174,7 +174,7 @@ def _edge_context(scene: Scene, plan: RenderPlan, table: MaterialTable) -> EdgeC
     filter space; None for UDIM images, read through the texel step per fragment)."""
     mats = scene.materials
     # None: no single filter texture (UDIM tiles, images combined): the texel step per fragment
-    textures = {mi: (None if mats[mi].image.udim_tiles or mats[mi].image.combination is not None
+    textures = {mi: (None if _texel_step_only(mats[mi].image)
                      else texel.filter_texture(mats[mi].image, mats[mi].texture_alpha))
                 for mi in table.textures}
     cov = plan.coverage or {}
@@ -182,6 +182,15 @@ def _edge_context(scene: Scene, plan: RenderPlan, table: MaterialTable) -> EdgeC
                        filter_options=dict(plan.filter_options), tolerance=cov.get("tolerance"),
                        max_footprint=plan.options["max_footprint"], holdout=mesh_holdout(scene),
                        merge_surfaces=bool(cov.get("merge_surfaces")))
+
+
+def _texel_step_only(image) -> bool:
+    """True when an image has no single filter texture whose box average is its pixel average, so
+    that edge fragments read it through the texel step (:func:`parasat.texel.surface_rgba`): UDIM
+    tiles, images combined with others, and 8-bit sRGB images with Linear interpolation (Cycles
+    interpolates their encoded bytes: decode(bilinear) magnified, cell means minified)."""
+    return bool(image.udim_tiles) or image.combination is not None or (
+        image.srgb_encoded is not None and image.interpolation == "Linear")
 
 
 def _glossy_roughnesses(scene: Scene, plan: RenderPlan) -> list:

@@ -230,8 +230,9 @@ def _encoded_pixel_average(image, use, uv, jacobian, points: int = 2) -> np.ndar
 #: Footprints of an 8-bit sRGB Linear image up to this many texels across (bounding box, per
 #: side) are integrated by Gauss points of Cycles' lookup (:func:`_few_texel_average`); larger
 #: ones box-filter the table of cell means (:func:`cell_mean_texture`), whose piecewise-constant
-#: cells misstate footprints that cover a few cells in part.
-FEW_TEXELS = 2.0
+#: cells misstate footprints that cover a few cells in part (footprints of 2 to 4 texels on a random
+#: 8-bit photo: mean error 1.4e-2 with the cell means, 2.7e-3 with Gauss points; 2 before).
+FEW_TEXELS = 4.0
 
 
 def _texel_extent(tex, jacobian) -> np.ndarray:

@@ -164,8 +164,9 @@ def _photo_through(build, interpolation):
     setup_cycles_box_filter(scene)
 
 
-# Linear: decode(bilinear) then the chain, integrated over footprints of up to 2 texels by Gauss points
-# (texel.FEW_TEXELS; the table of cell means alone gave 0.0132 for the curves, above Cycles' 0.0105)
+# Linear: decode(bilinear) then the chain, integrated over footprints of up to 4 texels by Gauss points
+# (texel.FEW_TEXELS; the table of cell means alone gave 0.0132 for the curves, above Cycles' 0.0105; Gauss
+# points up to 2 texels with edge fragments box-filtering decoded texels 0.0082; now 0.0018)
 @pytest.mark.parametrize("chain,interpolation", [("curves", "Closest"), ("curves", "Linear"), ("combine", "Closest"),
                                                  ("math", "Closest")])
 def test_chain_whole_image_at_or_below_cycles_16_spp(addon_module, tmp_path, chain, interpolation):
