@@ -113,18 +113,37 @@ def emitter_outline(matrix_world, shape: str, size: float, size_y: float) -> np.
     return c[None, :] + s[:, :1] * ex[None, :] + s[:, 1:] * ey[None, :]
 
 
-def emitter_cells(matrix_world, shape: str, size: float, size_y: float, k: int) -> Tuple[np.ndarray, np.ndarray]:
-    """k x k cells of equal area covering the light: centres (k^2, 3) and areas (k^2,).
+def multi_jitter(k: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Offsets (k^2,) x and y in [0, 1) of one point in each cell of a k x k grid (row-major),
+    multi-jittered (Chiu, Shirley and Wang 1994) with fixed permutations: the k^2 points
+    have k^2 distinct x and k^2 distinct y sub-columns, so a shadow edge parallel to the
+    light's sides flips one point at a time (steps of 1/k^2 of the light), not a whole row
+    of cells (1/k) as the cell centres do."""
+    rng = np.random.default_rng(20261222 + k)
+    r, c = np.divmod(np.arange(k * k), k)
+    sub_x = np.stack([rng.permutation(k) for _ in range(k)], axis=1)  # column c: a permutation over rows
+    sub_y = np.stack([rng.permutation(k) for _ in range(k)], axis=0)  # row r: a permutation over columns
+    return (c + (sub_x[r, c] + 0.5) / k) / k, (r + (sub_y[r, c] + 0.5) / k) / k
+
+
+def emitter_cells(matrix_world, shape: str, size: float, size_y: float, k: int,
+                  jittered: bool = False) -> Tuple[np.ndarray, np.ndarray]:
+    """k x k cells of equal area covering the light: one point of each (k^2, 3) and their
+    areas (k^2,).
 
     Rectangles: a regular grid, row-major from the (-x, -y) corner. Disks and ellipses:
     the grid mapped by Shirley and Chiu's concentric map (equal areas). Cell
     ``(r, c)`` (row r, column c) lies in shadow cell ``(r * s // k, c * s // k)`` of an
-    s x s grid when s divides k.
+    s x s grid when s divides k. The point is the cell's centre, or with *jittered* its
+    :func:`multi_jitter` point (inside the same cell).
     """
     c, ex, ey, _ = light_axes(matrix_world, shape, size, size_y)
-    g = (np.arange(k) + 0.5) / k * 2.0 - 1.0
-    sx, sy = np.meshgrid(g, g, indexing="xy")
-    sx, sy = sx.ravel(), sy.ravel()
+    if jittered:
+        sx, sy = (2.0 * a - 1.0 for a in multi_jitter(k))
+    else:
+        g = (np.arange(k) + 0.5) / k * 2.0 - 1.0
+        sx, sy = np.meshgrid(g, g, indexing="xy")
+        sx, sy = sx.ravel(), sy.ravel()
     if shape in ("DISK", "ELLIPSE"):
         sx, sy = _concentric(sx, sy)
     centres = c[None, :] + sx[:, None] * ex[None, :] + sy[:, None] * ey[None, :]

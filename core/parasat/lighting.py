@@ -204,9 +204,10 @@ def _emitter_arrivals(light, points, centres, areas, radiance) -> List[LightArri
     return out
 
 
-def _cell_arrivals(light, points, k: int, radiance) -> List[LightArrival]:
-    """The k x k cells of an area light as point-like arrivals at *points*."""
-    centres, areas = al.emitter_cells(light.matrix_world, light.shape, light.size, light.size_y, k)
+def _cell_arrivals(light, points, k: int, radiance, jittered: bool = False) -> List[LightArrival]:
+    """The k x k cells of an area light as point-like arrivals at *points* (from each cell's
+    centre, or its multi-jittered point: :func:`parasat.area_lights.emitter_cells`)."""
+    centres, areas = al.emitter_cells(light.matrix_world, light.shape, light.size, light.size_y, k, jittered)
     return _emitter_arrivals(light, points, centres, areas, radiance)
 
 
@@ -258,6 +259,15 @@ def area_visibility(occlusion, area: AreaArrival, gid, ng_view, n_shading, shado
     k2 = penumbra_cells ** 2
     if occlusion is None or occlusion.mode == "flat" or n == 0 or not area.light.cast_shadow:
         return AreaShadow(np.ones(n), np.zeros(0, dtype=np.int64), np.zeros((0, k2)))
+    if pixel_ij is not None and n >= 16 and penumbra_cells == al.PENUMBRA_CELLS:
+        return _area_visibility_in_blocks(occlusion, area, gid, ng_view, n_shading, pixel_ij, penumbra_cells)
+    return _traced_area_visibility(occlusion, area, gid, ng_view, n_shading, pixel_ij, penumbra_cells)
+
+
+def _traced_area_visibility(occlusion, area: AreaArrival, gid, ng_view, n_shading, pixel_ij,
+                            penumbra_cells: int) -> AreaShadow:
+    """:func:`area_visibility` of every point by its own rays."""
+    k2 = penumbra_cells ** 2
     light = area.light
     lattice = al.emitter_lattice(light.matrix_world, light.shape, light.size, light.size_y, al.SHADOW_CELLS)
     seen = _lattice_seen(occlusion, area, lattice, gid, ng_view, n_shading, pixel_ij)
@@ -267,12 +277,83 @@ def area_visibility(occlusion, area: AreaArrival, gid, ng_view, n_shading, shado
     cells = np.zeros((penumbra.size, k2))
     if penumbra.size:
         pts, ns = area.points[penumbra], n_shading[penumbra]
-        fine = _cell_arrivals(light, pts, penumbra_cells, area.radiance)
+        fine = _cell_arrivals(light, pts, penumbra_cells, area.radiance, jittered=True)
         above = ((lattice[None, :, :] - pts[:, None, :]) * ns[:, None, :]).sum(axis=2) > 0
         cells = _penumbra_cells(occlusion, fine, seen[penumbra] > 0, above,
                                 (pts, gid[penumbra], ng_view[penumbra], ns))
         share[penumbra] = visible_share(fine, list(cells.T), ns)
     return AreaShadow(share, penumbra, cells)
+
+
+#: Whole pixels' area-light visibility from anchors (:func:`_area_visibility_in_blocks`): the
+#: largest distance of a pixel's point from an anchor's tangent plane relative to their
+#: distance, the smallest cosine of their normals, and the largest spread of the anchors'
+#: visible shares that is interpolated.
+BLOCK_PLANE_SLOPE = 0.05
+BLOCK_COSINE = 0.95
+BLOCK_SHARE_SPREAD = 0.25
+
+
+def _area_visibility_in_blocks(occlusion, area, gid, ng_view, n_shading, pixel_ij, penumbra_cells):
+    """:func:`area_visibility` of whole pixels at the default accuracy knob, anchors first.
+
+    The pixels of even column and row (the anchors) are traced. Another pixel, whose
+    nearest anchors (the two or four corners of its 2 x 2 block) are all present and on
+    its surface (it lies within :data:`BLOCK_PLANE_SLOPE` of each one's tangent plane,
+    normals within :data:`BLOCK_COSINE`) and whose visible shares are all equal, or all
+    strictly inside the penumbra and within :data:`BLOCK_SHARE_SPREAD` of each other, takes
+    their mean share and mean cell visibilities (the bilinear interpolation at its
+    position; not across the penumbra's borders, where the share has a kink); the rest
+    are traced. A shadow or a penumbra detail narrower than two
+    pixels that no anchor of a block sees is missed (an area light's shadow is that
+    narrow only where the occluder nearly touches the surface).
+    """
+    ij = np.asarray(pixel_ij, dtype=np.int64)
+    k2 = penumbra_cells ** 2
+    anchor = np.nonzero((ij[:, 0] % 2 == 0) & (ij[:, 1] % 2 == 0))[0]
+    rest = np.nonzero((ij[:, 0] % 2 == 1) | (ij[:, 1] % 2 == 1))[0]
+    first = _traced_area_visibility(occlusion, _subset_area(area, anchor), gid[anchor], ng_view[anchor],
+                                    n_shading[anchor], ij[anchor] // 2, penumbra_cells)
+    anchor_cells = np.repeat(first.share[:, None], k2, axis=1)
+    anchor_cells[first.penumbra] = first.cells
+    lo = ij.min(axis=0)
+    lo -= lo % 2  # an anchor column and row: block offsets are then the pixels' parities
+    slot = np.full(tuple((ij - lo).max(axis=0) // 2 + 2), -1, dtype=np.int64)
+    slot[tuple(((ij[anchor] - lo) // 2).T)] = np.arange(anchor.size)
+    base, step = (ij[rest] - lo) // 2, (ij[rest] - lo) % 2
+    p, ng = area.points[rest], ng_view[rest]
+    ok = np.ones(rest.size, dtype=bool)
+    corners = []
+    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        a = slot[base[:, 0] + dx * step[:, 0], base[:, 1] + dy * step[:, 1]]
+        ok &= a >= 0
+        a = np.maximum(a, 0)
+        off = p - area.points[anchor[a]]
+        na = ng_view[anchor[a]]
+        ok &= np.abs((off * na).sum(axis=1)) <= BLOCK_PLANE_SLOPE * np.sqrt((off * off).sum(axis=1))
+        ok &= (ng * na).sum(axis=1) >= BLOCK_COSINE
+        corners.append(a)
+    corners = np.stack(corners, axis=1)  # (r, 4); repeats where the pixel shares a row or column with anchors
+    shares = first.share[corners]
+    lo_share, hi_share = shares.min(axis=1), shares.max(axis=1)
+    uniform = lo_share == hi_share  # all see the whole light, or none of it, or the same share
+    inside = (lo_share > 0.0) & (hi_share < 1.0) & (hi_share - lo_share <= BLOCK_SHARE_SPREAD)  # within the penumbra
+    ok &= uniform | inside
+    todo = rest[~ok]
+    second = _traced_area_visibility(occlusion, _subset_area(area, todo), gid[todo], ng_view[todo],
+                                     n_shading[todo], ij[todo], penumbra_cells)
+    share = np.empty(area.points.shape[0])
+    share[anchor], share[todo] = first.share, second.share
+    share[rest[ok]] = shares[ok].mean(axis=1)
+    mixed = ok & (lo_share < 1.0) & (hi_share > 0.0)
+    cells = anchor_cells[corners[mixed]].mean(axis=1)
+    penumbra = np.concatenate([anchor[first.penumbra], todo[second.penumbra], rest[mixed]])
+    return AreaShadow(share, penumbra, np.concatenate([first.cells, second.cells, cells]))
+
+
+def _subset_area(area: AreaArrival, rows) -> AreaArrival:
+    """*area* seen from its points *rows* only."""
+    return AreaArrival(area.radiance, area.projected[rows], area.light, area.points[rows])
 
 
 def _lattice_seen(occlusion, area: AreaArrival, lattice, gid, ng_view, n_shading, pixel_ij=None) -> np.ndarray:
