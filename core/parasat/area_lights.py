@@ -21,19 +21,15 @@ What :mod:`parasat.lighting` computes from it, noise-free:
 * Shadows: where the plan finds the meshes can shadow themselves, rays to the
   (:data:`SHADOW_CELLS` + 1)^2 points of a lattice over the light (its corners and edges
   included) tell whether a point sees all of it, none of it, or part of it (the
-  penumbra). The lattice is traced coarse first (its 3 x 3 corners, edge midpoints and
-  centre), the rest only from points whose coarse rays disagree or whose neighbouring
-  pixel's do. In the penumbra the visible share is resolved from rays to the centres of
-  k x k equal-area cells (:func:`penumbra_cells`: 8 at the default accuracy knob, 16 or
-  32 for a finer one), each weighted by the irradiance it gives (within about half a
-  cell's weight along a straight shadow edge: 1/128 of the light at k = 8, 1/512 at 16);
-  rays go only to the cells in and next to the lattice cells whose corner rays disagree.
-  An occluder that slips between the coarse lattice's rays at a pixel and at its
-  neighbours is missed. Edge fragments of one pixel on one surface share one point's
-  visibility (:func:`parasat.shading.surface_radiance`), as a whole pixel takes its
-  centre's. Each glossy cell takes the visibility of the penumbra cell it lies in.
-  Measured (torus knot under a 1.5 m square light, 128 x 96, against every ray traced
-  at k = 32): RMSE 1.7e-4 at k = 8 and 1.2e-4 at k = 16, of a 0.87 peak.
+  penumbra); the lattice is traced coarse first (see :func:`parasat.lighting.area_visibility`).
+  In the penumbra the visible share is resolved from rays to k x k equal-area cells
+  (:func:`penumbra_cells`: 8 at the default accuracy knob, 16 or 32 for a finer one), one
+  multi-jittered point in each (:func:`multi_jitter`), each weighted by the irradiance it
+  gives: a straight shadow edge moves the share in steps of 1/k^2 of the light. Each glossy
+  cell takes the visibility of the penumbra cell it lies in. Measured (torus knot under a
+  1.5 m square light, 128 x 96, against every lattice and penumbra ray traced at k = 32 for
+  every pixel and edge fragment): RMSE 4.4e-4 (largest 1.5e-2) at the default knob, 1.6e-4
+  (6.3e-3) at 0.015, of a 0.87 peak.
 
 Units: world units (metres), world space; ``matrix_world`` is the light object's 4 x 4
 world matrix (columns: the scaled local axes and the location).

@@ -33,6 +33,7 @@ from typing import Optional
 import numpy as np
 
 from . import lighting
+from .area_lights import PENUMBRA_CELLS
 from .geometry import corner_color_at
 from .parameters import (bump_mapped, emission_from_maps, normal_mapped, normal_parts, parameter_values,
                          widened_roughness)
@@ -264,8 +265,11 @@ def _fragment_shadow_groups(setup, samples: ShadingSamples, pw, geo, subpixel_po
     while each is within :data:`SHADOW_GROUP_GAP` pixel widths (world size of a pixel on its
     triangle's plane, the smaller of the two pixel axes) of the one before and their
     geometric normals *geo* agree to :data:`SHADOW_GROUP_COSINE`: neighbouring triangles of
-    one surface, not a silhouette over what lies behind it."""
+    one surface, not a silhouette over what lies behind it. At the default accuracy knob only
+    (:func:`parasat.area_lights.penumbra_cells`)."""
     if setup.occlusion is None or not any(li.type == "AREA" and li.cast_shadow for li in setup.scene.lights):
+        return None
+    if setup.penumbra_cells != PENUMBRA_CELLS:  # a finer accuracy knob: every fragment its own
         return None
     n = samples.x.size
     if n < 2:
