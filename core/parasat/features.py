@@ -446,10 +446,12 @@ def join_crossings(parts) -> PixelCrossings:
     return PixelCrossings(**fields)
 
 
-def _mark_pixels(seg: Segments, width: int, height: int) -> PixelCrossings:
-    p0, p1 = seg.p0, seg.p1
+def _clip_to_frame(p0, p1, width: int, height: int):
+    """Liang-Barsky clip of the segments from *p0* to *p1* ((n, 2) pixel units), ``p0 + t d``
+    with ``d = p1 - p0`` and t in [0, 1], to
+    the frame [0, width] x [0, height]: the indices of the segments that cross it and their
+    parameter ranges ``(idx, t0, t1)``."""
     d = p1 - p0
-    # Liang-Barsky clip to the frame
     t0 = np.zeros(p0.shape[0])
     t1 = np.ones(p0.shape[0])
     ok = np.all(np.isfinite(p0), axis=1) & np.all(np.isfinite(p1), axis=1)
@@ -465,7 +467,14 @@ def _mark_pixels(seg: Segments, width: int, height: int) -> PixelCrossings:
             t1 = np.where(~par & (pk > 0), np.minimum(t1, r), t1)
     ok &= t1 > t0
     idx = np.nonzero(ok)[0]
-    p0, d, t0, t1 = p0[idx], d[idx], t0[idx], t1[idx]
+    return idx, t0[idx], t1[idx]
+
+
+def _mark_pixels(seg: Segments, width: int, height: int) -> PixelCrossings:
+    p0, p1 = seg.p0, seg.p1
+    d = p1 - p0
+    idx, t0, t1 = _clip_to_frame(p0, p1, width, height)
+    p0, d = p0[idx], d[idx]
     inv0, dinv = seg.inv0[idx], seg.inv1[idx] - seg.inv0[idx]
     a = p0 + t0[:, None] * d
     b = p0 + t1[:, None] * d
