@@ -52,7 +52,7 @@ from __future__ import annotations
 import hashlib
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import List, Optional
 
 import numpy as np
@@ -1162,12 +1162,37 @@ def _area_glossy(setup, area: AreaArrival, shadow: AreaShadow, surface: SurfaceP
     with the visibility of the penumbra cell it lies in."""
     cells, k = _glossy_cells(area, at, alpha)
     vis = shadow.glossy_visibility(k)[at]
-    out = np.zeros((at.size, 3))
-    for c, arr in enumerate(cells):
-        f = brdf.principled_light(setup, surface.n_shading[at], surface.wi[at], arr.direction,
-                                  ng=surface.ng_view[at], diffuse=False)
-        out += f * arr.irradiance * vis[:, c:c + 1]
+    n = at.size
+    out = np.zeros((n, 3))
+    ns, wi, ng = surface.n_shading[at], surface.wi[at], surface.ng_view[at]
+    per_call = max(1, GLOSSY_ROWS // max(n, 1))  # cells evaluated in one call, rows cell-major
+    for c0 in range(0, len(cells), per_call):
+        group = cells[c0:c0 + per_call]
+        m = len(group)
+        f = brdf.principled_light(_tiled_setup(setup, n, m), np.tile(ns, (m, 1)), np.tile(wi, (m, 1)),
+                                  np.concatenate([a.direction for a in group]), ng=np.tile(ng, (m, 1)),
+                                  diffuse=False)
+        f *= np.concatenate([a.irradiance for a in group]) * vis[:, c0:c0 + m].T.reshape(-1, 1)
+        out += f.reshape(m, n, 3).sum(axis=0)
     return out
+
+
+#: Rows (points x cells) of one Principled evaluation in :func:`_area_glossy`.
+GLOSSY_ROWS = 131072
+
+
+def _tiled_setup(setup, n: int, m: int):
+    """*setup* (a :class:`parasat.brdf.PrincipledSetup` of n points) repeated m times (rows
+    cell-major): its per-point arrays tiled, its constants kept."""
+    tiled = {}
+    for name in _PER_POINT_SETUP:
+        value = np.asarray(getattr(setup, name))
+        tiled[name] = np.tile(value, (m,) + (1,) * (value.ndim - 1)) if value.ndim and value.shape[0] == n else value
+    return replace(setup, **tiled)
+
+
+#: The per-point arrays of a :class:`parasat.brdf.PrincipledSetup` (the rest are constants).
+_PER_POINT_SETUP = ("diffuse", "spec_gain", "metal_gain", "metal_f0", "metal_b", "mu")
 
 
 def _principled_terms(mat, parameters, sel):
