@@ -256,8 +256,7 @@ def area_visibility(occlusion, area: AreaArrival, gid, ng_view, n_shading, shado
     if shadow_groups is not None and area.points.shape[0]:
         _, first, inverse = np.unique(shadow_groups, return_index=True, return_inverse=True)
         if first.size < area.points.shape[0]:
-            lead = AreaArrival(area.radiance, area.projected[first], area.light, area.points[first])
-            shadow = area_visibility(occlusion, lead, gid[first], ng_view[first], n_shading[first],
+            shadow = area_visibility(occlusion, _subset_area(area, first), gid[first], ng_view[first], n_shading[first],
                                      penumbra_cells=penumbra_cells)
             return shadow.expanded(inverse.reshape(-1))
     n = area.points.shape[0]

@@ -88,6 +88,25 @@ def make_camera(location=(0.0, -3.0, 1.6), rotation=(math.radians(62.0), 0.0, ma
     return ob
 
 
+def add_sphere_or_block(shape):
+    """The active mesh of the lighting tests: a Shade Smooth UV sphere of radius 1 (*shape*
+    ``"sphere"``), or (``"block"``) a 3 m ground plane joined with a 0.8 m cube standing on
+    it, one mesh that shadows itself. Returns the object."""
+    import bpy
+
+    if shape == "block":
+        bpy.ops.mesh.primitive_plane_add(size=3.0)
+        ground = bpy.context.active_object
+        bpy.ops.mesh.primitive_cube_add(size=0.8, location=(-0.3, 0.2, 0.4), rotation=(0, 0, math.radians(20)))
+        ground.select_set(True)
+        bpy.context.view_layer.objects.active = ground
+        bpy.ops.object.join()
+    else:
+        bpy.ops.mesh.primitive_uv_sphere_add(radius=1.0)
+        bpy.ops.object.shade_smooth()
+    return bpy.context.active_object
+
+
 def textured_scene(resolution=(48, 36), texture=None, float_buffer=False, colorspace=None, **material):
     """Plane + camera + generated image + emission material; the plane is active. Returns the plane."""
     import bpy

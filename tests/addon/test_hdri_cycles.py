@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import bpy
-from addon_helpers import image_pixels, make_camera, make_image, setup_cycles_box_filter
+from addon_helpers import add_sphere_or_block, image_pixels, make_camera, make_image, setup_cycles_box_filter
 from parasat.environment import equirect_to_direction
 from test_fidelity_cycles import parasat_render
 
@@ -85,17 +85,7 @@ def _scene(kind, resolution=(64, 48), shape="sphere", roughness=0.35):
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y = resolution
     scene.render.resolution_percentage = 100
-    if shape == "block":  # a cube on a ground plane, one mesh: it hides part of the map from the ground
-        bpy.ops.mesh.primitive_plane_add(size=3.0)
-        ground = bpy.context.active_object
-        bpy.ops.mesh.primitive_cube_add(size=0.8, location=(-0.3, 0.2, 0.4), rotation=(0, 0, math.radians(20)))
-        ground.select_set(True)
-        bpy.context.view_layer.objects.active = ground
-        bpy.ops.object.join()
-    else:
-        bpy.ops.mesh.primitive_uv_sphere_add(radius=1.0)
-        bpy.ops.object.shade_smooth()
-    ob = bpy.context.active_object
+    ob = add_sphere_or_block(shape)
     ob.data.materials.append(_material(kind, roughness))
     make_camera(location=(0.0, -4.6, 0.9 if shape == "sphere" else 1.8),
                 rotation=(math.radians(82 if shape == "sphere" else 70), 0, 0), lens=32)

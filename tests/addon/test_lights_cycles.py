@@ -21,7 +21,7 @@ import pytest
 
 import bpy
 import mathutils
-from addon_helpers import make_camera, make_image, random_texture, setup_cycles_box_filter
+from addon_helpers import add_sphere_or_block, make_camera, make_image, random_texture, setup_cycles_box_filter
 from test_fidelity_cycles import parasat_render
 from test_nodes_cycles import whole_image_errors
 
@@ -67,17 +67,7 @@ def _scene(kind):
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y = 64, 48
     scene.render.resolution_percentage = 100
-    if kind == "block":
-        bpy.ops.mesh.primitive_plane_add(size=3.0)
-        ground = bpy.context.active_object
-        bpy.ops.mesh.primitive_cube_add(size=0.8, location=(-0.3, 0.2, 0.4), rotation=(0, 0, math.radians(20)))
-        ground.select_set(True)
-        bpy.context.view_layer.objects.active = ground
-        bpy.ops.object.join()
-    else:
-        bpy.ops.mesh.primitive_uv_sphere_add(radius=1.0)
-        bpy.ops.object.shade_smooth()
-    ob = bpy.context.active_object
+    ob = add_sphere_or_block(kind)
     _textured_principled(ob)
     make_camera(location=(0.0, -4.2, 1.6), rotation=(math.radians(72), 0, 0), lens=45)
     bpy.context.view_layer.objects.active = ob
