@@ -30,6 +30,32 @@ def script(name):
     return os.path.join(SCRIPTS, name)
 
 
+#: The start of a :func:`run_blender_result` script: the add-on enabled from this checkout, an
+#: empty 24 x 18 scene with a 2 m plane (``plane``), a camera looking down at it and a sun.
+SUNLIT_PLANE = r'''
+import json, math, sys, bpy
+import numpy as np
+sys.path.insert(0, {repo!r})
+sys.path.insert(0, {scripts!r})
+import _common
+_common.enable_addon()
+from addon import extract
+from parasat.render import render
+bpy.ops.wm.read_homefile(use_empty=True)
+scene = bpy.context.scene
+scene.render.resolution_x, scene.render.resolution_y = 24, 18
+bpy.ops.mesh.primitive_plane_add(size=2.0)
+plane = bpy.context.active_object
+cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+cam.location = (0.0, -2.5, 1.5)
+cam.rotation_euler = (math.radians(60), 0.0, 0.0)
+scene.collection.objects.link(cam)
+scene.camera = cam
+sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+scene.collection.objects.link(sun)
+'''
+
+
 def run_blender_result(tmp_path, template):
     """Run *template* (a Python script for Blender with ``{repo}`` and ``{scripts}`` fields) in
     ``blender -b --factory-startup`` and return the JSON the script printed after ``RESULT ``;
