@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.parasat-installed
 
-.PHONY: pin test test-bpy5 demo bench bench-quick bench-viewer bench-crops bench-filters bench-batch addon clean venv
+.PHONY: pin test test-bpy5 demo bench bench-quick bench-suite bench-filters bench-batch addon clean venv
 
 venv: $(STAMP)
 
@@ -40,34 +40,27 @@ test-bpy5: $(BPY5_STAMP)
 	PYTHONPATH=$(BPY5) $(PY) -m pytest -q $(BPY5_TESTS)
 test: test-bpy5
 
-# Benchmark (not part of `make test`): `parasat bench` renders the bench scenes with every method
-# and setting, against the screen-space truth (supersampled, exact per sub-pixel) and the parallelogram
-# truth, OpenImageIO and Cycles on every scene (pip bpy, in a subprocess), sweeps how cost grows, and
-# writes bench/results.json, bench/REPORT.md and bench/*.png (well over the 17 minutes the version
-# without the screen-space truth took on 2 cores: not measured on a quiet machine yet). `make
-# bench-quick`: the smoke subset, written to out/bench-quick (the committed
-# report in bench/ stays). `make bench-filters` is the filter-level micro-benchmark against the
-# bare-gather bound (random footprints, 1 Mpx). BENCH_ARGS passes more options to parasat bench.
+# Benchmark (not part of `make test`): `make bench` writes the one current report, bench/REPORT.md
+# (with bench/report.json and bench/report-pareto.png): whole 512 x 384 frames of the five built-in
+# scenes (checker-plane, wood-cylinder, rock-terrain, torus-knot, dense-knot), parasat's previous
+# default, default and the accuracy knob's sweep, Cycles 4.5 on both cores (plain and adaptive
+# sampling), judged on crops against the screen-space truth (k x k exact supersampling, its residual
+# stated), equal-error speed-ups at 4e-3, 1e-3 and 5e-4, stage times and peak memory
+# (tests/bench/bench_viewer.py; truths cached in out/viewer-cache). `make bench-quick`: the same
+# pipeline on frames scaled to 128 x 96 with a coarse truth and Cycles at 1 and 4 spp, written to
+# out/bench-quick (a smoke run, not a measurement). `make bench-suite` is the filter-level suite
+# (`parasat bench`: every method and msat setting on the bench scenes, OIIO, cost sweeps), written to
+# out/bench-suite. BENCH_ARGS passes more options.
 BENCH_ARGS ?=
 bench: $(STAMP) $(BPY_STAMP)
-	$(VENV)/bin/parasat bench --out bench $(BENCH_ARGS)
+	$(PY) tests/bench/bench_viewer.py --out bench $(BENCH_ARGS)
 
 bench-quick: $(STAMP) $(BPY_STAMP)
+	$(PY) tests/bench/bench_viewer.py --quick --out out/bench-quick $(BENCH_ARGS)
+
+bench-suite: $(STAMP) $(BPY_STAMP)
 	mkdir -p out
-	$(VENV)/bin/parasat bench --quick --out out/bench-quick $(BENCH_ARGS)
-
-# `make bench-viewer`: what the viewer sees, side by side in one run: the previous default (one
-# coverage sample and one footprint per pixel) against the new default (exact edges + perspective
-# split) at three tolerances, exact, and Cycles, on the built-in scenes at 512 x 384 (no OIIO, no
-# sweeps; see parasat.bench.suite.viewer_config), written to bench/viewer/; about 45 minutes on 2 cores.
-bench-viewer: $(STAMP) $(BPY_STAMP)
-	$(VENV)/bin/parasat bench --viewer --out bench/viewer $(BENCH_ARGS)
-
-# `make bench-crops`: the same comparison, whole 512 x 384 frames judged on crops against a k x k exact
-# supersampling of the crops (tests/bench/bench_viewer.py), written to bench/crops/; 27 minutes on
-# 2 cores with the truths cached in out/viewer-cache (the first run computes them, not timed here).
-bench-crops: $(STAMP) $(BPY_STAMP)
-	$(PY) tests/bench/bench_viewer.py --out bench/crops
+	$(VENV)/bin/parasat bench --out out/bench-suite $(BENCH_ARGS)
 
 bench-filters: $(STAMP)
 	$(PY) tests/bench/bench_filters.py

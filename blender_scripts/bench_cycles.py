@@ -3,7 +3,7 @@
 Run either under a Python with pip ``bpy`` (the project's ``.venv``) or inside Blender::
 
     .venv/bin/python blender_scripts/bench_cycles.py --scene SCENE.npz --out RESULT.npz \
-        [--samples 1 4 16 64 256 1024] [--repeats 5] [--seed 0] [--threads 0]
+        [--samples 1 4 16 64 256 1024] [--repeats 5] [--seed 0] [--threads 0] [--adaptive-threshold 0]
     blender -b --factory-startup --python-exit-code 1 -P blender_scripts/bench_cycles.py -- ARGS
 
 ``SCENE.npz`` is a scene written by :meth:`parasat.scene.Scene.save`. The script finds
@@ -16,7 +16,9 @@ Every mesh of the scene (triangles and per-corner UVs as given; per-corner norma
 the mesh has them, as custom split normals with smooth shading) gets its material:
 EMISSION as an **Emission** shader (strength = the material's ``emission_strength``),
 DIFFUSE as a **Diffuse BSDF** of roughness 0 (Lambert; no specular lobe, unlike the
-Principled BSDF). The colour is an Image Texture node with **Closest** interpolation and
+Principled BSDF), PRINCIPLED as a **Principled BSDF** with the material's constant
+parameters (Blender 4.x sockets; parameter images, normal maps and node chains are not
+carried over). The colour is an Image Texture node with **Closest** interpolation and
 the texture's wrap mode (repeat, extend, clip, mirror -> REPEAT, EXTEND, CLIP, MIRROR),
 reading a float (linear) image made of the core texture's texels, rows kept (core row 0
 = v = 0 = Blender's first pixel row); materials without a texture use their
@@ -27,8 +29,9 @@ bounces are 0: parasat simulates direct light only (no indirect light). The worl
 colour is the scene's, seen by camera rays and lighting the surfaces (parasat lights
 DIFFUSE and PRINCIPLED surfaces by a uniform world, with the mesh's own occlusion). The film is transparent, so alpha = coverage and RGB is premultiplied by it.
 Cycles is set up as the box-filter agreement tests do: CPU, box pixel filter of width 1,
-no denoising, no adaptive sampling, Standard view transform, fixed seed pattern
-(``--seed``, not animated). With these settings a pixel converges to the average over
+no denoising, no adaptive sampling (unless ``--adaptive-threshold`` > 0: then Cycles'
+adaptive sampling with that noise threshold, the sample counts being maxima), Standard
+view transform, fixed seed pattern (``--seed``, not animated). With these settings a pixel converges to the average over
 the pixel square of what the camera sees with parasat's shading model: the estimand of
 the bench's screen-space truth.
 
@@ -107,7 +110,12 @@ def parse_args(args):
     p.add_argument("--repeats", type=int, default=5, help="timed renders per sample count (default 5)")
     p.add_argument("--seed", type=int, default=0, help="Cycles seed (default 0)")
     p.add_argument("--threads", type=int, default=0, help="Cycles CPU threads, 0 = all cores (default)")
+    p.add_argument("--adaptive-threshold", type=float, default=0.0,
+                   help="Cycles adaptive sampling's noise threshold (0 = plain sampling, the default); "
+                        "--samples are then the maximum samples")
     a = p.parse_args(args)
+    if not 0.0 <= a.adaptive_threshold < 1.0:
+        raise ScriptError(f"--adaptive-threshold must be in [0, 1) (0 = plain sampling), got {a.adaptive_threshold}")
     bad = [s for s in a.samples if not 1 <= s <= MAX_SAMPLES]
     if bad:
         raise ScriptError(f"--samples must be integers in 1..{MAX_SAMPLES}, got {bad}")
@@ -247,11 +255,37 @@ def diffuse_material(bpy, name, image=None, color=(0.8, 0.8, 0.8, 1.0), extensio
     return bmat
 
 
+def principled_material(bpy, name, mat, image=None, extension="REPEAT"):
+    """A Principled BSDF material with core material *mat*'s constant parameters (metallic,
+    roughness, IOR, specular IOR level and tint, emission colour, multiscatter or single GGX),
+    its Base Color from a Closest Image Texture node on *image* (with *extension*), or from
+    *mat*'s base colour when *image* is None."""
+    import numpy as np
+
+    color = tuple(float(c) for c in np.asarray(mat.base_color, dtype=np.float64)[:3]) + (1.0,)
+    bmat, bsdf = _single_shader_material(bpy, name, "ShaderNodeBsdfPrincipled", "BSDF", "Base Color", color,
+                                         image, "Closest", extension)
+    bsdf.distribution = "MULTI_GGX" if mat.glossy_multiscatter else "GGX"
+    values = {"Metallic": mat.metallic, "Roughness": mat.roughness, "IOR": mat.ior,
+              "Specular IOR Level": mat.specular_ior_level}
+    for socket, value in values.items():
+        bsdf.inputs[socket].default_value = float(value)
+    tint = np.asarray(mat.specular_tint, dtype=np.float64).reshape(-1)[:3]
+    bsdf.inputs["Specular Tint"].default_value = tuple(float(c) for c in tint) + (1.0,)
+    emission = np.asarray(mat.emission_color, dtype=np.float64).reshape(-1)[:3]
+    bsdf.inputs["Emission Color"].default_value = tuple(float(c) for c in emission) + (1.0,)
+    bsdf.inputs["Emission Strength"].default_value = float(mat.emission_strength) if emission.any() else 0.0
+    return bmat
+
+
 def make_material(bpy, mat, index):
-    """The Cycles material of core material *mat*: Emission (EMISSION) or Diffuse BSDF
-    (DIFFUSE), coloured by a Closest image texture or its base colour."""
+    """The Cycles material of core material *mat*: Emission (EMISSION), Diffuse BSDF
+    (DIFFUSE) or Principled BSDF (PRINCIPLED, Blender 4.x sockets), coloured by a Closest
+    image texture or its base colour."""
     name = f"bench_{index}_{mat.name}"
     diffuse = mat.shading == "DIFFUSE"
+    if mat.shading == "PRINCIPLED" and mat.image is None:
+        return principled_material(bpy, name, mat)
     if mat.image is None:
         color = tuple(float(c) for c in mat.base_color[:3]) + (1.0,)
         if diffuse:
@@ -268,6 +302,8 @@ def make_material(bpy, mat, index):
     image.update()
     if diffuse:
         return diffuse_material(bpy, name, image, extension=WRAP_EXTENSIONS[tex.wrap])
+    if mat.shading == "PRINCIPLED":
+        return principled_material(bpy, name, mat, image, extension=WRAP_EXTENSIONS[tex.wrap])
     return emission_material(bpy, name, image, strength=mat.emission_strength, interpolation="Closest",
                              extension=WRAP_EXTENSIONS[tex.wrap])
 
@@ -363,12 +399,16 @@ def make_lights(bpy, scene, core):
         obj.matrix_world = Matrix([list(r) for r in np.asarray(src.matrix_world, dtype=np.float64)])
 
 
-def setup_cycles(scene, seed, threads):
-    """Cycles settings of the box-filter estimand (see the module docstring) and the EXR readback format."""
+def setup_cycles(scene, seed, threads, adaptive_threshold=0.0):
+    """Cycles settings of the box-filter estimand (see the module docstring) and the EXR readback format;
+    *adaptive_threshold* > 0 turns on adaptive sampling with that noise threshold (samples are the maximum)."""
     scene.render.engine = "CYCLES"
     c = scene.cycles
     c.device = "CPU"
-    c.use_adaptive_sampling = False
+    c.use_adaptive_sampling = adaptive_threshold > 0.0
+    if adaptive_threshold > 0.0:
+        c.adaptive_threshold = float(adaptive_threshold)
+        c.adaptive_min_samples = 0  # Cycles' automatic minimum
     c.use_denoising = False  # Debian's 3.4 has no OpenImageDenoise
     c.pixel_filter_type = "BOX"
     c.filter_width = 1.0
@@ -455,7 +495,7 @@ def run(a, progress_out):
                           f"(pip install bpy==4.5.4 'numpy<2', e.g. the project's .venv/bin/python) or as "
                           f"`blender -b --python-exit-code 1 -P {os.path.relpath(__file__)} -- ARGS`")
     scene = build_scene(bpy, core)
-    setup_cycles(scene, a.seed, a.threads)
+    setup_cycles(scene, a.seed, a.threads, a.adaptive_threshold)
     total = 1 + len(a.samples) * a.repeats
     done = 0
 

@@ -75,10 +75,14 @@ REPO = os.path.dirname(os.path.dirname(HERE))
 SCRIPT = os.path.join(REPO, "blender_scripts", "bench_cycles.py")
 
 PREVIOUS = {"tolerance": None, "edges": False, "split": False}
-#: The tolerance rows set msat's staircase bound to the same value: what an explicit tolerance
-#: did when these figures were measured (the two are separate settings now, parasat.settings).
-SETTINGS = (("previous default", PREVIOUS), ("new default", {}),
-            *((f"tolerance {t:g}", {"tolerance": t, "staircase_tolerance": t}) for t in (0.03, 0.12, 0.2, 0.3)))
+#: The rows: the previous default (one coverage sample and one footprint per pixel), the
+#: default, and the accuracy knob's sweep (``tolerance``; the default is 0.06).
+TOLERANCES = (0.015, 0.03, 0.12, 0.2, 0.3)
+SETTINGS = (("previous default", PREVIOUS), ("default", {}),
+            *((f"tolerance {t:g}", {"tolerance": t}) for t in TOLERANCES))
+QUICK_SETTINGS = (("previous default", PREVIOUS), ("default", {}), ("tolerance 0.2", {"tolerance": 0.2}))
+#: The frame of every built-in scene (their own resolution); ``--quick`` scales it.
+VIEWER_FRAME = (512, 384)
 
 #: parasat renders shorter than this (the warm render's seconds) are timed best of
 #: SHORT_REPEATS (at least): on this 2-core VM their wall time varies by up to 1.5x.
@@ -90,13 +94,29 @@ LEVELS = (4e-3, 1e-3, 5e-4)
 #: samples would take 10 and 25 minutes on 2 cores; 1024 samples already reach the
 #: parasat rows' errors there (wood-cylinder starts at 4 samples: 16 are below 4e-3).
 CYCLES_SAMPLES = {"checker-plane": [16, 64, 256, 1024, 4096], "wood-cylinder": [4, 16, 64, 256, 1024],
-                  "rock-terrain": [16, 64, 256, 1024]}
+                  "rock-terrain": [16, 64, 256, 1024], "torus-knot": [16, 64, 256, 1024],
+                  "dense-knot": [16, 64, 256]}
+#: Cycles adaptive sampling: its noise threshold (Cycles' default 0.01) and the maximum
+#: sample counts of its series (a second Cycles series per scene).
+ADAPTIVE_THRESHOLD = 0.01
+ADAPTIVE_SAMPLES = {"checker-plane": [16, 64, 256, 1024], "wood-cylinder": [4, 16, 64, 256],
+                    "rock-terrain": [16, 64, 256], "torus-knot": [16, 64, 256], "dense-knot": [16, 64]}
+#: ``--quick`` (a smoke run of the whole pipeline, not a measurement): frames and crops
+#: scaled by QUICK_SCALE, truth k = QUICK_K, Cycles at QUICK_SAMPLES (adaptive at the last).
+QUICK_SCALE = 0.25
+QUICK_K = 4
+QUICK_SAMPLES = [1, 4]
 
 #: Crops (x0, y0, w, h) of each 512 x 384 frame (pixel rows from the bottom) and the
 #: truth's supersampling k.
 CROPS = {"checker-plane": ([(0, 0, 32, 384), (240, 0, 32, 384), (480, 0, 32, 384)], 32),
          "wood-cylinder": ([(256, 120, 96, 64), (150, 30, 96, 64)], 16),
-         "rock-terrain": ([(216, 278, 64, 48), (416, 258, 64, 48)], 16)}
+         "rock-terrain": ([(216, 278, 64, 48), (416, 258, 64, 48)], 16),
+         # the knot's central crossing (silhouettes over the tube behind, UV seams, cast shadow)
+         # and its left loop (silhouette against the world, self-occlusion); 8x on the dense knot,
+         # whose truth renders 262k triangles at k^2 times the crop's pixels
+         "torus-knot": ([(220, 150, 96, 64), (60, 100, 96, 64)], 16),
+         "dense-knot": ([(220, 150, 96, 64), (60, 100, 96, 64)], 8)}
 
 
 def crop_scene(scene, box, k=1):
@@ -123,17 +143,32 @@ def seen(img, world):
     return over_world(img, world)
 
 
-def scene_run(name, args, log):
-    """Truth, parasat rows and Cycles series on the crops of one scene."""
-    scene = builtin(name)
-    world = np.asarray(scene.world_color, dtype=np.float64)
+def scaled_crops(name, scale):
+    """The crops of *name* (x0, y0, w, h) in a frame scaled by *scale* (rounded to pixels)."""
     boxes, k = CROPS[name]
+    return [tuple(max(1, int(round(v * scale))) if i >= 2 else int(round(v * scale)) for i, v in enumerate(b))
+            for b in boxes], k
+
+
+def bench_scene(name, scale):
+    """The built-in scene *name* at its own resolution (512 x 384) times *scale*."""
+    w, h = VIEWER_FRAME
+    return builtin(name, (int(round(w * scale)), int(round(h * scale))))
+
+
+def scene_run(name, args, log):
+    """Truth, parasat rows and Cycles series (plain and adaptive) on the crops of one scene."""
+    scene = bench_scene(name, args.scale)
+    world = np.asarray(scene.world_color, dtype=np.float64)
+    boxes, k = scaled_crops(name, args.scale)
     k = args.truth_k or k
-    out = {"scene": name, "crops": boxes, "k": k, "truth_seconds": 0.0, "pixels": 0}
+    out = {"scene": name, "crops": boxes, "k": k, "truth_seconds": 0.0, "pixels": 0,
+           "resolution": [scene.camera.resolution_x, scene.camera.resolution_y],
+           "triangles": int(sum(len(m.triangles) for m in scene.meshes))}
     truths, res_sq = [], 0.0
     for box in boxes:
-        t, sec = truth_for(name, scene, box, k, args.cache)
-        half, sec2 = truth_for(name, scene, box, k // 2, args.cache)
+        t, sec = truth_for(f"{name}@{args.scale:g}", scene, box, k, args.cache)
+        half, sec2 = truth_for(f"{name}@{args.scale:g}", scene, box, k // 2, args.cache)
         out["truth_seconds"] += sec + sec2
         res_sq += float(((seen(t, world) - seen(half, world)) ** 2).sum())
         truths.append(seen(t, world))
@@ -143,8 +178,8 @@ def scene_run(name, args, log):
     out["truth_residual_rmse"] = float(np.sqrt(res_sq / n))
     full = name in args.full_frame
     out["full_frame"] = full
-    # full frame: both renderers render the whole 512 x 384 frame (its time), judged on
-    # the crops' pixels; otherwise each renders the crops (times summed)
+    # full frame: both renderers render the whole frame (its time), judged on the crops'
+    # pixels; otherwise each renders the crops (times summed)
     views = [(scene, [(box, truth, box) for box, truth in zip(boxes, truths)])] if full else \
         [(crop_scene(scene, box), [(box, truth, None)]) for box, truth in zip(boxes, truths)]
 
@@ -155,66 +190,133 @@ def scene_run(name, args, log):
             total += float(((seen(part, world) - truth) ** 2).sum())
         return total
 
-    rows = []
-    repeats = args.frame_repeats if full else args.repeats
-    for label, kw in SETTINGS:
-        sq, seconds, stats = 0.0, 0.0, {"edge_pixels": 0, "pixels_split": 0, "subpixels": 0}
-        for sc, parts in views:
-            warm = render(sc, "msat", **kw)  # warm: tables, plan caches
-            best, img = np.inf, None
-            # renders of a few seconds vary most with the machine's load: more of them
-            for _ in range(repeats if warm.seconds > SHORT_RENDER_SECONDS else max(repeats, SHORT_REPEATS)):
-                r = render(sc, "msat", **kw)
-                if r.seconds < best:
-                    best, img = r.seconds, r.image
-            seconds += best
-            for key in stats:
-                stats[key] += int(r.stats.get(key, 0))
-            sq += crop_sq(img, parts)
-        rows.append({"label": label, "options": {k_: v for k_, v in kw.items()}, "seconds": seconds,
-                     "rmse": float(np.sqrt(sq / n)), "processes": r.processes, **stats})
-        log(f"  {name} {label}: RMSE {rows[-1]['rmse']:.2e} in {seconds:.2f} s")
+    rows = [parasat_row(label, kw, views, crop_sq, n, args, log, name) for label, kw in args.settings]
     out["parasat"] = rows
-    # Cycles on the same views
-    spp = list(args.cycles_samples or CYCLES_SAMPLES[name])
-    sq = np.zeros(len(spp))
-    secs = np.zeros(len(spp))
-    version = None
+    out["cycles"] = cycles_series(views, crop_sq, n, args.cycles_samples or CYCLES_SAMPLES[name], 0.0, args, log, name)
+    adaptive = args.adaptive_samples or ADAPTIVE_SAMPLES[name]
+    out["cycles_adaptive"] = cycles_series(views, crop_sq, n, adaptive, ADAPTIVE_THRESHOLD, args, log, name) \
+        if adaptive else None
+    _equal_error_rows(out)
+    if full and args.memory:
+        out["peak_memory"] = peak_memory(name, args.scale)
+        log(f"  {name}: peak RSS {out['peak_memory']}")
+    return out
+
+
+def parasat_row(label, kw, views, crop_sq, n, args, log, name):
+    """One parasat setting: best wall time over the views (summed), RMSE on the crops, stats and stage times."""
+    sq, seconds, stats, stages = 0.0, 0.0, {"edge_pixels": 0, "pixels_split": 0, "subpixels": 0}, {}
+    repeats = args.frame_repeats if len(views) == 1 and views[0][1][0][2] is not None else args.repeats
     for sc, parts in views:
-        # three timed renders per sample count below 256 samples, one from there on (a
-        # whole frame at 1024 samples takes minutes); the median is used
+        warm = render(sc, "msat", **kw)  # warm: tables, plan caches
+        best, img, best_r = np.inf, None, warm
+        # renders of a few seconds vary most with the machine's load: more of them
+        for _ in range(repeats if warm.seconds > SHORT_RENDER_SECONDS or args.quick else max(repeats, SHORT_REPEATS)):
+            r = render(sc, "msat", **kw)
+            if r.seconds < best:
+                best, img, best_r = r.seconds, r.image, r
+        seconds += best
+        for key in stats:
+            stats[key] += int(best_r.stats.get(key, 0))
+        for stage, sec in best_r.stats.get("seconds_by_stage", {}).items():
+            stages[stage] = stages.get(stage, 0.0) + float(sec)
+        sq += crop_sq(img, parts)
+    row = {"label": label, "options": dict(kw), "seconds": seconds, "rmse": float(np.sqrt(sq / n)),
+           "processes": best_r.processes, "seconds_by_stage": stages, **stats}
+    log(f"  {name} {label}: RMSE {row['rmse']:.2e} in {seconds:.2f} s")
+    return row
+
+
+def cycles_series(views, crop_sq, n, spp, threshold, args, log, name):
+    """Cycles on the views at each of *spp* (adaptive sampling at noise *threshold* if > 0):
+    RMSE on the crops and seconds (median of 3 timed renders below 256 samples, 1 from there on)."""
+    spp = list(spp)
+    sq, secs, version = np.zeros(len(spp)), np.zeros(len(spp)), None
+    for sc, parts in views:
         series = {"samples": [], "times": [], "images": {}}
-        for group, repeats in (([v for v in spp if v < 256], 3), ([v for v in spp if v >= 256], 1)):
+        for group, repeats in (([v for v in spp if v < 256], 1 if args.quick else 3), ([v for v in spp if v >= 256], 1)):
             if group:
                 part = render_cycles_series(sc, group, script=SCRIPT, python=args.cycles_python,
-                                            settings=CyclesSettings(repeats=repeats))
+                                            settings=CyclesSettings(repeats=repeats, adaptive_threshold=threshold))
                 series["samples"] += list(part["samples"])
                 series["times"] += list(part["times"])
                 series["images"].update(part["images"])
-                series["blender_version"] = part.get("blender_version")
-        version = series.get("blender_version")
-        for i, s in enumerate(series["samples"]):
-            sq[i] += crop_sq(series["images"][s], parts)
+                version = part.get("blender_version")
+        for i, s_ in enumerate(series["samples"]):
+            sq[i] += crop_sq(series["images"][s_], parts)
             secs[i] += float(np.median(series["times"][i]))
-        log(f"  {name} {'frame' if full else 'crop'}: Cycles {spp} spp in "
-            f"{sum(float(np.median(t)) for t in series['times']):.0f} s")
-    cyc_err = np.sqrt(sq / n)
-    out["cycles"] = {"blender_version": version, "samples": spp, "seconds": secs.tolist(), "rmse": cyc_err.tolist()}
-    for row in rows:
-        row["cycles_seconds_equal_error"], row["cycles_status"] = _cycles_at(cyc_err, secs, row["rmse"])
-        row["speedup"] = (row["cycles_seconds_equal_error"] / row["seconds"]
-                          if row["cycles_seconds_equal_error"] else None)
+    kind = f"adaptive {threshold:g}" if threshold else "plain"
+    err = np.sqrt(sq / n)
+    floor = model_floor(spp, err)
+    log(f"  {name}: Cycles ({kind}) {spp} spp in {secs.sum():.0f} s, RMSE {np.sqrt(sq / n)}")
+    return {"blender_version": version, "samples": spp, "seconds": secs.tolist(), "rmse": err.tolist(),
+            "adaptive_threshold": threshold, "model_floor": floor}
+
+
+def model_floor(samples, rmse):
+    """Cycles' error that more samples would not remove (its converged image against the
+    truth), from its two highest sample counts assuming noise variance ~ 1/samples:
+    ``e^2 = f^2 + v / s`` solved for f (None with fewer than two counts; 0 if the two
+    points fall faster than that)."""
+    if len(samples) < 2:
+        return None
+    (s1, e1), (s2, e2) = sorted(zip(samples, rmse))[-2:]
+    f_sq = (s2 * e2 ** 2 - s1 * e1 ** 2) / (s2 - s1)
+    return float(np.sqrt(max(f_sq, 0.0)))
+
+
+def _equal_error_rows(out):
+    """Cycles' time at each parasat row's RMSE and at each RMSE level, plain and adaptive."""
+    rows = out["parasat"]
+    for key, suffix in (("cycles", ""), ("cycles_adaptive", "_adaptive")):
+        c = out.get(key)
+        if not c:
+            for row in rows:
+                row["cycles_seconds_equal_error" + suffix], row["cycles_status" + suffix] = None, "-"
+                row["speedup" + suffix] = None
+            continue
+        err, secs = np.asarray(c["rmse"]), np.asarray(c["seconds"])
+        for row in rows:
+            row["cycles_seconds_equal_error" + suffix], row["cycles_status" + suffix] = _cycles_at(err, secs, row["rmse"])
+            row["speedup" + suffix] = (row["cycles_seconds_equal_error" + suffix] / row["seconds"]
+                                       if row["cycles_seconds_equal_error" + suffix] else None)
     out["levels"] = []
     for level in LEVELS:
         ok = [r for r in rows if r["rmse"] <= level]
         best = min(ok, key=lambda r: r["seconds"]) if ok else None
-        cs, status = _cycles_at(cyc_err, secs, level)
-        out["levels"].append({"level": level, "parasat": best["label"] if best else None,
-                              "parasat_seconds": best["seconds"] if best else None, "cycles_seconds": cs,
-                              "cycles_status": status,
-                              "speedup": cs / best["seconds"] if best and cs else None,
-                              "resolved": level >= 2 * out["truth_residual_rmse"]})
-    return out
+        entry = {"level": level, "parasat": best["label"] if best else None,
+                 "parasat_seconds": best["seconds"] if best else None,
+                 "resolved": level >= 2 * out["truth_residual_rmse"]}
+        for key, suffix in (("cycles", ""), ("cycles_adaptive", "_adaptive")):
+            c = out.get(key)
+            cs, status = _cycles_at(np.asarray(c["rmse"]), np.asarray(c["seconds"]), level) if c else (None, "-")
+            entry["cycles_seconds" + suffix], entry["cycles_status" + suffix] = cs, status
+            entry["speedup" + suffix] = cs / best["seconds"] if best and cs else None
+        out["levels"].append(entry)
+
+
+PEAK_SCRIPT = """
+import resource, sys
+from parasat.render import render
+sys.path.insert(0, {here!r})
+from bench_viewer import bench_scene
+render(bench_scene({name!r}, {scale!r}), "msat")
+kb = lambda who: resource.getrusage(who).ru_maxrss
+print(kb(resource.RUSAGE_SELF), kb(resource.RUSAGE_CHILDREN))
+"""
+
+
+def peak_memory(name, scale):
+    """Peak resident memory (GB) of the default render of *name* in a fresh interpreter:
+    ``{"parent_gb", "worker_gb"}`` (the render process and its largest forked worker;
+    Linux ``ru_maxrss``)."""
+    import subprocess
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.join(REPO, "core"), os.environ.get("PYTHONPATH", "")]))
+    got = subprocess.run([sys.executable, "-c", PEAK_SCRIPT.format(here=HERE, name=name, scale=scale)],
+                         capture_output=True, text=True, env=env, check=True)
+    parent, worker = (int(v) for v in got.stdout.split()[-2:])
+    return {"parent_gb": parent / 2 ** 20, "worker_gb": worker / 2 ** 20}
 
 
 def _cycles_at(errors, seconds, target):
@@ -224,11 +326,11 @@ def _cycles_at(errors, seconds, target):
     return got["cost"], got["status"]
 
 
-def frame_cost(names, repeats, log):
+def frame_cost(names, repeats, log, scale=1.0):
     """Whole-frame time of the previous and the new default, interleaved, best of *repeats*."""
     out = []
     for name in names:
-        sc = builtin(name)
+        sc = bench_scene(name, scale)
         render(sc, "msat", **PREVIOUS)
         best = {"previous default": np.inf, "new default": np.inf}
         stats = {}
@@ -251,7 +353,7 @@ def frame_cost(names, repeats, log):
 def _frame_cost_of_rows(sr):
     """The cost entry of a scene rendered whole: its previous and new default rows."""
     rows = {r["label"]: r for r in sr["parasat"]}
-    prev, new = rows["previous default"], rows["new default"]
+    prev, new = rows["previous default"], rows["default"]
     return {"scene": sr["scene"], "previous_seconds": prev["seconds"], "new_seconds": new["seconds"],
             "ratio": new["seconds"] / prev["seconds"], "pixels_split": new["pixels_split"],
             "subpixels": new["subpixels"], "edge_pixels": new["edge_pixels"]}
@@ -271,11 +373,16 @@ def plot(result, path) -> None:
     scenes = result["scenes"]
     fig, axes = plt.subplots(1, len(scenes), figsize=(5.2 * len(scenes), 4.4), squeeze=False)
     for ax, sr in zip(axes[0], scenes):
-        c = sr["cycles"]
-        ax.loglog(c["seconds"], c["rmse"], "o-", color="tab:gray", label="Cycles 4.5 (2 cores)")
-        for s_, t_, e_ in zip(c["samples"], c["seconds"], c["rmse"]):
-            ax.annotate(f"{s_}", (t_, e_), textcoords="offset points", xytext=(4, 4), fontsize=7, color="tab:gray")
-        marks = {"previous default": ("s", "tab:red"), "new default": ("*", "tab:blue"),
+        for key, style, label in (("cycles", "o-", "Cycles 4.5 (2 cores)"),
+                                  ("cycles_adaptive", "o--", "Cycles 4.5 adaptive")):
+            c = sr.get(key)
+            if not c:
+                continue
+            ax.loglog(c["seconds"], c["rmse"], style, color="tab:gray", label=label, alpha=1.0 if key == "cycles" else 0.6)
+            for s_, t_, e_ in zip(c["samples"], c["seconds"], c["rmse"]):
+                ax.annotate(f"{s_}", (t_, e_), textcoords="offset points", xytext=(4, 4), fontsize=7, color="tab:gray")
+        marks = {"previous default": ("s", "tab:red"), "default": ("*", "tab:blue"), "new default": ("*", "tab:blue"),
+                 "tolerance 0.015": ("<", "tab:cyan"),
                  "tolerance 0.03": ("^", "tab:green"), "tolerance 0.12": ("v", "tab:orange"),
                  "tolerance 0.2": ("D", "tab:purple"), "tolerance 0.3": ("P", "tab:brown")}
         for r in sr["parasat"]:
@@ -300,42 +407,80 @@ def _s(v, fmt="{:.2f}"):
     return "-" if v is None else fmt.format(v)
 
 
+def _speedup_cell(seconds, status, speedup):
+    return f"{_s(seconds)} ({status}) | {_s(speedup, '{:.1f}x')}"
+
+
+def _scene_markdown(sr):
+    """The report's section of one scene."""
+    how = ("both renderers render the whole frame (timed whole), judged on the crops"
+           if sr.get("full_frame") else "both renderers render the crops (times summed)")
+    w, h = sr.get("resolution", VIEWER_FRAME)
+    lines = [f"## {sr['scene']}", "",
+             f"{w} x {h} frame, {sr.get('triangles', '?')} triangles. Crops (x0, y0, w, h): "
+             f"{[tuple(b) for b in sr['crops']]}, {sr['pixels']} pixels; {how}; truth k = {sr['k']} "
+             f"({sr['truth_seconds']:.0f} s), its residual (k against k/2) RMSE {sr['truth_residual_rmse']:.1e}.", "",
+             "| parasat | RMSE | s | edge pixels | split pixels | Cycles s at that RMSE | speed-up | "
+             "adaptive Cycles s | speed-up |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in sr["parasat"]:
+        lines.append(f"| {r['label']} | {r['rmse']:.2e} | {r['seconds']:.2f} | {r['edge_pixels']} | "
+                     f"{r['pixels_split']} | "
+                     f"{_speedup_cell(r['cycles_seconds_equal_error'], r['cycles_status'], r['speedup'])} | "
+                     f"{_speedup_cell(r.get('cycles_seconds_equal_error_adaptive'), r.get('cycles_status_adaptive', '-'), r.get('speedup_adaptive'))} |")
+    for key, title in (("cycles", "Cycles samples (plain)"), ("cycles_adaptive", "Cycles max samples (adaptive)")):
+        c = sr.get(key)
+        if not c:
+            continue
+        if key == "cycles_adaptive":
+            title += f", noise threshold {c['adaptive_threshold']:g}"
+        lines += ["", f"| {title} | " + " | ".join(str(v) for v in c["samples"]) + " |",
+                  "|---|" + "---:|" * len(c["samples"]),
+                  "| RMSE / s | " + " | ".join(f"{e:.2e} / {t:.1f}" for e, t in zip(c["rmse"], c["seconds"])) + " |"]
+    floor = (sr.get("cycles") or {}).get("model_floor")
+    if floor is not None:
+        lines += ["", f"Cycles' floor against the truth (from its two highest sample counts, noise variance ~ 1/spp): "
+                      f"{floor:.1e}; a level below it is reached by Cycles only by extrapolation."]
+    lines += ["", "| RMSE level | fastest parasat row | parasat s | Cycles s (plain) | speed-up | "
+              "Cycles s (adaptive) | speed-up |", "|---:|---|---:|---:|---:|---:|---:|"]
+    for lv in sr["levels"]:
+        note = "" if lv["resolved"] else " (under 2x the truth's residual)"
+        lines.append(f"| {lv['level']:g}{note} | {lv['parasat'] or 'none reaches it'} | {_s(lv['parasat_seconds'])} | "
+                     f"{_speedup_cell(lv['cycles_seconds'], lv['cycles_status'], lv['speedup'])} | "
+                     f"{_speedup_cell(lv.get('cycles_seconds_adaptive'), lv.get('cycles_status_adaptive', '-'), lv.get('speedup_adaptive'))} |")
+    default = next((r for r in sr["parasat"] if r["label"] == "default"), None)
+    if default and default.get("seconds_by_stage"):
+        stages = ", ".join(f"{k} {v:.2f}" for k, v in sorted(default["seconds_by_stage"].items(), key=lambda kv: -kv[1])
+                           if v >= 0.005)
+        lines += ["", f"Stage seconds of the default (summed over processes): {stages}."]
+    if sr.get("peak_memory"):
+        pm = sr["peak_memory"]
+        lines += ["", f"Peak resident memory of the default render in a fresh interpreter: {pm['parent_gb']:.2f} GB "
+                      f"(render process), {pm['worker_gb']:.2f} GB (largest worker)."]
+    return lines + [""]
+
+
 def markdown(result) -> str:
-    lines = ["# What the viewer sees: parasat against Cycles, side by side", "",
+    """The report (REPORT.md / VIEWER.md) of *result*."""
+    lines = ["# What accuracy costs: parasat against Cycles, side by side", "",
              f"Generated by `{result['command']}`, {result['started']} to {result['finished']} "
              f"({result['minutes']:.1f} min). {result['machine']}", "",
              "Method: see the docstring of `tests/bench/bench_viewer.py`. RMSE of what the viewer sees (the "
-             "image over the world colour) against the screen-space truth on crops of each 512 x 384 frame; "
+             "image over the world colour) against the screen-space truth on crops of each frame; "
              "times of whole frames, or summed over the crops where a scene is rendered as crops; parasat "
-             "on both cores (one process per core, render's default), Cycles on both cores.", ""]
+             "on both cores (one process per core, render's default), Cycles 4.5 on both cores, plain "
+             "sampling and adaptive sampling. Speed-up: Cycles' time at parasat's RMSE (log-log "
+             "interpolated between its sample counts; extrapolated along the last segment beyond them) over "
+             "parasat's time.", ""]
+    if result.get("quick"):
+        lines += ["**Quick mode** (`--quick`): frames scaled down, coarse truth, few Cycles samples: a smoke run "
+                  "of the pipeline, not a measurement.", ""]
     for sr in result["scenes"]:
-        how = ("both renderers render the whole 512 x 384 frame (timed whole), judged on the crops"
-               if sr.get("full_frame") else "both renderers render the crops (times summed)")
-        lines += [f"## {sr['scene']}", "",
-                  f"Crops (x0, y0, w, h): {[tuple(b) for b in sr['crops']]}, {sr['pixels']} pixels; {how}; truth k = {sr['k']} "
-                  f"({sr['truth_seconds']:.0f} s), its residual (k against k/2) RMSE {sr['truth_residual_rmse']:.1e}.",
-                  "", "| parasat | RMSE | s | edge pixels | split pixels | Cycles s at that RMSE | speed-up |",
-                  "|---|---:|---:|---:|---:|---:|---:|"]
-        for r in sr["parasat"]:
-            lines.append(f"| {r['label']} | {r['rmse']:.2e} | {r['seconds']:.2f} | {r['edge_pixels']} | "
-                         f"{r['pixels_split']} | {_s(r['cycles_seconds_equal_error'])} ({r['cycles_status']}) | "
-                         f"{_s(r['speedup'], '{:.1f}x')} |")
-        c = sr["cycles"]
-        lines += ["", "| Cycles samples | " + " | ".join(str(s) for s in c["samples"]) + " |",
-                  "|---|" + "---:|" * len(c["samples"]),
-                  "| RMSE / s | " + " | ".join(f"{e:.2e} / {t:.1f}" for e, t in zip(c["rmse"], c["seconds"])) + " |",
-                  "", "| RMSE level | fastest parasat row | parasat s | Cycles s | speed-up |", "|---:|---|---:|---:|---:|"]
-        for lv in sr["levels"]:
-            note = "" if lv["resolved"] else " (under 2x the truth's residual)"
-            lines.append(f"| {lv['level']:g}{note} | {lv['parasat'] or 'none reaches it'} | "
-                         f"{_s(lv['parasat_seconds'])} | {_s(lv['cycles_seconds'])} ({lv['cycles_status']}) | "
-                         f"{_s(lv['speedup'], '{:.1f}x')} |")
-        lines.append("")
-    lines += ["![RMSE against seconds: Cycles' curve and the parasat rows per scene](viewer-pareto.png)", "",
-              "The plot (`viewer-pareto.png`): RMSE against seconds, log-log; Cycles' series labelled by samples "
+        lines += _scene_markdown(sr)
+    lines += [f"![RMSE against seconds: Cycles' curve and the parasat rows per scene]({result.get('plot', 'viewer-pareto.png')})", "",
+              "The plot: RMSE against seconds, log-log; Cycles' series labelled by samples "
               "per pixel; dotted lines at the RMSE levels; shaded: under twice the truth's residual.", ""]
-    lines += ["## Cost of the new default (whole 512 x 384 frames)", "",
-              "| scene | previous default s | new default s | ratio | split pixels -> sub-pixels | edge pixels |",
+    lines += ["## Cost of the default against the previous default (whole frames)", "",
+              "| scene | previous default s | default s | ratio | split pixels -> sub-pixels | edge pixels |",
               "|---|---:|---:|---:|---:|---:|"]
     for c in result["cost"]:
         lines.append(f"| {c['scene']} | {c['previous_seconds']:.2f} | {c['new_seconds']:.2f} | {c['ratio']:.2f}x | "
@@ -343,26 +488,54 @@ def markdown(result) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv=None):
+#: The files the run writes into ``--out``.
+REPORT_JSON, REPORT_MD, REPORT_PLOT = "report.json", "REPORT.md", "report-pareto.png"
+
+
+def parse_args(argv):
+    """The command line (``--quick`` fills in the quick mode's scale, truth k, samples and rows)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", default=os.path.join(REPO, "bench", "crops"))
+    ap.add_argument("--out", default=os.path.join(REPO, "bench"))
     ap.add_argument("--cache", default=os.path.join(REPO, "out", "viewer-cache"),
                     help="keep the truths here and reuse them ('' for none)")
     ap.add_argument("--scenes", nargs="+", default=list(CROPS))
+    ap.add_argument("--quick", action="store_true", help="smoke run: frames x0.25, truth k 4, Cycles 1 and 4 spp")
+    ap.add_argument("--scale", type=float, default=None, help="frame and crop scale (default 1: 512 x 384)")
     ap.add_argument("--truth-k", type=int, default=None,
                     help="supersampling of every scene's truth (default: CROPS, 32 on checker-plane, 16 else)")
     ap.add_argument("--repeats", type=int, default=3, help="timed parasat renders per crop (best counts)")
     ap.add_argument("--frame-repeats", type=int, default=2, help="timed parasat renders per whole frame")
     ap.add_argument("--cycles-samples", nargs="+", type=int, default=None,
                     help="Cycles samples per pixel (default: CYCLES_SAMPLES of each scene)")
+    ap.add_argument("--adaptive-samples", nargs="*", type=int, default=None,
+                    help="maximum samples of the adaptive Cycles series (default ADAPTIVE_SAMPLES; none: no series)")
     ap.add_argument("--cycles-python", default=sys.executable)
     ap.add_argument("--full-frame", nargs="*", default=list(CROPS),
                     help="scenes both renderers render whole (timed whole, judged on the crops)")
+    ap.add_argument("--no-memory", dest="memory", action="store_false",
+                    help="skip the peak-memory render (a fresh interpreter per scene)")
     ap.add_argument("--replot", action="store_true",
-                    help="only rewrite VIEWER.md and the plot from OUT/viewer.json (no rendering)")
+                    help=f"only rewrite {REPORT_MD} and the plot from OUT/{REPORT_JSON} (no rendering)")
     a = ap.parse_args(argv)
+    a.settings = QUICK_SETTINGS if a.quick else SETTINGS
+    if a.quick:
+        a.scale = a.scale or QUICK_SCALE
+        a.truth_k = a.truth_k or QUICK_K
+        a.cycles_samples = a.cycles_samples or QUICK_SAMPLES
+        a.adaptive_samples = QUICK_SAMPLES[-1:] if a.adaptive_samples is None else a.adaptive_samples
+        a.repeats, a.frame_repeats = 1, 1
+    a.scale = a.scale or 1.0
+    unknown = [n for n in a.scenes if n not in CROPS]
+    if unknown:
+        ap.error(f"unknown scene(s) {unknown}; the bench scenes are {list(CROPS)}")
+    return a
+
+
+def main(argv=None):
+    """Run the bench (or ``--replot``) and write ``OUT/REPORT.md``, ``OUT/report.json`` and the plot."""
+    a = parse_args(argv)
     if a.replot:
-        with open(os.path.join(a.out, "viewer.json")) as f:
+        with open(os.path.join(a.out, REPORT_JSON)) as f:
             result = json.load(f)
         _write_report(result, a.out)
         return
@@ -379,23 +552,25 @@ def main(argv=None):
 
     result = {"command": "python tests/bench/bench_viewer.py " + " ".join(argv if argv is not None else sys.argv[1:]),
               "started": started, "machine": f"{os.cpu_count()} cores, {platform.platform()}, numpy {np.__version__}.",
+              "quick": a.quick, "scale": a.scale, "plot": REPORT_PLOT,
               "scenes": [scene_run(name, a, log) for name in a.scenes]}
     # the whole-frame rows of the previous and the new default are the cost comparison;
     # scenes judged on crops are timed whole here
     result["cost"] = [_frame_cost_of_rows(sr) for sr in result["scenes"] if sr["full_frame"]] + \
-        frame_cost([n for n in a.scenes if n not in a.full_frame], a.repeats, log)
+        frame_cost([n for n in a.scenes if n not in a.full_frame], a.repeats, log, a.scale)
     result["finished"] = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     result["minutes"] = (time.time() - t0) / 60.0
-    with open(os.path.join(a.out, "viewer.json"), "w") as f:
+    with open(os.path.join(a.out, REPORT_JSON), "w") as f:
         json.dump(result, f, indent=1)
     _write_report(result, a.out)
+    return result
 
 
 def _write_report(result, out):
-    """Write OUT/VIEWER.md and OUT/viewer-pareto.png from *result* and print the tables."""
-    plot(result, os.path.join(out, "viewer-pareto.png"))
+    """Write OUT/REPORT.md and the plot from *result* and print the tables."""
+    plot(result, os.path.join(out, REPORT_PLOT))
     md = markdown(result)
-    with open(os.path.join(out, "VIEWER.md"), "w") as f:
+    with open(os.path.join(out, REPORT_MD), "w") as f:
         f.write(md)
     print(md)
 

@@ -156,11 +156,15 @@ class CyclesSettings:
         Cycles seed (0..2**31-1), the same for every render (not animated).
     threads : int
         Cycles CPU threads, 0 = all cores.
+    adaptive_threshold : float
+        Cycles adaptive sampling's noise threshold in [0, 1); 0 = plain sampling (every
+        pixel gets the sample count), else the sample counts are each pixel's maximum.
     """
 
     repeats: int = 5
     seed: int = 0
     threads: int = 0
+    adaptive_threshold: float = 0.0
 
 
 def render_cycles_series(scene, samples: Sequence[int], *, script: str, python: str = sys.executable,
@@ -234,7 +238,8 @@ def render_cycles_series(scene, samples: Sequence[int], *, script: str, python: 
         out_path = os.path.join(tmp, "result.npz")
         scene.save(scene_path)
         args = ["--scene", scene_path, "--out", out_path, "--samples", *map(str, values),
-                "--repeats", str(repeats), "--seed", str(int(settings.seed)), "--threads", str(int(settings.threads))]
+                "--repeats", str(repeats), "--seed", str(int(settings.seed)), "--threads", str(int(settings.threads)),
+                "--adaptive-threshold", repr(float(settings.adaptive_threshold))]
         cmd = _child_command(python, script, args)
         _run_child(cmd, python, timeout, progress)
         if not os.path.isfile(out_path):
@@ -255,6 +260,9 @@ def _check_settings(settings: CyclesSettings, timeout) -> None:
         raise ValueError(f"threads must be an integer in 0..{MAX_THREADS} (0 = all cores), got {threads!r}")
     if timeout is not None and not timeout > 0:
         raise ValueError(f"timeout must be > 0 seconds or None, got {timeout!r}")
+    if not 0.0 <= float(settings.adaptive_threshold) < 1.0:
+        raise ValueError(f"adaptive_threshold must be in [0, 1) (0 = plain sampling), "
+                         f"got {settings.adaptive_threshold!r}")
 
 
 def _child_command(python: str, script: str, args) -> list:
