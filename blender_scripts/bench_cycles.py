@@ -18,7 +18,8 @@ EMISSION as an **Emission** shader (strength = the material's ``emission_strengt
 DIFFUSE as a **Diffuse BSDF** of roughness 0 (Lambert; no specular lobe, unlike the
 Principled BSDF), PRINCIPLED as a **Principled BSDF** with the material's constant
 parameters (Blender 4.x sockets; parameter images, normal maps and node chains are not
-carried over). The colour is an Image Texture node with **Closest** interpolation and
+carried over). The colour is an Image Texture node with the material's interpolation
+(Linear: Cycles' bilinear lookup; any other: Closest) and
 the texture's wrap mode (repeat, extend, clip, mirror -> REPEAT, EXTEND, CLIP, MIRROR),
 reading a float (linear) image made of the core texture's texels, rows kept (core row 0
 = v = 0 = Blender's first pixel row); materials without a texture use their
@@ -36,7 +37,7 @@ the pixel square of what the camera sees with parasat's shading model: the estim
 the bench's screen-space truth.
 
 Not simulated: the texture's and the material's alpha (the surface is opaque), the
-node's Linear interpolation (always Closest).
+node's Cubic and Smart interpolation (read as Closest).
 
 Timing and output
 -----------------
@@ -245,26 +246,27 @@ def emission_material(bpy, name, image=None, color=(1.0, 1.0, 1.0, 1.0), strengt
     return bmat
 
 
-def diffuse_material(bpy, name, image=None, color=(0.8, 0.8, 0.8, 1.0), extension="REPEAT"):
+def diffuse_material(bpy, name, image=None, color=(0.8, 0.8, 0.8, 1.0), extension="REPEAT",
+                     interpolation="Closest"):
     """A material whose only shader is a Diffuse BSDF (roughness 0: Lambert), coloured by
-    a Closest Image Texture node on *image* (with *extension*), or by the plain RGBA
-    *color* when *image* is None. No specular lobe, unlike a Principled BSDF."""
+    an Image Texture node on *image* (with *extension* and *interpolation*), or by the plain
+    RGBA *color* when *image* is None. No specular lobe, unlike a Principled BSDF."""
     bmat, bsdf = _single_shader_material(bpy, name, "ShaderNodeBsdfDiffuse", "BSDF", "Color", color, image,
-                                         "Closest", extension)
+                                         interpolation, extension)
     bsdf.inputs["Roughness"].default_value = 0.0
     return bmat
 
 
-def principled_material(bpy, name, mat, image=None, extension="REPEAT"):
+def principled_material(bpy, name, mat, image=None, extension="REPEAT", interpolation="Closest"):
     """A Principled BSDF material with core material *mat*'s constant parameters (metallic,
     roughness, IOR, specular IOR level and tint, emission colour, multiscatter or single GGX),
-    its Base Color from a Closest Image Texture node on *image* (with *extension*), or from
-    *mat*'s base colour when *image* is None."""
+    its Base Color from an Image Texture node on *image* (with *extension* and
+    *interpolation*), or from *mat*'s base colour when *image* is None."""
     import numpy as np
 
     color = tuple(float(c) for c in np.asarray(mat.base_color, dtype=np.float64)[:3]) + (1.0,)
     bmat, bsdf = _single_shader_material(bpy, name, "ShaderNodeBsdfPrincipled", "BSDF", "Base Color", color,
-                                         image, "Closest", extension)
+                                         image, interpolation, extension)
     bsdf.distribution = "MULTI_GGX" if mat.glossy_multiscatter else "GGX"
     values = {"Metallic": mat.metallic, "Roughness": mat.roughness, "IOR": mat.ior,
               "Specular IOR Level": mat.specular_ior_level}
@@ -280,8 +282,8 @@ def principled_material(bpy, name, mat, image=None, extension="REPEAT"):
 
 def make_material(bpy, mat, index):
     """The Cycles material of core material *mat*: Emission (EMISSION), Diffuse BSDF
-    (DIFFUSE) or Principled BSDF (PRINCIPLED, Blender 4.x sockets), coloured by a Closest
-    image texture or its base colour."""
+    (DIFFUSE) or Principled BSDF (PRINCIPLED, Blender 4.x sockets), coloured by an image
+    texture of the material's interpolation or its base colour."""
     name = f"bench_{index}_{mat.name}"
     diffuse = mat.shading == "DIFFUSE"
     if mat.shading == "PRINCIPLED" and mat.image is None:
@@ -300,12 +302,16 @@ def make_material(bpy, mat, index):
     image = bpy.data.images.new(f"bench_tex_{index}", w, h, alpha=True, float_buffer=True)
     image.pixels.foreach_set(rgba.reshape(-1))
     image.update()
+    # Cycles' own lookup of the node's interpolation: Linear is the bilinear interpolation (no
+    # mip-maps on the CPU), anything else is read as Closest
+    interpolation = "Linear" if mat.image.interpolation == "Linear" else "Closest"
+    extension = WRAP_EXTENSIONS[tex.wrap]
     if diffuse:
-        return diffuse_material(bpy, name, image, extension=WRAP_EXTENSIONS[tex.wrap])
+        return diffuse_material(bpy, name, image, extension=extension, interpolation=interpolation)
     if mat.shading == "PRINCIPLED":
-        return principled_material(bpy, name, mat, image, extension=WRAP_EXTENSIONS[tex.wrap])
-    return emission_material(bpy, name, image, strength=mat.emission_strength, interpolation="Closest",
-                             extension=WRAP_EXTENSIONS[tex.wrap])
+        return principled_material(bpy, name, mat, image, extension=extension, interpolation=interpolation)
+    return emission_material(bpy, name, image, strength=mat.emission_strength, interpolation=interpolation,
+                             extension=extension)
 
 
 def build_scene(bpy, core):

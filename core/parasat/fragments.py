@@ -47,6 +47,7 @@ keep one footprint.
 """
 from __future__ import annotations
 
+import collections
 from dataclasses import dataclass, replace
 from typing import List, Optional
 
@@ -261,6 +262,9 @@ class EdgeContext:
     max_footprint: float
     holdout: np.ndarray
     merge_surfaces: bool = False
+    #: material indices of float images read by Cycles' Linear lookup (rule "bilinear"):
+    #: their minified fragments average the bilinear interpolation, not the texels.
+    linear_images: frozenset = frozenset()
 
 
 @dataclass
@@ -417,6 +421,31 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
     rule = ctx.rules.get(mi, "filter")
     jac_tex = smp.jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
     mag = filt.is_magnified(jac_tex) if rule == "bilinear" else np.zeros(n, dtype=bool)
+    if mag.any():
+        m = np.nonzero(mag)[0]
+        out[m] = filt.filter_footprints(tex, smp.uv[m], smp.jacobian[m], "bilinear")
+    if ctx.linear_images and mi in ctx.linear_images:
+        # Cycles' Linear lookup of a float image: bilinear interpolation is the texels' box
+        # reconstruction blurred by one texel, so the average over a fragment is the mean of
+        # the box averages over the fragment moved by 2 x 2 Gauss offsets within one texel
+        g = 0.5 / np.sqrt(3.0) / np.array([tex.width, tex.height], dtype=np.float64)
+        acc = np.zeros_like(out)
+        for k, (dx, dy) in enumerate(((-1, -1), (-1, 1), (1, -1), (1, 1))):
+            part = np.zeros_like(out)
+            _minified_values(ctx, res, cell_size, tex, units, replace(smp, uv=smp.uv - g * np.array([dx, dy])), mag,
+                             stats if k == 0 else collections.Counter(), part)
+            acc += 0.25 * part
+        out[~mag] = acc[~mag]
+    else:
+        _minified_values(ctx, res, cell_size, tex, units, smp, mag, stats, out)
+    return out
+
+
+def _minified_values(ctx: EdgeContext, res, cell_size, tex, units: Units, smp, mag, stats, out):
+    """Fill the rows of *out* that are not magnified (*mag*) with the texture average over
+    each unit's visible region (see :func:`_texture_values`)."""
+    n = units.triangle.size
+    jac_tex = smp.jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
     cheap = _cheap_fragments(ctx, units.cell, units.area, cell_size)
     if ctx.method not in BOX_METHODS:
         cheap[:] = True  # not a box filter: the method itself at each fragment's own footprint
@@ -439,9 +468,6 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
         out[b] = filt.filter_footprints(tex, uvb, jbox, ctx.method, **ctx.filter_options)
         stats["edge_fragments_boxed"] += int(b.size)
     cheap |= boxed
-    if mag.any():
-        m = np.nonzero(mag)[0]
-        out[m] = filt.filter_footprints(tex, smp.uv[m], smp.jacobian[m], "bilinear")
     if (cheap & ~boxed).any():
         c = np.nonzero(cheap & ~boxed)[0]
         scale = np.sqrt(np.maximum(units.area[c], 0.0))[:, None, None]
@@ -467,7 +493,6 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
             exact = exact[~big]
     if exact.size:
         out[exact] = _piece_values(ctx, res, tex, units, exact, smp, stats)
-    return out
 
 
 def _cheap_fragments(ctx: EdgeContext, cell, area, cell_size):

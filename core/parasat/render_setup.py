@@ -181,11 +181,13 @@ def _edge_context(scene: Scene, plan: RenderPlan, table: MaterialTable) -> EdgeC
     textures = {mi: (None if _texel_step_only(mats[mi].image)
                      else texel.filter_texture(mats[mi].image, mats[mi].texture_alpha))
                 for mi in table.textures}
+    linear = frozenset(mi for mi, tex in textures.items() if tex is not None and mats[mi].image.interpolation == "Linear"
+                       and table.magnification.get(mi) == "bilinear")
     cov = plan.coverage or {}
     return EdgeContext(scene=scene, textures=textures, rules=dict(table.magnification), method=plan.method,
                        filter_options=dict(plan.filter_options), tolerance=cov.get("tolerance"),
                        max_footprint=plan.options["max_footprint"], holdout=mesh_holdout(scene),
-                       merge_surfaces=bool(cov.get("merge_surfaces")))
+                       merge_surfaces=bool(cov.get("merge_surfaces")), linear_images=linear)
 
 
 def _texel_step_only(image) -> bool:

@@ -240,6 +240,31 @@ def _texel_extent(tex, jacobian) -> np.ndarray:
     return np.abs(jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]).sum(axis=2).max(axis=1)
 
 
+#: Minified footprints of a float Linear image up to this many texels across are the mean of
+#: the box averages of the footprint shifted by 2 x 2 Gauss points of one texel
+#: (:func:`_shifted_box_average`); larger ones box-filter the cell means.
+SHIFTED_TEXELS = 16.0
+
+
+def _shifted_box_average(image, spec, uv, jacobian, corners) -> np.ndarray:
+    """The pixel average of the bilinear interpolation of a float image over minified
+    footprints (n, 4): bilinear interpolation is the texels' box reconstruction blurred
+    by a one-texel box, so its average over a footprint is the mean, over offsets s in
+    [-1/2, 1/2]^2 texels, of the box average over the footprint moved by s; the mean is
+    taken at 2 x 2 Gauss-Legendre offsets (exact to third order in the offset)."""
+    tex = filter_texture(image, spec.use)
+    g = 0.5 / np.sqrt(3.0)
+    shifts = np.array([[-g, -g], [-g, g], [g, -g], [g, g]]) / np.array([tex.width, tex.height], dtype=np.float64)
+    n = uv.shape[0]
+    if corners is not None:
+        vals = filt.filter_quads(tex, (corners[None, :, :, :] - shifts[:, None, None, :]).reshape(4 * n, 4, 2))
+    else:  # one call over the four shifted copies
+        vals = filt.filter_footprints(tex, (uv[None, :, :] - shifts[:, None, :]).reshape(4 * n, 2),
+                                      np.broadcast_to(jacobian, (4,) + jacobian.shape).reshape(4 * n, 2, 2),
+                                      spec.method, **spec.options)
+    return _rgba(vals, tex).reshape(4, n, 4).mean(axis=0)
+
+
 def _few_texel_average(image, use, uv, jacobian) -> np.ndarray:
     """:func:`_encoded_pixel_average` with 2 Gauss points per texel across the footprint (at least 3)."""
     extent = _texel_extent(image.srgb_encoded, jacobian)
@@ -313,6 +338,25 @@ def cell_mean_texture(image, use: str) -> Texture:
     return enc.table(f"cell-mean-{use.lower()}{suffix}", build)
 
 
+def linear_cell_mean_texture(image, use: str) -> Texture:
+    """Texture of the mean of the bilinear interpolation of a float image over each cell
+    between texel centres: the mean of the cell's four corner texels of
+    :func:`filter_texture` (exact for a linear quantity), cell (i, j) spanning texel
+    centres (i, j) to (i + 1, j + 1) as in :func:`cell_mean_texture`. Box-filtering it,
+    shifted by half a texel, gives the pixel average of Cycles' Linear lookup of minified
+    float images up to the cells a footprint covers in part. Cached on the filter texture
+    (``tables_built`` records ``"linear-cell-mean"``)."""
+    base = filter_texture(image, use)
+
+    def build(t):
+        px = np.asarray(t.pixels, dtype=np.float64)
+        right = _neighbour(px, 1, t.wrap)
+        mean = 0.25 * (px + right + _neighbour(px, 0, t.wrap) + _neighbour(right, 0, t.wrap))
+        return Texture(mean, wrap=t.wrap, name=f"{t.name} (cell means)")
+
+    return base.table("linear-cell-mean", build)
+
+
 @dataclass(frozen=True)
 class _LookupSpec:
     """The per-lookup constants of one :func:`surface_rgba` call.
@@ -345,6 +389,9 @@ def _lookup_one(image, spec, uv, jacobian, corners, bilinear_mask):
     """
     use, method, options, quad = spec.use, spec.method, spec.options, corners is not None
     encoded_linear = image.srgb_encoded is not None and image.interpolation == "Linear"
+    # a float image read by Cycles' Linear lookup (the material's rule): the pixel average of
+    # the bilinear interpolation, not of the texels
+    float_linear = image.srgb_encoded is None and image.interpolation == "Linear" and spec.magnification == "bilinear"
     n = uv.shape[0]
     out = np.empty((n, 4))
     b = np.nonzero(bilinear_mask)[0]
@@ -359,9 +406,14 @@ def _lookup_one(image, spec, uv, jacobian, corners, bilinear_mask):
         few = _texel_extent(image.srgb_encoded, jacobian[rest]) <= FEW_TEXELS
         out[rest[few]] = _few_texel_average(image, use, uv[rest[few]], jacobian[rest[few]])
         rest = rest[~few]
+    if rest.size and float_linear:
+        mid = _texel_extent(image.texture, jacobian[rest]) <= SHIFTED_TEXELS
+        idx = rest[mid]
+        out[idx] = _shifted_box_average(image, spec, uv[idx], jacobian[idx], None if corners is None else corners[idx])
+        rest = rest[~mid]
     if rest.size:
-        if encoded_linear:  # area average of the cell means, half a texel off
-            tex = cell_mean_texture(image, use)
+        if encoded_linear or float_linear:  # area average of the cell means, half a texel off
+            tex = cell_mean_texture(image, use) if encoded_linear else linear_cell_mean_texture(image, use)
             shift = 0.5 / np.array([tex.width, tex.height], dtype=np.float64)
         else:
             tex = filter_texture(image, use)

@@ -276,8 +276,10 @@ def _equal_error_rows(out):
                 row["speedup" + suffix] = None
             continue
         err, secs = np.asarray(c["rmse"]), np.asarray(c["seconds"])
+        floor = out["cycles"].get("model_floor")
         for row in rows:
-            row["cycles_seconds_equal_error" + suffix], row["cycles_status" + suffix] = _cycles_at(err, secs, row["rmse"])
+            row["cycles_seconds_equal_error" + suffix], row["cycles_status" + suffix] = _cycles_at(err, secs, row["rmse"],
+                                                                                                   floor)
             row["speedup" + suffix] = (row["cycles_seconds_equal_error" + suffix] / row["seconds"]
                                        if row["cycles_seconds_equal_error" + suffix] else None)
     out["levels"] = []
@@ -289,7 +291,8 @@ def _equal_error_rows(out):
                  "resolved": level >= 2 * out["truth_residual_rmse"]}
         for key, suffix in (("cycles", ""), ("cycles_adaptive", "_adaptive")):
             c = out.get(key)
-            cs, status = _cycles_at(np.asarray(c["rmse"]), np.asarray(c["seconds"]), level) if c else (None, "-")
+            cs, status = (_cycles_at(np.asarray(c["rmse"]), np.asarray(c["seconds"]), level,
+                                     out["cycles"].get("model_floor")) if c else (None, "-"))
             entry["cycles_seconds" + suffix], entry["cycles_status" + suffix] = cs, status
             entry["speedup" + suffix] = cs / best["seconds"] if best and cs else None
         out["levels"].append(entry)
@@ -319,9 +322,19 @@ def peak_memory(name, scale):
     return {"parent_gb": parent / 2 ** 20, "worker_gb": worker / 2 ** 20}
 
 
-def _cycles_at(errors, seconds, target):
+#: Extrapolating Cycles' cost to an error is refused under this multiple of its model floor
+#: (:func:`model_floor`): more samples approach the floor, they do not pass it.
+FLOOR_MARGIN = 1.25
+
+
+def _cycles_at(errors, seconds, target, floor=None):
+    """Cycles' seconds at RMSE *target* and how they were found: interpolated log-log, the first
+    point, extrapolated along the last segment, or ``"beyond Cycles' floor"`` (None) when the
+    target is under FLOOR_MARGIN x its floor and its points do not reach it."""
     got = equal_error(errors, seconds, target)
     if got["status"] == "not-reached":
+        if floor is not None and target < FLOOR_MARGIN * floor:
+            return None, "beyond Cycles' floor"
         got = extrapolate_cost(errors, seconds, target)
     return got["cost"], got["status"]
 

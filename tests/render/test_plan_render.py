@@ -214,8 +214,10 @@ def test_progress_and_cancel():
         calls.append(1)
         return len(calls) > 3
 
+    # one process: should_cancel is then called once per tile (the forked parent also polls it
+    # while it waits, as often as the machine's load makes it wait)
     with pytest.raises(RenderCancelled, match="3 of 12"):
-        render(scene, "point", tile_size=10, should_cancel=cancel)
+        render(scene, "point", tile_size=10, should_cancel=cancel, processes=1)
 
 
 def test_tile_size_and_chunking_do_not_change_the_image():
