@@ -168,8 +168,7 @@ def _triangle_frame(mesh, camera):
     corner normals (T, 3, 3) (the flat normal where the mesh has none)."""
     tri = mesh.triangles
     pos = mesh.positions
-    _, weld = np.unique(pos, axis=0, return_inverse=True)
-    tv = np.asarray(weld).reshape(-1)[tri]  # (T, 3) welded vertex ids
+    tv = _weld(pos)[tri]  # (T, 3) welded vertex ids
     pw = pos[tri]
     nrm = np.cross(pw[:, 1] - pw[:, 0], pw[:, 2] - pw[:, 0])
     m = np.asarray(camera.matrix_world, dtype=np.float64)
@@ -189,6 +188,21 @@ def _triangle_frame(mesh, camera):
     return tv, pw, facing > 0, solid, cn
 
 
+def _weld(pos) -> np.ndarray:
+    """Welded vertex ids (V,) of positions *pos* (V, 3): equal positions share an id, ids
+    numbered in the lexicographic order of the positions (those of
+    ``np.unique(pos, axis=0, return_inverse=True)``, without its row-record sort)."""
+    if pos.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.lexsort((pos[:, 2], pos[:, 1], pos[:, 0]))
+    p = pos[order]
+    new = np.ones(p.shape[0], dtype=bool)
+    new[1:] = (p[1:] != p[:-1]).any(axis=1)
+    weld = np.empty(p.shape[0], dtype=np.int64)
+    weld[order] = np.cumsum(new) - 1
+    return weld
+
+
 def _edge_groups(tv, solid):
     """The half-edges (corner k -> k+1) of the *solid* triangles grouped by welded edge.
 
@@ -206,7 +220,8 @@ def _edge_groups(tv, solid):
     c_hi = np.where(swap, ka, kb)
     keep = (lo != hi) & solid[ti]
     ti, lo, hi, c_lo, c_hi = ti[keep], lo[keep], hi[keep], c_lo[keep], c_hi[keep]
-    order = np.lexsort((ti, hi, lo))
+    # by edge (lo, hi), then triangle: ti is ascending already, so a stable sort keeps it
+    order = np.argsort(lo * (int(hi.max(initial=0)) + 1) + hi, kind="stable")
     ti, lo, hi, c_lo, c_hi = ti[order], lo[order], hi[order], c_lo[order], c_hi[order]
     new = np.ones(lo.size, dtype=bool)
     new[1:] = (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])
@@ -246,44 +261,66 @@ def jacobian_jumps(mesh, camera, t1, t2, ca, cb) -> np.ndarray:
     """
     w2c = camlib.world_to_camera(camera)
     sx, _ox, sy, _oy = camlib.camera_to_pixel_affine(camera)
-    pc = mesh.positions[mesh.triangles[np.concatenate([t1, t2])]] @ w2c[:3, :3].T + w2c[:3, 3]
-    uv = mesh.uvs[np.concatenate([t1, t2])]
+    t1, t2 = np.asarray(t1, dtype=np.int64), np.asarray(t2, dtype=np.int64)
     n_e = t1.size
+    if n_e == 0:
+        return np.zeros(0)
+    pv = mesh.positions @ w2c[:3, :3].T + w2c[:3, 3]  # camera space, once per vertex
+    tri = mesh.triangles[t1]
     idx = np.arange(n_e)
-    mid = 0.5 * (pc[idx, ca] + pc[idx, cb])
+    mid = 0.5 * (pv[tri[idx, ca]] + pv[tri[idx, cb]])
     if camera.type == "ORTHO":
         ray, scale = np.broadcast_to(np.array([0.0, 0.0, -1.0]), mid.shape), np.ones(n_e)
     else:
         scale = -mid[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             ray = mid / scale[:, None]
-    e1, e2 = pc[:, 1] - pc[:, 0], pc[:, 2] - pc[:, 0]
-    nrm = np.cross(e1, e2)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        # G e1 = duv1, G e2 = duv2, G n = 0 in closed form, through the dual basis of
-        # (e1, e2, n): a1 = e2 x n / |n|^2, a2 = n x e1 / |n|^2 (no LAPACK: a batched
-        # 3 x 3 solve goes through the BLAS thread pool, see parasat.threads)
-        nn = (nrm * nrm).sum(axis=1)
-        ok = nn > 0
-        inv = 1.0 / np.where(ok, nn, 1.0)
-        a1 = np.cross(e2, nrm) * inv[:, None]
-        a2 = np.cross(nrm, e1) * inv[:, None]
-        grad = (uv[:, 1] - uv[:, 0])[:, :, None] * a1[:, None, :] + (uv[:, 2] - uv[:, 0])[:, :, None] * a2[:, None, :]
-        grad[~ok] = 0.0
-        r2 = np.concatenate([ray, ray])
-        s2 = np.concatenate([scale, scale])
-        nr = (nrm * r2).sum(axis=1)
-        proj = np.eye(3)[None] - r2[:, :, None] * nrm[:, None, :] / nr[:, None, None]
-        dxds = s2[:, None, None] * proj[:, :, :2] * np.array([1.0 / sx, 1.0 / sy])[None, None, :]
-        jac = np.einsum("mij,mjk->mik", grad, dxds)
-        j1, j2 = jac[:n_e], jac[n_e:]
-        size = np.maximum(np.linalg.norm(j1, axis=(1, 2)), np.linalg.norm(j2, axis=(1, 2)))
-        rel = np.where(size > 0, np.linalg.norm(j2 - j1, axis=(1, 2)) / np.where(size > 0, size, 1.0), 0.0)
-    valid = ok[:n_e] & ok[n_e:]
+        grad, nrm, ok = _map_gradients(mesh, pv)
+        j1 = _edge_jacobian(grad[t1], nrm[t1], ray, scale, (sx, sy))
+        j2 = _edge_jacobian(grad[t2], nrm[t2], ray, scale, (sx, sy))
+        ok1, ok2 = ok[t1], ok[t2]
+        n1, n2 = np.sqrt((j1 * j1).sum(axis=(1, 2))), np.sqrt((j2 * j2).sum(axis=(1, 2)))
+        size = np.maximum(n1, n2)
+        d = j2 - j1
+        rel = np.where(size > 0, np.sqrt((d * d).sum(axis=(1, 2))) / np.where(size > 0, size, 1.0), 0.0)
     finite = np.isfinite(j1).all(axis=(1, 2)) & np.isfinite(j2).all(axis=(1, 2))
     # a Jacobian that is not finite is a plane seen edge-on at the edge: as far from
     # linear as a fold gets
-    return np.where(valid, np.where(finite, rel, np.inf), 0.0)
+    return np.where(ok1 & ok2, np.where(finite, rel, np.inf), 0.0)
+
+
+def _map_gradients(mesh, pv):
+    """Per triangle of *mesh* (camera-space vertices *pv*): the UV gradient G (T, 2, 3)
+    along its plane, its unnormalised normal n (T, 3) and whether it is not degenerate
+    (T,) bool (G = 0 where it is)."""
+    pc = pv[mesh.triangles]
+    uv = mesh.uvs
+    e1, e2 = pc[:, 1] - pc[:, 0], pc[:, 2] - pc[:, 0]
+    nrm = np.cross(e1, e2)
+    # G e1 = duv1, G e2 = duv2, G n = 0 in closed form, through the dual basis of
+    # (e1, e2, n): a1 = e2 x n / |n|^2, a2 = n x e1 / |n|^2 (no LAPACK: a batched
+    # 3 x 3 solve goes through the BLAS thread pool, see parasat.threads)
+    nn = (nrm * nrm).sum(axis=1)
+    ok = nn > 0
+    inv = 1.0 / np.where(ok, nn, 1.0)
+    a1 = np.cross(e2, nrm) * inv[:, None]
+    a2 = np.cross(nrm, e1) * inv[:, None]
+    grad = (uv[:, 1] - uv[:, 0])[:, :, None] * a1[:, None, :] + (uv[:, 2] - uv[:, 0])[:, :, None] * a2[:, None, :]
+    grad[~ok] = 0.0
+    return grad, nrm, ok
+
+
+def _edge_jacobian(grad, nrm, ray, scale, pixel_scale):
+    """The screen-space UV Jacobians (m, 2, 2) of triangles with UV gradients *grad*
+    (m, 2, 3) and normals *nrm* (m, 3) (:func:`_map_gradients`) at the points of
+    unit-depth rays *ray* (m, 3) and depths *scale* (m,) (:func:`jacobian_jumps`):
+    ``J = s (G - (G r) n^T / (n . r))`` on the pixel axes, divided by the pixel scales
+    *pixel_scale* (sx, sy), the plane-projected ray derivative multiplied out."""
+    nr = (nrm * ray).sum(axis=1)
+    gr = (grad * ray[:, None, :]).sum(axis=2)  # (m, 2): G r
+    jac = grad[:, :, :2] - gr[:, :, None] * (nrm[:, None, :2] / nr[:, None, None])
+    return jac * (scale[:, None, None] * np.array([1.0 / pixel_scale[0], 1.0 / pixel_scale[1]])[None, None, :])
 
 
 def _project(cam, pc):

@@ -607,6 +607,22 @@ class Occlusion:
                 out[idx[big]] = self._lattice_visibility(g[big], bary[big], side, weight, tag)
         return out
 
+    def sampled_visibility(self, points, normals, *, skip=None, weight=None) -> np.ndarray:
+        """Cosine-weighted visible fraction (m,) of the world at *points* (m, 3) about unit
+        *normals* (m, 3): :data:`WORLD_RAYS` fixed spherical-Fibonacci directions per point
+        (rays from the point itself; *skip*: (m,) triangle ids each point's rays ignore, or
+        None), each ray weighted by *weight* (:meth:`world_visibility`); counts the rays in
+        ``stats["world_rays"]``."""
+        dirs_local = _fibonacci_cosine_directions(WORLD_RAYS)
+        t, b = _frame(normals)
+        d = (dirs_local[None, :, 0:1] * t[:, None, :] + dirs_local[None, :, 1:2] * b[:, None, :]
+             + dirs_local[None, :, 2:3] * normals[:, None, :]).reshape(-1, 3)
+        origin = np.repeat(points, WORLD_RAYS, axis=0)
+        skip = None if skip is None else np.repeat(skip, WORLD_RAYS)
+        hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min, skip=skip, mask=self.world_mask)
+        self.stats["world_rays"] += int(d.shape[0])
+        return _visible_share(hit.reshape(-1, WORLD_RAYS), d, weight)
+
     def lattice_level(self, gid):
         """Subdivision level L of the world-visibility lattice of triangles *gid*: the
         longest edge over L is at most :data:`WORLD_SPACING` x the scene diagonal
@@ -625,16 +641,8 @@ class Occlusion:
         known = np.isin(verts, cache["ids"])
         todo = verts[~known]
         if todo.size:
-            normals = self._vertex_normals() * side
-            dirs_local = _fibonacci_cosine_directions(WORLD_RAYS)
-            nv = normals[todo]
-            t, b = _frame(nv)
-            d = (dirs_local[None, :, 0:1] * t[:, None, :] + dirs_local[None, :, 1:2] * b[:, None, :]
-                 + dirs_local[None, :, 2:3] * nv[:, None, :]).reshape(-1, 3)
-            origin = np.repeat(self.positions[todo] + nv * (10.0 * self.t_min), WORLD_RAYS, axis=0)
-            hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min, mask=self.world_mask)
-            self.stats["world_rays"] += int(d.shape[0])
-            vis = _visible_share(hit.reshape(-1, WORLD_RAYS), d, weight)
+            nv = self._vertex_normals()[todo] * side
+            vis = self.sampled_visibility(self.positions[todo] + nv * (10.0 * self.t_min), nv, weight=weight)
             cache["ids"] = np.concatenate([cache["ids"], todo])
             cache["vis"] = np.concatenate([cache["vis"], vis])
         order = np.argsort(cache["ids"])
@@ -750,15 +758,8 @@ class Occlusion:
         ln = np.linalg.norm(nrm, axis=1)
         nrm = np.where(ln[:, None] > 1e-12, nrm / np.where(ln > 1e-12, ln, 1.0)[:, None],
                        side * geo / np.linalg.norm(geo, axis=1)[:, None])
-        dirs_local = _fibonacci_cosine_directions(WORLD_RAYS)
-        t, bt = _frame(nrm)
-        d = (dirs_local[None, :, 0:1] * t[:, None, :] + dirs_local[None, :, 1:2] * bt[:, None, :]
-             + dirs_local[None, :, 2:3] * nrm[:, None, :]).reshape(-1, 3)
-        origin = np.repeat(pts, WORLD_RAYS, axis=0)
-        skip = np.repeat(np.repeat(gids, w.shape[0]), WORLD_RAYS)
-        hit = rt.occluded(self.bvh, origin, d, np.inf, t_min=self.t_min, skip=skip, mask=self.world_mask)
-        self.stats["world_rays"] += int(d.shape[0])
-        vis = _visible_share(hit.reshape(-1, WORLD_RAYS), d, weight).reshape(gids.size, w.shape[0])
+        vis = self.sampled_visibility(pts, nrm, skip=np.repeat(gids, w.shape[0]), weight=weight)
+        vis = vis.reshape(gids.size, w.shape[0])
         for k, g in enumerate(gids.tolist()):
             grid = np.zeros((level + 1, level + 1))
             grid[a, b] = vis[k]
@@ -995,6 +996,10 @@ class SurfacePoints:
         of them, as a whole pixel takes its centre's (None: each point its own).
     penumbra_cells : int, area lights' penumbra cells per side
         (:func:`parasat.area_lights.penumbra_cells` of the accuracy knob).
+    screen_xy : optional (n, 2) screen positions (pixel units) of the points, for
+        *world_nodes*.
+    world_nodes : optional :class:`parasat.world_nodes.WorldNodes`: traced world visibility
+        is interpolated from its screen lattice (a dense mesh) instead of per vertex.
     """
 
     points: np.ndarray
@@ -1007,6 +1012,8 @@ class SurfacePoints:
     reflections: Optional[np.ndarray] = None
     shadow_groups: Optional[np.ndarray] = None
     penumbra_cells: int = al.PENUMBRA_CELLS
+    screen_xy: Optional[np.ndarray] = None
+    world_nodes: Optional[object] = None
 
 
 def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: SurfacePoints,
@@ -1048,8 +1055,7 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
     if use_world:
         weight, tag = (None, None) if env is None else (env.sky_weight, ("environment", env.digest,
                                                                           env.rotation.tobytes()))
-        wvis = np.ones(n) if occlusion is None else occlusion.world_visibility(points, gid, ng_view, n_shading,
-                                                                               weight, tag)
+        wvis = _world_visibility(occlusion, surface, weight, tag)
     lit = _Lit(arrivals, vis, areas, area_shadows, world if use_world else None, wvis, scene.world_diffuse,
                scene.world_glossy, env if use_world else None)
     for mi in np.unique(materials):
@@ -1060,6 +1066,17 @@ def shade(scene, occlusion: Optional[Occlusion], materials, colour, surface: Sur
         else:
             out[sel] = _principled_radiance(lit, mat, colour[sel], surface, sel, occlusion, parameters)
     return out
+
+
+def _world_visibility(occlusion: Optional[Occlusion], surface: SurfacePoints, weight, tag) -> np.ndarray:
+    """World visibility (n,) at *surface*'s points: 1 without occlusion, from the screen
+    lattice of ``surface.world_nodes`` where the occlusion is traced and one is given,
+    else :meth:`Occlusion.world_visibility`."""
+    if occlusion is None:
+        return np.ones(surface.points.shape[0])
+    if surface.world_nodes is not None and occlusion.mode == "traced":
+        return surface.world_nodes.visibility(occlusion, surface, weight, tag)
+    return occlusion.world_visibility(surface.points, surface.gid, surface.ng_view, surface.n_shading, weight, tag)
 
 
 @dataclass(frozen=True)

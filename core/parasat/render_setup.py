@@ -17,7 +17,10 @@ decisions call for, in this order:
 * the edge pass's input (:func:`parasat.fragments.prepare_edges`, only when the plan
   turns edges on: the feature edges, the pixels they cross per tile, the fringe
   triangles), and the geometry every stage reads: the plan's prepared triangles, then
-  the fringe ones (same indices for the first ``plan.geometry.triangle_count``).
+  the fringe ones (same indices for the first ``plan.geometry.triangle_count``);
+* the world-visibility nodes (:func:`parasat.world_nodes.make_world_nodes`, only when the
+  traced world light reaches a mesh whose seen triangles have more vertices than the
+  pixels they cover): the world visibility is then sampled on a screen lattice.
 
 Everything in a :class:`RenderSetup` is constant during the render (the occlusion's
 ray caches grow, and :mod:`parasat.forked` merges them back through
@@ -40,6 +43,7 @@ from .lighting import Occlusion, make_occlusion
 from .plan import LIT_MODELS, RenderPlan, mesh_holdout, triangle_holdout
 from .scene import Scene
 from .settings import BY_NAME
+from .world_nodes import WorldNodes, make_world_nodes
 
 #: Central-difference step (pixels) when the plan has none (jacobian other than "central"):
 #: the setting's default (:data:`parasat.settings.SETTINGS`).
@@ -115,6 +119,8 @@ class RenderSetup:
         each pixel (row 0 at the bottom), in place of :attr:`world`; None: the uniform world.
     penumbra_cells : int, area lights' penumbra cells per side for the accuracy knob
         (:func:`parasat.area_lights.penumbra_cells`).
+    world_nodes : parasat.world_nodes.WorldNodes or None, the screen lattice the traced
+        world visibility is sampled on (None: per vertex, :mod:`parasat.lighting`).
     """
 
     scene: Scene
@@ -132,6 +138,7 @@ class RenderSetup:
     split_tolerance: Optional[float] = None
     background: Optional[np.ndarray] = None
     penumbra_cells: int = PENUMBRA_CELLS
+    world_nodes: Optional[WorldNodes] = None
 
     def world_behind(self, x, y) -> np.ndarray:
         """The world colour (n, 3) the camera sees at pixel positions (*x*, *y*) (pixel
@@ -255,4 +262,13 @@ def prepare_render(scene: Scene, plan: RenderPlan) -> RenderSetup:
                        occlusion=occlusion, edges=edges,
                        edge_context=_edge_context(scene, plan, table) if edges is not None else None,
                        split_tolerance=split, background=world_background(scene, plan),
-                       penumbra_cells=penumbra_cells(cov.get("tolerance")))
+                       penumbra_cells=penumbra_cells(cov.get("tolerance")),
+                       world_nodes=make_world_nodes(scene, plan.geometry, occlusion) if _world_lit(scene) else None)
+
+
+def _world_lit(scene: Scene) -> bool:
+    """True when the world lights the surfaces (a colour or environment map above zero,
+    reaching diffuse or glossy closures)."""
+    env = scene.environment
+    world = np.asarray(scene.world_color, dtype=np.float64) if env is None else env.mean_radiance()
+    return bool(np.any(world > 0)) and bool(scene.world_diffuse or scene.world_glossy)

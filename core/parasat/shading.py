@@ -191,9 +191,16 @@ def irradiance(scene: Scene, points_world, normals_world) -> np.ndarray:
     return e
 
 
-def _view_facing(geom, tri, x, y, camera_to_world):
-    """World points, shading and geometric normals turned to the camera, and the unit
-    directions to the camera, at pixel centres (x, y) on triangles *tri*."""
+def view_facing(geom, tri, x, y, camera_to_world):
+    """The surface points at screen positions (*x*, *y*) (pixel units, (n,)) on triangles
+    *tri* (n,) of *geom*, as shading sees them.
+
+    Returns
+    -------
+    points : (n, 3) world positions; normals : (n, 3) unit interpolated shading normals
+    and geo : (n, 3) unit geometric normals, both turned to the camera (two-sided
+    surfaces); wi : (n, 3) unit directions to the camera.
+    """
     c2w = camera_to_world
     pc, nrm = shading_points(geom, tri, x, y)
     pw = pc @ c2w[:3, :3].T + c2w[:3, 3]
@@ -242,7 +249,7 @@ def _pixel_reflections(setup, samples: ShadingSamples, nrm, centre_normals):
     offs = (np.arange(k) + 0.5) / k - 0.5
     out = np.empty((samples.x.size, k * k, 3))
     for s, (dy, dx) in enumerate((dy, dx) for dy in offs for dx in offs):
-        _, n_s, _, wi_s = _view_facing(setup.geometry, samples.triangle, samples.x + dx, samples.y + dy,
+        _, n_s, _, wi_s = view_facing(setup.geometry, samples.triangle, samples.x + dx, samples.y + dy,
                                        setup.camera_to_world)
         n_s = n_s + (nrm - centre_normals)
         n_s /= np.maximum(np.linalg.norm(n_s, axis=1), 1e-300)[:, None]
@@ -316,7 +323,7 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
     geom, occ, c2w = setup.geometry, setup.occlusion, setup.camera_to_world
     tri, x, y, mats = samples.triangle, samples.x, samples.y, samples.material
     footprints = _map_footprints(setup, samples)
-    pw, nrm, geo, wi = _view_facing(geom, tri, x, y, c2w)
+    pw, nrm, geo, wi = view_facing(geom, tri, x, y, c2w)
     centre_normals = nrm
 
     def subpixel_points(idx, dx, dy):  # world points at pixel offsets, on the pixel's triangle plane
@@ -328,14 +335,16 @@ def surface_radiance(setup, samples: ShadingSamples, colour, *, pixel_shadow_edg
     maps = parameter_values(setup, samples, footprints)
     gid = occ.offsets[geom.mesh[tri]] + geom.source[tri] if occ is not None else None
 
+    nodes = {"screen_xy": np.stack([x, y], axis=1), "world_nodes": getattr(setup, "world_nodes", None)}
     if pixel_shadow_edges:
         pixel_ij = np.stack([np.floor(x), np.floor(y)], axis=1).astype(np.int64)
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, pixel_ij=pixel_ij, subpixel_points=subpixel_points,
                                          reflections=_pixel_reflections(setup, samples, nrm, centre_normals),
-                                         penumbra_cells=setup.penumbra_cells)
+                                         penumbra_cells=setup.penumbra_cells, **nodes)
     else:
         surface = lighting.SurfacePoints(pw, gid, nrm, geo, wi, penumbra_cells=setup.penumbra_cells,
-                                         shadow_groups=_fragment_shadow_groups(setup, samples, pw, geo, subpixel_points))
+                                         shadow_groups=_fragment_shadow_groups(setup, samples, pw, geo, subpixel_points),
+                                         **nodes)
     parts = normal_parts(setup, samples, centre_normals, footprints)
     if parts is None:
         out = lighting.shade(setup.scene, occ, mats, colour, surface, parameters=maps)
@@ -353,7 +362,8 @@ def _surface_rows(surface, rows):
     return lighting.SurfacePoints(surface.points[rows], take(surface.gid), surface.n_shading[rows],
                                   surface.ng_view[rows], surface.wi[rows], pixel_ij=take(surface.pixel_ij),
                                   subpixel_points=sub, reflections=take(surface.reflections),
-                                  shadow_groups=take(surface.shadow_groups), penumbra_cells=surface.penumbra_cells)
+                                  shadow_groups=take(surface.shadow_groups), penumbra_cells=surface.penumbra_cells,
+                                  screen_xy=take(surface.screen_xy), world_nodes=surface.world_nodes)
 
 
 def _shade_with_parts(setup, samples, colour, surface, maps, parts, footprints):
