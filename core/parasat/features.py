@@ -132,18 +132,16 @@ def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=N
     s2 = s1 + 1
     t1, t2 = ti[s1], ti[s2]
     uv = mesh.uvs
-    seam = ((np.abs(uv[t1, c_lo[s1]] - uv[t2, c_lo[s2]]).max(axis=1) > MATCH_EPS)
-            | (np.abs(uv[t1, c_hi[s1]] - uv[t2, c_hi[s2]]).max(axis=1) > MATCH_EPS))
+    seam = _differ(uv, t1, t2, (c_lo[s1], c_lo[s2]), MATCH_EPS) | _differ(uv, t1, t2, (c_hi[s1], c_hi[s2]), MATCH_EPS)
     colors = getattr(mesh, "colors", None)
     if colors is not None:  # corner colours that differ across the edge: a colour seam
-        seam |= ((np.abs(colors[t1, c_lo[s1]] - colors[t2, c_lo[s2]]).max(axis=1) > MATCH_EPS)
-                 | (np.abs(colors[t1, c_hi[s1]] - colors[t2, c_hi[s2]]).max(axis=1) > MATCH_EPS))
+        seam |= (_differ(colors, t1, t2, (c_lo[s1], c_lo[s2]), MATCH_EPS)
+                 | _differ(colors, t1, t2, (c_hi[s1], c_hi[s2]), MATCH_EPS))
     material = mesh.material_index[t1] != mesh.material_index[t2]
     contour = front[t1] != front[t2]
     crease = np.zeros(t1.size, dtype=bool)
     if lit:
-        crease = ((np.abs(cn[t1, c_lo[s1]] - cn[t2, c_lo[s2]]).max(axis=1) > 1e-6)
-                  | (np.abs(cn[t1, c_hi[s1]] - cn[t2, c_hi[s2]]).max(axis=1) > 1e-6))
+        crease = _differ(cn, t1, t2, (c_lo[s1], c_lo[s2]), 1e-6) | _differ(cn, t1, t2, (c_hi[s1], c_hi[s2]), 1e-6)
     plain = ~(contour | material | seam | crease)
     fold = _folds(mesh, camera, (t1, t2, c_lo[s1], c_hi[s1]), plain, fold_jump, fold_materials)
     for code, flag in ((SILHOUETTE, contour), (MATERIAL, material & ~contour),
@@ -160,6 +158,19 @@ def mesh_feature_edges(mesh, camera, lit: bool, fold_jump=None, fold_materials=N
         smooth = plain & ~fold
         out = out + (t1[smooth], t2[smooth])
     return out
+
+
+def _differ(corner_values, t1, t2, corners, eps: float) -> np.ndarray:
+    """Per edge (E,) bool: the largest component of ``|corner_values[t1, c1] -
+    corner_values[t2, c2]|`` exceeds *eps* (*corners* = (c1, c2); *corner_values* (T, 3, C)),
+    one component at a time (a reduction over a short last axis is slow)."""
+    c1, c2 = corners
+    largest = None
+    for k in range(corner_values.shape[2]):
+        column = corner_values[:, :, k]
+        d = np.abs(column[t1, c1] - column[t2, c2])
+        largest = d if largest is None else np.maximum(largest, d)  # NaN propagates, as max() does
+    return largest > eps
 
 
 def _triangle_frame(mesh, camera):
@@ -280,14 +291,17 @@ def jacobian_jumps(mesh, camera, t1, t2, ca, cb) -> np.ndarray:
         j1 = _edge_jacobian(grad[t1], nrm[t1], ray, scale, (sx, sy))
         j2 = _edge_jacobian(grad[t2], nrm[t2], ray, scale, (sx, sy))
         ok1, ok2 = ok[t1], ok[t2]
-        n1, n2 = np.sqrt((j1 * j1).sum(axis=(1, 2))), np.sqrt((j2 * j2).sum(axis=(1, 2)))
-        size = np.maximum(n1, n2)
-        d = j2 - j1
-        rel = np.where(size > 0, np.sqrt((d * d).sum(axis=(1, 2))) / np.where(size > 0, size, 1.0), 0.0)
-    finite = np.isfinite(j1).all(axis=(1, 2)) & np.isfinite(j2).all(axis=(1, 2))
+        size = np.maximum(_frobenius(j1), _frobenius(j2))
+        rel = np.where(size > 0, _frobenius(j2 - j1) / np.where(size > 0, size, 1.0), 0.0)
+    finite = np.isfinite(j1.reshape(-1, 4)).all(axis=1) & np.isfinite(j2.reshape(-1, 4)).all(axis=1)
     # a Jacobian that is not finite is a plane seen edge-on at the edge: as far from
     # linear as a fold gets
     return np.where(ok1 & ok2, np.where(finite, rel, np.inf), 0.0)
+
+
+def _frobenius(m) -> np.ndarray:
+    """Frobenius norms (n,) of 2 x 2 matrices *m* (n, 2, 2), entries summed in row order."""
+    return np.sqrt(m[:, 0, 0] ** 2 + m[:, 0, 1] ** 2 + m[:, 1, 0] ** 2 + m[:, 1, 1] ** 2)
 
 
 def _map_gradients(mesh, pv):

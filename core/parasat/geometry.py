@@ -184,6 +184,11 @@ def _clip_near(pc, uv, tri_ids, near):
     inside = depth >= near
     n_in = inside.sum(axis=1)
     keep = n_in == 3
+    if not ((n_in == 1) | (n_in == 2)).any():  # nothing crosses the plane: no copies to make
+        n_behind = int((n_in == 0).sum())
+        if not n_behind:
+            return pc, uv, tri_ids, 0, 0
+        return pc[keep], uv[keep], tri_ids[keep], 0, n_behind
     corners = np.concatenate([pc, uv], axis=2)  # position, then attributes, per corner
     out = [corners[keep]]
     out_id = [tri_ids[keep]]
@@ -344,9 +349,9 @@ def _mesh_parts(mesh, mesh_index, frame, counts: TriangleCounts, uvs):
     sel = ~beyond & ~zero3d
     flat = nrm / np.where(nlen > 0, nlen, 1.0)[:, None]
     corner_n = mesh.normals if getattr(mesh, "normals", None) is not None else np.repeat(flat[:, None], 3, 1)
-    colors = mesh.colors if getattr(mesh, "colors", None) is not None else np.ones((t, 3, 4))
-    tangents = mesh.tangents if getattr(mesh, "tangents", None) is not None else np.zeros((t, 3, 4))
-    attrs = np.concatenate([uvs, corner_n, colors, tangents], axis=2)
+    colors, tangents = getattr(mesh, "colors", None), getattr(mesh, "tangents", None)
+    # corner colours and tangents are clipped with the rest only where the mesh has them
+    attrs = np.concatenate([a for a in (uvs, corner_n, colors, tangents) if a is not None], axis=2)
     pc_k, attr_k, id_k, n_clip, n_behind = _clip_near(pc[sel], attrs[sel], ids[sel], near)
     counts.clipped_near += n_clip
     counts.dropped_behind += n_behind
@@ -357,8 +362,9 @@ def _mesh_parts(mesh, mesh_index, frame, counts: TriangleCounts, uvs):
     else:
         d = -pc_k[:, :, 2]
         scr = np.stack([sx * pc_k[:, :, 0] / d + ox, sy * pc_k[:, :, 1] / d + oy], axis=-1)
-    return {"screen": scr, "pc": pc_k, "uv": attr_k[:, :, :2], "cn": attr_k[:, :, 2:5], "col": attr_k[:, :, 5:9],
-            "tan": attr_k[:, :, 9:13],
+    col = attr_k[:, :, 5:9] if colors is not None else None
+    tan = None if tangents is None else attr_k[:, :, 5:9] if colors is None else attr_k[:, :, 9:13]
+    return {"screen": scr, "pc": pc_k, "uv": attr_k[:, :, :2], "cn": attr_k[:, :, 2:5], "col": col, "tan": tan,
             "mat": mesh.material_index[id_k], "mesh": np.full(id_k.shape[0], mesh_index, dtype=np.int64),
             "src": id_k, "normal": nrm[id_k] / nlen[id_k, None]}
 
@@ -368,13 +374,38 @@ _EMPTY_PARTS = {"screen": (0, 3, 2), "pc": (0, 3, 3), "uv": (0, 3, 2), "cn": (0,
                 "normal": (0, 3)}
 
 
+#: What a mesh without corner colours (ones) or tangents (zeros) reads for them.
+_ABSENT = {"col": 1.0, "tan": 0.0}
+
+
 def _concatenate_parts(parts: list) -> dict:
-    """The meshes' per-triangle arrays joined (empty arrays of the right shapes for none)."""
+    """The meshes' per-triangle arrays joined (empty arrays of the right shapes for none);
+    corner colours and tangents None where no mesh has them, their :data:`_ABSENT` values
+    for the meshes without them otherwise."""
     if parts:
-        return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+        out = {}
+        for key in parts[0]:
+            arrays = [p[key] for p in parts]
+            if key in _ABSENT:
+                if all(a is None for a in arrays):
+                    out[key] = None
+                    continue
+                arrays = [np.full((p["src"].shape[0], 3, 4), _ABSENT[key]) if a is None else a
+                          for a, p in zip(arrays, parts)]
+            out[key] = arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
+        return out
     out = {key: np.zeros(shape) for key, shape in _EMPTY_PARTS.items()}
     out["mat"] = out["mesh"] = out["src"] = np.zeros(0, dtype=np.int64)
     return out
+
+
+def _corner_values(tri: dict, key: str, keep) -> np.ndarray:
+    """The kept triangles' (K, 3, 4) corner colours or tangents (*key* "col" or "tan") of the
+    joined parts *tri*, their :data:`_ABSENT` values where no kept mesh has them."""
+    values = tri[key]
+    if values is None:
+        return np.full((int(np.count_nonzero(keep)), 3, 4), _ABSENT[key])
+    return values[keep]
 
 
 def _screen_tests(scr, w: int, h: int):
@@ -439,7 +470,7 @@ def _select_triangles(scr, size, fringe: bool, src, mesh_id, counts: "TriangleCo
     if fringe and scr.shape[0]:
         keep, bbox = _fringe(scr, degenerate, keep, w, h)
     for entry_idx, entry in enumerate(counts.per_mesh):
-        entry.in_frame = int(np.unique(src[keep & (mesh_id == entry_idx)]).size)
+        entry.in_frame = int(np.count_nonzero(np.bincount(src[keep & (mesh_id == entry_idx)])))
     ea, eb, ec, area2 = ea[keep], eb[keep], ec[keep], area2[keep]
     return keep, bbox, np.stack([ea, eb, ec], axis=-1) / area2[:, None, None]  # (K, 3, 3)
 
@@ -487,9 +518,9 @@ def prepare_geometry(scene: Scene, fringe: bool = False) -> Geometry:
     # them would keep 2 x 96 bytes per triangle for nothing)
     color_coef = tangent_coef = None
     if any(getattr(m, "colors", None) is not None for m in scene.meshes):
-        color_coef = np.einsum("tik,tij->tkj", tri["col"][keep] / wv[:, :, None], bary)
+        color_coef = np.einsum("tik,tij->tkj", _corner_values(tri, "col", keep) / wv[:, :, None], bary)
     if any(getattr(m, "tangents", None) is not None for m in scene.meshes):
-        tangent_coef = np.einsum("tik,tij->tkj", tri["tan"][keep] / wv[:, :, None], bary)
+        tangent_coef = np.einsum("tik,tij->tkj", _corner_values(tri, "tan", keep) / wv[:, :, None], bary)
     jac_const = coef[:, Q_U:Q_V + 1, :2].copy() if ortho else None
     counts.rasterised = int(keep.sum())
     return Geometry(screen=scr, bary=bary, coef=coef, jac_const=jac_const, material=tri["mat"][keep],

@@ -40,7 +40,9 @@ the render's :func:`make_occlusion` prepares the rays):
   cosine-weighted visibility sampled with :data:`WORLD_RAYS` rays per vertex and side
   (fixed spherical-Fibonacci directions), interpolated over each triangle
   barycentrically; the specular world term uses the same visibility (an
-  approximation the plan names).
+  approximation the plan names). Where the seen triangles have more vertices than the
+  pixels they cover, the render samples it on a screen lattice of the seen surface
+  instead (:mod:`parasat.world_nodes`, :attr:`SurfacePoints.world_nodes`).
 * A mesh's own ray visibility (:class:`parasat.scene.Mesh`): light shadow rays ignore the
   triangles of meshes with ``visible_shadow`` off (:attr:`Occlusion.shadow_mask`), world
   visibility rays those with ``visible_diffuse`` off (:attr:`Occlusion.world_mask`), as

@@ -47,6 +47,9 @@ from .shading import view_facing
 
 #: The coarsest node spacing in pixels (a power of two).
 MAX_NODE_SPACING = 8
+#: Triangles whose median screen area is at least this (square pixels) keep their world
+#: visibility per vertex without a look at the frame (:func:`make_world_nodes`).
+LARGE_TRIANGLE_PIXELS = 8.0
 #: The frame's shorter side holds at least this many node spacings.
 NODES_ACROSS = 48
 #: A node serves a point within this many node spacings of it (world size at the point).
@@ -189,6 +192,11 @@ def make_world_nodes(scene, geometry: Geometry, occlusion: Optional[Occlusion], 
     """
     if occlusion is None or occlusion.mode != "traced" or not geometry.triangle_count:
         return None
+    scr = geometry.screen
+    area = 0.5 * np.abs((scr[:, 1, 0] - scr[:, 0, 0]) * (scr[:, 2, 1] - scr[:, 0, 1])
+                        - (scr[:, 2, 0] - scr[:, 0, 0]) * (scr[:, 1, 1] - scr[:, 0, 1]))
+    if np.median(area) >= LARGE_TRIANGLE_PIXELS:
+        return None  # triangles this large have fewer corners than pixels: no frame to rasterise
     frame = Tile(0, 0, geometry.width, 0, geometry.height)
     tri_map, depth = rasterize_tile(geometry, frame, np.arange(geometry.triangle_count), chunk_elements)
     gid = occlusion.offsets[geometry.mesh] + geometry.source
