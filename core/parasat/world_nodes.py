@@ -180,9 +180,8 @@ def make_world_nodes(scene, geometry: Geometry, occlusion: Optional[Occlusion], 
     whose triangles are rasterised at the pixel centres), or None when the world
     visibility stays per vertex: no traced occlusion, the seen triangles have no more
     vertices than the pixels they cover, or the coarsest spacing would be 1 pixel (as
-    many nodes as pixels: the vertices' values, averaged over each triangle, then carry
-    more rays per pixel for about the same cost; rock-terrain at 16 x 12 against a
-    512-ray truth: RMSE 3.4e-4 per vertex, 5.9e-4 on a 1-pixel lattice).
+    many nodes as pixels: no fewer rays than the vertices take, whose values, averaged
+    over each triangle, carry more rays per pixel).
 
     Parameters
     ----------
