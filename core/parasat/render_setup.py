@@ -25,7 +25,8 @@ decisions call for, in this order:
 Everything in a :class:`RenderSetup` is constant during the render (the occlusion's
 ray caches grow, and :mod:`parasat.forked` merges them back through
 :meth:`parasat.lighting.Occlusion.merge_world_cache` and
-:meth:`~parasat.lighting.Occlusion.adopt_bvh`).
+:meth:`~parasat.lighting.Occlusion.adopt_bvh`; the world nodes' values fill in as tiles ask
+for them, in each process for itself: a node's value depends on the node alone).
 """
 from __future__ import annotations
 
