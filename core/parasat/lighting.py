@@ -52,7 +52,7 @@ from __future__ import annotations
 import hashlib
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import List, Optional
 
 import numpy as np
@@ -433,13 +433,14 @@ def _penumbra_cells(occlusion, fine: List[LightArrival], seen, above, surface) -
 
 def _glossy_cells(area: AreaArrival, rows, alpha: float):
     """The glossy cells of *area* for points *rows* and a lobe of width *alpha*: their
-    arrivals and their number per side."""
+    centres (K, 3), their areas (K,) and their number per side (K = its square)."""
     light, pts = area.light, area.points[rows]
     c, ex, ey, _ = al.light_axes(light.matrix_world, light.shape, light.size, light.size_y)
     extent = 2.0 * max(np.linalg.norm(ex), np.linalg.norm(ey))
     nearest = float(np.sqrt(((pts - c[None, :]) ** 2).sum(axis=1)).min(initial=np.inf))
     k = al.glossy_cells_per_side(extent, nearest, alpha)
-    return _cell_arrivals(light, pts, k, area.radiance), k
+    centres, areas = al.emitter_cells(light.matrix_world, light.shape, light.size, light.size_y, k)
+    return centres, areas, k
 
 
 def _fibonacci_cosine_directions(k: int) -> np.ndarray:
@@ -1158,40 +1159,83 @@ def _environment_principled(lit: _Lit, setup, surface: SurfacePoints, at, glossy
 def _area_glossy(setup, area: AreaArrival, shadow: AreaShadow, surface: SurfacePoints, at,
                  alpha: float) -> np.ndarray:
     """The glossy lobes integrated over an area light's cells (midpoint rule), each cell
-    with the visibility of the penumbra cell it lies in."""
-    cells, k = _glossy_cells(area, at, alpha)
+    with the visibility of the penumbra cell it lies in: the radiance (len(at), 3).
+
+    The Fresnel factors are affine in the colour parameters (``spec_f0 + (1 - spec_f0) s``,
+    ``f0 + (1 - f0) m^5 - b c m^6``), so the cells' sum is taken once per point for each of
+    the scalar moments of :func:`_glossy_moments` and coloured afterwards; points that see
+    none of the light (or face away from the viewer) reflect none of it and are skipped."""
+    centres, areas, k = _glossy_cells(area, at, alpha)
     vis = shadow.glossy_visibility(k)[at]
-    n = at.size
-    out = np.zeros((n, 3))
     ns, wi, ng = surface.n_shading[at], surface.wi[at], surface.ng_view[at]
-    per_call = max(1, GLOSSY_ROWS // max(n, 1))  # cells evaluated in one call, rows cell-major
-    for c0 in range(0, len(cells), per_call):
-        group = cells[c0:c0 + per_call]
-        m = len(group)
-        f = brdf.principled_light(_tiled_setup(setup, n, m), np.tile(ns, (m, 1)), np.tile(wi, (m, 1)),
-                                  np.concatenate([a.direction for a in group]), ng=np.tile(ng, (m, 1)),
-                                  diffuse=False)
-        f *= np.concatenate([a.irradiance for a in group]) * vis[:, c0:c0 + m].T.reshape(-1, 1)
-        out += f.reshape(m, n, 3).sum(axis=0)
-    return out
+    cos_ni = _dot_rows(ns, wi)
+    todo = np.nonzero(vis.any(axis=1) & (cos_ni > 0.0))[0]
+    moments = np.zeros((at.size, 4))
+    _, _, _, emission = al.light_axes(area.light.matrix_world, area.light.shape, area.light.size, area.light.size_y)
+    per_chunk = max(1, GLOSSY_ROWS // max(len(centres), 1))
+    for c0 in range(0, todo.size, per_chunk):
+        rows = todo[c0:c0 + per_chunk]
+        frame = (surface.points[at[rows]], ns[rows], wi[rows], ng[rows])
+        moments[rows] = _glossy_moments(setup, frame, (centres, areas, emission), vis[rows])
+    s0, s1, s5, s6 = (moments[:, i:i + 1] for i in range(4))
+    out = np.zeros((at.size, 3))
+    if setup.has_specular and setup.metallic < 1.0:
+        f0 = setup.spec_f0[None, :]
+        out += (1.0 - setup.metallic) * setup.spec_gain * (f0 * s0 + (1.0 - f0) * s1)
+    if setup.metallic > 0.0:
+        out += setup.metallic * setup.metal_gain * (setup.metal_f0 * s0 + (1.0 - setup.metal_f0) * s5
+                                                    - setup.metal_b * s6)
+    return out * area.radiance[None, :]
 
 
-#: Rows (points x cells) of one Principled evaluation in :func:`_area_glossy`.
+#: Rows (points x cells) evaluated at once in :func:`_area_glossy`.
 GLOSSY_ROWS = 131072
 
 
-def _tiled_setup(setup, n: int, m: int):
-    """*setup* (a :class:`parasat.brdf.PrincipledSetup` of n points) repeated m times (rows
-    cell-major): its per-point arrays tiled, its constants kept."""
-    tiled = {}
-    for name in _PER_POINT_SETUP:
-        value = np.asarray(getattr(setup, name))
-        tiled[name] = np.tile(value, (m,) + (1,) * (value.ndim - 1)) if value.ndim and value.shape[0] == n else value
-    return replace(setup, **tiled)
+def _dot_rows(a, b) -> np.ndarray:
+    """Row-wise dot products (n,) of (n, 3) arrays."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
 
 
-#: The per-point arrays of a :class:`parasat.brdf.PrincipledSetup` (the rest are constants).
-_PER_POINT_SETUP = ("diffuse", "spec_gain", "metal_gain", "metal_f0", "metal_b", "mu")
+def _glossy_moments(setup, frame, cells, vis) -> np.ndarray:
+    """Per point, the sums (n, 4) over an area light's cells of ``G``, ``s G``, ``m^5 G`` and
+    ``c m^6 G``, where ``G = D G2 / (4 cos_ni) x cos_no x (cell area x cos at the light /
+    r^2) x visibility`` (the GGX lobe with F = 1 times the cell's irradiance per unit
+    radiance, as :func:`parasat.brdf.principled_light` evaluates it), c the clipped
+    ``cos(h, wi)``, ``m = 1 - c`` and s the dielectric Fresnel remap
+    ``clip((F(c, eta) - F0) / (1 - F0), 0, 1)``.
+
+    *frame*: the points' ``(points, shading normals, view directions, geometric normals)``
+    ((n, 3) each); *cells*: ``(centres (K, 3), areas (K,), emission direction (3,))``;
+    *vis*: (n, K) the cells' visibility."""
+    p, ns, wi, ng = frame
+    centres, areas, emission = cells
+    d = [centres[None, :, a] - p[:, a:a + 1] for a in range(3)]  # (n, K) per axis
+    r2 = np.maximum(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], 1e-24)
+    r = np.sqrt(r2)
+    wo = [x / r for x in d]
+    cos_l = np.maximum(-(wo[0] * emission[0] + wo[1] * emission[1] + wo[2] * emission[2]), 0.0)
+    weight = areas[None, :] * cos_l / r2 * vis
+    cos_no = wo[0] * ns[:, :1] + wo[1] * ns[:, 1:2] + wo[2] * ns[:, 2:]
+    h = [wo[a] + wi[:, a:a + 1] for a in range(3)]
+    hl = np.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
+    hl = np.where(hl > 0, hl, 1.0)
+    cos_nh = (h[0] * ns[:, :1] + h[1] * ns[:, 1:2] + h[2] * ns[:, 2:]) / hl
+    cos_hi = np.clip((h[0] * wi[:, :1] + h[1] * wi[:, 1:2] + h[2] * wi[:, 2:]) / hl, 0.0, 1.0)
+    cos_ni = _dot_rows(ns, wi)[:, None]
+    lobe = brdf.ggx_reflection(setup.alpha, cos_ni, cos_no, cos_nh)
+    lobe = np.where(wo[0] * ng[:, :1] + wo[1] * ng[:, 1:2] + wo[2] * ng[:, 2:] > 0, lobe * weight, 0.0)
+    out = np.zeros((p.shape[0], 4))
+    out[:, 0] = lobe.sum(axis=1)
+    if setup.has_specular and setup.metallic < 1.0:
+        s = np.clip((brdf.fresnel_dielectric(cos_hi, setup.eta) - setup.f0_real) / (1.0 - setup.f0_real), 0.0, 1.0)
+        out[:, 1] = (s * lobe).sum(axis=1)
+    if setup.metallic > 0.0:
+        m = 1.0 - cos_hi
+        m5 = m ** 5
+        out[:, 2] = (m5 * lobe).sum(axis=1)
+        out[:, 3] = (cos_hi * m5 * m * lobe).sum(axis=1)
+    return out
 
 
 def _principled_terms(mat, parameters, sel):
