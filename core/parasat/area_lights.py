@@ -191,25 +191,51 @@ def projected_solid_angle(points, normals, outline, emission) -> np.ndarray:
     Returns
     -------
     ndarray (n,), in [0, pi].
+
+    Points that see the whole outline above their horizon (the common case) take Lambert's
+    sum over its edges directly; only those whose horizon cuts it are clipped
+    (:func:`_clip_to_horizon`).
     """
     p = np.asarray(points, dtype=np.float64)
     n = np.asarray(normals, dtype=np.float64)
-    rel = outline[None, :, :] - p[:, None, :]  # (n, V, 3)
-    front = (rel[:, 0, :] @ emission) < 0.0  # the point is on the emitting side: (p - v0) . e > 0
-    clipped, count = _clip_to_horizon(rel, n)
+    rel = [outline[None, :, a] - p[:, a:a + 1] for a in range(3)]  # (n, V) per axis
+    front = (rel[0][:, 0] * emission[0] + rel[1][:, 0] * emission[1] + rel[2][:, 0] * emission[2]) < 0.0
+    above = rel[0] * n[:, :1] + rel[1] * n[:, 1:2] + rel[2] * n[:, 2:] >= 0.0  # (n, V) above the horizon
+    whole = above.all(axis=1)
     total = np.zeros(p.shape[0])
-    v = clipped.shape[1]
-    unit = clipped / np.maximum(np.linalg.norm(clipped, axis=2, keepdims=True), 1e-300)
-    for i in range(v):
-        a = unit[:, i, :]
-        b_idx = np.where(i + 1 < count, i + 1, 0)
-        b = np.take_along_axis(unit, b_idx[:, None, None].repeat(3, axis=2), axis=1)[:, 0, :]
-        cross = np.cross(a, b)
-        ln = np.linalg.norm(cross, axis=1)
-        theta = np.arctan2(ln, (a * b).sum(axis=1))
-        term = theta * (cross * n).sum(axis=1) / np.where(ln > 0, ln, 1.0)
-        total += np.where(i < count, term, 0.0)
-    return np.where(front & (count >= 3), 0.5 * np.abs(total), 0.0)
+    rows = np.nonzero(front & whole)[0]
+    if rows.size:
+        total[rows] = _lambert_sum([r[rows] for r in rel], n[rows], None)
+    rows = np.nonzero(front & ~whole & above.any(axis=1))[0]
+    if rows.size:
+        clipped, count = _clip_to_horizon(np.stack([r[rows] for r in rel], axis=2), n[rows])
+        total[rows] = np.where(count >= 3, _lambert_sum([clipped[:, :, a] for a in range(3)], n[rows], count), 0.0)
+    return 0.5 * np.abs(total)
+
+
+def _lambert_sum(verts, normals, count) -> np.ndarray:
+    """Lambert's sum ``sum_i theta_i n . (a_i x b_i) / |a_i x b_i|`` (n,) over the edges
+    (a_i, b_i) of the polygons *verts* (their x, y and z, (n, W) each: vertices relative to
+    each point; the first *count* (n,) of each, closed back to the first; None: all W),
+    a_i and b_i unit and theta_i the angle between them: twice the signed projected solid
+    angle."""
+    m, w = verts[0].shape
+    length = np.maximum(np.sqrt(verts[0] * verts[0] + verts[1] * verts[1] + verts[2] * verts[2]), 1e-300)
+    a = [x / length for x in verts]
+    i = np.arange(w)[None, :]
+    if count is None:
+        b = [np.roll(u, -1, axis=1) for u in a]
+        live = True
+    else:
+        nxt = np.where(i + 1 < count[:, None], i + 1, 0)
+        b = [np.take_along_axis(u, nxt, axis=1) for u in a]
+        live = i < count[:, None]
+    cross = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+    ln = np.sqrt(cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2])
+    theta = np.arctan2(ln, a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+    along = cross[0] * normals[:, :1] + cross[1] * normals[:, 1:2] + cross[2] * normals[:, 2:]
+    term = theta * along / np.where(ln > 0, ln, 1.0)
+    return np.where(live, term, 0.0).sum(axis=1)
 
 
 def _clip_to_horizon(rel, normals):
