@@ -157,17 +157,26 @@ def _sah_cuts(lo, hi, run_start, run_count):
     rows = run_start[seg] + local
     b_lo, b_hi = lo[rows], hi[rows]
     span = 2.0 * float(np.max(b_hi) - np.min(b_lo)) + 1.0
+    # running maxima within each run: the run label times span added keeps runs apart
+    shift = seg * span
+    back = shift[-1] - shift[::-1]  # the labels of the reversed rows
 
-    def running(x, s):  # running maximum within each run (s: run labels, non-decreasing)
-        return np.maximum.accumulate(x + s[:, None] * span, axis=0) - s[:, None] * span
+    def extent(rev: bool):  # the (T,) sides x, y, z of the boxes of each run's prefixes (suffixes)
+        step = back if rev else shift
+        sides = []
+        for k in range(3):
+            top, bottom = (b_hi[::-1, k], b_lo[::-1, k]) if rev else (b_hi[:, k], b_lo[:, k])
+            high = np.maximum.accumulate(top + step) - step
+            low = np.maximum.accumulate(step - bottom) - step  # minus the running minimum
+            side = np.maximum(high + low, 0.0)
+            sides.append(side[::-1] if rev else side)
+        return sides
 
-    def half_area(a, b):
-        d = np.maximum(b - a, 0.0)
-        return d[:, 0] * d[:, 1] + d[:, 1] * d[:, 2] + d[:, 2] * d[:, 0]
+    def half_area(d):
+        return d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
 
-    area_left = half_area(-running(-b_lo, seg), running(b_hi, seg))
-    back = (m - 1 - seg)[::-1]  # runs relabelled for the reversed rows
-    area_right = half_area(-running(-b_lo[::-1], back), running(b_hi[::-1], back))[::-1]
+    area_left = half_area(extent(False))
+    area_right = half_area(extent(True))
     n = run_count[seg]
     n_left = local + 1
     least = np.maximum(1, n // 4)
