@@ -372,9 +372,8 @@ def _lattice_seen(occlusion, area: AreaArrival, lattice, gid, ng_view, n_shading
     r, c = np.divmod(np.arange((s + 1) ** 2), s + 1)
     coarse = np.nonzero((r % 2 == 0) & (c % 2 == 0))[0]
     fine = np.nonzero((r % 2 == 1) | (c % 2 == 1))[0]
-    light, points = area.light, area.points
-    probes = _emitter_arrivals(light, points, lattice[coarse], None, area.radiance)
-    first = np.stack(light_visibility(occlusion, probes, points, gid, ng_view, n_shading), axis=1)
+    points = area.points
+    first = _points_see(occlusion, lattice[coarse], points, gid, ng_view, n_shading)
     part = first.mean(axis=1)
     seen = np.empty((points.shape[0], (s + 1) ** 2))
     seen[:, coarse] = first
@@ -385,10 +384,23 @@ def _lattice_seen(occlusion, area: AreaArrival, lattice, gid, ng_view, n_shading
         open_ |= _edge_pixels(pixel_ij, verdict)
     open_ = np.nonzero(open_)[0]
     if open_.size:
-        rest = _emitter_arrivals(light, points[open_], lattice[fine], None, area.radiance)
-        vis = light_visibility(occlusion, rest, points[open_], gid[open_], ng_view[open_], n_shading[open_])
-        seen[np.ix_(open_, fine)] = np.stack(vis, axis=1)
+        seen[np.ix_(open_, fine)] = _points_see(occlusion, lattice[fine], points[open_], gid[open_], ng_view[open_],
+                                                n_shading[open_])
     return seen
+
+
+def _points_see(occlusion, targets, points, gid, ng_view, n_shading) -> np.ndarray:
+    """Whether each of n surface *points* (on triangles *gid*, with their normals) sees each
+    of the K world points *targets* ((K, 3)): (n, K) float 0 / 1, all n K shadow rays traced
+    in one :meth:`Occlusion.light_visible` call (fewer, larger ray batches than one call per
+    target: the BVH traversal's cost per batch is paid once)."""
+    n, k = points.shape[0], targets.shape[0]
+    d = targets[None, :, :] - points[:, None, :]  # (n, K, 3), row-major: ray i * K + j
+    r = np.sqrt(np.maximum((d * d).sum(axis=2), 1e-24))
+    direction = (d / r[:, :, None]).reshape(-1, 3)
+    rows = np.repeat(np.arange(n), k)
+    seen = occlusion.light_visible(points[rows], gid[rows], direction, r.reshape(-1), ng_view[rows], n_shading[rows])
+    return seen.reshape(n, k).astype(np.float64)
 
 
 def _penumbra_cells(occlusion, fine: List[LightArrival], seen, above, surface) -> np.ndarray:
