@@ -21,8 +21,10 @@ import numpy as np
 from .shadows import CONVEX_MAX_PAIRS, CONVEX_RTOL, Convexity, convexity  # noqa: F401 (re-exported)
 
 EDGE_EPS = 1e-9
-#: (ray, node) pairs processed at once in :func:`occluded`.
-RAY_CHUNK = 16384
+#: Rays traversed together in :func:`occluded` (their (ray, node) pairs processed at once):
+#: small enough that the pairs' arrays stay in the CPU caches (torus knot under an area
+#: light, 10^4-ray batches on a shared 2-core machine: 1.6 s at 2048, 2.6 s at 16384).
+RAY_CHUNK = 2048
 
 
 @dataclass
