@@ -80,6 +80,8 @@ PREVIOUS = {"tolerance": None, "edges": False, "split": False}
 TOLERANCES = (0.015, 0.03, 0.12, 0.2, 0.3)
 SETTINGS = (("previous default", PREVIOUS), ("default", {}),
             *((f"tolerance {t:g}", {"tolerance": t}) for t in TOLERANCES))
+#: Scenes whose renders take tens of seconds get fewer rows (labels of SETTINGS).
+SCENE_ROWS = {"dense-knot": ("previous default", "default", "tolerance 0.03", "tolerance 0.2")}
 QUICK_SETTINGS = (("previous default", PREVIOUS), ("default", {}), ("tolerance 0.2", {"tolerance": 0.2}))
 #: The frame of every built-in scene (their own resolution); ``--quick`` scales it.
 VIEWER_FRAME = (512, 384)
@@ -93,7 +95,7 @@ LEVELS = (4e-3, 1e-3, 5e-4)
 #: Cycles sample counts per scene: whole frames of wood-cylinder and rock-terrain at 4096
 #: samples would take 10 and 25 minutes on 2 cores; 1024 samples already reach the
 #: parasat rows' errors there (wood-cylinder starts at 4 samples: 16 are below 4e-3).
-CYCLES_SAMPLES = {"checker-plane": [16, 64, 256, 1024, 4096], "wood-cylinder": [4, 16, 64, 256, 1024],
+CYCLES_SAMPLES = {"checker-plane": [16, 64, 256, 1024], "wood-cylinder": [4, 16, 64, 256, 1024],
                   "rock-terrain": [16, 64, 256, 1024], "torus-knot": [16, 64, 256, 1024],
                   "dense-knot": [16, 64, 256]}
 #: Cycles adaptive sampling: its noise threshold (Cycles' default 0.01) and the maximum
@@ -190,7 +192,9 @@ def scene_run(name, args, log):
             total += float(((seen(part, world) - truth) ** 2).sum())
         return total
 
-    rows = [parasat_row(label, kw, views, crop_sq, n, args, log, name) for label, kw in args.settings]
+    wanted = SCENE_ROWS.get(name) if not args.quick else None
+    rows = [parasat_row(label, kw, views, crop_sq, n, args, log, name) for label, kw in args.settings
+            if wanted is None or label in wanted]
     out["parasat"] = rows
     out["cycles"] = cycles_series(views, crop_sq, n, args.cycles_samples or CYCLES_SAMPLES[name], 0.0, args, log, name)
     adaptive = args.adaptive_samples or ADAPTIVE_SAMPLES[name]
