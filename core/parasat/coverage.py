@@ -332,22 +332,45 @@ def cell_fragments(cell, triangle, cell_x0, cell_y0, cell_size, planes) -> Fragm
     Fragments
         Pairs whose intersection has area above :data:`AREA_EPS` times the cell area.
     """
+    return _clip_pairs(cell, triangle, cell_x0, cell_y0, cell_size, planes)[0]
+
+
+def _clip_pairs(cell, triangle, cell_x0, cell_y0, cell_size, planes):
+    """:func:`cell_fragments` and the positions (in the pairs) of its fragments."""
     cell = np.asarray(cell, dtype=np.int64)
     triangle = np.asarray(triangle, dtype=np.int64)
+    near = np.nonzero(square_meets_triangle(cell, triangle, cell_x0, cell_y0, cell_size, planes))[0]
+    cell, triangle = cell[near], triangle[near]
     size = np.asarray(cell_size, dtype=np.float64)[cell]
-    # separating axis: the square lies outside one of the triangle's edges (cheap, exact reject)
-    pl = planes[triangle]
-    x0, y0 = np.asarray(cell_x0, dtype=np.float64)[cell], np.asarray(cell_y0, dtype=np.float64)[cell]
-    best = (pl[:, :, 0] * x0[:, None] + pl[:, :, 1] * y0[:, None] + pl[:, :, 2]
-            + np.maximum(pl[:, :, 0], 0.0) * size[:, None] + np.maximum(pl[:, :, 1], 0.0) * size[:, None])
-    near = (best > 0).all(axis=1)
-    cell, triangle, size = cell[near], triangle[near], size[near]
     xv, yv, nv = square_polygons(np.asarray(cell_x0)[cell], np.asarray(cell_y0)[cell], size)
     xv, yv, nv = clip_by_triangles(xv, yv, nv, planes[triangle])
     area = polygon_area(xv, yv)
     keep = (nv >= 3) & (area > AREA_EPS * size * size)
     return Fragments(cell=cell[keep], triangle=triangle[keep], xv=xv[keep], yv=yv[keep], nv=nv[keep],
-                     area=area[keep])
+                     area=area[keep]), near[keep]
+
+
+def square_meets_triangle(cell, triangle, cell_x0, cell_y0, cell_size, planes) -> np.ndarray:
+    """Whether each (cell, triangle) pair's square reaches strictly inside all three
+    edge half-planes of its triangle (separating-axis test on the triangle's edge
+    normals; with the bounding-box overlap of :func:`candidate_pairs`, which tests the
+    square's axes, the two interiors meet: the clipped fragment has positive area).
+
+    Parameters
+    ----------
+    cell, triangle : ndarray (P,) int; cell_x0, cell_y0, cell_size : ndarray (C,);
+    planes : ndarray (T, 3, 3), see :func:`cell_fragments`.
+
+    Returns
+    -------
+    ndarray (P,) bool
+    """
+    size = np.asarray(cell_size, dtype=np.float64)[cell]
+    pl = planes[triangle]
+    x0, y0 = np.asarray(cell_x0, dtype=np.float64)[cell], np.asarray(cell_y0, dtype=np.float64)[cell]
+    best = (pl[:, :, 0] * x0[:, None] + pl[:, :, 1] * y0[:, None] + pl[:, :, 2]
+            + np.maximum(pl[:, :, 0], 0.0) * size[:, None] + np.maximum(pl[:, :, 1], 0.0) * size[:, None])
+    return (best > 0).all(axis=1)
 
 
 @dataclass
@@ -484,7 +507,11 @@ def _sample_cells(frags: Fragments, sel, planes, inverse_depth, cell_x0, cell_y0
     Each fragment is tested only on the rows of points its polygon's height spans (a
     fragment is its cell square clipped by its triangle: no point of another row is
     inside it), and all cells' (fragment, row) pairs are taken together, in batches of
-    at most :data:`SAMPLE_ROWS_PER_BATCH` of them (whole cells).
+    at most :data:`SAMPLE_ROWS_PER_BATCH` of them (whole cells). Of *frags* only
+    ``cell``, ``triangle`` and the y-extent of ``yv`` are used: any vertices whose
+    y-range holds the fragment's in its cell give the same areas (points are tested
+    against the triangle's edges; :func:`resolve_fragment_pairs` passes the triangle's
+    y-range within the cell, so the hidden fragments need not be clipped).
     """
     n = DEEP_SAMPLES if n is None else int(n)
     g = (np.arange(n) + 0.5) / n
@@ -807,8 +834,9 @@ def candidate_pairs(cell_x0, cell_y0, cell_size, tri_lo, tri_hi, triangles):
     cs = np.asarray(cell_size, dtype=np.float64)
     small = np.zeros(triangles.size, dtype=bool)
     if _distinct_pixels(cx0, cy0, cs):  # small boxes list their own pixels instead
-        ext = (np.ceil(hi) - np.floor(lo)).prod(axis=1)
-        small = np.isfinite(ext) & (ext <= SMALL_BOX_PIXELS)
+        ext = _listed_pixels(cx0, cy0, lo, hi)
+        # listing costs about 16 box tests per listed pixel; the box test one per cell
+        small = np.isfinite(ext) & (ext <= max(SMALL_BOX_PIXELS, ncell / 16))
     big = np.nonzero(~small)[0]
     out_c, out_t = [], []
     chunk = max(1, (1 << 21) // max(1, big.size))
@@ -820,20 +848,39 @@ def candidate_pairs(cell_x0, cell_y0, cell_size, tri_lo, tri_hi, triangles):
         c, t = np.nonzero(ov)
         out_c.append(c + s)
         out_t.append(big[t])
-    if small.any():
-        c, t = _small_box_pairs(cx0, cy0, lo, hi, np.nonzero(small)[0])
-        out_c.append(c)
-        out_t.append(t)
+    rows = np.nonzero(small)[0]
+    if rows.size:  # the listed pixels in batches of about LISTED_PIXELS_PER_BATCH
+        cum = np.cumsum(ext[rows])
+        cut = np.searchsorted(cum, np.arange(LISTED_PIXELS_PER_BATCH, cum[-1], LISTED_PIXELS_PER_BATCH), side="right")
+        for part in np.split(rows, cut):
+            if part.size:
+                c, t = _small_box_pairs(cx0, cy0, lo, hi, part)
+                out_c.append(c)
+                out_t.append(t)
     cell, pos = np.concatenate(out_c), np.concatenate(out_t)
-    if small.any() and big.size:
+    if rows.size and len(out_c) > 1:  # the box test's chunks come in cell order
         order = np.lexsort((pos, cell))
         cell, pos = cell[order], pos[order]
     return cell, triangles[pos]
 
 
-#: Triangles whose bounding box spans at most this many pixels are paired with unit
-#: pixel cells by listing the pixels of their box (:func:`candidate_pairs`).
+#: Triangles whose bounding box spans at most this many pixels (or a 16th of the
+#: cells, if more) are paired with unit pixel cells by listing the pixels of their box
+#: (:func:`candidate_pairs`).
 SMALL_BOX_PIXELS = 64
+
+#: Box pixels listed at once by :func:`candidate_pairs` (about ten int64 temporaries each).
+LISTED_PIXELS_PER_BATCH = 1 << 21
+
+
+def _listed_pixels(cx0, cy0, lo, hi):
+    """Pixels of each box (lo, hi) (T, 2) within the cells' range (integer corners
+    cx0, cy0): what :func:`_small_box_pairs` lists (inf for unbounded boxes)."""
+    with np.errstate(invalid="ignore"):
+        a = np.maximum(np.floor(lo), [cx0.min(), cy0.min()])
+        b = np.minimum(np.ceil(hi) - 1, [cx0.max(), cy0.max()])
+        n = np.maximum(b - a + 1, 0)
+    return np.where(np.isfinite(lo).all(axis=1) & np.isfinite(hi).all(axis=1), n[:, 0] * n[:, 1], np.inf)
 
 
 def _distinct_pixels(cx0, cy0, cs) -> bool:
@@ -897,43 +944,167 @@ def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=
     x0, y0 = np.asarray(cell_x0, dtype=np.float64), np.asarray(cell_y0, dtype=np.float64)
     size, depth = np.asarray(cell_size, dtype=np.float64), np.asarray(inverse_depth, dtype=np.float64)
     cell, tri = candidate_pairs(x0, y0, size, lo, hi, triangles)
-    return resolve_pairs(cell, tri, x0, y0, size, planes, depth, deep_samples)
+    return resolve_pairs(cell, tri, (x0, y0, size), planes, depth, deep_samples, screen)
 
 
-def resolve_pairs(cell, triangle, cell_x0, cell_y0, cell_size, planes, inverse_depth,
-                  deep_samples: int = None) -> Resolution:
+def resolve_pairs(cell, triangle, cells, planes, inverse_depth, deep_samples: int = None,
+                  screen=None) -> Resolution:
     """:func:`resolve_cells` given its candidate pairs (from :func:`candidate_pairs`).
 
     Cells are resolved independently: batches of whole cells of at most
     :data:`PAIRS_PER_BATCH` candidate pairs (one cell may exceed it alone) bound the
-    clipping's memory, and the result is that of one pass over all pairs.
+    clipping's memory, and the result is that of one pass over all pairs
+    (:func:`resolve_fragment_pairs` per batch).
 
     Parameters
     ----------
     cell, triangle : ndarray (P,) int, the pairs, sorted by cell.
-    cell_x0, cell_y0, cell_size : ndarray (C,) float, the cells.
+    cells : tuple (cell_x0, cell_y0, cell_size) of ndarray (C,) float, the cells.
     planes : ndarray (T, 3, 3), :func:`triangle_edge_planes` of all triangles.
     inverse_depth : ndarray (T, 3), see :func:`resolve_depth`.
     deep_samples : int or None, see :func:`resolve_depth`.
+    screen : ndarray (T, 3, 2) or None, see :func:`resolve_fragment_pairs`.
 
     Returns
     -------
     Resolution
     """
-    x0, y0, size, depth, tri = cell_x0, cell_y0, cell_size, inverse_depth, triangle
+    x0, y0, size = cells
     ends = _batch_ends(np.bincount(cell, minlength=x0.size), PAIRS_PER_BATCH)
     parts, offsets, first = [], [], 0
     for last in ends:
         sel = slice(*np.searchsorted(cell, [first, last]))
-        frags = cell_fragments(cell[sel] - first, tri[sel], x0[first:last], y0[first:last], size[first:last], planes)
-        parts.append(resolve_depth(frags, planes, depth, x0[first:last], y0[first:last], size[first:last],
-                                   deep_samples))
+        parts.append(resolve_fragment_pairs(cell[sel] - first, triangle[sel], (x0[first:last], y0[first:last],
+                                            size[first:last]), planes, inverse_depth, deep_samples, screen))
         offsets.append(first)
         first = last
     if not parts:  # no cells
-        frags = cell_fragments(cell, tri, x0, y0, size, planes)
-        return resolve_depth(frags, planes, depth, x0, y0, size, deep_samples)
+        return resolve_fragment_pairs(cell, triangle, cells, planes, inverse_depth, deep_samples, screen)
     return parts[0] if len(parts) == 1 else join_resolutions(parts, offsets)
+
+
+def resolve_fragment_pairs(cell, triangle, cells, planes, inverse_depth, deep_samples: int = None,
+                           screen=None) -> Resolution:
+    """Clip the candidate (cell, triangle) pairs and resolve them by depth
+    (:func:`cell_fragments`, then :func:`resolve_depth`), without clipping the
+    fragments that deep cells hide.
+
+    A cell met by more than :data:`MAX_EXACT_FRAGMENTS` triangles (the interiors
+    meet: :func:`square_meets_triangle`) is resolved by sampling as in
+    :func:`resolve_depth`, but its points are given to the triangles directly (a
+    point of the cell inside a triangle is inside their fragment, so the winners are
+    those of sampling the clipped fragments), and only the fragments that take a
+    point are clipped: the others are hidden (no area, no colour) and are left out
+    of the result. The one difference from clipping every pair first: a triangle
+    meeting the cell in a sliver of at most :data:`AREA_EPS` of its area counts
+    towards the depth of the cell (the fragment itself is dropped as before).
+
+    Parameters
+    ----------
+    cell, triangle : ndarray (P,) int, distinct pairs; cells : (x0, y0, size) (C,) each.
+    planes, inverse_depth, deep_samples : see :func:`resolve_depth`.
+    screen : ndarray (T, 3, 2) or None, the triangles' vertices (pixels): deep cells
+        test only the rows of points a triangle spans over the cell's columns
+        (:func:`slab_y_extent`; None: every row, the same areas with more work).
+
+    Returns
+    -------
+    Resolution, fragments in the order of the pairs.
+    """
+    x0, y0, size = (np.asarray(a, dtype=np.float64) for a in cells)
+    cell = np.asarray(cell, dtype=np.int64)
+    triangle = np.asarray(triangle, dtype=np.int64)
+    near = square_meets_triangle(cell, triangle, x0, y0, size, planes)
+    count = np.bincount(cell[near], minlength=x0.size)
+    shallow = count[cell] <= MAX_EXACT_FRAGMENTS
+    if shallow.all():
+        return resolve_depth(cell_fragments(cell, triangle, x0, y0, size, planes), planes, inverse_depth, x0, y0,
+                             size, deep_samples)
+    exact = resolve_depth(cell_fragments(cell[shallow], triangle[shallow], x0, y0, size, planes), planes,
+                          inverse_depth, x0, y0, size, deep_samples)
+    deep = near & ~shallow
+    sampled = _sampled_resolution(cell[deep], triangle[deep], (x0, y0, size), planes, inverse_depth,
+                                  deep_samples, screen)
+    return _in_pair_order(join_resolutions([exact, sampled], [0, 0]), cell * planes.shape[0] + triangle,
+                          planes.shape[0])
+
+
+def _sampled_resolution(cell, triangle, cells, planes, inverse_depth, n, screen) -> Resolution:
+    """The deep cells' part of :func:`resolve_fragment_pairs`: the pairs (cell, triangle)
+    (all the triangles meeting those cells) sampled by :func:`_sample_cells` (ties
+    to the lower triangle index, as in :func:`resolve_depth`), then the winners
+    clipped; one piece per fragment, its polygon, weighted by its sampled area."""
+    x0, y0, size = cells
+    lo, hi = y0[cell], y0[cell] + size[cell]
+    if screen is not None:
+        ylo, yhi = slab_y_extent(screen[triangle], x0[cell], x0[cell] + size[cell])
+        lo, hi = np.maximum(lo, ylo), np.minimum(hi, yhi)
+    extent = np.stack([lo, hi], axis=1)
+    probe = Fragments(cell=cell, triangle=triangle, xv=extent, yv=extent, nv=np.full(cell.size, 2), area=hi - lo)
+    sel = np.lexsort((triangle, cell))
+    vis = np.empty(cell.size)
+    vis[sel] = _sample_cells(probe, sel, planes, inverse_depth, x0, y0, size, n)
+    won = np.nonzero(vis > 0)[0]
+    frags, kept = _clip_pairs(cell[won], triangle[won], x0, y0, size, planes)
+    vis = vis[won][kept]
+    vmax = MAX_VERTICES + 3
+    px, py = _pad_to(frags.xv, frags.yv, vmax)
+    pieces = Pieces(fragment=np.arange(vis.size), sign=np.ones(vis.size), xv=px, yv=py, nv=frags.nv, area=vis)
+    return Resolution(fragments=frags, pieces=pieces, visible_area=vis, occluded_pairs=0,
+                      deep_cells=int(np.unique(cell).size))
+
+
+def slab_y_extent(tri, xa, xb):
+    """Lowest and highest y of each triangle within the vertical slab ``xa <= x <= xb``.
+
+    The part of a triangle in a slab is convex; its extreme heights are at the ends of
+    its edges clipped to the slab. The range is widened by 1e-9 of its scale (pixels)
+    against rounding, so it holds every point of the triangle in the slab; an empty
+    part gives ``lo > hi``.
+
+    Parameters
+    ----------
+    tri : ndarray (N, 3, 2), vertices (pixels); xa, xb : ndarray (N,), the slab.
+
+    Returns
+    -------
+    lo, hi : ndarray (N,), pixels.
+    """
+    lo = np.full(xa.shape, np.inf)
+    hi = np.full(xa.shape, -np.inf)
+    for k in range(3):
+        (px, py), (qx, qy) = tri[:, k].T, tri[:, (k + 1) % 3].T
+        dx = qx - px
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta, tb = (xa - px) / dx, (xb - px) / dx
+        flat = dx == 0
+        t0 = np.where(flat, np.where((px >= xa) & (px <= xb), 0.0, np.inf), np.maximum(np.minimum(ta, tb), 0.0))
+        t1 = np.where(flat, 1.0, np.minimum(np.maximum(ta, tb), 1.0))
+        hit = t0 <= t1
+        y0, y1 = py + t0 * (qy - py), py + t1 * (qy - py)
+        lo = np.where(hit, np.minimum(lo, np.minimum(y0, y1)), lo)
+        hi = np.where(hit, np.maximum(hi, np.maximum(y0, y1)), hi)
+    pad = 1e-9 * (1.0 + np.abs(tri[:, :, 1]).max(axis=1) + (xb - xa))
+    return lo - pad, hi + pad
+
+
+def _in_pair_order(res: Resolution, pair_key, n_triangles: int) -> Resolution:
+    """*res* with its fragments in the order of the pairs whose keys (cell *
+    n_triangles + triangle, distinct) are *pair_key* (pieces renumbered, kept in order)."""
+    fr = res.fragments
+    by_key = np.argsort(pair_key, kind="stable")
+    pos = by_key[np.searchsorted(pair_key[by_key], fr.cell * n_triangles + fr.triangle)]
+    if fr.cell.size < 2 or (np.diff(pos) > 0).all():
+        return res
+    order = np.argsort(pos, kind="stable")
+    new = np.empty_like(order)
+    new[order] = np.arange(order.size)
+    frags = Fragments(cell=fr.cell[order], triangle=fr.triangle[order], xv=fr.xv[order], yv=fr.yv[order],
+                      nv=fr.nv[order], area=fr.area[order])
+    pc = res.pieces
+    pieces = Pieces(fragment=new[pc.fragment], sign=pc.sign, xv=pc.xv, yv=pc.yv, nv=pc.nv, area=pc.area)
+    return Resolution(fragments=frags, pieces=pieces, visible_area=res.visible_area[order],
+                      occluded_pairs=res.occluded_pairs, deep_cells=res.deep_cells)
 
 
 #: Candidate (cell, triangle) pairs clipped and resolved at once by :func:`resolve_cells`:

@@ -195,9 +195,10 @@ def visible_crossings(setup: EdgeSetup, tile, tri_map) -> feat.PixelCrossings:
     if cr.i.size == 0:
         return cr
     hidden = np.zeros(cr.i.size, dtype=bool)
+    full = _full_pixels(setup, tile, tri_map, cr)
     for b0 in range(0, cr.i.size, CROSSINGS_PER_BATCH):
         b1 = min(cr.i.size, b0 + CROSSINGS_PER_BATCH)
-        hidden[b0:b1] = _hidden_crossings(setup, _take(cr, slice(b0, b1)), tile, tri_map)
+        hidden[b0:b1] = _hidden_crossings(setup, _take(cr, slice(b0, b1)), tile, (tri_map, full))
     if not hidden.any():
         return cr
     return _take(cr, ~hidden)
@@ -207,29 +208,43 @@ def visible_crossings(setup: EdgeSetup, tile, tri_map) -> feat.PixelCrossings:
 CROSSINGS_PER_BATCH = 1 << 16
 
 
-def _hidden_crossings(setup: EdgeSetup, cr: feat.PixelCrossings, tile, tri_map) -> np.ndarray:
-    """Per crossing of *cr* (bool): hidden by its pixel's centre triangle, which covers
-    the whole pixel and lies in front of the crossing's piece at both its ends."""
-    hidden = np.zeros(cr.i.size, dtype=bool)
-    s = tri_map[cr.j - tile.y0, cr.i - tile.x0]
-    hit = np.nonzero(s >= 0)[0]
-    if not hit.size:
-        return hidden
-    t = s[hit]
-    pl = setup.planes[t]  # (n, 3, 3)
-    full = np.ones(hit.size, dtype=bool)
+def _full_pixels(setup: EdgeSetup, tile, tri_map, cr: feat.PixelCrossings) -> np.ndarray:
+    """Per pixel of the tile (bool, tri_map's shape): a pixel crossed by *cr* whose
+    centre triangle covers the whole pixel square (its four corners inside the
+    triangle's three edges); one test per pixel, not per crossing."""
+    full = np.zeros(tri_map.shape, dtype=bool)
+    full[cr.j - tile.y0, cr.i - tile.x0] = True
+    jj, ii = np.nonzero(full & (tri_map >= 0))
+    full[:] = False
+    if not jj.size:
+        return full
+    pl = setup.planes[tri_map[jj, ii]]  # (n, 3, 3)
+    inside = np.ones(jj.size, dtype=bool)
     for dx in (0.0, 1.0):
         for dy in (0.0, 1.0):
-            px = cr.i[hit] + dx
-            py = cr.j[hit] + dy
-            full &= (pl[:, :, 0] * px[:, None] + pl[:, :, 1] * py[:, None] + pl[:, :, 2] >= 0).all(axis=1)
+            px = (tile.x0 + ii + dx).astype(np.float64)
+            py = (tile.y0 + jj + dy).astype(np.float64)
+            inside &= (pl[:, :, 0] * px[:, None] + pl[:, :, 1] * py[:, None] + pl[:, :, 2] >= 0).all(axis=1)
+    full[jj, ii] = inside
+    return full
+
+
+def _hidden_crossings(setup: EdgeSetup, cr: feat.PixelCrossings, tile, maps) -> np.ndarray:
+    """Per crossing of *cr* (bool): hidden by its pixel's centre triangle, which covers
+    the whole pixel and lies in front of the crossing's piece at both its ends. *maps*:
+    the tile's centre triangles and :func:`_full_pixels`."""
+    tri_map, full = maps
+    hidden = np.zeros(cr.i.size, dtype=bool)
+    hit = np.nonzero(full[cr.j - tile.y0, cr.i - tile.x0])[0]
+    if not hit.size:
+        return hidden
+    t = tri_map[cr.j[hit] - tile.y0, cr.i[hit] - tile.x0]
     nc = setup.nearness[t]
     z0 = nc[:, 0] * cr.p0[hit, 0] + nc[:, 1] * cr.p0[hit, 1] + nc[:, 2]
     z1 = nc[:, 0] * cr.p1[hit, 0] + nc[:, 1] * cr.p1[hit, 1] + nc[:, 2]
     e0, e1 = cr.inv0[hit], cr.inv1[hit]
     margin = 1e-9
-    front = (z0 > e0 + margin * np.abs(e0)) & (z1 > e1 + margin * np.abs(e1))
-    hidden[hit] = full & front
+    hidden[hit] = (z0 > e0 + margin * np.abs(e0)) & (z1 > e1 + margin * np.abs(e1))
     return hidden
 
 
@@ -614,8 +629,9 @@ def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, pi, pj, pairs, stats):
     """
     geom = setup.geometry
     npix = pi.size
-    res = cov.resolve_pairs(pairs[0], pairs[1], pi.astype(np.float64), pj.astype(np.float64), np.ones(npix),
-                            setup.planes, setup.nearness, _deep_samples(ctx))
+    cells = (pi.astype(np.float64), pj.astype(np.float64), np.ones(npix))
+    res = cov.resolve_pairs(pairs[0], pairs[1], cells, setup.planes, setup.nearness, _deep_samples(ctx),
+                            setup.geometry.screen)
     nsplit = _split_counts_of_pixels(ctx, geom, res, npix)
     if not (nsplit > 1).any():
         return res, np.arange(npix), np.ones(npix)
@@ -623,29 +639,35 @@ def _edge_cells(setup: EdgeSetup, ctx: EdgeContext, pi, pj, pairs, stats):
     stats["pixels_split_edge"] += int((nsplit > 1).sum())
     stats["subpixels_edge"] += int((nsplit[nsplit > 1] ** 2).sum())
     # the unsplit pixels (the first cells) keep their whole-pixel resolution; only the
-    # sub-cells are resolved, their candidates the triangles with a fragment in their pixel
+    # sub-cells are resolved, their candidates the triangles meeting their pixel (a deep
+    # pixel's resolution holds only its visible fragments)
     keep = nsplit == 1
+    split = nsplit[pairs[0]] > 1
+    meet = np.nonzero(split)[0]
+    meet = meet[cov.square_meets_triangle(pairs[0][meet], pairs[1][meet], *cells, setup.planes)]
     k = int(keep.sum())
     sub_pixel = cell_pixel[k:]
     first_cell = np.zeros(npix + 1, dtype=np.int64)
     order = np.argsort(sub_pixel, kind="stable")
     counts = np.bincount(sub_pixel, minlength=npix)
     first_cell[1:] = np.cumsum(counts)
-    sub_res = _resolve_sub_cells(setup, ctx, res, counts, first_cell, order, (cx0[k:], cy0[k:], cell_size[k:]))
+    sub_res = _resolve_sub_cells(setup, ctx, (pairs[0][meet], pairs[1][meet]), counts, first_cell, order,
+                                 (cx0[k:], cy0[k:], cell_size[k:]))
     return cov.concat_resolutions(cov.take_cells(res, keep), sub_res, k), cell_pixel, cell_size
 
 
-def _resolve_sub_cells(setup: EdgeSetup, ctx: EdgeContext, res, counts, first_cell, order, cells):
+def _resolve_sub_cells(setup: EdgeSetup, ctx: EdgeContext, candidates, counts, first_cell, order, cells):
     """Resolve the sub-cells *cells* (x0, y0, size, numbered as the sub-cells of
-    :func:`_edge_cells`), each against the triangles with a whole-pixel fragment (of
-    *res*) in its pixel: pixel p's sub-cells are ``order[first_cell[p]:first_cell[p + 1]]``
-    (``counts[p]`` of them). Whole pixels are taken in batches of at most
-    :data:`parasat.coverage.PAIRS_PER_BATCH` (sub-cell, triangle) pairs, so the clipping's
-    memory is bounded; the fragments keep the order of one pass over all pairs."""
+    :func:`_edge_cells`), each against the *candidates* (pixel index, triangle) (P,)
+    of its pixel, sorted by pixel: the triangles meeting the whole pixel. Pixel p's
+    sub-cells are ``order[first_cell[p]:first_cell[p + 1]]`` (``counts[p]`` of them).
+    Whole pixels are taken in batches of at most :data:`parasat.coverage.PAIRS_PER_BATCH`
+    (sub-cell, triangle) pairs, so the clipping's memory is bounded; the fragments keep
+    the order of one pass over all pairs."""
     sx0, sy0, ssize = cells
-    fp = res.fragments.cell  # pixel index of each pass-1 fragment (0 sub-cells if unsplit)
-    if fp.size > 1 and (np.diff(fp) < 0).any():  # whole-pixel fragments are in pixel order
-        raise RuntimeError("internal: whole-pixel edge fragments are not in pixel order")
+    fp, ftri = candidates
+    if fp.size > 1 and (np.diff(fp) < 0).any():
+        raise RuntimeError("internal: the sub-cells' candidate pairs are not in pixel order")
     pairs_per_pixel = counts * np.bincount(fp, minlength=counts.size)
     parts, first = [], 0
     for last in cov._batch_ends(pairs_per_pixel, cov.PAIRS_PER_BATCH):
@@ -660,13 +682,12 @@ def _resolve_sub_cells(setup: EdgeSetup, ctx: EdgeContext, res, counts, first_ce
             continue
         starts = np.cumsum(nper) - nper
         pair_cell = order[np.repeat(first_cell[fb], nper) + (np.arange(total) - np.repeat(starts, nper))]
-        pair_tri = np.repeat(res.fragments.triangle[f0:f1], nper)
-        frags = cov.cell_fragments(pair_cell, pair_tri, sx0, sy0, ssize, setup.planes)
-        parts.append(cov.resolve_depth(frags, setup.planes, setup.nearness, sx0, sy0, ssize, _deep_samples(ctx)))
+        pair_tri = np.repeat(ftri[f0:f1], nper)
+        parts.append(cov.resolve_fragment_pairs(pair_cell, pair_tri, cells, setup.planes, setup.nearness,
+                                                _deep_samples(ctx), setup.geometry.screen))
     if not parts:  # no pairs: an empty resolution
-        frags = cov.cell_fragments(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), sx0, sy0, ssize,
-                                   setup.planes)
-        return cov.resolve_depth(frags, setup.planes, setup.nearness, sx0, sy0, ssize, _deep_samples(ctx))
+        none = np.zeros(0, dtype=np.int64)
+        return cov.resolve_fragment_pairs(none, none, cells, setup.planes, setup.nearness, _deep_samples(ctx))
     return cov.join_resolutions(parts, [0] * len(parts))
 
 
