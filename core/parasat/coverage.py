@@ -990,7 +990,7 @@ def resolve_fragment_pairs(cell, triangle, cells, planes, inverse_depth, deep_sa
     fragments that deep cells hide.
 
     A cell met by more than :data:`MAX_EXACT_FRAGMENTS` triangles (the interiors
-    meet: :func:`square_meets_triangle`) is resolved by sampling as in
+    meet: :func:`square_meets_triangle` and their bounding boxes overlap) is resolved by sampling as in
     :func:`resolve_depth`, but its points are given to the triangles directly (a
     point of the cell inside a triangle is inside their fragment, so the winners are
     those of sampling the clipped fragments), and only the fragments that take a
@@ -1015,6 +1015,10 @@ def resolve_fragment_pairs(cell, triangle, cells, planes, inverse_depth, deep_sa
     cell = np.asarray(cell, dtype=np.int64)
     triangle = np.asarray(triangle, dtype=np.int64)
     near = square_meets_triangle(cell, triangle, x0, y0, size, planes)
+    if screen is not None:  # the square's axes too (pairs of sub-cells had no box test)
+        tri = screen[triangle]
+        lo, hi, cx, cy, cs = tri.min(axis=1), tri.max(axis=1), x0[cell], y0[cell], size[cell]
+        near &= (lo[:, 0] < cx + cs) & (hi[:, 0] > cx) & (lo[:, 1] < cy + cs) & (hi[:, 1] > cy)
     count = np.bincount(cell[near], minlength=x0.size)
     shallow = count[cell] <= MAX_EXACT_FRAGMENTS
     if shallow.all():
