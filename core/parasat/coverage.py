@@ -1049,13 +1049,44 @@ def _sampled_resolution(cell, triangle, cells, planes, inverse_depth, n, screen)
     vis = np.empty(cell.size)
     vis[sel] = _sample_cells(probe, sel, planes, inverse_depth, x0, y0, size, n)
     won = np.nonzero(vis > 0)[0]
-    frags, kept = _clip_pairs(cell[won], triangle[won], x0, y0, size, planes)
+    frags, kept = _clip_met_pairs(cell[won], triangle[won], cells, planes, screen)
     vis = vis[won][kept]
     vmax = MAX_VERTICES + 3
     px, py = _pad_to(frags.xv, frags.yv, vmax)
     pieces = Pieces(fragment=np.arange(vis.size), sign=np.ones(vis.size), xv=px, yv=py, nv=frags.nv, area=vis)
     return Resolution(fragments=frags, pieces=pieces, visible_area=vis, occluded_pairs=0,
                       deep_cells=int(np.unique(cell).size))
+
+
+def _clip_met_pairs(cell, triangle, cells, planes, screen):
+    """:func:`_clip_pairs` of pairs known to meet (no separating-axis test); with
+    *screen*, a triangle inside its cell square is its own fragment (its vertices,
+    counter-clockwise, no clipping)."""
+    x0, y0, size = cells
+    if screen is None:
+        return _clip_pairs(cell, triangle, x0, y0, size, planes)
+    tri = screen[triangle]
+    lo, hi, cx, cy, cs = tri.min(axis=1), tri.max(axis=1), x0[cell], y0[cell], size[cell]
+    whole = (lo[:, 0] >= cx) & (hi[:, 0] <= cx + cs) & (lo[:, 1] >= cy) & (hi[:, 1] <= cy + cs)
+    xv, yv = np.empty((cell.size, MAX_VERTICES)), np.empty((cell.size, MAX_VERTICES))
+    nv = np.zeros(cell.size, dtype=np.int64)
+    cut = np.nonzero(~whole)[0]
+    if cut.size:
+        sx, sy, snv = square_polygons(cx[cut], cy[cut], cs[cut])
+        xv[cut], yv[cut], nv[cut] = clip_by_triangles(sx, sy, snv, planes[triangle[cut]])
+    inside = np.nonzero(whole)[0]
+    if inside.size:
+        t = tri[inside]
+        e1, e2 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+        ccw = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] >= 0
+        k = np.where(ccw[:, None], [0, 1, 2], [0, 2, 1])
+        xv[inside] = np.take_along_axis(t[:, :, 0], k, axis=1)[:, [0, 1, 2, 2, 2, 2, 2]]
+        yv[inside] = np.take_along_axis(t[:, :, 1], k, axis=1)[:, [0, 1, 2, 2, 2, 2, 2]]
+        nv[inside] = 3
+    area = polygon_area(xv, yv)
+    keep = np.nonzero((nv >= 3) & (area > AREA_EPS * cs * cs))[0]
+    return Fragments(cell=cell[keep], triangle=triangle[keep], xv=xv[keep], yv=yv[keep], nv=nv[keep],
+                     area=area[keep]), keep
 
 
 def slab_y_extent(tri, xa, xb):
