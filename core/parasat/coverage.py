@@ -835,8 +835,9 @@ def candidate_pairs(cell_x0, cell_y0, cell_size, tri_lo, tri_hi, triangles):
     small = np.zeros(triangles.size, dtype=bool)
     if _distinct_pixels(cx0, cy0, cs):  # small boxes list their own pixels instead
         ext = _listed_pixels(cx0, cy0, lo, hi)
-        # listing costs about 16 box tests per listed pixel; the box test one per cell
-        small = np.isfinite(ext) & (ext <= max(SMALL_BOX_PIXELS, ncell / 16))
+        # listing costs about 16 box tests per listed pixel, the box test one per cell:
+        # with many cells, larger boxes are listed too
+        small = np.isfinite(ext) & (ext <= SMALL_BOX_PIXELS * max(1.0, ncell / 1024))
     big = np.nonzero(~small)[0]
     out_c, out_t = [], []
     chunk = max(1, (1 << 21) // max(1, big.size))
@@ -864,9 +865,9 @@ def candidate_pairs(cell_x0, cell_y0, cell_size, tri_lo, tri_hi, triangles):
     return cell, triangles[pos]
 
 
-#: Triangles whose bounding box spans at most this many pixels (or a 16th of the
-#: cells, if more) are paired with unit pixel cells by listing the pixels of their box
-#: (:func:`candidate_pairs`).
+#: Triangles whose bounding box spans at most this many pixels (times the cells / 1024
+#: where there are more cells: a 16th of them) are paired with unit pixel cells by
+#: listing the pixels of their box (:func:`candidate_pairs`; negative: none).
 SMALL_BOX_PIXELS = 64
 
 #: Box pixels listed at once by :func:`candidate_pairs` (about ten int64 temporaries each).
