@@ -41,6 +41,17 @@ MAX_VERTICES = 7
 AREA_EPS = 1e-13
 
 
+def column_min_max(a):
+    """Minimum and maximum of *a* over axis 1 (shape (N, V, ...) -> (N, ...) each), one
+    column at a time: the same values as ``a.min(axis=1)``, faster for the few vertices
+    of a polygon or triangle than numpy's reduction over a short middle axis."""
+    lo, hi = a[:, 0].copy(), a[:, 0].copy()
+    for k in range(1, a.shape[1]):
+        np.minimum(lo, a[:, k], out=lo)
+        np.maximum(hi, a[:, k], out=hi)
+    return lo, hi
+
+
 def polygon_area(xv, yv) -> np.ndarray:
     """Signed area (shoelace) of padded polygons; counter-clockwise positive.
 
@@ -570,8 +581,9 @@ def _sample_rows(yv, y0, size, n):
     rows); the range is widened by a relative 1e-9 of the cell so that rounding never
     drops a row a point of which is inside."""
     margin = 1e-9 * n
-    lo = (yv.min(axis=1) - y0) / size * n - 0.5
-    hi = (yv.max(axis=1) - y0) / size * n - 0.5
+    ymin, ymax = column_min_max(yv)
+    lo = (ymin - y0) / size * n - 0.5
+    hi = (ymax - y0) / size * n - 0.5
     row_lo = np.clip(np.ceil(lo - margin), 0, n).astype(np.int64)
     row_hi = np.clip(np.floor(hi + margin), -1, n - 1).astype(np.int64)
     return row_lo, row_hi
@@ -940,8 +952,7 @@ def resolve_cells(cell_x0, cell_y0, cell_size, screen, inverse_depth, triangles=
         planes = triangle_edge_planes(screen)
     if triangles is None:
         triangles = np.arange(screen.shape[0])
-    lo = screen.min(axis=1)
-    hi = screen.max(axis=1)
+    lo, hi = column_min_max(screen)
     x0, y0 = np.asarray(cell_x0, dtype=np.float64), np.asarray(cell_y0, dtype=np.float64)
     size, depth = np.asarray(cell_size, dtype=np.float64), np.asarray(inverse_depth, dtype=np.float64)
     cell, tri = candidate_pairs(x0, y0, size, lo, hi, triangles)
@@ -991,7 +1002,8 @@ def resolve_fragment_pairs(cell, triangle, cells, planes, inverse_depth, deep_sa
     fragments that deep cells hide.
 
     A cell met by more than :data:`MAX_EXACT_FRAGMENTS` triangles (the interiors
-    meet: :func:`square_meets_triangle` and their bounding boxes overlap) is resolved by sampling as in
+    meet: :func:`square_meets_triangle`, given the pairs' bounding boxes overlap, as
+    those of :func:`candidate_pairs` do) is resolved by sampling as in
     :func:`resolve_depth`, but its points are given to the triangles directly (a
     point of the cell inside a triangle is inside their fragment, so the winners are
     those of sampling the clipped fragments), and only the fragments that take a
@@ -1002,7 +1014,8 @@ def resolve_fragment_pairs(cell, triangle, cells, planes, inverse_depth, deep_sa
 
     Parameters
     ----------
-    cell, triangle : ndarray (P,) int, distinct pairs; cells : (x0, y0, size) (C,) each.
+    cell, triangle : ndarray (P,) int, distinct pairs whose bounding boxes overlap
+        (strictly); cells : (x0, y0, size) (C,) each.
     planes, inverse_depth, deep_samples : see :func:`resolve_depth`.
     screen : ndarray (T, 3, 2) or None, the triangles' vertices (pixels): deep cells
         test only the rows of points a triangle spans over the cell's columns
@@ -1016,10 +1029,6 @@ def resolve_fragment_pairs(cell, triangle, cells, planes, inverse_depth, deep_sa
     cell = np.asarray(cell, dtype=np.int64)
     triangle = np.asarray(triangle, dtype=np.int64)
     near = square_meets_triangle(cell, triangle, x0, y0, size, planes)
-    if screen is not None:  # the square's axes too (pairs of sub-cells had no box test)
-        tri = screen[triangle]
-        lo, hi, cx, cy, cs = tri.min(axis=1), tri.max(axis=1), x0[cell], y0[cell], size[cell]
-        near &= (lo[:, 0] < cx + cs) & (hi[:, 0] > cx) & (lo[:, 1] < cy + cs) & (hi[:, 1] > cy)
     count = np.bincount(cell[near], minlength=x0.size)
     shallow = count[cell] <= MAX_EXACT_FRAGMENTS
     if shallow.all():
@@ -1067,7 +1076,7 @@ def _clip_met_pairs(cell, triangle, cells, planes, screen):
     if screen is None:
         return _clip_pairs(cell, triangle, x0, y0, size, planes)
     tri = screen[triangle]
-    lo, hi, cx, cy, cs = tri.min(axis=1), tri.max(axis=1), x0[cell], y0[cell], size[cell]
+    (lo, hi), cx, cy, cs = column_min_max(tri), x0[cell], y0[cell], size[cell]
     whole = (lo[:, 0] >= cx) & (hi[:, 0] <= cx + cs) & (lo[:, 1] >= cy) & (hi[:, 1] <= cy + cs)
     xv, yv = np.empty((cell.size, MAX_VERTICES)), np.empty((cell.size, MAX_VERTICES))
     nv = np.zeros(cell.size, dtype=np.int64)
@@ -1120,7 +1129,8 @@ def slab_y_extent(tri, xa, xb):
         y0, y1 = py + t0 * (qy - py), py + t1 * (qy - py)
         lo = np.where(hit, np.minimum(lo, np.minimum(y0, y1)), lo)
         hi = np.where(hit, np.maximum(hi, np.maximum(y0, y1)), hi)
-    pad = 1e-9 * (1.0 + np.abs(tri[:, :, 1]).max(axis=1) + (xb - xa))
+    ylo, yhi = column_min_max(tri[:, :, 1])
+    pad = 1e-9 * (1.0 + np.maximum(np.abs(ylo), np.abs(yhi)) + (xb - xa))
     return lo - pad, hi + pad
 
 

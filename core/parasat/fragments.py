@@ -108,6 +108,7 @@ class EdgeSetup:
         indices, n their count) of the triangle pairs across an edge that is no
         feature: one smooth, continuously mapped surface.
     n_surfaces : int, n (triangles in the scene's meshes).
+    box_lo, box_hi : ndarray (T, 2), screen bounding box of each triangle (pixels).
     """
 
     crossings: feat.PixelCrossings
@@ -121,6 +122,8 @@ class EdgeSetup:
     surface_id: Optional[np.ndarray] = None
     smooth_keys: Optional[np.ndarray] = None
     n_surfaces: int = 0
+    box_lo: Optional[np.ndarray] = None
+    box_hi: Optional[np.ndarray] = None
 
 
 def concat_geometry(a: Geometry, b: Geometry) -> Geometry:
@@ -163,7 +166,7 @@ def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=(), fold_
     n_main = geom.triangle_count
     allg = concat_geometry(geom, fringe)
     # candidates per tile: every triangle whose bounding box overlaps a pixel square of it
-    lo, hi = allg.screen.min(axis=1), allg.screen.max(axis=1)
+    lo, hi = cov.column_min_max(allg.screen)
     squares = np.stack([np.clip(np.floor(lo[:, 0]), 0, w - 1), np.clip(np.ceil(hi[:, 0]) - 1, 0, w - 1),
                         np.clip(np.floor(lo[:, 1]), 0, h - 1), np.clip(np.ceil(hi[:, 1]) - 1, 0, h - 1)],
                        axis=1).astype(np.int64)
@@ -181,7 +184,7 @@ def prepare_edges(scene, geom: Geometry, tile_size: int, lit_materials=(), fold_
     smooth_keys = np.unique(np.concatenate(keys)) if keys else np.zeros(0, dtype=np.int64)
     return EdgeSetup(crossings=cross, tile_start=tile_start, geometry=allg, n_main=n_main, candidate_bins=fb,
                      planes=planes, nearness=nearness, candidates=cand, surface_id=surface_id,
-                     smooth_keys=smooth_keys.astype(np.int64), n_surfaces=n_all)
+                     smooth_keys=smooth_keys.astype(np.int64), n_surfaces=n_all, box_lo=lo, box_hi=hi)
 
 
 def visible_crossings(setup: EdgeSetup, tile, tri_map) -> feat.PixelCrossings:
@@ -438,8 +441,8 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
     cheap &= ~mag
     # fragments that nearly fill their screen bounding box: the filter over the box's
     # footprint, wrong on at most (box - visible) area
-    bx0, bx1 = units.xs.min(axis=1), units.xs.max(axis=1)
-    by0, by1 = units.ys.min(axis=1), units.ys.max(axis=1)
+    bx0, bx1 = cov.column_min_max(units.xs)
+    by0, by1 = cov.column_min_max(units.ys)
     box_area = (bx1 - bx0) * (by1 - by0)
     vis = units.area
     boxed = np.zeros(n, dtype=bool)
@@ -683,12 +686,25 @@ def _resolve_sub_cells(setup: EdgeSetup, ctx: EdgeContext, candidates, counts, f
         starts = np.cumsum(nper) - nper
         pair_cell = order[np.repeat(first_cell[fb], nper) + (np.arange(total) - np.repeat(starts, nper))]
         pair_tri = np.repeat(ftri[f0:f1], nper)
+        pair_cell, pair_tri = _box_overlap(setup, pair_cell, pair_tri, cells)
         parts.append(cov.resolve_fragment_pairs(pair_cell, pair_tri, cells, setup.planes, setup.nearness,
                                                 _deep_samples(ctx), setup.geometry.screen))
     if not parts:  # no pairs: an empty resolution
         none = np.zeros(0, dtype=np.int64)
         return cov.resolve_fragment_pairs(none, none, cells, setup.planes, setup.nearness, _deep_samples(ctx))
     return cov.join_resolutions(parts, [0] * len(parts))
+
+
+def _box_overlap(setup: EdgeSetup, cell, tri, cells):
+    """The (cell, triangle) pairs whose cell square and triangle bounding box overlap
+    (strictly, as :func:`parasat.coverage.candidate_pairs` pairs them), in order."""
+    x0, y0, size = (a[cell] for a in cells)
+    lo, hi = setup.box_lo, setup.box_hi
+    if lo is None:
+        lo, hi = cov.column_min_max(setup.geometry.screen)
+    lo, hi = lo[tri], hi[tri]
+    ok = (lo[:, 0] < x0 + size) & (hi[:, 0] > x0) & (lo[:, 1] < y0 + size) & (hi[:, 1] > y0)
+    return cell[ok], tri[ok]
 
 
 def edge_samples(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, stats, crossings=None) -> EdgeSamples:
@@ -718,7 +734,9 @@ def edge_samples(setup: EdgeSetup, ctx: EdgeContext, tile, tri_map, stats, cross
     np.bitwise_or.at(reasons, inv.reshape(-1), (1 << cr.kind).astype(np.uint8))
     pi, pj = pix % w, pix // w
     geom = setup.geometry
-    lo, hi = geom.screen.min(axis=1), geom.screen.max(axis=1)
+    lo, hi = setup.box_lo, setup.box_hi
+    if lo is None:
+        lo, hi = cov.column_min_max(geom.screen)
     cell, tri = cov.candidate_pairs(pi.astype(np.float64), pj.astype(np.float64), np.ones(pix.size), lo, hi,
                                     setup.candidate_bins[tile.index])
     covered = np.zeros(pix.size)
