@@ -45,6 +45,7 @@ from . import combine
 from . import filters as filt
 from .imageio import linear_to_srgb, srgb_to_linear
 from .nodes import apply_color_ops
+from .plan import BOX_METHODS
 from .texture import Texture
 
 
@@ -391,7 +392,8 @@ def _lookup_one(image, spec, uv, jacobian, corners, bilinear_mask):
     encoded_linear = image.srgb_encoded is not None and image.interpolation == "Linear"
     # a float image read by Cycles' Linear lookup (the material's rule): the pixel average of
     # the bilinear interpolation, not of the texels
-    float_linear = image.srgb_encoded is None and image.interpolation == "Linear" and spec.magnification == "bilinear"
+    float_linear = (image.srgb_encoded is None and image.interpolation == "Linear" and spec.magnification == "bilinear"
+                    and method in BOX_METHODS)  # the other filters have their own reconstruction
     n = uv.shape[0]
     out = np.empty((n, 4))
     b = np.nonzero(bilinear_mask)[0]
