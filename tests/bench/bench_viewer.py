@@ -308,15 +308,17 @@ from parasat.render import render
 sys.path.insert(0, {here!r})
 from bench_viewer import bench_scene
 render(bench_scene({name!r}, {scale!r}), "msat")
-kb = lambda who: resource.getrusage(who).ru_maxrss
-print(kb(resource.RUSAGE_SELF), kb(resource.RUSAGE_CHILDREN))
+# VmHWM: this process's own peak (ru_maxrss would carry the launching process's over exec)
+hwm = [int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM:")][0]
+print(hwm, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
 """
 
 
 def peak_memory(name, scale):
     """Peak resident memory (GB) of the default render of *name* in a fresh interpreter:
-    ``{"parent_gb", "worker_gb"}`` (the render process and its largest forked worker;
-    Linux ``ru_maxrss``)."""
+    ``{"parent_gb", "worker_gb"}``: the render process's own peak (Linux ``VmHWM``) and its
+    largest forked worker's (``ru_maxrss`` of the children, which counts the pages a worker
+    shares with the render process at the fork)."""
     import subprocess
 
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.join(REPO, "core"), os.environ.get("PYTHONPATH", "")]))
@@ -488,6 +490,8 @@ def markdown(result) -> str:
              "sampling and adaptive sampling. Speed-up: Cycles' time at parasat's RMSE (log-log "
              "interpolated between its sample counts; extrapolated along the last segment beyond them) over "
              "parasat's time.", ""]
+    if result.get("memory_note"):
+        lines += [result["memory_note"], ""]
     if result.get("quick"):
         lines += ["**Quick mode** (`--quick`): frames scaled down, coarse truth, few Cycles samples: a smoke run "
                   "of the pipeline, not a measurement.", ""]
