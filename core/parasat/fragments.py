@@ -449,20 +449,19 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
         g = 0.5 / np.sqrt(3.0) / np.array([tex.width, tex.height], dtype=np.float64)
         acc = np.zeros_like(out)
         for k, (dx, dy) in enumerate(((-1, -1), (-1, 1), (1, -1), (1, 1))):
-            part = np.zeros_like(out)
-            _minified_values(ctx, res, cell_size, tex, units, replace(smp, uv=smp.uv - g * np.array([dx, dy])), mag,
-                             stats if k == 0 else collections.Counter(), part)
-            acc += 0.25 * part
+            acc += 0.25 * _minified_values(ctx, res, cell_size, tex, units, replace(smp, uv=smp.uv - g * np.array([dx, dy])),
+                                           mag, stats if k == 0 else collections.Counter())
         out[~mag] = acc[~mag]
     else:
-        _minified_values(ctx, res, cell_size, tex, units, smp, mag, stats, out)
+        out[~mag] = _minified_values(ctx, res, cell_size, tex, units, smp, mag, stats)[~mag]
     return out
 
 
-def _minified_values(ctx: EdgeContext, res, cell_size, tex, units: Units, smp, mag, stats, out):
-    """Fill the rows of *out* that are not magnified (*mag*) with the texture average over
-    each unit's visible region (see :func:`_texture_values`)."""
+def _minified_values(ctx: EdgeContext, res, cell_size, tex, units: Units, smp, mag, stats) -> np.ndarray:
+    """The texture average (n, C) over each unit's visible region (see :func:`_texture_values`)
+    in the rows that are not magnified (*mag*; those rows are 0)."""
     n = units.triangle.size
+    out = np.zeros((n, tex.channels))
     jac_tex = smp.jacobian * np.array([tex.width, tex.height], dtype=np.float64)[None, :, None]
     cheap = _cheap_fragments(ctx, units.cell, units.area, cell_size)
     if ctx.method not in BOX_METHODS:
@@ -511,6 +510,7 @@ def _minified_values(ctx: EdgeContext, res, cell_size, tex, units: Units, smp, m
             exact = exact[~big]
     if exact.size:
         out[exact] = _piece_values(ctx, res, tex, units, exact, smp, stats)
+    return out
 
 
 def _cheap_fragments(ctx: EdgeContext, cell, area, cell_size):
