@@ -63,7 +63,7 @@ from .polygon_integral import average_polygons
 from .raster import bin_triangles
 from .samples import surface_samples
 from .shading import ShadingSamples
-from .texel import filtered_rgba, surface_rgba
+from .texel import bilinear_offsets, filtered_rgba, surface_rgba
 from .wrap import reduce_to_period
 
 
@@ -442,15 +442,13 @@ def _texture_values(ctx: EdgeContext, geom, res: cov.Resolution, cell_size, tex,
     if mag.any():
         m = np.nonzero(mag)[0]
         out[m] = filt.filter_footprints(tex, smp.uv[m], smp.jacobian[m], "bilinear")
-    if ctx.linear_images and mi in ctx.linear_images:
-        # Cycles' Linear lookup of a float image: bilinear interpolation is the texels' box
-        # reconstruction blurred by one texel, so the average over a fragment is the mean of
-        # the box averages over the fragment moved by 2 x 2 Gauss offsets within one texel
-        g = 0.5 / np.sqrt(3.0) / np.array([tex.width, tex.height], dtype=np.float64)
+    if mi in ctx.linear_images:
+        # Cycles' Linear lookup of a float image: the mean of the box averages over the
+        # fragment moved by the offsets that give the bilinear interpolation's average
         acc = np.zeros_like(out)
-        for k, (dx, dy) in enumerate(((-1, -1), (-1, 1), (1, -1), (1, 1))):
-            acc += 0.25 * _minified_values(ctx, res, cell_size, tex, units, replace(smp, uv=smp.uv - g * np.array([dx, dy])),
-                                           mag, stats if k == 0 else collections.Counter())
+        for k, shift in enumerate(bilinear_offsets(tex)):
+            acc += 0.25 * _minified_values(ctx, res, cell_size, tex, units, replace(smp, uv=smp.uv - shift), mag,
+                                           stats if k == 0 else collections.Counter())
         out[~mag] = acc[~mag]
     else:
         out[~mag] = _minified_values(ctx, res, cell_size, tex, units, smp, mag, stats)[~mag]

@@ -41,7 +41,7 @@ from .camera import pixel_rays
 from .fragments import EdgeContext, EdgeSetup, prepare_edges
 from .geometry import Geometry
 from .lighting import Occlusion, make_occlusion
-from .plan import BOX_METHODS, LIT_MODELS, RenderPlan, mesh_holdout, triangle_holdout
+from .plan import LIT_MODELS, RenderPlan, mesh_holdout, triangle_holdout
 from .scene import Scene
 from .settings import BY_NAME
 from .world_nodes import WorldNodes, make_world_nodes
@@ -189,8 +189,8 @@ def _edge_context(scene: Scene, plan: RenderPlan, table: MaterialTable) -> EdgeC
     textures = {mi: (None if _texel_step_only(mats[mi].image)
                      else texel.filter_texture(mats[mi].image, mats[mi].texture_alpha))
                 for mi in table.textures}
-    linear = frozenset(mi for mi, tex in textures.items() if tex is not None and mats[mi].image.interpolation == "Linear"
-                       and table.magnification.get(mi) == "bilinear" and plan.method in BOX_METHODS)
+    linear = frozenset(mi for mi, tex in textures.items() if tex is not None and texel.reads_bilinear_average(
+        mats[mi].image, table.magnification.get(mi), plan.method))
     cov = plan.coverage or {}
     return EdgeContext(scene=scene, textures=textures, rules=dict(table.magnification), method=plan.method,
                        filter_options=dict(plan.filter_options), tolerance=cov.get("tolerance"),

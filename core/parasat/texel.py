@@ -247,15 +247,32 @@ def _texel_extent(tex, jacobian) -> np.ndarray:
 SHIFTED_TEXELS = 16.0
 
 
-def _shifted_box_average(image, spec, uv, jacobian, corners) -> np.ndarray:
-    """The pixel average of the bilinear interpolation of a float image over minified
-    footprints (n, 4): bilinear interpolation is the texels' box reconstruction blurred
-    by a one-texel box, so its average over a footprint is the mean, over offsets s in
-    [-1/2, 1/2]^2 texels, of the box average over the footprint moved by s; the mean is
-    taken at 2 x 2 Gauss-Legendre offsets (exact to third order in the offset)."""
-    tex = filter_texture(image, spec.use)
+def reads_bilinear_average(image, rule: str, method: str) -> bool:
+    """True when a minified footprint of *image* averages its bilinear interpolation (Cycles'
+    Linear lookup) rather than its texels: a float image with Linear interpolation, the
+    material's magnification *rule* ``"bilinear"``, and a box filter *method* (the other
+    filters have their own reconstruction). 8-bit sRGB Linear images have their own path
+    (:func:`cell_mean_texture`, :func:`_few_texel_average`)."""
+    return (image.srgb_encoded is None and image.interpolation == "Linear" and rule == "bilinear"
+            and method in BOX_METHODS)
+
+
+def bilinear_offsets(tex) -> np.ndarray:
+    """The four UV offsets (4, 2) whose box averages, averaged, give the average of *tex*'s
+    bilinear interpolation: bilinear interpolation is the texels' box reconstruction blurred
+    by a one-texel box, so its average over a region is the mean, over offsets s in
+    [-1/2, 1/2]^2 texels, of the box average over the region moved by s, taken here at
+    2 x 2 Gauss-Legendre offsets (exact to third order in the offset)."""
     g = 0.5 / np.sqrt(3.0)
-    shifts = np.array([[-g, -g], [-g, g], [g, -g], [g, g]]) / np.array([tex.width, tex.height], dtype=np.float64)
+    return np.array([[-g, -g], [-g, g], [g, -g], [g, g]]) / np.array([tex.width, tex.height], dtype=np.float64)
+
+
+def _shifted_box_average(image, spec, uv, jacobian, corners) -> np.ndarray:
+    """The pixel average (n, 4) of the bilinear interpolation of a float image over minified
+    footprints: the mean of the box averages over the footprints moved by
+    :func:`bilinear_offsets`."""
+    tex = filter_texture(image, spec.use)
+    shifts = bilinear_offsets(tex)
     n = uv.shape[0]
     if corners is not None:
         vals = filt.filter_quads(tex, (corners[None, :, :, :] - shifts[:, None, None, :]).reshape(4 * n, 4, 2))
@@ -390,10 +407,7 @@ def _lookup_one(image, spec, uv, jacobian, corners, bilinear_mask):
     """
     use, method, options, quad = spec.use, spec.method, spec.options, corners is not None
     encoded_linear = image.srgb_encoded is not None and image.interpolation == "Linear"
-    # a float image read by Cycles' Linear lookup (the material's rule): the pixel average of
-    # the bilinear interpolation, not of the texels
-    float_linear = (image.srgb_encoded is None and image.interpolation == "Linear" and spec.magnification == "bilinear"
-                    and method in BOX_METHODS)  # the other filters have their own reconstruction
+    float_linear = reads_bilinear_average(image, spec.magnification, method)
     n = uv.shape[0]
     out = np.empty((n, 4))
     b = np.nonzero(bilinear_mask)[0]
