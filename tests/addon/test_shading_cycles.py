@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 import bpy
-from addon_helpers import make_camera, make_image, random_texture, render_cycles_exr
+from addon_helpers import add_sphere_or_block, make_camera, make_image, random_texture, render_cycles_exr
 
 RESOLUTION = (48, 36)
 REFERENCE_SPP = 1024
@@ -38,20 +38,12 @@ def _scene(shape, world, sun_rotation=(50, 0, 30)):
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y = RESOLUTION
     scene.render.resolution_percentage = 100
-    if shape == "sphere":
-        bpy.ops.mesh.primitive_uv_sphere_add(radius=1.0)  # Blender's default 32 x 16 UV sphere
-        bpy.ops.object.shade_smooth()
-    elif shape == "torus":
+    if shape == "torus":
         bpy.ops.mesh.primitive_torus_add(major_radius=1.0, minor_radius=0.4, major_segments=24, minor_segments=12,
                                          rotation=(math.radians(60), 0, 0))
         bpy.ops.object.shade_smooth()
-    else:  # "block": a cube standing on a ground plane, joined into one (flat-shaded) mesh
-        bpy.ops.mesh.primitive_plane_add(size=3.0)
-        ground = bpy.context.active_object
-        bpy.ops.mesh.primitive_cube_add(size=0.8, location=(-0.3, 0.2, 0.4), rotation=(0, 0, math.radians(20)))
-        ground.select_set(True)
-        bpy.context.view_layer.objects.active = ground
-        bpy.ops.object.join()
+    else:  # Blender's default 32 x 16 UV sphere, or a cube standing on a ground plane joined into one mesh
+        add_sphere_or_block(shape)
     ob = bpy.context.active_object
     img = make_image("photo", random_texture(8, 16, seed=5), float_buffer=True, colorspace="Linear Rec.709")
     mat = bpy.data.materials.new("principled")

@@ -27,12 +27,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_lights import area_like_the_sun  # noqa: E402
 
 
-def _every_lattice_ray(occlusion, area, lattice, gid, ng_view, n_shading, pixel_ij=None):
+def trace_every_lattice_ray(occlusion, area, lattice, gid, ng_view, n_shading, pixel_ij=None):
+    """Stand-in for ``lighting._lattice_seen``: every lattice ray of every point traced, (n, L) bool
+    (no coarse-first lattice, no neighbour logic). Also used by tests/render/test_area_lights.py."""
     probes = lighting._emitter_arrivals(area.light, area.points, lattice, None, area.radiance)
     return np.stack(lighting.light_visibility(occlusion, probes, area.points, gid, ng_view, n_shading), axis=1)
 
 
-def _every_penumbra_cell(occlusion, fine, seen, above, surface):
+def trace_every_penumbra_cell(occlusion, fine, seen, above, surface):
+    """Stand-in for ``lighting._penumbra_cells``: every penumbra cell of every point traced, (n, C) bool."""
     points, gid, ng_view, n_shading = surface
     return np.stack(lighting.light_visibility(occlusion, fine, points, gid, ng_view, n_shading), axis=1)
 
@@ -40,8 +43,8 @@ def _every_penumbra_cell(occlusion, fine, seen, above, surface):
 def reference(scene, **knob):
     """*scene* rendered with every area-light ray traced and k = 32 penumbra cells, at the
     accuracy knob *knob* (``tolerance=...``, or none: the default)."""
-    with mock.patch.object(lighting, "_lattice_seen", _every_lattice_ray), \
-            mock.patch.object(lighting, "_penumbra_cells", _every_penumbra_cell), \
+    with mock.patch.object(lighting, "_lattice_seen", trace_every_lattice_ray), \
+            mock.patch.object(lighting, "_penumbra_cells", trace_every_penumbra_cell), \
             mock.patch.object(render_setup, "penumbra_cells", lambda t: MAX_PENUMBRA_CELLS):
         return render(scene, "msat", processes=1, **knob)
 

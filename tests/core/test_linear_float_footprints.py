@@ -2,6 +2,8 @@
 bilinear interpolation (parasat.texel._shifted_box_average, SHIFTED_TEXELS), and so do the exact
 edge fragments (parasat.fragments, EdgeContext.linear_images), not the texels' box reconstruction."""
 import dataclasses
+import os
+import sys
 
 import numpy as np
 
@@ -13,21 +15,16 @@ from parasat.scene import ImageTexture, Material
 from parasat.scenes import builtin
 from parasat.texture import Texture
 
+sys.path.insert(0, os.path.dirname(__file__))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "bench"))
+from lookup_mean import magnified_mean  # noqa: E402
+from screen_truth import crop_camera, screen_truth  # noqa: E402
+
 
 def _noise(seed=0, size=32):
     image = ImageTexture(Texture(np.random.default_rng(seed).random((size, size, 3)), wrap="repeat"),
                          interpolation="Linear")
     return Material(image=image, texture_alpha="STRAIGHT")
-
-
-def _dense(material, uv, jac, k=32):
-    """The footprint mean of the bilinear lookup from k x k magnified parts."""
-    off = (np.arange(k) + 0.5) / k - 0.5
-    ox, oy = (v.ravel() for v in np.meshgrid(off, off))
-    pts = (uv[:, None, :] + jac[:, None, :, 0] * ox[None, :, None] + jac[:, None, :, 1] * oy[None, :, None])
-    tiny = np.repeat(jac / k, k * k, axis=0)
-    return texel.surface_rgba(material, pts.reshape(-1, 2), tiny, magnification="bilinear")[:, :3].reshape(
-        uv.shape[0], k * k, 3).mean(axis=1)
 
 
 def test_minified_footprints_average_the_bilinear_interpolation():
@@ -40,7 +37,7 @@ def test_minified_footprints_average_the_bilinear_interpolation():
                                                    <= texel.SHIFTED_TEXELS)
     uv, jac = uv[keep], jac[keep]
     assert uv.shape[0] > 40
-    dense = _dense(material, uv, jac)
+    dense = magnified_mean(material, uv, jac)
     new = np.abs(texel.surface_rgba(material, uv, jac, magnification="bilinear")[:, :3] - dense)
     box = np.abs(texel.surface_rgba(material, uv, jac, magnification="filter")[:, :3] - dense)
     print(f"mean |error| against the dense lookup mean: {new.mean():.1e} (box of the texels {box.mean():.1e})")
@@ -60,11 +57,6 @@ def test_knot_matches_its_supersampled_bilinear_truth_better():
     """A crop of the knot against its 8 x 8 supersampled render (the bilinear lookup at every
     magnified sub-pixel): the default reads the interpolation (measured at 512 x 384 on two
     96 x 64 crops against k = 16: RMSE 2.2e-3 -> 1.0e-3)."""
-    import sys
-    import os
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "bench"))
-    from screen_truth import crop_camera, screen_truth
-
     scene = builtin("torus-knot")
     box = (260, 160, 32, 24)
     truth = screen_truth(scene, *box, k=8)

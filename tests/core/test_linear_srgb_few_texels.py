@@ -1,5 +1,8 @@
 """8-bit sRGB images with Linear interpolation: footprints of a few texels (parasat.texel.FEW_TEXELS)
 and the edge pass reading them through the texel step (parasat.render_setup)."""
+import os
+import sys
+
 import numpy as np
 
 from parasat import texel
@@ -9,22 +12,15 @@ from parasat.scene import ImageTexture, Material
 from parasat.scenes import builtin
 from parasat.texture import Texture
 
+sys.path.insert(0, os.path.dirname(__file__))
+from lookup_mean import magnified_mean  # noqa: E402
+
 
 def _photo(seed=0, size=32):
     enc = np.random.default_rng(seed).integers(0, 256, size=(size, size, 3)).astype(np.uint8)
     image = ImageTexture(Texture(texel.srgb_decode(enc / 255.0), wrap="repeat"), interpolation="Linear",
                          srgb_encoded=Texture(enc, wrap="repeat"))
     return Material(image=image, texture_alpha="STRAIGHT")
-
-
-def _dense(material, uv, jac, k=32):
-    """The footprint mean of Cycles' lookup decode(bilinear(bytes)) from k x k magnified parts."""
-    off = (np.arange(k) + 0.5) / k - 0.5
-    ox, oy = (v.ravel() for v in np.meshgrid(off, off))
-    pts = (uv[:, None, :] + jac[:, None, :, 0] * ox[None, :, None] + jac[:, None, :, 1] * oy[None, :, None])
-    tiny = np.repeat(jac / k, k * k, axis=0)
-    return texel.surface_rgba(material, pts.reshape(-1, 2), tiny, magnification="bilinear")[:, :3].reshape(
-        uv.shape[0], k * k, 3).mean(axis=1)
 
 
 def test_footprints_of_up_to_four_texels_integrate_cycles_lookup():
@@ -38,7 +34,7 @@ def test_footprints_of_up_to_four_texels_integrate_cycles_lookup():
     keep = extent <= 4.0
     uv, jac = uv[keep], jac[keep]
     assert (extent[keep] > 2.0).sum() > 20  # footprints the cell means used to read
-    err = np.abs(texel.surface_rgba(material, uv, jac, magnification="bilinear")[:, :3] - _dense(material, uv, jac))
+    err = np.abs(texel.surface_rgba(material, uv, jac, magnification="bilinear")[:, :3] - magnified_mean(material, uv, jac))
     print(f"2 .. 4 texels: mean |error| {err.mean():.1e}, max {err.max():.1e} against the dense lookup mean")
     assert err.mean() < 4e-3 and err.max() < 2.5e-2  # up to 2 texels only: 1.4e-2 and 6.4e-2
 

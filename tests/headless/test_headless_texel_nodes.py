@@ -3,31 +3,11 @@
 Emission Color map as a Mix's factor, a Specular (IOR Level) map, a Bump height and an opacity map from another
 image through Map Range (Smooth Step) and Float Curve nodes, with no warning about them, and
 rendered."""
-from headless_helpers import run_blender_result
+from headless_helpers import SUNLIT_PLANE, run_blender_result
 
-MAKE = r'''
-import json, math, sys, bpy
-import numpy as np
-sys.path.insert(0, {repo!r})
-sys.path.insert(0, {scripts!r})
-import _common
-_common.enable_addon()
-from addon import extract
+MAKE = SUNLIT_PLANE + r'''
 from parasat.nodes import apply_color_ops
-from parasat.render import render
-bpy.ops.wm.read_homefile(use_empty=True)
-scene = bpy.context.scene
-scene.render.resolution_x, scene.render.resolution_y = 24, 18
 scene.render.film_transparent = True
-bpy.ops.mesh.primitive_plane_add(size=2.0)
-plane = bpy.context.active_object
-cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
-cam.location = (0.0, -2.5, 1.5)
-cam.rotation_euler = (math.radians(60), 0.0, 0.0)
-scene.collection.objects.link(cam)
-scene.camera = cam
-sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
-scene.collection.objects.link(sun)
 
 def image(name, seed):
     img = bpy.data.images.new(name, 8, 8, alpha=True, float_buffer=True)

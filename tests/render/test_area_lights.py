@@ -1,5 +1,8 @@
 """Area lights (parasat.area_lights): the exact diffuse irradiance, the glossy quadrature,
 the soft shadows, Blender's power convention."""
+import os
+import sys
+
 import numpy as np
 import pytest
 
@@ -7,6 +10,9 @@ from parasat import area_lights as al
 from parasat import lighting
 from parasat.render import render
 from parasat.scene import Camera, Light, Material, Mesh, Scene
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "bench"))
+from bench_area_shadows import trace_every_lattice_ray, trace_every_penumbra_cell  # noqa: E402
 
 SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
 
@@ -186,16 +192,6 @@ def test_a_scene_file_with_a_bad_light_shape_or_flag_is_refused(tmp_path):
         Scene.load(tmp_path / "bad.npz")
 
 
-def _trace_every_lattice_ray(occlusion, area, lattice, gid, ng_view, n_shading, pixel_ij=None):
-    probes = lighting._emitter_arrivals(area.light, area.points, lattice, None, area.radiance)
-    return np.stack(lighting.light_visibility(occlusion, probes, area.points, gid, ng_view, n_shading), axis=1)
-
-
-def _trace_every_penumbra_cell(occlusion, fine, seen, above, surface):
-    points, gid, ng_view, n_shading = surface
-    return np.stack(lighting.light_visibility(occlusion, fine, points, gid, ng_view, n_shading), axis=1)
-
-
 def _torus_knot_under_a_square_light(res):
     from parasat.scenes import builtin
     base = builtin("torus-knot", res)
@@ -222,8 +218,8 @@ def test_shadow_rays_traced_coarse_first_give_the_shares_of_tracing_every_ray(mo
     else:
         scene = _torus_knot_under_a_square_light((64, 48))
     fast = render(scene, "msat", processes=1)
-    monkeypatch.setattr(lighting, "_lattice_seen", _trace_every_lattice_ray)
-    monkeypatch.setattr(lighting, "_penumbra_cells", _trace_every_penumbra_cell)
+    monkeypatch.setattr(lighting, "_lattice_seen", trace_every_lattice_ray)
+    monkeypatch.setattr(lighting, "_penumbra_cells", trace_every_penumbra_cell)
     full = render(scene, "msat", processes=1)
     assert fast.stats["shadow_rays"] < full.stats["shadow_rays"]
     top = full.image[..., :3].max()
